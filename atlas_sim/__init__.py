@@ -1,0 +1,1 @@
+"""atlas_sim: the atlas framework (scheduler, lockstep, runtime, recorder, CLI)."""

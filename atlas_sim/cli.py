@@ -1,0 +1,2 @@
+import sys
+print("cli stub", sys.argv)
