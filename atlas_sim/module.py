@@ -29,6 +29,7 @@ class RunContext:
     output_period_ns: Mapping[str, int]  # period of each output topic it publishes
     site: Mapping[str, float]          # landing site: lat_deg, lon_deg, height_m
     vehicle: Vehicle = field(default_factory=Vehicle)  # shared vehicle description (scenario key vehicle:)
+    mission: Mapping[str, Any] = field(default_factory=dict)  # scenario key mission: (initial orbit, site downrange...)
     scenario_name: str = ""
     t_max_ns: int = 0
 
