@@ -1,0 +1,105 @@
+"""Composed mode: every module in one process, on the lockstep schedule, without DDS.
+
+The same module objects (ModuleHost) and the same Plan as the distributed run; messages
+pass between modules as objects, and each is serialized once (rclpy's CDR serializer,
+the bytes DDS would carry) for the bag. The bag and its digest equal the distributed
+run's.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+from rclpy.serialization import serialize_message
+
+from atlas_sim import lockstep
+from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, STEP_TOPIC
+from atlas_sim.module import ModuleError
+from atlas_sim.progress import Progress
+from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics
+from atlas_sim.runtime import ModuleHost, build_module
+from atlas_sim.schedule import Plan
+from atlas_sim.summary import build_summary, write_summary
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bool = True,
+                 timing: dict | None = None) -> dict:
+    """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary."""
+    wall0 = time.perf_counter()
+    plan = Plan(scen)
+    os.makedirs(out_dir, exist_ok=True)
+    bag_dir = os.path.join(out_dir, "bag")
+    hosts = {}
+    for name in plan.modules:
+        hosts[name] = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name])
+    consumers = {l.topic: [hosts[c] for c in l.consumers] for l in scen.links}
+    rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, "composed"))
+    prog = Progress(scen.t_max_ns, enabled=progress)
+    outcome, reason, t_end, index = "timeout", f"t_max_s = {scen.t_max_ns / 1e9:g} s reached", 0, 0
+    compute = {n: 0 for n in hosts}
+    old = {}
+
+    def _sig(signum, _frame):
+        raise _Interrupted(signal.Signals(signum).name)
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        try:
+            old[s] = signal.signal(s, _sig)
+        except ValueError:  # not the main thread
+            pass
+    try:
+        for index, t in enumerate(plan.stops()):
+            t_end = t
+            steps = plan.instant(t)
+            rec.write(CLOCK_TOPIC, serialize_message(lockstep.clock_msg(t)))
+            if record_lockstep:
+                rec.write(STEP_TOPIC, serialize_message(lockstep.step_msg(t, index, steps)))
+            terminate = None
+            for ms in steps:
+                host = hosts[ms.module]
+                try:
+                    res = host.step(t, ms.due_outputs, ms.input_counts)
+                except ModuleError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - name the module, the step and the cause
+                    raise ModuleError(f"module {ms.module} failed at step {index} (t = {t / 1e9:.6f} s): "
+                                      f"{type(exc).__name__}: {exc}") from exc
+                compute[ms.module] += host.compute_ns
+                for topic in sorted(res.messages):
+                    msg = res.messages[topic]
+                    rec.write(topic, serialize_message(msg))
+                    for c in consumers[topic]:
+                        c.receive(topic, msg)
+                for ev in res.events:
+                    rec.write(EVENTS_TOPIC, serialize_message(ev))
+                if record_lockstep:
+                    done = lockstep.done_msg(ms.module, t, index, host.compute_ns, host.published,
+                                             res.terminate, res.outcome)
+                    rec.write(DONE_TOPIC, serialize_message(done))
+                if res.terminate and terminate is None:
+                    terminate = (res.outcome or "terminated", f"terminal event from {ms.module}")
+            prog.update(t)
+            if terminate:
+                outcome, reason = terminate
+                break
+    except ModuleError as exc:
+        outcome, reason = "aborted", str(exc)
+    except _Interrupted as exc:
+        outcome, reason = "aborted", f"interrupted by {exc}"
+    finally:
+        prog.finish()
+        rec.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    wall = time.perf_counter() - wall0
+    if timing is not None:
+        timing.update({"wall_s": wall, "compute_s": {n: v / 1e9 for n, v in compute.items()}, "stops": index + 1})
+    summary = build_summary(rec, scen, "composed", outcome, reason, t_end, wall,
+                            extra={"bag": bag_dir, "compute_s": {n: round(v / 1e9, 4) for n, v in compute.items()}})
+    write_summary(os.path.join(out_dir, "summary.json"), summary)
+    return summary

@@ -1,0 +1,149 @@
+"""The run recorder: rosbag2 (MCAP storage) through rosbags, plus the run digest.
+
+Both run modes feed it serialized CDR messages with their sim-time stamps; it writes
+every topic with the message definitions embedded, the scenario, seed and code version
+in the bag metadata, counts messages per topic, and computes the digest: SHA-256 over
+every recorded data message's topic, sim-time stamp and bytes, in the canonical order
+(stamp, topic, sequence within the topic). Lockstep bookkeeping topics are recorded but
+left out of the digest (they carry wall-clock compute times).
+
+It also keeps what the run summary needs (the events, the last truth and telemetry).
+"""
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import os
+import struct
+import subprocess
+from functools import lru_cache
+
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+
+DIGEST_EXCLUDED_PREFIX = "/atlas/lockstep/"
+KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")
+
+
+def msg_dir() -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return os.path.join(get_package_share_directory("atlas_msgs"), "msg")
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    """A Jazzy typestore with every atlas_msgs type registered from its .msg text."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for path in sorted(glob.glob(os.path.join(msg_dir(), "*.msg"))):
+        name = os.path.splitext(os.path.basename(path))[0]
+        with open(path) as fh:
+            types.update(get_types_from_msg(fh.read(), f"atlas_msgs/msg/{name}"))
+    store.register(types)
+    return store
+
+
+@lru_cache(maxsize=None)
+def type_hash(msgtype: str) -> str:
+    """RIHS01 hash of a message type, from the typestore (as ROS 2 Jazzy computes it)."""
+    return typestore().hash_rihs01(msgtype)
+
+
+def code_version() -> str:
+    root = os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    try:
+        rev = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty", "--abbrev=12"],
+                             capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev = ""
+    return rev or "unknown"
+
+
+def stamp_of(data: bytes) -> int:
+    """Sim time [ns] of a serialized message whose first field is a Header or a Time."""
+    sec, nsec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class Recorder:
+    """Write one run's bag; always close it (call close() in a finally)."""
+
+    def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str]):
+        self.bag_dir = bag_dir
+        self.writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        for k, v in metadata.items():
+            self.writer.set_custom_data(k, v)
+        self.store = typestore()
+        self.conns = {}
+        self.types = dict(topics)
+        self.counts = {t: 0 for t in topics}
+        self._digest_items: list[tuple[int, str, int, bytes]] = []
+        self.events: list[dict] = []
+        self.last: dict[str, bytes] = {}
+        self.closed = False
+        for topic in sorted(topics):
+            self._conn(topic)
+
+    def _conn(self, topic: str):
+        c = self.conns.get(topic)
+        if c is None:
+            c = self.writer.add_connection(topic, self.types[topic], typestore=self.store)
+            self.conns[topic] = c
+        return c
+
+    def write(self, topic: str, data: bytes, t_ns: int | None = None) -> None:
+        if self.closed:
+            return
+        data = bytes(data)
+        t = stamp_of(data) if t_ns is None else t_ns
+        self.writer.write(self._conn(topic), t, data)
+        n = self.counts.get(topic, 0)
+        self.counts[topic] = n + 1
+        if not topic.startswith(DIGEST_EXCLUDED_PREFIX):
+            self._digest_items.append((t, topic, n, hashlib.sha256(data).digest()))
+        if topic == EVENTS_TOPIC:
+            ev = self.store.deserialize_cdr(data, self.types[topic])
+            try:
+                detail = json.loads(ev.detail_json or "{}")
+            except ValueError:
+                detail = {"raw": ev.detail_json}
+            self.events.append({"t_s": t / 1e9, "source": ev.source, "kind": ev.kind, "detail": detail})
+        elif topic in KEEP_LAST:
+            self.last[topic] = data
+
+    def digest(self) -> str:
+        h = hashlib.sha256()
+        for t, topic, n, d in sorted(self._digest_items):
+            h.update(topic.encode())
+            h.update(struct.pack("<qQ", t, n))
+            h.update(d)
+        return h.hexdigest()
+
+    def last_message(self, topic: str):
+        data = self.last.get(topic)
+        return None if data is None else self.store.deserialize_cdr(data, self.types[topic])
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.writer.close()
+
+
+def recorded_topics(scen) -> dict[str, str]:
+    """Every topic a run of this scenario records, with its type."""
+    topics = {l.topic: l.type for l in scen.links}
+    topics[EVENTS_TOPIC] = "atlas_msgs/msg/Event"
+    topics[CLOCK_TOPIC] = "rosgraph_msgs/msg/Clock"
+    topics[STEP_TOPIC] = "atlas_msgs/msg/Step"
+    topics[DONE_TOPIC] = "atlas_msgs/msg/Done"
+    return topics
+
+
+def bag_metadata(scen, mode: str) -> dict[str, str]:
+    from atlas_sim.scenario import canonical_yaml
+    return {"atlas.scenario": scen.name, "atlas.scenario_yaml": canonical_yaml(scen),
+            "atlas.seed": str(scen.seed), "atlas.code_version": code_version(), "atlas.mode": mode}

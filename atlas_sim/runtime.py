@@ -1,0 +1,94 @@
+"""ModuleHost: the one piece of runtime shared by the composed runner and the ROS node.
+
+It owns a module object's input FIFOs (one per input topic, in arrival order), hands it
+exactly the messages that are due at a step (the cumulative counts of the schedule),
+checks that it published exactly the due outputs, and keeps the published counts that
+the Done message reports.
+"""
+from __future__ import annotations
+
+import importlib
+import time
+from collections import deque
+from typing import Any
+
+from atlas_sim.interfaces import EVENTS_TOPIC
+from atlas_sim.module import ModuleError, RunContext, StepResult
+
+
+def load_class(spec: str):
+    """Import 'package.module:Class'."""
+    modname, _, clsname = spec.partition(":")
+    try:
+        mod = importlib.import_module(modname)
+    except ImportError as exc:
+        raise ModuleError(f"cannot import module class {spec}: {exc}") from exc
+    try:
+        return getattr(mod, clsname)
+    except AttributeError as exc:
+        raise ModuleError(f"{modname} has no class {clsname}") from exc
+
+
+def make_context(scen, plan, name: str) -> RunContext:
+    m = plan.modules[name]
+    return RunContext(name=name, seed=scen.seed, period_ns=m.period_ns, offset_ns=m.offset_ns,
+                      output_period_ns={tp: plan.links[tp].period_ns for tp in plan.outputs[name]},
+                      site=dict(scen.site), vehicle=scen.vehicle, mission=dict(scen.mission),
+                      scenario_name=scen.name, t_max_ns=scen.t_max_ns)
+
+
+def build_module(scen, plan, name: str, cls_spec: str | None = None):
+    entry = plan.modules[name]
+    cls = load_class(cls_spec or entry.cls)
+    try:
+        return cls(entry.params, make_context(scen, plan, name))
+    except Exception as exc:  # noqa: BLE001 - name the module and the cause
+        raise ModuleError(f"module {name}: could not be built: {type(exc).__name__}: {exc}") from exc
+
+
+class ModuleHost:
+    def __init__(self, name: str, module: Any, inputs: tuple[str, ...], outputs: tuple[str, ...]):
+        self.name = name
+        self.module = module
+        self.fifo = {tp: deque() for tp in inputs}
+        self.received = {tp: 0 for tp in inputs}
+        self.delivered = {tp: 0 for tp in inputs}
+        self.outputs = tuple(outputs)
+        self.published = {tp: 0 for tp in (*outputs, EVENTS_TOPIC)}
+        self.compute_ns = 0
+
+    def receive(self, topic: str, msg: Any) -> None:
+        q = self.fifo.get(topic)
+        if q is not None:
+            q.append(msg)
+            self.received[topic] += 1
+
+    def ready(self, input_counts) -> bool:
+        rec = self.received
+        return all(rec[tp] >= c for tp, c in input_counts)
+
+    def missing(self, input_counts) -> list[str]:
+        return [f"{tp} ({self.received[tp]}/{c})" for tp, c in input_counts if self.received[tp] < c]
+
+    def step(self, t_ns: int, due: frozenset[str], input_counts) -> StepResult:
+        inbox = {}
+        for tp, c in input_counts:
+            q = self.fifo[tp]
+            k = c - self.delivered[tp]
+            inbox[tp] = [q.popleft() for _ in range(k)] if k > 0 else []
+            self.delivered[tp] = max(c, self.delivered[tp])
+        t0 = time.perf_counter_ns()
+        res = self.module.step(t_ns, inbox, due)
+        self.compute_ns = time.perf_counter_ns() - t0
+        if not isinstance(res, StepResult):
+            raise ModuleError(f"module {self.name}: step() returned {type(res).__name__}, not a StepResult")
+        got = set(res.messages)
+        if got != due:
+            missing, extra = sorted(due - got), sorted(got - due)
+            raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: published "
+                              f"{'missing ' + ', '.join(missing) if missing else ''}"
+                              f"{' extra ' + ', '.join(extra) if extra else ''} (exactly the due outputs are required)")
+        for tp in res.messages:
+            self.published[tp] += 1
+        self.published[EVENTS_TOPIC] += len(res.events)
+        return res

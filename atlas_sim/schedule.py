@@ -1,0 +1,157 @@
+"""The lockstep schedule: base tick, module and link instants, due counts, stops.
+
+Sim time is integer nanoseconds. Every module runs at ``offset + k * period``; every link
+publishes at ``offset + k * period`` (a subset of its producer's instants) and a message
+produced at tau is visible to a consumer from ``tau + latency`` on. Within one instant the
+modules run in the fixed order DKE -> SEN -> GNC -> ACT, so a zero-latency message reaches
+a later module in the same instant, and an earlier module at its next instant.
+
+Because every module publishes exactly one message per due output topic, the number of
+messages a consumer must have received before it steps at t is known in advance: that
+count, not a wall-clock wait, is what both run modes use to deliver inputs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import reduce
+
+from atlas_sim.config import ConfigError
+from atlas_sim.interfaces import ROLE_ORDER
+
+MIN_TICK_NS = 1_000_000  # 1 ms: a finer base tick means the figures do not fit together
+
+
+@dataclass(frozen=True)
+class ModuleStep:
+    module: str
+    due_outputs: frozenset[str]
+    input_counts: tuple[tuple[str, int], ...]    # (topic, cumulative count due)
+
+
+def _count_upto(x: int, offset: int, period: int) -> int:
+    """Number of instants offset + k*period (k >= 0) that are <= x."""
+    if x < offset:
+        return 0
+    return (x - offset) // period + 1
+
+
+class Plan:
+    """The validated schedule of a scenario."""
+
+    def __init__(self, scen):
+        self.scen = scen
+        self.modules = {m.name: m for m in scen.modules}
+        self.order = {m.name: ROLE_ORDER.index(m.role) for m in scen.modules}
+        self.links = {l.topic: l for l in scen.links}
+        self.tick_ns = self._tick()
+        self._check_links()
+        self.outputs = {m: tuple(l.topic for l in scen.links if l.producer == m) for m in self.modules}
+        self.inputs = {m: tuple(l.topic for l in scen.links if m in l.consumers) for m in self.modules}
+        self.t_max_ns = scen.t_max_ns
+
+    # -- validation -------------------------------------------------------------------
+    def _figures(self):
+        for m in self.scen.modules:
+            yield f"modules.{m.name}.period_s", m.period_ns
+            yield f"modules.{m.name}.offset_s", m.offset_ns
+        for l in self.scen.links:
+            yield f"links.{l.topic}.period_s", l.period_ns
+            yield f"links.{l.topic}.offset_s", l.offset_ns
+            yield f"links.{l.topic}.latency_s", l.latency_ns
+
+    def _tick(self) -> int:
+        declared = self.scen.tick_ns
+        if declared is not None:
+            for path, v in self._figures():
+                if v % declared:
+                    raise ConfigError(f"{path}: {v / 1e9:g} s is not a multiple of the base tick tick_s = {declared / 1e9:g} s")
+            return declared
+        g = 0
+        for path, v in self._figures():
+            if v == 0:
+                continue
+            g2 = math.gcd(g, v)
+            if g2 < MIN_TICK_NS:
+                raise ConfigError(f"{path}: {v / 1e9:g} s brings the base tick (GCD of all periods, offsets and "
+                                  f"latencies) to {g2 / 1e9:g} s, below the {MIN_TICK_NS / 1e9:g} s minimum")
+            g = g2
+        return g or MIN_TICK_NS
+
+    def _check_links(self) -> None:
+        for l in self.scen.links:
+            p = self.modules[l.producer]
+            if l.period_ns % p.period_ns:
+                raise ConfigError(f"links.{l.topic}.period_s: {l.period_ns / 1e9:g} s is not a multiple of the "
+                                  f"period of its producer {l.producer} ({p.period_ns / 1e9:g} s)")
+            if l.offset_ns < p.offset_ns or (l.offset_ns - p.offset_ns) % p.period_ns:
+                raise ConfigError(f"links.{l.topic}.offset_s: the link's instants are not instants of its producer {l.producer}")
+
+    # -- instants ---------------------------------------------------------------------
+    def module_due(self, name: str, t: int) -> bool:
+        m = self.modules[name]
+        return t >= m.offset_ns and (t - m.offset_ns) % m.period_ns == 0
+
+    def link_due(self, topic: str, t: int) -> bool:
+        l = self.links[topic]
+        return t >= l.offset_ns and (t - l.offset_ns) % l.period_ns == 0
+
+    def due_count(self, topic: str, consumer: str, t: int) -> int:
+        """Messages of ``topic`` that ``consumer`` must have received when it steps at t."""
+        l = self.links[topic]
+        limit = t - l.latency_ns
+        if l.latency_ns == 0 and self.order[l.producer] >= self.order[consumer]:
+            limit -= 1   # produced later in the same instant: seen at the next step
+        return _count_upto(limit, l.offset_ns, l.period_ns)
+
+    def published_count(self, topic: str, t: int) -> int:
+        """Messages of ``topic`` published up to and including instant t."""
+        l = self.links[topic]
+        return _count_upto(t, l.offset_ns, l.period_ns)
+
+    def stops(self):
+        """Every instant where some module is due, in order, up to t_max."""
+        mods = list(self.modules.values())
+        nxt = {m.name: m.offset_ns for m in mods}
+        while True:
+            t = min(nxt.values())
+            if t > self.t_max_ns:
+                return
+            yield t
+            for m in mods:
+                if nxt[m.name] == t:
+                    nxt[m.name] = t + m.period_ns
+
+    def instant(self, t: int) -> list[ModuleStep]:
+        """The modules due at t, in the in-instant order, with their due outputs and input counts."""
+        steps = []
+        for name in sorted(self.modules, key=lambda n: self.order[n]):
+            if not self.module_due(name, t):
+                continue
+            outs = frozenset(tp for tp in self.outputs[name] if self.link_due(tp, t))
+            ins = tuple((tp, self.due_count(tp, name, t)) for tp in self.inputs[name])
+            steps.append(ModuleStep(name, outs, ins))
+        return steps
+
+    # -- description ------------------------------------------------------------------
+    def stops_per_second(self) -> float:
+        n = sum(1 for t in self.stops() if t < 10 * 1_000_000_000)
+        horizon = min(10.0, self.t_max_ns / 1e9)
+        return n / horizon if horizon > 0 else 0.0
+
+    def describe(self) -> str:
+        s = self.scen
+        lines = [f"scenario {s.name}  seed {s.seed}  t_max {s.t_max_ns / 1e9:g} s  base tick {self.tick_ns / 1e9:g} s"
+                 f"{' (declared)' if s.tick_ns else ' (GCD)'}", "", "modules (in-instant order):"]
+        for m in sorted(self.modules.values(), key=lambda m: self.order[m.name]):
+            cmd = " ".join(m.command) if m.command else f"atlas node {m.cls}"
+            lines.append(f"  {m.name:<5} role {m.role:<4} period {m.period_ns / 1e9:g} s ({1e9 / m.period_ns:g} Hz)"
+                         f"  offset {m.offset_ns / 1e9:g} s  command: {cmd}")
+        lines += ["", "links:"]
+        for l in s.links:
+            cons = ", ".join(l.consumers) or "(recorded only)"
+            lines.append(f"  {l.topic:<28} {l.type.split('/')[-1]:<18} {l.producer:>4} -> {cons:<8}"
+                         f" period {l.period_ns / 1e9:g} s ({1e9 / l.period_ns:g} Hz)  latency {l.latency_ns / 1e9:g} s")
+        n_stops = sum(1 for _ in self.stops())
+        lines += ["", f"stops per second: {self.stops_per_second():g}   stops up to t_max: {n_stops}"]
+        return "\n".join(lines)

@@ -1,0 +1,108 @@
+"""The run summary (summary.json) and its terminal rendering.
+
+Built from what the recorder kept (events, last truth, last GNC telemetry), so the same
+code serves both run modes and any GNC that publishes the standard telemetry.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from atlas_sim import frames
+
+# Touchdown criteria defaults (REFERENCE.md), used to flag a landing outside them.
+CRITERIA = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_dps": 3.0, "miss_m": 250.0}
+
+
+def _quat_angle_deg(q_a, q_b) -> float:
+    dq = frames.qmul(frames.qconj(np.asarray(q_a, float)), np.asarray(q_b, float))
+    return math.degrees(float(np.linalg.norm(frames.rotvec_from_quat(dq))))
+
+
+def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int, wall_s: float,
+                  extra: dict | None = None) -> dict:
+    truth = rec.last_message("/atlas/dke/truth")
+    tel = rec.last_message("/atlas/gnc/telemetry")
+    act = rec.last_message("/atlas/act/telemetry")
+    touchdown_ev = next((e for e in rec.events if e["kind"] == "touchdown"), None)
+    summary = {
+        "outcome": outcome,
+        "reason": reason,
+        "t_end_s": t_end_ns / 1e9,
+        "wall_s": round(wall_s, 4),
+        "mode": mode,
+        "seed": scen.seed,
+        "scenario": scen.name,
+        "scenario_path": scen.path,
+    }
+    target = np.zeros(3)
+    if tel is not None:
+        target = np.asarray(tel.r_target_l_m, float)
+        summary["diverts_done"] = int(tel.diverts_done)
+        summary["final_mode"] = tel.mode_name
+    td = None
+    if touchdown_ev is not None:
+        d = touchdown_ev["detail"]
+        r = np.asarray(d.get("r_BL_L_m", [0.0, 0.0, 0.0]), float)
+        td = {k: d.get(k) for k in ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps")}
+        td["t_s"] = touchdown_ev["t_s"]
+        td["r_BL_L_m"] = r.tolist()
+        td["target_L_m"] = target.tolist()
+        td["miss_m"] = float(np.hypot(*(r[:2] - target[:2])))
+        failed = [k for k, lim in CRITERIA.items() if td.get(k) is not None and abs(td[k]) > lim]
+        td["within_criteria"] = not failed
+        td["criteria_failed"] = failed
+    summary["touchdown"] = td
+    if truth is not None:
+        prop = list(truth.propellant_kg)
+        v = scen.vehicle
+        initial = float(sum(v.main_propellant_kg) + v.rcs_propellant_kg)
+        summary["propellant_remaining_kg"] = float(sum(prop))
+        summary["propellant_used_kg"] = initial - float(sum(prop))
+        summary["mass_end_kg"] = float(truth.mass_kg)
+    if truth is not None and tel is not None:
+        summary["nav_error"] = {
+            "t_s": (tel.header.stamp.sec * 1e9 + tel.header.stamp.nanosec) / 1e9,
+            "position_m": float(np.linalg.norm(np.asarray(tel.r_bl_l_est_m) - np.asarray(truth.r_bl_l_m))),
+            "velocity_mps": float(np.linalg.norm(np.asarray(tel.v_bl_l_est_mps) - np.asarray(truth.v_bl_l_mps))),
+            "attitude_deg": _quat_angle_deg(tel.q_lb_est, truth.q_lb),
+        }
+    else:
+        summary["nav_error"] = None
+    if act is not None:
+        summary["act_faults"] = int(act.fault_count)
+    summary["events"] = [e for e in rec.events if e["kind"] != "mode"][:50]
+    summary["messages"] = dict(sorted(rec.counts.items()))
+    summary["digest"] = rec.digest()
+    if extra:
+        summary.update(extra)
+    return summary
+
+
+def write_summary(path: str, summary: dict) -> None:
+    with open(path, "w") as fh:
+        json.dump(summary, fh, indent=2, sort_keys=False, default=float)
+        fh.write("\n")
+
+
+def render(summary: dict) -> str:
+    lines = [f"atlas run {summary['scenario']} ({summary['mode']}, seed {summary['seed']}): "
+             f"{summary['outcome'].upper()}" + (f" - {summary['reason']}" if summary.get("reason") else ""),
+             f"  sim time {summary['t_end_s']:.3f} s, wall {summary['wall_s']:.2f} s"]
+    td = summary.get("touchdown")
+    if td:
+        lines.append(f"  touchdown: v_vert {td['v_vertical_mps']:.2f} m/s, v_hor {td['v_horizontal_mps']:.2f} m/s, "
+                     f"tilt {td['tilt_deg']:.2f} deg, rate {td['rate_dps']:.2f} deg/s, miss {td['miss_m']:.1f} m"
+                     + ("" if td["within_criteria"] else f"  OUTSIDE CRITERIA: {', '.join(td['criteria_failed'])}"))
+    if "propellant_used_kg" in summary:
+        lines.append(f"  propellant used {summary['propellant_used_kg']:.1f} kg, left {summary['propellant_remaining_kg']:.1f} kg")
+    ne = summary.get("nav_error")
+    if ne:
+        lines.append(f"  nav error at end: {ne['position_m']:.2f} m, {ne['velocity_mps']:.3f} m/s, {ne['attitude_deg']:.3f} deg")
+    n = sum(summary["messages"].values())
+    lines.append(f"  {n} messages on {len(summary['messages'])} topics, digest {summary['digest'][:16]}")
+    if summary.get("bag"):
+        lines.append(f"  bag: {summary['bag']}")
+    return "\n".join(lines)
