@@ -93,6 +93,8 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
         outcome, reason = "aborted", f"interrupted by {exc}"
     finally:
         prog.finish()
+        if record_lockstep:
+            rec.write(STEP_TOPIC, serialize_message(lockstep.shutdown_msg(t_end, index + 1, reason, {})))
         rec.close()
         for s, h in old.items():
             signal.signal(s, h)

@@ -100,10 +100,13 @@ class Recorder:
             return
         data = bytes(data)
         t = stamp_of(data) if t_ns is None else t_ns
+        digested = not topic.startswith(DIGEST_EXCLUDED_PREFIX)
+        if digested:
+            data = self.canonical(topic, data)
         self.writer.write(self._conn(topic), t, data)
         n = self.counts.get(topic, 0)
         self.counts[topic] = n + 1
-        if not topic.startswith(DIGEST_EXCLUDED_PREFIX):
+        if digested:
             self._digest_items.append((t, topic, n, hashlib.sha256(data).digest()))
         if topic == EVENTS_TOPIC:
             ev = self.store.deserialize_cdr(data, self.types[topic])
@@ -114,6 +117,15 @@ class Recorder:
             self.events.append({"t_s": t / 1e9, "source": ev.source, "kind": ev.kind, "detail": detail})
         elif topic in KEEP_LAST:
             self.last[topic] = data
+
+    def canonical(self, topic: str, data: bytes) -> bytes:
+        """The message re-serialized with zeroed CDR padding.
+
+        DDS serializers leave alignment padding uninitialised, so the same message can
+        travel as different bytes; the bag and the digest hold this canonical form.
+        """
+        ty = self.types[topic]
+        return bytes(self.store.serialize_cdr(self.store.deserialize_cdr(data, ty), ty))
 
     def digest(self) -> str:
         h = hashlib.sha256()
@@ -147,3 +159,39 @@ def bag_metadata(scen, mode: str) -> dict[str, str]:
     from atlas_sim.scenario import canonical_yaml
     return {"atlas.scenario": scen.name, "atlas.scenario_yaml": canonical_yaml(scen),
             "atlas.seed": str(scen.seed), "atlas.code_version": code_version(), "atlas.mode": mode}
+
+
+class RecordState:
+    """What a closed recording leaves for the summary: counts, digest, events, last messages.
+
+    The distributed recorder process saves it as record.json; the launcher loads it.
+    """
+
+    def __init__(self, counts, digest, events, last, types, lost=None, signal=None):
+        self.counts, self._digest, self.events, self.last, self.types = dict(counts), digest, list(events), dict(last), dict(types)
+        self.lost = dict(lost or {})
+        self.signal = signal
+
+    @classmethod
+    def of(cls, rec: "Recorder") -> "RecordState":
+        return cls(rec.counts, rec.digest(), rec.events, rec.last, rec.types)
+
+    def digest(self) -> str:
+        return self._digest
+
+    def last_message(self, topic: str):
+        data = self.last.get(topic)
+        return None if data is None else typestore().deserialize_cdr(data, self.types[topic])
+
+    def save(self, path: str) -> None:
+        with open(path, "w") as fh:
+            json.dump({"counts": self.counts, "digest": self._digest, "events": self.events,
+                       "last": {k: v.hex() for k, v in self.last.items()}, "types": self.types,
+                       "lost": self.lost, "signal": self.signal}, fh)
+
+    @classmethod
+    def load(cls, path: str) -> "RecordState":
+        with open(path) as fh:
+            d = json.load(fh)
+        return cls(d["counts"], d["digest"], d["events"], {k: bytes.fromhex(v) for k, v in d["last"].items()},
+                   d["types"], d.get("lost"), d.get("signal"))

@@ -1,0 +1,330 @@
+"""Distributed mode: the launcher, the lockstep master and the process supervision.
+
+``run_distributed`` starts one OS process per module (the scenario's command, or the
+generic ``atlas_sim.node``) plus the recorder, in a ROS domain of its own, holds the
+handshake, then steps every instant of the plan as one barrier: /clock and Step out,
+one Done back from every due module. A node that dies, stalls past the watchdog or
+reports an error ends the run with outcome ``aborted`` naming it and the step; the bag
+is closed in every case and every process started is stopped.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+
+from atlas_sim import lockstep
+from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC, STEP_TOPIC
+from atlas_sim.node import msg_class
+from atlas_sim.progress import Progress
+from atlas_sim.qos import LOCKSTEP_QOS
+from atlas_sim.recorder import RecordState, type_hash
+from atlas_sim.scenario import canonical_yaml
+from atlas_sim.schedule import Plan
+from atlas_sim.summary import build_summary, write_summary
+
+RECORDER = "__recorder__"
+DOMAIN_RANGE = range(11, 100)
+LOCK_DIR = "/tmp/atlas-domains"
+
+
+class RunAborted(Exception):
+    pass
+
+
+def acquire_domain():
+    """Pick a free ROS domain id and hold its lock file for the run (runs side by side never share one)."""
+    os.makedirs(LOCK_DIR, exist_ok=True)
+    start = os.getpid() % len(DOMAIN_RANGE)
+    for k in range(len(DOMAIN_RANGE)):
+        dom = DOMAIN_RANGE[(start + k) % len(DOMAIN_RANGE)]
+        fh = open(os.path.join(LOCK_DIR, f"{dom}.lock"), "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return dom, fh
+        except OSError:
+            fh.close()
+    raise RunAborted("no free ROS domain id for an isolated run (all of 11..99 are in use)")
+
+
+class Master(Node):
+    def __init__(self, context):
+        super().__init__("atlas_master", context=context)
+        self.pub_step = self.create_publisher(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, LOCKSTEP_QOS)
+        self.pub_clock = self.create_publisher(msg_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, 10)
+        self.sub_done = self.create_subscription(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
+                                                 LOCKSTEP_QOS)
+        self.sub_reg = self.create_subscription(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC,
+                                                self.on_register, LOCKSTEP_QOS)
+        self.registered = {}
+        self.dones = {}
+        self.n_dones = 0
+        self.published = {}     # module -> {topic: cumulative count}
+        self.compute_ns = {}
+
+    def on_register(self, msg):
+        self.registered[msg.module] = msg
+
+    def on_done(self, msg):
+        self.dones[(msg.module, msg.index)] = msg
+        self.n_dones += 1
+        self.published[msg.module] = dict(zip(msg.output_topics, [int(c) for c in msg.published_counts]))
+        self.compute_ns[msg.module] = self.compute_ns.get(msg.module, 0) + int(msg.compute_ns)
+
+
+class Launcher:
+    def __init__(self, scen, out_dir: str, progress: bool = False):
+        self.scen = scen
+        self.plan = Plan(scen)
+        self.out_dir = os.path.abspath(out_dir)
+        self.progress = progress
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs = {}
+        self.interrupted = None
+
+    # -- processes --------------------------------------------------------------------
+    def _env(self, domain: int, name: str) -> dict:
+        env = dict(os.environ)
+        env.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                    "ATLAS_SCENARIO": self.scen_file, "ATLAS_SEED": str(self.scen.seed), "ATLAS_MODULE": name,
+                    "ATLAS_RUN_DIR": self.out_dir, "PYTHONUNBUFFERED": "1"})
+        env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+        return env
+
+    def _start(self, name: str, cmd: list[str], env: dict) -> None:
+        log = open(os.path.join(self.out_dir, "logs", f"{name.strip('_')}.log"), "w")
+        self.logs[name] = log
+        log.write(f"# {' '.join(cmd)}\n")
+        log.flush()
+        self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, start_new_session=True,
+                                            cwd=os.environ.get("ATLAS_ROOT", os.getcwd()))
+
+    def start_all(self, domain: int) -> None:
+        py = sys.executable
+        self._start(RECORDER, [py, "-m", "atlas_sim.recorder_node", "--scenario", self.scen_file,
+                               "--out", self.out_dir, "--seed", str(self.scen.seed)], self._env(domain, RECORDER))
+        for m in self.scen.modules:
+            cmd = list(m.command) if m.command else [py, "-m", "atlas_sim.node", "--scenario", self.scen_file,
+                                                     "--module", m.name, "--seed", str(self.scen.seed)]
+            env = self._env(domain, m.name)
+            env.update(m.env)
+            self._start(m.name, cmd, env)
+
+    def dead(self):
+        for name, p in self.procs.items():
+            rc = p.poll()
+            if rc is not None:
+                return name, rc
+        return None
+
+    def stop_all(self, grace_s: float = 3.0) -> None:
+        deadline = time.monotonic() + grace_s
+        for name, p in self.procs.items():
+            while p.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+        for p in self.procs.values():
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + 2.0
+        for p in self.procs.values():
+            while p.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                p.wait()
+        for log in self.logs.values():
+            log.close()
+
+    @staticmethod
+    def _exit_text(rc: int) -> str:
+        return f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exit status {rc}"
+
+    # -- lockstep ---------------------------------------------------------------------
+    def _spin_until(self, ex, cond, timeout_s: float, what: str, check_procs=True):
+        t0 = time.monotonic()
+        last_poll = 0.0
+        while not cond():
+            ex.spin_once(timeout_sec=0.002)
+            now = time.monotonic()
+            if self.interrupted:
+                raise RunAborted(f"interrupted by {self.interrupted} {what}")
+            if check_procs and now - last_poll > 0.05:
+                last_poll = now
+                d = self.dead()
+                if d:
+                    raise RunAborted(f"node {d[0]} died ({self._exit_text(d[1])}) {what}; "
+                                     f"see logs/{d[0].strip('_')}.log")
+            if now - t0 > timeout_s:
+                return False
+        return True
+
+    def handshake(self, ex, master: Master) -> None:
+        names = [m.name for m in self.scen.modules] + [RECORDER]
+
+        def all_registered():
+            return all(n in master.registered for n in names)
+
+        if not self._spin_until(ex, all_registered, self.scen.handshake_timeout_s, "during the handshake"):
+            missing = [n for n in names if n not in master.registered]
+            raise RunAborted(f"handshake: no registration from {', '.join(missing)} within "
+                             f"{self.scen.handshake_timeout_s:g} s")
+        for name in names:
+            reg = master.registered[name]
+            if reg.protocol != LOCKSTEP_PROTOCOL:
+                raise RunAborted(f"handshake: {name} speaks {reg.protocol!r}, the master {LOCKSTEP_PROTOCOL!r}")
+            if name == RECORDER:
+                continue
+            for topics, types, hashes, kind, want in (
+                    (reg.pub_topics, reg.pub_types, reg.pub_type_hashes, "publishes", self.plan.outputs[name]),
+                    (reg.sub_topics, reg.sub_types, reg.sub_type_hashes, "subscribes to", self.plan.inputs[name])):
+                got = dict(zip(topics, zip(types, hashes)))
+                for tp in want:
+                    if tp not in got:
+                        raise RunAborted(f"handshake: {name} does not declare that it {kind} {tp}")
+                    ty, h = got[tp]
+                    exp_type = self.plan.links[tp].type
+                    if ty != exp_type or h != type_hash(exp_type):
+                        raise RunAborted(f"handshake: {name} {kind} {tp} as {ty} ({h}), the run uses "
+                                         f"{exp_type} ({type_hash(exp_type)})")
+        n_mod = len(self.scen.modules)
+
+        def matched():
+            if master.pub_step.get_subscription_count() < n_mod + 1:
+                return False
+            if master.count_publishers(DONE_TOPIC) < n_mod:
+                return False
+            for l in self.scen.links:
+                if master.count_publishers(l.topic) < 1 or master.count_subscribers(l.topic) < len(l.consumers) + 1:
+                    return False
+            return True
+
+        if not self._spin_until(ex, matched, self.scen.handshake_timeout_s, "during the handshake"):
+            bad = [l.topic for l in self.scen.links
+                   if master.count_publishers(l.topic) < 1 or master.count_subscribers(l.topic) < len(l.consumers) + 1]
+            raise RunAborted(f"handshake: subscriptions not matched within {self.scen.handshake_timeout_s:g} s: "
+                             f"{', '.join(bad) or STEP_TOPIC}")
+
+    def run(self) -> dict:
+        wall0 = time.perf_counter()
+        os.makedirs(os.path.join(self.out_dir, "logs"), exist_ok=True)
+        self.scen_file = os.path.join(self.out_dir, "scenario.yaml")
+        with open(self.scen_file, "w") as fh:
+            fh.write(canonical_yaml(self.scen))
+        domain, lock = acquire_domain()
+        old = {}
+
+        def on_signal(signum, _frame):
+            self.interrupted = signal.Signals(signum).name
+
+        for s in (signal.SIGINT, signal.SIGTERM):
+            try:
+                old[s] = signal.signal(s, on_signal)
+            except ValueError:
+                pass
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        master = Master(ctx)
+        ex = make_executor_ctx(ctx)
+        ex.add_node(master)
+        outcome, reason, t_end, index, n_steps = "timeout", f"t_max_s = {self.scen.t_max_ns / 1e9:g} s reached", 0, 0, 0
+        prog = Progress(self.scen.t_max_ns, enabled=self.progress)
+        lockstep_wall = 0.0
+        try:
+            self.start_all(domain)
+            self.handshake(ex, master)
+            t_loop0 = time.perf_counter()
+            plan = self.plan
+            watchdog = self.scen.watchdog_s
+            for index, t in enumerate(plan.stops()):
+                t_end = t
+                steps = plan.instant(t)
+                master.pub_clock.publish(lockstep.clock_msg(t))
+                master.pub_step.publish(lockstep.step_msg(t, index, steps))
+                n_steps += 1
+                keys = [(s.module, index) for s in steps]
+                at = f"at step {index} (t = {t / 1e9:.6f} s)"
+                if not self._spin_until(ex, lambda: all(k in master.dones for k in keys), watchdog, at):
+                    late = [k[0] for k in keys if k not in master.dones]
+                    raise RunAborted(f"node {', '.join(late)} did not finish step {index} (t = {t / 1e9:.6f} s) "
+                                     f"within the {watchdog:g} s watchdog")
+                terminate = None
+                for k in keys:
+                    d = master.dones.pop(k)
+                    if d.error:
+                        raise RunAborted(f"node {k[0]} failed at step {index} (t = {t / 1e9:.6f} s): {d.error}")
+                    if d.terminate and terminate is None:
+                        terminate = (d.outcome or "terminated", f"terminal event from {k[0]}")
+                prog.update(t)
+                if terminate:
+                    outcome, reason = terminate
+                    break
+            lockstep_wall = time.perf_counter() - t_loop0
+        except RunAborted as exc:
+            outcome, reason = "aborted", str(exc)
+        finally:
+            prog.finish()
+            try:
+                expected = {CLOCK_TOPIC: n_steps, STEP_TOPIC: n_steps, DONE_TOPIC: master.n_dones}
+                for counts in master.published.values():
+                    for tp, c in counts.items():
+                        expected[tp] = expected.get(tp, 0) + c
+                master.pub_step.publish(lockstep.shutdown_msg(t_end, index + 1, reason, expected))
+                rec = self.procs.get(RECORDER)
+                deadline = time.monotonic() + 15.0
+                while rec is not None and rec.poll() is None and time.monotonic() < deadline:
+                    ex.spin_once(timeout_sec=0.02)
+            finally:
+                self.stop_all()
+                master.destroy_node()
+                ex.shutdown()
+                rclpy.shutdown(context=ctx)
+                lock.close()
+                for s, h in old.items():
+                    signal.signal(s, h)
+        wall = time.perf_counter() - wall0
+        rec_path = os.path.join(self.out_dir, "record.json")
+        if not os.path.exists(rec_path):
+            outcome = "aborted"
+            reason = (reason + "; " if reason else "") + "the recorder left no record (see logs/recorder.log)"
+            summary = {"outcome": outcome, "reason": reason, "t_end_s": t_end / 1e9, "wall_s": wall,
+                       "mode": "distributed", "seed": self.scen.seed, "scenario": self.scen.name,
+                       "messages": {}, "digest": "", "touchdown": None, "nav_error": None}
+        else:
+            state = RecordState.load(rec_path)
+            compute = {n: v / 1e9 for n, v in master.compute_ns.items()}
+            extra = {"bag": os.path.join(self.out_dir, "bag"), "domain_id": domain,
+                     "compute_s": {n: round(v, 4) for n, v in compute.items()},
+                     "lockstep_overhead_s": round(max(lockstep_wall - sum(compute.values()), 0.0), 4),
+                     "lost": state.lost}
+            if state.lost and outcome != "aborted":
+                outcome, reason = "aborted", f"recorder is missing messages: {state.lost}"
+            summary = build_summary(state, self.scen, "distributed", outcome, reason, t_end, wall, extra=extra)
+        write_summary(os.path.join(self.out_dir, "summary.json"), summary)
+        return summary
+
+
+def make_executor_ctx(ctx):
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=ctx)
+    except ImportError:  # pragma: no cover
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor(context=ctx)
+
+
+def run_distributed(scen, out_dir: str, progress: bool = False) -> dict:
+    return Launcher(scen, out_dir, progress).run()
