@@ -1,0 +1,158 @@
+"""Validation of GNC commands and the safe behaviour on an invalid one.
+
+Purpose
+    Every command ACT receives is checked before it can reach a model: a command with a
+    NaN or infinite value, a value out of range, a wrong length, or an on-command for an
+    engine declared off-line is refused as a whole, with a reason. The gate then applies
+    the scenario's policy: ``hold`` keeps the last valid command, ``shutoff`` commands
+    the main engines off (normal shutdown: off delay and tail-off) or the RCS to zero
+    on-times. Nothing in a refused command is used, so no NaN can reach an output.
+
+Checks
+    main engines: len(on) == len(throttle) == n_engines; throttle finite; for each
+    engine commanded on: enabled, and throttle_min <= throttle <= throttle_max (within
+    1e-9). The throttle of an engine commanded off is ignored (but must be finite).
+    RCS: len(on_time_s) == 24; cycle_s and on-times finite; cycle_s equal to the ACT
+    period (within 1 us); 0 <= on_time <= cycle_s (within 1 ns).
+
+Pure Python/numpy; no ROS import.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+TOL_THROTTLE = 1e-9
+TOL_CYCLE_S = 1e-6
+TOL_ON_TIME_S = 1e-9
+
+
+def _as_float_array(x):
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return a if a.ndim == 1 else None
+
+
+def check_me(on, throttle, enabled, throttle_min: float, throttle_max: float):
+    """Reason the main-engine command is invalid, or None. Returns (reason, on, throttle)."""
+    n = len(enabled)
+    try:
+        on_l = [bool(v) for v in on]
+    except TypeError:
+        return "me_cmd: 'on' is not a sequence", None, None
+    thr = _as_float_array(throttle)
+    if thr is None:
+        return "me_cmd: 'throttle' is not a 1-D numeric sequence", None, None
+    if len(on_l) != n:
+        return f"me_cmd: wrong length of 'on' ({len(on_l)}, expected {n})", None, None
+    if len(thr) != n:
+        return f"me_cmd: wrong length of 'throttle' ({len(thr)}, expected {n})", None, None
+    if not np.isfinite(thr).all():
+        bad = [i for i in range(n) if not math.isfinite(thr[i])]
+        return f"me_cmd: non-finite throttle for engine(s) {bad}", None, None
+    for i in range(n):
+        if on_l[i]:
+            if not enabled[i]:
+                return f"me_cmd: engine {i} is off-line and cannot be commanded on", None, None
+            if not (throttle_min - TOL_THROTTLE <= thr[i] <= throttle_max + TOL_THROTTLE):
+                return (f"me_cmd: throttle {thr[i]!r} of engine {i} out of range "
+                        f"[{throttle_min}, {throttle_max}]"), None, None
+    thr = np.where(on_l, np.clip(thr, throttle_min, throttle_max), 0.0)
+    return None, on_l, thr
+
+
+def check_rcs(cycle_s, on_time_s, n_thrusters: int, period_s: float):
+    """Reason the RCS command is invalid, or None. Returns (reason, on_time_s)."""
+    try:
+        cyc = float(cycle_s)
+    except (TypeError, ValueError):
+        return "rcs_cmd: 'cycle_s' is not a number", None
+    t = _as_float_array(on_time_s)
+    if t is None:
+        return "rcs_cmd: 'on_time_s' is not a 1-D numeric sequence", None
+    if len(t) != n_thrusters:
+        return f"rcs_cmd: wrong length of 'on_time_s' ({len(t)}, expected {n_thrusters})", None
+    if not math.isfinite(cyc):
+        return f"rcs_cmd: non-finite cycle_s ({cyc!r})", None
+    if not np.isfinite(t).all():
+        bad = [i for i in range(n_thrusters) if not math.isfinite(t[i])]
+        return f"rcs_cmd: non-finite on-time for thruster(s) {bad}", None
+    if abs(cyc - period_s) > TOL_CYCLE_S:
+        return f"rcs_cmd: cycle_s {cyc!r} differs from the actuator period {period_s}", None
+    lo = float(t.min())
+    hi = float(t.max())
+    if lo < -TOL_ON_TIME_S or hi > cyc + TOL_ON_TIME_S:
+        i = int(np.argmin(t)) if lo < -TOL_ON_TIME_S else int(np.argmax(t))
+        return f"rcs_cmd: on-time {t[i]!r} of thruster {i} out of range [0, {cyc}]", None
+    return None, np.clip(t, 0.0, period_s)
+
+
+@dataclass
+class Fault:
+    topic: str
+    reason: str
+    action: str          # "hold" or "shutoff"
+
+
+class CommandGate:
+    """Keeps the command in force; refuses invalid ones by the policy.
+
+    Parameters
+    ----------
+    policy : "hold" | "shutoff"
+    enabled : sequence of bool, engines on-line
+    throttle_min, throttle_max : float
+    n_thrusters : int
+    period_s : float, actuator cycle [s]
+    """
+
+    def __init__(self, policy: str, enabled, throttle_min: float, throttle_max: float,
+                 n_thrusters: int, period_s: float):
+        self.policy = policy
+        self.enabled = tuple(bool(e) for e in enabled)
+        self.tmin, self.tmax = throttle_min, throttle_max
+        self.n_rcs = n_thrusters
+        self.period_s = period_s
+        self.reset()
+
+    def reset(self) -> None:
+        n = len(self.enabled)
+        self.me_on = [False] * n
+        self.me_throttle = np.zeros(n)
+        self.rcs_on_time_s = np.zeros(self.n_rcs)
+        self.fault_count = 0
+
+    def me(self, on, throttle):
+        """Offer a main-engine command; returns a Fault or None."""
+        reason, on_l, thr = check_me(on, throttle, self.enabled, self.tmin, self.tmax)
+        if reason is None:
+            self.me_on, self.me_throttle = on_l, thr
+            return None
+        return self.refuse_me(reason)
+
+    def rcs(self, cycle_s, on_time_s):
+        """Offer an RCS command; returns a Fault or None."""
+        reason, t = check_rcs(cycle_s, on_time_s, self.n_rcs, self.period_s)
+        if reason is None:
+            self.rcs_on_time_s = t
+            return None
+        return self.refuse_rcs(reason)
+
+    def refuse_me(self, reason: str) -> Fault:
+        """Count a refused main-engine command and apply the policy."""
+        self.fault_count += 1
+        if self.policy == "shutoff":
+            self.me_on = [False] * len(self.enabled)
+            self.me_throttle = np.zeros(len(self.enabled))
+        return Fault("/atlas/gnc/me_cmd", reason, self.policy)
+
+    def refuse_rcs(self, reason: str) -> Fault:
+        """Count a refused RCS command and apply the policy."""
+        self.fault_count += 1
+        if self.policy == "shutoff":
+            self.rcs_on_time_s = np.zeros(self.n_rcs)
+        return Fault("/atlas/gnc/rcs_cmd", reason, self.policy)

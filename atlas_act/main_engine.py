@@ -1,0 +1,232 @@
+"""Main-engine thrust: on/off delays, build-up and tail-off, throttle limits, errors.
+
+Purpose
+    Turns the per-engine on/off and throttle commands into the realised thrust of each
+    engine over one actuator cycle, as piecewise-linear pieces whose impulse equals the
+    analytic transient exactly.
+
+Model (per engine, thrust as a fraction y of the full thrust F_max)
+    - An on-command takes effect ``on_delay_s`` later (ignition); an off-command
+      ``off_delay_s`` later (shutdown). A contrary command before that cancels it.
+    - While on, the throttle reference u follows the commanded throttle (clipped to
+      [throttle_min, throttle_max] by validation upstream) at no more than
+      ``throttle_rate_max_ps``; at ignition u jumps to the commanded throttle (the rate
+      limit acts on throttling, not on the start-up transient).
+    - Realisation errors act on the steady state: the thrust target is
+      u_real = (1 + k) u + b / F_max, with the scale-factor error k and the bias b drawn
+      per run; the direction is misaligned by small angles (atlas_act.errors).
+    - The thrust follows its target with a first-order lag: tau_on (``buildup_tau_s``)
+      while on, tau_off (``tailoff_tau_s``) after shutdown, towards 0. Tail-off ends
+      (thrust set to 0, engine state off) when y falls below ``tailoff_cutoff_frac``.
+    - With a target u_real(s) = A + B s over a sub-interval (constant or ramping), the
+      exact solution is y(s) = (A - B tau) + B s + C exp(-s / tau),
+      C = y(0) - A + B tau, and its integral is closed-form.
+
+Linear pieces
+    Each sub-interval is split where the exponential term is large, into pieces of
+    length tau sqrt(6 tol / |C exp(-s/tau)|) (tol = ``shape_tol_N`` / F_max). A piece
+    starts at the exact value and its end value is chosen so that its integral is the
+    exact integral; the pieces then deviate from the analytic curve by less than about
+    tol (h^2 / (6 tau^2) of the exponential amplitude) and the impulse is exact to
+    rounding.
+
+Limitations
+    No combustion roughness, no thrust-chamber pressure dynamics beyond the first-order
+    lag, no gimbal. Times of events are rounded to the ns.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+NS = 1_000_000_000
+
+OFF, STARTING, ON, STOPPING, TAILOFF = 0, 1, 2, 3, 4
+PHASE_NAMES = ("off", "starting", "on", "stopping", "tailoff")
+
+
+class Engine:
+    """One main engine: state machine plus analytic first-order thrust response.
+
+    Parameters
+    ----------
+    p : atlas_act.params.MainEngineParams
+    thrust_max_N : float
+        Full thrust [N] (scaled by the realisation errors for the truth).
+    scale_err : float
+        Scale-factor error k [-].
+    bias_N : float
+        Thrust bias [N] (acts while on).
+    """
+
+    def __init__(self, p, thrust_max_N: float, scale_err: float = 0.0, bias_N: float = 0.0):
+        self.p = p
+        self.F_max = float(thrust_max_N)
+        self.gain = 1.0 + float(scale_err)
+        self.bias_frac = float(bias_N) / self.F_max
+        self.tau_on = p.buildup_tau_s
+        self.tau_off = p.tailoff_tau_s
+        self.rate = p.throttle_rate_max_ps
+        self.tol = p.shape_tol_N / self.F_max
+        self.cut = p.tailoff_cutoff_frac
+        self.on_delay_ns = int(round(p.on_delay_s * NS))
+        self.off_delay_ns = int(round(p.off_delay_s * NS))
+        self.reset()
+
+    def reset(self) -> None:
+        self.phase = OFF
+        self.y = 0.0              # thrust fraction at the current time
+        self.u = 0.0              # rate-limited throttle reference
+        self.target = 0.0         # commanded throttle
+        self.t_event_ns = 0       # ignition or shutdown time (STARTING / STOPPING)
+
+    @property
+    def is_on(self) -> bool:
+        """True from the ignition command to the end of the tail-off."""
+        return self.phase != OFF
+
+    def command(self, t_ns: int, on: bool, throttle: float) -> None:
+        """Apply a (valid) command at t_ns. Level-triggered: repeating it changes nothing."""
+        if on:
+            self.target = float(throttle)
+            if self.phase in (OFF, TAILOFF):
+                self.phase = STARTING
+                self.t_event_ns = t_ns + self.on_delay_ns
+            elif self.phase == STOPPING:
+                self.phase = ON
+        else:
+            if self.phase == ON:
+                self.phase = STOPPING
+                self.t_event_ns = t_ns + self.off_delay_ns
+            elif self.phase == STARTING:
+                self.phase = TAILOFF if self.y > 0.0 else OFF
+
+    def flameout(self) -> None:
+        """Propellant gone: thrust stops at once."""
+        self.phase = OFF
+        self.y = 0.0
+        self.u = 0.0
+
+    # ------------------------------------------------------------------ propagation
+    def advance(self, t0_ns: int, t1_ns: int):
+        """Propagate over [t0, t1) and return its pieces.
+
+        Returns
+        -------
+        b : list[int], n+1 boundaries [ns]
+        ys, ye : list[float], n start/end thrust fractions of each linear piece
+        """
+        b = [t0_ns]
+        ys: list[float] = []
+        ye: list[float] = []
+        c = t0_ns
+        while c < t1_ns:
+            ph = self.phase
+            if ph == OFF:
+                self._flat(b, ys, ye, t1_ns, 0.0)
+                c = t1_ns
+                continue
+            if ph == STARTING or ph == TAILOFF:
+                nxt = t1_ns
+                if ph == STARTING and self.t_event_ns < nxt:
+                    nxt = max(self.t_event_ns, c)
+                if self.y > 0.0:
+                    s_cut = self.tau_off * math.log(self.y / self.cut) if self.y > self.cut else 0.0
+                    t_cut = c + int(math.ceil(s_cut * NS))
+                    hit_cut = t_cut <= nxt
+                    end = min(nxt, t_cut)
+                    if end > c:
+                        self._lag(b, ys, ye, c, end, 0.0, 0.0, self.tau_off)
+                    if hit_cut:
+                        self.y = 0.0
+                        if ph == TAILOFF:
+                            self.phase = OFF
+                    c = end
+                else:
+                    if nxt > c:
+                        self._flat(b, ys, ye, nxt, 0.0)
+                    c = nxt
+                if self.phase == STARTING and c >= self.t_event_ns:
+                    self.phase = ON
+                    self.u = self.target
+                continue
+            # ON or STOPPING: ramp the reference towards the target, lag tau_on
+            nxt = t1_ns
+            if ph == STOPPING and self.t_event_ns < nxt:
+                nxt = max(self.t_event_ns, c)
+            du = self.target - self.u
+            if du != 0.0:
+                rate = math.copysign(self.rate, du)
+                t_r = c + int(math.ceil(abs(du) / self.rate * NS))
+                end = min(nxt, t_r)
+            else:
+                rate = 0.0
+                t_r = None
+                end = nxt
+            if end > c:
+                A = self.gain * self.u + self.bias_frac
+                B = self.gain * rate
+                self._lag(b, ys, ye, c, end, A, B, self.tau_on)
+                if t_r is not None and end >= t_r:
+                    self.u = self.target
+                else:
+                    self.u += rate * (end - c) / NS
+            elif t_r is not None and end >= t_r:
+                self.u = self.target
+            c = end
+            if self.phase == STOPPING and c >= self.t_event_ns:
+                self.phase = TAILOFF
+        return b, ys, ye
+
+    def _flat(self, b, ys, ye, t_end, v):
+        if ys and ys[-1] == v and ye[-1] == v:
+            b[-1] = t_end            # extend the previous flat piece
+        else:
+            b.append(t_end)
+            ys.append(v)
+            ye.append(v)
+
+    def _lag(self, b, ys, ye, c, end, A, B, tau):
+        """Exact first-order response to the target A + B s over [c, end), as pieces."""
+        lin0 = A - B * tau
+        C = self.y - lin0
+        h_tot = (end - c) / NS
+        if abs(C) < 1e-13:
+            # already on the particular solution: exactly linear
+            y_end = lin0 + B * h_tot
+            if B == 0.0:
+                self._flat(b, ys, ye, end, lin0)
+            else:
+                b.append(end)
+                ys.append(self.y)
+                ye.append(y_end)
+            self.y = y_end
+            return
+        s = 0.0
+        k = c
+        tol = self.tol
+        while k < end:
+            amp = abs(C) * math.exp(-s / tau)
+            hp = tau * math.sqrt(6.0 * tol / amp) if amp > tol else h_tot
+            k2 = min(end, k + max(int(hp * NS), 1_000_000))   # pieces of at least 1 ms
+            s2 = (k2 - c) / NS
+            h = s2 - s
+            e1 = math.exp(-s / tau)
+            e2 = math.exp(-s2 / tau)
+            y1 = lin0 + B * s + C * e1
+            integ = lin0 * h + 0.5 * B * (s2 * s2 - s * s) + C * tau * (e1 - e2)
+            b.append(k2)
+            ys.append(y1)
+            ye.append(2.0 * integ / h - y1)
+            k, s = k2, s2
+        y_end = lin0 + B * s + C * math.exp(-s / tau)
+        if B == 0.0 and abs(y_end - lin0) < 1e-13:
+            y_end = lin0
+        self.y = y_end
+
+
+def analytic_fraction(t_s: np.ndarray, y0: float, A: float, B: float, tau: float) -> np.ndarray:
+    """Exact first-order response y(t) to the target A + B t with y(0) = y0 (for tests)."""
+    lin0 = A - B * tau
+    return lin0 + B * t_s + (y0 - lin0) * np.exp(-t_s / tau)

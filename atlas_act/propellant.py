@@ -1,0 +1,81 @@
+"""Propellant bookkeeping of the four main tanks and the RCS tank, and its gauging.
+
+Purpose
+    ACT knows the mass flow it commands; it keeps its own account of each tank (DKE
+    integrates the same mass flow from the actuator profile for the truth), stops the
+    flow from an empty tank, and gives the GNC a measured remaining propellant.
+
+Feed logic
+    The main engines draw from the four main tanks in proportion to what each holds
+    at the start of the cycle (w_i = m_i / sum m). With equal loads (the default) this is
+    the equal draw of a balanced feed; with unequal loads it keeps the tanks' ratio, so
+    all four run dry together and the lateral CoM does not drift. The RCS draws from the
+    RCS tank only.
+
+Gauging
+    measured_i = max(0, m_i + b_i + n_i): per-run bias b_i ~ N(0, sigma_b) and per-sample
+    noise n_i ~ N(0, sigma_n), per tank. The stated 1-sigma of the total is
+    sqrt(sum_i (sigma_b_i^2 + sigma_n_i^2)).
+
+Pure numpy; no ROS import.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class Tanks:
+    """Propellant per tank: ``main_kg`` (4,), ``rcs_kg``."""
+
+    def __init__(self, main_kg, rcs_kg: float):
+        self.main0 = np.asarray(main_kg, dtype=float).copy()
+        self.rcs0 = float(rcs_kg)
+        self.reset()
+
+    def reset(self) -> None:
+        self.main_kg = self.main0.copy()
+        self.rcs_kg = self.rcs0
+
+    @property
+    def main_total_kg(self) -> float:
+        return float(self.main_kg.sum())
+
+    def feed_weights(self) -> np.ndarray:
+        """Share of the main-engine flow drawn from each main tank (sums to 1, or all 0)."""
+        tot = self.main_kg.sum()
+        if tot <= 0.0:
+            return np.zeros_like(self.main_kg)
+        return self.main_kg / tot
+
+    def draw(self, main_kg: np.ndarray, rcs_kg: float) -> None:
+        """Remove the propellant of one cycle (per main tank (4,), RCS) [kg]."""
+        self.main_kg = np.maximum(self.main_kg - main_kg, 0.0)
+        self.rcs_kg = max(self.rcs_kg - float(rcs_kg), 0.0)
+
+    def all_kg(self) -> np.ndarray:
+        """(5,): the four main tanks, then the RCS tank [kg]."""
+        return np.append(self.main_kg, self.rcs_kg)
+
+
+class Gauge:
+    """Measured propellant per tank: true + per-run bias + per-sample noise.
+
+    Parameters
+    ----------
+    p : atlas_act.params.GaugingParams
+    n_main : int
+    rng_bias, rng_noise : numpy Generators (separate streams)
+    """
+
+    def __init__(self, p, n_main: int, rng_bias: np.random.Generator, rng_noise: np.random.Generator):
+        self.sig_n = np.append(np.full(n_main, p.main_noise_sigma_kg), p.rcs_noise_sigma_kg)
+        sig_b = np.append(np.full(n_main, p.main_bias_sigma_kg), p.rcs_bias_sigma_kg)
+        self.bias_kg = rng_bias.normal(0.0, 1.0, n_main + 1) * sig_b
+        self.rng = rng_noise
+        self.sigma_total_kg = float(np.sqrt(np.sum(sig_b ** 2 + self.sig_n ** 2)))
+
+    def measure(self, true_kg: np.ndarray):
+        """(measured per tank (5,), measured total, 1-sigma of the total) [kg]."""
+        noise = self.rng.normal(0.0, 1.0, len(true_kg)) * self.sig_n
+        m = np.maximum(true_kg + self.bias_kg + noise, 0.0)
+        return m, float(m.sum()), self.sigma_total_kg

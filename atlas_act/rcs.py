@@ -1,0 +1,133 @@
+"""RCS thrusters: minimum impulse bit, valve delays, PWM and PAM modulation.
+
+Purpose
+    Turns the commanded on-time of each of the 24 thrusters for one actuator cycle into
+    a piecewise-constant force/torque/mass-flow profile over that cycle.
+
+Model
+    - Quantisation: t_min = MIB / F_nom. Each thruster's request is its commanded
+      on-time plus any carried remainder; a request below t_min fires nothing and is
+      carried to the next cycle (``carry_subminimum``; else dropped), a request of at
+      least t_min fires in full (up to the cycle length). Delivered and commanded
+      on-time therefore never differ by more than t_min per thruster (cumulatively and
+      per cycle), i.e. by one minimum impulse bit.
+    - PWM: the command pulse of thruster i is [t, t + tau_i) (leading edge at the cycle
+      start); the thrust is on from the command's rising edge + ``open_delay_s`` to its
+      falling edge + ``close_delay_s`` (a pulse width change of close - open per pulse).
+      Pulses held through a cycle boundary are one pulse (no new opening delay), and a
+      tail that runs past the cycle end is delivered at the start of the next cycle.
+      Equal edges are merged; each segment is constant.
+    - PAM: the same pulse impulse as an equivalent average thrust over the cycle,
+      F tau_eff / P, with tau_eff = tau + (close - open) for a new pulse, capped at the
+      cycle and the excess carried into the next cycle. Over a run PWM and PAM deliver
+      the same impulse; PAM has no edges (one segment).
+    - Thrust levels, directions and the mass flow F_i / (Isp g0) come in as the 7 x 24
+      channel matrix [force(3); torque about the reference point(3); mass flow(1)].
+
+Limitations
+    Rectangular thrust (no valve or chamber transient); no thruster failures.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+NS = 1_000_000_000
+
+
+class Rcs:
+    """The 24 thrusters over successive cycles.
+
+    Parameters
+    ----------
+    p : atlas_act.params.RcsParams
+    period_ns : int
+        Actuator cycle [ns].
+    G : ndarray, shape (7, n)
+        Per thruster when on: force in B [N], torque about r_ref in B [N m], mass flow [kg/s].
+    t_min_s : float
+        Minimum on-time (MIB / nominal thrust) [s].
+    """
+
+    def __init__(self, p, period_ns: int, G: np.ndarray, t_min_s: float):
+        self.p = p
+        self.P = int(period_ns)
+        self.G = np.asarray(G, dtype=float)
+        self.GT = np.ascontiguousarray(self.G.T)
+        self.n = self.G.shape[1]
+        self.t_min_ns = int(round(t_min_s * NS))
+        self.do = int(round(p.open_delay_s * NS))
+        self.dc = int(round(p.close_delay_s * NS))
+        self.pwm = p.modulation == "pwm"
+        self.carry_on = p.carry_subminimum
+        self.reset()
+
+    def reset(self) -> None:
+        self.carry_ns = np.zeros(self.n, dtype=np.int64)      # sub-minimum remainder
+        self.open_until = np.zeros(self.n, dtype=np.int64)    # PWM: pending falling edge (abs ns)
+        self.cont = np.zeros(self.n, dtype=bool)              # command held through the last cycle end
+        self.spill_ns = np.zeros(self.n, dtype=np.int64)      # PAM: impulse carried as on-time
+        self.active = False                                   # anything pending from the last cycle
+
+    def quantise(self, on_time_s: np.ndarray) -> np.ndarray:
+        """Delivered command on-times [ns] (int64, shape (n,)) from the commanded ones [s]."""
+        req = np.rint(np.asarray(on_time_s, dtype=float) * NS).astype(np.int64)
+        np.clip(req, 0, self.P, out=req)
+        req += self.carry_ns
+        fire = req >= max(self.t_min_ns, 1)
+        tau = np.where(fire, np.minimum(req, self.P), 0)
+        self.carry_ns = np.where(fire, 0, req) if self.carry_on else np.zeros(self.n, dtype=np.int64)
+        return tau
+
+    def step(self, t0_ns: int, on_time_s: np.ndarray):
+        """Profile over [t0, t0 + P) for the commanded on-times (shape (n,), [s]).
+
+        Returns
+        -------
+        (b, S, E) : profile with 7 channels (force, torque, mass flow), constant segments
+        on_time_s : ndarray (n,), realised thrust-on time of each thruster in the cycle [s]
+        """
+        tau = self.quantise(on_time_s)
+        t1 = t0_ns + self.P
+        if self.pwm:
+            return self._pwm(t0_ns, t1, tau)
+        return self._pam(t0_ns, t1, tau)
+
+    def _pam(self, t0, t1, tau):
+        new = (tau > 0) & ~self.cont
+        eff = tau + np.where(new, self.dc - self.do, 0) + self.spill_ns
+        np.maximum(eff, 0, out=eff)
+        deliver = np.minimum(eff, self.P)
+        self.spill_ns = eff - deliver
+        self.cont = tau >= self.P
+        v = self.GT.T @ (deliver / self.P)
+        v = v[None, :]
+        return (np.array([t0, t1], dtype=np.int64), v, v.copy()), deliver / NS
+
+    def _pwm(self, t0, t1, tau):
+        fire = tau > 0
+        if not fire.any() and not self.active:
+            self.cont[:] = False
+            z = np.zeros((1, self.G.shape[0]))
+            return (np.array([t0, t1], dtype=np.int64), z, z.copy()), np.zeros(self.n)
+        # tail of the previous pulse: [t0, se)
+        se = np.minimum(np.maximum(self.open_until, t0), t1)
+        # this cycle's pulse: [r2, f2_abs)
+        r2 = np.where(self.cont, t0, t0 + self.do)
+        f2_abs = np.maximum(t0 + tau + self.dc, r2)
+        r2 = np.where(fire, r2, t1)
+        f2_abs = np.where(fire, f2_abs, t1)
+        merge = fire & (se >= r2)
+        r2 = np.where(merge, t0, r2)
+        f2_abs = np.where(merge, np.maximum(se, f2_abs), f2_abs)
+        se = np.where(merge, t0, se)
+        r2 = np.minimum(r2, t1)
+        f2 = np.minimum(f2_abs, t1)
+        self.open_until = np.where(fire, f2_abs, 0)
+        self.cont = tau >= self.P
+        self.active = bool((self.open_until > t1).any())
+        edges = np.unique(np.concatenate(([t0, t1], se, r2, f2)))
+        left = edges[:-1, None]
+        mask = ((left < se[None, :]) | ((left >= r2[None, :]) & (left < f2[None, :])))
+        v = mask.astype(float) @ self.GT
+        on_ns = (se - t0) + (f2 - r2)
+        return (edges.astype(np.int64), v, v), on_ns / NS
