@@ -1,0 +1,142 @@
+"""Crater-based absolute navigation: detected and matched craters as camera bearings.
+
+Processing chain modelled (Altair OpNav; Hamel et al. 2025):
+
+1. the catalogue craters around the sub-vehicle point (a spherical cap that covers the
+   image footprint) whose apparent size can be resolved are projected through a pinhole
+   camera from the true pose;
+2. a crater is detectable when it is in front of the camera and inside the image, faces
+   the camera with an emission angle below max_emission, and its apparent minor axis
+   (D f cos(emission) / range) lies between min_diameter_px and max_diameter_px;
+3. each detectable crater is detected with detection_probability; the max_craters with the
+   largest apparent size are kept;
+4. its centroid is measured with a pixel noise sigma = sqrt(s0^2 + (k D_px)^2) (rim-fit
+   noise plus a part that grows with the apparent size), so the ground error of a bearing
+   scales with the ground sample distance (GSD = range / f_px);
+5. it is matched to a catalogue entry: the true crater's catalogue position (true centre +
+   catalogue error + map tie), or, with false_match_probability, another crater of the
+   same image (a false match, flagged for analysis only).
+
+Outputs are unit line-of-sight vectors in the camera frame C and catalogue positions in M.
+Valid between min_altitude and max_altitude and with at least min_craters matches.
+Limitations: no illumination or shadow model, ellipse fitting reduced to its centroid.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from atlas_sen.crater_catalogue import CraterCatalogue
+from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere
+from atlas_sen.params import AbsNavParams
+from atlas_sim.frames import dcm_to_quat
+
+
+@dataclass
+class CraterFix:
+    valid: bool
+    los_C: np.ndarray           # (n, 3) measured unit lines of sight in C
+    r_catalogue_M_m: np.ndarray  # (n, 3) matched catalogue positions in M
+    sigma_rad: np.ndarray       # (n,) 1-sigma bearing noise
+    false_match: np.ndarray     # (n,) bool
+    gsd_m: float                # ground sample distance at the image centre [m/px]
+    # truth, for tests and analysis
+    r_true_M_m: np.ndarray = None
+    uv_true_px: np.ndarray = None
+
+
+class AbsNavModel:
+    def __init__(self, p: AbsNavParams, rng: np.random.Generator, catalogue: CraterCatalogue):
+        self.p = p
+        self.rng = rng
+        self.cat = catalogue
+        self.C_BC = mount_dcm(p.boresight_b, p.right_b)
+        self.q_BC = dcm_to_quat(self.C_BC)
+        self.r_CB_B = np.asarray(p.position_b_m, dtype=float)
+        self.N = int(p.resolution_px)
+        self.f = focal_px(p.fov_deg, self.N)
+        self.cos_emax = math.cos(math.radians(p.max_emission_deg))
+        # boundary rays (corners and edge midpoints) in C, for the footprint cap
+        c = 0.5 * self.N / self.f
+        pts = [(-c, -c), (c, -c), (c, c), (-c, c), (0, -c), (c, 0), (0, c), (-c, 0)]
+        rays = np.array([[x, y, 1.0] for x, y in pts])
+        self._edge_C = rays / np.linalg.norm(rays, axis=1)[:, None]
+
+    def _invalid(self, gsd=0.0) -> CraterFix:
+        z3 = np.zeros((0, 3))
+        return CraterFix(False, z3, z3, np.zeros(0), np.zeros(0, dtype=bool), gsd, z3, np.zeros((0, 2)))
+
+    def camera_pose(self, pose: Pose):
+        """(r_CM_M_m (3,), C_MC (3x3)) of the camera."""
+        return pose.r_BM_M + pose.C_MB @ self.r_CB_B, pose.C_MB @ self.C_BC
+
+    def measure(self, pose: Pose) -> CraterFix:
+        p = self.p
+        if not (p.min_altitude_m <= pose.altitude_m <= p.max_altitude_m):
+            return self._invalid()
+        R = self.cat.radius_m
+        r_C, C_MC = self.camera_pose(pose)
+        rn = float(np.linalg.norm(r_C))
+        if rn <= R:
+            return self._invalid()
+        h = rn - R
+        up = r_C / rn
+        # footprint cap around the sub-camera point
+        edge_M = self._edge_C @ C_MC.T
+        d = ray_sphere(r_C, edge_M, R)
+        d_bore = ray_sphere(r_C, C_MC[:, 2], R)
+        horizon = math.acos(R / rn)
+        if np.all(np.isnan(d)) and not np.isfinite(d_bore):
+            return self._invalid()
+        if np.any(np.isnan(d)):
+            cap = horizon
+            r_max = math.sqrt(rn * rn - R * R)
+        else:
+            g = r_C + d[:, None] * edge_M
+            cap = float(np.max(np.arccos(np.clip((g @ up) / R, -1.0, 1.0))))
+            r_max = float(np.max(d))
+        gsd = float(d_bore if np.isfinite(d_bore) else h) / self.f
+        d_min = p.min_diameter_px * h / self.f
+        d_max = p.max_diameter_px * r_max / self.f
+        r_true, D, r_cat = self.cat.query(up, 1.02 * cap + 1e-6, d_min, d_max)
+        if D.size == 0:
+            return self._invalid(gsd)
+        # projection
+        rel = r_true - r_C
+        p_C = rel @ C_MC
+        z = p_C[:, 2]
+        rng_m = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+        cos_e = -np.einsum("ij,ij->i", rel, r_true) / (rng_m * R)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = 0.5 * self.N + self.f * p_C[:, 0] / z
+            v = 0.5 * self.N + self.f * p_C[:, 1] / z
+        dpx = D * self.f / rng_m
+        ok = ((z > 0.0) & (u >= 0.0) & (u < self.N) & (v >= 0.0) & (v < self.N) & (cos_e >= self.cos_emax)
+              & (dpx * cos_e >= p.min_diameter_px) & (dpx <= p.max_diameter_px))
+        idx = np.flatnonzero(ok)
+        if idx.size:
+            idx = idx[self.rng.random(idx.size) < p.detection_probability]
+        if idx.size > p.max_craters:
+            order = np.argsort(-dpx[idx], kind="stable")
+            idx = np.sort(idx[order[:p.max_craters]])
+        n = idx.size
+        if n == 0:
+            return self._invalid(gsd)
+        sig_px = np.sqrt(p.centroid_sigma_px ** 2 + (p.centroid_sigma_frac * dpx[idx]) ** 2)
+        w = self.rng.standard_normal((n, 2))
+        um = u[idx] + sig_px * w[:, 0]
+        vm = v[idx] + sig_px * w[:, 1]
+        los = np.column_stack([(um - 0.5 * self.N) / self.f, (vm - 0.5 * self.N) / self.f, np.ones(n)])
+        los /= np.linalg.norm(los, axis=1)[:, None]
+        cat = r_cat[idx].copy()
+        false = np.zeros(n, dtype=bool)
+        if n > 1 and p.false_match_probability > 0.0:
+            fm = self.rng.random(n) < p.false_match_probability
+            other = self.rng.integers(0, n - 1, size=n)
+            other = other + (other >= np.arange(n))     # another crater of the same image
+            cat[fm] = r_cat[idx[other[fm]]]
+            false = fm
+        return CraterFix(n >= p.min_craters, los, cat, sig_px / self.f, false, gsd,
+                         r_true[idx], np.column_stack([u[idx], v[idx]]))

@@ -1,0 +1,217 @@
+"""The atlas_sen adapter: truth and ideal IMU increments in, sensor measurements out.
+
+``SenModule.step`` converts the inbox to model inputs (``Pose``, IMU increments), calls
+the model of each due sensor and builds its message, stamped with the step time (the
+measurement epoch; the link latency is the framework's). A sensor whose topic is not in
+``ctx.output_period_ns`` does not fly: no model is built and no random number drawn.
+Each sensor draws from its own stream ``atlas_sim.seeding.stream(seed, name, sensor)``.
+"""
+from __future__ import annotations
+
+import array
+import json
+
+import numpy as np
+
+from atlas_msgs.msg import (Altimeter, CraterBearings, DopplerRadar, Event, HdaTarget, ImuMeasurement,
+                            LcnsMeasurement, StarTracker, VisualOdometry)
+from atlas_sen.absnav import AbsNavModel
+from atlas_sen.crater_catalogue import CraterCatalogue
+from atlas_sen.geometry import Pose
+from atlas_sen.hda import HdaModel
+from atlas_sen.imu import ImuModel
+from atlas_sen.lcns import LcnsModel
+from atlas_sen.params import Params
+from atlas_sen.ranging import AltimeterModel, DopplerModel
+from atlas_sen.relnav import RelNavModel
+from atlas_sen.star_tracker import StarTrackerModel
+from atlas_sim.config import build
+from atlas_sim.frames import R_MOON_MEAN_M, site_position_M
+from atlas_sim.module import Module, StepResult
+from atlas_sim.msgutil import header, stamp_ns
+from atlas_sim.seeding import stream, stream_key
+
+TRUTH = "/atlas/dke/truth"
+IMU_IDEAL = "/atlas/dke/imu_ideal"
+T_IMU = "/atlas/sen/imu"
+T_ST = "/atlas/sen/star_tracker"
+T_CRATERS = "/atlas/sen/craters"
+T_VO = "/atlas/sen/vo"
+T_HDA = "/atlas/sen/hda"
+T_RALT = "/atlas/sen/radar_altimeter"
+T_LALT = "/atlas/sen/laser_altimeter"
+T_DOPPLER = "/atlas/sen/doppler"
+T_LCNS = "/atlas/sen/lcns"
+TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
+
+
+def _d(x) -> array.array:
+    """float64[] field value from an array-like (fast path for the rclpy setter)."""
+    a = array.array("d")
+    a.frombytes(np.ascontiguousarray(x, dtype=float).tobytes())
+    return a
+
+
+def pose_from_truth(msg) -> Pose:
+    """The one TruthState -> Pose conversion."""
+    return Pose(t_s=stamp_ns(msg.header) * 1e-9, r_BI_I=np.asarray(msg.r_bi_i_m, dtype=float),
+                v_BI_I=np.asarray(msg.v_bi_i_mps, dtype=float), q_IB=np.asarray(msg.q_ib, dtype=float),
+                omega_BI_B=np.asarray(msg.omega_bi_b_radps, dtype=float),
+                r_BL_L=np.asarray(msg.r_bl_l_m, dtype=float), v_BL_L=np.asarray(msg.v_bl_l_mps, dtype=float),
+                q_LB=np.asarray(msg.q_lb, dtype=float), altitude_m=float(msg.altitude_m))
+
+
+class SenModule(Module):
+    role = "sen"
+
+    def __init__(self, params, ctx):
+        super().__init__(params, ctx)
+        self.p = p = build(Params, params, f"modules.{ctx.name}.params")
+        flies = set(ctx.output_period_ns)
+        seed, name = ctx.seed, ctx.name
+        site = ctx.site or {}
+        lat, lon, hgt = float(site.get("lat_deg", 0.0)), float(site.get("lon_deg", 0.0)), float(site.get("height_m", 0.0))
+        self.imu = ImuModel(p.imu, stream(seed, name, "imu")) if T_IMU in flies else None
+        self.st = StarTrackerModel(p.star_tracker, stream(seed, name, "star_tracker")) if T_ST in flies else None
+        self.absnav = None
+        if T_CRATERS in flies:
+            cat = CraterCatalogue(p.absnav.catalogue, seed, stream_key(name, "crater_catalogue"),
+                                  R_MOON_MEAN_M + hgt, site_position_M(lat, lon, hgt),
+                                  stream(seed, name, "crater_map_tie"))
+            self.absnav = AbsNavModel(p.absnav, stream(seed, name, "craters"), cat)
+        self.relnav = RelNavModel(p.relnav, stream(seed, name, "vo")) if T_VO in flies else None
+        self.hda = HdaModel(p.hda, stream(seed, name, "hda")) if T_HDA in flies else None
+        self.ralt = AltimeterModel(p.radar_altimeter, stream(seed, name, "radar_altimeter")) if T_RALT in flies else None
+        self.lalt = AltimeterModel(p.laser_altimeter, stream(seed, name, "laser_altimeter")) if T_LALT in flies else None
+        self.doppler = DopplerModel(p.doppler, stream(seed, name, "doppler")) if T_DOPPLER in flies else None
+        self.lcns = LcnsModel(p.lcns, stream(seed, name, "lcns")) if T_LCNS in flies else None
+        self._truth = None
+        self._build = {T_IMU: self._imu_msg, T_ST: self._st_msg, T_CRATERS: self._craters_msg, T_VO: self._vo_msg,
+                       T_HDA: self._hda_msg, T_RALT: self._ralt_msg, T_LALT: self._lalt_msg,
+                       T_DOPPLER: self._doppler_msg, T_LCNS: self._lcns_msg}
+        if self.absnav is not None:
+            self._q_bc_abs = self.absnav.q_BC.copy()
+        self._events: list = []
+
+    # ------------------------------------------------------------------ step
+    def step(self, t_ns, inbox, due):
+        truths = inbox.get(TRUTH) or ()
+        if truths:
+            self._truth = truths[-1]
+        if self.imu is not None:
+            for m in inbox.get(IMU_IDEAL) or ():
+                self.imu.accumulate(m.dt_s, m.dtheta_b_rad, m.dv_b_mps)
+        self._pose = None
+        self._events = []
+        msgs = {}
+        for topic in TOPICS:
+            if topic in due:
+                msgs[topic] = self._build[topic](t_ns)
+        return StepResult(messages=msgs, events=self._events)
+
+    def pose(self):
+        if self._pose is None and self._truth is not None:
+            self._pose = pose_from_truth(self._truth)
+        return self._pose
+
+    # -------------------------------------------------------------- messages
+    def _imu_msg(self, t_ns):
+        if self.imu is None:
+            return ImuMeasurement(header=header(t_ns), valid=False)
+        dt, dth, dv = self.imu.sample()
+        return ImuMeasurement(header=header(t_ns), valid=dt > 0.0, dt_s=dt, dtheta_b_rad=dth, dv_b_mps=dv)
+
+    def _st_msg(self, t_ns):
+        m = StarTracker(header=header(t_ns), valid=False)
+        if self.st is None:
+            return m
+        m.sigma_cross_rad, m.sigma_about_rad = self.st.sigma_cross_rad, self.st.sigma_about_rad
+        m.boresight_b = self.st.boresight_B
+        pose = self.pose()
+        if pose is not None:
+            ok, q = self.st.measure(pose)
+            m.valid, m.q_ib_meas = ok, q
+        return m
+
+    def _craters_msg(self, t_ns):
+        m = CraterBearings(header=header(t_ns), valid=False)
+        if self.absnav is None:
+            return m
+        m.q_bc, m.r_cb_b_m = self._q_bc_abs, self.absnav.r_CB_B
+        pose = self.pose()
+        if pose is None:
+            return m
+        fix = self.absnav.measure(pose)
+        m.valid, m.n, m.gsd_m = fix.valid, int(fix.sigma_rad.size), fix.gsd_m
+        m.los_c, m.r_crater_m_m, m.sigma_rad = _d(fix.los_C.ravel()), _d(fix.r_catalogue_M_m.ravel()), _d(fix.sigma_rad)
+        m.false_match = [bool(x) for x in fix.false_match]
+        return m
+
+    def _vo_msg(self, t_ns):
+        m = VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns))
+        if self.relnav is None:
+            return m
+        m.q_bc = self.relnav.q_BC
+        pose = self.pose()
+        if pose is None:
+            return m
+        r = self.relnav.measure(pose, int(t_ns))
+        m.valid, m.tracking_lost, m.t_prev_key_ns = r.valid, r.tracking_lost, int(r.t_prev_key_ns)
+        m.u_motion_c, m.sigma_rad, m.n_features = r.u_motion_C, r.sigma_rad, int(r.n_features)
+        return m
+
+    def _hda_msg(self, t_ns):
+        m = HdaTarget(header=header(t_ns), valid=False)
+        pose = self.pose()
+        if self.hda is None or pose is None:
+            return m
+        r = self.hda.measure(pose)
+        m.valid, m.divert_index, m.r_target_l_m, m.trigger_altitude_m = r.valid, r.divert_index, r.r_target_L_m, \
+            r.trigger_altitude_m
+        if r.valid:
+            detail = {"divert_index": r.divert_index, "r_target_l_m": [float(x) for x in r.r_target_L_m],
+                      "altitude_m": r.trigger_altitude_m}
+            self._events.append(Event(header=header(t_ns), source=self.ctx.name, kind="hda",
+                                      detail_json=json.dumps(detail, sort_keys=True)))
+            if r.note:
+                self._events.append(Event(header=header(t_ns), source=self.ctx.name, kind="fault",
+                                          detail_json=json.dumps({"sensor": "hda", "note": r.note})))
+        return m
+
+    def _alt_msg(self, t_ns, model, kind):
+        m = Altimeter(header=header(t_ns), kind=kind, valid=False)
+        pose = self.pose()
+        if model is None or pose is None:
+            return m
+        m.boresight_b = model.boresight_B
+        r = model.measure(pose)
+        m.valid, m.range_m, m.sigma_m = r.valid, r.range_m, r.sigma_m
+        return m
+
+    def _ralt_msg(self, t_ns):
+        return self._alt_msg(t_ns, self.ralt, Altimeter.RADAR)
+
+    def _lalt_msg(self, t_ns):
+        return self._alt_msg(t_ns, self.lalt, Altimeter.LASER)
+
+    def _doppler_msg(self, t_ns):
+        m = DopplerRadar(header=header(t_ns), valid=False)
+        pose = self.pose()
+        if self.doppler is None or pose is None:
+            return m
+        r = self.doppler.measure(pose)
+        m.valid, m.v_beam_mps, m.beam_valid = r.valid, _d(r.v_beam_mps), [bool(x) for x in r.beam_valid]
+        m.beam_dir_b, m.sigma_mps = _d(self.doppler.beams_B.ravel()), self.doppler.p.sigma_mps
+        return m
+
+    def _lcns_msg(self, t_ns):
+        m = LcnsMeasurement(header=header(t_ns), valid=False)
+        pose = self.pose()
+        if self.lcns is None or pose is None:
+            return m
+        r = self.lcns.measure(pose)
+        m.valid, m.n = r.valid, int(r.range_m.size)
+        m.range_m, m.range_rate_mps = _d(r.range_m), _d(r.range_rate_mps)
+        m.r_sat_i_m, m.v_sat_i_mps = _d(r.r_sat_I_m.ravel()), _d(r.v_sat_I_mps.ravel())
+        m.sigma_range_m, m.sigma_range_rate_mps = r.sigma_range_m, r.sigma_range_rate_mps
+        return m

@@ -1,0 +1,183 @@
+"""Relative navigation: opportunistic features tracked between key-frames, two-point VO.
+
+Processing chain modelled:
+
+- at a new key-frame, ``n_features`` features are spread uniformly over the image and
+  back-projected onto the terrain (local sphere); they are anonymous surface points, not
+  catalogued, so they carry no absolute information;
+- at every camera epoch the features of the current key-frame are re-projected from the
+  true pose; a feature is lost when it leaves the image, turns beyond max_emission, or at
+  random with loss_probability per frame (tracker failures); its pixel position is
+  measured with pixel_sigma_px noise;
+- with fewer than min_features left the track is lost: tracking_lost, no measurement,
+  and a new key-frame starts here;
+- key-frame policy: when the parallax (baseline / mean feature depth) reaches
+  min_parallax, the pair (key-frame, current image) gives a measurement and the current
+  image becomes the next key-frame (tracked features kept, new ones added); a key-frame
+  older than max_keyframe_age without enough parallax is replaced (hover, slow motion);
+- two-point VO with known rotation (gyro-propagated, here the true relative rotation plus
+  an optional error): with x1, x2 the unit bearings in the two frames and R = C_C2C1,
+  the translation t (in C2) satisfies t . (R x1 x x2) = 0 for each feature; two features
+  fix the direction, more are solved by weighted least squares (smallest right singular
+  vector), sign from positive depths. The reported sigma is the first-order covariance
+  of that solution given the pixel noise.
+
+Output: the unit direction of motion of the camera from the previous key-frame to the
+current one, in C of the current one (scale-free). REFERENCE.md: sigma_v ~ sigma_px h /
+(f_px dt), i.e. a direction error ~ sigma_px / f_px x depth / baseline.
+Limitations: flat features (no relief), no outlier rejection stage, true rotation.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from atlas_sen.geometry import Pose, focal_px, mount_dcm, pixel_rays, ray_sphere
+from atlas_sen.params import RelNavParams
+from atlas_sim.frames import dcm, dcm_to_quat, quat_from_rotvec
+
+
+@dataclass
+class VoResult:
+    valid: bool
+    tracking_lost: bool
+    t_prev_key_ns: int
+    u_motion_C: np.ndarray       # (3,) unit translation direction, in C of the current key-frame
+    sigma_rad: float
+    n_features: int
+    u_true_C: np.ndarray = None  # truth, for tests and analysis
+
+
+class _KeyFrame:
+    __slots__ = ("t_ns", "r_C_M", "C_MC", "P_M", "x_C")
+
+    def __init__(self, t_ns, r_C_M, C_MC, P_M, x_C):
+        self.t_ns, self.r_C_M, self.C_MC, self.P_M, self.x_C = t_ns, r_C_M, C_MC, P_M, x_C
+
+
+class RelNavModel:
+    def __init__(self, p: RelNavParams, rng: np.random.Generator):
+        self.p = p
+        self.rng = rng
+        self.C_BC = mount_dcm(p.boresight_b, p.right_b)
+        self.q_BC = dcm_to_quat(self.C_BC)
+        self.r_CB_B = np.asarray(p.position_b_m, dtype=float)
+        self.N = int(p.resolution_px)
+        self.f = focal_px(p.fov_deg, self.N)
+        self.sig_ang = p.pixel_sigma_px / self.f
+        self.cos_emax = math.cos(math.radians(p.max_emission_deg))
+        self.reset()
+
+    def reset(self) -> None:
+        self.key: _KeyFrame | None = None
+
+    # --------------------------------------------------------------- helpers
+    def _observe(self, P_M, r_C, C_MC, R):
+        """Visible mask and noisy unit bearings (n, 3) in C of points P_M from the camera."""
+        rel = P_M - r_C
+        p_C = rel @ C_MC
+        z = p_C[:, 2]
+        rng_m = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+        cos_e = -np.einsum("ij,ij->i", rel, P_M) / (rng_m * R)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = 0.5 * self.N + self.f * p_C[:, 0] / z
+            v = 0.5 * self.N + self.f * p_C[:, 1] / z
+        ok = (z > 0) & (u >= 0) & (u < self.N) & (v >= 0) & (v < self.N) & (cos_e >= self.cos_emax)
+        w = self.rng.standard_normal((P_M.shape[0], 2)) * self.p.pixel_sigma_px
+        x = pixel_rays(self.N, self.f, np.column_stack([u + w[:, 0], v + w[:, 1]]))
+        return ok, x
+
+    def _new_features(self, n, r_C, C_MC, R):
+        uv = self.rng.random((n, 2)) * self.N
+        rays_M = pixel_rays(self.N, self.f, uv) @ C_MC.T
+        d = ray_sphere(r_C, rays_M, R)
+        P = r_C + d[:, None] * rays_M
+        hit = np.isfinite(d)
+        P = P[hit]
+        if P.shape[0] == 0:
+            return P, np.zeros((0, 3))
+        ok, x = self._observe(P, r_C, C_MC, R)
+        return P[ok], x[ok]
+
+    def _start_key(self, t_ns, r_C, C_MC, R, P_keep=None, x_keep=None):
+        n_keep = 0 if P_keep is None else P_keep.shape[0]
+        P_new, x_new = self._new_features(max(0, self.p.n_features - n_keep), r_C, C_MC, R)
+        if n_keep:
+            P_new, x_new = np.vstack([P_keep, P_new]), np.vstack([x_keep, x_new])
+        self.key = _KeyFrame(t_ns, r_C.copy(), C_MC.copy(), P_new, x_new)
+
+    def solve(self, x1: np.ndarray, x2: np.ndarray, R21: np.ndarray):
+        """Two-point (n-point) translation direction with known rotation.
+
+        Parameters
+        ----------
+        x1, x2 : (n, 3) unit bearings of the same points in frames C1 and C2
+        R21 : (3, 3) rotation C_C2C1
+
+        Returns
+        -------
+        (t (3,) unit direction of C2's origin from C1's, in C2; sigma [rad] per axis)
+        """
+        y1 = x1 @ R21.T
+        a = np.cross(y1, x2)
+        _, _, vt = np.linalg.svd(a, full_matrices=False)
+        t = vt[2]
+        # residual variance per feature: r = t . (y1 x x2); d r / d x2 = t x y1, d r / d y1 = x2 x t
+        g2 = np.cross(t, y1)
+        g1 = np.cross(x2, t)
+        g2 -= np.einsum("ij,ij->i", g2, x2)[:, None] * x2
+        g1 -= np.einsum("ij,ij->i", g1, y1)[:, None] * y1
+        var = self.sig_ang ** 2 * (np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2)) + 1e-30
+        aw = a / np.sqrt(var)[:, None]
+        _, _, vt = np.linalg.svd(aw, full_matrices=False)
+        t = vt[2]
+        lam = np.einsum("ij,ij->i", np.cross(t, x2), a)
+        if lam.sum() < 0.0:
+            t = -t
+        e = vt[:2]                                   # basis of the plane orthogonal to t
+        J = e @ (aw.T @ aw) @ e.T
+        cov = np.linalg.inv(J)
+        return t, float(math.sqrt(0.5 * np.trace(cov)))
+
+    # ---------------------------------------------------------------- update
+    def measure(self, pose: Pose, t_ns: int) -> VoResult:
+        p = self.p
+        r_C = pose.r_BM_M + pose.C_MB @ self.r_CB_B
+        C_MC = pose.C_MB @ self.C_BC
+        R = pose.terrain_radius_m
+        zero = np.zeros(3)
+        if not (p.min_altitude_m <= pose.altitude_m <= p.max_altitude_m):
+            lost = self.key is not None
+            self.key = None
+            return VoResult(False, lost, t_ns, zero, 0.0, 0)
+        key = self.key
+        if key is None:
+            self._start_key(t_ns, r_C, C_MC, R)
+            return VoResult(False, False, t_ns, zero, 0.0, int(self.key.P_M.shape[0]))
+        ok, x2 = self._observe(key.P_M, r_C, C_MC, R)
+        ok &= self.rng.random(ok.size) >= p.loss_probability
+        n = int(ok.sum())
+        if n < p.min_features:
+            t_prev = key.t_ns
+            self._start_key(t_ns, r_C, C_MC, R)
+            return VoResult(False, True, t_prev, zero, 0.0, n)
+        key.P_M, key.x_C, x2 = key.P_M[ok], key.x_C[ok], x2[ok]
+        base = r_C - key.r_C_M
+        depth = float(np.mean(np.linalg.norm(key.P_M - key.r_C_M, axis=1)))
+        parallax = float(np.linalg.norm(base)) / depth
+        if parallax < math.radians(p.min_parallax_deg):
+            t_prev = key.t_ns
+            if (t_ns - key.t_ns) * 1e-9 >= p.max_keyframe_age_s:
+                self._start_key(t_ns, r_C, C_MC, R, key.P_M, x2)
+            return VoResult(False, False, t_prev, zero, 0.0, n)
+        R21 = C_MC.T @ key.C_MC
+        if p.rotation_sigma_deg > 0.0:
+            R21 = dcm(quat_from_rotvec(math.radians(p.rotation_sigma_deg) * self.rng.standard_normal(3))) @ R21
+        u, sigma = self.solve(key.x_C, x2, R21)
+        u_true = C_MC.T @ base
+        u_true /= np.linalg.norm(u_true)
+        t_prev = key.t_ns
+        self._start_key(t_ns, r_C, C_MC, R, key.P_M, x2)
+        return VoResult(True, False, t_prev, u, sigma, n, u_true)
