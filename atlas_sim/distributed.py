@@ -10,6 +10,7 @@ is closed in every case and every process started is stopped.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import signal
 import subprocess
@@ -115,6 +116,9 @@ class Launcher:
             cmd = list(m.command) if m.command else [py, "-m", "atlas_sim.node", "--scenario", self.scen_file,
                                                      "--module", m.name, "--seed", str(self.scen.seed)]
             env = self._env(domain, m.name)
+            expect = {tp: len(self.plan.links[tp].consumers) + 1 for tp in self.plan.outputs[m.name]}
+            expect[DONE_TOPIC] = 2
+            env["ATLAS_EXPECT_SUBSCRIBERS"] = json.dumps(expect)
             env.update(m.env)
             self._start(m.name, cmd, env)
 
@@ -203,7 +207,7 @@ class Launcher:
         n_mod = len(self.scen.modules)
 
         def matched():
-            if master.pub_step.get_subscription_count() < n_mod + 1:
+            if master.pub_step.get_subscription_count() < n_mod + 1 or master.pub_clock.get_subscription_count() < 1:
                 return False
             if master.count_publishers(DONE_TOPIC) < n_mod:
                 return False

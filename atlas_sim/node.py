@@ -50,13 +50,25 @@ class ModuleNode(Node):
                                                  LOCKSTEP_QOS)
         self.reg_msg = lockstep.register_msg(name, {tp: links[tp].type for tp in plan.outputs[name]},
                                              {tp: links[tp].type for tp in plan.inputs[name]})
+        # subscribers each publisher must see before the node registers: consumers + recorder
+        self.expect = {self.pubs[tp]: len(links[tp].consumers) + 1 for tp in plan.outputs[name]}
+        self.expect[self.pub_done] = 2          # master + recorder
+        self.expect[self.pub_events] = 1        # recorder
         self.reg_timer = self.create_timer(0.2, self.register)
         self.pending = None
         self.finished = False
         self.register()
 
+    def matched(self) -> bool:
+        """Every publisher sees its subscribers and every subscription its publisher (DDS matching
+        is not symmetric in time: a sample sent before the writer matched a reader is lost)."""
+        return (all(p.get_subscription_count() >= n for p, n in self.expect.items())
+                and all(s.get_publisher_count() >= 1 for s in self.subs)
+                and self.sub_step.get_publisher_count() >= 1)
+
     def register(self):
-        self.pub_reg.publish(self.reg_msg)
+        if self.matched():
+            self.pub_reg.publish(self.reg_msg)
 
     def _receiver(self, topic):
         def cb(msg):

@@ -20,7 +20,7 @@ import rclpy
 from rclpy.node import Node
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import CLOCK_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_sim.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
 from atlas_sim.node import make_executor, msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.recorder import Recorder, RecordState, bag_metadata, recorded_topics
@@ -42,10 +42,18 @@ class RecorderNode(Node):
                                                      self.on_step, LOCKSTEP_QOS)
         self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
         self.reg_msg = lockstep.register_msg(RECORDER, {}, self.topics)
-        self.reg_timer = self.create_timer(0.2, lambda: self.pub_reg.publish(self.reg_msg))
-        self.pub_reg.publish(self.reg_msg)
+        self.reg_timer = self.create_timer(0.2, self.register)
+        self.n_modules = len(scen.modules)
         self.expected = None
         self.reason = ""
+
+    def register(self):
+        """Register once every recorded topic's publishers are matched (see ModuleNode.matched)."""
+        for tp, sub in zip(sorted(self.topics), self.subs):
+            need = self.n_modules if tp == DONE_TOPIC else (0 if tp == EVENTS_TOPIC else 1)
+            if sub.get_publisher_count() < need:
+                return
+        self.pub_reg.publish(self.reg_msg)
 
     def _writer(self, topic):
         def cb(data):
