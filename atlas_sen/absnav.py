@@ -63,10 +63,29 @@ class AbsNavModel:
         pts = [(-c, -c), (c, -c), (c, c), (-c, c), (0, -c), (c, 0), (0, c), (-c, 0)]
         rays = np.array([[x, y, 1.0] for x, y in pts])
         self._edge_C = rays / np.linalg.norm(rays, axis=1)[:, None]
+        self._win = None
 
     def _invalid(self, gsd=0.0) -> CraterFix:
         z3 = np.zeros((0, 3))
         return CraterFix(False, z3, z3, np.zeros(0), np.zeros(0, dtype=bool), gsd, z3, np.zeros((0, 2)))
+
+    def _window(self, up: np.ndarray, cap: float, d_min: float, d_max: float):
+        """Catalogue craters for a cap and diameter range, from a padded cached window.
+
+        The window (cap x 1.4 + margin, diameters / 1.4 .. x 1.4) is re-queried only when
+        the request leaves it, so the per-call cost is one projection of the window.
+        """
+        w = self._win
+        if w is not None:
+            c0, cap0, dmin0, dmax0, arrays = w
+            ang = math.acos(max(-1.0, min(1.0, float(up @ c0))))
+            if ang + cap <= cap0 and d_min >= dmin0 and d_max <= dmax0:
+                return arrays
+        cap0 = 1.4 * cap + 2.0e-4
+        dmin0, dmax0 = d_min / 1.4, d_max * 1.4
+        arrays = self.cat.query(up, cap0, dmin0, dmax0)
+        self._win = (up.copy(), cap0, dmin0, dmax0, arrays)
+        return arrays
 
     def camera_pose(self, pose: Pose):
         """(r_CM_M_m (3,), C_MC (3x3)) of the camera."""
@@ -100,27 +119,30 @@ class AbsNavModel:
         gsd = float(d_bore if np.isfinite(d_bore) else h) / self.f
         d_min = p.min_diameter_px * h / self.f
         d_max = p.max_diameter_px * r_max / self.f
-        r_true, D, r_cat = self.cat.query(up, 1.02 * cap + 1e-6, d_min, d_max)
+        r_true, D, r_cat = self._window(up, 1.02 * cap + 1e-6, d_min, d_max)
         if D.size == 0:
             return self._invalid(gsd)
-        # projection
+        # projection: a cheap in-image test on all window craters, the rest on the survivors
         rel = r_true - r_C
         p_C = rel @ C_MC
         z = p_C[:, 2]
-        rng_m = np.sqrt(np.einsum("ij,ij->i", rel, rel))
-        cos_e = -np.einsum("ij,ij->i", rel, r_true) / (rng_m * R)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = 0.5 * self.N + self.f * p_C[:, 0] / z
-            v = 0.5 * self.N + self.f * p_C[:, 1] / z
-        dpx = D * self.f / rng_m
-        ok = ((z > 0.0) & (u >= 0.0) & (u < self.N) & (v >= 0.0) & (v < self.N) & (cos_e >= self.cos_emax)
-              & (dpx * cos_e >= p.min_diameter_px) & (dpx <= p.max_diameter_px))
+        c = 0.5 * self.N / self.f
+        first = np.flatnonzero((np.maximum(np.abs(p_C[:, 0]), np.abs(p_C[:, 1])) < c * z) & (D >= d_min))
+        p_C, rel, D1, r_t1 = p_C[first], rel[first], D[first], r_true[first]
+        z = p_C[:, 2]
+        rng_m = np.sqrt((rel * rel).sum(axis=1))
+        cos_e = -(rel * r_t1).sum(axis=1) / (rng_m * R)
+        u = 0.5 * self.N + self.f * p_C[:, 0] / z
+        v = 0.5 * self.N + self.f * p_C[:, 1] / z
+        dpx = D1 * self.f / rng_m
+        ok = (cos_e >= self.cos_emax) & (dpx * cos_e >= p.min_diameter_px) & (dpx <= p.max_diameter_px)
         idx = np.flatnonzero(ok)
         if idx.size:
             idx = idx[self.rng.random(idx.size) < p.detection_probability]
         if idx.size > p.max_craters:
             order = np.argsort(-dpx[idx], kind="stable")
             idx = np.sort(idx[order[:p.max_craters]])
+        r_true, r_cat = r_t1, r_cat[first]
         n = idx.size
         if n == 0:
             return self._invalid(gsd)

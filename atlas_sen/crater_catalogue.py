@@ -131,7 +131,7 @@ class CraterCatalogue:
 
         Returns (r_M_m (n, 3), D_m (n,), r_catalogue_M_m (n, 3)): true centres, diameters and
         catalogue centres (true + per-crater error + map tie), in a deterministic order.
-        Points slightly outside the cap may be included (tiles are not clipped).
+        Only craters inside the cap are returned.
         """
         parts = []
         for k, (d_lo, d_hi, _, _, _) in enumerate(self.octaves):
@@ -146,7 +146,7 @@ class CraterCatalogue:
         r = np.concatenate([t[0] for t in parts])
         D = np.concatenate([t[1] for t in parts])
         err = np.concatenate([t[2] for t in parts])
-        sel = (D >= d_min_m) & (D <= d_max_m)
+        sel = (D >= d_min_m) & (D <= d_max_m) & (r @ centre_unit_M >= self.radius_m * math.cos(radius_rad))
         r, D, err = r[sel], D[sel], err[sel]
         return r, D, r + err + self.map_tie(r)
 

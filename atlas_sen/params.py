@@ -71,7 +71,7 @@ class CraterCatalogueParams:
     slope: float = 2.0                            # cumulative slope (small-crater equilibrium, ~-2) [est.]
     diameter_min_m: float = 10.0                  # smallest catalogued crater
     diameter_max_m: float = 20000.0               # largest catalogued crater
-    tile_diameters: float = 32.0                  # tile side, in units of the octave's smallest diameter
+    tile_diameters: float = 96.0                  # tile side, in units of the octave's smallest diameter
     position_sigma_frac: float = 0.01             # catalogue centre error per crater, fraction of D [est.]
     map_tie_near_m: float = 1.5                   # map-tie 1-sigma near the site (1-2 m)
     map_tie_far_m: float = 75.0                   # map-tie 1-sigma elsewhere (50-100 m)
