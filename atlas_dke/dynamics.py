@@ -1,0 +1,235 @@
+"""Right-hand side of the 6-DoF lander with four slosh modes: x' = f(t, x) on one forcing piece.
+
+Purpose
+    Translational and rotational dynamics of the vehicle in I, with equivalent-mechanical
+    slosh modes coupled both ways, under linear-in-time force, torque and mass flow.
+State layout (list of floats, length ``N_STATE``)
+    0:3 r_BI_I_m (body origin), 3:6 v_BI_I_mps, 6:10 q_IB (scalar first), 10:13 omega_BI_B_radps,
+    13 + 4k .. 16 + 4k: slosh mode k (y_B, z_B, y_B', z_B') [m, m/s] relative to its rest point,
+    29:32 integral of omega_BI_B [rad], 32:35 integral of the specific force at the body origin, B [m/s].
+Model (REFERENCE.md, Dodge 2000; explicit coupling)
+    Rigid part: mass m_r = m - sum m1 (m exact in time from the mass flow), CoM c_r and inertia J_r
+    held over the piece. Slosh mass k at d_k = (rest_k - c_r) + x_k, lateral spring-damper
+    omega_k^2 = (lambda_k/R) a_x with a_x = F_x / m the axial specific force; force on the tank
+    F_k = m1 (omega_k^2 x + 2 zeta omega_k x') laterally and -m1 a_x axially (the slosh mass
+    rides axially with the tank). Rigid: f_r = (F + sum F_k) / m_r; about c_r,
+    J_r w' = tau_ref + (r_ref - c_r) x F + sum d_k x F_k + tau_gg - w x J_r w. Mode:
+    x'' = -P_yz [f_r + w' x d + w x (w x d) + 2 w x x'] - omega^2 x - 2 zeta omega x'.
+    Body origin: a_O = g(r_O) + C_IB (f_r - w' x c_r - w x (w x c_r)); quaternion q' = q (x) [0, w] / 2.
+Limitations
+    Mass properties held over a piece (pieces are <= one DKE step; the total mass is exact);
+    no jet damping or I' w term; gravity at the body origin for the translation.
+"""
+from __future__ import annotations
+
+import math
+
+from atlas_sim.frames import MU_MOON_M3PS2, J2_MOON, R_MOON_REF_M
+
+N_STATE = 35
+N_MODES = 4
+I_SLOSH = 13
+I_DTH = 29
+I_DV = 32
+
+
+class Rhs:
+    """Callable f(t, x) -> list, configured per forcing piece with :meth:`set_piece`."""
+
+    def __init__(self, gravity_model: str = "j2", sh_field=None, sh_eval: str = "step",
+                 gg_torque: bool = True, zeta: float = 0.01, mu: float = MU_MOON_M3PS2):
+        self.mu = mu
+        self.use_j2 = gravity_model == "j2"
+        self.sh_field = sh_field if gravity_model == "sh" else None
+        self.sh_stage = self.sh_field is not None and sh_eval == "stage"
+        self.k_j2 = -1.5 * J2_MOON * mu * R_MOON_REF_M * R_MOON_REF_M
+        self.gg = gg_torque
+        self.zeta = zeta
+        self.pert = (0.0, 0.0, 0.0)      # held harmonic perturbation, I [m/s^2]
+        self.slosh_on = True
+        self.set_mass(None)
+        self.set_piece(0.0, None, 1.0, 0.0, 0.0)
+
+    def set_mass(self, ms):
+        """Hold the mass properties (atlas_dke.massprops.MassState) for the next pieces."""
+        if ms is None:
+            self.m1_sum = 0.0
+            self.c = (0.0, 0.0, 0.0)
+            self.J = (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
+            self.Ji = self.J
+            self.modes = ()
+            return
+        self.c = ms.c_rigid_B
+        self.J = ms.J_rigid
+        self.Ji = ms.Jinv_rigid
+        c = ms.c_rigid_B
+        self.modes = tuple((m1, lr, rx - c[0], ry - c[1], rz - c[2])
+                           for m1, lr, (rx, ry, rz) in zip(ms.slosh_m1, ms.slosh_lam_over_R, ms.slosh_rest_B)
+                           if True)
+        self.m1_sum = sum(ms.slosh_m1)
+        self.slosh_on = self.m1_sum > 0.0
+
+    def set_piece(self, t_a: float, seg, m_a: float, mdot_a: float, mddot: float, dt_s: float = 1.0):
+        """Forcing over one piece starting at t_a [s] (seg None: no force).
+
+        m(t) = m_a - mdot_a s - mddot s^2 / 2 with s = t - t_a.
+        """
+        self.ta = t_a
+        self.m_a, self.mdot_a, self.mddot = m_a, mdot_a, mddot
+        if seg is None:
+            self.F0 = self.dF = self.T0 = self.dT = (0.0, 0.0, 0.0)
+            self.rref = (0.0, 0.0, 0.0)
+            return
+        dur = (seg.t1_ns - seg.t0_ns) * 1e-9
+        # values at t_a (seg may start before t_a) and slopes per second
+        off = t_a - seg.t0_ns * 1e-9
+        self.dF = tuple((b - a) / dur for a, b in zip(seg.f0, seg.f1))
+        self.dT = tuple((b - a) / dur for a, b in zip(seg.tq0, seg.tq1))
+        self.F0 = tuple(a + off * d for a, d in zip(seg.f0, self.dF))
+        self.T0 = tuple(a + off * d for a, d in zip(seg.tq0, self.dT))
+        self.rref = seg.r_ref
+
+    def __call__(self, t: float, x):
+        (r0, r1, r2, v0, v1, v2, qw, qx, qy, qz, wx, wy, wz) = x[:13]
+        s = t - self.ta
+        m = self.m_a - s * (self.mdot_a + 0.5 * s * self.mddot)
+        F0, dF, T0, dT = self.F0, self.dF, self.T0, self.dT
+        Fx = F0[0] + s * dF[0]
+        Fy = F0[1] + s * dF[1]
+        Fz = F0[2] + s * dF[2]
+        cx, cy, cz = self.c
+        rr = self.rref
+        ex, ey, ez = rr[0] - cx, rr[1] - cy, rr[2] - cz
+        # torque about c_r of the actuators
+        Tx = T0[0] + s * dT[0] + ey * Fz - ez * Fy
+        Ty = T0[1] + s * dT[1] + ez * Fx - ex * Fz
+        Tz = T0[2] + s * dT[2] + ex * Fy - ey * Fx
+        ax_sf = Fx / m
+        m_r = m - self.m1_sum
+        FRx, FRy, FRz = Fx, Fy, Fz
+        modes = self.modes
+        zeta = self.zeta
+        mode_w = []
+        if self.slosh_on:
+            for k in range(len(modes)):
+                m1, lr, px, py, pz = modes[k]
+                i = 13 + 4 * k
+                y, z, yd, zd = x[i], x[i + 1], x[i + 2], x[i + 3]
+                w2 = lr * ax_sf if ax_sf > 0.0 else 0.0
+                wn = math.sqrt(w2)
+                c2 = 2.0 * zeta * wn
+                fx = -m1 * ax_sf
+                fy = m1 * (w2 * y + c2 * yd)
+                fz = m1 * (w2 * z + c2 * zd)
+                FRx += fx
+                FRy += fy
+                FRz += fz
+                dy, dz = py + y, pz + z
+                Tx += dy * fz - dz * fy
+                Ty += dz * fx - px * fz
+                Tz += px * fy - dy * fx
+                mode_w.append((w2, c2))
+        # gravity at the body origin, I
+        rsq = r0 * r0 + r1 * r1 + r2 * r2
+        rn = math.sqrt(rsq)
+        kpm = -self.mu / (rsq * rn)
+        gx, gy, gz = kpm * r0, kpm * r1, kpm * r2
+        if self.use_j2:
+            kj = self.k_j2 / (rsq * rsq * rn)
+            zz = 5.0 * r2 * r2 / rsq
+            gx += kj * r0 * (1.0 - zz)
+            gy += kj * r1 * (1.0 - zz)
+            gz += kj * r2 * (3.0 - zz)
+        elif self.sh_field is not None:
+            if self.sh_stage:
+                px_, py_, pz_ = self.sh_field.perturbation_I(t, r0, r1, r2)
+            else:
+                px_, py_, pz_ = self.pert
+            gx += px_
+            gy += py_
+            gz += pz_
+        # attitude matrix C_IB
+        xx, yy, zz2 = qx * qx, qy * qy, qz * qz
+        xy, xz, yz = qx * qy, qx * qz, qy * qz
+        wxq, wyq, wzq = qw * qx, qw * qy, qw * qz
+        c00 = 1.0 - 2.0 * (yy + zz2)
+        c01 = 2.0 * (xy - wzq)
+        c02 = 2.0 * (xz + wyq)
+        c10 = 2.0 * (xy + wzq)
+        c11 = 1.0 - 2.0 * (xx + zz2)
+        c12 = 2.0 * (yz - wxq)
+        c20 = 2.0 * (xz - wyq)
+        c21 = 2.0 * (yz + wxq)
+        c22 = 1.0 - 2.0 * (xx + yy)
+        J = self.J
+        if self.gg:
+            # CoM position in B: C_BI r + c
+            bx = c00 * r0 + c10 * r1 + c20 * r2 + cx
+            by = c01 * r0 + c11 * r1 + c21 * r2 + cy
+            bz = c02 * r0 + c12 * r1 + c22 * r2 + cz
+            kg = 3.0 * self.mu / (rsq * rsq * rn)
+            jx = J[0] * bx + J[1] * by + J[2] * bz
+            jy = J[3] * bx + J[4] * by + J[5] * bz
+            jz = J[6] * bx + J[7] * by + J[8] * bz
+            Tx += kg * (by * jz - bz * jy)
+            Ty += kg * (bz * jx - bx * jz)
+            Tz += kg * (bx * jy - by * jx)
+        # Euler: J w' = T - w x J w
+        hx = J[0] * wx + J[1] * wy + J[2] * wz
+        hy = J[3] * wx + J[4] * wy + J[5] * wz
+        hz = J[6] * wx + J[7] * wy + J[8] * wz
+        ux = Tx - (wy * hz - wz * hy)
+        uy = Ty - (wz * hx - wx * hz)
+        uz = Tz - (wx * hy - wy * hx)
+        Ji = self.Ji
+        alx = Ji[0] * ux + Ji[1] * uy + Ji[2] * uz
+        aly = Ji[3] * ux + Ji[4] * uy + Ji[5] * uz
+        alz = Ji[6] * ux + Ji[7] * uy + Ji[8] * uz
+        # rigid CoM specific force, B
+        frx, fry, frz = FRx / m_r, FRy / m_r, FRz / m_r
+        out = [0.0] * N_STATE
+        if self.slosh_on:
+            for k in range(len(modes)):
+                m1, lr, px, py, pz = modes[k]
+                w2, c2 = mode_w[k]
+                i = 13 + 4 * k
+                y, z, yd, zd = x[i], x[i + 1], x[i + 2], x[i + 3]
+                dy, dz = py + y, pz + z
+                # w x d
+                ox = wy * dz - wz * dy
+                oy = wz * px - wx * dz
+                oz = wx * dy - wy * px
+                # lateral components of f_r + al x d + w x (w x d) + 2 w x x'   (x' = (0, yd, zd))
+                ay_ = fry + (alz * px - alx * dz) + (wz * ox - wx * oz) + 2.0 * (wz * 0.0 - wx * zd)
+                az_ = frz + (alx * dy - aly * px) + (wx * oy - wy * ox) + 2.0 * (wx * yd - wy * 0.0)
+                out[i] = yd
+                out[i + 1] = zd
+                out[i + 2] = -ay_ - w2 * y - c2 * yd
+                out[i + 3] = -az_ - w2 * z - c2 * zd
+        # specific force at the body origin: f_r - al x c - w x (w x c)
+        ox = wy * cz - wz * cy
+        oy = wz * cx - wx * cz
+        oz = wx * cy - wy * cx
+        fox = frx - (aly * cz - alz * cy) - (wy * oz - wz * oy)
+        foy = fry - (alz * cx - alx * cz) - (wz * ox - wx * oz)
+        foz = frz - (alx * cy - aly * cx) - (wx * oy - wy * ox)
+        out[0] = v0
+        out[1] = v1
+        out[2] = v2
+        out[3] = gx + c00 * fox + c01 * foy + c02 * foz
+        out[4] = gy + c10 * fox + c11 * foy + c12 * foz
+        out[5] = gz + c20 * fox + c21 * foy + c22 * foz
+        out[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+        out[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
+        out[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
+        out[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+        out[10] = alx
+        out[11] = aly
+        out[12] = alz
+        out[29] = wx
+        out[30] = wy
+        out[31] = wz
+        out[32] = fox
+        out[33] = foy
+        out[34] = foz
+        return out

@@ -1,0 +1,453 @@
+"""The DKE model: state, propagation across actuator-profile pieces, events, truth outputs.
+
+Purpose
+    ``DkeModel`` owns the truth state. ``propagate(t1_ns)`` integrates from the current
+    time to t1 with the profiles received so far (split at every segment boundary, then
+    into equal sub-steps no longer than ``integrator.max_step_s``), locates terminal events
+    inside the step, and ``truth()`` / ``take_imu()`` give the outputs. Time is an argument:
+    the model never reads a clock.
+Assumptions
+    See dynamics.py (equations), massprops.py (mass properties, held over one DKE step; the
+    total mass is exact in time), gravity.py, terrain.py, events.py. The spherical-harmonic
+    part of the field (degrees >= 2) is evaluated once per DKE step at the predicted midpoint
+    when ``gravity.sh_eval`` is "step" (the central term is evaluated at every stage).
+    Propellant depletion is located exactly (the drawn mass is quadratic in time on a piece);
+    touchdown and the slosh limit by Illinois root finding on re-integrated partial steps.
+Limitations
+    Contact dynamics are not modelled: the run ends at the first foot contact.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from atlas_sim import frames
+from atlas_sim.vehicle import Vehicle
+
+from atlas_dke import gravity
+from atlas_dke.dynamics import I_DTH, I_DV, I_SLOSH, N_STATE, Rhs
+from atlas_dke.events import classify, illinois, tip_over
+from atlas_dke.initial import initial_state, mission_from
+from atlas_dke.integrators import STEPPERS
+from atlas_dke.massprops import MassModel
+from atlas_dke.params import DkeParams
+from atlas_dke.profile import ProfileTimeline
+from atlas_dke.terrain import Terrain
+
+
+@dataclass
+class DkeEvent:
+    """A terminal event found during propagation."""
+
+    kind: str                 # touchdown | propellant_depleted | slosh_limit
+    t_ns: int
+    outcome: str
+    detail: dict = field(default_factory=dict)
+
+
+class DkeModel:
+    """Truth dynamics of the lander.
+
+    Parameters
+    ----------
+    params : DkeParams
+    vehicle : atlas_sim.vehicle.Vehicle
+    site : Mapping with lat_deg, lon_deg, height_m
+    mission : Mapping (schema atlas_dke.initial.Mission)
+    initial : optional (r_BI_I_m, v_BI_I_mps, q_IB, omega_BI_B_radps) overriding the mission's
+    propellant_kg : optional initial tank masses overriding the vehicle's (4 main + RCS)
+    """
+
+    def __init__(self, params: DkeParams | None = None, vehicle: Vehicle | None = None,
+                 site=None, mission=None, initial=None, propellant_kg=None):
+        self.p = params or DkeParams()
+        self.vehicle = vehicle or Vehicle()
+        site = site or {"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0}
+        self.site = frames.Site(float(site["lat_deg"]), float(site["lon_deg"]), float(site.get("height_m", 0.0)))
+        self.mission = mission_from(mission)
+        self._initial = initial
+        self._prop0 = propellant_kg
+        self.terrain = Terrain(self.site, self.p.terrain.height_map_file)
+        self.mass_model = MassModel(self.vehicle, self.p.slosh.enabled)
+        g = self.p.gravity
+        sh = None
+        if g.model == "sh":
+            table = gravity.load_table(g.table or gravity.DEFAULT_TABLE)
+            sh = gravity.SphericalHarmonicField(table, g.degree)
+        self.sh = sh
+        self.rhs = Rhs(g.model, sh, g.sh_eval, g.gravity_gradient_torque, self.p.slosh.damping_ratio)
+        self.step_fn = STEPPERS[self.p.integrator.method]
+        self.max_step_ns = max(1, int(round(self.p.integrator.max_step_s * 1e9)))
+        self.n_tanks = self.vehicle.n_tanks
+        self.timeline = ProfileTimeline(self.n_tanks)
+        feet = self.vehicle.feet_B_m
+        self.feet = tuple(tuple(float(a) for a in f) for f in feet)
+        self._foot_reach = max(math.sqrt(sum(a * a for a in f)) for f in self.feet) if feet else 0.0
+        self.r_foot_m = float(np.mean([math.hypot(f[1], f[2]) for f in self.feet])) if feet else 1.0
+        self.x_foot_m = float(np.mean([f[0] for f in self.feet])) if feet else 0.0
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self):
+        """Initial state at t = 0 (nominal plus the dispersion parameters)."""
+        if self._initial is not None:
+            r, v, q, w = (np.asarray(a, float) for a in self._initial)
+        else:
+            r, v, q, w = initial_state(self.mission, {"lat_deg": self.site.lat_deg, "lon_deg": self.site.lon_deg,
+                                                      "height_m": self.site.height_m}, self.vehicle)
+        d = self.p.dispersion
+        if any(d.dr_L_m) or any(d.dv_L_mps):
+            rL, vL = self.site.inertial_to_site(0.0, r, v)
+            r, v = self.site.site_to_inertial(0.0, rL + np.array(d.dr_L_m), vL + np.array(d.dv_L_mps))
+        if any(d.dattitude_B_deg):
+            q = frames.qmul(q, frames.quat_from_rotvec(np.radians(np.array(d.dattitude_B_deg))))
+        w = np.asarray(w, float) + np.radians(np.array(d.domega_B_dps))
+        q = frames.qnormalize(q)
+        x = [0.0] * N_STATE
+        x[0:3] = [float(a) for a in r]
+        x[3:6] = [float(a) for a in v]
+        x[6:10] = [float(a) for a in q]
+        x[10:13] = [float(a) for a in w]
+        y0, z0 = self.p.slosh.initial_displacement_m
+        if self.p.slosh.enabled:
+            for k in range(4):
+                x[I_SLOSH + 4 * k] = float(y0)
+                x[I_SLOSH + 4 * k + 1] = float(z0)
+        self.x = x
+        if self._prop0 is not None:
+            prop = [float(a) for a in self._prop0]
+        else:
+            prop = [float(a) for a in self.vehicle.main_propellant_kg] + [float(self.vehicle.rcs_propellant_kg)]
+        prop = [max(0.0, a + b) for a, b in zip(prop, d.dpropellant_kg)]
+        self.prop = prop
+        self.prop0 = list(prop)
+        self.t_ns = 0
+        self.t_imu_ns = 0
+        self.done = False
+        self.event: DkeEvent | None = None
+        self.ms = self.mass_model.evaluate(self.prop)
+        self._prop_sum_ms = sum(self.prop)
+        self.rhs.set_mass(self.ms)
+
+    def add_profile(self, *args):
+        """Add one actuator profile (see ProfileTimeline.add)."""
+        self.timeline.add(*args)
+
+    # ------------------------------------------------------------------ propagation
+    def propagate(self, t1_ns: int) -> DkeEvent | None:
+        """Integrate the state from the current time to t1_ns; returns a terminal event or None."""
+        if self.done or t1_ns <= self.t_ns:
+            return None
+        t0_ns = self.t_ns
+        rhs = self.rhs
+        self.ms = ms = self.mass_model.evaluate(self.prop)
+        self._prop_sum_ms = sum(self.prop)
+        rhs.set_mass(ms)
+        x = self.x
+        if self.sh is not None and not rhs.sh_stage:
+            hh = 0.5 * (t1_ns - t0_ns) * 1e-9
+            rhs.pert = self.sh.perturbation_I(t0_ns * 1e-9 + hh, x[0] + hh * x[3], x[1] + hh * x[4], x[2] + hh * x[5])
+        step = self.step_fn
+        nt = self.n_tanks
+        prop = self.prop
+        check_slosh = self.p.slosh.enabled and rhs.slosh_on
+        lim2 = self.p.slosh.amplitude_max_m ** 2
+        ev = None
+        for a_ns, b_ns, seg in self.timeline.pieces(t0_ns, t1_ns):
+            ta = a_ns * 1e-9
+            dur = (b_ns - a_ns) * 1e-9
+            if seg is None:
+                md_a = (0.0,) * nt
+                md_s = (0.0,) * nt
+            else:
+                sd = (seg.t1_ns - seg.t0_ns) * 1e-9
+                off = ta - seg.t0_ns * 1e-9
+                md_s = tuple((e - s) / sd for s, e in zip(seg.md0, seg.md1))
+                md_a = tuple(s + off * k for s, k in zip(seg.md0, md_s))
+            m_a = self._mass_now()
+            rhs.set_piece(ta, seg, m_a, sum(md_a), sum(md_s))
+            # exact depletion time on this piece
+            t_dep = None
+            k_dep = -1
+            for k in range(nt):
+                s_k = _depletion_time(prop[k], md_a[k], md_s[k], dur)
+                if s_k is not None and (t_dep is None or s_k < t_dep):
+                    t_dep, k_dep = s_k, k
+            t_end_piece = ta + (t_dep if t_dep is not None else dur)
+            n = max(1, -(-(b_ns - a_ns) // self.max_step_ns))
+            h = dur / n
+            t = ta
+            for i in range(n):
+                te = ta + (i + 1) * h
+                if te > t_end_piece:
+                    te = t_end_piece
+                hs = te - t
+                if hs <= 0.0:
+                    break
+                xn = step(rhs, t, x, hs)
+                _normalise(xn)
+                e = self._event_check(te, xn, check_slosh, lim2)
+                if e is not None:
+                    x0, tt = x, t
+                    fn = (lambda tau: self._event_value(e, tau, step(rhs, tt, x0, tau - tt), lim2))
+                    g0 = self._event_value(e, tt, x0, lim2)
+                    g1 = self._event_value(e, te, xn, lim2)
+                    if g0 > 0.0:
+                        tau, _ = illinois(fn, tt, te, g0, g1, tol=1e-9)
+                    else:
+                        tau = tt
+                    xn = step(rhs, tt, x0, tau - tt) if tau > tt else list(x0)
+                    _normalise(xn)
+                    self._draw(md_a, md_s, tau - ta)
+                    self.x = xn
+                    self.t_ns = int(round(tau * 1e9))
+                    return self._terminal(e, xn)
+                x, t = xn, te
+                if t >= t_end_piece and t_dep is not None:
+                    break
+            self._draw(md_a, md_s, t - ta)
+            if t_dep is not None:
+                prop[k_dep] = 0.0
+                self.x = x
+                self.t_ns = int(round((ta + t_dep) * 1e9))
+                return self._terminal("propellant_depleted", x, tank=k_dep)
+        self.x = x
+        self.t_ns = t1_ns
+        self.timeline.prune(t1_ns)
+        return ev
+
+    def _mass_now(self) -> float:
+        """Total mass [kg] now: the mass properties' total less the propellant drawn since."""
+        return self.ms.m_total - (self._prop_sum_ms - sum(self.prop))
+
+    def _draw(self, md_a, md_s, s):
+        prop = self.prop
+        for k in range(len(prop)):
+            if md_a[k] != 0.0 or md_s[k] != 0.0:
+                prop[k] -= s * (md_a[k] + 0.5 * s * md_s[k])
+                if prop[k] < 0.0:
+                    prop[k] = 0.0
+
+    def _event_check(self, t, x, check_slosh, lim2):
+        if self.feet and self._touch_value(t, x) <= 0.0:
+            return "touchdown"
+        if check_slosh:
+            for k in range(4):
+                i = I_SLOSH + 4 * k
+                if x[i] * x[i] + x[i + 1] * x[i + 1] > lim2:
+                    return "slosh_limit"
+        return None
+
+    def _event_value(self, kind, t, x, lim2):
+        if kind == "touchdown":
+            return self._touch_value(t, x)
+        amp = max(x[I_SLOSH + 4 * k] ** 2 + x[I_SLOSH + 4 * k + 1] ** 2 for k in range(4))
+        return math.sqrt(lim2) - math.sqrt(amp)
+
+    def _touch_value(self, t, x):
+        """Lowest foot height above the terrain [m]."""
+        r0, r1, r2 = x[0], x[1], x[2]
+        alt = self.terrain.altitude_I(t, r0, r1, r2, frames.OMEGA_MOON_RADPS)
+        if alt > self._foot_reach + 200.0:
+            return alt - self._foot_reach
+        C = _dcm(x[6], x[7], x[8], x[9])
+        best = math.inf
+        for fx, fy, fz in self.feet:
+            px = r0 + C[0] * fx + C[1] * fy + C[2] * fz
+            py = r1 + C[3] * fx + C[4] * fy + C[5] * fz
+            pz = r2 + C[6] * fx + C[7] * fy + C[8] * fz
+            h = self.terrain.altitude_I(t, px, py, pz, frames.OMEGA_MOON_RADPS)
+            if h < best:
+                best = h
+        return best
+
+    def _terminal(self, kind, x, tank=-1) -> DkeEvent:
+        self.done = True
+        tr = self.truth()
+        d = self.touchdown_state(tr)
+        d["t_s"] = self.t_ns * 1e-9
+        if kind == "touchdown":
+            lim = self.p.touchdown
+            tipped = False
+            if lim.tip_check:
+                J = np.array(tr["inertia_c_b_kgm2"]).reshape(3, 3)
+                h_com = tr["r_cb_b_m"][0] - self.x_foot_m
+                I_piv = float(max(J[1, 1], J[2, 2])) + tr["mass_kg"] * (self.r_foot_m ** 2 + h_com ** 2)
+                w = tr["omega_bi_b_radps"]
+                rate_t = math.hypot(w[1], w[2])
+                g_s = frames.MU_MOON_M3PS2 / self.terrain.r_ref_m ** 2
+                tipped = tip_over(tr["mass_kg"], I_piv, d["v_horizontal_mps"], rate_t,
+                                  math.radians(d["tilt_deg"]), self.r_foot_m, h_com, g_s)
+            outcome = classify(d["v_vertical_mps"], d["v_horizontal_mps"], d["tilt_deg"], d["rate_dps"], lim, tipped)
+        else:
+            outcome = kind
+            if tank >= 0:
+                d["tank"] = tank
+        d["outcome"] = outcome
+        self.event = DkeEvent(kind, self.t_ns, outcome, d)
+        return self.event
+
+    # ------------------------------------------------------------------ outputs
+    def truth(self) -> dict:
+        """Truth at the current time: a dict with the TruthState fields (plain floats/lists)."""
+        x = self.x
+        t = self.t_ns * 1e-9
+        site = self.site
+        th = frames.OMEGA_MOON_RADPS * t
+        c, s = math.cos(th), math.sin(th)
+        r0, r1, r2, v0, v1, v2 = x[0:6]
+        # I -> M
+        rm = (c * r0 + s * r1, -s * r0 + c * r1, r2)
+        vm0 = c * v0 + s * v1
+        vm1 = -s * v0 + c * v1
+        om = frames.OMEGA_MOON_RADPS
+        vm = (vm0 + om * rm[1], vm1 - om * rm[0], v2)
+        CML = site.C_ML
+        p = site.r_LM_M_m
+        dr = (rm[0] - p[0], rm[1] - p[1], rm[2] - p[2])
+        rL = [float(CML[0, i] * dr[0] + CML[1, i] * dr[1] + CML[2, i] * dr[2]) for i in range(3)]
+        vL = [float(CML[0, i] * vm[0] + CML[1, i] * vm[1] + CML[2, i] * vm[2]) for i in range(3)]
+        q_IB = x[6:10]
+        q_MI = (math.cos(0.5 * th), 0.0, 0.0, -math.sin(0.5 * th))
+        q_LM = (site.q_ML[0], -site.q_ML[1], -site.q_ML[2], -site.q_ML[3])
+        q_LB = _qmul(_qmul(q_LM, q_MI), q_IB)
+        if q_LB[0] < 0.0:
+            q_LB = tuple(-a for a in q_LB)
+        alt = self.terrain.altitude_I(t, r0, r1, r2, om)
+        ms = self.ms
+        m, cB, J = _system_props(ms, [(x[I_SLOSH + 4 * k], x[I_SLOSH + 4 * k + 1]) for k in range(len(ms.slosh_m1))],
+                                 self._mass_now())
+        der = self.rhs(t, x) if not self.done else self._last_der(t, x)
+        return {
+            "t_ns": self.t_ns,
+            "r_bi_i_m": [r0, r1, r2], "v_bi_i_mps": [v0, v1, v2], "q_ib": list(q_IB),
+            "omega_bi_b_radps": list(x[10:13]), "r_bl_l_m": rL, "v_bl_l_mps": vL, "q_lb": list(q_LB),
+            "altitude_m": alt, "mass_kg": m, "r_cb_b_m": list(cB), "inertia_c_b_kgm2": J,
+            "propellant_kg": list(self.prop),
+            "slosh_x_b_m": [v for k in range(4) for v in (0.0, x[I_SLOSH + 4 * k], x[I_SLOSH + 4 * k + 1])],
+            "specific_force_b_mps2": [der[32], der[33], der[34]],
+        }
+
+    def _last_der(self, t, x):
+        return self.rhs(t, x)
+
+    def take_imu(self):
+        """(dt_s, dtheta_B_rad, dv_B_mps) since the previous call; resets the accumulators."""
+        x = self.x
+        out = ((self.t_ns - self.t_imu_ns) * 1e-9, x[I_DTH:I_DTH + 3], x[I_DV:I_DV + 3])
+        for i in range(I_DTH, I_DV + 3):
+            x[i] = 0.0
+        self.t_imu_ns = self.t_ns
+        return out
+
+    def touchdown_state(self, tr: dict | None = None) -> dict:
+        """Touchdown figures of the current state: v_vertical_mps, v_horizontal_mps, tilt_deg, rate_dps, r_BL_L_m."""
+        tr = tr or self.truth()
+        vL = tr["v_bl_l_mps"]
+        q = tr["q_lb"]
+        w, x_, y_, z_ = q
+        c20 = 2.0 * (x_ * z_ - w * y_)   # (C_LB)[2, 0]: up component of +x_B
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, c20))))
+        om = tr["omega_bi_b_radps"]
+        return {
+            "v_vertical_mps": float(vL[2]),
+            "v_horizontal_mps": float(math.hypot(vL[0], vL[1])),
+            "tilt_deg": tilt,
+            "rate_dps": math.degrees(math.sqrt(om[0] ** 2 + om[1] ** 2 + om[2] ** 2)),
+            "r_BL_L_m": [float(a) for a in tr["r_bl_l_m"]],
+            "mass_kg": tr["mass_kg"],
+            "propellant_kg": [float(a) for a in tr["propellant_kg"]],
+        }
+
+
+# ---------------------------------------------------------------------- helpers
+def _depletion_time(m: float, md0: float, mds: float, dur: float):
+    """Smallest s in (0, dur] with md0 s + mds s^2 / 2 = m (mass drawn reaches m), or None."""
+    if md0 <= 0.0 and mds <= 0.0:
+        return None
+    drawn = dur * (md0 + 0.5 * dur * mds)
+    if drawn < m:
+        return None
+    if m <= 0.0:
+        return 0.0
+    if abs(mds) < 1e-15:
+        return m / md0
+    # 0.5 mds s^2 + md0 s - m = 0
+    disc = md0 * md0 + 2.0 * mds * m
+    if disc < 0.0:
+        return None
+    sq = math.sqrt(disc)
+    # numerically stable root
+    s = (2.0 * m) / (md0 + sq) if md0 + sq != 0.0 else (-md0 + sq) / mds
+    return s if 0.0 < s <= dur * (1.0 + 1e-12) else None
+
+
+def _normalise(x):
+    n = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+    if x[6] < 0.0:
+        n = -n
+    x[6] /= n
+    x[7] /= n
+    x[8] /= n
+    x[9] /= n
+
+
+def _dcm(w, x, y, z):
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+
+
+def _qmul(p, q):
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw)
+
+
+def _system_props(ms, slosh_yz, m_now):
+    """(mass, CoM in B, inertia about CoM row-major) with displaced slosh masses (floats)."""
+    m_r = m_now - sum(ms.slosh_m1)
+    cx, cy, cz = ms.c_rigid_B
+    J = list(ms.J_rigid)
+    m = m_r
+    sx, sy, sz = m_r * cx, m_r * cy, m_r * cz
+    pts = []
+    for m1, (rx, ry, rz), (dy, dz) in zip(ms.slosh_m1, ms.slosh_rest_B, slosh_yz):
+        if m1 <= 0.0:
+            continue
+        # remove the axial-participation term carried by the rigid inertia
+        ey, ez = ry - cy, rz - cz
+        J[4] -= m1 * ez * ez
+        J[8] -= m1 * ey * ey
+        J[5] += m1 * ey * ez
+        J[7] += m1 * ey * ez
+        p = (rx, ry + dy, rz + dz)
+        pts.append((m1, p))
+        sx += m1 * p[0]
+        sy += m1 * p[1]
+        sz += m1 * p[2]
+        m += m1
+    X, Y, Z = sx / m, sy / m, sz / m
+
+    def add(J, mm, d):
+        dx, dy, dz = d
+        dd = dx * dx + dy * dy + dz * dz
+        J[0] += mm * (dd - dx * dx)
+        J[1] -= mm * dx * dy
+        J[2] -= mm * dx * dz
+        J[3] -= mm * dy * dx
+        J[4] += mm * (dd - dy * dy)
+        J[5] -= mm * dy * dz
+        J[6] -= mm * dz * dx
+        J[7] -= mm * dz * dy
+        J[8] += mm * (dd - dz * dz)
+
+    add(J, m_r, (cx - X, cy - Y, cz - Z))
+    for m1, p in pts:
+        add(J, m1, (p[0] - X, p[1] - Y, p[2] - Z))
+    return m, (X, Y, Z), J
