@@ -44,7 +44,7 @@ def cmd_run(argv: list[str]) -> int:
         print(f"atlas: {out} already holds a run; choose another --out", file=sys.stderr)
         return 2
     os.makedirs(out, exist_ok=True)
-    progress = not args.quiet and sys.stderr.isatty()
+    progress = not args.quiet and (sys.stderr.isatty() or os.environ.get("ATLAS_PROGRESS") == "1")
     print(f"atlas: running {scen.name} ({args.mode}, seed {scen.seed}) -> {out}", file=sys.stderr)
     from atlas_sim.summary import render
     if args.mode == "composed":

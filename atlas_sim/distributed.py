@@ -261,13 +261,19 @@ class Launcher:
                 n_steps += 1
                 keys = [(s.module, index) for s in steps]
                 at = f"at step {index} (t = {t / 1e9:.6f} s)"
-                if not self._spin_until(ex, lambda: all(k in master.dones for k in keys), watchdog, at):
+                def step_over():
+                    got = [master.dones[k] for k in keys if k in master.dones]
+                    return len(got) == len(keys) or any(d.error for d in got)
+
+                if not self._spin_until(ex, step_over, watchdog, at):
                     late = [k[0] for k in keys if k not in master.dones]
                     raise RunAborted(f"node {', '.join(late)} did not finish step {index} (t = {t / 1e9:.6f} s) "
                                      f"within the {watchdog:g} s watchdog")
                 terminate = None
                 for k in keys:
-                    d = master.dones.pop(k)
+                    d = master.dones.pop(k, None)
+                    if d is None:
+                        continue
                     if d.error:
                         raise RunAborted(f"node {k[0]} failed at step {index} (t = {t / 1e9:.6f} s): {d.error}")
                     if d.terminate and terminate is None:

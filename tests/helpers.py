@@ -1,0 +1,38 @@
+"""Shared helpers of the framework tests."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FALLING = os.path.join(ROOT, "tests", "scenarios", "falling.yaml")
+
+
+def atlas(*args, timeout=300, **kw):
+    """Run the atlas CLI in a subprocess (the environment of ./atlas is inherited)."""
+    return subprocess.run([sys.executable, "-m", "atlas_sim.cli", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout, **kw)
+
+
+def summary(out_dir):
+    with open(os.path.join(out_dir, "summary.json")) as fh:
+        return json.load(fh)
+
+
+def write_scenario(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def falling_variant(tmp_path, name="variant.yaml", **dke_params):
+    """The falling scenario with other DKE params (e.g. a longer drop, an injected failure)."""
+    import yaml
+    with open(FALLING) as fh:
+        raw = yaml.safe_load(fh)
+    raw["modules"]["dke"]["params"].update(dke_params)
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(raw))
+    return str(p)
