@@ -38,35 +38,48 @@ def _as_float_array(x):
 
 
 def check_me(on, throttle, enabled, throttle_min: float, throttle_max: float):
-    """Reason the main-engine command is invalid, or None. Returns (reason, on, throttle)."""
+    """Check a main-engine command.
+
+    Returns
+    -------
+    (reason, on, throttle) : reason is None for a valid command, else a text and
+    (None, None). For a valid command: list of bool and float64 array (n,), the
+    throttle of an engine commanded off set to 0 and the others clipped to the range.
+    """
     n = len(enabled)
     try:
         on_l = [bool(v) for v in on]
-    except TypeError:
-        return "me_cmd: 'on' is not a sequence", None, None
-    thr = _as_float_array(throttle)
-    if thr is None:
-        return "me_cmd: 'throttle' is not a 1-D numeric sequence", None, None
+        thr_l = [float(v) for v in throttle]
+    except (TypeError, ValueError):
+        return "me_cmd: 'on' or 'throttle' is not a sequence of numbers", None, None
     if len(on_l) != n:
         return f"me_cmd: wrong length of 'on' ({len(on_l)}, expected {n})", None, None
-    if len(thr) != n:
-        return f"me_cmd: wrong length of 'throttle' ({len(thr)}, expected {n})", None, None
-    if not np.isfinite(thr).all():
-        bad = [i for i in range(n) if not math.isfinite(thr[i])]
-        return f"me_cmd: non-finite throttle for engine(s) {bad}", None, None
+    if len(thr_l) != n:
+        return f"me_cmd: wrong length of 'throttle' ({len(thr_l)}, expected {n})", None, None
+    lo, hi = throttle_min - TOL_THROTTLE, throttle_max + TOL_THROTTLE
+    out = [0.0] * n
     for i in range(n):
+        x = thr_l[i]
+        if not math.isfinite(x):
+            return f"me_cmd: non-finite throttle {x!r} for engine {i}", None, None
         if on_l[i]:
             if not enabled[i]:
                 return f"me_cmd: engine {i} is off-line and cannot be commanded on", None, None
-            if not (throttle_min - TOL_THROTTLE <= thr[i] <= throttle_max + TOL_THROTTLE):
-                return (f"me_cmd: throttle {thr[i]!r} of engine {i} out of range "
+            if not lo <= x <= hi:
+                return (f"me_cmd: throttle {x!r} of engine {i} out of range "
                         f"[{throttle_min}, {throttle_max}]"), None, None
-    thr = np.where(on_l, np.clip(thr, throttle_min, throttle_max), 0.0)
-    return None, on_l, thr
+            out[i] = min(max(x, throttle_min), throttle_max)
+    return None, on_l, np.array(out)
 
 
 def check_rcs(cycle_s, on_time_s, n_thrusters: int, period_s: float):
-    """Reason the RCS command is invalid, or None. Returns (reason, on_time_s)."""
+    """Check an RCS command.
+
+    Returns
+    -------
+    (reason, on_time_s) : reason None and the float64 array (n,) clipped to [0, P] for
+    a valid command, else a text and None.
+    """
     try:
         cyc = float(cycle_s)
     except (TypeError, ValueError):
@@ -78,17 +91,19 @@ def check_rcs(cycle_s, on_time_s, n_thrusters: int, period_s: float):
         return f"rcs_cmd: wrong length of 'on_time_s' ({len(t)}, expected {n_thrusters})", None
     if not math.isfinite(cyc):
         return f"rcs_cmd: non-finite cycle_s ({cyc!r})", None
+    if abs(cyc - period_s) > TOL_CYCLE_S:
+        return f"rcs_cmd: cycle_s {cyc!r} differs from the actuator period {period_s}", None
+    lo = float(t.min())          # NaN propagates through min/max: one test catches it
+    hi = float(t.max())
+    if lo >= -TOL_ON_TIME_S and hi <= cyc + TOL_ON_TIME_S:
+        if lo < 0.0 or hi > period_s:
+            t = np.clip(t, 0.0, period_s)
+        return None, t
     if not np.isfinite(t).all():
         bad = [i for i in range(n_thrusters) if not math.isfinite(t[i])]
         return f"rcs_cmd: non-finite on-time for thruster(s) {bad}", None
-    if abs(cyc - period_s) > TOL_CYCLE_S:
-        return f"rcs_cmd: cycle_s {cyc!r} differs from the actuator period {period_s}", None
-    lo = float(t.min())
-    hi = float(t.max())
-    if lo < -TOL_ON_TIME_S or hi > cyc + TOL_ON_TIME_S:
-        i = int(np.argmin(t)) if lo < -TOL_ON_TIME_S else int(np.argmax(t))
-        return f"rcs_cmd: on-time {t[i]!r} of thruster {i} out of range [0, {cyc}]", None
-    return None, np.clip(t, 0.0, period_s)
+    i = int(np.argmin(t)) if lo < -TOL_ON_TIME_S else int(np.argmax(t))
+    return f"rcs_cmd: on-time {t[i]!r} of thruster {i} out of range [0, {cyc}]", None
 
 
 @dataclass

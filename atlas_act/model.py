@@ -20,6 +20,7 @@ Pure numpy; no ROS import.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -55,6 +56,63 @@ class CycleOutput:
     main_depleted: bool
     rcs_depleted: bool
     nonfinite: bool = False      # a non-finite value was produced and replaced by zero (never expected)
+
+
+def _pieces_integral(b, ys, ye) -> float:
+    """Integral of one engine's linear pieces [fraction * s]."""
+    tot = 0.0
+    for k in range(len(ys)):
+        tot += (ys[k] + ye[k]) * (b[k + 1] - b[k])
+    return 0.5 * tot / NS
+
+
+def _merge_engines(t0_ns: int, P_ns: int, pieces, g_eng: np.ndarray, rcs):
+    """Sum of the engines' pieces (times their channel vectors) and the RCS profile on
+    the union of all boundaries, with one vectorised look-up for all engines.
+
+    The engines' boundaries are laid end to end on one axis (engine e shifted by
+    2 e P), with a dummy piece in each gap, so one searchsorted serves all of them.
+    """
+    n_e = len(pieces)
+    off = 2 * P_ns
+    rel, Bl, ysl, yel = [], [], [], []
+    for e, (b, ys, ye) in enumerate(pieces):
+        r = [x - t0_ns for x in b]
+        rel.extend(r)
+        Bl.extend([x + e * off for x in r])
+        ysl.extend(ys)
+        yel.extend(ye)
+        ysl.append(0.0)      # gap piece between engine e and e + 1
+        yel.append(0.0)
+    B = np.array(Bl, dtype=np.int64)
+    ysa = np.array(ysl)
+    yea = np.array(yel)
+    rb, rS, rE = rcs
+    rb_rel = rb - t0_ns
+    grid = np.array(sorted(set(rel).union(rb_rel.tolist())), dtype=np.int64)
+    left = grid[:-1]
+    right = grid[1:]
+    shifts = (np.arange(n_e, dtype=np.int64) * off)[:, None]
+    L = (left[None, :] + shifts).ravel()
+    R = (right[None, :] + shifts).ravel()
+    k = np.searchsorted(B, L, side="right") - 1
+    b0 = B[k]
+    h = (B[k + 1] - b0).astype(float)
+    ys_k = ysa[k]
+    d_k = yea[k] - ys_k
+    n = len(left)
+    Ys = (ys_k + d_k * ((L - b0) / h)).reshape(n_e, n)
+    Ye = (ys_k + d_k * ((R - b0) / h)).reshape(n_e, n)
+    S = Ys.T @ g_eng
+    E = Ye.T @ g_eng
+    if len(rb) == len(grid):
+        S += rS
+        E += rE
+    else:
+        j = np.searchsorted(rb_rel, left, side="right") - 1
+        S += rS[j]
+        E += rE[j]
+    return grid + t0_ns, S, E
 
 
 class ActuatorModel:
@@ -132,63 +190,85 @@ class ActuatorModel:
 
     # ----------------------------------------------------------------- cycle
     def update(self, t_ns: int) -> CycleOutput:
+        """Run one actuator cycle [t_ns, t_ns + P) with the commands in force."""
         t1 = t_ns + self.P
-        # main engines
-        parts = []
-        for i, e in enumerate(self.engines):
-            b, ys, ye = e.advance(t_ns, t1)
-            if len(ys) == 1 and ys[0] == 0.0 and ye[0] == 0.0:
-                continue
-            g = self.g_eng[i]
-            parts.append((np.asarray(b, dtype=np.int64), np.outer(ys, g), np.outer(ye, g)))
-        if parts:
-            main = pl.merge(parts)
-            main_left = self.tanks.main_total_kg
-            b, S, E, dep = pl.cut_at_mass(*main, col=6, mass_kg=main_left)
-            main = (b, S, E)
-            if dep:
+        P_s = self.P / NS
+        # ---- main engines: one linear piece over the cycle (steady state, decaying
+        # transient) or a merged multi-piece profile (events, ramps, fast transients)
+        pieces = [e.advance(t_ns, t1) for e in self.engines]
+        Ms = Me = None
+        if all(len(ys) == 1 for _, ys, _ in pieces):
+            Ms = np.array([p[1][0] for p in pieces]) @ self.g_eng      # (8,) at t0
+            Me = np.array([p[2][0] for p in pieces]) @ self.g_eng      # (8,) at t1
+            if 0.5 * (Ms[6] + Me[6]) * P_s > self.tanks.main_total_kg:
+                Ms = Me = None                          # runs dry in this cycle: cut below
+        main = None
+        if Ms is None:
+            m_need = sum(self.g_eng[i, 6] * _pieces_integral(b, ys, ye) for i, (b, ys, ye) in enumerate(pieces))
+            if m_need > self.tanks.main_total_kg:
+                # runs dry in this cycle (once per run): cut the main-engine profile
+                parts = [(np.asarray(b, dtype=np.int64), np.outer(ys, self.g_eng[i]), np.outer(ye, self.g_eng[i]))
+                         for i, (b, ys, ye) in enumerate(pieces)]
+                b, S, E, _ = pl.cut_at_mass(*pl.merge(parts), col=6, mass_kg=self.tanks.main_total_kg)
+                main = (b, S, E)
                 self.main_depleted = True
                 for e in self.engines:
                     e.flameout()
-        else:
-            main = pl.constant(t_ns, t1, np.zeros(8))
-        # RCS
+        # ---- RCS (constant segments; integrals straight from the on-times)
         if self.rcs_depleted:
             rcs = pl.constant(t_ns, t1, np.zeros(8))
             on_s = np.zeros(self.n_rcs)
+            rcs_int = np.zeros(8)
         else:
             rcs, on_s = self.rcs.step(t_ns, self.rcs_on_time_cmd_s)
-            if rcs[1][:, 7].any():
+            rcs_int = on_s @ self.rcs.GT                    # (8,) impulse, angular impulse, mass
+            if rcs_int[7] > self.tanks.rcs_kg:
                 b, S, E, dep = pl.cut_at_mass(*rcs, col=7, mass_kg=self.tanks.rcs_kg)
                 if dep:
                     self.rcs_depleted = True
                     rcs = (b, S, E)
-                    # realised on-time after the cut: count only the segments left
-                    h = np.diff(b) / NS
-                    on_s = np.minimum(on_s, float(h[S[:, 7] > 0].sum()))
-        grid, S, E = pl.merge([main, rcs])
-        # tanks: debit exactly the emitted flows (what DKE integrates)
+                    rcs_int = pl.integral(b, S, E)
+                    hb = (b[1:] - b[:-1]) / NS
+                    on_s = np.minimum(on_s, float(hb[S[:, 7] > 0].sum()))
+        # ---- total on one grid
+        if Ms is not None:
+            grid = rcs[0]
+            if len(grid) == 2:
+                S = rcs[1] + Ms
+                E = rcs[2] + Me
+            else:
+                dM = Me - Ms
+                S = rcs[1] + Ms + np.outer((grid[:-1] - t_ns) / self.P, dM)
+                E = rcs[2] + Ms + np.outer((grid[1:] - t_ns) / self.P, dM)
+            integ = 0.5 * P_s * (Ms + Me) + rcs_int
+        elif main is not None:
+            grid, S, E = pl.merge([main, rcs])
+            integ = pl.integral(grid, S, E)
+        else:
+            grid, S, E = _merge_engines(t_ns, self.P, pieces, self.g_eng, rcs)
+            integ = pl.integral(grid, S, E)
+        # ---- tanks: debit exactly the emitted flows (what DKE integrates)
         w = self.tanks.feed_weights()
-        h = np.diff(grid).astype(float) / NS
-        m_main, m_rcs = (0.5 * h) @ (S[:, 6:8] + E[:, 6:8])
-        self.tanks.draw(w * m_main, m_rcs)
-        mdot_S = np.hstack([S[:, 6:7] * w[None, :], S[:, 7:8]])
-        mdot_E = np.hstack([E[:, 6:7] * w[None, :], E[:, 7:8]])
-        impulse = (0.5 * h) @ (S[:, 0:3] + E[:, 0:3])
-        thrust = np.array([e.y * e.F_max for e in self.engines])
-        nonfinite = not (np.isfinite(S).all() and np.isfinite(E).all() and np.isfinite(thrust).all())
+        self.tanks.draw(w * integ[6], integ[7])
+        n = len(grid) - 1
+        mdot_S = np.empty((n, 5))
+        mdot_S[:, :4] = S[:, 6:7] * w
+        mdot_S[:, 4] = S[:, 7]
+        mdot_E = np.empty((n, 5))
+        mdot_E[:, :4] = E[:, 6:7] * w
+        mdot_E[:, 4] = E[:, 7]
+        thrust = [e.y * e.F_max for e in self.engines]
+        # a non-finite value anywhere in S or E makes its integral non-finite
+        nonfinite = not (math.isfinite(float(integ.sum())) and math.isfinite(sum(thrust)))
         if nonfinite:
-            S, E = np.nan_to_num(S, nan=0.0, posinf=0.0, neginf=0.0), np.nan_to_num(E, nan=0.0, posinf=0.0, neginf=0.0)
-            mdot_S = np.nan_to_num(mdot_S, nan=0.0, posinf=0.0, neginf=0.0)
-            mdot_E = np.nan_to_num(mdot_E, nan=0.0, posinf=0.0, neginf=0.0)
-            impulse = np.nan_to_num(impulse, nan=0.0, posinf=0.0, neginf=0.0)
-            thrust = np.nan_to_num(thrust, nan=0.0, posinf=0.0, neginf=0.0)
+            fix = lambda x: np.nan_to_num(np.asarray(x, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)  # noqa: E731
+            S, E, mdot_S, mdot_E, integ, thrust = map(fix, (S, E, mdot_S, mdot_E, integ, thrust))
         return CycleOutput(
             t_ns=grid, force_start_B_N=S[:, 0:3], force_end_B_N=E[:, 0:3],
             torque_start_B_Nm=S[:, 3:6], torque_end_B_Nm=E[:, 3:6],
             mdot_start_kgps=mdot_S, mdot_end_kgps=mdot_E,
-            thrust_me_N=thrust, me_on=[e.is_on for e in self.engines],
-            rcs_on_time_s=on_s, impulse_B_Ns=impulse,
+            thrust_me_N=np.array(thrust), me_on=[e.is_on for e in self.engines],
+            rcs_on_time_s=on_s, impulse_B_Ns=integ[0:3],
             main_depleted=self.main_depleted, rcs_depleted=self.rcs_depleted, nonfinite=nonfinite)
 
     def gauge(self):

@@ -20,6 +20,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 from atlas_msgs.msg import ActuatorProfile, ActuatorTelemetry, Event, PropellantGauging
+from builtin_interfaces.msg import Time
+from std_msgs.msg import Header
 
 from atlas_act.command import CommandGate, Fault
 from atlas_act.model import R_REF_B_M, ActuatorModel
@@ -49,6 +51,72 @@ def _q(a: np.ndarray) -> array.array:
     return out
 
 
+def _fast(cls, **fields):
+    """Build message ``cls`` by filling its slots directly.
+
+    The generated rosidl constructors evaluate every default (building throw-away
+    headers and arrays) and cost ~10 us per message; here every field is given with its
+    final type (array.array for sequences, float64 numpy arrays for fixed arrays), so
+    the slots are set as they would be. ``_fast_ok`` checks once, against the normal
+    constructor, that this gives an equal message; if not, the constructor is used.
+    """
+    if not _FAST_OK.get(cls, False):
+        return cls(**fields)
+    m = cls.__new__(cls)
+    m._check_fields = False
+    for k, v in fields.items():
+        setattr(m, "_" + k, v)
+    return m
+
+
+_FAST_OK: dict = {}
+
+
+def _stamp(t_ns: int):
+    t_ns = int(t_ns)
+    if not (_FAST_OK.get(Time, False) and _FAST_OK.get(Header, False)):
+        return msgutil.header(t_ns)
+    st = Time.__new__(Time)
+    st._check_fields = False
+    st._sec = t_ns // 1_000_000_000
+    st._nanosec = t_ns % 1_000_000_000
+    h = Header.__new__(Header)
+    h._check_fields = False
+    h._stamp = st
+    h._frame_id = ""
+    return h
+
+
+def _fast_ok(cls, sample: dict) -> bool:
+    """True if direct slot filling gives the same message as the constructor."""
+    slots = set(getattr(cls, "__slots__", ()))
+    if slots != {"_" + k for k in sample} | {"_check_fields"}:
+        return False
+    _FAST_OK[cls] = True
+    try:
+        ok = _fast(cls, **sample) == cls(**sample)
+    except Exception:
+        ok = False
+    _FAST_OK[cls] = ok
+    return ok
+
+
+def _self_check_fast_messages() -> None:
+    if _FAST_OK:
+        return
+    _fast_ok(Time, {"sec": 1, "nanosec": 2})
+    _fast_ok(Header, {"stamp": Time(sec=1, nanosec=2), "frame_id": ""})
+    _fast_ok(ActuatorProfile, dict(
+        header=Header(stamp=Time(sec=1, nanosec=2)), t_ns=_q(np.array([0, 5])), force_start_b_n=_d(np.ones(3)),
+        force_end_b_n=_d(np.ones(3)), torque_start_b_nm=_d(np.ones(3)), torque_end_b_nm=_d(np.ones(3)),
+        r_ref_b_m=np.zeros(3), n_tanks=5, mdot_start_kgps=_d(np.ones(5)), mdot_end_kgps=_d(np.ones(5))))
+    _fast_ok(ActuatorTelemetry, dict(
+        header=Header(stamp=Time(sec=1, nanosec=2)), thrust_me_n=np.ones(3), me_on=[True, False, True],
+        rcs_on_time_s=np.ones(24), impulse_b_ns=np.ones(3), fault_count=3, fault="x"))
+    _fast_ok(PropellantGauging, dict(header=Header(stamp=Time(sec=1, nanosec=2)), propellant_kg=_d(np.ones(5)),
+                                     total_kg=5.0, sigma_kg=1.0))
+
+
 class ActModule(Module):
     """Main engines and RCS of the lander (role "act")."""
 
@@ -68,6 +136,7 @@ class ActModule(Module):
                                 pe.throttle_max, self.model.n_rcs, ctx.period_ns / 1e9)
         self.last_fault = ""
         self.n_tanks = ctx.vehicle.n_tanks
+        _self_check_fast_messages()
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
@@ -114,8 +183,8 @@ class ActModule(Module):
 
     # ------------------------------------------------------------------ conversion
     def _profile(self, t_ns: int, out) -> ActuatorProfile:
-        return ActuatorProfile(
-            header=msgutil.header(t_ns, "B"),
+        return _fast(
+            ActuatorProfile, header=_stamp(t_ns),
             t_ns=_q(out.t_ns),
             force_start_b_n=_d(out.force_start_B_N), force_end_b_n=_d(out.force_end_B_N),
             torque_start_b_nm=_d(out.torque_start_B_Nm), torque_end_b_nm=_d(out.torque_end_B_Nm),
@@ -124,18 +193,18 @@ class ActModule(Module):
             mdot_start_kgps=_d(out.mdot_start_kgps), mdot_end_kgps=_d(out.mdot_end_kgps))
 
     def _telemetry(self, t_ns: int, out, fault_text: str) -> ActuatorTelemetry:
-        return ActuatorTelemetry(
-            header=msgutil.header(t_ns, "B"),
-            thrust_me_n=np.asarray(out.thrust_me_N, dtype=np.float64),
+        return _fast(
+            ActuatorTelemetry, header=_stamp(t_ns),
+            thrust_me_n=np.array(out.thrust_me_N, dtype=np.float64),
             me_on=[bool(x) for x in out.me_on],
-            rcs_on_time_s=np.asarray(out.rcs_on_time_s, dtype=np.float64),
-            impulse_b_ns=np.asarray(out.impulse_B_Ns, dtype=np.float64),
+            rcs_on_time_s=np.array(out.rcs_on_time_s, dtype=np.float64),
+            impulse_b_ns=np.array(out.impulse_B_Ns, dtype=np.float64),
             fault_count=int(self.gate.fault_count),
             fault=fault_text)
 
     def _gauging(self, t_ns: int) -> PropellantGauging:
         per_tank, total, sigma = self.model.gauge()
-        return PropellantGauging(header=msgutil.header(t_ns), propellant_kg=_d(per_tank),
+        return _fast(PropellantGauging, header=_stamp(t_ns), propellant_kg=_d(per_tank),
                                  total_kg=float(total), sigma_kg=float(sigma))
 
     def _event(self, t_ns: int, f: Fault) -> Event:

@@ -59,6 +59,8 @@ class Rcs:
         self.dc = int(round(p.close_delay_s * NS))
         self.pwm = p.modulation == "pwm"
         self.carry_on = p.carry_subminimum
+        self.t_fire_ns = max(self.t_min_ns, 1)
+        self.zero8 = np.zeros((1, self.G.shape[0]))
         self.reset()
 
     def reset(self) -> None:
@@ -66,16 +68,17 @@ class Rcs:
         self.open_until = np.zeros(self.n, dtype=np.int64)    # PWM: pending falling edge (abs ns)
         self.cont = np.zeros(self.n, dtype=bool)              # command held through the last cycle end
         self.spill_ns = np.zeros(self.n, dtype=np.int64)      # PAM: impulse carried as on-time
-        self.active = False                                   # anything pending from the last cycle
+        self.active = False                                   # a tail runs into the coming cycle
+        self.cont_any = False                                 # any thruster held through the last cycle end
 
     def quantise(self, on_time_s: np.ndarray) -> np.ndarray:
         """Delivered command on-times [ns] (int64, shape (n,)) from the commanded ones [s]."""
         req = np.rint(np.asarray(on_time_s, dtype=float) * NS).astype(np.int64)
-        np.clip(req, 0, self.P, out=req)
         req += self.carry_ns
-        fire = req >= max(self.t_min_ns, 1)
+        fire = req >= self.t_fire_ns
         tau = np.where(fire, np.minimum(req, self.P), 0)
-        self.carry_ns = np.where(fire, 0, req) if self.carry_on else np.zeros(self.n, dtype=np.int64)
+        if self.carry_on:
+            self.carry_ns = np.where(fire, 0, req)
         return tau
 
     def step(self, t0_ns: int, on_time_s: np.ndarray):
@@ -99,16 +102,51 @@ class Rcs:
         deliver = np.minimum(eff, self.P)
         self.spill_ns = eff - deliver
         self.cont = tau >= self.P
-        v = self.GT.T @ (deliver / self.P)
+        v = (deliver / self.P) @ self.GT
         v = v[None, :]
-        return (np.array([t0, t1], dtype=np.int64), v, v.copy()), deliver / NS
+        return (np.array([t0, t1], dtype=np.int64), v, v), deliver / NS
 
     def _pwm(self, t0, t1, tau):
         fire = tau > 0
-        if not fire.any() and not self.active:
-            self.cont[:] = False
-            z = np.zeros((1, self.G.shape[0]))
-            return (np.array([t0, t1], dtype=np.int64), z, z.copy()), np.zeros(self.n)
+        if not self.active and not self.cont_any:
+            return self._pwm_fresh(t0, t1, tau, fire)
+        return self._pwm_general(t0, t1, tau, fire)
+
+    def _pwm_fresh(self, t0, t1, tau, fire):
+        """No tail and no held pulse from the last cycle: every rise is at t0 + open delay."""
+        idx = np.flatnonzero(fire)
+        k = idx.size
+        if k == 0:
+            return (np.array([t0, t1], dtype=np.int64), self.zero8, self.zero8), np.zeros(self.n)
+        r = t0 + self.do
+        f_abs = np.maximum(tau[idx] + (t0 + self.dc), r)
+        order = np.argsort(f_abs, kind="stable")
+        fs = f_abs[order]
+        b = np.empty(k + 3, dtype=np.int64)
+        b[0] = t0
+        b[1] = r
+        np.minimum(fs, t1, out=b[2:-1])
+        b[-1] = t1
+        # segment j+1 = [b[j+1], b[j+2]): the thrusters that fall at or after b[j+2] are open
+        v = np.zeros((k + 2, self.G.shape[0]))
+        np.cumsum(self.GT[idx[order]][::-1], axis=0, out=v[k:0:-1])
+        keep = b[1:] > b[:-1]
+        if not keep.all():
+            b = np.concatenate((b[:1], b[1:][keep]))
+            v = v[keep]
+        on_ns = np.zeros(self.n)
+        on_ns[idx] = np.minimum(f_abs, t1) - r
+        last = int(fs[-1])
+        if last >= t0 + self.P + self.dc:          # some pulse held through the cycle end
+            self.cont = tau >= self.P
+            self.cont_any = True
+        if last > t1:                              # a tail runs into the next cycle
+            self.open_until = np.zeros(self.n, dtype=np.int64)
+            self.open_until[idx] = f_abs
+            self.active = True
+        return (b, v, v), on_ns / NS
+
+    def _pwm_general(self, t0, t1, tau, fire):
         # tail of the previous pulse: [t0, se)
         se = np.minimum(np.maximum(self.open_until, t0), t1)
         # this cycle's pulse: [r2, f2_abs)
@@ -124,6 +162,7 @@ class Rcs:
         f2 = np.minimum(f2_abs, t1)
         self.open_until = np.where(fire, f2_abs, 0)
         self.cont = tau >= self.P
+        self.cont_any = bool(self.cont.any())
         self.active = bool((self.open_until > t1).any())
         edges = np.unique(np.concatenate(([t0, t1], se, r2, f2)))
         left = edges[:-1, None]

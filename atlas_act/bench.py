@@ -1,0 +1,62 @@
+"""Benchmark of the ACT module: microseconds per 0.25 s step, PWM and PAM.
+
+``bench()`` runs the adapter (validation, model, message building) over 3600 steps
+(a 900 s descent) with representative commands: three engines on, a throttle change
+every 10 s, 2 engines from 600 s, and fresh RCS on-times every cycle (a third of the
+thrusters firing, some below the minimum impulse bit). Used by ``./atlas bench``.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+N_STEPS = 3600
+PERIOD_NS = 250_000_000
+
+
+def _context():
+    from atlas_sim.module import RunContext
+    return RunContext(name="act", seed=7, period_ns=PERIOD_NS, offset_ns=0,
+                      output_period_ns={"/atlas/act/profile": PERIOD_NS, "/atlas/act/telemetry": PERIOD_NS,
+                                        "/atlas/act/gauging": 4 * PERIOD_NS},
+                      site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+
+
+def _commands(n: int, seed: int = 3):
+    from atlas_msgs.msg import MainEngineCommand, RcsCommand
+    rng = np.random.default_rng(seed)
+    me, rcs = [], []
+    for k in range(n):
+        t_s = k * PERIOD_NS / 1e9
+        thr = 1.0 if t_s < 300 else 0.6 + 0.3 * ((k // 40) % 2)
+        on = [True, True, t_s < 600]
+        me.append(MainEngineCommand(on=on, throttle=np.array([thr, thr, thr if on[2] else 0.0])))
+        u = np.where(rng.random(24) < 0.33, rng.uniform(0.0, 0.12, 24), 0.0)
+        rcs.append(RcsCommand(cycle_s=0.25, on_time_s=u))
+    return me, rcs
+
+
+def run(modulation: str, n: int = N_STEPS) -> float:
+    """Mean wall time per ACT step [us] with the given RCS modulation."""
+    from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
+    mod = ActModule({"rcs": {"modulation": modulation}}, _context())
+    me, rcs = _commands(n)
+    base = frozenset([PROFILE_TOPIC, TELEMETRY_TOPIC])
+    with_g = base | {GAUGING_TOPIC}
+    t0 = time.perf_counter()
+    for k in range(n):
+        mod.step(k * PERIOD_NS, {ME_CMD_TOPIC: [me[k]], RCS_CMD_TOPIC: [rcs[k]]}, with_g if k % 4 == 0 else base)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def bench() -> dict:
+    """Figures: us per step (PWM, PAM) and the 900 s run total [s]."""
+    pwm = run("pwm")
+    pam = run("pam")
+    return {"act_step_pwm_us": round(pwm, 1), "act_step_pam_us": round(pam, 1),
+            "act_900s_run_pwm_s": round(pwm * N_STEPS / 1e6, 4), "act_900s_run_pam_s": round(pam * N_STEPS / 1e6, 4)}
+
+
+if __name__ == "__main__":
+    print(bench())
