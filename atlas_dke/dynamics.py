@@ -15,10 +15,11 @@ Model (REFERENCE.md, Dodge 2000; explicit coupling)
     rides axially with the tank). Rigid: f_r = (F + sum F_k) / m_r; about c_r,
     J_r w' = tau_ref + (r_ref - c_r) x F + sum d_k x F_k + tau_gg - w x J_r w. Mode:
     x'' = -P_yz [f_r + w' x d + w x (w x d) + 2 w x x'] - omega^2 x - 2 zeta omega x'.
-    Body origin: a_O = g(r_O) + C_IB (f_r - w' x c_r - w x (w x c_r)); quaternion q' = q (x) [0, w] / 2.
+    Body origin: a_O = g(r_O + C_IB c_r) + C_IB (f_r - w' x c_r - w x (w x c_r)) (gravity at the rigid
+    CoM); quaternion q' = q (x) [0, w] / 2.
 Limitations
     Mass properties held over a piece (pieces are <= one DKE step; the total mass is exact);
-    no jet damping or I' w term; gravity at the body origin for the translation.
+    no jet damping or I' w term; gravity of the slosh masses taken at the rigid CoM.
 """
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ class Rhs:
         self.k_j2 = -1.5 * J2_MOON * mu * R_MOON_REF_M * R_MOON_REF_M
         self.gg = gg_torque
         self.zeta = zeta
-        self.pert = (0.0, 0.0, 0.0)      # held harmonic perturbation, I [m/s^2]
+        self.pert = (0.0,) * 6           # harmonic perturbation at pert_t and its rate, I [m/s^2, m/s^3]
+        self.pert_t = 0.0
         self.slosh_on = True
         self.set_mass(None)
         self.set_piece(0.0, None, 1.0, 0.0, 0.0)
@@ -129,25 +131,6 @@ class Rhs:
                 Ty += dz * fx - px * fz
                 Tz += px * fy - dy * fx
                 mode_w.append((w2, c2))
-        # gravity at the body origin, I
-        rsq = r0 * r0 + r1 * r1 + r2 * r2
-        rn = math.sqrt(rsq)
-        kpm = -self.mu / (rsq * rn)
-        gx, gy, gz = kpm * r0, kpm * r1, kpm * r2
-        if self.use_j2:
-            kj = self.k_j2 / (rsq * rsq * rn)
-            zz = 5.0 * r2 * r2 / rsq
-            gx += kj * r0 * (1.0 - zz)
-            gy += kj * r1 * (1.0 - zz)
-            gz += kj * r2 * (3.0 - zz)
-        elif self.sh_field is not None:
-            if self.sh_stage:
-                px_, py_, pz_ = self.sh_field.perturbation_I(t, r0, r1, r2)
-            else:
-                px_, py_, pz_ = self.pert
-            gx += px_
-            gy += py_
-            gz += pz_
         # attitude matrix C_IB
         xx, yy, zz2 = qx * qx, qy * qy, qz * qz
         xy, xz, yz = qx * qy, qx * qz, qy * qz
@@ -161,12 +144,38 @@ class Rhs:
         c20 = 2.0 * (xz - wyq)
         c21 = 2.0 * (yz + wxq)
         c22 = 1.0 - 2.0 * (xx + yy)
+        # gravity at the rigid CoM r_O + C_IB c_r, I
+        R0 = r0 + c00 * cx + c01 * cy + c02 * cz
+        R1 = r1 + c10 * cx + c11 * cy + c12 * cz
+        R2 = r2 + c20 * cx + c21 * cy + c22 * cz
+        rsq = R0 * R0 + R1 * R1 + R2 * R2
+        rn = math.sqrt(rsq)
+        kpm = -self.mu / (rsq * rn)
+        gx, gy, gz = kpm * R0, kpm * R1, kpm * R2
+        if self.use_j2:
+            kj = self.k_j2 / (rsq * rsq * rn)
+            zz = 5.0 * R2 * R2 / rsq
+            gx += kj * R0 * (1.0 - zz)
+            gy += kj * R1 * (1.0 - zz)
+            gz += kj * R2 * (3.0 - zz)
+        elif self.sh_field is not None:
+            if self.sh_stage:
+                px_, py_, pz_ = self.sh_field.perturbation_I(t, R0, R1, R2)
+            else:
+                p_ = self.pert
+                s_ = t - self.pert_t
+                px_ = p_[0] + s_ * p_[3]
+                py_ = p_[1] + s_ * p_[4]
+                pz_ = p_[2] + s_ * p_[5]
+            gx += px_
+            gy += py_
+            gz += pz_
         J = self.J
         if self.gg:
-            # CoM position in B: C_BI r + c
-            bx = c00 * r0 + c10 * r1 + c20 * r2 + cx
-            by = c01 * r0 + c11 * r1 + c21 * r2 + cy
-            bz = c02 * r0 + c12 * r1 + c22 * r2 + cz
+            # CoM position in B: C_BI R
+            bx = c00 * R0 + c10 * R1 + c20 * R2
+            by = c01 * R0 + c11 * R1 + c21 * R2
+            bz = c02 * R0 + c12 * R1 + c22 * R2
             kg = 3.0 * self.mu / (rsq * rsq * rn)
             jx = J[0] * bx + J[1] * by + J[2] * bz
             jy = J[3] * bx + J[4] * by + J[5] * bz

@@ -9,8 +9,8 @@ Purpose
 Assumptions
     See dynamics.py (equations), massprops.py (mass properties, held over one DKE step; the
     total mass is exact in time), gravity.py, terrain.py, events.py. The spherical-harmonic
-    part of the field (degrees >= 2) is evaluated once per DKE step at the predicted midpoint
-    when ``gravity.sh_eval`` is "step" (the central term is evaluated at every stage).
+    part of the field (degrees >= 2) is evaluated at the CoM and at its prediction ahead
+    every ``gravity.sh_update_s`` and interpolated (the central term at every stage).
     Propellant depletion is located exactly (the drawn mass is quadratic in time on a piece);
     touchdown and the slosh limit by Illinois root finding on re-integrated partial steps.
 Limitations
@@ -77,7 +77,9 @@ class DkeModel:
             table = gravity.load_table(g.table or gravity.DEFAULT_TABLE)
             sh = gravity.SphericalHarmonicField(table, g.degree)
         self.sh = sh
-        self.rhs = Rhs(g.model, sh, g.sh_eval, g.gravity_gradient_torque, self.p.slosh.damping_ratio)
+        self.rhs = Rhs(g.model, sh, "stage" if g.sh_update_s == 0.0 else "step", g.gravity_gradient_torque,
+                       self.p.slosh.damping_ratio)
+        self.sh_update_ns = int(round(g.sh_update_s * 1e9))
         self.step_fn = STEPPERS[self.p.integrator.method]
         self.max_step_ns = max(1, int(round(self.p.integrator.max_step_s * 1e9)))
         self.n_tanks = self.vehicle.n_tanks
@@ -125,6 +127,7 @@ class DkeModel:
         self.prop0 = list(prop)
         self.t_ns = 0
         self.t_imu_ns = 0
+        self._sh_next_ns = 0
         self.done = False
         self.event: DkeEvent | None = None
         self.ms = self.mass_model.evaluate(self.prop)
@@ -146,9 +149,8 @@ class DkeModel:
         self._prop_sum_ms = sum(self.prop)
         rhs.set_mass(ms)
         x = self.x
-        if self.sh is not None and not rhs.sh_stage:
-            hh = 0.5 * (t1_ns - t0_ns) * 1e-9
-            rhs.pert = self.sh.perturbation_I(t0_ns * 1e-9 + hh, x[0] + hh * x[3], x[1] + hh * x[4], x[2] + hh * x[5])
+        if self.sh is not None and not rhs.sh_stage and t0_ns >= self._sh_next_ns:
+            self._update_sh(t0_ns, x)
         step = self.step_fn
         nt = self.n_tanks
         prop = self.prop
@@ -217,6 +219,19 @@ class DkeModel:
         self.t_ns = t1_ns
         self.timeline.prune(t1_ns)
         return ev
+
+    def _update_sh(self, t_ns: int, x):
+        """Harmonic perturbation at the CoM now and at its straight-line prediction ahead."""
+        t = t_ns * 1e-9
+        C = _dcm(x[6], x[7], x[8], x[9])
+        c = self.ms.c_rigid_B
+        R = [x[i] + C[3 * i] * c[0] + C[3 * i + 1] * c[1] + C[3 * i + 2] * c[2] for i in range(3)]
+        d = self.sh_update_ns * 1e-9
+        a0 = self.sh.perturbation_I(t, *R)
+        a1 = self.sh.perturbation_I(t + d, R[0] + d * x[3], R[1] + d * x[4], R[2] + d * x[5])
+        self.rhs.pert = (*a0, *((b - a) / d for a, b in zip(a0, a1)))
+        self.rhs.pert_t = t
+        self._sh_next_ns = t_ns + self.sh_update_ns
 
     def _mass_now(self) -> float:
         """Total mass [kg] now: the mass properties' total less the propellant drawn since."""
@@ -332,6 +347,14 @@ class DkeModel:
 
     def _last_der(self, t, x):
         return self.rhs(t, x)
+
+    def com_state(self):
+        """(r_CI_I_m, v_CI_I_mps) of the rigid-part centre of mass (numpy arrays)."""
+        x = self.x
+        C = np.array(_dcm(x[6], x[7], x[8], x[9])).reshape(3, 3)
+        c = np.array(self.ms.c_rigid_B)
+        w = np.array(x[10:13])
+        return np.array(x[0:3]) + C @ c, np.array(x[3:6]) + C @ np.cross(w, c)
 
     def take_imu(self):
         """(dt_s, dtheta_B_rad, dv_B_mps) since the previous call; resets the accumulators."""

@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 
 GRAVITY_MODELS = ("point_mass", "j2", "sh")
 INTEGRATORS = ("rk4", "dp5")
-SH_EVAL = ("step", "stage")
 
 
 @dataclass(frozen=True)
@@ -18,15 +17,16 @@ class GravityParams:
     model: str = "sh"                # point_mass | j2 | sh
     degree: int = 8                  # sh: truncation degree (2..20 with the shipped table)
     table: str = ""                  # sh: coefficient CSV; "" = data/grgm1200a_sha_deg20.csv
-    sh_eval: str = "step"            # sh: "step" = harmonics (n >= 2) once per DKE step at its
-                                     #     predicted midpoint, held over the stages; "stage" = every stage
+    sh_update_s: float = 1.0         # sh: the harmonics (n >= 2) are evaluated every sh_update_s at the
+                                     #     CoM and at its straight-line prediction sh_update_s ahead, and
+                                     #     interpolated linearly in time; 0 = at every integrator stage
     gravity_gradient_torque: bool = True
 
     def __post_init__(self):
         if self.model not in GRAVITY_MODELS:
             raise ValueError(f"model: {self.model!r} not one of {GRAVITY_MODELS}")
-        if self.sh_eval not in SH_EVAL:
-            raise ValueError(f"sh_eval: {self.sh_eval!r} not one of {SH_EVAL}")
+        if self.sh_update_s < 0.0:
+            raise ValueError("sh_update_s: must be >= 0")
         if self.model == "sh" and not 2 <= self.degree <= 60:
             raise ValueError(f"degree: {self.degree} outside 2..60")
 

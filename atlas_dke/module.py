@@ -1,0 +1,82 @@
+"""The atlas_dke adapter: actuator profiles in; truth, ideal IMU increments and terminal events out.
+
+``DkeModule.step(t)``: add the profiles that became due, propagate the model from the
+previous instant to t (nothing at t = 0), then publish the truth at t (holding the event
+state if a terminal event was found inside the step) and, when due, the ideal IMU
+increments since the previous ImuIdeal. On a terminal event: an atlas_msgs/Event and
+``StepResult(terminate=True, outcome=...)``. No math here: conversion only.
+"""
+from __future__ import annotations
+
+import array
+import json
+from typing import Any, Mapping, Sequence
+
+from atlas_msgs.msg import Event, ImuIdeal, TruthState
+from atlas_sim.config import build
+from atlas_sim.module import Module, RunContext, StepResult
+from atlas_sim.msgutil import header
+
+from atlas_dke.model import DkeModel
+from atlas_dke.params import DkeParams
+
+PROFILE_TOPIC = "/atlas/act/profile"
+TRUTH_TOPIC = "/atlas/dke/truth"
+IMU_TOPIC = "/atlas/dke/imu_ideal"
+
+
+def _d(seq) -> array.array:
+    return array.array("d", seq)
+
+
+class DkeModule(Module):
+    """Dynamics, kinematics and environment: the truth (role "dke")."""
+
+    role = "dke"
+
+    def __init__(self, params: Mapping[str, Any], ctx: RunContext):
+        super().__init__(params, ctx)
+        self.p = build(DkeParams, params, f"modules.{ctx.name}.params")
+        self.model = DkeModel(self.p, ctx.vehicle, ctx.site or None, ctx.mission)
+        self._event_sent = False
+
+    def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
+        m = self.model
+        for msg in inbox.get(PROFILE_TOPIC, ()) or ():
+            m.add_profile(msg.t_ns, msg.force_start_b_n, msg.force_end_b_n, msg.torque_start_b_nm,
+                          msg.torque_end_b_nm, msg.r_ref_b_m, msg.n_tanks, msg.mdot_start_kgps, msg.mdot_end_kgps)
+        ev = m.propagate(t_ns) if t_ns > m.t_ns else None
+        res = StepResult()
+        if TRUTH_TOPIC in due:
+            res.messages[TRUTH_TOPIC] = self._truth(t_ns, m.truth())
+        if IMU_TOPIC in due:
+            dt, dth, dv = m.take_imu()
+            res.messages[IMU_TOPIC] = ImuIdeal(header=header(t_ns, "B"), dt_s=float(dt),
+                                               dtheta_b_rad=list(dth), dv_b_mps=list(dv))
+        if m.event is not None and not self._event_sent:
+            e = m.event
+            self._event_sent = True
+            res.events.append(Event(header=header(e.t_ns), source="dke", kind=e.kind,
+                                    detail_json=json.dumps(e.detail, sort_keys=True)))
+            res.terminate = True
+            res.outcome = e.outcome
+        return res
+
+    @staticmethod
+    def _truth(t_ns: int, tr: dict) -> TruthState:
+        return TruthState(
+            header=header(t_ns, "I"),
+            r_bi_i_m=tr["r_bi_i_m"], v_bi_i_mps=tr["v_bi_i_mps"], q_ib=tr["q_ib"],
+            omega_bi_b_radps=tr["omega_bi_b_radps"], r_bl_l_m=tr["r_bl_l_m"], v_bl_l_mps=tr["v_bl_l_mps"],
+            q_lb=tr["q_lb"], altitude_m=float(tr["altitude_m"]), mass_kg=float(tr["mass_kg"]),
+            r_cb_b_m=tr["r_cb_b_m"], inertia_c_b_kgm2=tr["inertia_c_b_kgm2"],
+            propellant_kg=_d(tr["propellant_kg"]), slosh_x_b_m=_d(tr["slosh_x_b_m"]),
+            specific_force_b_mps2=tr["specific_force_b_mps2"])
+
+    def summary(self) -> dict:
+        """Figures for the run summary."""
+        m = self.model
+        out = {"dke_t_end_s": m.t_ns * 1e-9, "dke_propellant_kg": list(m.prop)}
+        if m.event is not None:
+            out["dke_event"] = {"kind": m.event.kind, "outcome": m.event.outcome, **m.event.detail}
+        return out
