@@ -59,9 +59,10 @@ def cap_height(volume_m3: float, radius_m: float) -> float:
         return 0.0
     if volume_m3 >= vmax:
         return 2.0 * R
-    # closed form: with V/Vmax = u, h = R (1 - 2 cos((acos(1 - 2u) + 4 pi) / 3)) (Cardano)
+    # closed form (trigonometric cubic): with u = V/Vmax and h = R (1 - y), y^3 - 3y + 2 - 4u = 0,
+    # the root in [-1, 1] is y = 2 cos((2 pi - acos(2u - 1)) / 3)
     u = volume_m3 / vmax
-    return R * (1.0 - 2.0 * math.cos((math.acos(1.0 - 2.0 * u) + 4.0 * math.pi) / 3.0))
+    return R * (1.0 - 2.0 * math.cos((2.0 * math.pi - math.acos(2.0 * u - 1.0)) / 3.0))
 
 
 def cap_centroid_offset(h: float, radius_m: float) -> float:
