@@ -18,9 +18,10 @@ Model
       tail that runs past the cycle end is delivered at the start of the next cycle.
       Equal edges are merged; each segment is constant.
     - PAM: the same pulse impulse as an equivalent average thrust over the cycle,
-      F tau_eff / P, with tau_eff = tau + (close - open) for a new pulse, capped at the
-      cycle and the excess carried into the next cycle. Over a run PWM and PAM deliver
-      the same impulse; PAM has no edges (one segment).
+      F tau_eff / P, with tau_eff = tau + (close - open) for a new pulse (less the overlap
+      with the previous pulse's tail that PWM would merge), capped at the cycle and the
+      excess carried into the next cycle. Over a run PWM and PAM deliver the same
+      impulse; PAM has no edges (one segment).
     - Thrust levels, directions and the mass flow F_i / (Isp g0) come in as the 7 x 24
       channel matrix [force(3); torque about the reference point(3); mass flow(1)].
 
@@ -68,6 +69,7 @@ class Rcs:
         self.open_until = np.zeros(self.n, dtype=np.int64)    # PWM: pending falling edge (abs ns)
         self.cont = np.zeros(self.n, dtype=bool)              # command held through the last cycle end
         self.spill_ns = np.zeros(self.n, dtype=np.int64)      # PAM: impulse carried as on-time
+        self.prev_tau = np.zeros(self.n, dtype=np.int64)      # PAM: last cycle's command pulse
         self.active = False                                   # a tail runs into the coming cycle
         self.cont_any = False                                 # any thruster held through the last cycle end
 
@@ -78,7 +80,7 @@ class Rcs:
         fire = req >= self.t_fire_ns
         tau = np.where(fire, np.minimum(req, self.P), 0)
         if self.carry_on:
-            self.carry_ns = np.where(fire, 0, req)
+            self.carry_ns = req - tau     # a sub-minimum request, or the excess over the cycle
         return tau
 
     def step(self, t0_ns: int, on_time_s: np.ndarray):
@@ -96,11 +98,19 @@ class Rcs:
         return self._pam(t0_ns, t1, tau)
 
     def _pam(self, t0, t1, tau):
-        new = (tau > 0) & ~self.cont
-        eff = tau + np.where(new, self.dc - self.do, 0) + self.spill_ns
+        # width change of a new pulse, as PWM realises it: close - open, less the overlap
+        # with the previous pulse's tail when the command gap is shorter than that
+        delta = self.dc - self.do
+        if delta > 0:
+            gap = np.where(self.prev_tau > 0, self.P - self.prev_tau, delta)
+            extra = np.minimum(gap, delta)
+        else:
+            extra = np.where(self.cont, 0, delta)
+        eff = tau + np.where(tau > 0, extra, 0) + self.spill_ns
         np.maximum(eff, 0, out=eff)
         deliver = np.minimum(eff, self.P)
         self.spill_ns = eff - deliver
+        self.prev_tau = tau
         self.cont = tau >= self.P
         v = (deliver / self.P) @ self.GT
         v = v[None, :]
