@@ -250,6 +250,10 @@ class ActuatorModel:
         # ---- tanks: debit exactly the emitted flows (what DKE integrates)
         w = self.tanks.feed_weights()
         self.tanks.draw(w * integ[6], integ[7])
+        if self.main_depleted:
+            self.tanks.main_kg[:] = 0.0       # rounding residue of the cut (< 1e-15 kg)
+        if self.rcs_depleted:
+            self.tanks.rcs_kg = 0.0
         n = len(grid) - 1
         mdot_S = np.empty((n, 5))
         mdot_S[:, :4] = S[:, 6:7] * w
