@@ -66,7 +66,7 @@ def test_soft_touchdown_is_landed():
     m, ev, r0, r1 = _drop(0.2, v0=(-0.8, frames.OMEGA_MOON_RADPS * (RT + 2.0), 0.0))
     assert ev.outcome == "landed", ev.detail
     assert ev.detail["v_horizontal_mps"] < 0.01
-    assert ev.detail["tilt_deg"] < 1e-6
+    assert ev.detail["tilt_deg"] < 1e-3      # the Moon turns 1e-4 deg meanwhile
     for k in ("t_s", "v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "r_BL_L_m", "outcome"):
         assert k in ev.detail
 
