@@ -1,0 +1,140 @@
+"""DKE adapter: messages, step semantics, IMU increments at their own rate, terminal events."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from atlas_msgs.msg import ActuatorProfile, Event, ImuIdeal, TruthState
+from atlas_sim import frames
+from atlas_sim.config import ConfigError
+from atlas_sim.module import RunContext
+from atlas_sim.msgutil import stamp_ns
+from atlas_dke.initial import initial_state
+from atlas_dke.model import DkeModel
+from atlas_dke.module import DkeModule
+
+P = 125_000_000
+TRUTH, IMU, PROF = "/atlas/dke/truth", "/atlas/dke/imu_ideal", "/atlas/act/profile"
+SITE = {"lat_deg": 8.5, "lon_deg": -15.0, "height_m": -1200.0}
+
+
+def _ctx(imu_period=P, period=P):
+    return RunContext(name="dke", seed=3, period_ns=period, offset_ns=0,
+                      output_period_ns={TRUTH: period, IMU: imu_period}, site=SITE)
+
+
+def _profile(t0, T=18000.0, mdot=5.7, dur=250_000_000):
+    return ActuatorProfile(t_ns=[t0, t0 + dur], force_start_b_n=[T, 0.0, 0.0], force_end_b_n=[T, 0.0, 0.0],
+                           torque_start_b_nm=[0.0, 0.0, 0.0], torque_end_b_nm=[0.0, 0.0, 0.0],
+                           r_ref_b_m=[0.0, 0.0, 0.0], n_tanks=5, mdot_start_kgps=[mdot / 4] * 4 + [0.0],
+                           mdot_end_kgps=[mdot / 4] * 4 + [0.0])
+
+
+def test_first_step_publishes_the_initial_state():
+    mod = DkeModule({}, _ctx())
+    res = mod.step(0, {}, frozenset({TRUTH, IMU}))
+    tr = res.messages[TRUTH]
+    assert isinstance(tr, TruthState) and stamp_ns(tr.header) == 0
+    r, v, q, w = initial_state({}, SITE)
+    assert np.allclose(tr.r_bi_i_m, r) and np.allclose(tr.v_bi_i_mps, v) and np.allclose(tr.q_ib, q)
+    assert tr.altitude_m == pytest.approx(30000.0 + 1200.0, abs=1e-6)   # site 1.2 km below the mean sphere
+    assert tr.mass_kg == pytest.approx(9900.0)
+    assert len(tr.propellant_kg) == 5 and len(tr.slosh_x_b_m) == 12 and len(tr.inertia_c_b_kgm2) == 9
+    imu = res.messages[IMU]
+    assert isinstance(imu, ImuIdeal) and imu.dt_s == 0.0
+    assert not res.terminate and not res.events
+
+
+def test_step_uses_profiles_received_so_far_and_imu_covers_its_interval():
+    # GIVEN imu_ideal at 4 Hz (twice the DKE period)
+    mod = DkeModule({"gravity": {"model": "j2"}}, _ctx(imu_period=2 * P))
+    mod.step(0, {}, frozenset({TRUTH, IMU}))
+    m0 = 9900.0
+    # ACT's profile stamped 0 arrives at DKE's step at 0.125 s
+    r1 = mod.step(P, {PROF: [_profile(0)]}, frozenset({TRUTH}))
+    assert IMU not in r1.messages
+    tr1 = r1.messages[TRUTH]
+    assert stamp_ns(tr1.header) == P
+    assert tr1.mass_kg == pytest.approx(m0 - 5.7 * 0.125, rel=1e-12)
+    r2 = mod.step(2 * P, {PROF: [_profile(2 * P)]}, frozenset({TRUTH, IMU}))
+    imu = r2.messages[IMU]
+    assert imu.dt_s == pytest.approx(0.25)
+    # dv over 0.25 s of 18 kN thrust ~ 18000 * 0.25 / 9899 m/s along +x_B
+    assert imu.dv_b_mps[0] == pytest.approx(18000.0 / 5.7 * 9.0 * 0 + 18000.0 * 0.25 / (m0 - 5.7 * 0.125), rel=1e-3)
+    assert r2.messages[TRUTH].mass_kg == pytest.approx(m0 - 5.7 * 0.25, rel=1e-12)
+    # no profile covering (0.25, 0.375]? the one stamped 0.25 covers it; then a gap: no force
+    r3 = mod.step(3 * P, {}, frozenset({TRUTH}))
+    r4 = mod.step(4 * P, {}, frozenset({TRUTH, IMU}))
+    r5 = mod.step(5 * P, {}, frozenset({TRUTH}))
+    r6 = mod.step(6 * P, {}, frozenset({TRUTH, IMU}))
+    assert r5.messages[TRUTH].mass_kg == r6.messages[TRUTH].mass_kg
+    assert abs(r6.messages[IMU].dv_b_mps[0]) < 1e-4
+
+
+def test_truth_site_frame_consistent_with_frames_site():
+    mod = DkeModule({}, _ctx())
+    tr = mod.step(0, {}, frozenset({TRUTH})).messages[TRUTH]
+    site = frames.Site(SITE["lat_deg"], SITE["lon_deg"], SITE["height_m"])
+    rL, vL = site.inertial_to_site(0.0, np.array(tr.r_bi_i_m), np.array(tr.v_bi_i_mps))
+    assert np.allclose(tr.r_bl_l_m, rL, atol=1e-6) and np.allclose(tr.v_bl_l_mps, vL, atol=1e-9)
+    C_LB = site.C_IL(0.0).T @ frames.dcm(np.array(tr.q_ib))
+    assert np.allclose(frames.dcm(np.array(tr.q_lb)), C_LB, atol=1e-12)
+
+
+def test_touchdown_ends_the_run_with_an_event():
+    mod = DkeModule({"gravity": {"model": "point_mass"}}, _ctx())
+    r1 = 1.5 + math.sqrt((frames.R_MOON_MEAN_M + SITE["height_m"]) ** 2 - 2.5 ** 2)
+    site = frames.Site(SITE["lat_deg"], SITE["lon_deg"], SITE["height_m"])
+    # upright over the site, feet 0.3 m above the ground, at rest relative to the surface
+    r, v = site.site_to_inertial(0.0, np.array([0.0, 0.0, 0.3 + 1.5]), np.array([0.0, 0.0, -1.0]))
+    q = frames.dcm_to_quat(site.C_IL(0.0) @ np.column_stack([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]))
+    mod.model = DkeModel(mod.p, mod.ctx.vehicle, SITE, {}, initial=(r, v, q, [0.0, 0.0, 0.0]))
+    mod.step(0, {}, frozenset({TRUTH, IMU}))
+    res = None
+    for i in range(1, 40):
+        res = mod.step(i * P, {}, frozenset({TRUTH, IMU}))
+        if res.terminate:
+            break
+    assert res.terminate and res.outcome in ("landed", "crashed", "tipped")
+    (ev,) = res.events
+    assert isinstance(ev, Event) and ev.source == "dke" and ev.kind == "touchdown"
+    d = json.loads(ev.detail_json)
+    for k in ("t_s", "v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "r_BL_L_m", "outcome"):
+        assert k in d
+    assert d["outcome"] == res.outcome == "landed"
+    assert stamp_ns(ev.header) == pytest.approx(d["t_s"] * 1e9, abs=1)
+    assert stamp_ns(ev.header) < i * P
+    tr = res.messages[TRUTH]
+    assert stamp_ns(tr.header) == i * P
+    assert abs(np.array(tr.r_bl_l_m)[2] - 1.5) < 0.01        # the event state: feet on the ground
+
+
+def test_bad_params_name_the_key():
+    with pytest.raises(ConfigError, match="modules.dke.params.gravity: model"):
+        DkeModule({"gravity": {"model": "egm"}}, _ctx())
+    with pytest.raises(ConfigError, match="modules.dke.params.bogus"):
+        DkeModule({"bogus": 1}, _ctx())
+
+
+def test_initial_state_geometry():
+    mission = {"site_downrange_deg": 12.0, "approach_azimuth_deg": 60.0}
+    r, v, q, w = initial_state(mission, SITE)
+    assert np.linalg.norm(r) - frames.R_MOON_MEAN_M == pytest.approx(30000.0, abs=1e-6)
+    assert np.linalg.norm(v) == pytest.approx(1681.6, abs=0.1)           # REFERENCE.md v_p
+    assert abs(r @ v) < 1e-6 * np.linalg.norm(r) * np.linalg.norm(v)     # periselene
+    site = frames.Site(SITE["lat_deg"], SITE["lon_deg"], 0.0)
+    s_I = frames.C_IM(900.0) @ site.r_LM_M_m
+    h = np.cross(r, v)
+    assert abs(h @ s_I) / (np.linalg.norm(h) * np.linalg.norm(s_I)) < 1e-12      # plane over the site
+    ang = math.degrees(math.acos(r @ s_I / (np.linalg.norm(r) * np.linalg.norm(s_I))))
+    assert ang == pytest.approx(12.0, abs=1e-9)
+    assert np.cross(r, s_I) @ h > 0                                         # flying toward it
+    x_B = frames.dcm(q)[:, 0]
+    v_rel = v - np.cross([0, 0, frames.OMEGA_MOON_RADPS], r)
+    assert x_B @ v_rel / np.linalg.norm(v_rel) == pytest.approx(-1.0, abs=1e-12)   # retrograde
+    # ground-track heading at the site: 60 deg from north
+    v_site = np.cross(h, s_I)
+    C_LI = site.C_IL(900.0).T
+    d = C_LI @ v_site
+    assert math.degrees(math.atan2(d[0], d[1])) == pytest.approx(60.0, abs=1e-9)
