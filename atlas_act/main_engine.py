@@ -24,7 +24,7 @@ Model (per engine, thrust as a fraction y of the full thrust F_max)
 
 Linear pieces
     Each sub-interval is split where the exponential term is large, into pieces of
-    length tau sqrt(6 tol / |C exp(-s/tau)|) (tol = ``shape_tol_N`` / F_max). A piece
+    length min(tau, tau sqrt(6 tol / |C exp(-s/tau)|)) (tol = ``shape_tol_N`` / F_max). A piece
     starts at the exact value and its end value is chosen so that its integral is the
     exact integral; the pieces then deviate from the analytic curve by less than about
     tol (h^2 / (6 tau^2) of the exponential amplitude) and the impulse is exact to
@@ -209,6 +209,10 @@ class Engine:
         while k < end:
             amp = abs(C) * math.exp(-s / tau)
             hp = tau * math.sqrt(6.0 * tol / amp) if amp > tol else h_tot
+            if lin0 + B * s < 2.0 * amp:
+                # the decaying term dominates (tail-off): pieces no longer than tau keep
+                # the exact-integral end value non-negative
+                hp = min(hp, tau)
             k2 = min(end, k + max(int(hp * NS), 1_000_000))   # pieces of at least 1 ms
             s2 = (k2 - c) / NS
             h = s2 - s
@@ -218,7 +222,7 @@ class Engine:
             integ = lin0 * h + 0.5 * B * (s2 * s2 - s * s) + C * tau * (e1 - e2)
             b.append(k2)
             ys.append(y1)
-            ye.append(2.0 * integ / h - y1)
+            ye.append(max(2.0 * integ / h - y1, 0.0))
             k, s = k2, s2
         y_end = lin0 + B * s + C * math.exp(-s / tau)
         if B == 0.0 and abs(y_end - lin0) < 1e-13:
