@@ -1,0 +1,104 @@
+"""Control: four SISO channels and the attitude reference from the thrust direction.
+
+Channels (ATLAS GNC, Figure 2 of the paper)
+    - vertical: PID on the height and vertical-speed errors, in L, gives the vertical
+      acceleration correction (the main-engine thrust magnitude follows);
+    - lateral east and north (cascaded): PID on the horizontal position and velocity
+      errors gives a horizontal acceleration demand; together with the guidance
+      feed-forward it sets the thrust vector, whose direction becomes the attitude
+      command (the vehicle redirects the main-engine thrust); the inner attitude loop is
+      a rate-limited P-PD on the tilt error;
+    - roll: PD on the rotation about the thrust axis.
+    Integrators are clamped (anti-windup by clamping and by freezing while the command
+    saturates). Gains per phase (params.Control).
+
+Attitude reference: +x_B along the thrust vector; +y_B along d x up projected normal to
+x_B, d the approach azimuth (so that -z_B looks down during braking, the AbsNav camera
+mount, and the cameras around -x_B look down when the thrust is vertical).
+Assumptions: rigid body, torque demand tau = J (omega_dot) + omega x J omega.
+Limitations: no notch filter for slosh modes; the lateral channels act in L axes.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from atlas_sim.frames import dcm, dcm_to_quat, qconj, qmul, rotvec_from_quat
+
+
+class Pid:
+    """One channel: u = kp e + kd e_dot + ki integral(e), integrator clamped."""
+
+    __slots__ = ("kp", "kd", "ki", "lim", "i")
+
+    def __init__(self, ch):
+        self.set_gains(ch)
+        self.i = 0.0
+
+    def set_gains(self, ch):
+        self.kp, self.kd, self.ki, self.lim = ch.kp, ch.kd, ch.ki, ch.i_limit
+
+    def update(self, e: float, e_dot: float, dt: float, saturated: bool = False) -> float:
+        if self.ki > 0.0 and not saturated:
+            self.i += self.ki * e * dt
+            if self.i > self.lim:
+                self.i = self.lim
+            elif self.i < -self.lim:
+                self.i = -self.lim
+        return self.kp * e + self.kd * e_dot + self.i
+
+    def reset(self):
+        self.i = 0.0
+
+
+def reference_attitude(x_ref_L: np.ndarray, side_L: np.ndarray) -> np.ndarray:
+    """q_LB of the body with +x_B along x_ref_L and +y_B along side_L made normal to it."""
+    x = x_ref_L / math.sqrt(float(x_ref_L @ x_ref_L))
+    y = side_L - float(side_L @ x) * x
+    ny = math.sqrt(float(y @ y))
+    if ny < 1e-6:
+        a = np.array([1.0, 0.0, 0.0]) if abs(x[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        y = a - float(a @ x) * x
+        ny = math.sqrt(float(y @ y))
+    y = y / ny
+    z = np.cross(x, y)
+    return dcm_to_quat(np.column_stack([x, y, z]))
+
+
+def tilt_limit(f_L: np.ndarray, tilt_max_rad: float) -> np.ndarray:
+    """Thrust vector with its tilt from the local vertical limited (vertical part kept)."""
+    fz = f_L[2]
+    fh = math.hypot(f_L[0], f_L[1])
+    if fz <= 0.0:
+        fz = 1e-3
+    lim = fz * math.tan(tilt_max_rad)
+    if fh > lim and fh > 0.0:
+        s = lim / fh
+        return np.array([f_L[0] * s, f_L[1] * s, fz])
+    return np.array([f_L[0], f_L[1], fz])
+
+
+class AttitudeControl:
+    """Rate-limited attitude loop: torque demand about the CoM.
+
+    omega_cmd = clip(kp/kd * theta_err, rate_max) + omega_ref;
+    tau = J kd (omega_cmd - omega) + omega x J omega + tau_ff (tilt gains on y, z, roll on x).
+    """
+
+    def __init__(self, rate_max_rad: float):
+        self.rate_max = rate_max_rad
+        self.kp = np.zeros(3)
+        self.kd = np.zeros(3)
+
+    def set_gains(self, att, roll):
+        self.kp = np.array([roll.kp, att.kp, att.kp])
+        self.kd = np.array([roll.kd, att.kd, att.kd])
+
+    def torque(self, q_LB_est, q_LB_ref, omega_B, omega_ref_B, J_B, tau_ff_B):
+        """(torque demand in B [N m], attitude error rotation vector in B [rad])."""
+        q_err = qmul(qconj(q_LB_est), q_LB_ref)
+        th = rotvec_from_quat(q_err)
+        w_cmd = np.clip(self.kp / np.maximum(self.kd, 1e-9) * th, -self.rate_max, self.rate_max) + omega_ref_B
+        tau = J_B @ (self.kd * (w_cmd - omega_B)) + np.cross(omega_B, J_B @ omega_B) + tau_ff_B
+        return tau, th

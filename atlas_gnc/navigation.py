@@ -1,0 +1,219 @@
+"""Navigation: 6-DoF error-state Schmidt-Kalman filter with strapdown IMU mechanisation.
+
+Purpose
+    Estimate the inertial state of the body origin (position, velocity, attitude q_IB)
+    and the IMU biases from the IMU increments and the aiding sensors, with consider
+    (Schmidt) states for the biases that are not estimated.
+
+State
+    Nominal: r_I [m], v_I [m/s], q_IB (scalar first), b_g [rad/s], b_a [m/s^2].
+    Error (15 estimated): dx = [dr(3), dv(3), dtheta(3, body, q = q_nom (x) [1, dtheta/2]),
+    db_g(3), db_a(3)]; consider (8): map-tie error of the crater catalogue near the site
+    and far from it (3 + 3, in M [m]), altimeter scale factor (1, [-]), terrain height
+    under the vehicle (1, [m]). Covariance P is 23 x 23; the Schmidt update leaves the consider block unchanged
+    (Sola 2017 for the error state; REFERENCE.md for the Schmidt-Kalman equations).
+
+Delayed measurements
+    A measurement stamped at t_m < t is processed at t against the nominal state stored
+    for t_m (a short history, shifted by every later correction), with the Jacobian
+    carried to t by dr(t_m) = dr(t) - (t - t_m) dv(t).
+
+Assumptions: IMU at the body origin, increments over the GNC period; gravity model
+gravity.py. Limitations: first-order transition matrix; no sculling/coning
+compensation beyond the mid-point attitude.
+References: Sola, arXiv 1711.02508 (2017); Schmidt (1966); Groves, Principles of GNSS,
+Inertial and Multisensor Integrated Navigation (2013), ch. 14.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from atlas_sim.frames import C_IM, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, dcm
+
+from atlas_gnc.gravity import gravity_I, gravity_gradient_I
+
+NX = 15          # estimated error states
+NC = 8           # consider states
+N = NX + NC
+IR, IV, ITH, IBG, IBA = 0, 3, 6, 9, 12
+IMAP, ISCALE, ITERR = 15, 21, 22      # map tie near (15:18) and far (18:21), altimeter scale, terrain
+
+
+def skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class NavFilter:
+    """The error-state Schmidt-Kalman filter (pure numpy, time as an argument).
+
+    Parameters
+    ----------
+    nav : atlas_gnc.params.Nav
+        Tuning.
+    r_I, v_I : ndarray (3,)
+        Initial estimate [m, m/s]; q_IB (4,) initial attitude estimate.
+    P0_diag : ndarray (23,)
+        Initial covariance diagonal.
+    t_ns : int
+        Epoch of the initial estimate.
+    dt_s : float
+        GNC period (history spacing).
+    """
+
+    def __init__(self, nav, r_I, v_I, q_IB, P0_diag, t_ns: int, dt_s: float):
+        self.cfg = nav
+        n = nav.noise
+        self.r = np.array(r_I, dtype=float)
+        self.v = np.array(v_I, dtype=float)
+        self.q = qnormalize(np.array(q_IB, dtype=float))
+        self.bg = np.zeros(3)
+        self.ba = np.zeros(3)
+        self.P = np.diag(np.asarray(P0_diag, dtype=float))
+        self.t_ns = int(t_ns)
+        self.dt = dt_s
+        self.C_IB = dcm(self.q)
+        self.f_B = np.zeros(3)           # last specific force [m/s^2]
+        self.omega_B = np.zeros(3)       # last body rate, bias-corrected [rad/s]
+        # process noise spectral densities
+        self.q_vel = (n.accel_vrw_mps_rs ** 2 + (n.accel_process_mps2 ** 2 + n.gravity_process_mps2 ** 2) * 1.0)
+        self.q_ang = math.radians(n.gyro_arw_deg_rthr) ** 2 / 3600.0
+        self.q_bg = (math.radians(n.gyro_bias_rw_deg_hr_rthr) / 3600.0) ** 2 / 3600.0
+        self.q_ba = n.accel_bias_rw_mps2_rs ** 2
+        self._Phi = np.eye(N)
+        self._Qd = np.zeros(N)
+        # history of the nominal state for delayed measurements
+        nh = max(4, int(round(nav.history_s / dt_s)) + 1)
+        self.h_t = np.full(nh, -1, dtype=np.int64)
+        self.h_r = np.zeros((nh, 3))
+        self.h_v = np.zeros((nh, 3))
+        self.h_q = np.zeros((nh, 4))
+        self.h_i = 0
+        self._store()
+        self.accepted: dict[str, int] = {}
+        self.rejected: dict[str, int] = {}
+
+    # -------------------------------------------------------------------------------
+    def _store(self):
+        i = self.h_i = (self.h_i + 1) % len(self.h_t)
+        self.h_t[i] = self.t_ns
+        self.h_r[i] = self.r
+        self.h_v[i] = self.v
+        self.h_q[i] = self.q
+
+    def state_at(self, t_ns: int):
+        """(r, v, q) of the nominal state at t_ns from the history, or None."""
+        idx = np.nonzero(self.h_t == t_ns)[0]
+        if idx.size == 0:
+            return None
+        i = int(idx[0])
+        return self.h_r[i], self.h_v[i], self.h_q[i]
+
+    # -------------------------------------------------------------------------------
+    def propagate(self, dtheta_B, dv_B, dt: float, t_new_ns: int) -> None:
+        """Strapdown mechanisation over one IMU interval and covariance propagation.
+
+        dtheta_B [rad], dv_B [m/s]: measured increments over (t, t + dt].
+        """
+        t0 = self.t_ns * 1e-9
+        dth = np.asarray(dtheta_B, dtype=float) - self.bg * dt
+        dvb = np.asarray(dv_B, dtype=float) - self.ba * dt
+        q_mid = qmul(self.q, quat_from_rotvec(0.5 * dth))
+        C_mid = dcm(q_mid)
+        g0 = gravity_I(self.r, t0)
+        dv_I = C_mid @ dvb
+        r_pred = self.r + self.v * dt + (0.5 * dt) * (dv_I + g0 * dt)
+        g1 = gravity_I(r_pred, t0 + dt)
+        v_new = self.v + dv_I + (0.5 * dt) * (g0 + g1)
+        self.r = self.r + (0.5 * dt) * (self.v + v_new)
+        self.v = v_new
+        self.q = qnormalize(qmul(self.q, quat_from_rotvec(dth)))
+        self.C_IB = dcm(self.q)
+        self.f_B = dvb / dt
+        self.omega_B = dth / dt
+        # transition matrix (first order), in place
+        Phi = self._Phi
+        Phi[IR:IR + 3, IV:IV + 3] = np.eye(3) * dt
+        Phi[IV:IV + 3, IR:IR + 3] = gravity_gradient_I(self.r) * dt
+        Phi[IV:IV + 3, ITH:ITH + 3] = -C_mid @ skew(dvb)
+        Phi[IV:IV + 3, IBA:IBA + 3] = -C_mid * dt
+        Phi[ITH:ITH + 3, ITH:ITH + 3] = np.eye(3) - skew(dth)
+        Phi[ITH:ITH + 3, IBG:IBG + 3] = -np.eye(3) * dt
+        P = self.P
+        Px = Phi[:NX, :NX] @ P[:NX, :]          # (15, 20)
+        Pxx = Px[:, :NX] @ Phi[:NX, :NX].T
+        P[:NX, NX:] = Px[:, NX:]
+        P[NX:, :NX] = Px[:, NX:].T
+        P[:NX, :NX] = Pxx
+        d = self._Qd
+        d[IV:IV + 3] = self.q_vel * dt
+        d[ITH:ITH + 3] = self.q_ang * dt
+        d[IBG:IBG + 3] = self.q_bg * dt
+        d[IBA:IBA + 3] = self.q_ba * dt
+        P[np.arange(N), np.arange(N)] += d
+        self.t_ns = int(t_new_ns)
+        self._store()
+
+    # -------------------------------------------------------------------------------
+    def update(self, name: str, y: np.ndarray, H: np.ndarray, R: np.ndarray, delay_s: float = 0.0,
+               gate: float | None = None) -> bool:
+        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 23) at the epoch, R (m, m).
+
+        Jacobian of a delayed measurement is carried to now. Returns False when the
+        innovation fails the chi-square gate (counted as rejected).
+        """
+        if delay_s > 0.0:
+            H = H.copy()
+            H[:, IV:IV + 3] -= delay_s * H[:, IR:IR + 3]
+        P = self.P
+        HP = H @ P                             # (m, 20)
+        S = HP @ H.T + R
+        m = y.shape[0]
+        try:
+            L = np.linalg.cholesky(S)
+        except np.linalg.LinAlgError:
+            self.rejected[name] = self.rejected.get(name, 0) + 1
+            return False
+        w = np.linalg.solve(L, y)
+        d2 = float(w @ w)
+        g = self.cfg.gate_sigma if gate is None else gate
+        # gate: chi-square with m dof, threshold ~ (m + g * sqrt(2m)) generalised from g sigma
+        thr = max(g * g, m + g * math.sqrt(2.0 * m))
+        if d2 > thr:
+            self.rejected[name] = self.rejected.get(name, 0) + 1
+            return False
+        Sinv = np.linalg.inv(S)
+        K = HP[:, :NX].T @ Sinv                # (15, m)
+        dx = K @ y
+        P[:NX, :] -= K @ HP
+        P[NX:, :NX] = P[:NX, NX:].T
+        P[:NX, :NX] = 0.5 * (P[:NX, :NX] + P[:NX, :NX].T)
+        self._inject(dx)
+        self.accepted[name] = self.accepted.get(name, 0) + 1
+        return True
+
+    def _inject(self, dx: np.ndarray) -> None:
+        dr, dv, dth = dx[IR:IR + 3], dx[IV:IV + 3], dx[ITH:ITH + 3]
+        self.r += dr
+        self.v += dv
+        dq = quat_from_rotvec(dth)
+        self.q = qnormalize(qmul(self.q, dq))
+        self.C_IB = dcm(self.q)
+        self.bg += dx[IBG:IBG + 3]
+        self.ba += dx[IBA:IBA + 3]
+        # shift the history by the same correction
+        valid = self.h_t >= 0
+        self.h_r[valid] += dr
+        self.h_v[valid] += dv
+        # right-multiply every stored quaternion by dq
+        hq = self.h_q
+        w, x, y, z = hq[:, 0].copy(), hq[:, 1].copy(), hq[:, 2].copy(), hq[:, 3].copy()
+        a, b, c, d = dq
+        hq[:, 0] = w * a - x * b - y * c - z * d
+        hq[:, 1] = w * b + x * a + y * d - z * c
+        hq[:, 2] = w * c - x * d + y * a + z * b
+        hq[:, 3] = w * d + x * c - y * b + z * a
+
+    def sigma(self) -> np.ndarray:
+        return np.sqrt(np.maximum(np.diag(self.P), 0.0))

@@ -1,0 +1,192 @@
+"""Parameters of the atlas flight software: the schema of ``modules.gnc.params``.
+
+Frozen dataclasses built with ``atlas_sim.config.build(Params, mapping,
+"modules.gnc.params")``; every key carries its unit, every key has a default, so an
+empty mapping gives the nominal flight software. Angles are given in degrees and
+converted once, by the models, at construction.
+
+Sections: ``gates`` (waypoints S0..S3 and phase transitions), ``divert`` (HDA retarget
+limits), ``guidance``, ``control`` (gains per phase), ``nav`` (filter tuning, sensor use
+per phase, gating), ``init`` (initial estimate error), ``command`` (RCS modulation).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+
+@dataclass(frozen=True)
+class Gates:
+    """Waypoints of the descent, relative to the landing target in L (ENU)."""
+
+    # S1: end of braking (high gate), start of the pitch-up.
+    s1_downrange_m: float = 9000.0          # ground distance to go to the target at S1 [m]
+    s1_altitude_m: float = 2600.0           # altitude above the site at S1 [m]
+    s1_v_horizontal_mps: float = 80.0      # horizontal speed towards the target at S1 [m/s]
+    s1_v_vertical_mps: float = -35.0        # vertical speed at S1 [m/s]
+    braking_tgo_end_s: float = 6.0          # braking ends when its time-to-go falls below this [s]
+    # S2: end of the pitch-up, two-engine staging, start of the approach.
+    pitchup_rate_dps: float = 4.0           # pitch-up slew rate limit [deg/s]
+    pitchup_done_deg: float = 2.0           # pitch-up ends within this angle of the approach thrust axis [deg]
+    pitchup_max_s: float = 40.0             # pitch-up ends at the latest after this [s]
+    # S3: end of the approach, start of the vertical terminal descent, above the target.
+    s3_height_m: float = 30.0               # height of S3 above the target [m]
+    terminal_speed_mps: float = 1.0         # constant descent speed of the terminal phase [m/s]
+    approach_tgo_min_s: float = 4.0         # approach ends when its time-to-go falls below this [s]
+    approach_duration_s: float = 0.0        # approach time S2 -> S3; 0: computed from the S2 state [s]
+    approach_af_z_mps2: float = 0.0         # net vertical acceleration at S3 [m/s^2]
+    # touchdown: engines off when the feet are this close to the terrain (estimated) [m]
+    shutdown_height_m: float = 0.3
+    leg_height_m: float = 1.5               # body origin height above the terrain when landed [m]
+    engines_braking: int = 3                # engines from S0 to S2
+    engines_approach: int = 2               # engines from S2 to touchdown
+
+
+@dataclass(frozen=True)
+class Divert:
+    """HDA retargeting (Apollo P64 landing-point redesignation)."""
+
+    enabled: bool = True
+    altitudes_m: tuple[float, float] = (500.0, 150.0)   # nominal divert altitudes [m]
+    max_shift_m: tuple[float, float] = (120.0, 60.0)    # largest horizontal shift per divert [m]
+    max_total_shift_m: float = 120.0                    # largest combined shift from the nominal target [m]
+    tilt_max_deg: float = 25.0                          # largest thrust tilt on the new trajectory [deg]
+    thrust_margin: float = 0.95                         # the new trajectory must fit this fraction of max thrust [-]
+    min_tgo_s: float = 8.0                              # no divert with less time to go [s]
+
+
+@dataclass(frozen=True)
+class Guidance:
+    kr: float = 12.0                   # polynomial law: 6 E-guidance, 12 Apollo [-]
+    tilt_max_deg: float = 35.0         # largest thrust tilt from vertical in approach/terminal [deg]
+    approach_tilt_limit_deg: float = 45.0
+    terminal_tau_s: float = 2.0        # vertical speed loop time constant in the terminal descent [s]
+    throttle_margin: float = 0.97      # braking uses this fraction of maximum thrust [-]
+    roll_ref_deg: float = 0.0          # reference roll about the thrust axis [deg]
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One SISO channel: PID on position (or angle) and rate, with a clamped integrator."""
+
+    kp: float = 0.0                     # [1/s^2] on position (or angle)
+    kd: float = 0.0                     # [1/s] on rate
+    ki: float = 0.0                     # [1/s^3]
+    i_limit: float = 0.0                # integrator clamp, in units of the command [m/s^2 or rad/s^2]
+
+
+def _ch(kp, kd, ki=0.0, il=0.0):
+    return field(default_factory=lambda: Channel(kp, kd, ki, il))
+
+
+@dataclass(frozen=True)
+class PhaseGains:
+    vertical: Channel = _ch(0.02, 0.4, 0.0005, 0.3)
+    lateral: Channel = _ch(0.01, 0.25, 0.0002, 0.2)
+    attitude: Channel = _ch(0.36, 1.1, 0.0, 0.0)      # tilt (pitch/yaw) inner loop [1/s^2, 1/s]
+    roll: Channel = _ch(0.16, 0.8, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Control:
+    braking: PhaseGains = field(default_factory=lambda: PhaseGains(
+        vertical=Channel(0.0, 0.0), lateral=Channel(0.0, 0.0)))
+    pitchup: PhaseGains = field(default_factory=lambda: PhaseGains(
+        vertical=Channel(0.0, 0.3), lateral=Channel(0.0, 0.2)))
+    approach: PhaseGains = field(default_factory=PhaseGains)
+    terminal: PhaseGains = field(default_factory=lambda: PhaseGains(
+        vertical=Channel(0.0, 0.8, 0.0, 0.0), lateral=Channel(0.06, 0.6, 0.002, 0.15)))
+    torque_margin: float = 0.9           # fraction of the RCS torque authority the loops may ask [-]
+    rate_max_dps: float = 6.0            # body-rate command limit [deg/s]
+
+
+@dataclass(frozen=True)
+class NavNoise:
+    gyro_arw_deg_rthr: float = 0.125            # angle random walk [deg/sqrt(h)]
+    gyro_bias_deg_hr: float = 1.0               # gyro bias (initial 1-sigma) [deg/h]
+    gyro_bias_rw_deg_hr_rthr: float = 0.05      # bias instability as a random walk [deg/h/sqrt(h)]
+    accel_vrw_mps_rs: float = 3.3e-4            # velocity random walk [m/s/sqrt(s)]
+    accel_bias_mg: float = 1.0                  # accelerometer bias (initial 1-sigma) [mg]
+    accel_bias_rw_mps2_rs: float = 2.0e-5       # bias random walk [m/s^2/sqrt(s)]
+    accel_process_mps2: float = 2.0e-3          # unmodelled acceleration (slosh, vibration) [m/s^2]
+    gravity_process_mps2: float = 2.0e-4        # unmodelled gravity (higher harmonics) [m/s^2]
+
+
+@dataclass(frozen=True)
+class NavUse:
+    """Which sensors the filter uses, per phase (braking, pitch-up, approach, terminal)."""
+
+    star_tracker: tuple[bool, bool, bool, bool] = (True, True, True, True)
+    craters: tuple[bool, bool, bool, bool] = (True, True, True, False)
+    vo: tuple[bool, bool, bool, bool] = (False, True, True, True)
+    radar_altimeter: tuple[bool, bool, bool, bool] = (True, True, True, False)
+    laser_altimeter: tuple[bool, bool, bool, bool] = (False, True, True, True)
+    doppler: tuple[bool, bool, bool, bool] = (False, True, True, True)
+    lcns: tuple[bool, bool, bool, bool] = (True, True, True, True)
+
+
+@dataclass(frozen=True)
+class Nav:
+    noise: NavNoise = field(default_factory=NavNoise)
+    use: NavUse = field(default_factory=NavUse)
+    gate_sigma: float = 4.0                     # innovation gate, per scalar-equivalent chi^2 [sigma]
+    map_tie_near_sigma_m: float = 1.5           # crater map-tie error near the site, consider, per axis [m]
+    map_tie_far_sigma_m: float = 75.0           # crater map-tie error far from the site, consider, per axis [m]
+    map_tie_near_radius_m: float = 10000.0      # Gaussian blend radius of the two around the site [m]
+    alt_scale_sigma: float = 0.002              # altimeter scale error, consider state [-]
+    terrain_sigma_m: float = 5.0                # terrain height under the vehicle, consider state [m]
+    crater_sigma_floor_rad: float = 2.0e-4      # bearing noise floor added to the sensor figure [rad]
+    crater_max_per_update: int = 12             # craters used per image (best-spread subset) [-]
+    vo_sigma_scale: float = 3.0                 # VO direction noise inflation (approximate model) [-]
+    vo_min_baseline_m: float = 2.0              # smallest key-frame baseline used [m]
+    alt_max_incidence_deg: float = 55.0         # altimeter beam angle to the vertical, largest used [deg]
+    alt_sigma_floor_m: float = 0.5              # altimeter noise floor (flat-terrain model) [m]
+    alt_rel_sigma: float = 0.01                 # relative altimeter noise for terrain roughness [-]
+    doppler_sigma_floor_mps: float = 0.05       # Doppler noise floor [m/s]
+    doppler_scale_sigma: float = 1.0e-3         # Doppler scale error per beam, as noise [-]
+    radar_position_b_m: tuple[float, float, float] = (0.0, 0.0, -0.5)    # mounts (vehicle knowledge) [m]
+    laser_position_b_m: tuple[float, float, float] = (-0.2, 0.3, 0.0)
+    doppler_position_b_m: tuple[float, float, float] = (-0.2, 0.0, 0.3)
+    radar_beamwidth_deg: float = 20.0           # full beam of the radar altimeter [deg]
+    lcns_ephemeris_sigma_m: float = 5.0         # broadcast ephemeris error, as noise [m]
+    star_sigma_floor_rad: float = 1.0e-5        # star-tracker noise floor [rad]
+    history_s: float = 12.0                     # state history kept for delayed measurements [s]
+    mass_flow_sigma: float = 0.02               # relative error of the commanded mass flow [-]
+
+
+@dataclass(frozen=True)
+class InitError:
+    """Initial estimate error: 1-sigma, drawn from the ``init`` stream."""
+
+    position_m: float = 200.0                   # per axis [m]
+    velocity_mps: float = 0.3                   # per axis [m/s]
+    attitude_deg: float = 0.05                  # per axis [deg]
+    draw: bool = True                           # false: the estimate starts on the nominal state
+    # optional start away from the orbit (short scenarios): estimate of position,
+    # velocity in L and attitude q_LB; None: atlas_dke.initial.initial_state
+    start_r_L_m: Optional[tuple[float, float, float]] = None
+    start_v_L_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_q_LB: tuple[float, float, float, float] = (0.7071067811865476, 0.0, -0.7071067811865476, 0.0)
+
+
+@dataclass(frozen=True)
+class Command:
+    rcs_cycle_s: float = 0.25                   # actuator cycle [s]
+    rcs_min_impulse_Ns: float = 5.0             # minimum impulse bit [N s]
+    rcs_force_demand: bool = True               # include the force demand (3) in the allocation
+    allocator: str = "facet"                    # facet (precomputed simplex bases) | simplex | linprog
+    throttle_min: float = 0.5                   # engine throttle range [-]
+    throttle_max: float = 1.0
+
+
+@dataclass(frozen=True)
+class Params:
+    gates: Gates = field(default_factory=Gates)
+    divert: Divert = field(default_factory=Divert)
+    guidance: Guidance = field(default_factory=Guidance)
+    control: Control = field(default_factory=Control)
+    nav: Nav = field(default_factory=Nav)
+    init: InitError = field(default_factory=InitError)
+    command: Command = field(default_factory=Command)
+    start_mode: str = "braking"                 # braking | approach | terminal (short scenarios)
+    telemetry_full_cov: bool = True             # publish the full covariance in telemetry

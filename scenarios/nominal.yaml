@@ -1,0 +1,19 @@
+name: nominal
+description: >
+  Nominal powered descent of the Argonaut-class lander from the 30 km periselene of a
+  100 x 30 km orbit to touchdown (~900 s): braking (3 engines), pitch-up, approach
+  (2 engines from S2), vertical terminal descent; all sensors and noises on, HDA diverts off.
+seed: 1
+t_max_s: 1200
+site: {lat_deg: 0.0, lon_deg: 0.0, height_m: 0.0}
+mission: {periselene_alt_m: 30000.0, aposelene_alt_m: 100000.0, site_downrange_deg: 22.0}
+vehicle:
+  dry_mass_kg: 4000.0
+  engine_positions_B_m: [[0.0, 0.6, 0.0], [0.0, 0.0, 0.0], [0.0, -0.6, 0.0]]
+modules:
+  dke: {period_s: 0.125, params: {}}
+  sen: {period_s: 0.125, params: {}}
+  gnc: {period_s: 0.125, params: {divert: {enabled: false}}}
+  act: {period_s: 0.25, params: {}}
+links:
+  /atlas/sen/hda: {enabled: false}
