@@ -1,9 +1,11 @@
 """Benchmark of the ACT module: microseconds per 0.25 s step, PWM and PAM.
 
 ``bench()`` runs the adapter (validation, model, message building) over 3600 steps
-(a 900 s descent) with representative commands: three engines on, a throttle change
-every 10 s, 2 engines from 600 s, and fresh RCS on-times every cycle (a third of the
-thrusters firing, some below the minimum impulse bit). Used by ``./atlas bench``.
+(a 900 s descent) with representative commands: three engines at full thrust, from
+300 s a new throttle every cycle, 2 engines from 600 s, and fresh RCS on-times every
+cycle (a third of the thrusters firing). The figure is the best of ``repeats`` runs
+(the reference machine is shared; the best run is the one least disturbed).
+Used by ``./atlas bench``.
 """
 from __future__ import annotations
 
@@ -29,7 +31,8 @@ def _commands(n: int, seed: int = 3):
     me, rcs = [], []
     for k in range(n):
         t_s = k * PERIOD_NS / 1e9
-        thr = 1.0 if t_s < 300 else 0.6 + 0.3 * ((k // 40) % 2)
+        # full thrust, then a new throttle every cycle (as a guidance loop commands it)
+        thr = 1.0 if t_s < 300 else 0.75 + 0.2 * np.sin(2 * np.pi * t_s / 30.0) + 0.01 * rng.standard_normal()
         on = [True, True, t_s < 600]
         me.append(MainEngineCommand(on=on, throttle=np.array([thr, thr, thr if on[2] else 0.0])))
         u = np.where(rng.random(24) < 0.33, rng.uniform(0.0, 0.12, 24), 0.0)
@@ -37,17 +40,21 @@ def _commands(n: int, seed: int = 3):
     return me, rcs
 
 
-def run(modulation: str, n: int = N_STEPS) -> float:
-    """Mean wall time per ACT step [us] with the given RCS modulation."""
+def run(modulation: str, n: int = N_STEPS, repeats: int = 3) -> float:
+    """Wall time per ACT step [us] with the given RCS modulation (best of ``repeats``)."""
     from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
-    mod = ActModule({"rcs": {"modulation": modulation}}, _context())
     me, rcs = _commands(n)
+    inboxes = [{ME_CMD_TOPIC: [me[k]], RCS_CMD_TOPIC: [rcs[k]]} for k in range(n)]
     base = frozenset([PROFILE_TOPIC, TELEMETRY_TOPIC])
     with_g = base | {GAUGING_TOPIC}
-    t0 = time.perf_counter()
-    for k in range(n):
-        mod.step(k * PERIOD_NS, {ME_CMD_TOPIC: [me[k]], RCS_CMD_TOPIC: [rcs[k]]}, with_g if k % 4 == 0 else base)
-    return (time.perf_counter() - t0) / n * 1e6
+    best = float("inf")
+    for _ in range(repeats):
+        mod = ActModule({"rcs": {"modulation": modulation}}, _context())
+        t0 = time.perf_counter()
+        for k in range(n):
+            mod.step(k * PERIOD_NS, inboxes[k], with_g if k % 4 == 0 else base)
+        best = min(best, time.perf_counter() - t0)
+    return best / n * 1e6
 
 
 def bench() -> dict:

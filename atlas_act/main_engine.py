@@ -208,7 +208,13 @@ class Engine:
         tol = self.tol
         while k < end:
             amp = abs(C) * math.exp(-s / tau)
-            hp = tau * math.sqrt(6.0 * tol / amp) if amp > tol else h_tot
+            if amp > tol:
+                # rounded down to a power of sqrt(2) ms: engines with slightly different
+                # amplitudes then get the same boundaries (fewer merged segments)
+                hp = tau * math.sqrt(6.0 * tol / amp)
+                hp = 0.001 * 2.0 ** (math.floor(2.0 * math.log2(max(hp, 0.001) / 0.001)) / 2.0)
+            else:
+                hp = h_tot
             if lin0 + B * s < 2.0 * amp:
                 # the decaying term dominates (tail-off): pieces no longer than tau keep
                 # the exact-integral end value non-negative
@@ -234,3 +240,98 @@ def analytic_fraction(t_s: np.ndarray, y0: float, A: float, B: float, tau: float
     """Exact first-order response y(t) to the target A + B t with y(0) = y0 (for tests)."""
     lin0 = A - B * tau
     return lin0 + B * t_s + (y0 - lin0) * np.exp(-t_s / tau)
+
+
+def advance_group(engines, t0_ns: int, t1_ns: int):
+    """Propagate engines that share their state machine over [t0, t1) on common pieces.
+
+    Applies when every engine is on (or stopping after t1), with the same throttle
+    reference and target, i.e. the engines were commanded alike (the usual case); they
+    differ only in their realisation errors and thrust. The exponential basis and the
+    piece boundaries are computed once (from the largest amplitude), each engine's
+    values are linear combinations of it: the same exact integrals as ``Engine.advance``.
+
+    Returns
+    -------
+    None if the engines do not share their state, else
+    b : list[int], n+1 boundaries [ns]
+    ys, ye : list of n lists (one value per engine), start/end thrust fractions
+    """
+    e0 = engines[0]
+    ph = e0.phase
+    if ph != ON and not (ph == STOPPING and e0.t_event_ns >= t1_ns):
+        return None
+    for e in engines[1:]:
+        if e.phase != ph or e.u != e0.u or e.target != e0.target or e.t_event_ns != e0.t_event_ns:
+            return None
+    tau = e0.tau_on
+    tol = e0.tol
+    rate_max = e0.rate
+    gains = [e.gain for e in engines]
+    biases = [e.bias_frac for e in engines]
+    y = [e.y for e in engines]
+    u = e0.u
+    target = e0.target
+    b = [t0_ns]
+    YS: list = []
+    YE: list = []
+    c = t0_ns
+    while c < t1_ns:
+        du = target - u
+        if du != 0.0:
+            rate = math.copysign(rate_max, du)
+            t_r = c + int(math.ceil(abs(du) / rate_max * NS))
+            end = min(t1_ns, t_r)
+        else:
+            rate = 0.0
+            t_r = None
+            end = t1_ns
+        Bv = [g * rate for g in gains]
+        lin0 = [g * u + bb - B * tau for g, bb, B in zip(gains, biases, Bv)]
+        C = [yy - l for yy, l in zip(y, lin0)]
+        C = [x if abs(x) >= 1e-13 else 0.0 for x in C]
+        amp0 = max(abs(x) for x in C)
+        h_tot = (end - c) / NS
+        if amp0 == 0.0:
+            y_end = [l + B * h_tot for l, B in zip(lin0, Bv)]
+            b.append(end)
+            YS.append(list(y))
+            YE.append(y_end)
+            y = y_end
+        else:
+            s = 0.0
+            k = c
+            while k < end:
+                amp = amp0 * math.exp(-s / tau)
+                if amp > tol:
+                    hp = tau * math.sqrt(6.0 * tol / amp)
+                    hp = 0.001 * 2.0 ** (math.floor(2.0 * math.log2(max(hp, 0.001) / 0.001)) / 2.0)
+                else:
+                    hp = h_tot
+                k2 = min(end, k + max(int(hp * NS), 1_000_000))
+                s2 = (k2 - c) / NS
+                h = s2 - s
+                e1 = math.exp(-s / tau)
+                e2 = math.exp(-s2 / tau)
+                q = 0.5 * (s2 * s2 - s * s)
+                w = tau * (e1 - e2)
+                starts = [l + B * s + cc * e1 for l, B, cc in zip(lin0, Bv, C)]
+                ends = [max(2.0 * (l * h + B * q + cc * w) / h - y1, 0.0)
+                        for l, B, cc, y1 in zip(lin0, Bv, C, starts)]
+                b.append(k2)
+                YS.append(starts)
+                YE.append(ends)
+                k, s = k2, s2
+            e_end = math.exp(-s / tau)
+            y = [l + B * s + cc * e_end for l, B, cc in zip(lin0, Bv, C)]
+            if rate == 0.0:
+                y = [l if abs(yy - l) < 1e-13 else yy for yy, l in zip(y, lin0)]
+        if t_r is not None and end >= t_r:
+            u = target
+        else:
+            u += rate * (end - c) / NS
+        c = end
+    for e, yy in zip(engines, y):
+        e.y = yy
+        e.u = u
+    return b, YS, YE

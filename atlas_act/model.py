@@ -28,7 +28,7 @@ import numpy as np
 
 from atlas_act import errors as err
 from atlas_act import profile as pl
-from atlas_act.main_engine import Engine
+from atlas_act.main_engine import Engine, advance_group
 from atlas_act.propellant import Gauge, Tanks
 from atlas_act.rcs import Rcs
 from atlas_act.rcs_geometry import force_torque_matrix, thruster_layout
@@ -66,55 +66,6 @@ def _pieces_integral(b, ys, ye) -> float:
     return 0.5 * tot / NS
 
 
-def _merge_engines(t0_ns: int, P_ns: int, pieces, g_eng: np.ndarray, rcs):
-    """Sum of the engines' pieces (times their channel vectors) and the RCS profile on
-    the union of all boundaries, with one vectorised look-up for all engines.
-
-    The engines' boundaries are laid end to end on one axis (engine e shifted by
-    2 e P), with a dummy piece in each gap, so one searchsorted serves all of them.
-    """
-    n_e = len(pieces)
-    off = 2 * P_ns
-    rel, Bl, ysl, yel = [], [], [], []
-    for e, (b, ys, ye) in enumerate(pieces):
-        r = [x - t0_ns for x in b]
-        rel.extend(r)
-        Bl.extend([x + e * off for x in r])
-        ysl.extend(ys)
-        yel.extend(ye)
-        ysl.append(0.0)      # gap piece between engine e and e + 1
-        yel.append(0.0)
-    B = np.array(Bl, dtype=np.int64)
-    ysa = np.array(ysl)
-    yea = np.array(yel)
-    rb, rS, rE = rcs
-    rb_rel = rb - t0_ns
-    grid = np.array(sorted(set(rel).union(rb_rel.tolist())), dtype=np.int64)
-    left = grid[:-1]
-    right = grid[1:]
-    shifts = (np.arange(n_e, dtype=np.int64) * off)[:, None]
-    L = (left[None, :] + shifts).ravel()
-    R = (right[None, :] + shifts).ravel()
-    k = np.searchsorted(B, L, side="right") - 1
-    b0 = B[k]
-    h = (B[k + 1] - b0).astype(float)
-    ys_k = ysa[k]
-    d_k = yea[k] - ys_k
-    n = len(left)
-    Ys = (ys_k + d_k * ((L - b0) / h)).reshape(n_e, n)
-    Ye = (ys_k + d_k * ((R - b0) / h)).reshape(n_e, n)
-    S = Ys.T @ g_eng
-    E = Ye.T @ g_eng
-    if len(rb) == len(grid):
-        S += rS
-        E += rE
-    else:
-        j = np.searchsorted(rb_rel, left, side="right") - 1
-        S += rS[j]
-        E += rE[j]
-    return grid + t0_ns, S, E
-
-
 class ActuatorModel:
     """Main engines, RCS and tanks of one vehicle.
 
@@ -143,6 +94,7 @@ class ActuatorModel:
         self.eng_err = err.draw_engine_errors(rng_for, pe, vehicle.engine_direction_B, vehicle.engine_isp_s, self.n_eng)
         F = vehicle.engine_thrust_max_N
         self.engines = [Engine(pe, F, self.eng_err.scale[i], self.eng_err.bias_N[i]) for i in range(self.n_eng)]
+        self.group_ok = all(self.enabled)     # joint propagation of alike-commanded engines
         d = self.eng_err.d_B
         # channel vector per unit thrust fraction: force(3), torque(3), main mass flow(1)
         # (channels: force(3), torque(3), main mass flow, RCS mass flow)
@@ -189,31 +141,48 @@ class ActuatorModel:
         self.rcs_on_time_cmd_s = np.asarray(on_time_s, dtype=float)
 
     # ----------------------------------------------------------------- cycle
+    def _engines(self, t_ns: int, t1: int):
+        """The engines over the cycle: ("lin", (S, E)) for one linear piece, each (8,),
+        or ("pl", (b, S, E)) for a multi-piece profile (channels as g_eng)."""
+        g = self.g_eng
+        group = advance_group(self.engines, t_ns, t1) if self.group_ok else None
+        if group is not None:
+            b, ys, ye = group
+            if len(b) == 2:
+                return "lin", (np.array(ys[0]) @ g, np.array(ye[0]) @ g)
+            return "pl", (np.array(b, dtype=np.int64), np.array(ys) @ g, np.array(ye) @ g)
+        pieces = [e.advance(t_ns, t1) for e in self.engines]
+        if all(len(ys) == 1 for _, ys, _ in pieces):
+            return "lin", (np.array([p[1][0] for p in pieces]) @ g, np.array([p[2][0] for p in pieces]) @ g)
+        live = [i for i, (_, ys, ye) in enumerate(pieces) if not (len(ys) == 1 and ys[0] == 0.0 and ye[0] == 0.0)]
+        b0 = pieces[live[0]][0]
+        if all(pieces[i][0] == b0 for i in live):
+            gl = g[live]
+            return "pl", (np.array(b0, dtype=np.int64), np.array([pieces[i][1] for i in live]).T @ gl,
+                          np.array([pieces[i][2] for i in live]).T @ gl)
+        parts = [(np.asarray(pieces[i][0], dtype=np.int64), np.outer(pieces[i][1], g[i]), np.outer(pieces[i][2], g[i]))
+                 for i in live]
+        return "pl", pl.merge(parts)
+
     def update(self, t_ns: int) -> CycleOutput:
         """Run one actuator cycle [t_ns, t_ns + P) with the commands in force."""
         t1 = t_ns + self.P
         P_s = self.P / NS
-        # ---- main engines: one linear piece over the cycle (steady state, decaying
-        # transient) or a merged multi-piece profile (events, ramps, fast transients)
-        pieces = [e.advance(t_ns, t1) for e in self.engines]
-        Ms = Me = None
-        if all(len(ys) == 1 for _, ys, _ in pieces):
-            Ms = np.array([p[1][0] for p in pieces]) @ self.g_eng      # (8,) at t0
-            Me = np.array([p[2][0] for p in pieces]) @ self.g_eng      # (8,) at t1
-            if 0.5 * (Ms[6] + Me[6]) * P_s > self.tanks.main_total_kg:
-                Ms = Me = None                          # runs dry in this cycle: cut below
-        main = None
-        if Ms is None:
-            m_need = sum(self.g_eng[i, 6] * _pieces_integral(b, ys, ye) for i, (b, ys, ye) in enumerate(pieces))
-            if m_need > self.tanks.main_total_kg:
-                # runs dry in this cycle (once per run): cut the main-engine profile
-                parts = [(np.asarray(b, dtype=np.int64), np.outer(ys, self.g_eng[i]), np.outer(ye, self.g_eng[i]))
-                         for i, (b, ys, ye) in enumerate(pieces)]
-                b, S, E, _ = pl.cut_at_mass(*pl.merge(parts), col=6, mass_kg=self.tanks.main_total_kg)
-                main = (b, S, E)
-                self.main_depleted = True
-                for e in self.engines:
-                    e.flameout()
+        # ---- main engines; cut where the main tanks run dry (once per run)
+        kind, main = self._engines(t_ns, t1)
+        if kind == "lin":
+            m_need = 0.5 * (main[0][6] + main[1][6]) * P_s
+        else:
+            m_need = float(pl.integral(*main)[6])
+        if m_need > self.tanks.main_total_kg:
+            if kind == "lin":
+                main = (np.array([t_ns, t1], dtype=np.int64), main[0][None, :], main[1][None, :])
+                kind = "pl"
+            b, S, E, _ = pl.cut_at_mass(*main, col=6, mass_kg=self.tanks.main_total_kg)
+            main = (b, S, E)
+            self.main_depleted = True
+            for e in self.engines:
+                e.flameout()
         # ---- RCS (constant segments; integrals straight from the on-times)
         if self.rcs_depleted:
             rcs = pl.constant(t_ns, t1, np.zeros(8))
@@ -231,7 +200,8 @@ class ActuatorModel:
                     hb = (b[1:] - b[:-1]) / NS
                     on_s = np.minimum(on_s, float(hb[S[:, 7] > 0].sum()))
         # ---- total on one grid
-        if Ms is not None:
+        if kind == "lin":
+            Ms, Me = main
             grid = rcs[0]
             if len(grid) == 2:
                 S = rcs[1] + Ms
@@ -241,11 +211,11 @@ class ActuatorModel:
                 S = rcs[1] + Ms + np.outer((grid[:-1] - t_ns) / self.P, dM)
                 E = rcs[2] + Ms + np.outer((grid[1:] - t_ns) / self.P, dM)
             integ = 0.5 * P_s * (Ms + Me) + rcs_int
-        elif main is not None:
-            grid, S, E = pl.merge([main, rcs])
+        elif rcs[1] is rcs[2]:                 # constant RCS segments (no depletion cut)
+            grid, S, E = pl.merge_linear_constant(main, rcs)
             integ = pl.integral(grid, S, E)
         else:
-            grid, S, E = _merge_engines(t_ns, self.P, pieces, self.g_eng, rcs)
+            grid, S, E = pl.merge([main, rcs])
             integ = pl.integral(grid, S, E)
         # ---- tanks: debit exactly the emitted flows (what DKE integrates)
         w = self.tanks.feed_weights()

@@ -65,6 +65,28 @@ def merge(profiles):
     return grid, S_tot, E_tot
 
 
+def merge_linear_constant(lin, const):
+    """Sum of a profile ``lin`` and a piecewise-constant profile ``const`` (its end
+    values are not read: S == E per segment) on the union of their boundaries; a
+    cheaper ``merge`` for two profiles."""
+    mb, mS, mE = lin
+    rb, rS, _ = const
+    if len(rb) == 2:
+        return mb, mS + rS[0], mE + rS[0]
+    grid = np.array(sorted(set(mb.tolist()).union(rb.tolist())), dtype=np.int64)
+    left = grid[:-1]
+    km = np.searchsorted(mb, left, side="right") - 1
+    kr = np.searchsorted(rb, left, side="right") - 1
+    inv_h = 1.0 / (mb[1:] - mb[:-1])
+    b0 = mb[km]
+    ih = inv_h[km]
+    fl = ((left - b0) * ih)[:, None]
+    fr = ((grid[1:] - b0) * ih)[:, None]
+    Sk = mS[km] + rS[kr]
+    Dk = (mE - mS)[km]
+    return grid, Sk + Dk * fl, Sk + Dk * fr
+
+
 def integral(b: np.ndarray, S: np.ndarray, E: np.ndarray) -> np.ndarray:
     """Integral over the whole profile of each channel, shape (m,) [channel unit * s]."""
     h = np.diff(b).astype(float) / NS

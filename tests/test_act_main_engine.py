@@ -194,3 +194,33 @@ def test_offline_engine_never_fires():
     outs = run(m, {0: ([True, True, True], [1.0] * 3)}, 12)   # the model ignores engine 1
     assert outs[-1].thrust_me_N[1] == 0.0 and not outs[-1].me_on[1]
     assert outs[-1].thrust_me_N[0] > 0.9 * F
+
+
+def test_joint_propagation_of_alike_engines_equals_the_single_engine_one():
+    # GIVEN engines with different errors, commanded alike through random throttles
+    import copy
+    from atlas_act.main_engine import advance_group
+    p = ideal_params({"main_engine": {"thrust_bias_sigma_N": 30.0, "thrust_scale_sigma": 0.02}})
+    m = make_model(p, seed=3)
+    rng = np.random.default_rng(0)
+    run(m, {0: ([True] * 3, [1.0] * 3)}, 12)
+    used_group = 0
+    for k in range(12, 80):
+        t = k * PERIOD_NS
+        thr = float(rng.uniform(0.5, 1.0)) if k % 3 else 0.75
+        for e in m.engines:
+            e.command(t, True, thr)
+        singles = copy.deepcopy(m.engines)
+        got = advance_group(m.engines, t, t + PERIOD_NS)
+        want = [e.advance(t, t + PERIOD_NS) for e in singles]
+        assert got is not None
+        used_group += 1
+        b, ys, ye = got
+        h = np.diff(b) / NS
+        for i, (bw, ysw, yew) in enumerate(want):
+            I_group = 0.5 * h @ (np.array(ys)[:, i] + np.array(ye)[:, i])
+            I_single = 0.5 * (np.diff(bw) / NS) @ (np.array(ysw) + np.array(yew))
+            assert I_group == pytest.approx(I_single, rel=1e-12, abs=1e-15)
+            assert m.engines[i].y == pytest.approx(singles[i].y, rel=1e-12)
+            assert m.engines[i].u == singles[i].u
+    assert used_group == 68
