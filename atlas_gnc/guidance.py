@@ -45,7 +45,7 @@ def polynomial_accel(r, v, rf, vf, af, g, T: float, kr: float = 12.0) -> np.ndar
     r, v : ndarray, shape (3,)
         Current position [m] and velocity [m/s].
     rf, vf, af : ndarray, shape (3,)
-        Target position, velocity and total acceleration at T (af unused for kr = 6).
+        Target position, velocity and thrust acceleration at T (af unused for kr = 6).
     g : ndarray, shape (3,)
         Gravity [m/s^2], taken constant.
     T : float

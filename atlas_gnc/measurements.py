@@ -255,10 +255,13 @@ class Sensors:
             pred = h / ca
             slant = 1.0 / ca
             # d pred / d r: up / ca (flat-terrain slant); attitude: d(1/cos a)/d theta
-            H[0, IR:IR + 3] = up * slant
+            # position: height (up / ca) and the turn of the local vertical with position
+            dcos_dr = -(b_I - cos_off * (-up)) / rn          # d(-b_I . up)/dr = -b_I^T (I - u u^T) / r
+            H[0, IR:IR + 3] = up * slant + h * math.sin(a) / (ca * ca) * (-dcos_dr / max(math.sin(off), 1e-9))
             # d cos(off)/d dtheta: -(up . C_IB [b]x ... ) -> d b_I = -C_IB [b_B]x dtheta
             dcos = (up @ C_IB @ skew(b_B))                   # d(-b_I . up)/d dtheta = up^T C_IB [b]x
-            H[0, ITH:ITH + 3] = h * math.sin(a) / (ca * ca) * (-dcos / max(math.sin(off), 1e-9))
+            H[0, ITH:ITH + 3] = (h * math.sin(a) / (ca * ca) * (-dcos / max(math.sin(off), 1e-9))
+                                 - slant * (up @ C_IB @ skew(pos_B)))
         H[0, ISCALE] = pred
         H[0, ITERR] = -slant
         if delay > 0.0:
@@ -286,6 +289,7 @@ class Sensors:
         n = b.shape[0]
         H = np.zeros((n, N))
         H[:, IV:IV + 3] = b @ C_BI
+        H[:, IR:IR + 3] = -(b @ C_BI) @ skew(w_I)             # v_rel = v - omega_M x r
         vb = C_BI @ (v_I - np.cross(w_I, r_I))
         H[:, ITH:ITH + 3] = np.cross(b, vb)                  # b^T [v_B]x
         s = max(float(sigma), self.cfg.doppler_sigma_floor_mps)
