@@ -49,6 +49,7 @@ class Rhs:
         self.pert = (0.0,) * 6           # harmonic perturbation at pert_t and its rate, I [m/s^2, m/s^3]
         self.pert_t = 0.0
         self.slosh_on = True
+        self.last_out = None             # derivative of the last evaluation (its [32:35]: specific force)
         self.set_mass(None)
         self.set_piece(0.0, None, 1.0, 0.0, 0.0)
 
@@ -71,55 +72,92 @@ class Rhs:
         self.m1_sum = sum(ms.slosh_m1)
         self.slosh_on = self.m1_sum > 0.0
 
-    def set_piece(self, t_a: float, seg, m_a: float, mdot_a: float, mddot: float, dt_s: float = 1.0):
-        """Forcing over one piece starting at t_a [s] (seg None: no force).
+    def set_forcing(self, t_a: float, fc, tc, r_ref, mass_pieces):
+        """Forcing from t_a [s] on: force/torque quadratic in tau = t - t_a, mass piecewise quadratic.
 
-        m(t) = m_a - mdot_a s - mddot s^2 / 2 with s = t - t_a.
+        Parameters
+        ----------
+        fc, tc : 9 floats each, (c0x, c0y, c0z, c1x, ..., c2z): F(tau) = c0 + c1 tau + c2 tau^2, B [N], [N m]
+        r_ref : reference point of the torques, B [m]
+        mass_pieces : tuple of (tau_start, m_start, mdot, mddot), increasing tau_start, the first at 0:
+            m(tau) = m_start - mdot u - mddot u^2 / 2 with u = tau - tau_start [kg]
         """
         self.ta = t_a
-        self.m_a, self.mdot_a, self.mddot = m_a, mdot_a, mddot
+        self.fc = fc
+        self.tc = tc
+        self.rref = r_ref
+        self.mass_pieces = mass_pieces
+        self.mp0 = mass_pieces[0] if len(mass_pieces) == 1 else None
+
+    def set_piece(self, t_a: float, seg, m_a: float, mdot_a: float, mddot: float):
+        """Forcing of one profile segment (or none) from t_a [s]; m(t) = m_a - mdot_a s - mddot s^2 / 2."""
         if seg is None:
-            self.F0 = self.dF = self.T0 = self.dT = (0.0, 0.0, 0.0)
-            self.rref = (0.0, 0.0, 0.0)
+            z = (0.0,) * 9
+            self.set_forcing(t_a, z, z, (0.0, 0.0, 0.0), ((0.0, m_a, mdot_a, mddot),))
             return
         dur = (seg.t1_ns - seg.t0_ns) * 1e-9
-        # values at t_a (seg may start before t_a) and slopes per second
         off = t_a - seg.t0_ns * 1e-9
-        self.dF = tuple((b - a) / dur for a, b in zip(seg.f0, seg.f1))
-        self.dT = tuple((b - a) / dur for a, b in zip(seg.tq0, seg.tq1))
-        self.F0 = tuple(a + off * d for a, d in zip(seg.f0, self.dF))
-        self.T0 = tuple(a + off * d for a, d in zip(seg.tq0, self.dT))
-        self.rref = seg.r_ref
+        dF = tuple((b - a) / dur for a, b in zip(seg.f0, seg.f1))
+        dT = tuple((b - a) / dur for a, b in zip(seg.tq0, seg.tq1))
+        F0 = tuple(a + off * d for a, d in zip(seg.f0, dF))
+        T0 = tuple(a + off * d for a, d in zip(seg.tq0, dT))
+        self.set_forcing(t_a, F0 + dF + (0.0, 0.0, 0.0), T0 + dT + (0.0, 0.0, 0.0), seg.r_ref,
+                         ((0.0, m_a, mdot_a, mddot),))
+
+    def mass(self, t: float) -> float:
+        """Total mass [kg] at t [s] (exact, from the mass pieces)."""
+        tau = t - self.ta
+        mp = self.mp0
+        if mp is None:
+            for p in self.mass_pieces:
+                if p[0] <= tau:
+                    mp = p
+                else:
+                    break
+        u = tau - mp[0]
+        return mp[1] - u * (mp[2] + 0.5 * u * mp[3])
 
     def __call__(self, t: float, x):
         (r0, r1, r2, v0, v1, v2, qw, qx, qy, qz, wx, wy, wz) = x[:13]
         s = t - self.ta
-        m = self.m_a - s * (self.mdot_a + 0.5 * s * self.mddot)
-        F0, dF, T0, dT = self.F0, self.dF, self.T0, self.dT
-        Fx = F0[0] + s * dF[0]
-        Fy = F0[1] + s * dF[1]
-        Fz = F0[2] + s * dF[2]
+        mp = self.mp0
+        if mp is None:
+            for p in self.mass_pieces:
+                if p[0] <= s:
+                    mp = p
+                else:
+                    break
+        u = s - mp[0]
+        m = mp[1] - u * (mp[2] + 0.5 * u * mp[3])
+        f = self.fc
+        Fx = f[0] + s * (f[3] + s * f[6])
+        Fy = f[1] + s * (f[4] + s * f[7])
+        Fz = f[2] + s * (f[5] + s * f[8])
+        g_ = self.tc
         cx, cy, cz = self.c
         rr = self.rref
         ex, ey, ez = rr[0] - cx, rr[1] - cy, rr[2] - cz
         # torque about c_r of the actuators
-        Tx = T0[0] + s * dT[0] + ey * Fz - ez * Fy
-        Ty = T0[1] + s * dT[1] + ez * Fx - ex * Fz
-        Tz = T0[2] + s * dT[2] + ex * Fy - ey * Fx
+        Tx = g_[0] + s * (g_[3] + s * g_[6]) + ey * Fz - ez * Fy
+        Ty = g_[1] + s * (g_[4] + s * g_[7]) + ez * Fx - ex * Fz
+        Tz = g_[2] + s * (g_[5] + s * g_[8]) + ex * Fy - ey * Fx
         ax_sf = Fx / m
         m_r = m - self.m1_sum
         FRx, FRy, FRz = Fx, Fy, Fz
         modes = self.modes
-        zeta = self.zeta
-        mode_w = []
-        if self.slosh_on:
-            for k in range(len(modes)):
-                m1, lr, px, py, pz = modes[k]
-                i = 13 + 4 * k
+        zeta2 = 2.0 * self.zeta
+        slosh_on = self.slosh_on
+        if slosh_on:
+            mode_w = []
+            i = 13
+            for m1, lr, px, py, pz in modes:
                 y, z, yd, zd = x[i], x[i + 1], x[i + 2], x[i + 3]
-                w2 = lr * ax_sf if ax_sf > 0.0 else 0.0
-                wn = math.sqrt(w2)
-                c2 = 2.0 * zeta * wn
+                i += 4
+                if ax_sf > 0.0:
+                    w2 = lr * ax_sf
+                    c2 = zeta2 * math.sqrt(w2)
+                else:
+                    w2 = c2 = 0.0
                 fx = -m1 * ax_sf
                 fy = m1 * (w2 * y + c2 * yd)
                 fz = m1 * (w2 * z + c2 * zd)
@@ -197,11 +235,11 @@ class Rhs:
         # rigid CoM specific force, B
         frx, fry, frz = FRx / m_r, FRy / m_r, FRz / m_r
         out = [0.0] * N_STATE
-        if self.slosh_on:
+        if slosh_on:
+            i = 13
             for k in range(len(modes)):
                 m1, lr, px, py, pz = modes[k]
                 w2, c2 = mode_w[k]
-                i = 13 + 4 * k
                 y, z, yd, zd = x[i], x[i + 1], x[i + 2], x[i + 3]
                 dy, dz = py + y, pz + z
                 # w x d
@@ -209,12 +247,13 @@ class Rhs:
                 oy = wz * px - wx * dz
                 oz = wx * dy - wy * px
                 # lateral components of f_r + al x d + w x (w x d) + 2 w x x'   (x' = (0, yd, zd))
-                ay_ = fry + (alz * px - alx * dz) + (wz * ox - wx * oz) + 2.0 * (wz * 0.0 - wx * zd)
-                az_ = frz + (alx * dy - aly * px) + (wx * oy - wy * ox) + 2.0 * (wx * yd - wy * 0.0)
+                ay_ = fry + (alz * px - alx * dz) + (wz * ox - wx * oz) - 2.0 * wx * zd
+                az_ = frz + (alx * dy - aly * px) + (wx * oy - wy * ox) + 2.0 * wx * yd
                 out[i] = yd
                 out[i + 1] = zd
                 out[i + 2] = -ay_ - w2 * y - c2 * yd
                 out[i + 3] = -az_ - w2 * z - c2 * zd
+                i += 4
         # specific force at the body origin: f_r - al x c - w x (w x c)
         ox = wy * cz - wz * cy
         oy = wz * cx - wx * cz
@@ -241,4 +280,5 @@ class Rhs:
         out[32] = fox
         out[33] = foy
         out[34] = foz
+        self.last_out = out
         return out

@@ -1,4 +1,4 @@
-"""Fixed-step explicit Runge-Kutta steps: classical RK4 and Dormand-Prince 5th order.
+"""Fixed-step explicit Runge-Kutta steps: classical RK4, Dormand-Prince 5th order, Heun.
 
 Purpose
     One step x(t) -> x(t + h) of x' = f(t, x) on plain float lists (no allocation beyond
@@ -51,6 +51,14 @@ def dp5_step(f, t: float, x: list, h: float) -> list:
     b = _B
     return [xi + h * (b[0] * p + b[2] * r + b[3] * s + b[4] * u + b[5] * w)
             for xi, p, r, s, u, w in zip(x, k1, k3, k4, k5, k6)]
+
+
+def heun_step(f, t: float, x: list, h: float) -> list:
+    """Heun's 2nd-order step (trapezoid): exact for the impulse of a linear forcing; for short pieces."""
+    k1 = f(t, x)
+    k2 = f(t + h, [a + h * b for a, b in zip(x, k1)])
+    h2 = 0.5 * h
+    return [a + h2 * (b + c) for a, b, c in zip(x, k1, k2)]
 
 
 STEPPERS = {"rk4": rk4_step, "dp5": dp5_step}

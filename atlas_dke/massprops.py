@@ -112,23 +112,23 @@ class MassModel:
         self.tanks = tuple(tuple(map(float, p)) for p in vehicle.main_tank_positions_B_m)
         self.rcs = tuple(map(float, vehicle.rcs_tank_position_B_m))
         self.capacity_kg = 4.0 / 3.0 * math.pi * self.R ** 3 * self.rho
+        self._cd = tuple(float(a) for a in vehicle.dry_com_B_m)
 
     def evaluate(self, prop_kg) -> MassState:
-        """Mass properties for propellant masses ``prop_kg`` (main tanks then RCS) [kg]."""
+        """Mass properties for propellant masses ``prop_kg`` (main tanks then RCS) [kg] (plain floats)."""
         v = self.v
         R = self.R
-        md = v.dry_mass_kg
-        cd = v.dry_com_B_m
-        # point masses of the rigid part: (m, x, y, z)
-        pts = []
-        m1s, lams, rests, liq = [], [], [], []
+        md = float(v.dry_mass_kg)
+        cd = self._cd
+        m1s, lams, rests = [], [], []
+        pts = [(md, cd[0], cd[1], cd[2])]
         for k in range(self.n_main):
-            mL = max(prop_kg[k], 0.0)
+            mL = prop_kg[k]
+            if mL < 0.0:
+                mL = 0.0
             h = cap_height(mL / self.rho, R)
-            d = cap_centroid_offset(h, R)
             tx, ty, tz = self.tanks[k]
-            cx = tx - d
-            liq.append((cx, ty, tz))
+            cx = tx - cap_centroid_offset(h, R)
             if self.slosh_enabled and mL > 0.0:
                 lam, frac = sphere_slosh(h / (2.0 * R))
             else:
@@ -138,24 +138,44 @@ class MassModel:
             lams.append(lam / R)
             rests.append((cx, ty, tz))
             pts.append((mL - m1, cx, ty, tz))
-        pts.append((max(prop_kg[self.n_main], 0.0), *self.rcs))
-        m_r = md + sum(p[0] for p in pts)
-        sx = md * cd[0] + sum(p[0] * p[1] for p in pts)
-        sy = md * cd[1] + sum(p[0] * p[2] for p in pts)
-        sz = md * cd[2] + sum(p[0] * p[3] for p in pts)
+        mr = prop_kg[self.n_main]
+        pts.append((mr if mr > 0.0 else 0.0, *self.rcs))
+        m_r = sx = sy = sz = 0.0
+        for m, x, y, z in pts:
+            m_r += m
+            sx += m * x
+            sy += m * y
+            sz += m * z
         c = (sx / m_r, sy / m_r, sz / m_r)
         Jd = v.dry_inertia_B_kgm2
-        J = np.diag([float(Jd[0]), float(Jd[1]), float(Jd[2])])
-        for (m, x, y, z) in [(md, *cd)] + pts:
-            d = np.array([x - c[0], y - c[1], z - c[2]])
-            J += m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+        J = [float(Jd[0]), 0.0, 0.0, 0.0, float(Jd[1]), 0.0, 0.0, 0.0, float(Jd[2])]
+        for m, x, y, z in pts:
+            dx, dy, dz = x - c[0], y - c[1], z - c[2]
+            _add_point(J, m, dx, dy, dz)
         for m1, (x, y, z) in zip(m1s, rests):
             dy, dz = y - c[1], z - c[2]
-            J += m1 * np.array([[0.0, 0.0, 0.0], [0.0, dz * dz, -dy * dz], [0.0, -dy * dz, dy * dy]])
-        Jt = tuple(float(a) for a in J.ravel())
+            J[4] += m1 * dz * dz
+            J[8] += m1 * dy * dy
+            J[5] -= m1 * dy * dz
+            J[7] -= m1 * dy * dz
+        Jt = tuple(J)
+        liq = tuple(rests)
         return MassState(m_total=m_r + sum(m1s), m_rigid=m_r, c_rigid_B=c, J_rigid=Jt,
                          Jinv_rigid=_inv3(Jt), slosh_m1=tuple(m1s), slosh_lam_over_R=tuple(lams),
-                         slosh_rest_B=tuple(rests), liquid_B=tuple(liq))
+                         slosh_rest_B=liq, liquid_B=liq)
+
+
+def _add_point(J, m, dx, dy, dz):
+    """J += m (|d|^2 1 - d d^T) (row-major list of 9)."""
+    J[0] += m * (dy * dy + dz * dz)
+    J[4] += m * (dx * dx + dz * dz)
+    J[8] += m * (dx * dx + dy * dy)
+    J[1] -= m * dx * dy
+    J[3] -= m * dx * dy
+    J[2] -= m * dx * dz
+    J[6] -= m * dx * dz
+    J[5] -= m * dy * dz
+    J[7] -= m * dy * dz
 
 
 def system_properties(ms: MassState, slosh_yz) -> tuple[float, tuple, np.ndarray]:

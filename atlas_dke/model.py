@@ -7,8 +7,9 @@ Purpose
     inside the step, and ``truth()`` / ``take_imu()`` give the outputs. Time is an argument:
     the model never reads a clock.
 Assumptions
-    See dynamics.py (equations), massprops.py (mass properties, held over one DKE step; the
-    total mass is exact in time), gravity.py, terrain.py, events.py. The spherical-harmonic
+    See dynamics.py (equations), massprops.py (mass properties, recomputed at the start of a
+    DKE step once ``mass_update_kg`` of propellant was drawn since the last update; the total
+    mass is exact in time), gravity.py, terrain.py, events.py. The spherical-harmonic
     part of the field (degrees >= 2) is evaluated at the CoM and at its prediction ahead
     every ``gravity.sh_update_s`` and interpolated (the central term at every stage).
     Propellant depletion is located exactly (the drawn mass is quadratic in time on a piece);
@@ -30,7 +31,7 @@ from atlas_dke import gravity
 from atlas_dke.dynamics import I_DTH, I_DV, I_SLOSH, N_STATE, Rhs
 from atlas_dke.events import classify, illinois, tip_over
 from atlas_dke.initial import initial_state, mission_from
-from atlas_dke.integrators import STEPPERS
+from atlas_dke.integrators import STEPPERS, heun_step
 from atlas_dke.massprops import MassModel
 from atlas_dke.params import DkeParams
 from atlas_dke.profile import ProfileTimeline
@@ -70,6 +71,11 @@ class DkeModel:
         self._initial = initial
         self._prop0 = propellant_kg
         self.terrain = Terrain(self.site, self.p.terrain.height_map_file)
+        C = self.site.C_ML
+        self._site_axes = (tuple(float(a) for a in C[:, 0]), tuple(float(a) for a in C[:, 1]),
+                           tuple(float(a) for a in C[:, 2]), tuple(float(a) for a in self.site.r_LM_M_m))
+        q = self.site.q_ML
+        self._q_LM = (float(q[0]), -float(q[1]), -float(q[2]), -float(q[3]))
         self.mass_model = MassModel(self.vehicle, self.p.slosh.enabled)
         g = self.p.gravity
         sh = None
@@ -82,6 +88,9 @@ class DkeModel:
         self.sh_update_ns = int(round(g.sh_update_s * 1e9))
         self.step_fn = STEPPERS[self.p.integrator.method]
         self.max_step_ns = max(1, int(round(self.p.integrator.max_step_s * 1e9)))
+        self.edges = self.p.integrator.edges
+        self.short_piece_s = self.p.integrator.short_piece_s
+        self._lim2 = self.p.slosh.amplitude_max_m ** 2
         self.n_tanks = self.vehicle.n_tanks
         self.timeline = ProfileTimeline(self.n_tanks)
         feet = self.vehicle.feet_B_m
@@ -128,6 +137,7 @@ class DkeModel:
         self.t_ns = 0
         self.t_imu_ns = 0
         self._sh_next_ns = 0
+        self._stage_valid = False
         self.done = False
         self.event: DkeEvent | None = None
         self.ms = self.mass_model.evaluate(self.prop)
@@ -145,39 +155,37 @@ class DkeModel:
             return None
         t0_ns = self.t_ns
         rhs = self.rhs
-        self.ms = ms = self.mass_model.evaluate(self.prop)
-        self._prop_sum_ms = sum(self.prop)
-        rhs.set_mass(ms)
-        x = self.x
+        if self._prop_sum_ms - sum(self.prop) >= self.p.mass_update_kg:
+            self.ms = self.mass_model.evaluate(self.prop)
+            self._prop_sum_ms = sum(self.prop)
+            rhs.set_mass(self.ms)
         if self.sh is not None and not rhs.sh_stage and t0_ns >= self._sh_next_ns:
-            self._update_sh(t0_ns, x)
-        step = self.step_fn
-        nt = self.n_tanks
+            self._update_sh(t0_ns, self.x)
+        pieces = self.timeline.pieces(t0_ns, t1_ns)
+        if self.edges == "moments":
+            ev = self._propagate_moments(t0_ns, t1_ns, pieces)
+        else:
+            ev = self._propagate_split(t0_ns, t1_ns, pieces)
+        if ev is None:
+            self.t_ns = t1_ns
+            self.timeline.prune(t1_ns)
+        self._stage_valid = self.rhs.last_out is not None
+        return ev
+
+    # split: one integrator step (or more, <= max_step) per profile segment -----------------
+    def _propagate_split(self, t0_ns, t1_ns, pieces):
+        rhs = self.rhs
+        x = self.x
         prop = self.prop
-        check_slosh = self.p.slosh.enabled and rhs.slosh_on
-        lim2 = self.p.slosh.amplitude_max_m ** 2
-        ev = None
-        for a_ns, b_ns, seg in self.timeline.pieces(t0_ns, t1_ns):
+        nt = self.n_tanks
+        for a_ns, b_ns, seg in pieces:
             ta = a_ns * 1e-9
             dur = (b_ns - a_ns) * 1e-9
-            if seg is None:
-                md_a = (0.0,) * nt
-                md_s = (0.0,) * nt
-            else:
-                sd = (seg.t1_ns - seg.t0_ns) * 1e-9
-                off = ta - seg.t0_ns * 1e-9
-                md_s = tuple((e - s) / sd for s, e in zip(seg.md0, seg.md1))
-                md_a = tuple(s + off * k for s, k in zip(seg.md0, md_s))
-            m_a = self._mass_now()
-            rhs.set_piece(ta, seg, m_a, sum(md_a), sum(md_s))
-            # exact depletion time on this piece
-            t_dep = None
-            k_dep = -1
-            for k in range(nt):
-                s_k = _depletion_time(prop[k], md_a[k], md_s[k], dur)
-                if s_k is not None and (t_dep is None or s_k < t_dep):
-                    t_dep, k_dep = s_k, k
+            md_a, md_s = _mdot(seg, ta, nt)
+            rhs.set_piece(ta, seg, self._mass_now(), sum(md_a), sum(md_s))
+            t_dep, k_dep = _first_depletion(prop, md_a, md_s, dur)
             t_end_piece = ta + (t_dep if t_dep is not None else dur)
+            step = self.step_fn if dur >= self.short_piece_s else heun_step
             n = max(1, -(-(b_ns - a_ns) // self.max_step_ns))
             h = dur / n
             t = ta
@@ -185,40 +193,170 @@ class DkeModel:
                 te = ta + (i + 1) * h
                 if te > t_end_piece:
                     te = t_end_piece
-                hs = te - t
-                if hs <= 0.0:
+                if te <= t:
                     break
-                xn = step(rhs, t, x, hs)
+                xn = step(rhs, t, x, te - t)
                 _normalise(xn)
-                e = self._event_check(te, xn, check_slosh, lim2)
-                if e is not None:
+                kind = self._event_check(te, xn)
+                if kind is not None:
                     x0, tt = x, t
-                    fn = (lambda tau: self._event_value(e, tau, step(rhs, tt, x0, tau - tt), lim2))
-                    g0 = self._event_value(e, tt, x0, lim2)
-                    g1 = self._event_value(e, te, xn, lim2)
-                    if g0 > 0.0:
-                        tau, _ = illinois(fn, tt, te, g0, g1, tol=1e-9)
-                    else:
-                        tau = tt
-                    xn = step(rhs, tt, x0, tau - tt) if tau > tt else list(x0)
-                    _normalise(xn)
+
+                    def restep(tau, x0=x0, tt=tt, step=step):
+                        xr = step(rhs, tt, x0, tau - tt) if tau > tt else list(x0)
+                        _normalise(xr)
+                        return xr
+
+                    tau, xn = self._locate(kind, tt, te, x0, xn, restep)
                     self._draw(md_a, md_s, tau - ta)
-                    self.x = xn
-                    self.t_ns = int(round(tau * 1e9))
-                    return self._terminal(e, xn)
+                    return self._finish(kind, xn, tau)
                 x, t = xn, te
-                if t >= t_end_piece and t_dep is not None:
-                    break
             self._draw(md_a, md_s, t - ta)
             if t_dep is not None:
                 prop[k_dep] = 0.0
-                self.x = x
-                self.t_ns = int(round((ta + t_dep) * 1e9))
-                return self._terminal("propellant_depleted", x, tank=k_dep)
+                return self._finish("propellant_depleted", x, ta + t_dep, tank=k_dep)
         self.x = x
-        self.t_ns = t1_ns
-        self.timeline.prune(t1_ns)
-        return ev
+        return None
+
+    # moments: fixed steps on the DKE grid, each step's forcing represented by the quadratic with
+    # the same 0th, 1st and 2nd time moments as the piecewise-linear profile ---------------------
+    def _propagate_moments(self, t0_ns, t1_ns, pieces):
+        rhs = self.rhs
+        nt = self.n_tanks
+        # exact depletion over the whole interval
+        prop = list(self.prop)
+        t_end_ns, k_dep = t1_ns, -1
+        for a_ns, b_ns, seg in pieces:
+            ta = a_ns * 1e-9
+            md_a, md_s = _mdot(seg, ta, nt)
+            t_dep, k = _first_depletion(prop, md_a, md_s, (b_ns - a_ns) * 1e-9)
+            if t_dep is not None:
+                t_end_ns, k_dep = a_ns + int(round(t_dep * 1e9)), k
+                break
+            s_ = (b_ns - a_ns) * 1e-9
+            for j in range(nt):
+                prop[j] -= s_ * (md_a[j] + 0.5 * s_ * md_s[j])
+        x = self.x
+        n = max(1, -(-(t_end_ns - t0_ns) // self.max_step_ns))
+        grid = [t0_ns + ((t_end_ns - t0_ns) * i) // n for i in range(n + 1)]
+        step = self.step_fn
+        m_now = self._mass_now()
+        for i in range(n):
+            a_ns, b_ns = grid[i], grid[i + 1]
+            sub = [p for p in pieces if p[1] > a_ns and p[0] < b_ns]
+            m_b = self._set_moment_forcing(a_ns, b_ns, sub, m_now)
+            ta, te = a_ns * 1e-9, b_ns * 1e-9
+            xn = step(rhs, ta, x, te - ta)
+            _normalise(xn)
+            kind = self._event_check(te, xn)
+            if kind is not None:
+                x0 = x
+
+                def restep(tau, x0=x0, a_ns=a_ns, sub=sub, m_now=m_now):
+                    tau_ns = int(round(tau * 1e9))
+                    if tau_ns <= a_ns:
+                        return list(x0)
+                    self._set_moment_forcing(a_ns, tau_ns, sub, m_now)
+                    xr = step(rhs, a_ns * 1e-9, x0, (tau_ns - a_ns) * 1e-9)
+                    _normalise(xr)
+                    return xr
+
+                tau, xn = self._locate(kind, ta, te, x0, xn, restep)
+                self._draw_pieces(pieces, t0_ns, int(round(tau * 1e9)))
+                return self._finish(kind, xn, tau)
+            x, m_now = xn, m_b
+        self._draw_pieces(pieces, t0_ns, t_end_ns)
+        if k_dep >= 0:
+            self.prop[k_dep] = 0.0
+            return self._finish("propellant_depleted", x, t_end_ns * 1e-9, tank=k_dep)
+        self.x = x
+        return None
+
+    def _set_moment_forcing(self, a_ns, b_ns, sub, m_a):
+        """Quadratic forcing on [a, b] with the profile's moments; returns the mass at b."""
+        h = (b_ns - a_ns) * 1e-9
+        mu = [0.0] * 18          # (mu0, mu1, mu2) x 6 channels
+        mass_pieces = []
+        m = m_a
+        rref = (0.0, 0.0, 0.0)
+        nt = self.n_tanks
+        for pa, pb, seg in sub:
+            pa, pb = max(pa, a_ns), min(pb, b_ns)
+            if pb <= pa:
+                continue
+            tau_a = (pa - a_ns) * 1e-9
+            dur = (pb - pa) * 1e-9
+            md_a, md_s = _mdot(seg, pa * 1e-9, nt)
+            mdot, mdd = sum(md_a), sum(md_s)
+            mass_pieces.append((tau_a, m, mdot, mdd))
+            m -= dur * (mdot + 0.5 * dur * mdd)
+            if seg is None:
+                continue
+            rref = seg.r_ref
+            sa = tau_a / h
+            sb = sa + dur / h
+            # moments of a linear function u on [sa, sb]: mu_k = ua Wa_k + ub Wb_k, with
+            # Wa_k = int (sb - s) s^k ds / (sb - sa), Wb_k = int (s - sa) s^k ds / (sb - sa)
+            d = sb - sa
+            sa2, sb2 = sa * sa, sb * sb
+            I1 = d
+            I2 = 0.5 * (sb2 - sa2)
+            I3 = (sb2 * sb - sa2 * sa) / 3.0
+            I4 = 0.25 * (sb2 * sb2 - sa2 * sa2)
+            wb0 = (I2 - sa * I1) / d
+            wb1 = (I3 - sa * I2) / d
+            wb2 = (I4 - sa * I3) / d
+            wa0, wa1, wa2 = I1 - wb0, I2 - wb1, I3 - wb2
+            if pa == seg.t0_ns and pb == seg.t1_ns:
+                UA = seg.f0 + seg.tq0
+                UB = seg.f1 + seg.tq1
+            else:
+                sd = seg.t1_ns - seg.t0_ns
+                fa = (pa - seg.t0_ns) / sd
+                fb = (pb - seg.t0_ns) / sd
+                UA = tuple(v0 + fa * (v1 - v0) for v0, v1 in zip(seg.f0 + seg.tq0, seg.f1 + seg.tq1))
+                UB = tuple(v0 + fb * (v1 - v0) for v0, v1 in zip(seg.f0 + seg.tq0, seg.f1 + seg.tq1))
+            j = 0
+            for ua, ub in zip(UA, UB):
+                mu[j] += ua * wa0 + ub * wb0
+                mu[j + 1] += ua * wa1 + ub * wb1
+                mu[j + 2] += ua * wa2 + ub * wb2
+                j += 3
+        if not mass_pieces:
+            mass_pieces.append((0.0, m_a, 0.0, 0.0))
+        coef = []
+        for c in range(6):
+            m0, m1, m2 = mu[3 * c], mu[3 * c + 1], mu[3 * c + 2]
+            a0 = m0
+            a1 = 3.0 * (2.0 * m1 - m0)
+            a2 = 5.0 * (6.0 * m2 - 6.0 * m1 + m0)
+            coef.append((a0 - a1 + a2, (2.0 * a1 - 6.0 * a2) / h, 6.0 * a2 / (h * h)))
+        fc = tuple(coef[c][k] for k in range(3) for c in range(3))
+        tc = tuple(coef[3 + c][k] for k in range(3) for c in range(3))
+        self.rhs.set_forcing(a_ns * 1e-9, fc, tc, rref, tuple(mass_pieces))
+        return m
+
+    def _draw_pieces(self, pieces, a_ns, b_ns):
+        nt = self.n_tanks
+        for pa, pb, seg in pieces:
+            pa, pb = max(pa, a_ns), min(pb, b_ns)
+            if pb <= pa or seg is None:
+                continue
+            md_a, md_s = _mdot(seg, pa * 1e-9, nt)
+            self._draw(md_a, md_s, (pb - pa) * 1e-9)
+
+    def _locate(self, kind, ta, te, x0, xn, restep):
+        """Event time in (ta, te] and the state there, by Illinois root finding on re-steps."""
+        g0 = self._event_value(kind, ta, x0)
+        g1 = self._event_value(kind, te, xn)
+        if g0 <= 0.0:
+            return ta, list(x0)
+        tau, _ = illinois(lambda t: self._event_value(kind, t, restep(t)), ta, te, g0, g1, tol=1e-9)
+        return tau, restep(tau)
+
+    def _finish(self, kind, x, tau, tank=-1):
+        self.x = x
+        self.t_ns = int(round(tau * 1e9))
+        return self._terminal(kind, x, tank=tank)
 
     def _update_sh(self, t_ns: int, x):
         """Harmonic perturbation at the CoM now and at its straight-line prediction ahead."""
@@ -245,21 +383,22 @@ class DkeModel:
                 if prop[k] < 0.0:
                     prop[k] = 0.0
 
-    def _event_check(self, t, x, check_slosh, lim2):
+    def _event_check(self, t, x):
         if self.feet and self._touch_value(t, x) <= 0.0:
             return "touchdown"
-        if check_slosh:
+        if self.p.slosh.enabled and self.rhs.slosh_on:
+            lim2 = self._lim2
             for k in range(4):
                 i = I_SLOSH + 4 * k
                 if x[i] * x[i] + x[i + 1] * x[i + 1] > lim2:
                     return "slosh_limit"
         return None
 
-    def _event_value(self, kind, t, x, lim2):
+    def _event_value(self, kind, t, x):
         if kind == "touchdown":
             return self._touch_value(t, x)
         amp = max(x[I_SLOSH + 4 * k] ** 2 + x[I_SLOSH + 4 * k + 1] ** 2 for k in range(4))
-        return math.sqrt(lim2) - math.sqrt(amp)
+        return self.p.slosh.amplitude_max_m - math.sqrt(amp)
 
     def _touch_value(self, t, x):
         """Lowest foot height above the terrain [m]."""
@@ -319,14 +458,15 @@ class DkeModel:
         vm1 = -s * v0 + c * v1
         om = frames.OMEGA_MOON_RADPS
         vm = (vm0 + om * rm[1], vm1 - om * rm[0], v2)
-        CML = site.C_ML
-        p = site.r_LM_M_m
+        e_, n_, u_, p = self._site_axes
         dr = (rm[0] - p[0], rm[1] - p[1], rm[2] - p[2])
-        rL = [float(CML[0, i] * dr[0] + CML[1, i] * dr[1] + CML[2, i] * dr[2]) for i in range(3)]
-        vL = [float(CML[0, i] * vm[0] + CML[1, i] * vm[1] + CML[2, i] * vm[2]) for i in range(3)]
+        rL = [e_[0] * dr[0] + e_[1] * dr[1] + e_[2] * dr[2], n_[0] * dr[0] + n_[1] * dr[1] + n_[2] * dr[2],
+              u_[0] * dr[0] + u_[1] * dr[1] + u_[2] * dr[2]]
+        vL = [e_[0] * vm[0] + e_[1] * vm[1] + e_[2] * vm[2], n_[0] * vm[0] + n_[1] * vm[1] + n_[2] * vm[2],
+              u_[0] * vm[0] + u_[1] * vm[1] + u_[2] * vm[2]]
         q_IB = x[6:10]
         q_MI = (math.cos(0.5 * th), 0.0, 0.0, -math.sin(0.5 * th))
-        q_LM = (site.q_ML[0], -site.q_ML[1], -site.q_ML[2], -site.q_ML[3])
+        q_LM = self._q_LM
         q_LB = _qmul(_qmul(q_LM, q_MI), q_IB)
         if q_LB[0] < 0.0:
             q_LB = tuple(-a for a in q_LB)
@@ -334,7 +474,9 @@ class DkeModel:
         ms = self.ms
         m, cB, J = _system_props(ms, [(x[I_SLOSH + 4 * k], x[I_SLOSH + 4 * k + 1]) for k in range(len(ms.slosh_m1))],
                                  self._mass_now())
-        der = self.rhs(t, x) if not self.done else self._last_der(t, x)
+        # specific force: the integrator's last stage (at t, the left limit of the forcing, on the
+        # state predicted by the stage; within O(h^4) of the final state) or one evaluation at t = 0
+        der = self.rhs.last_out if self._stage_valid else self.rhs(t, x)
         return {
             "t_ns": self.t_ns,
             "r_bi_i_m": [r0, r1, r2], "v_bi_i_mps": [v0, v1, v2], "q_ib": list(q_IB),
@@ -344,9 +486,6 @@ class DkeModel:
             "slosh_x_b_m": [v for k in range(4) for v in (0.0, x[I_SLOSH + 4 * k], x[I_SLOSH + 4 * k + 1])],
             "specific_force_b_mps2": [der[32], der[33], der[34]],
         }
-
-    def _last_der(self, t, x):
-        return self.rhs(t, x)
 
     def com_state(self):
         """(r_CI_I_m, v_CI_I_mps) of the rigid-part centre of mass (numpy arrays)."""
@@ -386,6 +525,28 @@ class DkeModel:
 
 
 # ---------------------------------------------------------------------- helpers
+def _mdot(seg, t_s: float, nt: int):
+    """(mass flow per tank at t_s, its slope per second) of a segment (zeros for None)."""
+    if seg is None:
+        z = (0.0,) * nt
+        return z, z
+    off = t_s - seg.t0_ns * 1e-9
+    md_s = seg.md_slope
+    if off == 0.0:
+        return seg.md0, md_s
+    return tuple(s + off * k for s, k in zip(seg.md0, md_s)), md_s
+
+
+def _first_depletion(prop, md_a, md_s, dur):
+    """(time from the piece start [s], tank) of the first tank to empty within dur, or (None, -1)."""
+    t_dep, k_dep = None, -1
+    for k in range(len(prop)):
+        s_k = _depletion_time(prop[k], md_a[k], md_s[k], dur)
+        if s_k is not None and (t_dep is None or s_k < t_dep):
+            t_dep, k_dep = s_k, k
+    return t_dep, k_dep
+
+
 def _depletion_time(m: float, md0: float, mds: float, dur: float):
     """Smallest s in (0, dur] with md0 s + mds s^2 / 2 = m (mass drawn reaches m), or None."""
     if md0 <= 0.0 and mds <= 0.0:

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 GRAVITY_MODELS = ("point_mass", "j2", "sh")
 INTEGRATORS = ("rk4", "dp5")
+EDGES = ("split", "moments")
 
 
 @dataclass(frozen=True)
@@ -35,13 +36,24 @@ class GravityParams:
 class IntegratorParams:
     method: str = "rk4"              # rk4 | dp5 (Dormand-Prince 5th order, fixed step)
     max_step_s: float = 0.125        # longest sub-step; the DKE period is split into equal
-                                     # sub-steps no longer than this, and at every profile edge
+                                     # sub-steps no longer than this (and, with edges: split, at every
+                                     # profile segment boundary)
+    edges: str = "split"             # split: integrate each profile segment separately (exact at every
+                                     #   edge); moments: fixed steps on the DKE grid, the forcing of each
+                                     #   step replaced by the quadratic with the same impulse and first two
+                                     #   time moments (exact impulse, faster, see tests/test_dke_dynamics.py)
+    short_piece_s: float = 0.0       # split: segments shorter than this use Heun's 2nd-order step (exact
+                                     #   impulse of the linear forcing) instead of the main method; 0 = never
 
     def __post_init__(self):
         if self.method not in INTEGRATORS:
             raise ValueError(f"method: {self.method!r} not one of {INTEGRATORS}")
         if not self.max_step_s > 0.0:
             raise ValueError("max_step_s: must be > 0")
+        if self.edges not in EDGES:
+            raise ValueError(f"edges: {self.edges!r} not one of {EDGES}")
+        if self.short_piece_s < 0.0:
+            raise ValueError("short_piece_s: must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -81,6 +93,9 @@ class DispersionParams:
 
 @dataclass(frozen=True)
 class DkeParams:
+    mass_update_kg: float = 1.0      # centre of mass, inertia and slosh parameters are recomputed at the
+                                     # start of a DKE step once this much propellant was drawn since the
+                                     # last update (0 = every step); the total mass is always exact
     gravity: GravityParams = field(default_factory=GravityParams)
     integrator: IntegratorParams = field(default_factory=IntegratorParams)
     slosh: SloshParams = field(default_factory=SloshParams)

@@ -28,6 +28,7 @@ class Segment:
     md0: tuple  # mass flow per tank at t0 [kg/s]
     md1: tuple
     r_ref: tuple  # reference point in B [m]
+    md_slope: tuple = ()   # (md1 - md0) / duration [kg/s^2]
 
 
 ZERO3 = (0.0, 0.0, 0.0)
@@ -58,19 +59,18 @@ class ProfileTimeline:
             s = segs.pop()
             segs.append(_truncate(s, t_first))
         rr = tuple(float(a) for a in r_ref)
+        fs, fe = _floats(force_start), _floats(force_end)
+        ts, te = _floats(torque_start), _floats(torque_end)
+        ms, me = _floats(mdot_start), _floats(mdot_end)
         for k in range(n):
             a, b = t_ns[k], t_ns[k + 1]
             if b <= a:
                 continue
-            segs.append(Segment(
-                a, b,
-                tuple(float(v) for v in force_start[3 * k:3 * k + 3]),
-                tuple(float(v) for v in force_end[3 * k:3 * k + 3]),
-                tuple(float(v) for v in torque_start[3 * k:3 * k + 3]),
-                tuple(float(v) for v in torque_end[3 * k:3 * k + 3]),
-                tuple(float(v) for v in mdot_start[nt * k:nt * k + nt]),
-                tuple(float(v) for v in mdot_end[nt * k:nt * k + nt]),
-                rr))
+            i, j = 3 * k, nt * k
+            md0, md1 = tuple(ms[j:j + nt]), tuple(me[j:j + nt])
+            d = (b - a) * 1e-9
+            segs.append(Segment(a, b, tuple(fs[i:i + 3]), tuple(fe[i:i + 3]), tuple(ts[i:i + 3]), tuple(te[i:i + 3]),
+                                md0, md1, rr, tuple((q1 - q0) / d for q0, q1 in zip(md0, md1))))
 
     def prune(self, t_ns: int):
         """Forget segments that end at or before t_ns."""
@@ -103,6 +103,12 @@ class ProfileTimeline:
         return out
 
 
+def _floats(seq) -> list:
+    """A message array field (numpy array, array.array or list) as a list of Python floats."""
+    tl = getattr(seq, "tolist", None)
+    return [float(v) for v in (tl() if tl is not None else seq)]
+
+
 def _truncate(s: Segment, t_end: int) -> Segment:
     f = (t_end - s.t0_ns) / (s.t1_ns - s.t0_ns)
 
@@ -110,4 +116,4 @@ def _truncate(s: Segment, t_end: int) -> Segment:
         return tuple(x + f * (y - x) for x, y in zip(a, b))
 
     return Segment(s.t0_ns, t_end, s.f0, lerp(s.f0, s.f1), s.tq0, lerp(s.tq0, s.tq1),
-                   s.md0, lerp(s.md0, s.md1), s.r_ref)
+                   s.md0, lerp(s.md0, s.md1), s.r_ref, s.md_slope)

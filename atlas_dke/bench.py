@@ -1,0 +1,118 @@
+"""Benchmark of the DKE module: cost of one integration step and of a 900 s run.
+
+``bench()`` measures, with the full model (GRGM1200A degree 8, four slosh modes, mass
+properties updated every step, gravity-gradient torque), the wall time of
+- one DKE step of the model alone (propagate + truth), in microseconds;
+- a 900 s open-loop run through the adapter (profiles in, TruthState/ImuIdeal out) at
+  8 Hz and at 16 Hz, for edges "split" (default) and "moments".
+The thrust profile is representative of ACT's PWM output: three engines at 6 kN with a
+first-order throttle change every 10 s, and every 0.25 s cycle three to six RCS pulses of
+10-120 ms starting at the cycle start (7 to 13 segments per cycle). Used by ``./atlas bench``.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+CYCLE_NS = 250_000_000
+
+
+def representative_profile(k: int, rng: np.random.Generator, mass_kg: float = 9900.0):
+    """Arguments of DkeModel.add_profile for ACT cycle k (a PWM-like profile)."""
+    t0 = k * CYCLE_NS
+    thr = 1.0 if (k // 40) % 2 == 0 else 0.8
+    thr_prev = 1.0 if ((k - 1) // 40) % 2 == 0 else 0.8
+    T_end = 18000.0 * thr
+    T_start = 18000.0 * thr_prev
+    n = int(rng.integers(3, 7))
+    on = np.sort(rng.uniform(0.010, 0.120, n))
+    sign = rng.choice([-1.0, 1.0], size=(n, 2))
+    edges = sorted(set([0] + [int(round(t * 1e9)) for t in on] + [CYCLE_NS]))
+    edges = [e for i, e in enumerate(edges) if i == 0 or e > edges[i - 1]]
+    nseg = len(edges) - 1
+    f0, f1, t0_, t1_, m0, m1 = [], [], [], [], [], []
+    for s in range(nseg):
+        a, b = edges[s], edges[s + 1]
+
+        def main(t):
+            # first-order-like throttle change over the first 50 ms, linear pieces
+            w = min(t / 50e6, 1.0)
+            return T_start + (T_end - T_start) * w
+
+        active = [i for i in range(n) if on[i] * 1e9 > a]
+        fy = sum(220.0 * sign[i, 0] for i in active)
+        fz = sum(220.0 * sign[i, 1] for i in active)
+        tq = (0.0, -2.0 * fz, 2.0 * fy)
+        f0 += [main(a), fy, fz]
+        f1 += [main(b), fy, fz]
+        t0_ += list(tq)
+        t1_ += list(tq)
+        md_main = main(a) / (320.0 * 9.80665) / 4
+        md_main1 = main(b) / (320.0 * 9.80665) / 4
+        md_rcs = len(active) * 220.0 / (220.0 * 9.80665)
+        m0 += [md_main] * 4 + [md_rcs]
+        m1 += [md_main1] * 4 + [md_rcs]
+    return ([t0 + e for e in edges], f0, f1, t0_, t1_, [0.0, 0.0, 0.0], 5, m0, m1)
+
+
+def _model_step_us(edges: str, period_ns: int, n: int = 1200) -> float:
+    from atlas_dke.model import DkeModel
+    from atlas_dke.params import DkeParams
+    from atlas_sim.config import build
+    p = build(DkeParams, {"integrator": {"edges": edges, "max_step_s": period_ns * 1e-9}}, "bench")
+    m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+    rng = np.random.default_rng(1)
+    t_start = time.perf_counter()
+    for i in range(1, n + 1):
+        t = i * period_ns
+        if (t - period_ns) % CYCLE_NS == 0:
+            m.add_profile(*representative_profile((t - period_ns) // CYCLE_NS, rng))
+        m.propagate(t)
+        m.truth()
+    return (time.perf_counter() - t_start) / n * 1e6
+
+
+def _run_s(edges: str, period_ns: int, t_end_s: float = 900.0) -> float:
+    from atlas_msgs.msg import ActuatorProfile
+    from atlas_sim.module import RunContext
+    from atlas_dke.module import IMU_TOPIC, PROFILE_TOPIC, TRUTH_TOPIC, DkeModule
+    ctx = RunContext(name="dke", seed=1, period_ns=period_ns, offset_ns=0,
+                     output_period_ns={TRUTH_TOPIC: period_ns, IMU_TOPIC: period_ns},
+                     site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+    mod = DkeModule({"integrator": {"edges": edges, "max_step_s": period_ns * 1e-9}}, ctx)
+    rng = np.random.default_rng(1)
+    n_cycles = int(t_end_s * 1e9) // CYCLE_NS
+    profiles = []
+    for k in range(n_cycles):
+        a = representative_profile(k, rng)
+        profiles.append(ActuatorProfile(t_ns=a[0], force_start_b_n=a[1], force_end_b_n=a[2], torque_start_b_nm=a[3],
+                                        torque_end_b_nm=a[4], r_ref_b_m=a[5], n_tanks=a[6], mdot_start_kgps=a[7],
+                                        mdot_end_kgps=a[8]))
+    due = frozenset({TRUTH_TOPIC, IMU_TOPIC})
+    n = int(t_end_s * 1e9) // period_ns
+    t_start = time.perf_counter()
+    for i in range(n + 1):
+        t = i * period_ns
+        inbox = {}
+        # the profile stamped t_a arrives at DKE's first step after t_a
+        if i > 0 and ((t - period_ns) % CYCLE_NS == 0):
+            inbox[PROFILE_TOPIC] = [profiles[(t - period_ns) // CYCLE_NS]]
+        res = mod.step(t, inbox, due)
+        if res.terminate:
+            break
+    return time.perf_counter() - t_start
+
+
+def bench() -> dict:
+    """Figures of the DKE module (see the module docstring)."""
+    out = {}
+    for edges in ("split", "moments"):
+        out[f"dke_step_us_{edges}_8hz"] = round(_model_step_us(edges, 125_000_000), 1)
+        out[f"dke_900s_8hz_s_{edges}"] = round(_run_s(edges, 125_000_000), 3)
+        out[f"dke_900s_16hz_s_{edges}"] = round(_run_s(edges, 62_500_000), 3)
+    return out
+
+
+if __name__ == "__main__":
+    print(bench())
