@@ -42,7 +42,7 @@ class IntegratorParams:
                                      #   edge); moments: fixed steps on the DKE grid, the forcing of each
                                      #   step replaced by the quadratic with the same impulse and first two
                                      #   time moments (exact impulse, faster, see tests/test_dke_dynamics.py)
-    short_piece_s: float = 0.0       # split: segments shorter than this use Heun's 2nd-order step (exact
+    short_piece_s: float = 0.02      # split: segments shorter than this use Heun's 2nd-order step (exact
                                      #   impulse of the linear forcing) instead of the main method; 0 = never
 
     def __post_init__(self):

@@ -31,12 +31,12 @@ def _profile(m, t0_ns, T, mdot_per_tank, dur_ns=250_000_000, torque=(0.0, 0.0, 0
                   list(mdot_per_tank), list(mdot_per_tank))
 
 
-@pytest.mark.parametrize("method", ["rk4", "dp5"])
-def test_constant_thrust_delta_v_matches_rocket_equation(method):
+@pytest.mark.parametrize("method,edges", [("rk4", "split"), ("dp5", "split"), ("rk4", "moments")])
+def test_constant_thrust_delta_v_matches_rocket_equation(method, edges):
     # GIVEN three engines at full thrust, Isp 320 s, drawing equally from the four main tanks
     T, isp = 18000.0, 320.0
     mdot = T / (isp * G0)
-    p = _params(integrator={"method": method, "max_step_s": 0.125})
+    p = _params(integrator={"method": method, "max_step_s": 0.125, "edges": edges})
     m = DkeModel(p, mission={"rate_frame": "inertial"})
     m0 = m.truth()["mass_kg"]
     dv = np.zeros(3)
@@ -55,10 +55,11 @@ def test_constant_thrust_delta_v_matches_rocket_equation(method):
     assert abs(dv[1]) + abs(dv[2]) < 1e-9 * expected
 
 
-def test_profile_edges_are_integrated_exactly():
+@pytest.mark.parametrize("edges,short", [("split", 0.0), ("split", 0.02), ("moments", 0.0)])
+def test_profile_edges_are_integrated_exactly(edges, short):
     # GIVEN a lateral pulse with a ramp whose edges fall inside a DKE step (PWM-like), applied
     # through the CoM (torque about the origin c x F), so that the origin does not rotate
-    p = _params(integrator={"max_step_s": 0.125})
+    p = _params(integrator={"max_step_s": 0.125, "edges": edges, "short_piece_s": short})
     m = DkeModel(p, mission={"rate_frame": "inertial"})
     m.x[10:13] = [0.0, 0.0, 0.0]
     mass = m.truth()["mass_kg"]
@@ -170,3 +171,40 @@ def test_depletion_is_located_exactly():
     assert e.kind == "propellant_depleted" and e.outcome == "propellant_depleted"
     assert e.t_ns == pytest.approx(10 / 3 * 1e9, abs=1)
     assert m.prop[0] == 0.0 and m.prop[1] == pytest.approx(500 - 10 / 3, rel=1e-12)
+
+
+def _fly(edges, short=0.0, max_step=0.125, t_end_s=30.0, slosh=True):
+    from atlas_dke.bench import representative_profile
+    p = build(DkeParams, {"integrator": {"edges": edges, "short_piece_s": short, "max_step_s": max_step},
+                          "slosh": {"enabled": slosh, "initial_displacement_m": [0.01, 0.0]}}, "p")
+    m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+    rng = np.random.default_rng(5)
+    n = int(t_end_s * 8)
+    for i in range(1, n + 1):
+        t = i * PERIOD
+        if (t - PERIOD) % 250_000_000 == 0:
+            m.add_profile(*representative_profile((t - PERIOD) // 250_000_000, rng))
+        assert m.propagate(t) is None
+    return m
+
+
+@pytest.mark.parametrize("edges,short,tol", [
+    # measured (30 s): split/Heun dr 1.1e-5 m, dv 5.9e-6 m/s, dq 8.7e-8, dw 6.1e-7 rad/s, ds 2.8e-5
+    #                  moments    dr 3.9e-4 m, dv 4.0e-5 m/s, dq 1.5e-6, dw 3.0e-6 rad/s, ds 1.7e-4
+    ("split", 0.02, (1e-4, 1e-4, 1e-6, 1e-5, 1e-4)),
+    ("moments", 0.0, (1e-3, 1e-4, 1e-5, 1e-5, 1e-3)),
+])
+def test_fast_edge_modes_agree_with_split_rk4(edges, short, tol):
+    # GIVEN 30 s of a PWM-like profile (3-6 RCS pulses and a throttle ramp per 0.25 s cycle);
+    # reference: split at every edge, RK4, 1/64 s sub-steps
+    ref = _fly("split", 0.0, max_step=1 / 64)
+    m = _fly(edges, short)
+    dr = np.linalg.norm(np.array(m.x[0:3]) - ref.x[0:3])
+    dv = np.linalg.norm(np.array(m.x[3:6]) - ref.x[3:6])
+    dq = np.linalg.norm(np.array(m.x[6:10]) - ref.x[6:10])
+    dw = np.linalg.norm(np.array(m.x[10:13]) - ref.x[10:13])
+    ds = max(abs(a - b) for a, b in zip(m.x[13:29], ref.x[13:29]))
+    assert m.prop == pytest.approx(ref.prop, rel=1e-12)
+    assert dr < tol[0] and dv < tol[1]   # [m], [m/s]
+    assert dq < tol[2] and dw < tol[3]   # [-], [rad/s]
+    assert ds < tol[4]                   # slosh displacement/velocity [m, m/s]
