@@ -115,6 +115,8 @@ class ActuatorModel:
         # --- tanks and gauging
         self.tanks = Tanks(vehicle.main_propellant_kg, vehicle.rcs_propellant_kg)
         self.n_main_tanks = len(vehicle.main_propellant_kg)
+        self._W = np.zeros((2, self.n_main_tanks + 1))      # [main flow, RCS flow] -> per tank
+        self._W[1, -1] = 1.0
         self.gauge_model = Gauge(params.gauging, self.n_main_tanks, rng_for(err.STREAM_GAUGE_BIAS),
                                  rng_for(err.STREAM_GAUGE_NOISE))
         self.reset()
@@ -224,13 +226,10 @@ class ActuatorModel:
             self.tanks.main_kg[:] = 0.0       # rounding residue of the cut (< 1e-15 kg)
         if self.rcs_depleted:
             self.tanks.rcs_kg = 0.0
-        n = len(grid) - 1
-        mdot_S = np.empty((n, 5))
-        mdot_S[:, :4] = S[:, 6:7] * w
-        mdot_S[:, 4] = S[:, 7]
-        mdot_E = np.empty((n, 5))
-        mdot_E[:, :4] = E[:, 6:7] * w
-        mdot_E[:, 4] = E[:, 7]
+        W = self._W
+        W[0, :4] = w
+        mdot_S = S[:, 6:8] @ W           # (n, 5): main flow split by the feed, RCS flow
+        mdot_E = mdot_S if E is S else E[:, 6:8] @ W
         thrust = [e.y * e.F_max for e in self.engines]
         # a non-finite value anywhere in S or E makes its integral non-finite
         nonfinite = not (math.isfinite(float(integ.sum())) and math.isfinite(sum(thrust)))

@@ -54,6 +54,7 @@ class Rcs:
         self.P = int(period_ns)
         self.G = np.asarray(G, dtype=float)
         self.GT = np.ascontiguousarray(self.G.T)
+        self.GT_per_ns = self.GT / float(period_ns)     # PAM: average over the cycle per ns on
         self.n = self.G.shape[1]
         self.t_min_ns = int(round(t_min_s * NS))
         self.do = int(round(p.open_delay_s * NS))
@@ -98,6 +99,10 @@ class Rcs:
         return self._pam(t0_ns, t1, tau)
 
     def _pam(self, t0, t1, tau):
+        if self.dc == self.do:
+            # equal delays: every pulse delivers exactly its command within the cycle
+            v = (tau @ self.GT_per_ns)[None, :]
+            return (np.array([t0, t1], dtype=np.int64), v, v), tau / NS
         # width change of a new pulse, as PWM realises it: close - open, less the overlap
         # with the previous pulse's tail when the command gap is shorter than that
         delta = self.dc - self.do
