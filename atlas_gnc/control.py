@@ -82,7 +82,7 @@ def tilt_limit(f_L: np.ndarray, tilt_max_rad: float) -> np.ndarray:
 class AttitudeControl:
     """Rate-limited attitude loop: torque demand about the CoM.
 
-    omega_cmd = clip(kp/kd * theta_err, rate_max) + omega_ref;
+    omega_cmd = clip(kp/kd * theta_err, rate_max) + C_B,ref omega_ref (reference rate in its own axes);
     tau = J kd (omega_cmd - omega) + omega x J omega + tau_ff (tilt gains on y, z, roll on x).
     """
 
@@ -99,6 +99,8 @@ class AttitudeControl:
         """(torque demand in B [N m], attitude error rotation vector in B [rad])."""
         q_err = qmul(qconj(q_LB_est), q_LB_ref)
         th = rotvec_from_quat(q_err)
-        w_cmd = np.clip(self.kp / np.maximum(self.kd, 1e-9) * th, -self.rate_max, self.rate_max) + omega_ref_B
+        # the reference rate is given in the reference body axes: rotate it into B
+        w_ref = dcm(q_err) @ omega_ref_B
+        w_cmd = np.clip(self.kp / np.maximum(self.kd, 1e-9) * th, -self.rate_max, self.rate_max) + w_ref
         tau = J_B @ (self.kd * (w_cmd - omega_B)) + np.cross(omega_B, J_B @ omega_B) + tau_ff_B
         return tau, th

@@ -112,6 +112,9 @@ class FlightSoftware:
             vh = np.array([1.0, 0.0, 0.0])
         self.d_track_L = vh / np.linalg.norm(vh)
         self.side_L = np.cross(self.d_track_L, np.array([0.0, 0.0, 1.0]))
+        if cfg.start_mode != "braking":
+            # a start in a later phase keeps its roll: the side axis is the current +y_B
+            self.side_L = (self.site.C_IL(t0_ns * 1e-9).T @ dcm(self.nav.q))[:, 1].copy()
         # commands
         self.thrust_cmd_N = 0.0
         self.me_on = tuple(False for _ in range(self.n_eng))
@@ -330,6 +333,7 @@ class FlightSoftware:
             nw = float(np.linalg.norm(w_ref))
             if nw > self.att.rate_max:
                 w_ref *= self.att.rate_max / nw
+            w_ref = 0.5 * (w_ref + self.omega_ref_B)          # light smoothing of the difference
         else:
             w_ref = np.zeros(3)
         self.q_ref_prev = q_ref

@@ -29,7 +29,7 @@ class MassEstimator:
         self.tank_pos = np.vstack([np.asarray(vehicle.main_tank_positions_B_m, dtype=float),
                                    np.asarray(vehicle.rcs_tank_position_B_m, dtype=float)[None, :]])
         self.tanks = np.array(list(vehicle.main_propellant_kg) + [vehicle.rcs_propellant_kg], dtype=float)
-        self.var = 25.0
+        self.var = 100.0 ** 2
         self.flow_sigma = flow_sigma
         self.isp_main = float(vehicle.engine_isp_s)
         self.isp_rcs = float(vehicle.rcs_isp_s)

@@ -58,7 +58,7 @@ class Divert:
 @dataclass(frozen=True)
 class Guidance:
     kr: float = 12.0                   # polynomial law: 6 E-guidance, 12 Apollo [-]
-    tilt_max_deg: float = 35.0         # largest thrust tilt from vertical in approach/terminal [deg]
+    tilt_max_deg: float = 12.0         # largest thrust tilt from vertical in the terminal descent [deg]
     approach_tilt_limit_deg: float = 45.0
     terminal_tau_s: float = 2.0        # vertical speed loop time constant in the terminal descent [s]
     throttle_margin: float = 0.97      # braking uses this fraction of maximum thrust [-]
@@ -95,7 +95,7 @@ class Control:
         vertical=Channel(0.0, 0.3), lateral=Channel(0.0, 0.2)))
     approach: PhaseGains = field(default_factory=PhaseGains)
     terminal: PhaseGains = field(default_factory=lambda: PhaseGains(
-        vertical=Channel(0.0, 0.8, 0.0, 0.0), lateral=Channel(0.06, 0.6, 0.002, 0.15)))
+        vertical=Channel(0.0, 0.8, 0.0, 0.0), lateral=Channel(0.02, 0.3, 0.0005, 0.05)))
     torque_margin: float = 0.9           # fraction of the RCS torque authority the loops may ask [-]
     rate_max_dps: float = 6.0            # body-rate command limit [deg/s]
 
