@@ -116,6 +116,9 @@ class AbsNavModel:
             g = r_C + d[:, None] * edge_M
             cap = float(np.max(np.arccos(np.clip((g @ up) / R, -1.0, 1.0))))
             r_max = float(np.max(d))
+        # no crater beyond the central angle where the emission angle reaches max_emission
+        e_max = math.radians(p.max_emission_deg)
+        cap = min(cap, e_max - math.asin(R * math.sin(e_max) / rn))
         gsd = float(d_bore if np.isfinite(d_bore) else h) / self.f
         d_min = p.min_diameter_px * h / self.f
         d_max = p.max_diameter_px * r_max / self.f
