@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_sen.geometry import Pose, ray_sphere
+from atlas_sen.geometry import Pose, cross3, ray_sphere
 
 
 def _unit(v) -> np.ndarray:
@@ -63,10 +63,10 @@ class AltimeterModel:
         if off <= self.half_beam:
             return rn - R, 1.0
         if self.half_beam > 0.0:                    # beam edge nearest the nadir
-            ax = np.cross(b, nadir)
+            ax = cross3(b, nadir)
             ax /= np.linalg.norm(ax)
             a = self.half_beam
-            b = b * math.cos(a) + np.cross(ax, b) * math.sin(a) + ax * (ax @ b) * (1.0 - math.cos(a))
+            b = b * math.cos(a) + cross3(ax, b) * math.sin(a) + ax * (ax @ b) * (1.0 - math.cos(a))
         d = float(ray_sphere(r, b, R))
         if not math.isfinite(d):
             return math.nan, 0.0
@@ -111,11 +111,11 @@ class DopplerModel:
         R = pose.terrain_radius_m
         b_M = self.beams_B @ pose.C_MB.T
         d = ray_sphere(r, b_M, R)
-        hit = r + np.nan_to_num(d)[:, None] * b_M
-        cos_inc = -np.einsum("ij,ij->i", b_M, hit) / R
-        ok = np.isfinite(d) & (np.nan_to_num(d) >= p.min_range_m) & (np.nan_to_num(d, nan=np.inf) <= p.max_range_m) \
-            & (cos_inc >= self.cos_inc)
-        v_B = pose.v_BM_B + np.cross(pose.omega_BI_B, self.r_SB_B)
+        hit_d = np.isfinite(d)
+        d0 = np.where(hit_d, d, 0.0)
+        cos_inc = -((b_M @ r) + d0) / R                  # -b . (r + d b) / R, |b| = 1
+        ok = hit_d & (d0 >= p.min_range_m) & (d0 <= p.max_range_m) & (cos_inc >= self.cos_inc)
+        v_B = pose.v_BM_B + cross3(pose.omega_BI_B, self.r_SB_B)
         v_true = self.beams_B @ v_B
         v = np.where(ok, v_true * (1.0 + self.scale_error) + p.sigma_mps * w, 0.0)
         return DopplerResult(int(ok.sum()) >= p.min_beams, v, ok, v_true)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_sen.geometry import Pose, focal_px, mount_dcm, pixel_rays, ray_sphere
+from atlas_sen.geometry import Pose, crossn, focal_px, mount_dcm, pixel_rays, ray_sphere
 from atlas_sen.params import RelNavParams
 from atlas_sim.frames import dcm, dcm_to_quat, quat_from_rotvec
 
@@ -121,19 +121,19 @@ class RelNavModel:
         (t (3,) unit direction of C2's origin from C1's, in C2; sigma [rad] per axis)
         """
         y1 = x1 @ R21.T
-        a = np.cross(y1, x2)
+        a = crossn(y1, x2)
         _, _, vt = np.linalg.svd(a, full_matrices=False)
         t = vt[2]
         # residual variance per feature: r = t . (y1 x x2); d r / d x2 = t x y1, d r / d y1 = x2 x t
-        g2 = np.cross(t, y1)
-        g1 = np.cross(x2, t)
+        g2 = crossn(t, y1)
+        g1 = crossn(x2, t)
         g2 -= np.einsum("ij,ij->i", g2, x2)[:, None] * x2
         g1 -= np.einsum("ij,ij->i", g1, y1)[:, None] * y1
         var = self.sig_ang ** 2 * (np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2)) + 1e-30
         aw = a / np.sqrt(var)[:, None]
         _, _, vt = np.linalg.svd(aw, full_matrices=False)
         t = vt[2]
-        lam = np.einsum("ij,ij->i", np.cross(t, x2), a)
+        lam = np.einsum("ij,ij->i", crossn(t, x2), a)
         if lam.sum() < 0.0:
             t = -t
         e = vt[:2]                                   # basis of the plane orthogonal to t

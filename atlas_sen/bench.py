@@ -1,0 +1,119 @@
+"""Timings of atlas_sen: microseconds per call of each sensor model and of the adapter.
+
+``bench()`` returns a dict of figures: ``<sensor>_us`` per model call at a representative
+pose (AbsNav over a braking pass from 30 km to 3 km, so tile generation is included),
+and ``adapter_step_us`` / ``adapter_900s_s`` for SenModule stepped at 8 Hz over a
+synthetic 900 s descent with the standard link rates (every sensor flying).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from atlas_sen.absnav import AbsNavModel
+from atlas_sen.crater_catalogue import CraterCatalogue
+from atlas_sen.hda import HdaModel
+from atlas_sen.imu import ImuModel
+from atlas_sen.lcns import LcnsModel
+from atlas_sen.params import Params
+from atlas_sen.ranging import AltimeterModel, DopplerModel
+from atlas_sen.relnav import RelNavModel
+from atlas_sen.star_tracker import StarTrackerModel
+from atlas_sen.synthetic import braking_attitude, pose_at, vertical_attitude
+from atlas_sim.frames import R_MOON_MEAN_M, Site
+from atlas_sim.seeding import stream, stream_key
+
+SITE = {"lat_deg": -85.0, "lon_deg": 30.0, "height_m": 0.0}
+
+
+def _descent(site: Site, t: float):
+    """A rough 900 s descent: braking from 30 km (x from -450 km) to 2 km at 600 s, then vertical-ish."""
+    if t < 600.0:
+        f = t / 600.0
+        x, z = -450e3 * (1 - f) ** 1.6 - 2000.0, 30e3 * (1 - f) + 2e3 * f
+        v = np.array([1680.0 * (1 - f) + 40.0, 0.0, -45.0])
+        return pose_at(site, t, [x, 0.0, z], v, braking_attitude(v))
+    f = (t - 600.0) / 300.0
+    return pose_at(site, t, [-2000.0 * (1 - f), 0.0, 2000.0 * (1 - f) + 1.0], [6.7, 0.0, -6.7], vertical_attitude(0.1))
+
+
+def _time(fn, n):
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def bench() -> dict:
+    p = Params()
+    site = Site(SITE["lat_deg"], SITE["lon_deg"], SITE["height_m"])
+    low = pose_at(site, 700.0, [-300.0, 0.0, 1000.0], [5.0, 0.0, -20.0], vertical_attitude(0.2))
+    out = {}
+    imu = ImuModel(p.imu, stream(1, "sen", "imu"))
+
+    def imu_step():
+        imu.accumulate(0.125, np.array([1e-4, 0.0, 0.0]), np.array([0.2, 0.0, 0.0]))
+        imu.sample()
+    out["imu_us"] = _time(imu_step, 4000)
+    st = StarTrackerModel(p.star_tracker, stream(1, "sen", "st"))
+    out["star_tracker_us"] = _time(lambda: st.measure(low), 1000)
+    cat = CraterCatalogue(p.absnav.catalogue, 1, stream_key("sen", "crater_catalogue"), R_MOON_MEAN_M,
+                          site.r_LM_M_m, stream(1, "sen", "tie"))
+    ab = AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat)
+    poses = [_descent(site, float(t)) for t in range(0, 600)]
+    t0 = time.perf_counter()
+    for ps in poses:
+        ab.measure(ps)
+    out["absnav_us"] = (time.perf_counter() - t0) / len(poses) * 1e6
+    out["absnav_tiles"] = len(cat._cache)
+    vo = RelNavModel(p.relnav, stream(1, "sen", "vo"))
+    vposes = [_descent(site, 600.0 + k) for k in range(200)]
+    t0 = time.perf_counter()
+    for k, ps in enumerate(vposes):
+        vo.measure(ps, (600 + k) * 1_000_000_000)
+    out["vo_us"] = (time.perf_counter() - t0) / len(vposes) * 1e6
+    hda = HdaModel(p.hda, stream(1, "sen", "hda"))
+    out["hda_us"] = _time(lambda: hda.measure(low), 1000)
+    ra = AltimeterModel(p.radar_altimeter, stream(1, "sen", "ra"))
+    out["radar_altimeter_us"] = _time(lambda: ra.measure(low), 1000)
+    dop = DopplerModel(p.doppler, stream(1, "sen", "d"))
+    out["doppler_us"] = _time(lambda: dop.measure(low), 1000)
+    lc = LcnsModel(p.lcns, stream(1, "sen", "lcns"))
+    out["lcns_us"] = _time(lambda: lc.measure(low), 1000)
+    out.update(_adapter(site))
+    return {k: round(v, 2) if isinstance(v, float) else v for k, v in out.items()}
+
+
+def _adapter(site: Site) -> dict:
+    from atlas_msgs.msg import ImuIdeal
+
+    from atlas_sen.module import IMU_IDEAL, TRUTH, SenModule
+    from atlas_sen.synthetic import truth_msg
+    from atlas_sim.interfaces import standard_links
+    from atlas_sim.module import RunContext
+    from atlas_sim.msgutil import header
+    periods = {}
+    for tp, link in standard_links().items():
+        if link.producer == "sen":
+            periods[tp] = int(round((link.period_s or 0.125) * 1e9))
+    ctx = RunContext(name="sen", seed=1, period_ns=125_000_000, offset_ns=0, output_period_ns=periods, site=SITE)
+    m = SenModule({}, ctx)
+    n = 7200
+    inboxes, dues = [], []
+    for k in range(n):
+        t_ns = k * 125_000_000
+        imu = ImuIdeal(header=header(t_ns), dt_s=0.125, dtheta_b_rad=np.array([1e-4, 0.0, 0.0]),
+                       dv_b_mps=np.array([0.2, 0.0, 0.0]))
+        inboxes.append({TRUTH: [truth_msg(_descent(site, t_ns * 1e-9), t_ns)], IMU_IDEAL: [imu]})
+        dues.append(frozenset(tp for tp, per in periods.items() if t_ns % per == 0))
+    t0 = time.perf_counter()
+    for k in range(n):
+        m.step(k * 125_000_000, inboxes[k], dues[k])
+    wall = time.perf_counter() - t0
+    return {"adapter_step_us": wall / n * 1e6, "adapter_900s_s": wall}
+
+
+if __name__ == "__main__":
+    import json
+    print(json.dumps(bench(), indent=1))
