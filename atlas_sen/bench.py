@@ -3,7 +3,7 @@
 ``bench()`` returns a dict of figures: ``<sensor>_us`` per model call at a representative
 pose (AbsNav over a braking pass from 30 km to 3 km, so tile generation is included),
 and ``adapter_step_us`` / ``adapter_900s_s`` for SenModule stepped at 8 Hz over a
-synthetic 900 s descent with the standard link rates (every sensor flying).
+synthetic 900 s descent with the standard links (the sensors that fly by default).
 """
 from __future__ import annotations
 
@@ -95,7 +95,7 @@ def _adapter(site: Site) -> dict:
     from atlas_sim.msgutil import header
     periods = {}
     for tp, link in standard_links().items():
-        if link.producer == "sen":
+        if link.producer == "sen" and link.enabled:
             periods[tp] = int(round((link.period_s or 0.125) * 1e9))
     ctx = RunContext(name="sen", seed=1, period_ns=125_000_000, offset_ns=0, output_period_ns=periods, site=SITE)
     m = SenModule({}, ctx)
