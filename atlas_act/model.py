@@ -58,14 +58,6 @@ class CycleOutput:
     nonfinite: bool = False      # a non-finite value was produced and replaced by zero (never expected)
 
 
-def _pieces_integral(b, ys, ye) -> float:
-    """Integral of one engine's linear pieces [fraction * s]."""
-    tot = 0.0
-    for k in range(len(ys)):
-        tot += (ys[k] + ye[k]) * (b[k + 1] - b[k])
-    return 0.5 * tot / NS
-
-
 class ActuatorModel:
     """Main engines, RCS and tanks of one vehicle.
 
@@ -173,15 +165,17 @@ class ActuatorModel:
         # ---- main engines; cut where the main tanks run dry (once per run)
         kind, main = self._engines(t_ns, t1)
         if kind == "lin":
-            m_need = 0.5 * (main[0][6] + main[1][6]) * P_s
+            main_int = 0.5 * P_s * (main[0] + main[1])
         else:
-            m_need = float(pl.integral(*main)[6])
+            main_int = pl.integral(*main)
+        m_need = float(main_int[6])
         if m_need > self.tanks.main_total_kg:
             if kind == "lin":
                 main = (np.array([t_ns, t1], dtype=np.int64), main[0][None, :], main[1][None, :])
                 kind = "pl"
             b, S, E, _ = pl.cut_at_mass(*main, col=6, mass_kg=self.tanks.main_total_kg)
             main = (b, S, E)
+            main_int = pl.integral(b, S, E)
             self.main_depleted = True
             for e in self.engines:
                 e.flameout()
@@ -212,18 +206,16 @@ class ActuatorModel:
                 dM = Me - Ms
                 S = rcs[1] + Ms + np.outer((grid[:-1] - t_ns) / self.P, dM)
                 E = rcs[2] + Ms + np.outer((grid[1:] - t_ns) / self.P, dM)
-            integ = 0.5 * P_s * (Ms + Me) + rcs_int
         elif rcs[1] is rcs[2]:                 # constant RCS segments (no depletion cut)
             grid, S, E = pl.merge_linear_constant(main, rcs)
-            integ = pl.integral(grid, S, E)
         else:
             grid, S, E = pl.merge([main, rcs])
-            integ = pl.integral(grid, S, E)
+        integ = main_int + rcs_int              # = the integral of (grid, S, E)
         # ---- tanks: debit exactly the emitted flows (what DKE integrates)
         w = self.tanks.feed_weights()
-        self.tanks.draw(w * integ[6], integ[7])
+        self.tanks.draw_fed(float(integ[6]), float(integ[7]))
         if self.main_depleted:
-            self.tanks.main_kg[:] = 0.0       # rounding residue of the cut (< 1e-15 kg)
+            self.tanks.empty_main()           # rounding residue of the cut (< 1e-15 kg)
         if self.rcs_depleted:
             self.tanks.rcs_kg = 0.0
         W = self._W

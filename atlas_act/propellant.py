@@ -34,23 +34,28 @@ class Tanks:
 
     def reset(self) -> None:
         self.main_kg = self.main0.copy()
+        self.main_total_kg = float(self.main_kg.sum())
         self.rcs_kg = self.rcs0
-
-    @property
-    def main_total_kg(self) -> float:
-        return float(self.main_kg.sum())
 
     def feed_weights(self) -> np.ndarray:
         """Share of the main-engine flow drawn from each main tank (sums to 1, or all 0)."""
-        tot = self.main_kg.sum()
-        if tot <= 0.0:
+        if self.main_total_kg <= 0.0:
             return np.zeros_like(self.main_kg)
-        return self.main_kg / tot
+        return self.main_kg * (1.0 / self.main_total_kg)
 
-    def draw(self, main_kg: np.ndarray, rcs_kg: float) -> None:
-        """Remove the propellant of one cycle (per main tank (4,), RCS) [kg]."""
-        self.main_kg = np.maximum(self.main_kg - main_kg, 0.0)
+    def draw_fed(self, main_kg: float, rcs_kg: float) -> None:
+        """Remove one cycle's propellant: ``main_kg`` through the feed logic (each tank
+        gives its share w_i main_kg, i.e. all scale by 1 - main_kg / total), ``rcs_kg``
+        from the RCS tank [kg]."""
+        if main_kg > 0.0 and self.main_total_kg > 0.0:
+            f = max(1.0 - main_kg / self.main_total_kg, 0.0)
+            self.main_kg = self.main_kg * f
+            self.main_total_kg = float(self.main_kg.sum()) if f > 0.0 else 0.0
         self.rcs_kg = max(self.rcs_kg - float(rcs_kg), 0.0)
+
+    def empty_main(self) -> None:
+        self.main_kg = np.zeros_like(self.main_kg)
+        self.main_total_kg = 0.0
 
     def all_kg(self) -> np.ndarray:
         """(5,): the four main tanks, then the RCS tank [kg]."""
