@@ -32,8 +32,8 @@ from atlas_act.main_engine import Engine, advance_group
 from atlas_act.propellant import Gauge, Tanks
 from atlas_act.rcs import Rcs
 from atlas_act.rcs_geometry import force_torque_matrix, thruster_layout
+from atlas_sim.frames import G0_MPS2
 
-G0_MPS2 = 9.80665
 NS = 1_000_000_000
 R_REF_B_M = np.zeros(3)
 
