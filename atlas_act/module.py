@@ -39,15 +39,16 @@ GAUGING_TOPIC = "/atlas/act/gauging"
 
 
 def _d(a: np.ndarray) -> array.array:
-    """A float64 sequence field from a numpy array (row-major), without per-item checks."""
+    """A float64 sequence field from a float64 numpy array (row-major), without per-item checks."""
     out = array.array("d")
-    out.frombytes(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    out.frombytes(a.tobytes())          # C order, also for strided views
     return out
 
 
 def _q(a: np.ndarray) -> array.array:
+    """An int64 sequence field from an int64 numpy array."""
     out = array.array("q")
-    out.frombytes(np.ascontiguousarray(a, dtype=np.int64).tobytes())
+    out.frombytes(a.tobytes())
     return out
 
 

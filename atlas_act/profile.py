@@ -89,8 +89,8 @@ def merge_linear_constant(lin, const):
 
 def integral(b: np.ndarray, S: np.ndarray, E: np.ndarray) -> np.ndarray:
     """Integral over the whole profile of each channel, shape (m,) [channel unit * s]."""
-    h = np.diff(b).astype(float) / NS
-    return (0.5 * h) @ (S + E)
+    h = (b[1:] - b[:-1]) * (0.5 / NS)
+    return h @ (S + E)
 
 
 def cut_at_mass(b: np.ndarray, S: np.ndarray, E: np.ndarray, col: int, mass_kg: float):

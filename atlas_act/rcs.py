@@ -66,7 +66,7 @@ class Rcs:
         self.reset()
 
     def reset(self) -> None:
-        self.carry_ns = np.zeros(self.n, dtype=np.int64)      # sub-minimum remainder
+        self.carry = [0] * self.n                             # sub-minimum remainder [ns]
         self.open_until = np.zeros(self.n, dtype=np.int64)    # PWM: pending falling edge (abs ns)
         self.cont = np.zeros(self.n, dtype=bool)              # command held through the last cycle end
         self.spill_ns = np.zeros(self.n, dtype=np.int64)      # PAM: impulse carried as on-time
@@ -74,29 +74,50 @@ class Rcs:
         self.active = False                                   # a tail runs into the coming cycle
         self.cont_any = False                                 # any thruster held through the last cycle end
 
-    def quantise(self, on_time_s: np.ndarray) -> np.ndarray:
-        """Delivered command on-times [ns] (int64, shape (n,)) from the commanded ones [s]."""
-        req = np.rint(np.asarray(on_time_s, dtype=float) * NS).astype(np.int64)
-        req += self.carry_ns
-        fire = req >= self.t_fire_ns
-        tau = np.where(fire, np.minimum(req, self.P), 0)
-        if self.carry_on:
-            self.carry_ns = req - tau     # a sub-minimum request, or the excess over the cycle
-        return tau
+    @property
+    def carry_ns(self) -> np.ndarray:
+        """Carried sub-minimum remainder per thruster [ns]."""
+        return np.array(self.carry, dtype=np.int64)
+
+    def quantise(self, on_time_s) -> tuple[list, list]:
+        """Delivered command on-times [ns] (list of int, per thruster) from the commanded
+        ones [s], and the indices that fire. A plain loop: a handful of the 24 fire."""
+        carry = self.carry
+        P = self.P
+        t_fire = self.t_fire_ns
+        keep = self.carry_on
+        tau = [0] * self.n
+        fired = []
+        for i, x in enumerate(on_time_s.tolist() if hasattr(on_time_s, "tolist") else on_time_s):
+            c = carry[i]
+            if x == 0.0 and c == 0:
+                continue
+            req = int(round(x * NS)) + c
+            if req >= t_fire:
+                tv = req if req < P else P
+                tau[i] = tv
+                fired.append(i)
+                carry[i] = req - tv if keep else 0     # the excess over the cycle, if any
+            else:
+                carry[i] = req if keep else 0          # a sub-minimum request
+        return tau, fired
 
     def step(self, t0_ns: int, on_time_s: np.ndarray):
         """Profile over [t0, t0 + P) for the commanded on-times (shape (n,), [s]).
 
         Returns
         -------
-        (b, S, E) : profile with 7 channels (force, torque, mass flow), constant segments
+        (b, S, E) : profile with 8 channels (force, torque, main and RCS mass flow),
+            constant segments (S is E)
         on_time_s : ndarray (n,), realised thrust-on time of each thruster in the cycle [s]
         """
-        tau = self.quantise(on_time_s)
+        tau, fired = self.quantise(on_time_s)
         t1 = t0_ns + self.P
         if self.pwm:
-            return self._pwm(t0_ns, t1, tau)
-        return self._pam(t0_ns, t1, tau)
+            if not self.active and not self.cont_any:
+                return self._pwm_fresh(t0_ns, t1, tau, fired)
+            return self._pwm_general(t0_ns, t1, np.array(tau, dtype=np.int64))
+        return self._pam(t0_ns, t1, np.array(tau, dtype=np.int64))
 
     def _pam(self, t0, t1, tau):
         if self.dc == self.do:
@@ -121,47 +142,51 @@ class Rcs:
         v = v[None, :]
         return (np.array([t0, t1], dtype=np.int64), v, v), deliver / NS
 
-    def _pwm(self, t0, t1, tau):
-        fire = tau > 0
-        if not self.active and not self.cont_any:
-            return self._pwm_fresh(t0, t1, tau, fire)
-        return self._pwm_general(t0, t1, tau, fire)
-
-    def _pwm_fresh(self, t0, t1, tau, fire):
-        """No tail and no held pulse from the last cycle: every rise is at t0 + open delay."""
-        idx = np.flatnonzero(fire)
-        k = idx.size
+    def _pwm_fresh(self, t0, t1, tau, fired):
+        """No tail and no held pulse from the last cycle: every rise is at t0 + open delay;
+        the segments are the falls in time order, each closing one (or more) thrusters."""
+        k = len(fired)
         if k == 0:
             return (np.array([t0, t1], dtype=np.int64), self.zero8, self.zero8), np.zeros(self.n)
         r = t0 + self.do
-        f_abs = np.maximum(tau[idx] + (t0 + self.dc), r)
-        order = np.argsort(f_abs, kind="stable")
-        fs = f_abs[order]
-        b = np.empty(k + 3, dtype=np.int64)
-        b[0] = t0
-        b[1] = r
-        np.minimum(fs, t1, out=b[2:-1])
-        b[-1] = t1
-        # segment j+1 = [b[j+1], b[j+2]): the thrusters that fall at or after b[j+2] are open
+        base = t0 + self.dc
+        falls = sorted((max(tau[i] + base, r), i) for i in fired)
+        order = [i for _, i in falls]
+        last = falls[-1][0]
+        # boundaries t0, r, falls (clipped to t1), t1; zero-length segments dropped
+        b = [t0]
+        rows = []                       # row of v for each kept segment
+        if r > t0:
+            b.append(r)
+            rows.append(0)
+        on = [0.0] * self.n
+        for j, (f, i) in enumerate(falls):
+            fc = f if f < t1 else t1
+            on[i] = (fc - r) / NS
+            if fc > b[-1]:
+                b.append(fc)
+                rows.append(j + 1)
+        if t1 > b[-1]:
+            b.append(t1)
+            rows.append(k + 1)
+        # row j+1: thrusters order[j:] still open; row 0 and k+1: none
         v = np.zeros((k + 2, self.G.shape[0]))
-        np.cumsum(self.GT[idx[order]][::-1], axis=0, out=v[k:0:-1])
-        keep = b[1:] > b[:-1]
-        if not keep.all():
-            b = np.concatenate((b[:1], b[1:][keep]))
-            v = v[keep]
-        on_ns = np.zeros(self.n)
-        on_ns[idx] = np.minimum(f_abs, t1) - r
-        last = int(fs[-1])
-        if last >= t0 + self.P + self.dc:          # some pulse held through the cycle end
-            self.cont = tau >= self.P
+        np.cumsum(self.GT[order[::-1]], axis=0, out=v[k:0:-1])
+        if len(rows) != k + 2:
+            v = v[rows]
+        if last >= t0 + self.P + self.dc:           # some pulse held through the cycle end
+            self.cont = np.array([x >= self.P for x in tau])
             self.cont_any = True
-        if last > t1:                              # a tail runs into the next cycle
-            self.open_until = np.zeros(self.n, dtype=np.int64)
-            self.open_until[idx] = f_abs
+        if last > t1:                               # a tail runs into the next cycle
+            ou = [0] * self.n
+            for f, i in falls:
+                ou[i] = f
+            self.open_until = np.array(ou, dtype=np.int64)
             self.active = True
-        return (b, v, v), on_ns / NS
+        return (np.array(b, dtype=np.int64), v, v), np.array(on)
 
-    def _pwm_general(self, t0, t1, tau, fire):
+    def _pwm_general(self, t0, t1, tau):
+        fire = tau > 0
         # tail of the previous pulse: [t0, se)
         se = np.minimum(np.maximum(self.open_until, t0), t1)
         # this cycle's pulse: [r2, f2_abs)
