@@ -147,8 +147,8 @@ class Rhs:
         modes = self.modes
         zeta2 = 2.0 * self.zeta
         slosh_on = self.slosh_on
+        sl = []          # per mode: px, dy, dz, yd, zd, By, Bz (terms of the mode equation without f_r, al)
         if slosh_on:
-            mode_w = []
             i = 13
             for m1, lr, px, py, pz in modes:
                 y, z, yd, zd = x[i], x[i + 1], x[i + 2], x[i + 3]
@@ -158,9 +158,11 @@ class Rhs:
                     c2 = zeta2 * math.sqrt(w2)
                 else:
                     w2 = c2 = 0.0
+                sy = w2 * y + c2 * yd
+                sz = w2 * z + c2 * zd
                 fx = -m1 * ax_sf
-                fy = m1 * (w2 * y + c2 * yd)
-                fz = m1 * (w2 * z + c2 * zd)
+                fy = m1 * sy
+                fz = m1 * sz
                 FRx += fx
                 FRy += fy
                 FRz += fz
@@ -168,7 +170,12 @@ class Rhs:
                 Tx += dy * fz - dz * fy
                 Ty += dz * fx - px * fz
                 Tz += px * fy - dy * fx
-                mode_w.append((w2, c2))
+                # w x d, then lateral parts of w x (w x d) + 2 w x x' + spring-damper
+                ox = wy * dz - wz * dy
+                oy = wz * px - wx * dz
+                oz = wx * dy - wy * px
+                sl.append((px, dy, dz, yd, zd, wz * ox - wx * oz - 2.0 * wx * zd + sy,
+                           wx * oy - wy * ox + 2.0 * wx * yd + sz))
         # attitude matrix C_IB
         xx, yy, zz2 = qx * qx, qy * qy, qz * qz
         xy, xz, yz = qx * qy, qx * qz, qy * qz
@@ -234,26 +241,11 @@ class Rhs:
         alz = Ji[6] * ux + Ji[7] * uy + Ji[8] * uz
         # rigid CoM specific force, B
         frx, fry, frz = FRx / m_r, FRy / m_r, FRz / m_r
-        out = [0.0] * N_STATE
-        if slosh_on:
-            i = 13
-            for k in range(len(modes)):
-                m1, lr, px, py, pz = modes[k]
-                w2, c2 = mode_w[k]
-                y, z, yd, zd = x[i], x[i + 1], x[i + 2], x[i + 3]
-                dy, dz = py + y, pz + z
-                # w x d
-                ox = wy * dz - wz * dy
-                oy = wz * px - wx * dz
-                oz = wx * dy - wy * px
-                # lateral components of f_r + al x d + w x (w x d) + 2 w x x'   (x' = (0, yd, zd))
-                ay_ = fry + (alz * px - alx * dz) + (wz * ox - wx * oz) - 2.0 * wx * zd
-                az_ = frz + (alx * dy - aly * px) + (wx * oy - wy * ox) + 2.0 * wx * yd
-                out[i] = yd
-                out[i + 1] = zd
-                out[i + 2] = -ay_ - w2 * y - c2 * yd
-                out[i + 3] = -az_ - w2 * z - c2 * zd
-                i += 4
+        sd = []
+        for px, dy, dz, yd, zd, By, Bz in sl:
+            sd += (yd, zd, -(fry + alz * px - alx * dz) - By, -(frz + alx * dy - aly * px) - Bz)
+        if len(sd) < 16:
+            sd += [0.0] * (16 - len(sd))
         # specific force at the body origin: f_r - al x c - w x (w x c)
         ox = wy * cz - wz * cy
         oy = wz * cx - wx * cz
@@ -261,24 +253,14 @@ class Rhs:
         fox = frx - (aly * cz - alz * cy) - (wy * oz - wz * oy)
         foy = fry - (alz * cx - alx * cz) - (wz * ox - wx * oz)
         foz = frz - (alx * cy - aly * cx) - (wx * oy - wy * ox)
-        out[0] = v0
-        out[1] = v1
-        out[2] = v2
-        out[3] = gx + c00 * fox + c01 * foy + c02 * foz
-        out[4] = gy + c10 * fox + c11 * foy + c12 * foz
-        out[5] = gz + c20 * fox + c21 * foy + c22 * foz
-        out[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
-        out[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
-        out[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
-        out[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
-        out[10] = alx
-        out[11] = aly
-        out[12] = alz
-        out[29] = wx
-        out[30] = wy
-        out[31] = wz
-        out[32] = fox
-        out[33] = foy
-        out[34] = foz
+        out = [v0, v1, v2,
+               gx + c00 * fox + c01 * foy + c02 * foz,
+               gy + c10 * fox + c11 * foy + c12 * foz,
+               gz + c20 * fox + c21 * foy + c22 * foz,
+               0.5 * (-qx * wx - qy * wy - qz * wz),
+               0.5 * (qw * wx + qy * wz - qz * wy),
+               0.5 * (qw * wy - qx * wz + qz * wx),
+               0.5 * (qw * wz + qx * wy - qy * wx),
+               alx, aly, alz, *sd, wx, wy, wz, fox, foy, foz]
         self.last_out = out
         return out

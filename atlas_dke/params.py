@@ -39,9 +39,11 @@ class IntegratorParams:
                                      # sub-steps no longer than this (and, with edges: split, at every
                                      # profile segment boundary)
     edges: str = "split"             # split: integrate each profile segment separately (exact at every
-                                     #   edge); moments: fixed steps on the DKE grid, the forcing of each
-                                     #   step replaced by the quadratic with the same impulse and first two
-                                     #   time moments (exact impulse, faster, see tests/test_dke_dynamics.py)
+                                     #   edge; the contract's method). moments: APPROXIMATE, ~1.5x faster:
+                                     #   fixed steps on the DKE grid, the forcing of each step replaced by
+                                     #   the quadratic with the same impulse and first two time moments
+                                     #   (exact impulse and mass; on a recorded 790 s closed-loop profile it
+                                     #   drifts 190 m from split, against 0.6 m for split at 8 Hz vs 64 Hz)
     short_piece_s: float = 0.02      # split: segments shorter than this use Heun's 2nd-order step (exact
                                      #   impulse of the linear forcing) instead of the main method; 0 = never
 
@@ -93,7 +95,7 @@ class DispersionParams:
 
 @dataclass(frozen=True)
 class DkeParams:
-    mass_update_kg: float = 1.0      # centre of mass, inertia and slosh parameters are recomputed at the
+    mass_update_kg: float = 2.0      # centre of mass, inertia and slosh parameters are recomputed at the
                                      # start of a DKE step once this much propellant was drawn since the
                                      # last update (0 = every step); the total mass is always exact
     gravity: GravityParams = field(default_factory=GravityParams)

@@ -208,3 +208,22 @@ def test_fast_edge_modes_agree_with_split_rk4(edges, short, tol):
     assert dr < tol[0] and dv < tol[1]   # [m], [m/s]
     assert dq < tol[2] and dw < tol[3]   # [-], [rad/s]
     assert ds < tol[4]                   # slosh displacement/velocity [m, m/s]
+
+
+def test_gravity_gradient_torque_matches_analytic():
+    # GIVEN a body at rest, pitched 30 deg from the local vertical, no actuator torque
+    veh = Vehicle(dry_com_B_m=(0.0, 0.0, 0.0), dry_inertia_B_kgm2=(9000.0, 7000.0, 4000.0),
+                  main_propellant_kg=(0.0,) * 4, rcs_propellant_kg=0.0)
+    p = build(DkeParams, {"gravity": {"model": "point_mass", "gravity_gradient_torque": True},
+                          "slosh": {"enabled": False}}, "p")
+    a = math.radians(30.0)
+    q = np.array([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])       # about z_B = z_I
+    r = np.array([frames.R_MOON_MEAN_M + 1e4, 0.0, 0.0])
+    m = DkeModel(p, vehicle=veh, initial=(r, [0.0, 1600.0, 0.0], q, [0.0, 0.0, 0.0]))
+    d = m.rhs(0.0, m.x)
+    # THEN omega' = J^-1 3 mu / r^3 (n x J n), n the unit position in B (Hughes 1986, eq. 8.29)
+    J = np.diag([9000.0, 7000.0, 4000.0])
+    n_B = frames.dcm(q).T @ (r / np.linalg.norm(r))
+    tau = 3 * frames.MU_MOON_M3PS2 / np.linalg.norm(r) ** 3 * np.cross(n_B, J @ n_B)
+    assert np.allclose(d[10:13], np.linalg.solve(J, tau), rtol=1e-12, atol=1e-18)
+    assert abs(tau[2]) > 0
