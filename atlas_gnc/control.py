@@ -26,6 +26,8 @@ import numpy as np
 
 from atlas_sim.frames import dcm, dcm_to_quat, qconj, qmul, rotvec_from_quat
 
+from atlas_gnc.fastmath import cross3
+
 
 class Pid:
     """One channel: u = kp e + kd e_dot + ki integral(e), integrator clamped."""
@@ -62,7 +64,7 @@ def reference_attitude(x_ref_L: np.ndarray, side_L: np.ndarray) -> np.ndarray:
         y = a - float(a @ x) * x
         ny = math.sqrt(float(y @ y))
     y = y / ny
-    z = np.cross(x, y)
+    z = cross3(x, y)
     return dcm_to_quat(np.column_stack([x, y, z]))
 
 
@@ -102,5 +104,5 @@ class AttitudeControl:
         # the reference rate is given in the reference body axes: rotate it into B
         w_ref = dcm(q_err) @ omega_ref_B
         w_cmd = np.clip(self.kp / np.maximum(self.kd, 1e-9) * th, -self.rate_max, self.rate_max) + w_ref
-        tau = J_B @ (self.kd * (w_cmd - omega_B)) + np.cross(omega_B, J_B @ omega_B) + tau_ff_B
+        tau = J_B @ (self.kd * (w_cmd - omega_B)) + cross3(omega_B, J_B @ omega_B) + tau_ff_B
         return tau, th

@@ -15,6 +15,7 @@ Frames: navigation in I, braking guidance in M (curvilinear), approach and termi
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,6 +25,7 @@ from atlas_sim.frames import (C_IM, G0_MPS2, OMEGA_MOON_RADPS, Site, dcm, dcm_to
 
 from atlas_gnc import guidance as gd
 from atlas_gnc.allocation import FacetAllocator, linprog_alloc, simplex_bounded
+from atlas_gnc.fastmath import cross3, norm3
 from atlas_gnc.control import AttitudeControl, Pid, reference_attitude, tilt_limit
 from atlas_gnc.gravity import gravity_I
 from atlas_gnc.massprops import MassEstimator
@@ -67,6 +69,7 @@ class FlightSoftware:
         self.dt = dt_s
         self.site = Site(float(site["lat_deg"]), float(site["lon_deg"]), float(site.get("height_m", 0.0)))
         self.R_site = float(np.linalg.norm(self.site.r_LM_M_m))
+        self._C_LM = self.site.C_ML.T.copy()
         r0, v0, q0, w0 = est0
         self.nav = NavFilter(cfg.nav, r0, v0, q0, P0_diag, t0_ns, dt_s)
         self.nav.omega_B = np.asarray(w0, dtype=float).copy()
@@ -102,6 +105,7 @@ class FlightSoftware:
         # guidance state
         self.T_brake = None
         self.plan = None
+        self.leg = 1
         self.x_ref_L = None               # thrust axis reference (unit, L)
         self.q_ref_prev = None
         r_L, v_L = self.site.inertial_to_site(t0_ns * 1e-9, self.nav.r, self.nav.v)
@@ -136,6 +140,7 @@ class FlightSoftware:
         self.vL = v_L
         self.qLB = np.array([1.0, 0.0, 0.0, 0.0])
         self._started = False
+        self.timers = None                # dict stage -> ns when benchmarking (bench.py)
 
     # ------------------------------------------------------------------------------
     def _set_gains(self):
@@ -172,6 +177,9 @@ class FlightSoftware:
             # no IMU sample: hold the last specific force and rate
             dt = (t_ns - nav.t_ns) * 1e-9
             nav.propagate(nav.omega_B * dt, nav.f_B * dt, dt, t_ns)
+        tm = self.timers
+        if tm is not None:
+            ca = time.perf_counter_ns()
         ph = self.modes.nav_phase
         use = self.cfg.nav.use
         sen = self.sensors
@@ -195,17 +203,26 @@ class FlightSoftware:
                 sen.lcns(nav, *m)
         for (ts, per_tank, total, sigma) in inp.gauging:
             self.mass.gauge(per_tank, total, sigma)
+        if tm is not None:
+            tm["nav_updates"] = tm.get("nav_updates", 0) + time.perf_counter_ns() - ca
 
     def _site_state(self, t_s: float):
         nav = self.nav
-        self.rL, self.vL = self.site.inertial_to_site(t_s, nav.r, nav.v)
-        C_LI = self.site.C_IL(t_s).T
+        C_MI = C_IM(t_s).T
+        r_M = C_MI @ nav.r
+        w = OMEGA_MOON_RADPS
+        v_M = C_MI @ nav.v - np.array([-w * r_M[1], w * r_M[0], 0.0])
+        C_LM = self._C_LM
+        self.r_M, self.v_M = r_M, v_M
+        self.rL = C_LM @ (r_M - self.site.r_LM_M_m)
+        self.vL = C_LM @ v_M
+        C_LI = C_LM @ C_MI
         self.C_LI = C_LI
         self.C_LB = C_LI @ nav.C_IB
         self.qLB = dcm_to_quat(self.C_LB)
         self.g_L = C_LI @ gravity_I(nav.r, t_s)
         # body rate relative to L (L turns with the Moon)
-        self.omega_B = nav.omega_B - nav.C_IB.T @ np.array([0.0, 0.0, OMEGA_MOON_RADPS])
+        self.omega_B = nav.omega_B - w * nav.C_IB[2]
 
     # ------------------------------------------------------------------------------
     def _thrust_limits(self, engines):
@@ -213,16 +230,30 @@ class FlightSoftware:
         c = self.cfg.command
         return n * self.F_eng * c.throttle_min, n * self.F_eng * c.throttle_max, n
 
-    def _approach_plan(self, t_s, r0, v0, m):
+    def _approach_plan(self, t_s, r0, v0, m, leg: int = 1):
+        """Polynomial plan of an approach leg: 1 to the low gate LG, 2 from LG to S3."""
         g = self.cfg.gates
         Fmin, Fmax, _ = self._thrust_limits(self.modes.set_approach)
-        rf = self.target_L + np.array([0.0, 0.0, g.s3_height_m + g.leg_height_m])
-        vf = np.array([0.0, 0.0, -g.terminal_speed_mps])
-        af = np.array([0.0, 0.0, g.approach_af_z_mps2])
+        tgt = self.target_L
+        if leg == 1:
+            d = tgt[:2] - r0[:2]
+            dn = math.hypot(d[0], d[1])
+            u = d / dn if dn > 1.0 else self.d_track_L[:2]
+            back = min(g.lg_uprange_m, 0.5 * dn)
+            rf = np.array([tgt[0] - u[0] * back, tgt[1] - u[1] * back, tgt[2] + g.lg_height_m + g.leg_height_m])
+            vf = np.array([u[0] * g.lg_v_horizontal_mps, u[1] * g.lg_v_horizontal_mps, g.lg_v_vertical_mps])
+            af = np.zeros(3)
+            lim = self.cfg.guidance.approach_tilt_limit_deg
+        else:
+            rf = tgt + np.array([0.0, 0.0, g.s3_height_m + g.leg_height_m])
+            vf = np.array([0.0, 0.0, -g.terminal_speed_mps])
+            af = np.array([0.0, 0.0, g.approach_af_z_mps2])
+            lim = self.cfg.divert.tilt_max_deg
+        self.leg = leg
         if g.approach_duration_s > 0.0:
             return gd.PolyPlan(t_s, g.approach_duration_s, r0, v0, rf, vf, af)
         return gd.choose_duration(t_s, r0, v0, rf, vf, af, self.g_L, m, Fmin * 1.08, Fmax * 0.85,
-                                  math.radians(self.cfg.guidance.approach_tilt_limit_deg))
+                                  math.radians(lim), T_min=10.0)
 
     def _divert(self, t_ns, inp: Inputs, out: Outputs, m):
         t_s = t_ns * 1e-9
@@ -235,8 +266,8 @@ class FlightSoftware:
             if ok:
                 # retarget from the current reference state with the remaining time to go
                 r0, v0, _ = self.plan.at(t_s)
-                g = self.cfg.gates
-                rf = r_new + np.array([0.0, 0.0, g.s3_height_m + g.leg_height_m])
+                shift = np.array([r_new[0] - self.target_L[0], r_new[1] - self.target_L[1], r_new[2] - self.target_L[2]])
+                rf = self.plan.rf + shift
                 new = gd.PolyPlan(t_s, t_go, r0, v0, rf, self.plan.vf, self.plan.af)
                 Fmin, Fmax, _ = self._thrust_limits(self.modes.set_approach)
                 fits, tilt, Fpk = gd.plan_ok(new, self.g_L, m, Fmin, Fmax * self.cfg.divert.thrust_margin,
@@ -258,8 +289,14 @@ class FlightSoftware:
     def step(self, t_ns: int, inp: Inputs, command_due: bool) -> Outputs:
         out = Outputs()
         t_s = t_ns * 1e-9
+        tm = self.timers
+        if tm is not None:
+            c0 = time.perf_counter_ns()
         self._navigate(t_ns, inp)
         self._site_state(t_s)
+        if tm is not None:
+            c1 = time.perf_counter_ns()
+            tm["navigation"] = tm.get("navigation", 0) + c1 - c0
         m, com, J = self.mass.properties()
         modes = self.modes
         g = self.cfg.gates
@@ -268,16 +305,26 @@ class FlightSoftware:
             out.events.append((t_ns, "mode", {"from": "coast", "to": MODE_NAMES[modes.mode], "t_s": t_s,
                                               "engines": [bool(x) for x in modes.engines]}))
             if modes.mode in (APPROACH, PITCHUP):
-                self.plan = self._approach_plan(t_s, self.rL, self.vL, m)
+                h = self.rL[2] - self.target_L[2]
+                self.plan = self._approach_plan(t_s, self.rL, self.vL, m,
+                                                leg=1 if h > g.lg_height_m + 50.0 else 2)
             self.x_ref_L = self.C_LB[:, 0].copy()
         # ---------------- gates
         foot_h = self.rL[2] - self.target_L[2] - g.leg_height_m
         pitch_err = 0.0
         if modes.mode == PITCHUP and self.plan is not None:
             f_des = self._approach_accel(t_s, m, update_pid=False) - self.g_L
-            pitch_err = math.acos(max(-1.0, min(1.0, float(f_des @ self.x_ref_L) / np.linalg.norm(f_des))))
+            pitch_err = math.acos(max(-1.0, min(1.0, float(f_des @ self.x_ref_L) / norm3(f_des))))
+        tgo_plan = self.plan.t_go(t_s) if self.plan is not None else math.inf
+        if modes.mode == APPROACH and self.leg == 1 and tgo_plan < g.approach_tgo_min_s:
+            # low gate LG: second approach leg, to S3 above the target
+            self.plan = self._approach_plan(t_s, self.rL, self.vL, m, leg=2)
+            tgo_plan = self.plan.t_go(t_s)
+            out.events.append((t_ns, "mode", {"from": "approach", "to": "approach", "gate": "LG", "t_s": t_s,
+                                              "altitude_m": float(self.rL[2] - self.target_L[2]),
+                                              "t_go_plan_s": float(self.plan.T)}))
         nxt = modes.transition(t_s, self.T_brake if self.T_brake is not None else math.inf, pitch_err,
-                               self.plan.t_go(t_s) if self.plan is not None else math.inf, foot_h)
+                               tgo_plan if (modes.mode != APPROACH or self.leg == 2) else math.inf, foot_h)
         if nxt is not None:
             if nxt == PITCHUP:
                 self.plan = self._approach_plan(t_s, self.rL, self.vL, m)
@@ -292,8 +339,7 @@ class FlightSoftware:
         Fmin, Fmax, n_on = self._thrust_limits(engines)
         tilt_max = math.radians(self.cfg.guidance.tilt_max_deg)
         if mode == BRAKING:
-            r_M = C_IM(t_s).T @ self.nav.r
-            v_M = C_IM(t_s).T @ self.nav.v - np.cross([0.0, 0.0, OMEGA_MOON_RADPS], r_M)
+            r_M, v_M = self.r_M, self.v_M
             r_T_M = self.site.r_LM_M_m + self.site.C_ML @ self.target_L
             a_max = Fmax * self.cfg.guidance.throttle_margin / m
             a_M, self.T_brake = gd.braking_guidance(
@@ -301,15 +347,16 @@ class FlightSoftware:
                 g.s1_v_vertical_mps, self.R_site, 4902.800066e9, a_max, self.T_brake)
             f_L = self.site.C_ML.T @ a_M
             self.t_go = self.T_brake
-            F = min(max(m * float(np.linalg.norm(f_L)), Fmin), Fmax)
-            x_ref = f_L / np.linalg.norm(f_L)
+            nf = norm3(f_L)
+            F = min(max(m * nf, Fmin), Fmax)
+            x_ref = f_L / nf
             self.r_ref_L, self.v_ref_L = self.rL.copy(), self.vL.copy()
             self.ctrl_err[:] = 0.0
         elif mode in (PITCHUP, APPROACH):
             f_L = self._approach_accel(t_s, m, update_pid=True) - self.g_L
             f_L = tilt_limit(f_L, math.radians(self.cfg.guidance.approach_tilt_limit_deg))
             self.t_go = self.plan.t_go(t_s)
-            x_des = f_L / np.linalg.norm(f_L)
+            x_des = f_L / norm3(f_L)
             if mode == PITCHUP:
                 x_ref = self._slew(self.x_ref_L, x_des, math.radians(g.pitchup_rate_dps) * self.dt)
             else:
@@ -319,7 +366,7 @@ class FlightSoftware:
             f_L = self._terminal_accel(m) - self.g_L
             f_L = tilt_limit(f_L, tilt_max)
             self.t_go = max(foot_h, 0.0) / max(g.terminal_speed_mps, 1e-3)
-            x_ref = f_L / np.linalg.norm(f_L)
+            x_ref = f_L / norm3(f_L)
             F = self._vertical_thrust(f_L, m, Fmin, Fmax)
         else:  # touchdown: engines off, hold attitude upright
             f_L = np.array([0.0, 0.0, 1.0])
@@ -330,7 +377,7 @@ class FlightSoftware:
         q_ref = reference_attitude(x_ref, self.side_L)
         if self.q_ref_prev is not None:
             w_ref = rotvec_from_quat(qmul(qconj(self.q_ref_prev), q_ref)) / self.dt
-            nw = float(np.linalg.norm(w_ref))
+            nw = norm3(w_ref)
             if nw > self.att.rate_max:
                 w_ref *= self.att.rate_max / nw
             w_ref = 0.5 * (w_ref + self.omega_ref_B)          # light smoothing of the difference
@@ -340,14 +387,16 @@ class FlightSoftware:
         self.q_ref_L = q_ref
         self.omega_ref_B = w_ref
         # engine offset torque feed-forward (thrust along x_B at each active engine)
-        tau_eng = np.zeros(3)
+        ty = tz = 0.0
         if n_on and F > 0.0:
             Fi = F / n_on
+            cy, cz = float(com[1]), float(com[2])
             for i in range(self.n_eng):
                 if engines[i]:
-                    lever = self.eng_pos[i] - com
-                    tau_eng += np.array([0.0, lever[2] * Fi, -lever[1] * Fi])   # lever x (Fi e_x)
-        self.torque_ff_B = -tau_eng
+                    # lever x (Fi e_x) = (0, lever_z Fi, -lever_y Fi)
+                    ty += (self.eng_pos[i, 2] - cz) * Fi
+                    tz -= (self.eng_pos[i, 1] - cy) * Fi
+        self.torque_ff_B = np.array([0.0, -ty, -tz])
         self.thrust_ff_B = np.array([F, 0.0, 0.0])
         tau, th_err = self.att.torque(self.qLB, q_ref, self.omega_B, w_ref, J, self.torque_ff_B)
         self.ctrl_err[1] = th_err[0]
@@ -355,6 +404,9 @@ class FlightSoftware:
         self.thrust_cmd_N = F
         # mass flow of the commanded thrust
         self.mass.propagate(F if n_on else 0.0, self.rcs_impulse_last * 0.5, self.dt)
+        if tm is not None:
+            c2 = time.perf_counter_ns()
+            tm["modes_guidance_control"] = tm.get("modes_guidance_control", 0) + c2 - c1
         # ---------------- command
         if command_due:
             if mode == TOUCHDOWN or n_on == 0:
@@ -366,6 +418,8 @@ class FlightSoftware:
                 self.me_thr = tuple(thr if e else self.cfg.command.throttle_min for e in engines)
             out.rcs_on_time_s = self._rcs(tau, com)
         out.me_on, out.me_throttle = self.me_on, self.me_thr
+        if tm is not None:
+            tm["command_allocation"] = tm.get("command_allocation", 0) + time.perf_counter_ns() - c2
         return out
 
     # ------------------------------------------------------------------------------
@@ -411,9 +465,9 @@ class FlightSoftware:
         ang = math.acos(c)
         if ang <= max_angle or ang < 1e-9:
             return x_to.copy()
-        axis = np.cross(x_from, x_to)
-        axis /= np.linalg.norm(axis)
-        return (x_from * math.cos(max_angle) + np.cross(axis, x_from) * math.sin(max_angle)
+        axis = cross3(x_from, x_to)
+        axis /= norm3(axis)
+        return (x_from * math.cos(max_angle) + cross3(axis, x_from) * math.sin(max_angle)
                 + axis * float(axis @ x_from) * (1.0 - math.cos(max_angle)))
 
     # ------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ C22_MOON = 2.238e-5
 
 def gravity_I(r_I: np.ndarray, t_s: float) -> np.ndarray:
     """Gravitational acceleration at r_I [m] in I [m/s^2], shape (3,)."""
-    x, y, z = float(r_I[0]), float(r_I[1]), float(r_I[2])
+    x, y, z = r_I.tolist() if isinstance(r_I, np.ndarray) else r_I
     r2 = x * x + y * y + z * z
     r = math.sqrt(r2)
     mu = MU_MOON_M3PS2
@@ -48,7 +48,10 @@ def gravity_I(r_I: np.ndarray, t_s: float) -> np.ndarray:
 
 def gravity_gradient_I(r_I: np.ndarray) -> np.ndarray:
     """Point-mass gravity gradient d g / d r [1/s^2], shape (3, 3)."""
-    r2 = float(r_I @ r_I)
-    r = math.sqrt(r2)
-    u = r_I / r
-    return (MU_MOON_M3PS2 / (r2 * r)) * (3.0 * np.outer(u, u) - np.eye(3))
+    x, y, z = r_I.tolist()
+    r2 = x * x + y * y + z * z
+    k = MU_MOON_M3PS2 / (r2 * math.sqrt(r2))
+    a = 3.0 * k / r2
+    return np.array([[a * x * x - k, a * x * y, a * x * z],
+                     [a * x * y, a * y * y - k, a * y * z],
+                     [a * x * z, a * y * z, a * z * z - k]])

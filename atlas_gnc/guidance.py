@@ -33,6 +33,8 @@ import math
 
 import numpy as np
 
+from atlas_gnc.fastmath import cross3, norm3
+
 
 # ---------------------------------------------------------------------------------------
 # the polynomial law (closed loop) and its reference trajectory (open loop)
@@ -147,14 +149,14 @@ def curvilinear_frame(r_M: np.ndarray, r_T_M: np.ndarray):
 
     Returns (e_dr, e_cr, e_up, angle_to_go_rad).
     """
-    rn = math.sqrt(float(r_M @ r_M))
+    rn = norm3(r_M)
     e_up = r_M / rn
-    tn = r_T_M / math.sqrt(float(r_T_M @ r_T_M))
-    n = np.cross(e_up, tn)
-    s = math.sqrt(float(n @ n))
+    tn = r_T_M / norm3(r_T_M)
+    n = cross3(e_up, tn)
+    s = norm3(n)
     ang = math.atan2(s, float(e_up @ tn))
     e_cr = n / s if s > 1e-12 else np.array([0.0, 0.0, 1.0])   # left of the track
-    e_dr = np.cross(e_cr, e_up)
+    e_dr = cross3(e_cr, e_up)
     return e_dr, e_cr, e_up, ang
 
 
@@ -248,7 +250,7 @@ def braking_guidance(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_v
         Time to go to S1 [s].
     """
     e_dr, e_cr, e_up, ang = curvilinear_frame(r_M, r_T_M)
-    rn = math.sqrt(float(r_M @ r_M))
+    rn = norm3(r_M)
     vdr, vcr, vup = float(v_M @ e_dr), float(v_M @ e_cr), float(v_M @ e_up)
     # local coordinates: x downrange from here, y crossrange, z altitude
     x_f = R_site_m * ang - gate_dr_m

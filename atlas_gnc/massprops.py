@@ -33,6 +33,8 @@ class MassEstimator:
         self.flow_sigma = flow_sigma
         self.isp_main = float(vehicle.engine_isp_s)
         self.isp_rcs = float(vehicle.rcs_isp_s)
+        self.props_tol_kg = 2.0        # centre of mass and inertia refreshed every 2 kg used
+        self._m_props = -1.0
         self._update_props()
 
     @property
@@ -75,10 +77,11 @@ class MassEstimator:
             J += mi * (float(d @ d) * np.eye(3) - np.outer(d, d))
         self.com_B = com
         self.J_B = J
+        self._m_props = m
         self._dirty = False
 
     def properties(self):
         """(mass [kg], centre of mass in B [m] (3,), inertia about it in B [kg m^2] (3, 3))."""
-        if self._dirty:
+        if self._dirty and abs(self.mass - self._m_props) > self.props_tol_kg:
             self._update_props()
         return self.mass, self.com_B, self.J_B

@@ -19,7 +19,7 @@ Models
       height; else the beam edge nearest the nadir), consider states altimeter scale and
       terrain height;
     - Doppler: antenna velocity relative to the surface along each beam, lever arm
-      omega x r included;
+      omega x r included, per-beam scale factors as consider states;
     - LCNS: pseudorange and range-rate single differences between satellites, which
       remove the receiver clock bias and drift (no clock states).
 Assumptions: spherical terrain about the Moon centre, radius of the site plus the
@@ -34,7 +34,8 @@ import numpy as np
 
 from atlas_sim.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
 
-from atlas_gnc.navigation import IBA, IMAP, IR, ISCALE, ITERR, ITH, IV, N, NavFilter, skew
+from atlas_gnc.fastmath import cross3, cross_rows
+from atlas_gnc.navigation import IBA, IDOP, IMAP, IR, ISCALE, ITERR, ITH, IV, N, NavFilter, skew
 
 NS = 1_000_000_000
 
@@ -44,9 +45,9 @@ def _tangent_basis(l: np.ndarray):
     a = np.zeros_like(l)
     i = np.argmin(np.abs(l), axis=1)
     a[np.arange(l.shape[0]), i] = 1.0
-    e1 = np.cross(l, a)
+    e1 = cross_rows(l, a)
     e1 /= np.linalg.norm(e1, axis=1)[:, None]
-    e2 = np.cross(l, e1)
+    e2 = cross_rows(l, e1)
     return e1, e2
 
 
@@ -142,8 +143,8 @@ class Sensors:
         # attitude: rho_B(true) = rho_B + [x_B]x dtheta; row e^T C_CB [x_B]x = (C_CB^T e) x x_B
         g1 = E1 @ C_CB                                       # (n, 3) in B
         g2 = E2 @ C_CB
-        H[0::2, ITH:ITH + 3] = np.cross(g1, x_B)
-        H[1::2, ITH:ITH + 3] = np.cross(g2, x_B)
+        H[0::2, ITH:ITH + 3] = cross_rows(g1, x_B)
+        H[1::2, ITH:ITH + 3] = cross_rows(g2, x_B)
         m1 = E1 @ A_m
         m2 = E2 @ A_m
         H[0::2, IMAP:IMAP + 3] = m1 * w[:, None]
@@ -217,7 +218,7 @@ class Sensors:
         A_v = (C_CB @ C_BI) * dt                              # displacement error ~ dv dt
         H[:, IV:IV + 3] = E @ A_v
         G = E @ C_CB
-        H[:, ITH:ITH + 3] = np.cross(G, d_B)
+        H[:, ITH:ITH + 3] = cross_rows(G, d_B)
         s = max(float(sigma), 1e-4) * self.cfg.vo_sigma_scale
         return f.update("vo", y, H, np.eye(2) * s * s, 0.0)
 
@@ -283,18 +284,21 @@ class Sensors:
         z = np.asarray(v_beam, dtype=float)[ok]
         C_BI = dcm(q).T
         w_I = np.array([0.0, 0.0, 2.6617e-6])
-        v_rel_B = C_BI @ (v_I - np.cross(w_I, r_I)) + np.cross(f.omega_B, self.doppler_pos_B)
+        vb = C_BI @ (v_I - cross3(w_I, r_I))
+        v_rel_B = vb + cross3(f.omega_B, self.doppler_pos_B)
         pred = b @ v_rel_B
         y = z - pred
         n = b.shape[0]
         H = np.zeros((n, N))
         H[:, IV:IV + 3] = b @ C_BI
         H[:, IR:IR + 3] = -(b @ C_BI) @ skew(w_I)             # v_rel = v - omega_M x r
-        vb = C_BI @ (v_I - np.cross(w_I, r_I))
-        H[:, ITH:ITH + 3] = np.cross(b, vb)                  # b^T [v_B]x
+        H[:, ITH:ITH + 3] = cross_rows(b, vb)                  # b^T [v_B]x
+        idx = np.nonzero(ok)[0]
+        for row, i in enumerate(idx):
+            if i < 3:
+                H[row, IDOP + i] = pred[row]                   # per-beam scale factor (consider)
         s = max(float(sigma), self.cfg.doppler_sigma_floor_mps)
-        s2 = s * s + (self.cfg.doppler_scale_sigma * pred) ** 2
-        return f.update("doppler", y, H, np.diag(s2), delay)
+        return f.update("doppler", y, H, np.eye(n) * (s * s), delay)
 
     # ---------------------------------------------------------------------------------
     def lcns(self, f: NavFilter, t_m_ns: int, rng_m, rr_mps, r_sat_I, v_sat_I, s_r, s_rr) -> bool:

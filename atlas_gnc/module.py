@@ -83,6 +83,7 @@ def initial_estimate(cfg, ctx: RunContext):
     P0[18:21] = n.map_tie_far_sigma_m ** 2
     P0[21] = n.alt_scale_sigma ** 2
     P0[22] = n.terrain_sigma_m ** 2
+    P0[23:26] = n.doppler_scale_sigma ** 2
     return (r, v, q, w), P0
 
 

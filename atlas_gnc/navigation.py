@@ -10,7 +10,8 @@ State
     Error (15 estimated): dx = [dr(3), dv(3), dtheta(3, body, q = q_nom (x) [1, dtheta/2]),
     db_g(3), db_a(3)]; consider (8): map-tie error of the crater catalogue near the site
     and far from it (3 + 3, in M [m]), altimeter scale factor (1, [-]), terrain height
-    under the vehicle (1, [m]). Covariance P is 23 x 23; the Schmidt update leaves the consider block unchanged
+    under the vehicle (1, [m]), Doppler scale factor per beam (3, [-]). Covariance P is
+    26 x 26; the Schmidt update leaves the consider block unchanged
     (Sola 2017 for the error state; REFERENCE.md for the Schmidt-Kalman equations).
 
 Delayed measurements
@@ -35,14 +36,16 @@ from atlas_sim.frames import C_IM, qmul, qnormalize, quat_from_rotvec, rotvec_fr
 from atlas_gnc.gravity import gravity_I, gravity_gradient_I
 
 NX = 15          # estimated error states
-NC = 8           # consider states
+NC = 11          # consider states
 N = NX + NC
 IR, IV, ITH, IBG, IBA = 0, 3, 6, 9, 12
 IMAP, ISCALE, ITERR = 15, 21, 22      # map tie near (15:18) and far (18:21), altimeter scale, terrain
+IDOP = 23                             # Doppler scale factor per beam (23:26)
 
 
 def skew(v) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    x, y, z = v.tolist() if isinstance(v, np.ndarray) else v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 class NavFilter:
@@ -54,7 +57,7 @@ class NavFilter:
         Tuning.
     r_I, v_I : ndarray (3,)
         Initial estimate [m, m/s]; q_IB (4,) initial attitude estimate.
-    P0_diag : ndarray (23,)
+    P0_diag : ndarray (26,)
         Initial covariance diagonal.
     t_ns : int
         Epoch of the initial estimate.
@@ -82,6 +85,9 @@ class NavFilter:
         self.q_bg = (math.radians(n.gyro_bias_rw_deg_hr_rthr) / 3600.0) ** 2 / 3600.0
         self.q_ba = n.accel_bias_rw_mps2_rs ** 2
         self._Phi = np.eye(N)
+        self._phi_dt = None
+        self._I3 = np.eye(3)
+        self._diag = (np.arange(N), np.arange(N))
         self._Qd = np.zeros(N)
         # history of the nominal state for delayed measurements
         nh = max(4, int(round(nav.history_s / dt_s)) + 1)
@@ -134,12 +140,14 @@ class NavFilter:
         self.omega_B = dth / dt
         # transition matrix (first order), in place
         Phi = self._Phi
-        Phi[IR:IR + 3, IV:IV + 3] = np.eye(3) * dt
+        if dt != self._phi_dt:
+            self._phi_dt = dt
+            Phi[IR:IR + 3, IV:IV + 3] = self._I3 * dt
+            Phi[ITH:ITH + 3, IBG:IBG + 3] = self._I3 * (-dt)
         Phi[IV:IV + 3, IR:IR + 3] = gravity_gradient_I(self.r) * dt
         Phi[IV:IV + 3, ITH:ITH + 3] = -C_mid @ skew(dvb)
-        Phi[IV:IV + 3, IBA:IBA + 3] = -C_mid * dt
-        Phi[ITH:ITH + 3, ITH:ITH + 3] = np.eye(3) - skew(dth)
-        Phi[ITH:ITH + 3, IBG:IBG + 3] = -np.eye(3) * dt
+        Phi[IV:IV + 3, IBA:IBA + 3] = C_mid * (-dt)
+        Phi[ITH:ITH + 3, ITH:ITH + 3] = self._I3 - skew(dth)
         P = self.P
         Px = Phi[:NX, :NX] @ P[:NX, :]          # (15, 20)
         Pxx = Px[:, :NX] @ Phi[:NX, :NX].T
@@ -151,14 +159,14 @@ class NavFilter:
         d[ITH:ITH + 3] = self.q_ang * dt
         d[IBG:IBG + 3] = self.q_bg * dt
         d[IBA:IBA + 3] = self.q_ba * dt
-        P[np.arange(N), np.arange(N)] += d
+        P[self._diag] += d
         self.t_ns = int(t_new_ns)
         self._store()
 
     # -------------------------------------------------------------------------------
     def update(self, name: str, y: np.ndarray, H: np.ndarray, R: np.ndarray, delay_s: float = 0.0,
                gate: float | None = None) -> bool:
-        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 23) at the epoch, R (m, m).
+        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 26) at the epoch, R (m, m).
 
         Jacobian of a delayed measurement is carried to now. Returns False when the
         innovation fails the chi-square gate (counted as rejected).

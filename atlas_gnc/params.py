@@ -20,15 +20,21 @@ class Gates:
     """Waypoints of the descent, relative to the landing target in L (ENU)."""
 
     # S1: end of braking (high gate), start of the pitch-up.
-    s1_downrange_m: float = 9000.0          # ground distance to go to the target at S1 [m]
-    s1_altitude_m: float = 2600.0           # altitude above the site at S1 [m]
-    s1_v_horizontal_mps: float = 80.0      # horizontal speed towards the target at S1 [m/s]
-    s1_v_vertical_mps: float = -35.0        # vertical speed at S1 [m/s]
+    s1_downrange_m: float = 6500.0          # ground distance to go to the target at S1 [m]
+    s1_altitude_m: float = 3300.0           # altitude above the site at S1 [m] (crater fixes end at ~3 km)
+    s1_v_horizontal_mps: float = 75.0       # horizontal speed towards the target at S1 [m/s]
+    s1_v_vertical_mps: float = -30.0        # vertical speed at S1 [m/s]
     braking_tgo_end_s: float = 6.0          # braking ends when its time-to-go falls below this [s]
     # S2: end of the pitch-up, two-engine staging, start of the approach.
     pitchup_rate_dps: float = 4.0           # pitch-up slew rate limit [deg/s]
     pitchup_done_deg: float = 2.0           # pitch-up ends within this angle of the approach thrust axis [deg]
     pitchup_max_s: float = 40.0             # pitch-up ends at the latest after this [s]
+    # LG: low gate, end of the first approach leg, nearly above the target so that the
+    # HDA lidar (around -x_B) sees the site from there down (Apollo P64 low gate)
+    lg_height_m: float = 560.0              # height of LG above the target [m]
+    lg_uprange_m: float = 60.0              # horizontal distance before the target at LG [m]
+    lg_v_horizontal_mps: float = 3.0        # horizontal speed towards the target at LG [m/s]
+    lg_v_vertical_mps: float = -16.0        # vertical speed at LG [m/s]
     # S3: end of the approach, start of the vertical terminal descent, above the target.
     s3_height_m: float = 30.0               # height of S3 above the target [m]
     terminal_speed_mps: float = 1.0         # constant descent speed of the terminal phase [m/s]
@@ -48,7 +54,7 @@ class Divert:
 
     enabled: bool = True
     altitudes_m: tuple[float, float] = (500.0, 150.0)   # nominal divert altitudes [m]
-    max_shift_m: tuple[float, float] = (120.0, 60.0)    # largest horizontal shift per divert [m]
+    max_shift_m: tuple[float, float] = (120.0, 80.0)    # largest horizontal shift per divert [m]
     max_total_shift_m: float = 120.0                    # largest combined shift from the nominal target [m]
     tilt_max_deg: float = 25.0                          # largest thrust tilt on the new trajectory [deg]
     thrust_margin: float = 0.95                         # the new trajectory must fit this fraction of max thrust [-]
@@ -143,7 +149,7 @@ class Nav:
     alt_sigma_floor_m: float = 0.5              # altimeter noise floor (flat-terrain model) [m]
     alt_rel_sigma: float = 0.01                 # relative altimeter noise for terrain roughness [-]
     doppler_sigma_floor_mps: float = 0.05       # Doppler noise floor [m/s]
-    doppler_scale_sigma: float = 1.0e-3         # Doppler scale error per beam, as noise [-]
+    doppler_scale_sigma: float = 6.0e-4         # Doppler scale error per beam, consider state [-]
     radar_position_b_m: tuple[float, float, float] = (0.0, 0.0, -0.5)    # mounts (vehicle knowledge) [m]
     laser_position_b_m: tuple[float, float, float] = (-0.2, 0.3, 0.0)
     doppler_position_b_m: tuple[float, float, float] = (-0.2, 0.0, 0.3)

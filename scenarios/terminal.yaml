@@ -10,7 +10,7 @@ t_max_s: 200
 site: {lat_deg: 0.0, lon_deg: 0.0, height_m: 0.0}
 mission: {periselene_alt_m: 30000.0, aposelene_alt_m: 100000.0, site_downrange_deg: 22.0}
 vehicle:
-  dry_mass_kg: 4000.0
+  dry_mass_kg: 3700.0                  # light payload: ~8.8 t at the start (REFERENCE: 6-10 t)
   engine_positions_B_m: [[0.0, 0.6, 0.0], [0.0, 0.0, 0.0], [0.0, -0.6, 0.0]]
   main_propellant_kg: [150.0, 150.0, 150.0, 150.0]     # what is left at 250 m
   rcs_propellant_kg: 250.0
