@@ -144,7 +144,9 @@ class ActuatorModel:
             b, ys, ye = group
             if len(b) == 2:
                 return "lin", (np.array(ys[0]) @ g, np.array(ye[0]) @ g)
-            return "pl", (np.array(b, dtype=np.int64), np.array(ys) @ g, np.array(ye) @ g)
+            S = np.array(ys) @ g
+            E = np.array(ye) @ g
+            return "pl", (np.array(b, dtype=np.int64), S, E)
         pieces = [e.advance(t_ns, t1) for e in self.engines]
         if all(len(ys) == 1 for _, ys, _ in pieces):
             return "lin", (np.array([p[1][0] for p in pieces]) @ g, np.array([p[2][0] for p in pieces]) @ g)
