@@ -1,11 +1,14 @@
 """Benchmark of the DKE module: cost of one integration step and of a 900 s run.
 
 ``bench()`` measures, with the full model (GRGM1200A degree 8, four slosh modes, mass
-properties updated every step, gravity-gradient torque), the wall time of
-- one DKE step of the model alone (propagate + truth), in microseconds;
+properties, gravity-gradient torque), the wall time of
+- one DKE integration step without profile edges (one RK4 step, mass properties recomputed,
+  truth built), in microseconds;
+- one DKE step of the model alone (propagate + truth) under the PWM-like profile;
 - a 900 s open-loop run through the adapter (profiles in, TruthState/ImuIdeal out) at
   8 Hz and at 16 Hz, for edges "split" (default) and "moments".
-The thrust profile is representative of ACT's PWM output: three engines at 6 kN with a
+Each figure is given as wall time and as CPU time of this process (``*_cpu``), the latter
+being robust to other work on the machine. The thrust profile is representative of ACT's PWM output: three engines at 6 kN with a
 first-order throttle change every 10 s, and every 0.25 s cycle three to six RCS pulses of
 10-120 ms starting at the cycle start (7 to 13 segments per cycle). Used by ``./atlas bench``.
 """
@@ -16,6 +19,18 @@ import time
 import numpy as np
 
 CYCLE_NS = 250_000_000
+_clock = time.perf_counter
+
+
+def _cpu_too(fn, *args):
+    """(wall, cpu) of fn(*args) - the CPU figure is robust to other processes on the machine."""
+    global _clock
+    _clock = time.perf_counter
+    w = fn(*args)
+    _clock = time.process_time
+    c = fn(*args)
+    _clock = time.perf_counter
+    return w, c
 
 
 def representative_profile(k: int, rng: np.random.Generator, mass_kg: float = 9900.0):
@@ -64,14 +79,35 @@ def _model_step_us(edges: str, period_ns: int, n: int = 1200) -> float:
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(1)
     profiles = [representative_profile(k, rng) for k in range(n * period_ns // CYCLE_NS + 1)]
-    t_start = time.perf_counter()
+    t_start = _clock()
     for i in range(1, n + 1):
         t = i * period_ns
         if (t - period_ns) % CYCLE_NS == 0:
             m.add_profile(*profiles[(t - period_ns) // CYCLE_NS])
         m.propagate(t)
         m.truth()
-    return (time.perf_counter() - t_start) / n * 1e6
+    return (_clock() - t_start) / n * 1e6
+
+
+def _integration_step_us(n: int = 2000) -> float:
+    """One DKE step with the full model under a one-segment (edge-free) thrust profile:
+    one RK4 step (4 right-hand sides), mass properties recomputed every step, truth built."""
+    from atlas_dke.model import DkeModel
+    from atlas_dke.params import DkeParams
+    from atlas_sim.config import build
+    p = build(DkeParams, {"mass_update_kg": 0.0}, "bench")
+    m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+    md = [18000.0 / (320.0 * 9.80665) / 4] * 4 + [0.0]
+    t_start = _clock()
+    for i in range(1, n + 1):
+        t = i * 125_000_000
+        if i % 2 == 1:
+            a = t - 125_000_000
+            m.add_profile([a, a + CYCLE_NS], [18000.0, 0, 0], [18000.0, 0, 0], [0.0] * 3, [0.0] * 3, [0.0] * 3, 5,
+                          md, md)
+        m.propagate(t)
+        m.truth()
+    return (_clock() - t_start) / n * 1e6
 
 
 def _run_s(edges: str, period_ns: int, t_end_s: float = 900.0) -> float:
@@ -92,7 +128,7 @@ def _run_s(edges: str, period_ns: int, t_end_s: float = 900.0) -> float:
                                         mdot_end_kgps=a[8]))
     due = frozenset({TRUTH_TOPIC, IMU_TOPIC})
     n = int(t_end_s * 1e9) // period_ns
-    t_start = time.perf_counter()
+    t_start = _clock()
     for i in range(n + 1):
         t = i * period_ns
         inbox = {}
@@ -102,16 +138,22 @@ def _run_s(edges: str, period_ns: int, t_end_s: float = 900.0) -> float:
         res = mod.step(t, inbox, due)
         if res.terminate:
             break
-    return time.perf_counter() - t_start
+    return _clock() - t_start
 
 
 def bench() -> dict:
     """Figures of the DKE module (see the module docstring)."""
     out = {}
+
+    def put(name, fig, nd):
+        out[name] = round(fig[0], nd)
+        out[name + "_cpu"] = round(fig[1], nd)
+
+    put("dke_integration_step_us", _cpu_too(_integration_step_us), 1)
     for edges in ("split", "moments"):
-        out[f"dke_step_us_{edges}_8hz"] = round(_model_step_us(edges, 125_000_000), 1)
-        out[f"dke_900s_8hz_s_{edges}"] = round(_run_s(edges, 125_000_000), 3)
-        out[f"dke_900s_16hz_s_{edges}"] = round(_run_s(edges, 62_500_000), 3)
+        put(f"dke_step_us_{edges}_8hz", _cpu_too(_model_step_us, edges, 125_000_000), 1)
+        put(f"dke_900s_8hz_s_{edges}", _cpu_too(_run_s, edges, 125_000_000), 3)
+        put(f"dke_900s_16hz_s_{edges}", _cpu_too(_run_s, edges, 62_500_000), 3)
     return out
 
 
