@@ -28,7 +28,7 @@ import numpy as np
 
 from atlas_act import errors as err
 from atlas_act import profile as pl
-from atlas_act.main_engine import Engine, advance_group
+from atlas_act.main_engine import OFF, Engine, advance_group
 from atlas_act.propellant import Gauge, Tanks
 from atlas_act.rcs import Rcs
 from atlas_act.rcs_geometry import force_torque_matrix, thruster_layout
@@ -86,7 +86,7 @@ class ActuatorModel:
         self.eng_err = err.draw_engine_errors(rng_for, pe, vehicle.engine_direction_B, vehicle.engine_isp_s, self.n_eng)
         F = vehicle.engine_thrust_max_N
         self.engines = [Engine(pe, F, self.eng_err.scale[i], self.eng_err.bias_N[i]) for i in range(self.n_eng)]
-        self.group_ok = all(self.enabled)     # joint propagation of alike-commanded engines
+        self._zero8 = np.zeros(8)
         d = self.eng_err.d_B
         # channel vector per unit thrust fraction: force(3), torque(3), main mass flow(1)
         # (channels: force(3), torque(3), main mass flow, RCS mass flow)
@@ -139,7 +139,13 @@ class ActuatorModel:
         """The engines over the cycle: ("lin", (S, E)) for one linear piece, each (8,),
         or ("pl", (b, S, E)) for a multi-piece profile (channels as g_eng)."""
         g = self.g_eng
-        group = advance_group(self.engines, t_ns, t1) if self.group_ok else None
+        # engines that are off (and stay off) contribute nothing: leave them out
+        idx = [i for i, e in enumerate(self.engines) if e.phase != OFF]
+        if not idx:
+            return "lin", (self._zero8, self._zero8)
+        if len(idx) < self.n_eng:
+            g = g[idx]
+        group = advance_group([self.engines[i] for i in idx], t_ns, t1)
         if group is not None:
             b, ys, ye = group
             if len(b) == 2:
@@ -147,6 +153,7 @@ class ActuatorModel:
             S = np.array(ys) @ g
             E = np.array(ye) @ g
             return "pl", (np.array(b, dtype=np.int64), S, E)
+        g = self.g_eng
         pieces = [e.advance(t_ns, t1) for e in self.engines]
         if all(len(ys) == 1 for _, ys, _ in pieces):
             return "lin", (np.array([p[1][0] for p in pieces]) @ g, np.array([p[2][0] for p in pieces]) @ g)
@@ -225,7 +232,7 @@ class ActuatorModel:
         mdot_S = S[:, 6:8] @ W           # (n, 5): main flow split by the feed, RCS flow
         mdot_E = mdot_S if E is S else E[:, 6:8] @ W
         thrust = [e.y * e.F_max for e in self.engines]
-        # a non-finite value anywhere in S or E makes its integral non-finite
+        # a non-finite value in a part (engines, RCS) makes its integral non-finite
         nonfinite = not (math.isfinite(float(integ.sum())) and math.isfinite(sum(thrust)))
         if nonfinite:
             fix = lambda x: np.nan_to_num(np.asarray(x, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)  # noqa: E731
