@@ -116,4 +116,4 @@ def test_j2_nodal_precession_matches_secular_rate():
     n = math.sqrt(MU / a ** 3)
     expected = -1.5 * n * frames.J2_MOON * (R / a) ** 2 * math.cos(inc)
     # THEN the measured secular rate matches the analytic one (first order in J2)
-    assert rate == pytest.approx(expected, rel=0.01)
+    assert rate == pytest.approx(expected, rel=0.005)     # measured 8e-4 (first-order theory)
