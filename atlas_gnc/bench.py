@@ -6,7 +6,8 @@ approach, low gate, terminal descent, touchdown), then replays them through fres
 GncModule objects and times each stage: navigation (IMU mechanisation, covariance
 propagation, site frame), measurement updates, modes + guidance + control, command
 (throttle, RCS allocation), and the adapter (message conversion, telemetry). The figure
-is the best of ``repeats`` replays (the reference machine is shared). The share of GNC
+is the best of ``repeats`` replays, in thread CPU time (the reference machine is
+shared). The share of GNC
 in a whole composed nominal run is in ``./atlas bench``'s run figures (compute_s).
 """
 from __future__ import annotations
@@ -40,12 +41,24 @@ def _record(scenario_path: str, t_max_s: float | None):
         rec["steps"].append((t_ns, {k: list(v) for k, v in inbox.items()}, due))
         return orig_step(self, t_ns, inbox, due)
 
+    import atlas_sim.recorder as rc
+    orig_canon = rc.Recorder.canonical
+
+    def canonical(self, topic, data):
+        # the bag's canonical form is not needed here; tolerate types it cannot re-serialize
+        try:
+            return orig_canon(self, topic, data)
+        except Exception:  # noqa: BLE001
+            return bytes(data)
+
     gm.GncModule.__init__, gm.GncModule.step = init, step
+    rc.Recorder.canonical = canonical
     tmp = tempfile.mkdtemp(prefix="atlas_gnc_bench_")
     try:
         run_composed(scen, os.path.join(tmp, "run"), record_lockstep=False)
     finally:
         gm.GncModule.__init__, gm.GncModule.step = orig_init, orig_step
+        rc.Recorder.canonical = orig_canon
         shutil.rmtree(tmp, ignore_errors=True)
     return rec
 
@@ -57,10 +70,10 @@ def _replay(rec, repeats: int):
         params, ctx = rec["init"]
         mod = GncModule(params, ctx)
         mod.fsw.timers = {}
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         for t_ns, inbox, due in rec["steps"]:
             mod.step(t_ns, inbox, due)
-        total = time.perf_counter_ns() - t0
+        total = time.thread_time_ns() - t0
         tm = dict(mod.fsw.timers)
         tm["adapter_messages"] = total - sum(tm.values())
         tm["total"] = total

@@ -26,7 +26,7 @@ import numpy as np
 
 from atlas_sim.frames import dcm, dcm_to_quat, qconj, qmul, rotvec_from_quat
 
-from atlas_gnc.fastmath import cross3
+from atlas_gnc.fastmath import cross3, qconj4, qdcm, qlog, qmul4
 
 
 class Pid:
@@ -99,10 +99,10 @@ class AttitudeControl:
 
     def torque(self, q_LB_est, q_LB_ref, omega_B, omega_ref_B, J_B, tau_ff_B):
         """(torque demand in B [N m], attitude error rotation vector in B [rad])."""
-        q_err = qmul(qconj(q_LB_est), q_LB_ref)
-        th = rotvec_from_quat(q_err)
+        q_err = qmul4(qconj4(q_LB_est), q_LB_ref)
+        th = qlog(q_err)
         # the reference rate is given in the reference body axes: rotate it into B
-        w_ref = dcm(q_err) @ omega_ref_B
+        w_ref = qdcm(q_err) @ omega_ref_B
         w_cmd = np.clip(self.kp / np.maximum(self.kd, 1e-9) * th, -self.rate_max, self.rate_max) + w_ref
         tau = J_B @ (self.kd * (w_cmd - omega_B)) + cross3(omega_B, J_B @ omega_B) + tau_ff_B
         return tau, th

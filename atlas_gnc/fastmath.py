@@ -36,3 +36,61 @@ def norm3(a) -> float:
 def skew3(v) -> np.ndarray:
     x, y, z = v.tolist() if isinstance(v, np.ndarray) else v
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def qmul4(p, q) -> np.ndarray:
+    """Hamilton product p (x) q, scalar first (as atlas_sim.frames.qmul), on floats."""
+    pw, px, py, pz = p.tolist() if isinstance(p, np.ndarray) else p
+    qw, qx, qy, qz = q.tolist() if isinstance(q, np.ndarray) else q
+    return np.array([pw * qw - px * qx - py * qy - pz * qz,
+                     pw * qx + px * qw + py * qz - pz * qy,
+                     pw * qy - px * qz + py * qw + pz * qx,
+                     pw * qz + px * qy - py * qx + pz * qw])
+
+
+def qexp(phi) -> np.ndarray:
+    """Quaternion of a rotation vector [rad] (as atlas_sim.frames.quat_from_rotvec)."""
+    x, y, z = phi.tolist() if isinstance(phi, np.ndarray) else phi
+    a = math.sqrt(x * x + y * y + z * z)
+    if a < 1e-12:
+        w, x, y, z = 1.0, 0.5 * x, 0.5 * y, 0.5 * z
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        return np.array([w / n, x / n, y / n, z / n])
+    s = math.sin(0.5 * a) / a
+    return np.array([math.cos(0.5 * a), s * x, s * y, s * z])
+
+
+def qunit(q) -> np.ndarray:
+    """Unit quaternion with a non-negative scalar part (as atlas_sim.frames.qnormalize)."""
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return np.array([w / n, x / n, y / n, z / n])
+
+
+def qdcm(q) -> np.ndarray:
+    """Rotation matrix of q (as atlas_sim.frames.dcm)."""
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def qlog(q) -> np.ndarray:
+    """Rotation vector of a unit quaternion, shortest rotation (as rotvec_from_quat)."""
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+    k = 2.0 * math.atan2(s, w) / s
+    return np.array([x * k, y * k, z * k])
+
+
+def qconj4(q) -> np.ndarray:
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+    return np.array([w, -x, -y, -z])

@@ -34,7 +34,7 @@ import numpy as np
 
 from atlas_sim.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
 
-from atlas_gnc.fastmath import cross3, cross_rows
+from atlas_gnc.fastmath import cross3, cross_rows, qconj4, qdcm, qlog, qmul4
 from atlas_gnc.navigation import IBA, IDOP, IMAP, IR, ISCALE, ITERR, ITH, IV, N, NavFilter, skew
 
 NS = 1_000_000_000
@@ -90,7 +90,7 @@ class Sensors:
         if ep is None:
             return False
         _, _, q, delay = ep
-        y = rotvec_from_quat(qmul(qconj(q), np.asarray(q_meas, dtype=float)))
+        y = qlog(qmul4(qconj4(q), q_meas))
         b = np.asarray(boresight_B, dtype=float)
         b = b / np.linalg.norm(b)
         sc = max(sigma_cross, self.cfg.star_sigma_floor_rad)
@@ -115,8 +115,8 @@ class Sensors:
             return False
         t_s = t_m_ns * 1e-9
         C_IMt = C_IM(t_s)
-        C_BI = dcm(q).T
-        C_CB = dcm(np.asarray(q_BC, dtype=float)).T
+        C_BI = qdcm(q).T
+        C_CB = qdcm(q_BC).T
         r_M = C_IMt.T @ r_I
         x_M = rc - r_M[None, :]                              # vehicle -> crater, in M
         x_B = x_M @ (C_BI @ C_IMt).T                         # in B
@@ -199,8 +199,8 @@ class Sensors:
         if dt <= 0.0:
             return False
         C_IM1, C_IM0 = C_IM(t1), C_IM(t0)
-        C_BI = dcm(q).T
-        C_CB = dcm(np.asarray(q_BC, dtype=float)).T
+        C_BI = qdcm(q).T
+        C_CB = qdcm(q_BC).T
         # camera positions in M (lever arm ignored: a rotation change of < 1 deg moves it < 3 cm)
         d_M = C_IM1.T @ r_I - C_IM0.T @ rk_I
         base = float(np.linalg.norm(d_M))
@@ -231,7 +231,7 @@ class Sensors:
         laser = name == "laser_altimeter"
         pos_B = self.laser_pos_B if laser else self.radar_pos_B
         half = 0.0 if laser else self.radar_half_beam
-        C_IB = dcm(q)
+        C_IB = qdcm(q)
         rs = r_I + C_IB @ pos_B
         rn = float(np.linalg.norm(rs))
         up = rs / rn
@@ -282,7 +282,7 @@ class Sensors:
             return False
         b = np.asarray(beam_dir_B, dtype=float).reshape(-1, 3)[ok]
         z = np.asarray(v_beam, dtype=float)[ok]
-        C_BI = dcm(q).T
+        C_BI = qdcm(q).T
         w_I = np.array([0.0, 0.0, 2.6617e-6])
         vb = C_BI @ (v_I - cross3(w_I, r_I))
         v_rel_B = vb + cross3(f.omega_B, self.doppler_pos_B)

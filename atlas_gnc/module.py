@@ -103,6 +103,7 @@ class GncModule(Module):
         self.fsw = FlightSoftware(self.cfg, ctx.vehicle, ctx.site, est0, P0, 0, ctx.period_ns * 1e-9)
         self.cycle_s = self.cfg.command.rcs_cycle_s
         self.names = list(Sensors.NAMES)
+        self._tel = None
 
     # ------------------------------------------------------------------ inputs
     @staticmethod
@@ -168,7 +169,13 @@ class GncModule(Module):
     def _telemetry(self, h) -> GncTelemetry:
         f = self.fsw
         nav = f.nav
-        m = GncTelemetry(header=h)
+        # one telemetry message, refilled at every step: it has no consumer module, and
+        # every runtime serialises it when it is returned
+        m = self._tel
+        if m is None:
+            m = self._tel = GncTelemetry()
+            m.sensor_names = self.names
+        m.header = h
         m.mode = f.modes.mode
         m.mode_name = MODE_NAMES[f.modes.mode]
         m.engines_active = sum(1 for e in f.modes.engines if e)
@@ -191,7 +198,6 @@ class GncModule(Module):
         m.r_target_l_m = f.target_L
         m.t_go_s = float(f.t_go) if math.isfinite(f.t_go) else 0.0
         m.control_error = f.ctrl_err
-        m.sensor_names = self.names
         m.rejected = array.array("I", [nav.rejected.get(n, 0) for n in self.names])
         m.accepted = array.array("I", [nav.accepted.get(n, 0) for n in self.names])
         m.diverts_done = f.modes.diverts_done

@@ -33,6 +33,7 @@ import numpy as np
 
 from atlas_sim.frames import C_IM, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, dcm
 
+from atlas_gnc.fastmath import qdcm, qexp, qmul4, qunit
 from atlas_gnc.gravity import gravity_I, gravity_gradient_I
 
 NX = 15          # estimated error states
@@ -70,13 +71,13 @@ class NavFilter:
         n = nav.noise
         self.r = np.array(r_I, dtype=float)
         self.v = np.array(v_I, dtype=float)
-        self.q = qnormalize(np.array(q_IB, dtype=float))
+        self.q = qunit(np.array(q_IB, dtype=float))
         self.bg = np.zeros(3)
         self.ba = np.zeros(3)
         self.P = np.diag(np.asarray(P0_diag, dtype=float))
         self.t_ns = int(t_ns)
         self.dt = dt_s
-        self.C_IB = dcm(self.q)
+        self.C_IB = qdcm(self.q)
         self.f_B = np.zeros(3)           # last specific force [m/s^2]
         self.omega_B = np.zeros(3)       # last body rate, bias-corrected [rad/s]
         # process noise spectral densities
@@ -89,13 +90,16 @@ class NavFilter:
         self._I3 = np.eye(3)
         self._diag = (np.arange(N), np.arange(N))
         self._Qd = np.zeros(N)
-        # history of the nominal state for delayed measurements
+        # history of the nominal state for delayed measurements; corrections applied
+        # after a sample was stored are kept as running sums (position, velocity) and a
+        # running product (attitude), so a correction costs O(1)
         nh = max(4, int(round(nav.history_s / dt_s)) + 1)
-        self.h_t = np.full(nh, -1, dtype=np.int64)
-        self.h_r = np.zeros((nh, 3))
-        self.h_v = np.zeros((nh, 3))
-        self.h_q = np.zeros((nh, 4))
+        self.h_t = [-1] * nh
+        self.h = [None] * nh
         self.h_i = 0
+        self.c_r = np.zeros(3)
+        self.c_v = np.zeros(3)
+        self.c_q = np.array([1.0, 0.0, 0.0, 0.0])
         self._store()
         self.accepted: dict[str, int] = {}
         self.rejected: dict[str, int] = {}
@@ -104,17 +108,19 @@ class NavFilter:
     def _store(self):
         i = self.h_i = (self.h_i + 1) % len(self.h_t)
         self.h_t[i] = self.t_ns
-        self.h_r[i] = self.r
-        self.h_v[i] = self.v
-        self.h_q[i] = self.q
+        self.h[i] = (self.r - self.c_r, self.v - self.c_v, self.q, self.c_q)
 
     def state_at(self, t_ns: int):
-        """(r, v, q) of the nominal state at t_ns from the history, or None."""
-        idx = np.nonzero(self.h_t == t_ns)[0]
-        if idx.size == 0:
+        """(r, v, q) of the nominal state at t_ns from the history (with the corrections
+        made since), or None."""
+        try:
+            i = self.h_t.index(t_ns)
+        except ValueError:
             return None
-        i = int(idx[0])
-        return self.h_r[i], self.h_v[i], self.h_q[i]
+        r0, v0, q0, cq0 = self.h[i]
+        w, x, y, z = cq0.tolist()
+        dq = qmul4(np.array([w, -x, -y, -z]), self.c_q)
+        return r0 + self.c_r, v0 + self.c_v, qunit(qmul4(q0, dq))
 
     # -------------------------------------------------------------------------------
     def propagate(self, dtheta_B, dv_B, dt: float, t_new_ns: int) -> None:
@@ -125,8 +131,8 @@ class NavFilter:
         t0 = self.t_ns * 1e-9
         dth = np.asarray(dtheta_B, dtype=float) - self.bg * dt
         dvb = np.asarray(dv_B, dtype=float) - self.ba * dt
-        q_mid = qmul(self.q, quat_from_rotvec(0.5 * dth))
-        C_mid = dcm(q_mid)
+        q_mid = qmul4(self.q, qexp(0.5 * dth))
+        C_mid = qdcm(q_mid)
         g0 = gravity_I(self.r, t0)
         dv_I = C_mid @ dvb
         r_pred = self.r + self.v * dt + (0.5 * dt) * (dv_I + g0 * dt)
@@ -134,8 +140,8 @@ class NavFilter:
         v_new = self.v + dv_I + (0.5 * dt) * (g0 + g1)
         self.r = self.r + (0.5 * dt) * (self.v + v_new)
         self.v = v_new
-        self.q = qnormalize(qmul(self.q, quat_from_rotvec(dth)))
-        self.C_IB = dcm(self.q)
+        self.q = qunit(qmul4(self.q, qexp(dth)))
+        self.C_IB = qdcm(self.q)
         self.f_B = dvb / dt
         self.omega_B = dth / dt
         # transition matrix (first order), in place
@@ -175,28 +181,35 @@ class NavFilter:
             H = H.copy()
             H[:, IV:IV + 3] -= delay_s * H[:, IR:IR + 3]
         P = self.P
-        HP = H @ P                             # (m, 20)
+        HP = H @ P                             # (m, N)
         S = HP @ H.T + R
         m = y.shape[0]
-        try:
-            L = np.linalg.cholesky(S)
-        except np.linalg.LinAlgError:
-            self.rejected[name] = self.rejected.get(name, 0) + 1
-            return False
-        w = np.linalg.solve(L, y)
-        d2 = float(w @ w)
+        if m == 1:
+            s = float(S[0, 0])
+            if not s > 0.0:
+                self.rejected[name] = self.rejected.get(name, 0) + 1
+                return False
+            Sinv = np.array([[1.0 / s]])
+            d2 = float(y[0]) * float(y[0]) / s
+        else:
+            try:
+                Sinv = np.linalg.inv(S)
+            except np.linalg.LinAlgError:
+                self.rejected[name] = self.rejected.get(name, 0) + 1
+                return False
+            d2 = float(y @ Sinv @ y)
         g = self.cfg.gate_sigma if gate is None else gate
         # gate: chi-square with m dof, threshold ~ (m + g * sqrt(2m)) generalised from g sigma
         thr = max(g * g, m + g * math.sqrt(2.0 * m))
-        if d2 > thr:
+        if not d2 <= thr:
             self.rejected[name] = self.rejected.get(name, 0) + 1
             return False
-        Sinv = np.linalg.inv(S)
         K = HP[:, :NX].T @ Sinv                # (15, m)
         dx = K @ y
         P[:NX, :] -= K @ HP
         P[NX:, :NX] = P[:NX, NX:].T
-        P[:NX, :NX] = 0.5 * (P[:NX, :NX] + P[:NX, :NX].T)
+        Pxx = P[:NX, :NX]
+        P[:NX, :NX] = 0.5 * (Pxx + Pxx.T)
         self._inject(dx)
         self.accepted[name] = self.accepted.get(name, 0) + 1
         return True
@@ -205,23 +218,15 @@ class NavFilter:
         dr, dv, dth = dx[IR:IR + 3], dx[IV:IV + 3], dx[ITH:ITH + 3]
         self.r += dr
         self.v += dv
-        dq = quat_from_rotvec(dth)
-        self.q = qnormalize(qmul(self.q, dq))
-        self.C_IB = dcm(self.q)
+        dq = qexp(dth)
+        self.q = qunit(qmul4(self.q, dq))
+        self.C_IB = qdcm(self.q)
         self.bg += dx[IBG:IBG + 3]
         self.ba += dx[IBA:IBA + 3]
-        # shift the history by the same correction
-        valid = self.h_t >= 0
-        self.h_r[valid] += dr
-        self.h_v[valid] += dv
-        # right-multiply every stored quaternion by dq
-        hq = self.h_q
-        w, x, y, z = hq[:, 0].copy(), hq[:, 1].copy(), hq[:, 2].copy(), hq[:, 3].copy()
-        a, b, c, d = dq
-        hq[:, 0] = w * a - x * b - y * c - z * d
-        hq[:, 1] = w * b + x * a + y * d - z * c
-        hq[:, 2] = w * c - x * d + y * a + z * b
-        hq[:, 3] = w * d + x * c - y * b + z * a
+        # the stored history takes the same correction (running sums / product)
+        self.c_r += dr
+        self.c_v += dv
+        self.c_q = qunit(qmul4(self.c_q, dq))
 
     def sigma(self) -> np.ndarray:
         return np.sqrt(np.maximum(np.diag(self.P), 0.0))
