@@ -82,8 +82,3 @@ def draw_rcs_errors(rng_for: Callable[[str], np.random.Generator], p, d0_B: np.n
     scale = rng_for(STREAM_RCS_SCALE).normal(0.0, 1.0, n) * p.thrust_scale_sigma
     ang = rng_for(STREAM_RCS_MISALIGN).normal(0.0, 1.0, (n, 2)) * np.radians(p.misalignment_sigma_deg)
     return RcsErrors(scale, misalign(d0_B, ang))
-
-
-def no_errors_rng(_name: str) -> np.random.Generator:
-    """A stand-in for rng_for in tests: a fixed generator (use with zero sigmas)."""
-    return np.random.default_rng(0)
