@@ -156,9 +156,10 @@ def test_spherical_cap_geometry():
     assert cap_height(math.pi * h * h * (3 * R - h) / 3, R) == pytest.approx(h, rel=1e-12)
 
 
-def test_depletion_is_located_exactly():
+@pytest.mark.parametrize("edges", ["split", "moments"])
+def test_depletion_is_located_exactly(edges):
     # GIVEN 10 kg in one tank drawn at 3 kg/s
-    p = _params()
+    p = _params(integrator={"edges": edges})
     m = DkeModel(p, propellant_kg=[10.0, 500.0, 500.0, 500.0, 100.0], mission={"rate_frame": "inertial"})
     for i in range(1, 40):
         t = i * PERIOD
