@@ -37,6 +37,8 @@ I_DV = 32
 class Rhs:
     """Callable f(t, x) -> list, configured per forcing piece with :meth:`set_piece`."""
 
+    n_read = I_DTH     # the right-hand side reads x[:29]; x[29:35] are pure integrals
+
     def __init__(self, gravity_model: str = "j2", sh_field=None, sh_eval: str = "step",
                  gg_torque: bool = True, zeta: float = 0.01, mu: float = MU_MOON_M3PS2):
         self.mu = mu

@@ -11,12 +11,18 @@ from __future__ import annotations
 
 
 def rk4_step(f, t: float, x: list, h: float) -> list:
-    """Classical 4th-order Runge-Kutta step."""
+    """Classical 4th-order Runge-Kutta step.
+
+    ``f`` may declare ``n_read``: how many leading state entries it reads (the rest are pure
+    integrals, e.g. the IMU increments); the stage states are then built only for those.
+    """
+    n = getattr(f, "n_read", len(x))
+    xs = x[:n]
     k1 = f(t, x)
     h2 = 0.5 * h
-    k2 = f(t + h2, [a + h2 * b for a, b in zip(x, k1)])
-    k3 = f(t + h2, [a + h2 * b for a, b in zip(x, k2)])
-    k4 = f(t + h, [a + h * b for a, b in zip(x, k3)])
+    k2 = f(t + h2, [a + h2 * b for a, b in zip(xs, k1)])
+    k3 = f(t + h2, [a + h2 * b for a, b in zip(xs, k2)])
+    k4 = f(t + h, [a + h * b for a, b in zip(xs, k3)])
     h6 = h / 6.0
     return [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
@@ -56,7 +62,7 @@ def dp5_step(f, t: float, x: list, h: float) -> list:
 def heun_step(f, t: float, x: list, h: float) -> list:
     """Heun's 2nd-order step (trapezoid): exact for the impulse of a linear forcing; for short pieces."""
     k1 = f(t, x)
-    k2 = f(t + h, [a + h * b for a, b in zip(x, k1)])
+    k2 = f(t + h, [a + h * b for a, b in zip(x[:getattr(f, "n_read", len(x))], k1)])
     h2 = 0.5 * h
     return [a + h2 * (b + c) for a, b, c in zip(x, k1, k2)]
 
