@@ -27,6 +27,7 @@ import math
 
 from atlas_sim.frames import MU_MOON_M3PS2, J2_MOON, R_MOON_REF_M
 
+_Z3 = (0.0, 0.0, 0.0)
 N_STATE = 35
 N_MODES = 4
 I_SLOSH = 13
@@ -97,14 +98,14 @@ class Rhs:
             z = (0.0,) * 9
             self.set_forcing(t_a, z, z, (0.0, 0.0, 0.0), ((0.0, m_a, mdot_a, mddot),))
             return
-        dur = (seg.t1_ns - seg.t0_ns) * 1e-9
         off = t_a - seg.t0_ns * 1e-9
-        dF = tuple((b - a) / dur for a, b in zip(seg.f0, seg.f1))
-        dT = tuple((b - a) / dur for a, b in zip(seg.tq0, seg.tq1))
-        F0 = tuple(a + off * d for a, d in zip(seg.f0, dF))
-        T0 = tuple(a + off * d for a, d in zip(seg.tq0, dT))
-        self.set_forcing(t_a, F0 + dF + (0.0, 0.0, 0.0), T0 + dT + (0.0, 0.0, 0.0), seg.r_ref,
-                         ((0.0, m_a, mdot_a, mddot),))
+        dF, dT = seg.f_slope, seg.tq_slope
+        if off == 0.0:
+            F0, T0 = seg.f0, seg.tq0
+        else:
+            F0 = (seg.f0[0] + off * dF[0], seg.f0[1] + off * dF[1], seg.f0[2] + off * dF[2])
+            T0 = (seg.tq0[0] + off * dT[0], seg.tq0[1] + off * dT[1], seg.tq0[2] + off * dT[2])
+        self.set_forcing(t_a, F0 + dF + _Z3, T0 + dT + _Z3, seg.r_ref, ((0.0, m_a, mdot_a, mddot),))
 
     def mass(self, t: float) -> float:
         """Total mass [kg] at t [s] (exact, from the mass pieces)."""

@@ -541,6 +541,8 @@ def _first_depletion(prop, md_a, md_s, dur):
     """(time from the piece start [s], tank) of the first tank to empty within dur, or (None, -1)."""
     t_dep, k_dep = None, -1
     for k in range(len(prop)):
+        if dur * (md_a[k] + 0.5 * dur * md_s[k]) < prop[k]:
+            continue
         s_k = _depletion_time(prop[k], md_a[k], md_s[k], dur)
         if s_k is not None and (t_dep is None or s_k < t_dep):
             t_dep, k_dep = s_k, k

@@ -29,6 +29,8 @@ class Segment:
     md1: tuple
     r_ref: tuple  # reference point in B [m]
     md_slope: tuple = ()   # (md1 - md0) / duration [kg/s^2]
+    f_slope: tuple = ()    # (f1 - f0) / duration [N/s]
+    tq_slope: tuple = ()   # (tq1 - tq0) / duration [N m/s]
 
 
 ZERO3 = (0.0, 0.0, 0.0)
@@ -69,8 +71,12 @@ class ProfileTimeline:
             i, j = 3 * k, nt * k
             md0, md1 = tuple(ms[j:j + nt]), tuple(me[j:j + nt])
             d = (b - a) * 1e-9
-            segs.append(Segment(a, b, tuple(fs[i:i + 3]), tuple(fe[i:i + 3]), tuple(ts[i:i + 3]), tuple(te[i:i + 3]),
-                                md0, md1, rr, tuple((q1 - q0) / d for q0, q1 in zip(md0, md1))))
+            f0, f1 = tuple(fs[i:i + 3]), tuple(fe[i:i + 3])
+            t0, t1 = tuple(ts[i:i + 3]), tuple(te[i:i + 3])
+            segs.append(Segment(a, b, f0, f1, t0, t1, md0, md1, rr,
+                                tuple((q1 - q0) / d for q0, q1 in zip(md0, md1)),
+                                ((f1[0] - f0[0]) / d, (f1[1] - f0[1]) / d, (f1[2] - f0[2]) / d),
+                                ((t1[0] - t0[0]) / d, (t1[1] - t0[1]) / d, (t1[2] - t0[2]) / d)))
 
     def prune(self, t_ns: int):
         """Forget segments that end at or before t_ns."""
@@ -116,4 +122,4 @@ def _truncate(s: Segment, t_end: int) -> Segment:
         return tuple(x + f * (y - x) for x, y in zip(a, b))
 
     return Segment(s.t0_ns, t_end, s.f0, lerp(s.f0, s.f1), s.tq0, lerp(s.tq0, s.tq1),
-                   s.md0, lerp(s.md0, s.md1), s.r_ref, s.md_slope)
+                   s.md0, lerp(s.md0, s.md1), s.r_ref, s.md_slope, s.f_slope, s.tq_slope)
