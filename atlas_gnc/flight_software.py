@@ -142,6 +142,10 @@ class FlightSoftware:
         self._started = False
         self.timers = None                # dict stage -> ns when benchmarking (bench.py)
         self._t_upd = 0
+        self._agl = None
+        self._agl_t = 0
+        self._agl_src_t = -10**12
+        self._agl_seen = {}
 
     # ------------------------------------------------------------------------------
     def _set_gains(self):
@@ -314,7 +318,7 @@ class FlightSoftware:
                                                 leg=1 if h > g.lg_height_m + 50.0 else 2)
             self.x_ref_L = self.C_LB[:, 0].copy()
         # ---------------- gates
-        foot_h = self.rL[2] - self.target_L[2] - g.leg_height_m
+        foot_h = self._foot_height(t_ns) - g.leg_height_m
         pitch_err = 0.0
         if modes.mode == PITCHUP and self.plan is not None:
             f_des = self._approach_accel(t_s, m, update_pid=False) - self.g_L
@@ -427,6 +431,31 @@ class FlightSoftware:
         return out
 
     # ------------------------------------------------------------------------------
+    def _foot_height(self, t_ns: int) -> float:
+        """Height of the body origin above the terrain: an alpha filter on the altimeter
+        heights (laser first) propagated with the estimated vertical speed; the navigation
+        height above the site when no altimeter is recent."""
+        vz = float(self.vL[2])
+        nav_h = float(self.rL[2] - self.target_L[2])
+        if self._agl is None:
+            self._agl, self._agl_t = nav_h, t_ns
+        else:
+            self._agl += vz * (t_ns - self._agl_t) * 1e-9
+            self._agl_t = t_ns
+        used = False
+        for name in ("laser_altimeter", "radar_altimeter"):
+            m = self.sensors.last_agl.get(name)
+            if m is not None and m[0] > self._agl_seen.get(name, -1) and not used:
+                self._agl_seen[name] = m[0]
+                meas_now = m[1] + vz * (t_ns - m[0]) * 1e-9
+                k = 0.3 if name == "laser_altimeter" else 0.1
+                self._agl += k * (meas_now - self._agl)
+                self._agl_src_t = t_ns
+                used = True
+        if t_ns - self._agl_src_t > 2_000_000_000:
+            self._agl = nav_h                      # no recent altimeter: the navigation height
+        return self._agl
+
     def _approach_accel(self, t_s, m, update_pid: bool):
         r_ref, v_ref, a_ref = self.plan.at(t_s)
         self.r_ref_L, self.v_ref_L = r_ref, v_ref

@@ -73,6 +73,7 @@ class Sensors:
         self.doppler_pos_B = np.asarray(nav_cfg.doppler_position_b_m, dtype=float)
         self.radar_half_beam = 0.5 * math.radians(nav_cfg.radar_beamwidth_deg)
         self.cos_inc_max = math.cos(math.radians(nav_cfg.alt_max_incidence_deg))
+        self.last_agl = {}           # altimeter name -> (epoch ns, body-origin height above terrain [m], sigma)
 
     # ---------------------------------------------------------------------------------
     def _epoch(self, f: NavFilter, t_m_ns: int):
@@ -268,6 +269,9 @@ class Sensors:
         if delay > 0.0:
             H[0, IV:IV + 3] -= delay * H[0, IR:IR + 3]
         y = np.array([float(range_m) - pred])
+        # measured height of the body origin above the terrain (for the touchdown logic)
+        agl_sensor = float(range_m) * (1.0 if off <= half else math.cos(off - half))
+        self.last_agl[name] = (t_m_ns, agl_sensor - float((rs - r_I) @ up), float(sigma_m))
         s = max(float(sigma_m), self.cfg.alt_sigma_floor_m) + self.cfg.alt_rel_sigma * pred
         return f.update(name, y, H, np.array([[s * s]]), 0.0)
 

@@ -41,8 +41,9 @@ class Gates:
     approach_tgo_min_s: float = 4.0         # approach ends when its time-to-go falls below this [s]
     approach_duration_s: float = 0.0        # approach time S2 -> S3; 0: computed from the S2 state [s]
     approach_af_z_mps2: float = 0.0         # net vertical acceleration at S3 [m/s^2]
-    # touchdown: engines off when the feet are this close to the terrain (estimated) [m]
-    shutdown_height_m: float = 0.3
+    # touchdown: engines off when the feet are this close to the terrain (altimeter
+    # estimate); 0: at contact, as Apollo's contact-light shutdown [m]
+    shutdown_height_m: float = 0.0
     leg_height_m: float = 1.5               # body origin height above the terrain when landed [m]
     engines_braking: int = 3                # engines from S0 to S2
     engines_approach: int = 2               # engines from S2 to touchdown

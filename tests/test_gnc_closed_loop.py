@@ -1,0 +1,150 @@
+"""Closed-loop acceptance of the flight software with DKE, SEN and ACT (all noises on).
+
+- terminal scenario (short, always run): lands within the touchdown criteria;
+- nominal (slow): lands within the criteria, miss <= 50 m, propellant left, ~900-1000 s;
+  the navigation error stays inside its 3-sigma envelope over the descent and is
+  reported in the summary at touchdown;
+- divert (slow): both HDA diverts executed and landed at the final target;
+- campaign (slow, opt-in with ATLAS_GNC_CAMPAIGN=N runs): >= 99 % landed, miss <= 100 m.
+
+The recorder's canonical re-serialisation currently fails on CraterBearings with n = 0
+(a rosbags alignment issue, outside atlas_gnc); the runs here keep the raw bytes then.
+"""
+import dataclasses
+import math
+import os
+import shutil
+import tempfile
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCEN = os.path.join(ROOT, "scenarios")
+CRIT = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_dps": 3.0}
+
+
+def _tolerant_recorder():
+    import atlas_sim.recorder as rc
+    orig = rc.Recorder.canonical
+    if getattr(orig, "_gnc_tolerant", False):
+        return
+
+    def canonical(self, topic, data):
+        try:
+            return orig(self, topic, data)
+        except Exception:  # noqa: BLE001 - see the module docstring
+            return bytes(data)
+
+    canonical._gnc_tolerant = True
+    rc.Recorder.canonical = canonical
+
+
+def run(name, seed=None, capture=False, links=None):
+    """Composed run of scenarios/<name>.yaml; (summary, capture dict)."""
+    from atlas_sim.composed import run_composed
+    from atlas_sim.scenario import load
+    import atlas_dke.module as dm
+    import atlas_gnc.module as gm
+    _tolerant_recorder()
+    scen = load(os.path.join(SCEN, f"{name}.yaml"), seed=seed)
+    cap = {"tel": [], "truth": {}}
+    orig_d, orig_g = dm.DkeModule.step, gm.GncModule.step
+    if capture:
+        def dstep(self, t, inbox, due):
+            r = orig_d(self, t, inbox, due)
+            m = r.messages.get("/atlas/dke/truth")
+            if m is not None:
+                cap["truth"][t] = (np.array(m.r_bi_i_m), np.array(m.v_bi_i_mps), np.array(m.q_ib))
+            return r
+
+        def gstep(self, t, inbox, due):
+            r = orig_g(self, t, inbox, due)
+            nav = self.fsw.nav
+            cap["tel"].append((t, self.fsw.modes.mode, nav.r.copy(), nav.v.copy(), nav.q.copy(),
+                               np.diag(nav.P)[:9].copy()))
+            return r
+        dm.DkeModule.step, gm.GncModule.step = dstep, gstep
+    tmp = tempfile.mkdtemp(prefix=f"gnc_{name}_")
+    try:
+        summary = run_composed(scen, os.path.join(tmp, "run"), record_lockstep=False)
+    finally:
+        dm.DkeModule.step, gm.GncModule.step = orig_d, orig_g
+        shutil.rmtree(tmp, ignore_errors=True)
+    return summary, cap
+
+
+def assert_landed(s, miss_max):
+    assert s["outcome"] == "landed", (s["outcome"], s.get("reason"), s.get("touchdown"))
+    td = s["touchdown"]
+    for k, lim in CRIT.items():
+        assert abs(td[k]) <= lim, (k, td[k])
+    assert td["miss_m"] <= miss_max, td
+    assert s["propellant_remaining_kg"] > 0.0
+
+
+def test_terminal_scenario_lands():
+    s, _ = run("terminal")
+    assert_landed(s, 15.0)          # start estimate 3 m (1-sigma per axis) off, no absolute fix below 3 km
+    assert s["t_end_s"] < 150.0
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return run("nominal", capture=True)
+
+
+@pytest.mark.slow
+def test_nominal_lands_within_criteria(nominal):
+    s, _ = nominal
+    assert_landed(s, 50.0)
+    assert 800.0 < s["t_end_s"] < 1100.0
+    assert s["diverts_done"] == 0
+
+
+@pytest.mark.slow
+def test_nominal_nav_error_reported_and_inside_3_sigma(nominal):
+    from atlas_sim.frames import qconj, qmul, rotvec_from_quat
+    s, cap = nominal
+    ne = s["nav_error"]
+    assert ne is not None and ne["position_m"] < 30.0 and ne["velocity_mps"] < 0.5 and ne["attitude_deg"] < 0.5
+    # per axis, |error| <= 3 sigma of the filter over the descent (allowing 1 % of samples out)
+    out = n = 0
+    for t, mode, r, v, q, d in cap["tel"]:
+        tr = cap["truth"].get(t)
+        if tr is None:
+            continue
+        e = np.concatenate([tr[0] - r, tr[1] - v, rotvec_from_quat(qmul(qconj(q), tr[2]))])
+        out += int(np.any(np.abs(e) > 3.0 * np.sqrt(d)))
+        n += 1
+    assert n > 5000
+    assert out / n < 0.01, (out, n)
+
+
+@pytest.mark.slow
+def test_divert_scenario_executes_both_diverts_and_lands():
+    s, _ = run("divert")
+    assert s["diverts_done"] == 2, s.get("events")
+    assert_landed(s, 50.0)
+    # the final target is the second HDA site, not the nominal one
+    assert math.hypot(*s["touchdown"]["target_L_m"][:2]) > 1.0
+
+
+def _campaign_one(seed):
+    s, _ = run("divert", seed=seed)
+    td = s.get("touchdown") or {}
+    ok = (s["outcome"] == "landed" and all(abs(td.get(k, 1e9)) <= lim for k, lim in CRIT.items())
+          and td.get("miss_m", 1e9) <= 100.0 and s.get("propellant_remaining_kg", 0.0) > 0.0)
+    return seed, ok, s["outcome"], td.get("miss_m")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.environ.get("ATLAS_GNC_CAMPAIGN"),
+                    reason="100 full descents take ~1-2 h on 2 cores: set ATLAS_GNC_CAMPAIGN=<runs>")
+def test_campaign_dispersed_runs_land():
+    from concurrent.futures import ProcessPoolExecutor
+    n = int(os.environ.get("ATLAS_GNC_CAMPAIGN", "100"))
+    with ProcessPoolExecutor(max_workers=2) as ex:
+        res = list(ex.map(_campaign_one, range(100, 100 + n)))
+    good = sum(1 for r in res if r[1])
+    assert good >= math.ceil(0.99 * n), [r for r in res if not r[1]]
