@@ -140,13 +140,12 @@ class SphericalHarmonicField:
         # flat index k(n, m) = n*(N+2) + m for V/W up to degree N+1
         self._w = N + 2
         self._nv = (N + 2) * (N + 2)
-        # precomputed recursion factors
-        self._f1 = {}
-        self._f2 = {}
+        # precomputed recursion factors, per order m: lists over n = m + 2 .. N + 1
+        self._f12 = []
         for m in range(N + 2):
-            for n in range(m + 2, N + 2):
-                self._f1[(n, m)] = (2 * n - 1) / (n - m)
-                self._f2[(n, m)] = (n + m - 1) / (n - m)
+            self._f12.append(tuple(((2 * n - 1) / (n - m), (n + m - 1) / (n - m)) for n in range(m + 2, N + 2)))
+        self._Cn = [tuple(C[n]) for n in range(N + 1)]
+        self._Sn = [tuple(S[n]) for n in range(N + 1)]
 
     def perturbation_M(self, x: float, y: float, z: float):
         """Acceleration of degrees 2..N [m/s^2] at (x, y, z) [m] in M."""
@@ -160,30 +159,40 @@ class SphericalHarmonicField:
         V = [0.0] * self._nv
         W = [0.0] * self._nv
         V[0] = R / math.sqrt(r2)
-        f1, f2 = self._f1, self._f2
+        f12 = self._f12
         for m in range(N + 2):
             km = m * w + m
             if m > 0:
-                kp = (m - 1) * w + (m - 1)
+                kp = km - w - 1
                 c = 2 * m - 1
-                V[km] = c * (x0 * V[kp] - y0 * W[kp])
-                W[km] = c * (x0 * W[kp] + y0 * V[kp])
-            if m + 1 <= N + 1:
-                k1 = (m + 1) * w + m
-                c = 2 * m + 1
-                V[k1] = c * z0 * V[km]
-                W[k1] = c * z0 * W[km]
-            for n in range(m + 2, N + 2):
-                k = n * w + m
-                a1 = f1[(n, m)] * z0
-                a2 = f2[(n, m)] * rho2
-                V[k] = a1 * V[k - w] - a2 * V[k - 2 * w]
-                W[k] = a1 * W[k - w] - a2 * W[k - 2 * w]
+                vp, wp = V[kp], W[kp]
+                V[km] = c * (x0 * vp - y0 * wp)
+                W[km] = c * (x0 * wp + y0 * vp)
+            if m <= N:
+                c = (2 * m + 1) * z0
+                V[km + w] = c * V[km]
+                W[km + w] = c * W[km]
+            fm = f12[m]
+            if not fm:
+                continue
+            k = km + 2 * w
+            v2, v1 = V[km], V[km + w]
+            u2, u1 = W[km], W[km + w]
+            for a, b in fm:
+                a *= z0
+                b *= rho2
+                v = a * v1 - b * v2
+                u = a * u1 - b * u2
+                V[k] = v
+                W[k] = u
+                v2, v1 = v1, v
+                u2, u1 = u1, u
+                k += w
         ax = ay = az = 0.0
-        C, S = self.C, self.S
+        Cs, Ss = self._Cn, self._Sn
         for n in range(2, N + 1):
             kn1 = (n + 1) * w
-            Cn, Sn = C[n], S[n]
+            Cn, Sn = Cs[n], Ss[n]
             c0 = Cn[0]
             ax -= c0 * V[kn1 + 1]
             ay -= c0 * W[kn1 + 1]
@@ -191,9 +200,10 @@ class SphericalHarmonicField:
             for m in range(1, n + 1):
                 c, s = Cn[m], Sn[m]
                 k = kn1 + m
+                Vp, Wp, Vm, Wm = V[k + 1], W[k + 1], V[k - 1], W[k - 1]
                 fac = 0.5 * (n - m + 1) * (n - m + 2)
-                ax += 0.5 * (-c * V[k + 1] - s * W[k + 1]) + fac * (c * V[k - 1] + s * W[k - 1])
-                ay += 0.5 * (-c * W[k + 1] + s * V[k + 1]) + fac * (-c * W[k - 1] + s * V[k - 1])
+                ax += 0.5 * (-c * Vp - s * Wp) + fac * (c * Vm + s * Wm)
+                ay += 0.5 * (-c * Wp + s * Vp) + fac * (-c * Wm + s * Vm)
                 az += (n - m + 1) * (-c * V[k] - s * W[k])
         g = self.mu / (R * R)
         return g * ax, g * ay, g * az
