@@ -227,7 +227,7 @@ class FlightSoftware:
         self.C_LI = C_LI
         self.C_LB = C_LI @ nav.C_IB
         self.qLB = dcm_to_quat(self.C_LB)
-        self.g_L = C_LI @ gravity_I(nav.r, t_s)
+        self.g_L = C_LI @ nav.g_I
         # body rate relative to L (L turns with the Moon)
         self.omega_B = nav.omega_B - w * nav.C_IB[2]
 

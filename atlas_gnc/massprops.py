@@ -41,13 +41,23 @@ class MassEstimator:
     def mass(self) -> float:
         return self.dry + float(self.tanks.sum())
 
+    def mass_fast(self) -> float:
+        return self.dry + sum(self.tanks.tolist())
+
     def propagate(self, main_thrust_N: float, rcs_impulse_Ns: float, dt: float) -> None:
         """Remove the commanded propellant use over dt [s]."""
         dm_main = main_thrust_N * dt / (self.isp_main * G0_MPS2)
         dm_rcs = rcs_impulse_Ns / (self.isp_rcs * G0_MPS2)
-        n = len(self.tanks) - 1
-        self.tanks[:n] = np.maximum(self.tanks[:n] - dm_main / n, 0.0)
-        self.tanks[n] = max(self.tanks[n] - dm_rcs, 0.0)
+        if dm_main == 0.0 and dm_rcs == 0.0:
+            return
+        t = self.tanks
+        n = len(t) - 1
+        d = dm_main / n
+        for i in range(n):
+            v = t[i] - d
+            t[i] = v if v > 0.0 else 0.0
+        v = t[n] - dm_rcs
+        t[n] = v if v > 0.0 else 0.0
         self.var += (self.flow_sigma * (dm_main + dm_rcs)) ** 2 + 1e-4
         self._dirty = True
 

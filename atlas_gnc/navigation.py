@@ -78,6 +78,7 @@ class NavFilter:
         self.t_ns = int(t_ns)
         self.dt = dt_s
         self.C_IB = qdcm(self.q)
+        self.g_I = gravity_I(self.r, t_ns * 1e-9)
         self.f_B = np.zeros(3)           # last specific force [m/s^2]
         self.omega_B = np.zeros(3)       # last body rate, bias-corrected [rad/s]
         # process noise spectral densities
@@ -137,6 +138,7 @@ class NavFilter:
         dv_I = C_mid @ dvb
         r_pred = self.r + self.v * dt + (0.5 * dt) * (dv_I + g0 * dt)
         g1 = gravity_I(r_pred, t0 + dt)
+        self.g_I = g1                       # gravity at the new epoch (used by guidance)
         v_new = self.v + dv_I + (0.5 * dt) * (g0 + g1)
         self.r = self.r + (0.5 * dt) * (self.v + v_new)
         self.v = v_new
