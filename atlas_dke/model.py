@@ -35,7 +35,7 @@ from atlas_dke.integrators import STEPPERS, heun_step
 from atlas_dke.massprops import MassModel
 from atlas_dke.params import DkeParams
 from atlas_dke.profile import ProfileTimeline
-from atlas_dke.terrain import Terrain
+from atlas_dke.terrain import Terrain, data_path
 
 
 @dataclass
@@ -80,7 +80,7 @@ class DkeModel:
         g = self.p.gravity
         sh = None
         if g.model == "sh":
-            table = gravity.load_table(g.table or gravity.DEFAULT_TABLE)
+            table = gravity.load_table(data_path(g.table) if g.table else gravity.DEFAULT_TABLE)
             sh = gravity.SphericalHarmonicField(table, g.degree)
         self.sh = sh
         self.rhs = Rhs(g.model, sh, "stage" if g.sh_update_s == 0.0 else "step", g.gravity_gradient_torque,

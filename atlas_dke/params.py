@@ -17,7 +17,8 @@ EDGES = ("split", "moments")
 class GravityParams:
     model: str = "sh"                # point_mass | j2 | sh
     degree: int = 8                  # sh: truncation degree (2..20 with the shipped table)
-    table: str = ""                  # sh: coefficient CSV; "" = data/grgm1200a_sha_deg20.csv
+    table: str = ""                  # sh: coefficient CSV (a path, or a file name under atlas_dke/data);
+                                     #     "" = grgm1200a_sha_deg20.csv
     sh_update_s: float = 1.0         # sh: the harmonics (n >= 2) are evaluated every sh_update_s at the
                                      #     CoM and at its straight-line prediction sh_update_s ahead, and
                                      #     interpolated linearly in time; 0 = at every integrator stage
@@ -68,7 +69,8 @@ class SloshParams:
 
 @dataclass(frozen=True)
 class TerrainParams:
-    height_map_file: str = ""        # "" = spherical Moon at the site height; else an .npz with
+    height_map_file: str = ""        # "" = spherical Moon at the site height; else an .npz (a path, or a
+                                     # file name under atlas_dke/data) with
                                      # east_m (nx,), north_m (ny,), height_m (ny, nx) [m] above
                                      # the site's reference sphere, bilinear, 0 outside the grid
 

@@ -13,8 +13,18 @@ Limitations
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
+
+DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
+
+
+def data_path(path: str) -> str:
+    """``path`` as given if it exists, else relative to atlas_dke/data."""
+    if os.path.isabs(path) or os.path.exists(path):
+        return path
+    return os.path.join(DATA_DIR, path)
 
 
 class Terrain:
@@ -36,7 +46,7 @@ class Terrain:
         self._north = tuple(float(a) for a in C[:, 1])
         self._pM = tuple(float(a) for a in site.r_LM_M_m)
         if self.has_map:
-            d = np.load(height_map_file)
+            d = np.load(data_path(height_map_file))
             self.e = np.asarray(d["east_m"], float)
             self.n = np.asarray(d["north_m"], float)
             self.h = np.asarray(d["height_m"], float)
