@@ -56,9 +56,16 @@ def tip_over(mass_kg: float, inertia_pivot_kgm2: float, v_h_mps: float, rate_rad
 
 def classify(v_vertical: float, v_horizontal: float, tilt_deg: float, rate_dps: float, limits,
              tipped: bool) -> str:
-    """Outcome of a touchdown: landed | tipped | crashed."""
-    if tipped:
-        return "tipped"
+    """Outcome of a touchdown: landed | tipped | crashed.
+
+    landed: within every limit (the energy criterion cannot flag such a touchdown);
+    crashed: the vertical speed exceeds its limit (the gear fails before any tipping);
+    tipped: otherwise, if the tip-over criterion flags it; else crashed.
+    """
     ok = (abs(v_vertical) <= limits.v_vertical_max_mps and v_horizontal <= limits.v_horizontal_max_mps
           and tilt_deg <= limits.tilt_max_deg and rate_dps <= limits.rate_max_dps)
-    return "landed" if ok else "crashed"
+    if ok and not tipped:
+        return "landed"
+    if abs(v_vertical) > limits.v_vertical_max_mps:
+        return "crashed"
+    return "tipped" if tipped else "crashed"

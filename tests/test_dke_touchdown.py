@@ -57,7 +57,7 @@ def test_drop_touches_down_at_analytic_time(method, edges, step_ns):
     assert ev.detail["v_vertical_mps"] == pytest.approx(-v_exact, abs=2e-4)
     # the truth holds the event state: lowest foot on the terrain
     assert m.truth()["altitude_m"] == pytest.approx(r1 - c - RT, abs=1e-5)
-    assert ev.outcome in ("crashed", "tipped")        # ~18 m/s down, 4.6 m/s across
+    assert ev.outcome == "crashed"                    # ~18 m/s down: the gear fails
 
 
 def test_soft_touchdown_is_landed():
@@ -71,16 +71,27 @@ def test_soft_touchdown_is_landed():
         assert k in ev.detail
 
 
-def test_fast_horizontal_touchdown_is_crashed_or_tipped():
-    _, ev, _, _ = _drop(0.5, v0=(-1.0, 3.0, 0.0))
-    assert ev.outcome in ("crashed", "tipped")
+def test_fast_horizontal_touchdown_tips_over():
+    # 1 m/s down, ~7.6 m/s across the surface (3 m/s plus the surface's 4.6 m/s the other way)
+    _, ev, _, _ = _drop(0.2, v0=(-0.8, 3.0 + 2 * frames.OMEGA_MOON_RADPS * RT, 0.0))
+    assert ev.outcome == "tipped", ev.detail
+
+
+def test_classification_rules():
+    from atlas_dke.events import classify
+    from atlas_dke.params import TouchdownParams
+    lim = TouchdownParams()
+    assert classify(-1.0, 0.2, 2.0, 1.0, lim, False) == "landed"
+    assert classify(-3.0, 0.2, 2.0, 1.0, lim, True) == "crashed"
+    assert classify(-1.0, 2.0, 2.0, 1.0, lim, True) == "tipped"
+    assert classify(-1.0, 0.7, 2.0, 1.0, lim, False) == "crashed"
 
 
 def test_large_tilt_tips_over():
     # tilted 45 deg about z_B (beyond the static tip angle atan(2.5 / ~2.9) ~ 40 deg)
     a = math.radians(45.0)
     q = (math.cos(a / 2), 0.0, 0.0, math.sin(a / 2))
-    _, ev, _, _ = _drop(2.0, q=q, v0=(-0.5, frames.OMEGA_MOON_RADPS * RT, 0.0))
+    _, ev, _, _ = _drop(0.2, q=q, v0=(-0.5, frames.OMEGA_MOON_RADPS * RT, 0.0))
     assert ev.outcome == "tipped"
     assert ev.detail["tilt_deg"] == pytest.approx(45.0, abs=0.01)
 
