@@ -138,3 +138,35 @@ def test_initial_state_geometry():
     C_LI = site.C_IL(900.0).T
     d = C_LI @ v_site
     assert math.degrees(math.atan2(d[0], d[1])) == pytest.approx(60.0, abs=1e-9)
+
+
+def test_module_runs_a_pwm_profile_at_16_hz():
+    # GIVEN DKE at 16 Hz, imu_ideal at 8 Hz, ACT-like PWM profiles every 0.25 s
+    from atlas_dke.bench import representative_profile
+    P16 = 62_500_000
+    mod = DkeModule({}, _ctx(imu_period=2 * P16, period=P16))
+    rng = np.random.default_rng(2)
+    dv_sum = np.zeros(3)
+    m_prev = None
+    for i in range(0, 161):
+        t = i * P16
+        inbox = {}
+        if i > 0 and (t - P16) % 250_000_000 == 0:
+            a = representative_profile((t - P16) // 250_000_000, rng)
+            inbox[PROF] = [ActuatorProfile(t_ns=a[0], force_start_b_n=a[1], force_end_b_n=a[2], torque_start_b_nm=a[3],
+                                           torque_end_b_nm=a[4], r_ref_b_m=a[5], n_tanks=a[6], mdot_start_kgps=a[7],
+                                           mdot_end_kgps=a[8])]
+        due = {TRUTH} | ({IMU} if i % 2 == 0 else set())
+        res = mod.step(t, inbox, frozenset(due))
+        assert not res.terminate
+        tr = res.messages[TRUTH]
+        assert all(math.isfinite(v) for v in tr.r_bi_i_m) and abs(np.linalg.norm(tr.q_ib) - 1) < 1e-12
+        if m_prev is not None:
+            assert tr.mass_kg <= m_prev
+        m_prev = tr.mass_kg
+        if IMU in due:
+            imu = res.messages[IMU]
+            assert imu.dt_s == pytest.approx(0.0 if i == 0 else 0.125)
+            dv_sum += np.array(imu.dv_b_mps)
+    # THEN 10 s of ~1.7 m/s^2 braking show up in the ideal increments
+    assert 15.0 < dv_sum[0] < 20.0
