@@ -40,8 +40,9 @@ def _commands(n: int, seed: int = 3):
     return me, rcs
 
 
-def run(modulation: str, n: int = N_STEPS, repeats: int = 3) -> float:
-    """Wall time per ACT step [us] with the given RCS modulation (best of ``repeats``)."""
+def run(modulation: str, n: int = N_STEPS, repeats: int = 3, clock=time.perf_counter) -> float:
+    """Time per ACT step [us] with the given RCS modulation (best of ``repeats``);
+    ``clock``: time.perf_counter (wall) or time.process_time (CPU)."""
     from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
     me, rcs = _commands(n)
     inboxes = [{ME_CMD_TOPIC: [me[k]], RCS_CMD_TOPIC: [rcs[k]]} for k in range(n)]
@@ -50,18 +51,20 @@ def run(modulation: str, n: int = N_STEPS, repeats: int = 3) -> float:
     best = float("inf")
     for _ in range(repeats):
         mod = ActModule({"rcs": {"modulation": modulation}}, _context())
-        t0 = time.perf_counter()
+        t0 = clock()
         for k in range(n):
             mod.step(k * PERIOD_NS, inboxes[k], with_g if k % 4 == 0 else base)
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best / n * 1e6
 
 
 def bench() -> dict:
-    """Figures: us per step (PWM, PAM) and the 900 s run total [s]."""
+    """Figures: wall and CPU us per step (PWM, PAM) and the 900 s run total [s]."""
     pwm = run("pwm")
     pam = run("pam")
     return {"act_step_pwm_us": round(pwm, 1), "act_step_pam_us": round(pam, 1),
+            "act_step_pwm_cpu_us": round(run("pwm", clock=time.process_time), 1),
+            "act_step_pam_cpu_us": round(run("pam", clock=time.process_time), 1),
             "act_900s_run_pwm_s": round(pwm * N_STEPS / 1e6, 4), "act_900s_run_pam_s": round(pam * N_STEPS / 1e6, 4)}
 
 
