@@ -19,18 +19,32 @@ import time
 import numpy as np
 
 CYCLE_NS = 250_000_000
-_clock = time.perf_counter
+
+
+class _Both:
+    """Wall and CPU time at once; arithmetic gives (wall, cpu) pairs."""
+
+    def __init__(self, w=None, c=None):
+        self.w = time.perf_counter() if w is None else w
+        self.c = time.process_time() if c is None else c
+
+    def __sub__(self, o):
+        return _Both(self.w - o.w, self.c - o.c)
+
+    def __truediv__(self, k):
+        return _Both(self.w / k, self.c / k)
+
+    def __mul__(self, k):
+        return _Both(self.w * k, self.c * k)
+
+
+_clock = _Both
 
 
 def _cpu_too(fn, *args):
-    """(wall, cpu) of fn(*args) - the CPU figure is robust to other processes on the machine."""
-    global _clock
-    _clock = time.perf_counter
-    w = fn(*args)
-    _clock = time.process_time
-    c = fn(*args)
-    _clock = time.perf_counter
-    return w, c
+    """(wall, cpu) of fn(*args); the CPU figure is robust to other processes on the machine."""
+    r = fn(*args)
+    return r.w, r.c
 
 
 def representative_profile(k: int, rng: np.random.Generator, mass_kg: float = 9900.0):
