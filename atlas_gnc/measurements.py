@@ -35,7 +35,7 @@ import numpy as np
 from atlas_sim.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
 
 from atlas_gnc.fastmath import cross3, cross_rows, qconj4, qdcm, qlog, qmul4
-from atlas_gnc.navigation import IBA, IDOP, IMAP, IR, ISCALE, ITERR, ITH, IV, N, NavFilter, skew
+from atlas_gnc.navigation import IBA, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N, NavFilter, skew
 
 NS = 1_000_000_000
 
@@ -100,6 +100,7 @@ class Sensors:
         R = sc * sc * (np.eye(3) - bb) + sa * sa * bb
         H = np.zeros((3, N))
         H[:, ITH:ITH + 3] = np.eye(3)
+        H[:, IST:IST + 3] = np.eye(3)                        # alignment bias (consider)
         return f.update("star_tracker", y, H, R, 0.0)
 
     # ---------------------------------------------------------------------------------

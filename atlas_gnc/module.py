@@ -84,6 +84,7 @@ def initial_estimate(cfg, ctx: RunContext):
     P0[21] = n.alt_scale_sigma ** 2
     P0[22] = n.terrain_sigma_m ** 2
     P0[23:26] = n.doppler_scale_sigma ** 2
+    P0[26:29] = math.radians(n.star_bias_arcsec / 3600.0) ** 2
     return (r, v, q, w), P0
 
 

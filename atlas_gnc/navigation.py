@@ -10,8 +10,8 @@ State
     Error (15 estimated): dx = [dr(3), dv(3), dtheta(3, body, q = q_nom (x) [1, dtheta/2]),
     db_g(3), db_a(3)]; consider (8): map-tie error of the crater catalogue near the site
     and far from it (3 + 3, in M [m]), altimeter scale factor (1, [-]), terrain height
-    under the vehicle (1, [m]), Doppler scale factor per beam (3, [-]). Covariance P is
-    26 x 26; the Schmidt update leaves the consider block unchanged
+    under the vehicle (1, [m]), Doppler scale factor per beam (3, [-]), star-tracker
+    alignment bias (3, body axes [rad]). Covariance P is 29 x 29; the Schmidt update leaves the consider block unchanged
     (Sola 2017 for the error state; REFERENCE.md for the Schmidt-Kalman equations).
 
 Delayed measurements
@@ -37,11 +37,12 @@ from atlas_gnc.fastmath import qdcm, qexp, qmul4, qunit
 from atlas_gnc.gravity import gravity_I, gravity_gradient_I
 
 NX = 15          # estimated error states
-NC = 11          # consider states
+NC = 14          # consider states
 N = NX + NC
 IR, IV, ITH, IBG, IBA = 0, 3, 6, 9, 12
 IMAP, ISCALE, ITERR = 15, 21, 22      # map tie near (15:18) and far (18:21), altimeter scale, terrain
 IDOP = 23                             # Doppler scale factor per beam (23:26)
+IST = 26                              # star-tracker alignment bias, body axes (26:29)
 
 
 def skew(v) -> np.ndarray:
@@ -58,7 +59,7 @@ class NavFilter:
         Tuning.
     r_I, v_I : ndarray (3,)
         Initial estimate [m, m/s]; q_IB (4,) initial attitude estimate.
-    P0_diag : ndarray (26,)
+    P0_diag : ndarray (29,)
         Initial covariance diagonal.
     t_ns : int
         Epoch of the initial estimate.
@@ -88,6 +89,7 @@ class NavFilter:
         self.q_ba = n.accel_bias_rw_mps2_rs ** 2
         self._Phi = np.eye(N)
         self._phi_dt = None
+        self._k = 0
         self._I3 = np.eye(3)
         self._diag = (np.arange(N), np.arange(N))
         self._Qd = np.zeros(N)
@@ -134,7 +136,7 @@ class NavFilter:
         dvb = np.asarray(dv_B, dtype=float) - self.ba * dt
         q_mid = qmul4(self.q, qexp(0.5 * dth))
         C_mid = qdcm(q_mid)
-        g0 = gravity_I(self.r, t0)
+        g0 = self.g_I                      # gravity at the start of the interval (previous end)
         dv_I = C_mid @ dvb
         r_pred = self.r + self.v * dt + (0.5 * dt) * (dv_I + g0 * dt)
         g1 = gravity_I(r_pred, t0 + dt)
@@ -148,11 +150,19 @@ class NavFilter:
         self.omega_B = dth / dt
         # transition matrix (first order), in place
         Phi = self._Phi
+        d = self._Qd
         if dt != self._phi_dt:
             self._phi_dt = dt
             Phi[IR:IR + 3, IV:IV + 3] = self._I3 * dt
             Phi[ITH:ITH + 3, IBG:IBG + 3] = self._I3 * (-dt)
-        Phi[IV:IV + 3, IR:IR + 3] = gravity_gradient_I(self.r) * dt
+            d[IV:IV + 3] = self.q_vel * dt
+            d[ITH:ITH + 3] = self.q_ang * dt
+            d[IBG:IBG + 3] = self.q_bg * dt
+            d[IBA:IBA + 3] = self.q_ba * dt
+        self._k += 1
+        if self._k % 8 == 1:
+            # the gravity gradient turns slowly (1e-3 rad/s in orbit): refreshed every 8 steps
+            Phi[IV:IV + 3, IR:IR + 3] = gravity_gradient_I(self.r) * dt
         Phi[IV:IV + 3, ITH:ITH + 3] = -C_mid @ skew(dvb)
         Phi[IV:IV + 3, IBA:IBA + 3] = C_mid * (-dt)
         Phi[ITH:ITH + 3, ITH:ITH + 3] = self._I3 - skew(dth)
@@ -162,11 +172,6 @@ class NavFilter:
         P[:NX, NX:] = Px[:, NX:]
         P[NX:, :NX] = Px[:, NX:].T
         P[:NX, :NX] = Pxx
-        d = self._Qd
-        d[IV:IV + 3] = self.q_vel * dt
-        d[ITH:ITH + 3] = self.q_ang * dt
-        d[IBG:IBG + 3] = self.q_bg * dt
-        d[IBA:IBA + 3] = self.q_ba * dt
         P[self._diag] += d
         self.t_ns = int(t_new_ns)
         self._store()
@@ -174,7 +179,7 @@ class NavFilter:
     # -------------------------------------------------------------------------------
     def update(self, name: str, y: np.ndarray, H: np.ndarray, R: np.ndarray, delay_s: float = 0.0,
                gate: float | None = None) -> bool:
-        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 26) at the epoch, R (m, m).
+        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 29) at the epoch, R (m, m).
 
         Jacobian of a delayed measurement is carried to now. Returns False when the
         innovation fails the chi-square gate (counted as rejected).

@@ -115,8 +115,10 @@ class NavNoise:
     accel_vrw_mps_rs: float = 3.3e-4            # velocity random walk [m/s/sqrt(s)]
     accel_bias_mg: float = 1.0                  # accelerometer bias (initial 1-sigma) [mg]
     accel_bias_rw_mps2_rs: float = 2.0e-5       # bias random walk [m/s^2/sqrt(s)]
-    accel_process_mps2: float = 2.0e-3          # unmodelled acceleration (slosh, vibration) [m/s^2]
-    gravity_process_mps2: float = 2.0e-4        # unmodelled gravity (higher harmonics) [m/s^2]
+    # unmodelled accelerations as white noise, sqrt of the PSD [m/s^2 sqrt(s)]:
+    # slosh and vibration, and the gravity field above J2/C22 (the DKE flies 20 x 20)
+    accel_process_mps2: float = 2.0e-3
+    gravity_process_mps2: float = 6.0e-3
 
 
 @dataclass(frozen=True)
@@ -157,6 +159,7 @@ class Nav:
     radar_beamwidth_deg: float = 20.0           # full beam of the radar altimeter [deg]
     lcns_ephemeris_sigma_m: float = 5.0         # broadcast ephemeris error, as noise [m]
     star_sigma_floor_rad: float = 1.0e-5        # star-tracker noise floor [rad]
+    star_bias_arcsec: float = 3.0               # star-tracker alignment bias, consider, per axis [arcsec]
     history_s: float = 12.0                     # state history kept for delayed measurements [s]
     mass_flow_sigma: float = 0.02               # relative error of the commanded mass flow [-]
 

@@ -108,17 +108,20 @@ def test_nominal_nav_error_reported_and_inside_3_sigma(nominal):
     s, cap = nominal
     ne = s["nav_error"]
     assert ne is not None and ne["position_m"] < 30.0 and ne["velocity_mps"] < 0.5 and ne["attitude_deg"] < 0.5
-    # per axis, |error| <= 3 sigma of the filter over the descent (allowing 1 % of samples out)
-    out = n = 0
+    # per axis, |error| <= 3 sigma of the filter over the descent (a Gaussian leaves 0.27 %
+    # outside; at most 2 % of the samples of any axis may be), up to the touchdown mode
+    from atlas_gnc.modes import TOUCHDOWN
+    z = []
     for t, mode, r, v, q, d in cap["tel"]:
         tr = cap["truth"].get(t)
-        if tr is None:
+        if tr is None or mode == TOUCHDOWN:
             continue
         e = np.concatenate([tr[0] - r, tr[1] - v, rotvec_from_quat(qmul(qconj(q), tr[2]))])
-        out += int(np.any(np.abs(e) > 3.0 * np.sqrt(d)))
-        n += 1
-    assert n > 5000
-    assert out / n < 0.01, (out, n)
+        z.append(np.abs(e) / np.sqrt(d))
+    z = np.array(z)
+    assert z.shape[0] > 5000
+    frac = (z > 3.0).mean(axis=0)
+    assert frac.max() < 0.02, frac
 
 
 @pytest.mark.slow

@@ -126,6 +126,7 @@ def _simulate_nees(seed, t_end=120.0):
     P0[15:21] = 1.0
     P0[21], P0[22] = nav.alt_scale_sigma ** 2, nav.terrain_sigma_m ** 2
     P0[23:26] = nav.doppler_scale_sigma ** 2
+    P0[26:29] = math.radians(nav.star_bias_arcsec / 3600.0) ** 2
     f = NavFilter(nav, r + sp * rng.standard_normal(3), v + sv * rng.standard_normal(3),
                   qmul(q, quat_from_rotvec(sa * rng.standard_normal(3))), P0, 0, dt)
     tie = rng.standard_normal(3) * 1.0
