@@ -20,8 +20,8 @@ Models
       terrain height;
     - Doppler: antenna velocity relative to the surface along each beam, lever arm
       omega x r included, per-beam scale factors as consider states;
-    - LCNS: pseudorange and range-rate single differences between satellites, which
-      remove the receiver clock bias and drift (no clock states).
+    - LCNS: pseudoranges and range rates with the receiver clock bias and drift as
+      estimated states (works with a single satellite in view).
 Assumptions: spherical terrain about the Moon centre, radius of the site plus the
 terrain consider state. Limitations: VO without stochastic cloning.
 References: Mourikis & Roumeliotis, ICRA 2007 (VO/bearing models); Groves (2013) ch. 9.
@@ -35,7 +35,7 @@ import numpy as np
 from atlas_sim.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
 
 from atlas_gnc.fastmath import cross3, cross_rows, qconj4, qdcm, qlog, qmul4
-from atlas_gnc.navigation import IBA, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N, NavFilter, skew
+from atlas_gnc.navigation import IBA, ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N, NavFilter, skew
 
 NS = 1_000_000_000
 
@@ -307,6 +307,7 @@ class Sensors:
 
     # ---------------------------------------------------------------------------------
     def lcns(self, f: NavFilter, t_m_ns: int, rng_m, rr_mps, r_sat_I, v_sat_I, s_r, s_rr) -> bool:
+        """Pseudoranges and range rates with the receiver clock bias and drift states."""
         ep = self._epoch(f, t_m_ns)
         if ep is None:
             return False
@@ -314,22 +315,21 @@ class Sensors:
         rs = np.asarray(r_sat_I, dtype=float).reshape(-1, 3)
         vs = np.asarray(v_sat_I, dtype=float).reshape(-1, 3)
         n = rs.shape[0]
-        if n < 2:
+        if n < 1:
             return False
         d = rs - r_I[None, :]
         rho = np.linalg.norm(d, axis=1)
         u = d / rho[:, None]                                  # receiver -> satellite
         rr = np.einsum("ij,ij->i", u, vs - v_I[None, :])
-        zr = np.asarray(rng_m, dtype=float) - rho
-        zd = np.asarray(rr_mps, dtype=float) - rr
-        m = n - 1
-        y = np.concatenate([zr[1:] - zr[0], zd[1:] - zd[0]])
-        H = np.zeros((2 * m, N))
-        H[:m, IR:IR + 3] = -(u[1:] - u[0])
-        H[m:, IV:IV + 3] = -(u[1:] - u[0])
+        cb, cd = f.clock
+        y = np.concatenate([np.asarray(rng_m, dtype=float) - rho - cb,
+                            np.asarray(rr_mps, dtype=float) - rr - cd])
+        H = np.zeros((2 * n, N))
+        H[:n, IR:IR + 3] = -u
+        H[:n, ICB] = 1.0
+        H[n:, IV:IV + 3] = -u
+        H[n:, ICD] = 1.0
         sr = max(float(s_r), 1.0) ** 2 + self.cfg.lcns_ephemeris_sigma_m ** 2
         sd = max(float(s_rr), 1e-3) ** 2
-        R = np.zeros((2 * m, 2 * m))
-        R[:m, :m] = sr * (np.eye(m) + 1.0)
-        R[m:, m:] = sd * (np.eye(m) + 1.0)
+        R = np.diag(np.concatenate([np.full(n, sr), np.full(n, sd)]))
         return f.update("lcns", y, H, R, delay)

@@ -27,7 +27,7 @@ from atlas_sim.seeding import stream
 from atlas_gnc.flight_software import FlightSoftware, Inputs
 from atlas_gnc.measurements import Sensors
 from atlas_gnc.modes import MODE_NAMES
-from atlas_gnc.navigation import N, NX
+from atlas_gnc.navigation import N, NX, initial_covariance
 from atlas_gnc.params import Params
 
 T_IMU = "/atlas/sen/imu"
@@ -65,26 +65,13 @@ def initial_estimate(cfg, ctx: RunContext):
         r, v, q, w = initial_state(ctx.mission, ctx.site, ctx.vehicle)
     r, v, q, w = (np.asarray(a, dtype=float) for a in (r, v, q, w))
     sp, sv, sa = ini.position_m, ini.velocity_mps, math.radians(ini.attitude_deg)
-    nv = cfg.nav.noise
     rng = stream(ctx.seed, ctx.name, "init")
     e = rng.standard_normal(9)
     if ini.draw:
         r = r + sp * e[0:3]
         v = v + sv * e[3:6]
         q = qnormalize(qmul(q, quat_from_rotvec(sa * e[6:9])))
-    P0 = np.zeros(N)
-    P0[0:3] = sp * sp
-    P0[3:6] = sv * sv
-    P0[6:9] = sa * sa
-    P0[9:12] = (math.radians(nv.gyro_bias_deg_hr) / 3600.0) ** 2
-    P0[12:15] = (nv.accel_bias_mg * 9.80665e-3) ** 2
-    n = cfg.nav
-    P0[15:18] = n.map_tie_near_sigma_m ** 2
-    P0[18:21] = n.map_tie_far_sigma_m ** 2
-    P0[21] = n.alt_scale_sigma ** 2
-    P0[22] = n.terrain_sigma_m ** 2
-    P0[23:26] = n.doppler_scale_sigma ** 2
-    P0[26:29] = math.radians(n.star_bias_arcsec / 3600.0) ** 2
+    P0 = initial_covariance(cfg.nav, sp, sv, sa)
     return (r, v, q, w), P0
 
 
@@ -140,7 +127,7 @@ class GncModule(Module):
                 inp.doppler.append((stamp_ns(m.header), np.asarray(m.v_beam_mps, float), list(m.beam_valid),
                                     np.asarray(m.beam_dir_b, float), m.sigma_mps))
         for m in g(T_LCNS) or ():
-            if m.valid and m.n >= 2:
+            if m.valid and m.n >= 1:
                 inp.lcns.append((stamp_ns(m.header), np.asarray(m.range_m, float), np.asarray(m.range_rate_mps, float),
                                  np.asarray(m.r_sat_i_m, float), np.asarray(m.v_sat_i_mps, float),
                                  m.sigma_range_m, m.sigma_range_rate_mps))

@@ -7,11 +7,11 @@ Purpose
 
 State
     Nominal: r_I [m], v_I [m/s], q_IB (scalar first), b_g [rad/s], b_a [m/s^2].
-    Error (15 estimated): dx = [dr(3), dv(3), dtheta(3, body, q = q_nom (x) [1, dtheta/2]),
-    db_g(3), db_a(3)]; consider (8): map-tie error of the crater catalogue near the site
+    Error (17 estimated): dx = [dr(3), dv(3), dtheta(3, body, q = q_nom (x) [1, dtheta/2]),
+    db_g(3), db_a(3), LCNS receiver clock bias and drift (2, [m], [m/s])]; consider (14): map-tie error of the crater catalogue near the site
     and far from it (3 + 3, in M [m]), altimeter scale factor (1, [-]), terrain height
     under the vehicle (1, [m]), Doppler scale factor per beam (3, [-]), star-tracker
-    alignment bias (3, body axes [rad]). Covariance P is 29 x 29; the Schmidt update leaves the consider block unchanged
+    alignment bias (3, body axes [rad]). Covariance P is 31 x 31; the Schmidt update leaves the consider block unchanged
     (Sola 2017 for the error state; REFERENCE.md for the Schmidt-Kalman equations).
 
 Delayed measurements
@@ -36,13 +36,35 @@ from atlas_sim.frames import C_IM, qmul, qnormalize, quat_from_rotvec, rotvec_fr
 from atlas_gnc.fastmath import qdcm, qexp, qmul4, qunit
 from atlas_gnc.gravity import gravity_I, gravity_gradient_I
 
-NX = 15          # estimated error states
+NX = 17          # estimated error states
 NC = 14          # consider states
 N = NX + NC
 IR, IV, ITH, IBG, IBA = 0, 3, 6, 9, 12
-IMAP, ISCALE, ITERR = 15, 21, 22      # map tie near (15:18) and far (18:21), altimeter scale, terrain
-IDOP = 23                             # Doppler scale factor per beam (23:26)
-IST = 26                              # star-tracker alignment bias, body axes (26:29)
+ICB, ICD = 15, 16                     # receiver clock bias [m] and drift [m/s] (LCNS)
+IMAP, ISCALE, ITERR = 17, 23, 24      # map tie near (17:20) and far (20:23), altimeter scale, terrain
+IDOP = 25                             # Doppler scale factor per beam (25:28)
+IST = 28                              # star-tracker alignment bias, body axes (28:31)
+C_LIGHT = 299792458.0
+
+
+def initial_covariance(cfg, position_m: float, velocity_mps: float, attitude_rad: float) -> np.ndarray:
+    """Diagonal of P0 from the initial estimate error and the tuning ``cfg`` (params.Nav)."""
+    n = cfg.noise
+    P0 = np.zeros(N)
+    P0[IR:IR + 3] = position_m ** 2
+    P0[IV:IV + 3] = velocity_mps ** 2
+    P0[ITH:ITH + 3] = attitude_rad ** 2
+    P0[IBG:IBG + 3] = (math.radians(n.gyro_bias_deg_hr) / 3600.0) ** 2
+    P0[IBA:IBA + 3] = (n.accel_bias_mg * 9.80665e-3) ** 2
+    P0[ICB] = (cfg.clock_bias_sigma_s * C_LIGHT) ** 2
+    P0[ICD] = (cfg.clock_drift_sigma * C_LIGHT) ** 2
+    P0[IMAP:IMAP + 3] = cfg.map_tie_near_sigma_m ** 2
+    P0[IMAP + 3:IMAP + 6] = cfg.map_tie_far_sigma_m ** 2
+    P0[ISCALE] = cfg.alt_scale_sigma ** 2
+    P0[ITERR] = cfg.terrain_sigma_m ** 2
+    P0[IDOP:IDOP + 3] = cfg.doppler_scale_sigma ** 2
+    P0[IST:IST + 3] = math.radians(cfg.star_bias_arcsec / 3600.0) ** 2
+    return P0
 
 
 def skew(v) -> np.ndarray:
@@ -59,7 +81,7 @@ class NavFilter:
         Tuning.
     r_I, v_I : ndarray (3,)
         Initial estimate [m, m/s]; q_IB (4,) initial attitude estimate.
-    P0_diag : ndarray (29,)
+    P0_diag : ndarray (31,)
         Initial covariance diagonal.
     t_ns : int
         Epoch of the initial estimate.
@@ -75,6 +97,7 @@ class NavFilter:
         self.q = qunit(np.array(q_IB, dtype=float))
         self.bg = np.zeros(3)
         self.ba = np.zeros(3)
+        self.clock = [0.0, 0.0]          # receiver clock bias [m], drift [m/s]
         self.P = np.diag(np.asarray(P0_diag, dtype=float))
         self.t_ns = int(t_ns)
         self.dt = dt_s
@@ -87,6 +110,8 @@ class NavFilter:
         self.q_ang = math.radians(n.gyro_arw_deg_rthr) ** 2 / 3600.0
         self.q_bg = (math.radians(n.gyro_bias_rw_deg_hr_rthr) / 3600.0) ** 2 / 3600.0
         self.q_ba = n.accel_bias_rw_mps2_rs ** 2
+        self.q_cb = nav.clock_bias_psd_s2ps * C_LIGHT ** 2
+        self.q_cd = nav.clock_drift_psd_ps * C_LIGHT ** 2
         self._Phi = np.eye(N)
         self._phi_dt = None
         self._k = 0
@@ -148,6 +173,7 @@ class NavFilter:
         self.C_IB = qdcm(self.q)
         self.f_B = dvb / dt
         self.omega_B = dth / dt
+        self.clock[0] += self.clock[1] * dt
         # transition matrix (first order), in place
         Phi = self._Phi
         d = self._Qd
@@ -155,6 +181,9 @@ class NavFilter:
             self._phi_dt = dt
             Phi[IR:IR + 3, IV:IV + 3] = self._I3 * dt
             Phi[ITH:ITH + 3, IBG:IBG + 3] = self._I3 * (-dt)
+            Phi[ICB, ICD] = dt
+            d[ICB] = self.q_cb * dt
+            d[ICD] = self.q_cd * dt
             d[IV:IV + 3] = self.q_vel * dt
             d[ITH:ITH + 3] = self.q_ang * dt
             d[IBG:IBG + 3] = self.q_bg * dt
@@ -179,7 +208,7 @@ class NavFilter:
     # -------------------------------------------------------------------------------
     def update(self, name: str, y: np.ndarray, H: np.ndarray, R: np.ndarray, delay_s: float = 0.0,
                gate: float | None = None) -> bool:
-        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 29) at the epoch, R (m, m).
+        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 31) at the epoch, R (m, m).
 
         Jacobian of a delayed measurement is carried to now. Returns False when the
         innovation fails the chi-square gate (counted as rejected).
@@ -230,6 +259,8 @@ class NavFilter:
         self.C_IB = qdcm(self.q)
         self.bg += dx[IBG:IBG + 3]
         self.ba += dx[IBA:IBA + 3]
+        self.clock[0] += dx[ICB]
+        self.clock[1] += dx[ICD]
         # the stored history takes the same correction (running sums / product)
         self.c_r += dr
         self.c_v += dv

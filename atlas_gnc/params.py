@@ -158,6 +158,10 @@ class Nav:
     doppler_position_b_m: tuple[float, float, float] = (-0.2, 0.0, 0.3)
     radar_beamwidth_deg: float = 20.0           # full beam of the radar altimeter [deg]
     lcns_ephemeris_sigma_m: float = 5.0         # broadcast ephemeris error, as noise [m]
+    clock_bias_sigma_s: float = 1.0e-6          # receiver clock bias, initial 1-sigma [s]
+    clock_drift_sigma: float = 1.0e-9           # receiver clock drift, initial 1-sigma [s/s]
+    clock_bias_psd_s2ps: float = 1.0e-19        # clock white frequency noise [s^2/s]
+    clock_drift_psd_ps: float = 4.0e-19         # clock random-walk frequency noise [1/s]
     star_sigma_floor_rad: float = 1.0e-5        # star-tracker noise floor [rad]
     star_bias_arcsec: float = 3.0               # star-tracker alignment bias, consider, per axis [arcsec]
     history_s: float = 12.0                     # state history kept for delayed measurements [s]

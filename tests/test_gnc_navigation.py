@@ -9,7 +9,7 @@ import pytest
 from atlas_sim.frames import C_IM, dcm, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, qconj, dcm_to_quat
 from atlas_gnc.gravity import gravity_I
 from atlas_gnc.measurements import Sensors
-from atlas_gnc.navigation import IR, ITH, IV, N, NX, NavFilter
+from atlas_gnc.navigation import IR, ITH, IV, N, NX, NavFilter, initial_covariance
 from atlas_gnc.params import Nav
 
 R_MOON = 1737.4e3
@@ -119,14 +119,7 @@ def _simulate_nees(seed, t_end=120.0):
     sp, sv, sa = 50.0, 0.2, math.radians(0.05)
     bg = np.radians(n.gyro_bias_deg_hr) / 3600.0 * rng.standard_normal(3)
     ba = n.accel_bias_mg * 9.80665e-3 * rng.standard_normal(3)
-    P0 = np.zeros(N)
-    P0[0:3], P0[3:6], P0[6:9] = sp ** 2, sv ** 2, sa ** 2
-    P0[9:12] = (np.radians(n.gyro_bias_deg_hr) / 3600.0) ** 2
-    P0[12:15] = (n.accel_bias_mg * 9.80665e-3) ** 2
-    P0[15:21] = 1.0
-    P0[21], P0[22] = nav.alt_scale_sigma ** 2, nav.terrain_sigma_m ** 2
-    P0[23:26] = nav.doppler_scale_sigma ** 2
-    P0[26:29] = math.radians(nav.star_bias_arcsec / 3600.0) ** 2
+    P0 = initial_covariance(nav, sp, sv, sa)
     f = NavFilter(nav, r + sp * rng.standard_normal(3), v + sv * rng.standard_normal(3),
                   qmul(q, quat_from_rotvec(sa * rng.standard_normal(3))), P0, 0, dt)
     tie = rng.standard_normal(3) * 1.0

@@ -124,6 +124,6 @@ def test_module_publishes_exactly_the_due_topics():
     r = m.step(125_000_000, {}, frozenset({"/atlas/gnc/telemetry"}))
     assert set(r.messages) == {"/atlas/gnc/telemetry"}
     tel = r.messages["/atlas/gnc/telemetry"]
-    assert tel.mode_name == "braking" and len(tel.cov_diag) == 29
+    assert tel.mode_name == "braking" and len(tel.cov_diag) == 31
     me = m.step(250_000_000, {}, due).messages["/atlas/gnc/me_cmd"]
     assert list(me.on) == [True, True, True] and all(0.5 <= x <= 1.0 for x in me.throttle)
