@@ -142,6 +142,8 @@ class FlightSoftware:
         self._started = False
         self.timers = None                # dict stage -> ns when benchmarking (bench.py)
         self._t_upd = 0
+        self._sat_thrust = False          # thrust / tilt commands saturated (anti-windup)
+        self._sat_tilt = False
         self._agl = None
         self._agl_t = 0
         self._agl_src_t = -10**12
@@ -361,8 +363,9 @@ class FlightSoftware:
             self.r_ref_L, self.v_ref_L = self.rL.copy(), self.vL.copy()
             self.ctrl_err[:] = 0.0
         elif mode in (PITCHUP, APPROACH):
-            f_L = self._approach_accel(t_s, m, update_pid=True) - self.g_L
-            f_L = tilt_limit(f_L, math.radians(self.cfg.guidance.approach_tilt_limit_deg))
+            f_raw = self._approach_accel(t_s, m, update_pid=True) - self.g_L
+            f_L = tilt_limit(f_raw, math.radians(self.cfg.guidance.approach_tilt_limit_deg))
+            self._sat_tilt = bool(f_L[0] != f_raw[0] or f_L[1] != f_raw[1])
             self.t_go = self.plan.t_go(t_s)
             x_des = f_L / norm3(f_L)
             if mode == PITCHUP:
@@ -371,8 +374,9 @@ class FlightSoftware:
                 x_ref = x_des
             F = self._vertical_thrust(f_L, m, Fmin, Fmax)
         elif mode == TERMINAL:
-            f_L = self._terminal_accel(m) - self.g_L
-            f_L = tilt_limit(f_L, tilt_max)
+            f_raw = self._terminal_accel(m) - self.g_L
+            f_L = tilt_limit(f_raw, tilt_max)
+            self._sat_tilt = bool(f_L[0] != f_raw[0] or f_L[1] != f_raw[1])
             self.t_go = max(foot_h, 0.0) / max(g.terminal_speed_mps, 1e-3)
             x_ref = f_L / norm3(f_L)
             F = self._vertical_thrust(f_L, m, Fmin, Fmax)
@@ -462,9 +466,11 @@ class FlightSoftware:
         e = r_ref - self.rL
         ed = v_ref - self.vL
         if update_pid:
-            az = self.pid_z.update(e[2], ed[2], self.dt)
-            ae = self.pid_e.update(e[0], ed[0], self.dt)
-            an = self.pid_n.update(e[1], ed[1], self.dt)
+            # anti-windup: integrators frozen while the thrust (vertical) or the tilt
+            # (lateral) command saturated at the previous step, and clamped
+            az = self.pid_z.update(e[2], ed[2], self.dt, self._sat_thrust)
+            ae = self.pid_e.update(e[0], ed[0], self.dt, self._sat_tilt)
+            an = self.pid_n.update(e[1], ed[1], self.dt, self._sat_tilt)
             self.ctrl_err[0] = ed[2]
             self.ctrl_err[2] = e[0]
             self.ctrl_err[3] = e[1]
@@ -480,9 +486,9 @@ class FlightSoftware:
         self.r_ref_L, self.v_ref_L = r_ref, v_ref
         e = r_ref - self.rL
         ed = v_ref - self.vL
-        az = self.pid_z.update(0.0, ed[2], self.dt)
-        ae = self.pid_e.update(e[0], ed[0], self.dt)
-        an = self.pid_n.update(e[1], ed[1], self.dt)
+        az = self.pid_z.update(0.0, ed[2], self.dt, self._sat_thrust)
+        ae = self.pid_e.update(e[0], ed[0], self.dt, self._sat_tilt)
+        an = self.pid_n.update(e[1], ed[1], self.dt, self._sat_tilt)
         self.ctrl_err[:] = (ed[2], self.ctrl_err[1], e[0], e[1])
         return a_ref + np.array([ae, an, az])
 
@@ -490,6 +496,7 @@ class FlightSoftware:
         """Thrust magnitude: the vertical channel sets the vertical component along the real axis."""
         xz = float(self.C_LB[2, 0])
         F = m * float(f_L[2]) / max(xz, 0.5)
+        self._sat_thrust = F < Fmin or F > Fmax
         return min(max(F, Fmin), Fmax)
 
     @staticmethod
