@@ -20,6 +20,7 @@ import time
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.task import Future
 
 from atlas_sim import lockstep
 from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC, STEP_TOPIC
@@ -34,10 +35,21 @@ from atlas_sim.summary import build_summary, write_summary
 RECORDER = "__recorder__"
 DOMAIN_RANGE = range(11, 100)
 LOCK_DIR = "/tmp/atlas-domains"
+# Every process of a run is on this machine: shared-memory transport only (set
+# FASTDDS_BUILTIN_TRANSPORTS yourself to override, e.g. UDPv4 for a node on another host).
+TRANSPORT = "SHM"
 
 
 class RunAborted(Exception):
     pass
+
+
+def _die_with_parent():
+    """In the child before exec: get SIGTERM if the launcher dies (even by SIGKILL), so that no
+    node outlives its run; the recorder then still closes the bag."""
+    import ctypes
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def acquire_domain():
@@ -64,20 +76,28 @@ class Master(Node):
                                                  LOCKSTEP_QOS)
         self.sub_reg = self.create_subscription(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC,
                                                 self.on_register, LOCKSTEP_QOS)
+        self.waiter = None       # (condition, future) the lockstep loop is waiting on
         self.registered = {}
         self.dones = {}
         self.n_dones = 0
         self.published = {}     # module -> {topic: cumulative count}
         self.compute_ns = {}
 
+    def _check(self):
+        w = self.waiter
+        if w is not None and not w[1].done() and w[0]():
+            w[1].set_result(True)
+
     def on_register(self, msg):
         self.registered[msg.module] = msg
+        self._check()
 
     def on_done(self, msg):
         self.dones[(msg.module, msg.index)] = msg
         self.n_dones += 1
         self.published[msg.module] = dict(zip(msg.output_topics, [int(c) for c in msg.published_counts]))
         self.compute_ns[msg.module] = self.compute_ns.get(msg.module, 0) + int(msg.compute_ns)
+        self._check()
 
 
 class Launcher:
@@ -93,7 +113,10 @@ class Launcher:
     # -- processes --------------------------------------------------------------------
     def _env(self, domain: int, name: str) -> dict:
         env = dict(os.environ)
-        env.update({"ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
+        if env["FASTDDS_BUILTIN_TRANSPORTS"] != "SHM":
+            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"   # SHM is local by nature
+        env.update({"ROS_DOMAIN_ID": str(domain),
                     "ATLAS_SCENARIO": self.scen_file, "ATLAS_SEED": str(self.scen.seed), "ATLAS_MODULE": name,
                     "ATLAS_RUN_DIR": self.out_dir, "PYTHONUNBUFFERED": "1"})
         env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
@@ -106,6 +129,7 @@ class Launcher:
         log.flush()
         self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, start_new_session=True,
+                                            preexec_fn=_die_with_parent,
                                             cwd=os.environ.get("ATLAS_ROOT", os.getcwd()))
 
     def start_all(self, domain: int) -> None:
@@ -158,11 +182,21 @@ class Launcher:
         return f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exit status {rc}"
 
     # -- lockstep ---------------------------------------------------------------------
-    def _spin_until(self, ex, cond, timeout_s: float, what: str, check_procs=True):
+    def _spin_until(self, master, cond, timeout_s: float, what: str, check_procs=True):
+        """Spin until cond() holds (checked in the callbacks, and every 50 ms for graph conditions),
+        watching the processes, the signals and the timeout."""
         t0 = time.monotonic()
         last_poll = 0.0
-        while not cond():
-            ex.spin_once(timeout_sec=0.002)
+        fut = Future()
+        master.waiter = (cond, fut)
+        while True:
+            if cond():
+                master.waiter = None
+                return True
+            self.ex.spin_once(timeout_sec=0.05)
+            if fut.done():
+                master.waiter = None
+                return True
             now = time.monotonic()
             if self.interrupted:
                 raise RunAborted(f"interrupted by {self.interrupted} {what}")
@@ -176,13 +210,13 @@ class Launcher:
                 return False
         return True
 
-    def handshake(self, ex, master: Master) -> None:
+    def handshake(self, master: Master) -> None:
         names = [m.name for m in self.scen.modules] + [RECORDER]
 
         def all_registered():
             return all(n in master.registered for n in names)
 
-        if not self._spin_until(ex, all_registered, self.scen.handshake_timeout_s, "during the handshake"):
+        if not self._spin_until(master, all_registered, self.scen.handshake_timeout_s, "during the handshake"):
             missing = [n for n in names if n not in master.registered]
             raise RunAborted(f"handshake: no registration from {', '.join(missing)} within "
                              f"{self.scen.handshake_timeout_s:g} s")
@@ -216,7 +250,7 @@ class Launcher:
                     return False
             return True
 
-        if not self._spin_until(ex, matched, self.scen.handshake_timeout_s, "during the handshake"):
+        if not self._spin_until(master, matched, self.scen.handshake_timeout_s, "during the handshake"):
             bad = [l.topic for l in self.scen.links
                    if master.count_publishers(l.topic) < 1 or master.count_subscribers(l.topic) < len(l.consumers) + 1]
             raise RunAborted(f"handshake: subscriptions not matched within {self.scen.handshake_timeout_s:g} s: "
@@ -239,17 +273,18 @@ class Launcher:
                 old[s] = signal.signal(s, on_signal)
             except ValueError:
                 pass
+        os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
         ctx = Context()
         rclpy.init(context=ctx, domain_id=domain, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         master = Master(ctx)
-        ex = make_executor_ctx(ctx)
+        ex = self.ex = make_executor_ctx(ctx)
         ex.add_node(master)
         outcome, reason, t_end, index, n_steps = "timeout", f"t_max_s = {self.scen.t_max_ns / 1e9:g} s reached", 0, 0, 0
         prog = Progress(self.scen.t_max_ns, enabled=self.progress)
         lockstep_wall = 0.0
         try:
             self.start_all(domain)
-            self.handshake(ex, master)
+            self.handshake(master)
             t_loop0 = time.perf_counter()
             plan = self.plan
             watchdog = self.scen.watchdog_s
@@ -265,7 +300,7 @@ class Launcher:
                     got = [master.dones[k] for k in keys if k in master.dones]
                     return len(got) == len(keys) or any(d.error for d in got)
 
-                if not self._spin_until(ex, step_over, watchdog, at):
+                if not self._spin_until(master, step_over, watchdog, at):
                     late = [k[0] for k in keys if k not in master.dones]
                     raise RunAborted(f"node {', '.join(late)} did not finish step {index} (t = {t / 1e9:.6f} s) "
                                      f"within the {watchdog:g} s watchdog")
@@ -319,6 +354,7 @@ class Launcher:
             extra = {"bag": os.path.join(self.out_dir, "bag"), "domain_id": domain,
                      "compute_s": {n: round(v, 4) for n, v in compute.items()},
                      "lockstep_overhead_s": round(max(lockstep_wall - sum(compute.values()), 0.0), 4),
+                     "lockstep_wall_s": round(lockstep_wall, 4), "stops": n_steps,
                      "lost": state.lost}
             if state.lost and outcome != "aborted":
                 outcome, reason = "aborted", f"recorder is missing messages: {state.lost}"

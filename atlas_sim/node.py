@@ -19,6 +19,7 @@ import traceback
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.task import Future
 
 from atlas_sim import lockstep
 from atlas_sim.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
@@ -56,7 +57,8 @@ class ModuleNode(Node):
         self.expect[self.pub_events] = 1        # recorder
         self.reg_timer = self.create_timer(0.2, self.register)
         self.pending = None
-        self.finished = False
+        self.registered_once = False
+        self.finished = Future()
         self.register()
 
     def matched(self) -> bool:
@@ -68,6 +70,9 @@ class ModuleNode(Node):
 
     def register(self):
         if self.matched():
+            if not self.registered_once:
+                self.get_logger().info("endpoints matched; registering with the master")
+                self.registered_once = True
             self.pub_reg.publish(self.reg_msg)
 
     def _receiver(self, topic):
@@ -82,7 +87,8 @@ class ModuleNode(Node):
             self.reg_timer.cancel()
             self.reg_timer = None
         if msg.shutdown:
-            self.finished = True
+            if not self.finished.done():
+                self.finished.set_result(True)
             return
         for item in msg.items:
             if item.module == self.name_:
@@ -136,13 +142,14 @@ def main(argv=None) -> int:
     ex = make_executor()
     ex.add_node(node)
     try:
-        while rclpy.ok() and not node.finished:
+        while not node.finished.done():
             ex.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node.destroy_node()
         try:
+            ex.shutdown()
             rclpy.shutdown()
         except Exception:  # noqa: BLE001
             pass

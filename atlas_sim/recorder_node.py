@@ -103,12 +103,11 @@ def main(argv=None) -> int:
     lost = {}
     try:
         while stop["signal"] is None and node.expected is None:
-            ex.spin_once(timeout_sec=0.2)
+            ex.spin_once(timeout_sec=0.1)
         deadline = time.monotonic() + args.drain_s
         while stop["signal"] is None and not node.complete() and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
-        # a last short drain for anything still in flight
-        t_end = time.monotonic() + 0.05
+            ex.spin_once(timeout_sec=0.01)
+        t_end = time.monotonic() + 0.05   # a last short drain for anything still in flight
         while time.monotonic() < t_end:
             ex.spin_once(timeout_sec=0.01)
         lost = node.missing()
@@ -119,6 +118,7 @@ def main(argv=None) -> int:
         state.save(os.path.join(args.out, "record.json"))
         node.destroy_node()
         try:
+            ex.shutdown()
             rclpy.shutdown()
         except Exception:  # noqa: BLE001
             pass

@@ -1,0 +1,9 @@
+"""A module that does nothing but take part in the lockstep: for barrier benchmarks."""
+from atlas_sim.module import Module, StepResult
+
+
+class NullModule(Module):
+    role = ""
+
+    def step(self, t_ns, inbox, due):
+        return StepResult()
