@@ -26,7 +26,7 @@ import numpy as np
 
 from atlas_sim.frames import dcm, dcm_to_quat, qconj, qmul, rotvec_from_quat
 
-from atlas_gnc.fastmath import cross3, qconj4, qdcm, qlog, qmul4
+from atlas_gnc.fastmath import cross3, qconj4, qdcm, qlog, qmul4, quat_from_axes
 
 
 class Pid:
@@ -56,16 +56,21 @@ class Pid:
 
 def reference_attitude(x_ref_L: np.ndarray, side_L: np.ndarray) -> np.ndarray:
     """q_LB of the body with +x_B along x_ref_L and +y_B along side_L made normal to it."""
-    x = x_ref_L / math.sqrt(float(x_ref_L @ x_ref_L))
-    y = side_L - float(side_L @ x) * x
-    ny = math.sqrt(float(y @ y))
+    x0, x1, x2 = x_ref_L.tolist()
+    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / n, x1 / n, x2 / n
+    s0, s1, s2 = side_L.tolist()
+    d = s0 * x0 + s1 * x1 + s2 * x2
+    y0, y1, y2 = s0 - d * x0, s1 - d * x1, s2 - d * x2
+    ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
     if ny < 1e-6:
-        a = np.array([1.0, 0.0, 0.0]) if abs(x[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        y = a - float(a @ x) * x
-        ny = math.sqrt(float(y @ y))
-    y = y / ny
-    z = cross3(x, y)
-    return dcm_to_quat(np.column_stack([x, y, z]))
+        a0, a1, a2 = (1.0, 0.0, 0.0) if abs(x0) < 0.9 else (0.0, 1.0, 0.0)
+        d = a0 * x0 + a1 * x1 + a2 * x2
+        y0, y1, y2 = a0 - d * x0, a1 - d * x1, a2 - d * x2
+        ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    y0, y1, y2 = y0 / ny, y1 / ny, y2 / ny
+    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    return quat_from_axes((x0, x1, x2), (y0, y1, y2), (z0, z1, z2))
 
 
 def tilt_limit(f_L: np.ndarray, tilt_max_rad: float) -> np.ndarray:

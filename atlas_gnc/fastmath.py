@@ -94,3 +94,29 @@ def qlog(q) -> np.ndarray:
 def qconj4(q) -> np.ndarray:
     w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
     return np.array([w, -x, -y, -z])
+
+
+def quat_from_axes(x, y, z) -> np.ndarray:
+    """q_AB of the orthonormal columns x, y, z (axes of B in A), Shepperd's method on floats
+    (as atlas_sim.frames.dcm_to_quat)."""
+    m00, m10, m20 = x
+    m01, m11, m21 = y
+    m02, m12, m22 = z
+    tr = m00 + m11 + m22
+    if tr >= m00 and tr >= m11 and tr >= m22:
+        w = 0.5 * math.sqrt(1.0 + tr)
+        f = 0.25 / w
+        q = (w, (m21 - m12) * f, (m02 - m20) * f, (m10 - m01) * f)
+    elif m00 >= m11 and m00 >= m22:
+        a = 0.5 * math.sqrt(1.0 + 2.0 * m00 - tr)
+        f = 0.25 / a
+        q = ((m21 - m12) * f, a, (m01 + m10) * f, (m02 + m20) * f)
+    elif m11 >= m22:
+        a = 0.5 * math.sqrt(1.0 + 2.0 * m11 - tr)
+        f = 0.25 / a
+        q = ((m02 - m20) * f, (m01 + m10) * f, a, (m12 + m21) * f)
+    else:
+        a = 0.5 * math.sqrt(1.0 + 2.0 * m22 - tr)
+        f = 0.25 / a
+        q = ((m10 - m01) * f, (m02 + m20) * f, (m12 + m21) * f, a)
+    return qunit(q)

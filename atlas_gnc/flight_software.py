@@ -25,7 +25,7 @@ from atlas_sim.frames import (C_IM, G0_MPS2, OMEGA_MOON_RADPS, Site, dcm, dcm_to
 
 from atlas_gnc import guidance as gd
 from atlas_gnc.allocation import FacetAllocator, linprog_alloc, simplex_bounded
-from atlas_gnc.fastmath import cross3, norm3, qconj4, qlog, qmul4
+from atlas_gnc.fastmath import cross3, norm3, qconj4, qdcm, qlog, qmul4, qunit
 from atlas_gnc.control import AttitudeControl, Pid, reference_attitude, tilt_limit
 from atlas_gnc.gravity import gravity_I
 from atlas_gnc.massprops import MassEstimator
@@ -70,6 +70,7 @@ class FlightSoftware:
         self.site = Site(float(site["lat_deg"]), float(site["lon_deg"]), float(site.get("height_m", 0.0)))
         self.R_site = float(np.linalg.norm(self.site.r_LM_M_m))
         self._C_LM = self.site.C_ML.T.copy()
+        self._q_LM = dcm_to_quat(self._C_LM)
         r0, v0, q0, w0 = est0
         self.nav = NavFilter(cfg.nav, r0, v0, q0, P0_diag, t0_ns, dt_s)
         self.nav.omega_B = np.asarray(w0, dtype=float).copy()
@@ -227,8 +228,10 @@ class FlightSoftware:
         self.vL = C_LM @ v_M
         C_LI = C_LM @ C_MI
         self.C_LI = C_LI
-        self.C_LB = C_LI @ nav.C_IB
-        self.qLB = dcm_to_quat(self.C_LB)
+        # q_LB = q_LM (x) q_MI (x) q_IB, q_MI a turn about z by -omega t
+        h = 0.5 * OMEGA_MOON_RADPS * t_s
+        self.qLB = qunit(qmul4(self._q_LM, qmul4((math.cos(h), 0.0, 0.0, -math.sin(h)), nav.q)))
+        self.C_LB = qdcm(self.qLB)
         self.g_L = C_LI @ nav.g_I
         # body rate relative to L (L turns with the Moon)
         self.omega_B = nav.omega_B - w * nav.C_IB[2]
