@@ -8,15 +8,18 @@ Purpose
 Laws
     - Braking (S0 -> S1): E-guidance (polynomial law with kr = 6) in the local
       curvilinear frame of the great circle through the vehicle and the target
-      (downrange, crossrange, altitude), with the effective gravity g - v_h^2 / r and the
-      transport (Coriolis) term of that frame, at fixed maximum thrust: the time to go
-      is the root of |a_T(T)| = a_max (a quartic in 1/T, solved by Newton from the
-      previous value).
+      (downrange, crossrange, altitude), with the gravity history over the arc (the
+      centrifugal relief decays with the horizontal speed) and the transport term of
+      that frame; time to go from a constant deceleration over the distance to go;
+      flown at maximum thrust while the law saturates (vertical and crossrange
+      priority), then throttled by the law (Apollo P63 style).
     - Pitch-up (S1 -> S2): the approach polynomial is planned at S1; the thrust axis
       slews towards it at a rate limit (control.slew_towards).
-    - Approach (S2 -> S3): a polynomial reference r(tau) from the state at the plan time
-      to S3 (rf, vf, af): quartic (Apollo, Klumpp 1974) in each axis of the site frame L;
-      the duration is the shortest that keeps the tilt and thrust within limits.
+    - Approach (S2 -> LG -> S3): polynomial references r(tau) from the state at the
+      plan time: quartic (Apollo, Klumpp 1974) in each axis of the site frame L, to
+      the low gate LG (a few hundred metres above and just before the target, so that
+      the HDA lidar around -x_B sees the site) and from LG to S3 (rf, vf, af); each
+      leg's duration is the shortest that keeps the tilt and thrust within limits.
       Retargeted on divert (Apollo P64 redesignation) from the current reference state
       with the remaining time to go.
     - Terminal (S3 -> touchdown): constant descent speed, horizontal velocity nulled and
@@ -160,71 +163,16 @@ def curvilinear_frame(r_M: np.ndarray, r_T_M: np.ndarray):
     return e_dr, e_cr, e_up, ang
 
 
-def _accel_poly(A, B, C, s):
-    return A * (s * s) + B * s + C
-
-
-def solve_tgo_fixed_thrust(A, B, C, a_max: float, T_guess: float | None, T_kin: float) -> float:
-    """T with |A/T^2 + B/T + C| = a_max (the E-guidance thrust equal to the maximum).
-
-    The quartic in s = 1/T has several roots; the one that continues ``T_guess`` (Newton)
-    is kept, else the root nearest the kinematic estimate ``T_kin`` (constant
-    deceleration over the distance to go) within [T_kin/2, 2 T_kin]. Returns nan when
-    there is none (the target does not suit a maximum-thrust arc).
-    """
-    c4 = float(A @ A)
-    c3 = 2.0 * float(A @ B)
-    c2 = float(B @ B) + 2.0 * float(A @ C)
-    c1 = 2.0 * float(B @ C)
-    c0 = float(C @ C) - a_max * a_max
-
-    def f(s):
-        return (((c4 * s + c3) * s + c2) * s + c1) * s + c0
-
-    def df(s):
-        return ((4.0 * c4 * s + 3.0 * c3) * s + 2.0 * c2) * s + c1
-
-    if T_guess is not None and math.isfinite(T_guess) and T_guess > 0.0:
-        s = 1.0 / T_guess
-        for _ in range(10):
-            d = df(s)
-            if d == 0.0:
-                break
-            ds = f(s) / d
-            s -= ds
-            if abs(ds) < 1e-10 * s:
-                break
-        if s > 0.0 and abs(1.0 / s - T_guess) < 0.2 * T_guess + 2.0 and abs(f(s)) < 1e-6 * a_max * a_max:
-            return 1.0 / s
-    if not (T_kin > 0.0 and math.isfinite(T_kin)):
-        return math.nan
-    s_lo, s_hi = 0.5 / T_kin, 2.0 / T_kin
-    n = 64
-    best, best_d = math.nan, math.inf
-    prev_s, prev_f = s_lo, f(s_lo)
-    for i in range(1, n + 1):
-        s = s_lo + (s_hi - s_lo) * i / n
-        fs = f(s)
-        if (fs < 0.0) != (prev_f < 0.0):
-            lo, hi, flo = prev_s, s, prev_f
-            for _ in range(50):
-                mid = 0.5 * (lo + hi)
-                fm = f(mid)
-                if (fm < 0.0) == (flo < 0.0):
-                    lo, flo = mid, fm
-                else:
-                    hi = mid
-            root = 0.5 * (lo + hi)
-            d = abs(math.log(root * T_kin))
-            if d < best_d:
-                best, best_d = 1.0 / root, d
-        prev_s, prev_f = s, fs
-    return best
-
-
 def braking_guidance(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_vz_mps,
                      R_site_m, mu, a_max, T_prev):
-    """Fixed-thrust E-guidance towards the high gate S1.
+    """E-guidance towards the high gate S1, flown at maximum thrust while it saturates.
+
+    Time to go from a constant deceleration over the ground distance to go; the
+    gravity history over the arc includes the centrifugal relief, which decays as the
+    horizontal speed falls linearly to the gate's (closed-form integrals); when the
+    commanded acceleration exceeds ``a_max`` the vertical and crossrange parts are
+    kept and the downrange part takes the rest (Apollo P63 flew saturated, the law
+    giving the direction).
 
     Parameters
     ----------
@@ -237,10 +185,12 @@ def braking_guidance(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_v
         target [m/s], vertical speed [m/s].
     R_site_m : float
         Radius of the target [m].
+    mu : float
+        Gravitational parameter [m^3/s^2].
     a_max : float
         Thrust acceleration available [m/s^2].
     T_prev : float or None
-        Previous time to go (Newton start).
+        Previous time to go (unused; kept for the interface).
 
     Returns
     -------
@@ -251,37 +201,37 @@ def braking_guidance(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_v
     """
     e_dr, e_cr, e_up, ang = curvilinear_frame(r_M, r_T_M)
     rn = norm3(r_M)
-    vdr, vcr, vup = float(v_M @ e_dr), float(v_M @ e_cr), float(v_M @ e_up)
+    v0, v1, v2 = v_M.tolist()
+    vdr = v0 * e_dr[0] + v1 * e_dr[1] + v2 * e_dr[2]
+    vcr = v0 * e_cr[0] + v1 * e_cr[1] + v2 * e_cr[2]
+    vup = v0 * e_up[0] + v1 * e_up[1] + v2 * e_up[2]
     # local coordinates: x downrange from here, y crossrange, z altitude
     x_f = R_site_m * ang - gate_dr_m
-    h = rn - R_site_m
+    z_f = gate_alt_m - (rn - R_site_m)
     g0 = mu / (rn * rn)
-    dr = np.array([x_f, 0.0, gate_alt_m - h])
-    v = np.array([vdr, vcr, vup])
-    vf = np.array([gate_vh_mps, 0.0, gate_vz_mps])
-    # time to go: constant deceleration over the ground distance to go (Apollo P63
-    # flies saturated at maximum thrust, the law giving the direction)
-    T = 2.0 * x_f / max(vdr + gate_vh_mps, 1.0)
-    T = max(T, 1.0)
-    # gravity over the arc: the centrifugal relief decays as the horizontal speed goes
-    # linearly from vh0 to vhf (integrals in closed form); the transport term is held
+    T = max(2.0 * x_f / max(vdr + gate_vh_mps, 1.0), 1.0)
     vh0 = math.sqrt(vdr * vdr + vcr * vcr)
     vhf = gate_vh_mps
-    dv_g = np.array([-2.0 * vup * vdr / rn * T, -2.0 * vup * vcr / rn * T,
-                     -g0 * T + T * (vh0 * vh0 + vh0 * vhf + vhf * vhf) / (3.0 * rn)])
-    dr_g = np.array([dv_g[0] * 0.5 * T, dv_g[1] * 0.5 * T,
-                     -0.5 * g0 * T * T + T * T * (3.0 * vh0 * vh0 + 2.0 * vh0 * vhf + vhf * vhf) / (12.0 * rn)])
-    # E-guidance with a known gravity history: a0 = 6 (dr - v T - dr_g)/T^2 - 2 (dv - dv_g)/T
-    a_loc = 6.0 * (dr - v * T - dr_g) / (T * T) - 2.0 * (vf - v - dv_g) / T
-    a2 = float(a_loc @ a_loc)
-    if a2 > a_max * a_max:
-        # saturated: altitude and crossrange first, downrange takes the rest
-        vc2 = a_loc[1] * a_loc[1] + a_loc[2] * a_loc[2]
-        if vc2 < a_max * a_max:
-            a_loc[0] = math.copysign(math.sqrt(a_max * a_max - vc2), a_loc[0])
+    cor = -2.0 * vup / rn                       # transport term of the turning local frame
+    dvg_x, dvg_y = cor * vdr * T, cor * vcr * T
+    dvg_z = -g0 * T + T * (vh0 * vh0 + vh0 * vhf + vhf * vhf) / (3.0 * rn)
+    drg_x, drg_y = 0.5 * dvg_x * T, 0.5 * dvg_y * T
+    drg_z = -0.5 * g0 * T * T + T * T * (3.0 * vh0 * vh0 + 2.0 * vh0 * vhf + vhf * vhf) / (12.0 * rn)
+    # a0 = 6 (dr - v T - dr_g) / T^2 - 2 (vf - v - dv_g) / T
+    k6, k2 = 6.0 / (T * T), 2.0 / T
+    ax = k6 * (x_f - vdr * T - drg_x) - k2 * (gate_vh_mps - vdr - dvg_x)
+    ay = k6 * (0.0 - vcr * T - drg_y) - k2 * (0.0 - vcr - dvg_y)
+    az = k6 * (z_f - vup * T - drg_z) - k2 * (gate_vz_mps - vup - dvg_z)
+    a2 = ax * ax + ay * ay + az * az
+    am2 = a_max * a_max
+    if a2 > am2:
+        vc2 = ay * ay + az * az
+        if vc2 < am2:
+            ax = math.copysign(math.sqrt(am2 - vc2), ax)
         else:
-            a_loc *= a_max / math.sqrt(a2)
-    a_M = a_loc[0] * e_dr + a_loc[1] * e_cr + a_loc[2] * e_up
+            k = a_max / math.sqrt(a2)
+            ax, ay, az = ax * k, ay * k, az * k
+    a_M = ax * e_dr + ay * e_cr + az * e_up
     return a_M, T
 
 

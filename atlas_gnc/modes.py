@@ -7,9 +7,11 @@ Transitions
     braking -> pitch-up when the braking time to go falls below ``braking_tgo_end_s``
     (high gate S1); pitch-up -> approach when the thrust axis is within
     ``pitchup_done_deg`` of the approach thrust direction or after ``pitchup_max_s``
-    (S2, staging from three engines to two); approach -> terminal when the approach
-    time to go falls below ``approach_tgo_min_s`` (S3); terminal -> touchdown when the
-    estimated foot height falls below ``shutdown_height_m`` (engines off).
+    (S2, staging from three engines to two); inside the approach, the low gate LG
+    switches from the first polynomial leg to the second (flight_software); approach ->
+    terminal when the second leg's time to go falls below ``approach_tgo_min_s`` (S3);
+    terminal -> touchdown when the altimeter height of the feet falls below
+    ``shutdown_height_m`` (engines off; 0 = at contact).
 Diverts
     A HDA target is accepted in the approach when its shift from the current target and
     from the nominal site is within the limits of that divert, enough time is left, and
