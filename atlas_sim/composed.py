@@ -11,8 +11,6 @@ import os
 import signal
 import time
 
-from rclpy.serialization import serialize_message
-
 from atlas_sim import lockstep
 from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, STEP_TOPIC
 from atlas_sim.module import ModuleError
@@ -56,9 +54,9 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
         for index, t in enumerate(plan.stops()):
             t_end = t
             steps = plan.instant(t)
-            rec.write(CLOCK_TOPIC, serialize_message(lockstep.clock_msg(t)))
+            rec.write_msg(CLOCK_TOPIC, lockstep.clock_msg(t))
             if record_lockstep:
-                rec.write(STEP_TOPIC, serialize_message(lockstep.step_msg(t, index, steps)))
+                rec.write_msg(STEP_TOPIC, lockstep.step_msg(t, index, steps))
             terminate = None
             for ms in steps:
                 host = hosts[ms.module]
@@ -72,15 +70,15 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
                 compute[ms.module] += host.compute_ns
                 for topic in sorted(res.messages):
                     msg = res.messages[topic]
-                    rec.write(topic, serialize_message(msg))
+                    rec.write_msg(topic, msg)
                     for c in consumers[topic]:
                         c.receive(topic, msg)
                 for ev in res.events:
-                    rec.write(EVENTS_TOPIC, serialize_message(ev))
+                    rec.write_msg(EVENTS_TOPIC, ev)
                 if record_lockstep:
                     done = lockstep.done_msg(ms.module, t, index, host.compute_ns, host.published,
                                              res.terminate, res.outcome)
-                    rec.write(DONE_TOPIC, serialize_message(done))
+                    rec.write_msg(DONE_TOPIC, done)
                 if res.terminate and terminate is None:
                     terminate = (res.outcome or "terminated", f"terminal event from {ms.module}")
             prog.update(t)
@@ -94,7 +92,7 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
     finally:
         prog.finish()
         if record_lockstep:
-            rec.write(STEP_TOPIC, serialize_message(lockstep.shutdown_msg(t_end, index + 1, reason, {})))
+            rec.write_msg(STEP_TOPIC, lockstep.shutdown_msg(t_end, index + 1, reason, {}))
         rec.close()
         for s, h in old.items():
             signal.signal(s, h)

@@ -19,7 +19,10 @@ import struct
 import subprocess
 from functools import lru_cache
 
+import numpy as np
+
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
@@ -68,6 +71,58 @@ def stamp_of(data: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+_NP = {"float64": np.float64, "float32": np.float32, "int64": np.int64, "uint64": np.uint64,
+       "int32": np.int32, "uint32": np.uint32, "int16": np.int16, "uint16": np.uint16,
+       "int8": np.int8, "uint8": np.uint8, "byte": np.uint8, "char": np.uint8, "bool": np.bool_}
+
+
+@lru_cache(maxsize=None)
+def _converter(typename: str):
+    """A function: rclpy message object -> rosbags message object of the same type."""
+    store = typestore()
+    cls = store.types[typename]
+    convs = []
+    for name, (node, arg) in store.fielddefs[typename][1]:
+        if node == Nodetype.NAME:
+            convs.append((name, _converter(arg)))
+        elif node == Nodetype.BASE:
+            convs.append((name, None))
+        else:
+            (enode, earg), _n = arg
+            if enode == Nodetype.BASE and earg[0] != "string":
+                dt = _NP[earg[0]]
+                convs.append((name, lambda v, dt=dt: np.asarray(v, dtype=dt)))
+            elif enode == Nodetype.BASE:
+                convs.append((name, list))
+            else:
+                sub = _converter(earg)
+                convs.append((name, lambda v, sub=sub: [sub(x) for x in v]))
+
+    def convert(msg):
+        return cls(**{n: (getattr(msg, n) if f is None else f(getattr(msg, n))) for n, f in convs})
+    return convert
+
+
+def serialize_canonical(msg, typename: str) -> bytes:
+    """CDR bytes of an rclpy message as rosbags writes them: padding zeroed, no alignment
+    after an empty sequence. Deterministic, unlike DDS serializers, which leave padding
+    uninitialised (and pad after empty 8-byte sequences)."""
+    return bytes(typestore().serialize_cdr(_converter(typename)(msg), typename))
+
+
+@lru_cache(maxsize=None)
+def _rclpy_class(typename: str):
+    pkg, _, name = typename.split("/")
+    return getattr(__import__(f"{pkg}.msg", fromlist=[name]), name)
+
+
+def canonical_cdr(typename: str, data: bytes) -> bytes:
+    """The canonical form of bytes that came from DDS: parsed with the DDS side's own
+    deserializer (rclpy), re-serialized canonically."""
+    from rclpy.serialization import deserialize_message
+    return serialize_canonical(deserialize_message(data, _rclpy_class(typename)), typename)
+
+
 class Recorder:
     """Write one run's bag; always close it (call close() in a finally)."""
 
@@ -95,13 +150,18 @@ class Recorder:
             self.conns[topic] = c
         return c
 
-    def write(self, topic: str, data: bytes, t_ns: int | None = None) -> None:
+    def write_msg(self, topic: str, msg) -> None:
+        """Record an rclpy message object (composed mode): serialized canonically once."""
+        self.write(topic, serialize_canonical(msg, self.types[topic]), canonical=True)
+
+    def write(self, topic: str, data: bytes, t_ns: int | None = None, canonical: bool = False) -> None:
+        """Record serialized bytes; DDS bytes are first brought to the canonical form."""
         if self.closed:
             return
         data = bytes(data)
         t = stamp_of(data) if t_ns is None else t_ns
         digested = not topic.startswith(DIGEST_EXCLUDED_PREFIX)
-        if digested:
+        if not canonical:
             data = self.canonical(topic, data)
         self.writer.write(self._conn(topic), t, data)
         n = self.counts.get(topic, 0)
@@ -119,13 +179,8 @@ class Recorder:
             self.last[topic] = data
 
     def canonical(self, topic: str, data: bytes) -> bytes:
-        """The message re-serialized with zeroed CDR padding.
-
-        DDS serializers leave alignment padding uninitialised, so the same message can
-        travel as different bytes; the bag and the digest hold this canonical form.
-        """
-        ty = self.types[topic]
-        return bytes(self.store.serialize_cdr(self.store.deserialize_cdr(data, ty), ty))
+        """The canonical CDR form of DDS bytes (see ``canonical_cdr``)."""
+        return canonical_cdr(self.types[topic], data)
 
     def digest(self) -> str:
         h = hashlib.sha256()
