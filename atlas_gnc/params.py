@@ -54,7 +54,6 @@ class Divert:
     """HDA retargeting (Apollo P64 landing-point redesignation)."""
 
     enabled: bool = True
-    altitudes_m: tuple[float, float] = (500.0, 150.0)   # nominal divert altitudes [m]
     max_shift_m: tuple[float, float] = (120.0, 80.0)    # largest horizontal shift per divert [m]
     max_total_shift_m: float = 120.0                    # largest combined shift from the nominal target [m]
     tilt_max_deg: float = 25.0                          # largest thrust tilt on the new trajectory [deg]
@@ -64,12 +63,9 @@ class Divert:
 
 @dataclass(frozen=True)
 class Guidance:
-    kr: float = 12.0                   # polynomial law: 6 E-guidance, 12 Apollo [-]
     tilt_max_deg: float = 12.0         # largest thrust tilt from vertical in the terminal descent [deg]
-    approach_tilt_limit_deg: float = 45.0
-    terminal_tau_s: float = 2.0        # vertical speed loop time constant in the terminal descent [s]
+    approach_tilt_limit_deg: float = 45.0  # largest thrust tilt in the pitch-up and approach [deg]
     throttle_margin: float = 0.97      # braking uses this fraction of maximum thrust [-]
-    roll_ref_deg: float = 0.0          # reference roll about the thrust axis [deg]
 
 
 @dataclass(frozen=True)
@@ -103,7 +99,6 @@ class Control:
     approach: PhaseGains = field(default_factory=PhaseGains)
     terminal: PhaseGains = field(default_factory=lambda: PhaseGains(
         vertical=Channel(0.0, 0.8, 0.0, 0.0), lateral=Channel(0.02, 0.3, 0.0005, 0.05)))
-    torque_margin: float = 0.9           # fraction of the RCS torque authority the loops may ask [-]
     rate_max_dps: float = 6.0            # body-rate command limit [deg/s]
 
 
@@ -145,7 +140,7 @@ class Nav:
     alt_scale_sigma: float = 0.002              # altimeter scale error, consider state [-]
     terrain_sigma_m: float = 5.0                # terrain height under the vehicle, consider state [m]
     crater_sigma_floor_rad: float = 2.0e-4      # bearing noise floor added to the sensor figure [rad]
-    crater_max_per_update: int = 12             # craters used per image (best-spread subset) [-]
+    crater_max_per_update: int = 12             # craters used per image (the first accepted ones) [-]
     vo_sigma_scale: float = 3.0                 # VO direction noise inflation (approximate model) [-]
     vo_min_baseline_m: float = 2.0              # smallest key-frame baseline used [m]
     alt_max_incidence_deg: float = 55.0         # altimeter beam angle to the vertical, largest used [deg]
@@ -203,4 +198,4 @@ class Params:
     init: InitError = field(default_factory=InitError)
     command: Command = field(default_factory=Command)
     start_mode: str = "braking"                 # braking | approach | terminal (short scenarios)
-    telemetry_full_cov: bool = True             # publish the full covariance in telemetry
+    telemetry_full_cov: bool = False            # also publish the full covariance (31 x 31) in telemetry
