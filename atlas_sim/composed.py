@@ -12,10 +12,10 @@ import signal
 import time
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, STEP_TOPIC
+from atlas_sim.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
 from atlas_sim.module import ModuleError
 from atlas_sim.progress import Progress
-from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics
+from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics, write_timing
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, write_summary
@@ -25,8 +25,7 @@ class _Interrupted(Exception):
     pass
 
 
-def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bool = True,
-                 timing: dict | None = None) -> dict:
+def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None = None) -> dict:
     """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary."""
     wall0 = time.perf_counter()
     plan = Plan(scen)
@@ -40,6 +39,7 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
     prog = Progress(scen.t_max_ns, enabled=progress)
     outcome, reason, t_end, index = "timeout", f"t_max_s = {scen.t_max_ns / 1e9:g} s reached", 0, 0
     compute = {n: 0 for n in hosts}
+    per_step = {n: {"t_ns": [], "compute_ns": []} for n in hosts}
     old = {}
 
     def _sig(signum, _frame):
@@ -55,8 +55,6 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
             t_end = t
             steps = plan.instant(t)
             rec.write_msg(CLOCK_TOPIC, lockstep.clock_msg(t))
-            if record_lockstep:
-                rec.write_msg(STEP_TOPIC, lockstep.step_msg(t, index, steps))
             terminate = None
             for ms in steps:
                 host = hosts[ms.module]
@@ -75,10 +73,8 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
                         c.receive(topic, msg)
                 for ev in res.events:
                     rec.write_msg(EVENTS_TOPIC, ev)
-                if record_lockstep:
-                    done = lockstep.done_msg(ms.module, t, index, host.compute_ns, host.published,
-                                             res.terminate, res.outcome)
-                    rec.write_msg(DONE_TOPIC, done)
+                per_step[ms.module]["t_ns"].append(t)
+                per_step[ms.module]["compute_ns"].append(host.compute_ns)
                 if res.terminate and terminate is None:
                     terminate = (res.outcome or "terminated", f"terminal event from {ms.module}")
             prog.update(t)
@@ -91,8 +87,6 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
         outcome, reason = "aborted", f"interrupted by {exc}"
     finally:
         prog.finish()
-        if record_lockstep:
-            rec.write_msg(STEP_TOPIC, lockstep.shutdown_msg(t_end, index + 1, reason, {}))
         rec.close()
         for s, h in old.items():
             signal.signal(s, h)
@@ -102,4 +96,5 @@ def run_composed(scen, out_dir: str, progress: bool = False, record_lockstep: bo
     summary = build_summary(rec, scen, "composed", outcome, reason, t_end, wall,
                             extra={"bag": bag_dir, "compute_s": {n: round(v / 1e9, 4) for n, v in compute.items()}})
     write_summary(os.path.join(out_dir, "summary.json"), summary)
+    write_timing(os.path.join(out_dir, "timing.json"), per_step)
     return summary

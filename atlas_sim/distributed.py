@@ -27,7 +27,7 @@ from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP
 from atlas_sim.node import msg_class
 from atlas_sim.progress import Progress
 from atlas_sim.qos import LOCKSTEP_QOS
-from atlas_sim.recorder import RecordState, type_hash
+from atlas_sim.recorder import RecordState, type_hash, write_timing
 from atlas_sim.scenario import canonical_yaml
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, write_summary
@@ -82,6 +82,7 @@ class Master(Node):
         self.n_dones = 0
         self.published = {}     # module -> {topic: cumulative count}
         self.compute_ns = {}
+        self.per_step = {}
 
     def _check(self):
         w = self.waiter
@@ -97,6 +98,9 @@ class Master(Node):
         self.n_dones += 1
         self.published[msg.module] = dict(zip(msg.output_topics, [int(c) for c in msg.published_counts]))
         self.compute_ns[msg.module] = self.compute_ns.get(msg.module, 0) + int(msg.compute_ns)
+        per = self.per_step.setdefault(msg.module, {"t_ns": [], "compute_ns": []})
+        per["t_ns"].append(int(msg.t_ns))
+        per["compute_ns"].append(int(msg.compute_ns))
         self._check()
 
 
@@ -141,7 +145,7 @@ class Launcher:
                                                      "--module", m.name, "--seed", str(self.scen.seed)]
             env = self._env(domain, m.name)
             expect = {tp: len(self.plan.links[tp].consumers) + 1 for tp in self.plan.outputs[m.name]}
-            expect[DONE_TOPIC] = 2
+            expect[DONE_TOPIC] = 1
             env["ATLAS_EXPECT_SUBSCRIBERS"] = json.dumps(expect)
             env.update(m.env)
             self._start(m.name, cmd, env)
@@ -323,7 +327,7 @@ class Launcher:
         finally:
             prog.finish()
             try:
-                expected = {CLOCK_TOPIC: n_steps, STEP_TOPIC: n_steps, DONE_TOPIC: master.n_dones}
+                expected = {CLOCK_TOPIC: n_steps}
                 for counts in master.published.values():
                     for tp, c in counts.items():
                         expected[tp] = expected.get(tp, 0) + c
@@ -360,6 +364,7 @@ class Launcher:
                 outcome, reason = "aborted", f"recorder is missing messages: {state.lost}"
             summary = build_summary(state, self.scen, "distributed", outcome, reason, t_end, wall, extra=extra)
         write_summary(os.path.join(self.out_dir, "summary.json"), summary)
+        write_timing(os.path.join(self.out_dir, "timing.json"), master.per_step)
         return summary
 
 

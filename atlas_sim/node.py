@@ -53,7 +53,7 @@ class ModuleNode(Node):
                                              {tp: links[tp].type for tp in plan.inputs[name]})
         # subscribers each publisher must see before the node registers: consumers + recorder
         self.expect = {self.pubs[tp]: len(links[tp].consumers) + 1 for tp in plan.outputs[name]}
-        self.expect[self.pub_done] = 2          # master + recorder
+        self.expect[self.pub_done] = 1          # the master
         self.expect[self.pub_events] = 1        # recorder
         self.reg_timer = self.create_timer(0.2, self.register)
         self.pending = None

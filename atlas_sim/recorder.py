@@ -4,8 +4,7 @@ Both run modes feed it serialized CDR messages with their sim-time stamps; it wr
 every topic with the message definitions embedded, the scenario, seed and code version
 in the bag metadata, counts messages per topic, and computes the digest: SHA-256 over
 every recorded data message's topic, sim-time stamp and bytes, in the canonical order
-(stamp, topic, sequence within the topic). Lockstep bookkeeping topics are recorded but
-left out of the digest (they carry wall-clock compute times).
+(stamp, topic, sequence within the topic). Lockstep control topics are not recorded.
 
 It also keeps what the run summary needs (the events, the last truth and telemetry).
 """
@@ -25,7 +24,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_sim.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
 
 DIGEST_EXCLUDED_PREFIX = "/atlas/lockstep/"
 KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")
@@ -201,12 +200,12 @@ class Recorder:
 
 
 def recorded_topics(scen) -> dict[str, str]:
-    """Every topic a run of this scenario records, with its type."""
+    """Every topic a run of this scenario records, with its type: the data links, the events
+    and /clock. The lockstep control topics (register, step, done) are not recorded; the
+    per-step compute times they carry go to timing.json in the run directory."""
     topics = {l.topic: l.type for l in scen.links}
     topics[EVENTS_TOPIC] = "atlas_msgs/msg/Event"
     topics[CLOCK_TOPIC] = "rosgraph_msgs/msg/Clock"
-    topics[STEP_TOPIC] = "atlas_msgs/msg/Step"
-    topics[DONE_TOPIC] = "atlas_msgs/msg/Done"
     return topics
 
 
@@ -250,3 +249,9 @@ class RecordState:
             d = json.load(fh)
         return cls(d["counts"], d["digest"], d["events"], {k: bytes.fromhex(v) for k, v in d["last"].items()},
                    d["types"], d.get("lost"), d.get("signal"))
+
+
+def write_timing(path: str, timing: dict) -> None:
+    """Per-module compute time of every step: {module: {"t_ns": [...], "compute_ns": [...]}}."""
+    with open(path, "w") as fh:
+        json.dump(timing, fh)

@@ -20,7 +20,7 @@ import rclpy
 from rclpy.node import Node
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_sim.interfaces import EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
 from atlas_sim.node import make_executor, msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.recorder import Recorder, RecordState, bag_metadata, recorded_topics
@@ -36,8 +36,7 @@ class RecorderNode(Node):
         self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode))
         self.subs = []
         for tp, ty in sorted(self.topics.items()):
-            qos = LOCKSTEP_QOS if tp.startswith("/atlas/lockstep/") else DATA_QOS
-            self.subs.append(self.create_subscription(msg_class(ty), tp, self._writer(tp), qos, raw=True))
+            self.subs.append(self.create_subscription(msg_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
         self.sub_shutdown = self.create_subscription(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC,
                                                      self.on_step, LOCKSTEP_QOS)
         self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
@@ -50,7 +49,7 @@ class RecorderNode(Node):
     def register(self):
         """Register once every recorded topic's publishers are matched (see ModuleNode.matched)."""
         for tp, sub in zip(sorted(self.topics), self.subs):
-            need = self.n_modules if tp == DONE_TOPIC else (0 if tp == EVENTS_TOPIC else 1)
+            need = 0 if tp == EVENTS_TOPIC else 1
             if sub.get_publisher_count() < need:
                 return
         self.pub_reg.publish(self.reg_msg)
