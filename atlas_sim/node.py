@@ -61,6 +61,16 @@ class ModuleNode(Node):
         self.finished = Future()
         self.register()
 
+    def flush(self, timeout_s: float = 2.0) -> None:
+        """Before exit: wait until every reliable sample has been acknowledged by its readers
+        (the recorder last of all), so that the final outputs reach the bag."""
+        from rclpy.duration import Duration
+        for pub in (*self.pubs.values(), self.pub_events, self.pub_done):
+            try:
+                pub.wait_for_all_acked(Duration(seconds=timeout_s))
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+
     def matched(self) -> bool:
         """Every publisher sees its subscribers and every subscription its publisher (DDS matching
         is not symmetric in time: a sample sent before the writer matched a reader is lost)."""
@@ -147,6 +157,7 @@ def main(argv=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.flush()
         node.destroy_node()
         try:
             ex.shutdown()

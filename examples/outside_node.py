@@ -112,6 +112,10 @@ def main():
             rclpy.spin_once(node, timeout_sec=0.5)
     except KeyboardInterrupt:
         pass
+    # LOCKSTEP.md, step 5: let the readers acknowledge our last samples before leaving
+    from rclpy.duration import Duration
+    for pub in (pub_cmd, pub_done):
+        pub.wait_for_all_acked(Duration(seconds=2.0))
     node.destroy_node()
     rclpy.try_shutdown()
 
