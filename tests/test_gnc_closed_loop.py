@@ -67,7 +67,7 @@ def run(name, seed=None, capture=False, links=None):
         dm.DkeModule.step, gm.GncModule.step = dstep, gstep
     tmp = tempfile.mkdtemp(prefix=f"gnc_{name}_")
     try:
-        summary = run_composed(scen, os.path.join(tmp, "run"), record_lockstep=False)
+        summary = run_composed(scen, os.path.join(tmp, "run"))
     finally:
         dm.DkeModule.step, gm.GncModule.step = orig_d, orig_g
         shutil.rmtree(tmp, ignore_errors=True)
