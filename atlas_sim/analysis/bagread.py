@@ -1,0 +1,142 @@
+"""Read an atlas bag into column arrays, one dict of numpy arrays per topic.
+
+Purpose
+    Load only the topics the analysis needs from a rosbag2 (MCAP) bag with rosbags
+    ``AnyReader``, whose message types come from the bag itself, so a bag written by any
+    GNC that publishes (some of) the atlas topics can be read. Missing topics are simply
+    absent from the result.
+
+Assumptions
+    Every message's first field is a ``std_msgs/Header`` (or the bag time is used).
+    Fixed-size array fields become (n, k) arrays; variable-length ones are padded with
+    NaN to the longest message.
+Limitations
+    Decoding is per message (rosbags), the dominant cost (~20-40 us a message).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+#: topic -> fields kept (message attribute names); ``t_ns`` is always added (header stamp).
+TOPIC_FIELDS = {
+    "/atlas/dke/truth": ("r_bi_i_m", "v_bi_i_mps", "q_ib", "omega_bi_b_radps", "r_bl_l_m", "v_bl_l_mps",
+                         "q_lb", "altitude_m", "mass_kg", "propellant_kg", "slosh_x_b_m"),
+    "/atlas/gnc/telemetry": ("mode", "mode_name", "engines_active", "r_bl_l_est_m", "v_bl_l_est_mps", "q_lb_est",
+                             "r_bi_i_est_m", "v_bi_i_est_mps", "q_ib_est", "mass_est_kg", "cov_diag",
+                             "r_target_l_m", "diverts_done"),
+    "/atlas/gnc/me_cmd": ("on", "throttle"),
+    "/atlas/gnc/rcs_cmd": ("cycle_s", "on_time_s"),
+    "/atlas/act/telemetry": ("thrust_me_n", "me_on", "rcs_on_time_s", "fault_count"),
+    "/atlas/act/gauging": ("total_kg", "sigma_kg"),
+    "/atlas/sen/hda": ("valid", "divert_index", "r_target_l_m", "trigger_altitude_m"),
+}
+EVENTS_TOPIC = "/atlas/events"
+
+
+def bag_metadata(bag_dir: str) -> dict:
+    """The ``custom_data`` of the bag's metadata.yaml (atlas.scenario, atlas.seed, ...), or {}."""
+    path = os.path.join(bag_dir, "metadata.yaml")
+    try:
+        with open(path) as fh:
+            meta = yaml.safe_load(fh) or {}
+    except OSError:
+        return {}
+    info = meta.get("rosbag2_bagfile_information", meta)
+    return dict(info.get("custom_data") or {})
+
+
+def _column(values: list, name: str) -> np.ndarray:
+    """Stack one field of every message: numbers -> (n,), arrays -> (n, k) (NaN-padded if ragged)."""
+    if not values:
+        return np.zeros(0)
+    first = values[0]
+    if isinstance(first, str):
+        return np.asarray(values, dtype=object)
+    if np.isscalar(first) or isinstance(first, (bool, np.generic)):
+        return np.asarray(values)
+    lens = {len(v) for v in values}
+    if len(lens) == 1:
+        return np.asarray(values, dtype=float)
+    out = np.full((len(values), max(lens)), np.nan)
+    for i, v in enumerate(values):
+        out[i, :len(v)] = v
+    return out
+
+
+def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> dict:
+    """Read ``topics`` (default TOPIC_FIELDS) and the events of a bag.
+
+    Parameters
+    ----------
+    bag_dir : str
+        The rosbag2 directory (holding metadata.yaml and the .mcap file).
+    topics : dict, optional
+        topic -> field names to keep.
+
+    Returns
+    -------
+    dict
+        ``{"topics": {topic: {"t_ns": (n,) int64, field: array}}, "events": [dict],
+        "counts": {topic: n}, "metadata": custom_data}``. Topics absent from the bag are
+        absent from ``topics``; fields absent from a message type are skipped.
+    """
+    import json
+
+    from rosbags.highlevel import AnyReader
+
+    topics = TOPIC_FIELDS if topics is None else topics
+    result = {"topics": {}, "events": [], "counts": {}, "metadata": bag_metadata(bag_dir)}
+    with AnyReader([Path(bag_dir)]) as reader:
+        result["counts"] = {c.topic: c.msgcount for c in reader.connections}
+        conns = [c for c in reader.connections if c.topic in topics or c.topic == EVENTS_TOPIC]
+        cols: dict[str, dict[str, list]] = {}
+        for conn, t_bag, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            hdr = getattr(msg, "header", None)
+            t_ns = int(hdr.stamp.sec) * 1_000_000_000 + int(hdr.stamp.nanosec) if hdr is not None else int(t_bag)
+            if conn.topic == EVENTS_TOPIC:
+                try:
+                    detail = json.loads(msg.detail_json or "{}")
+                except ValueError:
+                    detail = {"raw": msg.detail_json}
+                result["events"].append({"t_s": t_ns / 1e9, "source": msg.source, "kind": msg.kind,
+                                         "detail": detail})
+                continue
+            c = cols.setdefault(conn.topic, {"t_ns": []})
+            c["t_ns"].append(t_ns)
+            for f in topics[conn.topic]:
+                if hasattr(msg, f):
+                    c.setdefault(f, []).append(getattr(msg, f))
+        for topic, c in cols.items():
+            out = {"t_ns": np.asarray(c.pop("t_ns"), dtype=np.int64)}
+            for f, vals in c.items():
+                out[f] = _column(vals, f)
+            result["topics"][topic] = out
+    result["events"].sort(key=lambda e: e["t_s"])
+    return result
+
+
+def read_timing(bag_dir: str) -> dict | None:
+    """RUN_DIR/timing.json next to the bag (per-module compute time per step), or None."""
+    path = os.path.join(os.path.dirname(os.path.abspath(bag_dir.rstrip("/"))), "timing.json")
+    try:
+        import json
+        with open(path) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
+def read_summary(bag_dir: str) -> dict | None:
+    """RUN_DIR/summary.json next to the bag, or None."""
+    path = os.path.join(os.path.dirname(os.path.abspath(bag_dir.rstrip("/"))), "summary.json")
+    try:
+        import json
+        with open(path) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None

@@ -1,0 +1,71 @@
+"""report.html: the run's key figures as tables and its PNG plots, one self-contained page
+(images referenced by relative file name, next to it)."""
+from __future__ import annotations
+
+import html
+import json
+import os
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return html.escape(json.dumps(v, default=float)[:300])
+    return html.escape(str(v))
+
+
+def _table(rows: list[tuple[str, object]]) -> str:
+    return "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{_fmt(v)}</td></tr>" for k, v in rows) + "</table>"
+
+
+def render_report(metrics: dict, plots: dict[str, str], title: str) -> str:
+    """HTML text of the report; ``plots`` maps a plot name to its PNG file name."""
+    s = metrics.get("summary", {})
+    td = s.get("touchdown") or {}
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
+             "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
+             "td,th{border:1px solid #ccc;padding:2px 8px;text-align:left}img{max-width:100%}</style></head><body>",
+             f"<h1>{html.escape(title)}</h1>", "<h2>Summary</h2>",
+             _table([(k, s.get(k)) for k in ("scenario", "seed", "mode", "outcome", "reason", "t_end_s",
+                                              "propellant_used_kg", "final_mode", "digest") if k in s]
+                    + [(f"touchdown.{k}", v) for k, v in td.items()])]
+    ne = metrics.get("nav_error")
+    if ne:
+        parts.append("<h2>Navigation error per phase</h2><table><tr><th>phase</th><th>t [s]</th>"
+                     "<th>pos RMS [m]</th><th>pos max [m]</th><th>vel RMS [m/s]</th><th>att RMS [deg]</th>"
+                     "<th>inside 3-sigma (pos/vel/att)</th></tr>")
+        for ph, d in ne.items():
+            p, v, a = d["position_m"], d["velocity_mps"], d["attitude_deg"]
+            ins = "/".join(_fmt(x.get("inside_3sigma_frac", "-")) for x in (p, v, a))
+            parts.append(f"<tr><td>{html.escape(ph)}</td><td>{d['t_start_s']:.1f}-{d['t_end_s']:.1f}</td>"
+                         f"<td>{_fmt(p.get('rms'))}</td><td>{_fmt(p.get('max'))}</td><td>{_fmt(v.get('rms'))}</td>"
+                         f"<td>{_fmt(a.get('rms'))}</td><td>{ins}</td></tr>")
+        parts.append("</table><p>Position and velocity errors per axis in the inertial frame I, attitude in "
+                     "body axes B (the frames of atlas_gnc's error-state covariance).</p>")
+    pp = metrics.get("propellant_per_phase_kg")
+    if pp:
+        parts.append("<h2>Propellant per phase [kg]</h2>" + _table([(k, v.get("total_kg")) for k, v in pp.items()]))
+    rows = []
+    if metrics.get("slosh"):
+        rows.append(("peak slosh [m]", metrics["slosh"]["peak_m"]))
+    if metrics.get("tilt"):
+        rows += [("peak tilt [deg]", metrics["tilt"]["peak_deg"]), ("final tilt [deg]", metrics["tilt"]["final_deg"])]
+    dv = metrics.get("divert") or {}
+    rows += [(f"divert.{k}", v) for k, v in dv.items() if k != "divert_events"]
+    if rows:
+        parts.append("<h2>Peaks and diverts</h2>" + _table(rows))
+    ct = metrics.get("compute_time_per_step")
+    if ct:
+        parts.append("<h2>Compute time per step [ms]</h2><table><tr><th>module</th><th>steps</th><th>mean</th>"
+                     "<th>p95</th><th>max</th><th>total [s]</th></tr>" +
+                     "".join(f"<tr><td>{html.escape(n)}</td><td>{d['steps']}</td><td>{d['mean_ms']:.3f}</td>"
+                             f"<td>{d['p95_ms']:.3f}</td><td>{d['max_ms']:.3f}</td><td>{d['total_s']:.3f}</td></tr>"
+                             for n, d in ct.items()) + "</table>")
+    parts.append("<h2>Plots</h2>")
+    for name, fname in plots.items():
+        parts.append(f"<h3>{html.escape(name)}</h3><img src='{html.escape(os.path.basename(fname))}' alt='{name}'>")
+    parts.append("<p>All figures: metrics.json.</p></body></html>")
+    return "\n".join(parts)
