@@ -119,7 +119,9 @@ def canonical_cdr(typename: str, data: bytes) -> bytes:
     """The canonical form of bytes that came from DDS: parsed with the DDS side's own
     deserializer (rclpy), re-serialized canonically."""
     from rclpy.serialization import deserialize_message
-    return serialize_canonical(deserialize_message(data, _rclpy_class(typename)), typename)
+
+    from atlas_sim.cdr import serializer
+    return serializer(typename)(deserialize_message(data, _rclpy_class(typename)))
 
 
 class Recorder:
@@ -151,7 +153,8 @@ class Recorder:
 
     def write_msg(self, topic: str, msg) -> None:
         """Record an rclpy message object (composed mode): serialized canonically once."""
-        self.write(topic, serialize_canonical(msg, self.types[topic]), canonical=True)
+        from atlas_sim.cdr import serializer
+        self.write(topic, serializer(self.types[topic])(msg), canonical=True)
 
     def write(self, topic: str, data: bytes, t_ns: int | None = None, canonical: bool = False) -> None:
         """Record serialized bytes; DDS bytes are first brought to the canonical form."""

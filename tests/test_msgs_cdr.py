@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 
+from atlas_sim.cdr import serializer
 from atlas_sim.node import msg_class
 from atlas_sim.recorder import canonical_cdr, msg_dir, serialize_canonical, typestore
 
@@ -43,6 +44,7 @@ def test_dds_bytes_become_canonical_bytes_that_rosbags_reads(name, n):
     msg = _fill(msg_class(full)(), n, np.random.default_rng(n))
     canon = canonical_cdr(full, serialize_message(msg))
     assert canon == serialize_canonical(msg, full)
+    assert serializer(full)(msg) == canon          # the fast path writes the same bytes
     store = typestore()
     decoded = store.deserialize_cdr(canon, full)
     assert bytes(store.serialize_cdr(decoded, full)) == canon
