@@ -1,0 +1,262 @@
+"""Campaign files: the scenario, the campaign seed, the dispersions, the bags to keep.
+
+Format (YAML; a plain scenario file is also accepted: no dispersions, only seeds vary)::
+
+    name: nominal_mc
+    scenario: ../scenarios/nominal.yaml   # relative to the campaign file
+    seed: 2026                            # campaign seed
+    runs: 100                             # default of --runs
+    keep_bags: [0, 7]                     # runs whose bags are kept (failed runs' always are)
+    set:                                  # fixed overrides applied before the dispersions
+      modules.gnc.params.divert.enabled: false
+    dispersions:                          # parameter path -> distribution (dispersions.py)
+      vehicle.dry_mass_kg: {dist: normal, std: 30.0}
+      modules.dke.params.dispersion.dv_L_mps: {dist: normal, mean: 0.0, std: [0.5, 0.5, 0.3]}
+
+Parameter paths are dotted keys of the scenario mapping (``vehicle.<field>``,
+``modules.<name>.params.<...>``, ``site.lat_deg``, ``t_max_s``). A path must exist in the
+schema: the Vehicle dataclass, or the params dataclass of the module's class (the four
+atlas packages), or, for other module classes, the scenario file itself; anything else
+is refused before a run starts, with an error naming the path.
+
+Seeds: run k's seed and its dispersion streams come from
+``numpy.random.SeedSequence(campaign_seed, spawn_key=(k, ...))``: they do not depend on
+the number of runs, and each parameter has its own stream (keyed by a CRC of its path),
+so adding a dispersion leaves the other draws unchanged.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import os
+import typing
+import zlib
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from atlas_sim.config import ConfigError
+from atlas_sim.montecarlo.dispersions import check_spec, sample
+from atlas_sim.scenario import DEFAULT_CLASSES, parse
+
+CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set"}
+
+#: module class -> its params dataclass (the schema of modules.<name>.params)
+PARAMS_CLASSES = {
+    DEFAULT_CLASSES["dke"]: "atlas_dke.params:DkeParams",
+    DEFAULT_CLASSES["sen"]: "atlas_sen.params:Params",
+    DEFAULT_CLASSES["gnc"]: "atlas_gnc.params:Params",
+    DEFAULT_CLASSES["act"]: "atlas_act.params:Params",
+}
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str
+    scenario_path: str
+    scenario_raw: Mapping[str, Any]
+    seed: int
+    runs: int
+    keep_bags: tuple[int, ...] = ()
+    dispersions: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    path: str = ""
+
+
+def _read_yaml(path: str) -> Mapping:
+    if not os.path.exists(path):
+        raise ConfigError(f"file not found: {path}")
+    with open(path) as fh:
+        try:
+            raw = yaml.safe_load(fh)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{path}: expected a YAML mapping")
+    return raw
+
+
+def load_campaign(path: str) -> Campaign:
+    """Load a campaign file, or wrap a plain scenario file as a campaign without dispersions.
+
+    Every dispersion path and spec is checked (``check_paths``) before returning.
+    """
+    raw = _read_yaml(path)
+    if "scenario" not in raw or "modules" in raw:      # a plain scenario
+        parse(raw, path)
+        return Campaign(name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
+                        scenario_path=os.path.abspath(path), scenario_raw=raw, seed=int(raw.get("seed", 1)),
+                        runs=10, path=os.path.abspath(path))
+    for k in raw:
+        if k not in CAMPAIGN_KEYS:
+            raise ConfigError(f"campaign.{k}: unknown key (known: {', '.join(sorted(CAMPAIGN_KEYS))})")
+    scen_path = raw["scenario"]
+    if not isinstance(scen_path, str):
+        raise ConfigError("campaign.scenario: expected a path to a scenario file")
+    if not os.path.isabs(scen_path):
+        cand = os.path.join(os.path.dirname(os.path.abspath(path)), scen_path)
+        scen_path = cand if os.path.exists(cand) else os.path.abspath(scen_path)
+    scen_raw = _read_yaml(scen_path)
+    seed = raw.get("seed", 1)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"campaign.seed: expected a non-negative integer, got {seed!r}")
+    runs = raw.get("runs", 10)
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise ConfigError(f"campaign.runs: expected a positive integer, got {runs!r}")
+    keep = raw.get("keep_bags") or []
+    if not isinstance(keep, list) or not all(isinstance(k, int) and not isinstance(k, bool) for k in keep):
+        raise ConfigError("campaign.keep_bags: expected a list of run indices")
+    disp = raw.get("dispersions") or {}
+    fixed = raw.get("set") or {}
+    for key, val in (("dispersions", disp), ("set", fixed)):
+        if not isinstance(val, Mapping):
+            raise ConfigError(f"campaign.{key}: expected a mapping of parameter path -> value")
+    camp = Campaign(name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
+                    scenario_path=os.path.abspath(scen_path), scenario_raw=scen_raw, seed=seed, runs=runs,
+                    keep_bags=tuple(keep), dispersions=dict(disp), fixed=dict(fixed), path=os.path.abspath(path))
+    check_paths(camp)
+    return camp
+
+
+# ------------------------------------------------------------------ parameter paths
+def _import(spec: str):
+    mod, _, name = spec.partition(":")
+    return getattr(__import__(mod, fromlist=[name]), name)
+
+
+def _schema_default(cls, parts: list[str], path: str):
+    """Default of the field at ``parts`` inside dataclass ``cls``; ConfigError if no such field."""
+    obj = cls
+    for i, p in enumerate(parts):
+        if not (isinstance(obj, type) and dataclasses.is_dataclass(obj)):
+            raise ConfigError(f"{path}: no parameter {'.'.join(parts[i:])!r} below {'.'.join(parts[:i])!r} "
+                              f"(it is not a group of parameters)")
+        fields = {f.name: f for f in dataclasses.fields(obj)}
+        if p not in fields:
+            raise ConfigError(f"{path}: unknown parameter {p!r} (known at this level: {', '.join(sorted(fields))})")
+        f = fields[p]
+        hint = typing.get_type_hints(obj)[p]
+        if i == len(parts) - 1:
+            if f.default is not dataclasses.MISSING:
+                return f.default
+            if f.default_factory is not dataclasses.MISSING:
+                v = f.default_factory()
+                return dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
+            return None
+        obj = hint
+    return None
+
+
+def _get(mapping: Mapping, parts: list[str]):
+    cur = mapping
+    for p in parts:
+        if not isinstance(cur, Mapping) or p not in cur:
+            return KeyError
+        cur = cur[p]
+    return cur
+
+
+def nominal_value(scen_raw: Mapping, path: str):
+    """The value of ``path`` in the scenario, else its schema default; ConfigError if the
+    path names no parameter."""
+    parts = path.split(".")
+    if not parts or not all(parts):
+        raise ConfigError(f"{path}: not a dotted parameter path")
+    val = _get(scen_raw, parts)
+    head = parts[0]
+    if head == "vehicle":
+        from atlas_sim.vehicle import Vehicle
+        default = _schema_default(Vehicle, parts[1:], path) if len(parts) > 1 else None
+        return default if val is KeyError else val
+    if head == "modules":
+        mods = scen_raw.get("modules") or {}
+        if len(parts) < 2 or parts[1] not in mods:
+            raise ConfigError(f"{path}: the scenario has no module {parts[1] if len(parts) > 1 else ''!r} "
+                              f"(modules: {', '.join(mods)})")
+        mraw = mods[parts[1]] or {}
+        if len(parts) >= 4 and parts[2] == "params":
+            role = mraw.get("role", parts[1])
+            cls = mraw.get("class", DEFAULT_CLASSES.get(role, ""))
+            if cls in PARAMS_CLASSES:
+                default = _schema_default(_import(PARAMS_CLASSES[cls]), parts[3:], path)
+                return default if val is KeyError else val
+        if val is KeyError:
+            raise ConfigError(f"{path}: not in the scenario, and module {parts[1]!r} "
+                              f"(class {mraw.get('class', '?')}) has no known params schema to check it against")
+        return val
+    if val is KeyError:
+        raise ConfigError(f"{path}: no such entry in the scenario")
+    return val
+
+
+def set_path(raw: dict, path: str, value) -> None:
+    """Set ``path`` in the (mutable, deep-copied) scenario mapping, creating groups."""
+    parts = path.split(".")
+    cur = raw
+    for p in parts[:-1]:
+        nxt = cur.get(p)
+        if not isinstance(nxt, dict):
+            nxt = {} if nxt is None else dict(nxt) if isinstance(nxt, Mapping) else None
+            if nxt is None:
+                raise ConfigError(f"{path}: {p!r} is not a group of parameters")
+            cur[p] = nxt
+        cur = nxt
+    cur[parts[-1]] = value
+
+
+def check_paths(camp: Campaign) -> None:
+    """Refuse (ConfigError) any dispersion or fixed path that is not a parameter, any bad spec,
+    and a dispersed scenario that does not validate (run 0 is built and validated)."""
+    for path in list(camp.fixed) + list(camp.dispersions):
+        nominal_value(camp.scenario_raw, path)
+    for path, spec in camp.dispersions.items():
+        check_spec(spec, path)
+    validate_run(camp, 0)
+
+
+# ------------------------------------------------------------------ seeds and runs
+def run_seed(campaign_seed: int, k: int) -> int:
+    """Seed of run k (a non-negative 31-bit integer), from SeedSequence(campaign_seed, (k, 1))."""
+    ss = np.random.SeedSequence(int(campaign_seed), spawn_key=(int(k), 1))
+    return int(ss.generate_state(1, np.uint32)[0] & 0x7FFFFFFF)
+
+
+def param_rng(campaign_seed: int, k: int, path: str) -> np.random.Generator:
+    """The stream of run k for the dispersion of ``path``."""
+    ss = np.random.SeedSequence(int(campaign_seed), spawn_key=(int(k), 0, zlib.crc32(path.encode())))
+    return np.random.Generator(np.random.PCG64(ss))
+
+
+def dispersed_values(camp: Campaign, k: int) -> dict[str, Any]:
+    """Parameter path -> the value run k uses (the campaign's dispersions, drawn)."""
+    base = copy.deepcopy(dict(camp.scenario_raw))
+    for path, v in camp.fixed.items():
+        set_path(base, path, v)
+    return {path: sample(spec, nominal_value(base, path), param_rng(camp.seed, k, path), path)
+            for path, spec in camp.dispersions.items()}
+
+
+def run_mapping(camp: Campaign, k: int) -> tuple[dict, int, dict]:
+    """(scenario mapping of run k, its seed, its dispersed values)."""
+    raw = copy.deepcopy(dict(camp.scenario_raw))
+    for path, v in camp.fixed.items():
+        set_path(raw, path, v)
+    values = dispersed_values(camp, k)
+    for path, v in values.items():
+        set_path(raw, path, v)
+    seed = run_seed(camp.seed, k)
+    raw["seed"] = seed
+    return raw, seed, values
+
+
+def validate_run(camp: Campaign, k: int):
+    """The validated Scenario of run k, with the module params built against their schema."""
+    from atlas_sim.config import build
+    raw, seed, _ = run_mapping(camp, k)
+    scen = parse(raw, camp.scenario_path)
+    for m in scen.modules:
+        if m.cls in PARAMS_CLASSES:
+            build(_import(PARAMS_CLASSES[m.cls]), m.params, f"modules.{m.name}.params")
+    return scen
