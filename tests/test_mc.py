@@ -1,0 +1,232 @@
+"""Monte Carlo: dispersion sampling, campaign files, seeds, intervals, and small campaigns.
+
+The campaign tests run 3-4 short runs (tests/scenarios/falling.yaml, scenarios/terminal.yaml)
+on a LocalCluster of 2 workers; the killed-worker tests live in test_mc_kill.py.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from atlas_sim.config import ConfigError
+from atlas_sim.frames import qconj, qmul, quat_from_rotvec, rotvec_from_quat
+from atlas_sim.montecarlo import campaign as C
+from atlas_sim.montecarlo.dispersions import sample
+from atlas_sim.montecarlo.stats import clopper_pearson_interval, sigma_ellipse, wilson_interval
+from tests.helpers import ROOT, atlas
+
+TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
+FALLING = os.path.join(ROOT, "tests", "scenarios", "falling.yaml")
+N = 4000
+
+
+def _draws(spec, nominal, n=N):
+    return np.array([sample(spec, nominal, np.random.default_rng(1000 + i)) for i in range(n)], dtype=float)
+
+
+# ------------------------------------------------------------------ distributions
+def test_normal_mean_and_std_within_sampling_bounds():
+    # GIVEN N draws of N(10, 2); THEN mean within 4 standard errors, std within 4 of its s.e.
+    x = _draws({"dist": "normal", "mean": 10.0, "std": 2.0}, 0.0)
+    assert abs(x.mean() - 10.0) < 4 * 2.0 / math.sqrt(N)
+    assert abs(x.std() - 2.0) < 4 * 2.0 / math.sqrt(2 * N)
+
+
+def test_normal_mean_defaults_to_nominal_per_axis():
+    x = _draws({"dist": "normal", "std": [1.0, 0.0, 3.0]}, [5.0, -1.0, 0.0])
+    assert x.shape == (N, 3)
+    np.testing.assert_allclose(x.mean(axis=0), [5.0, -1.0, 0.0], atol=4 * 3.0 / math.sqrt(N))
+    np.testing.assert_allclose(x.std(axis=0), [1.0, 0.0, 3.0], rtol=0.06, atol=1e-12)
+
+
+def test_relative_std_is_a_fraction_of_the_nominal():
+    x = _draws({"dist": "normal", "std": 0.01, "relative": True}, 6000.0)
+    assert abs(x.std() - 60.0) < 4 * 60.0 / math.sqrt(2 * N)
+
+
+def test_uniform_bounds_and_moments():
+    x = _draws({"dist": "uniform", "low": 2.0, "high": 5.0}, 0.0)
+    assert x.min() >= 2.0 and x.max() <= 5.0
+    assert abs(x.mean() - 3.5) < 4 * (3.0 / math.sqrt(12)) / math.sqrt(N)
+    h = _draws({"dist": "uniform", "half_width": [1.0, 2.0]}, [10.0, 0.0])
+    assert (np.abs(h - [10.0, 0.0]) <= [1.0, 2.0]).all()
+
+
+def test_truncated_normal_never_outside():
+    spec = {"dist": "truncnormal", "mean": 0.0, "std": 1.0, "low": -0.5, "high": 2.0}
+    x = _draws(spec, 0.0)
+    assert x.min() >= -0.5 and x.max() <= 2.0
+    # mean of N(0,1) truncated to [-0.5, 2]: (phi(a) - phi(b)) / (Phi(b) - Phi(a))
+    from scipy.stats import truncnorm
+    assert abs(x.mean() - truncnorm.mean(-0.5, 2.0)) < 4 * truncnorm.std(-0.5, 2.0) / math.sqrt(N)
+    k = _draws({"dist": "truncnormal", "std": 0.1, "sigma_limit": 2.0}, [1.0, 2.0])
+    assert (np.abs(k - [1.0, 2.0]) <= 0.2 + 1e-12).all()
+
+
+def test_attitude_dispersion_composes_a_small_rotation():
+    # GIVEN a nominal rotation of 90 deg about y; WHEN dispersed by 0.5 deg per axis
+    # THEN q_nom^-1 (x) q_result is a small rotation with per-axis std 0.5 deg, capped at max_deg
+    nom = [0.0, 90.0, 0.0]
+    spec = {"dist": "attitude", "sigma_deg": 0.5, "max_deg": 2.0}
+    q_nom = quat_from_rotvec(np.radians(nom))
+    deltas = []
+    for i in range(2000):
+        v = sample(spec, nom, np.random.default_rng(i))
+        dq = qmul(qconj(q_nom), quat_from_rotvec(np.radians(v)))
+        deltas.append(np.degrees(rotvec_from_quat(dq)))
+    d = np.array(deltas)
+    assert np.linalg.norm(d, axis=1).max() <= 2.0 + 1e-9
+    np.testing.assert_allclose(d.std(axis=0), 0.5, rtol=0.08)
+    np.testing.assert_allclose(d.mean(axis=0), 0.0, atol=0.05)
+
+
+def test_choice_frequencies():
+    x = [sample({"dist": "choice", "values": ["a", "b"], "p": [0.25, 0.75]}, None, np.random.default_rng(i))
+         for i in range(N)]
+    assert abs(x.count("a") / N - 0.25) < 4 * math.sqrt(0.25 * 0.75 / N)
+
+
+@pytest.mark.parametrize("spec, msg", [({"dist": "gamma"}, "unknown distribution"),
+                                       ({"dist": "normal"}, "std: required"),
+                                       ({"dist": "normal", "std": [1.0, 2.0]}, "2 values"),
+                                       ({"dist": "uniform", "low": 1.0}, "low and high"),
+                                       ({"dist": "normal", "std": 1.0, "sigma": 2}, "sigma: unknown key")])
+def test_bad_specs_refused(spec, msg):
+    with pytest.raises(ConfigError, match=msg):
+        sample(spec, [0.0, 0.0, 0.0], np.random.default_rng(0), "p")
+
+
+# ------------------------------------------------------------------ campaign files, paths, seeds
+def _campaign(tmp_path, dispersions, scenario=TERMINAL, **extra):
+    doc = {"name": "t", "scenario": scenario, "seed": 5, "runs": 3, "dispersions": dispersions, **extra}
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    return str(p)
+
+
+@pytest.mark.parametrize("path", ["modules.dke.params.slosh.damping", "vehicle.dry_mass", "modules.xyz.params.a",
+                                  "modules.dke.params.slosh.damping_ratio.x", "nosuchkey"])
+def test_bad_path_refused_naming_it(tmp_path, path):
+    with pytest.raises(ConfigError) as ei:
+        C.load_campaign(_campaign(tmp_path, {path: {"dist": "normal", "std": 1.0}}))
+    assert path in str(ei.value)
+
+
+def test_bad_path_refused_by_the_cli_before_any_run(tmp_path):
+    out = tmp_path / "out"
+    r = atlas("mc", _campaign(tmp_path, {"vehicle.dry_mas_kg": {"dist": "normal", "std": 1.0}}),
+              "--runs", "2", "--out", str(out), timeout=120)
+    assert r.returncode == 2
+    assert "vehicle.dry_mas_kg" in r.stderr
+    assert not (out / "runs").exists()
+
+
+def test_schema_paths_absent_from_the_scenario_are_accepted(tmp_path):
+    camp = C.load_campaign(_campaign(tmp_path, {"modules.sen.params.imu.gyro_bias_deg_ph": {"dist": "normal", "std": 0.1},
+                                                "vehicle.rcs_isp_s": {"dist": "normal", "std": 1.0}}))
+    raw, seed, values = C.run_mapping(camp, 2)
+    assert raw["modules"]["sen"]["params"]["imu"]["gyro_bias_deg_ph"] == values["modules.sen.params.imu.gyro_bias_deg_ph"]
+    assert raw["seed"] == seed == C.run_seed(5, 2)
+    assert abs(values["vehicle.rcs_isp_s"] - 220.0) < 10.0      # around the Vehicle default
+
+
+def test_dispersed_value_of_the_wrong_type_refused(tmp_path):
+    with pytest.raises(ConfigError, match="enabled"):
+        C.load_campaign(_campaign(tmp_path, {"modules.dke.params.slosh.enabled": {"dist": "choice", "values": [3]}}))
+
+
+def test_seeds_stable_independent_and_per_parameter(tmp_path):
+    a = C.load_campaign(_campaign(tmp_path, {"vehicle.dry_mass_kg": {"dist": "normal", "std": 10.0}}))
+    seeds = [C.run_seed(a.seed, k) for k in range(50)]
+    assert len(set(seeds)) == 50 and all(0 <= s < 2 ** 31 for s in seeds)
+    assert C.run_seed(a.seed, 7) == C.run_seed(a.seed, 7) != C.run_seed(a.seed + 1, 7)
+    v1 = C.dispersed_values(a, 3)
+    b = C.load_campaign(_campaign(tmp_path, {"vehicle.dry_mass_kg": {"dist": "normal", "std": 10.0},
+                                             "vehicle.engine_isp_s": {"dist": "normal", "std": 1.0}}))
+    assert C.dispersed_values(b, 3)["vehicle.dry_mass_kg"] == v1["vehicle.dry_mass_kg"]
+
+
+def test_plain_scenario_is_a_campaign_without_dispersions():
+    camp = C.load_campaign(FALLING)
+    assert camp.dispersions == {} and camp.seed == 7
+    raw, seed, values = C.run_mapping(camp, 0)
+    assert values == {} and raw["seed"] == seed
+
+
+def test_shipped_campaign_files_load():
+    for name in ("nominal_mc", "divert_mc", "terminal_mc"):
+        camp = C.load_campaign(os.path.join(ROOT, "campaigns", f"{name}.yaml"))
+        assert camp.dispersions and camp.runs >= 1
+
+
+# ------------------------------------------------------------------ statistics
+def test_confidence_intervals_against_known_values():
+    # Wilson (1927) and Clopper-Pearson for 8 successes in 10 (textbook values)
+    np.testing.assert_allclose(wilson_interval(8, 10), (0.4902, 0.9433), atol=1e-4)
+    np.testing.assert_allclose(clopper_pearson_interval(8, 10), (0.4439, 0.9748), atol=1e-4)
+    # all successes: CP lower bound is (alpha/2)^(1/n); none: Wilson upper is z^2 / (n + z^2)
+    assert clopper_pearson_interval(10, 10) == pytest.approx((0.025 ** 0.1, 1.0))
+    z2 = 1.959963984540054 ** 2
+    assert wilson_interval(0, 10)[1] == pytest.approx(z2 / (10 + z2))
+
+
+def test_sigma_ellipse_axes():
+    rng = np.random.default_rng(0)
+    xy = rng.standard_normal((20000, 2)) * [3.0, 1.0]
+    e = sigma_ellipse(xy, 2.0)
+    assert np.abs(e[:, 0]).max() == pytest.approx(6.0, rel=0.03)
+    assert np.abs(e[:, 1]).max() == pytest.approx(2.0, rel=0.03)
+
+
+# ------------------------------------------------------------------ small campaigns
+def test_campaign_table_summary_plots_retention_and_rerun(tmp_path):
+    from atlas_sim.mc import rerun, run_campaign
+    # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
+    camp = C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
+    out = str(tmp_path / "mc")
+    s = run_campaign(camp, 3, out, workers=2, progress=False)
+    import pandas as pd
+    df = pd.read_parquet(os.path.join(out, "campaign.parquet"))
+    for col in ("run", "seed", "status", "outcome", "success", "failure_reason", "td_v_vertical_mps",
+                "td_v_horizontal_mps", "td_tilt_deg", "td_miss_m", "td_x_m", "td_y_m", "propellant_used_kg",
+                "nav_position_m", "nav_velocity_mps", "nav_attitude_deg", "digest",
+                "d:vehicle.dry_mass_kg", "d:modules.dke.params.dispersion.dr_L_m[2]"):
+        assert col in df.columns, col
+    assert list(df["run"]) == [0, 1, 2]
+    assert list(df["seed"]) == [C.run_seed(camp.seed, k) for k in range(3)]
+    assert s["runs"] == 3 and 0.0 <= s["success_ci95_wilson"][0] <= s["success_rate"] <= s["success_ci95_wilson"][1]
+    assert "td_miss_m" in s["percentiles"]
+    for name in ("landing_dispersion", "touchdown_velocity", "propellant"):
+        assert os.path.getsize(os.path.join(out, f"{name}.png")) > 1000
+    # THEN every run's summary is kept; bags only for run 1 (named) and for failed runs
+    for k in range(3):
+        rd = os.path.join(out, "runs", f"run_{k:05d}")
+        assert os.path.exists(os.path.join(rd, "summary.json"))
+        assert os.path.isdir(os.path.join(rd, "bag")) == (k == 1 or not bool(df["success"][k]))
+    # AND --rerun 2 reproduces run 2's digest
+    res = rerun(camp, 2, out)
+    assert res["digest"] == df["digest"][2] and res["matches"] is True
+
+
+def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
+    from atlas_sim.mc import run_campaign
+    # GIVEN a falling scenario whose DKE raises at 1 s, dispersed in its start height (raw path)
+    with open(FALLING) as fh:
+        raw = yaml.safe_load(fh)
+    raw["modules"]["dke"]["params"]["fail_at_s"] = 1.0
+    scen = tmp_path / "failing.yaml"
+    scen.write_text(yaml.safe_dump(raw))
+    camp = C.load_campaign(_campaign(tmp_path, {"modules.dke.params.h0_m": {"dist": "uniform", "low": 40.0, "high": 60.0}},
+                                     scenario=str(scen)))
+    out = str(tmp_path / "mc")
+    s = run_campaign(camp, 3, out, workers=2, progress=False)
+    import pandas as pd
+    df = pd.read_csv(os.path.join(out, "campaign.csv"), keep_default_na=False)
+    assert s["successes"] == 0 and list(df["outcome"]) == ["aborted"] * 3
+    assert all("injected failure" in r for r in df["failure_reason"])
+    assert all(os.path.isdir(b) for b in df["bag"])
+    assert ((df["d:modules.dke.params.h0_m"] >= 40.0) & (df["d:modules.dke.params.h0_m"] <= 60.0)).all()
