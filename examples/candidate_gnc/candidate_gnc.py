@@ -76,6 +76,7 @@ RCS_THRUST_N = 220.0
 RCS_RADIUS_M = 2.0
 INERTIA_B_KGM2 = np.array([9500.0, 7500.0, 7500.0])  # about the CoM, principal (estimate)
 LEG_HEIGHT_M = 1.5               # body origin above the terrain when standing [m]
+R_MOON_M = 1737.4e3              # mean lunar radius [m]
 
 
 # ---------------------------------------------------------------------------- quaternions
@@ -207,6 +208,7 @@ class CandidateCore:
     def __init__(self, scen: dict, module: str):
         site = scen.get("site") or {}
         self.lat, self.lon = float(site.get("lat_deg", 0.0)), float(site.get("lon_deg", 0.0))
+        self.site_h = float(site.get("height_m", 0.0))
         params = ((scen.get("modules") or {}).get(module) or {}).get("params") or {}
         init = params.get("init") or {}
         veh = scen.get("vehicle") or {}
@@ -234,6 +236,17 @@ class CandidateCore:
     # -- navigation ------------------------------------------------------------------
     def C_LB(self, t_s):
         return C_IL(self.lat, self.lon, t_s).T @ dcm(self.q_IB)
+
+    def position_L(self):
+        """Estimated position relative to the site, in L [m] (height from the altimeter filter)."""
+        return np.array([self.r_L[0], self.r_L[1], self.h])
+
+    def inertial(self, t_s):
+        """Estimated position and inertial velocity in I [m, m/s]."""
+        C = C_IL(self.lat, self.lon, t_s)
+        r_I = C @ (np.array([0.0, 0.0, R_MOON_M + self.site_h]) + self.position_L())
+        v_I = C @ self.v_L + np.cross([0.0, 0.0, OMEGA_MOON_RADPS], r_I)
+        return r_I, v_I
 
     def _imu(self, m):
         dt = float(m.dt_s)
@@ -476,9 +489,11 @@ class CandidateNode:
             msg = RcsCommand(cycle_s=c.cycle_s, on_time_s=c.rcs_command().tolist())
         elif topic == T_TEL:
             q_LB = quat_of_dcm(c.C_LB(t_ns * 1e-9))
+            r_I, v_I = c.inertial(t_ns * 1e-9)
             msg = GncTelemetry(mode=c.mode, mode_name={3: "approach", 4: "terminal"}.get(c.mode, "?"),
-                               engines_active=sum(c.engines), r_bl_l_est_m=[float(c.r_L[0]), float(c.r_L[1]), c.h],
+                               engines_active=sum(c.engines), r_bl_l_est_m=c.position_L().tolist(),
                                v_bl_l_est_mps=c.v_L.tolist(), q_lb_est=q_LB.tolist(), q_ib_est=c.q_IB.tolist(),
+                               r_bi_i_est_m=r_I.tolist(), v_bi_i_est_mps=v_I.tolist(),
                                mass_est_kg=c.mass, v_ref_l_mps=c.v_ref.tolist(),
                                thrust_ff_b_n=[c.thrust_N, 0.0, 0.0], torque_ff_b_nm=c.torque_B.tolist())
         else:
