@@ -117,7 +117,8 @@ def actuators(bag: dict, path: str, segments=()) -> str | None:
         axs[1].plot(_t(rcs), np.nansum(rcs["on_time_s"], axis=1), lw=0.6, alpha=0.6, label="commanded (GNC)")
     axs[1].set_ylabel("RCS on-time per cycle,\nall thrusters [s]")
     axs[1].set_xlabel("sim time [s]")
-    axs[1].legend(fontsize=8)
+    if axs[1].get_legend_handles_labels()[0]:
+        axs[1].legend(fontsize=8)
     for ax in axs:
         ax.grid(True, alpha=0.3)
     axs[0].set_title("Main engines and RCS activity")
