@@ -26,8 +26,9 @@ How
 
 Exit status
     0 nothing diverged; 1 an output diverged (topic, sim time, field, both values are
-    printed); 2 usage or bag error; 3 the replayed node failed (could not be built,
-    raised, died, missed the watchdog, failed the handshake).
+    printed); 2 usage or bag error (including a module class that cannot be built from
+    the bag's scenario and the --set changes); 3 the replayed node failed while running
+    (raised, died, missed the watchdog, failed the handshake).
 
 Limitations
     Open loop: the node's outputs never reach the other modules. A run that was cut
@@ -306,8 +307,8 @@ class InProcessRunner:
         from atlas_sim.runtime import ModuleHost, build_module
         try:
             module = build_module(scen, plan, name)
-        except ModuleError as exc:
-            raise NodeFailed(str(exc)) from exc
+        except ModuleError as exc:   # the bag's scenario (or a --set) does not make a module: usage
+            raise ReplayError(str(exc)) from exc
         self.capture = _Capture(module)
         self.host = ModuleHost(name, self.capture, plan.inputs[name], plan.outputs[name])
         self.types = {tp: plan.links[tp].type for tp in plan.outputs[name]}

@@ -161,3 +161,10 @@ def test_a_command_that_dies_is_a_node_failure(falling_composed, tmp_path):
               "python -c 'raise SystemExit(4)'", "--handshake-timeout", "20", timeout=CLI_TIMEOUT)
     assert r.returncode == 3, r.stdout + r.stderr
     assert "died" in r.stderr and "exit status 4" in r.stderr
+
+
+def test_a_parameter_the_module_refuses_is_a_usage_error(terminal_composed):
+    r = atlas("replay", str(terminal_composed), "--node", "gnc", "--set", "modules.gnc.params.nosuch=1",
+              timeout=CLI_TIMEOUT)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "modules.gnc.params.nosuch" in r.stderr
