@@ -11,7 +11,9 @@ Assumptions
     Fixed-size array fields become (n, k) arrays; variable-length ones are padded with
     NaN to the longest message.
 Limitations
-    Decoding is per message (rosbags), the dominant cost (~20-40 us a message).
+    Messages are decoded in bulk (cdrbulk: numpy views at the field offsets of each
+    distinct layout); a type it cannot handle is parsed per message with rosbags
+    (~20-40 us a message), and a message without a header gets stamp 0.
 """
 from __future__ import annotations
 
@@ -67,6 +69,22 @@ def _column(values: list, name: str) -> np.ndarray:
     return out
 
 
+def _parse_each(reader, msgtype: str, data: list[bytes], fields: tuple[str, ...]) -> dict:
+    """Columns by deserializing every message (rosbags), the general path."""
+    c: dict[str, list] = {"t_ns": []}
+    for raw in data:
+        msg = reader.deserialize(raw, msgtype)
+        hdr = getattr(msg, "header", None)
+        c["t_ns"].append(int(hdr.stamp.sec) * 1_000_000_000 + int(hdr.stamp.nanosec) if hdr is not None else 0)
+        for f in fields:
+            if hasattr(msg, f):
+                c.setdefault(f, []).append(getattr(msg, f))
+    out = {"t_ns": np.asarray(c.pop("t_ns"), dtype=np.int64)}
+    for f, vals in c.items():
+        out[f] = _column(vals, f)
+    return out
+
+
 def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> dict:
     """Read ``topics`` (default TOPIC_FIELDS) and the events of a bag.
 
@@ -90,32 +108,31 @@ def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> 
 
     topics = TOPIC_FIELDS if topics is None else topics
     result = {"topics": {}, "events": [], "counts": {}, "metadata": bag_metadata(bag_dir)}
+    from atlas_sim.analysis.cdrbulk import decode
+
     with AnyReader([Path(bag_dir)]) as reader:
         result["counts"] = {c.topic: c.msgcount for c in reader.connections}
         conns = [c for c in reader.connections if c.topic in topics or c.topic == EVENTS_TOPIC]
-        cols: dict[str, dict[str, list]] = {}
-        for conn, t_bag, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            hdr = getattr(msg, "header", None)
-            t_ns = int(hdr.stamp.sec) * 1_000_000_000 + int(hdr.stamp.nanosec) if hdr is not None else int(t_bag)
+        raws: dict[str, list[bytes]] = {}
+        types: dict[str, str] = {}
+        for conn, _t_bag, raw in reader.messages(connections=conns):
             if conn.topic == EVENTS_TOPIC:
+                msg = reader.deserialize(raw, conn.msgtype)
+                hdr = msg.header
                 try:
                     detail = json.loads(msg.detail_json or "{}")
                 except ValueError:
                     detail = {"raw": msg.detail_json}
-                result["events"].append({"t_s": t_ns / 1e9, "source": msg.source, "kind": msg.kind,
-                                         "detail": detail})
+                result["events"].append({"t_s": (hdr.stamp.sec * 1_000_000_000 + hdr.stamp.nanosec) / 1e9,
+                                         "source": msg.source, "kind": msg.kind, "detail": detail})
                 continue
-            c = cols.setdefault(conn.topic, {"t_ns": []})
-            c["t_ns"].append(t_ns)
-            for f in topics[conn.topic]:
-                if hasattr(msg, f):
-                    c.setdefault(f, []).append(getattr(msg, f))
-        for topic, c in cols.items():
-            out = {"t_ns": np.asarray(c.pop("t_ns"), dtype=np.int64)}
-            for f, vals in c.items():
-                out[f] = _column(vals, f)
-            result["topics"][topic] = out
+            raws.setdefault(conn.topic, []).append(raw)
+            types[conn.topic] = conn.msgtype
+        for topic, data in raws.items():
+            cols = decode(reader.typestore, types[topic], data, topics[topic])
+            if cols is None:       # a layout the bulk decoder does not handle: parse every message
+                cols = _parse_each(reader, types[topic], data, topics[topic])
+            result["topics"][topic] = cols
     result["events"].sort(key=lambda e: e["t_s"])
     return result
 

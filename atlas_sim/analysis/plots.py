@@ -20,7 +20,8 @@ DPI = 80
 
 
 def _save(fig, path: str) -> str:
-    fig.tight_layout()
+    # fixed margins: tight_layout costs ~0.3 s a figure (it draws every figure twice)
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.1, top=0.9, hspace=0.25, wspace=0.3)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
