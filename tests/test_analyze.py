@@ -138,3 +138,29 @@ def test_nav_errors_at_equal_stamps():
     st = M.nav_error_stats(ne)
     assert st["all"]["position_m"]["rms"] == pytest.approx(math.sqrt(3))
     assert st["x"]["position_m"]["n"] == 2 and st["all"]["position_m"]["inside_3sigma_frac"] == 1.0
+
+
+def test_bulk_decoding_equals_per_message_parsing(terminal_run):
+    # independent truth: rosbags' own deserializer, message by message
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+
+    from atlas_sim.analysis import bagread, cdrbulk
+    bag = os.path.join(terminal_run, "bag")
+    with AnyReader([Path(bag)]) as reader:
+        for conn in reader.connections:
+            if conn.topic not in bagread.TOPIC_FIELDS:
+                continue
+            raws = [raw for _, _, raw in reader.messages(connections=[conn])]
+            fields = bagread.TOPIC_FIELDS[conn.topic]
+            bulk = cdrbulk.decode(reader.typestore, conn.msgtype, raws, fields)
+            each = bagread._parse_each(reader, conn.msgtype, raws, fields)
+            assert bulk is not None, conn.topic
+            assert set(bulk) == set(each), conn.topic
+            for f in each:
+                a, b = bulk[f], each[f]
+                if b.dtype == object:
+                    assert (a == b).all(), (conn.topic, f)
+                else:
+                    np.testing.assert_array_equal(np.asarray(a, float), np.asarray(b, float), err_msg=f"{conn.topic} {f}")

@@ -230,3 +230,29 @@ def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
     assert all("injected failure" in r for r in df["failure_reason"])
     assert all(os.path.isdir(b) for b in df["bag"])
     assert ((df["d:modules.dke.params.h0_m"] >= 40.0) & (df["d:modules.dke.params.h0_m"] <= 60.0)).all()
+
+
+def test_campaign_on_an_existing_scheduler(tmp_path):
+    # GIVEN a Dask scheduler started elsewhere (here: a LocalCluster of this test), WHEN the
+    # campaign is given its address, THEN the runs go there and the table is complete
+    from distributed import LocalCluster
+
+    from atlas_sim.mc import run_campaign
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        s = run_campaign(C.load_campaign(FALLING), 2, str(tmp_path / "mc"), scheduler=cluster.scheduler_address,
+                         progress=False)
+    assert s["runs"] == 2 and s["scheduler"] == cluster.scheduler_address
+    assert s["outcomes"] and sum(s["outcomes"].values()) == 2
+
+
+def test_progress_bar_shows_the_time_left():
+    import io
+
+    from atlas_sim.montecarlo.runner import ProgressBar
+    buf = io.StringIO()
+    bar = ProgressBar(4, stream=buf, width=8)
+    bar.t0 -= 10.0                      # 10 s elapsed after the first run ...
+    bar.update(failed=True)
+    line = buf.getvalue()
+    assert "1/4 runs" in line and "1 failed" in line and "[##......]" in line
+    assert "ETA 00:00:30" in line       # ... so 3 runs left take 30 s
