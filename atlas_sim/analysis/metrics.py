@@ -307,8 +307,23 @@ def summary_figures(bag: dict, summary: dict | None) -> dict:
     return out
 
 
-def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None = None) -> dict:
-    """Every figure of metrics.json, from a read bag (bagread.read_bag)."""
+def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None = None) -> tuple[dict, dict | None]:
+    """Every figure of metrics.json, from a read bag (bagread.read_bag).
+
+    Parameters
+    ----------
+    bag : dict
+        ``bagread.read_bag`` result.
+    timing : dict, optional
+        RUN_DIR/timing.json (per-module compute time per step).
+    summary : dict, optional
+        RUN_DIR/summary.json; without it the summary figures are rebuilt from the bag.
+
+    Returns
+    -------
+    (dict, dict or None)
+        The metrics, and the navigation errors (``nav_errors``) for the plots.
+    """
     T = bag["topics"]
     truth, tel = T.get("/atlas/dke/truth"), T.get("/atlas/gnc/telemetry")
     segments = phase_segments(tel["t_ns"], tel["mode_name"]) if tel and "mode_name" in tel else []

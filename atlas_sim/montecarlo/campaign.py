@@ -54,6 +54,9 @@ PARAMS_CLASSES = {
 
 @dataclass(frozen=True)
 class Campaign:
+    """A loaded campaign: the scenario mapping, the campaign seed, the dispersions
+    (path -> spec), the fixed overrides (``set:``) and the runs whose bags are kept."""
+
     name: str
     scenario_path: str
     scenario_raw: Mapping[str, Any]
