@@ -87,7 +87,8 @@ USAGE = """usage: ./atlas COMMAND [ARGS]
   test [PYTEST ARGS]
   bench
   analyze BAG [--out DIR]
-  replay BAG --node gnc [--command CMD]
+  replay BAG --node gnc [--command CMD] [--set KEY=VALUE] [--rtol R] [--json FILE]
+                         exit 0: no divergence, 1: diverged, 2: usage or bag error, 3: node failed
   mc SCENARIO --runs N [--workers W] [--scheduler ADDRESS] [--out DIR]
   python [ARGS]          the project's Python with ROS 2 and atlas_msgs on the path
 """

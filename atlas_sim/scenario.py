@@ -150,12 +150,13 @@ def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[s
     if not isinstance(mods_raw, Mapping) or not mods_raw:
         raise ConfigError("modules: the scenario lists no modules")
     overrides = overrides or {}
+    if overrides:   # e.g. --gnc-command: part of the scenario as run (and as recorded in the bag)
+        mods_raw = {k: {**dict(v or {}), **overrides.get(k, {})} for k, v in mods_raw.items()}
+        raw = {**raw, "modules": mods_raw}
     modules = []
     for mname, mraw in mods_raw.items():
         mpath = f"modules.{mname}"
         mraw = dict(mraw or {})
-        if mname in overrides:
-            mraw.update(overrides[mname])
         _check_keys(mraw, MODULE_KEYS, mpath)
         role = mraw.get("role", mname)
         if role not in ROLE_ORDER:
