@@ -55,7 +55,7 @@ def _record(scenario_path: str, t_max_s: float | None):
     rc.Recorder.canonical = canonical
     tmp = tempfile.mkdtemp(prefix="atlas_gnc_bench_")
     try:
-        run_composed(scen, os.path.join(tmp, "run"), record_lockstep=False)
+        run_composed(scen, os.path.join(tmp, "run"))
     finally:
         gm.GncModule.__init__, gm.GncModule.step = orig_init, orig_step
         rc.Recorder.canonical = orig_canon

@@ -34,7 +34,7 @@ import numpy as np
 
 from atlas_sim.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
 
-from atlas_gnc.fastmath import cross3, cross_rows, qconj4, qdcm, qlog, qmul4
+from atlas_gnc.fastmath import cross3, cross_rows, norm3, qconj4, qdcm, qlog, qmul4
 from atlas_gnc.navigation import IBA, ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N, NavFilter, skew
 
 NS = 1_000_000_000
@@ -155,8 +155,10 @@ class Sensors:
         H[1::2, IMAP + 3:IMAP + 6] = m2 * (1.0 - w)[:, None]
         if delay > 0.0:
             H[:, IV:IV + 3] -= delay * H[:, IR:IR + 3]
-        s2 = sig * sig + self.cfg.crater_sigma_floor_rad ** 2
-        # per-crater gate (2 dof) on the marginal innovation
+        # bearing noise: the sensor figure, a floor, and the catalogue position error seen
+        # from the camera
+        s2 = sig * sig + self.cfg.crater_sigma_floor_rad ** 2 + (self.cfg.crater_catalogue_sigma_m / dist) ** 2
+        # stage 1: per-crater gate (2 dof) on the marginal innovation
         P = f.P
         keep = []
         g = self.cfg.gate_sigma
@@ -170,14 +172,35 @@ class Sensors:
             d2 = float(yj @ np.linalg.solve(S, yj))
             if d2 <= thr:
                 keep.append(j)
+        kmax = self.cfg.crater_max_per_update
+        cand = keep[:2 * kmax]
+        # stage 2: consistency of the image. The true matches share one position / map-tie
+        # error, so after the joint fit their residuals are at the noise level; a false
+        # match keeps a large post-fit residual. Drop the worst one while it exceeds the
+        # gate, and refit (at most max_outliers times).
+        for _ in range(self.cfg.crater_max_outliers + 1):
+            if len(cand) < 2:
+                break
+            rows = np.array([[2 * j, 2 * j + 1] for j in cand]).ravel()
+            Hc, yc = H[rows], y[rows]
+            HP = Hc @ P
+            S = HP @ Hc.T + np.diag(np.repeat(s2[cand], 2))
+            try:
+                dx = HP.T @ np.linalg.solve(S, yc)             # joint fit, all states (consider included)
+            except np.linalg.LinAlgError:
+                break
+            post = yc - Hc @ dx
+            chi = (post[0::2] ** 2 + post[1::2] ** 2) / s2[cand]
+            worst = int(np.argmax(chi))
+            if chi[worst] <= thr:
+                break
+            cand = cand[:worst] + cand[worst + 1:]
+        keep = cand[:kmax]
         nrej = n - len(keep)
         if nrej:
             f.rejected["craters"] = f.rejected.get("craters", 0) + nrej
         if not keep:
             return False
-        kmax = self.cfg.crater_max_per_update
-        if len(keep) > kmax:
-            keep = keep[:kmax]
         rows = np.array([[2 * j, 2 * j + 1] for j in keep]).ravel()
         Rm = np.diag(np.repeat(s2[keep], 2))
         # block gate off (already gated per crater); count accepted craters
@@ -235,10 +258,10 @@ class Sensors:
         half = 0.0 if laser else self.radar_half_beam
         C_IB = qdcm(q)
         rs = r_I + C_IB @ pos_B
-        rn = float(np.linalg.norm(rs))
+        rn = norm3(rs)
         up = rs / rn
         b_B = np.asarray(boresight_B, dtype=float)
-        b_B = b_B / np.linalg.norm(b_B)
+        b_B = b_B / norm3(b_B)
         b_I = C_IB @ b_B
         cos_off = -float(b_I @ up)
         off = math.acos(max(-1.0, min(1.0, cos_off)))
@@ -247,8 +270,8 @@ class Sensors:
         if off <= half:
             pred = h
             H[0, IR:IR + 3] = up
-            # attitude: lever arm only
-            H[0, ITH:ITH + 3] = -(up @ C_IB @ skew(pos_B))
+            # attitude: lever arm only; u^T C [p]x dtheta = dtheta . ((C^T u) x p)
+            H[0, ITH:ITH + 3] = -cross3(C_IB.T @ up, pos_B)
             slant = 1.0
         else:
             a = off - half
@@ -262,9 +285,10 @@ class Sensors:
             dcos_dr = -(b_I - cos_off * (-up)) / rn          # d(-b_I . up)/dr = -b_I^T (I - u u^T) / r
             H[0, IR:IR + 3] = up * slant + h * math.sin(a) / (ca * ca) * (-dcos_dr / max(math.sin(off), 1e-9))
             # d cos(off)/d dtheta: -(up . C_IB [b]x ... ) -> d b_I = -C_IB [b_B]x dtheta
-            dcos = (up @ C_IB @ skew(b_B))                   # d(-b_I . up)/d dtheta = up^T C_IB [b]x
+            u_B = C_IB.T @ up
+            dcos = cross3(u_B, b_B)                          # d(-b_I . up)/d dtheta = up^T C_IB [b]x
             H[0, ITH:ITH + 3] = (h * math.sin(a) / (ca * ca) * (-dcos / max(math.sin(off), 1e-9))
-                                 - slant * (up @ C_IB @ skew(pos_B)))
+                                 - slant * cross3(u_B, pos_B))
         H[0, ISCALE] = pred
         H[0, ITERR] = -slant
         if delay > 0.0:

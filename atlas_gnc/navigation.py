@@ -217,30 +217,37 @@ class NavFilter:
             H = H.copy()
             H[:, IV:IV + 3] -= delay_s * H[:, IR:IR + 3]
         P = self.P
+        m = y.shape[0]
+        g = self.cfg.gate_sigma if gate is None else gate
+        if m == 1:
+            # scalar measurement: vector products only (the xx block of K HP is symmetric)
+            h = H[0]
+            hp = P @ h                             # (N,) = (H P)^T, P symmetric
+            s = float(hp @ h) + float(R[0, 0])
+            y0 = float(y[0])
+            if not s > 0.0 or not y0 * y0 / s <= max(g * g, 1.0 + g * math.sqrt(2.0)):
+                self.rejected[name] = self.rejected.get(name, 0) + 1
+                return False
+            k = hp[:NX] * (1.0 / s)
+            P[:NX, :] -= np.outer(k, hp)
+            P[NX:, :NX] = P[:NX, NX:].T
+            self._inject(k * y0)
+            self.accepted[name] = self.accepted.get(name, 0) + 1
+            return True
         HP = H @ P                             # (m, N)
         S = HP @ H.T + R
-        m = y.shape[0]
-        if m == 1:
-            s = float(S[0, 0])
-            if not s > 0.0:
-                self.rejected[name] = self.rejected.get(name, 0) + 1
-                return False
-            Sinv = np.array([[1.0 / s]])
-            d2 = float(y[0]) * float(y[0]) / s
-        else:
-            try:
-                Sinv = np.linalg.inv(S)
-            except np.linalg.LinAlgError:
-                self.rejected[name] = self.rejected.get(name, 0) + 1
-                return False
-            d2 = float(y @ Sinv @ y)
-        g = self.cfg.gate_sigma if gate is None else gate
+        try:
+            Sinv = np.linalg.inv(S)
+        except np.linalg.LinAlgError:
+            self.rejected[name] = self.rejected.get(name, 0) + 1
+            return False
+        d2 = float(y @ Sinv @ y)
         # gate: chi-square with m dof, threshold ~ (m + g * sqrt(2m)) generalised from g sigma
         thr = max(g * g, m + g * math.sqrt(2.0 * m))
         if not d2 <= thr:
             self.rejected[name] = self.rejected.get(name, 0) + 1
             return False
-        K = HP[:, :NX].T @ Sinv                # (15, m)
+        K = HP[:, :NX].T @ Sinv                # (NX, m)
         dx = K @ y
         P[:NX, :] -= K @ HP
         P[NX:, :NX] = P[:NX, NX:].T

@@ -141,6 +141,8 @@ class Nav:
     terrain_sigma_m: float = 5.0                # terrain height under the vehicle, consider state [m]
     crater_sigma_floor_rad: float = 2.0e-4      # bearing noise floor added to the sensor figure [rad]
     crater_max_per_update: int = 12             # craters used per image (the first accepted ones) [-]
+    crater_catalogue_sigma_m: float = 3.0       # catalogue crater-centre error, as bearing noise [m]
+    crater_max_outliers: int = 6                # false matches dropped per image at most [-]
     vo_sigma_scale: float = 3.0                 # VO direction noise inflation (approximate model) [-]
     vo_min_baseline_m: float = 2.0              # smallest key-frame baseline used [m]
     alt_max_incidence_deg: float = 55.0         # altimeter beam angle to the vertical, largest used [deg]
