@@ -158,13 +158,18 @@ def main(argv=None) -> int:
         pass
     finally:
         node.flush()
-        node.destroy_node()
-        try:
-            ex.shutdown()
-            rclpy.shutdown()
-        except Exception:  # noqa: BLE001
-            pass
+        close(node, ex)
     return 0
+
+
+def close(node, ex) -> None:
+    """Destroy the node, stop the executor and leave the ROS context (best effort at exit)."""
+    node.destroy_node()
+    try:
+        ex.shutdown()
+        rclpy.shutdown()
+    except Exception:  # noqa: BLE001
+        pass
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from rclpy.node import Node
 
 from atlas_sim import lockstep
 from atlas_sim.interfaces import EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
-from atlas_sim.node import make_executor, msg_class
+from atlas_sim.node import close, make_executor, msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.recorder import Recorder, RecordState, bag_metadata, recorded_topics
 from atlas_sim.scenario import load
@@ -115,12 +115,7 @@ def main(argv=None) -> int:
         state = RecordState.of(node.rec)
         state.lost, state.signal = lost, stop["signal"]
         state.save(os.path.join(args.out, "record.json"))
-        node.destroy_node()
-        try:
-            ex.shutdown()
-            rclpy.shutdown()
-        except Exception:  # noqa: BLE001
-            pass
+        close(node, ex)
     return 0
 
 

@@ -223,18 +223,23 @@ def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[s
     return scen
 
 
-def load(path: str, seed: int | None = None, overrides: Mapping[str, Any] | None = None) -> Scenario:
-    """Load and validate a scenario file."""
+def read_yaml_mapping(path: str, what: str = "scenario") -> Mapping[str, Any]:
+    """A YAML file that must hold a mapping; ConfigError naming the file otherwise."""
     if not os.path.exists(path):
-        raise ConfigError(f"scenario file not found: {path}")
+        raise ConfigError(f"{what} file not found: {path}")
     with open(path) as fh:
         try:
             raw = yaml.safe_load(fh)
         except yaml.YAMLError as exc:
             raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(raw, Mapping):
-        raise ConfigError(f"{path}: a scenario is a YAML mapping")
-    scen = parse(raw, path, overrides)
+        raise ConfigError(f"{path}: a {what} is a YAML mapping")
+    return raw
+
+
+def load(path: str, seed: int | None = None, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Load and validate a scenario file."""
+    scen = parse(read_yaml_mapping(path), path, overrides)
     return scen.with_seed(seed) if seed is not None else scen
 
 
