@@ -7,8 +7,8 @@
 - divert (slow): both HDA diverts executed and landed at the final target;
 - campaign (slow, opt-in with ATLAS_GNC_CAMPAIGN=N runs): >= 99 % landed, miss <= 100 m.
 
-The recorder's canonical re-serialisation currently fails on CraterBearings with n = 0
-(a rosbags alignment issue, outside atlas_gnc); the runs here keep the raw bytes then.
+The runs keep a message's raw bytes if the recorder cannot re-serialise it canonically
+(it could not for CraterBearings with n = 0 until the framework fix of c1e0fbc).
 """
 import dataclasses
 import math
