@@ -12,7 +12,7 @@ import signal
 import time
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
+from atlas_sim.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_sim.module import ModuleError
 from atlas_sim.progress import Progress
 from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics, write_timing
@@ -33,7 +33,8 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     bag_dir = os.path.join(out_dir, "bag")
     hosts = {}
     for name in plan.modules:
-        hosts[name] = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name])
+        hosts[name] = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name],
+                                 may_terminate=plan.modules[name].role == ROLE_ORDER[0])
     consumers = {l.topic: [hosts[c] for c in l.consumers] for l in scen.links}
     rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, "composed"))
     prog = Progress(scen.t_max_ns, enabled=progress)

@@ -214,6 +214,30 @@ class Launcher:
                 return False
         return True
 
+    def _collect(self, master: Master, need, watch, watchdog: float):
+        """Wait for the Done of every key in ``need`` (aborting at once on an error in any key
+        of ``watch``), consume them and return (outcome, reason) of a terminal event or None."""
+        def over():
+            got = [master.dones[k] for k in watch if k in master.dones]
+            return all(k in master.dones for k in need) or any(d.error for d in got)
+
+        if need:
+            k0 = need[-1]
+            if not self._spin_until(master, over, watchdog, f"at step {k0[1]}"):
+                late = [k for k in need if k not in master.dones]
+                raise RunAborted(f"node {', '.join(k[0] for k in late)} did not finish step {late[0][1]} "
+                                 f"within the {watchdog:g} s watchdog")
+        for k in watch:
+            d = master.dones.get(k)
+            if d is not None and d.error:
+                raise RunAborted(f"node {k[0]} failed at step {k[1]} (t = {d.t_ns / 1e9:.6f} s): {d.error}")
+        terminate = None
+        for k in need:
+            d = master.dones.pop(k)
+            if d.terminate and terminate is None:
+                terminate = (d.outcome or "terminated", f"terminal event from {k[0]}")
+        return terminate
+
     def handshake(self, master: Master) -> None:
         names = [m.name for m in self.scen.modules] + [RECORDER]
 
@@ -292,6 +316,13 @@ class Launcher:
             t_loop0 = time.perf_counter()
             plan = self.plan
             watchdog = self.scen.watchdog_s
+            # Pipelined barrier: Step k+1 goes out as soon as instant k-1 is complete and the
+            # first module of the order (DKE, the only one that may end a run) has done k.
+            # The nodes queue it and step when their inputs arrive, so the chain of the next
+            # instant starts without a round trip through the master; no instant past a
+            # terminal event is ever started.
+            first = min(plan.modules, key=lambda n: plan.order[n])
+            prev = []            # keys of the previous instant not yet processed
             for index, t in enumerate(plan.stops()):
                 t_end = t
                 steps = plan.instant(t)
@@ -299,28 +330,16 @@ class Launcher:
                 master.pub_step.publish(lockstep.step_msg(t, index, steps))
                 n_steps += 1
                 keys = [(s.module, index) for s in steps]
-                at = f"at step {index} (t = {t / 1e9:.6f} s)"
-                def step_over():
-                    got = [master.dones[k] for k in keys if k in master.dones]
-                    return len(got) == len(keys) or any(d.error for d in got)
-
-                if not self._spin_until(master, step_over, watchdog, at):
-                    late = [k[0] for k in keys if k not in master.dones]
-                    raise RunAborted(f"node {', '.join(late)} did not finish step {index} (t = {t / 1e9:.6f} s) "
-                                     f"within the {watchdog:g} s watchdog")
-                terminate = None
-                for k in keys:
-                    d = master.dones.pop(k, None)
-                    if d is None:
-                        continue
-                    if d.error:
-                        raise RunAborted(f"node {k[0]} failed at step {index} (t = {t / 1e9:.6f} s): {d.error}")
-                    if d.terminate and terminate is None:
-                        terminate = (d.outcome or "terminated", f"terminal event from {k[0]}")
+                need = prev + [k for k in keys if k[0] == first]
+                terminate = self._collect(master, need, keys + prev, watchdog)
+                prev = [k for k in keys if k[0] != first]
                 prog.update(t)
                 if terminate:
+                    self._collect(master, prev, prev, watchdog)
+                    prev = []
                     outcome, reason = terminate
                     break
+            self._collect(master, prev, prev, watchdog)
             lockstep_wall = time.perf_counter() - t_loop0
         except RunAborted as exc:
             outcome, reason = "aborted", str(exc)

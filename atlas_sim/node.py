@@ -11,6 +11,7 @@ reports Done. Register is repeated until the first Step (handshake).
 from __future__ import annotations
 
 import argparse
+from collections import deque
 import os
 import signal
 import sys
@@ -22,7 +23,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_sim.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.scenario import load
@@ -39,7 +40,8 @@ class ModuleNode(Node):
     def __init__(self, scen, plan, name: str):
         super().__init__(f"atlas_{name}")
         self.name_ = name
-        self.host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name])
+        self.host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name],
+                               may_terminate=plan.modules[name].role == ROLE_ORDER[0])
         links = plan.links
         self.pubs = {tp: self.create_publisher(msg_class(links[tp].type), tp, DATA_QOS) for tp in plan.outputs[name]}
         self.pub_events = self.create_publisher(msg_class("atlas_msgs/msg/Event"), EVENTS_TOPIC, DATA_QOS)
@@ -56,7 +58,7 @@ class ModuleNode(Node):
         self.expect[self.pub_done] = 1          # the master
         self.expect[self.pub_events] = 1        # recorder
         self.reg_timer = self.create_timer(0.2, self.register)
-        self.pending = None
+        self.pending = deque()      # Steps received, not yet run (the master may be one instant ahead)
         self.registered_once = False
         self.finished = Future()
         self.register()
@@ -88,7 +90,7 @@ class ModuleNode(Node):
     def _receiver(self, topic):
         def cb(msg):
             self.host.receive(topic, msg)
-            if self.pending is not None:
+            if self.pending:
                 self.try_run()
         return cb
 
@@ -102,16 +104,17 @@ class ModuleNode(Node):
             return
         for item in msg.items:
             if item.module == self.name_:
-                self.pending = (msg.t_ns, msg.index, frozenset(item.due_outputs),
-                                tuple(zip(item.input_topics, [int(c) for c in item.input_counts])))
+                self.pending.append((msg.t_ns, msg.index, frozenset(item.due_outputs),
+                                     tuple(zip(item.input_topics, [int(c) for c in item.input_counts]))))
                 self.try_run()
                 return
 
     def try_run(self):
-        t_ns, index, due, counts = self.pending
-        if not self.host.ready(counts):
-            return
-        self.pending = None
+        """Run the queued steps, oldest first, as far as their inputs have arrived."""
+        while self.pending and self.host.ready(self.pending[0][3]):
+            self.run_step(*self.pending.popleft())
+
+    def run_step(self, t_ns, index, due, counts):
         error, terminate, outcome = "", False, ""
         try:
             res = self.host.step(t_ns, due, counts)

@@ -47,8 +47,10 @@ def build_module(scen, plan, name: str, cls_spec: str | None = None):
 
 
 class ModuleHost:
-    def __init__(self, name: str, module: Any, inputs: tuple[str, ...], outputs: tuple[str, ...]):
+    def __init__(self, name: str, module: Any, inputs: tuple[str, ...], outputs: tuple[str, ...],
+                 may_terminate: bool = True):
         self.name = name
+        self.may_terminate = may_terminate    # terminal events are DKE's (the first module of an instant)
         self.module = module
         self.fifo = {tp: deque() for tp in inputs}
         self.received = {tp: 0 for tp in inputs}
@@ -88,6 +90,8 @@ class ModuleHost:
             raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: published "
                               f"{'missing ' + ', '.join(missing) if missing else ''}"
                               f"{' extra ' + ', '.join(extra) if extra else ''} (exactly the due outputs are required)")
+        if res.terminate and not self.may_terminate:
+            raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: only the DKE module may end a run")
         for tp in res.messages:
             self.published[tp] += 1
         self.published[EVENTS_TOPIC] += len(res.events)
