@@ -35,7 +35,7 @@ def main():
     pub_cmd = node.create_publisher(MainEngineCommand, OUT_TOPIC, QOS)
     pub_done = node.create_publisher(Done, "/atlas/lockstep/done", QOS)
     pub_reg = node.create_publisher(Register, "/atlas/lockstep/register", QOS)
-    fifo, state = deque(), {"received": 0, "delivered": 0, "pending": None, "stepped": False, "exit": False,
+    fifo, state = deque(), {"received": 0, "delivered": 0, "pending": deque(), "stepped": False, "exit": False,
                             "published": 0, "history": []}
     reg = Register(module=module, protocol="atlas-lockstep/1", pid=os.getpid(),
                    pub_topics=[OUT_TOPIC], pub_types=["atlas_msgs/msg/MainEngineCommand"],
@@ -53,14 +53,16 @@ def main():
         return min(max(MASS_KG * (G_MOON + 1.5 * (v_ref - v)) / THRUST_MAX_N, 0.0), 1.0)
 
     def try_step():
-        step = state["pending"]
-        if step is None:
-            return
-        item, t_ns, index = step
-        need = dict(zip(item.input_topics, item.input_counts)).get(IN_TOPIC, 0)
-        if state["received"] < need:
-            return                      # wait for the due inputs
-        state["pending"] = None
+        # steps are queued: the master may send the next one before this one could run
+        while state["pending"]:
+            item, t_ns, index = state["pending"][0]
+            need = dict(zip(item.input_topics, item.input_counts)).get(IN_TOPIC, 0)
+            if state["received"] < need:
+                return                  # wait for the due inputs
+            state["pending"].popleft()
+            run_step(item, t_ns, index, need)
+
+    def run_step(item, t_ns, index, need):
         while state["delivered"] < need:   # exactly the messages due at this step
             m = fifo.popleft()
             state["delivered"] += 1
@@ -89,7 +91,7 @@ def main():
             return
         for item in msg.items:
             if item.module == module:
-                state["pending"] = (item, msg.t_ns, msg.index)
+                state["pending"].append((item, msg.t_ns, msg.index))
                 try_step()
 
     sub_data = node.create_subscription(Altimeter, IN_TOPIC, on_data, QOS)

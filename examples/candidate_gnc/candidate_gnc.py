@@ -421,7 +421,7 @@ class CandidateNode:
                             pub_type_hashes=[type_hash(type_name(c)) for c in OUTPUTS.values()],
                             sub_topics=list(self.inputs), sub_types=[type_name(INPUTS[t]) for t in self.inputs],
                             sub_type_hashes=[type_hash(type_name(INPUTS[t])) for t in self.inputs])
-        self.pending = None
+        self.pending = deque()     # Steps not yet run: the master may send the next one early
         self.stepped = False
         self.exit = False
         n.create_timer(0.2, self.register)
@@ -448,17 +448,20 @@ class CandidateNode:
             return
         for item in msg.items:
             if item.module == self.module:
-                self.pending = (msg.t_ns, msg.index, item)
+                self.pending.append((msg.t_ns, msg.index, item))
                 self.try_step()
 
     def try_step(self):
-        if self.pending is None:
-            return
-        t_ns, index, item = self.pending
-        need = dict(zip(item.input_topics, [int(c) for c in item.input_counts]))
-        if any(self.received.get(tp, 0) < c for tp, c in need.items()):
-            return                                           # wait for the due inputs
-        self.pending = None
+        """Run the queued steps in order, as far as their due inputs have arrived."""
+        while self.pending:
+            t_ns, index, item = self.pending[0]
+            need = dict(zip(item.input_topics, [int(c) for c in item.input_counts]))
+            if any(self.received.get(tp, 0) < c for tp, c in need.items()):
+                return                                       # wait for the due inputs
+            self.pending.popleft()
+            self.run_step(t_ns, index, item, need)
+
+    def run_step(self, t_ns, index, item, need):
         t0 = time.perf_counter_ns()
         error = ""
         try:
