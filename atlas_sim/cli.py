@@ -86,10 +86,11 @@ USAGE = """usage: ./atlas COMMAND [ARGS]
   run [SCENARIO] [--mode distributed|composed] [--seed N] [--out DIR] [--plan]
   test [PYTEST ARGS]
   bench
-  analyze BAG [--out DIR]
+  analyze BAG|RUN_DIR [--out DIR] [--no-plots]
   replay BAG --node gnc [--command CMD] [--set KEY=VALUE] [--rtol R] [--json FILE]
                          exit 0: no divergence, 1: diverged, 2: usage or bag error, 3: node failed
-  mc SCENARIO --runs N [--workers W] [--scheduler ADDRESS] [--out DIR]
+  mc CAMPAIGN|SCENARIO [--runs N] [--workers W] [--scheduler ADDRESS] [--out DIR] [--seed S]
+                       [--keep-bags 1,5] [--rerun K]
   python [ARGS]          the project's Python with ROS 2 and atlas_msgs on the path
 """
 

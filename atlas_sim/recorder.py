@@ -28,6 +28,7 @@ from atlas_sim.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
 
 DIGEST_EXCLUDED_PREFIX = "/atlas/lockstep/"
 KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")
+FIRST_PREFIX = "first:"      # the first message of a KEEP_LAST topic is kept under "first:<topic>"
 
 
 def msg_dir() -> str:
@@ -178,6 +179,8 @@ class Recorder:
                 detail = {"raw": ev.detail_json}
             self.events.append({"t_s": t / 1e9, "source": ev.source, "kind": ev.kind, "detail": detail})
         elif topic in KEEP_LAST:
+            if topic not in self.last:
+                self.last[FIRST_PREFIX + topic] = data
             self.last[topic] = data
 
     def canonical(self, topic: str, data: bytes) -> bytes:
@@ -192,8 +195,8 @@ class Recorder:
             h.update(d)
         return h.hexdigest()
 
-    def last_message(self, topic: str):
-        data = self.last.get(topic)
+    def last_message(self, topic: str, first: bool = False):
+        data = self.last.get(FIRST_PREFIX + topic if first else topic)
         return None if data is None else self.store.deserialize_cdr(data, self.types[topic])
 
     def close(self) -> None:
@@ -236,8 +239,8 @@ class RecordState:
     def digest(self) -> str:
         return self._digest
 
-    def last_message(self, topic: str):
-        data = self.last.get(topic)
+    def last_message(self, topic: str, first: bool = False):
+        data = self.last.get(FIRST_PREFIX + topic if first else topic)
         return None if data is None else typestore().deserialize_cdr(data, self.types[topic])
 
     def save(self, path: str) -> None:

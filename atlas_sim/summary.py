@@ -57,8 +57,8 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
     summary["touchdown"] = td
     if truth is not None:
         prop = list(truth.propellant_kg)
-        v = scen.vehicle
-        initial = float(sum(v.main_propellant_kg) + v.rcs_propellant_kg)
+        first = rec.last_message("/atlas/dke/truth", first=True)
+        initial = float(sum(first.propellant_kg))
         summary["propellant_remaining_kg"] = float(sum(prop))
         summary["propellant_used_kg"] = initial - float(sum(prop))
         summary["mass_end_kg"] = float(truth.mass_kg)
