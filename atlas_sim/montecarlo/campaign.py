@@ -35,11 +35,10 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from atlas_sim.config import ConfigError
 from atlas_sim.montecarlo.dispersions import check_spec, sample
-from atlas_sim.scenario import DEFAULT_CLASSES, parse
+from atlas_sim.scenario import DEFAULT_CLASSES, parse, read_yaml_mapping
 
 CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set"}
 
@@ -68,25 +67,12 @@ class Campaign:
     path: str = ""
 
 
-def _read_yaml(path: str) -> Mapping:
-    if not os.path.exists(path):
-        raise ConfigError(f"file not found: {path}")
-    with open(path) as fh:
-        try:
-            raw = yaml.safe_load(fh)
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{path}: expected a YAML mapping")
-    return raw
-
-
 def load_campaign(path: str) -> Campaign:
     """Load a campaign file, or wrap a plain scenario file as a campaign without dispersions.
 
     Every dispersion path and spec is checked (``check_paths``) before returning.
     """
-    raw = _read_yaml(path)
+    raw = read_yaml_mapping(path, "campaign or scenario")
     if "scenario" not in raw or "modules" in raw:      # a plain scenario
         parse(raw, path)
         return Campaign(name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
@@ -101,7 +87,7 @@ def load_campaign(path: str) -> Campaign:
     if not os.path.isabs(scen_path):
         cand = os.path.join(os.path.dirname(os.path.abspath(path)), scen_path)
         scen_path = cand if os.path.exists(cand) else os.path.abspath(scen_path)
-    scen_raw = _read_yaml(scen_path)
+    scen_raw = read_yaml_mapping(scen_path)
     seed = raw.get("seed", 1)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"campaign.seed: expected a non-negative integer, got {seed!r}")
