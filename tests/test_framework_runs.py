@@ -157,3 +157,26 @@ def test_module_exception_aborts_naming_module_and_step(tmp_path):
     # may have completed the failing instant in the distributed run
     assert sd["messages"]["/atlas/dke/truth"] == s["messages"]["/atlas/dke/truth"] == 16
     assert all(sd["messages"][k] >= n for k, n in s["messages"].items())
+
+
+def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path):
+    scen = falling_variant(tmp_path, h0_m=4000.0, v0_mps=-1.0)
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", scen, "--out", str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "ATLAS_PROGRESS": "1"})
+    buf = ""
+    while "real-time factor" not in buf:
+        ch = proc.stdout.read(1)
+        assert ch, buf
+        buf += ch
+    # WHEN the user presses Ctrl-C
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    s = summary(out)
+    assert s["outcome"] == "aborted" and "SIGINT" in s["reason"]
+    assert read_bag_anyreader(out / "bag") == {k: v for k, v in s["messages"].items() if v}
+    # THEN no process of the run is left
+    r = subprocess.run(["pgrep", "-f", f"{out}/scenario.yaml"], capture_output=True, text=True)
+    assert r.stdout.strip() == ""
