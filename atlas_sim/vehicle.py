@@ -4,8 +4,10 @@ Argonaut-class Lunar Descent Element, public figures plus engineering estimates
 (../REFERENCE.md). Body frame B: origin at the centre of the main-engine mounting
 plane, +x_B the thrust direction (up when landed), y_B and z_B lateral.
 
-Every figure is a scenario parameter; the defaults give a ~9.9 t vehicle at the start
-of the descent (5.0 t dry with payload, 4 x 1150 kg main propellant, 300 kg RCS).
+Every figure is a scenario parameter; the defaults give a ~8.8 t vehicle at the start
+of the descent (3.7 t dry with a light payload, 4 x 1200 kg main propellant, 300 kg RCS),
+the one the scenarios fly: a 5 t dry vehicle lacks the ~2000 m/s of delta-v the descent
+from the 30 km periselene needs at Isp 320 s.
 """
 from __future__ import annotations
 
@@ -19,8 +21,10 @@ def _tank_positions() -> tuple[tuple[float, float, float], ...]:
 
 
 def _engine_positions() -> tuple[tuple[float, float, float], ...]:
-    # three engines on a 0.5 m circle in the mounting plane, 120 deg apart
-    return ((0.0, 0.5, 0.0), (0.0, -0.25, 0.4330127018922193), (0.0, -0.25, -0.4330127018922193))
+    # three engines in a line across the mounting plane: after staging (S2) the outer pair
+    # flies, and its thrust passes through the centre line (a triangle's pair would put the
+    # thrust 0.25 m off the CoM, more torque than the RCS can hold)
+    return ((0.0, 0.6, 0.0), (0.0, 0.0, 0.0), (0.0, -0.6, 0.0))
 
 
 def _feet() -> tuple[tuple[float, float, float], ...]:
@@ -30,12 +34,12 @@ def _feet() -> tuple[tuple[float, float, float], ...]:
 
 @dataclass(frozen=True)
 class Vehicle:
-    dry_mass_kg: float = 5000.0
+    dry_mass_kg: float = 3700.0
     dry_com_B_m: tuple[float, float, float] = (1.4, 0.0, 0.0)
     dry_inertia_B_kgm2: tuple[float, float, float] = (9000.0, 7000.0, 7000.0)   # principal, about the dry CoM
     main_tank_positions_B_m: tuple[tuple[float, float, float], ...] = field(default_factory=_tank_positions)
     main_tank_radius_m: float = 0.7
-    main_propellant_kg: tuple[float, float, float, float] = (1150.0, 1150.0, 1150.0, 1150.0)
+    main_propellant_kg: tuple[float, float, float, float] = (1200.0, 1200.0, 1200.0, 1200.0)
     propellant_density_kgpm3: float = 1150.0
     rcs_tank_position_B_m: tuple[float, float, float] = (1.6, 0.0, 0.0)
     rcs_propellant_kg: float = 300.0

@@ -5,6 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from atlas_sim.vehicle import Vehicle
+
 from atlas_msgs.msg import ActuatorProfile, Event, ImuIdeal, TruthState
 from atlas_sim import frames
 from atlas_sim.config import ConfigError
@@ -31,6 +33,10 @@ def _profile(t0, T=18000.0, mdot=5.7, dur=250_000_000):
                            mdot_end_kgps=[mdot / 4] * 4 + [0.0])
 
 
+# the default vehicle's mass at the start: dry + 4 main tanks + RCS
+M0_KG = Vehicle().dry_mass_kg + sum(Vehicle().main_propellant_kg) + Vehicle().rcs_propellant_kg
+
+
 def test_first_step_publishes_the_initial_state():
     mod = DkeModule({}, _ctx())
     res = mod.step(0, {}, frozenset({TRUTH, IMU}))
@@ -39,7 +45,7 @@ def test_first_step_publishes_the_initial_state():
     r, v, q, w = initial_state({}, SITE)
     assert np.allclose(tr.r_bi_i_m, r) and np.allclose(tr.v_bi_i_mps, v) and np.allclose(tr.q_ib, q)
     assert tr.altitude_m == pytest.approx(30000.0 + 1200.0, abs=1e-6)   # site 1.2 km below the mean sphere
-    assert tr.mass_kg == pytest.approx(9900.0)
+    assert tr.mass_kg == pytest.approx(M0_KG)
     assert len(tr.propellant_kg) == 5 and len(tr.slosh_x_b_m) == 12 and len(tr.inertia_c_b_kgm2) == 9
     imu = res.messages[IMU]
     assert isinstance(imu, ImuIdeal) and imu.dt_s == 0.0
@@ -50,7 +56,7 @@ def test_step_uses_profiles_received_so_far_and_imu_covers_its_interval():
     # GIVEN imu_ideal at 4 Hz (twice the DKE period)
     mod = DkeModule({"gravity": {"model": "j2"}}, _ctx(imu_period=2 * P))
     mod.step(0, {}, frozenset({TRUTH, IMU}))
-    m0 = 9900.0
+    m0 = M0_KG
     # ACT's profile stamped 0 arrives at DKE's step at 0.125 s
     r1 = mod.step(P, {PROF: [_profile(0)]}, frozenset({TRUTH}))
     assert IMU not in r1.messages
@@ -168,5 +174,6 @@ def test_module_runs_a_pwm_profile_at_16_hz():
             imu = res.messages[IMU]
             assert imu.dt_s == pytest.approx(0.0 if i == 0 else 0.125)
             dv_sum += np.array(imu.dv_b_mps)
-    # THEN 10 s of ~1.7 m/s^2 braking show up in the ideal increments
-    assert 15.0 < dv_sum[0] < 20.0
+    # THEN 10 s of braking at ~17 kN (1.7 m/s^2 on a 9.9 t vehicle) show up in the ideal increments
+    scale = 9900.0 / M0_KG
+    assert 15.0 * scale < dv_sum[0] < 20.0 * scale
