@@ -11,10 +11,12 @@ Assumptions
     ``approach_azimuth_deg`` (from north, toward east); the start lies
     ``site_downrange_deg`` of arc before the site along the track.
     Attitude: +x_B opposite the Moon-relative velocity (retrograde, braking), +y_B along
-    the orbit normal r x v, +z_B completes the triad (toward nadir). Rate: zero relative to
+    the orbit normal r x v, +z_B completes the triad (toward nadir): ``retrograde``; or
+    rolled 180 deg about x_B, +z_B toward zenith so that a camera on -z_B sees the ground
+    (``retrograde_z_up``). Rate: zero relative to
     the local horizontal frame (``rate_frame: local_horizontal``) or to I (``inertial``).
 Limitations
-    Only the retrograde initial attitude; dispersions are DKE parameters, not mission keys.
+    Only retrograde initial attitudes; dispersions are DKE parameters, not mission keys.
 """
 from __future__ import annotations
 
@@ -37,12 +39,12 @@ class Mission:
     site_downrange_deg: float = 15.0       # arc from the start (periselene) to the site
     approach_azimuth_deg: float = 90.0     # ground-track heading over the site, from north
     site_arrival_s: float = 900.0          # when the orbit plane must contain the site
-    attitude: str = "retrograde"
+    attitude: str = "retrograde"           # retrograde (+z_B nadir) | retrograde_z_up (+z_B zenith)
     rate_frame: str = "local_horizontal"   # local_horizontal | inertial
 
     def __post_init__(self):
-        if self.attitude != "retrograde":
-            raise ValueError(f"attitude: {self.attitude!r} (only 'retrograde')")
+        if self.attitude not in ("retrograde", "retrograde_z_up"):
+            raise ValueError(f"attitude: {self.attitude!r} not retrograde | retrograde_z_up")
         if self.rate_frame not in ("local_horizontal", "inertial"):
             raise ValueError(f"rate_frame: {self.rate_frame!r} not local_horizontal | inertial")
         if self.aposelene_alt_m < self.periselene_alt_m:
@@ -102,6 +104,8 @@ def initial_state(mission, site, vehicle=None):
     x_B = -v_rel / np.linalg.norm(v_rel)
     y_B = h_hat - (h_hat @ x_B) * x_B
     y_B /= np.linalg.norm(y_B)
+    if ms.attitude == "retrograde_z_up":
+        y_B = -y_B
     z_B = np.cross(x_B, y_B)
     q_IB = frames.dcm_to_quat(np.column_stack([x_B, y_B, z_B]))
     if ms.rate_frame == "local_horizontal":

@@ -6,7 +6,8 @@ description: >
 seed: 1
 t_max_s: 1200
 site: {lat_deg: 0.0, lon_deg: 0.0, height_m: 0.0}
-mission: {periselene_alt_m: 30000.0, aposelene_alt_m: 100000.0, site_downrange_deg: 22.0}
+mission: {periselene_alt_m: 30000.0, aposelene_alt_m: 100000.0, site_downrange_deg: 22.0,
+          attitude: retrograde_z_up}      # -z_B (the crater camera) toward the ground from the start
 vehicle:
   dry_mass_kg: 3700.0                  # light payload: ~8.8 t at the start (REFERENCE: 6-10 t)
   engine_positions_B_m: [[0.0, 0.6, 0.0], [0.0, 0.0, 0.0], [0.0, -0.6, 0.0]]

@@ -177,3 +177,17 @@ def test_module_runs_a_pwm_profile_at_16_hz():
     # THEN 10 s of braking at ~17 kN (1.7 m/s^2 on a 9.9 t vehicle) show up in the ideal increments
     scale = 9900.0 / M0_KG
     assert 15.0 * scale < dv_sum[0] < 20.0 * scale
+
+
+def test_retrograde_z_up_is_the_retrograde_attitude_rolled_about_the_thrust_axis():
+    r, v, q, _ = initial_state({}, SITE)
+    r2, v2, q2, _ = initial_state({"attitude": "retrograde_z_up"}, SITE)
+    assert np.allclose(r, r2) and np.allclose(v, v2)
+    C, C2 = frames.dcm(q), frames.dcm(q2)
+    up = r / np.linalg.norm(r)
+    assert np.allclose(C2[:, 0], C[:, 0])                  # same thrust axis (retrograde)
+    assert C[:, 2] @ up < -0.99 and C2[:, 2] @ up > 0.99    # +z_B nadir vs +z_B zenith
+    ctx = RunContext(name="dke", seed=3, period_ns=P, offset_ns=0, output_period_ns={TRUTH: P}, site=SITE,
+                     mission={"attitude": "sideways"})
+    with pytest.raises((ConfigError, ValueError), match="attitude"):
+        DkeModule({}, ctx)
