@@ -31,11 +31,9 @@ from atlas_sim.config import build
 from atlas_sim.module import Module, ModuleError, RunContext, StepResult
 from atlas_sim.seeding import stream
 
-ME_CMD_TOPIC = "/atlas/gnc/me_cmd"
-RCS_CMD_TOPIC = "/atlas/gnc/rcs_cmd"
-PROFILE_TOPIC = "/atlas/act/profile"
-TELEMETRY_TOPIC = "/atlas/act/telemetry"
-GAUGING_TOPIC = "/atlas/act/gauging"
+from atlas_sim.interfaces import (  # the standard links' topic names
+    T_ME as ME_CMD_TOPIC, T_RCS as RCS_CMD_TOPIC, T_PROFILE as PROFILE_TOPIC,
+    T_ACT_TEL as TELEMETRY_TOPIC, T_GAUGE as GAUGING_TOPIC)
 
 
 def _d(a: np.ndarray) -> array.array:

@@ -20,9 +20,8 @@ from atlas_sim.msgutil import header
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams
 
-PROFILE_TOPIC = "/atlas/act/profile"
-TRUTH_TOPIC = "/atlas/dke/truth"
-IMU_TOPIC = "/atlas/dke/imu_ideal"
+from atlas_sim.interfaces import (  # the standard links' topic names
+    T_PROFILE as PROFILE_TOPIC, T_TRUTH as TRUTH_TOPIC, T_IMU_IDEAL as IMU_TOPIC)
 
 
 def _d(seq) -> array.array:

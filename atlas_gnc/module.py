@@ -30,19 +30,9 @@ from atlas_gnc.modes import MODE_NAMES
 from atlas_gnc.navigation import N, NX, initial_covariance
 from atlas_gnc.params import Params
 
-T_IMU = "/atlas/sen/imu"
-T_ST = "/atlas/sen/star_tracker"
-T_CRATERS = "/atlas/sen/craters"
-T_VO = "/atlas/sen/vo"
-T_HDA = "/atlas/sen/hda"
-T_RALT = "/atlas/sen/radar_altimeter"
-T_LALT = "/atlas/sen/laser_altimeter"
-T_DOPPLER = "/atlas/sen/doppler"
-T_LCNS = "/atlas/sen/lcns"
-T_GAUGE = "/atlas/act/gauging"
-T_ME = "/atlas/gnc/me_cmd"
-T_RCS = "/atlas/gnc/rcs_cmd"
-T_TEL = "/atlas/gnc/telemetry"
+from atlas_sim.interfaces import (  # the standard links' topic names
+    T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS, T_GAUGE, T_ME, T_RCS,
+    T_TEL)
 
 
 def _d(x) -> array.array:

@@ -31,17 +31,9 @@ from atlas_sim.module import Module, StepResult
 from atlas_sim.msgutil import header, stamp_ns
 from atlas_sim.seeding import stream, stream_key
 
-TRUTH = "/atlas/dke/truth"
-IMU_IDEAL = "/atlas/dke/imu_ideal"
-T_IMU = "/atlas/sen/imu"
-T_ST = "/atlas/sen/star_tracker"
-T_CRATERS = "/atlas/sen/craters"
-T_VO = "/atlas/sen/vo"
-T_HDA = "/atlas/sen/hda"
-T_RALT = "/atlas/sen/radar_altimeter"
-T_LALT = "/atlas/sen/laser_altimeter"
-T_DOPPLER = "/atlas/sen/doppler"
-T_LCNS = "/atlas/sen/lcns"
+from atlas_sim.interfaces import (  # the standard links' topic names
+    T_TRUTH as TRUTH, T_IMU_IDEAL as IMU_IDEAL, T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT,
+    T_DOPPLER, T_LCNS)
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 
 

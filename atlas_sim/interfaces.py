@@ -20,6 +20,25 @@ DONE_TOPIC = "/atlas/lockstep/done"
 REGISTER_TOPIC = "/atlas/lockstep/register"
 LOCKSTEP_PROTOCOL = "atlas-lockstep/1"
 
+# Topic names of the standard links (module adapters import these, never spell them out).
+T_TRUTH = "/atlas/dke/truth"
+T_IMU_IDEAL = "/atlas/dke/imu_ideal"
+T_IMU = "/atlas/sen/imu"
+T_ST = "/atlas/sen/star_tracker"
+T_CRATERS = "/atlas/sen/craters"
+T_VO = "/atlas/sen/vo"
+T_HDA = "/atlas/sen/hda"
+T_RALT = "/atlas/sen/radar_altimeter"
+T_LALT = "/atlas/sen/laser_altimeter"
+T_DOPPLER = "/atlas/sen/doppler"
+T_LCNS = "/atlas/sen/lcns"
+T_ME = "/atlas/gnc/me_cmd"
+T_RCS = "/atlas/gnc/rcs_cmd"
+T_TEL = "/atlas/gnc/telemetry"
+T_PROFILE = "/atlas/act/profile"
+T_ACT_TEL = "/atlas/act/telemetry"
+T_GAUGE = "/atlas/act/gauging"
+
 # Fixed in-instant order (ATLAS simStep): DKE output -> SEN -> GNC -> ACT.
 ROLE_ORDER = ("dke", "sen", "gnc", "act")
 
@@ -42,26 +61,26 @@ def _l(topic, type_, producer, consumers, period_s=None, latency_s=0.0, enabled=
 
 STANDARD_LINKS: tuple[LinkSpec, ...] = (
     # DKE truth and the ideal IMU inputs
-    _l("/atlas/dke/truth", "TruthState", "dke", ["sen"]),
-    _l("/atlas/dke/imu_ideal", "ImuIdeal", "dke", ["sen"]),
+    _l(T_TRUTH, "TruthState", "dke", ["sen"]),
+    _l(T_IMU_IDEAL, "ImuIdeal", "dke", ["sen"]),
     # sensors
-    _l("/atlas/sen/imu", "ImuMeasurement", "sen", ["gnc"]),
-    _l("/atlas/sen/star_tracker", "StarTracker", "sen", ["gnc"], 0.5, 0.125),
-    _l("/atlas/sen/craters", "CraterBearings", "sen", ["gnc"], 1.0, 0.25),
-    _l("/atlas/sen/vo", "VisualOdometry", "sen", ["gnc"], 1.0, 0.25),
-    _l("/atlas/sen/hda", "HdaTarget", "sen", ["gnc"], 0.5, 0.5),
-    _l("/atlas/sen/radar_altimeter", "Altimeter", "sen", ["gnc"], 0.25, 0.0),
-    _l("/atlas/sen/laser_altimeter", "Altimeter", "sen", ["gnc"], 0.25, 0.0),
-    _l("/atlas/sen/doppler", "DopplerRadar", "sen", ["gnc"], 0.25, 0.0),
-    _l("/atlas/sen/lcns", "LcnsMeasurement", "sen", ["gnc"], 1.0, 0.0, enabled=False),
+    _l(T_IMU, "ImuMeasurement", "sen", ["gnc"]),
+    _l(T_ST, "StarTracker", "sen", ["gnc"], 0.5, 0.125),
+    _l(T_CRATERS, "CraterBearings", "sen", ["gnc"], 1.0, 0.25),
+    _l(T_VO, "VisualOdometry", "sen", ["gnc"], 1.0, 0.25),
+    _l(T_HDA, "HdaTarget", "sen", ["gnc"], 0.5, 0.5),
+    _l(T_RALT, "Altimeter", "sen", ["gnc"], 0.25, 0.0),
+    _l(T_LALT, "Altimeter", "sen", ["gnc"], 0.25, 0.0),
+    _l(T_DOPPLER, "DopplerRadar", "sen", ["gnc"], 0.25, 0.0),
+    _l(T_LCNS, "LcnsMeasurement", "sen", ["gnc"], 1.0, 0.0, enabled=False),
     # flight software
-    _l("/atlas/gnc/me_cmd", "MainEngineCommand", "gnc", ["act"], 0.25),
-    _l("/atlas/gnc/rcs_cmd", "RcsCommand", "gnc", ["act"], 0.25),
-    _l("/atlas/gnc/telemetry", "GncTelemetry", "gnc", []),
+    _l(T_ME, "MainEngineCommand", "gnc", ["act"], 0.25),
+    _l(T_RCS, "RcsCommand", "gnc", ["act"], 0.25),
+    _l(T_TEL, "GncTelemetry", "gnc", []),
     # actuators
-    _l("/atlas/act/profile", "ActuatorProfile", "act", ["dke"]),
-    _l("/atlas/act/telemetry", "ActuatorTelemetry", "act", []),
-    _l("/atlas/act/gauging", "PropellantGauging", "act", ["gnc"], 1.0, 0.0),
+    _l(T_PROFILE, "ActuatorProfile", "act", ["dke"]),
+    _l(T_ACT_TEL, "ActuatorTelemetry", "act", []),
+    _l(T_GAUGE, "PropellantGauging", "act", ["gnc"], 1.0, 0.0),
 )
 
 
