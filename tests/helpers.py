@@ -36,3 +36,18 @@ def falling_variant(tmp_path, name="variant.yaml", **dke_params):
     p = tmp_path / name
     p.write_text(yaml.safe_dump(raw))
     return str(p)
+
+
+def read_topics(bag, topics):
+    """{topic: [(t_ns, message), ...]} of the given topics of a bag, decoded with rosbags."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+
+    from atlas_sim.recorder import typestore
+    got = {t: [] for t in topics}
+    with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic in got]
+        for c, t, raw in reader.messages(connections=conns):
+            got[c.topic].append((t, reader.deserialize(raw, c.msgtype)))
+    return got

@@ -11,7 +11,7 @@ import pytest
 
 from atlas_sim.composed import run_composed
 from atlas_sim.scenario import load
-from tests.helpers import ROOT, atlas, summary
+from tests.helpers import ROOT, atlas, read_topics, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 CANDIDATE = os.path.join(ROOT, "examples", "candidate_gnc", "candidate_gnc.py")
@@ -33,18 +33,6 @@ def own_gnc_run(tmp_path_factory):
     s = run_composed(load(TERMINAL), str(out))
     assert s["outcome"] == "landed"
     return out
-
-
-def read_topics(bag, topics):
-    from rosbags.highlevel import AnyReader
-
-    from atlas_sim.recorder import typestore
-    got = {t: [] for t in topics}
-    with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
-        conns = [c for c in reader.connections if c.topic in got]
-        for c, t, raw in reader.messages(connections=conns):
-            got[c.topic].append((t, reader.deserialize(raw, c.msgtype)))
-    return got
 
 
 def test_candidate_imports_nothing_of_atlas_but_the_messages():

@@ -12,7 +12,7 @@ import pytest
 
 from atlas_sim.composed import run_composed
 from atlas_sim.scenario import load
-from tests.helpers import FALLING, ROOT, atlas, summary
+from tests.helpers import FALLING, ROOT, atlas, read_topics, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 CLI_TIMEOUT = 180
@@ -50,12 +50,7 @@ def terminal_composed(tmp_path_factory):
 
 
 def recorded(bag, topic):
-    from rosbags.highlevel import AnyReader
-
-    from atlas_sim.recorder import typestore
-    with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        return [(t, reader.deserialize(raw, c.msgtype)) for c, t, raw in reader.messages(connections=conns)]
+    return read_topics(bag, [topic])[topic]
 
 
 # ------------------------------------------------------------------ no divergence

@@ -137,23 +137,22 @@ def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> 
     return result
 
 
-def read_timing(bag_dir: str) -> dict | None:
-    """RUN_DIR/timing.json next to the bag (per-module compute time per step), or None."""
-    path = os.path.join(os.path.dirname(os.path.abspath(bag_dir.rstrip("/"))), "timing.json")
+def _read_run_json(bag_dir: str, name: str) -> dict | None:
+    """RUN_DIR/<name> next to the bag, or None when it is missing or unreadable."""
+    import json
+    path = os.path.join(os.path.dirname(os.path.abspath(bag_dir.rstrip("/"))), name)
     try:
-        import json
         with open(path) as fh:
             return json.load(fh)
     except (OSError, ValueError):
         return None
+
+
+def read_timing(bag_dir: str) -> dict | None:
+    """RUN_DIR/timing.json next to the bag (per-module compute time per step), or None."""
+    return _read_run_json(bag_dir, "timing.json")
 
 
 def read_summary(bag_dir: str) -> dict | None:
     """RUN_DIR/summary.json next to the bag, or None."""
-    path = os.path.join(os.path.dirname(os.path.abspath(bag_dir.rstrip("/"))), "summary.json")
-    try:
-        import json
-        with open(path) as fh:
-            return json.load(fh)
-    except (OSError, ValueError):
-        return None
+    return _read_run_json(bag_dir, "summary.json")
