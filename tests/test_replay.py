@@ -6,7 +6,6 @@ its effect (found from the bag independently of the replay code).
 """
 import json
 import os
-from pathlib import Path
 
 import pytest
 
