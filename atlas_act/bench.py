@@ -18,7 +18,7 @@ PERIOD_NS = 250_000_000
 
 
 def _context():
-    from atlas_sim.module import RunContext
+    from atlas_core.module import RunContext
     return RunContext(name="act", seed=7, period_ns=PERIOD_NS, offset_ns=0,
                       output_period_ns={"/atlas/act/profile": PERIOD_NS, "/atlas/act/telemetry": PERIOD_NS,
                                         "/atlas/act/gauging": 4 * PERIOD_NS},

@@ -3,7 +3,7 @@
 Purpose
     One draw per run of each error source, each from its own named random stream so
     that changing one source (or its sigma) never changes the draws of another
-    (atlas_sim.seeding). ``rng_for(name)`` gives the numpy Generator of stream ``name``.
+    (atlas_core.seeding). ``rng_for(name)`` gives the numpy Generator of stream ``name``.
 
 Model
     - thrust scale-factor error k ~ N(0, sigma_k) and bias b ~ N(0, sigma_b) per engine

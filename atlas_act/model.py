@@ -31,8 +31,8 @@ from atlas_act import profile as pl
 from atlas_act.main_engine import OFF, Engine, advance_group
 from atlas_act.propellant import Gauge, Tanks
 from atlas_act.rcs import Rcs
-from atlas_act.rcs_geometry import force_torque_matrix, thruster_layout
-from atlas_sim.frames import G0_MPS2
+from atlas_core.rcs_geometry import force_torque_matrix
+from atlas_core.frames import G0_MPS2
 
 NS = 1_000_000_000
 R_REF_B_M = np.zeros(3)
@@ -64,11 +64,11 @@ class ActuatorModel:
     Parameters
     ----------
     params : atlas_act.params.Params
-    vehicle : atlas_sim.vehicle.Vehicle
+    vehicle : atlas_core.vehicle.Vehicle
     period_ns : int
         Actuator cycle [ns].
     rng_for : callable name -> numpy Generator
-        The run's random streams (atlas_sim.seeding.stream(seed, module, name)).
+        The run's random streams (atlas_core.seeding.stream(seed, module, name)).
     """
 
     def __init__(self, params, vehicle, period_ns: int, rng_for: Callable[[str], np.random.Generator]):
@@ -93,7 +93,7 @@ class ActuatorModel:
         self.g_eng = np.column_stack([F * d, F * np.cross(r_e - R_REF_B_M, d),
                                       F / (self.eng_err.isp_s * G0_MPS2), np.zeros(self.n_eng)])
         # --- RCS
-        r_t, d_t = thruster_layout(pr.radius_m, pr.x_low_m, pr.x_high_m)
+        r_t, d_t = vehicle.rcs_layout()
         self.rcs_err = err.draw_rcs_errors(rng_for, pr, d_t)
         F_i = vehicle.rcs_thrust_N * (1.0 + self.rcs_err.scale)
         B = force_torque_matrix(r_t, self.rcs_err.d_B, R_REF_B_M)

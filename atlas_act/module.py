@@ -26,12 +26,12 @@ from std_msgs.msg import Header
 from atlas_act.command import CommandGate, Fault
 from atlas_act.model import R_REF_B_M, ActuatorModel
 from atlas_act.params import Params
-from atlas_sim import msgutil
-from atlas_sim.config import build
-from atlas_sim.module import Module, ModuleError, RunContext, StepResult
-from atlas_sim.seeding import stream
+from atlas_io import msgutil
+from atlas_core.config import build
+from atlas_core.module import Module, ModuleError, RunContext, StepResult
+from atlas_core.seeding import stream
 
-from atlas_sim.interfaces import (  # the standard links' topic names
+from atlas_core.interfaces import (  # the standard links' topic names
     T_ME as ME_CMD_TOPIC, T_RCS as RCS_CMD_TOPIC, T_PROFILE as PROFILE_TOPIC,
     T_ACT_TEL as TELEMETRY_TOPIC, T_GAUGE as GAUGING_TOPIC)
 

@@ -1,6 +1,6 @@
 """Typed parameters of the actuator module (scenario key ``modules.<name>.params``).
 
-Built with ``atlas_sim.config.build(Params, mapping, f"modules.{ctx.name}.params")``;
+Built with ``atlas_core.config.build(Params, mapping, f"modules.{ctx.name}.params")``;
 an empty mapping gives the defaults. Units are in the key names and the values are
 used as given (seconds, newtons, kilograms, degrees converted once in the models).
 
@@ -74,7 +74,7 @@ class MainEngineParams:
 
 @dataclass(frozen=True)
 class RcsParams:
-    """Reaction control system: 24 on/off thrusters (geometry in rcs_geometry.py)."""
+    """Reaction control system: 24 on/off thrusters (geometry: vehicle.rcs_*, atlas_core/rcs_geometry.py)."""
 
     modulation: str = "pwm"               # "pwm": real on/off edges; "pam": equivalent average thrust
     min_impulse_bit_Ns: float = 5.0       # minimum impulse bit [N s] [est.]
@@ -83,24 +83,18 @@ class RcsParams:
     carry_subminimum: bool = True         # sub-minimum on-times are carried to the next cycle (else dropped)
     thrust_scale_sigma: float = 0.02      # per-run thrust error, 1-sigma, per thruster [-] [est.]
     misalignment_sigma_deg: float = 0.5   # per-run direction error, 1-sigma per cross axis [est.]
-    radius_m: float = 2.0                 # cluster radius from the x_B axis
-    x_low_m: float = 0.3                  # x_B of the lower clusters (below the CoM)
-    x_high_m: float = 2.5                 # x_B of the upper clusters (above the CoM)
 
     def __post_init__(self):
         p = "rcs"
         _require(self.modulation in MODULATIONS, f"{p}.modulation", f"must be one of {MODULATIONS}, got {self.modulation!r}")
         _finite((f"{p}.min_impulse_bit_Ns", self.min_impulse_bit_Ns), (f"{p}.open_delay_s", self.open_delay_s),
                 (f"{p}.close_delay_s", self.close_delay_s), (f"{p}.thrust_scale_sigma", self.thrust_scale_sigma),
-                (f"{p}.misalignment_sigma_deg", self.misalignment_sigma_deg), (f"{p}.radius_m", self.radius_m),
-                (f"{p}.x_low_m", self.x_low_m), (f"{p}.x_high_m", self.x_high_m))
+                (f"{p}.misalignment_sigma_deg", self.misalignment_sigma_deg))
         _require(self.min_impulse_bit_Ns >= 0.0, f"{p}.min_impulse_bit_Ns", "must be >= 0")
         _require(self.open_delay_s >= 0.0, f"{p}.open_delay_s", "must be >= 0")
         _require(self.close_delay_s >= 0.0, f"{p}.close_delay_s", "must be >= 0")
         _require(self.thrust_scale_sigma >= 0.0, f"{p}.thrust_scale_sigma", "must be >= 0")
         _require(self.misalignment_sigma_deg >= 0.0, f"{p}.misalignment_sigma_deg", "must be >= 0")
-        _require(self.radius_m > 0.0, f"{p}.radius_m", "must be > 0")
-        _require(self.x_low_m < self.x_high_m, f"{p}.x_low_m", "must be below x_high_m")
 
 
 @dataclass(frozen=True)

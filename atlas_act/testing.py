@@ -13,9 +13,9 @@ import numpy as np
 
 from atlas_act.model import ActuatorModel
 from atlas_act.params import Params
-from atlas_sim.config import build
-from atlas_sim.seeding import stream
-from atlas_sim.vehicle import Vehicle
+from atlas_core.config import build
+from atlas_core.seeding import stream
+from atlas_core.vehicle import Vehicle
 
 PERIOD_NS = 250_000_000
 

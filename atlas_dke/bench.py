@@ -88,7 +88,7 @@ def representative_profile(k: int, rng: np.random.Generator, mass_kg: float = 99
 def _model_step_us(edges: str, period_ns: int, n: int = 1200) -> float:
     from atlas_dke.model import DkeModel
     from atlas_dke.params import DkeParams
-    from atlas_sim.config import build
+    from atlas_core.config import build
     p = build(DkeParams, {"integrator": {"edges": edges, "max_step_s": period_ns * 1e-9}}, "bench")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(1)
@@ -108,7 +108,7 @@ def _integration_step_us(n: int = 2000) -> float:
     one RK4 step (4 right-hand sides), mass properties recomputed every step, truth built."""
     from atlas_dke.model import DkeModel
     from atlas_dke.params import DkeParams
-    from atlas_sim.config import build
+    from atlas_core.config import build
     p = build(DkeParams, {"mass_update_kg": 0.0}, "bench")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     md = [18000.0 / (320.0 * 9.80665) / 4] * 4 + [0.0]
@@ -126,7 +126,7 @@ def _integration_step_us(n: int = 2000) -> float:
 
 def _run_s(edges: str, period_ns: int, t_end_s: float = 900.0) -> float:
     from atlas_msgs.msg import ActuatorProfile
-    from atlas_sim.module import RunContext
+    from atlas_core.module import RunContext
     from atlas_dke.module import IMU_TOPIC, PROFILE_TOPIC, TRUTH_TOPIC, DkeModule
     ctx = RunContext(name="dke", seed=1, period_ns=period_ns, offset_ns=0,
                      output_period_ns={TRUTH_TOPIC: period_ns, IMU_TOPIC: period_ns},

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-from atlas_sim.frames import MU_MOON_M3PS2, J2_MOON, R_MOON_REF_M
+from atlas_core.frames import MU_MOON_M3PS2, J2_MOON, R_MOON_REF_M
 
 _Z3 = (0.0, 0.0, 0.0)
 N_STATE = 35

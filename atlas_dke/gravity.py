@@ -5,7 +5,7 @@ Purpose
     gravity-gradient torque on a rigid body.
 Assumptions
     The Moon-fixed frame M is the principal-axis frame of the field and rotates about
-    +z_I at ``OMEGA_MOON_RADPS`` (atlas_sim.frames); I and M coincide at t = 0.
+    +z_I at ``OMEGA_MOON_RADPS`` (atlas_core.frames); I and M coincide at t = 0.
     The central term always uses ``MU_MOON_M3PS2`` (DE430/440); the harmonic terms use
     the table's own reference radius (1738.0 km). The table's GM (4902.80011526 km^3/s^2)
     differs from DE430's by 1e-8 relative and is not used.
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_sim.frames import J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M
+from atlas_core.frames import J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M
 
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
 DEFAULT_TABLE = os.path.join(DATA_DIR, "grgm1200a_sha_deg20.csv")

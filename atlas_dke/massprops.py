@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_sim.vehicle import Vehicle
+from atlas_core.vehicle import Vehicle
 
 # sphere slosh table (REFERENCE.md): h/D, lambda = omega^2 R / a, m1 / mL
 _HD = (0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 1.0)
@@ -101,7 +101,7 @@ def _inv3(J):
 
 
 class MassModel:
-    """Mass properties of a :class:`atlas_sim.vehicle.Vehicle` as a function of tank levels."""
+    """Mass properties of a :class:`atlas_core.vehicle.Vehicle` as a function of tank levels."""
 
     def __init__(self, vehicle: Vehicle, slosh_enabled: bool = True):
         self.v = vehicle

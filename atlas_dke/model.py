@@ -24,13 +24,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from atlas_sim import frames
-from atlas_sim.vehicle import Vehicle
+from atlas_core import frames
+from atlas_core.vehicle import Vehicle
 
 from atlas_dke import gravity
 from atlas_dke.dynamics import I_DTH, I_DV, I_SLOSH, N_STATE, Rhs
 from atlas_dke.events import classify, illinois, tip_over
-from atlas_dke.initial import initial_state, mission_from
+from atlas_core.mission import initial_state, mission_from
 from atlas_dke.integrators import STEPPERS, heun_step
 from atlas_dke.massprops import MassModel
 from atlas_dke.params import DkeParams
@@ -54,9 +54,9 @@ class DkeModel:
     Parameters
     ----------
     params : DkeParams
-    vehicle : atlas_sim.vehicle.Vehicle
+    vehicle : atlas_core.vehicle.Vehicle
     site : Mapping with lat_deg, lon_deg, height_m
-    mission : Mapping (schema atlas_dke.initial.Mission)
+    mission : Mapping (schema atlas_core.mission.Mission)
     initial : optional (r_BI_I_m, v_BI_I_mps, q_IB, omega_BI_B_radps) overriding the mission's
     propellant_kg : optional initial tank masses overriding the vehicle's (4 main + RCS)
     """

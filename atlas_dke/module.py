@@ -13,14 +13,14 @@ import json
 from typing import Any, Mapping, Sequence
 
 from atlas_msgs.msg import Event, ImuIdeal, TruthState
-from atlas_sim.config import build
-from atlas_sim.module import Module, RunContext, StepResult
-from atlas_sim.msgutil import header
+from atlas_core.config import build
+from atlas_core.module import Module, RunContext, StepResult
+from atlas_io.msgutil import header
 
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams
 
-from atlas_sim.interfaces import (  # the standard links' topic names
+from atlas_core.interfaces import (  # the standard links' topic names
     T_PROFILE as PROFILE_TOPIC, T_TRUTH as TRUTH_TOPIC, T_IMU_IDEAL as IMU_TOPIC)
 
 

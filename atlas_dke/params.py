@@ -1,6 +1,6 @@
 """Typed parameters of the DKE module: the schema of ``modules.<name>.params``.
 
-Built with ``atlas_sim.config.build(DkeParams, mapping, f"modules.{ctx.name}.params")``;
+Built with ``atlas_core.config.build(DkeParams, mapping, f"modules.{ctx.name}.params")``;
 every key has a default, so an empty mapping gives the nominal full-fidelity model.
 Units are in the key names and converted once, at load.
 """
@@ -86,7 +86,7 @@ class TouchdownParams:
 
 @dataclass(frozen=True)
 class DispersionParams:
-    """Offsets added to the nominal initial state (atlas_dke.initial), in the site frame L."""
+    """Offsets added to the nominal initial state (atlas_core.mission), in the site frame L."""
 
     dr_L_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     dv_L_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)

@@ -4,7 +4,7 @@ Purpose
     Terrain radius under a point, so that DKE can give the altitude above the terrain and
     find where a leg foot meets the ground.
 Assumptions
-    Reference sphere of radius R_mean + site height_m (atlas_sim.frames.Site). The height map
+    Reference sphere of radius R_mean + site height_m (atlas_core.frames.Site). The height map
     is a grid over east/north of the site frame L (metres on the tangent plane; adequate within
     tens of km of the site), heights relative to the reference sphere, bilinear; zero outside.
 Limitations
@@ -32,7 +32,7 @@ class Terrain:
 
     Parameters
     ----------
-    site : atlas_sim.frames.Site
+    site : atlas_core.frames.Site
     height_map_file : str, optional
         .npz with ``east_m`` (nx,), ``north_m`` (ny,), ``height_m`` (ny, nx) [m].
     """

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from atlas_sim.frames import dcm, dcm_to_quat, qconj, qmul, rotvec_from_quat
+from atlas_core.frames import dcm, dcm_to_quat, qconj, qmul, rotvec_from_quat
 
 from atlas_gnc.fastmath import cross3, qconj4, qdcm, qlog, qmul4, quat_from_axes
 

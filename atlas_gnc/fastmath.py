@@ -39,7 +39,7 @@ def skew3(v) -> np.ndarray:
 
 
 def qmul4(p, q) -> np.ndarray:
-    """Hamilton product p (x) q, scalar first (as atlas_sim.frames.qmul), on floats."""
+    """Hamilton product p (x) q, scalar first (as atlas_core.frames.qmul), on floats."""
     pw, px, py, pz = p.tolist() if isinstance(p, np.ndarray) else p
     qw, qx, qy, qz = q.tolist() if isinstance(q, np.ndarray) else q
     return np.array([pw * qw - px * qx - py * qy - pz * qz,
@@ -49,7 +49,7 @@ def qmul4(p, q) -> np.ndarray:
 
 
 def qexp(phi) -> np.ndarray:
-    """Quaternion of a rotation vector [rad] (as atlas_sim.frames.quat_from_rotvec)."""
+    """Quaternion of a rotation vector [rad] (as atlas_core.frames.quat_from_rotvec)."""
     x, y, z = phi.tolist() if isinstance(phi, np.ndarray) else phi
     a = math.sqrt(x * x + y * y + z * z)
     if a < 1e-12:
@@ -61,7 +61,7 @@ def qexp(phi) -> np.ndarray:
 
 
 def qunit(q) -> np.ndarray:
-    """Unit quaternion with a non-negative scalar part (as atlas_sim.frames.qnormalize)."""
+    """Unit quaternion with a non-negative scalar part (as atlas_core.frames.qnormalize)."""
     w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if w < 0.0:
@@ -70,7 +70,7 @@ def qunit(q) -> np.ndarray:
 
 
 def qdcm(q) -> np.ndarray:
-    """Rotation matrix of q (as atlas_sim.frames.dcm)."""
+    """Rotation matrix of q (as atlas_core.frames.dcm)."""
     w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -98,7 +98,7 @@ def qconj4(q) -> np.ndarray:
 
 def quat_from_axes(x, y, z) -> np.ndarray:
     """q_AB of the orthonormal columns x, y, z (axes of B in A), Shepperd's method on floats
-    (as atlas_sim.frames.dcm_to_quat)."""
+    (as atlas_core.frames.dcm_to_quat)."""
     m00, m10, m20 = x
     m01, m11, m21 = y
     m02, m12, m22 = z

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from atlas_sim.frames import (C_IM, G0_MPS2, OMEGA_MOON_RADPS, Site, dcm, dcm_to_quat, qconj, qmul,
+from atlas_core.frames import (C_IM, G0_MPS2, OMEGA_MOON_RADPS, Site, dcm, dcm_to_quat, qconj, qmul,
                               qnormalize, quat_from_rotvec, rotvec_from_quat)
 
 from atlas_gnc import guidance as gd
@@ -83,10 +83,9 @@ class FlightSoftware:
         self.eng_pos = np.asarray(vehicle.engine_positions_B_m, dtype=float)
         self.n_eng = self.eng_pos.shape[0]
         self.F_rcs = float(vehicle.rcs_thrust_N)
-        # RCS geometry (atlas_act/rcs_geometry.py: nominal knowledge)
+        # RCS geometry: the vehicle description's nominal layout (atlas_core)
         if rcs_geometry is None:
-            from atlas_act.rcs_geometry import thruster_layout
-            rcs_geometry = thruster_layout()
+            rcs_geometry = vehicle.rcs_layout()
         self.rcs_r, self.rcs_d = (np.asarray(a, dtype=float) for a in rcs_geometry)
         self.n_rcs = self.rcs_r.shape[0]
         self._alloc = None
@@ -517,7 +516,7 @@ class FlightSoftware:
     def _rcs(self, tau_B, com):
         c = self.cfg.command
         if self._alloc is None or np.linalg.norm(com - self._alloc_com) > 0.05:
-            from atlas_act.rcs_geometry import force_torque_matrix
+            from atlas_core.rcs_geometry import force_torque_matrix
             B = force_torque_matrix(self.rcs_r, self.rcs_d, com)
             if not c.rcs_force_demand:
                 B = B[3:]

@@ -2,7 +2,7 @@
 
 Purpose: the acceleration the strapdown mechanisation adds to the measured specific
 force, and its gradient for the error-state transition.
-Assumptions: the Moon's spin axis is z_I (atlas_sim.frames), C22 lies in the
+Assumptions: the Moon's spin axis is z_I (atlas_core.frames), C22 lies in the
 Moon-fixed frame M. Limitations: higher harmonics (the DKE flies a 20x20 field) are
 left to the filter's gravity process noise (params ``nav.noise.gravity_process_mps2``).
 References: Vallado, Fundamentals of Astrodynamics, 8.6; ../../shared/REFERENCE.md.
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from atlas_sim.frames import J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M
+from atlas_core.frames import J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M
 
 C22_MOON = 2.238e-5
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from atlas_sim.frames import G0_MPS2
+from atlas_core.frames import G0_MPS2
 
 
 class MassEstimator:

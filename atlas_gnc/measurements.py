@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from atlas_sim.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
+from atlas_core.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
 
 from atlas_gnc.fastmath import cross3, cross_rows, norm3, qconj4, qdcm, qlog, qmul4
 from atlas_gnc.navigation import IBA, ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N, NavFilter, skew

@@ -5,7 +5,7 @@ the flight software core (flight_software.FlightSoftware) and builds the due out
 messages, stamped with the step time. No math here.
 
 Initial estimate: the nominal initial state of atlas_dke/initial.py plus an error drawn
-from ``atlas_sim.seeding.stream(seed, name, "init")`` with the 1-sigma of
+from ``atlas_core.seeding.stream(seed, name, "init")`` with the 1-sigma of
 ``params.init``; the filter starts with that covariance.
 """
 from __future__ import annotations
@@ -18,11 +18,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from atlas_msgs.msg import Event, GncTelemetry, MainEngineCommand, RcsCommand
-from atlas_sim.config import build
-from atlas_sim.frames import Site, qmul, qnormalize, quat_from_rotvec
-from atlas_sim.module import Module, ModuleError, RunContext, StepResult
-from atlas_sim.msgutil import header, stamp_ns
-from atlas_sim.seeding import stream
+from atlas_core.config import build
+from atlas_core.frames import Site, qmul, qnormalize, quat_from_rotvec
+from atlas_core.module import Module, ModuleError, RunContext, StepResult
+from atlas_io.msgutil import header, stamp_ns
+from atlas_core.seeding import stream
 
 from atlas_gnc.flight_software import FlightSoftware, Inputs
 from atlas_gnc.measurements import Sensors
@@ -30,7 +30,7 @@ from atlas_gnc.modes import MODE_NAMES
 from atlas_gnc.navigation import N, NX, initial_covariance
 from atlas_gnc.params import Params
 
-from atlas_sim.interfaces import (  # the standard links' topic names
+from atlas_core.interfaces import (  # the standard links' topic names
     T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS, T_GAUGE, T_ME, T_RCS,
     T_TEL)
 
@@ -43,11 +43,11 @@ def _d(x) -> array.array:
 
 def initial_estimate(cfg, ctx: RunContext):
     """(r_I, v_I, q_IB, omega_B), P0 diagonal: the nominal start plus the drawn error."""
-    from atlas_dke.initial import initial_state
+    from atlas_core.mission import initial_state
     ini = cfg.init
     if ini.start_r_L_m is not None:
         site = Site(float(ctx.site["lat_deg"]), float(ctx.site["lon_deg"]), float(ctx.site.get("height_m", 0.0)))
-        from atlas_sim.frames import dcm_to_quat
+        from atlas_core.frames import dcm_to_quat
         r, v = site.site_to_inertial(0.0, np.asarray(ini.start_r_L_m, float), np.asarray(ini.start_v_L_mps, float))
         q = qnormalize(qmul(dcm_to_quat(site.C_IL(0.0)), np.asarray(ini.start_q_LB, float)))
         w = np.zeros(3)

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from atlas_sim.frames import C_IM, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, dcm
+from atlas_core.frames import C_IM, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, dcm
 
 from atlas_gnc.fastmath import qdcm, qexp, qmul4, qunit
 from atlas_gnc.gravity import gravity_I, gravity_gradient_I

@@ -1,6 +1,6 @@
 """Parameters of the atlas flight software: the schema of ``modules.gnc.params``.
 
-Frozen dataclasses built with ``atlas_sim.config.build(Params, mapping,
+Frozen dataclasses built with ``atlas_core.config.build(Params, mapping,
 "modules.gnc.params")``; every key carries its unit, every key has a default, so an
 empty mapping gives the nominal flight software. Angles are given in degrees and
 converted once, by the models, at construction.
@@ -174,7 +174,7 @@ class InitError:
     attitude_deg: float = 0.05                  # per axis [deg]
     draw: bool = True                           # false: the estimate starts on the nominal state
     # optional start away from the orbit (short scenarios): estimate of position,
-    # velocity in L and attitude q_LB; None: atlas_dke.initial.initial_state
+    # velocity in L and attitude q_LB; None: atlas_core.mission.initial_state
     start_r_L_m: Optional[tuple[float, float, float]] = None
     start_v_L_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
     start_q_LB: tuple[float, float, float, float] = (0.7071067811865476, 0.0, -0.7071067811865476, 0.0)

@@ -31,7 +31,7 @@ import numpy as np
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere
 from atlas_sen.params import AbsNavParams
-from atlas_sim.frames import dcm_to_quat
+from atlas_core.frames import dcm_to_quat
 
 
 @dataclass

@@ -21,8 +21,8 @@ from atlas_sen.ranging import AltimeterModel, DopplerModel
 from atlas_sen.relnav import RelNavModel
 from atlas_sen.star_tracker import StarTrackerModel
 from atlas_sen.synthetic import braking_attitude, pose_at, vertical_attitude
-from atlas_sim.frames import R_MOON_MEAN_M, Site
-from atlas_sim.seeding import stream, stream_key
+from atlas_core.frames import R_MOON_MEAN_M, Site
+from atlas_core.seeding import stream, stream_key
 
 SITE = {"lat_deg": -85.0, "lon_deg": 30.0, "height_m": 0.0}
 
@@ -90,9 +90,9 @@ def _adapter(site: Site) -> dict:
 
     from atlas_sen.module import IMU_IDEAL, TRUTH, SenModule
     from atlas_sen.synthetic import truth_msg
-    from atlas_sim.interfaces import standard_links
-    from atlas_sim.module import RunContext
-    from atlas_sim.msgutil import header
+    from atlas_core.interfaces import standard_links
+    from atlas_core.module import RunContext
+    from atlas_io.msgutil import header
     periods = {}
     for tp, link in standard_links().items():
         if link.producer == "sen" and link.enabled:

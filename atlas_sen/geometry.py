@@ -9,7 +9,7 @@ the landing site.
 Camera frame C: +z_C boresight, +x_C image columns (u), +y_C image rows (v); pinhole with
 the principal point at the image centre, focal length f_px = (N/2) / tan(fov/2).
 
-Pure numpy; conventions of atlas_sim.frames (scalar-first quaternions, q_AB: B -> A).
+Pure numpy; conventions of atlas_core.frames (scalar-first quaternions, q_AB: B -> A).
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_sim.frames import OMEGA_MOON_RADPS, dcm
+from atlas_core.frames import OMEGA_MOON_RADPS, dcm
 
 
 def mount_dcm(boresight_b, right_b=None) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 
 from atlas_sen.geometry import Pose
 from atlas_sen.params import LcnsParams
-from atlas_sim.frames import MU_MOON_M3PS2
+from atlas_core.frames import MU_MOON_M3PS2
 
 C_MPS = 299792458.0
 

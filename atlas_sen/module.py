@@ -4,7 +4,7 @@
 the model of each due sensor and builds its message, stamped with the step time (the
 measurement epoch; the link latency is the framework's). A sensor whose topic is not in
 ``ctx.output_period_ns`` does not fly: no model is built and no random number drawn.
-Each sensor draws from its own stream ``atlas_sim.seeding.stream(seed, name, sensor)``.
+Each sensor draws from its own stream ``atlas_core.seeding.stream(seed, name, sensor)``.
 """
 from __future__ import annotations
 
@@ -25,13 +25,13 @@ from atlas_sen.params import Params
 from atlas_sen.ranging import AltimeterModel, DopplerModel
 from atlas_sen.relnav import RelNavModel
 from atlas_sen.star_tracker import StarTrackerModel
-from atlas_sim.config import build
-from atlas_sim.frames import R_MOON_MEAN_M, site_position_M
-from atlas_sim.module import Module, StepResult
-from atlas_sim.msgutil import header, stamp_ns
-from atlas_sim.seeding import stream, stream_key
+from atlas_core.config import build
+from atlas_core.frames import R_MOON_MEAN_M, site_position_M
+from atlas_core.module import Module, StepResult
+from atlas_io.msgutil import header, stamp_ns
+from atlas_core.seeding import stream, stream_key
 
-from atlas_sim.interfaces import (  # the standard links' topic names
+from atlas_core.interfaces import (  # the standard links' topic names
     T_TRUTH as TRUTH, T_IMU_IDEAL as IMU_IDEAL, T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT,
     T_DOPPLER, T_LCNS)
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)

@@ -36,7 +36,7 @@ import numpy as np
 
 from atlas_sen.geometry import Pose, crossn, focal_px, mount_dcm, pixel_rays, ray_sphere
 from atlas_sen.params import RelNavParams
-from atlas_sim.frames import dcm, dcm_to_quat, quat_from_rotvec
+from atlas_core.frames import dcm, dcm_to_quat, quat_from_rotvec
 
 
 @dataclass

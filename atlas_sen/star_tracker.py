@@ -22,7 +22,7 @@ import numpy as np
 
 from atlas_sen.geometry import Pose, mount_dcm
 from atlas_sen.params import StarTrackerParams
-from atlas_sim.frames import dcm_to_quat, qmul, qnormalize, quat_from_rotvec
+from atlas_core.frames import dcm_to_quat, qmul, qnormalize, quat_from_rotvec
 
 ARCSEC = math.pi / 180.0 / 3600.0
 

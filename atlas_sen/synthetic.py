@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from atlas_sen.geometry import Pose
-from atlas_sim.frames import Site, dcm_to_quat
+from atlas_core.frames import Site, dcm_to_quat
 
 
 def braking_attitude(v_L: np.ndarray) -> np.ndarray:
@@ -47,7 +47,7 @@ def truth_msg(pose: Pose, t_ns: int):
     """A TruthState message of a Pose (imports atlas_msgs lazily: tests and bench only)."""
     from atlas_msgs.msg import TruthState
 
-    from atlas_sim.msgutil import header
+    from atlas_io.msgutil import header
     m = TruthState(header=header(t_ns))
     m.r_bi_i_m, m.v_bi_i_mps, m.q_ib = pose.r_BI_I, pose.v_BI_I, pose.q_IB
     m.omega_bi_b_radps, m.r_bl_l_m, m.v_bl_l_mps, m.q_lb = pose.omega_BI_B, pose.r_BL_L, pose.v_BL_L, pose.q_LB

@@ -1,5 +1,5 @@
 """A module that does nothing but take part in the lockstep: for barrier benchmarks."""
-from atlas_sim.module import Module, StepResult
+from atlas_core.module import Module, StepResult
 
 
 class NullModule(Module):

@@ -25,7 +25,7 @@ def cmd_run(argv: list[str]) -> int:
     ap.add_argument("--plan", action="store_true", help="print the schedule and exit; nothing is started")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
     args = ap.parse_args(argv)
-    from atlas_sim.config import ConfigError
+    from atlas_core.config import ConfigError
     from atlas_sim.scenario import load
     from atlas_sim.schedule import Plan
     overrides = {}

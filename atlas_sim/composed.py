@@ -12,8 +12,8 @@ import signal
 import time
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
-from atlas_sim.module import ModuleError
+from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
+from atlas_core.module import ModuleError
 from atlas_sim.progress import Progress
 from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics, write_timing
 from atlas_sim.runtime import ModuleHost, build_module

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC, STEP_TOPIC
+from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC, STEP_TOPIC
 from atlas_sim.node import msg_class
 from atlas_sim.progress import Progress
 from atlas_sim.qos import LOCKSTEP_QOS

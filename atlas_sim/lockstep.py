@@ -10,8 +10,8 @@ import os
 from atlas_msgs.msg import Done, Register, Step, StepItem
 from rosgraph_msgs.msg import Clock
 
-from atlas_sim.interfaces import LOCKSTEP_PROTOCOL
-from atlas_sim.msgutil import header, stamp
+from atlas_core.interfaces import LOCKSTEP_PROTOCOL
+from atlas_io.msgutil import header, stamp
 
 
 def step_msg(t_ns: int, index: int, steps) -> Step:

@@ -19,7 +19,7 @@ import os
 import sys
 import time
 
-from atlas_sim.config import ConfigError
+from atlas_core.config import ConfigError
 
 
 def _root() -> str:

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
+from atlas_core.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.scenario import load

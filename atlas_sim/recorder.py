@@ -24,7 +24,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from atlas_sim.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
+from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
 
 DIGEST_EXCLUDED_PREFIX = "/atlas/lockstep/"
 KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")

@@ -20,7 +20,7 @@ import rclpy
 from rclpy.node import Node
 
 from atlas_sim import lockstep
-from atlas_sim.interfaces import EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_core.interfaces import EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
 from atlas_sim.node import close, make_executor, msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.recorder import Recorder, RecordState, bag_metadata, recorded_topics

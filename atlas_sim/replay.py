@@ -53,9 +53,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from atlas_sim.config import ConfigError
-from atlas_sim.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL
-from atlas_sim.module import ModuleError
+from atlas_core.config import ConfigError
+from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL
+from atlas_core.module import ModuleError
 
 EVENT_TYPE = "atlas_msgs/msg/Event"
 EXIT_SAME, EXIT_DIVERGED, EXIT_USAGE, EXIT_NODE_FAILED = 0, 1, 2, 3

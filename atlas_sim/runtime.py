@@ -12,8 +12,8 @@ import time
 from collections import deque
 from typing import Any
 
-from atlas_sim.interfaces import EVENTS_TOPIC
-from atlas_sim.module import ModuleError, RunContext, StepResult
+from atlas_core.interfaces import EVENTS_TOPIC
+from atlas_core.module import ModuleError, RunContext, StepResult
 
 
 def load_class(spec: str):

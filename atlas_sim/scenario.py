@@ -2,7 +2,7 @@
 
 A scenario names the run (seed, duration, site, mission, vehicle), the module set
 (period, offset, command or Python class, params) and per-link overrides of the standard
-interface (atlas_sim.interfaces). Loading never starts anything; every error names the
+interface (atlas_core.interfaces). Loading never starts anything; every error names the
 offending entry by its dotted path (``modules.gnc.period_s``, ``links./atlas/sen/imu``).
 """
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any, Mapping
 
 import yaml
 
-from atlas_sim.config import ConfigError, build
-from atlas_sim.interfaces import ROLE_ORDER, LinkSpec, standard_links
-from atlas_sim.vehicle import Vehicle, vehicle_from
+from atlas_core.config import ConfigError, build
+from atlas_core.interfaces import ROLE_ORDER, LinkSpec, standard_links
+from atlas_core.vehicle import Vehicle, vehicle_from
 
 NS_PER_S = 1_000_000_000
 

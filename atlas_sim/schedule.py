@@ -16,8 +16,8 @@ import math
 from dataclasses import dataclass
 from functools import reduce
 
-from atlas_sim.config import ConfigError
-from atlas_sim.interfaces import ROLE_ORDER
+from atlas_core.config import ConfigError
+from atlas_core.interfaces import ROLE_ORDER
 
 MIN_TICK_NS = 1_000_000  # 1 ms: a finer base tick means the figures do not fit together
 

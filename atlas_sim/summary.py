@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from atlas_sim import frames
+from atlas_core import frames
 
 # Touchdown criteria defaults (REFERENCE.md), used to flag a landing outside them.
 CRITERIA = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_dps": 3.0, "miss_m": 250.0}

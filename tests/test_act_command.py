@@ -14,7 +14,7 @@ from atlas_msgs.msg import MainEngineCommand, RcsCommand
 
 from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
 from atlas_act.testing import PERIOD_NS, ideal_mapping
-from atlas_sim.module import RunContext
+from atlas_core.module import RunContext
 
 P = PERIOD_NS
 DUE = frozenset([PROFILE_TOPIC, TELEMETRY_TOPIC, GAUGING_TOPIC])

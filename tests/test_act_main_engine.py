@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import quad, solve_ivp
 
 from atlas_act.testing import PERIOD_NS, evaluate, ideal_params, make_model
-from atlas_sim.vehicle import Vehicle
+from atlas_core.vehicle import Vehicle
 
 NS = 1_000_000_000
 P_S = PERIOD_NS / NS

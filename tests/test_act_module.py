@@ -9,8 +9,8 @@ from rclpy.serialization import serialize_message
 from atlas_act import module as act_module
 from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
 from atlas_act.params import Params
-from atlas_sim.config import ConfigError, build
-from atlas_sim.module import ModuleError, RunContext
+from atlas_core.config import ConfigError, build
+from atlas_core.module import ModuleError, RunContext
 from atlas_sim.recorder import typestore
 
 P = 250_000_000

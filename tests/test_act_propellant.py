@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from atlas_act.testing import PERIOD_NS, ideal_params, make_model
-from atlas_sim.vehicle import Vehicle
+from atlas_core.vehicle import Vehicle
 
 NS = 1_000_000_000
 G0 = 9.80665

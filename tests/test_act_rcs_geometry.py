@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from atlas_act.rcs_geometry import N_THRUSTERS, force_torque_matrix, nominal_matrix, thruster_layout
+from atlas_core.rcs_geometry import N_THRUSTERS, force_torque_matrix, nominal_matrix, thruster_layout
 
 AXES = [(i, s) for i in range(6) for s in (1.0, -1.0)]
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from atlas_sim.analysis import metrics as M
-from atlas_sim.frames import qmul, quat_from_rotvec, rotvec_from_quat
+from atlas_core.frames import qmul, quat_from_rotvec, rotvec_from_quat
 from tests.helpers import FALLING, ROOT, atlas
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")

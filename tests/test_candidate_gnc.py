@@ -54,7 +54,7 @@ def test_candidate_rcs_couples_against_the_atlas_geometry():
         import candidate_gnc as cand
     finally:
         sys.path.pop(0)
-    from atlas_act.rcs_geometry import nominal_matrix
+    from atlas_core.rcs_geometry import nominal_matrix
     B = nominal_matrix(r_ref_B_m=(1.31, 0.0, 0.0))
     for tau in ([300.0, 0.0, 0.0], [-300.0, 0.0, 0.0], [0.0, 200.0, -150.0], [-50.0, -100.0, 120.0]):
         on = cand.rcs_on_times(np.array(tau), 0.25)

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from atlas_sim import frames
-from atlas_sim.config import build
-from atlas_sim.vehicle import Vehicle
+from atlas_core import frames
+from atlas_core.config import build
+from atlas_core.vehicle import Vehicle
 from atlas_dke.massprops import MassModel, cap_centroid_offset, cap_height, system_properties
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams

@@ -5,14 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from atlas_sim.vehicle import Vehicle
+from atlas_core.vehicle import Vehicle
 
 from atlas_msgs.msg import ActuatorProfile, Event, ImuIdeal, TruthState
-from atlas_sim import frames
-from atlas_sim.config import ConfigError
-from atlas_sim.module import RunContext
-from atlas_sim.msgutil import stamp_ns
-from atlas_dke.initial import initial_state
+from atlas_core import frames
+from atlas_core.config import ConfigError
+from atlas_core.module import RunContext
+from atlas_io.msgutil import stamp_ns
+from atlas_core.mission import initial_state
 from atlas_dke.model import DkeModel
 from atlas_dke.module import DkeModule
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from atlas_sim import frames
-from atlas_sim.config import build
+from atlas_core import frames
+from atlas_core.config import build
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from atlas_sim.config import build
+from atlas_core.config import build
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams
 from atlas_dke.profile import ProfileTimeline

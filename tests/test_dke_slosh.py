@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from atlas_sim.config import build
-from atlas_sim.vehicle import Vehicle
+from atlas_core.config import build
+from atlas_core.vehicle import Vehicle
 from atlas_dke.massprops import sphere_slosh
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams

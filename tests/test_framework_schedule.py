@@ -4,7 +4,7 @@ import os
 import pytest
 import yaml
 
-from atlas_sim.config import ConfigError
+from atlas_core.config import ConfigError
 from atlas_sim.scenario import load, parse
 from atlas_sim.schedule import Plan
 from tests.helpers import FALLING, atlas, write_scenario

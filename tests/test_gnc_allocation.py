@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from atlas_act.rcs_geometry import nominal_matrix
+from atlas_core.rcs_geometry import nominal_matrix
 from atlas_gnc.allocation import FacetAllocator, linprog_alloc, simplex_bounded
 
 U_MAX = 220.0

@@ -104,7 +104,7 @@ def test_nominal_lands_within_criteria(nominal):
 
 @pytest.mark.slow
 def test_nominal_nav_error_reported_and_inside_3_sigma(nominal):
-    from atlas_sim.frames import qconj, qmul, rotvec_from_quat
+    from atlas_core.frames import qconj, qmul, rotvec_from_quat
     s, cap = nominal
     ne = s["nav_error"]
     assert ne is not None and ne["position_m"] < 30.0 and ne["velocity_mps"] < 0.5 and ne["attitude_deg"] < 0.5

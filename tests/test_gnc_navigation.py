@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from atlas_sim.frames import C_IM, dcm, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, qconj, dcm_to_quat
+from atlas_core.frames import C_IM, dcm, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, qconj, dcm_to_quat
 from atlas_gnc.gravity import gravity_I
 from atlas_gnc.measurements import Sensors
 from atlas_gnc.navigation import IR, ITH, IV, N, NX, NavFilter, initial_covariance

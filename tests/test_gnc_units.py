@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from atlas_sim.frames import qconj, qmul, quat_from_rotvec, rotvec_from_quat, qnormalize
-from atlas_sim.vehicle import Vehicle
+from atlas_core.frames import qconj, qmul, quat_from_rotvec, rotvec_from_quat, qnormalize
+from atlas_core.vehicle import Vehicle
 from atlas_gnc.control import AttitudeControl, Pid, reference_attitude, tilt_limit
 from atlas_gnc.massprops import MassEstimator
 from atlas_gnc.modes import APPROACH, BRAKING, ModeManager, engine_sets
@@ -49,7 +49,7 @@ def test_reference_attitude_axes():
     x = np.array([0.3, -0.2, 0.9])
     side = np.array([0.0, -1.0, 0.0])
     q = reference_attitude(x, side)
-    from atlas_sim.frames import dcm
+    from atlas_core.frames import dcm
     C = dcm(q)
     assert np.allclose(C[:, 0], x / np.linalg.norm(x))
     assert abs(C[:, 1] @ x) < 1e-12 and C[:, 1] @ side > 0.0
@@ -101,7 +101,7 @@ def test_mass_estimator_follows_flow_and_gauging():
 
 
 def test_params_empty_mapping_and_unknown_key():
-    from atlas_sim.config import ConfigError, build
+    from atlas_core.config import ConfigError, build
     p = build(Params, {}, "modules.gnc.params")
     assert p.gates.engines_approach == 2
     with pytest.raises(ConfigError, match="modules.gnc.params.gates.nope"):
@@ -109,7 +109,7 @@ def test_params_empty_mapping_and_unknown_key():
 
 
 def test_module_publishes_exactly_the_due_topics():
-    from atlas_sim.module import RunContext
+    from atlas_core.module import RunContext
     from atlas_gnc.module import GncModule
     ctx = RunContext(name="gnc", seed=3, period_ns=125_000_000, offset_ns=0,
                      output_period_ns={"/atlas/gnc/me_cmd": 250_000_000, "/atlas/gnc/rcs_cmd": 250_000_000,

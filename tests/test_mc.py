@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from atlas_sim.config import ConfigError
-from atlas_sim.frames import qconj, qmul, quat_from_rotvec, rotvec_from_quat
+from atlas_core.config import ConfigError
+from atlas_core.frames import qconj, qmul, quat_from_rotvec, rotvec_from_quat
 from atlas_sim.montecarlo import campaign as C
 from atlas_sim.montecarlo.dispersions import sample
 from atlas_sim.montecarlo.stats import clopper_pearson_interval, sigma_ellipse, wilson_interval

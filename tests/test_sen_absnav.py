@@ -9,8 +9,8 @@ from atlas_sen.absnav import AbsNavModel
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_sen.params import AbsNavParams, CraterCatalogueParams
 from atlas_sen.synthetic import braking_attitude, pose_at
-from atlas_sim.frames import C_IM, R_MOON_MEAN_M, Site, qconj, rotate
-from atlas_sim.seeding import stream, stream_key
+from atlas_core.frames import C_IM, R_MOON_MEAN_M, Site, qconj, rotate
+from atlas_core.seeding import stream, stream_key
 
 SITE = Site(-85.0, 30.0, 0.0)
 

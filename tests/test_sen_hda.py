@@ -6,8 +6,8 @@ import numpy as np
 from atlas_sen.hda import HdaModel
 from atlas_sen.params import HdaParams
 from atlas_sen.synthetic import pose_at, vertical_attitude
-from atlas_sim.frames import Site, rotate
-from atlas_sim.seeding import stream
+from atlas_core.frames import Site, rotate
+from atlas_core.seeding import stream
 
 SITE = Site(-85.0, 30.0, 0.0)
 

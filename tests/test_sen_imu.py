@@ -6,7 +6,7 @@ import pytest
 
 from atlas_sen.imu import ImuModel
 from atlas_sen.params import ImuParams
-from atlas_sim.seeding import stream
+from atlas_core.seeding import stream
 
 DT = 0.125
 DEG = math.pi / 180

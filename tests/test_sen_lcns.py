@@ -7,8 +7,8 @@ import pytest
 from atlas_sen.lcns import C_MPS, LcnsModel, kepler_states
 from atlas_sen.params import LcnsParams
 from atlas_sen.synthetic import pose_at, vertical_attitude
-from atlas_sim.frames import MU_MOON_M3PS2, Site
-from atlas_sim.seeding import stream
+from atlas_core.frames import MU_MOON_M3PS2, Site
+from atlas_core.seeding import stream
 
 SITE = Site(-85.0, 30.0, 0.0)
 

@@ -9,10 +9,10 @@ from atlas_msgs.msg import ImuIdeal
 from atlas_sen.module import (IMU_IDEAL, T_CRATERS, T_DOPPLER, T_HDA, T_IMU, T_LALT, T_LCNS, T_RALT, T_ST, T_VO,
                               TOPICS, TRUTH, SenModule)
 from atlas_sen.synthetic import braking_attitude, pose_at, truth_msg, vertical_attitude
-from atlas_sim.config import ConfigError
-from atlas_sim.frames import Site
-from atlas_sim.module import RunContext
-from atlas_sim.msgutil import header, stamp_ns
+from atlas_core.config import ConfigError
+from atlas_core.frames import Site
+from atlas_core.module import RunContext
+from atlas_io.msgutil import header, stamp_ns
 from atlas_sim.recorder import typestore
 
 SITE = {"lat_deg": -85.0, "lon_deg": 30.0, "height_m": 0.0}

@@ -7,8 +7,8 @@ import pytest
 from atlas_sen.params import DopplerParams, LaserAltimeterParams, RadarAltimeterParams
 from atlas_sen.ranging import AltimeterModel, DopplerModel
 from atlas_sen.synthetic import pose_at, braking_attitude, vertical_attitude
-from atlas_sim.frames import Site
-from atlas_sim.seeding import stream
+from atlas_core.frames import Site
+from atlas_core.seeding import stream
 
 SITE = Site(10.0, 20.0, 0.0)
 

@@ -8,8 +8,8 @@ import pytest
 from atlas_sen.params import RelNavParams
 from atlas_sen.relnav import RelNavModel
 from atlas_sen.synthetic import pose_at, vertical_attitude
-from atlas_sim.frames import C_IM, Site, qconj, rotate
-from atlas_sim.seeding import stream
+from atlas_core.frames import C_IM, Site, qconj, rotate
+from atlas_core.seeding import stream
 
 SITE = Site(-85.0, 30.0, 0.0)
 

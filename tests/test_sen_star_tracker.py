@@ -7,8 +7,8 @@ import pytest
 from atlas_sen.params import StarTrackerParams
 from atlas_sen.star_tracker import ARCSEC, StarTrackerModel
 from atlas_sen.synthetic import pose_at, braking_attitude, vertical_attitude
-from atlas_sim.frames import Site, qconj, qmul, rotvec_from_quat
-from atlas_sim.seeding import stream
+from atlas_core.frames import Site, qconj, qmul, rotvec_from_quat
+from atlas_core.seeding import stream
 
 SITE = Site(-85.0, 30.0, 0.0)
 

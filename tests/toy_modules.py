@@ -11,9 +11,9 @@ import json
 import numpy as np
 from atlas_msgs.msg import ActuatorProfile, Altimeter, Event, MainEngineCommand, TruthState
 
-from atlas_sim.module import Module, StepResult
-from atlas_sim.msgutil import header, stamp_ns
-from atlas_sim.seeding import stream
+from atlas_core.module import Module, StepResult
+from atlas_io.msgutil import header, stamp_ns
+from atlas_core.seeding import stream
 
 G_MOON = 1.62
 

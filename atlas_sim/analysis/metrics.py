@@ -5,7 +5,7 @@ Purpose
     divert results and per-module compute time per step; all pure functions of arrays.
 
 Frames and assumptions
-    Quaternions are scalar first, ``q_XY`` rotates vectors from Y into X (atlas_sim.frames).
+    Quaternions are scalar first, ``q_XY`` rotates vectors from Y into X (atlas_core.frames).
     The navigation error is estimate minus truth at equal header stamps. The covariance
     diagonal ``cov_diag`` of GncTelemetry is that of atlas_gnc's error state
     (atlas_gnc/navigation.py): dr and dv in the inertial frame I, dtheta in body axes B

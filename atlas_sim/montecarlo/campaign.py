@@ -36,7 +36,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from atlas_sim.config import ConfigError
+from atlas_core.config import ConfigError
 from atlas_sim.montecarlo.dispersions import check_spec, sample
 from atlas_sim.scenario import DEFAULT_CLASSES, parse, read_yaml_mapping
 
@@ -156,7 +156,7 @@ def nominal_value(scen_raw: Mapping, path: str):
     val = _get(scen_raw, parts)
     head = parts[0]
     if head == "vehicle":
-        from atlas_sim.vehicle import Vehicle
+        from atlas_core.vehicle import Vehicle
         default = _schema_default(Vehicle, parts[1:], path) if len(parts) > 1 else None
         return default if val is KeyError else val
     if head == "modules":
@@ -242,7 +242,7 @@ def run_mapping(camp: Campaign, k: int) -> tuple[dict, int, dict]:
 
 def validate_run(camp: Campaign, k: int):
     """The validated Scenario of run k, with the module params built against their schema."""
-    from atlas_sim.config import build
+    from atlas_core.config import build
     raw, seed, _ = run_mapping(camp, k)
     scen = parse(raw, camp.scenario_path)
     for m in scen.modules:

@@ -17,7 +17,7 @@ Distributions (figures are scalars or per-axis lists; ``mean`` defaults to the n
     choice        values, optional p (probabilities): one of the values (any YAML value)
 Options: ``relative: true`` makes std / half_width fractions of the nominal.
 
-Assumptions: quaternions scalar first, Hamilton product (atlas_sim.frames).
+Assumptions: quaternions scalar first, Hamilton product (atlas_core.frames).
 """
 from __future__ import annotations
 
@@ -26,8 +26,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from atlas_sim.config import ConfigError
-from atlas_sim.frames import qmul, quat_from_rotvec, rotvec_from_quat
+from atlas_core.config import ConfigError
+from atlas_core.frames import qmul, quat_from_rotvec, rotvec_from_quat
 
 DISTRIBUTIONS = {
     "normal": ({"std"}, {"mean", "relative"}),

@@ -5,7 +5,7 @@ Purpose
     descent orbit), used by DKE as truth (plus its dispersions) and by GNC as its nominal
     initial estimate.
 Assumptions
-    Keplerian orbit about a spherical Moon of mean radius (atlas_sim.frames); the start is
+    Keplerian orbit about a spherical Moon of mean radius (atlas_core.frames); the start is
     the periselene. The orbit plane contains the site as it will be at ``site_arrival_s``
     (the Moon turns ~0.14 deg in 900 s) and the ground track crosses it with heading
     ``approach_azimuth_deg`` (from north, toward east); the start lies
@@ -26,8 +26,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from atlas_sim import frames
-from atlas_sim.config import build
+from atlas_core import frames
+from atlas_core.config import build
 
 
 @dataclass(frozen=True)
@@ -65,8 +65,8 @@ def initial_state(mission, site, vehicle=None):
     ----------
     mission : Mapping or Mission
         Scenario key ``mission:`` (see :class:`Mission`).
-    site : Mapping with lat_deg, lon_deg, height_m, or atlas_sim.frames.Site
-    vehicle : atlas_sim.vehicle.Vehicle, optional (unused; kept for the contract)
+    site : Mapping with lat_deg, lon_deg, height_m, or atlas_core.frames.Site
+    vehicle : atlas_core.vehicle.Vehicle, optional (unused; kept for the contract)
 
     Returns
     -------

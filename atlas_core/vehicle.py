@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from atlas_sim.config import build
+from atlas_core.config import build
 
 
 def _tank_positions() -> tuple[tuple[float, float, float], ...]:
@@ -49,7 +49,15 @@ class Vehicle:
     engine_isp_s: float = 320.0
     rcs_thrust_N: float = 220.0
     rcs_isp_s: float = 220.0
+    rcs_radius_m: float = 2.0          # RCS cluster distance from the x_B axis (rcs_geometry.py)
+    rcs_x_low_m: float = 0.3           # x_B of the lower RCS clusters (below the CoM)
+    rcs_x_high_m: float = 2.5          # x_B of the upper RCS clusters (above the CoM)
     feet_B_m: tuple[tuple[float, float, float], ...] = field(default_factory=_feet)   # leg foot points
+
+    def rcs_layout(self):
+        """Positions r_B_m (24, 3) [m] and force directions d_B (24, 3) of the RCS thrusters."""
+        from atlas_core.rcs_geometry import thruster_layout
+        return thruster_layout(self.rcs_radius_m, self.rcs_x_low_m, self.rcs_x_high_m)
 
     @property
     def n_tanks(self) -> int:

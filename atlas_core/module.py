@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
-from atlas_sim.vehicle import Vehicle
+from atlas_core.vehicle import Vehicle
 
 
 @dataclass
@@ -23,7 +23,7 @@ class RunContext:
     """What a module learns about the run when it is built."""
 
     name: str                          # module name in the scenario, e.g. "dke"
-    seed: int                          # run seed; derive streams with atlas_sim.seeding.stream
+    seed: int                          # run seed; derive streams with atlas_core.seeding.stream
     period_ns: int                     # the module's period
     offset_ns: int                     # the module's offset
     output_period_ns: Mapping[str, int]  # period of each output topic it publishes
