@@ -25,8 +25,13 @@ class _Interrupted(Exception):
     pass
 
 
-def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None = None) -> dict:
-    """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary."""
+def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None = None,
+                 monitor=None) -> dict:
+    """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary.
+
+    ``monitor`` (atlas_sim.runtime.Monitor) is called after every module step with a
+    StepRecord: the hook for observing a run (tests, benches) without patching classes.
+    """
     wall0 = time.perf_counter()
     plan = Plan(scen)
     os.makedirs(out_dir, exist_ok=True)
@@ -34,7 +39,7 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     hosts = {}
     for name in plan.modules:
         hosts[name] = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name],
-                                 may_terminate=plan.modules[name].role == ROLE_ORDER[0])
+                                 may_terminate=plan.modules[name].role == ROLE_ORDER[0], monitor=monitor)
     consumers = {l.topic: [hosts[c] for c in l.consumers] for l in scen.links}
     rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, "composed"))
     prog = Progress(scen.t_max_ns, enabled=progress)

@@ -10,7 +10,8 @@ from __future__ import annotations
 import importlib
 import time
 from collections import deque
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
 
 from atlas_core.interfaces import EVENTS_TOPIC
 from atlas_core.module import ModuleError, RunContext, StepResult
@@ -46,10 +47,28 @@ def build_module(scen, plan, name: str, cls_spec: str | None = None):
         raise ModuleError(f"module {name}: could not be built: {type(exc).__name__}: {exc}") from exc
 
 
+@dataclass(frozen=True)
+class StepRecord:
+    """What a monitor sees of one module step (Drake's ``Simulator.set_monitor`` style)."""
+
+    name: str                              # module name in the scenario
+    module: Any                            # the module object (its params and ctx included)
+    t_ns: int                              # sim time of the instant
+    inbox: Mapping[str, Sequence[Any]]     # the messages handed to the step, per input topic
+    due: frozenset                         # the due outputs
+    result: StepResult                     # what the step returned
+    compute_ns: int                        # wall time of module.step
+
+
+Monitor = Callable[[StepRecord], None]
+"""A callable the runtime calls after every module step; it must not change what it sees."""
+
+
 class ModuleHost:
     def __init__(self, name: str, module: Any, inputs: tuple[str, ...], outputs: tuple[str, ...],
-                 may_terminate: bool = True):
+                 may_terminate: bool = True, monitor: Monitor | None = None):
         self.name = name
+        self.monitor = monitor
         self.may_terminate = may_terminate    # terminal events are DKE's (the first module of an instant)
         self.module = module
         self.fifo = {tp: deque() for tp in inputs}
@@ -92,6 +111,8 @@ class ModuleHost:
                               f"{' extra ' + ', '.join(extra) if extra else ''} (exactly the due outputs are required)")
         if res.terminate and not self.may_terminate:
             raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: only the DKE module may end a run")
+        if self.monitor is not None:
+            self.monitor(StepRecord(self.name, self.module, t_ns, inbox, due, res, self.compute_ns))
         for tp in res.messages:
             self.published[tp] += 1
         self.published[EVENTS_TOPIC] += len(res.events)
