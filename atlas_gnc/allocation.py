@@ -6,11 +6,11 @@ Problem (Bodson, JGCD 25(4) 2002)
     weight w large, the result is the minimum-propellant exact allocation whenever the
     demand is attainable and the least-L1-error one otherwise.
 
-Solvers
-    - ``simplex``: a dense bounded-variable primal simplex (Dantzig pricing, bound
+Solvers (kernels on buffers preallocated per allocator: no allocation per call)
+    - ``simplex`` (the default): a dense bounded-variable primal simplex (Dantzig pricing, bound
       flipping, Bland's rule against cycling), started from the slack basis; m = 6
       rows, so a pivot is a rank-one update of a 6 x (n + 12) tableau.
-    - ``facet`` (the default, same optimum): for u_max = inf the optimal basis of the LP
+    - ``facet`` (same optimum): for u_max = inf the optimal basis of the LP
       depends only on the direction of d: it is the facet of the polytope conv{b_i} hit
       by the ray through d (min sum(u) is the gauge of that polytope, 0 inside it).
       The facets (scipy ConvexHull, i.e. qhull, at build time) and the inverse of
@@ -19,8 +19,8 @@ Solvers
       bound active) or the facet is singular, the simplex solves the problem.
     - ``linprog``: scipy.optimize.linprog (HiGHS), the reference of the tests.
 Assumptions: the columns of B positively span R^6 (true for the 24-thruster layout of
-atlas_act/rcs_geometry.py). Limitations: the facet set is rebuilt when the centre of
-mass moves by more than ``rebuild_m``.
+atlas_core/rcs_geometry.py). Limitations: the facet set (qhull, ~0.2 s) is rebuilt when
+the centre of mass moves; the simplex needs no rebuild, only B.
 """
 from __future__ import annotations
 
@@ -28,49 +28,63 @@ import math
 
 import numpy as np
 
+from atlas_core.jit import kernel
 
-def simplex_bounded(B: np.ndarray, d: np.ndarray, u_max: float, w_slack: float = 1e3,
-                    max_iter: int = 200):
-    """Bounded-variable primal simplex for the allocation LP.
 
-    Parameters
-    ----------
-    B : ndarray (m, n); d : ndarray (m,); u_max : float (upper bound of every u_i).
+@kernel
+def simplex_solve(B, d, u_max, w_slack, max_iter, T, xB, basis, at_ub, cost, ub, red, u):
+    """Bounded-variable primal simplex for the allocation LP, on preallocated buffers.
 
-    Returns
-    -------
-    u : ndarray (n,), thrusts [N]; err : ndarray (m,) residual B u - d.
+    B (m, n), d (m,); work T (m, n + 2m), xB (m,), basis (m,) int64, at_ub (n + 2m,) bool,
+    cost, ub, red (n + 2m,); result u (n,) [N]. Returns the number of iterations.
     """
     m, n = B.shape
-    # columns: u (n), s+ (m), s- (m)
-    A = np.hstack([B, np.eye(m), -np.eye(m)])
     nt = n + 2 * m
-    c = np.concatenate([np.ones(n), np.full(2 * m, w_slack)])
-    ub = np.concatenate([np.full(n, u_max), np.full(2 * m, np.inf)])
-    basis = np.array([n + i if d[i] >= 0.0 else n + m + i for i in range(m)])
-    at_ub = np.zeros(nt, dtype=bool)
-    # tableau T = B_inv A; xB values
-    Binv = np.diag([1.0 if d[i] >= 0.0 else -1.0 for i in range(m)])
-    T = Binv @ A
-    xB = Binv @ d
-    for _ in range(max_iter):
-        cB = c[basis]
-        red = c - cB @ T
-        red[basis] = 0.0
-        # candidates: at lower bound with red < 0 (increase), at upper with red > 0 (decrease)
-        cand = np.where(at_ub, red, -red)
-        cand[basis] = -np.inf
-        j = int(np.argmax(cand))
-        if cand[j] <= 1e-9:
+    for j in range(nt):
+        cost[j] = 1.0 if j < n else w_slack
+        ub[j] = u_max if j < n else math.inf
+        at_ub[j] = False
+    # slack basis: columns s+ (d_i >= 0) or s- ; T = B_inv A with B_inv = diag(sign d)
+    for i in range(m):
+        sg = 1.0 if d[i] >= 0.0 else -1.0
+        basis[i] = n + i if d[i] >= 0.0 else n + m + i
+        for j in range(n):
+            T[i, j] = sg * B[i, j]
+        for j in range(m):
+            T[i, n + j] = sg if j == i else 0.0
+            T[i, n + m + j] = -sg if j == i else 0.0
+        xB[i] = sg * d[i]
+    it = 0
+    while it < max_iter:
+        it += 1
+        jbest, cbest = -1, -math.inf
+        for j in range(nt):
+            s = cost[j]
+            for i in range(m):
+                s -= cost[basis[i]] * T[i, j]
+            red[j] = s
+        for i in range(m):
+            red[basis[i]] = 0.0
+        for j in range(nt):
+            isb = False
+            for i in range(m):
+                if basis[i] == j:
+                    isb = True
+            if isb:
+                continue
+            cj = red[j] if at_ub[j] else -red[j]
+            if cj > cbest:
+                jbest, cbest = j, cj
+        if cbest <= 1e-9:
             break
-        col = T[:, j]
-        sgn = -1.0 if at_ub[j] else 1.0          # direction of change of x_j
+        j = jbest
+        sgn = -1.0 if at_ub[j] else 1.0         # direction of change of x_j
         # ratio test: basic x_B - sgn * col * t within [0, ub_B]
         t_max = ub[j]                            # bound flip
         leave = -1
         leave_to_ub = False
         for i in range(m):
-            a = sgn * col[i]
+            a = sgn * T[i, j]
             if a > 1e-12:
                 t = xB[i] / a
                 if t < t_max - 1e-12 or (leave >= 0 and abs(t - t_max) <= 1e-12 and basis[i] < basis[leave]):
@@ -81,29 +95,107 @@ def simplex_bounded(B: np.ndarray, d: np.ndarray, u_max: float, w_slack: float =
                     t_max, leave, leave_to_ub = t, i, True
         if not math.isfinite(t_max):
             break                                 # unbounded (cannot happen: costs > 0)
-        xB = xB - sgn * col * t_max
+        for i in range(m):
+            xB[i] -= sgn * T[i, j] * t_max
         if leave < 0:
             at_ub[j] = not at_ub[j]               # bound flip, basis unchanged
             continue
         # pivot: x_j enters at value (0 or ub) + sgn * t_max
         enter_val = (ub[j] if at_ub[j] else 0.0) + sgn * t_max
-        out = basis[leave]
-        at_ub[out] = leave_to_ub
+        at_ub[basis[leave]] = leave_to_ub
         at_ub[j] = False
         piv = T[leave, j]
-        T[leave] /= piv
+        for k in range(nt):
+            T[leave, k] /= piv
         xB[leave] = enter_val
         for i in range(m):
             if i != leave:
                 f = T[i, j]
                 if f != 0.0:
-                    T[i] -= f * T[leave]
+                    for k in range(nt):
+                        T[i, k] -= f * T[leave, k]
         basis[leave] = j
-    x = np.where(at_ub, ub, 0.0)
-    x[~np.isfinite(x)] = 0.0
-    x[basis] = xB
-    u = np.clip(x[:n], 0.0, u_max)
-    return u, B @ u - d
+    for j in range(n):
+        u[j] = u_max if at_ub[j] else 0.0
+    for i in range(m):
+        if basis[i] < n:
+            u[basis[i]] = xB[i]
+    for j in range(n):
+        u[j] = min(max(u[j], 0.0), u_max)
+    return it
+
+
+@kernel
+def facet_solve(G, inv, simp, d, u_max, g, uf, u):
+    """Optimal basis from the facet hit by the ray through d; False when it does not apply
+    (an upper bound active, or no facet contains the ray): then the simplex decides."""
+    nf, m = G.shape
+    gmax = -math.inf
+    for f in range(nf):
+        s = 0.0
+        for i in range(m):
+            s += G[f, i] * d[i]
+        g[f] = s
+        if s > gmax:
+            gmax = s
+    tol = 1e-9 * max(abs(gmax), 1e-9)
+    # coplanar facets of the symmetric layout are triangulated: try every facet on the
+    # supporting hyperplane until the ray lies inside one
+    for f in range(nf):
+        if g[f] < gmax - tol:
+            continue
+        lo, hi = math.inf, -math.inf
+        for i in range(m):
+            s = 0.0
+            for k in range(m):
+                s += inv[f, i, k] * d[k]
+            uf[i] = s
+            lo = min(lo, s)
+            hi = max(hi, s)
+        if lo >= -1e-9 * (1.0 + abs(gmax)):
+            if hi > u_max:
+                return False
+            for j in range(u.shape[0]):
+                u[j] = 0.0
+            for i in range(m):
+                u[simp[f, i]] = max(uf[i], 0.0)
+            return True
+    return False
+
+
+class SimplexAllocator:
+    """The allocation LP by the bounded simplex on preallocated buffers.
+
+    Parameters
+    ----------
+    B : ndarray (m, n)
+        Force/torque matrix about the CoM.
+    u_max : float
+        Thrust of one thruster [N].
+    """
+
+    def __init__(self, B: np.ndarray, u_max: float, w_slack: float = 1e3, max_iter: int = 200):
+        self.B = np.ascontiguousarray(B, dtype=float)
+        m, n = self.B.shape
+        self.u_max, self.w, self.max_iter = float(u_max), float(w_slack), int(max_iter)
+        self._T = np.zeros((m, n + 2 * m))
+        self._xB = np.zeros(m)
+        self._basis = np.zeros(m, dtype=np.int64)
+        self._at_ub = np.zeros(n + 2 * m, dtype=np.bool_)
+        self._c = np.zeros(n + 2 * m)
+        self._ub = np.zeros(n + 2 * m)
+        self._red = np.zeros(n + 2 * m)
+        self.u = np.zeros(n)
+
+    def set_matrix(self, B: np.ndarray) -> None:
+        """New force/torque matrix of the same shape (the centre of mass moved)."""
+        self.B[:] = B
+
+    def solve(self, d: np.ndarray) -> np.ndarray:
+        """Thrusts u (n,) [N] (a view, refilled by the next call)."""
+        simplex_solve(self.B, d, self.u_max, self.w, self.max_iter, self._T, self._xB, self._basis, self._at_ub,
+                      self._c, self._ub, self._red, self.u)
+        return self.u
 
 
 def linprog_alloc(B: np.ndarray, d: np.ndarray, u_max: float, w_slack: float = 1e3):
@@ -135,8 +227,7 @@ class FacetAllocator:
         self.u_max = float(u_max)
         self.w = w_slack
         m, n = self.B.shape
-        pts = self.B.T
-        hull = ConvexHull(pts, qhull_options="Qt")
+        hull = ConvexHull(self.B.T, qhull_options="Qt")
         eq = hull.equations                         # n_f x (m + 1): normal . x + offset <= 0
         off = -eq[:, m]
         good = off > 1e-9
@@ -149,27 +240,21 @@ class FacetAllocator:
             invs.append(np.linalg.inv(V))
             keep.append(k)
         keep = np.array(keep, dtype=int)
-        self.G = normals[keep] / offs[keep, None]   # gauge rows: sum(u) = max_f G_f . d
-        self.inv = np.array(invs)                   # (n_f, m, m)
-        self.simp = simp[keep]
+        self.G = np.ascontiguousarray(normals[keep] / offs[keep, None])   # gauge rows: sum(u) = max_f G_f . d
+        self.inv = np.ascontiguousarray(np.array(invs))                    # (n_f, m, m)
+        self.simp = np.ascontiguousarray(simp[keep], dtype=np.int64)
         self.n = n
+        self._g = np.zeros(self.G.shape[0])
+        self._uf = np.zeros(m)
+        self.u = np.zeros(n)
+        self._simplex = SimplexAllocator(self.B, self.u_max, w_slack)
         self.n_fallback = 0
         self.n_calls = 0
 
-    def solve(self, d: np.ndarray):
-        """u (n,) [N] and the residual B u - d."""
+    def solve(self, d: np.ndarray) -> np.ndarray:
+        """Thrusts u (n,) [N] (a view, refilled by the next call)."""
         self.n_calls += 1
-        g = self.G @ d
-        gmax = float(g.max())
-        # coplanar facets of the symmetric layout are triangulated: try every facet on
-        # the supporting hyperplane until the ray lies inside one
-        for f in np.nonzero(g >= gmax - 1e-9 * max(abs(gmax), 1e-9))[0]:
-            uf = self.inv[f] @ d
-            if uf.min() >= -1e-9 * (1.0 + abs(gmax)):
-                if uf.max() > self.u_max:
-                    break
-                u = np.zeros(self.n)
-                u[self.simp[f]] = np.maximum(uf, 0.0)
-                return u, self.B @ u - d
+        if facet_solve(self.G, self.inv, self.simp, d, self.u_max, self._g, self._uf, self.u):
+            return self.u
         self.n_fallback += 1
-        return simplex_bounded(self.B, d, self.u_max, self.w)
+        return self._simplex.solve(d)

@@ -1,4 +1,4 @@
-"""Control: four SISO channels and the attitude reference from the thrust direction.
+"""Control laws: SISO channels, thrust-vector shaping and the attitude loop (kernels).
 
 Channels (ATLAS GNC, Figure 2 of the paper)
     - vertical: PID on the height and vertical-speed errors, in L, gives the vertical
@@ -10,7 +10,8 @@ Channels (ATLAS GNC, Figure 2 of the paper)
       a rate-limited P-PD on the tilt error;
     - roll: PD on the rotation about the thrust axis.
     Integrators are clamped (anti-windup by clamping and by freezing while the command
-    saturates). Gains per phase (params.Control).
+    saturates). Gains per phase (params.Control), one row [kp, kd, ki, i_limit] per
+    channel (vertical, east, north) in ``channel_gains``.
 
 Attitude reference: +x_B along the thrust vector; +y_B along d x up projected normal to
 x_B, d the approach azimuth (so that -z_B looks down during braking, the AbsNav camera
@@ -24,90 +25,126 @@ import math
 
 import numpy as np
 
-from atlas_core.frames import dcm, dcm_to_quat, qconj, qmul, rotvec_from_quat
+from atlas_core.jit import kernel
 
-from atlas_gnc.fastmath import cross3, qconj4, qdcm, qlog, qmul4, quat_from_axes
-
-
-class Pid:
-    """One channel: u = kp e + kd e_dot + ki integral(e), integrator clamped."""
-
-    __slots__ = ("kp", "kd", "ki", "lim", "i")
-
-    def __init__(self, ch):
-        self.set_gains(ch)
-        self.i = 0.0
-
-    def set_gains(self, ch):
-        self.kp, self.kd, self.ki, self.lim = ch.kp, ch.kd, ch.ki, ch.i_limit
-
-    def update(self, e: float, e_dot: float, dt: float, saturated: bool = False) -> float:
-        if self.ki > 0.0 and not saturated:
-            self.i += self.ki * e * dt
-            if self.i > self.lim:
-                self.i = self.lim
-            elif self.i < -self.lim:
-                self.i = -self.lim
-        return self.kp * e + self.kd * e_dot + self.i
-
-    def reset(self):
-        self.i = 0.0
+from atlas_gnc.fastmath import qconjmul_into, qdcm_into, qlog_into, quat_from_axes_into
 
 
-def reference_attitude(x_ref_L: np.ndarray, side_L: np.ndarray) -> np.ndarray:
-    """q_LB of the body with +x_B along x_ref_L and +y_B along side_L made normal to it."""
-    x0, x1, x2 = x_ref_L.tolist()
+def channel_gains(phase) -> np.ndarray:
+    """(3, 4) gains [kp, kd, ki, i_limit] of the vertical, east and north channels of a
+    phase (params.PhaseGains)."""
+    v, l = phase.vertical, phase.lateral
+    return np.array([[v.kp, v.kd, v.ki, v.i_limit], [l.kp, l.kd, l.ki, l.i_limit], [l.kp, l.kd, l.ki, l.i_limit]])
+
+
+@kernel(inline="always")
+def pid_update(gains, integ, k, e, e_dot, dt, saturated):
+    """Channel k: u = kp e + kd e_dot + integral (ki e dt), clamped; frozen when saturated."""
+    kp, kd, ki, lim = gains[k, 0], gains[k, 1], gains[k, 2], gains[k, 3]
+    if ki > 0.0 and not saturated:
+        i = integ[k] + ki * e * dt
+        if i > lim:
+            i = lim
+        elif i < -lim:
+            i = -lim
+        integ[k] = i
+    return kp * e + kd * e_dot + integ[k]
+
+
+@kernel(inline="always")
+def pid_output(gains, integ, k, e, e_dot):
+    """Channel k output without integrating."""
+    return gains[k, 0] * e + gains[k, 1] * e_dot + integ[k]
+
+
+@kernel
+def reference_attitude(x_ref_L, side_L, out):
+    """q_LB into out (4,): +x_B along x_ref_L and +y_B along side_L made normal to it."""
+    x0, x1, x2 = x_ref_L[0], x_ref_L[1], x_ref_L[2]
     n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     x0, x1, x2 = x0 / n, x1 / n, x2 / n
-    s0, s1, s2 = side_L.tolist()
+    s0, s1, s2 = side_L[0], side_L[1], side_L[2]
     d = s0 * x0 + s1 * x1 + s2 * x2
     y0, y1, y2 = s0 - d * x0, s1 - d * x1, s2 - d * x2
     ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
     if ny < 1e-6:
-        a0, a1, a2 = (1.0, 0.0, 0.0) if abs(x0) < 0.9 else (0.0, 1.0, 0.0)
+        if abs(x0) < 0.9:
+            a0, a1, a2 = 1.0, 0.0, 0.0
+        else:
+            a0, a1, a2 = 0.0, 1.0, 0.0
         d = a0 * x0 + a1 * x1 + a2 * x2
         y0, y1, y2 = a0 - d * x0, a1 - d * x1, a2 - d * x2
         ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
     y0, y1, y2 = y0 / ny, y1 / ny, y2 / ny
     z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-    return quat_from_axes((x0, x1, x2), (y0, y1, y2), (z0, z1, z2))
+    quat_from_axes_into(x0, x1, x2, y0, y1, y2, z0, z1, z2, out)
 
 
-def tilt_limit(f_L: np.ndarray, tilt_max_rad: float) -> np.ndarray:
-    """Thrust vector with its tilt from the local vertical limited (vertical part kept)."""
+@kernel
+def tilt_limit(f_L, tilt_max_rad, out):
+    """Thrust vector with its tilt from the local vertical limited (vertical part kept),
+    into out (3,). Returns True when the horizontal part was changed."""
     fz = f_L[2]
     fh = math.hypot(f_L[0], f_L[1])
     if fz <= 0.0:
         fz = 1e-3
     lim = fz * math.tan(tilt_max_rad)
+    out[2] = fz
     if fh > lim and fh > 0.0:
         s = lim / fh
-        return np.array([f_L[0] * s, f_L[1] * s, fz])
-    return np.array([f_L[0], f_L[1], fz])
+        out[0], out[1] = f_L[0] * s, f_L[1] * s
+        return True
+    out[0], out[1] = f_L[0], f_L[1]
+    return False
 
 
-class AttitudeControl:
-    """Rate-limited attitude loop: torque demand about the CoM.
+@kernel
+def slew_towards(x_from, x_to, max_angle, out):
+    """Unit vector from x_from towards x_to, turned by at most max_angle [rad], into out."""
+    c = x_from[0] * x_to[0] + x_from[1] * x_to[1] + x_from[2] * x_to[2]
+    ang = math.acos(max(-1.0, min(1.0, c)))
+    if ang <= max_angle or ang < 1e-9:
+        out[0], out[1], out[2] = x_to[0], x_to[1], x_to[2]
+        return
+    a0 = x_from[1] * x_to[2] - x_from[2] * x_to[1]
+    a1 = x_from[2] * x_to[0] - x_from[0] * x_to[2]
+    a2 = x_from[0] * x_to[1] - x_from[1] * x_to[0]
+    n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    a0, a1, a2 = a0 / n, a1 / n, a2 / n
+    cm, sm = math.cos(max_angle), math.sin(max_angle)
+    d = a0 * x_from[0] + a1 * x_from[1] + a2 * x_from[2]
+    c0 = a1 * x_from[2] - a2 * x_from[1]
+    c1 = a2 * x_from[0] - a0 * x_from[2]
+    c2 = a0 * x_from[1] - a1 * x_from[0]
+    out[0] = x_from[0] * cm + c0 * sm + a0 * d * (1.0 - cm)
+    out[1] = x_from[1] * cm + c1 * sm + a1 * d * (1.0 - cm)
+    out[2] = x_from[2] * cm + c2 * sm + a2 * d * (1.0 - cm)
 
-    omega_cmd = clip(kp/kd * theta_err, rate_max) + C_B,ref omega_ref (reference rate in its own axes);
-    tau = J kd (omega_cmd - omega) + omega x J omega + tau_ff (tilt gains on y, z, roll on x).
+
+@kernel
+def attitude_torque(q_LB_est, q_LB_ref, omega_B, omega_ref_B, J_B, tau_ff_B, kp, kd, rate_max, tau, th, wk):
+    """Rate-limited attitude loop: torque demand about the CoM into tau (3,) [N m], the
+    attitude error rotation vector into th (3,) [rad].
+
+    omega_cmd = clip(kp/kd * theta_err, rate_max) + C_B,ref omega_ref (reference rate in
+    its own axes); tau = J kd (omega_cmd - omega) + omega x J omega + tau_ff
+    (kp, kd (3,): roll gains on x, tilt gains on y, z).
     """
-
-    def __init__(self, rate_max_rad: float):
-        self.rate_max = rate_max_rad
-        self.kp = np.zeros(3)
-        self.kd = np.zeros(3)
-
-    def set_gains(self, att, roll):
-        self.kp = np.array([roll.kp, att.kp, att.kp])
-        self.kd = np.array([roll.kd, att.kd, att.kd])
-
-    def torque(self, q_LB_est, q_LB_ref, omega_B, omega_ref_B, J_B, tau_ff_B):
-        """(torque demand in B [N m], attitude error rotation vector in B [rad])."""
-        q_err = qmul4(qconj4(q_LB_est), q_LB_ref)
-        th = qlog(q_err)
-        # the reference rate is given in the reference body axes: rotate it into B
-        w_ref = qdcm(q_err) @ omega_ref_B
-        w_cmd = np.clip(self.kp / np.maximum(self.kd, 1e-9) * th, -self.rate_max, self.rate_max) + w_ref
-        tau = J_B @ (self.kd * (w_cmd - omega_B)) + cross3(omega_B, J_B @ omega_B) + tau_ff_B
-        return tau, th
+    qe = wk[0:4]
+    qconjmul_into(q_LB_est, q_LB_ref, qe)
+    qlog_into(qe, th)
+    C = wk[4:13].reshape((3, 3))
+    qdcm_into(qe, C)
+    wc = wk[13:16]
+    for i in range(3):
+        wr = C[i, 0] * omega_ref_B[0] + C[i, 1] * omega_ref_B[1] + C[i, 2] * omega_ref_B[2]
+        u = kp[i] / max(kd[i], 1e-9) * th[i]
+        u = min(max(u, -rate_max), rate_max)
+        wc[i] = kd[i] * (u + wr - omega_B[i])
+    o0, o1, o2 = omega_B[0], omega_B[1], omega_B[2]
+    h0 = J_B[0, 0] * o0 + J_B[0, 1] * o1 + J_B[0, 2] * o2
+    h1 = J_B[1, 0] * o0 + J_B[1, 1] * o1 + J_B[1, 2] * o2
+    h2 = J_B[2, 0] * o0 + J_B[2, 1] * o1 + J_B[2, 2] * o2
+    tau[0] = J_B[0, 0] * wc[0] + J_B[0, 1] * wc[1] + J_B[0, 2] * wc[2] + (o1 * h2 - o2 * h1) + tau_ff_B[0]
+    tau[1] = J_B[1, 0] * wc[0] + J_B[1, 1] * wc[1] + J_B[1, 2] * wc[2] + (o2 * h0 - o0 * h2) + tau_ff_B[1]
+    tau[2] = J_B[2, 0] * wc[0] + J_B[2, 1] * wc[1] + J_B[2, 2] * wc[2] + (o0 * h1 - o1 * h0) + tau_ff_B[2]

@@ -1,122 +1,111 @@
-"""Small-vector helpers for the 8 Hz loop: 3-vector cross products and norms on floats.
+"""Quaternion and 3-vector helpers callable from the GNC kernels (scalar first, Hamilton).
 
-Purpose: numpy's general ``cross``/``norm`` cost ~10x more than the arithmetic on three
-floats; these give the same results for shape (3,) (and (n, 3) for ``cross_rows``).
+Purpose: the small algebra of the strapdown, update and control kernels, on
+preallocated arrays (results written into ``out``), so the kernels never allocate.
+Convention: as atlas_core.frames (q_AB scalar first, v_A = C_AB v_B).
 """
 from __future__ import annotations
 
 import math
 
-import numpy as np
+from atlas_core.jit import kernel
 
 
-def cross3(a, b) -> np.ndarray:
-    """a x b for 3-vectors."""
-    a0, a1, a2 = a.tolist() if isinstance(a, np.ndarray) else a
-    b0, b1, b2 = b.tolist() if isinstance(b, np.ndarray) else b
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+@kernel(inline="always")
+def qmul_into(p, q, out):
+    """out = p (x) q (out may not alias p or q)."""
+    pw, px, py, pz = p[0], p[1], p[2], p[3]
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    out[0] = pw * qw - px * qx - py * qy - pz * qz
+    out[1] = pw * qx + px * qw + py * qz - pz * qy
+    out[2] = pw * qy - px * qz + py * qw + pz * qx
+    out[3] = pw * qz + px * qy - py * qx + pz * qw
 
 
-def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a x b for (n, 3) arrays (either may be (3,), broadcast)."""
-    a = np.atleast_2d(a)
-    b = np.atleast_2d(b)
-    out = np.empty((max(a.shape[0], b.shape[0]), 3))
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
+@kernel(inline="always")
+def qconjmul_into(p, q, out):
+    """out = conj(p) (x) q."""
+    pw, px, py, pz = p[0], -p[1], -p[2], -p[3]
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    out[0] = pw * qw - px * qx - py * qy - pz * qz
+    out[1] = pw * qx + px * qw + py * qz - pz * qy
+    out[2] = pw * qy - px * qz + py * qw + pz * qx
+    out[3] = pw * qz + px * qy - py * qx + pz * qw
 
 
-def norm3(a) -> float:
-    a0, a1, a2 = a.tolist() if isinstance(a, np.ndarray) else a
-    return math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-
-
-def skew3(v) -> np.ndarray:
-    x, y, z = v.tolist() if isinstance(v, np.ndarray) else v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def qmul4(p, q) -> np.ndarray:
-    """Hamilton product p (x) q, scalar first (as atlas_core.frames.qmul), on floats."""
-    pw, px, py, pz = p.tolist() if isinstance(p, np.ndarray) else p
-    qw, qx, qy, qz = q.tolist() if isinstance(q, np.ndarray) else q
-    return np.array([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw])
-
-
-def qexp(phi) -> np.ndarray:
-    """Quaternion of a rotation vector [rad] (as atlas_core.frames.quat_from_rotvec)."""
-    x, y, z = phi.tolist() if isinstance(phi, np.ndarray) else phi
+@kernel(inline="always")
+def qexp_into(x, y, z, out):
+    """Quaternion of the rotation vector (x, y, z) [rad]."""
     a = math.sqrt(x * x + y * y + z * z)
     if a < 1e-12:
         w, x, y, z = 1.0, 0.5 * x, 0.5 * y, 0.5 * z
         n = math.sqrt(w * w + x * x + y * y + z * z)
-        return np.array([w / n, x / n, y / n, z / n])
+        out[0], out[1], out[2], out[3] = w / n, x / n, y / n, z / n
+        return
     s = math.sin(0.5 * a) / a
-    return np.array([math.cos(0.5 * a), s * x, s * y, s * z])
+    out[0], out[1], out[2], out[3] = math.cos(0.5 * a), s * x, s * y, s * z
 
 
-def qunit(q) -> np.ndarray:
-    """Unit quaternion with a non-negative scalar part (as atlas_core.frames.qnormalize)."""
-    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if w < 0.0:
+@kernel(inline="always")
+def qunit_inplace(q):
+    """Normalise q in place, scalar part made non-negative."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0.0:
         n = -n
-    return np.array([w / n, x / n, y / n, z / n])
+    for i in range(4):
+        q[i] /= n
 
 
-def qdcm(q) -> np.ndarray:
-    """Rotation matrix of q (as atlas_core.frames.dcm)."""
-    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+@kernel(inline="always")
+def qdcm_into(q, C):
+    """C (3, 3) = rotation matrix of q."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    C[0, 0] = 1 - 2 * (y * y + z * z)
+    C[0, 1] = 2 * (x * y - w * z)
+    C[0, 2] = 2 * (x * z + w * y)
+    C[1, 0] = 2 * (x * y + w * z)
+    C[1, 1] = 1 - 2 * (x * x + z * z)
+    C[1, 2] = 2 * (y * z - w * x)
+    C[2, 0] = 2 * (x * z - w * y)
+    C[2, 1] = 2 * (y * z + w * x)
+    C[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-def qlog(q) -> np.ndarray:
-    """Rotation vector of a unit quaternion, shortest rotation (as rotvec_from_quat)."""
-    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
+@kernel(inline="always")
+def qlog_into(q, out):
+    """Rotation vector [rad] of a unit quaternion, shortest rotation."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
     if w < 0.0:
         w, x, y, z = -w, -x, -y, -z
     s = math.sqrt(x * x + y * y + z * z)
     if s < 1e-12:
-        return np.array([2.0 * x, 2.0 * y, 2.0 * z])
+        out[0], out[1], out[2] = 2.0 * x, 2.0 * y, 2.0 * z
+        return
     k = 2.0 * math.atan2(s, w) / s
-    return np.array([x * k, y * k, z * k])
+    out[0], out[1], out[2] = x * k, y * k, z * k
 
 
-def qconj4(q) -> np.ndarray:
-    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
-    return np.array([w, -x, -y, -z])
-
-
-def quat_from_axes(x, y, z) -> np.ndarray:
-    """q_AB of the orthonormal columns x, y, z (axes of B in A), Shepperd's method on floats
-    (as atlas_core.frames.dcm_to_quat)."""
-    m00, m10, m20 = x
-    m01, m11, m21 = y
-    m02, m12, m22 = z
+@kernel(inline="always")
+def quat_from_axes_into(x0, x1, x2, y0, y1, y2, z0, z1, z2, out):
+    """q_AB of the orthonormal columns x, y, z (axes of B in A), Shepperd's method."""
+    m00, m10, m20 = x0, x1, x2
+    m01, m11, m21 = y0, y1, y2
+    m02, m12, m22 = z0, z1, z2
     tr = m00 + m11 + m22
     if tr >= m00 and tr >= m11 and tr >= m22:
         w = 0.5 * math.sqrt(1.0 + tr)
         f = 0.25 / w
-        q = (w, (m21 - m12) * f, (m02 - m20) * f, (m10 - m01) * f)
+        out[0], out[1], out[2], out[3] = w, (m21 - m12) * f, (m02 - m20) * f, (m10 - m01) * f
     elif m00 >= m11 and m00 >= m22:
         a = 0.5 * math.sqrt(1.0 + 2.0 * m00 - tr)
         f = 0.25 / a
-        q = ((m21 - m12) * f, a, (m01 + m10) * f, (m02 + m20) * f)
+        out[0], out[1], out[2], out[3] = (m21 - m12) * f, a, (m01 + m10) * f, (m02 + m20) * f
     elif m11 >= m22:
         a = 0.5 * math.sqrt(1.0 + 2.0 * m11 - tr)
         f = 0.25 / a
-        q = ((m02 - m20) * f, (m01 + m10) * f, a, (m12 + m21) * f)
+        out[0], out[1], out[2], out[3] = (m02 - m20) * f, (m01 + m10) * f, a, (m12 + m21) * f
     else:
         a = 0.5 * math.sqrt(1.0 + 2.0 * m22 - tr)
         f = 0.25 / a
-        q = ((m10 - m01) * f, (m02 + m20) * f, (m12 + m21) * f, a)
-    return qunit(q)
+        out[0], out[1], out[2], out[3] = (m10 - m01) * f, (m02 + m20) * f, (m12 + m21) * f, a
+    qunit_inplace(out)

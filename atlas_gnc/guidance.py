@@ -28,6 +28,9 @@ Laws
 Assumptions: a spherical Moon; gravity taken constant over the remaining braking arc in
 the curvilinear frame (re-solved at every step, closed loop). Limitations: no
 fuel-optimal (convexified) law.
+Kernels: the per-step laws (``braking_accel``, ``curvilinear_frame``, ``plan_eval``,
+``polynomial_accel``) are atlas_core.jit kernels writing into preallocated outputs; the
+plan construction and its limit checks run at phase changes and diverts only.
 References: Klumpp, Automatica 10 (1974); Lu, JGCD 41(7) 2018; ../../shared/REFERENCE.md.
 """
 from __future__ import annotations
@@ -36,14 +39,15 @@ import math
 
 import numpy as np
 
-from atlas_gnc.fastmath import cross3, norm3
+from atlas_core.jit import kernel
 
 
 # ---------------------------------------------------------------------------------------
 # the polynomial law (closed loop) and its reference trajectory (open loop)
 
-def polynomial_accel(r, v, rf, vf, af, g, T: float, kr: float = 12.0) -> np.ndarray:
-    """Commanded thrust acceleration of the unified polynomial law (Lu 2018).
+@kernel
+def polynomial_accel(r, v, rf, vf, af, g, T, kr, out):
+    """Commanded thrust acceleration of the unified polynomial law (Lu 2018), into out.
 
     Parameters
     ----------
@@ -57,14 +61,27 @@ def polynomial_accel(r, v, rf, vf, af, g, T: float, kr: float = 12.0) -> np.ndar
         Time to go [s], > 0.
     kr : float
         6: E-guidance, 12: Apollo.
-
-    Returns
-    -------
-    a_T : ndarray, shape (3,)
-        Thrust (non-gravitational) acceleration [m/s^2].
+    out : ndarray, shape (3,)
+        Thrust (non-gravitational) acceleration a_T [m/s^2].
     """
-    return ((2.0 / T) * (1.0 - kr / 3.0) * (vf - v) + (kr / (T * T)) * (rf - r - v * T)
-            + (kr / 6.0 - 1.0) * af + (kr / 6.0 - 2.0) * g)
+    for i in range(3):
+        out[i] = ((2.0 / T) * (1.0 - kr / 3.0) * (vf[i] - v[i]) + (kr / (T * T)) * (rf[i] - r[i] - v[i] * T)
+                  + (kr / 6.0 - 1.0) * af[i] + (kr / 6.0 - 2.0) * g[i])
+
+
+@kernel
+def plan_eval(coef, tau, out):
+    """(r, v, a) of a quartic plan at tau [s] from its start into the rows of out (3, 3).
+
+    coef (5, 3): r0, v0, c2, c3, c4 (r = r0 + v0 tau + c2 tau^2 + c3 tau^3 + c4 tau^4).
+    """
+    t2 = tau * tau
+    t3 = t2 * tau
+    for i in range(3):
+        c2, c3, c4 = coef[2, i], coef[3, i], coef[4, i]
+        out[0, i] = coef[0, i] + coef[1, i] * tau + c2 * t2 + c3 * t3 + c4 * t2 * t2
+        out[1, i] = coef[1, i] + 2.0 * c2 * tau + 3.0 * c3 * t2 + 4.0 * c4 * t3
+        out[2, i] = 2.0 * c2 + 6.0 * c3 * tau + 12.0 * c4 * t2
 
 
 class PolyPlan:
@@ -88,20 +105,22 @@ class PolyPlan:
         # [T^2 T^3 T^4; 2T 3T^2 4T^3; 2 6T 12T^2] c = [dr; dv; af]
         M = np.array([[T ** 2, T ** 3, T ** 4], [2 * T, 3 * T ** 2, 4 * T ** 3], [2.0, 6 * T, 12 * T ** 2]])
         c = np.linalg.solve(M, np.vstack([dr, dv, self.af]))
+        self.coef = np.vstack([self.r0, self.v0, c])
         self.c2, self.c3, self.c4 = c[0], c[1], c[2]
 
     def t_go(self, t: float) -> float:
         return self.t0 + self.T - t
 
+    def eval_into(self, t: float, out: np.ndarray) -> None:
+        """(r_ref, v_ref, a_ref) at sim time t [s] into the rows of out (3, 3); held at the
+        end point after T."""
+        plan_eval(self.coef, min(max(t - self.t0, 0.0), self.T), out)
+
     def at(self, t: float):
-        """(r_ref, v_ref, a_ref) at sim time t [s]; held at the end point after T."""
-        tau = min(max(t - self.t0, 0.0), self.T)
-        c2, c3, c4 = self.c2, self.c3, self.c4
-        t2, t3 = tau * tau, tau * tau * tau
-        r = self.r0 + self.v0 * tau + c2 * t2 + c3 * t3 + c4 * t2 * t2
-        v = self.v0 + 2.0 * c2 * tau + 3.0 * c3 * t2 + 4.0 * c4 * t3
-        a = 2.0 * c2 + 6.0 * c3 * tau + 12.0 * c4 * t2
-        return r, v, a
+        """(r_ref, v_ref, a_ref) copies at sim time t [s]."""
+        out = np.empty((3, 3))
+        self.eval_into(t, out)
+        return out[0], out[1], out[2]
 
     def sample_accel(self, n: int = 41) -> np.ndarray:
         """Total acceleration at n points along the plan, shape (n, 3)."""
@@ -109,13 +128,17 @@ class PolyPlan:
         return 2.0 * self.c2 + 6.0 * self.c3 * tau + 12.0 * self.c4 * tau * tau
 
 
-def plan_ok(plan: PolyPlan, g_L, mass_kg: float, thrust_min_N: float, thrust_max_N: float,
-            tilt_max_rad: float, n: int = 41) -> tuple[bool, float, float]:
-    """Whether a plan fits thrust and tilt limits: (ok, max tilt [rad], max thrust [N])."""
+def _limits(plan: PolyPlan, g_L, mass_kg: float, n: int):
     aT = plan.sample_accel(n) - np.asarray(g_L)[None, :]
     mag = np.sqrt(np.einsum("ij,ij->i", aT, aT))
     tilt = np.arccos(np.clip(aT[:, 2] / np.maximum(mag, 1e-9), -1.0, 1.0))
-    F = mass_kg * mag
+    return tilt, mass_kg * mag
+
+
+def plan_ok(plan: PolyPlan, g_L, mass_kg: float, thrust_min_N: float, thrust_max_N: float,
+            tilt_max_rad: float, n: int = 41) -> tuple[bool, float, float]:
+    """Whether a plan fits thrust and tilt limits: (ok, max tilt [rad], max thrust [N])."""
+    tilt, F = _limits(plan, g_L, mass_kg, n)
     ok = bool(tilt.max() <= tilt_max_rad and F.max() <= thrust_max_N and F.min() >= thrust_min_N)
     return ok, float(tilt.max()), float(F.max())
 
@@ -130,10 +153,7 @@ def choose_duration(t0, r0, v0, rf, vf, af, g_L, mass_kg, thrust_min_N, thrust_m
     T = T_min
     while T <= T_max:
         p = PolyPlan(t0, T, r0, v0, rf, vf, af)
-        aT = p.sample_accel(41) - np.asarray(g_L)[None, :]
-        mag = np.sqrt(np.einsum("ij,ij->i", aT, aT))
-        tilt = np.arccos(np.clip(aT[:, 2] / np.maximum(mag, 1e-9), -1.0, 1.0))
-        F = mass_kg * mag
+        tilt, F = _limits(p, g_L, mass_kg, 41)
         viol = (max(0.0, tilt.max() - tilt_max_rad) * 1e4 + max(0.0, F.max() - thrust_max_N)
                 + max(0.0, thrust_min_N - F.min()))
         if viol == 0.0:
@@ -147,24 +167,34 @@ def choose_duration(t0, r0, v0, rf, vf, af, g_L, mass_kg, thrust_min_N, thrust_m
 # ---------------------------------------------------------------------------------------
 # braking: fixed-thrust E-guidance in the curvilinear frame
 
-def curvilinear_frame(r_M: np.ndarray, r_T_M: np.ndarray):
-    """Unit vectors (downrange, crossrange, up) of the great circle vehicle -> target, in M.
+@kernel
+def curvilinear_frame(r_M, r_T_M, E):
+    """Unit vectors of the great circle vehicle -> target, in M, as the rows of E (3, 3):
+    downrange, crossrange (left of the track), up. Returns the angle to go [rad]."""
+    rn = math.sqrt(r_M[0] * r_M[0] + r_M[1] * r_M[1] + r_M[2] * r_M[2])
+    u0, u1, u2 = r_M[0] / rn, r_M[1] / rn, r_M[2] / rn
+    tn = math.sqrt(r_T_M[0] * r_T_M[0] + r_T_M[1] * r_T_M[1] + r_T_M[2] * r_T_M[2])
+    t0, t1, t2 = r_T_M[0] / tn, r_T_M[1] / tn, r_T_M[2] / tn
+    n0 = u1 * t2 - u2 * t1
+    n1 = u2 * t0 - u0 * t2
+    n2 = u0 * t1 - u1 * t0
+    s = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    ang = math.atan2(s, u0 * t0 + u1 * t1 + u2 * t2)
+    if s > 1e-12:
+        c0, c1, c2 = n0 / s, n1 / s, n2 / s
+    else:
+        c0, c1, c2 = 0.0, 0.0, 1.0
+    E[0, 0] = c1 * u2 - c2 * u1
+    E[0, 1] = c2 * u0 - c0 * u2
+    E[0, 2] = c0 * u1 - c1 * u0
+    E[1, 0], E[1, 1], E[1, 2] = c0, c1, c2
+    E[2, 0], E[2, 1], E[2, 2] = u0, u1, u2
+    return ang
 
-    Returns (e_dr, e_cr, e_up, angle_to_go_rad).
-    """
-    rn = norm3(r_M)
-    e_up = r_M / rn
-    tn = r_T_M / norm3(r_T_M)
-    n = cross3(e_up, tn)
-    s = norm3(n)
-    ang = math.atan2(s, float(e_up @ tn))
-    e_cr = n / s if s > 1e-12 else np.array([0.0, 0.0, 1.0])   # left of the track
-    e_dr = cross3(e_cr, e_up)
-    return e_dr, e_cr, e_up, ang
 
-
-def braking_guidance(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_vz_mps,
-                     R_site_m, mu, a_max, T_prev):
+@kernel
+def braking_accel(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_vz_mps, R_site_m, mu, a_max,
+                  E, out):
     """E-guidance towards the high gate S1, flown at maximum thrust while it saturates.
 
     Time to go from a constant deceleration over the ground distance to go; the
@@ -189,22 +219,22 @@ def braking_guidance(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_v
         Gravitational parameter [m^3/s^2].
     a_max : float
         Thrust acceleration available [m/s^2].
-    T_prev : float or None
-        Previous time to go (unused; kept for the interface).
+    E : ndarray (3, 3)
+        Work: the curvilinear frame (rows downrange, crossrange, up).
+    out : ndarray (3,)
+        Thrust acceleration, in M [m/s^2].
 
     Returns
     -------
-    a_T_M : ndarray (3,)
-        Thrust acceleration, in M [m/s^2].
     T_go : float
         Time to go to S1 [s].
     """
-    e_dr, e_cr, e_up, ang = curvilinear_frame(r_M, r_T_M)
-    rn = norm3(r_M)
-    v0, v1, v2 = v_M.tolist()
-    vdr = v0 * e_dr[0] + v1 * e_dr[1] + v2 * e_dr[2]
-    vcr = v0 * e_cr[0] + v1 * e_cr[1] + v2 * e_cr[2]
-    vup = v0 * e_up[0] + v1 * e_up[1] + v2 * e_up[2]
+    ang = curvilinear_frame(r_M, r_T_M, E)
+    rn = math.sqrt(r_M[0] * r_M[0] + r_M[1] * r_M[1] + r_M[2] * r_M[2])
+    v0, v1, v2 = v_M[0], v_M[1], v_M[2]
+    vdr = v0 * E[0, 0] + v1 * E[0, 1] + v2 * E[0, 2]
+    vcr = v0 * E[1, 0] + v1 * E[1, 1] + v2 * E[1, 2]
+    vup = v0 * E[2, 0] + v1 * E[2, 1] + v2 * E[2, 2]
     # local coordinates: x downrange from here, y crossrange, z altitude
     x_f = R_site_m * ang - gate_dr_m
     z_f = gate_alt_m - (rn - R_site_m)
@@ -231,19 +261,6 @@ def braking_guidance(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_v
         else:
             k = a_max / math.sqrt(a2)
             ax, ay, az = ax * k, ay * k, az * k
-    a_M = ax * e_dr + ay * e_cr + az * e_up
-    return a_M, T
-
-
-# ---------------------------------------------------------------------------------------
-# terminal descent
-
-def terminal_reference(r_L, target_L, speed_mps: float, leg_height_m: float):
-    """Reference of the vertical descent: above the target, constant descent speed.
-
-    Returns (r_ref, v_ref, a_ref) in L; r_ref has the current height (the vertical
-    channel is a rate loop).
-    """
-    r_ref = np.array([target_L[0], target_L[1], r_L[2]])
-    v_ref = np.array([0.0, 0.0, -speed_mps])
-    return r_ref, v_ref, np.zeros(3)
+    for i in range(3):
+        out[i] = ax * E[0, i] + ay * E[1, i] + az * E[2, i]
+    return T

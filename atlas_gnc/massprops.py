@@ -18,31 +18,67 @@ from __future__ import annotations
 import numpy as np
 
 from atlas_core.frames import G0_MPS2
+from atlas_core.jit import kernel
+
+
+@kernel
+def point_mass_properties(dry_kg, dry_com_B, dry_J_B, pos_B, m_kg, com_B, J_B):
+    """Centre of mass com_B (3,) [m] and inertia about it J_B (3, 3) [kg m^2] of a rigid
+    dry part (inertia about its own centre of mass) plus point masses m_kg (n,) at pos_B
+    (n, 3), written in place (parallel-axis theorem). Returns the total mass [kg]."""
+    m = dry_kg
+    c0 = dry_kg * dry_com_B[0]
+    c1 = dry_kg * dry_com_B[1]
+    c2 = dry_kg * dry_com_B[2]
+    for k in range(m_kg.shape[0]):
+        m += m_kg[k]
+        c0 += m_kg[k] * pos_B[k, 0]
+        c1 += m_kg[k] * pos_B[k, 1]
+        c2 += m_kg[k] * pos_B[k, 2]
+    c0, c1, c2 = c0 / m, c1 / m, c2 / m
+    com_B[0], com_B[1], com_B[2] = c0, c1, c2
+    for i in range(3):
+        for j in range(3):
+            J_B[i, j] = dry_J_B[i, j]
+    for k in range(-1, m_kg.shape[0]):
+        if k < 0:
+            mk, d0, d1, d2 = dry_kg, dry_com_B[0] - c0, dry_com_B[1] - c1, dry_com_B[2] - c2
+        else:
+            mk, d0, d1, d2 = m_kg[k], pos_B[k, 0] - c0, pos_B[k, 1] - c1, pos_B[k, 2] - c2
+        dd = d0 * d0 + d1 * d1 + d2 * d2
+        d = (d0, d1, d2)
+        for i in range(3):
+            for j in range(3):
+                J_B[i, j] += mk * ((dd if i == j else 0.0) - d[i] * d[j])
+    return m
 
 
 class MassEstimator:
+    """Parameters: ``vehicle`` (atlas_core.vehicle.Vehicle), ``flow_sigma`` relative error of
+    the commanded mass flow [-]."""
+
     def __init__(self, vehicle, flow_sigma: float = 0.02):
         self.v = vehicle
         self.dry = float(vehicle.dry_mass_kg)
         self.dry_com = np.asarray(vehicle.dry_com_B_m, dtype=float)
         self.dry_J = np.diag(np.asarray(vehicle.dry_inertia_B_kgm2, dtype=float))
-        self.tank_pos = np.vstack([np.asarray(vehicle.main_tank_positions_B_m, dtype=float),
-                                   np.asarray(vehicle.rcs_tank_position_B_m, dtype=float)[None, :]])
-        self.tanks = np.array(list(vehicle.main_propellant_kg) + [vehicle.rcs_propellant_kg], dtype=float)
-        self.var = 100.0 ** 2
+        self.tank_pos = np.ascontiguousarray(np.vstack([
+            np.asarray(vehicle.main_tank_positions_B_m, dtype=float),
+            np.asarray(vehicle.rcs_tank_position_B_m, dtype=float)[None, :]]))
+        self.tanks0 = np.array(list(vehicle.main_propellant_kg) + [vehicle.rcs_propellant_kg], dtype=float)
         self.flow_sigma = flow_sigma
         self.isp_main = float(vehicle.engine_isp_s)
         self.isp_rcs = float(vehicle.rcs_isp_s)
         self.props_tol_kg = 2.0        # centre of mass and inertia refreshed every 2 kg used
-        self._m_props = -1.0
+        self.com_B = np.zeros(3)
+        self.J_B = np.zeros((3, 3))
+        self.reset()
+
+    def reset(self) -> None:
+        self.tanks = self.tanks0.copy()
+        self.var = 100.0 ** 2
+        self.mass = self.dry + float(self.tanks.sum())
         self._update_props()
-
-    @property
-    def mass(self) -> float:
-        return self.dry + float(self.tanks.sum())
-
-    def mass_fast(self) -> float:
-        return self.dry + sum(self.tanks.tolist())
 
     def propagate(self, main_thrust_N: float, rcs_impulse_Ns: float, dt: float) -> None:
         """Remove the commanded propellant use over dt [s]."""
@@ -53,13 +89,15 @@ class MassEstimator:
         t = self.tanks
         n = len(t) - 1
         d = dm_main / n
+        tot = 0.0
         for i in range(n):
             v = t[i] - d
-            t[i] = v if v > 0.0 else 0.0
+            t[i] = v = v if v > 0.0 else 0.0
+            tot += v
         v = t[n] - dm_rcs
-        t[n] = v if v > 0.0 else 0.0
+        t[n] = v = v if v > 0.0 else 0.0
+        self.mass = self.dry + tot + v
         self.var += (self.flow_sigma * (dm_main + dm_rcs)) ** 2 + 1e-4
-        self._dirty = True
 
     def gauge(self, per_tank_kg, total_kg: float, sigma_kg: float) -> None:
         """Scalar update of the propellant total with the gauged figure."""
@@ -70,28 +108,20 @@ class MassEstimator:
         self.var *= (1.0 - k)
         pt = np.asarray(per_tank_kg, dtype=float)
         if pt.shape == self.tanks.shape and pt.sum() > 0.0:
-            self.tanks = np.maximum(pt * (new_tot / pt.sum()), 0.0)
+            self.tanks[:] = np.maximum(pt * (new_tot / pt.sum()), 0.0)
         elif tot > 0.0:
             self.tanks *= new_tot / tot
-        self._dirty = True
+        self.mass = self.dry + float(self.tanks.sum())
 
     def _update_props(self) -> None:
-        m_t = self.tanks
-        m = self.dry + float(m_t.sum())
-        com = (self.dry * self.dry_com + m_t @ self.tank_pos) / m
-        J = self.dry_J.copy()
-        d = self.dry_com - com
-        J += self.dry * (float(d @ d) * np.eye(3) - np.outer(d, d))
-        for mi, p in zip(m_t, self.tank_pos):
-            d = p - com
-            J += mi * (float(d @ d) * np.eye(3) - np.outer(d, d))
-        self.com_B = com
-        self.J_B = J
-        self._m_props = m
-        self._dirty = False
+        self._m_props = point_mass_properties(self.dry, self.dry_com, self.dry_J, self.tank_pos, self.tanks,
+                                              self.com_B, self.J_B)
 
     def properties(self):
-        """(mass [kg], centre of mass in B [m] (3,), inertia about it in B [kg m^2] (3, 3))."""
-        if self._dirty and abs(self.mass - self._m_props) > self.props_tol_kg:
+        """(mass [kg], centre of mass in B [m] (3,), inertia about it in B [kg m^2] (3, 3)).
+
+        The centre of mass and inertia are refreshed when the mass changed by more than
+        ``props_tol_kg`` since the last refresh (views, refilled in place)."""
+        if abs(self.mass - self._m_props) > self.props_tol_kg:
             self._update_props()
         return self.mass, self.com_B, self.J_B

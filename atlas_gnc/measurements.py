@@ -1,9 +1,10 @@
-"""Measurement models of the navigation filter: residuals and Jacobians per sensor.
+"""Measurement models of the navigation filter: residuals and Jacobians per sensor (kernels).
 
 Purpose
     For each aiding sensor, the predicted measurement from the nominal state at the
-    measurement epoch, the residual, the Jacobian with respect to the 20 error states
-    (navigation.NavFilter layout) and the noise covariance; then the filter update.
+    measurement epoch, the residual, the Jacobian with respect to the 31 error states
+    (navigation.NavFilter layout) and the noise covariance, written by one kernel into
+    the filter's preallocated y, H, R; then the filter update (navigation.update).
 
 Models
     - star tracker: attitude q_IB, residual the body-frame rotation vector; noise
@@ -11,7 +12,9 @@ Models
     - crater bearings: unit lines of sight in the camera frame, residual projected on the
       tangent plane of the predicted line of sight; map-tie consider states with the
       catalogue's near/far blend w(d) = exp(-d^2 / 2 R_near^2) around the site
-      (tie = w tie_near + (1 - w) tie_far); per-crater chi-square gate (false matches);
+      (tie = w tie_near + (1 - w) tie_far); per-crater chi-square gate (false matches),
+      then the consistency of the image (the worst post-fit residual dropped while it
+      fails the gate);
     - visual odometry: direction of the camera displacement between key-frames, in C;
       the displacement error taken as dv (t - t_key) (the key-frame position error is
       then correlated with the current one; noise inflated by ``vo_sigma_scale``);
@@ -32,27 +35,457 @@ import math
 
 import numpy as np
 
-from atlas_core.frames import C_IM, dcm, qconj, qmul, rotvec_from_quat
+from atlas_core.frames import OMEGA_MOON_RADPS
+from atlas_core.jit import kernel
 
-from atlas_gnc.fastmath import cross3, cross_rows, norm3, qconj4, qdcm, qlog, qmul4
-from atlas_gnc.navigation import IBA, ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N, NavFilter, skew
+from atlas_gnc.fastmath import qconjmul_into, qdcm_into, qlog_into
+from atlas_gnc.navigation import (ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N,
+                                  XCLK, NavFilter, _cholesky, _forward, row_times)
+from atlas_gnc.samples import SENSOR_NAMES, AltimeterSample, CraterSample, DopplerSample, LcnsSample, \
+    StarSample, VoSample
 
 NS = 1_000_000_000
 
 
-def _tangent_basis(l: np.ndarray):
-    """Two unit vectors (n, 3) each orthogonal to the unit vectors l (n, 3) and to each other."""
-    a = np.zeros_like(l)
-    i = np.argmin(np.abs(l), axis=1)
-    a[np.arange(l.shape[0]), i] = 1.0
-    e1 = cross_rows(l, a)
-    e1 /= np.linalg.norm(e1, axis=1)[:, None]
-    e2 = cross_rows(l, e1)
-    return e1, e2
+# ---------------------------------------------------------------------------------------
+# kernels: each writes y[:m], H[:m], R[:m, :m] and returns m (0: not usable)
 
+@kernel(inline="always")
+def _tangent(l0, l1, l2):
+    """Two unit vectors orthogonal to the unit vector l and to each other."""
+    a0 = abs(l0)
+    a1 = abs(l1)
+    a2 = abs(l2)
+    if a0 <= a1 and a0 <= a2:
+        e0, e1, e2 = 0.0, l2, -l1            # l x (1, 0, 0)
+    elif a1 <= a2:
+        e0, e1, e2 = -l2, 0.0, l0            # l x (0, 1, 0)
+    else:
+        e0, e1, e2 = l1, -l0, 0.0            # l x (0, 0, 1)
+    n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    e0, e1, e2 = e0 / n, e1 / n, e2 / n
+    f0 = l1 * e2 - l2 * e1
+    f1 = l2 * e0 - l0 * e2
+    f2 = l0 * e1 - l1 * e0
+    return e0, e1, e2, f0, f1, f2
+
+
+@kernel
+def star_model(xe, q_meas, sigma_cross, sigma_about, b_B, floor, y, H, R, wk):
+    """Star tracker: y = log(q_nom* (x) q_meas) (3), H = [dtheta | alignment bias]."""
+    dq = wk[0:4]
+    qconjmul_into(xe[6:10], q_meas, dq)
+    qlog_into(dq, y)
+    bn = math.sqrt(b_B[0] * b_B[0] + b_B[1] * b_B[1] + b_B[2] * b_B[2])
+    b0, b1, b2 = b_B[0] / bn, b_B[1] / bn, b_B[2] / bn
+    sc = max(sigma_cross, floor)
+    sa = max(sigma_about, floor)
+    bv = (b0, b1, b2)
+    for i in range(3):
+        for j in range(N):
+            H[i, j] = 0.0
+        H[i, ITH + i] = 1.0
+        H[i, IST + i] = 1.0
+        for j in range(3):
+            bb = bv[i] * bv[j]
+            R[i, j] = sc * sc * ((1.0 if i == j else 0.0) - bb) + sa * sa * bb
+    return 3
+
+
+@kernel
+def crater_model(xe, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_unit, R_site, near_radius,
+                 floor2, cat_sigma, P, gate_thr, kmax, max_outliers, y, H, R, s2, keep, act, HP, S, w, dx, wk):
+    """Crater bearings: per-crater gate, image consistency, then the rows of the kept craters.
+
+    los (n, 3) unit lines of sight in C, rc (n, 3) catalogue positions in M [m], sig (n,)
+    [rad]. y/H hold 2 n rows while gating; on return the first 2 k rows are those of the
+    k kept craters (R diagonal). Returns k; ``keep`` (n,) int64 lists them (``act`` (n,)
+    int64 work).
+    """
+    th = omega * t_s
+    c, s = math.cos(th), math.sin(th)
+    # C_IM = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    C_BI = wk[0:9].reshape((3, 3))          # transpose of C_IB
+    CI = wk[9:18].reshape((3, 3))
+    qdcm_into(xe[6:10], CI)
+    for i in range(3):
+        for j in range(3):
+            C_BI[i, j] = CI[j, i]
+    C_BC = wk[18:27].reshape((3, 3))
+    qdcm_into(q_BC, C_BC)                   # C_CB = C_BC^T
+    A = wk[27:36].reshape((3, 3))           # C_CB C_BI
+    Am = wk[36:45].reshape((3, 3))          # C_CB C_BI C_IM
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = C_BC[0, i] * C_BI[0, j] + C_BC[1, i] * C_BI[1, j] + C_BC[2, i] * C_BI[2, j]
+    for i in range(3):
+        Am[i, 0] = A[i, 0] * c + A[i, 1] * s
+        Am[i, 1] = -A[i, 0] * s + A[i, 1] * c
+        Am[i, 2] = A[i, 2]
+    rI0, rI1, rI2 = xe[0], xe[1], xe[2]
+    rM0 = c * rI0 + s * rI1
+    rM1 = -s * rI0 + c * rI1
+    rM2 = rI2
+    for j in range(n):
+        # vehicle -> crater in M, then B and C
+        xM0 = rc[j, 0] - rM0
+        xM1 = rc[j, 1] - rM1
+        xM2 = rc[j, 2] - rM2
+        xI0 = c * xM0 - s * xM1
+        xI1 = s * xM0 + c * xM1
+        xI2 = xM2
+        xB0 = C_BI[0, 0] * xI0 + C_BI[0, 1] * xI1 + C_BI[0, 2] * xI2
+        xB1 = C_BI[1, 0] * xI0 + C_BI[1, 1] * xI1 + C_BI[1, 2] * xI2
+        xB2 = C_BI[2, 0] * xI0 + C_BI[2, 1] * xI1 + C_BI[2, 2] * xI2
+        pB0, pB1, pB2 = xB0 - r_CB_B[0], xB1 - r_CB_B[1], xB2 - r_CB_B[2]
+        pC0 = C_BC[0, 0] * pB0 + C_BC[1, 0] * pB1 + C_BC[2, 0] * pB2
+        pC1 = C_BC[0, 1] * pB0 + C_BC[1, 1] * pB1 + C_BC[2, 1] * pB2
+        pC2 = C_BC[0, 2] * pB0 + C_BC[1, 2] * pB1 + C_BC[2, 2] * pB2
+        dist = math.sqrt(pC0 * pC0 + pC1 * pC1 + pC2 * pC2)
+        l0, l1, l2 = pC0 / dist, pC1 / dist, pC2 / dist
+        e0, e1, e2, f0, f1, f2 = _tangent(l0, l1, l2)
+        y[2 * j] = e0 * los[j, 0] + e1 * los[j, 1] + e2 * los[j, 2]
+        y[2 * j + 1] = f0 * los[j, 0] + f1 * los[j, 1] + f2 * los[j, 2]
+        # map-tie blend weight
+        rn = math.sqrt(rc[j, 0] * rc[j, 0] + rc[j, 1] * rc[j, 1] + rc[j, 2] * rc[j, 2])
+        ca = (rc[j, 0] * site_unit[0] + rc[j, 1] * site_unit[1] + rc[j, 2] * site_unit[2]) / rn
+        ca = min(1.0, max(-1.0, ca))
+        dd = R_site * math.acos(ca) / near_radius
+        wt = math.exp(-0.5 * dd * dd)
+        for row in range(2):
+            k = 2 * j + row
+            if row == 0:
+                E0, E1, E2 = e0 / dist, e1 / dist, e2 / dist
+            else:
+                E0, E1, E2 = f0 / dist, f1 / dist, f2 / dist
+            for col in range(N):
+                H[k, col] = 0.0
+            # d rho_C / d dr_I = -C_CB C_BI ; d / d tie_M = C_CB C_BI C_IM
+            for a in range(3):
+                H[k, IR + a] = -(E0 * A[0, a] + E1 * A[1, a] + E2 * A[2, a])
+                mm = E0 * Am[0, a] + E1 * Am[1, a] + E2 * Am[2, a]
+                H[k, IMAP + a] = mm * wt
+                H[k, IMAP + 3 + a] = mm * (1.0 - wt)
+            # attitude: row (C_CB^T e) x x_B
+            g0 = C_BC[0, 0] * E0 + C_BC[0, 1] * E1 + C_BC[0, 2] * E2
+            g1 = C_BC[1, 0] * E0 + C_BC[1, 1] * E1 + C_BC[1, 2] * E2
+            g2 = C_BC[2, 0] * E0 + C_BC[2, 1] * E1 + C_BC[2, 2] * E2
+            H[k, ITH] = g1 * xB2 - g2 * xB1
+            H[k, ITH + 1] = g2 * xB0 - g0 * xB2
+            H[k, ITH + 2] = g0 * xB1 - g1 * xB0
+            if delay > 0.0:
+                for a in range(3):
+                    H[k, IV + a] -= delay * H[k, IR + a]
+        cs = cat_sigma / dist
+        s2[j] = sig[j] * sig[j] + floor2 + cs * cs
+    # stage 1: per-crater gate (2 dof) on the marginal innovation
+    nk = 0
+    for j in range(n):
+        row_times(H, 2 * j, P, HP, 0)
+        row_times(H, 2 * j + 1, P, HP, 1)
+        a00 = s2[j]
+        a11 = s2[j]
+        a01 = 0.0
+        for col in range(N):
+            a00 += HP[0, col] * H[2 * j, col]
+            a01 += HP[0, col] * H[2 * j + 1, col]
+            a11 += HP[1, col] * H[2 * j + 1, col]
+        det = a00 * a11 - a01 * a01
+        y0, y1 = y[2 * j], y[2 * j + 1]
+        d2 = (a11 * y0 * y0 - 2.0 * a01 * y0 * y1 + a00 * y1 * y1) / det if det != 0.0 else math.inf
+        if d2 <= gate_thr:
+            keep[nk] = j
+            nk += 1
+    nc = min(nk, 2 * kmax)
+    # stage 2: consistency of the image. The true matches share one position / map-tie
+    # error, so after the joint fit their residuals are at the noise level; a false match
+    # keeps a large post-fit residual. Drop the worst while it fails the gate, and refit.
+    # H P and H P H' of the candidates once (R holds the latter); each refit factors the
+    # block of the craters still in (act, positions in keep).
+    mc = 2 * nc
+    for a in range(mc):
+        row_times(H, 2 * keep[a // 2] + a % 2, P, HP, a)
+    for a in range(mc):
+        for b in range(a + 1):
+            rb = 2 * keep[b // 2] + b % 2
+            t = 0.0
+            for col in range(N):
+                t += HP[a, col] * H[rb, col]
+            R[a, b] = t
+            R[b, a] = t
+    na = nc
+    for jj in range(nc):
+        act[jj] = jj
+    for _ in range(max_outliers + 1):
+        if na < 2:
+            break
+        m = 2 * na
+        for a in range(m):
+            pa = 2 * act[a // 2] + a % 2
+            for b in range(a + 1):
+                t = R[pa, 2 * act[b // 2] + b % 2]
+                if a == b:
+                    t += s2[keep[act[a // 2]]]
+                S[a, b] = t
+            w[a, 0] = y[2 * keep[act[a // 2]] + a % 2]
+        if not _cholesky(S, m):
+            break
+        _forward(S, m, w, 1)
+        # backward: z = L^-T w = S^-1 y ; dx = (H P)^T z
+        for a in range(m - 1, -1, -1):
+            t = w[a, 0]
+            for b in range(a + 1, m):
+                t -= S[b, a] * w[b, 0]
+            w[a, 0] = t / S[a, a]
+        for col in range(N):
+            dx[col] = 0.0
+        for a in range(m):
+            z = w[a, 0]
+            pa = 2 * act[a // 2] + a % 2
+            for col in range(N):
+                dx[col] += HP[pa, col] * z
+        worst, chi_w = 0, -1.0
+        for jj in range(na):
+            j = keep[act[jj]]
+            p0 = y[2 * j]
+            p1 = y[2 * j + 1]
+            for col in range(N):
+                p0 -= H[2 * j, col] * dx[col]
+                p1 -= H[2 * j + 1, col] * dx[col]
+            chi = (p0 * p0 + p1 * p1) / s2[j]
+            if chi > chi_w:
+                worst, chi_w = jj, chi
+        if chi_w <= gate_thr:
+            break
+        for jj in range(worst, na - 1):
+            act[jj] = act[jj + 1]
+        na -= 1
+    nk = min(na, kmax)
+    # compact the kept rows to the front (kept indices are increasing: in place is safe)
+    for jj in range(nk):
+        j = keep[act[jj]]
+        keep[jj] = j
+        for r in range(2):
+            y[2 * jj + r] = y[2 * j + r]
+            for col in range(N):
+                H[2 * jj + r, col] = H[2 * j + r, col]
+    m = 2 * nk
+    for a in range(m):
+        for b in range(m):
+            R[a, b] = 0.0
+        R[a, a] = s2[keep[a // 2]]
+    return nk
+
+
+@kernel
+def vo_model(xe, xk, t1, t0, omega, u_C, sigma, q_BC, min_base, sigma_scale, y, H, R, wk):
+    """Visual odometry: direction of the camera displacement between key-frames (2 rows)."""
+    dt = t1 - t0
+    if dt <= 0.0:
+        return 0
+    c1, s1 = math.cos(omega * t1), math.sin(omega * t1)
+    c0, s0 = math.cos(omega * t0), math.sin(omega * t0)
+    # positions in M: C_MI r
+    d0 = (c1 * xe[0] + s1 * xe[1]) - (c0 * xk[0] + s0 * xk[1])
+    d1 = (-s1 * xe[0] + c1 * xe[1]) - (-s0 * xk[0] + c0 * xk[1])
+    d2 = xe[2] - xk[2]
+    base = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if base < min_base:
+        return 0
+    # d_B = C_BI C_IM1 d_M
+    dI0 = c1 * d0 - s1 * d1
+    dI1 = s1 * d0 + c1 * d1
+    dI2 = d2
+    CI = wk[0:9].reshape((3, 3))
+    qdcm_into(xe[6:10], CI)
+    CB = wk[9:18].reshape((3, 3))
+    qdcm_into(q_BC, CB)
+    dB0 = CI[0, 0] * dI0 + CI[1, 0] * dI1 + CI[2, 0] * dI2
+    dB1 = CI[0, 1] * dI0 + CI[1, 1] * dI1 + CI[2, 1] * dI2
+    dB2 = CI[0, 2] * dI0 + CI[1, 2] * dI1 + CI[2, 2] * dI2
+    dC0 = CB[0, 0] * dB0 + CB[1, 0] * dB1 + CB[2, 0] * dB2
+    dC1 = CB[0, 1] * dB0 + CB[1, 1] * dB1 + CB[2, 1] * dB2
+    dC2 = CB[0, 2] * dB0 + CB[1, 2] * dB1 + CB[2, 2] * dB2
+    e0, e1, e2, f0, f1, f2 = _tangent(dC0 / base, dC1 / base, dC2 / base)
+    y[0] = e0 * u_C[0] + e1 * u_C[1] + e2 * u_C[2]
+    y[1] = f0 * u_C[0] + f1 * u_C[1] + f2 * u_C[2]
+    sg = max(sigma, 1e-4) * sigma_scale
+    for r in range(2):
+        if r == 0:
+            E0, E1, E2 = e0 / base, e1 / base, e2 / base
+        else:
+            E0, E1, E2 = f0 / base, f1 / base, f2 / base
+        for col in range(N):
+            H[r, col] = 0.0
+        # G = E C_CB (in B); A_v = C_CB C_BI dt
+        g0 = CB[0, 0] * E0 + CB[0, 1] * E1 + CB[0, 2] * E2
+        g1 = CB[1, 0] * E0 + CB[1, 1] * E1 + CB[1, 2] * E2
+        g2 = CB[2, 0] * E0 + CB[2, 1] * E1 + CB[2, 2] * E2
+        for a in range(3):
+            H[r, IV + a] = (g0 * CI[a, 0] + g1 * CI[a, 1] + g2 * CI[a, 2]) * dt
+        H[r, ITH] = g1 * dB2 - g2 * dB1
+        H[r, ITH + 1] = g2 * dB0 - g0 * dB2
+        H[r, ITH + 2] = g0 * dB1 - g1 * dB0
+        R[r, 0] = 0.0
+        R[r, 1] = 0.0
+        R[r, r] = sg * sg
+    return 2
+
+
+@kernel
+def altimeter_model(xe, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_max, R_site,
+                    sigma_floor, rel_sigma, y, H, R, agl, wk):
+    """Altimeter: first return on the site sphere (1 row); agl[0] the measured height of the
+    body origin above the terrain [m]."""
+    CI = wk[0:9].reshape((3, 3))
+    qdcm_into(xe[6:10], CI)
+    p0, p1, p2 = pos_B[0], pos_B[1], pos_B[2]
+    rs0 = xe[0] + CI[0, 0] * p0 + CI[0, 1] * p1 + CI[0, 2] * p2
+    rs1 = xe[1] + CI[1, 0] * p0 + CI[1, 1] * p1 + CI[1, 2] * p2
+    rs2 = xe[2] + CI[2, 0] * p0 + CI[2, 1] * p1 + CI[2, 2] * p2
+    rn = math.sqrt(rs0 * rs0 + rs1 * rs1 + rs2 * rs2)
+    u0, u1, u2 = rs0 / rn, rs1 / rn, rs2 / rn
+    bn = math.sqrt(b_B[0] * b_B[0] + b_B[1] * b_B[1] + b_B[2] * b_B[2])
+    bb0, bb1, bb2 = b_B[0] / bn, b_B[1] / bn, b_B[2] / bn
+    bI0 = CI[0, 0] * bb0 + CI[0, 1] * bb1 + CI[0, 2] * bb2
+    bI1 = CI[1, 0] * bb0 + CI[1, 1] * bb1 + CI[1, 2] * bb2
+    bI2 = CI[2, 0] * bb0 + CI[2, 1] * bb1 + CI[2, 2] * bb2
+    cos_off = -(bI0 * u0 + bI1 * u1 + bI2 * u2)
+    off = math.acos(max(-1.0, min(1.0, cos_off)))
+    h = rn - R_site
+    # u_B = C_IB^T up
+    uB0 = CI[0, 0] * u0 + CI[1, 0] * u1 + CI[2, 0] * u2
+    uB1 = CI[0, 1] * u0 + CI[1, 1] * u1 + CI[2, 1] * u2
+    uB2 = CI[0, 2] * u0 + CI[1, 2] * u1 + CI[2, 2] * u2
+    # (u_B x p)
+    up0 = uB1 * p2 - uB2 * p1
+    up1 = uB2 * p0 - uB0 * p2
+    up2 = uB0 * p1 - uB1 * p0
+    for col in range(N):
+        H[0, col] = 0.0
+    if off <= half_beam:
+        pred = h
+        slant = 1.0
+        H[0, IR], H[0, IR + 1], H[0, IR + 2] = u0, u1, u2
+        # attitude: lever arm only
+        H[0, ITH], H[0, ITH + 1], H[0, ITH + 2] = -up0, -up1, -up2
+    else:
+        a = off - half_beam
+        ca = math.cos(a)
+        if ca < cos_inc_max:
+            return 0
+        pred = h / ca
+        slant = 1.0 / ca
+        k = h * math.sin(a) / (ca * ca) / max(math.sin(off), 1e-9)
+        # d(-b_I . up)/dr = -(b_I - cos_off (-up)) / r ; H_r = up slant - k dcos_dr
+        dc0 = -(bI0 + cos_off * u0) / rn
+        dc1 = -(bI1 + cos_off * u1) / rn
+        dc2 = -(bI2 + cos_off * u2) / rn
+        H[0, IR] = u0 * slant - k * dc0
+        H[0, IR + 1] = u1 * slant - k * dc1
+        H[0, IR + 2] = u2 * slant - k * dc2
+        # d(-b_I . up)/d dtheta = u_B x b_B
+        dq0 = uB1 * bb2 - uB2 * bb1
+        dq1 = uB2 * bb0 - uB0 * bb2
+        dq2 = uB0 * bb1 - uB1 * bb0
+        H[0, ITH] = -k * dq0 - slant * up0
+        H[0, ITH + 1] = -k * dq1 - slant * up1
+        H[0, ITH + 2] = -k * dq2 - slant * up2
+    H[0, ISCALE] = pred
+    H[0, ITERR] = -slant
+    if delay > 0.0:
+        for a in range(3):
+            H[0, IV + a] -= delay * H[0, IR + a]
+    y[0] = range_m - pred
+    agl_sensor = range_m * (1.0 if off <= half_beam else math.cos(off - half_beam))
+    agl[0] = agl_sensor - ((rs0 - xe[0]) * u0 + (rs1 - xe[1]) * u1 + (rs2 - xe[2]) * u2)
+    s = max(sigma_m, sigma_floor) + rel_sigma * pred
+    R[0, 0] = s * s
+    return 1
+
+
+@kernel
+def doppler_model(xe, omega_B, omega, v_beam, beam_valid, beam_dir_B, sigma, pos_B, floor, y, H, R, wk):
+    """Doppler: velocity relative to the surface along each valid beam (n rows)."""
+    CI = wk[0:9].reshape((3, 3))
+    qdcm_into(xe[6:10], CI)
+    # v_rel_I = v - omega_M x r, omega_M = (0, 0, omega)
+    w0 = xe[3] + omega * xe[1]
+    w1 = xe[4] - omega * xe[0]
+    w2 = xe[5]
+    vb0 = CI[0, 0] * w0 + CI[1, 0] * w1 + CI[2, 0] * w2
+    vb1 = CI[0, 1] * w0 + CI[1, 1] * w1 + CI[2, 1] * w2
+    vb2 = CI[0, 2] * w0 + CI[1, 2] * w1 + CI[2, 2] * w2
+    o0, o1, o2 = omega_B[0], omega_B[1], omega_B[2]
+    vr0 = vb0 + (o1 * pos_B[2] - o2 * pos_B[1])
+    vr1 = vb1 + (o2 * pos_B[0] - o0 * pos_B[2])
+    vr2 = vb2 + (o0 * pos_B[1] - o1 * pos_B[0])
+    s = max(sigma, floor)
+    m = 0
+    nb = beam_valid.shape[0]
+    for i in range(nb):
+        if not beam_valid[i]:
+            continue
+        b0, b1, b2 = beam_dir_B[3 * i], beam_dir_B[3 * i + 1], beam_dir_B[3 * i + 2]
+        pred = b0 * vr0 + b1 * vr1 + b2 * vr2
+        y[m] = v_beam[i] - pred
+        for col in range(N):
+            H[m, col] = 0.0
+        # b^T C_BI
+        h0 = b0 * CI[0, 0] + b1 * CI[0, 1] + b2 * CI[0, 2]
+        h1 = b0 * CI[1, 0] + b1 * CI[1, 1] + b2 * CI[1, 2]
+        h2 = b0 * CI[2, 0] + b1 * CI[2, 1] + b2 * CI[2, 2]
+        H[m, IV], H[m, IV + 1], H[m, IV + 2] = h0, h1, h2
+        # -(b C_BI) [omega_M]x
+        H[m, IR] = -h1 * omega
+        H[m, IR + 1] = h0 * omega
+        H[m, ITH] = b1 * vb2 - b2 * vb1
+        H[m, ITH + 1] = b2 * vb0 - b0 * vb2
+        H[m, ITH + 2] = b0 * vb1 - b1 * vb0
+        if i < 3:
+            H[m, IDOP + i] = pred
+        m += 1
+    for a in range(m):
+        for b in range(m):
+            R[a, b] = 0.0
+        R[a, a] = s * s
+    return m
+
+
+@kernel
+def lcns_model(xe, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph_sigma, y, H, R):
+    """LCNS: n pseudoranges and n range rates with the receiver clock states (2 n rows)."""
+    cb, cd = clock[0], clock[1]
+    sr = max(s_r, 1.0) ** 2 + eph_sigma * eph_sigma
+    sd = max(s_rr, 1e-3) ** 2
+    for i in range(2 * n):
+        for col in range(N):
+            H[i, col] = 0.0
+        for b in range(2 * n):
+            R[i, b] = 0.0
+    for i in range(n):
+        d0 = r_sat_I[3 * i] - xe[0]
+        d1 = r_sat_I[3 * i + 1] - xe[1]
+        d2 = r_sat_I[3 * i + 2] - xe[2]
+        rho = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        u0, u1, u2 = d0 / rho, d1 / rho, d2 / rho
+        rr = (u0 * (v_sat_I[3 * i] - xe[3]) + u1 * (v_sat_I[3 * i + 1] - xe[4])
+              + u2 * (v_sat_I[3 * i + 2] - xe[5]))
+        y[i] = rng_m[i] - rho - cb
+        y[n + i] = rr_mps[i] - rr - cd
+        H[i, IR], H[i, IR + 1], H[i, IR + 2] = -u0, -u1, -u2
+        H[i, ICB] = 1.0
+        H[n + i, IV], H[n + i, IV + 1], H[n + i, IV + 2] = -u0, -u1, -u2
+        H[n + i, ICD] = 1.0
+        R[i, i] = sr
+        R[n + i, n + i] = sd
+    return 2 * n
+
+
+# ---------------------------------------------------------------------------------------
 
 class Sensors:
-    """Measurement processing for one NavFilter (sensor knowledge from params and messages).
+    """Measurement processing for one NavFilter (sensor knowledge from params and samples).
 
     Parameters
     ----------
@@ -61,299 +494,124 @@ class Sensors:
         Landing-site position in M [m] (the map-tie blend centre and terrain reference).
     """
 
-    NAMES = ("star_tracker", "craters", "vo", "radar_altimeter", "laser_altimeter", "doppler", "lcns")
+    NAMES = SENSOR_NAMES
 
     def __init__(self, nav_cfg, r_site_M: np.ndarray):
-        self.cfg = nav_cfg
+        c = self.cfg = nav_cfg
         self.r_site_M = np.asarray(r_site_M, dtype=float)
         self.R_site = float(np.linalg.norm(self.r_site_M))
         self.site_unit = self.r_site_M / self.R_site
-        self.radar_pos_B = np.asarray(nav_cfg.radar_position_b_m, dtype=float)
-        self.laser_pos_B = np.asarray(nav_cfg.laser_position_b_m, dtype=float)
-        self.doppler_pos_B = np.asarray(nav_cfg.doppler_position_b_m, dtype=float)
-        self.radar_half_beam = 0.5 * math.radians(nav_cfg.radar_beamwidth_deg)
-        self.cos_inc_max = math.cos(math.radians(nav_cfg.alt_max_incidence_deg))
+        self.radar_pos_B = np.asarray(c.radar_position_b_m, dtype=float)
+        self.laser_pos_B = np.asarray(c.laser_position_b_m, dtype=float)
+        self.doppler_pos_B = np.asarray(c.doppler_position_b_m, dtype=float)
+        self.radar_half_beam = 0.5 * math.radians(c.radar_beamwidth_deg)
+        self.cos_inc_max = math.cos(math.radians(c.alt_max_incidence_deg))
+        self.crater_thr = max(c.gate_sigma ** 2, 2.0 + c.gate_sigma * 2.0)
+        self.accepted = np.zeros(len(SENSOR_NAMES), dtype=np.int64)
+        self.rejected = np.zeros(len(SENSOR_NAMES), dtype=np.int64)
         self.last_agl = {}           # altimeter name -> (epoch ns, body-origin height above terrain [m], sigma)
+        self._agl = np.zeros(1)
+        self._wk = np.zeros(64)
+        self._xk = np.zeros(10)
+        self._s2 = np.zeros(32)
+        self._keep = np.zeros(32, dtype=np.int64)
+        self._act = np.zeros(32, dtype=np.int64)
 
-    # ---------------------------------------------------------------------------------
-    def _epoch(self, f: NavFilter, t_m_ns: int):
-        """Nominal state at the epoch and the delay [s], or None when out of history."""
-        if t_m_ns >= f.t_ns:
-            return f.r, f.v, f.q, 0.0
-        st = f.state_at(t_m_ns)
-        if st is None:
-            return None
-        return st[0], st[1], st[2], (f.t_ns - t_m_ns) * 1e-9
+    def reset(self) -> None:
+        self.accepted[:] = 0
+        self.rejected[:] = 0
+        self.last_agl.clear()
 
-    # ---------------------------------------------------------------------------------
-    def star_tracker(self, f: NavFilter, t_m_ns: int, q_meas, sigma_cross, sigma_about, boresight_B) -> bool:
-        ep = self._epoch(f, t_m_ns)
-        if ep is None:
-            return False
-        _, _, q, delay = ep
-        y = qlog(qmul4(qconj4(q), q_meas))
-        b = np.asarray(boresight_B, dtype=float)
-        b = b / np.linalg.norm(b)
-        sc = max(sigma_cross, self.cfg.star_sigma_floor_rad)
-        sa = max(sigma_about, self.cfg.star_sigma_floor_rad)
-        bb = np.outer(b, b)
-        R = sc * sc * (np.eye(3) - bb) + sa * sa * bb
-        H = np.zeros((3, N))
-        H[:, ITH:ITH + 3] = np.eye(3)
-        H[:, IST:IST + 3] = np.eye(3)                        # alignment bias (consider)
-        return f.update("star_tracker", y, H, R, 0.0)
-
-    # ---------------------------------------------------------------------------------
-    def craters(self, f: NavFilter, t_m_ns: int, los_C, r_cat_M, sigma, q_BC, r_CB_B) -> bool:
-        ep = self._epoch(f, t_m_ns)
-        if ep is None:
-            return False
-        r_I, _, q, delay = ep
-        los = np.asarray(los_C, dtype=float).reshape(-1, 3)
-        rc = np.asarray(r_cat_M, dtype=float).reshape(-1, 3)
-        sig = np.asarray(sigma, dtype=float)
-        n = los.shape[0]
-        if n == 0:
-            return False
-        t_s = t_m_ns * 1e-9
-        C_IMt = C_IM(t_s)
-        C_BI = qdcm(q).T
-        C_CB = qdcm(q_BC).T
-        r_M = C_IMt.T @ r_I
-        x_M = rc - r_M[None, :]                              # vehicle -> crater, in M
-        x_B = x_M @ (C_BI @ C_IMt).T                         # in B
-        rho_B = x_B - np.asarray(r_CB_B, dtype=float)[None, :]
-        rho_C = rho_B @ C_CB.T
-        dist = np.linalg.norm(rho_C, axis=1)
-        l_pred = rho_C / dist[:, None]
-        e1, e2 = _tangent_basis(l_pred)
-        y = np.empty(2 * n)
-        y[0::2] = np.einsum("ij,ij->i", e1, los)
-        y[1::2] = np.einsum("ij,ij->i", e2, los)
-        # d rho_C / d dr_I = -C_CB C_BI ; d rho_C / d dtheta = C_CB [x_B]x ; d/d tie_M = C_CB C_BI C_IM
-        A_r = -(C_CB @ C_BI)                                 # (3, 3)
-        A_m = C_CB @ C_BI @ C_IMt
-        # map-tie blend weight of each crater
-        cosang = np.clip((rc @ self.site_unit) / np.linalg.norm(rc, axis=1), -1.0, 1.0)
-        d_site = self.R_site * np.arccos(cosang)
-        w = np.exp(-0.5 * (d_site / self.cfg.map_tie_near_radius_m) ** 2)
-        H = np.zeros((2 * n, N))
-        E1 = e1 / dist[:, None]
-        E2 = e2 / dist[:, None]
-        H[0::2, IR:IR + 3] = E1 @ A_r
-        H[1::2, IR:IR + 3] = E2 @ A_r
-        # attitude: rho_B(true) = rho_B + [x_B]x dtheta; row e^T C_CB [x_B]x = (C_CB^T e) x x_B
-        g1 = E1 @ C_CB                                       # (n, 3) in B
-        g2 = E2 @ C_CB
-        H[0::2, ITH:ITH + 3] = cross_rows(g1, x_B)
-        H[1::2, ITH:ITH + 3] = cross_rows(g2, x_B)
-        m1 = E1 @ A_m
-        m2 = E2 @ A_m
-        H[0::2, IMAP:IMAP + 3] = m1 * w[:, None]
-        H[1::2, IMAP:IMAP + 3] = m2 * w[:, None]
-        H[0::2, IMAP + 3:IMAP + 6] = m1 * (1.0 - w)[:, None]
-        H[1::2, IMAP + 3:IMAP + 6] = m2 * (1.0 - w)[:, None]
-        if delay > 0.0:
-            H[:, IV:IV + 3] -= delay * H[:, IR:IR + 3]
-        # bearing noise: the sensor figure, a floor, and the catalogue position error seen
-        # from the camera
-        s2 = sig * sig + self.cfg.crater_sigma_floor_rad ** 2 + (self.cfg.crater_catalogue_sigma_m / dist) ** 2
-        # stage 1: per-crater gate (2 dof) on the marginal innovation
-        P = f.P
-        keep = []
-        g = self.cfg.gate_sigma
-        thr = max(g * g, 2.0 + g * 2.0)
-        for j in range(n):
-            Hj = H[2 * j:2 * j + 2]
-            S = Hj @ P @ Hj.T
-            S[0, 0] += s2[j]
-            S[1, 1] += s2[j]
-            yj = y[2 * j:2 * j + 2]
-            d2 = float(yj @ np.linalg.solve(S, yj))
-            if d2 <= thr:
-                keep.append(j)
-        kmax = self.cfg.crater_max_per_update
-        cand = keep[:2 * kmax]
-        # stage 2: consistency of the image. The true matches share one position / map-tie
-        # error, so after the joint fit their residuals are at the noise level; a false
-        # match keeps a large post-fit residual. Drop the worst one while it exceeds the
-        # gate, and refit (at most max_outliers times).
-        for _ in range(self.cfg.crater_max_outliers + 1):
-            if len(cand) < 2:
-                break
-            rows = np.array([[2 * j, 2 * j + 1] for j in cand]).ravel()
-            Hc, yc = H[rows], y[rows]
-            HP = Hc @ P
-            S = HP @ Hc.T + np.diag(np.repeat(s2[cand], 2))
-            try:
-                dx = HP.T @ np.linalg.solve(S, yc)             # joint fit, all states (consider included)
-            except np.linalg.LinAlgError:
-                break
-            post = yc - Hc @ dx
-            chi = (post[0::2] ** 2 + post[1::2] ** 2) / s2[cand]
-            worst = int(np.argmax(chi))
-            if chi[worst] <= thr:
-                break
-            cand = cand[:worst] + cand[worst + 1:]
-        keep = cand[:kmax]
-        nrej = n - len(keep)
-        if nrej:
-            f.rejected["craters"] = f.rejected.get("craters", 0) + nrej
-        if not keep:
-            return False
-        rows = np.array([[2 * j, 2 * j + 1] for j in keep]).ravel()
-        Rm = np.diag(np.repeat(s2[keep], 2))
-        # block gate off (already gated per crater); count accepted craters
-        ok = f.update("craters", y[rows], H[rows], Rm, 0.0, gate=1e9)
+    def _count(self, i: int, ok: bool) -> bool:
         if ok:
-            f.accepted["craters"] = f.accepted.get("craters", 0) + len(keep) - 1
+            self.accepted[i] += 1
+        else:
+            self.rejected[i] += 1
         return ok
 
     # ---------------------------------------------------------------------------------
-    def vo(self, f: NavFilter, t_m_ns: int, t_key_ns: int, u_C, sigma, q_BC) -> bool:
-        ep = self._epoch(f, t_m_ns)
-        if ep is None:
+    def star_tracker(self, f: NavFilter, s: StarSample) -> bool:
+        if f.epoch(s.t_ns) is None:
             return False
-        st_k = f.state_at(t_key_ns)
-        if st_k is None:
-            return False
-        r_I, v_I, q, delay = ep
-        rk_I, _, qk = st_k
-        t1, t0 = t_m_ns * 1e-9, t_key_ns * 1e-9
-        dt = t1 - t0
-        if dt <= 0.0:
-            return False
-        C_IM1, C_IM0 = C_IM(t1), C_IM(t0)
-        C_BI = qdcm(q).T
-        C_CB = qdcm(q_BC).T
-        # camera positions in M (lever arm ignored: a rotation change of < 1 deg moves it < 3 cm)
-        d_M = C_IM1.T @ r_I - C_IM0.T @ rk_I
-        base = float(np.linalg.norm(d_M))
-        if base < self.cfg.vo_min_baseline_m:
-            return False
-        d_B = C_BI @ (C_IM1 @ d_M)
-        d_C = C_CB @ d_B
-        l = d_C / base
-        e1, e2 = _tangent_basis(l[None, :])
-        e1, e2 = e1[0], e2[0]
-        u = np.asarray(u_C, dtype=float)
-        y = np.array([e1 @ u, e2 @ u])
-        H = np.zeros((2, N))
-        E = np.vstack([e1, e2]) / base
-        A_v = (C_CB @ C_BI) * dt                              # displacement error ~ dv dt
-        H[:, IV:IV + 3] = E @ A_v
-        G = E @ C_CB
-        H[:, ITH:ITH + 3] = cross_rows(G, d_B)
-        s = max(float(sigma), 1e-4) * self.cfg.vo_sigma_scale
-        return f.update("vo", y, H, np.eye(2) * s * s, 0.0)
+        m = star_model(f.xe, s.q_IB, s.sigma_cross_rad, s.sigma_about_rad, s.boresight_B,
+                       self.cfg.star_sigma_floor_rad, f.y, f.H, f.R, self._wk)
+        return self._count(0, f.update(m, 0.0))
 
-    # ---------------------------------------------------------------------------------
-    def altimeter(self, f: NavFilter, name: str, t_m_ns: int, range_m: float, sigma_m: float, boresight_B) -> bool:
-        ep = self._epoch(f, t_m_ns)
-        if ep is None:
+    def craters(self, f: NavFilter, s: CraterSample) -> bool:
+        delay = f.epoch(s.t_ns)
+        if delay is None:
             return False
-        r_I, _, q, delay = ep
-        laser = name == "laser_altimeter"
-        pos_B = self.laser_pos_B if laser else self.radar_pos_B
-        half = 0.0 if laser else self.radar_half_beam
-        C_IB = qdcm(q)
-        rs = r_I + C_IB @ pos_B
-        rn = norm3(rs)
-        up = rs / rn
-        b_B = np.asarray(boresight_B, dtype=float)
-        b_B = b_B / norm3(b_B)
-        b_I = C_IB @ b_B
-        cos_off = -float(b_I @ up)
-        off = math.acos(max(-1.0, min(1.0, cos_off)))
-        h = rn - self.R_site                                 # height above the site sphere
-        H = np.zeros((1, N))
-        if off <= half:
-            pred = h
-            H[0, IR:IR + 3] = up
-            # attitude: lever arm only; u^T C [p]x dtheta = dtheta . ((C^T u) x p)
-            H[0, ITH:ITH + 3] = -cross3(C_IB.T @ up, pos_B)
-            slant = 1.0
+        n = s.los_C.shape[0]
+        if n == 0:
+            return False
+        c = self.cfg
+        f.reserve(2 * n)
+        if self._s2.shape[0] < n:
+            self._s2 = np.zeros(2 * n)
+            self._keep = np.zeros(2 * n, dtype=np.int64)
+            self._act = np.zeros(2 * n, dtype=np.int64)
+        k = crater_model(f.xe, s.t_ns * 1e-9, OMEGA_MOON_RADPS, delay, s.los_C, s.r_M, s.sigma_rad, n, s.q_BC,
+                         s.r_CB_B, self.site_unit, self.R_site, c.map_tie_near_radius_m,
+                         c.crater_sigma_floor_rad ** 2, c.crater_catalogue_sigma_m, f.P, self.crater_thr,
+                         c.crater_max_per_update, c.crater_max_outliers, f.y, f.H, f.R, self._s2, self._keep,
+                         self._act, f._HP, f._S, f._w, f._dx, self._wk)
+        self.rejected[1] += n - k
+        if k == 0:
+            return False
+        # block gate off (already gated per crater); every kept crater counts as accepted
+        ok = f.update(2 * k, 0.0, 1e18)
+        if ok:
+            self.accepted[1] += k
         else:
-            a = off - half
-            ca = math.cos(a)
-            if ca < self.cos_inc_max:
-                return False
-            pred = h / ca
-            slant = 1.0 / ca
-            # d pred / d r: up / ca (flat-terrain slant); attitude: d(1/cos a)/d theta
-            # position: height (up / ca) and the turn of the local vertical with position
-            dcos_dr = -(b_I - cos_off * (-up)) / rn          # d(-b_I . up)/dr = -b_I^T (I - u u^T) / r
-            H[0, IR:IR + 3] = up * slant + h * math.sin(a) / (ca * ca) * (-dcos_dr / max(math.sin(off), 1e-9))
-            # d cos(off)/d dtheta: -(up . C_IB [b]x ... ) -> d b_I = -C_IB [b_B]x dtheta
-            u_B = C_IB.T @ up
-            dcos = cross3(u_B, b_B)                          # d(-b_I . up)/d dtheta = up^T C_IB [b]x
-            H[0, ITH:ITH + 3] = (h * math.sin(a) / (ca * ca) * (-dcos / max(math.sin(off), 1e-9))
-                                 - slant * cross3(u_B, pos_B))
-        H[0, ISCALE] = pred
-        H[0, ITERR] = -slant
-        if delay > 0.0:
-            H[0, IV:IV + 3] -= delay * H[0, IR:IR + 3]
-        y = np.array([float(range_m) - pred])
-        # measured height of the body origin above the terrain (for the touchdown logic)
-        agl_sensor = float(range_m) * (1.0 if off <= half else math.cos(off - half))
-        self.last_agl[name] = (t_m_ns, agl_sensor - float((rs - r_I) @ up), float(sigma_m))
-        s = max(float(sigma_m), self.cfg.alt_sigma_floor_m) + self.cfg.alt_rel_sigma * pred
-        return f.update(name, y, H, np.array([[s * s]]), 0.0)
+            self.rejected[1] += 1
+        return ok
 
-    # ---------------------------------------------------------------------------------
-    def doppler(self, f: NavFilter, t_m_ns: int, v_beam, beam_valid, beam_dir_B, sigma) -> bool:
-        ep = self._epoch(f, t_m_ns)
-        if ep is None:
+    def vo(self, f: NavFilter, s: VoSample) -> bool:
+        if f.epoch(s.t_key_ns) is None:
             return False
-        r_I, v_I, q, delay = ep
-        ok = np.asarray(beam_valid, dtype=bool)
-        if not ok.any():
+        self._xk[:] = f.xe
+        if f.epoch(s.t_ns) is None:
             return False
-        b = np.asarray(beam_dir_B, dtype=float).reshape(-1, 3)[ok]
-        z = np.asarray(v_beam, dtype=float)[ok]
-        C_BI = qdcm(q).T
-        w_I = np.array([0.0, 0.0, 2.6617e-6])
-        vb = C_BI @ (v_I - cross3(w_I, r_I))
-        v_rel_B = vb + cross3(f.omega_B, self.doppler_pos_B)
-        pred = b @ v_rel_B
-        y = z - pred
-        n = b.shape[0]
-        H = np.zeros((n, N))
-        H[:, IV:IV + 3] = b @ C_BI
-        H[:, IR:IR + 3] = -(b @ C_BI) @ skew(w_I)             # v_rel = v - omega_M x r
-        H[:, ITH:ITH + 3] = cross_rows(b, vb)                  # b^T [v_B]x
-        idx = np.nonzero(ok)[0]
-        for row, i in enumerate(idx):
-            if i < 3:
-                H[row, IDOP + i] = pred[row]                   # per-beam scale factor (consider)
-        s = max(float(sigma), self.cfg.doppler_sigma_floor_mps)
-        return f.update("doppler", y, H, np.eye(n) * (s * s), delay)
+        m = vo_model(f.xe, self._xk, s.t_ns * 1e-9, s.t_key_ns * 1e-9, OMEGA_MOON_RADPS, s.u_C, s.sigma_rad,
+                     s.q_BC, self.cfg.vo_min_baseline_m, self.cfg.vo_sigma_scale, f.y, f.H, f.R, self._wk)
+        if m == 0:
+            return False
+        return self._count(2, f.update(m, 0.0))
 
-    # ---------------------------------------------------------------------------------
-    def lcns(self, f: NavFilter, t_m_ns: int, rng_m, rr_mps, r_sat_I, v_sat_I, s_r, s_rr) -> bool:
+    def altimeter(self, f: NavFilter, s: AltimeterSample) -> bool:
+        delay = f.epoch(s.t_ns)
+        if delay is None:
+            return False
+        laser = s.name == "laser_altimeter"
+        c = self.cfg
+        m = altimeter_model(f.xe, delay, s.range_m, s.sigma_m, s.boresight_B,
+                            self.laser_pos_B if laser else self.radar_pos_B, 0.0 if laser else self.radar_half_beam,
+                            self.cos_inc_max, self.R_site, c.alt_sigma_floor_m, c.alt_rel_sigma,
+                            f.y, f.H, f.R, self._agl, self._wk)
+        if m == 0:
+            return False
+        self.last_agl[s.name] = (s.t_ns, float(self._agl[0]), s.sigma_m)
+        return self._count(4 if laser else 3, f.update(m, 0.0))
+
+    def doppler(self, f: NavFilter, s: DopplerSample) -> bool:
+        delay = f.epoch(s.t_ns)
+        if delay is None or not s.beam_valid.any():
+            return False
+        f.reserve(s.beam_valid.shape[0])
+        m = doppler_model(f.xe, f.omega_B, OMEGA_MOON_RADPS, s.v_beam_mps, s.beam_valid, s.beam_dir_B,
+                          s.sigma_mps, self.doppler_pos_B, self.cfg.doppler_sigma_floor_mps, f.y, f.H, f.R,
+                          self._wk)
+        return self._count(5, f.update(m, delay))
+
+    def lcns(self, f: NavFilter, s: LcnsSample) -> bool:
         """Pseudoranges and range rates with the receiver clock bias and drift states."""
-        ep = self._epoch(f, t_m_ns)
-        if ep is None:
+        delay = f.epoch(s.t_ns)
+        if delay is None:
             return False
-        r_I, v_I, _, delay = ep
-        rs = np.asarray(r_sat_I, dtype=float).reshape(-1, 3)
-        vs = np.asarray(v_sat_I, dtype=float).reshape(-1, 3)
-        n = rs.shape[0]
+        n = s.range_m.shape[0]
         if n < 1:
             return False
-        d = rs - r_I[None, :]
-        rho = np.linalg.norm(d, axis=1)
-        u = d / rho[:, None]                                  # receiver -> satellite
-        rr = np.einsum("ij,ij->i", u, vs - v_I[None, :])
-        cb, cd = f.clock
-        y = np.concatenate([np.asarray(rng_m, dtype=float) - rho - cb,
-                            np.asarray(rr_mps, dtype=float) - rr - cd])
-        H = np.zeros((2 * n, N))
-        H[:n, IR:IR + 3] = -u
-        H[:n, ICB] = 1.0
-        H[n:, IV:IV + 3] = -u
-        H[n:, ICD] = 1.0
-        sr = max(float(s_r), 1.0) ** 2 + self.cfg.lcns_ephemeris_sigma_m ** 2
-        sd = max(float(s_rr), 1e-3) ** 2
-        R = np.diag(np.concatenate([np.full(n, sr), np.full(n, sd)]))
-        return f.update("lcns", y, H, R, delay)
+        f.reserve(2 * n)
+        m = lcns_model(f.xe, f.x[XCLK:XCLK + 2], s.range_m, s.range_rate_mps, s.r_sat_I_m, s.v_sat_I_mps, n,
+                       s.sigma_range_m, s.sigma_range_rate_mps, self.cfg.lcns_ephemeris_sigma_m, f.y, f.H, f.R)
+        return self._count(6, f.update(m, delay))

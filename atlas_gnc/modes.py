@@ -56,29 +56,32 @@ class ModeManager:
     def __init__(self, gates, divert, vehicle, start_mode: int = BRAKING):
         self.g = gates
         self.dv = divert
-        self.mode = start_mode
-        self.t_enter = 0.0
         self.set_brake, self.set_approach = engine_sets(vehicle.engine_positions_B_m,
                                                         gates.engines_braking, gates.engines_approach)
+        self._off = tuple(False for _ in self.set_brake)
+        self.reset(start_mode)
+
+    def reset(self, start_mode: int = BRAKING) -> None:
+        self.t_enter = 0.0
         self.diverts_done = 0
         self.divert_taken = set()
+        self._set(start_mode)
 
-    @property
-    def engines(self):
-        if self.mode in (BRAKING, PITCHUP, COAST):
-            return self.set_brake
-        if self.mode in (APPROACH, TERMINAL):
-            return self.set_approach
-        return tuple(False for _ in self.set_brake)
-
-    @property
-    def nav_phase(self) -> int:
-        return NAV_PHASE[self.mode]
+    def _set(self, mode: int) -> None:
+        self.mode = mode
+        if mode in (BRAKING, PITCHUP, COAST):
+            self.engines = self.set_brake            # engine mask of the phase
+        elif mode in (APPROACH, TERMINAL):
+            self.engines = self.set_approach
+        else:
+            self.engines = self._off
+        self.n_engines = sum(1 for e in self.engines if e)
+        self.nav_phase = NAV_PHASE[mode]              # sensor-use column of params.NavUse
 
     def enter(self, mode: int, t_s: float) -> bool:
         if mode == self.mode:
             return False
-        self.mode = mode
+        self._set(mode)
         self.t_enter = t_s
         return True
 

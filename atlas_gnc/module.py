@@ -1,10 +1,11 @@
 """The atlas_gnc adapter: sensor messages in, engine and RCS commands, telemetry, events out.
 
-``GncModule.step`` converts the due messages to plain arrays (Inputs), runs one step of
-the flight software core (flight_software.FlightSoftware) and builds the due output
-messages, stamped with the step time. No math here.
+``GncModule.step`` converts the due messages to typed samples (samples.SensorFrame),
+runs one step of the flight software core (flight_software.FlightSoftware) and builds
+the due output messages from its commands and its Telemetry record, stamped with the
+step time. No math here.
 
-Initial estimate: the nominal initial state of atlas_dke/initial.py plus an error drawn
+Initial estimate: the nominal initial state of atlas_core/mission.py plus an error drawn
 from ``atlas_core.seeding.stream(seed, name, "init")`` with the 1-sigma of
 ``params.init``; the filter starts with that covariance.
 """
@@ -24,11 +25,11 @@ from atlas_core.module import Module, ModuleError, RunContext, StepResult
 from atlas_io.msgutil import header, stamp_ns
 from atlas_core.seeding import stream
 
-from atlas_gnc.flight_software import FlightSoftware, Inputs
-from atlas_gnc.measurements import Sensors
-from atlas_gnc.modes import MODE_NAMES
-from atlas_gnc.navigation import N, NX, initial_covariance
+from atlas_gnc.flight_software import FlightSoftware, Telemetry
+from atlas_gnc.navigation import initial_covariance
 from atlas_gnc.params import Params
+from atlas_gnc.samples import (AltimeterSample, CraterSample, DopplerSample, GaugeSample, HdaSample, ImuSample,
+                               LcnsSample, SensorFrame, StarSample, VoSample)
 
 from atlas_core.interfaces import (  # the standard links' topic names
     T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS, T_GAUGE, T_ME, T_RCS,
@@ -80,49 +81,49 @@ class GncModule(Module):
             raise ModuleError(f"{path}: initial estimate: {exc}") from exc
         self.fsw = FlightSoftware(self.cfg, ctx.vehicle, ctx.site, est0, P0, 0, ctx.period_ns * 1e-9)
         self.cycle_s = self.cfg.command.rcs_cycle_s
-        self.names = list(Sensors.NAMES)
         self._tel = None
 
     # ------------------------------------------------------------------ inputs
     @staticmethod
-    def _inputs(inbox) -> Inputs:
-        inp = Inputs()
+    def _inputs(inbox) -> SensorFrame:
+        inp = SensorFrame()
         g = inbox.get
+        f = np.asarray
         for m in g(T_IMU) or ():
             if m.valid:
-                inp.imu.append((stamp_ns(m.header), m.dt_s, np.asarray(m.dtheta_b_rad, float),
-                                np.asarray(m.dv_b_mps, float)))
+                inp.imu.append(ImuSample(stamp_ns(m.header), m.dt_s, f(m.dtheta_b_rad, float), f(m.dv_b_mps, float)))
         for m in g(T_ST) or ():
             if m.valid:
-                inp.star.append((stamp_ns(m.header), np.asarray(m.q_ib_meas, float), m.sigma_cross_rad,
-                                 m.sigma_about_rad, np.asarray(m.boresight_b, float)))
+                inp.star.append(StarSample(stamp_ns(m.header), f(m.q_ib_meas, float), m.sigma_cross_rad,
+                                           m.sigma_about_rad, f(m.boresight_b, float)))
         for m in g(T_CRATERS) or ():
             if m.valid and m.n > 0:
-                inp.craters.append((stamp_ns(m.header), np.asarray(m.los_c, float), np.asarray(m.r_crater_m_m, float),
-                                    np.asarray(m.sigma_rad, float), np.asarray(m.q_bc, float),
-                                    np.asarray(m.r_cb_b_m, float)))
+                inp.craters.append(CraterSample(stamp_ns(m.header), f(m.los_c, float).reshape(-1, 3),
+                                                f(m.r_crater_m_m, float).reshape(-1, 3), f(m.sigma_rad, float),
+                                                f(m.q_bc, float), f(m.r_cb_b_m, float)))
         for m in g(T_VO) or ():
             if m.valid and not m.tracking_lost:
-                inp.vo.append((stamp_ns(m.header), int(m.t_prev_key_ns), np.asarray(m.u_motion_c, float),
-                               m.sigma_rad, np.asarray(m.q_bc, float)))
+                inp.vo.append(VoSample(stamp_ns(m.header), int(m.t_prev_key_ns), f(m.u_motion_c, float),
+                                       m.sigma_rad, f(m.q_bc, float)))
         for m in g(T_HDA) or ():
             if m.valid:
-                inp.hda.append((stamp_ns(m.header), int(m.divert_index), np.asarray(m.r_target_l_m, float)))
+                inp.hda.append(HdaSample(stamp_ns(m.header), int(m.divert_index), f(m.r_target_l_m, float)))
         for topic, name in ((T_RALT, "radar_altimeter"), (T_LALT, "laser_altimeter")):
             for m in g(topic) or ():
                 if m.valid:
-                    inp.alt.append((stamp_ns(m.header), name, m.range_m, m.sigma_m, np.asarray(m.boresight_b, float)))
+                    inp.alt.append(AltimeterSample(stamp_ns(m.header), name, m.range_m, m.sigma_m,
+                                                   f(m.boresight_b, float)))
         for m in g(T_DOPPLER) or ():
             if m.valid:
-                inp.doppler.append((stamp_ns(m.header), np.asarray(m.v_beam_mps, float), list(m.beam_valid),
-                                    np.asarray(m.beam_dir_b, float), m.sigma_mps))
+                inp.doppler.append(DopplerSample(stamp_ns(m.header), f(m.v_beam_mps, float), f(m.beam_valid, bool),
+                                                 f(m.beam_dir_b, float), m.sigma_mps))
         for m in g(T_LCNS) or ():
             if m.valid and m.n >= 1:
-                inp.lcns.append((stamp_ns(m.header), np.asarray(m.range_m, float), np.asarray(m.range_rate_mps, float),
-                                 np.asarray(m.r_sat_i_m, float), np.asarray(m.v_sat_i_mps, float),
-                                 m.sigma_range_m, m.sigma_range_rate_mps))
+                inp.lcns.append(LcnsSample(stamp_ns(m.header), f(m.range_m, float), f(m.range_rate_mps, float),
+                                           f(m.r_sat_i_m, float), f(m.v_sat_i_mps, float),
+                                           m.sigma_range_m, m.sigma_range_rate_mps))
         for m in g(T_GAUGE) or ():
-            inp.gauging.append((stamp_ns(m.header), np.asarray(m.propellant_kg, float), m.total_kg, m.sigma_kg))
+            inp.gauging.append(GaugeSample(stamp_ns(m.header), f(m.propellant_kg, float), m.total_kg, m.sigma_kg))
         return inp
 
     # ------------------------------------------------------------------ step
@@ -138,45 +139,43 @@ class GncModule(Module):
             on = out.rcs_on_time_s if out.rcs_on_time_s is not None else np.zeros(24)
             res.messages[T_RCS] = RcsCommand(header=h, cycle_s=self.cycle_s, on_time_s=on)
         if T_TEL in due:
-            res.messages[T_TEL] = self._telemetry(h)
+            res.messages[T_TEL] = self._telemetry(h, out.telemetry)
         for (ts, kind, detail) in out.events:
             res.events.append(Event(header=header(ts), source="gnc", kind=kind,
                                     detail_json=json.dumps(detail, sort_keys=True)))
         return res
 
-    def _telemetry(self, h) -> GncTelemetry:
-        f = self.fsw
-        nav = f.nav
+    def _telemetry(self, h, t: Telemetry) -> GncTelemetry:
         # one telemetry message, refilled at every step: it has no consumer module, and
         # every runtime serialises it when it is returned
         m = self._tel
         if m is None:
             m = self._tel = GncTelemetry()
-            m.sensor_names = self.names
+            m.sensor_names = list(t.sensor_names)
         m.header = h
-        m.mode = f.modes.mode
-        m.mode_name = MODE_NAMES[f.modes.mode]
-        m.engines_active = sum(1 for e in f.modes.engines if e)
-        m.r_bl_l_est_m = f.rL
-        m.v_bl_l_est_mps = f.vL
-        m.q_lb_est = f.qLB
-        m.r_bi_i_est_m = nav.r
-        m.v_bi_i_est_mps = nav.v
-        m.q_ib_est = nav.q
-        m.mass_est_kg = float(f.mass.mass)
-        m.cov_diag = _d(np.diag(nav.P))
+        m.mode = t.mode
+        m.mode_name = t.mode_name
+        m.engines_active = t.engines_active
+        m.r_bl_l_est_m = t.r_BL_L_est_m
+        m.v_bl_l_est_mps = t.v_BL_L_est_mps
+        m.q_lb_est = t.q_LB_est
+        m.r_bi_i_est_m = t.r_BI_I_est_m
+        m.v_bi_i_est_mps = t.v_BI_I_est_mps
+        m.q_ib_est = t.q_IB_est
+        m.mass_est_kg = float(t.mass_est_kg)
+        m.cov_diag = _d(t.cov_diag)
         if self.cfg.telemetry_full_cov:
-            m.cov = _d(nav.P.ravel())
-        m.r_ref_l_m = f.r_ref_L
-        m.v_ref_l_mps = f.v_ref_L
-        m.q_lb_ref = f.q_ref_L
-        m.omega_ref_b_radps = f.omega_ref_B
-        m.thrust_ff_b_n = f.thrust_ff_B
-        m.torque_ff_b_nm = f.torque_ff_B
-        m.r_target_l_m = f.target_L
-        m.t_go_s = float(f.t_go) if math.isfinite(f.t_go) else 0.0
-        m.control_error = f.ctrl_err
-        m.rejected = array.array("I", [nav.rejected.get(n, 0) for n in self.names])
-        m.accepted = array.array("I", [nav.accepted.get(n, 0) for n in self.names])
-        m.diverts_done = f.modes.diverts_done
+            m.cov = _d(t.P.ravel())
+        m.r_ref_l_m = t.r_ref_L_m
+        m.v_ref_l_mps = t.v_ref_L_mps
+        m.q_lb_ref = t.q_LB_ref
+        m.omega_ref_b_radps = t.omega_ref_B_radps
+        m.thrust_ff_b_n = t.thrust_ff_B_N
+        m.torque_ff_b_nm = t.torque_ff_B_Nm
+        m.r_target_l_m = t.r_target_L_m
+        m.t_go_s = float(t.t_go_s)
+        m.control_error = t.control_error
+        m.rejected = array.array("I", t.rejected.tolist())
+        m.accepted = array.array("I", t.accepted.tolist())
+        m.diverts_done = t.diverts_done
         return m

@@ -6,18 +6,30 @@ Purpose
     (Schmidt) states for the biases that are not estimated.
 
 State
-    Nominal: r_I [m], v_I [m/s], q_IB (scalar first), b_g [rad/s], b_a [m/s^2].
+    Nominal (``NavFilter.x``, one float64 buffer, layout ``XR``..``XCIB``): r_I [m],
+    v_I [m/s], q_IB (scalar first), b_g [rad/s], b_a [m/s^2], receiver clock bias [m]
+    and drift [m/s], and the derived gravity g_I, specific force f_B, rate omega_B and
+    C_IB (row-major) of the last propagation.
     Error (17 estimated): dx = [dr(3), dv(3), dtheta(3, body, q = q_nom (x) [1, dtheta/2]),
-    db_g(3), db_a(3), LCNS receiver clock bias and drift (2, [m], [m/s])]; consider (14): map-tie error of the crater catalogue near the site
-    and far from it (3 + 3, in M [m]), altimeter scale factor (1, [-]), terrain height
-    under the vehicle (1, [m]), Doppler scale factor per beam (3, [-]), star-tracker
-    alignment bias (3, body axes [rad]). Covariance P is 31 x 31; the Schmidt update leaves the consider block unchanged
+    db_g(3), db_a(3), LCNS receiver clock bias and drift (2, [m], [m/s])]; consider (14):
+    map-tie error of the crater catalogue near the site and far from it (3 + 3, in M [m]),
+    altimeter scale factor (1, [-]), terrain height under the vehicle (1, [m]), Doppler
+    scale factor per beam (3, [-]), star-tracker alignment bias (3, body axes [rad]).
+    Covariance P is 31 x 31; the Schmidt update leaves the consider block unchanged
     (Sola 2017 for the error state; REFERENCE.md for the Schmidt-Kalman equations).
+
+Kernels (atlas_core.jit.kernel, on preallocated buffers, no allocation)
+    ``propagate``: strapdown mechanisation (mid-point attitude, trapezoidal gravity),
+    first-order transition and covariance propagation exploiting its sparsity, and
+    the history entry; ``update``: Cholesky form of the Schmidt-Kalman update with the
+    chi-square gate, the error injection and the reset of the history corrections;
+    ``history_state``: the nominal state at a past epoch.
 
 Delayed measurements
     A measurement stamped at t_m < t is processed at t against the nominal state stored
-    for t_m (a short history, shifted by every later correction), with the Jacobian
-    carried to t by dr(t_m) = dr(t) - (t - t_m) dv(t).
+    for t_m (a ring of past states, shifted by every later correction kept as running
+    sums and a running product), with the Jacobian carried to t by
+    dr(t_m) = dr(t) - (t - t_m) dv(t).
 
 Assumptions: IMU at the body origin, increments over the GNC period; gravity model
 gravity.py. Limitations: first-order transition matrix; no sculling/coning
@@ -31,10 +43,11 @@ import math
 
 import numpy as np
 
-from atlas_core.frames import C_IM, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, dcm
+from atlas_core.frames import G0_MPS2
+from atlas_core.jit import kernel
 
-from atlas_gnc.fastmath import qdcm, qexp, qmul4, qunit
-from atlas_gnc.gravity import gravity_I, gravity_gradient_I
+from atlas_gnc.fastmath import qconjmul_into, qdcm_into, qexp_into, qmul_into, qunit_inplace
+from atlas_gnc.gravity import gravity_coefficients, gravity_into
 
 NX = 17          # estimated error states
 NC = 14          # consider states
@@ -46,6 +59,13 @@ IDOP = 25                             # Doppler scale factor per beam (25:28)
 IST = 28                              # star-tracker alignment bias, body axes (28:31)
 C_LIGHT = 299792458.0
 
+# nominal state buffer layout
+XR, XV, XQ, XBG, XBA, XCLK, XG, XF, XW, XCIB = 0, 3, 6, 10, 13, 16, 18, 21, 24, 27
+NXS = 36
+# history corrections: c_r (3), c_v (3), c_q (4); history row: r - c_r, v - c_v, q, c_q
+NHC = 10
+NHS = 14
+
 
 def initial_covariance(cfg, position_m: float, velocity_mps: float, attitude_rad: float) -> np.ndarray:
     """Diagonal of P0 from the initial estimate error and the tuning ``cfg`` (params.Nav)."""
@@ -55,7 +75,7 @@ def initial_covariance(cfg, position_m: float, velocity_mps: float, attitude_rad
     P0[IV:IV + 3] = velocity_mps ** 2
     P0[ITH:ITH + 3] = attitude_rad ** 2
     P0[IBG:IBG + 3] = (math.radians(n.gyro_bias_deg_hr) / 3600.0) ** 2
-    P0[IBA:IBA + 3] = (n.accel_bias_mg * 9.80665e-3) ** 2
+    P0[IBA:IBA + 3] = (n.accel_bias_mg * G0_MPS2 * 1e-3) ** 2
     P0[ICB] = (cfg.clock_bias_sigma_s * C_LIGHT) ** 2
     P0[ICD] = (cfg.clock_drift_sigma * C_LIGHT) ** 2
     P0[IMAP:IMAP + 3] = cfg.map_tie_near_sigma_m ** 2
@@ -67,13 +87,281 @@ def initial_covariance(cfg, position_m: float, velocity_mps: float, attitude_rad
     return P0
 
 
-def skew(v) -> np.ndarray:
-    x, y, z = v.tolist() if isinstance(v, np.ndarray) else v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+# ---------------------------------------------------------------------------------------
+# kernels
+
+@kernel(inline="always")
+def row_times(H, k, P, out, a):
+    """out[a, :] = H[k, :] @ P, skipping the zeros of the sparse row H[k]."""
+    for c in range(P.shape[1]):
+        out[a, c] = 0.0
+    for l in range(H.shape[1]):
+        h = H[k, l]
+        if h != 0.0:
+            for c in range(P.shape[1]):
+                out[a, c] += h * P[l, c]
+
+
+@kernel
+def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr, hi, t_new_ns, wk):
+    """Strapdown mechanisation over (t0, t0 + dt] and covariance propagation, in place.
+
+    Parameters
+    ----------
+    x : (NXS,) nominal state; P : (N, N) covariance; Phi : (NX, NX), W : (NX, N) work.
+    qd : (6,) process noise PSDs [vel, ang, bg, ba, clock bias, clock drift].
+    grav : (5,) gravity coefficients (gravity.py). dth_m, dv_m : (3,) measured IMU
+    increments [rad, m/s]. hist_t (nh,) int64, hist (nh, NHS), corr (NHC,), hi (1,) int64:
+    the history ring, written with the new epoch t_new_ns. wk : (>= 24,) scratch.
+    """
+    dth0 = dth_m[0] - x[XBG] * dt
+    dth1 = dth_m[1] - x[XBG + 1] * dt
+    dth2 = dth_m[2] - x[XBG + 2] * dt
+    dvb0 = dv_m[0] - x[XBA] * dt
+    dvb1 = dv_m[1] - x[XBA + 1] * dt
+    dvb2 = dv_m[2] - x[XBA + 2] * dt
+    q = x[XQ:XQ + 4]
+    dq = wk[0:4]
+    qm = wk[4:8]
+    qexp_into(0.5 * dth0, 0.5 * dth1, 0.5 * dth2, dq)
+    qmul_into(q, dq, qm)
+    C = wk[8:17].reshape((3, 3))
+    qdcm_into(qm, C)
+    dvI0 = C[0, 0] * dvb0 + C[0, 1] * dvb1 + C[0, 2] * dvb2
+    dvI1 = C[1, 0] * dvb0 + C[1, 1] * dvb1 + C[1, 2] * dvb2
+    dvI2 = C[2, 0] * dvb0 + C[2, 1] * dvb1 + C[2, 2] * dvb2
+    g0x, g0y, g0z = x[XG], x[XG + 1], x[XG + 2]
+    rp = wk[17:20]
+    h = 0.5 * dt
+    rp[0] = x[XR] + x[XV] * dt + h * (dvI0 + g0x * dt)
+    rp[1] = x[XR + 1] + x[XV + 1] * dt + h * (dvI1 + g0y * dt)
+    rp[2] = x[XR + 2] + x[XV + 2] * dt + h * (dvI2 + g0z * dt)
+    g1 = x[XG:XG + 3]
+    gravity_into(rp, t0_s + dt, grav, g1)
+    for i in range(3):
+        vn = x[XV + i] + (dvI0, dvI1, dvI2)[i] + h * ((g0x, g0y, g0z)[i] + g1[i])
+        x[XR + i] = x[XR + i] + h * (x[XV + i] + vn)
+        x[XV + i] = vn
+    qexp_into(dth0, dth1, dth2, dq)
+    qmul_into(q, dq, qm)
+    qunit_inplace(qm)
+    for i in range(4):
+        q[i] = qm[i]
+    Cb = x[XCIB:XCIB + 9].reshape((3, 3))
+    qdcm_into(q, Cb)
+    x[XF], x[XF + 1], x[XF + 2] = dvb0 / dt, dvb1 / dt, dvb2 / dt
+    x[XW], x[XW + 1], x[XW + 2] = dth0 / dt, dth1 / dt, dth2 / dt
+    x[XCLK] += x[XCLK + 1] * dt
+    # transition matrix (first order) of the estimated block
+    Phi[:, :] = 0.0
+    for i in range(NX):
+        Phi[i, i] = 1.0
+    for i in range(3):
+        Phi[IR + i, IV + i] = dt
+        Phi[ITH + i, IBG + i] = -dt
+    Phi[ICB, ICD] = dt
+    # gravity gradient (point mass) dt
+    r0, r1, r2 = x[XR], x[XR + 1], x[XR + 2]
+    rr = r0 * r0 + r1 * r1 + r2 * r2
+    k = grav[0] / (rr * math.sqrt(rr))
+    a = 3.0 * k / rr
+    rv = (r0, r1, r2)
+    for i in range(3):
+        for j in range(3):
+            Phi[IV + i, IR + j] = (a * rv[i] * rv[j] - (k if i == j else 0.0)) * dt
+    # dv / dtheta = -C_mid [dvb]x ; dv / dba = -C_mid dt ; dtheta / dtheta = I - [dth]x
+    s00, s01, s02 = 0.0, -dvb2, dvb1
+    s10, s11, s12 = dvb2, 0.0, -dvb0
+    s20, s21, s22 = -dvb1, dvb0, 0.0
+    for i in range(3):
+        c0, c1, c2 = C[i, 0], C[i, 1], C[i, 2]
+        Phi[IV + i, ITH] = -(c0 * s00 + c1 * s10 + c2 * s20)
+        Phi[IV + i, ITH + 1] = -(c0 * s01 + c1 * s11 + c2 * s21)
+        Phi[IV + i, ITH + 2] = -(c0 * s02 + c1 * s12 + c2 * s22)
+        Phi[IV + i, IBA] = -c0 * dt
+        Phi[IV + i, IBA + 1] = -c1 * dt
+        Phi[IV + i, IBA + 2] = -c2 * dt
+    Phi[ITH, ITH + 1] = dth2
+    Phi[ITH, ITH + 2] = -dth1
+    Phi[ITH + 1, ITH] = -dth2
+    Phi[ITH + 1, ITH + 2] = dth0
+    Phi[ITH + 2, ITH] = dth1
+    Phi[ITH + 2, ITH + 1] = -dth0
+    # W = Phi P[:NX, :] (sparse rows of Phi)
+    for i in range(NX):
+        row_times(Phi, i, P, W, i)
+    # P_xx = W[:, :NX] Phi^T ; P_xc = W[:, NX:]
+    for j in range(NX):
+        for i in range(NX):
+            P[i, j] = 0.0
+        for l in range(NX):
+            f = Phi[j, l]
+            if f != 0.0:
+                for i in range(NX):
+                    P[i, j] += W[i, l] * f
+    for i in range(NX):
+        for c in range(NX, N):
+            P[i, c] = W[i, c]
+            P[c, i] = W[i, c]
+    # process noise (diagonal)
+    for i in range(3):
+        P[IV + i, IV + i] += qd[0] * dt
+        P[ITH + i, ITH + i] += qd[1] * dt
+        P[IBG + i, IBG + i] += qd[2] * dt
+        P[IBA + i, IBA + i] += qd[3] * dt
+    P[ICB, ICB] += qd[4] * dt
+    P[ICD, ICD] += qd[5] * dt
+    history_store(x, hist_t, hist, corr, hi, t_new_ns)
+
+
+@kernel(inline="always")
+def history_store(x, hist_t, hist, corr, hi, t_ns):
+    i = (hi[0] + 1) % hist_t.shape[0]
+    hi[0] = i
+    hist_t[i] = t_ns
+    for k in range(3):
+        hist[i, k] = x[XR + k] - corr[k]
+        hist[i, 3 + k] = x[XV + k] - corr[3 + k]
+    for k in range(4):
+        hist[i, 6 + k] = x[XQ + k]
+        hist[i, 10 + k] = corr[6 + k]
+
+
+@kernel
+def history_state(hist_t, hist, corr, t_ns, out, wk):
+    """Nominal (r, v, q) at the past epoch t_ns into out (10,); False when not in the ring."""
+    for i in range(hist_t.shape[0]):
+        if hist_t[i] == t_ns:
+            for k in range(3):
+                out[k] = hist[i, k] + corr[k]
+                out[3 + k] = hist[i, 3 + k] + corr[3 + k]
+            # q0 (x) conj(cq0) (x) c_q
+            dq = wk[0:4]
+            q = wk[4:8]
+            qconjmul_into(hist[i, 10:14], corr[6:10], dq)
+            qmul_into(hist[i, 6:10], dq, q)
+            qunit_inplace(q)
+            for k in range(4):
+                out[6 + k] = q[k]
+            return True
+    return False
+
+
+@kernel(inline="always")
+def _cholesky(S, m):
+    """In-place lower Cholesky factor of S[:m, :m]; False if not positive definite."""
+    for j in range(m):
+        d = S[j, j]
+        for k in range(j):
+            d -= S[j, k] * S[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        S[j, j] = d
+        for i in range(j + 1, m):
+            s = S[i, j]
+            for k in range(j):
+                s -= S[i, k] * S[j, k]
+            S[i, j] = s / d
+    return True
+
+
+@kernel(inline="always")
+def _forward(L, m, B, ncol):
+    """B[:m, :ncol] <- L^-1 B (L lower, from _cholesky)."""
+    for i in range(m):
+        for c in range(ncol):
+            s = B[i, c]
+            for k in range(i):
+                s -= L[i, k] * B[k, c]
+            B[i, c] = s / L[i, i]
+
+
+@kernel
+def update(x, P, corr, y, H, R, m, delay_s, thr, HP, S, w, dx, wk):
+    """Schmidt-Kalman update with residual y[:m], Jacobian H[:m] (at the epoch), noise R[:m, :m].
+
+    The Jacobian of a delayed measurement is carried to now (H modified in place). The
+    innovation is gated: accepted when y' S^-1 y <= thr. Returns True when applied.
+    HP (m, N), S (m, m), w (m, 1), dx (N,) and wk (>= 8,) are work buffers.
+    """
+    if delay_s > 0.0:
+        for i in range(m):
+            for k in range(3):
+                H[i, IV + k] -= delay_s * H[i, IR + k]
+    # HP = H P (sparse rows of H)
+    for i in range(m):
+        row_times(H, i, P, HP, i)
+    for i in range(m):
+        for j in range(i + 1):
+            s = R[i, j]
+            for c in range(N):
+                s += HP[i, c] * H[j, c]
+            S[i, j] = s
+            S[j, i] = s
+    if not _cholesky(S, m):
+        return False
+    for i in range(m):
+        w[i, 0] = y[i]
+    _forward(S, m, w, 1)
+    d2 = 0.0
+    for i in range(m):
+        d2 += w[i, 0] * w[i, 0]
+    if not d2 <= thr:
+        return False
+    _forward(S, m, HP, N)                     # Z = L^-1 H P
+    for i in range(NX):
+        s = 0.0
+        for k in range(m):
+            s += HP[k, i] * w[k, 0]
+        dx[i] = s
+    for i in range(NX):
+        for j in range(i, N):
+            s = 0.0
+            for k in range(m):
+                s += HP[k, i] * HP[k, j]
+            P[i, j] -= s
+            if j != i:
+                if j < NX:
+                    P[j, i] = P[i, j]
+                else:
+                    P[j, i] = P[i, j]
+    inject(x, corr, dx, wk)
+    return True
+
+
+@kernel(inline="always")
+def inject(x, corr, dx, wk):
+    """Nominal state <- nominal (+) dx; the history corrections take the same."""
+    dq = wk[0:4]
+    q = wk[4:8]
+    for k in range(3):
+        x[XR + k] += dx[IR + k]
+        x[XV + k] += dx[IV + k]
+        x[XBG + k] += dx[IBG + k]
+        x[XBA + k] += dx[IBA + k]
+        corr[k] += dx[IR + k]
+        corr[3 + k] += dx[IV + k]
+    x[XCLK] += dx[ICB]
+    x[XCLK + 1] += dx[ICD]
+    qexp_into(dx[ITH], dx[ITH + 1], dx[ITH + 2], dq)
+    qmul_into(x[XQ:XQ + 4], dq, q)
+    qunit_inplace(q)
+    x[XQ:XQ + 4] = q
+    qdcm_into(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
+    qmul_into(corr[6:10], dq, q)
+    qunit_inplace(q)
+    corr[6:10] = q
+
+
+def gate_threshold(gate_sigma: float, m: int) -> float:
+    """Chi-square gate with m dof, ~ (m + g sqrt(2m)) generalised from g sigma."""
+    g = gate_sigma
+    return max(g * g, m + g * math.sqrt(2.0 * m))
 
 
 class NavFilter:
-    """The error-state Schmidt-Kalman filter (pure numpy, time as an argument).
+    """The error-state Schmidt-Kalman filter: buffers and the kernels that update them.
 
     Parameters
     ----------
@@ -87,191 +375,133 @@ class NavFilter:
         Epoch of the initial estimate.
     dt_s : float
         GNC period (history spacing).
+    gravity : ndarray (5,), optional
+        On-board gravity coefficients (gravity.py); default point mass, J2 and C22.
+    m_max : int
+        Largest measurement vector (buffers grow when a message needs more).
     """
 
-    def __init__(self, nav, r_I, v_I, q_IB, P0_diag, t_ns: int, dt_s: float):
+    def __init__(self, nav, r_I, v_I, q_IB, P0_diag, t_ns: int, dt_s: float, gravity=None, m_max: int = 48):
         self.cfg = nav
         n = nav.noise
-        self.r = np.array(r_I, dtype=float)
-        self.v = np.array(v_I, dtype=float)
-        self.q = qunit(np.array(q_IB, dtype=float))
-        self.bg = np.zeros(3)
-        self.ba = np.zeros(3)
-        self.clock = [0.0, 0.0]          # receiver clock bias [m], drift [m/s]
-        self.P = np.diag(np.asarray(P0_diag, dtype=float))
-        self.t_ns = int(t_ns)
         self.dt = dt_s
-        self.C_IB = qdcm(self.q)
-        self.g_I = gravity_I(self.r, t_ns * 1e-9)
-        self.f_B = np.zeros(3)           # last specific force [m/s^2]
-        self.omega_B = np.zeros(3)       # last body rate, bias-corrected [rad/s]
-        # process noise spectral densities
-        self.q_vel = (n.accel_vrw_mps_rs ** 2 + (n.accel_process_mps2 ** 2 + n.gravity_process_mps2 ** 2) * 1.0)
-        self.q_ang = math.radians(n.gyro_arw_deg_rthr) ** 2 / 3600.0
-        self.q_bg = (math.radians(n.gyro_bias_rw_deg_hr_rthr) / 3600.0) ** 2 / 3600.0
-        self.q_ba = n.accel_bias_rw_mps2_rs ** 2
-        self.q_cb = nav.clock_bias_psd_s2ps * C_LIGHT ** 2
-        self.q_cd = nav.clock_drift_psd_ps * C_LIGHT ** 2
-        self._Phi = np.eye(N)
-        self._phi_dt = None
-        self._k = 0
-        self._I3 = np.eye(3)
-        self._diag = (np.arange(N), np.arange(N))
-        self._Qd = np.zeros(N)
-        # history of the nominal state for delayed measurements; corrections applied
-        # after a sample was stored are kept as running sums (position, velocity) and a
-        # running product (attitude), so a correction costs O(1)
+        self.grav = gravity_coefficients() if gravity is None else np.asarray(gravity, dtype=float)
+        self.qd = np.array([
+            n.accel_vrw_mps_rs ** 2 + n.accel_process_mps2 ** 2 + n.gravity_process_mps2 ** 2,
+            math.radians(n.gyro_arw_deg_rthr) ** 2 / 3600.0,
+            (math.radians(n.gyro_bias_rw_deg_hr_rthr) / 3600.0) ** 2 / 3600.0,
+            n.accel_bias_rw_mps2_rs ** 2,
+            nav.clock_bias_psd_s2ps * C_LIGHT ** 2,
+            nav.clock_drift_psd_ps * C_LIGHT ** 2])
+        self.x = np.zeros(NXS)
+        self.P = np.zeros((N, N))
+        self._Phi = np.zeros((NX, NX))
+        self._W = np.zeros((NX, N))
+        self._dx = np.zeros(N)
         nh = max(4, int(round(nav.history_s / dt_s)) + 1)
-        self.h_t = [-1] * nh
-        self.h = [None] * nh
-        self.h_i = 0
-        self.c_r = np.zeros(3)
-        self.c_v = np.zeros(3)
-        self.c_q = np.array([1.0, 0.0, 0.0, 0.0])
-        self._store()
-        self.accepted: dict[str, int] = {}
-        self.rejected: dict[str, int] = {}
+        self.hist_t = np.full(nh, -1, dtype=np.int64)
+        self.hist = np.zeros((nh, NHS))
+        self.corr = np.zeros(NHC)
+        self._hi = np.zeros(1, dtype=np.int64)
+        self.xe = np.zeros(10)                # nominal state at a measurement epoch (r, v, q)
+        self._wk = np.zeros(64)
+        self._alloc(m_max)
+        self.reset(r_I, v_I, q_IB, P0_diag, t_ns)
 
-    # -------------------------------------------------------------------------------
-    def _store(self):
-        i = self.h_i = (self.h_i + 1) % len(self.h_t)
-        self.h_t[i] = self.t_ns
-        self.h[i] = (self.r - self.c_r, self.v - self.c_v, self.q, self.c_q)
+    def _alloc(self, m: int) -> None:
+        self.m_max = m
+        self.y = np.zeros(m)
+        self.H = np.zeros((m, N))
+        self.R = np.zeros((m, m))
+        self._HP = np.zeros((m, N))
+        self._S = np.zeros((m, m))
+        self._w = np.zeros((m, 1))
 
-    def state_at(self, t_ns: int):
-        """(r, v, q) of the nominal state at t_ns from the history (with the corrections
-        made since), or None."""
-        try:
-            i = self.h_t.index(t_ns)
-        except ValueError:
-            return None
-        r0, v0, q0, cq0 = self.h[i]
-        w, x, y, z = cq0.tolist()
-        dq = qmul4(np.array([w, -x, -y, -z]), self.c_q)
-        return r0 + self.c_r, v0 + self.c_v, qunit(qmul4(q0, dq))
+    def reserve(self, m: int) -> None:
+        """Make the measurement buffers hold m rows (grows once, outside the steady loop)."""
+        if m > self.m_max:
+            self._alloc(max(m, 2 * self.m_max))
 
-    # -------------------------------------------------------------------------------
+    def reset(self, r_I, v_I, q_IB, P0_diag, t_ns: int) -> None:
+        x = self.x
+        x[:] = 0.0
+        x[XR:XR + 3] = r_I
+        x[XV:XV + 3] = v_I
+        x[XQ:XQ + 4] = q_IB
+        qunit_inplace(x[XQ:XQ + 4])
+        qdcm_into(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
+        gravity_into(x[XR:XR + 3], t_ns * 1e-9, self.grav, x[XG:XG + 3])
+        self.P[:] = np.diag(np.asarray(P0_diag, dtype=float))
+        self.t_ns = int(t_ns)
+        self.hist_t[:] = -1
+        self.corr[:] = 0.0
+        self.corr[6] = 1.0
+        self._hi[0] = 0
+        history_store(x, self.hist_t, self.hist, self.corr, self._hi, self.t_ns)
+
+    # views of the nominal state
+    @property
+    def r(self) -> np.ndarray:
+        return self.x[XR:XR + 3]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.x[XV:XV + 3]
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[XQ:XQ + 4]
+
+    @property
+    def omega_B(self) -> np.ndarray:
+        return self.x[XW:XW + 3]
+
+    @property
+    def g_I(self) -> np.ndarray:
+        return self.x[XG:XG + 3]
+
+    # ---------------------------------------------------------------------------------
     def propagate(self, dtheta_B, dv_B, dt: float, t_new_ns: int) -> None:
-        """Strapdown mechanisation over one IMU interval and covariance propagation.
+        """Strapdown mechanisation over one IMU interval [s] and covariance propagation.
 
         dtheta_B [rad], dv_B [m/s]: measured increments over (t, t + dt].
         """
-        t0 = self.t_ns * 1e-9
-        dth = np.asarray(dtheta_B, dtype=float) - self.bg * dt
-        dvb = np.asarray(dv_B, dtype=float) - self.ba * dt
-        q_mid = qmul4(self.q, qexp(0.5 * dth))
-        C_mid = qdcm(q_mid)
-        g0 = self.g_I                      # gravity at the start of the interval (previous end)
-        dv_I = C_mid @ dvb
-        r_pred = self.r + self.v * dt + (0.5 * dt) * (dv_I + g0 * dt)
-        g1 = gravity_I(r_pred, t0 + dt)
-        self.g_I = g1                       # gravity at the new epoch (used by guidance)
-        v_new = self.v + dv_I + (0.5 * dt) * (g0 + g1)
-        self.r = self.r + (0.5 * dt) * (self.v + v_new)
-        self.v = v_new
-        self.q = qunit(qmul4(self.q, qexp(dth)))
-        self.C_IB = qdcm(self.q)
-        self.f_B = dvb / dt
-        self.omega_B = dth / dt
-        self.clock[0] += self.clock[1] * dt
-        # transition matrix (first order), in place
-        Phi = self._Phi
-        d = self._Qd
-        if dt != self._phi_dt:
-            self._phi_dt = dt
-            Phi[IR:IR + 3, IV:IV + 3] = self._I3 * dt
-            Phi[ITH:ITH + 3, IBG:IBG + 3] = self._I3 * (-dt)
-            Phi[ICB, ICD] = dt
-            d[ICB] = self.q_cb * dt
-            d[ICD] = self.q_cd * dt
-            d[IV:IV + 3] = self.q_vel * dt
-            d[ITH:ITH + 3] = self.q_ang * dt
-            d[IBG:IBG + 3] = self.q_bg * dt
-            d[IBA:IBA + 3] = self.q_ba * dt
-        self._k += 1
-        if self._k % 8 == 1:
-            # the gravity gradient turns slowly (1e-3 rad/s in orbit): refreshed every 8 steps
-            Phi[IV:IV + 3, IR:IR + 3] = gravity_gradient_I(self.r) * dt
-        Phi[IV:IV + 3, ITH:ITH + 3] = -C_mid @ skew(dvb)
-        Phi[IV:IV + 3, IBA:IBA + 3] = C_mid * (-dt)
-        Phi[ITH:ITH + 3, ITH:ITH + 3] = self._I3 - skew(dth)
-        P = self.P
-        Px = Phi[:NX, :NX] @ P[:NX, :]          # (15, 20)
-        Pxx = Px[:, :NX] @ Phi[:NX, :NX].T
-        P[:NX, NX:] = Px[:, NX:]
-        P[NX:, :NX] = Px[:, NX:].T
-        P[:NX, :NX] = Pxx
-        P[self._diag] += d
-        self.t_ns = int(t_new_ns)
-        self._store()
+        propagate(self.x, self.P, self._Phi, self._W, self.qd, self.grav, dtheta_B, dv_B, dt,
+                  self.t_ns * 1e-9, self.hist_t, self.hist, self.corr, self._hi, t_new_ns, self._wk)
+        self.t_ns = t_new_ns
 
-    # -------------------------------------------------------------------------------
-    def update(self, name: str, y: np.ndarray, H: np.ndarray, R: np.ndarray, delay_s: float = 0.0,
-               gate: float | None = None) -> bool:
-        """Schmidt-Kalman update with residual y (m,), Jacobian H (m, 31) at the epoch, R (m, m).
+    def hold(self, t_new_ns: int) -> None:
+        """No IMU sample: propagate with the last specific force and rate."""
+        dt = (t_new_ns - self.t_ns) * 1e-9
+        x = self.x
+        self.propagate(x[XW:XW + 3] * dt, x[XF:XF + 3] * dt, dt, t_new_ns)
 
-        Jacobian of a delayed measurement is carried to now. Returns False when the
-        innovation fails the chi-square gate (counted as rejected).
+    def epoch(self, t_m_ns: int):
+        """Nominal state at a measurement epoch into ``xe`` (r, v, q); the delay [s], or
+        None when the epoch is out of the history."""
+        if t_m_ns >= self.t_ns:
+            self.xe[0:6] = self.x[0:6]
+            self.xe[6:10] = self.x[XQ:XQ + 4]
+            return 0.0
+        if not history_state(self.hist_t, self.hist, self.corr, t_m_ns, self.xe, self._wk):
+            return None
+        return (self.t_ns - t_m_ns) * 1e-9
+
+    def state_at(self, t_ns: int):
+        """(r, v, q) copies of the nominal state at t_ns, or None."""
+        if self.epoch(t_ns) is None:
+            return None
+        return self.xe[0:3].copy(), self.xe[3:6].copy(), self.xe[6:10].copy()
+
+    def update(self, m: int, delay_s: float = 0.0, thr: float | None = None) -> bool:
+        """Schmidt-Kalman update with the m rows the measurement model wrote into y, H, R.
+
+        ``thr``: the chi-square gate (default ``gate_threshold(cfg.gate_sigma, m)``).
         """
-        if delay_s > 0.0:
-            H = H.copy()
-            H[:, IV:IV + 3] -= delay_s * H[:, IR:IR + 3]
-        P = self.P
-        m = y.shape[0]
-        g = self.cfg.gate_sigma if gate is None else gate
-        if m == 1:
-            # scalar measurement: vector products only (the xx block of K HP is symmetric)
-            h = H[0]
-            hp = P @ h                             # (N,) = (H P)^T, P symmetric
-            s = float(hp @ h) + float(R[0, 0])
-            y0 = float(y[0])
-            if not s > 0.0 or not y0 * y0 / s <= max(g * g, 1.0 + g * math.sqrt(2.0)):
-                self.rejected[name] = self.rejected.get(name, 0) + 1
-                return False
-            k = hp[:NX] * (1.0 / s)
-            P[:NX, :] -= np.outer(k, hp)
-            P[NX:, :NX] = P[:NX, NX:].T
-            self._inject(k * y0)
-            self.accepted[name] = self.accepted.get(name, 0) + 1
-            return True
-        HP = H @ P                             # (m, N)
-        S = HP @ H.T + R
-        try:
-            Sinv = np.linalg.inv(S)
-        except np.linalg.LinAlgError:
-            self.rejected[name] = self.rejected.get(name, 0) + 1
-            return False
-        d2 = float(y @ Sinv @ y)
-        # gate: chi-square with m dof, threshold ~ (m + g * sqrt(2m)) generalised from g sigma
-        thr = max(g * g, m + g * math.sqrt(2.0 * m))
-        if not d2 <= thr:
-            self.rejected[name] = self.rejected.get(name, 0) + 1
-            return False
-        K = HP[:, :NX].T @ Sinv                # (NX, m)
-        dx = K @ y
-        P[:NX, :] -= K @ HP
-        P[NX:, :NX] = P[:NX, NX:].T
-        Pxx = P[:NX, :NX]
-        P[:NX, :NX] = 0.5 * (Pxx + Pxx.T)
-        self._inject(dx)
-        self.accepted[name] = self.accepted.get(name, 0) + 1
-        return True
-
-    def _inject(self, dx: np.ndarray) -> None:
-        dr, dv, dth = dx[IR:IR + 3], dx[IV:IV + 3], dx[ITH:ITH + 3]
-        self.r += dr
-        self.v += dv
-        dq = qexp(dth)
-        self.q = qunit(qmul4(self.q, dq))
-        self.C_IB = qdcm(self.q)
-        self.bg += dx[IBG:IBG + 3]
-        self.ba += dx[IBA:IBA + 3]
-        self.clock[0] += dx[ICB]
-        self.clock[1] += dx[ICD]
-        # the stored history takes the same correction (running sums / product)
-        self.c_r += dr
-        self.c_v += dv
-        self.c_q = qunit(qmul4(self.c_q, dq))
+        if thr is None:
+            thr = gate_threshold(self.cfg.gate_sigma, m)
+        return update(self.x, self.P, self.corr, self.y, self.H, self.R, m, delay_s, thr,
+                      self._HP, self._S, self._w, self._dx, self._wk)
 
     def sigma(self) -> np.ndarray:
         return np.sqrt(np.maximum(np.diag(self.P), 0.0))

@@ -185,7 +185,7 @@ class Command:
     rcs_cycle_s: float = 0.25                   # actuator cycle [s]
     rcs_min_impulse_Ns: float = 5.0             # minimum impulse bit [N s]
     rcs_force_demand: bool = True               # include the force demand (3) in the allocation
-    allocator: str = "facet"                    # facet (precomputed simplex bases) | simplex | linprog
+    allocator: str = "simplex"                  # simplex (bounded simplex kernel) | facet (precomputed bases) | linprog
     throttle_min: float = 0.5                   # engine throttle range [-]
     throttle_max: float = 1.0
 

@@ -69,9 +69,11 @@ def bench_run(path: str, tmp: str, repeats: int = 1) -> dict:
 
 def bench_packages() -> dict:
     res = {}
-    for pkg in ("atlas_dke", "atlas_sen", "atlas_act", "atlas_gnc"):
+    # the flight software's benchmark drives the framework, so it lives in atlas_sim
+    for pkg, bench_mod in (("atlas_dke", "atlas_dke.bench"), ("atlas_sen", "atlas_sen.bench"),
+                           ("atlas_act", "atlas_act.bench"), ("atlas_gnc", "atlas_sim.bench_gnc")):
         try:
-            mod = importlib.import_module(f"{pkg}.bench")
+            mod = importlib.import_module(bench_mod)
         except ImportError as exc:
             res[pkg] = {"error": f"no benchmark: {exc}"}
             continue

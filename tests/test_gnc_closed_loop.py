@@ -7,10 +7,9 @@
 - divert (slow): both HDA diverts executed and landed at the final target;
 - campaign (slow, opt-in with ATLAS_GNC_CAMPAIGN=N runs): >= 99 % landed, miss <= 100 m.
 
-The runs keep a message's raw bytes if the recorder cannot re-serialise it canonically
-(it could not for CraterBearings with n = 0 until the framework fix of c1e0fbc).
+Truth and telemetry are captured from the published messages with the runtime's monitor
+hook (atlas_sim.runtime.StepRecord).
 """
-import dataclasses
 import math
 import os
 import shutil
@@ -19,57 +18,34 @@ import tempfile
 import numpy as np
 import pytest
 
+from atlas_core.interfaces import T_TEL, T_TRUTH
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCEN = os.path.join(ROOT, "scenarios")
 CRIT = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_dps": 3.0}
 
 
-def _tolerant_recorder():
-    import atlas_sim.recorder as rc
-    orig = rc.Recorder.canonical
-    if getattr(orig, "_gnc_tolerant", False):
-        return
-
-    def canonical(self, topic, data):
-        try:
-            return orig(self, topic, data)
-        except Exception:  # noqa: BLE001 - see the module docstring
-            return bytes(data)
-
-    canonical._gnc_tolerant = True
-    rc.Recorder.canonical = canonical
-
-
-def run(name, seed=None, capture=False, links=None):
+def run(name, seed=None, capture=False):
     """Composed run of scenarios/<name>.yaml; (summary, capture dict)."""
     from atlas_sim.composed import run_composed
     from atlas_sim.scenario import load
-    import atlas_dke.module as dm
-    import atlas_gnc.module as gm
-    _tolerant_recorder()
     scen = load(os.path.join(SCEN, f"{name}.yaml"), seed=seed)
     cap = {"tel": [], "truth": {}}
-    orig_d, orig_g = dm.DkeModule.step, gm.GncModule.step
-    if capture:
-        def dstep(self, t, inbox, due):
-            r = orig_d(self, t, inbox, due)
-            m = r.messages.get("/atlas/dke/truth")
-            if m is not None:
-                cap["truth"][t] = (np.array(m.r_bi_i_m), np.array(m.v_bi_i_mps), np.array(m.q_ib))
-            return r
 
-        def gstep(self, t, inbox, due):
-            r = orig_g(self, t, inbox, due)
-            nav = self.fsw.nav
-            cap["tel"].append((t, self.fsw.modes.mode, nav.r.copy(), nav.v.copy(), nav.q.copy(),
-                               np.diag(nav.P)[:9].copy()))
-            return r
-        dm.DkeModule.step, gm.GncModule.step = dstep, gstep
+    def monitor(rec):
+        # the messages are the module's: copy what is kept (telemetry is refilled per step)
+        m = rec.result.messages.get(T_TRUTH)
+        if m is not None:
+            cap["truth"][rec.t_ns] = (np.array(m.r_bi_i_m), np.array(m.v_bi_i_mps), np.array(m.q_ib))
+        m = rec.result.messages.get(T_TEL)
+        if m is not None:
+            cap["tel"].append((rec.t_ns, int(m.mode), np.array(m.r_bi_i_est_m), np.array(m.v_bi_i_est_mps),
+                               np.array(m.q_ib_est), np.array(m.cov_diag[:9])))
+
     tmp = tempfile.mkdtemp(prefix=f"gnc_{name}_")
     try:
-        summary = run_composed(scen, os.path.join(tmp, "run"))
+        summary = run_composed(scen, os.path.join(tmp, "run"), monitor=monitor if capture else None)
     finally:
-        dm.DkeModule.step, gm.GncModule.step = orig_d, orig_g
         shutil.rmtree(tmp, ignore_errors=True)
     return summary, cap
 

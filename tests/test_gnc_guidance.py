@@ -16,8 +16,10 @@ def test_polynomial_law_reaches_target_on_double_integrator(kr):
     T, dt = 90.0, 0.01
     t = 0.0
     # WHEN it runs until the time to go is one step
+    aT = np.zeros(3)
     while T - t > dt:
-        a = gd.polynomial_accel(r, v, rf, vf, af, g, T - t, kr) + g
+        gd.polynomial_accel(r, v, rf, vf, af, g, T - t, kr, aT)
+        a = aT + g
         r, v = r + v * dt + 0.5 * a * dt * dt, v + a * dt
         t += dt
     # THEN it arrives at rf with vf (errors of one step of the law)
@@ -49,7 +51,8 @@ def test_apollo_law_is_the_quartic_reference():
     p = gd.PolyPlan(0.0, 120.0, r0, v0, rf, vf, af)
     _, _, a0 = p.at(0.0)
     # with kr = 12 the law's af is the terminal thrust acceleration (af_total - g)
-    aT = gd.polynomial_accel(r0, v0, rf, vf, af - g, g, 120.0, 12.0)
+    aT = np.zeros(3)
+    gd.polynomial_accel(r0, v0, rf, vf, af - g, g, 120.0, 12.0, aT)
     assert np.allclose(aT + g, a0, atol=1e-9)
 
 
@@ -67,7 +70,9 @@ def test_curvilinear_frame_is_orthonormal_and_angle_right():
     r = (R + 30e3) * np.array([1.0, 0.0, 0.0])
     th = math.radians(20.0)
     rT = R * np.array([math.cos(th), math.sin(th), 0.0])
-    e_dr, e_cr, e_up, ang = gd.curvilinear_frame(r, rT)
+    E = np.zeros((3, 3))
+    ang = gd.curvilinear_frame(r, rT, E)
+    e_dr, e_cr, e_up = E
     M = np.column_stack([e_dr, e_cr, e_up])
     assert np.allclose(M.T @ M, np.eye(3), atol=1e-12)
     assert abs(ang - th) < 1e-12
@@ -83,11 +88,12 @@ def test_braking_guidance_reaches_high_gate_on_point_mass():
     th = math.radians(22.0)
     rT = R * np.array([math.cos(th), math.sin(th), 0.0])
     gate = (6000.0, 3300.0, 70.0, -30.0)
-    m, dt, t, T = 8900.0, 0.5, 0.0, None
+    m, dt, t = 8900.0, 0.5, 0.0
+    aT, E = np.zeros(3), np.zeros((3, 3))
     # WHEN braking guidance flies it (fixed-thrust E-guidance, saturated)
     while True:
         a_max = 17460.0 / m
-        aT, T = gd.braking_guidance(r, v, rT, *gate, R, mu, a_max, T)
+        T = gd.braking_accel(r, v, rT, *gate, R, mu, a_max, E, aT)
         if T < 6.0 or t > 1500.0:
             break
         assert np.linalg.norm(aT) <= a_max * (1 + 1e-9)

@@ -7,23 +7,25 @@ import numpy as np
 import pytest
 
 from atlas_core.frames import C_IM, dcm, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, qconj, dcm_to_quat
-from atlas_gnc.gravity import gravity_I
+from atlas_gnc.gravity import gravity_coefficients, gravity_I
 from atlas_gnc.measurements import Sensors
-from atlas_gnc.navigation import IR, ITH, IV, N, NX, NavFilter, initial_covariance
+from atlas_gnc.navigation import IR, IV, N, NX, NavFilter, initial_covariance, inject
 from atlas_gnc.params import Nav
+from atlas_gnc.samples import AltimeterSample, CraterSample, DopplerSample, LcnsSample, StarSample
+
+GRAV = gravity_coefficients()
 
 R_MOON = 1737.4e3
 SITE_M = np.array([R_MOON, 0.0, 0.0])
 
 
 class Capture(NavFilter):
-    """A filter whose update records (y, H) instead of correcting."""
+    """A filter whose update records the (y, H, R) the measurement model wrote instead of correcting."""
 
-    def update(self, name, y, H, R, delay_s=0.0, gate=None):
-        if delay_s > 0.0:
-            H = H.copy()
-            H[:, IV:IV + 3] -= delay_s * H[:, IR:IR + 3]
-        self.last = (name, y.copy(), H.copy(), R.copy())
+    def update(self, m, delay_s=0.0, thr=None):
+        H = self.H[:m].copy()
+        H[:, IV:IV + 3] -= delay_s * H[:, IR:IR + 3]
+        self.last = (self.y[:m].copy(), H, self.R[:m, :m].copy())
         return True
 
 
@@ -38,13 +40,15 @@ def _filter(cls=Capture, nav=None):
     q = dcm_to_quat(np.column_stack([x, y, z]))
     q = qmul(q, quat_from_rotvec(np.radians([3.0, 20.0, -5.0])))
     f = cls(nav, r, v, q, np.ones(N), 0, 0.125)
-    f.omega_B = np.radians([0.5, -0.3, 0.2])
+    f.omega_B[:] = np.radians([0.5, -0.3, 0.2])
     return f
 
 
 def _perturbed(f, dx):
     g = copy.deepcopy(f)
-    g._inject(dx)
+    d = np.zeros(N)
+    d[:dx.shape[0]] = dx
+    inject(g.x, g.corr, d, np.zeros(8))
     return g
 
 
@@ -70,14 +74,19 @@ def _calls(f0):
     beams = np.array([[-0.94, 0.34, 0.0], [-0.94, -0.17, 0.29], [-0.94, -0.17, -0.29]]).ravel()
     sats_r = np.array([[5e6, 3e6, 4e6], [-2e6, 6e6, 1e6], [4e6, -1e6, 7e6]]).ravel()
     sats_v = np.array([[100.0, 200, 0], [0, 100, 300], [50, 0, 100]]).ravel()
+    star = StarSample(0, q_meas, 1e-5, 5e-5, np.array([0.7071, 0.0, 0.7071]))
+    dop = DopplerSample(0, np.array([1.0, 2.0, 3.0]), np.array([True, True, True]), beams, 0.03)
+    laser = AltimeterSample(0, "laser_altimeter", 6000.0, 1.0, np.array([-1.0, 0.0, 0.0]))
+    radar = AltimeterSample(0, "radar_altimeter", 6000.0, 1.0, np.array([-0.7071, 0.0, -0.7071]))
+    lcns = LcnsSample(0, np.array([1e7, 1.1e7, 1.2e7]), np.array([10.0, -20.0, 5.0]), sats_r, sats_v, 5.0, 0.01)
+    craters = CraterSample(0, los.reshape(-1, 3), pts, np.full(6, 1e-4), q_BC, r_CB)
     return {
-        "star": lambda s, f: s.star_tracker(f, 0, q_meas, 1e-5, 5e-5, np.array([0.7071, 0.0, 0.7071])),
-        "doppler": lambda s, f: s.doppler(f, 0, np.array([1.0, 2.0, 3.0]), [True, True, True], beams, 0.03),
-        "laser": lambda s, f: s.altimeter(f, "laser_altimeter", 0, 6000.0, 1.0, np.array([-1.0, 0.0, 0.0])),
-        "radar": lambda s, f: s.altimeter(f, "radar_altimeter", 0, 6000.0, 1.0, np.array([-0.7071, 0.0, -0.7071])),
-        "lcns": lambda s, f: s.lcns(f, 0, np.array([1e7, 1.1e7, 1.2e7]), np.array([10.0, -20.0, 5.0]),
-                                    sats_r, sats_v, 5.0, 0.01),
-        "craters": lambda s, f: s.craters(f, 0, los, pts.ravel(), np.full(6, 1e-4), q_BC, r_CB),
+        "star": lambda s, f: s.star_tracker(f, star),
+        "doppler": lambda s, f: s.doppler(f, dop),
+        "laser": lambda s, f: s.altimeter(f, laser),
+        "radar": lambda s, f: s.altimeter(f, radar),
+        "lcns": lambda s, f: s.lcns(f, lcns),
+        "craters": lambda s, f: s.craters(f, craters),
     }
 
 
@@ -90,14 +99,14 @@ def test_measurement_jacobian_matches_finite_difference(name):
     s = Sensors(f.cfg, SITE_M)
     call = _calls(f)[name]
     assert call(s, f)
-    _, y0, H, _ = f.last
+    y0, H, _ = f.last
     for k in list(range(0, 9)):
         h = 1.0 if k < 3 else (0.01 if k < 6 else 1e-5)
         dx = np.zeros(NX)
         dx[k] = h
         g = _perturbed(f, dx)
         assert call(s, g)
-        y1 = g.last[1]
+        y1 = g.last[0]
         num = (y0 - y1) / h
         ana = H[:, k]
         # tolerance: relative to the column, plus a floor relative to the whole block
@@ -133,11 +142,11 @@ def _simulate_nees(seed, t_end=120.0):
         # truth over one step: 10 RK2 sub-steps
         h = dt / 10
         for _ in range(10):
-            a1 = dcm(q) @ fB + gravity_I(r, t)
+            a1 = dcm(q) @ fB + gravity_I(r, t, GRAV)
             q_half = qmul(q, quat_from_rotvec(w_B * h / 2))
             rm = r + v * h / 2
             vm = v + a1 * h / 2
-            a2 = dcm(q_half) @ fB + gravity_I(rm, t + h / 2)
+            a2 = dcm(q_half) @ fB + gravity_I(rm, t + h / 2, GRAV)
             r = r + vm * h
             v = v + a2 * h
             q = qnormalize(qmul(q, quat_from_rotvec(w_B * h)))
@@ -149,7 +158,7 @@ def _simulate_nees(seed, t_end=120.0):
         f.propagate(dth, dvm, dt, t_ns)
         if k % 4 == 0:
             qm = qmul(q, quat_from_rotvec(2e-5 * rng.standard_normal(3)))
-            s.star_tracker(f, t_ns, qm, 2e-5, 2e-5, np.array([0.7071, 0.0, 0.7071]))
+            s.star_tracker(f, StarSample(t_ns, qm, 2e-5, 2e-5, np.array([0.7071, 0.0, 0.7071])))
         if k % 8 == 0:
             r_M = C_IM(t).T @ r
             up = r_M / np.linalg.norm(r_M)
@@ -163,7 +172,7 @@ def _simulate_nees(seed, t_end=120.0):
                 l = l + 1e-4 * rng.standard_normal(3)
                 pts.append(p + tie)
                 los.append(l / np.linalg.norm(l))
-            s.craters(f, t_ns, np.array(los).ravel(), np.array(pts).ravel(), np.full(8, 1e-4), q_BC, np.zeros(3))
+            s.craters(f, CraterSample(t_ns, np.array(los), np.array(pts), np.full(8, 1e-4), q_BC, np.zeros(3)))
         e = np.concatenate([r - f.r, v - f.v, rotvec_from_quat(qmul(qconj(f.q), q))])
         Pk = f.P[:9, :9]
         nees.append(float(e @ np.linalg.solve(Pk, e)))

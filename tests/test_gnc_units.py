@@ -6,34 +6,39 @@ import pytest
 
 from atlas_core.frames import qconj, qmul, quat_from_rotvec, rotvec_from_quat, qnormalize
 from atlas_core.vehicle import Vehicle
-from atlas_gnc.control import AttitudeControl, Pid, reference_attitude, tilt_limit
+from atlas_gnc.control import attitude_torque, channel_gains, pid_update, reference_attitude, tilt_limit
 from atlas_gnc.massprops import MassEstimator
 from atlas_gnc.modes import APPROACH, BRAKING, ModeManager, engine_sets
 from atlas_gnc.params import Channel, Control, Divert, Gates, Params
 
 
 def test_pid_integrator_is_clamped_and_frozen_when_saturated():
-    p = Pid(Channel(kp=1.0, kd=0.0, ki=1.0, i_limit=0.5))
+    from atlas_gnc.params import PhaseGains
+    ch = Channel(kp=1.0, kd=0.0, ki=1.0, i_limit=0.5)
+    gains = channel_gains(PhaseGains(vertical=ch, lateral=ch))
+    integ = np.zeros(3)
     for _ in range(100):
-        p.update(1.0, 0.0, 0.1)
-    assert p.i == pytest.approx(0.5)
-    i0 = p.i
-    p.update(-1.0, 0.0, 0.1, saturated=True)
-    assert p.i == i0
+        pid_update(gains, integ, 0, 1.0, 0.0, 0.1, False)
+    assert integ[0] == pytest.approx(0.5)
+    i0 = integ[0]
+    pid_update(gains, integ, 0, -1.0, 0.0, 0.1, True)
+    assert integ[0] == i0
 
 
 def test_attitude_loop_converges_on_rigid_body_with_rate_limit():
     # GIVEN a rigid body 170 deg from its reference WHEN the loop runs at 8 Hz (4 Hz torque)
     c = Control()
-    ac = AttitudeControl(math.radians(c.rate_max_dps))
-    ac.set_gains(c.approach.attitude, c.approach.roll)
+    att, roll = c.approach.attitude, c.approach.roll
+    kp, kd = np.array([roll.kp, att.kp, att.kp]), np.array([roll.kd, att.kd, att.kd])
+    wk, th = np.zeros(16), np.zeros(3)
     J = np.diag([10000.0, 8000.0, 8000.0])
     q, w = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
     q_ref = quat_from_rotvec(np.array([math.radians(170.0), 0.3, 0.0]))
     tau, wmax = np.zeros(3), 0.0
     for k in range(480):
         if k % 2 == 0:
-            tau, _ = ac.torque(q, q_ref, w, np.zeros(3), J, np.zeros(3))
+            tau = np.zeros(3)
+            attitude_torque(q, q_ref, w, np.zeros(3), J, np.zeros(3), kp, kd, math.radians(c.rate_max_dps), tau, th, wk)
             tau = np.clip(tau, -1700.0, 1700.0)
         for _ in range(10):
             h = 0.0125
@@ -48,7 +53,8 @@ def test_attitude_loop_converges_on_rigid_body_with_rate_limit():
 def test_reference_attitude_axes():
     x = np.array([0.3, -0.2, 0.9])
     side = np.array([0.0, -1.0, 0.0])
-    q = reference_attitude(x, side)
+    q = np.zeros(4)
+    reference_attitude(x, side, q)
     from atlas_core.frames import dcm
     C = dcm(q)
     assert np.allclose(C[:, 0], x / np.linalg.norm(x))
@@ -56,7 +62,8 @@ def test_reference_attitude_axes():
 
 
 def test_tilt_limit_keeps_vertical_component():
-    f = tilt_limit(np.array([3.0, 4.0, 1.0]), math.radians(30.0))
+    f = np.zeros(3)
+    assert tilt_limit(np.array([3.0, 4.0, 1.0]), math.radians(30.0), f)
     assert f[2] == 1.0 and math.isclose(math.hypot(f[0], f[1]), math.tan(math.radians(30.0)))
 
 

@@ -1,0 +1,58 @@
+"""The navigation estimate in the landing-site frame L (kernel).
+
+Purpose
+    Guidance and control fly in L (east-north-up at the site, turning with the Moon);
+    the filter estimates in I. ``site_state`` maps the nominal state into one buffer:
+    position and Moon-relative velocity in L and M, attitude q_LB and C_LB, gravity in
+    L, and the body rate relative to L.
+Frames and conventions: atlas_core.frames (I and M coincide at t = 0, M turns about z_I).
+"""
+from __future__ import annotations
+
+import math
+
+from atlas_core.jit import kernel
+
+from atlas_gnc.fastmath import qdcm_into, qmul_into, qunit_inplace
+from atlas_gnc.navigation import XCIB, XG, XQ, XR, XV, XW
+
+# buffer layout
+SRL, SVL, SQLB, SCLB, SGL, SWB, SRM, SVM = 0, 3, 6, 10, 19, 22, 25, 28
+NSL = 31
+
+
+@kernel
+def site_state(x, t_s, C_LM, q_LM, r_site_M, omega, out, wk):
+    """Estimate in L into out (layout above) from the nominal state x (navigation layout)."""
+    th = omega * t_s
+    c, s = math.cos(th), math.sin(th)
+    # C_MI = C_IM^T = [[c, s, 0], [-s, c, 0], [0, 0, 1]]
+    r0 = c * x[XR] + s * x[XR + 1]
+    r1 = -s * x[XR] + c * x[XR + 1]
+    r2 = x[XR + 2]
+    v0 = c * x[XV] + s * x[XV + 1] + omega * r1
+    v1 = -s * x[XV] + c * x[XV + 1] - omega * r0
+    v2 = x[XV + 2]
+    out[SRM], out[SRM + 1], out[SRM + 2] = r0, r1, r2
+    out[SVM], out[SVM + 1], out[SVM + 2] = v0, v1, v2
+    d0, d1, d2 = r0 - r_site_M[0], r1 - r_site_M[1], r2 - r_site_M[2]
+    g0 = c * x[XG] + s * x[XG + 1]
+    g1 = -s * x[XG] + c * x[XG + 1]
+    g2 = x[XG + 2]
+    for i in range(3):
+        out[SRL + i] = C_LM[i, 0] * d0 + C_LM[i, 1] * d1 + C_LM[i, 2] * d2
+        out[SVL + i] = C_LM[i, 0] * v0 + C_LM[i, 1] * v1 + C_LM[i, 2] * v2
+        out[SGL + i] = C_LM[i, 0] * g0 + C_LM[i, 1] * g1 + C_LM[i, 2] * g2
+    # q_LB = q_LM (x) q_MI (x) q_IB, q_MI a turn about z by -omega t
+    h = 0.5 * th
+    qmi = wk[0:4]
+    qmi[0], qmi[1], qmi[2], qmi[3] = math.cos(h), 0.0, 0.0, -math.sin(h)
+    qa = wk[4:8]
+    qmul_into(qmi, x[XQ:XQ + 4], qa)
+    q = out[SQLB:SQLB + 4]
+    qmul_into(q_LM, qa, q)
+    qunit_inplace(q)
+    qdcm_into(q, out[SCLB:SCLB + 9].reshape((3, 3)))
+    # body rate relative to L (L turns with the Moon): omega_B - omega C_BI e_z
+    for i in range(3):
+        out[SWB + i] = x[XW + i] - omega * x[XCIB + 6 + i]
