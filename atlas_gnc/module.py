@@ -90,8 +90,8 @@ class GncModule(Module):
         g = inbox.get
         f = np.asarray
         for m in g(T_IMU) or ():
-            if m.valid:
-                inp.imu.append(ImuSample(stamp_ns(m.header), m.dt_s, f(m.dtheta_b_rad, float), f(m.dv_b_mps, float)))
+            if m.valid:     # fixed-size fields are float64 numpy arrays already
+                inp.imu.append(ImuSample(stamp_ns(m.header), m.dt_s, m.dtheta_b_rad, m.dv_b_mps))
         for m in g(T_ST) or ():
             if m.valid:
                 inp.star.append(StarSample(stamp_ns(m.header), f(m.q_ib_meas, float), m.sigma_cross_rad,

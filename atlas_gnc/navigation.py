@@ -410,6 +410,7 @@ class NavFilter:
 
     def _alloc(self, m: int) -> None:
         self.m_max = m
+        self._thr = [0.0] + [gate_threshold(self.cfg.gate_sigma, k) for k in range(1, m + 1)]
         self.y = np.zeros(m)
         self.H = np.zeros((m, N))
         self.R = np.zeros((m, m))
@@ -499,7 +500,7 @@ class NavFilter:
         ``thr``: the chi-square gate (default ``gate_threshold(cfg.gate_sigma, m)``).
         """
         if thr is None:
-            thr = gate_threshold(self.cfg.gate_sigma, m)
+            thr = self._thr[m]
         return update(self.x, self.P, self.corr, self.y, self.H, self.R, m, delay_s, thr,
                       self._HP, self._S, self._w, self._dx, self._wk)
 

@@ -1,7 +1,7 @@
 """Typed sensor samples: what the flight software receives at one step.
 
 Purpose
-    One frozen record per sensor reading, with named fields in the frame and unit of
+    One record per sensor reading (slotted dataclasses, treated as read-only), with named fields in the frame and unit of
     their names, built by the adapter (module.py) from the atlas_msgs messages and read
     by the navigation (measurements.py) and the mode manager. Arrays are float64 numpy
     arrays (C order) that the kernels take as they are.
@@ -16,7 +16,7 @@ import numpy as np
 SENSOR_NAMES = ("star_tracker", "craters", "vo", "radar_altimeter", "laser_altimeter", "doppler", "lcns")
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ImuSample:
     t_ns: int
     dt_s: float
@@ -24,7 +24,7 @@ class ImuSample:
     dv_B_mps: np.ndarray                # (3,) velocity increment over (t - dt, t]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class StarSample:
     t_ns: int
     q_IB: np.ndarray                    # (4,) measured attitude
@@ -33,7 +33,7 @@ class StarSample:
     boresight_B: np.ndarray             # (3,)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class CraterSample:
     t_ns: int
     los_C: np.ndarray                   # (n, 3) unit lines of sight in C
@@ -43,7 +43,7 @@ class CraterSample:
     r_CB_B: np.ndarray                  # (3,) camera position in B [m]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class VoSample:
     t_ns: int
     t_key_ns: int                       # epoch of the previous key-frame
@@ -52,14 +52,14 @@ class VoSample:
     q_BC: np.ndarray                    # (4,)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class HdaSample:
     t_ns: int
     divert_index: int
     r_target_L_m: np.ndarray            # (3,) proposed landing target in L
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class AltimeterSample:
     t_ns: int
     name: str                           # "radar_altimeter" | "laser_altimeter"
@@ -68,7 +68,7 @@ class AltimeterSample:
     boresight_B: np.ndarray             # (3,)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class DopplerSample:
     t_ns: int
     v_beam_mps: np.ndarray              # (n,) velocity along each beam
@@ -77,7 +77,7 @@ class DopplerSample:
     sigma_mps: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class LcnsSample:
     t_ns: int
     range_m: np.ndarray                 # (n,) pseudoranges
@@ -88,7 +88,7 @@ class LcnsSample:
     sigma_range_rate_mps: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class GaugeSample:
     t_ns: int
     propellant_kg: np.ndarray           # (n_tanks,) per tank
