@@ -11,106 +11,262 @@ Conventions (defined here once, used everywhere):
 - Names: quantity, point/frame, frame expressed in, unit (``r_BI_I_m``: position of B
   relative to I's origin, expressed in I, metres).
 
-Pure numpy; no ROS import.
+Pure numpy and numba kernels (atlas_core.jit); no ROS import. Every operation has one
+implementation, a kernel ``*_to(..., out)``; the plain names (``qmul``, ``dcm``, ...) allocate
+their result and work both from Python and inside kernels.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from numba.extending import overload
+
+from atlas_core.jit import kernel
 
 MU_MOON_M3PS2 = 4902.800066e9          # GM, JPL DE430/440 [m^3/s^2]
 R_MOON_MEAN_M = 1737.4e3               # mean radius (IAU) [m]
 R_MOON_REF_M = 1738.0e3                # gravity-field reference radius [m]
 OMEGA_MOON_RADPS = 2.6617e-6           # synchronous rotation rate [rad/s]
 J2_MOON = 2.0322e-4                    # unnormalised J2 (from C20 = -9.08843e-5)
+C22_MOON = 2.238e-5                    # unnormalised C22 (from normalised C22 = 3.46731e-5)
 G0_MPS2 = 9.80665                      # standard gravity, for Isp [m/s^2]
 
 
-def qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product p (x) q of scalar-first quaternions."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return np.array([
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    ])
+# ---------------------------------------------------------------------- quaternion kernels
+# One implementation per operation: the kernels below (``*_to`` write into ``out`` and return
+# it; usable inside other kernels without allocation). The public names further down are the
+# Python entries (any array-like in, a new float64 array out) and are also callable from
+# kernels (numba ``overload``), so flight software and truth models share the same code.
+
+@kernel
+def qmul_to(p, q, out):
+    """out = p (x) q, Hamilton product of scalar-first quaternions; returns out."""
+    pw, px, py, pz = p[0], p[1], p[2], p[3]
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    out[0] = pw * qw - px * qx - py * qy - pz * qz
+    out[1] = pw * qx + px * qw + py * qz - pz * qy
+    out[2] = pw * qy - px * qz + py * qw + pz * qx
+    out[3] = pw * qz + px * qy - py * qx + pz * qw
+    return out
 
 
-def qconj(q: np.ndarray) -> np.ndarray:
-    """Conjugate (the inverse of a unit quaternion): q_BA from q_AB."""
-    return np.array([q[0], -q[1], -q[2], -q[3]])
+@kernel
+def qconj_to(q, out):
+    """out = q* (the inverse of a unit quaternion: q_BA from q_AB); returns out."""
+    out[0] = q[0]
+    out[1] = -q[1]
+    out[2] = -q[2]
+    out[3] = -q[3]
+    return out
 
 
-def qnormalize(q: np.ndarray) -> np.ndarray:
-    """Unit quaternion with a non-negative scalar part."""
-    q = np.asarray(q, dtype=float)
-    n = math.sqrt(float(q @ q))
-    q = q / n
-    return q if q[0] >= 0.0 else -q
+@kernel
+def qnormalize_to(q, out):
+    """out = q / |q| with a non-negative scalar part; returns out (out may be q)."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0.0:
+        n = -n
+    out[0] = q[0] / n
+    out[1] = q[1] / n
+    out[2] = q[2] / n
+    out[3] = q[3] / n
+    return out
 
 
-def dcm(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix C_AB (3x3) of q_AB, so that v_A = C_AB @ v_B."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+@kernel
+def dcm_to(q, out):
+    """out (3x3) = C_AB of q_AB, so that v_A = C_AB v_B; returns out."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    out[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    out[0, 1] = 2.0 * (x * y - w * z)
+    out[0, 2] = 2.0 * (x * z + w * y)
+    out[1, 0] = 2.0 * (x * y + w * z)
+    out[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    out[1, 2] = 2.0 * (y * z - w * x)
+    out[2, 0] = 2.0 * (x * z - w * y)
+    out[2, 1] = 2.0 * (y * z + w * x)
+    out[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    return out
 
 
-def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """v_A = q_AB v_B q_AB*, for q = q_AB."""
-    return dcm(q) @ v
+@kernel
+def rotate_to(q, v, out):
+    """out = q v q* (v_A from v_B for q = q_AB), without forming the matrix; returns out."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    v0, v1, v2 = v[0], v[1], v[2]
+    # t = 2 (u x v), v' = v + w t + u x t, u = (x, y, z)
+    t0 = 2.0 * (y * v2 - z * v1)
+    t1 = 2.0 * (z * v0 - x * v2)
+    t2 = 2.0 * (x * v1 - y * v0)
+    out[0] = v0 + w * t0 + (y * t2 - z * t1)
+    out[1] = v1 + w * t1 + (z * t0 - x * t2)
+    out[2] = v2 + w * t2 + (x * t1 - y * t0)
+    return out
 
 
-def dcm_to_quat(C: np.ndarray) -> np.ndarray:
-    """Quaternion q_AB of the rotation matrix C_AB (Shepperd's method)."""
+@kernel
+def dcm_to_quat_to(C, out):
+    """out = q_AB of the rotation matrix C_AB (Shepperd's method), scalar part >= 0; returns out."""
     tr = C[0, 0] + C[1, 1] + C[2, 2]
-    cands = np.array([tr, C[0, 0], C[1, 1], C[2, 2]])
-    i = int(np.argmax(cands))
+    i = 0
+    best = tr
+    for k in range(3):
+        if C[k, k] > best:
+            best = C[k, k]
+            i = k + 1
     if i == 0:
         w = 0.5 * math.sqrt(1.0 + tr)
-        q = [w, (C[2, 1] - C[1, 2]) / (4 * w), (C[0, 2] - C[2, 0]) / (4 * w), (C[1, 0] - C[0, 1]) / (4 * w)]
+        f = 0.25 / w
+        out[0], out[1], out[2], out[3] = w, (C[2, 1] - C[1, 2]) * f, (C[0, 2] - C[2, 0]) * f, (C[1, 0] - C[0, 1]) * f
     elif i == 1:
-        x = 0.5 * math.sqrt(1.0 + 2 * C[0, 0] - tr)
-        q = [(C[2, 1] - C[1, 2]) / (4 * x), x, (C[0, 1] + C[1, 0]) / (4 * x), (C[0, 2] + C[2, 0]) / (4 * x)]
+        x = 0.5 * math.sqrt(1.0 + 2.0 * C[0, 0] - tr)
+        f = 0.25 / x
+        out[0], out[1], out[2], out[3] = (C[2, 1] - C[1, 2]) * f, x, (C[0, 1] + C[1, 0]) * f, (C[0, 2] + C[2, 0]) * f
     elif i == 2:
-        y = 0.5 * math.sqrt(1.0 + 2 * C[1, 1] - tr)
-        q = [(C[0, 2] - C[2, 0]) / (4 * y), (C[0, 1] + C[1, 0]) / (4 * y), y, (C[1, 2] + C[2, 1]) / (4 * y)]
+        y = 0.5 * math.sqrt(1.0 + 2.0 * C[1, 1] - tr)
+        f = 0.25 / y
+        out[0], out[1], out[2], out[3] = (C[0, 2] - C[2, 0]) * f, (C[0, 1] + C[1, 0]) * f, y, (C[1, 2] + C[2, 1]) * f
     else:
-        z = 0.5 * math.sqrt(1.0 + 2 * C[2, 2] - tr)
-        q = [(C[1, 0] - C[0, 1]) / (4 * z), (C[0, 2] + C[2, 0]) / (4 * z), (C[1, 2] + C[2, 1]) / (4 * z), z]
-    return qnormalize(np.array(q))
+        z = 0.5 * math.sqrt(1.0 + 2.0 * C[2, 2] - tr)
+        f = 0.25 / z
+        out[0], out[1], out[2], out[3] = (C[1, 0] - C[0, 1]) * f, (C[0, 2] + C[2, 0]) * f, (C[1, 2] + C[2, 1]) * f, z
+    return qnormalize_to(out, out)
 
 
-def quat_from_rotvec(phi: np.ndarray) -> np.ndarray:
-    """Quaternion of the rotation vector phi [rad] (axis * angle)."""
-    a = math.sqrt(float(phi @ phi))
+@kernel
+def quat_from_rotvec_to(phi, out):
+    """out = quaternion of the rotation vector phi [rad] (axis * angle); returns out."""
+    a = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
     if a < 1e-12:
-        return qnormalize(np.array([1.0, 0.5 * phi[0], 0.5 * phi[1], 0.5 * phi[2]]))
+        out[0], out[1], out[2], out[3] = 1.0, 0.5 * phi[0], 0.5 * phi[1], 0.5 * phi[2]
+        return qnormalize_to(out, out)
     s = math.sin(0.5 * a) / a
-    return np.array([math.cos(0.5 * a), s * phi[0], s * phi[1], s * phi[2]])
+    out[0], out[1], out[2], out[3] = math.cos(0.5 * a), s * phi[0], s * phi[1], s * phi[2]
+    return out
 
 
-def rotvec_from_quat(q: np.ndarray) -> np.ndarray:
-    """Rotation vector [rad] of a unit quaternion (shortest rotation)."""
-    q = qnormalize(q)
-    s = math.sqrt(float(q[1:] @ q[1:]))
-    if s < 1e-12:
-        return 2.0 * q[1:]
-    angle = 2.0 * math.atan2(s, q[0])
-    return q[1:] * (angle / s)
+@kernel
+def rotvec_from_quat_to(q, out):
+    """out = rotation vector [rad] of a unit quaternion (shortest rotation); returns out."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0.0:
+        n = -n
+    w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    out[0], out[1], out[2] = k * x, k * y, k * z
+    return out
+
+
+@kernel
+def C_IM_to(t_s, out):
+    """out (3x3) = rotation matrix Moon-fixed -> inertial at sim time t_s [s]; returns out."""
+    th = OMEGA_MOON_RADPS * t_s
+    c, s = math.cos(th), math.sin(th)
+    out[0, 0], out[0, 1], out[0, 2] = c, -s, 0.0
+    out[1, 0], out[1, 1], out[1, 2] = s, c, 0.0
+    out[2, 0], out[2, 1], out[2, 2] = 0.0, 0.0, 1.0
+    return out
+
+
+@kernel
+def qmul_rows(p, q):
+    """Hamilton products of (n, 4) quaternion arrays, row by row: (n, 4)."""
+    out = np.empty((p.shape[0], 4))
+    for i in range(p.shape[0]):
+        qmul_to(p[i], q[i], out[i])
+    return out
+
+
+@kernel
+def qconj_rows(q):
+    """Conjugates of (n, 4) quaternions: (n, 4)."""
+    out = np.empty((q.shape[0], 4))
+    for i in range(q.shape[0]):
+        qconj_to(q[i], out[i])
+    return out
+
+
+@kernel
+def rotvec_rows(q):
+    """Rotation vectors [rad] (n, 3) of (n, 4) unit quaternions (shortest rotation)."""
+    out = np.empty((q.shape[0], 3))
+    for i in range(q.shape[0]):
+        rotvec_from_quat_to(q[i], out[i])
+    return out
+
+
+# ---------------------------------------------------------------------- public entries
+def _f(v) -> np.ndarray:
+    return np.ascontiguousarray(v, dtype=np.float64)
+
+
+def _public(to_kernel, shape):
+    """The allocating public form of an ``*_to`` kernel, for Python and (by overload) kernels."""
+    def decorate(py):
+        two = py.__code__.co_argcount == 2
+        if two:
+            def entry(a, b):
+                return to_kernel(_f(a), _f(b), np.empty(shape))
+
+            def _ov(a, b):
+                return lambda a, b: to_kernel(a, b, np.empty(shape))
+        else:
+            def entry(a):
+                return to_kernel(_f(a), np.empty(shape))
+
+            def _ov(a):
+                return lambda a: to_kernel(a, np.empty(shape))
+        entry.__name__, entry.__qualname__, entry.__doc__ = py.__name__, py.__name__, py.__doc__
+        overload(entry, jit_options={"cache": True})(_ov)
+        return entry
+    return decorate
+
+
+@_public(qmul_to, 4)
+def qmul(p, q):
+    """Hamilton product p (x) q of scalar-first quaternions, (4,)."""
+
+
+@_public(qconj_to, 4)
+def qconj(q):
+    """Conjugate (the inverse of a unit quaternion): q_BA from q_AB, (4,)."""
+
+
+@_public(qnormalize_to, 4)
+def qnormalize(q):
+    """Unit quaternion with a non-negative scalar part, (4,)."""
+
+
+@_public(dcm_to, (3, 3))
+def dcm(q):
+    """Rotation matrix C_AB (3x3) of q_AB, so that v_A = C_AB @ v_B."""
+
+
+@_public(rotate_to, 3)
+def rotate(q, v):
+    """v_A = q_AB v_B q_AB*, for q = q_AB, (3,)."""
+
+
+@_public(dcm_to_quat_to, 4)
+def dcm_to_quat(C):
+    """Quaternion q_AB (4,) of the rotation matrix C_AB (Shepperd's method)."""
+
+
+@_public(quat_from_rotvec_to, 4)
+def quat_from_rotvec(phi):
+    """Quaternion (4,) of the rotation vector phi [rad] (axis * angle)."""
+
+
+@_public(rotvec_from_quat_to, 3)
+def rotvec_from_quat(q):
+    """Rotation vector [rad] (3,) of a unit quaternion (shortest rotation)."""
 
 
 def C_IM(t_s: float) -> np.ndarray:
     """Rotation matrix Moon-fixed -> inertial at sim time t_s (I and M coincide at t = 0)."""
-    th = OMEGA_MOON_RADPS * t_s
-    c, s = math.cos(th), math.sin(th)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return C_IM_to(float(t_s), np.empty((3, 3)))
 
 
 def site_position_M(lat_deg: float, lon_deg: float, height_m: float, radius_m: float = R_MOON_MEAN_M) -> np.ndarray:

@@ -1,8 +1,9 @@
-"""Lunar gravity: point mass, J2, and a spherical-harmonic field from a shipped table.
+"""The truth gravity field of DKE: a spherical-harmonic table loaded for atlas_core.gravity's kernels.
 
 Purpose
-    Gravitational acceleration of the Moon at a point, in the inertial frame I, and the
-    gravity-gradient torque on a rigid body.
+    Read a shipped coefficient table, truncate and unnormalise it, and hold it with the
+    work buffers of the spherical-harmonic kernel (the formulas live once, in
+    atlas_core.gravity; the DKE right-hand side calls them).
 Assumptions
     The Moon-fixed frame M is the principal-axis frame of the field and rotates about
     +z_I at ``OMEGA_MOON_RADPS`` (atlas_core.frames); I and M coincide at t = 0.
@@ -19,37 +20,22 @@ References
 """
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_core.frames import J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M
+from atlas_core import gravity as core
+from atlas_core.frames import J2_MOON, MU_MOON_M3PS2, R_MOON_REF_M
 
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
 DEFAULT_TABLE = os.path.join(DATA_DIR, "grgm1200a_sha_deg20.csv")
 
 
-def point_mass(x: float, y: float, z: float, mu: float = MU_MOON_M3PS2):
-    """Point-mass acceleration -mu r / r^3 [m/s^2] at (x, y, z) [m] (any Moon-centred frame)."""
-    r2 = x * x + y * y + z * z
-    k = -mu / (r2 * math.sqrt(r2))
-    return k * x, k * y, k * z
-
-
 def j2_perturbation(x: float, y: float, z: float, j2: float = J2_MOON,
                     mu: float = MU_MOON_M3PS2, radius_m: float = R_MOON_REF_M):
-    """J2 part of the acceleration [m/s^2] at (x, y, z) [m] in a frame whose z is the pole.
-
-    a = -(3/2) J2 mu R^2 / r^5 [x (1 - 5 z^2/r^2), y (1 - 5 z^2/r^2), z (3 - 5 z^2/r^2)].
-    The pole of M is +z_I, so the same expression holds in I.
-    """
-    r2 = x * x + y * y + z * z
-    r = math.sqrt(r2)
-    k = -1.5 * j2 * mu * radius_m * radius_m / (r2 * r2 * r)
-    zz = 5.0 * z * z / r2
-    return k * x * (1.0 - zz), k * y * (1.0 - zz), k * z * (3.0 - zz)
+    """J2 part of the acceleration [m/s^2] at (x, y, z) [m], z the pole (atlas_core.gravity.j2_to)."""
+    return tuple(core.j2_to(float(x), float(y), float(z), float(j2), float(mu), float(radius_m), np.empty(3)))
 
 
 @dataclass(frozen=True)
@@ -104,126 +90,39 @@ def load_table(path: str = DEFAULT_TABLE, degree: int | None = None) -> ShTable:
 
 
 def unnormalise(table: ShTable):
-    """Unnormalised (C, S) lists from the 4-pi fully normalised ones.
-
-    C_nm = N_nm Cbar_nm, N_nm = sqrt((2 - delta_m0) (2n + 1) (n - m)! / (n + m)!).
-    """
-    C, S = [], []
-    for n in range(table.degree + 1):
-        cn, sn = [], []
-        for m in range(n + 1):
-            N = math.sqrt((1.0 if m == 0 else 2.0) * (2 * n + 1) * math.factorial(n - m) / math.factorial(n + m))
-            cn.append(N * table.C[n][m])
-            sn.append(N * table.S[n][m])
-        C.append(cn)
-        S.append(sn)
-    return C, S
+    """Unnormalised (C, S) arrays (N+1, N+1) of a fully normalised table (atlas_core.gravity.unnormalise)."""
+    return core.unnormalise(table.C, table.S, table.degree)
 
 
 class SphericalHarmonicField:
-    """Non-central part of a spherical-harmonic field (degrees 2..N), Montenbruck-Gill recursion.
+    """Non-central part of a spherical-harmonic field (degrees 2..N): coefficients and work buffers.
 
-    ``perturbation_M(x, y, z)`` gives the acceleration [m/s^2] at a point given in M;
-    ``perturbation_I(t_s, r_I)`` rotates in and out of M at sim time t_s.
+    The acceleration is atlas_core.gravity's kernel ``sh_M_to`` / ``sh_I_to``, called with
+    ``C, S, degree, R, mu, V, W`` (see :meth:`args`); ``perturbation_M(x, y, z)`` and
+    ``perturbation_I(t_s, x, y, z)`` are its Python entries.
     """
 
     def __init__(self, table: ShTable, degree: int | None = None, mu: float = MU_MOON_M3PS2):
-        self.degree = table.degree if degree is None else degree
+        self.degree = table.degree if degree is None else int(degree)
         if self.degree > table.degree:
             raise ValueError(f"degree {self.degree} above table degree {table.degree}")
-        self.R = table.radius_m
-        self.mu = mu
+        self.R = float(table.radius_m)
+        self.mu = float(mu)
         C, S = unnormalise(table)
-        self.C = C
-        self.S = S
-        N = self.degree
-        # flat index k(n, m) = n*(N+2) + m for V/W up to degree N+1
-        self._w = N + 2
-        self._nv = (N + 2) * (N + 2)
-        # precomputed recursion factors, per order m: lists over n = m + 2 .. N + 1
-        self._f12 = []
-        for m in range(N + 2):
-            self._f12.append(tuple(((2 * n - 1) / (n - m), (n + m - 1) / (n - m)) for n in range(m + 2, N + 2)))
-        self._Cn = [tuple(C[n]) for n in range(N + 1)]
-        self._Sn = [tuple(S[n]) for n in range(N + 1)]
+        self.C = np.ascontiguousarray(C[:self.degree + 1, :self.degree + 1])
+        self.S = np.ascontiguousarray(S[:self.degree + 1, :self.degree + 1])
+        self.V = np.zeros((self.degree + 2, self.degree + 2))
+        self.W = np.zeros((self.degree + 2, self.degree + 2))
+        self._out = np.zeros(3)
+
+    def args(self):
+        """(C, S, degree, R, mu, V, W): the field's arguments of the kernels."""
+        return self.C, self.S, self.degree, self.R, self.mu, self.V, self.W
 
     def perturbation_M(self, x: float, y: float, z: float):
         """Acceleration of degrees 2..N [m/s^2] at (x, y, z) [m] in M."""
-        N = self.degree
-        R = self.R
-        r2 = x * x + y * y + z * z
-        rho = R / r2
-        x0, y0, z0 = x * rho, y * rho, z * rho
-        rho2 = R * rho  # R^2 / r^2
-        w = self._w
-        V = [0.0] * self._nv
-        W = [0.0] * self._nv
-        V[0] = R / math.sqrt(r2)
-        f12 = self._f12
-        for m in range(N + 2):
-            km = m * w + m
-            if m > 0:
-                kp = km - w - 1
-                c = 2 * m - 1
-                vp, wp = V[kp], W[kp]
-                V[km] = c * (x0 * vp - y0 * wp)
-                W[km] = c * (x0 * wp + y0 * vp)
-            if m <= N:
-                c = (2 * m + 1) * z0
-                V[km + w] = c * V[km]
-                W[km + w] = c * W[km]
-            fm = f12[m]
-            if not fm:
-                continue
-            k = km + 2 * w
-            v2, v1 = V[km], V[km + w]
-            u2, u1 = W[km], W[km + w]
-            for a, b in fm:
-                a *= z0
-                b *= rho2
-                v = a * v1 - b * v2
-                u = a * u1 - b * u2
-                V[k] = v
-                W[k] = u
-                v2, v1 = v1, v
-                u2, u1 = u1, u
-                k += w
-        ax = ay = az = 0.0
-        Cs, Ss = self._Cn, self._Sn
-        for n in range(2, N + 1):
-            kn1 = (n + 1) * w
-            Cn, Sn = Cs[n], Ss[n]
-            c0 = Cn[0]
-            ax -= c0 * V[kn1 + 1]
-            ay -= c0 * W[kn1 + 1]
-            az -= (n + 1) * c0 * V[kn1]
-            for m in range(1, n + 1):
-                c, s = Cn[m], Sn[m]
-                k = kn1 + m
-                Vp, Wp, Vm, Wm = V[k + 1], W[k + 1], V[k - 1], W[k - 1]
-                fac = 0.5 * (n - m + 1) * (n - m + 2)
-                ax += 0.5 * (-c * Vp - s * Wp) + fac * (c * Vm + s * Wm)
-                ay += 0.5 * (-c * Wp + s * Vp) + fac * (-c * Wm + s * Vm)
-                az += (n - m + 1) * (-c * V[k] - s * W[k])
-        g = self.mu / (R * R)
-        return g * ax, g * ay, g * az
+        return tuple(core.sh_M_to(float(x), float(y), float(z), *self.args(), self._out))
 
     def perturbation_I(self, t_s: float, x: float, y: float, z: float):
         """Acceleration of degrees 2..N [m/s^2] at (x, y, z) [m] in I at sim time t_s [s]."""
-        th = OMEGA_MOON_RADPS * t_s
-        c, s = math.cos(th), math.sin(th)
-        xm, ym = c * x + s * y, -s * x + c * y
-        ax, ay, az = self.perturbation_M(xm, ym, z)
-        return c * ax - s * ay, s * ax + c * ay, az
-
-
-def gravity_gradient_torque(r_B: np.ndarray, J_B: np.ndarray, mu: float = MU_MOON_M3PS2) -> np.ndarray:
-    """Gravity-gradient torque [N m] about the CoM: 3 mu / r^5 (r_B x J r_B).
-
-    Parameters
-    ----------
-    r_B : (3,) position of the CoM relative to the Moon centre, in B [m]
-    J_B : (3, 3) inertia about the CoM, in B [kg m^2]
-    """
-    r = float(np.linalg.norm(r_B))
-    return 3.0 * mu / r ** 5 * np.cross(r_B, J_B @ r_B)
+        return tuple(core.sh_I_to(float(t_s), float(x), float(y), float(z), *self.args(), self._out))

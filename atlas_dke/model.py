@@ -32,7 +32,7 @@ from atlas_dke.dynamics import I_DTH, I_DV, I_SLOSH, N_STATE, Rhs
 from atlas_dke.events import classify, illinois, tip_over
 from atlas_core.mission import initial_state, mission_from
 from atlas_dke.integrators import STEPPERS, heun_step
-from atlas_dke.massprops import MassModel
+from atlas_dke.massprops import MassModel, system_properties
 from atlas_dke.params import DkeParams
 from atlas_dke.profile import ProfileTimeline
 from atlas_dke.terrain import Terrain, data_path
@@ -361,7 +361,7 @@ class DkeModel:
     def _update_sh(self, t_ns: int, x):
         """Harmonic perturbation at the CoM now and at its straight-line prediction ahead."""
         t = t_ns * 1e-9
-        C = _dcm(x[6], x[7], x[8], x[9])
+        C = frames.dcm(x[6:10]).ravel()
         c = self.ms.c_rigid_B
         R = [x[i] + C[3 * i] * c[0] + C[3 * i + 1] * c[1] + C[3 * i + 2] * c[2] for i in range(3)]
         d = self.sh_update_ns * 1e-9
@@ -406,7 +406,7 @@ class DkeModel:
         alt = self.terrain.altitude_I(t, r0, r1, r2, frames.OMEGA_MOON_RADPS)
         if alt > self._foot_reach + 200.0:
             return alt - self._foot_reach
-        C = _dcm(x[6], x[7], x[8], x[9])
+        C = frames.dcm(x[6:10]).ravel()
         best = math.inf
         for fx, fy, fz in self.feet:
             px = r0 + C[0] * fx + C[1] * fy + C[2] * fz
@@ -467,13 +467,13 @@ class DkeModel:
         q_IB = x[6:10]
         q_MI = (math.cos(0.5 * th), 0.0, 0.0, -math.sin(0.5 * th))
         q_LM = self._q_LM
-        q_LB = _qmul(_qmul(q_LM, q_MI), q_IB)
+        q_LB = frames.qmul(frames.qmul(q_LM, q_MI), q_IB).tolist()
         if q_LB[0] < 0.0:
-            q_LB = tuple(-a for a in q_LB)
+            q_LB = [-a for a in q_LB]
         alt = self.terrain.altitude_I(t, r0, r1, r2, om)
         ms = self.ms
-        m, cB, J = _system_props(ms, [(x[I_SLOSH + 4 * k], x[I_SLOSH + 4 * k + 1]) for k in range(len(ms.slosh_m1))],
-                                 self._mass_now())
+        m, cB, J = system_properties(ms, x, I_SLOSH, self._mass_now())
+        J = J.ravel().tolist()
         # specific force: the integrator's last stage (at t, the left limit of the forcing, on the
         # state predicted by the stage; within O(h^4) of the final state) or one evaluation at t = 0
         der = self.rhs.last_out if self._stage_valid else self.rhs(t, x)
@@ -490,7 +490,7 @@ class DkeModel:
     def com_state(self):
         """(r_CI_I_m, v_CI_I_mps) of the rigid-part centre of mass (numpy arrays)."""
         x = self.x
-        C = np.array(_dcm(x[6], x[7], x[8], x[9])).reshape(3, 3)
+        C = frames.dcm(x[6:10])
         c = np.array(self.ms.c_rigid_B)
         w = np.array(x[10:13])
         return np.array(x[0:3]) + C @ c, np.array(x[3:6]) + C @ np.cross(w, c)
@@ -578,62 +578,3 @@ def _normalise(x):
     x[7] /= n
     x[8] /= n
     x[9] /= n
-
-
-def _dcm(w, x, y, z):
-    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-
-
-def _qmul(p, q):
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw)
-
-
-def _system_props(ms, slosh_yz, m_now):
-    """(mass, CoM in B, inertia about CoM row-major) with displaced slosh masses (floats)."""
-    m_r = m_now - sum(ms.slosh_m1)
-    cx, cy, cz = ms.c_rigid_B
-    J = list(ms.J_rigid)
-    m = m_r
-    sx, sy, sz = m_r * cx, m_r * cy, m_r * cz
-    pts = []
-    for m1, (rx, ry, rz), (dy, dz) in zip(ms.slosh_m1, ms.slosh_rest_B, slosh_yz):
-        if m1 <= 0.0:
-            continue
-        # remove the axial-participation term carried by the rigid inertia
-        ey, ez = ry - cy, rz - cz
-        J[4] -= m1 * ez * ez
-        J[8] -= m1 * ey * ey
-        J[5] += m1 * ey * ez
-        J[7] += m1 * ey * ez
-        p = (rx, ry + dy, rz + dz)
-        pts.append((m1, p))
-        sx += m1 * p[0]
-        sy += m1 * p[1]
-        sz += m1 * p[2]
-        m += m1
-    X, Y, Z = sx / m, sy / m, sz / m
-
-    def add(J, mm, d):
-        dx, dy, dz = d
-        dd = dx * dx + dy * dy + dz * dz
-        J[0] += mm * (dd - dx * dx)
-        J[1] -= mm * dx * dy
-        J[2] -= mm * dx * dz
-        J[3] -= mm * dy * dx
-        J[4] += mm * (dd - dy * dy)
-        J[5] -= mm * dy * dz
-        J[6] -= mm * dz * dx
-        J[7] -= mm * dz * dy
-        J[8] += mm * (dd - dz * dz)
-
-    add(J, m_r, (cx - X, cy - Y, cz - Z))
-    for m1, p in pts:
-        add(J, m1, (p[0] - X, p[1] - Y, p[2] - Z))
-    return m, (X, Y, Z), J

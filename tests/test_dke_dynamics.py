@@ -13,6 +13,7 @@ from atlas_core import frames
 from atlas_core.config import build
 from atlas_core.vehicle import Vehicle
 from atlas_dke.massprops import MassModel, cap_centroid_offset, cap_height, system_properties
+from atlas_dke.dynamics import I_SLOSH, N_STATE
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams
 
@@ -127,7 +128,8 @@ def test_mass_properties_against_numpy_sums():
     mm = MassModel(veh, slosh_enabled=True)
     prop = [1150.0, 600.0, 300.0, 1000.0, 250.0]
     ms = mm.evaluate(prop)
-    m, c, J = system_properties(ms, [(0.0, 0.0)] * 4)
+    x = np.zeros(N_STATE)
+    m, c, J = system_properties(ms, x, I_SLOSH)
     assert m == pytest.approx(veh.dry_mass_kg + sum(prop), rel=1e-12)
     # independent sum: dry + liquid centroids (cap) + RCS
     pts = [(veh.dry_mass_kg, np.array(veh.dry_com_B_m))]
@@ -142,6 +144,41 @@ def test_mass_properties_against_numpy_sums():
     for mk, pk in pts:
         d = pk - C
         Jn += mk * (d @ d * np.eye(3) - np.outer(d, d))
+    assert np.allclose(c, C, atol=1e-12)
+    assert np.allclose(J, Jn, rtol=1e-12, atol=1e-9)
+
+
+def test_mass_properties_with_displaced_slosh_masses_against_numpy_sums():
+    # GIVEN the mass properties of partly filled tanks, each slosh mass displaced laterally,
+    # and 7 kg drawn (from the rigid part) since the evaluation
+    veh = Vehicle()
+    ms = MassModel(veh, slosh_enabled=True).evaluate([1150.0, 600.0, 300.0, 1000.0, 250.0])
+    x = np.zeros(N_STATE)
+    disp = [(0.05, -0.02), (-0.1, 0.03), (0.0, 0.2), (0.07, 0.07)]
+    for k, (dy, dz) in enumerate(disp):
+        x[I_SLOSH + 4 * k], x[I_SLOSH + 4 * k + 1] = dy, dz
+    m_now = ms.m_total - 7.0
+    # WHEN the truth's system properties are computed
+    m, c, J = system_properties(ms, x, I_SLOSH, m_now)
+    # THEN they equal an independent sum: the rigid part (its inertia about its CoM, without the
+    # slosh masses' axial participation) plus each slosh mass as a point at its displaced position
+    m1 = np.array(ms.slosh_m1)
+    assert m1.min() > 0.0
+    rest = np.array(ms.slosh_rest_B)
+    c_r = np.array(ms.c_rigid_B)
+    m_r = m_now - m1.sum()
+    J_r = np.array(ms.J_rigid).reshape(3, 3).copy()
+    for mk, p in zip(m1, rest):
+        d = p - c_r
+        J_r -= mk * np.array([[0, 0, 0], [0, d[2] ** 2, -d[1] * d[2]], [0, -d[1] * d[2], d[1] ** 2]])
+    pts = [(mk, p + [0.0, dy, dz]) for mk, p, (dy, dz) in zip(m1, rest, disp)]
+    M = m_r + m1.sum()
+    C = (m_r * c_r + sum(mk * p for mk, p in pts)) / M
+    Jn = J_r.copy()
+    for mk, p in [(m_r, c_r)] + pts:
+        d = p - C
+        Jn += mk * (d @ d * np.eye(3) - np.outer(d, d))
+    assert m == pytest.approx(m_now, rel=1e-14)
     assert np.allclose(c, C, atol=1e-12)
     assert np.allclose(J, Jn, rtol=1e-12, atol=1e-9)
 

@@ -23,33 +23,29 @@ import math
 
 import numpy as np
 
+from atlas_core import frames
+
 R_MOON_MEAN_M = 1737.4e3
 
 
 # ---------------------------------------------------------------- quaternions (vectorised)
+def _rows(q) -> np.ndarray:
+    return np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 4)
+
+
 def qmul_n(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton products of (n, 4) scalar-first quaternion arrays."""
-    pw, px, py, pz = p.T
-    qw, qx, qy, qz = q.T
-    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw], axis=-1)
+    """Hamilton products of (n, 4) scalar-first quaternion arrays (atlas_core.frames.qmul_rows)."""
+    return frames.qmul_rows(_rows(p), _rows(q))
 
 
 def qconj_n(q: np.ndarray) -> np.ndarray:
-    """Conjugates of (n, 4) quaternions."""
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+    """Conjugates of (n, 4) quaternions (atlas_core.frames.qconj_rows)."""
+    return frames.qconj_rows(_rows(q))
 
 
 def rotvec_n(q: np.ndarray) -> np.ndarray:
-    """Rotation vectors [rad] (n, 3) of (n, 4) unit quaternions (shortest rotation)."""
-    q = np.where(q[:, :1] < 0.0, -q, q)
-    v = q[:, 1:]
-    s = np.linalg.norm(v, axis=1)
-    ang = 2.0 * np.arctan2(s, q[:, 0])
-    k = np.where(s > 1e-12, ang / np.maximum(s, 1e-300), 2.0)
-    return v * k[:, None]
+    """Rotation vectors [rad] (n, 3) of (n, 4) unit quaternions (atlas_core.frames.rotvec_rows)."""
+    return frames.rotvec_rows(_rows(q))
 
 
 def body_x_in_frame(q_xb: np.ndarray) -> np.ndarray:
