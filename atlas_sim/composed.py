@@ -11,7 +11,7 @@ import os
 import signal
 import time
 
-from atlas_sim import lockstep
+from atlas_sim import icd, lockstep
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
 from atlas_sim.progress import Progress
@@ -35,6 +35,7 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     wall0 = time.perf_counter()
     plan = Plan(scen)
     os.makedirs(out_dir, exist_ok=True)
+    icd.write_vehicle_data(scen, out_dir)
     bag_dir = os.path.join(out_dir, "bag")
     hosts = {}
     for name in plan.modules:

@@ -22,7 +22,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.task import Future
 
-from atlas_sim import lockstep
+from atlas_sim import icd, lockstep
 from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC, STEP_TOPIC
 from atlas_sim.node import msg_class
 from atlas_sim.progress import Progress
@@ -122,7 +122,8 @@ class Launcher:
             env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"   # SHM is local by nature
         env.update({"ROS_DOMAIN_ID": str(domain),
                     "ATLAS_SCENARIO": self.scen_file, "ATLAS_SEED": str(self.scen.seed), "ATLAS_MODULE": name,
-                    "ATLAS_RUN_DIR": self.out_dir, "PYTHONUNBUFFERED": "1"})
+                    "ATLAS_RUN_DIR": self.out_dir, "PYTHONUNBUFFERED": "1",
+                    icd.ENV_VAR: os.path.join(self.out_dir, icd.FILE_NAME)})
         env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
         return env
 
@@ -290,6 +291,7 @@ class Launcher:
         self.scen_file = os.path.join(self.out_dir, "scenario.yaml")
         with open(self.scen_file, "w") as fh:
             fh.write(canonical_yaml(self.scen))
+        icd.write_vehicle_data(self.scen, self.out_dir)
         domain, lock = acquire_domain()
         old = {}
 

@@ -56,6 +56,7 @@ import yaml
 from atlas_core.config import ConfigError
 from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL
 from atlas_core.module import ModuleError
+from atlas_sim import icd
 
 EVENT_TYPE = "atlas_msgs/msg/Event"
 EXIT_SAME, EXIT_DIVERGED, EXIT_USAGE, EXIT_NODE_FAILED = 0, 1, 2, 3
@@ -393,6 +394,7 @@ class CommandRunner:
         launcher.scen_file = os.path.join(self.run_dir, "scenario.yaml")
         with open(launcher.scen_file, "w") as fh:
             fh.write(canonical_yaml(self.scen))
+        icd.write_vehicle_data(self.scen, self.run_dir)
 
         def on_signal(signum, _frame):
             launcher.interrupted = signal.Signals(signum).name

@@ -15,6 +15,14 @@ from atlas_core import frames
 # Touchdown criteria defaults (REFERENCE.md), used to flag a landing outside them.
 CRITERIA = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_dps": 3.0, "miss_m": 250.0}
 
+# nav_error: key -> (GncTelemetry field, TruthState field, how they are compared); the ICD
+# (atlas_sim.icd) publishes this table to candidate GNC teams.
+NAV_ERROR_FIELDS = {
+    "position_m": ("r_bl_l_est_m", "r_bl_l_m", "norm of the difference [m]"),
+    "velocity_mps": ("v_bl_l_est_mps", "v_bl_l_mps", "norm of the difference [m/s]"),
+    "attitude_deg": ("q_lb_est", "q_lb", "angle of q_lb_est* q_lb [deg]"),
+}
+
 
 def _quat_angle_deg(q_a, q_b) -> float:
     dq = frames.qmul(frames.qconj(np.asarray(q_a, float)), np.asarray(q_b, float))
@@ -63,12 +71,12 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
         summary["propellant_used_kg"] = initial - float(sum(prop))
         summary["mass_end_kg"] = float(truth.mass_kg)
     if truth is not None and tel is not None:
-        summary["nav_error"] = {
-            "t_s": (tel.header.stamp.sec * 1e9 + tel.header.stamp.nanosec) / 1e9,
-            "position_m": float(np.linalg.norm(np.asarray(tel.r_bl_l_est_m) - np.asarray(truth.r_bl_l_m))),
-            "velocity_mps": float(np.linalg.norm(np.asarray(tel.v_bl_l_est_mps) - np.asarray(truth.v_bl_l_mps))),
-            "attitude_deg": _quat_angle_deg(tel.q_lb_est, truth.q_lb),
-        }
+        ne = {"t_s": (tel.header.stamp.sec * 1e9 + tel.header.stamp.nanosec) / 1e9}
+        for key, (est, tru, _how) in NAV_ERROR_FIELDS.items():
+            e, t = getattr(tel, est), getattr(truth, tru)
+            ne[key] = (_quat_angle_deg(e, t) if key == "attitude_deg"
+                       else float(np.linalg.norm(np.asarray(e) - np.asarray(t))))
+        summary["nav_error"] = ne
     else:
         summary["nav_error"] = None
     if act is not None:

@@ -43,11 +43,20 @@ def test_candidate_imports_nothing_of_atlas_but_the_messages():
             mods |= {a.name.split(".")[0] for a in node.names}
         elif isinstance(node, ast.ImportFrom):
             mods.add(node.module.split(".")[0])
-    allowed = {"rclpy", "atlas_msgs", "numpy", "yaml", "builtin_interfaces", "ament_index_python", "__future__"}
+    allowed = {"rclpy", "atlas_msgs", "numpy", "builtin_interfaces", "ament_index_python", "__future__"}
     assert mods - allowed <= set(sys.stdlib_module_names), mods - allowed - set(sys.stdlib_module_names)
 
 
-def test_candidate_rcs_couples_against_the_atlas_geometry():
+def test_candidate_holds_no_vehicle_figure():
+    # GIVEN the candidate's source WHEN its numeric literals are listed THEN none is a figure of the
+    # vehicle or the Moon (all of those come from the vehicle data file)
+    tree = ast.parse(Path(CANDIDATE).read_text())
+    nums = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, float)}
+    for figure in (1.62, 2.6617e-6, 1737.4e3, 9.80665, 220.0, 6000.0, 320.0, 9500.0, 7500.0, 1150.0, 1.5):
+        assert figure not in nums, figure
+
+
+def test_candidate_rcs_couples_from_the_vehicle_data(tmp_path):
     # independent truth: atlas_act's force/torque matrix of the nominal layout, about a CoM
     sys.path.insert(0, os.path.dirname(CANDIDATE))
     try:
@@ -55,12 +64,24 @@ def test_candidate_rcs_couples_against_the_atlas_geometry():
     finally:
         sys.path.pop(0)
     from atlas_core.rcs_geometry import nominal_matrix
+    from atlas_sim import icd
+    data = icd.vehicle_data(load(TERMINAL))
+    rcs = data["rcs"]
+    couples = cand.pure_couples(rcs["positions_B_m"], rcs["directions_B"])
     B = nominal_matrix(r_ref_B_m=(1.31, 0.0, 0.0))
     for tau in ([300.0, 0.0, 0.0], [-300.0, 0.0, 0.0], [0.0, 200.0, -150.0], [-50.0, -100.0, 120.0]):
-        on = cand.rcs_on_times(np.array(tau), 0.25)
-        wrench = B @ (on / 0.25 * cand.RCS_THRUST_N)
+        on = cand.rcs_on_times(np.array(tau), 0.25, couples, rcs["thrust_N"], rcs["count"])
+        wrench = B @ (on / 0.25 * rcs["thrust_N"])
         np.testing.assert_allclose(wrench[:3], 0.0, atol=1e-9)          # no net force
         np.testing.assert_allclose(wrench[3:], tau, rtol=1e-12, atol=1e-9)
+
+
+def test_candidate_reads_its_vehicle_from_the_run_file(candidate_run):
+    # the run gave the node the file (same content as generated from the scenario it flew)
+    from atlas_sim import icd
+    on_disk = json.loads((candidate_run / icd.FILE_NAME).read_text())
+    assert on_disk == json.loads(json.dumps(icd.vehicle_data(load(str(candidate_run / "scenario.yaml")))))
+    assert f"{icd.ENV_VAR}" in Path(CANDIDATE).read_text()
 
 
 def test_candidate_flies_the_terminal_scenario_to_a_landing(candidate_run):

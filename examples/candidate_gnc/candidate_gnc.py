@@ -11,15 +11,20 @@ touchdown) with laws of its own, much simpler than atlas_gnc:
   pulled to the Doppler radar solution (least squares over the valid beams); height
   above the terrain integrated from that velocity and pulled to the laser altimeter
   (the radar altimeter when the laser is invalid); horizontal position dead-reckoned
-  from the start given by the scenario (modules.<gnc>.params.init.start_r_L_m);
+  from the nominal initial state of the vehicle data file;
 - guidance: a rate-of-descent law v_z,ref = -min(4, 0.8 + 0.02 h_feet) and a horizontal
   velocity law towards the site, nulled below 12 m;
 - control: acceleration demand = gravity + velocity-error gains, thrust axis tilted along
   it (max 12 deg), throttle of the symmetric engine pair for the vertical component;
   attitude by a rate-limited PD on the error to that thrust axis (roll held north);
-- command: RCS on-times from pure couples of the 24 thrusters (the layout re-derived
-  below from the published geometry: 8 clusters of 3 on a 2 m circle, x_B = 0.3 m and
-  2.5 m), engines 0 and 2 on, throttle 0.5..1.0.
+- command: RCS on-times from the pure couples (thruster pairs with opposite forces whose
+  torque lies on one body axis) found in the thruster positions and directions of the
+  vehicle data; the engines of the post-staging set on, throttle in the engines' range.
+
+Vehicle knowledge comes from one place: the vehicle data file of the run, a JSON file
+named by the environment variable ATLAS_VEHICLE_DATA (docs/ICD.md): Moon constants and
+frames, site, mass and inertia at the start, engines and staging set, RCS geometry and
+thrust, the initial state, and the role's input and output topics.
 
 Run it in a run:
 
@@ -44,7 +49,6 @@ from collections import deque
 
 import numpy as np
 import rclpy
-import yaml  # a dependency of rclpy itself (rclpy.parameter)
 from ament_index_python.packages import get_package_share_directory
 from atlas_msgs.msg import (Altimeter, CraterBearings, Done, DopplerRadar, GncTelemetry, HdaTarget, ImuMeasurement,
                             LcnsMeasurement, MainEngineCommand, PropellantGauging, RcsCommand, Register, StarTracker,
@@ -56,27 +60,32 @@ PROTOCOL = "atlas-lockstep/1"
 QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
 
-# every input the gnc role can have (the scenario disables some), and the outputs
+# every input the gnc role can have (the run's vehicle data lists the enabled ones), and the outputs
 INPUTS = {
     "/atlas/sen/imu": ImuMeasurement, "/atlas/sen/star_tracker": StarTracker, "/atlas/sen/craters": CraterBearings,
     "/atlas/sen/vo": VisualOdometry, "/atlas/sen/hda": HdaTarget, "/atlas/sen/radar_altimeter": Altimeter,
     "/atlas/sen/laser_altimeter": Altimeter, "/atlas/sen/doppler": DopplerRadar, "/atlas/sen/lcns": LcnsMeasurement,
     "/atlas/act/gauging": PropellantGauging,
 }
-DEFAULT_OFF = {"/atlas/sen/lcns"}
 T_ME, T_RCS, T_TEL = "/atlas/gnc/me_cmd", "/atlas/gnc/rcs_cmd", "/atlas/gnc/telemetry"
 OUTPUTS = {T_ME: MainEngineCommand, T_RCS: RcsCommand, T_TEL: GncTelemetry}
 EVENTS = "/atlas/events"
 
-# ---------------------------------------------------------------------------- constants
-G_MOON_MPS2 = 1.62               # surface gravity used by the laws [m/s^2]
-OMEGA_MOON_RADPS = 2.6617e-6     # Moon rotation about +z_I [rad/s]
-G0 = 9.80665
-RCS_THRUST_N = 220.0
-RCS_RADIUS_M = 2.0
-INERTIA_B_KGM2 = np.array([9500.0, 7500.0, 7500.0])  # about the CoM, principal (estimate)
-LEG_HEIGHT_M = 1.5               # body origin above the terrain when standing [m]
-R_MOON_M = 1737.4e3              # mean lunar radius [m]
+# The GNC's own figures (laws and gains). Everything about the vehicle, the Moon and the
+# frames comes from the vehicle data file of the run (ATLAS_VEHICLE_DATA, docs/ICD.md).
+REPORT_MODES = {3: "approach", 4: "terminal"}
+
+
+def load_vehicle_data():
+    """The run's interface control data (a JSON file named by ATLAS_VEHICLE_DATA)."""
+    path = os.environ.get("ATLAS_VEHICLE_DATA")
+    if not path or not os.path.exists(path):
+        raise SystemExit(f"candidate_gnc: ATLAS_VEHICLE_DATA does not name a file ({path!r})")
+    with open(path) as fh:
+        data = json.load(fh)
+    if data.get("format") != "atlas-icd/1":
+        raise SystemExit(f"candidate_gnc: {path}: format {data.get('format')!r}, expected 'atlas-icd/1'")
+    return data
 
 
 # ---------------------------------------------------------------------------- quaternions
@@ -134,68 +143,54 @@ def rotvec_of_quat(q):
     return 2.0 * math.atan2(s, q[0]) * v / s
 
 
-def C_IL(lat_deg, lon_deg, t_s):
-    """Site east-north-up frame L to inertial I at sim time t (I = M at t = 0)."""
+def C_IL(lat_deg, lon_deg, omega_radps, t_s):
+    """Site east-north-up frame L to inertial I at sim time t (I = M at t = 0, M turns about +z_I)."""
     la, lo = math.radians(lat_deg), math.radians(lon_deg)
     east = [-math.sin(lo), math.cos(lo), 0.0]
     north = [-math.sin(la) * math.cos(lo), -math.sin(la) * math.sin(lo), math.cos(la)]
     up = [math.cos(la) * math.cos(lo), math.cos(la) * math.sin(lo), math.sin(la)]
     C_ML = np.array([east, north, up]).T
-    th = OMEGA_MOON_RADPS * t_s
+    th = omega_radps * t_s
     C_IM = np.array([[math.cos(th), -math.sin(th), 0.0], [math.sin(th), math.cos(th), 0.0], [0.0, 0.0, 1.0]])
     return C_IM @ C_ML
 
 
 # ---------------------------------------------------------------------------- RCS couples
-def rcs_layout():
-    """Positions and force directions of the 24 thrusters in B: 8 clusters of 3 on a 2 m circle about
-    x_B at azimuths 0/90/180/270 deg, 4 low (x_B 0.3 m) then 4 high (x_B 2.5 m); in each cluster
-    j = 0 pushes along +e_t, j = 1 along -e_t, j = 2 axially (+x_B low, -x_B high)."""
-    r, d = np.zeros((24, 3)), np.zeros((24, 3))
-    ex = np.array([1.0, 0.0, 0.0])
-    for c in range(8):
-        low = c < 4
-        phi = math.radians(90.0 * (c % 4))
-        e_r = np.array([0.0, math.cos(phi), math.sin(phi)])
-        e_t = np.cross(ex, e_r)
-        for j, direction in enumerate((e_t, -e_t, ex if low else -ex)):
-            r[3 * c + j] = (0.3 if low else 2.5) * ex + RCS_RADIUS_M * e_r
-            d[3 * c + j] = direction
-    return r, d
+def pure_couples(r_B, d_B, tol=1e-9):
+    """Pure couples of the thruster set: per body axis and sign, the pairs of thrusters with opposite
+    forces whose torque (the same about any point, the net force being zero) lies on that axis.
+
+    Returns {(axis, sign): (indices, torque per newton of each thruster [N m / N])}.
+    """
+    r, d = np.asarray(r_B, float), np.asarray(d_B, float)
+    found = {}
+    for i in range(len(r)):
+        for j in range(i + 1, len(r)):
+            if np.abs(d[i] + d[j]).max() > tol:
+                continue
+            tau = np.cross(r[i], d[i]) + np.cross(r[j], d[j])
+            axis = int(np.argmax(np.abs(tau)))
+            others = np.delete(np.abs(tau), axis)
+            if abs(tau[axis]) < tol or others.max() > tol * max(1.0, abs(tau[axis])):
+                continue
+            sign = 1 if tau[axis] > 0 else -1
+            idx, arm = found.get((axis, sign), ((), 0.0))
+            found[(axis, sign)] = (idx + (i, j), arm + abs(float(tau[axis])))
+    missing = [k for k in ((a, s) for a in range(3) for s in (1, -1)) if k not in found]
+    if missing:
+        raise SystemExit(f"candidate_gnc: the RCS layout has no pure couple for axis/sign {missing}")
+    return found
 
 
-# Pure couples (zero net force, so the torque does not depend on the CoM): per body axis and
-# sign, the thrusters that fire together and the torque per newton of each.
-COUPLES = {
-    (0, +1): ((0, 3, 6, 9), 4 * RCS_RADIUS_M),     # low tangential +e_t at the 4 azimuths: +roll
-    (0, -1): ((1, 4, 7, 10), 4 * RCS_RADIUS_M),    # low tangential -e_t: -roll
-    (1, +1): ((5, 23), 2 * RCS_RADIUS_M),          # low axial at 90 deg + high axial at 270 deg
-    (1, -1): ((11, 17), 2 * RCS_RADIUS_M),         # low axial at 270 deg + high axial at 90 deg
-    (2, +1): ((8, 14), 2 * RCS_RADIUS_M),          # low axial at 180 deg + high axial at 0 deg
-    (2, -1): ((2, 20), 2 * RCS_RADIUS_M),          # low axial at 0 deg + high axial at 180 deg
-}
-
-
-def check_couples():
-    """Each couple gives a pure torque on its axis with its sign (a self-check at start-up)."""
-    r, d = rcs_layout()
-    for (axis, sign), (idx, arm) in COUPLES.items():
-        f = d[list(idx)].sum(axis=0)
-        tau = np.cross(r[list(idx)], d[list(idx)]).sum(axis=0)
-        want = np.zeros(3)
-        want[axis] = sign * arm
-        assert np.allclose(f, 0.0, atol=1e-12) and np.allclose(tau, want, atol=1e-12), (axis, sign, f, tau)
-
-
-def rcs_on_times(torque_B_Nm, cycle_s):
-    """On-times [s] of the 24 thrusters that deliver the torque over one cycle (clipped at the cycle)."""
-    on = np.zeros(24)
+def rcs_on_times(torque_B_Nm, cycle_s, couples, thrust_N, n):
+    """On-times [s] of the n thrusters that deliver the torque over one cycle (clipped at the cycle)."""
+    on = np.zeros(n)
     for axis in range(3):
         tau = float(torque_B_Nm[axis])
         if tau == 0.0:
             continue
-        idx, arm = COUPLES[(axis, 1 if tau > 0 else -1)]
-        t_on = min(abs(tau) / arm / RCS_THRUST_N * cycle_s, cycle_s)
+        idx, arm = couples[(axis, 1 if tau > 0 else -1)]
+        t_on = min(abs(tau) / arm / thrust_N * cycle_s, cycle_s)
         for i in idx:
             on[i] += t_on
     return np.minimum(on, cycle_s)
@@ -205,37 +200,47 @@ def rcs_on_times(torque_B_Nm, cycle_s):
 class CandidateCore:
     """Navigation, guidance, control and command; no ROS. ``step`` takes the messages due at t."""
 
-    def __init__(self, scen: dict, module: str):
-        site = scen.get("site") or {}
-        self.lat, self.lon = float(site.get("lat_deg", 0.0)), float(site.get("lon_deg", 0.0))
-        self.site_h = float(site.get("height_m", 0.0))
-        params = ((scen.get("modules") or {}).get(module) or {}).get("params") or {}
-        init = params.get("init") or {}
-        veh = scen.get("vehicle") or {}
-        self.r_L = np.array(init.get("start_r_L_m") or [0.0, 0.0, 0.0], float)
-        self.v_L = np.array(init.get("start_v_L_mps") or [0.0, 0.0, 0.0], float)
-        q_LB0 = np.array(init.get("start_q_LB") or [math.sqrt(0.5), 0.0, -math.sqrt(0.5), 0.0], float)
+    def __init__(self, icd: dict, module: str):
+        site, moon, veh = icd["site"], icd["moon"], icd["vehicle"]
+        self.lat, self.lon, self.site_h = float(site["lat_deg"]), float(site["lon_deg"]), float(site["height_m"])
+        self.omega_moon = float(moon["omega_radps"])
+        self.r_moon = float(moon["radius_mean_m"])
+        self.g_moon = float(moon["g_surface_mps2"])
+        self.g0 = float(moon["g0_mps2"])
+        self.leg_height = float(veh["standing_height_m"])
+        self.inertia = np.diag(np.asarray(veh["initial"]["inertia_com_B_kgm2"], float))
+        self.mass = float(veh["initial"]["mass_kg"])
+        me, rcs = icd["main_engines"], icd["rcs"]
+        self.f_max, self.isp = float(me["thrust_max_N"]), float(me["isp_s"])
+        self.thr_min, self.thr_max = float(me["throttle_min"]), float(me["throttle_max"])
+        pair = set(me["staging"]["after_S2"])                # terminal descent: the engines after staging
+        self.engines = [i in pair for i in range(int(me["count"]))]
+        self.rcs_thrust = float(rcs["thrust_N"])
+        self.n_rcs = int(rcs["count"])
+        self.couples = pure_couples(rcs["positions_B_m"], rcs["directions_B"])
+        outputs = {o["topic"]: o for o in icd["interface"][module]["outputs"]}
+        self.cycle_s = float(outputs[T_RCS]["period_s"]) if T_RCS in outputs else 0.25
+        ini = icd["initial_state"]
+        self.r_L = np.array(ini["r_BL_L_m"], float)
+        self.v_L = np.array(ini["v_BL_L_mps"], float)
         self.h = float(self.r_L[2])                          # height of the body origin above the terrain
-        self.q_IB = qmul(quat_of_dcm(C_IL(self.lat, self.lon, 0.0)), q_LB0)
+        self.q_IB = qmul(quat_of_dcm(self.C_IL(0.0)), np.array(ini["q_LB"], float))
         self.omega_B = np.zeros(3)
-        prop = veh.get("main_propellant_kg") or [1150.0] * 4
-        self.mass = float(veh.get("dry_mass_kg", 5000.0)) + float(sum(prop)) + float(veh.get("rcs_propellant_kg", 300.0))
-        self.f_max = float(veh.get("engine_thrust_max_N", 6000.0))
-        self.isp = float(veh.get("engine_isp_s", 320.0))
-        self.engines = [True, False, True]                   # the symmetric pair (S2 staging)
         self.q_hist = deque([(0, self.q_IB.copy())], maxlen=64)  # (t_ns, q_IB) for delayed star-tracker fixes
         self.star_seen = False
         self.t_prev = None
-        self.throttle = 0.5
+        self.throttle = self.thr_min
         self.thrust_N = 0.0
         self.torque_B = np.zeros(3)
         self.mode = 3
-        self.cycle_s = 0.25
         self.v_ref = np.zeros(3)
+
+    def C_IL(self, t_s):
+        return C_IL(self.lat, self.lon, self.omega_moon, t_s)
 
     # -- navigation ------------------------------------------------------------------
     def C_LB(self, t_s):
-        return C_IL(self.lat, self.lon, t_s).T @ dcm(self.q_IB)
+        return self.C_IL(t_s).T @ dcm(self.q_IB)
 
     def position_L(self):
         """Estimated position relative to the site, in L [m] (height from the altimeter filter)."""
@@ -243,9 +248,9 @@ class CandidateCore:
 
     def inertial(self, t_s):
         """Estimated position and inertial velocity in I [m, m/s]."""
-        C = C_IL(self.lat, self.lon, t_s)
-        r_I = C @ (np.array([0.0, 0.0, R_MOON_M + self.site_h]) + self.position_L())
-        v_I = C @ self.v_L + np.cross([0.0, 0.0, OMEGA_MOON_RADPS], r_I)
+        C = self.C_IL(t_s)
+        r_I = C @ (np.array([0.0, 0.0, self.r_moon + self.site_h]) + self.position_L())
+        v_I = C @ self.v_L + np.cross([0.0, 0.0, self.omega_moon], r_I)
         return r_I, v_I
 
     def _imu(self, m):
@@ -259,7 +264,7 @@ class CandidateCore:
         self.q_IB /= np.linalg.norm(self.q_IB)
         self.omega_B = dth / dt
         v_old = self.v_L.copy()
-        self.v_L = self.v_L + C_mid @ dv + np.array([0.0, 0.0, -G_MOON_MPS2]) * dt
+        self.v_L = self.v_L + C_mid @ dv + np.array([0.0, 0.0, -self.g_moon]) * dt
         step = 0.5 * (v_old + self.v_L) * dt
         self.r_L = self.r_L + step
         self.h += step[2]
@@ -300,7 +305,7 @@ class CandidateCore:
 
     # -- guidance, control, command ----------------------------------------------------
     def _laws(self, t_s, dt):
-        h_feet = self.h - LEG_HEIGHT_M
+        h_feet = self.h - self.leg_height
         vz_ref = -min(4.0, 0.8 + 0.02 * max(h_feet, 0.0))
         r_h, v_h = self.r_L[:2], self.v_L[:2]
         if h_feet > 12.0:
@@ -314,7 +319,7 @@ class CandidateCore:
             self.mode = 4
         self.v_ref = np.array([vh_ref[0], vh_ref[1], vz_ref])
         a_h = 0.4 * (vh_ref - v_h)
-        a_z = G_MOON_MPS2 + 1.0 * (vz_ref - self.v_L[2])
+        a_z = self.g_moon + 1.0 * (vz_ref - self.v_L[2])
         a_z = max(a_z, 0.3)
         tilt_max = math.radians(12.0)
         n_h = float(np.linalg.norm(a_h))
@@ -326,7 +331,7 @@ class CandidateCore:
         x_L = C_LB[:, 0]
         f_total = self.mass * a_z / max(x_L[2], 0.8)
         n_on = sum(self.engines)
-        self.throttle = min(max(f_total / (n_on * self.f_max), 0.5), 1.0)
+        self.throttle = min(max(f_total / (n_on * self.f_max), self.thr_min), self.thr_max)
         # attitude reference: x_B along the demand, y_B towards north
         north = np.array([0.0, 1.0, 0.0])
         y_r = north - (north @ u_L) * u_L
@@ -335,9 +340,9 @@ class CandidateCore:
         q_err = qmul(qconj(quat_of_dcm(C_LB)), quat_of_dcm(C_LBref))
         theta_B = rotvec_of_quat(q_err)                      # rotation body -> reference, in B
         w_ref = np.clip(0.45 * theta_B, -math.radians(3.0), math.radians(3.0))
-        self.torque_B = INERTIA_B_KGM2 * 1.1 * (w_ref - self.omega_B)
+        self.torque_B = self.inertia * 1.1 * (w_ref - self.omega_B)
         self.thrust_N = self.throttle * self.f_max * n_on
-        self.mass -= self.thrust_N / (self.isp * G0) * dt
+        self.mass -= self.thrust_N / (self.isp * self.g0) * dt
 
     def step(self, t_ns, inbox):
         t_s = t_ns * 1e-9
@@ -358,10 +363,10 @@ class CandidateCore:
         self._laws(t_s, dt)
 
     def me_command(self):
-        return list(self.engines), [self.throttle if on else 0.5 for on in self.engines]
+        return list(self.engines), [self.throttle if on else self.thr_min for on in self.engines]
 
     def rcs_command(self):
-        return rcs_on_times(self.torque_B, self.cycle_s)
+        return rcs_on_times(self.torque_B, self.cycle_s, self.couples, self.rcs_thrust, self.n_rcs)
 
 
 # ---------------------------------------------------------------------------- the node
@@ -379,33 +384,14 @@ def stamp(t_ns):
     return Time(sec=int(t_ns // 1_000_000_000), nanosec=int(t_ns % 1_000_000_000))
 
 
-def load_scenario():
-    path = os.environ.get("ATLAS_SCENARIO")
-    if not path or not os.path.exists(path):
-        return {}
-    with open(path) as fh:
-        return yaml.safe_load(fh) or {}
-
-
-def enabled_inputs(scen):
-    links = scen.get("links") or {}
-    out = []
-    for tp in INPUTS:
-        default = tp not in DEFAULT_OFF
-        if bool((links.get(tp) or {}).get("enabled", default)):
-            out.append(tp)
-    return out
-
-
 class CandidateNode:
     def __init__(self):
         self.module = os.environ.get("ATLAS_MODULE", "gnc")
-        scen = load_scenario()
-        check_couples()
-        self.core = CandidateCore(scen, self.module)
+        icd = load_vehicle_data()
+        self.core = CandidateCore(icd, self.module)
         self.node = rclpy.create_node(f"candidate_{self.module}")
         n = self.node
-        self.inputs = enabled_inputs(scen)
+        self.inputs = [i["topic"] for i in icd["interface"][self.module]["inputs"] if i["topic"] in INPUTS]
         self.pubs = {tp: n.create_publisher(cls, tp, QOS) for tp, cls in OUTPUTS.items()}
         self.pub_done = n.create_publisher(Done, "/atlas/lockstep/done", QOS)
         self.pub_reg = n.create_publisher(Register, "/atlas/lockstep/register", QOS)
@@ -493,7 +479,7 @@ class CandidateNode:
         elif topic == T_TEL:
             q_LB = quat_of_dcm(c.C_LB(t_ns * 1e-9))
             r_I, v_I = c.inertial(t_ns * 1e-9)
-            msg = GncTelemetry(mode=c.mode, mode_name={3: "approach", 4: "terminal"}.get(c.mode, "?"),
+            msg = GncTelemetry(mode=c.mode, mode_name=REPORT_MODES.get(c.mode, "?"),
                                engines_active=sum(c.engines), r_bl_l_est_m=c.position_L().tolist(),
                                v_bl_l_est_mps=c.v_L.tolist(), q_lb_est=q_LB.tolist(), q_ib_est=c.q_IB.tolist(),
                                r_bi_i_est_m=r_I.tolist(), v_bi_i_est_mps=v_I.tolist(),
