@@ -66,6 +66,62 @@ def cmd_python(argv: list[str]) -> int:
     os.execv(sys.executable, [sys.executable, *argv])
 
 
+def _build_env() -> dict:
+    """The CMake cache entries of an example node in C: the venv, atlas_msgs, libpython, the wheels' .libs."""
+    import glob
+    import sysconfig
+    venv = sys.prefix
+    msgs = next((p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+                 if os.path.isdir(os.path.join(p, "include", "atlas_msgs"))),
+                os.path.join(_root(), "ros_ws", "install", "atlas_msgs"))
+    site = sysconfig.get_paths()["purelib"]
+    libs = sorted(glob.glob(os.path.join(site, "ros_*.libs")))
+    return {"ATLAS_VENV": venv, "ATLAS_MSGS_PREFIX": msgs, "ATLAS_PYTHON_LIBDIR": sysconfig.get_config_var("LIBDIR"),
+            "ATLAS_WHEEL_LIBS": ";".join(libs)}
+
+
+def cmd_build_example(argv: list[str]) -> int:
+    import shutil
+    ap = argparse.ArgumentParser(prog="./atlas build-example",
+                                 description="Build an example node in C (examples/NAME/CMakeLists.txt) with CMake.")
+    ap.add_argument("name", help="the folder under examples/, e.g. c_candidate_gnc")
+    ap.add_argument("-D", dest="defines", action="append", default=[], metavar="KEY=VALUE",
+                    help="a CMake cache entry, e.g. -DMISBEHAVE=extra")
+    ap.add_argument("--build-dir", help="build folder (default examples/NAME/build)")
+    args = ap.parse_args(argv)
+    src = os.path.join(_root(), "examples", args.name)
+    if not os.path.isfile(os.path.join(src, "CMakeLists.txt")):
+        print(f"atlas: build-example: no examples/{args.name}/CMakeLists.txt", file=sys.stderr)
+        return 2
+    for tool, hint in (("cmake", "install cmake (apt-get install cmake)"),
+                       ("cc", "install a C compiler (apt-get install build-essential)")):
+        if not shutil.which(tool) and not (tool == "cc" and shutil.which("gcc")):
+            print(f"atlas: build-example: no {'C compiler (cc)' if tool == 'cc' else tool} on PATH: {hint}",
+                  file=sys.stderr)
+            return 2
+    build = os.path.abspath(args.build_dir or os.path.join(src, "build"))
+    os.makedirs(build, exist_ok=True)
+    log_path = os.path.join(build, "build.log")
+    cache = {**_build_env(), **dict(d.split("=", 1) for d in args.defines if "=" in d)}
+    configure = ["cmake", "-S", src, "-B", build, *(f"-D{k}={v}" for k, v in cache.items())]
+    with open(log_path, "w") as log:
+        for cmd in (configure, ["cmake", "--build", build, "--parallel", "2"]):
+            log.write("$ " + " ".join(cmd) + "\n")
+            log.flush()
+            r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            log.write(r.stdout)
+            if r.returncode != 0:
+                named = [ln.strip() for ln in r.stdout.splitlines() if "atlas-build:" in ln]
+                errors = [ln.strip() for ln in r.stdout.splitlines() if " error: " in ln or "CMake Error" in ln]
+                why = (named[0].split("atlas-build:", 1)[1].strip() if named else
+                       errors[0] if errors else f"{cmd[0]} failed")
+                print(f"atlas: build-example {args.name}: {why} (full log: {log_path})", file=sys.stderr)
+                return 2
+    exe = os.path.join(build, args.name)
+    print(exe if os.path.exists(exe) else build)
+    return 0
+
+
 def cmd_bench(argv: list[str]) -> int:
     from atlas_sim.bench import main
     return main(argv)
@@ -79,6 +135,7 @@ def _lazy(modname: str):
 
 
 COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd_bench,
+            "build-example": cmd_build_example,
             "analyze": _lazy("atlas_sim.analyze"), "replay": _lazy("atlas_sim.replay"), "mc": _lazy("atlas_sim.mc")}
 
 USAGE = """usage: ./atlas COMMAND [ARGS]
@@ -91,6 +148,8 @@ USAGE = """usage: ./atlas COMMAND [ARGS]
                          exit 0: no divergence, 1: diverged, 2: usage or bag error, 3: node failed
   mc CAMPAIGN|SCENARIO [--runs N] [--workers W] [--scheduler ADDRESS] [--out DIR] [--seed S]
                        [--keep-bags 1,5] [--rerun K]
+  build-example NAME [-DKEY=VALUE] [--build-dir DIR]
+                         build examples/NAME (a node in C, CMake) into examples/NAME/build/NAME
   python [ARGS]          the project's Python with ROS 2 and atlas_msgs on the path
 """
 
