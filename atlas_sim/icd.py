@@ -107,7 +107,8 @@ def _mass_properties(veh) -> dict:
     from atlas_dke.massprops import MassModel, system_properties
     prop = list(veh.main_propellant_kg) + [veh.rcs_propellant_kg]
     ms = MassModel(veh).evaluate(prop)
-    m, c, J = system_properties(ms, [(0.0, 0.0)] * len(veh.main_tank_positions_B_m))
+    # the slosh states of each main tank (4 per tank from index 0) at rest
+    m, c, J = system_properties(ms, np.zeros(4 * len(veh.main_tank_positions_B_m)), 0)
     return {"mass_kg": float(m), "com_B_m": _plain(np.asarray(c, float)),
             "inertia_com_B_kgm2": _plain(np.asarray(J, float)), "propellant_main_kg": float(sum(prop[:-1])),
             "propellant_rcs_kg": float(prop[-1])}
