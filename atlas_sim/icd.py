@@ -185,8 +185,8 @@ def _sensors(scen) -> dict:
                          "columns along +x_S); position_b_m is the sensor origin in B [m]"}
     notes = {
         "imu": "ImuMeasurement over (stamp - dt_s, stamp]: dtheta_b_rad the angle increment of B relative "
-               "to I, dv_b_mps the specific-force velocity increment (gravity not included), both in B, at "
-               "the origin of B",
+               "to I, dv_b_mps the velocity increment of the specific force (the non-gravitational "
+               "acceleration: add gravity yourself), both in B",
         "star_tracker": "StarTracker.q_ib_meas = q_IB at header.stamp, the measurement epoch; the message "
                         "arrives one link latency later",
         "absnav": "CraterBearings: unit line-of-sight vectors to craters in the camera frame C (q_bc, "
@@ -316,3 +316,30 @@ def write_vehicle_data(scen, run_dir: str) -> str:
     os.replace(tmp, path)
     return path
 
+
+
+def main(argv=None) -> int:
+    """``./atlas python -m atlas_sim.icd SCENARIO [--out DIR]``: the data of a scenario without a run."""
+    import argparse
+    import sys
+
+    from atlas_sim.scenario import load
+    ap = argparse.ArgumentParser(prog="python -m atlas_sim.icd", description="Write or print the ICD vehicle data.")
+    ap.add_argument("scenario")
+    ap.add_argument("--out", help="directory to write vehicle_data.json into (default: print it)")
+    args = ap.parse_args(argv)
+    try:
+        scen = load(args.scenario)
+    except ConfigError as exc:
+        print(f"atlas: scenario refused: {exc}", file=sys.stderr)
+        return 2
+    if args.out:
+        print(write_vehicle_data(scen, args.out))
+    else:
+        json.dump(vehicle_data(scen), sys.stdout, indent=1, allow_nan=False)
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -107,6 +107,14 @@ def test_c_candidate_replays_against_its_own_bag_without_divergence(exe, c_run, 
     assert rep.get("divergence") is None
 
 
+def test_c_and_python_candidates_agree_to_rounding(c_run, tmp_path):
+    # independent implementation: the Python candidate (numpy) replayed against the C node's bag
+    # gives the same outputs to rounding (the two share laws, not code)
+    r = atlas("replay", str(c_run / "bag"), "--node", "gnc", "--command",
+              "python examples/candidate_gnc/candidate_gnc.py", "--rtol", "1e-6", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
 @pytest.mark.xfail(reason="the master's check of every Done against the plan (issue 14) is not in main yet",
                    strict=False)
 def test_an_extra_message_from_a_misbehaving_build_is_caught(tmp_path):
