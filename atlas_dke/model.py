@@ -14,6 +14,12 @@ Assumptions
     every ``gravity.sh_update_s`` and interpolated (the central term at every stage).
     Propellant depletion is located exactly (the drawn mass is quadratic in time on a piece);
     touchdown and the slosh limit by Illinois root finding on re-integrated partial steps.
+Implementation
+    The state, the propellant, the mass properties, the forcing and every work buffer live in
+    one preallocated arena (atlas_dke.propagation.Arena); a DKE step with the default
+    ``edges: split`` is one kernel call (``propagate_split``) plus the truth kernel. ``x``,
+    ``prop`` and ``ms`` are views of the arena. The "moments" edge mode is orchestrated here
+    in Python over the same kernels.
 Limitations
     Contact dynamics are not modelled: the run ends at the first foot contact.
 """
@@ -25,17 +31,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from atlas_core import frames
+from atlas_core.mission import initial_state, mission_from
 from atlas_core.vehicle import Vehicle
 
 from atlas_dke import gravity
-from atlas_dke.dynamics import I_DTH, I_DV, I_SLOSH, N_STATE, Rhs
-from atlas_dke.events import classify, illinois, tip_over
-from atlas_core.mission import initial_state, mission_from
-from atlas_dke.integrators import STEPPERS, heun_step
-from atlas_dke.massprops import MassModel, system_properties
+from atlas_dke.dynamics import (F_FC, F_MP, F_NMP, F_RREF, F_TA, F_TC, I_DTH, I_DV, I_SLOSH,
+                                MAX_MASS_PIECES, N_MODES, N_STATE, rhs_params, rhs_to, set_piece_to, sh_buffers)
+from atlas_dke.events import EVENT_KINDS, NO_EVENT, classify, illinois, tip_over
+from atlas_dke.integrators import METHODS, step_to
+from atlas_dke.massprops import MassModel, MassState
 from atlas_dke.params import DkeParams
 from atlas_dke.profile import ProfileTimeline
-from atlas_dke.terrain import Terrain, data_path
+from atlas_dke import propagation as pg
+from atlas_dke.propagation import (D_PROP_SUM, D_TANK, D_TAU, T_ALT, T_CB, T_J, T_MASS, T_PROP, T_Q_IB, T_Q_LB,
+                                   T_R, T_RL, T_SF, T_SLOSH, T_V, T_VL, T_W, Arena)
+from atlas_dke.terrain import TP_SIZE, Terrain, data_path
 
 
 @dataclass
@@ -71,36 +81,66 @@ class DkeModel:
         self._initial = initial
         self._prop0 = propellant_kg
         self.terrain = Terrain(self.site, self.p.terrain.height_map_file)
-        C = self.site.C_ML
-        self._site_axes = (tuple(float(a) for a in C[:, 0]), tuple(float(a) for a in C[:, 1]),
-                           tuple(float(a) for a in C[:, 2]), tuple(float(a) for a in self.site.r_LM_M_m))
-        q = self.site.q_ML
-        self._q_LM = (float(q[0]), -float(q[1]), -float(q[2]), -float(q[3]))
         self.mass_model = MassModel(self.vehicle, self.p.slosh.enabled)
+        if self.mass_model.n_main != N_MODES:
+            raise ValueError(f"vehicle: {self.mass_model.n_main} main tanks, the DKE state has {N_MODES} slosh modes")
         g = self.p.gravity
         sh = None
         if g.model == "sh":
             table = gravity.load_table(data_path(g.table) if g.table else gravity.DEFAULT_TABLE)
             sh = gravity.SphericalHarmonicField(table, g.degree)
         self.sh = sh
-        self.rhs = Rhs(g.model, sh, "stage" if g.sh_update_s == 0.0 else "step", g.gravity_gradient_torque,
-                       self.p.slosh.damping_ratio)
-        self.sh_update_ns = int(round(g.sh_update_s * 1e9))
-        self.step_fn = STEPPERS[self.p.integrator.method]
-        self.max_step_ns = max(1, int(round(self.p.integrator.max_step_s * 1e9)))
+        self.G = sh_buffers(sh)
+        self.method = METHODS[self.p.integrator.method]
         self.edges = self.p.integrator.edges
-        self.short_piece_s = self.p.integrator.short_piece_s
-        self._lim2 = self.p.slosh.amplitude_max_m ** 2
         self.n_tanks = self.vehicle.n_tanks
         self.timeline = ProfileTimeline(self.n_tanks)
         feet = self.vehicle.feet_B_m
-        self.feet = tuple(tuple(float(a) for a in f) for f in feet)
-        self._foot_reach = max(math.sqrt(sum(a * a for a in f)) for f in self.feet) if feet else 0.0
-        self.r_foot_m = float(np.mean([math.hypot(f[1], f[2]) for f in self.feet])) if feet else 1.0
-        self.x_foot_m = float(np.mean([f[0] for f in self.feet])) if feet else 0.0
+        self.ar = Arena(self.n_tanks, len(feet))
+        self.ar.feet[:] = np.array(feet, dtype=float).reshape(-1, 3)
+        foot_reach = max(math.sqrt(sum(a * a for a in f)) for f in feet) if feet else 0.0
+        self.r_foot_m = float(np.mean([math.hypot(f[1], f[2]) for f in feet])) if feet else 1.0
+        self.x_foot_m = float(np.mean([f[0] for f in feet])) if feet else 0.0
+        P = self.ar.P
+        rhs_params(P, g.model, sh, g.sh_update_s == 0.0, g.gravity_gradient_torque, self.p.slosh.damping_ratio,
+                   frames.MU_MOON_M3PS2)
+        P[pg.P_SLOSH_EN] = 1.0 if self.p.slosh.enabled else 0.0
+        P[pg.P_AMP_MAX] = self.p.slosh.amplitude_max_m
+        P[pg.P_FOOT_REACH] = foot_reach
+        P[pg.P_MAX_STEP_NS] = max(1, int(round(self.p.integrator.max_step_s * 1e9)))
+        P[pg.P_SHORT] = self.p.integrator.short_piece_s
+        P[pg.P_METHOD] = self.method
+        P[pg.P_MASS_UPD] = self.p.mass_update_kg
+        P[pg.P_SH_UPD_NS] = int(round(g.sh_update_s * 1e9))
+        P[pg.P_OMEGA] = frames.OMEGA_MOON_RADPS
+        P[pg.P_TERR:pg.P_TERR + TP_SIZE] = self.terrain.TP
+        P[pg.P_VEH:pg.P_VEH + 12] = self.mass_model.veh
+        P[pg.P_TANKS:pg.P_TANKS + 3 * N_MODES] = self.mass_model.tanks.ravel()
+        q = self.site.q_ML
+        self.site_arr = np.array([q[0], -q[1], -q[2], -q[3], *self.site.C_ML[:, 2]], dtype=float)
+        self._grid = (self.terrain.e, self.terrain.n, self.terrain.h)
         self.reset()
 
-    # ------------------------------------------------------------------ state
+    # ------------------------------------------------------------------ state (views of the arena)
+    @property
+    def x(self) -> np.ndarray:
+        """The state (N_STATE,), layout atlas_dke.dynamics (a view: writes change the model)."""
+        return self.ar.x
+
+    @x.setter
+    def x(self, value):
+        self.ar.x[:] = value
+
+    @property
+    def prop(self) -> np.ndarray:
+        """Propellant per tank, main tanks then RCS [kg] (a view)."""
+        return self.ar.prop
+
+    @property
+    def ms(self) -> MassState:
+        """The mass properties held (a view)."""
+        return MassState(self.ar.M, N_MODES)
+
     def reset(self):
         """Initial state at t = 0 (nominal plus the dispersion parameters)."""
         if self._initial is not None:
@@ -116,37 +156,46 @@ class DkeModel:
             q = frames.qmul(q, frames.quat_from_rotvec(np.radians(np.array(d.dattitude_B_deg))))
         w = np.asarray(w, float) + np.radians(np.array(d.domega_B_dps))
         q = frames.qnormalize(q)
-        x = [0.0] * N_STATE
-        x[0:3] = [float(a) for a in r]
-        x[3:6] = [float(a) for a in v]
-        x[6:10] = [float(a) for a in q]
-        x[10:13] = [float(a) for a in w]
+        x = np.zeros(N_STATE)
+        x[0:3], x[3:6], x[6:10], x[10:13] = r, v, q, w
         y0, z0 = self.p.slosh.initial_displacement_m
         if self.p.slosh.enabled:
-            for k in range(4):
+            for k in range(N_MODES):
                 x[I_SLOSH + 4 * k] = float(y0)
                 x[I_SLOSH + 4 * k + 1] = float(z0)
-        self.x = x
+        self.ar.x[:] = x
         if self._prop0 is not None:
             prop = [float(a) for a in self._prop0]
         else:
             prop = [float(a) for a in self.vehicle.main_propellant_kg] + [float(self.vehicle.rcs_propellant_kg)]
         prop = [max(0.0, a + b) for a, b in zip(prop, d.dpropellant_kg)]
-        self.prop = prop
+        self.ar.prop[:] = prop
         self.prop0 = list(prop)
         self.t_ns = 0
         self.t_imu_ns = 0
-        self._sh_next_ns = 0
+        self.ar.D[:] = 0.0
         self._stage_valid = False
         self.done = False
         self.event: DkeEvent | None = None
-        self.ms = self.mass_model.evaluate(self.prop)
-        self._prop_sum_ms = sum(self.prop)
-        self.rhs.set_mass(self.ms)
+        self.mass_model.evaluate_into(self.ar.prop, self.ar.M)
+        self.ar.D[D_PROP_SUM] = float(np.sum(self.ar.prop))
+        set_piece_to(self.ar.F, 0.0, self.timeline.seg_v, -1, self._mass_now(), 0.0, 0.0)
 
     def add_profile(self, *args):
         """Add one actuator profile (see ProfileTimeline.add)."""
         self.timeline.add(*args)
+
+    # ------------------------------------------------------------------ kernels' Python entries
+    def rhs(self, t: float, x) -> np.ndarray:
+        """f(t, x) on the forcing held (a new array)."""
+        a = self.ar
+        return rhs_to(float(t), np.ascontiguousarray(x, dtype=float), a.F, a.M, a.P, self.G, a.D, np.zeros(N_STATE))
+
+    def step(self, t: float, x, h: float) -> np.ndarray:
+        """One step of the configured method from (t, x) over h [s] on the forcing held (a new array)."""
+        a = self.ar
+        return step_to(self.method, float(t), np.ascontiguousarray(x, dtype=float), float(h), np.zeros(N_STATE),
+                       a.F, a.M, a.P, self.G, a.D, a.K)
 
     # ------------------------------------------------------------------ propagation
     def propagate(self, t1_ns: int) -> DkeEvent | None:
@@ -154,125 +203,85 @@ class DkeModel:
         if self.done or t1_ns <= self.t_ns:
             return None
         t0_ns = self.t_ns
-        rhs = self.rhs
-        if self._prop_sum_ms - sum(self.prop) >= self.p.mass_update_kg:
-            self.ms = self.mass_model.evaluate(self.prop)
-            self._prop_sum_ms = sum(self.prop)
-            rhs.set_mass(self.ms)
-        if self.sh is not None and not rhs.sh_stage and t0_ns >= self._sh_next_ns:
-            self._update_sh(t0_ns, self.x)
-        pieces = self.timeline.pieces(t0_ns, t1_ns)
+        a = self.ar
+        tl = self.timeline
         if self.edges == "moments":
-            ev = self._propagate_moments(t0_ns, t1_ns, pieces)
+            code = self._propagate_moments(t0_ns, t1_ns)
         else:
-            ev = self._propagate_split(t0_ns, t1_ns, pieces)
-        if ev is None:
+            code = pg.propagate_split(t0_ns, t1_ns, a.A, a.L, self.G, tl.seg_t, tl.seg_v, tl.n, tl.piece_buf,
+                                      *self._grid)
+        self._stage_valid = True
+        if code == NO_EVENT:
             self.t_ns = t1_ns
-            self.timeline.prune(t1_ns)
-        self._stage_valid = self.rhs.last_out is not None
-        return ev
-
-    # split: one integrator step (or more, <= max_step) per profile segment -----------------
-    def _propagate_split(self, t0_ns, t1_ns, pieces):
-        rhs = self.rhs
-        x = self.x
-        prop = self.prop
-        nt = self.n_tanks
-        for a_ns, b_ns, seg in pieces:
-            ta = a_ns * 1e-9
-            dur = (b_ns - a_ns) * 1e-9
-            md_a, md_s = _mdot(seg, ta, nt)
-            rhs.set_piece(ta, seg, self._mass_now(), sum(md_a), sum(md_s))
-            t_dep, k_dep = _first_depletion(prop, md_a, md_s, dur)
-            t_end_piece = ta + (t_dep if t_dep is not None else dur)
-            step = self.step_fn if dur >= self.short_piece_s else heun_step
-            n = max(1, -(-(b_ns - a_ns) // self.max_step_ns))
-            h = dur / n
-            t = ta
-            for i in range(n):
-                te = ta + (i + 1) * h
-                if te > t_end_piece:
-                    te = t_end_piece
-                if te <= t:
-                    break
-                xn = step(rhs, t, x, te - t)
-                _normalise(xn)
-                kind = self._event_check(te, xn)
-                if kind is not None:
-                    x0, tt = x, t
-
-                    def restep(tau, x0=x0, tt=tt, step=step):
-                        xr = step(rhs, tt, x0, tau - tt) if tau > tt else list(x0)
-                        _normalise(xr)
-                        return xr
-
-                    tau, xn = self._locate(kind, tt, te, x0, xn, restep)
-                    self._draw(md_a, md_s, tau - ta)
-                    return self._finish(kind, xn, tau)
-                x, t = xn, te
-            self._draw(md_a, md_s, t - ta)
-            if t_dep is not None:
-                prop[k_dep] = 0.0
-                return self._finish("propellant_depleted", x, ta + t_dep, tank=k_dep)
-        self.x = x
-        return None
+            tl.prune(t1_ns)
+            return None
+        self.t_ns = int(round(float(a.D[D_TAU]) * 1e9))
+        return self._terminal(EVENT_KINDS[code], tank=int(a.D[D_TANK]))
 
     # moments: fixed steps on the DKE grid, each step's forcing represented by the quadratic with
     # the same 0th, 1st and 2nd time moments as the piecewise-linear profile ---------------------
-    def _propagate_moments(self, t0_ns, t1_ns, pieces):
-        rhs = self.rhs
+    def _propagate_moments(self, t0_ns, t1_ns):
+        a = self.ar
+        A, L, G = a.A, a.L, self.G
+        grid = self._grid
+        pg.begin_step(t0_ns, A, L, G)
+        pieces = self.timeline.pieces(t0_ns, t1_ns)
         nt = self.n_tanks
         # exact depletion over the whole interval
-        prop = list(self.prop)
+        prop = a.prop.copy()
         t_end_ns, k_dep = t1_ns, -1
         for a_ns, b_ns, seg in pieces:
-            ta = a_ns * 1e-9
-            md_a, md_s = _mdot(seg, ta, nt)
-            t_dep, k = _first_depletion(prop, md_a, md_s, (b_ns - a_ns) * 1e-9)
-            if t_dep is not None:
-                t_end_ns, k_dep = a_ns + int(round(t_dep * 1e9)), k
+            md_a, md_s = _mdot(seg, a_ns * 1e-9, nt)
+            dur = (b_ns - a_ns) * 1e-9
+            t_dep = pg.first_depletion(prop, md_a, md_s, dur, a.D)
+            if t_dep >= 0.0:
+                t_end_ns, k_dep = a_ns + int(round(t_dep * 1e9)), int(a.D[D_TANK])
                 break
-            s_ = (b_ns - a_ns) * 1e-9
-            for j in range(nt):
-                prop[j] -= s_ * (md_a[j] + 0.5 * s_ * md_s[j])
-        x = self.x
-        n = max(1, -(-(t_end_ns - t0_ns) // self.max_step_ns))
-        grid = [t0_ns + ((t_end_ns - t0_ns) * i) // n for i in range(n + 1)]
-        step = self.step_fn
+            prop -= dur * (md_a + 0.5 * dur * md_s)
+        n = max(1, -(-(t_end_ns - t0_ns) // int(a.P[pg.P_MAX_STEP_NS])))
+        grid_ns = [t0_ns + ((t_end_ns - t0_ns) * i) // n for i in range(n + 1)]
+        xc, xn = a.x.copy(), np.zeros(N_STATE)
         m_now = self._mass_now()
         for i in range(n):
-            a_ns, b_ns = grid[i], grid[i + 1]
+            a_ns, b_ns = grid_ns[i], grid_ns[i + 1]
             sub = [p for p in pieces if p[1] > a_ns and p[0] < b_ns]
             m_b = self._set_moment_forcing(a_ns, b_ns, sub, m_now)
             ta, te = a_ns * 1e-9, b_ns * 1e-9
-            xn = step(rhs, ta, x, te - ta)
-            _normalise(xn)
-            kind = self._event_check(te, xn)
-            if kind is not None:
-                x0 = x
-
-                def restep(tau, x0=x0, a_ns=a_ns, sub=sub, m_now=m_now):
+            pg.restep(self.method, ta, xc, te, xn, A, L, G)
+            kind = pg.check(te, xn, A, L, *grid)
+            if kind != NO_EVENT:
+                def restep(tau, x0=xc.copy(), a_ns=a_ns, sub=sub, m_now=m_now):
                     tau_ns = int(round(tau * 1e9))
+                    xr = np.zeros(N_STATE)
                     if tau_ns <= a_ns:
-                        return list(x0)
+                        xr[:] = x0
+                        return xr
                     self._set_moment_forcing(a_ns, tau_ns, sub, m_now)
-                    xr = step(rhs, a_ns * 1e-9, x0, (tau_ns - a_ns) * 1e-9)
-                    _normalise(xr)
-                    return xr
+                    return pg.restep(self.method, a_ns * 1e-9, x0, tau_ns * 1e-9, xr, A, L, G)
 
-                tau, xn = self._locate(kind, ta, te, x0, xn, restep)
+                g0 = pg.value(kind, ta, xc, A, L, *grid)
+                if g0 <= 0.0:
+                    tau, xe = ta, xc
+                else:
+                    g1 = pg.value(kind, te, xn, A, L, *grid)
+                    tau, _ = illinois(lambda t: pg.value(kind, t, restep(t), A, L, *grid), ta, te, g0, g1, tol=1e-9)
+                    xe = restep(tau)
                 self._draw_pieces(pieces, t0_ns, int(round(tau * 1e9)))
-                return self._finish(kind, xn, tau)
-            x, m_now = xn, m_b
+                a.x[:] = xe
+                a.D[D_TAU] = tau
+                return kind
+            xc, xn = xn, xc
+            m_now = m_b
         self._draw_pieces(pieces, t0_ns, t_end_ns)
+        a.x[:] = xc
         if k_dep >= 0:
-            self.prop[k_dep] = 0.0
-            return self._finish("propellant_depleted", x, t_end_ns * 1e-9, tank=k_dep)
-        self.x = x
-        return None
+            a.prop[k_dep] = 0.0
+            a.D[D_TAU], a.D[D_TANK] = t_end_ns * 1e-9, k_dep
+            return pg.DEPLETED
+        return NO_EVENT
 
     def _set_moment_forcing(self, a_ns, b_ns, sub, m_a):
-        """Quadratic forcing on [a, b] with the profile's moments; returns the mass at b."""
+        """Quadratic forcing on [a, b] with the profile's moments (into F); returns the mass at b."""
         h = (b_ns - a_ns) * 1e-9
         mu = [0.0] * 18          # (mu0, mu1, mu2) x 6 channels
         mass_pieces = []
@@ -286,7 +295,7 @@ class DkeModel:
             tau_a = (pa - a_ns) * 1e-9
             dur = (pb - pa) * 1e-9
             md_a, md_s = _mdot(seg, pa * 1e-9, nt)
-            mdot, mdd = sum(md_a), sum(md_s)
+            mdot, mdd = float(md_a.sum()), float(md_s.sum())
             mass_pieces.append((tau_a, m, mdot, mdd))
             m -= dur * (mdot + 0.5 * dur * mdd)
             if seg is None:
@@ -323,6 +332,8 @@ class DkeModel:
                 j += 3
         if not mass_pieces:
             mass_pieces.append((0.0, m_a, 0.0, 0.0))
+        if len(mass_pieces) > MAX_MASS_PIECES:
+            raise ValueError(f"more than {MAX_MASS_PIECES} profile pieces in one DKE step")
         coef = []
         for c in range(6):
             m0, m1, m2 = mu[3 * c], mu[3 * c + 1], mu[3 * c + 2]
@@ -330,9 +341,13 @@ class DkeModel:
             a1 = 3.0 * (2.0 * m1 - m0)
             a2 = 5.0 * (6.0 * m2 - 6.0 * m1 + m0)
             coef.append((a0 - a1 + a2, (2.0 * a1 - 6.0 * a2) / h, 6.0 * a2 / (h * h)))
-        fc = tuple(coef[c][k] for k in range(3) for c in range(3))
-        tc = tuple(coef[3 + c][k] for k in range(3) for c in range(3))
-        self.rhs.set_forcing(a_ns * 1e-9, fc, tc, rref, tuple(mass_pieces))
+        F = self.ar.F
+        F[F_TA] = a_ns * 1e-9
+        F[F_FC:F_FC + 9] = [coef[c][k] for k in range(3) for c in range(3)]
+        F[F_TC:F_TC + 9] = [coef[3 + c][k] for k in range(3) for c in range(3)]
+        F[F_RREF:F_RREF + 3] = rref
+        F[F_NMP] = len(mass_pieces)
+        F[F_MP:F_MP + 4 * len(mass_pieces)] = np.array(mass_pieces).ravel()
         return m
 
     def _draw_pieces(self, pieces, a_ns, b_ns):
@@ -342,82 +357,14 @@ class DkeModel:
             if pb <= pa or seg is None:
                 continue
             md_a, md_s = _mdot(seg, pa * 1e-9, nt)
-            self._draw(md_a, md_s, (pb - pa) * 1e-9)
-
-    def _locate(self, kind, ta, te, x0, xn, restep):
-        """Event time in (ta, te] and the state there, by Illinois root finding on re-steps."""
-        g0 = self._event_value(kind, ta, x0)
-        g1 = self._event_value(kind, te, xn)
-        if g0 <= 0.0:
-            return ta, list(x0)
-        tau, _ = illinois(lambda t: self._event_value(kind, t, restep(t)), ta, te, g0, g1, tol=1e-9)
-        return tau, restep(tau)
-
-    def _finish(self, kind, x, tau, tank=-1):
-        self.x = x
-        self.t_ns = int(round(tau * 1e9))
-        return self._terminal(kind, x, tank=tank)
-
-    def _update_sh(self, t_ns: int, x):
-        """Harmonic perturbation at the CoM now and at its straight-line prediction ahead."""
-        t = t_ns * 1e-9
-        C = frames.dcm(x[6:10]).ravel()
-        c = self.ms.c_rigid_B
-        R = [x[i] + C[3 * i] * c[0] + C[3 * i + 1] * c[1] + C[3 * i + 2] * c[2] for i in range(3)]
-        d = self.sh_update_ns * 1e-9
-        a0 = self.sh.perturbation_I(t, *R)
-        a1 = self.sh.perturbation_I(t + d, R[0] + d * x[3], R[1] + d * x[4], R[2] + d * x[5])
-        self.rhs.pert = (*a0, *((b - a) / d for a, b in zip(a0, a1)))
-        self.rhs.pert_t = t
-        self._sh_next_ns = t_ns + self.sh_update_ns
+            pg.draw(self.ar.prop, md_a, md_s, (pb - pa) * 1e-9)
 
     def _mass_now(self) -> float:
         """Total mass [kg] now: the mass properties' total less the propellant drawn since."""
-        return self.ms.m_total - (self._prop_sum_ms - sum(self.prop))
+        a = self.ar
+        return float(pg.mass_now(a.M, a.D, a.prop))
 
-    def _draw(self, md_a, md_s, s):
-        prop = self.prop
-        for k in range(len(prop)):
-            if md_a[k] != 0.0 or md_s[k] != 0.0:
-                prop[k] -= s * (md_a[k] + 0.5 * s * md_s[k])
-                if prop[k] < 0.0:
-                    prop[k] = 0.0
-
-    def _event_check(self, t, x):
-        if self.feet and self._touch_value(t, x) <= 0.0:
-            return "touchdown"
-        if self.p.slosh.enabled and self.rhs.slosh_on:
-            lim2 = self._lim2
-            for k in range(4):
-                i = I_SLOSH + 4 * k
-                if x[i] * x[i] + x[i + 1] * x[i + 1] > lim2:
-                    return "slosh_limit"
-        return None
-
-    def _event_value(self, kind, t, x):
-        if kind == "touchdown":
-            return self._touch_value(t, x)
-        amp = max(x[I_SLOSH + 4 * k] ** 2 + x[I_SLOSH + 4 * k + 1] ** 2 for k in range(4))
-        return self.p.slosh.amplitude_max_m - math.sqrt(amp)
-
-    def _touch_value(self, t, x):
-        """Lowest foot height above the terrain [m]."""
-        r0, r1, r2 = x[0], x[1], x[2]
-        alt = self.terrain.altitude_I(t, r0, r1, r2, frames.OMEGA_MOON_RADPS)
-        if alt > self._foot_reach + 200.0:
-            return alt - self._foot_reach
-        C = frames.dcm(x[6:10]).ravel()
-        best = math.inf
-        for fx, fy, fz in self.feet:
-            px = r0 + C[0] * fx + C[1] * fy + C[2] * fz
-            py = r1 + C[3] * fx + C[4] * fy + C[5] * fz
-            pz = r2 + C[6] * fx + C[7] * fy + C[8] * fz
-            h = self.terrain.altitude_I(t, px, py, pz, frames.OMEGA_MOON_RADPS)
-            if h < best:
-                best = h
-        return best
-
-    def _terminal(self, kind, x, tank=-1) -> DkeEvent:
+    def _terminal(self, kind, tank=-1) -> DkeEvent:
         self.done = True
         tr = self.truth()
         d = self.touchdown_state(tr)
@@ -437,54 +384,33 @@ class DkeModel:
             outcome = classify(d["v_vertical_mps"], d["v_horizontal_mps"], d["tilt_deg"], d["rate_dps"], lim, tipped)
         else:
             outcome = kind
-            if tank >= 0:
+            if kind == "propellant_depleted" and tank >= 0:
                 d["tank"] = tank
         d["outcome"] = outcome
         self.event = DkeEvent(kind, self.t_ns, outcome, d)
         return self.event
 
     # ------------------------------------------------------------------ outputs
+    def truth_array(self) -> np.ndarray:
+        """Truth at the current time as the arena's record (a view, layout atlas_dke.propagation T_*)."""
+        a = self.ar
+        if not self._stage_valid:
+            # no step yet: one evaluation at t on the forcing held gives the specific force
+            rhs_to(self.t_ns * 1e-9, a.x, a.F, a.M, a.P, self.G, a.D, a.K[7])
+            self._stage_valid = True
+        return pg.truth_to(self.t_ns * 1e-9, a.A, a.L, *self._grid, self.site_arr)
+
     def truth(self) -> dict:
         """Truth at the current time: a dict with the TruthState fields (plain floats/lists)."""
-        x = self.x
-        t = self.t_ns * 1e-9
-        site = self.site
-        th = frames.OMEGA_MOON_RADPS * t
-        c, s = math.cos(th), math.sin(th)
-        r0, r1, r2, v0, v1, v2 = x[0:6]
-        # I -> M
-        rm = (c * r0 + s * r1, -s * r0 + c * r1, r2)
-        vm0 = c * v0 + s * v1
-        vm1 = -s * v0 + c * v1
-        om = frames.OMEGA_MOON_RADPS
-        vm = (vm0 + om * rm[1], vm1 - om * rm[0], v2)
-        e_, n_, u_, p = self._site_axes
-        dr = (rm[0] - p[0], rm[1] - p[1], rm[2] - p[2])
-        rL = [e_[0] * dr[0] + e_[1] * dr[1] + e_[2] * dr[2], n_[0] * dr[0] + n_[1] * dr[1] + n_[2] * dr[2],
-              u_[0] * dr[0] + u_[1] * dr[1] + u_[2] * dr[2]]
-        vL = [e_[0] * vm[0] + e_[1] * vm[1] + e_[2] * vm[2], n_[0] * vm[0] + n_[1] * vm[1] + n_[2] * vm[2],
-              u_[0] * vm[0] + u_[1] * vm[1] + u_[2] * vm[2]]
-        q_IB = x[6:10]
-        q_MI = (math.cos(0.5 * th), 0.0, 0.0, -math.sin(0.5 * th))
-        q_LM = self._q_LM
-        q_LB = frames.qmul(frames.qmul(q_LM, q_MI), q_IB).tolist()
-        if q_LB[0] < 0.0:
-            q_LB = [-a for a in q_LB]
-        alt = self.terrain.altitude_I(t, r0, r1, r2, om)
-        ms = self.ms
-        m, cB, J = system_properties(ms, x, I_SLOSH, self._mass_now())
-        J = J.ravel().tolist()
-        # specific force: the integrator's last stage (at t, the left limit of the forcing, on the
-        # state predicted by the stage; within O(h^4) of the final state) or one evaluation at t = 0
-        der = self.rhs.last_out if self._stage_valid else self.rhs(t, x)
+        T = self.truth_array().tolist()
         return {
             "t_ns": self.t_ns,
-            "r_bi_i_m": [r0, r1, r2], "v_bi_i_mps": [v0, v1, v2], "q_ib": list(q_IB),
-            "omega_bi_b_radps": list(x[10:13]), "r_bl_l_m": rL, "v_bl_l_mps": vL, "q_lb": list(q_LB),
-            "altitude_m": alt, "mass_kg": m, "r_cb_b_m": list(cB), "inertia_c_b_kgm2": J,
-            "propellant_kg": list(self.prop),
-            "slosh_x_b_m": [v for k in range(4) for v in (0.0, x[I_SLOSH + 4 * k], x[I_SLOSH + 4 * k + 1])],
-            "specific_force_b_mps2": [der[32], der[33], der[34]],
+            "r_bi_i_m": T[T_R:T_R + 3], "v_bi_i_mps": T[T_V:T_V + 3], "q_ib": T[T_Q_IB:T_Q_IB + 4],
+            "omega_bi_b_radps": T[T_W:T_W + 3], "r_bl_l_m": T[T_RL:T_RL + 3], "v_bl_l_mps": T[T_VL:T_VL + 3],
+            "q_lb": T[T_Q_LB:T_Q_LB + 4], "altitude_m": T[T_ALT], "mass_kg": T[T_MASS],
+            "r_cb_b_m": T[T_CB:T_CB + 3], "inertia_c_b_kgm2": T[T_J:T_J + 9],
+            "propellant_kg": T[T_PROP:T_PROP + self.n_tanks], "slosh_x_b_m": T[T_SLOSH:T_SLOSH + 3 * N_MODES],
+            "specific_force_b_mps2": T[T_SF:T_SF + 3],
         }
 
     def com_state(self):
@@ -492,15 +418,13 @@ class DkeModel:
         x = self.x
         C = frames.dcm(x[6:10])
         c = np.array(self.ms.c_rigid_B)
-        w = np.array(x[10:13])
-        return np.array(x[0:3]) + C @ c, np.array(x[3:6]) + C @ np.cross(w, c)
+        return x[0:3] + C @ c, x[3:6] + C @ np.cross(x[10:13], c)
 
     def take_imu(self):
         """(dt_s, dtheta_B_rad, dv_B_mps) since the previous call; resets the accumulators."""
         x = self.x
-        out = ((self.t_ns - self.t_imu_ns) * 1e-9, x[I_DTH:I_DTH + 3], x[I_DV:I_DV + 3])
-        for i in range(I_DTH, I_DV + 3):
-            x[i] = 0.0
+        out = ((self.t_ns - self.t_imu_ns) * 1e-9, x[I_DTH:I_DTH + 3].tolist(), x[I_DV:I_DV + 3].tolist())
+        x[I_DTH:I_DV + 3] = 0.0
         self.t_imu_ns = self.t_ns
         return out
 
@@ -526,55 +450,9 @@ class DkeModel:
 
 # ---------------------------------------------------------------------- helpers
 def _mdot(seg, t_s: float, nt: int):
-    """(mass flow per tank at t_s, its slope per second) of a segment (zeros for None)."""
+    """(mass flow per tank at t_s, its slope per second) of a segment (zeros for None), float64 arrays."""
     if seg is None:
-        z = (0.0,) * nt
-        return z, z
+        return np.zeros(nt), np.zeros(nt)
     off = t_s - seg.t0_ns * 1e-9
-    md_s = seg.md_slope
-    if off == 0.0:
-        return seg.md0, md_s
-    return tuple(s + off * k for s, k in zip(seg.md0, md_s)), md_s
-
-
-def _first_depletion(prop, md_a, md_s, dur):
-    """(time from the piece start [s], tank) of the first tank to empty within dur, or (None, -1)."""
-    t_dep, k_dep = None, -1
-    for k in range(len(prop)):
-        if dur * (md_a[k] + 0.5 * dur * md_s[k]) < prop[k]:
-            continue
-        s_k = _depletion_time(prop[k], md_a[k], md_s[k], dur)
-        if s_k is not None and (t_dep is None or s_k < t_dep):
-            t_dep, k_dep = s_k, k
-    return t_dep, k_dep
-
-
-def _depletion_time(m: float, md0: float, mds: float, dur: float):
-    """Smallest s in (0, dur] with md0 s + mds s^2 / 2 = m (mass drawn reaches m), or None."""
-    if md0 <= 0.0 and mds <= 0.0:
-        return None
-    drawn = dur * (md0 + 0.5 * dur * mds)
-    if drawn < m:
-        return None
-    if m <= 0.0:
-        return 0.0
-    if abs(mds) < 1e-15:
-        return m / md0
-    # 0.5 mds s^2 + md0 s - m = 0
-    disc = md0 * md0 + 2.0 * mds * m
-    if disc < 0.0:
-        return None
-    sq = math.sqrt(disc)
-    # numerically stable root
-    s = (2.0 * m) / (md0 + sq) if md0 + sq != 0.0 else (-md0 + sq) / mds
-    return s if 0.0 < s <= dur * (1.0 + 1e-12) else None
-
-
-def _normalise(x):
-    n = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
-    if x[6] < 0.0:
-        n = -n
-    x[6] /= n
-    x[7] /= n
-    x[8] /= n
-    x[9] /= n
+    md_s = np.array(seg.md_slope)
+    return np.array(seg.md0) + off * md_s, md_s

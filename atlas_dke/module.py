@@ -75,7 +75,7 @@ class DkeModule(Module):
     def summary(self) -> dict:
         """Figures for the run summary."""
         m = self.model
-        out = {"dke_t_end_s": m.t_ns * 1e-9, "dke_propellant_kg": list(m.prop)}
+        out = {"dke_t_end_s": m.t_ns * 1e-9, "dke_propellant_kg": m.prop.tolist()}
         if m.event is not None:
             out["dke_event"] = {"kind": m.event.kind, "outcome": m.event.outcome, **m.event.detail}
         return out

@@ -7,6 +7,10 @@ Assumptions
     Reference sphere of radius R_mean + site height_m (atlas_core.frames.Site). The height map
     is a grid over east/north of the site frame L (metres on the tangent plane; adequate within
     tens of km of the site), heights relative to the reference sphere, bilinear; zero outside.
+Kernel
+    ``altitude_I_k(t, x, y, z, omega, TP, E, N, H)``: TP (TP_SIZE,) = reference radius, map flag,
+    east, north (unit vectors in M) and the site position in M; E, N, H the map grid (dummies
+    without a map). :meth:`Terrain.altitude_I` is its Python entry.
 Limitations
     No global topography; the map's heights are taken along the local vertical of the sphere.
 """
@@ -17,7 +21,10 @@ import os
 
 import numpy as np
 
+from atlas_core.jit import kernel
+
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
+TP_RREF, TP_HAS_MAP, TP_EAST, TP_NORTH, TP_POS, TP_SIZE = 0, 1, 2, 5, 8, 11
 
 
 def data_path(path: str) -> str:
@@ -25,6 +32,35 @@ def data_path(path: str) -> str:
     if os.path.isabs(path) or os.path.exists(path):
         return path
     return os.path.join(DATA_DIR, path)
+
+
+@kernel
+def height_at_en_k(e, n, E, N, H):
+    """Map height [m] at east e, north n [m], bilinear (0 outside the map)."""
+    if e < E[0] or e > E[-1] or n < N[0] or n > N[-1]:
+        return 0.0
+    i = max(min(np.searchsorted(E, e), E.size - 1), 1)
+    j = max(min(np.searchsorted(N, n), N.size - 1), 1)
+    fx = (e - E[i - 1]) / (E[i] - E[i - 1])
+    fy = (n - N[j - 1]) / (N[j] - N[j - 1])
+    return ((1 - fx) * (1 - fy) * H[j - 1, i - 1] + fx * (1 - fy) * H[j - 1, i]
+            + (1 - fx) * fy * H[j, i - 1] + fx * fy * H[j, i])
+
+
+@kernel
+def altitude_I_k(t_s, x, y, z, omega, TP, E, N, H):
+    """Height [m] of the point (x, y, z) in I above the terrain at sim time t_s [s]."""
+    r = math.sqrt(x * x + y * y + z * z)
+    if TP[TP_HAS_MAP] == 0.0:
+        return r - TP[TP_RREF]
+    th = omega * t_s
+    c, s = math.cos(th), math.sin(th)
+    dx = c * x + s * y - TP[TP_POS]
+    dy = -s * x + c * y - TP[TP_POS + 1]
+    dz = z - TP[TP_POS + 2]
+    e = dx * TP[TP_EAST] + dy * TP[TP_EAST + 1] + dz * TP[TP_EAST + 2]
+    n = dx * TP[TP_NORTH] + dy * TP[TP_NORTH + 1] + dz * TP[TP_NORTH + 2]
+    return r - (TP[TP_RREF] + height_at_en_k(e, n, E, N, H))
 
 
 class Terrain:
@@ -42,48 +78,33 @@ class Terrain:
         self.r_ref_m = site.radius_m + site.height_m
         self.has_map = bool(height_map_file)
         C = site.C_ML
-        self._east = tuple(float(a) for a in C[:, 0])
-        self._north = tuple(float(a) for a in C[:, 1])
-        self._pM = tuple(float(a) for a in site.r_LM_M_m)
+        self.TP = np.zeros(TP_SIZE)
+        self.TP[TP_RREF] = self.r_ref_m
+        self.TP[TP_HAS_MAP] = 1.0 if self.has_map else 0.0
+        self.TP[TP_EAST:TP_EAST + 3] = C[:, 0]
+        self.TP[TP_NORTH:TP_NORTH + 3] = C[:, 1]
+        self.TP[TP_POS:TP_POS + 3] = site.r_LM_M_m
+        self.e = np.zeros(2)
+        self.n = np.zeros(2)
+        self.h = np.zeros((2, 2))
         if self.has_map:
             d = np.load(data_path(height_map_file))
-            self.e = np.asarray(d["east_m"], float)
-            self.n = np.asarray(d["north_m"], float)
-            self.h = np.asarray(d["height_m"], float)
+            self.e = np.ascontiguousarray(d["east_m"], dtype=np.float64)
+            self.n = np.ascontiguousarray(d["north_m"], dtype=np.float64)
+            self.h = np.ascontiguousarray(d["height_m"], dtype=np.float64)
             if self.h.shape != (self.n.size, self.e.size):
                 raise ValueError(f"{height_map_file}: height_m must be (len(north_m), len(east_m))")
+
+    def grid(self):
+        """(TP, E, N, H): the terrain's kernel arguments."""
+        return self.TP, self.e, self.n, self.h
 
     def height_at_en(self, e: float, n: float) -> float:
         """Map height [m] at east e, north n [m] (0 outside the map)."""
         if not self.has_map:
             return 0.0
-        E, N, H = self.e, self.n, self.h
-        if e < E[0] or e > E[-1] or n < N[0] or n > N[-1]:
-            return 0.0
-        i = min(int(np.searchsorted(E, e)) , E.size - 1)
-        j = min(int(np.searchsorted(N, n)), N.size - 1)
-        i = max(i, 1)
-        j = max(j, 1)
-        fx = (e - E[i - 1]) / (E[i] - E[i - 1])
-        fy = (n - N[j - 1]) / (N[j] - N[j - 1])
-        return float((1 - fx) * (1 - fy) * H[j - 1, i - 1] + fx * (1 - fy) * H[j - 1, i]
-                     + (1 - fx) * fy * H[j, i - 1] + fx * fy * H[j, i])
-
-    def radius_M(self, x: float, y: float, z: float) -> float:
-        """Terrain radius [m] under the point (x, y, z) given in M."""
-        if not self.has_map:
-            return self.r_ref_m
-        p = self._pM
-        dx, dy, dz = x - p[0], y - p[1], z - p[2]
-        e = dx * self._east[0] + dy * self._east[1] + dz * self._east[2]
-        n = dx * self._north[0] + dy * self._north[1] + dz * self._north[2]
-        return self.r_ref_m + self.height_at_en(e, n)
+        return float(height_at_en_k(float(e), float(n), self.e, self.n, self.h))
 
     def altitude_I(self, t_s: float, x: float, y: float, z: float, omega: float) -> float:
         """Height [m] of the point (x, y, z) in I above the terrain at sim time t_s."""
-        r = math.sqrt(x * x + y * y + z * z)
-        if not self.has_map:
-            return r - self.r_ref_m
-        th = omega * t_s
-        c, s = math.cos(th), math.sin(th)
-        return r - self.radius_M(c * x + s * y, -s * x + c * y, z)
+        return float(altitude_I_k(float(t_s), float(x), float(y), float(z), float(omega), *self.grid()))

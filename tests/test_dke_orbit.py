@@ -54,7 +54,7 @@ def one_orbit():
     t0 = prev_t * 1e-9
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        xm = m.step_fn(m.rhs, t0, prev_x, mid)
+        xm = m.step(t0, prev_x, mid)
         if rv(xm) < 0.0:
             lo = mid
         else:
