@@ -26,32 +26,30 @@ from atlas_core.jit import kernel
 
 
 @kernel
-def point_mass_to(x, y, z, mu, out):
-    """out (3,) = -mu r / r^3 [m/s^2] at (x, y, z) [m] (any Moon-centred frame); returns out."""
+def point_mass(x, y, z, mu):
+    """-mu r / r^3 [m/s^2] at (x, y, z) [m] (any Moon-centred frame), as a tuple."""
     r2 = x * x + y * y + z * z
     k = -mu / (r2 * math.sqrt(r2))
-    out[0], out[1], out[2] = k * x, k * y, k * z
-    return out
+    return k * x, k * y, k * z
 
 
 @kernel
-def j2_to(x, y, z, j2, mu, radius_m, out):
-    """out (3,) = J2 part of the acceleration [m/s^2] at (x, y, z) [m], z the pole; returns out.
+def j2(x, y, z, j2_, mu, radius_m):
+    """J2 part of the acceleration [m/s^2] at (x, y, z) [m], z the pole, as a tuple.
 
     a = -(3/2) J2 mu R^2 / r^5 [x (1 - 5 z^2/r^2), y (1 - 5 z^2/r^2), z (3 - 5 z^2/r^2)].
     The pole of M is +z_I, so the same expression holds in I.
     """
     r2 = x * x + y * y + z * z
     r = math.sqrt(r2)
-    k = -1.5 * j2 * mu * radius_m * radius_m / (r2 * r2 * r)
+    k = -1.5 * j2_ * mu * radius_m * radius_m / (r2 * r2 * r)
     zz = 5.0 * z * z / r2
-    out[0], out[1], out[2] = k * x * (1.0 - zz), k * y * (1.0 - zz), k * z * (3.0 - zz)
-    return out
+    return k * x * (1.0 - zz), k * y * (1.0 - zz), k * z * (3.0 - zz)
 
 
 @kernel
-def c22_M_to(x, y, z, c22, mu, radius_m, out):
-    """out (3,) = C22 part of the acceleration [m/s^2] at (x, y, z) [m] in M; returns out.
+def c22_M(x, y, z, c22, mu, radius_m):
+    """C22 part of the acceleration [m/s^2] at (x, y, z) [m] in M, as a tuple.
 
     From U = 3 mu R^2 C22 (x^2 - y^2) / r^5.
     """
@@ -59,27 +57,24 @@ def c22_M_to(x, y, z, c22, mu, radius_m, out):
     r5 = r2 * r2 * math.sqrt(r2)
     a = 3.0 * mu * radius_m * radius_m * c22 / r5
     q = 5.0 * (x * x - y * y) / r2
-    out[0], out[1], out[2] = a * (2.0 - q) * x, -a * (2.0 + q) * y, -a * q * z
-    return out
+    return a * (2.0 - q) * x, -a * (2.0 + q) * y, -a * q * z
 
 
 @kernel
-def low_degree_I_to(r_I, t_s, j2, c22, out):
+def low_degree_I_to(r_I, t_s, j2_, c22, out):
     """out (3,) = point mass + J2 + C22 acceleration [m/s^2] at r_I [m] in I at t_s [s]; returns out.
 
     The on-board model of the navigation filter (C22 in M, rotated with the Moon).
     """
     x, y, z = r_I[0], r_I[1], r_I[2]
-    point_mass_to(x, y, z, MU_MOON_M3PS2, out)
-    ax, ay, az = out[0], out[1], out[2]
-    j2_to(x, y, z, j2, MU_MOON_M3PS2, R_MOON_REF_M, out)
-    ax += out[0]
-    ay += out[1]
-    az += out[2]
+    ax, ay, az = point_mass(x, y, z, MU_MOON_M3PS2)
+    bx, by, bz = j2(x, y, z, j2_, MU_MOON_M3PS2, R_MOON_REF_M)
     th = OMEGA_MOON_RADPS * t_s
     c, s = math.cos(th), math.sin(th)
-    c22_M_to(c * x + s * y, -s * x + c * y, z, c22, MU_MOON_M3PS2, R_MOON_REF_M, out)
-    out[0], out[1], out[2] = ax + c * out[0] - s * out[1], ay + s * out[0] + c * out[1], az + out[2]
+    cx, cy, cz = c22_M(c * x + s * y, -s * x + c * y, z, c22, MU_MOON_M3PS2, R_MOON_REF_M)
+    out[0] = ax + bx + c * cx - s * cy
+    out[1] = ay + by + s * cx + c * cy
+    out[2] = az + bz + cz
     return out
 
 
@@ -158,19 +153,18 @@ def sh_I_to(t_s, x, y, z, C, S, degree, radius_m, mu, V, W, out):
 
 
 @kernel
-def gravity_gradient_torque_to(r_B, J_B, mu, out):
-    """out (3,) = gravity-gradient torque [N m] about the CoM, 3 mu / r^5 (r_B x J r_B); returns out.
+def gravity_gradient_torque(bx, by, bz, J, mu):
+    """Gravity-gradient torque [N m] about the CoM, 3 mu / r^5 (r_B x J r_B), as a tuple.
 
-    r_B: (3,) CoM relative to the Moon centre in B [m]; J_B: (3, 3) inertia about the CoM in B [kg m^2].
+    (bx, by, bz): CoM relative to the Moon centre in B [m]; J: (9,) inertia about the CoM in B,
+    row-major [kg m^2].
     """
-    bx, by, bz = r_B[0], r_B[1], r_B[2]
     r2 = bx * bx + by * by + bz * bz
     k = 3.0 * mu / (r2 * r2 * math.sqrt(r2))
-    jx = J_B[0, 0] * bx + J_B[0, 1] * by + J_B[0, 2] * bz
-    jy = J_B[1, 0] * bx + J_B[1, 1] * by + J_B[1, 2] * bz
-    jz = J_B[2, 0] * bx + J_B[2, 1] * by + J_B[2, 2] * bz
-    out[0], out[1], out[2] = k * (by * jz - bz * jy), k * (bz * jx - bx * jz), k * (bx * jy - by * jx)
-    return out
+    jx = J[0] * bx + J[1] * by + J[2] * bz
+    jy = J[3] * bx + J[4] * by + J[5] * bz
+    jz = J[6] * bx + J[7] * by + J[8] * bz
+    return k * (by * jz - bz * jy), k * (bz * jx - bx * jz), k * (bx * jy - by * jx)
 
 
 def unnormalise(Cbar, Sbar, degree: int):

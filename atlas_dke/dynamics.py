@@ -125,17 +125,16 @@ def rhs_to(t, x, F, M, P, G, D, out):
     qw, qx, qy, qz, wx, wy, wz = x[6], x[7], x[8], x[9], x[10], x[11], x[12]
     s = t - F[F_TA]
     m = mass_at(F, t)
-    f = F[F_FC:F_FC + 9]
-    Fx = f[0] + s * (f[3] + s * f[6])
-    Fy = f[1] + s * (f[4] + s * f[7])
-    Fz = f[2] + s * (f[5] + s * f[8])
-    g_ = F[F_TC:F_TC + 9]
+    f, g_ = F_FC, F_TC
+    Fx = F[f] + s * (F[f + 3] + s * F[f + 6])
+    Fy = F[f + 1] + s * (F[f + 4] + s * F[f + 7])
+    Fz = F[f + 2] + s * (F[f + 5] + s * F[f + 8])
     cx, cy, cz = M[I_C], M[I_C + 1], M[I_C + 2]
     ex, ey, ez = F[F_RREF] - cx, F[F_RREF + 1] - cy, F[F_RREF + 2] - cz
     # torque about c_r of the actuators
-    Tx = g_[0] + s * (g_[3] + s * g_[6]) + ey * Fz - ez * Fy
-    Ty = g_[1] + s * (g_[4] + s * g_[7]) + ez * Fx - ex * Fz
-    Tz = g_[2] + s * (g_[5] + s * g_[8]) + ex * Fy - ey * Fx
+    Tx = F[g_] + s * (F[g_ + 3] + s * F[g_ + 6]) + ey * Fz - ez * Fy
+    Ty = F[g_ + 1] + s * (F[g_ + 4] + s * F[g_ + 7]) + ez * Fx - ex * Fz
+    Tz = F[g_ + 2] + s * (F[g_ + 5] + s * F[g_ + 8]) + ex * Fy - ey * Fx
     ax_sf = Fx / m
     m1_sum = 0.0
     for k in range(N_MODES):
@@ -188,22 +187,21 @@ def rhs_to(t, x, F, M, P, G, D, out):
     c20 = 2.0 * (xz - wyq)
     c21 = 2.0 * (yz + wxq)
     c22 = 1.0 - 2.0 * (xx + yy)
-    # gravity at the rigid CoM r_O + C_IB c_r, I (out[3:6] as scratch)
+    # gravity at the rigid CoM r_O + C_IB c_r, I
     R0 = r0 + c00 * cx + c01 * cy + c02 * cz
     R1 = r1 + c10 * cx + c11 * cy + c12 * cz
     R2 = r2 + c20 * cx + c21 * cy + c22 * cz
     mu = P[P_MU]
-    a = out[3:6]
-    gravity.point_mass_to(R0, R1, R2, mu, a)
-    gx, gy, gz = a[0], a[1], a[2]
+    gx, gy, gz = gravity.point_mass(R0, R1, R2, mu)
     code = P[P_GRAV]
     if code == GRAV_J2:
-        gravity.j2_to(R0, R1, R2, J2_MOON, mu, R_MOON_REF_M, a)
-        gx += a[0]
-        gy += a[1]
-        gz += a[2]
+        ax, ay, az = gravity.j2(R0, R1, R2, J2_MOON, mu, R_MOON_REF_M)
+        gx += ax
+        gy += ay
+        gz += az
     elif code == GRAV_SH:
         if P[P_SH_STAGE] != 0.0:
+            a = out[3:6]
             gravity.sh_I_to(t, R0, R1, R2, G[0], G[1], int(P[P_SH_DEG]), P[P_SH_R], P[P_SH_MU], G[2], G[3], a)
             gx += a[0]
             gy += a[1]
@@ -213,28 +211,25 @@ def rhs_to(t, x, F, M, P, G, D, out):
             gx += D[0] + s_ * D[3]
             gy += D[1] + s_ * D[4]
             gz += D[2] + s_ * D[5]
-    J = M[I_J:I_J + 9].reshape((3, 3))
+    J = M[I_J:I_J + 9]
     if P[P_GG] != 0.0:
-        # CoM position in B: C_BI R (out[0:3] as scratch)
-        rb = out[0:3]
-        rb[0] = c00 * R0 + c10 * R1 + c20 * R2
-        rb[1] = c01 * R0 + c11 * R1 + c21 * R2
-        rb[2] = c02 * R0 + c12 * R1 + c22 * R2
-        gravity.gravity_gradient_torque_to(rb, J, mu, a)
-        Tx += a[0]
-        Ty += a[1]
-        Tz += a[2]
+        # CoM position in B: C_BI R
+        ax, ay, az = gravity.gravity_gradient_torque(c00 * R0 + c10 * R1 + c20 * R2, c01 * R0 + c11 * R1 + c21 * R2,
+                                                     c02 * R0 + c12 * R1 + c22 * R2, J, mu)
+        Tx += ax
+        Ty += ay
+        Tz += az
     # Euler: J w' = T - w x J w
-    hx = J[0, 0] * wx + J[0, 1] * wy + J[0, 2] * wz
-    hy = J[1, 0] * wx + J[1, 1] * wy + J[1, 2] * wz
-    hz = J[2, 0] * wx + J[2, 1] * wy + J[2, 2] * wz
+    hx = J[0] * wx + J[1] * wy + J[2] * wz
+    hy = J[3] * wx + J[4] * wy + J[5] * wz
+    hz = J[6] * wx + J[7] * wy + J[8] * wz
     ux = Tx - (wy * hz - wz * hy)
     uy = Ty - (wz * hx - wx * hz)
     uz = Tz - (wx * hy - wy * hx)
-    Ji = M[I_JI:I_JI + 9]
-    alx = Ji[0] * ux + Ji[1] * uy + Ji[2] * uz
-    aly = Ji[3] * ux + Ji[4] * uy + Ji[5] * uz
-    alz = Ji[6] * ux + Ji[7] * uy + Ji[8] * uz
+    Ji = I_JI
+    alx = M[Ji] * ux + M[Ji + 1] * uy + M[Ji + 2] * uz
+    aly = M[Ji + 3] * ux + M[Ji + 4] * uy + M[Ji + 5] * uz
+    alz = M[Ji + 6] * ux + M[Ji + 7] * uy + M[Ji + 8] * uz
     # rigid CoM specific force, B
     frx, fry, frz = FRx / m_r, FRy / m_r, FRz / m_r
     for k in range(N_MODES):

@@ -34,8 +34,8 @@ DEFAULT_TABLE = os.path.join(DATA_DIR, "grgm1200a_sha_deg20.csv")
 
 def j2_perturbation(x: float, y: float, z: float, j2: float = J2_MOON,
                     mu: float = MU_MOON_M3PS2, radius_m: float = R_MOON_REF_M):
-    """J2 part of the acceleration [m/s^2] at (x, y, z) [m], z the pole (atlas_core.gravity.j2_to)."""
-    return tuple(core.j2_to(float(x), float(y), float(z), float(j2), float(mu), float(radius_m), np.empty(3)))
+    """J2 part of the acceleration [m/s^2] at (x, y, z) [m], z the pole (atlas_core.gravity.j2)."""
+    return core.j2(float(x), float(y), float(z), float(j2), float(mu), float(radius_m))
 
 
 @dataclass(frozen=True)
