@@ -27,7 +27,7 @@ import numpy as np
 
 from atlas_core.jit import kernel
 
-from atlas_gnc.fastmath import qconjmul_into, qdcm_into, qlog_into, quat_from_axes_into
+from atlas_core.frames import dcm_to, dcm_to_quat_to, qconj_to, qmul_to, rotvec_from_quat_to
 
 
 def channel_gains(phase) -> np.ndarray:
@@ -58,8 +58,9 @@ def pid_output(gains, integ, k, e, e_dot):
 
 
 @kernel
-def reference_attitude(x_ref_L, side_L, out):
-    """q_LB into out (4,): +x_B along x_ref_L and +y_B along side_L made normal to it."""
+def reference_attitude(x_ref_L, side_L, out, wk):
+    """q_LB into out (4,): +x_B along x_ref_L and +y_B along side_L made normal to it
+    (wk: (>= 9,) scratch)."""
     x0, x1, x2 = x_ref_L[0], x_ref_L[1], x_ref_L[2]
     n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     x0, x1, x2 = x0 / n, x1 / n, x2 / n
@@ -77,7 +78,11 @@ def reference_attitude(x_ref_L, side_L, out):
         ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
     y0, y1, y2 = y0 / ny, y1 / ny, y2 / ny
     z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-    quat_from_axes_into(x0, x1, x2, y0, y1, y2, z0, z1, z2, out)
+    C = wk[0:9].reshape((3, 3))
+    C[0, 0], C[1, 0], C[2, 0] = x0, x1, x2
+    C[0, 1], C[1, 1], C[2, 1] = y0, y1, y2
+    C[0, 2], C[1, 2], C[2, 2] = z0, z1, z2
+    dcm_to_quat_to(C, out)
 
 
 @kernel
@@ -131,10 +136,12 @@ def attitude_torque(q_LB_est, q_LB_ref, omega_B, omega_ref_B, J_B, tau_ff_B, kp,
     (kp, kd (3,): roll gains on x, tilt gains on y, z).
     """
     qe = wk[0:4]
-    qconjmul_into(q_LB_est, q_LB_ref, qe)
-    qlog_into(qe, th)
+    qc = wk[16:20]
+    qconj_to(q_LB_est, qc)
+    qmul_to(qc, q_LB_ref, qe)
+    rotvec_from_quat_to(qe, th)
     C = wk[4:13].reshape((3, 3))
-    qdcm_into(qe, C)
+    dcm_to(qe, C)
     wc = wk[13:16]
     for i in range(3):
         wr = C[i, 0] * omega_ref_B[0] + C[i, 1] * omega_ref_B[1] + C[i, 2] * omega_ref_B[2]

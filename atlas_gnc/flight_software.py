@@ -131,7 +131,8 @@ class FlightSoftware:
         self._r_site = np.ascontiguousarray(self.site.r_LM_M_m)
         self._wk = np.zeros(16)
         r0, v0, q0, _ = est0
-        self.nav = NavFilter(cfg.nav, r0, v0, q0, P0_diag, t0_ns, dt_s)
+        self.nav = NavFilter(cfg.nav, r0, v0, q0, P0_diag, t0_ns, dt_s,
+                             gravity=(cfg.nav.gravity_j2, cfg.nav.gravity_c22))
         self.sensors = Sensors(cfg.nav, self.site.r_LM_M_m)
         self.mass = MassEstimator(vehicle, cfg.nav.mass_flow_sigma)
         self.modes = ModeManager(cfg.gates, cfg.divert, vehicle, MODE_BY_NAME.get(cfg.start_mode, BRAKING))

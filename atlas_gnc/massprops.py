@@ -19,6 +19,7 @@ import numpy as np
 
 from atlas_core.frames import G0_MPS2
 from atlas_core.jit import kernel
+from atlas_core.massprops import parallel_axis_add
 
 
 @kernel
@@ -40,16 +41,9 @@ def point_mass_properties(dry_kg, dry_com_B, dry_J_B, pos_B, m_kg, com_B, J_B):
     for i in range(3):
         for j in range(3):
             J_B[i, j] = dry_J_B[i, j]
-    for k in range(-1, m_kg.shape[0]):
-        if k < 0:
-            mk, d0, d1, d2 = dry_kg, dry_com_B[0] - c0, dry_com_B[1] - c1, dry_com_B[2] - c2
-        else:
-            mk, d0, d1, d2 = m_kg[k], pos_B[k, 0] - c0, pos_B[k, 1] - c1, pos_B[k, 2] - c2
-        dd = d0 * d0 + d1 * d1 + d2 * d2
-        d = (d0, d1, d2)
-        for i in range(3):
-            for j in range(3):
-                J_B[i, j] += mk * ((dd if i == j else 0.0) - d[i] * d[j])
+    parallel_axis_add(J_B, dry_kg, dry_com_B[0] - c0, dry_com_B[1] - c1, dry_com_B[2] - c2)
+    for k in range(m_kg.shape[0]):
+        parallel_axis_add(J_B, m_kg[k], pos_B[k, 0] - c0, pos_B[k, 1] - c1, pos_B[k, 2] - c2)
     return m
 
 

@@ -35,10 +35,8 @@ import math
 
 import numpy as np
 
-from atlas_core.frames import OMEGA_MOON_RADPS
+from atlas_core.frames import OMEGA_MOON_RADPS, dcm_to, qconj_to, qmul_to, rotvec_from_quat_to
 from atlas_core.jit import kernel
-
-from atlas_gnc.fastmath import qconjmul_into, qdcm_into, qlog_into
 from atlas_gnc.navigation import (ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N,
                                   XCLK, NavFilter, _cholesky, _forward, row_times)
 from atlas_gnc.samples import SENSOR_NAMES, AltimeterSample, CraterSample, DopplerSample, LcnsSample, \
@@ -74,8 +72,10 @@ def _tangent(l0, l1, l2):
 def star_model(xe, q_meas, sigma_cross, sigma_about, b_B, floor, y, H, R, wk):
     """Star tracker: y = log(q_nom* (x) q_meas) (3), H = [dtheta | alignment bias]."""
     dq = wk[0:4]
-    qconjmul_into(xe[6:10], q_meas, dq)
-    qlog_into(dq, y)
+    qc = wk[4:8]
+    qconj_to(xe[6:10], qc)
+    qmul_to(qc, q_meas, dq)
+    rotvec_from_quat_to(dq, y)
     bn = math.sqrt(b_B[0] * b_B[0] + b_B[1] * b_B[1] + b_B[2] * b_B[2])
     b0, b1, b2 = b_B[0] / bn, b_B[1] / bn, b_B[2] / bn
     sc = max(sigma_cross, floor)
@@ -107,12 +107,12 @@ def crater_model(xe, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_unit
     # C_IM = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
     C_BI = wk[0:9].reshape((3, 3))          # transpose of C_IB
     CI = wk[9:18].reshape((3, 3))
-    qdcm_into(xe[6:10], CI)
+    dcm_to(xe[6:10], CI)
     for i in range(3):
         for j in range(3):
             C_BI[i, j] = CI[j, i]
     C_BC = wk[18:27].reshape((3, 3))
-    qdcm_into(q_BC, C_BC)                   # C_CB = C_BC^T
+    dcm_to(q_BC, C_BC)                   # C_CB = C_BC^T
     A = wk[27:36].reshape((3, 3))           # C_CB C_BI
     Am = wk[36:45].reshape((3, 3))          # C_CB C_BI C_IM
     for i in range(3):
@@ -297,9 +297,9 @@ def vo_model(xe, xk, t1, t0, omega, u_C, sigma, q_BC, min_base, sigma_scale, y, 
     dI1 = s1 * d0 + c1 * d1
     dI2 = d2
     CI = wk[0:9].reshape((3, 3))
-    qdcm_into(xe[6:10], CI)
+    dcm_to(xe[6:10], CI)
     CB = wk[9:18].reshape((3, 3))
-    qdcm_into(q_BC, CB)
+    dcm_to(q_BC, CB)
     dB0 = CI[0, 0] * dI0 + CI[1, 0] * dI1 + CI[2, 0] * dI2
     dB1 = CI[0, 1] * dI0 + CI[1, 1] * dI1 + CI[2, 1] * dI2
     dB2 = CI[0, 2] * dI0 + CI[1, 2] * dI1 + CI[2, 2] * dI2
@@ -338,7 +338,7 @@ def altimeter_model(xe, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_
     """Altimeter: first return on the site sphere (1 row); agl[0] the measured height of the
     body origin above the terrain [m]."""
     CI = wk[0:9].reshape((3, 3))
-    qdcm_into(xe[6:10], CI)
+    dcm_to(xe[6:10], CI)
     p0, p1, p2 = pos_B[0], pos_B[1], pos_B[2]
     rs0 = xe[0] + CI[0, 0] * p0 + CI[0, 1] * p1 + CI[0, 2] * p2
     rs1 = xe[1] + CI[1, 0] * p0 + CI[1, 1] * p1 + CI[1, 2] * p2
@@ -408,7 +408,7 @@ def altimeter_model(xe, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_
 def doppler_model(xe, omega_B, omega, v_beam, beam_valid, beam_dir_B, sigma, pos_B, floor, y, H, R, wk):
     """Doppler: velocity relative to the surface along each valid beam (n rows)."""
     CI = wk[0:9].reshape((3, 3))
-    qdcm_into(xe[6:10], CI)
+    dcm_to(xe[6:10], CI)
     # v_rel_I = v - omega_M x r, omega_M = (0, 0, omega)
     w0 = xe[3] + omega * xe[1]
     w1 = xe[4] - omega * xe[0]

@@ -31,8 +31,9 @@ Delayed measurements
     sums and a running product), with the Jacobian carried to t by
     dr(t_m) = dr(t) - (t - t_m) dv(t).
 
-Assumptions: IMU at the body origin, increments over the GNC period; gravity model
-gravity.py. Limitations: first-order transition matrix; no sculling/coning
+Assumptions: IMU at the body origin, increments over the GNC period; on-board gravity
+atlas_core.gravity.low_degree_I (point mass, J2 and C22, coefficients ``grav = [J2, C22]``
+from the parameters), its point-mass gradient in the transition. Limitations: first-order transition matrix; no sculling/coning
 compensation beyond the mid-point attitude.
 References: Sola, arXiv 1711.02508 (2017); Schmidt (1966); Groves, Principles of GNSS,
 Inertial and Multisensor Integrated Navigation (2013), ch. 14.
@@ -43,11 +44,10 @@ import math
 
 import numpy as np
 
-from atlas_core.frames import G0_MPS2
+from atlas_core.frames import (C22_MOON, G0_MPS2, J2_MOON, MU_MOON_M3PS2, dcm_to, qconj_to, qmul_to,
+                               qnormalize_to, quat_from_rotvec_to)
+from atlas_core.gravity import low_degree_I_to
 from atlas_core.jit import kernel
-
-from atlas_gnc.fastmath import qconjmul_into, qdcm_into, qexp_into, qmul_into, qunit_inplace
-from atlas_gnc.gravity import gravity_coefficients, gravity_into
 
 NX = 17          # estimated error states
 NC = 14          # consider states
@@ -110,7 +110,7 @@ def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr,
     ----------
     x : (NXS,) nominal state; P : (N, N) covariance; Phi : (NX, NX), W : (NX, N) work.
     qd : (6,) process noise PSDs [vel, ang, bg, ba, clock bias, clock drift].
-    grav : (5,) gravity coefficients (gravity.py). dth_m, dv_m : (3,) measured IMU
+    grav : (2,) on-board gravity coefficients [J2, C22]. dth_m, dv_m : (3,) measured IMU
     increments [rad, m/s]. hist_t (nh,) int64, hist (nh, NHS), corr (NHC,), hi (1,) int64:
     the history ring, written with the new epoch t_new_ns. wk : (>= 24,) scratch.
     """
@@ -123,10 +123,12 @@ def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr,
     q = x[XQ:XQ + 4]
     dq = wk[0:4]
     qm = wk[4:8]
-    qexp_into(0.5 * dth0, 0.5 * dth1, 0.5 * dth2, dq)
-    qmul_into(q, dq, qm)
+    ph = wk[20:23]
+    ph[0], ph[1], ph[2] = 0.5 * dth0, 0.5 * dth1, 0.5 * dth2
+    quat_from_rotvec_to(ph, dq)
+    qmul_to(q, dq, qm)
     C = wk[8:17].reshape((3, 3))
-    qdcm_into(qm, C)
+    dcm_to(qm, C)
     dvI0 = C[0, 0] * dvb0 + C[0, 1] * dvb1 + C[0, 2] * dvb2
     dvI1 = C[1, 0] * dvb0 + C[1, 1] * dvb1 + C[1, 2] * dvb2
     dvI2 = C[2, 0] * dvb0 + C[2, 1] * dvb1 + C[2, 2] * dvb2
@@ -137,18 +139,16 @@ def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr,
     rp[1] = x[XR + 1] + x[XV + 1] * dt + h * (dvI1 + g0y * dt)
     rp[2] = x[XR + 2] + x[XV + 2] * dt + h * (dvI2 + g0z * dt)
     g1 = x[XG:XG + 3]
-    gravity_into(rp, t0_s + dt, grav, g1)
+    low_degree_I_to(rp, t0_s + dt, grav[0], grav[1], g1)
     for i in range(3):
         vn = x[XV + i] + (dvI0, dvI1, dvI2)[i] + h * ((g0x, g0y, g0z)[i] + g1[i])
         x[XR + i] = x[XR + i] + h * (x[XV + i] + vn)
         x[XV + i] = vn
-    qexp_into(dth0, dth1, dth2, dq)
-    qmul_into(q, dq, qm)
-    qunit_inplace(qm)
-    for i in range(4):
-        q[i] = qm[i]
-    Cb = x[XCIB:XCIB + 9].reshape((3, 3))
-    qdcm_into(q, Cb)
+    ph[0], ph[1], ph[2] = dth0, dth1, dth2
+    quat_from_rotvec_to(ph, dq)
+    qmul_to(q, dq, qm)
+    qnormalize_to(qm, q)
+    dcm_to(q, x[XCIB:XCIB + 9].reshape((3, 3)))
     x[XF], x[XF + 1], x[XF + 2] = dvb0 / dt, dvb1 / dt, dvb2 / dt
     x[XW], x[XW + 1], x[XW + 2] = dth0 / dt, dth1 / dt, dth2 / dt
     x[XCLK] += x[XCLK + 1] * dt
@@ -163,7 +163,7 @@ def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr,
     # gravity gradient (point mass) dt
     r0, r1, r2 = x[XR], x[XR + 1], x[XR + 2]
     rr = r0 * r0 + r1 * r1 + r2 * r2
-    k = grav[0] / (rr * math.sqrt(rr))
+    k = MU_MOON_M3PS2 / (rr * math.sqrt(rr))
     a = 3.0 * k / rr
     rv = (r0, r1, r2)
     for i in range(3):
@@ -237,12 +237,11 @@ def history_state(hist_t, hist, corr, t_ns, out, wk):
                 out[3 + k] = hist[i, 3 + k] + corr[3 + k]
             # q0 (x) conj(cq0) (x) c_q
             dq = wk[0:4]
-            q = wk[4:8]
-            qconjmul_into(hist[i, 10:14], corr[6:10], dq)
-            qmul_into(hist[i, 6:10], dq, q)
-            qunit_inplace(q)
-            for k in range(4):
-                out[6 + k] = q[k]
+            cq = wk[4:8]
+            qconj_to(hist[i, 10:14], cq)
+            qmul_to(cq, corr[6:10], dq)
+            qmul_to(hist[i, 6:10], dq, cq)
+            qnormalize_to(cq, out[6:10])
             return True
     return False
 
@@ -335,6 +334,7 @@ def inject(x, corr, dx, wk):
     """Nominal state <- nominal (+) dx; the history corrections take the same."""
     dq = wk[0:4]
     q = wk[4:8]
+    quat_from_rotvec_to(dx[ITH:ITH + 3], dq)
     for k in range(3):
         x[XR + k] += dx[IR + k]
         x[XV + k] += dx[IV + k]
@@ -344,14 +344,11 @@ def inject(x, corr, dx, wk):
         corr[3 + k] += dx[IV + k]
     x[XCLK] += dx[ICB]
     x[XCLK + 1] += dx[ICD]
-    qexp_into(dx[ITH], dx[ITH + 1], dx[ITH + 2], dq)
-    qmul_into(x[XQ:XQ + 4], dq, q)
-    qunit_inplace(q)
-    x[XQ:XQ + 4] = q
-    qdcm_into(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
-    qmul_into(corr[6:10], dq, q)
-    qunit_inplace(q)
-    corr[6:10] = q
+    qmul_to(x[XQ:XQ + 4], dq, q)
+    qnormalize_to(q, x[XQ:XQ + 4])
+    dcm_to(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
+    qmul_to(corr[6:10], dq, q)
+    qnormalize_to(q, corr[6:10])
 
 
 def gate_threshold(gate_sigma: float, m: int) -> float:
@@ -375,8 +372,9 @@ class NavFilter:
         Epoch of the initial estimate.
     dt_s : float
         GNC period (history spacing).
-    gravity : ndarray (5,), optional
-        On-board gravity coefficients (gravity.py); default point mass, J2 and C22.
+    gravity : (J2, C22), optional
+        On-board gravity coefficients (unnormalised) of atlas_core.gravity.low_degree_I;
+        default the Moon's (atlas_core.frames).
     m_max : int
         Largest measurement vector (buffers grow when a message needs more).
     """
@@ -385,7 +383,7 @@ class NavFilter:
         self.cfg = nav
         n = nav.noise
         self.dt = dt_s
-        self.grav = gravity_coefficients() if gravity is None else np.asarray(gravity, dtype=float)
+        self.grav = np.array((J2_MOON, C22_MOON) if gravity is None else gravity, dtype=float)
         self.qd = np.array([
             n.accel_vrw_mps_rs ** 2 + n.accel_process_mps2 ** 2 + n.gravity_process_mps2 ** 2,
             math.radians(n.gyro_arw_deg_rthr) ** 2 / 3600.0,
@@ -428,10 +426,9 @@ class NavFilter:
         x[:] = 0.0
         x[XR:XR + 3] = r_I
         x[XV:XV + 3] = v_I
-        x[XQ:XQ + 4] = q_IB
-        qunit_inplace(x[XQ:XQ + 4])
-        qdcm_into(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
-        gravity_into(x[XR:XR + 3], t_ns * 1e-9, self.grav, x[XG:XG + 3])
+        qnormalize_to(np.asarray(q_IB, dtype=float), x[XQ:XQ + 4])
+        dcm_to(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
+        low_degree_I_to(x[XR:XR + 3], t_ns * 1e-9, self.grav[0], self.grav[1], x[XG:XG + 3])
         self.P[:] = np.diag(np.asarray(P0_diag, dtype=float))
         self.t_ns = int(t_ns)
         self.hist_t[:] = -1

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
+from atlas_core.frames import C22_MOON, J2_MOON
+
 
 @dataclass(frozen=True)
 class Gates:
@@ -162,6 +164,9 @@ class Nav:
     star_sigma_floor_rad: float = 1.0e-5        # star-tracker noise floor [rad]
     star_bias_arcsec: float = 3.0               # star-tracker alignment bias, consider, per axis [arcsec]
     history_s: float = 12.0                     # state history kept for delayed measurements [s]
+    # on-board gravity: point mass + J2 + C22 (atlas_core.gravity.low_degree_I), unnormalised [-]
+    gravity_j2: float = J2_MOON
+    gravity_c22: float = C22_MOON
     mass_flow_sigma: float = 0.02               # relative error of the commanded mass flow [-]
 
 

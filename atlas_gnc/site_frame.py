@@ -13,7 +13,7 @@ import math
 
 from atlas_core.jit import kernel
 
-from atlas_gnc.fastmath import qdcm_into, qmul_into, qunit_inplace
+from atlas_core.frames import dcm_to, qmul_to, qnormalize_to
 from atlas_gnc.navigation import XCIB, XG, XQ, XR, XV, XW
 
 # buffer layout
@@ -48,11 +48,12 @@ def site_state(x, t_s, C_LM, q_LM, r_site_M, omega, out, wk):
     qmi = wk[0:4]
     qmi[0], qmi[1], qmi[2], qmi[3] = math.cos(h), 0.0, 0.0, -math.sin(h)
     qa = wk[4:8]
-    qmul_into(qmi, x[XQ:XQ + 4], qa)
+    qmul_to(qmi, x[XQ:XQ + 4], qa)
+    qb = wk[8:12]
+    qmul_to(q_LM, qa, qb)
     q = out[SQLB:SQLB + 4]
-    qmul_into(q_LM, qa, q)
-    qunit_inplace(q)
-    qdcm_into(q, out[SCLB:SCLB + 9].reshape((3, 3)))
+    qnormalize_to(qb, q)
+    dcm_to(q, out[SCLB:SCLB + 9].reshape((3, 3)))
     # body rate relative to L (L turns with the Moon): omega_B - omega C_BI e_z
     for i in range(3):
         out[SWB + i] = x[XW + i] - omega * x[XCIB + 6 + i]

@@ -17,8 +17,9 @@ import numpy as np
 
 from atlas_core.jit import kernel
 
+from atlas_core.frames import qconj_to, qmul_to, rotvec_from_quat_to
+
 from atlas_gnc.control import attitude_torque, reference_attitude
-from atlas_gnc.fastmath import qconjmul_into, qlog_into
 
 # buffer layout
 QREF, WREF, TFF, FFF, TAU, TH, QPREV, XREF, SIDE, QLB, OMB, COM, JB, KP, KD, SC = (
@@ -37,13 +38,15 @@ def tvc_update(b, x_ref_L, q_LB, omega_B, com_B, J_B, eng_pos_B, eng_on, wk):
         n_on += eng_on[i]
     b[XREF:XREF + 3] = x_ref_L
     q_ref = b[QREF:QREF + 4]
-    reference_attitude(b[XREF:XREF + 3], b[SIDE:SIDE + 3], q_ref)
+    reference_attitude(b[XREF:XREF + 3], b[SIDE:SIDE + 3], q_ref, wk[8:17])
     w = b[WREF:WREF + 3]
     if has_prev > 0.0:
         dq = wk[0:4]
-        qconjmul_into(b[QPREV:QPREV + 4], q_ref, dq)
+        qc = wk[4:8]
+        qconj_to(b[QPREV:QPREV + 4], qc)
+        qmul_to(qc, q_ref, dq)
         wn = wk[4:7]
-        qlog_into(dq, wn)
+        rotvec_from_quat_to(dq, wn)
         nw = 0.0
         for i in range(3):
             wn[i] /= dt
@@ -70,7 +73,7 @@ def tvc_update(b, x_ref_L, q_LB, omega_B, com_B, J_B, eng_pos_B, eng_on, wk):
     b[TFF], b[TFF + 1], b[TFF + 2] = 0.0, -ty, -tz
     b[FFF], b[FFF + 1], b[FFF + 2] = F, 0.0, 0.0
     attitude_torque(q_LB, q_ref, omega_B, w, J_B, b[TFF:TFF + 3],
-                    b[KP:KP + 3], b[KD:KD + 3], rate_max, b[TAU:TAU + 3], b[TH:TH + 3], wk[8:24])
+                    b[KP:KP + 3], b[KD:KD + 3], rate_max, b[TAU:TAU + 3], b[TH:TH + 3], wk[8:28])
 
 
 class ThrustVectorControl:

@@ -7,13 +7,11 @@ import numpy as np
 import pytest
 
 from atlas_core.frames import C_IM, dcm, qmul, qnormalize, quat_from_rotvec, rotvec_from_quat, qconj, dcm_to_quat
-from atlas_gnc.gravity import gravity_coefficients, gravity_I
+from atlas_core.gravity import low_degree_I as gravity_I
 from atlas_gnc.measurements import Sensors
 from atlas_gnc.navigation import IR, IV, N, NX, NavFilter, initial_covariance, inject
 from atlas_gnc.params import Nav
 from atlas_gnc.samples import AltimeterSample, CraterSample, DopplerSample, LcnsSample, StarSample
-
-GRAV = gravity_coefficients()
 
 R_MOON = 1737.4e3
 SITE_M = np.array([R_MOON, 0.0, 0.0])
@@ -142,11 +140,11 @@ def _simulate_nees(seed, t_end=120.0):
         # truth over one step: 10 RK2 sub-steps
         h = dt / 10
         for _ in range(10):
-            a1 = dcm(q) @ fB + gravity_I(r, t, GRAV)
+            a1 = dcm(q) @ fB + gravity_I(r, t)
             q_half = qmul(q, quat_from_rotvec(w_B * h / 2))
             rm = r + v * h / 2
             vm = v + a1 * h / 2
-            a2 = dcm(q_half) @ fB + gravity_I(rm, t + h / 2, GRAV)
+            a2 = dcm(q_half) @ fB + gravity_I(rm, t + h / 2)
             r = r + vm * h
             v = v + a2 * h
             q = qnormalize(qmul(q, quat_from_rotvec(w_B * h)))

@@ -30,7 +30,7 @@ def test_attitude_loop_converges_on_rigid_body_with_rate_limit():
     c = Control()
     att, roll = c.approach.attitude, c.approach.roll
     kp, kd = np.array([roll.kp, att.kp, att.kp]), np.array([roll.kd, att.kd, att.kd])
-    wk, th = np.zeros(16), np.zeros(3)
+    wk, th = np.zeros(20), np.zeros(3)
     J = np.diag([10000.0, 8000.0, 8000.0])
     q, w = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
     q_ref = quat_from_rotvec(np.array([math.radians(170.0), 0.3, 0.0]))
@@ -54,7 +54,7 @@ def test_reference_attitude_axes():
     x = np.array([0.3, -0.2, 0.9])
     side = np.array([0.0, -1.0, 0.0])
     q = np.zeros(4)
-    reference_attitude(x, side, q)
+    reference_attitude(x, side, q, np.zeros(9))
     from atlas_core.frames import dcm
     C = dcm(q)
     assert np.allclose(C[:, 0], x / np.linalg.norm(x))
