@@ -1,18 +1,24 @@
-"""One decorator for every compiled kernel of atlas.
+"""One decorator for every compiled kernel of atlas, and the record of compilations.
 
 Purpose
     The per-step math of the models runs as numba-compiled kernels, cached on disk
-    (``cache=True``) so that no run compiles: ``./atlas`` warms the cache on first use.
+    (``cache=True``, in ``NUMBA_CACHE_DIR``, which ``./atlas`` sets to ``.numba-cache``) so
+    that no run compiles: ``./atlas`` warms the cache on first use and whenever a kernel
+    source changes (``python -m atlas_sim.warmup``, guarded by a stamp over the files that
+    define kernels).
 Debugging
-    ``NUMBA_DISABLE_JIT=1 ./atlas run ...`` runs the very same kernel sources as plain
-    Python (numba returns the undecorated function), so a model can be stepped with pdb.
+    ``NUMBA_DISABLE_JIT=1 ./atlas run ...`` (or ``./atlas test ...``) runs the very same
+    kernel sources as plain Python (numba returns the undecorated function), so a model can
+    be stepped with pdb.
 Assumptions
-    Kernels take and return scalars and preallocated numpy arrays (float64, C order) and
-    write their results into output buffers: no allocation in the loop.
+    Kernels take and return scalars and preallocated numpy arrays (float64 or int64, C order)
+    and write their results into output buffers: no allocation in the loop. Python entries
+    coerce their arguments to those types, so every kernel is compiled for one set of types.
 """
 from __future__ import annotations
 
 import numba
+from numba.core import event
 
 
 def kernel(fn=None, **options):
@@ -25,3 +31,25 @@ def kernel(fn=None, **options):
     if fn is None:
         return lambda f: numba.njit(**options)(f)
     return numba.njit(**options)(fn)
+
+
+class CompileCounter(event.Listener):
+    """Counts the numba compilations (cache misses) in this process, with their function names."""
+
+    def __init__(self):
+        self.names: list[str] = []
+
+    def on_start(self, ev):
+        pass
+
+    def on_end(self, ev):
+        d = ev.data or {}
+        disp = d.get("dispatcher")
+        self.names.append(getattr(getattr(disp, "py_func", None), "__qualname__", str(disp)))
+
+
+def count_compilations() -> CompileCounter:
+    """Start counting the compilations of this process; returns the counter (``.names``)."""
+    c = CompileCounter()
+    event.register("numba:compile", c)
+    return c
