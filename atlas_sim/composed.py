@@ -14,11 +14,13 @@ import time
 from atlas_sim import icd, lockstep
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
+from atlas_sim.live import LiveView, Pacer
 from atlas_sim.progress import Progress
 from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics, write_timing
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, write_summary
+from atlas_sim.viz import viz_for
 
 
 class _Interrupted(Exception):
@@ -26,11 +28,12 @@ class _Interrupted(Exception):
 
 
 def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None = None,
-                 monitor=None) -> dict:
+                 monitor=None, live_port: int | None = None, realtime: float | None = None) -> dict:
     """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary.
 
     ``monitor`` (atlas_sim.runtime.Monitor) is called after every module step with a
     StepRecord: the hook for observing a run (tests, benches) without patching classes.
+    ``live_port`` streams the run to Foxglove (atlas_sim.live); ``realtime`` paces sim time.
     """
     wall0 = time.perf_counter()
     plan = Plan(scen)
@@ -42,7 +45,10 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
         hosts[name] = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name],
                                  may_terminate=plan.modules[name].role == ROLE_ORDER[0], monitor=monitor)
     consumers = {l.topic: [hosts[c] for c in l.consumers] for l in scen.links}
-    rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, "composed"))
+    sinks = (LiveView(live_port),) if live_port is not None else ()
+    pacer = Pacer(realtime) if realtime is not None else None
+    rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, "composed"), derive=viz_for(scen),
+                   sinks=sinks)
     prog = Progress(scen.t_max_ns, enabled=progress)
     outcome, reason, t_end, index = "timeout", f"t_max_s = {scen.t_max_ns / 1e9:g} s reached", 0, 0
     compute = {n: 0 for n in hosts}
@@ -60,6 +66,8 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     try:
         for index, t in enumerate(plan.stops()):
             t_end = t
+            if pacer is not None:
+                pacer.wait(t)
             steps = plan.instant(t)
             rec.write_msg(CLOCK_TOPIC, lockstep.clock_msg(t))
             terminate = None

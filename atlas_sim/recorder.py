@@ -128,8 +128,16 @@ def canonical_cdr(typename: str, data: bytes) -> bytes:
 class Recorder:
     """Write one run's bag; always close it (call close() in a finally)."""
 
-    def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str]):
+    def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str], derive=None, sinks=()):
+        """``derive``: a VizDeriver (atlas_sim.viz) whose derived topics are recorded too;
+        ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)`` and
+        ``close()`` that see every recorded message (the live view)."""
         self.bag_dir = bag_dir
+        self.derive = derive
+        self.sinks = tuple(sinks)
+        if derive is not None:
+            from atlas_sim.viz import VIZ_TOPICS
+            topics = {**topics, **VIZ_TOPICS}
         self.writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         for k, v in metadata.items():
@@ -144,6 +152,8 @@ class Recorder:
         self.closed = False
         for topic in sorted(topics):
             self._conn(topic)
+        for sink in self.sinks:
+            sink.add_topics(self.types)
 
     def _conn(self, topic: str):
         c = self.conns.get(topic)
@@ -166,7 +176,15 @@ class Recorder:
         digested = not topic.startswith(DIGEST_EXCLUDED_PREFIX)
         if not canonical:
             data = self.canonical(topic, data)
+        self._record(topic, t, data, digested)
+        if self.derive is not None:
+            for tp, t_d, d in self.derive.feed(topic, t, data):
+                self._record(tp, t_d, d, True)
+
+    def _record(self, topic: str, t: int, data: bytes, digested: bool) -> None:
         self.writer.write(self._conn(topic), t, data)
+        for sink in self.sinks:
+            sink.write(topic, t, data)
         n = self.counts.get(topic, 0)
         self.counts[topic] = n + 1
         if digested:
@@ -201,8 +219,13 @@ class Recorder:
 
     def close(self) -> None:
         if not self.closed:
+            if self.derive is not None:
+                for tp, t_d, d in self.derive.finish():
+                    self._record(tp, t_d, d, True)
             self.closed = True
             self.writer.close()
+            for sink in self.sinks:
+                sink.close()
 
 
 def recorded_topics(scen) -> dict[str, str]:

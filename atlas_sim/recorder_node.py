@@ -25,6 +25,7 @@ from atlas_sim.node import close, make_executor, msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.recorder import Recorder, RecordState, bag_metadata, recorded_topics
 from atlas_sim.scenario import load
+from atlas_sim.viz import viz_for
 
 RECORDER = "__recorder__"
 
@@ -33,7 +34,7 @@ class RecorderNode(Node):
     def __init__(self, scen, out_dir: str, mode: str):
         super().__init__("atlas_recorder")
         self.topics = recorded_topics(scen)
-        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode))
+        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen))
         self.subs = []
         for tp, ty in sorted(self.topics.items()):
             self.subs.append(self.create_subscription(msg_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))

@@ -156,3 +156,60 @@ def read_timing(bag_dir: str) -> dict | None:
 def read_summary(bag_dir: str) -> dict | None:
     """RUN_DIR/summary.json next to the bag, or None."""
     return _read_run_json(bag_dir, "summary.json")
+
+
+def topic_types(bag_dir: str) -> dict[str, str]:
+    """topic -> message type of every topic in a bag (from its metadata, nothing decoded)."""
+    from rosbags.highlevel import AnyReader
+    with AnyReader([Path(bag_dir)]) as reader:
+        return {c.topic: c.msgtype for c in reader.connections}
+
+
+def _columnar(node, arg) -> bool:
+    """A field that becomes columns: a primitive or string, or an array/sequence of primitives."""
+    from rosbags.interfaces import Nodetype
+    if node == Nodetype.BASE:
+        return True
+    if node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        (enode, earg), _n = arg
+        return enode == Nodetype.BASE and earg[0] != "string"
+    return False
+
+
+def read_columns(bag_dir: str, topics: list[str] | None = None) -> dict:
+    """Every top-level field of ``topics`` (default: all but the events) as column arrays.
+
+    Returns ``{topic: {"t_ns": (n,) int64, field: array}}`` in one pass over the bag, with
+    the bulk decoder where the layout allows it. Nested message fields (other than the
+    header) and string arrays are left out.
+    """
+    from rosbags.highlevel import AnyReader
+
+    from atlas_sim.analysis.cdrbulk import decode
+
+    out: dict[str, dict] = {}
+    with AnyReader([Path(bag_dir)]) as reader:
+        conns = [c for c in reader.connections
+                 if (topics is None and c.topic != EVENTS_TOPIC) or (topics is not None and c.topic in topics)]
+        raws: dict[str, list[bytes]] = {c.topic: [] for c in conns}
+        stamps: dict[str, list[int]] = {c.topic: [] for c in conns}
+        types = {c.topic: c.msgtype for c in conns}
+        for conn, t_bag, raw in reader.messages(connections=conns):
+            raws[conn.topic].append(raw)
+            stamps[conn.topic].append(t_bag)
+        store = reader.typestore
+        for topic, data in raws.items():
+            fields = tuple(name for name, (node, arg) in store.fielddefs[types[topic]][1] if _columnar(node, arg))
+            t_bag = np.asarray(stamps[topic], dtype=np.int64)
+            cols = decode(store, types[topic], data, fields) if data and fields else None
+            if cols is None and fields:
+                cols = _parse_each(reader, types[topic], data, fields)
+                if "header" not in dict(store.fielddefs[types[topic]][1]):
+                    cols["t_ns"] = t_bag          # no header: the bag's time is the sim time
+            out[topic] = cols if cols is not None else {"t_ns": t_bag}
+    return out
+
+
+def read_events(bag_dir: str) -> list[dict]:
+    """The events of a bag: [{t_s, source, kind, detail}], by time."""
+    return read_bag(bag_dir, topics={})["events"]

@@ -1,8 +1,9 @@
 """PNG plots of one run (matplotlib, Agg backend): each function writes one file.
 
 Every function takes the read bag (bagread.read_bag) and/or the navigation errors
-(metrics.nav_errors), writes ``path`` and returns it, or returns None when the run
-holds none of the data it needs (e.g. no GNC telemetry).
+(metrics.nav_errors), writes ``path`` and returns it (or, with ``path`` None, returns the
+matplotlib Figure: the Python API's ``Run.plot``), or returns None when the run holds
+none of the data it needs (e.g. no GNC telemetry).
 """
 from __future__ import annotations
 
@@ -19,9 +20,12 @@ from atlas_sim.analysis.metrics import downrange_m, tilt_deg  # noqa: E402
 DPI = 80
 
 
-def _save(fig, path: str) -> str:
+def _save(fig, path: str | None):
+    """Write the figure to ``path`` and close it; with ``path`` None, return the Figure."""
     # fixed margins: tight_layout costs ~0.3 s a figure (it draws every figure twice)
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.1, top=0.9, hspace=0.25, wspace=0.3)
+    if path is None:
+        return fig
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

@@ -1,0 +1,272 @@
+"""The atlas Python API: run scenarios and read their results as data, from a script or a notebook.
+
+Purpose
+    What the command line does, as functions that return objects::
+
+        import atlas_sim.api as atlas
+
+        run = atlas.run("scenarios/nominal.yaml", seed=7, set={"modules.gnc.params.x": 1.0})
+        run.outcome, run.touchdown["miss_m"]          # the summary, as attributes
+        truth = run.topic("/atlas/dke/truth")         # pandas DataFrame, index t_s (sim time)
+        run.events                                    # DataFrame of the run's events
+        run.plot("velocities")                        # a matplotlib Figure
+        metrics = run.analyze()                       # metrics.json, plots, report.html
+        same = atlas.load(run.path)                   # the same Run, from disk
+        table = atlas.mc("campaigns/nominal_mc.yaml", runs=20, workers=2)
+
+    The CLI (``./atlas run``, ``./atlas analyze``, ``./atlas mc``) calls these functions.
+Assumptions
+    Column names are the message fields, whose names carry their frame and unit as in the
+    .msg files (``r_bl_l_m``, ``altitude_m``); an array field of length k becomes k
+    columns ``name[0]`` ... ``name[k-1]``. The index ``t_s`` is the header's sim time [s].
+    Fields that are nested messages (other than the header) or string arrays are left out.
+Limitations
+    ``run()`` blocks until the run ends; it runs composed by default (the fastest way from a
+    notebook), ``mode="distributed"`` starts the ROS 2 nodes as ``./atlas run`` does.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from typing import Any, Mapping
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+class AtlasError(RuntimeError):
+    """A run could not be started or a run directory could not be read; the message says why."""
+
+
+def _resolve(path: str) -> str:
+    """A scenario or campaign path as given, else relative to the project root."""
+    if os.path.exists(path) or os.path.isabs(path):
+        return path
+    alt = os.path.join(ROOT, path)
+    return alt if os.path.exists(alt) else path
+
+
+def load_scenario(scenario: str, seed: int | None = None, set: Mapping[str, Any] | None = None,
+                  gnc_command: str | None = None):
+    """Load and validate a scenario with overrides (``set``: dotted scenario path -> value)."""
+    from atlas_sim.scenario import load
+    overrides = {"gnc": {"command": gnc_command}} if gnc_command else {}
+    kwargs = {"seed": seed, "overrides": overrides}
+    if set:
+        kwargs["sets"] = dict(set)
+    return load(_resolve(scenario), **kwargs)
+
+
+def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mode: str = "composed",
+        set: Mapping[str, Any] | None = None, out: str | None = None, gnc_command: str | None = None,
+        progress: bool = False, live_port: int | None = None, realtime: float | None = None) -> "Run":
+    """Run a scenario and return its Run.
+
+    Parameters
+    ----------
+    scenario : str
+        Scenario file (relative paths also resolve against the project root).
+    seed : int, optional
+        Overrides the scenario's seed.
+    mode : {"composed", "distributed"}
+        composed: one process, no DDS; distributed: one ROS 2 node per module. With
+        ``gnc_command``, composed means hybrid (built-in modules composed, the candidate
+        as a ROS 2 node).
+    set : mapping, optional
+        Scenario overrides by dotted path, typed and validated by the schema and recorded in
+        the bag's scenario, e.g. ``{"modules.gnc.params.control.kp": 0.5}``.
+    out : str, optional
+        Run directory (default ``runs/<scenario>-<time>-<pid>``); must not hold a run.
+    live_port : int, optional
+        Stream the run to Foxglove (WebSocket) on this port while it flies.
+    realtime : float, optional
+        Pace sim time at this multiple of wall-clock time (for watching live).
+    """
+    from atlas_core.config import ConfigError
+    try:
+        scen = load_scenario(scenario, seed, set, gnc_command)
+    except ConfigError as exc:
+        raise AtlasError(f"scenario refused: {exc}") from exc
+    out = out or os.path.join(ROOT, "runs", f"{scen.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
+    if os.path.exists(os.path.join(out, "bag")):
+        raise AtlasError(f"{out} already holds a run; choose another out")
+    os.makedirs(out, exist_ok=True)
+    execute(scen, out, mode, progress=progress, live_port=live_port, realtime=realtime)
+    return Run(out)
+
+
+def execute(scen, out: str, mode: str, progress: bool = False, live_port: int | None = None,
+            realtime: float | None = None) -> dict:
+    """Fly a loaded scenario into ``out`` in ``mode``; the summary."""
+    from atlas_sim.live import live_options
+    opts = live_options(live_port, realtime)
+    if mode == "composed":
+        from atlas_sim.composed import run_composed
+        return run_composed(scen, out, progress=progress, **opts)
+    if mode == "distributed":
+        from atlas_sim.distributed import run_distributed
+        return run_distributed(scen, out, progress=progress, **opts)
+    raise AtlasError(f"mode must be 'composed' or 'distributed', got {mode!r}")
+
+
+def load(path: str) -> "Run":
+    """The Run of a run directory, its bag directory or its .mcap file."""
+    return Run(path)
+
+
+def mc(campaign: str, runs: int | None = None, workers: int = 2, out: str | None = None,
+       scheduler: str | None = None, set: Mapping[str, Any] | None = None):
+    """Run a Monte Carlo campaign; the campaign table (one row a run) as a DataFrame."""
+    import pandas as pd
+
+    from atlas_sim import mc as mc_cli
+    argv = [_resolve(campaign), "--workers", str(workers), "--quiet"]
+    if runs is not None:
+        argv += ["--runs", str(runs)]
+    if out:
+        argv += ["--out", out]
+    if scheduler:
+        argv += ["--scheduler", scheduler]
+    for k, v in (set or {}).items():
+        argv += ["--set", f"{k}={json.dumps(v) if not isinstance(v, str) else v}"]
+    out_dir = mc_cli.run_campaign_cli(argv)
+    table = os.path.join(out_dir, "campaign.parquet")
+    if not os.path.exists(table):
+        raise AtlasError(f"the campaign wrote no table in {out_dir}")
+    return pd.read_parquet(table)
+
+
+class Run:
+    """One run on disk: its summary, topics as DataFrames, events, plots and analysis."""
+
+    def __init__(self, path: str):
+        path = os.path.abspath(path)
+        if path.endswith(".mcap"):
+            path = os.path.dirname(path)
+        if os.path.exists(os.path.join(path, "bag", "metadata.yaml")):
+            self.path, self.bag_dir = path, os.path.join(path, "bag")
+        elif os.path.exists(os.path.join(path, "metadata.yaml")):
+            self.path, self.bag_dir = os.path.dirname(path), path
+        else:
+            raise AtlasError(f"no atlas run at {path} (no bag/metadata.yaml)")
+        self._frames: dict[str, Any] = {}
+        self._summary = None
+
+    # ---------------------------------------------------------------- summary
+    @property
+    def summary(self) -> dict:
+        """summary.json of the run ({} when the run left none)."""
+        if self._summary is None:
+            from atlas_sim.analysis.bagread import read_summary
+            self._summary = read_summary(self.bag_dir) or {}
+        return self._summary
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        s = self.summary
+        if name in s:
+            return s[name]
+        raise AttributeError(f"Run has no attribute {name!r} (summary keys: {', '.join(sorted(s))})")
+
+    def __dir__(self):
+        return sorted(set(super().__dir__()) | set(self.summary))
+
+    def __repr__(self) -> str:
+        s = self.summary
+        return f"Run({self.path!r}: {s.get('scenario', '?')}, seed {s.get('seed', '?')}, {s.get('outcome', '?')})"
+
+    @property
+    def metadata(self) -> dict:
+        """The bag's custom metadata (atlas.scenario_yaml, atlas.seed, atlas.mode, ...)."""
+        from atlas_sim.analysis.bagread import bag_metadata
+        return bag_metadata(self.bag_dir)
+
+    # ---------------------------------------------------------------- topics
+    @property
+    def topics(self) -> dict[str, str]:
+        """topic -> message type of every topic in the bag."""
+        from atlas_sim.analysis.bagread import topic_types
+        return topic_types(self.bag_dir)
+
+    def topic(self, name: str):
+        """One topic as a DataFrame: index ``t_s``, a column per field (array fields: ``f[i]``)."""
+        if name not in self._frames:
+            self._read([name])
+        return self._frames[name]
+
+    def read_all(self) -> dict:
+        """Every topic of the bag as DataFrames (decoded in one pass)."""
+        self._read([t for t in self.topics if t not in self._frames])
+        return dict(self._frames)
+
+    def _read(self, names: list[str]) -> None:
+        from atlas_sim.analysis.bagread import EVENTS_TOPIC, read_columns
+        types = self.topics
+        unknown = [n for n in names if n not in types]
+        if unknown:
+            raise KeyError(f"{unknown[0]}: not in this bag (topics: {', '.join(sorted(types))})")
+        cols = read_columns(self.bag_dir, [n for n in names if n != EVENTS_TOPIC])
+        for n in names:
+            if n == EVENTS_TOPIC:
+                self._frames[n] = self.events
+            else:
+                self._frames[n] = _frame(cols.get(n, {"t_ns": np.zeros(0, np.int64)}))
+
+    @property
+    def events(self):
+        """The run's events (/atlas/events): t_s, source, kind, detail (dict)."""
+        import pandas as pd
+        if "/atlas/events" not in self._frames:
+            from atlas_sim.analysis.bagread import read_events
+            ev = read_events(self.bag_dir)
+            df = pd.DataFrame(ev, columns=["t_s", "source", "kind", "detail"])
+            self._frames["/atlas/events"] = df.set_index("t_s")
+        return self._frames["/atlas/events"]
+
+    # ---------------------------------------------------------------- figures
+    def plot(self, kind: str = "velocities"):
+        """A standard figure (atlas_sim.analysis.plots.PLOTS: trajectory, velocities, attitude,
+        actuators, nav_error, slosh, mass) as a matplotlib Figure."""
+        from atlas_sim.analysis import bagread
+        from atlas_sim.analysis import metrics as metrics_mod
+        from atlas_sim.analysis import plots as plots_mod
+        if kind not in plots_mod.PLOTS:
+            raise ValueError(f"unknown plot {kind!r}; one of {', '.join(plots_mod.PLOTS)}")
+        if getattr(self, "_bag", None) is None:
+            self._bag = bagread.read_bag(self.bag_dir)
+        fn, uses_ne = plots_mod.PLOTS[kind]
+        tel = self._bag["topics"].get("/atlas/gnc/telemetry")
+        segments = metrics_mod.phase_segments(tel["t_ns"], tel["mode_name"]) if tel and "mode_name" in tel else []
+        arg = metrics_mod.nav_errors(self._bag["topics"].get("/atlas/dke/truth"), tel) if uses_ne else self._bag
+        if arg is None:
+            raise AtlasError(f"this run holds no data for the {kind} plot")
+        fig = fn(arg, None) if kind == "trajectory" else fn(arg, None, segments=segments)
+        if fig is None:
+            raise AtlasError(f"this run holds no data for the {kind} plot")
+        return fig
+
+    def analyze(self, out: str | None = None, plots: bool = True) -> dict:
+        """./atlas analyze: metrics (returned), metrics.json, plots and report.html in ``out``."""
+        from atlas_sim.analyze import analyze_bag
+        return analyze_bag(self.bag_dir, out, plots=plots)
+
+
+def _frame(cols: dict):
+    """Column arrays of one topic -> DataFrame indexed by sim time [s]."""
+    import pandas as pd
+    t_ns = np.asarray(cols.get("t_ns", np.zeros(0, np.int64)))
+    data = {}
+    for k, v in cols.items():
+        if k == "t_ns":
+            continue
+        v = np.asarray(v)
+        if v.ndim == 2:
+            for i in range(v.shape[1]):
+                data[f"{k}[{i}]"] = v[:, i]
+        else:
+            data[k] = v
+    df = pd.DataFrame(data, index=pd.Index(t_ns / 1e9, name="t_s"))
+    return df

@@ -1,0 +1,330 @@
+"""Visualisation topics derived from a run's data topics, for Foxglove's 3D panel and plots.
+
+Purpose
+    Every bag (and the live view) carries, besides the atlas topics, standard ROS 2
+    visualisation messages that any ROS tool draws without knowing atlas_msgs:
+
+    ===================================== ============================== =====================
+    topic                                 type                           content
+    ===================================== ============================== =====================
+    /atlas/viz/truth/pose                 geometry_msgs/PoseStamped      lander pose in ``site``
+    /atlas/viz/estimate/pose              geometry_msgs/PoseStamped      GNC's estimate of it
+    /atlas/viz/truth/path                 nav_msgs/Path                  the flown path
+    /atlas/viz/estimate/path              nav_msgs/Path                  the estimated path
+    /atlas/viz/truth/markers              visualization_msgs/MarkerArray body, engine thrust, RCS
+                                                                         firings, site, HDA
+                                                                         targets, matched craters
+    /atlas/viz/estimate/markers           visualization_msgs/MarkerArray body at the estimate,
+                                                                         GNC's current target
+    /atlas/viz/nav_error/position_m       geometry_msgs/Vector3Stamped   estimate - truth, in I
+    /atlas/viz/nav_error/position_3sigma_m geometry_msgs/Vector3Stamped  3 sigma of the filter
+    /atlas/viz/nav_error/velocity_mps     geometry_msgs/Vector3Stamped   estimate - truth, in I
+    /atlas/viz/nav_error/velocity_3sigma_mps geometry_msgs/Vector3Stamped 3 sigma of the filter
+    /tf                                   tf2_msgs/TFMessage             site -> lander,
+                                                                         site -> lander_estimate
+    /rosout                               rcl_interfaces/Log             the run's events
+    ===================================== ============================== =====================
+
+    Frame ``site`` is the landing-site frame L (east, north, up, origin at the site);
+    ``lander`` and ``lander_estimate`` are the body frame B at the true and estimated pose.
+Assumptions
+    Derived only from recorded messages, in the recorder's order, so a bag's derived
+    topics are the same in every run mode. Poses, TF and navigation errors every
+    ``POSE_PERIOD_NS`` of sim time (truth) or ``ESTIMATE_PERIOD_NS``, navigation errors every
+    ``NAV_PERIOD_NS``, markers every ``MARKER_PERIOD_NS``, path points every
+    ``PATH_POINT_PERIOD_NS`` and a whole path every ``PATH_PERIOD_NS`` and at the end.
+Limitations
+    The lander is drawn as a box with legs' footprint size, not a mesh. Craters are the
+    ones the crater sensor matched in its latest image (catalogue positions).
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from atlas_core.frames import dcm
+from atlas_core.interfaces import EVENTS_TOPIC, T_ACT_TEL, T_CRATERS, T_HDA, T_TEL, T_TRUTH
+from atlas_sim import vizcdr as vc
+
+POSE_PERIOD_NS = 250_000_000           # truth pose and TF
+ESTIMATE_PERIOD_NS = 500_000_000       # estimated pose
+NAV_PERIOD_NS = 1_000_000_000          # navigation errors
+MARKER_PERIOD_NS = 1_000_000_000       # markers
+PATH_POINT_PERIOD_NS = 1_000_000_000
+PATH_PERIOD_NS = 10_000_000_000
+
+SITE = b"site"
+POSE_T, POSE_E = "/atlas/viz/truth/pose", "/atlas/viz/estimate/pose"
+PATH_T, PATH_E = "/atlas/viz/truth/path", "/atlas/viz/estimate/path"
+MARK_T, MARK_E = "/atlas/viz/truth/markers", "/atlas/viz/estimate/markers"
+NAV_P, NAV_P3 = "/atlas/viz/nav_error/position_m", "/atlas/viz/nav_error/position_3sigma_m"
+NAV_V, NAV_V3 = "/atlas/viz/nav_error/velocity_mps", "/atlas/viz/nav_error/velocity_3sigma_mps"
+TF, ROSOUT = "/tf", "/rosout"
+
+VIZ_TOPICS: dict[str, str] = {
+    POSE_T: "geometry_msgs/msg/PoseStamped", POSE_E: "geometry_msgs/msg/PoseStamped",
+    PATH_T: "nav_msgs/msg/Path", PATH_E: "nav_msgs/msg/Path",
+    MARK_T: "visualization_msgs/msg/MarkerArray", MARK_E: "visualization_msgs/msg/MarkerArray",
+    NAV_P: "geometry_msgs/msg/Vector3Stamped", NAV_P3: "geometry_msgs/msg/Vector3Stamped",
+    NAV_V: "geometry_msgs/msg/Vector3Stamped", NAV_V3: "geometry_msgs/msg/Vector3Stamped",
+    TF: "tf2_msgs/msg/TFMessage", ROSOUT: "rcl_interfaces/msg/Log",
+}
+
+_FIELDS = {
+    T_TRUTH: ("r_bl_l_m", "q_lb", "r_bi_i_m", "v_bi_i_mps"),
+    T_TEL: ("r_bl_l_est_m", "q_lb_est", "r_bi_i_est_m", "v_bi_i_est_mps", "cov_diag", "r_target_l_m"),
+    T_ACT_TEL: ("thrust_me_n", "rcs_on_time_s"),
+    T_CRATERS: ("valid", "n", "r_crater_m_m"),
+    T_HDA: ("valid", "r_target_l_m"),
+}
+
+_ORANGE, _GREY, _CYAN, _YELLOW = (1.0, 0.55, 0.1, 0.9), (0.75, 0.75, 0.78, 1.0), (0.2, 0.8, 1.0, 0.5), (1.0, 0.9, 0.2, 1.0)
+_GREEN, _RED, _WHITE = (0.2, 0.9, 0.3, 0.9), (1.0, 0.2, 0.2, 0.9), (1.0, 1.0, 1.0, 0.8)
+_LOG_LEVEL = {"abort": 40, "error": 40, "warn": 30}
+
+
+class FieldReader:
+    """Top-level fields of one message type from raw CDR, with the layout cached per shape.
+
+    The layout (cdrbulk.layout) is walked once per distinct message shape (length and
+    sequence/string prefixes), then each message is a few numpy views: ~3 us.
+    """
+
+    def __init__(self, store, typename: str, fields: tuple[str, ...]):
+        self.store, self.typename, self.fields = store, typename, fields
+        self._shape = None          # (length, prefixes, {field: spec}, [(offset, prefix bytes)])
+
+    def read(self, raw: bytes) -> dict:
+        from atlas_sim.analysis.cdrbulk import layout
+        sh = self._shape
+        if sh is None or sh[0] != len(raw) or any(raw[p:p + 4] != v for p, v in sh[2]):
+            specs, prefixes = layout(self.store, self.typename, raw)
+            sh = self._shape = (len(raw), {f: specs[f] for f in self.fields if f in specs},
+                                [(p, raw[p:p + 4]) for p in prefixes])
+        out = {}
+        for f, (off, t, count, scalar) in sh[1].items():
+            if t == "string":
+                out[f] = raw[off:off + count].decode("utf-8", "replace")
+                continue
+            a = np.frombuffer(raw, dtype=SIZES_DT[t], count=count, offset=off)
+            out[f] = a[0].item() if scalar else a
+        return out
+
+
+SIZES_DT = {"bool": "u1", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "<i2", "uint16": "<u2",
+            "int32": "<i4", "uint32": "<u4", "int64": "<i8", "uint64": "<u8", "float32": "<f4", "float64": "<f8"}
+
+
+def _due(t_ns: int, last: int | None, period: int) -> bool:
+    return last is None or t_ns // period != last // period
+
+
+class VizDeriver:
+    """Feed it every recorded message in order; it returns the derived ones to record.
+
+    Parameters
+    ----------
+    vehicle : atlas_core.vehicle.Vehicle
+        Engine positions, direction and thrust, RCS layout (what is drawn where).
+    site : atlas_core.frames.Site
+        The landing-site frame (for the crater catalogue positions, given in M).
+    types : dict
+        topic -> message type of the data topics (the recorder's).
+    act_cycle_s : float
+        The RCS command cycle [s] (the ACT telemetry period): scales the firing plumes.
+    """
+
+    def __init__(self, vehicle, site, types: dict[str, str], act_cycle_s: float = 0.25):
+        from atlas_sim.recorder import typestore
+        store = typestore()
+        self.readers = {tp: FieldReader(store, types[tp], f) for tp, f in _FIELDS.items() if tp in types}
+        self.C_LM = np.asarray(site.C_ML).T
+        self.r_LM_M_m = np.asarray(site.r_LM_M_m, dtype=float)
+        self.eng_r_B = np.asarray(vehicle.engine_positions_B_m, dtype=float)
+        self.eng_d_B = np.asarray(vehicle.engine_direction_B, dtype=float)
+        self.eng_F = float(vehicle.engine_thrust_max_N)
+        self.rcs_r_B, self.rcs_d_B = (np.asarray(a, dtype=float) for a in vehicle.rcs_layout())
+        self.act_cycle_s = float(act_cycle_s)
+        self.last = {}                            # topic -> fields of its latest message
+        self.t_pose = self.t_mark = self.t_nav = self.t_pt = self.t_path = self.t_mark_e = self.t_path_e = self.t_pose_e = self.t_pt_e = None
+        self.raw = {}                             # topic -> raw latest message, not decoded yet
+        self.raw_tel = None
+        self.path = {PATH_T: [], PATH_E: []}
+        self.t_last = 0
+        self.truth_t = None
+
+    # ------------------------------------------------------------------ feed
+    def feed(self, topic: str, t_ns: int, raw: bytes) -> list[tuple[str, int, bytes]]:
+        """Derived messages (topic, stamp, CDR bytes) that this recorded message completes.
+
+        Messages are decoded only when something derived from them is due.
+        """
+        if topic == T_TRUTH:
+            self.t_last = t_ns
+            self.truth_t = t_ns
+            if self._truth_due(t_ns):
+                return self._on_truth(t_ns, self._read(topic, raw))
+            return []
+        if topic == T_TEL:
+            if self._telemetry_due(t_ns):
+                return self._on_telemetry(t_ns, self._read(topic, raw))
+            self.raw_tel = raw
+            return []
+        if topic == EVENTS_TOPIC:
+            return [self._event(t_ns, raw)]
+        if topic in self.readers:
+            self.raw[topic] = raw
+        return []
+
+    def _read(self, topic: str, raw: bytes) -> dict:
+        f = self.readers[topic].read(raw)
+        self.last[topic] = f
+        return f
+
+    def _latest(self, topic: str):
+        """Fields of the latest message of a side topic (decoded on first use)."""
+        raw = self.raw.pop(topic, None)
+        if raw is not None:
+            return self._read(topic, raw)
+        return self.last.get(topic)
+
+    def _truth_due(self, t: int) -> bool:
+        return (_due(t, self.t_pt, PATH_POINT_PERIOD_NS) or _due(t, self.t_pose, POSE_PERIOD_NS)
+                or _due(t, self.t_mark, MARKER_PERIOD_NS) or _due(t, self.t_path, PATH_PERIOD_NS)
+                or _due(t, self.t_nav, NAV_PERIOD_NS))
+
+    def _telemetry_due(self, t: int) -> bool:
+        return (_due(t, self.t_pt_e, PATH_POINT_PERIOD_NS) or _due(t, self.t_pose_e, ESTIMATE_PERIOD_NS)
+                or _due(t, self.t_mark_e, MARKER_PERIOD_NS) or _due(t, self.t_path_e, PATH_PERIOD_NS)
+                or (_due(t, self.t_nav, NAV_PERIOD_NS) and self.truth_t == t))
+
+    def finish(self) -> list[tuple[str, int, bytes]]:
+        """The whole paths at the end of the run."""
+        return [(tp, self.t_last, vc.path(self.t_last, SITE, pts)) for tp, pts in self.path.items() if pts]
+
+    # ------------------------------------------------------------------ truth side
+    def _on_truth(self, t: int, f: dict) -> list:
+        out = []
+        p, q = f["r_bl_l_m"], f["q_lb"]
+        if _due(t, self.t_pt, PATH_POINT_PERIOD_NS):
+            self.t_pt = t
+            self.path[PATH_T].append((t, p.copy(), q.copy()))
+        if _due(t, self.t_pose, POSE_PERIOD_NS):
+            self.t_pose = t
+            out.append((POSE_T, t, vc.pose_stamped(t, SITE, p, q)))
+            tfs = [(SITE, b"lander", p, q)]
+            est = self._latest_telemetry()
+            if est is not None:
+                tfs.append((SITE, b"lander_estimate", est["r_bl_l_est_m"], est["q_lb_est"]))
+            out.append((TF, t, vc.transforms(t, tfs)))
+        if _due(t, self.t_mark, MARKER_PERIOD_NS):
+            self.t_mark = t
+            out.append((MARK_T, t, vc.marker_array(t, SITE, self._truth_markers(p, q))))
+        if _due(t, self.t_path, PATH_PERIOD_NS):
+            self.t_path = t
+            out.append((PATH_T, t, vc.path(t, SITE, self.path[PATH_T])))
+        return out
+
+    def _latest_telemetry(self):
+        if self.raw_tel is not None:
+            raw, self.raw_tel = self.raw_tel, None
+            return self._read(T_TEL, raw)
+        return self.last.get(T_TEL)
+
+    def _truth_markers(self, p, q) -> list[dict]:
+        C_LB = dcm(np.asarray(q, dtype=float))
+        ms = [dict(ns=b"lander", id=0, type=vc.CUBE, pose=(p + C_LB @ np.array([1.5, 0.0, 0.0]), q),
+                   scale=(3.0, 3.5, 3.5), color=_GREY),
+              dict(ns=b"site", id=0, type=vc.CYLINDER, pose=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)),
+                   scale=(10.0, 10.0, 0.2), color=_GREEN)]
+        act = self._latest(T_ACT_TEL)
+        if act is not None:
+            plume_L = -(C_LB @ self.eng_d_B)
+            for i, r_B in enumerate(self.eng_r_B):
+                frac = float(act["thrust_me_n"][i]) / self.eng_F if i < len(act["thrust_me_n"]) else 0.0
+                a = p + C_LB @ r_B
+                ms.append(dict(ns=b"engine_thrust", id=i, type=vc.ARROW, scale=(0.3, 0.6, 0.8),
+                               color=_ORANGE if frac > 0.0 else (0.0, 0.0, 0.0, 0.0),
+                               points=[a, a + plume_L * (0.5 + 8.0 * frac)]))
+            on = np.asarray(act["rcs_on_time_s"], dtype=float)
+            seg = []
+            for j in np.flatnonzero(on > 0.0):
+                a = p + C_LB @ self.rcs_r_B[j]
+                seg += [a, a - C_LB @ self.rcs_d_B[j] * (1.0 + 4.0 * min(on[j] / self.act_cycle_s, 1.0))]
+            ms.append(dict(ns=b"rcs_firings", id=0, type=vc.LINE_LIST, scale=(0.15, 0.0, 0.0), color=_CYAN,
+                           points=seg))
+        hda = self._latest(T_HDA)
+        if hda is not None and hda["valid"]:
+            ms.append(dict(ns=b"hda_targets", id=0, type=vc.SPHERE_LIST, scale=(4.0, 4.0, 4.0), color=_YELLOW,
+                           points=[hda["r_target_l_m"]]))
+        cr = self._latest(T_CRATERS)
+        if cr is not None:
+            n = int(cr["n"]) if cr["valid"] else 0
+            r_M = np.asarray(cr["r_crater_m_m"], dtype=float)[:3 * n].reshape(n, 3)
+            pts = (r_M - self.r_LM_M_m) @ self.C_LM.T
+            ms.append(dict(ns=b"craters_matched", id=0, type=vc.SPHERE_LIST, scale=(20.0, 20.0, 20.0),
+                           color=_WHITE, points=pts))
+        return ms
+
+    # ------------------------------------------------------------------ estimate side
+    def _on_telemetry(self, t: int, f: dict) -> list:
+        self.raw_tel = None
+        out = []
+        p, q = f["r_bl_l_est_m"], f["q_lb_est"]
+        if _due(t, self.t_pt_e, PATH_POINT_PERIOD_NS):
+            self.t_pt_e = t
+            self.path[PATH_E].append((t, p.copy(), q.copy()))
+        if _due(t, self.t_pose_e, ESTIMATE_PERIOD_NS):
+            self.t_pose_e = t
+            out.append((POSE_E, t, vc.pose_stamped(t, SITE, p, q)))
+        if _due(t, self.t_nav, NAV_PERIOD_NS) and self.truth_t == t:
+            self.t_nav = t
+            out += self._nav_error(t, f)
+        if _due(t, self.t_mark_e, MARKER_PERIOD_NS):
+            self.t_mark_e = t
+            out.append((MARK_E, t, vc.marker_array(t, SITE, [
+                dict(ns=b"lander_estimate", id=0, type=vc.CUBE,
+                     pose=(p + dcm(np.asarray(q, dtype=float)) @ np.array([1.5, 0.0, 0.0]), q),
+                     scale=(3.0, 3.5, 3.5), color=(0.3, 0.5, 1.0, 0.45)),
+                dict(ns=b"gnc_target", id=0, type=vc.SPHERE, pose=(f["r_target_l_m"], (1.0, 0.0, 0.0, 0.0)),
+                     scale=(3.0, 3.0, 3.0), color=_RED)])))
+        if _due(t, self.t_path_e, PATH_PERIOD_NS):
+            self.t_path_e = t
+            out.append((PATH_E, t, vc.path(t, SITE, self.path[PATH_E])))
+        return out
+
+    def _nav_error(self, t: int, f: dict) -> list:
+        tr = self.last.get(T_TRUTH)
+        if tr is None or self.truth_t != t:
+            return []
+        cov = np.asarray(f["cov_diag"], dtype=float)
+        if cov.size < 6:
+            return []
+        s3 = 3.0 * np.sqrt(np.maximum(cov[:6], 0.0))
+        frame = b"moon_inertial"
+        return [(NAV_P, t, vc.vector3_stamped(t, frame, f["r_bi_i_est_m"] - tr["r_bi_i_m"])),
+                (NAV_P3, t, vc.vector3_stamped(t, frame, s3[:3])),
+                (NAV_V, t, vc.vector3_stamped(t, frame, f["v_bi_i_est_mps"] - tr["v_bi_i_mps"])),
+                (NAV_V3, t, vc.vector3_stamped(t, frame, s3[3:6]))]
+
+    # ------------------------------------------------------------------ events
+    def _event(self, t: int, raw: bytes):
+        from atlas_sim.recorder import typestore
+        ev = typestore().deserialize_cdr(raw, "atlas_msgs/msg/Event")
+        try:
+            detail = json.loads(ev.detail_json or "{}")
+        except ValueError:
+            detail = {"raw": ev.detail_json}
+        text = ev.kind + (" " + json.dumps(detail, sort_keys=True) if detail else "")
+        level = next((lv for k, lv in _LOG_LEVEL.items() if k in ev.kind), 20)
+        return (ROSOUT, t, vc.log(t, level, ev.source.encode(), text.encode()))
+
+
+def viz_for(scen) -> VizDeriver:
+    """The deriver of a scenario's run: its vehicle, site and recorded topic types."""
+    from atlas_core.frames import Site
+    from atlas_sim.recorder import recorded_topics
+    site = Site(scen.site["lat_deg"], scen.site["lon_deg"], scen.site.get("height_m", 0.0))
+    cycle = next((ln.period_ns / 1e9 for ln in scen.links if ln.topic == T_ACT_TEL), 0.25)
+    return VizDeriver(scen.vehicle, site, recorded_topics(scen), act_cycle_s=cycle)
