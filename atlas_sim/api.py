@@ -26,6 +26,7 @@ Limitations
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import time
@@ -78,7 +79,8 @@ def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mo
         Scenario overrides by dotted path, typed and validated by the schema and recorded in
         the bag's scenario, e.g. ``{"modules.gnc.params.control.kp": 0.5}``.
     out : str, optional
-        Run directory (default ``runs/<scenario>-<time>-<pid>``); must not hold a run.
+        Run directory (default ``runs/<scenario>-<time>-<pid>-<n>``, under ``$ATLAS_RUNS_DIR``
+        when set); must not hold a run.
     live_port : int, optional
         Stream the run to Foxglove (WebSocket) on this port while it flies.
     realtime : float, optional
@@ -89,12 +91,21 @@ def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mo
         scen = load_scenario(scenario, seed, set, gnc_command)
     except ConfigError as exc:
         raise AtlasError(f"scenario refused: {exc}") from exc
-    out = out or os.path.join(ROOT, "runs", f"{scen.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
+    out = out or default_run_dir(scen.name)
     if os.path.exists(os.path.join(out, "bag")):
         raise AtlasError(f"{out} already holds a run; choose another out")
     os.makedirs(out, exist_ok=True)
     execute(scen, out, mode, progress=progress, live_port=live_port, realtime=realtime)
     return Run(out)
+
+
+def default_run_dir(name: str) -> str:
+    """runs/<name>-<time>-<pid>, under $ATLAS_RUNS_DIR when set (else the project's runs/)."""
+    base = os.environ.get("ATLAS_RUNS_DIR") or os.path.join(ROOT, "runs")
+    return os.path.join(base, f"{name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}-{next(_SERIAL)}")
+
+
+_SERIAL = itertools.count()
 
 
 def execute(scen, out: str, mode: str, progress: bool = False, live_port: int | None = None,

@@ -1,0 +1,102 @@
+"""The Python API: a run's summary, topics as DataFrames (checked against rosbags' own
+decoding of the bag), events, figures and analysis, and load() of the same run."""
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import atlas_sim.api as atlas
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return atlas.run(TERMINAL, seed=3, out=str(tmp_path_factory.mktemp("api") / "run"))
+
+
+def _rosbags_messages(bag_dir, topic):
+    from rosbags.highlevel import AnyReader
+    with AnyReader([Path(bag_dir)]) as r:
+        conns = [c for c in r.connections if c.topic == topic]
+        return [r.deserialize(raw, c.msgtype) for c, _t, raw in r.messages(connections=conns)]
+
+
+def test_summary_as_attributes(run):
+    # GIVEN a composed terminal run WHEN read through the API THEN the summary fields are attributes
+    assert run.outcome == "landed"
+    assert run.seed == 3 and run.mode == "composed"
+    assert run.touchdown["within_criteria"] is True
+    assert run.summary["digest"] == run.digest
+    with pytest.raises(AttributeError, match="summary keys"):
+        run.no_such_figure
+
+
+@pytest.mark.parametrize("topic", ["/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry",
+                                   "/atlas/sen/craters"])
+def test_topic_frames_equal_rosbags(run, topic):
+    df = run.topic(topic)
+    msgs = _rosbags_messages(run.bag_dir, topic)
+    assert len(df) == len(msgs) > 0
+    t_s = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs])
+    np.testing.assert_allclose(df.index.to_numpy(), t_s, rtol=0, atol=1e-9)
+    assert df.index.name == "t_s"
+    m0 = msgs[len(msgs) // 2]
+    row = df.iloc[len(msgs) // 2]
+    for name in df.columns:
+        field, _, idx = name.partition("[")
+        value = getattr(m0, field)
+        if idx:
+            i = int(idx[:-1])
+            value = value[i] if i < len(value) else np.nan
+        if isinstance(value, str):
+            assert row[name] == value
+        elif not (isinstance(value, float) and np.isnan(value)):
+            assert float(row[name]) == pytest.approx(float(value), rel=0, abs=0), name
+
+
+def test_array_columns_carry_field_names_and_units(run):
+    truth = run.topic("/atlas/dke/truth")
+    for c in ("r_bl_l_m[0]", "r_bl_l_m[2]", "v_bl_l_mps[2]", "q_lb[0]", "altitude_m", "mass_kg"):
+        assert c in truth.columns
+    # the altitude at the last truth sample is the touchdown one (a few metres at most)
+    assert truth["altitude_m"].iloc[-1] < 5.0
+
+
+def test_events_and_unknown_topic(run):
+    ev = run.events
+    assert list(ev.columns) == ["source", "kind", "detail"]
+    assert "touchdown" in set(ev["kind"]) or run.outcome == "landed"
+    with pytest.raises(KeyError, match="not in this bag"):
+        run.topic("/no/such/topic")
+
+
+def test_read_all_covers_every_topic(run):
+    frames = run.read_all()
+    assert set(frames) == set(run.topics)
+    for topic, n in run.summary["messages"].items():
+        if topic in frames:
+            assert len(frames[topic]) == n, topic
+
+
+def test_plot_returns_figures(run):
+    import matplotlib.figure
+    for kind in ("trajectory", "velocities", "nav_error"):
+        assert isinstance(run.plot(kind), matplotlib.figure.Figure)
+    with pytest.raises(ValueError, match="unknown plot"):
+        run.plot("nope")
+
+
+def test_load_is_the_same_run(run, tmp_path):
+    again = atlas.load(run.bag_dir)
+    assert again.path == run.path and again.digest == run.digest
+    m = again.analyze(out=str(tmp_path / "analysis"))
+    assert os.path.exists(tmp_path / "analysis" / "report.html")
+    assert m["summary"]["outcome"] == "landed"
+
+
+def test_load_refuses_a_folder_without_a_run(tmp_path):
+    with pytest.raises(atlas.AtlasError, match="no atlas run"):
+        atlas.load(str(tmp_path))
