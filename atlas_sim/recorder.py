@@ -135,9 +135,6 @@ class Recorder:
         self.bag_dir = bag_dir
         self.derive = derive
         self.sinks = tuple(sinks)
-        if derive is not None:
-            from atlas_sim.viz import VIZ_TOPICS
-            topics = {**topics, **VIZ_TOPICS}
         self.writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         for k, v in metadata.items():
@@ -146,6 +143,9 @@ class Recorder:
         self.conns = {}
         self.types = dict(topics)
         self.counts = {t: 0 for t in topics}
+        if derive is not None:               # derived topics: a connection once they have a message
+            from atlas_sim.viz import VIZ_TOPICS
+            self.types.update(VIZ_TOPICS)
         self._digest_items: list[tuple[int, str, int, bytes]] = []
         self.events: list[dict] = []
         self.last: dict[str, bytes] = {}
