@@ -120,6 +120,7 @@ class ActModule(Module):
     """Main engines and RCS of the lander (role "act")."""
 
     role = "act"
+    Params = Params   # the schema of modules.<name>.params (scenario validation builds it)
 
     def __init__(self, params: Mapping[str, Any], ctx: RunContext):
         super().__init__(params, ctx)

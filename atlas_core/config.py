@@ -1,18 +1,67 @@
 """Typed configuration: build frozen dataclasses from YAML mappings, naming bad keys.
 
-``build(Params, mapping, "modules.dke.params")`` fills a (possibly nested) frozen
-dataclass from a mapping. Unknown keys, missing required keys and values of the wrong
-type raise ConfigError with the dotted path of the entry.
+Purpose
+    ``build(Params, mapping, "modules.dke.params")`` fills a (possibly nested) frozen
+    dataclass from a mapping. Unknown keys, missing required keys, values of the wrong
+    type, numbers that are not finite and numbers outside a declared range raise
+    ConfigError with the dotted path of the entry.
+Assumptions
+    Every float of a schema is a finite number: NaN and infinity are refused everywhere
+    (a figure that means "no limit" is spelled with a large number or an explicit flag).
+    A schema declares ranges with a class attribute ``LIMITS`` (a ClassVar mapping field
+    name -> :class:`Limit`); a limit applies to a number and to every element of a tuple
+    of numbers.
+Limitations
+    Type hints supported: float, int, bool, str, tuples and lists of those, Optional,
+    dict/Mapping (not checked inside), nested dataclasses and Any.
 """
 from __future__ import annotations
 
+import collections.abc
 import dataclasses
+import math
 import typing
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 
 class ConfigError(ValueError):
     """A scenario entry is wrong; the message starts with its dotted path."""
+
+
+@dataclass(frozen=True)
+class Limit:
+    """Range of a number: ``gt``/``ge`` below, ``lt``/``le`` above (None: unbounded)."""
+
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+
+    def check(self, value: float, path: str) -> None:
+        """Raise ConfigError naming ``path`` when ``value`` is outside the range."""
+        if self.gt is not None and not value > self.gt:
+            raise ConfigError(f"{path}: must be > {self.gt:g}, got {value!r}")
+        if self.ge is not None and not value >= self.ge:
+            raise ConfigError(f"{path}: must be >= {self.ge:g}, got {value!r}")
+        if self.lt is not None and not value < self.lt:
+            raise ConfigError(f"{path}: must be < {self.lt:g}, got {value!r}")
+        if self.le is not None and not value <= self.le:
+            raise ConfigError(f"{path}: must be <= {self.le:g}, got {value!r}")
+
+
+POSITIVE = Limit(gt=0.0)
+NON_NEGATIVE = Limit(ge=0.0)
+
+
+def finite(value: Any, path: str) -> float:
+    """``value`` as a finite float, or ConfigError naming ``path`` (bools are not numbers)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{path}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{path}: must be a finite number, got {value!r}")
+    return v
 
 
 def _coerce(tp: Any, value: Any, path: str) -> Any:
@@ -22,9 +71,7 @@ def _coerce(tp: Any, value: Any, path: str) -> Any:
             raise ConfigError(f"{path}: expected a mapping, got {type(value).__name__}")
         return build(tp, value, path)
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{path}: expected a number, got {value!r}")
-        return float(value)
+        return finite(value, path)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{path}: expected an integer, got {value!r}")
@@ -52,27 +99,62 @@ def _coerce(tp: Any, value: Any, path: str) -> Any:
         if value is None:
             return None
         return _coerce(args[0], value, path)
-    if origin is dict or tp is dict:
+    if origin in (dict, collections.abc.Mapping) or tp in (dict, Mapping):
         if not isinstance(value, Mapping):
             raise ConfigError(f"{path}: expected a mapping")
         return dict(value)
-    if tp is Any:
-        return value
     return value
 
 
+def _numbers(value: Any, path: str):
+    """(path, number) of a number or of every number inside nested tuples."""
+    if isinstance(value, (tuple, list)):
+        for i, v in enumerate(value):
+            yield from _numbers(v, f"{path}[{i}]")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        yield path, value
+
+
 def build(cls: type, mapping: Mapping[str, Any] | None, path: str):
-    """Instantiate dataclass ``cls`` from ``mapping``; errors name ``path.key``."""
+    """Instantiate dataclass ``cls`` from ``mapping``; errors name ``path.key``.
+
+    Parameters
+    ----------
+    cls : type
+        A dataclass (nested dataclass fields are built from nested mappings).
+    mapping : Mapping or None
+        The YAML mapping; missing keys take the dataclass defaults.
+    path : str
+        Dotted path of ``mapping`` in the scenario, e.g. ``"modules.gnc.params"``.
+
+    Returns
+    -------
+    object
+        The ``cls`` instance.
+
+    Raises
+    ------
+    ConfigError
+        An unknown or missing key, a value of the wrong type, a number that is not
+        finite or outside ``cls.LIMITS``, or a ``__post_init__`` refusal; the message
+        starts with the dotted path of the entry.
+    """
+    if mapping is not None and not isinstance(mapping, Mapping):
+        raise ConfigError(f"{path}: expected a mapping, got {type(mapping).__name__}")
     mapping = dict(mapping or {})
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in mapping:
         if key not in names:
             raise ConfigError(f"{path}.{key}: unknown key (known: {', '.join(sorted(names))})")
+    limits = getattr(cls, "LIMITS", None) or {}
     kwargs = {}
     for f in dataclasses.fields(cls):
         if f.name in mapping:
-            kwargs[f.name] = _coerce(hints[f.name], mapping[f.name], f"{path}.{f.name}")
+            kwargs[f.name] = v = _coerce(hints[f.name], mapping[f.name], f"{path}.{f.name}")
+            if f.name in limits:
+                for p, x in _numbers(v, f"{path}.{f.name}"):
+                    limits[f.name].check(x, p)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{path}.{f.name}: required key is missing")
     try:

@@ -44,6 +44,27 @@ ROLE_ORDER = ("dke", "sen", "gnc", "act")
 
 
 @dataclass(frozen=True)
+class RoleModule:
+    """The reference implementation of a role, as ``"package.module:Name"`` strings.
+
+    ``cls`` is the module class a scenario gets when it names no ``class:``; ``params`` is
+    that class's ``Params`` (the schema of ``modules.<name>.params``), named here so that a
+    scenario is validated without importing the models. atlas_core imports neither.
+    """
+
+    cls: str
+    params: str
+
+
+REFERENCE_MODULES = {
+    "dke": RoleModule("atlas_dke.module:DkeModule", "atlas_dke.params:DkeParams"),
+    "sen": RoleModule("atlas_sen.module:SenModule", "atlas_sen.params:Params"),
+    "gnc": RoleModule("atlas_gnc.module:GncModule", "atlas_gnc.params:Params"),
+    "act": RoleModule("atlas_act.module:ActModule", "atlas_act.params:Params"),
+}
+
+
+@dataclass(frozen=True)
 class LinkSpec:
     topic: str
     type: str                 # "atlas_msgs/msg/TruthState"

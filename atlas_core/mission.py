@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
 from atlas_core import frames
-from atlas_core.config import build
+from atlas_core.config import NON_NEGATIVE, POSITIVE, Limit, build
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,11 @@ class Mission:
     site_arrival_s: float = 900.0          # when the orbit plane must contain the site
     attitude: str = "retrograde"           # retrograde (+z_B nadir) | retrograde_z_up (+z_B zenith)
     rate_frame: str = "local_horizontal"   # local_horizontal | inertial
+
+    #: ranges checked by atlas_core.config.build (every figure is also finite)
+    LIMITS: ClassVar[Mapping[str, Limit]] = {
+        "periselene_alt_m": POSITIVE, "aposelene_alt_m": POSITIVE, "site_downrange_deg": Limit(ge=-360.0, le=360.0),
+        "approach_azimuth_deg": Limit(ge=-360.0, le=360.0), "site_arrival_s": NON_NEGATIVE}
 
     def __post_init__(self):
         if self.attitude not in ("retrograde", "retrograde_z_up"):

@@ -48,6 +48,9 @@ class Module:
     """Base class of atlas modules. Subclasses set ``role`` and implement ``step``."""
 
     role: str = ""
+    #: the frozen dataclass of ``modules.<name>.params`` (atlas_core.config.build); the scenario
+    #: is validated against it before anything starts. None: the params are a free mapping.
+    Params: type | None = None
 
     def __init__(self, params: Mapping[str, Any], ctx: RunContext):
         self.params = params

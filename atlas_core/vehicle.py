@@ -12,8 +12,9 @@ from the 30 km periselene needs at Isp 320 s.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar, Mapping
 
-from atlas_core.config import build
+from atlas_core.config import NON_NEGATIVE, POSITIVE, Limit, build
 
 
 def _tank_positions() -> tuple[tuple[float, float, float], ...]:
@@ -53,6 +54,13 @@ class Vehicle:
     rcs_x_low_m: float = 0.3           # x_B of the lower RCS clusters (below the CoM)
     rcs_x_high_m: float = 2.5          # x_B of the upper RCS clusters (above the CoM)
     feet_B_m: tuple[tuple[float, float, float], ...] = field(default_factory=_feet)   # leg foot points
+
+    #: ranges checked by atlas_core.config.build (every figure is also finite)
+    LIMITS: ClassVar[Mapping[str, Limit]] = {
+        "dry_mass_kg": POSITIVE, "dry_inertia_B_kgm2": POSITIVE, "main_tank_radius_m": POSITIVE,
+        "main_propellant_kg": NON_NEGATIVE, "propellant_density_kgpm3": POSITIVE,
+        "rcs_propellant_kg": NON_NEGATIVE, "engine_thrust_max_N": POSITIVE, "engine_isp_s": POSITIVE,
+        "rcs_thrust_N": POSITIVE, "rcs_isp_s": POSITIVE, "rcs_radius_m": POSITIVE}
 
     def rcs_layout(self):
         """Positions r_B_m (24, 3) [m] and force directions d_B (24, 3) of the RCS thrusters."""

@@ -32,6 +32,7 @@ class DkeModule(Module):
     """Dynamics, kinematics and environment: the truth (role "dke")."""
 
     role = "dke"
+    Params = DkeParams   # the schema of modules.<name>.params (scenario validation builds it)
 
     def __init__(self, params: Mapping[str, Any], ctx: RunContext):
         super().__init__(params, ctx)

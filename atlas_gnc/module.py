@@ -69,6 +69,7 @@ class GncModule(Module):
     """Flight software of the lander (role "gnc")."""
 
     role = "gnc"
+    Params = Params   # the schema of modules.<name>.params (scenario validation builds it)
 
     def __init__(self, params: Mapping[str, Any], ctx: RunContext):
         super().__init__(params, ctx)

@@ -55,6 +55,7 @@ def pose_from_truth(msg) -> Pose:
 
 class SenModule(Module):
     role = "sen"
+    Params = Params   # the schema of modules.<name>.params (scenario validation builds it)
 
     def __init__(self, params, ctx):
         super().__init__(params, ctx)

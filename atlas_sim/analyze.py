@@ -48,8 +48,8 @@ def analyze_bag(bag_path: str, out_dir: str | None = None, plots: bool = True) -
     if not os.path.exists(os.path.join(bag_dir, "metadata.yaml")):
         raise FileNotFoundError(f"no rosbag2 bag at {bag_path}")
     out_dir = out_dir or os.path.join(os.path.dirname(bag_dir), "analysis")
+    bag = bagread.read_bag(bag_dir)          # BagError before anything is written
     os.makedirs(out_dir, exist_ok=True)
-    bag = bagread.read_bag(bag_dir)
     bag["path"] = bag_dir
     timing = bagread.read_timing(bag_dir)
     summary = bagread.read_summary(bag_dir)
@@ -97,10 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="output directory (default RUN_DIR/analysis)")
     ap.add_argument("--no-plots", action="store_true", help="metrics.json only")
     args = ap.parse_args(argv)
+    from atlas_sim.rundir import describe_os_error
     try:
         m = analyze_bag(args.bag, args.out, plots=not args.no_plots)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, bagread.BagError) as exc:
         print(f"atlas analyze: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:          # the output directory: read-only, full, ...
+        print(f"atlas analyze: cannot write the analysis: {describe_os_error(exc, args.out)}", file=sys.stderr)
         return 2
     out = os.path.dirname(m["files"][0])
     s = m["summary"]

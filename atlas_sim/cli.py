@@ -20,19 +20,23 @@ def cmd_run(argv: list[str]) -> int:
     ap.add_argument("scenario", nargs="?", default=os.path.join(_root(), DEFAULT_SCENARIO))
     ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
     ap.add_argument("--mode", choices=("distributed", "composed"), default="distributed")
-    ap.add_argument("--seed", type=int, help="override the scenario seed")
+    ap.add_argument("--seed", type=int, help="override the scenario seed (0 .. 2**64-1)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="change the scenario at a dotted path before the run (VALUE is YAML), e.g. "
+                         "modules.gnc.params.command.throttle_max=0.9; repeatable; recorded in the bag")
     ap.add_argument("--gnc-command", help="replace the GNC node's command (a shell-style command line)")
     ap.add_argument("--plan", action="store_true", help="print the schedule and exit; nothing is started")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
     args = ap.parse_args(argv)
     from atlas_core.config import ConfigError
+    from atlas_sim.rundir import RunDirError, describe_os_error, prepare
     from atlas_sim.scenario import load
     from atlas_sim.schedule import Plan
     overrides = {}
     if args.gnc_command:
         overrides["gnc"] = {"command": args.gnc_command}
     try:
-        scen = load(args.scenario, seed=args.seed, overrides=overrides)
+        scen = load(args.scenario, seed=args.seed, overrides=overrides, sets=args.set)
     except ConfigError as exc:
         print(f"atlas: scenario refused: {exc}", file=sys.stderr)
         return 2
@@ -43,16 +47,24 @@ def cmd_run(argv: list[str]) -> int:
     if os.path.exists(os.path.join(out, "bag")):
         print(f"atlas: {out} already holds a run; choose another --out", file=sys.stderr)
         return 2
-    os.makedirs(out, exist_ok=True)
+    try:
+        out = prepare(out, args.mode)
+    except RunDirError as exc:
+        print(f"atlas: cannot run: {exc}", file=sys.stderr)
+        return 2
     progress = not args.quiet and (sys.stderr.isatty() or os.environ.get("ATLAS_PROGRESS") == "1")
     print(f"atlas: running {scen.name} ({args.mode}, seed {scen.seed}) -> {out}", file=sys.stderr)
     from atlas_sim.summary import render
-    if args.mode == "composed":
-        from atlas_sim.composed import run_composed
-        summary = run_composed(scen, out, progress=progress)
-    else:
-        from atlas_sim.distributed import run_distributed
-        summary = run_distributed(scen, out, progress=progress)
+    try:
+        if args.mode == "composed":
+            from atlas_sim.composed import run_composed
+            summary = run_composed(scen, out, progress=progress)
+        else:
+            from atlas_sim.distributed import run_distributed
+            summary = run_distributed(scen, out, progress=progress)
+    except OSError as exc:      # the output directory failed under the run (full, unmounted, ...)
+        print(f"atlas: run failed: {describe_os_error(exc, out)}", file=sys.stderr)
+        return 1
     print(render(summary))
     return 1 if summary["outcome"] == "aborted" else 0
 
@@ -140,14 +152,14 @@ COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd
 
 USAGE = """usage: ./atlas COMMAND [ARGS]
 
-  run [SCENARIO] [--mode distributed|composed] [--seed N] [--out DIR] [--plan]
+  run [SCENARIO] [--mode distributed|composed] [--seed N] [--out DIR] [--set KEY=VALUE] [--plan]
   test [PYTEST ARGS]
   bench
   analyze BAG|RUN_DIR [--out DIR] [--no-plots]
   replay BAG --node gnc [--command CMD] [--set KEY=VALUE] [--rtol R] [--json FILE]
                          exit 0: no divergence, 1: diverged, 2: usage or bag error, 3: node failed
   mc CAMPAIGN|SCENARIO [--runs N] [--workers W] [--scheduler ADDRESS] [--out DIR] [--seed S]
-                       [--keep-bags 1,5] [--rerun K]
+                       [--set KEY=VALUE] [--keep-bags 1,5] [--rerun K]
   build-example NAME [-DKEY=VALUE] [--build-dir DIR]
                          build examples/NAME (a node in C, CMake) into examples/NAME/build/NAME
   python [ARGS]          the project's Python with ROS 2 and atlas_msgs on the path

@@ -127,16 +127,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:8786)")
     ap.add_argument("--out", help="campaign directory (default runs/mc-<name>-<time>)")
     ap.add_argument("--seed", type=int, help="override the campaign seed")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="change the campaign's scenario at a dotted path (VALUE is YAML), before the "
+                         "dispersions; repeatable; recorded in every run's bag")
     ap.add_argument("--keep-bags", default="", help="comma-separated run indices whose bags are kept")
     ap.add_argument("--rerun", type=int, metavar="K", help="run K again (in this process), check its digest")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
-    from atlas_sim.montecarlo.campaign import load_campaign
+    from atlas_sim.montecarlo.campaign import check_paths, load_campaign
+    from atlas_sim.scenario import apply_sets, check_seed, parse_assignment
     try:
         camp = load_campaign(args.campaign)
+        import dataclasses
         if args.seed is not None:
-            import dataclasses
-            camp = dataclasses.replace(camp, seed=args.seed)
+            camp = dataclasses.replace(camp, seed=check_seed(args.seed, "--seed"))
+        if args.set:     # the command line wins over the campaign's own set: entries
+            sets = dict(parse_assignment(a) for a in args.set)
+            camp = dataclasses.replace(camp, scenario_raw=apply_sets(camp.scenario_raw, sets),
+                                       fixed={k: v for k, v in camp.fixed.items() if k not in sets})
+            check_paths(camp)
         keep = {int(x) for x in args.keep_bags.split(",") if x.strip()}
     except (ConfigError, ValueError) as exc:
         print(f"atlas mc: campaign refused: {exc}", file=sys.stderr)

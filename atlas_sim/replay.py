@@ -122,37 +122,13 @@ def load_recording(bag: str) -> Recording:
 
 # ----------------------------------------------------------------------------- scenario
 def apply_set(raw: dict, assignment: str) -> None:
-    """Apply ``a.b.c=VALUE`` (VALUE parsed as YAML) to a scenario mapping, in place."""
-    key, sep, value = assignment.partition("=")
-    if not sep or not key:
-        raise ReplayError(f"--set {assignment!r}: expected KEY=VALUE, e.g. modules.gnc.params.command.throttle_max=0.9")
+    """Apply ``a.b.c=VALUE`` (VALUE parsed as YAML) to a scenario mapping, in place
+    (atlas_sim.scenario's ``--set``, shared with ``./atlas run`` and ``./atlas mc``)."""
+    from atlas_sim.scenario import parse_assignment, set_path
     try:
-        val = yaml.safe_load(value)
-    except yaml.YAMLError as exc:
-        raise ReplayError(f"--set {assignment!r}: VALUE is not valid YAML: {exc}") from exc
-    parts = key.split(".")
-    node: Any = raw
-    for i, part in enumerate(parts):
-        last = i == len(parts) - 1
-        if isinstance(node, list):
-            try:
-                idx = int(part)
-                node[idx]  # noqa: B018 - range check
-            except (ValueError, IndexError) as exc:
-                raise ReplayError(f"--set {key}: {'.'.join(parts[:i])} is a list; {part!r} is not an index in it") from exc
-            if last:
-                node[idx] = val
-            else:
-                node = node[idx]
-        elif isinstance(node, dict):
-            if last:
-                node[part] = val
-            else:
-                if node.get(part) is None:
-                    node[part] = {}
-                node = node[part]
-        else:
-            raise ReplayError(f"--set {key}: {'.'.join(parts[:i])} is a value, not a mapping")
+        set_path(raw, *parse_assignment(assignment))
+    except ConfigError as exc:
+        raise ReplayError(str(exc)) from exc
 
 
 def scenario_of(rec: Recording, sets=(), seed: int | None = None):

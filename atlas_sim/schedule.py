@@ -36,6 +36,48 @@ def _count_upto(x: int, offset: int, period: int) -> int:
     return (x - offset) // period + 1
 
 
+def _intersect(a: tuple[int, int], b: tuple[int, int]) -> tuple[int, int] | None:
+    """The instants common to {o1 + k*p1} and {o2 + k*p2} (k >= 0), as (first, period), or None.
+
+    Chinese remainder theorem: t = o1 (mod p1) and t = o2 (mod p2) has solutions iff
+    o1 = o2 (mod gcd); they repeat every lcm, and the first one >= max(o1, o2) is kept.
+    """
+    (o1, p1), (o2, p2) = a, b
+    g = math.gcd(p1, p2)
+    if (o2 - o1) % g:
+        return None
+    lcm = p1 // g * p2
+    # t = o1 + p1 * k with p1 * k = o2 - o1 (mod p2): k = ((o2 - o1) / g) * inv(p1 / g) (mod p2 / g)
+    m = p2 // g
+    k = ((o2 - o1) // g * pow(p1 // g, -1, m)) % m if m > 1 else 0
+    t = o1 + p1 * k
+    lo = max(o1, o2)
+    if t < lo:
+        t += -(-(lo - t) // lcm) * lcm
+    return t, lcm
+
+
+def count_union(progressions: list[tuple[int, int]], x: int) -> int:
+    """Number of distinct instants <= x in the union of the progressions (first, period),
+    by inclusion-exclusion over their intersections: exact, and independent of x's size."""
+    total = 0
+
+    def walk(start: int, current: tuple[int, int], size: int) -> None:
+        nonlocal total
+        for j in range(start, len(progressions)):
+            inter = progressions[j] if current is None else _intersect(current, progressions[j])
+            if inter is None:
+                continue
+            n = _count_upto(x, *inter)
+            if n == 0 and current is not None:
+                continue     # every superset is empty below x too
+            total += n if size % 2 == 0 else -n
+            walk(j + 1, inter, size + 1)
+
+    walk(0, None, 0)
+    return total
+
+
 class Plan:
     """The validated schedule of a scenario."""
 
@@ -133,9 +175,15 @@ class Plan:
             steps.append(ModuleStep(name, outs, ins))
         return steps
 
+    def count_stops(self, upto_ns: int | None = None) -> int:
+        """Number of stops (instants where some module is due) up to and including ``upto_ns``
+        (default t_max), computed without enumerating them."""
+        x = self.t_max_ns if upto_ns is None else min(upto_ns, self.t_max_ns)
+        return count_union([(m.offset_ns, m.period_ns) for m in self.modules.values()], x)
+
     # -- description ------------------------------------------------------------------
     def stops_per_second(self) -> float:
-        n = sum(1 for t in self.stops() if t < 10 * 1_000_000_000)
+        n = self.count_stops(10 * 1_000_000_000 - 1)
         horizon = min(10.0, self.t_max_ns / 1e9)
         return n / horizon if horizon > 0 else 0.0
 
@@ -152,6 +200,6 @@ class Plan:
             cons = ", ".join(l.consumers) or "(recorded only)"
             lines.append(f"  {l.topic:<28} {l.type.split('/')[-1]:<18} {l.producer:>4} -> {cons:<8}"
                          f" period {l.period_ns / 1e9:g} s ({1e9 / l.period_ns:g} Hz)  latency {l.latency_ns / 1e9:g} s")
-        n_stops = sum(1 for _ in self.stops())
+        n_stops = self.count_stops()
         lines += ["", f"stops per second: {self.stops_per_second():g}   stops up to t_max: {n_stops}"]
         return "\n".join(lines)

@@ -10,6 +10,9 @@ Assumptions
     Every message's first field is a ``std_msgs/Header`` (or the bag time is used).
     Fixed-size array fields become (n, k) arrays; variable-length ones are padded with
     NaN to the longest message.
+Errors
+    A bag that cannot be opened or decoded (truncated, corrupt, not a rosbag2 directory)
+    raises :class:`BagError` with one line naming the bag and the cause.
 Limitations
     Messages are decoded in bulk (cdrbulk: numpy views at the field offsets of each
     distinct layout); a type it cannot handle is parsed per message with rosbags
@@ -39,16 +42,23 @@ TOPIC_FIELDS = {
 EVENTS_TOPIC = "/atlas/events"
 
 
+class BagError(Exception):
+    """The bag cannot be read; the message names the bag and the cause."""
+
+
 def bag_metadata(bag_dir: str) -> dict:
     """The ``custom_data`` of the bag's metadata.yaml (atlas.scenario, atlas.seed, ...), or {}."""
     path = os.path.join(bag_dir, "metadata.yaml")
     try:
         with open(path) as fh:
             meta = yaml.safe_load(fh) or {}
-    except OSError:
+    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return {}
+    if not isinstance(meta, dict):
         return {}
     info = meta.get("rosbag2_bagfile_information", meta)
-    return dict(info.get("custom_data") or {})
+    custom = info.get("custom_data") if isinstance(info, dict) else None
+    return dict(custom) if isinstance(custom, dict) else {}
 
 
 def _column(values: list, name: str) -> np.ndarray:
@@ -101,12 +111,29 @@ def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> 
         ``{"topics": {topic: {"t_ns": (n,) int64, field: array}}, "events": [dict],
         "counts": {topic: n}, "metadata": custom_data}``. Topics absent from the bag are
         absent from ``topics``; fields absent from a message type are skipped.
+
+    Raises
+    ------
+    BagError
+        The bag is missing, truncated or corrupt (one line: the bag and the cause).
     """
+    if not os.path.isfile(os.path.join(bag_dir, "metadata.yaml")):
+        raise BagError(f"{bag_dir}: not a rosbag2 bag (no metadata.yaml)")
+    try:
+        return _read_bag(bag_dir, TOPIC_FIELDS if topics is None else topics)
+    except BagError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any reader or decoder failure is a bag error
+        cause = " ".join(str(exc).split()) or type(exc).__name__
+        raise BagError(f"{bag_dir}: cannot read the bag (truncated or corrupt?): {type(exc).__name__}: "
+                       f"{cause[:300]}") from exc
+
+
+def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
     import json
 
     from rosbags.highlevel import AnyReader
 
-    topics = TOPIC_FIELDS if topics is None else topics
     result = {"topics": {}, "events": [], "counts": {}, "metadata": bag_metadata(bag_dir)}
     from atlas_sim.analysis.cdrbulk import decode
 

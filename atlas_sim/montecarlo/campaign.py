@@ -38,17 +38,9 @@ import numpy as np
 
 from atlas_core.config import ConfigError
 from atlas_sim.montecarlo.dispersions import check_spec, sample
-from atlas_sim.scenario import DEFAULT_CLASSES, parse, read_yaml_mapping
+from atlas_sim.scenario import default_class, params_schema, parse, read_yaml_mapping
 
 CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set"}
-
-#: module class -> its params dataclass (the schema of modules.<name>.params)
-PARAMS_CLASSES = {
-    DEFAULT_CLASSES["dke"]: "atlas_dke.params:DkeParams",
-    DEFAULT_CLASSES["sen"]: "atlas_sen.params:Params",
-    DEFAULT_CLASSES["gnc"]: "atlas_gnc.params:Params",
-    DEFAULT_CLASSES["act"]: "atlas_act.params:Params",
-}
 
 
 @dataclass(frozen=True)
@@ -110,11 +102,6 @@ def load_campaign(path: str) -> Campaign:
 
 
 # ------------------------------------------------------------------ parameter paths
-def _import(spec: str):
-    mod, _, name = spec.partition(":")
-    return getattr(__import__(mod, fromlist=[name]), name)
-
-
 def _schema_default(cls, parts: list[str], path: str):
     """Default of the field at ``parts`` inside dataclass ``cls``; ConfigError if no such field."""
     obj = cls
@@ -167,9 +154,10 @@ def nominal_value(scen_raw: Mapping, path: str):
         mraw = mods[parts[1]] or {}
         if len(parts) >= 4 and parts[2] == "params":
             role = mraw.get("role", parts[1])
-            cls = mraw.get("class", DEFAULT_CLASSES.get(role, ""))
-            if cls in PARAMS_CLASSES:
-                default = _schema_default(_import(PARAMS_CLASSES[cls]), parts[3:], path)
+            cls = mraw.get("class", default_class(role))
+            schema = params_schema(cls, f"modules.{parts[1]}.class") if isinstance(cls, str) and cls else None
+            if schema is not None:
+                default = _schema_default(schema, parts[3:], path)
                 return default if val is KeyError else val
         if val is KeyError:
             raise ConfigError(f"{path}: not in the scenario, and module {parts[1]!r} "
@@ -241,11 +229,6 @@ def run_mapping(camp: Campaign, k: int) -> tuple[dict, int, dict]:
 
 
 def validate_run(camp: Campaign, k: int):
-    """The validated Scenario of run k, with the module params built against their schema."""
-    from atlas_core.config import build
+    """The validated Scenario of run k (parse builds the module params against their schema)."""
     raw, seed, _ = run_mapping(camp, k)
-    scen = parse(raw, camp.scenario_path)
-    for m in scen.modules:
-        if m.cls in PARAMS_CLASSES:
-            build(_import(PARAMS_CLASSES[m.cls]), m.params, f"modules.{m.name}.params")
-    return scen
+    return parse(raw, camp.scenario_path)
