@@ -26,7 +26,6 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from atlas_core import frames
 from atlas_core.config import NON_NEGATIVE, POSITIVE, Limit, build
 
 
@@ -80,6 +79,7 @@ def initial_state(mission, site, vehicle=None):
     q_IB : (4,) attitude, scalar first
     omega_BI_B_radps : (3,) body rate relative to I, in B [rad/s]
     """
+    from atlas_core import frames   # here, not at the top: validating a scenario (its Mission) compiles nothing
     ms = mission_from(mission)
     if isinstance(site, frames.Site):
         lat, lon, hgt = site.lat_deg, site.lon_deg, site.height_m

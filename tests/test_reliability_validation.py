@@ -417,3 +417,16 @@ def test_set_is_recorded_in_the_bag(tmp_path):
     recorded = yaml.safe_load(meta["atlas.scenario_yaml"])
     assert recorded["t_max_s"] == 0.5
     assert recorded["modules"]["gnc"]["params"]["init"]["position_m"] == 3.5
+
+
+def test_validation_imports_no_model_and_compiles_nothing():
+    # what keeps --plan under a second: the schemas come without the models and their kernels
+    import subprocess
+    import sys
+    code = ("import sys; from atlas_sim.scenario import load; from atlas_sim.schedule import Plan; "
+            f"Plan(load({TERMINAL!r}, sets={{'t_max_s': 1e6}})).describe(); "
+            "bad = [m for m in ('numba', 'atlas_gnc.module', 'atlas_dke.module', 'atlas_sen.module', "
+            "'atlas_act.module', 'rclpy') if m in sys.modules]; print(bad)")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
