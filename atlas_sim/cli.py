@@ -15,8 +15,15 @@ def _root() -> str:
     return os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line (exit 2), like every other refusal."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def cmd_run(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="./atlas run", description="Run a scenario (distributed by default).")
+    ap = _OneLineParser(prog="./atlas run", description="Run a scenario (distributed by default).")
     ap.add_argument("scenario", nargs="?", default=os.path.join(_root(), DEFAULT_SCENARIO))
     ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
     ap.add_argument("--mode", choices=("distributed", "composed"), default="distributed")

@@ -313,6 +313,7 @@ def test_a_class_named_in_the_scenario_declares_its_params():
     (("--gnc-command", "atlas-no-such-gnc --x"), "modules.gnc.command (given on the command line): atlas-no-such-gnc"),
     (("--seed", "-1"), "--seed: -1 is outside 0 .. 2**64-1"),
     (("--seed", str(2**64)), "--seed: 18446744073709551616 is outside"),
+    (("--seed", "abc"), "argument --seed: invalid int value: 'abc'"),
     (("--set", "nokey"), "--set 'nokey': expected KEY=VALUE"),
     (("--set", "modules.gnc.params.x=[1,"), "--set modules.gnc.params.x: VALUE is not valid YAML"),
 ])
