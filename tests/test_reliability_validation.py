@@ -431,3 +431,17 @@ def test_validation_imports_no_model_and_compiles_nothing():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+@pytest.mark.slow
+def test_mc_set_reaches_every_run_and_its_bag(tmp_path):
+    out = tmp_path / "mc"
+    r = atlas("mc", os.path.join(ROOT, "campaigns", "terminal_mc.yaml"), "--set", "t_max_s=1",
+              "--set", "modules.gnc.params.init.position_m=3.25", "--runs", "1", "--workers", "0",
+              "--out", str(out), "--quiet", timeout=300)
+    assert r.returncode == 0, r.stderr
+    with open(out / "runs" / "run_00000" / "bag" / "metadata.yaml") as fh:   # a timeout: the bag is kept
+        meta = yaml.safe_load(fh)["rosbag2_bagfile_information"]["custom_data"]
+    recorded = yaml.safe_load(meta["atlas.scenario_yaml"])
+    assert recorded["t_max_s"] == 1
+    assert recorded["modules"]["gnc"]["params"]["init"]["position_m"] == 3.25
