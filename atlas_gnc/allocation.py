@@ -32,18 +32,28 @@ from atlas_core.jit import kernel
 
 
 @kernel
-def simplex_solve(B, d, u_max, w_slack, max_iter, T, xB, basis, at_ub, cost, ub, red, u):
+def simplex_solve(B, d, u_max, w_slack, max_iter, fw, iw, u):
     """Bounded-variable primal simplex for the allocation LP, on preallocated buffers.
 
-    B (m, n), d (m,); work T (m, n + 2m), xB (m,), basis (m,) int64, at_ub (n + 2m,) bool,
-    cost, ub, red (n + 2m,); result u (n,) [N]. Returns the number of iterations.
+    B (m, n), d (m,); work fw (float64, m (n + 2m) + m + 3 (n + 2m)) for the tableau T,
+    the basic values xB and the costs, bounds and reduced costs of the n + 2m columns, and
+    iw (int64, m + n + 2m) for the basis and the at-upper-bound flags; result u (n,) [N].
+    Returns the number of iterations.
     """
     m, n = B.shape
     nt = n + 2 * m
+    T = fw[0:m * nt].reshape((m, nt))
+    o = m * nt
+    xB = fw[o:o + m]
+    cost = fw[o + m:o + m + nt]
+    ub = fw[o + m + nt:o + m + 2 * nt]
+    red = fw[o + m + 2 * nt:o + m + 3 * nt]
+    basis = iw[0:m]
+    at_ub = iw[m:m + nt]
     for j in range(nt):
         cost[j] = 1.0 if j < n else w_slack
         ub[j] = u_max if j < n else math.inf
-        at_ub[j] = False
+        at_ub[j] = 0
     # slack basis: columns s+ (d_i >= 0) or s- ; T = B_inv A with B_inv = diag(sign d)
     for i in range(m):
         sg = 1.0 if d[i] >= 0.0 else -1.0
@@ -72,13 +82,13 @@ def simplex_solve(B, d, u_max, w_slack, max_iter, T, xB, basis, at_ub, cost, ub,
                     isb = True
             if isb:
                 continue
-            cj = red[j] if at_ub[j] else -red[j]
+            cj = red[j] if at_ub[j] != 0 else -red[j]
             if cj > cbest:
                 jbest, cbest = j, cj
         if cbest <= 1e-9:
             break
         j = jbest
-        sgn = -1.0 if at_ub[j] else 1.0         # direction of change of x_j
+        sgn = -1.0 if at_ub[j] != 0 else 1.0    # direction of change of x_j
         # ratio test: basic x_B - sgn * col * t within [0, ub_B]
         t_max = ub[j]                            # bound flip
         leave = -1
@@ -98,12 +108,12 @@ def simplex_solve(B, d, u_max, w_slack, max_iter, T, xB, basis, at_ub, cost, ub,
         for i in range(m):
             xB[i] -= sgn * T[i, j] * t_max
         if leave < 0:
-            at_ub[j] = not at_ub[j]               # bound flip, basis unchanged
+            at_ub[j] = 1 - at_ub[j]               # bound flip, basis unchanged
             continue
         # pivot: x_j enters at value (0 or ub) + sgn * t_max
-        enter_val = (ub[j] if at_ub[j] else 0.0) + sgn * t_max
-        at_ub[basis[leave]] = leave_to_ub
-        at_ub[j] = False
+        enter_val = (ub[j] if at_ub[j] != 0 else 0.0) + sgn * t_max
+        at_ub[basis[leave]] = 1 if leave_to_ub else 0
+        at_ub[j] = 0
         piv = T[leave, j]
         for k in range(nt):
             T[leave, k] /= piv
@@ -116,7 +126,7 @@ def simplex_solve(B, d, u_max, w_slack, max_iter, T, xB, basis, at_ub, cost, ub,
                         T[i, k] -= f * T[leave, k]
         basis[leave] = j
     for j in range(n):
-        u[j] = u_max if at_ub[j] else 0.0
+        u[j] = u_max if at_ub[j] != 0 else 0.0
     for i in range(m):
         if basis[i] < n:
             u[basis[i]] = xB[i]
@@ -178,13 +188,9 @@ class SimplexAllocator:
         self.B = np.ascontiguousarray(B, dtype=float)
         m, n = self.B.shape
         self.u_max, self.w, self.max_iter = float(u_max), float(w_slack), int(max_iter)
-        self._T = np.zeros((m, n + 2 * m))
-        self._xB = np.zeros(m)
-        self._basis = np.zeros(m, dtype=np.int64)
-        self._at_ub = np.zeros(n + 2 * m, dtype=np.bool_)
-        self._c = np.zeros(n + 2 * m)
-        self._ub = np.zeros(n + 2 * m)
-        self._red = np.zeros(n + 2 * m)
+        nt = n + 2 * m
+        self._fw = np.zeros(m * nt + m + 3 * nt)
+        self._iw = np.zeros(m + nt, dtype=np.int64)
         self.u = np.zeros(n)
 
     def set_matrix(self, B: np.ndarray) -> None:
@@ -193,8 +199,7 @@ class SimplexAllocator:
 
     def solve(self, d: np.ndarray) -> np.ndarray:
         """Thrusts u (n,) [N] (a view, refilled by the next call)."""
-        simplex_solve(self.B, d, self.u_max, self.w, self.max_iter, self._T, self._xB, self._basis, self._at_ub,
-                      self._c, self._ub, self._red, self.u)
+        simplex_solve(self.B, d, self.u_max, self.w, self.max_iter, self._fw, self._iw, self.u)
         return self.u
 
 

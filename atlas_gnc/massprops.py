@@ -47,6 +47,21 @@ def point_mass_properties(dry_kg, dry_com_B, dry_J_B, pos_B, m_kg, com_B, J_B):
     return m
 
 
+@kernel
+def draw_propellant(tanks_kg, dm_main_kg, dm_rcs_kg):
+    """Remove dm_main equally from the main tanks (all but the last) and dm_rcs from the
+    last (RCS) tank, none below empty, in place. Returns the propellant left [kg]."""
+    n = tanks_kg.shape[0] - 1
+    d = dm_main_kg / n
+    tot = 0.0
+    for i in range(n + 1):
+        v = tanks_kg[i] - (d if i < n else dm_rcs_kg)
+        v = v if v > 0.0 else 0.0
+        tanks_kg[i] = v
+        tot += v
+    return tot
+
+
 class MassEstimator:
     """Parameters: ``vehicle`` (atlas_core.vehicle.Vehicle), ``flow_sigma`` relative error of
     the commanded mass flow [-]."""
@@ -80,17 +95,7 @@ class MassEstimator:
         dm_rcs = rcs_impulse_Ns / (self.isp_rcs * G0_MPS2)
         if dm_main == 0.0 and dm_rcs == 0.0:
             return
-        t = self.tanks
-        n = len(t) - 1
-        d = dm_main / n
-        tot = 0.0
-        for i in range(n):
-            v = t[i] - d
-            t[i] = v = v if v > 0.0 else 0.0
-            tot += v
-        v = t[n] - dm_rcs
-        t[n] = v = v if v > 0.0 else 0.0
-        self.mass = self.dry + tot + v
+        self.mass = self.dry + draw_propellant(self.tanks, dm_main, dm_rcs)
         self.var += (self.flow_sigma * (dm_main + dm_rcs)) ** 2 + 1e-4
 
     def gauge(self, per_tank_kg, total_kg: float, sigma_kg: float) -> None:

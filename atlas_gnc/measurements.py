@@ -38,7 +38,7 @@ import numpy as np
 from atlas_core.frames import OMEGA_MOON_RADPS, dcm_to, qconj_to, qmul_to, rotvec_from_quat_to
 from atlas_core.jit import kernel
 from atlas_gnc.navigation import (ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N,
-                                  XCLK, NavFilter, _cholesky, _forward, row_times)
+                                  XCLK, NavFilter, _cholesky, _forward, row_times, workspace)
 from atlas_gnc.samples import SENSOR_NAMES, AltimeterSample, CraterSample, DopplerSample, LcnsSample, \
     StarSample, VoSample
 
@@ -46,7 +46,8 @@ NS = 1_000_000_000
 
 
 # ---------------------------------------------------------------------------------------
-# kernels: each writes y[:m], H[:m], R[:m, :m] and returns m (0: not usable)
+# kernels: each reads the epoch state and writes y[:m], H[:m], R[:m, :m] of the filter's
+# workspace (navigation.workspace) and returns m (0: not usable)
 
 @kernel(inline="always")
 def _tangent(l0, l1, l2):
@@ -69,8 +70,9 @@ def _tangent(l0, l1, l2):
 
 
 @kernel
-def star_model(xe, q_meas, sigma_cross, sigma_about, b_B, floor, y, H, R, wk):
+def star_model(mw, mm, q_meas, sigma_cross, sigma_about, b_B, floor):
     """Star tracker: y = log(q_nom* (x) q_meas) (3), H = [dtheta | alignment bias]."""
+    xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     dq = wk[0:4]
     qc = wk[4:8]
     qconj_to(xe[6:10], qc)
@@ -93,8 +95,8 @@ def star_model(xe, q_meas, sigma_cross, sigma_about, b_B, floor, y, H, R, wk):
 
 
 @kernel
-def crater_model(xe, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_unit, R_site, near_radius,
-                 floor2, cat_sigma, P, gate_thr, kmax, max_outliers, y, H, R, s2, keep, act, HP, S, w, dx, wk):
+def crater_model(mw, mm, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_unit, R_site, near_radius,
+                 floor2, cat_sigma, P, gate_thr, kmax, max_outliers, s2, keep, act):
     """Crater bearings: per-crater gate, image consistency, then the rows of the kept craters.
 
     los (n, 3) unit lines of sight in C, rc (n, 3) catalogue positions in M [m], sig (n,)
@@ -102,6 +104,7 @@ def crater_model(xe, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_unit
     k kept craters (R diagonal). Returns k; ``keep`` (n,) int64 lists them (``act`` (n,)
     int64 work).
     """
+    xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     th = omega * t_s
     c, s = math.cos(th), math.sin(th)
     # C_IM = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
@@ -278,8 +281,9 @@ def crater_model(xe, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_unit
 
 
 @kernel
-def vo_model(xe, xk, t1, t0, omega, u_C, sigma, q_BC, min_base, sigma_scale, y, H, R, wk):
+def vo_model(mw, mm, xk, t1, t0, omega, u_C, sigma, q_BC, min_base, sigma_scale):
     """Visual odometry: direction of the camera displacement between key-frames (2 rows)."""
+    xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     dt = t1 - t0
     if dt <= 0.0:
         return 0
@@ -333,10 +337,11 @@ def vo_model(xe, xk, t1, t0, omega, u_C, sigma, q_BC, min_base, sigma_scale, y, 
 
 
 @kernel
-def altimeter_model(xe, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_max, R_site,
-                    sigma_floor, rel_sigma, y, H, R, agl, wk):
+def altimeter_model(mw, mm, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_max, R_site,
+                    sigma_floor, rel_sigma, agl):
     """Altimeter: first return on the site sphere (1 row); agl[0] the measured height of the
     body origin above the terrain [m]."""
+    xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     CI = wk[0:9].reshape((3, 3))
     dcm_to(xe[6:10], CI)
     p0, p1, p2 = pos_B[0], pos_B[1], pos_B[2]
@@ -405,8 +410,9 @@ def altimeter_model(xe, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_
 
 
 @kernel
-def doppler_model(xe, omega_B, omega, v_beam, beam_valid, beam_dir_B, sigma, pos_B, floor, y, H, R, wk):
+def doppler_model(mw, mm, omega_B, omega, v_beam, beam_valid, beam_dir_B, sigma, pos_B, floor):
     """Doppler: velocity relative to the surface along each valid beam (n rows)."""
+    xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     CI = wk[0:9].reshape((3, 3))
     dcm_to(xe[6:10], CI)
     # v_rel_I = v - omega_M x r, omega_M = (0, 0, omega)
@@ -453,8 +459,9 @@ def doppler_model(xe, omega_B, omega, v_beam, beam_valid, beam_dir_B, sigma, pos
 
 
 @kernel
-def lcns_model(xe, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph_sigma, y, H, R):
+def lcns_model(mw, mm, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph_sigma):
     """LCNS: n pseudoranges and n range rates with the receiver clock states (2 n rows)."""
+    xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     cb, cd = clock[0], clock[1]
     sr = max(s_r, 1.0) ** 2 + eph_sigma * eph_sigma
     sd = max(s_rr, 1e-3) ** 2
@@ -511,7 +518,6 @@ class Sensors:
         self.rejected = np.zeros(len(SENSOR_NAMES), dtype=np.int64)
         self.last_agl = {}           # altimeter name -> (epoch ns, body-origin height above terrain [m], sigma)
         self._agl = np.zeros(1)
-        self._wk = np.zeros(64)
         self._xk = np.zeros(10)
         self._s2 = np.zeros(32)
         self._keep = np.zeros(32, dtype=np.int64)
@@ -533,8 +539,8 @@ class Sensors:
     def star_tracker(self, f: NavFilter, s: StarSample) -> bool:
         if f.epoch(s.t_ns) is None:
             return False
-        m = star_model(f.xe, s.q_IB, s.sigma_cross_rad, s.sigma_about_rad, s.boresight_B,
-                       self.cfg.star_sigma_floor_rad, f.y, f.H, f.R, self._wk)
+        m = star_model(f.mw, f.m_max, s.q_IB, s.sigma_cross_rad, s.sigma_about_rad, s.boresight_B,
+                       self.cfg.star_sigma_floor_rad)
         return self._count(0, f.update(m, 0.0))
 
     def craters(self, f: NavFilter, s: CraterSample) -> bool:
@@ -550,11 +556,10 @@ class Sensors:
             self._s2 = np.zeros(2 * n)
             self._keep = np.zeros(2 * n, dtype=np.int64)
             self._act = np.zeros(2 * n, dtype=np.int64)
-        k = crater_model(f.xe, s.t_ns * 1e-9, OMEGA_MOON_RADPS, delay, s.los_C, s.r_M, s.sigma_rad, n, s.q_BC,
+        k = crater_model(f.mw, f.m_max, s.t_ns * 1e-9, OMEGA_MOON_RADPS, delay, s.los_C, s.r_M, s.sigma_rad, n, s.q_BC,
                          s.r_CB_B, self.site_unit, self.R_site, c.map_tie_near_radius_m,
                          c.crater_sigma_floor_rad ** 2, c.crater_catalogue_sigma_m, f.P, self.crater_thr,
-                         c.crater_max_per_update, c.crater_max_outliers, f.y, f.H, f.R, self._s2, self._keep,
-                         self._act, f._HP, f._S, f._w, f._dx, self._wk)
+                         c.crater_max_per_update, c.crater_max_outliers, self._s2, self._keep, self._act)
         self.rejected[1] += n - k
         if k == 0:
             return False
@@ -572,8 +577,8 @@ class Sensors:
         self._xk[:] = f.xe
         if f.epoch(s.t_ns) is None:
             return False
-        m = vo_model(f.xe, self._xk, s.t_ns * 1e-9, s.t_key_ns * 1e-9, OMEGA_MOON_RADPS, s.u_C, s.sigma_rad,
-                     s.q_BC, self.cfg.vo_min_baseline_m, self.cfg.vo_sigma_scale, f.y, f.H, f.R, self._wk)
+        m = vo_model(f.mw, f.m_max, self._xk, s.t_ns * 1e-9, s.t_key_ns * 1e-9, OMEGA_MOON_RADPS, s.u_C,
+                     s.sigma_rad, s.q_BC, self.cfg.vo_min_baseline_m, self.cfg.vo_sigma_scale)
         if m == 0:
             return False
         return self._count(2, f.update(m, 0.0))
@@ -584,10 +589,9 @@ class Sensors:
             return False
         laser = s.name == "laser_altimeter"
         c = self.cfg
-        m = altimeter_model(f.xe, delay, s.range_m, s.sigma_m, s.boresight_B,
+        m = altimeter_model(f.mw, f.m_max, delay, s.range_m, s.sigma_m, s.boresight_B,
                             self.laser_pos_B if laser else self.radar_pos_B, 0.0 if laser else self.radar_half_beam,
-                            self.cos_inc_max, self.R_site, c.alt_sigma_floor_m, c.alt_rel_sigma,
-                            f.y, f.H, f.R, self._agl, self._wk)
+                            self.cos_inc_max, self.R_site, c.alt_sigma_floor_m, c.alt_rel_sigma, self._agl)
         if m == 0:
             return False
         self.last_agl[s.name] = (s.t_ns, float(self._agl[0]), s.sigma_m)
@@ -595,12 +599,13 @@ class Sensors:
 
     def doppler(self, f: NavFilter, s: DopplerSample) -> bool:
         delay = f.epoch(s.t_ns)
-        if delay is None or not s.beam_valid.any():
+        if delay is None:
             return False
         f.reserve(s.beam_valid.shape[0])
-        m = doppler_model(f.xe, f.omega_B, OMEGA_MOON_RADPS, s.v_beam_mps, s.beam_valid, s.beam_dir_B,
-                          s.sigma_mps, self.doppler_pos_B, self.cfg.doppler_sigma_floor_mps, f.y, f.H, f.R,
-                          self._wk)
+        m = doppler_model(f.mw, f.m_max, f.omega_B, OMEGA_MOON_RADPS, s.v_beam_mps, s.beam_valid, s.beam_dir_B,
+                          s.sigma_mps, self.doppler_pos_B, self.cfg.doppler_sigma_floor_mps)
+        if m == 0:
+            return False                      # no valid beam
         return self._count(5, f.update(m, delay))
 
     def lcns(self, f: NavFilter, s: LcnsSample) -> bool:
@@ -612,6 +617,6 @@ class Sensors:
         if n < 1:
             return False
         f.reserve(2 * n)
-        m = lcns_model(f.xe, f.x[XCLK:XCLK + 2], s.range_m, s.range_rate_mps, s.r_sat_I_m, s.v_sat_I_mps, n,
-                       s.sigma_range_m, s.sigma_range_rate_mps, self.cfg.lcns_ephemeris_sigma_m, f.y, f.H, f.R)
+        m = lcns_model(f.mw, f.m_max, f.x[XCLK:XCLK + 2], s.range_m, s.range_rate_mps, s.r_sat_I_m, s.v_sat_I_mps, n,
+                       s.sigma_range_m, s.sigma_range_rate_mps, self.cfg.lcns_ephemeris_sigma_m)
         return self._count(6, f.update(m, delay))

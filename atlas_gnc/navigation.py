@@ -227,6 +227,37 @@ def history_store(x, hist_t, hist, corr, hi, t_ns):
         hist[i, 10 + k] = corr[6 + k]
 
 
+NWK = 64
+
+
+def workspace_size(mm: int) -> int:
+    """Length of the measurement workspace for mm rows at most."""
+    return 10 + 2 * mm + 2 * mm * N + 2 * mm * mm + N + NWK
+
+
+@kernel(inline="always")
+def workspace(mw, mm):
+    """Views of the measurement workspace mw for mm rows at most: the epoch state xe (10,)
+    = (r, v, q), y (mm,), H (mm, N), R (mm, mm), HP (mm, N), S (mm, mm), w (mm, 1), dx (N,)
+    and a scratch wk (NWK,)."""
+    o = 10
+    y = mw[o:o + mm]
+    o += mm
+    H = mw[o:o + mm * N].reshape((mm, N))
+    o += mm * N
+    R = mw[o:o + mm * mm].reshape((mm, mm))
+    o += mm * mm
+    HP = mw[o:o + mm * N].reshape((mm, N))
+    o += mm * N
+    S = mw[o:o + mm * mm].reshape((mm, mm))
+    o += mm * mm
+    w = mw[o:o + mm].reshape((mm, 1))
+    o += mm
+    dx = mw[o:o + N]
+    o += N
+    return mw[0:10], y, H, R, HP, S, w, dx, mw[o:o + NWK]
+
+
 @kernel
 def history_state(hist_t, hist, corr, t_ns, out, wk):
     """Nominal (r, v, q) at the past epoch t_ns into out (10,); False when not in the ring."""
@@ -277,13 +308,14 @@ def _forward(L, m, B, ncol):
 
 
 @kernel
-def update(x, P, corr, y, H, R, m, delay_s, thr, HP, S, w, dx, wk):
-    """Schmidt-Kalman update with residual y[:m], Jacobian H[:m] (at the epoch), noise R[:m, :m].
+def update(x, P, corr, mw, mm, m, delay_s, thr):
+    """Schmidt-Kalman update with residual y[:m], Jacobian H[:m] (at the epoch) and noise
+    R[:m, :m] of the workspace mw (``workspace``, mm rows at most).
 
     The Jacobian of a delayed measurement is carried to now (H modified in place). The
     innovation is gated: accepted when y' S^-1 y <= thr. Returns True when applied.
-    HP (m, N), S (m, m), w (m, 1), dx (N,) and wk (>= 8,) are work buffers.
     """
+    xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     if delay_s > 0.0:
         for i in range(m):
             for k in range(3):
@@ -395,26 +427,33 @@ class NavFilter:
         self.P = np.zeros((N, N))
         self._Phi = np.zeros((NX, NX))
         self._W = np.zeros((NX, N))
-        self._dx = np.zeros(N)
         nh = max(4, int(round(nav.history_s / dt_s)) + 1)
         self.hist_t = np.full(nh, -1, dtype=np.int64)
         self.hist = np.zeros((nh, NHS))
         self.corr = np.zeros(NHC)
         self._hi = np.zeros(1, dtype=np.int64)
-        self.xe = np.zeros(10)                # nominal state at a measurement epoch (r, v, q)
-        self._wk = np.zeros(64)
         self._alloc(m_max)
         self.reset(r_I, v_I, q_IB, P0_diag, t_ns)
 
     def _alloc(self, m: int) -> None:
         self.m_max = m
         self._thr = [0.0] + [gate_threshold(self.cfg.gate_sigma, k) for k in range(1, m + 1)]
-        self.y = np.zeros(m)
-        self.H = np.zeros((m, N))
-        self.R = np.zeros((m, m))
-        self._HP = np.zeros((m, N))
-        self._S = np.zeros((m, m))
-        self._w = np.zeros((m, 1))
+        self.mw = np.zeros(workspace_size(m))
+        self._bind()
+
+    _VIEWS = ("xe", "y", "H", "R", "_HP", "_S", "_w", "_dx", "_wk")
+
+    def _bind(self) -> None:
+        """Views of the workspace: the epoch state ``xe`` and the model outputs y, H, R."""
+        for name, v in zip(self._VIEWS, workspace(self.mw, self.m_max)):
+            setattr(self, name, v)
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind()
 
     def reserve(self, m: int) -> None:
         """Make the measurement buffers hold m rows (grows once, outside the steady loop)."""
@@ -478,8 +517,7 @@ class NavFilter:
         """Nominal state at a measurement epoch into ``xe`` (r, v, q); the delay [s], or
         None when the epoch is out of the history."""
         if t_m_ns >= self.t_ns:
-            self.xe[0:6] = self.x[0:6]
-            self.xe[6:10] = self.x[XQ:XQ + 4]
+            self.xe[:] = self.x[0:10]                 # r, v, q: the first entries of x
             return 0.0
         if not history_state(self.hist_t, self.hist, self.corr, t_m_ns, self.xe, self._wk):
             return None
@@ -498,8 +536,7 @@ class NavFilter:
         """
         if thr is None:
             thr = self._thr[m]
-        return update(self.x, self.P, self.corr, self.y, self.H, self.R, m, delay_s, thr,
-                      self._HP, self._S, self._w, self._dx, self._wk)
+        return update(self.x, self.P, self.corr, self.mw, self.m_max, m, delay_s, thr)
 
     def sigma(self) -> np.ndarray:
         return np.sqrt(np.maximum(np.diag(self.P), 0.0))
