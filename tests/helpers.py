@@ -51,3 +51,19 @@ def read_topics(bag, topics):
         for c, t, raw in reader.messages(connections=conns):
             got[c.topic].append((t, reader.deserialize(raw, c.msgtype)))
     return got
+
+
+def other_vehicle(tmp_path, name="terminal_other_vehicle.yaml"):
+    """scenarios/terminal.yaml with another vehicle: engines reordered (the post-staging pair is
+    1 and 2), stronger engines, another RCS circle and thrust, heavier. A candidate that reads its
+    vehicle from the run's vehicle data flies it; one with figures of its own does not match it."""
+    import yaml
+    with open(os.path.join(ROOT, "scenarios", "terminal.yaml")) as fh:
+        raw = yaml.safe_load(fh)
+    raw["name"] = "terminal_other_vehicle"
+    raw["vehicle"].update({"engine_positions_B_m": [[0.0, 0.0, 0.0], [0.0, 0.6, 0.0], [0.0, -0.6, 0.0]],
+                           "engine_thrust_max_N": 6500.0, "rcs_thrust_N": 260.0, "rcs_radius_m": 1.9,
+                           "rcs_x_high_m": 2.7, "dry_mass_kg": 4000.0})
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(raw))
+    return str(p)

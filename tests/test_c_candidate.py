@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from tests.helpers import ROOT, atlas, read_topics, summary
+from tests.helpers import ROOT, atlas, other_vehicle, read_topics, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 EXAMPLE = os.path.join(ROOT, "examples", "c_candidate_gnc")
@@ -105,6 +105,20 @@ def test_c_candidate_replays_against_its_own_bag_without_divergence(exe, c_run, 
     assert r.returncode == 0, r.stdout + r.stderr
     rep = json.loads((tmp_path / "rep.json").read_text())
     assert rep.get("divergence") is None
+
+
+def test_c_candidate_flies_another_vehicle_from_its_data_file(exe, tmp_path):
+    # GIVEN the terminal scenario with engines reordered and another RCS (docs/ICD.md data change)
+    # WHEN the same binary flies it THEN it fires the new post-staging pair and still lands
+    out = tmp_path / "run"
+    r = atlas("run", other_vehicle(tmp_path), "--gnc-command", exe, "--out", str(out), "--quiet", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    s = summary(out)
+    assert s["outcome"] == "landed" and s["touchdown"]["within_criteria"], s
+    data = json.loads((out / "vehicle_data.json").read_text())
+    assert data["main_engines"]["staging"]["after_S2"] == [1, 2] and data["rcs"]["thrust_N"] == 260.0
+    me = read_topics(out / "bag", ("/atlas/gnc/me_cmd",))["/atlas/gnc/me_cmd"]
+    assert {tuple(m.on) for _, m in me} == {(False, True, True)}
 
 
 def test_c_and_python_candidates_agree_to_rounding(c_run, tmp_path):

@@ -11,7 +11,7 @@ import pytest
 
 from atlas_sim.composed import run_composed
 from atlas_sim.scenario import load
-from tests.helpers import ROOT, atlas, read_topics, summary
+from tests.helpers import ROOT, atlas, other_vehicle, read_topics, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 CANDIDATE = os.path.join(ROOT, "examples", "candidate_gnc", "candidate_gnc.py")
@@ -92,6 +92,18 @@ def test_candidate_flies_the_terminal_scenario_to_a_landing(candidate_run):
     assert abs(td["v_vertical_mps"]) <= 1.5 and td["v_horizontal_mps"] <= 0.5 and td["tilt_deg"] <= 5.0
     assert td["miss_m"] < 10.0
     assert s["act_faults"] == 0
+
+
+def test_candidate_flies_another_vehicle_from_its_data_file(tmp_path):
+    # GIVEN the terminal scenario with engines reordered and another RCS WHEN the unchanged candidate
+    # flies it THEN it fires the new post-staging pair (its only source: the vehicle data file) and lands
+    out = tmp_path / "run"
+    r = atlas("run", other_vehicle(tmp_path), "--gnc-command", COMMAND, "--out", str(out), "--quiet", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    s = summary(out)
+    assert s["outcome"] == "landed" and s["touchdown"]["within_criteria"], s
+    me = read_topics(out / "bag", ("/atlas/gnc/me_cmd",))["/atlas/gnc/me_cmd"]
+    assert {tuple(m.on) for _, m in me} == {(False, True, True)}
 
 
 def test_candidate_bag_analysis(candidate_run, tmp_path):
