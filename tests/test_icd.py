@@ -138,3 +138,12 @@ def test_composed_run_writes_the_file_beside_the_bag(tmp_path):
     on_disk = json.loads((tmp_path / icd.FILE_NAME).read_text())
     assert on_disk["format"] == icd.FORMAT and math.isfinite(on_disk["moon"]["g_surface_mps2"])
     assert (tmp_path / "bag").is_dir()
+
+
+def test_distributed_run_writes_the_file_beside_the_scenario(tmp_path):
+    from tests.helpers import atlas
+    out = tmp_path / "run"
+    r = atlas("run", FALLING, "--out", str(out), "--quiet", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (out / "scenario.yaml").exists()   # ATLAS_VEHICLE_DATA reaching the nodes: tests/test_*candidate*.py
+    assert json.loads((out / icd.FILE_NAME).read_text()) == json.loads(json.dumps(icd.vehicle_data(load(FALLING))))
