@@ -22,12 +22,14 @@ from numba.core import event
 
 
 def kernel(fn=None, **options):
-    """``numba.njit`` with atlas's defaults: cached, no GIL, no fastmath (IEEE results).
+    """``numba.njit`` with atlas's defaults: cached, no GIL, no fastmath, IEEE float semantics.
 
-    Use as ``@kernel`` or ``@kernel(inline="always")``.
+    ``error_model="numpy"``: a float division by zero gives inf or nan as in numpy (no
+    ZeroDivisionError check on every division). Use as ``@kernel`` or ``@kernel(inline="always")``.
     """
     options.setdefault("cache", True)
     options.setdefault("nogil", True)
+    options.setdefault("error_model", "numpy")
     if fn is None:
         return lambda f: numba.njit(**options)(f)
     return numba.njit(**options)(fn)

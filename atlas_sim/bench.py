@@ -1,11 +1,21 @@
-"""./atlas bench: the performance figures of atlas on this machine.
+"""./atlas bench: the performance figures of atlas on this machine, as a table and bench.json.
 
-- lockstep barrier throughput, four modules, distributed (DDS);
-- wall time of the nominal run in each mode, split into module compute and lockstep
-  overhead (distributed) or framework overhead (composed: scheduling, message building,
-  serialization, recording);
-- each module package's own micro-benchmarks (``<pkg>.bench.bench()``);
-- Monte Carlo and analysis figures when those tools are present.
+Sections (``--only KEY``, repeatable; in this order by default):
+- ``rates``: the composed nominal at 8, 16 and 32 Hz GNC rate (the ATLAS rate sweep: DKE,
+  SEN and GNC periods 1/8, 1/16, 1/32 s; ACT keeps its 4 Hz cycle), wall time, microseconds
+  per step of each module and the framework overhead (scheduling, messages, recording);
+- ``startup``: kernel compilation on first use (from the warm-up log), the cold and warm
+  start of ``./atlas run --mode composed`` and of a node process;
+- ``mc``: Monte Carlo seconds per run of campaigns/nominal_mc.yaml on 2 workers (cluster
+  start included);
+- ``barrier``: lockstep barrier throughput, four modules, distributed (DDS);
+- ``run``: the nominal run in both modes, compute and overhead split;
+- ``packages``: each module package's micro-benchmarks (``<pkg>.bench.bench()``);
+- ``tools``: analysis figures (``atlas_sim.analyze.bench``).
+``--quick`` (or ATLAS_BENCH_QUICK=1) runs fewer repetitions and Monte Carlo runs.
+
+Extending: write ``def bench_x(ctx) -> Section`` (a title, rows of label / value / target,
+and the data for bench.json) and add it to ``SECTIONS``.
 
 Writes bench.json in the output directory (default runs/bench).
 """
@@ -15,15 +25,55 @@ import argparse
 import importlib
 import json
 import os
+import re
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 
 from atlas_sim.scenario import load
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+RATES_HZ = (8, 16, 32)
+
+
+@dataclass
+class Section:
+    """One block of the table: rows (label, value, target) and its bench.json data."""
+
+    title: str
+    rows: list = field(default_factory=list)
+    data: dict = field(default_factory=dict)
+
+    def row(self, label: str, value, unit: str = "", target: str = "") -> None:
+        if isinstance(value, float):
+            value = f"{value:.3g}" if abs(value) < 1000 else f"{value:.0f}"
+        self.rows.append((label, f"{value} {unit}".strip(), target))
+
+
+@dataclass
+class Context:
+    tmp: str
+    nominal: str
+    quick: bool
+    mc_runs: int
+
+
+def format_table(sections) -> str:
+    """The sections as a plain-text table."""
+    w0 = max([len(r[0]) for s in sections for r in s.rows] + [20])
+    w1 = max([len(r[1]) for s in sections for r in s.rows] + [10])
+    lines = []
+    for s in sections:
+        lines.append("")
+        lines.append(s.title)
+        lines.append("-" * len(s.title))
+        for label, value, target in s.rows:
+            lines.append(f"  {label:<{w0}}  {value:>{w1}}  {target}".rstrip())
+    return "\n".join(lines)
 
 
 def _fresh(path):
@@ -31,40 +81,197 @@ def _fresh(path):
     return path
 
 
-def bench_barrier(tmp: str) -> dict:
-    from atlas_sim.distributed import run_distributed
-    scen = load(os.path.join(HERE, "bench_scenarios", "barrier.yaml"))
-    s = run_distributed(scen, _fresh(os.path.join(tmp, "barrier")))
-    rate = s["stops"] / s["lockstep_wall_s"] if s.get("lockstep_wall_s") else 0.0
-    return {"modules": 4, "barriers": s["stops"], "loop_wall_s": s["lockstep_wall_s"],
-            "barriers_per_s": round(rate, 1), "target_barriers_per_s": 1000, "outcome": s["outcome"]}
+def _rate_scenario(path: str, hz: int):
+    from atlas_sim.scenario import parse, read_yaml_mapping
+    raw = dict(read_yaml_mapping(path))
+    mods = {k: dict(v or {}) for k, v in raw["modules"].items()}
+    for role in ("dke", "sen", "gnc"):
+        if role in mods:
+            mods[role]["period_s"] = 1.0 / hz
+    raw["modules"] = mods
+    return parse(raw, path)
 
 
-def bench_run(path: str, tmp: str, repeats: int = 1) -> dict:
+def composed_figures(scen, out_dir: str, repeats: int = 1, replay: bool = False) -> dict:
+    """Best of ``repeats`` composed runs: wall and CPU time, outcome, us per step of each module, overhead.
+
+    ``module_us_per_step`` is the wall time of each module's steps inside the run. With
+    ``replay``, every module is also rebuilt and re-stepped alone on the inputs it received
+    in the run (recorded with the runtime monitor), timed in CPU time:
+    ``module_cpu_us_per_step``, a figure robust to other load on the machine.
+    """
     from atlas_sim.composed import run_composed
-    from atlas_sim.distributed import run_distributed
-    scen = load(path)
-    out = {"scenario": scen.name}
     best = None
     for i in range(repeats):
+        steps: dict[str, int] = {}
+        calls: dict[str, list] = {}
+
+        def record(rec, steps=steps, calls=calls):
+            steps[rec.name] = steps.get(rec.name, 0) + 1
+            if replay:
+                calls.setdefault(rec.name, []).append((rec.t_ns, {k: list(v) for k, v in rec.inbox.items()}, rec.due))
+
         timing = {}
-        s = run_composed(scen, _fresh(os.path.join(tmp, f"composed{i}")), timing=timing)
+        cpu0 = time.process_time()
+        s = run_composed(scen, _fresh(os.path.join(out_dir, f"r{i}")), timing=timing, monitor=record)
+        cpu = time.process_time() - cpu0
         if best is None or s["wall_s"] < best[0]["wall_s"]:
-            best = (s, timing)
-    s, timing = best
+            best = (s, timing, steps, cpu, calls)
+    s, timing, steps, cpu, calls = best
     compute = sum(timing["compute_s"].values())
-    out["composed"] = {"wall_s": s["wall_s"], "t_end_s": s["t_end_s"], "outcome": s["outcome"],
-                       "stops": timing["stops"],
-                       "module_compute_s": {k: round(v, 4) for k, v in timing["compute_s"].items()},
-                       "framework_overhead_s": round(s["wall_s"] - compute, 4), "target_wall_s": 0.5,
-                       "digest": s["digest"]}
-    d = run_distributed(scen, _fresh(os.path.join(tmp, "distributed")))
-    out["distributed"] = {"wall_s": d["wall_s"], "t_end_s": d["t_end_s"], "outcome": d["outcome"],
-                          "stops": d.get("stops"), "lockstep_loop_wall_s": d.get("lockstep_wall_s"),
-                          "module_compute_s": d.get("compute_s"), "lockstep_overhead_s": d.get("lockstep_overhead_s"),
-                          "target_wall_s": 10.0, "target_lockstep_overhead_s": 8.0,
-                          "same_digest_as_composed": d["digest"] == s["digest"]}
+    out = {"wall_s": round(s["wall_s"], 3), "cpu_s": round(cpu, 3), "t_end_s": s["t_end_s"], "outcome": s["outcome"],
+           "stops": timing["stops"], "module_compute_s": {k: round(v, 4) for k, v in timing["compute_s"].items()},
+           "module_steps": steps,
+           "module_us_per_step": {k: round(v / max(steps.get(k, 0), 1) * 1e6, 2)
+                                  for k, v in timing["compute_s"].items()},
+           "framework_overhead_s": round(s["wall_s"] - compute, 4),
+           "framework_us_per_stop": round((s["wall_s"] - compute) / max(timing["stops"], 1) * 1e6, 2),
+           "digest": s["digest"]}
+    if replay:
+        out["module_cpu_us_per_step"] = replay_cpu_us(scen, calls)
+        out["framework_cpu_s"] = round(cpu - sum(out["module_cpu_us_per_step"][k] * steps[k] * 1e-6
+                                                 for k in out["module_cpu_us_per_step"]), 3)
     return out
+
+
+def replay_cpu_us(scen, calls: dict) -> dict:
+    """CPU microseconds per step of each module re-stepped alone on its recorded inputs."""
+    from atlas_sim.runtime import build_module
+    from atlas_sim.schedule import Plan
+    plan = Plan(scen)
+    res = {}
+    for name, seq in calls.items():
+        mod = build_module(scen, plan, name)
+        c0 = time.process_time()
+        for t_ns, inbox, due in seq:
+            mod.step(t_ns, inbox, due)
+        res[name] = round((time.process_time() - c0) / max(len(seq), 1) * 1e6, 2)
+    return res
+
+
+def bench_rates(ctx: Context) -> Section:
+    sec = Section("Composed nominal, GNC rate sweep (DKE, SEN, GNC at the rate; ACT 4 Hz)")
+    targets = {8: "<= 1.0 s (aim 0.5 s)", 16: "<= 1.8 s (aim 1.0 s)", 32: ""}
+    for hz in RATES_HZ:
+        f = composed_figures(_rate_scenario(ctx.nominal, hz), os.path.join(ctx.tmp, f"rate{hz}"),
+                             repeats=1 if ctx.quick else 2, replay=True)
+        sec.data[f"{hz}hz"] = f
+        sec.row(f"{hz} Hz: wall ({f['outcome']}, {f['t_end_s']:.0f} s sim)", f["wall_s"], "s", targets[hz])
+        sec.row(f"{hz} Hz: CPU time of the run", f["cpu_s"], "s")
+        for mod, us in f["module_cpu_us_per_step"].items():
+            sec.row(f"{hz} Hz: {mod} per step (CPU, replayed)", us, "us",
+                    f"{f['module_us_per_step'][mod]:.1f} us wall in the run"
+                    + ("; target <= 15 us" if mod == "dke" and hz == 8 else ""))
+        sec.row(f"{hz} Hz: framework (CPU: run less modules)", f["framework_cpu_s"], "s",
+                f"wall {f['framework_overhead_s']:.2f} s, {f['framework_us_per_stop']:.1f} us per stop")
+    return sec
+
+
+def _timed(cmd, env=None) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    return time.perf_counter() - t0
+
+
+NODE_START = """
+import sys, time
+t0 = time.perf_counter()
+import rclpy, atlas_sim.node
+from atlas_sim.scenario import load
+from atlas_sim.schedule import Plan
+from atlas_sim.runtime import ModuleHost, build_module
+scen = load(sys.argv[1]); plan = Plan(scen); name = sys.argv[2]
+host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name])
+host.step(0, frozenset(plan.outputs[name]), {})
+print(time.perf_counter() - t0)
+"""
+
+
+def bench_startup(ctx: Context) -> Section:
+    sec = Section("Start-up (cold: first launch after the kernels were cached; warm: the next launch)")
+    log = os.path.join(os.environ.get("NUMBA_CACHE_DIR", os.path.join(ROOT, ".numba-cache")), "warmup.log")
+    try:
+        m = re.search(r"compiled and cached (\d+) kernels in ([\d.]+) s", open(log).read())
+    except OSError:
+        m = None
+    if m:
+        sec.data["kernel_compile"] = {"kernels": int(m.group(1)), "wall_s": float(m.group(2))}
+        sec.row(f"first use of ./atlas: compile {m.group(1)} kernels", float(m.group(2)), "s", "once")
+    term = os.path.join(ROOT, "scenarios", "terminal.yaml")
+    cmd = [sys.executable, "-m", "atlas_sim.cli", "run", term, "--mode", "composed", "--quiet", "--out"]
+    cold = _timed(cmd + [os.path.join(ctx.tmp, "startup_cold")])
+    warm = _timed(cmd + [os.path.join(ctx.tmp, "startup_warm")])
+    inproc = composed_figures(load(term), os.path.join(ctx.tmp, "startup_inproc"), repeats=2)["wall_s"]
+    sec.data["composed_run"] = {"scenario": "terminal.yaml", "cold_s": round(cold, 3), "warm_s": round(warm, 3),
+                                "in_process_run_s": inproc, "startup_s": round(warm - inproc, 3)}
+    sec.row("./atlas run terminal.yaml --mode composed: cold", cold, "s")
+    sec.row("./atlas run terminal.yaml --mode composed: warm", warm, "s")
+    sec.row("  of which start-up (warm minus the run in a warm process)", warm - inproc, "s", "<= 1.5 s")
+    nodes = {}
+    for role in ("dke", "sen", "gnc", "act"):
+        run = lambda: subprocess.run([sys.executable, "-c", NODE_START, ctx.nominal, role], cwd=ROOT,
+                                     capture_output=True, text=True)
+        t0 = time.perf_counter()
+        r = run()
+        cold = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        run()
+        warm = time.perf_counter() - t0
+        if r.returncode != 0:
+            sec.row(f"node process {role}", "failed: " + (r.stderr.strip().splitlines() or ["?"])[-1])
+            continue
+        nodes[role] = {"cold_s": round(cold, 3), "warm_s": round(warm, 3)}
+        sec.row(f"node process {role} (imports, build, first step): cold / warm", f"{cold:.2f} / {warm:.2f}", "s")
+    sec.data["node_process"] = nodes
+    return sec
+
+
+def bench_mc(ctx: Context) -> Section:
+    from atlas_sim.mc import run_campaign
+    from atlas_sim.montecarlo.campaign import load_campaign
+    path = os.path.join(ROOT, "campaigns", "nominal_mc.yaml")
+    camp = load_campaign(path)
+    t0 = time.perf_counter()
+    s = run_campaign(camp, ctx.mc_runs, _fresh(os.path.join(ctx.tmp, "mc")), workers=2, progress=False)
+    wall = time.perf_counter() - t0
+    per = wall / ctx.mc_runs
+    sec = Section(f"Monte Carlo, campaigns/nominal_mc.yaml, {ctx.mc_runs} runs on 2 workers")
+    sec.data = {"campaign": "nominal_mc.yaml", "runs": ctx.mc_runs, "workers": 2, "wall_s": round(wall, 2),
+                "wall_per_run_s": round(per, 3), "successes": s.get("successes"),
+                "run_wall_mean_s": (s.get("run_wall_s") or {}).get("mean")}
+    sec.row("seconds per run (cluster start included)", per, "s", "<= 0.6 s (aim 0.25 s)")
+    sec.row("successes", f"{s.get('successes')} / {ctx.mc_runs}", "", ">= 99 of 100")
+    return sec
+
+
+def bench_barrier(ctx: Context) -> Section:
+    from atlas_sim.distributed import run_distributed
+    scen = load(os.path.join(HERE, "bench_scenarios", "barrier.yaml"))
+    s = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "barrier")))
+    rate = s["stops"] / s["lockstep_wall_s"] if s.get("lockstep_wall_s") else 0.0
+    sec = Section("Lockstep barrier, 4 modules, distributed")
+    sec.data = {"modules": 4, "barriers": s["stops"], "loop_wall_s": s["lockstep_wall_s"],
+                "barriers_per_s": round(rate, 1), "target_barriers_per_s": 1500, "outcome": s["outcome"]}
+    sec.row("barriers per second", rate, "/s", ">= 1500 /s (aim 2500)")
+    return sec
+
+
+def bench_run(ctx: Context) -> Section:
+    from atlas_sim.distributed import run_distributed
+    scen = load(ctx.nominal)
+    c = composed_figures(scen, os.path.join(ctx.tmp, "composed"), repeats=1 if ctx.quick else 3)
+    d = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "distributed")))
+    sec = Section(f"Nominal run ({scen.name}), both modes")
+    sec.data = {"scenario": scen.name, "composed": c,
+                "distributed": {"wall_s": d["wall_s"], "t_end_s": d["t_end_s"], "outcome": d["outcome"],
+                                "stops": d.get("stops"), "lockstep_loop_wall_s": d.get("lockstep_wall_s"),
+                                "module_compute_s": d.get("compute_s"),
+                                "lockstep_overhead_s": d.get("lockstep_overhead_s"),
+                                "same_digest_as_composed": d["digest"] == c["digest"]}}
+    sec.row(f"composed wall ({c['outcome']})", c["wall_s"], "s", "<= 1.0 s")
+    sec.row(f"distributed wall ({d['outcome']})", d["wall_s"], "s", "<= 10 s (aim 6 s)")
+    sec.row("same digest in both modes", str(d["digest"] == c["digest"]))
+    return sec
 
 
 def bench_packages() -> dict:
@@ -86,7 +293,7 @@ def bench_packages() -> dict:
 
 def bench_tools(tmp: str, nominal: str) -> dict:
     res = {}
-    for name in ("mc", "analyze"):
+    for name in ("analyze",):
         try:
             mod = importlib.import_module(f"atlas_sim.{name}")
         except ImportError:
@@ -100,33 +307,58 @@ def bench_tools(tmp: str, nominal: str) -> dict:
     return res
 
 
+def _flat_rows(sec: Section, prefix: str, d) -> None:
+    for k, v in d.items():
+        if isinstance(v, dict):
+            _flat_rows(sec, f"{prefix}{k}.", v)
+        elif isinstance(v, (int, float, str, bool)) and not k.endswith("_cpu"):
+            sec.row(f"{prefix}{k}", v)
+
+
+def bench_packages_section(ctx: Context) -> Section:
+    sec = Section("Module packages' micro-benchmarks")
+    sec.data = bench_packages()
+    _flat_rows(sec, "", sec.data)
+    return sec
+
+
+def bench_tools_section(ctx: Context) -> Section:
+    sec = Section("Tools")
+    sec.data = bench_tools(ctx.tmp, ctx.nominal)
+    _flat_rows(sec, "", sec.data)
+    return sec
+
+
+SECTIONS = {"rates": bench_rates, "startup": bench_startup, "mc": bench_mc, "barrier": bench_barrier,
+            "run": bench_run, "packages": bench_packages_section, "tools": bench_tools_section}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="./atlas bench")
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "bench"))
-    ap.add_argument("--only", choices=("barrier", "run", "packages", "tools"), action="append")
-    ap.add_argument("--scenario", help="scenario for the run benchmark (default scenarios/nominal.yaml)")
+    ap.add_argument("--only", choices=tuple(SECTIONS), action="append")
+    ap.add_argument("--scenario", help="scenario of the run benchmarks (default scenarios/nominal.yaml)")
+    ap.add_argument("--quick", action="store_true", default=os.environ.get("ATLAS_BENCH_QUICK") == "1",
+                    help="fewer repetitions and Monte Carlo runs (development)")
+    ap.add_argument("--mc-runs", type=int, help="Monte Carlo runs (default 100, --quick 6)")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
-    only = set(args.only or ("barrier", "run", "packages", "tools"))
     nominal = args.scenario or os.path.join(ROOT, "scenarios", "nominal.yaml")
-    if not os.path.exists(nominal):
-        nominal = os.path.join(ROOT, "tests", "scenarios", "falling.yaml")
-    results = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]},
-               "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    results = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
+                           "load_avg_1min": round(os.getloadavg()[0], 2)},
+               "date": time.strftime("%Y-%m-%d %H:%M:%S"), "quick": args.quick}
     with tempfile.TemporaryDirectory(prefix="atlas-bench-") as tmp:
-        if "packages" in only:
-            results["packages"] = bench_packages()
-            print(json.dumps({"packages": results["packages"]}, indent=1))
-        if "barrier" in only:
-            results["barrier"] = bench_barrier(tmp)
-            print(json.dumps({"barrier": results["barrier"]}, indent=1))
-        if "run" in only:
-            results["run"] = bench_run(nominal, tmp, repeats=3)
-            print(json.dumps({"run": results["run"]}, indent=1))
-        if "tools" in only:
-            results["tools"] = bench_tools(tmp, nominal)
-            print(json.dumps({"tools": results["tools"]}, indent=1))
+        ctx = Context(tmp, nominal, args.quick, args.mc_runs or (6 if args.quick else 100))
+        for key in args.only or tuple(SECTIONS):
+            try:
+                sec = SECTIONS[key](ctx)
+            except Exception as exc:  # noqa: BLE001 - report, benchmark the rest
+                sec = Section(key, data={"error": f"{type(exc).__name__}: {exc}"})
+                sec.row("error", f"{type(exc).__name__}: {exc}")
+            results[key] = sec.data
+            print(format_table([sec]), flush=True)
     with open(os.path.join(args.out, "bench.json"), "w") as fh:
-        json.dump(results, fh, indent=1)
-    print(f"atlas bench: figures in {os.path.join(args.out, 'bench.json')}")
+        json.dump(results, fh, indent=1, default=str)
+    print(f"\natlas bench: load average {results['machine']['load_avg_1min']} on {os.cpu_count()} CPUs; "
+          f"figures in {os.path.join(args.out, 'bench.json')}")
     return 0
