@@ -196,25 +196,28 @@ def test_offline_engine_never_fires():
     assert outs[-1].thrust_me_N[0] > 0.9 * F
 
 
+def _alike_throttles(n, seed=0):
+    """Throttles commanded alike to every engine, cycle by cycle: a random level in
+    [0.5, 1] on two cycles of three, 0.75 on the third (as a guidance loop does)."""
+    rng = np.random.default_rng(seed)
+    return [float(rng.uniform(0.5, 1.0)) if k % 3 else 0.75 for k in range(n)]
+
+
 def test_joint_propagation_of_alike_engines_equals_the_single_engine_one():
     # GIVEN engines with different errors, commanded alike through random throttles
     import copy
     from atlas_act.main_engine import advance_group
     p = ideal_params({"main_engine": {"thrust_bias_sigma_N": 30.0, "thrust_scale_sigma": 0.02}})
     m = make_model(p, seed=3)
-    rng = np.random.default_rng(0)
     run(m, {0: ([True] * 3, [1.0] * 3)}, 12)
-    used_group = 0
-    for k in range(12, 80):
+    for k, thr in enumerate(_alike_throttles(80)[12:], start=12):
         t = k * PERIOD_NS
-        thr = float(rng.uniform(0.5, 1.0)) if k % 3 else 0.75
         for e in m.engines:
             e.command(t, True, thr)
         singles = copy.deepcopy(m.engines)
         got = advance_group(m.engines, t, t + PERIOD_NS)
         want = [e.advance(t, t + PERIOD_NS) for e in singles]
         assert got is not None
-        used_group += 1
         b, ys, ye = got
         h = np.diff(b) / NS
         for i, (bw, ysw, yew) in enumerate(want):
@@ -223,4 +226,52 @@ def test_joint_propagation_of_alike_engines_equals_the_single_engine_one():
             assert I_group == pytest.approx(I_single, rel=1e-12, abs=1e-15)
             assert m.engines[i].y == pytest.approx(singles[i].y, rel=1e-12)
             assert m.engines[i].u == singles[i].u
-    assert used_group == 68
+
+
+def test_alike_engines_through_random_throttles_match_the_integrated_lag():
+    # GIVEN three engines with different per-run errors, ignited at t = 0 at full thrust,
+    # then commanded alike to a new random throttle every cycle (the joint propagation)
+    p = ideal_params({"main_engine": {"thrust_bias_sigma_N": 30.0, "thrust_scale_sigma": 0.02}})
+    pe = p.main_engine
+    m = make_model(p, seed=3)
+    n_cyc = 80
+    thr = [1.0] * 12 + _alike_throttles(n_cyc)[12:]
+    outs = []
+    for k in range(n_cyc):
+        m.command_me(k * PERIOD_NS, [True] * 3, [thr[k]] * 3)
+        outs.append(m.update(k * PERIOD_NS))
+    # THEN each cycle's x impulse and the end thrust of each engine equal an independent
+    # integration (solve_ivp) of y' = ((1 + k_i) u + b_i / F - y) / tau_on, with the
+    # throttle reference u ramping at the rate limit towards each new command
+    err = m.eng_err
+    gain, bias = 1.0 + err.scale, err.bias_N / F
+    rate, tau = pe.throttle_rate_max_ps, pe.buildup_tau_s
+
+    def rhs(_t, x, u0, slope):
+        u = u0 + slope * _t
+        return np.concatenate([((gain * u + bias) - x[:3]) / tau, x[:3]])
+
+    x = np.zeros(6)              # y (3,), impulse of the cycle (3,) [fractions of F, s]
+    u = thr[0]                   # the reference jumps to the command at ignition
+    t_on = pe.on_delay_s
+    for k in range(n_cyc):
+        t0, t1 = k * P_S, (k + 1) * P_S
+        x[3:] = 0.0
+        start = max(t0, t_on)    # before ignition the thrust is zero
+        if t1 > start:
+            du = thr[k] - u
+            slope = math.copysign(rate, du) if du else 0.0
+            t_ramp = abs(du) / rate
+            pieces = [(min(t_ramp, t1 - start), slope)]
+            if t_ramp < t1 - start:
+                pieces.append((t1 - start - t_ramp, 0.0))
+            for length, sl in pieces:
+                sol = solve_ivp(rhs, (0.0, length), x, args=(u, sl), rtol=1e-12, atol=1e-14, method="DOP853")
+                x = sol.y[:, -1]
+                u += sl * length
+            if t_ramp <= t1 - start:
+                u = thr[k]
+        want_impulse_x = F * float(x[3:] @ err.d_B[:, 0])
+        assert cycle_impulse_x(outs[k]) == pytest.approx(want_impulse_x, rel=1e-8, abs=1e-9)
+        assert outs[k].thrust_me_N == pytest.approx(F * x[:3], rel=1e-8, abs=1e-9)
+    assert outs[-1].thrust_me_N.min() > 0.45 * F          # the engines stayed lit throughout

@@ -74,3 +74,46 @@ def test_documented_combinations():
     u[[4, 9]] = w_lo                            # clusters 1 (+z) and 3 (-z), lower
     u[[16, 21]] = w_hi                          # clusters 5 and 7, upper
     assert np.allclose(B0 @ u, [0, 2 * (w_lo + w_hi), 0, 0, 0, 0])
+
+
+def test_a_changed_rcs_layout_reaches_both_the_act_truth_and_the_gnc_knowledge():
+    # GIVEN the terminal scenario with the RCS clusters moved (vehicle.rcs_*) and ideal
+    # ACT thrusters (no per-run errors): one vehicle description for truth and knowledge
+    import copy
+
+    from atlas_act.testing import ideal_mapping
+    from atlas_sim.runtime import build_module
+    from atlas_sim.scenario import parse, read_yaml_mapping
+    from atlas_sim.schedule import Plan
+
+    radius, x_low, x_high = 1.6, 0.2, 2.9
+    raw = copy.deepcopy(dict(read_yaml_mapping("scenarios/terminal.yaml")))
+    raw["vehicle"].update(rcs_radius_m=radius, rcs_x_low_m=x_low, rcs_x_high_m=x_high)
+    raw["modules"]["act"]["params"] = ideal_mapping(raw["modules"]["act"].get("params"))
+    scen = parse(raw, "terminal-moved-rcs")
+    plan = Plan(scen)
+    act = build_module(scen, plan, "act")
+    gnc = build_module(scen, plan, "gnc")
+    F = scen.vehicle.rcs_thrust_N
+    P_s = act.ctx.period_ns / 1e9
+    # hand-derived (module docstring): thruster 3 = lower cluster on +z_B pushing along
+    # e_x x e_z = -y_B; thruster 14 = upper cluster on +y_B, axial, pushing along -x_B
+    want = {3: ((x_low, 0.0, radius), (0.0, -1.0, 0.0)), 14: ((x_high, radius, 0.0), (-1.0, 0.0, 0.0))}
+    for i, (r_i, d_i) in want.items():
+        # WHEN ACT fires thruster i alone for a tenth of a cycle
+        on = np.zeros(N_THRUSTERS)
+        on[i] = 0.1 * P_s
+        act.model.reset()
+        act.model.command_rcs(on)
+        out = act.model.update(0)
+        h = np.diff(out.t_ns) / 1e9
+        torque_impulse = 0.5 * h @ (out.torque_start_B_Nm + out.torque_end_B_Nm)
+        # THEN the truth's impulse and angular impulse (about the body origin) are those of
+        # the moved thruster, and the flight software's layout is the same thruster
+        assert np.allclose(out.impulse_B_Ns, F * 0.1 * P_s * np.array(d_i), rtol=1e-12, atol=1e-12)
+        assert np.allclose(torque_impulse, F * 0.1 * P_s * np.cross(r_i, d_i), rtol=1e-12, atol=1e-12)
+        assert np.allclose(gnc.fsw.rcs_r[i], r_i, atol=1e-12)
+        assert np.allclose(gnc.fsw.rcs_d[i], d_i, atol=1e-12)
+    # and the default layout is not that one (the check above would catch a stale copy)
+    r0, _ = thruster_layout()
+    assert not np.allclose(r0[3], want[3][0]) and not np.allclose(r0[14], want[14][0])
