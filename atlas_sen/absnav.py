@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from atlas_sen.crater_catalogue import CraterCatalogue
+from atlas_core.jit import kernel
 from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere
 from atlas_sen.params import AbsNavParams
 from atlas_core.frames import dcm_to_quat
@@ -45,6 +46,46 @@ class CraterFix:
     # truth, for tests and analysis
     r_true_M_m: np.ndarray = None
     uv_true_px: np.ndarray = None
+
+
+@kernel
+def detectable(pool_r, pool_D, starts, counts, centres, radii, tiles, up, cap, r_C, C_MC, cfg, idx, u, v, dpx):
+    """Catalogue craters that the camera at r_C (M) with attitude C_MC can detect.
+
+    Scans the craters of the window ``tiles`` (ids into the catalogue's tile arrays) whose
+    tile may reach the footprint cap (centre ``up``, radius ``cap`` [rad]); a crater is
+    detectable when D >= d_min, it is in front and inside the image, its emission angle is
+    below the maximum (cos >= cos_emax), and its apparent minor axis lies in [min_px,
+    max_px]. cfg = [R, N, f, d_min, cos_emax, min_px, max_px]. Writes the pool indices (in
+    window order), pixel coordinates and apparent diameters to idx, u, v, dpx; returns
+    their number.
+    """
+    R, N, f, d_min, cos_emax, min_px, max_px = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
+    c = 0.5 * N / f
+    m = 0
+    for t in tiles:
+        if (centres[t, 0] * up[0] + centres[t, 1] * up[1] + centres[t, 2] * up[2]
+                < math.cos(min(math.pi, cap + radii[t]))):
+            continue
+        for i in range(starts[t], starts[t] + counts[t]):
+            if pool_D[i] < d_min:
+                continue
+            q0, q1, q2 = pool_r[i, 0] - r_C[0], pool_r[i, 1] - r_C[1], pool_r[i, 2] - r_C[2]
+            x = q0 * C_MC[0, 0] + q1 * C_MC[1, 0] + q2 * C_MC[2, 0]
+            y = q0 * C_MC[0, 1] + q1 * C_MC[1, 1] + q2 * C_MC[2, 1]
+            z = q0 * C_MC[0, 2] + q1 * C_MC[1, 2] + q2 * C_MC[2, 2]
+            if not max(abs(x), abs(y)) < c * z:
+                continue
+            rng_m = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+            cos_e = -(q0 * pool_r[i, 0] + q1 * pool_r[i, 1] + q2 * pool_r[i, 2]) / (rng_m * R)
+            dp = pool_D[i] * f / rng_m
+            if cos_e >= cos_emax and dp * cos_e >= min_px and dp <= max_px:
+                idx[m] = i
+                u[m] = 0.5 * N + f * x / z
+                v[m] = 0.5 * N + f * y / z
+                dpx[m] = dp
+                m += 1
+    return m
 
 
 class AbsNavModel:
@@ -64,28 +105,33 @@ class AbsNavModel:
         rays = np.array([[x, y, 1.0] for x, y in pts])
         self._edge_C = rays / np.linalg.norm(rays, axis=1)[:, None]
         self._win = None
+        self._buf = None                # work buffers of the projection kernel
+        self._cfg = np.array([0.0, self.N, self.f, 0.0, self.cos_emax, p.min_diameter_px, p.max_diameter_px])
 
     def _invalid(self, gsd=0.0) -> CraterFix:
         z3 = np.zeros((0, 3))
         return CraterFix(False, z3, z3, np.zeros(0), np.zeros(0, dtype=bool), gsd, z3, np.zeros((0, 2)))
 
-    def _window(self, up: np.ndarray, cap: float, d_min: float, d_max: float):
-        """Catalogue craters for a cap and diameter range, from a padded cached window.
+    def _window(self, up: np.ndarray, cap: float, d_min: float, d_max: float) -> np.ndarray:
+        """Ids of the catalogue tiles for a cap and diameter range, from a padded cached window.
 
         The window (cap x 1.4 + margin, diameters / 1.4 .. x 1.4) is re-queried only when
-        the request leaves it, so the per-call cost is one projection of the window.
+        the request leaves it; the work buffers of the projection kernel follow its size.
         """
         w = self._win
         if w is not None:
-            c0, cap0, dmin0, dmax0, arrays = w
+            c0, cap0, dmin0, dmax0, tiles = w
             ang = math.acos(max(-1.0, min(1.0, float(up @ c0))))
             if ang + cap <= cap0 and d_min >= dmin0 and d_max <= dmax0:
-                return arrays
+                return tiles
         cap0 = 1.4 * cap + 2.0e-4
         dmin0, dmax0 = d_min / 1.4, d_max * 1.4
-        arrays = self.cat.query(up, cap0, dmin0, dmax0)
-        self._win = (up.copy(), cap0, dmin0, dmax0, arrays)
-        return arrays
+        tiles = self.cat.window(up, cap0, dmin0, dmax0)
+        self._win = (up.copy(), cap0, dmin0, dmax0, tiles)
+        n = int(self.cat.tile_count[tiles].sum())
+        if self._buf is None or self._buf[0].size < n:
+            self._buf = (np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n))
+        return tiles
 
     def camera_pose(self, pose: Pose):
         """(r_CM_M_m (3,), C_MC (3x3)) of the camera."""
@@ -122,30 +168,24 @@ class AbsNavModel:
         gsd = float(d_bore if np.isfinite(d_bore) else h) / self.f
         d_min = p.min_diameter_px * h / self.f
         d_max = p.max_diameter_px * r_max / self.f
-        r_true, D, r_cat = self._window(up, 1.02 * cap + 1e-6, d_min, d_max)
-        if D.size == 0:
+        cap_req = 1.02 * cap + 1e-6
+        tiles = self._window(up, cap_req, d_min, d_max)
+        if tiles.size == 0:
             return self._invalid(gsd)
-        # projection: a cheap in-image test on all window craters, the rest on the survivors
-        rel = r_true - r_C
-        p_C = rel @ C_MC
-        z = p_C[:, 2]
-        c = 0.5 * self.N / self.f
-        first = np.flatnonzero((np.maximum(np.abs(p_C[:, 0]), np.abs(p_C[:, 1])) < c * z) & (D >= d_min))
-        p_C, rel, D1, r_t1 = p_C[first], rel[first], D[first], r_true[first]
-        z = p_C[:, 2]
-        rng_m = np.sqrt((rel * rel).sum(axis=1))
-        cos_e = -(rel * r_t1).sum(axis=1) / (rng_m * R)
-        u = 0.5 * self.N + self.f * p_C[:, 0] / z
-        v = 0.5 * self.N + self.f * p_C[:, 1] / z
-        dpx = D1 * self.f / rng_m
-        ok = (cos_e >= self.cos_emax) & (dpx * cos_e >= p.min_diameter_px) & (dpx <= p.max_diameter_px)
-        idx = np.flatnonzero(ok)
+        # projection and detectability of the window craters (kernel)
+        catalogue = self.cat
+        bi, bu, bv, bd = self._buf
+        cfg = self._cfg
+        cfg[0], cfg[3] = R, d_min
+        m = detectable(catalogue.pool_r, catalogue.pool_D, catalogue.tile_start, catalogue.tile_count,
+                       catalogue.tile_centre, catalogue.tile_radius, tiles, up, cap_req, r_C, C_MC, cfg, bi, bu, bv, bd)
+        first, u, v, dpx = bi[:m], bu[:m], bv[:m], bd[:m]
+        idx = np.arange(m)
         if idx.size:
             idx = idx[self.rng.random(idx.size) < p.detection_probability]
         if idx.size > p.max_craters:
             order = np.argsort(-dpx[idx], kind="stable")
             idx = np.sort(idx[order[:p.max_craters]])
-        r_true, r_cat = r_t1, r_cat[first]
         n = idx.size
         if n == 0:
             return self._invalid(gsd)
@@ -155,13 +195,14 @@ class AbsNavModel:
         vm = v[idx] + sig_px * w[:, 1]
         los = np.column_stack([(um - 0.5 * self.N) / self.f, (vm - 0.5 * self.N) / self.f, np.ones(n)])
         los /= np.linalg.norm(los, axis=1)[:, None]
-        cat = r_cat[idx].copy()
+        sel = first[idx]                                # pool indices of the detected craters
+        cat = catalogue.pool_cat[sel]
         false = np.zeros(n, dtype=bool)
         if n > 1 and p.false_match_probability > 0.0:
             fm = self.rng.random(n) < p.false_match_probability
             other = self.rng.integers(0, n - 1, size=n)
             other = other + (other >= np.arange(n))     # another crater of the same image
-            cat[fm] = r_cat[idx[other[fm]]]
+            cat[fm] = catalogue.pool_cat[sel[other[fm]]]
             false = fm
         return CraterFix(n >= p.min_craters, los, cat, sig_px / self.f, false, gsd,
-                         r_true[idx], np.column_stack([u[idx], v[idx]]))
+                         catalogue.pool_r[sel], np.column_stack([u[idx], v[idx]]))

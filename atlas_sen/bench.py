@@ -66,7 +66,7 @@ def bench() -> dict:
     for ps in poses:
         ab.measure(ps)
     out["absnav_us"] = (time.perf_counter() - t0) / len(poses) * 1e6
-    out["absnav_tiles"] = len(cat._cache)
+    out["absnav_tiles"] = cat.n_tiles
     vo = RelNavModel(p.relnav, stream(1, "sen", "vo"))
     vposes = [_descent(site, 600.0 + k) for k in range(200)]
     t0 = time.perf_counter()

@@ -20,15 +20,87 @@ field that blends a near-site offset (1-2 m, a high-resolution map registered to
 site) into a far offset (50-100 m) with a Gaussian of radius map_tie_near_radius_m.
 
 Positions are in the Moon-fixed frame M, on a sphere of radius ``radius_m``.
+Storage: every generated tile is appended to one pool of preallocated arrays (true
+centre, diameter, catalogue centre), grown by doubling; a tile is an index range of
+the pool. The per-crater math (tile filling, map tie, cap selection) runs in kernels
+(atlas_core.jit); the draws of a tile come from its numpy Generator as before.
+
 Limitations: no crater shapes or depths, no illumination, no secondary-crater clustering.
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
+from atlas_core.jit import kernel
 from atlas_sen.params import CraterCatalogueParams
+
+
+@kernel
+def map_tie_1(r0, r1, r2, site_unit, near, far, R, radius, out, i):
+    """out[i] = map-tie offset of the catalogue point (r0, r1, r2) [m]: the near-site offset
+    blended into the far one with a Gaussian of ``radius`` [m] in arc length from the site."""
+    c = max(-1.0, min(1.0, (r0 * site_unit[0] + r1 * site_unit[1] + r2 * site_unit[2]) / R))
+    d = R * math.acos(c)
+    w = math.exp(-0.5 * (d / radius) ** 2)
+    for a in range(3):
+        out[i, a] = w * near[a] + (1.0 - w) * far[a]
+
+
+@kernel
+def _map_tie_n(r, site_unit, near, far, R, radius, out):
+    for i in range(r.shape[0]):
+        map_tie_1(r[i, 0], r[i, 1], r[i, 2], site_unit, near, far, R, radius, out, i)
+    return out
+
+
+@kernel
+def _fill_tile(u, e, j, dlon, s_lo, s_hi, d_lo, d_hi, b, sigma_frac, R, site_unit, near, far, radius,
+               start, r_out, D_out, cat_out):
+    """Craters of one tile from its draws u (n, 3), e (n, 2), written at ``start`` of the pool:
+    true centre, diameter (truncated power law) and catalogue centre (true + centre error
+    along east/north + map tie)."""
+    a_lo, a_hi = d_lo ** -b, d_hi ** -b
+    for n in range(u.shape[0]):
+        i = start + n
+        lon = (j + u[n, 0]) * dlon
+        sl = s_lo + u[n, 1] * (s_hi - s_lo)
+        cl = math.sqrt(max(0.0, 1.0 - sl * sl))
+        D = (a_lo - u[n, 2] * (a_lo - a_hi)) ** (-1.0 / b)
+        co, so = math.cos(lon), math.sin(lon)
+        r0, r1, r2 = R * cl * co, R * cl * so, R * sl
+        k = sigma_frac * D
+        # east = (-so, co, 0), north = (-sl co, -sl so, cl)
+        e0, e1, e2 = k * (-e[n, 0] * so - e[n, 1] * sl * co), k * (e[n, 0] * co - e[n, 1] * sl * so), k * e[n, 1] * cl
+        r_out[i, 0], r_out[i, 1], r_out[i, 2] = r0, r1, r2
+        D_out[i] = D
+        map_tie_1(r0, r1, r2, site_unit, near, far, R, radius, cat_out, i)
+        cat_out[i, 0] += r0 + e0
+        cat_out[i, 1] += r1 + e1
+        cat_out[i, 2] += r2 + e2
+
+
+@kernel
+def in_query(r, D, i, centre, cos_radius, R, d_min, d_max):
+    """True when pool crater i has d_min <= D <= d_max and lies within the cap (centre unit
+    vector, cos of its radius) on the sphere of radius R."""
+    if D[i] < d_min or D[i] > d_max:
+        return False
+    return r[i, 0] * centre[0] + r[i, 1] * centre[1] + r[i, 2] * centre[2] >= R * cos_radius
+
+
+@kernel
+def _select(r, D, starts, counts, centre, cos_radius, R, d_min, d_max, out):
+    """Pool indices (in tile order) of the craters of the tiles that pass in_query; returns their number."""
+    m = 0
+    for t in range(starts.shape[0]):
+        for i in range(starts[t], starts[t] + counts[t]):
+            if in_query(r, D, i, centre, cos_radius, R, d_min, d_max):
+                out[m] = i
+                m += 1
+    return m
 
 
 class CraterCatalogue:
@@ -52,8 +124,17 @@ class CraterCatalogue:
             n_lat = max(1, int(math.ceil(math.pi * self.radius_m / (p.tile_diameters * d))))
             self.octaves.append((d, d_hi, math.pi / n_lat, n_lat, density))
             d = d_hi
-        self._cache: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._empty = (np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)))
+        # the pool of generated craters and the tiles as index ranges of it
+        self.n_pool = 0
+        self.pool_r = np.empty((4096, 3))
+        self.pool_D = np.empty(4096)
+        self.pool_cat = np.empty((4096, 3))
+        self._rows: dict[tuple[int, int], np.ndarray] = {}      # (k, i) -> tile id per column j (-1: not yet)
+        self.n_tiles = 0
+        self.tile_start = np.empty(1024, dtype=np.int64)
+        self.tile_count = np.empty(1024, dtype=np.int64)
+        self.tile_centre = np.empty((1024, 3))                   # unit vector of the tile centre
+        self.tile_radius = np.empty(1024)                        # bound of its angular half-size [rad]
 
     # ------------------------------------------------------------------ tiles
     def _n_lon(self, k: int, i: int) -> int:
@@ -62,45 +143,81 @@ class CraterCatalogue:
         c = max(math.cos(lat_lo), math.cos(lat_lo + dlat))
         return max(1, int(math.ceil(2.0 * math.pi * c / dlat)))
 
-    def tile(self, k: int, i: int, j: int):
-        """Craters of tile (octave k, latitude row i, longitude column j).
+    def _grow_pool(self, need: int) -> None:
+        cap = self.pool_D.shape[0]
+        while cap < need:
+            cap *= 2
+        for name in ("pool_r", "pool_D", "pool_cat"):
+            old = getattr(self, name)
+            new = np.empty((cap,) + old.shape[1:])
+            new[:self.n_pool] = old[:self.n_pool]
+            setattr(self, name, new)
 
-        Returns (r_M_m (n, 3) true centres, D_m (n,), cat_err_M_m (n, 3) catalogue centre error).
-        """
+    def _add_tile(self, key, start: int, count: int, centre, radius: float) -> int:
+        t = self.n_tiles
+        if t == self.tile_start.shape[0]:
+            n = 2 * t
+            self.tile_start = np.concatenate([self.tile_start, np.empty(t, dtype=np.int64)])
+            self.tile_count = np.concatenate([self.tile_count, np.empty(t, dtype=np.int64)])
+            self.tile_centre = np.vstack([self.tile_centre, np.empty((t, 3))])
+            self.tile_radius = np.concatenate([self.tile_radius, np.empty(n - t)])
+        self.tile_start[t], self.tile_count[t] = start, count
+        self.tile_centre[t] = centre
+        self.tile_radius[t] = radius
+        k, i, j = key
+        row = self._rows.get((k, i))
+        if row is None:
+            row = self._rows[(k, i)] = np.full(self._n_lon(k, i), -1, dtype=np.int64)
+        row[j] = t
+        self.n_tiles = t + 1
+        return t
+
+    def tile_id(self, k: int, i: int, j: int) -> int:
+        """Id of tile (octave k, latitude row i, longitude column j), generated on first use."""
         key = (k, i, j)
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
+        row = self._rows.get((k, i))
+        if row is not None and row[j] >= 0:
+            return int(row[j])
         d_lo, d_hi, dlat, _, density = self.octaves[k]
         n_lon = self._n_lon(k, i)
         dlon = 2.0 * math.pi / n_lon
         lat_lo = -0.5 * math.pi + i * dlat
-        s_lo, s_hi = math.sin(lat_lo), math.sin(min(0.5 * math.pi, lat_lo + dlat))
+        lat_hi = min(0.5 * math.pi, lat_lo + dlat)
+        s_lo, s_hi = math.sin(lat_lo), math.sin(lat_hi)
         area = self.radius_m ** 2 * dlon * (s_hi - s_lo)
+        lat_c, lon_c = 0.5 * (lat_lo + lat_hi), (j + 0.5) * dlon
+        centre = (math.cos(lat_c) * math.cos(lon_c), math.cos(lat_c) * math.sin(lon_c), math.sin(lat_c))
+        half = 0.5 * (dlat + dlon * max(math.cos(lat_lo), math.cos(lat_hi)))    # >= half-diagonal
         ss = np.random.SeedSequence(entropy=self.seed, spawn_key=self.key + key)
         rng = np.random.Generator(np.random.PCG64(ss))
         n = int(rng.poisson(density * area))
-        if n == 0:
-            self._cache[key] = self._empty
-            return self._empty
-        u = rng.random((n, 3))
-        e = rng.standard_normal((n, 2))
-        lon = (j + u[:, 0]) * dlon
-        sl = s_lo + u[:, 1] * (s_hi - s_lo)
-        cl = np.sqrt(np.maximum(0.0, 1.0 - sl * sl))
-        b = self.p.slope
-        D = (d_lo ** -b - u[:, 2] * (d_lo ** -b - d_hi ** -b)) ** (-1.0 / b)
-        co, so = np.cos(lon), np.sin(lon)
-        up = np.column_stack([cl * co, cl * so, sl])
-        east = np.column_stack([-so, co, np.zeros(n)])
-        north = np.column_stack([-sl * co, -sl * so, cl])
-        err = (self.p.position_sigma_frac * D)[:, None] * (e[:, 0:1] * east + e[:, 1:2] * north)
-        out = (self.radius_m * up, D, err)
-        self._cache[key] = out
-        return out
+        start = self.n_pool
+        if n:
+            u = rng.random((n, 3))
+            e = rng.standard_normal((n, 2))
+            if start + n > self.pool_D.shape[0]:
+                self._grow_pool(start + n)
+            p = self.p
+            _fill_tile(u, e, j, dlon, s_lo, s_hi, d_lo, d_hi, p.slope, p.position_sigma_frac, self.radius_m,
+                       self.site_unit, self.tie_near_M_m, self.tie_far_M_m, p.map_tie_near_radius_m, start,
+                       self.pool_r, self.pool_D, self.pool_cat)
+            self.n_pool = start + n
+        return self._add_tile(key, start, n, centre, half)
 
-    def tiles_in_cap(self, k: int, centre_unit_M: np.ndarray, radius_rad: float) -> list[tuple[int, int, int]]:
-        """Tile indices of octave k that may hold points within radius_rad of centre_unit_M."""
+    def tile(self, k: int, i: int, j: int):
+        """Craters of tile (octave k, latitude row i, longitude column j).
+
+        Returns (r_M_m (n, 3) true centres, D_m (n,), cat_err_M_m (n, 3) catalogue centre
+        error: catalogue centre - true centre - map tie).
+        """
+        t = self.tile_id(k, i, j)
+        a, n = int(self.tile_start[t]), int(self.tile_count[t])
+        r = self.pool_r[a:a + n].copy()
+        return r, self.pool_D[a:a + n].copy(), self.pool_cat[a:a + n] - r - self.map_tie(r)
+
+    def _rows_in_cap(self, k: int, centre_unit_M: np.ndarray, radius_rad: float):
+        """(latitude row i, longitude columns js (int64, ascending)) of the tiles of octave k
+        that may hold points within radius_rad of centre_unit_M."""
         _, _, dlat, n_lat, _ = self.octaves[k]
         lat_c = math.asin(max(-1.0, min(1.0, float(centre_unit_M[2]))))
         lon_c = math.atan2(float(centre_unit_M[1]), float(centre_unit_M[0])) % (2.0 * math.pi)
@@ -113,18 +230,35 @@ class CraterCatalogue:
             dlam = math.pi
         else:
             dlam = math.asin(s / cos_lat)
-        out = []
         for i in range(i0, i1 + 1):
             n_lon = self._n_lon(k, i)
             dlon = 2.0 * math.pi / n_lon
             if dlam >= math.pi or 2.0 * dlam + dlon >= 2.0 * math.pi:
-                js = range(n_lon)
+                js = np.arange(n_lon)
             else:
                 j0 = int(math.floor((lon_c - dlam) / dlon))
                 j1 = int(math.floor((lon_c + dlam) / dlon))
-                js = sorted({j % n_lon for j in range(j0, j1 + 1)})
-            out.extend((k, i, j) for j in js)
-        return out
+                js = np.unique(np.arange(j0, j1 + 1) % n_lon)
+            yield i, js
+
+    def window(self, centre_unit_M: np.ndarray, radius_rad: float, d_min_m: float, d_max_m: float) -> np.ndarray:
+        """Ids (int64, in query order) of the non-empty tiles that may hold craters with D in
+        [d_min, d_max] within radius_rad of centre_unit_M (generated on first use)."""
+        parts = []
+        for k, (d_lo, d_hi, _, _, _) in enumerate(self.octaves):
+            if d_hi < d_min_m or d_lo > d_max_m:
+                continue
+            for i, js in self._rows_in_cap(k, centre_unit_M, radius_rad):
+                row = self._rows.get((k, i))
+                if row is None:
+                    row = self._rows[(k, i)] = np.full(self._n_lon(k, i), -1, dtype=np.int64)
+                ids = row[js]
+                if (ids < 0).any():
+                    for j in js[ids < 0].tolist():
+                        self.tile_id(k, i, j)
+                    ids = row[js]
+                parts.append(ids[self.tile_count[ids] > 0])
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
     def query(self, centre_unit_M: np.ndarray, radius_rad: float, d_min_m: float, d_max_m: float):
         """Craters with D in [d_min, d_max] in the tiles that cover a spherical cap.
@@ -133,26 +267,16 @@ class CraterCatalogue:
         catalogue centres (true + per-crater error + map tie), in a deterministic order.
         Only craters inside the cap are returned.
         """
-        parts = []
-        for k, (d_lo, d_hi, _, _, _) in enumerate(self.octaves):
-            if d_hi < d_min_m or d_lo > d_max_m:
-                continue
-            for key in self.tiles_in_cap(k, centre_unit_M, radius_rad):
-                t = self.tile(*key)
-                if t[1].size:
-                    parts.append(t)
-        if not parts:
-            return np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3))
-        r = np.concatenate([t[0] for t in parts])
-        D = np.concatenate([t[1] for t in parts])
-        err = np.concatenate([t[2] for t in parts])
-        sel = (D >= d_min_m) & (D <= d_max_m) & (r @ centre_unit_M >= self.radius_m * math.cos(radius_rad))
-        r, D, err = r[sel], D[sel], err[sel]
-        return r, D, r + err + self.map_tie(r)
+        ids = self.window(centre_unit_M, radius_rad, d_min_m, d_max_m)
+        starts, counts = self.tile_start[ids], self.tile_count[ids]
+        out = np.empty(int(counts.sum()), dtype=np.int64)
+        m = _select(self.pool_r, self.pool_D, starts, counts, np.asarray(centre_unit_M, dtype=float),
+                    math.cos(radius_rad), self.radius_m, float(d_min_m), float(d_max_m), out)
+        idx = out[:m]
+        return self.pool_r[idx], self.pool_D[idx], self.pool_cat[idx]
 
     def map_tie(self, r_M_m: np.ndarray) -> np.ndarray:
         """Map-tie offset (n, 3) [m] of catalogue points r_M_m (n, 3)."""
-        cosang = np.clip((r_M_m @ self.site_unit) / self.radius_m, -1.0, 1.0)
-        d = self.radius_m * np.arccos(cosang)
-        w = np.exp(-0.5 * (d / self.p.map_tie_near_radius_m) ** 2)[:, None]
-        return w * self.tie_near_M_m + (1.0 - w) * self.tie_far_M_m
+        r = np.ascontiguousarray(r_M_m, dtype=float).reshape(-1, 3)
+        return _map_tie_n(r, self.site_unit, self.tie_near_M_m, self.tie_far_M_m, self.radius_m,
+                          self.p.map_tie_near_radius_m, np.empty_like(r))

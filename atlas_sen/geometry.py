@@ -14,11 +14,10 @@ Pure numpy; conventions of atlas_core.frames (scalar-first quaternions, q_AB: B 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from atlas_core.frames import OMEGA_MOON_RADPS, dcm
+from atlas_core.jit import kernel
 
 
 def mount_dcm(boresight_b, right_b=None) -> np.ndarray:
@@ -45,38 +44,103 @@ def focal_px(fov_deg: float, resolution_px: int) -> float:
     return 0.5 * resolution_px / math.tan(math.radians(0.5 * fov_deg))
 
 
-@dataclass
+# layout of the packed pose buffer ``Pose.x`` that the sensor kernels read (float64)
+X_R_BI_I, X_V_BI_I, X_Q_IB, X_OMEGA_BI_B = 0, 3, 6, 10
+X_R_BL_L, X_V_BL_L, X_Q_LB, X_ALT, X_T = 13, 16, 19, 23, 24
+X_C_IB, X_C_MI, X_C_MB, X_C_LB = 25, 34, 43, 52          # 3x3, row-major
+X_R_BM_M, X_V_BM_B, X_R_TERRAIN, X_SIZE = 61, 64, 67, 68
+
+
+@kernel
+def _derive(x):
+    """Fill the derived entries of a packed pose (C_IB and C_LB already in place)."""
+    th = OMEGA_MOON_RADPS * x[X_T]
+    c, s = math.cos(th), math.sin(th)
+    m = X_C_MI
+    x[m + 0], x[m + 1], x[m + 2] = c, s, 0.0
+    x[m + 3], x[m + 4], x[m + 5] = -s, c, 0.0
+    x[m + 6], x[m + 7], x[m + 8] = 0.0, 0.0, 1.0
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += x[X_C_MI + 3 * i + k] * x[X_C_IB + 3 * k + j]
+            x[X_C_MB + 3 * i + j] = acc
+    rr = 0.0
+    for i in range(3):
+        a = 0.0
+        v = 0.0
+        for k in range(3):
+            a += x[X_C_MI + 3 * i + k] * x[X_R_BI_I + k]
+            v += x[X_C_LB + 3 * k + i] * x[X_V_BL_L + k]     # C_LB^T v_BL_L
+        x[X_R_BM_M + i] = a
+        x[X_V_BM_B + i] = v
+        rr += a * a
+    x[X_R_TERRAIN] = math.sqrt(rr) - x[X_ALT]
+
+
 class Pose:
     """Vehicle truth at one instant (sim time t_s), with derived rotations.
 
     Attributes: r_BI_I, v_BI_I [m, m/s]; q_IB; omega_BI_B [rad/s]; r_BL_L, v_BL_L [m, m/s]
     (velocity relative to the surface); q_LB; altitude_m; and derived C_IB, C_MI, C_MB,
     C_LB, r_BM_M [m], v_BM_B [m/s] (surface-relative velocity in B), terrain_radius_m.
+    All array attributes are views into one packed float64 buffer ``x`` (layout ``X_*``
+    above), the argument of the sensor kernels.
     """
 
-    t_s: float
-    r_BI_I: np.ndarray
-    v_BI_I: np.ndarray
-    q_IB: np.ndarray
-    omega_BI_B: np.ndarray
-    r_BL_L: np.ndarray
-    v_BL_L: np.ndarray
-    q_LB: np.ndarray
-    altitude_m: float
+    __slots__ = ("x", "t_s", "altitude_m", "terrain_radius_m", "r_BI_I", "v_BI_I", "q_IB", "omega_BI_B",
+                 "r_BL_L", "v_BL_L", "q_LB", "C_IB", "C_MI", "C_MB", "C_LB", "r_BM_M", "v_BM_B")
 
-    def __post_init__(self):
-        self.C_IB = dcm(self.q_IB)
-        th = OMEGA_MOON_RADPS * self.t_s
-        c, s = math.cos(th), math.sin(th)
-        self.C_MI = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
-        self.C_MB = self.C_MI @ self.C_IB
-        self.C_LB = dcm(self.q_LB)
-        self.r_BM_M = self.C_MI @ self.r_BI_I
-        self.v_BM_B = self.C_LB.T @ self.v_BL_L
-        self.terrain_radius_m = float(math.sqrt(self.r_BM_M @ self.r_BM_M)) - float(self.altitude_m)
+    def __init__(self, t_s, r_BI_I, v_BI_I, q_IB, omega_BI_B, r_BL_L, v_BL_L, q_LB, altitude_m):
+        x = self.x = np.empty(X_SIZE)
+        x[X_R_BI_I:X_R_BI_I + 3] = r_BI_I
+        x[X_V_BI_I:X_V_BI_I + 3] = v_BI_I
+        x[X_Q_IB:X_Q_IB + 4] = q_IB
+        x[X_OMEGA_BI_B:X_OMEGA_BI_B + 3] = omega_BI_B
+        x[X_R_BL_L:X_R_BL_L + 3] = r_BL_L
+        x[X_V_BL_L:X_V_BL_L + 3] = v_BL_L
+        x[X_Q_LB:X_Q_LB + 4] = q_LB
+        x[X_ALT] = altitude_m
+        x[X_T] = t_s
+        x[X_C_IB:X_C_IB + 9] = dcm(x[X_Q_IB:X_Q_IB + 4]).ravel()
+        x[X_C_LB:X_C_LB + 9] = dcm(x[X_Q_LB:X_Q_LB + 4]).ravel()
+        _derive(x)
+        self.t_s = float(t_s)
+        self.altitude_m = float(altitude_m)
+        self.terrain_radius_m = float(x[X_R_TERRAIN])
+        self.r_BI_I, self.v_BI_I = x[X_R_BI_I:X_R_BI_I + 3], x[X_V_BI_I:X_V_BI_I + 3]
+        self.q_IB, self.omega_BI_B = x[X_Q_IB:X_Q_IB + 4], x[X_OMEGA_BI_B:X_OMEGA_BI_B + 3]
+        self.r_BL_L, self.v_BL_L, self.q_LB = x[X_R_BL_L:X_R_BL_L + 3], x[X_V_BL_L:X_V_BL_L + 3], x[X_Q_LB:X_Q_LB + 4]
+        self.C_IB = x[X_C_IB:X_C_IB + 9].reshape(3, 3)
+        self.C_MI = x[X_C_MI:X_C_MI + 9].reshape(3, 3)
+        self.C_MB = x[X_C_MB:X_C_MB + 9].reshape(3, 3)
+        self.C_LB = x[X_C_LB:X_C_LB + 9].reshape(3, 3)
+        self.r_BM_M, self.v_BM_B = x[X_R_BM_M:X_R_BM_M + 3], x[X_V_BM_B:X_V_BM_B + 3]
 
 
-def ray_sphere(origin: np.ndarray, dirs: np.ndarray, radius: float) -> np.ndarray:
+@kernel
+def ray_sphere_1(o0, o1, o2, d0, d1, d2, radius):
+    """Distance along the unit ray o + s d to its first intersection with a centred sphere
+    of ``radius`` [m], or nan when it misses (or the sphere is behind)."""
+    b = d0 * o0 + d1 * o1 + d2 * o2
+    c = o0 * o0 + o1 * o1 + o2 * o2 - radius * radius
+    disc = b * b - c
+    if disc < 0.0:
+        return math.nan
+    d = -b - math.sqrt(disc)
+    return d if d > 0.0 else math.nan
+
+
+@kernel
+def ray_sphere_n(origin, dirs, radius, out):
+    """out[i] = ray_sphere_1 of the rays dirs[i] (n, 3) from ``origin``; returns out."""
+    for i in range(dirs.shape[0]):
+        out[i] = ray_sphere_1(origin[0], origin[1], origin[2], dirs[i, 0], dirs[i, 1], dirs[i, 2], radius)
+    return out
+
+
+def ray_sphere(origin: np.ndarray, dirs: np.ndarray, radius: float):
     """Distance along unit rays to the first intersection with a centred sphere.
 
     Parameters
@@ -87,14 +151,13 @@ def ray_sphere(origin: np.ndarray, dirs: np.ndarray, radius: float) -> np.ndarra
 
     Returns
     -------
-    (n,) or scalar distance [m]; nan where the ray misses (or points away).
+    (n,) array or float distance [m]; nan where the ray misses (or points away).
     """
-    b = dirs @ origin
-    c = float(origin @ origin) - radius * radius
-    disc = b * b - c
-    with np.errstate(invalid="ignore"):
-        d = -b - np.sqrt(disc)
-    return np.where((disc >= 0.0) & (d > 0.0), d, np.nan)
+    o = np.ascontiguousarray(origin, dtype=float)
+    d = np.ascontiguousarray(dirs, dtype=float)
+    if d.ndim == 1:
+        return ray_sphere_1(o[0], o[1], o[2], d[0], d[1], d[2], float(radius))
+    return ray_sphere_n(o, d, float(radius), np.empty(d.shape[0]))
 
 
 def pixel_rays(resolution_px: int, f_px: float, uv: np.ndarray) -> np.ndarray:

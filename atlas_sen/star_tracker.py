@@ -20,11 +20,36 @@ import math
 
 import numpy as np
 
-from atlas_sen.geometry import Pose, mount_dcm
+from atlas_core.jit import kernel
+from atlas_sen.draws import NormalBlock, UniformBlock
+from atlas_sen.geometry import X_C_IB, X_OMEGA_BI_B, X_R_BI_I, X_R_TERRAIN, Pose, mount_dcm
 from atlas_sen.params import StarTrackerParams
 from atlas_core.frames import dcm_to_quat, qmul, qnormalize, quat_from_rotvec
 
 ARCSEC = math.pi / 180.0 / 3600.0
+
+
+@kernel
+def star_tracker_available(x, bore_B, sun_I, cfg):
+    """True when the tracker solves at pose x: body rate below cfg[0] [rad/s], boresight
+    more than cfg[1] [rad] off the lunar limb, and (|sun_I| > 0) more than cfg[2] off the Sun."""
+    w0, w1, w2 = x[X_OMEGA_BI_B], x[X_OMEGA_BI_B + 1], x[X_OMEGA_BI_B + 2]
+    if math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) > cfg[0]:
+        return False
+    c = X_C_IB
+    b0 = x[c + 0] * bore_B[0] + x[c + 1] * bore_B[1] + x[c + 2] * bore_B[2]
+    b1 = x[c + 3] * bore_B[0] + x[c + 4] * bore_B[1] + x[c + 5] * bore_B[2]
+    b2 = x[c + 6] * bore_B[0] + x[c + 7] * bore_B[1] + x[c + 8] * bore_B[2]
+    r0, r1, r2 = x[X_R_BI_I], x[X_R_BI_I + 1], x[X_R_BI_I + 2]
+    r = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    moon_radius_ang = math.asin(min(1.0, x[X_R_TERRAIN] / r))
+    ang_nadir = math.acos(max(-1.0, min(1.0, -(b0 * r0 + b1 * r1 + b2 * r2) / r)))
+    if ang_nadir - moon_radius_ang < cfg[1]:
+        return False
+    if sun_I[0] * sun_I[0] + sun_I[1] * sun_I[1] + sun_I[2] * sun_I[2] > 0.0:
+        if b0 * sun_I[0] + b1 * sun_I[1] + b2 * sun_I[2] > math.cos(cfg[2]):
+            return False
+    return True
 
 
 class StarTrackerModel:
@@ -39,34 +64,29 @@ class StarTrackerModel:
         sun = np.asarray(p.sun_direction_i, dtype=float)
         n = np.linalg.norm(sun)
         self.sun_I = sun / n if n > 0 else None
+        self._sun_I = self.sun_I if self.sun_I is not None else np.zeros(3)
+        self._cfg = np.array([math.radians(p.max_rate_deg_ps), math.radians(p.moon_exclusion_deg),
+                              math.radians(p.sun_exclusion_deg)])
+        self.q_SB = np.array([self.q_BS[0], *(-self.q_BS[1:])])
         self.reset()
 
     def reset(self) -> None:
         self.bias_S_rad = self.p.bias_arcsec * ARCSEC * self.rng.standard_normal(3)
+        self._w = NormalBlock(self.rng, 3 * 1024)
+        self._u = UniformBlock(self.rng, 1024)
 
     def available(self, pose: Pose) -> bool:
         """True when the tracker can solve at this pose (rate, Moon limb, Sun)."""
-        p = self.p
-        if float(np.linalg.norm(pose.omega_BI_B)) > math.radians(p.max_rate_deg_ps):
-            return False
-        b_I = pose.C_IB @ self.boresight_B
-        r = float(np.linalg.norm(pose.r_BI_I))
-        nadir_I = -pose.r_BI_I / r
-        moon_radius_ang = math.asin(min(1.0, pose.terrain_radius_m / r))
-        ang_nadir = math.acos(max(-1.0, min(1.0, float(b_I @ nadir_I))))
-        if ang_nadir - moon_radius_ang < math.radians(p.moon_exclusion_deg):
-            return False
-        if self.sun_I is not None and float(b_I @ self.sun_I) > math.cos(math.radians(p.sun_exclusion_deg)):
-            return False
-        return True
+        return star_tracker_available(pose.x, self.boresight_B, self._sun_I, self._cfg)
 
     def measure(self, pose: Pose):
-        """(valid, q_IB_meas (4,)). Draws 4 numbers per call, whether available or not."""
-        w = self.rng.standard_normal(3)
-        u = self.rng.random()
+        """(valid, q_IB_meas (4,)). Takes 3 normal and 1 uniform number per call, whether
+        available or not (each from its own block of the tracker's stream)."""
+        w, k = self._w.buf, self._w.take(3)
+        u = self._u.buf[self._u.take(1)]
         if not self.available(pose) or u < self.p.dropout_probability:
             return False, np.array([1.0, 0.0, 0.0, 0.0])
-        e_S = self.bias_S_rad + np.array([self.sigma_cross_rad * w[0], self.sigma_cross_rad * w[1],
-                                          self.sigma_about_rad * w[2]])
-        dq_B = qmul(qmul(self.q_BS, quat_from_rotvec(e_S)), np.array([self.q_BS[0], *(-self.q_BS[1:])]))
+        e_S = self.bias_S_rad + np.array([self.sigma_cross_rad * w[k], self.sigma_cross_rad * w[k + 1],
+                                          self.sigma_about_rad * w[k + 2]])
+        dq_B = qmul(qmul(self.q_BS, quat_from_rotvec(e_S)), self.q_SB)
         return True, qnormalize(qmul(pose.q_IB, dq_B))
