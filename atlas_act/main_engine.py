@@ -40,6 +40,8 @@ import math
 
 import numpy as np
 
+from atlas_core.jit import kernel
+
 NS = 1_000_000_000
 
 OFF, STARTING, ON, STOPPING, TAILOFF = 0, 1, 2, 3, 4
@@ -242,7 +244,100 @@ def analytic_fraction(t_s: np.ndarray, y0: float, A: float, B: float, tau: float
     return lin0 + B * t_s + (y0 - lin0) * np.exp(-t_s / tau)
 
 
-def advance_group(engines, t0_ns: int, t1_ns: int):
+MAX_PIECES = 1024          # bound of the pieces of one cycle (pieces are >= 1 ms; a few ramp ends more)
+
+
+@kernel
+def _piece_length_s(amp, tau, tol, h_tot):
+    """Length [s] of the next linear piece of an exponential term of amplitude ``amp``:
+    tau sqrt(6 tol / amp), rounded down to a power of sqrt(2) ms (engines with slightly
+    different amplitudes then get the same boundaries), or the rest ``h_tot`` once the
+    term is below tol."""
+    if amp > tol:
+        hp = tau * math.sqrt(6.0 * tol / amp)
+        return 0.001 * 2.0 ** (math.floor(2.0 * math.log2(max(hp, 0.001) / 0.001)) / 2.0)
+    return h_tot
+
+
+@kernel
+def advance_alike(gains, biases, y, uv, tau, tol, rate_max, t0_ns, t1_ns, b_out, ys_out, ye_out):
+    """Propagate engines that share their state machine (on, same throttle reference uv[0]
+    and target uv[1]) over [t0, t1) on common pieces (the kernel of ``advance_group``).
+
+    gains, biases: (n,) 1 + k_i and b_i / F_max; y: (n,) thrust fractions, updated in place;
+    uv: [u, target], u updated in place. Writes the boundaries b_out[0..m] [ns] and the
+    start/end fractions ys_out[k, i], ye_out[k, i] of the m pieces; returns m.
+    """
+    n_e = y.shape[0]
+    lin0 = np.empty(n_e)
+    Bv = np.empty(n_e)
+    C = np.empty(n_e)
+    u = uv[0]
+    target = uv[1]
+    b_out[0] = t0_ns
+    m = 0
+    c = t0_ns
+    while c < t1_ns:
+        du = target - u
+        ramp_done = False
+        if du != 0.0:
+            rate = math.copysign(rate_max, du)
+            t_r = c + int(math.ceil(abs(du) / rate_max * NS))
+            end = min(t1_ns, t_r)
+            ramp_done = end >= t_r
+        else:
+            rate = 0.0
+            end = t1_ns
+        amp0 = 0.0
+        for i in range(n_e):
+            Bv[i] = gains[i] * rate
+            lin0[i] = gains[i] * u + biases[i] - Bv[i] * tau
+            x = y[i] - lin0[i]
+            C[i] = x if abs(x) >= 1e-13 else 0.0
+            amp0 = max(amp0, abs(C[i]))
+        h_tot = (end - c) / NS
+        if amp0 == 0.0:
+            m += 1
+            b_out[m] = end
+            for i in range(n_e):
+                ys_out[m - 1, i] = y[i]
+                y[i] = lin0[i] + Bv[i] * h_tot
+                ye_out[m - 1, i] = y[i]
+        else:
+            s = 0.0
+            k = c
+            while k < end:
+                hp = _piece_length_s(amp0 * math.exp(-s / tau), tau, tol, h_tot)
+                k2 = min(end, k + max(int(hp * NS), 1_000_000))
+                s2 = (k2 - c) / NS
+                h = s2 - s
+                e1 = math.exp(-s / tau)
+                e2 = math.exp(-s2 / tau)
+                q = 0.5 * (s2 * s2 - s * s)
+                w = tau * (e1 - e2)
+                m += 1
+                b_out[m] = k2
+                for i in range(n_e):
+                    y1 = lin0[i] + Bv[i] * s + C[i] * e1
+                    ys_out[m - 1, i] = y1
+                    ye_out[m - 1, i] = max(2.0 * (lin0[i] * h + Bv[i] * q + C[i] * w) / h - y1, 0.0)
+                k, s = k2, s2
+            e_end = math.exp(-s / tau)
+            for i in range(n_e):
+                yy = lin0[i] + Bv[i] * s + C[i] * e_end
+                if rate == 0.0 and abs(yy - lin0[i]) < 1e-13:
+                    yy = lin0[i]
+                y[i] = yy
+        if ramp_done:
+            u = target
+        else:
+            u += rate * (end - c) / NS
+        c = end
+    uv[0] = u
+    return m
+
+
+def advance_group(engines, t0_ns: int, t1_ns: int, work=None):
     """Propagate engines that share their state machine over [t0, t1) on common pieces.
 
     Applies when every engine is on (or stopping after t1), with the same throttle
@@ -250,12 +345,14 @@ def advance_group(engines, t0_ns: int, t1_ns: int):
     differ only in their realisation errors and thrust. The exponential basis and the
     piece boundaries are computed once (from the largest amplitude), each engine's
     values are linear combinations of it: the same exact integrals as ``Engine.advance``.
+    The propagation is the kernel ``advance_alike``; ``work`` = (b, ys, ye) buffers
+    (MAX_PIECES + 1,), (MAX_PIECES, n), (MAX_PIECES, n), allocated if not given.
 
     Returns
     -------
     None if the engines do not share their state, else
-    b : list[int], n+1 boundaries [ns]
-    ys, ye : list of n lists (one value per engine), start/end thrust fractions
+    b : int64 array, m+1 boundaries [ns]
+    ys, ye : arrays (m, n), start/end thrust fractions of each engine (views of ``work``)
     """
     e0 = engines[0]
     ph = e0.phase
@@ -264,74 +361,16 @@ def advance_group(engines, t0_ns: int, t1_ns: int):
     for e in engines[1:]:
         if e.phase != ph or e.u != e0.u or e.target != e0.target or e.t_event_ns != e0.t_event_ns:
             return None
-    tau = e0.tau_on
-    tol = e0.tol
-    rate_max = e0.rate
-    gains = [e.gain for e in engines]
-    biases = [e.bias_frac for e in engines]
-    y = [e.y for e in engines]
-    u = e0.u
-    target = e0.target
-    b = [t0_ns]
-    YS: list = []
-    YE: list = []
-    c = t0_ns
-    while c < t1_ns:
-        du = target - u
-        if du != 0.0:
-            rate = math.copysign(rate_max, du)
-            t_r = c + int(math.ceil(abs(du) / rate_max * NS))
-            end = min(t1_ns, t_r)
-        else:
-            rate = 0.0
-            t_r = None
-            end = t1_ns
-        Bv = [g * rate for g in gains]
-        lin0 = [g * u + bb - B * tau for g, bb, B in zip(gains, biases, Bv)]
-        C = [yy - l for yy, l in zip(y, lin0)]
-        C = [x if abs(x) >= 1e-13 else 0.0 for x in C]
-        amp0 = max(abs(x) for x in C)
-        h_tot = (end - c) / NS
-        if amp0 == 0.0:
-            y_end = [l + B * h_tot for l, B in zip(lin0, Bv)]
-            b.append(end)
-            YS.append(list(y))
-            YE.append(y_end)
-            y = y_end
-        else:
-            s = 0.0
-            k = c
-            while k < end:
-                amp = amp0 * math.exp(-s / tau)
-                if amp > tol:
-                    hp = tau * math.sqrt(6.0 * tol / amp)
-                    hp = 0.001 * 2.0 ** (math.floor(2.0 * math.log2(max(hp, 0.001) / 0.001)) / 2.0)
-                else:
-                    hp = h_tot
-                k2 = min(end, k + max(int(hp * NS), 1_000_000))
-                s2 = (k2 - c) / NS
-                h = s2 - s
-                e1 = math.exp(-s / tau)
-                e2 = math.exp(-s2 / tau)
-                q = 0.5 * (s2 * s2 - s * s)
-                w = tau * (e1 - e2)
-                starts = [l + B * s + cc * e1 for l, B, cc in zip(lin0, Bv, C)]
-                ends = [max(2.0 * (l * h + B * q + cc * w) / h - y1, 0.0)
-                        for l, B, cc, y1 in zip(lin0, Bv, C, starts)]
-                b.append(k2)
-                YS.append(starts)
-                YE.append(ends)
-                k, s = k2, s2
-            e_end = math.exp(-s / tau)
-            y = [l + B * s + cc * e_end for l, B, cc in zip(lin0, Bv, C)]
-            if rate == 0.0:
-                y = [l if abs(yy - l) < 1e-13 else yy for yy, l in zip(y, lin0)]
-        if t_r is not None and end >= t_r:
-            u = target
-        else:
-            u += rate * (end - c) / NS
-        c = end
-    for e, yy in zip(engines, y):
+    n = len(engines)
+    if work is None:
+        work = (np.empty(MAX_PIECES + 1, dtype=np.int64), np.empty((MAX_PIECES, n)), np.empty((MAX_PIECES, n)))
+    b, ys, ye = work
+    gains = np.array([e.gain for e in engines])
+    biases = np.array([e.bias_frac for e in engines])
+    y = np.array([e.y for e in engines])
+    uv = np.array([e0.u, e0.target])
+    m = advance_alike(gains, biases, y, uv, e0.tau_on, e0.tol, e0.rate, t0_ns, t1_ns, b, ys, ye)
+    for e, yy in zip(engines, y.tolist()):
         e.y = yy
-        e.u = u
-    return b, YS, YE
+        e.u = float(uv[0])
+    return b[:m + 1], ys[:m, :n], ye[:m, :n]

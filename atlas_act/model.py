@@ -28,11 +28,12 @@ import numpy as np
 
 from atlas_act import errors as err
 from atlas_act import profile as pl
-from atlas_act.main_engine import OFF, Engine, advance_group
+from atlas_act.main_engine import MAX_PIECES, OFF, Engine, advance_group
 from atlas_act.propellant import Gauge, Tanks
 from atlas_act.rcs import Rcs
 from atlas_core.rcs_geometry import force_torque_matrix
 from atlas_core.frames import G0_MPS2
+from atlas_core.jit import kernel
 
 NS = 1_000_000_000
 R_REF_B_M = np.zeros(3)
@@ -56,6 +57,30 @@ class CycleOutput:
     main_depleted: bool
     rcs_depleted: bool
     nonfinite: bool = False      # a non-finite value was produced and replaced by zero (never expected)
+
+
+@kernel
+def total_profile(mb, mS, mE, rb, rS, w_main, grid, S, E, mdot_S, mdot_E, integ):
+    """The cycle output of the main-engine profile (mb, mS, mE) and the piecewise-constant
+    RCS profile (rb, rS): their sum on one grid (grid, S, E), the mass flow per tank
+    (main flow split by the feed weights w_main, then the RCS flow) and the integral of
+    every channel over the cycle (integ, (8,)). Buffers preallocated; returns the number
+    of segments."""
+    n = pl.merge_linear_constant_into(mb, mS, mE, rb, rS, grid, S, E)
+    m = S.shape[1]
+    n_main = w_main.shape[0]
+    for c in range(m):
+        integ[c] = 0.0
+    for k in range(n):
+        h = (grid[k + 1] - grid[k]) * (0.5 / NS)
+        for c in range(m):
+            integ[c] += h * (S[k, c] + E[k, c])
+        for t in range(n_main):
+            mdot_S[k, t] = S[k, 6] * w_main[t]
+            mdot_E[k, t] = E[k, 6] * w_main[t]
+        mdot_S[k, n_main] = S[k, 7]
+        mdot_E[k, n_main] = E[k, 7]
+    return n
 
 
 class ActuatorModel:
@@ -87,6 +112,8 @@ class ActuatorModel:
         F = vehicle.engine_thrust_max_N
         self.engines = [Engine(pe, F, self.eng_err.scale[i], self.eng_err.bias_N[i]) for i in range(self.n_eng)]
         self._zero8 = np.zeros(8)
+        self._group_work = (np.empty(MAX_PIECES + 1, dtype=np.int64), np.empty((MAX_PIECES, self.n_eng)),
+                            np.empty((MAX_PIECES, self.n_eng)))
         d = self.eng_err.d_B
         # channel vector per unit thrust fraction: force(3), torque(3), main mass flow(1)
         # (channels: force(3), torque(3), main mass flow, RCS mass flow)
@@ -107,8 +134,8 @@ class ActuatorModel:
         # --- tanks and gauging
         self.tanks = Tanks(vehicle.main_propellant_kg, vehicle.rcs_propellant_kg)
         self.n_main_tanks = len(vehicle.main_propellant_kg)
-        self._W = np.zeros((2, self.n_main_tanks + 1))      # [main flow, RCS flow] -> per tank
-        self._W[1, -1] = 1.0
+        self._lin_b = np.zeros(2, dtype=np.int64)          # a one-piece main-engine profile
+        self._lin_S, self._lin_E = np.zeros((1, 8)), np.zeros((1, 8))
         self.gauge_model = Gauge(params.gauging, self.n_main_tanks, rng_for(err.STREAM_GAUGE_BIAS),
                                  rng_for(err.STREAM_GAUGE_NOISE))
         self.reset()
@@ -145,14 +172,12 @@ class ActuatorModel:
             return "lin", (self._zero8, self._zero8)
         if len(idx) < self.n_eng:
             g = g[idx]
-        group = advance_group([self.engines[i] for i in idx], t_ns, t1)
+        group = advance_group([self.engines[i] for i in idx], t_ns, t1, self._group_work)
         if group is not None:
             b, ys, ye = group
             if len(b) == 2:
-                return "lin", (np.array(ys[0]) @ g, np.array(ye[0]) @ g)
-            S = np.array(ys) @ g
-            E = np.array(ye) @ g
-            return "pl", (np.array(b, dtype=np.int64), S, E)
+                return "lin", (ys[0] @ g, ye[0] @ g)
+            return "pl", (b.copy(), ys @ g, ye @ g)
         g = self.g_eng
         pieces = [e.advance(t_ns, t1) for e in self.engines]
         if all(len(ys) == 1 for _, ys, _ in pieces):
@@ -184,53 +209,48 @@ class ActuatorModel:
                 kind = "pl"
             b, S, E, _ = pl.cut_at_mass(*main, col=6, mass_kg=self.tanks.main_total_kg)
             main = (b, S, E)
-            main_int = pl.integral(b, S, E)
             self.main_depleted = True
             for e in self.engines:
                 e.flameout()
         # ---- RCS (constant segments; integrals straight from the on-times)
         if self.rcs_depleted:
-            rcs = pl.constant(t_ns, t1, np.zeros(8))
+            z = np.zeros((1, 8))
+            rcs = (np.array([t_ns, t1], dtype=np.int64), z, z)
             on_s = np.zeros(self.n_rcs)
-            rcs_int = np.zeros(8)
         else:
             rcs, on_s = self.rcs.step(t_ns, self.rcs_on_time_cmd_s)
-            rcs_int = on_s @ self.rcs.GT                    # (8,) impulse, angular impulse, mass
-            if rcs_int[7] > self.tanks.rcs_kg:
+            if float(on_s @ self.rcs.GT[:, 7]) > self.tanks.rcs_kg:      # RCS propellant of the cycle
                 b, S, E, dep = pl.cut_at_mass(*rcs, col=7, mass_kg=self.tanks.rcs_kg)
                 if dep:
                     self.rcs_depleted = True
                     rcs = (b, S, E)
-                    rcs_int = pl.integral(b, S, E)
                     hb = (b[1:] - b[:-1]) / NS
                     on_s = np.minimum(on_s, float(hb[S[:, 7] > 0].sum()))
-        # ---- total on one grid
+        # ---- total on one grid, its integral and the flow per tank
         if kind == "lin":
-            Ms, Me = main
-            grid = rcs[0]
-            if len(grid) == 2:
-                S = rcs[1] + Ms
-                E = rcs[2] + Me
-            else:
-                dM = Me - Ms
-                S = rcs[1] + Ms + np.outer((grid[:-1] - t_ns) / self.P, dM)
-                E = rcs[2] + Ms + np.outer((grid[1:] - t_ns) / self.P, dM)
-        elif rcs[1] is rcs[2]:                 # constant RCS segments (no depletion cut)
-            grid, S, E = pl.merge_linear_constant(main, rcs)
-        else:
-            grid, S, E = pl.merge([main, rcs])
-        integ = main_int + rcs_int              # = the integral of (grid, S, E)
-        # ---- tanks: debit exactly the emitted flows (what DKE integrates)
+            mb = self._lin_b
+            mb[0], mb[1] = t_ns, t1
+            self._lin_S[0], self._lin_E[0] = main
+            main = (mb, self._lin_S, self._lin_E)
+        if not rcs[1] is rcs[2]:               # an RCS depletion cut (once per run): linear RCS segments
+            main = pl.merge([main, rcs])
+            rcs = (np.array([t_ns, t1], dtype=np.int64), np.zeros((1, 8)), None)
         w = self.tanks.feed_weights()
+        rows = len(main[0]) + len(rcs[0]) - 2
+        grid = np.empty(rows + 1, dtype=np.int64)
+        S, E = np.empty((rows, 8)), np.empty((rows, 8))
+        mdot_S, mdot_E = np.empty((rows, self.n_main_tanks + 1)), np.empty((rows, self.n_main_tanks + 1))
+        integ = np.empty(8)
+        n = total_profile(main[0], np.ascontiguousarray(main[1]), np.ascontiguousarray(main[2]), rcs[0],
+                          np.ascontiguousarray(rcs[1]), w, grid, S, E, mdot_S, mdot_E, integ)
+        if n < rows:
+            grid, S, E, mdot_S, mdot_E = grid[:n + 1], S[:n], E[:n], mdot_S[:n], mdot_E[:n]
+        # ---- tanks: debit exactly the emitted flows (what DKE integrates)
         self.tanks.draw_fed(float(integ[6]), float(integ[7]))
         if self.main_depleted:
             self.tanks.empty_main()           # rounding residue of the cut (< 1e-15 kg)
         if self.rcs_depleted:
             self.tanks.rcs_kg = 0.0
-        W = self._W
-        W[0, :4] = w
-        mdot_S = S[:, 6:8] @ W           # (n, 5): main flow split by the feed, RCS flow
-        mdot_E = mdot_S if E is S else E[:, 6:8] @ W
         thrust = [e.y * e.F_max for e in self.engines]
         # a non-finite value in a part (engines, RCS) makes its integral non-finite
         nonfinite = not (math.isfinite(float(integ.sum())) and math.isfinite(sum(thrust)))

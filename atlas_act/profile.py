@@ -19,13 +19,9 @@ import math
 
 import numpy as np
 
+from atlas_core.jit import kernel
+
 NS = 1_000_000_000
-
-
-def constant(t0_ns: int, t1_ns: int, value: np.ndarray):
-    """A one-segment profile holding ``value`` (shape (m,)) over [t0, t1)."""
-    v = np.asarray(value, dtype=float)[None, :]
-    return np.array([t0_ns, t1_ns], dtype=np.int64), v, v.copy()
 
 
 def resample(b: np.ndarray, S: np.ndarray, E: np.ndarray, grid: np.ndarray):
@@ -65,26 +61,52 @@ def merge(profiles):
     return grid, S_tot, E_tot
 
 
+@kernel
+def merge_linear_constant_into(mb, mS, mE, rb, rS, grid, S, E):
+    """Sum of the profile (mb, mS, mE) and the piecewise-constant (rb, rS) on the union of
+    their boundaries, written to grid, S, E (preallocated, len(mb) + len(rb) - 1 rows at
+    least); returns the number of segments."""
+    m = mS.shape[1]
+    t_end = mb[mb.shape[0] - 1]
+    i = 0
+    j = 0
+    n = 0
+    t = mb[0]
+    grid[0] = t
+    while t < t_end:
+        nxt = min(mb[i + 1], rb[j + 1])
+        inv_h = 1.0 / (mb[i + 1] - mb[i])
+        fl = (t - mb[i]) * inv_h
+        fr = (nxt - mb[i]) * inv_h
+        for c in range(m):
+            s0 = mS[i, c] + rS[j, c]
+            d = mE[i, c] - mS[i, c]
+            S[n, c] = s0 + d * fl
+            E[n, c] = s0 + d * fr
+        n += 1
+        grid[n] = nxt
+        t = nxt
+        if mb[i + 1] == nxt:
+            i += 1
+        if rb[j + 1] == nxt:
+            j += 1
+    return n
+
+
 def merge_linear_constant(lin, const):
     """Sum of a profile ``lin`` and a piecewise-constant profile ``const`` (its end
     values are not read: S == E per segment) on the union of their boundaries; a
-    cheaper ``merge`` for two profiles."""
+    cheaper ``merge`` for two profiles (kernel ``merge_linear_constant_into``)."""
     mb, mS, mE = lin
     rb, rS, _ = const
     if len(rb) == 2:
         return mb, mS + rS[0], mE + rS[0]
-    grid = np.array(sorted(set(mb.tolist()).union(rb.tolist())), dtype=np.int64)
-    left = grid[:-1]
-    km = np.searchsorted(mb, left, side="right") - 1
-    kr = np.searchsorted(rb, left, side="right") - 1
-    inv_h = 1.0 / (mb[1:] - mb[:-1])
-    b0 = mb[km]
-    ih = inv_h[km]
-    fl = ((left - b0) * ih)[:, None]
-    fr = ((grid[1:] - b0) * ih)[:, None]
-    Sk = mS[km] + rS[kr]
-    Dk = (mE - mS)[km]
-    return grid, Sk + Dk * fl, Sk + Dk * fr
+    rows = len(mb) + len(rb) - 2
+    grid = np.empty(rows + 1, dtype=np.int64)
+    S = np.empty((rows, mS.shape[1]))
+    E = np.empty((rows, mS.shape[1]))
+    n = merge_linear_constant_into(mb, np.ascontiguousarray(mS), np.ascontiguousarray(mE), rb, rS, grid, S, E)
+    return grid[:n + 1], S[:n], E[:n]
 
 
 def integral(b: np.ndarray, S: np.ndarray, E: np.ndarray) -> np.ndarray:

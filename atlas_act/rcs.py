@@ -32,7 +32,94 @@ from __future__ import annotations
 
 import numpy as np
 
+from atlas_core.jit import kernel
+
 NS = 1_000_000_000
+
+
+@kernel
+def rcs_quantise(on_time_s, carry, P, t_fire, keep, tau):
+    """Delivered command on-times tau [ns] (int64, per thruster) from the commanded ones
+    [s] and the carried remainders ``carry`` [ns] (updated in place); returns how many fire."""
+    n_fired = 0
+    for i in range(on_time_s.shape[0]):
+        x = on_time_s[i]
+        c = carry[i]
+        tau[i] = 0
+        if x == 0.0 and c == 0:
+            continue
+        req = int(round(x * NS)) + c
+        if req >= t_fire:
+            tv = req if req < P else P
+            tau[i] = tv
+            n_fired += 1
+            carry[i] = req - tv if keep else 0     # the excess over the cycle, if any
+        else:
+            carry[i] = req if keep else 0          # a sub-minimum request
+    return n_fired
+
+
+@kernel
+def pwm_fresh(tau, t0, P, do, dc, GT, order, rows, b_out, v_out, on_out, open_until):
+    """PWM profile of a cycle with no tail and no held pulse from the last one.
+
+    Every rise is at t0 + do; the segments end at the falls in time order (ties by
+    thruster index), each closing one or more thrusters. Writes the boundaries b_out,
+    the constant channel values v_out of each segment, the realised on-time on_out [s]
+    and the fall times open_until [ns] (0: not fired); returns (number of boundaries,
+    last fall [ns]). Scratch: ``order`` (n,) int64, ``rows`` (n + 1, channels).
+    """
+    n = tau.shape[0]
+    m = GT.shape[1]
+    t1 = t0 + P
+    r = t0 + do
+    base = t0 + dc
+    k = 0
+    for i in range(n):
+        on_out[i] = 0.0
+        open_until[i] = 0
+        if tau[i] > 0:
+            f = max(tau[i] + base, r)
+            open_until[i] = f
+            j = k                      # insertion by (fall, index): i ascending keeps ties stable
+            while j > 0 and open_until[order[j - 1]] > f:
+                order[j] = order[j - 1]
+                j -= 1
+            order[j] = i
+            k += 1
+    # rows[j]: channels of the thrusters order[j:] (still open after j falls); rows[k] = 0
+    for c in range(m):
+        rows[k, c] = 0.0
+    for j in range(k - 1, -1, -1):
+        for c in range(m):
+            rows[j, c] = rows[j + 1, c] + GT[order[j], c]
+    b_out[0] = t0
+    nb = 1
+    if r > t0 and k > 0:
+        for c in range(m):
+            v_out[0, c] = 0.0
+        b_out[1] = r
+        nb = 2
+    last = t0
+    j_open = 0                         # falls before the start of the current segment
+    for j in range(k):
+        i = order[j]
+        f = open_until[i]
+        last = f
+        fc = f if f < t1 else t1
+        on_out[i] = (fc - r) / NS
+        if fc > b_out[nb - 1]:
+            for c in range(m):
+                v_out[nb - 1, c] = rows[j_open, c]
+            b_out[nb] = fc
+            nb += 1
+        j_open = j + 1
+    if t1 > b_out[nb - 1]:
+        for c in range(m):
+            v_out[nb - 1, c] = rows[j_open, c]
+        b_out[nb] = t1
+        nb += 1
+    return nb, last
 
 
 class Rcs:
@@ -66,41 +153,30 @@ class Rcs:
         self.reset()
 
     def reset(self) -> None:
-        self.carry = [0] * self.n                             # sub-minimum remainder [ns]
+        self.carry = np.zeros(self.n, dtype=np.int64)         # sub-minimum remainder [ns]
         self.open_until = np.zeros(self.n, dtype=np.int64)    # PWM: pending falling edge (abs ns)
         self.cont = np.zeros(self.n, dtype=bool)              # command held through the last cycle end
         self.spill_ns = np.zeros(self.n, dtype=np.int64)      # PAM: impulse carried as on-time
         self.prev_tau = np.zeros(self.n, dtype=np.int64)      # PAM: last cycle's command pulse
         self.active = False                                   # a tail runs into the coming cycle
         self.cont_any = False                                 # any thruster held through the last cycle end
+        # work buffers of the kernels
+        m = self.G.shape[0]
+        self._tau = np.zeros(self.n, dtype=np.int64)
+        self._order = np.zeros(self.n, dtype=np.int64)
+        self._rows = np.zeros((self.n + 1, m))
+        self._b = np.zeros(self.n + 3, dtype=np.int64)
+        self._v = np.zeros((self.n + 2, m))
 
     @property
     def carry_ns(self) -> np.ndarray:
         """Carried sub-minimum remainder per thruster [ns]."""
-        return np.array(self.carry, dtype=np.int64)
+        return self.carry.copy()
 
-    def quantise(self, on_time_s) -> tuple[list, list]:
-        """Delivered command on-times [ns] (list of int, per thruster) from the commanded
-        ones [s], and the indices that fire. A plain loop: a handful of the 24 fire."""
-        carry = self.carry
-        P = self.P
-        t_fire = self.t_fire_ns
-        keep = self.carry_on
-        tau = [0] * self.n
-        fired = []
-        for i, x in enumerate(on_time_s.tolist() if hasattr(on_time_s, "tolist") else on_time_s):
-            c = carry[i]
-            if x == 0.0 and c == 0:
-                continue
-            req = int(round(x * NS)) + c
-            if req >= t_fire:
-                tv = req if req < P else P
-                tau[i] = tv
-                fired.append(i)
-                carry[i] = req - tv if keep else 0     # the excess over the cycle, if any
-            else:
-                carry[i] = req if keep else 0          # a sub-minimum request
-        return tau, fired
+    def quantise(self, on_time_s) -> np.ndarray:
+        """Delivered command on-times [ns] (int64 (n,), a work buffer) from the commanded ones [s]."""
+        rcs_quantise(np.asarray(on_time_s, dtype=float), self.carry, self.P, self.t_fire_ns, self.carry_on, self._tau)
+        return self._tau
 
     def step(self, t0_ns: int, on_time_s: np.ndarray):
         """Profile over [t0, t0 + P) for the commanded on-times (shape (n,), [s]).
@@ -111,13 +187,13 @@ class Rcs:
             constant segments (S is E)
         on_time_s : ndarray (n,), realised thrust-on time of each thruster in the cycle [s]
         """
-        tau, fired = self.quantise(on_time_s)
+        tau = self.quantise(on_time_s)
         t1 = t0_ns + self.P
         if self.pwm:
             if not self.active and not self.cont_any:
-                return self._pwm_fresh(t0_ns, t1, tau, fired)
-            return self._pwm_general(t0_ns, t1, np.array(tau, dtype=np.int64))
-        return self._pam(t0_ns, t1, np.array(tau, dtype=np.int64))
+                return self._pwm_fresh(t0_ns, t1, tau)
+            return self._pwm_general(t0_ns, t1, tau.copy())
+        return self._pam(t0_ns, t1, tau.copy())
 
     def _pam(self, t0, t1, tau):
         if self.dc == self.do:
@@ -142,48 +218,20 @@ class Rcs:
         v = v[None, :]
         return (np.array([t0, t1], dtype=np.int64), v, v), deliver / NS
 
-    def _pwm_fresh(self, t0, t1, tau, fired):
-        """No tail and no held pulse from the last cycle: every rise is at t0 + open delay;
-        the segments are the falls in time order, each closing one (or more) thrusters."""
-        k = len(fired)
-        if k == 0:
-            return (np.array([t0, t1], dtype=np.int64), self.zero8, self.zero8), np.zeros(self.n)
-        r = t0 + self.do
-        base = t0 + self.dc
-        falls = sorted((max(tau[i] + base, r), i) for i in fired)
-        order = [i for _, i in falls]
-        last = falls[-1][0]
-        # boundaries t0, r, falls (clipped to t1), t1; zero-length segments dropped
-        b = [t0]
-        rows = []                       # row of v for each kept segment
-        if r > t0:
-            b.append(r)
-            rows.append(0)
-        on = [0.0] * self.n
-        for j, (f, i) in enumerate(falls):
-            fc = f if f < t1 else t1
-            on[i] = (fc - r) / NS
-            if fc > b[-1]:
-                b.append(fc)
-                rows.append(j + 1)
-        if t1 > b[-1]:
-            b.append(t1)
-            rows.append(k + 1)
-        # row j+1: thrusters order[j:] still open; row 0 and k+1: none
-        v = np.zeros((k + 2, self.G.shape[0]))
-        np.cumsum(self.GT[order[::-1]], axis=0, out=v[k:0:-1])
-        if len(rows) != k + 2:
-            v = v[rows]
+    def _pwm_fresh(self, t0, t1, tau):
+        """No tail and no held pulse from the last cycle (kernel ``pwm_fresh``)."""
+        on = np.empty(self.n)
+        falls = np.empty(self.n, dtype=np.int64)
+        nb, last = pwm_fresh(tau, t0, self.P, self.do, self.dc, self.GT, self._order, self._rows, self._b, self._v,
+                             on, falls)
+        v = self._v[:nb - 1].copy()
         if last >= t0 + self.P + self.dc:           # some pulse held through the cycle end
-            self.cont = np.array([x >= self.P for x in tau])
+            self.cont = tau >= self.P
             self.cont_any = True
         if last > t1:                               # a tail runs into the next cycle
-            ou = [0] * self.n
-            for f, i in falls:
-                ou[i] = f
-            self.open_until = np.array(ou, dtype=np.int64)
+            self.open_until = falls
             self.active = True
-        return (np.array(b, dtype=np.int64), v, v), np.array(on)
+        return (self._b[:nb].copy(), v, v), on
 
     def _pwm_general(self, t0, t1, tau):
         fire = tau > 0
