@@ -17,6 +17,10 @@ Processing chain modelled (Altair OpNav; Hamel et al. 2025):
    catalogue error + map tie), or, with false_match_probability, another crater of the
    same image (a false match, flagged for analysis only).
 
+The projection and the tests of steps 1-2 are the kernel ``detectable``, over the
+catalogue tiles of a cached window that reach the footprint; steps 3-5 (variable numbers
+of draws) stay numpy.
+
 Outputs are unit line-of-sight vectors in the camera frame C and catalogue positions in M.
 Valid between min_altitude and max_altitude and with at least min_craters matches.
 Limitations: no illumination or shadow model, ellipse fitting reduced to its centroid.

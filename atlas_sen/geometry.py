@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from atlas_core.frames import OMEGA_MOON_RADPS, dcm
+from atlas_core.frames import OMEGA_MOON_RADPS, dcm_to
 from atlas_core.jit import kernel
 
 
@@ -53,7 +53,9 @@ X_R_BM_M, X_V_BM_B, X_R_TERRAIN, X_SIZE = 61, 64, 67, 68
 
 @kernel
 def _derive(x):
-    """Fill the derived entries of a packed pose (C_IB and C_LB already in place)."""
+    """Fill the derived entries of a packed pose from its truth entries."""
+    dcm_to(x[X_Q_IB:X_Q_IB + 4], x[X_C_IB:X_C_IB + 9].reshape((3, 3)))
+    dcm_to(x[X_Q_LB:X_Q_LB + 4], x[X_C_LB:X_C_LB + 9].reshape((3, 3)))
     th = OMEGA_MOON_RADPS * x[X_T]
     c, s = math.cos(th), math.sin(th)
     m = X_C_MI
@@ -103,8 +105,6 @@ class Pose:
         x[X_Q_LB:X_Q_LB + 4] = q_LB
         x[X_ALT] = altitude_m
         x[X_T] = t_s
-        x[X_C_IB:X_C_IB + 9] = dcm(x[X_Q_IB:X_Q_IB + 4]).ravel()
-        x[X_C_LB:X_C_LB + 9] = dcm(x[X_Q_LB:X_Q_LB + 4]).ravel()
         _derive(x)
         self.t_s = float(t_s)
         self.altitude_m = float(altitude_m)

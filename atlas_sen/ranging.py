@@ -13,6 +13,10 @@ closing), including the lever arm omega x r, with a constant per-beam scale-fact
 and white noise. A beam is valid when its range to the terrain is within limits and the
 incidence is below max_incidence; the measurement is valid with at least min_beams.
 
+Kernels: ``altimeter_measure`` and ``doppler_measure`` read the packed pose
+(atlas_sen.geometry ``Pose.x``); noise comes from blocks of the sensor's stream
+(atlas_sen.draws), one number per altimeter sample and per Doppler beam.
+
 The terrain is the local sphere (radius |r| - altitude). Limitations: no terrain
 relief, no beam-footprint averaging for the Doppler, no multipath.
 """

@@ -12,6 +12,8 @@ boresight is closer than moon_exclusion to the lunar limb (or below it), when it
 closer than sun_exclusion to the Sun (if a Sun direction is given), or at random with
 dropout_probability. The epoch is the message stamp; the latency is the link's.
 
+Kernel: ``star_tracker_measure`` (availability and the noisy attitude in one call).
+
 Limitations: no star-catalogue or star-count model, no rate-dependent noise growth.
 """
 from __future__ import annotations
@@ -22,9 +24,9 @@ import numpy as np
 
 from atlas_core.jit import kernel
 from atlas_sen.draws import NormalBlock, UniformBlock
-from atlas_sen.geometry import X_C_IB, X_OMEGA_BI_B, X_R_BI_I, X_R_TERRAIN, Pose, mount_dcm
+from atlas_sen.geometry import X_C_IB, X_OMEGA_BI_B, X_Q_IB, X_R_BI_I, X_R_TERRAIN, Pose, mount_dcm
 from atlas_sen.params import StarTrackerParams
-from atlas_core.frames import dcm_to_quat, qmul, qnormalize, quat_from_rotvec
+from atlas_core.frames import dcm_to_quat, qmul_to, qnormalize_to, quat_from_rotvec_to
 
 ARCSEC = math.pi / 180.0 / 3600.0
 
@@ -52,6 +54,27 @@ def star_tracker_available(x, bore_B, sun_I, cfg):
     return True
 
 
+@kernel
+def star_tracker_measure(x, bore_B, sun_I, cfg, q_BS, q_SB, bias_S, sig, w, k, u, out):
+    """One sample into out (4,): q_IB (x) q_BS (x) dq(e_S) (x) q_SB with e_S = bias_S +
+    sig * w[k:k + 3] (sig = [cross, cross, about]); returns False (out = identity) when not
+    available or dropped (uniform u < cfg[3])."""
+    if not star_tracker_available(x, bore_B, sun_I, cfg) or u < cfg[3]:
+        out[0], out[1], out[2], out[3] = 1.0, 0.0, 0.0, 0.0
+        return False
+    e = np.empty(3)
+    for i in range(3):
+        e[i] = bias_S[i] + sig[i] * w[k + i]
+    a = np.empty(4)
+    b = np.empty(4)
+    quat_from_rotvec_to(e, a)
+    qmul_to(q_BS, a, b)
+    qmul_to(b, q_SB, a)                    # dq_B
+    qmul_to(x[X_Q_IB:X_Q_IB + 4], a, out)
+    qnormalize_to(out, out)
+    return True
+
+
 class StarTrackerModel:
     def __init__(self, p: StarTrackerParams, rng: np.random.Generator):
         self.p = p
@@ -66,7 +89,8 @@ class StarTrackerModel:
         self.sun_I = sun / n if n > 0 else None
         self._sun_I = self.sun_I if self.sun_I is not None else np.zeros(3)
         self._cfg = np.array([math.radians(p.max_rate_deg_ps), math.radians(p.moon_exclusion_deg),
-                              math.radians(p.sun_exclusion_deg)])
+                              math.radians(p.sun_exclusion_deg), p.dropout_probability])
+        self._sig = np.array([self.sigma_cross_rad, self.sigma_cross_rad, self.sigma_about_rad])
         self.q_SB = np.array([self.q_BS[0], *(-self.q_BS[1:])])
         self.reset()
 
@@ -82,11 +106,9 @@ class StarTrackerModel:
     def measure(self, pose: Pose):
         """(valid, q_IB_meas (4,)). Takes 3 normal and 1 uniform number per call, whether
         available or not (each from its own block of the tracker's stream)."""
-        w, k = self._w.buf, self._w.take(3)
-        u = self._u.buf[self._u.take(1)]
-        if not self.available(pose) or u < self.p.dropout_probability:
-            return False, np.array([1.0, 0.0, 0.0, 0.0])
-        e_S = self.bias_S_rad + np.array([self.sigma_cross_rad * w[k], self.sigma_cross_rad * w[k + 1],
-                                          self.sigma_about_rad * w[k + 2]])
-        dq_B = qmul(qmul(self.q_BS, quat_from_rotvec(e_S)), self.q_SB)
-        return True, qnormalize(qmul(pose.q_IB, dq_B))
+        k = self._w.take(3)
+        u = float(self._u.buf[self._u.take(1)])
+        q = np.empty(4)
+        ok = star_tracker_measure(pose.x, self.boresight_B, self._sun_I, self._cfg, self.q_BS, self.q_SB,
+                                  self.bias_S_rad, self._sig, self._w.buf, k, u, q)
+        return bool(ok), q
