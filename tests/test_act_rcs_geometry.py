@@ -112,8 +112,21 @@ def test_a_changed_rcs_layout_reaches_both_the_act_truth_and_the_gnc_knowledge()
         # the moved thruster, and the flight software's layout is the same thruster
         assert np.allclose(out.impulse_B_Ns, F * 0.1 * P_s * np.array(d_i), rtol=1e-12, atol=1e-12)
         assert np.allclose(torque_impulse, F * 0.1 * P_s * np.cross(r_i, d_i), rtol=1e-12, atol=1e-12)
-        assert np.allclose(gnc.fsw.rcs_r[i], r_i, atol=1e-12)
-        assert np.allclose(gnc.fsw.rcs_d[i], d_i, atol=1e-12)
+        assert np.allclose(gnc.fsw.rcs.r[i], r_i, atol=1e-12)
+        assert np.allclose(gnc.fsw.rcs.d[i], d_i, atol=1e-12)
+    # WHEN the flight software allocates a torque demand about the CoM and ACT fires it
+    com = np.array([1.4, 0.0, 0.0])
+    tau = np.array([250.0, -300.0, 400.0])
+    on = np.array(gnc.fsw.rcs.update(tau, com))
+    assert on.max() > 0.0
+    act.model.reset()
+    act.model.command_rcs(on)
+    out = act.model.update(0)
+    h = np.diff(out.t_ns) / 1e9
+    torque_impulse_O = 0.5 * h @ (out.torque_start_B_Nm + out.torque_end_B_Nm)
+    torque_impulse_com = torque_impulse_O - np.cross(com, out.impulse_B_Ns)
+    # THEN the true RCS delivers the demanded torque over the cycle (truth = knowledge)
+    assert np.allclose(torque_impulse_com / P_s, tau, rtol=1e-6, atol=1e-6)
     # and the default layout is not that one (the check above would catch a stale copy)
     r0, _ = thruster_layout()
     assert not np.allclose(r0[3], want[3][0]) and not np.allclose(r0[14], want[14][0])
