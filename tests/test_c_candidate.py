@@ -61,6 +61,16 @@ def test_a_missing_header_is_named_in_one_line(tmp_path):
     assert len(lines) == 1 and "missing header atlas_msgs/msg/done.h" in lines[0], r.stderr
 
 
+def test_a_missing_compiler_or_cmake_is_named_in_one_line(tmp_path):
+    import sys
+    env = {**os.environ, "PATH": str(tmp_path)}              # neither cmake nor cc on it
+    r = subprocess.run([sys.executable, "-m", "atlas_sim.cli", "build-example", "c_candidate_gnc", "--build-dir",
+                        str(tmp_path / "b")], cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no cmake on PATH" in lines[0], r.stderr
+
+
 def test_c_candidate_lands_terminal_within_the_criteria(c_run):
     s = summary(c_run)
     assert s["mode"] == "distributed"
