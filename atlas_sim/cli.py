@@ -36,6 +36,7 @@ def cmd_run(argv: list[str]) -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress line")
     args = ap.parse_args(argv)
     from atlas_core.config import ConfigError
+    from atlas_core.module import ModuleError
     from atlas_sim.rundir import RunDirError, describe_os_error, prepare
     from atlas_sim.scenario import load
     from atlas_sim.schedule import Plan
@@ -71,6 +72,9 @@ def cmd_run(argv: list[str]) -> int:
             summary = run_distributed(scen, out, progress=progress)
     except OSError as exc:      # the output directory failed under the run (full, unmounted, ...)
         print(f"atlas: run failed: {describe_os_error(exc, out)}", file=sys.stderr)
+        return 1
+    except ModuleError as exc:  # a module could not be built from valid params (names the module)
+        print(f"atlas: run failed: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     print(render(summary))
     return 1 if summary["outcome"] == "aborted" else 0

@@ -203,3 +203,14 @@ def test_analyze_into_a_read_only_directory(good_run, tmp_path):
     r = in_mount_namespace(f"mount -t tmpfs -o ro tmpfs {mnt} && "
                            f"{CLI} analyze {good_run} --no-plots --out {mnt}/analysis")
     assert_one_line_failure(r, f"{mnt}/analysis", "read-only file system")
+
+
+def test_a_module_that_cannot_be_built_ends_in_one_line(tmp_path):
+    # GIVEN params that no schema checks (a toy class without Params) and that its constructor refuses
+    from tests.helpers import FALLING
+    out = tmp_path / "run"
+    r = atlas("run", FALLING, "--mode", "composed", "--out", str(out), "--quiet",
+              "--set", "modules.act.params.thrust_max_N=lots", timeout=120)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    lines = [l for l in r.stderr.splitlines() if l.strip() and not l.startswith("atlas: running")]
+    assert len(lines) == 1 and "module act: could not be built" in lines[0] and "'lots'" in lines[0], r.stderr
