@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Optional
 
-from atlas_core.frames import C22_MOON, J2_MOON
+from atlas_core.constants import C22_MOON, J2_MOON
 
 
 @dataclass(frozen=True)
