@@ -191,12 +191,14 @@ def bench_startup(ctx: Context) -> Section:
     sec = Section("Start-up (cold: first launch after the kernels were cached; warm: the next launch)")
     log = os.path.join(os.environ.get("NUMBA_CACHE_DIR", os.path.join(ROOT, ".numba-cache")), "warmup.log")
     try:
-        m = re.search(r"compiled and cached (\d+) kernels in ([\d.]+) s", open(log).read())
+        m = re.search(r"compiled and cached (\d+) kernels in ([\d.]+) s \(([\d.]+) s CPU\)", open(log).read())
     except OSError:
         m = None
     if m:
-        sec.data["kernel_compile"] = {"kernels": int(m.group(1)), "wall_s": float(m.group(2))}
-        sec.row(f"first use of ./atlas: compile {m.group(1)} kernels", float(m.group(2)), "s", "once")
+        sec.data["kernel_compile"] = {"kernels": int(m.group(1)), "wall_s": float(m.group(2)),
+                                      "cpu_s": float(m.group(3))}
+        sec.row(f"first use of ./atlas: compile {m.group(1)} kernels (wall / CPU)",
+                f"{float(m.group(2)):.1f} / {float(m.group(3)):.1f}", "s", "once")
     term = os.path.join(ROOT, "scenarios", "terminal.yaml")
     cmd = [sys.executable, "-m", "atlas_sim.cli", "run", term, "--mode", "composed", "--quiet", "--out"]
     cold = _timed(cmd + [os.path.join(ctx.tmp, "startup_cold")])

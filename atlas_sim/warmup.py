@@ -2,7 +2,7 @@
 
 Purpose
     ``./atlas`` runs ``python -m atlas_sim.warmup`` on first use and whenever a file that
-    defines kernels changes (a stamp over those files' names, sizes and times, the numba
+    defines kernels changes (a stamp over the names, sizes and times of the files that define kernels, the numba
     cache being keyed on the same), after clearing the kernel cache (a kernel that inlines
     another file's kernel is not invalidated by numba when that file changes). It exercises
     every kernel with the types production uses:
@@ -50,7 +50,7 @@ def run(quiet: bool = False) -> int:
     from atlas_core.jit import count_compilations
     from atlas_sim.composed import run_composed
     counter = count_compilations()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     failures = []
     with tempfile.TemporaryDirectory(prefix="atlas-warmup-") as tmp:
         for i, (name, t_max) in enumerate(RUNS):
@@ -73,8 +73,8 @@ def run(quiet: bool = False) -> int:
         except Exception as exc:  # noqa: BLE001
             failures.append(f"{pkg}.warmup: {type(exc).__name__}: {exc}")
     if not quiet:
-        print(f"atlas: compiled and cached {len(counter.names)} kernels in {time.perf_counter() - t0:.1f} s",
-              file=sys.stderr)
+        print(f"atlas: compiled and cached {len(counter.names)} kernels in {time.perf_counter() - t0:.1f} s "
+              f"({time.process_time() - c0:.1f} s CPU)", file=sys.stderr)
     for f in failures:
         print(f"atlas: warm-up: {f}", file=sys.stderr)
     return 1 if failures else 0
