@@ -26,6 +26,7 @@ import importlib
 import json
 import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -167,10 +168,14 @@ def bench_rates(ctx: Context) -> Section:
     return sec
 
 
-def _timed(cmd, env=None) -> float:
+def _timed(cmd) -> tuple[float, float, subprocess.CompletedProcess]:
+    """(wall s, CPU s of the child, result) of running cmd."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
-    return time.perf_counter() - t0
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), r
 
 
 NODE_START = """
@@ -201,29 +206,31 @@ def bench_startup(ctx: Context) -> Section:
                 f"{float(m.group(2)):.1f} / {float(m.group(3)):.1f}", "s", "once")
     term = os.path.join(ROOT, "scenarios", "terminal.yaml")
     cmd = [sys.executable, "-m", "atlas_sim.cli", "run", term, "--mode", "composed", "--quiet", "--out"]
-    cold = _timed(cmd + [os.path.join(ctx.tmp, "startup_cold")])
-    warm = _timed(cmd + [os.path.join(ctx.tmp, "startup_warm")])
-    inproc = composed_figures(load(term), os.path.join(ctx.tmp, "startup_inproc"), repeats=2)["wall_s"]
+    cold, cold_cpu, _ = _timed(cmd + [os.path.join(ctx.tmp, "startup_cold")])
+    warm, warm_cpu, _ = _timed(cmd + [os.path.join(ctx.tmp, "startup_warm")])
+    c0 = time.process_time()
+    inproc = composed_figures(load(term), os.path.join(ctx.tmp, "startup_inproc"), repeats=2)
     sec.data["composed_run"] = {"scenario": "terminal.yaml", "cold_s": round(cold, 3), "warm_s": round(warm, 3),
-                                "in_process_run_s": inproc, "startup_s": round(warm - inproc, 3)}
-    sec.row("./atlas run terminal.yaml --mode composed: cold", cold, "s")
-    sec.row("./atlas run terminal.yaml --mode composed: warm", warm, "s")
-    sec.row("  of which start-up (warm minus the run in a warm process)", warm - inproc, "s", "<= 1.5 s")
+                                "cold_cpu_s": round(cold_cpu, 3), "warm_cpu_s": round(warm_cpu, 3),
+                                "in_process_run_s": inproc["wall_s"], "startup_s": round(warm - inproc["wall_s"], 3)}
+    sec.row("./atlas run terminal.yaml --mode composed: cold (wall / CPU)", f"{cold:.2f} / {cold_cpu:.2f}", "s")
+    sec.row("./atlas run terminal.yaml --mode composed: warm (wall / CPU)", f"{warm:.2f} / {warm_cpu:.2f}", "s")
+    sec.row("  of which start-up: warm minus the run in a warm process", warm - inproc["wall_s"], "s", "<= 1.5 s")
+    # the CPU of one in-process run: the second of the two repeats is the warm one
+    run_cpu = (time.process_time() - c0) / 2
+    sec.row("  of which start-up in CPU time", warm_cpu - run_cpu, "s")
     nodes = {}
     for role in ("dke", "sen", "gnc", "act"):
-        run = lambda: subprocess.run([sys.executable, "-c", NODE_START, ctx.nominal, role], cwd=ROOT,
-                                     capture_output=True, text=True)
-        t0 = time.perf_counter()
-        r = run()
-        cold = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        run()
-        warm = time.perf_counter() - t0
+        cmd = [sys.executable, "-c", NODE_START, ctx.nominal, role]
+        cold, cold_cpu, r = _timed(cmd)
+        warm, warm_cpu, _ = _timed(cmd)
         if r.returncode != 0:
             sec.row(f"node process {role}", "failed: " + (r.stderr.strip().splitlines() or ["?"])[-1])
             continue
-        nodes[role] = {"cold_s": round(cold, 3), "warm_s": round(warm, 3)}
-        sec.row(f"node process {role} (imports, build, first step): cold / warm", f"{cold:.2f} / {warm:.2f}", "s")
+        nodes[role] = {"cold_s": round(cold, 3), "warm_s": round(warm, 3), "cold_cpu_s": round(cold_cpu, 3),
+                       "warm_cpu_s": round(warm_cpu, 3)}
+        sec.row(f"node process {role} (imports, build, first step): cold / warm, wall (CPU)",
+                f"{cold:.2f} ({cold_cpu:.2f}) / {warm:.2f} ({warm_cpu:.2f})", "s")
     sec.data["node_process"] = nodes
     return sec
 
