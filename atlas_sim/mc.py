@@ -1,96 +1,258 @@
-"""./atlas mc CAMPAIGN|SCENARIO --runs N [--workers W] [--scheduler ADDRESS] [--out DIR] [--rerun K]
+"""./atlas mc CAMPAIGN|SCENARIO [--runs N | --verify] [--workers W] [--scheduler ADDRESS] [--out DIR]
 
 Monte Carlo campaign of a scenario: dispersions declared in a campaign file
 (atlas_sim.montecarlo.campaign), per-run seeds derived from the campaign seed, runs
 composed on Dask (a LocalCluster of W single-threaded processes, or the scheduler at
-ADDRESS), every run's summary kept, bags kept for failed runs and for ``keep_bags``.
+ADDRESS; no shared storage needed: every result comes back through Dask), every run's
+summary kept, bags kept for failed runs and for ``keep_bags``.
+
+``--verify`` runs the sequential verification of the campaign's ``requirements``
+(atlas_sim.montecarlo.sequential): it states the zero-failure run count of each, runs
+until every requirement is shown met or violated (or the budget ``--max-runs`` is
+spent), and reports verdicts, bounds, failing runs' seeds and a failure analysis.
 
 Outputs in DIR: campaign.parquet and campaign.csv (one row a run), summary.json
 (success rate with 95 % intervals, percentiles), landing_dispersion.png,
-touchdown_velocity.png, propellant.png, summaries.jsonl (every run's summary),
-campaign.json (the campaign as run: seeds and dispersed values), runs/run_KKKKK/.
-``--rerun K`` runs K again in this process and checks its digest against DIR's table.
+touchdown_velocity.png, propellant.png, summaries.jsonl (every finished run's row and
+summary, appended as it arrives: the durable table a campaign resumes from),
+campaign.json (the campaign as run), runs/run_KKKKK/; with --verify also
+verification.json, report.html and the sensitivity plots.
+A DIR that holds an interrupted run of the same campaign is resumed: finished runs are
+not run again. ``--rerun K`` runs K again in this process and checks its digest.
+Exit status: 0 done (with --verify: every requirement met), 1 a requirement violated,
+2 bad input, 3 a requirement undecided at the budget, 130 interrupted (Ctrl-C, SIGTERM).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import signal
 import sys
 import time
 
 from atlas_core.config import ConfigError
+
+EXIT_VIOLATED, EXIT_USAGE, EXIT_UNDECIDED, EXIT_INTERRUPTED = 1, 2, 3, 130
 
 
 def _root() -> str:
     return os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def make_specs(camp, runs: list[int], out_dir: str, keep: set[int]) -> list[dict]:
-    """The task spec of every run index in ``runs`` (scenario mapping, seed, values, directory)."""
+class CampaignError(Exception):
+    """A campaign folder that cannot be used (another campaign's, unreadable)."""
+
+
+def make_spec(camp, k: int, keep: set[int], verify: bool = False) -> dict:
+    """The task spec of run k (scenario mapping, seed, dispersed values, bag retention:
+    named runs, failed runs and, when verifying, runs that fail a requirement)."""
     from atlas_sim.montecarlo.campaign import run_mapping
-    specs = []
-    for k in runs:
-        raw, seed, values = run_mapping(camp, k)
-        specs.append({"run": k, "seed": seed, "values": values, "scenario_raw": raw,
-                      "scenario_path": camp.scenario_path, "run_dir": os.path.join(out_dir, "runs", f"run_{k:05d}"),
-                      "keep_bag": k in keep})
-    return specs
+    raw, seed, values = run_mapping(camp, k)
+    return {"run": k, "seed": seed, "values": values, "scenario_raw": raw, "scenario_path": camp.scenario_path,
+            "keep_bag": k in keep, "keep_if_fails": tuple(r.metric for r in camp.requirements) if verify else ()}
 
 
+def not_run_row(camp, k: int) -> dict:
+    from atlas_sim.montecarlo.campaign import run_seed
+    return {"run": k, "seed": run_seed(camp.seed, k), "values": {}, "status": "not run", "summary": None,
+            "success": False, "failure_reason": "not run", "bag": None, "worker": "", "wall_s": math.nan,
+            "timing": {}}
+
+
+# ------------------------------------------------------------------ the campaign folder
+def read_journal(out_dir: str) -> dict[int, dict]:
+    """Finished runs recorded in out_dir/summaries.jsonl (a torn last line is ignored)."""
+    rows = {}
+    path = os.path.join(out_dir, "summaries.jsonl")
+    if not os.path.exists(path):
+        return rows
+    with open(path) as fh:
+        for line in fh:
+            try:
+                r = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(r, dict) and "run" in r and r.get("status") in ("ok", "error", "lost"):
+                rows[int(r["run"])] = r
+    return rows
+
+
+def _check_folder(camp, out_dir: str) -> dict | None:
+    """The campaign.json of out_dir (None: a new folder); CampaignError if it is another campaign's."""
+    path = os.path.join(out_dir, "campaign.json")
+    if not os.path.exists(path):
+        if os.path.exists(os.path.join(out_dir, "summaries.jsonl")):
+            raise CampaignError(f"{out_dir} holds runs but no campaign.json; choose another --out")
+        return None
+    try:
+        with open(path) as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise CampaignError(f"{path}: unreadable ({exc}); choose another --out") from None
+    if doc.get("fingerprint") != camp.fingerprint():
+        raise CampaignError(f"{out_dir} holds another campaign ({doc.get('name')!r}, fingerprint "
+                            f"{doc.get('fingerprint')} != {camp.fingerprint()}: scenario, seed, set or "
+                            f"dispersions differ); choose another --out")
+    return doc
+
+
+def _write_json(path: str, doc) -> None:
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(doc, fh, indent=1, default=_json_default)
+    os.replace(tmp, path)
+
+
+def _json_default(o):
+    """numpy arrays and scalars as lists and numbers; anything else as text."""
+    return o.tolist() if hasattr(o, "tolist") else str(o)
+
+
+class Interrupt:
+    """SIGINT/SIGTERM handler that records the signal instead of raising: the campaign
+    loop sees it within a poll and stops cleanly."""
+
+    def __init__(self):
+        self.reason: str | None = None
+        self._old = {}
+
+    def __enter__(self):
+        for s in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[s] = signal.signal(s, self._handle)
+            except ValueError:      # not the main thread
+                pass
+        return self
+
+    def _handle(self, signum, _frame):
+        self.reason = f"interrupted ({signal.Signals(signum).name})"
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        return False
+
+
+# ------------------------------------------------------------------ one campaign
 def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: str | None = None,
-                 progress: bool = True, keep: set[int] | None = None, task=None) -> dict:
-    """Run ``n_runs`` runs of ``camp``; write every output to ``out_dir``; return the summary."""
-    from atlas_sim.montecarlo import plots, runner, table
-    os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
-    keep = set(camp.keep_bags) | set(keep or ())
+                 progress: bool = True, keep: set[int] | None = None, task=None, max_wall_s: float | None = None,
+                 verify: bool = False, interrupt: Interrupt | None = None) -> dict:
+    """Run (or resume) the campaign ``camp`` in ``out_dir``; return its summary.
+
+    Plain campaigns run runs 0..n_runs-1. With ``verify``, ``n_runs`` is the budget and
+    the runs stop as soon as every requirement of the campaign is decided
+    (summary["verification"]). ``max_wall_s`` bounds the wall time; ``interrupt`` (an
+    entered Interrupt) is polled for Ctrl-C/SIGTERM. Runs that did not finish are
+    "not run" rows of the table; a later call with the same ``out_dir`` resumes.
+    """
+    from atlas_sim.montecarlo import runner, table
+    from atlas_sim.montecarlo.verification import Verifier
     wall0 = time.perf_counter()
-    specs = make_specs(camp, list(range(n_runs)), out_dir, keep)
-    with open(os.path.join(out_dir, "campaign.json"), "w") as fh:
-        json.dump({"name": camp.name, "campaign_file": camp.path, "scenario": camp.scenario_path,
-                   "campaign_seed": camp.seed, "runs": n_runs, "keep_bags": sorted(keep),
-                   "dispersions": camp.dispersions, "set": camp.fixed,
-                   "run_seeds": {s["run"]: s["seed"] for s in specs},
-                   "values": {s["run"]: s["values"] for s in specs}}, fh, indent=1, default=str)
-    kw = {} if task is None else {"task": task}
-    if workers <= 0 and not scheduler:
-        rows = runner.execute_inline(specs, progress=progress, **kw)
-    else:
-        rows = runner.execute(specs, workers=workers, scheduler=scheduler, progress=progress, **kw)
+    os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
+    prev = _check_folder(camp, out_dir)
+    keep = set(camp.keep_bags) | set(keep or ())
+    done = {k: r for k, r in read_journal(out_dir).items() if k < n_runs}
+    history = list((prev or {}).get("invocations", []))
+    history.append({"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "runs": n_runs, "verify": verify,
+                    "resumed_with": len(done), "workers": workers if not scheduler else None,
+                    "scheduler": scheduler or "local"})
+    _write_json(os.path.join(out_dir, "campaign.json"), {
+        "name": camp.name, "campaign_file": camp.path, "scenario": camp.scenario_path, "fingerprint": camp.fingerprint(),
+        "campaign_seed": camp.seed, "runs": n_runs, "keep_bags": sorted(keep), "dispersions": camp.dispersions,
+        "set": camp.fixed, "requirements": [r.describe() for r in camp.requirements], "invocations": history,
+        "seeds": "run k's seed: atlas_sim.montecarlo.campaign.run_seed(campaign_seed, k); every row of the table has it"})
+    verifier = Verifier(camp.requirements, n_runs) if verify else None
+    if verifier:
+        verifier.catch_up(done)
+    todo = [k for k in range(n_runs) if k not in done]
+    bar = runner.ProgressBar(n_runs, enabled=progress, done=len(done))
+    journal = open(os.path.join(out_dir, "summaries.jsonl"), "a")
+    inv0 = time.perf_counter()
+
+    def on_row(row: dict) -> None:
+        row = runner.store_run(row, out_dir)
+        journal.write(json.dumps(row, default=_json_default) + "\n")
+        journal.flush()
+        done[row["run"]] = row
+        bar.update(not row["success"])
+        if verifier:
+            verifier.catch_up(done)
+
+    def should_stop() -> str | None:
+        if interrupt is not None and interrupt.reason:
+            return interrupt.reason
+        if verifier and verifier.all_decided:
+            return "verdict"
+        if max_wall_s is not None and time.perf_counter() - wall0 > max_wall_s:
+            return f"--max-wall {max_wall_s:g} s reached"
+        return None
+
+    specs = (make_spec(camp, k, keep, verify) for k in todo)
+    client = cluster = None
+    reason, unfinished = None, []
+    try:
+        if workers <= 0 and not scheduler:
+            reason, unfinished = runner.run_inline(specs, on_row, should_stop, **({"task": task} if task else {}))
+        else:
+            client, cluster = runner.start_client(workers, scheduler)
+            n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
+            drv = runner.Driver(client, window=2 * n_workers + 2, **({"task": task} if task else {}))
+            reason, unfinished = drv.run(specs, on_row, should_stop)
+    finally:
+        bar.finish()
+        journal.close()
+        if client is not None:
+            runner.close_quietly(client, cluster)
+    if interrupt is not None and interrupt.reason and not reason:
+        reason = interrupt.reason
+    invocation_wall = time.perf_counter() - inv0
     wall = time.perf_counter() - wall0
-    with open(os.path.join(out_dir, "summaries.jsonl"), "w") as fh:
-        for r in rows:
-            fh.write(json.dumps({"run": r["run"], "seed": r["seed"], "status": r["status"],
-                                 "failure_reason": r["failure_reason"], "summary": r["summary"]}, default=float) + "\n")
-            rd = os.path.join(out_dir, "runs", f"run_{r['run']:05d}")
-            if r["summary"] and not os.path.exists(os.path.join(rd, "summary.json")):
-                os.makedirs(rd, exist_ok=True)       # the run went on a machine without this filesystem
-                with open(os.path.join(rd, "summary.json"), "w") as f2:
-                    json.dump(r["summary"], f2, indent=1, default=float)
+    finished = [done[k] for k in sorted(done)]
+    if verifier:   # the table lists the runs that finished, and those cut short by an interrupt
+        missing = unfinished if reason and reason != "verdict" else []
+    else:
+        missing = [k for k in range(n_runs) if k not in done]
+    rows = finished + [not_run_row(camp, k) for k in missing]
     df = table.write_table(rows, os.path.join(out_dir, "campaign"))
-    summ = table.campaign_summary(df, wall, workers if not scheduler else -1)
+    df_done = df[df["status"] != "not run"].reset_index(drop=True)
+    summ = table.campaign_summary(df_done, wall, workers if not scheduler else -1)
     summ.update({"campaign": camp.name, "scenario": camp.scenario_path, "campaign_seed": camp.seed,
-                 "scheduler": scheduler or "local"})
-    summ["plots"] = {}
-    for name, fn in plots.PLOTS.items():
-        try:
-            summ["plots"][name] = os.path.basename(fn(df, os.path.join(out_dir, f"{name}.png")))
-        except Exception as exc:  # noqa: BLE001
-            summ.setdefault("plot_errors", {})[name] = f"{type(exc).__name__}: {exc}"
-    with open(os.path.join(out_dir, "summary.json"), "w") as fh:
-        json.dump(summ, fh, indent=1, default=float)
+                 "scheduler": scheduler or "local", "planned_runs": n_runs, "not_run": len(missing),
+                 "stopped": reason, "resumed_with": history[-1]["resumed_with"],
+                 "runs_this_invocation": len(finished) - history[-1]["resumed_with"],
+                 "invocation_wall_s": invocation_wall})
+    summ["plots"] = _plots(df_done, out_dir, summ)
+    if verifier:
+        from atlas_sim.montecarlo.verification import write_report
+        summ["verification"] = write_report(verifier, camp, df_done, finished, out_dir, interrupted=bool(
+            reason and reason.startswith("interrupted")))
+    _write_json(os.path.join(out_dir, "summary.json"), summ)
     return summ
 
 
+def _plots(df, out_dir: str, summ: dict) -> dict:
+    from atlas_sim.montecarlo import plots
+    out = {}
+    for name, fn in plots.PLOTS.items():
+        try:
+            out[name] = os.path.basename(fn(df, os.path.join(out_dir, f"{name}.png")))
+        except Exception as exc:  # noqa: BLE001 - one bad plot must not lose the rest
+            summ.setdefault("plot_errors", {})[name] = f"{type(exc).__name__}: {exc}"
+    return out
+
+
 def rerun(camp, k: int, out_dir: str) -> dict:
-    """Run k of the campaign again, in this process; compare its digest with out_dir's table."""
+    """Run k of the campaign again, in this process, into out_dir/rerun_K; compare its
+    digest with out_dir's table."""
     from atlas_sim.montecarlo import runner
-    spec = make_specs(camp, [k], out_dir, {k})[0]
-    spec["run_dir"] = os.path.join(out_dir, f"rerun_{k:05d}")
-    row = runner.run_task(spec)
+    spec = make_spec(camp, k, {k})
+    row = runner.store_run(runner.run_task(spec), out_dir, run_dir=os.path.join(out_dir, f"rerun_{k:05d}"))
     digest = (row["summary"] or {}).get("digest", "")
     res = {"run": k, "seed": spec["seed"], "digest": digest, "outcome": (row["summary"] or {}).get("outcome"),
-           "failure_reason": row["failure_reason"], "run_dir": spec["run_dir"], "campaign_digest": None}
+           "failure_reason": row["failure_reason"], "run_dir": os.path.join(out_dir, f"rerun_{k:05d}"),
+           "bag": row["bag"], "campaign_digest": None}
     csv = os.path.join(out_dir, "campaign.csv")
     if os.path.exists(csv):
         import pandas as pd
@@ -99,23 +261,29 @@ def rerun(camp, k: int, out_dir: str) -> dict:
         if len(hit):
             res["campaign_digest"] = str(hit.iloc[0]["digest"])
             res["campaign_seed_in_table"] = int(hit.iloc[0]["seed"])
-    res["matches"] = None if res["campaign_digest"] is None else res["campaign_digest"] == digest
+    res["matches"] = None if not res["campaign_digest"] else res["campaign_digest"] == digest
     return res
 
 
+# ------------------------------------------------------------------ the command
 def _fmt_summary(s: dict) -> str:
     lo, hi = s["success_ci95_wilson"]
     lines = [f"atlas mc {s['campaign']}: {s['successes']}/{s['runs']} successful "
-             f"({100 * s['success_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} % Wilson)",
+             f"({100 * s['success_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} % Wilson)"
+             if s["runs"] else f"atlas mc {s['campaign']}: no run finished",
              f"  outcomes: {', '.join(f'{k} {v}' for k, v in s['outcomes'].items())}",
-             f"  wall {s['wall_s']:.1f} s, {s['wall_per_run_s']:.2f} s per run"]
+             f"  wall {s['wall_s']:.1f} s, {s['wall_per_run_s']:.2f} s per run"
+             + (f"; resumed with {s['resumed_with']} runs done" if s.get("resumed_with") else "")]
+    if s.get("not_run"):
+        lines.append(f"  {s['not_run']} runs not run ({s.get('stopped')}); run the same command with "
+                     f"--out of this folder to resume")
     p = s["percentiles"]
     for c, label in (("td_miss_m", "miss [m]"), ("td_v_vertical_mps", "v_vertical [m/s]"),
                      ("propellant_used_kg", "propellant used [kg]")):
         if p.get(c):
             lines.append(f"  {label}: p50 {p[c]['p50']:.3g}, p95 {p[c]['p95']:.3g}, p99 {p[c]['p99']:.3g}")
     for f in s["failures"][:10]:
-        lines.append(f"  run {f['run']} failed: {f['reason'][:160]}")
+        lines.append(f"  run {f['run']} (seed {f.get('seed', '?')}) failed: {f['reason'][:160]}")
     return "\n".join(lines)
 
 
@@ -123,9 +291,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="./atlas mc", description=__doc__.splitlines()[0])
     ap.add_argument("campaign", help="campaign file (campaigns/*.yaml) or a plain scenario file")
     ap.add_argument("--runs", type=int, help="number of runs (default: the campaign's runs, 10 for a scenario)")
+    ap.add_argument("--verify", action="store_true",
+                    help="sequential verification of the campaign's requirements (stops when all are decided)")
+    ap.add_argument("--max-runs", type=int, metavar="N", help="run budget (with --verify: of the sequential test)")
+    ap.add_argument("--max-wall", type=float, metavar="SECONDS", help="stop after this wall time (resumable)")
     ap.add_argument("--workers", type=int, default=2, help="local Dask worker processes (0: in this process)")
     ap.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:8786)")
-    ap.add_argument("--out", help="campaign directory (default runs/mc-<name>-<time>)")
+    ap.add_argument("--out", help="campaign directory (default runs/mc-<name>-<time>); an existing one resumes")
     ap.add_argument("--seed", type=int, help="override the campaign seed")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="change the campaign's scenario at a dotted path (VALUE is YAML), before the "
@@ -147,11 +319,22 @@ def main(argv: list[str] | None = None) -> int:
                                        fixed={k: v for k, v in camp.fixed.items() if k not in sets})
             check_paths(camp)
         keep = {int(x) for x in args.keep_bags.split(",") if x.strip()}
+        for name, v in (("--runs", args.runs), ("--max-runs", args.max_runs)):
+            if v is not None and v < 1:
+                raise ConfigError(f"{name}: expected a positive number of runs, got {v}")
+        if args.max_wall is not None and not (args.max_wall > 0 and math.isfinite(args.max_wall)):
+            raise ConfigError(f"--max-wall: expected a positive number of seconds, got {args.max_wall}")
+        if args.verify and not camp.requirements:
+            raise ConfigError(f"{args.campaign}: --verify needs a requirements: list in the campaign file")
     except (ConfigError, ValueError) as exc:
         print(f"atlas mc: campaign refused: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     out = args.out or os.path.join(_root(), "runs", f"mc-{camp.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-    os.makedirs(out, exist_ok=True)
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as exc:
+        print(f"atlas mc: cannot use {out}: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
     if args.rerun is not None:
         res = rerun(camp, args.rerun, out)
         print(json.dumps(res, indent=1))
@@ -159,30 +342,69 @@ def main(argv: list[str] | None = None) -> int:
             print(f"atlas mc: run {args.rerun} digest differs from the campaign table", file=sys.stderr)
             return 1
         return 0 if res["digest"] else 1
-    n = args.runs or camp.runs
-    print(f"atlas mc: {camp.name}, {n} runs, {'scheduler ' + args.scheduler if args.scheduler else f'{args.workers} workers'}"
-          f" -> {out}", file=sys.stderr)
-    summ = run_campaign(camp, n, out, workers=args.workers, scheduler=args.scheduler,
-                        progress=not args.quiet, keep=keep)
+    where = f"scheduler {args.scheduler}" if args.scheduler else f"{args.workers} workers"
+    if args.verify:
+        from atlas_sim.montecarlo.verification import default_budget, describe_plan
+        n = args.max_runs or camp.max_runs or default_budget(camp.requirements)
+        print(describe_plan(camp.requirements, n), file=sys.stderr)
+    else:
+        n = args.runs or camp.runs
+        if args.max_runs:
+            n = min(n, args.max_runs)
+    print(f"atlas mc: {camp.name}, {'at most ' if args.verify else ''}{n} runs, {where} -> {out}", file=sys.stderr)
+    try:
+        with Interrupt() as intr:
+            summ = run_campaign(camp, n, out, workers=args.workers, scheduler=args.scheduler,
+                                progress=not args.quiet, keep=keep, max_wall_s=args.max_wall, verify=args.verify,
+                                interrupt=intr)
+    except CampaignError as exc:
+        print(f"atlas mc: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"atlas mc: {exc.filename or out}: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
     print(_fmt_summary(summ))
     print(f"  table {os.path.join(out, 'campaign.parquet')}, summary {os.path.join(out, 'summary.json')}")
+    if args.verify:
+        from atlas_sim.montecarlo.verification import render_verdicts
+        print(render_verdicts(summ["verification"], camp, out))
+    if (summ.get("stopped") or "").startswith("interrupted"):
+        print(f"atlas mc: {summ['stopped']}: {summ['runs']} runs finished and written, {summ['not_run']} not run; "
+              f"resume with the same command and --out {out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if args.verify:
+        verdicts = [r["verdict"] for r in summ["verification"]["requirements"]]
+        if "violated" in verdicts:
+            return EXIT_VIOLATED
+        if any(v != "met" for v in verdicts):
+            return EXIT_UNDECIDED
     return 0
 
 
 def bench(nominal_scenario_path: str, tmpdir: str, runs: int = 4, workers: int = 2) -> dict:
-    """A small campaign of the nominal scenario (seeds vary) on a LocalCluster of 2 workers:
-    wall seconds per run, and the 100-run extrapolation (runs ~ independent)."""
+    """The campaign of the Monte Carlo target (campaigns/nominal_mc.yaml), ``runs`` runs on
+    a LocalCluster of ``workers``: wall seconds per run, cluster start included; and the
+    framework's own cost per run (the same campaign with t_max_s = 0.5 s)."""
+    import dataclasses
+
     from atlas_sim.montecarlo.campaign import load_campaign
-    camp = load_campaign(nominal_scenario_path)
+    path = os.path.join(_root(), "campaigns", "nominal_mc.yaml")
+    camp = load_campaign(path if os.path.exists(path) else nominal_scenario_path)
     t0 = time.perf_counter()
     s = run_campaign(camp, runs, os.path.join(tmpdir, "campaign"), workers=workers, progress=False)
     wall = time.perf_counter() - t0
+    short = dataclasses.replace(camp, scenario_raw={**dict(camp.scenario_raw), "t_max_s": 0.5})
+    n_short = 20
+    t1 = time.perf_counter()
+    run_campaign(short, n_short, os.path.join(tmpdir, "overhead"), workers=workers, progress=False)
+    wall_short = time.perf_counter() - t1
     per_run = s["run_wall_s"]["mean"] if s.get("run_wall_s") else float("nan")
-    return {"scenario": os.path.basename(nominal_scenario_path), "runs": runs, "workers": workers,
+    return {"campaign": camp.name, "runs": runs, "workers": workers,
             "wall_s": round(wall, 2), "wall_per_run_s": round(wall / runs, 3),
             "run_compute_wall_mean_s": round(per_run, 3),
             "extrapolated_100_runs_wall_per_run_s": round(per_run / workers, 3),
-            "target_wall_per_run_s": 0.25, "successes": s["successes"]}
+            "framework_overhead_per_run_s": round(wall_short / n_short, 4),
+            "target_wall_per_run_s": 0.6, "successes": s["successes"]}
 
 
 if __name__ == "__main__":

@@ -12,6 +12,9 @@ Format (YAML; a plain scenario file is also accepted: no dispersions, only seeds
     dispersions:                          # parameter path -> distribution (dispersions.py)
       vehicle.dry_mass_kg: {dist: normal, std: 30.0}
       modules.dke.params.dispersion.dv_L_mps: {dist: normal, mean: 0.0, std: [0.5, 0.5, 0.3]}
+    max_runs: 600                         # budget of --verify (default: twice the largest
+    requirements:                         #   zero-failure run count); requirements.py
+      - {name: landing, metric: landed within criteria, require: 0.99 @ 0.90}
 
 Parameter paths are dotted keys of the scenario mapping (``vehicle.<field>``,
 ``modules.<name>.params.<...>``, ``site.lat_deg``, ``t_max_s``). A path must exist in the
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import os
 import typing
 import zlib
@@ -40,7 +44,8 @@ from atlas_core.config import ConfigError
 from atlas_sim.montecarlo.dispersions import check_spec, sample
 from atlas_sim.scenario import default_class, params_schema, parse, read_yaml_mapping
 
-CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set"}
+CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set",
+                 "requirements", "max_runs"}
 
 
 @dataclass(frozen=True)
@@ -57,6 +62,16 @@ class Campaign:
     dispersions: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     fixed: Mapping[str, Any] = field(default_factory=dict)
     path: str = ""
+    requirements: tuple = ()
+    max_runs: int | None = None
+
+    def fingerprint(self) -> str:
+        """A hash of everything that decides the runs (scenario, seed, overrides,
+        dispersions): a campaign folder resumes only a campaign of the same fingerprint."""
+        import hashlib
+        import json
+        doc = {"scenario": self.scenario_raw, "seed": self.seed, "set": self.fixed, "dispersions": self.dispersions}
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def load_campaign(path: str) -> Campaign:
@@ -94,9 +109,15 @@ def load_campaign(path: str) -> Campaign:
     for key, val in (("dispersions", disp), ("set", fixed)):
         if not isinstance(val, Mapping):
             raise ConfigError(f"campaign.{key}: expected a mapping of parameter path -> value")
+    from atlas_sim.montecarlo.requirements import parse_requirements
+    reqs = parse_requirements(raw.get("requirements"))
+    max_runs = raw.get("max_runs")
+    if max_runs is not None and (isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 1):
+        raise ConfigError(f"campaign.max_runs: expected a positive integer, got {max_runs!r}")
     camp = Campaign(name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
                     scenario_path=os.path.abspath(scen_path), scenario_raw=scen_raw, seed=seed, runs=runs,
-                    keep_bags=tuple(keep), dispersions=dict(disp), fixed=dict(fixed), path=os.path.abspath(path))
+                    keep_bags=tuple(keep), dispersions=dict(disp), fixed=dict(fixed), path=os.path.abspath(path),
+                    requirements=reqs, max_runs=max_runs)
     check_paths(camp)
     return camp
 
@@ -104,6 +125,11 @@ def load_campaign(path: str) -> Campaign:
 # ------------------------------------------------------------------ parameter paths
 def _schema_default(cls, parts: list[str], path: str):
     """Default of the field at ``parts`` inside dataclass ``cls``; ConfigError if no such field."""
+    return copy.deepcopy(_schema_default_cached(cls, tuple(parts), path))
+
+
+@functools.lru_cache(maxsize=None)
+def _schema_default_cached(cls, parts: tuple, path: str):
     obj = cls
     for i, p in enumerate(parts):
         if not (isinstance(obj, type) and dataclasses.is_dataclass(obj)):

@@ -78,7 +78,8 @@ def campaign_summary(df, wall_s: float, workers: int) -> dict:
            "success_ci95_wilson": list(wilson_interval(k, n)),
            "success_ci95_clopper_pearson": list(clopper_pearson_interval(k, n)),
            "outcomes": {str(o): int(c) for o, c in df["outcome"].value_counts().items()} if n else {},
-           "failures": [{"run": int(r.run), "reason": r.failure_reason} for r in df.itertuples() if not r.success],
+           "failures": [{"run": int(r.run), "seed": int(r.seed), "reason": r.failure_reason}
+                        for r in df.itertuples() if not r.success],
            "wall_s": wall_s, "workers": workers, "wall_per_run_s": wall_s / n if n else math.nan,
            "run_wall_s": describe(df["wall_s"]) if n else None, "percentiles": {}}
     cols = [f"td_{k}" for k in TD_KEYS] + ["td_x_m", "td_y_m", "propellant_used_kg", "propellant_remaining_kg",

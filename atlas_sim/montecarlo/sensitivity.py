@@ -1,0 +1,143 @@
+"""Which dispersed parameters separate failing runs from successful ones.
+
+Purpose
+    For every dispersed scalar of a campaign (table columns ``d:<path>``), a ranked
+    sensitivity of a requirement's outcome:
+
+    - ``auc``: the probability that a failing run has a larger value than a successful
+      one (Mann-Whitney U / (n_fail n_ok)); 0.5 means no separation; with its two-sided
+      Mann-Whitney p-value;
+    - ``rho_fail``: Spearman rank correlation between the value and the failure indicator;
+    - ``split``: the best one-threshold classification stump (a depth-1 tree, Gini):
+      threshold, side on which failures lie, and the failure fraction on each side;
+    - ``rho_margin``: Spearman rank correlation with the requirement's margin (how far
+      from the limit, positive passes) when the metric is a comparison; this ranks the
+      parameters even when no run failed.
+
+    Parameters are ranked by |auc - 0.5| when some runs failed, else by |rho_margin|.
+Assumptions
+    Independent runs; the rank statistics need no distributional assumption. With few
+    failures the p-values say how much to trust the ranking.
+References
+    Mann, H. B. and Whitney, D. R. (1947); Breiman et al. (1984), CART (Gini impurity).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def dispersed_columns(df) -> list[str]:
+    """The numeric dispersed columns that vary across the runs."""
+    cols = []
+    for c in df.columns:
+        if not str(c).startswith("d:"):
+            continue
+        x = np.asarray(df[c], dtype=object)
+        try:
+            x = x.astype(float)
+        except (TypeError, ValueError):
+            continue
+        x = x[np.isfinite(x)]
+        if x.size >= 2 and np.ptp(x) > 0:
+            cols.append(c)
+    return cols
+
+
+def best_split(x: np.ndarray, fail: np.ndarray) -> dict | None:
+    """The threshold on x that best separates failures (Gini impurity decrease)."""
+    order = np.argsort(x, kind="stable")
+    xs, fs = x[order], fail[order].astype(float)
+    n = xs.size
+    if n < 2 or fs.sum() in (0, n):
+        return None
+    cum = np.cumsum(fs)
+    tot = cum[-1]
+    best = None
+    for i in range(1, n):
+        if xs[i] == xs[i - 1]:
+            continue
+        nl, nr = i, n - i
+        pl, pr = cum[i - 1] / nl, (tot - cum[i - 1]) / nr
+        gini = (nl * 2 * pl * (1 - pl) + nr * 2 * pr * (1 - pr)) / n
+        if best is None or gini < best[0]:
+            best = (gini, 0.5 * (xs[i] + xs[i - 1]), pl, pr)
+    if best is None:
+        return None
+    p0 = tot / n
+    gini, thr, pl, pr = best
+    return {"threshold": float(thr), "failures_above": bool(pr > pl), "fail_fraction_below": float(pl),
+            "fail_fraction_above": float(pr), "gini_decrease": float(2 * p0 * (1 - p0) - gini)}
+
+
+def rank(df, passes: np.ndarray, margin: np.ndarray | None = None) -> list[dict]:
+    """Ranked sensitivity of one requirement (``passes`` and ``margin`` aligned with df's rows)."""
+    from scipy.stats import mannwhitneyu, spearmanr
+    fail = ~np.asarray(passes, bool)
+    nf = int(fail.sum())
+    out = []
+    for c in dispersed_columns(df):
+        x = np.asarray(df[c], dtype=float)
+        ok = np.isfinite(x)
+        e = {"parameter": c[2:], "n": int(ok.sum()), "failures": int(fail[ok].sum())}
+        if 0 < fail[ok].sum() < ok.sum():
+            u = mannwhitneyu(x[ok & fail], x[ok & ~fail], alternative="two-sided")
+            e["auc"] = float(u.statistic / (fail[ok].sum() * (~fail[ok]).sum()))
+            e["p_value"] = float(u.pvalue)
+            e["rho_fail"] = float(spearmanr(x[ok], fail[ok].astype(float)).statistic)
+            e["split"] = best_split(x[ok], fail[ok])
+        if margin is not None:
+            m = np.asarray(margin, float)
+            mm = ok & np.isfinite(m)
+            if mm.sum() >= 3 and np.ptp(m[mm]) > 0:
+                r = spearmanr(x[mm], m[mm])
+                e["rho_margin"], e["p_margin"] = float(r.statistic), float(r.pvalue)
+        score = abs(e["auc"] - 0.5) * 2 if "auc" in e else abs(e.get("rho_margin", 0.0) or 0.0)
+        e["score"] = 0.0 if math.isnan(score) else float(score)
+        out.append(e)
+    out.sort(key=lambda e: -e["score"])
+    return out if (nf or margin is not None) else []
+
+
+def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None, title: str, path: str) -> str:
+    """Bar chart of the ranked sensitivity, and the top parameters against the margin
+    (or against pass/fail)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    top = ranking[:10]
+    k = min(3, len(top))
+    fig, axes = plt.subplots(1, 1 + k, figsize=(4.5 * (1 + k), 4.2), squeeze=False)
+    ax = axes[0, 0]
+    names = [e["parameter"].replace("modules.", "").replace(".params", "") for e in top][::-1]
+    vals = [(e["auc"] - 0.5) * 2 if "auc" in e else e.get("rho_margin", 0.0) for e in top][::-1]
+    ax.barh(range(len(vals)), vals, color=["C3" if v > 0 else "C0" for v in vals])
+    ax.set_yticks(range(len(vals)))
+    ax.set_yticklabels(names, fontsize=7)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlabel("2 (AUC - 0.5)" if top and "auc" in top[0] else "Spearman rho with margin")
+    ax.set_title(title, fontsize=9)
+    fail = ~np.asarray(passes, bool)
+    for i, e in enumerate(top[:k]):
+        a = axes[0, 1 + i]
+        x = np.asarray(df["d:" + e["parameter"]], float)
+        if margin is not None and np.isfinite(np.asarray(margin, float)).any():
+            y = np.asarray(margin, float)
+            a.axhline(0, color="r", lw=0.8, ls="--")
+            a.set_ylabel("margin (> 0 passes)")
+        else:
+            y = fail.astype(float) + np.random.default_rng(0).uniform(-0.1, 0.1, fail.size)
+            a.set_yticks([0, 1])
+            a.set_yticklabels(["pass", "fail"])
+        a.plot(x[~fail], y[~fail], "o", ms=3, label="pass")
+        a.plot(x[fail], y[fail], "rx", ms=6, label="fail")
+        if e.get("split"):
+            a.axvline(e["split"]["threshold"], color="k", ls=":", lw=1, label="best split")
+        a.set_xlabel(e["parameter"], fontsize=7)
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
