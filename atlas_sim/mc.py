@@ -170,6 +170,7 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     bar = runner.ProgressBar(n_runs, enabled=progress, done=len(done))
     journal = open(os.path.join(out_dir, "summaries.jsonl"), "a")
     inv0 = time.perf_counter()
+    phases = {"setup_s": inv0 - wall0}
 
     def on_row(row: dict) -> None:
         row = runner.store_run(row, out_dir)
@@ -198,6 +199,7 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
         else:
             client, cluster = runner.start_client(workers, scheduler)
             n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
+            phases["cluster_start_s"] = time.perf_counter() - inv0
             drv = runner.Driver(client, window=2 * n_workers + 2, **({"task": task} if task else {}))
             reason, unfinished = drv.run(specs, on_row, should_stop)
     finally:
@@ -207,6 +209,7 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
             runner.close_quietly(client, cluster)
     if interrupt is not None and interrupt.reason and not reason:
         reason = interrupt.reason
+    phases["runs_s"] = time.perf_counter() - inv0 - phases.get("cluster_start_s", 0.0)
     invocation_wall = time.perf_counter() - inv0
     wall = time.perf_counter() - wall0
     finished = [done[k] for k in sorted(done)]
@@ -218,16 +221,21 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     df = table.write_table(rows, os.path.join(out_dir, "campaign"))
     df_done = df[df["status"] != "not run"].reset_index(drop=True)
     summ = table.campaign_summary(df_done, wall, workers if not scheduler else -1)
+    ran = len(finished) - history[-1]["resumed_with"]
+    if history[-1]["resumed_with"] and ran:
+        summ["wall_per_run_s"] = invocation_wall / ran
     summ.update({"campaign": camp.name, "scenario": camp.scenario_path, "campaign_seed": camp.seed,
                  "scheduler": scheduler or "local", "planned_runs": n_runs, "not_run": len(missing),
                  "stopped": reason, "resumed_with": history[-1]["resumed_with"],
-                 "runs_this_invocation": len(finished) - history[-1]["resumed_with"],
+                 "runs_this_invocation": ran,
                  "invocation_wall_s": invocation_wall})
     summ["plots"] = _plots(df_done, out_dir, summ)
     if verifier:
         from atlas_sim.montecarlo.verification import write_report
         summ["verification"] = write_report(verifier, camp, df_done, finished, out_dir, interrupted=bool(
             reason and reason.startswith("interrupted")))
+    phases["outputs_s"] = time.perf_counter() - wall0 - invocation_wall - phases["setup_s"]
+    summ["phases_s"] = phases
     _write_json(os.path.join(out_dir, "summary.json"), summ)
     return summ
 

@@ -147,6 +147,26 @@ class _Eval:
         return _FUNCS[n.func.id](*(self(a) for a in n.args))
 
 
+_ALLOWED = (ast.Expression, ast.Constant, ast.Name, ast.Load, ast.UnaryOp, ast.BinOp, ast.BoolOp, ast.Compare,
+            ast.IfExp, ast.Call, ast.And, ast.Or, ast.Not, ast.USub, ast.UAdd, *_BIN, *_CMP)
+
+
+def _check_static(tree: ast.AST) -> None:
+    """Refuse every construct but the few a metric may use, wherever it stands (also in
+    a branch that evaluation would never reach)."""
+    known = set(metric_names()) | {"True", "False"}
+    for node in ast.walk(tree):
+        if not isinstance(node, _ALLOWED):
+            raise ConfigError(f"{type(node).__name__} is not allowed in a metric")
+        if isinstance(node, ast.Call) and (not isinstance(node.func, ast.Name) or node.func.id not in _FUNCS
+                                           or node.keywords):
+            raise ConfigError(f"only the functions {', '.join(_FUNCS)} may be called in a metric")
+        if isinstance(node, ast.Name) and node.id not in known and node.id not in _FUNCS:
+            raise ConfigError(f"unknown name {node.id!r} (known: {', '.join(metric_names())})")
+        if isinstance(node, ast.Constant) and not isinstance(node.value, (bool, int, float, str)):
+            raise ConfigError(f"constant {node.value!r} is not allowed in a metric")
+
+
 @dataclass(frozen=True)
 class Metric:
     """A parsed metric expression."""
@@ -165,8 +185,12 @@ class Metric:
             tree = ast.parse(src, mode="eval")
         except SyntaxError as exc:
             raise ConfigError(f"{where}: {text!r} is not an expression ({exc.msg})") from None
+        try:
+            _check_static(tree)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
         m = cls(text, tree)
-        try:          # GIVEN every name present with a neutral value, the expression must evaluate
+        try:          # every name present with a neutral value: the expression must evaluate
             m._evaluate({k: (1.0 if k not in ("outcome", "landed", "within_criteria") else
                              ("landed" if k == "outcome" else True)) for k in metric_names()})
         except ConfigError as exc:
@@ -231,9 +255,10 @@ def parse_require(text, where: str) -> tuple[float, float]:
         raise ConfigError(f"{where}: expected 'PROBABILITY @ CONFIDENCE', e.g. '0.99 @ 0.90', got {text!r}")
     p, c = (x.strip() for x in text.split("@"))
     try:
-        return _prob(float(p), where), _prob(float(c), where)
+        pf, cf = float(p), float(c)
     except ValueError:
         raise ConfigError(f"{where}: expected 'PROBABILITY @ CONFIDENCE', e.g. '0.99 @ 0.90', got {text!r}") from None
+    return _prob(pf, where), _prob(cf, where)
 
 
 REQ_KEYS = {"name", "metric", "require", "probability", "confidence"}
