@@ -169,8 +169,10 @@ USAGE = """usage: ./atlas COMMAND [ARGS]
   analyze BAG|RUN_DIR [--out DIR] [--no-plots]
   replay BAG --node gnc [--command CMD] [--set KEY=VALUE] [--rtol R] [--json FILE]
                          exit 0: no divergence, 1: diverged, 2: usage or bag error, 3: node failed
-  mc CAMPAIGN|SCENARIO [--runs N] [--workers W] [--scheduler ADDRESS] [--out DIR] [--seed S]
-                       [--set KEY=VALUE] [--keep-bags 1,5] [--rerun K]
+  mc CAMPAIGN|SCENARIO [--runs N | --verify] [--max-runs N] [--max-wall S] [--workers W]
+                       [--scheduler ADDRESS] [--out DIR] [--seed S] [--set KEY=VALUE]
+                       [--keep-bags 1,5] [--rerun K]
+                       --verify exit 0: all met, 1: violated, 3: undecided; 130: interrupted
   build-example NAME [-DKEY=VALUE] [--build-dir DIR]
                          build examples/NAME (a node in C, CMake) into examples/NAME/build/NAME
   python [ARGS]          the project's Python with ROS 2 and atlas_msgs on the path

@@ -33,3 +33,8 @@ dispersions:
   modules.sen.params.radar_altimeter.sigma_fraction: {dist: uniform, low: 0.008, high: 0.012}
   # slosh
   modules.dke.params.slosh.damping_ratio: {dist: truncnormal, std: 0.003, low: 0.005, high: 0.02}
+# requirements shown by `./atlas mc campaigns/nominal_mc.yaml --verify` (README, Verification campaigns)
+requirements:
+  - {name: landing, metric: landed within criteria, require: 0.99 @ 0.90}
+  - {name: soft_touchdown, metric: "abs(v_vertical_mps) <= 1.5 and v_horizontal_mps <= 0.5", require: 0.99 @ 0.90}
+  - {name: pinpoint, metric: miss_m <= 100, require: 0.95 @ 0.90}

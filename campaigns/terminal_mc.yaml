@@ -16,3 +16,8 @@ dispersions:
   modules.act.params.rcs.min_impulse_bit_Ns: {dist: truncnormal, std: 0.5, low: 4.0, high: 6.0}
   modules.sen.params.imu.gyro_bias_deg_ph: {dist: truncnormal, std: 0.2, low: 0.5, high: 1.5}
   modules.dke.params.slosh.damping_ratio: {dist: truncnormal, std: 0.003, low: 0.005, high: 0.02}
+# a quick verification: ./atlas mc campaigns/terminal_mc.yaml --verify (n0 = 22 runs)
+max_runs: 60
+requirements:
+  - {name: landing, metric: landed within criteria, require: 0.90 @ 0.90}
+  - {name: soft_touchdown, metric: "abs(v_vertical_mps) <= 1.2", require: 0.90 @ 0.90}
