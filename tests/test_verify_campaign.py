@@ -122,7 +122,7 @@ def test_worker_that_cannot_see_the_campaign_folder(tmp_path):
     out.mkdir()
     (out / "marker").write_text("client side")
     camp = C.load_campaign(_falling_campaign(tmp_path, runs=5, keep_bags=[0, 3]))
-    with LocalCluster(n_workers=0, processes=True, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=0, processes=True, dashboard_address=":0") as cluster:
         cmd = (f"mount -t tmpfs tmpfs {out} && exec {sys.executable} -m distributed.cli.dask_worker "
                f"{cluster.scheduler_address} --nthreads 1 --no-nanny --no-dashboard")
         worker = subprocess.Popen(["unshare", "-m", "--propagation", "private", "sh", "-c", cmd],

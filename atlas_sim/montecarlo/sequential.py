@@ -68,18 +68,18 @@ def _check_pc(p: float, c: float) -> None:
 
 def lower_bound(successes: int, n: int, confidence: float) -> float:
     """One-sided Clopper-Pearson lower bound of the success probability at ``confidence``."""
-    from scipy.stats import beta
+    from scipy.special import betaincinv
     if n <= 0 or successes <= 0:
         return 0.0
-    return float(beta.ppf(1.0 - confidence, successes, n - successes + 1))
+    return float(betaincinv(successes, n - successes + 1, 1.0 - confidence))
 
 
 def upper_bound(successes: int, n: int, confidence: float) -> float:
     """One-sided Clopper-Pearson upper bound of the success probability at ``confidence``."""
-    from scipy.stats import beta
+    from scipy.special import betaincinv
     if n <= 0 or successes >= n:
         return 1.0
-    return float(beta.ppf(confidence, successes + 1, n - successes))
+    return float(betaincinv(successes + 1, n - successes, confidence))
 
 
 def met_failures(p: float, alpha: float, n_max: int) -> np.ndarray:

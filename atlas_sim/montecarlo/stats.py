@@ -28,10 +28,10 @@ def clopper_pearson_interval(successes: int, n: int, confidence: float = 0.95) -
     """Exact (Clopper-Pearson) interval of a binomial proportion."""
     if n <= 0:
         return 0.0, 1.0
-    from scipy.stats import beta
+    from scipy.special import betaincinv          # the beta quantile, without importing scipy.stats
     a = 1.0 - confidence
-    lo = 0.0 if successes == 0 else float(beta.ppf(a / 2, successes, n - successes + 1))
-    hi = 1.0 if successes == n else float(beta.ppf(1 - a / 2, successes + 1, n - successes))
+    lo = 0.0 if successes == 0 else float(betaincinv(successes, n - successes + 1, a / 2))
+    hi = 1.0 if successes == n else float(betaincinv(successes + 1, n - successes, 1 - a / 2))
     return lo, hi
 
 
