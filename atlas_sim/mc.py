@@ -389,31 +389,5 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def bench(nominal_scenario_path: str, tmpdir: str, runs: int = 4, workers: int = 2) -> dict:
-    """The campaign of the Monte Carlo target (campaigns/nominal_mc.yaml), ``runs`` runs on
-    a LocalCluster of ``workers``: wall seconds per run, cluster start included; and the
-    framework's own cost per run (the same campaign with t_max_s = 0.5 s)."""
-    import dataclasses
-
-    from atlas_sim.montecarlo.campaign import load_campaign
-    path = os.path.join(_root(), "campaigns", "nominal_mc.yaml")
-    camp = load_campaign(path if os.path.exists(path) else nominal_scenario_path)
-    t0 = time.perf_counter()
-    s = run_campaign(camp, runs, os.path.join(tmpdir, "campaign"), workers=workers, progress=False)
-    wall = time.perf_counter() - t0
-    short = dataclasses.replace(camp, scenario_raw={**dict(camp.scenario_raw), "t_max_s": 0.5})
-    n_short = 20
-    t1 = time.perf_counter()
-    run_campaign(short, n_short, os.path.join(tmpdir, "overhead"), workers=workers, progress=False)
-    wall_short = time.perf_counter() - t1
-    per_run = s["run_wall_s"]["mean"] if s.get("run_wall_s") else float("nan")
-    return {"campaign": camp.name, "runs": runs, "workers": workers,
-            "wall_s": round(wall, 2), "wall_per_run_s": round(wall / runs, 3),
-            "run_compute_wall_mean_s": round(per_run, 3),
-            "extrapolated_100_runs_wall_per_run_s": round(per_run / workers, 3),
-            "framework_overhead_per_run_s": round(wall_short / n_short, 4),
-            "target_wall_per_run_s": 0.6, "successes": s["successes"]}
-
-
 if __name__ == "__main__":
     raise SystemExit(main())
