@@ -8,24 +8,20 @@ increments since the previous ImuIdeal. On a terminal event: an atlas_msgs/Event
 """
 from __future__ import annotations
 
-import array
 import json
 from typing import Any, Mapping, Sequence
 
-from atlas_msgs.msg import Event, ImuIdeal, TruthState
+import numpy as np
+
 from atlas_core.config import build
 from atlas_core.module import Module, RunContext, StepResult
-from atlas_io.msgutil import header
+from atlas_io.messages import Event, ImuIdeal, TruthState, header
 
 from atlas_dke.model import DkeModel
 from atlas_dke.params import DkeParams
 
 from atlas_core.interfaces import (  # the standard links' topic names
     T_PROFILE as PROFILE_TOPIC, T_TRUTH as TRUTH_TOPIC, T_IMU_IDEAL as IMU_TOPIC)
-
-
-def _d(seq) -> array.array:
-    return array.array("d", seq)
 
 
 class DkeModule(Module):
@@ -52,11 +48,11 @@ class DkeModule(Module):
         if IMU_TOPIC in due:
             dt, dth, dv = m.take_imu()
             res.messages[IMU_TOPIC] = ImuIdeal(header=header(t_ns, "B"), dt_s=float(dt),
-                                               dtheta_b_rad=list(dth), dv_b_mps=list(dv))
+                                               dtheta_b_rad=np.array(dth, float), dv_b_mps=np.array(dv, float))
         if m.event is not None and not self._event_sent:
             e = m.event
             self._event_sent = True
-            res.events.append(Event(header=header(e.t_ns), source="dke", kind=e.kind,
+            res.events.append(Event(header=header(e.t_ns), source=self.ctx.name, kind=e.kind,
                                     detail_json=json.dumps(e.detail, sort_keys=True)))
             res.terminate = True
             res.outcome = e.outcome
@@ -70,7 +66,7 @@ class DkeModule(Module):
             omega_bi_b_radps=tr["omega_bi_b_radps"], r_bl_l_m=tr["r_bl_l_m"], v_bl_l_mps=tr["v_bl_l_mps"],
             q_lb=tr["q_lb"], altitude_m=float(tr["altitude_m"]), mass_kg=float(tr["mass_kg"]),
             r_cb_b_m=tr["r_cb_b_m"], inertia_c_b_kgm2=tr["inertia_c_b_kgm2"],
-            propellant_kg=_d(tr["propellant_kg"]), slosh_x_b_m=_d(tr["slosh_x_b_m"]),
+            propellant_kg=np.array(tr["propellant_kg"], float), slosh_x_b_m=np.array(tr["slosh_x_b_m"], float),
             specific_force_b_mps2=tr["specific_force_b_mps2"])
 
     def summary(self) -> dict:

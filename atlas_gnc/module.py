@@ -11,18 +11,17 @@ from ``atlas_core.seeding.stream(seed, name, "init")`` with the 1-sigma of
 """
 from __future__ import annotations
 
-import array
 import json
 import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from atlas_msgs.msg import Event, GncTelemetry, MainEngineCommand, RcsCommand
 from atlas_core.config import build
 from atlas_core.frames import Site, qmul, qnormalize, quat_from_rotvec
 from atlas_core.module import Module, ModuleError, RunContext, StepResult
-from atlas_io.msgutil import header, stamp_ns
+from atlas_io.messages import Event, GncTelemetry, MainEngineCommand, RcsCommand, header
+from atlas_io.msgutil import stamp_ns
 from atlas_core.seeding import stream
 
 from atlas_gnc.flight_software import FlightSoftware, Telemetry
@@ -34,12 +33,6 @@ from atlas_gnc.samples import (AltimeterSample, CraterSample, DopplerSample, Gau
 from atlas_core.interfaces import (  # the standard links' topic names
     T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS, T_GAUGE, T_ME, T_RCS,
     T_TEL)
-
-
-def _d(x) -> array.array:
-    a = array.array("d")
-    a.frombytes(np.ascontiguousarray(x, dtype=float).tobytes())
-    return a
 
 
 def initial_estimate(cfg, ctx: RunContext):
@@ -82,7 +75,6 @@ class GncModule(Module):
             raise ModuleError(f"{path}: initial estimate: {exc}") from exc
         self.fsw = FlightSoftware(self.cfg, ctx.vehicle, ctx.site, est0, P0, 0, ctx.period_ns * 1e-9)
         self.cycle_s = self.cfg.command.rcs_cycle_s
-        self._tel = None
 
     # ------------------------------------------------------------------ inputs
     @staticmethod
@@ -135,48 +127,26 @@ class GncModule(Module):
         res = StepResult()
         h = header(t_ns)
         if T_ME in due:
-            res.messages[T_ME] = MainEngineCommand(header=h, on=list(out.me_on), throttle=[float(x) for x in out.me_throttle])
+            res.messages[T_ME] = MainEngineCommand(header=h, on=[bool(x) for x in out.me_on],
+                                                   throttle=np.array(out.me_throttle, dtype=float))
         if T_RCS in due:
-            on = out.rcs_on_time_s if out.rcs_on_time_s is not None else np.zeros(24)
+            on = np.array(out.rcs_on_time_s, dtype=float) if out.rcs_on_time_s is not None else None
             res.messages[T_RCS] = RcsCommand(header=h, cycle_s=self.cycle_s, on_time_s=on)
         if T_TEL in due:
             res.messages[T_TEL] = self._telemetry(h, out.telemetry)
         for (ts, kind, detail) in out.events:
-            res.events.append(Event(header=header(ts), source="gnc", kind=kind,
+            res.events.append(Event(header=header(ts), source=self.ctx.name, kind=kind,
                                     detail_json=json.dumps(detail, sort_keys=True)))
         return res
 
     def _telemetry(self, h, t: Telemetry) -> GncTelemetry:
-        # one telemetry message, refilled at every step: it has no consumer module, and
-        # every runtime serialises it when it is returned
-        m = self._tel
-        if m is None:
-            m = self._tel = GncTelemetry()
-            m.sensor_names = list(t.sensor_names)
-        m.header = h
-        m.mode = t.mode
-        m.mode_name = t.mode_name
-        m.engines_active = t.engines_active
-        m.r_bl_l_est_m = t.r_BL_L_est_m
-        m.v_bl_l_est_mps = t.v_BL_L_est_mps
-        m.q_lb_est = t.q_LB_est
-        m.r_bi_i_est_m = t.r_BI_I_est_m
-        m.v_bi_i_est_mps = t.v_BI_I_est_mps
-        m.q_ib_est = t.q_IB_est
-        m.mass_est_kg = float(t.mass_est_kg)
-        m.cov_diag = _d(t.cov_diag)
-        if self.cfg.telemetry_full_cov:
-            m.cov = _d(t.P.ravel())
-        m.r_ref_l_m = t.r_ref_L_m
-        m.v_ref_l_mps = t.v_ref_L_mps
-        m.q_lb_ref = t.q_LB_ref
-        m.omega_ref_b_radps = t.omega_ref_B_radps
-        m.thrust_ff_b_n = t.thrust_ff_B_N
-        m.torque_ff_b_nm = t.torque_ff_B_Nm
-        m.r_target_l_m = t.r_target_L_m
-        m.t_go_s = float(t.t_go_s)
-        m.control_error = t.control_error
-        m.rejected = array.array("I", t.rejected.tolist())
-        m.accepted = array.array("I", t.accepted.tolist())
-        m.diverts_done = t.diverts_done
-        return m
+        return GncTelemetry(
+            header=h, mode=t.mode, mode_name=t.mode_name, engines_active=t.engines_active,
+            r_bl_l_est_m=t.r_BL_L_est_m, v_bl_l_est_mps=t.v_BL_L_est_mps, q_lb_est=t.q_LB_est,
+            r_bi_i_est_m=t.r_BI_I_est_m, v_bi_i_est_mps=t.v_BI_I_est_mps, q_ib_est=t.q_IB_est,
+            mass_est_kg=float(t.mass_est_kg), cov_diag=t.cov_diag,
+            cov=t.P.ravel() if self.cfg.telemetry_full_cov else None,
+            r_ref_l_m=t.r_ref_L_m, v_ref_l_mps=t.v_ref_L_mps, q_lb_ref=t.q_LB_ref, omega_ref_b_radps=t.omega_ref_B_radps,
+            thrust_ff_b_n=t.thrust_ff_B_N, torque_ff_b_nm=t.torque_ff_B_Nm, r_target_l_m=t.r_target_L_m,
+            t_go_s=float(t.t_go_s), control_error=t.control_error, rejected=t.rejected, accepted=t.accepted,
+            sensor_names=list(t.sensor_names), diverts_done=t.diverts_done)

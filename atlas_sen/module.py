@@ -8,13 +8,12 @@ Each sensor draws from its own stream ``atlas_core.seeding.stream(seed, name, se
 """
 from __future__ import annotations
 
-import array
 import json
 
 import numpy as np
 
-from atlas_msgs.msg import (Altimeter, CraterBearings, DopplerRadar, Event, HdaTarget, ImuMeasurement,
-                            LcnsMeasurement, StarTracker, VisualOdometry)
+from atlas_io.messages import (Altimeter, CraterBearings, DopplerRadar, Event, HdaTarget, ImuMeasurement,
+                               LcnsMeasurement, StarTracker, VisualOdometry, header)
 from atlas_sen.absnav import AbsNavModel
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_sen.geometry import Pose
@@ -28,20 +27,13 @@ from atlas_sen.star_tracker import StarTrackerModel
 from atlas_core.config import build
 from atlas_core.frames import R_MOON_MEAN_M, site_position_M
 from atlas_core.module import Module, StepResult
-from atlas_io.msgutil import header, stamp_ns
+from atlas_io.msgutil import stamp_ns
 from atlas_core.seeding import stream, stream_key
 
 from atlas_core.interfaces import (  # the standard links' topic names
     T_TRUTH as TRUTH, T_IMU_IDEAL as IMU_IDEAL, T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT,
     T_DOPPLER, T_LCNS)
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
-
-
-def _d(x) -> array.array:
-    """float64[] field value from an array-like (fast path for the rclpy setter)."""
-    a = array.array("d")
-    a.frombytes(np.ascontiguousarray(x, dtype=float).tobytes())
-    return a
 
 
 def pose_from_truth(msg) -> Pose:
@@ -108,6 +100,8 @@ class SenModule(Module):
         return self._pose
 
     # -------------------------------------------------------------- messages
+    # each message is built in one constructor call from the model's arrays (lean
+    # messages, atlas_io.messages); an unflown or unavailable sensor gives valid=False
     def _imu_msg(self, t_ns):
         if self.imu is None:
             return ImuMeasurement(header=header(t_ns), valid=False)
@@ -115,52 +109,41 @@ class SenModule(Module):
         return ImuMeasurement(header=header(t_ns), valid=dt > 0.0, dt_s=dt, dtheta_b_rad=dth, dv_b_mps=dv)
 
     def _st_msg(self, t_ns):
-        m = StarTracker(header=header(t_ns), valid=False)
-        if self.st is None:
-            return m
-        m.sigma_cross_rad, m.sigma_about_rad = self.st.sigma_cross_rad, self.st.sigma_about_rad
-        m.boresight_b = self.st.boresight_B
-        pose = self.pose()
-        if pose is not None:
-            ok, q = self.st.measure(pose)
-            m.valid, m.q_ib_meas = ok, q
-        return m
+        st, pose = self.st, self.pose()
+        if st is None:
+            return StarTracker(header=header(t_ns), valid=False)
+        ok, q = st.measure(pose) if pose is not None else (False, None)
+        return StarTracker(header=header(t_ns), valid=ok, q_ib_meas=q, sigma_cross_rad=st.sigma_cross_rad,
+                           sigma_about_rad=st.sigma_about_rad, boresight_b=st.boresight_B)
 
     def _craters_msg(self, t_ns):
-        m = CraterBearings(header=header(t_ns), valid=False)
         if self.absnav is None:
-            return m
-        m.q_bc, m.r_cb_b_m = self._q_bc_abs, self.absnav.r_CB_B
+            return CraterBearings(header=header(t_ns), valid=False)
         pose = self.pose()
         if pose is None:
-            return m
+            return CraterBearings(header=header(t_ns), valid=False, q_bc=self._q_bc_abs, r_cb_b_m=self.absnav.r_CB_B)
         fix = self.absnav.measure(pose)
-        m.valid, m.n, m.gsd_m = fix.valid, int(fix.sigma_rad.size), fix.gsd_m
-        m.los_c, m.r_crater_m_m, m.sigma_rad = _d(fix.los_C.ravel()), _d(fix.r_catalogue_M_m.ravel()), _d(fix.sigma_rad)
-        m.false_match = [bool(x) for x in fix.false_match]
-        return m
+        return CraterBearings(header=header(t_ns), valid=fix.valid, n=int(fix.sigma_rad.size), gsd_m=fix.gsd_m,
+                              q_bc=self._q_bc_abs, r_cb_b_m=self.absnav.r_CB_B, los_c=fix.los_C.ravel(),
+                              r_crater_m_m=fix.r_catalogue_M_m.ravel(), sigma_rad=fix.sigma_rad,
+                              false_match=[bool(x) for x in fix.false_match])
 
     def _vo_msg(self, t_ns):
-        m = VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns))
         if self.relnav is None:
-            return m
-        m.q_bc = self.relnav.q_BC
+            return VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns))
         pose = self.pose()
         if pose is None:
-            return m
+            return VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns), q_bc=self.relnav.q_BC)
         r = self.relnav.measure(pose, int(t_ns))
-        m.valid, m.tracking_lost, m.t_prev_key_ns = r.valid, r.tracking_lost, int(r.t_prev_key_ns)
-        m.u_motion_c, m.sigma_rad, m.n_features = r.u_motion_C, r.sigma_rad, int(r.n_features)
-        return m
+        return VisualOdometry(header=header(t_ns), valid=r.valid, tracking_lost=r.tracking_lost,
+                              t_prev_key_ns=int(r.t_prev_key_ns), q_bc=self.relnav.q_BC, u_motion_c=r.u_motion_C,
+                              sigma_rad=r.sigma_rad, n_features=int(r.n_features))
 
     def _hda_msg(self, t_ns):
-        m = HdaTarget(header=header(t_ns), valid=False)
         pose = self.pose()
         if self.hda is None or pose is None:
-            return m
+            return HdaTarget(header=header(t_ns), valid=False)
         r = self.hda.measure(pose)
-        m.valid, m.divert_index, m.r_target_l_m, m.trigger_altitude_m = r.valid, r.divert_index, r.r_target_L_m, \
-            r.trigger_altitude_m
         if r.valid:
             detail = {"divert_index": r.divert_index, "r_target_l_m": [float(x) for x in r.r_target_L_m],
                       "altitude_m": r.trigger_altitude_m}
@@ -169,17 +152,16 @@ class SenModule(Module):
             if r.note:
                 self._events.append(Event(header=header(t_ns), source=self.ctx.name, kind="fault",
                                           detail_json=json.dumps({"sensor": "hda", "note": r.note})))
-        return m
+        return HdaTarget(header=header(t_ns), valid=r.valid, divert_index=r.divert_index,
+                         r_target_l_m=r.r_target_L_m, trigger_altitude_m=r.trigger_altitude_m)
 
     def _alt_msg(self, t_ns, model, kind):
-        m = Altimeter(header=header(t_ns), kind=kind, valid=False)
         pose = self.pose()
         if model is None or pose is None:
-            return m
-        m.boresight_b = model.boresight_B
+            return Altimeter(header=header(t_ns), kind=kind, valid=False)
         r = model.measure(pose)
-        m.valid, m.range_m, m.sigma_m = r.valid, r.range_m, r.sigma_m
-        return m
+        return Altimeter(header=header(t_ns), kind=kind, valid=r.valid, range_m=r.range_m, sigma_m=r.sigma_m,
+                         boresight_b=model.boresight_B)
 
     def _ralt_msg(self, t_ns):
         return self._alt_msg(t_ns, self.ralt, Altimeter.RADAR)
@@ -188,23 +170,20 @@ class SenModule(Module):
         return self._alt_msg(t_ns, self.lalt, Altimeter.LASER)
 
     def _doppler_msg(self, t_ns):
-        m = DopplerRadar(header=header(t_ns), valid=False)
         pose = self.pose()
         if self.doppler is None or pose is None:
-            return m
+            return DopplerRadar(header=header(t_ns), valid=False)
         r = self.doppler.measure(pose)
-        m.valid, m.v_beam_mps, m.beam_valid = r.valid, _d(r.v_beam_mps), [bool(x) for x in r.beam_valid]
-        m.beam_dir_b, m.sigma_mps = _d(self.doppler.beams_B.ravel()), self.doppler.p.sigma_mps
-        return m
+        return DopplerRadar(header=header(t_ns), valid=r.valid, v_beam_mps=r.v_beam_mps,
+                            beam_valid=[bool(x) for x in r.beam_valid], beam_dir_b=self.doppler.beams_B.ravel(),
+                            sigma_mps=self.doppler.p.sigma_mps)
 
     def _lcns_msg(self, t_ns):
-        m = LcnsMeasurement(header=header(t_ns), valid=False)
         pose = self.pose()
         if self.lcns is None or pose is None:
-            return m
+            return LcnsMeasurement(header=header(t_ns), valid=False)
         r = self.lcns.measure(pose)
-        m.valid, m.n = r.valid, int(r.range_m.size)
-        m.range_m, m.range_rate_mps = _d(r.range_m), _d(r.range_rate_mps)
-        m.r_sat_i_m, m.v_sat_i_mps = _d(r.r_sat_I_m.ravel()), _d(r.v_sat_I_mps.ravel())
-        m.sigma_range_m, m.sigma_range_rate_mps = r.sigma_range_m, r.sigma_range_rate_mps
-        return m
+        return LcnsMeasurement(header=header(t_ns), valid=r.valid, n=int(r.range_m.size), range_m=r.range_m,
+                               range_rate_mps=r.range_rate_mps, r_sat_i_m=r.r_sat_I_m.ravel(),
+                               v_sat_i_mps=r.v_sat_I_mps.ravel(), sigma_range_m=r.sigma_range_m,
+                               sigma_range_rate_mps=r.sigma_range_rate_mps)

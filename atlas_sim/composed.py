@@ -1,9 +1,9 @@
 """Composed mode: every module in one process, on the lockstep schedule, without DDS.
 
 The same module objects (ModuleHost) and the same Plan as the distributed run; messages
-pass between modules as objects, and each is serialized once (rclpy's CDR serializer,
-the bytes DDS would carry) for the bag. The bag and its digest equal the distributed
-run's.
+pass between modules as objects, and each is encoded once (``atlas_io.cdr``, the bytes a
+node would publish) for the bag, which the recorder writes one second of sim time at a
+time in canonical order. The bag and its digest equal the distributed run's.
 """
 from __future__ import annotations
 
@@ -11,12 +11,13 @@ import os
 import signal
 import time
 
-from atlas_sim import icd, lockstep
+from atlas_sim import icd
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
 from atlas_sim.live import LiveView, Pacer
 from atlas_sim.progress import Progress
-from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics, write_timing
+from atlas_io.messages import clock
+from atlas_sim.recorder import Recorder, RecorderError, bag_metadata, recorded_topics, write_timing
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, write_summary
@@ -69,7 +70,8 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
             if pacer is not None:
                 pacer.wait(t)
             steps = plan.instant(t)
-            rec.write_msg(CLOCK_TOPIC, lockstep.clock_msg(t))
+            rec.begin_instant(t)
+            rec.write_msg(CLOCK_TOPIC, clock(t))
             terminate = None
             for ms in steps:
                 host = hosts[ms.module]
@@ -100,9 +102,14 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
         outcome, reason = "aborted", str(exc)
     except _Interrupted as exc:
         outcome, reason = "aborted", f"interrupted by {exc}"
+    except RecorderError:
+        outcome, reason = "aborted", rec.error
     finally:
         prog.finish()
-        rec.close()
+        try:
+            rec.close()
+        except RecorderError:
+            outcome, reason = "aborted", rec.error
         for s, h in old.items():
             signal.signal(s, h)
     wall = time.perf_counter() - wall0

@@ -27,7 +27,7 @@ from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTE
 from atlas_sim.node import msg_class
 from atlas_sim.progress import Progress
 from atlas_sim.qos import LOCKSTEP_QOS
-from atlas_sim.recorder import RecordState, type_hash, write_timing
+from atlas_sim.recorder import RecordState, recorded_topics, recover, type_hash, write_timing
 from atlas_sim.scenario import canonical_yaml
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, write_summary
@@ -146,7 +146,7 @@ class Launcher:
                                                      "--module", m.name, "--seed", str(self.scen.seed)]
             env = self._env(domain, m.name)
             expect = {tp: len(self.plan.links[tp].consumers) + 1 for tp in self.plan.outputs[m.name]}
-            expect[DONE_TOPIC] = 1
+            expect[DONE_TOPIC] = 2        # the master and the recorder
             env["ATLAS_EXPECT_SUBSCRIBERS"] = json.dumps(expect)
             env.update(m.env)
             self._start(m.name, cmd, env)
@@ -367,20 +367,33 @@ class Launcher:
                     signal.signal(s, h)
         wall = time.perf_counter() - wall0
         rec_path = os.path.join(self.out_dir, "record.json")
-        if not os.path.exists(rec_path):
+        state = None
+        if os.path.exists(rec_path):
+            state = RecordState.load(rec_path)
+        else:
+            try:   # the recorder died: what its bag holds, repaired
+                state = recover(os.path.join(self.out_dir, "bag"), recorded_topics(self.scen))
+            except Exception as exc:  # noqa: BLE001 - say why, write the summary anyway
+                reason = (reason + "; " if reason else "") + f"bag not recoverable: {exc}"
+        if state is None:
             outcome = "aborted"
             reason = (reason + "; " if reason else "") + "the recorder left no record (see logs/recorder.log)"
             summary = {"outcome": outcome, "reason": reason, "t_end_s": t_end / 1e9, "wall_s": wall,
                        "mode": "distributed", "seed": self.scen.seed, "scenario": self.scen.name,
                        "messages": {}, "digest": "", "touchdown": None, "nav_error": None}
         else:
-            state = RecordState.load(rec_path)
             compute = {n: v / 1e9 for n, v in master.compute_ns.items()}
             extra = {"bag": os.path.join(self.out_dir, "bag"), "domain_id": domain,
                      "compute_s": {n: round(v, 4) for n, v in compute.items()},
                      "lockstep_overhead_s": round(max(lockstep_wall - sum(compute.values()), 0.0), 4),
                      "lockstep_wall_s": round(lockstep_wall, 4), "stops": n_steps,
                      "lost": state.lost}
+            if state.recovered is not None:
+                extra["recovered"] = state.recovered
+                if outcome != "aborted":
+                    outcome, reason = "aborted", "the recorder left no record (see logs/recorder.log); bag repaired"
+            if state.error:
+                outcome, reason = "aborted", state.error
             if state.lost and outcome != "aborted":
                 outcome, reason = "aborted", f"recorder is missing messages: {state.lost}"
             summary = build_summary(state, self.scen, "distributed", outcome, reason, t_end, wall, extra=extra)

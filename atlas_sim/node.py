@@ -22,6 +22,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
+from atlas_io import cdr
 from atlas_sim import lockstep
 from atlas_core.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
@@ -47,7 +48,12 @@ class ModuleNode(Node):
         self.pub_events = self.create_publisher(msg_class("atlas_msgs/msg/Event"), EVENTS_TOPIC, DATA_QOS)
         self.pub_done = self.create_publisher(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, LOCKSTEP_QOS)
         self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
-        self.subs = [self.create_subscription(msg_class(links[tp].type), tp, self._receiver(tp), DATA_QOS)
+        # data travels as canonical CDR (atlas_io.cdr): published as bytes, received raw and
+        # decoded into lean messages
+        self.encode = {tp: cdr.encoder(links[tp].type) for tp in plan.outputs[name]}
+        self.encode[EVENTS_TOPIC] = cdr.encoder("atlas_msgs/msg/Event")
+        self.subs = [self.create_subscription(msg_class(links[tp].type), tp,
+                                              self._receiver(tp, cdr.decoder(links[tp].type)), DATA_QOS, raw=True)
                      for tp in plan.inputs[name]]
         self.sub_step = self.create_subscription(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, self.on_step,
                                                  LOCKSTEP_QOS)
@@ -55,7 +61,7 @@ class ModuleNode(Node):
                                              {tp: links[tp].type for tp in plan.inputs[name]})
         # subscribers each publisher must see before the node registers: consumers + recorder
         self.expect = {self.pubs[tp]: len(links[tp].consumers) + 1 for tp in plan.outputs[name]}
-        self.expect[self.pub_done] = 1          # the master
+        self.expect[self.pub_done] = 2          # the master and the recorder
         self.expect[self.pub_events] = 1        # recorder
         self.reg_timer = self.create_timer(0.2, self.register)
         self.pending = deque()      # Steps received, not yet run (the master may be one instant ahead)
@@ -87,9 +93,9 @@ class ModuleNode(Node):
                 self.registered_once = True
             self.pub_reg.publish(self.reg_msg)
 
-    def _receiver(self, topic):
-        def cb(msg):
-            self.host.receive(topic, msg)
+    def _receiver(self, topic, decode):
+        def cb(data):
+            self.host.receive(topic, decode(data))
             if self.pending:
                 self.try_run()
         return cb
@@ -119,9 +125,9 @@ class ModuleNode(Node):
         try:
             res = self.host.step(t_ns, due, counts)
             for tp in sorted(res.messages):
-                self.pubs[tp].publish(res.messages[tp])
+                self.pubs[tp].publish(self.encode[tp](res.messages[tp]))
             for ev in res.events:
-                self.pub_events.publish(ev)
+                self.pub_events.publish(self.encode[EVENTS_TOPIC](ev))
             terminate, outcome = res.terminate, res.outcome
         except Exception as exc:  # noqa: BLE001 - reported to the master, which aborts the run
             error = f"{type(exc).__name__}: {exc}"

@@ -1,12 +1,21 @@
-"""The run recorder: rosbag2 (MCAP storage) through rosbags, plus the run digest.
+"""The run recorder: a rosbag2 (MCAP storage) bag in canonical order, and the run digest.
 
-Both run modes feed it serialized CDR messages with their sim-time stamps; it writes
-every topic with the message definitions embedded, the scenario, seed and code version
-in the bag metadata, counts messages per topic, and computes the digest: SHA-256 over
-every recorded data message's topic, sim-time stamp and bytes, in the canonical order
-(stamp, topic, sequence within the topic). Lockstep control topics are not recorded.
+Both run modes give it canonical CDR messages (``atlas_io.cdr``) grouped by *batch*: the
+messages produced at the instants of one second of sim time (``FLUSH_PERIOD_NS``). When a
+batch is complete the recorder sorts it by (stamp, topic, source, sequence) -- source is
+the Event's ``source`` field on /atlas/events and empty on the other topics, which have
+one publisher; sequence numbers the messages of one (topic, source) in the order their
+publisher produced them -- and writes it as one or more chunks that go to disk at once
+(``atlas_sim.bagwriter``). So the bag's bytes never depend on arrival order, and a
+killed run leaves a bag readable up to its last complete second.
 
-It also keeps what the run summary needs (the events, the last truth and telemetry).
+The digest (README, "The run digest") is SHA-256 over every message of the bag, sorted by
+(stamp, topic, bytes): for each, the topic in UTF-8, a NUL byte, the stamp as a signed
+64-bit little-endian integer, the data length as an unsigned 32-bit little-endian integer
+and the data. ``bag_digest`` recomputes it from a bag with rosbags alone.
+
+It also keeps what the run summary needs (the events, the first and last truth and
+telemetry), taken in the canonical order too. Lockstep control topics are not recorded.
 """
 from __future__ import annotations
 
@@ -18,17 +27,15 @@ import struct
 import subprocess
 from functools import lru_cache
 
-import numpy as np
-
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.interfaces import Nodetype
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
+from atlas_io import cdr
+from atlas_sim.bagwriter import BagWriter, is_disk_full, repair, write_atomic
 
-DIGEST_EXCLUDED_PREFIX = "/atlas/lockstep/"
+FLUSH_PERIOD_NS = 1_000_000_000
 KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")
 FIRST_PREFIX = "first:"      # the first message of a KEEP_LAST topic is kept under "first:<topic>"
+EVENT_TYPE = "atlas_msgs/msg/Event"
+_LEN = struct.Struct("<qI").pack
 
 
 def msg_dir() -> str:
@@ -38,7 +45,8 @@ def msg_dir() -> str:
 
 @lru_cache(maxsize=1)
 def typestore():
-    """A Jazzy typestore with every atlas_msgs type registered from its .msg text."""
+    """A Jazzy rosbags typestore with every atlas_msgs type registered from its .msg text."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
     for path in sorted(glob.glob(os.path.join(msg_dir(), "*.msg"))):
@@ -55,6 +63,12 @@ def type_hash(msgtype: str) -> str:
     return typestore().hash_rihs01(msgtype)
 
 
+@lru_cache(maxsize=None)
+def msgdef(msgtype: str) -> str:
+    """The ros2msg definition text (with its dependencies) embedded in the bag."""
+    return typestore().generate_msgdef(msgtype, ros_version=2)[0]
+
+
 def code_version() -> str:
     root = os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     try:
@@ -65,167 +79,170 @@ def code_version() -> str:
     return rev or "unknown"
 
 
-def stamp_of(data: bytes) -> int:
-    """Sim time [ns] of a serialized message whose first field is a Header or a Time."""
-    sec, nsec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nsec
-
-
-_NP = {"float64": np.float64, "float32": np.float32, "int64": np.int64, "uint64": np.uint64,
-       "int32": np.int32, "uint32": np.uint32, "int16": np.int16, "uint16": np.uint16,
-       "int8": np.int8, "uint8": np.uint8, "byte": np.uint8, "char": np.uint8, "bool": np.bool_}
-
-
-@lru_cache(maxsize=None)
-def _converter(typename: str):
-    """A function: rclpy message object -> rosbags message object of the same type."""
-    store = typestore()
-    cls = store.types[typename]
-    convs = []
-    for name, (node, arg) in store.fielddefs[typename][1]:
-        if node == Nodetype.NAME:
-            convs.append((name, _converter(arg)))
-        elif node == Nodetype.BASE:
-            convs.append((name, None))
-        else:
-            (enode, earg), _n = arg
-            if enode == Nodetype.BASE and earg[0] != "string":
-                dt = _NP[earg[0]]
-                convs.append((name, lambda v, dt=dt: np.asarray(v, dtype=dt)))
-            elif enode == Nodetype.BASE:
-                convs.append((name, list))
-            else:
-                sub = _converter(earg)
-                convs.append((name, lambda v, sub=sub: [sub(x) for x in v]))
-
-    def convert(msg):
-        return cls(**{n: (getattr(msg, n) if f is None else f(getattr(msg, n))) for n, f in convs})
-    return convert
+stamp_of = cdr.stamp_ns
+_rclpy_class = cdr.ros_class
 
 
 def serialize_canonical(msg, typename: str) -> bytes:
-    """CDR bytes of an rclpy message as rosbags writes them: padding zeroed, no alignment
-    after an empty sequence. Deterministic, unlike DDS serializers, which leave padding
-    uninitialised (and pad after empty 8-byte sequences)."""
-    return bytes(typestore().serialize_cdr(_converter(typename)(msg), typename))
-
-
-@lru_cache(maxsize=None)
-def _rclpy_class(typename: str):
-    pkg, _, name = typename.split("/")
-    return getattr(__import__(f"{pkg}.msg", fromlist=[name]), name)
+    """Canonical CDR bytes of a (lean or rclpy) message: padding zeroed, no alignment after
+    an empty sequence, no trailing bytes."""
+    return cdr.encoder(typename)(msg)
 
 
 def canonical_cdr(typename: str, data: bytes) -> bytes:
-    """The canonical form of bytes that came from DDS: parsed with the DDS side's own
-    deserializer (rclpy), re-serialized canonically."""
-    from rclpy.serialization import deserialize_message
+    """The canonical form of CDR bytes from any writer (DDS leaves padding unspecified)."""
+    return cdr.canonical(typename, data)
 
-    from atlas_sim.cdr import serializer
-    return serializer(typename)(deserialize_message(data, _rclpy_class(typename)))
+
+def event_source(data: bytes) -> str:
+    """The ``source`` field of serialized Event bytes."""
+    return cdr.decoder(EVENT_TYPE)(data).source
+
+
+def event_dict(t_ns: int, data: bytes) -> dict:
+    """An Event as the summary lists it: {t_s, source, kind, detail}."""
+    ev = cdr.decoder(EVENT_TYPE)(data)
+    try:
+        detail = json.loads(ev.detail_json or "{}")
+    except ValueError:
+        detail = {"raw": ev.detail_json}
+    return {"t_s": t_ns / 1e9, "source": ev.source, "kind": ev.kind, "detail": detail}
+
+
+def digest_update(h, topic: str, t_ns: int, data: bytes) -> None:
+    h.update(topic.encode())
+    h.update(b"\x00")
+    h.update(_LEN(t_ns, len(data)))
+    h.update(data)
+
+
+def digest_of(items) -> str:
+    """The run digest of (stamp, topic, data) items, in any order."""
+    h = hashlib.sha256()
+    for t, topic, data in sorted(items):
+        digest_update(h, topic, t, data)
+    return h.hexdigest()
+
+
+def bag_digest(bag_dir: str) -> str:
+    """The run digest recomputed from a bag with rosbags alone (the README recipe)."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    with AnyReader([Path(bag_dir)]) as reader:
+        return digest_of((t, c.topic, bytes(raw)) for c, t, raw in reader.messages())
+
+
+class RecorderError(Exception):
+    """The bag cannot be written (``str`` says why, e.g. 'no space left on device')."""
 
 
 class Recorder:
-    """Write one run's bag; always close it (call close() in a finally)."""
+    """Write one run's bag in canonical order; always close it (call close() in a finally).
 
-    def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str], derive=None, sinks=()):
-        """``derive``: a VizDeriver (atlas_sim.viz) whose derived topics are recorded too;
-        ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)`` and
-        ``close()`` that see every recorded message (the live view)."""
+    ``add`` takes canonical bytes into the open batch, ``flush`` writes the batch (sorted)
+    and closes its chunk. ``begin_instant(t)`` flushes when ``t`` starts a new batch (the
+    composed runner's way); the distributed recorder node calls ``flush`` itself once a
+    batch is complete. A write error (a full disk) stops the recording: ``error`` says
+    why, the bag keeps everything up to its last chunk, and RecorderError is raised.
+    """
+
+    def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str],
+                 flush_period_ns: int = FLUSH_PERIOD_NS):
         self.bag_dir = bag_dir
-        self.derive = derive
-        self.sinks = tuple(sinks)
-        self.writer = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
-        self.writer.open()
-        for k, v in metadata.items():
-            self.writer.set_custom_data(k, v)
-        self.store = typestore()
-        self.conns = {}
         self.types = dict(topics)
+        self.writer = BagWriter(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
+                                metadata)
         self.counts = {t: 0 for t in topics}
-        if derive is not None:               # derived topics: a connection once they have a message
-            from atlas_sim.viz import VIZ_TOPICS
-            self.types.update(VIZ_TOPICS)
-        self._digest_items: list[tuple[int, str, int, bytes]] = []
+        self.flush_period_ns = int(flush_period_ns)
+        self.batch: list[tuple] = []
+        self.batch_index = 0
+        self._seq: dict[tuple[str, str], int] = {}
+        self._digest: list[tuple[int, str, bytes]] = []
         self.events: list[dict] = []
         self.last: dict[str, bytes] = {}
+        self.error = ""
         self.closed = False
-        for topic in sorted(topics):
-            self._conn(topic)
-        for sink in self.sinks:
-            sink.add_topics(self.types)
+        self._enc = {tp: cdr.encoder(ty) for tp, ty in topics.items()}
 
-    def _conn(self, topic: str):
-        c = self.conns.get(topic)
-        if c is None:
-            c = self.writer.add_connection(topic, self.types[topic], typestore=self.store)
-            self.conns[topic] = c
-        return c
+    # -- input -------------------------------------------------------------------------
+    def add(self, topic: str, data: bytes, source: str = "") -> None:
+        """Take canonical bytes of ``topic`` into the open batch."""
+        key = (topic, source)
+        n = self._seq.get(key, 0)
+        self._seq[key] = n + 1
+        self.batch.append((stamp_of(data), topic, source, n, data))
 
     def write_msg(self, topic: str, msg) -> None:
-        """Record an rclpy message object (composed mode): serialized canonically once."""
-        from atlas_sim.cdr import serializer
-        self.write(topic, serializer(self.types[topic])(msg), canonical=True)
+        """Record a message object (composed mode): encoded once, canonically."""
+        data = self._enc[topic](msg)
+        self.add(topic, data, msg.source if topic == EVENTS_TOPIC else "")
 
-    def write(self, topic: str, data: bytes, t_ns: int | None = None, canonical: bool = False) -> None:
-        """Record serialized bytes; DDS bytes are first brought to the canonical form."""
-        if self.closed:
+    def write(self, topic: str, data: bytes) -> None:
+        """Record bytes received from DDS (any writer): brought to the canonical form."""
+        data = canonical_cdr(self.types[topic], bytes(data))
+        self.add(topic, data, event_source(data) if topic == EVENTS_TOPIC else "")
+
+    def begin_instant(self, t_ns: int) -> None:
+        b = t_ns // self.flush_period_ns
+        if b != self.batch_index:
+            self.flush()
+            self.batch_index = b
+
+    # -- output ------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Write the open batch in canonical order and put it on disk."""
+        if self.closed or not self.batch:
+            self.batch = []
             return
-        data = bytes(data)
-        t = stamp_of(data) if t_ns is None else t_ns
-        digested = not topic.startswith(DIGEST_EXCLUDED_PREFIX)
-        if not canonical:
-            data = self.canonical(topic, data)
-        self._record(topic, t, data, digested)
-        if self.derive is not None:
-            for tp, t_d, d in self.derive.feed(topic, t, data):
-                self._record(tp, t_d, d, True)
+        batch = sorted(self.batch)
+        self.batch = []
+        w = self.writer.write
+        digest = self._digest.append
+        counts = self.counts
+        try:
+            for t, topic, _src, _n, data in batch:
+                w(topic, t, data)
+                counts[topic] += 1
+                digest((t, topic, data))
+                if topic in KEEP_LAST:
+                    if topic not in self.last:
+                        self.last[FIRST_PREFIX + topic] = data
+                    self.last[topic] = data
+                elif topic == EVENTS_TOPIC:
+                    self._event(t, data)
+            self.writer.end_chunk()
+        except OSError as exc:
+            self._fail(exc)
 
-    def _record(self, topic: str, t: int, data: bytes, digested: bool) -> None:
-        self.writer.write(self._conn(topic), t, data)
-        for sink in self.sinks:
-            sink.write(topic, t, data)
-        n = self.counts.get(topic, 0)
-        self.counts[topic] = n + 1
-        if digested:
-            self._digest_items.append((t, topic, n, hashlib.sha256(data).digest()))
-        if topic == EVENTS_TOPIC:
-            ev = self.store.deserialize_cdr(data, self.types[topic])
-            try:
-                detail = json.loads(ev.detail_json or "{}")
-            except ValueError:
-                detail = {"raw": ev.detail_json}
-            self.events.append({"t_s": t / 1e9, "source": ev.source, "kind": ev.kind, "detail": detail})
-        elif topic in KEEP_LAST:
-            if topic not in self.last:
-                self.last[FIRST_PREFIX + topic] = data
-            self.last[topic] = data
+    def _fail(self, exc: OSError) -> None:
+        self.error = "no space left on device" if is_disk_full(exc) else f"cannot write the bag: {exc.strerror or exc}"
+        self.writer.abort()
+        self.closed = True
+        raise RecorderError(f"{self.error} ({self.bag_dir})") from exc
 
-    def canonical(self, topic: str, data: bytes) -> bytes:
-        """The canonical CDR form of DDS bytes (see ``canonical_cdr``)."""
-        return canonical_cdr(self.types[topic], data)
+    def _event(self, t: int, data: bytes) -> None:
+        self.events.append(event_dict(t, data))
 
     def digest(self) -> str:
-        h = hashlib.sha256()
-        for t, topic, n, d in sorted(self._digest_items):
-            h.update(topic.encode())
-            h.update(struct.pack("<qQ", t, n))
-            h.update(d)
-        return h.hexdigest()
+        return digest_of(self._digest)
 
     def last_message(self, topic: str, first: bool = False):
         data = self.last.get(FIRST_PREFIX + topic if first else topic)
-        return None if data is None else self.store.deserialize_cdr(data, self.types[topic])
+        return None if data is None else cdr.decoder(self.types[topic])(data)
 
     def close(self) -> None:
-        if not self.closed:
-            if self.derive is not None:
-                for tp, t_d, d in self.derive.finish():
-                    self._record(tp, t_d, d, True)
-            self.closed = True
-            self.writer.close()
-            for sink in self.sinks:
-                sink.close()
+        """Write what is left and the summary of the bag (no-op after an error)."""
+        if self.closed:
+            return
+        try:
+            self.flush()
+            if not self.closed:
+                self.closed = True
+                self.writer.close()
+        except OSError as exc:
+            self.closed = False
+            self._fail(exc)
 
 
 def recorded_topics(scen) -> dict[str, str]:
@@ -233,7 +250,7 @@ def recorded_topics(scen) -> dict[str, str]:
     and /clock. The lockstep control topics (register, step, done) are not recorded; the
     per-step compute times they carry go to timing.json in the run directory."""
     topics = {l.topic: l.type for l in scen.links}
-    topics[EVENTS_TOPIC] = "atlas_msgs/msg/Event"
+    topics[EVENTS_TOPIC] = EVENT_TYPE
     topics[CLOCK_TOPIC] = "rosgraph_msgs/msg/Clock"
     return topics
 
@@ -248,39 +265,66 @@ class RecordState:
     """What a closed recording leaves for the summary: counts, digest, events, last messages.
 
     The distributed recorder process saves it as record.json; the launcher loads it.
+    ``error`` is a write failure of the recorder; ``recovered`` what ``recover`` found in
+    the bag of a recorder that left no record.
     """
 
-    def __init__(self, counts, digest, events, last, types, lost=None, signal=None):
+    def __init__(self, counts, digest, events, last, types, lost=None, signal=None, error="", recovered=None):
         self.counts, self._digest, self.events, self.last, self.types = dict(counts), digest, list(events), dict(last), dict(types)
         self.lost = dict(lost or {})
         self.signal = signal
+        self.error = error
+        self.recovered = recovered
 
     @classmethod
     def of(cls, rec: "Recorder") -> "RecordState":
-        return cls(rec.counts, rec.digest(), rec.events, rec.last, rec.types)
+        return cls(rec.counts, rec.digest(), rec.events, rec.last, rec.types, error=rec.error)
 
     def digest(self) -> str:
         return self._digest
 
     def last_message(self, topic: str, first: bool = False):
         data = self.last.get(FIRST_PREFIX + topic if first else topic)
-        return None if data is None else typestore().deserialize_cdr(data, self.types[topic])
+        return None if data is None else cdr.decoder(self.types[topic])(data)
 
     def save(self, path: str) -> None:
-        with open(path, "w") as fh:
-            json.dump({"counts": self.counts, "digest": self._digest, "events": self.events,
-                       "last": {k: v.hex() for k, v in self.last.items()}, "types": self.types,
-                       "lost": self.lost, "signal": self.signal}, fh)
+        write_atomic(path, json.dumps({"counts": self.counts, "digest": self._digest, "events": self.events,
+                                       "last": {k: v.hex() for k, v in self.last.items()}, "types": self.types,
+                                       "lost": self.lost, "signal": self.signal, "error": self.error}))
 
     @classmethod
     def load(cls, path: str) -> "RecordState":
         with open(path) as fh:
             d = json.load(fh)
         return cls(d["counts"], d["digest"], d["events"], {k: bytes.fromhex(v) for k, v in d["last"].items()},
-                   d["types"], d.get("lost"), d.get("signal"))
+                   d["types"], d.get("lost"), d.get("signal"), d.get("error", ""))
+
+
+def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
+    """The record of a bag whose recorder died: the bag repaired (``bagwriter.repair``) and read
+    back; ``recovered`` says what was found."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    info = repair(bag_dir)
+    counts = {t: 0 for t in types}
+    items, events, last = [], [], {}
+    with AnyReader([Path(bag_dir)]) as reader:
+        for c, t, raw in reader.messages():
+            data = bytes(raw)
+            counts[c.topic] = counts.get(c.topic, 0) + 1
+            items.append((t, c.topic, data))
+    items.sort(key=lambda x: x[0])
+    rec = RecordState(counts, digest_of(items), events, last, types, recovered=info)
+    for t, topic, data in items:
+        if topic in KEEP_LAST:
+            last.setdefault(FIRST_PREFIX + topic, data)
+            last[topic] = data
+        elif topic == EVENTS_TOPIC:
+            events.append(event_dict(t, data))
+    return rec
 
 
 def write_timing(path: str, timing: dict) -> None:
     """Per-module compute time of every step: {module: {"t_ns": [...], "compute_ns": [...]}}."""
-    with open(path, "w") as fh:
-        json.dump(timing, fh)
+    write_atomic(path, json.dumps(timing))

@@ -1,12 +1,29 @@
-"""The distributed run's recorder process: subscribes (raw) to every topic of the run and
-writes the bag through atlas_sim.recorder.Recorder.
+"""The distributed run's recorder process: subscribes (raw) to every recorded topic and to
+the Done messages, and writes the bag through atlas_sim.recorder.Recorder.
 
     python -m atlas_sim.recorder_node --scenario FILE --out DIR [--seed N]
 
-It registers with the master like a module (name ``__recorder__``). On the shutdown
-Step it waits until it holds every message the master says was published (the counts
-travel in the shutdown Step), then closes the bag and writes DIR/record.json (counts,
-digest, summary inputs). SIGINT/SIGTERM also close the bag.
+It registers with the master like a module (name ``__recorder__``), once its endpoints
+are matched. The bag is written in canonical order one batch (the instants of one second
+of sim time) at a time, as soon as the batch is complete, which the recorder knows
+without asking the master:
+
+- on a data topic, the plan gives how many messages are published up to any instant
+  (every module publishes exactly one message per due output);
+- on /atlas/events, a module's Done carries the cumulative count of its events
+  (``published_counts``); the events of one module are those whose ``source`` field is
+  the module's name (LOCKSTEP.md), in the order it published them.
+
+So a batch is complete when every data topic holds its count, /clock one message per
+instant, and for every module the Done of its last step in the batch is in and its
+events up to that count have arrived. Events whose source is not a module name are
+taken with the batch being completed when they arrive.
+
+On the shutdown Step it waits until it holds every message the master says was
+published (the counts travel in the shutdown Step), writes the rest, closes the bag and
+writes DIR/record.json (counts, digest, summary inputs). SIGINT/SIGTERM also close the
+bag. A write error (a full disk) ends the process with status 3 after recording the
+error in record.json when it can.
 """
 from __future__ import annotations
 
@@ -15,50 +32,172 @@ import os
 import signal
 import sys
 import time
+from collections import deque
 
 import rclpy
 from rclpy.node import Node
 
 from atlas_sim import lockstep
-from atlas_core.interfaces import EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
 from atlas_sim.node import close, make_executor, msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
-from atlas_sim.recorder import Recorder, RecordState, bag_metadata, recorded_topics
+from atlas_sim.recorder import (FLUSH_PERIOD_NS, Recorder, RecorderError, RecordState, bag_metadata,
+                                canonical_cdr, event_source, recorded_topics)
 from atlas_sim.scenario import load
-from atlas_sim.viz import viz_for
+from atlas_sim.schedule import Plan
 
 RECORDER = "__recorder__"
+
+
+class Batches:
+    """Sorts received messages into the batches of the plan and hands complete batches to the recorder."""
+
+    def __init__(self, plan: Plan, rec: Recorder, period_ns: int = FLUSH_PERIOD_NS):
+        self.plan, self.rec, self.period = plan, rec, period_ns
+        self.modules = set(plan.modules)
+        self.fifo: dict[tuple[str, str], deque] = {}
+        self.taken: dict[tuple[str, str], int] = {}
+        self.need: dict[tuple[str, str], int] = {}      # data topics: cumulative count through the batch
+        self.last_index: dict[str, int] = {}            # module -> index of its last due step so far
+        self.dones: dict[str, dict[int, int]] = {m: {} for m in plan.modules}
+        self._stops = enumerate(plan.stops())
+        self._next = next(self._stops, None)
+        self.batch = None if self._next is None else self._next[1] // period_ns
+        self._advance()
+
+    def _advance(self) -> None:
+        """Targets of batch ``self.batch``: add the instants of the batch to the cumulative counts."""
+        if self.batch is None:
+            return
+        end = (self.batch + 1) * self.period
+        while self._next is not None and self._next[1] < end:
+            index, t = self._next
+            self.need[(CLOCK_TOPIC, "")] = self.need.get((CLOCK_TOPIC, ""), 0) + 1
+            for s in self.plan.instant(t):
+                self.last_index[s.module] = index
+                for tp in s.due_outputs:
+                    self.need[(tp, "")] = self.need.get((tp, ""), 0) + 1
+            self._next = next(self._stops, None)
+
+    def add(self, topic: str, data: bytes, source: str = "") -> None:
+        key = (topic, source)
+        q = self.fifo.get(key)
+        if q is None:
+            q = self.fifo[key] = deque()
+            self.taken[key] = 0
+        q.append(data)
+        self.pump()
+
+    def done(self, module: str, index: int, events: int) -> None:
+        self.dones.setdefault(module, {})[index] = events
+        self.pump()
+
+    def _have(self, key) -> int:
+        q = self.fifo.get(key)
+        return self.taken.get(key, 0) + (len(q) if q else 0)
+
+    def _event_needs(self):
+        """{module: events due through the batch}, or None while a Done is missing."""
+        out = {}
+        for m, idx in self.last_index.items():
+            c = self.dones.get(m, {}).get(idx)
+            if c is None:
+                return None
+            out[m] = c
+        return out
+
+    def pump(self) -> None:
+        while self.batch is not None:
+            if any(self._have(k) < n for k, n in self.need.items()):
+                return
+            ev = self._event_needs()
+            if ev is None or any(self._have((EVENTS_TOPIC, m)) < n for m, n in ev.items()):
+                return
+            targets = dict(self.need)
+            targets.update({(EVENTS_TOPIC, m): n for m, n in ev.items()})
+            for key, q in self.fifo.items():
+                upto = targets.get(key)
+                if upto is None and key[0] == EVENTS_TOPIC and key[1] not in self.modules:
+                    upto = self.taken[key] + len(q)        # an unknown source: taken as it comes
+                self._take(key, q, upto)
+            self.rec.flush()
+            if self._next is None:
+                self.batch = None
+            else:
+                self.batch = max(self.batch + 1, self._next[1] // self.period)
+                self._advance()
+
+    def _take(self, key, q, upto) -> None:
+        if upto is None:
+            return
+        topic, source = key
+        while self.taken[key] < upto and q:
+            self.rec.add(topic, q.popleft(), source)
+            self.taken[key] += 1
+
+    def rest(self) -> None:
+        """Everything still held, as the last batch (the end of the run)."""
+        for key, q in self.fifo.items():
+            self._take(key, q, self.taken[key] + len(q))
+        self.rec.flush()
 
 
 class RecorderNode(Node):
     def __init__(self, scen, out_dir: str, mode: str):
         super().__init__("atlas_recorder")
         self.topics = recorded_topics(scen)
-        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen))
+        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode))
+        self.batches = Batches(Plan(scen), self.rec)
         self.subs = []
         for tp, ty in sorted(self.topics.items()):
             self.subs.append(self.create_subscription(msg_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
         self.sub_shutdown = self.create_subscription(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC,
                                                      self.on_step, LOCKSTEP_QOS)
+        self.sub_done = self.create_subscription(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
+                                                 LOCKSTEP_QOS)
         self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
         self.reg_msg = lockstep.register_msg(RECORDER, {}, self.topics)
         self.reg_timer = self.create_timer(0.2, self.register)
         self.n_modules = len(scen.modules)
         self.expected = None
         self.reason = ""
+        self.received = {tp: 0 for tp in self.topics}
+        self.failed = False
 
     def register(self):
-        """Register once every recorded topic's publishers are matched (see ModuleNode.matched)."""
+        """Register once every recorded topic's publishers and every module's Done publisher
+        are matched (see ModuleNode.matched)."""
         for tp, sub in zip(sorted(self.topics), self.subs):
             need = 0 if tp == EVENTS_TOPIC else 1
             if sub.get_publisher_count() < need:
                 return
+        if self.sub_done.get_publisher_count() < self.n_modules:
+            return
         self.pub_reg.publish(self.reg_msg)
 
     def _writer(self, topic):
+        ty = self.topics[topic]
+        events = topic == EVENTS_TOPIC
+
         def cb(data):
-            self.rec.write(topic, data)
+            if self.failed:
+                return
+            self.received[topic] += 1
+            data = canonical_cdr(ty, bytes(data))
+            try:
+                self.batches.add(topic, data, event_source(data) if events else "")
+            except RecorderError:
+                self.failed = True
         return cb
+
+    def on_done(self, msg):
+        if self.failed:
+            return
+        counts = dict(zip(msg.output_topics, msg.published_counts))
+        try:
+            self.batches.done(msg.module, int(msg.index), int(counts.get(EVENTS_TOPIC, 0)))
+        except RecorderError:
+            self.failed = True
 
     def on_step(self, msg):
         if self.reg_timer is not None:
@@ -73,11 +212,11 @@ class RecorderNode(Node):
                 self.expected = {}
 
     def complete(self) -> bool:
-        return self.expected is not None and all(self.rec.counts.get(t, 0) >= n for t, n in self.expected.items())
+        return self.expected is not None and all(self.received.get(t, 0) >= n for t, n in self.expected.items())
 
     def missing(self) -> dict:
-        return {t: f"{self.rec.counts.get(t, 0)}/{n}" for t, n in (self.expected or {}).items()
-                if self.rec.counts.get(t, 0) < n}
+        return {t: f"{self.received.get(t, 0)}/{n}" for t, n in (self.expected or {}).items()
+                if self.received.get(t, 0) < n}
 
 
 def main(argv=None) -> int:
@@ -102,22 +241,30 @@ def main(argv=None) -> int:
     ex.add_node(node)
     lost = {}
     try:
-        while stop["signal"] is None and node.expected is None:
+        while stop["signal"] is None and node.expected is None and not node.failed:
             ex.spin_once(timeout_sec=0.1)
         deadline = time.monotonic() + args.drain_s
-        while stop["signal"] is None and not node.complete() and time.monotonic() < deadline:
+        while stop["signal"] is None and not node.complete() and not node.failed and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
         t_end = time.monotonic() + 0.05   # a last short drain for anything still in flight
-        while time.monotonic() < t_end:
+        while time.monotonic() < t_end and not node.failed:
             ex.spin_once(timeout_sec=0.01)
         lost = node.missing()
     finally:
-        node.rec.close()
+        try:
+            if not node.failed:
+                node.batches.rest()
+            node.rec.close()
+        except RecorderError:
+            node.failed = True
         state = RecordState.of(node.rec)
         state.lost, state.signal = lost, stop["signal"]
-        state.save(os.path.join(args.out, "record.json"))
+        try:
+            state.save(os.path.join(args.out, "record.json"))
+        except OSError as exc:
+            print(f"recorder: cannot write record.json: {exc}", file=sys.stderr)
         close(node, ex)
-    return 0
+    return 3 if node.failed else 0
 
 
 if __name__ == "__main__":

@@ -3,14 +3,13 @@ parameters, and the direct message fill equal to the rosidl constructors.
 """
 import numpy as np
 import pytest
-from atlas_msgs.msg import ActuatorProfile, ActuatorTelemetry, MainEngineCommand, PropellantGauging, RcsCommand
-from rclpy.serialization import serialize_message
+from atlas_msgs.msg import MainEngineCommand, RcsCommand
 
-from atlas_act import module as act_module
 from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
 from atlas_act.params import Params
 from atlas_core.config import ConfigError, build
 from atlas_core.module import ModuleError, RunContext
+from atlas_io import cdr
 from atlas_sim.recorder import typestore
 
 P = 250_000_000
@@ -64,17 +63,15 @@ def test_profiles_tile_the_cycle_and_have_consistent_shapes(modulation):
         if GAUGING_TOPIC in due:
             g = r.messages[GAUGING_TOPIC]
             assert len(g.propellant_kg) == 5 and g.total_kg == pytest.approx(sum(g.propellant_kg))
-        # every message serialises (the direct slot fill gives complete messages)
+        # every message encodes to CDR that rosbags reads back
         for m in r.messages.values():
-            serialize_message(m)
+            typestore().deserialize_cdr(cdr.encode(m), cdr.typename_of(m))
     assert mod.summary()["act_fault_count"] == 0
 
 
 def canonical(msg):
-    """The message bytes with zeroed CDR padding (as the recorder and the digest hold them)."""
-    store = typestore()
-    ty = f"atlas_msgs/msg/{type(msg).__name__}"
-    return bytes(store.serialize_cdr(store.deserialize_cdr(serialize_message(msg), ty), ty))
+    """The message bytes as the recorder and the digest hold them."""
+    return cdr.encode(msg)
 
 
 def test_same_seed_same_bytes_other_seed_other_draws():
@@ -94,16 +91,14 @@ def test_empty_inbox_holds_the_command_in_force():
     assert thrust[-1] > 5000.0 and np.all(np.diff(thrust) >= 0)
 
 
-def test_fast_message_fill_equals_the_constructors():
-    act_module._self_check_fast_messages()
-    for cls in (ActuatorProfile, ActuatorTelemetry, PropellantGauging):
-        assert act_module._FAST_OK.get(cls) is True
+def test_lean_messages_survive_a_round_trip_through_rclpy():
+    from rclpy.serialization import deserialize_message, serialize_message
     mod = ActModule({}, ctx())
     r = mod.step(0, scripted_inputs(3)[2], BASE | {GAUGING_TOPIC})
     for m in r.messages.values():
-        fields = {k: getattr(m, k) for k in m.get_fields_and_field_types()}
-        assert type(m)(**fields) == m
-        assert canonical(type(m)(**fields)) == canonical(m)
+        data = canonical(m)
+        ros = deserialize_message(data, cdr.ros_class(cdr.typename_of(m)))   # what an outside node reads
+        assert cdr.canonical(cdr.typename_of(m), serialize_message(ros)) == data
 
 
 def test_params_defaults_schema_and_errors_that_name_the_key():

@@ -7,7 +7,8 @@ import pytest
 
 from atlas_core.vehicle import Vehicle
 
-from atlas_msgs.msg import ActuatorProfile, Event, ImuIdeal, TruthState
+from atlas_msgs.msg import ActuatorProfile
+from atlas_io.messages import Event, ImuIdeal, TruthState
 from atlas_core import frames
 from atlas_core.config import ConfigError
 from atlas_core.module import RunContext

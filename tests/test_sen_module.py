@@ -3,7 +3,6 @@ import math
 
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
 
 from atlas_msgs.msg import ImuIdeal
 from atlas_sen.module import (IMU_IDEAL, T_CRATERS, T_DOPPLER, T_HDA, T_IMU, T_LALT, T_LCNS, T_RALT, T_ST, T_VO,
@@ -13,6 +12,7 @@ from atlas_core.config import ConfigError
 from atlas_core.frames import Site
 from atlas_core.module import RunContext
 from atlas_io.msgutil import header, stamp_ns
+from atlas_io import cdr
 from atlas_sim.recorder import typestore
 
 SITE = {"lat_deg": -85.0, "lon_deg": 30.0, "height_m": 0.0}
@@ -84,10 +84,11 @@ STORE = typestore()
 
 
 def serialized(out):
-    """CDR bytes of every message (rclpy serialization, alignment padding zeroed as the recorder does)."""
+    """CDR bytes of every message, as the recorder holds them (and rosbags reads them)."""
     def canon(m):
-        ty = f"atlas_msgs/msg/{type(m).__name__}"
-        return bytes(STORE.serialize_cdr(STORE.deserialize_cdr(serialize_message(m), ty), ty))
+        data = cdr.encode(m)
+        STORE.deserialize_cdr(data, cdr.typename_of(m))
+        return data
     return {tp: [canon(m) for _, m in v] for tp, v in out.items()}
 
 
