@@ -315,6 +315,10 @@ class _Enc(_Gen):
                     self.emit(f"ap({b}); off += _n * {size}")
                     self.ind = self.ind[:-4]
                     self.unknown(min(size, 4) if size > 1 else 1)
+            elif elem[0] == "string" and kind == "seq":
+                # the strings follow the 4-aligned count: their bytes do not depend on where
+                self.emit(f"_b = _strseq({expr}); ap(_b); off += len(_b)")
+                self.unknown()
             else:
                 self.flush()
                 e = self.var("e")
@@ -329,6 +333,28 @@ class _Enc(_Gen):
                 self.unknown()
 
 
+_STRSEQ: dict[tuple, bytes] = {}
+
+
+def _strseq(v) -> bytes:
+    """CDR bytes of the strings of a string sequence that starts 4-aligned (cached: such
+    sequences are mostly the same names at every step)."""
+    key = tuple(v)
+    b = _STRSEQ.get(key)
+    if b is None:
+        parts, off = [], 0
+        for x in key:
+            e = x.encode()
+            pad = -off & 3
+            parts += [b"\x00" * pad, struct.pack("<I", len(e) + 1), e, b"\x00"]
+            off += pad + len(e) + 5
+        b = b"".join(parts)
+        if len(_STRSEQ) > 1024:
+            _STRSEQ.clear()
+        _STRSEQ[key] = b
+    return b
+
+
 @lru_cache(maxsize=None)
 def encoder(typename: str):
     """A function message -> canonical CDR bytes for ``typename`` ('pkg/msg/Type').
@@ -336,7 +362,8 @@ def encoder(typename: str):
     The message may be a lean message or an rclpy message (any object with the fields)."""
     typename = _norm(typename)
     ns = {"_Z": [b"\x00" * k for k in range(8)], "_U32": struct.Struct("<I").pack, "_ND": np.ndarray,
-          "_AR": array.array, "_asarray": np.asarray, "_join": b"".join, "_LT": (list, tuple)}
+          "_AR": array.array, "_asarray": np.asarray, "_join": b"".join, "_LT": (list, tuple),
+          "_strseq": _strseq}
     g = _Enc(ns)
     for name, ty in fields(typename):
         g.field(f"m.{name}", ty)

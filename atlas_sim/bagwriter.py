@@ -34,7 +34,6 @@ _U16, _U32, _U64 = struct.Struct("<H").pack, struct.Struct("<I").pack, struct.St
 _REC = struct.Struct("<BQ").pack
 _MSG = struct.Struct("<BQHIQQ").pack          # opcode, length, channel, sequence, log time, publish time
 _MSG_FIXED = 2 + 4 + 8 + 8
-_IDX = struct.Struct("<QQ").pack
 _DATA_END = _REC(0x0F, 4) + _U32(0)
 
 
@@ -151,25 +150,39 @@ class BagWriter:
 
     def _new_chunk(self) -> None:
         self.buf = bytearray()
-        self.index: dict[int, list[bytes]] = {}
+        self.index: dict[int, list[int]] = {}    # channel -> [log time, offset, ...]
         self.c_min, self.c_max = None, None
 
     # -- writing -----------------------------------------------------------------------
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         """Append one message (sim-time stamp ``t_ns``) to the open chunk."""
-        cid = self.cid[topic]
-        buf = self.buf
-        seq = self.counts[cid]
-        self.counts[cid] = seq + 1
-        self.index.setdefault(cid, []).append(_IDX(t_ns, len(buf)))
-        buf += _MSG(0x05, _MSG_FIXED + len(data), cid, seq & 0xFFFFFFFF, t_ns, t_ns)
-        buf += data
-        if self.c_min is None or t_ns < self.c_min:
-            self.c_min = t_ns
-        if self.c_max is None or t_ns > self.c_max:
-            self.c_max = t_ns
-        if len(buf) >= CHUNK_BYTES:
-            self.end_chunk()
+        self.write_many([(t_ns, topic, data)])
+
+    def write_many(self, items) -> None:
+        """Append messages ``(t_ns, topic, data)`` to the open chunk, in this order."""
+        cids, counts, index, buf = self.cid, self.counts, self.index, self.buf
+        c_min, c_max = self.c_min, self.c_max
+        pack = _MSG
+        for t, topic, data in items:
+            cid = cids[topic]
+            seq = counts[cid]
+            counts[cid] = seq + 1
+            idx = index.get(cid)
+            if idx is None:
+                idx = index[cid] = []
+            idx.append(t)
+            idx.append(len(buf))
+            buf += pack(0x05, _MSG_FIXED + len(data), cid, seq & 0xFFFFFFFF, t, t)
+            buf += data
+            if c_min is None or t < c_min:
+                c_min = t
+            if c_max is None or t > c_max:
+                c_max = t
+            if len(buf) >= CHUNK_BYTES:
+                self.c_min, self.c_max = c_min, c_max
+                self.end_chunk()
+                index, buf, c_min, c_max = self.index, self.buf, None, None
+        self.c_min, self.c_max = c_min, c_max
 
     def end_chunk(self) -> None:
         """Write the open chunk (if any) and its message indexes; the file stays a valid MCAP."""
@@ -182,7 +195,8 @@ class BagWriter:
         start = self.data_end
         offsets, idx_recs, pos = [], [], start + len(chunk)
         for cid in sorted(index):
-            rec = _record(0x07, _U16(cid) + _map(index[cid]))
+            flat = index[cid]
+            rec = _record(0x07, _U16(cid) + _U32(8 * len(flat)) + struct.pack(f"<{len(flat)}Q", *flat))
             offsets.append(_U16(cid) + _U64(pos))
             idx_recs.append(rec)
             pos += len(rec)
@@ -198,7 +212,7 @@ class BagWriter:
         """The rosbag2 metadata of what has been written so far (the chunks on disk)."""
         counts = dict(self.counts)
         for cid, lst in self.index.items():      # messages of the open chunk are not on disk yet
-            counts[cid] -= len(lst)
+            counts[cid] -= len(lst) // 2
         return bag_metadata_dict(os.path.basename(self.path), self.topics, self.info, {tp: counts[self.cid[tp]] for tp in self.topics},
                                  self.t_min, self.t_max, self.custom)
 

@@ -10,6 +10,8 @@ Sections (``--only KEY``, repeatable; in this order by default):
   start included);
 - ``barrier``: lockstep barrier throughput, four modules, distributed (DDS);
 - ``run``: the nominal run in both modes, compute and overhead split;
+- ``msgpath``: microseconds per message (build, serialize, record) for each topic type,
+  and the message path's total over the nominal run (``atlas_sim.bench_msgpath``);
 - ``packages``: each module package's micro-benchmarks (``<pkg>.bench.bench()``);
 - ``tools``: analysis figures (``atlas_sim.analyze.bench``).
 ``--quick`` (or ATLAS_BENCH_QUICK=1) runs fewer repetitions and Monte Carlo runs.
@@ -338,8 +340,22 @@ def bench_tools_section(ctx: Context) -> Section:
     return sec
 
 
+def bench_msgpath(ctx: Context) -> Section:
+    from atlas_sim.bench_msgpath import TARGET_US, bench
+    d = bench(nominal=ctx.nominal)
+    sec = Section("Message path, composed (build + serialize + record, thread CPU)", data=d)
+    nom = d["nominal"]
+    sec.row("nominal mix, per message", nom["us_per_message"], "us", f"<= {TARGET_US:g} us (aim 1 us)")
+    sec.row("nominal, all messages", nom["message_path_s"], "s", "<= 0.3 s")
+    for tp, r in d["per_topic"].items():
+        sec.row(f"  {r['type']} ({tp})", r["total_us"], "us",
+                f"build {r['build_us']:.2f} + ser {r['serialize_us']:.2f} + rec {r['record_us']:.2f}")
+    return sec
+
+
 SECTIONS = {"rates": bench_rates, "startup": bench_startup, "mc": bench_mc, "barrier": bench_barrier,
-            "run": bench_run, "packages": bench_packages_section, "tools": bench_tools_section}
+            "run": bench_run, "msgpath": bench_msgpath, "packages": bench_packages_section,
+            "tools": bench_tools_section}
 
 
 def main(argv=None) -> int:

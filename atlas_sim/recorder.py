@@ -109,18 +109,15 @@ def event_dict(t_ns: int, data: bytes) -> dict:
     return {"t_s": t_ns / 1e9, "source": ev.source, "kind": ev.kind, "detail": detail}
 
 
-def digest_update(h, topic: str, t_ns: int, data: bytes) -> None:
-    h.update(topic.encode())
-    h.update(b"\x00")
-    h.update(_LEN(t_ns, len(data)))
-    h.update(data)
-
-
 def digest_of(items) -> str:
     """The run digest of (stamp, topic, data) items, in any order."""
     h = hashlib.sha256()
+    pre: dict[str, bytes] = {}
     for t, topic, data in sorted(items):
-        digest_update(h, topic, t, data)
+        p = pre.get(topic)
+        if p is None:
+            p = pre[topic] = topic.encode() + b"\x00"
+        h.update(p + _LEN(t, len(data)) + data)
     return h.hexdigest()
 
 
@@ -153,7 +150,7 @@ class Recorder:
         self.types = dict(topics)
         self.writer = BagWriter(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
                                 metadata)
-        self.counts = {t: 0 for t in topics}
+        self._keep = frozenset(KEEP_LAST)
         self.flush_period_ns = int(flush_period_ns)
         self.batch: list[tuple] = []
         self.batch_index = 0
@@ -197,23 +194,26 @@ class Recorder:
             return
         batch = sorted(self.batch)
         self.batch = []
-        w = self.writer.write
-        digest = self._digest.append
-        counts = self.counts
+        items = [(t, topic, data) for t, topic, _src, _n, data in batch]
+        self._digest += items
+        for t, topic, data in items:
+            if topic in self._keep:
+                if topic not in self.last:
+                    self.last[FIRST_PREFIX + topic] = data
+                self.last[topic] = data
+            elif topic == EVENTS_TOPIC:
+                self._event(t, data)
         try:
-            for t, topic, _src, _n, data in batch:
-                w(topic, t, data)
-                counts[topic] += 1
-                digest((t, topic, data))
-                if topic in KEEP_LAST:
-                    if topic not in self.last:
-                        self.last[FIRST_PREFIX + topic] = data
-                    self.last[topic] = data
-                elif topic == EVENTS_TOPIC:
-                    self._event(t, data)
+            self.writer.write_many(items)
             self.writer.end_chunk()
         except OSError as exc:
             self._fail(exc)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        c = self.writer.counts
+        return {tp: c[cid] for tp, cid in self.writer.cid.items()}
 
     def _fail(self, exc: OSError) -> None:
         self.error = "no space left on device" if is_disk_full(exc) else f"cannot write the bag: {exc.strerror or exc}"
