@@ -17,7 +17,10 @@ from atlas_core.config import build
 from atlas_core.module import Module, RunContext, StepResult
 from atlas_io.messages import Event, ImuIdeal, TruthState, header
 
+from atlas_dke.dynamics import N_MODES
 from atlas_dke.model import DkeModel
+from atlas_dke.propagation import (T_ALT, T_CB, T_J, T_MASS, T_PROP, T_Q_IB, T_Q_LB, T_R, T_RL, T_SF, T_SLOSH, T_V,
+                                   T_VL, T_W)
 from atlas_dke.params import DkeParams
 
 from atlas_core.interfaces import (  # the standard links' topic names
@@ -44,7 +47,7 @@ class DkeModule(Module):
         ev = m.propagate(t_ns) if t_ns > m.t_ns else None
         res = StepResult()
         if TRUTH_TOPIC in due:
-            res.messages[TRUTH_TOPIC] = self._truth(t_ns, m.truth())
+            res.messages[TRUTH_TOPIC] = self._truth(t_ns)
         if IMU_TOPIC in due:
             dt, dth, dv = m.take_imu()
             res.messages[IMU_TOPIC] = ImuIdeal(header=header(t_ns, "B"), dt_s=float(dt),
@@ -58,16 +61,17 @@ class DkeModule(Module):
             res.outcome = e.outcome
         return res
 
-    @staticmethod
-    def _truth(t_ns: int, tr: dict) -> TruthState:
+    def _truth(self, t_ns: int) -> TruthState:
+        # the fields are views of one copy of the model's truth record (no per-field conversion)
+        T = self.model.truth_array().copy()
+        n = self.model.n_tanks
         return TruthState(
             header=header(t_ns, "I"),
-            r_bi_i_m=tr["r_bi_i_m"], v_bi_i_mps=tr["v_bi_i_mps"], q_ib=tr["q_ib"],
-            omega_bi_b_radps=tr["omega_bi_b_radps"], r_bl_l_m=tr["r_bl_l_m"], v_bl_l_mps=tr["v_bl_l_mps"],
-            q_lb=tr["q_lb"], altitude_m=float(tr["altitude_m"]), mass_kg=float(tr["mass_kg"]),
-            r_cb_b_m=tr["r_cb_b_m"], inertia_c_b_kgm2=tr["inertia_c_b_kgm2"],
-            propellant_kg=np.array(tr["propellant_kg"], float), slosh_x_b_m=np.array(tr["slosh_x_b_m"], float),
-            specific_force_b_mps2=tr["specific_force_b_mps2"])
+            r_bi_i_m=T[T_R:T_R + 3], v_bi_i_mps=T[T_V:T_V + 3], q_ib=T[T_Q_IB:T_Q_IB + 4],
+            omega_bi_b_radps=T[T_W:T_W + 3], r_bl_l_m=T[T_RL:T_RL + 3], v_bl_l_mps=T[T_VL:T_VL + 3],
+            q_lb=T[T_Q_LB:T_Q_LB + 4], altitude_m=float(T[T_ALT]), mass_kg=float(T[T_MASS]),
+            r_cb_b_m=T[T_CB:T_CB + 3], inertia_c_b_kgm2=T[T_J:T_J + 9], propellant_kg=T[T_PROP:T_PROP + n],
+            slosh_x_b_m=T[T_SLOSH:T_SLOSH + 3 * N_MODES], specific_force_b_mps2=T[T_SF:T_SF + 3])
 
     def summary(self) -> dict:
         """Figures for the run summary."""
