@@ -145,9 +145,15 @@ class Recorder:
     """
 
     def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str],
-                 flush_period_ns: int = FLUSH_PERIOD_NS):
+                 flush_period_ns: int = FLUSH_PERIOD_NS, derive=None, sinks=()):
+        """``derive``: a VizDeriver (atlas_sim.viz) fed every message in canonical order, whose
+        derived messages are recorded too (a derived topic gets its connection with its first
+        message); ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)``
+        and ``close()`` that see every recorded message as its batch is written (the live view)."""
         self.bag_dir = bag_dir
         self.types = dict(topics)
+        self.derive = derive
+        self.sinks = tuple(sinks)
         self.writer = BagWriter(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
                                 metadata)
         self._keep = frozenset(KEEP_LAST)
@@ -161,6 +167,11 @@ class Recorder:
         self.error = ""
         self.closed = False
         self._enc = {tp: cdr.encoder(ty) for tp, ty in topics.items()}
+        if derive is not None:
+            from atlas_sim.viz import VIZ_TOPICS
+            self.types.update(VIZ_TOPICS)
+        for sink in self.sinks:
+            sink.add_topics(self.types)
 
     # -- input -------------------------------------------------------------------------
     def add(self, topic: str, data: bytes, source: str = "") -> None:
@@ -192,9 +203,29 @@ class Recorder:
         if self.closed or not self.batch:
             self.batch = []
             return
-        batch = sorted(self.batch)
+        batch = self.batch
         self.batch = []
+        if self.derive is not None:
+            batch = self._derived(sorted(batch), self.derive.feed)
+        self._write_batch(sorted(batch))
+
+    def _derived(self, batch, feed) -> list:
+        """The batch with the messages derived from it (fed in canonical order)."""
+        out = list(batch)
+        k = 0
+        for t, topic, _src, _n, data in batch:
+            for tp, t_d, d in feed(topic, t, data):
+                out.append((t_d, tp, "~", k, d))
+                k += 1
+        return out
+
+    def _write_batch(self, batch) -> None:
         items = [(t, topic, data) for t, topic, _src, _n, data in batch]
+        w = self.writer
+        for _t, topic, _d in items:
+            if topic not in w.cid:
+                ty = self.types[topic]
+                w.add_topic(topic, (ty, msgdef(ty), type_hash(ty)))
         self._digest += items
         for t, topic, data in items:
             if topic in self._keep:
@@ -208,10 +239,13 @@ class Recorder:
             self.writer.end_chunk()
         except OSError as exc:
             self._fail(exc)
+        for sink in self.sinks:
+            for t, topic, data in items:
+                sink.write(topic, t, data)
 
     @property
     def counts(self) -> dict[str, int]:
-        """Messages written per topic."""
+        """Messages written per topic (derived topics once they have one)."""
         c = self.writer.counts
         return {tp: c[cid] for tp, cid in self.writer.cid.items()}
 
@@ -237,9 +271,13 @@ class Recorder:
             return
         try:
             self.flush()
+            if self.derive is not None and not self.closed:
+                self._write_batch(sorted((t, tp, "~", k, d) for k, (tp, t, d) in enumerate(self.derive.finish())))
             if not self.closed:
                 self.closed = True
                 self.writer.close()
+                for sink in self.sinks:
+                    sink.close()
         except OSError as exc:
             self.closed = False
             self._fail(exc)

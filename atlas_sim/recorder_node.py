@@ -45,6 +45,7 @@ from atlas_sim.recorder import (FLUSH_PERIOD_NS, Recorder, RecorderError, Record
                                 canonical_cdr, event_source, recorded_topics)
 from atlas_sim.scenario import load
 from atlas_sim.schedule import Plan
+from atlas_sim.viz import viz_for
 
 RECORDER = "__recorder__"
 
@@ -146,7 +147,7 @@ class RecorderNode(Node):
     def __init__(self, scen, out_dir: str, mode: str):
         super().__init__("atlas_recorder")
         self.topics = recorded_topics(scen)
-        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode))
+        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen))
         self.batches = Batches(Plan(scen), self.rec)
         self.subs = []
         for tp, ty in sorted(self.topics.items()):
