@@ -77,10 +77,11 @@ def write_atomic(path: str, text: str) -> None:
 class BagWriter:
     """Write one rosbag2 MCAP bag. ``topics``: {topic: (type, msgdef text, type hash)}."""
 
-    def __init__(self, bag_dir: str, topics: dict[str, tuple[str, str, str]], custom_data: dict[str, str]):
+    def __init__(self, bag_dir: str, topics: dict[str, tuple[str, str, str]], custom_data: dict[str, str],
+                 file_name: str | None = None):
         os.makedirs(bag_dir)
         self.bag_dir = bag_dir
-        self.path = bag_file(bag_dir)
+        self.path = os.path.join(bag_dir, file_name) if file_name else bag_file(bag_dir)
         self.custom = dict(custom_data)
         self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self.topics = sorted(topics)
@@ -97,6 +98,7 @@ class BagWriter:
         self.counts = {c: 0 for c in self.cid.values()}
         self.t_min, self.t_max = None, None
         self.chunk_indexes: list[bytes] = []
+        self._new_topics = False
         self._new_chunk()
         self._write_at_end(head)
         self.write_metadata()
@@ -123,6 +125,7 @@ class BagWriter:
             recs += self.schemas[-1]
         self.channels.append(self._channel(topic))
         self.buf += recs + self.channels[-1]
+        self._new_topics = True
 
     # -- low level ---------------------------------------------------------------------
     def _write_all(self, data: bytes) -> None:
@@ -207,6 +210,9 @@ class BagWriter:
                                           + _U64(len(buf))))
         self.t_min = c_min if self.t_min is None else min(self.t_min, c_min)
         self.t_max = c_max if self.t_max is None else max(self.t_max, c_max)
+        if self._new_topics:            # readers take the topics from metadata.yaml: name the new ones
+            self._new_topics = False
+            self.write_metadata()
 
     def metadata(self) -> dict:
         """The rosbag2 metadata of what has been written so far (the chunks on disk)."""
@@ -372,7 +378,7 @@ def repair(bag_dir: str, custom_data: dict | None = None) -> dict:
     if os.path.exists(tmp_dir):
         import shutil
         shutil.rmtree(tmp_dir)
-    w = BagWriter(tmp_dir, topics, custom)
+    w = BagWriter(tmp_dir, topics, custom, file_name=os.path.basename(path))
     by_cid = {cid: topic for cid, (topic, _s, _b) in channels.items()}
     per_topic = {tp: 0 for tp in topics}
     for cid, t, data in messages:

@@ -159,7 +159,7 @@ def _lazy(modname: str):
 
 COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd_bench,
             "build-example": cmd_build_example,
-            "analyze": _lazy("atlas_sim.analyze"), "replay": _lazy("atlas_sim.replay"), "mc": _lazy("atlas_sim.mc")}
+            "bag": _lazy("atlas_sim.bagtool"), "analyze": _lazy("atlas_sim.analyze"), "replay": _lazy("atlas_sim.replay"), "mc": _lazy("atlas_sim.mc")}
 
 USAGE = """usage: ./atlas COMMAND [ARGS]
 
@@ -175,6 +175,7 @@ USAGE = """usage: ./atlas COMMAND [ARGS]
                        --verify exit 0: all met, 1: violated, 3: undecided; 130: interrupted
   build-example NAME [-DKEY=VALUE] [--build-dir DIR]
                          build examples/NAME (a node in C, CMake) into examples/NAME/build/NAME
+  bag repair BAG         rewrite the indexes of a bag left by a killed recorder (readable up to its last chunk)
   python [ARGS]          the project's Python with ROS 2 and atlas_msgs on the path
 """
 

@@ -17,10 +17,10 @@ from atlas_core.module import ModuleError
 from atlas_sim.live import LiveView, Pacer
 from atlas_sim.progress import Progress
 from atlas_io.messages import clock
-from atlas_sim.recorder import Recorder, RecorderError, bag_metadata, recorded_topics, write_timing
+from atlas_sim.recorder import Recorder, RecorderError, bag_metadata, recorded_topics
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.schedule import Plan
-from atlas_sim.summary import build_summary, write_summary
+from atlas_sim.summary import build_summary, save_run_files
 from atlas_sim.viz import viz_for
 
 
@@ -117,6 +117,5 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
         timing.update({"wall_s": wall, "compute_s": {n: v / 1e9 for n, v in compute.items()}, "stops": index + 1})
     summary = build_summary(rec, scen, "composed", outcome, reason, t_end, wall,
                             extra={"bag": bag_dir, "compute_s": {n: round(v / 1e9, 4) for n, v in compute.items()}})
-    write_summary(os.path.join(out_dir, "summary.json"), summary)
-    write_timing(os.path.join(out_dir, "timing.json"), per_step)
+    save_run_files(out_dir, summary, per_step)
     return summary

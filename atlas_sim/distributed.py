@@ -27,10 +27,10 @@ from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTE
 from atlas_sim.node import msg_class
 from atlas_sim.progress import Progress
 from atlas_sim.qos import LOCKSTEP_QOS
-from atlas_sim.recorder import RecordState, recorded_topics, recover, type_hash, write_timing
+from atlas_sim.recorder import RecordState, recorded_topics, recover, type_hash
 from atlas_sim.scenario import canonical_yaml
 from atlas_sim.schedule import Plan
-from atlas_sim.summary import build_summary, write_summary
+from atlas_sim.summary import build_summary, save_run_files
 
 RECORDER = "__recorder__"
 DOMAIN_RANGE = range(11, 100)
@@ -397,8 +397,7 @@ class Launcher:
             if state.lost and outcome != "aborted":
                 outcome, reason = "aborted", f"recorder is missing messages: {state.lost}"
             summary = build_summary(state, self.scen, "distributed", outcome, reason, t_end, wall, extra=extra)
-        write_summary(os.path.join(self.out_dir, "summary.json"), summary)
-        write_timing(os.path.join(self.out_dir, "timing.json"), master.per_step)
+        save_run_files(self.out_dir, summary, master.per_step)
         return summary
 
 

@@ -90,9 +90,31 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
 
 
 def write_summary(path: str, summary: dict) -> None:
-    with open(path, "w") as fh:
-        json.dump(summary, fh, indent=2, sort_keys=False, default=float)
-        fh.write("\n")
+    """summary.json, atomically (a temporary file, then a rename): whole or not at all."""
+    from atlas_sim.bagwriter import write_atomic
+    write_atomic(path, json.dumps(summary, indent=2, sort_keys=False, default=float) + "\n")
+
+
+def save_run_files(out_dir: str, summary: dict, timing: dict) -> None:
+    """Write summary.json and timing.json of a run. A write error (a full disk, a read-only
+    directory) is said in one line on stderr and in the returned summary (outcome
+    ``aborted``); no half-written file is left."""
+    import os
+    import sys
+
+    from atlas_sim.bagwriter import is_disk_full
+    from atlas_sim.recorder import write_timing
+    for name, write in (("summary.json", lambda p: write_summary(p, summary)),
+                        ("timing.json", lambda p: write_timing(p, timing))):
+        path = os.path.join(out_dir, name)
+        try:
+            write(path)
+        except OSError as exc:
+            why = "no space left on device" if is_disk_full(exc) else (exc.strerror or str(exc))
+            print(f"atlas: cannot write {path}: {why}", file=sys.stderr)
+            if summary.get("outcome") != "aborted":
+                summary["outcome"], summary["reason"] = "aborted", why
+            return
 
 
 def render(summary: dict) -> str:
