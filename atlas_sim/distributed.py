@@ -71,7 +71,8 @@ class Master(Node):
     def __init__(self, context):
         super().__init__("atlas_master", context=context)
         self.pub_step = self.create_publisher(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, LOCKSTEP_QOS)
-        self.pub_clock = self.create_publisher(msg_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, 10)
+        # /clock is recorded: the same depth as every recorded topic, so a busy recorder loses none
+        self.pub_clock = self.create_publisher(msg_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, LOCKSTEP_QOS)
         self.sub_done = self.create_subscription(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
                                                  LOCKSTEP_QOS)
         self.sub_reg = self.create_subscription(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC,

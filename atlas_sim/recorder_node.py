@@ -87,7 +87,9 @@ class Batches:
             q = self.fifo[key] = deque()
             self.taken[key] = 0
         q.append(data)
-        self.pump()
+        # a batch completes when its last missing message arrives: only then is it worth a look
+        if topic == EVENTS_TOPIC or self.taken[key] + len(q) == self.need.get(key, -1):
+            self.pump()
 
     def done(self, module: str, index: int, events: int) -> None:
         self.dones.setdefault(module, {})[index] = events
