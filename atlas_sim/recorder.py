@@ -344,7 +344,15 @@ def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
     from pathlib import Path
 
     from rosbags.highlevel import AnyReader
-    info = repair(bag_dir)
+    error = ""
+    try:
+        info = repair(bag_dir)
+    except OSError as exc:
+        if not is_disk_full(exc):
+            raise
+        # no room to rewrite it: the bag is read as it stands (valid up to its last chunk)
+        error = "no space left on device"
+        info = {"repaired": False, "reason": error}
     counts = {t: 0 for t in types}
     items, events, last = [], [], {}
     with AnyReader([Path(bag_dir)]) as reader:
@@ -353,7 +361,9 @@ def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
             counts[c.topic] = counts.get(c.topic, 0) + 1
             items.append((t, c.topic, data))
     items.sort(key=lambda x: x[0])
-    rec = RecordState(counts, digest_of(items), events, last, types, recovered=info)
+    info.setdefault("repaired", True)
+    info.setdefault("messages", len(items))
+    rec = RecordState(counts, digest_of(items), events, last, types, error=error, recovered=info)
     for t, topic, data in items:
         if topic in KEEP_LAST:
             last.setdefault(FIRST_PREFIX + topic, data)

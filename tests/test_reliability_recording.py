@@ -231,7 +231,7 @@ def test_a_sigkilled_recorder_leaves_a_bag_the_launcher_repairs(tmp_path):
 def small_disk(tmp_path):
     mnt = tmp_path / "small"
     mnt.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1200k", "tmpfs", str(mnt)], capture_output=True, text=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=80m", "tmpfs", str(mnt)], capture_output=True, text=True)
     if r.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs: {r.stderr.strip()}")
     yield mnt
@@ -241,15 +241,27 @@ def small_disk(tmp_path):
 @pytest.mark.parametrize("mode", ["composed", "distributed"])
 def test_a_full_disk_aborts_the_run_and_keeps_the_bag_readable(small_disk, mode):
     out = small_disk / "run"
-    r = atlas("run", TERMINAL, "--mode", mode, "--out", str(out), "--quiet", timeout=600)
-    assert r.returncode == 1, r.stderr[-2000:]
-    assert "Traceback" not in r.stderr and "Traceback" not in r.stdout
+    p = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", TERMINAL, "--mode", mode, "--out", str(out),
+                          "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # WHEN the disk fills up once the run has started (the start checks that there is room)
+    mcap = out / "bag" / "bag.mcap"
+    deadline = time.monotonic() + 240
+    while not mcap.exists() and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    st = os.statvfs(small_disk)
+    with open(small_disk / "filler", "wb") as fh:
+        os.posix_fallocate(fh.fileno(), 0, st.f_bavail * st.f_frsize - 400_000)
+    stdout, stderr = p.communicate(timeout=600)
+    # THEN the run ends aborted for that reason, without a traceback
+    assert p.returncode == 1, stderr[-2000:]
+    assert "Traceback" not in stderr and "Traceback" not in stdout
     summary_path = out / "summary.json"
     if summary_path.exists():                       # written whole, or not at all
         s = json.loads(summary_path.read_text())
         assert s["outcome"] == "aborted" and "no space left on device" in s["reason"]
     else:
-        assert "no space left on device" in r.stderr
+        assert "no space left on device" in stderr
     assert not [f for f in os.listdir(out) if ".tmp" in f]
+    # AND the bag is readable up to its last chunk
     n = decode_all(out / "bag")
     assert n > 0
