@@ -96,6 +96,9 @@ class Master(Node):
 
     def on_done(self, msg):
         self.dones[(msg.module, msg.index)] = msg
+        if msg.module == RECORDER:         # the recorder's drain confirmation (drain_msg)
+            self._check()
+            return
         self.n_dones += 1
         self.published[msg.module] = dict(zip(msg.output_topics, [int(c) for c in msg.published_counts]))
         self.compute_ns[msg.module] = self.compute_ns.get(msg.module, 0) + int(msg.compute_ns)
@@ -353,6 +356,15 @@ class Launcher:
                 for counts in master.published.values():
                     for tp, c in counts.items():
                         expected[tp] = expected.get(tp, 0) + c
+                # the recorder confirms that it holds every message published before any node
+                # is told to stop (a node may leave at once, its unacknowledged samples with it)
+                if self.procs.get(RECORDER) is not None and self.procs[RECORDER].poll() is None:
+                    master.pub_step.publish(lockstep.drain_msg(t_end, index + 1, expected))
+                    try:
+                        self._spin_until(master, lambda: (RECORDER, index + 1) in master.dones,
+                                         self.scen.watchdog_s, "while the recorder drains", check_procs=False)
+                    except RunAborted:
+                        pass
                 master.pub_step.publish(lockstep.shutdown_msg(t_end, index + 1, reason, expected))
                 rec = self.procs.get(RECORDER)
                 deadline = time.monotonic() + 15.0

@@ -21,10 +21,21 @@ def step_msg(t_ns: int, index: int, steps) -> Step:
     return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=items, shutdown=False, reason="")
 
 
-def shutdown_msg(t_ns: int, index: int, reason: str, expected: dict[str, int]) -> Step:
-    item = StepItem(module="__recorder__", due_outputs=[], input_topics=sorted(expected),
+def _recorder_item(expected: dict[str, int]) -> StepItem:
+    return StepItem(module="__recorder__", due_outputs=[], input_topics=sorted(expected),
                     input_counts=[int(expected[k]) for k in sorted(expected)])
-    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=[item], shutdown=True, reason=reason)
+
+
+def shutdown_msg(t_ns: int, index: int, reason: str, expected: dict[str, int]) -> Step:
+    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=[_recorder_item(expected)],
+                shutdown=True, reason=reason)
+
+
+def drain_msg(t_ns: int, index: int, expected: dict[str, int]) -> Step:
+    """Before the shutdown: a Step for the recorder alone with the message counts published;
+    it answers with a Done (module ``__recorder__``, this index) once it holds them all."""
+    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=[_recorder_item(expected)],
+                shutdown=False, reason="drain")
 
 
 def done_msg(module: str, t_ns: int, index: int, compute_ns: int, published: dict[str, int],

@@ -36,6 +36,7 @@ KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")
 FIRST_PREFIX = "first:"      # the first message of a KEEP_LAST topic is kept under "first:<topic>"
 EVENT_TYPE = "atlas_msgs/msg/Event"
 _LEN = struct.Struct("<qI").pack
+_STAMP = struct.Struct("<iI").unpack_from
 
 
 def msg_dir() -> str:
@@ -184,7 +185,12 @@ class Recorder:
     def write_msg(self, topic: str, msg) -> None:
         """Record a message object (composed mode): encoded once, canonically."""
         data = self._enc[topic](msg)
-        self.add(topic, data, msg.source if topic == EVENTS_TOPIC else "")
+        key = (topic, msg.source) if topic == EVENTS_TOPIC else (topic, "")
+        seq = self._seq
+        n = seq.get(key, 0)
+        seq[key] = n + 1
+        sec, nsec = _STAMP(data, 4)
+        self.batch.append((sec * 1_000_000_000 + nsec, topic, key[1], n, data))
 
     def write(self, topic: str, data: bytes) -> None:
         """Record bytes received from DDS (any writer): brought to the canonical form."""
@@ -221,19 +227,18 @@ class Recorder:
 
     def _write_batch(self, batch) -> None:
         items = [(t, topic, data) for t, topic, _src, _n, data in batch]
-        w = self.writer
-        for _t, topic, _d in items:
-            if topic not in w.cid:
+        w, keep, last, cid = self.writer, self._keep, self.last, self.writer.cid
+        for t, topic, data in items:
+            if topic not in cid:
                 ty = self.types[topic]
                 w.add_topic(topic, (ty, msgdef(ty), type_hash(ty)))
-        self._digest += items
-        for t, topic, data in items:
-            if topic in self._keep:
-                if topic not in self.last:
-                    self.last[FIRST_PREFIX + topic] = data
-                self.last[topic] = data
+            if topic in keep:
+                if topic not in last:
+                    last[FIRST_PREFIX + topic] = data
+                last[topic] = data
             elif topic == EVENTS_TOPIC:
                 self._event(t, data)
+        self._digest += items
         try:
             self.writer.write_many(items)
             self.writer.end_chunk()

@@ -19,8 +19,11 @@ instant, and for every module the Done of its last step in the batch is in and i
 events up to that count have arrived. Events whose source is not a module name are
 taken with the batch being completed when they arrive.
 
-On the shutdown Step it waits until it holds every message the master says was
-published (the counts travel in the shutdown Step), writes the rest, closes the bag and
+At the end the master sends a drain Step for the recorder alone with the counts of every
+message published; the recorder answers with a Done (module ``__recorder__``) once it holds
+them, and only then does the master send the shutdown Step to everyone (a node may exit at
+once, taking its unacknowledged samples with it). On the shutdown Step it waits until it
+holds every message the master says was published, writes the rest, closes the bag and
 writes DIR/record.json (counts, digest, summary inputs). SIGINT/SIGTERM also close the
 bag. A write error (a full disk) ends the process with status 3 after recording the
 error in record.json when it can.
@@ -159,6 +162,8 @@ class RecorderNode(Node):
         self.sub_done = self.create_subscription(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
                                                  LOCKSTEP_QOS)
         self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
+        self.pub_done = self.create_publisher(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, LOCKSTEP_QOS)
+        self.drain = None          # (index, t_ns, {topic: count}) of the master's drain Step
         self.reg_msg = lockstep.register_msg(RECORDER, {}, self.topics)
         self.reg_timer = self.create_timer(0.2, self.register)
         self.n_modules = len(scen.modules)
@@ -186,6 +191,8 @@ class RecorderNode(Node):
             if self.failed:
                 return
             self.received[topic] += 1
+            if self.drain is not None:
+                self.answer_drain()
             data = canonical_cdr(ty, bytes(data))
             try:
                 self.batches.add(topic, data, event_source(data) if events else "")
@@ -193,8 +200,14 @@ class RecorderNode(Node):
                 self.failed = True
         return cb
 
+    def answer_drain(self) -> None:
+        index, t_ns, want = self.drain
+        if all(self.received.get(t, 0) >= n for t, n in want.items()):
+            self.drain = None
+            self.pub_done.publish(lockstep.done_msg(RECORDER, t_ns, index, 0, {}))
+
     def on_done(self, msg):
-        if self.failed:
+        if self.failed or msg.module == RECORDER:
             return
         counts = dict(zip(msg.output_topics, msg.published_counts))
         try:
@@ -206,6 +219,13 @@ class RecorderNode(Node):
         if self.reg_timer is not None:
             self.reg_timer.cancel()
             self.reg_timer = None
+        if not msg.shutdown and msg.reason == "drain":
+            for item in msg.items:
+                if item.module == RECORDER:
+                    self.drain = (int(msg.index), int(msg.t_ns),
+                                  dict(zip(item.input_topics, [int(c) for c in item.input_counts])))
+                    self.answer_drain()
+            return
         if msg.shutdown and self.expected is None:
             self.reason = msg.reason
             for item in msg.items:
