@@ -176,7 +176,13 @@ class Recorder:
 
     # -- input -------------------------------------------------------------------------
     def add(self, topic: str, data: bytes, source: str = "") -> None:
-        """Take canonical bytes of ``topic`` into the open batch."""
+        """Take canonical bytes of ``topic`` into the open batch (``source``: see the module
+        docstring; the sequence numbers the messages of one (topic, source) in arrival order,
+        which is the publisher's order)."""
+        if topic != EVENTS_TOPIC:
+            sec, nsec = _STAMP(data, 4)
+            self.batch.append((sec * 1_000_000_000 + nsec, topic, "", 0, data))
+            return
         key = (topic, source)
         n = self._seq.get(key, 0)
         self._seq[key] = n + 1
@@ -185,12 +191,11 @@ class Recorder:
     def write_msg(self, topic: str, msg) -> None:
         """Record a message object (composed mode): encoded once, canonically."""
         data = self._enc[topic](msg)
-        key = (topic, msg.source) if topic == EVENTS_TOPIC else (topic, "")
-        seq = self._seq
-        n = seq.get(key, 0)
-        seq[key] = n + 1
         sec, nsec = _STAMP(data, 4)
-        self.batch.append((sec * 1_000_000_000 + nsec, topic, key[1], n, data))
+        if topic == EVENTS_TOPIC:
+            self.add(topic, data, msg.source)
+        else:       # one publisher, one message per instant: no two share a stamp, no sequence needed
+            self.batch.append((sec * 1_000_000_000 + nsec, topic, "", 0, data))
 
     def write(self, topic: str, data: bytes) -> None:
         """Record bytes received from DDS (any writer): brought to the canonical form."""
