@@ -26,7 +26,8 @@ def cmd_run(argv: list[str]) -> int:
     ap = _OneLineParser(prog="./atlas run", description="Run a scenario (distributed by default).")
     ap.add_argument("scenario", nargs="?", default=os.path.join(_root(), DEFAULT_SCENARIO))
     ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
-    ap.add_argument("--mode", choices=("distributed", "composed"), default="distributed")
+    ap.add_argument("--mode", choices=("distributed", "composed", "hybrid"), default="distributed",
+                    help="composed with a module command (--gnc-command, modules.X.command) runs hybrid")
     ap.add_argument("--seed", type=int, help="override the scenario seed (0 .. 2**64-1)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="change the scenario at a dotted path before the run (VALUE is YAML), e.g. "
@@ -49,8 +50,19 @@ def cmd_run(argv: list[str]) -> int:
         print(f"atlas: scenario refused: {exc}", file=sys.stderr)
         return 2
     if args.plan:
+        from atlas_sim.lockstep import describe_interface
         print(Plan(scen).describe())
+        print(describe_interface(scen))
         return 0
+    commanded = [m.name for m in scen.modules if m.command]
+    if args.mode == "hybrid" and not commanded:
+        print("atlas: --mode hybrid needs a module command (--gnc-command or modules.<name>.command)",
+              file=sys.stderr)
+        return 2
+    if args.mode == "composed" and commanded:
+        print(f"atlas: {', '.join(commanded)} given as a command: running hybrid (the built-in modules composed, "
+              f"{', '.join(commanded)} as a ROS 2 node)", file=sys.stderr)
+        args.mode = "hybrid"
     out = args.out or os.path.join(_root(), "runs", f"{scen.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
     if os.path.exists(os.path.join(out, "bag")):
         print(f"atlas: {out} already holds a run; choose another --out", file=sys.stderr)
@@ -67,6 +79,9 @@ def cmd_run(argv: list[str]) -> int:
         if args.mode == "composed":
             from atlas_sim.composed import run_composed
             summary = run_composed(scen, out, progress=progress)
+        elif args.mode == "hybrid":
+            from atlas_sim.hybrid import run_hybrid
+            summary = run_hybrid(scen, out, progress=progress)
         else:
             from atlas_sim.distributed import run_distributed
             summary = run_distributed(scen, out, progress=progress)
@@ -163,7 +178,7 @@ COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd
 
 USAGE = """usage: ./atlas COMMAND [ARGS]
 
-  run [SCENARIO] [--mode distributed|composed] [--seed N] [--out DIR] [--set KEY=VALUE] [--plan]
+  run [SCENARIO] [--mode distributed|composed|hybrid] [--seed N] [--out DIR] [--set KEY=VALUE] [--plan]
   test [PYTEST ARGS]
   bench
   analyze BAG|RUN_DIR [--out DIR] [--no-plots]

@@ -6,7 +6,10 @@
 the module object exactly as the composed runner does, subscribes to its input topics,
 and on each Step for it waits until the due number of input messages has arrived, steps
 the module (atlas_sim.runtime.ModuleHost), publishes the outputs stamped with sim time and
-reports Done. Register is repeated until the first Step (handshake).
+reports Done. Register is repeated every 0.2 s until the first Step (handshake).
+
+No executor: one rcl wait set over the input and Step subscriptions; Steps are taken as
+CDR bytes and decoded by atlas_sim.lockstep, Dones are published as bytes.
 """
 from __future__ import annotations
 
@@ -15,25 +18,25 @@ from collections import deque
 import os
 import signal
 import sys
+import time
 import traceback
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.task import Future
 
 from atlas_sim import lockstep
 from atlas_core.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
+from atlas_sim.master import msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.scenario import load
 from atlas_sim.schedule import Plan
 
+__all__ = ["ModuleNode", "msg_class", "make_executor", "close", "main"]
 
-def msg_class(type_name: str):
-    pkg, _, name = type_name.split("/")
-    mod = __import__(f"{pkg}.msg", fromlist=[name])
-    return getattr(mod, name)
+REGISTER_PERIOD_S = 0.2
+FLUSH_LIMIT_S = 1.0
 
 
 class ModuleNode(Node):
@@ -47,29 +50,35 @@ class ModuleNode(Node):
         self.pub_events = self.create_publisher(msg_class("atlas_msgs/msg/Event"), EVENTS_TOPIC, DATA_QOS)
         self.pub_done = self.create_publisher(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, LOCKSTEP_QOS)
         self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
-        self.subs = [self.create_subscription(msg_class(links[tp].type), tp, self._receiver(tp), DATA_QOS)
+        noop = lambda _m: None  # noqa: E731 - messages are taken in the wait loop
+        self.subs = [(self.create_subscription(msg_class(links[tp].type), tp, noop, DATA_QOS), tp)
                      for tp in plan.inputs[name]]
-        self.sub_step = self.create_subscription(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, self.on_step,
-                                                 LOCKSTEP_QOS)
+        self.sub_step = self.create_subscription(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, noop,
+                                                 LOCKSTEP_QOS, raw=True)
         self.reg_msg = lockstep.register_msg(name, {tp: links[tp].type for tp in plan.outputs[name]},
                                              {tp: links[tp].type for tp in plan.inputs[name]})
         # subscribers each publisher must see before the node registers: consumers + recorder
         self.expect = {self.pubs[tp]: len(links[tp].consumers) + 1 for tp in plan.outputs[name]}
         self.expect[self.pub_done] = 1          # the master
         self.expect[self.pub_events] = 1        # recorder
-        self.reg_timer = self.create_timer(0.2, self.register)
         self.pending = deque()      # Steps received, not yet run (the master may be one instant ahead)
+        self.stepped = False
         self.registered_once = False
-        self.finished = Future()
-        self.register()
+        self.finished = False
+        self.stop_signal = None
+        self.ws = _rclpy.WaitSet(len(self.subs) + 1, 0, 0, 0, 0, 0, self.context.handle)
 
-    def flush(self, timeout_s: float = 2.0) -> None:
-        """Before exit: wait until every reliable sample has been acknowledged by its readers
-        (the recorder last of all), so that the final outputs reach the bag."""
+    def flush(self, limit_s: float = FLUSH_LIMIT_S) -> None:
+        """Before exit: wait, at most limit_s in all, until every reliable sample has been
+        acknowledged by its readers, so that the final outputs reach the bag."""
         from rclpy.duration import Duration
+        deadline = time.monotonic() + limit_s
         for pub in (*self.pubs.values(), self.pub_events, self.pub_done):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
             try:
-                pub.wait_for_all_acked(Duration(seconds=timeout_s))
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
 
@@ -77,7 +86,7 @@ class ModuleNode(Node):
         """Every publisher sees its subscribers and every subscription its publisher (DDS matching
         is not symmetric in time: a sample sent before the writer matched a reader is lost)."""
         return (all(p.get_subscription_count() >= n for p, n in self.expect.items())
-                and all(s.get_publisher_count() >= 1 for s in self.subs)
+                and all(s.get_publisher_count() >= 1 for s, _tp in self.subs)
                 and self.sub_step.get_publisher_count() >= 1)
 
     def register(self):
@@ -87,27 +96,16 @@ class ModuleNode(Node):
                 self.registered_once = True
             self.pub_reg.publish(self.reg_msg)
 
-    def _receiver(self, topic):
-        def cb(msg):
-            self.host.receive(topic, msg)
-            if self.pending:
-                self.try_run()
-        return cb
-
-    def on_step(self, msg):
-        if self.reg_timer is not None:
-            self.reg_timer.cancel()
-            self.reg_timer = None
-        if msg.shutdown:
-            if not self.finished.done():
-                self.finished.set_result(True)
+    def on_step(self, data: bytes):
+        s = lockstep.decode_step(data)
+        self.stepped = True
+        if s.shutdown:
+            self.pending.clear()    # a shutdown Step jumps ahead of every queued Step
+            self.finished = True
             return
-        for item in msg.items:
-            if item.module == self.name_:
-                self.pending.append((msg.t_ns, msg.index, frozenset(item.due_outputs),
-                                     tuple(zip(item.input_topics, [int(c) for c in item.input_counts]))))
-                self.try_run()
-                return
+        item = s.items.get(self.name_)
+        if item is not None:
+            self.pending.append((s.t_ns, s.index, item[0], item[1]))
 
     def try_run(self):
         """Run the queued steps, oldest first, as far as their inputs have arrived."""
@@ -126,8 +124,48 @@ class ModuleNode(Node):
         except Exception as exc:  # noqa: BLE001 - reported to the master, which aborts the run
             error = f"{type(exc).__name__}: {exc}"
             self.get_logger().error(f"step {index} (t = {t_ns / 1e9:.6f} s) failed:\n{traceback.format_exc()}")
-        self.pub_done.publish(lockstep.done_msg(self.name_, t_ns, index, self.host.compute_ns, self.host.published,
-                                                terminate, outcome, error))
+        self.pub_done.publish(lockstep.encode_done(self.name_, t_ns, index, self.host.compute_ns, self.host.published,
+                                                   terminate, outcome, error))
+
+    def spin(self) -> None:
+        """The wait loop: take Steps and inputs, run what is ready, register until the first Step."""
+        ws, host = self.ws, self.host
+        step_h = self.sub_step.handle
+        subs = [(s.handle, s.msg_type, tp) for s, tp in self.subs]
+        next_reg = 0.0
+        while not self.finished and self.stop_signal is None:
+            timeout = -1
+            if not self.stepped:
+                now = time.monotonic()
+                if now >= next_reg:
+                    self.register()
+                    next_reg = now + REGISTER_PERIOD_S
+                timeout = next_reg - now
+            ws.clear_entities()
+            ws.add_subscription(step_h)
+            for h, _ty, _tp in subs:
+                ws.add_subscription(h)
+            ws.wait(int(min(timeout, 0.2) * 1e9) if timeout >= 0 else 200_000_000)
+            ready = ws.get_ready_entities("subscription")
+            if not ready:
+                continue
+            for h, ty, tp in subs:
+                if h.pointer in ready:
+                    while True:
+                        got = h.take_message(ty, False)
+                        if got is None:
+                            break
+                        host.receive(tp, got[0])
+            if step_h.pointer in ready:
+                while True:
+                    got = step_h.take_message(self.sub_step.msg_type, True)
+                    if got is None:
+                        break
+                    self.on_step(got[0])
+                    if self.finished:
+                        return
+            if self.pending:
+                self.try_run()
 
 
 def make_executor():
@@ -150,26 +188,27 @@ def main(argv=None) -> int:
     scen = load(args.scenario, seed=args.seed)
     plan = Plan(scen)
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     node = ModuleNode(scen, plan, args.module)
-    ex = make_executor()
-    ex.add_node(node)
+
+    def on_signal(signum, _frame):
+        node.stop_signal = signal.Signals(signum).name
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
     try:
-        while not node.finished.done():
-            ex.spin_once(timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        node.spin()
     finally:
         node.flush()
-        close(node, ex)
+        close(node, None)
     return 0
 
 
 def close(node, ex) -> None:
-    """Destroy the node, stop the executor and leave the ROS context (best effort at exit)."""
+    """Destroy the node, stop the executor (if any) and leave the ROS context (best effort at exit)."""
     node.destroy_node()
     try:
-        ex.shutdown()
+        if ex is not None:
+            ex.shutdown()
         rclpy.shutdown()
     except Exception:  # noqa: BLE001
         pass

@@ -1,0 +1,254 @@
+"""Hybrid mode: the built-in modules composed in this process, each replaced module as a ROS 2 node.
+
+Purpose
+    The fastest way to fly candidate code: a module with a ``command`` (``--gnc-command``
+    or ``modules.<name>.command`` of the scenario) runs as its own process and takes part
+    through the lockstep protocol, exactly as in a distributed run; the other modules
+    run in this process as in composed mode (atlas_sim.runtime.ModuleHost), without DDS
+    between them, and the bag is written here.
+
+How
+    One atlas_sim.master.LockstepMaster: the same handshake, Steps and checked Dones as a
+    distributed run. At each instant the modules run in the in-instant order: a built-in
+    module steps in this process once its inputs are in (outputs of a node arrive by
+    subscription); its outputs go to the bag, to the built-in consumers and, if a node
+    consumes them, onto DDS. For the nodes due at the instant one Step goes out when the
+    first of them comes up in the order, and the instant ends once each has reported
+    Done and every message it reported has arrived. A node sees the environment, topics
+    and counts of a distributed run, except ATLAS_EXPECT_SUBSCRIBERS: one reader per
+    output (this process is consumer and recorder at once).
+
+Assumptions
+    Every message a node publishes is recorded from the bytes it sent (brought to the
+    canonical CDR form), as the recorder process of a distributed run does; so the bag's
+    messages and the digest equal those of a distributed run of the same modules.
+
+Limitations
+    One process for all built-in modules: their compute is serial, as in composed mode.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+from rclpy.serialization import deserialize_message
+
+from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
+from atlas_core.module import ModuleError
+from atlas_sim import icd, lockstep
+from atlas_sim.distributed import count_breach
+from atlas_sim.lockstep import at
+from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers, msg_class
+from atlas_sim.progress import Progress
+from atlas_sim.qos import DATA_QOS
+from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics, write_timing
+from atlas_sim.runtime import ModuleHost, build_module
+from atlas_sim.scenario import canonical_yaml
+from atlas_sim.schedule import Plan
+from atlas_sim.summary import build_summary, write_summary
+
+MODE = "hybrid"
+
+
+def external_modules(scen) -> list[str]:
+    """Names of the modules that run as their own process (a command is given)."""
+    return [m.name for m in scen.modules if m.command]
+
+
+class HybridRun:
+    def __init__(self, scen, out_dir: str, progress: bool = False):
+        self.scen = scen
+        self.plan = Plan(scen)
+        self.out_dir = os.path.abspath(out_dir)
+        self.progress = progress
+        self.nodes = external_modules(scen)
+        if not self.nodes:
+            raise ValueError("hybrid mode needs at least one module with a command")
+        plan = self.plan
+        self.hosts = {n: ModuleHost(n, build_module(scen, plan, n), plan.inputs[n], plan.outputs[n],
+                                    may_terminate=plan.modules[n].role == ROLE_ORDER[0])
+                      for n in plan.modules if n not in self.nodes}
+        self.received = {}           # topic -> messages of a node received (recorded) so far
+        self.compute_ns = {n: 0 for n in self.hosts}
+        self.per_step = {n: {"t_ns": [], "compute_ns": []} for n in self.hosts}
+
+    # -- DDS side ---------------------------------------------------------------------
+    def _endpoints(self, m: LockstepMaster) -> None:
+        plan = self.plan
+        self.dds_out = {}            # built-in outputs that a node consumes
+        for l in self.scen.links:
+            if l.producer in self.hosts and any(c in self.nodes for c in l.consumers):
+                self.dds_out[l.topic] = m.node.create_publisher(msg_class(l.type), l.topic, DATA_QOS)
+        self.dds_in = {}
+        for n in self.nodes:
+            for tp in (*plan.outputs[n], EVENTS_TOPIC):
+                if tp in self.dds_in:
+                    continue
+                ty = "atlas_msgs/msg/Event" if tp == EVENTS_TOPIC else plan.links[tp].type
+                self.received[tp] = 0
+                self.dds_in[tp] = m.subscribe(ty, tp, self._receiver(tp, ty), raw=True, qos=DATA_QOS)
+
+    def _receiver(self, topic: str, type_name: str):
+        consumers = [self.hosts[c] for c in (self.plan.links[topic].consumers if topic in self.plan.links else ())
+                     if c in self.hosts]
+        cls = msg_class(type_name)
+
+        def cb(data):
+            self.rec.write(topic, data)
+            self.received[topic] += 1
+            if consumers:
+                msg = deserialize_message(data, cls)
+                for h in consumers:
+                    h.receive(topic, msg)
+        return cb
+
+    def _handshake(self, m: LockstepMaster) -> None:
+        plan = self.plan
+
+        def problems():
+            bad = m.match_problems(len(self.nodes), len(self.nodes), [])
+            for tp, pub in self.dds_out.items():
+                want = sum(1 for c in plan.links[tp].consumers if c in self.nodes)
+                if pub.get_subscription_count() < want:
+                    bad.append(f"{tp} ({pub.get_subscription_count()}/{want} readers)")
+            bad += [f"{tp} (no writer)" for tp, sub in self.dds_in.items()
+                    if tp != EVENTS_TOPIC and sub.get_publisher_count() < 1]
+            return bad
+
+        m.handshake(self.nodes, {n: (plan.outputs[n], plan.inputs[n]) for n in self.nodes}, problems)
+
+    # -- one instant ------------------------------------------------------------------
+    def _instant(self, m: LockstepMaster, t: int, index: int):
+        steps = self.plan.instant(t)
+        self.rec.write_msg(CLOCK_TOPIC, lockstep.clock_msg(t))
+        node_steps = [s for s in steps if s.module in self.nodes]
+        sent = False
+        terminate = None
+        what = f"at {at(index, t)}"
+        for ms in steps:
+            if ms.module in self.nodes:
+                if not sent:
+                    m.send_step(t, index, node_steps)
+                    sent = True
+                continue
+            host = self.hosts[ms.module]
+            if not host.ready(ms.input_counts):
+                if not m.wait_until(lambda: host.ready(ms.input_counts), self.scen.watchdog_s, what):
+                    raise RunAborted(self._missing_text(ms, host, index, t))
+            try:
+                res = host.step(t, ms.due_outputs, ms.input_counts)
+            except ModuleError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - name the module, the step and the cause
+                raise ModuleError(f"module {ms.module} failed at {at(index, t)}: {type(exc).__name__}: {exc}") from exc
+            self.compute_ns[ms.module] += host.compute_ns
+            self.per_step[ms.module]["t_ns"].append(t)
+            self.per_step[ms.module]["compute_ns"].append(host.compute_ns)
+            for topic in sorted(res.messages):
+                msg = res.messages[topic]
+                self.rec.write_msg(topic, msg)
+                for c in self.plan.links[topic].consumers:
+                    if c in self.hosts:
+                        self.hosts[c].receive(topic, msg)
+                pub = self.dds_out.get(topic)
+                if pub is not None:
+                    pub.publish(msg)
+            for ev in res.events:
+                self.rec.write_msg(EVENTS_TOPIC, ev)
+            if res.terminate and terminate is None:
+                terminate = (res.outcome or "terminated", f"terminal event from {ms.module}")
+        keys = [(s.module, index) for s in node_steps]
+        node_term = m.collect(keys, what)
+        self._wait_messages(m, index, t)
+        return terminate or node_term
+
+    def _wait_messages(self, m: LockstepMaster, index: int, t: int) -> None:
+        """Every message the nodes reported in their Dones is in (and so in the bag)."""
+        def short():
+            want = {}
+            for counts in m.published.values():
+                for tp, c in counts.items():
+                    want[tp] = want.get(tp, 0) + c
+            return {tp: (self.received.get(tp, 0), c) for tp, c in want.items() if self.received.get(tp, 0) < c}
+
+        if short() and not m.wait_until(lambda: not short(), self.scen.watchdog_s, f"at {at(index, t)}"):
+            tp, (got, want) = sorted(short().items())[0]
+            prod = self.plan.links[tp].producer if tp in self.plan.links else "a node"
+            raise RunAborted(f"node {prod} reported {want} messages on {tp} up to {at(index, t)}, but only {got} "
+                             f"arrived within the {self.scen.watchdog_s:g} s watchdog")
+
+    def _missing_text(self, ms, host, index: int, t: int) -> str:
+        miss = host.missing(ms.input_counts)
+        prods = sorted({self.plan.links[tp.split(" ")[0]].producer for tp in miss})
+        return (f"node {', '.join(prods)}: the inputs {', '.join(miss)} of {ms.module} at {at(index, t)} did not "
+                f"arrive within the {self.scen.watchdog_s:g} s watchdog")
+
+    # -- the run ----------------------------------------------------------------------
+    def run(self) -> dict:
+        wall0 = time.perf_counter()
+        scen, plan = self.scen, self.plan
+        os.makedirs(os.path.join(self.out_dir, "logs"), exist_ok=True)
+        scen_file = os.path.join(self.out_dir, "scenario.yaml")
+        with open(scen_file, "w") as fh:
+            fh.write(canonical_yaml(scen))
+        icd.write_vehicle_data(scen, self.out_dir)
+        bag_dir = os.path.join(self.out_dir, "bag")
+        self.rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, MODE))
+        prog = Progress(scen.t_max_ns, enabled=self.progress)
+        outcome, reason, t_end, index = "aborted", "", 0, 0
+        complete = False
+        m = LockstepMaster(plan, self.out_dir, scen_file)
+        loop_wall = 0.0
+        try:
+            with m:
+                self._endpoints(m)
+                try:
+                    for n in self.nodes:
+                        env = {"ATLAS_EXPECT_SUBSCRIBERS": json.dumps(
+                            expected_subscribers(plan, n, consumers_of=lambda _tp: 0), sort_keys=True)}
+                        env.update(scen.module(n).env)
+                        m.start(n, list(scen.module(n).command), env)
+                    self._handshake(m)
+                    t0 = time.perf_counter()
+                    outcome, reason = "timeout", f"t_max_s = {scen.t_max_ns / 1e9:g} s reached"
+                    for index, t in enumerate(plan.stops()):
+                        t_end = t
+                        terminate = self._instant(m, t, index)
+                        prog.update(t)
+                        if terminate:
+                            outcome, reason = terminate
+                            break
+                    loop_wall = time.perf_counter() - t0
+                    complete = True
+                except (RunAborted, ModuleError) as exc:
+                    outcome, reason = "aborted", str(exc)
+                finally:
+                    prog.finish()
+                    m.shutdown(t_end, index + 1, reason, {}, outcome == "aborted", wait_for=())
+        except RunAborted as exc:
+            outcome, reason = "aborted", str(exc)
+        finally:
+            self.rec.close()
+        if complete and outcome != "aborted":
+            breach = count_breach(plan, self.rec.counts, t_end, bag_dir)
+            if breach:
+                outcome, reason = "aborted", breach
+        wall = time.perf_counter() - wall0
+        compute = {**{n: v / 1e9 for n, v in self.compute_ns.items()},
+                   **{n: v / 1e9 for n, v in m.compute_ns.items()}}
+        extra = {"bag": bag_dir, "nodes": self.nodes, "compute_s": {n: round(v, 4) for n, v in compute.items()},
+                 "lockstep_wall_s": round(loop_wall, 4), "stops": index + 1}
+        if getattr(m, "domain", None) is not None:
+            extra["domain_id"] = m.domain
+        if m.abort_wall_time is not None:
+            extra["abort_wall_time"] = m.abort_wall_time
+        summary = build_summary(self.rec, scen, MODE, outcome, reason, t_end, wall, extra=extra)
+        write_summary(os.path.join(self.out_dir, "summary.json"), summary)
+        write_timing(os.path.join(self.out_dir, "timing.json"), {**self.per_step, **m.per_step})
+        return summary
+
+
+def run_hybrid(scen, out_dir: str, progress: bool = False) -> dict:
+    """Run ``scen`` with its commanded modules as nodes and the rest composed here; return the summary."""
+    return HybridRun(scen, out_dir, progress).run()
