@@ -277,7 +277,8 @@ def describe_interface(scen) -> str:
         ins = [l for l in scen.links if m.name in l.consumers]
         lines.append(f"  {m.name} (role {m.role})")
         for l in outs:
-            lines.append(f"    publishes     {l.topic:<28} {l.type:<34} expect {len(l.consumers) + 1} subscribers "
+            n = len(l.consumers) + 1
+            lines.append(f"    publishes     {l.topic:<28} {l.type:<34} expect {n} subscriber{'s' if n > 1 else ''} "
                          f"({', '.join(l.consumers + ('recorder',))})")
         lines.append(f"    publishes     {EVENTS_TOPIC:<28} {'atlas_msgs/msg/Event':<34} expect 1 subscriber (recorder)")
         lines.append(f"    publishes     {DONE_TOPIC:<28} {'atlas_msgs/msg/Done':<34} expect 1 subscriber (master)")

@@ -1,0 +1,59 @@
+"""atlas_msgs/LOCKSTEP.md states what the code does: the standard interface table, the
+ATLAS_EXPECT_SUBSCRIBERS rule, the timeouts and graces of the master."""
+import os
+import re
+
+from atlas_core.interfaces import STANDARD_LINKS
+from atlas_sim import master
+from atlas_sim.scenario import load
+from atlas_sim.schedule import Plan
+from tests.helpers import ROOT, atlas
+
+DOC = open(os.path.join(ROOT, "atlas_msgs", "LOCKSTEP.md")).read()
+
+
+def test_the_interface_table_is_the_standard_interface():
+    rows = {}
+    for line in DOC.splitlines():
+        m = re.match(r"\| `(/atlas/[a-z_/]+)` \| `(atlas_msgs/msg/\w+)` \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| (yes|no) \|",
+                     line)
+        if m:
+            rows[m.group(1)] = m.groups()[1:]
+    assert set(rows) == {l.topic for l in STANDARD_LINKS}
+    for l in STANDARD_LINKS:
+        ty, prod, cons, period, latency, enabled = rows[l.topic]
+        assert ty == l.type and prod == l.producer
+        assert cons.strip() == (", ".join(l.consumers) or "(recorded only)")
+        assert period.strip() == ("module period" if l.period_s is None else f"{l.period_s:g} s")
+        assert latency.strip() == f"{l.latency_s:g} s"
+        assert (enabled == "yes") == l.enabled
+
+
+def test_expected_subscribers_as_documented():
+    plan = Plan(load(os.path.join(ROOT, "scenarios", "terminal.yaml")))
+    e = master.expected_subscribers(plan, "gnc")
+    assert e == {"/atlas/gnc/me_cmd": 2, "/atlas/gnc/rcs_cmd": 2, "/atlas/gnc/telemetry": 1,
+                 "/atlas/events": 1, "/atlas/lockstep/done": 1}
+    assert set(master.expected_subscribers(plan, "gnc", consumers_of=lambda _t: 0).values()) == {1}
+
+
+def test_timeouts_and_graces_are_the_documented_ones():
+    assert master.POLL_S == 0.05 and "within 50 ms" in DOC
+    assert master.GRACE_S == 2.0 and master.ABORT_GRACE_S == 0.5 and master.KILL_AFTER_S == 2.0
+    assert "| a node's exit after the recorder is done | 2 s (0.5 s after an abort" in DOC
+    assert master.RECORDER_WAIT_S == 10.0 and "at most 10 s" in DOC
+    from atlas_sim import node
+    assert node.FLUSH_LIMIT_S == 1.0 and "at most 1 s in all" in DOC
+    assert node.REGISTER_PERIOD_S == 0.2 and "every 0.2 s" in DOC
+    scen = load(os.path.join(ROOT, "scenarios", "terminal.yaml"))
+    assert scen.handshake_timeout_s == 60.0 and scen.watchdog_s == 5.0
+    assert "| 60 s | scenario `handshake_timeout_s` |" in DOC and "| 5 s | scenario `watchdog_s` |" in DOC
+
+
+def test_plan_lists_each_node_interface_and_the_disabled_links():
+    r = atlas("run", os.path.join(ROOT, "scenarios", "terminal.yaml"), "--plan")
+    assert r.returncode == 0, r.stderr
+    assert "disabled links" in r.stdout and "/atlas/sen/hda" in r.stdout.split("disabled links")[1]
+    gnc = r.stdout.split("  gnc (role gnc)")[1].split("  act (role act)")[0]
+    assert "publishes     /atlas/gnc/me_cmd" in gnc and "expect 2 subscribers (act, recorder)" in gnc
+    assert "subscribes to /atlas/sen/doppler" in gnc and "/atlas/sen/hda" not in gnc
