@@ -254,14 +254,23 @@ def bench_mc(ctx: Context) -> Section:
 
 
 def bench_barrier(ctx: Context) -> Section:
+    """Stops per second of the lockstep loop: four modules that compute nothing, all due at every
+    stop; the median of three runs (one with --quick), with the lowest and highest."""
     from atlas_sim.distributed import run_distributed
     scen = load(os.path.join(HERE, "bench_scenarios", "barrier.yaml"))
-    s = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "barrier")))
-    rate = s["stops"] / s["lockstep_wall_s"] if s.get("lockstep_wall_s") else 0.0
+    rates, s = [], {}
+    for _ in range(1 if ctx.quick else 3):
+        s = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "barrier")))
+        rates.append(s["stops"] / s["lockstep_wall_s"] if s.get("lockstep_wall_s") else 0.0)
+    rates.sort()
+    rate = rates[len(rates) // 2]
     sec = Section("Lockstep barrier, 4 modules, distributed")
-    sec.data = {"modules": 4, "barriers": s["stops"], "loop_wall_s": s["lockstep_wall_s"],
-                "barriers_per_s": round(rate, 1), "target_barriers_per_s": 1500, "outcome": s["outcome"]}
-    sec.row("barriers per second", rate, "/s", ">= 1500 /s (aim 2500)")
+    sec.data = {"modules": 4, "barriers": s["stops"], "runs": len(rates), "barriers_per_s": round(rate, 1),
+                "barriers_per_s_min": round(rates[0], 1), "barriers_per_s_max": round(rates[-1], 1),
+                "target_barriers_per_s": 1500, "outcome": s["outcome"]}
+    sec.row(f"barriers per second (median of {len(rates)})", rate, "/s", ">= 1500 /s (aim 2500)")
+    sec.row("lowest .. highest", f"{rates[0]:.0f} .. {rates[-1]:.0f}", "/s")
+    sec.row("one barrier", 1e6 / rate if rate else 0.0, "us")
     return sec
 
 

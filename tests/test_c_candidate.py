@@ -139,8 +139,6 @@ def test_c_and_python_candidates_agree_to_rounding(c_run, tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-@pytest.mark.xfail(reason="the master's check of every Done against the plan (issue 14) is not in main yet",
-                   strict=False)
 def test_an_extra_message_from_a_misbehaving_build_is_caught(tmp_path):
     bad = build("-DMISBEHAVE=extra", "--build-dir", str(tmp_path / "build"))
     out = tmp_path / "run"
