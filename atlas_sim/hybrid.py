@@ -13,8 +13,8 @@ How
     module steps in this process once its inputs are in (outputs of a node arrive by
     subscription); its outputs go to the bag, to the built-in consumers and, if a node
     consumes them, onto DDS. For the nodes due at the instant one Step goes out when the
-    first of them comes up in the order, and the instant ends once each has reported
-    Done and every message it reported has arrived. A node sees the environment, topics
+    first of them comes up in the order; at each node's place in the order, its Done and
+    every message it reported are awaited before the next module steps. A node sees the environment, topics
     and counts of a distributed run, except ATLAS_EXPECT_SUBSCRIBERS: one reader per
     output (this process is consumer and recorder at once).
 
@@ -47,6 +47,7 @@ from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.scenario import canonical_yaml
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, write_summary
+from atlas_sim.viz import viz_for
 
 MODE = "hybrid"
 
@@ -131,6 +132,11 @@ class HybridRun:
                 if not sent:
                     m.send_step(t, index, node_steps)
                     sent = True
+                # the node's Done and every message it reported, before the next module steps:
+                # the bag gets the node's outputs at the node's place in the order
+                node_term = m.collect([(ms.module, index)], what)
+                self._wait_messages(m, index, t)
+                terminate = terminate or node_term
                 continue
             host = self.hosts[ms.module]
             if not host.ready(ms.input_counts):
@@ -158,10 +164,7 @@ class HybridRun:
                 self.rec.write_msg(EVENTS_TOPIC, ev)
             if res.terminate and terminate is None:
                 terminate = (res.outcome or "terminated", f"terminal event from {ms.module}")
-        keys = [(s.module, index) for s in node_steps]
-        node_term = m.collect(keys, what)
-        self._wait_messages(m, index, t)
-        return terminate or node_term
+        return terminate
 
     def _wait_messages(self, m: LockstepMaster, index: int, t: int) -> None:
         """Every message the nodes reported in their Dones is in (and so in the bag)."""
@@ -194,7 +197,7 @@ class HybridRun:
             fh.write(canonical_yaml(scen))
         icd.write_vehicle_data(scen, self.out_dir)
         bag_dir = os.path.join(self.out_dir, "bag")
-        self.rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, MODE))
+        self.rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, MODE), derive=viz_for(scen))
         prog = Progress(scen.t_max_ns, enabled=self.progress)
         outcome, reason, t_end, index = "aborted", "", 0, 0
         complete = False
