@@ -209,7 +209,7 @@ class Launcher:
             if m.abort_wall_time is not None:
                 extra["abort_wall_time"] = m.abort_wall_time
             blame = lost_blame(self.plan, state.lost) if state.lost else None
-            if outcome == "aborted" and blame and "watchdog" in reason:
+            if outcome == "aborted" and blame and m.stalled:
                 reason = f"{blame}; {reason}"
             elif outcome != "aborted":
                 if state.lost:

@@ -195,6 +195,7 @@ class LockstepMaster:
         self.interrupted = None
         self.failure: str | None = None    # set by a callback; raised by the wait loop
         self.abort_wall_time = None        # time.time() when the run was found broken
+        self.stalled = False               # the run ended on the watchdog
         self.registered = {}
         self.dones = {}                    # (module, index) -> DoneInfo, not yet consumed
         self.outstanding = {}              # (module, index) -> t_ns: Steps sent, Done not yet in
@@ -426,6 +427,7 @@ class LockstepMaster:
         keys = list(keys)
         if keys and not self.wait_until(lambda: all(k in self.dones for k in keys), self.scen.watchdog_s, what):
             self.abort_wall_time = time.time()
+            self.stalled = True
             raise RunAborted(self._stall_text(keys))
         terminate = None
         for k in keys:
