@@ -18,7 +18,8 @@ Timeouts (the figures atlas_msgs/LOCKSTEP.md states)
     - registration and endpoint matching: the scenario's ``handshake_timeout_s`` (60 s);
     - every awaited Done: the scenario's ``watchdog_s`` (5 s);
     - a process that exits is noticed within POLL_S (50 ms) in every phase;
-    - at the end: the recorder gets RECORDER_WAIT_S to close the bag, then every node
+    - at the end: SETTLE_S before the shutdown Step (DDS repairs a missed sample while
+      every writer is alive); the recorder gets RECORDER_WAIT_S to close the bag, then every node
       GRACE_S (ABORT_GRACE_S after an abort) to exit by itself, then SIGTERM, and
       KILL_AFTER_S later SIGKILL. A run that ends before its first Step sends SIGTERM at
       once (nothing is owed to the bag yet).
@@ -53,6 +54,7 @@ GRACE_S = 2.0
 ABORT_GRACE_S = 0.5
 KILL_AFTER_S = 2.0
 RECORDER_WAIT_S = 10.0
+SETTLE_S = 0.25
 
 
 class RunAborted(Exception):
@@ -471,6 +473,13 @@ class LockstepMaster:
         """Publish the shutdown Step; wait until the processes in ``wait_for`` have exited (the
         recorder: bag closed), at most RECORDER_WAIT_S. The nodes' grace starts after it.
         Before the first Step nobody waits: every process gets SIGTERM at once."""
+        if self.n_steps and not aborted:
+            # a few heartbeat periods (fastdds.xml: 50 ms) for the repair of any sample the
+            # recorder missed, while every writer is still alive: a node may exit as soon as
+            # it sees the shutdown Step
+            deadline = time.monotonic() + SETTLE_S
+            while time.monotonic() < deadline:
+                self.spin_once(0.02)
         self.pub_step.publish(lockstep.encode_shutdown(t_ns, index, reason, expected))
         if not self.n_steps:
             self.grace_s = 0.0

@@ -42,6 +42,7 @@ def test_timeouts_and_graces_are_the_documented_ones():
     assert master.GRACE_S == 2.0 and master.ABORT_GRACE_S == 0.5 and master.KILL_AFTER_S == 2.0
     assert "| a node's exit after the recorder is done | 2 s (0.5 s after an abort" in DOC
     assert master.RECORDER_WAIT_S == 10.0 and "at most 10 s" in DOC
+    assert master.SETTLE_S == 0.25 and "before the shutdown Step (DDS repairs" in DOC
     from atlas_sim import node
     assert node.FLUSH_LIMIT_S == 1.0 and "at most 1 s in all" in DOC
     assert node.REGISTER_PERIOD_S == 0.2 and "every 0.2 s" in DOC
