@@ -27,7 +27,7 @@ import numpy as np
 from atlas_core import frames
 from atlas_core.jit import kernel
 from atlas_dke import massprops
-from atlas_dke.dynamics import (D_PERT, D_PERT_T, F_SIZE, GRAV_SH, I_DTH, I_DV, I_SLOSH, N_MODES, N_STATE,
+from atlas_dke.dynamics import (D_PERT, D_PERT_T, F_SIZE, GRAV_SH, I_DV, I_SLOSH, N_MODES, N_STATE,
                                 P_GRAV, P_RHS_SIZE, P_SH_DEG, P_SH_MU, P_SH_R, P_SH_STAGE, set_piece_to)
 from atlas_dke.events import (DEPLETED, NO_EVENT, event_check, event_value, illinois_init, illinois_next,
                               illinois_update)
