@@ -131,7 +131,7 @@ def bag_digest(bag_dir: str) -> str:
         return digest_of((t, c.topic, bytes(raw)) for c, t, raw in reader.messages())
 
 
-class RecorderError(Exception):
+class RecorderError(OSError):
     """The bag cannot be written (``str`` says why, e.g. 'no space left on device')."""
 
 
