@@ -32,10 +32,10 @@ import json
 import os
 import time
 
-from rclpy.serialization import deserialize_message
 
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
+from atlas_io import cdr
 from atlas_sim import icd, lockstep
 from atlas_sim.distributed import count_breach
 from atlas_sim.lockstep import at
@@ -93,13 +93,13 @@ class HybridRun:
     def _receiver(self, topic: str, type_name: str):
         consumers = [self.hosts[c] for c in (self.plan.links[topic].consumers if topic in self.plan.links else ())
                      if c in self.hosts]
-        cls = msg_class(type_name)
+        decode = cdr.decoder(type_name)
 
         def cb(data):
             self.rec.write(topic, data)
             self.received[topic] += 1
             if consumers:
-                msg = deserialize_message(data, cls)
+                msg = decode(data)              # a lean message, as in the other modes
                 for h in consumers:
                     h.receive(topic, msg)
         return cb
@@ -160,7 +160,7 @@ class HybridRun:
                         self.hosts[c].receive(topic, msg)
                 pub = self.dds_out.get(topic)
                 if pub is not None:
-                    pub.publish(msg)
+                    pub.publish(cdr.encode(msg))     # canonical CDR, as the atlas nodes publish
             for ev in res.events:
                 self.rec.write_msg(EVENTS_TOPIC, ev)
             if res.terminate and terminate is None:
