@@ -41,7 +41,7 @@ from atlas_core.interfaces import (CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKST
                                    STEP_TOPIC)
 from atlas_sim import icd, lockstep
 from atlas_sim.lockstep import RECORDER, ProtocolError, at
-from atlas_sim.qos import LOCKSTEP_QOS
+from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 
 DOMAIN_RANGE = range(11, 100)
 LOCK_DIR = "/tmp/atlas-domains"
@@ -229,7 +229,9 @@ class LockstepMaster:
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = Node("atlas_master", context=self.ctx)
         self.pub_step = self.node.create_publisher(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, LOCKSTEP_QOS)
-        self.pub_clock = self.node.create_publisher(msg_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, 10)
+        # KEEP_ALL like the data topics: the recorder records every instant's /clock, and a
+        # writer that keeps only the last 10 drops samples a lagging recorder has not taken yet
+        self.pub_clock = self.node.create_publisher(msg_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, DATA_QOS)
         self.sub_done = self.subscribe("atlas_msgs/msg/Done", DONE_TOPIC, self._on_done, raw=True)
         self.sub_reg = self.subscribe("atlas_msgs/msg/Register", REGISTER_TOPIC, self._on_register, raw=False)
         return self
