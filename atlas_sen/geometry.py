@@ -168,21 +168,3 @@ def pixel_rays(resolution_px: int, f_px: float, uv: np.ndarray) -> np.ndarray:
     x[:, 1] = (uv[:, 1] - c) / f_px
     x[:, 2] = 1.0
     return x / np.linalg.norm(x, axis=1)[:, None]
-
-
-def project(p_C: np.ndarray, resolution_px: int, f_px: float) -> np.ndarray:
-    """Pixel coordinates (n, 2) of points p_C (n, 3) in front of the camera."""
-    c = 0.5 * resolution_px
-    return np.column_stack([c + f_px * p_C[:, 0] / p_C[:, 2], c + f_px * p_C[:, 1] / p_C[:, 2]])
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b of two 3-vectors (numpy's cross has a large per-call overhead)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def crossn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a x b of (n, 3) arrays (either may be a (3,) vector)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)

@@ -34,7 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_sen.geometry import Pose, crossn, focal_px, mount_dcm, pixel_rays, ray_sphere
+from atlas_core.jit import kernel
+from atlas_sen.geometry import Pose, focal_px, mount_dcm, pixel_rays, ray_sphere
 from atlas_sen.params import RelNavParams
 from atlas_core.frames import dcm, dcm_to_quat, quat_from_rotvec
 
@@ -55,6 +56,57 @@ class _KeyFrame:
 
     def __init__(self, t_ns, r_C_M, C_MC, P_M, x_C):
         self.t_ns, self.r_C_M, self.C_MC, self.P_M, self.x_C = t_ns, r_C_M, C_MC, P_M, x_C
+
+
+@kernel
+def solve_translation(x1, x2, R21, sig_ang, t_out):
+    """Translation direction t (unit, in C2) from the epipolar constraints t . (y1 x x2) = 0,
+    y1 = R21 x1, weighted by the residual variance of each feature (bearing noise sig_ang
+    [rad]); writes t_out and returns the 1-sigma direction error [rad] per axis."""
+    n = x1.shape[0]
+    y1 = np.empty((n, 3))
+    a = np.empty((n, 3))
+    for i in range(n):
+        for r in range(3):
+            y1[i, r] = R21[r, 0] * x1[i, 0] + R21[r, 1] * x1[i, 1] + R21[r, 2] * x1[i, 2]
+        a[i, 0] = y1[i, 1] * x2[i, 2] - y1[i, 2] * x2[i, 1]
+        a[i, 1] = y1[i, 2] * x2[i, 0] - y1[i, 0] * x2[i, 2]
+        a[i, 2] = y1[i, 0] * x2[i, 1] - y1[i, 1] * x2[i, 0]
+    _, _, vt = np.linalg.svd(a, full_matrices=False)
+    t0, t1, t2 = vt[2, 0], vt[2, 1], vt[2, 2]
+    # residual variance per feature: r = t . (y1 x x2); d r / d x2 = t x y1, d r / d y1 = x2 x t
+    aw = np.empty((n, 3))
+    for i in range(n):
+        g20 = t1 * y1[i, 2] - t2 * y1[i, 1]
+        g21 = t2 * y1[i, 0] - t0 * y1[i, 2]
+        g22 = t0 * y1[i, 1] - t1 * y1[i, 0]
+        g10 = x2[i, 1] * t2 - x2[i, 2] * t1
+        g11 = x2[i, 2] * t0 - x2[i, 0] * t2
+        g12 = x2[i, 0] * t1 - x2[i, 1] * t0
+        p2 = g20 * x2[i, 0] + g21 * x2[i, 1] + g22 * x2[i, 2]
+        p1 = g10 * y1[i, 0] + g11 * y1[i, 1] + g12 * y1[i, 2]
+        g20, g21, g22 = g20 - p2 * x2[i, 0], g21 - p2 * x2[i, 1], g22 - p2 * x2[i, 2]
+        g10, g11, g12 = g10 - p1 * y1[i, 0], g11 - p1 * y1[i, 1], g12 - p1 * y1[i, 2]
+        var = sig_ang ** 2 * (g10 * g10 + g11 * g11 + g12 * g12 + g20 * g20 + g21 * g21 + g22 * g22) + 1e-30
+        w = 1.0 / math.sqrt(var)
+        for c in range(3):
+            aw[i, c] = a[i, c] * w
+    _, _, vt = np.linalg.svd(aw, full_matrices=False)
+    t0, t1, t2 = vt[2, 0], vt[2, 1], vt[2, 2]
+    lam = 0.0
+    for i in range(n):
+        c0 = t1 * x2[i, 2] - t2 * x2[i, 1]
+        c1 = t2 * x2[i, 0] - t0 * x2[i, 2]
+        c2 = t0 * x2[i, 1] - t1 * x2[i, 0]
+        lam += c0 * a[i, 0] + c1 * a[i, 1] + c2 * a[i, 2]
+    s = -1.0 if lam < 0.0 else 1.0
+    t_out[0], t_out[1], t_out[2] = s * t0, s * t1, s * t2
+    # information about the two directions orthogonal to t: J = e (aw' aw) e'
+    M = aw.T @ aw
+    e = vt[:2]
+    J = e @ M @ e.T
+    cov = np.linalg.inv(J)
+    return math.sqrt(0.5 * (cov[0, 0] + cov[1, 1]))
 
 
 class RelNavModel:
@@ -109,7 +161,7 @@ class RelNavModel:
         self.key = _KeyFrame(t_ns, r_C.copy(), C_MC.copy(), P_new, x_new)
 
     def solve(self, x1: np.ndarray, x2: np.ndarray, R21: np.ndarray):
-        """Two-point (n-point) translation direction with known rotation.
+        """Two-point (n-point) translation direction with known rotation (kernel ``solve_translation``).
 
         Parameters
         ----------
@@ -120,26 +172,10 @@ class RelNavModel:
         -------
         (t (3,) unit direction of C2's origin from C1's, in C2; sigma [rad] per axis)
         """
-        y1 = x1 @ R21.T
-        a = crossn(y1, x2)
-        _, _, vt = np.linalg.svd(a, full_matrices=False)
-        t = vt[2]
-        # residual variance per feature: r = t . (y1 x x2); d r / d x2 = t x y1, d r / d y1 = x2 x t
-        g2 = crossn(t, y1)
-        g1 = crossn(x2, t)
-        g2 -= np.einsum("ij,ij->i", g2, x2)[:, None] * x2
-        g1 -= np.einsum("ij,ij->i", g1, y1)[:, None] * y1
-        var = self.sig_ang ** 2 * (np.einsum("ij,ij->i", g1, g1) + np.einsum("ij,ij->i", g2, g2)) + 1e-30
-        aw = a / np.sqrt(var)[:, None]
-        _, _, vt = np.linalg.svd(aw, full_matrices=False)
-        t = vt[2]
-        lam = np.einsum("ij,ij->i", crossn(t, x2), a)
-        if lam.sum() < 0.0:
-            t = -t
-        e = vt[:2]                                   # basis of the plane orthogonal to t
-        J = e @ (aw.T @ aw) @ e.T
-        cov = np.linalg.inv(J)
-        return t, float(math.sqrt(0.5 * np.trace(cov)))
+        t = np.empty(3)
+        sigma = solve_translation(np.ascontiguousarray(x1, dtype=float), np.ascontiguousarray(x2, dtype=float),
+                                  np.ascontiguousarray(R21, dtype=float), self.sig_ang, t)
+        return t, float(sigma)
 
     # ---------------------------------------------------------------- update
     def measure(self, pose: Pose, t_ns: int) -> VoResult:
