@@ -34,7 +34,7 @@ import numpy as np
 
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_core.jit import kernel
-from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere
+from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere_1
 from atlas_sen.params import AbsNavParams
 from atlas_core.frames import dcm_to_quat
 
@@ -50,6 +50,37 @@ class CraterFix:
     # truth, for tests and analysis
     r_true_M_m: np.ndarray = None
     uv_true_px: np.ndarray = None
+
+
+@kernel
+def footprint(r_C, C_MC, edge_C, R, out):
+    """Footprint of the camera at r_C (M, |r_C| > R) with attitude C_MC on the sphere R:
+    out = [cap: largest central angle [rad] from the sub-camera point to the ground seen
+    along the boundary rays edge_C (n, 3) in C (the horizon if one misses), r_max: their
+    largest range [m], d_bore: boresight range [m] or nan]. False when nothing is seen."""
+    rn = math.sqrt(r_C[0] * r_C[0] + r_C[1] * r_C[1] + r_C[2] * r_C[2])
+    d_bore = ray_sphere_1(r_C[0], r_C[1], r_C[2], C_MC[0, 2], C_MC[1, 2], C_MC[2, 2], R)
+    cap = 0.0
+    r_max = 0.0
+    n_miss = 0
+    for k in range(edge_C.shape[0]):
+        e0 = C_MC[0, 0] * edge_C[k, 0] + C_MC[0, 1] * edge_C[k, 1] + C_MC[0, 2] * edge_C[k, 2]
+        e1 = C_MC[1, 0] * edge_C[k, 0] + C_MC[1, 1] * edge_C[k, 1] + C_MC[1, 2] * edge_C[k, 2]
+        e2 = C_MC[2, 0] * edge_C[k, 0] + C_MC[2, 1] * edge_C[k, 1] + C_MC[2, 2] * edge_C[k, 2]
+        d = ray_sphere_1(r_C[0], r_C[1], r_C[2], e0, e1, e2, R)
+        if not math.isfinite(d):
+            n_miss += 1
+            continue
+        gu = ((r_C[0] + d * e0) * r_C[0] + (r_C[1] + d * e1) * r_C[1] + (r_C[2] + d * e2) * r_C[2]) / rn
+        cap = max(cap, math.acos(max(-1.0, min(1.0, gu / R))))
+        r_max = max(r_max, d)
+    if n_miss == edge_C.shape[0] and not math.isfinite(d_bore):
+        return False
+    if n_miss > 0:
+        cap = math.acos(R / rn)
+        r_max = math.sqrt(rn * rn - R * R)
+    out[0], out[1], out[2] = cap, r_max, d_bore
+    return True
 
 
 @kernel
@@ -110,6 +141,7 @@ class AbsNavModel:
         self._edge_C = rays / np.linalg.norm(rays, axis=1)[:, None]
         self._win = None
         self._buf = None                # work buffers of the projection kernel
+        self._fp = np.zeros(3)
         self._cfg = np.array([0.0, self.N, self.f, 0.0, self.cos_emax, p.min_diameter_px, p.max_diameter_px])
 
     def _invalid(self, gsd=0.0) -> CraterFix:
@@ -152,24 +184,15 @@ class AbsNavModel:
             return self._invalid()
         h = rn - R
         up = r_C / rn
-        # footprint cap around the sub-camera point
-        edge_M = self._edge_C @ C_MC.T
-        d = ray_sphere(r_C, edge_M, R)
-        d_bore = ray_sphere(r_C, C_MC[:, 2], R)
-        horizon = math.acos(R / rn)
-        if np.all(np.isnan(d)) and not np.isfinite(d_bore):
+        # footprint cap around the sub-camera point (kernel)
+        fp = self._fp
+        if not footprint(r_C, C_MC, self._edge_C, R, fp):
             return self._invalid()
-        if np.any(np.isnan(d)):
-            cap = horizon
-            r_max = math.sqrt(rn * rn - R * R)
-        else:
-            g = r_C + d[:, None] * edge_M
-            cap = float(np.max(np.arccos(np.clip((g @ up) / R, -1.0, 1.0))))
-            r_max = float(np.max(d))
+        cap, r_max, d_bore = float(fp[0]), float(fp[1]), float(fp[2])
         # no crater beyond the central angle where the emission angle reaches max_emission
         e_max = math.radians(p.max_emission_deg)
         cap = min(cap, e_max - math.asin(R * math.sin(e_max) / rn))
-        gsd = float(d_bore if np.isfinite(d_bore) else h) / self.f
+        gsd = (d_bore if math.isfinite(d_bore) else h) / self.f
         d_min = p.min_diameter_px * h / self.f
         d_max = p.max_diameter_px * r_max / self.f
         cap_req = 1.02 * cap + 1e-6
