@@ -58,3 +58,32 @@ def test_requirements_and_json():
     assert m.passes(Requirements(gain_margin_min_db=8.0))["gain_margin"] is False
     d = Margins(math.inf, 45.0, 0.5, 1.0, math.nan, True).as_dict()
     assert d["gain_margin_db"] is None and d["phase_crossover_radps"] is None and d["phase_margin_deg"] == 45.0
+    # a conditionally stable loop: a downward margin of -4 dB fails a 6 dB requirement
+    assert Margins(10.0, 40.0, 0.3, 1.0, 3.0, True, -4.0).passes(Requirements())["gain_margin"] is False
+    assert Margins(10.0, 40.0, 0.3, 1.0, 3.0, True, -8.0).passes(Requirements())["gain_margin"] is True
+
+
+def test_conditionally_stable_loop_has_both_gain_margins():
+    # L = K (s + 1)^2 / s^3 (a type-3 loop): stable only for gains above a limit; the phase
+    # crosses -180 deg at w = 1 where |L| = K (1 + 1)/1 = 2 K: stable for K > 1/2
+    K = 2.0
+    L = ct.tf([K, 2 * K, K], [1, 0, 0, 0])
+    m = margins(L)
+    assert m.stable
+    assert m.gain_margin_db == math.inf
+    assert m.gain_margin_down_db == pytest.approx(20 * math.log10(1.0 / (2 * K)), abs=1e-6)
+
+
+def test_high_order_loops_agree_with_the_low_order_ones():
+    # the third-order loop times 8 pole-zero pairs that cancel: 19 states
+    K = 4.0
+    L = ct.tf([K], [1, 3, 2, 0])
+    pad = ct.tf([1.0], [1.0])
+    for a in np.linspace(20.0, 90.0, 8):
+        pad = pad * ct.tf([1.0, a], [1.0, a * (1 + 1e-12)])
+    big = ct.ss(L * pad)
+    assert big.nstates > 8
+    m, exact = margins(big), margins(L)
+    assert m.gain_margin_db == pytest.approx(exact.gain_margin_db, abs=1e-6)
+    assert m.phase_margin_deg == pytest.approx(exact.phase_margin_deg, abs=1e-6)
+    assert m.crossover_radps == pytest.approx(exact.crossover_radps, rel=1e-9)
