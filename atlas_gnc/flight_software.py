@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from atlas_core.frames import MU_MOON_M3PS2, OMEGA_MOON_RADPS, Site, dcm, dcm_to_quat
+from atlas_core.frames import MU_MOON_M3PS2, OMEGA_MOON_RADPS, Site, dcm, dcm_to_quat, quat_from_rotvec
 
 from atlas_gnc import guidance as gd
 from atlas_gnc.command import RcsCommand
@@ -179,6 +179,7 @@ class FlightSoftware:
             # a start in a later phase keeps its roll: the side axis is the current +y_B
             side = (self.site.C_IL(t0_ns * 1e-9).T @ dcm(nav.q))[:, 1].copy()
         self.tvc.reset(side)
+        self._test_input_on = False
         self.me_on = tuple(False for _ in range(self.n_eng))
         self.me_thr = tuple(0.5 for _ in range(self.n_eng))
         self._started = False
@@ -361,6 +362,10 @@ class FlightSoftware:
         sp = g.sp
         F = float(sp[PF])
         tvc = self.tvc
+        ti = self.cfg.test_input
+        if ti.t_s >= 0.0 and not self._test_input_on and t_s >= ti.t_s:
+            tvc.set_reference_offset(quat_from_rotvec(np.radians(np.array(ti.attitude_step_B_deg, dtype=float))))
+            self._test_input_on = True
         tvc.set_state(g.sL[SQLB:SQLB + 4], g.sL[SWB:SWB + 3], com, J)
         tvc.set_setpoint(sp[PXR:PXR + 3], F, engines)
         tvc.update(self.dt)

@@ -196,6 +196,22 @@ class Command:
 
 
 @dataclass(frozen=True)
+class TestInput:
+    """A step on the attitude reference (loop identification, checks of the linear models)."""
+
+    t_s: float = -1.0                                  # start of the step [s]; negative: off
+    attitude_step_B_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)   # reference rotation, body axes [deg]
+
+    def __post_init__(self):
+        import math
+        if not math.isfinite(self.t_s):
+            raise ValueError(f"test_input.t_s: must be finite, got {self.t_s!r}")
+        if len(self.attitude_step_B_deg) != 3 or not all(math.isfinite(a) and abs(a) <= 30.0
+                                                          for a in self.attitude_step_B_deg):
+            raise ValueError("test_input.attitude_step_B_deg: three finite angles of at most 30 deg")
+
+
+@dataclass(frozen=True)
 class Params:
     gates: Gates = field(default_factory=Gates)
     divert: Divert = field(default_factory=Divert)
@@ -204,5 +220,6 @@ class Params:
     nav: Nav = field(default_factory=Nav)
     init: InitError = field(default_factory=InitError)
     command: Command = field(default_factory=Command)
+    test_input: TestInput = field(default_factory=TestInput)
     start_mode: str = "braking"                 # braking | approach | terminal (short scenarios)
     telemetry_full_cov: bool = False            # also publish the full covariance (31 x 31) in telemetry

@@ -22,10 +22,10 @@ from atlas_core.frames import qconj_to, qmul_to, rotvec_from_quat_to
 from atlas_gnc.control import attitude_torque, reference_attitude
 
 # buffer layout
-QREF, WREF, TFF, FFF, TAU, TH, QPREV, XREF, SIDE, QLB, OMB, COM, JB, KP, KD, SC = (
-    0, 4, 7, 10, 13, 16, 19, 23, 26, 29, 33, 36, 39, 48, 51, 54)
-NB = 60
-# scalars at SC: dt, thrust [N], rate limit [rad/s], has a previous reference
+QREF, WREF, TFF, FFF, TAU, TH, QPREV, XREF, SIDE, QLB, OMB, COM, JB, KP, KD, SC, QSTEP = (
+    0, 4, 7, 10, 13, 16, 19, 23, 26, 29, 33, 36, 39, 48, 51, 54, 60)
+NB = 64
+# scalars at SC: dt, thrust [N], rate limit [rad/s], has a previous reference, reference offset on
 
 
 @kernel
@@ -59,6 +59,12 @@ def tvc_update(b, x_ref_L, q_LB, omega_B, com_B, J_B, eng_pos_B, eng_on, wk):
         w[0], w[1], w[2] = 0.0, 0.0, 0.0
     b[QPREV:QPREV + 4] = q_ref
     b[SC + 3] = 1.0
+    if b[SC + 4] > 0.0:
+        # a test input: the reference rotated by QSTEP (body axes), after the reference rate
+        # (the step is not differentiated into a rate feed-forward)
+        qa = wk[28:32]
+        qa[0], qa[1], qa[2], qa[3] = q_ref[0], q_ref[1], q_ref[2], q_ref[3]
+        qmul_to(qa, b[QSTEP:QSTEP + 4], q_ref)
     # engine offset torque feed-forward (thrust along x_B at each active engine)
     ty = 0.0
     tz = 0.0
@@ -95,9 +101,16 @@ class ThrustVectorControl:
         b[QREF] = b[QPREV] = b[QLB] = 1.0
         b[SIDE:SIDE + 3] = side_L
         b[XREF] = 1.0
+        b[QSTEP] = 1.0
         b[SC + 2] = self.rate_max
         self._x_ref = b[XREF:XREF + 3]
         self._state = (b[QLB:QLB + 4], b[OMB:OMB + 3], b[COM:COM + 3], b[JB:JB + 9].reshape((3, 3)))
+
+    def set_reference_offset(self, q_step) -> None:
+        """Rotate the reference attitude by q_step (4,) in its own axes from the next update
+        on (a test input; the identity switches it off)."""
+        self.b[QSTEP:QSTEP + 4] = q_step
+        self.b[SC + 4] = 0.0 if abs(q_step[0] - 1.0) < 1e-15 else 1.0
 
     def set_gains(self, attitude, roll) -> None:
         """Tilt (pitch/yaw) and roll channels (params.Channel)."""

@@ -113,13 +113,18 @@ def execute(scen, out: str, mode: str, progress: bool = False, live_port: int | 
     """Fly a loaded scenario into ``out`` in ``mode``; the summary."""
     from atlas_sim.live import live_options
     opts = live_options(live_port, realtime)
+    if mode == "composed" and any(m.command for m in scen.modules):
+        mode = "hybrid"                       # a commanded module is never ignored
     if mode == "composed":
         from atlas_sim.composed import run_composed
         return run_composed(scen, out, progress=progress, **opts)
+    if mode == "hybrid":
+        from atlas_sim.hybrid import run_hybrid
+        return run_hybrid(scen, out, progress=progress, **opts)
     if mode == "distributed":
         from atlas_sim.distributed import run_distributed
         return run_distributed(scen, out, progress=progress, **opts)
-    raise AtlasError(f"mode must be 'composed' or 'distributed', got {mode!r}")
+    raise AtlasError(f"mode must be 'composed', 'hybrid' or 'distributed', got {mode!r}")
 
 
 def load(path: str) -> "Run":
@@ -133,19 +138,18 @@ def mc(campaign: str, runs: int | None = None, workers: int = 2, out: str | None
     import pandas as pd
 
     from atlas_sim import mc as mc_cli
-    argv = [_resolve(campaign), "--workers", str(workers), "--quiet"]
+    out = out or default_run_dir("mc-" + os.path.splitext(os.path.basename(campaign))[0])
+    argv = [_resolve(campaign), "--workers", str(workers), "--quiet", "--out", out]
     if runs is not None:
         argv += ["--runs", str(runs)]
-    if out:
-        argv += ["--out", out]
     if scheduler:
         argv += ["--scheduler", scheduler]
     for k, v in (set or {}).items():
         argv += ["--set", f"{k}={json.dumps(v) if not isinstance(v, str) else v}"]
-    out_dir = mc_cli.run_campaign_cli(argv)
-    table = os.path.join(out_dir, "campaign.parquet")
+    status = mc_cli.main(argv)
+    table = os.path.join(out, "campaign.parquet")
     if not os.path.exists(table):
-        raise AtlasError(f"the campaign wrote no table in {out_dir}")
+        raise AtlasError(f"the campaign wrote no table in {out} (exit status {status})")
     return pd.read_parquet(table)
 
 

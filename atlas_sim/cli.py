@@ -35,7 +35,17 @@ def cmd_run(argv: list[str]) -> int:
     ap.add_argument("--gnc-command", help="replace the GNC node's command (a shell-style command line)")
     ap.add_argument("--plan", action="store_true", help="print the schedule and exit; nothing is started")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
+    ap.add_argument("--live", action="store_true", help="stream the run to Foxglove (WebSocket) while it flies")
+    ap.add_argument("--port", type=int, default=8765, help="port of the live view (default 8765)")
+    ap.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
+                    help="pace sim time at FACTOR x wall-clock time (default 1 when given without a value)")
     args = ap.parse_args(argv)
+    if args.realtime is not None and not (args.realtime > 0 and args.realtime < 1e6):
+        print(f"atlas: --realtime: the factor must be > 0, got {args.realtime:g}", file=sys.stderr)
+        return 2
+    if not 1 <= args.port <= 65535:
+        print(f"atlas: --port: must be 1..65535, got {args.port}", file=sys.stderr)
+        return 2
     from atlas_core.config import ConfigError
     from atlas_core.module import ModuleError
     from atlas_sim.rundir import RunDirError, describe_os_error, prepare
@@ -75,16 +85,10 @@ def cmd_run(argv: list[str]) -> int:
     progress = not args.quiet and (sys.stderr.isatty() or os.environ.get("ATLAS_PROGRESS") == "1")
     print(f"atlas: running {scen.name} ({args.mode}, seed {scen.seed}) -> {out}", file=sys.stderr)
     from atlas_sim.summary import render
+    from atlas_sim.api import execute
     try:
-        if args.mode == "composed":
-            from atlas_sim.composed import run_composed
-            summary = run_composed(scen, out, progress=progress)
-        elif args.mode == "hybrid":
-            from atlas_sim.hybrid import run_hybrid
-            summary = run_hybrid(scen, out, progress=progress)
-        else:
-            from atlas_sim.distributed import run_distributed
-            summary = run_distributed(scen, out, progress=progress)
+        summary = execute(scen, out, args.mode, progress=progress, live_port=args.port if args.live else None,
+                          realtime=args.realtime)
     except OSError as exc:      # the output directory failed under the run (full, unmounted, ...)
         print(f"atlas: run failed: {describe_os_error(exc, out)}", file=sys.stderr)
         return 1
@@ -174,7 +178,8 @@ def _lazy(modname: str):
 
 COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd_bench,
             "build-example": cmd_build_example,
-            "analyze": _lazy("atlas_sim.analyze"), "replay": _lazy("atlas_sim.replay"), "mc": _lazy("atlas_sim.mc")}
+            "analyze": _lazy("atlas_sim.analyze"), "replay": _lazy("atlas_sim.replay"), "mc": _lazy("atlas_sim.mc"),
+            "linearize": _lazy("atlas_sim.linear.linearize"), "tune": _lazy("atlas_sim.linear.tune")}
 
 USAGE = """usage: ./atlas COMMAND [ARGS]
 
@@ -188,6 +193,10 @@ USAGE = """usage: ./atlas COMMAND [ARGS]
                        [--scheduler ADDRESS] [--out DIR] [--seed S] [--set KEY=VALUE]
                        [--keep-bags 1,5] [--rerun K]
                        --verify exit 0: all met, 1: violated, 3: undecided; 130: interrupted
+  linearize [SCENARIO] [--at PHASE|TIME_S ...] [--out DIR] [--set KEY=VALUE]
+                         stability margins of every loop; exit 1 when a requirement fails
+  tune SCENARIO --loop NAME --param PATH --values a,b,c [--runs N] [--campaign FILE]
+                         margins and a short Monte Carlo per candidate value
   build-example NAME [-DKEY=VALUE] [--build-dir DIR]
                          build examples/NAME (a node in C, CMake) into examples/NAME/build/NAME
   python [ARGS]          the project's Python with ROS 2 and atlas_msgs on the path

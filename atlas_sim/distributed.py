@@ -20,6 +20,7 @@ from atlas_core.interfaces import CLOCK_TOPIC
 from atlas_sim import icd
 from atlas_sim.lockstep import RECORDER
 from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers
+from atlas_sim.live import Pacer
 from atlas_sim.progress import Progress
 from atlas_sim.recorder import RecordState, write_timing
 from atlas_sim.scenario import canonical_yaml
@@ -102,16 +103,20 @@ def empty_record(scen, out_dir: str) -> RecordState:
 class Launcher:
     """One distributed run: write the scenario, start the processes, step, summarize."""
 
-    def __init__(self, scen, out_dir: str, progress: bool = False):
+    def __init__(self, scen, out_dir: str, progress: bool = False, live_port: int | None = None,
+                 realtime: float | None = None):
         self.scen = scen
         self.plan = Plan(scen)
         self.out_dir = os.path.abspath(out_dir)
         self.progress = progress
+        self.live_port = live_port             # the recorder serves the live view (atlas_sim.live)
+        self.pacer = Pacer(realtime) if realtime is not None else None
 
     def start_all(self, m: LockstepMaster) -> None:
         py = sys.executable
+        live = ["--live-port", str(self.live_port)] if self.live_port is not None else []
         m.start(RECORDER, [py, "-m", "atlas_sim.recorder_node", "--scenario", self.scen_file, "--out", self.out_dir,
-                           "--seed", str(self.scen.seed)], {})
+                           "--seed", str(self.scen.seed), *live], {})
         for mod in self.scen.modules:
             cmd = list(mod.command) if mod.command else [py, "-m", "atlas_sim.node", "--scenario", self.scen_file,
                                                          "--module", mod.name, "--seed", str(self.scen.seed)]
@@ -147,6 +152,8 @@ class Launcher:
         for index, t in enumerate(plan.stops()):
             t_end = t
             steps = plan.instant(t)
+            if self.pacer is not None:
+                self.pacer.wait(t)
             m.send_step(t, index, steps)
             keys = [(s.module, index) for s in steps]
             terminate = m.collect(prev + [k for k in keys if k[0] == first], f"at step {index}")
@@ -224,6 +231,9 @@ class Launcher:
         return summary
 
 
-def run_distributed(scen, out_dir: str, progress: bool = False) -> dict:
-    return Launcher(scen, out_dir, progress).run()
+def run_distributed(scen, out_dir: str, progress: bool = False, live_port: int | None = None,
+                    realtime: float | None = None) -> dict:
+    """Run ``scen`` with one ROS 2 node per module; ``live_port`` streams it to Foxglove,
+    ``realtime`` paces sim time (atlas_sim.live)."""
+    return Launcher(scen, out_dir, progress, live_port, realtime).run()
 

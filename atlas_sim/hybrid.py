@@ -47,6 +47,7 @@ from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.scenario import canonical_yaml
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, write_summary
+from atlas_sim.live import LiveView, Pacer
 from atlas_sim.viz import viz_for
 
 MODE = "hybrid"
@@ -58,8 +59,11 @@ def external_modules(scen) -> list[str]:
 
 
 class HybridRun:
-    def __init__(self, scen, out_dir: str, progress: bool = False):
+    def __init__(self, scen, out_dir: str, progress: bool = False, live_port: int | None = None,
+                 realtime: float | None = None):
         self.scen = scen
+        self.live_port = live_port
+        self.pacer = Pacer(realtime) if realtime is not None else None
         self.plan = Plan(scen)
         self.out_dir = os.path.abspath(out_dir)
         self.progress = progress
@@ -197,7 +201,9 @@ class HybridRun:
             fh.write(canonical_yaml(scen))
         icd.write_vehicle_data(scen, self.out_dir)
         bag_dir = os.path.join(self.out_dir, "bag")
-        self.rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, MODE), derive=viz_for(scen))
+        sinks = (LiveView(self.live_port),) if self.live_port is not None else ()
+        self.rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, MODE), derive=viz_for(scen),
+                            sinks=sinks)
         prog = Progress(scen.t_max_ns, enabled=self.progress)
         outcome, reason, t_end, index = "aborted", "", 0, 0
         complete = False
@@ -217,6 +223,8 @@ class HybridRun:
                     outcome, reason = "timeout", f"t_max_s = {scen.t_max_ns / 1e9:g} s reached"
                     for index, t in enumerate(plan.stops()):
                         t_end = t
+                        if self.pacer is not None:
+                            self.pacer.wait(t)
                         terminate = self._instant(m, t, index)
                         prog.update(t)
                         if terminate:
@@ -252,6 +260,8 @@ class HybridRun:
         return summary
 
 
-def run_hybrid(scen, out_dir: str, progress: bool = False) -> dict:
-    """Run ``scen`` with its commanded modules as nodes and the rest composed here; return the summary."""
-    return HybridRun(scen, out_dir, progress).run()
+def run_hybrid(scen, out_dir: str, progress: bool = False, live_port: int | None = None,
+               realtime: float | None = None) -> dict:
+    """Run ``scen`` with its commanded modules as nodes and the rest composed here; return the summary.
+    ``live_port`` streams it to Foxglove, ``realtime`` paces sim time (atlas_sim.live)."""
+    return HybridRun(scen, out_dir, progress, live_port, realtime).run()

@@ -25,16 +25,19 @@ from atlas_sim.node import close, make_executor, msg_class
 from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.recorder import Recorder, RecordState, bag_metadata, recorded_topics
 from atlas_sim.scenario import load
+from atlas_sim.live import LiveView
 from atlas_sim.viz import viz_for
 
 RECORDER = "__recorder__"
 
 
 class RecorderNode(Node):
-    def __init__(self, scen, out_dir: str, mode: str):
+    def __init__(self, scen, out_dir: str, mode: str, live_port: int | None = None):
         super().__init__("atlas_recorder")
         self.topics = recorded_topics(scen)
-        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen))
+        sinks = (LiveView(live_port),) if live_port is not None else ()
+        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen),
+                            sinks=sinks)
         self.subs = []
         for tp, ty in sorted(self.topics.items()):
             self.subs.append(self.create_subscription(msg_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
@@ -87,6 +90,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int)
     ap.add_argument("--mode", default="distributed")
     ap.add_argument("--drain-s", type=float, default=5.0)
+    ap.add_argument("--live-port", type=int, help="serve the live view (Foxglove WebSocket) on this port")
     args = ap.parse_args(argv)
     scen = load(args.scenario, seed=args.seed)
     stop = {"signal": None}
@@ -97,7 +101,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    node = RecorderNode(scen, args.out, args.mode)
+    node = RecorderNode(scen, args.out, args.mode, args.live_port)
     ex = make_executor()
     ex.add_node(node)
     lost = {}

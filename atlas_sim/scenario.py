@@ -153,7 +153,7 @@ class Scenario:
 
 
 TOP_KEYS = {"name", "description", "seed", "t_max_s", "tick_s", "site", "mission", "vehicle",
-            "modules", "links", "watchdog_s", "handshake_timeout_s"}
+            "modules", "links", "watchdog_s", "handshake_timeout_s", "margins"}
 MODULE_KEYS = {"role", "period_s", "offset_s", "class", "command", "params", "env"}
 LINK_KEYS = {"period_s", "offset_s", "latency_s", "enabled"}
 SITE_KEYS = {"lat_deg", "lon_deg", "height_m"}
@@ -438,6 +438,9 @@ def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[s
     mission = dict(mission)
     vehicle_raw = dict(raw.get("vehicle") or {})
     vehicle = vehicle_from(vehicle_raw, "vehicle")
+    if "margins" in raw:                       # stability-margin requirements (./atlas linearize)
+        from atlas_sim.linear.requirements import requirements_from
+        requirements_from(raw.get("margins"), "margins")
 
     mods_raw = raw.get("modules")
     if not isinstance(mods_raw, Mapping) or not mods_raw:

@@ -98,3 +98,29 @@ def test_pacer_holds_the_sim_clock():
     assert time.perf_counter() - t0 >= 0.1 - 1e-3
     with pytest.raises(ValueError, match="factor"):
         Pacer(0.0)
+
+
+@pytest.mark.slow
+def test_live_distributed_run_through_the_cli(tmp_path):
+    # the recorder node serves the live view; the client sees the same channels and data
+    import subprocess
+    import sys
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", os.path.join(ROOT, "scenarios", "terminal.yaml"),
+                             "--out", str(tmp_path / "run"), "--live", "--port", str(port), "--realtime", "10",
+                             "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        chans, got, times = _client(port, WANTED, timeout_s=120.0)
+    finally:
+        out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err[-2000:]
+    _check(chans, got, times)
+
+
+def test_cli_refuses_a_bad_realtime_factor_and_port():
+    import subprocess
+    import sys
+    for extra in (["--realtime", "0"], ["--realtime", "-2"], ["--live", "--port", "70000"]):
+        r = subprocess.run([sys.executable, "-m", "atlas_sim.cli", "run", os.path.join(ROOT, "scenarios", "terminal.yaml"),
+                            *extra], cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, (extra, r.stderr)

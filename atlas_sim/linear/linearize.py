@@ -19,15 +19,15 @@ import os
 import sys
 import time
 
-from atlas_sim.linear.margins import Requirements, margins
+from atlas_sim.linear.margins import margins
+from atlas_sim.linear.requirements import Requirements, requirements_from
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def requirements_of(raw: dict | None) -> Requirements:
     """Margin requirements from a scenario's (or campaign's) ``margins:`` mapping."""
-    from atlas_core.config import build
-    return build(Requirements, dict(raw or {}), "margins")
+    return requirements_from(raw)
 
 
 def gnc_params(scen):

@@ -58,6 +58,33 @@ class LoopSet:
     KtA: np.ndarray            # (3, 3): torque demand from the acceleration demand (via x_ref)
     inner_axis: dict           # L axis -> body torque axis index (1 or 2)
     gains_zero: dict           # loop -> True when the phase has no feedback on it
+    Kth: np.ndarray            # (3, 3): torque demand per attitude perturbation (the TVC core's)
+    Cth: np.ndarray            # (3, n): the attitude perturbation dtheta_B from the state
+
+    def closed_loop(self):
+        """(A_cl, n): every loop closed, the state X = [plant and actuators; integrators]."""
+        n, ni = self.Phi.shape[0], 3
+        a_X = np.hstack([self.Ka, self.Ki])
+        t_X = np.hstack([self.Kt, np.zeros((3, ni))]) + self.KtA @ a_X
+        u_X = np.vstack([self.gF * a_X[0:1], t_X])
+        A = np.zeros((n + ni, n + ni))
+        A[:n, :] = np.hstack([self.Phi, np.zeros((n, ni))]) + self.Gam @ u_X
+        A[n:, :] = np.hstack([self.Ie, np.eye(ni)])
+        return A, n
+
+    def reference_step(self, axis: int, step_rad: float, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """(t_s, dtheta_B[axis]): the attitude's response to a step of the attitude reference
+        about body axis ``axis`` (the TVC sees error = step - dtheta), every loop closed."""
+        A, n = self.closed_loop()
+        b = np.zeros(A.shape[0])
+        b[:n] = self.Gam[:, 1:4] @ (-self.Kth[:, axis] * step_rad)
+        c = np.hstack([self.Cth[axis], np.zeros(3)])
+        x = np.zeros(A.shape[0])
+        y = np.zeros(n_steps + 1)
+        for k in range(n_steps):
+            x = A @ x + b
+            y[k + 1] = c @ x
+        return np.arange(n_steps + 1) * self.Ts, y
 
     def open_loop(self, name: str):
         """The loop transfer L(z) of loop ``name`` (negative-feedback convention)."""
@@ -218,7 +245,8 @@ def build(op: pl.OperatingPoint, scen, Ts: float, delays_s: dict, gnc_cfg) -> tu
             "lateral_east_outer": kp[1] == 0.0 and kd[1] == 0.0,
             "lateral_north_outer": kp[2] == 0.0 and kd[2] == 0.0,
             "roll": False, "lateral_east_inner": False, "lateral_north_inner": False}
-    ls = LoopSet(np.asarray(Gd.A), np.asarray(Gd.B), Ts, Ka, np.eye(3), Ie, gF, Kt, KtA, inner, zero)
+    ls = LoopSet(np.asarray(Gd.A), np.asarray(Gd.B), Ts, Ka, np.eye(3), Ie, gF, Kt, KtA, inner, zero,
+                 Kth, Cz[pl.ITH:pl.ITH + 3])
     return ls, P, A
 
 

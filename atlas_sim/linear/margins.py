@@ -28,16 +28,9 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from atlas_sim.linear.requirements import Requirements
+
 GRID_POINTS = 4000
-
-
-@dataclass(frozen=True)
-class Requirements:
-    """Margin requirements of a loop (scenario or campaign key ``margins:``)."""
-
-    gain_margin_min_db: float = 6.0       # upward, and downward (as -value) when the loop has one
-    phase_margin_min_deg: float = 30.0
-    delay_margin_min_s: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -95,12 +95,14 @@ class DkePlant:
         x = self.full_state(z)
         xd = self.model.rhs(self.t, x)
         out = np.zeros(NZ)
-        # site-frame position and velocity rates through the flow: (r_L, v_L)(t + h, x + h x')
-        h = 1e-3
-        rp, vp = self.site.inertial_to_site(self.t + h, x[0:3] + h * xd[0:3], x[3:6] + h * xd[3:6])
-        rm, vm = self.site.inertial_to_site(self.t - h, x[0:3] - h * xd[0:3], x[3:6] - h * xd[3:6])
-        out[IR:IR + 3] = (rp - rm) / (2 * h)
-        out[IV:IV + 3] = (vp - vm) / (2 * h)
+        # site-frame position and velocity rates: r_L' = v_L, and with r_M = C_MI r, w = Moon rate,
+        # v_L' = C_LM (C_MI a - 2 w x (C_MI v) + w x (w x r_M))
+        C_MI = frames.C_IM(self.t).T
+        C_LM = self.site.C_ML.T
+        w = self.site.omega_MI_M
+        r_M, v_Mi = C_MI @ x[0:3], C_MI @ x[3:6]
+        out[IR:IR + 3] = C_LM @ (v_Mi - np.cross(w, r_M))
+        out[IV:IV + 3] = C_LM @ (C_MI @ xd[3:6] - 2.0 * np.cross(w, v_Mi) + np.cross(w, np.cross(w, r_M)))
         # attitude: q = q0 (x) dq, dq' = q0* (x) q', dtheta' from dq' (first order in dtheta)
         dq = frames.qmul(frames.qconj(self.q0), x[6:10])
         dqd = frames.qmul(frames.qconj(self.q0), xd[6:10])

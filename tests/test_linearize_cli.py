@@ -1,0 +1,71 @@
+"""./atlas linearize and ./atlas tune as a user runs them (terminal scenario)."""
+import json
+import os
+
+import pytest
+
+from tests.helpers import atlas
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
+
+
+@pytest.fixture(scope="module")
+def linearized(tmp_path_factory):
+    out = tmp_path_factory.mktemp("linearize")
+    r = atlas("linearize", TERMINAL, "--at", "terminal", "70", "--out", str(out), timeout=900)
+    return r, out
+
+
+def test_margins_json_plots_and_report(linearized):
+    r, out = linearized
+    assert r.returncode in (0, 1), r.stderr
+    res = json.loads((out / "margins.json").read_text())
+    assert [p["label"] for p in res["points"]] == ["terminal middle", "t = 70 s"]
+    for pt in res["points"]:
+        assert set(pt["loops"]) == {"vertical", "roll", "lateral_east_inner", "lateral_east_outer",
+                                    "lateral_north_inner", "lateral_north_outer"}
+        for name, lp in pt["loops"].items():
+            m = lp["margins"]
+            assert m["closed_loop_stable"] is True, name
+            assert m["phase_margin_deg"] is not None and m["crossover_radps"] > 0.0
+            assert m["delay_margin_s"] > 0.0
+            assert (out / f"bode_{pt['label'].replace(' ', '_').replace('=', '')}_{name}.png").exists()
+        assert pt["slosh_modes"] and pt["attitude_crossover_radps"] > 0.0
+    assert (out / "report.html").exists()
+    # the exit status follows the verdict
+    assert r.returncode == (0 if res["pass"] else 1)
+    assert "verdict" in r.stdout
+
+
+def test_requirements_as_data_change_the_verdict(tmp_path):
+    loose = atlas("linearize", TERMINAL, "--at", "terminal", "--no-plots", "--out", str(tmp_path / "a"),
+                  "--set", "margins.phase_margin_min_deg=5", "--set", "margins.gain_margin_min_db=1", timeout=900)
+    strict = atlas("linearize", TERMINAL, "--at", "terminal", "--no-plots", "--out", str(tmp_path / "b"),
+                   "--set", "margins.phase_margin_min_deg=89", timeout=900)
+    assert loose.returncode == 0, loose.stdout + loose.stderr
+    assert strict.returncode == 1
+    assert "FAIL" in strict.stdout
+
+
+@pytest.mark.parametrize("args,msg", [(["--at", "hover"], "neither a time"),
+                                      (["--set", "margins.nope=1"], "margins.nope")])
+def test_bad_input_is_refused(tmp_path, args, msg):
+    r = atlas("linearize", TERMINAL, "--out", str(tmp_path / "x"), *args, timeout=900)
+    assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_tune_sweeps_a_gain_with_margins_and_monte_carlo(tmp_path):
+    r = atlas("tune", TERMINAL, "--loop", "lateral_east_outer", "--param",
+              "modules.gnc.params.control.terminal.lateral.kd", "--values", "0.3,0.6", "--runs", "2",
+              "--workers", "1", "--at", "terminal", "--out", str(tmp_path), timeout=1500)
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads((tmp_path / "tune.json").read_text())
+    rows = res["rows"]
+    assert [row["value"] for row in rows] == [0.3, 0.6]
+    # more rate gain on the outer lateral loop: more phase margin there
+    assert rows[1]["phase_margin_deg"] > rows[0]["phase_margin_deg"]
+    for row in rows:
+        assert row["runs"] == 2 and 0.0 <= row["success_rate"] <= 1.0
+    assert (tmp_path / "tune.png").exists()
