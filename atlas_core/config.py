@@ -115,17 +115,32 @@ def _numbers(value: Any, path: str):
         yield path, value
 
 
-def build(cls: type, mapping: Mapping[str, Any] | None, path: str):
+def _field_default(f):
+    """The default value of a dataclass field (None when it has none)."""
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def build(cls: type, mapping: Mapping[str, Any] | None, path: str, base=None):
     """Instantiate dataclass ``cls`` from ``mapping``; errors name ``path.key``.
+
+    A nested mapping overrides only the keys it gives: the others keep the value of the
+    enclosing default (``Control.terminal``'s own gains, not ``PhaseGains``' class defaults),
+    so ``--set modules.gnc.params.control.terminal.lateral.kd=0.4`` changes that one gain.
 
     Parameters
     ----------
     cls : type
         A dataclass (nested dataclass fields are built from nested mappings).
     mapping : Mapping or None
-        The YAML mapping; missing keys take the dataclass defaults.
+        The YAML mapping; missing keys take ``base``'s values, or the dataclass defaults.
     path : str
         Dotted path of ``mapping`` in the scenario, e.g. ``"modules.gnc.params"``.
+    base : instance of ``cls``, optional
+        The values of the keys ``mapping`` does not give.
 
     Returns
     -------
@@ -150,11 +165,22 @@ def build(cls: type, mapping: Mapping[str, Any] | None, path: str):
     limits = getattr(cls, "LIMITS", None) or {}
     kwargs = {}
     for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        tp = hints[f.name]
         if f.name in mapping:
-            kwargs[f.name] = v = _coerce(hints[f.name], mapping[f.name], f"{path}.{f.name}")
+            value = mapping[f.name]
+            if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
+                sub = getattr(base, f.name) if base is not None else _field_default(f)
+                v = build(tp, value, f"{path}.{f.name}", base=sub if isinstance(sub, tp) else None)
+            else:
+                v = _coerce(tp, value, f"{path}.{f.name}")
+            kwargs[f.name] = v
             if f.name in limits:
                 for p, x in _numbers(v, f"{path}.{f.name}"):
                     limits[f.name].check(x, p)
+        elif base is not None:
+            kwargs[f.name] = getattr(base, f.name)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ConfigError(f"{path}.{f.name}: required key is missing")
     try:

@@ -96,3 +96,16 @@ def test_plan_dump_lists_modules_links_and_stops():
     assert r.returncode == 0, r.stderr
     for needle in ("dke", "sen", "gnc", "act", "/atlas/act/profile", "latency 0.125 s", "stops per second: 8"):
         assert needle in r.stdout
+
+
+def test_a_partial_nested_override_keeps_the_enclosing_defaults():
+    # GIVEN the terminal phase's own default gains (not PhaseGains' class defaults)
+    # WHEN one gain is set THEN only that gain changes
+    from atlas_core.config import build
+    from atlas_gnc.params import Params
+    default = build(Params, {}, "modules.gnc.params").control.terminal
+    got = build(Params, {"control": {"terminal": {"lateral": {"kd": 0.45}}}}, "modules.gnc.params").control.terminal
+    assert got.lateral.kd == 0.45
+    assert (got.lateral.kp, got.lateral.ki, got.lateral.i_limit) == (default.lateral.kp, default.lateral.ki,
+                                                                      default.lateral.i_limit)
+    assert got.vertical == default.vertical and got.attitude == default.attitude and got.roll == default.roll
