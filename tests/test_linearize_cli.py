@@ -64,8 +64,15 @@ def test_tune_sweeps_a_gain_with_margins_and_monte_carlo(tmp_path):
     res = json.loads((tmp_path / "tune.json").read_text())
     rows = res["rows"]
     assert [row["value"] for row in rows] == [0.3, 0.6]
-    # more rate gain on the outer lateral loop: more phase margin there
-    assert rows[1]["phase_margin_deg"] > rows[0]["phase_margin_deg"]
+    # more rate gain on the outer lateral loop: a higher crossover there
+    assert rows[1]["crossover_radps"] > rows[0]["crossover_radps"]
+    # each row's margins are linearize's for that value
+    from atlas_sim.linear.linearize import analyse
+    from atlas_sim.linear.tune import worst
+    from atlas_sim.scenario import load
+    again = worst(analyse(load(TERMINAL, sets=["modules.gnc.params.control.terminal.lateral.kd=0.6"]),
+                          ["terminal"], None, plots=False), "lateral_east_outer")
+    assert rows[1]["phase_margin_deg"] == pytest.approx(again["phase_margin_deg"], rel=1e-9)
     for row in rows:
         assert row["runs"] == 2 and 0.0 <= row["success_rate"] <= 1.0
     assert (tmp_path / "tune.png").exists()
