@@ -23,6 +23,7 @@ def _free_port():
 
 def _client(port, wanted, n_each=5, timeout_s=60.0):
     """Connect, subscribe to ``wanted`` once they are all advertised, collect messages."""
+    from websockets.exceptions import ConnectionClosed
     from websockets.sync.client import connect
     t0 = time.monotonic()
     while True:
@@ -36,7 +37,10 @@ def _client(port, wanted, n_each=5, timeout_s=60.0):
     chans, got, subscribed, times = {}, {}, False, []
     with ws:
         while time.monotonic() - t0 < timeout_s:
-            m = ws.recv(timeout=timeout_s)
+            try:
+                m = ws.recv(timeout=timeout_s)
+            except ConnectionClosed:            # the run ended and its server stopped
+                break
             if isinstance(m, str):
                 d = json.loads(m)
                 if d["op"] == "advertise":
@@ -79,7 +83,7 @@ def test_live_composed_run(tmp_path):
     result = {}
     th = threading.Thread(target=lambda: result.update(run_composed(
         load(os.path.join(ROOT, "scenarios", "terminal.yaml")), str(tmp_path / "run"),
-        live_port=port, realtime=20.0)))
+        live_port=port, realtime=5.0)))
     th.start()
     try:
         chans, got, times = _client(port, WANTED)
