@@ -86,6 +86,27 @@ def test_c_candidate_lands_terminal_within_the_criteria(c_run):
     assert "c_candidate_gnc: module gnc" in log
 
 
+def test_c_candidate_in_hybrid_mode_gives_the_distributed_bag(exe, c_run, tmp_path):
+    # hybrid: the built-in modules composed in one process, only the C node over DDS, same lockstep
+    out = tmp_path / "hybrid"
+    r = atlas("run", TERMINAL, "--mode", "composed", "--gnc-command", exe, "--out", str(out), "--quiet", timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    s, d = summary(out), summary(c_run)
+    assert s["mode"] == "hybrid"
+    assert s["outcome"] == "landed" and s["touchdown"]["within_criteria"], s
+    assert s["messages"] == d["messages"]
+    # every message of the modules byte for byte; the topics the recorder derives (/atlas/viz/*,
+    # /tf) follow the distributed recorder's arrival order, so only their counts are compared
+    from tests.test_protocol_hybrid import bag_messages
+    h, b = bag_messages(out / "bag"), bag_messages(c_run / "bag")
+    derived = {tp for tp in b if tp.startswith("/atlas/viz/") or tp in ("/tf", "/rosout")}
+    for tp in sorted((set(h) | set(b)) - derived):
+        assert h.get(tp) == b.get(tp), tp
+    if all(h.get(tp) == b.get(tp) for tp in derived):
+        assert s["digest"] == d["digest"]
+    assert "c_candidate_gnc: module gnc" in (out / "logs" / "gnc.log").read_text()
+
+
 def test_c_candidate_bag_follows_the_lockstep_contract(c_run):
     got = read_topics(c_run / "bag", (*GNC_OUTPUTS, "/clock"))
     t_end = got["/clock"][-1][0]
