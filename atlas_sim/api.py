@@ -94,7 +94,11 @@ def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mo
     out = out or default_run_dir(scen.name)
     if os.path.exists(os.path.join(out, "bag")):
         raise AtlasError(f"{out} already holds a run; choose another out")
-    os.makedirs(out, exist_ok=True)
+    from atlas_sim.rundir import RunDirError, prepare
+    try:
+        out = prepare(out, mode)
+    except RunDirError as exc:
+        raise AtlasError(f"cannot run: {exc}") from exc
     execute(scen, out, mode, progress=progress, live_port=live_port, realtime=realtime)
     return Run(out)
 

@@ -100,3 +100,12 @@ def test_load_is_the_same_run(run, tmp_path):
 def test_load_refuses_a_folder_without_a_run(tmp_path):
     with pytest.raises(atlas.AtlasError, match="no atlas run"):
         atlas.load(str(tmp_path))
+
+
+def test_run_refuses_an_unusable_directory_and_a_bad_set(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(atlas.AtlasError, match="cannot run"):
+        atlas.run(TERMINAL, out=str(blocker / "run"))
+    with pytest.raises(atlas.AtlasError, match="modules.gnc.params.nope"):
+        atlas.run(TERMINAL, out=str(tmp_path / "r"), set={"modules.gnc.params.nope": 1})

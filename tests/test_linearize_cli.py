@@ -76,3 +76,16 @@ def test_tune_sweeps_a_gain_with_margins_and_monte_carlo(tmp_path):
     for row in rows:
         assert row["runs"] == 2 and 0.0 <= row["success_rate"] <= 1.0
     assert (tmp_path / "tune.png").exists()
+
+
+def test_a_campaign_states_the_requirements(tmp_path):
+    camp = tmp_path / "camp.yaml"
+    camp.write_text(f"name: c\nscenario: {TERMINAL}\nruns: 2\nmargins: {{phase_margin_min_deg: 89.0}}\n")
+    r = atlas("linearize", str(camp), "--at", "terminal", "--no-plots", "--out", str(tmp_path / "o"), timeout=900)
+    assert r.returncode == 1, r.stdout + r.stderr
+    res = json.loads((tmp_path / "o" / "margins.json").read_text())
+    assert res["requirements"]["phase_margin_min_deg"] == 89.0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"name: c\nscenario: {TERMINAL}\nmargins: {{gain_margin_min_db: -1}}\n")
+    r = atlas("linearize", str(bad), "--out", str(tmp_path / "p"), timeout=900)
+    assert r.returncode == 2 and "margins.gain_margin_min_db" in r.stderr

@@ -30,6 +30,22 @@ def requirements_of(raw: dict | None) -> Requirements:
     return requirements_from(raw)
 
 
+def load_with_requirements(path: str, sets=()):
+    """(scenario, requirements) of a scenario file, or of a campaign file (its scenario with the
+    campaign's ``set:``; the campaign's ``margins:`` over the scenario's)."""
+    from atlas_sim.montecarlo.campaign import load_campaign
+    from atlas_sim.scenario import load
+    camp = load_campaign(path)
+    if os.path.abspath(camp.scenario_path) == os.path.abspath(path):      # a plain scenario
+        scen = load(path, sets=list(sets))
+        return scen, requirements_of(scen.raw.get("margins"))
+    fixed = [f"{k}={json.dumps(v)}" for k, v in camp.fixed.items()]
+    scen = load(camp.scenario_path, sets=fixed + list(sets))
+    margins = dict(scen.raw.get("margins") or {})
+    margins.update(camp.margins or {})
+    return scen, requirements_of(margins)
+
+
 def gnc_params(scen):
     from atlas_core.config import build
     from atlas_gnc.params import Params
@@ -179,10 +195,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     from atlas_core.config import ConfigError
-    from atlas_sim.scenario import load
     try:
-        scen = load(args.scenario, sets=args.set) if args.set else load(args.scenario)
-        req = requirements_of(scen.raw.get("margins"))
+        scen, req = load_with_requirements(args.scenario, args.set)
     except (ConfigError, OSError) as exc:
         print(f"atlas: scenario refused: {exc}", file=sys.stderr)
         return 2

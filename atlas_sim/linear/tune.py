@@ -83,16 +83,18 @@ def sweep(scenario: str, loop: str, param: str, values: list, runs: int, workers
     from atlas_sim.scenario import load
     if loop not in lp.LOOPS:
         raise ValueError(f"--loop {loop}: not a loop (loops: {', '.join(lp.LOOPS)})")
+    from atlas_sim.linear.linearize import load_with_requirements
     base = load(scenario)
     if campaign is None:
         guess = os.path.join(ROOT, "campaigns", f"{base.name}_mc.yaml")
         campaign = guess if os.path.exists(guess) else scenario
+    _scen, req = load_with_requirements(campaign)          # the campaign's margin requirements, if any
     rows = []
     for k, v in enumerate(values):
         scen = load(scenario, sets=[f"{param}={json.dumps(v)}"])
         vdir = os.path.join(out_dir, f"value_{k}")
         os.makedirs(vdir, exist_ok=True)
-        res = analyse(scen, at, vdir, plots=False)
+        res = analyse(scen, at, vdir, plots=False, requirements=req)
         row = {"value": v, **worst(res, loop)}
         if runs > 0:
             table = api.mc(campaign, runs=runs, workers=workers, out=os.path.join(vdir, "mc"), set={param: v})

@@ -45,7 +45,7 @@ from atlas_sim.montecarlo.dispersions import check_spec, sample
 from atlas_sim.scenario import default_class, params_schema, parse, read_yaml_mapping
 
 CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set",
-                 "requirements", "max_runs"}
+                 "requirements", "max_runs", "margins"}
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,7 @@ class Campaign:
     path: str = ""
     requirements: tuple = ()
     max_runs: int | None = None
+    margins: Mapping[str, Any] | None = None   # stability-margin requirements (atlas_sim.linear)
 
     def fingerprint(self) -> str:
         """A hash of everything that decides the runs (scenario, seed, overrides,
@@ -114,10 +115,14 @@ def load_campaign(path: str) -> Campaign:
     max_runs = raw.get("max_runs")
     if max_runs is not None and (isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 1):
         raise ConfigError(f"campaign.max_runs: expected a positive integer, got {max_runs!r}")
+    margins = raw.get("margins")
+    if margins is not None:                   # stability-margin requirements (./atlas linearize, tune)
+        from atlas_sim.linear.requirements import requirements_from
+        requirements_from(margins, "campaign.margins")
     camp = Campaign(name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
                     scenario_path=os.path.abspath(scen_path), scenario_raw=scen_raw, seed=seed, runs=runs,
                     keep_bags=tuple(keep), dispersions=dict(disp), fixed=dict(fixed), path=os.path.abspath(path),
-                    requirements=reqs, max_runs=max_runs)
+                    requirements=reqs, max_runs=max_runs, margins=dict(margins) if margins else None)
     check_paths(camp)
     return camp
 
