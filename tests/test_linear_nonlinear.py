@@ -24,7 +24,10 @@ from atlas_sim.scenario import load
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
-ROLL = ["modules.gnc.params.control.terminal.roll.kp=0.36", "modules.gnc.params.control.terminal.roll.kd=0.5"]
+ROLL = ["modules.gnc.params.control.terminal.roll.kp=0.36", "modules.gnc.params.control.terminal.roll.kd=0.5",
+        # the linear model takes the realised torque as the demanded one: the facet allocator
+        # delivers it; with the simplex one the nonlinear overshoot is about a fifth lower
+        "modules.gnc.params.command.allocator=facet"]
 
 
 def _truth(scen, field):

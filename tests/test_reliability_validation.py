@@ -403,7 +403,7 @@ def test_replay_set_is_the_scenario_set():
     assert raw["vehicle"]["main_propellant_kg"][2] == 120.0
     with pytest.raises(ReplayError, match="is a value, not a mapping"):
         apply_set(raw, "t_max_s.x=1")
-    tree = ast.parse(Path(ROOT, "atlas_sim", "replay.py").read_text())
+    tree = ast.parse(Path(ROOT, "atlas_sim", "replay", "bag.py").read_text())
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "apply_set")
     assert "set_path" in ast.unparse(fn)       # one implementation, in atlas_sim.scenario
 

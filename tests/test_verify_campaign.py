@@ -245,9 +245,9 @@ def test_interrupt_writes_what_finished_and_resumes(tmp_path, sig, to_group):
 
 
 def test_max_wall_stops_and_marks_the_rest_not_run(tmp_path):
-    camp = _falling_campaign(tmp_path, runs=40)
+    camp = _falling_campaign(tmp_path, runs=2000)      # far more than 3 s of runs
     out = str(tmp_path / "w")
-    r = atlas("mc", camp, "--out", out, "--quiet", "--max-wall", "4", timeout=300)
+    r = atlas("mc", camp, "--out", out, "--quiet", "--max-wall", "3", timeout=300)
     assert r.returncode == 0, r.stderr
     s = json.load(open(os.path.join(out, "summary.json")))
-    assert s["not_run"] > 0 and "--max-wall" in s["stopped"] and s["runs"] + s["not_run"] == 40
+    assert s["not_run"] > 0 and "--max-wall" in s["stopped"] and s["runs"] + s["not_run"] == 2000
