@@ -33,8 +33,9 @@ def test_expected_subscribers_as_documented():
     plan = Plan(load(os.path.join(ROOT, "scenarios", "terminal.yaml")))
     e = master.expected_subscribers(plan, "gnc")
     assert e == {"/atlas/gnc/me_cmd": 2, "/atlas/gnc/rcs_cmd": 2, "/atlas/gnc/telemetry": 1,
-                 "/atlas/events": 1, "/atlas/lockstep/done": 1}
-    assert set(master.expected_subscribers(plan, "gnc", consumers_of=lambda _t: 0).values()) == {1}
+                 "/atlas/events": 1, "/atlas/lockstep/done": 2}       # Done: the master and the recorder
+    alone = master.expected_subscribers(plan, "gnc", consumers_of=lambda _t: 0)
+    assert {v for t, v in alone.items() if t != "/atlas/lockstep/done"} == {1}
 
 
 def test_timeouts_and_graces_are_the_documented_ones():
