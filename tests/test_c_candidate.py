@@ -95,15 +95,12 @@ def test_c_candidate_in_hybrid_mode_gives_the_distributed_bag(exe, c_run, tmp_pa
     assert s["mode"] == "hybrid"
     assert s["outcome"] == "landed" and s["touchdown"]["within_criteria"], s
     assert s["messages"] == d["messages"]
-    # every message of the modules byte for byte; the topics the recorder derives (/atlas/viz/*,
-    # /tf) follow the distributed recorder's arrival order, so only their counts are compared
+    # every message byte for byte, the derived visualisation topics included, and the digest
     from tests.test_protocol_hybrid import bag_messages
     h, b = bag_messages(out / "bag"), bag_messages(c_run / "bag")
-    derived = {tp for tp in b if tp.startswith("/atlas/viz/") or tp in ("/tf", "/rosout")}
-    for tp in sorted((set(h) | set(b)) - derived):
+    for tp in sorted(set(h) | set(b)):
         assert h.get(tp) == b.get(tp), tp
-    if all(h.get(tp) == b.get(tp) for tp in derived):
-        assert s["digest"] == d["digest"]
+    assert s["digest"] == d["digest"]
     assert "c_candidate_gnc: module gnc" in (out / "logs" / "gnc.log").read_text()
 
 

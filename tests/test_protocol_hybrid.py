@@ -47,16 +47,12 @@ def test_candidate_in_hybrid_mode_gives_the_bag_of_a_distributed_run(candidate_r
     assert sh["messages"] == sd["messages"]
     assert read_bag_anyreader(oh / "bag") == read_bag_anyreader(od / "bag") == {
         k: v for k, v in sd["messages"].items() if v}
-    # every message of the modules, byte for byte; the visualisation topics the recorder
-    # derives (/atlas/viz/*, /tf) follow the order in which the distributed recorder
-    # happened to take its messages, so only their counts are compared here
+    # every message byte for byte, the visualisation topics the recorder derives included
+    # (it derives them in the canonical order, never in arrival order), and so the digest
     h, d = bag_messages(oh / "bag"), bag_messages(od / "bag")
-    derived = {tp for tp in d if tp.startswith("/atlas/viz/") or tp in ("/tf", "/rosout")}
     for tp in sorted(set(h) | set(d)):
-        if tp not in derived:
-            assert h.get(tp) == d.get(tp), tp
-    if all(h.get(tp) == d.get(tp) for tp in derived):
-        assert sh["digest"] == sd["digest"]
+        assert h.get(tp) == d.get(tp), tp
+    assert sh["digest"] == sd["digest"]
     assert (oh / "logs" / "gnc.log").exists()
 
 
