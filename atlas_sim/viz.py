@@ -116,8 +116,23 @@ SIZES_DT = {"bool": "u1", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1
             "int32": "<i4", "uint32": "<u4", "int64": "<i8", "uint64": "<u8", "float32": "<f4", "float64": "<f8"}
 
 
-def _due(t_ns: int, last: int | None, period: int) -> bool:
-    return last is None or t_ns // period != last // period
+class _Every:
+    """A sim-time decimator: due once in every ``period`` ns bucket of sim time."""
+
+    __slots__ = ("period", "last")
+
+    def __init__(self, period: int):
+        self.period, self.last = period, None
+
+    def due(self, t_ns: int) -> bool:
+        return self.last is None or t_ns // self.period != self.last // self.period
+
+    def take(self, t_ns: int) -> bool:
+        """True (and remembered) when due at t_ns."""
+        if self.due(t_ns):
+            self.last = t_ns
+            return True
+        return False
 
 
 class VizDeriver:
@@ -147,9 +162,12 @@ class VizDeriver:
         self.rcs_r_B, self.rcs_d_B = (np.asarray(a, dtype=float) for a in vehicle.rcs_layout())
         self.act_cycle_s = float(act_cycle_s)
         self.last = {}                            # topic -> fields of its latest message
-        self.t_pose = self.t_mark = self.t_nav = self.t_pt = self.t_path = self.t_mark_e = self.t_path_e = self.t_pose_e = self.t_pt_e = None
+        self.pose, self.mark, self.pt, self.full_path = (_Every(p) for p in (
+            POSE_PERIOD_NS, MARKER_PERIOD_NS, PATH_POINT_PERIOD_NS, PATH_PERIOD_NS))
+        self.pose_e, self.mark_e, self.pt_e, self.full_path_e = (_Every(p) for p in (
+            ESTIMATE_PERIOD_NS, MARKER_PERIOD_NS, PATH_POINT_PERIOD_NS, PATH_PERIOD_NS))
+        self.nav = _Every(NAV_PERIOD_NS)
         self.raw = {}                             # topic -> raw latest message, not decoded yet
-        self.raw_tel = None
         self.path = {PATH_T: [], PATH_E: []}
         self.t_last = 0
         self.truth_t = None
@@ -169,7 +187,7 @@ class VizDeriver:
         if topic == T_TEL:
             if self._telemetry_due(t_ns):
                 return self._on_telemetry(t_ns, self._read(topic, raw))
-            self.raw_tel = raw
+            self.raw[topic] = raw
             return []
         if topic == EVENTS_TOPIC:
             return [self._event(t_ns, raw)]
@@ -190,14 +208,12 @@ class VizDeriver:
         return self.last.get(topic)
 
     def _truth_due(self, t: int) -> bool:
-        return (_due(t, self.t_pt, PATH_POINT_PERIOD_NS) or _due(t, self.t_pose, POSE_PERIOD_NS)
-                or _due(t, self.t_mark, MARKER_PERIOD_NS) or _due(t, self.t_path, PATH_PERIOD_NS)
-                or _due(t, self.t_nav, NAV_PERIOD_NS))
+        # the truth is also needed for the navigation error of the telemetry of the same instant
+        return any(k.due(t) for k in (self.pt, self.pose, self.mark, self.full_path, self.nav))
 
     def _telemetry_due(self, t: int) -> bool:
-        return (_due(t, self.t_pt_e, PATH_POINT_PERIOD_NS) or _due(t, self.t_pose_e, ESTIMATE_PERIOD_NS)
-                or _due(t, self.t_mark_e, MARKER_PERIOD_NS) or _due(t, self.t_path_e, PATH_PERIOD_NS)
-                or (_due(t, self.t_nav, NAV_PERIOD_NS) and self.truth_t == t))
+        return (any(k.due(t) for k in (self.pt_e, self.pose_e, self.mark_e, self.full_path_e))
+                or (self.nav.due(t) and self.truth_t == t))
 
     def finish(self) -> list[tuple[str, int, bytes]]:
         """The whole paths at the end of the run."""
@@ -207,35 +223,30 @@ class VizDeriver:
     def _on_truth(self, t: int, f: dict) -> list:
         out = []
         p, q = f["r_bl_l_m"], f["q_lb"]
-        if _due(t, self.t_pt, PATH_POINT_PERIOD_NS):
-            self.t_pt = t
+        if self.pt.take(t):
             self.path[PATH_T].append((t, p.copy(), q.copy()))
-        if _due(t, self.t_pose, POSE_PERIOD_NS):
-            self.t_pose = t
+        if self.pose.take(t):
             out.append((POSE_T, t, vc.pose_stamped(t, SITE, p, q)))
             tfs = [(SITE, b"lander", p, q)]
-            est = self._latest_telemetry()
+            est = self._latest(T_TEL)
             if est is not None:
                 tfs.append((SITE, b"lander_estimate", est["r_bl_l_est_m"], est["q_lb_est"]))
             out.append((TF, t, vc.transforms(t, tfs)))
-        if _due(t, self.t_mark, MARKER_PERIOD_NS):
-            self.t_mark = t
+        if self.mark.take(t):
             out.append((MARK_T, t, vc.marker_array(t, SITE, self._truth_markers(p, q))))
-        if _due(t, self.t_path, PATH_PERIOD_NS):
-            self.t_path = t
+        if self.full_path.take(t):
             out.append((PATH_T, t, vc.path(t, SITE, self.path[PATH_T])))
         return out
 
-    def _latest_telemetry(self):
-        if self.raw_tel is not None:
-            raw, self.raw_tel = self.raw_tel, None
-            return self._read(T_TEL, raw)
-        return self.last.get(T_TEL)
+    @staticmethod
+    def _body(ns: bytes, p, q, color) -> dict:
+        """The lander body as a box, centred 1.5 m up the x_B axis from the body origin."""
+        centre = p + dcm(np.asarray(q, dtype=float)) @ np.array([1.5, 0.0, 0.0])
+        return dict(ns=ns, id=0, type=vc.CUBE, pose=(centre, q), scale=(3.0, 3.5, 3.5), color=color)
 
     def _truth_markers(self, p, q) -> list[dict]:
         C_LB = dcm(np.asarray(q, dtype=float))
-        ms = [dict(ns=b"lander", id=0, type=vc.CUBE, pose=(p + C_LB @ np.array([1.5, 0.0, 0.0]), q),
-                   scale=(3.0, 3.5, 3.5), color=_GREY),
+        ms = [self._body(b"lander", p, q, _GREY),
               dict(ns=b"site", id=0, type=vc.CYLINDER, pose=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)),
                    scale=(10.0, 10.0, 0.2), color=_GREEN)]
         act = self._latest(T_ACT_TEL)
@@ -269,28 +280,21 @@ class VizDeriver:
 
     # ------------------------------------------------------------------ estimate side
     def _on_telemetry(self, t: int, f: dict) -> list:
-        self.raw_tel = None
+        self.raw.pop(T_TEL, None)
         out = []
         p, q = f["r_bl_l_est_m"], f["q_lb_est"]
-        if _due(t, self.t_pt_e, PATH_POINT_PERIOD_NS):
-            self.t_pt_e = t
+        if self.pt_e.take(t):
             self.path[PATH_E].append((t, p.copy(), q.copy()))
-        if _due(t, self.t_pose_e, ESTIMATE_PERIOD_NS):
-            self.t_pose_e = t
+        if self.pose_e.take(t):
             out.append((POSE_E, t, vc.pose_stamped(t, SITE, p, q)))
-        if _due(t, self.t_nav, NAV_PERIOD_NS) and self.truth_t == t:
-            self.t_nav = t
+        if self.truth_t == t and self.nav.take(t):
             out += self._nav_error(t, f)
-        if _due(t, self.t_mark_e, MARKER_PERIOD_NS):
-            self.t_mark_e = t
+        if self.mark_e.take(t):
             out.append((MARK_E, t, vc.marker_array(t, SITE, [
-                dict(ns=b"lander_estimate", id=0, type=vc.CUBE,
-                     pose=(p + dcm(np.asarray(q, dtype=float)) @ np.array([1.5, 0.0, 0.0]), q),
-                     scale=(3.0, 3.5, 3.5), color=(0.3, 0.5, 1.0, 0.45)),
+                self._body(b"lander_estimate", p, q, (0.3, 0.5, 1.0, 0.45)),
                 dict(ns=b"gnc_target", id=0, type=vc.SPHERE, pose=(f["r_target_l_m"], (1.0, 0.0, 0.0, 0.0)),
                      scale=(3.0, 3.0, 3.0), color=_RED)])))
-        if _due(t, self.t_path_e, PATH_PERIOD_NS):
-            self.t_path_e = t
+        if self.full_path_e.take(t):
             out.append((PATH_E, t, vc.path(t, SITE, self.path[PATH_E])))
         return out
 
