@@ -19,7 +19,7 @@ import os
 import sys
 import time
 
-from atlas_sim.linear.margins import margins
+from atlas_sim.linear.margins import json_safe, margins
 from atlas_sim.linear.requirements import Requirements, requirements_from
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -145,7 +145,7 @@ def analyse(scen, at: list[str] | None = None, out_dir: str | None = None, plots
     result["wall_s"] = round(time.perf_counter() - wall0, 3)
     if out_dir:
         with open(os.path.join(out_dir, "margins.json"), "w") as fh:
-            json.dump(result, fh, indent=1, default=_json)
+            json.dump(json_safe(result), fh, indent=1, default=float, allow_nan=False)
         if plots:
             with open(os.path.join(out_dir, "report.html"), "w") as fh:
                 fh.write(lplots.report(result, files, f"atlas linearize: {scen.name}"))
@@ -155,12 +155,6 @@ def analyse(scen, at: list[str] | None = None, out_dir: str | None = None, plots
 def _open_margins() -> dict:
     return {"gain_margin_db": None, "phase_margin_deg": None, "delay_margin_s": None, "crossover_radps": None,
             "phase_crossover_radps": None, "closed_loop_stable": True}
-
-
-def _json(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return float(o)
 
 
 def render(result: dict) -> str:

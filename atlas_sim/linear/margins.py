@@ -58,6 +58,17 @@ class Margins:
                 "closed_loop_stable": self.stable}
 
 
+def json_safe(obj):
+    """``obj`` with every infinite or NaN float replaced by None (JSON has no infinity)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
 def frequency_grid(L) -> np.ndarray:
     """Log-spaced frequencies [rad/s]: up to just below Nyquist for a sampled loop."""
     hi = math.pi / L.dt * (1 - 1e-6) if L.isdtime(strict=True) else 1e4

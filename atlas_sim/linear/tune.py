@@ -19,6 +19,8 @@ import os
 import sys
 import time
 
+from atlas_sim.linear.margins import json_safe
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -103,11 +105,6 @@ def sweep(scenario: str, loop: str, param: str, values: list, runs: int, workers
     return rows
 
 
-def _finite(row: dict) -> dict:
-    """JSON-safe: infinite or NaN figures become null."""
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
-
-
 def render(rows: list[dict], loop: str, param: str) -> str:
     keys = ["value", "gain_margin_db", "phase_margin_deg", "delay_margin_s", "crossover_radps", "margins_pass",
             "success_rate", "miss_m_p95", "v_vertical_mps_p95", "v_horizontal_mps_p95", "propellant_used_kg_p50"]
@@ -183,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"atlas: tune: {exc}", file=sys.stderr)
         return 2
     with open(os.path.join(out, "tune.json"), "w") as fh:
-        json.dump({"loop": args.loop, "param": args.param, "rows": [_finite(r) for r in rows]}, fh, indent=1,
-                  default=str)
+        json.dump(json_safe({"loop": args.loop, "param": args.param, "rows": rows}), fh, indent=1, default=str,
+                  allow_nan=False)
     print(render(rows, args.loop, args.param))
     try:
         print(f"plot: {plot(rows, args.loop, args.param, os.path.join(out, 'tune.png'))}")
