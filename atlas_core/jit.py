@@ -20,9 +20,15 @@ from __future__ import annotations
 import numba
 from numba.core import event
 
+from atlas_core import kernelcache
+
+kernelcache.install()
+
 
 def kernel(fn=None, **options):
     """``numba.njit`` with atlas's defaults: cached, no GIL, no fastmath, IEEE float semantics.
+
+    The cache is keyed on the kernel's own source and its callees' (``atlas_core.kernelcache``).
 
     ``error_model="numpy"``: a float division by zero gives inf or nan as in numpy (no
     ZeroDivisionError check on every division). Use as ``@kernel`` or ``@kernel(inline="always")``.
@@ -31,27 +37,12 @@ def kernel(fn=None, **options):
     options.setdefault("nogil", True)
     options.setdefault("error_model", "numpy")
     if fn is None:
-        return lambda f: numba.njit(**options)(f)
-    return numba.njit(**options)(fn)
+        return lambda f: kernel(f, **options)
+    kernelcache.mark(fn)
+    d = numba.njit(**options)(fn)
+    kernelcache.register(d)
+    return d
 
 
-class CompileCounter(event.Listener):
-    """Counts the numba compilations (cache misses) in this process, with their function names."""
-
-    def __init__(self):
-        self.names: list[str] = []
-
-    def on_start(self, ev):
-        pass
-
-    def on_end(self, ev):
-        d = ev.data or {}
-        disp = d.get("dispatcher")
-        self.names.append(getattr(getattr(disp, "py_func", None), "__qualname__", str(disp)))
-
-
-def count_compilations() -> CompileCounter:
-    """Start counting the compilations of this process; returns the counter (``.names``)."""
-    c = CompileCounter()
-    event.register("numba:compile", c)
-    return c
+count_compilations = kernelcache.count_compilations
+CompileCounter = kernelcache.CompileCounter

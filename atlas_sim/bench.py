@@ -198,7 +198,7 @@ def bench_startup(ctx: Context) -> Section:
     sec = Section("Start-up (cold: first launch after the kernels were cached; warm: the next launch)")
     log = os.path.join(os.environ.get("NUMBA_CACHE_DIR", os.path.join(ROOT, ".numba-cache")), "warmup.log")
     try:
-        m = re.search(r"compiled and cached (\d+) kernels in ([\d.]+) s \(([\d.]+) s CPU\)", open(log).read())
+        m = re.search(r"compiled and cached (\d+) kernels in ([\d.]+) s \(([\d.]+) s CPU", open(log).read())
     except OSError:
         m = None
     if m:
