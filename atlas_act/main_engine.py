@@ -238,12 +238,6 @@ class Engine:
         self.y = y_end
 
 
-def analytic_fraction(t_s: np.ndarray, y0: float, A: float, B: float, tau: float) -> np.ndarray:
-    """Exact first-order response y(t) to the target A + B t with y(0) = y0 (for tests)."""
-    lin0 = A - B * tau
-    return lin0 + B * t_s + (y0 - lin0) * np.exp(-t_s / tau)
-
-
 MAX_PIECES = 1024          # bound of the pieces of one cycle (pieces are >= 1 ms; a few ramp ends more)
 
 

@@ -92,11 +92,6 @@ class ActModule(Module):
             result.events.append(self._event(t_ns, Fault("", "internal: non-finite output replaced by zeros", "zero")))
         return result
 
-    def summary(self) -> dict:
-        """Figures for the run summary."""
-        return {"act_fault_count": self.gate.fault_count, "act_last_fault": self.last_fault,
-                "act_propellant_kg": [float(x) for x in self.model.tanks.all_kg()]}
-
     # ------------------------------------------------------------------ conversion
     # lean messages (atlas_io.messages) built in one call from the model's output arrays; the
     # profile, which DKE holds for later instants, gets copies

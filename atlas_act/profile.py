@@ -93,22 +93,6 @@ def merge_linear_constant_into(mb, mS, mE, rb, rS, grid, S, E):
     return n
 
 
-def merge_linear_constant(lin, const):
-    """Sum of a profile ``lin`` and a piecewise-constant profile ``const`` (its end
-    values are not read: S == E per segment) on the union of their boundaries; a
-    cheaper ``merge`` for two profiles (kernel ``merge_linear_constant_into``)."""
-    mb, mS, mE = lin
-    rb, rS, _ = const
-    if len(rb) == 2:
-        return mb, mS + rS[0], mE + rS[0]
-    rows = len(mb) + len(rb) - 2
-    grid = np.empty(rows + 1, dtype=np.int64)
-    S = np.empty((rows, mS.shape[1]))
-    E = np.empty((rows, mS.shape[1]))
-    n = merge_linear_constant_into(mb, np.ascontiguousarray(mS), np.ascontiguousarray(mE), rb, rS, grid, S, E)
-    return grid[:n + 1], S[:n], E[:n]
-
-
 def integral(b: np.ndarray, S: np.ndarray, E: np.ndarray) -> np.ndarray:
     """Integral over the whole profile of each channel, shape (m,) [channel unit * s]."""
     h = (b[1:] - b[:-1]) * (0.5 / NS)

@@ -168,11 +168,6 @@ class Rcs:
         self._b = np.zeros(self.n + 3, dtype=np.int64)
         self._v = np.zeros((self.n + 2, m))
 
-    @property
-    def carry_ns(self) -> np.ndarray:
-        """Carried sub-minimum remainder per thruster [ns]."""
-        return self.carry.copy()
-
     def quantise(self, on_time_s) -> np.ndarray:
         """Delivered command on-times [ns] (int64 (n,), a work buffer) from the commanded ones [s]."""
         rcs_quantise(np.asarray(on_time_s, dtype=float), self.carry, self.P, self.t_fire_ns, self.carry_on, self._tau)

@@ -6,7 +6,7 @@ properties, gravity-gradient torque), the wall time of
   truth built), in microseconds;
 - one DKE step of the model alone (propagate + truth) under the PWM-like profile;
 - a 900 s open-loop run through the adapter (profiles in, TruthState/ImuIdeal out) at
-  8 Hz and at 16 Hz, for edges "split" (default) and "moments".
+  8 Hz and at 16 Hz.
 Each figure is given as wall time and as CPU time of this process (``*_cpu``), the latter
 being robust to other work on the machine. The thrust profile is representative of ACT's PWM output: three engines at 6 kN with a
 first-order throttle change every 10 s, and every 0.25 s cycle three to six RCS pulses of
@@ -85,11 +85,11 @@ def representative_profile(k: int, rng: np.random.Generator, mass_kg: float = 99
     return ([t0 + e for e in edges], f0, f1, t0_, t1_, [0.0, 0.0, 0.0], 5, m0, m1)
 
 
-def _model_step_us(edges: str, period_ns: int, n: int = 1200) -> float:
+def _model_step_us(period_ns: int, n: int = 1200) -> float:
     from atlas_dke.model import DkeModel
     from atlas_dke.params import DkeParams
     from atlas_core.config import build
-    p = build(DkeParams, {"integrator": {"edges": edges, "max_step_s": period_ns * 1e-9}}, "bench")
+    p = build(DkeParams, {"integrator": {"max_step_s": period_ns * 1e-9}}, "bench")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(1)
     profiles = [representative_profile(k, rng) for k in range(n * period_ns // CYCLE_NS + 1)]
@@ -124,14 +124,14 @@ def _integration_step_us(n: int = 2000) -> float:
     return (_clock() - t_start) / n * 1e6
 
 
-def _run_s(edges: str, period_ns: int, t_end_s: float = 900.0) -> float:
+def _run_s(period_ns: int, t_end_s: float = 900.0) -> float:
     from atlas_msgs.msg import ActuatorProfile
     from atlas_core.module import RunContext
     from atlas_dke.module import IMU_TOPIC, PROFILE_TOPIC, TRUTH_TOPIC, DkeModule
     ctx = RunContext(name="dke", seed=1, period_ns=period_ns, offset_ns=0,
                      output_period_ns={TRUTH_TOPIC: period_ns, IMU_TOPIC: period_ns},
                      site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
-    mod = DkeModule({"integrator": {"edges": edges, "max_step_s": period_ns * 1e-9}}, ctx)
+    mod = DkeModule({"integrator": {"max_step_s": period_ns * 1e-9}}, ctx)
     rng = np.random.default_rng(1)
     n_cycles = int(t_end_s * 1e9) // CYCLE_NS
     profiles = []
@@ -164,10 +164,9 @@ def bench() -> dict:
         out[name + "_cpu"] = round(fig[1], nd)
 
     put("dke_integration_step_us", _cpu_too(_integration_step_us), 1)
-    for edges in ("split", "moments"):
-        put(f"dke_step_us_{edges}_8hz", _cpu_too(_model_step_us, edges, 125_000_000), 1)
-        put(f"dke_900s_8hz_s_{edges}", _cpu_too(_run_s, edges, 125_000_000), 3)
-        put(f"dke_900s_16hz_s_{edges}", _cpu_too(_run_s, edges, 62_500_000), 3)
+    put("dke_step_us_8hz", _cpu_too(_model_step_us, 125_000_000), 1)
+    put("dke_900s_8hz_s", _cpu_too(_run_s, 125_000_000), 3)
+    put("dke_900s_16hz_s", _cpu_too(_run_s, 62_500_000), 3)
     return out
 
 

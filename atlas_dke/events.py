@@ -62,17 +62,6 @@ def illinois_update(br, t, gt, tol):
     return br[BR_B] - br[BR_A] < tol
 
 
-def illinois(g, a: float, b: float, ga: float, gb: float, tol: float = 1e-9, itmax: int = 60):
-    """Root of g in [a, b] with g(a) > 0 >= g(b) (Illinois false position). Returns (t, g(t))."""
-    br = np.zeros(5)
-    illinois_init(br, a, b, ga, gb)
-    for _ in range(itmax):
-        t = illinois_next(br)
-        if illinois_update(br, t, g(t), tol):
-            break
-    return float(br[BR_B]), float(br[BR_GB])
-
-
 # ---------------------------------------------------------------------- event functions
 @kernel
 def touch_value(t, x, feet, foot_reach, omega, TP, E, N, H, C):

@@ -11,10 +11,9 @@ References
 """
 from __future__ import annotations
 
-import numpy as np
 
 from atlas_core.jit import kernel
-from atlas_dke.dynamics import N_STATE, rhs_to
+from atlas_dke.dynamics import rhs_to
 
 RK4, DP5, HEUN = 0, 1, 2
 METHODS = {"rk4": RK4, "dp5": DP5, "heun": HEUN}
@@ -28,11 +27,6 @@ A51, A52, A53, A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
 A61, A62, A63, A64, A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
 C2, C3, C4, C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
 B1, B3, B4, B5, B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
-
-
-def work_array() -> np.ndarray:
-    """The stage work array K of :func:`step_to`."""
-    return np.zeros((K_ROWS, N_STATE))
 
 
 @kernel

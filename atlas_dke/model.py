@@ -16,10 +16,8 @@ Assumptions
     touchdown and the slosh limit by Illinois root finding on re-integrated partial steps.
 Implementation
     The state, the propellant, the mass properties, the forcing and every work buffer live in
-    one preallocated arena (atlas_dke.propagation.Arena); a DKE step with the default
-    ``edges: split`` is one kernel call (``propagate_split``) plus the truth kernel. ``x``,
-    ``prop`` and ``ms`` are views of the arena. The "moments" edge mode is orchestrated here
-    in Python over the same kernels.
+    one preallocated arena (atlas_dke.propagation.Arena); a DKE step is one kernel call
+    (``propagate_split``) plus the truth kernel. ``x``, ``prop`` and ``ms`` are views of the arena.
 Limitations
     Contact dynamics are not modelled: the run ends at the first foot contact.
 """
@@ -35,9 +33,9 @@ from atlas_core.mission import initial_state, mission_from
 from atlas_core.vehicle import Vehicle
 
 from atlas_dke import gravity
-from atlas_dke.dynamics import (F_FC, F_MP, F_NMP, F_RREF, F_TA, F_TC, I_DTH, I_DV, I_SLOSH,
-                                MAX_MASS_PIECES, N_MODES, N_STATE, rhs_params, rhs_to, set_piece_to, sh_buffers)
-from atlas_dke.events import EVENT_KINDS, NO_EVENT, classify, illinois, tip_over
+from atlas_dke.dynamics import (I_DTH, I_DV, I_SLOSH,
+                                N_MODES, N_STATE, rhs_params, rhs_to, set_piece_to, sh_buffers)
+from atlas_dke.events import EVENT_KINDS, NO_EVENT, classify, tip_over
 from atlas_dke.integrators import METHODS, step_to
 from atlas_dke.massprops import MassModel, MassState
 from atlas_dke.params import DkeParams
@@ -92,7 +90,6 @@ class DkeModel:
         self.sh = sh
         self.G = sh_buffers(sh)
         self.method = METHODS[self.p.integrator.method]
-        self.edges = self.p.integrator.edges
         self.n_tanks = self.vehicle.n_tanks
         self.timeline = ProfileTimeline(self.n_tanks)
         feet = self.vehicle.feet_B_m
@@ -205,11 +202,8 @@ class DkeModel:
         t0_ns = self.t_ns
         a = self.ar
         tl = self.timeline
-        if self.edges == "moments":
-            code = self._propagate_moments(t0_ns, t1_ns)
-        else:
-            code = pg.propagate_split(t0_ns, t1_ns, a.A, a.L, self.G, tl.seg_t, tl.seg_v, tl.n, tl.piece_buf,
-                                      *self._grid)
+        code = pg.propagate_split(t0_ns, t1_ns, a.A, a.L, self.G, tl.seg_t, tl.seg_v, tl.n, tl.piece_buf,
+                                  *self._grid)
         self._stage_valid = True
         if code == NO_EVENT:
             self.t_ns = t1_ns
@@ -217,147 +211,6 @@ class DkeModel:
             return None
         self.t_ns = int(round(float(a.D[D_TAU]) * 1e9))
         return self._terminal(EVENT_KINDS[code], tank=int(a.D[D_TANK]))
-
-    # moments: fixed steps on the DKE grid, each step's forcing represented by the quadratic with
-    # the same 0th, 1st and 2nd time moments as the piecewise-linear profile ---------------------
-    def _propagate_moments(self, t0_ns, t1_ns):
-        a = self.ar
-        A, L, G = a.A, a.L, self.G
-        grid = self._grid
-        pg.begin_step(t0_ns, A, L, G)
-        pieces = self.timeline.pieces(t0_ns, t1_ns)
-        nt = self.n_tanks
-        # exact depletion over the whole interval
-        prop = a.prop.copy()
-        t_end_ns, k_dep = t1_ns, -1
-        for a_ns, b_ns, seg in pieces:
-            md_a, md_s = _mdot(seg, a_ns * 1e-9, nt)
-            dur = (b_ns - a_ns) * 1e-9
-            t_dep = pg.first_depletion(prop, md_a, md_s, dur, a.D)
-            if t_dep >= 0.0:
-                t_end_ns, k_dep = a_ns + int(round(t_dep * 1e9)), int(a.D[D_TANK])
-                break
-            prop -= dur * (md_a + 0.5 * dur * md_s)
-        n = max(1, -(-(t_end_ns - t0_ns) // int(a.P[pg.P_MAX_STEP_NS])))
-        grid_ns = [t0_ns + ((t_end_ns - t0_ns) * i) // n for i in range(n + 1)]
-        xc, xn = a.x.copy(), np.zeros(N_STATE)
-        m_now = self._mass_now()
-        for i in range(n):
-            a_ns, b_ns = grid_ns[i], grid_ns[i + 1]
-            sub = [p for p in pieces if p[1] > a_ns and p[0] < b_ns]
-            m_b = self._set_moment_forcing(a_ns, b_ns, sub, m_now)
-            ta, te = a_ns * 1e-9, b_ns * 1e-9
-            pg.restep(self.method, ta, xc, te, xn, A, L, G)
-            kind = pg.check(te, xn, A, L, *grid)
-            if kind != NO_EVENT:
-                def restep(tau, x0=xc.copy(), a_ns=a_ns, sub=sub, m_now=m_now):
-                    tau_ns = int(round(tau * 1e9))
-                    xr = np.zeros(N_STATE)
-                    if tau_ns <= a_ns:
-                        xr[:] = x0
-                        return xr
-                    self._set_moment_forcing(a_ns, tau_ns, sub, m_now)
-                    return pg.restep(self.method, a_ns * 1e-9, x0, tau_ns * 1e-9, xr, A, L, G)
-
-                g0 = pg.value(kind, ta, xc, A, L, *grid)
-                if g0 <= 0.0:
-                    tau, xe = ta, xc
-                else:
-                    g1 = pg.value(kind, te, xn, A, L, *grid)
-                    tau, _ = illinois(lambda t: pg.value(kind, t, restep(t), A, L, *grid), ta, te, g0, g1, tol=1e-9)
-                    xe = restep(tau)
-                self._draw_pieces(pieces, t0_ns, int(round(tau * 1e9)))
-                a.x[:] = xe
-                a.D[D_TAU] = tau
-                return kind
-            xc, xn = xn, xc
-            m_now = m_b
-        self._draw_pieces(pieces, t0_ns, t_end_ns)
-        a.x[:] = xc
-        if k_dep >= 0:
-            a.prop[k_dep] = 0.0
-            a.D[D_TAU], a.D[D_TANK] = t_end_ns * 1e-9, k_dep
-            return pg.DEPLETED
-        return NO_EVENT
-
-    def _set_moment_forcing(self, a_ns, b_ns, sub, m_a):
-        """Quadratic forcing on [a, b] with the profile's moments (into F); returns the mass at b."""
-        h = (b_ns - a_ns) * 1e-9
-        mu = [0.0] * 18          # (mu0, mu1, mu2) x 6 channels
-        mass_pieces = []
-        m = m_a
-        rref = (0.0, 0.0, 0.0)
-        nt = self.n_tanks
-        for pa, pb, seg in sub:
-            pa, pb = max(pa, a_ns), min(pb, b_ns)
-            if pb <= pa:
-                continue
-            tau_a = (pa - a_ns) * 1e-9
-            dur = (pb - pa) * 1e-9
-            md_a, md_s = _mdot(seg, pa * 1e-9, nt)
-            mdot, mdd = float(md_a.sum()), float(md_s.sum())
-            mass_pieces.append((tau_a, m, mdot, mdd))
-            m -= dur * (mdot + 0.5 * dur * mdd)
-            if seg is None:
-                continue
-            rref = seg.r_ref
-            sa = tau_a / h
-            sb = sa + dur / h
-            # moments of a linear function u on [sa, sb]: mu_k = ua Wa_k + ub Wb_k, with
-            # Wa_k = int (sb - s) s^k ds / (sb - sa), Wb_k = int (s - sa) s^k ds / (sb - sa)
-            d = sb - sa
-            sa2, sb2 = sa * sa, sb * sb
-            I1 = d
-            I2 = 0.5 * (sb2 - sa2)
-            I3 = (sb2 * sb - sa2 * sa) / 3.0
-            I4 = 0.25 * (sb2 * sb2 - sa2 * sa2)
-            wb0 = (I2 - sa * I1) / d
-            wb1 = (I3 - sa * I2) / d
-            wb2 = (I4 - sa * I3) / d
-            wa0, wa1, wa2 = I1 - wb0, I2 - wb1, I3 - wb2
-            if pa == seg.t0_ns and pb == seg.t1_ns:
-                UA = seg.f0 + seg.tq0
-                UB = seg.f1 + seg.tq1
-            else:
-                sd = seg.t1_ns - seg.t0_ns
-                fa = (pa - seg.t0_ns) / sd
-                fb = (pb - seg.t0_ns) / sd
-                UA = tuple(v0 + fa * (v1 - v0) for v0, v1 in zip(seg.f0 + seg.tq0, seg.f1 + seg.tq1))
-                UB = tuple(v0 + fb * (v1 - v0) for v0, v1 in zip(seg.f0 + seg.tq0, seg.f1 + seg.tq1))
-            j = 0
-            for ua, ub in zip(UA, UB):
-                mu[j] += ua * wa0 + ub * wb0
-                mu[j + 1] += ua * wa1 + ub * wb1
-                mu[j + 2] += ua * wa2 + ub * wb2
-                j += 3
-        if not mass_pieces:
-            mass_pieces.append((0.0, m_a, 0.0, 0.0))
-        if len(mass_pieces) > MAX_MASS_PIECES:
-            raise ValueError(f"more than {MAX_MASS_PIECES} profile pieces in one DKE step")
-        coef = []
-        for c in range(6):
-            m0, m1, m2 = mu[3 * c], mu[3 * c + 1], mu[3 * c + 2]
-            a0 = m0
-            a1 = 3.0 * (2.0 * m1 - m0)
-            a2 = 5.0 * (6.0 * m2 - 6.0 * m1 + m0)
-            coef.append((a0 - a1 + a2, (2.0 * a1 - 6.0 * a2) / h, 6.0 * a2 / (h * h)))
-        F = self.ar.F
-        F[F_TA] = a_ns * 1e-9
-        F[F_FC:F_FC + 9] = [coef[c][k] for k in range(3) for c in range(3)]
-        F[F_TC:F_TC + 9] = [coef[3 + c][k] for k in range(3) for c in range(3)]
-        F[F_RREF:F_RREF + 3] = rref
-        F[F_NMP] = len(mass_pieces)
-        F[F_MP:F_MP + 4 * len(mass_pieces)] = np.array(mass_pieces).ravel()
-        return m
-
-    def _draw_pieces(self, pieces, a_ns, b_ns):
-        nt = self.n_tanks
-        for pa, pb, seg in pieces:
-            pa, pb = max(pa, a_ns), min(pb, b_ns)
-            if pb <= pa or seg is None:
-                continue
-            md_a, md_s = _mdot(seg, pa * 1e-9, nt)
-            pg.draw(self.ar.prop, md_a, md_s, (pb - pa) * 1e-9)
 
     def _mass_now(self) -> float:
         """Total mass [kg] now: the mass properties' total less the propellant drawn since."""
@@ -446,13 +299,3 @@ class DkeModel:
             "mass_kg": tr["mass_kg"],
             "propellant_kg": [float(a) for a in tr["propellant_kg"]],
         }
-
-
-# ---------------------------------------------------------------------- helpers
-def _mdot(seg, t_s: float, nt: int):
-    """(mass flow per tank at t_s, its slope per second) of a segment (zeros for None), float64 arrays."""
-    if seg is None:
-        return np.zeros(nt), np.zeros(nt)
-    off = t_s - seg.t0_ns * 1e-9
-    md_s = np.array(seg.md_slope)
-    return np.array(seg.md0) + off * md_s, md_s

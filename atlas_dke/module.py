@@ -73,10 +73,3 @@ class DkeModule(Module):
             r_cb_b_m=T[T_CB:T_CB + 3], inertia_c_b_kgm2=T[T_J:T_J + 9], propellant_kg=T[T_PROP:T_PROP + n],
             slosh_x_b_m=T[T_SLOSH:T_SLOSH + 3 * N_MODES], specific_force_b_mps2=T[T_SF:T_SF + 3])
 
-    def summary(self) -> dict:
-        """Figures for the run summary."""
-        m = self.model
-        out = {"dke_t_end_s": m.t_ns * 1e-9, "dke_propellant_kg": m.prop.tolist()}
-        if m.event is not None:
-            out["dke_event"] = {"kind": m.event.kind, "outcome": m.event.outcome, **m.event.detail}
-        return out

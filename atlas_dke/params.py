@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 
 GRAVITY_MODELS = ("point_mass", "j2", "sh")
 INTEGRATORS = ("rk4", "dp5")
-EDGES = ("split", "moments")
 
 
 @dataclass(frozen=True)
@@ -36,16 +35,10 @@ class GravityParams:
 @dataclass(frozen=True)
 class IntegratorParams:
     method: str = "rk4"              # rk4 | dp5 (Dormand-Prince 5th order, fixed step)
-    max_step_s: float = 0.125        # longest sub-step; the DKE period is split into equal
-                                     # sub-steps no longer than this (and, with edges: split, at every
-                                     # profile segment boundary)
-    edges: str = "split"             # split: integrate each profile segment separately (exact at every
-                                     #   edge; the contract's method). moments: APPROXIMATE, ~1.5x faster:
-                                     #   fixed steps on the DKE grid, the forcing of each step replaced by
-                                     #   the quadratic with the same impulse and first two time moments
-                                     #   (exact impulse and mass; on a recorded 790 s closed-loop profile it
-                                     #   drifts 190 m from split, against 0.6 m for split at 8 Hz vs 64 Hz)
-    short_piece_s: float = 0.02      # split: segments shorter than this use Heun's 2nd-order step (exact
+    max_step_s: float = 0.125        # longest sub-step; the DKE period is split at every profile segment
+                                     # boundary (exact at every edge) and into equal sub-steps no longer
+                                     # than this
+    short_piece_s: float = 0.02      # segments shorter than this use Heun's 2nd-order step (exact
                                      #   impulse of the linear forcing) instead of the main method; 0 = never
 
     def __post_init__(self):
@@ -53,8 +46,6 @@ class IntegratorParams:
             raise ValueError(f"method: {self.method!r} not one of {INTEGRATORS}")
         if not self.max_step_s > 0.0:
             raise ValueError("max_step_s: must be > 0")
-        if self.edges not in EDGES:
-            raise ValueError(f"edges: {self.edges!r} not one of {EDGES}")
         if self.short_piece_s < 0.0:
             raise ValueError("short_piece_s: must be >= 0")
 

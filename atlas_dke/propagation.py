@@ -9,8 +9,7 @@ Purpose
     truth record. Everything lives in one preallocated float64 arena (``Arena``), updated in
     place: a DKE step allocates nothing.
 Assumptions
-    As atlas_dke.model (the orchestration in Python for the "moments" edge mode uses the
-    same kernels step by step).
+    As atlas_dke.model.
 Layout of the arena
     Views at the offsets of ``Arena.L``: x (N_STATE) the state, prop (n_tanks) [kg], F the
     forcing (atlas_dke.dynamics), M the mass properties (atlas_dke.massprops), D the dynamic

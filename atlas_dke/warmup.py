@@ -1,7 +1,6 @@
 """Warm-up hook of atlas_dke (atlas_sim.warmup): the kernels the scenario runs do not reach.
 
-The "moments" edge mode (orchestrated in Python over the kernels), the Python entries
-``DkeModel.rhs`` / ``step``, the spherical-harmonic and J2 entries, a terrain height map
+The Python entries ``DkeModel.rhs`` / ``step``, the spherical-harmonic and J2 entries, a terrain height map
 and the DP5 integrator.
 """
 from __future__ import annotations
@@ -17,7 +16,7 @@ def run() -> None:
     from atlas_dke.model import DkeModel
     from atlas_dke.params import DkeParams
     rng = np.random.default_rng(0)
-    for over in ({"integrator": {"edges": "moments"}}, {"integrator": {"method": "dp5"}},
+    for over in ({"integrator": {"method": "dp5"}},
                  {"gravity": {"model": "j2", "sh_update_s": 0.0}}, {"gravity": {"model": "sh", "sh_update_s": 0.0}},
                  {"gravity": {"model": "point_mass"}, "slosh": {"enabled": False}}):
         m = DkeModel(build(DkeParams, over, "warmup"))

@@ -523,12 +523,6 @@ class NavFilter:
             return None
         return (self.t_ns - t_m_ns) * 1e-9
 
-    def state_at(self, t_ns: int):
-        """(r, v, q) copies of the nominal state at t_ns, or None."""
-        if self.epoch(t_ns) is None:
-            return None
-        return self.xe[0:3].copy(), self.xe[3:6].copy(), self.xe[6:10].copy()
-
     def update(self, m: int, delay_s: float = 0.0, thr: float | None = None) -> bool:
         """Schmidt-Kalman update with the m rows the measurement model wrote into y, H, R.
 

@@ -99,7 +99,6 @@ def check_fault(mod, res, k_bad=10, topic=ME_CMD_TOPIC):
     tel = [r.messages[TELEMETRY_TOPIC] for r in res]
     assert [t.fault_count for t in tel] == [0] * k_bad + [1] * (len(res) - k_bad)
     assert tel[k_bad].fault and all(t.fault == "" for i, t in enumerate(tel) if i != k_bad)
-    assert mod.summary()["act_fault_count"] == 1
     for r in res:
         assert np.isfinite(all_numbers(r)).all()
     return detail

@@ -66,7 +66,6 @@ def test_profiles_tile_the_cycle_and_have_consistent_shapes(modulation):
         # every message encodes to CDR that rosbags reads back
         for m in r.messages.values():
             typestore().deserialize_cdr(cdr.encode(m), cdr.typename_of(m))
-    assert mod.summary()["act_fault_count"] == 0
 
 
 def canonical(msg):

@@ -32,12 +32,12 @@ def _profile(m, t0_ns, T, mdot_per_tank, dur_ns=250_000_000, torque=(0.0, 0.0, 0
                   list(mdot_per_tank), list(mdot_per_tank))
 
 
-@pytest.mark.parametrize("method,edges", [("rk4", "split"), ("dp5", "split"), ("rk4", "moments")])
-def test_constant_thrust_delta_v_matches_rocket_equation(method, edges):
+@pytest.mark.parametrize("method", ["rk4", "dp5"])
+def test_constant_thrust_delta_v_matches_rocket_equation(method):
     # GIVEN three engines at full thrust, Isp 320 s, drawing equally from the four main tanks
     T, isp = 18000.0, 320.0
     mdot = T / (isp * G0)
-    p = _params(integrator={"method": method, "max_step_s": 0.125, "edges": edges})
+    p = _params(integrator={"method": method, "max_step_s": 0.125})
     m = DkeModel(p, mission={"rate_frame": "inertial"})
     m0 = m.truth()["mass_kg"]
     dv = np.zeros(3)
@@ -56,11 +56,11 @@ def test_constant_thrust_delta_v_matches_rocket_equation(method, edges):
     assert abs(dv[1]) + abs(dv[2]) < 1e-9 * expected
 
 
-@pytest.mark.parametrize("edges,short", [("split", 0.0), ("split", 0.02), ("moments", 0.0)])
-def test_profile_edges_are_integrated_exactly(edges, short):
+@pytest.mark.parametrize("short", [0.0, 0.02])
+def test_profile_edges_are_integrated_exactly(short):
     # GIVEN a lateral pulse with a ramp whose edges fall inside a DKE step (PWM-like), applied
     # through the CoM (torque about the origin c x F), so that the origin does not rotate
-    p = _params(integrator={"max_step_s": 0.125, "edges": edges, "short_piece_s": short})
+    p = _params(integrator={"max_step_s": 0.125, "short_piece_s": short})
     m = DkeModel(p, mission={"rate_frame": "inertial"})
     m.x[10:13] = [0.0, 0.0, 0.0]
     mass = m.truth()["mass_kg"]
@@ -193,10 +193,9 @@ def test_spherical_cap_geometry():
     assert cap_height(math.pi * h * h * (3 * R - h) / 3, R) == pytest.approx(h, rel=1e-12)
 
 
-@pytest.mark.parametrize("edges", ["split", "moments"])
-def test_depletion_is_located_exactly(edges):
+def test_depletion_is_located_exactly():
     # GIVEN 10 kg in one tank drawn at 3 kg/s
-    p = _params(integrator={"edges": edges})
+    p = _params()
     m = DkeModel(p, propellant_kg=[10.0, 500.0, 500.0, 500.0, 100.0], mission={"rate_frame": "inertial"})
     for i in range(1, 40):
         t = i * PERIOD
@@ -211,9 +210,9 @@ def test_depletion_is_located_exactly(edges):
     assert m.prop[0] == 0.0 and m.prop[1] == pytest.approx(500 - 10 / 3, rel=1e-12)
 
 
-def _fly(edges, short=0.0, max_step=0.125, t_end_s=30.0, slosh=True):
+def _fly(short=0.0, max_step=0.125, t_end_s=30.0, slosh=True):
     from atlas_dke.bench import representative_profile
-    p = build(DkeParams, {"integrator": {"edges": edges, "short_piece_s": short, "max_step_s": max_step},
+    p = build(DkeParams, {"integrator": {"short_piece_s": short, "max_step_s": max_step},
                           "slosh": {"enabled": slosh, "initial_displacement_m": [0.01, 0.0]}}, "p")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(5)
@@ -226,17 +225,15 @@ def _fly(edges, short=0.0, max_step=0.125, t_end_s=30.0, slosh=True):
     return m
 
 
-@pytest.mark.parametrize("edges,short,tol", [
+@pytest.mark.parametrize("short,tol", [
     # measured (30 s): split/Heun dr 1.1e-5 m, dv 5.9e-6 m/s, dq 8.7e-8, dw 6.1e-7 rad/s, ds 2.8e-5
-    #                  moments    dr 3.9e-4 m, dv 4.0e-5 m/s, dq 1.5e-6, dw 3.0e-6 rad/s, ds 1.7e-4
-    ("split", 0.02, (1e-4, 1e-4, 1e-6, 1e-5, 1e-4)),
-    ("moments", 0.0, (1e-3, 1e-4, 1e-5, 1e-5, 1e-3)),
+    (0.02, (1e-4, 1e-4, 1e-6, 1e-5, 1e-4)),
 ])
-def test_fast_edge_modes_agree_with_split_rk4(edges, short, tol):
+def test_short_pieces_by_heun_agree_with_split_rk4(short, tol):
     # GIVEN 30 s of a PWM-like profile (3-6 RCS pulses and a throttle ramp per 0.25 s cycle);
     # reference: split at every edge, RK4, 1/64 s sub-steps
-    ref = _fly("split", 0.0, max_step=1 / 64)
-    m = _fly(edges, short)
+    ref = _fly(0.0, max_step=1 / 64)
+    m = _fly(short)
     dr = np.linalg.norm(np.array(m.x[0:3]) - ref.x[0:3])
     dv = np.linalg.norm(np.array(m.x[3:6]) - ref.x[3:6])
     dq = np.linalg.norm(np.array(m.x[6:10]) - ref.x[6:10])

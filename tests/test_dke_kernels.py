@@ -28,7 +28,7 @@ def _fly(m, n_steps, rng):
 
 
 @pytest.mark.skipif(not JIT, reason="kernels run interpreted")
-@pytest.mark.parametrize("over", [{}, {"integrator": {"edges": "moments"}}, {"gravity": {"model": "j2"}}])
+@pytest.mark.parametrize("over", [{}, {"integrator": {"method": "dp5"}}, {"gravity": {"model": "j2"}}])
 def test_dke_steps_compile_nothing_after_the_warm_up(over):
     # GIVEN the kernel cache that ./atlas warmed
     counter = count_compilations()

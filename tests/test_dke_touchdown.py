@@ -39,10 +39,10 @@ def _drop(height_m, step_ns=125_000_000, v0=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0
     return m, ev, r0, r1
 
 
-@pytest.mark.parametrize("method,edges", [("rk4", "split"), ("dp5", "split"), ("rk4", "moments")])
+@pytest.mark.parametrize("method", ["rk4", "dp5"])
 @pytest.mark.parametrize("step_ns", [125_000_000, 62_500_000])
-def test_drop_touches_down_at_analytic_time(method, edges, step_ns):
-    m, ev, r0, r1 = _drop(100.0, step_ns, integrator={"method": method, "edges": edges})
+def test_drop_touches_down_at_analytic_time(method, step_ns):
+    m, ev, r0, r1 = _drop(100.0, step_ns, integrator={"method": method})
     # the CoM (c_x above the origin, on the radial line) falls freely from rest
     c = m.ms.c_rigid_B[0]
     r0, r1 = r0 + c, r1 + c
