@@ -1,4 +1,4 @@
-"""PNG plots of one run (matplotlib, Agg backend): each function writes one file.
+"""PNG plots of one run (matplotlib Figures, atlas_sim.figures): each function writes one file.
 
 Every function takes the read bag (bagread.read_bag) and/or the navigation errors
 (metrics.nav_errors), writes ``path`` and returns it (or, with ``path`` None, returns the
@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import math
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from atlas_sim.figures import subplots
 
-from atlas_sim.analysis.metrics import downrange_m, tilt_deg  # noqa: E402
+from atlas_sim.analysis.metrics import downrange_m, tilt_deg
 
 DPI = 80
 
@@ -27,7 +25,6 @@ def _save(fig, path: str | None):
     if path is None:
         return fig
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
 
 
@@ -46,7 +43,7 @@ def trajectory(bag: dict, path: str) -> str | None:
     tr = bag["topics"].get("/atlas/dke/truth")
     if tr is None or len(tr["t_ns"]) == 0:
         return None
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = subplots(figsize=(8, 4))
     ax.plot(downrange_m(tr["r_bl_l_m"]) / 1e3, tr["altitude_m"] / 1e3, label="truth")
     ax.plot([0.0], [0.0], "k^", label="site")
     ax.set_xlabel("downrange from the site [km] (negative: uprange)")
@@ -63,7 +60,7 @@ def velocities(bag: dict, path: str, segments=()) -> str | None:
     if tr is None or len(tr["t_ns"]) == 0:
         return None
     v = tr["v_bl_l_mps"]
-    fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    fig, axs = subplots(2, 1, figsize=(8, 5), sharex=True)
     for ax in axs:
         _shade_phases(ax, segments)
     axs[0].plot(_t(tr), np.hypot(v[:, 0], v[:, 1]), label="horizontal")
@@ -82,7 +79,7 @@ def attitude(bag: dict, path: str, segments=()) -> str | None:
     tr = bag["topics"].get("/atlas/dke/truth")
     if tr is None or len(tr["t_ns"]) == 0 or "q_lb" not in tr:
         return None
-    fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    fig, axs = subplots(2, 1, figsize=(8, 5), sharex=True)
     for ax in axs:
         _shade_phases(ax, segments)
     axs[0].plot(_t(tr), tilt_deg(tr["q_lb"]))
@@ -104,7 +101,7 @@ def actuators(bag: dict, path: str, segments=()) -> str | None:
     me, act, rcs = T.get("/atlas/gnc/me_cmd"), T.get("/atlas/act/telemetry"), T.get("/atlas/gnc/rcs_cmd")
     if me is None and act is None and rcs is None:
         return None
-    fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    fig, axs = subplots(2, 1, figsize=(8, 5), sharex=True)
     for ax in axs:
         _shade_phases(ax, segments)
     if me is not None and "throttle" in me:
@@ -138,7 +135,7 @@ def nav_error(ne: dict | None, path: str, segments=()) -> str | None:
     rows = (("dr_i_m", "sigma_r_m", "position error, I [m]", 1.0),
             ("dv_i_mps", "sigma_v_mps", "velocity error, I [m/s]", 1.0),
             ("dtheta_b_rad", "sigma_theta_rad", "attitude error, B [deg]", math.degrees(1.0)))
-    fig, axs = plt.subplots(3, 3, figsize=(11, 7), sharex=True)
+    fig, axs = subplots(3, 3, figsize=(11, 7), sharex=True)
     for i, (ek, sk, label, k) in enumerate(rows):
         for j in range(3):
             ax = axs[i, j]
@@ -171,7 +168,7 @@ def slosh(bag: dict, path: str, segments=()) -> str | None:
         return None
     n = x.shape[1] // 3
     mag = np.linalg.norm(np.nan_to_num(x[:, :3 * n]).reshape(len(x), n, 3), axis=2)
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = subplots(figsize=(8, 3.5))
     _shade_phases(ax, segments)
     ax.plot(_t(tr), mag, lw=0.8)
     ax.legend([f"tank {k + 1}" for k in range(n)], fontsize=8)
@@ -188,7 +185,7 @@ def mass(bag: dict, path: str, segments=()) -> str | None:
     tr, tel, g = T.get("/atlas/dke/truth"), T.get("/atlas/gnc/telemetry"), T.get("/atlas/act/gauging")
     if tr is None or "mass_kg" not in tr:
         return None
-    fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    fig, axs = subplots(2, 1, figsize=(8, 5), sharex=True)
     for ax in axs:
         _shade_phases(ax, segments)
     axs[0].plot(_t(tr), tr["mass_kg"], label="truth")

@@ -1,17 +1,15 @@
 """Bode and Nichols plots of a loop with its margins marked, and the linearization report.
 
-Every plot function writes one PNG (matplotlib, Agg backend) and returns its path.
+Every plot function writes one PNG (matplotlib Figures, atlas_sim.figures) and returns its path.
 """
 from __future__ import annotations
 
 import html
 import math
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from atlas_sim.figures import subplots
 
 DPI = 80
 
@@ -37,7 +35,7 @@ def omega_grid(L, margins) -> np.ndarray:
 def bode(L, margins, title: str, path: str) -> str:
     omega = omega_grid(L, margins)
     mag, ph = _response(L, omega)
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (a1, a2) = subplots(2, 1, figsize=(8, 6), sharex=True)
     a1.semilogx(omega, 20 * np.log10(mag))
     a1.axhline(0.0, color="k", lw=0.6)
     a2.semilogx(omega, ph)
@@ -62,7 +60,6 @@ def bode(L, margins, title: str, path: str) -> str:
     a1.set_title(title)
     fig.subplots_adjust(left=0.12, right=0.97, bottom=0.1, top=0.93, hspace=0.1)
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
 
 
@@ -72,7 +69,7 @@ def nichols(L, margins, title: str, path: str) -> str:
     # shift the phase so that the critical point sits at -180 deg
     k = np.round((ph[np.argmin(np.abs(mag - 1.0))] + 180.0) / 360.0) if len(ph) else 0.0
     ph = ph - 360.0 * k
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = subplots(figsize=(7, 5))
     ax.plot(ph, 20 * np.log10(mag))
     ax.plot([-180.0], [0.0], "r+", ms=12, mew=2)
     if math.isfinite(margins.phase_margin_deg):
@@ -88,7 +85,6 @@ def nichols(L, margins, title: str, path: str) -> str:
     ax.set_title(title)
     fig.subplots_adjust(left=0.12, right=0.97, bottom=0.1, top=0.92)
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
 
 

@@ -126,11 +126,9 @@ def render(rows: list[dict], loop: str, param: str) -> str:
 
 
 def plot(rows: list[dict], loop: str, param: str, path: str) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from atlas_sim.figures import subplots
     x = [float(r["value"]) for r in rows]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig, axes = subplots(2, 2, figsize=(10, 7), sharex=True)
     series = ((axes[0, 0], "gain_margin_db", "gain margin [dB]"), (axes[0, 1], "phase_margin_deg", "phase margin [deg]"),
               (axes[1, 0], "success_rate", "success rate [-]"), (axes[1, 1], "miss_m_p95", "miss p95 [m]"))
     for ax, key, label in series:
@@ -144,7 +142,6 @@ def plot(rows: list[dict], loop: str, param: str, path: str) -> str:
     fig.suptitle(f"{loop}: {param}")
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.09, top=0.92, hspace=0.15, wspace=0.3)
     fig.savefig(path, dpi=80)
-    plt.close(fig)
     return path
 
 

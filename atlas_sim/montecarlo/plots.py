@@ -1,27 +1,24 @@
-"""Campaign plots (matplotlib, Agg): landing dispersion with 1/2/3-sigma ellipses,
+"""Campaign plots (matplotlib Figures, atlas_sim.figures): landing dispersion with 1/2/3-sigma ellipses,
 touchdown velocity scatter against the limits, propellant histogram."""
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from atlas_sim.figures import subplots
 
-from atlas_sim.montecarlo.stats import sigma_ellipse  # noqa: E402
-from atlas_sim.summary import CRITERIA  # noqa: E402
+from atlas_sim.montecarlo.stats import sigma_ellipse
+from atlas_sim.summary import CRITERIA
 
 
 def _save(fig, path):
     fig.tight_layout()
     fig.savefig(path, dpi=80)
-    plt.close(fig)
     return path
 
 
 def landing_dispersion(df, path: str) -> str:
     """Touchdown points in the site frame L (east, north) [m], 1/2/3-sigma ellipses."""
-    fig, ax = plt.subplots(figsize=(6, 6))
+    fig, ax = subplots(figsize=(6, 6))
     xy = df[["td_x_m", "td_y_m"]].to_numpy(float)
     ok = np.all(np.isfinite(xy), axis=1)
     succ = df["success"].to_numpy(bool)
@@ -43,7 +40,7 @@ def landing_dispersion(df, path: str) -> str:
 
 def touchdown_velocity(df, path: str) -> str:
     """|v_vertical| against v_horizontal at touchdown, with the criteria limits."""
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = subplots(figsize=(6, 5))
     vh = df["td_v_horizontal_mps"].to_numpy(float)
     vv = np.abs(df["td_v_vertical_mps"].to_numpy(float))
     succ = df["success"].to_numpy(bool)
@@ -61,7 +58,7 @@ def touchdown_velocity(df, path: str) -> str:
 
 def propellant_histogram(df, path: str) -> str:
     """Histogram of the propellant used [kg]."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     p = df["propellant_used_kg"].to_numpy(float)
     p = p[np.isfinite(p)]
     if p.size:

@@ -103,12 +103,10 @@ def rank(df, passes: np.ndarray, margin: np.ndarray | None = None) -> list[dict]
 def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None, title: str, path: str) -> str:
     """Bar chart of the ranked sensitivity, and the top parameters against the margin
     (or against pass/fail)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from atlas_sim.figures import subplots
     top = ranking[:10]
     k = min(3, len(top))
-    fig, axes = plt.subplots(1, 1 + k, figsize=(4.5 * (1 + k), 4.2), squeeze=False)
+    fig, axes = subplots(1, 1 + k, figsize=(4.5 * (1 + k), 4.2), squeeze=False)
     ax = axes[0, 0]
     names = [e["parameter"].replace("modules.", "").replace(".params", "") for e in top][::-1]
     vals = [(e["auc"] - 0.5) * 2 if "auc" in e else e.get("rho_margin", 0.0) for e in top][::-1]
@@ -139,5 +137,4 @@ def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None,
         a.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
-    plt.close(fig)
     return path
