@@ -246,9 +246,13 @@ class Run:
         return self._frames["/atlas/events"]
 
     # ---------------------------------------------------------------- figures
-    def plot(self, kind: str = "velocities"):
+    def plot(self, kind: str = "velocities", fig=None):
         """A standard figure (atlas_sim.analysis.plots.PLOTS: trajectory, velocities, attitude,
-        actuators, nav_error, slosh, mass) as a matplotlib Figure."""
+        actuators, nav_error, slosh, mass) as a matplotlib Figure.
+
+        The Figure is built without pyplot (a notebook shows it as a cell's value; save it
+        with ``savefig``); ``fig`` draws into a given Figure instead, e.g. ``plt.figure()``
+        for a window that ``plt.show()`` opens."""
         from atlas_sim.analysis import bagread
         from atlas_sim.analysis import metrics as metrics_mod
         from atlas_sim.analysis import plots as plots_mod
@@ -262,7 +266,7 @@ class Run:
         arg = metrics_mod.nav_errors(self._bag["topics"].get("/atlas/dke/truth"), tel) if uses_ne else self._bag
         if arg is None:
             raise AtlasError(f"this run holds no data for the {kind} plot")
-        fig = fn(arg, None) if kind == "trajectory" else fn(arg, None, segments=segments)
+        fig = fn(arg, None, segments=segments, fig=fig)
         if fig is None:
             raise AtlasError(f"this run holds no data for the {kind} plot")
         return fig

@@ -17,15 +17,16 @@ from matplotlib.figure import Figure
 
 
 def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] = (8.0, 5.0),
-             fig: Figure | None = None, **kwargs):
+             fig: Figure | None = None, layout: str | None = None, **kwargs):
     """A Figure of ``figsize`` [in] and its axes (``Figure.subplots`` arguments).
 
     ``fig``: draw into this Figure (e.g. ``plt.figure()``, for a window) instead of a new one;
-    it is cleared and resized first.
+    it is cleared and resized first. ``layout``: the Figure's layout engine ("constrained").
     """
     if fig is None:
-        fig = Figure(figsize=figsize)
+        fig = Figure(figsize=figsize, layout=layout)
     else:
         fig.clear()
         fig.set_size_inches(*figsize)
+        fig.set_layout_engine(layout)
     return fig, fig.subplots(nrows, ncols, **kwargs)

@@ -32,7 +32,7 @@ TOPIC_FIELDS = {
                          "q_lb", "altitude_m", "mass_kg", "propellant_kg", "slosh_x_b_m"),
     "/atlas/gnc/telemetry": ("mode", "mode_name", "engines_active", "r_bl_l_est_m", "v_bl_l_est_mps", "q_lb_est",
                              "r_bi_i_est_m", "v_bi_i_est_mps", "q_ib_est", "mass_est_kg", "cov_diag",
-                             "r_target_l_m", "diverts_done"),
+                             "r_target_l_m", "diverts_done", "cov"),
     "/atlas/gnc/me_cmd": ("on", "throttle"),
     "/atlas/gnc/rcs_cmd": ("cycle_s", "on_time_s"),
     "/atlas/act/telemetry": ("thrust_me_n", "me_on", "rcs_on_time_s", "fault_count"),

@@ -13,7 +13,13 @@ Frames and assumptions
     with their 3-sigma in those frames (position and velocity in I from r_bi_i / v_bi_i,
     attitude in B); the norms use the trace, which does not depend on the frame. A
     candidate GNC with another error-state layout gives a meaningless envelope but
-    the same errors.
+    the same errors. For the site frame L (east, north, up) the position and velocity
+    blocks are rotated, P_L = C_LI P_I C_LI^T with C_LI from the truth attitudes
+    (q_LI = q_LB (x) q_IB*): exactly when the telemetry holds the full covariance
+    (``cov``, GNC ``telemetry_full_cov``), else from the diagonal alone, as if the axes
+    of I were uncorrelated (``sigma_l_source`` says which). The velocity error in L is
+    that of the surface-relative velocity; its covariance is that of the inertial one
+    (the Moon's rotation adds omega x dr, 2.7e-6 rad/s times the position error).
     Phases come from GncTelemetry.mode_name; without telemetry the run is one phase "all".
     Tilt is the angle between +x_B (the thrust axis, up when landed) and the site's up +z_L.
 """
@@ -46,6 +52,27 @@ def qconj_n(q: np.ndarray) -> np.ndarray:
 def rotvec_n(q: np.ndarray) -> np.ndarray:
     """Rotation vectors [rad] (n, 3) of (n, 4) unit quaternions (atlas_core.frames.rotvec_rows)."""
     return frames.rotvec_rows(_rows(q))
+
+
+def dcm_n(q_xy: np.ndarray) -> np.ndarray:
+    """Direction cosine matrices C_XY (n, 3, 3) of (n, 4) quaternions q_XY: v_X = C_XY v_Y."""
+    w, x, y, z = _rows(q_xy).T
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], axis=1)
+
+
+def sigma_in_frame(c_li: np.ndarray, cov: np.ndarray | None, var_diag_i: np.ndarray) -> np.ndarray:
+    """Per-axis 1-sigma (n, 3) in L of a 3 x 3 covariance block given in I.
+
+    ``cov`` (n, 3, 3): the block itself, rotated exactly (diag of C P C^T); None: only its
+    diagonal ``var_diag_i`` (n, 3) is known, rotated as if uncorrelated (C^2 var).
+    """
+    if cov is not None:
+        var = np.einsum("nij,njk,nik->ni", c_li, cov, c_li)
+    else:
+        var = np.einsum("nij,nj->ni", c_li ** 2, var_diag_i)
+    return np.sqrt(np.clip(var, 0.0, None))
 
 
 def body_x_in_frame(q_xb: np.ndarray) -> np.ndarray:
@@ -114,8 +141,11 @@ def nav_errors(truth: dict, tel: dict) -> dict | None:
     dict or None
         ``t_ns`` (m,), ``dr_i_m`` (m, 3) position error in I, ``dv_i_mps`` (m, 3) in I,
         ``dtheta_b_rad`` (m, 3) attitude error in B, ``dr_l_m`` (m, 3) position error in L,
-        ``sigma_r_m``, ``sigma_v_mps``, ``sigma_theta_rad`` (m, 3) per-axis 1-sigma (NaN when
-        the telemetry has no covariance), and ``phase`` (m,) names; None without both topics.
+        ``dv_l_mps`` (m, 3) surface-relative velocity error in L, ``sigma_r_m``,
+        ``sigma_v_mps``, ``sigma_theta_rad`` (m, 3) per-axis 1-sigma (I, I, B; NaN when the
+        telemetry has no covariance), ``sigma_r_l_m``, ``sigma_v_l_mps`` (m, 3) the same in L,
+        ``sigma_l_source`` ("covariance", "diagonal" or None) and ``phase`` (m,) names; None
+        without both topics.
     """
     if not truth or not tel or "t_ns" not in tel or len(tel["t_ns"]) == 0:
         return None
@@ -146,9 +176,27 @@ def nav_errors(truth: dict, tel: dict) -> dict | None:
         out["sigma_r_m"], out["sigma_v_mps"], out["sigma_theta_rad"] = c[:, 0:3], c[:, 3:6], c[:, 6:9]
     else:
         out["sigma_r_m"], out["sigma_v_mps"], out["sigma_theta_rad"] = nan3.copy(), nan3.copy(), nan3.copy()
+    out.update(_sigma_l(truth, tel, it, ie, cov, nan3))
     names = tel.get("mode_name")
     out["phase"] = names[ie] if names is not None and len(names) else np.full(len(it), "all", dtype=object)
     return out
+
+
+def _sigma_l(truth: dict, tel: dict, it: np.ndarray, ie: np.ndarray, cov_diag, nan3: np.ndarray) -> dict:
+    """sigma_r_l_m, sigma_v_l_mps and sigma_l_source of nav_errors (see the module docstring)."""
+    none = {"sigma_r_l_m": nan3.copy(), "sigma_v_l_mps": nan3.copy(), "sigma_l_source": None}
+    if cov_diag is None or cov_diag.ndim != 2 or cov_diag.shape[1] < 9 or "q_lb" not in truth or "q_ib" not in truth:
+        return none
+    c_li = dcm_n(qmul_n(truth["q_lb"][it], qconj_n(truth["q_ib"][it])))
+    full = tel.get("cov")
+    n = cov_diag.shape[1]
+    if full is not None and full.ndim == 2 and full.shape[1] == n * n and np.isfinite(full[ie]).all():
+        p = full[ie].reshape(-1, n, n)
+        return {"sigma_r_l_m": sigma_in_frame(c_li, p[:, 0:3, 0:3], None),
+                "sigma_v_l_mps": sigma_in_frame(c_li, p[:, 3:6, 3:6], None), "sigma_l_source": "covariance"}
+    var = np.clip(cov_diag[ie, :6], 0.0, None)
+    return {"sigma_r_l_m": sigma_in_frame(c_li, None, var[:, 0:3]),
+            "sigma_v_l_mps": sigma_in_frame(c_li, None, var[:, 3:6]), "sigma_l_source": "diagonal"}
 
 
 def _stats(err: np.ndarray, sigma: np.ndarray) -> dict:
