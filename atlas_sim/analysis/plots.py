@@ -13,8 +13,9 @@ Conventions
     shaded in one colour per phase name, with one legend for them on every time plot;
     traces that overlap (engines flying the same throttle, commanded and realised RCS)
     differ in line style, width or markers so that the one below stays visible.
-    The layout is constrained (matplotlib computes the margins from the text), so no
-    label is cut at the canvas edge.
+    Margins are fixed in inches per figure (room for ticks, labels, titles and the legends
+    under the axes) rather than computed by a layout engine, which would draw each figure
+    twice; tests/test_plots.py checks on a real run that no text leaves the canvas.
 """
 from __future__ import annotations
 
