@@ -214,3 +214,28 @@ def test_covariance_in_the_site_frame_against_scipy_rotations():
     want = np.sqrt(np.array([np.diag(ci @ np.diag(di) @ ci.T) for ci, di in zip(c, d)]))
     np.testing.assert_allclose(sigma_in_frame(c, None, d), want, rtol=1e-12)
     np.testing.assert_allclose((sigma_in_frame(c, None, d) ** 2).sum(1), d.sum(1), rtol=1e-12)
+
+
+def test_site_frame_sigma_from_the_full_covariance_of_a_real_run(tmp_path):
+    # GIVEN a run whose telemetry carries the full covariance WHEN its nav errors are built
+    # THEN the site-frame sigma is sqrt(diag(C_LI P C_LI^T)), C_LI from scipy and the truth
+    # quaternions, P read back through the API's DataFrames
+    from scipy.spatial.transform import Rotation
+
+    import atlas_sim.api as atlas
+    from atlas_sim.analysis import bagread, metrics
+    run = atlas.run(TERMINAL, seed=3, out=str(tmp_path / "run"), set={"modules.gnc.params.telemetry_full_cov": True,
+                                                                     "t_max_s": 10})
+    T = bagread.read_bag(run.bag_dir)["topics"]
+    ne = metrics.nav_errors(T["/atlas/dke/truth"], T["/atlas/gnc/telemetry"])
+    assert ne["sigma_l_source"] == "covariance"
+    tel, truth = run.topic("/atlas/gnc/telemetry"), run.topic("/atlas/dke/truth")
+    common = tel.index.intersection(truth.index)
+    n = int(round(np.sqrt(sum(c.startswith("cov[") for c in tel.columns))))
+    p = tel.loc[common, [f"cov[{i}]" for i in range(n * n)]].to_numpy().reshape(-1, n, n)[:, :3, :3]
+
+    def rot(q):                                           # scalar-first columns -> scipy (scalar last)
+        return Rotation.from_quat(truth.loc[common, [f"{q}[{i}]" for i in (1, 2, 3, 0)]].to_numpy())
+    c_li = (rot("q_lb") * rot("q_ib").inv()).as_matrix()
+    want = np.sqrt(np.einsum("nii->ni", c_li @ p @ c_li.transpose(0, 2, 1)))
+    np.testing.assert_allclose(ne["sigma_r_l_m"], want, rtol=1e-9)
