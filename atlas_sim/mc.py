@@ -48,10 +48,10 @@ class CampaignError(Exception):
 def make_spec(camp, k: int, keep: set[int], verify: bool = False) -> dict:
     """The task spec of run k (scenario mapping, seed, dispersed values, bag retention:
     named runs, failed runs and, when verifying, runs that fail a requirement)."""
-    from atlas_sim.montecarlo.campaign import run_mapping
-    raw, seed, values = run_mapping(camp, k)
-    return {"run": k, "seed": seed, "values": values, "scenario_raw": raw, "scenario_path": camp.scenario_path,
-            "keep_bag": k in keep, "keep_if_fails": tuple(r.metric for r in camp.requirements) if verify else ()}
+    from atlas_sim.montecarlo.campaign import run_draws
+    raw, seed, values, deviations = run_draws(camp, k)
+    return {"run": k, "seed": seed, "values": values, "deviations": deviations, "scenario_raw": raw,
+            "scenario_path": camp.scenario_path, "keep_bag": k in keep, "keep_if_fails": tuple(r.metric for r in camp.requirements) if verify else ()}
 
 
 def not_run_row(camp, k: int) -> dict:

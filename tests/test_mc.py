@@ -84,6 +84,27 @@ def test_attitude_dispersion_composes_a_small_rotation():
     np.testing.assert_allclose(d.mean(axis=0), 0.0, atol=0.05)
 
 
+def test_draw_gives_the_deviation_beside_the_value():
+    # GIVEN each distribution WHEN drawn THEN the deviation is the value minus the nominal
+    # (per axis), the small rotation composed onto the nominal (attitude), the value (choice);
+    # and sample() draws the same value from the same stream
+    from atlas_sim.montecarlo.dispersions import draw
+    nom = [658092.2308886304, 20.0, 97363.9]
+    for spec in ({"dist": "normal", "std": [2.0, 2.0, 1.0]}, {"dist": "uniform", "half_width": 3.0},
+                 {"dist": "truncnormal", "std": 0.05, "sigma_limit": 3.0, "relative": True}):
+        v, dev = draw(spec, nom, np.random.default_rng(3))
+        assert dev == [a - b for a, b in zip(v, nom)] and v == sample(spec, nom, np.random.default_rng(3))
+    v, dev = draw({"dist": "normal", "mean": 5.0, "std": 1.0}, 3.0, np.random.default_rng(4))
+    assert dev == v - 3.0
+    att = [0.0, 111.86274624130303, 0.0]
+    v, dev = draw({"dist": "attitude", "sigma_deg": 0.2, "max_deg": 0.6}, att, np.random.default_rng(5))
+    dq = qmul(qconj(quat_from_rotvec(np.radians(att))), quat_from_rotvec(np.radians(v)))
+    np.testing.assert_allclose(np.degrees(rotvec_from_quat(dq)), dev["rotvec_deg"], atol=1e-9)
+    assert dev["angle_deg"] == pytest.approx(np.linalg.norm(dev["rotvec_deg"])) and 0 < dev["angle_deg"] <= 0.6
+    v, dev = draw({"dist": "choice", "values": ["a", "b"]}, None, np.random.default_rng(6))
+    assert dev == v in ("a", "b")
+
+
 def test_choice_frequencies():
     x = [sample({"dist": "choice", "values": ["a", "b"], "p": [0.25, 0.75]}, None, np.random.default_rng(i))
          for i in range(N)]
@@ -183,14 +204,22 @@ def test_sigma_ellipse_axes():
 
 
 # ------------------------------------------------------------------ small campaigns
-def test_campaign_table_summary_plots_retention_and_rerun(tmp_path):
-    from atlas_sim.mc import rerun, run_campaign
-    # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
+@pytest.fixture(scope="module")
+def terminal_campaign(tmp_path_factory):
+    """Runs 0-2 of campaigns/terminal_mc.yaml on 2 workers (run 1's bag kept, as named in
+    keep_bags; its filter rejects the star tracker at every update)."""
+    from atlas_sim.mc import run_campaign
     camp = C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
-    out = str(tmp_path / "mc")
+    out = str(tmp_path_factory.mktemp("terminal_mc") / "mc")
     s = run_campaign(camp, 3, out, workers=2, progress=False)
     import pandas as pd
-    df = pd.read_parquet(os.path.join(out, "campaign.parquet"))
+    return camp, out, s, pd.read_parquet(os.path.join(out, "campaign.parquet"))
+
+
+def test_campaign_table_summary_plots_retention_and_rerun(terminal_campaign):
+    from atlas_sim.mc import rerun
+    # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
+    camp, out, s, df = terminal_campaign
     for col in ("run", "seed", "status", "outcome", "success", "failure_reason", "td_v_vertical_mps",
                 "td_v_horizontal_mps", "td_tilt_deg", "td_miss_m", "td_x_m", "td_y_m", "propellant_used_kg",
                 "nav_position_m", "nav_velocity_mps", "nav_attitude_deg", "digest",
@@ -210,6 +239,35 @@ def test_campaign_table_summary_plots_retention_and_rerun(tmp_path):
     # AND --rerun 2 reproduces run 2's digest
     res = rerun(camp, 2, out)
     assert res["digest"] == df["digest"][2] and res["matches"] is True
+
+
+def test_table_holds_each_deviation_beside_its_value(terminal_campaign):
+    # GIVEN the nominal values as the scenario file states them
+    _camp, _out, _s, df = terminal_campaign
+    with open(TERMINAL) as fh:
+        scen = yaml.safe_load(fh)
+    disp = scen["modules"]["dke"]["params"]["dispersion"]
+    nominal = {"modules.dke.params.dispersion.dr_L_m": disp["dr_L_m"],
+               "modules.dke.params.dispersion.dv_L_mps": disp["dv_L_mps"],
+               "vehicle.dry_mass_kg": [scen["vehicle"]["dry_mass_kg"]]}
+    cols = list(df.columns)
+    for path, nom in nominal.items():
+        for i, x in enumerate(nom):
+            suffix = f"[{i}]" if len(nom) > 1 else ""
+            # THEN each deviation is its absolute value minus the nominal, in the column beside it
+            np.testing.assert_allclose(df[f"dev:{path}{suffix}"], df[f"d:{path}{suffix}"] - x, rtol=0, atol=1e-9)
+        first_dev, last_abs = (f"dev:{path}[0]", f"d:{path}[{len(nom) - 1}]") if len(nom) > 1 else \
+            (f"dev:{path}", f"d:{path}")
+        assert cols.index(first_dev) == cols.index(last_abs) + 1
+    assert df["d:modules.dke.params.dispersion.dr_L_m[0]"].abs().min() > 6e5     # absolute
+    assert df["dev:modules.dke.params.dispersion.dr_L_m[0]"].abs().max() < 20.0  # sampled: std 2 m
+    # AND an attitude deviation is the rotation drawn: nominal (x) delta gives the absolute value
+    att, nom = "modules.dke.params.dispersion.dattitude_B_deg", disp["dattitude_B_deg"]
+    for _, r in df.iterrows():
+        delta = [r[f"dev:{att}.rotvec_deg[{i}]"] for i in range(3)]
+        q = qmul(quat_from_rotvec(np.radians(nom)), quat_from_rotvec(np.radians(delta)))
+        np.testing.assert_allclose(np.degrees(rotvec_from_quat(q)), [r[f"d:{att}[{i}]"] for i in range(3)], atol=1e-9)
+        assert r[f"dev:{att}.angle_deg"] == pytest.approx(np.linalg.norm(delta))
 
 
 def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):

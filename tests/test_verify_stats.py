@@ -4,6 +4,7 @@ requirement expressions of campaign files."""
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -203,3 +204,20 @@ def test_sensitivity_finds_the_parameter_that_separates_failures():
     assert r[0]["parameter"] == "a" and r[0]["auc"] > 0.95 and r[0]["p_value"] < 1e-6
     assert r[0]["split"]["failures_above"] and abs(r[0]["split"]["threshold"] - 1.5) < 0.2
     assert r[1]["parameter"] == "b" and r[1]["score"] < 0.5
+
+
+def test_sensitivity_ranks_on_the_sampled_deviations(tmp_path):
+    import pandas as pd
+
+    from atlas_sim.montecarlo.sensitivity import plot, rank
+    # GIVEN a table with absolute values far from zero and their deviations beside them
+    # (a: 658090 m + N(0, 2); failures when its deviation exceeds 3 m)
+    rng = np.random.default_rng(5)
+    dev = rng.normal(0, 2.0, 200)
+    df = pd.DataFrame({"d:a": 658090.0 + dev, "dev:a": dev, "d:c": "x", "dev:c": "x", "run": range(200)})
+    passes = dev <= 3.0
+    r = rank(df, passes)
+    # THEN the ranking is on the deviation: the split threshold reads as a deviation
+    assert [e["column"] for e in r] == ["dev:a"] and r[0]["parameter"] == "a"
+    assert abs(r[0]["split"]["threshold"] - 3.0) < 0.5
+    assert os.path.getsize(plot(df, r, passes, None, "t", str(tmp_path / "s.png"))) > 1000

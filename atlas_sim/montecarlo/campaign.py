@@ -41,7 +41,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from atlas_core.config import ConfigError
-from atlas_sim.montecarlo.dispersions import check_spec, sample
+from atlas_sim.montecarlo.dispersions import check_spec, draw
 from atlas_sim.scenario import default_class, params_schema, parse, read_yaml_mapping
 
 CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set",
@@ -237,26 +237,37 @@ def param_rng(campaign_seed: int, k: int, path: str) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(ss))
 
 
-def dispersed_values(camp: Campaign, k: int) -> dict[str, Any]:
-    """Parameter path -> the value run k uses (the campaign's dispersions, drawn)."""
+def dispersed_draws(camp: Campaign, k: int) -> dict[str, tuple[Any, Any]]:
+    """Parameter path -> (the value run k uses, its deviation from the nominal)
+    (atlas_sim.montecarlo.dispersions.draw)."""
     base = copy.deepcopy(dict(camp.scenario_raw))
     for path, v in camp.fixed.items():
         set_path(base, path, v)
-    return {path: sample(spec, nominal_value(base, path), param_rng(camp.seed, k, path), path)
+    return {path: draw(spec, nominal_value(base, path), param_rng(camp.seed, k, path), path)
             for path, spec in camp.dispersions.items()}
+
+
+def dispersed_values(camp: Campaign, k: int) -> dict[str, Any]:
+    """Parameter path -> the value run k uses (the campaign's dispersions, drawn)."""
+    return {path: v for path, (v, _dev) in dispersed_draws(camp, k).items()}
+
+
+def run_draws(camp: Campaign, k: int) -> tuple[dict, int, dict, dict]:
+    """(scenario mapping of run k, its seed, its dispersed values, their deviations)."""
+    raw = copy.deepcopy(dict(camp.scenario_raw))
+    for path, v in camp.fixed.items():
+        set_path(raw, path, v)
+    draws = dispersed_draws(camp, k)
+    for path, (v, _dev) in draws.items():
+        set_path(raw, path, v)
+    seed = run_seed(camp.seed, k)
+    raw["seed"] = seed
+    return raw, seed, {p: v for p, (v, _d) in draws.items()}, {p: d for p, (_v, d) in draws.items()}
 
 
 def run_mapping(camp: Campaign, k: int) -> tuple[dict, int, dict]:
     """(scenario mapping of run k, its seed, its dispersed values)."""
-    raw = copy.deepcopy(dict(camp.scenario_raw))
-    for path, v in camp.fixed.items():
-        set_path(raw, path, v)
-    values = dispersed_values(camp, k)
-    for path, v in values.items():
-        set_path(raw, path, v)
-    seed = run_seed(camp.seed, k)
-    raw["seed"] = seed
-    return raw, seed, values
+    return run_draws(camp, k)[:3]
 
 
 def validate_run(camp: Campaign, k: int):

@@ -17,6 +17,11 @@ Distributions (figures are scalars or per-axis lists; ``mean`` defaults to the n
     choice        values, optional p (probabilities): one of the values (any YAML value)
 Options: ``relative: true`` makes std / half_width fractions of the nominal.
 
+Deviations (``draw``): beside the value, what was sampled, as the campaign table holds it
+(``dev:`` columns, atlas_sim.montecarlo.table): the value minus the nominal (same shape)
+for normal, uniform and truncnormal; for attitude ``{"rotvec_deg": delta [deg] (3,), body
+axes, "angle_deg": |delta| [deg]}``; for choice the chosen value.
+
 Assumptions: quaternions scalar first, Hamilton product (atlas_core.frames).
 """
 from __future__ import annotations
@@ -95,8 +100,19 @@ def _out(arr: np.ndarray, nominal: Any):
     return float(arr) if np.ndim(nominal) == 0 else [float(x) for x in arr]
 
 
+def _with_dev(arr: np.ndarray, nom: np.ndarray, nominal: Any):
+    """(value, value - nominal), both with the shape of ``nominal``."""
+    value = _out(arr, nominal)
+    return value, _out(np.asarray(value, float) - nom, nominal)
+
+
 def sample(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<param>"):
-    """One dispersed value of a parameter.
+    """One dispersed value of a parameter (``draw`` without the deviation)."""
+    return draw(spec, nominal, rng, path)[0]
+
+
+def draw(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<param>"):
+    """One dispersed value of a parameter, and its deviation from the nominal.
 
     Parameters
     ----------
@@ -111,13 +127,16 @@ def sample(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<
 
     Returns
     -------
-    float, list of float, or one of ``values`` (choice)
+    (value, deviation)
+        value: float, list of float, or one of ``values`` (choice); deviation: see the
+        module docstring (value - nominal; the attitude's small rotation; the choice).
     """
     check_spec(spec, path)
     dist = spec["dist"]
     if dist == "choice":
         vals = spec["values"]
-        return vals[int(rng.choice(len(vals), p=spec.get("p")))]
+        v = vals[int(rng.choice(len(vals), p=spec.get("p")))]
+        return v, v
     nom = _numeric(nominal, path)
     shape = nom.shape
     if dist == "attitude":
@@ -132,12 +151,14 @@ def sample(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<
         else:
             raise ConfigError(f"dispersions.{path}.max_deg: too small for sigma_deg")
         q = qmul(quat_from_rotvec(np.radians(nom)), quat_from_rotvec(delta))
-        return [float(x) for x in np.degrees(rotvec_from_quat(q))]
+        return ([float(x) for x in np.degrees(rotvec_from_quat(q))],
+                {"rotvec_deg": [float(x) for x in np.degrees(delta)],
+                 "angle_deg": float(np.degrees(np.linalg.norm(delta)))})
     scale = np.abs(nom) if spec.get("relative") else np.ones(shape)
     mean = _fig(spec, "mean", shape, path, default=nom) if "mean" in spec else nom.astype(float)
     if dist == "normal":
         std = _fig(spec, "std", shape, path) * scale
-        return _out(mean + std * rng.standard_normal(shape), nominal)
+        return _with_dev(mean + std * rng.standard_normal(shape), nom, nominal)
     if dist == "uniform":
         if "half_width" in spec:
             hw = _fig(spec, "half_width", shape, path) * scale
@@ -146,7 +167,7 @@ def sample(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<
             lo, hi = _fig(spec, "low", shape, path), _fig(spec, "high", shape, path)
         if np.any(hi < lo):
             raise ConfigError(f"dispersions.{path}: high < low")
-        return _out(lo + (hi - lo) * rng.random(shape), nominal)
+        return _with_dev(lo + (hi - lo) * rng.random(shape), nom, nominal)
     # truncated normal, by inverse CDF between the bounds (exact, never outside)
     from scipy.special import ndtr, ndtri
     std = _fig(spec, "std", shape, path) * scale
@@ -159,4 +180,4 @@ def sample(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<
     a, b = ndtr((lo - mean) / safe), ndtr((hi - mean) / safe)
     u = a + (b - a) * rng.random(shape)
     x = np.where(std > 0, mean + safe * ndtri(np.clip(u, 1e-300, 1 - 1e-16)), np.clip(mean, lo, hi))
-    return _out(np.clip(x, lo, hi), nominal)
+    return _with_dev(np.clip(x, lo, hi), nom, nominal)

@@ -87,13 +87,14 @@ def run_task(spec: dict) -> dict:
     """One campaign run. ``spec``: run, seed, values, scenario_raw, scenario_path, keep_bag,
     and optionally keep_if_fails (requirement metrics: a run failing one keeps its bag).
 
-    Returns the row dict: run, seed, values, status (``ok`` | ``error``), summary (or
+    Returns the row dict: run, seed, values, deviations, status (``ok`` | ``error``), summary (or
     None), success, failure_reason, worker (host:pid), wall_s, timing (compact), and
     ``files`` ({relative path: bytes}: bag/... and timing.json) when the bag is retained
     (named in keep_bags, the run failed, or it fails a requirement's metric).
     """
     t0 = time.perf_counter()
-    row = {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}), "status": "error",
+    row = {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}),
+           "deviations": spec.get("deviations", {}), "status": "error",
            "summary": None, "success": False, "failure_reason": "", "bag": None,
            "worker": f"{os.uname().nodename}:{os.getpid()}", "wall_s": 0.0, "timing": {}, "files": None}
     run_dir = os.path.join(scratch_root(), f"run_{spec['run']:05d}")
@@ -226,7 +227,8 @@ def start_client(workers: int, scheduler: str | None):
 
 
 def lost_row(spec: dict, exc: BaseException) -> dict:
-    return {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}), "status": "lost",
+    return {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}),
+            "deviations": spec.get("deviations", {}), "status": "lost",
             "summary": None, "success": False, "bag": None, "worker": "", "wall_s": 0.0, "timing": {},
             "failure_reason": f"worker lost, retries exhausted ({type(exc).__name__}: {exc})"}
 

@@ -1,8 +1,13 @@
 """Which dispersed parameters separate failing runs from successful ones.
 
 Purpose
-    For every dispersed scalar of a campaign (table columns ``d:<path>``), a ranked
-    sensitivity of a requirement's outcome:
+    For every dispersed scalar of a campaign, a ranked sensitivity of a requirement's
+    outcome. The scalars are the sampled deviations (table columns ``dev:<path>``,
+    atlas_sim.montecarlo.table): the rank statistics are the same as on the absolute
+    values (the nominal is a constant shift), but the split threshold reads as a
+    deviation from the nominal, and an attitude dispersion ranks on the rotation drawn
+    (per body axis, and its angle) rather than on the composed rotation vector. A table
+    without deviations (written before they were recorded) ranks on ``d:<path>``.
 
     - ``auc``: the probability that a failing run has a larger value than a successful
       one (Mann-Whitney U / (n_fail n_ok)); 0.5 means no separation; with its two-sided
@@ -29,10 +34,12 @@ import numpy as np
 
 
 def dispersed_columns(df) -> list[str]:
-    """The numeric dispersed columns that vary across the runs."""
+    """The numeric dispersed columns that vary across the runs: the deviations (``dev:``)
+    when the table has them, else the absolute values (``d:``)."""
+    prefix = "dev:" if any(str(c).startswith("dev:") for c in df.columns) else "d:"
     cols = []
     for c in df.columns:
-        if not str(c).startswith("d:"):
+        if not str(c).startswith(prefix):
             continue
         x = np.asarray(df[c], dtype=object)
         try:
@@ -80,7 +87,7 @@ def rank(df, passes: np.ndarray, margin: np.ndarray | None = None) -> list[dict]
     for c in dispersed_columns(df):
         x = np.asarray(df[c], dtype=float)
         ok = np.isfinite(x)
-        e = {"parameter": c[2:], "n": int(ok.sum()), "failures": int(fail[ok].sum())}
+        e = {"parameter": c.split(":", 1)[1], "column": c, "n": int(ok.sum()), "failures": int(fail[ok].sum())}
         if 0 < fail[ok].sum() < ok.sum():
             u = mannwhitneyu(x[ok & fail], x[ok & ~fail], alternative="two-sided")
             e["auc"] = float(u.statistic / (fail[ok].sum() * (~fail[ok]).sum()))
@@ -121,7 +128,7 @@ def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None,
     fail = ~np.asarray(passes, bool)
     for i, e in enumerate(top[:k]):
         a = axes[0, 1 + i]
-        x = np.asarray(df["d:" + e["parameter"]], float)
+        x = np.asarray(df[e.get("column", "d:" + e["parameter"])], float)
         if margin is not None and np.isfinite(np.asarray(margin, float)).any():
             y = np.asarray(margin, float)
             a.axhline(0, color="r", lw=0.8, ls="--")
@@ -134,7 +141,7 @@ def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None,
         a.plot(x[fail], y[fail], "rx", ms=6, label="fail")
         if e.get("split"):
             a.axvline(e["split"]["threshold"], color="k", ls=":", lw=1, label="best split")
-        a.set_xlabel(e["parameter"], fontsize=7)
+        a.set_xlabel(("deviation of " if e.get("column", "").startswith("dev:") else "") + e["parameter"], fontsize=7)
         a.grid(True, alpha=0.3)
         a.legend(fontsize=7)
     fig.tight_layout()

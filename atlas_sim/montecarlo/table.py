@@ -1,7 +1,11 @@
 """The campaign table (one row a run) and the campaign summary.
 
 Columns: run, seed, status (ok | error | lost), outcome, success, failure_reason, one
-column per dispersed scalar (``d:<path>``, ``d:<path>[i]`` for vector components),
+column per dispersed scalar (``d:<path>``, ``d:<path>[i]`` for vector components: the
+absolute value the run used) and beside it what was sampled (``dev:<path>``,
+``dev:<path>[i]``: the value minus the nominal; for an attitude dispersion
+``dev:<path>.rotvec_deg[i]``, the small rotation drawn [deg, body axes], and
+``dev:<path>.angle_deg``, its angle; for a choice the chosen value),
 touchdown figures (td_*), propellant, navigation errors at the end (nav_*), t_end_s,
 wall_s, digest, worker, bag (kept bag path or empty).
 """
@@ -16,16 +20,21 @@ from atlas_sim.montecarlo.stats import clopper_pearson_interval, describe, ellip
 TD_KEYS = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
 
 
-def _flat_values(values: dict) -> dict:
+def _flat_values(values: dict, prefix: str = "d:") -> dict:
+    """One column per scalar: ``<prefix><path>``, ``[i]`` for list components, ``.<key>``
+    for mapping entries (an attitude deviation); anything else as text."""
     out = {}
     for path, v in values.items():
-        if isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        name = f"{prefix}{path}"
+        if isinstance(v, dict):
+            out.update(_flat_values({f"{path}.{k}": x for k, x in v.items()}, prefix))
+        elif isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
             for i, x in enumerate(v):
-                out[f"d:{path}[{i}]"] = float(x)
+                out[f"{name}[{i}]"] = float(x)
         elif isinstance(v, (int, float)) and not isinstance(v, bool):
-            out[f"d:{path}"] = float(v)
+            out[name] = float(v)
         else:
-            out[f"d:{path}"] = str(v)
+            out[name] = str(v)
     return out
 
 
@@ -38,7 +47,11 @@ def table_row(row: dict) -> dict:
     out = {"run": int(row["run"]), "seed": int(row["seed"]), "status": row["status"],
            "outcome": s.get("outcome", row["status"]), "success": bool(row["success"]),
            "failure_reason": row.get("failure_reason", "")}
-    out.update(_flat_values(row.get("values", {})))
+    devs = row.get("deviations") or {}
+    for path, v in (row.get("values") or {}).items():      # each deviation beside its value
+        out.update(_flat_values({path: v}))
+        if path in devs:
+            out.update(_flat_values({path: devs[path]}, "dev:"))
     for k in TD_KEYS:
         v = td.get(k)
         out[f"td_{k}"] = float(v) if v is not None else math.nan

@@ -226,7 +226,9 @@ def _html(doc: dict, camp, out_dir: str) -> str:
                              f"<td>{s.get('auc', float('nan')):.3f}</td><td>{s.get('p_value', float('nan')):.3g}</td>"
                              f"<td>{s.get('rho_fail', float('nan')):.3f}</td>"
                              f"<td>{s.get('rho_margin', float('nan')):.3f}</td><td>{esc(spt)}</td></tr>")
-            parts.append("</table>")
+            parts.append("</table>" + ("<p>Ranked on the sampled deviations from the nominal (table columns "
+                                       "<code>dev:</code>); the split thresholds are deviations.</p>"
+                                       if e["sensitivity"][0].get("column", "").startswith("dev:") else ""))
         if e.get("sensitivity_plot"):
             parts.append(f"<p><img src='{esc(e['sensitivity_plot'])}' style='max-width:100%'></p>")
     for name in ("landing_dispersion", "touchdown_velocity", "propellant"):
