@@ -292,6 +292,10 @@ def _fmt_summary(s: dict) -> str:
             lines.append(f"  {label}: p50 {p[c]['p50']:.3g}, p95 {p[c]['p95']:.3g}, p99 {p[c]['p99']:.3g}")
     for f in s["failures"][:10]:
         lines.append(f"  run {f['run']} (seed {f.get('seed', '?')}) failed: {f['reason'][:160]}")
+    for w in s.get("warnings", [])[:10]:
+        lines.append(f"  WARNING: {w['text']}")
+    if len(s.get("warnings", [])) > 10:
+        lines.append(f"  ... {len(s['warnings']) - 10} more warnings in summary.json")
     return "\n".join(lines)
 
 

@@ -15,7 +15,8 @@ The digest (README, "The run digest") is SHA-256 over every message of the bag, 
 and the data. ``bag_digest`` recomputes it from a bag with rosbags alone.
 
 It also keeps what the run summary needs (the events, the first and last truth and
-telemetry), taken in the canonical order too. Lockstep control topics are not recorded.
+telemetry, and every truth and telemetry message for the filter health), taken in the
+canonical order too. Lockstep control topics are not recorded.
 """
 from __future__ import annotations
 
@@ -165,6 +166,7 @@ class Recorder:
         self._digest: list[tuple[int, str, bytes]] = []
         self.events: list[dict] = []
         self.last: dict[str, bytes] = {}
+        self.series: dict[str, list[bytes]] = {t: [] for t in KEEP_LAST}   # every message of those, in order
         self.error = ""
         self.closed = False
         self._enc = {tp: cdr.encoder(ty) for tp, ty in topics.items()}
@@ -241,6 +243,7 @@ class Recorder:
                 if topic not in last:
                     last[FIRST_PREFIX + topic] = data
                 last[topic] = data
+                self.series[topic].append(data)
             elif topic == EVENTS_TOPIC:
                 self._event(t, data)
         self._digest += items
@@ -274,6 +277,12 @@ class Recorder:
     def last_message(self, topic: str, first: bool = False):
         data = self.last.get(FIRST_PREFIX + topic if first else topic)
         return None if data is None else cdr.decoder(self.types[topic])(data)
+
+    def filter_health(self) -> dict | None:
+        """The run's filter health (atlas_sim.summary.health_from_cdr) from the truth and
+        telemetry recorded."""
+        from atlas_sim.summary import health_from_cdr
+        return health_from_cdr(self.series, self.types)
 
     def close(self) -> None:
         """Write what is left and the summary of the bag (no-op after an error)."""
@@ -317,8 +326,10 @@ class RecordState:
     the bag of a recorder that left no record.
     """
 
-    def __init__(self, counts, digest, events, last, types, lost=None, signal=None, error="", recovered=None):
+    def __init__(self, counts, digest, events, last, types, lost=None, signal=None, error="", recovered=None,
+                 health=None):
         self.counts, self._digest, self.events, self.last, self.types = dict(counts), digest, list(events), dict(last), dict(types)
+        self.health = health
         self.lost = dict(lost or {})
         self.signal = signal
         self.error = error
@@ -326,10 +337,14 @@ class RecordState:
 
     @classmethod
     def of(cls, rec: "Recorder") -> "RecordState":
-        return cls(rec.counts, rec.digest(), rec.events, rec.last, rec.types, error=rec.error)
+        return cls(rec.counts, rec.digest(), rec.events, rec.last, rec.types, error=rec.error,
+                   health=rec.filter_health())
 
     def digest(self) -> str:
         return self._digest
+
+    def filter_health(self) -> dict | None:
+        return self.health
 
     def last_message(self, topic: str, first: bool = False):
         data = self.last.get(FIRST_PREFIX + topic if first else topic)
@@ -338,14 +353,15 @@ class RecordState:
     def save(self, path: str) -> None:
         write_atomic(path, json.dumps({"counts": self.counts, "digest": self._digest, "events": self.events,
                                        "last": {k: v.hex() for k, v in self.last.items()}, "types": self.types,
-                                       "lost": self.lost, "signal": self.signal, "error": self.error}))
+                                       "lost": self.lost, "signal": self.signal, "error": self.error,
+                                       "health": self.health}))
 
     @classmethod
     def load(cls, path: str) -> "RecordState":
         with open(path) as fh:
             d = json.load(fh)
         return cls(d["counts"], d["digest"], d["events"], {k: bytes.fromhex(v) for k, v in d["last"].items()},
-                   d["types"], d.get("lost"), d.get("signal"), d.get("error", ""))
+                   d["types"], d.get("lost"), d.get("signal"), d.get("error", ""), health=d.get("health"))
 
 
 def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
@@ -380,6 +396,8 @@ def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
             last[topic] = data
         elif topic == EVENTS_TOPIC:
             events.append(event_dict(t, data))
+    from atlas_sim.summary import health_from_cdr
+    rec.health = health_from_cdr({tp: [d for _t, top, d in items if top == tp] for tp in KEEP_LAST}, types)
     return rec
 
 

@@ -1,7 +1,8 @@
 """The run summary (summary.json) and its terminal rendering.
 
-Built from what the recorder kept (events, last truth, last GNC telemetry), so the same
-code serves both run modes and any GNC that publishes the standard telemetry.
+Built from what the recorder kept (events, last truth, last GNC telemetry, the filter
+health of the run), so the same code serves every run mode and any GNC that publishes
+the standard telemetry.
 """
 from __future__ import annotations
 
@@ -22,6 +23,31 @@ NAV_ERROR_FIELDS = {
     "velocity_mps": ("v_bl_l_est_mps", "v_bl_l_mps", "norm of the difference [m/s]"),
     "attitude_deg": ("q_lb_est", "q_lb", "angle of q_lb_est* q_lb [deg]"),
 }
+
+
+TRUTH_TOPIC, TELEMETRY_TOPIC = "/atlas/dke/truth", "/atlas/gnc/telemetry"
+# the columns filter_health needs (atlas_sim.analysis.metrics.nav_errors): errors in I and B
+HEALTH_FIELDS = {TRUTH_TOPIC: ("r_bi_i_m", "v_bi_i_mps", "q_ib"),
+                 TELEMETRY_TOPIC: ("r_bi_i_est_m", "v_bi_i_est_mps", "q_ib_est", "cov_diag")}
+
+
+def health_from_cdr(raws: dict[str, list], types: dict[str, str]) -> dict | None:
+    """``filter_health`` (atlas_sim.analysis.metrics, the function of ./atlas analyze too)
+    of a recording: ``raws`` holds the canonical CDR bytes of the truth and telemetry
+    topics in recorded order, ``types`` their message types. None without telemetry."""
+    from atlas_io import cdr
+    from atlas_sim.analysis import cdrbulk, metrics
+    from atlas_sim.recorder import typestore
+    tel_raw = raws.get(TELEMETRY_TOPIC) or []
+    if not tel_raw or TELEMETRY_TOPIC not in types:
+        return None
+    last = cdr.decoder(types[TELEMETRY_TOPIC])(tel_raw[-1])
+    cols = {}
+    for topic, fields in HEALTH_FIELDS.items():
+        if raws.get(topic) and topic in types:
+            cols[topic] = cdrbulk.decode(typestore(), types[topic], raws[topic], fields)
+    ne = metrics.nav_errors(cols.get(TRUTH_TOPIC), cols.get(TELEMETRY_TOPIC))
+    return metrics.filter_health(ne, list(last.sensor_names), list(last.accepted), list(last.rejected))
 
 
 def _quat_angle_deg(q_a, q_b) -> float:
@@ -81,6 +107,7 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
         summary["nav_error"] = None
     if act is not None:
         summary["act_faults"] = int(act.fault_count)
+    summary["filter_health"] = rec.filter_health()
     summary["events"] = [e for e in rec.events if e["kind"] != "mode"][:50]
     summary["messages"] = dict(sorted(rec.counts.items()))
     summary["digest"] = rec.digest()

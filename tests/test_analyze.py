@@ -66,6 +66,27 @@ def test_analyze_closed_loop_run(terminal_run, tmp_path):
         assert f"{name}.png" in html
 
 
+def test_filter_health_of_analyze_is_the_run_summarys(terminal_run, tmp_path):
+    # GIVEN a closed-loop run WHEN analysed THEN metrics.json's filter health equals the one
+    # summary.json got at the end of the run (one function, from the recorder's bytes there)
+    from atlas_sim.analyze import analyze_bag
+    analyze_bag(os.path.join(terminal_run, "bag"), str(tmp_path / "an"), plots=False)
+    m = json.load(open(tmp_path / "an" / "metrics.json"))
+    s = json.load(open(os.path.join(terminal_run, "summary.json")))
+    assert m["filter_health"] == s["filter_health"]
+    assert set(s["filter_health"]["sensors"]) >= {"star_tracker", "radar_altimeter", "doppler"}
+    ins = s["filter_health"]["inside_3sigma"]
+    assert ins["samples"] > 100 and all(0.0 <= ins[k] <= 1.0 for k in ("position", "velocity", "attitude"))
+    assert ins["position"] == m["nav_error"]["all"]["position_m"]["inside_3sigma_frac"]
+
+
+def test_filter_health_counts_unnamed_sensors_and_sensors_without_updates():
+    h = M.filter_health(None, ["a"], [3, 0], [1, 0])
+    assert h["sensors"] == {"a": {"accepted": 3, "rejected": 1, "rejected_frac": 0.25},
+                            "sensor1": {"accepted": 0, "rejected": 0, "rejected_frac": None}}
+    assert h["inside_3sigma"] == {"position": None, "velocity": None, "attitude": None, "samples": 0}
+
+
 def test_analyze_bag_without_gnc_telemetry(falling_run, tmp_path):
     # GIVEN the falling toy scenario: truth but no GNC or ACT telemetry, no slosh or attitude data
     out = tmp_path / "an"

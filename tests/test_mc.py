@@ -314,3 +314,61 @@ def test_progress_bar_shows_the_time_left():
     line = buf.getvalue()
     assert "1/4 runs" in line and "1 failed" in line and "[##......]" in line
     assert "ETA 00:00:30" in line       # ... so 3 runs left take 30 s
+
+
+def test_run_summary_filter_health_matches_the_bag(terminal_campaign):
+    # GIVEN run 1's kept bag, decoded message by message with rosbags (not the summary's path)
+    from tests.helpers import read_topics
+    _camp, out, _s, df = terminal_campaign
+    rd = os.path.join(out, "runs", "run_00001")
+    with open(os.path.join(rd, "summary.json")) as fh:
+        health = __import__("json").load(fh)["filter_health"]
+    got = read_topics(os.path.join(rd, "bag"), ["/atlas/dke/truth", "/atlas/gnc/telemetry"])
+    last = got["/atlas/gnc/telemetry"][-1][1]
+    # THEN the per-sensor counts are those of the last telemetry, by name, in the summary and the table
+    assert list(health["sensors"]) == list(last.sensor_names)
+    for name, a, r in zip(last.sensor_names, last.accepted, last.rejected):
+        assert (health["sensors"][name]["accepted"], health["sensors"][name]["rejected"]) == (a, r)
+        assert (df[f"accepted:{name}"][1], df[f"rejected:{name}"][1]) == (a, r)
+    assert health["sensors"]["star_tracker"]["rejected"] > 0 == health["sensors"]["star_tracker"]["accepted"]
+    # AND the fraction inside 3 sigma (all three axes; I for position and velocity, B for
+    # attitude) is the count over the samples at equal stamps
+    truth = {t: m for t, m in got["/atlas/dke/truth"]}
+    inside = {"position": [], "velocity": [], "attitude": []}
+    for t, m in got["/atlas/gnc/telemetry"]:
+        if t not in truth:
+            continue
+        tr, sig = truth[t], np.sqrt(np.asarray(m.cov_diag[:9]))
+        dth = rotvec_from_quat(qmul(qconj(np.asarray(m.q_ib_est)), np.asarray(tr.q_ib)))
+        for key, err, s in (("position", np.asarray(m.r_bi_i_est_m) - tr.r_bi_i_m, sig[0:3]),
+                            ("velocity", np.asarray(m.v_bi_i_est_mps) - tr.v_bi_i_mps, sig[3:6]),
+                            ("attitude", dth, sig[6:9])):
+            inside[key].append(bool(np.all(np.abs(err) <= 3.0 * s)))
+    assert health["inside_3sigma"]["samples"] == len(inside["position"]) > 100
+    for key, flags in inside.items():
+        assert health["inside_3sigma"][key] == pytest.approx(np.mean(flags), abs=1e-12), key
+        assert df[f"nav_in3sigma_{key}"][1] == pytest.approx(np.mean(flags), abs=1e-12)
+
+
+def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(terminal_campaign):
+    # GIVEN runs 0-2 of terminal_mc: all land; run 0's filter accepts the star tracker, runs 1
+    # and 2 reject it at every update
+    from atlas_sim.mc import _fmt_summary
+    camp, out, s, df = terminal_campaign
+    assert (df["outcome"] == "landed").all()
+    assert df["rejected:star_tracker"][0] == 0 and df["accepted:star_tracker"][0] > 100
+    with open(os.path.join(out, "summary.json")) as fh:
+        saved = __import__("json").load(fh)
+    # THEN the campaign summary names those runs, their seeds, the sensor and the fraction
+    expect = []
+    for k in (1, 2):
+        n = int(df["rejected:star_tracker"][k])
+        assert n > 100 and df["accepted:star_tracker"][k] == 0
+        seed = C.run_seed(camp.seed, k)
+        expect.append({"run": k, "seed": seed, "sensor": "star_tracker", "rejected": n, "updates": n,
+                       "rejected_frac": 1.0, "text": f"run {k} (seed {seed}) landed with star_tracker rejected "
+                                                     f"at {n} of its {n} updates (100 %)"})
+    assert saved["warnings"] == s["warnings"] == expect
+    # AND the terminal says so, one line a run
+    lines = [x for x in _fmt_summary(s).splitlines() if "WARNING" in x]
+    assert lines == [f"  WARNING: {e['text']}" for e in expect]

@@ -33,11 +33,16 @@ def smoke_scenario(kind: str, path: str):
     return parse(raw, camp.scenario_path, sets={"t_max_s": SMOKE_T_S})
 
 
-def check(s: dict, scen) -> None:
+def check(s: dict, scen, out) -> None:
     assert s["outcome"] != "aborted", s.get("reason")
     assert s["t_end_s"] == pytest.approx(SMOKE_T_S) or s["outcome"] != "timeout"
     assert s["messages"].get("/atlas/dke/truth", 0) >= 1
     assert s["seed"] == scen.seed
+    if s["messages"].get("/atlas/gnc/telemetry"):
+        # the filter health the run computed (the recorder's, in its process) is the bag's
+        from atlas_sim.analysis import bagread, metrics
+        m, _ne = metrics.compute_metrics(bagread.read_bag(str(out / "bag")))
+        assert s["filter_health"] == m["filter_health"] and s["filter_health"]["sensors"]
 
 
 def test_there_are_files_to_smoke():
@@ -47,7 +52,7 @@ def test_there_are_files_to_smoke():
 @pytest.mark.parametrize("kind, path", FILES, ids=IDS)
 def test_composed(kind, path, tmp_path):
     scen = smoke_scenario(kind, path)
-    check(run_composed(scen, str(tmp_path / "run")), scen)
+    check(run_composed(scen, str(tmp_path / "run")), scen, tmp_path / "run")
 
 
 @pytest.mark.slow
@@ -59,7 +64,7 @@ def test_distributed(kind, path, tmp_path):
     out = tmp_path / "run"
     r = atlas("run", str(spath), "--mode", "distributed", "--out", str(out), "--quiet", timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    check(summary(out), scen)
+    check(summary(out), scen, out)
     with open(out / "bag" / "metadata.yaml") as fh:
         meta = yaml.safe_load(fh)["rosbag2_bagfile_information"]["custom_data"]
     assert yaml.safe_load(meta["atlas.scenario_yaml"])["t_max_s"] == SMOKE_T_S

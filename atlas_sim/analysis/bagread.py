@@ -109,7 +109,9 @@ def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> 
     -------
     dict
         ``{"topics": {topic: {"t_ns": (n,) int64, field: array}}, "events": [dict],
-        "counts": {topic: n}, "metadata": custom_data}``. Topics absent from the bag are
+        "counts": {topic: n}, "metadata": custom_data, "last_messages": {topic: message}}``
+        (the last message of each topic read, whole: string arrays such as
+        GncTelemetry.sensor_names included). Topics absent from the bag are
         absent from ``topics``; fields absent from a message type are skipped.
 
     Raises
@@ -134,7 +136,7 @@ def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
 
     from rosbags.highlevel import AnyReader
 
-    result = {"topics": {}, "events": [], "counts": {}, "metadata": bag_metadata(bag_dir)}
+    result = {"topics": {}, "events": [], "counts": {}, "metadata": bag_metadata(bag_dir), "last_messages": {}}
     from atlas_sim.analysis.cdrbulk import decode
 
     with AnyReader([Path(bag_dir)]) as reader:
@@ -160,6 +162,7 @@ def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
             if cols is None:       # a layout the bulk decoder does not handle: parse every message
                 cols = _parse_each(reader, types[topic], data, topics[topic])
             result["topics"][topic] = cols
+            result["last_messages"][topic] = reader.deserialize(data[-1], types[topic])
     result["events"].sort(key=lambda e: e["t_s"])
     return result
 

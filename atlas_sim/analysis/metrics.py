@@ -162,9 +162,19 @@ def _stats(err: np.ndarray, sigma: np.ndarray) -> dict:
          "mean_axis": e.mean(axis=0).tolist(), "std_axis": e.std(axis=0).tolist(),
          "max_abs_axis": np.abs(e).max(axis=0).tolist(), "final": float(nrm[-1])}
     if np.isfinite(s).all():
-        d["inside_3sigma_frac"] = float(np.mean(np.all(np.abs(e) <= 3.0 * s, axis=1)))
+        d["inside_3sigma_frac"] = inside_3sigma_frac(e, s)
         d["norm_3sigma_final"] = float(3.0 * np.sqrt(np.sum(s[-1] ** 2)))
     return d
+
+
+def inside_3sigma_frac(err: np.ndarray, sigma: np.ndarray) -> float | None:
+    """Fraction of the samples whose error is inside 3 sigma on every axis (combined:
+    a sample counts when all three axes are), over the samples where error and sigma are
+    finite; None without any. ``err``, ``sigma``: (m, 3), same unit."""
+    good = np.all(np.isfinite(err), axis=1) & np.all(np.isfinite(sigma), axis=1)
+    if not good.any():
+        return None
+    return float(np.mean(np.all(np.abs(err[good]) <= 3.0 * sigma[good], axis=1)))
 
 
 def nav_error_stats(ne: dict | None) -> dict | None:
@@ -187,6 +197,45 @@ def nav_error_stats(ne: dict | None) -> dict | None:
                    "attitude_deg": _stats(ne["dtheta_b_rad"][m] * deg, ne["sigma_theta_rad"][m] * deg),
                    "position_l_m": _stats(ne["dr_l_m"][m], np.full_like(ne["dr_l_m"][m], np.nan))}
     return out
+
+
+def filter_health(ne: dict | None, sensor_names, accepted, rejected) -> dict:
+    """Filter health of one run: how often the navigation error stayed inside the filter's
+    own 3-sigma, and how many measurements each sensor had accepted and rejected.
+
+    Parameters
+    ----------
+    ne : dict or None
+        ``nav_errors`` (errors and 1-sigma per axis at equal stamps); None: no figures.
+    sensor_names : sequence of str
+        GncTelemetry.sensor_names (a sensor without a name is ``sensor<i>``).
+    accepted, rejected : sequence of int or None
+        GncTelemetry.accepted / .rejected of the last telemetry (cumulative counts).
+
+    Returns
+    -------
+    dict
+        ``inside_3sigma``: {"position", "velocity", "attitude"}: fraction of the samples
+        inside 3 sigma on all three axes (``inside_3sigma_frac``; position and velocity in
+        I, attitude in B) or None, and ``samples``; ``sensors``: {name: {"accepted",
+        "rejected", "rejected_frac"}} (rejected / (accepted + rejected), None when a
+        sensor had no update).
+    """
+    ins = {"position": None, "velocity": None, "attitude": None, "samples": 0}
+    if ne is not None:
+        ins.update(position=inside_3sigma_frac(ne["dr_i_m"], ne["sigma_r_m"]),
+                   velocity=inside_3sigma_frac(ne["dv_i_mps"], ne["sigma_v_mps"]),
+                   attitude=inside_3sigma_frac(ne["dtheta_b_rad"], ne["sigma_theta_rad"]),
+                   samples=int(len(ne["t_ns"])))
+    acc = [int(x) for x in (accepted if accepted is not None else [])]
+    rej = [int(x) for x in (rejected if rejected is not None else [])]
+    names = list(sensor_names or [])
+    sensors = {}
+    for i in range(max(len(acc), len(rej))):
+        a, r = (acc[i] if i < len(acc) else 0), (rej[i] if i < len(rej) else 0)
+        name = str(names[i]) if i < len(names) and names[i] else f"sensor{i}"
+        sensors[name] = {"accepted": a, "rejected": r, "rejected_frac": r / (a + r) if a + r else None}
+    return {"inside_3sigma": ins, "sensors": sensors}
 
 
 # ---------------------------------------------------------------- propellant, slosh, tilt
@@ -334,6 +383,7 @@ def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None 
          "tilt": tilt_peak(truth, phase_truth),
          "divert": divert_results(bag.get("events", []), T.get("/atlas/sen/hda"), tel),
          "compute_time_per_step": compute_stats(timing),
+         "filter_health": _bag_filter_health(ne, bag),
          "events": [e for e in bag.get("events", []) if e["kind"] != "mode"][:100]}
     me = T.get("/atlas/gnc/me_cmd")
     if me is not None and "throttle" in me:
@@ -346,6 +396,15 @@ def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None 
         m["rcs"] = {"total_on_time_s": float(np.nansum(act["rcs_on_time_s"])),
                     "pulses": int(np.count_nonzero(act["rcs_on_time_s"] > 0))}
     return m, ne
+
+
+def _bag_filter_health(ne: dict | None, bag: dict) -> dict | None:
+    """``filter_health`` of a read bag: the counts of its last telemetry (None without one)."""
+    last = (bag.get("last_messages") or {}).get("/atlas/gnc/telemetry")
+    if last is None and ne is None:
+        return None
+    get = (lambda f: getattr(last, f, None)) if last is not None else (lambda f: None)
+    return filter_health(ne, get("sensor_names"), get("accepted"), get("rejected"))
 
 
 def _period_s(t_ns: np.ndarray) -> float:

@@ -6,8 +6,15 @@ absolute value the run used) and beside it what was sampled (``dev:<path>``,
 ``dev:<path>[i]``: the value minus the nominal; for an attitude dispersion
 ``dev:<path>.rotvec_deg[i]``, the small rotation drawn [deg, body axes], and
 ``dev:<path>.angle_deg``, its angle; for a choice the chosen value),
-touchdown figures (td_*), propellant, navigation errors at the end (nav_*), t_end_s,
+touchdown figures (td_*), propellant, navigation errors at the end (nav_*), filter
+health (the run summary's ``filter_health``: ``nav_in3sigma_position``, ``_velocity``,
+``_attitude``, the fraction of the run's navigation error samples inside the filter's
+3 sigma on all three axes; per sensor ``accepted:<sensor>``, ``rejected:<sensor>`` and
+``rejected_frac:<sensor>``, the measurement counts at the end of the run), t_end_s,
 wall_s, digest, worker, bag (kept bag path or empty).
+
+The campaign summary warns (``warnings``) about every run that landed while a sensor had
+more than ``REJECTED_MOST`` of its updates rejected: the filter may have flown blind on it.
 """
 from __future__ import annotations
 
@@ -18,6 +25,7 @@ import numpy as np
 from atlas_sim.montecarlo.stats import clopper_pearson_interval, describe, ellipse_axes, wilson_interval
 
 TD_KEYS = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
+REJECTED_MOST = 0.5            # a landed run whose sensor had more of its updates rejected is named
 
 
 def _flat_values(values: dict, prefix: str = "d:") -> dict:
@@ -62,12 +70,46 @@ def table_row(row: dict) -> dict:
     out["nav_position_m"] = float(ne.get("position_m", math.nan))
     out["nav_velocity_mps"] = float(ne.get("velocity_mps", math.nan))
     out["nav_attitude_deg"] = float(ne.get("attitude_deg", math.nan))
+    out.update(_health_columns(s.get("filter_health")))
     out["diverts_done"] = int(s.get("diverts_done", 0) or 0)
     out["t_end_s"] = float(s.get("t_end_s", math.nan))
     out["wall_s"] = float(row.get("wall_s", math.nan))
     out["digest"] = s.get("digest", "")
     out["worker"] = row.get("worker", "")
     out["bag"] = row.get("bag") or ""
+    return out
+
+
+def _health_columns(health: dict | None) -> dict:
+    """Table columns of a run summary's filter_health (atlas_sim.analysis.metrics.filter_health)."""
+    ins = (health or {}).get("inside_3sigma") or {}
+    out = {f"nav_in3sigma_{q}": math.nan if ins.get(q) is None else float(ins[q])
+           for q in ("position", "velocity", "attitude")}
+    for name, c in ((health or {}).get("sensors") or {}).items():
+        out[f"accepted:{name}"], out[f"rejected:{name}"] = int(c["accepted"]), int(c["rejected"])
+        out[f"rejected_frac:{name}"] = math.nan if c["rejected_frac"] is None else float(c["rejected_frac"])
+    return out
+
+
+def rejected_sensor_warnings(df, threshold: float = REJECTED_MOST) -> list[dict]:
+    """Runs that landed while a sensor had more than ``threshold`` of its updates rejected:
+    [{run, seed, sensor, rejected, updates, rejected_frac, text}], by run and sensor."""
+    out = []
+    if not len(df) or "outcome" not in df:
+        return out
+    landed = (df["outcome"] == "landed").to_numpy()
+    for col in [c for c in df.columns if str(c).startswith("rejected_frac:")]:
+        name = col.split(":", 1)[1]
+        frac = df[col].to_numpy(float)
+        for i in np.flatnonzero(landed & (np.nan_to_num(frac, nan=0.0) > threshold)):
+            r = df.iloc[i]
+            rej = int(r[f"rejected:{name}"])
+            n = rej + int(r[f"accepted:{name}"])
+            out.append({"run": int(r["run"]), "seed": int(r["seed"]), "sensor": name, "rejected": rej, "updates": n,
+                        "rejected_frac": float(frac[i]),
+                        "text": f"run {int(r['run'])} (seed {int(r['seed'])}) landed with {name} rejected at "
+                                f"{rej} of its {n} updates ({100 * frac[i]:.0f} %)"})
+    out.sort(key=lambda w: (w["run"], w["sensor"]))
     return out
 
 
@@ -103,4 +145,5 @@ def campaign_summary(df, wall_s: float, workers: int) -> dict:
     if n:
         xy = df[["td_x_m", "td_y_m"]].to_numpy(float)
         out["landing_ellipse"] = ellipse_axes(xy)
+    out["warnings"] = rejected_sensor_warnings(df)
     return out
