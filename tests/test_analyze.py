@@ -87,6 +87,24 @@ def test_filter_health_counts_unnamed_sensors_and_sensors_without_updates():
     assert h["inside_3sigma"] == {"position": None, "velocity": None, "attitude": None, "samples": 0}
 
 
+def test_compute_time_statistics_name_the_outliers():
+    from atlas_sim.analysis.report import render_report
+    # GIVEN 100 steps of 1 ms, but the first at 0 s takes 500 ms and one at 2.5 s 40 ms
+    c = [1e6] * 100
+    c[0], c[20] = 500e6, 40e6
+    st = M.compute_stats({"gnc": {"t_ns": [i * 125_000_000 for i in range(100)], "compute_ns": c}})["gnc"]
+    # THEN the median and p95 are the typical step, the mean is above p95, and both outliers are named
+    assert st["p50_ms"] == 1.0 and st["p95_ms"] == pytest.approx(1.0) and st["max_ms"] == 500.0
+    assert st["mean_ms"] == pytest.approx(638 / 100) and st["mean_ms"] > st["p95_ms"]
+    o = st["outliers"]
+    assert o["count"] == 2 and o["largest"] == [{"t_s": 0.0, "ms": 500.0}, {"t_s": 2.5, "ms": 40.0}]
+    assert o["mean_without_ms"] == 1.0 and o["share_of_total"] == pytest.approx(540 / 638)
+    html = render_report({"compute_time_per_step": {"gnc": st}}, {}, "t")
+    for text in ("<th>median</th>", "<th>p95</th>", "<th>max</th>", "<th>mean</th>", "t = 0.000 s: 500.000",
+                 "t = 2.500 s: 40.000", "above its p95", "pull"):
+        assert text in html, text
+
+
 def test_analyze_bag_without_gnc_telemetry(falling_run, tmp_path):
     # GIVEN the falling toy scenario: truth but no GNC or ACT telemetry, no slosh or attitude data
     out = tmp_path / "an"

@@ -311,17 +311,37 @@ def divert_results(events: list[dict], hda: dict | None, tel: dict | None) -> di
     return out
 
 
+OUTLIER_FACTOR = 10.0       # a step whose compute time is above this many medians is an outlier
+OUTLIERS_NAMED = 5
+
+
 def compute_stats(timing: dict | None) -> dict | None:
-    """Per-module compute time per step [ms] (mean, p50, p95, max, steps, total [s])."""
+    """Per-module compute time per step [ms]: mean, p50 (median), p95, max, steps, total [s],
+    and the outliers, the steps above ``OUTLIER_FACTOR`` times the median (the first steps of
+    a run, a garbage collection, a loaded machine): their count, their share of the total,
+    the mean without them and the largest ``OUTLIERS_NAMED`` by sim time and value."""
     if not timing:
         return None
     out = {}
     for name, d in timing.items():
+        if not isinstance(d, dict):
+            continue
         c = np.asarray(d.get("compute_ns", []), float) / 1e6
         if len(c) == 0:
             continue
-        out[name] = {"steps": int(len(c)), "mean_ms": float(c.mean()), "p50_ms": float(np.median(c)),
-                     "p95_ms": float(np.percentile(c, 95)), "max_ms": float(c.max()), "total_s": float(c.sum() / 1e3)}
+        t = np.asarray(d.get("t_ns", []), float)
+        t = t if len(t) == len(c) else np.full(len(c), np.nan)
+        p50 = float(np.median(c))
+        limit = OUTLIER_FACTOR * p50
+        big = np.flatnonzero(c > limit)
+        named = big[np.argsort(-c[big], kind="stable")][:OUTLIERS_NAMED]
+        rest = np.delete(c, big)
+        out[name] = {"steps": int(len(c)), "mean_ms": float(c.mean()), "p50_ms": p50,
+                     "p95_ms": float(np.percentile(c, 95)), "max_ms": float(c.max()), "total_s": float(c.sum() / 1e3),
+                     "outliers": {"threshold_ms": limit, "count": int(len(big)),
+                                  "share_of_total": float(c[big].sum() / c.sum()) if c.sum() > 0 else 0.0,
+                                  "mean_without_ms": float(rest.mean()) if len(rest) else None,
+                                  "largest": [{"t_s": float(t[i] / 1e9), "ms": float(c[i])} for i in named]}}
     return out
 
 

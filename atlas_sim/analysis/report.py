@@ -6,6 +6,8 @@ import html
 import json
 import os
 
+from atlas_sim.analysis.metrics import OUTLIER_FACTOR
+
 
 def _fmt(v) -> str:
     if isinstance(v, float):
@@ -19,6 +21,31 @@ def _fmt(v) -> str:
 
 def _table(rows: list[tuple[str, object]]) -> str:
     return "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{_fmt(v)}</td></tr>" for k, v in rows) + "</table>"
+
+
+def _compute_table(ct: dict) -> str:
+    """The compute time per step of every module: median, p95, max and mean, the outliers
+    named (sim time and value), and what they do to the mean."""
+    rows = []
+    for n, d in ct.items():
+        o = d.get("outliers") or {}
+        named = "; ".join(f"t = {x['t_s']:.3f} s: {x['ms']:.3f}" for x in o.get("largest", []))
+        more = o.get("count", 0) - len(o.get("largest", []))
+        named += f"; {more} more" if more > 0 else ""
+        wo = o.get("mean_without_ms")
+        rows.append(f"<tr><td>{html.escape(n)}</td><td>{d['steps']}</td><td>{d['p50_ms']:.3f}</td>"
+                    f"<td>{d['p95_ms']:.3f}</td><td>{d['max_ms']:.3f}</td><td>{d['mean_ms']:.3f}</td>"
+                    f"<td>{'' if wo is None else f'{wo:.3f}'}</td><td>{d['total_s']:.3f}</td>"
+                    f"<td>{o.get('count', 0)} ({100 * o.get('share_of_total', 0.0):.0f} % of the total)"
+                    f"{': ' + html.escape(named) if named else ''}</td></tr>")
+    skewed = [n for n, d in ct.items() if d["mean_ms"] > d["p95_ms"]]
+    note = (f" The mean of {', '.join(map(html.escape, skewed))} is above its p95: the outlier steps pull "
+            "it up (their share of the total is in the last column); the median is the typical step." if skewed else "")
+    return ("<h2>Compute time per step [ms]</h2><table><tr><th>module</th><th>steps</th><th>median</th>"
+            "<th>p95</th><th>max</th><th>mean</th><th>mean without outliers</th><th>total [s]</th>"
+            f"<th>outliers (steps above {OUTLIER_FACTOR:g} medians): sim time and value [ms]</th></tr>"
+            + "".join(rows) + "</table>"
+            f"<p>Wall-clock compute time of each module step on this machine.{note}</p>")
 
 
 def render_report(metrics: dict, plots: dict[str, str], title: str) -> str:
@@ -59,11 +86,7 @@ def render_report(metrics: dict, plots: dict[str, str], title: str) -> str:
         parts.append("<h2>Peaks and diverts</h2>" + _table(rows))
     ct = metrics.get("compute_time_per_step")
     if ct:
-        parts.append("<h2>Compute time per step [ms]</h2><table><tr><th>module</th><th>steps</th><th>mean</th>"
-                     "<th>p95</th><th>max</th><th>total [s]</th></tr>" +
-                     "".join(f"<tr><td>{html.escape(n)}</td><td>{d['steps']}</td><td>{d['mean_ms']:.3f}</td>"
-                             f"<td>{d['p95_ms']:.3f}</td><td>{d['max_ms']:.3f}</td><td>{d['total_s']:.3f}</td></tr>"
-                             for n, d in ct.items()) + "</table>")
+        parts.append(_compute_table(ct))
     parts.append("<h2>Plots</h2>")
     for name, fname in plots.items():
         parts.append(f"<h3>{html.escape(name)}</h3><img src='{html.escape(os.path.basename(fname))}' alt='{name}'>")
