@@ -20,7 +20,7 @@ verification.json, report.html and the sensitivity plots.
 A DIR that holds an interrupted run of the same campaign is resumed: finished runs are
 not run again. ``--rerun K`` runs K again in this process and checks its digest.
 Exit status: 0 done (with --verify: every requirement met), 1 a requirement violated,
-2 bad input, 3 a requirement undecided at the budget, 130 interrupted (Ctrl-C, SIGTERM).
+2 bad input or a scheduler out of reach, 3 a requirement undecided at the budget, 130 interrupted (Ctrl-C, SIGTERM).
 """
 from __future__ import annotations
 
@@ -150,8 +150,17 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     from atlas_sim.montecarlo import runner, table
     from atlas_sim.montecarlo.verification import Verifier
     wall0 = time.perf_counter()
-    os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
     prev = _check_folder(camp, out_dir)
+    client = cluster = None
+    t_cluster = time.perf_counter()
+    if workers > 0 or scheduler:       # the cluster first: a scheduler out of reach leaves no folder made
+        client, cluster = runner.start_client(workers, scheduler)
+    t_cluster = time.perf_counter() - t_cluster
+    try:
+        os.makedirs(os.path.join(out_dir, "runs"), exist_ok=True)
+    except OSError:
+        runner.close_quietly(client, cluster)
+        raise
     keep = set(camp.keep_bags) | set(keep or ())
     done = {k: r for k, r in read_journal(out_dir).items() if k < n_runs}
     history = list((prev or {}).get("invocations", []))
@@ -170,7 +179,7 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     bar = runner.ProgressBar(n_runs, enabled=progress, done=len(done))
     journal = open(os.path.join(out_dir, "summaries.jsonl"), "a")
     inv0 = time.perf_counter()
-    phases = {"setup_s": inv0 - wall0}
+    phases = {"setup_s": inv0 - wall0 - t_cluster}
 
     def on_row(row: dict) -> None:
         row = runner.store_run(row, out_dir)
@@ -191,15 +200,13 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
         return None
 
     specs = (make_spec(camp, k, keep, verify) for k in todo)
-    client = cluster = None
     reason, unfinished = None, []
     try:
-        if workers <= 0 and not scheduler:
+        if client is None:
             reason, unfinished = runner.run_inline(specs, on_row, should_stop, **({"task": task} if task else {}))
         else:
-            client, cluster = runner.start_client(workers, scheduler)
             n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
-            phases["cluster_start_s"] = time.perf_counter() - inv0
+            phases["cluster_start_s"] = t_cluster + time.perf_counter() - inv0
             drv = runner.Driver(client, window=2 * n_workers + 2, **({"task": task} if task else {}))
             reason, unfinished = drv.run(specs, on_row, should_stop)
     finally:
@@ -209,8 +216,8 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
             runner.close_quietly(client, cluster)
     if interrupt is not None and interrupt.reason and not reason:
         reason = interrupt.reason
-    phases["runs_s"] = time.perf_counter() - inv0 - phases.get("cluster_start_s", 0.0)
-    invocation_wall = time.perf_counter() - inv0
+    phases["runs_s"] = time.perf_counter() - inv0 + t_cluster - phases.get("cluster_start_s", 0.0)
+    invocation_wall = time.perf_counter() - inv0 + t_cluster
     wall = time.perf_counter() - wall0
     finished = [done[k] for k in sorted(done)]
     if verifier:   # the table lists the runs that finished, and those cut short by an interrupt
@@ -319,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     from atlas_sim.montecarlo.campaign import check_paths, load_campaign
+    from atlas_sim.montecarlo.runner import SchedulerError
     from atlas_sim.scenario import apply_sets, check_seed, parse_assignment
     try:
         camp = load_campaign(args.campaign)
@@ -342,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"atlas mc: campaign refused: {exc}", file=sys.stderr)
         return EXIT_USAGE
     out = args.out or os.path.join(_root(), "runs", f"mc-{camp.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    made = not os.path.exists(out)      # removed again if the scheduler cannot be reached
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as exc:
@@ -370,6 +379,14 @@ def main(argv: list[str] | None = None) -> int:
                                 progress=not args.quiet, keep=keep, max_wall_s=args.max_wall, verify=args.verify,
                                 interrupt=intr)
     except CampaignError as exc:
+        print(f"atlas mc: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SchedulerError as exc:
+        if made:
+            try:
+                os.rmdir(out)            # empty: nothing is written before the client connects
+            except OSError:
+                pass
         print(f"atlas mc: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:

@@ -303,6 +303,47 @@ def test_campaign_on_an_existing_scheduler(tmp_path):
     assert s["outcomes"] and sum(s["outcomes"].values()) == 2
 
 
+def _closed_loopback_port() -> int:
+    import socket
+    with socket.socket() as sk:          # a port nothing listens on: connecting is refused
+        sk.bind(("127.0.0.1", 0))
+        return sk.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_named_within_the_connect_timeout(monkeypatch):
+    import time
+
+    from atlas_sim.montecarlo.runner import CONNECT_TIMEOUT_S, SchedulerError, connect, connect_timeout_s
+    monkeypatch.delenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", raising=False)
+    assert connect_timeout_s() == CONNECT_TIMEOUT_S == 10.0          # not distributed's 30 s
+    # GIVEN dask's connect timeout set to 2 s in its configuration (the environment)
+    monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "2s")
+    addr = f"tcp://127.0.0.1:{_closed_loopback_port()}"
+    t0 = time.perf_counter()
+    with pytest.raises(SchedulerError) as ei:
+        connect(addr)
+    # THEN the refusal comes within the timeout, naming the scheduler, the address and the cause
+    assert time.perf_counter() - t0 < 2.0 + 1.5
+    msg = str(ei.value)
+    assert "\n" not in msg and f"Dask scheduler {addr} unreachable: connection refused" in msg
+    assert "connect timeout 2 s" in msg and "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT" in msg
+    with pytest.raises(SchedulerError, match="unknown address scheme"):
+        connect("foo://127.0.0.1:1")
+
+
+def test_mc_with_a_refusing_scheduler_says_so_and_leaves_no_folder(tmp_path):
+    addr = f"tcp://127.0.0.1:{_closed_loopback_port()}"
+    out = tmp_path / "mc"
+    r = atlas("mc", TERMINAL, "--runs", "2", "--scheduler", addr, "--out", str(out), timeout=120,
+              env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"})
+    assert r.returncode == 2
+    err = [x for x in r.stderr.splitlines() if x.startswith("atlas mc: Dask")]
+    assert err == [f"atlas mc: Dask scheduler {addr} unreachable: connection refused (connect timeout 2 s: "
+                   "dask's distributed.comm.timeouts.connect, e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)"]
+    assert "Traceback" not in r.stderr and "None" not in r.stderr
+    assert not out.exists()
+
+
 def test_progress_bar_shows_the_time_left():
     import io
 

@@ -207,9 +207,51 @@ def quiet_dask_logs(level=None) -> None:
         logging.getLogger(name).setLevel(level or logging.CRITICAL)
 
 
+CONNECT_TIMEOUT_S = 10.0      # reaching a scheduler, unless dask's configuration says otherwise
+
+
+class SchedulerError(Exception):
+    """The Dask scheduler cannot be reached; the message names it, the cause and the timeout."""
+
+
+def connect_timeout_s() -> float:
+    """Seconds to reach a scheduler: dask's ``distributed.comm.timeouts.connect`` when the
+    user's dask configuration sets it (a YAML file or DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT),
+    else CONNECT_TIMEOUT_S (distributed's own default, 30 s, is long to wait for a typo)."""
+    import dask
+    from dask.utils import parse_timedelta
+    user = dask.config.collect().get("distributed", {}).get("comm", {}).get("timeouts", {})
+    if "connect" not in user:
+        return CONNECT_TIMEOUT_S
+    return float(parse_timedelta(user["connect"], default="seconds"))
+
+
+def _root_cause(exc: BaseException) -> str:
+    """The innermost cause of a failed connection, in words ('connection refused')."""
+    while (exc.__cause__ or exc.__context__) is not None:
+        exc = exc.__cause__ or exc.__context__
+    text = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc) or type(exc).__name__
+    return text[:1].lower() + text[1:]
+
+
+def connect(scheduler: str):
+    """A client of the Dask scheduler at ``scheduler``; SchedulerError (one line: the
+    address, the cause, the timeout and how to change it) if it cannot be reached."""
+    from distributed import Client
+    timeout = connect_timeout_s()
+    try:
+        return Client(scheduler, timeout=timeout)
+    except ValueError as exc:                          # a malformed address or an unknown scheme
+        raise SchedulerError(f"Dask scheduler {scheduler}: {exc}") from None
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerError(f"Dask scheduler {scheduler} unreachable: {_root_cause(exc)} (connect timeout "
+                             f"{timeout:g} s: dask's distributed.comm.timeouts.connect, e.g. "
+                             f"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)") from None
+
+
 def start_client(workers: int, scheduler: str | None):
     """(client, cluster or None): a LocalCluster of ``workers`` single-threaded processes,
-    preloaded with atlas, or a client of the scheduler at ``scheduler``."""
+    preloaded with atlas, or a client of the scheduler at ``scheduler`` (``connect``)."""
     import logging
 
     import dask
@@ -219,7 +261,7 @@ def start_client(workers: int, scheduler: str | None):
                      "distributed.admin.large-graph-warning-threshold": "1GB"})
     quiet_dask_logs(logging.ERROR)
     if scheduler:
-        return Client(scheduler, timeout="30s"), None
+        return connect(scheduler), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.CRITICAL, memory_limit=0,
                            preload=["atlas_sim.montecarlo.worker"])
