@@ -66,6 +66,45 @@ def test_analyze_closed_loop_run(terminal_run, tmp_path):
         assert f"{name}.png" in html
 
 
+def test_filter_health_of_analyze_is_the_run_summarys(terminal_run, tmp_path):
+    # GIVEN a closed-loop run WHEN analysed THEN metrics.json's filter health equals the one
+    # summary.json got at the end of the run (one function, from the recorder's bytes there)
+    from atlas_sim.analyze import analyze_bag
+    analyze_bag(os.path.join(terminal_run, "bag"), str(tmp_path / "an"), plots=False)
+    m = json.load(open(tmp_path / "an" / "metrics.json"))
+    s = json.load(open(os.path.join(terminal_run, "summary.json")))
+    assert m["filter_health"] == s["filter_health"]
+    assert set(s["filter_health"]["sensors"]) >= {"star_tracker", "radar_altimeter", "doppler"}
+    ins = s["filter_health"]["inside_3sigma"]
+    assert ins["samples"] > 100 and all(0.0 <= ins[k] <= 1.0 for k in ("position", "velocity", "attitude"))
+    assert ins["position"] == m["nav_error"]["all"]["position_m"]["inside_3sigma_frac"]
+
+
+def test_filter_health_counts_unnamed_sensors_and_sensors_without_updates():
+    h = M.filter_health(None, ["a"], [3, 0], [1, 0])
+    assert h["sensors"] == {"a": {"accepted": 3, "rejected": 1, "rejected_frac": 0.25},
+                            "sensor1": {"accepted": 0, "rejected": 0, "rejected_frac": None}}
+    assert h["inside_3sigma"] == {"position": None, "velocity": None, "attitude": None, "samples": 0}
+
+
+def test_compute_time_statistics_name_the_outliers():
+    from atlas_sim.analysis.report import render_report
+    # GIVEN 100 steps of 1 ms, but the first at 0 s takes 500 ms and one at 2.5 s 40 ms
+    c = [1e6] * 100
+    c[0], c[20] = 500e6, 40e6
+    st = M.compute_stats({"gnc": {"t_ns": [i * 125_000_000 for i in range(100)], "compute_ns": c}})["gnc"]
+    # THEN the median and p95 are the typical step, the mean is above p95, and both outliers are named
+    assert st["p50_ms"] == 1.0 and st["p95_ms"] == pytest.approx(1.0) and st["max_ms"] == 500.0
+    assert st["mean_ms"] == pytest.approx(638 / 100) and st["mean_ms"] > st["p95_ms"]
+    o = st["outliers"]
+    assert o["count"] == 2 and o["largest"] == [{"t_s": 0.0, "ms": 500.0}, {"t_s": 2.5, "ms": 40.0}]
+    assert o["mean_without_ms"] == 1.0 and o["share_of_total"] == pytest.approx(540 / 638)
+    html = render_report({"compute_time_per_step": {"gnc": st}}, {}, "t")
+    for text in ("<th>median</th>", "<th>p95</th>", "<th>max</th>", "<th>mean</th>", "t = 0.000 s: 500.000",
+                 "t = 2.500 s: 40.000", "above its p95", "pull"):
+        assert text in html, text
+
+
 def test_analyze_bag_without_gnc_telemetry(falling_run, tmp_path):
     # GIVEN the falling toy scenario: truth but no GNC or ACT telemetry, no slosh or attitude data
     out = tmp_path / "an"

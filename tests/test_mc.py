@@ -84,6 +84,27 @@ def test_attitude_dispersion_composes_a_small_rotation():
     np.testing.assert_allclose(d.mean(axis=0), 0.0, atol=0.05)
 
 
+def test_draw_gives_the_deviation_beside_the_value():
+    # GIVEN each distribution WHEN drawn THEN the deviation is the value minus the nominal
+    # (per axis), the small rotation composed onto the nominal (attitude), the value (choice);
+    # and sample() draws the same value from the same stream
+    from atlas_sim.montecarlo.dispersions import draw
+    nom = [658092.2308886304, 20.0, 97363.9]
+    for spec in ({"dist": "normal", "std": [2.0, 2.0, 1.0]}, {"dist": "uniform", "half_width": 3.0},
+                 {"dist": "truncnormal", "std": 0.05, "sigma_limit": 3.0, "relative": True}):
+        v, dev = draw(spec, nom, np.random.default_rng(3))
+        assert dev == [a - b for a, b in zip(v, nom)] and v == sample(spec, nom, np.random.default_rng(3))
+    v, dev = draw({"dist": "normal", "mean": 5.0, "std": 1.0}, 3.0, np.random.default_rng(4))
+    assert dev == v - 3.0
+    att = [0.0, 111.86274624130303, 0.0]
+    v, dev = draw({"dist": "attitude", "sigma_deg": 0.2, "max_deg": 0.6}, att, np.random.default_rng(5))
+    dq = qmul(qconj(quat_from_rotvec(np.radians(att))), quat_from_rotvec(np.radians(v)))
+    np.testing.assert_allclose(np.degrees(rotvec_from_quat(dq)), dev["rotvec_deg"], atol=1e-9)
+    assert dev["angle_deg"] == pytest.approx(np.linalg.norm(dev["rotvec_deg"])) and 0 < dev["angle_deg"] <= 0.6
+    v, dev = draw({"dist": "choice", "values": ["a", "b"]}, None, np.random.default_rng(6))
+    assert dev == v in ("a", "b")
+
+
 def test_choice_frequencies():
     x = [sample({"dist": "choice", "values": ["a", "b"], "p": [0.25, 0.75]}, None, np.random.default_rng(i))
          for i in range(N)]
@@ -183,14 +204,22 @@ def test_sigma_ellipse_axes():
 
 
 # ------------------------------------------------------------------ small campaigns
-def test_campaign_table_summary_plots_retention_and_rerun(tmp_path):
-    from atlas_sim.mc import rerun, run_campaign
-    # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
+@pytest.fixture(scope="module")
+def terminal_campaign(tmp_path_factory):
+    """Runs 0-2 of campaigns/terminal_mc.yaml on 2 workers (run 1's bag kept, as named in
+    keep_bags; its filter rejects the star tracker at every update)."""
+    from atlas_sim.mc import run_campaign
     camp = C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
-    out = str(tmp_path / "mc")
+    out = str(tmp_path_factory.mktemp("terminal_mc") / "mc")
     s = run_campaign(camp, 3, out, workers=2, progress=False)
     import pandas as pd
-    df = pd.read_parquet(os.path.join(out, "campaign.parquet"))
+    return camp, out, s, pd.read_parquet(os.path.join(out, "campaign.parquet"))
+
+
+def test_campaign_table_summary_plots_retention_and_rerun(terminal_campaign):
+    from atlas_sim.mc import rerun
+    # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
+    camp, out, s, df = terminal_campaign
     for col in ("run", "seed", "status", "outcome", "success", "failure_reason", "td_v_vertical_mps",
                 "td_v_horizontal_mps", "td_tilt_deg", "td_miss_m", "td_x_m", "td_y_m", "propellant_used_kg",
                 "nav_position_m", "nav_velocity_mps", "nav_attitude_deg", "digest",
@@ -210,6 +239,35 @@ def test_campaign_table_summary_plots_retention_and_rerun(tmp_path):
     # AND --rerun 2 reproduces run 2's digest
     res = rerun(camp, 2, out)
     assert res["digest"] == df["digest"][2] and res["matches"] is True
+
+
+def test_table_holds_each_deviation_beside_its_value(terminal_campaign):
+    # GIVEN the nominal values as the scenario file states them
+    _camp, _out, _s, df = terminal_campaign
+    with open(TERMINAL) as fh:
+        scen = yaml.safe_load(fh)
+    disp = scen["modules"]["dke"]["params"]["dispersion"]
+    nominal = {"modules.dke.params.dispersion.dr_L_m": disp["dr_L_m"],
+               "modules.dke.params.dispersion.dv_L_mps": disp["dv_L_mps"],
+               "vehicle.dry_mass_kg": [scen["vehicle"]["dry_mass_kg"]]}
+    cols = list(df.columns)
+    for path, nom in nominal.items():
+        for i, x in enumerate(nom):
+            suffix = f"[{i}]" if len(nom) > 1 else ""
+            # THEN each deviation is its absolute value minus the nominal, in the column beside it
+            np.testing.assert_allclose(df[f"dev:{path}{suffix}"], df[f"d:{path}{suffix}"] - x, rtol=0, atol=1e-9)
+        first_dev, last_abs = (f"dev:{path}[0]", f"d:{path}[{len(nom) - 1}]") if len(nom) > 1 else \
+            (f"dev:{path}", f"d:{path}")
+        assert cols.index(first_dev) == cols.index(last_abs) + 1
+    assert df["d:modules.dke.params.dispersion.dr_L_m[0]"].abs().min() > 6e5     # absolute
+    assert df["dev:modules.dke.params.dispersion.dr_L_m[0]"].abs().max() < 20.0  # sampled: std 2 m
+    # AND an attitude deviation is the rotation drawn: nominal (x) delta gives the absolute value
+    att, nom = "modules.dke.params.dispersion.dattitude_B_deg", disp["dattitude_B_deg"]
+    for _, r in df.iterrows():
+        delta = [r[f"dev:{att}.rotvec_deg[{i}]"] for i in range(3)]
+        q = qmul(quat_from_rotvec(np.radians(nom)), quat_from_rotvec(np.radians(delta)))
+        np.testing.assert_allclose(np.degrees(rotvec_from_quat(q)), [r[f"d:{att}[{i}]"] for i in range(3)], atol=1e-9)
+        assert r[f"dev:{att}.angle_deg"] == pytest.approx(np.linalg.norm(delta))
 
 
 def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
@@ -245,6 +303,47 @@ def test_campaign_on_an_existing_scheduler(tmp_path):
     assert s["outcomes"] and sum(s["outcomes"].values()) == 2
 
 
+def _closed_loopback_port() -> int:
+    import socket
+    with socket.socket() as sk:          # a port nothing listens on: connecting is refused
+        sk.bind(("127.0.0.1", 0))
+        return sk.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_named_within_the_connect_timeout(monkeypatch):
+    import time
+
+    from atlas_sim.montecarlo.runner import CONNECT_TIMEOUT_S, SchedulerError, connect, connect_timeout_s
+    monkeypatch.delenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", raising=False)
+    assert connect_timeout_s() == CONNECT_TIMEOUT_S == 10.0          # not distributed's 30 s
+    # GIVEN dask's connect timeout set to 2 s in its configuration (the environment)
+    monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "2s")
+    addr = f"tcp://127.0.0.1:{_closed_loopback_port()}"
+    t0 = time.perf_counter()
+    with pytest.raises(SchedulerError) as ei:
+        connect(addr)
+    # THEN the refusal comes within the timeout, naming the scheduler, the address and the cause
+    assert time.perf_counter() - t0 < 2.0 + 1.5
+    msg = str(ei.value)
+    assert "\n" not in msg and f"Dask scheduler {addr} unreachable: connection refused" in msg
+    assert "connect timeout 2 s" in msg and "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT" in msg
+    with pytest.raises(SchedulerError, match="unknown address scheme"):
+        connect("foo://127.0.0.1:1")
+
+
+def test_mc_with_a_refusing_scheduler_says_so_and_leaves_no_folder(tmp_path):
+    addr = f"tcp://127.0.0.1:{_closed_loopback_port()}"
+    out = tmp_path / "mc"
+    r = atlas("mc", TERMINAL, "--runs", "2", "--scheduler", addr, "--out", str(out), timeout=120,
+              env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"})
+    assert r.returncode == 2
+    err = [x for x in r.stderr.splitlines() if x.startswith("atlas mc: Dask")]
+    assert err == [f"atlas mc: Dask scheduler {addr} unreachable: connection refused (connect timeout 2 s: "
+                   "dask's distributed.comm.timeouts.connect, e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)"]
+    assert "Traceback" not in r.stderr and "None" not in r.stderr
+    assert not out.exists()
+
+
 def test_progress_bar_shows_the_time_left():
     import io
 
@@ -256,3 +355,61 @@ def test_progress_bar_shows_the_time_left():
     line = buf.getvalue()
     assert "1/4 runs" in line and "1 failed" in line and "[##......]" in line
     assert "ETA 00:00:30" in line       # ... so 3 runs left take 30 s
+
+
+def test_run_summary_filter_health_matches_the_bag(terminal_campaign):
+    # GIVEN run 1's kept bag, decoded message by message with rosbags (not the summary's path)
+    from tests.helpers import read_topics
+    _camp, out, _s, df = terminal_campaign
+    rd = os.path.join(out, "runs", "run_00001")
+    with open(os.path.join(rd, "summary.json")) as fh:
+        health = __import__("json").load(fh)["filter_health"]
+    got = read_topics(os.path.join(rd, "bag"), ["/atlas/dke/truth", "/atlas/gnc/telemetry"])
+    last = got["/atlas/gnc/telemetry"][-1][1]
+    # THEN the per-sensor counts are those of the last telemetry, by name, in the summary and the table
+    assert list(health["sensors"]) == list(last.sensor_names)
+    for name, a, r in zip(last.sensor_names, last.accepted, last.rejected):
+        assert (health["sensors"][name]["accepted"], health["sensors"][name]["rejected"]) == (a, r)
+        assert (df[f"accepted:{name}"][1], df[f"rejected:{name}"][1]) == (a, r)
+    assert health["sensors"]["star_tracker"]["rejected"] > 0 == health["sensors"]["star_tracker"]["accepted"]
+    # AND the fraction inside 3 sigma (all three axes; I for position and velocity, B for
+    # attitude) is the count over the samples at equal stamps
+    truth = {t: m for t, m in got["/atlas/dke/truth"]}
+    inside = {"position": [], "velocity": [], "attitude": []}
+    for t, m in got["/atlas/gnc/telemetry"]:
+        if t not in truth:
+            continue
+        tr, sig = truth[t], np.sqrt(np.asarray(m.cov_diag[:9]))
+        dth = rotvec_from_quat(qmul(qconj(np.asarray(m.q_ib_est)), np.asarray(tr.q_ib)))
+        for key, err, s in (("position", np.asarray(m.r_bi_i_est_m) - tr.r_bi_i_m, sig[0:3]),
+                            ("velocity", np.asarray(m.v_bi_i_est_mps) - tr.v_bi_i_mps, sig[3:6]),
+                            ("attitude", dth, sig[6:9])):
+            inside[key].append(bool(np.all(np.abs(err) <= 3.0 * s)))
+    assert health["inside_3sigma"]["samples"] == len(inside["position"]) > 100
+    for key, flags in inside.items():
+        assert health["inside_3sigma"][key] == pytest.approx(np.mean(flags), abs=1e-12), key
+        assert df[f"nav_in3sigma_{key}"][1] == pytest.approx(np.mean(flags), abs=1e-12)
+
+
+def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(terminal_campaign):
+    # GIVEN runs 0-2 of terminal_mc: all land; run 0's filter accepts the star tracker, runs 1
+    # and 2 reject it at every update
+    from atlas_sim.mc import _fmt_summary
+    camp, out, s, df = terminal_campaign
+    assert (df["outcome"] == "landed").all()
+    assert df["rejected:star_tracker"][0] == 0 and df["accepted:star_tracker"][0] > 100
+    with open(os.path.join(out, "summary.json")) as fh:
+        saved = __import__("json").load(fh)
+    # THEN the campaign summary names those runs, their seeds, the sensor and the fraction
+    expect = []
+    for k in (1, 2):
+        n = int(df["rejected:star_tracker"][k])
+        assert n > 100 and df["accepted:star_tracker"][k] == 0
+        seed = C.run_seed(camp.seed, k)
+        expect.append({"run": k, "seed": seed, "sensor": "star_tracker", "rejected": n, "updates": n,
+                       "rejected_frac": 1.0, "text": f"run {k} (seed {seed}) landed with star_tracker rejected "
+                                                     f"at {n} of its {n} updates (100 %)"})
+    assert saved["warnings"] == s["warnings"] == expect
+    # AND the terminal says so, one line a run
+    lines = [x for x in _fmt_summary(s).splitlines() if "WARNING" in x]
+    assert lines == [f"  WARNING: {e['text']}" for e in expect]

@@ -87,13 +87,14 @@ def run_task(spec: dict) -> dict:
     """One campaign run. ``spec``: run, seed, values, scenario_raw, scenario_path, keep_bag,
     and optionally keep_if_fails (requirement metrics: a run failing one keeps its bag).
 
-    Returns the row dict: run, seed, values, status (``ok`` | ``error``), summary (or
+    Returns the row dict: run, seed, values, deviations, status (``ok`` | ``error``), summary (or
     None), success, failure_reason, worker (host:pid), wall_s, timing (compact), and
     ``files`` ({relative path: bytes}: bag/... and timing.json) when the bag is retained
     (named in keep_bags, the run failed, or it fails a requirement's metric).
     """
     t0 = time.perf_counter()
-    row = {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}), "status": "error",
+    row = {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}),
+           "deviations": spec.get("deviations", {}), "status": "error",
            "summary": None, "success": False, "failure_reason": "", "bag": None,
            "worker": f"{os.uname().nodename}:{os.getpid()}", "wall_s": 0.0, "timing": {}, "files": None}
     run_dir = os.path.join(scratch_root(), f"run_{spec['run']:05d}")
@@ -206,9 +207,51 @@ def quiet_dask_logs(level=None) -> None:
         logging.getLogger(name).setLevel(level or logging.CRITICAL)
 
 
+CONNECT_TIMEOUT_S = 10.0      # reaching a scheduler, unless dask's configuration says otherwise
+
+
+class SchedulerError(Exception):
+    """The Dask scheduler cannot be reached; the message names it, the cause and the timeout."""
+
+
+def connect_timeout_s() -> float:
+    """Seconds to reach a scheduler: dask's ``distributed.comm.timeouts.connect`` when the
+    user's dask configuration sets it (a YAML file or DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT),
+    else CONNECT_TIMEOUT_S (distributed's own default, 30 s, is long to wait for a typo)."""
+    import dask
+    from dask.utils import parse_timedelta
+    user = dask.config.collect().get("distributed", {}).get("comm", {}).get("timeouts", {})
+    if "connect" not in user:
+        return CONNECT_TIMEOUT_S
+    return float(parse_timedelta(user["connect"], default="seconds"))
+
+
+def _root_cause(exc: BaseException) -> str:
+    """The innermost cause of a failed connection, in words ('connection refused')."""
+    while (exc.__cause__ or exc.__context__) is not None:
+        exc = exc.__cause__ or exc.__context__
+    text = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc) or type(exc).__name__
+    return text[:1].lower() + text[1:]
+
+
+def connect(scheduler: str):
+    """A client of the Dask scheduler at ``scheduler``; SchedulerError (one line: the
+    address, the cause, the timeout and how to change it) if it cannot be reached."""
+    from distributed import Client
+    timeout = connect_timeout_s()
+    try:
+        return Client(scheduler, timeout=timeout)
+    except ValueError as exc:                          # a malformed address or an unknown scheme
+        raise SchedulerError(f"Dask scheduler {scheduler}: {exc}") from None
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerError(f"Dask scheduler {scheduler} unreachable: {_root_cause(exc)} (connect timeout "
+                             f"{timeout:g} s: dask's distributed.comm.timeouts.connect, e.g. "
+                             f"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)") from None
+
+
 def start_client(workers: int, scheduler: str | None):
     """(client, cluster or None): a LocalCluster of ``workers`` single-threaded processes,
-    preloaded with atlas, or a client of the scheduler at ``scheduler``."""
+    preloaded with atlas, or a client of the scheduler at ``scheduler`` (``connect``)."""
     import logging
 
     import dask
@@ -218,7 +261,7 @@ def start_client(workers: int, scheduler: str | None):
                      "distributed.admin.large-graph-warning-threshold": "1GB"})
     quiet_dask_logs(logging.ERROR)
     if scheduler:
-        return Client(scheduler, timeout="30s"), None
+        return connect(scheduler), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.CRITICAL, memory_limit=0,
                            preload=["atlas_sim.montecarlo.worker"])
@@ -226,7 +269,8 @@ def start_client(workers: int, scheduler: str | None):
 
 
 def lost_row(spec: dict, exc: BaseException) -> dict:
-    return {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}), "status": "lost",
+    return {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}),
+            "deviations": spec.get("deviations", {}), "status": "lost",
             "summary": None, "success": False, "bag": None, "worker": "", "wall_s": 0.0, "timing": {},
             "failure_reason": f"worker lost, retries exhausted ({type(exc).__name__}: {exc})"}
 
