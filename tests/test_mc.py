@@ -155,6 +155,22 @@ def test_schema_paths_absent_from_the_scenario_are_accepted(tmp_path):
     assert abs(values["vehicle.rcs_isp_s"] - 220.0) < 10.0      # around the Vehicle default
 
 
+def test_a_list_element_is_dispersed_as_set_names_it(tmp_path):
+    # GIVEN a dispersion and a fixed value on list elements, named by index as --set names them
+    path = "vehicle.main_propellant_kg.0"
+    camp = C.load_campaign(_campaign(tmp_path, {path: {"dist": "normal", "std": 2.0}},
+                                     set={"vehicle.main_propellant_kg.1": 150.0}))
+    raw, _seed, values = C.run_mapping(camp, 1)
+    # THEN run 1's scenario holds the drawn element and the fixed one, and the others as they were
+    props = raw["vehicle"]["main_propellant_kg"]
+    nominal = C.nominal_value(C.load_campaign(_campaign(tmp_path, {})).scenario_raw, path)
+    assert props[0] == values[path] and abs(values[path] - nominal) < 10.0 and props[1] == 150.0
+    assert C.run_draws(camp, 1)[3][path] == pytest.approx(values[path] - nominal)
+    # AND an index beyond the list is refused naming the path
+    with pytest.raises(ConfigError, match="main_propellant_kg.9"):
+        C.load_campaign(_campaign(tmp_path, {"vehicle.main_propellant_kg.9": {"dist": "normal", "std": 1.0}}))
+
+
 def test_dispersed_value_of_the_wrong_type_refused(tmp_path):
     with pytest.raises(ConfigError, match="enabled"):
         C.load_campaign(_campaign(tmp_path, {"modules.dke.params.slosh.enabled": {"dist": "choice", "values": [3]}}))

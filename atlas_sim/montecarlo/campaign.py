@@ -42,7 +42,7 @@ import numpy as np
 
 from atlas_core.config import ConfigError
 from atlas_sim.montecarlo.dispersions import check_spec, draw
-from atlas_sim.scenario import default_class, params_schema, parse, read_yaml_mapping
+from atlas_sim.scenario import default_class, params_schema, parse, read_yaml_mapping, set_path
 
 CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set",
                  "requirements", "max_runs", "margins"}
@@ -145,23 +145,35 @@ def _schema_default_cached(cls, parts: tuple, path: str):
             raise ConfigError(f"{path}: unknown parameter {p!r} (known at this level: {', '.join(sorted(fields))})")
         f = fields[p]
         hint = typing.get_type_hints(obj)[p]
-        if i == len(parts) - 1:
+        rest = parts[i + 1:]
+        if not rest or (len(rest) == 1 and rest[0].isdigit()):
             if f.default is not dataclasses.MISSING:
-                return f.default
-            if f.default_factory is not dataclasses.MISSING:
+                v = f.default
+            elif f.default_factory is not dataclasses.MISSING:
                 v = f.default_factory()
-                return dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
-            return None
+                v = dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v
+            else:
+                return None
+            if not rest:
+                return v
+            # a list element by its index, as --set names it (vehicle.main_propellant_kg.0)
+            if isinstance(v, (list, tuple)) and int(rest[0]) < len(v):
+                return v[int(rest[0])]
+            raise ConfigError(f"{path}: {'.'.join(parts[:i + 1])} has no element {rest[0]}")
         obj = hint
     return None
 
 
 def _get(mapping: Mapping, parts: list[str]):
+    """The value at ``parts`` (list elements by their index), or KeyError when there is none."""
     cur = mapping
     for p in parts:
-        if not isinstance(cur, Mapping) or p not in cur:
+        if isinstance(cur, (list, tuple)) and p.isdigit() and int(p) < len(cur):
+            cur = cur[int(p)]
+        elif isinstance(cur, Mapping) and p in cur:
+            cur = cur[p]
+        else:
             return KeyError
-        cur = cur[p]
     return cur
 
 
@@ -199,21 +211,6 @@ def nominal_value(scen_raw: Mapping, path: str):
     return val
 
 
-def set_path(raw: dict, path: str, value) -> None:
-    """Set ``path`` in the (mutable, deep-copied) scenario mapping, creating groups."""
-    parts = path.split(".")
-    cur = raw
-    for p in parts[:-1]:
-        nxt = cur.get(p)
-        if not isinstance(nxt, dict):
-            nxt = {} if nxt is None else dict(nxt) if isinstance(nxt, Mapping) else None
-            if nxt is None:
-                raise ConfigError(f"{path}: {p!r} is not a group of parameters")
-            cur[p] = nxt
-        cur = nxt
-    cur[parts[-1]] = value
-
-
 def check_paths(camp: Campaign) -> None:
     """Refuse (ConfigError) any dispersion or fixed path that is not a parameter, any bad spec,
     and a dispersed scenario that does not validate (run 0 is built and validated)."""
@@ -242,7 +239,7 @@ def dispersed_draws(camp: Campaign, k: int) -> dict[str, tuple[Any, Any]]:
     (atlas_sim.montecarlo.dispersions.draw)."""
     base = copy.deepcopy(dict(camp.scenario_raw))
     for path, v in camp.fixed.items():
-        set_path(base, path, v)
+        set_path(base, path, v, "campaign set:")
     return {path: draw(spec, nominal_value(base, path), param_rng(camp.seed, k, path), path)
             for path, spec in camp.dispersions.items()}
 
@@ -256,10 +253,10 @@ def run_draws(camp: Campaign, k: int) -> tuple[dict, int, dict, dict]:
     """(scenario mapping of run k, its seed, its dispersed values, their deviations)."""
     raw = copy.deepcopy(dict(camp.scenario_raw))
     for path, v in camp.fixed.items():
-        set_path(raw, path, v)
+        set_path(raw, path, v, "campaign set:")
     draws = dispersed_draws(camp, k)
     for path, (v, _dev) in draws.items():
-        set_path(raw, path, v)
+        set_path(raw, path, v, "dispersion")
     seed = run_seed(camp.seed, k)
     raw["seed"] = seed
     return raw, seed, {p: v for p, (v, _d) in draws.items()}, {p: d for p, (_v, d) in draws.items()}
