@@ -521,6 +521,48 @@ def _compile_parallel(deps: dict, height: dict, jobs: int) -> list:
     return results
 
 
+def callers_of(names: set) -> set:
+    """``names`` and every kernel that calls one of them, transitively: what an edit makes stale."""
+    out = set(names)
+    grew = True
+    while grew:
+        grew = False
+        for d in KERNELS:
+            n = name_of(d)
+            if n not in out and any(name_of_fn(c) in out for c in callees(d.py_func)):
+                out.add(n)
+                grew = True
+    return out
+
+
+def name_of_fn(fn) -> str:
+    return f"{fn.__module__}.{fn.__qualname__}"
+
+
+def mark_stale(names: set) -> int:
+    """Give these kernels' cache indexes a stamp no source has, as an edit to them would (for the
+    edit-to-run benchmark, on a copy of the cache); returns how many indexes were rewritten."""
+    n = 0
+    for d in KERNELS:
+        if name_of(d) not in names or not isinstance(getattr(d, "_cache", None), caching.FunctionCache):
+            continue
+        cf = d._cache._cache_file
+        try:
+            with open(cf._index_path, "rb") as f:
+                pickle.load(f)
+                _, overloads = pickle.loads(f.read())
+        except (OSError, EOFError, pickle.UnpicklingError):
+            continue
+        own = cf._source_stamp
+        cf._source_stamp = "edited"
+        try:
+            cf._save_index(overloads)
+        finally:
+            cf._source_stamp = own
+        n += 1
+    return n
+
+
 def main(argv=None) -> int:
     import argparse
     ap = argparse.ArgumentParser(prog="python -m atlas_core.kernelcache",

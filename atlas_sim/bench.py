@@ -4,6 +4,9 @@ Sections (``--only KEY``, repeatable; in this order by default):
 - ``rates``: the composed nominal at 8, 16 and 32 Hz GNC rate (the ATLAS rate sweep: DKE,
   SEN and GNC periods 1/8, 1/16, 1/32 s; ACT keeps its 4 Hz cycle), wall time, microseconds
   per step of each module and the framework overhead (scheduling, messages, recording);
+- ``kernels``: cold compilation of every kernel into an empty cache, and edit to run (the
+  kernels an edit to navigation.update, or to every kernel of atlas_gnc/navigation.py, makes
+  stale, recompiled as ./atlas does, then a composed terminal run);
 - ``startup``: kernel compilation on first use (from the warm-up log), the cold and warm
   start of ``./atlas run --mode composed`` and of a node process;
 - ``mc``: Monte Carlo seconds per run of campaigns/nominal_mc.yaml on 2 workers (cluster
@@ -362,7 +365,62 @@ def bench_msgpath(ctx: Context) -> Section:
     return sec
 
 
-SECTIONS = {"rates": bench_rates, "startup": bench_startup, "mc": bench_mc, "barrier": bench_barrier,
+EDIT_KERNEL = "atlas_gnc.navigation.update"   # the filter's measurement update: an edit to one kernel
+EDIT_MODULE = "atlas_gnc.navigation"          # an edit to every kernel of the file
+MARK_STALE = """
+import sys
+from atlas_core import kernelcache as kc
+kc.import_all()
+what = sys.argv[1]
+edited = {kc.name_of(d) for d in kc.KERNELS if kc.name_of(d) == what or d.py_func.__module__ == what}
+names = kc.callers_of(edited)
+print(len(names), kc.mark_stale(names))
+"""
+
+
+def _edit_to_run(ctx: Context, warm: str, what: str, key: str) -> dict:
+    """On a copy of the warm cache: the kernels an edit of ``what`` (a kernel or a module) makes
+    stale, recompiled by the warm-up as ./atlas does, then a composed terminal run."""
+    edit_dir = _fresh(os.path.join(ctx.tmp, f"cache_{key}"))
+    shutil.copytree(warm, edit_dir)
+    os.environ["NUMBA_CACHE_DIR"] = edit_dir
+    r = subprocess.run([sys.executable, "-c", MARK_STALE, what], capture_output=True, text=True, cwd=ROOT)
+    stale = (r.stdout.split() or ["?"])[0]
+    recompile, recompile_cpu, _ = _timed([sys.executable, "-m", "atlas_sim.warmup"])
+    term = os.path.join(ROOT, "scenarios", "terminal.yaml")
+    run, _, rr = _timed([sys.executable, "-m", "atlas_sim.cli", "run", term, "--mode", "composed",
+                         "--quiet", "--out", os.path.join(ctx.tmp, f"run_{key}")])
+    return {"edited": what, "stale_kernels": stale, "recompile_s": round(recompile, 2),
+            "recompile_cpu_s": round(recompile_cpu, 2), "run_s": round(run, 2),
+            "total_s": round(recompile + run, 2), "ok": rr.returncode == 0}
+
+
+def bench_kernels(ctx: Context) -> Section:
+    """Cold compilation into an empty cache, and edit to run on copies of the warm cache."""
+    sec = Section("Kernel compilation: cold, and edit to run")
+    warm = os.environ.get("NUMBA_CACHE_DIR", os.path.join(ROOT, ".numba-cache"))
+    env0 = dict(os.environ)
+    try:
+        os.environ["NUMBA_CACHE_DIR"] = _fresh(os.path.join(ctx.tmp, "cache_cold"))
+        cold, cold_cpu, r = _timed([sys.executable, "-m", "atlas_sim.warmup"])
+        m = re.search(r"compiled and cached (\d+) kernels", r.stderr or "")
+        sec.data["cold"] = {"wall_s": round(cold, 2), "cpu_s": round(cold_cpu, 2), "ok": r.returncode == 0,
+                            "kernels": int(m.group(1)) if m else None}
+        sec.row(f"cold: every kernel into an empty cache ({m.group(1) if m else '?'} compilations; wall / CPU)",
+                f"{cold:.1f} / {cold_cpu:.1f}", "s", "<= 30 s wall")
+        for key, what, target in (("edit_kernel", EDIT_KERNEL, "<= 10 s"), ("edit_file", EDIT_MODULE, "")):
+            f = sec.data[key] = _edit_to_run(ctx, warm, what, key)
+            sec.row(f"edit {what}: recompile {f['stale_kernels']} stale kernels (wall / CPU)",
+                    f"{f['recompile_s']:.1f} / {f['recompile_cpu_s']:.1f}", "s")
+            sec.row("  then ./atlas run terminal.yaml --mode composed", f["run_s"], "s")
+            sec.row("  edit to run in all", f["total_s"], "s", target)
+    finally:
+        os.environ.clear()
+        os.environ.update(env0)
+    return sec
+
+
+SECTIONS = {"kernels": bench_kernels, "rates": bench_rates, "startup": bench_startup, "mc": bench_mc, "barrier": bench_barrier,
             "run": bench_run, "msgpath": bench_msgpath, "packages": bench_packages_section,
             "tools": bench_tools_section}
 
