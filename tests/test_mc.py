@@ -429,3 +429,26 @@ def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(ter
     # AND the terminal says so, one line a run
     lines = [x for x in _fmt_summary(s).splitlines() if "WARNING" in x]
     assert lines == [f"  WARNING: {e['text']}" for e in expect]
+
+
+@pytest.mark.parametrize("name", ["landing_dispersion", "touchdown_velocity", "propellant"])
+def test_campaign_figures_read_at_a_glance(terminal_campaign, name):
+    # GIVEN the campaign table of real runs WHEN a campaign figure is drawn as mc saves it
+    from atlas_sim.montecarlo import plots
+    from tests.figcheck import assert_reads_at_a_glance, draw
+    _camp, _out, _s, df = terminal_campaign
+    fig, renderer = draw(plots.PLOTS[name](df, None))
+    # THEN units, nothing cut, one legend entry per trace; the title counts the runs and failures
+    assert_reads_at_a_glance(fig, renderer, name)
+    failed = int((~df["success"]).sum())
+    assert f"{len(df)} runs, {failed} failed" in fig.axes[0].get_title()
+    if name == "landing_dispersion":
+        # the touchdown points are the table's, in the unit the axis names
+        ax = fig.axes[0]
+        unit = ax.get_xlabel().split("[")[1].rstrip("]")
+        k = {"km": 1e3, "m": 1.0, "cm": 1e-2, "mm": 1e-3}[unit]
+        pts = np.vstack([np.column_stack(line.get_data()) for line in ax.lines if "touchdown" in line.get_label()])
+        np.testing.assert_allclose(np.sort(pts[:, 0]), np.sort(df["td_x_m"].to_numpy() / k))
+    if name == "touchdown_velocity":
+        ax = fig.axes[0]
+        assert ax.get_xlim()[0] == 0.0 and ax.get_xlim()[1] > 0.5 and ax.get_ylim()[1] > 1.5  # both limits shown

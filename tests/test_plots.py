@@ -11,6 +11,8 @@ import sys
 import numpy as np
 import pytest
 
+from tests.figcheck import assert_reads_at_a_glance, legend_labels as _legend_labels
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 _KEEPS_BACKEND = """
@@ -68,48 +70,12 @@ def figures(run):
     return out
 
 
-def _legend_labels(fig):
-    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
-    return [t.get_text() for lg in legends for t in lg.get_texts()]
-
-
-def _traces(ax):
-    return [a for a in list(ax.lines) + list(ax.collections) + list(ax.patches)
-            if a.get_label() and not a.get_label().startswith("_")]
-
-
 @pytest.mark.parametrize("kind", ["trajectory", "velocities", "attitude", "actuators", "nav_error", "slosh", "mass"])
 def test_figure_reads_units_inside_the_canvas_one_entry_per_trace(figures, kind):
     # GIVEN a standard figure of a real terminal run, drawn as analyze saves it
     fig, renderer = figures[kind]
-    canvas = fig.bbox
-    # THEN every axis label names its unit (the first column's y label and the bottom row's
-    # x label at least: a row or column may share them)
-    for ax in fig.axes:
-        spec = ax.get_subplotspec()
-        for label, needed in ((ax.get_ylabel(), spec.is_first_col()), (ax.get_xlabel(), spec.is_last_row())):
-            if needed or label:
-                assert UNIT.search(label), f"{kind}: axis label {label!r} has no unit"
-    # AND every title, axis label and legend, and each axes with its drawn tick labels, lies
-    # inside the canvas
-    def inside(what, bb):
-        assert (bb.x0 >= canvas.x0 - 1 and bb.y0 >= canvas.y0 - 1 and bb.x1 <= canvas.x1 + 1
-                and bb.y1 <= canvas.y1 + 1), f"{kind}: {what} cut at the edge: {bb} outside {canvas}"
-    texts = [t for ax in fig.axes for t in (ax.title, ax.xaxis.label, ax.yaxis.label)]
-    texts += [fig._suptitle] if fig._suptitle is not None else []
-    for t in texts:
-        if t.get_visible() and t.get_text().strip():
-            inside(repr(t.get_text()), t.get_window_extent(renderer))
-    for lg in list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]:
-        inside(f"legend {[x.get_text() for x in lg.get_texts()]}", lg.get_window_extent(renderer))
-    for ax in fig.axes:
-        inside(f"axes {ax.get_title()!r} with its tick labels", ax.get_tightbbox(renderer))
-    # AND every labelled trace has exactly one legend entry, and no entry is repeated
-    labels = _legend_labels(fig)
-    assert len(labels) == len(set(labels)), f"{kind}: repeated legend entries {labels}"
-    for ax in fig.axes:
-        for a in _traces(ax):
-            assert a.get_label() in labels, f"{kind}: trace {a.get_label()!r} has no legend entry"
+    # THEN it reads at a glance (units, nothing cut, one legend entry per trace)
+    assert_reads_at_a_glance(fig, renderer, kind)
 
 
 @pytest.mark.parametrize("kind", ["velocities", "attitude", "actuators", "nav_error", "slosh", "mass"])

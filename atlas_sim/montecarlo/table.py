@@ -64,6 +64,8 @@ def table_row(row: dict) -> dict:
         v = td.get(k)
         out[f"td_{k}"] = float(v) if v is not None else math.nan
     out["td_x_m"], out["td_y_m"] = float(r[0]), float(r[1])
+    tgt = td.get("target_L_m") or [math.nan, math.nan]
+    out["td_target_x_m"], out["td_target_y_m"] = float(tgt[0]), float(tgt[1])
     out["td_within_criteria"] = bool(td.get("within_criteria", False))
     out["propellant_used_kg"] = float(s.get("propellant_used_kg", math.nan))
     out["propellant_remaining_kg"] = float(s.get("propellant_remaining_kg", math.nan))
