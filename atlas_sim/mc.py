@@ -61,6 +61,19 @@ def not_run_row(camp, k: int) -> dict:
             "timing": {}}
 
 
+def with_sets(camp, sets: dict):
+    """``camp`` with its scenario changed at dotted paths (``--set``; they win over the
+    campaign's own ``set:`` entries), checked like the campaign file (ConfigError)."""
+    import dataclasses
+
+    from atlas_sim.montecarlo.campaign import check_paths
+    from atlas_sim.scenario import apply_sets
+    camp = dataclasses.replace(camp, scenario_raw=apply_sets(camp.scenario_raw, sets),
+                               fixed={k: v for k, v in camp.fixed.items() if k not in sets})
+    check_paths(camp)
+    return camp
+
+
 # ------------------------------------------------------------------ the campaign folder
 def read_journal(out_dir: str) -> dict[int, dict]:
     """Finished runs recorded in out_dir/summaries.jsonl (a torn last line is ignored)."""
@@ -138,7 +151,7 @@ class Interrupt:
 # ------------------------------------------------------------------ one campaign
 def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: str | None = None,
                  progress: bool = True, keep: set[int] | None = None, task=None, max_wall_s: float | None = None,
-                 verify: bool = False, interrupt: Interrupt | None = None) -> dict:
+                 verify: bool = False, interrupt: Interrupt | None = None, client=None) -> dict:
     """Run (or resume) the campaign ``camp`` in ``out_dir``; return its summary.
 
     Plain campaigns run runs 0..n_runs-1. With ``verify``, ``n_runs`` is the budget and
@@ -146,6 +159,8 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     (summary["verification"]). ``max_wall_s`` bounds the wall time; ``interrupt`` (an
     entered Interrupt) is polled for Ctrl-C/SIGTERM. Runs that did not finish are
     "not run" rows of the table; a later call with the same ``out_dir`` resumes.
+    ``client``: a Dask client to run on (kept open), instead of a cluster started and
+    closed for this campaign (a sweep of campaigns pays the cluster start once).
     """
     from atlas_sim.montecarlo import runner, table
     from atlas_sim.montecarlo.verification import Verifier
@@ -191,13 +206,15 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
         return None
 
     specs = (make_spec(camp, k, keep, verify) for k in todo)
-    client = cluster = None
+    own = client is None
+    cluster = None
     reason, unfinished = None, []
     try:
-        if workers <= 0 and not scheduler:
+        if workers <= 0 and not scheduler and own:
             reason, unfinished = runner.run_inline(specs, on_row, should_stop, **({"task": task} if task else {}))
         else:
-            client, cluster = runner.start_client(workers, scheduler)
+            if own:
+                client, cluster = runner.start_client(workers, scheduler)
             n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
             phases["cluster_start_s"] = time.perf_counter() - inv0
             drv = runner.Driver(client, window=2 * n_workers + 2, **({"task": task} if task else {}))
@@ -205,7 +222,7 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     finally:
         bar.finish()
         journal.close()
-        if client is not None:
+        if own and client is not None:
             runner.close_quietly(client, cluster)
     if interrupt is not None and interrupt.reason and not reason:
         reason = interrupt.reason
@@ -275,6 +292,7 @@ def rerun(camp, k: int, out_dir: str) -> dict:
 
 # ------------------------------------------------------------------ the command
 def _fmt_summary(s: dict) -> str:
+    from atlas_sim.montecarlo import table
     lo, hi = s["success_ci95_wilson"]
     lines = [f"atlas mc {s['campaign']}: {s['successes']}/{s['runs']} successful "
              f"({100 * s['success_rate']:.1f} %, 95 % CI {100 * lo:.1f}-{100 * hi:.1f} % Wilson)"
@@ -285,11 +303,14 @@ def _fmt_summary(s: dict) -> str:
     if s.get("not_run"):
         lines.append(f"  {s['not_run']} runs not run ({s.get('stopped')}); run the same command with "
                      f"--out of this folder to resume")
-    p = s["percentiles"]
-    for c, label in (("td_miss_m", "miss [m]"), ("td_v_vertical_mps", "v_vertical [m/s]"),
-                     ("propellant_used_kg", "propellant used [kg]")):
-        if p.get(c):
-            lines.append(f"  {label}: p50 {p[c]['p50']:.3g}, p95 {p[c]['p95']:.3g}, p99 {p[c]['p99']:.3g}")
+    tails = {k: t for k, t in (s.get("touchdown_tail") or {}).items() if t}
+    if tails:
+        lines.append(f"  touchdown, worst tail over {max(t['n'] for t in tails.values())} runs: p95 / p99 / max")
+        for k, t in tails.items():
+            lines.append(f"    {table.TAIL_KEYS[k]:22s} {table.format_tail(t)}")
+    prop = s["percentiles"].get("propellant_used_kg")
+    if prop:
+        lines.append(f"  propellant used [kg]: p50 {prop['p50']:.3g}, p95 {prop['p95']:.3g}, max {prop['max']:.3g}")
     for f in s["failures"][:10]:
         lines.append(f"  run {f['run']} (seed {f.get('seed', '?')}) failed: {f['reason'][:160]}")
     return "\n".join(lines)
@@ -314,18 +335,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rerun", type=int, metavar="K", help="run K again (in this process), check its digest")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
-    from atlas_sim.montecarlo.campaign import check_paths, load_campaign
-    from atlas_sim.scenario import apply_sets, check_seed, parse_assignment
+    from atlas_sim.montecarlo.campaign import load_campaign
+    from atlas_sim.scenario import check_seed, parse_assignment
     try:
         camp = load_campaign(args.campaign)
         import dataclasses
         if args.seed is not None:
             camp = dataclasses.replace(camp, seed=check_seed(args.seed, "--seed"))
-        if args.set:     # the command line wins over the campaign's own set: entries
-            sets = dict(parse_assignment(a) for a in args.set)
-            camp = dataclasses.replace(camp, scenario_raw=apply_sets(camp.scenario_raw, sets),
-                                       fixed={k: v for k, v in camp.fixed.items() if k not in sets})
-            check_paths(camp)
+        if args.set:
+            camp = with_sets(camp, dict(parse_assignment(a) for a in args.set))
         keep = {int(x) for x in args.keep_bags.split(",") if x.strip()}
         for name, v in (("--runs", args.runs), ("--max-runs", args.max_runs)):
             if v is not None and v < 1:

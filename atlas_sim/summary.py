@@ -29,6 +29,12 @@ def _quat_angle_deg(q_a, q_b) -> float:
     return math.degrees(float(np.linalg.norm(frames.rotvec_from_quat(dq))))
 
 
+def miss_m(r_BL_L_m, target_L_m) -> float:
+    """Horizontal distance [m] between the touchdown point and the target, both in the site frame L."""
+    r, target = np.asarray(r_BL_L_m, float), np.asarray(target_L_m, float)
+    return float(np.hypot(*(r[:2] - target[:2])))
+
+
 def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int, wall_s: float,
                   extra: dict | None = None) -> dict:
     truth = rec.last_message("/atlas/dke/truth")
@@ -58,7 +64,7 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
         td["t_s"] = touchdown_ev["t_s"]
         td["r_BL_L_m"] = r.tolist()
         td["target_L_m"] = target.tolist()
-        td["miss_m"] = float(np.hypot(*(r[:2] - target[:2])))
+        td["miss_m"] = miss_m(r, target)
         failed = [k for k, lim in CRITERIA.items() if td.get(k) is not None and abs(td[k]) > lim]
         td["within_criteria"] = not failed
         td["criteria_failed"] = failed

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from atlas_core import frames
+from atlas_sim.summary import miss_m
 
 R_MOON_MEAN_M = 1737.4e3
 
@@ -300,6 +301,9 @@ def summary_figures(bag: dict, summary: dict | None) -> dict:
         out["outcome"] = d.get("outcome", "touchdown")
         out["touchdown"] = {k: d.get(k) for k in ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps",
                                                     "r_BL_L_m")}
+        tel = bag["topics"].get("/atlas/gnc/telemetry")
+        if d.get("r_BL_L_m") is not None and tel is not None and len(tel.get("r_target_l_m", ())):
+            out["touchdown"]["miss_m"] = miss_m(d["r_BL_L_m"], tel["r_target_l_m"][-1])
     return out
 
 

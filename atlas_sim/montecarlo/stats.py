@@ -47,6 +47,17 @@ def describe(x) -> dict | None:
             "p1": float(p[0]), "p5": float(p[1]), "p50": float(p[2]), "p95": float(p[3]), "p99": float(p[4])}
 
 
+def worst_tail(x) -> dict | None:
+    """n, p95, p99 and max of |x| over its finite values: the tail where the risk is (a
+    touchdown at -1.13 m/s is harder than one at -0.99 m/s, whatever the sign convention)."""
+    a = np.abs(np.asarray(x, float))
+    a = a[np.isfinite(a)]
+    if a.size == 0:
+        return None
+    p95, p99 = np.percentile(a, [95, 99])
+    return {"n": int(a.size), "p95": float(p95), "p99": float(p99), "max": float(a.max())}
+
+
 def sigma_ellipse(xy: np.ndarray, k: float, n_points: int = 100) -> np.ndarray:
     """(n_points, 2) points of the k-sigma ellipse of the sample covariance of (m, 2) points."""
     xy = np.asarray(xy, float)

@@ -11,9 +11,12 @@ import math
 
 import numpy as np
 
-from atlas_sim.montecarlo.stats import clopper_pearson_interval, describe, ellipse_axes, wilson_interval
+from atlas_sim.montecarlo.stats import clopper_pearson_interval, describe, ellipse_axes, wilson_interval, worst_tail
 
 TD_KEYS = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
+# The touchdown figures whose worst tail a campaign reports (key -> terminal label).
+TAIL_KEYS = {"v_vertical_mps": "|v_vertical| [m/s]", "v_horizontal_mps": "|v_horizontal| [m/s]",
+             "tilt_deg": "tilt [deg]", "miss_m": "miss [m]"}
 
 
 def _flat_values(values: dict) -> dict:
@@ -70,8 +73,21 @@ def write_table(rows: list[dict], path_stem: str):
     return df
 
 
+def touchdown_tail(df) -> dict:
+    """{figure: {n, p95, p99, max} of its absolute value} over the runs of a campaign table
+    that touched down (TAIL_KEYS); None for a figure no run has. ``mc`` and ``tune`` both
+    report this."""
+    return {k: (worst_tail(df[f"td_{k}"].to_numpy()) if f"td_{k}" in df else None) for k in TAIL_KEYS}
+
+
+def format_tail(tail: dict | None) -> str:
+    """``p95 / p99 / max`` of a worst_tail entry, 3 significant digits ('-' when absent)."""
+    return "-" if not tail else f"{tail['p95']:.3g} / {tail['p99']:.3g} / {tail['max']:.3g}"
+
+
 def campaign_summary(df, wall_s: float, workers: int) -> dict:
-    """Success rate with 95 % intervals, outcome counts, percentiles of the key figures."""
+    """Success rate with 95 % intervals, outcome counts, the worst tail of the touchdown
+    figures (``touchdown_tail``), percentiles of the key figures (signed, as in the table)."""
     n = int(len(df))
     k = int(df["success"].sum()) if n else 0
     out = {"runs": n, "successes": k, "success_rate": k / n if n else math.nan,
@@ -81,7 +97,8 @@ def campaign_summary(df, wall_s: float, workers: int) -> dict:
            "failures": [{"run": int(r.run), "seed": int(r.seed), "reason": r.failure_reason}
                         for r in df.itertuples() if not r.success],
            "wall_s": wall_s, "workers": workers, "wall_per_run_s": wall_s / n if n else math.nan,
-           "run_wall_s": describe(df["wall_s"]) if n else None, "percentiles": {}}
+           "run_wall_s": describe(df["wall_s"]) if n else None,
+           "touchdown_tail": touchdown_tail(df) if n else {k: None for k in TAIL_KEYS}, "percentiles": {}}
     cols = [f"td_{k}" for k in TD_KEYS] + ["td_x_m", "td_y_m", "propellant_used_kg", "propellant_remaining_kg",
                                           "nav_position_m", "nav_velocity_mps", "nav_attitude_deg"]
     for c in cols:
