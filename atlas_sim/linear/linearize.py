@@ -19,7 +19,6 @@ import os
 import sys
 import time
 
-from atlas_sim.linear.margins import json_safe, margins
 from atlas_sim.linear.requirements import Requirements, requirements_from
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -71,8 +70,24 @@ def delays_s(scen) -> dict:
             "rcs": lat.get(T_RCS, 0.0) + lat.get(T_PROFILE, 0.0) + open_delay}
 
 
+def check_at(values: list[str] | None) -> None:
+    """Refuse (ValueError) an --at entry that is neither a time [s] >= 0 nor a GNC phase
+    name, before anything flies; a phase this descent never enters is refused after."""
+    from atlas_gnc.modes import MODE_NAMES
+    for v in values or ():
+        try:
+            t = float(v)
+        except ValueError:
+            if v not in MODE_NAMES:
+                raise ValueError(f"--at {v}: neither a time [s] nor a phase ({', '.join(MODE_NAMES)})") from None
+            continue
+        if not math.isfinite(t) or t < 0.0:
+            raise ValueError(f"--at {v}: a time must be a finite number of seconds >= 0")
+
+
 def parse_at(values: list[str], ref) -> list[tuple[str, int]]:
     """--at entries: a phase name (its middle) or a time [s]."""
+    check_at(values)
     pts = []
     names = {p[0] for p in ref.phases}
     for v in values:
@@ -81,25 +96,27 @@ def parse_at(values: list[str], ref) -> list[tuple[str, int]]:
         except ValueError:
             hits = [p for p in ref.phases if p[0] == v]
             if not hits:
-                raise ValueError(f"--at {v}: neither a time [s] nor a phase of this descent ({', '.join(sorted(names))})")
+                raise ValueError(f"--at {v}: a phase this descent never enters "
+                                 f"(its phases: {', '.join(sorted(names))})") from None
             _n, t0, t1 = hits[0]
             pts.append((f"{v} middle", (t0 + t1) // 2))
             continue
-        if not math.isfinite(t) or t < 0.0:
-            raise ValueError(f"--at {v}: a time must be a finite number of seconds >= 0")
         pts.append((f"t = {t:g} s", int(round(t * 1e9))))
     return pts
 
 
 def analyse(scen, at: list[str] | None = None, out_dir: str | None = None, plots: bool = True,
-            requirements: Requirements | None = None, reference=None) -> dict:
-    """margins.json's content for a scenario (and the plots/report in ``out_dir``)."""
+            requirements: Requirements | None = None, reference=None, loops: tuple[str, ...] | None = None) -> dict:
+    """margins.json's content for a scenario (and the plots/report in ``out_dir``); ``loops``:
+    only these loops (default: every loop of atlas_sim.linear.loops.LOOPS)."""
     from atlas_sim.linear import loops as lp
     from atlas_sim.linear import plots as lplots
     from atlas_sim.linear import reference as rf
+    from atlas_sim.linear.margins import json_safe, margins
     from atlas_sim.linear.plant import slosh_modes
     wall0 = time.perf_counter()
     req = requirements or requirements_of(scen.raw.get("margins") if hasattr(scen, "raw") else None)
+    check_at(at)
     ref = reference or rf.fly(scen, out_dir)
     pts = parse_at(at, ref) if at else rf.default_points(ref)
     Ts, dl, cfg = command_period_s(scen), delays_s(scen), gnc_params(scen)
@@ -116,7 +133,7 @@ def analyse(scen, at: list[str] | None = None, out_dir: str | None = None, plots
         entry = {"label": label, "t_s": round(op.t_s, 6), "phase": op.phase, "mass_kg": round(op.mass_kg, 3),
                  "thrust_N": round(op.thrust_N, 3), "loops": {}}
         att_wc = []
-        for name in lp.LOOPS:
+        for name in loops or lp.LOOPS:
             if ls.gains_zero.get(name):
                 entry["loops"][name] = {"open": True, "margins": _open_margins(), "pass": {"gain_margin": True,
                                         "phase_margin": True, "delay_margin": True},
@@ -133,9 +150,10 @@ def analyse(scen, at: list[str] | None = None, out_dir: str | None = None, plots
                 slug = f"{label}_{name}".replace(" ", "_").replace(">", "").replace("=", "").replace("-", "")
                 title = f"{name} at {label} (t = {op.t_s:.1f} s, {op.phase})"
                 files[f"{label}:{name}"] = {
-                    "bode": os.path.basename(lplots.bode(L, m, title, os.path.join(out_dir, f"bode_{slug}.png"))),
+                    "bode": os.path.basename(lplots.bode(L, m, title, os.path.join(out_dir, f"bode_{slug}.png"),
+                                                         req)),
                     "nichols": os.path.basename(lplots.nichols(L, m, title,
-                                                              os.path.join(out_dir, f"nichols_{slug}.png")))}
+                                                              os.path.join(out_dir, f"nichols_{slug}.png"), req))}
         wc = max(att_wc) if att_wc else math.nan
         entry["attitude_crossover_radps"] = None if not math.isfinite(wc) else round(wc, 6)
         entry["slosh_modes"] = [dict(d, ratio_to_attitude_crossover=(d["frequency_radps"] / wc if wc > 0 else math.inf))
@@ -189,6 +207,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     from atlas_core.config import ConfigError
+    try:
+        check_at(args.at)
+    except ValueError as exc:
+        print(f"atlas: linearize: {exc}", file=sys.stderr)
+        return 2
     try:
         scen, req = load_with_requirements(args.scenario, args.set)
     except (ConfigError, OSError) as exc:

@@ -1,27 +1,50 @@
-"""Bode and Nichols plots of a loop with its margins marked, and the linearization report.
+"""Bode and Nichols plots of a loop with its margins and the requirements marked, and the
+linearization report.
 
-Every plot function writes one PNG (matplotlib, Agg backend) and returns its path.
+Conventions
+    The phase is wrapped to (-360, 0] deg, the convention of the phase margin
+    (atlas_sim.linear.margins): PM = phase + 180 deg at the gain crossover, so the
+    -180 deg line is the critical phase and the requirement line sits at
+    -180 + PM_min. A wrap of the phase breaks the trace instead of drawing a vertical
+    jump. The gain requirement is the line at -GM_min dB (and +GM_min dB for a loop
+    with a downward margin): |L| at the phase crossover must lie beyond it.
+
+Every ``*_figure`` function returns a ``matplotlib.figure.Figure`` (no pyplot, no global
+backend); ``bode`` and ``nichols`` write it as a PNG and return the path.
 """
 from __future__ import annotations
 
 import html
 import math
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from atlas_sim.linear.requirements import Requirements
 
 DPI = 80
+PHASE_LIM_DEG = (-360.0, 0.0)
+PHASE_TICKS_DEG = np.arange(-360.0, 1.0, 45.0)
+
+
+def wrap_phase_deg(phase_deg):
+    """Phase [deg] wrapped to (-360, 0]."""
+    return -np.mod(-np.asarray(phase_deg, float), 360.0)
+
+
+def _broken(y, jump: float = 180.0):
+    """``y`` with NaN where it jumps by more than ``jump`` (a wrap), so the line breaks."""
+    y = np.asarray(y, float).copy()
+    y[1:][np.abs(np.diff(y)) > jump] = np.nan
+    return y
 
 
 def _response(L, omega):
+    """|L(j w)| [-] and its phase [deg] wrapped to (-360, 0]."""
     import control as ct
-    resp = ct.frequency_response(L, omega)
-    mag = np.abs(np.asarray(resp.response).reshape(-1))
-    phase = np.unwrap(np.angle(np.asarray(resp.response).reshape(-1)))
-    return mag, np.degrees(phase)
+    H = np.asarray(ct.frequency_response(L, omega).complex).reshape(-1)
+    return np.abs(H), wrap_phase_deg(np.degrees(np.angle(H)))
 
 
 def omega_grid(L, margins) -> np.ndarray:
@@ -34,62 +57,101 @@ def omega_grid(L, margins) -> np.ndarray:
     return np.logspace(math.log10(lo), math.log10(hi), 600)
 
 
-def bode(L, margins, title: str, path: str) -> str:
+def _verdict(ok: bool) -> str:
+    return "pass" if ok else "FAIL"
+
+
+def _legend(ax):
+    """The legend right of the axes, so no trace is hidden behind it."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False, borderaxespad=0.0)
+
+
+def bode_figure(L, margins, title: str, req: Requirements | None = None) -> Figure:
+    """Bode plot of the open loop ``L`` with its margins and the requirement lines."""
+    req = req or Requirements()
+    ok = margins.passes(req)
     omega = omega_grid(L, margins)
     mag, ph = _response(L, omega)
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    a1.semilogx(omega, 20 * np.log10(mag))
-    a1.axhline(0.0, color="k", lw=0.6)
-    a2.semilogx(omega, ph)
-    a2.axhline(-180.0, color="k", lw=0.6)
+    fig = Figure(figsize=(10, 6.5))
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    a1.semilogx(omega, 20 * np.log10(mag), color="C0", label="|L(jw)|")
+    a1.axhline(0.0, color="k", lw=0.6, label="0 dB")
+    a1.axhline(-req.gain_margin_min_db, color="C3", ls=":", lw=1.2,
+               label=f"GM requirement: |L| <= -{req.gain_margin_min_db:g} dB at -180 deg")
+    if math.isfinite(margins.gain_margin_down_db):
+        a1.axhline(req.gain_margin_min_db, color="C1", ls=":", lw=1.2,
+                   label=f"downward GM requirement: |L| >= +{req.gain_margin_min_db:g} dB at -180 deg")
+    a2.semilogx(omega, _broken(ph), color="C0", label="phase of L(jw)")
+    a2.axhline(-180.0, color="k", lw=0.8, label="-180 deg (critical phase)")
+    a2.axhline(-180.0 + req.phase_margin_min_deg, color="C2", ls=":", lw=1.2,
+               label=f"PM requirement: phase >= {-180.0 + req.phase_margin_min_deg:g} deg at crossover")
     if math.isfinite(margins.crossover_radps):
         wc = margins.crossover_radps
-        a1.axvline(wc, color="C2", ls="--", lw=0.8)
-        a2.axvline(wc, color="C2", ls="--", lw=0.8)
-        a2.annotate(f"PM {margins.phase_margin_deg:.1f} deg", (wc, -180.0 + margins.phase_margin_deg),
-                    color="C2", xytext=(5, 5), textcoords="offset points")
-        a2.plot([wc, wc], [-180.0, -180.0 + margins.phase_margin_deg], color="C2", lw=2)
+        for a in (a1, a2):
+            a.axvline(wc, color="C2", ls="--", lw=0.8, label=f"gain crossover {wc:.3g} rad/s")
+        a2.plot([wc, wc], [-180.0, -180.0 + margins.phase_margin_deg], color="C2", lw=2.5,
+                label=f"PM {margins.phase_margin_deg:.1f} deg (>= {req.phase_margin_min_deg:g}): "
+                      f"{_verdict(ok['phase_margin'])}")
     if math.isfinite(margins.phase_crossover_radps) and math.isfinite(margins.gain_margin_db):
         wp = margins.phase_crossover_radps
-        a1.plot([wp, wp], [0.0, -margins.gain_margin_db], color="C3", lw=2)
-        a1.annotate(f"GM {margins.gain_margin_db:.1f} dB", (wp, -margins.gain_margin_db), color="C3",
-                    xytext=(5, -12), textcoords="offset points")
+        a1.plot([wp, wp], [0.0, -margins.gain_margin_db], color="C3", lw=2.5,
+                label=f"GM {margins.gain_margin_db:.1f} dB at {wp:.3g} rad/s (>= {req.gain_margin_min_db:g}): "
+                      f"{_verdict(ok['gain_margin'])}")
     a1.set_ylabel("|L| [dB]")
-    a2.set_ylabel("angle L [deg]")
+    a2.set_ylabel("phase of L [deg]")
+    a2.set_ylim(*PHASE_LIM_DEG)
+    a2.set_yticks(PHASE_TICKS_DEG)
     a2.set_xlabel("frequency [rad/s]")
     for a in (a1, a2):
         a.grid(True, which="both", alpha=0.3)
-    a1.set_title(title)
-    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.1, top=0.93, hspace=0.1)
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+        _legend(a)
+    a1.set_title(title, fontsize=10)
+    fig.subplots_adjust(left=0.08, right=0.56, bottom=0.09, top=0.93, hspace=0.08)
+    return fig
 
 
-def nichols(L, margins, title: str, path: str) -> str:
+def nichols_figure(L, margins, title: str, req: Requirements | None = None) -> Figure:
+    """Nichols plot of ``L``: the critical point, the requirement exclusion zone, the margins."""
+    req = req or Requirements()
+    ok = margins.passes(req)
     omega = omega_grid(L, margins)
     mag, ph = _response(L, omega)
-    # shift the phase so that the critical point sits at -180 deg
-    k = np.round((ph[np.argmin(np.abs(mag - 1.0))] + 180.0) / 360.0) if len(ph) else 0.0
-    ph = ph - 360.0 * k
-    fig, ax = plt.subplots(figsize=(7, 5))
-    ax.plot(ph, 20 * np.log10(mag))
-    ax.plot([-180.0], [0.0], "r+", ms=12, mew=2)
+    gain_db = 20 * np.log10(mag)
+    fig = Figure(figsize=(10, 5.5))
+    ax = fig.subplots()
+    gm, pm = req.gain_margin_min_db, req.phase_margin_min_deg
+    ax.add_patch(Rectangle((-180.0 - pm, -gm), 2 * pm, 2 * gm, facecolor="C3", alpha=0.12, edgecolor="C3",
+                           label=f"requirement: keep out (GM {gm:g} dB, PM {pm:g} deg)"))
+    ax.plot(_broken(ph), gain_db, color="C0", label="L(jw)")
+    ax.plot([-180.0], [0.0], "r+", ms=12, mew=2, label="critical point (-180 deg, 0 dB)")
     if math.isfinite(margins.phase_margin_deg):
-        ax.plot([-180.0, -180.0 + margins.phase_margin_deg], [0.0, 0.0], color="C2", lw=2,
-                label=f"PM {margins.phase_margin_deg:.1f} deg")
+        ax.plot([-180.0, -180.0 + margins.phase_margin_deg], [0.0, 0.0], color="C2", lw=2.5,
+                label=f"PM {margins.phase_margin_deg:.1f} deg: {_verdict(ok['phase_margin'])}")
     if math.isfinite(margins.gain_margin_db):
-        ax.plot([-180.0, -180.0], [0.0, -margins.gain_margin_db], color="C3", lw=2,
-                label=f"GM {margins.gain_margin_db:.1f} dB")
+        ax.plot([-180.0, -180.0], [0.0, -margins.gain_margin_db], color="C3", lw=2.5,
+                label=f"GM {margins.gain_margin_db:.1f} dB: {_verdict(ok['gain_margin'])}")
+    ax.set_xlim(*PHASE_LIM_DEG)
+    ax.set_xticks(PHASE_TICKS_DEG)
     ax.set_xlabel("open-loop phase [deg]")
     ax.set_ylabel("open-loop gain [dB]")
     ax.grid(True, alpha=0.3)
-    ax.legend()
-    ax.set_title(title)
-    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.1, top=0.92)
+    _legend(ax)
+    ax.set_title(title, fontsize=10)
+    fig.subplots_adjust(left=0.09, right=0.62, bottom=0.11, top=0.92)
+    return fig
+
+
+def _save(fig: Figure, path: str) -> str:
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
+
+
+def bode(L, margins, title: str, path: str, req: Requirements | None = None) -> str:
+    return _save(bode_figure(L, margins, title, req), path)
+
+
+def nichols(L, margins, title: str, path: str, req: Requirements | None = None) -> str:
+    return _save(nichols_figure(L, margins, title, req), path)
 
 
 def report(result: dict, files: dict[str, dict[str, str]], title: str) -> str:
