@@ -36,6 +36,8 @@ def test_margins_json_plots_and_report(linearized):
     # the exit status follows the verdict
     assert r.returncode == (0 if res["pass"] else 1)
     assert "verdict" in r.stdout
+    # no library warning (python-control's deprecated response property, matplotlib) on stderr
+    assert r.stderr.strip() == "", r.stderr
 
 
 def test_requirements_as_data_change_the_verdict(tmp_path):
@@ -55,14 +57,43 @@ def test_bad_input_is_refused(tmp_path, args, msg):
     assert r.returncode == 2 and msg in r.stderr and "Traceback" not in r.stderr
 
 
+def test_unknown_phase_refused_before_flying(tmp_path):
+    # GIVEN a phase the GNC has not (landing): refused in one line, before any flight:
+    # no output folder, so no reference run directory
+    import time
+    t0 = time.perf_counter()
+    r = atlas("linearize", TERMINAL, "--at", "landing", "--out", str(tmp_path / "x"), timeout=900)
+    wall = time.perf_counter() - t0
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.count("\n") == 1 and "--at landing" in r.stderr and "terminal" in r.stderr, r.stderr
+    assert not (tmp_path / "x").exists()
+    assert wall < 10.0, wall            # a flight of the terminal descent alone takes longer under load
+    r = atlas("tune", TERMINAL, "--loop", "vertical", "--param", "modules.gnc.params.control.terminal.vertical.kd",
+              "--values", "0.8", "--at", "landing", "--out", str(tmp_path / "t"), timeout=900)
+    assert r.returncode == 2 and "--at landing" in r.stderr and not (tmp_path / "t").exists()
+
+
+def test_tune_exits_1_when_no_value_meets_the_requirements(tmp_path):
+    camp = tmp_path / "camp.yaml"
+    camp.write_text(f"name: c\nscenario: {TERMINAL}\nruns: 2\nmargins: {{phase_margin_min_deg: 89.0}}\n")
+    r = atlas("tune", TERMINAL, "--loop", "vertical", "--param", "modules.gnc.params.control.terminal.vertical.kd",
+              "--values", "0.8", "--runs", "0", "--at", "terminal", "--campaign", str(camp),
+              "--out", str(tmp_path / "o"), timeout=900)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "PM >= 89 deg" in r.stdout and "no value meets the requirements" in r.stdout
+    (row,) = json.loads((tmp_path / "o" / "tune.json").read_text())["rows"]
+    assert row["meets"] is False and row["phase_margin_deg"] < 89.0
+    assert "Warning" not in r.stderr, r.stderr
+
+
 @pytest.mark.slow
 def test_tune_sweeps_a_gain_with_margins_and_monte_carlo(tmp_path):
     r = atlas("tune", TERMINAL, "--loop", "lateral_east_outer", "--param",
               "modules.gnc.params.control.terminal.lateral.kd", "--values", "0.3,0.6", "--runs", "2",
               "--workers", "1", "--at", "terminal", "--out", str(tmp_path), timeout=1500)
-    assert r.returncode == 0, r.stdout + r.stderr
     res = json.loads((tmp_path / "tune.json").read_text())
     rows = res["rows"]
+    assert r.returncode == (0 if any(row["meets"] for row in rows) else 1), r.stdout + r.stderr
     assert [row["value"] for row in rows] == [0.3, 0.6]
     # more rate gain on the outer lateral loop: a higher crossover there
     assert rows[1]["crossover_radps"] > rows[0]["crossover_radps"]

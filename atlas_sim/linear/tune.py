@@ -6,6 +6,11 @@ Purpose
     descent (the worst over the linearization points) and a short Monte Carlo campaign
     with that value (success rate, miss, touchdown velocities, propellant), in one table
     and one plot, so a tuning is picked from evidence.
+    A value meets the requirements when the loop's worst margins meet the ``margins:``
+    requirements of the campaign (or scenario); the Monte Carlo figures are those of
+    ``./atlas mc`` (atlas_sim.montecarlo.table.campaign_summary: the worst tail of
+    |v_vertical|, |v_horizontal|, tilt and miss), on one Dask cluster started once for
+    the sweep. Exit status: 0 a value meets the requirements, 1 none does, 2 bad input.
 Assumptions
     The campaign is ``--campaign`` or campaigns/<scenario name>_mc.yaml when it exists, else
     the scenario itself (seeds varied); every value flies the same run seeds.
@@ -13,6 +18,7 @@ Assumptions
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -50,101 +56,186 @@ def worst(result: dict, loop: str) -> dict:
             "margins_pass": bool(ok)}
 
 
-def mc_figures(table) -> dict:
-    """Success rate and touchdown figures of a campaign table."""
-    import numpy as np
-    n = len(table)
-    col = {c.lower(): c for c in table.columns}
+def mc_figures(summary: dict) -> dict:
+    """The Monte Carlo figures of a tune row, from the campaign summary (mc's own
+    ``table.campaign_summary``): success with its interval, the worst touchdown tail."""
+    pct = summary.get("percentiles") or {}
+    prop = pct.get("propellant_used_kg") or {}
+    return {"runs": summary["runs"], "successes": summary["successes"], "success_rate": summary["success_rate"],
+            "success_ci95_wilson": summary["success_ci95_wilson"], "touchdown_tail": summary["touchdown_tail"],
+            "propellant_used_kg_p50": prop.get("p50", math.nan), "wall_per_run_s": summary["wall_per_run_s"]}
 
-    def pick(*names):
-        for nm in names:
-            if nm in col:
-                return table[col[nm]].to_numpy(dtype=float)
-        return None
-    ok = pick("success", "within_criteria", "landed_within_criteria")
-    miss = pick("miss_m", "touchdown_miss_m", "td_miss_m")
-    vv = pick("v_vertical_mps", "touchdown_v_vertical_mps", "td_v_vertical_mps")
-    vh = pick("v_horizontal_mps", "touchdown_v_horizontal_mps", "td_v_horizontal_mps")
-    prop = pick("propellant_used_kg")
-    out = {"runs": n, "success_rate": float(np.nanmean(ok)) if ok is not None and n else math.nan}
-    for name, arr in (("miss_m", miss), ("v_vertical_mps", vv), ("v_horizontal_mps", vh),
-                      ("propellant_used_kg", prop)):
-        if arr is not None and np.isfinite(arr).any():
-            a = np.abs(arr) if name.startswith("v_") else arr
-            out[f"{name}_p50"] = float(np.nanpercentile(a, 50))
-            out[f"{name}_p95"] = float(np.nanpercentile(a, 95))
-    return out
+
+def value_margins(scenario: str, sets: list[str], at, out_dir: str, req, loop: str) -> dict:
+    """The worst margins of ``loop`` for one value (``sets``): a task of its own, so that it
+    runs on a worker beside the Monte Carlo runs."""
+    from atlas_sim.linear.linearize import analyse
+    from atlas_sim.scenario import load
+    return worst(analyse(load(scenario, sets=sets), at, out_dir, plots=False, requirements=req, loops=(loop,)), loop)
 
 
 def sweep(scenario: str, loop: str, param: str, values: list, runs: int, workers: int, out_dir: str,
-          campaign: str | None = None, at: list[str] | None = None) -> list[dict]:
-    """One row per value: the loop's worst margins and the Monte Carlo figures."""
-    import atlas_sim.api as api
+          campaign: str | None = None, at: list[str] | None = None, progress: bool = True) -> dict:
+    """The sweep: {"requirements", "campaign", "runs", "rows"}, one row per value with the
+    loop's worst margins, ``meets`` (the margin requirements) and the Monte Carlo figures.
+
+    One Dask cluster, started once, runs everything: each value's linearization (only the
+    swept loop) as a task, beside every value's campaign, so no worker waits for it.
+    """
     from atlas_sim.linear import loops as lp
-    from atlas_sim.linear.linearize import analyse
+    from atlas_sim.linear.linearize import check_at, load_with_requirements
+    from atlas_sim.mc import run_campaign, with_sets
+    from atlas_sim.montecarlo import runner
+    from atlas_sim.montecarlo.campaign import load_campaign
     from atlas_sim.scenario import load
     if loop not in lp.LOOPS:
         raise ValueError(f"--loop {loop}: not a loop (loops: {', '.join(lp.LOOPS)})")
-    from atlas_sim.linear.linearize import load_with_requirements
+    check_at(at)
     base = load(scenario)
     if campaign is None:
         guess = os.path.join(ROOT, "campaigns", f"{base.name}_mc.yaml")
         campaign = guess if os.path.exists(guess) else scenario
     _scen, req = load_with_requirements(campaign)          # the campaign's margin requirements, if any
-    rows = []
-    for k, v in enumerate(values):
-        scen = load(scenario, sets=[f"{param}={json.dumps(v)}"])
-        vdir = os.path.join(out_dir, f"value_{k}")
-        os.makedirs(vdir, exist_ok=True)
-        res = analyse(scen, at, vdir, plots=False, requirements=req)
-        row = {"value": v, **worst(res, loop)}
-        if runs > 0:
-            table = api.mc(campaign, runs=runs, workers=workers, out=os.path.join(vdir, "mc"), set={param: v})
-            row.update(mc_figures(table))
-        rows.append(row)
-    return rows
+    camp = load_campaign(campaign)
+    sets = [[f"{param}={json.dumps(v)}"] for v in values]
+    for st in sets:                                         # every value checked before anything runs
+        load(scenario, sets=st)
+    camps = [with_sets(camp, {param: v}) for v in values] if runs > 0 else []
+    vdirs = [os.path.join(out_dir, f"value_{k}") for k in range(len(values))]
+    for d in vdirs:
+        os.makedirs(d, exist_ok=True)
+    client = cluster = None
+    try:
+        if runs > 0 and workers > 0:
+            client, cluster = runner.start_client(workers, None)
+            margins = [client.submit(value_margins, scenario, st, at, d, req, loop, pure=False)
+                       for st, d in zip(sets, vdirs)]
+        else:
+            margins = [value_margins(scenario, st, at, d, req, loop) for st, d in zip(sets, vdirs)]
+        summaries = []
+        for k, v in enumerate(values if runs > 0 else ()):
+            failed = [f for f in margins if getattr(f, "status", "") == "error"]
+            if failed:
+                failed[0].result()                          # raises the linearization's error here
+            if progress:
+                print(f"atlas tune: {param} = {v}: {runs} runs", file=sys.stderr)
+            summaries.append(run_campaign(camps[k], runs, os.path.join(vdirs[k], "mc"), workers=workers,
+                                          progress=progress, client=client))
+        rows = []
+        for k, v in enumerate(values):
+            row = {"value": v, **(margins[k].result() if client is not None else margins[k])}
+            row["meets"] = row["margins_pass"]
+            if summaries:
+                row.update(mc_figures(summaries[k]))
+            rows.append(row)
+    finally:
+        if client is not None:
+            runner.close_quietly(client, cluster)
+    return {"campaign": campaign, "runs": runs, "requirements": dataclasses.asdict(req), "rows": rows}
 
 
-def render(rows: list[dict], loop: str, param: str) -> str:
-    keys = ["value", "gain_margin_db", "phase_margin_deg", "delay_margin_s", "crossover_radps", "margins_pass",
-            "success_rate", "miss_m_p95", "v_vertical_mps_p95", "v_horizontal_mps_p95", "propellant_used_kg_p50"]
-    heads = ["value", "GM dB", "PM deg", "DM s", "wc rad/s", "margins", "success", "miss p95 m",
-             "|vv| p95", "|vh| p95", "prop p50 kg"]
-    lines = [f"tune {loop}: {param}", "  ".join(f"{h:>11s}" for h in heads)]
-    for r in rows:
-        cells = []
-        for k in keys:
-            v = r.get(k)
-            if isinstance(v, bool):
-                cells.append(f"{'pass' if v else 'FAIL':>11s}")
-            elif isinstance(v, float):
-                cells.append(f"{'inf' if math.isinf(v) else ('-' if math.isnan(v) else f'{v:.4g}'):>11s}")
-            else:
-                cells.append(f"{str(v) if v is not None else '-':>11s}")
-        lines.append("  ".join(cells))
+TAIL_HEADS = {"v_vertical_mps": "|vv| m/s", "v_horizontal_mps": "|vh| m/s", "tilt_deg": "tilt deg",
+              "miss_m": "miss m"}
+
+
+def render(result: dict, loop: str, param: str) -> str:
+    """The one table of a sweep: margins, verdict, success and the worst touchdown tail."""
+    from atlas_sim.montecarlo.table import TAIL_KEYS, format_tail
+    req = result["requirements"]
+    runs = result["runs"]
+    head = ["value", "GM dB", "PM deg", "DM s", "wc rad/s", "margins"]
+    if runs:
+        head += ["success", *[f"{TAIL_HEADS[k]} p95/p99/max" for k in TAIL_KEYS], "prop p50 kg"]
+    table = [head]
+    for r in result["rows"]:
+        cells = [str(r["value"])]
+        for key in ("gain_margin_db", "phase_margin_deg", "delay_margin_s", "crossover_radps"):
+            v = r[key]
+            cells.append("inf" if math.isinf(v) else ("-" if math.isnan(v) else f"{v:.4g}"))
+        cells.append("pass" if r["meets"] else "FAIL")
+        if runs:
+            cells.append(f"{r['successes']}/{r['runs']}")
+            cells += [format_tail(r["touchdown_tail"].get(k)) for k in TAIL_KEYS]
+            cells.append(f"{r['propellant_used_kg_p50']:.4g}")
+        table.append(cells)
+    widths = [max(len(row[i]) for row in table) for i in range(len(head))]
+    lines = [f"tune {loop}: {param}; requirements GM >= {req['gain_margin_min_db']:g} dB, "
+             f"PM >= {req['phase_margin_min_deg']:g} deg, DM >= {req['delay_margin_min_s']:g} s"
+             + (f"; {runs} Monte Carlo runs per value ({os.path.basename(result['campaign'])})" if runs else "")]
+    lines += ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in table]
+    met = [r["value"] for r in result["rows"] if r["meets"]]
+    lines.append(f"values meeting the requirements: {', '.join(map(str, met))}" if met
+                 else "no value meets the requirements")
     return "\n".join(lines)
 
 
-def plot(rows: list[dict], loop: str, param: str, path: str) -> str:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    x = [float(r["value"]) for r in rows]
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
-    series = ((axes[0, 0], "gain_margin_db", "gain margin [dB]"), (axes[0, 1], "phase_margin_deg", "phase margin [deg]"),
-              (axes[1, 0], "success_rate", "success rate [-]"), (axes[1, 1], "miss_m_p95", "miss p95 [m]"))
-    for ax, key, label in series:
-        y = [r.get(key, math.nan) for r in rows]
-        y = [math.nan if (v is None or (isinstance(v, float) and math.isinf(v))) else v for v in y]
-        ax.plot(x, y, "o-")
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
+def figure(result: dict, loop: str, param: str):
+    """tune.png: margins with their requirement lines, the success rate on a fixed 0-1 axis
+    with its 95 % interval, the worst touchdown velocities against the criteria."""
+    from matplotlib.figure import Figure
+
+    from atlas_sim.summary import CRITERIA
+    rows, req, runs = result["rows"], result["requirements"], result["runs"]
+    try:
+        x = [float(r["value"]) for r in rows]
+        ticks = None
+    except (TypeError, ValueError):          # values that are not numbers: one position each
+        x, ticks = list(range(len(rows))), [str(r["value"]) for r in rows]
+
+    def ys(key, sub=None):
+        out = []
+        for r in rows:
+            v = r.get(key)
+            if sub is not None:
+                v = (v or {}).get(sub[0])
+                v = v[sub[1]] if v else None
+            out.append(math.nan if v is None or (isinstance(v, float) and math.isinf(v)) else float(v))
+        return out
+    fig = Figure(figsize=(11, 7.5))
+    axes = fig.subplots(2, 2, sharex=True)
+    (a_gm, a_pm), (a_ok, a_v) = axes
+    a_gm.plot(x, ys("gain_margin_db"), "o-", color="C0", label="worst gain margin")
+    a_gm.axhline(req["gain_margin_min_db"], color="C3", ls=":", label=f"requirement {req['gain_margin_min_db']:g} dB")
+    a_gm.set_ylabel("gain margin [dB]")
+    a_pm.plot(x, ys("phase_margin_deg"), "o-", color="C0", label="worst phase margin")
+    a_pm.axhline(req["phase_margin_min_deg"], color="C3", ls=":",
+                 label=f"requirement {req['phase_margin_min_deg']:g} deg")
+    a_pm.set_ylabel("phase margin [deg]")
+    for ax, key in ((a_gm, "gain_margin_min_db"), (a_pm, "phase_margin_min_deg")):     # the requirement in view
+        lo, hi = ax.get_ylim()
+        lo, hi = min(lo, req[key]), max(hi, req[key])
+        ax.set_ylim(lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo))
+    if runs:
+        rate = ys("success_rate")
+        ci = [r.get("success_ci95_wilson") or (math.nan, math.nan) for r in rows]
+        err = [[max(p - lo, 0.0) for p, (lo, _hi) in zip(rate, ci)],      # the interval's bound may round
+               [max(hi - p, 0.0) for p, (_lo, hi) in zip(rate, ci)]]      # to just inside the estimate
+        a_ok.errorbar(x, rate, yerr=err, fmt="o-", color="C0", capsize=4, clip_on=False,
+                      label="success rate, 95 % Wilson interval")
+        for key, color in (("v_vertical_mps", "C0"), ("v_horizontal_mps", "C1")):
+            a_v.plot(x, ys("touchdown_tail", (key, "max")), "o-", color=color, label=f"|{key[:-4]}| max")
+            a_v.plot(x, ys("touchdown_tail", (key, "p95")), "s--", color=color, label=f"|{key[:-4]}| p95")
+            a_v.axhline(CRITERIA[key], color=color, ls=":", label=f"criterion |{key[:-4]}| {CRITERIA[key]:g} m/s")
+    a_ok.set_ylim(0.0, 1.0)
+    a_ok.set_ylabel("success rate [-]")
+    a_v.set_ylabel("touchdown velocity [m/s]")
+    name = param.rsplit(".", 1)[-1]
     for ax in axes[1]:
-        ax.set_xlabel(param.split(".")[-1] if "." in param else param)
-    fig.suptitle(f"{loop}: {param}")
-    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.09, top=0.92, hspace=0.15, wspace=0.3)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+        ax.set_xlabel(name)
+        if ticks:
+            ax.set_xticks(x, ticks)
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="best")
+    fig.suptitle(f"{loop}: {param}\n{runs} Monte Carlo runs per value" if runs else f"{loop}: {param}\nmargins only",
+                 fontsize=10)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.08, top=0.9, hspace=0.12, wspace=0.25)
+    return fig
+
+
+def plot(result: dict, loop: str, param: str, path: str) -> str:
+    figure(result, loop, param).savefig(path, dpi=80)
     return path
 
 
@@ -168,11 +259,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.runs < 0:
         print("atlas: tune: --runs must be >= 0", file=sys.stderr)
         return 2
+    from atlas_sim.linear.linearize import check_at
+    try:
+        check_at(args.at)
+    except ValueError as exc:
+        print(f"atlas: tune: {exc}", file=sys.stderr)
+        return 2
     name = os.path.splitext(os.path.basename(args.scenario))[0]
     out = args.out or os.path.join(ROOT, "runs", f"tune-{name}-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
         os.makedirs(out, exist_ok=True)
-        rows = sweep(args.scenario, args.loop, args.param, values, args.runs, args.workers, out, args.campaign, args.at)
+        result = sweep(args.scenario, args.loop, args.param, values, args.runs, args.workers, out, args.campaign,
+                       args.at)
     except (ConfigError, ValueError) as exc:
         print(f"atlas: tune: {exc}", file=sys.stderr)
         return 2
@@ -180,15 +278,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"atlas: tune: {exc}", file=sys.stderr)
         return 2
     with open(os.path.join(out, "tune.json"), "w") as fh:
-        json.dump(json_safe({"loop": args.loop, "param": args.param, "rows": rows}), fh, indent=1, default=str,
+        json.dump(json_safe({"loop": args.loop, "param": args.param, **result}), fh, indent=1, default=str,
                   allow_nan=False)
-    print(render(rows, args.loop, args.param))
-    try:
-        print(f"plot: {plot(rows, args.loop, args.param, os.path.join(out, 'tune.png'))}")
-    except (TypeError, ValueError):
-        pass
-    print(f"tune.json in {out}")
-    return 0
+    plot(result, args.loop, args.param, os.path.join(out, "tune.png"))
+    print(render(result, args.loop, args.param))
+    print(f"tune.json and tune.png in {out}")
+    return 0 if any(r["meets"] for r in result["rows"]) else 1
 
 
 if __name__ == "__main__":

@@ -221,7 +221,9 @@ def start_client(workers: int, scheduler: str | None):
         return Client(scheduler, timeout="30s"), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.CRITICAL, memory_limit=0,
-                           preload=["atlas_sim.montecarlo.worker"])
+                           preload=["atlas_sim.montecarlo.worker"],
+                           # the scheduler's HTTP routes on a free port: no "port 8787 in use" warning
+                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
     return Client(cluster), cluster
 
 
