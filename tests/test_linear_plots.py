@@ -148,3 +148,10 @@ def test_tune_figure_requirements_run_count_and_fixed_success_axis():
         one_legend_entry_per_trace(ax)
     assert texts_inside_canvas(fig) == []
     assert all(isinstance(ln, Line2D) for ln in a_v.get_lines())
+
+
+def test_tune_figure_keeps_a_hard_touchdown_in_view():
+    res = tune_result(runs=4)
+    res["rows"][1]["touchdown_tail"]["v_vertical_mps"] = {"n": 4, "p95": 2.0, "p99": 2.4, "max": 2.5}
+    a_v = drawn(tune_figure(res, "vertical", "kd")).axes[3]
+    assert a_v.get_ylim()[1] > 2.5

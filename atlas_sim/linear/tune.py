@@ -226,8 +226,13 @@ def figure(result: dict, loop: str, param: str):
             ax.set_xticks(x, ticks)
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
+        if ax.get_legend_handles_labels()[0] and ax is not a_v:
             ax.legend(fontsize=8, loc="best")
+    if runs:      # between the vertical and the horizontal traces, clear of both
+        top = max([CRITERIA["v_vertical_mps"], *[v for v in ys("touchdown_tail", ("v_vertical_mps", "max"))
+                                                  if math.isfinite(v)]])
+        a_v.set_ylim(0.0, 1.15 * top)
+        a_v.legend(fontsize=7, loc="center", ncol=2)
     fig.suptitle(f"{loop}: {param}\n{runs} Monte Carlo runs per value" if runs else f"{loop}: {param}\nmargins only",
                  fontsize=10)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.08, top=0.9, hspace=0.12, wspace=0.25)
