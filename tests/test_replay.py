@@ -104,9 +104,9 @@ def test_changed_parameter_diverges_at_the_first_powered_command(falling_compose
     assert d["t_s"] == pytest.approx(t_first)
     assert float(d["recorded"]) == thr
     assert float(d["replayed"]) != thr
-    # the printed report names topic, time, field and both values
-    assert "/atlas/gnc/me_cmd" in r.stdout and "throttle[0]" in r.stdout and d["recorded"] in r.stdout
-    assert f"{t_first:.6f}" in r.stdout
+    # the printed report names topic, time, field and both values, each once
+    for said in ("/atlas/gnc/me_cmd", "throttle[0]", d["recorded"], d["replayed"], f"{t_first:.6f}"):
+        assert r.stdout.count(said) == 1, (said, r.stdout)
 
 
 def test_rtol_absorbs_a_tiny_change(falling_composed, tmp_path):

@@ -271,14 +271,15 @@ def main(argv: list[str] | None = None) -> int:
     who = f"{args.node} ({args.command})" if args.command else f"{args.node} (in-process)"
     print(f"atlas replay of {report['bag']} ({report['scenario']}, seed {report['seed']}, recorded "
           f"{report['recorded_mode'] or '?'}): {who}")
-    print(f"  {report['text']}")
-    if report["diverged"]:
+    if report["diverged"]:      # the divergence once: where, then both values (arrays can be long)
         d = report["divergence"]
-        print(f"  topic {d['topic']}  sim time {d['t_s']:.6f} s  field {d['field']}")
+        print(f"  {Divergence(d['topic'], d['t_ns'], d['field'], d['recorded'], d['replayed']).where(args.node)}")
         print(f"  recorded {d['recorded']}")
         print(f"  replayed {d['replayed']}")
         if args.keep_going:
             print(f"  {report['divergences']} diverging messages over {report['steps']} steps")
+    else:
+        print(f"  {report['text']}")
     print(f"  wall {report['wall_s']:.2f} s")
     return EXIT_DIVERGED if report["diverged"] else EXIT_SAME
 

@@ -103,9 +103,13 @@ class Divergence:
     recorded: str
     replayed: str
 
+    def where(self, node: str) -> str:
+        """``gnc diverged at t = 58.000000 s on /atlas/gnc/me_cmd, field throttle[0]``."""
+        return f"{node} diverged at t = {self.t_ns / 1e9:.6f} s on {self.topic}, field {self.field}"
+
     def text(self, node: str) -> str:
-        return (f"{node} diverged at t = {self.t_ns / 1e9:.6f} s on {self.topic}, field {self.field}: "
-                f"recorded {self.recorded}, replayed {self.replayed}")
+        """The divergence in one line: where, and both values."""
+        return f"{self.where(node)}: recorded {self.recorded}, replayed {self.replayed}"
 
     def as_dict(self) -> dict:
         return {"topic": self.topic, "t_ns": self.t_ns, "t_s": self.t_ns / 1e9, "field": self.field,
