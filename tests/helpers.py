@@ -67,3 +67,21 @@ def other_vehicle(tmp_path, name="terminal_other_vehicle.yaml"):
     p = tmp_path / name
     p.write_text(yaml.safe_dump(raw))
     return str(p)
+
+
+def readme_mismatches(readme, pattern: str, measured: dict) -> list[str]:
+    """The figures a README quotes (the groups of ``pattern``, searched in its text with the lines
+    joined) that differ from ``measured`` (name -> the run's value, in the groups' order) by more
+    than half a unit of their last printed digit; [] when every one is the run's."""
+    import re
+    from pathlib import Path
+    text = " ".join(Path(readme).read_text().split())
+    m = re.search(pattern, text)
+    assert m, f"{readme}: the paragraph of quoted figures changed its form"
+    assert len(m.groups()) == len(measured)
+    wrong = []
+    for (name, value), quoted in zip(measured.items(), m.groups()):
+        decimals = len(quoted.partition(".")[2])
+        if abs(float(quoted) - value) > 0.5 * 10.0 ** -decimals + 1e-12:
+            wrong.append(f"{name}: README {quoted}, run {value:.4g}")
+    return wrong

@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from tests.helpers import ROOT, atlas, other_vehicle, read_topics, summary
+from tests.helpers import ROOT, atlas, other_vehicle, read_topics, readme_mismatches, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 EXAMPLE = os.path.join(ROOT, "examples", "c_candidate_gnc")
@@ -84,6 +84,14 @@ def test_c_candidate_lands_terminal_within_the_criteria(c_run):
     assert (c_run / "vehicle_data.json").exists()
     log = (c_run / "logs" / "gnc.log").read_text()
     assert "c_candidate_gnc: module gnc" in log
+
+
+def test_readme_figures_are_the_runs(c_run):
+    from tests.test_candidate_gnc import LANDING, landing_figures
+    s = summary(c_run)
+    assert s["seed"] == 1 and s["mode"] == "distributed"
+    pattern = r"Measured \(seed 1, distributed, `./atlas run scenarios/terminal.yaml --gnc-command ...`\): " + LANDING
+    assert not readme_mismatches(os.path.join(EXAMPLE, "README.md"), pattern, landing_figures(s))
 
 
 def test_c_candidate_in_hybrid_mode_gives_the_distributed_bag(exe, c_run, tmp_path):

@@ -11,7 +11,7 @@ import pytest
 
 from atlas_sim.composed import run_composed
 from atlas_sim.scenario import load
-from tests.helpers import ROOT, atlas, other_vehicle, read_topics, summary
+from tests.helpers import ROOT, atlas, other_vehicle, read_topics, readme_mismatches, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 CANDIDATE = os.path.join(ROOT, "examples", "candidate_gnc", "candidate_gnc.py")
@@ -92,6 +92,31 @@ def test_candidate_flies_the_terminal_scenario_to_a_landing(candidate_run):
     assert abs(td["v_vertical_mps"]) <= 1.5 and td["v_horizontal_mps"] <= 0.5 and td["tilt_deg"] <= 5.0
     assert td["miss_m"] < 10.0
     assert s["act_faults"] == 0
+
+
+#: the landing figures a README quotes for a candidate on scenarios/terminal.yaml (seed 1, distributed)
+LANDING = (r"lands at t = (\S+) s, v_vertical (\S+) m/s, v_horizontal (\S+) m/s, tilt (\S+) deg, miss (\S+) m, "
+           r"(\S+) kg of propellant")
+
+
+def landing_figures(s: dict) -> dict:
+    """The figures of LANDING, from a run's summary."""
+    td = s["touchdown"]
+    return {"t": td["t_s"], "v_vertical": td["v_vertical_mps"], "v_horizontal": td["v_horizontal_mps"],
+            "tilt": td["tilt_deg"], "miss": td["miss_m"], "propellant": s["propellant_used_kg"]}
+
+
+def test_readme_figures_are_the_runs(candidate_run, own_gnc_run):
+    # GIVEN the figures examples/candidate_gnc/README.md quotes for both GNCs, WHEN the runs of this
+    # module give them (seed 1; atlas_gnc composed, the same bag as distributed), THEN each quoted
+    # figure is the run's, to the digit it is printed with
+    cand, own = summary(candidate_run), summary(own_gnc_run)
+    assert cand["seed"] == own["seed"] == 1 and cand["mode"] == "distributed"
+    measured = {**landing_figures(cand), "atlas_gnc t": own["touchdown"]["t_s"],
+                "atlas_gnc propellant": own["propellant_used_kg"], "atlas_gnc miss": own["touchdown"]["miss_m"]}
+    pattern = (r"Measured \(seed 1, distributed\): " + LANDING +
+               r" \(atlas_gnc: (\S+) s, (\S+) kg, miss (\S+) m\)")
+    assert not readme_mismatches(Path(ROOT, "examples", "candidate_gnc", "README.md"), pattern, measured)
 
 
 def test_candidate_flies_another_vehicle_from_its_data_file(tmp_path):
