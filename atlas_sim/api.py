@@ -222,7 +222,7 @@ class Run:
         return dict(self._frames)
 
     def _read(self, names: list[str]) -> None:
-        from atlas_sim.analysis.bagread import EVENTS_TOPIC, read_columns
+        from atlas_sim.analysis.bagread import ARRAY_LABELS, EVENTS_TOPIC, read_columns
         types = self.topics
         unknown = [n for n in names if n not in types]
         if unknown:
@@ -232,7 +232,7 @@ class Run:
             if n == EVENTS_TOPIC:
                 self._frames[n] = self.events
             else:
-                self._frames[n] = _frame(cols.get(n, {"t_ns": np.zeros(0, np.int64)}))
+                self._frames[n] = _frame(cols.get(n, {"t_ns": np.zeros(0, np.int64)}), ARRAY_LABELS.get(types[n]))
 
     @property
     def events(self):
@@ -273,18 +273,44 @@ class Run:
         return analyze_bag(self.bag_dir, out, plots=plots)
 
 
-def _frame(cols: dict):
-    """Column arrays of one topic -> DataFrame indexed by sim time [s]."""
+def _element_names(cols: dict, labels: tuple | None) -> dict[str, list[str]]:
+    """field -> the names of its elements (``rejected`` -> ``["imu", "star_tracker", ...]``).
+
+    ``labels`` is ``(names_field, fields)`` (analysis.bagread.ARRAY_LABELS). The names are
+    used when they are the same in every message, distinct, and as many as each field's
+    elements; otherwise ({}) the elements keep their index and the names stay a column.
+    """
+    if not labels or labels[0] not in cols:
+        return {}
+    names_field, fields = labels
+    names = cols[names_field]
+    first = tuple(names[0]) if len(names) else ()
+    if not first or len(set(first)) != len(first) or any(tuple(x) != first for x in names):
+        return {}
+    fields = [f for f in fields if f in cols]
+    if any(np.ndim(cols[f]) != 2 or np.shape(cols[f])[1] != len(first) for f in fields):
+        return {}
+    return {f: list(first) for f in fields}
+
+
+def _frame(cols: dict, labels: tuple | None = None):
+    """Column arrays of one topic -> DataFrame indexed by sim time [s].
+
+    An array field gives a column per element, ``f[i]``, or ``f[name]`` when ``labels``
+    names its elements (see ``_element_names``).
+    """
     import pandas as pd
     t_ns = np.asarray(cols.get("t_ns", np.zeros(0, np.int64)))
+    named = _element_names(cols, labels)
+    skip = {"t_ns", labels[0]} if named else {"t_ns"}     # the names are in the column names
     data = {}
     for k, v in cols.items():
-        if k == "t_ns":
+        if k in skip:
             continue
         v = np.asarray(v)
         if v.ndim == 2:
-            for i in range(v.shape[1]):
-                data[f"{k}[{i}]"] = v[:, i]
+            for i, label in enumerate(named.get(k) or range(v.shape[1])):
+                data[f"{k}[{label}]"] = v[:, i]
         else:
             data[k] = v
     df = pd.DataFrame(data, index=pd.Index(t_ns / 1e9, name="t_s"))

@@ -48,8 +48,9 @@ def test_topic_frames_equal_rosbags(run, topic):
     for name in df.columns:
         field, _, idx = name.partition("[")
         value = getattr(m0, field)
-        if idx:
-            i = int(idx[:-1])
+        if idx:        # an element by its index, or by its name (rejected[star_tracker])
+            label = idx[:-1]
+            i = int(label) if label.isdigit() else list(m0.sensor_names).index(label)
             value = value[i] if i < len(value) else np.nan
         if isinstance(value, str):
             assert row[name] == value
@@ -63,6 +64,32 @@ def test_array_columns_carry_field_names_and_units(run):
         assert c in truth.columns
     # the altitude at the last truth sample is the touchdown one (a few metres at most)
     assert truth["altitude_m"].iloc[-1] < 5.0
+
+
+def test_telemetry_names_its_sensors(run):
+    # GIVEN the GNC telemetry, whose rejected/accepted counts are per sensor of sensor_names
+    df = run.topic("/atlas/gnc/telemetry")
+    last = _rosbags_messages(run.bag_dir, "/atlas/gnc/telemetry")[-1]
+    names = list(last.sensor_names)
+    assert "star_tracker" in names
+    # THEN a column per sensor, by name, with rosbags' counts, and no unlabelled element left
+    for i, name in enumerate(names):
+        assert int(df[f"rejected[{name}]"].iloc[-1]) == last.rejected[i]
+        assert int(df[f"accepted[{name}]"].iloc[-1]) == last.accepted[i]
+    assert not [c for c in df.columns if c.startswith(("rejected[", "accepted[")) and c[9:-1].isdigit()]
+
+
+def test_unnamed_or_varying_elements_keep_their_index():
+    from atlas_sim.api import _frame
+    from atlas_sim.analysis.bagread import ARRAY_LABELS
+    labels = ARRAY_LABELS["atlas_msgs/msg/GncTelemetry"]
+    names = np.empty(2, dtype=object)
+    names[0], names[1] = ("imu", "lcns"), ("imu", "doppler")          # the names change in the run
+    cols = {"t_ns": np.array([0, 1]), "rejected": np.array([[0, 1], [2, 3]]), "sensor_names": names}
+    df = _frame(cols, labels)
+    assert ["rejected[0]", "rejected[1]", "sensor_names"] == list(df.columns)
+    names[1] = ("imu", "lcns")                                        # the same names throughout
+    assert ["rejected[imu]", "rejected[lcns]"] == list(_frame(cols, labels).columns)
 
 
 def test_events_and_unknown_topic(run):

@@ -40,6 +40,8 @@ TOPIC_FIELDS = {
     "/atlas/sen/hda": ("valid", "divert_index", "r_target_l_m", "trigger_altitude_m"),
 }
 EVENTS_TOPIC = "/atlas/events"
+#: message type -> (string array field, the array fields it names element by element)
+ARRAY_LABELS = {"atlas_msgs/msg/GncTelemetry": ("sensor_names", ("rejected", "accepted"))}
 
 
 class BagError(Exception):
@@ -68,6 +70,11 @@ def _column(values: list, name: str) -> np.ndarray:
     first = values[0]
     if isinstance(first, str):
         return np.asarray(values, dtype=object)
+    if isinstance(first, (list, tuple)) and first and isinstance(first[0], str):   # string arrays
+        out = np.empty(len(values), dtype=object)
+        for i, v in enumerate(values):
+            out[i] = tuple(v)
+        return out
     if np.isscalar(first) or isinstance(first, (bool, np.generic)):
         return np.asarray(values)
     lens = {len(v) for v in values}
@@ -193,13 +200,13 @@ def topic_types(bag_dir: str) -> dict[str, str]:
 
 
 def _columnar(node, arg) -> bool:
-    """A field that becomes columns: a primitive or string, or an array/sequence of primitives."""
+    """A field that becomes columns: a primitive or string, or an array/sequence of them."""
     from rosbags.interfaces import Nodetype
     if node == Nodetype.BASE:
         return True
     if node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
-        (enode, earg), _n = arg
-        return enode == Nodetype.BASE and earg[0] != "string"
+        (enode, _earg), _n = arg
+        return enode == Nodetype.BASE
     return False
 
 
@@ -207,8 +214,8 @@ def read_columns(bag_dir: str, topics: list[str] | None = None) -> dict:
     """Every top-level field of ``topics`` (default: all but the events) as column arrays.
 
     Returns ``{topic: {"t_ns": (n,) int64, field: array}}`` in one pass over the bag, with
-    the bulk decoder where the layout allows it. Nested message fields (other than the
-    header) and string arrays are left out.
+    the bulk decoder where the layout allows it; a string array is an object array of
+    tuples of str. Nested message fields (other than the header) are left out.
     """
     from rosbags.highlevel import AnyReader
 

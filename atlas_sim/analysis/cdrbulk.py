@@ -13,9 +13,9 @@ Assumptions
     primitives aligned to their size relative to the end of it, strings and sequences
     prefixed by a uint32 count (strings count their terminating NUL).
 Limitations
-    Only top-level fields (and the Header stamp) are extracted; string arrays are
-    skipped (walked over, not extracted); a sequence of messages is not handled
-    (``decode`` returns None and the caller falls back to per-message parsing).
+    Only top-level fields (and the Header stamp) are extracted; a string array becomes a
+    column of tuples of str; a sequence of messages is not handled (``decode`` returns
+    None and the caller falls back to per-message parsing).
 """
 from __future__ import annotations
 
@@ -41,7 +41,8 @@ def _align(pos: int, n: int) -> int:
 def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
     """Walk one message: ({field: (offset, basetype, count, is_scalar)}, [prefix offsets]).
 
-    String fields are (offset, "string", nbytes_without_nul, True).
+    String fields are (offset, "string", nbytes_without_nul, True); string arrays
+    (((offset, nbytes_without_nul), ...), "strings", count, False).
     """
     fields, prefixes = {}, []
 
@@ -75,17 +76,21 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
             if enode != 1:
                 raise Unsupported(f"{tname}.{name}")
             t = earg[0]
-            if t == "string":                                # array / sequence of strings: skipped
+            if t == "string":                                # array / sequence of strings
                 if node == 4:
                     pos = _align(pos, 4)
                     (length,) = struct.unpack_from("<I", data, pos)
                     prefixes.append(pos)
                     pos += 4
+                elements = []
                 for _ in range(int(length)):
                     pos = _align(pos, 4)
                     (k,) = struct.unpack_from("<I", data, pos)
                     prefixes.append(pos)
+                    elements.append((pos + 4, max(k - 1, 0)))
                     pos += 4 + k
+                if top:
+                    fields[key] = (tuple(elements), "strings", int(length), False)
                 continue
             if node == 4:                                    # SEQUENCE
                 pos = _align(pos, 4)
@@ -105,6 +110,16 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
     return fields, prefixes
 
 
+def _strings(buf: np.ndarray, off: int, nbytes: int) -> np.ndarray:
+    """The string of ``nbytes`` bytes at ``off`` of every row, decoded once per distinct value."""
+    n = buf.shape[0]
+    if not nbytes:
+        return np.full(n, "", dtype=object)
+    distinct, inverse = np.unique(buf[:, off:off + nbytes], axis=0, return_inverse=True)
+    text = np.array([bytes(r).decode("utf-8", "replace") for r in distinct], dtype=object)
+    return text[inverse.reshape(-1)]
+
+
 def _extract(buf: np.ndarray, spec) -> np.ndarray:
     off, t, count, scalar = spec
     n = buf.shape[0]
@@ -113,9 +128,13 @@ def _extract(buf: np.ndarray, spec) -> np.ndarray:
         nsec = buf[:, off + 4:off + 8].copy().view("<u4")[:, 0].astype(np.int64)
         return sec * 1_000_000_000 + nsec
     if t == "string":
-        raw = buf[:, off:off + count].copy()
-        return np.array([bytes(r).decode("utf-8", "replace") for r in raw], dtype=object) if count else \
-            np.full(n, "", dtype=object)
+        return _strings(buf, off, count)
+    if t == "strings":
+        rows = list(zip(*(_strings(buf, o, k) for o, k in off))) if count else [()] * n
+        out = np.empty(n, dtype=object)
+        for i, row in enumerate(rows):      # element by element: a tuple per cell, not a 2-D array
+            out[i] = row
+        return out
     size = SIZES[t]
     cols = buf[:, off:off + size * count].copy().view(DTYPES[t])
     if t == "bool":
