@@ -188,3 +188,36 @@ def build(cls: type, mapping: Mapping[str, Any] | None, path: str, base=None):
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{path}: {exc}") from exc
     return obj
+
+
+def as_plain(obj: Any) -> Any:
+    """A built params object as plain YAML data: the inverse of :func:`build`.
+
+    A dataclass becomes a mapping of its init fields (in declaration order, nested
+    dataclasses included), tuples and lists become lists, mappings become mappings in key
+    order (whatever order they were written in), and numbers, strings, booleans and None
+    stay as they are, so that ``build(cls, as_plain(obj), path) == obj``.
+
+    Parameters
+    ----------
+    obj : object
+        A params dataclass instance (or any value a params field may hold).
+
+    Returns
+    -------
+    object
+        dict, list, float, int, bool, str or None.
+    """
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: as_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    if isinstance(obj, Mapping):
+        return {str(k): as_plain(obj[k]) for k in sorted(obj, key=str)}
+    if isinstance(obj, (list, tuple)):
+        return [as_plain(v) for v in obj]
+    if isinstance(obj, bool) or obj is None or isinstance(obj, (str, int)):
+        return obj
+    if isinstance(obj, float):
+        return float(obj)
+    if hasattr(obj, "item"):        # a numpy scalar
+        return as_plain(obj.item())
+    raise TypeError(f"{type(obj).__name__} is not a params value")

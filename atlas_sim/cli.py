@@ -34,6 +34,9 @@ def cmd_run(argv: list[str]) -> int:
                          "modules.gnc.params.command.throttle_max=0.9; repeatable; recorded in the bag")
     ap.add_argument("--gnc-command", help="replace the GNC node's command (a shell-style command line)")
     ap.add_argument("--plan", action="store_true", help="print the schedule and exit; nothing is started")
+    ap.add_argument("--params", action="store_true",
+                    help="with --plan: print the parameters of every module as run (params.yaml: defaults "
+                         "and overrides) instead of the schedule")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
     ap.add_argument("--live", action="store_true", help="stream the run to Foxglove (WebSocket) while it flies")
     ap.add_argument("--port", type=int, default=8765, help="port of the live view (default 8765)")
@@ -45,6 +48,10 @@ def cmd_run(argv: list[str]) -> int:
         return 2
     if not 1 <= args.port <= 65535:
         print(f"atlas: --port: must be 1..65535, got {args.port}", file=sys.stderr)
+        return 2
+    if args.params and not args.plan:
+        print("atlas: --params goes with --plan (./atlas run SCENARIO --plan --params prints the resolved "
+              "parameters and starts nothing; a run writes them to RUN_DIR/params.yaml)", file=sys.stderr)
         return 2
     from atlas_core.config import ConfigError
     from atlas_core.module import ModuleError
@@ -59,6 +66,10 @@ def cmd_run(argv: list[str]) -> int:
     except ConfigError as exc:
         print(f"atlas: scenario refused: {exc}", file=sys.stderr)
         return 2
+    if args.plan and args.params:
+        from atlas_sim.scenario import params_yaml
+        sys.stdout.write(params_yaml(scen))
+        return 0
     if args.plan:
         from atlas_sim.lockstep import describe_interface
         print(Plan(scen).describe())
@@ -184,7 +195,7 @@ COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd
 
 USAGE = """usage: ./atlas COMMAND [ARGS]
 
-  run [SCENARIO] [--mode distributed|composed|hybrid] [--seed N] [--out DIR] [--set KEY=VALUE] [--plan]
+  run [SCENARIO] [--mode distributed|composed|hybrid] [--seed N] [--out DIR] [--set KEY=VALUE] [--plan [--params]]
   test [PYTEST ARGS]
   bench
   analyze BAG|RUN_DIR [--out DIR] [--no-plots]

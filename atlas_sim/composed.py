@@ -11,13 +11,13 @@ import os
 import signal
 import time
 
-from atlas_sim import icd
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
 from atlas_sim.live import LiveView, Pacer
 from atlas_sim.progress import Progress
 from atlas_io.messages import clock
 from atlas_sim.recorder import Recorder, RecorderError, bag_metadata, recorded_topics
+from atlas_sim.rundir import write_records
 from atlas_sim.runtime import ModuleHost, build_module
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, save_run_files
@@ -38,8 +38,7 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     """
     wall0 = time.perf_counter()
     plan = Plan(scen)
-    os.makedirs(out_dir, exist_ok=True)
-    icd.write_vehicle_data(scen, out_dir)
+    write_records(scen, out_dir)
     bag_dir = os.path.join(out_dir, "bag")
     hosts = {}
     for name in plan.modules:

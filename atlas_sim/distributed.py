@@ -17,13 +17,12 @@ import sys
 import time
 
 from atlas_core.interfaces import CLOCK_TOPIC
-from atlas_sim import icd
 from atlas_sim.lockstep import RECORDER
 from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers
 from atlas_sim.live import Pacer
 from atlas_sim.progress import Progress
 from atlas_sim.recorder import RecordState, recorded_topics, recover
-from atlas_sim.scenario import canonical_yaml
+from atlas_sim.rundir import write_records
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, save_run_files
 
@@ -168,10 +167,7 @@ class Launcher:
     def run(self) -> dict:
         wall0 = time.perf_counter()
         os.makedirs(os.path.join(self.out_dir, "logs"), exist_ok=True)
-        self.scen_file = os.path.join(self.out_dir, "scenario.yaml")
-        with open(self.scen_file, "w") as fh:
-            fh.write(canonical_yaml(self.scen))
-        icd.write_vehicle_data(self.scen, self.out_dir)
+        self.scen_file = write_records(self.scen, self.out_dir)
         outcome, reason, t_end, index = "aborted", "", 0, 0
         prog = Progress(self.scen.t_max_ns, enabled=self.progress)
         lockstep_wall = 0.0

@@ -36,7 +36,7 @@ import time
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
 from atlas_io import cdr
-from atlas_sim import icd, lockstep
+from atlas_sim import lockstep
 from atlas_sim.distributed import count_breach
 from atlas_sim.lockstep import at
 from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers, msg_class
@@ -44,7 +44,7 @@ from atlas_sim.progress import Progress
 from atlas_sim.qos import DATA_QOS
 from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics
 from atlas_sim.runtime import ModuleHost, build_module
-from atlas_sim.scenario import canonical_yaml
+from atlas_sim.rundir import write_records
 from atlas_sim.schedule import Plan
 from atlas_sim.summary import build_summary, save_run_files
 from atlas_sim.live import LiveView, Pacer
@@ -197,10 +197,7 @@ class HybridRun:
         wall0 = time.perf_counter()
         scen, plan = self.scen, self.plan
         os.makedirs(os.path.join(self.out_dir, "logs"), exist_ok=True)
-        scen_file = os.path.join(self.out_dir, "scenario.yaml")
-        with open(scen_file, "w") as fh:
-            fh.write(canonical_yaml(scen))
-        icd.write_vehicle_data(scen, self.out_dir)
+        scen_file = write_records(scen, self.out_dir)
         bag_dir = os.path.join(self.out_dir, "bag")
         sinks = (LiveView(self.live_port),) if self.live_port is not None else ()
         self.rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, MODE), derive=viz_for(scen),

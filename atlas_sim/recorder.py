@@ -304,8 +304,9 @@ def recorded_topics(scen) -> dict[str, str]:
 
 
 def bag_metadata(scen, mode: str) -> dict[str, str]:
-    from atlas_sim.scenario import canonical_yaml
+    from atlas_sim.scenario import canonical_yaml, params_yaml
     return {"atlas.scenario": scen.name, "atlas.scenario_yaml": canonical_yaml(scen),
+            "atlas.params_yaml": params_yaml(scen),
             "atlas.seed": str(scen.seed), "atlas.code_version": code_version(), "atlas.mode": mode}
 
 

@@ -101,3 +101,20 @@ def prepare(out: str, mode: str = "composed", min_free_bytes: int = MIN_FREE_BYT
         raise RunDirError(f"run directory {out}: no space left on device ({free >> 20} MiB free, a run needs at "
                           f"least {min_free_bytes >> 20} MiB)")
     return out
+
+
+SCENARIO_FILE = "scenario.yaml"
+PARAMS_FILE = "params.yaml"
+
+
+def write_records(scen, out: str) -> str:
+    """Write ``scenario.yaml``, ``params.yaml`` and ``vehicle_data.json`` of ``scen`` into the
+    run directory ``out``; return the path of ``scenario.yaml`` (what nodes are started with)."""
+    from atlas_sim import icd
+    from atlas_sim.scenario import canonical_yaml, params_yaml
+    os.makedirs(out, exist_ok=True)
+    for name, text in ((SCENARIO_FILE, canonical_yaml(scen)), (PARAMS_FILE, params_yaml(scen))):
+        with open(os.path.join(out, name), "w") as fh:
+            fh.write(text)
+    icd.write_vehicle_data(scen, out)
+    return os.path.join(out, SCENARIO_FILE)

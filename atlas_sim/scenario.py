@@ -37,6 +37,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
+import json
 import math
 import os
 import re
@@ -48,7 +50,7 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-from atlas_core.config import ConfigError, build, finite
+from atlas_core.config import ConfigError, as_plain, build, finite
 from atlas_core.interfaces import REFERENCE_MODULES, ROLE_ORDER, standard_links
 from atlas_core.mission import mission_from
 from atlas_core.vehicle import Vehicle, vehicle_from
@@ -147,6 +149,18 @@ class Scenario:
             if m.name == name:
                 return m
         raise KeyError(name)
+
+    @functools.cached_property
+    def params_yaml(self) -> str:
+        """The parameters of every module as run, as YAML (``params_yaml``); built on first use."""
+        return _params_yaml(self)
+
+    @functools.cached_property
+    def scenario_yaml(self) -> str:
+        """The scenario as run, as YAML (``canonical_yaml``); built on first use."""
+        raw = dict(self.raw)
+        raw["seed"] = self.seed
+        return yaml.dump(raw, Dumper=_Dumper, sort_keys=True)
 
     def with_seed(self, seed: int, path: str = "--seed") -> "Scenario":
         return dataclasses.replace(self, seed=check_seed(seed, path))
@@ -589,7 +603,78 @@ class _Dumper(yaml.SafeDumper):
 
 
 def canonical_yaml(scen: Scenario) -> str:
-    """The scenario as loaded (with the effective seed), for bag metadata (no aliases)."""
-    raw = dict(scen.raw)
-    raw["seed"] = scen.seed
-    return yaml.dump(raw, Dumper=_Dumper, sort_keys=True)
+    """The scenario as loaded (with the effective seed), for bag metadata (no aliases); built
+    once per Scenario (``Scenario.scenario_yaml``: a run writes it to scenario.yaml and the bag)."""
+    return scen.scenario_yaml
+
+
+PARAMS_HEADER = """\
+# The parameters of every module as run: the scenario's params over the defaults of the
+# module class's Params (atlas_core.config.build), every entry written out. Each key is a
+# scenario path: --set modules.gnc.params.control.terminal.vertical.kd=0.5 changes that
+# entry. A module run as a command (or whose class has no Params) lists its params as the
+# scenario gives them.
+"""
+
+
+def resolved_params(scen: Scenario) -> dict:
+    """``{"modules": {name: {"class", "params"} (and "command")}}``: the parameters of every
+    module as run, defaults included (the typed params ``parse`` built), in schedule order."""
+    mods = {}
+    for m in scen.modules:
+        entry = {"class": m.cls}
+        if m.command:      # as the scenario spells it (the interpreter is not resolved)
+            entry["command"] = (scen.raw.get("modules") or {}).get(m.name, {}).get("command")
+        entry["params"] = as_plain(m.params if m.command or m.config is None else m.config)
+        mods[m.name] = entry
+    return {"modules": mods}
+
+
+_BARE_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_YAML_WORDS = {"y", "n", "yes", "no", "on", "off", "true", "false", "null"}
+
+
+def _yaml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) and key.lower() not in _YAML_WORDS else json.dumps(key)
+
+
+def _yaml_flow(v: Any) -> str:
+    """A value in YAML flow style: scalars as PyYAML reads them back (YAML 1.1: a float has a dot,
+    ``1.0e-06``), strings double-quoted (JSON escapes are YAML escapes)."""
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_yaml_key(k)}: {_yaml_flow(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_yaml_flow(x) for x in v) + "]"
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):       # finite: every params number is (atlas_core.config)
+        text = repr(v)
+        return text.replace("e", ".0e") if "e" in text and "." not in text else text
+    if isinstance(v, int):
+        return str(v)
+    return json.dumps(v, ensure_ascii=False)
+
+
+def plain_yaml(data: Mapping[str, Any], indent: int = 0) -> str:
+    """Plain data (``atlas_core.config.as_plain``) as block YAML, mappings in their order and every
+    list on one line. A few lines of emitter rather than yaml.dump: 20 times faster (a run writes
+    it twice), and the same text with or without libyaml."""
+    pad, out = " " * indent, []
+    for k, v in data.items():
+        if isinstance(v, dict) and v:
+            out.append(f"{pad}{_yaml_key(k)}:\n{plain_yaml(v, indent + 2)}")
+        else:
+            out.append(f"{pad}{_yaml_key(k)}: {_yaml_flow(v)}\n")
+    return "".join(out)
+
+
+def params_yaml(scen: Scenario) -> str:
+    """``params.yaml`` of a run (and the bag's ``atlas.params_yaml``): :func:`resolved_params`
+    as YAML under a comment saying what it is. Built once per Scenario (``Scenario.params_yaml``)."""
+    return scen.params_yaml
+
+
+def _params_yaml(scen: Scenario) -> str:
+    return PARAMS_HEADER + plain_yaml(resolved_params(scen))

@@ -69,6 +69,21 @@ def other_vehicle(tmp_path, name="terminal_other_vehicle.yaml"):
     return str(p)
 
 
+def run_records(out_dir) -> tuple[str, str]:
+    """(scenario.yaml, params.yaml) of a run directory, each checked equal to the text the bag's
+    metadata holds (atlas.scenario_yaml, atlas.params_yaml), with an independent YAML reader."""
+    import yaml
+    with open(os.path.join(out_dir, "bag", "metadata.yaml")) as fh:
+        custom = yaml.safe_load(fh)["rosbag2_bagfile_information"]["custom_data"]
+    texts = []
+    for name, key in (("scenario.yaml", "atlas.scenario_yaml"), ("params.yaml", "atlas.params_yaml")):
+        with open(os.path.join(out_dir, name)) as fh:
+            text = fh.read()
+        assert text == custom[key], f"{name} differs from the bag's {key}"
+        texts.append(text)
+    return texts[0], texts[1]
+
+
 def readme_mismatches(readme, pattern: str, measured: dict) -> list[str]:
     """The figures a README quotes (the groups of ``pattern``, searched in its text with the lines
     joined) that differ from ``measured`` (name -> the run's value, in the groups' order) by more

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 import atlas_sim.api as atlas
 
@@ -14,7 +15,8 @@ TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    return atlas.run(TERMINAL, seed=3, out=str(tmp_path_factory.mktemp("api") / "run"))
+    return atlas.run(TERMINAL, seed=3, out=str(tmp_path_factory.mktemp("api") / "run"),
+                     set={"modules.gnc.params.control.terminal.lateral.kd": 0.3})
 
 
 def _rosbags_messages(bag_dir, topic):
@@ -114,6 +116,14 @@ def test_plot_returns_figures(run):
         assert isinstance(run.plot(kind), matplotlib.figure.Figure)
     with pytest.raises(ValueError, match="unknown plot"):
         run.plot("nope")
+
+
+def test_run_writes_the_scenario_and_params_as_run(run):
+    from tests.helpers import run_records
+    scenario_text, params_text = run_records(run.path)
+    assert yaml.safe_load(scenario_text)["modules"]["gnc"]["params"]["control"]["terminal"]["lateral"]["kd"] == 0.3
+    gnc = yaml.safe_load(params_text)["modules"]["gnc"]["params"]
+    assert gnc["control"]["terminal"]["lateral"]["kd"] == 0.3 and gnc["control"]["terminal"]["vertical"]["kd"] == 0.8
 
 
 def test_load_is_the_same_run(run, tmp_path):

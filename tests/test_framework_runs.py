@@ -10,7 +10,7 @@ import pytest
 
 from atlas_sim.composed import run_composed
 from atlas_sim.scenario import load
-from tests.helpers import FALLING, ROOT, atlas, falling_variant, summary
+from tests.helpers import FALLING, ROOT, atlas, falling_variant, run_records, summary
 
 
 def read_bag_anyreader(bag):
@@ -69,6 +69,12 @@ def test_distributed_and_composed_give_the_same_digest(composed_run, distributed
     assert sd["messages"] == sc["messages"]
     assert sd["digest"] == sc["digest"]
     assert sd["lost"] == {}
+
+
+def test_both_modes_write_the_scenario_and_params_as_run(composed_run, distributed_run):
+    # scenario.yaml and params.yaml in each run directory, each the text of its bag's metadata,
+    # and the same text in both modes
+    assert run_records(composed_run[1]) == run_records(distributed_run[1])
 
 
 def test_bag_opens_with_rosbags_and_mcap_and_counts_match(distributed_run):

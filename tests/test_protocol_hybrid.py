@@ -5,8 +5,9 @@ Truth is a fully distributed run of the same candidate: the bag holds the same m
 import os
 
 import pytest
+import yaml
 
-from tests.helpers import FALLING, ROOT, atlas, summary
+from tests.helpers import FALLING, ROOT, atlas, run_records, summary
 from tests.test_framework_runs import read_bag_anyreader
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
@@ -54,6 +55,11 @@ def test_candidate_in_hybrid_mode_gives_the_bag_of_a_distributed_run(candidate_r
         assert h.get(tp) == d.get(tp), tp
     assert sh["digest"] == sd["digest"]
     assert (oh / "logs" / "gnc.log").exists()
+    # the same records in both modes: the scenario as run, and the params (the candidate's as given)
+    scenario_text, params_text = run_records(oh)
+    assert (scenario_text, params_text) == run_records(od)
+    gnc = yaml.safe_load(params_text)["modules"]["gnc"]
+    assert gnc["command"] == CANDIDATE and yaml.safe_load(scenario_text)["modules"]["gnc"]["command"] == CANDIDATE
 
 
 def test_composed_with_a_command_runs_hybrid_and_says_so(tmp_path):

@@ -325,7 +325,8 @@ def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None 
     segments = phase_segments(tel["t_ns"], tel["mode_name"]) if tel and "mode_name" in tel else []
     ne = nav_errors(truth, tel)
     phase_truth = phase_of(truth["t_ns"], segments) if truth else None
-    m = {"bag": bag.get("path"), "metadata": {k: v for k, v in bag.get("metadata", {}).items() if k != "atlas.scenario_yaml"},
+    m = {"bag": bag.get("path"), "metadata": {k: v for k, v in bag.get("metadata", {}).items()
+                                              if k not in ("atlas.scenario_yaml", "atlas.params_yaml")},
          "topics_present": sorted(T), "summary": summary_figures(bag, summary),
          "phases": [{"name": n, "t_start_s": a / 1e9, "t_end_s": b / 1e9} for n, a, b in segments],
          "nav_error": nav_error_stats(ne),

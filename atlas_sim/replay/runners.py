@@ -13,7 +13,6 @@ import os
 
 from atlas_core.interfaces import EVENTS_TOPIC
 from atlas_core.module import ModuleError
-from atlas_sim import icd
 from atlas_sim.replay.compare import EVENT_TYPE, to_rclpy
 from atlas_sim.replay.errors import NodeFailed, ReplayError
 
@@ -108,13 +107,10 @@ class CommandRunner:
     def start(self):
         from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers, msg_class
         from atlas_sim.qos import DATA_QOS
-        from atlas_sim.scenario import canonical_yaml
+        from atlas_sim.rundir import write_records
 
         os.makedirs(os.path.join(self.run_dir, "logs"), exist_ok=True)
-        scen_file = os.path.join(self.run_dir, "scenario.yaml")
-        with open(scen_file, "w") as fh:
-            fh.write(canonical_yaml(self.scen))
-        icd.write_vehicle_data(self.scen, self.run_dir)
+        scen_file = write_records(self.scen, self.run_dir)
         links, name, plan = self.plan.links, self.name, self.plan
         try:
             m = LockstepMaster(plan, self.run_dir, scen_file)
