@@ -8,7 +8,7 @@ Purpose
         run = atlas.run("scenarios/nominal.yaml", seed=7, set={"modules.gnc.params.x": 1.0})
         run.outcome, run.touchdown["miss_m"]          # the summary, as attributes
         truth = run.topic("/atlas/dke/truth")         # pandas DataFrame, index t_s (sim time)
-        run.events                                    # DataFrame of the run's events
+        run.events                                    # DataFrame of the run's events (with their text)
         run.plot("velocities")                        # a matplotlib Figure
         metrics = run.analyze()                       # metrics.json, plots, report.html
         same = atlas.load(run.path)                   # the same Run, from disk
@@ -236,12 +236,14 @@ class Run:
 
     @property
     def events(self):
-        """The run's events (/atlas/events): t_s, source, kind, detail (dict)."""
+        """The run's events (/atlas/events): t_s, source, kind, text (the event in words,
+        atlas_sim.events), detail (dict)."""
         import pandas as pd
         if "/atlas/events" not in self._frames:
             from atlas_sim.analysis.bagread import read_events
-            ev = read_events(self.bag_dir)
-            df = pd.DataFrame(ev, columns=["t_s", "source", "kind", "detail"])
+            from atlas_sim.events import describe
+            ev = [{**e, "text": describe(e["kind"], e["detail"])} for e in read_events(self.bag_dir)]
+            df = pd.DataFrame(ev, columns=["t_s", "source", "kind", "text", "detail"])
             self._frames["/atlas/events"] = df.set_index("t_s")
         return self._frames["/atlas/events"]
 

@@ -15,6 +15,9 @@ from atlas_core import frames
 # Touchdown criteria defaults (REFERENCE.md), used to flag a landing outside them.
 CRITERIA = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_dps": 3.0, "miss_m": 250.0}
 
+#: events kept in summary.json (and shown at the end of a run) at most
+EVENTS_MAX = 50
+
 # nav_error: key -> (GncTelemetry field, TruthState field, how they are compared); the ICD
 # (atlas_sim.icd) publishes this table to candidate GNC teams.
 NAV_ERROR_FIELDS = {
@@ -81,7 +84,7 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
         summary["nav_error"] = None
     if act is not None:
         summary["act_faults"] = int(act.fault_count)
-    summary["events"] = [e for e in rec.events if e["kind"] != "mode"][:50]
+    summary["events"] = list(rec.events[:EVENTS_MAX])
     summary["messages"] = dict(sorted(rec.counts.items()))
     summary["digest"] = rec.digest()
     if extra:
@@ -131,6 +134,11 @@ def render(summary: dict) -> str:
     ne = summary.get("nav_error")
     if ne:
         lines.append(f"  nav error at end: {ne['position_m']:.2f} m, {ne['velocity_mps']:.3f} m/s, {ne['attitude_deg']:.3f} deg")
+    events = summary.get("events") or []
+    if events:
+        from atlas_sim.events import describe
+        lines.append("  events:")
+        lines += [f"    {e['t_s']:9.3f} s  {e['source']:<4} {describe(e['kind'], e['detail'])}" for e in events]
     n = sum(summary["messages"].values())
     lines.append(f"  {n} messages on {len(summary['messages'])} topics, digest {summary['digest'][:16]}")
     if summary.get("bag"):

@@ -22,7 +22,7 @@ Purpose
     /atlas/viz/nav_error/velocity_3sigma_mps geometry_msgs/Vector3Stamped 3 sigma of the filter
     /tf                                   tf2_msgs/TFMessage             site -> lander,
                                                                          site -> lander_estimate
-    /rosout                               rcl_interfaces/Log             the run's events
+    /rosout                               rcl_interfaces/Log             the events in words
     ===================================== ============================== =====================
 
     Frame ``site`` is the landing-site frame L (east, north, up, origin at the site);
@@ -46,6 +46,7 @@ import numpy as np
 from atlas_core.frames import dcm
 from atlas_core.interfaces import EVENTS_TOPIC, T_ACT_TEL, T_CRATERS, T_HDA, T_TEL, T_TRUTH
 from atlas_sim import vizcdr as vc
+from atlas_sim.events import describe
 
 POSE_PERIOD_NS = 250_000_000           # truth pose and TF
 ESTIMATE_PERIOD_NS = 500_000_000       # estimated pose
@@ -320,7 +321,7 @@ class VizDeriver:
             detail = json.loads(ev.detail_json or "{}")
         except ValueError:
             detail = {"raw": ev.detail_json}
-        text = ev.kind + (" " + json.dumps(detail, sort_keys=True) if detail else "")
+        text = describe(ev.kind, detail)
         level = next((lv for k, lv in _LOG_LEVEL.items() if k in ev.kind), 20)
         return (ROSOUT, t, vc.log(t, level, ev.source.encode(), text.encode()))
 

@@ -95,9 +95,15 @@ def test_unnamed_or_varying_elements_keep_their_index():
 
 
 def test_events_and_unknown_topic(run):
+    from atlas_sim.events import describe
     ev = run.events
-    assert list(ev.columns) == ["source", "kind", "detail"]
+    assert list(ev.columns) == ["source", "kind", "text", "detail"]
     assert "touchdown" in set(ev["kind"]) or run.outcome == "landed"
+    # each event says its detail in words: the mode entered, not only "gnc mode"
+    for _t, e in ev.iterrows():
+        assert e["text"] == describe(e["kind"], e["detail"])
+        if e["kind"] == "mode":
+            assert f"-> {e['detail']['to']}" in e["text"]
     with pytest.raises(KeyError, match="not in this bag"):
         run.topic("/no/such/topic")
 

@@ -1,16 +1,19 @@
 """What a run leaves behind and says: scenario.yaml and params.yaml (the same text as the bag's
-metadata), ``--plan --params``, and a stderr free of library warnings.
+metadata), ``--plan --params``, the events in words at the end of the run and in report.html, and
+a stderr free of library warnings.
 
 Truth for the parameters is the params dataclasses themselves (their defaults, nested defaults
-included) and the scenario loader's typed params, rebuilt from the written text.
+included) and the scenario loader's typed params, rebuilt from the written text. Truth for the
+events is the bag, read with rosbags.
 """
+import json
 import os
 
 import pytest
 import yaml
 
 from atlas_core.config import build
-from tests.helpers import ROOT, atlas, run_records
+from tests.helpers import ROOT, atlas, read_topics, run_records
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 # a change that leaves the flight as it is (a touchdown criterion of the DKE's classification)
@@ -78,6 +81,30 @@ def test_no_library_warning_on_stderr_of_a_run_and_its_analysis(cli_run):
     for what, r in (("run", run), ("analyze", analyze)):
         foreign = [ln for ln in r.stderr.splitlines() if ln.strip() and not ln.startswith("atlas")]
         assert not foreign, f"{what} printed on stderr:\n" + "\n".join(foreign)
+
+
+def _bag_events(out):
+    return [(m.kind, json.loads(m.detail_json)) for _t, m in read_topics(out / "bag", ["/atlas/events"])["/atlas/events"]]
+
+
+def test_the_end_of_a_run_lists_the_events_with_their_detail(cli_run):
+    out, run, _an = cli_run
+    events = _bag_events(out)
+    modes = [d for k, d in events if k == "mode"]
+    assert modes, events
+    for d in modes:                                  # the mode entered, not only "gnc mode"
+        assert f"mode {d['from']} -> {d['to']}" in run.stdout
+    td = next(d for k, d in events if k == "touchdown")
+    assert f"touchdown {td['outcome']}: v_vertical {td['v_vertical_mps']:.2f} m/s" in run.stdout
+
+
+def test_report_html_lists_the_events_in_words(cli_run):
+    from atlas_sim.events import describe
+    out, _run, _an = cli_run
+    html = (out / "analysis" / "report.html").read_text()
+    assert "<h2>Events</h2>" in html
+    for kind, d in _bag_events(out):
+        assert describe(kind, d).replace(">", "&gt;") in html
 
 
 @pytest.mark.parametrize("value", [

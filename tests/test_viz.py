@@ -1,5 +1,6 @@
 """Visualisation topics in every bag: types, frames, and contents against the data topics
 (rotations checked with scipy's Rotation, an independent quaternion implementation)."""
+import json
 import os
 from pathlib import Path
 
@@ -117,6 +118,10 @@ def test_events_in_the_log(bag):
     assert len(logs) == len(events)
     for (_t, ev), (_t2, lg) in zip(events, logs):
         assert lg.name == ev.source and lg.msg.startswith(ev.kind)
+        detail = json.loads(ev.detail_json)
+        if ev.kind == "mode":                   # the mode entered, in words, not the raw JSON
+            assert lg.msg.startswith(f"mode {detail['from']} -> {detail['to']}"), lg.msg
+        assert "{" not in lg.msg, lg.msg
 
 
 @pytest.mark.parametrize("builder,typename", [

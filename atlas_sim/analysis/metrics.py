@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from atlas_core import frames
+from atlas_sim.events import describe
 
 R_MOON_MEAN_M = 1737.4e3
 
@@ -335,7 +336,7 @@ def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None 
          "tilt": tilt_peak(truth, phase_truth),
          "divert": divert_results(bag.get("events", []), T.get("/atlas/sen/hda"), tel),
          "compute_time_per_step": compute_stats(timing),
-         "events": [e for e in bag.get("events", []) if e["kind"] != "mode"][:100]}
+         "events": [{**e, "text": describe(e["kind"], e["detail"])} for e in bag.get("events", [])[:100]]}
     me = T.get("/atlas/gnc/me_cmd")
     if me is not None and "throttle" in me:
         on = me["on"].astype(bool) if "on" in me else np.ones_like(me["throttle"], bool)

@@ -64,6 +64,11 @@ def render_report(metrics: dict, plots: dict[str, str], title: str) -> str:
                      "".join(f"<tr><td>{html.escape(n)}</td><td>{d['steps']}</td><td>{d['mean_ms']:.3f}</td>"
                              f"<td>{d['p95_ms']:.3f}</td><td>{d['max_ms']:.3f}</td><td>{d['total_s']:.3f}</td></tr>"
                              for n, d in ct.items()) + "</table>")
+    events = metrics.get("events")
+    if events:
+        parts.append("<h2>Events</h2><table><tr><th>t [s]</th><th>source</th><th>event</th></tr>" +
+                     "".join(f"<tr><td>{e['t_s']:.3f}</td><td>{html.escape(e['source'])}</td>"
+                             f"<td>{html.escape(e['text'])}</td></tr>" for e in events) + "</table>")
     parts.append("<h2>Plots</h2>")
     for name, fname in plots.items():
         parts.append(f"<h3>{html.escape(name)}</h3><img src='{html.escape(os.path.basename(fname))}' alt='{name}'>")
