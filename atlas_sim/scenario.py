@@ -654,13 +654,15 @@ def _yaml_flow(v: Any) -> str:
         return text.replace("e", ".0e") if "e" in text and "." not in text else text
     if isinstance(v, int):
         return str(v)
+    if not str(v).isprintable():   # control and line-separator characters: YAML's own escapes
+        return yaml.safe_dump(str(v), default_style='"', width=1 << 30).rstrip("\n")
     return json.dumps(v, ensure_ascii=False)
 
 
 def plain_yaml(data: Mapping[str, Any], indent: int = 0) -> str:
     """Plain data (``atlas_core.config.as_plain``) as block YAML, mappings in their order and every
-    list on one line. A few lines of emitter rather than yaml.dump: 20 times faster (a run writes
-    it twice), and the same text with or without libyaml."""
+    list on one line. A few lines of emitter rather than yaml.dump, which takes 5 times as long
+    with libyaml and 20 times without (every run writes it); the same text either way."""
     pad, out = " " * indent, []
     for k, v in data.items():
         if isinstance(v, dict) and v:

@@ -110,6 +110,7 @@ def test_report_html_lists_the_events_in_words(cli_run):
 @pytest.mark.parametrize("value", [
     1e-06, -2.5e-12, 1e16, 5e-324, -0.0, 0.1, 658092.2308886304, 3, -7, 2**64 - 1, True, False, None,
     "", "sh", "yes", "1.5", "a: b", "it's \"quoted\"", "line\nbreak\ttab", "Mond \u263e", "#not a comment",
+    "del\x7f", "c1\x85", "ls\u2028", "bom\ufeff", "\U0001F600",
     [], [1.0, 2, "x"], [[1.0, 0.0], [0.0, 1.0]], [{"a": 1.0, "on": "off"}], {}, {"b": {"c": []}},
 ])
 def test_plain_yaml_reads_back_as_written(value):
