@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 import atlas_sim.api as atlas
 
@@ -14,7 +15,8 @@ TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    return atlas.run(TERMINAL, seed=3, out=str(tmp_path_factory.mktemp("api") / "run"))
+    return atlas.run(TERMINAL, seed=3, out=str(tmp_path_factory.mktemp("api") / "run"),
+                     set={"modules.gnc.params.control.terminal.lateral.kd": 0.3})
 
 
 def _rosbags_messages(bag_dir, topic):
@@ -48,8 +50,9 @@ def test_topic_frames_equal_rosbags(run, topic):
     for name in df.columns:
         field, _, idx = name.partition("[")
         value = getattr(m0, field)
-        if idx:
-            i = int(idx[:-1])
+        if idx:        # an element by its index, or by its name (rejected[star_tracker])
+            label = idx[:-1]
+            i = int(label) if label.isdigit() else list(m0.sensor_names).index(label)
             value = value[i] if i < len(value) else np.nan
         if isinstance(value, str):
             assert row[name] == value
@@ -65,10 +68,42 @@ def test_array_columns_carry_field_names_and_units(run):
     assert truth["altitude_m"].iloc[-1] < 5.0
 
 
+def test_telemetry_names_its_sensors(run):
+    # GIVEN the GNC telemetry, whose rejected/accepted counts are per sensor of sensor_names
+    df = run.topic("/atlas/gnc/telemetry")
+    last = _rosbags_messages(run.bag_dir, "/atlas/gnc/telemetry")[-1]
+    names = list(last.sensor_names)
+    assert "star_tracker" in names
+    # THEN a column per sensor, by name, with rosbags' counts, and no unlabelled element left
+    for i, name in enumerate(names):
+        assert int(df[f"rejected[{name}]"].iloc[-1]) == last.rejected[i]
+        assert int(df[f"accepted[{name}]"].iloc[-1]) == last.accepted[i]
+    assert not [c for c in df.columns if c.startswith(("rejected[", "accepted[")) and c[9:-1].isdigit()]
+
+
+def test_unnamed_or_varying_elements_keep_their_index():
+    from atlas_sim.api import _frame
+    from atlas_sim.analysis.bagread import ARRAY_LABELS
+    labels = ARRAY_LABELS["atlas_msgs/msg/GncTelemetry"]
+    names = np.empty(2, dtype=object)
+    names[0], names[1] = ("imu", "lcns"), ("imu", "doppler")          # the names change in the run
+    cols = {"t_ns": np.array([0, 1]), "rejected": np.array([[0, 1], [2, 3]]), "sensor_names": names}
+    df = _frame(cols, labels)
+    assert ["rejected[0]", "rejected[1]", "sensor_names"] == list(df.columns)
+    names[1] = ("imu", "lcns")                                        # the same names throughout
+    assert ["rejected[imu]", "rejected[lcns]"] == list(_frame(cols, labels).columns)
+
+
 def test_events_and_unknown_topic(run):
+    from atlas_sim.events import describe
     ev = run.events
-    assert list(ev.columns) == ["source", "kind", "detail"]
+    assert list(ev.columns) == ["source", "kind", "text", "detail"]
     assert "touchdown" in set(ev["kind"]) or run.outcome == "landed"
+    # each event says its detail in words: the mode entered, not only "gnc mode"
+    for _t, e in ev.iterrows():
+        assert e["text"] == describe(e["kind"], e["detail"])
+        if e["kind"] == "mode":
+            assert f"-> {e['detail']['to']}" in e["text"]
     with pytest.raises(KeyError, match="not in this bag"):
         run.topic("/no/such/topic")
 
@@ -87,6 +122,14 @@ def test_plot_returns_figures(run):
         assert isinstance(run.plot(kind), matplotlib.figure.Figure)
     with pytest.raises(ValueError, match="unknown plot"):
         run.plot("nope")
+
+
+def test_run_writes_the_scenario_and_params_as_run(run):
+    from tests.helpers import run_records
+    scenario_text, params_text = run_records(run.path)
+    assert yaml.safe_load(scenario_text)["modules"]["gnc"]["params"]["control"]["terminal"]["lateral"]["kd"] == 0.3
+    gnc = yaml.safe_load(params_text)["modules"]["gnc"]["params"]
+    assert gnc["control"]["terminal"]["lateral"]["kd"] == 0.3 and gnc["control"]["terminal"]["vertical"]["kd"] == 0.8
 
 
 def test_load_is_the_same_run(run, tmp_path):

@@ -31,6 +31,7 @@ import numpy as np
 
 from atlas_core import frames
 from atlas_sim.summary import miss_m
+from atlas_sim.events import describe
 
 R_MOON_MEAN_M = 1737.4e3
 
@@ -446,7 +447,8 @@ def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None 
     segments = phase_segments(tel["t_ns"], tel["mode_name"]) if tel and "mode_name" in tel else []
     ne = nav_errors(truth, tel)
     phase_truth = phase_of(truth["t_ns"], segments) if truth else None
-    m = {"bag": bag.get("path"), "metadata": {k: v for k, v in bag.get("metadata", {}).items() if k != "atlas.scenario_yaml"},
+    m = {"bag": bag.get("path"), "metadata": {k: v for k, v in bag.get("metadata", {}).items()
+                                              if k not in ("atlas.scenario_yaml", "atlas.params_yaml")},
          "topics_present": sorted(T), "summary": summary_figures(bag, summary),
          "phases": [{"name": n, "t_start_s": a / 1e9, "t_end_s": b / 1e9} for n, a, b in segments],
          "nav_error": nav_error_stats(ne),
@@ -456,7 +458,7 @@ def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None 
          "divert": divert_results(bag.get("events", []), T.get("/atlas/sen/hda"), tel),
          "compute_time_per_step": compute_stats(timing),
          "filter_health": _bag_filter_health(ne, bag),
-         "events": [e for e in bag.get("events", []) if e["kind"] != "mode"][:100]}
+         "events": [{**e, "text": describe(e["kind"], e["detail"])} for e in bag.get("events", [])[:100]]}
     me = T.get("/atlas/gnc/me_cmd")
     if me is not None and "throttle" in me:
         on = me["on"].astype(bool) if "on" in me else np.ones_like(me["throttle"], bool)
