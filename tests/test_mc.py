@@ -342,6 +342,7 @@ def test_unreachable_scheduler_is_named_within_the_connect_timeout(monkeypatch):
     assert time.perf_counter() - t0 < 2.0 + 1.5
     msg = str(ei.value)
     assert "\n" not in msg and f"Dask scheduler {addr} unreachable: connection refused" in msg
+    assert time.perf_counter() - t0 < 1.5          # a refusing host is named at once, not after retries
     assert "connect timeout 2 s" in msg and "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT" in msg
     with pytest.raises(SchedulerError, match="unknown address scheme"):
         connect("foo://127.0.0.1:1")

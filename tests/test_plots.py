@@ -23,9 +23,8 @@ import atlas_sim.analysis.plots, atlas_sim.linear.plots, atlas_sim.linear.tune
 import atlas_sim.montecarlo.plots, atlas_sim.montecarlo.sensitivity
 df = pd.DataFrame({"propellant_used_kg": [10.0, 11.0, 12.5]})
 atlas_sim.montecarlo.plots.propellant_histogram(df, OUT + "/p.png")
-rows = [{"value": 0.2, "gain_margin_db": 8.0, "phase_margin_deg": 40.0, "success_rate": 1.0, "miss_m_p95": 3.0},
-        {"value": 0.3, "gain_margin_db": 7.0, "phase_margin_deg": 35.0, "success_rate": 1.0, "miss_m_p95": 2.0}]
-atlas_sim.linear.tune.plot(rows, "vertical", "modules.gnc.params.x", OUT + "/t.png")
+from tests.test_linear_plots import tune_result
+atlas_sim.linear.tune.plot(tune_result(), "vertical", "modules.gnc.params.x", OUT + "/t.png")
 import matplotlib.pyplot as plt
 print(matplotlib.get_backend(), len(plt.get_fignums()))
 """

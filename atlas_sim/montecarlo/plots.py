@@ -24,7 +24,7 @@ def _save(fig, path):
 def _count(df, shown: int | None = None) -> str:
     """'N runs, F failed' (and how many of them the plot can show)."""
     n = len(df)
-    failed = int((~df["success"].to_numpy(bool)).sum()) if n else 0
+    failed = int((~df["success"].to_numpy(bool)).sum()) if n and "success" in df else 0
     text = f"{n} runs, {failed} failed"
     return text if shown is None or shown == n else f"{text}; {shown} shown"
 

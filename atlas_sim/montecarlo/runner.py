@@ -27,6 +27,7 @@ Assumptions
 """
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import shutil
@@ -227,11 +228,33 @@ def connect_timeout_s() -> float:
 
 
 def _root_cause(exc: BaseException) -> str:
-    """The innermost cause of a failed connection, in words ('connection refused')."""
+    """The cause of a failed connection, in words ('connection refused'): the first OS error
+    with a reason along the chain; a cancelled or timed-out attempt means no answer in time."""
+    seen = exc
+    while seen is not None:
+        if isinstance(seen, OSError) and seen.strerror:
+            return seen.strerror[:1].lower() + seen.strerror[1:]
+        seen = seen.__cause__ or seen.__context__
     while (exc.__cause__ or exc.__context__) is not None:
         exc = exc.__cause__ or exc.__context__
-    text = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc) or type(exc).__name__
+    if isinstance(exc, (TimeoutError, asyncio.CancelledError)):
+        return "no answer within the connect timeout"
+    text = str(exc) or type(exc).__name__
     return text[:1].lower() + text[1:]
+
+
+def _probe(scheduler: str, timeout: float) -> None:
+    """Open and close a TCP connection to a tcp:// or tls:// scheduler address, so that a
+    refusing host is named at once rather than after distributed's retries (OSError)."""
+    import socket
+
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+    scheme, loc = parse_address(scheduler)
+    if scheme not in ("tcp", "tls"):
+        return
+    host, port = parse_host_port(loc)
+    socket.create_connection((host, port), timeout=timeout).close()
 
 
 def connect(scheduler: str):
@@ -240,6 +263,7 @@ def connect(scheduler: str):
     from distributed import Client
     timeout = connect_timeout_s()
     try:
+        _probe(scheduler, timeout)
         return Client(scheduler, timeout=timeout)
     except ValueError as exc:                          # a malformed address or an unknown scheme
         raise SchedulerError(f"Dask scheduler {scheduler}: {exc}") from None
