@@ -16,6 +16,7 @@ def run() -> None:
     from atlas_core.module import RunContext
     from atlas_gnc import guidance as gd
     from atlas_gnc.module import GncModule
+    from atlas_gnc.modes import PITCHUP
     from atlas_gnc.samples import LcnsSample, SensorFrame
     ctx = RunContext(name="gnc", seed=1, period_ns=125_000_000, offset_ns=0,
                      output_period_ns={T_ME: 250_000_000, T_RCS: 250_000_000, T_TEL: 125_000_000},
@@ -33,6 +34,8 @@ def run() -> None:
             d = np.linalg.norm(sats.reshape(2, 3) - r, axis=1)
             fr.lcns.append(LcnsSample(t_ns, d, np.zeros(2), sats, np.zeros(6), 5.0, 0.01))
             f.step(t_ns, fr, k % 2 == 0)
+        if f.g.plan is not None:        # the pitch-up check of the plan (nominal runs reach it after ~4 s)
+            f.phases[PITCHUP].pitch_error(f.g, 0.5)
     out = np.zeros(3)
     gd.polynomial_accel(np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 10.0, 12.0, out)
     low_degree_I(np.array([1.8e6, 0.0, 0.0]), 0.0)
