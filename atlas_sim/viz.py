@@ -169,7 +169,7 @@ class VizDeriver:
             ESTIMATE_PERIOD_NS, MARKER_PERIOD_NS, PATH_POINT_PERIOD_NS, PATH_PERIOD_NS))
         self.nav = _Every(NAV_PERIOD_NS)
         self.raw = {}                             # topic -> raw latest message, not decoded yet
-        self.path = {PATH_T: [], PATH_E: []}
+        self.path = {PATH_T: vc.PathEncoder(SITE), PATH_E: vc.PathEncoder(SITE)}   # each pose encoded once
         self.t_last = 0
         self.truth_t = None
 
@@ -218,14 +218,14 @@ class VizDeriver:
 
     def finish(self) -> list[tuple[str, int, bytes]]:
         """The whole paths at the end of the run."""
-        return [(tp, self.t_last, vc.path(self.t_last, SITE, pts)) for tp, pts in self.path.items() if pts]
+        return [(tp, self.t_last, enc.message(self.t_last)) for tp, enc in self.path.items() if len(enc)]
 
     # ------------------------------------------------------------------ truth side
     def _on_truth(self, t: int, f: dict) -> list:
         out = []
         p, q = f["r_bl_l_m"], f["q_lb"]
         if self.pt.take(t):
-            self.path[PATH_T].append((t, p.copy(), q.copy()))
+            self.path[PATH_T].append(t, p, q)
         if self.pose.take(t):
             out.append((POSE_T, t, vc.pose_stamped(t, SITE, p, q)))
             tfs = [(SITE, b"lander", p, q)]
@@ -236,7 +236,7 @@ class VizDeriver:
         if self.mark.take(t):
             out.append((MARK_T, t, vc.marker_array(t, SITE, self._truth_markers(p, q))))
         if self.full_path.take(t):
-            out.append((PATH_T, t, vc.path(t, SITE, self.path[PATH_T])))
+            out.append((PATH_T, t, self.path[PATH_T].message(t)))
         return out
 
     @staticmethod
@@ -285,7 +285,7 @@ class VizDeriver:
         out = []
         p, q = f["r_bl_l_est_m"], f["q_lb_est"]
         if self.pt_e.take(t):
-            self.path[PATH_E].append((t, p.copy(), q.copy()))
+            self.path[PATH_E].append(t, p, q)
         if self.pose_e.take(t):
             out.append((POSE_E, t, vc.pose_stamped(t, SITE, p, q)))
         if self.truth_t == t and self.nav.take(t):
@@ -296,7 +296,7 @@ class VizDeriver:
                 dict(ns=b"gnc_target", id=0, type=vc.SPHERE, pose=(f["r_target_l_m"], (1.0, 0.0, 0.0, 0.0)),
                      scale=(3.0, 3.0, 3.0), color=_RED)])))
         if self.full_path_e.take(t):
-            out.append((PATH_E, t, vc.path(t, SITE, self.path[PATH_E])))
+            out.append((PATH_E, t, self.path[PATH_E].message(t)))
         return out
 
     def _nav_error(self, t: int, f: dict) -> list:

@@ -127,6 +127,40 @@ def path(t_ns: int, frame_id: bytes, poses) -> bytes:
     return w.bytes()
 
 
+class PathEncoder:
+    """nav_msgs/Path of a growing flown path, each pose encoded once when it is appended.
+
+    ``message(t_ns)`` gives the bytes of ``path(t_ns, frame_id, poses)`` for all the poses
+    appended so far: the header and the count in front of the poses' bytes, which do not
+    move (the header has a fixed length for a fixed frame id). Publishing the path every
+    second then costs a copy, not an encoding of the whole flight.
+    """
+
+    __slots__ = ("frame_id", "w", "n", "_start")
+
+    def __init__(self, frame_id: bytes):
+        self.frame_id = frame_id
+        self.w = Writer()
+        self.w.header(0, frame_id)
+        self.w.u32(0)
+        self._start = len(self.w.b)
+        self.n = 0
+
+    def __len__(self) -> int:
+        return self.n
+
+    def append(self, t_ns: int, p, q_wxyz) -> None:
+        self.w.header(t_ns, self.frame_id)
+        self.w.doubles(_POSE, p[0], p[1], p[2], q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0])
+        self.n += 1
+
+    def message(self, t_ns: int) -> bytes:
+        head = Writer()
+        head.header(t_ns, self.frame_id)
+        head.u32(self.n)
+        return bytes(head.b) + self.w.b[self._start:]
+
+
 def transforms(t_ns: int, items) -> bytes:
     """tf2_msgs/TFMessage from ``items``: (parent frame, child frame, p_m (3), q_wxyz (4))."""
     w = Writer()

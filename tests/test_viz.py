@@ -147,3 +147,23 @@ def test_writers_produce_rosbags_canonical_cdr(builder, typename):
     st = typestore()
     msg = st.deserialize_cdr(data, typename)
     assert bytes(st.serialize_cdr(msg, typename)) == data
+
+
+@pytest.mark.parametrize("frame", [b"site", b"a_frame", b"x"])
+def test_growing_path_is_encoded_once_and_reads_as_the_whole_path(frame):
+    # GIVEN poses appended one by one to a growing path, as the recorder takes them
+    from atlas_sim.recorder import typestore
+    rng = np.random.default_rng(3)
+    enc, poses = vizcdr.PathEncoder(frame), []
+    assert enc.message(5) == vizcdr.path(5, frame, [])
+    for k in range(40):
+        p, q = rng.normal(size=3) * 100.0, rng.normal(size=4)
+        enc.append(k * 1_000_000_007, p, q)
+        poses.append((k * 1_000_000_007, p, q))
+        # THEN at any time the message is byte for byte the whole path encoded at once,
+        # which rosbags reads and writes back identically (canonical CDR)
+        t = 2_000_000_000 + k
+        assert enc.message(t) == vizcdr.path(t, frame, poses)
+    st = typestore()
+    msg = st.deserialize_cdr(enc.message(9), "nav_msgs/msg/Path")
+    assert len(msg.poses) == 40 and bytes(st.serialize_cdr(msg, "nav_msgs/msg/Path")) == enc.message(9)
