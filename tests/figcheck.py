@@ -16,6 +16,15 @@ def traces(ax):
             if a.get_label() and not a.get_label().startswith("_")]
 
 
+def _categorical(axis) -> bool:
+    texts = [t.get_text().replace("\u2212", "-") for t in axis.get_ticklabels() if t.get_text()]
+    try:
+        [float(t) for t in texts]
+    except ValueError:
+        return True
+    return False
+
+
 def draw(fig, dpi=80):
     """(fig, renderer) of the figure drawn as the tools save it (Agg, at ``dpi``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -33,7 +42,10 @@ def assert_reads_at_a_glance(fig, renderer, kind):
         spec = ax.get_subplotspec()
         if spec is None:          # a colour bar or inset
             continue
-        for label, needed in ((ax.get_ylabel(), spec.is_first_col()), (ax.get_xlabel(), spec.is_last_row())):
+        for label, needed, axis in ((ax.get_ylabel(), spec.is_first_col(), ax.yaxis),
+                                    (ax.get_xlabel(), spec.is_last_row(), ax.xaxis)):
+            if not label and _categorical(axis):   # named ticks (parameters, pass/fail) need no unit
+                continue
             if needed or label:
                 assert UNIT.search(label), f"{kind}: axis label {label!r} has no unit"
 

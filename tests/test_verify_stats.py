@@ -221,3 +221,24 @@ def test_sensitivity_ranks_on_the_sampled_deviations(tmp_path):
     assert [e["column"] for e in r] == ["dev:a"] and r[0]["parameter"] == "a"
     assert abs(r[0]["split"]["threshold"] - 3.0) < 0.5
     assert os.path.getsize(plot(df, r, passes, None, "t", str(tmp_path / "s.png"))) > 1000
+
+
+def test_sensitivity_figure_reads_at_a_glance():
+    import pandas as pd
+
+    from atlas_sim.montecarlo.sensitivity import plot, rank, unit_of
+    from tests.figcheck import assert_reads_at_a_glance, draw
+    # GIVEN a ranked table against the margin of a velocity requirement
+    rng = np.random.default_rng(2)
+    dev = rng.normal(0, 2.0, 60)
+    df = pd.DataFrame({"d:vehicle.dry_mass_kg": 800.0 + dev, "dev:vehicle.dry_mass_kg": dev,
+                       "dev:x.dr_L_m[1]": rng.normal(0, 1, 60), "run": range(60)})
+    margin = 1.5 - np.abs(0.9 + 0.1 * dev)
+    r = rank(df, margin > 0, margin)
+    fig, renderer = draw(plot(df, r, margin > 0, margin, "soft: abs(v_vertical_mps) < 1.5", None,
+                              metric="abs(v_vertical_mps) < 1.5"))
+    # THEN units in every label (kg for the mass, m/s for the margin), nothing cut, a legend per trace
+    assert_reads_at_a_glance(fig, renderer, "sensitivity")
+    assert "[kg]" in fig.axes[1].get_xlabel() and "[m/s]" in fig.axes[1].get_ylabel()
+    assert (unit_of("dr_L_m[0]"), unit_of("x.angle_deg"), unit_of("v_vertical_mps"), unit_of("seed")) == \
+        ("m", "deg", "m/s", "-")

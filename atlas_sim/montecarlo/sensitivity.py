@@ -29,6 +29,7 @@ References
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -107,9 +108,21 @@ def rank(df, passes: np.ndarray, margin: np.ndarray | None = None) -> list[dict]
     return out if (nf or margin is not None) else []
 
 
-def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None, title: str, path: str) -> str:
-    """Bar chart of the ranked sensitivity, and the top parameters against the margin
-    (or against pass/fail)."""
+_UNIT = re.compile(r"_(mps2|mps|dps|deg_ph|deg|rad|kg|kgm2|m|s|n|nm|hz)(?![A-Za-z0-9])", re.I)
+_UNIT_NAMES = {"mps2": "m/s^2", "mps": "m/s", "dps": "deg/s", "deg_ph": "deg/h", "n": "N", "nm": "N m",
+               "kgm2": "kg m^2", "hz": "Hz"}
+
+
+def unit_of(name: str) -> str:
+    """The unit a parameter or metric name carries in its suffix (``dr_L_m[0]``: m), or "-"."""
+    found = _UNIT.findall(name.split(".")[-1]) or _UNIT.findall(name)
+    return _UNIT_NAMES.get(found[-1].lower(), found[-1]) if found else "-"
+
+
+def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None, title: str, path: str,
+         metric: str = "") -> str:
+    """Bar chart of the ranked sensitivity, and the top parameters against the margin to the
+    limit of ``metric`` (or against pass/fail); axes in the units the names carry."""
     from atlas_sim.figures import subplots
     top = ranking[:10]
     k = min(3, len(top))
@@ -121,7 +134,7 @@ def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None,
     ax.set_yticks(range(len(vals)))
     ax.set_yticklabels(names, fontsize=7)
     ax.axvline(0, color="k", lw=0.8)
-    ax.set_xlabel("2 (AUC - 0.5)" if top and "auc" in top[0] else "Spearman rho with margin")
+    ax.set_xlabel("2 (AUC - 0.5) [-]" if top and "auc" in top[0] else "Spearman rho with the margin [-]")
     ax.set_title(title, fontsize=9)
     fail = ~np.asarray(passes, bool)
     for i, e in enumerate(top[:k]):
@@ -130,18 +143,28 @@ def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None,
         if margin is not None and np.isfinite(np.asarray(margin, float)).any():
             y = np.asarray(margin, float)
             a.axhline(0, color="r", lw=0.8, ls="--")
-            a.set_ylabel("margin (> 0 passes)")
+            a.set_ylabel(f"margin to the limit, > 0 passes [{unit_of(metric)}]")
         else:
             y = fail.astype(float) + np.random.default_rng(0).uniform(-0.1, 0.1, fail.size)
             a.set_yticks([0, 1])
             a.set_yticklabels(["pass", "fail"])
+            a.set_ylabel("outcome [-]")
         a.plot(x[~fail], y[~fail], "o", ms=3, label="pass")
         a.plot(x[fail], y[fail], "rx", ms=6, label="fail")
         if e.get("split"):
             a.axvline(e["split"]["threshold"], color="k", ls=":", lw=1, label="best split")
-        a.set_xlabel(("deviation of " if e.get("column", "").startswith("dev:") else "") + e["parameter"], fontsize=7)
+        col = e.get("column", "d:" + e["parameter"])
+        a.set_xlabel(("deviation of " if col.startswith("dev:") else "") + e["parameter"]
+                     + f" [{unit_of(col[col.index(':') + 1:])}]", fontsize=7)
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7)
+    if k:                  # one legend for the scatter panels (pass, fail, the best split)
+        seen = {}
+        for a in axes[0, 1:1 + k]:
+            for h, lab in zip(*a.get_legend_handles_labels()):
+                seen.setdefault(lab, h)
+        axes[0, 1].legend(list(seen.values()), list(seen), fontsize=7)
     fig.tight_layout()
+    if path is None:
+        return fig
     fig.savefig(path, dpi=80)
     return path

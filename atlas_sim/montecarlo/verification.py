@@ -138,7 +138,7 @@ def write_report(ver: Verifier, camp, df, rows: list[dict], out_dir: str, interr
             try:
                 e["sensitivity_plot"] = os.path.basename(sensitivity.plot(
                     df, rank, passes, margin if has_margin else None, f"{r.name}: {r.metric.text}",
-                    os.path.join(out_dir, f"sensitivity_{r.name}.png")))
+                    os.path.join(out_dir, f"sensitivity_{r.name}.png"), metric=r.metric.text))
             except Exception as exc:  # noqa: BLE001 - the verdicts matter more than a plot
                 e["plot_error"] = f"{type(exc).__name__}: {exc}"
         reqs.append(e)
