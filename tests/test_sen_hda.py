@@ -55,15 +55,20 @@ def test_once_per_trigger_and_random():
     targets = []
     for seed in range(50):
         m = HdaModel(p, stream(seed, "sen", "hda"))
-        valid = []
+        valid, above = [], math.inf
         for alt in np.arange(800.0, 20.0, -5.0):
-            r = m.measure(pose_at(SITE, 0.0, [0.0, 0.0, alt], [0.0, 0.0, -5.0], vertical_attitude()))
+            pose = pose_at(SITE, 0.0, [0.0, 0.0, alt], [0.0, 0.0, -5.0], vertical_attitude())
+            r = m.measure(pose)
             if r.valid:
-                valid.append((r.divert_index, alt))
+                valid.append((r.divert_index, above, pose.altitude_m))
                 targets.append(r.r_target_L_m)
-        # THEN valid exactly once per trigger, at the first epoch at or below it
+            above = pose.altitude_m
+        # THEN valid exactly once per trigger, at the first epoch at or below it: the altitude
+        # the pose carries (from the Moon-fixed position, so 150 m may read 150 m plus a few
+        # ulps and trigger at the next epoch) is at or below the trigger, the previous one above
         assert [v[0] for v in valid] == [1, 2]
-        assert 495.0 < valid[0][1] <= 500.0 + 1e-9 and 145.0 < valid[1][1] <= 150.0 + 1e-9
+        for (_k, prev_alt, alt), trig in zip(valid, p.trigger_altitudes_m):
+            assert prev_alt > trig >= alt > trig - 5.0 - 1e-6
     targets = np.array(targets)
     # the sites are spread (seeded random choice), not a fixed answer
     assert targets[:, :2].std(axis=0).min() > 10.0
