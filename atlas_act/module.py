@@ -4,7 +4,7 @@ The one place where atlas_msgs messages meet the pure models (atlas_act.model,
 atlas_act.command). Each step: offer every due command to the gate (validation and the
 invalid-command policy), hand the command in force to the model, run one cycle,
 convert the result to messages. Runs unchanged in the composed runner and in the
-generic ROS 2 node (atlas_sim.node).
+generic ROS 2 node (atlas_sim.ros.node).
 
 Inputs: /atlas/gnc/me_cmd (MainEngineCommand), /atlas/gnc/rcs_cmd (RcsCommand); an empty
 or missing list holds the command in force. Outputs: /atlas/act/profile every step,

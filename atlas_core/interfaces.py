@@ -3,7 +3,7 @@
 Each link is one topic with one producer role, a message type, a default period and
 latency, and the roles that consume it. A scenario may override ``period_s``,
 ``offset_s``, ``latency_s`` and ``enabled`` per topic under ``links:``. Module
-periods and link figures together make the schedule (atlas_sim.schedule).
+periods and link figures together make the schedule (atlas_sim.run.schedule).
 
 Every module publishes exactly one message on each of its enabled output topics at
 every instant where that topic is due; ``/atlas/events`` is the one topic with a

@@ -7,7 +7,7 @@ output topic that is due at this step (the runtime passes the set), plus any num
 events. It never reads a clock; ``t_ns`` is the sim time of the instant.
 
 The same object runs inside the composed runner (one process, no DDS) and inside the
-generic ROS 2 node (``python -m atlas_sim.node``): module code imports atlas_msgs
+generic ROS 2 node (``python -m atlas_sim.ros.node``): module code imports atlas_msgs
 message classes but never rclpy.
 """
 from __future__ import annotations

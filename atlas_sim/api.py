@@ -52,7 +52,7 @@ def _resolve(path: str) -> str:
 def load_scenario(scenario: str, seed: int | None = None, set: Mapping[str, Any] | None = None,
                   gnc_command: str | None = None):
     """Load and validate a scenario with overrides (``set``: dotted scenario path -> value)."""
-    from atlas_sim.scenario import load
+    from atlas_sim.run.scenario import load
     overrides = {"gnc": {"command": gnc_command}} if gnc_command else {}
     kwargs = {"seed": seed, "overrides": overrides}
     if set:
@@ -94,7 +94,7 @@ def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mo
     out = out or default_run_dir(scen.name)
     if os.path.exists(os.path.join(out, "bag")):
         raise AtlasError(f"{out} already holds a run; choose another out")
-    from atlas_sim.rundir import RunDirError, prepare
+    from atlas_sim.run.rundir import RunDirError, prepare
     try:
         out = prepare(out, mode)
     except RunDirError as exc:
@@ -115,18 +115,18 @@ _SERIAL = itertools.count()
 def execute(scen, out: str, mode: str, progress: bool = False, live_port: int | None = None,
             realtime: float | None = None) -> dict:
     """Fly a loaded scenario into ``out`` in ``mode``; the summary."""
-    from atlas_sim.live import live_options
+    from atlas_sim.bag.live import live_options
     opts = live_options(live_port, realtime)
     if mode == "composed" and any(m.command for m in scen.modules):
         mode = "hybrid"                       # a commanded module is never ignored
     if mode == "composed":
-        from atlas_sim.composed import run_composed
+        from atlas_sim.modes.composed import run_composed
         return run_composed(scen, out, progress=progress, **opts)
     if mode == "hybrid":
-        from atlas_sim.hybrid import run_hybrid
+        from atlas_sim.modes.hybrid import run_hybrid
         return run_hybrid(scen, out, progress=progress, **opts)
     if mode == "distributed":
-        from atlas_sim.distributed import run_distributed
+        from atlas_sim.modes.distributed import run_distributed
         return run_distributed(scen, out, progress=progress, **opts)
     raise AtlasError(f"mode must be 'composed', 'hybrid' or 'distributed', got {mode!r}")
 
@@ -141,7 +141,7 @@ def mc(campaign: str, runs: int | None = None, workers: int = 2, out: str | None
     """Run a Monte Carlo campaign; the campaign table (one row a run) as a DataFrame."""
     import pandas as pd
 
-    from atlas_sim import mc as mc_cli
+    from atlas_sim.montecarlo import cli as mc_cli
     out = out or default_run_dir("mc-" + os.path.splitext(os.path.basename(campaign))[0])
     argv = [_resolve(campaign), "--workers", str(workers), "--quiet", "--out", out]
     if runs is not None:
@@ -275,7 +275,7 @@ class Run:
 
     def analyze(self, out: str | None = None, plots: bool = True) -> dict:
         """./atlas analyze: metrics (returned), metrics.json, plots and report.html in ``out``."""
-        from atlas_sim.analyze import analyze_bag
+        from atlas_sim.analysis.cli import analyze_bag
         return analyze_bag(self.bag_dir, out, plots=plots)
 
 

@@ -55,9 +55,9 @@ def cmd_run(argv: list[str]) -> int:
         return 2
     from atlas_core.config import ConfigError
     from atlas_core.module import ModuleError
-    from atlas_sim.rundir import RunDirError, describe_os_error, prepare
-    from atlas_sim.scenario import load
-    from atlas_sim.schedule import Plan
+    from atlas_sim.run.rundir import RunDirError, describe_os_error, prepare
+    from atlas_sim.run.scenario import load
+    from atlas_sim.run.schedule import Plan
     overrides = {}
     if args.gnc_command:
         overrides["gnc"] = {"command": args.gnc_command}
@@ -67,11 +67,11 @@ def cmd_run(argv: list[str]) -> int:
         print(f"atlas: scenario refused: {exc}", file=sys.stderr)
         return 2
     if args.plan and args.params:
-        from atlas_sim.scenario import params_yaml
+        from atlas_sim.run.scenario import params_yaml
         sys.stdout.write(params_yaml(scen))
         return 0
     if args.plan:
-        from atlas_sim.lockstep import describe_interface
+        from atlas_sim.ros.lockstep import describe_interface
         print(Plan(scen).describe())
         print(describe_interface(scen))
         return 0
@@ -95,7 +95,7 @@ def cmd_run(argv: list[str]) -> int:
         return 2
     progress = not args.quiet and (sys.stderr.isatty() or os.environ.get("ATLAS_PROGRESS") == "1")
     print(f"atlas: running {scen.name} ({args.mode}, seed {scen.seed}) -> {out}", file=sys.stderr)
-    from atlas_sim.summary import render
+    from atlas_sim.run.summary import render
     from atlas_sim.api import execute
     try:
         summary = execute(scen, out, args.mode, progress=progress, live_port=args.port if args.live else None,
@@ -176,7 +176,7 @@ def cmd_build_example(argv: list[str]) -> int:
 
 
 def cmd_bench(argv: list[str]) -> int:
-    from atlas_sim.bench import main
+    from atlas_sim.bench.cli import main
     return main(argv)
 
 
@@ -189,8 +189,9 @@ def _lazy(modname: str):
 
 COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd_bench,
             "build-example": cmd_build_example,
-            "bag": _lazy("atlas_sim.bagtool"), "analyze": _lazy("atlas_sim.analyze"), "replay": _lazy("atlas_sim.replay"),
-            "mc": _lazy("atlas_sim.mc"), "linearize": _lazy("atlas_sim.linear.linearize"),
+            "bag": _lazy("atlas_sim.bag.bagtool"), "analyze": _lazy("atlas_sim.analysis.cli"),
+            "replay": _lazy("atlas_sim.replay.cli"),
+            "mc": _lazy("atlas_sim.montecarlo.cli"), "linearize": _lazy("atlas_sim.linear.linearize"),
             "tune": _lazy("atlas_sim.linear.tune")}
 
 USAGE = """usage: ./atlas COMMAND [ARGS]

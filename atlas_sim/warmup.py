@@ -35,7 +35,7 @@ RUNS = (("terminal.yaml", None), ("nominal.yaml", 4.0), ("divert.yaml", 4.0))
 
 def scenario(name: str, t_max_s: float | None = None, periods_s: dict | None = None):
     """scenarios/<name> loaded with an optional shorter t_max_s and module periods overridden."""
-    from atlas_sim.scenario import parse, read_yaml_mapping
+    from atlas_sim.run.scenario import parse, read_yaml_mapping
     path = os.path.join(ROOT, "scenarios", name)
     raw = dict(read_yaml_mapping(path))
     if t_max_s is not None:
@@ -87,7 +87,7 @@ def run(quiet: bool = False, jobs: int = 2, full: bool = False) -> int:
 
 def fly() -> list[str]:
     """The warm-up runs and the packages' hooks; returns the failures."""
-    from atlas_sim.composed import run_composed
+    from atlas_sim.modes.composed import run_composed
     failures = []
     with tempfile.TemporaryDirectory(prefix="atlas-warmup-") as tmp:
         for i, (name, t_max) in enumerate(RUNS):

@@ -44,7 +44,7 @@ def read_topics(bag, topics):
 
     from rosbags.highlevel import AnyReader
 
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     got = {t: [] for t in topics}
     with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
         conns = [c for c in reader.connections if c.topic in got]

@@ -10,7 +10,7 @@ from atlas_act.params import Params
 from atlas_core.config import ConfigError, build
 from atlas_core.module import ModuleError, RunContext
 from atlas_io import cdr
-from atlas_sim.recorder import typestore
+from atlas_io.typestore import typestore
 
 P = 250_000_000
 BASE = frozenset([PROFILE_TOPIC, TELEMETRY_TOPIC])

@@ -82,9 +82,9 @@ def test_a_changed_rcs_layout_reaches_both_the_act_truth_and_the_gnc_knowledge()
     import copy
 
     from atlas_act.testing import ideal_mapping
-    from atlas_sim.runtime import build_module
-    from atlas_sim.scenario import parse, read_yaml_mapping
-    from atlas_sim.schedule import Plan
+    from atlas_sim.run.runtime import build_module
+    from atlas_sim.run.scenario import parse, read_yaml_mapping
+    from atlas_sim.run.schedule import Plan
 
     radius, x_low, x_high = 1.6, 0.2, 2.9
     raw = copy.deepcopy(dict(read_yaml_mapping("scenarios/terminal.yaml")))

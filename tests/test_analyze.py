@@ -19,8 +19,8 @@ PLOTS = ("trajectory", "velocities", "attitude", "actuators", "nav_error", "slos
 
 @pytest.fixture(scope="module")
 def terminal_run(tmp_path_factory):
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     d = str(tmp_path_factory.mktemp("terminal"))
     run_composed(load(TERMINAL), d)
     return d
@@ -28,15 +28,15 @@ def terminal_run(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def falling_run(tmp_path_factory):
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     d = str(tmp_path_factory.mktemp("falling"))
     run_composed(load(FALLING), d)
     return d
 
 
 def test_analyze_closed_loop_run(terminal_run, tmp_path):
-    from atlas_sim.analyze import analyze_bag
+    from atlas_sim.analysis.cli import analyze_bag
     out = str(tmp_path / "an")
     analyze_bag(os.path.join(terminal_run, "bag"), out)
     with open(os.path.join(out, "metrics.json")) as fh:
@@ -69,7 +69,7 @@ def test_analyze_closed_loop_run(terminal_run, tmp_path):
 def test_filter_health_of_analyze_is_the_run_summarys(terminal_run, tmp_path):
     # GIVEN a closed-loop run WHEN analysed THEN metrics.json's filter health equals the one
     # summary.json got at the end of the run (one function, from the recorder's bytes there)
-    from atlas_sim.analyze import analyze_bag
+    from atlas_sim.analysis.cli import analyze_bag
     analyze_bag(os.path.join(terminal_run, "bag"), str(tmp_path / "an"), plots=False)
     m = json.load(open(tmp_path / "an" / "metrics.json"))
     s = json.load(open(os.path.join(terminal_run, "summary.json")))
@@ -123,7 +123,7 @@ def test_analyze_bag_without_gnc_telemetry(falling_run, tmp_path):
 def test_analyze_without_run_directory_files(falling_run, tmp_path):
     # a bare bag (no summary.json / timing.json beside it): figures are rebuilt from the bag
     import shutil
-    from atlas_sim.analyze import analyze_bag
+    from atlas_sim.analysis.cli import analyze_bag
     bag = tmp_path / "copy" / "bag"
     shutil.copytree(os.path.join(falling_run, "bag"), bag)
     m = analyze_bag(str(bag), str(tmp_path / "an"))

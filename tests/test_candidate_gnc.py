@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from atlas_sim.composed import run_composed
-from atlas_sim.scenario import load
+from atlas_sim.modes.composed import run_composed
+from atlas_sim.run.scenario import load
 from tests.helpers import ROOT, atlas, other_vehicle, read_topics, readme_mismatches, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
@@ -64,7 +64,7 @@ def test_candidate_rcs_couples_from_the_vehicle_data(tmp_path):
     finally:
         sys.path.pop(0)
     from atlas_core.rcs_geometry import nominal_matrix
-    from atlas_sim import icd
+    from atlas_sim.run import icd
     data = icd.vehicle_data(load(TERMINAL))
     rcs = data["rcs"]
     couples = cand.pure_couples(rcs["positions_B_m"], rcs["directions_B"])
@@ -78,7 +78,7 @@ def test_candidate_rcs_couples_from_the_vehicle_data(tmp_path):
 
 def test_candidate_reads_its_vehicle_from_the_run_file(candidate_run):
     # the run gave the node the file (same content as generated from the scenario it flew)
-    from atlas_sim import icd
+    from atlas_sim.run import icd
     on_disk = json.loads((candidate_run / icd.FILE_NAME).read_text())
     assert on_disk == json.loads(json.dumps(icd.vehicle_data(load(str(candidate_run / "scenario.yaml")))))
     assert f"{icd.ENV_VAR}" in Path(CANDIDATE).read_text()
@@ -133,7 +133,7 @@ def test_candidate_flies_another_vehicle_from_its_data_file(tmp_path):
 
 def test_candidate_bag_analysis(candidate_run, tmp_path):
     bag = candidate_run / "bag"
-    if os.path.exists(os.path.join(ROOT, "atlas_sim", "analyze.py")):
+    if os.path.exists(os.path.join(ROOT, "atlas_sim", "analysis", "cli.py")):
         r = atlas("analyze", str(candidate_run), "--out", str(tmp_path / "an"), "--no-plots", timeout=300)
         assert r.returncode == 0, r.stdout + r.stderr
         m = json.loads((tmp_path / "an" / "metrics.json").read_text())

@@ -1,4 +1,4 @@
-"""The shipped Foxglove layout: it is what atlas_sim.foxglove_layout builds, it parses, and
+"""The shipped Foxglove layout: it is what atlas_sim.bag.foxglove_layout builds, it parses, and
 every topic and field it names exists in a recorded bag."""
 import json
 import os
@@ -6,8 +6,7 @@ import re
 
 import pytest
 
-from atlas_sim import foxglove_layout
-
+from atlas_sim.bag import foxglove_layout
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -36,14 +35,14 @@ def _names():
 
 def test_committed_layout_is_the_built_one():
     with open(foxglove_layout.LAYOUT_PATH) as fh:
-        assert fh.read() == foxglove_layout.layout_json(), "run ./atlas python -m atlas_sim.foxglove_layout"
+        assert fh.read() == foxglove_layout.layout_json(), "run ./atlas python -m atlas_sim.bag.foxglove_layout"
 
 
 def test_layout_names_only_recorded_topics_and_fields(tmp_path):
     from atlas_sim.analysis.bagread import topic_types
-    from atlas_sim.composed import run_composed
-    from atlas_sim.recorder import typestore
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_io.typestore import typestore
+    from atlas_sim.run.scenario import load
     import dataclasses
     scen = load(os.path.join(ROOT, "scenarios", "terminal.yaml"))
     run_composed(dataclasses.replace(scen, t_max_ns=3_000_000_000), str(tmp_path / "run"))

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from atlas_sim.composed import run_composed
-from atlas_sim.scenario import load
+from atlas_sim.modes.composed import run_composed
+from atlas_sim.run.scenario import load
 from tests.helpers import FALLING, ROOT, atlas, falling_variant, run_records, summary
 
 

@@ -5,8 +5,8 @@ import pytest
 import yaml
 
 from atlas_core.config import ConfigError
-from atlas_sim.scenario import load, parse
-from atlas_sim.schedule import Plan
+from atlas_sim.run.scenario import load, parse
+from atlas_sim.run.schedule import Plan
 from tests.helpers import FALLING, atlas, write_scenario
 
 

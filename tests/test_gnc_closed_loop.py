@@ -8,7 +8,7 @@
 - campaign (slow, opt-in with ATLAS_GNC_CAMPAIGN=N runs): >= 99 % landed, miss <= 100 m.
 
 Truth and telemetry are captured from the published messages with the runtime's monitor
-hook (atlas_sim.runtime.StepRecord).
+hook (atlas_sim.run.runtime.StepRecord).
 """
 import math
 import os
@@ -27,8 +27,8 @@ CRIT = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_d
 
 def run(name, seed=None, capture=False):
     """Composed run of scenarios/<name>.yaml; (summary, capture dict)."""
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     scen = load(os.path.join(SCEN, f"{name}.yaml"), seed=seed)
     cap = {"tel": [], "truth": {}}
 

@@ -1,4 +1,4 @@
-"""The interface control data (atlas_sim.icd, docs/ICD.md): what it says is what the models fly."""
+"""The interface control data (atlas_sim.run.icd, docs/ICD.md): what it says is what the models fly."""
 import json
 import math
 import os
@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 from atlas_core import frames
-from atlas_sim import icd
-from atlas_sim.composed import run_composed
-from atlas_sim.scenario import load
+from atlas_sim.run import icd
+from atlas_sim.modes.composed import run_composed
+from atlas_sim.run.scenario import load
 from tests.helpers import FALLING, ROOT
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")

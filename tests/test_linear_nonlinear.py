@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from atlas_core import frames
-from atlas_sim.composed import run_composed
+from atlas_sim.modes.composed import run_composed
 from atlas_sim.linear import linearize as lz
 from atlas_sim.linear import loops as lp
 from atlas_sim.linear import reference as rf
 from atlas_sim.linear.margins import margins
 from atlas_sim.linear.response import step_metrics
-from atlas_sim.scenario import load
+from atlas_sim.run.scenario import load
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")

@@ -9,7 +9,7 @@ from scipy.linalg import expm
 from atlas_core import frames
 from atlas_sim.linear import plant as pl
 from atlas_sim.linear import reference as rf
-from atlas_sim.scenario import load
+from atlas_sim.run.scenario import load
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -100,7 +100,7 @@ def test_tune_sweeps_a_gain_with_margins_and_monte_carlo(tmp_path):
     # each row's margins are linearize's for that value
     from atlas_sim.linear.linearize import analyse
     from atlas_sim.linear.tune import worst
-    from atlas_sim.scenario import load
+    from atlas_sim.run.scenario import load
     again = worst(analyse(load(TERMINAL, sets=["modules.gnc.params.control.terminal.lateral.kd=0.6"]),
                           ["terminal"], None, plots=False), "lateral_east_outer")
     assert rows[1]["phase_margin_deg"] == pytest.approx(again["phase_margin_deg"], rel=1e-9)

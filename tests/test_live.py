@@ -61,7 +61,7 @@ def _client(port, wanted, n_each=5, timeout_s=60.0):
 
 
 def _check(chans, got, times):
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     st = typestore()
     by_topic = {c["topic"]: c for c in chans.values()}
     for topic in WANTED:
@@ -77,8 +77,8 @@ def _check(chans, got, times):
 
 
 def test_live_composed_run(tmp_path):
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     port = _free_port()
     result = {}
     th = threading.Thread(target=lambda: result.update(run_composed(
@@ -94,7 +94,7 @@ def test_live_composed_run(tmp_path):
 
 
 def test_pacer_holds_the_sim_clock():
-    from atlas_sim.live import Pacer
+    from atlas_sim.bag.live import Pacer
     p = Pacer(4.0)
     t0 = time.perf_counter()
     for k in range(5):

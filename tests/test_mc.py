@@ -224,7 +224,7 @@ def test_sigma_ellipse_axes():
 def terminal_campaign(tmp_path_factory):
     """Runs 0-2 of campaigns/terminal_mc.yaml on 2 workers (run 1's bag kept, as named in
     keep_bags; its filter rejects the star tracker at every update)."""
-    from atlas_sim.mc import run_campaign
+    from atlas_sim.montecarlo.cli import run_campaign
     camp = C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
     out = str(tmp_path_factory.mktemp("terminal_mc") / "mc")
     s = run_campaign(camp, 3, out, workers=2, progress=False)
@@ -233,7 +233,7 @@ def terminal_campaign(tmp_path_factory):
 
 
 def test_campaign_table_summary_plots_retention_and_rerun(terminal_campaign):
-    from atlas_sim.mc import rerun
+    from atlas_sim.montecarlo.cli import rerun
     # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
     camp, out, s, df = terminal_campaign
     for col in ("run", "seed", "status", "outcome", "success", "failure_reason", "td_v_vertical_mps",
@@ -287,7 +287,7 @@ def test_table_holds_each_deviation_beside_its_value(terminal_campaign):
 
 
 def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
-    from atlas_sim.mc import run_campaign
+    from atlas_sim.montecarlo.cli import run_campaign
     # GIVEN a falling scenario whose DKE raises at 1 s, dispersed in its start height (raw path)
     with open(FALLING) as fh:
         raw = yaml.safe_load(fh)
@@ -311,7 +311,7 @@ def test_campaign_on_an_existing_scheduler(tmp_path):
     # campaign is given its address, THEN the runs go there and the table is complete
     from distributed import LocalCluster
 
-    from atlas_sim.mc import run_campaign
+    from atlas_sim.montecarlo.cli import run_campaign
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         s = run_campaign(C.load_campaign(FALLING), 2, str(tmp_path / "mc"), scheduler=cluster.scheduler_address,
                          progress=False)
@@ -411,7 +411,7 @@ def test_run_summary_filter_health_matches_the_bag(terminal_campaign):
 def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(terminal_campaign):
     # GIVEN runs 0-2 of terminal_mc: all land; run 0's filter accepts the star tracker, runs 1
     # and 2 reject it at every update
-    from atlas_sim.mc import _fmt_summary
+    from atlas_sim.montecarlo.cli import _fmt_summary
     camp, out, s, df = terminal_campaign
     assert (df["outcome"] == "landed").all()
     assert df["rejected:star_tracker"][0] == 0 and df["accepted:star_tracker"][0] > 100

@@ -52,7 +52,7 @@ def _row(k, vv, vh, tilt, miss):
 
 
 def test_campaign_summary_and_terminal_report_the_hard_tail():
-    from atlas_sim.mc import _fmt_summary
+    from atlas_sim.montecarlo.cli import _fmt_summary
     import pandas as pd
     # GIVEN touchdowns whose signed p95 (-0.99) is the softest landing and whose hard one is -1.13
     rows = [_row(k, vv, 0.02 * k, -0.3 * k, 2.0 * k) for k, vv in enumerate([-0.98, -0.99, -1.0, -1.13])]
@@ -74,7 +74,7 @@ def test_campaign_summary_and_terminal_report_the_hard_tail():
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory):
     from atlas_sim.linear.linearize import gnc_params
-    from atlas_sim.scenario import load
+    from atlas_sim.run.scenario import load
     base = tmp_path_factory.mktemp("agree")
     kd = gnc_params(load(TERMINAL)).control.terminal.vertical.kd       # the scenario's own gain: the same runs
     mc = atlas("mc", CAMPAIGN, "--runs", str(RUNS), "--workers", "2", "--quiet", "--keep-bags", "0,1,2",

@@ -16,8 +16,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from atlas_io import cdr
 from atlas_io import messages
-from atlas_sim.node import msg_class
-from atlas_sim.recorder import msg_dir, typestore
+from atlas_io.cdr import ros_class
+from atlas_io.typestore import msg_dir, typestore
 
 TYPES = sorted(os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(msg_dir(), "*.msg")))
 
@@ -36,7 +36,7 @@ def _fill(msg, n, rng):
                 setattr(msg, name, list(range(n)))
             elif "/" in inner:
                 pkg, nm = inner.split("/")
-                setattr(msg, name, [_fill(msg_class(f"{pkg}/msg/{nm}")(), n, rng) for _ in range(n)])
+                setattr(msg, name, [_fill(ros_class(f"{pkg}/msg/{nm}")(), n, rng) for _ in range(n)])
         elif ty == "string":
             setattr(msg, name, "x" * n)
         elif ty == "double":
@@ -80,7 +80,7 @@ def _to_rosbags(msg, full):
 @pytest.mark.parametrize("n", [0, 1, 2, 3])
 def test_canonical_bytes_equal_rosbags_and_read_back_everywhere(name, n):
     full = f"atlas_msgs/msg/{name}"
-    msg = _fill(msg_class(full)(), n, np.random.default_rng(n))
+    msg = _fill(ros_class(full)(), n, np.random.default_rng(n))
     want = _rosbags_bytes(msg, full)
     # GIVEN the bytes DDS carries for the message (unspecified padding and tail)
     dds = serialize_message(msg)
@@ -90,7 +90,7 @@ def test_canonical_bytes_equal_rosbags_and_read_back_everywhere(name, n):
     assert cdr.encode(msg) == want
     assert cdr.canonical(full, dds) == want
     # AND rclpy and rosbags read the canonical bytes back to the same values
-    assert deserialize_message(want, msg_class(full)) == msg
+    assert deserialize_message(want, ros_class(full)) == msg
     decoded = typestore().deserialize_cdr(want, full)
     assert bytes(typestore().serialize_cdr(decoded, full)) == want
     assert cdr.decoder(full)(want) == lean
@@ -99,19 +99,19 @@ def test_canonical_bytes_equal_rosbags_and_read_back_everywhere(name, n):
 @pytest.mark.parametrize("name", TYPES)
 def test_lean_message_built_by_fields_encodes_like_rclpy(name):
     full = f"atlas_msgs/msg/{name}"
-    ros = _fill(msg_class(full)(), 2, np.random.default_rng(7))
+    ros = _fill(ros_class(full)(), 2, np.random.default_rng(7))
     cls = getattr(messages, name)
     kw = {f: getattr(ros, f) for f in ros.get_fields_and_field_types()}
     if "header" in kw:
         kw["header"] = messages.header(12 * 10**9 + 347, "II")
     lean = cls(**kw)
     assert cdr.encode(lean) == cdr.encode(ros)
-    assert cls.get_fields_and_field_types() == msg_class(full).get_fields_and_field_types()
-    assert cdr.encode(cls()) == cdr.encode(msg_class(full)())    # the defaults are the ROS defaults
+    assert cls.get_fields_and_field_types() == ros_class(full).get_fields_and_field_types()
+    assert cdr.encode(cls()) == cdr.encode(ros_class(full)())    # the defaults are the ROS defaults
 
 
 def test_lean_messages_carry_the_constants_and_refuse_wrong_sizes():
-    assert messages.Altimeter.RADAR == msg_class("atlas_msgs/msg/Altimeter").RADAR
+    assert messages.Altimeter.RADAR == ros_class("atlas_msgs/msg/Altimeter").RADAR
     bad = messages.TruthState(r_bi_i_m=np.zeros(2))
     with pytest.raises(ValueError, match="r_bi_i_m"):
         cdr.encode(bad)

@@ -4,10 +4,10 @@ import pytest
 from atlas_msgs.msg import Done, Step
 from rclpy.serialization import deserialize_message, serialize_message
 
-from atlas_sim import lockstep
-from atlas_sim.lockstep import DoneInfo, ProtocolError, check_done
-from atlas_sim.scenario import load
-from atlas_sim.schedule import ModuleStep, Plan
+from atlas_sim.ros import lockstep
+from atlas_sim.ros.lockstep import DoneInfo, ProtocolError, check_done
+from atlas_sim.run.scenario import load
+from atlas_sim.run.schedule import ModuleStep, Plan
 from tests.helpers import FALLING
 
 STEPS = [[], [ModuleStep("gnc", frozenset(), ())],

@@ -4,9 +4,9 @@ import os
 import re
 
 from atlas_core.interfaces import STANDARD_LINKS
-from atlas_sim import master
-from atlas_sim.scenario import load
-from atlas_sim.schedule import Plan
+from atlas_sim.ros import master
+from atlas_sim.run.scenario import load
+from atlas_sim.run.schedule import Plan
 from tests.helpers import ROOT, atlas
 
 DOC = open(os.path.join(ROOT, "atlas_msgs", "LOCKSTEP.md")).read()
@@ -44,7 +44,7 @@ def test_timeouts_and_graces_are_the_documented_ones():
     assert "| a node's exit after the recorder is done | 2 s (0.5 s after an abort" in DOC
     assert master.RECORDER_WAIT_S == 10.0 and "at most 10 s" in DOC
     assert master.SETTLE_S == 0.25 and "before the shutdown Step (DDS repairs" in DOC
-    from atlas_sim import node
+    from atlas_sim.ros import node
     assert node.FLUSH_LIMIT_S == 1.0 and "at most 1 s in all" in DOC
     assert node.REGISTER_PERIOD_S == 0.2 and "every 0.2 s" in DOC
     scen = load(os.path.join(ROOT, "scenarios", "terminal.yaml"))

@@ -30,8 +30,8 @@ import pytest
 
 from tests.helpers import ROOT, atlas, summary
 
-from atlas_sim.bagwriter import bag_file, scan
-from atlas_sim.scenario import load
+from atlas_sim.bag.bagwriter import bag_file, scan
+from atlas_sim.run.scenario import load
 
 SCENARIOS = sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml"))) + [
     os.path.join(ROOT, "tests", "scenarios", "falling.yaml")]
@@ -67,7 +67,7 @@ def decode_all(bag) -> int:
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader
 
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     n = 0
     with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
         for c, _t, raw in reader.messages():
@@ -98,8 +98,8 @@ def short(path):
 # ----------------------------------------------------------------------------- determinism
 @pytest.mark.parametrize("path", SCENARIOS, ids=os.path.basename)
 def test_digest_is_the_bag_recomputation_and_the_same_in_both_modes(tmp_path, path):
-    from atlas_sim.composed import run_composed
-    from atlas_sim.distributed import run_distributed
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.modes.distributed import run_distributed
     scen = short(path)
     c = run_composed(scen, str(tmp_path / "c"))
     d = run_distributed(scen, str(tmp_path / "d"))
@@ -112,7 +112,7 @@ def test_digest_is_the_bag_recomputation_and_the_same_in_both_modes(tmp_path, pa
 
 
 def test_same_seed_composed_runs_write_byte_identical_bags(tmp_path):
-    from atlas_sim.composed import run_composed
+    from atlas_sim.modes.composed import run_composed
     scen = short(TERMINAL)
     a = run_composed(scen, str(tmp_path / "a"))
     b = run_composed(scen, str(tmp_path / "b"))
@@ -149,7 +149,7 @@ def test_four_concurrent_distributed_runs_and_a_sequential_series_are_identical(
 
 # ----------------------------------------------------------------------------- crash safety
 def test_a_bag_is_readable_while_the_run_goes(tmp_path):
-    from atlas_sim.composed import run_composed
+    from atlas_sim.modes.composed import run_composed
     scen = short(TERMINAL)
     copied = {}
 
@@ -171,7 +171,7 @@ def test_a_bag_is_readable_while_the_run_goes(tmp_path):
 
 @pytest.mark.parametrize("cut", [0.31, 0.5, 0.87])
 def test_bag_repair_recovers_a_bag_cut_anywhere(tmp_path, cut):
-    from atlas_sim.composed import run_composed
+    from atlas_sim.modes.composed import run_composed
     run_composed(short(TERMINAL), str(tmp_path / "run"))
     bag = tmp_path / "run" / "bag"
     whole = records(bag)
@@ -196,7 +196,7 @@ def _recorder_pid(out_dir: str):
             cmd = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
         except OSError:
             continue
-        if b"atlas_sim.recorder_node" in cmd and out_dir.encode() in cmd:
+        if b"atlas_sim.ros.recorder_node" in cmd and out_dir.encode() in cmd:
             return int(d)
     return None
 

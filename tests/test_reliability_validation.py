@@ -19,9 +19,9 @@ import yaml
 from atlas_core.config import ConfigError, build
 from atlas_core.interfaces import REFERENCE_MODULES
 from atlas_core.module import Module, StepResult
-from atlas_sim.scenario import (SEED_MAX, T_MAX_LIMIT_S, apply_sets, canonical_yaml, load, parse,
+from atlas_sim.run.scenario import (SEED_MAX, T_MAX_LIMIT_S, apply_sets, canonical_yaml, load, parse,
                                 read_yaml_mapping)
-from atlas_sim.schedule import Plan
+from atlas_sim.run.schedule import Plan
 from tests.helpers import FALLING, ROOT, atlas
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
@@ -253,7 +253,7 @@ def test_every_module_params_block_is_built_against_its_schema():
 def test_reference_registry_names_each_class_params():
     # the registry lets a scenario be validated without importing the models; it must say
     # what the class itself declares
-    from atlas_sim.runtime import load_class
+    from atlas_sim.run.runtime import load_class
     for role, ref in REFERENCE_MODULES.items():
         cls = load_class(ref.cls)
         mod, _, name = ref.params.partition(":")
@@ -262,7 +262,7 @@ def test_reference_registry_names_each_class_params():
 
 
 def test_framework_names_no_adapter_or_params_class():
-    for rel in ("atlas_sim/scenario.py", "atlas_sim/montecarlo/campaign.py"):
+    for rel in ("atlas_sim/run/scenario.py", "atlas_sim/montecarlo/campaign.py"):
         text = Path(ROOT, rel).read_text()
         for pkg in ("atlas_dke", "atlas_sen", "atlas_gnc", "atlas_act"):
             assert pkg not in text, f"{rel} names {pkg}"
@@ -405,7 +405,7 @@ def test_replay_set_is_the_scenario_set():
         apply_set(raw, "t_max_s.x=1")
     tree = ast.parse(Path(ROOT, "atlas_sim", "replay", "bag.py").read_text())
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "apply_set")
-    assert "set_path" in ast.unparse(fn)       # one implementation, in atlas_sim.scenario
+    assert "set_path" in ast.unparse(fn)       # one implementation, in atlas_sim.run.scenario
 
 
 def test_set_is_recorded_in_the_bag(tmp_path):
@@ -424,7 +424,7 @@ def test_validation_imports_no_model_and_compiles_nothing():
     # what keeps --plan under a second: the schemas come without the models and their kernels
     import subprocess
     import sys
-    code = ("import sys; from atlas_sim.scenario import load; from atlas_sim.schedule import Plan; "
+    code = ("import sys; from atlas_sim.run.scenario import load; from atlas_sim.run.schedule import Plan; "
             f"Plan(load({TERMINAL!r}, sets={{'t_max_s': 1e6}})).describe(); "
             "bad = [m for m in ('numba', 'atlas_gnc.module', 'atlas_dke.module', 'atlas_sen.module', "
             "'atlas_act.module', 'rclpy') if m in sys.modules]; print(bad)")

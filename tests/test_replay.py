@@ -9,8 +9,8 @@ import os
 
 import pytest
 
-from atlas_sim.composed import run_composed
-from atlas_sim.scenario import load
+from atlas_sim.modes.composed import run_composed
+from atlas_sim.run.scenario import load
 from tests.helpers import FALLING, ROOT, atlas, read_topics, summary
 
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
@@ -121,7 +121,7 @@ def test_rtol_absorbs_a_tiny_change(falling_composed, tmp_path):
 
 def test_first_difference_names_nested_fields():
     from atlas_sim.replay import first_difference
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     store = typestore()
     Step, Item = store.types["atlas_msgs/msg/Step"], store.types["atlas_msgs/msg/StepItem"]
     hdr = store.types["std_msgs/msg/Header"](stamp=store.types["builtin_interfaces/msg/Time"](sec=1, nanosec=0),

@@ -42,7 +42,7 @@ def test_a_composed_run_writes_the_scenario_as_run(cli_run):
 def test_params_yaml_holds_every_default_and_the_override(cli_run):
     from atlas_dke.params import DkeParams
     from atlas_gnc.params import Params as GncParams
-    from atlas_sim.scenario import load
+    from atlas_sim.run.scenario import load
     out, _run, _an = cli_run
     _scenario, params_text = run_records(out)
     mods = yaml.safe_load(params_text)["modules"]
@@ -115,13 +115,13 @@ def test_report_html_lists_the_events_in_words(cli_run):
 ])
 def test_plain_yaml_reads_back_as_written(value):
     # independent truth: PyYAML's own safe loader (YAML 1.1: a float without a dot is a string)
-    from atlas_sim.scenario import plain_yaml
+    from atlas_sim.run.scenario import plain_yaml
     data = {"x": value, "on": 1, "1": 2.0, "a b": "c", "nested": {"deep": {"value": value}}}
     assert yaml.safe_load(plain_yaml(data)) == data
 
 
 def test_the_params_text_of_every_scenario_reads_back():
-    from atlas_sim.scenario import load, params_yaml, resolved_params
+    from atlas_sim.run.scenario import load, params_yaml, resolved_params
     for name in sorted(os.listdir(os.path.join(ROOT, "scenarios"))):
         if name.endswith(".yaml"):
             scen = load(os.path.join(ROOT, "scenarios", name))

@@ -13,7 +13,7 @@ from atlas_core.frames import Site
 from atlas_core.module import RunContext
 from atlas_io.msgutil import header, stamp_ns
 from atlas_io import cdr
-from atlas_sim.recorder import typestore
+from atlas_io.typestore import typestore
 
 SITE = {"lat_deg": -85.0, "lon_deg": 30.0, "height_m": 0.0}
 MS = 1_000_000

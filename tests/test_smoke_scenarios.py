@@ -12,9 +12,9 @@ import os
 import pytest
 import yaml
 
-from atlas_sim.composed import run_composed
+from atlas_sim.modes.composed import run_composed
 from atlas_sim.montecarlo.campaign import load_campaign, run_mapping
-from atlas_sim.scenario import canonical_yaml, load, parse
+from atlas_sim.run.scenario import canonical_yaml, load, parse
 from tests.helpers import ROOT, atlas, summary
 
 SMOKE_T_S = 1.0

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from atlas_sim import viz, vizcdr
-
+from atlas_sim.bag import viz, vizcdr
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 
@@ -18,8 +17,8 @@ TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 def bag(tmp_path_factory):
     from rosbags.highlevel import AnyReader
 
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     out = str(tmp_path_factory.mktemp("viz") / "run")
     scen = load(TERMINAL)
     run_composed(scen, out)
@@ -142,7 +141,7 @@ def test_events_in_the_log(bag):
 ])
 def test_writers_produce_rosbags_canonical_cdr(builder, typename):
     # the bytes rosbags parses and writes back identically: the recorder's canonical form
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     data = builder()
     st = typestore()
     msg = st.deserialize_cdr(data, typename)
@@ -152,7 +151,7 @@ def test_writers_produce_rosbags_canonical_cdr(builder, typename):
 @pytest.mark.parametrize("frame", [b"site", b"a_frame", b"x"])
 def test_growing_path_is_encoded_once_and_reads_as_the_whole_path(frame):
     # GIVEN poses appended one by one to a growing path, as the recorder takes them
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     rng = np.random.default_rng(3)
     enc, poses = vizcdr.PathEncoder(frame), []
     assert enc.message(5) == vizcdr.path(5, frame, [])

@@ -30,7 +30,6 @@ import math
 import numpy as np
 
 from atlas_core import frames
-from atlas_sim.summary import miss_m
 from atlas_sim.events import describe
 
 R_MOON_MEAN_M = 1737.4e3
@@ -39,6 +38,12 @@ R_MOON_MEAN_M = 1737.4e3
 # ---------------------------------------------------------------- quaternions (vectorised)
 def _rows(q) -> np.ndarray:
     return np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 4)
+
+
+def miss_m(r_BL_L_m, target_L_m) -> float:
+    """Horizontal distance [m] between the touchdown point and the target, both in the site frame L."""
+    r, target = np.asarray(r_BL_L_m, float), np.asarray(target_L_m, float)
+    return float(np.hypot(*(r[:2] - target[:2])))
 
 
 def qmul_n(p: np.ndarray, q: np.ndarray) -> np.ndarray:

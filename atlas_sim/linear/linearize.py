@@ -33,7 +33,7 @@ def load_with_requirements(path: str, sets=()):
     """(scenario, requirements) of a scenario file, or of a campaign file (its scenario with the
     campaign's ``set:``; the campaign's ``margins:`` over the scenario's)."""
     from atlas_sim.montecarlo.campaign import load_campaign
-    from atlas_sim.scenario import load
+    from atlas_sim.run.scenario import load
     camp = load_campaign(path)
     if os.path.abspath(camp.scenario_path) == os.path.abspath(path):      # a plain scenario
         scen = load(path, sets=list(sets))

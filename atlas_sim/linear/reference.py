@@ -37,7 +37,7 @@ class Reference:
 
 def fly(scen, out_dir: str | None = None) -> Reference:
     """Fly ``scen`` composed and keep the linearization samples."""
-    from atlas_sim.composed import run_composed
+    from atlas_sim.modes.composed import run_composed
     state = {"thrust": 0.0, "phase": "", "engines": 0, "dke": None, "last_keep": None, "pending": None}
     samples: dict[int, tuple] = {}
     switches: list[tuple] = []

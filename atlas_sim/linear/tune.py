@@ -70,7 +70,7 @@ def value_margins(scenario: str, sets: list[str], at, out_dir: str, req, loop: s
     """The worst margins of ``loop`` for one value (``sets``): a task of its own, so that it
     runs on a worker beside the Monte Carlo runs."""
     from atlas_sim.linear.linearize import analyse
-    from atlas_sim.scenario import load
+    from atlas_sim.run.scenario import load
     return worst(analyse(load(scenario, sets=sets), at, out_dir, plots=False, requirements=req, loops=(loop,)), loop)
 
 
@@ -84,10 +84,10 @@ def sweep(scenario: str, loop: str, param: str, values: list, runs: int, workers
     """
     from atlas_sim.linear import loops as lp
     from atlas_sim.linear.linearize import check_at, load_with_requirements
-    from atlas_sim.mc import run_campaign, with_sets
+    from atlas_sim.montecarlo.cli import run_campaign, with_sets
     from atlas_sim.montecarlo import runner
     from atlas_sim.montecarlo.campaign import load_campaign
-    from atlas_sim.scenario import load
+    from atlas_sim.run.scenario import load
     if loop not in lp.LOOPS:
         raise ValueError(f"--loop {loop}: not a loop (loops: {', '.join(lp.LOOPS)})")
     check_at(at)
@@ -174,7 +174,7 @@ def figure(result: dict, loop: str, param: str):
     with its 95 % interval, the worst touchdown velocities against the criteria."""
     from matplotlib.figure import Figure
 
-    from atlas_sim.summary import CRITERIA
+    from atlas_sim.run.summary import CRITERIA
     rows, req, runs = result["rows"], result["requirements"], result["runs"]
     try:
         x = [float(r["value"]) for r in rows]

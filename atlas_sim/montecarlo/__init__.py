@@ -1,2 +1,3 @@
 """Monte Carlo campaigns of atlas scenarios: campaign files, dispersions, seeds, Dask
-execution, the campaign table, statistics and plots. ``atlas_sim.mc`` is the command."""
+execution, the campaign table, statistics and plots. ``cli`` is the command
+(``./atlas mc``)."""

@@ -42,7 +42,7 @@ import numpy as np
 
 from atlas_core.config import ConfigError
 from atlas_sim.montecarlo.dispersions import check_spec, draw
-from atlas_sim.scenario import default_class, params_schema, parse, read_yaml_mapping, set_path
+from atlas_sim.run.scenario import default_class, params_schema, parse, read_yaml_mapping, set_path
 
 CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set",
                  "requirements", "max_runs", "margins"}

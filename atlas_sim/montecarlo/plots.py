@@ -10,7 +10,7 @@ import numpy as np
 from atlas_sim.analysis.plots import scale
 from atlas_sim.figures import subplots
 from atlas_sim.montecarlo.stats import sigma_ellipse
-from atlas_sim.summary import CRITERIA
+from atlas_sim.run.summary import CRITERIA
 
 
 def _save(fig, path):

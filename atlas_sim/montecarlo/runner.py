@@ -1,7 +1,7 @@
 """Execution of a campaign's runs on Dask, and the one task every run is.
 
 Purpose
-    ``run_task(spec)`` runs one dispersed scenario composed (atlas_sim.composed) in a
+    ``run_task(spec)`` runs one dispersed scenario composed (atlas_sim.modes.composed) in a
     scratch directory of the worker (``/dev/shm`` when writable), and returns one row:
     the summary, a compact timing (per-module step count and compute time), and, for a
     retained run only, the bytes of its bag and timing.json. The scratch directory is
@@ -101,8 +101,8 @@ def run_task(spec: dict) -> dict:
     run_dir = os.path.join(scratch_root(), f"run_{spec['run']:05d}")
     try:
         try:
-            from atlas_sim.composed import run_composed
-            from atlas_sim.scenario import parse
+            from atlas_sim.modes.composed import run_composed
+            from atlas_sim.run.scenario import parse
             scen = parse(spec["scenario_raw"], spec["scenario_path"])
             shutil.rmtree(run_dir, ignore_errors=True)          # a retried run starts clean
             summary = run_composed(scen, run_dir)

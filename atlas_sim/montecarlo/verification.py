@@ -156,7 +156,7 @@ def write_report(ver: Verifier, camp, df, rows: list[dict], out_dir: str, interr
 def _analyze(bag: str, out_dir: str, k: int) -> str | None:
     """./atlas analyze of run k's kept bag into runs/run_K/analysis; the report's path."""
     try:
-        from atlas_sim.analyze import analyze_bag
+        from atlas_sim.analysis.cli import analyze_bag
         m = analyze_bag(bag, os.path.join(os.path.dirname(bag), "analysis"))
         rep = [f for f in m.get("files", []) if f.endswith("report.html")]
         return rep[0] if rep else None

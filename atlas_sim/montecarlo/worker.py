@@ -39,7 +39,7 @@ def dask_setup(worker=None) -> None:
     except ValueError:       # not the main thread of the worker process
         pass
     _clean_stale_scratch()
-    import atlas_sim.composed  # noqa: F401
+    import atlas_sim.modes.composed  # noqa: F401
     for mod in ("atlas_dke.module", "atlas_sen.module", "atlas_gnc.module", "atlas_act.module"):
         try:
             __import__(mod)

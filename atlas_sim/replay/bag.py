@@ -62,8 +62,8 @@ def load_recording(bag: str) -> Recording:
 
 def apply_set(raw: dict, assignment: str) -> None:
     """Apply ``a.b.c=VALUE`` (VALUE parsed as YAML) to a scenario mapping, in place
-    (atlas_sim.scenario's ``--set``, shared with ``./atlas run`` and ``./atlas mc``)."""
-    from atlas_sim.scenario import parse_assignment, set_path
+    (atlas_sim.run.scenario's ``--set``, shared with ``./atlas run`` and ``./atlas mc``)."""
+    from atlas_sim.run.scenario import parse_assignment, set_path
     try:
         set_path(raw, *parse_assignment(assignment))
     except ConfigError as exc:
@@ -72,7 +72,7 @@ def apply_set(raw: dict, assignment: str) -> None:
 
 def scenario_of(rec: Recording, sets=(), seed: int | None = None):
     """The scenario of the recorded run, with the --set changes."""
-    from atlas_sim.scenario import parse
+    from atlas_sim.run.scenario import parse
     try:
         raw = yaml.safe_load(rec.scenario_yaml)
     except yaml.YAMLError as exc:

@@ -15,9 +15,11 @@ def _to_rclpy(typename: str):
     """A function: rosbags message object -> rclpy message object of the same type."""
     from rosbags.interfaces import Nodetype
 
-    from atlas_sim.recorder import _rclpy_class, typestore
+    from atlas_io.cdr import ros_class
+
+    from atlas_io.typestore import typestore
     store = typestore()
-    cls = _rclpy_class(typename)
+    cls = ros_class(typename)
     convs = []
     for name, (node, arg) in store.fielddefs[typename][1]:
         if node == Nodetype.NAME:
@@ -41,7 +43,7 @@ def _to_rclpy(typename: str):
 
 def decode(data: bytes, typename: str):
     """Canonical CDR bytes -> rosbags message object."""
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     return typestore().deserialize_cdr(data, typename)
 
 

@@ -1,8 +1,8 @@
 """The replayed node: our module class in this process, or a command through the lockstep master.
 
-- ``InProcessRunner``: the scenario's module class (atlas_sim.runtime.ModuleHost).
+- ``InProcessRunner``: the scenario's module class (atlas_sim.run.runtime.ModuleHost).
 - ``CommandRunner``: CMD as a process in a ROS domain of its own, with the environment
-  the launcher gives (atlas_msgs/LOCKSTEP.md); atlas_sim.master.LockstepMaster is its
+  the launcher gives (atlas_msgs/LOCKSTEP.md); atlas_sim.ros.master.LockstepMaster is its
   master (the same handshake, Steps and checked Dones as a distributed run), and this
   process publishes the recorded inputs before each Step and takes the outputs.
 """
@@ -34,7 +34,7 @@ class InProcessRunner:
     """The scenario's module class of the node, in this process (ModuleHost)."""
 
     def __init__(self, scen, plan, name: str):
-        from atlas_sim.runtime import ModuleHost, build_module
+        from atlas_sim.run.runtime import ModuleHost, build_module
         try:
             module = build_module(scen, plan, name)
         except ModuleError as exc:   # the bag's scenario (or a --set) does not make a module: usage
@@ -49,7 +49,7 @@ class InProcessRunner:
         pass
 
     def step(self, t_ns: int, index: int, ms, new_inputs: dict[str, list[bytes]]):
-        from atlas_sim.recorder import serialize_canonical
+        from atlas_sim.bag.recorder import serialize_canonical
         for tp, datas in new_inputs.items():
             ty = self.in_types[tp]
             for data in datas:
@@ -105,9 +105,10 @@ class CommandRunner:
         return NodeFailed(text + (f"\n  last lines of {self.log_path()}:\n{tail}" if tail else ""))
 
     def start(self):
-        from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers, msg_class
-        from atlas_sim.qos import DATA_QOS
-        from atlas_sim.rundir import write_records
+        from atlas_sim.ros.master import LockstepMaster, RunAborted, expected_subscribers
+        from atlas_io.cdr import ros_class
+        from atlas_sim.ros.qos import DATA_QOS
+        from atlas_sim.run.rundir import write_records
 
         os.makedirs(os.path.join(self.run_dir, "logs"), exist_ok=True)
         scen_file = write_records(self.scen, self.run_dir)
@@ -118,7 +119,7 @@ class CommandRunner:
         except RunAborted as exc:
             raise NodeFailed(str(exc)) from exc
         self.m = m
-        self.pubs = {tp: m.node.create_publisher(msg_class(links[tp].type), tp, DATA_QOS) for tp in plan.inputs[name]}
+        self.pubs = {tp: m.node.create_publisher(ros_class(links[tp].type), tp, DATA_QOS) for tp in plan.inputs[name]}
         self.subs = {}
         for tp in (*plan.outputs[name], EVENTS_TOPIC):
             ty = EVENT_TYPE if tp == EVENTS_TOPIC else links[tp].type
@@ -142,15 +143,15 @@ class CommandRunner:
             raise self._fail(str(exc)) from exc
 
     def _collector(self, topic, ty):
-        from atlas_sim.recorder import canonical_cdr
+        from atlas_sim.bag.recorder import canonical_cdr
 
         def cb(data):
             self.received[topic].append(canonical_cdr(ty, bytes(data)))
         return cb
 
     def step(self, t_ns: int, index: int, ms, new_inputs: dict[str, list[bytes]]):
-        from atlas_sim.lockstep import at
-        from atlas_sim.master import RunAborted
+        from atlas_sim.ros.lockstep import at
+        from atlas_sim.ros.master import RunAborted
         for tp in sorted(new_inputs):
             ty = self.plan.links[tp].type
             for data in new_inputs[tp]:

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from atlas_core import frames
+from atlas_sim.analysis.metrics import miss_m
 
 # Touchdown criteria defaults (REFERENCE.md), used to flag a landing outside them.
 CRITERIA = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "rate_dps": 3.0, "miss_m": 250.0}
@@ -20,7 +21,7 @@ CRITERIA = {"v_vertical_mps": 1.5, "v_horizontal_mps": 0.5, "tilt_deg": 5.0, "ra
 EVENTS_MAX = 50
 
 # nav_error: key -> (GncTelemetry field, TruthState field, how they are compared); the ICD
-# (atlas_sim.icd) publishes this table to candidate GNC teams.
+# (atlas_sim.run.icd) publishes this table to candidate GNC teams.
 NAV_ERROR_FIELDS = {
     "position_m": ("r_bl_l_est_m", "r_bl_l_m", "norm of the difference [m]"),
     "velocity_mps": ("v_bl_l_est_mps", "v_bl_l_mps", "norm of the difference [m/s]"),
@@ -40,7 +41,7 @@ def health_from_cdr(raws: dict[str, list], types: dict[str, str]) -> dict | None
     topics in recorded order, ``types`` their message types. None without telemetry."""
     from atlas_io import cdr
     from atlas_sim.analysis import cdrbulk, metrics
-    from atlas_sim.recorder import typestore
+    from atlas_io.typestore import typestore
     tel_raw = raws.get(TELEMETRY_TOPIC) or []
     if not tel_raw or TELEMETRY_TOPIC not in types:
         return None
@@ -56,12 +57,6 @@ def health_from_cdr(raws: dict[str, list], types: dict[str, str]) -> dict | None
 def _quat_angle_deg(q_a, q_b) -> float:
     dq = frames.qmul(frames.qconj(np.asarray(q_a, float)), np.asarray(q_b, float))
     return math.degrees(float(np.linalg.norm(frames.rotvec_from_quat(dq))))
-
-
-def miss_m(r_BL_L_m, target_L_m) -> float:
-    """Horizontal distance [m] between the touchdown point and the target, both in the site frame L."""
-    r, target = np.asarray(r_BL_L_m, float), np.asarray(target_L_m, float)
-    return float(np.hypot(*(r[:2] - target[:2])))
 
 
 def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int, wall_s: float,
@@ -127,8 +122,14 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
 
 def write_summary(path: str, summary: dict) -> None:
     """summary.json, atomically (a temporary file, then a rename): whole or not at all."""
-    from atlas_sim.bagwriter import write_atomic
+    from atlas_sim.run.files import write_atomic
     write_atomic(path, json.dumps(summary, indent=2, sort_keys=False, default=float) + "\n")
+
+
+def write_timing(path: str, timing: dict) -> None:
+    """Per-module compute time of every step: {module: {"t_ns": [...], "compute_ns": [...]}}."""
+    from atlas_sim.run.files import write_atomic
+    write_atomic(path, json.dumps(timing))
 
 
 def save_run_files(out_dir: str, summary: dict, timing: dict) -> None:
@@ -138,8 +139,7 @@ def save_run_files(out_dir: str, summary: dict, timing: dict) -> None:
     import os
     import sys
 
-    from atlas_sim.bagwriter import is_disk_full
-    from atlas_sim.recorder import write_timing
+    from atlas_sim.run.files import is_disk_full
     for name, write in (("summary.json", lambda p: write_summary(p, summary)),
                         ("timing.json", lambda p: write_timing(p, timing))):
         path = os.path.join(out_dir, name)

@@ -45,7 +45,7 @@ import numpy as np
 
 from atlas_core.frames import dcm
 from atlas_core.interfaces import EVENTS_TOPIC, T_ACT_TEL, T_CRATERS, T_HDA, T_TEL, T_TRUTH
-from atlas_sim import vizcdr as vc
+from atlas_sim.bag import vizcdr as vc
 from atlas_sim.events import describe
 
 POSE_PERIOD_NS = 250_000_000           # truth pose and TF
@@ -151,8 +151,10 @@ class VizDeriver:
         The RCS command cycle [s] (the ACT telemetry period): scales the firing plumes.
     """
 
+    topics = VIZ_TOPICS      # what it derives, {topic: type}: the recorder adds these connections
+
     def __init__(self, vehicle, site, types: dict[str, str], act_cycle_s: float = 0.25):
-        from atlas_sim.recorder import typestore
+        from atlas_io.typestore import typestore
         store = typestore()
         self.readers = {tp: FieldReader(store, types[tp], f) for tp, f in _FIELDS.items() if tp in types}
         self.C_LM = np.asarray(site.C_ML).T
@@ -315,7 +317,7 @@ class VizDeriver:
 
     # ------------------------------------------------------------------ events
     def _event(self, t: int, raw: bytes):
-        from atlas_sim.recorder import typestore
+        from atlas_io.typestore import typestore
         ev = typestore().deserialize_cdr(raw, "atlas_msgs/msg/Event")
         try:
             detail = json.loads(ev.detail_json or "{}")
@@ -329,7 +331,7 @@ class VizDeriver:
 def viz_for(scen) -> VizDeriver:
     """The deriver of a scenario's run: its vehicle, site and recorded topic types."""
     from atlas_core.frames import Site
-    from atlas_sim.recorder import recorded_topics
+    from atlas_sim.bag.recorder import recorded_topics
     site = Site(scen.site["lat_deg"], scen.site["lon_deg"], scen.site.get("height_m", 0.0))
     cycle = next((ln.period_ns / 1e9 for ln in scen.links if ln.topic == T_ACT_TEL), 0.25)
     return VizDeriver(scen.vehicle, site, recorded_topics(scen), act_cycle_s=cycle)

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS settings of every process of an atlas run (atlas_sim.master sets
+<!-- Fast DDS settings of every process of an atlas run (atlas_sim.ros.master sets
      FASTRTPS_DEFAULT_PROFILES_FILE to this file unless it is set already).
      Reliable writers repair a lost sample within 50 ms instead of Fast DDS's default 3 s
      heartbeat period, so that the last samples of a node that exits at shutdown reach

@@ -23,7 +23,7 @@ What is checked
       ``atlas_core.interfaces.REFERENCE_MODULES`` entry (no model is imported);
     - every ``command:`` (and ``--gnc-command``) resolved on PATH or as a file, and the
       script of a ``python SCRIPT`` command found;
-    - the schedule (atlas_sim.schedule.Plan): figures that divide into a base tick.
+    - the schedule (atlas_sim.run.schedule.Plan): figures that divide into a base tick.
 Changes
     ``--set KEY=VALUE`` (``set_path``/``apply_sets``) changes the scenario mapping at a
     dotted path before the validation; the change is part of the scenario as run, and so
@@ -508,7 +508,7 @@ def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[s
                     t_max_ns=t_max_ns, tick_ns=tick_ns, site=site, mission=mission, vehicle=vehicle,
                     vehicle_raw=vehicle_raw, modules=tuple(modules), links=tuple(links),
                     watchdog_s=watchdog_s, handshake_timeout_s=handshake_s, raw=dict(raw))
-    from atlas_sim.schedule import Plan  # validate the numbers before anything starts
+    from atlas_sim.run.schedule import Plan  # validate the numbers before anything starts
     Plan(scen)
     return scen
 

@@ -13,15 +13,15 @@ import time
 
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
-from atlas_sim.live import LiveView, Pacer
-from atlas_sim.progress import Progress
+from atlas_sim.bag.live import LiveView, Pacer
+from atlas_sim.run.progress import Progress
 from atlas_io.messages import clock
-from atlas_sim.recorder import Recorder, RecorderError, bag_metadata, recorded_topics
-from atlas_sim.rundir import write_records
-from atlas_sim.runtime import ModuleHost, build_module
-from atlas_sim.schedule import Plan
-from atlas_sim.summary import build_summary, save_run_files
-from atlas_sim.viz import viz_for
+from atlas_sim.bag.recorder import Recorder, RecorderError, bag_metadata, recorded_topics
+from atlas_sim.run.rundir import write_records
+from atlas_sim.run.runtime import ModuleHost, build_module
+from atlas_sim.run.schedule import Plan
+from atlas_sim.run.summary import build_summary, save_run_files
+from atlas_sim.bag.viz import viz_for
 
 
 class _Interrupted(Exception):
@@ -32,9 +32,9 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
                  monitor=None, live_port: int | None = None, realtime: float | None = None) -> dict:
     """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary.
 
-    ``monitor`` (atlas_sim.runtime.Monitor) is called after every module step with a
+    ``monitor`` (atlas_sim.run.runtime.Monitor) is called after every module step with a
     StepRecord: the hook for observing a run (tests, benches) without patching classes.
-    ``live_port`` streams the run to Foxglove (atlas_sim.live); ``realtime`` paces sim time.
+    ``live_port`` streams the run to Foxglove (atlas_sim.bag.live); ``realtime`` paces sim time.
     """
     wall0 = time.perf_counter()
     plan = Plan(scen)

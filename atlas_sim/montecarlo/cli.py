@@ -38,7 +38,7 @@ EXIT_VIOLATED, EXIT_USAGE, EXIT_UNDECIDED, EXIT_INTERRUPTED = 1, 2, 3, 130
 
 
 def _root() -> str:
-    return os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    return os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 
 
 class CampaignError(Exception):
@@ -67,7 +67,7 @@ def with_sets(camp, sets: dict):
     import dataclasses
 
     from atlas_sim.montecarlo.campaign import check_paths
-    from atlas_sim.scenario import apply_sets
+    from atlas_sim.run.scenario import apply_sets
     camp = dataclasses.replace(camp, scenario_raw=apply_sets(camp.scenario_raw, sets),
                                fixed={k: v for k, v in camp.fixed.items() if k not in sets})
     check_paths(camp)
@@ -347,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from atlas_sim.montecarlo.campaign import load_campaign
     from atlas_sim.montecarlo.runner import SchedulerError
-    from atlas_sim.scenario import check_seed, parse_assignment
+    from atlas_sim.run.scenario import check_seed, parse_assignment
     try:
         camp = load_campaign(args.campaign)
         import dataclasses

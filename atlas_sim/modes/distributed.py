@@ -1,8 +1,8 @@
 """Distributed mode: one OS process per module plus the recorder, stepped by the lockstep master.
 
 ``run_distributed`` starts one OS process per module (the scenario's command, or the
-generic ``atlas_sim.node``) plus the recorder, in a ROS domain of its own, holds the
-handshake, then steps every instant of the plan (atlas_sim.master.LockstepMaster: Step
+generic ``atlas_sim.ros.node``) plus the recorder, in a ROS domain of its own, holds the
+handshake, then steps every instant of the plan (atlas_sim.ros.master.LockstepMaster: Step
 out, one checked Done back from every due module). A node that breaks the protocol,
 dies, stalls past the watchdog or reports an error ends the run with outcome
 ``aborted`` naming it, the step and the topic; the bag is closed in every case and every
@@ -17,58 +17,16 @@ import sys
 import time
 
 from atlas_core.interfaces import CLOCK_TOPIC
-from atlas_sim.lockstep import RECORDER
-from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers
-from atlas_sim.live import Pacer
-from atlas_sim.progress import Progress
-from atlas_sim.recorder import RecordState, recorded_topics, recover
-from atlas_sim.rundir import write_records
-from atlas_sim.schedule import Plan
-from atlas_sim.summary import build_summary, save_run_files
+from atlas_sim.ros.lockstep import RECORDER, count_breach
+from atlas_sim.ros.master import LockstepMaster, RunAborted, expected_subscribers
+from atlas_sim.bag.live import Pacer
+from atlas_sim.run.progress import Progress
+from atlas_sim.bag.recorder import RecordState, recorded_topics, recover
+from atlas_sim.run.rundir import write_records
+from atlas_sim.run.schedule import Plan
+from atlas_sim.run.summary import build_summary, save_run_files
 
-__all__ = ["run_distributed", "RunAborted", "plan_counts", "count_breach"]
-
-
-def plan_counts(plan, t_end: int) -> dict[str, int]:
-    """Messages every data link carries in a run whose last complete instant is t_end."""
-    return {tp: plan.published_count(tp, t_end) for tp in plan.links}
-
-
-def count_breach(plan, counts: dict[str, int], t_end: int, bag_dir: str | None = None) -> str | None:
-    """Compare the recorder's counts of a complete run with the plan; the text of the first
-    disagreement (producer, topic, expected and recorded counts, first step in excess), or None."""
-    want = plan_counts(plan, t_end)
-    for tp in sorted(want):
-        got = counts.get(tp, 0)
-        if got != want[tp]:
-            prod = plan.links[tp].producer
-            text = (f"the recorder holds {got} messages on {tp}, the plan requires {want[tp]}: node {prod} "
-                    f"published {'more than its due outputs' if got > want[tp] else 'fewer than its due outputs'}")
-            t_first = _first_excess(plan, tp, bag_dir) if bag_dir and got > want[tp] else None
-            if t_first is not None:
-                index = sum(1 for t in plan.stops() if t < t_first)
-                text += f" (first extra message stamped t = {t_first / 1e9:.6f} s, step {index})"
-            return text
-    return None
-
-
-def _first_excess(plan, topic: str, bag_dir: str):
-    """Stamp of the first message of ``topic`` in the bag beyond the plan's count for its instant."""
-    from pathlib import Path
-
-    from rosbags.rosbag2 import Reader
-    n = 0
-    try:
-        with Reader(Path(bag_dir)) as reader:
-            conns = [c for c in reader.connections if c.topic == topic]
-            stamps = sorted(t for _c, t, _raw in reader.messages(connections=conns))
-    except Exception:  # noqa: BLE001 - the breach is reported without the step then
-        return None
-    for t in stamps:
-        n += 1
-        if n > plan.published_count(topic, t):
-            return t
-    return None
+__all__ = ["run_distributed", "RunAborted"]
 
 
 def lost_blame(plan, lost: dict[str, str]) -> str | None:
@@ -91,7 +49,7 @@ def empty_record(scen, out_dir: str) -> RecordState:
     start-up): the run directory then always holds a readable bag."""
     import shutil
 
-    from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics
+    from atlas_sim.bag.recorder import Recorder, bag_metadata, recorded_topics
     bag = os.path.join(out_dir, "bag")
     shutil.rmtree(bag, ignore_errors=True)
     rec = Recorder(bag, recorded_topics(scen), bag_metadata(scen, "distributed"))
@@ -108,16 +66,16 @@ class Launcher:
         self.plan = Plan(scen)
         self.out_dir = os.path.abspath(out_dir)
         self.progress = progress
-        self.live_port = live_port             # the recorder serves the live view (atlas_sim.live)
+        self.live_port = live_port             # the recorder serves the live view (atlas_sim.bag.live)
         self.pacer = Pacer(realtime) if realtime is not None else None
 
     def start_all(self, m: LockstepMaster) -> None:
         py = sys.executable
         live = ["--live-port", str(self.live_port)] if self.live_port is not None else []
-        m.start(RECORDER, [py, "-m", "atlas_sim.recorder_node", "--scenario", self.scen_file, "--out", self.out_dir,
+        m.start(RECORDER, [py, "-m", "atlas_sim.ros.recorder_node", "--scenario", self.scen_file, "--out", self.out_dir,
                            "--seed", str(self.scen.seed), *live], {})
         for mod in self.scen.modules:
-            cmd = list(mod.command) if mod.command else [py, "-m", "atlas_sim.node", "--scenario", self.scen_file,
+            cmd = list(mod.command) if mod.command else [py, "-m", "atlas_sim.ros.node", "--scenario", self.scen_file,
                                                          "--module", mod.name, "--seed", str(self.scen.seed)]
             env = {"ATLAS_EXPECT_SUBSCRIBERS": json.dumps(expected_subscribers(self.plan, mod.name), sort_keys=True)}
             env.update(mod.env)
@@ -242,6 +200,6 @@ class Launcher:
 def run_distributed(scen, out_dir: str, progress: bool = False, live_port: int | None = None,
                     realtime: float | None = None) -> dict:
     """Run ``scen`` with one ROS 2 node per module; ``live_port`` streams it to Foxglove,
-    ``realtime`` paces sim time (atlas_sim.live)."""
+    ``realtime`` paces sim time (atlas_sim.bag.live)."""
     return Launcher(scen, out_dir, progress, live_port, realtime).run()
 

@@ -4,11 +4,11 @@ Purpose
     The fastest way to fly candidate code: a module with a ``command`` (``--gnc-command``
     or ``modules.<name>.command`` of the scenario) runs as its own process and takes part
     through the lockstep protocol, exactly as in a distributed run; the other modules
-    run in this process as in composed mode (atlas_sim.runtime.ModuleHost), without DDS
+    run in this process as in composed mode (atlas_sim.run.runtime.ModuleHost), without DDS
     between them, and the bag is written here.
 
 How
-    One atlas_sim.master.LockstepMaster: the same handshake, Steps and checked Dones as a
+    One atlas_sim.ros.master.LockstepMaster: the same handshake, Steps and checked Dones as a
     distributed run. At each instant the modules run in the in-instant order: a built-in
     module steps in this process once its inputs are in (outputs of a node arrive by
     subscription); its outputs go to the bag, to the built-in consumers and, if a node
@@ -36,19 +36,19 @@ import time
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
 from atlas_io import cdr
-from atlas_sim import lockstep
-from atlas_sim.distributed import count_breach
-from atlas_sim.lockstep import at
-from atlas_sim.master import LockstepMaster, RunAborted, expected_subscribers, msg_class
-from atlas_sim.progress import Progress
-from atlas_sim.qos import DATA_QOS
-from atlas_sim.recorder import Recorder, bag_metadata, recorded_topics
-from atlas_sim.runtime import ModuleHost, build_module
-from atlas_sim.rundir import write_records
-from atlas_sim.schedule import Plan
-from atlas_sim.summary import build_summary, save_run_files
-from atlas_sim.live import LiveView, Pacer
-from atlas_sim.viz import viz_for
+from atlas_io.cdr import ros_class
+from atlas_sim.ros import lockstep
+from atlas_sim.ros.lockstep import at, count_breach
+from atlas_sim.ros.master import LockstepMaster, RunAborted, expected_subscribers
+from atlas_sim.run.progress import Progress
+from atlas_sim.ros.qos import DATA_QOS
+from atlas_sim.bag.recorder import Recorder, bag_metadata, recorded_topics
+from atlas_sim.run.runtime import ModuleHost, build_module
+from atlas_sim.run.rundir import write_records
+from atlas_sim.run.schedule import Plan
+from atlas_sim.run.summary import build_summary, save_run_files
+from atlas_sim.bag.live import LiveView, Pacer
+from atlas_sim.bag.viz import viz_for
 
 MODE = "hybrid"
 
@@ -84,7 +84,7 @@ class HybridRun:
         self.dds_out = {}            # built-in outputs that a node consumes
         for l in self.scen.links:
             if l.producer in self.hosts and any(c in self.nodes for c in l.consumers):
-                self.dds_out[l.topic] = m.node.create_publisher(msg_class(l.type), l.topic, DATA_QOS)
+                self.dds_out[l.topic] = m.node.create_publisher(ros_class(l.type), l.topic, DATA_QOS)
         self.dds_in = {}
         for n in self.nodes:
             for tp in (*plan.outputs[n], EVENTS_TOPIC):
@@ -260,5 +260,5 @@ class HybridRun:
 def run_hybrid(scen, out_dir: str, progress: bool = False, live_port: int | None = None,
                realtime: float | None = None) -> dict:
     """Run ``scen`` with its commanded modules as nodes and the rest composed here; return the summary.
-    ``live_port`` streams it to Foxglove, ``realtime`` paces sim time (atlas_sim.live)."""
+    ``live_port`` streams it to Foxglove, ``realtime`` paces sim time (atlas_sim.bag.live)."""
     return HybridRun(scen, out_dir, progress, live_port, realtime).run()

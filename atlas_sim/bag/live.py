@@ -5,7 +5,7 @@ Purpose
     server (foxglove-sdk, protocol ``foxglove.websocket.v1``) in the process that records
     the run (the composed runner, or the recorder node in distributed mode). Every message
     the recorder writes, the atlas topics and the derived visualisation topics
-    (atlas_sim.viz), goes out on a channel of the same topic with its ROS 2 message
+    (atlas_sim.bag.viz), goes out on a channel of the same topic with its ROS 2 message
     definition (schema encoding ``ros2msg``, message encoding ``cdr``), and the server
     broadcasts the sim time, so Foxglove shows the run as it goes: open Foxglove, "Open
     connection", ``ws://localhost:8765``, and load ``docs/foxglove/atlas_layout.json``.
@@ -39,7 +39,7 @@ class LiveView:
 
     def add_topics(self, types: dict[str, str]) -> None:
         """Advertise a channel per topic, with its message definition as the schema."""
-        from atlas_sim.recorder import typestore
+        from atlas_io.typestore import typestore
         store = typestore()
         for topic, typename in sorted(types.items()):
             if topic in self.channels:

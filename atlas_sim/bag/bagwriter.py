@@ -22,11 +22,12 @@ References
 """
 from __future__ import annotations
 
-import errno
 import os
 import struct
 
 import yaml
+
+from atlas_sim.run.files import write_atomic
 
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_BYTES = 1 << 20
@@ -57,21 +58,6 @@ def _map(pairs) -> bytes:
 
 def bag_file(bag_dir: str) -> str:
     return os.path.join(bag_dir, os.path.basename(os.path.normpath(bag_dir)) + ".mcap")
-
-
-def write_atomic(path: str, text: str) -> None:
-    """Write a text file through a temporary file and a rename: the old file or the new one, never half."""
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 class BagWriter:
@@ -285,10 +271,6 @@ def bag_metadata_dict(fname, topics, info, counts, t_min, t_max, custom) -> dict
         "files": [{"path": fname, "starting_time": {"nanoseconds_since_epoch": start},
                    "duration": {"nanoseconds": duration}, "message_count": total}],
         "custom_data": dict(custom) or None, "ros_distro": "jazzy"}}
-
-
-def is_disk_full(exc: BaseException) -> bool:
-    return isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
 
 
 # ----------------------------------------------------------------------------- repair

@@ -13,7 +13,7 @@ Assumptions
     Everything is read from the objects the models themselves are built from
     (atlas_core.vehicle.Vehicle and its ``rcs_layout()``, atlas_core.frames, atlas_core.mission,
     the atlas_sen parameter schema with the scenario's sensor parameters, the atlas_act
-    parameter schema, atlas_gnc's staging rule, atlas_sim.summary), so the file cannot drift
+    parameter schema, atlas_gnc's staging rule, atlas_sim.run.summary), so the file cannot drift
     from what flies. Nominal figures: per-run errors (misalignments, scale factors, biases)
     drawn by the truth models are not in it, only their 1-sigma.
 Limitations
@@ -241,7 +241,7 @@ def _initial_state(scen) -> dict:
 
 
 def _interface(scen) -> dict:
-    from atlas_sim.schedule import Plan
+    from atlas_sim.run.schedule import Plan
     plan = Plan(scen)
     links = plan.links
 
@@ -257,7 +257,7 @@ def _interface(scen) -> dict:
 
 
 def _telemetry() -> dict:
-    from atlas_sim import summary
+    from atlas_sim.run import summary
     return {
         "nav_error": {k: {"estimate": f"GncTelemetry.{e}", "truth": f"TruthState.{t}", "measure": how}
                       for k, (e, t, how) in summary.NAV_ERROR_FIELDS.items()},
@@ -319,12 +319,12 @@ def write_vehicle_data(scen, run_dir: str) -> str:
 
 
 def main(argv=None) -> int:
-    """``./atlas python -m atlas_sim.icd SCENARIO [--out DIR]``: the data of a scenario without a run."""
+    """``./atlas python -m atlas_sim.run.icd SCENARIO [--out DIR]``: the data of a scenario without a run."""
     import argparse
     import sys
 
-    from atlas_sim.scenario import load
-    ap = argparse.ArgumentParser(prog="python -m atlas_sim.icd", description="Write or print the ICD vehicle data.")
+    from atlas_sim.run.scenario import load
+    ap = argparse.ArgumentParser(prog="python -m atlas_sim.run.icd", description="Write or print the ICD vehicle data.")
     ap.add_argument("scenario")
     ap.add_argument("--out", help="directory to write vehicle_data.json into (default: print it)")
     args = ap.parse_args(argv)

@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="output directory (default RUN_DIR/analysis)")
     ap.add_argument("--no-plots", action="store_true", help="metrics.json only")
     args = ap.parse_args(argv)
-    from atlas_sim.rundir import describe_os_error
+    from atlas_sim.run.rundir import describe_os_error
     try:
         m = analyze_bag(args.bag, args.out, plots=not args.no_plots)
     except (FileNotFoundError, bagread.BagError) as exc:
@@ -115,8 +115,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def bench(nominal_scenario_path: str, tmpdir: str) -> dict:
     """Time the analysis of a nominal bag (the run itself is not timed)."""
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     run_dir = os.path.join(tmpdir, "run")
     if not os.path.exists(os.path.join(run_dir, "bag", "metadata.yaml")):
         run_composed(load(nominal_scenario_path), run_dir)

@@ -39,9 +39,11 @@ from rclpy.node import Node
 
 from atlas_core.interfaces import (CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC,
                                    STEP_TOPIC)
-from atlas_sim import icd, lockstep
-from atlas_sim.lockstep import RECORDER, ProtocolError, at
-from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_sim.run import icd
+from atlas_sim.ros import lockstep
+from atlas_sim.ros.lockstep import RECORDER, ProtocolError, at
+from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_io.cdr import ros_class
 
 DOMAIN_RANGE = range(11, 100)
 LOCK_DIR = "/tmp/atlas-domains"
@@ -59,12 +61,6 @@ SETTLE_S = 0.25
 
 class RunAborted(Exception):
     """The run cannot go on; the text names the node, the step and the cause."""
-
-
-def msg_class(type_name: str):
-    pkg, _, name = type_name.split("/")
-    mod = __import__(f"{pkg}.msg", fromlist=[name])
-    return getattr(mod, name)
 
 
 def acquire_domain():
@@ -230,10 +226,10 @@ class LockstepMaster:
         rclpy.init(context=self.ctx, domain_id=self.domain,
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = Node("atlas_master", context=self.ctx)
-        self.pub_step = self.node.create_publisher(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, LOCKSTEP_QOS)
+        self.pub_step = self.node.create_publisher(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, LOCKSTEP_QOS)
         # KEEP_ALL like the data topics: the recorder records every instant's /clock, and a
         # writer that keeps only the last 10 drops samples a lagging recorder has not taken yet
-        self.pub_clock = self.node.create_publisher(msg_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, DATA_QOS)
+        self.pub_clock = self.node.create_publisher(ros_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, DATA_QOS)
         self.sub_done = self.subscribe("atlas_msgs/msg/Done", DONE_TOPIC, self._on_done, raw=True)
         self.sub_reg = self.subscribe("atlas_msgs/msg/Register", REGISTER_TOPIC, self._on_register, raw=False)
         return self
@@ -253,7 +249,7 @@ class LockstepMaster:
 
     def subscribe(self, type_name: str, topic: str, callback, raw: bool, qos=LOCKSTEP_QOS):
         """A subscription of the master's node, taken in the wait loop (raw: callback gets bytes)."""
-        sub = self.node.create_subscription(msg_class(type_name), topic, lambda _m: None, qos, raw=raw)
+        sub = self.node.create_subscription(ros_class(type_name), topic, lambda _m: None, qos, raw=raw)
         self._subs.append((sub, callback, raw))
         self._ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.ctx.handle)
         return sub
@@ -379,7 +375,7 @@ class LockstepMaster:
             missing = [n.strip("_") for n in names if n not in self.registered]
             raise RunAborted(f"handshake: no registration from {', '.join(missing)} within "
                              f"handshake_timeout_s = {limit:g} s (see {', '.join(Processes.log_name(n) for n in missing)})")
-        from atlas_sim.recorder import type_hash
+        from atlas_io.typestore import type_hash
         for name in names:
             reg = self.registered[name]
             if reg.protocol != LOCKSTEP_PROTOCOL:

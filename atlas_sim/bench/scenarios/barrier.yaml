@@ -4,10 +4,10 @@ seed: 1
 t_max_s: 200
 tick_s: 0.125
 modules:
-  dke: {period_s: 0.125, class: "atlas_sim.benchmods:NullModule"}
-  sen: {period_s: 0.125, class: "atlas_sim.benchmods:NullModule"}
-  gnc: {period_s: 0.125, class: "atlas_sim.benchmods:NullModule"}
-  act: {period_s: 0.125, class: "atlas_sim.benchmods:NullModule"}
+  dke: {period_s: 0.125, class: "atlas_sim.bench.mods:NullModule"}
+  sen: {period_s: 0.125, class: "atlas_sim.bench.mods:NullModule"}
+  gnc: {period_s: 0.125, class: "atlas_sim.bench.mods:NullModule"}
+  act: {period_s: 0.125, class: "atlas_sim.bench.mods:NullModule"}
 links:
   /atlas/dke/truth: {enabled: false}
   /atlas/dke/imu_ideal: {enabled: false}

@@ -4,7 +4,7 @@
 
 ``repair`` reads the bag's MCAP file record by record up to the last whole chunk, writes it
 again with its indexes and summary, and writes metadata.yaml with the true message counts
-(atlas_sim.bagwriter.repair). It prints what was recovered. Exit status 0: repaired (or
+(atlas_sim.bag.bagwriter.repair). It prints what was recovered. Exit status 0: repaired (or
 already whole), 2: not a bag or unreadable.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ def main(argv=None) -> int:
     rp = sub.add_parser("repair", help="rewrite the indexes and summary of a bag from its complete chunks")
     rp.add_argument("bag", help="the bag directory (RUN_DIR/bag) or a run directory")
     args = ap.parse_args(argv)
-    from atlas_sim.bagwriter import repair
+    from atlas_sim.bag.bagwriter import repair
     bag = args.bag
     if os.path.isdir(os.path.join(bag, "bag")):
         bag = os.path.join(bag, "bag")

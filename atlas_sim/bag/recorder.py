@@ -6,7 +6,7 @@ batch is complete the recorder sorts it by (stamp, topic, source, sequence) -- s
 the Event's ``source`` field on /atlas/events and empty on the other topics, which have
 one publisher; sequence numbers the messages of one (topic, source) in the order their
 publisher produced them -- and writes it as one or more chunks that go to disk at once
-(``atlas_sim.bagwriter``). So the bag's bytes never depend on arrival order, and a
+(``atlas_sim.bag.bagwriter``). So the bag's bytes never depend on arrival order, and a
 killed run leaves a bag readable up to its last complete second.
 
 The digest (README, "The run digest") is SHA-256 over every message of the bag, sorted by
@@ -20,17 +20,17 @@ canonical order too. Lockstep control topics are not recorded.
 """
 from __future__ import annotations
 
-import glob
 import hashlib
 import json
 import os
 import struct
 import subprocess
-from functools import lru_cache
 
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
 from atlas_io import cdr
-from atlas_sim.bagwriter import BagWriter, is_disk_full, repair, write_atomic
+from atlas_io.typestore import msgdef, type_hash
+from atlas_sim.bag.bagwriter import BagWriter, repair
+from atlas_sim.run.files import is_disk_full, write_atomic
 
 FLUSH_PERIOD_NS = 1_000_000_000
 KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")
@@ -40,39 +40,8 @@ _LEN = struct.Struct("<qI").pack
 _STAMP = struct.Struct("<iI").unpack_from
 
 
-def msg_dir() -> str:
-    from ament_index_python.packages import get_package_share_directory
-    return os.path.join(get_package_share_directory("atlas_msgs"), "msg")
-
-
-@lru_cache(maxsize=1)
-def typestore():
-    """A Jazzy rosbags typestore with every atlas_msgs type registered from its .msg text."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-    store = get_typestore(Stores.ROS2_JAZZY)
-    types = {}
-    for path in sorted(glob.glob(os.path.join(msg_dir(), "*.msg"))):
-        name = os.path.splitext(os.path.basename(path))[0]
-        with open(path) as fh:
-            types.update(get_types_from_msg(fh.read(), f"atlas_msgs/msg/{name}"))
-    store.register(types)
-    return store
-
-
-@lru_cache(maxsize=None)
-def type_hash(msgtype: str) -> str:
-    """RIHS01 hash of a message type, from the typestore (as ROS 2 Jazzy computes it)."""
-    return typestore().hash_rihs01(msgtype)
-
-
-@lru_cache(maxsize=None)
-def msgdef(msgtype: str) -> str:
-    """The ros2msg definition text (with its dependencies) embedded in the bag."""
-    return typestore().generate_msgdef(msgtype, ros_version=2)[0]
-
-
 def code_version() -> str:
-    root = os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    root = os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
     try:
         rev = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty", "--abbrev=12"],
                              capture_output=True, text=True, timeout=5).stdout.strip()
@@ -82,7 +51,6 @@ def code_version() -> str:
 
 
 stamp_of = cdr.stamp_ns
-_rclpy_class = cdr.ros_class
 
 
 def serialize_canonical(msg, typename: str) -> bytes:
@@ -148,9 +116,9 @@ class Recorder:
 
     def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str],
                  flush_period_ns: int = FLUSH_PERIOD_NS, derive=None, sinks=()):
-        """``derive``: a VizDeriver (atlas_sim.viz) fed every message in canonical order, whose
-        derived messages are recorded too (a derived topic gets its connection with its first
-        message); ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)``
+        """``derive``: a deriver (atlas_sim.bag.viz.VizDeriver) fed every message in canonical order,
+        with ``topics`` ({topic: type} of what it derives), whose derived messages are recorded
+        too (a derived topic gets its connection with its first message); ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)``
         and ``close()`` that see every recorded message as its batch is written (the live view)."""
         self.bag_dir = bag_dir
         self.types = dict(topics)
@@ -171,8 +139,7 @@ class Recorder:
         self.closed = False
         self._enc = {tp: cdr.encoder(ty) for tp, ty in topics.items()}
         if derive is not None:
-            from atlas_sim.viz import VIZ_TOPICS
-            self.types.update(VIZ_TOPICS)
+            self.types.update(derive.topics)
         for sink in self.sinks:
             sink.add_topics(self.types)
 
@@ -279,9 +246,9 @@ class Recorder:
         return None if data is None else cdr.decoder(self.types[topic])(data)
 
     def filter_health(self) -> dict | None:
-        """The run's filter health (atlas_sim.summary.health_from_cdr) from the truth and
+        """The run's filter health (atlas_sim.run.summary.health_from_cdr) from the truth and
         telemetry recorded."""
-        from atlas_sim.summary import health_from_cdr
+        from atlas_sim.run.summary import health_from_cdr
         return health_from_cdr(self.series, self.types)
 
     def close(self) -> None:
@@ -313,7 +280,7 @@ def recorded_topics(scen) -> dict[str, str]:
 
 
 def bag_metadata(scen, mode: str) -> dict[str, str]:
-    from atlas_sim.scenario import canonical_yaml, params_yaml
+    from atlas_sim.run.scenario import canonical_yaml, params_yaml
     return {"atlas.scenario": scen.name, "atlas.scenario_yaml": canonical_yaml(scen),
             "atlas.params_yaml": params_yaml(scen),
             "atlas.seed": str(scen.seed), "atlas.code_version": code_version(), "atlas.mode": mode}
@@ -397,11 +364,8 @@ def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
             last[topic] = data
         elif topic == EVENTS_TOPIC:
             events.append(event_dict(t, data))
-    from atlas_sim.summary import health_from_cdr
+    from atlas_sim.run.summary import health_from_cdr
     rec.health = health_from_cdr({tp: [d for _t, top, d in items if top == tp] for tp in KEEP_LAST}, types)
     return rec
 
 
-def write_timing(path: str, timing: dict) -> None:
-    """Per-module compute time of every step: {module: {"t_ns": [...], "compute_ns": [...]}}."""
-    write_atomic(path, json.dumps(timing))

@@ -24,7 +24,7 @@ from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC
 from atlas_io import cdr, messages
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
+ROOT = os.path.dirname(os.path.dirname(HERE))
 TARGET_US = 3.0
 NOMINAL_T_END_NS = 977_875_000_000
 
@@ -41,8 +41,8 @@ def _cpu(fn, repeats=5) -> float:
 
 def capture(scenario: str, per_topic: int = 400) -> dict:
     """{topic: [message, ...]} of a composed run of ``scenario`` (at most ``per_topic`` each)."""
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     got: dict[str, list] = {}
 
     def monitor(rec):
@@ -60,8 +60,8 @@ def capture(scenario: str, per_topic: int = 400) -> dict:
 
 
 def nominal_counts(path: str) -> dict[str, int]:
-    from atlas_sim.schedule import Plan
-    from atlas_sim.scenario import load
+    from atlas_sim.run.schedule import Plan
+    from atlas_sim.run.scenario import load
     plan = Plan(load(path))
     counts = {CLOCK_TOPIC: 0}
     for t in plan.stops():
@@ -75,7 +75,7 @@ def nominal_counts(path: str) -> dict[str, int]:
 
 
 def per_type(msgs: list, topic: str, tmp: str) -> dict:
-    from atlas_sim.recorder import Recorder
+    from atlas_sim.bag.recorder import Recorder
     m0 = msgs[0]
     ty = cdr.typename_of(m0)
     cls = cdr.lean_class(ty)

@@ -1,15 +1,15 @@
 """The generic atlas ROS 2 node: one module of a scenario, driven by the lockstep master.
 
-    python -m atlas_sim.node --scenario FILE --module NAME [--seed N]
+    python -m atlas_sim.ros.node --scenario FILE --module NAME [--seed N]
 
 (the launcher passes the same through ATLAS_SCENARIO / ATLAS_MODULE / ATLAS_SEED). It builds
 the module object exactly as the composed runner does, subscribes to its input topics,
 and on each Step for it waits until the due number of input messages has arrived, steps
-the module (atlas_sim.runtime.ModuleHost), publishes the outputs stamped with sim time and
+the module (atlas_sim.run.runtime.ModuleHost), publishes the outputs stamped with sim time and
 reports Done. Register is repeated every 0.2 s until the first Step (handshake).
 
 No executor: one rcl wait set over the input and Step subscriptions; Steps are taken as
-CDR bytes and decoded by atlas_sim.lockstep, Dones are published as bytes.
+CDR bytes and decoded by atlas_sim.ros.lockstep, Dones are published as bytes.
 """
 from __future__ import annotations
 
@@ -27,15 +27,16 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from atlas_io import cdr
-from atlas_sim import lockstep
+from atlas_io.cdr import ros_class
+from atlas_sim.ros import lockstep
 from atlas_core.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
-from atlas_sim.master import msg_class
-from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
-from atlas_sim.runtime import ModuleHost, build_module
-from atlas_sim.scenario import load
-from atlas_sim.schedule import Plan
+from atlas_sim.ros.executor import close
+from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_sim.run.runtime import ModuleHost, build_module
+from atlas_sim.run.scenario import load
+from atlas_sim.run.schedule import Plan
 
-__all__ = ["ModuleNode", "msg_class", "make_executor", "close", "main"]
+__all__ = ["ModuleNode", "main"]
 
 REGISTER_PERIOD_S = 0.2
 FLUSH_LIMIT_S = 1.0
@@ -48,19 +49,19 @@ class ModuleNode(Node):
         self.host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name],
                                may_terminate=plan.modules[name].role == ROLE_ORDER[0])
         links = plan.links
-        self.pubs = {tp: self.create_publisher(msg_class(links[tp].type), tp, DATA_QOS) for tp in plan.outputs[name]}
-        self.pub_events = self.create_publisher(msg_class("atlas_msgs/msg/Event"), EVENTS_TOPIC, DATA_QOS)
-        self.pub_done = self.create_publisher(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, LOCKSTEP_QOS)
-        self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
+        self.pubs = {tp: self.create_publisher(ros_class(links[tp].type), tp, DATA_QOS) for tp in plan.outputs[name]}
+        self.pub_events = self.create_publisher(ros_class("atlas_msgs/msg/Event"), EVENTS_TOPIC, DATA_QOS)
+        self.pub_done = self.create_publisher(ros_class("atlas_msgs/msg/Done"), DONE_TOPIC, LOCKSTEP_QOS)
+        self.pub_reg = self.create_publisher(ros_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
         noop = lambda _m: None  # noqa: E731 - messages are taken in the wait loop
         # data travels as canonical CDR (atlas_io.cdr): published as bytes, taken raw and decoded
         # into lean messages
-        self.subs = [(self.create_subscription(msg_class(links[tp].type), tp, noop, DATA_QOS, raw=True), tp)
+        self.subs = [(self.create_subscription(ros_class(links[tp].type), tp, noop, DATA_QOS, raw=True), tp)
                      for tp in plan.inputs[name]]
         self.encode = {tp: cdr.encoder(links[tp].type) for tp in plan.outputs[name]}
         self.encode_event = cdr.encoder("atlas_msgs/msg/Event")
         self.decode = {tp: cdr.decoder(links[tp].type) for tp in plan.inputs[name]}
-        self.sub_step = self.create_subscription(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC, noop,
+        self.sub_step = self.create_subscription(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, noop,
                                                  LOCKSTEP_QOS, raw=True)
         self.reg_msg = lockstep.register_msg(name, {tp: links[tp].type for tp in plan.outputs[name]},
                                              {tp: links[tp].type for tp in plan.inputs[name]})
@@ -177,17 +178,8 @@ class ModuleNode(Node):
                 self.try_run()
 
 
-def make_executor():
-    try:
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    except ImportError:  # pragma: no cover
-        from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor()
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m atlas_sim.node")
+    ap = argparse.ArgumentParser(prog="python -m atlas_sim.ros.node")
     ap.add_argument("--scenario", default=os.environ.get("ATLAS_SCENARIO"))
     ap.add_argument("--module", default=os.environ.get("ATLAS_MODULE"))
     ap.add_argument("--seed", type=int, default=int(os.environ["ATLAS_SEED"]) if os.environ.get("ATLAS_SEED") else None)
@@ -210,17 +202,6 @@ def main(argv=None) -> int:
         node.flush()
         close(node, None)
     return 0
-
-
-def close(node, ex) -> None:
-    """Destroy the node, stop the executor (if any) and leave the ROS context (best effort at exit)."""
-    node.destroy_node()
-    try:
-        if ex is not None:
-            ex.shutdown()
-        rclpy.shutdown()
-    except Exception:  # noqa: BLE001
-        pass
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """The distributed run's recorder process: subscribes (raw) to every recorded topic and to
-the Done messages, and writes the bag through atlas_sim.recorder.Recorder.
+the Done messages, and writes the bag through atlas_sim.bag.recorder.Recorder.
 
-    python -m atlas_sim.recorder_node --scenario FILE --out DIR [--seed N]
+    python -m atlas_sim.ros.recorder_node --scenario FILE --out DIR [--seed N]
 
 It registers with the master like a module (name ``__recorder__``), once its endpoints
 are matched. The bag is written in canonical order one batch (the instants of one second
@@ -37,16 +37,17 @@ from collections import deque
 import rclpy
 from rclpy.node import Node
 
-from atlas_sim import lockstep
+from atlas_sim.ros import lockstep
 from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
-from atlas_sim.node import close, make_executor, msg_class
-from atlas_sim.qos import DATA_QOS, LOCKSTEP_QOS
-from atlas_sim.recorder import (FLUSH_PERIOD_NS, Recorder, RecorderError, RecordState, bag_metadata,
+from atlas_io.cdr import ros_class
+from atlas_sim.ros.executor import close, make_executor
+from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_sim.bag.recorder import (FLUSH_PERIOD_NS, Recorder, RecorderError, RecordState, bag_metadata,
                                 canonical_cdr, event_source, recorded_topics)
-from atlas_sim.scenario import load
-from atlas_sim.live import LiveView
-from atlas_sim.schedule import Plan
-from atlas_sim.viz import viz_for
+from atlas_sim.run.scenario import load
+from atlas_sim.bag.live import LiveView
+from atlas_sim.run.schedule import Plan
+from atlas_sim.bag.viz import viz_for
 
 RECORDER = "__recorder__"
 
@@ -156,12 +157,12 @@ class RecorderNode(Node):
         self.batches = Batches(Plan(scen), self.rec)
         self.subs = []
         for tp, ty in sorted(self.topics.items()):
-            self.subs.append(self.create_subscription(msg_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
-        self.sub_shutdown = self.create_subscription(msg_class("atlas_msgs/msg/Step"), STEP_TOPIC,
+            self.subs.append(self.create_subscription(ros_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
+        self.sub_shutdown = self.create_subscription(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC,
                                                      self.on_step, LOCKSTEP_QOS)
-        self.sub_done = self.create_subscription(msg_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
+        self.sub_done = self.create_subscription(ros_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
                                                  LOCKSTEP_QOS)
-        self.pub_reg = self.create_publisher(msg_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
+        self.pub_reg = self.create_publisher(ros_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
         self.reg_msg = lockstep.register_msg(RECORDER, {}, self.topics)
         self.reg_timer = self.create_timer(0.2, self.register)
         self.n_modules = len(scen.modules)
@@ -226,7 +227,7 @@ class RecorderNode(Node):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m atlas_sim.recorder_node")
+    ap = argparse.ArgumentParser(prog="python -m atlas_sim.ros.recorder_node")
     ap.add_argument("--scenario", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--seed", type=int)

@@ -5,7 +5,7 @@ Purpose
     estimated lander, flown and estimated paths, engine thrust, RCS firings, site, HDA
     targets, matched craters), plots of altitude, velocities, attitude, throttle and
     navigation error against 3 sigma, and the event log.
-    ``./atlas python -m atlas_sim.foxglove_layout`` rewrites the file; a test checks that
+    ``./atlas python -m atlas_sim.bag.foxglove_layout`` rewrites the file; a test checks that
     the committed file is what this module builds and that it names only recorded topics.
 """
 from __future__ import annotations
@@ -14,9 +14,8 @@ import os
 import sys
 
 from atlas_core.interfaces import T_ACT_TEL, T_ME, T_TRUTH
-from atlas_sim import viz
-
-LAYOUT_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+from atlas_sim.bag import viz
+LAYOUT_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
                            "docs", "foxglove", "atlas_layout.json")
 
 

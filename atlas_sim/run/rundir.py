@@ -110,8 +110,8 @@ PARAMS_FILE = "params.yaml"
 def write_records(scen, out: str) -> str:
     """Write ``scenario.yaml``, ``params.yaml`` and ``vehicle_data.json`` of ``scen`` into the
     run directory ``out``; return the path of ``scenario.yaml`` (what nodes are started with)."""
-    from atlas_sim import icd
-    from atlas_sim.scenario import canonical_yaml, params_yaml
+    from atlas_sim.run import icd
+    from atlas_sim.run.scenario import canonical_yaml, params_yaml
     os.makedirs(out, exist_ok=True)
     for name, text in ((SCENARIO_FILE, canonical_yaml(scen)), (PARAMS_FILE, params_yaml(scen))):
         with open(os.path.join(out, name), "w") as fh:

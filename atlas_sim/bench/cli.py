@@ -14,9 +14,9 @@ Sections (``--only KEY``, repeatable; in this order by default):
 - ``barrier``: lockstep barrier throughput, four modules, distributed (DDS);
 - ``run``: the nominal run in both modes, compute and overhead split;
 - ``msgpath``: microseconds per message (build, serialize, record) for each topic type,
-  and the message path's total over the nominal run (``atlas_sim.bench_msgpath``);
+  and the message path's total over the nominal run (``atlas_sim.bench.msgpath``);
 - ``packages``: each module package's micro-benchmarks (``<pkg>.bench.bench()``);
-- ``tools``: analysis figures (``atlas_sim.analyze.bench``).
+- ``tools``: analysis figures (``atlas_sim.analysis.cli.bench``).
 ``--quick`` (or ATLAS_BENCH_QUICK=1) runs fewer repetitions and Monte Carlo runs.
 
 Extending: write ``def bench_x(ctx) -> Section`` (a title, rows of label / value / target,
@@ -39,10 +39,10 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 
-from atlas_sim.scenario import load
+from atlas_sim.run.scenario import load
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
+ROOT = os.path.dirname(os.path.dirname(HERE))
 RATES_HZ = (8, 16, 32)
 
 
@@ -88,7 +88,7 @@ def _fresh(path):
 
 
 def _rate_scenario(path: str, hz: int):
-    from atlas_sim.scenario import parse, read_yaml_mapping
+    from atlas_sim.run.scenario import parse, read_yaml_mapping
     raw = dict(read_yaml_mapping(path))
     mods = {k: dict(v or {}) for k, v in raw["modules"].items()}
     for role in ("dke", "sen", "gnc"):
@@ -106,7 +106,7 @@ def composed_figures(scen, out_dir: str, repeats: int = 1, replay: bool = False)
     in the run (recorded with the runtime monitor), timed in CPU time:
     ``module_cpu_us_per_step``, a figure robust to other load on the machine.
     """
-    from atlas_sim.composed import run_composed
+    from atlas_sim.modes.composed import run_composed
     best = None
     for i in range(repeats):
         steps: dict[str, int] = {}
@@ -142,8 +142,8 @@ def composed_figures(scen, out_dir: str, repeats: int = 1, replay: bool = False)
 
 def replay_cpu_us(scen, calls: dict) -> dict:
     """CPU microseconds per step of each module re-stepped alone on its recorded inputs."""
-    from atlas_sim.runtime import build_module
-    from atlas_sim.schedule import Plan
+    from atlas_sim.run.runtime import build_module
+    from atlas_sim.run.schedule import Plan
     plan = Plan(scen)
     res = {}
     for name, seq in calls.items():
@@ -186,10 +186,10 @@ def _timed(cmd) -> tuple[float, float, subprocess.CompletedProcess]:
 NODE_START = """
 import sys, time
 t0 = time.perf_counter()
-import rclpy, atlas_sim.node
-from atlas_sim.scenario import load
-from atlas_sim.schedule import Plan
-from atlas_sim.runtime import ModuleHost, build_module
+import rclpy, atlas_sim.ros.node
+from atlas_sim.run.scenario import load
+from atlas_sim.run.schedule import Plan
+from atlas_sim.run.runtime import ModuleHost, build_module
 scen = load(sys.argv[1]); plan = Plan(scen); name = sys.argv[2]
 host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name])
 host.step(0, frozenset(plan.outputs[name]), {})
@@ -241,7 +241,7 @@ def bench_startup(ctx: Context) -> Section:
 
 
 def bench_mc(ctx: Context) -> Section:
-    from atlas_sim.mc import run_campaign
+    from atlas_sim.montecarlo.cli import run_campaign
     from atlas_sim.montecarlo.campaign import load_campaign
     path = os.path.join(ROOT, "campaigns", "nominal_mc.yaml")
     camp = load_campaign(path)
@@ -261,8 +261,8 @@ def bench_mc(ctx: Context) -> Section:
 def bench_barrier(ctx: Context) -> Section:
     """Stops per second of the lockstep loop: four modules that compute nothing, all due at every
     stop; the median of three runs (one with --quick), with the lowest and highest."""
-    from atlas_sim.distributed import run_distributed
-    scen = load(os.path.join(HERE, "bench_scenarios", "barrier.yaml"))
+    from atlas_sim.modes.distributed import run_distributed
+    scen = load(os.path.join(HERE, "scenarios", "barrier.yaml"))
     rates, s = [], {}
     for _ in range(1 if ctx.quick else 3):
         s = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "barrier")))
@@ -280,7 +280,7 @@ def bench_barrier(ctx: Context) -> Section:
 
 
 def bench_run(ctx: Context) -> Section:
-    from atlas_sim.distributed import run_distributed
+    from atlas_sim.modes.distributed import run_distributed
     scen = load(ctx.nominal)
     c = composed_figures(scen, os.path.join(ctx.tmp, "composed"), repeats=1 if ctx.quick else 3)
     d = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "distributed")))
@@ -301,7 +301,7 @@ def bench_packages() -> dict:
     res = {}
     # the flight software's benchmark drives the framework, so it lives in atlas_sim
     for pkg, bench_mod in (("atlas_dke", "atlas_dke.bench"), ("atlas_sen", "atlas_sen.bench"),
-                           ("atlas_act", "atlas_act.bench"), ("atlas_gnc", "atlas_sim.bench_gnc")):
+                           ("atlas_act", "atlas_act.bench"), ("atlas_gnc", "atlas_sim.bench.gnc")):
         try:
             mod = importlib.import_module(bench_mod)
         except ImportError as exc:
@@ -316,9 +316,9 @@ def bench_packages() -> dict:
 
 def bench_tools(tmp: str, nominal: str) -> dict:
     res = {}
-    for name in ("analyze",):
+    for name, modname in (("analyze", "atlas_sim.analysis.cli"),):
         try:
-            mod = importlib.import_module(f"atlas_sim.{name}")
+            mod = importlib.import_module(modname)
         except ImportError:
             continue
         fn = getattr(mod, "bench", None)
@@ -353,7 +353,7 @@ def bench_tools_section(ctx: Context) -> Section:
 
 
 def bench_msgpath(ctx: Context) -> Section:
-    from atlas_sim.bench_msgpath import TARGET_US, bench
+    from atlas_sim.bench.msgpath import TARGET_US, bench
     d = bench(nominal=ctx.nominal)
     sec = Section("Message path, composed (build + serialize + record, thread CPU)", data=d)
     nom = d["nominal"]

@@ -1,6 +1,6 @@
 """Benchmark of the GNC module: microseconds per 8 Hz step, from recorded closed-loop inputs.
 
-``bench()`` records, with the runtime's monitor hook (atlas_sim.runtime.StepRecord), the
+``bench()`` records, with the runtime's monitor hook (atlas_sim.run.runtime.StepRecord), the
 inputs GNC receives (inbox and due outputs per step, and the module's params and
 context) in two composed closed loops: the first 40 s of the nominal braking (craters,
 star tracker, LCNS) and the terminal scenario (approach, low gate, terminal descent,
@@ -17,13 +17,13 @@ import shutil
 import tempfile
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def record(scenario_path: str, t_max_s: float | None = None, name: str = "gnc"):
     """Composed closed loop; returns {"params", "ctx", "steps": [(t_ns, inbox, due)]} of GNC."""
-    from atlas_sim.composed import run_composed
-    from atlas_sim.scenario import load
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
     scen = load(scenario_path)
     if t_max_s is not None:
         scen = dataclasses.replace(scen, t_max_ns=int(t_max_s * 1e9))

@@ -3,7 +3,8 @@
 Purpose
     Build the protocol messages both run modes and replay use, encode a Step straight to
     CDR bytes and decode a Done straight from them (the master's hot path: no rclpy
-    message object per hop), and check every Done against the plan.
+    message object per hop), check every Done against the plan, and check the recorder's
+    counts of a complete run against the plan (``count_breach``, both ROS modes).
 
 Assumptions
     CDR version 1, little endian (what Fast DDS writes on x86-64); alignment counted from
@@ -57,7 +58,7 @@ def clock_msg(t_ns: int) -> Clock:
 
 
 def register_msg(module: str, pubs: dict[str, str], subs: dict[str, str]) -> Register:
-    from atlas_sim.recorder import type_hash
+    from atlas_io.typestore import type_hash
     return Register(module=module, protocol=LOCKSTEP_PROTOCOL, pid=os.getpid(),
                     pub_topics=list(pubs), pub_types=list(pubs.values()),
                     pub_type_hashes=[type_hash(t) for t in pubs.values()],
@@ -325,3 +326,45 @@ def check_done(plan, done: DoneInfo, t_ns: int) -> None:
         if got and tp not in plan.outputs[m] and tp != EVENTS_TOPIC:
             raise ProtocolError(f"{where}: published {got} message(s) on {tp}, which is not an output of its "
                                 f"role in this scenario (expected 0)")
+
+
+def plan_counts(plan, t_end: int) -> dict[str, int]:
+    """Messages every data link carries in a run whose last complete instant is t_end."""
+    return {tp: plan.published_count(tp, t_end) for tp in plan.links}
+
+
+def count_breach(plan, counts: dict[str, int], t_end: int, bag_dir: str | None = None) -> str | None:
+    """Compare the recorder's counts of a complete run with the plan; the text of the first
+    disagreement (producer, topic, expected and recorded counts, first step in excess), or None."""
+    want = plan_counts(plan, t_end)
+    for tp in sorted(want):
+        got = counts.get(tp, 0)
+        if got != want[tp]:
+            prod = plan.links[tp].producer
+            text = (f"the recorder holds {got} messages on {tp}, the plan requires {want[tp]}: node {prod} "
+                    f"published {'more than its due outputs' if got > want[tp] else 'fewer than its due outputs'}")
+            t_first = _first_excess(plan, tp, bag_dir) if bag_dir and got > want[tp] else None
+            if t_first is not None:
+                index = sum(1 for t in plan.stops() if t < t_first)
+                text += f" (first extra message stamped t = {t_first / 1e9:.6f} s, step {index})"
+            return text
+    return None
+
+
+def _first_excess(plan, topic: str, bag_dir: str):
+    """Stamp of the first message of ``topic`` in the bag beyond the plan's count for its instant."""
+    from pathlib import Path
+
+    from rosbags.rosbag2 import Reader
+    n = 0
+    try:
+        with Reader(Path(bag_dir)) as reader:
+            conns = [c for c in reader.connections if c.topic == topic]
+            stamps = sorted(t for _c, t, _raw in reader.messages(connections=conns))
+    except Exception:  # noqa: BLE001 - the breach is reported without the step then
+        return None
+    for t in stamps:
+        n += 1
+        if n > plan.published_count(topic, t):
+            return t
+    return None
