@@ -521,6 +521,25 @@ def _compile_parallel(deps: dict, height: dict, jobs: int) -> list:
     return results
 
 
+def load_cached() -> int:
+    """Load from the cache every fresh signature of every kernel imported so far, now rather than
+    at its first call (a node does it before it registers, so that its first step takes as long
+    as any other and no watchdog sees the loading). Never compiles: a kernel whose index is not
+    fresh is left to its first call. Returns the number of signatures loaded."""
+    n = 0
+    for d in list(KERNELS):
+        if not isinstance(getattr(d, "_cache", None), caching.FunctionCache):
+            continue
+        idx = _index(d)
+        if idx is None or idx[0] != stamp_of(d.py_func):
+            continue
+        for sig in idx[1]:
+            if tuple(sig) not in d.overloads:
+                d.compile(tuple(sig))
+                n += 1
+    return n
+
+
 def callers_of(names: set) -> set:
     """``names`` and every kernel that calls one of them, transitively: what an edit makes stale."""
     out = set(names)

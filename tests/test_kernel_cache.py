@@ -146,3 +146,34 @@ def test_the_signature_list_holds_everything_the_warm_up_runs_compile():
     assert failures == []
     assert counter.names == [], ("not in atlas_core/kernel_signatures.txt (python -m atlas_sim.warmup --full "
                                  f"writes it): {sorted(set(counter.names))}")
+
+
+NODE = '''
+import json, sys
+from atlas_core import kernelcache
+from atlas_core.jit import count_compilations
+from atlas_sim.run.runtime import ModuleHost, build_module
+from atlas_sim.run.scenario import load
+from atlas_sim.run.schedule import Plan
+scen = load(sys.argv[1]); plan = Plan(scen); name = sys.argv[2]
+host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name])
+counter = count_compilations()
+n = kernelcache.load_cached()
+held = sum(len(d.overloads) for d in kernelcache.KERNELS)
+host.step(0, frozenset(plan.outputs[name]), {})
+later = sum(len(d.overloads) for d in kernelcache.KERNELS) - held
+print(json.dumps({"loaded": n, "compiled": counter.names, "loaded_in_step": later}))
+'''
+
+
+@pytest.mark.parametrize("role", ["act", "gnc"])
+def test_a_node_loads_its_kernels_before_its_first_step(role):
+    # GIVEN a module built as the node runtime builds it, WHEN it loads its kernels (as a node does
+    # before it registers) THEN nothing compiles, and its first step finds every kernel loaded
+    import json
+    r = subprocess.run([sys.executable, "-c", NODE, os.path.join(kernelcache.ROOT, "scenarios", "terminal.yaml"), role],
+                       capture_output=True, text=True, timeout=300, cwd=kernelcache.ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["loaded"] > 10 and out["compiled"] == []
+    assert out["loaded_in_step"] == 0            # no kernel loading left in the step (0.8 s for act before)

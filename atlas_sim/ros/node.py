@@ -26,6 +26,7 @@ import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
+from atlas_core import kernelcache
 from atlas_io import cdr
 from atlas_io.cdr import ros_class
 from atlas_sim.ros import lockstep
@@ -48,6 +49,7 @@ class ModuleNode(Node):
         self.name_ = name
         self.host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name],
                                may_terminate=plan.modules[name].role == ROLE_ORDER[0])
+        kernelcache.load_cached()   # the kernels loaded before registering: step 0 is a step like the others
         links = plan.links
         self.pubs = {tp: self.create_publisher(ros_class(links[tp].type), tp, DATA_QOS) for tp in plan.outputs[name]}
         self.pub_events = self.create_publisher(ros_class("atlas_msgs/msg/Event"), EVENTS_TOPIC, DATA_QOS)
