@@ -399,11 +399,12 @@ def scan() -> dict:
     """Every kernel of atlas sorted into ``fresh``, ``stale`` ({name: signatures}), ``missing``
     (never compiled) and ``unreached`` (never compiled, and not reached by the last warm-up either).
 
-    A kernel with ``inline="always"`` that has no index of its own is compiled inside its callers
-    only: it is neither (its stamp is part of theirs).
+    A kernel with ``inline="always"`` that has no index of its own is compiled inside its callers,
+    and alone only where Python calls it: it is listed under ``inline`` (its stamp is part of its
+    callers'; the signature list says whether it is also compiled alone).
     """
     import_all()
-    out = {"fresh": [], "stale": {}, "missing": [], "unreached": []}
+    out = {"fresh": [], "stale": {}, "missing": [], "unreached": [], "inline": []}
     unreached = _read_unreached()
     for d in KERNELS:
         if not isinstance(getattr(d, "_cache", None), caching.FunctionCache) \
@@ -412,7 +413,8 @@ def scan() -> dict:
         idx = _index(d)
         name = name_of(d)
         if idx is None or not idx[1]:
-            if d.targetoptions.get("inline") == "always":
+            if d.targetoptions.get("inline") == "always":   # compiled alone only if Python calls it
+                out["inline"].append(name)
                 continue
             out["unreached" if (name, stamp_of(d.py_func)) in unreached else "missing"].append(name)
         elif idx[0] != stamp_of(d.py_func):

@@ -62,7 +62,7 @@ def run(quiet: bool = False, jobs: int = 2, full: bool = False) -> int:
     # stale kernels again for the signatures of their index; new ones for those of the list
     listed = kernelcache.read_signatures()
     todo = dict(state["stale"])
-    todo.update({n: listed[n] for n in state["missing"] if n in listed})
+    todo.update({n: listed[n] for n in state["missing"] + state["inline"] if listed.get(n)})
     done, failures = kernelcache.compile_stale(todo, jobs)
     unlisted = [n for n in state["missing"] if n not in listed]
     flown = full or bool(unlisted) or bool(failures)
