@@ -358,8 +358,13 @@ def import_all() -> None:
         importlib.import_module(m)
 
 
+def name_of_fn(fn) -> str:
+    """``module.qualname`` of a kernel's Python function: the kernel's name in scans and the list."""
+    return f"{fn.__module__}.{fn.__qualname__}"
+
+
 def name_of(d) -> str:
-    return f"{d.py_func.__module__}.{d.py_func.__qualname__}"
+    return name_of_fn(d.py_func)
 
 
 def _index(d):
@@ -554,10 +559,6 @@ def callers_of(names: set) -> set:
                 out.add(n)
                 grew = True
     return out
-
-
-def name_of_fn(fn) -> str:
-    return f"{fn.__module__}.{fn.__qualname__}"
 
 
 def mark_stale(names: set) -> int:
