@@ -9,14 +9,16 @@ Purpose
 
 How
     One atlas_sim.ros.master.LockstepMaster: the same handshake, Steps and checked Dones as a
-    distributed run. At each instant the modules run in the in-instant order: a built-in
-    module steps in this process once its inputs are in (outputs of a node arrive by
-    subscription); its outputs go to the bag, to the built-in consumers and, if a node
-    consumes them, onto DDS. For the nodes due at the instant one Step goes out when the
-    first of them comes up in the order; at each node's place in the order, its Done and
-    every message it reported are awaited before the next module steps. A node sees the environment, topics
-    and counts of a distributed run, except ATLAS_EXPECT_SUBSCRIBERS: one reader per
-    output (this process is consumer and recorder at once).
+    distributed run, and the instant loop of composed mode (atlas_sim.modes.instant_loop)
+    with the nodes as its Outside. At each instant the modules run in the in-instant
+    order: a built-in module steps in this process once its inputs are in (outputs of a
+    node arrive by subscription); its outputs go to the bag, to the built-in consumers
+    and, if a node consumes them, onto DDS. For the nodes due at the instant one Step goes
+    out when the first of them comes up in the order; at each node's place in the order,
+    its Done and every message it reported are awaited before the next module steps. A
+    node sees the environment, topics and counts of a distributed run, except
+    ATLAS_EXPECT_SUBSCRIBERS: one reader per output (this process is consumer and
+    recorder at once).
 
 Assumptions
     Every message a node publishes is recorded from the bytes it sent (brought to the
@@ -32,23 +34,17 @@ import json
 import os
 import time
 
-
-from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
+from atlas_core.interfaces import EVENTS_TOPIC
 from atlas_core.module import ModuleError
 from atlas_io import cdr
 from atlas_io.cdr import ros_class
-from atlas_sim.ros import lockstep
+from atlas_sim.modes.instant_loop import InstantLoop, module_hosts, open_recorder
 from atlas_sim.ros.lockstep import at, count_breach
 from atlas_sim.ros.master import LockstepMaster, RunAborted, expected_subscribers
-from atlas_sim.run.progress import Progress
 from atlas_sim.ros.qos import DATA_QOS
-from atlas_sim.bag.recorder import Recorder, bag_metadata, recorded_topics
-from atlas_sim.run.runtime import ModuleHost, build_module
 from atlas_sim.run.rundir import write_records
 from atlas_sim.run.schedule import Plan
 from atlas_sim.run.summary import build_summary, save_run_files
-from atlas_sim.bag.live import LiveView, Pacer
-from atlas_sim.bag.viz import viz_for
 
 MODE = "hybrid"
 
@@ -59,24 +55,24 @@ def external_modules(scen) -> list[str]:
 
 
 class HybridRun:
+    """One hybrid run; the :class:`atlas_sim.modes.instant_loop.Outside` of its instant loop (the nodes)."""
+
     def __init__(self, scen, out_dir: str, progress: bool = False, live_port: int | None = None,
-                 realtime: float | None = None):
+                 realtime: float | None = None, monitor=None):
         self.scen = scen
         self.live_port = live_port
-        self.pacer = Pacer(realtime) if realtime is not None else None
+        self.realtime = realtime
         self.plan = Plan(scen)
         self.out_dir = os.path.abspath(out_dir)
         self.progress = progress
         self.nodes = external_modules(scen)
         if not self.nodes:
             raise ValueError("hybrid mode needs at least one module with a command")
-        plan = self.plan
-        self.hosts = {n: ModuleHost(n, build_module(scen, plan, n), plan.inputs[n], plan.outputs[n],
-                                    may_terminate=plan.modules[n].role == ROLE_ORDER[0])
-                      for n in plan.modules if n not in self.nodes}
+        self.modules = frozenset(self.nodes)
+        self.consumed = frozenset()  # built-in outputs that a node consumes (known once the endpoints are made)
+        self.hosts = module_hosts(scen, self.plan, [n for n in self.plan.modules if n not in self.modules], monitor)
         self.received = {}           # topic -> messages of a node received (recorded) so far
-        self.compute_ns = {n: 0 for n in self.hosts}
-        self.per_step = {n: {"t_ns": [], "compute_ns": []} for n in self.hosts}
+        self.stepped = None          # index of the last instant whose Step went out to the nodes
 
     # -- DDS side ---------------------------------------------------------------------
     def _endpoints(self, m: LockstepMaster) -> None:
@@ -85,6 +81,7 @@ class HybridRun:
         for l in self.scen.links:
             if l.producer in self.hosts and any(c in self.nodes for c in l.consumers):
                 self.dds_out[l.topic] = m.node.create_publisher(ros_class(l.type), l.topic, DATA_QOS)
+        self.consumed = frozenset(self.dds_out)
         self.dds_in = {}
         for n in self.nodes:
             for tp in (*plan.outputs[n], EVENTS_TOPIC):
@@ -123,53 +120,26 @@ class HybridRun:
 
         m.handshake(self.nodes, {n: (plan.outputs[n], plan.inputs[n]) for n in self.nodes}, problems)
 
-    # -- one instant ------------------------------------------------------------------
-    def _instant(self, m: LockstepMaster, t: int, index: int):
-        steps = self.plan.instant(t)
-        self.rec.begin_instant(t)
-        self.rec.write_msg(CLOCK_TOPIC, lockstep.clock_msg(t))
-        node_steps = [s for s in steps if s.module in self.nodes]
-        sent = False
-        terminate = None
-        what = f"at {at(index, t)}"
-        for ms in steps:
-            if ms.module in self.nodes:
-                if not sent:
-                    m.send_step(t, index, node_steps)
-                    sent = True
-                # the node's Done and every message it reported, before the next module steps:
-                # the bag gets the node's outputs at the node's place in the order
-                node_term = m.collect([(ms.module, index)], what)
-                self._wait_messages(m, index, t)
-                terminate = terminate or node_term
-                continue
-            host = self.hosts[ms.module]
-            if not host.ready(ms.input_counts):
-                if not m.wait_until(lambda: host.ready(ms.input_counts), self.scen.watchdog_s, what):
-                    raise RunAborted(self._missing_text(ms, host, index, t))
-            try:
-                res = host.step(t, ms.due_outputs, ms.input_counts)
-            except ModuleError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - name the module, the step and the cause
-                raise ModuleError(f"module {ms.module} failed at {at(index, t)}: {type(exc).__name__}: {exc}") from exc
-            self.compute_ns[ms.module] += host.compute_ns
-            self.per_step[ms.module]["t_ns"].append(t)
-            self.per_step[ms.module]["compute_ns"].append(host.compute_ns)
-            for topic in sorted(res.messages):
-                msg = res.messages[topic]
-                self.rec.write_msg(topic, msg)
-                for c in self.plan.links[topic].consumers:
-                    if c in self.hosts:
-                        self.hosts[c].receive(topic, msg)
-                pub = self.dds_out.get(topic)
-                if pub is not None:
-                    pub.publish(cdr.encode(msg))     # canonical CDR, as the atlas nodes publish
-            for ev in res.events:
-                self.rec.write_msg(EVENTS_TOPIC, ev)
-            if res.terminate and terminate is None:
-                terminate = (res.outcome or "terminated", f"terminal event from {ms.module}")
+    # -- the nodes in the instant loop (Outside) ----------------------------------------
+    def step(self, ms, t: int, index: int, steps):
+        """Node ``ms.module`` at its place in the order: the instant's Step goes out to the due
+        nodes when the first of them comes up; then its Done and every message it reported are
+        awaited, so the bag gets the node's outputs before the next module steps."""
+        m = self.master
+        if self.stepped != index:
+            m.send_step(t, index, [s for s in steps if s.module in self.modules])
+            self.stepped = index
+        terminate = m.collect([(ms.module, index)], f"at {at(index, t)}")
+        self._wait_messages(m, index, t)
         return terminate
+
+    def await_inputs(self, ms, host, t: int, index: int) -> None:
+        """The inputs of a built-in module that come from a node, within the watchdog."""
+        if not self.master.wait_until(lambda: host.ready(ms.input_counts), self.scen.watchdog_s, f"at {at(index, t)}"):
+            raise RunAborted(self._missing_text(ms, host, index, t))
+
+    def publish(self, topic: str, msg) -> None:
+        self.dds_out[topic].publish(cdr.encode(msg))     # canonical CDR, as the atlas nodes publish
 
     def _wait_messages(self, m: LockstepMaster, index: int, t: int) -> None:
         """Every message the nodes reported in their Dones is in (and so in the bag)."""
@@ -199,13 +169,10 @@ class HybridRun:
         os.makedirs(os.path.join(self.out_dir, "logs"), exist_ok=True)
         scen_file = write_records(scen, self.out_dir)
         bag_dir = os.path.join(self.out_dir, "bag")
-        sinks = (LiveView(self.live_port),) if self.live_port is not None else ()
-        self.rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, MODE), derive=viz_for(scen),
-                            sinks=sinks)
-        prog = Progress(scen.t_max_ns, enabled=self.progress)
-        outcome, reason, t_end, index = "aborted", "", 0, 0
-        complete = False
-        m = LockstepMaster(plan, self.out_dir, scen_file)
+        self.rec = open_recorder(scen, self.out_dir, MODE, self.live_port)
+        loop = InstantLoop(scen, plan, self.rec, self.hosts, outside=self)
+        outcome, reason = "aborted", ""
+        m = self.master = LockstepMaster(plan, self.out_dir, scen_file)
         loop_wall = 0.0
         try:
             with m:
@@ -218,47 +185,39 @@ class HybridRun:
                         m.start(n, list(scen.module(n).command), env)
                     self._handshake(m)
                     t0 = time.perf_counter()
-                    outcome, reason = "timeout", f"t_max_s = {scen.t_max_ns / 1e9:g} s reached"
-                    for index, t in enumerate(plan.stops()):
-                        t_end = t
-                        if self.pacer is not None:
-                            self.pacer.wait(t)
-                        terminate = self._instant(m, t, index)
-                        prog.update(t)
-                        if terminate:
-                            outcome, reason = terminate
-                            break
-                    loop_wall = time.perf_counter() - t0
-                    complete = True
+                    outcome, reason = loop.fly(self.progress, self.realtime, aborts=(RunAborted,))
+                    if outcome != "aborted":
+                        loop_wall = time.perf_counter() - t0
                 except (RunAborted, ModuleError) as exc:
                     outcome, reason = "aborted", str(exc)
                 finally:
-                    prog.finish()
-                    m.shutdown(t_end, index + 1, reason, {}, outcome == "aborted", wait_for=())
+                    m.shutdown(loop.t_end_ns, loop.index + 1, reason, {}, outcome == "aborted", wait_for=())
         except RunAborted as exc:
             outcome, reason = "aborted", str(exc)
         finally:
-            self.rec.close()
-        if complete and outcome != "aborted":
+            outcome, reason = loop.close(outcome, reason)
+        t_end = loop.t_end_ns
+        if outcome != "aborted":
             breach = count_breach(plan, self.rec.counts, t_end, bag_dir)
             if breach:
                 outcome, reason = "aborted", breach
         wall = time.perf_counter() - wall0
-        compute = {**{n: v / 1e9 for n, v in self.compute_ns.items()},
+        compute = {**{n: v / 1e9 for n, v in loop.compute_ns.items()},
                    **{n: v / 1e9 for n, v in m.compute_ns.items()}}
         extra = {"bag": bag_dir, "nodes": self.nodes, "compute_s": {n: round(v, 4) for n, v in compute.items()},
-                 "lockstep_wall_s": round(loop_wall, 4), "stops": index + 1}
+                 "lockstep_wall_s": round(loop_wall, 4), "stops": loop.index + 1}
         if getattr(m, "domain", None) is not None:
             extra["domain_id"] = m.domain
         if m.abort_wall_time is not None:
             extra["abort_wall_time"] = m.abort_wall_time
         summary = build_summary(self.rec, scen, MODE, outcome, reason, t_end, wall, extra=extra)
-        save_run_files(self.out_dir, summary, {**self.per_step, **m.per_step})
+        save_run_files(self.out_dir, summary, {**loop.per_step, **m.per_step})
         return summary
 
 
 def run_hybrid(scen, out_dir: str, progress: bool = False, live_port: int | None = None,
-               realtime: float | None = None) -> dict:
+               realtime: float | None = None, monitor=None) -> dict:
     """Run ``scen`` with its commanded modules as nodes and the rest composed here; return the summary.
-    ``live_port`` streams it to Foxglove, ``realtime`` paces sim time (atlas_sim.bag.live)."""
-    return HybridRun(scen, out_dir, progress, live_port, realtime).run()
+    ``live_port`` streams it to Foxglove, ``realtime`` paces sim time (atlas_sim.bag.live);
+    ``monitor`` (atlas_sim.run.runtime.Monitor) sees every step of a built-in module."""
+    return HybridRun(scen, out_dir, progress, live_port, realtime, monitor).run()
