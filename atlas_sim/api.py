@@ -26,13 +26,13 @@ Limitations
 """
 from __future__ import annotations
 
-import itertools
 import json
 import os
-import time
 from typing import Any, Mapping
 
 import numpy as np
+
+from atlas_sim.run.rundir import RunDirError, RunDirTaken, default_run_dir, new_run_dir
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -91,25 +91,22 @@ def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mo
         scen = load_scenario(scenario, seed, set, gnc_command)
     except ConfigError as exc:
         raise AtlasError(f"scenario refused: {exc}") from exc
-    out = out or default_run_dir(scen.name)
-    if os.path.exists(os.path.join(out, "bag")):
-        raise AtlasError(f"{out} already holds a run; choose another out")
-    from atlas_sim.run.rundir import RunDirError, prepare
+    mode = run_mode(scen, mode)
     try:
-        out = prepare(out, mode)
+        out = new_run_dir(out, scen.name, mode)
+    except RunDirTaken as exc:
+        raise AtlasError(f"{exc}; choose another out") from exc
     except RunDirError as exc:
         raise AtlasError(f"cannot run: {exc}") from exc
     execute(scen, out, mode, progress=progress, live_port=live_port, realtime=realtime)
     return Run(out)
 
 
-def default_run_dir(name: str) -> str:
-    """runs/<name>-<time>-<pid>, under $ATLAS_RUNS_DIR when set (else the project's runs/)."""
-    base = os.environ.get("ATLAS_RUNS_DIR") or os.path.join(ROOT, "runs")
-    return os.path.join(base, f"{name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}-{next(_SERIAL)}")
-
-
-_SERIAL = itertools.count()
+def run_mode(scen, mode: str) -> str:
+    """The mode a run of ``scen`` asked for in ``mode`` runs in: composed with a commanded module is hybrid."""
+    if mode == "composed" and any(m.command for m in scen.modules):
+        return "hybrid"                       # a commanded module is never ignored
+    return mode
 
 
 def execute(scen, out: str, mode: str, progress: bool = False, live_port: int | None = None,
@@ -117,8 +114,7 @@ def execute(scen, out: str, mode: str, progress: bool = False, live_port: int | 
     """Fly a loaded scenario into ``out`` in ``mode``; the summary."""
     from atlas_sim.bag.live import live_options
     opts = live_options(live_port, realtime)
-    if mode == "composed" and any(m.command for m in scen.modules):
-        mode = "hybrid"                       # a commanded module is never ignored
+    mode = run_mode(scen, mode)
     if mode == "composed":
         from atlas_sim.modes.composed import run_composed
         return run_composed(scen, out, progress=progress, **opts)

@@ -6,7 +6,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 DEFAULT_SCENARIO = "scenarios/nominal.yaml"
 
@@ -25,7 +24,8 @@ class _OneLineParser(argparse.ArgumentParser):
 def cmd_run(argv: list[str]) -> int:
     ap = _OneLineParser(prog="./atlas run", description="Run a scenario (distributed by default).")
     ap.add_argument("scenario", nargs="?", default=os.path.join(_root(), DEFAULT_SCENARIO))
-    ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
+    ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>-<pid>-<n>, under $ATLAS_RUNS_DIR "
+                                   "when set)")
     ap.add_argument("--mode", choices=("distributed", "composed", "hybrid"), default="distributed",
                     help="composed with a module command (--gnc-command, modules.X.command) runs hybrid")
     ap.add_argument("--seed", type=int, help="override the scenario seed (0 .. 2**64-1)")
@@ -55,7 +55,7 @@ def cmd_run(argv: list[str]) -> int:
         return 2
     from atlas_core.config import ConfigError
     from atlas_core.module import ModuleError
-    from atlas_sim.run.rundir import RunDirError, describe_os_error, prepare
+    from atlas_sim.run.rundir import RunDirError, RunDirTaken, describe_os_error, new_run_dir
     from atlas_sim.run.scenario import load
     from atlas_sim.run.schedule import Plan
     overrides = {}
@@ -84,12 +84,11 @@ def cmd_run(argv: list[str]) -> int:
         print(f"atlas: {', '.join(commanded)} given as a command: running hybrid (the built-in modules composed, "
               f"{', '.join(commanded)} as a ROS 2 node)", file=sys.stderr)
         args.mode = "hybrid"
-    out = args.out or os.path.join(_root(), "runs", f"{scen.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}")
-    if os.path.exists(os.path.join(out, "bag")):
-        print(f"atlas: {out} already holds a run; choose another --out", file=sys.stderr)
-        return 2
     try:
-        out = prepare(out, args.mode)
+        out = new_run_dir(args.out, scen.name, args.mode)
+    except RunDirTaken as exc:
+        print(f"atlas: {exc}; choose another --out", file=sys.stderr)
+        return 2
     except RunDirError as exc:
         print(f"atlas: cannot run: {exc}", file=sys.stderr)
         return 2

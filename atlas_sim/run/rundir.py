@@ -1,6 +1,10 @@
 """The run directory, checked before anything starts.
 
 Purpose
+    ``new_run_dir(out, name, mode)`` is the run directory of a new run, for the command line
+    and the Python API alike: ``out``, or when none is given ``default_run_dir(name)``
+    (``runs/<name>-<YYYYmmdd-HHMMSS>-<pid>-<n>``, under ``$ATLAS_RUNS_DIR`` when set), refused
+    when it already holds a run (:class:`RunDirTaken`), then prepared.
     ``prepare(out, mode)`` creates the run directory (and ``logs/`` for the node logs of
     a distributed run), proves that each can be written, and that the filesystem holding
     them has at least ``MIN_FREE_BYTES`` free. A failure is a :class:`RunDirError` whose
@@ -17,7 +21,9 @@ Limitations
 from __future__ import annotations
 
 import errno
+import itertools
 import os
+import time
 
 #: smallest free space on the run directory's filesystem at the start of a run [bytes]
 MIN_FREE_BYTES = 64 << 20
@@ -26,6 +32,10 @@ _PROBE_BYTES = 64 << 10
 
 class RunDirError(Exception):
     """The run directory cannot hold a run; the message names the path and the cause."""
+
+
+class RunDirTaken(RunDirError):
+    """The run directory already holds a run (``<out> already holds a run``)."""
 
 
 def os_cause(exc: OSError) -> str:
@@ -101,6 +111,32 @@ def prepare(out: str, mode: str = "composed", min_free_bytes: int = MIN_FREE_BYT
         raise RunDirError(f"run directory {out}: no space left on device ({free >> 20} MiB free, a run needs at "
                           f"least {min_free_bytes >> 20} MiB)")
     return out
+
+
+#: the project's folder of runs, where a run without ``out`` goes unless $ATLAS_RUNS_DIR is set
+RUNS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "runs")
+_SERIAL = itertools.count()
+
+
+def default_run_dir(name: str) -> str:
+    """``<runs>/<name>-<YYYYmmdd-HHMMSS>-<pid>-<n>``: the run directory of a run named ``name``
+    when none is given. ``<runs>`` is ``$ATLAS_RUNS_DIR`` when set, else the project's ``runs/``;
+    ``n`` counts the directories named so in this process (0 first), so that two runs started
+    in the same second by one script never share one."""
+    base = os.environ.get("ATLAS_RUNS_DIR") or RUNS_DIR
+    return os.path.join(base, f"{name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}-{next(_SERIAL)}")
+
+
+def new_run_dir(out: str | None, name: str, mode: str) -> str:
+    """The prepared run directory of a new run of scenario ``name`` in ``mode``; its absolute path.
+
+    ``out`` (else :func:`default_run_dir`) must not hold a run (a ``bag/``): :class:`RunDirTaken`;
+    then :func:`prepare` checks it (:class:`RunDirError`).
+    """
+    out = out or default_run_dir(name)
+    if os.path.exists(os.path.join(out, "bag")):
+        raise RunDirTaken(f"{out} already holds a run")
+    return prepare(out, mode)
 
 
 SCENARIO_FILE = "scenario.yaml"
