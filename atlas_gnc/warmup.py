@@ -2,7 +2,7 @@
 
 LCNS (its link is disabled in the standard scenarios), the facet and HiGHS allocators,
 the start in a later phase, and the Python entries the tests call (the Apollo law, the
-gravity entry).
+gravity entry, the error-state injection, the PID channel).
 """
 from __future__ import annotations
 
@@ -15,8 +15,10 @@ def run() -> None:
     from atlas_core.interfaces import T_ME, T_RCS, T_TEL
     from atlas_core.module import RunContext
     from atlas_gnc import guidance as gd
+    from atlas_gnc.control import pid_update
     from atlas_gnc.module import GncModule
     from atlas_gnc.modes import PITCHUP
+    from atlas_gnc.navigation import N, inject
     from atlas_gnc.samples import LcnsSample, SensorFrame
     ctx = RunContext(name="gnc", seed=1, period_ns=125_000_000, offset_ns=0,
                      output_period_ns={T_ME: 250_000_000, T_RCS: 250_000_000, T_TEL: 125_000_000},
@@ -39,3 +41,7 @@ def run() -> None:
     out = np.zeros(3)
     gd.polynomial_accel(np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 10.0, 12.0, out)
     low_degree_I(np.array([1.8e6, 0.0, 0.0]), 0.0)
+    # two inline kernels the unit tests call alone: the error-state injection and the PID channel
+    nav = f.nav
+    inject(nav.x.copy(), nav.corr.copy(), np.zeros(N), np.zeros(8))
+    pid_update(np.zeros((3, 4)), np.zeros(3), 0, 1.0, 0.0, 0.1, False)

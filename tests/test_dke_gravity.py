@@ -90,6 +90,7 @@ def _node(r, v):
     return math.atan2(h[0], -h[1])
 
 
+@pytest.mark.slow
 def test_j2_nodal_precession_matches_secular_rate():
     # GIVEN a 100 km circular orbit inclined 60 deg, J2 only
     a = R + 100e3

@@ -83,7 +83,7 @@ def test_live_composed_run(tmp_path):
     result = {}
     th = threading.Thread(target=lambda: result.update(run_composed(
         load(os.path.join(ROOT, "scenarios", "terminal.yaml")), str(tmp_path / "run"),
-        live_port=port, realtime=5.0)))
+        live_port=port, realtime=20.0)))
     th.start()
     try:
         chans, got, times = _client(port, WANTED)
@@ -111,7 +111,7 @@ def test_live_distributed_run_through_the_cli(tmp_path):
     import sys
     port = _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", os.path.join(ROOT, "scenarios", "terminal.yaml"),
-                             "--out", str(tmp_path / "run"), "--live", "--port", str(port), "--realtime", "10",
+                             "--out", str(tmp_path / "run"), "--live", "--port", str(port), "--realtime", "30",
                              "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         chans, got, times = _client(port, WANTED, timeout_s=120.0)

@@ -91,6 +91,7 @@ def campaign(tmp_path_factory):
     return mc, tune, metrics, base
 
 
+@pytest.mark.slow
 def test_mc_tune_and_analyze_agree_on_the_same_runs(campaign):
     mc, tune, metrics, base = campaign
     assert mc.returncode == 0, mc.stderr
@@ -114,6 +115,7 @@ def test_mc_tune_and_analyze_agree_on_the_same_runs(campaign):
         assert "Warning" not in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_tune_ends_with_one_table(campaign):
     _mc, tune, _metrics, _base = campaign
     lines = tune.stdout.strip().splitlines()

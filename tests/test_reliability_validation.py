@@ -200,9 +200,9 @@ def test_merge_key_alias_and_duplicate_key_are_refused(tmp_path):
 
 def test_huge_file_is_refused_before_it_is_parsed(tmp_path):
     # the 10 MB description of issue 13: refused by the file size, naming the file
-    raw = terminal_raw()
-    raw["description"] = "z" * (10 << 20)
-    path = write(tmp_path, raw, "huge.yaml")
+    path = tmp_path / "huge.yaml"
+    path.write_text(open(TERMINAL).read() + '\ndescription: "' + "z" * (10 << 20) + '"\n')
+    path = str(path)
     with pytest.raises(ConfigError, match=r"huge\.yaml: \d+ bytes, more than the 1048576 allowed"):
         load(path)
 
