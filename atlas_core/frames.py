@@ -155,13 +155,50 @@ def rotvec_from_quat_to(q, out):
 
 
 @kernel
-def C_IM_to(t_s, out):
-    """out (3x3) = rotation matrix Moon-fixed -> inertial at sim time t_s [s]; returns out."""
-    th = OMEGA_MOON_RADPS * t_s
+def I_to_M(t_s, omega_radps, x_I, y_I, z_I):
+    """(x_M, y_M, z_M) = C_MI(t_s) (x_I, y_I, z_I): a vector of I expressed in M at sim time t_s [s].
+
+    The one inertial -> Moon-fixed rotation of atlas (M turns about +z_I at ``omega_radps``;
+    I and M coincide at t = 0). Scalars in and out, so that kernels call it without buffers.
+    """
+    th = omega_radps * t_s
     c, s = math.cos(th), math.sin(th)
-    out[0, 0], out[0, 1], out[0, 2] = c, -s, 0.0
-    out[1, 0], out[1, 1], out[1, 2] = s, c, 0.0
-    out[2, 0], out[2, 1], out[2, 2] = 0.0, 0.0, 1.0
+    return c * x_I + s * y_I, -s * x_I + c * y_I, z_I
+
+
+@kernel
+def M_to_I(t_s, omega_radps, x_M, y_M, z_M):
+    """(x_I, y_I, z_I) = C_IM(t_s) (x_M, y_M, z_M): the inverse of ``I_to_M``."""
+    th = omega_radps * t_s
+    c, s = math.cos(th), math.sin(th)
+    return c * x_M - s * y_M, s * x_M + c * y_M, z_M
+
+
+@kernel
+def state_I_to_M(t_s, omega_radps, r_BI_I_m, v_BI_I_mps):
+    """(r_BM_M_m, v_BM_M_mps) as six scalars: position and Moon-relative velocity in M of a
+    state in I (``r_BI_I_m``, ``v_BI_I_mps`` (3,)): v_BM_M = C_MI v_BI_I - omega_MI_M x r_BM_M."""
+    r0, r1, r2 = I_to_M(t_s, omega_radps, r_BI_I_m[0], r_BI_I_m[1], r_BI_I_m[2])
+    v0, v1, v2 = I_to_M(t_s, omega_radps, v_BI_I_mps[0], v_BI_I_mps[1], v_BI_I_mps[2])
+    return r0, r1, r2, v0 + omega_radps * r1, v1 - omega_radps * r0, v2
+
+
+@kernel
+def q_MI_to(t_s, omega_radps, out):
+    """out = q_MI(t_s), the quaternion of I_to_M (a turn about z by -omega t); returns out."""
+    h = 0.5 * (omega_radps * t_s)
+    out[0], out[1], out[2], out[3] = math.cos(h), 0.0, 0.0, -math.sin(h)
+    return out
+
+
+@kernel
+def C_IM_to(t_s, out):
+    """out (3x3) = rotation matrix Moon-fixed -> inertial at sim time t_s [s]; returns out.
+
+    Row i of C_IM is the axis i of I expressed in M (``I_to_M``)."""
+    out[0, 0], out[0, 1], out[0, 2] = I_to_M(t_s, OMEGA_MOON_RADPS, 1.0, 0.0, 0.0)
+    out[1, 0], out[1, 1], out[1, 2] = I_to_M(t_s, OMEGA_MOON_RADPS, 0.0, 1.0, 0.0)
+    out[2, 0], out[2, 1], out[2, 2] = I_to_M(t_s, OMEGA_MOON_RADPS, 0.0, 0.0, 1.0)
     return out
 
 

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from atlas_core.frames import C22_MOON, J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M
+from atlas_core.frames import C22_MOON, J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M, I_to_M, M_to_I
 from atlas_core.jit import kernel
 
 
@@ -143,12 +143,9 @@ def sh_M_to(x, y, z, C, S, degree, radius_m, mu, V, W, out):
 @kernel
 def sh_I_to(t_s, x, y, z, C, S, degree, radius_m, mu, V, W, out):
     """out (3,) = acceleration of degrees 2..N [m/s^2] at (x, y, z) [m] in I at t_s [s]; returns out."""
-    th = OMEGA_MOON_RADPS * t_s
-    c, s = math.cos(th), math.sin(th)
-    sh_M_to(c * x + s * y, -s * x + c * y, z, C, S, degree, radius_m, mu, V, W, out)
-    ax, ay = out[0], out[1]
-    out[0] = c * ax - s * ay
-    out[1] = s * ax + c * ay
+    xm, ym, zm = I_to_M(t_s, OMEGA_MOON_RADPS, x, y, z)
+    sh_M_to(xm, ym, zm, C, S, degree, radius_m, mu, V, W, out)
+    out[0], out[1], out[2] = M_to_I(t_s, OMEGA_MOON_RADPS, out[0], out[1], out[2])
     return out
 
 

@@ -297,14 +297,9 @@ def truth_to(t_s, A, L, E, N, H, site):
     x, prop, M, D, P, T = (_view(A, L, L_X), _view(A, L, L_PROP), _view(A, L, L_M), _view(A, L, L_D),
                            _view(A, L, L_P), _view(A, L, L_T))
     om = P[P_OMEGA]
-    th = om * t_s
-    c, s = math.cos(th), math.sin(th)
-    r0, r1, r2, v0, v1, v2 = x[0], x[1], x[2], x[3], x[4], x[5]
+    r0, r1, r2 = x[0], x[1], x[2]
     # I -> M, Moon-relative velocity, then L
-    rm0, rm1, rm2 = c * r0 + s * r1, -s * r0 + c * r1, r2
-    vm0 = c * v0 + s * v1 + om * rm1
-    vm1 = -s * v0 + c * v1 - om * rm0
-    vm2 = v2
+    rm0, rm1, rm2, vm0, vm1, vm2 = frames.state_I_to_M(t_s, om, x[0:3], x[3:6])
     TP = P[P_TERR:P_TERR + TP_SIZE]
     e_, n_, p = TP[2:5], TP[5:8], TP[8:11]
     d0, d1, d2 = rm0 - p[0], rm1 - p[1], rm2 - p[2]
@@ -320,8 +315,7 @@ def truth_to(t_s, A, L, E, N, H, site):
     # q_LB = q_LM (x) q_MI (x) q_IB, scalar part >= 0
     q = T[T_Q_LB:T_Q_LB + 4]
     C3 = _view(A, L, L_C3)
-    q_MI = C3[0:4]
-    q_MI[0], q_MI[1], q_MI[2], q_MI[3] = math.cos(0.5 * th), 0.0, 0.0, -math.sin(0.5 * th)
+    q_MI = frames.q_MI_to(t_s, om, C3[0:4])
     q_LI = C3[4:8]
     frames.qmul_to(site[0:4], q_MI, q_LI)
     frames.qmul_to(q_LI, x[6:10], q)

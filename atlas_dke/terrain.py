@@ -21,6 +21,7 @@ import os
 
 import numpy as np
 
+from atlas_core.frames import I_to_M
 from atlas_core.jit import kernel
 
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
@@ -53,11 +54,10 @@ def altitude_I_k(t_s, x, y, z, omega, TP, E, N, H):
     r = math.sqrt(x * x + y * y + z * z)
     if TP[TP_HAS_MAP] == 0.0:
         return r - TP[TP_RREF]
-    th = omega * t_s
-    c, s = math.cos(th), math.sin(th)
-    dx = c * x + s * y - TP[TP_POS]
-    dy = -s * x + c * y - TP[TP_POS + 1]
-    dz = z - TP[TP_POS + 2]
+    xm, ym, zm = I_to_M(t_s, omega, x, y, z)
+    dx = xm - TP[TP_POS]
+    dy = ym - TP[TP_POS + 1]
+    dz = zm - TP[TP_POS + 2]
     e = dx * TP[TP_EAST] + dy * TP[TP_EAST + 1] + dz * TP[TP_EAST + 2]
     n = dx * TP[TP_NORTH] + dy * TP[TP_NORTH + 1] + dz * TP[TP_NORTH + 2]
     return r - (TP[TP_RREF] + height_at_en_k(e, n, E, N, H))

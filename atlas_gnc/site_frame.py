@@ -9,11 +9,9 @@ Frames and conventions: atlas_core.frames (I and M coincide at t = 0, M turns ab
 """
 from __future__ import annotations
 
-import math
-
 from atlas_core.jit import kernel
 
-from atlas_core.frames import dcm_to, qmul_to, qnormalize_to
+from atlas_core.frames import I_to_M, dcm_to, q_MI_to, qmul_to, qnormalize_to, state_I_to_M
 from atlas_gnc.navigation import XCIB, XG, XQ, XR, XV, XW
 
 # buffer layout
@@ -24,29 +22,17 @@ NSL = 31
 @kernel
 def site_state(x, t_s, C_LM, q_LM, r_site_M, omega, out, wk):
     """Estimate in L into out (layout above) from the nominal state x (navigation layout)."""
-    th = omega * t_s
-    c, s = math.cos(th), math.sin(th)
-    # C_MI = C_IM^T = [[c, s, 0], [-s, c, 0], [0, 0, 1]]
-    r0 = c * x[XR] + s * x[XR + 1]
-    r1 = -s * x[XR] + c * x[XR + 1]
-    r2 = x[XR + 2]
-    v0 = c * x[XV] + s * x[XV + 1] + omega * r1
-    v1 = -s * x[XV] + c * x[XV + 1] - omega * r0
-    v2 = x[XV + 2]
+    r0, r1, r2, v0, v1, v2 = state_I_to_M(t_s, omega, x[XR:XR + 3], x[XV:XV + 3])
     out[SRM], out[SRM + 1], out[SRM + 2] = r0, r1, r2
     out[SVM], out[SVM + 1], out[SVM + 2] = v0, v1, v2
     d0, d1, d2 = r0 - r_site_M[0], r1 - r_site_M[1], r2 - r_site_M[2]
-    g0 = c * x[XG] + s * x[XG + 1]
-    g1 = -s * x[XG] + c * x[XG + 1]
-    g2 = x[XG + 2]
+    g0, g1, g2 = I_to_M(t_s, omega, x[XG], x[XG + 1], x[XG + 2])
     for i in range(3):
         out[SRL + i] = C_LM[i, 0] * d0 + C_LM[i, 1] * d1 + C_LM[i, 2] * d2
         out[SVL + i] = C_LM[i, 0] * v0 + C_LM[i, 1] * v1 + C_LM[i, 2] * v2
         out[SGL + i] = C_LM[i, 0] * g0 + C_LM[i, 1] * g1 + C_LM[i, 2] * g2
-    # q_LB = q_LM (x) q_MI (x) q_IB, q_MI a turn about z by -omega t
-    h = 0.5 * th
-    qmi = wk[0:4]
-    qmi[0], qmi[1], qmi[2], qmi[3] = math.cos(h), 0.0, 0.0, -math.sin(h)
+    # q_LB = q_LM (x) q_MI (x) q_IB
+    qmi = q_MI_to(t_s, omega, wk[0:4])
     qa = wk[4:8]
     qmul_to(qmi, x[XQ:XQ + 4], qa)
     qb = wk[8:12]
