@@ -2,7 +2,7 @@
 
 LCNS (its link is disabled in the standard scenarios), the facet and HiGHS allocators,
 the start in a later phase, and the Python entries the tests call (the Apollo law, the
-gravity entry).
+gravity entry, and the inline kernels ``inject`` and ``pid_update`` called alone).
 """
 from __future__ import annotations
 
@@ -39,3 +39,8 @@ def run() -> None:
     out = np.zeros(3)
     gd.polynomial_accel(np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 10.0, 12.0, out)
     low_degree_I(np.array([1.8e6, 0.0, 0.0]), 0.0)
+    from atlas_gnc.control import channel_gains, pid_update
+    from atlas_gnc.navigation import N, inject
+    nav = f.nav
+    inject(nav.x, nav.corr, np.zeros(N), np.zeros(8))
+    pid_update(channel_gains(f.cfg.control.approach), np.zeros(3), 0, 1.0, 0.0, 0.1, False)
