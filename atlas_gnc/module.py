@@ -140,13 +140,17 @@ class GncModule(Module):
         return res
 
     def _telemetry(self, h, t: Telemetry) -> GncTelemetry:
+        # a message is a value: its arrays are copies of the record's views of the core's live
+        # buffers (one copy per field is cheaper than one gather plus slices); accepted and
+        # rejected are converted to uint32 by the constructor, a copy already
         return GncTelemetry(
             header=h, mode=t.mode, mode_name=t.mode_name, engines_active=t.engines_active,
-            r_bl_l_est_m=t.r_BL_L_est_m, v_bl_l_est_mps=t.v_BL_L_est_mps, q_lb_est=t.q_LB_est,
-            r_bi_i_est_m=t.r_BI_I_est_m, v_bi_i_est_mps=t.v_BI_I_est_mps, q_ib_est=t.q_IB_est,
-            mass_est_kg=float(t.mass_est_kg), cov_diag=t.cov_diag,
-            cov=t.P.ravel() if self.cfg.telemetry_full_cov else None,
-            r_ref_l_m=t.r_ref_L_m, v_ref_l_mps=t.v_ref_L_mps, q_lb_ref=t.q_LB_ref, omega_ref_b_radps=t.omega_ref_B_radps,
-            thrust_ff_b_n=t.thrust_ff_B_N, torque_ff_b_nm=t.torque_ff_B_Nm, r_target_l_m=t.r_target_L_m,
-            t_go_s=float(t.t_go_s), control_error=t.control_error, rejected=t.rejected, accepted=t.accepted,
+            r_bl_l_est_m=t.r_BL_L_est_m.copy(), v_bl_l_est_mps=t.v_BL_L_est_mps.copy(), q_lb_est=t.q_LB_est.copy(),
+            r_bi_i_est_m=t.r_BI_I_est_m.copy(), v_bi_i_est_mps=t.v_BI_I_est_mps.copy(), q_ib_est=t.q_IB_est.copy(),
+            mass_est_kg=float(t.mass_est_kg), cov_diag=t.cov_diag.copy(),
+            cov=t.P.flatten() if self.cfg.telemetry_full_cov else None,
+            r_ref_l_m=t.r_ref_L_m.copy(), v_ref_l_mps=t.v_ref_L_mps.copy(), q_lb_ref=t.q_LB_ref.copy(),
+            omega_ref_b_radps=t.omega_ref_B_radps.copy(), thrust_ff_b_n=t.thrust_ff_B_N.copy(),
+            torque_ff_b_nm=t.torque_ff_B_Nm.copy(), r_target_l_m=t.r_target_L_m.copy(), t_go_s=float(t.t_go_s),
+            control_error=t.control_error.copy(), rejected=t.rejected, accepted=t.accepted,
             sensor_names=list(t.sensor_names), diverts_done=t.diverts_done)

@@ -33,14 +33,13 @@ def run(name, seed=None, capture=False):
     cap = {"tel": [], "truth": {}}
 
     def monitor(rec):
-        # the messages are the module's: copy what is kept (telemetry is refilled per step)
+        # messages are values: what is kept is the message's own arrays
         m = rec.result.messages.get(T_TRUTH)
         if m is not None:
-            cap["truth"][rec.t_ns] = (np.array(m.r_bi_i_m), np.array(m.v_bi_i_mps), np.array(m.q_ib))
+            cap["truth"][rec.t_ns] = (m.r_bi_i_m, m.v_bi_i_mps, m.q_ib)
         m = rec.result.messages.get(T_TEL)
         if m is not None:
-            cap["tel"].append((rec.t_ns, int(m.mode), np.array(m.r_bi_i_est_m), np.array(m.v_bi_i_est_mps),
-                               np.array(m.q_ib_est), np.array(m.cov_diag[:9])))
+            cap["tel"].append((rec.t_ns, int(m.mode), m.r_bi_i_est_m, m.v_bi_i_est_mps, m.q_ib_est, m.cov_diag[:9]))
 
     tmp = tempfile.mkdtemp(prefix=f"gnc_{name}_")
     try:

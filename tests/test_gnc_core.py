@@ -57,6 +57,24 @@ def test_telemetry_message_is_built_from_the_record():
     assert list(tel.sensor_names) == list(rec.sensor_names) and len(tel.accepted) == len(rec.sensor_names)
 
 
+def test_telemetry_message_is_a_value_that_later_steps_leave_alone():
+    # GIVEN the telemetry message of a step, with the full covariance, and a copy of it
+    from atlas_gnc.module import GncModule
+    m0 = _module()
+    m = GncModule({"telemetry_full_cov": True}, m0.ctx)
+    tel = m.step(0, {}, DUE).messages[T_TEL]
+    fields = [f for f in tel.__slots__ if isinstance(getattr(tel, f), np.ndarray)]
+    kept = {f: getattr(tel, f).copy() for f in fields}
+    # WHEN the flight software flies on (the filter, guidance and control buffers change)
+    for k in range(1, 9):
+        later = m.step(k * 125_000_000, {}, DUE).messages[T_TEL]
+    assert not np.array_equal(later.r_bi_i_est_m, kept["r_bi_i_est_m"])
+    # THEN every array of the first message is as it was published
+    assert "cov" in fields and "cov_diag" in fields and len(fields) >= 17
+    for f in fields:
+        assert np.array_equal(getattr(tel, f), kept[f]), f
+
+
 def test_tvc_core_feed_forward_and_zero_error_on_reference():
     from atlas_gnc.params import Channel
     from atlas_gnc.tvc import ThrustVectorControl
