@@ -18,10 +18,10 @@ PERIOD_NS = 250_000_000
 
 
 def _context():
+    from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_PROFILE
     from atlas_core.module import RunContext
     return RunContext(name="act", seed=7, period_ns=PERIOD_NS, offset_ns=0,
-                      output_period_ns={"/atlas/act/profile": PERIOD_NS, "/atlas/act/telemetry": PERIOD_NS,
-                                        "/atlas/act/gauging": 4 * PERIOD_NS},
+                      output_period_ns={T_PROFILE: PERIOD_NS, T_ACT_TEL: PERIOD_NS, T_GAUGE: 4 * PERIOD_NS},
                       site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
 
 
@@ -43,11 +43,12 @@ def _commands(n: int, seed: int = 3):
 def run(modulation: str, n: int = N_STEPS, repeats: int = 3, clock=time.perf_counter) -> float:
     """Time per ACT step [us] with the given RCS modulation (best of ``repeats``);
     ``clock``: time.perf_counter (wall) or time.process_time (CPU)."""
-    from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
+    from atlas_act.module import ActModule
+    from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS
     me, rcs = _commands(n)
-    inboxes = [{ME_CMD_TOPIC: [me[k]], RCS_CMD_TOPIC: [rcs[k]]} for k in range(n)]
-    base = frozenset([PROFILE_TOPIC, TELEMETRY_TOPIC])
-    with_g = base | {GAUGING_TOPIC}
+    inboxes = [{T_ME: [me[k]], T_RCS: [rcs[k]]} for k in range(n)]
+    base = frozenset([T_PROFILE, T_ACT_TEL])
+    with_g = base | {T_GAUGE}
     best = float("inf")
     for _ in range(repeats):
         mod = ActModule({"rcs": {"modulation": modulation}}, _context())

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from atlas_core.interfaces import T_ME, T_RCS
+
 TOL_THROTTLE = 1e-9
 TOL_CYCLE_S = 1e-6
 TOL_ON_TIME_S = 1e-9
@@ -163,11 +165,11 @@ class CommandGate:
         if self.policy == "shutoff":
             self.me_on = [False] * len(self.enabled)
             self.me_throttle = np.zeros(len(self.enabled))
-        return Fault("/atlas/gnc/me_cmd", reason, self.policy)
+        return Fault(T_ME, reason, self.policy)
 
     def refuse_rcs(self, reason: str) -> Fault:
         """Count a refused RCS command and apply the policy."""
         self.fault_count += 1
         if self.policy == "shutoff":
             self.rcs_on_time_s = np.zeros(self.n_rcs)
-        return Fault("/atlas/gnc/rcs_cmd", reason, self.policy)
+        return Fault(T_RCS, reason, self.policy)

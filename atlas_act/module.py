@@ -27,9 +27,7 @@ from atlas_core.config import build
 from atlas_core.module import Module, ModuleError, RunContext, StepResult
 from atlas_core.seeding import stream
 
-from atlas_core.interfaces import (  # the standard links' topic names
-    T_ME as ME_CMD_TOPIC, T_RCS as RCS_CMD_TOPIC, T_PROFILE as PROFILE_TOPIC,
-    T_ACT_TEL as TELEMETRY_TOPIC, T_GAUGE as GAUGING_TOPIC)
+from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS  # the standard links' topic names
 
 
 class ActModule(Module):
@@ -57,14 +55,14 @@ class ActModule(Module):
     # ------------------------------------------------------------------ step
     def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
         faults: list[Fault] = []
-        for msg in inbox.get(ME_CMD_TOPIC) or ():
+        for msg in inbox.get(T_ME) or ():
             try:
                 f = self.gate.me(getattr(msg, "on", None), getattr(msg, "throttle", None))
             except Exception as exc:          # a malformed message must not stop the run
                 f = self.gate.refuse_me(f"me_cmd: malformed message ({type(exc).__name__})")
             if f is not None:
                 faults.append(f)
-        for msg in inbox.get(RCS_CMD_TOPIC) or ():
+        for msg in inbox.get(T_RCS) or ():
             try:
                 f = self.gate.rcs(getattr(msg, "cycle_s", None), getattr(msg, "on_time_s", None))
             except Exception as exc:
@@ -80,12 +78,12 @@ class ActModule(Module):
             fault_text = f"{f.reason} -> {f.action}"
             self.last_fault = fault_text
         result = StepResult()
-        if PROFILE_TOPIC in due:
-            result.messages[PROFILE_TOPIC] = self._profile(t_ns, out)
-        if TELEMETRY_TOPIC in due:
-            result.messages[TELEMETRY_TOPIC] = self._telemetry(t_ns, out, fault_text)
-        if GAUGING_TOPIC in due:
-            result.messages[GAUGING_TOPIC] = self._gauging(t_ns)
+        if T_PROFILE in due:
+            result.messages[T_PROFILE] = self._profile(t_ns, out)
+        if T_ACT_TEL in due:
+            result.messages[T_ACT_TEL] = self._telemetry(t_ns, out, fault_text)
+        if T_GAUGE in due:
+            result.messages[T_GAUGE] = self._gauging(t_ns)
         for f in faults:
             result.events.append(self._event(t_ns, f))
         if out.nonfinite:

@@ -57,7 +57,7 @@ class RoleModule:
 
 
 REFERENCE_MODULES = {
-    "dke": RoleModule("atlas_dke.module:DkeModule", "atlas_dke.params:DkeParams"),
+    "dke": RoleModule("atlas_dke.module:DkeModule", "atlas_dke.params:Params"),
     "sen": RoleModule("atlas_sen.module:SenModule", "atlas_sen.params:Params"),
     "gnc": RoleModule("atlas_gnc.module:GncModule", "atlas_gnc.params:Params"),
     "act": RoleModule("atlas_act.module:ActModule", "atlas_act.params:Params"),

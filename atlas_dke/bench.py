@@ -87,9 +87,9 @@ def representative_profile(k: int, rng: np.random.Generator, mass_kg: float = 99
 
 def _model_step_us(period_ns: int, n: int = 1200) -> float:
     from atlas_dke.model import DkeModel
-    from atlas_dke.params import DkeParams
+    from atlas_dke.params import Params
     from atlas_core.config import build
-    p = build(DkeParams, {"integrator": {"max_step_s": period_ns * 1e-9}}, "bench")
+    p = build(Params, {"integrator": {"max_step_s": period_ns * 1e-9}}, "bench")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(1)
     profiles = [representative_profile(k, rng) for k in range(n * period_ns // CYCLE_NS + 1)]
@@ -107,9 +107,9 @@ def _integration_step_us(n: int = 2000) -> float:
     """One DKE step with the full model under a one-segment (edge-free) thrust profile:
     one RK4 step (4 right-hand sides), mass properties recomputed every step, truth built."""
     from atlas_dke.model import DkeModel
-    from atlas_dke.params import DkeParams
+    from atlas_dke.params import Params
     from atlas_core.config import build
-    p = build(DkeParams, {"mass_update_kg": 0.0}, "bench")
+    p = build(Params, {"mass_update_kg": 0.0}, "bench")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     md = [18000.0 / (320.0 * 9.80665) / 4] * 4 + [0.0]
     t_start = _clock()
@@ -127,9 +127,10 @@ def _integration_step_us(n: int = 2000) -> float:
 def _run_s(period_ns: int, t_end_s: float = 900.0) -> float:
     from atlas_msgs.msg import ActuatorProfile
     from atlas_core.module import RunContext
-    from atlas_dke.module import IMU_TOPIC, PROFILE_TOPIC, TRUTH_TOPIC, DkeModule
+    from atlas_core.interfaces import T_IMU_IDEAL, T_PROFILE, T_TRUTH
+    from atlas_dke.module import DkeModule
     ctx = RunContext(name="dke", seed=1, period_ns=period_ns, offset_ns=0,
-                     output_period_ns={TRUTH_TOPIC: period_ns, IMU_TOPIC: period_ns},
+                     output_period_ns={T_TRUTH: period_ns, T_IMU_IDEAL: period_ns},
                      site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     mod = DkeModule({"integrator": {"max_step_s": period_ns * 1e-9}}, ctx)
     rng = np.random.default_rng(1)
@@ -140,7 +141,7 @@ def _run_s(period_ns: int, t_end_s: float = 900.0) -> float:
         profiles.append(ActuatorProfile(t_ns=a[0], force_start_b_n=a[1], force_end_b_n=a[2], torque_start_b_nm=a[3],
                                         torque_end_b_nm=a[4], r_ref_b_m=a[5], n_tanks=a[6], mdot_start_kgps=a[7],
                                         mdot_end_kgps=a[8]))
-    due = frozenset({TRUTH_TOPIC, IMU_TOPIC})
+    due = frozenset({T_TRUTH, T_IMU_IDEAL})
     n = int(t_end_s * 1e9) // period_ns
     t_start = _clock()
     for i in range(n + 1):
@@ -148,7 +149,7 @@ def _run_s(period_ns: int, t_end_s: float = 900.0) -> float:
         inbox = {}
         # the profile stamped t_a arrives at DKE's first step after t_a
         if i > 0 and ((t - period_ns) % CYCLE_NS == 0):
-            inbox[PROFILE_TOPIC] = [profiles[(t - period_ns) // CYCLE_NS]]
+            inbox[T_PROFILE] = [profiles[(t - period_ns) // CYCLE_NS]]
         res = mod.step(t, inbox, due)
         if res.terminate:
             break

@@ -38,7 +38,7 @@ from atlas_dke.dynamics import (I_DTH, I_DV, I_SLOSH,
 from atlas_dke.events import EVENT_KINDS, NO_EVENT, classify, tip_over
 from atlas_dke.integrators import METHODS, step_to
 from atlas_dke.massprops import MassModel, MassState
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 from atlas_dke.profile import ProfileTimeline
 from atlas_dke import propagation as pg
 from atlas_dke.propagation import (D_PROP_SUM, D_TANK, D_TAU, T_ALT, T_CB, T_J, T_MASS, T_PROP, T_Q_IB, T_Q_LB,
@@ -61,7 +61,7 @@ class DkeModel:
 
     Parameters
     ----------
-    params : DkeParams
+    params : Params
     vehicle : atlas_core.vehicle.Vehicle
     site : Mapping with lat_deg, lon_deg, height_m
     mission : Mapping (schema atlas_core.mission.Mission)
@@ -69,9 +69,9 @@ class DkeModel:
     propellant_kg : optional initial tank masses overriding the vehicle's (4 main + RCS)
     """
 
-    def __init__(self, params: DkeParams | None = None, vehicle: Vehicle | None = None,
+    def __init__(self, params: Params | None = None, vehicle: Vehicle | None = None,
                  site=None, mission=None, initial=None, propellant_kg=None):
-        self.p = params or DkeParams()
+        self.p = params or Params()
         self.vehicle = vehicle or Vehicle()
         site = site or {"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0}
         self.site = frames.Site(float(site["lat_deg"]), float(site["lon_deg"]), float(site.get("height_m", 0.0)))

@@ -21,36 +21,35 @@ from atlas_dke.dynamics import N_MODES
 from atlas_dke.model import DkeModel
 from atlas_dke.propagation import (T_ALT, T_CB, T_J, T_MASS, T_PROP, T_Q_IB, T_Q_LB, T_R, T_RL, T_SF, T_SLOSH, T_V,
                                    T_VL, T_W)
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 
-from atlas_core.interfaces import (  # the standard links' topic names
-    T_PROFILE as PROFILE_TOPIC, T_TRUTH as TRUTH_TOPIC, T_IMU_IDEAL as IMU_TOPIC)
+from atlas_core.interfaces import T_IMU_IDEAL, T_PROFILE, T_TRUTH  # the standard links' topic names
 
 
 class DkeModule(Module):
     """Dynamics, kinematics and environment: the truth (role "dke")."""
 
     role = "dke"
-    Params = DkeParams   # the schema of modules.<name>.params (scenario validation builds it)
+    Params = Params   # the schema of modules.<name>.params (scenario validation builds it)
 
     def __init__(self, params: Mapping[str, Any], ctx: RunContext):
         super().__init__(params, ctx)
-        self.p = build(DkeParams, params, f"modules.{ctx.name}.params")
-        self.model = DkeModel(self.p, ctx.vehicle, ctx.site or None, ctx.mission)
+        self.cfg = build(Params, params, f"modules.{ctx.name}.params")
+        self.model = DkeModel(self.cfg, ctx.vehicle, ctx.site or None, ctx.mission)
         self._event_sent = False
 
     def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
         m = self.model
-        for msg in inbox.get(PROFILE_TOPIC, ()) or ():
+        for msg in inbox.get(T_PROFILE, ()) or ():
             m.add_profile(msg.t_ns, msg.force_start_b_n, msg.force_end_b_n, msg.torque_start_b_nm,
                           msg.torque_end_b_nm, msg.r_ref_b_m, msg.n_tanks, msg.mdot_start_kgps, msg.mdot_end_kgps)
         ev = m.propagate(t_ns) if t_ns > m.t_ns else None
         res = StepResult()
-        if TRUTH_TOPIC in due:
-            res.messages[TRUTH_TOPIC] = self._truth(t_ns)
-        if IMU_TOPIC in due:
+        if T_TRUTH in due:
+            res.messages[T_TRUTH] = self._truth(t_ns)
+        if T_IMU_IDEAL in due:
             dt, dth, dv = m.take_imu()
-            res.messages[IMU_TOPIC] = ImuIdeal(header=header(t_ns, "B"), dt_s=float(dt),
+            res.messages[T_IMU_IDEAL] = ImuIdeal(header=header(t_ns, "B"), dt_s=float(dt),
                                                dtheta_b_rad=np.array(dth, float), dv_b_mps=np.array(dv, float))
         if m.event is not None and not self._event_sent:
             e = m.event

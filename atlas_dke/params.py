@@ -1,6 +1,6 @@
 """Typed parameters of the DKE module: the schema of ``modules.<name>.params``.
 
-Built with ``atlas_core.config.build(DkeParams, mapping, f"modules.{ctx.name}.params")``;
+Built with ``atlas_core.config.build(Params, mapping, f"modules.{ctx.name}.params")``;
 every key has a default, so an empty mapping gives the nominal full-fidelity model.
 Units are in the key names and converted once, at load.
 """
@@ -87,7 +87,7 @@ class DispersionParams:
 
 
 @dataclass(frozen=True)
-class DkeParams:
+class Params:
     mass_update_kg: float = 2.0      # centre of mass, inertia and slosh parameters are recomputed at the
                                      # start of a DKE step once this much propellant was drawn since the
                                      # last update (0 = every step); the total mass is always exact

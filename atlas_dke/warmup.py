@@ -14,12 +14,12 @@ def run() -> None:
     from atlas_dke import gravity
     from atlas_dke.bench import representative_profile
     from atlas_dke.model import DkeModel
-    from atlas_dke.params import DkeParams
+    from atlas_dke.params import Params
     rng = np.random.default_rng(0)
     for over in ({"integrator": {"method": "dp5"}},
                  {"gravity": {"model": "j2", "sh_update_s": 0.0}}, {"gravity": {"model": "sh", "sh_update_s": 0.0}},
                  {"gravity": {"model": "point_mass"}, "slosh": {"enabled": False}}):
-        m = DkeModel(build(DkeParams, over, "warmup"))
+        m = DkeModel(build(Params, over, "warmup"))
         m.truth()
         for i in range(1, 5):
             if i % 2 == 1:

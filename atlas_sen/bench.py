@@ -88,7 +88,8 @@ def bench() -> dict:
 def _adapter(site: Site) -> dict:
     from atlas_msgs.msg import ImuIdeal
 
-    from atlas_sen.module import IMU_IDEAL, TRUTH, SenModule
+    from atlas_core.interfaces import T_IMU_IDEAL, T_TRUTH
+    from atlas_sen.module import SenModule
     from atlas_sen.synthetic import truth_msg
     from atlas_core.interfaces import standard_links
     from atlas_core.module import RunContext
@@ -105,7 +106,7 @@ def _adapter(site: Site) -> dict:
         t_ns = k * 125_000_000
         imu = ImuIdeal(header=header(t_ns), dt_s=0.125, dtheta_b_rad=np.array([1e-4, 0.0, 0.0]),
                        dv_b_mps=np.array([0.2, 0.0, 0.0]))
-        inboxes.append({TRUTH: [truth_msg(_descent(site, t_ns * 1e-9), t_ns)], IMU_IDEAL: [imu]})
+        inboxes.append({T_TRUTH: [truth_msg(_descent(site, t_ns * 1e-9), t_ns)], T_IMU_IDEAL: [imu]})
         dues.append(frozenset(tp for tp, per in periods.items() if t_ns % per == 0))
     t0 = time.perf_counter()
     for k in range(n):

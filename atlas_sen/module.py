@@ -31,8 +31,7 @@ from atlas_io.msgutil import stamp_ns
 from atlas_core.seeding import stream, stream_key
 
 from atlas_core.interfaces import (  # the standard links' topic names
-    T_TRUTH as TRUTH, T_IMU_IDEAL as IMU_IDEAL, T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT,
-    T_DOPPLER, T_LCNS)
+    T_TRUTH, T_IMU_IDEAL, T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 
 
@@ -51,7 +50,7 @@ class SenModule(Module):
 
     def __init__(self, params, ctx):
         super().__init__(params, ctx)
-        self.p = p = build(Params, params, f"modules.{ctx.name}.params")
+        self.cfg = p = build(Params, params, f"modules.{ctx.name}.params")
         flies = set(ctx.output_period_ns)
         seed, name = ctx.seed, ctx.name
         site = ctx.site or {}
@@ -80,11 +79,11 @@ class SenModule(Module):
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns, inbox, due):
-        truths = inbox.get(TRUTH) or ()
+        truths = inbox.get(T_TRUTH) or ()
         if truths:
             self._truth = truths[-1]
         if self.imu is not None:
-            for m in inbox.get(IMU_IDEAL) or ():
+            for m in inbox.get(T_IMU_IDEAL) or ():
                 self.imu.accumulate(m.dt_s, m.dtheta_b_rad, m.dv_b_mps)
         self._pose = None
         self._events = []

@@ -12,18 +12,19 @@ import numpy as np
 import pytest
 from atlas_msgs.msg import MainEngineCommand, RcsCommand
 
-from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
+from atlas_act.module import ActModule
+from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS
 from atlas_act.testing import PERIOD_NS, ideal_mapping
 from atlas_core.module import RunContext
 
 P = PERIOD_NS
-DUE = frozenset([PROFILE_TOPIC, TELEMETRY_TOPIC, GAUGING_TOPIC])
+DUE = frozenset([T_PROFILE, T_ACT_TEL, T_GAUGE])
 NAN, INF = float("nan"), float("inf")
 
 
 def ctx():
     return RunContext(name="act", seed=2, period_ns=P, offset_ns=0,
-                      output_period_ns={PROFILE_TOPIC: P, TELEMETRY_TOPIC: P, GAUGING_TOPIC: P},
+                      output_period_ns={T_PROFILE: P, T_ACT_TEL: P, T_GAUGE: P},
                       site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
 
 
@@ -72,7 +73,7 @@ RCS_CASES = {
 
 def all_numbers(res):
     """Every float in the output messages of a step."""
-    p, t, g = res.messages[PROFILE_TOPIC], res.messages[TELEMETRY_TOPIC], res.messages[GAUGING_TOPIC]
+    p, t, g = res.messages[T_PROFILE], res.messages[T_ACT_TEL], res.messages[T_GAUGE]
     vals = [*p.force_start_b_n, *p.force_end_b_n, *p.torque_start_b_nm, *p.torque_end_b_nm, *p.mdot_start_kgps,
             *p.mdot_end_kgps, *p.r_ref_b_m, *t.thrust_me_n, *t.rcs_on_time_s, *t.impulse_b_ns,
             *g.propellant_kg, g.total_kg, g.sigma_kg]
@@ -85,18 +86,18 @@ def run(params, bad_me=None, bad_rcs=None, n=24, k_bad=10, good=good_me):
     for k in range(n):
         me = [bad_me()] if (bad_me and k == k_bad) else ([good()] if k < k_bad or not bad_me else [])
         rcs = [bad_rcs()] if (bad_rcs and k == k_bad) else ([good_rcs()] if k < k_bad or not bad_rcs else [])
-        res.append(mod.step(k * P, {ME_CMD_TOPIC: me, RCS_CMD_TOPIC: rcs}, DUE))
+        res.append(mod.step(k * P, {T_ME: me, T_RCS: rcs}, DUE))
     return mod, res
 
 
-def check_fault(mod, res, k_bad=10, topic=ME_CMD_TOPIC):
+def check_fault(mod, res, k_bad=10, topic=T_ME):
     faults = [(k, e) for k, r in enumerate(res) for e in r.events if e.kind == "fault"]
     assert [k for k, _ in faults] == [k_bad]
     ev = faults[0][1]
     assert ev.source == "act"
     detail = json.loads(ev.detail_json)
     assert detail["topic"] == topic and detail["reason"] and detail["fault_count"] == 1
-    tel = [r.messages[TELEMETRY_TOPIC] for r in res]
+    tel = [r.messages[T_ACT_TEL] for r in res]
     assert [t.fault_count for t in tel] == [0] * k_bad + [1] * (len(res) - k_bad)
     assert tel[k_bad].fault and all(t.fault == "" for i, t in enumerate(tel) if i != k_bad)
     for r in res:
@@ -117,16 +118,16 @@ def test_invalid_engine_command_is_refused_and_held(case):
     check_fault(mod, res)
     # hold: identical profiles to the run that never saw the bad command
     for a, b in zip(res, ref):
-        assert list(a.messages[PROFILE_TOPIC].force_start_b_n) == list(b.messages[PROFILE_TOPIC].force_start_b_n)
+        assert list(a.messages[T_PROFILE].force_start_b_n) == list(b.messages[T_PROFILE].force_start_b_n)
 
 
 @pytest.mark.parametrize("case", sorted(RCS_CASES))
 def test_invalid_rcs_command_is_refused_and_held(case):
     mod, res = run(ideal_mapping(), bad_rcs=RCS_CASES[case])
-    check_fault(mod, res, topic=RCS_CMD_TOPIC)
+    check_fault(mod, res, topic=T_RCS)
     # hold: the RCS keeps the last valid on-times
     for r in res[10:]:
-        on = np.array(r.messages[TELEMETRY_TOPIC].rcs_on_time_s)
+        on = np.array(r.messages[T_ACT_TEL].rcs_on_time_s)
         assert np.allclose(on[[0, 3, 6, 9]], 0.1) and np.count_nonzero(on) == 4
 
 
@@ -134,20 +135,20 @@ def test_shutoff_policy_shuts_the_engines_down_and_the_rcs_off():
     params = ideal_mapping({"invalid_command_policy": "shutoff"})
     mod, res = run(params, bad_me=ME_CASES["nan throttle"], n=40)
     check_fault(mod, res)
-    tel = [r.messages[TELEMETRY_TOPIC] for r in res]
+    tel = [r.messages[T_ACT_TEL] for r in res]
     assert all(tel[9].me_on) and not any(tel[-1].me_on) and max(tel[-1].thrust_me_n) == 0.0
     # the shutdown is a normal one (off delay, tail-off), not a jump to zero
     assert 0.0 < tel[10].thrust_me_n[0] < tel[9].thrust_me_n[0]
     mod, res = run(params, bad_rcs=RCS_CASES["nan on-time"])
-    check_fault(mod, res, topic=RCS_CMD_TOPIC)
-    assert all(not any(r.messages[TELEMETRY_TOPIC].rcs_on_time_s) for r in res[11:])
+    check_fault(mod, res, topic=T_RCS)
+    assert all(not any(r.messages[T_ACT_TEL].rcs_on_time_s) for r in res[11:])
 
 
 def test_latest_valid_command_of_several_is_used_and_each_bad_one_counts():
     mod = ActModule(ideal_mapping(), ctx())
-    r = mod.step(0, {ME_CMD_TOPIC: [good_me(0.6), ME_CASES["nan throttle"](), good_me(0.9),
+    r = mod.step(0, {T_ME: [good_me(0.6), ME_CASES["nan throttle"](), good_me(0.9),
                                     ME_CASES["short on"]()]}, DUE)
-    assert r.messages[TELEMETRY_TOPIC].fault_count == 2 and len(r.events) == 2
+    assert r.messages[T_ACT_TEL].fault_count == 2 and len(r.events) == 2
     assert mod.gate.me_throttle.tolist() == [0.9] * 3
-    assert "wrong length" in r.messages[TELEMETRY_TOPIC].fault
-    assert math.isfinite(sum(r.messages[PROFILE_TOPIC].force_end_b_n))
+    assert "wrong length" in r.messages[T_ACT_TEL].fault
+    assert math.isfinite(sum(r.messages[T_PROFILE].force_end_b_n))

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from atlas_msgs.msg import MainEngineCommand, RcsCommand
 
-from atlas_act.module import GAUGING_TOPIC, ME_CMD_TOPIC, PROFILE_TOPIC, RCS_CMD_TOPIC, TELEMETRY_TOPIC, ActModule
+from atlas_act.module import ActModule
+from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS
 from atlas_act.params import Params
 from atlas_core.config import ConfigError, build
 from atlas_core.module import ModuleError, RunContext
@@ -13,12 +14,12 @@ from atlas_io import cdr
 from atlas_io.typestore import typestore
 
 P = 250_000_000
-BASE = frozenset([PROFILE_TOPIC, TELEMETRY_TOPIC])
+BASE = frozenset([T_PROFILE, T_ACT_TEL])
 
 
 def ctx(seed=3, name="act"):
     return RunContext(name=name, seed=seed, period_ns=P, offset_ns=0,
-                      output_period_ns={PROFILE_TOPIC: P, TELEMETRY_TOPIC: P, GAUGING_TOPIC: 4 * P},
+                      output_period_ns={T_PROFILE: P, T_ACT_TEL: P, T_GAUGE: 4 * P},
                       site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
 
 
@@ -32,7 +33,7 @@ def scripted_inputs(n, seed=0):
         me = MainEngineCommand(on=on, throttle=np.array([thr if o else 0.0 for o in on]))
         u = rng.uniform(0.0, 0.25, 24) * (rng.random(24) < 0.3)
         rc = RcsCommand(cycle_s=0.25, on_time_s=u)
-        out.append({ME_CMD_TOPIC: [me] if k % 7 else [], RCS_CMD_TOPIC: [rc] if k % 5 else []})
+        out.append({T_ME: [me] if k % 7 else [], T_RCS: [rc] if k % 5 else []})
     return out
 
 
@@ -41,10 +42,10 @@ def test_profiles_tile_the_cycle_and_have_consistent_shapes(modulation):
     mod = ActModule({"rcs": {"modulation": modulation}}, ctx())
     for k, inbox in enumerate(scripted_inputs(200)):
         t = k * P
-        due = BASE | ({GAUGING_TOPIC} if k % 4 == 0 else set())
+        due = BASE | ({T_GAUGE} if k % 4 == 0 else set())
         r = mod.step(t, inbox, due)
         assert set(r.messages) == set(due)
-        p = r.messages[PROFILE_TOPIC]
+        p = r.messages[T_PROFILE]
         b = np.array(p.t_ns)
         n = len(b) - 1
         assert b[0] == t and b[-1] == t + P and np.all(np.diff(b) > 0)
@@ -55,13 +56,13 @@ def test_profiles_tile_the_cycle_and_have_consistent_shapes(modulation):
         assert np.all(np.array(p.mdot_start_kgps) >= 0.0) and np.all(np.array(p.mdot_end_kgps) >= 0.0)
         assert list(p.r_ref_b_m) == [0.0, 0.0, 0.0]
         assert n <= 60      # modest segment count
-        tel = r.messages[TELEMETRY_TOPIC]
+        tel = r.messages[T_ACT_TEL]
         assert tel.fault_count == 0 and tel.fault == ""
         h = np.diff(b) / 1e9
         I = 0.5 * h @ (np.array(p.force_start_b_n).reshape(n, 3) + np.array(p.force_end_b_n).reshape(n, 3))
         assert np.allclose(tel.impulse_b_ns, I, rtol=1e-12, atol=1e-9)
-        if GAUGING_TOPIC in due:
-            g = r.messages[GAUGING_TOPIC]
+        if T_GAUGE in due:
+            g = r.messages[T_GAUGE]
             assert len(g.propellant_kg) == 5 and g.total_kg == pytest.approx(sum(g.propellant_kg))
         # every message encodes to CDR that rosbags reads back
         for m in r.messages.values():
@@ -76,8 +77,8 @@ def canonical(msg):
 def test_same_seed_same_bytes_other_seed_other_draws():
     def run(seed):
         mod = ActModule({}, ctx(seed))
-        return [canonical(mod.step(k * P, inbox, BASE | {GAUGING_TOPIC}).messages[name])
-                for k, inbox in enumerate(scripted_inputs(60)) for name in (PROFILE_TOPIC, TELEMETRY_TOPIC, GAUGING_TOPIC)]
+        return [canonical(mod.step(k * P, inbox, BASE | {T_GAUGE}).messages[name])
+                for k, inbox in enumerate(scripted_inputs(60)) for name in (T_PROFILE, T_ACT_TEL, T_GAUGE)]
     a, b, c = run(5), run(5), run(6)
     assert a == b
     assert a != c
@@ -85,15 +86,15 @@ def test_same_seed_same_bytes_other_seed_other_draws():
 
 def test_empty_inbox_holds_the_command_in_force():
     mod = ActModule({}, ctx())
-    mod.step(0, {ME_CMD_TOPIC: [MainEngineCommand(on=[True] * 3, throttle=np.array([1.0] * 3))]}, BASE)
-    thrust = [mod.step(k * P, {}, BASE).messages[TELEMETRY_TOPIC].thrust_me_n[0] for k in range(1, 30)]
+    mod.step(0, {T_ME: [MainEngineCommand(on=[True] * 3, throttle=np.array([1.0] * 3))]}, BASE)
+    thrust = [mod.step(k * P, {}, BASE).messages[T_ACT_TEL].thrust_me_n[0] for k in range(1, 30)]
     assert thrust[-1] > 5000.0 and np.all(np.diff(thrust) >= 0)
 
 
 def test_lean_messages_survive_a_round_trip_through_rclpy():
     from rclpy.serialization import deserialize_message, serialize_message
     mod = ActModule({}, ctx())
-    r = mod.step(0, scripted_inputs(3)[2], BASE | {GAUGING_TOPIC})
+    r = mod.step(0, scripted_inputs(3)[2], BASE | {T_GAUGE})
     for m in r.messages.values():
         data = canonical(m)
         ros = deserialize_message(data, cdr.ros_class(cdr.typename_of(m)))   # what an outside node reads

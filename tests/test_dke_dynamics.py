@@ -15,7 +15,7 @@ from atlas_core.vehicle import Vehicle
 from atlas_dke.massprops import MassModel, cap_centroid_offset, cap_height, system_properties
 from atlas_dke.dynamics import I_SLOSH, N_STATE
 from atlas_dke.model import DkeModel
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 
 G0 = frames.G0_MPS2
 PERIOD = 125_000_000
@@ -24,7 +24,7 @@ PERIOD = 125_000_000
 def _params(**over):
     raw = {"gravity": {"model": "point_mass", "gravity_gradient_torque": False}, "slosh": {"enabled": False}}
     raw.update(over)
-    return build(DkeParams, raw, "p")
+    return build(Params, raw, "p")
 
 
 def _profile(m, t0_ns, T, mdot_per_tank, dur_ns=250_000_000, torque=(0.0, 0.0, 0.0)):
@@ -212,7 +212,7 @@ def test_depletion_is_located_exactly():
 
 def _fly(short=0.0, max_step=0.125, t_end_s=30.0, slosh=True):
     from atlas_dke.bench import representative_profile
-    p = build(DkeParams, {"integrator": {"short_piece_s": short, "max_step_s": max_step},
+    p = build(Params, {"integrator": {"short_piece_s": short, "max_step_s": max_step},
                           "slosh": {"enabled": slosh, "initial_displacement_m": [0.01, 0.0]}}, "p")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(5)
@@ -249,7 +249,7 @@ def test_gravity_gradient_torque_matches_analytic():
     # GIVEN a body at rest, pitched 30 deg from the local vertical, no actuator torque
     veh = Vehicle(dry_com_B_m=(0.0, 0.0, 0.0), dry_inertia_B_kgm2=(9000.0, 7000.0, 4000.0),
                   main_propellant_kg=(0.0,) * 4, rcs_propellant_kg=0.0)
-    p = build(DkeParams, {"gravity": {"model": "point_mass", "gravity_gradient_torque": True},
+    p = build(Params, {"gravity": {"model": "point_mass", "gravity_gradient_torque": True},
                           "slosh": {"enabled": False}}, "p")
     a = math.radians(30.0)
     q = np.array([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])       # about z_B = z_I

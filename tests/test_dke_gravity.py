@@ -15,7 +15,7 @@ from atlas_core import frames
 from atlas_core.config import build
 from atlas_dke import gravity
 from atlas_dke.model import DkeModel
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 
 MU = frames.MU_MOON_M3PS2
 R = frames.R_MOON_REF_M
@@ -97,7 +97,7 @@ def test_j2_nodal_precession_matches_secular_rate():
     vc = math.sqrt(MU / a)
     r0 = np.array([a, 0.0, 0.0])
     v0 = vc * np.array([0.0, math.cos(inc), math.sin(inc)])
-    p = build(DkeParams, {"gravity": {"model": "j2", "gravity_gradient_torque": False}, "slosh": {"enabled": False},
+    p = build(Params, {"gravity": {"model": "j2", "gravity_gradient_torque": False}, "slosh": {"enabled": False},
                           "integrator": {"max_step_s": 1.0}}, "p")
     m = DkeModel(p, initial=(r0, v0, [1.0, 0, 0, 0], [0.0, 0, 0]))
     # WHEN propagated over three nodal periods, sampling the node at each ascending-node crossing

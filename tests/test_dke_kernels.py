@@ -13,7 +13,7 @@ from atlas_core.jit import count_compilations
 from atlas_dke.bench import representative_profile
 from atlas_dke.dynamics import N_STATE, rhs_to
 from atlas_dke.model import DkeModel
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 
 JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") == "0"
 
@@ -33,7 +33,7 @@ def test_dke_steps_compile_nothing_after_the_warm_up(over):
     # GIVEN the kernel cache that ./atlas warmed
     counter = count_compilations()
     # WHEN a model is built and flown through profiles in the configurations the scenarios use
-    _fly(DkeModel(build(DkeParams, over, "p")), 8, np.random.default_rng(1))
+    _fly(DkeModel(build(Params, over, "p")), 8, np.random.default_rng(1))
     # THEN no kernel was compiled in this process
     assert counter.names == []
 
@@ -41,7 +41,7 @@ def test_dke_steps_compile_nothing_after_the_warm_up(over):
 @pytest.mark.skipif(not JIT, reason="kernels run interpreted")
 def test_compiled_rhs_matches_its_interpreted_source():
     # GIVEN a model in flight (thrust, slosh, spherical harmonics, gravity gradient)
-    m = DkeModel(build(DkeParams, {"slosh": {"initial_displacement_m": [0.02, -0.01]}}, "p"))
+    m = DkeModel(build(Params, {"slosh": {"initial_displacement_m": [0.02, -0.01]}}, "p"))
     _fly(m, 6, np.random.default_rng(2))
     a = m.ar
     x = a.x.copy()

@@ -96,7 +96,7 @@ def test_touchdown_ends_the_run_with_an_event():
     # upright over the site, feet 0.3 m above the ground, at rest relative to the surface
     r, v = site.site_to_inertial(0.0, np.array([0.0, 0.0, 0.3 + 1.5]), np.array([0.0, 0.0, -1.0]))
     q = frames.dcm_to_quat(site.C_IL(0.0) @ np.column_stack([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]))
-    mod.model = DkeModel(mod.p, mod.ctx.vehicle, SITE, {}, initial=(r, v, q, [0.0, 0.0, 0.0]))
+    mod.model = DkeModel(mod.cfg, mod.ctx.vehicle, SITE, {}, initial=(r, v, q, [0.0, 0.0, 0.0]))
     mod.step(0, {}, frozenset({TRUTH, IMU}))
     res = None
     for i in range(1, 40):

@@ -11,7 +11,7 @@ import pytest
 from atlas_core import frames
 from atlas_core.config import build
 from atlas_dke.model import DkeModel
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 
 MU = frames.MU_MOON_M3PS2
 STEP_NS = 125_000_000  # the default DKE period
@@ -20,7 +20,7 @@ STEP_NS = 125_000_000  # the default DKE period
 def _model(**over):
     raw = {"gravity": {"model": "point_mass", "gravity_gradient_torque": False}, "slosh": {"enabled": False}}
     raw.update(over)
-    return DkeModel(build(DkeParams, raw, "p"), site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+    return DkeModel(build(Params, raw, "p"), site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
 
 
 def _energy_h(m):

@@ -4,7 +4,7 @@ import pytest
 
 from atlas_core.config import build
 from atlas_dke.model import DkeModel
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 from atlas_dke.profile import ProfileTimeline
 
 Z3 = [0.0, 0.0, 0.0]
@@ -42,7 +42,7 @@ def test_held_harmonics_match_stage_evaluation():
     # GIVEN the descent orbit in the degree-8 field, coasting 600 s
     out = {}
     for upd in (0.0, 1.0):
-        p = build(DkeParams, {"gravity": {"model": "sh", "degree": 8, "sh_update_s": upd},
+        p = build(Params, {"gravity": {"model": "sh", "degree": 8, "sh_update_s": upd},
                               "slosh": {"enabled": False}}, "p")
         m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
         t = 0

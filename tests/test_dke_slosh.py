@@ -13,13 +13,13 @@ from atlas_core.config import build
 from atlas_core.vehicle import Vehicle
 from atlas_dke.massprops import sphere_slosh
 from atlas_dke.model import DkeModel
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 
 PERIOD = 62_500_000
 
 
 def _run(veh, zeta, y0, T, t_end_s, limit=0.35):
-    p = build(DkeParams, {"gravity": {"model": "point_mass", "gravity_gradient_torque": False},
+    p = build(Params, {"gravity": {"model": "point_mass", "gravity_gradient_torque": False},
                           "slosh": {"enabled": True, "damping_ratio": zeta, "initial_displacement_m": [y0, 0.0],
                                     "amplitude_max_m": limit},
                           "integrator": {"max_step_s": 0.0625}}, "p")
@@ -86,7 +86,7 @@ def test_damping_ratio_from_log_decrement():
 def test_coupled_modes_exchange_lateral_momentum_with_the_body():
     # GIVEN the nominal vehicle, thrust, and one slosh mode displaced: the rigid body must react
     veh = Vehicle()
-    p = build(DkeParams, {"gravity": {"model": "point_mass", "gravity_gradient_torque": False},
+    p = build(Params, {"gravity": {"model": "point_mass", "gravity_gradient_torque": False},
                           "slosh": {"damping_ratio": 0.0, "initial_displacement_m": [0.05, 0.0]}}, "p")
     m = DkeModel(p, vehicle=veh, mission={"rate_frame": "inertial"})
     m.x[10:13] = [0.0, 0.0, 0.0]
@@ -102,7 +102,7 @@ def test_coupled_modes_exchange_lateral_momentum_with_the_body():
 def test_slosh_limit_event_located_at_the_limit():
     veh = Vehicle(main_propellant_kg=(575.0,) * 4)
     # a lateral force accelerates the tanks: the modes lag and grow past a small limit
-    p = build(DkeParams, {"gravity": {"model": "point_mass", "gravity_gradient_torque": False},
+    p = build(Params, {"gravity": {"model": "point_mass", "gravity_gradient_torque": False},
                           "slosh": {"damping_ratio": 0.0, "amplitude_max_m": 0.02}}, "p")
     m = DkeModel(p, vehicle=veh, mission={"rate_frame": "inertial"})
     m.x[10:13] = [0.0, 0.0, 0.0]

@@ -13,7 +13,7 @@ from atlas_core import frames
 from atlas_core.config import build
 from atlas_core.vehicle import Vehicle
 from atlas_dke.model import DkeModel
-from atlas_dke.params import DkeParams
+from atlas_dke.params import Params
 
 MU = frames.MU_MOON_M3PS2
 RT = frames.R_MOON_MEAN_M
@@ -22,7 +22,7 @@ RT = frames.R_MOON_MEAN_M
 def _params(**over):
     raw = {"gravity": {"model": "point_mass", "gravity_gradient_torque": False}, "slosh": {"enabled": False}}
     raw.update(over)
-    return build(DkeParams, raw, "p")
+    return build(Params, raw, "p")
 
 
 def _drop(height_m, step_ns=125_000_000, v0=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0), w=(0.0, 0.0, 0.0), **kw):

@@ -40,7 +40,7 @@ def test_a_composed_run_writes_the_scenario_as_run(cli_run):
 
 
 def test_params_yaml_holds_every_default_and_the_override(cli_run):
-    from atlas_dke.params import DkeParams
+    from atlas_dke.params import Params
     from atlas_gnc.params import Params as GncParams
     from atlas_sim.run.scenario import load
     out, _run, _an = cli_run
@@ -55,7 +55,7 @@ def test_params_yaml_holds_every_default_and_the_override(cli_run):
     assert gnc["start_mode"] == "approach" and gnc["divert"]["enabled"] is False       # the scenario's
     dke = mods["dke"]["params"]
     assert dke["touchdown"]["tilt_max_deg"] == 6.0                                      # the --set
-    assert dke["integrator"]["max_step_s"] == DkeParams().integrator.max_step_s
+    assert dke["integrator"]["max_step_s"] == Params().integrator.max_step_s
     # the text rebuilds the very params every module was built with
     scen = load(str(out / "scenario.yaml"))
     for m in scen.modules:

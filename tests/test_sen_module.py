@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from atlas_msgs.msg import ImuIdeal
-from atlas_sen.module import (IMU_IDEAL, T_CRATERS, T_DOPPLER, T_HDA, T_IMU, T_LALT, T_LCNS, T_RALT, T_ST, T_VO,
-                              TOPICS, TRUTH, SenModule)
+from atlas_core.interfaces import (T_CRATERS, T_DOPPLER, T_HDA, T_IMU, T_IMU_IDEAL, T_LALT, T_LCNS, T_RALT, T_ST,
+                                   T_TRUTH, T_VO)
+from atlas_sen.module import TOPICS, SenModule
 from atlas_sen.synthetic import braking_attitude, pose_at, truth_msg, vertical_attitude
 from atlas_core.config import ConfigError
 from atlas_core.frames import Site
@@ -39,7 +40,7 @@ def run(params=None, seed=11, periods=PERIODS, n=240, alt0=620.0, braking=False)
         pose = pose_at(site, t, [20.0 - 0.5 * t, 5.0, alt0 - 17.0 * t], v, C_LB, omega_BI_B=[0.001, 0.0, 0.0])
         imu = ImuIdeal(header=header(t_ns), dt_s=0.125, dtheta_b_rad=np.array([1.25e-4, 0.0, 0.0]),
                        dv_b_mps=np.array([0.2, 0.0, 0.0]))
-        inbox = {TRUTH: [truth_msg(pose, t_ns)], IMU_IDEAL: [imu] if k else []}
+        inbox = {T_TRUTH: [truth_msg(pose, t_ns)], T_IMU_IDEAL: [imu] if k else []}
         due = frozenset(tp for tp, per in periods.items() if t_ns % per == 0)
         res = m.step(t_ns, inbox, due)
         assert set(res.messages) == set(due)
@@ -118,8 +119,8 @@ def test_another_sensor_setting_leaves_measurements_unchanged():
 
 def test_params_schema():
     m = SenModule({}, ctx())
-    assert m.p.hda.trigger_altitudes_m == (500.0, 150.0)
+    assert m.cfg.hda.trigger_altitudes_m == (500.0, 150.0)
     m = SenModule({"laser_altimeter": {"sigma_fraction": 0.002}}, ctx())
-    assert m.p.laser_altimeter.sigma_floor_m == 0.3 and m.p.laser_altimeter.sigma_fraction == 0.002
+    assert m.cfg.laser_altimeter.sigma_floor_m == 0.3 and m.cfg.laser_altimeter.sigma_fraction == 0.002
     with pytest.raises(ConfigError, match=r"modules\.sen\.params\.imu\.gyro_bias"):
         SenModule({"imu": {"gyro_bias": 1.0}}, ctx())

@@ -48,7 +48,7 @@ def fly(scen, out_dir: str | None = None) -> Reference:
         if role == "dke":
             if state["dke"] is None:
                 mod = rec.module
-                state["dke"] = lambda: DkeModel(mod.p, mod.ctx.vehicle, mod.ctx.site or None, mod.ctx.mission)
+                state["dke"] = lambda: DkeModel(mod.cfg, mod.ctx.vehicle, mod.ctx.site or None, mod.ctx.mission)
             t = rec.t_ns
             if state["last_keep"] is None or t - state["last_keep"] >= KEEP_EVERY_NS or state["pending"] == t:
                 state["last_keep"] = t
