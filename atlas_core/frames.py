@@ -175,6 +175,15 @@ def M_to_I(t_s, omega_radps, x_M, y_M, z_M):
 
 
 @kernel
+def M_to_L(C_LM, x_M, y_M, z_M):
+    """(x_L, y_L, z_L) = C_LM (x_M, y_M, z_M): a vector of M expressed in the site frame L
+    (``C_LM`` (3, 3), rows east, north, up in M; ``Site.C_ML.T``)."""
+    return (C_LM[0, 0] * x_M + C_LM[0, 1] * y_M + C_LM[0, 2] * z_M,
+            C_LM[1, 0] * x_M + C_LM[1, 1] * y_M + C_LM[1, 2] * z_M,
+            C_LM[2, 0] * x_M + C_LM[2, 1] * y_M + C_LM[2, 2] * z_M)
+
+
+@kernel
 def state_I_to_M(t_s, omega_radps, r_BI_I_m, v_BI_I_mps):
     """(r_BM_M_m, v_BM_M_mps) as six scalars: position and Moon-relative velocity in M of a
     state in I (``r_BI_I_m``, ``v_BI_I_mps`` (3,)): v_BM_M = C_MI v_BI_I - omega_MI_M x r_BM_M."""

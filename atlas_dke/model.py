@@ -114,7 +114,7 @@ class DkeModel:
         P[pg.P_VEH:pg.P_VEH + 12] = self.mass_model.veh
         P[pg.P_TANKS:pg.P_TANKS + 3 * N_MODES] = self.mass_model.tanks.ravel()
         q = self.site.q_ML
-        self.site_arr = np.array([q[0], -q[1], -q[2], -q[3], *self.site.C_ML[:, 2]], dtype=float)
+        self.site_arr = np.array([q[0], -q[1], -q[2], -q[3]], dtype=float)     # q_LM
         self._grid = (self.terrain.e, self.terrain.n, self.terrain.h)
         self.reset()
 

@@ -33,7 +33,7 @@ from atlas_dke.events import (DEPLETED, NO_EVENT, event_check, event_value, illi
 from atlas_dke.integrators import HEUN, K_ROWS, step_to
 from atlas_dke.massprops import I_C, I_MTOT, I_TANK, TANK_STRIDE
 from atlas_dke.profile import S_MD0, S_T0, pieces_to
-from atlas_dke.terrain import TP_SIZE, altitude_I_k
+from atlas_dke.terrain import TP_C_LM, TP_POS, TP_SIZE, altitude_I_k
 from atlas_core.gravity import sh_I_to
 
 # parameters after the right-hand side's
@@ -292,7 +292,7 @@ def propagate_split(t0_ns, t1_ns, A, L, G, seg_t, seg_v, n_seg, pieces, E, N, H)
 def truth_to(t_s, A, L, E, N, H, site):
     """Fill the truth record T of the arena at t_s from the state (the layout T_*).
 
-    ``site``: (7,) q_LM (4) and the site's up axis in M (3).
+    ``site``: (4,) q_LM.
     """
     x, prop, M, D, P, T = (_view(A, L, L_X), _view(A, L, L_PROP), _view(A, L, L_M), _view(A, L, L_D),
                            _view(A, L, L_P), _view(A, L, L_T))
@@ -301,17 +301,13 @@ def truth_to(t_s, A, L, E, N, H, site):
     # I -> M, Moon-relative velocity, then L
     rm0, rm1, rm2, vm0, vm1, vm2 = frames.state_I_to_M(t_s, om, x[0:3], x[3:6])
     TP = P[P_TERR:P_TERR + TP_SIZE]
-    e_, n_, p = TP[2:5], TP[5:8], TP[8:11]
-    d0, d1, d2 = rm0 - p[0], rm1 - p[1], rm2 - p[2]
-    u0, u1, u2 = site[4], site[5], site[6]
+    p, C_LM = TP[TP_POS:TP_POS + 3], TP[TP_C_LM:TP_C_LM + 9].reshape((3, 3))
     for i in range(6):
         T[T_R + i] = x[i]
     for i in range(7):
         T[T_Q_IB + i] = x[6 + i]
-    T[T_RL], T[T_RL + 1], T[T_RL + 2] = (e_[0] * d0 + e_[1] * d1 + e_[2] * d2, n_[0] * d0 + n_[1] * d1 + n_[2] * d2,
-                                         u0 * d0 + u1 * d1 + u2 * d2)
-    T[T_VL], T[T_VL + 1], T[T_VL + 2] = (e_[0] * vm0 + e_[1] * vm1 + e_[2] * vm2,
-                                         n_[0] * vm0 + n_[1] * vm1 + n_[2] * vm2, u0 * vm0 + u1 * vm1 + u2 * vm2)
+    T[T_RL], T[T_RL + 1], T[T_RL + 2] = frames.M_to_L(C_LM, rm0 - p[0], rm1 - p[1], rm2 - p[2])
+    T[T_VL], T[T_VL + 1], T[T_VL + 2] = frames.M_to_L(C_LM, vm0, vm1, vm2)
     # q_LB = q_LM (x) q_MI (x) q_IB, scalar part >= 0
     q = T[T_Q_LB:T_Q_LB + 4]
     C3 = _view(A, L, L_C3)

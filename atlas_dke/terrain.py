@@ -9,8 +9,8 @@ Assumptions
     tens of km of the site), heights relative to the reference sphere, bilinear; zero outside.
 Kernel
     ``altitude_I_k(t, x, y, z, omega, TP, E, N, H)``: TP (TP_SIZE,) = reference radius, map flag,
-    east, north (unit vectors in M) and the site position in M; E, N, H the map grid (dummies
-    without a map). :meth:`Terrain.altitude_I` is its Python entry.
+    the site position in M and C_LM (row-major: east, north, up in M); E, N, H the map grid
+    (dummies without a map). :meth:`Terrain.altitude_I` is its Python entry.
 Limitations
     No global topography; the map's heights are taken along the local vertical of the sphere.
 """
@@ -21,11 +21,11 @@ import os
 
 import numpy as np
 
-from atlas_core.frames import I_to_M
+from atlas_core.frames import I_to_M, M_to_L
 from atlas_core.jit import kernel
 
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
-TP_RREF, TP_HAS_MAP, TP_EAST, TP_NORTH, TP_POS, TP_SIZE = 0, 1, 2, 5, 8, 11
+TP_RREF, TP_HAS_MAP, TP_POS, TP_C_LM, TP_SIZE = 0, 1, 2, 5, 14
 
 
 def data_path(path: str) -> str:
@@ -55,11 +55,8 @@ def altitude_I_k(t_s, x, y, z, omega, TP, E, N, H):
     if TP[TP_HAS_MAP] == 0.0:
         return r - TP[TP_RREF]
     xm, ym, zm = I_to_M(t_s, omega, x, y, z)
-    dx = xm - TP[TP_POS]
-    dy = ym - TP[TP_POS + 1]
-    dz = zm - TP[TP_POS + 2]
-    e = dx * TP[TP_EAST] + dy * TP[TP_EAST + 1] + dz * TP[TP_EAST + 2]
-    n = dx * TP[TP_NORTH] + dy * TP[TP_NORTH + 1] + dz * TP[TP_NORTH + 2]
+    e, n, _ = M_to_L(TP[TP_C_LM:TP_C_LM + 9].reshape((3, 3)), xm - TP[TP_POS], ym - TP[TP_POS + 1],
+                     zm - TP[TP_POS + 2])
     return r - (TP[TP_RREF] + height_at_en_k(e, n, E, N, H))
 
 
@@ -81,9 +78,8 @@ class Terrain:
         self.TP = np.zeros(TP_SIZE)
         self.TP[TP_RREF] = self.r_ref_m
         self.TP[TP_HAS_MAP] = 1.0 if self.has_map else 0.0
-        self.TP[TP_EAST:TP_EAST + 3] = C[:, 0]
-        self.TP[TP_NORTH:TP_NORTH + 3] = C[:, 1]
         self.TP[TP_POS:TP_POS + 3] = site.r_LM_M_m
+        self.TP[TP_C_LM:TP_C_LM + 9] = C.T.ravel()
         self.e = np.zeros(2)
         self.n = np.zeros(2)
         self.h = np.zeros((2, 2))

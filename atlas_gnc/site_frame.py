@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from atlas_core.jit import kernel
 
-from atlas_core.frames import I_to_M, dcm_to, q_MI_to, qmul_to, qnormalize_to, state_I_to_M
+from atlas_core.frames import I_to_M, M_to_L, dcm_to, q_MI_to, qmul_to, qnormalize_to, state_I_to_M
 from atlas_gnc.navigation import XCIB, XG, XQ, XR, XV, XW
 
 # buffer layout
@@ -27,10 +27,9 @@ def site_state(x, t_s, C_LM, q_LM, r_site_M, omega, out, wk):
     out[SVM], out[SVM + 1], out[SVM + 2] = v0, v1, v2
     d0, d1, d2 = r0 - r_site_M[0], r1 - r_site_M[1], r2 - r_site_M[2]
     g0, g1, g2 = I_to_M(t_s, omega, x[XG], x[XG + 1], x[XG + 2])
-    for i in range(3):
-        out[SRL + i] = C_LM[i, 0] * d0 + C_LM[i, 1] * d1 + C_LM[i, 2] * d2
-        out[SVL + i] = C_LM[i, 0] * v0 + C_LM[i, 1] * v1 + C_LM[i, 2] * v2
-        out[SGL + i] = C_LM[i, 0] * g0 + C_LM[i, 1] * g1 + C_LM[i, 2] * g2
+    out[SRL], out[SRL + 1], out[SRL + 2] = M_to_L(C_LM, d0, d1, d2)
+    out[SVL], out[SVL + 1], out[SVL + 2] = M_to_L(C_LM, v0, v1, v2)
+    out[SGL], out[SGL + 1], out[SGL + 2] = M_to_L(C_LM, g0, g1, g2)
     # q_LB = q_LM (x) q_MI (x) q_IB
     qmi = q_MI_to(t_s, omega, wk[0:4])
     qa = wk[4:8]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from atlas_core import frames
-from atlas_core.frames import OMEGA_MOON_RADPS, I_to_M, M_to_I, q_MI_to, state_I_to_M
+from atlas_core.frames import OMEGA_MOON_RADPS, I_to_M, M_to_I, M_to_L, q_MI_to, state_I_to_M
 
 
 def _C_MI_numpy(t_s):
@@ -26,15 +26,17 @@ def test_I_to_M_and_back_is_the_rotation_with_the_moon(t_s):
 
 
 def test_state_I_to_M_gives_the_moon_relative_velocity():
-    # GIVEN a state in I and a site frame WHEN mapped to M
+    # GIVEN a state in I WHEN mapped to M
     t_s = 412.5
     r_I, v_I = np.array([1.75e6, 1.2e5, -3.0e5]), np.array([-120.0, 1650.0, 40.0])
     out = np.array(state_I_to_M(t_s, OMEGA_MOON_RADPS, r_I, v_I))
-    # THEN it agrees with the site conversion of atlas_core.frames.Site (v_M = C_MI v_I - omega x r_M)
-    site = frames.Site(0.0, 0.0, 0.0)
+    # THEN, then turned into L, it agrees with the site conversion of atlas_core.frames.Site
+    # (v_M = C_MI v_I - omega x r_M; r_L = C_LM (r_M - r_LM_M))
+    site = frames.Site(-12.5, 33.0, 150.0)
     r_L, v_L = site.inertial_to_site(t_s, r_I, v_I)
-    np.testing.assert_allclose(site.C_ML @ r_L + site.r_LM_M_m, out[0:3], rtol=0, atol=1e-6)
-    np.testing.assert_allclose(site.C_ML @ v_L, out[3:6], rtol=0, atol=1e-9)
+    C_LM = np.ascontiguousarray(site.C_ML.T)
+    np.testing.assert_allclose(M_to_L(C_LM, *(out[0:3] - site.r_LM_M_m)), r_L, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(M_to_L(C_LM, *out[3:6]), v_L, rtol=0, atol=1e-9)
 
 
 def test_q_MI_is_the_quaternion_of_C_MI():
