@@ -154,27 +154,38 @@ def rotvec_from_quat_to(q, out):
     return out
 
 
-@kernel
-def I_to_M(t_s, omega_radps, x_I, y_I, z_I):
-    """(x_M, y_M, z_M) = C_MI(t_s) (x_I, y_I, z_I): a vector of I expressed in M at sim time t_s [s].
-
-    The one inertial -> Moon-fixed rotation of atlas (M turns about +z_I at ``omega_radps``;
-    I and M coincide at t = 0). Scalars in and out, so that kernels call it without buffers.
-    """
+@kernel(inline="always")
+def moon_turn(t_s, omega_radps):
+    """(cos, sin) of the angle omega t [rad] that M has turned about +z_I since t = 0 (I and M
+    coincide at t = 0): the arguments ``c, s`` of ``I_to_M`` and ``M_to_I``."""
     th = omega_radps * t_s
-    c, s = math.cos(th), math.sin(th)
+    return math.cos(th), math.sin(th)
+
+
+@kernel(inline="always")
+def I_to_M(c, s, x_I, y_I, z_I):
+    """(x_M, y_M, z_M) = C_MI (x_I, y_I, z_I): a vector of I expressed in M, with ``c, s =
+    moon_turn(t_s, omega)``. The one inertial -> Moon-fixed rotation of atlas; scalars in and
+    out, so that kernels call it without buffers (and turn several vectors for one cos/sin)."""
     return c * x_I + s * y_I, -s * x_I + c * y_I, z_I
 
 
-@kernel
-def M_to_I(t_s, omega_radps, x_M, y_M, z_M):
-    """(x_I, y_I, z_I) = C_IM(t_s) (x_M, y_M, z_M): the inverse of ``I_to_M``."""
-    th = omega_radps * t_s
-    c, s = math.cos(th), math.sin(th)
+@kernel(inline="always")
+def C_MI_to(c, s, out):
+    """out (3, 3) = C_MI, the matrix of ``I_to_M`` for ``c, s = moon_turn(t_s, omega)``; returns out."""
+    out[0, 0], out[0, 1], out[0, 2] = c, s, 0.0
+    out[1, 0], out[1, 1], out[1, 2] = -s, c, 0.0
+    out[2, 0], out[2, 1], out[2, 2] = 0.0, 0.0, 1.0
+    return out
+
+
+@kernel(inline="always")
+def M_to_I(c, s, x_M, y_M, z_M):
+    """(x_I, y_I, z_I) = C_IM (x_M, y_M, z_M): the inverse of ``I_to_M`` (same ``c, s``)."""
     return c * x_M - s * y_M, s * x_M + c * y_M, z_M
 
 
-@kernel
+@kernel(inline="always")
 def M_to_L(C_LM, x_M, y_M, z_M):
     """(x_L, y_L, z_L) = C_LM (x_M, y_M, z_M): a vector of M expressed in the site frame L
     (``C_LM`` (3, 3), rows east, north, up in M; ``Site.C_ML.T``)."""
@@ -183,12 +194,13 @@ def M_to_L(C_LM, x_M, y_M, z_M):
             C_LM[2, 0] * x_M + C_LM[2, 1] * y_M + C_LM[2, 2] * z_M)
 
 
-@kernel
-def state_I_to_M(t_s, omega_radps, r_BI_I_m, v_BI_I_mps):
+@kernel(inline="always")
+def state_I_to_M(c, s, omega_radps, r_BI_I_m, v_BI_I_mps):
     """(r_BM_M_m, v_BM_M_mps) as six scalars: position and Moon-relative velocity in M of a
-    state in I (``r_BI_I_m``, ``v_BI_I_mps`` (3,)): v_BM_M = C_MI v_BI_I - omega_MI_M x r_BM_M."""
-    r0, r1, r2 = I_to_M(t_s, omega_radps, r_BI_I_m[0], r_BI_I_m[1], r_BI_I_m[2])
-    v0, v1, v2 = I_to_M(t_s, omega_radps, v_BI_I_mps[0], v_BI_I_mps[1], v_BI_I_mps[2])
+    state in I (``r_BI_I_m``, ``v_BI_I_mps`` (3,)), with ``c, s = moon_turn(t_s, omega_radps)``:
+    v_BM_M = C_MI v_BI_I - omega_MI_M x r_BM_M."""
+    r0, r1, r2 = I_to_M(c, s, r_BI_I_m[0], r_BI_I_m[1], r_BI_I_m[2])
+    v0, v1, v2 = I_to_M(c, s, v_BI_I_mps[0], v_BI_I_mps[1], v_BI_I_mps[2])
     return r0, r1, r2, v0 + omega_radps * r1, v1 - omega_radps * r0, v2
 
 
@@ -205,9 +217,10 @@ def C_IM_to(t_s, out):
     """out (3x3) = rotation matrix Moon-fixed -> inertial at sim time t_s [s]; returns out.
 
     Row i of C_IM is the axis i of I expressed in M (``I_to_M``)."""
-    out[0, 0], out[0, 1], out[0, 2] = I_to_M(t_s, OMEGA_MOON_RADPS, 1.0, 0.0, 0.0)
-    out[1, 0], out[1, 1], out[1, 2] = I_to_M(t_s, OMEGA_MOON_RADPS, 0.0, 1.0, 0.0)
-    out[2, 0], out[2, 1], out[2, 2] = I_to_M(t_s, OMEGA_MOON_RADPS, 0.0, 0.0, 1.0)
+    c, s = moon_turn(t_s, OMEGA_MOON_RADPS)
+    out[0, 0], out[0, 1], out[0, 2] = I_to_M(c, s, 1.0, 0.0, 0.0)
+    out[1, 0], out[1, 1], out[1, 2] = I_to_M(c, s, 0.0, 1.0, 0.0)
+    out[2, 0], out[2, 1], out[2, 2] = I_to_M(c, s, 0.0, 0.0, 1.0)
     return out
 
 

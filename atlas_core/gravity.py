@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from atlas_core.frames import C22_MOON, J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M, I_to_M, M_to_I
+from atlas_core.frames import C22_MOON, J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M, I_to_M, M_to_I, moon_turn
 from atlas_core.jit import kernel
 
 
@@ -69,9 +69,10 @@ def low_degree_I_to(r_I, t_s, j2_, c22, out):
     x, y, z = r_I[0], r_I[1], r_I[2]
     ax, ay, az = point_mass(x, y, z, MU_MOON_M3PS2)
     bx, by, bz = j2(x, y, z, j2_, MU_MOON_M3PS2, R_MOON_REF_M)
-    th = OMEGA_MOON_RADPS * t_s
-    c, s = math.cos(th), math.sin(th)
-    cx, cy, cz = c22_M(c * x + s * y, -s * x + c * y, z, c22, MU_MOON_M3PS2, R_MOON_REF_M)
+    c, s = moon_turn(t_s, OMEGA_MOON_RADPS)
+    xm, ym, zm = I_to_M(c, s, x, y, z)
+    cx, cy, cz = c22_M(xm, ym, zm, c22, MU_MOON_M3PS2, R_MOON_REF_M)
+    # back to I written out: M_to_I's sums would change the order of these additions
     out[0] = ax + bx + c * cx - s * cy
     out[1] = ay + by + s * cx + c * cy
     out[2] = az + bz + cz
@@ -143,9 +144,10 @@ def sh_M_to(x, y, z, C, S, degree, radius_m, mu, V, W, out):
 @kernel
 def sh_I_to(t_s, x, y, z, C, S, degree, radius_m, mu, V, W, out):
     """out (3,) = acceleration of degrees 2..N [m/s^2] at (x, y, z) [m] in I at t_s [s]; returns out."""
-    xm, ym, zm = I_to_M(t_s, OMEGA_MOON_RADPS, x, y, z)
+    c, s = moon_turn(t_s, OMEGA_MOON_RADPS)
+    xm, ym, zm = I_to_M(c, s, x, y, z)
     sh_M_to(xm, ym, zm, C, S, degree, radius_m, mu, V, W, out)
-    out[0], out[1], out[2] = M_to_I(t_s, OMEGA_MOON_RADPS, out[0], out[1], out[2])
+    out[0], out[1], out[2] = M_to_I(c, s, out[0], out[1], out[2])
     return out
 
 

@@ -1,4 +1,5 @@
-"""Warm-up hook of atlas_core (atlas_sim.warmup): the Python entries of the shared kernels."""
+"""Warm-up hook of atlas_core (atlas_sim.warmup): the Python entries of the shared kernels, and the
+inline frame rotations (``moon_turn``, ``I_to_M``, ...) called alone, as the tests call them."""
 from __future__ import annotations
 
 import numpy as np
@@ -13,6 +14,10 @@ def run() -> None:
     frames.dcm_to_quat(frames.dcm(q))
     frames.rotate(q, [1.0, 2.0, 3.0])
     frames.C_IM(10.0)
+    c, s = frames.moon_turn(10.0, frames.OMEGA_MOON_RADPS)
+    frames.M_to_I(c, s, *frames.I_to_M(c, s, 1.0, 2.0, 3.0))
+    frames.M_to_L(np.eye(3), 1.0, 2.0, 3.0)
+    frames.state_I_to_M(c, s, frames.OMEGA_MOON_RADPS, np.ones(3), np.ones(3))
     frames.Site(0.0, 0.0, 0.0).C_IL(1.0)
     rows = np.tile(q, (3, 1))
     frames.rotvec_rows(frames.qmul_rows(rows, frames.qconj_rows(rows)))

@@ -299,7 +299,8 @@ def truth_to(t_s, A, L, E, N, H, site):
     om = P[P_OMEGA]
     r0, r1, r2 = x[0], x[1], x[2]
     # I -> M, Moon-relative velocity, then L
-    rm0, rm1, rm2, vm0, vm1, vm2 = frames.state_I_to_M(t_s, om, x[0:3], x[3:6])
+    c, s = frames.moon_turn(t_s, om)
+    rm0, rm1, rm2, vm0, vm1, vm2 = frames.state_I_to_M(c, s, om, x[0:3], x[3:6])
     TP = P[P_TERR:P_TERR + TP_SIZE]
     p, C_LM = TP[TP_POS:TP_POS + 3], TP[TP_C_LM:TP_C_LM + 9].reshape((3, 3))
     for i in range(6):

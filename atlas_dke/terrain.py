@@ -21,7 +21,7 @@ import os
 
 import numpy as np
 
-from atlas_core.frames import I_to_M, M_to_L
+from atlas_core.frames import I_to_M, M_to_L, moon_turn
 from atlas_core.jit import kernel
 
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
@@ -54,7 +54,8 @@ def altitude_I_k(t_s, x, y, z, omega, TP, E, N, H):
     r = math.sqrt(x * x + y * y + z * z)
     if TP[TP_HAS_MAP] == 0.0:
         return r - TP[TP_RREF]
-    xm, ym, zm = I_to_M(t_s, omega, x, y, z)
+    c, s = moon_turn(t_s, omega)
+    xm, ym, zm = I_to_M(c, s, x, y, z)
     e, n, _ = M_to_L(TP[TP_C_LM:TP_C_LM + 9].reshape((3, 3)), xm - TP[TP_POS], ym - TP[TP_POS + 1],
                      zm - TP[TP_POS + 2])
     return r - (TP[TP_RREF] + height_at_en_k(e, n, E, N, H))

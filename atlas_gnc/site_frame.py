@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from atlas_core.jit import kernel
 
-from atlas_core.frames import I_to_M, M_to_L, dcm_to, q_MI_to, qmul_to, qnormalize_to, state_I_to_M
+from atlas_core.frames import I_to_M, M_to_L, dcm_to, moon_turn, q_MI_to, qmul_to, qnormalize_to, state_I_to_M
 from atlas_gnc.navigation import XCIB, XG, XQ, XR, XV, XW
 
 # buffer layout
@@ -22,11 +22,12 @@ NSL = 31
 @kernel
 def site_state(x, t_s, C_LM, q_LM, r_site_M, omega, out, wk):
     """Estimate in L into out (layout above) from the nominal state x (navigation layout)."""
-    r0, r1, r2, v0, v1, v2 = state_I_to_M(t_s, omega, x[XR:XR + 3], x[XV:XV + 3])
+    c, s = moon_turn(t_s, omega)
+    r0, r1, r2, v0, v1, v2 = state_I_to_M(c, s, omega, x[XR:XR + 3], x[XV:XV + 3])
     out[SRM], out[SRM + 1], out[SRM + 2] = r0, r1, r2
     out[SVM], out[SVM + 1], out[SVM + 2] = v0, v1, v2
     d0, d1, d2 = r0 - r_site_M[0], r1 - r_site_M[1], r2 - r_site_M[2]
-    g0, g1, g2 = I_to_M(t_s, omega, x[XG], x[XG + 1], x[XG + 2])
+    g0, g1, g2 = I_to_M(c, s, x[XG], x[XG + 1], x[XG + 2])
     out[SRL], out[SRL + 1], out[SRL + 2] = M_to_L(C_LM, d0, d1, d2)
     out[SVL], out[SVL + 1], out[SVL + 2] = M_to_L(C_LM, v0, v1, v2)
     out[SGL], out[SGL + 1], out[SGL + 2] = M_to_L(C_LM, g0, g1, g2)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from atlas_core.frames import OMEGA_MOON_RADPS, I_to_M, dcm_to
+from atlas_core.frames import OMEGA_MOON_RADPS, C_MI_to, dcm_to, moon_turn
 from atlas_core.jit import kernel
 
 
@@ -56,11 +56,8 @@ def _derive(x):
     """Fill the derived entries of a packed pose from its truth entries."""
     dcm_to(x[X_Q_IB:X_Q_IB + 4], x[X_C_IB:X_C_IB + 9].reshape((3, 3)))
     dcm_to(x[X_Q_LB:X_Q_LB + 4], x[X_C_LB:X_C_LB + 9].reshape((3, 3)))
-    # C_MI column by column: the axes of I expressed in M
-    t, m = x[X_T], X_C_MI
-    x[m + 0], x[m + 3], x[m + 6] = I_to_M(t, OMEGA_MOON_RADPS, 1.0, 0.0, 0.0)
-    x[m + 1], x[m + 4], x[m + 7] = I_to_M(t, OMEGA_MOON_RADPS, 0.0, 1.0, 0.0)
-    x[m + 2], x[m + 5], x[m + 8] = I_to_M(t, OMEGA_MOON_RADPS, 0.0, 0.0, 1.0)
+    c, s = moon_turn(x[X_T], OMEGA_MOON_RADPS)
+    C_MI_to(c, s, x[X_C_MI:X_C_MI + 9].reshape((3, 3)))
     for i in range(3):
         for j in range(3):
             acc = 0.0
