@@ -27,7 +27,6 @@ Limitations
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import time
 from typing import Any, Mapping
@@ -136,25 +135,140 @@ def load(path: str) -> "Run":
     return Run(path)
 
 
-def mc(campaign: str, runs: int | None = None, workers: int = 2, out: str | None = None,
-       scheduler: str | None = None, set: Mapping[str, Any] | None = None):
-    """Run a Monte Carlo campaign; the campaign table (one row a run) as a DataFrame."""
+def load_campaign(campaign, seed: int | None = None, set: Mapping[str, Any] | None = None):
+    """A campaign file (or a plain scenario file: a campaign without dispersions), or a loaded
+    Campaign, checked, with its seed and its scenario changed (``set``: dotted path -> value,
+    over the campaign's own ``set:``); AtlasError ``campaign refused: ...`` if it cannot be run."""
+    import dataclasses
+
+    from atlas_core.config import ConfigError
+    from atlas_sim.montecarlo import campaign as campaign_mod
+    from atlas_sim.montecarlo.engine import with_sets
+    from atlas_sim.run.scenario import check_seed
+    try:
+        camp = campaign_mod.load_campaign(_resolve(campaign)) if isinstance(campaign, str) else campaign
+        if seed is not None:
+            camp = dataclasses.replace(camp, seed=check_seed(seed, "--seed"))
+        if set:
+            camp = with_sets(camp, dict(set))
+    except (ConfigError, ValueError) as exc:
+        raise AtlasError(f"campaign refused: {exc}") from exc
+    return camp
+
+
+def mc(campaign, runs: int | None = None, workers: int = 2, out: str | None = None,
+       scheduler: str | None = None, set: Mapping[str, Any] | None = None, *, seed: int | None = None,
+       verify: bool = False, max_runs: int | None = None, max_wall: float | None = None,
+       keep_bags=(), progress: bool = False, log=None):
+    """Run (or resume) a Monte Carlo campaign; the campaign table (one row a run) as a DataFrame.
+
+    Parameters
+    ----------
+    campaign : str or Campaign
+        Campaign file (``campaigns/*.yaml``), plain scenario file, or a loaded campaign
+        (``load_campaign``).
+    runs : int, optional
+        Number of runs (default: the campaign's ``runs``); with ``verify``, see ``max_runs``.
+    workers : int
+        Local Dask worker processes (0: the runs fly in this process).
+    out : str, optional
+        Campaign folder (default ``runs/mc-<name>-<time>-<pid>-<n>``); one that holds an
+        interrupted run of the same campaign is resumed.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:8786``), instead of local workers.
+    set, seed : optional
+        The campaign's scenario changed at dotted paths, and its seed (as ``load_campaign``).
+    verify : bool
+        Sequential verification of the campaign's requirements: the runs stop as soon as
+        every requirement is decided; ``max_runs`` is the budget.
+    max_runs : int, optional
+        Run budget (with ``verify``: of the sequential test; else a cap on ``runs``).
+    max_wall : float, optional
+        Stop after this wall time [s] (the folder resumes).
+    keep_bags : iterable of int
+        Runs whose bags are kept, beside the campaign's ``keep_bags`` and every failed run.
+    progress : bool
+        The progress bar on stderr.
+    log : file, optional
+        Where to say what is run (the plan of a verification, the run count, the folder).
+
+    Returns
+    -------
+    DataFrame
+        campaign.parquet of ``out``; ``attrs["summary"]`` is its summary.json (with
+        ``"verification"`` when verifying), ``attrs["out"]`` the folder, ``attrs["campaign"]``
+        the campaign as run.
+
+    Raises
+    ------
+    AtlasError
+        The campaign is refused, the folder cannot be used or the scheduler cannot be reached;
+        the message says why (nothing is run).
+    """
     import pandas as pd
 
-    from atlas_sim.montecarlo import cli as mc_cli
-    out = out or default_run_dir("mc-" + os.path.splitext(os.path.basename(campaign))[0])
-    argv = [_resolve(campaign), "--workers", str(workers), "--quiet", "--out", out]
-    if runs is not None:
-        argv += ["--runs", str(runs)]
-    if scheduler:
-        argv += ["--scheduler", scheduler]
-    for k, v in (set or {}).items():
-        argv += ["--set", f"{k}={json.dumps(v) if not isinstance(v, str) else v}"]
-    status = mc_cli.main(argv)
-    table = os.path.join(out, "campaign.parquet")
-    if not os.path.exists(table):
-        raise AtlasError(f"the campaign wrote no table in {out} (exit status {status})")
-    return pd.read_parquet(table)
+    from atlas_core.config import ConfigError
+    from atlas_sim.montecarlo.engine import (
+        CampaignError,
+        Interrupt,
+        check_limits,
+        run_campaign,
+    )
+    from atlas_sim.montecarlo.runner import SchedulerError
+    camp = load_campaign(campaign, seed, set)
+    try:
+        check_limits(camp, runs, max_runs, max_wall, verify, campaign if isinstance(campaign, str) else None)
+    except ConfigError as exc:
+        raise AtlasError(f"campaign refused: {exc}") from exc
+    out = out or default_run_dir("mc-" + camp.name)
+    made = not os.path.exists(out)      # removed again if the scheduler cannot be reached
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as exc:
+        raise AtlasError(f"cannot use {out}: {exc.strerror}") from exc
+    if verify:
+        from atlas_sim.montecarlo.verification import default_budget, describe_plan
+        n = max_runs or camp.max_runs or default_budget(camp.requirements)
+        if log is not None:
+            print(describe_plan(camp.requirements, n), file=log)
+    else:
+        n = runs or camp.runs
+        if max_runs:
+            n = min(n, max_runs)
+    if log is not None:
+        where = f"scheduler {scheduler}" if scheduler else f"{workers} workers"
+        print(f"atlas mc: {camp.name}, {'at most ' if verify else ''}{n} runs, {where} -> {out}", file=log)
+    try:
+        with Interrupt() as intr:
+            summ = run_campaign(camp, n, out, workers=workers, scheduler=scheduler, progress=progress,
+                                keep={int(k) for k in keep_bags}, max_wall_s=max_wall, verify=verify,
+                                interrupt=intr)
+    except CampaignError as exc:
+        raise AtlasError(str(exc)) from exc
+    except SchedulerError as exc:
+        if made:
+            try:
+                os.rmdir(out)            # empty: nothing is written before the client connects
+            except OSError:
+                pass
+        raise AtlasError(str(exc)) from exc
+    except OSError as exc:
+        raise AtlasError(f"{exc.filename or out}: {exc.strerror}") from exc
+    table = pd.read_parquet(os.path.join(out, "campaign.parquet"))
+    table.attrs.update({"summary": summ, "out": out, "campaign": camp})
+    return table
+
+
+def mc_rerun(campaign, run: int, out: str, seed: int | None = None, set: Mapping[str, Any] | None = None) -> dict:
+    """Run ``run`` of a campaign again, in this process, into ``out``/rerun_KKKKK, and compare its
+    digest with the campaign table in ``out`` (``matches``: True, False, or None without a table)."""
+    from atlas_sim.montecarlo.engine import rerun
+    camp = load_campaign(campaign, seed, set)
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as exc:
+        raise AtlasError(f"cannot use {out}: {exc.strerror}") from exc
+    return rerun(camp, run, out)
 
 
 class Run:

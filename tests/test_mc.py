@@ -224,7 +224,7 @@ def test_sigma_ellipse_axes():
 def terminal_campaign(tmp_path_factory):
     """Runs 0-2 of campaigns/terminal_mc.yaml on 2 workers (run 1's bag kept, as named in
     keep_bags; its filter rejects the star tracker at every update)."""
-    from atlas_sim.montecarlo.cli import run_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     camp = C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
     out = str(tmp_path_factory.mktemp("terminal_mc") / "mc")
     s = run_campaign(camp, 3, out, workers=2, progress=False)
@@ -233,7 +233,7 @@ def terminal_campaign(tmp_path_factory):
 
 
 def test_campaign_table_summary_plots_retention_and_rerun(terminal_campaign):
-    from atlas_sim.montecarlo.cli import rerun
+    from atlas_sim.montecarlo.engine import rerun
     # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
     camp, out, s, df = terminal_campaign
     for col in ("run", "seed", "status", "outcome", "success", "failure_reason", "td_v_vertical_mps",
@@ -287,7 +287,7 @@ def test_table_holds_each_deviation_beside_its_value(terminal_campaign):
 
 
 def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
-    from atlas_sim.montecarlo.cli import run_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     # GIVEN a falling scenario whose DKE raises at 1 s, dispersed in its start height (raw path)
     with open(FALLING) as fh:
         raw = yaml.safe_load(fh)
@@ -306,12 +306,26 @@ def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
     assert ((df["d:modules.dke.params.h0_m"] >= 40.0) & (df["d:modules.dke.params.h0_m"] <= 60.0)).all()
 
 
+def test_api_mc_is_the_campaign_the_command_line_runs(tmp_path, capsys):
+    # GIVEN the falling scenario as a campaign, 2 runs in this process, through the API
+    import atlas_sim.api as atlas
+    table = atlas.mc(FALLING, runs=2, workers=0, out=str(tmp_path / "mc"), set={"modules.dke.params.h0_m": 50.0})
+    # THEN the table comes with its summary and folder, and the API prints nothing on stdout
+    assert list(table["run"]) == [0, 1] and table.attrs["out"] == str(tmp_path / "mc")
+    assert table.attrs["summary"]["runs"] == 2 and table.attrs["summary"]["campaign"] == "falling"
+    assert capsys.readouterr().out == ""
+    # AND a refused campaign is an AtlasError that names the cause, with no folder made
+    with pytest.raises(atlas.AtlasError, match="campaign refused: --runs: expected a positive number"):
+        atlas.mc(FALLING, runs=0, workers=0, out=str(tmp_path / "refused"))
+    assert not (tmp_path / "refused").exists()
+
+
 def test_campaign_on_an_existing_scheduler(tmp_path):
     # GIVEN a Dask scheduler started elsewhere (here: a LocalCluster of this test), WHEN the
     # campaign is given its address, THEN the runs go there and the table is complete
     from distributed import LocalCluster
 
-    from atlas_sim.montecarlo.cli import run_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         s = run_campaign(C.load_campaign(FALLING), 2, str(tmp_path / "mc"), scheduler=cluster.scheduler_address,
                          progress=False)

@@ -35,7 +35,7 @@ def _scenario(tmp_path, always: bool) -> str:
 
 
 def test_killed_worker_run_is_retried(tmp_path):
-    from atlas_sim.montecarlo.cli import run_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     camp = C.load_campaign(_scenario(tmp_path, always=False))
     s = run_campaign(camp, 3, str(tmp_path / "mc"), workers=2, progress=False)
     killed = (tmp_path / "killed").read_text().split()
@@ -44,7 +44,7 @@ def test_killed_worker_run_is_retried(tmp_path):
 
 
 def test_run_that_always_kills_its_worker_is_reported(tmp_path):
-    from atlas_sim.montecarlo.cli import run_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     import pandas as pd
     camp = C.load_campaign(_scenario(tmp_path, always=True))
     out = str(tmp_path / "mc")

@@ -117,7 +117,7 @@ def test_worker_that_cannot_see_the_campaign_folder(tmp_path):
     # folder is an empty tmpfs (what a worker on another host without shared storage sees)
     from distributed import Client, LocalCluster
 
-    from atlas_sim.montecarlo.cli import run_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     out = tmp_path / "campaign"
     out.mkdir()
     (out / "marker").write_text("client side")

@@ -241,7 +241,7 @@ def bench_startup(ctx: Context) -> Section:
 
 
 def bench_mc(ctx: Context) -> Section:
-    from atlas_sim.montecarlo.cli import run_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     from atlas_sim.montecarlo.campaign import load_campaign
     path = os.path.join(ROOT, "campaigns", "nominal_mc.yaml")
     camp = load_campaign(path)

@@ -84,9 +84,9 @@ def sweep(scenario: str, loop: str, param: str, values: list, runs: int, workers
     """
     from atlas_sim.linear import loops as lp
     from atlas_sim.linear.linearize import check_at, load_with_requirements
-    from atlas_sim.montecarlo.cli import run_campaign, with_sets
     from atlas_sim.montecarlo import runner
     from atlas_sim.montecarlo.campaign import load_campaign
+    from atlas_sim.montecarlo.engine import run_campaign, with_sets
     from atlas_sim.run.scenario import load
     if loop not in lp.LOOPS:
         raise ValueError(f"--loop {loop}: not a loop (loops: {', '.join(lp.LOOPS)})")
