@@ -306,6 +306,22 @@ def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
     assert ((df["d:modules.dke.params.h0_m"] >= 40.0) & (df["d:modules.dke.params.h0_m"] <= 60.0)).all()
 
 
+def test_a_run_flown_without_its_bag_has_the_summary_of_the_run_with_it(tmp_path):
+    # GIVEN run 1 of the terminal campaign, flown as a worker flies it without a bag and with one
+    from atlas_sim.montecarlo import runner
+    from atlas_sim.montecarlo.engine import make_spec
+    spec = make_spec(C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml")), 1, set())
+    bagless, per_step, why, _tb = runner.fly(spec, str(tmp_path / "without"), bag=False)
+    with_bag, per_step_bag, _why, _tb = runner.fly(spec, str(tmp_path / "with"), bag=True)
+    # THEN the run without a bag wrote nothing, and both summaries say the same but for the times
+    assert not why and not (tmp_path / "without").exists()
+    from atlas_sim.bag.recorder import bag_digest
+    assert bag_digest(str(tmp_path / "with" / "bag")) == with_bag["digest"] == bagless["digest"]
+    timed = ("wall_s", "compute_s", "bag")
+    assert {k: v for k, v in bagless.items() if k not in timed} == {k: v for k, v in with_bag.items() if k not in timed}
+    assert {m: len(d["compute_ns"]) for m, d in per_step.items()} == {m: len(d["compute_ns"]) for m, d in per_step_bag.items()}
+
+
 def test_api_mc_is_the_campaign_the_command_line_runs(tmp_path, capsys):
     # GIVEN the falling scenario as a campaign, 2 runs in this process, through the API
     import atlas_sim.api as atlas

@@ -255,6 +255,37 @@ class BagWriter:
             os.close(self.fd)
 
 
+class CountingStore:
+    """BagWriter's interface without a file: the topics and message counts of a recording
+    whose bag is not kept (a Monte Carlo run that succeeded; the Recorder digests it all the same)."""
+
+    def __init__(self, bag_dir: str, topics: dict[str, tuple[str, str, str]], custom_data: dict[str, str],
+                 file_name: str | None = None):
+        self.bag_dir = bag_dir
+        self.topics = sorted(topics)
+        self.cid = {tp: i + 1 for i, tp in enumerate(self.topics)}
+        self.counts = {c: 0 for c in self.cid.values()}
+
+    def add_topic(self, topic: str, info: tuple[str, str, str]) -> None:
+        self.cid[topic] = len(self.cid) + 1
+        self.topics.append(topic)
+        self.counts[self.cid[topic]] = 0
+
+    def write_many(self, items) -> None:
+        cids, counts = self.cid, self.counts
+        for _t, topic, _data in items:
+            counts[cids[topic]] += 1
+
+    def end_chunk(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def abort(self) -> None:
+        pass
+
+
 def bag_metadata_dict(fname, topics, info, counts, t_min, t_max, custom) -> dict:
     start = t_min or 0
     duration = (t_max - t_min) if t_min is not None else 0

@@ -115,16 +115,17 @@ class Recorder:
     """
 
     def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str],
-                 flush_period_ns: int = FLUSH_PERIOD_NS, derive=None, sinks=()):
+                 flush_period_ns: int = FLUSH_PERIOD_NS, derive=None, sinks=(), store=BagWriter):
         """``derive``: a deriver (atlas_sim.bag.viz.VizDeriver) fed every message in canonical order,
         with ``topics`` ({topic: type} of what it derives), whose derived messages are recorded
         too (a derived topic gets its connection with its first message); ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)``
-        and ``close()`` that see every recorded message as its batch is written (the live view)."""
+        and ``close()`` that see every recorded message as its batch is written (the live view);
+        ``store``: the bag's storage class (BagWriter; bagwriter.CountingStore records no file)."""
         self.bag_dir = bag_dir
         self.types = dict(topics)
         self.derive = derive
         self.sinks = tuple(sinks)
-        self.writer = BagWriter(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
+        self.writer = store(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
                                 metadata)
         self._keep = frozenset(KEEP_LAST)
         self.flush_period_ns = int(flush_period_ns)

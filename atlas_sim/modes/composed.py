@@ -13,6 +13,7 @@ import time
 
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
+from atlas_sim.bag.bagwriter import BagWriter, CountingStore
 from atlas_sim.bag.live import LiveView, Pacer
 from atlas_sim.run.progress import Progress
 from atlas_io.messages import clock
@@ -29,16 +30,20 @@ class _Interrupted(Exception):
 
 
 def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None = None,
-                 monitor=None, live_port: int | None = None, realtime: float | None = None) -> dict:
+                 monitor=None, live_port: int | None = None, realtime: float | None = None, bag: bool = True) -> dict:
     """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary.
 
     ``monitor`` (atlas_sim.run.runtime.Monitor) is called after every module step with a
     StepRecord: the hook for observing a run (tests, benches) without patching classes.
     ``live_port`` streams the run to Foxglove (atlas_sim.bag.live); ``realtime`` paces sim time.
+    ``bag=False`` writes nothing in out_dir (no bag, run records, summary.json or timing.json):
+    the summary, its digest and message counts are those of the bag, and ``timing["per_step"]``
+    holds what timing.json would (a Monte Carlo run whose bag is not kept).
     """
     wall0 = time.perf_counter()
     plan = Plan(scen)
-    write_records(scen, out_dir)
+    if bag:
+        write_records(scen, out_dir)
     bag_dir = os.path.join(out_dir, "bag")
     hosts = {}
     for name in plan.modules:
@@ -47,8 +52,8 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     consumers = {l.topic: [hosts[c] for c in l.consumers] for l in scen.links}
     sinks = (LiveView(live_port),) if live_port is not None else ()
     pacer = Pacer(realtime) if realtime is not None else None
-    rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, "composed"), derive=viz_for(scen),
-                   sinks=sinks)
+    rec = Recorder(bag_dir, recorded_topics(scen), bag_metadata(scen, "composed") if bag else {}, derive=viz_for(scen),
+                   sinks=sinks, store=BagWriter if bag else CountingStore)
     prog = Progress(scen.t_max_ns, enabled=progress)
     outcome, reason, t_end, index = "timeout", f"t_max_s = {scen.t_max_ns / 1e9:g} s reached", 0, 0
     compute = {n: 0 for n in hosts}
@@ -113,8 +118,10 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
             signal.signal(s, h)
     wall = time.perf_counter() - wall0
     if timing is not None:
-        timing.update({"wall_s": wall, "compute_s": {n: v / 1e9 for n, v in compute.items()}, "stops": index + 1})
+        timing.update({"wall_s": wall, "compute_s": {n: v / 1e9 for n, v in compute.items()}, "stops": index + 1,
+                       "per_step": per_step})
     summary = build_summary(rec, scen, "composed", outcome, reason, t_end, wall,
                             extra={"bag": bag_dir, "compute_s": {n: round(v / 1e9, 4) for n, v in compute.items()}})
-    save_run_files(out_dir, summary, per_step)
+    if bag:
+        save_run_files(out_dir, summary, per_step)
     return summary

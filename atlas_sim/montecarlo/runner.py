@@ -59,15 +59,11 @@ def scratch_root() -> str:
     return path
 
 
-def _compact_timing(per_step_path: str) -> dict:
-    """{module: {"steps", "compute_s", "mean_us", "max_us"}} from a run's timing.json."""
-    try:
-        with open(per_step_path) as fh:
-            per = json.load(fh)
-    except (OSError, ValueError):
-        return {}
+def _compact_timing(per_step: dict) -> dict:
+    """{module: {"steps", "compute_s", "mean_us", "max_us"}} from a run's per-step timing
+    ({module: {"t_ns": [...], "compute_ns": [...]}}, what timing.json holds)."""
     out = {}
-    for name, d in per.items():
+    for name, d in per_step.items():
         c = d.get("compute_ns") or []
         out[name] = {"steps": len(c), "compute_s": sum(c) / 1e9,
                      "mean_us": (sum(c) / len(c) / 1e3) if c else 0.0, "max_us": (max(c) / 1e3) if c else 0.0}
@@ -84,6 +80,20 @@ def _read_tree(root: str) -> dict[str, bytes]:
     return files
 
 
+def fly(spec: dict, run_dir: str, bag: bool) -> tuple[dict | None, dict, str, str]:
+    """Fly one run composed: (summary or None, per-step timing, failure reason, traceback).
+    ``bag=False`` writes no file: the summary (digest, message counts) is the same."""
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import parse
+    timing: dict = {}
+    shutil.rmtree(run_dir, ignore_errors=True)          # a retried run starts clean
+    try:
+        scen = parse(spec["scenario_raw"], spec["scenario_path"])
+        return run_composed(scen, run_dir, timing=timing, bag=bag), timing.get("per_step", {}), "", ""
+    except Exception as exc:  # noqa: BLE001 - every failure ends in the table
+        return None, timing.get("per_step", {}), f"{type(exc).__name__}: {exc}", traceback.format_exc(limit=8)
+
+
 def run_task(spec: dict) -> dict:
     """One campaign run. ``spec``: run, seed, values, scenario_raw, scenario_path, keep_bag,
     and optionally keep_if_fails (requirement metrics: a run failing one keeps its bag).
@@ -92,6 +102,10 @@ def run_task(spec: dict) -> dict:
     None), success, failure_reason, worker (host:pid), wall_s, timing (compact), and
     ``files`` ({relative path: bytes}: bag/... and timing.json) when the bag is retained
     (named in keep_bags, the run failed, or it fails a requirement's metric).
+
+    A run whose bag is not named flies without one (the recorder digests every message
+    all the same); if it then turns out to keep its bag, it flies again with it: same seed,
+    same bag, and the digest of the second flight must equal the first's.
     """
     t0 = time.perf_counter()
     row = {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}),
@@ -99,27 +113,21 @@ def run_task(spec: dict) -> dict:
            "summary": None, "success": False, "failure_reason": "", "bag": None,
            "worker": f"{os.uname().nodename}:{os.getpid()}", "wall_s": 0.0, "timing": {}, "files": None}
     run_dir = os.path.join(scratch_root(), f"run_{spec['run']:05d}")
+    named = bool(spec.get("keep_bag"))
     try:
-        try:
-            from atlas_sim.modes.composed import run_composed
-            from atlas_sim.run.scenario import parse
-            scen = parse(spec["scenario_raw"], spec["scenario_path"])
-            shutil.rmtree(run_dir, ignore_errors=True)          # a retried run starts clean
-            summary = run_composed(scen, run_dir)
-            row["summary"] = summary
-            row["status"] = "ok"
-            row["success"] = is_success(summary)
-            if not row["success"]:
-                row["failure_reason"] = f"{summary.get('outcome')}: {summary.get('reason', '')}"
-                td = summary.get("touchdown") or {}
-                if summary.get("outcome") in SUCCESS_OUTCOMES and td.get("criteria_failed"):
-                    row["failure_reason"] = "touchdown outside criteria: " + ", ".join(td["criteria_failed"])
-        except Exception as exc:  # noqa: BLE001 - every failure ends in the table
-            row["failure_reason"] = f"{type(exc).__name__}: {exc}"
-            row["traceback"] = traceback.format_exc(limit=8)
-        row["timing"] = _compact_timing(os.path.join(run_dir, "timing.json"))
+        summary, per_step, why, tb = fly(spec, run_dir, bag=named)
+        _judge(row, summary, why, tb)
         fails_a_metric = any(not m.passes(row) for m in spec.get("keep_if_fails", ()))
-        if (spec.get("keep_bag") or not row["success"] or fails_a_metric) and os.path.isdir(os.path.join(run_dir, "bag")):
+        if not named and (not row["success"] or fails_a_metric):
+            digest = (summary or {}).get("digest")
+            summary, per_step, why, tb = fly(spec, run_dir, bag=True)
+            _judge(row, summary, why, tb)
+            if digest != (summary or {}).get("digest"):
+                row["status"], row["success"] = "error", False
+                row["failure_reason"] = (f"not reproducible: digest {digest} without the bag, "
+                                         f"{(summary or {}).get('digest')} with it")
+        row["timing"] = _compact_timing(per_step)
+        if (named or not row["success"] or fails_a_metric) and os.path.isdir(os.path.join(run_dir, "bag")):
             files = {os.path.join("bag", k): v for k, v in _read_tree(os.path.join(run_dir, "bag")).items()}
             for name in RETAINED_FILES:
                 p = os.path.join(run_dir, name)
@@ -131,6 +139,22 @@ def run_task(spec: dict) -> dict:
         shutil.rmtree(run_dir, ignore_errors=True)
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _judge(row: dict, summary: dict | None, why: str, tb: str) -> None:
+    """Fill the row's status, summary, success and failure reason from a flight."""
+    row.pop("traceback", None)
+    row["summary"], row["status"], row["success"], row["failure_reason"] = summary, "error", False, why
+    if summary is None:
+        row["traceback"] = tb
+        return
+    row["status"] = "ok"
+    row["success"] = is_success(summary)
+    if not row["success"]:
+        row["failure_reason"] = f"{summary.get('outcome')}: {summary.get('reason', '')}"
+        td = summary.get("touchdown") or {}
+        if summary.get("outcome") in SUCCESS_OUTCOMES and td.get("criteria_failed"):
+            row["failure_reason"] = "touchdown outside criteria: " + ", ".join(td["criteria_failed"])
 
 
 # ------------------------------------------------------------------ the client side
