@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import collections.abc
 import dataclasses
+import functools
 import math
 import typing
 from dataclasses import dataclass
@@ -124,6 +125,13 @@ def _field_default(f):
     return None
 
 
+@functools.cache
+def _type_hints(cls) -> dict:
+    """The evaluated annotations of a Params dataclass, once per class (evaluating them costs
+    about a millisecond a class, and a run builds every module's Params)."""
+    return typing.get_type_hints(cls)
+
+
 def build(cls: type, mapping: Mapping[str, Any] | None, path: str, base=None):
     """Instantiate dataclass ``cls`` from ``mapping``; errors name ``path.key``.
 
@@ -157,7 +165,7 @@ def build(cls: type, mapping: Mapping[str, Any] | None, path: str, base=None):
     if mapping is not None and not isinstance(mapping, Mapping):
         raise ConfigError(f"{path}: expected a mapping, got {type(mapping).__name__}")
     mapping = dict(mapping or {})
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in mapping:
         if key not in names:

@@ -20,6 +20,7 @@ canonical order too. Lockstep control topics are not recorded.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -40,7 +41,9 @@ _LEN = struct.Struct("<qI").pack
 _STAMP = struct.Struct("<iI").unpack_from
 
 
+@functools.cache
 def code_version() -> str:
+    """``git describe`` of the checkout, once per process (a campaign worker flies many runs)."""
     root = os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
     try:
         rev = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty", "--abbrev=12"],

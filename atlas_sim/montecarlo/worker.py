@@ -6,8 +6,8 @@ Purpose
     - ignores SIGINT: Ctrl-C in a terminal reaches the whole process group, but the
       client alone decides what an interrupt does (it writes what finished and closes
       the cluster), so workers print no traceback;
-    - imports the composed runner and the four model packages, so the first run of a
-      worker does not pay for them;
+    - imports the composed runner and the four model packages, and loads their kernels from
+      the cache (never compiling), so the first run of a worker does not pay for them;
     - removes scratch directories left by worker processes that no longer exist
       (a worker killed mid-run cannot clean up after itself).
 
@@ -45,6 +45,8 @@ def dask_setup(worker=None) -> None:
             __import__(mod)
         except ImportError:   # a worker of a cluster without every package: the task will say
             pass
+    from atlas_core import kernelcache
+    kernelcache.load_cached()
 
 
 def dask_teardown(worker=None) -> None:
