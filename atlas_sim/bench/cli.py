@@ -10,7 +10,8 @@ Sections (``--only KEY``, repeatable; in this order by default):
 - ``startup``: kernel compilation on first use (from the warm-up log), the cold and warm
   start of ``./atlas run --mode composed`` and of a node process;
 - ``mc``: Monte Carlo seconds per run of campaigns/nominal_mc.yaml on 2 workers (cluster
-  start included);
+  start included), and the fixed cost of a run in a warm worker (everything but the models'
+  flight: a run cut to its first stops, less its modules' compute time);
 - ``barrier``: lockstep barrier throughput, four modules, distributed (DDS);
 - ``run``: the nominal run in both modes, compute and overhead split;
 - ``msgpath``: microseconds per message (build, serialize, record) for each topic type,
@@ -240,20 +241,58 @@ def bench_startup(ctx: Context) -> Section:
     return sec
 
 
+MC_FIXED_CUT_S = 0.25          # a run cut to its first stops: what is left is everything but the flight
+
+
+def mc_fixed_cost_s(camp, runs: int) -> list[float]:
+    """The fixed cost of a run [s], ``runs`` times: the wall time of a campaign run cut to
+    MC_FIXED_CUT_S of sim time, flown in this process as a warm worker flies a run whose bag
+    is not kept (parse, plan, module build, recorder, summary and digest, scratch directory),
+    less its modules' compute time (the flight of the models). One cut run flies first, to
+    warm what a worker has warm."""
+    import dataclasses
+
+    from atlas_core import kernelcache
+    from atlas_sim.montecarlo import runner
+    from atlas_sim.montecarlo.engine import make_spec
+    kernelcache.load_cached()
+    cut = dataclasses.replace(camp, scenario_raw={**camp.scenario_raw, "t_max_s": MC_FIXED_CUT_S})
+    walls = []
+    for k in range(runs + 1):
+        spec = make_spec(cut, k, set())
+        run_dir = os.path.join(runner.scratch_root(), f"bench_{k:05d}")
+        t0 = time.perf_counter()
+        summary, _per_step, why, _tb = runner.fly(spec, run_dir, bag=False)
+        shutil.rmtree(run_dir, ignore_errors=True)
+        if summary is None:
+            raise RuntimeError(f"a cut run of {camp.name} failed: {why}")
+        walls.append(time.perf_counter() - t0 - sum(summary["compute_s"].values()))
+    shutil.rmtree(runner.scratch_root(), ignore_errors=True)
+    return walls[1:]
+
+
 def bench_mc(ctx: Context) -> Section:
-    from atlas_sim.montecarlo.engine import run_campaign
+    import statistics
+
     from atlas_sim.montecarlo.campaign import load_campaign
+    from atlas_sim.montecarlo.engine import run_campaign
     path = os.path.join(ROOT, "campaigns", "nominal_mc.yaml")
     camp = load_campaign(path)
     t0 = time.perf_counter()
     s = run_campaign(camp, ctx.mc_runs, _fresh(os.path.join(ctx.tmp, "mc")), workers=2, progress=False)
     wall = time.perf_counter() - t0
     per = wall / ctx.mc_runs
+    fixed = mc_fixed_cost_s(camp, 3 if ctx.quick else 10)
     sec = Section(f"Monte Carlo, campaigns/nominal_mc.yaml, {ctx.mc_runs} runs on 2 workers")
     sec.data = {"campaign": "nominal_mc.yaml", "runs": ctx.mc_runs, "workers": 2, "wall_s": round(wall, 2),
                 "wall_per_run_s": round(per, 3), "successes": s.get("successes"),
-                "run_wall_mean_s": (s.get("run_wall_s") or {}).get("mean")}
+                "run_wall_mean_s": (s.get("run_wall_s") or {}).get("mean"), "phases_s": s.get("phases_s"),
+                "fixed_cost_s": {"median": round(statistics.median(fixed), 4), "max": round(max(fixed), 4),
+                                 "runs": len(fixed), "cut_s": MC_FIXED_CUT_S}}
     sec.row("seconds per run (cluster start included)", per, "s", "<= 0.6 s (aim 0.25 s)")
+    sec.row("one run in a worker, mean wall", (s.get("run_wall_s") or {}).get("mean", float("nan")), "s")
+    sec.row(f"fixed cost of a run (a run cut to {MC_FIXED_CUT_S:g} s), median", 1e3 * statistics.median(fixed), "ms",
+            "<= 50 ms")
     sec.row("successes", f"{s.get('successes')} / {ctx.mc_runs}", "", ">= 99 of 100")
     return sec
 
