@@ -20,6 +20,7 @@ canonical order too. Lockstep control topics are not recorded.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -40,7 +41,9 @@ _LEN = struct.Struct("<qI").pack
 _STAMP = struct.Struct("<iI").unpack_from
 
 
+@functools.cache
 def code_version() -> str:
+    """``git describe`` of the checkout, once per process (a campaign worker flies many runs)."""
     root = os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
     try:
         rev = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty", "--abbrev=12"],
@@ -115,16 +118,17 @@ class Recorder:
     """
 
     def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str],
-                 flush_period_ns: int = FLUSH_PERIOD_NS, derive=None, sinks=()):
+                 flush_period_ns: int = FLUSH_PERIOD_NS, derive=None, sinks=(), store=BagWriter):
         """``derive``: a deriver (atlas_sim.bag.viz.VizDeriver) fed every message in canonical order,
         with ``topics`` ({topic: type} of what it derives), whose derived messages are recorded
         too (a derived topic gets its connection with its first message); ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)``
-        and ``close()`` that see every recorded message as its batch is written (the live view)."""
+        and ``close()`` that see every recorded message as its batch is written (the live view);
+        ``store``: the bag's storage class (BagWriter; bagwriter.CountingStore records no file)."""
         self.bag_dir = bag_dir
         self.types = dict(topics)
         self.derive = derive
         self.sinks = tuple(sinks)
-        self.writer = BagWriter(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
+        self.writer = store(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
                                 metadata)
         self._keep = frozenset(KEEP_LAST)
         self.flush_period_ns = int(flush_period_ns)

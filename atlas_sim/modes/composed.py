@@ -46,18 +46,22 @@ def signals_interrupt():
 
 
 def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None = None,
-                 monitor=None, live_port: int | None = None, realtime: float | None = None) -> dict:
+                 monitor=None, live_port: int | None = None, realtime: float | None = None, bag: bool = True) -> dict:
     """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary.
 
     ``monitor`` (atlas_sim.run.runtime.Monitor) is called after every module step with a
     StepRecord: the hook for observing a run (tests, benches) without patching classes.
     ``live_port`` streams the run to Foxglove (atlas_sim.bag.live); ``realtime`` paces sim time.
+    ``bag=False`` writes nothing in out_dir (no bag, run records, summary.json or timing.json):
+    the summary, its digest and message counts are those of the bag, and ``timing["per_step"]``
+    holds what timing.json would (a Monte Carlo run whose bag is not kept).
     """
     wall0 = time.perf_counter()
     plan = Plan(scen)
-    write_records(scen, out_dir)
+    if bag:
+        write_records(scen, out_dir)
     hosts = module_hosts(scen, plan, plan.modules, monitor)
-    loop = InstantLoop(scen, plan, open_recorder(scen, out_dir, MODE, live_port), hosts)
+    loop = InstantLoop(scen, plan, open_recorder(scen, out_dir, MODE, live_port, bag=bag), hosts)
     with signals_interrupt():
         outcome, reason = "aborted", ""
         try:
@@ -68,8 +72,9 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     compute = loop.compute_ns
     if timing is not None:
         timing.update({"wall_s": wall, "compute_s": {n: v / 1e9 for n, v in compute.items()},
-                       "stops": loop.index + 1})
+                       "stops": loop.index + 1, "per_step": loop.per_step})
     summary = build_summary(loop.rec, scen, MODE, outcome, reason, loop.t_end_ns, wall,
                             extra={"bag": os.path.join(out_dir, "bag"), "compute_s": {n: round(v / 1e9, 4) for n, v in compute.items()}})
-    save_run_files(out_dir, summary, loop.per_step)
+    if bag:
+        save_run_files(out_dir, summary, loop.per_step)
     return summary

@@ -27,6 +27,7 @@ from typing import Protocol
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
 from atlas_io.messages import clock
+from atlas_sim.bag.bagwriter import BagWriter, CountingStore
 from atlas_sim.bag.live import LiveView, Pacer
 from atlas_sim.bag.recorder import Recorder, RecorderError, bag_metadata, recorded_topics
 from atlas_sim.bag.viz import viz_for
@@ -61,11 +62,12 @@ def module_hosts(scen, plan, names: Iterable[str], monitor: Monitor | None = Non
             for n in names}
 
 
-def open_recorder(scen, out_dir: str, mode: str, live_port: int | None = None) -> Recorder:
-    """The recorder of ``out_dir/bag``, with the visualisation topics and, with ``live_port``, the live view."""
+def open_recorder(scen, out_dir: str, mode: str, live_port: int | None = None, bag: bool = True) -> Recorder:
+    """The recorder of ``out_dir/bag``, with the visualisation topics and, with ``live_port``, the live view;
+    ``bag=False`` digests and counts every message without writing a bag (a campaign run not kept)."""
     sinks = (LiveView(live_port),) if live_port is not None else ()
-    return Recorder(os.path.join(out_dir, "bag"), recorded_topics(scen), bag_metadata(scen, mode),
-                    derive=viz_for(scen), sinks=sinks)
+    return Recorder(os.path.join(out_dir, "bag"), recorded_topics(scen), bag_metadata(scen, mode) if bag else {},
+                    derive=viz_for(scen), sinks=sinks, store=BagWriter if bag else CountingStore)
 
 
 class InstantLoop:
