@@ -36,11 +36,23 @@ from functools import lru_cache
 
 import numpy as np
 
-# ROS type string -> (struct code, size, numpy dtype)
+# ROS type string -> (struct code, size, numpy dtype): the one table of primitive layouts
 BASE = {"double": ("d", 8, "<f8"), "float": ("f", 4, "<f4"), "int64": ("q", 8, "<i8"), "uint64": ("Q", 8, "<u8"),
         "int32": ("i", 4, "<i4"), "uint32": ("I", 4, "<u4"), "int16": ("h", 2, "<i2"), "uint16": ("H", 2, "<u2"),
         "int8": ("b", 1, "i1"), "uint8": ("B", 1, "u1"), "octet": ("B", 1, "u1"), "byte": ("B", 1, "u1"),
         "char": ("B", 1, "u1"), "boolean": ("?", 1, "?")}
+# the .msg names of the same primitives (rosbags' type store spells them so)
+_MSG_NAMES = {"float64": "double", "float32": "float", "bool": "boolean"}
+
+
+def size_of(base: str) -> int:
+    """Size [bytes] of a primitive, by its rosidl name ('double') or its .msg name ('float64')."""
+    return BASE[_MSG_NAMES.get(base, base)][1]
+
+
+def dtype_of(base: str) -> str:
+    """Little-endian numpy dtype of a primitive, by its rosidl name or its .msg name."""
+    return BASE[_MSG_NAMES.get(base, base)][2]
 _DEFAULT = {"d": 0.0, "f": 0.0, "?": False}
 _ARRAYCODE = {"<f8": "d", "<f4": "f", "<i8": "q", "<u8": "Q", "<i4": "i", "<u4": "I", "<i2": "h", "<u2": "H",
               "i1": "b", "u1": "B"}
@@ -89,10 +101,36 @@ def _parse(t: str):
     raise ValueError(f"unsupported field type {t!r}")
 
 
+def field_types(typename: str) -> dict:
+    """{field: rosidl type string} of a message type, in CDR order: from its rclpy class, or
+    from the Jazzy type store (``atlas_io.typestore``) for a standard type whose Python
+    package is not installed (tf2_msgs)."""
+    try:
+        return ros_class(typename).get_fields_and_field_types()
+    except ImportError:
+        from atlas_io.typestore import typestore
+        try:
+            _consts, defs = typestore().fielddefs[_norm(typename)]
+        except KeyError:
+            raise AttributeError(f"unknown message type {typename}") from None
+        return {name: _rosidl(node, arg) for name, (node, arg) in defs}
+
+
+def _rosidl(node: int, arg) -> str:
+    """A rosbags field definition (node kind, argument) as a rosidl type string."""
+    if node == 1:                                   # BASE: (type, string bound)
+        return _MSG_NAMES.get(arg[0], arg[0])
+    if node == 2:                                   # NAME: a message type
+        return arg
+    (enode, earg), n = arg
+    elem = _rosidl(enode, earg)
+    return f"{elem}[{n}]" if node == 3 else f"sequence<{elem}>"
+
+
 @lru_cache(maxsize=None)
 def fields(typename: str) -> tuple:
     """((name, parsed type), ...) of a message type, in CDR order."""
-    return tuple((k, _parse(v)) for k, v in ros_class(typename).get_fields_and_field_types().items())
+    return tuple((k, _parse(v)) for k, v in field_types(typename).items())
 
 
 def _constants(cls) -> dict:
@@ -122,13 +160,20 @@ def lean_class(typename: str):
     """
     typename = _norm(typename)
     fl = fields(typename)
+    try:
+        rcls = ros_class(typename)
+        ros_default = rcls()
+    except (ImportError, AttributeError):      # a type known from the type store only
+        rcls = ros_default = None
     ns = {"_np": np, "_zeros": np.zeros, "_ND": np.ndarray, "_asarray": np.asarray}
     params, body = [], []
     for name, ty in fl:
         kind = ty[0]
         if kind == "prim":
+            # the default of the .msg file (geometry_msgs/Quaternion: w = 1), as rclpy has it
             code = BASE[ty[1]][0]
-            params.append(f"{name}={_DEFAULT.get(code, 0)!r}")
+            dflt = type(_DEFAULT.get(code, 0))(getattr(ros_default, name, 0))
+            params.append(f"{name}={dflt!r}")
             body.append(f"    self.{name} = {name}")
             continue
         params.append(f"{name}=None")
@@ -157,7 +202,6 @@ def lean_class(typename: str):
         body.append(f"    self.{name} = {dflt} if {name} is None else {name}")
     src = "def __init__(self, " + ", ".join(params) + "):\n" + ("\n".join(body) or "    pass") + "\n"
     exec(compile(src, f"<lean {typename}>", "exec"), ns)  # noqa: S102 - generated from the type definition
-    rcls = ros_class(typename)
     names = tuple(n for n, _ in fl)
 
     def __eq__(self, other):
@@ -168,10 +212,12 @@ def lean_class(typename: str):
             ", ".join(f"{n}={getattr(self, n)!r}" for n in names) + ")"
 
     attrs = {"__slots__": names, "__init__": ns["__init__"], "__eq__": __eq__, "__repr__": __repr__,
-             "__hash__": None, "_typename": typename, "SLOT_TYPES": rcls.SLOT_TYPES,
-             "get_fields_and_field_types": staticmethod(rcls.get_fields_and_field_types),
+             "__hash__": None, "_typename": typename,
+             "get_fields_and_field_types": staticmethod(lambda: field_types(typename)),
              "__doc__": f"Lean {typename} (atlas_io.cdr.lean_class)."}
-    attrs.update(_constants(rcls))
+    if rcls is not None:
+        attrs["SLOT_TYPES"] = rcls.SLOT_TYPES
+        attrs.update(_constants(rcls))
     return type(typename.split("/")[-1], (), attrs)
 
 
@@ -321,9 +367,29 @@ class _Enc(_Gen):
                 self.unknown()
             else:
                 self.flush()
+                flat = _flat(elem[1]) if elem[0] == "msg" else None
+                saved = self.ind
+                if flat is not None:
+                    # messages of one primitive type without padding (Point, ColorRGBA...):
+                    # a 2-D numpy array of them (one row per element) is written as it is
+                    base, k = flat
+                    _c, size, dt = BASE[base]
+                    nbytes = f"{count} * {k * size}"
+                    ok = f"type({expr}) is _ND and {expr}.dtype is {self.sym('DT', np.dtype(dt))} and " \
+                         f"{expr}.shape[1:] == ({k},)"
+                    if kind == "array":
+                        ok += f" and len({expr}) == {n}"
+                    self.emit(f"if {ok}:")
+                    self.emit(f"    if {count}:")
+                    if size > 1:
+                        self.emit(f"        _p = -off & {size - 1}")
+                        self.emit("        if _p:")
+                        self.emit("            ap(_Z[_p]); off += _p")
+                    self.emit(f"        ap({expr}.tobytes()); off += {nbytes}")
+                    self.emit("else:")
+                    self.ind += "    "
                 e = self.var("e")
                 self.emit(f"for {e} in {expr}:")
-                saved = self.ind
                 self.ind += "    "
                 self.unknown()
                 self.field(e, elem)
@@ -331,6 +397,29 @@ class _Enc(_Gen):
                 self.emit("pass")
                 self.ind = saved
                 self.unknown()
+
+
+@lru_cache(maxsize=None)
+def _flat(typename: str):
+    """(primitive, count) when a message is a run of one numeric primitive with no padding
+    (geometry_msgs/Point: ('double', 3)), else None."""
+    base, k = None, 0
+    for _name, ty in fields(typename):
+        if ty[0] == "prim":
+            b, m = ty[1], 1
+        elif ty[0] == "array" and ty[1][0] == "prim":
+            b, m = ty[1][1], ty[2]
+        elif ty[0] == "msg":
+            sub = _flat(ty[1])
+            if sub is None:
+                return None
+            b, m = sub
+        else:
+            return None
+        if b == "boolean" or (base is not None and b != base):
+            return None
+        base, k = b, k + m
+    return (base, k) if base is not None else None
 
 
 _STRSEQ: dict[tuple, bytes] = {}
@@ -355,34 +444,55 @@ def _strseq(v) -> bytes:
     return b
 
 
+def _generate_encoder(typename: str, part: bool):
+    """The encoder of ``typename``: of a whole message (``part`` False: the encapsulation
+    header, then the body from offset 0) or of a part of an enclosing message (``part`` True:
+    the body from a given offset, its alignment unknown when the code is generated)."""
+    typename = _norm(typename)
+    ns = {"_Z": [b"\x00" * k for k in range(8)], "_U32": struct.Struct("<I").pack, "_ND": np.ndarray,
+          "_AR": array.array, "_asarray": np.asarray, "_join": b"".join, "_LT": (list, tuple),
+          "_strseq": _strseq, "_SE": struct.error, "_diagnose": lambda m: _diagnose(typename, m)}
+    g = _Enc(ns)
+    if part:
+        g.unknown()
+    for name, ty in fields(typename):
+        g.field(f"m.{name}", ty)
+    g.flush()
+    args = "m, off" if part else "m"
+    head = ["    parts = []; ap = parts.append"] if part else \
+        ["    parts = [b'\\x00\\x01\\x00\\x00']; ap = parts.append; off = 0"]
+    src = [f"def enc({args}):", *head, *g.lines, "    return _join(parts), off", "",
+           f"def encode({args}):",
+           "    try:",
+           f"        data, end = enc({args})",
+           "    except (TypeError, ValueError, AttributeError, _SE) as exc:",
+           f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m) + ' (' + str(exc) + ')') from exc"]
+    if not part:
+        src += ["    if len(data) != end + 4:",
+                f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m))"]
+    src.append("    return data")
+    exec(compile("\n".join(src), f"<encode {'part ' if part else ''}{typename}>", "exec"), ns)  # noqa: S102
+    ns["encode"].source = "\n".join(src)
+    return ns["encode"]
+
+
 @lru_cache(maxsize=None)
 def encoder(typename: str):
     """A function message -> canonical CDR bytes for ``typename`` ('pkg/msg/Type').
 
     The message may be a lean message or an rclpy message (any object with the fields)."""
-    typename = _norm(typename)
-    ns = {"_Z": [b"\x00" * k for k in range(8)], "_U32": struct.Struct("<I").pack, "_ND": np.ndarray,
-          "_AR": array.array, "_asarray": np.asarray, "_join": b"".join, "_LT": (list, tuple),
-          "_strseq": _strseq}
-    g = _Enc(ns)
-    for name, ty in fields(typename):
-        g.field(f"m.{name}", ty)
-    g.flush()
-    src = ["def enc(m):", "    parts = [b'\\x00\\x01\\x00\\x00']; ap = parts.append; off = 0",
-           *g.lines, "    return _join(parts), off", ""]
-    src += ["def encode(m):",
-            "    try:",
-            "        data, off = enc(m)",
-            "    except (TypeError, ValueError, AttributeError, _SE) as exc:",
-            f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m) + ' (' + str(exc) + ')') from exc",
-            "    if len(data) != off + 4:",
-            f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m))",
-            "    return data"]
-    ns["_diagnose"] = lambda m: _diagnose(typename, m)
-    ns["_SE"] = struct.error
-    exec(compile("\n".join(src), f"<encode {typename}>", "exec"), ns)  # noqa: S102
-    ns["encode"].source = "\n".join(src)
-    return ns["encode"]
+    return _generate_encoder(typename, part=False)
+
+
+@lru_cache(maxsize=None)
+def part_encoder(typename: str):
+    """A function (message, offset) -> the canonical CDR bytes of the message as an element of
+    an enclosing message, where it starts at body ``offset`` (bytes after the encapsulation
+    header; its padding depends on the offset modulo 8).
+
+    ``encoder(Outer)`` of an outer message equals its parts encoded in turn at their offsets:
+    what lets a growing sequence be encoded one element at a time (``atlas_io.viz.PathEncoder``)."""
+    return _generate_encoder(typename, part=True)
 
 
 def _diagnose(typename: str, m) -> str:

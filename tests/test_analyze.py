@@ -185,7 +185,8 @@ def test_bulk_decoding_equals_per_message_parsing(terminal_run):
 
     from rosbags.highlevel import AnyReader
 
-    from atlas_sim.analysis import bagread, cdrbulk
+    from atlas_io import cdrbulk
+    from atlas_sim.analysis import bagread
     bag = os.path.join(terminal_run, "bag")
     with AnyReader([Path(bag)]) as reader:
         for conn in reader.connections:

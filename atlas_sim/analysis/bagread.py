@@ -14,7 +14,7 @@ Errors
     A bag that cannot be opened or decoded (truncated, corrupt, not a rosbag2 directory)
     raises :class:`BagError` with one line naming the bag and the cause.
 Limitations
-    Messages are decoded in bulk (cdrbulk: numpy views at the field offsets of each
+    Messages are decoded in bulk (atlas_io.cdrbulk: numpy views at the field offsets of each
     distinct layout); a type it cannot handle is parsed per message with rosbags
     (~20-40 us a message), and a message without a header gets stamp 0.
 """
@@ -144,7 +144,7 @@ def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
     from rosbags.highlevel import AnyReader
 
     result = {"topics": {}, "events": [], "counts": {}, "metadata": bag_metadata(bag_dir), "last_messages": {}}
-    from atlas_sim.analysis.cdrbulk import decode
+    from atlas_io.cdrbulk import decode
 
     with AnyReader([Path(bag_dir)]) as reader:
         result["counts"] = {c.topic: c.msgcount for c in reader.connections}
@@ -222,7 +222,7 @@ def read_columns(bag_dir: str, topics: list[str] | None = None) -> dict:
     """
     from rosbags.highlevel import AnyReader
 
-    from atlas_sim.analysis.cdrbulk import decode
+    from atlas_io.cdrbulk import decode
 
     out: dict[str, dict] = {}
     with AnyReader([Path(bag_dir)]) as reader:

@@ -97,7 +97,7 @@ class FieldReader:
         self._shape = None          # (length, prefixes, {field: spec}, [(offset, prefix bytes)])
 
     def read(self, raw: bytes) -> dict:
-        from atlas_sim.analysis.cdrbulk import layout
+        from atlas_io.cdrbulk import layout
         sh = self._shape
         if sh is None or sh[0] != len(raw) or any(raw[p:p + 4] != v for p, v in sh[2]):
             specs, prefixes = layout(self.store, self.typename, raw)

@@ -40,7 +40,8 @@ def health_from_cdr(raws: dict[str, list], types: dict[str, str]) -> dict | None
     of a recording: ``raws`` holds the canonical CDR bytes of the truth and telemetry
     topics in recorded order, ``types`` their message types. None without telemetry."""
     from atlas_io import cdr
-    from atlas_sim.analysis import cdrbulk, metrics
+    from atlas_io import cdrbulk
+    from atlas_sim.analysis import metrics
     from atlas_io.typestore import typestore
     tel_raw = raws.get(TELEMETRY_TOPIC) or []
     if not tel_raw or TELEMETRY_TOPIC not in types:

@@ -12,6 +12,7 @@ Assumptions
     Little-endian plain CDR (XCDR1, as ROS 2 writes it): a 4-byte encapsulation header,
     primitives aligned to their size relative to the end of it, strings and sequences
     prefixed by a uint32 count (strings count their terminating NUL).
+    Primitive sizes and dtypes are those of ``atlas_io.cdr`` (the one table).
 Limitations
     Only top-level fields (and the Header stamp) are extracted; a string array becomes a
     column of tuples of str; a sequence of messages is not handled (``decode`` returns
@@ -23,10 +24,7 @@ import struct
 
 import numpy as np
 
-SIZES = {"bool": 1, "byte": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2, "int32": 4, "uint32": 4,
-         "int64": 8, "uint64": 8, "float32": 4, "float64": 8}
-DTYPES = {"bool": "u1", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "<i2", "uint16": "<u2",
-          "int32": "<i4", "uint32": "<u4", "int64": "<i8", "uint64": "<i8", "float32": "<f4", "float64": "<f8"}
+from atlas_io.cdr import dtype_of, size_of
 
 
 class Unsupported(Exception):
@@ -67,10 +65,10 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
                         fields[key] = (pos + 4, "string", max(n - 1, 0), True)
                     pos += 4 + n
                 else:
-                    pos = _align(pos, SIZES[t])
+                    pos = _align(pos, size_of(t))
                     if top:
                         fields[key] = (pos, t, 1, True)
-                    pos += SIZES[t]
+                    pos += size_of(t)
                 continue
             (enode, earg), length = arg
             if enode != 1:
@@ -98,10 +96,10 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
                 prefixes.append(pos)
                 pos += 4
             if length:
-                pos = _align(pos, SIZES[t])
+                pos = _align(pos, size_of(t))
             if top:
                 fields[key] = (pos, t, int(length), False)
-            pos += SIZES[t] * int(length)
+            pos += size_of(t) * int(length)
         return pos
 
     end = walk(typename, 4, True)
@@ -135,10 +133,8 @@ def _extract(buf: np.ndarray, spec) -> np.ndarray:
         for i, row in enumerate(rows):      # element by element: a tuple per cell, not a 2-D array
             out[i] = row
         return out
-    size = SIZES[t]
-    cols = buf[:, off:off + size * count].copy().view(DTYPES[t])
-    if t == "bool":
-        cols = cols.astype(bool)
+    size = size_of(t)
+    cols = buf[:, off:off + size * count].copy().view(dtype_of(t))
     return cols[:, 0] if scalar else cols.reshape(n, count)
 
 
