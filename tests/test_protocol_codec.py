@@ -1,8 +1,10 @@
-"""The master's CDR codec of Step and Done against rclpy's own serializer, and the Done check
-against counts worked out by hand from the plan."""
+"""The lockstep messages through the generated codec (atlas_io.cdr) against rclpy's own
+serializer, and the Done check against counts worked out by hand from the plan."""
 import pytest
-from atlas_msgs.msg import Done, Step
+from atlas_msgs.msg import Done, Step, StepItem
+from builtin_interfaces.msg import Time
 from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import Header
 
 from atlas_sim.ros import lockstep
 from atlas_sim.ros.lockstep import DoneInfo, ProtocolError, check_done
@@ -16,11 +18,22 @@ STEPS = [[], [ModuleStep("gnc", frozenset(), ())],
           ModuleStep("act", frozenset({"/z"}), (("/q", 1), ("/r", 2)))]]
 
 
+def _header(t_ns):
+    return Header(stamp=Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000), frame_id="")
+
+
+def _rclpy_step(t_ns, index, items, shutdown=False, reason=""):
+    """The Step as an rclpy message, built from LOCKSTEP.md: items (module, due, ((topic, count), ...))."""
+    return Step(header=_header(t_ns), t_ns=t_ns, index=index, shutdown=shutdown, reason=reason,
+                items=[StepItem(module=m, due_outputs=sorted(due), input_topics=[tp for tp, _ in counts],
+                                input_counts=[c for _, c in counts]) for m, due, counts in items])
+
+
 @pytest.mark.parametrize("t_ns", [0, 1_500_000_001, 978_000_000_000])
 @pytest.mark.parametrize("steps", STEPS)
 def test_step_bytes_decode_with_rclpy_and_back(t_ns, steps):
     b = lockstep.encode_step(t_ns, 7, steps)
-    ref = lockstep.step_msg(t_ns, 7, steps)
+    ref = _rclpy_step(t_ns, 7, [(s.module, s.due_outputs, s.input_counts) for s in steps])
     assert deserialize_message(b, Step) == ref
     assert len(b) == len(bytes(serialize_message(ref)))     # same layout (padding included)
     s = lockstep.decode_step(bytes(serialize_message(ref)))
@@ -31,7 +44,8 @@ def test_step_bytes_decode_with_rclpy_and_back(t_ns, steps):
 @pytest.mark.parametrize("expected", [{}, {"/a": 3, "/clock": 4}])
 def test_shutdown_step(expected):
     b = lockstep.encode_shutdown(5, 6, "why", expected)
-    assert deserialize_message(b, Step) == lockstep.shutdown_msg(5, 6, "why", expected)
+    assert deserialize_message(b, Step) == _rclpy_step(5, 6, [("__recorder__", (), sorted(expected.items()))],
+                                                       shutdown=True, reason="why")
     s = lockstep.decode_step(b)
     assert s.shutdown and s.reason == "why" and s.items == {"__recorder__": (frozenset(), tuple(sorted(expected.items())))}
 
@@ -39,7 +53,10 @@ def test_shutdown_step(expected):
 @pytest.mark.parametrize("published", [{}, {"/a": 1}, {"/atlas/gnc/me_cmd": 4, "/atlas/events": 0, "/x": 123}])
 @pytest.mark.parametrize("error", ["", "boom"])
 def test_done_bytes_both_ways(published, error):
-    ref = lockstep.done_msg("gnc", 1_250_000_000, 9, 1234, published, True, "landed", error)
+    topics = sorted(published)
+    ref = Done(header=_header(1_250_000_000), module="gnc", index=9, t_ns=1_250_000_000, compute_ns=1234,
+               output_topics=topics, published_counts=[published[t] for t in topics], terminate=True,
+               outcome="landed", error=error)
     d = lockstep.decode_done(bytes(serialize_message(ref)))
     assert (d.module, d.index, d.t_ns, d.compute_ns) == ("gnc", 9, 1_250_000_000, 1234)
     assert d.counts == published and d.terminate and d.outcome == "landed" and d.error == error

@@ -37,7 +37,7 @@ from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
 from atlas_core.module import ModuleError
 from atlas_io import cdr
 from atlas_io.cdr import ros_class
-from atlas_sim.ros import lockstep
+from atlas_io.messages import clock
 from atlas_sim.ros.lockstep import at, count_breach
 from atlas_sim.ros.master import LockstepMaster, RunAborted, expected_subscribers
 from atlas_sim.run.progress import Progress
@@ -127,7 +127,7 @@ class HybridRun:
     def _instant(self, m: LockstepMaster, t: int, index: int):
         steps = self.plan.instant(t)
         self.rec.begin_instant(t)
-        self.rec.write_msg(CLOCK_TOPIC, lockstep.clock_msg(t))
+        self.rec.write_msg(CLOCK_TOPIC, clock(t))
         node_steps = [s for s in steps if s.module in self.nodes]
         sent = False
         terminate = None

@@ -1,19 +1,19 @@
 """Lockstep protocol messages (atlas_msgs Step/Done/Register) and the checks of a Done.
 
 Purpose
-    Build the protocol messages both run modes and replay use, encode a Step straight to
-    CDR bytes and decode a Done straight from them (the master's hot path: no rclpy
-    message object per hop), check every Done against the plan, and check the recorder's
-    counts of a complete run against the plan (``count_breach``, both ROS modes).
+    Build the protocol messages every run mode and replay use, as lean messages
+    (``atlas_io.messages``) encoded and decoded by the generated codecs of ``atlas_io.cdr``
+    like every other message (the master's hot path: no rclpy message object per hop),
+    check every Done against the plan, and check the recorder's counts of a complete run
+    against the plan (``count_breach``, both ROS modes).
 
 Assumptions
-    CDR version 1, little endian (what Fast DDS writes on x86-64); alignment counted from
-    the end of the 4-byte encapsulation header, as in every ROS 2 serializer. Padding is
-    written as zeros; a reader never looks at it.
+    The canonical CDR of ``atlas_io.cdr`` (version 1, little endian, padding zeroed): the
+    bytes rclpy reads and writes for these types; a Done or Step from any writer is read
+    whatever its padding and trailing bytes.
 
 Limitations
-    The codec covers exactly Step (encode) and Done (decode); tests/test_protocol_codec.py
-    checks both against rclpy's own serializer.
+    tests/test_protocol_codec.py checks the bytes against rclpy's own serializer.
 
 References
     atlas_msgs/LOCKSTEP.md (the protocol as an outside node sees it); OMG DDS-XTypes 1.3,
@@ -22,27 +22,34 @@ References
 from __future__ import annotations
 
 import os
-import struct
 from dataclasses import dataclass
 
-from atlas_msgs.msg import Done, Register, Step, StepItem
-from rosgraph_msgs.msg import Clock
-
 from atlas_core.interfaces import EVENTS_TOPIC, LOCKSTEP_PROTOCOL
-from atlas_io.msgutil import header, stamp
+from atlas_io import cdr
+from atlas_io.messages import Done, Register, Step, StepItem, header
 
 RECORDER = "__recorder__"
-_ENCAP = b"\x00\x01\x00\x00"
-_PAD = [b"\x00" * k for k in range(8)]
-_U32, _I32, _U64, _I64 = struct.Struct("<I"), struct.Struct("<i"), struct.Struct("<Q"), struct.Struct("<q")
+_encode_step, _decode_step = cdr.encoder("atlas_msgs/msg/Step"), cdr.decoder("atlas_msgs/msg/Step")
+_encode_done, _decode_done = cdr.encoder("atlas_msgs/msg/Done"), cdr.decoder("atlas_msgs/msg/Done")
 
 
-# ----------------------------------------------------------------------------- rclpy objects
+# ----------------------------------------------------------------------------- messages
+def _item(module: str, due_outputs, input_counts) -> StepItem:
+    return StepItem(module=module, due_outputs=sorted(due_outputs), input_topics=[tp for tp, _ in input_counts],
+                    input_counts=[int(c) for _, c in input_counts])
+
+
 def step_msg(t_ns: int, index: int, steps) -> Step:
-    items = [StepItem(module=s.module, due_outputs=sorted(s.due_outputs),
-                      input_topics=[tp for tp, _ in s.input_counts],
-                      input_counts=[int(c) for _, c in s.input_counts]) for s in steps]
-    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=items, shutdown=False, reason="")
+    """The Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps``."""
+    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index),
+                items=[_item(s.module, s.due_outputs, s.input_counts) for s in steps], shutdown=False, reason="")
+
+
+def shutdown_msg(t_ns: int, index: int, reason: str, expected: dict[str, int]) -> Step:
+    """The shutdown Step; its one item (module ``__recorder__``) carries the number of messages
+    the recorder must hold on each topic before it closes the bag."""
+    item = _item(RECORDER, (), [(tp, expected[tp]) for tp in sorted(expected)])
+    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=[item], shutdown=True, reason=reason)
 
 
 def done_msg(module: str, t_ns: int, index: int, compute_ns: int, published: dict[str, int],
@@ -51,10 +58,6 @@ def done_msg(module: str, t_ns: int, index: int, compute_ns: int, published: dic
     return Done(header=header(t_ns), module=module, index=int(index), t_ns=int(t_ns), compute_ns=int(compute_ns),
                 output_topics=topics, published_counts=[int(published[t]) for t in topics],
                 terminate=bool(terminate), outcome=outcome, error=error)
-
-
-def clock_msg(t_ns: int) -> Clock:
-    return Clock(clock=stamp(t_ns))
 
 
 def register_msg(module: str, pubs: dict[str, str], subs: dict[str, str]) -> Register:
@@ -66,73 +69,28 @@ def register_msg(module: str, pubs: dict[str, str], subs: dict[str, str]) -> Reg
                     sub_type_hashes=[type_hash(t) for t in subs.values()])
 
 
-# ----------------------------------------------------------------------------- CDR: Step
-class _Writer:
-    __slots__ = ("out",)
-
-    def __init__(self):
-        self.out = bytearray(_ENCAP)
-
-    def align(self, n: int) -> None:
-        self.out += _PAD[(4 - len(self.out)) & (n - 1)]
-
-    def string(self, s: str) -> None:
-        b = s.encode()
-        self.align(4)
-        self.out += _U32.pack(len(b) + 1)
-        self.out += b
-        self.out += b"\x00"
-
-    def strings(self, seq) -> None:
-        self.align(4)
-        self.out += _U32.pack(len(seq))
-        for s in seq:
-            self.string(s)
-
-
-def _step_bytes(t_ns: int, index: int, items, shutdown: bool, reason: str) -> bytes:
-    """items: [(module, due_outputs, input_topics, input_counts)]"""
-    w = _Writer()
-    w.out += _I32.pack(t_ns // 1_000_000_000) + _U32.pack(t_ns % 1_000_000_000)
-    w.string("")                                   # header.frame_id
-    w.align(8)
-    w.out += _I64.pack(t_ns) + _U64.pack(index)
-    w.out += _U32.pack(len(items))
-    for module, due, topics, counts in items:
-        w.string(module)
-        w.strings(due)
-        w.strings(topics)
-        w.align(4)
-        w.out += _U32.pack(len(counts))
-        if counts:
-            w.align(8)
-            w.out += struct.pack(f"<{len(counts)}Q", *counts)
-    w.out += b"\x01" if shutdown else b"\x00"
-    w.string(reason)
-    return bytes(w.out)
-
-
+# ----------------------------------------------------------------------------- bytes
 def encode_step(t_ns: int, index: int, steps) -> bytes:
     """CDR bytes of the Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps``."""
-    return _step_bytes(int(t_ns), int(index), [(s.module, sorted(s.due_outputs), [tp for tp, _ in s.input_counts],
-                                                [int(c) for _, c in s.input_counts]) for s in steps], False, "")
+    return _encode_step(step_msg(t_ns, index, steps))
 
 
 def encode_shutdown(t_ns: int, index: int, reason: str, expected: dict[str, int]) -> bytes:
-    """CDR bytes of the shutdown Step; its one item (module ``__recorder__``) carries the
-    number of messages the recorder must hold on each topic before it closes the bag."""
-    topics = sorted(expected)
-    return _step_bytes(int(t_ns), int(index), [(RECORDER, [], topics, [int(expected[t]) for t in topics])],
-                       True, reason)
+    """CDR bytes of the shutdown Step (``shutdown_msg``)."""
+    return _encode_step(shutdown_msg(t_ns, index, reason, expected))
 
 
-def shutdown_msg(t_ns: int, index: int, reason: str, expected: dict[str, int]) -> Step:
-    item = StepItem(module=RECORDER, due_outputs=[], input_topics=sorted(expected),
-                    input_counts=[int(expected[k]) for k in sorted(expected)])
-    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=[item], shutdown=True, reason=reason)
+def encode_done(module: str, t_ns: int, index: int, compute_ns: int, published: dict[str, int],
+                terminate: bool = False, outcome: str = "", error: str = "") -> bytes:
+    """CDR bytes of a Done (``done_msg``)."""
+    return _encode_done(done_msg(module, t_ns, index, compute_ns, published, terminate, outcome, error))
 
 
-# ----------------------------------------------------------------------------- CDR: Done
+def encode_register(module: str, pubs: dict[str, str], subs: dict[str, str]) -> bytes:
+    """CDR bytes of a Register (``register_msg``)."""
+    return cdr.encode(register_msg(module, pubs, subs))
+
+
 @dataclass
 class DoneInfo:
     """A decoded Done (the fields the master uses)."""
@@ -147,83 +105,24 @@ class DoneInfo:
     error: str
 
 
-class _Reader:
-    __slots__ = ("b", "p")
-
-    def __init__(self, b: bytes):
-        self.b, self.p = b, 4
-
-    def align(self, n: int) -> None:
-        self.p += (4 - self.p) & (n - 1)
-
-    def u32(self) -> int:
-        self.align(4)
-        v = _U32.unpack_from(self.b, self.p)[0]
-        self.p += 4
-        return v
-
-    def u64s(self) -> tuple:
-        """A uint64[] sequence (no alignment after an empty one)."""
-        n = self.u32()
-        if n:
-            self.align(8)
-        v = struct.unpack_from(f"<{n}Q", self.b, self.p)
-        self.p += 8 * n
-        return v
-
-    def string(self) -> str:
-        n = self.u32()
-        s = self.b[self.p:self.p + n - 1].decode()
-        self.p += n
-        return s
+def _cdr_le(data, what: str) -> None:
+    if bytes(data[:2]) != b"\x00\x01":
+        raise ValueError(f"{what}: not little-endian CDR")
 
 
 def decode_done(data: bytes) -> DoneInfo:
     """Decode the CDR bytes of a Done (as taken raw from DDS); ValueError if malformed."""
-    if bytes(data[:2]) != b"\x00\x01":
-        raise ValueError("Done: not little-endian CDR")
+    _cdr_le(data, "Done")
     try:
-        r = _Reader(bytes(data))
-        r.p = 12                                   # header.stamp (sec, nanosec)
-        r.string()                                 # header.frame_id
-        module = r.string()
-        r.align(8)
-        index, t_ns, compute_ns = struct.unpack_from("<Qqq", r.b, r.p)
-        r.p += 24
-        topics = [r.string() for _ in range(r.u32())]
-        counts = r.u64s()
-        n = len(counts)
-        terminate = r.b[r.p] != 0
-        r.p += 1
-        outcome = r.string()
-        error = r.string()
-    except (struct.error, IndexError, UnicodeDecodeError) as exc:
+        d = _decode_done(data)
+    except ValueError as exc:
         raise ValueError(f"Done: malformed CDR ({exc})") from exc
-    if len(topics) != n:
-        raise ValueError(f"Done from {module}: {len(topics)} output_topics but {n} published_counts")
-    return DoneInfo(module, index, t_ns, compute_ns, dict(zip(topics, counts)), terminate, outcome, error)
-
-
-def encode_done(module: str, t_ns: int, index: int, compute_ns: int, published: dict[str, int],
-                terminate: bool = False, outcome: str = "", error: str = "") -> bytes:
-    """CDR bytes of a Done (the same message as ``done_msg``)."""
-    w = _Writer()
-    w.out += _I32.pack(t_ns // 1_000_000_000) + _U32.pack(t_ns % 1_000_000_000)
-    w.string("")
-    w.string(module)
-    w.align(8)
-    w.out += struct.pack("<Qqq", index, t_ns, compute_ns)
-    topics = sorted(published)
-    w.strings(topics)
-    w.align(4)
-    w.out += _U32.pack(len(topics))
-    if topics:
-        w.align(8)
-        w.out += struct.pack(f"<{len(topics)}Q", *(published[t] for t in topics))
-    w.out += b"\x01" if terminate else b"\x00"
-    w.string(outcome)
-    w.string(error)
-    return bytes(w.out)
+    counts = d.published_counts.tolist()
+    if len(d.output_topics) != len(counts):
+        raise ValueError(f"Done from {d.module}: {len(d.output_topics)} output_topics but {len(counts)} "
+                         f"published_counts")
+    return DoneInfo(d.module, d.index, d.t_ns, d.compute_ns, dict(zip(d.output_topics, counts)), d.terminate,
+                    d.outcome, d.error)
 
 
 @dataclass
@@ -239,28 +138,14 @@ class StepInfo:
 
 def decode_step(data: bytes) -> StepInfo:
     """Decode the CDR bytes of a Step; ValueError if malformed."""
-    if bytes(data[:2]) != b"\x00\x01":
-        raise ValueError("Step: not little-endian CDR")
+    _cdr_le(data, "Step")
     try:
-        r = _Reader(bytes(data))
-        r.p = 12
-        r.string()
-        r.align(8)
-        t_ns, index = struct.unpack_from("<qQ", r.b, r.p)
-        r.p += 16
-        items = {}
-        for _ in range(r.u32()):
-            module = r.string()
-            due = frozenset(r.string() for _ in range(r.u32()))
-            topics = [r.string() for _ in range(r.u32())]
-            counts = r.u64s()
-            items[module] = (due, tuple(zip(topics, counts)))
-        shutdown = r.b[r.p] != 0
-        r.p += 1
-        reason = r.string()
-    except (struct.error, IndexError, UnicodeDecodeError) as exc:
+        s = _decode_step(data)
+    except ValueError as exc:
         raise ValueError(f"Step: malformed CDR ({exc})") from exc
-    return StepInfo(t_ns, index, items, shutdown, reason)
+    items = {it.module: (frozenset(it.due_outputs), tuple(zip(it.input_topics, it.input_counts.tolist())))
+             for it in s.items}
+    return StepInfo(s.t_ns, s.index, items, s.shutdown, s.reason)
 
 
 # ----------------------------------------------------------------------------- --plan

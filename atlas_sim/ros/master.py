@@ -11,8 +11,9 @@ How
     No executor: one rcl wait set over the master's subscriptions (Done and Register,
     plus any subscription a caller adds), waited on with a 50 ms limit, so that the
     processes, the signals and the watchdog are looked at every 50 ms in every phase.
-    Steps are published as CDR bytes built here (``lockstep.encode_step``) and Dones are
-    taken as bytes and decoded here (``lockstep.decode_done``).
+    Steps and /clock are published as CDR bytes (``lockstep.encode_step``, the Clock encoder
+    of ``atlas_io.cdr``), and Dones and Registers are taken as bytes and decoded with the
+    same generated codecs (``lockstep.decode_done``).
 
 Timeouts (the figures atlas_msgs/LOCKSTEP.md states)
     - registration and endpoint matching: the scenario's ``handshake_timeout_s`` (60 s);
@@ -43,7 +44,9 @@ from atlas_sim.run import icd
 from atlas_sim.ros import lockstep
 from atlas_sim.ros.lockstep import RECORDER, ProtocolError, at
 from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_io import cdr
 from atlas_io.cdr import ros_class
+from atlas_io import messages
 
 DOMAIN_RANGE = range(11, 100)
 LOCK_DIR = "/tmp/atlas-domains"
@@ -86,10 +89,8 @@ def _die_with_parent():
     ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def clock_bytes(t_ns: int) -> bytes:
-    """CDR bytes of rosgraph_msgs/Clock at t_ns."""
-    return b"\x00\x01\x00\x00" + int(t_ns // 1_000_000_000).to_bytes(4, "little", signed=True) + \
-        int(t_ns % 1_000_000_000).to_bytes(4, "little")
+_encode_clock = cdr.encoder("rosgraph_msgs/msg/Clock")
+_decode_register = cdr.decoder("atlas_msgs/msg/Register")
 
 
 def exit_text(rc: int) -> str:
@@ -231,7 +232,7 @@ class LockstepMaster:
         # writer that keeps only the last 10 drops samples a lagging recorder has not taken yet
         self.pub_clock = self.node.create_publisher(ros_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, DATA_QOS)
         self.sub_done = self.subscribe("atlas_msgs/msg/Done", DONE_TOPIC, self._on_done, raw=True)
-        self.sub_reg = self.subscribe("atlas_msgs/msg/Register", REGISTER_TOPIC, self._on_register, raw=False)
+        self.sub_reg = self.subscribe("atlas_msgs/msg/Register", REGISTER_TOPIC, self._on_register, raw=True)
         return self
 
     def __exit__(self, *exc):
@@ -327,7 +328,12 @@ class LockstepMaster:
         return [tp for tp in self.plan.outputs.get(name, ()) if self.plan.link_due(tp, t_ns)]
 
     # -- callbacks --------------------------------------------------------------------
-    def _on_register(self, msg) -> None:
+    def _on_register(self, data) -> None:
+        try:
+            msg = _decode_register(data)
+        except ValueError as exc:
+            self.failure = f"a Register could not be decoded: {exc}"
+            return
         self.registered[msg.module] = msg
 
     def _on_done(self, data) -> None:
@@ -418,7 +424,7 @@ class LockstepMaster:
         """Publish /clock and the Step of an instant; every due module now owes a Done."""
         self.pub_step.publish(lockstep.encode_step(t_ns, index, steps))
         if clock:     # after the Step: the nodes' wake-up comes first
-            self.pub_clock.publish(clock_bytes(t_ns))
+            self.pub_clock.publish(_encode_clock(messages.clock(t_ns)))
         for s in steps:
             self.outstanding[(s.module, index)] = t_ns
         self.n_steps += 1

@@ -65,8 +65,8 @@ class ModuleNode(Node):
         self.decode = {tp: cdr.decoder(links[tp].type) for tp in plan.inputs[name]}
         self.sub_step = self.create_subscription(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, noop,
                                                  LOCKSTEP_QOS, raw=True)
-        self.reg_msg = lockstep.register_msg(name, {tp: links[tp].type for tp in plan.outputs[name]},
-                                             {tp: links[tp].type for tp in plan.inputs[name]})
+        self.reg_msg = lockstep.encode_register(name, {tp: links[tp].type for tp in plan.outputs[name]},
+                                                {tp: links[tp].type for tp in plan.inputs[name]})
         # subscribers each publisher must see before the node registers: consumers + recorder
         self.expect = {self.pubs[tp]: len(links[tp].consumers) + 1 for tp in plan.outputs[name]}
         # the master and (distributed) the recorder: the launcher says how many

@@ -38,6 +38,7 @@ import rclpy
 from rclpy.node import Node
 
 from atlas_sim.ros import lockstep
+from atlas_sim.ros.lockstep import RECORDER
 from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
 from atlas_io.cdr import ros_class
 from atlas_sim.ros.executor import close, make_executor
@@ -49,7 +50,6 @@ from atlas_sim.bag.live import LiveView
 from atlas_sim.run.schedule import Plan
 from atlas_sim.bag.viz import viz_for
 
-RECORDER = "__recorder__"
 
 
 class Batches:
@@ -159,11 +159,11 @@ class RecorderNode(Node):
         for tp, ty in sorted(self.topics.items()):
             self.subs.append(self.create_subscription(ros_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
         self.sub_shutdown = self.create_subscription(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC,
-                                                     self.on_step, LOCKSTEP_QOS)
+                                                     self.on_step, LOCKSTEP_QOS, raw=True)
         self.sub_done = self.create_subscription(ros_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
-                                                 LOCKSTEP_QOS)
+                                                 LOCKSTEP_QOS, raw=True)
         self.pub_reg = self.create_publisher(ros_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
-        self.reg_msg = lockstep.register_msg(RECORDER, {}, self.topics)
+        self.reg_msg = lockstep.encode_register(RECORDER, {}, self.topics)
         self.reg_timer = self.create_timer(0.2, self.register)
         self.n_modules = len(scen.modules)
         self.expected = None
@@ -197,26 +197,31 @@ class RecorderNode(Node):
                 self.failed = True
         return cb
 
-    def on_done(self, msg):
-        if self.failed or msg.module == RECORDER:
+    def on_done(self, data):
+        if self.failed:
             return
-        counts = dict(zip(msg.output_topics, msg.published_counts))
         try:
-            self.batches.done(msg.module, int(msg.index), int(counts.get(EVENTS_TOPIC, 0)))
+            d = lockstep.decode_done(data)
+        except ValueError:
+            return              # the master refuses the run and names the node
+        if d.module == RECORDER:
+            return
+        try:
+            self.batches.done(d.module, d.index, d.counts.get(EVENTS_TOPIC, 0))
         except RecorderError:
             self.failed = True
 
-    def on_step(self, msg):
+    def on_step(self, data):
         if self.reg_timer is not None:
             self.reg_timer.cancel()
             self.reg_timer = None
-        if msg.shutdown and self.expected is None:
-            self.reason = msg.reason
-            for item in msg.items:
-                if item.module == RECORDER:
-                    self.expected = dict(zip(item.input_topics, [int(c) for c in item.input_counts]))
-            if self.expected is None:
-                self.expected = {}
+        if self.expected is not None:
+            return
+        s = lockstep.decode_step(data)
+        if s.shutdown:
+            self.reason = s.reason
+            item = s.items.get(RECORDER)
+            self.expected = dict(item[1]) if item is not None else {}
 
     def complete(self) -> bool:
         return self.expected is not None and all(self.received.get(t, 0) >= n for t, n in self.expected.items())
