@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from atlas_sim.bag import viz, vizcdr
+from atlas_io import viz as vizmsg
+from atlas_sim.bag import viz
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 
@@ -124,20 +125,21 @@ def test_events_in_the_log(bag):
 
 
 @pytest.mark.parametrize("builder,typename", [
-    (lambda: vizcdr.pose_stamped(1_500_000_001, b"site", (1.0, -2.0, 3.5), (0.5, 0.5, -0.5, 0.5)),
+    (lambda: vizmsg.pose_stamped(1_500_000_001, "site", (1.0, -2.0, 3.5), (0.5, 0.5, -0.5, 0.5)),
      "geometry_msgs/msg/PoseStamped"),
-    (lambda: vizcdr.path(7, b"site", []), "nav_msgs/msg/Path"),
-    (lambda: vizcdr.path(7, b"a_frame", [(1, (1, 2, 3), (1, 0, 0, 0)), (2, (4, 5, 6), (0, 1, 0, 0))]),
+    (lambda: vizmsg.path(7, "site", []), "nav_msgs/msg/Path"),
+    (lambda: vizmsg.path(7, "a_frame", [(1, (1, 2, 3), (1, 0, 0, 0)), (2, (4, 5, 6), (0, 1, 0, 0))]),
      "nav_msgs/msg/Path"),
-    (lambda: vizcdr.transforms(9, [(b"site", b"lander", (1, 2, 3), (1, 0, 0, 0))]), "tf2_msgs/msg/TFMessage"),
-    (lambda: vizcdr.marker_array(3, b"site", [
-        dict(ns=b"a", id=1, type=vizcdr.CUBE, pose=((1, 2, 3), (1, 0, 0, 0)), scale=(1, 2, 3), color=(1, 0, 0, 1)),
-        dict(ns=b"bb", id=2, type=vizcdr.LINE_LIST, scale=(0.1, 0, 0), color=(0, 1, 0, 1),
-             points=[(0, 0, 0), (1, 1, 1)]),
-        dict(ns=b"ccc", id=3, type=vizcdr.SPHERE_LIST, scale=(1, 1, 1), color=(0, 0, 1, 1), points=[])]),
+    (lambda: vizmsg.path(7, "x", [(1, (1, 2, 3), (1, 0, 0, 0)), (2, (4, 5, 6), (0, 1, 0, 0))]),
+     "nav_msgs/msg/Path"),
+    (lambda: vizmsg.transforms(9, [("site", "lander", (1, 2, 3), (1, 0, 0, 0))]), "tf2_msgs/msg/TFMessage"),
+    (lambda: vizmsg.marker_array(3, "site", [
+        vizmsg.marker("a", 1, vizmsg.CUBE, (1, 2, 3), (1, 0, 0, 1), (1, 2, 3), (1, 0, 0, 0)),
+        vizmsg.marker("bb", 2, vizmsg.LINE_LIST, (0.1, 0, 0), (0, 1, 0, 1), points=[(0, 0, 0), (1, 1, 1)]),
+        vizmsg.marker("ccc", 3, vizmsg.SPHERE_LIST, (1, 1, 1), (0, 0, 1, 1), points=[])]),
      "visualization_msgs/msg/MarkerArray"),
-    (lambda: vizcdr.log(5, 20, b"dke", b"touchdown {}"), "rcl_interfaces/msg/Log"),
-    (lambda: vizcdr.vector3_stamped(5, b"moon_inertial", (1e-3, -2.0, 3e6)), "geometry_msgs/msg/Vector3Stamped"),
+    (lambda: vizmsg.log(5, 20, "dke", "touchdown {}"), "rcl_interfaces/msg/Log"),
+    (lambda: vizmsg.vector3_stamped(5, "moon_inertial", (1e-3, -2.0, 3e6)), "geometry_msgs/msg/Vector3Stamped"),
 ])
 def test_writers_produce_rosbags_canonical_cdr(builder, typename):
     # the bytes rosbags parses and writes back identically: the recorder's canonical form
@@ -148,13 +150,13 @@ def test_writers_produce_rosbags_canonical_cdr(builder, typename):
     assert bytes(st.serialize_cdr(msg, typename)) == data
 
 
-@pytest.mark.parametrize("frame", [b"site", b"a_frame", b"x"])
+@pytest.mark.parametrize("frame", ["site", "a_frame", "x", ""])
 def test_growing_path_is_encoded_once_and_reads_as_the_whole_path(frame):
     # GIVEN poses appended one by one to a growing path, as the recorder takes them
     from atlas_io.typestore import typestore
     rng = np.random.default_rng(3)
-    enc, poses = vizcdr.PathEncoder(frame), []
-    assert enc.message(5) == vizcdr.path(5, frame, [])
+    enc, poses = vizmsg.PathEncoder(frame), []
+    assert enc.message(5) == vizmsg.path(5, frame, [])
     for k in range(40):
         p, q = rng.normal(size=3) * 100.0, rng.normal(size=4)
         enc.append(k * 1_000_000_007, p, q)
@@ -162,7 +164,7 @@ def test_growing_path_is_encoded_once_and_reads_as_the_whole_path(frame):
         # THEN at any time the message is byte for byte the whole path encoded at once,
         # which rosbags reads and writes back identically (canonical CDR)
         t = 2_000_000_000 + k
-        assert enc.message(t) == vizcdr.path(t, frame, poses)
+        assert enc.message(t) == vizmsg.path(t, frame, poses)
     st = typestore()
     msg = st.deserialize_cdr(enc.message(9), "nav_msgs/msg/Path")
     assert len(msg.poses) == 40 and bytes(st.serialize_cdr(msg, "nav_msgs/msg/Path")) == enc.message(9)

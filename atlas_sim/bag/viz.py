@@ -45,7 +45,9 @@ import numpy as np
 
 from atlas_core.frames import dcm
 from atlas_core.interfaces import EVENTS_TOPIC, T_ACT_TEL, T_CRATERS, T_HDA, T_TEL, T_TRUTH
-from atlas_sim.bag import vizcdr as vc
+from atlas_io import viz as vc
+from atlas_io.cdr import dtype_of
+from atlas_io.cdrbulk import layout
 from atlas_sim.events import describe
 
 POSE_PERIOD_NS = 250_000_000           # truth pose and TF
@@ -55,7 +57,7 @@ MARKER_PERIOD_NS = 1_000_000_000       # markers
 PATH_POINT_PERIOD_NS = 1_000_000_000
 PATH_PERIOD_NS = 10_000_000_000
 
-SITE = b"site"
+SITE = "site"
 POSE_T, POSE_E = "/atlas/viz/truth/pose", "/atlas/viz/estimate/pose"
 PATH_T, PATH_E = "/atlas/viz/truth/path", "/atlas/viz/estimate/path"
 MARK_T, MARK_E = "/atlas/viz/truth/markers", "/atlas/viz/estimate/markers"
@@ -88,7 +90,7 @@ _LOG_LEVEL = {"abort": 40, "error": 40, "warn": 30}
 class FieldReader:
     """Top-level fields of one message type from raw CDR, with the layout cached per shape.
 
-    The layout (cdrbulk.layout) is walked once per distinct message shape (length and
+    The layout (atlas_io.cdrbulk.layout) is walked once per distinct message shape (length and
     sequence/string prefixes), then each message is a few numpy views: ~3 us.
     """
 
@@ -97,7 +99,6 @@ class FieldReader:
         self._shape = None          # (length, prefixes, {field: spec}, [(offset, prefix bytes)])
 
     def read(self, raw: bytes) -> dict:
-        from atlas_io.cdrbulk import layout
         sh = self._shape
         if sh is None or sh[0] != len(raw) or any(raw[p:p + 4] != v for p, v in sh[2]):
             specs, prefixes = layout(self.store, self.typename, raw)
@@ -108,13 +109,9 @@ class FieldReader:
             if t == "string":
                 out[f] = raw[off:off + count].decode("utf-8", "replace")
                 continue
-            a = np.frombuffer(raw, dtype=SIZES_DT[t], count=count, offset=off)
+            a = np.frombuffer(raw, dtype=dtype_of(t), count=count, offset=off)
             out[f] = a[0].item() if scalar else a
         return out
-
-
-SIZES_DT = {"bool": "u1", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "<i2", "uint16": "<u2",
-            "int32": "<i4", "uint32": "<u4", "int64": "<i8", "uint64": "<u8", "float32": "<f4", "float64": "<f8"}
 
 
 class _Every:
@@ -230,10 +227,10 @@ class VizDeriver:
             self.path[PATH_T].append(t, p, q)
         if self.pose.take(t):
             out.append((POSE_T, t, vc.pose_stamped(t, SITE, p, q)))
-            tfs = [(SITE, b"lander", p, q)]
+            tfs = [(SITE, "lander", p, q)]
             est = self._latest(T_TEL)
             if est is not None:
-                tfs.append((SITE, b"lander_estimate", est["r_bl_l_est_m"], est["q_lb_est"]))
+                tfs.append((SITE, "lander_estimate", est["r_bl_l_est_m"], est["q_lb_est"]))
             out.append((TF, t, vc.transforms(t, tfs)))
         if self.mark.take(t):
             out.append((MARK_T, t, vc.marker_array(t, SITE, self._truth_markers(p, q))))
@@ -242,43 +239,39 @@ class VizDeriver:
         return out
 
     @staticmethod
-    def _body(ns: bytes, p, q, color) -> dict:
+    def _body(ns: str, p, q, color):
         """The lander body as a box, centred 1.5 m up the x_B axis from the body origin."""
         centre = p + dcm(np.asarray(q, dtype=float)) @ np.array([1.5, 0.0, 0.0])
-        return dict(ns=ns, id=0, type=vc.CUBE, pose=(centre, q), scale=(3.0, 3.5, 3.5), color=color)
+        return vc.marker(ns, 0, vc.CUBE, (3.0, 3.5, 3.5), color, centre, q)
 
-    def _truth_markers(self, p, q) -> list[dict]:
+    def _truth_markers(self, p, q) -> list:
         C_LB = dcm(np.asarray(q, dtype=float))
-        ms = [self._body(b"lander", p, q, _GREY),
-              dict(ns=b"site", id=0, type=vc.CYLINDER, pose=((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)),
-                   scale=(10.0, 10.0, 0.2), color=_GREEN)]
+        ms = [self._body("lander", p, q, _GREY), vc.marker("site", 0, vc.CYLINDER, (10.0, 10.0, 0.2), _GREEN)]
         act = self._latest(T_ACT_TEL)
         if act is not None:
             plume_L = -(C_LB @ self.eng_d_B)
             for i, r_B in enumerate(self.eng_r_B):
                 frac = float(act["thrust_me_n"][i]) / self.eng_F if i < len(act["thrust_me_n"]) else 0.0
                 a = p + C_LB @ r_B
-                ms.append(dict(ns=b"engine_thrust", id=i, type=vc.ARROW, scale=(0.3, 0.6, 0.8),
-                               color=_ORANGE if frac > 0.0 else (0.0, 0.0, 0.0, 0.0),
-                               points=[a, a + plume_L * (0.5 + 8.0 * frac)]))
+                ms.append(vc.marker("engine_thrust", i, vc.ARROW, (0.3, 0.6, 0.8),
+                                    _ORANGE if frac > 0.0 else (0.0, 0.0, 0.0, 0.0),
+                                    points=np.array([a, a + plume_L * (0.5 + 8.0 * frac)])))
             on = np.asarray(act["rcs_on_time_s"], dtype=float)
             seg = []
             for j in np.flatnonzero(on > 0.0):
                 a = p + C_LB @ self.rcs_r_B[j]
                 seg += [a, a - C_LB @ self.rcs_d_B[j] * (1.0 + 4.0 * min(on[j] / self.act_cycle_s, 1.0))]
-            ms.append(dict(ns=b"rcs_firings", id=0, type=vc.LINE_LIST, scale=(0.15, 0.0, 0.0), color=_CYAN,
-                           points=seg))
+            ms.append(vc.marker("rcs_firings", 0, vc.LINE_LIST, (0.15, 0.0, 0.0), _CYAN, points=seg))
         hda = self._latest(T_HDA)
         if hda is not None and hda["valid"]:
-            ms.append(dict(ns=b"hda_targets", id=0, type=vc.SPHERE_LIST, scale=(4.0, 4.0, 4.0), color=_YELLOW,
-                           points=[hda["r_target_l_m"]]))
+            ms.append(vc.marker("hda_targets", 0, vc.SPHERE_LIST, (4.0, 4.0, 4.0), _YELLOW,
+                                points=hda["r_target_l_m"]))
         cr = self._latest(T_CRATERS)
         if cr is not None:
             n = int(cr["n"]) if cr["valid"] else 0
             r_M = np.asarray(cr["r_crater_m_m"], dtype=float)[:3 * n].reshape(n, 3)
             pts = (r_M - self.r_LM_M_m) @ self.C_LM.T
-            ms.append(dict(ns=b"craters_matched", id=0, type=vc.SPHERE_LIST, scale=(20.0, 20.0, 20.0),
-                           color=_WHITE, points=pts))
+            ms.append(vc.marker("craters_matched", 0, vc.SPHERE_LIST, (20.0, 20.0, 20.0), _WHITE, points=pts))
         return ms
 
     # ------------------------------------------------------------------ estimate side
@@ -294,9 +287,8 @@ class VizDeriver:
             out += self._nav_error(t, f)
         if self.mark_e.take(t):
             out.append((MARK_E, t, vc.marker_array(t, SITE, [
-                self._body(b"lander_estimate", p, q, (0.3, 0.5, 1.0, 0.45)),
-                dict(ns=b"gnc_target", id=0, type=vc.SPHERE, pose=(f["r_target_l_m"], (1.0, 0.0, 0.0, 0.0)),
-                     scale=(3.0, 3.0, 3.0), color=_RED)])))
+                self._body("lander_estimate", p, q, (0.3, 0.5, 1.0, 0.45)),
+                vc.marker("gnc_target", 0, vc.SPHERE, (3.0, 3.0, 3.0), _RED, f["r_target_l_m"])])))
         if self.full_path_e.take(t):
             out.append((PATH_E, t, self.path[PATH_E].message(t)))
         return out
@@ -309,7 +301,7 @@ class VizDeriver:
         if cov.size < 6:
             return []
         s3 = 3.0 * np.sqrt(np.maximum(cov[:6], 0.0))
-        frame = b"moon_inertial"
+        frame = "moon_inertial"
         return [(NAV_P, t, vc.vector3_stamped(t, frame, f["r_bi_i_est_m"] - tr["r_bi_i_m"])),
                 (NAV_P3, t, vc.vector3_stamped(t, frame, s3[:3])),
                 (NAV_V, t, vc.vector3_stamped(t, frame, f["v_bi_i_est_mps"] - tr["v_bi_i_mps"])),
@@ -325,7 +317,7 @@ class VizDeriver:
             detail = {"raw": ev.detail_json}
         text = describe(ev.kind, detail)
         level = next((lv for k, lv in _LOG_LEVEL.items() if k in ev.kind), 20)
-        return (ROSOUT, t, vc.log(t, level, ev.source.encode(), text.encode()))
+        return (ROSOUT, t, vc.log(t, level, ev.source, text))
 
 
 def viz_for(scen) -> VizDeriver:
