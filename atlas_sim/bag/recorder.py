@@ -50,28 +50,8 @@ def code_version() -> str:
     return rev or "unknown"
 
 
-stamp_of = cdr.stamp_ns
-
-
-def serialize_canonical(msg, typename: str) -> bytes:
-    """Canonical CDR bytes of a (lean or rclpy) message: padding zeroed, no alignment after
-    an empty sequence, no trailing bytes."""
-    return cdr.encoder(typename)(msg)
-
-
-def canonical_cdr(typename: str, data: bytes) -> bytes:
-    """The canonical form of CDR bytes from any writer (DDS leaves padding unspecified)."""
-    return cdr.canonical(typename, data)
-
-
-def event_source(data: bytes) -> str:
-    """The ``source`` field of serialized Event bytes."""
-    return cdr.decoder(EVENT_TYPE)(data).source
-
-
-def event_dict(t_ns: int, data: bytes) -> dict:
-    """An Event as the summary lists it: {t_s, source, kind, detail}."""
-    ev = cdr.decoder(EVENT_TYPE)(data)
+def event_dict(t_ns: int, ev) -> dict:
+    """An Event message (lean or rclpy) as the summary lists it: {t_s, source, kind, detail}."""
     try:
         detail = json.loads(ev.detail_json or "{}")
     except ValueError:
@@ -107,8 +87,10 @@ class RecorderError(OSError):
 class Recorder:
     """Write one run's bag in canonical order; always close it (call close() in a finally).
 
-    ``add`` takes canonical bytes into the open batch, ``flush`` writes the batch (sorted)
-    and closes its chunk. ``begin_instant(t)`` flushes when ``t`` starts a new batch (the
+    ``add`` takes canonical bytes into the open batch (an Event with the message they
+    encode: the summary and /rosout take its fields from it, so an event is encoded once
+    and never decoded to be recorded), ``flush`` writes the batch (sorted) and closes its
+    chunk. ``begin_instant(t)`` flushes when ``t`` starts a new batch (the
     composed runner's way); the distributed recorder node calls ``flush`` itself once a
     batch is complete. A write error (a full disk) stops the recording: ``error`` says
     why, the bag keeps everything up to its last chunk, and RecorderError is raised.
@@ -138,38 +120,45 @@ class Recorder:
         self.error = ""
         self.closed = False
         self._enc = {tp: cdr.encoder(ty) for tp, ty in topics.items()}
+        self._dec = {tp: cdr.decoder(ty) for tp, ty in topics.items()}
         if derive is not None:
             self.types.update(derive.topics)
         for sink in self.sinks:
             sink.add_topics(self.types)
 
     # -- input -------------------------------------------------------------------------
-    def add(self, topic: str, data: bytes, source: str = "") -> None:
-        """Take canonical bytes of ``topic`` into the open batch (``source``: see the module
-        docstring; the sequence numbers the messages of one (topic, source) in arrival order,
-        which is the publisher's order)."""
+    def add(self, topic: str, data: bytes, event=None) -> None:
+        """Take canonical bytes of ``topic`` into the open batch; on /atlas/events, ``event`` is
+        the Event message the bytes encode. Its ``source`` orders it (module docstring): the
+        sequence numbers the messages of one (topic, source) in arrival order, which is the
+        publisher's order."""
+        sec, nsec = _STAMP(data, 4)
+        t = sec * 1_000_000_000 + nsec
         if topic != EVENTS_TOPIC:
-            sec, nsec = _STAMP(data, 4)
-            self.batch.append((sec * 1_000_000_000 + nsec, topic, "", 0, data))
+            # one publisher, one message per instant: no two share a stamp, no sequence needed
+            self.batch.append((t, topic, "", 0, data, None))
             return
-        key = (topic, source)
+        key = (topic, event.source)
         n = self._seq.get(key, 0)
         self._seq[key] = n + 1
-        self.batch.append((stamp_of(data), topic, source, n, data))
+        self.batch.append((t, topic, event.source, n, data, event_dict(t, event)))
 
     def write_msg(self, topic: str, msg) -> None:
         """Record a message object (composed mode): encoded once, canonically."""
-        data = self._enc[topic](msg)
-        sec, nsec = _STAMP(data, 4)
-        if topic == EVENTS_TOPIC:
-            self.add(topic, data, msg.source)
-        else:       # one publisher, one message per instant: no two share a stamp, no sequence needed
-            self.batch.append((sec * 1_000_000_000 + nsec, topic, "", 0, data))
+        self.add(topic, self._enc[topic](msg), msg if topic == EVENTS_TOPIC else None)
 
-    def write(self, topic: str, data: bytes) -> None:
-        """Record bytes received from DDS (any writer): brought to the canonical form."""
-        data = canonical_cdr(self.types[topic], bytes(data))
-        self.add(topic, data, event_source(data) if topic == EVENTS_TOPIC else "")
+    def from_wire(self, topic: str, data) -> tuple[bytes, object]:
+        """The canonical bytes and the lean message of ``topic`` bytes received from DDS (any
+        writer: DDS leaves padding and trailing bytes unspecified), decoded once."""
+        msg = self._dec[topic](data)
+        return self._enc[topic](msg), msg
+
+    def write(self, topic: str, data) -> object:
+        """Record bytes received from DDS (any writer), brought to the canonical form; the
+        lean message they encode is returned (for the consumers in this process)."""
+        canon, msg = self.from_wire(topic, data)
+        self.add(topic, canon, msg if topic == EVENTS_TOPIC else None)
+        return msg
 
     def begin_instant(self, t_ns: int) -> None:
         b = t_ns // self.flush_period_ns
@@ -190,19 +179,20 @@ class Recorder:
         self._write_batch(sorted(batch))
 
     def _derived(self, batch, feed) -> list:
-        """The batch with the messages derived from it (fed in canonical order)."""
+        """The batch with the messages derived from it (fed in canonical order; an event as
+        its summary entry)."""
         out = list(batch)
         k = 0
-        for t, topic, _src, _n, data in batch:
-            for tp, t_d, d in feed(topic, t, data):
-                out.append((t_d, tp, "~", k, d))
+        for t, topic, _src, _n, data, event in batch:
+            for tp, t_d, d in feed(topic, t, data if event is None else event):
+                out.append((t_d, tp, "~", k, d, None))
                 k += 1
         return out
 
     def _write_batch(self, batch) -> None:
-        items = [(t, topic, data) for t, topic, _src, _n, data in batch]
+        items = [(t, topic, data) for t, topic, _src, _n, data, _event in batch]
         w, keep, last, cid = self.writer, self._keep, self.last, self.writer.cid
-        for t, topic, data in items:
+        for t, topic, _src, _n, data, event in batch:
             if topic not in cid:
                 ty = self.types[topic]
                 w.add_topic(topic, (ty, msgdef(ty), type_hash(ty)))
@@ -211,8 +201,8 @@ class Recorder:
                     last[FIRST_PREFIX + topic] = data
                 last[topic] = data
                 self.series[topic].append(data)
-            elif topic == EVENTS_TOPIC:
-                self._event(t, data)
+            elif event is not None:
+                self.events.append(event)
         self._digest += items
         try:
             self.writer.write_many(items)
@@ -235,9 +225,6 @@ class Recorder:
         self.closed = True
         raise RecorderError(f"{self.error} ({self.bag_dir})") from exc
 
-    def _event(self, t: int, data: bytes) -> None:
-        self.events.append(event_dict(t, data))
-
     def digest(self) -> str:
         return digest_of(self._digest)
 
@@ -258,7 +245,8 @@ class Recorder:
         try:
             self.flush()
             if self.derive is not None and not self.closed:
-                self._write_batch(sorted((t, tp, "~", k, d) for k, (tp, t, d) in enumerate(self.derive.finish())))
+                self._write_batch(sorted((t, tp, "~", k, d, None)
+                                         for k, (tp, t, d) in enumerate(self.derive.finish())))
             if not self.closed:
                 self.closed = True
                 self.writer.close()
@@ -362,8 +350,8 @@ def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
         if topic in KEEP_LAST:
             last.setdefault(FIRST_PREFIX + topic, data)
             last[topic] = data
-        elif topic == EVENTS_TOPIC:
-            events.append(event_dict(t, data))
+        elif topic == EVENTS_TOPIC:      # a bag read back: its events are decoded for the summary
+            events.append(event_dict(t, cdr.decoder(EVENT_TYPE)(data)))
     from atlas_sim.run.summary import health_from_cdr
     rec.health = health_from_cdr({tp: [d for _t, top, d in items if top == tp] for tp in KEEP_LAST}, types)
     return rec

@@ -39,8 +39,6 @@ Limitations
 """
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 from atlas_core.frames import dcm
@@ -173,10 +171,12 @@ class VizDeriver:
         self.truth_t = None
 
     # ------------------------------------------------------------------ feed
-    def feed(self, topic: str, t_ns: int, raw: bytes) -> list[tuple[str, int, bytes]]:
+    def feed(self, topic: str, t_ns: int, raw) -> list[tuple[str, int, bytes]]:
         """Derived messages (topic, stamp, CDR bytes) that this recorded message completes.
 
-        Messages are decoded only when something derived from them is due.
+        ``raw``: the CDR bytes of a data topic, decoded only when something derived from them
+        is due; of /atlas/events, the event as the summary lists it (``recorder.event_dict``),
+        never decoded again.
         """
         if topic == T_TRUTH:
             self.t_last = t_ns
@@ -308,16 +308,11 @@ class VizDeriver:
                 (NAV_V3, t, vc.vector3_stamped(t, frame, s3[3:6]))]
 
     # ------------------------------------------------------------------ events
-    def _event(self, t: int, raw: bytes):
-        from atlas_io.typestore import typestore
-        ev = typestore().deserialize_cdr(raw, "atlas_msgs/msg/Event")
-        try:
-            detail = json.loads(ev.detail_json or "{}")
-        except ValueError:
-            detail = {"raw": ev.detail_json}
-        text = describe(ev.kind, detail)
-        level = next((lv for k, lv in _LOG_LEVEL.items() if k in ev.kind), 20)
-        return (ROSOUT, t, vc.log(t, level, ev.source, text))
+    def _event(self, t: int, event: dict):
+        """The /rosout line of an event ({t_s, source, kind, detail})."""
+        text = describe(event["kind"], event["detail"])
+        level = next((lv for k, lv in _LOG_LEVEL.items() if k in event["kind"]), 20)
+        return (ROSOUT, t, vc.log(t, level, event["source"], text))
 
 
 def viz_for(scen) -> VizDeriver:

@@ -107,10 +107,10 @@ def per_type(msgs: list, topic: str, tmp: str) -> dict:
     def record():
         k[0] += 1
         rec = Recorder(os.path.join(tmp, f"{topic.strip('/').replace('/', '_')}{k[0]}"), {topic: ty}, {})
-        src = [m.source if topic == EVENTS_TOPIC else "" for m in msgs]
+        evs = [m if topic == EVENTS_TOPIC else None for m in msgs]
         t0 = time.thread_time_ns()
-        for d, s in zip(datas, src):
-            rec.add(topic, d, s)
+        for d, ev in zip(datas, evs):
+            rec.add(topic, d, ev)
         rec.flush()
         rec.digest()
         dt = time.thread_time_ns() - t0

@@ -97,15 +97,11 @@ class HybridRun:
     def _receiver(self, topic: str, type_name: str):
         consumers = [self.hosts[c] for c in (self.plan.links[topic].consumers if topic in self.plan.links else ())
                      if c in self.hosts]
-        decode = cdr.decoder(type_name)
-
         def cb(data):
-            self.rec.write(topic, data)
+            msg = self.rec.write(topic, data)   # a lean message, as in the other modes
             self.received[topic] += 1
-            if consumers:
-                msg = decode(data)              # a lean message, as in the other modes
-                for h in consumers:
-                    h.receive(topic, msg)
+            for h in consumers:
+                h.receive(topic, msg)
         return cb
 
     def _handshake(self, m: LockstepMaster) -> None:

@@ -49,7 +49,7 @@ class InProcessRunner:
         pass
 
     def step(self, t_ns: int, index: int, ms, new_inputs: dict[str, list[bytes]]):
-        from atlas_sim.bag.recorder import serialize_canonical
+        from atlas_io.cdr import encoder
         for tp, datas in new_inputs.items():
             ty = self.in_types[tp]
             for data in datas:
@@ -63,13 +63,13 @@ class InProcessRunner:
         except Exception as exc:  # noqa: BLE001 - name the node, the step and the cause
             raise NodeFailed(f"{self.name} failed at step {index} (t = {t_ns / 1e9:.6f} s): "
                              f"{type(exc).__name__}: {exc}") from exc
-        outs = {tp: [serialize_canonical(msg, self.types[tp])] for tp, msg in res.messages.items()
+        outs = {tp: [encoder(self.types[tp])(msg)] for tp, msg in res.messages.items()
                 if tp in self.types}
         extra = sorted(tp for tp in res.messages if tp not in self.types)
         if extra:
             raise NodeFailed(f"{self.name} at t = {t_ns / 1e9:.6f} s published {', '.join(extra)}, "
                              f"not outputs of its role")
-        events = [serialize_canonical(ev, EVENT_TYPE) for ev in res.events]
+        events = [encoder(EVENT_TYPE)(ev) for ev in res.events]
         return outs, events
 
     def stop(self, reason: str = ""):
@@ -143,10 +143,10 @@ class CommandRunner:
             raise self._fail(str(exc)) from exc
 
     def _collector(self, topic, ty):
-        from atlas_sim.bag.recorder import canonical_cdr
+        from atlas_io.cdr import canonical
 
         def cb(data):
-            self.received[topic].append(canonical_cdr(ty, bytes(data)))
+            self.received[topic].append(canonical(ty, bytes(data)))
         return cb
 
     def step(self, t_ns: int, index: int, ms, new_inputs: dict[str, list[bytes]]):

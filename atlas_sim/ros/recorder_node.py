@@ -43,8 +43,7 @@ from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTE
 from atlas_io.cdr import ros_class
 from atlas_sim.ros.executor import close, make_executor
 from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
-from atlas_sim.bag.recorder import (FLUSH_PERIOD_NS, Recorder, RecorderError, RecordState, bag_metadata,
-                                canonical_cdr, event_source, recorded_topics)
+from atlas_sim.bag.recorder import FLUSH_PERIOD_NS, Recorder, RecorderError, RecordState, bag_metadata, recorded_topics
 from atlas_sim.run.scenario import load
 from atlas_sim.bag.live import LiveView
 from atlas_sim.run.schedule import Plan
@@ -82,13 +81,14 @@ class Batches:
                     self.need[(tp, "")] = self.need.get((tp, ""), 0) + 1
             self._next = next(self._stops, None)
 
-    def add(self, topic: str, data: bytes, source: str = "") -> None:
-        key = (topic, source)
+    def add(self, topic: str, data: bytes, event=None) -> None:
+        """Hold canonical bytes of ``topic`` (on /atlas/events with the Event they encode)."""
+        key = (topic, "" if event is None else event.source)
         q = self.fifo.get(key)
         if q is None:
             q = self.fifo[key] = deque()
             self.taken[key] = 0
-        q.append(data)
+        q.append((data, event))
         # a batch completes when its last missing message arrives: only then is it worth a look
         if topic == EVENTS_TOPIC or self.taken[key] + len(q) == self.need.get(key, -1):
             self.pump()
@@ -135,9 +135,9 @@ class Batches:
     def _take(self, key, q, upto) -> None:
         if upto is None:
             return
-        topic, source = key
+        topic = key[0]
         while self.taken[key] < upto and q:
-            self.rec.add(topic, q.popleft(), source)
+            self.rec.add(topic, *q.popleft())
             self.taken[key] += 1
 
     def rest(self) -> None:
@@ -183,16 +183,16 @@ class RecorderNode(Node):
         self.pub_reg.publish(self.reg_msg)
 
     def _writer(self, topic):
-        ty = self.topics[topic]
         events = topic == EVENTS_TOPIC
+        from_wire = self.rec.from_wire
 
         def cb(data):
             if self.failed:
                 return
             self.received[topic] += 1
-            data = canonical_cdr(ty, bytes(data))
+            canon, msg = from_wire(topic, data)      # decoded once: an event's fields come along
             try:
-                self.batches.add(topic, data, event_source(data) if events else "")
+                self.batches.add(topic, canon, msg if events else None)
             except RecorderError:
                 self.failed = True
         return cb
