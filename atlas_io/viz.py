@@ -124,7 +124,7 @@ class PathEncoder:
     flight.
     """
 
-    __slots__ = ("frame_id", "poses", "n", "_start")
+    __slots__ = ("_start", "frame_id", "n", "poses")
 
     def __init__(self, frame_id: str):
         self.frame_id = frame_id
