@@ -7,6 +7,7 @@ cycle (a third of the thrusters firing). The figure is the best of ``repeats`` r
 (the reference machine is shared; the best run is the one least disturbed).
 Used by ``./atlas bench``.
 """
+
 from __future__ import annotations
 
 import time
@@ -20,13 +21,20 @@ PERIOD_NS = 250_000_000
 def _context():
     from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_PROFILE
     from atlas_core.module import RunContext
-    return RunContext(name="act", seed=7, period_ns=PERIOD_NS, offset_ns=0,
-                      output_period_ns={T_PROFILE: PERIOD_NS, T_ACT_TEL: PERIOD_NS, T_GAUGE: 4 * PERIOD_NS},
-                      site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+
+    return RunContext(
+        name="act",
+        seed=7,
+        period_ns=PERIOD_NS,
+        offset_ns=0,
+        output_period_ns={T_PROFILE: PERIOD_NS, T_ACT_TEL: PERIOD_NS, T_GAUGE: 4 * PERIOD_NS},
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+    )
 
 
 def _commands(n: int, seed: int = 3):
     from atlas_msgs.msg import MainEngineCommand, RcsCommand
+
     rng = np.random.default_rng(seed)
     me, rcs = [], []
     for k in range(n):
@@ -45,6 +53,7 @@ def run(modulation: str, n: int = N_STEPS, repeats: int = 3, clock=time.perf_cou
     ``clock``: time.perf_counter (wall) or time.process_time (CPU)."""
     from atlas_act.module import ActModule
     from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS
+
     me, rcs = _commands(n)
     inboxes = [{T_ME: [me[k]], T_RCS: [rcs[k]]} for k in range(n)]
     base = frozenset([T_PROFILE, T_ACT_TEL])
@@ -63,10 +72,14 @@ def bench() -> dict:
     """Figures: wall and CPU us per step (PWM, PAM) and the 900 s run total [s]."""
     pwm = run("pwm")
     pam = run("pam")
-    return {"act_step_pwm_us": round(pwm, 1), "act_step_pam_us": round(pam, 1),
-            "act_step_pwm_cpu_us": round(run("pwm", clock=time.process_time), 1),
-            "act_step_pam_cpu_us": round(run("pam", clock=time.process_time), 1),
-            "act_900s_run_pwm_s": round(pwm * N_STEPS / 1e6, 4), "act_900s_run_pam_s": round(pam * N_STEPS / 1e6, 4)}
+    return {
+        "act_step_pwm_us": round(pwm, 1),
+        "act_step_pam_us": round(pam, 1),
+        "act_step_pwm_cpu_us": round(run("pwm", clock=time.process_time), 1),
+        "act_step_pam_cpu_us": round(run("pam", clock=time.process_time), 1),
+        "act_900s_run_pwm_s": round(pwm * N_STEPS / 1e6, 4),
+        "act_900s_run_pam_s": round(pam * N_STEPS / 1e6, 4),
+    }
 
 
 if __name__ == "__main__":

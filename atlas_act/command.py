@@ -17,6 +17,7 @@ Checks
 
 Pure Python/numpy; no ROS import.
 """
+
 from __future__ import annotations
 
 import math
@@ -68,8 +69,11 @@ def check_me(on, throttle, enabled, throttle_min: float, throttle_max: float):
             if not enabled[i]:
                 return f"me_cmd: engine {i} is off-line and cannot be commanded on", None, None
             if not lo <= x <= hi:
-                return (f"me_cmd: throttle {x!r} of engine {i} out of range "
-                        f"[{throttle_min}, {throttle_max}]"), None, None
+                return (
+                    (f"me_cmd: throttle {x!r} of engine {i} out of range [{throttle_min}, {throttle_max}]"),
+                    None,
+                    None,
+                )
             out[i] = min(max(x, throttle_min), throttle_max)
     return None, on_l, np.array(out)
 
@@ -95,7 +99,7 @@ def check_rcs(cycle_s, on_time_s, n_thrusters: int, period_s: float):
         return f"rcs_cmd: non-finite cycle_s ({cyc!r})", None
     if abs(cyc - period_s) > TOL_CYCLE_S:
         return f"rcs_cmd: cycle_s {cyc!r} differs from the actuator period {period_s}", None
-    lo = float(t.min())          # NaN propagates through min/max: one test catches it
+    lo = float(t.min())  # NaN propagates through min/max: one test catches it
     hi = float(t.max())
     if lo >= -TOL_ON_TIME_S and hi <= cyc + TOL_ON_TIME_S:
         if lo < 0.0 or hi > period_s:
@@ -112,7 +116,7 @@ def check_rcs(cycle_s, on_time_s, n_thrusters: int, period_s: float):
 class Fault:
     topic: str
     reason: str
-    action: str          # "hold" or "shutoff"
+    action: str  # "hold" or "shutoff"
 
 
 class CommandGate:
@@ -127,8 +131,9 @@ class CommandGate:
     period_s : float, actuator cycle [s]
     """
 
-    def __init__(self, policy: str, enabled, throttle_min: float, throttle_max: float,
-                 n_thrusters: int, period_s: float):
+    def __init__(
+        self, policy: str, enabled, throttle_min: float, throttle_max: float, n_thrusters: int, period_s: float
+    ):
         self.policy = policy
         self.enabled = tuple(bool(e) for e in enabled)
         self.tmin, self.tmax = throttle_min, throttle_max

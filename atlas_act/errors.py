@@ -14,10 +14,11 @@ Model
 
 Pure numpy; no ROS import.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -54,16 +55,16 @@ def misalign(d_B: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class EngineErrors:
-    scale: np.ndarray          # (n,) scale-factor error [-]
-    bias_N: np.ndarray         # (n,) thrust bias [N]
-    d_B: np.ndarray            # (n, 3) realised thrust direction [-]
-    isp_s: np.ndarray          # (n,) realised Isp [s]
+    scale: np.ndarray  # (n,) scale-factor error [-]
+    bias_N: np.ndarray  # (n,) thrust bias [N]
+    d_B: np.ndarray  # (n, 3) realised thrust direction [-]
+    isp_s: np.ndarray  # (n,) realised Isp [s]
 
 
 @dataclass(frozen=True)
 class RcsErrors:
-    scale: np.ndarray          # (24,) thrust scale error [-]
-    d_B: np.ndarray            # (24, 3) realised force directions [-]
+    scale: np.ndarray  # (24,) thrust scale error [-]
+    d_B: np.ndarray  # (24, 3) realised force directions [-]
 
 
 def draw_engine_errors(rng_for: Callable[[str], np.random.Generator], p, d0_B, isp0_s: float, n: int) -> EngineErrors:

@@ -34,6 +34,7 @@ Limitations
     No combustion roughness, no thrust-chamber pressure dynamics beyond the first-order
     lag, no gimbal. Times of events are rounded to the ns.
 """
+
 from __future__ import annotations
 
 import math
@@ -78,10 +79,10 @@ class Engine:
 
     def reset(self) -> None:
         self.phase = OFF
-        self.y = 0.0              # thrust fraction at the current time
-        self.u = 0.0              # rate-limited throttle reference
-        self.target = 0.0         # commanded throttle
-        self.t_event_ns = 0       # ignition or shutdown time (STARTING / STOPPING)
+        self.y = 0.0  # thrust fraction at the current time
+        self.u = 0.0  # rate-limited throttle reference
+        self.target = 0.0  # commanded throttle
+        self.t_event_ns = 0  # ignition or shutdown time (STARTING / STOPPING)
 
     @property
     def is_on(self) -> bool:
@@ -183,7 +184,7 @@ class Engine:
 
     def _flat(self, b, ys, ye, t_end, v):
         if ys and ys[-1] == v and ye[-1] == v:
-            b[-1] = t_end            # extend the previous flat piece
+            b[-1] = t_end  # extend the previous flat piece
         else:
             b.append(t_end)
             ys.append(v)
@@ -221,7 +222,7 @@ class Engine:
                 # the decaying term dominates (tail-off): pieces no longer than tau keep
                 # the exact-integral end value non-negative
                 hp = min(hp, tau)
-            k2 = min(end, k + max(int(hp * NS), 1_000_000))   # pieces of at least 1 ms
+            k2 = min(end, k + max(int(hp * NS), 1_000_000))  # pieces of at least 1 ms
             s2 = (k2 - c) / NS
             h = s2 - s
             e1 = math.exp(-s / tau)
@@ -238,7 +239,7 @@ class Engine:
         self.y = y_end
 
 
-MAX_PIECES = 1024          # bound of the pieces of one cycle (pieces are >= 1 ms; a few ramp ends more)
+MAX_PIECES = 1024  # bound of the pieces of one cycle (pieces are >= 1 ms; a few ramp ends more)
 
 
 @kernel
@@ -367,4 +368,4 @@ def advance_group(engines, t0_ns: int, t1_ns: int, work=None):
     for e, yy in zip(engines, y.tolist()):
         e.y = yy
         e.u = float(uv[0])
-    return b[:m + 1], ys[:m, :n], ye[:m, :n]
+    return b[: m + 1], ys[:m, :n], ye[:m, :n]

@@ -18,11 +18,12 @@ Propellant
 
 Pure numpy; no ROS import.
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -43,20 +44,20 @@ R_REF_B_M = np.zeros(3)
 class CycleOutput:
     """One actuator cycle. Arrays per segment k of n; torques about the body origin."""
 
-    t_ns: np.ndarray             # (n+1,) int64 boundaries [ns]
+    t_ns: np.ndarray  # (n+1,) int64 boundaries [ns]
     force_start_B_N: np.ndarray  # (n, 3)
-    force_end_B_N: np.ndarray    # (n, 3)
+    force_end_B_N: np.ndarray  # (n, 3)
     torque_start_B_Nm: np.ndarray  # (n, 3)
-    torque_end_B_Nm: np.ndarray    # (n, 3)
+    torque_end_B_Nm: np.ndarray  # (n, 3)
     mdot_start_kgps: np.ndarray  # (n, 5): 4 main tanks, RCS tank
-    mdot_end_kgps: np.ndarray    # (n, 5)
-    thrust_me_N: np.ndarray      # (3,) realised thrust per engine at the cycle end
-    me_on: list                  # (3,) engine state
-    rcs_on_time_s: np.ndarray    # (24,) realised on-time per thruster in the cycle
-    impulse_B_Ns: np.ndarray     # (3,) total impulse of the cycle
+    mdot_end_kgps: np.ndarray  # (n, 5)
+    thrust_me_N: np.ndarray  # (3,) realised thrust per engine at the cycle end
+    me_on: list  # (3,) engine state
+    rcs_on_time_s: np.ndarray  # (24,) realised on-time per thruster in the cycle
+    impulse_B_Ns: np.ndarray  # (3,) total impulse of the cycle
     main_depleted: bool
     rcs_depleted: bool
-    nonfinite: bool = False      # a non-finite value was produced and replaced by zero (never expected)
+    nonfinite: bool = False  # a non-finite value was produced and replaced by zero (never expected)
 
 
 @kernel
@@ -112,13 +113,17 @@ class ActuatorModel:
         F = vehicle.engine_thrust_max_N
         self.engines = [Engine(pe, F, self.eng_err.scale[i], self.eng_err.bias_N[i]) for i in range(self.n_eng)]
         self._zero8 = np.zeros(8)
-        self._group_work = (np.empty(MAX_PIECES + 1, dtype=np.int64), np.empty((MAX_PIECES, self.n_eng)),
-                            np.empty((MAX_PIECES, self.n_eng)))
+        self._group_work = (
+            np.empty(MAX_PIECES + 1, dtype=np.int64),
+            np.empty((MAX_PIECES, self.n_eng)),
+            np.empty((MAX_PIECES, self.n_eng)),
+        )
         d = self.eng_err.d_B
         # channel vector per unit thrust fraction: force(3), torque(3), main mass flow(1)
         # (channels: force(3), torque(3), main mass flow, RCS mass flow)
-        self.g_eng = np.column_stack([F * d, F * np.cross(r_e - R_REF_B_M, d),
-                                      F / (self.eng_err.isp_s * G0_MPS2), np.zeros(self.n_eng)])
+        self.g_eng = np.column_stack(
+            [F * d, F * np.cross(r_e - R_REF_B_M, d), F / (self.eng_err.isp_s * G0_MPS2), np.zeros(self.n_eng)]
+        )
         # --- RCS
         r_t, d_t = vehicle.rcs_layout()
         self.rcs_err = err.draw_rcs_errors(rng_for, pr, d_t)
@@ -134,10 +139,11 @@ class ActuatorModel:
         # --- tanks and gauging
         self.tanks = Tanks(vehicle.main_propellant_kg, vehicle.rcs_propellant_kg)
         self.n_main_tanks = len(vehicle.main_propellant_kg)
-        self._lin_b = np.zeros(2, dtype=np.int64)          # a one-piece main-engine profile
+        self._lin_b = np.zeros(2, dtype=np.int64)  # a one-piece main-engine profile
         self._lin_S, self._lin_E = np.zeros((1, 8)), np.zeros((1, 8))
-        self.gauge_model = Gauge(params.gauging, self.n_main_tanks, rng_for(err.STREAM_GAUGE_BIAS),
-                                 rng_for(err.STREAM_GAUGE_NOISE))
+        self.gauge_model = Gauge(
+            params.gauging, self.n_main_tanks, rng_for(err.STREAM_GAUGE_BIAS), rng_for(err.STREAM_GAUGE_NOISE)
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -186,10 +192,15 @@ class ActuatorModel:
         b0 = pieces[live[0]][0]
         if all(pieces[i][0] == b0 for i in live):
             gl = g[live]
-            return "pl", (np.array(b0, dtype=np.int64), np.array([pieces[i][1] for i in live]).T @ gl,
-                          np.array([pieces[i][2] for i in live]).T @ gl)
-        parts = [(np.asarray(pieces[i][0], dtype=np.int64), np.outer(pieces[i][1], g[i]), np.outer(pieces[i][2], g[i]))
-                 for i in live]
+            return "pl", (
+                np.array(b0, dtype=np.int64),
+                np.array([pieces[i][1] for i in live]).T @ gl,
+                np.array([pieces[i][2] for i in live]).T @ gl,
+            )
+        parts = [
+            (np.asarray(pieces[i][0], dtype=np.int64), np.outer(pieces[i][1], g[i]), np.outer(pieces[i][2], g[i]))
+            for i in live
+        ]
         return "pl", pl.merge(parts)
 
     def update(self, t_ns: int) -> CycleOutput:
@@ -219,7 +230,7 @@ class ActuatorModel:
             on_s = np.zeros(self.n_rcs)
         else:
             rcs, on_s = self.rcs.step(t_ns, self.rcs_on_time_cmd_s)
-            if float(on_s @ self.rcs.GT[:, 7]) > self.tanks.rcs_kg:      # RCS propellant of the cycle
+            if float(on_s @ self.rcs.GT[:, 7]) > self.tanks.rcs_kg:  # RCS propellant of the cycle
                 b, S, E, dep = pl.cut_at_mass(*rcs, col=7, mass_kg=self.tanks.rcs_kg)
                 if dep:
                     self.rcs_depleted = True
@@ -232,7 +243,7 @@ class ActuatorModel:
             mb[0], mb[1] = t_ns, t1
             self._lin_S[0], self._lin_E[0] = main
             main = (mb, self._lin_S, self._lin_E)
-        if not rcs[1] is rcs[2]:               # an RCS depletion cut (once per run): linear RCS segments
+        if rcs[1] is not rcs[2]:  # an RCS depletion cut (once per run): linear RCS segments
             main = pl.merge([main, rcs])
             rcs = (np.array([t_ns, t1], dtype=np.int64), np.zeros((1, 8)), None)
         w = self.tanks.feed_weights()
@@ -241,14 +252,26 @@ class ActuatorModel:
         S, E = np.empty((rows, 8)), np.empty((rows, 8))
         mdot_S, mdot_E = np.empty((rows, self.n_main_tanks + 1)), np.empty((rows, self.n_main_tanks + 1))
         integ = np.empty(8)
-        n = total_profile(main[0], np.ascontiguousarray(main[1]), np.ascontiguousarray(main[2]), rcs[0],
-                          np.ascontiguousarray(rcs[1]), w, grid, S, E, mdot_S, mdot_E, integ)
+        n = total_profile(
+            main[0],
+            np.ascontiguousarray(main[1]),
+            np.ascontiguousarray(main[2]),
+            rcs[0],
+            np.ascontiguousarray(rcs[1]),
+            w,
+            grid,
+            S,
+            E,
+            mdot_S,
+            mdot_E,
+            integ,
+        )
         if n < rows:
-            grid, S, E, mdot_S, mdot_E = grid[:n + 1], S[:n], E[:n], mdot_S[:n], mdot_E[:n]
+            grid, S, E, mdot_S, mdot_E = grid[: n + 1], S[:n], E[:n], mdot_S[:n], mdot_E[:n]
         # ---- tanks: debit exactly the emitted flows (what DKE integrates)
         self.tanks.draw_fed(float(integ[6]), float(integ[7]))
         if self.main_depleted:
-            self.tanks.empty_main()           # rounding residue of the cut (< 1e-15 kg)
+            self.tanks.empty_main()  # rounding residue of the cut (< 1e-15 kg)
         if self.rcs_depleted:
             self.tanks.rcs_kg = 0.0
         thrust = [e.y * e.F_max for e in self.engines]
@@ -258,12 +281,21 @@ class ActuatorModel:
             fix = lambda x: np.nan_to_num(np.asarray(x, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)  # noqa: E731
             S, E, mdot_S, mdot_E, integ, thrust = map(fix, (S, E, mdot_S, mdot_E, integ, thrust))
         return CycleOutput(
-            t_ns=grid, force_start_B_N=S[:, 0:3], force_end_B_N=E[:, 0:3],
-            torque_start_B_Nm=S[:, 3:6], torque_end_B_Nm=E[:, 3:6],
-            mdot_start_kgps=mdot_S, mdot_end_kgps=mdot_E,
-            thrust_me_N=np.array(thrust), me_on=[e.is_on for e in self.engines],
-            rcs_on_time_s=on_s, impulse_B_Ns=integ[0:3],
-            main_depleted=self.main_depleted, rcs_depleted=self.rcs_depleted, nonfinite=nonfinite)
+            t_ns=grid,
+            force_start_B_N=S[:, 0:3],
+            force_end_B_N=E[:, 0:3],
+            torque_start_B_Nm=S[:, 3:6],
+            torque_end_B_Nm=E[:, 3:6],
+            mdot_start_kgps=mdot_S,
+            mdot_end_kgps=mdot_E,
+            thrust_me_N=np.array(thrust),
+            me_on=[e.is_on for e in self.engines],
+            rcs_on_time_s=on_s,
+            impulse_B_Ns=integ[0:3],
+            main_depleted=self.main_depleted,
+            rcs_depleted=self.rcs_depleted,
+            nonfinite=nonfinite,
+        )
 
     def gauge(self):
         """Measured propellant: (per tank (5,), total, 1-sigma of the total) [kg]."""

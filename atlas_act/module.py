@@ -12,10 +12,12 @@ or missing list holds the command in force. Outputs: /atlas/act/profile every st
 atlas_msgs/Event (source "act", kind "fault") and counts in the telemetry; it never
 raises.
 """
+
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -34,20 +36,25 @@ class ActModule(Module):
     """Main engines and RCS of the lander (role "act")."""
 
     role = "act"
-    Params = Params   # the schema of modules.<name>.params (scenario validation builds it)
+    Params = Params  # the schema of modules.<name>.params (scenario validation builds it)
 
     def __init__(self, params: Mapping[str, Any], ctx: RunContext):
         super().__init__(params, ctx)
         path = f"modules.{ctx.name}.params"
         self.cfg = build(Params, params, path)
         try:
-            self.model = ActuatorModel(self.cfg, ctx.vehicle, ctx.period_ns,
-                                       lambda s: stream(ctx.seed, ctx.name, s))
+            self.model = ActuatorModel(self.cfg, ctx.vehicle, ctx.period_ns, lambda s: stream(ctx.seed, ctx.name, s))
         except ValueError as exc:
             raise ModuleError(f"{path}.{exc}") from exc
         pe = self.cfg.main_engine
-        self.gate = CommandGate(self.cfg.invalid_command_policy, pe.enabled, pe.throttle_min,
-                                pe.throttle_max, self.model.n_rcs, ctx.period_ns / 1e9)
+        self.gate = CommandGate(
+            self.cfg.invalid_command_policy,
+            pe.enabled,
+            pe.throttle_min,
+            pe.throttle_max,
+            self.model.n_rcs,
+            ctx.period_ns / 1e9,
+        )
         self.last_fault = ""
         self.n_tanks = ctx.vehicle.n_tanks
         self._r_ref_b_m = np.array(R_REF_B_M, dtype=np.float64)
@@ -58,7 +65,7 @@ class ActModule(Module):
         for msg in inbox.get(T_ME) or ():
             try:
                 f = self.gate.me(getattr(msg, "on", None), getattr(msg, "throttle", None))
-            except Exception as exc:          # a malformed message must not stop the run
+            except Exception as exc:  # a malformed message must not stop the run
                 f = self.gate.refuse_me(f"me_cmd: malformed message ({type(exc).__name__})")
             if f is not None:
                 faults.append(f)
@@ -95,25 +102,37 @@ class ActModule(Module):
     # profile, which DKE holds for later instants, gets copies
     def _profile(self, t_ns: int, out) -> ActuatorProfile:
         return ActuatorProfile(
-            header=header(t_ns), t_ns=out.t_ns.copy(),
-            force_start_b_n=out.force_start_B_N.flatten(), force_end_b_n=out.force_end_B_N.flatten(),
-            torque_start_b_nm=out.torque_start_B_Nm.flatten(), torque_end_b_nm=out.torque_end_B_Nm.flatten(),
-            r_ref_b_m=self._r_ref_b_m, n_tanks=int(self.n_tanks),
-            mdot_start_kgps=out.mdot_start_kgps.flatten(), mdot_end_kgps=out.mdot_end_kgps.flatten())
+            header=header(t_ns),
+            t_ns=out.t_ns.copy(),
+            force_start_b_n=out.force_start_B_N.flatten(),
+            force_end_b_n=out.force_end_B_N.flatten(),
+            torque_start_b_nm=out.torque_start_B_Nm.flatten(),
+            torque_end_b_nm=out.torque_end_B_Nm.flatten(),
+            r_ref_b_m=self._r_ref_b_m,
+            n_tanks=int(self.n_tanks),
+            mdot_start_kgps=out.mdot_start_kgps.flatten(),
+            mdot_end_kgps=out.mdot_end_kgps.flatten(),
+        )
 
     def _telemetry(self, t_ns: int, out, fault_text: str) -> ActuatorTelemetry:
         return ActuatorTelemetry(
-            header=header(t_ns), thrust_me_n=out.thrust_me_N, me_on=[bool(x) for x in out.me_on],
-            rcs_on_time_s=out.rcs_on_time_s, impulse_b_ns=out.impulse_B_Ns,
-            fault_count=int(self.gate.fault_count), fault=fault_text)
+            header=header(t_ns),
+            thrust_me_n=out.thrust_me_N,
+            me_on=[bool(x) for x in out.me_on],
+            rcs_on_time_s=out.rcs_on_time_s,
+            impulse_b_ns=out.impulse_B_Ns,
+            fault_count=int(self.gate.fault_count),
+            fault=fault_text,
+        )
 
     def _gauging(self, t_ns: int) -> PropellantGauging:
         per_tank, total, sigma = self.model.gauge()
-        return PropellantGauging(header=header(t_ns), propellant_kg=per_tank, total_kg=float(total),
-                                 sigma_kg=float(sigma))
+        return PropellantGauging(
+            header=header(t_ns), propellant_kg=per_tank, total_kg=float(total), sigma_kg=float(sigma)
+        )
 
     def _event(self, t_ns: int, f: Fault) -> Event:
-        detail = {"topic": f.topic, "reason": f.reason, "action": f.action,
-                  "fault_count": int(self.gate.fault_count)}
-        return Event(header=header(t_ns), source=self.ctx.name, kind="fault",
-                     detail_json=json.dumps(detail, sort_keys=True))
+        detail = {"topic": f.topic, "reason": f.reason, "action": f.action, "fault_count": int(self.gate.fault_count)}
+        return Event(
+            header=header(t_ns), source=self.ctx.name, kind="fault", detail_json=json.dumps(detail, sort_keys=True)
+        )

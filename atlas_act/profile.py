@@ -13,6 +13,7 @@ Assumptions
 
 Pure numpy; no ROS import.
 """
+
 from __future__ import annotations
 
 import math
@@ -30,7 +31,7 @@ def resample(b: np.ndarray, S: np.ndarray, E: np.ndarray, grid: np.ndarray):
     ``grid`` must contain every boundary of ``b`` (it refines it). Returns (S', E') of
     shape (len(grid) - 1, m).
     """
-    if len(b) == len(grid):          # same grid (grid refines b, so equal lengths mean equal)
+    if len(b) == len(grid):  # same grid (grid refines b, so equal lengths mean equal)
         return S, E
     left = grid[:-1]
     right = grid[1:]
@@ -113,7 +114,7 @@ def cut_at_mass(b: np.ndarray, S: np.ndarray, E: np.ndarray, col: int, mass_kg: 
     if total <= mass_kg:
         return b, S, E, False
     cum = np.cumsum(m_seg)
-    j = int(np.searchsorted(cum, mass_kg, side="left"))     # segment where it runs out
+    j = int(np.searchsorted(cum, mass_kg, side="left"))  # segment where it runs out
     left_kg = mass_kg - (float(cum[j - 1]) if j > 0 else 0.0)
     left_kg = max(left_kg, 0.0)
     a = float(S[j, col])
@@ -141,7 +142,7 @@ def cut_at_mass(b: np.ndarray, S: np.ndarray, E: np.ndarray, col: int, mass_kg: 
     zero = np.zeros((1, m))
     if s_ns > 0:
         nb = np.concatenate([b[: j + 1], [t_cut], b[-1:]]) if t_cut < b[-1] else np.concatenate([b[: j + 1], b[-1:]])
-        nS = np.vstack([S[:j], S[j:j + 1]] + ([zero] if t_cut < b[-1] else []))
+        nS = np.vstack([S[:j], S[j : j + 1]] + ([zero] if t_cut < b[-1] else []))
         nE = np.vstack([E[:j], end_j[None, :]] + ([zero] if t_cut < b[-1] else []))
     else:
         nb = np.concatenate([b[: j + 1], b[-1:]])

@@ -19,6 +19,7 @@ Gauging
 
 Pure numpy; no ROS import.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -77,7 +78,7 @@ class Gauge:
         sig_b = np.append(np.full(n_main, p.main_bias_sigma_kg), p.rcs_bias_sigma_kg)
         self.bias_kg = rng_bias.normal(0.0, 1.0, n_main + 1) * sig_b
         self.rng = rng_noise
-        self.sigma_total_kg = float(np.sqrt(np.sum(sig_b ** 2 + self.sig_n ** 2)))
+        self.sigma_total_kg = float(np.sqrt(np.sum(sig_b**2 + self.sig_n**2)))
 
     def measure(self, true_kg: np.ndarray):
         """(measured per tank (5,), measured total, 1-sigma of the total) [kg]."""

@@ -28,6 +28,7 @@ Model
 Limitations
     Rectangular thrust (no valve or chamber transient); no thruster failures.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -53,9 +54,9 @@ def rcs_quantise(on_time_s, carry, P, t_fire, keep, tau):
             tv = req if req < P else P
             tau[i] = tv
             n_fired += 1
-            carry[i] = req - tv if keep else 0     # the excess over the cycle, if any
+            carry[i] = req - tv if keep else 0  # the excess over the cycle, if any
         else:
-            carry[i] = req if keep else 0          # a sub-minimum request
+            carry[i] = req if keep else 0  # a sub-minimum request
     return n_fired
 
 
@@ -81,7 +82,7 @@ def pwm_fresh(tau, t0, P, do, dc, GT, order, rows, b_out, v_out, on_out, open_un
         if tau[i] > 0:
             f = max(tau[i] + base, r)
             open_until[i] = f
-            j = k                      # insertion by (fall, index): i ascending keeps ties stable
+            j = k  # insertion by (fall, index): i ascending keeps ties stable
             while j > 0 and open_until[order[j - 1]] > f:
                 order[j] = order[j - 1]
                 j -= 1
@@ -101,7 +102,7 @@ def pwm_fresh(tau, t0, P, do, dc, GT, order, rows, b_out, v_out, on_out, open_un
         b_out[1] = r
         nb = 2
     last = t0
-    j_open = 0                         # falls before the start of the current segment
+    j_open = 0  # falls before the start of the current segment
     for j in range(k):
         i = order[j]
         f = open_until[i]
@@ -141,7 +142,7 @@ class Rcs:
         self.P = int(period_ns)
         self.G = np.asarray(G, dtype=float)
         self.GT = np.ascontiguousarray(self.G.T)
-        self.GT_per_ns = self.GT / float(period_ns)     # PAM: average over the cycle per ns on
+        self.GT_per_ns = self.GT / float(period_ns)  # PAM: average over the cycle per ns on
         self.n = self.G.shape[1]
         self.t_min_ns = int(round(t_min_s * NS))
         self.do = int(round(p.open_delay_s * NS))
@@ -153,13 +154,13 @@ class Rcs:
         self.reset()
 
     def reset(self) -> None:
-        self.carry = np.zeros(self.n, dtype=np.int64)         # sub-minimum remainder [ns]
-        self.open_until = np.zeros(self.n, dtype=np.int64)    # PWM: pending falling edge (abs ns)
-        self.cont = np.zeros(self.n, dtype=bool)              # command held through the last cycle end
-        self.spill_ns = np.zeros(self.n, dtype=np.int64)      # PAM: impulse carried as on-time
-        self.prev_tau = np.zeros(self.n, dtype=np.int64)      # PAM: last cycle's command pulse
-        self.active = False                                   # a tail runs into the coming cycle
-        self.cont_any = False                                 # any thruster held through the last cycle end
+        self.carry = np.zeros(self.n, dtype=np.int64)  # sub-minimum remainder [ns]
+        self.open_until = np.zeros(self.n, dtype=np.int64)  # PWM: pending falling edge (abs ns)
+        self.cont = np.zeros(self.n, dtype=bool)  # command held through the last cycle end
+        self.spill_ns = np.zeros(self.n, dtype=np.int64)  # PAM: impulse carried as on-time
+        self.prev_tau = np.zeros(self.n, dtype=np.int64)  # PAM: last cycle's command pulse
+        self.active = False  # a tail runs into the coming cycle
+        self.cont_any = False  # any thruster held through the last cycle end
         # work buffers of the kernels
         m = self.G.shape[0]
         self._tau = np.zeros(self.n, dtype=np.int64)
@@ -217,13 +218,14 @@ class Rcs:
         """No tail and no held pulse from the last cycle (kernel ``pwm_fresh``)."""
         on = np.empty(self.n)
         falls = np.empty(self.n, dtype=np.int64)
-        nb, last = pwm_fresh(tau, t0, self.P, self.do, self.dc, self.GT, self._order, self._rows, self._b, self._v,
-                             on, falls)
-        v = self._v[:nb - 1].copy()
-        if last >= t0 + self.P + self.dc:           # some pulse held through the cycle end
+        nb, last = pwm_fresh(
+            tau, t0, self.P, self.do, self.dc, self.GT, self._order, self._rows, self._b, self._v, on, falls
+        )
+        v = self._v[: nb - 1].copy()
+        if last >= t0 + self.P + self.dc:  # some pulse held through the cycle end
             self.cont = tau >= self.P
             self.cont_any = True
-        if last > t1:                               # a tail runs into the next cycle
+        if last > t1:  # a tail runs into the next cycle
             self.open_until = falls
             self.active = True
         return (self._b[:nb].copy(), v, v), on
@@ -249,7 +251,7 @@ class Rcs:
         self.active = bool((self.open_until > t1).any())
         edges = np.unique(np.concatenate(([t0, t1], se, r2, f2)))
         left = edges[:-1, None]
-        mask = ((left < se[None, :]) | ((left >= r2[None, :]) & (left < f2[None, :])))
+        mask = (left < se[None, :]) | ((left >= r2[None, :]) & (left < f2[None, :]))
         v = mask.astype(float) @ self.GT
         on_ns = (se - t0) + (f2 - r2)
         return (edges.astype(np.int64), v, v), on_ns / NS

@@ -5,9 +5,11 @@ truth is the nominal one), with nested overrides; ``make_model(...)``: an
 ActuatorModel on the default vehicle; ``evaluate(b, S, E, t)``: the value of a
 piecewise-linear profile at given times (right-continuous), for comparisons.
 """
+
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -20,11 +22,19 @@ from atlas_core.vehicle import Vehicle
 PERIOD_NS = 250_000_000
 
 _ZERO_ERRORS = {
-    "main_engine": {"thrust_bias_sigma_N": 0.0, "thrust_scale_sigma": 0.0, "misalignment_sigma_deg": 0.0,
-                    "isp_sigma_frac": 0.0},
+    "main_engine": {
+        "thrust_bias_sigma_N": 0.0,
+        "thrust_scale_sigma": 0.0,
+        "misalignment_sigma_deg": 0.0,
+        "isp_sigma_frac": 0.0,
+    },
     "rcs": {"thrust_scale_sigma": 0.0, "misalignment_sigma_deg": 0.0},
-    "gauging": {"main_noise_sigma_kg": 0.0, "main_bias_sigma_kg": 0.0, "rcs_noise_sigma_kg": 0.0,
-                "rcs_bias_sigma_kg": 0.0},
+    "gauging": {
+        "main_noise_sigma_kg": 0.0,
+        "main_bias_sigma_kg": 0.0,
+        "rcs_noise_sigma_kg": 0.0,
+        "rcs_bias_sigma_kg": 0.0,
+    },
 }
 
 
@@ -47,8 +57,12 @@ def ideal_params(overrides: Mapping[str, Any] | None = None) -> Params:
     return build(Params, ideal_mapping(overrides), "modules.act.params")
 
 
-def make_model(params: Params | Mapping[str, Any] | None = None, vehicle: Vehicle | None = None,
-               seed: int = 1, period_ns: int = PERIOD_NS) -> ActuatorModel:
+def make_model(
+    params: Params | Mapping[str, Any] | None = None,
+    vehicle: Vehicle | None = None,
+    seed: int = 1,
+    period_ns: int = PERIOD_NS,
+) -> ActuatorModel:
     """An ActuatorModel (Params or mapping; None: defaults with real error draws)."""
     if not isinstance(params, Params):
         params = build(Params, params or {}, "modules.act.params")

@@ -3,6 +3,7 @@
 A few cycles of the actuator model in PWM with and without sub-minimum carry and in PAM,
 with engines commanded alike (the joint propagation) and an engine left out.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,13 @@ def run() -> None:
     """Step the model through ignition, throttling and RCS pulses in each modulation."""
     from atlas_act.main_engine import advance_group
     from atlas_act.testing import PERIOD_NS, make_model
-    for over in ({}, {"rcs": {"carry_subminimum": False}}, {"rcs": {"modulation": "pam"}},
-                 {"main_engine": {"enabled": [True, False, True]}}):
+
+    for over in (
+        {},
+        {"rcs": {"carry_subminimum": False}},
+        {"rcs": {"modulation": "pam"}},
+        {"main_engine": {"enabled": [True, False, True]}},
+    ):
         m = make_model(over)
         on = np.zeros(m.n_rcs)
         on[[0, 5, 14]] = (0.01, 0.3 * PERIOD_NS / 1e9, 0.25)

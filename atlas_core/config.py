@@ -15,6 +15,7 @@ Limitations
     Type hints supported: float, int, bool, str, tuples and lists of those, Optional,
     dict/Mapping (not checked inside), nested dataclasses and Any.
 """
+
 from __future__ import annotations
 
 import collections.abc
@@ -23,7 +24,8 @@ import functools
 import math
 import typing
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 
 class ConfigError(ValueError):
@@ -226,6 +228,6 @@ def as_plain(obj: Any) -> Any:
         return obj
     if isinstance(obj, float):
         return float(obj)
-    if hasattr(obj, "item"):        # a numpy scalar
+    if hasattr(obj, "item"):  # a numpy scalar
         return as_plain(obj.item())
     raise TypeError(f"{type(obj).__name__} is not a params value")

@@ -15,6 +15,7 @@ Pure numpy and numba kernels (atlas_core.jit); no ROS import. Every operation ha
 implementation, a kernel ``*_to(..., out)``; the plain names (``qmul``, ``dcm``, ...) allocate
 their result and work both from Python and inside kernels.
 """
+
 from __future__ import annotations
 
 import math
@@ -24,8 +25,15 @@ from numba.extending import overload
 
 from atlas_core.jit import kernel
 
-from atlas_core.constants import (C22_MOON, G0_MPS2, J2_MOON, MU_MOON_M3PS2,  # noqa: F401 - re-exported
-                                  OMEGA_MOON_RADPS, R_MOON_MEAN_M, R_MOON_REF_M)
+from atlas_core.constants import (  # the constants the kernels read, re-exported for the packages
+    C22_MOON,  # noqa: F401
+    G0_MPS2,  # noqa: F401
+    J2_MOON,  # noqa: F401
+    MU_MOON_M3PS2,  # noqa: F401
+    OMEGA_MOON_RADPS,
+    R_MOON_MEAN_M,
+    R_MOON_REF_M,  # noqa: F401
+)
 
 
 # ---------------------------------------------------------------------- quaternion kernels
@@ -33,6 +41,7 @@ from atlas_core.constants import (C22_MOON, G0_MPS2, J2_MOON, MU_MOON_M3PS2,  # 
 # it; usable inside other kernels without allocation). The public names further down are the
 # Python entries (any array-like in, a new float64 array out) and are also callable from
 # kernels (numba ``overload``), so flight software and truth models share the same code.
+
 
 @kernel
 def qmul_to(p, q, out):
@@ -189,9 +198,11 @@ def M_to_I(c, s, x_M, y_M, z_M):
 def M_to_L(C_LM, x_M, y_M, z_M):
     """(x_L, y_L, z_L) = C_LM (x_M, y_M, z_M): a vector of M expressed in the site frame L
     (``C_LM`` (3, 3), rows east, north, up in M; ``Site.C_ML.T``)."""
-    return (C_LM[0, 0] * x_M + C_LM[0, 1] * y_M + C_LM[0, 2] * z_M,
-            C_LM[1, 0] * x_M + C_LM[1, 1] * y_M + C_LM[1, 2] * z_M,
-            C_LM[2, 0] * x_M + C_LM[2, 1] * y_M + C_LM[2, 2] * z_M)
+    return (
+        C_LM[0, 0] * x_M + C_LM[0, 1] * y_M + C_LM[0, 2] * z_M,
+        C_LM[1, 0] * x_M + C_LM[1, 1] * y_M + C_LM[1, 2] * z_M,
+        C_LM[2, 0] * x_M + C_LM[2, 1] * y_M + C_LM[2, 2] * z_M,
+    )
 
 
 @kernel(inline="always")
@@ -258,23 +269,28 @@ def _f(v) -> np.ndarray:
 
 def _public(to_kernel, shape):
     """The allocating public form of an ``*_to`` kernel, for Python and (by overload) kernels."""
+
     def decorate(py):
         two = py.__code__.co_argcount == 2
         if two:
+
             def entry(a, b):
                 return to_kernel(_f(a), _f(b), np.empty(shape))
 
             def _ov(a, b):
                 return lambda a, b: to_kernel(a, b, np.empty(shape))
         else:
+
             def entry(a):
                 return to_kernel(_f(a), np.empty(shape))
 
             def _ov(a):
                 return lambda a: to_kernel(a, np.empty(shape))
+
         entry.__name__, entry.__qualname__, entry.__doc__ = py.__name__, py.__name__, py.__doc__
         overload(entry, jit_options={"cache": True})(_ov)
         return entry
+
     return decorate
 
 
@@ -346,8 +362,7 @@ class Site:
     Converts inertial position/velocity (I) to the site frame at sim time t_s.
     """
 
-    def __init__(self, lat_deg: float, lon_deg: float, height_m: float = 0.0,
-                 radius_m: float = R_MOON_MEAN_M):
+    def __init__(self, lat_deg: float, lon_deg: float, height_m: float = 0.0, radius_m: float = R_MOON_MEAN_M):
         self.lat_deg, self.lon_deg, self.height_m, self.radius_m = lat_deg, lon_deg, height_m, radius_m
         self.r_LM_M_m = site_position_M(lat_deg, lon_deg, height_m, radius_m)
         self.C_ML = C_ML(lat_deg, lon_deg)

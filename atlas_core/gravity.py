@@ -15,13 +15,23 @@ References
     Montenbruck & Gill, Satellite Orbits (2000), sec. 3.2.4-3.2.5 (V/W recursion);
     Vallado, Fundamentals of Astrodynamics (2013), 8.6; REFERENCE.md (J2, C22).
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from atlas_core.frames import C22_MOON, J2_MOON, MU_MOON_M3PS2, OMEGA_MOON_RADPS, R_MOON_REF_M, I_to_M, M_to_I, moon_turn
+from atlas_core.frames import (
+    C22_MOON,
+    J2_MOON,
+    MU_MOON_M3PS2,
+    OMEGA_MOON_RADPS,
+    R_MOON_REF_M,
+    I_to_M,
+    M_to_I,
+    moon_turn,
+)
 from atlas_core.jit import kernel
 
 
@@ -81,8 +91,7 @@ def low_degree_I_to(r_I, t_s, j2_, c22, out):
 
 def low_degree_I(r_I, t_s: float, j2: float = J2_MOON, c22: float = C22_MOON) -> np.ndarray:
     """Point mass + J2 + C22 acceleration [m/s^2], (3,), at r_I [m] in I at sim time t_s [s]."""
-    return low_degree_I_to(np.ascontiguousarray(r_I, dtype=np.float64), float(t_s), float(j2), float(c22),
-                           np.empty(3))
+    return low_degree_I_to(np.ascontiguousarray(r_I, dtype=np.float64), float(t_s), float(j2), float(c22), np.empty(3))
 
 
 @kernel

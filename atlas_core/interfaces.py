@@ -9,6 +9,7 @@ Every module publishes exactly one message on each of its enabled output topics 
 every instant where that topic is due; ``/atlas/events`` is the one topic with a
 variable count (recorded, consumed by nobody).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -67,10 +68,10 @@ REFERENCE_MODULES = {
 @dataclass(frozen=True)
 class LinkSpec:
     topic: str
-    type: str                 # "atlas_msgs/msg/TruthState"
-    producer: str             # role
+    type: str  # "atlas_msgs/msg/TruthState"
+    producer: str  # role
     consumers: tuple[str, ...]
-    period_s: float | None    # None: the producer's period
+    period_s: float | None  # None: the producer's period
     latency_s: float = 0.0
     offset_s: float = 0.0
     enabled: bool = True

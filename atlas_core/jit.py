@@ -15,10 +15,10 @@ Assumptions
     and write their results into output buffers: no allocation in the loop. Python entries
     coerce their arguments to those types, so every kernel is compiled for one set of types.
 """
+
 from __future__ import annotations
 
 import numba
-from numba.core import event
 
 from atlas_core import kernelcache
 

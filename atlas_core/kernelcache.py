@@ -28,6 +28,7 @@ Limitations
     Kernels defined inside a function (``<locals>`` in the qualified name: the overload
     implementations) keep numba's own file-stamped cache; they call only kernels of their own file.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -261,6 +262,7 @@ def encode_type(t) -> str:
     """A numba argument type as short text: float64, int64, bool, lit(3), tuple(float64x7),
     array(float64,2,C) and array(float64,1,C,ro) for a read-only array."""
     from numba.core import types as nt
+
     if isinstance(t, nt.Array):
         return f"array({encode_type(t.dtype)},{t.ndim},{t.layout}{'' if t.mutable else ',ro'})"
     if isinstance(t, nt.IntegerLiteral):
@@ -275,6 +277,7 @@ def encode_type(t) -> str:
 def decode_type(text: str):
     """The inverse of encode_type."""
     from numba.core import types as nt
+
     m = re.fullmatch(r"array\((\w+),(\d+),([CFA])(,ro)?\)", text)
     if m:
         return nt.Array(decode_type(m.group(1)), int(m.group(2)), m.group(3), readonly=bool(m.group(4)))
@@ -315,15 +318,17 @@ def read_signatures(path: str = SIGNATURES) -> dict:
 
 def write_signatures(path: str = SIGNATURES) -> bool:
     """Write the signatures that the cache indexes hold for every atlas kernel; True if the text changed."""
-    lines = ["# The argument types every kernel of atlas is compiled for, written by python -m atlas_sim.warmup",
-             "# after the warm-up runs (which find them); a fresh clone compiles from this list, in parallel."]
+    lines = [
+        "# The argument types every kernel of atlas is compiled for, written by python -m atlas_sim.warmup",
+        "# after the warm-up runs (which find them); a fresh clone compiles from this list, in parallel.",
+    ]
     for d in sorted(KERNELS, key=name_of):
-        if not _ours(d.py_func) or not d.py_func.__module__.split(".")[0] in PACKAGES:
+        if not _ours(d.py_func) or d.py_func.__module__.split(".")[0] not in PACKAGES:
             continue
         idx = _index(d)
         if not idx and d.targetoptions.get("inline") != "always":
             lines.append(f"{name_of(d)}: {UNREACHED}")
-        for sig in (idx[1] if idx else ()):
+        for sig in idx[1] if idx else ():
             try:
                 lines.append(f"{name_of(d)}: " + "; ".join(encode_type(t) for t in sig))
             except ValueError:
@@ -412,13 +417,14 @@ def scan() -> dict:
     out = {"fresh": [], "stale": {}, "missing": [], "unreached": [], "inline": []}
     unreached = _read_unreached()
     for d in KERNELS:
-        if not isinstance(getattr(d, "_cache", None), caching.FunctionCache) \
-                or not isinstance(d._cache._impl.locator, KernelLocator):
+        if not isinstance(getattr(d, "_cache", None), caching.FunctionCache) or not isinstance(
+            d._cache._impl.locator, KernelLocator
+        ):
             continue
         idx = _index(d)
         name = name_of(d)
         if idx is None or not idx[1]:
-            if d.targetoptions.get("inline") == "always":   # compiled alone only if Python calls it
+            if d.targetoptions.get("inline") == "always":  # compiled alone only if Python calls it
                 out["inline"].append(name)
                 continue
             out["unreached" if (name, stamp_of(d.py_func)) in unreached else "missing"].append(name)
@@ -465,6 +471,7 @@ def _heights(deps: dict) -> dict:
         if n not in memo:
             memo[n] = 1 + max((h(c, busy + (n,)) for c in callers[n] if c not in busy), default=0)
         return memo[n]
+
     return {n: h(n) for n in deps}
 
 
@@ -510,6 +517,7 @@ def compile_stale(stale: dict, jobs: int = 2) -> tuple[int, list[str]]:
 def _compile_parallel(deps: dict, height: dict, jobs: int) -> list:
     """Each kernel compiled as soon as its callees are cached, the longest chains first."""
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
     done: set = set()
     running: dict = {}
     results = []
@@ -519,7 +527,7 @@ def _compile_parallel(deps: dict, height: dict, jobs: int) -> list:
             ready = sorted((n for n in waiting if deps[n] <= done), key=lambda n: (-height[n], n))
             if not ready and not running:  # a cycle: take its members as they are
                 ready = sorted(waiting)
-            for n in ready[:max(0, jobs - len(running))]:
+            for n in ready[: max(0, jobs - len(running))]:
                 running[pool.submit(_compile_one, n)] = n
             finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for f in finished:
@@ -587,14 +595,20 @@ def mark_stale(names: set) -> int:
 
 def main(argv=None) -> int:
     import argparse
-    ap = argparse.ArgumentParser(prog="python -m atlas_core.kernelcache",
-                                 description="the state of the kernel cache: fresh, stale and never compiled")
+
+    ap = argparse.ArgumentParser(
+        prog="python -m atlas_core.kernelcache",
+        description="the state of the kernel cache: fresh, stale and never compiled",
+    )
     ap.parse_args(argv)
     from atlas_core import kernelcache as kc  # the registry that atlas_core.jit fills, not __main__'s
+
     kc.install()
     s = kc.scan()
-    print(f"{len(s['fresh'])} fresh, {len(s['stale'])} stale, {len(s['missing'])} never compiled, "
-          f"{len(s['unreached'])} reached by no warm-up run")
+    print(
+        f"{len(s['fresh'])} fresh, {len(s['stale'])} stale, {len(s['missing'])} never compiled, "
+        f"{len(s['unreached'])} reached by no warm-up run"
+    )
     for n in sorted(s["stale"]):
         print("stale   ", n)
     for n in s["missing"]:

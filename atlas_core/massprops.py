@@ -9,6 +9,7 @@ Assumptions
 References
     Goldstein, Classical Mechanics (3rd ed.), sec. 5.3 (Steiner's theorem).
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -18,11 +18,13 @@ Assumptions
 Limitations
     Only retrograde initial attitudes; dispersions are DKE parameters, not mission keys.
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -33,18 +35,22 @@ from atlas_core.config import NON_NEGATIVE, POSITIVE, Limit, build
 class Mission:
     """Schema of the scenario key ``mission:``."""
 
-    periselene_alt_m: float = 30000.0      # above the mean radius 1737.4 km
+    periselene_alt_m: float = 30000.0  # above the mean radius 1737.4 km
     aposelene_alt_m: float = 100000.0
-    site_downrange_deg: float = 15.0       # arc from the start (periselene) to the site
-    approach_azimuth_deg: float = 90.0     # ground-track heading over the site, from north
-    site_arrival_s: float = 900.0          # when the orbit plane must contain the site
-    attitude: str = "retrograde"           # retrograde (+z_B nadir) | retrograde_z_up (+z_B zenith)
-    rate_frame: str = "local_horizontal"   # local_horizontal | inertial
+    site_downrange_deg: float = 15.0  # arc from the start (periselene) to the site
+    approach_azimuth_deg: float = 90.0  # ground-track heading over the site, from north
+    site_arrival_s: float = 900.0  # when the orbit plane must contain the site
+    attitude: str = "retrograde"  # retrograde (+z_B nadir) | retrograde_z_up (+z_B zenith)
+    rate_frame: str = "local_horizontal"  # local_horizontal | inertial
 
     #: ranges checked by atlas_core.config.build (every figure is also finite)
     LIMITS: ClassVar[Mapping[str, Limit]] = {
-        "periselene_alt_m": POSITIVE, "aposelene_alt_m": POSITIVE, "site_downrange_deg": Limit(ge=-360.0, le=360.0),
-        "approach_azimuth_deg": Limit(ge=-360.0, le=360.0), "site_arrival_s": NON_NEGATIVE}
+        "periselene_alt_m": POSITIVE,
+        "aposelene_alt_m": POSITIVE,
+        "site_downrange_deg": Limit(ge=-360.0, le=360.0),
+        "approach_azimuth_deg": Limit(ge=-360.0, le=360.0),
+        "site_arrival_s": NON_NEGATIVE,
+    }
 
     def __post_init__(self):
         if self.attitude not in ("retrograde", "retrograde_z_up"):
@@ -79,12 +85,13 @@ def initial_state(mission, site, vehicle=None):
     q_IB : (4,) attitude, scalar first
     omega_BI_B_radps : (3,) body rate relative to I, in B [rad/s]
     """
-    from atlas_core import frames   # here, not at the top: validating a scenario (its Mission) compiles nothing
+    from atlas_core import frames  # here, not at the top: validating a scenario (its Mission) compiles nothing
+
     ms = mission_from(mission)
     if isinstance(site, frames.Site):
-        lat, lon, hgt = site.lat_deg, site.lon_deg, site.height_m
+        lat, lon = site.lat_deg, site.lon_deg
     else:
-        lat, lon, hgt = float(site["lat_deg"]), float(site["lon_deg"]), float(site.get("height_m", 0.0))
+        lat, lon = float(site["lat_deg"]), float(site["lon_deg"])
     mu = frames.MU_MOON_M3PS2
     R = frames.R_MOON_MEAN_M
     C_IM = frames.C_IM(ms.site_arrival_s)

@@ -10,10 +10,12 @@ The same object runs inside the composed runner (one process, no DDS) and inside
 generic ROS 2 node (``python -m atlas_sim.ros.node``): module code imports atlas_msgs
 message classes but never rclpy.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 from atlas_core.vehicle import Vehicle
 
@@ -22,12 +24,12 @@ from atlas_core.vehicle import Vehicle
 class RunContext:
     """What a module learns about the run when it is built."""
 
-    name: str                          # module name in the scenario, e.g. "dke"
-    seed: int                          # run seed; derive streams with atlas_core.seeding.stream
-    period_ns: int                     # the module's period
-    offset_ns: int                     # the module's offset
+    name: str  # module name in the scenario, e.g. "dke"
+    seed: int  # run seed; derive streams with atlas_core.seeding.stream
+    period_ns: int  # the module's period
+    offset_ns: int  # the module's offset
     output_period_ns: Mapping[str, int]  # period of each output topic it publishes
-    site: Mapping[str, float]          # landing site: lat_deg, lon_deg, height_m
+    site: Mapping[str, float]  # landing site: lat_deg, lon_deg, height_m
     vehicle: Vehicle = field(default_factory=Vehicle)  # shared vehicle description (scenario key vehicle:)
     mission: Mapping[str, Any] = field(default_factory=dict)  # scenario key mission: (initial orbit, site downrange...)
     scenario_name: str = ""
@@ -38,10 +40,10 @@ class RunContext:
 class StepResult:
     """What one step of a module produced."""
 
-    messages: dict[str, Any] = field(default_factory=dict)   # topic -> message (the due topics)
-    events: list[Any] = field(default_factory=list)          # atlas_msgs/Event, recorded on /atlas/events
-    terminate: bool = False                                  # a terminal event ends the run after this instant
-    outcome: str = ""                                        # with terminate
+    messages: dict[str, Any] = field(default_factory=dict)  # topic -> message (the due topics)
+    events: list[Any] = field(default_factory=list)  # atlas_msgs/Event, recorded on /atlas/events
+    terminate: bool = False  # a terminal event ends the run after this instant
+    outcome: str = ""  # with terminate
 
 
 class Module:

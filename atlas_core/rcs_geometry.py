@@ -31,6 +31,7 @@ Limitations
     Nominal figures [est.]: no public Argonaut RCS layout exists. No plume impingement,
     no cant angles.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -101,8 +102,9 @@ def force_torque_matrix(r_B_m: np.ndarray, d_B: np.ndarray, r_ref_B_m=(0.0, 0.0,
     return np.vstack([d.T, np.cross(lever, d).T])
 
 
-def nominal_matrix(r_ref_B_m=(0.0, 0.0, 0.0), radius_m: float = 2.0, x_low_m: float = 0.3,
-                   x_high_m: float = 2.5) -> np.ndarray:
+def nominal_matrix(
+    r_ref_B_m=(0.0, 0.0, 0.0), radius_m: float = 2.0, x_low_m: float = 0.3, x_high_m: float = 2.5
+) -> np.ndarray:
     """The 6 x 24 force/torque matrix of the nominal layout about ``r_ref_B_m``."""
     r, d = thruster_layout(radius_m, x_low_m, x_high_m)
     return force_torque_matrix(r, d, r_ref_B_m)

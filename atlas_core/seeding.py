@@ -4,6 +4,7 @@
 changing one stream's use never changes another's draws (each is its own SeedSequence
 branch, keyed by a stable hash of the names).
 """
+
 from __future__ import annotations
 
 import zlib

@@ -9,10 +9,12 @@ of the descent (3.7 t dry with a light payload, 4 x 1200 kg main propellant, 300
 the one the scenarios fly: a 5 t dry vehicle lacks the ~2000 m/s of delta-v the descent
 from the 30 km periselene needs at Isp 320 s.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar, Mapping
+from typing import ClassVar
+from collections.abc import Mapping
 
 from atlas_core.config import NON_NEGATIVE, POSITIVE, Limit, build
 
@@ -37,7 +39,7 @@ def _feet() -> tuple[tuple[float, float, float], ...]:
 class Vehicle:
     dry_mass_kg: float = 3700.0
     dry_com_B_m: tuple[float, float, float] = (1.4, 0.0, 0.0)
-    dry_inertia_B_kgm2: tuple[float, float, float] = (9000.0, 7000.0, 7000.0)   # principal, about the dry CoM
+    dry_inertia_B_kgm2: tuple[float, float, float] = (9000.0, 7000.0, 7000.0)  # principal, about the dry CoM
     main_tank_positions_B_m: tuple[tuple[float, float, float], ...] = field(default_factory=_tank_positions)
     main_tank_radius_m: float = 0.7
     main_propellant_kg: tuple[float, float, float, float] = (1200.0, 1200.0, 1200.0, 1200.0)
@@ -45,26 +47,35 @@ class Vehicle:
     rcs_tank_position_B_m: tuple[float, float, float] = (1.6, 0.0, 0.0)
     rcs_propellant_kg: float = 300.0
     engine_positions_B_m: tuple[tuple[float, float, float], ...] = field(default_factory=_engine_positions)
-    engine_direction_B: tuple[float, float, float] = (1.0, 0.0, 0.0)    # thrust force direction on the body
+    engine_direction_B: tuple[float, float, float] = (1.0, 0.0, 0.0)  # thrust force direction on the body
     engine_thrust_max_N: float = 6000.0
     engine_isp_s: float = 320.0
     rcs_thrust_N: float = 220.0
     rcs_isp_s: float = 220.0
-    rcs_radius_m: float = 2.0          # RCS cluster distance from the x_B axis (rcs_geometry.py)
-    rcs_x_low_m: float = 0.3           # x_B of the lower RCS clusters (below the CoM)
-    rcs_x_high_m: float = 2.5          # x_B of the upper RCS clusters (above the CoM)
-    feet_B_m: tuple[tuple[float, float, float], ...] = field(default_factory=_feet)   # leg foot points
+    rcs_radius_m: float = 2.0  # RCS cluster distance from the x_B axis (rcs_geometry.py)
+    rcs_x_low_m: float = 0.3  # x_B of the lower RCS clusters (below the CoM)
+    rcs_x_high_m: float = 2.5  # x_B of the upper RCS clusters (above the CoM)
+    feet_B_m: tuple[tuple[float, float, float], ...] = field(default_factory=_feet)  # leg foot points
 
     #: ranges checked by atlas_core.config.build (every figure is also finite)
     LIMITS: ClassVar[Mapping[str, Limit]] = {
-        "dry_mass_kg": POSITIVE, "dry_inertia_B_kgm2": POSITIVE, "main_tank_radius_m": POSITIVE,
-        "main_propellant_kg": NON_NEGATIVE, "propellant_density_kgpm3": POSITIVE,
-        "rcs_propellant_kg": NON_NEGATIVE, "engine_thrust_max_N": POSITIVE, "engine_isp_s": POSITIVE,
-        "rcs_thrust_N": POSITIVE, "rcs_isp_s": POSITIVE, "rcs_radius_m": POSITIVE}
+        "dry_mass_kg": POSITIVE,
+        "dry_inertia_B_kgm2": POSITIVE,
+        "main_tank_radius_m": POSITIVE,
+        "main_propellant_kg": NON_NEGATIVE,
+        "propellant_density_kgpm3": POSITIVE,
+        "rcs_propellant_kg": NON_NEGATIVE,
+        "engine_thrust_max_N": POSITIVE,
+        "engine_isp_s": POSITIVE,
+        "rcs_thrust_N": POSITIVE,
+        "rcs_isp_s": POSITIVE,
+        "rcs_radius_m": POSITIVE,
+    }
 
     def rcs_layout(self):
         """Positions r_B_m (24, 3) [m] and force directions d_B (24, 3) of the RCS thrusters."""
         from atlas_core.rcs_geometry import thruster_layout
+
         return thruster_layout(self.rcs_radius_m, self.rcs_x_low_m, self.rcs_x_high_m)
 
     @property

@@ -1,5 +1,6 @@
 """Warm-up hook of atlas_core (atlas_sim.warmup): the Python entries of the shared kernels, and the
 inline frame rotations (``moon_turn``, ``I_to_M``, ...) called alone, as the tests call them."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -8,6 +9,7 @@ import numpy as np
 def run() -> None:
     """Call every public kernel entry of frames, gravity and massprops once."""
     from atlas_core import frames, gravity, massprops
+
     q = frames.quat_from_rotvec([0.1, -0.2, 0.3])
     p = frames.quat_from_rotvec([1e-14, 0.0, 0.0])
     frames.rotvec_from_quat(frames.qnormalize(frames.qmul(q, frames.qconj(p))))

@@ -12,6 +12,7 @@ being robust to other work on the machine. The thrust profile is representative 
 first-order throttle change every 10 s, and every 0.25 s cycle three to six RCS pulses of
 10-120 ms starting at the cycle start (7 to 13 segments per cycle). Used by ``./atlas bench``.
 """
+
 from __future__ import annotations
 
 import time
@@ -89,6 +90,7 @@ def _model_step_us(period_ns: int, n: int = 1200) -> float:
     from atlas_dke.model import DkeModel
     from atlas_dke.params import Params
     from atlas_core.config import build
+
     p = build(Params, {"integrator": {"max_step_s": period_ns * 1e-9}}, "bench")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(1)
@@ -109,6 +111,7 @@ def _integration_step_us(n: int = 2000) -> float:
     from atlas_dke.model import DkeModel
     from atlas_dke.params import Params
     from atlas_core.config import build
+
     p = build(Params, {"mass_update_kg": 0.0}, "bench")
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     md = [18000.0 / (320.0 * 9.80665) / 4] * 4 + [0.0]
@@ -117,8 +120,9 @@ def _integration_step_us(n: int = 2000) -> float:
         t = i * 125_000_000
         if i % 2 == 1:
             a = t - 125_000_000
-            m.add_profile([a, a + CYCLE_NS], [18000.0, 0, 0], [18000.0, 0, 0], [0.0] * 3, [0.0] * 3, [0.0] * 3, 5,
-                          md, md)
+            m.add_profile(
+                [a, a + CYCLE_NS], [18000.0, 0, 0], [18000.0, 0, 0], [0.0] * 3, [0.0] * 3, [0.0] * 3, 5, md, md
+            )
         m.propagate(t)
         m.truth()
     return (_clock() - t_start) / n * 1e6
@@ -129,18 +133,34 @@ def _run_s(period_ns: int, t_end_s: float = 900.0) -> float:
     from atlas_core.module import RunContext
     from atlas_core.interfaces import T_IMU_IDEAL, T_PROFILE, T_TRUTH
     from atlas_dke.module import DkeModule
-    ctx = RunContext(name="dke", seed=1, period_ns=period_ns, offset_ns=0,
-                     output_period_ns={T_TRUTH: period_ns, T_IMU_IDEAL: period_ns},
-                     site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+
+    ctx = RunContext(
+        name="dke",
+        seed=1,
+        period_ns=period_ns,
+        offset_ns=0,
+        output_period_ns={T_TRUTH: period_ns, T_IMU_IDEAL: period_ns},
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+    )
     mod = DkeModule({"integrator": {"max_step_s": period_ns * 1e-9}}, ctx)
     rng = np.random.default_rng(1)
     n_cycles = int(t_end_s * 1e9) // CYCLE_NS
     profiles = []
     for k in range(n_cycles):
         a = representative_profile(k, rng)
-        profiles.append(ActuatorProfile(t_ns=a[0], force_start_b_n=a[1], force_end_b_n=a[2], torque_start_b_nm=a[3],
-                                        torque_end_b_nm=a[4], r_ref_b_m=a[5], n_tanks=a[6], mdot_start_kgps=a[7],
-                                        mdot_end_kgps=a[8]))
+        profiles.append(
+            ActuatorProfile(
+                t_ns=a[0],
+                force_start_b_n=a[1],
+                force_end_b_n=a[2],
+                torque_start_b_nm=a[3],
+                torque_end_b_nm=a[4],
+                r_ref_b_m=a[5],
+                n_tanks=a[6],
+                mdot_start_kgps=a[7],
+                mdot_end_kgps=a[8],
+            )
+        )
     due = frozenset({T_TRUTH, T_IMU_IDEAL})
     n = int(t_end_s * 1e9) // period_ns
     t_start = _clock()

@@ -25,6 +25,7 @@ Limitations
     Mass properties held over a piece (pieces are <= one DKE step; the total mass is exact);
     no jet damping or I' w term; gravity of the slosh masses taken at the rigid CoM.
 """
+
 from __future__ import annotations
 
 import math
@@ -58,8 +59,9 @@ GRAV_POINT_MASS, GRAV_J2, GRAV_SH = 0, 1, 2
 D_PERT, D_PERT_T = 0, 6
 
 
-def rhs_params(P: np.ndarray, gravity_model: str, sh_field, sh_stage: bool, gg_torque: bool, zeta: float,
-               mu: float) -> None:
+def rhs_params(
+    P: np.ndarray, gravity_model: str, sh_field, sh_stage: bool, gg_torque: bool, zeta: float, mu: float
+) -> None:
     """Fill the right-hand side's part of the parameter array P."""
     P[P_MU] = mu
     P[P_ZETA] = zeta
@@ -76,8 +78,8 @@ def sh_buffers(sh_field) -> np.ndarray:
         return np.zeros((4, 3, 3))
     n = sh_field.degree + 2
     G = np.zeros((4, n, n))
-    G[0, :n - 1, :n - 1] = sh_field.C
-    G[1, :n - 1, :n - 1] = sh_field.S
+    G[0, : n - 1, : n - 1] = sh_field.C
+    G[1, : n - 1, : n - 1] = sh_field.S
     return G
 
 
@@ -211,11 +213,12 @@ def rhs_to(t, x, F, M, P, G, D, out):
             gx += D[0] + s_ * D[3]
             gy += D[1] + s_ * D[4]
             gz += D[2] + s_ * D[5]
-    J = M[I_J:I_J + 9]
+    J = M[I_J : I_J + 9]
     if P[P_GG] != 0.0:
         # CoM position in B: C_BI R
-        ax, ay, az = gravity.gravity_gradient_torque(c00 * R0 + c10 * R1 + c20 * R2, c01 * R0 + c11 * R1 + c21 * R2,
-                                                     c02 * R0 + c12 * R1 + c22 * R2, J, mu)
+        ax, ay, az = gravity.gravity_gradient_torque(
+            c00 * R0 + c10 * R1 + c20 * R2, c01 * R0 + c11 * R1 + c21 * R2, c02 * R0 + c12 * R1 + c22 * R2, J, mu
+        )
         Tx += ax
         Ty += ay
         Tz += az

@@ -13,11 +13,11 @@ Assumptions
 Limitations
     No leg stroke or contact dynamics: the run ends at first contact.
 """
+
 from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from atlas_core import frames
 from atlas_core.jit import kernel
@@ -114,28 +114,39 @@ def event_check(t, x, slosh_check, amp_max, feet, foot_reach, omega, TP, E, N, H
 
 
 # ---------------------------------------------------------------------- touchdown outcome
-def tip_over(mass_kg: float, inertia_pivot_kgm2: float, v_h_mps: float, rate_radps: float,
-             tilt_rad: float, r_foot_m: float, h_com_m: float, g_mps2: float) -> bool:
+def tip_over(
+    mass_kg: float,
+    inertia_pivot_kgm2: float,
+    v_h_mps: float,
+    rate_radps: float,
+    tilt_rad: float,
+    r_foot_m: float,
+    h_com_m: float,
+    g_mps2: float,
+) -> bool:
     """Energy tip-over criterion (see module docstring)."""
     phi_s = math.atan2(r_foot_m, h_com_m)
     if tilt_rad >= phi_s:
         return True
     d = math.hypot(r_foot_m, h_com_m)
     barrier = mass_kg * g_mps2 * d * (1.0 - math.cos(phi_s - tilt_rad))
-    kinetic = 0.5 * mass_kg * v_h_mps ** 2 + 0.5 * inertia_pivot_kgm2 * rate_radps ** 2
+    kinetic = 0.5 * mass_kg * v_h_mps**2 + 0.5 * inertia_pivot_kgm2 * rate_radps**2
     return kinetic > barrier
 
 
-def classify(v_vertical: float, v_horizontal: float, tilt_deg: float, rate_dps: float, limits,
-             tipped: bool) -> str:
+def classify(v_vertical: float, v_horizontal: float, tilt_deg: float, rate_dps: float, limits, tipped: bool) -> str:
     """Outcome of a touchdown: landed | tipped | crashed.
 
     landed: within every limit (the energy criterion cannot flag such a touchdown);
     crashed: the vertical speed exceeds its limit (the gear fails before any tipping);
     tipped: otherwise, if the tip-over criterion flags it; else crashed.
     """
-    ok = (abs(v_vertical) <= limits.v_vertical_max_mps and v_horizontal <= limits.v_horizontal_max_mps
-          and tilt_deg <= limits.tilt_max_deg and rate_dps <= limits.rate_max_dps)
+    ok = (
+        abs(v_vertical) <= limits.v_vertical_max_mps
+        and v_horizontal <= limits.v_horizontal_max_mps
+        and tilt_deg <= limits.tilt_max_deg
+        and rate_dps <= limits.rate_max_dps
+    )
     if ok and not tipped:
         return "landed"
     if abs(v_vertical) > limits.v_vertical_max_mps:

@@ -18,6 +18,7 @@ References
     Lemoine et al. (2014), GRGM900C; Goossens et al. (2016), GRGM1200A, NASA PDS
     GRAIL-L-LGRS-5-RDR-V1.0 (see data/README.md).
 """
+
 from __future__ import annotations
 
 import os
@@ -32,8 +33,9 @@ DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
 DEFAULT_TABLE = os.path.join(DATA_DIR, "grgm1200a_sha_deg20.csv")
 
 
-def j2_perturbation(x: float, y: float, z: float, j2: float = J2_MOON,
-                    mu: float = MU_MOON_M3PS2, radius_m: float = R_MOON_REF_M):
+def j2_perturbation(
+    x: float, y: float, z: float, j2: float = J2_MOON, mu: float = MU_MOON_M3PS2, radius_m: float = R_MOON_REF_M
+):
     """J2 part of the acceleration [m/s^2] at (x, y, z) [m], z the pole (atlas_core.gravity.j2)."""
     return core.j2(float(x), float(y), float(z), float(j2), float(mu), float(radius_m))
 
@@ -109,8 +111,8 @@ class SphericalHarmonicField:
         self.R = float(table.radius_m)
         self.mu = float(mu)
         C, S = unnormalise(table)
-        self.C = np.ascontiguousarray(C[:self.degree + 1, :self.degree + 1])
-        self.S = np.ascontiguousarray(S[:self.degree + 1, :self.degree + 1])
+        self.C = np.ascontiguousarray(C[: self.degree + 1, : self.degree + 1])
+        self.S = np.ascontiguousarray(S[: self.degree + 1, : self.degree + 1])
         self.V = np.zeros((self.degree + 2, self.degree + 2))
         self.W = np.zeros((self.degree + 2, self.degree + 2))
         self._out = np.zeros(3)

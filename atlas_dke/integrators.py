@@ -9,6 +9,7 @@ References
     Butcher (2008) Numerical Methods for ODEs; Dormand & Prince (1980), J. Comp. Appl. Math. 6(1)
     (the 5th-order solution of the 5(4) pair, used at a fixed step, 6 stages).
 """
+
 from __future__ import annotations
 
 

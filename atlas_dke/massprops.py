@@ -26,6 +26,7 @@ Limitations
     No propellant inertia about its own centroid, no tank-wall flexibility, one mode per
     tank, the liquid centroid ignores lateral acceleration.
 """
+
 from __future__ import annotations
 
 import math
@@ -71,7 +72,7 @@ def sphere_slosh(fill_hd):
 def cap_height(volume_m3, radius_m):
     """Height h [m] of a spherical cap of the given volume, V = pi h^2 (3R - h) / 3."""
     R = radius_m
-    vmax = 4.0 / 3.0 * math.pi * R ** 3
+    vmax = 4.0 / 3.0 * math.pi * R**3
     if volume_m3 <= 0.0:
         return 0.0
     if volume_m3 >= vmax:
@@ -204,8 +205,7 @@ def system_properties_to(M, n_main, x, i_slosh, m_now, out):
         m1 = M[b]
         if m1 <= 0.0:
             continue
-        parallel_axis_add(J, m1, M[b + 2] - X, M[b + 3] + x[i_slosh + 4 * k] - Y,
-                          M[b + 4] + x[i_slosh + 4 * k + 1] - Z)
+        parallel_axis_add(J, m1, M[b + 2] - X, M[b + 3] + x[i_slosh + 4 * k] - Y, M[b + 4] + x[i_slosh + 4 * k + 1] - Z)
     out[0], out[1], out[2], out[3] = m, X, Y, Z
     return out
 
@@ -219,17 +219,20 @@ class MassState:
 
     m_total = property(lambda s: float(s.a[I_MTOT]))
     m_rigid = property(lambda s: float(s.a[I_MRIG]))
-    c_rigid_B = property(lambda s: tuple(s.a[I_C:I_C + 3].tolist()))
-    J_rigid = property(lambda s: tuple(s.a[I_J:I_J + 9].tolist()))
-    Jinv_rigid = property(lambda s: tuple(s.a[I_JI:I_JI + 9].tolist()))
+    c_rigid_B = property(lambda s: tuple(s.a[I_C : I_C + 3].tolist()))
+    J_rigid = property(lambda s: tuple(s.a[I_J : I_J + 9].tolist()))
+    Jinv_rigid = property(lambda s: tuple(s.a[I_JI : I_JI + 9].tolist()))
 
     def _tank(self, j):
         return tuple(self.a[I_TANK + TANK_STRIDE * k + j] for k in range(self.n_main))
 
     slosh_m1 = property(lambda s: s._tank(0))
     slosh_lam_over_R = property(lambda s: s._tank(1))
-    slosh_rest_B = property(lambda s: tuple(tuple(s.a[I_TANK + TANK_STRIDE * k + 2:I_TANK + TANK_STRIDE * k + 5]
-                                                  .tolist()) for k in range(s.n_main)))
+    slosh_rest_B = property(
+        lambda s: tuple(
+            tuple(s.a[I_TANK + TANK_STRIDE * k + 2 : I_TANK + TANK_STRIDE * k + 5].tolist()) for k in range(s.n_main)
+        )
+    )
     liquid_B = slosh_rest_B
 
 
@@ -242,9 +245,18 @@ class MassModel:
         self.n_main = len(vehicle.main_tank_positions_B_m)
         self.R = vehicle.main_tank_radius_m
         self.rho = vehicle.propellant_density_kgpm3
-        self.capacity_kg = 4.0 / 3.0 * math.pi * self.R ** 3 * self.rho
-        self.veh = np.array([vehicle.dry_mass_kg, *vehicle.dry_com_B_m, *vehicle.dry_inertia_B_kgm2,
-                             self.R, self.rho, *vehicle.rcs_tank_position_B_m], dtype=np.float64)
+        self.capacity_kg = 4.0 / 3.0 * math.pi * self.R**3 * self.rho
+        self.veh = np.array(
+            [
+                vehicle.dry_mass_kg,
+                *vehicle.dry_com_B_m,
+                *vehicle.dry_inertia_B_kgm2,
+                self.R,
+                self.rho,
+                *vehicle.rcs_tank_position_B_m,
+            ],
+            dtype=np.float64,
+        )
         self.tanks = np.array(vehicle.main_tank_positions_B_m, dtype=np.float64).reshape(self.n_main, 3)
         self._J = np.zeros((3, 3))
 
@@ -264,6 +276,12 @@ def system_properties(ms: MassState, x, i_slosh: int, m_now: float | None = None
 
     The Python entry of :func:`system_properties_to` (what the truth output runs).
     """
-    out = system_properties_to(ms.a, ms.n_main, np.ascontiguousarray(x, dtype=np.float64), int(i_slosh),
-                               float(ms.m_total if m_now is None else m_now), np.zeros(13))
+    out = system_properties_to(
+        ms.a,
+        ms.n_main,
+        np.ascontiguousarray(x, dtype=np.float64),
+        int(i_slosh),
+        float(ms.m_total if m_now is None else m_now),
+        np.zeros(13),
+    )
     return float(out[0]), tuple(out[1:4].tolist()), out[4:13].reshape(3, 3).copy()

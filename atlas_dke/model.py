@@ -21,6 +21,7 @@ Implementation
 Limitations
     Contact dynamics are not modelled: the run ends at the first foot contact.
 """
+
 from __future__ import annotations
 
 import math
@@ -33,16 +34,33 @@ from atlas_core.mission import initial_state, mission_from
 from atlas_core.vehicle import Vehicle
 
 from atlas_dke import gravity
-from atlas_dke.dynamics import (I_DTH, I_DV, I_SLOSH,
-                                N_MODES, N_STATE, rhs_params, rhs_to, set_piece_to, sh_buffers)
+from atlas_dke.dynamics import I_DTH, I_DV, I_SLOSH, N_MODES, N_STATE, rhs_params, rhs_to, set_piece_to, sh_buffers
 from atlas_dke.events import EVENT_KINDS, NO_EVENT, classify, tip_over
 from atlas_dke.integrators import METHODS, step_to
 from atlas_dke.massprops import MassModel, MassState
 from atlas_dke.params import Params
 from atlas_dke.profile import ProfileTimeline
 from atlas_dke import propagation as pg
-from atlas_dke.propagation import (D_PROP_SUM, D_TANK, D_TAU, T_ALT, T_CB, T_J, T_MASS, T_PROP, T_Q_IB, T_Q_LB,
-                                   T_R, T_RL, T_SF, T_SLOSH, T_V, T_VL, T_W, Arena)
+from atlas_dke.propagation import (
+    D_PROP_SUM,
+    D_TANK,
+    D_TAU,
+    T_ALT,
+    T_CB,
+    T_J,
+    T_MASS,
+    T_PROP,
+    T_Q_IB,
+    T_Q_LB,
+    T_R,
+    T_RL,
+    T_SF,
+    T_SLOSH,
+    T_V,
+    T_VL,
+    T_W,
+    Arena,
+)
 from atlas_dke.terrain import TP_SIZE, Terrain, data_path
 
 
@@ -50,7 +68,7 @@ from atlas_dke.terrain import TP_SIZE, Terrain, data_path
 class DkeEvent:
     """A terminal event found during propagation."""
 
-    kind: str                 # touchdown | propellant_depleted | slosh_limit
+    kind: str  # touchdown | propellant_depleted | slosh_limit
     t_ns: int
     outcome: str
     detail: dict = field(default_factory=dict)
@@ -69,8 +87,15 @@ class DkeModel:
     propellant_kg : optional initial tank masses overriding the vehicle's (4 main + RCS)
     """
 
-    def __init__(self, params: Params | None = None, vehicle: Vehicle | None = None,
-                 site=None, mission=None, initial=None, propellant_kg=None):
+    def __init__(
+        self,
+        params: Params | None = None,
+        vehicle: Vehicle | None = None,
+        site=None,
+        mission=None,
+        initial=None,
+        propellant_kg=None,
+    ):
         self.p = params or Params()
         self.vehicle = vehicle or Vehicle()
         site = site or {"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0}
@@ -99,8 +124,15 @@ class DkeModel:
         self.r_foot_m = float(np.mean([math.hypot(f[1], f[2]) for f in feet])) if feet else 1.0
         self.x_foot_m = float(np.mean([f[0] for f in feet])) if feet else 0.0
         P = self.ar.P
-        rhs_params(P, g.model, sh, g.sh_update_s == 0.0, g.gravity_gradient_torque, self.p.slosh.damping_ratio,
-                   frames.MU_MOON_M3PS2)
+        rhs_params(
+            P,
+            g.model,
+            sh,
+            g.sh_update_s == 0.0,
+            g.gravity_gradient_torque,
+            self.p.slosh.damping_ratio,
+            frames.MU_MOON_M3PS2,
+        )
         P[pg.P_SLOSH_EN] = 1.0 if self.p.slosh.enabled else 0.0
         P[pg.P_AMP_MAX] = self.p.slosh.amplitude_max_m
         P[pg.P_FOOT_REACH] = foot_reach
@@ -110,11 +142,11 @@ class DkeModel:
         P[pg.P_MASS_UPD] = self.p.mass_update_kg
         P[pg.P_SH_UPD_NS] = int(round(g.sh_update_s * 1e9))
         P[pg.P_OMEGA] = frames.OMEGA_MOON_RADPS
-        P[pg.P_TERR:pg.P_TERR + TP_SIZE] = self.terrain.TP
-        P[pg.P_VEH:pg.P_VEH + 12] = self.mass_model.veh
-        P[pg.P_TANKS:pg.P_TANKS + 3 * N_MODES] = self.mass_model.tanks.ravel()
+        P[pg.P_TERR : pg.P_TERR + TP_SIZE] = self.terrain.TP
+        P[pg.P_VEH : pg.P_VEH + 12] = self.mass_model.veh
+        P[pg.P_TANKS : pg.P_TANKS + 3 * N_MODES] = self.mass_model.tanks.ravel()
         q = self.site.q_ML
-        self.site_arr = np.array([q[0], -q[1], -q[2], -q[3]], dtype=float)     # q_LM
+        self.site_arr = np.array([q[0], -q[1], -q[2], -q[3]], dtype=float)  # q_LM
         self._grid = (self.terrain.e, self.terrain.n, self.terrain.h)
         self.reset()
 
@@ -143,8 +175,11 @@ class DkeModel:
         if self._initial is not None:
             r, v, q, w = (np.asarray(a, float) for a in self._initial)
         else:
-            r, v, q, w = initial_state(self.mission, {"lat_deg": self.site.lat_deg, "lon_deg": self.site.lon_deg,
-                                                      "height_m": self.site.height_m}, self.vehicle)
+            r, v, q, w = initial_state(
+                self.mission,
+                {"lat_deg": self.site.lat_deg, "lon_deg": self.site.lon_deg, "height_m": self.site.height_m},
+                self.vehicle,
+            )
         d = self.p.dispersion
         if any(d.dr_L_m) or any(d.dv_L_mps):
             rL, vL = self.site.inertial_to_site(0.0, r, v)
@@ -191,8 +226,19 @@ class DkeModel:
     def step(self, t: float, x, h: float) -> np.ndarray:
         """One step of the configured method from (t, x) over h [s] on the forcing held (a new array)."""
         a = self.ar
-        return step_to(self.method, float(t), np.ascontiguousarray(x, dtype=float), float(h), np.zeros(N_STATE),
-                       a.F, a.M, a.P, self.G, a.D, a.K)
+        return step_to(
+            self.method,
+            float(t),
+            np.ascontiguousarray(x, dtype=float),
+            float(h),
+            np.zeros(N_STATE),
+            a.F,
+            a.M,
+            a.P,
+            self.G,
+            a.D,
+            a.K,
+        )
 
     # ------------------------------------------------------------------ propagation
     def propagate(self, t1_ns: int) -> DkeEvent | None:
@@ -202,8 +248,7 @@ class DkeModel:
         t0_ns = self.t_ns
         a = self.ar
         tl = self.timeline
-        code = pg.propagate_split(t0_ns, t1_ns, a.A, a.L, self.G, tl.seg_t, tl.seg_v, tl.n, tl.piece_buf,
-                                  *self._grid)
+        code = pg.propagate_split(t0_ns, t1_ns, a.A, a.L, self.G, tl.seg_t, tl.seg_v, tl.n, tl.piece_buf, *self._grid)
         self._stage_valid = True
         if code == NO_EVENT:
             self.t_ns = t1_ns
@@ -228,12 +273,20 @@ class DkeModel:
             if lim.tip_check:
                 J = np.array(tr["inertia_c_b_kgm2"]).reshape(3, 3)
                 h_com = tr["r_cb_b_m"][0] - self.x_foot_m
-                I_piv = float(max(J[1, 1], J[2, 2])) + tr["mass_kg"] * (self.r_foot_m ** 2 + h_com ** 2)
+                I_piv = float(max(J[1, 1], J[2, 2])) + tr["mass_kg"] * (self.r_foot_m**2 + h_com**2)
                 w = tr["omega_bi_b_radps"]
                 rate_t = math.hypot(w[1], w[2])
-                g_s = frames.MU_MOON_M3PS2 / self.terrain.r_ref_m ** 2
-                tipped = tip_over(tr["mass_kg"], I_piv, d["v_horizontal_mps"], rate_t,
-                                  math.radians(d["tilt_deg"]), self.r_foot_m, h_com, g_s)
+                g_s = frames.MU_MOON_M3PS2 / self.terrain.r_ref_m**2
+                tipped = tip_over(
+                    tr["mass_kg"],
+                    I_piv,
+                    d["v_horizontal_mps"],
+                    rate_t,
+                    math.radians(d["tilt_deg"]),
+                    self.r_foot_m,
+                    h_com,
+                    g_s,
+                )
             outcome = classify(d["v_vertical_mps"], d["v_horizontal_mps"], d["tilt_deg"], d["rate_dps"], lim, tipped)
         else:
             outcome = kind
@@ -258,12 +311,20 @@ class DkeModel:
         T = self.truth_array().tolist()
         return {
             "t_ns": self.t_ns,
-            "r_bi_i_m": T[T_R:T_R + 3], "v_bi_i_mps": T[T_V:T_V + 3], "q_ib": T[T_Q_IB:T_Q_IB + 4],
-            "omega_bi_b_radps": T[T_W:T_W + 3], "r_bl_l_m": T[T_RL:T_RL + 3], "v_bl_l_mps": T[T_VL:T_VL + 3],
-            "q_lb": T[T_Q_LB:T_Q_LB + 4], "altitude_m": T[T_ALT], "mass_kg": T[T_MASS],
-            "r_cb_b_m": T[T_CB:T_CB + 3], "inertia_c_b_kgm2": T[T_J:T_J + 9],
-            "propellant_kg": T[T_PROP:T_PROP + self.n_tanks], "slosh_x_b_m": T[T_SLOSH:T_SLOSH + 3 * N_MODES],
-            "specific_force_b_mps2": T[T_SF:T_SF + 3],
+            "r_bi_i_m": T[T_R : T_R + 3],
+            "v_bi_i_mps": T[T_V : T_V + 3],
+            "q_ib": T[T_Q_IB : T_Q_IB + 4],
+            "omega_bi_b_radps": T[T_W : T_W + 3],
+            "r_bl_l_m": T[T_RL : T_RL + 3],
+            "v_bl_l_mps": T[T_VL : T_VL + 3],
+            "q_lb": T[T_Q_LB : T_Q_LB + 4],
+            "altitude_m": T[T_ALT],
+            "mass_kg": T[T_MASS],
+            "r_cb_b_m": T[T_CB : T_CB + 3],
+            "inertia_c_b_kgm2": T[T_J : T_J + 9],
+            "propellant_kg": T[T_PROP : T_PROP + self.n_tanks],
+            "slosh_x_b_m": T[T_SLOSH : T_SLOSH + 3 * N_MODES],
+            "specific_force_b_mps2": T[T_SF : T_SF + 3],
         }
 
     def com_state(self):
@@ -276,8 +337,8 @@ class DkeModel:
     def take_imu(self):
         """(dt_s, dtheta_B_rad, dv_B_mps) since the previous call; resets the accumulators."""
         x = self.x
-        out = ((self.t_ns - self.t_imu_ns) * 1e-9, x[I_DTH:I_DTH + 3].tolist(), x[I_DV:I_DV + 3].tolist())
-        x[I_DTH:I_DV + 3] = 0.0
+        out = ((self.t_ns - self.t_imu_ns) * 1e-9, x[I_DTH : I_DTH + 3].tolist(), x[I_DV : I_DV + 3].tolist())
+        x[I_DTH : I_DV + 3] = 0.0
         self.t_imu_ns = self.t_ns
         return out
 
@@ -287,7 +348,7 @@ class DkeModel:
         vL = tr["v_bl_l_mps"]
         q = tr["q_lb"]
         w, x_, y_, z_ = q
-        c20 = 2.0 * (x_ * z_ - w * y_)   # (C_LB)[2, 0]: up component of +x_B
+        c20 = 2.0 * (x_ * z_ - w * y_)  # (C_LB)[2, 0]: up component of +x_B
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, c20))))
         om = tr["omega_bi_b_radps"]
         return {

@@ -16,6 +16,7 @@ Layout
 Limitations
     None known; segments are kept until they end before the propagated time.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -38,16 +39,16 @@ class Segment:
 
     t0_ns: int
     t1_ns: int
-    f0: tuple   # force at t0, B [N]
+    f0: tuple  # force at t0, B [N]
     f1: tuple
     tq0: tuple  # torque about r_ref at t0, B [N m]
     tq1: tuple
     md0: tuple  # mass flow per tank at t0 [kg/s]
     md1: tuple
     r_ref: tuple  # reference point in B [m]
-    md_slope: tuple = ()   # (md1 - md0) / duration [kg/s^2]
-    f_slope: tuple = ()    # (f1 - f0) / duration [N/s]
-    tq_slope: tuple = ()   # (tq1 - tq0) / duration [N m/s]
+    md_slope: tuple = ()  # (md1 - md0) / duration [kg/s^2]
+    f_slope: tuple = ()  # (f1 - f0) / duration [N/s]
+    tq_slope: tuple = ()  # (tq1 - tq0) / duration [N m/s]
 
 
 @kernel
@@ -152,8 +153,7 @@ class ProfileTimeline:
         self.n = 0
         self.piece_buf = np.zeros((2 * capacity + 1, 3), dtype=np.int64)
 
-    def add(self, t_ns, force_start, force_end, torque_start, torque_end, r_ref, n_tanks,
-            mdot_start, mdot_end):
+    def add(self, t_ns, force_start, force_end, torque_start, torque_end, r_ref, n_tanks, mdot_start, mdot_end):
         """Add one ActuatorProfile's content (sequences). Supersedes what follows t_ns[0]."""
         nt = int(n_tanks)
         if nt != self.n_tanks:
@@ -161,13 +161,25 @@ class ProfileTimeline:
         t = _i64(t_ns)
         if self.n + t.shape[0] > self.seg_t.shape[0]:
             self._grow(self.n + t.shape[0])
-        self.n = add_to(self.seg_t, self.seg_v, self.n, t, _f64(force_start), _f64(force_end),
-                        _f64(torque_start), _f64(torque_end), _f64(r_ref), _f64(mdot_start), _f64(mdot_end), nt)
+        self.n = add_to(
+            self.seg_t,
+            self.seg_v,
+            self.n,
+            t,
+            _f64(force_start),
+            _f64(force_end),
+            _f64(torque_start),
+            _f64(torque_end),
+            _f64(r_ref),
+            _f64(mdot_start),
+            _f64(mdot_end),
+            nt,
+        )
 
     def _grow(self, need: int):
         cap = max(need, 2 * self.seg_t.shape[0])
         seg_t, seg_v = np.zeros((cap, 2), dtype=np.int64), np.zeros((cap, self.seg_v.shape[1]))
-        seg_t[:self.n], seg_v[:self.n] = self.seg_t[:self.n], self.seg_v[:self.n]
+        seg_t[: self.n], seg_v[: self.n] = self.seg_t[: self.n], self.seg_v[: self.n]
         self.seg_t, self.seg_v = seg_t, seg_v
         self.piece_buf = np.zeros((2 * cap + 1, 3), dtype=np.int64)
 
@@ -180,10 +192,20 @@ class ProfileTimeline:
         v = self.seg_v[i].tolist()
         nt = self.n_tanks
         md = S_MD0
-        return Segment(int(self.seg_t[i, 0]), int(self.seg_t[i, 1]), tuple(v[S_F0:S_F0 + 3]), tuple(v[S_F1:S_F1 + 3]),
-                       tuple(v[S_TQ0:S_TQ0 + 3]), tuple(v[S_TQ1:S_TQ1 + 3]), tuple(v[md:md + nt]),
-                       tuple(v[md + nt:md + 2 * nt]), tuple(v[S_RR:S_RR + 3]), tuple(v[md + 2 * nt:md + 3 * nt]),
-                       tuple(v[S_FS:S_FS + 3]), tuple(v[S_TQS:S_TQS + 3]))
+        return Segment(
+            int(self.seg_t[i, 0]),
+            int(self.seg_t[i, 1]),
+            tuple(v[S_F0 : S_F0 + 3]),
+            tuple(v[S_F1 : S_F1 + 3]),
+            tuple(v[S_TQ0 : S_TQ0 + 3]),
+            tuple(v[S_TQ1 : S_TQ1 + 3]),
+            tuple(v[md : md + nt]),
+            tuple(v[md + nt : md + 2 * nt]),
+            tuple(v[S_RR : S_RR + 3]),
+            tuple(v[md + 2 * nt : md + 3 * nt]),
+            tuple(v[S_FS : S_FS + 3]),
+            tuple(v[S_TQS : S_TQS + 3]),
+        )
 
     @property
     def segments(self) -> list[Segment]:
@@ -197,5 +219,7 @@ class ProfileTimeline:
 
     def pieces(self, t0_ns: int, t1_ns: int):
         """Split [t0, t1] at every segment boundary: list of (a_ns, b_ns, Segment or None)."""
-        return [(int(a), int(b), self.segment(int(i)) if i >= 0 else None)
-                for a, b, i in self.piece_rows(t0_ns, t1_ns).tolist()]
+        return [
+            (int(a), int(b), self.segment(int(i)) if i >= 0 else None)
+            for a, b, i in self.piece_rows(t0_ns, t1_ns).tolist()
+        ]

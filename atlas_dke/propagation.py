@@ -17,6 +17,7 @@ Layout of the arena
     buffers (2, N_STATE), MD the mass flow per tank at the piece start and its slope (2, n_tanks),
     C3 and JW (3, 3) work, BR the root bracket (5), T the truth record (T_*).
 """
+
 from __future__ import annotations
 
 import math
@@ -26,10 +27,24 @@ import numpy as np
 from atlas_core import frames
 from atlas_core.jit import kernel
 from atlas_dke import massprops
-from atlas_dke.dynamics import (D_PERT, D_PERT_T, F_SIZE, GRAV_SH, I_DV, I_SLOSH, N_MODES, N_STATE,
-                                P_GRAV, P_RHS_SIZE, P_SH_DEG, P_SH_MU, P_SH_R, P_SH_STAGE, set_piece_to)
-from atlas_dke.events import (DEPLETED, NO_EVENT, event_check, event_value, illinois_init, illinois_next,
-                              illinois_update)
+from atlas_dke.dynamics import (
+    D_PERT,
+    D_PERT_T,
+    F_SIZE,
+    GRAV_SH,
+    I_DV,
+    I_SLOSH,
+    N_MODES,
+    N_STATE,
+    P_GRAV,
+    P_RHS_SIZE,
+    P_SH_DEG,
+    P_SH_MU,
+    P_SH_R,
+    P_SH_STAGE,
+    set_piece_to,
+)
+from atlas_dke.events import DEPLETED, NO_EVENT, event_check, event_value, illinois_init, illinois_next, illinois_update
 from atlas_dke.integrators import HEUN, K_ROWS, step_to
 from atlas_dke.massprops import I_C, I_MTOT, I_TANK, TANK_STRIDE
 from atlas_dke.profile import S_MD0, S_T0, pieces_to
@@ -37,8 +52,9 @@ from atlas_dke.terrain import TP_C_LM, TP_POS, TP_SIZE, altitude_I_k
 from atlas_core.gravity import sh_I_to
 
 # parameters after the right-hand side's
-(P_SLOSH_EN, P_AMP_MAX, P_FOOT_REACH, P_MAX_STEP_NS, P_SHORT, P_METHOD, P_MASS_UPD, P_SH_UPD_NS,
- P_OMEGA) = range(P_RHS_SIZE, P_RHS_SIZE + 9)
+(P_SLOSH_EN, P_AMP_MAX, P_FOOT_REACH, P_MAX_STEP_NS, P_SHORT, P_METHOD, P_MASS_UPD, P_SH_UPD_NS, P_OMEGA) = range(
+    P_RHS_SIZE, P_RHS_SIZE + 9
+)
 P_TERR = P_RHS_SIZE + 9
 P_VEH = P_TERR + TP_SIZE
 P_TANKS = P_VEH + 12
@@ -47,7 +63,21 @@ D_PROP_SUM, D_TAU, D_SH_NEXT_NS, D_TANK = 7, 8, 9, 10
 D_SIZE = 11
 # truth record
 (T_R, T_V, T_Q_IB, T_W, T_RL, T_VL, T_Q_LB, T_ALT, T_MASS, T_CB, T_J, T_SLOSH, T_SF, T_PROP) = (
-    0, 3, 6, 10, 13, 16, 19, 23, 24, 25, 28, 37, 49, 52)
+    0,
+    3,
+    6,
+    10,
+    13,
+    16,
+    19,
+    23,
+    24,
+    25,
+    28,
+    37,
+    49,
+    52,
+)
 
 (L_X, L_PROP, L_F, L_M, L_D, L_P, L_K, L_XB, L_MD, L_C3, L_JW, L_BR, L_T, L_FEET, L_END) = range(15)
 
@@ -57,14 +87,30 @@ class Arena:
 
     def __init__(self, n_tanks: int, n_feet: int):
         n_main = n_tanks - 1
-        sizes = [N_STATE, n_tanks, F_SIZE, massprops.mass_array_size(n_main), D_SIZE,
-                 P_TANKS + 3 * n_main, K_ROWS * N_STATE, 2 * N_STATE, 2 * n_tanks, 9, 9, 5,
-                 T_PROP + n_tanks, 3 * n_feet]
+        sizes = [
+            N_STATE,
+            n_tanks,
+            F_SIZE,
+            massprops.mass_array_size(n_main),
+            D_SIZE,
+            P_TANKS + 3 * n_main,
+            K_ROWS * N_STATE,
+            2 * N_STATE,
+            2 * n_tanks,
+            9,
+            9,
+            5,
+            T_PROP + n_tanks,
+            3 * n_feet,
+        ]
         L = np.zeros(len(sizes) + 1, dtype=np.int64)
         L[1:] = np.cumsum(sizes)
         self.L = L
         self.A = np.zeros(int(L[-1]))
-        v = lambda i: self.A[L[i]:L[i + 1]]
+
+        def v(i):
+            return self.A[L[i] : L[i + 1]]
+
         self.x, self.prop, self.F, self.M, self.D, self.P = v(L_X), v(L_PROP), v(L_F), v(L_M), v(L_D), v(L_P)
         self.K = v(L_K).reshape(K_ROWS, N_STATE)
         self.T = v(L_T)
@@ -73,7 +119,7 @@ class Arena:
 
 @kernel
 def _view(A, L, i):
-    return A[L[i]:L[i + 1]]
+    return A[L[i] : L[i + 1]]
 
 
 @kernel
@@ -156,8 +202,8 @@ def update_sh(t_ns, x, M, P, G, D, C):
     R2 = x[2] + C[2, 0] * c0 + C[2, 1] * c1 + C[2, 2] * c2
     d = P[P_SH_UPD_NS] * 1e-9
     deg, R, mu = int(P[P_SH_DEG]), P[P_SH_R], P[P_SH_MU]
-    a = D[D_PERT:D_PERT + 3]
-    ad = D[D_PERT + 3:D_PERT + 6]
+    a = D[D_PERT : D_PERT + 3]
+    ad = D[D_PERT + 3 : D_PERT + 6]
     sh_I_to(t + d, R0 + d * x[3], R1 + d * x[4], R2 + d * x[5], G[0], G[1], deg, R, mu, G[2], G[3], ad)
     sh_I_to(t, R0, R1, R2, G[0], G[1], deg, R, mu, G[2], G[3], a)
     for i in range(3):
@@ -173,8 +219,14 @@ def begin_step(t0_ns, A, L, G):
     s = np.sum(prop)
     if D[D_PROP_SUM] - s >= P[P_MASS_UPD]:
         n_main = prop.shape[0] - 1
-        massprops.evaluate_to(prop, P[P_VEH:P_VEH + 12], P[P_TANKS:P_TANKS + 3 * n_main].reshape((n_main, 3)),
-                              P[P_SLOSH_EN] != 0.0, M, _view(A, L, L_JW).reshape((3, 3)))
+        massprops.evaluate_to(
+            prop,
+            P[P_VEH : P_VEH + 12],
+            P[P_TANKS : P_TANKS + 3 * n_main].reshape((n_main, 3)),
+            P[P_SLOSH_EN] != 0.0,
+            M,
+            _view(A, L, L_JW).reshape((3, 3)),
+        )
         D[D_PROP_SUM] = s
     if P[P_GRAV] == GRAV_SH and P[P_SH_STAGE] == 0.0 and t0_ns >= D[D_SH_NEXT_NS]:
         update_sh(t0_ns, x, M, P, G, D, _view(A, L, L_C3).reshape((3, 3)))
@@ -184,8 +236,19 @@ def begin_step(t0_ns, A, L, G):
 def restep(method, tt, x0, tau, xr, A, L, G):
     """xr = the state at tau from x0 at tt on the forcing held (x0 itself if tau <= tt), normalised."""
     if tau > tt:
-        step_to(method, tt, x0, tau - tt, xr, _view(A, L, L_F), _view(A, L, L_M), _view(A, L, L_P), G,
-                _view(A, L, L_D), _view(A, L, L_K).reshape((K_ROWS, N_STATE)))
+        step_to(
+            method,
+            tt,
+            x0,
+            tau - tt,
+            xr,
+            _view(A, L, L_F),
+            _view(A, L, L_M),
+            _view(A, L, L_P),
+            G,
+            _view(A, L, L_D),
+            _view(A, L, L_K).reshape((K_ROWS, N_STATE)),
+        )
     else:
         xr[:] = x0
     frames.qnormalize_to(xr[6:10], xr[6:10])
@@ -199,17 +262,40 @@ def check(t, x, A, L, E, N, H):
     m1 = 0.0
     for k in range(N_MODES):
         m1 += M[I_TANK + TANK_STRIDE * k]
-    return event_check(t, x, P[P_SLOSH_EN] != 0.0 and m1 > 0.0, P[P_AMP_MAX],
-                       _feet(A, L), P[P_FOOT_REACH], P[P_OMEGA],
-                       P[P_TERR:P_TERR + TP_SIZE], E, N, H, _view(A, L, L_C3).reshape((3, 3)))
+    return event_check(
+        t,
+        x,
+        P[P_SLOSH_EN] != 0.0 and m1 > 0.0,
+        P[P_AMP_MAX],
+        _feet(A, L),
+        P[P_FOOT_REACH],
+        P[P_OMEGA],
+        P[P_TERR : P_TERR + TP_SIZE],
+        E,
+        N,
+        H,
+        _view(A, L, L_C3).reshape((3, 3)),
+    )
 
 
 @kernel
 def value(kind, t, x, A, L, E, N, H):
     """The event function of ``kind`` at (t, x)."""
     P = _view(A, L, L_P)
-    return event_value(kind, t, x, P[P_AMP_MAX], _feet(A, L), P[P_FOOT_REACH],
-                       P[P_OMEGA], P[P_TERR:P_TERR + TP_SIZE], E, N, H, _view(A, L, L_C3).reshape((3, 3)))
+    return event_value(
+        kind,
+        t,
+        x,
+        P[P_AMP_MAX],
+        _feet(A, L),
+        P[P_FOOT_REACH],
+        P[P_OMEGA],
+        P[P_TERR : P_TERR + TP_SIZE],
+        E,
+        N,
+        H,
+        _view(A, L, L_C3).reshape((3, 3)),
+    )
 
 
 @kernel
@@ -239,8 +325,14 @@ def propagate_split(t0_ns, t1_ns, A, L, G, seg_t, seg_v, n_seg, pieces, E, N, H)
     On an event the state is left at the event time D[D_TAU] [s] (tank in D[D_TANK] on depletion).
     """
     begin_step(t0_ns, A, L, G)
-    x, prop, F, M, D, P = (_view(A, L, L_X), _view(A, L, L_PROP), _view(A, L, L_F), _view(A, L, L_M),
-                           _view(A, L, L_D), _view(A, L, L_P))
+    x, prop, F, M, D, P = (
+        _view(A, L, L_X),
+        _view(A, L, L_PROP),
+        _view(A, L, L_F),
+        _view(A, L, L_M),
+        _view(A, L, L_D),
+        _view(A, L, L_P),
+    )
     XB = _view(A, L, L_XB).reshape((2, N_STATE))
     nt = prop.shape[0]
     MD = _view(A, L, L_MD).reshape((2, nt))
@@ -294,15 +386,21 @@ def truth_to(t_s, A, L, E, N, H, site):
 
     ``site``: (4,) q_LM.
     """
-    x, prop, M, D, P, T = (_view(A, L, L_X), _view(A, L, L_PROP), _view(A, L, L_M), _view(A, L, L_D),
-                           _view(A, L, L_P), _view(A, L, L_T))
+    x, prop, M, D, P, T = (
+        _view(A, L, L_X),
+        _view(A, L, L_PROP),
+        _view(A, L, L_M),
+        _view(A, L, L_D),
+        _view(A, L, L_P),
+        _view(A, L, L_T),
+    )
     om = P[P_OMEGA]
     r0, r1, r2 = x[0], x[1], x[2]
     # I -> M, Moon-relative velocity, then L
     c, s = frames.moon_turn(t_s, om)
     rm0, rm1, rm2, vm0, vm1, vm2 = frames.state_I_to_M(c, s, om, x[0:3], x[3:6])
-    TP = P[P_TERR:P_TERR + TP_SIZE]
-    p, C_LM = TP[TP_POS:TP_POS + 3], TP[TP_C_LM:TP_C_LM + 9].reshape((3, 3))
+    TP = P[P_TERR : P_TERR + TP_SIZE]
+    p, C_LM = TP[TP_POS : TP_POS + 3], TP[TP_C_LM : TP_C_LM + 9].reshape((3, 3))
     for i in range(6):
         T[T_R + i] = x[i]
     for i in range(7):
@@ -310,7 +408,7 @@ def truth_to(t_s, A, L, E, N, H, site):
     T[T_RL], T[T_RL + 1], T[T_RL + 2] = frames.M_to_L(C_LM, rm0 - p[0], rm1 - p[1], rm2 - p[2])
     T[T_VL], T[T_VL + 1], T[T_VL + 2] = frames.M_to_L(C_LM, vm0, vm1, vm2)
     # q_LB = q_LM (x) q_MI (x) q_IB, scalar part >= 0
-    q = T[T_Q_LB:T_Q_LB + 4]
+    q = T[T_Q_LB : T_Q_LB + 4]
     C3 = _view(A, L, L_C3)
     q_MI = frames.q_MI_to(t_s, om, C3[0:4])
     q_LI = C3[4:8]
@@ -320,7 +418,7 @@ def truth_to(t_s, A, L, E, N, H, site):
         for i in range(4):
             q[i] = -q[i]
     T[T_ALT] = altitude_I_k(t_s, r0, r1, r2, om, TP, E, N, H)
-    S = T[T_MASS:T_MASS + 13]
+    S = T[T_MASS : T_MASS + 13]
     massprops.system_properties_to(M, prop.shape[0] - 1, x, I_SLOSH, mass_now(M, D, prop), S)
     for i in range(prop.shape[0]):
         T[T_PROP + i] = prop[i]

@@ -14,6 +14,7 @@ Kernel
 Limitations
     No global topography; the map's heights are taken along the local vertical of the sphere.
 """
+
 from __future__ import annotations
 
 import math
@@ -44,8 +45,12 @@ def height_at_en_k(e, n, E, N, H):
     j = max(min(np.searchsorted(N, n), N.size - 1), 1)
     fx = (e - E[i - 1]) / (E[i] - E[i - 1])
     fy = (n - N[j - 1]) / (N[j] - N[j - 1])
-    return ((1 - fx) * (1 - fy) * H[j - 1, i - 1] + fx * (1 - fy) * H[j - 1, i]
-            + (1 - fx) * fy * H[j, i - 1] + fx * fy * H[j, i])
+    return (
+        (1 - fx) * (1 - fy) * H[j - 1, i - 1]
+        + fx * (1 - fy) * H[j - 1, i]
+        + (1 - fx) * fy * H[j, i - 1]
+        + fx * fy * H[j, i]
+    )
 
 
 @kernel
@@ -56,8 +61,9 @@ def altitude_I_k(t_s, x, y, z, omega, TP, E, N, H):
         return r - TP[TP_RREF]
     c, s = moon_turn(t_s, omega)
     xm, ym, zm = I_to_M(c, s, x, y, z)
-    e, n, _ = M_to_L(TP[TP_C_LM:TP_C_LM + 9].reshape((3, 3)), xm - TP[TP_POS], ym - TP[TP_POS + 1],
-                     zm - TP[TP_POS + 2])
+    e, n, _ = M_to_L(
+        TP[TP_C_LM : TP_C_LM + 9].reshape((3, 3)), xm - TP[TP_POS], ym - TP[TP_POS + 1], zm - TP[TP_POS + 2]
+    )
     return r - (TP[TP_RREF] + height_at_en_k(e, n, E, N, H))
 
 
@@ -79,8 +85,8 @@ class Terrain:
         self.TP = np.zeros(TP_SIZE)
         self.TP[TP_RREF] = self.r_ref_m
         self.TP[TP_HAS_MAP] = 1.0 if self.has_map else 0.0
-        self.TP[TP_POS:TP_POS + 3] = site.r_LM_M_m
-        self.TP[TP_C_LM:TP_C_LM + 9] = C.T.ravel()
+        self.TP[TP_POS : TP_POS + 3] = site.r_LM_M_m
+        self.TP[TP_C_LM : TP_C_LM + 9] = C.T.ravel()
         self.e = np.zeros(2)
         self.n = np.zeros(2)
         self.h = np.zeros((2, 2))

@@ -3,6 +3,7 @@
 The Python entries ``DkeModel.rhs`` / ``step``, the spherical-harmonic and J2 entries, a terrain height map
 and the DP5 integrator.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,10 +16,14 @@ def run() -> None:
     from atlas_dke.bench import representative_profile
     from atlas_dke.model import DkeModel
     from atlas_dke.params import Params
+
     rng = np.random.default_rng(0)
-    for over in ({"integrator": {"method": "dp5"}},
-                 {"gravity": {"model": "j2", "sh_update_s": 0.0}}, {"gravity": {"model": "sh", "sh_update_s": 0.0}},
-                 {"gravity": {"model": "point_mass"}, "slosh": {"enabled": False}}):
+    for over in (
+        {"integrator": {"method": "dp5"}},
+        {"gravity": {"model": "j2", "sh_update_s": 0.0}},
+        {"gravity": {"model": "sh", "sh_update_s": 0.0}},
+        {"gravity": {"model": "point_mass"}, "slosh": {"enabled": False}},
+    ):
         m = DkeModel(build(Params, over, "warmup"))
         m.truth()
         for i in range(1, 5):

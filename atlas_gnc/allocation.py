@@ -22,6 +22,7 @@ Assumptions: the columns of B positively span R^6 (true for the 24-thruster layo
 atlas_core/rcs_geometry.py). Limitations: the facet set (qhull, ~0.2 s) is rebuilt when
 the centre of mass moves; the simplex needs no rebuild, only B.
 """
+
 from __future__ import annotations
 
 import math
@@ -42,14 +43,14 @@ def simplex_solve(B, d, u_max, w_slack, max_iter, fw, iw, u):
     """
     m, n = B.shape
     nt = n + 2 * m
-    T = fw[0:m * nt].reshape((m, nt))
+    T = fw[0 : m * nt].reshape((m, nt))
     o = m * nt
-    xB = fw[o:o + m]
-    cost = fw[o + m:o + m + nt]
-    ub = fw[o + m + nt:o + m + 2 * nt]
-    red = fw[o + m + 2 * nt:o + m + 3 * nt]
+    xB = fw[o : o + m]
+    cost = fw[o + m : o + m + nt]
+    ub = fw[o + m + nt : o + m + 2 * nt]
+    red = fw[o + m + 2 * nt : o + m + 3 * nt]
     basis = iw[0:m]
-    at_ub = iw[m:m + nt]
+    at_ub = iw[m : m + nt]
     for j in range(nt):
         cost[j] = 1.0 if j < n else w_slack
         ub[j] = u_max if j < n else math.inf
@@ -88,9 +89,9 @@ def simplex_solve(B, d, u_max, w_slack, max_iter, fw, iw, u):
         if cbest <= 1e-9:
             break
         j = jbest
-        sgn = -1.0 if at_ub[j] != 0 else 1.0    # direction of change of x_j
+        sgn = -1.0 if at_ub[j] != 0 else 1.0  # direction of change of x_j
         # ratio test: basic x_B - sgn * col * t within [0, ub_B]
-        t_max = ub[j]                            # bound flip
+        t_max = ub[j]  # bound flip
         leave = -1
         leave_to_ub = False
         for i in range(m):
@@ -104,11 +105,11 @@ def simplex_solve(B, d, u_max, w_slack, max_iter, fw, iw, u):
                 if t < t_max - 1e-12 or (leave >= 0 and abs(t - t_max) <= 1e-12 and basis[i] < basis[leave]):
                     t_max, leave, leave_to_ub = t, i, True
         if not math.isfinite(t_max):
-            break                                 # unbounded (cannot happen: costs > 0)
+            break  # unbounded (cannot happen: costs > 0)
         for i in range(m):
             xB[i] -= sgn * T[i, j] * t_max
         if leave < 0:
-            at_ub[j] = 1 - at_ub[j]               # bound flip, basis unchanged
+            at_ub[j] = 1 - at_ub[j]  # bound flip, basis unchanged
             continue
         # pivot: x_j enters at value (0 or ub) + sgn * t_max
         enter_val = (ub[j] if at_ub[j] != 0 else 0.0) + sgn * t_max
@@ -206,6 +207,7 @@ class SimplexAllocator:
 def linprog_alloc(B: np.ndarray, d: np.ndarray, u_max: float, w_slack: float = 1e3):
     """The same LP with scipy.optimize.linprog (HiGHS): the test reference."""
     from scipy.optimize import linprog
+
     m, n = B.shape
     A = np.hstack([B, np.eye(m), -np.eye(m)])
     c = np.concatenate([np.ones(n), np.full(2 * m, w_slack)])
@@ -228,12 +230,13 @@ class FacetAllocator:
 
     def __init__(self, B: np.ndarray, u_max: float, w_slack: float = 1e3):
         from scipy.spatial import ConvexHull
+
         self.B = np.array(B, dtype=float)
         self.u_max = float(u_max)
         self.w = w_slack
         m, n = self.B.shape
         hull = ConvexHull(self.B.T, qhull_options="Qt")
-        eq = hull.equations                         # n_f x (m + 1): normal . x + offset <= 0
+        eq = hull.equations  # n_f x (m + 1): normal . x + offset <= 0
         off = -eq[:, m]
         good = off > 1e-9
         normals, offs, simp = eq[good, :m], off[good], hull.simplices[good]
@@ -245,8 +248,8 @@ class FacetAllocator:
             invs.append(np.linalg.inv(V))
             keep.append(k)
         keep = np.array(keep, dtype=int)
-        self.G = np.ascontiguousarray(normals[keep] / offs[keep, None])   # gauge rows: sum(u) = max_f G_f . d
-        self.inv = np.ascontiguousarray(np.array(invs))                    # (n_f, m, m)
+        self.G = np.ascontiguousarray(normals[keep] / offs[keep, None])  # gauge rows: sum(u) = max_f G_f . d
+        self.inv = np.ascontiguousarray(np.array(invs))  # (n_f, m, m)
         self.simp = np.ascontiguousarray(simp[keep], dtype=np.int64)
         self.n = n
         self._g = np.zeros(self.G.shape[0])

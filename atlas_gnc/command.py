@@ -9,6 +9,7 @@ Purpose
 Assumptions: the vehicle knowledge of the RCS (atlas_core.vehicle.rcs_layout); B is
 rebuilt when the estimated centre of mass moves by more than ``REBUILD_M``.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -19,6 +19,7 @@ mount, and the cameras around -x_B look down when the thrust is vertical).
 Assumptions: rigid body, torque demand tau = J (omega_dot) + omega x J omega.
 Limitations: no notch filter for slosh modes; the lateral channels act in L axes.
 """
+
 from __future__ import annotations
 
 import math

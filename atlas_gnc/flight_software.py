@@ -14,6 +14,7 @@ main-engine throttle and the RCS allocation with minimum-impulse quantisation
 (command.py). Each stage is one or a few kernel calls on preallocated buffers.
 Frames: navigation in I, braking guidance in M (curvilinear), approach and terminal in L.
 """
+
 from __future__ import annotations
 
 import math
@@ -55,8 +56,8 @@ class Telemetry:
     v_BI_I_est_mps: np.ndarray = None
     q_IB_est: np.ndarray = None
     mass_est_kg: float = 0.0
-    P: np.ndarray = None                          # (31, 31) error-state covariance
-    cov_diag: np.ndarray = None                   # (31,) its diagonal
+    P: np.ndarray = None  # (31, 31) error-state covariance
+    cov_diag: np.ndarray = None  # (31,) its diagonal
     r_ref_L_m: np.ndarray = None
     v_ref_L_mps: np.ndarray = None
     q_LB_ref: np.ndarray = None
@@ -65,8 +66,8 @@ class Telemetry:
     torque_ff_B_Nm: np.ndarray = None
     r_target_L_m: np.ndarray = None
     t_go_s: float = 0.0
-    control_error: np.ndarray = None              # vertical [m/s], roll [rad], lateral y [m], z [m]
-    accepted: np.ndarray = None                   # per sensor (samples.SENSOR_NAMES), cumulative
+    control_error: np.ndarray = None  # vertical [m/s], roll [rad], lateral y [m], z [m]
+    accepted: np.ndarray = None  # per sensor (samples.SENSOR_NAMES), cumulative
     rejected: np.ndarray = None
     diverts_done: int = 0
     sensor_names: tuple = SENSOR_NAMES
@@ -78,8 +79,8 @@ class Outputs:
 
     me_on: tuple = (False, False, False)
     me_throttle: tuple = (0.5, 0.5, 0.5)
-    rcs_on_time_s: np.ndarray = None              # (24,) [s], None when no command was due
-    events: list = field(default_factory=list)    # (t_ns, kind, detail dict)
+    rcs_on_time_s: np.ndarray = None  # (24,) [s], None when no command was due
+    events: list = field(default_factory=list)  # (t_ns, kind, detail dict)
     telemetry: Telemetry = None
 
 
@@ -96,7 +97,7 @@ class FootHeight:
     def reset(self) -> None:
         self.h = None
         self.t_ns = 0
-        self.src_t_ns = -10**12
+        self.src_t_ns = -(10**12)
         self.seen = {}
 
     def update(self, t_ns: int, v_z: float, nav_h: float, last_agl) -> float:
@@ -131,8 +132,9 @@ class FlightSoftware:
         self._r_site = np.ascontiguousarray(self.site.r_LM_M_m)
         self._wk = np.zeros(16)
         r0, v0, q0, _ = est0
-        self.nav = NavFilter(cfg.nav, r0, v0, q0, P0_diag, t0_ns, dt_s,
-                             gravity=(cfg.nav.gravity_j2, cfg.nav.gravity_c22))
+        self.nav = NavFilter(
+            cfg.nav, r0, v0, q0, P0_diag, t0_ns, dt_s, gravity=(cfg.nav.gravity_j2, cfg.nav.gravity_c22)
+        )
         self.sensors = Sensors(cfg.nav, self.site.r_LM_M_m)
         self.mass = MassEstimator(vehicle, cfg.nav.mass_flow_sigma)
         self.modes = ModeManager(cfg.gates, cfg.divert, vehicle, MODE_BY_NAME.get(cfg.start_mode, BRAKING))
@@ -158,7 +160,7 @@ class FlightSoftware:
         r0, v0, q0, w0 = est0
         nav = self.nav
         nav.reset(r0, v0, q0, P0_diag, t0_ns)
-        nav.x[XW:XW + 3] = w0                          # last body rate
+        nav.x[XW : XW + 3] = w0  # last body rate
         self.sensors.reset()
         self.mass.reset()
         self.modes.reset(MODE_BY_NAME.get(self.cfg.start_mode, BRAKING))
@@ -187,15 +189,15 @@ class FlightSoftware:
 
     def _bind_telemetry(self) -> None:
         t, nav, g, tvc = self.tel, self.nav, self.g, self.tvc
-        t.r_BL_L_est_m, t.v_BL_L_est_mps, t.q_LB_est = g.r_L, g.v_L, g.sL[SQLB:SQLB + 4]
+        t.r_BL_L_est_m, t.v_BL_L_est_mps, t.q_LB_est = g.r_L, g.v_L, g.sL[SQLB : SQLB + 4]
         t.r_BI_I_est_m, t.v_BI_I_est_mps, t.q_IB_est = nav.r, nav.v, nav.q
         t.P = nav.P
         t.cov_diag = nav.P.diagonal()
-        t.r_ref_L_m, t.v_ref_L_mps = g.sp[PRR:PRR + 3], g.sp[PVR:PVR + 3]
+        t.r_ref_L_m, t.v_ref_L_mps = g.sp[PRR : PRR + 3], g.sp[PVR : PVR + 3]
         t.q_LB_ref, t.omega_ref_B_radps = tvc.q_ref_L, tvc.omega_ref_B
         t.thrust_ff_B_N, t.torque_ff_B_Nm = tvc.thrust_ff_B, tvc.torque_ff_B
         t.r_target_L_m = g.target_L
-        t.control_error = g.sp[PERR:PERR + 4]
+        t.control_error = g.sp[PERR : PERR + 4]
         t.accepted, t.rejected = self.sensors.accepted, self.sensors.rejected
 
     def _site_state(self, t_s: float) -> None:
@@ -238,11 +240,16 @@ class FlightSoftware:
         self.modes.enter(new_mode, t_ns * 1e-9)
         self._enter_phase(t_ns * 1e-9)
         g = self.g
-        detail = {"from": MODE_NAMES[old], "to": MODE_NAMES[new_mode], "t_s": t_ns * 1e-9,
-                  "altitude_m": float(g.r_L[2] - g.target_L[2]),
-                  "r_BL_L_est_m": [float(x) for x in g.r_L], "v_BL_L_est_mps": [float(x) for x in g.v_L],
-                  "engines": [bool(x) for x in self.modes.engines],
-                  "mass_est_kg": float(self.mass.mass)}
+        detail = {
+            "from": MODE_NAMES[old],
+            "to": MODE_NAMES[new_mode],
+            "t_s": t_ns * 1e-9,
+            "altitude_m": float(g.r_L[2] - g.target_L[2]),
+            "r_BL_L_est_m": [float(x) for x in g.r_L],
+            "v_BL_L_est_mps": [float(x) for x in g.v_L],
+            "engines": [bool(x) for x in self.modes.engines],
+            "mass_est_kg": float(self.mass.mass),
+        }
         if extra:
             detail.update(extra)
         out.events.append((t_ns, "mode", detail))
@@ -275,8 +282,9 @@ class FlightSoftware:
         g.leg = leg
         if gt.approach_duration_s > 0.0:
             return gd.PolyPlan(t_s, gt.approach_duration_s, r0, v0, rf, vf, af)
-        return gd.choose_duration(t_s, r0, v0, rf, vf, af, g.g_L.copy(), g.mass, Fmin * 1.08, Fmax * 0.85,
-                                  math.radians(lim), T_min=10.0)
+        return gd.choose_duration(
+            t_s, r0, v0, rf, vf, af, g.g_L.copy(), g.mass, Fmin * 1.08, Fmax * 0.85, math.radians(lim), T_min=10.0
+        )
 
     def _divert(self, t_ns: int, inp: SensorFrame, out: Outputs) -> None:
         t_s = t_ns * 1e-9
@@ -293,8 +301,14 @@ class FlightSoftware:
                 rf = g.plan.rf + (r_new - g.target_L)
                 new = gd.PolyPlan(t_s, t_go, r0, v0, rf, g.plan.vf, g.plan.af)
                 Fmin, Fmax = g.thrust_limits(modes.set_approach)
-                fits, tilt, Fpk = gd.plan_ok(new, g.g_L, g.mass, Fmin, Fmax * self.cfg.divert.thrust_margin,
-                                             math.radians(self.cfg.divert.tilt_max_deg))
+                fits, tilt, Fpk = gd.plan_ok(
+                    new,
+                    g.g_L,
+                    g.mass,
+                    Fmin,
+                    Fmax * self.cfg.divert.thrust_margin,
+                    math.radians(self.cfg.divert.tilt_max_deg),
+                )
                 detail.update({"tilt_max_deg": math.degrees(tilt), "thrust_max_N": Fpk})
                 if fits:
                     g.plan = new
@@ -312,16 +326,28 @@ class FlightSoftware:
         g, modes, gt = self.g, self.modes, self.cfg.gates
         if not self._started:
             self._started = True
-            out.events.append((t_ns, "mode", {"from": "coast", "to": MODE_NAMES[modes.mode], "t_s": t_s,
-                                              "engines": [bool(x) for x in modes.engines]}))
+            out.events.append(
+                (
+                    t_ns,
+                    "mode",
+                    {
+                        "from": "coast",
+                        "to": MODE_NAMES[modes.mode],
+                        "t_s": t_s,
+                        "engines": [bool(x) for x in modes.engines],
+                    },
+                )
+            )
             if modes.mode in (APPROACH, PITCHUP):
                 h = g.r_L[2] - g.target_L[2]
                 g.plan = self._approach_plan(t_s, leg=1 if h > gt.lg_height_m + 50.0 else 2)
-            g.sp[PXR:PXR + 3] = g.sL[SCLB:SCLB + 9:3]   # thrust axis: the current +x_B
+            g.sp[PXR : PXR + 3] = g.sL[SCLB : SCLB + 9 : 3]  # thrust axis: the current +x_B
             self._enter_phase(t_s)
         sL = g.sL
-        g.foot_height = self.foot.update(t_ns, float(sL[SVL + 2]), float(sL[SRL + 2] - g.target_L[2]),
-                                         self.sensors.last_agl) - gt.leg_height_m
+        g.foot_height = (
+            self.foot.update(t_ns, float(sL[SVL + 2]), float(sL[SRL + 2] - g.target_L[2]), self.sensors.last_agl)
+            - gt.leg_height_m
+        )
         mode = modes.mode
         pitch_err = 0.0
         if mode == PITCHUP and g.plan is not None:
@@ -331,11 +357,23 @@ class FlightSoftware:
             # low gate LG: second approach leg, to S3 above the target
             g.plan = self._approach_plan(t_s, leg=2)
             tgo_plan = g.plan.t_go(t_s)
-            out.events.append((t_ns, "mode", {"from": "approach", "to": "approach", "gate": "LG", "t_s": t_s,
-                                              "altitude_m": float(g.r_L[2] - g.target_L[2]),
-                                              "t_go_plan_s": float(g.plan.T)}))
-        nxt = modes.transition(t_s, g.T_brake, pitch_err,
-                               tgo_plan if (mode != APPROACH or g.leg == 2) else math.inf, g.foot_height)
+            out.events.append(
+                (
+                    t_ns,
+                    "mode",
+                    {
+                        "from": "approach",
+                        "to": "approach",
+                        "gate": "LG",
+                        "t_s": t_s,
+                        "altitude_m": float(g.r_L[2] - g.target_L[2]),
+                        "t_go_plan_s": float(g.plan.T),
+                    },
+                )
+            )
+        nxt = modes.transition(
+            t_s, g.T_brake, pitch_err, tgo_plan if (mode != APPROACH or g.leg == 2) else math.inf, g.foot_height
+        )
         if nxt is not None:
             if nxt in (PITCHUP, APPROACH):
                 g.plan = self._approach_plan(t_s)
@@ -366,8 +404,8 @@ class FlightSoftware:
         if ti.t_s >= 0.0 and not self._test_input_on and t_s >= ti.t_s:
             tvc.set_reference_offset(quat_from_rotvec(np.radians(np.array(ti.attitude_step_B_deg, dtype=float))))
             self._test_input_on = True
-        tvc.set_state(g.sL[SQLB:SQLB + 4], g.sL[SWB:SWB + 3], com, J)
-        tvc.set_setpoint(sp[PXR:PXR + 3], F, engines)
+        tvc.set_state(g.sL[SQLB : SQLB + 4], g.sL[SWB : SWB + 3], com, J)
+        tvc.set_setpoint(sp[PXR : PXR + 3], F, engines)
         tvc.update(self.dt)
         sp[PERR + 1] = tvc.attitude_error_B[0]
         # mass flow of the commanded thrust

@@ -33,6 +33,7 @@ Kernels: the per-step laws (``braking_accel``, ``curvilinear_frame``, ``plan_eva
 plan construction and its limit checks run at phase changes and diverts only.
 References: Klumpp, Automatica 10 (1974); Lu, JGCD 41(7) 2018; ../../shared/REFERENCE.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -44,6 +45,7 @@ from atlas_core.jit import kernel
 
 # ---------------------------------------------------------------------------------------
 # the polynomial law (closed loop) and its reference trajectory (open loop)
+
 
 @kernel
 def polynomial_accel(r, v, rf, vf, af, g, T, kr, out):
@@ -65,8 +67,12 @@ def polynomial_accel(r, v, rf, vf, af, g, T, kr, out):
         Thrust (non-gravitational) acceleration a_T [m/s^2].
     """
     for i in range(3):
-        out[i] = ((2.0 / T) * (1.0 - kr / 3.0) * (vf[i] - v[i]) + (kr / (T * T)) * (rf[i] - r[i] - v[i] * T)
-                  + (kr / 6.0 - 1.0) * af[i] + (kr / 6.0 - 2.0) * g[i])
+        out[i] = (
+            (2.0 / T) * (1.0 - kr / 3.0) * (vf[i] - v[i])
+            + (kr / (T * T)) * (rf[i] - r[i] - v[i] * T)
+            + (kr / 6.0 - 1.0) * af[i]
+            + (kr / 6.0 - 2.0) * g[i]
+        )
 
 
 @kernel
@@ -103,7 +109,7 @@ class PolyPlan:
         dr = self.rf - self.r0 - self.v0 * T
         dv = self.vf - self.v0
         # [T^2 T^3 T^4; 2T 3T^2 4T^3; 2 6T 12T^2] c = [dr; dv; af]
-        M = np.array([[T ** 2, T ** 3, T ** 4], [2 * T, 3 * T ** 2, 4 * T ** 3], [2.0, 6 * T, 12 * T ** 2]])
+        M = np.array([[T**2, T**3, T**4], [2 * T, 3 * T**2, 4 * T**3], [2.0, 6 * T, 12 * T**2]])
         c = np.linalg.solve(M, np.vstack([dr, dv, self.af]))
         self.coef = np.vstack([self.r0, self.v0, c])
         self.c2, self.c3, self.c4 = c[0], c[1], c[2]
@@ -135,16 +141,31 @@ def _limits(plan: PolyPlan, g_L, mass_kg: float, n: int):
     return tilt, mass_kg * mag
 
 
-def plan_ok(plan: PolyPlan, g_L, mass_kg: float, thrust_min_N: float, thrust_max_N: float,
-            tilt_max_rad: float, n: int = 41) -> tuple[bool, float, float]:
+def plan_ok(
+    plan: PolyPlan, g_L, mass_kg: float, thrust_min_N: float, thrust_max_N: float, tilt_max_rad: float, n: int = 41
+) -> tuple[bool, float, float]:
     """Whether a plan fits thrust and tilt limits: (ok, max tilt [rad], max thrust [N])."""
     tilt, F = _limits(plan, g_L, mass_kg, n)
     ok = bool(tilt.max() <= tilt_max_rad and F.max() <= thrust_max_N and F.min() >= thrust_min_N)
     return ok, float(tilt.max()), float(F.max())
 
 
-def choose_duration(t0, r0, v0, rf, vf, af, g_L, mass_kg, thrust_min_N, thrust_max_N, tilt_max_rad,
-                    T_min: float = 20.0, T_max: float = 400.0, step: float = 2.0):
+def choose_duration(
+    t0,
+    r0,
+    v0,
+    rf,
+    vf,
+    af,
+    g_L,
+    mass_kg,
+    thrust_min_N,
+    thrust_max_N,
+    tilt_max_rad,
+    T_min: float = 20.0,
+    T_max: float = 400.0,
+    step: float = 2.0,
+):
     """Shortest plan duration whose quartic reference fits the limits.
 
     Returns the plan, or the plan of least limit violation when none fits.
@@ -154,8 +175,11 @@ def choose_duration(t0, r0, v0, rf, vf, af, g_L, mass_kg, thrust_min_N, thrust_m
     while T <= T_max:
         p = PolyPlan(t0, T, r0, v0, rf, vf, af)
         tilt, F = _limits(p, g_L, mass_kg, 41)
-        viol = (max(0.0, tilt.max() - tilt_max_rad) * 1e4 + max(0.0, F.max() - thrust_max_N)
-                + max(0.0, thrust_min_N - F.min()))
+        viol = (
+            max(0.0, tilt.max() - tilt_max_rad) * 1e4
+            + max(0.0, F.max() - thrust_max_N)
+            + max(0.0, thrust_min_N - F.min())
+        )
         if viol == 0.0:
             return p
         if viol < best_score:
@@ -166,6 +190,7 @@ def choose_duration(t0, r0, v0, rf, vf, af, g_L, mass_kg, thrust_min_N, thrust_m
 
 # ---------------------------------------------------------------------------------------
 # braking: fixed-thrust E-guidance in the curvilinear frame
+
 
 @kernel
 def curvilinear_frame(r_M, r_T_M, E):
@@ -193,8 +218,7 @@ def curvilinear_frame(r_M, r_T_M, E):
 
 
 @kernel
-def braking_accel(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_vz_mps, R_site_m, mu, a_max,
-                  E, out):
+def braking_accel(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_vz_mps, R_site_m, mu, a_max, E, out):
     """E-guidance towards the high gate S1, flown at maximum thrust while it saturates.
 
     Time to go from a constant deceleration over the ground distance to go; the
@@ -242,7 +266,7 @@ def braking_accel(r_M, v_M, r_T_M, gate_dr_m, gate_alt_m, gate_vh_mps, gate_vz_m
     T = max(2.0 * x_f / max(vdr + gate_vh_mps, 1.0), 1.0)
     vh0 = math.sqrt(vdr * vdr + vcr * vcr)
     vhf = gate_vh_mps
-    cor = -2.0 * vup / rn                       # transport term of the turning local frame
+    cor = -2.0 * vup / rn  # transport term of the turning local frame
     dvg_x, dvg_y = cor * vdr * T, cor * vcr * T
     dvg_z = -g0 * T + T * (vh0 * vh0 + vh0 * vhf + vhf * vhf) / (3.0 * rn)
     drg_x, drg_y = 0.5 * dvg_x * T, 0.5 * dvg_y * T

@@ -13,6 +13,7 @@ Model
 Assumptions: engines draw from the four main tanks equally. Limitations: no slosh
 mass separation (the slosh masses are part of the rigid inertia).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -71,21 +72,26 @@ class MassEstimator:
         self.dry = float(vehicle.dry_mass_kg)
         self.dry_com = np.asarray(vehicle.dry_com_B_m, dtype=float)
         self.dry_J = np.diag(np.asarray(vehicle.dry_inertia_B_kgm2, dtype=float))
-        self.tank_pos = np.ascontiguousarray(np.vstack([
-            np.asarray(vehicle.main_tank_positions_B_m, dtype=float),
-            np.asarray(vehicle.rcs_tank_position_B_m, dtype=float)[None, :]]))
+        self.tank_pos = np.ascontiguousarray(
+            np.vstack(
+                [
+                    np.asarray(vehicle.main_tank_positions_B_m, dtype=float),
+                    np.asarray(vehicle.rcs_tank_position_B_m, dtype=float)[None, :],
+                ]
+            )
+        )
         self.tanks0 = np.array(list(vehicle.main_propellant_kg) + [vehicle.rcs_propellant_kg], dtype=float)
         self.flow_sigma = flow_sigma
         self.isp_main = float(vehicle.engine_isp_s)
         self.isp_rcs = float(vehicle.rcs_isp_s)
-        self.props_tol_kg = 2.0        # centre of mass and inertia refreshed every 2 kg used
+        self.props_tol_kg = 2.0  # centre of mass and inertia refreshed every 2 kg used
         self.com_B = np.zeros(3)
         self.J_B = np.zeros((3, 3))
         self.reset()
 
     def reset(self) -> None:
         self.tanks = self.tanks0.copy()
-        self.var = 100.0 ** 2
+        self.var = 100.0**2
         self.mass = self.dry + float(self.tanks.sum())
         self._update_props()
 
@@ -104,7 +110,7 @@ class MassEstimator:
         tot = float(self.tanks.sum())
         k = self.var / (self.var + r)
         new_tot = tot + k * (float(total_kg) - tot)
-        self.var *= (1.0 - k)
+        self.var *= 1.0 - k
         pt = np.asarray(per_tank_kg, dtype=float)
         if pt.shape == self.tanks.shape and pt.sum() > 0.0:
             self.tanks[:] = np.maximum(pt * (new_tot / pt.sum()), 0.0)
@@ -113,8 +119,9 @@ class MassEstimator:
         self.mass = self.dry + float(self.tanks.sum())
 
     def _update_props(self) -> None:
-        self._m_props = point_mass_properties(self.dry, self.dry_com, self.dry_J, self.tank_pos, self.tanks,
-                                              self.com_B, self.J_B)
+        self._m_props = point_mass_properties(
+            self.dry, self.dry_com, self.dry_J, self.tank_pos, self.tanks, self.com_B, self.J_B
+        )
 
     def properties(self):
         """(mass [kg], centre of mass in B [m] (3,), inertia about it in B [kg m^2] (3, 3)).

@@ -29,6 +29,7 @@ Assumptions: spherical terrain about the Moon centre, radius of the site plus th
 terrain consider state. Limitations: VO without stochastic cloning.
 References: Mourikis & Roumeliotis, ICRA 2007 (VO/bearing models); Groves (2013) ch. 9.
 """
+
 from __future__ import annotations
 
 import math
@@ -37,10 +38,34 @@ import numpy as np
 
 from atlas_core.frames import OMEGA_MOON_RADPS, dcm_to, qconj_to, qmul_to, rotvec_from_quat_to
 from atlas_core.jit import kernel
-from atlas_gnc.navigation import (ICB, ICD, IDOP, IMAP, IR, ISCALE, IST, ITERR, ITH, IV, N,
-                                  XCLK, NavFilter, _cholesky, _forward, row_times, workspace)
-from atlas_gnc.samples import SENSOR_NAMES, AltimeterSample, CraterSample, DopplerSample, LcnsSample, \
-    StarSample, VoSample
+from atlas_gnc.navigation import (
+    ICB,
+    ICD,
+    IDOP,
+    IMAP,
+    IR,
+    ISCALE,
+    IST,
+    ITERR,
+    ITH,
+    IV,
+    N,
+    XCLK,
+    NavFilter,
+    _cholesky,
+    _forward,
+    row_times,
+    workspace,
+)
+from atlas_gnc.samples import (
+    SENSOR_NAMES,
+    AltimeterSample,
+    CraterSample,
+    DopplerSample,
+    LcnsSample,
+    StarSample,
+    VoSample,
+)
 
 NS = 1_000_000_000
 
@@ -49,6 +74,7 @@ NS = 1_000_000_000
 # kernels: each reads the epoch state and writes y[:m], H[:m], R[:m, :m] of the filter's
 # workspace (navigation.workspace) and returns m (0: not usable)
 
+
 @kernel(inline="always")
 def _tangent(l0, l1, l2):
     """Two unit vectors orthogonal to the unit vector l and to each other."""
@@ -56,11 +82,11 @@ def _tangent(l0, l1, l2):
     a1 = abs(l1)
     a2 = abs(l2)
     if a0 <= a1 and a0 <= a2:
-        e0, e1, e2 = 0.0, l2, -l1            # l x (1, 0, 0)
+        e0, e1, e2 = 0.0, l2, -l1  # l x (1, 0, 0)
     elif a1 <= a2:
-        e0, e1, e2 = -l2, 0.0, l0            # l x (0, 1, 0)
+        e0, e1, e2 = -l2, 0.0, l0  # l x (0, 1, 0)
     else:
-        e0, e1, e2 = l1, -l0, 0.0            # l x (0, 0, 1)
+        e0, e1, e2 = l1, -l0, 0.0  # l x (0, 0, 1)
     n = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
     e0, e1, e2 = e0 / n, e1 / n, e2 / n
     f0 = l1 * e2 - l2 * e1
@@ -95,8 +121,31 @@ def star_model(mw, mm, q_meas, sigma_cross, sigma_about, b_B, floor):
 
 
 @kernel
-def crater_model(mw, mm, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_unit, R_site, near_radius,
-                 floor2, cat_sigma, P, gate_thr, kmax, max_outliers, s2, keep, act):
+def crater_model(
+    mw,
+    mm,
+    t_s,
+    omega,
+    delay,
+    los,
+    rc,
+    sig,
+    n,
+    q_BC,
+    r_CB_B,
+    site_unit,
+    R_site,
+    near_radius,
+    floor2,
+    cat_sigma,
+    P,
+    gate_thr,
+    kmax,
+    max_outliers,
+    s2,
+    keep,
+    act,
+):
     """Crater bearings: per-crater gate, image consistency, then the rows of the kept craters.
 
     los (n, 3) unit lines of sight in C, rc (n, 3) catalogue positions in M [m], sig (n,)
@@ -108,16 +157,16 @@ def crater_model(mw, mm, t_s, omega, delay, los, rc, sig, n, q_BC, r_CB_B, site_
     th = omega * t_s
     c, s = math.cos(th), math.sin(th)
     # C_IM = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-    C_BI = wk[0:9].reshape((3, 3))          # transpose of C_IB
+    C_BI = wk[0:9].reshape((3, 3))  # transpose of C_IB
     CI = wk[9:18].reshape((3, 3))
     dcm_to(xe[6:10], CI)
     for i in range(3):
         for j in range(3):
             C_BI[i, j] = CI[j, i]
     C_BC = wk[18:27].reshape((3, 3))
-    dcm_to(q_BC, C_BC)                   # C_CB = C_BC^T
-    A = wk[27:36].reshape((3, 3))           # C_CB C_BI
-    Am = wk[36:45].reshape((3, 3))          # C_CB C_BI C_IM
+    dcm_to(q_BC, C_BC)  # C_CB = C_BC^T
+    A = wk[27:36].reshape((3, 3))  # C_CB C_BI
+    Am = wk[36:45].reshape((3, 3))  # C_CB C_BI C_IM
     for i in range(3):
         for j in range(3):
             A[i, j] = C_BC[0, i] * C_BI[0, j] + C_BC[1, i] * C_BI[1, j] + C_BC[2, i] * C_BI[2, j]
@@ -337,8 +386,9 @@ def vo_model(mw, mm, xk, t1, t0, omega, u_C, sigma, q_BC, min_base, sigma_scale)
 
 
 @kernel
-def altimeter_model(mw, mm, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_max, R_site,
-                    sigma_floor, rel_sigma, agl):
+def altimeter_model(
+    mw, mm, delay, range_m, sigma_m, b_B, pos_B, half_beam, cos_inc_max, R_site, sigma_floor, rel_sigma, agl
+):
     """Altimeter: first return on the site sphere (1 row); agl[0] the measured height of the
     body origin above the terrain [m]."""
     xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
@@ -476,8 +526,7 @@ def lcns_model(mw, mm, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph
         d2 = r_sat_I[3 * i + 2] - xe[2]
         rho = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         u0, u1, u2 = d0 / rho, d1 / rho, d2 / rho
-        rr = (u0 * (v_sat_I[3 * i] - xe[3]) + u1 * (v_sat_I[3 * i + 1] - xe[4])
-              + u2 * (v_sat_I[3 * i + 2] - xe[5]))
+        rr = u0 * (v_sat_I[3 * i] - xe[3]) + u1 * (v_sat_I[3 * i + 1] - xe[4]) + u2 * (v_sat_I[3 * i + 2] - xe[5])
         y[i] = rng_m[i] - rho - cb
         y[n + i] = rr_mps[i] - rr - cd
         H[i, IR], H[i, IR + 1], H[i, IR + 2] = -u0, -u1, -u2
@@ -490,6 +539,7 @@ def lcns_model(mw, mm, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph
 
 
 # ---------------------------------------------------------------------------------------
+
 
 class Sensors:
     """Measurement processing for one NavFilter (sensor knowledge from params and samples).
@@ -513,10 +563,10 @@ class Sensors:
         self.doppler_pos_B = np.asarray(c.doppler_position_b_m, dtype=float)
         self.radar_half_beam = 0.5 * math.radians(c.radar_beamwidth_deg)
         self.cos_inc_max = math.cos(math.radians(c.alt_max_incidence_deg))
-        self.crater_thr = max(c.gate_sigma ** 2, 2.0 + c.gate_sigma * 2.0)
+        self.crater_thr = max(c.gate_sigma**2, 2.0 + c.gate_sigma * 2.0)
         self.accepted = np.zeros(len(SENSOR_NAMES), dtype=np.int64)
         self.rejected = np.zeros(len(SENSOR_NAMES), dtype=np.int64)
-        self.last_agl = {}           # altimeter name -> (epoch ns, body-origin height above terrain [m], sigma)
+        self.last_agl = {}  # altimeter name -> (epoch ns, body-origin height above terrain [m], sigma)
         self._agl = np.zeros(1)
         self._xk = np.zeros(10)
         self._s2 = np.zeros(32)
@@ -539,8 +589,9 @@ class Sensors:
     def star_tracker(self, f: NavFilter, s: StarSample) -> bool:
         if f.epoch(s.t_ns) is None:
             return False
-        m = star_model(f.mw, f.m_max, s.q_IB, s.sigma_cross_rad, s.sigma_about_rad, s.boresight_B,
-                       self.cfg.star_sigma_floor_rad)
+        m = star_model(
+            f.mw, f.m_max, s.q_IB, s.sigma_cross_rad, s.sigma_about_rad, s.boresight_B, self.cfg.star_sigma_floor_rad
+        )
         return self._count(0, f.update(m, 0.0))
 
     def craters(self, f: NavFilter, s: CraterSample) -> bool:
@@ -556,10 +607,31 @@ class Sensors:
             self._s2 = np.zeros(2 * n)
             self._keep = np.zeros(2 * n, dtype=np.int64)
             self._act = np.zeros(2 * n, dtype=np.int64)
-        k = crater_model(f.mw, f.m_max, s.t_ns * 1e-9, OMEGA_MOON_RADPS, delay, s.los_C, s.r_M, s.sigma_rad, n, s.q_BC,
-                         s.r_CB_B, self.site_unit, self.R_site, c.map_tie_near_radius_m,
-                         c.crater_sigma_floor_rad ** 2, c.crater_catalogue_sigma_m, f.P, self.crater_thr,
-                         c.crater_max_per_update, c.crater_max_outliers, self._s2, self._keep, self._act)
+        k = crater_model(
+            f.mw,
+            f.m_max,
+            s.t_ns * 1e-9,
+            OMEGA_MOON_RADPS,
+            delay,
+            s.los_C,
+            s.r_M,
+            s.sigma_rad,
+            n,
+            s.q_BC,
+            s.r_CB_B,
+            self.site_unit,
+            self.R_site,
+            c.map_tie_near_radius_m,
+            c.crater_sigma_floor_rad**2,
+            c.crater_catalogue_sigma_m,
+            f.P,
+            self.crater_thr,
+            c.crater_max_per_update,
+            c.crater_max_outliers,
+            self._s2,
+            self._keep,
+            self._act,
+        )
         self.rejected[1] += n - k
         if k == 0:
             return False
@@ -577,8 +649,19 @@ class Sensors:
         self._xk[:] = f.xe
         if f.epoch(s.t_ns) is None:
             return False
-        m = vo_model(f.mw, f.m_max, self._xk, s.t_ns * 1e-9, s.t_key_ns * 1e-9, OMEGA_MOON_RADPS, s.u_C,
-                     s.sigma_rad, s.q_BC, self.cfg.vo_min_baseline_m, self.cfg.vo_sigma_scale)
+        m = vo_model(
+            f.mw,
+            f.m_max,
+            self._xk,
+            s.t_ns * 1e-9,
+            s.t_key_ns * 1e-9,
+            OMEGA_MOON_RADPS,
+            s.u_C,
+            s.sigma_rad,
+            s.q_BC,
+            self.cfg.vo_min_baseline_m,
+            self.cfg.vo_sigma_scale,
+        )
         if m == 0:
             return False
         return self._count(2, f.update(m, 0.0))
@@ -589,9 +672,21 @@ class Sensors:
             return False
         laser = s.name == "laser_altimeter"
         c = self.cfg
-        m = altimeter_model(f.mw, f.m_max, delay, s.range_m, s.sigma_m, s.boresight_B,
-                            self.laser_pos_B if laser else self.radar_pos_B, 0.0 if laser else self.radar_half_beam,
-                            self.cos_inc_max, self.R_site, c.alt_sigma_floor_m, c.alt_rel_sigma, self._agl)
+        m = altimeter_model(
+            f.mw,
+            f.m_max,
+            delay,
+            s.range_m,
+            s.sigma_m,
+            s.boresight_B,
+            self.laser_pos_B if laser else self.radar_pos_B,
+            0.0 if laser else self.radar_half_beam,
+            self.cos_inc_max,
+            self.R_site,
+            c.alt_sigma_floor_m,
+            c.alt_rel_sigma,
+            self._agl,
+        )
         if m == 0:
             return False
         self.last_agl[s.name] = (s.t_ns, float(self._agl[0]), s.sigma_m)
@@ -602,10 +697,20 @@ class Sensors:
         if delay is None:
             return False
         f.reserve(s.beam_valid.shape[0])
-        m = doppler_model(f.mw, f.m_max, f.omega_B, OMEGA_MOON_RADPS, s.v_beam_mps, s.beam_valid, s.beam_dir_B,
-                          s.sigma_mps, self.doppler_pos_B, self.cfg.doppler_sigma_floor_mps)
+        m = doppler_model(
+            f.mw,
+            f.m_max,
+            f.omega_B,
+            OMEGA_MOON_RADPS,
+            s.v_beam_mps,
+            s.beam_valid,
+            s.beam_dir_B,
+            s.sigma_mps,
+            self.doppler_pos_B,
+            self.cfg.doppler_sigma_floor_mps,
+        )
         if m == 0:
-            return False                      # no valid beam
+            return False  # no valid beam
         return self._count(5, f.update(m, delay))
 
     def lcns(self, f: NavFilter, s: LcnsSample) -> bool:
@@ -617,6 +722,17 @@ class Sensors:
         if n < 1:
             return False
         f.reserve(2 * n)
-        m = lcns_model(f.mw, f.m_max, f.x[XCLK:XCLK + 2], s.range_m, s.range_rate_mps, s.r_sat_I_m, s.v_sat_I_mps, n,
-                       s.sigma_range_m, s.sigma_range_rate_mps, self.cfg.lcns_ephemeris_sigma_m)
+        m = lcns_model(
+            f.mw,
+            f.m_max,
+            f.x[XCLK : XCLK + 2],
+            s.range_m,
+            s.range_rate_mps,
+            s.r_sat_I_m,
+            s.v_sat_I_mps,
+            n,
+            s.sigma_range_m,
+            s.sigma_range_rate_mps,
+            self.cfg.lcns_ephemeris_sigma_m,
+        )
         return self._count(6, f.update(m, delay))

@@ -20,6 +20,7 @@ Diverts
 Staging: the engine set after S2 is the pair whose thrust centre lies closest to the
 centre of mass axis (least offset torque).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -42,8 +43,9 @@ def engine_sets(engine_positions_B, n_brake: int, n_approach: int):
 
     def best(k):
         k = max(1, min(k, n))
-        sel = min(itertools.combinations(range(n), k),
-                  key=lambda c: (float(np.linalg.norm(pos[list(c), 1:].mean(axis=0))), c))
+        sel = min(
+            itertools.combinations(range(n), k), key=lambda c: (float(np.linalg.norm(pos[list(c), 1:].mean(axis=0))), c)
+        )
         m = [False] * n
         for i in sel:
             m[i] = True
@@ -56,8 +58,9 @@ class ModeManager:
     def __init__(self, gates, divert, vehicle, start_mode: int = BRAKING):
         self.g = gates
         self.dv = divert
-        self.set_brake, self.set_approach = engine_sets(vehicle.engine_positions_B_m,
-                                                        gates.engines_braking, gates.engines_approach)
+        self.set_brake, self.set_approach = engine_sets(
+            vehicle.engine_positions_B_m, gates.engines_braking, gates.engines_approach
+        )
         self._off = tuple(False for _ in self.set_brake)
         self.reset(start_mode)
 
@@ -70,13 +73,13 @@ class ModeManager:
     def _set(self, mode: int) -> None:
         self.mode = mode
         if mode in (BRAKING, PITCHUP, COAST):
-            self.engines = self.set_brake            # engine mask of the phase
+            self.engines = self.set_brake  # engine mask of the phase
         elif mode in (APPROACH, TERMINAL):
             self.engines = self.set_approach
         else:
             self.engines = self._off
         self.n_engines = sum(1 for e in self.engines if e)
-        self.nav_phase = NAV_PHASE[mode]              # sensor-use column of params.NavUse
+        self.nav_phase = NAV_PHASE[mode]  # sensor-use column of params.NavUse
 
     def enter(self, mode: int, t_s: float) -> bool:
         if mode == self.mode:
@@ -85,15 +88,15 @@ class ModeManager:
         self.t_enter = t_s
         return True
 
-    def transition(self, t_s: float, braking_tgo: float, pitch_err_rad: float, approach_tgo: float,
-                   foot_height_m: float) -> int | None:
+    def transition(
+        self, t_s: float, braking_tgo: float, pitch_err_rad: float, approach_tgo: float, foot_height_m: float
+    ) -> int | None:
         """The next mode when a gate is reached, else None."""
         g = self.g
         m = self.mode
         if m == BRAKING and braking_tgo < g.braking_tgo_end_s:
             return PITCHUP
-        if m == PITCHUP and (pitch_err_rad < math.radians(g.pitchup_done_deg)
-                             or t_s - self.t_enter > g.pitchup_max_s):
+        if m == PITCHUP and (pitch_err_rad < math.radians(g.pitchup_done_deg) or t_s - self.t_enter > g.pitchup_max_s):
             return APPROACH
         if m == APPROACH and approach_tgo < g.approach_tgo_min_s:
             return TERMINAL

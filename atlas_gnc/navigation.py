@@ -38,25 +38,35 @@ compensation beyond the mid-point attitude.
 References: Sola, arXiv 1711.02508 (2017); Schmidt (1966); Groves, Principles of GNSS,
 Inertial and Multisensor Integrated Navigation (2013), ch. 14.
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from atlas_core.frames import (C22_MOON, G0_MPS2, J2_MOON, MU_MOON_M3PS2, dcm_to, qconj_to, qmul_to,
-                               qnormalize_to, quat_from_rotvec_to)
+from atlas_core.frames import (
+    C22_MOON,
+    G0_MPS2,
+    J2_MOON,
+    MU_MOON_M3PS2,
+    dcm_to,
+    qconj_to,
+    qmul_to,
+    qnormalize_to,
+    quat_from_rotvec_to,
+)
 from atlas_core.gravity import low_degree_I_to
 from atlas_core.jit import kernel
 
-NX = 17          # estimated error states
-NC = 14          # consider states
+NX = 17  # estimated error states
+NC = 14  # consider states
 N = NX + NC
 IR, IV, ITH, IBG, IBA = 0, 3, 6, 9, 12
-ICB, ICD = 15, 16                     # receiver clock bias [m] and drift [m/s] (LCNS)
-IMAP, ISCALE, ITERR = 17, 23, 24      # map tie near (17:20) and far (20:23), altimeter scale, terrain
-IDOP = 25                             # Doppler scale factor per beam (25:28)
-IST = 28                              # star-tracker alignment bias, body axes (28:31)
+ICB, ICD = 15, 16  # receiver clock bias [m] and drift [m/s] (LCNS)
+IMAP, ISCALE, ITERR = 17, 23, 24  # map tie near (17:20) and far (20:23), altimeter scale, terrain
+IDOP = 25  # Doppler scale factor per beam (25:28)
+IST = 28  # star-tracker alignment bias, body axes (28:31)
 C_LIGHT = 299792458.0
 
 # nominal state buffer layout
@@ -71,24 +81,25 @@ def initial_covariance(cfg, position_m: float, velocity_mps: float, attitude_rad
     """Diagonal of P0 from the initial estimate error and the tuning ``cfg`` (params.Nav)."""
     n = cfg.noise
     P0 = np.zeros(N)
-    P0[IR:IR + 3] = position_m ** 2
-    P0[IV:IV + 3] = velocity_mps ** 2
-    P0[ITH:ITH + 3] = attitude_rad ** 2
-    P0[IBG:IBG + 3] = (math.radians(n.gyro_bias_deg_hr) / 3600.0) ** 2
-    P0[IBA:IBA + 3] = (n.accel_bias_mg * G0_MPS2 * 1e-3) ** 2
+    P0[IR : IR + 3] = position_m**2
+    P0[IV : IV + 3] = velocity_mps**2
+    P0[ITH : ITH + 3] = attitude_rad**2
+    P0[IBG : IBG + 3] = (math.radians(n.gyro_bias_deg_hr) / 3600.0) ** 2
+    P0[IBA : IBA + 3] = (n.accel_bias_mg * G0_MPS2 * 1e-3) ** 2
     P0[ICB] = (cfg.clock_bias_sigma_s * C_LIGHT) ** 2
     P0[ICD] = (cfg.clock_drift_sigma * C_LIGHT) ** 2
-    P0[IMAP:IMAP + 3] = cfg.map_tie_near_sigma_m ** 2
-    P0[IMAP + 3:IMAP + 6] = cfg.map_tie_far_sigma_m ** 2
-    P0[ISCALE] = cfg.alt_scale_sigma ** 2
-    P0[ITERR] = cfg.terrain_sigma_m ** 2
-    P0[IDOP:IDOP + 3] = cfg.doppler_scale_sigma ** 2
-    P0[IST:IST + 3] = math.radians(cfg.star_bias_arcsec / 3600.0) ** 2
+    P0[IMAP : IMAP + 3] = cfg.map_tie_near_sigma_m**2
+    P0[IMAP + 3 : IMAP + 6] = cfg.map_tie_far_sigma_m**2
+    P0[ISCALE] = cfg.alt_scale_sigma**2
+    P0[ITERR] = cfg.terrain_sigma_m**2
+    P0[IDOP : IDOP + 3] = cfg.doppler_scale_sigma**2
+    P0[IST : IST + 3] = math.radians(cfg.star_bias_arcsec / 3600.0) ** 2
     return P0
 
 
 # ---------------------------------------------------------------------------------------
 # kernels
+
 
 @kernel(inline="always")
 def row_times(H, k, P, out, a):
@@ -120,7 +131,7 @@ def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr,
     dvb0 = dv_m[0] - x[XBA] * dt
     dvb1 = dv_m[1] - x[XBA + 1] * dt
     dvb2 = dv_m[2] - x[XBA + 2] * dt
-    q = x[XQ:XQ + 4]
+    q = x[XQ : XQ + 4]
     dq = wk[0:4]
     qm = wk[4:8]
     ph = wk[20:23]
@@ -138,7 +149,7 @@ def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr,
     rp[0] = x[XR] + x[XV] * dt + h * (dvI0 + g0x * dt)
     rp[1] = x[XR + 1] + x[XV + 1] * dt + h * (dvI1 + g0y * dt)
     rp[2] = x[XR + 2] + x[XV + 2] * dt + h * (dvI2 + g0z * dt)
-    g1 = x[XG:XG + 3]
+    g1 = x[XG : XG + 3]
     low_degree_I_to(rp, t0_s + dt, grav[0], grav[1], g1)
     for i in range(3):
         vn = x[XV + i] + (dvI0, dvI1, dvI2)[i] + h * ((g0x, g0y, g0z)[i] + g1[i])
@@ -148,7 +159,7 @@ def propagate(x, P, Phi, W, qd, grav, dth_m, dv_m, dt, t0_s, hist_t, hist, corr,
     quat_from_rotvec_to(ph, dq)
     qmul_to(q, dq, qm)
     qnormalize_to(qm, q)
-    dcm_to(q, x[XCIB:XCIB + 9].reshape((3, 3)))
+    dcm_to(q, x[XCIB : XCIB + 9].reshape((3, 3)))
     x[XF], x[XF + 1], x[XF + 2] = dvb0 / dt, dvb1 / dt, dvb2 / dt
     x[XW], x[XW + 1], x[XW + 2] = dth0 / dt, dth1 / dt, dth2 / dt
     x[XCLK] += x[XCLK + 1] * dt
@@ -241,21 +252,21 @@ def workspace(mw, mm):
     = (r, v, q), y (mm,), H (mm, N), R (mm, mm), HP (mm, N), S (mm, mm), w (mm, 1), dx (N,)
     and a scratch wk (NWK,)."""
     o = 10
-    y = mw[o:o + mm]
+    y = mw[o : o + mm]
     o += mm
-    H = mw[o:o + mm * N].reshape((mm, N))
+    H = mw[o : o + mm * N].reshape((mm, N))
     o += mm * N
-    R = mw[o:o + mm * mm].reshape((mm, mm))
+    R = mw[o : o + mm * mm].reshape((mm, mm))
     o += mm * mm
-    HP = mw[o:o + mm * N].reshape((mm, N))
+    HP = mw[o : o + mm * N].reshape((mm, N))
     o += mm * N
-    S = mw[o:o + mm * mm].reshape((mm, mm))
+    S = mw[o : o + mm * mm].reshape((mm, mm))
     o += mm * mm
-    w = mw[o:o + mm].reshape((mm, 1))
+    w = mw[o : o + mm].reshape((mm, 1))
     o += mm
-    dx = mw[o:o + N]
+    dx = mw[o : o + N]
     o += N
-    return mw[0:10], y, H, R, HP, S, w, dx, mw[o:o + NWK]
+    return mw[0:10], y, H, R, HP, S, w, dx, mw[o : o + NWK]
 
 
 @kernel
@@ -340,7 +351,7 @@ def update(x, P, corr, mw, mm, m, delay_s, thr):
         d2 += w[i, 0] * w[i, 0]
     if not d2 <= thr:
         return False
-    _forward(S, m, HP, N)                     # Z = L^-1 H P
+    _forward(S, m, HP, N)  # Z = L^-1 H P
     for i in range(NX):
         s = 0.0
         for k in range(m):
@@ -366,7 +377,7 @@ def inject(x, corr, dx, wk):
     """Nominal state <- nominal (+) dx; the history corrections take the same."""
     dq = wk[0:4]
     q = wk[4:8]
-    quat_from_rotvec_to(dx[ITH:ITH + 3], dq)
+    quat_from_rotvec_to(dx[ITH : ITH + 3], dq)
     for k in range(3):
         x[XR + k] += dx[IR + k]
         x[XV + k] += dx[IV + k]
@@ -376,9 +387,9 @@ def inject(x, corr, dx, wk):
         corr[3 + k] += dx[IV + k]
     x[XCLK] += dx[ICB]
     x[XCLK + 1] += dx[ICD]
-    qmul_to(x[XQ:XQ + 4], dq, q)
-    qnormalize_to(q, x[XQ:XQ + 4])
-    dcm_to(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
+    qmul_to(x[XQ : XQ + 4], dq, q)
+    qnormalize_to(q, x[XQ : XQ + 4])
+    dcm_to(x[XQ : XQ + 4], x[XCIB : XCIB + 9].reshape((3, 3)))
     qmul_to(corr[6:10], dq, q)
     qnormalize_to(q, corr[6:10])
 
@@ -416,13 +427,16 @@ class NavFilter:
         n = nav.noise
         self.dt = dt_s
         self.grav = np.array((J2_MOON, C22_MOON) if gravity is None else gravity, dtype=float)
-        self.qd = np.array([
-            n.accel_vrw_mps_rs ** 2 + n.accel_process_mps2 ** 2 + n.gravity_process_mps2 ** 2,
-            math.radians(n.gyro_arw_deg_rthr) ** 2 / 3600.0,
-            (math.radians(n.gyro_bias_rw_deg_hr_rthr) / 3600.0) ** 2 / 3600.0,
-            n.accel_bias_rw_mps2_rs ** 2,
-            nav.clock_bias_psd_s2ps * C_LIGHT ** 2,
-            nav.clock_drift_psd_ps * C_LIGHT ** 2])
+        self.qd = np.array(
+            [
+                n.accel_vrw_mps_rs**2 + n.accel_process_mps2**2 + n.gravity_process_mps2**2,
+                math.radians(n.gyro_arw_deg_rthr) ** 2 / 3600.0,
+                (math.radians(n.gyro_bias_rw_deg_hr_rthr) / 3600.0) ** 2 / 3600.0,
+                n.accel_bias_rw_mps2_rs**2,
+                nav.clock_bias_psd_s2ps * C_LIGHT**2,
+                nav.clock_drift_psd_ps * C_LIGHT**2,
+            ]
+        )
         self.x = np.zeros(NXS)
         self.P = np.zeros((N, N))
         self._Phi = np.zeros((NX, NX))
@@ -463,11 +477,11 @@ class NavFilter:
     def reset(self, r_I, v_I, q_IB, P0_diag, t_ns: int) -> None:
         x = self.x
         x[:] = 0.0
-        x[XR:XR + 3] = r_I
-        x[XV:XV + 3] = v_I
-        qnormalize_to(np.asarray(q_IB, dtype=float), x[XQ:XQ + 4])
-        dcm_to(x[XQ:XQ + 4], x[XCIB:XCIB + 9].reshape((3, 3)))
-        low_degree_I_to(x[XR:XR + 3], t_ns * 1e-9, self.grav[0], self.grav[1], x[XG:XG + 3])
+        x[XR : XR + 3] = r_I
+        x[XV : XV + 3] = v_I
+        qnormalize_to(np.asarray(q_IB, dtype=float), x[XQ : XQ + 4])
+        dcm_to(x[XQ : XQ + 4], x[XCIB : XCIB + 9].reshape((3, 3)))
+        low_degree_I_to(x[XR : XR + 3], t_ns * 1e-9, self.grav[0], self.grav[1], x[XG : XG + 3])
         self.P[:] = np.diag(np.asarray(P0_diag, dtype=float))
         self.t_ns = int(t_ns)
         self.hist_t[:] = -1
@@ -479,23 +493,23 @@ class NavFilter:
     # views of the nominal state
     @property
     def r(self) -> np.ndarray:
-        return self.x[XR:XR + 3]
+        return self.x[XR : XR + 3]
 
     @property
     def v(self) -> np.ndarray:
-        return self.x[XV:XV + 3]
+        return self.x[XV : XV + 3]
 
     @property
     def q(self) -> np.ndarray:
-        return self.x[XQ:XQ + 4]
+        return self.x[XQ : XQ + 4]
 
     @property
     def omega_B(self) -> np.ndarray:
-        return self.x[XW:XW + 3]
+        return self.x[XW : XW + 3]
 
     @property
     def g_I(self) -> np.ndarray:
-        return self.x[XG:XG + 3]
+        return self.x[XG : XG + 3]
 
     # ---------------------------------------------------------------------------------
     def propagate(self, dtheta_B, dv_B, dt: float, t_new_ns: int) -> None:
@@ -503,21 +517,37 @@ class NavFilter:
 
         dtheta_B [rad], dv_B [m/s]: measured increments over (t, t + dt].
         """
-        propagate(self.x, self.P, self._Phi, self._W, self.qd, self.grav, dtheta_B, dv_B, dt,
-                  self.t_ns * 1e-9, self.hist_t, self.hist, self.corr, self._hi, t_new_ns, self._wk)
+        propagate(
+            self.x,
+            self.P,
+            self._Phi,
+            self._W,
+            self.qd,
+            self.grav,
+            dtheta_B,
+            dv_B,
+            dt,
+            self.t_ns * 1e-9,
+            self.hist_t,
+            self.hist,
+            self.corr,
+            self._hi,
+            t_new_ns,
+            self._wk,
+        )
         self.t_ns = t_new_ns
 
     def hold(self, t_new_ns: int) -> None:
         """No IMU sample: propagate with the last specific force and rate."""
         dt = (t_new_ns - self.t_ns) * 1e-9
         x = self.x
-        self.propagate(x[XW:XW + 3] * dt, x[XF:XF + 3] * dt, dt, t_new_ns)
+        self.propagate(x[XW : XW + 3] * dt, x[XF : XF + 3] * dt, dt, t_new_ns)
 
     def epoch(self, t_m_ns: int):
         """Nominal state at a measurement epoch into ``xe`` (r, v, q); the delay [s], or
         None when the epoch is out of the history."""
         if t_m_ns >= self.t_ns:
-            self.xe[:] = self.x[0:10]                 # r, v, q: the first entries of x
+            self.xe[:] = self.x[0:10]  # r, v, q: the first entries of x
             return 0.0
         if not history_state(self.hist_t, self.hist, self.corr, t_m_ns, self.xe, self._wk):
             return None

@@ -17,6 +17,7 @@ Phases (guidance.py for the laws)
     - ``Touchdown``: engines off, upright.
 Each per-step update is one kernel call (``braking_step`` or ``track_step``).
 """
+
 from __future__ import annotations
 
 import math
@@ -40,8 +41,20 @@ def braking_step(sL, r_T_M, C_LM, gate, R_site, mu, m, F_min, F_max, margin, sp,
     """Braking setpoint into sp: E-guidance acceleration, thrust saturated to the limits.
     gate (4,): S1 ground distance [m], altitude [m], horizontal and vertical speed [m/s]."""
     a_M = wk[0:3]
-    T = gd.braking_accel(sL[SRM:SRM + 3], sL[SVM:SVM + 3], r_T_M, gate[0], gate[1], gate[2], gate[3], R_site,
-                         mu, F_max * margin / m, wk[3:12].reshape((3, 3)), a_M)
+    T = gd.braking_accel(
+        sL[SRM : SRM + 3],
+        sL[SVM : SVM + 3],
+        r_T_M,
+        gate[0],
+        gate[1],
+        gate[2],
+        gate[3],
+        R_site,
+        mu,
+        F_max * margin / m,
+        wk[3:12].reshape((3, 3)),
+        a_M,
+    )
     nf = 0.0
     for i in range(3):
         f = C_LM[i, 0] * a_M[0] + C_LM[i, 1] * a_M[1] + C_LM[i, 2] * a_M[2]
@@ -60,8 +73,7 @@ def braking_step(sL, r_T_M, C_LM, gate, R_site, mu, m, F_min, F_max, margin, sp,
 
 
 @kernel
-def track_step(kind, coef, tau, target_L, speed, sL, gains, integ, dt, tilt_max, m, F_min, F_max, slew_max,
-               sp, wk):
+def track_step(kind, coef, tau, target_L, speed, sL, gains, integ, dt, tilt_max, m, F_min, F_max, slew_max, sp, wk):
     """Setpoint of a tracking phase into sp.
 
     kind 0: the plan (coef, at tau) tracked by the PID channels; 1: the same with the
@@ -94,13 +106,13 @@ def track_step(kind, coef, tau, target_L, speed, sL, gains, integ, dt, tilt_max,
     fr[0] = ref[2, 0] + ae - sL[SGL]
     fr[1] = ref[2, 1] + an - sL[SGL + 1]
     fr[2] = ref[2, 2] + az - sL[SGL + 2]
-    f = sp[PFL:PFL + 3]
+    f = sp[PFL : PFL + 3]
     sp[PSATT] = 1.0 if tilt_limit(fr, tilt_max, f) else 0.0
     nf = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
     xd = wk[12:15]
     for i in range(3):
         xd[i] = f[i] / nf
-    x = sp[PXR:PXR + 3]
+    x = sp[PXR : PXR + 3]
     if kind == 1:
         xp = wk[15:18]
         xp[0], xp[1], xp[2] = x[0], x[1], x[2]
@@ -167,19 +179,19 @@ class GuidanceState:
 
     @property
     def r_L(self) -> np.ndarray:
-        return self.sL[SRL:SRL + 3]
+        return self.sL[SRL : SRL + 3]
 
     @property
     def v_L(self) -> np.ndarray:
-        return self.sL[SVL:SVL + 3]
+        return self.sL[SVL : SVL + 3]
 
     @property
     def g_L(self) -> np.ndarray:
-        return self.sL[SGL:SGL + 3]
+        return self.sL[SGL : SGL + 3]
 
     @property
     def x_ref_L(self) -> np.ndarray:
-        return self.sp[PXR:PXR + 3]
+        return self.sp[PXR : PXR + 3]
 
     @property
     def t_go(self) -> float:
@@ -219,8 +231,9 @@ class Braking(PhaseGuidance):
         self.r_T_M[:] = g.site.r_LM_M_m + g.site.C_ML @ g.target_L
 
     def update(self, g, t_s):
-        g.T_brake = braking_step(g.sL, self.r_T_M, g.C_LM, self.gate, g.R_site, self.mu, g.mass, g.F_min, g.F_max,
-                                 self.margin, g.sp, g.wk)
+        g.T_brake = braking_step(
+            g.sL, self.r_T_M, g.C_LM, self.gate, g.R_site, self.mu, g.mass, g.F_min, g.F_max, self.margin, g.sp, g.wk
+        )
 
 
 class _Tracking(PhaseGuidance):
@@ -235,8 +248,24 @@ class _Tracking(PhaseGuidance):
     def update(self, g, t_s):
         p = g.plan
         tau = min(max(t_s - p.t0, 0.0), p.T)
-        track_step(self.kind, p.coef, tau, g.target_L, 0.0, g.sL, self.pid, self.integ, g.dt, self.tilt_max,
-                   g.mass, g.F_min, g.F_max, self.slew_rate * g.dt, g.sp, g.wk)
+        track_step(
+            self.kind,
+            p.coef,
+            tau,
+            g.target_L,
+            0.0,
+            g.sL,
+            self.pid,
+            self.integ,
+            g.dt,
+            self.tilt_max,
+            g.mass,
+            g.F_min,
+            g.F_max,
+            self.slew_rate * g.dt,
+            g.sp,
+            g.wk,
+        )
         g.sp[PTGO] = p.t_go(t_s)
 
     def pitch_error(self, g, t_s) -> float:
@@ -265,8 +294,24 @@ class Terminal(_Tracking):
         self.speed = speed_mps
 
     def update(self, g, t_s):
-        track_step(2, self._zero, 0.0, g.target_L, self.speed, g.sL, self.pid, self.integ, g.dt, self.tilt_max,
-                   g.mass, g.F_min, g.F_max, 0.0, g.sp, g.wk)
+        track_step(
+            2,
+            self._zero,
+            0.0,
+            g.target_L,
+            self.speed,
+            g.sL,
+            self.pid,
+            self.integ,
+            g.dt,
+            self.tilt_max,
+            g.mass,
+            g.F_min,
+            g.F_max,
+            0.0,
+            g.sp,
+            g.wk,
+        )
         g.sp[PTGO] = max(g.foot_height, 0.0) / max(self.speed, 1e-3)
 
 
@@ -275,8 +320,8 @@ class Touchdown(PhaseGuidance):
 
     def update(self, g, t_s):
         sp = g.sp
-        sp[PFL:PFL + 3] = (0.0, 0.0, 1.0)
-        sp[PXR:PXR + 3] = (0.0, 0.0, 1.0)
+        sp[PFL : PFL + 3] = (0.0, 0.0, 1.0)
+        sp[PXR : PXR + 3] = (0.0, 0.0, 1.0)
         sp[PF] = 0.0
         sp[PTGO] = 0.0
 

@@ -7,6 +7,7 @@ Purpose
     arrays (C order) that the kernels take as they are.
 Frames: B body, C camera, I inertial, M Moon-fixed, L landing site (atlas_core.frames).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -20,70 +21,70 @@ SENSOR_NAMES = ("star_tracker", "craters", "vo", "radar_altimeter", "laser_altim
 class ImuSample:
     t_ns: int
     dt_s: float
-    dtheta_B_rad: np.ndarray            # (3,) angle increment over (t - dt, t]
-    dv_B_mps: np.ndarray                # (3,) velocity increment over (t - dt, t]
+    dtheta_B_rad: np.ndarray  # (3,) angle increment over (t - dt, t]
+    dv_B_mps: np.ndarray  # (3,) velocity increment over (t - dt, t]
 
 
 @dataclass(slots=True)
 class StarSample:
     t_ns: int
-    q_IB: np.ndarray                    # (4,) measured attitude
+    q_IB: np.ndarray  # (4,) measured attitude
     sigma_cross_rad: float
     sigma_about_rad: float
-    boresight_B: np.ndarray             # (3,)
+    boresight_B: np.ndarray  # (3,)
 
 
 @dataclass(slots=True)
 class CraterSample:
     t_ns: int
-    los_C: np.ndarray                   # (n, 3) unit lines of sight in C
-    r_M: np.ndarray                     # (n, 3) matched catalogue positions in M [m]
-    sigma_rad: np.ndarray               # (n,) bearing noise
-    q_BC: np.ndarray                    # (4,) camera mount
-    r_CB_B: np.ndarray                  # (3,) camera position in B [m]
+    los_C: np.ndarray  # (n, 3) unit lines of sight in C
+    r_M: np.ndarray  # (n, 3) matched catalogue positions in M [m]
+    sigma_rad: np.ndarray  # (n,) bearing noise
+    q_BC: np.ndarray  # (4,) camera mount
+    r_CB_B: np.ndarray  # (3,) camera position in B [m]
 
 
 @dataclass(slots=True)
 class VoSample:
     t_ns: int
-    t_key_ns: int                       # epoch of the previous key-frame
-    u_C: np.ndarray                     # (3,) unit direction of the camera displacement in C
+    t_key_ns: int  # epoch of the previous key-frame
+    u_C: np.ndarray  # (3,) unit direction of the camera displacement in C
     sigma_rad: float
-    q_BC: np.ndarray                    # (4,)
+    q_BC: np.ndarray  # (4,)
 
 
 @dataclass(slots=True)
 class HdaSample:
     t_ns: int
     divert_index: int
-    r_target_L_m: np.ndarray            # (3,) proposed landing target in L
+    r_target_L_m: np.ndarray  # (3,) proposed landing target in L
 
 
 @dataclass(slots=True)
 class AltimeterSample:
     t_ns: int
-    name: str                           # "radar_altimeter" | "laser_altimeter"
+    name: str  # "radar_altimeter" | "laser_altimeter"
     range_m: float
     sigma_m: float
-    boresight_B: np.ndarray             # (3,)
+    boresight_B: np.ndarray  # (3,)
 
 
 @dataclass(slots=True)
 class DopplerSample:
     t_ns: int
-    v_beam_mps: np.ndarray              # (n,) velocity along each beam
-    beam_valid: np.ndarray              # (n,) bool
-    beam_dir_B: np.ndarray              # (3 n,) beam unit directions in B, row-major
+    v_beam_mps: np.ndarray  # (n,) velocity along each beam
+    beam_valid: np.ndarray  # (n,) bool
+    beam_dir_B: np.ndarray  # (3 n,) beam unit directions in B, row-major
     sigma_mps: float
 
 
 @dataclass(slots=True)
 class LcnsSample:
     t_ns: int
-    range_m: np.ndarray                 # (n,) pseudoranges
-    range_rate_mps: np.ndarray          # (n,)
-    r_sat_I_m: np.ndarray               # (3 n,) satellite positions in I, row-major
-    v_sat_I_mps: np.ndarray             # (3 n,)
+    range_m: np.ndarray  # (n,) pseudoranges
+    range_rate_mps: np.ndarray  # (n,)
+    r_sat_I_m: np.ndarray  # (3 n,) satellite positions in I, row-major
+    v_sat_I_mps: np.ndarray  # (3 n,)
     sigma_range_m: float
     sigma_range_rate_mps: float
 
@@ -91,7 +92,7 @@ class LcnsSample:
 @dataclass(slots=True)
 class GaugeSample:
     t_ns: int
-    propellant_kg: np.ndarray           # (n_tanks,) per tank
+    propellant_kg: np.ndarray  # (n_tanks,) per tank
     total_kg: float
     sigma_kg: float
 

@@ -4,6 +4,7 @@ LCNS (its link is disabled in the standard scenarios), the facet and HiGHS alloc
 the start in a later phase, and the Python entries the tests call (the Apollo law, the
 gravity entry, and the inline kernels ``inject`` and ``pid_update`` called alone).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,12 +19,23 @@ def run() -> None:
     from atlas_gnc.module import GncModule
     from atlas_gnc.modes import PITCHUP
     from atlas_gnc.samples import LcnsSample, SensorFrame
-    ctx = RunContext(name="gnc", seed=1, period_ns=125_000_000, offset_ns=0,
-                     output_period_ns={T_ME: 250_000_000, T_RCS: 250_000_000, T_TEL: 125_000_000},
-                     site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0}, mission={"site_downrange_deg": 22.0})
+
+    ctx = RunContext(
+        name="gnc",
+        seed=1,
+        period_ns=125_000_000,
+        offset_ns=0,
+        output_period_ns={T_ME: 250_000_000, T_RCS: 250_000_000, T_TEL: 125_000_000},
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+        mission={"site_downrange_deg": 22.0},
+    )
     start_l = {"start_r_L_m": [-300.0, 0.0, 400.0], "start_v_L_mps": [10.0, 0.0, -8.0]}
-    for params in ({"command": {"allocator": "facet"}}, {"command": {"allocator": "linprog"}},
-                   {"start_mode": "approach", "init": start_l}, {"start_mode": "terminal", "init": start_l}):
+    for params in (
+        {"command": {"allocator": "facet"}},
+        {"command": {"allocator": "linprog"}},
+        {"start_mode": "approach", "init": start_l},
+        {"start_mode": "terminal", "init": start_l},
+    ):
         m = GncModule(params, ctx)
         f = m.fsw
         for k in range(4):
@@ -34,13 +46,14 @@ def run() -> None:
             d = np.linalg.norm(sats.reshape(2, 3) - r, axis=1)
             fr.lcns.append(LcnsSample(t_ns, d, np.zeros(2), sats, np.zeros(6), 5.0, 0.01))
             f.step(t_ns, fr, k % 2 == 0)
-        if f.g.plan is not None:        # the pitch-up check of the plan (nominal runs reach it after ~4 s)
+        if f.g.plan is not None:  # the pitch-up check of the plan (nominal runs reach it after ~4 s)
             f.phases[PITCHUP].pitch_error(f.g, 0.5)
     out = np.zeros(3)
     gd.polynomial_accel(np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 10.0, 12.0, out)
     low_degree_I(np.array([1.8e6, 0.0, 0.0]), 0.0)
     from atlas_gnc.control import channel_gains, pid_update
     from atlas_gnc.navigation import N, inject
+
     nav = f.nav
     inject(nav.x, nav.corr, np.zeros(N), np.zeros(8))
     pid_update(channel_gains(f.cfg.control.approach), np.zeros(3), 0, 1.0, 0.0, 0.1, False)

@@ -26,21 +26,34 @@ Limitations
 References
     OMG DDS-XTypes 1.3, section 7.4.3 (XCDR1 encoding); ROS 2 rosidl type strings.
 """
+
 from __future__ import annotations
 
 import array
 import importlib
 import re
 import struct
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
 # ROS type string -> (struct code, size, numpy dtype): the one table of primitive layouts
-BASE = {"double": ("d", 8, "<f8"), "float": ("f", 4, "<f4"), "int64": ("q", 8, "<i8"), "uint64": ("Q", 8, "<u8"),
-        "int32": ("i", 4, "<i4"), "uint32": ("I", 4, "<u4"), "int16": ("h", 2, "<i2"), "uint16": ("H", 2, "<u2"),
-        "int8": ("b", 1, "i1"), "uint8": ("B", 1, "u1"), "octet": ("B", 1, "u1"), "byte": ("B", 1, "u1"),
-        "char": ("B", 1, "u1"), "boolean": ("?", 1, "?")}
+BASE = {
+    "double": ("d", 8, "<f8"),
+    "float": ("f", 4, "<f4"),
+    "int64": ("q", 8, "<i8"),
+    "uint64": ("Q", 8, "<u8"),
+    "int32": ("i", 4, "<i4"),
+    "uint32": ("I", 4, "<u4"),
+    "int16": ("h", 2, "<i2"),
+    "uint16": ("H", 2, "<u2"),
+    "int8": ("b", 1, "i1"),
+    "uint8": ("B", 1, "u1"),
+    "octet": ("B", 1, "u1"),
+    "byte": ("B", 1, "u1"),
+    "char": ("B", 1, "u1"),
+    "boolean": ("?", 1, "?"),
+}
 # the .msg names of the same primitives (rosbags' type store spells them so)
 _MSG_NAMES = {"float64": "double", "float32": "float", "bool": "boolean"}
 
@@ -53,9 +66,21 @@ def size_of(base: str) -> int:
 def dtype_of(base: str) -> str:
     """Little-endian numpy dtype of a primitive, by its rosidl name or its .msg name."""
     return BASE[_MSG_NAMES.get(base, base)][2]
+
+
 _DEFAULT = {"d": 0.0, "f": 0.0, "?": False}
-_ARRAYCODE = {"<f8": "d", "<f4": "f", "<i8": "q", "<u8": "Q", "<i4": "i", "<u4": "I", "<i2": "h", "<u2": "H",
-              "i1": "b", "u1": "B"}
+_ARRAYCODE = {
+    "<f8": "d",
+    "<f4": "f",
+    "<i8": "q",
+    "<u8": "Q",
+    "<i4": "i",
+    "<u4": "I",
+    "<i2": "h",
+    "<u2": "H",
+    "i1": "b",
+    "u1": "B",
+}
 _SEQ = re.compile(r"^sequence<([^,>]+)(?:,\s*\d+)?>$")
 _ARR = re.compile(r"^(.+)\[(\d+)\]$")
 _STR = re.compile(r"^w?string(?:<\d+>)?$")
@@ -68,7 +93,7 @@ def _norm(typename: str) -> str:
     return f"{parts[0]}/msg/{parts[-1]}"
 
 
-@lru_cache(maxsize=None)
+@cache
 def ros_class(typename: str):
     """The rclpy message class of 'pkg/msg/Type'."""
     pkg, _, name = _norm(typename).split("/")
@@ -109,6 +134,7 @@ def field_types(typename: str) -> dict:
         return ros_class(typename).get_fields_and_field_types()
     except ImportError:
         from atlas_io.typestore import typestore
+
         try:
             _consts, defs = typestore().fielddefs[_norm(typename)]
         except KeyError:
@@ -118,16 +144,16 @@ def field_types(typename: str) -> dict:
 
 def _rosidl(node: int, arg) -> str:
     """A rosbags field definition (node kind, argument) as a rosidl type string."""
-    if node == 1:                                   # BASE: (type, string bound)
+    if node == 1:  # BASE: (type, string bound)
         return _MSG_NAMES.get(arg[0], arg[0])
-    if node == 2:                                   # NAME: a message type
+    if node == 2:  # NAME: a message type
         return arg
     (enode, earg), n = arg
     elem = _rosidl(enode, earg)
     return f"{elem}[{n}]" if node == 3 else f"sequence<{elem}>"
 
 
-@lru_cache(maxsize=None)
+@cache
 def fields(typename: str) -> tuple:
     """((name, parsed type), ...) of a message type, in CDR order."""
     return tuple((k, _parse(v)) for k, v in field_types(typename).items())
@@ -147,7 +173,7 @@ def _eq(a, b) -> bool:
     return a == b
 
 
-@lru_cache(maxsize=None)
+@cache
 def lean_class(typename: str):
     """The lean message class of a type: the fields of the ROS message as plain slots.
 
@@ -163,7 +189,7 @@ def lean_class(typename: str):
     try:
         rcls = ros_class(typename)
         ros_default = rcls()
-    except (ImportError, AttributeError):      # a type known from the type store only
+    except (ImportError, AttributeError):  # a type known from the type store only
         rcls = ros_default = None
     ns = {"_np": np, "_zeros": np.zeros, "_ND": np.ndarray, "_asarray": np.asarray}
     params, body = [], []
@@ -189,7 +215,9 @@ def lean_class(typename: str):
             ns[dts] = np.dtype(dt)
             n0 = ty[2] if kind == "array" else 0
             body.append(f"    if {name} is None: {name} = _zeros({n0}, {dts})")
-            body.append(f"    elif type({name}) is not _ND or {name}.dtype is not {dts}: {name} = _asarray({name}, {dts})")
+            body.append(
+                f"    elif type({name}) is not _ND or {name}.dtype is not {dts}: {name} = _asarray({name}, {dts})"
+            )
             body.append(f"    self.{name} = {name}")
             continue
         elif kind == "array" and ty[1][0] == "prim":
@@ -208,13 +236,22 @@ def lean_class(typename: str):
         return type(other) is type(self) and all(_eq(getattr(self, n), getattr(other, n)) for n in names)
 
     def __repr__(self):
-        return f"{typename.replace('/msg/', '.msg.').replace('/', '.')}(" + \
-            ", ".join(f"{n}={getattr(self, n)!r}" for n in names) + ")"
+        return (
+            f"{typename.replace('/msg/', '.msg.').replace('/', '.')}("
+            + ", ".join(f"{n}={getattr(self, n)!r}" for n in names)
+            + ")"
+        )
 
-    attrs = {"__slots__": names, "__init__": ns["__init__"], "__eq__": __eq__, "__repr__": __repr__,
-             "__hash__": None, "_typename": typename,
-             "get_fields_and_field_types": staticmethod(lambda: field_types(typename)),
-             "__doc__": f"Lean {typename} (atlas_io.cdr.lean_class)."}
+    attrs = {
+        "__slots__": names,
+        "__init__": ns["__init__"],
+        "__eq__": __eq__,
+        "__repr__": __repr__,
+        "__hash__": None,
+        "_typename": typename,
+        "get_fields_and_field_types": staticmethod(lambda: field_types(typename)),
+        "__doc__": f"Lean {typename} (atlas_io.cdr.lean_class).",
+    }
     if rcls is not None:
         attrs["SLOT_TYPES"] = rcls.SLOT_TYPES
         attrs.update(_constants(rcls))
@@ -375,8 +412,10 @@ class _Enc(_Gen):
                     base, k = flat
                     _c, size, dt = BASE[base]
                     nbytes = f"{count} * {k * size}"
-                    ok = f"type({expr}) is _ND and {expr}.dtype is {self.sym('DT', np.dtype(dt))} and " \
-                         f"{expr}.shape[1:] == ({k},)"
+                    ok = (
+                        f"type({expr}) is _ND and {expr}.dtype is {self.sym('DT', np.dtype(dt))} and "
+                        f"{expr}.shape[1:] == ({k},)"
+                    )
                     if kind == "array":
                         ok += f" and len({expr}) == {n}"
                     self.emit(f"if {ok}:")
@@ -399,7 +438,7 @@ class _Enc(_Gen):
                 self.unknown()
 
 
-@lru_cache(maxsize=None)
+@cache
 def _flat(typename: str):
     """(primitive, count) when a message is a run of one numeric primitive with no padding
     (geometry_msgs/Point: ('double', 3)), else None."""
@@ -449,9 +488,18 @@ def _generate_encoder(typename: str, part: bool):
     header, then the body from offset 0) or of a part of an enclosing message (``part`` True:
     the body from a given offset, its alignment unknown when the code is generated)."""
     typename = _norm(typename)
-    ns = {"_Z": [b"\x00" * k for k in range(8)], "_U32": struct.Struct("<I").pack, "_ND": np.ndarray,
-          "_AR": array.array, "_asarray": np.asarray, "_join": b"".join, "_LT": (list, tuple),
-          "_strseq": _strseq, "_SE": struct.error, "_diagnose": lambda m: _diagnose(typename, m)}
+    ns = {
+        "_Z": [b"\x00" * k for k in range(8)],
+        "_U32": struct.Struct("<I").pack,
+        "_ND": np.ndarray,
+        "_AR": array.array,
+        "_asarray": np.asarray,
+        "_join": b"".join,
+        "_LT": (list, tuple),
+        "_strseq": _strseq,
+        "_SE": struct.error,
+        "_diagnose": lambda m: _diagnose(typename, m),
+    }
     g = _Enc(ns)
     if part:
         g.unknown()
@@ -459,24 +507,35 @@ def _generate_encoder(typename: str, part: bool):
         g.field(f"m.{name}", ty)
     g.flush()
     args = "m, off" if part else "m"
-    head = ["    parts = []; ap = parts.append"] if part else \
-        ["    parts = [b'\\x00\\x01\\x00\\x00']; ap = parts.append; off = 0"]
-    src = [f"def enc({args}):", *head, *g.lines, "    return _join(parts), off", "",
-           f"def encode({args}):",
-           "    try:",
-           f"        data, end = enc({args})",
-           "    except (TypeError, ValueError, AttributeError, _SE) as exc:",
-           f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m) + ' (' + str(exc) + ')') from exc"]
+    head = (
+        ["    parts = []; ap = parts.append"]
+        if part
+        else ["    parts = [b'\\x00\\x01\\x00\\x00']; ap = parts.append; off = 0"]
+    )
+    src = [
+        f"def enc({args}):",
+        *head,
+        *g.lines,
+        "    return _join(parts), off",
+        "",
+        f"def encode({args}):",
+        "    try:",
+        f"        data, end = enc({args})",
+        "    except (TypeError, ValueError, AttributeError, _SE) as exc:",
+        f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m) + ' (' + str(exc) + ')') from exc",
+    ]
     if not part:
-        src += ["    if len(data) != end + 4:",
-                f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m))"]
+        src += [
+            "    if len(data) != end + 4:",
+            f"        raise ValueError('cannot encode {typename}: ' + _diagnose(m))",
+        ]
     src.append("    return data")
     exec(compile("\n".join(src), f"<encode {'part ' if part else ''}{typename}>", "exec"), ns)  # noqa: S102
     ns["encode"].source = "\n".join(src)
     return ns["encode"]
 
 
-@lru_cache(maxsize=None)
+@cache
 def encoder(typename: str):
     """A function message -> canonical CDR bytes for ``typename`` ('pkg/msg/Type').
 
@@ -484,7 +543,7 @@ def encoder(typename: str):
     return _generate_encoder(typename, part=False)
 
 
-@lru_cache(maxsize=None)
+@cache
 def part_encoder(typename: str):
     """A function (message, offset) -> the canonical CDR bytes of the message as an element of
     an enclosing message, where it starts at body ``offset`` (bytes after the encapsulation
@@ -596,7 +655,7 @@ class _Dec(_Gen):
                 self.unknown()
 
 
-@lru_cache(maxsize=None)
+@cache
 def decoder(typename: str):
     """A function CDR bytes -> lean message of ``typename``.
 
@@ -607,12 +666,18 @@ def decoder(typename: str):
     ns = {"_U32": struct.Struct("<I").unpack_from, "_fb": np.frombuffer, "_new": object.__new__}
     g = _Dec(ns)
     g.obj(typename, "res")
-    src = ["def dec(d):", "    d = bytearray(d); o = 4", *g.lines, "    return res, o", "",
-           "def decode(data):",
-           "    try:",
-           "        return dec(data)[0]",
-           "    except (struct.error, ValueError, IndexError, UnicodeDecodeError) as exc:",
-           f"        raise ValueError('cannot decode {typename}: ' + str(exc)) from exc"]
+    src = [
+        "def dec(d):",
+        "    d = bytearray(d); o = 4",
+        *g.lines,
+        "    return res, o",
+        "",
+        "def decode(data):",
+        "    try:",
+        "        return dec(data)[0]",
+        "    except (struct.error, ValueError, IndexError, UnicodeDecodeError) as exc:",
+        f"        raise ValueError('cannot decode {typename}: ' + str(exc)) from exc",
+    ]
     ns["struct"] = struct
     exec(compile("\n".join(src), f"<decode {typename}>", "exec"), ns)  # noqa: S102
     return ns["decode"]

@@ -18,6 +18,7 @@ Limitations
     column of tuples of str; a sequence of messages is not handled (``decode`` returns
     None and the caller falls back to per-message parsing).
 """
+
 from __future__ import annotations
 
 import struct
@@ -47,7 +48,7 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
     def walk(tname, pos, top):
         for name, (node, arg) in store.fielddefs[tname][1]:
             key = name
-            if node == 2:                                    # NAME: nested message
+            if node == 2:  # NAME: nested message
                 if top and arg == "std_msgs/msg/Header":
                     pos = _align(pos, 4)
                     fields["_stamp"] = (pos, "stamp", 1, True)
@@ -55,7 +56,7 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
                     continue
                 pos = walk(arg, pos, False)
                 continue
-            if node == 1:                                    # BASE
+            if node == 1:  # BASE
                 t = arg[0]
                 if t == "string":
                     pos = _align(pos, 4)
@@ -74,7 +75,7 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
             if enode != 1:
                 raise Unsupported(f"{tname}.{name}")
             t = earg[0]
-            if t == "string":                                # array / sequence of strings
+            if t == "string":  # array / sequence of strings
                 if node == 4:
                     pos = _align(pos, 4)
                     (length,) = struct.unpack_from("<I", data, pos)
@@ -90,7 +91,7 @@ def layout(store, typename: str, data: bytes) -> tuple[dict, list]:
                 if top:
                     fields[key] = (tuple(elements), "strings", int(length), False)
                 continue
-            if node == 4:                                    # SEQUENCE
+            if node == 4:  # SEQUENCE
                 pos = _align(pos, 4)
                 (length,) = struct.unpack_from("<I", data, pos)
                 prefixes.append(pos)
@@ -113,7 +114,7 @@ def _strings(buf: np.ndarray, off: int, nbytes: int) -> np.ndarray:
     n = buf.shape[0]
     if not nbytes:
         return np.full(n, "", dtype=object)
-    distinct, inverse = np.unique(buf[:, off:off + nbytes], axis=0, return_inverse=True)
+    distinct, inverse = np.unique(buf[:, off : off + nbytes], axis=0, return_inverse=True)
     text = np.array([bytes(r).decode("utf-8", "replace") for r in distinct], dtype=object)
     return text[inverse.reshape(-1)]
 
@@ -122,19 +123,19 @@ def _extract(buf: np.ndarray, spec) -> np.ndarray:
     off, t, count, scalar = spec
     n = buf.shape[0]
     if t == "stamp":
-        sec = buf[:, off:off + 4].copy().view("<i4")[:, 0].astype(np.int64)
-        nsec = buf[:, off + 4:off + 8].copy().view("<u4")[:, 0].astype(np.int64)
+        sec = buf[:, off : off + 4].copy().view("<i4")[:, 0].astype(np.int64)
+        nsec = buf[:, off + 4 : off + 8].copy().view("<u4")[:, 0].astype(np.int64)
         return sec * 1_000_000_000 + nsec
     if t == "string":
         return _strings(buf, off, count)
     if t == "strings":
         rows = list(zip(*(_strings(buf, o, k) for o, k in off))) if count else [()] * n
         out = np.empty(n, dtype=object)
-        for i, row in enumerate(rows):      # element by element: a tuple per cell, not a 2-D array
+        for i, row in enumerate(rows):  # element by element: a tuple per cell, not a 2-D array
             out[i] = row
         return out
     size = size_of(t)
-    cols = buf[:, off:off + size * count].copy().view(dtype_of(t))
+    cols = buf[:, off : off + size * count].copy().view(dtype_of(t))
     return cols[:, 0] if scalar else cols.reshape(n, count)
 
 
@@ -159,7 +160,7 @@ def decode(store, typename: str, raws: list[bytes], wanted: tuple[str, ...]) -> 
             ok = np.ones(len(same_len), bool)
             ref = buf[0]
             for p in prefixes:
-                ok &= np.all(buf[:, p:p + 4] == ref[p:p + 4], axis=1)
+                ok &= np.all(buf[:, p : p + 4] == ref[p : p + 4], axis=1)
             members = same_len[ok]
             cols = {f: _extract(buf[ok], fields[f]) for f in wanted if f in fields}
             if "_stamp" in fields:
@@ -186,6 +187,6 @@ def decode(store, typename: str, raws: list[bytes], wanted: tuple[str, ...]) -> 
             else:
                 col = np.full((n, width), np.nan)
             for m, v in parts:
-                col[m, :v.shape[1]] = v
+                col[m, : v.shape[1]] = v
         out[f] = col
     return out

@@ -11,6 +11,7 @@ A message is a value: once returned from a step, neither the producer nor a cons
 changes it (in composed mode consumers receive the producer's object). Give each field
 an array the model will not overwrite later (a fresh result, or a copy).
 """
+
 from __future__ import annotations
 
 from atlas_io.cdr import lean_class

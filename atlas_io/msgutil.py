@@ -1,4 +1,5 @@
 """Small helpers shared by module adapters: sim-time stamps and array fields."""
+
 from __future__ import annotations
 
 import numpy as np

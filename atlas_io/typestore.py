@@ -10,17 +10,19 @@ Assumptions
     The atlas_msgs package is built and on the ament index (``./atlas`` sources ros_ws).
     Imports rosbags and ament_index_python, never rclpy or atlas_sim.
 """
+
 from __future__ import annotations
 
 import glob
 import os
-from functools import lru_cache
+from functools import lru_cache, cache
 
 __all__ = ["msg_dir", "typestore", "type_hash", "msgdef"]
 
 
 def msg_dir() -> str:
     from ament_index_python.packages import get_package_share_directory
+
     return os.path.join(get_package_share_directory("atlas_msgs"), "msg")
 
 
@@ -28,6 +30,7 @@ def msg_dir() -> str:
 def typestore():
     """A Jazzy rosbags typestore with every atlas_msgs type registered from its .msg text."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
     for path in sorted(glob.glob(os.path.join(msg_dir(), "*.msg"))):
@@ -38,13 +41,13 @@ def typestore():
     return store
 
 
-@lru_cache(maxsize=None)
+@cache
 def type_hash(msgtype: str) -> str:
     """RIHS01 hash of a message type, from the typestore (as ROS 2 Jazzy computes it)."""
     return typestore().hash_rihs01(msgtype)
 
 
-@lru_cache(maxsize=None)
+@cache
 def msgdef(msgtype: str) -> str:
     """The ros2msg definition text (with its dependencies) embedded in the bag."""
     return typestore().generate_msgdef(msgtype, ros_version=2)[0]

@@ -18,6 +18,7 @@ Limitations
 References
     ROS 2 Jazzy common_interfaces message definitions; OMG DDS-XTypes 1.3, 7.4.3 (XCDR1).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -58,7 +59,7 @@ _NO_POINTS = np.zeros((0, 3))
 _LIFETIME = lean_class("builtin_interfaces/msg/Duration")()
 _TEXTURE = lean_class("sensor_msgs/msg/CompressedImage")()
 _MESH_FILE = lean_class("visualization_msgs/msg/MeshFile")()
-_ORIGIN = Pose()                                  # at the origin, the axes of the frame
+_ORIGIN = Pose()  # at the origin, the axes of the frame
 
 
 def _numbers(v):
@@ -109,8 +110,7 @@ def vector3_stamped(t_ns: int, frame_id: str, v) -> bytes:
 
 def path(t_ns: int, frame_id: str, poses) -> bytes:
     """nav_msgs/Path from ``poses``: a sequence of (t_ns, p_m (3), q_wxyz (4))."""
-    return _enc_path(Path(header=header(t_ns, frame_id), poses=[_pose_stamped(t, frame_id, p, q)
-                                                                for t, p, q in poses]))
+    return _enc_path(Path(header=header(t_ns, frame_id), poses=[_pose_stamped(t, frame_id, p, q) for t, p, q in poses]))
 
 
 class PathEncoder:
@@ -128,7 +128,7 @@ class PathEncoder:
 
     def __init__(self, frame_id: str):
         self.frame_id = frame_id
-        self._start = len(path(0, frame_id, [])) - 4      # body offset of the first pose
+        self._start = len(path(0, frame_id, [])) - 4  # body offset of the first pose
         self.poses = bytearray()
         self.n = 0
 
@@ -140,7 +140,7 @@ class PathEncoder:
         self.n += 1
 
     def message(self, t_ns: int) -> bytes:
-        head = path(t_ns, self.frame_id, [])          # ends with the pose count (0)
+        head = path(t_ns, self.frame_id, [])  # ends with the pose count (0)
         return head[:-4] + self.n.to_bytes(4, "little") + self.poses
 
 
@@ -158,8 +158,9 @@ def transforms(t_ns: int, items) -> bytes:
     return _enc_tf(TFMessage(transforms=out))
 
 
-def marker(ns: str, id: int, kind: int, scale, color, p_m=None, q_wxyz=(1.0, 0.0, 0.0, 0.0),
-           points=_NO_POINTS) -> Marker:
+def marker(
+    ns: str, id: int, kind: int, scale, color, p_m=None, q_wxyz=(1.0, 0.0, 0.0, 0.0), points=_NO_POINTS
+) -> Marker:
     """A visualization_msgs/Marker (its header is set by ``marker_array``).
 
     ``kind`` the Marker type (ARROW, CUBE, ...), ``scale`` (3), ``color`` (r, g, b, a), pose
@@ -172,8 +173,11 @@ def marker(ns: str, id: int, kind: int, scale, color, p_m=None, q_wxyz=(1.0, 0.0
     c = m.color = _new(ColorRGBA)
     c.r, c.g, c.b, c.a = color
     m.lifetime, m.frame_locked = _LIFETIME, False
-    m.points = points if type(points) is _ND and points.dtype is _F8 and points.ndim == 2 else \
-        np.asarray(points, dtype=_F8).reshape(-1, 3)
+    m.points = (
+        points
+        if type(points) is _ND and points.dtype is _F8 and points.ndim == 2
+        else np.asarray(points, dtype=_F8).reshape(-1, 3)
+    )
     m.colors, m.texture_resource, m.texture, m.uv_coordinates = (), "", _TEXTURE, ()
     m.text, m.mesh_resource, m.mesh_file, m.mesh_use_embedded_materials = "", "", _MESH_FILE, False
     return m

@@ -25,6 +25,7 @@ Outputs are unit line-of-sight vectors in the camera frame C and catalogue posit
 Valid between min_altitude and max_altitude and with at least min_craters matches.
 Limitations: no illumination or shadow model, ellipse fitting reduced to its centroid.
 """
+
 from __future__ import annotations
 
 import math
@@ -42,11 +43,11 @@ from atlas_core.frames import dcm_to_quat
 @dataclass
 class CraterFix:
     valid: bool
-    los_C: np.ndarray           # (n, 3) measured unit lines of sight in C
+    los_C: np.ndarray  # (n, 3) measured unit lines of sight in C
     r_catalogue_M_m: np.ndarray  # (n, 3) matched catalogue positions in M
-    sigma_rad: np.ndarray       # (n,) 1-sigma bearing noise
-    false_match: np.ndarray     # (n,) bool
-    gsd_m: float                # ground sample distance at the image centre [m/px]
+    sigma_rad: np.ndarray  # (n,) 1-sigma bearing noise
+    false_match: np.ndarray  # (n,) bool
+    gsd_m: float  # ground sample distance at the image centre [m/px]
     # truth, for tests and analysis
     r_true_M_m: np.ndarray = None
     uv_true_px: np.ndarray = None
@@ -99,8 +100,9 @@ def detectable(pool_r, pool_D, starts, counts, centres, radii, tiles, up, cap, r
     c = 0.5 * N / f
     m = 0
     for t in tiles:
-        if (centres[t, 0] * up[0] + centres[t, 1] * up[1] + centres[t, 2] * up[2]
-                < math.cos(min(math.pi, cap + radii[t]))):
+        if centres[t, 0] * up[0] + centres[t, 1] * up[1] + centres[t, 2] * up[2] < math.cos(
+            min(math.pi, cap + radii[t])
+        ):
             continue
         for i in range(starts[t], starts[t] + counts[t]):
             if pool_D[i] < d_min:
@@ -140,7 +142,7 @@ class AbsNavModel:
         rays = np.array([[x, y, 1.0] for x, y in pts])
         self._edge_C = rays / np.linalg.norm(rays, axis=1)[:, None]
         self._win = None
-        self._buf = None                # work buffers of the projection kernel
+        self._buf = None  # work buffers of the projection kernel
         self._fp = np.zeros(3)
         self._cfg = np.array([0.0, self.N, self.f, 0.0, self.cos_emax, p.min_diameter_px, p.max_diameter_px])
 
@@ -204,32 +206,56 @@ class AbsNavModel:
         bi, bu, bv, bd = self._buf
         cfg = self._cfg
         cfg[0], cfg[3] = R, d_min
-        m = detectable(catalogue.pool_r, catalogue.pool_D, catalogue.tile_start, catalogue.tile_count,
-                       catalogue.tile_centre, catalogue.tile_radius, tiles, up, cap_req, r_C, C_MC, cfg, bi, bu, bv, bd)
+        m = detectable(
+            catalogue.pool_r,
+            catalogue.pool_D,
+            catalogue.tile_start,
+            catalogue.tile_count,
+            catalogue.tile_centre,
+            catalogue.tile_radius,
+            tiles,
+            up,
+            cap_req,
+            r_C,
+            C_MC,
+            cfg,
+            bi,
+            bu,
+            bv,
+            bd,
+        )
         first, u, v, dpx = bi[:m], bu[:m], bv[:m], bd[:m]
         idx = np.arange(m)
         if idx.size:
             idx = idx[self.rng.random(idx.size) < p.detection_probability]
         if idx.size > p.max_craters:
             order = np.argsort(-dpx[idx], kind="stable")
-            idx = np.sort(idx[order[:p.max_craters]])
+            idx = np.sort(idx[order[: p.max_craters]])
         n = idx.size
         if n == 0:
             return self._invalid(gsd)
-        sig_px = np.sqrt(p.centroid_sigma_px ** 2 + (p.centroid_sigma_frac * dpx[idx]) ** 2)
+        sig_px = np.sqrt(p.centroid_sigma_px**2 + (p.centroid_sigma_frac * dpx[idx]) ** 2)
         w = self.rng.standard_normal((n, 2))
         um = u[idx] + sig_px * w[:, 0]
         vm = v[idx] + sig_px * w[:, 1]
         los = np.column_stack([(um - 0.5 * self.N) / self.f, (vm - 0.5 * self.N) / self.f, np.ones(n)])
         los /= np.linalg.norm(los, axis=1)[:, None]
-        sel = first[idx]                                # pool indices of the detected craters
+        sel = first[idx]  # pool indices of the detected craters
         cat = catalogue.pool_cat[sel]
         false = np.zeros(n, dtype=bool)
         if n > 1 and p.false_match_probability > 0.0:
             fm = self.rng.random(n) < p.false_match_probability
             other = self.rng.integers(0, n - 1, size=n)
-            other = other + (other >= np.arange(n))     # another crater of the same image
+            other = other + (other >= np.arange(n))  # another crater of the same image
             cat[fm] = catalogue.pool_cat[sel[other[fm]]]
             false = fm
-        return CraterFix(n >= p.min_craters, los, cat, sig_px / self.f, false, gsd,
-                         catalogue.pool_r[sel], np.column_stack([u[idx], v[idx]]))
+        return CraterFix(
+            n >= p.min_craters,
+            los,
+            cat,
+            sig_px / self.f,
+            false,
+            gsd,
+            catalogue.pool_r[sel],
+            np.column_stack([u[idx], v[idx]]),
+        )

@@ -5,6 +5,7 @@ pose (AbsNav over a braking pass from 30 km to 3 km, so tile generation is inclu
 and ``adapter_step_us`` / ``adapter_900s_s`` for SenModule stepped at 8 Hz over a
 synthetic 900 s descent with the standard links (the sensors that fly by default).
 """
+
 from __future__ import annotations
 
 import time
@@ -55,11 +56,18 @@ def bench() -> dict:
     def imu_step():
         imu.accumulate(0.125, np.array([1e-4, 0.0, 0.0]), np.array([0.2, 0.0, 0.0]))
         imu.sample()
+
     out["imu_us"] = _time(imu_step, 4000)
     st = StarTrackerModel(p.star_tracker, stream(1, "sen", "st"))
     out["star_tracker_us"] = _time(lambda: st.measure(low), 1000)
-    cat = CraterCatalogue(p.absnav.catalogue, 1, stream_key("sen", "crater_catalogue"), R_MOON_MEAN_M,
-                          site.r_LM_M_m, stream(1, "sen", "tie"))
+    cat = CraterCatalogue(
+        p.absnav.catalogue,
+        1,
+        stream_key("sen", "crater_catalogue"),
+        R_MOON_MEAN_M,
+        site.r_LM_M_m,
+        stream(1, "sen", "tie"),
+    )
     ab = AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat)
     poses = [_descent(site, float(t)) for t in range(0, 600)]
     t0 = time.perf_counter()
@@ -94,6 +102,7 @@ def _adapter(site: Site) -> dict:
     from atlas_core.interfaces import standard_links
     from atlas_core.module import RunContext
     from atlas_io.msgutil import header
+
     periods = {}
     for tp, link in standard_links().items():
         if link.producer == "sen" and link.enabled:
@@ -104,8 +113,9 @@ def _adapter(site: Site) -> dict:
     inboxes, dues = [], []
     for k in range(n):
         t_ns = k * 125_000_000
-        imu = ImuIdeal(header=header(t_ns), dt_s=0.125, dtheta_b_rad=np.array([1e-4, 0.0, 0.0]),
-                       dv_b_mps=np.array([0.2, 0.0, 0.0]))
+        imu = ImuIdeal(
+            header=header(t_ns), dt_s=0.125, dtheta_b_rad=np.array([1e-4, 0.0, 0.0]), dv_b_mps=np.array([0.2, 0.0, 0.0])
+        )
         inboxes.append({T_TRUTH: [truth_msg(_descent(site, t_ns * 1e-9), t_ns)], T_IMU_IDEAL: [imu]})
         dues.append(frozenset(tp for tp, per in periods.items() if t_ns % per == 0))
     t0 = time.perf_counter()
@@ -117,4 +127,5 @@ def _adapter(site: Site) -> dict:
 
 if __name__ == "__main__":
     import json
+
     print(json.dumps(bench(), indent=1))

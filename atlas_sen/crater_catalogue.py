@@ -57,12 +57,13 @@ def _map_tie_n(r, site_unit, near, far, R, radius, out):
 
 
 @kernel
-def _fill_tile(u, e, j, dlon, s_lo, s_hi, d_lo, d_hi, b, sigma_frac, R, site_unit, near, far, radius,
-               start, r_out, D_out, cat_out):
+def _fill_tile(
+    u, e, j, dlon, s_lo, s_hi, d_lo, d_hi, b, sigma_frac, R, site_unit, near, far, radius, start, r_out, D_out, cat_out
+):
     """Craters of one tile from its draws u (n, 3), e (n, 2), written at ``start`` of the pool:
     true centre, diameter (truncated power law) and catalogue centre (true + centre error
     along east/north + map tie)."""
-    a_lo, a_hi = d_lo ** -b, d_hi ** -b
+    a_lo, a_hi = d_lo**-b, d_hi**-b
     for n in range(u.shape[0]):
         i = start + n
         lon = (j + u[n, 0]) * dlon
@@ -104,8 +105,15 @@ def _select(r, D, starts, counts, centre, cos_radius, R, d_min, d_max, out):
 
 
 class CraterCatalogue:
-    def __init__(self, p: CraterCatalogueParams, seed: int, key: list[int], radius_m: float,
-                 site_M_m: np.ndarray, map_tie_rng: np.random.Generator):
+    def __init__(
+        self,
+        p: CraterCatalogueParams,
+        seed: int,
+        key: list[int],
+        radius_m: float,
+        site_M_m: np.ndarray,
+        map_tie_rng: np.random.Generator,
+    ):
         self.p = p
         self.seed = int(seed)
         self.key = tuple(int(k) for k in key)
@@ -115,12 +123,12 @@ class CraterCatalogue:
         self.tie_near_M_m = p.map_tie_near_m * map_tie_rng.standard_normal(3)
         self.tie_far_M_m = p.map_tie_far_m * map_tie_rng.standard_normal(3)
         b = p.slope
-        k_m = p.n_per_km2_at_1km * 1e-6 * (1000.0 ** b)     # N(>D) per m^2 = k_m D^-b, D in m
-        self.octaves = []                                    # (D_lo, D_hi, dlat_rad, n_lat, density_per_m2)
+        k_m = p.n_per_km2_at_1km * 1e-6 * (1000.0**b)  # N(>D) per m^2 = k_m D^-b, D in m
+        self.octaves = []  # (D_lo, D_hi, dlat_rad, n_lat, density_per_m2)
         d = p.diameter_min_m
         while d < p.diameter_max_m:
             d_hi = min(2.0 * d, p.diameter_max_m)
-            density = k_m * (d ** -b - d_hi ** -b)
+            density = k_m * (d**-b - d_hi**-b)
             n_lat = max(1, int(math.ceil(math.pi * self.radius_m / (p.tile_diameters * d))))
             self.octaves.append((d, d_hi, math.pi / n_lat, n_lat, density))
             d = d_hi
@@ -129,12 +137,12 @@ class CraterCatalogue:
         self.pool_r = np.empty((4096, 3))
         self.pool_D = np.empty(4096)
         self.pool_cat = np.empty((4096, 3))
-        self._rows: dict[tuple[int, int], np.ndarray] = {}      # (k, i) -> tile id per column j (-1: not yet)
+        self._rows: dict[tuple[int, int], np.ndarray] = {}  # (k, i) -> tile id per column j (-1: not yet)
         self.n_tiles = 0
         self.tile_start = np.empty(1024, dtype=np.int64)
         self.tile_count = np.empty(1024, dtype=np.int64)
-        self.tile_centre = np.empty((1024, 3))                   # unit vector of the tile centre
-        self.tile_radius = np.empty(1024)                        # bound of its angular half-size [rad]
+        self.tile_centre = np.empty((1024, 3))  # unit vector of the tile centre
+        self.tile_radius = np.empty(1024)  # bound of its angular half-size [rad]
 
     # ------------------------------------------------------------------ tiles
     def _n_lon(self, k: int, i: int) -> int:
@@ -150,7 +158,7 @@ class CraterCatalogue:
         for name in ("pool_r", "pool_D", "pool_cat"):
             old = getattr(self, name)
             new = np.empty((cap,) + old.shape[1:])
-            new[:self.n_pool] = old[:self.n_pool]
+            new[: self.n_pool] = old[: self.n_pool]
             setattr(self, name, new)
 
     def _add_tile(self, key, start: int, count: int, centre, radius: float) -> int:
@@ -184,10 +192,10 @@ class CraterCatalogue:
         lat_lo = -0.5 * math.pi + i * dlat
         lat_hi = min(0.5 * math.pi, lat_lo + dlat)
         s_lo, s_hi = math.sin(lat_lo), math.sin(lat_hi)
-        area = self.radius_m ** 2 * dlon * (s_hi - s_lo)
+        area = self.radius_m**2 * dlon * (s_hi - s_lo)
         lat_c, lon_c = 0.5 * (lat_lo + lat_hi), (j + 0.5) * dlon
         centre = (math.cos(lat_c) * math.cos(lon_c), math.cos(lat_c) * math.sin(lon_c), math.sin(lat_c))
-        half = 0.5 * (dlat + dlon * max(math.cos(lat_lo), math.cos(lat_hi)))    # >= half-diagonal
+        half = 0.5 * (dlat + dlon * max(math.cos(lat_lo), math.cos(lat_hi)))  # >= half-diagonal
         ss = np.random.SeedSequence(entropy=self.seed, spawn_key=self.key + key)
         rng = np.random.Generator(np.random.PCG64(ss))
         n = int(rng.poisson(density * area))
@@ -198,9 +206,27 @@ class CraterCatalogue:
             if start + n > self.pool_D.shape[0]:
                 self._grow_pool(start + n)
             p = self.p
-            _fill_tile(u, e, j, dlon, s_lo, s_hi, d_lo, d_hi, p.slope, p.position_sigma_frac, self.radius_m,
-                       self.site_unit, self.tie_near_M_m, self.tie_far_M_m, p.map_tie_near_radius_m, start,
-                       self.pool_r, self.pool_D, self.pool_cat)
+            _fill_tile(
+                u,
+                e,
+                j,
+                dlon,
+                s_lo,
+                s_hi,
+                d_lo,
+                d_hi,
+                p.slope,
+                p.position_sigma_frac,
+                self.radius_m,
+                self.site_unit,
+                self.tie_near_M_m,
+                self.tie_far_M_m,
+                p.map_tie_near_radius_m,
+                start,
+                self.pool_r,
+                self.pool_D,
+                self.pool_cat,
+            )
             self.n_pool = start + n
         return self._add_tile(key, start, n, centre, half)
 
@@ -212,8 +238,8 @@ class CraterCatalogue:
         """
         t = self.tile_id(k, i, j)
         a, n = int(self.tile_start[t]), int(self.tile_count[t])
-        r = self.pool_r[a:a + n].copy()
-        return r, self.pool_D[a:a + n].copy(), self.pool_cat[a:a + n] - r - self.map_tie(r)
+        r = self.pool_r[a : a + n].copy()
+        return r, self.pool_D[a : a + n].copy(), self.pool_cat[a : a + n] - r - self.map_tie(r)
 
     def _rows_in_cap(self, k: int, centre_unit_M: np.ndarray, radius_rad: float):
         """(latitude row i, longitude columns js (int64, ascending)) of the tiles of octave k
@@ -270,13 +296,30 @@ class CraterCatalogue:
         ids = self.window(centre_unit_M, radius_rad, d_min_m, d_max_m)
         starts, counts = self.tile_start[ids], self.tile_count[ids]
         out = np.empty(int(counts.sum()), dtype=np.int64)
-        m = _select(self.pool_r, self.pool_D, starts, counts, np.asarray(centre_unit_M, dtype=float),
-                    math.cos(radius_rad), self.radius_m, float(d_min_m), float(d_max_m), out)
+        m = _select(
+            self.pool_r,
+            self.pool_D,
+            starts,
+            counts,
+            np.asarray(centre_unit_M, dtype=float),
+            math.cos(radius_rad),
+            self.radius_m,
+            float(d_min_m),
+            float(d_max_m),
+            out,
+        )
         idx = out[:m]
         return self.pool_r[idx], self.pool_D[idx], self.pool_cat[idx]
 
     def map_tie(self, r_M_m: np.ndarray) -> np.ndarray:
         """Map-tie offset (n, 3) [m] of catalogue points r_M_m (n, 3)."""
         r = np.ascontiguousarray(r_M_m, dtype=float).reshape(-1, 3)
-        return _map_tie_n(r, self.site_unit, self.tie_near_M_m, self.tie_far_M_m, self.radius_m,
-                          self.p.map_tie_near_radius_m, np.empty_like(r))
+        return _map_tie_n(
+            r,
+            self.site_unit,
+            self.tie_near_M_m,
+            self.tie_far_M_m,
+            self.radius_m,
+            self.p.map_tie_near_radius_m,
+            np.empty_like(r),
+        )

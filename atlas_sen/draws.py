@@ -10,6 +10,7 @@ Assumptions
     rest is dropped. For requests of a fixed size that divides the block (1, 4 or 12 of
     4096) nothing is dropped and the numbers are exactly those of one draw per call.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,7 +24,7 @@ class NormalBlock:
     def __init__(self, rng: np.random.Generator, size: int = BLOCK):
         self.rng = rng
         self.buf = np.empty(size)
-        self.k = size               # empty: the first take fills it
+        self.k = size  # empty: the first take fills it
 
     def _fill(self) -> None:
         self.rng.standard_normal(out=self.buf)

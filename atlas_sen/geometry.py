@@ -11,6 +11,7 @@ the principal point at the image centre, focal length f_px = (N/2) / tan(fov/2).
 
 Pure numpy; conventions of atlas_core.frames (scalar-first quaternions, q_AB: B -> A).
 """
+
 from __future__ import annotations
 
 import math
@@ -47,17 +48,17 @@ def focal_px(fov_deg: float, resolution_px: int) -> float:
 # layout of the packed pose buffer ``Pose.x`` that the sensor kernels read (float64)
 X_R_BI_I, X_V_BI_I, X_Q_IB, X_OMEGA_BI_B = 0, 3, 6, 10
 X_R_BL_L, X_V_BL_L, X_Q_LB, X_ALT, X_T = 13, 16, 19, 23, 24
-X_C_IB, X_C_MI, X_C_MB, X_C_LB = 25, 34, 43, 52          # 3x3, row-major
+X_C_IB, X_C_MI, X_C_MB, X_C_LB = 25, 34, 43, 52  # 3x3, row-major
 X_R_BM_M, X_V_BM_B, X_R_TERRAIN, X_SIZE = 61, 64, 67, 68
 
 
 @kernel
 def _derive(x):
     """Fill the derived entries of a packed pose from its truth entries."""
-    dcm_to(x[X_Q_IB:X_Q_IB + 4], x[X_C_IB:X_C_IB + 9].reshape((3, 3)))
-    dcm_to(x[X_Q_LB:X_Q_LB + 4], x[X_C_LB:X_C_LB + 9].reshape((3, 3)))
+    dcm_to(x[X_Q_IB : X_Q_IB + 4], x[X_C_IB : X_C_IB + 9].reshape((3, 3)))
+    dcm_to(x[X_Q_LB : X_Q_LB + 4], x[X_C_LB : X_C_LB + 9].reshape((3, 3)))
     c, s = moon_turn(x[X_T], OMEGA_MOON_RADPS)
-    C_MI_to(c, s, x[X_C_MI:X_C_MI + 9].reshape((3, 3)))
+    C_MI_to(c, s, x[X_C_MI : X_C_MI + 9].reshape((3, 3)))
     for i in range(3):
         for j in range(3):
             acc = 0.0
@@ -70,7 +71,7 @@ def _derive(x):
         v = 0.0
         for k in range(3):
             a += x[X_C_MI + 3 * i + k] * x[X_R_BI_I + k]
-            v += x[X_C_LB + 3 * k + i] * x[X_V_BL_L + k]     # C_LB^T v_BL_L
+            v += x[X_C_LB + 3 * k + i] * x[X_V_BL_L + k]  # C_LB^T v_BL_L
         x[X_R_BM_M + i] = a
         x[X_V_BM_B + i] = v
         rr += a * a
@@ -87,32 +88,53 @@ class Pose:
     above), the argument of the sensor kernels.
     """
 
-    __slots__ = ("x", "t_s", "altitude_m", "terrain_radius_m", "r_BI_I", "v_BI_I", "q_IB", "omega_BI_B",
-                 "r_BL_L", "v_BL_L", "q_LB", "C_IB", "C_MI", "C_MB", "C_LB", "r_BM_M", "v_BM_B")
+    __slots__ = (
+        "x",
+        "t_s",
+        "altitude_m",
+        "terrain_radius_m",
+        "r_BI_I",
+        "v_BI_I",
+        "q_IB",
+        "omega_BI_B",
+        "r_BL_L",
+        "v_BL_L",
+        "q_LB",
+        "C_IB",
+        "C_MI",
+        "C_MB",
+        "C_LB",
+        "r_BM_M",
+        "v_BM_B",
+    )
 
     def __init__(self, t_s, r_BI_I, v_BI_I, q_IB, omega_BI_B, r_BL_L, v_BL_L, q_LB, altitude_m):
         x = self.x = np.empty(X_SIZE)
-        x[X_R_BI_I:X_R_BI_I + 3] = r_BI_I
-        x[X_V_BI_I:X_V_BI_I + 3] = v_BI_I
-        x[X_Q_IB:X_Q_IB + 4] = q_IB
-        x[X_OMEGA_BI_B:X_OMEGA_BI_B + 3] = omega_BI_B
-        x[X_R_BL_L:X_R_BL_L + 3] = r_BL_L
-        x[X_V_BL_L:X_V_BL_L + 3] = v_BL_L
-        x[X_Q_LB:X_Q_LB + 4] = q_LB
+        x[X_R_BI_I : X_R_BI_I + 3] = r_BI_I
+        x[X_V_BI_I : X_V_BI_I + 3] = v_BI_I
+        x[X_Q_IB : X_Q_IB + 4] = q_IB
+        x[X_OMEGA_BI_B : X_OMEGA_BI_B + 3] = omega_BI_B
+        x[X_R_BL_L : X_R_BL_L + 3] = r_BL_L
+        x[X_V_BL_L : X_V_BL_L + 3] = v_BL_L
+        x[X_Q_LB : X_Q_LB + 4] = q_LB
         x[X_ALT] = altitude_m
         x[X_T] = t_s
         _derive(x)
         self.t_s = float(t_s)
         self.altitude_m = float(altitude_m)
         self.terrain_radius_m = float(x[X_R_TERRAIN])
-        self.r_BI_I, self.v_BI_I = x[X_R_BI_I:X_R_BI_I + 3], x[X_V_BI_I:X_V_BI_I + 3]
-        self.q_IB, self.omega_BI_B = x[X_Q_IB:X_Q_IB + 4], x[X_OMEGA_BI_B:X_OMEGA_BI_B + 3]
-        self.r_BL_L, self.v_BL_L, self.q_LB = x[X_R_BL_L:X_R_BL_L + 3], x[X_V_BL_L:X_V_BL_L + 3], x[X_Q_LB:X_Q_LB + 4]
-        self.C_IB = x[X_C_IB:X_C_IB + 9].reshape(3, 3)
-        self.C_MI = x[X_C_MI:X_C_MI + 9].reshape(3, 3)
-        self.C_MB = x[X_C_MB:X_C_MB + 9].reshape(3, 3)
-        self.C_LB = x[X_C_LB:X_C_LB + 9].reshape(3, 3)
-        self.r_BM_M, self.v_BM_B = x[X_R_BM_M:X_R_BM_M + 3], x[X_V_BM_B:X_V_BM_B + 3]
+        self.r_BI_I, self.v_BI_I = x[X_R_BI_I : X_R_BI_I + 3], x[X_V_BI_I : X_V_BI_I + 3]
+        self.q_IB, self.omega_BI_B = x[X_Q_IB : X_Q_IB + 4], x[X_OMEGA_BI_B : X_OMEGA_BI_B + 3]
+        self.r_BL_L, self.v_BL_L, self.q_LB = (
+            x[X_R_BL_L : X_R_BL_L + 3],
+            x[X_V_BL_L : X_V_BL_L + 3],
+            x[X_Q_LB : X_Q_LB + 4],
+        )
+        self.C_IB = x[X_C_IB : X_C_IB + 9].reshape(3, 3)
+        self.C_MI = x[X_C_MI : X_C_MI + 9].reshape(3, 3)
+        self.C_MB = x[X_C_MB : X_C_MB + 9].reshape(3, 3)
+        self.C_LB = x[X_C_LB : X_C_LB + 9].reshape(3, 3)
+        self.r_BM_M, self.v_BM_B = x[X_R_BM_M : X_R_BM_M + 3], x[X_V_BM_B : X_V_BM_B + 3]
 
 
 @kernel

@@ -14,6 +14,7 @@ uniform) over the accessible set, which is the intersection of
 Targets are in L (ENU at the nominal site), z = 0. If the accessible set is empty the
 current target is kept (no divert) and ``note`` says so (the adapter raises an event).
 """
+
 from __future__ import annotations
 
 import math
@@ -80,5 +81,10 @@ class HdaModel:
             if ok.size:
                 self.target_L_m = pts[ok[0]].copy()
                 return HdaResult(True, k + 1, self.target_L_m.copy(), float(pose.altitude_m))
-        return HdaResult(True, k + 1, self.target_L_m.copy(), float(pose.altitude_m),
-                         note="no accessible safe site in the lidar field of view; target kept")
+        return HdaResult(
+            True,
+            k + 1,
+            self.target_L_m.copy(),
+            float(pose.altitude_m),
+            note="no accessible safe site in the lidar field of view; target kept",
+        )

@@ -22,6 +22,7 @@ state vector in place.
 
 References: IEEE Std 952-1997 (gyro error model); HG1700 class figures in REFERENCE.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -78,10 +79,20 @@ def imu_sample(s, cfg, E_g, E_a, w, k, out):
             s[S_ACCEL_GM + i] = phi * s[S_ACCEL_GM + i] + g * w[k + 9 + i]
     out[0] = dt
     for i in range(3):
-        dth = (E_g[i, 0] * s[S_DTH] + E_g[i, 1] * s[S_DTH + 1] + E_g[i, 2] * s[S_DTH + 2]
-               + (s[S_GYRO_BIAS + i] + s[S_GYRO_GM + i]) * dt + (cfg[C_ARW] * sdt) * w[k + i])
-        dv = (E_a[i, 0] * s[S_DV] + E_a[i, 1] * s[S_DV + 1] + E_a[i, 2] * s[S_DV + 2]
-              + (s[S_ACCEL_BIAS + i] + s[S_ACCEL_GM + i]) * dt + (cfg[C_VRW] * sdt) * w[k + 3 + i])
+        dth = (
+            E_g[i, 0] * s[S_DTH]
+            + E_g[i, 1] * s[S_DTH + 1]
+            + E_g[i, 2] * s[S_DTH + 2]
+            + (s[S_GYRO_BIAS + i] + s[S_GYRO_GM + i]) * dt
+            + (cfg[C_ARW] * sdt) * w[k + i]
+        )
+        dv = (
+            E_a[i, 0] * s[S_DV]
+            + E_a[i, 1] * s[S_DV + 1]
+            + E_a[i, 2] * s[S_DV + 2]
+            + (s[S_ACCEL_BIAS + i] + s[S_ACCEL_GM + i]) * dt
+            + (cfg[C_VRW] * sdt) * w[k + 3 + i]
+        )
         out[1 + i] = _quantised(dth, cfg[C_Q_G], s, S_RES_DTH + i)
         out[4 + i] = _quantised(dv, cfg[C_Q_A], s, S_RES_DV + i)
     for i in range(7):
@@ -95,21 +106,31 @@ class ImuModel:
         self.p = p
         self.rng = rng
         g0 = 9.80665
-        self.sig_gb = p.gyro_bias_deg_ph * DEG / 3600.0                # rad/s
+        self.sig_gb = p.gyro_bias_deg_ph * DEG / 3600.0  # rad/s
         self.sig_gbi = p.gyro_bias_instability_deg_ph * DEG / 3600.0
-        self.arw = p.gyro_arw_deg_psqrth * DEG / 60.0                  # rad/sqrt(s)
-        self.sig_ab = p.accel_bias_mg * 1e-3 * g0                      # m/s^2
+        self.arw = p.gyro_arw_deg_psqrth * DEG / 60.0  # rad/sqrt(s)
+        self.sig_ab = p.accel_bias_mg * 1e-3 * g0  # m/s^2
         self.sig_abi = p.accel_bias_instability_mg * 1e-3 * g0
-        self.vrw = p.accel_vrw_mps_psqrts                              # m/s/sqrt(s)
-        self.cfg = np.array([self.sig_gbi, p.gyro_bias_tau_s, self.sig_abi, p.accel_bias_tau_s, self.arw, self.vrw,
-                             p.gyro_quantum_rad, p.accel_quantum_mps])
+        self.vrw = p.accel_vrw_mps_psqrts  # m/s/sqrt(s)
+        self.cfg = np.array(
+            [
+                self.sig_gbi,
+                p.gyro_bias_tau_s,
+                self.sig_abi,
+                p.accel_bias_tau_s,
+                self.arw,
+                self.vrw,
+                p.gyro_quantum_rad,
+                p.accel_quantum_mps,
+            ]
+        )
         self.s = np.zeros(S_SIZE)
         self._out = np.zeros(7)
         # views of the state (read by tests and analysis)
-        self.gyro_bias_rps = self.s[S_GYRO_BIAS:S_GYRO_BIAS + 3]
-        self.accel_bias_mps2 = self.s[S_ACCEL_BIAS:S_ACCEL_BIAS + 3]
-        self.gyro_gm_rps = self.s[S_GYRO_GM:S_GYRO_GM + 3]
-        self.accel_gm_mps2 = self.s[S_ACCEL_GM:S_ACCEL_GM + 3]
+        self.gyro_bias_rps = self.s[S_GYRO_BIAS : S_GYRO_BIAS + 3]
+        self.accel_bias_mps2 = self.s[S_ACCEL_BIAS : S_ACCEL_BIAS + 3]
+        self.gyro_gm_rps = self.s[S_GYRO_GM : S_GYRO_GM + 3]
+        self.accel_gm_mps2 = self.s[S_ACCEL_GM : S_ACCEL_GM + 3]
         self.reset()
 
     def reset(self) -> None:

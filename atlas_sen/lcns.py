@@ -19,6 +19,7 @@ position error (signal-in-space error).
 Limitations: no relativistic corrections, no ionosphere (none), no multipath, no
 satellite clock errors beyond the ephemeris error.
 """
+
 from __future__ import annotations
 
 import math
@@ -39,7 +40,7 @@ def kepler_states(elements: np.ndarray, t_s: np.ndarray | float, mu: float = MU_
     elements: (n, 6) a [m], e, i, raan, argp [rad], mean anomaly at t = 0 [rad].
     """
     a, e, inc, raan, argp, m0 = elements.T
-    n_mot = np.sqrt(mu / a ** 3)
+    n_mot = np.sqrt(mu / a**3)
     M = m0 + n_mot * t_s
     E = M.copy()
     for _ in range(8):
@@ -60,8 +61,8 @@ class LcnsResult:
     valid: bool
     range_m: np.ndarray
     range_rate_mps: np.ndarray
-    r_sat_I_m: np.ndarray       # (n, 3) broadcast positions
-    v_sat_I_mps: np.ndarray     # (n, 3)
+    r_sat_I_m: np.ndarray  # (n, 3) broadcast positions
+    v_sat_I_mps: np.ndarray  # (n, 3)
     sigma_range_m: float
     sigma_range_rate_mps: float
     true_range_m: np.ndarray = None
@@ -95,7 +96,7 @@ class LcnsModel:
         if dt <= 0.0:
             return
         q1, q2 = self.p.clock_bias_psd_s2ps, self.p.clock_drift_psd_ps
-        Q = np.array([[q1 * dt + q2 * dt ** 3 / 3.0, q2 * dt ** 2 / 2.0], [q2 * dt ** 2 / 2.0, q2 * dt]])
+        Q = np.array([[q1 * dt + q2 * dt**3 / 3.0, q2 * dt**2 / 2.0], [q2 * dt**2 / 2.0, q2 * dt]])
         w = np.linalg.cholesky(Q + 1e-60 * np.eye(2)) @ self.rng.standard_normal(2)
         self.clock_bias_s += self.clock_drift * dt + w[0]
         self.clock_drift += w[1]
@@ -124,5 +125,14 @@ class LcnsModel:
         idx = np.flatnonzero(vis)
         rng_m = rho[idx] + C_MPS * self.clock_bias_s + p.sigma_range_m * w[idx, 0]
         rate = rr[idx] + C_MPS * self.clock_drift + p.sigma_range_rate_mps * w[idx, 1]
-        return LcnsResult(idx.size >= p.min_satellites, rng_m, rate, r_s[idx] + self.ephemeris_error_m[idx],
-                          v_s[idx], p.sigma_range_m, p.sigma_range_rate_mps, rho[idx], rr[idx])
+        return LcnsResult(
+            idx.size >= p.min_satellites,
+            rng_m,
+            rate,
+            r_s[idx] + self.ephemeris_error_m[idx],
+            v_s[idx],
+            p.sigma_range_m,
+            p.sigma_range_rate_mps,
+            rho[idx],
+            rr[idx],
+        )

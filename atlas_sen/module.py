@@ -6,14 +6,25 @@ measurement epoch; the link latency is the framework's). A sensor whose topic is
 ``ctx.output_period_ns`` does not fly: no model is built and no random number drawn.
 Each sensor draws from its own stream ``atlas_core.seeding.stream(seed, name, sensor)``.
 """
+
 from __future__ import annotations
 
 import json
 
 import numpy as np
 
-from atlas_io.messages import (Altimeter, CraterBearings, DopplerRadar, Event, HdaTarget, ImuMeasurement,
-                               LcnsMeasurement, StarTracker, VisualOdometry, header)
+from atlas_io.messages import (
+    Altimeter,
+    CraterBearings,
+    DopplerRadar,
+    Event,
+    HdaTarget,
+    ImuMeasurement,
+    LcnsMeasurement,
+    StarTracker,
+    VisualOdometry,
+    header,
+)
 from atlas_sen.absnav import AbsNavModel
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_sen.geometry import Pose
@@ -31,22 +42,40 @@ from atlas_io.msgutil import stamp_ns
 from atlas_core.seeding import stream, stream_key
 
 from atlas_core.interfaces import (  # the standard links' topic names
-    T_TRUTH, T_IMU_IDEAL, T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
+    T_TRUTH,
+    T_IMU_IDEAL,
+    T_IMU,
+    T_ST,
+    T_CRATERS,
+    T_VO,
+    T_HDA,
+    T_RALT,
+    T_LALT,
+    T_DOPPLER,
+    T_LCNS,
+)
+
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 
 
 def pose_from_truth(msg) -> Pose:
     """The one TruthState -> Pose conversion."""
-    return Pose(t_s=stamp_ns(msg.header) * 1e-9, r_BI_I=np.asarray(msg.r_bi_i_m, dtype=float),
-                v_BI_I=np.asarray(msg.v_bi_i_mps, dtype=float), q_IB=np.asarray(msg.q_ib, dtype=float),
-                omega_BI_B=np.asarray(msg.omega_bi_b_radps, dtype=float),
-                r_BL_L=np.asarray(msg.r_bl_l_m, dtype=float), v_BL_L=np.asarray(msg.v_bl_l_mps, dtype=float),
-                q_LB=np.asarray(msg.q_lb, dtype=float), altitude_m=float(msg.altitude_m))
+    return Pose(
+        t_s=stamp_ns(msg.header) * 1e-9,
+        r_BI_I=np.asarray(msg.r_bi_i_m, dtype=float),
+        v_BI_I=np.asarray(msg.v_bi_i_mps, dtype=float),
+        q_IB=np.asarray(msg.q_ib, dtype=float),
+        omega_BI_B=np.asarray(msg.omega_bi_b_radps, dtype=float),
+        r_BL_L=np.asarray(msg.r_bl_l_m, dtype=float),
+        v_BL_L=np.asarray(msg.v_bl_l_mps, dtype=float),
+        q_LB=np.asarray(msg.q_lb, dtype=float),
+        altitude_m=float(msg.altitude_m),
+    )
 
 
 class SenModule(Module):
     role = "sen"
-    Params = Params   # the schema of modules.<name>.params (scenario validation builds it)
+    Params = Params  # the schema of modules.<name>.params (scenario validation builds it)
 
     def __init__(self, params, ctx):
         super().__init__(params, ctx)
@@ -54,25 +83,46 @@ class SenModule(Module):
         flies = set(ctx.output_period_ns)
         seed, name = ctx.seed, ctx.name
         site = ctx.site or {}
-        lat, lon, hgt = float(site.get("lat_deg", 0.0)), float(site.get("lon_deg", 0.0)), float(site.get("height_m", 0.0))
+        lat, lon, hgt = (
+            float(site.get("lat_deg", 0.0)),
+            float(site.get("lon_deg", 0.0)),
+            float(site.get("height_m", 0.0)),
+        )
         self.imu = ImuModel(p.imu, stream(seed, name, "imu")) if T_IMU in flies else None
         self.st = StarTrackerModel(p.star_tracker, stream(seed, name, "star_tracker")) if T_ST in flies else None
         self.absnav = None
         if T_CRATERS in flies:
-            cat = CraterCatalogue(p.absnav.catalogue, seed, stream_key(name, "crater_catalogue"),
-                                  R_MOON_MEAN_M + hgt, site_position_M(lat, lon, hgt),
-                                  stream(seed, name, "crater_map_tie"))
+            cat = CraterCatalogue(
+                p.absnav.catalogue,
+                seed,
+                stream_key(name, "crater_catalogue"),
+                R_MOON_MEAN_M + hgt,
+                site_position_M(lat, lon, hgt),
+                stream(seed, name, "crater_map_tie"),
+            )
             self.absnav = AbsNavModel(p.absnav, stream(seed, name, "craters"), cat)
         self.relnav = RelNavModel(p.relnav, stream(seed, name, "vo")) if T_VO in flies else None
         self.hda = HdaModel(p.hda, stream(seed, name, "hda")) if T_HDA in flies else None
-        self.ralt = AltimeterModel(p.radar_altimeter, stream(seed, name, "radar_altimeter")) if T_RALT in flies else None
-        self.lalt = AltimeterModel(p.laser_altimeter, stream(seed, name, "laser_altimeter")) if T_LALT in flies else None
+        self.ralt = (
+            AltimeterModel(p.radar_altimeter, stream(seed, name, "radar_altimeter")) if T_RALT in flies else None
+        )
+        self.lalt = (
+            AltimeterModel(p.laser_altimeter, stream(seed, name, "laser_altimeter")) if T_LALT in flies else None
+        )
         self.doppler = DopplerModel(p.doppler, stream(seed, name, "doppler")) if T_DOPPLER in flies else None
         self.lcns = LcnsModel(p.lcns, stream(seed, name, "lcns")) if T_LCNS in flies else None
         self._truth = None
-        self._build = {T_IMU: self._imu_msg, T_ST: self._st_msg, T_CRATERS: self._craters_msg, T_VO: self._vo_msg,
-                       T_HDA: self._hda_msg, T_RALT: self._ralt_msg, T_LALT: self._lalt_msg,
-                       T_DOPPLER: self._doppler_msg, T_LCNS: self._lcns_msg}
+        self._build = {
+            T_IMU: self._imu_msg,
+            T_ST: self._st_msg,
+            T_CRATERS: self._craters_msg,
+            T_VO: self._vo_msg,
+            T_HDA: self._hda_msg,
+            T_RALT: self._ralt_msg,
+            T_LALT: self._lalt_msg,
+            T_DOPPLER: self._doppler_msg,
+            T_LCNS: self._lcns_msg,
+        }
         if self.absnav is not None:
             self._q_bc_abs = self.absnav.q_BC.copy()
         self._events: list = []
@@ -112,8 +162,14 @@ class SenModule(Module):
         if st is None:
             return StarTracker(header=header(t_ns), valid=False)
         ok, q = st.measure(pose) if pose is not None else (False, None)
-        return StarTracker(header=header(t_ns), valid=ok, q_ib_meas=q, sigma_cross_rad=st.sigma_cross_rad,
-                           sigma_about_rad=st.sigma_about_rad, boresight_b=st.boresight_B)
+        return StarTracker(
+            header=header(t_ns),
+            valid=ok,
+            q_ib_meas=q,
+            sigma_cross_rad=st.sigma_cross_rad,
+            sigma_about_rad=st.sigma_about_rad,
+            boresight_b=st.boresight_B,
+        )
 
     def _craters_msg(self, t_ns):
         if self.absnav is None:
@@ -122,10 +178,18 @@ class SenModule(Module):
         if pose is None:
             return CraterBearings(header=header(t_ns), valid=False, q_bc=self._q_bc_abs, r_cb_b_m=self.absnav.r_CB_B)
         fix = self.absnav.measure(pose)
-        return CraterBearings(header=header(t_ns), valid=fix.valid, n=int(fix.sigma_rad.size), gsd_m=fix.gsd_m,
-                              q_bc=self._q_bc_abs, r_cb_b_m=self.absnav.r_CB_B, los_c=fix.los_C.ravel(),
-                              r_crater_m_m=fix.r_catalogue_M_m.ravel(), sigma_rad=fix.sigma_rad,
-                              false_match=[bool(x) for x in fix.false_match])
+        return CraterBearings(
+            header=header(t_ns),
+            valid=fix.valid,
+            n=int(fix.sigma_rad.size),
+            gsd_m=fix.gsd_m,
+            q_bc=self._q_bc_abs,
+            r_cb_b_m=self.absnav.r_CB_B,
+            los_c=fix.los_C.ravel(),
+            r_crater_m_m=fix.r_catalogue_M_m.ravel(),
+            sigma_rad=fix.sigma_rad,
+            false_match=[bool(x) for x in fix.false_match],
+        )
 
     def _vo_msg(self, t_ns):
         if self.relnav is None:
@@ -134,9 +198,16 @@ class SenModule(Module):
         if pose is None:
             return VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns), q_bc=self.relnav.q_BC)
         r = self.relnav.measure(pose, int(t_ns))
-        return VisualOdometry(header=header(t_ns), valid=r.valid, tracking_lost=r.tracking_lost,
-                              t_prev_key_ns=int(r.t_prev_key_ns), q_bc=self.relnav.q_BC, u_motion_c=r.u_motion_C,
-                              sigma_rad=r.sigma_rad, n_features=int(r.n_features))
+        return VisualOdometry(
+            header=header(t_ns),
+            valid=r.valid,
+            tracking_lost=r.tracking_lost,
+            t_prev_key_ns=int(r.t_prev_key_ns),
+            q_bc=self.relnav.q_BC,
+            u_motion_c=r.u_motion_C,
+            sigma_rad=r.sigma_rad,
+            n_features=int(r.n_features),
+        )
 
     def _hda_msg(self, t_ns):
         pose = self.pose()
@@ -144,23 +215,49 @@ class SenModule(Module):
             return HdaTarget(header=header(t_ns), valid=False)
         r = self.hda.measure(pose)
         if r.valid:
-            detail = {"divert_index": r.divert_index, "r_target_l_m": [float(x) for x in r.r_target_L_m],
-                      "altitude_m": r.trigger_altitude_m}
-            self._events.append(Event(header=header(t_ns), source=self.ctx.name, kind="hda",
-                                      detail_json=json.dumps(detail, sort_keys=True)))
+            detail = {
+                "divert_index": r.divert_index,
+                "r_target_l_m": [float(x) for x in r.r_target_L_m],
+                "altitude_m": r.trigger_altitude_m,
+            }
+            self._events.append(
+                Event(
+                    header=header(t_ns),
+                    source=self.ctx.name,
+                    kind="hda",
+                    detail_json=json.dumps(detail, sort_keys=True),
+                )
+            )
             if r.note:
-                self._events.append(Event(header=header(t_ns), source=self.ctx.name, kind="fault",
-                                          detail_json=json.dumps({"sensor": "hda", "note": r.note})))
-        return HdaTarget(header=header(t_ns), valid=r.valid, divert_index=r.divert_index,
-                         r_target_l_m=r.r_target_L_m, trigger_altitude_m=r.trigger_altitude_m)
+                self._events.append(
+                    Event(
+                        header=header(t_ns),
+                        source=self.ctx.name,
+                        kind="fault",
+                        detail_json=json.dumps({"sensor": "hda", "note": r.note}),
+                    )
+                )
+        return HdaTarget(
+            header=header(t_ns),
+            valid=r.valid,
+            divert_index=r.divert_index,
+            r_target_l_m=r.r_target_L_m,
+            trigger_altitude_m=r.trigger_altitude_m,
+        )
 
     def _alt_msg(self, t_ns, model, kind):
         pose = self.pose()
         if model is None or pose is None:
             return Altimeter(header=header(t_ns), kind=kind, valid=False)
         r = model.measure(pose)
-        return Altimeter(header=header(t_ns), kind=kind, valid=r.valid, range_m=r.range_m, sigma_m=r.sigma_m,
-                         boresight_b=model.boresight_B)
+        return Altimeter(
+            header=header(t_ns),
+            kind=kind,
+            valid=r.valid,
+            range_m=r.range_m,
+            sigma_m=r.sigma_m,
+            boresight_b=model.boresight_B,
+        )
 
     def _ralt_msg(self, t_ns):
         return self._alt_msg(t_ns, self.ralt, Altimeter.RADAR)
@@ -173,16 +270,28 @@ class SenModule(Module):
         if self.doppler is None or pose is None:
             return DopplerRadar(header=header(t_ns), valid=False)
         r = self.doppler.measure(pose)
-        return DopplerRadar(header=header(t_ns), valid=r.valid, v_beam_mps=r.v_beam_mps,
-                            beam_valid=[bool(x) for x in r.beam_valid], beam_dir_b=self.doppler.beams_B.ravel(),
-                            sigma_mps=self.doppler.p.sigma_mps)
+        return DopplerRadar(
+            header=header(t_ns),
+            valid=r.valid,
+            v_beam_mps=r.v_beam_mps,
+            beam_valid=[bool(x) for x in r.beam_valid],
+            beam_dir_b=self.doppler.beams_B.ravel(),
+            sigma_mps=self.doppler.p.sigma_mps,
+        )
 
     def _lcns_msg(self, t_ns):
         pose = self.pose()
         if self.lcns is None or pose is None:
             return LcnsMeasurement(header=header(t_ns), valid=False)
         r = self.lcns.measure(pose)
-        return LcnsMeasurement(header=header(t_ns), valid=r.valid, n=int(r.range_m.size), range_m=r.range_m,
-                               range_rate_mps=r.range_rate_mps, r_sat_i_m=r.r_sat_I_m.ravel(),
-                               v_sat_i_mps=r.v_sat_I_mps.ravel(), sigma_range_m=r.sigma_range_m,
-                               sigma_range_rate_mps=r.sigma_range_rate_mps)
+        return LcnsMeasurement(
+            header=header(t_ns),
+            valid=r.valid,
+            n=int(r.range_m.size),
+            range_m=r.range_m,
+            range_rate_mps=r.range_rate_mps,
+            r_sat_i_m=r.r_sat_I_m.ravel(),
+            v_sat_i_mps=r.v_sat_I_mps.ravel(),
+            sigma_range_m=r.sigma_range_m,
+            sigma_range_rate_mps=r.sigma_range_rate_mps,
+        )

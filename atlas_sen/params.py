@@ -22,6 +22,7 @@ the right-handed frame (image rows grow along +y, columns along +x):
 - star tracker: canted 45 deg between +x_B and +z_B, so it looks away from the Moon in
   both phases.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -33,49 +34,49 @@ _S2 = 0.7071067811865476
 class ImuParams:
     """Tactical IMU (HG1700 class). Errors per axis, 1-sigma."""
 
-    gyro_bias_deg_ph: float = 1.0                 # turn-on bias, constant over the run (vendor data)
-    gyro_bias_instability_deg_ph: float = 0.1     # first-order Gauss-Markov, steady-state sigma [est.]
-    gyro_bias_tau_s: float = 300.0                # its correlation time [est.]
-    gyro_arw_deg_psqrth: float = 0.125            # angle random walk (vendor data)
-    gyro_scale_factor_ppm: float = 150.0          # [est.]
-    gyro_misalignment_urad: float = 100.0         # non-orthogonality + mount, each off-diagonal term [est.]
-    gyro_quantum_rad: float = 1.0e-6              # angle-increment LSB, residual carried [est.]
-    accel_bias_mg: float = 1.0                    # turn-on bias (vendor data)
-    accel_bias_instability_mg: float = 0.05       # Gauss-Markov sigma [est.]
-    accel_bias_tau_s: float = 300.0               # [est.]
-    accel_vrw_mps_psqrts: float = 3.3e-4          # velocity random walk (vendor data)
-    accel_scale_factor_ppm: float = 300.0         # [est.]
-    accel_misalignment_urad: float = 100.0        # [est.]
-    accel_quantum_mps: float = 5.0e-5             # velocity-increment LSB, residual carried [est.]
+    gyro_bias_deg_ph: float = 1.0  # turn-on bias, constant over the run (vendor data)
+    gyro_bias_instability_deg_ph: float = 0.1  # first-order Gauss-Markov, steady-state sigma [est.]
+    gyro_bias_tau_s: float = 300.0  # its correlation time [est.]
+    gyro_arw_deg_psqrth: float = 0.125  # angle random walk (vendor data)
+    gyro_scale_factor_ppm: float = 150.0  # [est.]
+    gyro_misalignment_urad: float = 100.0  # non-orthogonality + mount, each off-diagonal term [est.]
+    gyro_quantum_rad: float = 1.0e-6  # angle-increment LSB, residual carried [est.]
+    accel_bias_mg: float = 1.0  # turn-on bias (vendor data)
+    accel_bias_instability_mg: float = 0.05  # Gauss-Markov sigma [est.]
+    accel_bias_tau_s: float = 300.0  # [est.]
+    accel_vrw_mps_psqrts: float = 3.3e-4  # velocity random walk (vendor data)
+    accel_scale_factor_ppm: float = 300.0  # [est.]
+    accel_misalignment_urad: float = 100.0  # [est.]
+    accel_quantum_mps: float = 5.0e-5  # velocity-increment LSB, residual carried [est.]
 
 
 @dataclass(frozen=True)
 class StarTrackerParams:
     boresight_b: tuple[float, float, float] = (_S2, 0.0, _S2)
     right_b: tuple[float, float, float] = (_S2, 0.0, -_S2)
-    sigma_cross_arcsec: float = 5.0               # white noise across the boresight, per axis (1-10 arcsec)
-    sigma_about_arcsec: float = 40.0              # about the boresight [est.: several times worse]
-    bias_arcsec: float = 2.0                      # thermo-elastic / alignment residual, per axis, constant [est.]
-    max_rate_deg_ps: float = 2.0                  # no solution above this body rate [est.]
-    moon_exclusion_deg: float = 20.0              # minimum angle between boresight and the lunar limb [est.]
-    sun_direction_i: tuple[float, float, float] = (0.0, 0.0, 0.0)   # unit vector to the Sun in I; zero: not modelled
-    sun_exclusion_deg: float = 30.0               # [est.]
-    dropout_probability: float = 0.0              # random loss of a solution per sample [est.]
+    sigma_cross_arcsec: float = 5.0  # white noise across the boresight, per axis (1-10 arcsec)
+    sigma_about_arcsec: float = 40.0  # about the boresight [est.: several times worse]
+    bias_arcsec: float = 2.0  # thermo-elastic / alignment residual, per axis, constant [est.]
+    max_rate_deg_ps: float = 2.0  # no solution above this body rate [est.]
+    moon_exclusion_deg: float = 20.0  # minimum angle between boresight and the lunar limb [est.]
+    sun_direction_i: tuple[float, float, float] = (0.0, 0.0, 0.0)  # unit vector to the Sun in I; zero: not modelled
+    sun_exclusion_deg: float = 30.0  # [est.]
+    dropout_probability: float = 0.0  # random loss of a solution per sample [est.]
 
 
 @dataclass(frozen=True)
 class CraterCatalogueParams:
     """Synthetic catalogue: cumulative power law N(>D) = n_per_km2_at_1km (D / 1 km)^-slope."""
 
-    n_per_km2_at_1km: float = 0.01                # mare-like density of craters larger than 1 km [est.]
-    slope: float = 2.0                            # cumulative slope (small-crater equilibrium, ~-2) [est.]
-    diameter_min_m: float = 10.0                  # smallest catalogued crater
-    diameter_max_m: float = 20000.0               # largest catalogued crater
-    tile_diameters: float = 96.0                  # tile side, in units of the octave's smallest diameter
-    position_sigma_frac: float = 0.01             # catalogue centre error per crater, fraction of D [est.]
-    map_tie_near_m: float = 1.5                   # map-tie 1-sigma near the site (1-2 m)
-    map_tie_far_m: float = 75.0                   # map-tie 1-sigma elsewhere (50-100 m)
-    map_tie_near_radius_m: float = 10000.0        # Gaussian blend radius around the site [est.]
+    n_per_km2_at_1km: float = 0.01  # mare-like density of craters larger than 1 km [est.]
+    slope: float = 2.0  # cumulative slope (small-crater equilibrium, ~-2) [est.]
+    diameter_min_m: float = 10.0  # smallest catalogued crater
+    diameter_max_m: float = 20000.0  # largest catalogued crater
+    tile_diameters: float = 96.0  # tile side, in units of the octave's smallest diameter
+    position_sigma_frac: float = 0.01  # catalogue centre error per crater, fraction of D [est.]
+    map_tie_near_m: float = 1.5  # map-tie 1-sigma near the site (1-2 m)
+    map_tie_far_m: float = 75.0  # map-tie 1-sigma elsewhere (50-100 m)
+    map_tie_near_radius_m: float = 10000.0  # Gaussian blend radius around the site [est.]
 
 
 @dataclass(frozen=True)
@@ -83,19 +84,19 @@ class AbsNavParams:
     boresight_b: tuple[float, float, float] = (0.0, 0.0, -1.0)
     right_b: tuple[float, float, float] = (0.0, 1.0, 0.0)
     position_b_m: tuple[float, float, float] = (1.5, 0.0, -1.2)
-    fov_deg: float = 40.0                         # full field of view, square image (Altair OpNav 40-60 deg)
-    resolution_px: int = 1024                     # pixels per side (Altair OpNav)
-    min_diameter_px: float = 8.0                  # smallest apparent diameter (minor axis) detected [est.]
-    max_diameter_px: float = 256.0                # larger craters are not matched [est.]
-    max_emission_deg: float = 60.0                # view angle from the local vertical [est.]
-    detection_probability: float = 0.9            # [est.]
-    false_match_probability: float = 0.02         # per reported crater [est.]
-    centroid_sigma_px: float = 0.3                # rim-fit centroid noise [est.]
-    centroid_sigma_frac: float = 0.01             # extra centroid noise, fraction of the apparent diameter [est.]
-    min_altitude_m: float = 3000.0                # works from orbit down to a few km
+    fov_deg: float = 40.0  # full field of view, square image (Altair OpNav 40-60 deg)
+    resolution_px: int = 1024  # pixels per side (Altair OpNav)
+    min_diameter_px: float = 8.0  # smallest apparent diameter (minor axis) detected [est.]
+    max_diameter_px: float = 256.0  # larger craters are not matched [est.]
+    max_emission_deg: float = 60.0  # view angle from the local vertical [est.]
+    detection_probability: float = 0.9  # [est.]
+    false_match_probability: float = 0.02  # per reported crater [est.]
+    centroid_sigma_px: float = 0.3  # rim-fit centroid noise [est.]
+    centroid_sigma_frac: float = 0.01  # extra centroid noise, fraction of the apparent diameter [est.]
+    min_altitude_m: float = 3000.0  # works from orbit down to a few km
     max_altitude_m: float = 120000.0
     min_craters: int = 3
-    max_craters: int = 40                         # largest apparent craters kept
+    max_craters: int = 40  # largest apparent craters kept
     catalogue: CraterCatalogueParams = field(default_factory=CraterCatalogueParams)
 
 
@@ -104,18 +105,18 @@ class RelNavParams:
     boresight_b: tuple[float, float, float] = (-1.0, 0.0, 0.0)
     right_b: tuple[float, float, float] = (0.0, 1.0, 0.0)
     position_b_m: tuple[float, float, float] = (-0.2, 0.0, 1.0)
-    fov_deg: float = 60.0                         # [est.]
+    fov_deg: float = 60.0  # [est.]
     resolution_px: int = 1024
-    n_features: int = 60                          # features kept per key-frame [est.]
-    min_features: int = 8                         # below this the track is lost [est.]
-    loss_probability: float = 0.03                # per feature per frame [est.]
-    pixel_sigma_px: float = 0.5                   # feature-tracking noise [est.]
-    min_parallax_deg: float = 1.0                 # baseline/depth angle that closes a key-frame pair [est.]
-    max_keyframe_age_s: float = 10.0              # a key-frame older than this is dropped [est.]
-    max_emission_deg: float = 75.0                # [est.]
-    rotation_sigma_deg: float = 0.0               # error of the relative rotation given to the two-point solver
-    min_altitude_m: float = 5.0                   # [est.]
-    max_altitude_m: float = 10000.0               # [est.]
+    n_features: int = 60  # features kept per key-frame [est.]
+    min_features: int = 8  # below this the track is lost [est.]
+    loss_probability: float = 0.03  # per feature per frame [est.]
+    pixel_sigma_px: float = 0.5  # feature-tracking noise [est.]
+    min_parallax_deg: float = 1.0  # baseline/depth angle that closes a key-frame pair [est.]
+    max_keyframe_age_s: float = 10.0  # a key-frame older than this is dropped [est.]
+    max_emission_deg: float = 75.0  # [est.]
+    rotation_sigma_deg: float = 0.0  # error of the relative rotation given to the two-point solver
+    min_altitude_m: float = 5.0  # [est.]
+    max_altitude_m: float = 10000.0  # [est.]
 
 
 @dataclass(frozen=True)
@@ -123,53 +124,54 @@ class HdaParams:
     trigger_altitudes_m: tuple[float, ...] = (500.0, 150.0)
     boresight_b: tuple[float, float, float] = (-1.0, 0.0, 0.0)
     position_b_m: tuple[float, float, float] = (-0.2, 0.0, -1.0)
-    fov_deg: float = 20.0                         # full cone of the scanning lidar [est.]
-    fov_margin_deg: float = 1.0                   # targets kept this far inside the edge [est.]
-    max_range_m: float = 1500.0                   # [est.]
-    divert_total_max_m: float = 120.0             # horizontal offset from the nominal site, all diverts
-    divert_step_max_m: float = 120.0              # horizontal offset of one divert from the current target
+    fov_deg: float = 20.0  # full cone of the scanning lidar [est.]
+    fov_margin_deg: float = 1.0  # targets kept this far inside the edge [est.]
+    max_range_m: float = 1500.0  # [est.]
+    divert_total_max_m: float = 120.0  # horizontal offset from the nominal site, all diverts
+    divert_step_max_m: float = 120.0  # horizontal offset of one divert from the current target
 
 
 @dataclass(frozen=True)
 class RadarAltimeterParams:
     boresight_b: tuple[float, float, float] = (-_S2, 0.0, -_S2)
     position_b_m: tuple[float, float, float] = (0.0, 0.0, -0.5)
-    beamwidth_deg: float = 20.0                   # full beam; the first return is the nearest terrain in the beam [est.]
-    sigma_floor_m: float = 0.5                    # sigma = floor + fraction * range
-    sigma_fraction: float = 0.01                  # ~1 % of range [est.]
-    bias_sigma_m: float = 0.0                     # turn-on bias [est.]
+    beamwidth_deg: float = 20.0  # full beam; the first return is the nearest terrain in the beam [est.]
+    sigma_floor_m: float = 0.5  # sigma = floor + fraction * range
+    sigma_fraction: float = 0.01  # ~1 % of range [est.]
+    bias_sigma_m: float = 0.0  # turn-on bias [est.]
     min_range_m: float = 2.0
-    max_range_m: float = 50000.0                  # [est.]
-    max_incidence_deg: float = 60.0               # [est.]
+    max_range_m: float = 50000.0  # [est.]
+    max_incidence_deg: float = 60.0  # [est.]
 
 
 @dataclass(frozen=True)
 class LaserAltimeterParams:
     boresight_b: tuple[float, float, float] = (-1.0, 0.0, 0.0)
     position_b_m: tuple[float, float, float] = (-0.2, 0.3, 0.0)
-    beamwidth_deg: float = 0.0                    # pencil beam
-    sigma_floor_m: float = 0.3                    # 0.3 m + 0.1 % of range [est.]
+    beamwidth_deg: float = 0.0  # pencil beam
+    sigma_floor_m: float = 0.3  # 0.3 m + 0.1 % of range [est.]
     sigma_fraction: float = 0.001
-    bias_sigma_m: float = 0.0                     # [est.]
+    bias_sigma_m: float = 0.0  # [est.]
     min_range_m: float = 0.5
-    max_range_m: float = 15000.0                  # [est.]
-    max_incidence_deg: float = 45.0               # [est.]
+    max_range_m: float = 15000.0  # [est.]
+    max_incidence_deg: float = 45.0  # [est.]
 
 
 def _beams() -> tuple[tuple[float, float, float], ...]:
     import math
+
     c, s = math.cos(math.radians(20.0)), math.sin(math.radians(20.0))
     return tuple((-c, s * math.cos(math.radians(a)), s * math.sin(math.radians(a))) for a in (0.0, 120.0, 240.0))
 
 
 @dataclass(frozen=True)
 class DopplerParams:
-    beams_b: tuple[tuple[float, float, float], ...] = field(default_factory=_beams)   # 3 beams 20 deg off -x_B [est.]
+    beams_b: tuple[tuple[float, float, float], ...] = field(default_factory=_beams)  # 3 beams 20 deg off -x_B [est.]
     position_b_m: tuple[float, float, float] = (-0.2, 0.0, 0.3)
-    sigma_mps: float = 0.03                       # a few cm/s (NASA NDL)
-    scale_factor_ppm: float = 500.0               # per-beam constant scale error, 1-sigma [est.]
+    sigma_mps: float = 0.03  # a few cm/s (NASA NDL)
+    scale_factor_ppm: float = 500.0  # per-beam constant scale error, 1-sigma [est.]
     min_range_m: float = 2.0
-    max_range_m: float = 4000.0                   # NDL-class acquisition range [est.]
+    max_range_m: float = 4000.0  # NDL-class acquisition range [est.]
     max_incidence_deg: float = 60.0
     min_beams: int = 3
 
@@ -177,20 +179,22 @@ class DopplerParams:
 def _constellation() -> tuple[tuple[float, float, float, float, float, float], ...]:
     # a_km, e, i_deg, raan_deg, argp_deg, mean_anomaly_deg: 4 elliptical lunar frozen orbits, apolune over the
     # south pole (Moonlight-like) [est.]
-    return tuple((6142.4, 0.6, 57.7, raan, 90.0, m) for raan, m in ((0.0, 0.0), (90.0, 90.0), (180.0, 180.0), (270.0, 270.0)))
+    return tuple(
+        (6142.4, 0.6, 57.7, raan, 90.0, m) for raan, m in ((0.0, 0.0), (90.0, 90.0), (180.0, 180.0), (270.0, 270.0))
+    )
 
 
 @dataclass(frozen=True)
 class LcnsParams:
     satellites: tuple[tuple[float, float, float, float, float, float], ...] = field(default_factory=_constellation)
     elevation_mask_deg: float = 5.0
-    sigma_range_m: float = 5.0                    # receiver noise + signal-in-space [est.]
-    sigma_range_rate_mps: float = 0.01            # [est.]
-    ephemeris_sigma_m: float = 5.0                # broadcast position error, constant per satellite [est.]
-    clock_bias_sigma_s: float = 1.0e-6            # initial receiver clock bias [est.]
-    clock_drift_sigma: float = 1.0e-9             # initial drift [s/s] [est.]
-    clock_bias_psd_s2ps: float = 1.0e-19          # white frequency noise, h0/2 (TCXO) [est.]
-    clock_drift_psd_ps: float = 4.0e-19           # random-walk frequency noise, 2 pi^2 h-2 [est.]
+    sigma_range_m: float = 5.0  # receiver noise + signal-in-space [est.]
+    sigma_range_rate_mps: float = 0.01  # [est.]
+    ephemeris_sigma_m: float = 5.0  # broadcast position error, constant per satellite [est.]
+    clock_bias_sigma_s: float = 1.0e-6  # initial receiver clock bias [est.]
+    clock_drift_sigma: float = 1.0e-9  # initial drift [s/s] [est.]
+    clock_bias_psd_s2ps: float = 1.0e-19  # white frequency noise, h0/2 (TCXO) [est.]
+    clock_drift_psd_ps: float = 4.0e-19  # random-walk frequency noise, 2 pi^2 h-2 [est.]
     min_satellites: int = 1
 
 

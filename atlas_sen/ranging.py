@@ -20,6 +20,7 @@ Kernels: ``altimeter_measure`` and ``doppler_measure`` read the packed pose
 The terrain is the local sphere (radius |r| - altitude). Limitations: no terrain
 relief, no beam-footprint averaging for the Doppler, no multipath.
 """
+
 from __future__ import annotations
 
 import math
@@ -51,8 +52,9 @@ class AltimeterResult:
 @kernel
 def _sensor_point(x, r_SB_B, i):
     """Component i of the sensor position in M: r_BM_M + C_MB r_SB_B."""
-    return x[X_R_BM_M + i] + (x[X_C_MB + 3 * i] * r_SB_B[0] + x[X_C_MB + 3 * i + 1] * r_SB_B[1]
-                              + x[X_C_MB + 3 * i + 2] * r_SB_B[2])
+    return x[X_R_BM_M + i] + (
+        x[X_C_MB + 3 * i] * r_SB_B[0] + x[X_C_MB + 3 * i + 1] * r_SB_B[1] + x[X_C_MB + 3 * i + 2] * r_SB_B[2]
+    )
 
 
 @kernel
@@ -68,7 +70,7 @@ def altimeter_range(x, r_SB_B, bore_B, half_beam):
     off = math.acos(max(-1.0, min(1.0, b0 * n0 + b1 * n1 + b2 * n2)))
     if off <= half_beam:
         return rn - R, 1.0
-    if half_beam > 0.0:                    # beam edge nearest the nadir: b turned by half_beam towards it
+    if half_beam > 0.0:  # beam edge nearest the nadir: b turned by half_beam towards it
         a0, a1, a2 = b1 * n2 - b2 * n1, b2 * n0 - b0 * n2, b0 * n1 - b1 * n0
         an = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
         a0, a1, a2 = a0 / an, a1 / an, a2 / an
@@ -108,7 +110,13 @@ class AltimeterModel:
         self.cos_inc = math.cos(math.radians(p.max_incidence_deg))
         self.cfg = np.zeros(A_SIZE)
         self.cfg[[A_HALF_BEAM, A_FLOOR, A_FRAC, A_RMIN, A_RMAX, A_COS_INC]] = (
-            self.half_beam, p.sigma_floor_m, p.sigma_fraction, p.min_range_m, p.max_range_m, self.cos_inc)
+            self.half_beam,
+            p.sigma_floor_m,
+            p.sigma_fraction,
+            p.min_range_m,
+            p.max_range_m,
+            self.cos_inc,
+        )
         self._out = np.zeros(4)
         self.reset()
 
@@ -131,8 +139,8 @@ class AltimeterModel:
 @dataclass
 class DopplerResult:
     valid: bool
-    v_beam_mps: np.ndarray      # (n,)
-    beam_valid: np.ndarray      # (n,) bool
+    v_beam_mps: np.ndarray  # (n,)
+    beam_valid: np.ndarray  # (n,) bool
     true_v_beam_mps: np.ndarray
 
 
@@ -159,7 +167,7 @@ def doppler_measure(x, r_SB_B, beams_B, scale_error, cfg, w, k, v_out, ok_out, t
         true_out[j] = v_true
         ok = False
         if math.isfinite(d):
-            cos_inc = -((b0 * r0 + b1 * r1 + b2 * r2) + d) / R     # -b . (r + d b) / R, |b| = 1
+            cos_inc = -((b0 * r0 + b1 * r1 + b2 * r2) + d) / R  # -b . (r + d b) / R, |b| = 1
             ok = cfg[1] <= d <= cfg[2] and cos_inc >= cfg[3]
         if ok:
             v_out[j] = v_true * (1.0 + scale_error[j]) + cfg[0] * w[k + j]
@@ -189,6 +197,7 @@ class DopplerModel:
         """One sample; draws one normal number per beam and call, valid or not."""
         n = self.beams_B.shape[0]
         v, ok, v_true = np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n)
-        n_ok = doppler_measure(pose.x, self.r_SB_B, self.beams_B, self.scale_error, self.cfg,
-                               self._w.buf, self._w.take(n), v, ok, v_true)
+        n_ok = doppler_measure(
+            pose.x, self.r_SB_B, self.beams_B, self.scale_error, self.cfg, self._w.buf, self._w.take(n), v, ok, v_true
+        )
         return DopplerResult(n_ok >= self.p.min_beams, v, ok, v_true)

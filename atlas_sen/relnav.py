@@ -27,6 +27,7 @@ current one, in C of the current one (scale-free). REFERENCE.md: sigma_v ~ sigma
 (f_px dt), i.e. a direction error ~ sigma_px / f_px x depth / baseline.
 Limitations: flat features (no relief), no outlier rejection stage, true rotation.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,7 +46,7 @@ class VoResult:
     valid: bool
     tracking_lost: bool
     t_prev_key_ns: int
-    u_motion_C: np.ndarray       # (3,) unit translation direction, in C of the current key-frame
+    u_motion_C: np.ndarray  # (3,) unit translation direction, in C of the current key-frame
     sigma_rad: float
     n_features: int
     u_true_C: np.ndarray = None  # truth, for tests and analysis
@@ -87,7 +88,7 @@ def solve_translation(x1, x2, R21, sig_ang, t_out):
         p1 = g10 * y1[i, 0] + g11 * y1[i, 1] + g12 * y1[i, 2]
         g20, g21, g22 = g20 - p2 * x2[i, 0], g21 - p2 * x2[i, 1], g22 - p2 * x2[i, 2]
         g10, g11, g12 = g10 - p1 * y1[i, 0], g11 - p1 * y1[i, 1], g12 - p1 * y1[i, 2]
-        var = sig_ang ** 2 * (g10 * g10 + g11 * g11 + g12 * g12 + g20 * g20 + g21 * g21 + g22 * g22) + 1e-30
+        var = sig_ang**2 * (g10 * g10 + g11 * g11 + g12 * g12 + g20 * g20 + g21 * g21 + g22 * g22) + 1e-30
         w = 1.0 / math.sqrt(var)
         for c in range(3):
             aw[i, c] = a[i, c] * w
@@ -173,8 +174,13 @@ class RelNavModel:
         (t (3,) unit direction of C2's origin from C1's, in C2; sigma [rad] per axis)
         """
         t = np.empty(3)
-        sigma = solve_translation(np.ascontiguousarray(x1, dtype=float), np.ascontiguousarray(x2, dtype=float),
-                                  np.ascontiguousarray(R21, dtype=float), self.sig_ang, t)
+        sigma = solve_translation(
+            np.ascontiguousarray(x1, dtype=float),
+            np.ascontiguousarray(x2, dtype=float),
+            np.ascontiguousarray(R21, dtype=float),
+            self.sig_ang,
+            t,
+        )
         return t, float(sigma)
 
     # ---------------------------------------------------------------- update

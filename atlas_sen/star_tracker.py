@@ -16,6 +16,7 @@ Kernel: ``star_tracker_measure`` (availability and the noisy attitude in one cal
 
 Limitations: no star-catalogue or star-count model, no rate-dependent noise growth.
 """
+
 from __future__ import annotations
 
 import math
@@ -69,8 +70,8 @@ def star_tracker_measure(x, bore_B, sun_I, cfg, q_BS, q_SB, bias_S, sig, w, k, u
     b = np.empty(4)
     quat_from_rotvec_to(e, a)
     qmul_to(q_BS, a, b)
-    qmul_to(b, q_SB, a)                    # dq_B
-    qmul_to(x[X_Q_IB:X_Q_IB + 4], a, out)
+    qmul_to(b, q_SB, a)  # dq_B
+    qmul_to(x[X_Q_IB : X_Q_IB + 4], a, out)
     qnormalize_to(out, out)
     return True
 
@@ -88,8 +89,14 @@ class StarTrackerModel:
         n = np.linalg.norm(sun)
         self.sun_I = sun / n if n > 0 else None
         self._sun_I = self.sun_I if self.sun_I is not None else np.zeros(3)
-        self._cfg = np.array([math.radians(p.max_rate_deg_ps), math.radians(p.moon_exclusion_deg),
-                              math.radians(p.sun_exclusion_deg), p.dropout_probability])
+        self._cfg = np.array(
+            [
+                math.radians(p.max_rate_deg_ps),
+                math.radians(p.moon_exclusion_deg),
+                math.radians(p.sun_exclusion_deg),
+                p.dropout_probability,
+            ]
+        )
         self._sig = np.array([self.sigma_cross_rad, self.sigma_cross_rad, self.sigma_about_rad])
         self.q_SB = np.array([self.q_BS[0], *(-self.q_BS[1:])])
         self.reset()
@@ -109,6 +116,18 @@ class StarTrackerModel:
         k = self._w.take(3)
         u = float(self._u.buf[self._u.take(1)])
         q = np.empty(4)
-        ok = star_tracker_measure(pose.x, self.boresight_B, self._sun_I, self._cfg, self.q_BS, self.q_SB,
-                                  self.bias_S_rad, self._sig, self._w.buf, k, u, q)
+        ok = star_tracker_measure(
+            pose.x,
+            self.boresight_B,
+            self._sun_I,
+            self._cfg,
+            self.q_BS,
+            self.q_SB,
+            self.bias_S_rad,
+            self._sig,
+            self._w.buf,
+            k,
+            u,
+            q,
+        )
         return bool(ok), q

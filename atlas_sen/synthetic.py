@@ -6,6 +6,7 @@ from a position and surface-relative velocity in the site frame L and an attitud
 sensor mounts assume (+x_B against the velocity with -z_B to nadir; +x_B up).
 Spherical Moon of radius R_MOON_MEAN_M + site height; no ROS import.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,8 +40,17 @@ def pose_at(site: Site, t_s: float, r_BL_L, v_BL_L, C_LB, omega_BI_B=(0.0, 0.0, 
     C_IB = site.C_IL(t_s) @ C_LB
     r_M = site.r_LM_M_m + site.C_ML @ r_BL_L
     alt = float(np.linalg.norm(r_M)) - (site.radius_m + site.height_m)
-    return Pose(t_s=t_s, r_BI_I=r_I, v_BI_I=v_I, q_IB=dcm_to_quat(C_IB), omega_BI_B=np.asarray(omega_BI_B, float),
-                r_BL_L=r_BL_L, v_BL_L=v_BL_L, q_LB=dcm_to_quat(C_LB), altitude_m=alt)
+    return Pose(
+        t_s=t_s,
+        r_BI_I=r_I,
+        v_BI_I=v_I,
+        q_IB=dcm_to_quat(C_IB),
+        omega_BI_B=np.asarray(omega_BI_B, float),
+        r_BL_L=r_BL_L,
+        v_BL_L=v_BL_L,
+        q_LB=dcm_to_quat(C_LB),
+        altitude_m=alt,
+    )
 
 
 def truth_msg(pose: Pose, t_ns: int):
@@ -48,6 +58,7 @@ def truth_msg(pose: Pose, t_ns: int):
     from atlas_msgs.msg import TruthState
 
     from atlas_io.msgutil import header
+
     m = TruthState(header=header(t_ns))
     m.r_bi_i_m, m.v_bi_i_mps, m.q_ib = pose.r_BI_I, pose.v_BI_I, pose.q_IB
     m.omega_bi_b_radps, m.r_bl_l_m, m.v_bl_l_mps, m.q_lb = pose.omega_BI_B, pose.r_BL_L, pose.v_BL_L, pose.q_LB

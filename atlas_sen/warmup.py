@@ -4,6 +4,7 @@ The catalogue's Python entries (``query``, ``map_tie``, ``tile``), the altimeter
 ``true_range``, the vectorised ``ray_sphere``, and every sensor at a braking pose (10 km)
 and a vertical pose (200 m) with the default mounts.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,26 +24,38 @@ def run() -> None:
     from atlas_sen.relnav import RelNavModel
     from atlas_sen.star_tracker import StarTrackerModel
     from atlas_sen.synthetic import braking_attitude, pose_at, vertical_attitude
+
     site = Site(0.0, 0.0, 0.0)
-    cat = CraterCatalogue(sp.CraterCatalogueParams(), 1, stream_key("sen", "crater_catalogue"), R_MOON_MEAN_M,
-                          site.r_LM_M_m, stream(1, "sen", "t"))
+    cat = CraterCatalogue(
+        sp.CraterCatalogueParams(),
+        1,
+        stream_key("sen", "crater_catalogue"),
+        R_MOON_MEAN_M,
+        site.r_LM_M_m,
+        stream(1, "sen", "t"),
+    )
     up = site.r_LM_M_m / np.linalg.norm(site.r_LM_M_m)
     cat.query(up, 0.001, 20.0, 1e9)
     cat.map_tie(site.r_LM_M_m[None, :])
     cat.tile(3, 10, 20)
     ray_sphere(site.r_LM_M_m * 1.01, np.array([[-1.0, 0.0, 0.0]]), R_MOON_MEAN_M)
     v = np.array([1600.0, 0.0, -20.0])
-    poses = (pose_at(site, 0.0, [-3e4, 0.0, 1e4], v, braking_attitude(v)),
-             pose_at(site, 1.0, [0.0, 0.0, 200.0], [0.0, 0.0, -2.0], vertical_attitude()))
+    poses = (
+        pose_at(site, 0.0, [-3e4, 0.0, 1e4], v, braking_attitude(v)),
+        pose_at(site, 1.0, [0.0, 0.0, 200.0], [0.0, 0.0, -2.0], vertical_attitude()),
+    )
     p = sp.Params()
     imu = ImuModel(p.imu, stream(1, "sen", "imu"))
     imu.accumulate(0.125, np.zeros(3), np.zeros(3))
     imu.sample()
-    models = [StarTrackerModel(p.star_tracker, stream(1, "sen", "st")),
-              AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat),
-              AltimeterModel(p.radar_altimeter, stream(1, "sen", "ralt")),
-              AltimeterModel(p.laser_altimeter, stream(1, "sen", "lalt")),
-              DopplerModel(p.doppler, stream(1, "sen", "doppler")), LcnsModel(p.lcns, stream(1, "sen", "lcns"))]
+    models = [
+        StarTrackerModel(p.star_tracker, stream(1, "sen", "st")),
+        AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat),
+        AltimeterModel(p.radar_altimeter, stream(1, "sen", "ralt")),
+        AltimeterModel(p.laser_altimeter, stream(1, "sen", "lalt")),
+        DopplerModel(p.doppler, stream(1, "sen", "doppler")),
+        LcnsModel(p.lcns, stream(1, "sen", "lcns")),
+    ]
     vo = RelNavModel(p.relnav, stream(1, "sen", "vo"))
     for pose in poses:
         for m in models:

@@ -24,10 +24,12 @@ Limitations
     ``run()`` blocks until the run ends; it runs composed by default (the fastest way from a
     notebook), ``mode="distributed"`` starts the ROS 2 nodes as ``./atlas run`` does.
 """
+
 from __future__ import annotations
 
 import os
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -48,10 +50,12 @@ def _resolve(path: str) -> str:
     return alt if os.path.exists(alt) else path
 
 
-def load_scenario(scenario: str, seed: int | None = None, set: Mapping[str, Any] | None = None,
-                  gnc_command: str | None = None):
+def load_scenario(
+    scenario: str, seed: int | None = None, set: Mapping[str, Any] | None = None, gnc_command: str | None = None
+):
     """Load and validate a scenario with overrides (``set``: dotted scenario path -> value)."""
     from atlas_sim.run.scenario import load
+
     overrides = {"gnc": {"command": gnc_command}} if gnc_command else {}
     kwargs = {"seed": seed, "overrides": overrides}
     if set:
@@ -59,9 +63,18 @@ def load_scenario(scenario: str, seed: int | None = None, set: Mapping[str, Any]
     return load(_resolve(scenario), **kwargs)
 
 
-def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mode: str = "composed",
-        set: Mapping[str, Any] | None = None, out: str | None = None, gnc_command: str | None = None,
-        progress: bool = False, live_port: int | None = None, realtime: float | None = None) -> "Run":
+def run(
+    scenario: str = "scenarios/nominal.yaml",
+    *,
+    seed: int | None = None,
+    mode: str = "composed",
+    set: Mapping[str, Any] | None = None,
+    out: str | None = None,
+    gnc_command: str | None = None,
+    progress: bool = False,
+    live_port: int | None = None,
+    realtime: float | None = None,
+) -> Run:
     """Run a scenario and return its Run.
 
     Parameters
@@ -86,6 +99,7 @@ def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mo
         Pace sim time at this multiple of wall-clock time (for watching live).
     """
     from atlas_core.config import ConfigError
+
     try:
         scen = load_scenario(scenario, seed, set, gnc_command)
     except ConfigError as exc:
@@ -104,29 +118,34 @@ def run(scenario: str = "scenarios/nominal.yaml", *, seed: int | None = None, mo
 def run_mode(scen, mode: str) -> str:
     """The mode a run of ``scen`` asked for in ``mode`` runs in: composed with a commanded module is hybrid."""
     if mode == "composed" and any(m.command for m in scen.modules):
-        return "hybrid"                       # a commanded module is never ignored
+        return "hybrid"  # a commanded module is never ignored
     return mode
 
 
-def execute(scen, out: str, mode: str, progress: bool = False, live_port: int | None = None,
-            realtime: float | None = None) -> dict:
+def execute(
+    scen, out: str, mode: str, progress: bool = False, live_port: int | None = None, realtime: float | None = None
+) -> dict:
     """Fly a loaded scenario into ``out`` in ``mode``; the summary."""
     from atlas_sim.bag.live import live_options
+
     opts = live_options(live_port, realtime)
     mode = run_mode(scen, mode)
     if mode == "composed":
         from atlas_sim.modes.composed import run_composed
+
         return run_composed(scen, out, progress=progress, **opts)
     if mode == "hybrid":
         from atlas_sim.modes.hybrid import run_hybrid
+
         return run_hybrid(scen, out, progress=progress, **opts)
     if mode == "distributed":
         from atlas_sim.modes.distributed import run_distributed
+
         return run_distributed(scen, out, progress=progress, **opts)
     raise AtlasError(f"mode must be 'composed', 'hybrid' or 'distributed', got {mode!r}")
 
 
-def load(path: str) -> "Run":
+def load(path: str) -> Run:
     """The Run of a run directory, its bag directory or its .mcap file."""
     return Run(path)
 
@@ -141,6 +160,7 @@ def load_campaign(campaign, seed: int | None = None, set: Mapping[str, Any] | No
     from atlas_sim.montecarlo import campaign as campaign_mod
     from atlas_sim.montecarlo.engine import with_sets
     from atlas_sim.run.scenario import check_seed
+
     try:
         camp = campaign_mod.load_campaign(_resolve(campaign)) if isinstance(campaign, str) else campaign
         if seed is not None:
@@ -152,10 +172,22 @@ def load_campaign(campaign, seed: int | None = None, set: Mapping[str, Any] | No
     return camp
 
 
-def mc(campaign, runs: int | None = None, workers: int = 2, out: str | None = None,
-       scheduler: str | None = None, set: Mapping[str, Any] | None = None, *, seed: int | None = None,
-       verify: bool = False, max_runs: int | None = None, max_wall: float | None = None,
-       keep_bags=(), progress: bool = False, log=None):
+def mc(
+    campaign,
+    runs: int | None = None,
+    workers: int = 2,
+    out: str | None = None,
+    scheduler: str | None = None,
+    set: Mapping[str, Any] | None = None,
+    *,
+    seed: int | None = None,
+    verify: bool = False,
+    max_runs: int | None = None,
+    max_wall: float | None = None,
+    keep_bags=(),
+    progress: bool = False,
+    log=None,
+):
     """Run (or resume) a Monte Carlo campaign; the campaign table (one row a run) as a DataFrame.
 
     Parameters
@@ -211,19 +243,21 @@ def mc(campaign, runs: int | None = None, workers: int = 2, out: str | None = No
         run_campaign,
     )
     from atlas_sim.montecarlo.runner import SchedulerError
+
     camp = load_campaign(campaign, seed, set)
     try:
         check_limits(camp, runs, max_runs, max_wall, verify, campaign if isinstance(campaign, str) else None)
     except ConfigError as exc:
         raise AtlasError(f"campaign refused: {exc}") from exc
     out = out or default_run_dir("mc-" + camp.name)
-    made = not os.path.exists(out)      # removed again if the scheduler cannot be reached
+    made = not os.path.exists(out)  # removed again if the scheduler cannot be reached
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as exc:
         raise AtlasError(f"cannot use {out}: {exc.strerror}") from exc
     if verify:
         from atlas_sim.montecarlo.verification import default_budget, describe_plan
+
         n = max_runs or camp.max_runs or default_budget(camp.requirements)
         if log is not None:
             print(describe_plan(camp.requirements, n), file=log)
@@ -236,15 +270,24 @@ def mc(campaign, runs: int | None = None, workers: int = 2, out: str | None = No
         print(f"atlas mc: {camp.name}, {'at most ' if verify else ''}{n} runs, {where} -> {out}", file=log)
     try:
         with Interrupt() as intr:
-            summ = run_campaign(camp, n, out, workers=workers, scheduler=scheduler, progress=progress,
-                                keep={int(k) for k in keep_bags}, max_wall_s=max_wall, verify=verify,
-                                interrupt=intr)
+            summ = run_campaign(
+                camp,
+                n,
+                out,
+                workers=workers,
+                scheduler=scheduler,
+                progress=progress,
+                keep={int(k) for k in keep_bags},
+                max_wall_s=max_wall,
+                verify=verify,
+                interrupt=intr,
+            )
     except CampaignError as exc:
         raise AtlasError(str(exc)) from exc
     except SchedulerError as exc:
         if made:
             try:
-                os.rmdir(out)            # empty: nothing is written before the client connects
+                os.rmdir(out)  # empty: nothing is written before the client connects
             except OSError:
                 pass
         raise AtlasError(str(exc)) from exc
@@ -259,6 +302,7 @@ def mc_rerun(campaign, run: int, out: str, seed: int | None = None, set: Mapping
     """Run ``run`` of a campaign again, in this process, into ``out``/rerun_KKKKK, and compare its
     digest with the campaign table in ``out`` (``matches``: True, False, or None without a table)."""
     from atlas_sim.montecarlo.engine import rerun
+
     camp = load_campaign(campaign, seed, set)
     try:
         os.makedirs(out, exist_ok=True)
@@ -289,6 +333,7 @@ class Run:
         """summary.json of the run ({} when the run left none)."""
         if self._summary is None:
             from atlas_sim.analysis.bagread import read_summary
+
             self._summary = read_summary(self.bag_dir) or {}
         return self._summary
 
@@ -311,6 +356,7 @@ class Run:
     def metadata(self) -> dict:
         """The bag's custom metadata (atlas.scenario_yaml, atlas.seed, atlas.mode, ...)."""
         from atlas_sim.analysis.bagread import bag_metadata
+
         return bag_metadata(self.bag_dir)
 
     # ---------------------------------------------------------------- topics
@@ -318,6 +364,7 @@ class Run:
     def topics(self) -> dict[str, str]:
         """topic -> message type of every topic in the bag."""
         from atlas_sim.analysis.bagread import topic_types
+
         return topic_types(self.bag_dir)
 
     def topic(self, name: str):
@@ -333,6 +380,7 @@ class Run:
 
     def _read(self, names: list[str]) -> None:
         from atlas_sim.analysis.bagread import ARRAY_LABELS, EVENTS_TOPIC, read_columns
+
         types = self.topics
         unknown = [n for n in names if n not in types]
         if unknown:
@@ -349,9 +397,11 @@ class Run:
         """The run's events (/atlas/events): t_s, source, kind, text (the event in words,
         atlas_sim.events), detail (dict)."""
         import pandas as pd
+
         if "/atlas/events" not in self._frames:
             from atlas_sim.analysis.bagread import read_events
             from atlas_sim.events import describe
+
             ev = [{**e, "text": describe(e["kind"], e["detail"])} for e in read_events(self.bag_dir)]
             df = pd.DataFrame(ev, columns=["t_s", "source", "kind", "text", "detail"])
             self._frames["/atlas/events"] = df.set_index("t_s")
@@ -368,6 +418,7 @@ class Run:
         from atlas_sim.analysis import bagread
         from atlas_sim.analysis import metrics as metrics_mod
         from atlas_sim.analysis import plots as plots_mod
+
         if kind not in plots_mod.PLOTS:
             raise ValueError(f"unknown plot {kind!r}; one of {', '.join(plots_mod.PLOTS)}")
         if getattr(self, "_bag", None) is None:
@@ -386,6 +437,7 @@ class Run:
     def analyze(self, out: str | None = None, plots: bool = True) -> dict:
         """./atlas analyze: metrics (returned), metrics.json, plots and report.html in ``out``."""
         from atlas_sim.analysis.cli import analyze_bag
+
         return analyze_bag(self.bag_dir, out, plots=plots)
 
 
@@ -416,9 +468,10 @@ def _frame(cols: dict, labels: tuple | None = None):
     names its elements (see ``_element_names``).
     """
     import pandas as pd
+
     t_ns = np.asarray(cols.get("t_ns", np.zeros(0, np.int64)))
     named = _element_names(cols, labels)
-    skip = {"t_ns", labels[0]} if named else {"t_ns"}     # the names are in the column names
+    skip = {"t_ns", labels[0]} if named else {"t_ns"}  # the names are in the column names
     data = {}
     for k, v in cols.items():
         if k in skip:

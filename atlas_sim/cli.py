@@ -1,8 +1,8 @@
 """The atlas command line: run, test, bench, analyze, replay, mc."""
+
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -24,24 +24,43 @@ class _OneLineParser(argparse.ArgumentParser):
 def cmd_run(argv: list[str]) -> int:
     ap = _OneLineParser(prog="./atlas run", description="Run a scenario (distributed by default).")
     ap.add_argument("scenario", nargs="?", default=os.path.join(_root(), DEFAULT_SCENARIO))
-    ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>-<pid>-<n>, under $ATLAS_RUNS_DIR "
-                                   "when set)")
-    ap.add_argument("--mode", choices=("distributed", "composed", "hybrid"), default="distributed",
-                    help="composed with a module command (--gnc-command, modules.X.command) runs hybrid")
+    ap.add_argument(
+        "--out", help="run directory (default runs/<scenario>-<time>-<pid>-<n>, under $ATLAS_RUNS_DIR when set)"
+    )
+    ap.add_argument(
+        "--mode",
+        choices=("distributed", "composed", "hybrid"),
+        default="distributed",
+        help="composed with a module command (--gnc-command, modules.X.command) runs hybrid",
+    )
     ap.add_argument("--seed", type=int, help="override the scenario seed (0 .. 2**64-1)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="change the scenario at a dotted path before the run (VALUE is YAML), e.g. "
-                         "modules.gnc.params.command.throttle_max=0.9; repeatable; recorded in the bag")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change the scenario at a dotted path before the run (VALUE is YAML), e.g. "
+        "modules.gnc.params.command.throttle_max=0.9; repeatable; recorded in the bag",
+    )
     ap.add_argument("--gnc-command", help="replace the GNC node's command (a shell-style command line)")
     ap.add_argument("--plan", action="store_true", help="print the schedule and exit; nothing is started")
-    ap.add_argument("--params", action="store_true",
-                    help="with --plan: print the parameters of every module as run (params.yaml: defaults "
-                         "and overrides) instead of the schedule")
+    ap.add_argument(
+        "--params",
+        action="store_true",
+        help="with --plan: print the parameters of every module as run (params.yaml: defaults "
+        "and overrides) instead of the schedule",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress line")
     ap.add_argument("--live", action="store_true", help="stream the run to Foxglove (WebSocket) while it flies")
     ap.add_argument("--port", type=int, default=8765, help="port of the live view (default 8765)")
-    ap.add_argument("--realtime", nargs="?", type=float, const=1.0, metavar="FACTOR",
-                    help="pace sim time at FACTOR x wall-clock time (default 1 when given without a value)")
+    ap.add_argument(
+        "--realtime",
+        nargs="?",
+        type=float,
+        const=1.0,
+        metavar="FACTOR",
+        help="pace sim time at FACTOR x wall-clock time (default 1 when given without a value)",
+    )
     args = ap.parse_args(argv)
     if args.realtime is not None and not (args.realtime > 0 and args.realtime < 1e6):
         print(f"atlas: --realtime: the factor must be > 0, got {args.realtime:g}", file=sys.stderr)
@@ -50,14 +69,18 @@ def cmd_run(argv: list[str]) -> int:
         print(f"atlas: --port: must be 1..65535, got {args.port}", file=sys.stderr)
         return 2
     if args.params and not args.plan:
-        print("atlas: --params goes with --plan (./atlas run SCENARIO --plan --params prints the resolved "
-              "parameters and starts nothing; a run writes them to RUN_DIR/params.yaml)", file=sys.stderr)
+        print(
+            "atlas: --params goes with --plan (./atlas run SCENARIO --plan --params prints the resolved "
+            "parameters and starts nothing; a run writes them to RUN_DIR/params.yaml)",
+            file=sys.stderr,
+        )
         return 2
     from atlas_core.config import ConfigError
     from atlas_core.module import ModuleError
     from atlas_sim.run.rundir import RunDirError, RunDirTaken, describe_os_error, new_run_dir
     from atlas_sim.run.scenario import load
     from atlas_sim.run.schedule import Plan
+
     overrides = {}
     if args.gnc_command:
         overrides["gnc"] = {"command": args.gnc_command}
@@ -68,21 +91,25 @@ def cmd_run(argv: list[str]) -> int:
         return 2
     if args.plan and args.params:
         from atlas_sim.run.scenario import params_yaml
+
         sys.stdout.write(params_yaml(scen))
         return 0
     if args.plan:
         from atlas_sim.ros.lockstep import describe_interface
+
         print(Plan(scen).describe())
         print(describe_interface(scen))
         return 0
     commanded = [m.name for m in scen.modules if m.command]
     if args.mode == "hybrid" and not commanded:
-        print("atlas: --mode hybrid needs a module command (--gnc-command or modules.<name>.command)",
-              file=sys.stderr)
+        print("atlas: --mode hybrid needs a module command (--gnc-command or modules.<name>.command)", file=sys.stderr)
         return 2
     if args.mode == "composed" and commanded:
-        print(f"atlas: {', '.join(commanded)} given as a command: running hybrid (the built-in modules composed, "
-              f"{', '.join(commanded)} as a ROS 2 node)", file=sys.stderr)
+        print(
+            f"atlas: {', '.join(commanded)} given as a command: running hybrid (the built-in modules composed, "
+            f"{', '.join(commanded)} as a ROS 2 node)",
+            file=sys.stderr,
+        )
         args.mode = "hybrid"
     try:
         out = new_run_dir(args.out, scen.name, args.mode)
@@ -96,10 +123,12 @@ def cmd_run(argv: list[str]) -> int:
     print(f"atlas: running {scen.name} ({args.mode}, seed {scen.seed}) -> {out}", file=sys.stderr)
     from atlas_sim.run.summary import render
     from atlas_sim.api import execute
+
     try:
-        summary = execute(scen, out, args.mode, progress=progress, live_port=args.port if args.live else None,
-                          realtime=args.realtime)
-    except OSError as exc:      # the output directory failed under the run (full, unmounted, ...)
+        summary = execute(
+            scen, out, args.mode, progress=progress, live_port=args.port if args.live else None, realtime=args.realtime
+        )
+    except OSError as exc:  # the output directory failed under the run (full, unmounted, ...)
         print(f"atlas: run failed: {describe_os_error(exc, out)}", file=sys.stderr)
         return 1
     except ModuleError as exc:  # a module could not be built from valid params (names the module)
@@ -115,8 +144,10 @@ def test_args(argv: list[str], jobs: str | None = None) -> list[str]:
     process), unless ARGS choose themselves (-n N, -p no:xdist). ``--dist loadgroup`` keeps the
     tests of one ``xdist_group`` on one worker."""
     jobs = jobs if jobs is not None else os.environ.get("ATLAS_TEST_JOBS", "2")
-    chosen = "no:xdist" in argv or any(a == "--numprocesses" or (a.startswith("-n") and not a.startswith("--"))
-                                       or a.startswith("--numprocesses=") for a in argv)
+    chosen = "no:xdist" in argv or any(
+        a == "--numprocesses" or (a.startswith("-n") and not a.startswith("--")) or a.startswith("--numprocesses=")
+        for a in argv
+    )
     if chosen or jobs == "1":
         return list(argv)
     return ["-n", jobs, "--dist", "loadgroup", *argv]
@@ -134,34 +165,57 @@ def _build_env() -> dict:
     """The CMake cache entries of an example node in C: the venv, atlas_msgs, libpython, the wheels' .libs."""
     import glob
     import sysconfig
+
     venv = sys.prefix
-    msgs = next((p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
-                 if os.path.isdir(os.path.join(p, "include", "atlas_msgs"))),
-                os.path.join(_root(), "ros_ws", "install", "atlas_msgs"))
+    msgs = next(
+        (
+            p
+            for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+            if os.path.isdir(os.path.join(p, "include", "atlas_msgs"))
+        ),
+        os.path.join(_root(), "ros_ws", "install", "atlas_msgs"),
+    )
     site = sysconfig.get_paths()["purelib"]
     libs = sorted(glob.glob(os.path.join(site, "ros_*.libs")))
-    return {"ATLAS_VENV": venv, "ATLAS_MSGS_PREFIX": msgs, "ATLAS_PYTHON_LIBDIR": sysconfig.get_config_var("LIBDIR"),
-            "ATLAS_WHEEL_LIBS": ";".join(libs)}
+    return {
+        "ATLAS_VENV": venv,
+        "ATLAS_MSGS_PREFIX": msgs,
+        "ATLAS_PYTHON_LIBDIR": sysconfig.get_config_var("LIBDIR"),
+        "ATLAS_WHEEL_LIBS": ";".join(libs),
+    }
 
 
 def cmd_build_example(argv: list[str]) -> int:
     import shutil
-    ap = argparse.ArgumentParser(prog="./atlas build-example",
-                                 description="Build an example node in C (examples/NAME/CMakeLists.txt) with CMake.")
+
+    ap = argparse.ArgumentParser(
+        prog="./atlas build-example",
+        description="Build an example node in C (examples/NAME/CMakeLists.txt) with CMake.",
+    )
     ap.add_argument("name", help="the folder under examples/, e.g. c_candidate_gnc")
-    ap.add_argument("-D", dest="defines", action="append", default=[], metavar="KEY=VALUE",
-                    help="a CMake cache entry, e.g. -DMISBEHAVE=extra")
+    ap.add_argument(
+        "-D",
+        dest="defines",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a CMake cache entry, e.g. -DMISBEHAVE=extra",
+    )
     ap.add_argument("--build-dir", help="build folder (default examples/NAME/build)")
     args = ap.parse_args(argv)
     src = os.path.join(_root(), "examples", args.name)
     if not os.path.isfile(os.path.join(src, "CMakeLists.txt")):
         print(f"atlas: build-example: no examples/{args.name}/CMakeLists.txt", file=sys.stderr)
         return 2
-    for tool, hint in (("cmake", "install cmake (apt-get install cmake)"),
-                       ("cc", "install a C compiler (apt-get install build-essential)")):
+    for tool, hint in (
+        ("cmake", "install cmake (apt-get install cmake)"),
+        ("cc", "install a C compiler (apt-get install build-essential)"),
+    ):
         if not shutil.which(tool) and not (tool == "cc" and shutil.which("gcc")):
-            print(f"atlas: build-example: no {'C compiler (cc)' if tool == 'cc' else tool} on PATH: {hint}",
-                  file=sys.stderr)
+            print(
+                f"atlas: build-example: no {'C compiler (cc)' if tool == 'cc' else tool} on PATH: {hint}",
+                file=sys.stderr,
+            )
             return 2
     build = os.path.abspath(args.build_dir or os.path.join(src, "build"))
     os.makedirs(build, exist_ok=True)
@@ -177,8 +231,13 @@ def cmd_build_example(argv: list[str]) -> int:
             if r.returncode != 0:
                 named = [ln.strip() for ln in r.stdout.splitlines() if "atlas-build:" in ln]
                 errors = [ln.strip() for ln in r.stdout.splitlines() if " error: " in ln or "CMake Error" in ln]
-                why = (named[0].split("atlas-build:", 1)[1].strip() if named else
-                       errors[0] if errors else f"{cmd[0]} failed")
+                why = (
+                    named[0].split("atlas-build:", 1)[1].strip()
+                    if named
+                    else errors[0]
+                    if errors
+                    else f"{cmd[0]} failed"
+                )
                 print(f"atlas: build-example {args.name}: {why} (full log: {log_path})", file=sys.stderr)
                 return 2
     exe = os.path.join(build, args.name)
@@ -188,6 +247,7 @@ def cmd_build_example(argv: list[str]) -> int:
 
 def cmd_bench(argv: list[str]) -> int:
     from atlas_sim.bench.cli import main
+
     return main(argv)
 
 
@@ -195,15 +255,23 @@ def _lazy(modname: str):
     def run(argv):
         mod = __import__(modname, fromlist=["main"])
         return mod.main(argv)
+
     return run
 
 
-COMMANDS = {"run": cmd_run, "test": cmd_test, "python": cmd_python, "bench": cmd_bench,
-            "build-example": cmd_build_example,
-            "bag": _lazy("atlas_sim.bag.bagtool"), "analyze": _lazy("atlas_sim.analysis.cli"),
-            "replay": _lazy("atlas_sim.replay.cli"),
-            "mc": _lazy("atlas_sim.montecarlo.cli"), "linearize": _lazy("atlas_sim.linear.linearize"),
-            "tune": _lazy("atlas_sim.linear.tune")}
+COMMANDS = {
+    "run": cmd_run,
+    "test": cmd_test,
+    "python": cmd_python,
+    "bench": cmd_bench,
+    "build-example": cmd_build_example,
+    "bag": _lazy("atlas_sim.bag.bagtool"),
+    "analyze": _lazy("atlas_sim.analysis.cli"),
+    "replay": _lazy("atlas_sim.replay.cli"),
+    "mc": _lazy("atlas_sim.montecarlo.cli"),
+    "linearize": _lazy("atlas_sim.linear.linearize"),
+    "tune": _lazy("atlas_sim.linear.tune"),
+}
 
 USAGE = """usage: ./atlas COMMAND [ARGS]
 

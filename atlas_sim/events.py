@@ -15,9 +15,11 @@ Limitations
     The line shows the figures a reader needs to follow the run; the full detail stays in
     the Event (``detail_json``) and in ``run.events.detail``.
 """
+
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 
 def _num(x: Any) -> str:
@@ -48,7 +50,7 @@ def _engines(mask: Any) -> str:
     return f"engines {', '.join(on)} on" if on else "engines off"
 
 
-_PLANNED = ("pitch_up", "approach")      # modes entered with a new guidance plan (its t_go_plan_s)
+_PLANNED = ("pitch_up", "approach")  # modes entered with a new guidance plan (its t_go_plan_s)
 
 
 def _mode(d: Mapping[str, Any]) -> str:
@@ -87,8 +89,12 @@ def _hda(d: Mapping[str, Any]) -> str:
     return text + (": " + ", ".join(parts) if parts else "")
 
 
-_TOUCHDOWN = (("v_vertical_mps", "v_vertical", "m/s", 2), ("v_horizontal_mps", "v_horizontal", "m/s", 2),
-              ("tilt_deg", "tilt", "deg", 2), ("rate_dps", "rate", "deg/s", 2))
+_TOUCHDOWN = (
+    ("v_vertical_mps", "v_vertical", "m/s", 2),
+    ("v_horizontal_mps", "v_horizontal", "m/s", 2),
+    ("tilt_deg", "tilt", "deg", 2),
+    ("rate_dps", "rate", "deg/s", 2),
+)
 
 
 def _terminal(kind: str, d: Mapping[str, Any]) -> str:

@@ -11,13 +11,21 @@ Assumptions
     notebook displays it as a cell's value; a script saves it (``fig.savefig``), or
     passes a pyplot figure in (``fig=plt.figure()``) to draw into a window.
 """
+
 from __future__ import annotations
 
 from matplotlib.figure import Figure
 
 
-def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] = (8.0, 5.0),
-             fig: Figure | None = None, layout: str | None = None, **kwargs):
+def subplots(
+    nrows: int = 1,
+    ncols: int = 1,
+    *,
+    figsize: tuple[float, float] = (8.0, 5.0),
+    fig: Figure | None = None,
+    layout: str | None = None,
+    **kwargs,
+):
     """A Figure of ``figsize`` [in] and its axes (``Figure.subplots`` arguments).
 
     ``fig``: draw into this Figure (e.g. ``plt.figure()``, for a window) instead of a new one;

@@ -18,6 +18,7 @@ Limitations
     A kernel reached only by a code path that neither the runs nor a package hook exercise
     compiles (once, then cached) when first used.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,6 +37,7 @@ RUNS = (("terminal.yaml", None), ("nominal.yaml", 4.0), ("divert.yaml", 4.0))
 def scenario(name: str, t_max_s: float | None = None, periods_s: dict | None = None):
     """scenarios/<name> loaded with an optional shorter t_max_s and module periods overridden."""
     from atlas_sim.run.scenario import parse, read_yaml_mapping
+
     path = os.path.join(ROOT, "scenarios", name)
     raw = dict(read_yaml_mapping(path))
     if t_max_s is not None:
@@ -56,6 +58,7 @@ def _children_cpu_s() -> float:
 def run(quiet: bool = False, jobs: int = 2, full: bool = False) -> int:
     from atlas_core import kernelcache
     from atlas_core.jit import count_compilations
+
     counter = count_compilations()
     t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu_s()
     state = kernelcache.scan()
@@ -71,15 +74,22 @@ def run(quiet: bool = False, jobs: int = 2, full: bool = False) -> int:
         failures += fly()
         unreached = kernelcache.note_unreached()
         if kernelcache.write_signatures() and not quiet:
-            print(f"atlas: kernel signature list updated ({os.path.relpath(kernelcache.SIGNATURES, ROOT)})",
-                  file=sys.stderr)
+            print(
+                f"atlas: kernel signature list updated ({os.path.relpath(kernelcache.SIGNATURES, ROOT)})",
+                file=sys.stderr,
+            )
     n = done + len(counter.names)
     if not quiet:
-        what = (f"{len(state['stale'])} stale, {len(state['missing'])} new, {len(state['fresh'])} fresh"
-                + (f"; warm-up runs flown ({len(unlisted)} kernels without listed signatures)" if flown else "")
-                + (f"; {len(unreached)} reached by no warm-up run: {', '.join(unreached)}" if unreached else ""))
-        print(f"atlas: compiled and cached {n} kernels in {time.perf_counter() - t0:.1f} s "
-              f"({time.process_time() - c0 + _children_cpu_s() - k0:.1f} s CPU; {what})", file=sys.stderr)
+        what = (
+            f"{len(state['stale'])} stale, {len(state['missing'])} new, {len(state['fresh'])} fresh"
+            + (f"; warm-up runs flown ({len(unlisted)} kernels without listed signatures)" if flown else "")
+            + (f"; {len(unreached)} reached by no warm-up run: {', '.join(unreached)}" if unreached else "")
+        )
+        print(
+            f"atlas: compiled and cached {n} kernels in {time.perf_counter() - t0:.1f} s "
+            f"({time.process_time() - c0 + _children_cpu_s() - k0:.1f} s CPU; {what})",
+            file=sys.stderr,
+        )
     for f in failures:
         print(f"atlas: warm-up: {f}", file=sys.stderr)
     return 1 if failures else 0
@@ -88,6 +98,7 @@ def run(quiet: bool = False, jobs: int = 2, full: bool = False) -> int:
 def fly() -> list[str]:
     """The warm-up runs and the packages' hooks; returns the failures."""
     from atlas_sim.modes.composed import run_composed
+
     failures = []
     with tempfile.TemporaryDirectory(prefix="atlas-warmup-") as tmp:
         for i, (name, t_max) in enumerate(RUNS):

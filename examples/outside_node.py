@@ -6,6 +6,7 @@ radar altimeter) and follows atlas_msgs/LOCKSTEP.md step by step. Run it in a ru
 
     ./atlas run tests/scenarios/falling.yaml --gnc-command "python examples/outside_node.py"
 """
+
 import json
 import os
 from collections import deque
@@ -16,8 +17,12 @@ from atlas_msgs.msg import Altimeter, Done, MainEngineCommand, Register, Step
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 IN_TOPIC, OUT_TOPIC = "/atlas/sen/radar_altimeter", "/atlas/gnc/me_cmd"
 G_MOON, MASS_KG, THRUST_MAX_N = 1.62, 1000.0, 3000.0
 
@@ -35,13 +40,29 @@ def main():
     pub_cmd = node.create_publisher(MainEngineCommand, OUT_TOPIC, QOS)
     pub_done = node.create_publisher(Done, "/atlas/lockstep/done", QOS)
     pub_reg = node.create_publisher(Register, "/atlas/lockstep/register", QOS)
-    fifo, state = deque(), {"received": 0, "delivered": 0, "pending": deque(), "stepped": False, "exit": False,
-                            "published": 0, "history": []}
-    reg = Register(module=module, protocol="atlas-lockstep/1", pid=os.getpid(),
-                   pub_topics=[OUT_TOPIC], pub_types=["atlas_msgs/msg/MainEngineCommand"],
-                   pub_type_hashes=[type_hash("atlas_msgs/msg/MainEngineCommand")],
-                   sub_topics=[IN_TOPIC], sub_types=["atlas_msgs/msg/Altimeter"],
-                   sub_type_hashes=[type_hash("atlas_msgs/msg/Altimeter")])
+    fifo, state = (
+        deque(),
+        {
+            "received": 0,
+            "delivered": 0,
+            "pending": deque(),
+            "stepped": False,
+            "exit": False,
+            "published": 0,
+            "history": [],
+        },
+    )
+    reg = Register(
+        module=module,
+        protocol="atlas-lockstep/1",
+        pid=os.getpid(),
+        pub_topics=[OUT_TOPIC],
+        pub_types=["atlas_msgs/msg/MainEngineCommand"],
+        pub_type_hashes=[type_hash("atlas_msgs/msg/MainEngineCommand")],
+        sub_topics=[IN_TOPIC],
+        sub_types=["atlas_msgs/msg/Altimeter"],
+        sub_type_hashes=[type_hash("atlas_msgs/msg/Altimeter")],
+    )
 
     def controller(t_s):
         hist = state["history"][-6:]
@@ -58,12 +79,12 @@ def main():
             item, t_ns, index = state["pending"][0]
             need = dict(zip(item.input_topics, item.input_counts)).get(IN_TOPIC, 0)
             if state["received"] < need:
-                return                  # wait for the due inputs
+                return  # wait for the due inputs
             state["pending"].popleft()
             run_step(item, t_ns, index, need)
 
     def run_step(item, t_ns, index, need):
-        while state["delivered"] < need:   # exactly the messages due at this step
+        while state["delivered"] < need:  # exactly the messages due at this step
             m = fifo.popleft()
             state["delivered"] += 1
             if m.valid:
@@ -74,8 +95,14 @@ def main():
             cmd.header.stamp = stamp
             pub_cmd.publish(cmd)
             state["published"] += 1
-        done = Done(module=module, index=index, t_ns=t_ns, compute_ns=0,
-                    output_topics=[OUT_TOPIC, "/atlas/events"], published_counts=[state["published"], 0])
+        done = Done(
+            module=module,
+            index=index,
+            t_ns=t_ns,
+            compute_ns=0,
+            output_topics=[OUT_TOPIC, "/atlas/events"],
+            published_counts=[state["published"], 0],
+        )
         done.header.stamp = stamp
         pub_done.publish(done)
 
@@ -104,8 +131,9 @@ def main():
     def register():
         if state["stepped"]:
             return
-        if all(pubs[t].get_subscription_count() >= n for t, n in expect.items() if t in pubs) and \
-                all(s.get_publisher_count() >= 1 for s in subs):
+        if all(pubs[t].get_subscription_count() >= n for t, n in expect.items() if t in pubs) and all(
+            s.get_publisher_count() >= 1 for s in subs
+        ):
             pub_reg.publish(reg)
 
     node.create_timer(0.2, register)
@@ -116,6 +144,7 @@ def main():
         pass
     # LOCKSTEP.md, step 5: let the readers acknowledge our last samples before leaving
     from rclpy.duration import Duration
+
     for pub in (pub_cmd, pub_done):
         pub.wait_for_all_acked(Duration(seconds=2.0))
     node.destroy_node()

@@ -18,6 +18,7 @@ def pytest_sessionstart(session):
     global _COMPILED
     if os.environ.get("NUMBA_DISABLE_JIT", "0") == "0":
         from atlas_core.jit import count_compilations
+
         _COMPILED = count_compilations()
 
 
@@ -37,21 +38,24 @@ def pytest_terminal_summary(terminalreporter):
     if _COMPILED is not None:
         names.update(_COMPILED.names)
     if names:
-        terminalreporter.write_line(f"atlas: kernels compiled during the tests ({len(names)}): "
-                                    f"{', '.join(sorted(names))}")
+        terminalreporter.write_line(
+            f"atlas: kernels compiled during the tests ({len(names)}): {', '.join(sorted(names))}"
+        )
 
 
 # ``./atlas test -m quick``: the in-process tests of every package (models, codecs, schedule,
 # scenario checks, analysis, linear analysis, statistics, lint), for an edit-test loop; a test
 # marked ``slow`` in these files is left to the full suite.
-QUICK_FILES = frozenset("""
+QUICK_FILES = frozenset(
+    """
     act_command act_main_engine act_module act_propellant act_rcs act_rcs_geometry
     dke_dynamics dke_gravity dke_kernels dke_module dke_orbit dke_profile dke_slosh dke_touchdown
     sen_absnav sen_hda sen_imu sen_lcns sen_module sen_ranging sen_relnav sen_star_tracker
     gnc_allocation gnc_core gnc_guidance gnc_navigation gnc_units
     msgs_cdr protocol_codec protocol_doc events framework_schedule layout lint foxglove_layout
     analyze api viz linear_margins linear_plant linear_plots mc_tune_agree
-""".split())
+""".split()
+)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,6 +1,7 @@
 """What a person checks on a figure at a glance, as assertions: every axis label names its
 unit, nothing is cut at the canvas edge, every labelled trace has one legend entry and no entry
 is repeated. Used by the tests of the run, campaign, linearize and tune figures."""
+
 import re
 
 UNIT = re.compile(r"\[[^\]]+\]")
@@ -12,8 +13,11 @@ def legend_labels(fig):
 
 
 def traces(ax):
-    return [a for a in list(ax.lines) + list(ax.collections) + list(ax.patches)
-            if a.get_label() and not a.get_label().startswith("_")]
+    return [
+        a
+        for a in list(ax.lines) + list(ax.collections) + list(ax.patches)
+        if a.get_label() and not a.get_label().startswith("_")
+    ]
 
 
 def _categorical(axis) -> bool:
@@ -28,6 +32,7 @@ def _categorical(axis) -> bool:
 def draw(fig, dpi=80):
     """(fig, renderer) of the figure drawn as the tools save it (Agg, at ``dpi``)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     fig.set_dpi(dpi)
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
@@ -40,19 +45,23 @@ def assert_reads_at_a_glance(fig, renderer, kind):
     # at least: a row or column may share them)
     for ax in fig.axes:
         spec = ax.get_subplotspec()
-        if spec is None:          # a colour bar or inset
+        if spec is None:  # a colour bar or inset
             continue
-        for label, needed, axis in ((ax.get_ylabel(), spec.is_first_col(), ax.yaxis),
-                                    (ax.get_xlabel(), spec.is_last_row(), ax.xaxis)):
-            if not label and _categorical(axis):   # named ticks (parameters, pass/fail) need no unit
+        for label, needed, axis in (
+            (ax.get_ylabel(), spec.is_first_col(), ax.yaxis),
+            (ax.get_xlabel(), spec.is_last_row(), ax.xaxis),
+        ):
+            if not label and _categorical(axis):  # named ticks (parameters, pass/fail) need no unit
                 continue
             if needed or label:
                 assert UNIT.search(label), f"{kind}: axis label {label!r} has no unit"
 
     # every title, axis label and legend, and each axes with its drawn tick labels, lies inside
     def inside(what, bb):
-        assert (bb.x0 >= canvas.x0 - 1 and bb.y0 >= canvas.y0 - 1 and bb.x1 <= canvas.x1 + 1
-                and bb.y1 <= canvas.y1 + 1), f"{kind}: {what} cut at the edge: {bb} outside {canvas}"
+        assert (
+            bb.x0 >= canvas.x0 - 1 and bb.y0 >= canvas.y0 - 1 and bb.x1 <= canvas.x1 + 1 and bb.y1 <= canvas.y1 + 1
+        ), f"{kind}: {what} cut at the edge: {bb} outside {canvas}"
+
     texts = [t for ax in fig.axes for t in (ax.title, ax.xaxis.label, ax.yaxis.label)]
     texts += [fig._suptitle] if fig._suptitle is not None else []
     for t in texts:

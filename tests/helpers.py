@@ -1,4 +1,5 @@
 """Shared helpers of the framework tests."""
+
 from __future__ import annotations
 
 import json
@@ -12,8 +13,9 @@ FALLING = os.path.join(ROOT, "tests", "scenarios", "falling.yaml")
 
 def atlas(*args, timeout=300, **kw):
     """Run the atlas CLI in a subprocess (the environment of ./atlas is inherited)."""
-    return subprocess.run([sys.executable, "-m", "atlas_sim.cli", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=timeout, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "atlas_sim.cli", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, **kw
+    )
 
 
 def summary(out_dir):
@@ -30,6 +32,7 @@ def write_scenario(tmp_path, name, text):
 def falling_variant(tmp_path, name="variant.yaml", **dke_params):
     """The falling scenario with other DKE params (e.g. a longer drop, an injected failure)."""
     import yaml
+
     with open(FALLING) as fh:
         raw = yaml.safe_load(fh)
     raw["modules"]["dke"]["params"].update(dke_params)
@@ -45,6 +48,7 @@ def read_topics(bag, topics):
     from rosbags.highlevel import AnyReader
 
     from atlas_io.typestore import typestore
+
     got = {t: [] for t in topics}
     with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
         conns = [c for c in reader.connections if c.topic in got]
@@ -58,12 +62,20 @@ def other_vehicle(tmp_path, name="terminal_other_vehicle.yaml"):
     1 and 2), stronger engines, another RCS circle and thrust, heavier. A candidate that reads its
     vehicle from the run's vehicle data flies it; one with figures of its own does not match it."""
     import yaml
+
     with open(os.path.join(ROOT, "scenarios", "terminal.yaml")) as fh:
         raw = yaml.safe_load(fh)
     raw["name"] = "terminal_other_vehicle"
-    raw["vehicle"].update({"engine_positions_B_m": [[0.0, 0.0, 0.0], [0.0, 0.6, 0.0], [0.0, -0.6, 0.0]],
-                           "engine_thrust_max_N": 6500.0, "rcs_thrust_N": 260.0, "rcs_radius_m": 1.9,
-                           "rcs_x_high_m": 2.7, "dry_mass_kg": 4000.0})
+    raw["vehicle"].update(
+        {
+            "engine_positions_B_m": [[0.0, 0.0, 0.0], [0.0, 0.6, 0.0], [0.0, -0.6, 0.0]],
+            "engine_thrust_max_N": 6500.0,
+            "rcs_thrust_N": 260.0,
+            "rcs_radius_m": 1.9,
+            "rcs_x_high_m": 2.7,
+            "dry_mass_kg": 4000.0,
+        }
+    )
     p = tmp_path / name
     p.write_text(yaml.safe_dump(raw))
     return str(p)
@@ -73,6 +85,7 @@ def run_records(out_dir) -> tuple[str, str]:
     """(scenario.yaml, params.yaml) of a run directory, each checked equal to the text the bag's
     metadata holds (atlas.scenario_yaml, atlas.params_yaml), with an independent YAML reader."""
     import yaml
+
     with open(os.path.join(out_dir, "bag", "metadata.yaml")) as fh:
         custom = yaml.safe_load(fh)["rosbag2_bagfile_information"]["custom_data"]
     texts = []
@@ -90,6 +103,7 @@ def readme_mismatches(readme, pattern: str, measured: dict) -> list[str]:
     than half a unit of their last printed digit; [] when every one is the run's."""
     import re
     from pathlib import Path
+
     text = " ".join(Path(readme).read_text().split())
     m = re.search(pattern, text)
     assert m, f"{readme}: the paragraph of quoted figures changed its form"
@@ -97,6 +111,6 @@ def readme_mismatches(readme, pattern: str, measured: dict) -> list[str]:
     wrong = []
     for (name, value), quoted in zip(measured.items(), m.groups()):
         decimals = len(quoted.partition(".")[2])
-        if abs(float(quoted) - value) > 0.5 * 10.0 ** -decimals + 1e-12:
+        if abs(float(quoted) - value) > 0.5 * 10.0**-decimals + 1e-12:
             wrong.append(f"{name}: README {quoted}, run {value:.4g}")
     return wrong

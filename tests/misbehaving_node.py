@@ -17,6 +17,7 @@ It behaves until the Step with index ATLAS_BREACH_STEP, then does ATLAS_BREACH:
     die_registered  exit with status 6 after registering, before the first Step
     none            behave (the reference)
 """
+
 import json
 import os
 import time
@@ -28,8 +29,12 @@ from atlas_msgs.msg import Altimeter, Done, MainEngineCommand, Register, Step
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 IN_TOPIC, OUT_TOPIC, EVENTS = "/atlas/sen/radar_altimeter", "/atlas/gnc/me_cmd", "/atlas/events"
 G_MOON, MASS_KG, THRUST_MAX_N = 1.62, 1000.0, 3000.0
 BREACH = os.environ.get("ATLAS_BREACH", "none")
@@ -58,14 +63,27 @@ def main():
     pub_cmd = node.create_publisher(MainEngineCommand, OUT_TOPIC, QOS)
     pub_done = node.create_publisher(Done, "/atlas/lockstep/done", QOS)
     pub_reg = node.create_publisher(Register, "/atlas/lockstep/register", QOS)
-    st = {"received": 0, "delivered": 0, "pending": deque(), "stepped": False, "exit": False, "published": 0,
-          "history": []}
+    st = {
+        "received": 0,
+        "delivered": 0,
+        "pending": deque(),
+        "stepped": False,
+        "exit": False,
+        "published": 0,
+        "history": [],
+    }
     fifo = deque()
-    reg = Register(module=module, protocol="atlas-lockstep/1", pid=os.getpid(),
-                   pub_topics=[OUT_TOPIC], pub_types=["atlas_msgs/msg/MainEngineCommand"],
-                   pub_type_hashes=[type_hash("atlas_msgs/msg/MainEngineCommand")],
-                   sub_topics=[IN_TOPIC], sub_types=["atlas_msgs/msg/Altimeter"],
-                   sub_type_hashes=[type_hash("atlas_msgs/msg/Altimeter")])
+    reg = Register(
+        module=module,
+        protocol="atlas-lockstep/1",
+        pid=os.getpid(),
+        pub_topics=[OUT_TOPIC],
+        pub_types=["atlas_msgs/msg/MainEngineCommand"],
+        pub_type_hashes=[type_hash("atlas_msgs/msg/MainEngineCommand")],
+        sub_topics=[IN_TOPIC],
+        sub_types=["atlas_msgs/msg/Altimeter"],
+        sub_type_hashes=[type_hash("atlas_msgs/msg/Altimeter")],
+    )
 
     def throttle():
         hist = st["history"][-6:]
@@ -102,8 +120,14 @@ def main():
             reported += 1
         elif breach == "zero_counts":
             reported = 0
-        done = Done(module=module, index=index, t_ns=t_ns, compute_ns=0,
-                    output_topics=[OUT_TOPIC, EVENTS], published_counts=[reported, 0])
+        done = Done(
+            module=module,
+            index=index,
+            t_ns=t_ns,
+            compute_ns=0,
+            output_topics=[OUT_TOPIC, EVENTS],
+            published_counts=[reported, 0],
+        )
         done.header.stamp = stamp
         pub_done.publish(done)
 
@@ -140,8 +164,11 @@ def main():
     def register():
         if st["stepped"]:
             return
-        if all(pubs[t].get_subscription_count() >= n for t, n in expect.items() if t in pubs) and \
-                sub_data.get_publisher_count() >= 1 and sub_step.get_publisher_count() >= 1:
+        if (
+            all(pubs[t].get_subscription_count() >= n for t, n in expect.items() if t in pubs)
+            and sub_data.get_publisher_count() >= 1
+            and sub_step.get_publisher_count() >= 1
+        ):
             if BREACH == "die_matched":
                 _exit(5)
             pub_reg.publish(reg)

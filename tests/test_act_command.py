@@ -4,6 +4,7 @@ Each case steps ActModule with valid commands, then one invalid command, and che
 the fault event, the telemetry counter and text, the safe behaviour (hold / shutoff)
 against a reference run, and that every output number is finite.
 """
+
 import json
 import math
 from types import SimpleNamespace
@@ -23,9 +24,14 @@ NAN, INF = float("nan"), float("inf")
 
 
 def ctx():
-    return RunContext(name="act", seed=2, period_ns=P, offset_ns=0,
-                      output_period_ns={T_PROFILE: P, T_ACT_TEL: P, T_GAUGE: P},
-                      site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+    return RunContext(
+        name="act",
+        seed=2,
+        period_ns=P,
+        offset_ns=0,
+        output_period_ns={T_PROFILE: P, T_ACT_TEL: P, T_GAUGE: P},
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+    )
 
 
 def good_me(thr=0.8):
@@ -46,8 +52,9 @@ def raw(cls, **fields):
 ME_CASES = {
     "nan throttle": lambda: MainEngineCommand(on=[True] * 3, throttle=np.array([NAN, 0.8, 0.8])),
     "inf throttle": lambda: MainEngineCommand(on=[True] * 3, throttle=np.array([0.8, INF, 0.8])),
-    "nan throttle of an engine commanded off": lambda: MainEngineCommand(on=[True, True, False],
-                                                                         throttle=np.array([0.8, 0.8, NAN])),
+    "nan throttle of an engine commanded off": lambda: MainEngineCommand(
+        on=[True, True, False], throttle=np.array([0.8, 0.8, NAN])
+    ),
     "throttle below range": lambda: MainEngineCommand(on=[True] * 3, throttle=np.array([0.3, 0.8, 0.8])),
     "throttle above range": lambda: MainEngineCommand(on=[True] * 3, throttle=np.array([0.8, 0.8, 1.2])),
     "negative throttle": lambda: MainEngineCommand(on=[True] * 3, throttle=np.array([-0.8, 0.8, 0.8])),
@@ -74,9 +81,21 @@ RCS_CASES = {
 def all_numbers(res):
     """Every float in the output messages of a step."""
     p, t, g = res.messages[T_PROFILE], res.messages[T_ACT_TEL], res.messages[T_GAUGE]
-    vals = [*p.force_start_b_n, *p.force_end_b_n, *p.torque_start_b_nm, *p.torque_end_b_nm, *p.mdot_start_kgps,
-            *p.mdot_end_kgps, *p.r_ref_b_m, *t.thrust_me_n, *t.rcs_on_time_s, *t.impulse_b_ns,
-            *g.propellant_kg, g.total_kg, g.sigma_kg]
+    vals = [
+        *p.force_start_b_n,
+        *p.force_end_b_n,
+        *p.torque_start_b_nm,
+        *p.torque_end_b_nm,
+        *p.mdot_start_kgps,
+        *p.mdot_end_kgps,
+        *p.r_ref_b_m,
+        *t.thrust_me_n,
+        *t.rcs_on_time_s,
+        *t.impulse_b_ns,
+        *g.propellant_kg,
+        g.total_kg,
+        g.sigma_kg,
+    ]
     return np.array(vals, dtype=float)
 
 
@@ -110,11 +129,13 @@ def test_invalid_engine_command_is_refused_and_held(case):
     offline = case == "off-line engine on"
     params = ideal_mapping({"main_engine": {"enabled": [True, False, True]}} if offline else {})
     good = good_me
-    if offline:      # the valid commands leave the off-line engine off
+    if offline:  # the valid commands leave the off-line engine off
+
         def good():
             return MainEngineCommand(on=[True, False, True], throttle=np.array([0.8, 0.0, 0.8]))
+
     mod, res = run(params, bad_me=ME_CASES[case], good=good)
-    _, ref = run(params, good=good)              # never sees the bad command
+    _, ref = run(params, good=good)  # never sees the bad command
     check_fault(mod, res)
     # hold: identical profiles to the run that never saw the bad command
     for a, b in zip(res, ref):
@@ -146,8 +167,7 @@ def test_shutoff_policy_shuts_the_engines_down_and_the_rcs_off():
 
 def test_latest_valid_command_of_several_is_used_and_each_bad_one_counts():
     mod = ActModule(ideal_mapping(), ctx())
-    r = mod.step(0, {T_ME: [good_me(0.6), ME_CASES["nan throttle"](), good_me(0.9),
-                                    ME_CASES["short on"]()]}, DUE)
+    r = mod.step(0, {T_ME: [good_me(0.6), ME_CASES["nan throttle"](), good_me(0.9), ME_CASES["short on"]()]}, DUE)
     assert r.messages[T_ACT_TEL].fault_count == 2 and len(r.events) == 2
     assert mod.gate.me_throttle.tolist() == [0.9] * 3
     assert "wrong length" in r.messages[T_ACT_TEL].fault

@@ -3,6 +3,7 @@
 Truth: the closed-form first-order response (and, for the rate-limited throttle, an
 independent numerical integration with scipy's solve_ivp).
 """
+
 import math
 
 import numpy as np
@@ -59,10 +60,11 @@ def test_ignition_delay_and_buildup_match_the_analytic_form():
         return 3 * F * (1.0 - np.exp(-s / tau))
 
     def truth_impulse(t0, t1):
-        def I(t):
+        def impulse(t):
             s = max(t - d, 0.0)
             return 3 * F * (s - tau * (1.0 - math.exp(-s / tau)))
-        return I(t1) - I(t0)
+
+        return impulse(t1) - impulse(t0)
 
     # THEN the impulse of every cycle equals the analytic one (exact pieces)
     for k, o in enumerate(outs):
@@ -85,10 +87,10 @@ def test_shutdown_delay_and_tailoff_match_the_analytic_form():
     k_off = 20
     outs = run(m, {0: ([True] * 3, [1.0] * 3), k_off: ([False] * 3, [0.0] * 3)}, 40)
     t_sd = k_off * P_S + d
-    y0 = outs[k_off - 1].thrust_me_N.sum()              # thrust at the off-command
+    y0 = outs[k_off - 1].thrust_me_N.sum()  # thrust at the off-command
     assert y0 == pytest.approx(3 * F, rel=1e-6)
     cut = p.main_engine.tailoff_cutoff_frac
-    t_end = t_sd + tau * math.log(y0 / (3 * F) / cut)   # tail-off ends at the cutoff
+    t_end = t_sd + tau * math.log(y0 / (3 * F) / cut)  # tail-off ends at the cutoff
 
     def truth(t):
         return np.where(t < t_sd, y0, np.where(t < t_end, y0 * np.exp(-(t - t_sd) / tau), 0.0))
@@ -120,8 +122,15 @@ def test_throttle_rate_limit_and_lag_match_a_numerical_truth():
     def u(t):
         return max(1.0 - rate * (t - t_c), 0.5)
 
-    sol = solve_ivp(lambda t, y: [(u(t) - y[0]) / tau, y[0]], (t_c, 40 * P_S), [y_c, 0.0],
-                    rtol=1e-11, atol=1e-12, max_step=0.01, dense_output=True)
+    sol = solve_ivp(
+        lambda t, y: [(u(t) - y[0]) / tau, y[0]],
+        (t_c, 40 * P_S),
+        [y_c, 0.0],
+        rtol=1e-11,
+        atol=1e-12,
+        max_step=0.01,
+        dense_output=True,
+    )
     for k in range(k_c, 40):
         t0, t1 = k * P_S, (k + 1) * P_S
         want = 3 * F * (sol.sol(t1)[1] - sol.sol(t0)[1])
@@ -151,20 +160,26 @@ def test_repeated_command_is_level_triggered_and_cancels_pending_events():
     m2 = make_model(ideal_params({"main_engine": {"off_delay_s": 0.2}}))
     run(m2, {0: ([True] * 3, [1.0] * 3)}, 20)
     m2.command_me(20 * PERIOD_NS, [False] * 3, [0.0] * 3)
-    o = m2.update(20 * PERIOD_NS)       # off takes effect at 20.2 s, i.e. inside this cycle
+    o = m2.update(20 * PERIOD_NS)  # off takes effect at 20.2 s, i.e. inside this cycle
     assert o.force_end_B_N[-1, 0] < 3 * F * 0.9
     m3 = make_model(ideal_params({"main_engine": {"off_delay_s": 0.3}}))
     run(m3, {0: ([True] * 3, [1.0] * 3)}, 20)
     m3.command_me(20 * PERIOD_NS, [False] * 3, [0.0] * 3)
     o1 = m3.update(20 * PERIOD_NS)
-    m3.command_me(21 * PERIOD_NS, [True] * 3, [1.0] * 3)   # before 20.3 s: cancels the shutdown
+    m3.command_me(21 * PERIOD_NS, [True] * 3, [1.0] * 3)  # before 20.3 s: cancels the shutdown
     o2 = m3.update(21 * PERIOD_NS)
     assert np.min(np.r_[o1.force_start_B_N[:, 0], o2.force_start_B_N[:, 0]]) > 3 * F * 0.999
 
 
 def test_realisation_errors_are_drawn_per_run_and_act_on_the_steady_state():
-    sig = {"main_engine": {"thrust_bias_sigma_N": 30.0, "thrust_scale_sigma": 0.01,
-                           "misalignment_sigma_deg": 0.2, "isp_sigma_frac": 0.01}}
+    sig = {
+        "main_engine": {
+            "thrust_bias_sigma_N": 30.0,
+            "thrust_scale_sigma": 0.01,
+            "misalignment_sigma_deg": 0.2,
+            "isp_sigma_frac": 0.01,
+        }
+    }
     p = ideal_params(sig)
     m1, m1b, m2 = make_model(p, seed=11), make_model(p, seed=11), make_model(p, seed=12)
     e1, e2 = m1.eng_err, m2.eng_err
@@ -191,7 +206,7 @@ def test_realisation_errors_are_drawn_per_run_and_act_on_the_steady_state():
 def test_offline_engine_never_fires():
     p = ideal_params({"main_engine": {"enabled": [True, False, True]}})
     m = make_model(p)
-    outs = run(m, {0: ([True, True, True], [1.0] * 3)}, 12)   # the model ignores engine 1
+    outs = run(m, {0: ([True, True, True], [1.0] * 3)}, 12)  # the model ignores engine 1
     assert outs[-1].thrust_me_N[1] == 0.0 and not outs[-1].me_on[1]
     assert outs[-1].thrust_me_N[0] > 0.9 * F
 
@@ -207,6 +222,7 @@ def test_joint_propagation_of_alike_engines_equals_the_single_engine_one():
     # GIVEN engines with different errors, commanded alike through random throttles
     import copy
     from atlas_act.main_engine import advance_group
+
     p = ideal_params({"main_engine": {"thrust_bias_sigma_N": 30.0, "thrust_scale_sigma": 0.02}})
     m = make_model(p, seed=3)
     run(m, {0: ([True] * 3, [1.0] * 3)}, 12)
@@ -251,13 +267,13 @@ def test_alike_engines_through_random_throttles_match_the_integrated_lag():
         u = u0 + slope * _t
         return np.concatenate([((gain * u + bias) - x[:3]) / tau, x[:3]])
 
-    x = np.zeros(6)              # y (3,), impulse of the cycle (3,) [fractions of F, s]
-    u = thr[0]                   # the reference jumps to the command at ignition
+    x = np.zeros(6)  # y (3,), impulse of the cycle (3,) [fractions of F, s]
+    u = thr[0]  # the reference jumps to the command at ignition
     t_on = pe.on_delay_s
     for k in range(n_cyc):
         t0, t1 = k * P_S, (k + 1) * P_S
         x[3:] = 0.0
-        start = max(t0, t_on)    # before ignition the thrust is zero
+        start = max(t0, t_on)  # before ignition the thrust is zero
         if t1 > start:
             du = thr[k] - u
             slope = math.copysign(rate, du) if du else 0.0
@@ -274,4 +290,4 @@ def test_alike_engines_through_random_throttles_match_the_integrated_lag():
         want_impulse_x = F * float(x[3:] @ err.d_B[:, 0])
         assert cycle_impulse_x(outs[k]) == pytest.approx(want_impulse_x, rel=1e-8, abs=1e-9)
         assert outs[k].thrust_me_N == pytest.approx(F * x[:3], rel=1e-8, abs=1e-9)
-    assert outs[-1].thrust_me_N.min() > 0.45 * F          # the engines stayed lit throughout
+    assert outs[-1].thrust_me_N.min() > 0.45 * F  # the engines stayed lit throughout

@@ -1,6 +1,7 @@
 """ActModule adapter: profiles tile [t, t + P), message shapes, due topics, determinism,
 parameters, and the direct message fill equal to the rosidl constructors.
 """
+
 import numpy as np
 import pytest
 from atlas_msgs.msg import MainEngineCommand, RcsCommand
@@ -18,9 +19,14 @@ BASE = frozenset([T_PROFILE, T_ACT_TEL])
 
 
 def ctx(seed=3, name="act"):
-    return RunContext(name=name, seed=seed, period_ns=P, offset_ns=0,
-                      output_period_ns={T_PROFILE: P, T_ACT_TEL: P, T_GAUGE: 4 * P},
-                      site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
+    return RunContext(
+        name=name,
+        seed=seed,
+        period_ns=P,
+        offset_ns=0,
+        output_period_ns={T_PROFILE: P, T_ACT_TEL: P, T_GAUGE: 4 * P},
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+    )
 
 
 def scripted_inputs(n, seed=0):
@@ -55,7 +61,7 @@ def test_profiles_tile_the_cycle_and_have_consistent_shapes(modulation):
         assert p.n_tanks == 5 and len(p.mdot_start_kgps) == 5 * n and len(p.mdot_end_kgps) == 5 * n
         assert np.all(np.array(p.mdot_start_kgps) >= 0.0) and np.all(np.array(p.mdot_end_kgps) >= 0.0)
         assert list(p.r_ref_b_m) == [0.0, 0.0, 0.0]
-        assert n <= 60      # modest segment count
+        assert n <= 60  # modest segment count
         tel = r.messages[T_ACT_TEL]
         assert tel.fault_count == 0 and tel.fault == ""
         h = np.diff(b) / 1e9
@@ -77,8 +83,12 @@ def canonical(msg):
 def test_same_seed_same_bytes_other_seed_other_draws():
     def run(seed):
         mod = ActModule({}, ctx(seed))
-        return [canonical(mod.step(k * P, inbox, BASE | {T_GAUGE}).messages[name])
-                for k, inbox in enumerate(scripted_inputs(60)) for name in (T_PROFILE, T_ACT_TEL, T_GAUGE)]
+        return [
+            canonical(mod.step(k * P, inbox, BASE | {T_GAUGE}).messages[name])
+            for k, inbox in enumerate(scripted_inputs(60))
+            for name in (T_PROFILE, T_ACT_TEL, T_GAUGE)
+        ]
+
     a, b, c = run(5), run(5), run(6)
     assert a == b
     assert a != c
@@ -93,11 +103,12 @@ def test_empty_inbox_holds_the_command_in_force():
 
 def test_lean_messages_survive_a_round_trip_through_rclpy():
     from rclpy.serialization import deserialize_message, serialize_message
+
     mod = ActModule({}, ctx())
     r = mod.step(0, scripted_inputs(3)[2], BASE | {T_GAUGE})
     for m in r.messages.values():
         data = canonical(m)
-        ros = deserialize_message(data, cdr.ros_class(cdr.typename_of(m)))   # what an outside node reads
+        ros = deserialize_message(data, cdr.ros_class(cdr.typename_of(m)))  # what an outside node reads
         assert cdr.canonical(cdr.typename_of(m), serialize_message(ros)) == data
 
 

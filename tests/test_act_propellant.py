@@ -4,6 +4,7 @@ feed logic, gauging statistics.
 Truth: segment-wise integration of the emitted profile (what DKE integrates), the
 rocket relation impulse = m Isp g0, and the conservation of the loaded mass.
 """
+
 import dataclasses
 
 import numpy as np
@@ -39,9 +40,13 @@ def test_integrated_mass_flow_equals_the_propellant_taken_from_the_tanks():
     m = make_model(seed=4)
     rng = np.random.default_rng(1)
     start = m.tanks.all_kg()
-    outs = burn(m, 400, throttle=lambda k: 0.6 + 0.4 * ((k // 17) % 2),
-                rcs=lambda k: rng.uniform(0, 0.2, 24) * (rng.random(24) < 0.3),
-                on=lambda k: [True, True, k < 200])
+    outs = burn(
+        m,
+        400,
+        throttle=lambda k: 0.6 + 0.4 * ((k // 17) % 2),
+        rcs=lambda k: rng.uniform(0, 0.2, 24) * (rng.random(24) < 0.3),
+        on=lambda k: [True, True, k < 200],
+    )
     used = sum(integrate(o)[1] for o in outs)
     assert np.allclose(start - m.tanks.all_kg(), used, rtol=1e-12, atol=1e-9)
     assert used[4] > 0.5 and used[:4].min() > 50.0
@@ -76,8 +81,7 @@ def test_feed_logic_draws_in_proportion_and_all_main_tanks_run_dry_together():
     v = dataclasses.replace(Vehicle(), main_propellant_kg=(4.0, 2.0, 3.0, 1.0), rcs_propellant_kg=0.05)
     m = make_model(ideal_params(), vehicle=v)
     start = m.tanks.all_kg()
-    outs = burn(m, 60, throttle=lambda k: 1.0,
-                rcs=lambda k: np.full(24, 0.25))
+    outs = burn(m, 60, throttle=lambda k: 1.0, rcs=lambda k: np.full(24, 0.25))
     used = sum(integrate(o)[1] for o in outs)
     # everything loaded was used, exactly, and nothing more
     assert np.allclose(used, start, rtol=1e-9, atol=1e-12)
@@ -95,8 +99,16 @@ def test_feed_logic_draws_in_proportion_and_all_main_tanks_run_dry_together():
 
 
 def test_gauging_noise_bias_and_stated_sigma():
-    p = ideal_params({"gauging": {"main_noise_sigma_kg": 5.0, "main_bias_sigma_kg": 10.0,
-                                  "rcs_noise_sigma_kg": 1.0, "rcs_bias_sigma_kg": 2.0}})
+    p = ideal_params(
+        {
+            "gauging": {
+                "main_noise_sigma_kg": 5.0,
+                "main_bias_sigma_kg": 10.0,
+                "rcs_noise_sigma_kg": 1.0,
+                "rcs_bias_sigma_kg": 2.0,
+            }
+        }
+    )
     m = make_model(p, seed=21)
     true = m.tanks.all_kg()
     samples = np.array([m.gauge()[0] for _ in range(4000)])

@@ -3,6 +3,7 @@
 Truth: the commanded on-times (impulse = F * on-time per thruster) and the valve-delay
 edges written out by hand.
 """
+
 import numpy as np
 import pytest
 
@@ -45,7 +46,7 @@ def test_pwm_edges_follow_the_valve_delays():
 
 def test_pwm_tail_runs_into_the_next_cycle():
     m = rcs_model(open_delay_s=0.010, close_delay_s=0.015)
-    o1 = step(m, 0, one(2, 0.245))          # falls at 0.245 + 0.015 = 0.26 s
+    o1 = step(m, 0, one(2, 0.245))  # falls at 0.245 + 0.015 = 0.26 s
     o2 = step(m, 1, np.zeros(24))
     assert list(o1.t_ns) == [0, 10_000_000, P]
     assert list(o2.t_ns) == [P, P + 10_000_000, 2 * P]
@@ -69,7 +70,7 @@ def test_a_pulse_held_through_cycles_is_one_pulse():
 def test_equal_edges_are_merged():
     m = rcs_model(open_delay_s=0.010, close_delay_s=0.010)
     o = step(m, 0, np.full(24, 0.05))
-    assert len(o.t_ns) == 4          # off, all on, off
+    assert len(o.t_ns) == 4  # off, all on, off
     m0 = rcs_model(open_delay_s=0.0, close_delay_s=0.0)
     assert len(step(m0, 0, np.full(24, 0.05)).t_ns) == 3
 
@@ -87,9 +88,9 @@ def test_subminimum_on_times_are_carried_to_the_next_cycle():
 def random_commands(n, seed=5):
     rng = np.random.default_rng(seed)
     u = rng.uniform(0.0, 0.25, (n, 24)) * (rng.random((n, 24)) < 0.4)
-    u[rng.random((n, 24)) < 0.15] = 0.25              # some held pulses
+    u[rng.random((n, 24)) < 0.15] = 0.25  # some held pulses
     small = rng.random((n, 24)) < 0.2
-    u[small] = rng.uniform(0.0, T_MIN, small.sum())   # sub-minimum requests
+    u[small] = rng.uniform(0.0, T_MIN, small.sum())  # sub-minimum requests
     return u
 
 
@@ -98,7 +99,7 @@ def test_impulse_per_cycle_equals_the_commanded_one_within_the_minimum_impulse(m
     # GIVEN zero valve delays (the cycle impulse is then the pulse impulse)
     m = rcs_model(modulation=modulation, open_delay_s=0.0, close_delay_s=0.0)
     u = random_commands(300)
-    B = m.rcs.G[0:3]                       # force per thruster when on [N]
+    B = m.rcs.G[0:3]  # force per thruster when on [N]
     cum_cmd = np.zeros(24)
     cum_got = np.zeros(24)
     for k in range(len(u)):
@@ -118,7 +119,7 @@ def test_impulse_per_cycle_equals_the_commanded_one_within_the_minimum_impulse(m
 def test_pwm_and_pam_give_the_same_mean_impulse_with_delays():
     # GIVEN unequal delays (each new pulse is 5 ms longer than commanded)
     u = random_commands(400, seed=9)
-    u[-8:] = 0.0                            # flush the tails at the end
+    u[-8:] = 0.0  # flush the tails at the end
     tot = {}
     for mod in ("pwm", "pam"):
         m = rcs_model(modulation=mod, open_delay_s=0.010, close_delay_s=0.015)

@@ -4,6 +4,7 @@ Truth: a linear programme (scipy linprog) for non-negative thrusts giving exactl
 unit force or torque about the CoM, for CoM positions across the vehicle's range, and
 the hand-derived combinations of the module docstring.
 """
+
 import numpy as np
 import pytest
 from scipy.optimize import linprog
@@ -27,7 +28,7 @@ def test_force_torque_matrix_has_rank_6(x_com):
     assert B.shape == (6, 24)
     assert np.linalg.matrix_rank(B) == 6
     s = np.linalg.svd(B, compute_uv=False)
-    assert s[-1] > 0.5     # well conditioned, not just numerically full rank
+    assert s[-1] > 0.5  # well conditioned, not just numerically full rank
 
 
 def test_matrix_columns_are_force_and_moment_about_the_point():
@@ -55,24 +56,24 @@ def test_pure_force_and_pure_torque_with_non_negative_thrusts(x_com, axis, sign)
 def test_documented_combinations():
     B0 = nominal_matrix((1.35, 0.0, 0.0))
     u = np.zeros(24)
-    u[[2, 5, 8, 11]] = 1.0                      # lower axials: pure +x
+    u[[2, 5, 8, 11]] = 1.0  # lower axials: pure +x
     assert np.allclose(B0 @ u, [4, 0, 0, 0, 0, 0])
     u = np.zeros(24)
-    u[[14, 17, 20, 23]] = 1.0                   # upper axials: pure -x
+    u[[14, 17, 20, 23]] = 1.0  # upper axials: pure -x
     assert np.allclose(B0 @ u, [-4, 0, 0, 0, 0, 0])
     u = np.zeros(24)
-    u[[0, 3, 6, 9]] = 1.0                       # +e_t at the 4 lower clusters: pure roll
+    u[[0, 3, 6, 9]] = 1.0  # +e_t at the 4 lower clusters: pure roll
     assert np.allclose(B0 @ u, [0, 0, 0, 8, 0, 0])
     u = np.zeros(24)
-    u[[8, 14]] = 1.0                            # lower axial at -y, upper axial at +y: pure +z torque
+    u[[8, 14]] = 1.0  # lower axial at -y, upper axial at +y: pure +z torque
     assert np.allclose(B0 @ u, [0, 0, 0, 0, 0, 4])
     # pure +y force about the CoM: -e_t at +z and +e_t at -z clusters, both heights,
     # weighted so that the moments about the CoM cancel
     x_lo, x_hi, x_c = 0.3, 2.5, 1.35
     w_lo, w_hi = (x_hi - x_c), (x_c - x_lo)
     u = np.zeros(24)
-    u[[4, 9]] = w_lo                            # clusters 1 (+z) and 3 (-z), lower
-    u[[16, 21]] = w_hi                          # clusters 5 and 7, upper
+    u[[4, 9]] = w_lo  # clusters 1 (+z) and 3 (-z), lower
+    u[[16, 21]] = w_hi  # clusters 5 and 7, upper
     assert np.allclose(B0 @ u, [0, 2 * (w_lo + w_hi), 0, 0, 0, 0])
 
 

@@ -1,5 +1,6 @@
 """./atlas analyze: metrics.json, PNG plots and report.html, on a closed-loop run and on a
 bag without GNC telemetry; and the pure figure functions against independent truth."""
+
 from __future__ import annotations
 
 import json
@@ -21,6 +22,7 @@ PLOTS = ("trajectory", "velocities", "attitude", "actuators", "nav_error", "slos
 def terminal_run(tmp_path_factory):
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import load
+
     d = str(tmp_path_factory.mktemp("terminal"))
     run_composed(load(TERMINAL), d)
     return d
@@ -30,6 +32,7 @@ def terminal_run(tmp_path_factory):
 def falling_run(tmp_path_factory):
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import load
+
     d = str(tmp_path_factory.mktemp("falling"))
     run_composed(load(FALLING), d)
     return d
@@ -37,12 +40,22 @@ def falling_run(tmp_path_factory):
 
 def test_analyze_closed_loop_run(terminal_run, tmp_path):
     from atlas_sim.analysis.cli import analyze_bag
+
     out = str(tmp_path / "an")
     analyze_bag(os.path.join(terminal_run, "bag"), out)
     with open(os.path.join(out, "metrics.json")) as fh:
         m = json.load(fh)
-    for key in ("summary", "phases", "nav_error", "propellant_per_phase_kg", "slosh", "tilt", "divert",
-                "compute_time_per_step", "plots"):
+    for key in (
+        "summary",
+        "phases",
+        "nav_error",
+        "propellant_per_phase_kg",
+        "slosh",
+        "tilt",
+        "divert",
+        "compute_time_per_step",
+        "plots",
+    ):
         assert m.get(key) is not None, key
     s = json.load(open(os.path.join(terminal_run, "summary.json")))
     assert m["summary"]["outcome"] == s["outcome"] and m["summary"]["digest"] == s["digest"]
@@ -70,6 +83,7 @@ def test_filter_health_of_analyze_is_the_run_summarys(terminal_run, tmp_path):
     # GIVEN a closed-loop run WHEN analysed THEN metrics.json's filter health equals the one
     # summary.json got at the end of the run (one function, from the recorder's bytes there)
     from atlas_sim.analysis.cli import analyze_bag
+
     analyze_bag(os.path.join(terminal_run, "bag"), str(tmp_path / "an"), plots=False)
     m = json.load(open(tmp_path / "an" / "metrics.json"))
     s = json.load(open(os.path.join(terminal_run, "summary.json")))
@@ -82,13 +96,16 @@ def test_filter_health_of_analyze_is_the_run_summarys(terminal_run, tmp_path):
 
 def test_filter_health_counts_unnamed_sensors_and_sensors_without_updates():
     h = M.filter_health(None, ["a"], [3, 0], [1, 0])
-    assert h["sensors"] == {"a": {"accepted": 3, "rejected": 1, "rejected_frac": 0.25},
-                            "sensor1": {"accepted": 0, "rejected": 0, "rejected_frac": None}}
+    assert h["sensors"] == {
+        "a": {"accepted": 3, "rejected": 1, "rejected_frac": 0.25},
+        "sensor1": {"accepted": 0, "rejected": 0, "rejected_frac": None},
+    }
     assert h["inside_3sigma"] == {"position": None, "velocity": None, "attitude": None, "samples": 0}
 
 
 def test_compute_time_statistics_name_the_outliers():
     from atlas_sim.analysis.report import render_report
+
     # GIVEN 100 steps of 1 ms, but the first at 0 s takes 500 ms and one at 2.5 s 40 ms
     c = [1e6] * 100
     c[0], c[20] = 500e6, 40e6
@@ -100,8 +117,16 @@ def test_compute_time_statistics_name_the_outliers():
     assert o["count"] == 2 and o["largest"] == [{"t_s": 0.0, "ms": 500.0}, {"t_s": 2.5, "ms": 40.0}]
     assert o["mean_without_ms"] == 1.0 and o["share_of_total"] == pytest.approx(540 / 638)
     html = render_report({"compute_time_per_step": {"gnc": st}}, {}, "t")
-    for text in ("<th>median</th>", "<th>p95</th>", "<th>max</th>", "<th>mean</th>", "t = 0.000 s: 500.000",
-                 "t = 2.500 s: 40.000", "above its p95", "pull"):
+    for text in (
+        "<th>median</th>",
+        "<th>p95</th>",
+        "<th>max</th>",
+        "<th>mean</th>",
+        "t = 0.000 s: 500.000",
+        "t = 2.500 s: 40.000",
+        "above its p95",
+        "pull",
+    ):
         assert text in html, text
 
 
@@ -116,7 +141,7 @@ def test_analyze_bag_without_gnc_telemetry(falling_run, tmp_path):
     assert "/atlas/gnc/telemetry" not in m["topics_present"]
     assert "trajectory" in m["plots"] and "nav_error" not in m["plots"]
     html = (out / "report.html").read_text()
-    for name, fname in m["plots"].items():
+    for fname in m["plots"].values():
         assert (out / fname).stat().st_size > 1000 and fname in html
 
 
@@ -124,6 +149,7 @@ def test_analyze_without_run_directory_files(falling_run, tmp_path):
     # a bare bag (no summary.json / timing.json beside it): figures are rebuilt from the bag
     import shutil
     from atlas_sim.analysis.cli import analyze_bag
+
     bag = tmp_path / "copy" / "bag"
     shutil.copytree(os.path.join(falling_run, "bag"), bag)
     m = analyze_bag(str(bag), str(tmp_path / "an"))
@@ -147,8 +173,8 @@ def test_vectorised_rotvec_and_products_match_frames():
 
 
 def test_tilt_of_known_attitudes():
-    up = [1.0, 0.0, 0.0, 0.0]                                   # x_B = x_L (horizontal): 90 deg
-    pitched = quat_from_rotvec(np.array([0.0, -math.pi / 2, 0.0]))   # x_B -> +z_L: 0 deg
+    up = [1.0, 0.0, 0.0, 0.0]  # x_B = x_L (horizontal): 90 deg
+    pitched = quat_from_rotvec(np.array([0.0, -math.pi / 2, 0.0]))  # x_B -> +z_L: 0 deg
     np.testing.assert_allclose(M.tilt_deg(np.array([up, pitched])), [90.0, 0.0], atol=1e-9)
 
 
@@ -165,11 +191,20 @@ def test_phase_segments_and_propellant_per_phase():
 
 def test_nav_errors_at_equal_stamps():
     t = np.array([0, 1, 2, 3], dtype=np.int64)
-    truth = {"t_ns": t, "r_bi_i_m": np.zeros((4, 3)), "v_bi_i_mps": np.zeros((4, 3)),
-             "q_ib": np.tile([1.0, 0, 0, 0], (4, 1))}
-    tel = {"t_ns": t[1:], "r_bi_i_est_m": np.ones((3, 3)), "v_bi_i_est_mps": np.zeros((3, 3)),
-           "q_ib_est": np.tile([1.0, 0, 0, 0], (3, 1)), "cov_diag": np.full((3, 31), 4.0),
-           "mode_name": np.array(["x", "x", "y"], dtype=object)}
+    truth = {
+        "t_ns": t,
+        "r_bi_i_m": np.zeros((4, 3)),
+        "v_bi_i_mps": np.zeros((4, 3)),
+        "q_ib": np.tile([1.0, 0, 0, 0], (4, 1)),
+    }
+    tel = {
+        "t_ns": t[1:],
+        "r_bi_i_est_m": np.ones((3, 3)),
+        "v_bi_i_est_mps": np.zeros((3, 3)),
+        "q_ib_est": np.tile([1.0, 0, 0, 0], (3, 1)),
+        "cov_diag": np.full((3, 31), 4.0),
+        "mode_name": np.array(["x", "x", "y"], dtype=object),
+    }
     ne = M.nav_errors(truth, tel)
     np.testing.assert_array_equal(ne["t_ns"], [1, 2, 3])
     np.testing.assert_allclose(ne["dr_i_m"], 1.0)
@@ -187,6 +222,7 @@ def test_bulk_decoding_equals_per_message_parsing(terminal_run):
 
     from atlas_io import cdrbulk
     from atlas_sim.analysis import bagread
+
     bag = os.path.join(terminal_run, "bag")
     with AnyReader([Path(bag)]) as reader:
         for conn in reader.connections:
@@ -203,4 +239,6 @@ def test_bulk_decoding_equals_per_message_parsing(terminal_run):
                 if b.dtype == object:
                     assert (a == b).all(), (conn.topic, f)
                 else:
-                    np.testing.assert_array_equal(np.asarray(a, float), np.asarray(b, float), err_msg=f"{conn.topic} {f}")
+                    np.testing.assert_array_equal(
+                        np.asarray(a, float), np.asarray(b, float), err_msg=f"{conn.topic} {f}"
+                    )

@@ -1,5 +1,6 @@
 """The Python API: a run's summary, topics as DataFrames (checked against rosbags' own
 decoding of the bag), events, figures and analysis, and load() of the same run."""
+
 import os
 from pathlib import Path
 
@@ -15,12 +16,17 @@ TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    return atlas.run(TERMINAL, seed=3, out=str(tmp_path_factory.mktemp("api") / "run"),
-                     set={"modules.gnc.params.control.terminal.lateral.kd": 0.3})
+    return atlas.run(
+        TERMINAL,
+        seed=3,
+        out=str(tmp_path_factory.mktemp("api") / "run"),
+        set={"modules.gnc.params.control.terminal.lateral.kd": 0.3},
+    )
 
 
 def _rosbags_messages(bag_dir, topic):
     from rosbags.highlevel import AnyReader
+
     with AnyReader([Path(bag_dir)]) as r:
         conns = [c for c in r.connections if c.topic == topic]
         return [r.deserialize(raw, c.msgtype) for c, _t, raw in r.messages(connections=conns)]
@@ -33,11 +39,12 @@ def test_summary_as_attributes(run):
     assert run.touchdown["within_criteria"] is True
     assert run.summary["digest"] == run.digest
     with pytest.raises(AttributeError, match="summary keys"):
-        run.no_such_figure
+        _ = run.no_such_figure
 
 
-@pytest.mark.parametrize("topic", ["/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry",
-                                   "/atlas/sen/craters"])
+@pytest.mark.parametrize(
+    "topic", ["/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry", "/atlas/sen/craters"]
+)
 def test_topic_frames_equal_rosbags(run, topic):
     df = run.topic(topic)
     msgs = _rosbags_messages(run.bag_dir, topic)
@@ -50,7 +57,7 @@ def test_topic_frames_equal_rosbags(run, topic):
     for name in df.columns:
         field, _, idx = name.partition("[")
         value = getattr(m0, field)
-        if idx:        # an element by its index, or by its name (rejected[star_tracker])
+        if idx:  # an element by its index, or by its name (rejected[star_tracker])
             label = idx[:-1]
             i = int(label) if label.isdigit() else list(m0.sensor_names).index(label)
             value = value[i] if i < len(value) else np.nan
@@ -84,18 +91,20 @@ def test_telemetry_names_its_sensors(run):
 def test_unnamed_or_varying_elements_keep_their_index():
     from atlas_sim.api import _frame
     from atlas_sim.analysis.bagread import ARRAY_LABELS
+
     labels = ARRAY_LABELS["atlas_msgs/msg/GncTelemetry"]
     names = np.empty(2, dtype=object)
-    names[0], names[1] = ("imu", "lcns"), ("imu", "doppler")          # the names change in the run
+    names[0], names[1] = ("imu", "lcns"), ("imu", "doppler")  # the names change in the run
     cols = {"t_ns": np.array([0, 1]), "rejected": np.array([[0, 1], [2, 3]]), "sensor_names": names}
     df = _frame(cols, labels)
     assert ["rejected[0]", "rejected[1]", "sensor_names"] == list(df.columns)
-    names[1] = ("imu", "lcns")                                        # the same names throughout
+    names[1] = ("imu", "lcns")  # the same names throughout
     assert ["rejected[imu]", "rejected[lcns]"] == list(_frame(cols, labels).columns)
 
 
 def test_events_and_unknown_topic(run):
     from atlas_sim.events import describe
+
     ev = run.events
     assert list(ev.columns) == ["source", "kind", "text", "detail"]
     assert "touchdown" in set(ev["kind"]) or run.outcome == "landed"
@@ -118,6 +127,7 @@ def test_read_all_covers_every_topic(run):
 
 def test_plot_returns_figures(run):
     import matplotlib.figure
+
     for kind in ("trajectory", "velocities", "nav_error"):
         assert isinstance(run.plot(kind), matplotlib.figure.Figure)
     with pytest.raises(ValueError, match="unknown plot"):
@@ -126,6 +136,7 @@ def test_plot_returns_figures(run):
 
 def test_run_writes_the_scenario_and_params_as_run(run):
     from tests.helpers import run_records
+
     scenario_text, params_text = run_records(run.path)
     assert yaml.safe_load(scenario_text)["modules"]["gnc"]["params"]["control"]["terminal"]["lateral"]["kd"] == 0.3
     gnc = yaml.safe_load(params_text)["modules"]["gnc"]["params"]

@@ -1,5 +1,6 @@
 """The C candidate GNC (examples/c_candidate_gnc): built with CMake on rcl, flies terminal.yaml as a
 lockstep node, replays against its own bag, and a misbehaving build of it is caught by the master."""
+
 import json
 import os
 import shutil
@@ -54,8 +55,14 @@ def test_the_node_is_a_native_program_that_runs_no_python(exe):
 
 
 def test_a_missing_header_is_named_in_one_line(tmp_path):
-    r = atlas("build-example", "c_candidate_gnc", f"-DATLAS_MSGS_PREFIX={tmp_path / 'nowhere'}",
-              "--build-dir", str(tmp_path / "b"), timeout=120)
+    r = atlas(
+        "build-example",
+        "c_candidate_gnc",
+        f"-DATLAS_MSGS_PREFIX={tmp_path / 'nowhere'}",
+        "--build-dir",
+        str(tmp_path / "b"),
+        timeout=120,
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "missing header atlas_msgs/msg/done.h" in lines[0], r.stderr
@@ -63,9 +70,16 @@ def test_a_missing_header_is_named_in_one_line(tmp_path):
 
 def test_a_missing_compiler_or_cmake_is_named_in_one_line(tmp_path):
     import sys
-    env = {**os.environ, "PATH": str(tmp_path)}              # neither cmake nor cc on it
-    r = subprocess.run([sys.executable, "-m", "atlas_sim.cli", "build-example", "c_candidate_gnc", "--build-dir",
-                        str(tmp_path / "b")], cwd=ROOT, capture_output=True, text=True, timeout=120, env=env)
+
+    env = {**os.environ, "PATH": str(tmp_path)}  # neither cmake nor cc on it
+    r = subprocess.run(
+        [sys.executable, "-m", "atlas_sim.cli", "build-example", "c_candidate_gnc", "--build-dir", str(tmp_path / "b")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "no cmake on PATH" in lines[0], r.stderr
@@ -80,7 +94,7 @@ def test_c_candidate_lands_terminal_within_the_criteria(c_run):
     assert abs(td["v_vertical_mps"]) <= 1.5 and td["v_horizontal_mps"] <= 0.5 and td["tilt_deg"] <= 5.0
     assert td["miss_m"] < 10.0
     assert s["act_faults"] == 0 and s["lost"] == {}
-    assert s["nav_error"]["position_m"] < 5.0          # from its own telemetry, against the truth
+    assert s["nav_error"]["position_m"] < 5.0  # from its own telemetry, against the truth
     assert (c_run / "vehicle_data.json").exists()
     log = (c_run / "logs" / "gnc.log").read_text()
     assert "c_candidate_gnc: module gnc" in log
@@ -88,6 +102,7 @@ def test_c_candidate_lands_terminal_within_the_criteria(c_run):
 
 def test_readme_figures_are_the_runs(c_run):
     from tests.test_candidate_gnc import LANDING, landing_figures
+
     s = summary(c_run)
     assert s["seed"] == 1 and s["mode"] == "distributed"
     pattern = r"Measured \(seed 1, distributed, `./atlas run scenarios/terminal.yaml --gnc-command ...`\): " + LANDING
@@ -105,6 +120,7 @@ def test_c_candidate_in_hybrid_mode_gives_the_distributed_bag(exe, c_run, tmp_pa
     assert s["messages"] == d["messages"]
     # every message byte for byte, the derived visualisation topics included, and the digest
     from tests.test_protocol_hybrid import bag_messages
+
     h, b = bag_messages(out / "bag"), bag_messages(c_run / "bag")
     for tp in sorted(set(h) | set(b)):
         assert h.get(tp) == b.get(tp), tp
@@ -116,12 +132,12 @@ def test_c_candidate_bag_follows_the_lockstep_contract(c_run):
     got = read_topics(c_run / "bag", (*GNC_OUTPUTS, "/clock"))
     t_end = got["/clock"][-1][0]
     me, rcs, tel = (got[t] for t in GNC_OUTPUTS)
-    assert [t for t, _ in me] == list(range(0, t_end + 1, 250_000_000))      # one per due instant
+    assert [t for t, _ in me] == list(range(0, t_end + 1, 250_000_000))  # one per due instant
     assert [t for t, _ in rcs] == [t for t, _ in me]
     assert [t for t, _ in tel] == list(range(0, t_end + 1, 125_000_000))
     for t, m in me:
         assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t
-        assert list(m.on) == [True, False, True]                             # the post-staging pair of the ICD
+        assert list(m.on) == [True, False, True]  # the post-staging pair of the ICD
         assert 0.5 <= m.throttle[0] <= 1.0
     assert all(0.0 <= x <= 0.25 for _, m in rcs for x in m.on_time_s)
     assert {m.mode_name for _, m in tel} == {"approach", "terminal"}
@@ -136,8 +152,17 @@ def test_c_candidate_bag_analyses(c_run, tmp_path):
 
 
 def test_c_candidate_replays_against_its_own_bag_without_divergence(exe, c_run, tmp_path):
-    r = atlas("replay", str(c_run / "bag"), "--node", "gnc", "--command", exe, "--json", str(tmp_path / "rep.json"),
-              timeout=300)
+    r = atlas(
+        "replay",
+        str(c_run / "bag"),
+        "--node",
+        "gnc",
+        "--command",
+        exe,
+        "--json",
+        str(tmp_path / "rep.json"),
+        timeout=300,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     rep = json.loads((tmp_path / "rep.json").read_text())
     assert rep.get("divergence") is None
@@ -160,8 +185,17 @@ def test_c_candidate_flies_another_vehicle_from_its_data_file(exe, tmp_path):
 def test_c_and_python_candidates_agree_to_rounding(c_run, tmp_path):
     # independent implementation: the Python candidate (numpy) replayed against the C node's bag
     # gives the same outputs to rounding (the two share laws, not code)
-    r = atlas("replay", str(c_run / "bag"), "--node", "gnc", "--command",
-              "python examples/candidate_gnc/candidate_gnc.py", "--rtol", "1e-6", timeout=300)
+    r = atlas(
+        "replay",
+        str(c_run / "bag"),
+        "--node",
+        "gnc",
+        "--command",
+        "python examples/candidate_gnc/candidate_gnc.py",
+        "--rtol",
+        "1e-6",
+        timeout=300,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
@@ -174,4 +208,4 @@ def test_an_extra_message_from_a_misbehaving_build_is_caught(tmp_path):
     assert s["outcome"] == "aborted"
     assert "gnc" in s["reason"] and "/atlas/gnc/me_cmd" in s["reason"], s["reason"]
     assert "MISBEHAVE=extra" in (out / "logs" / "gnc.log").read_text()
-    read_topics(out / "bag", ("/clock",))          # the bag is closed and readable
+    read_topics(out / "bag", ("/clock",))  # the bag is closed and readable

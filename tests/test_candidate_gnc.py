@@ -1,5 +1,6 @@
 """The example candidate GNC (examples/candidate_gnc): swaps in, flies the terminal scenario, is analysed
 and replayed against atlas_gnc's bag of the same scenario."""
+
 import ast
 import json
 import os
@@ -65,6 +66,7 @@ def test_candidate_rcs_couples_from_the_vehicle_data(tmp_path):
         sys.path.pop(0)
     from atlas_core.rcs_geometry import nominal_matrix
     from atlas_sim.run import icd
+
     data = icd.vehicle_data(load(TERMINAL))
     rcs = data["rcs"]
     couples = cand.pure_couples(rcs["positions_B_m"], rcs["directions_B"])
@@ -72,13 +74,14 @@ def test_candidate_rcs_couples_from_the_vehicle_data(tmp_path):
     for tau in ([300.0, 0.0, 0.0], [-300.0, 0.0, 0.0], [0.0, 200.0, -150.0], [-50.0, -100.0, 120.0]):
         on = cand.rcs_on_times(np.array(tau), 0.25, couples, rcs["thrust_N"], rcs["count"])
         wrench = B @ (on / 0.25 * rcs["thrust_N"])
-        np.testing.assert_allclose(wrench[:3], 0.0, atol=1e-9)          # no net force
+        np.testing.assert_allclose(wrench[:3], 0.0, atol=1e-9)  # no net force
         np.testing.assert_allclose(wrench[3:], tau, rtol=1e-12, atol=1e-9)
 
 
 def test_candidate_reads_its_vehicle_from_the_run_file(candidate_run):
     # the run gave the node the file (same content as generated from the scenario it flew)
     from atlas_sim.run import icd
+
     on_disk = json.loads((candidate_run / icd.FILE_NAME).read_text())
     assert on_disk == json.loads(json.dumps(icd.vehicle_data(load(str(candidate_run / "scenario.yaml")))))
     assert f"{icd.ENV_VAR}" in Path(CANDIDATE).read_text()
@@ -95,15 +98,23 @@ def test_candidate_flies_the_terminal_scenario_to_a_landing(candidate_run):
 
 
 #: the landing figures a README quotes for a candidate on scenarios/terminal.yaml (seed 1, distributed)
-LANDING = (r"lands at t = (\S+) s, v_vertical (\S+) m/s, v_horizontal (\S+) m/s, tilt (\S+) deg, miss (\S+) m, "
-           r"(\S+) kg of propellant")
+LANDING = (
+    r"lands at t = (\S+) s, v_vertical (\S+) m/s, v_horizontal (\S+) m/s, tilt (\S+) deg, miss (\S+) m, "
+    r"(\S+) kg of propellant"
+)
 
 
 def landing_figures(s: dict) -> dict:
     """The figures of LANDING, from a run's summary."""
     td = s["touchdown"]
-    return {"t": td["t_s"], "v_vertical": td["v_vertical_mps"], "v_horizontal": td["v_horizontal_mps"],
-            "tilt": td["tilt_deg"], "miss": td["miss_m"], "propellant": s["propellant_used_kg"]}
+    return {
+        "t": td["t_s"],
+        "v_vertical": td["v_vertical_mps"],
+        "v_horizontal": td["v_horizontal_mps"],
+        "tilt": td["tilt_deg"],
+        "miss": td["miss_m"],
+        "propellant": s["propellant_used_kg"],
+    }
 
 
 def test_readme_figures_are_the_runs(candidate_run, own_gnc_run):
@@ -112,10 +123,13 @@ def test_readme_figures_are_the_runs(candidate_run, own_gnc_run):
     # figure is the run's, to the digit it is printed with
     cand, own = summary(candidate_run), summary(own_gnc_run)
     assert cand["seed"] == own["seed"] == 1 and cand["mode"] == "distributed"
-    measured = {**landing_figures(cand), "atlas_gnc t": own["touchdown"]["t_s"],
-                "atlas_gnc propellant": own["propellant_used_kg"], "atlas_gnc miss": own["touchdown"]["miss_m"]}
-    pattern = (r"Measured \(seed 1, distributed\): " + LANDING +
-               r" \(atlas_gnc: (\S+) s, (\S+) kg, miss (\S+) m\)")
+    measured = {
+        **landing_figures(cand),
+        "atlas_gnc t": own["touchdown"]["t_s"],
+        "atlas_gnc propellant": own["propellant_used_kg"],
+        "atlas_gnc miss": own["touchdown"]["miss_m"],
+    }
+    pattern = r"Measured \(seed 1, distributed\): " + LANDING + r" \(atlas_gnc: (\S+) s, (\S+) kg, miss (\S+) m\)"
     assert not readme_mismatches(Path(ROOT, "examples", "candidate_gnc", "README.md"), pattern, measured)
 
 
@@ -140,13 +154,13 @@ def test_candidate_bag_analysis(candidate_run, tmp_path):
         assert m["summary"]["outcome"] == "landed"
         assert abs(m["summary"]["touchdown"]["v_vertical_mps"]) <= 1.5
         assert set(GNC_OUTPUTS) <= set(m["topics_present"])
-        assert m["tilt"]["peak_deg"] < 15.0                           # the candidate's 12 deg limit, plus margin
-        assert m["nav_error"]["all"]["position_m"]["max"] < 10.0        # its own estimate, from its telemetry
+        assert m["tilt"]["peak_deg"] < 15.0  # the candidate's 12 deg limit, plus margin
+        assert m["nav_error"]["all"]["position_m"]["max"] < 10.0  # its own estimate, from its telemetry
     # and straight from the bag: the GNC topics obey the lockstep contract and the candidate's limits
     got = read_topics(bag, (*GNC_OUTPUTS, "/atlas/events", "/clock"))
     t_end = got["/clock"][-1][0]
     me, rcs, tel = (got[t] for t in GNC_OUTPUTS)
-    assert [t for t, _ in me] == list(range(0, t_end + 1, 250_000_000))   # 4 Hz, one per due instant
+    assert [t for t, _ in me] == list(range(0, t_end + 1, 250_000_000))  # 4 Hz, one per due instant
     assert [t for t, _ in rcs] == [t for t, _ in me]
     assert [t for t, _ in tel] == list(range(0, t_end + 1, 125_000_000))  # 8 Hz
     for t, m in me:
@@ -160,14 +174,32 @@ def test_candidate_bag_analysis(candidate_run, tmp_path):
 
 
 def test_candidate_replays_against_its_own_bag_without_divergence(candidate_run, tmp_path):
-    r = atlas("replay", str(candidate_run), "--node", "gnc", "--command", COMMAND, "--json",
-              str(tmp_path / "rep.json"), timeout=300)
+    r = atlas(
+        "replay",
+        str(candidate_run),
+        "--node",
+        "gnc",
+        "--command",
+        COMMAND,
+        "--json",
+        str(tmp_path / "rep.json"),
+        timeout=300,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
 def test_candidate_replayed_against_atlas_gnc_bag_diverges_on_a_gnc_output(own_gnc_run, tmp_path):
-    r = atlas("replay", str(own_gnc_run / "bag"), "--node", "gnc", "--command", COMMAND, "--json",
-              str(tmp_path / "rep.json"), timeout=300)
+    r = atlas(
+        "replay",
+        str(own_gnc_run / "bag"),
+        "--node",
+        "gnc",
+        "--command",
+        COMMAND,
+        "--json",
+        str(tmp_path / "rep.json"),
+        timeout=300,
+    )
     assert r.returncode == 1, r.stdout + r.stderr
     rep = json.loads((tmp_path / "rep.json").read_text())
     d = rep["divergence"]

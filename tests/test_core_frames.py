@@ -1,4 +1,5 @@
 """The inertial -> Moon-fixed rotation kernels of atlas_core.frames against independent numpy truth."""
+
 import math
 
 import numpy as np

@@ -4,6 +4,7 @@ Independent truths: Tsiolkovsky's delta-v Isp g0 ln(m0/m1); conservation of kine
 and angular momentum of a torque-free rigid body; impulse of a piecewise-linear force;
 parallel-axis sums done here with numpy.
 """
+
 import math
 
 import numpy as np
@@ -28,8 +29,17 @@ def _params(**over):
 
 
 def _profile(m, t0_ns, T, mdot_per_tank, dur_ns=250_000_000, torque=(0.0, 0.0, 0.0)):
-    m.add_profile([t0_ns, t0_ns + dur_ns], [T, 0, 0], [T, 0, 0], list(torque), list(torque), [0, 0, 0], 5,
-                  list(mdot_per_tank), list(mdot_per_tank))
+    m.add_profile(
+        [t0_ns, t0_ns + dur_ns],
+        [T, 0, 0],
+        [T, 0, 0],
+        list(torque),
+        list(torque),
+        [0, 0, 0],
+        5,
+        list(mdot_per_tank),
+        list(mdot_per_tank),
+    )
 
 
 @pytest.mark.parametrize("method", ["rk4", "dp5"])
@@ -85,8 +95,9 @@ def test_profile_edges_are_integrated_exactly(short):
 
 def test_torque_free_rigid_body_conserves_energy_and_momentum():
     # GIVEN an asymmetric body spinning about all axes, no torque, no propellant
-    veh = Vehicle(dry_inertia_B_kgm2=(9000.0, 7000.0, 4000.0), main_propellant_kg=(0.0, 0.0, 0.0, 0.0),
-                  rcs_propellant_kg=0.0)
+    veh = Vehicle(
+        dry_inertia_B_kgm2=(9000.0, 7000.0, 4000.0), main_propellant_kg=(0.0, 0.0, 0.0, 0.0), rcs_propellant_kg=0.0
+    )
     w0 = np.array([0.05, 0.2, -0.1])
     m = DkeModel(_params(), vehicle=veh, mission={"rate_frame": "inertial"})
     x = m.x
@@ -116,7 +127,7 @@ def test_torque_about_com_from_offset_force():
     x = m.x
     m = DkeModel(_params(), vehicle=veh, initial=(x[0:3], x[3:6], x[6:10], [0.0, 0.0, 0.0]))
     _profile(m, 0, 1000.0, [0.0] * 5)
-    m.propagate(1_000_000)       # 1 ms: rate ~ alpha t
+    m.propagate(1_000_000)  # 1 ms: rate ~ alpha t
     J = np.array(m.ms.J_rigid).reshape(3, 3)
     # torque about the CoM: (r_ref - c) x F = (-1.4, -0.2, 0) x (1000, 0, 0) = (0, 0, 200)
     alpha = np.linalg.solve(J, [0.0, 0.0, 200.0])
@@ -185,9 +196,9 @@ def test_mass_properties_with_displaced_slosh_masses_against_numpy_sums():
 
 def test_spherical_cap_geometry():
     R = 0.7
-    V = 4 / 3 * math.pi * R ** 3
+    V = 4 / 3 * math.pi * R**3
     assert cap_height(V / 2, R) == pytest.approx(R, rel=1e-12)
-    assert cap_centroid_offset(R, R) == pytest.approx(3 * R / 8, rel=1e-12)    # hemisphere
+    assert cap_centroid_offset(R, R) == pytest.approx(3 * R / 8, rel=1e-12)  # hemisphere
     assert cap_centroid_offset(2 * R, R) == pytest.approx(0.0, abs=1e-15)
     h = 0.3
     assert cap_height(math.pi * h * h * (3 * R - h) / 3, R) == pytest.approx(h, rel=1e-12)
@@ -212,8 +223,15 @@ def test_depletion_is_located_exactly():
 
 def _fly(short=0.0, max_step=0.125, t_end_s=30.0, slosh=True):
     from atlas_dke.bench import representative_profile
-    p = build(Params, {"integrator": {"short_piece_s": short, "max_step_s": max_step},
-                          "slosh": {"enabled": slosh, "initial_displacement_m": [0.01, 0.0]}}, "p")
+
+    p = build(
+        Params,
+        {
+            "integrator": {"short_piece_s": short, "max_step_s": max_step},
+            "slosh": {"enabled": slosh, "initial_displacement_m": [0.01, 0.0]},
+        },
+        "p",
+    )
     m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
     rng = np.random.default_rng(5)
     n = int(t_end_s * 8)
@@ -225,10 +243,13 @@ def _fly(short=0.0, max_step=0.125, t_end_s=30.0, slosh=True):
     return m
 
 
-@pytest.mark.parametrize("short,tol", [
-    # measured (30 s): split/Heun dr 1.1e-5 m, dv 5.9e-6 m/s, dq 8.7e-8, dw 6.1e-7 rad/s, ds 2.8e-5
-    (0.02, (1e-4, 1e-4, 1e-6, 1e-5, 1e-4)),
-])
+@pytest.mark.parametrize(
+    "short,tol",
+    [
+        # measured (30 s): split/Heun dr 1.1e-5 m, dv 5.9e-6 m/s, dq 8.7e-8, dw 6.1e-7 rad/s, ds 2.8e-5
+        (0.02, (1e-4, 1e-4, 1e-6, 1e-5, 1e-4)),
+    ],
+)
 def test_short_pieces_by_heun_agree_with_split_rk4(short, tol):
     # GIVEN 30 s of a PWM-like profile (3-6 RCS pulses and a throttle ramp per 0.25 s cycle);
     # reference: split at every edge, RK4, 1/64 s sub-steps
@@ -240,19 +261,24 @@ def test_short_pieces_by_heun_agree_with_split_rk4(short, tol):
     dw = np.linalg.norm(np.array(m.x[10:13]) - ref.x[10:13])
     ds = max(abs(a - b) for a, b in zip(m.x[13:29], ref.x[13:29]))
     assert m.prop == pytest.approx(ref.prop, rel=1e-12)
-    assert dr < tol[0] and dv < tol[1]   # [m], [m/s]
-    assert dq < tol[2] and dw < tol[3]   # [-], [rad/s]
-    assert ds < tol[4]                   # slosh displacement/velocity [m, m/s]
+    assert dr < tol[0] and dv < tol[1]  # [m], [m/s]
+    assert dq < tol[2] and dw < tol[3]  # [-], [rad/s]
+    assert ds < tol[4]  # slosh displacement/velocity [m, m/s]
 
 
 def test_gravity_gradient_torque_matches_analytic():
     # GIVEN a body at rest, pitched 30 deg from the local vertical, no actuator torque
-    veh = Vehicle(dry_com_B_m=(0.0, 0.0, 0.0), dry_inertia_B_kgm2=(9000.0, 7000.0, 4000.0),
-                  main_propellant_kg=(0.0,) * 4, rcs_propellant_kg=0.0)
-    p = build(Params, {"gravity": {"model": "point_mass", "gravity_gradient_torque": True},
-                          "slosh": {"enabled": False}}, "p")
+    veh = Vehicle(
+        dry_com_B_m=(0.0, 0.0, 0.0),
+        dry_inertia_B_kgm2=(9000.0, 7000.0, 4000.0),
+        main_propellant_kg=(0.0,) * 4,
+        rcs_propellant_kg=0.0,
+    )
+    p = build(
+        Params, {"gravity": {"model": "point_mass", "gravity_gradient_torque": True}, "slosh": {"enabled": False}}, "p"
+    )
     a = math.radians(30.0)
-    q = np.array([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])       # about z_B = z_I
+    q = np.array([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])  # about z_B = z_I
     r = np.array([frames.R_MOON_MEAN_M + 1e4, 0.0, 0.0])
     m = DkeModel(p, vehicle=veh, initial=(r, [0.0, 1600.0, 0.0], q, [0.0, 0.0, 0.0]))
     d = m.rhs(0.0, m.x)

@@ -4,6 +4,7 @@ Independent truths: the secular J2 nodal rate -3/2 n J2 (R/p)^2 cos i (Vallado 2
 the analytic J2 acceleration, and a finite-difference gradient of the potential written
 with scipy's associated Legendre functions.
 """
+
 import dataclasses
 import math
 
@@ -78,7 +79,7 @@ def test_sh_acceleration_is_potential_gradient(degree, p):
 
 def test_sh_rotates_with_the_moon():
     f = gravity.SphericalHarmonicField(gravity.load_table(degree=8))
-    t = 0.25 * 2 * math.pi / frames.OMEGA_MOON_RADPS    # a quarter turn
+    t = 0.25 * 2 * math.pi / frames.OMEGA_MOON_RADPS  # a quarter turn
     # a point fixed in M at (r, 0, z) is at (0, r, z) in I after a quarter turn
     aM = np.array(f.perturbation_M(1.8e6, 0.0, 2e5))
     aI = np.array(f.perturbation_I(t, 0.0, 1.8e6, 2e5))
@@ -98,8 +99,15 @@ def test_j2_nodal_precession_matches_secular_rate():
     vc = math.sqrt(MU / a)
     r0 = np.array([a, 0.0, 0.0])
     v0 = vc * np.array([0.0, math.cos(inc), math.sin(inc)])
-    p = build(Params, {"gravity": {"model": "j2", "gravity_gradient_torque": False}, "slosh": {"enabled": False},
-                          "integrator": {"max_step_s": 1.0}}, "p")
+    p = build(
+        Params,
+        {
+            "gravity": {"model": "j2", "gravity_gradient_torque": False},
+            "slosh": {"enabled": False},
+            "integrator": {"max_step_s": 1.0},
+        },
+        "p",
+    )
     m = DkeModel(p, initial=(r0, v0, [1.0, 0, 0, 0], [0.0, 0, 0]))
     # WHEN propagated over three nodal periods, sampling the node at each ascending-node crossing
     nodes = []
@@ -114,7 +122,7 @@ def test_j2_nodal_precession_matches_secular_rate():
         z_prev = r[2]
     nodes.insert(0, (0.0, _node(r0, v0)))
     rate = (nodes[-1][1] - nodes[0][1]) / (nodes[-1][0] - nodes[0][0])
-    n = math.sqrt(MU / a ** 3)
+    n = math.sqrt(MU / a**3)
     expected = -1.5 * n * frames.J2_MOON * (R / a) ** 2 * math.cos(inc)
     # THEN the measured secular rate matches the analytic one (first order in J2)
-    assert rate == pytest.approx(expected, rel=0.005)     # measured 8e-4 (first-order theory)
+    assert rate == pytest.approx(expected, rel=0.005)  # measured 8e-4 (first-order theory)

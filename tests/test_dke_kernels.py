@@ -3,6 +3,7 @@
 Independent truths: the count of numba compilations in this process (zero after the warm-up
 of ``./atlas``), and the interpreted Python of the same kernel source (``py_func``).
 """
+
 import os
 
 import numpy as np

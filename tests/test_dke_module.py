@@ -1,4 +1,5 @@
 """DKE adapter: messages, step semantics, IMU increments at their own rate, terminal events."""
+
 import json
 import math
 
@@ -23,15 +24,23 @@ SITE = {"lat_deg": 8.5, "lon_deg": -15.0, "height_m": -1200.0}
 
 
 def _ctx(imu_period=P, period=P):
-    return RunContext(name="dke", seed=3, period_ns=period, offset_ns=0,
-                      output_period_ns={TRUTH: period, IMU: imu_period}, site=SITE)
+    return RunContext(
+        name="dke", seed=3, period_ns=period, offset_ns=0, output_period_ns={TRUTH: period, IMU: imu_period}, site=SITE
+    )
 
 
 def _profile(t0, T=18000.0, mdot=5.7, dur=250_000_000):
-    return ActuatorProfile(t_ns=[t0, t0 + dur], force_start_b_n=[T, 0.0, 0.0], force_end_b_n=[T, 0.0, 0.0],
-                           torque_start_b_nm=[0.0, 0.0, 0.0], torque_end_b_nm=[0.0, 0.0, 0.0],
-                           r_ref_b_m=[0.0, 0.0, 0.0], n_tanks=5, mdot_start_kgps=[mdot / 4] * 4 + [0.0],
-                           mdot_end_kgps=[mdot / 4] * 4 + [0.0])
+    return ActuatorProfile(
+        t_ns=[t0, t0 + dur],
+        force_start_b_n=[T, 0.0, 0.0],
+        force_end_b_n=[T, 0.0, 0.0],
+        torque_start_b_nm=[0.0, 0.0, 0.0],
+        torque_end_b_nm=[0.0, 0.0, 0.0],
+        r_ref_b_m=[0.0, 0.0, 0.0],
+        n_tanks=5,
+        mdot_start_kgps=[mdot / 4] * 4 + [0.0],
+        mdot_end_kgps=[mdot / 4] * 4 + [0.0],
+    )
 
 
 # the default vehicle's mass at the start: dry + 4 main tanks + RCS
@@ -45,7 +54,7 @@ def test_first_step_publishes_the_initial_state():
     assert isinstance(tr, TruthState) and stamp_ns(tr.header) == 0
     r, v, q, w = initial_state({}, SITE)
     assert np.allclose(tr.r_bi_i_m, r) and np.allclose(tr.v_bi_i_mps, v) and np.allclose(tr.q_ib, q)
-    assert tr.altitude_m == pytest.approx(30000.0 + 1200.0, abs=1e-6)   # site 1.2 km below the mean sphere
+    assert tr.altitude_m == pytest.approx(30000.0 + 1200.0, abs=1e-6)  # site 1.2 km below the mean sphere
     assert tr.mass_kg == pytest.approx(M0_KG)
     assert len(tr.propellant_kg) == 5 and len(tr.slosh_x_b_m) == 12 and len(tr.inertia_c_b_kgm2) == 9
     imu = res.messages[IMU]
@@ -71,8 +80,8 @@ def test_step_uses_profiles_received_so_far_and_imu_covers_its_interval():
     assert imu.dv_b_mps[0] == pytest.approx(18000.0 / 5.7 * 9.0 * 0 + 18000.0 * 0.25 / (m0 - 5.7 * 0.125), rel=1e-3)
     assert r2.messages[TRUTH].mass_kg == pytest.approx(m0 - 5.7 * 0.25, rel=1e-12)
     # no profile covering (0.25, 0.375]? the one stamped 0.25 covers it; then a gap: no force
-    r3 = mod.step(3 * P, {}, frozenset({TRUTH}))
-    r4 = mod.step(4 * P, {}, frozenset({TRUTH, IMU}))
+    mod.step(3 * P, {}, frozenset({TRUTH}))
+    mod.step(4 * P, {}, frozenset({TRUTH, IMU}))
     r5 = mod.step(5 * P, {}, frozenset({TRUTH}))
     r6 = mod.step(6 * P, {}, frozenset({TRUTH, IMU}))
     assert r5.messages[TRUTH].mass_kg == r6.messages[TRUTH].mass_kg
@@ -91,7 +100,6 @@ def test_truth_site_frame_consistent_with_frames_site():
 
 def test_touchdown_ends_the_run_with_an_event():
     mod = DkeModule({"gravity": {"model": "point_mass"}}, _ctx())
-    r1 = 1.5 + math.sqrt((frames.R_MOON_MEAN_M + SITE["height_m"]) ** 2 - 2.5 ** 2)
     site = frames.Site(SITE["lat_deg"], SITE["lon_deg"], SITE["height_m"])
     # upright over the site, feet 0.3 m above the ground, at rest relative to the surface
     r, v = site.site_to_inertial(0.0, np.array([0.0, 0.0, 0.3 + 1.5]), np.array([0.0, 0.0, -1.0]))
@@ -114,7 +122,7 @@ def test_touchdown_ends_the_run_with_an_event():
     assert stamp_ns(ev.header) < i * P
     tr = res.messages[TRUTH]
     assert stamp_ns(tr.header) == i * P
-    assert abs(np.array(tr.r_bl_l_m)[2] - 1.5) < 0.01        # the event state: feet on the ground
+    assert abs(np.array(tr.r_bl_l_m)[2] - 1.5) < 0.01  # the event state: feet on the ground
 
 
 def test_bad_params_name_the_key():
@@ -128,18 +136,18 @@ def test_initial_state_geometry():
     mission = {"site_downrange_deg": 12.0, "approach_azimuth_deg": 60.0}
     r, v, q, w = initial_state(mission, SITE)
     assert np.linalg.norm(r) - frames.R_MOON_MEAN_M == pytest.approx(30000.0, abs=1e-6)
-    assert np.linalg.norm(v) == pytest.approx(1681.6, abs=0.1)           # REFERENCE.md v_p
-    assert abs(r @ v) < 1e-6 * np.linalg.norm(r) * np.linalg.norm(v)     # periselene
+    assert np.linalg.norm(v) == pytest.approx(1681.6, abs=0.1)  # REFERENCE.md v_p
+    assert abs(r @ v) < 1e-6 * np.linalg.norm(r) * np.linalg.norm(v)  # periselene
     site = frames.Site(SITE["lat_deg"], SITE["lon_deg"], 0.0)
     s_I = frames.C_IM(900.0) @ site.r_LM_M_m
     h = np.cross(r, v)
-    assert abs(h @ s_I) / (np.linalg.norm(h) * np.linalg.norm(s_I)) < 1e-12      # plane over the site
+    assert abs(h @ s_I) / (np.linalg.norm(h) * np.linalg.norm(s_I)) < 1e-12  # plane over the site
     ang = math.degrees(math.acos(r @ s_I / (np.linalg.norm(r) * np.linalg.norm(s_I))))
     assert ang == pytest.approx(12.0, abs=1e-9)
-    assert np.cross(r, s_I) @ h > 0                                         # flying toward it
+    assert np.cross(r, s_I) @ h > 0  # flying toward it
     x_B = frames.dcm(q)[:, 0]
     v_rel = v - np.cross([0, 0, frames.OMEGA_MOON_RADPS], r)
-    assert x_B @ v_rel / np.linalg.norm(v_rel) == pytest.approx(-1.0, abs=1e-12)   # retrograde
+    assert x_B @ v_rel / np.linalg.norm(v_rel) == pytest.approx(-1.0, abs=1e-12)  # retrograde
     # ground-track heading at the site: 60 deg from north
     v_site = np.cross(h, s_I)
     C_LI = site.C_IL(900.0).T
@@ -150,6 +158,7 @@ def test_initial_state_geometry():
 def test_module_runs_a_pwm_profile_at_16_hz():
     # GIVEN DKE at 16 Hz, imu_ideal at 8 Hz, ACT-like PWM profiles every 0.25 s
     from atlas_dke.bench import representative_profile
+
     P16 = 62_500_000
     mod = DkeModule({}, _ctx(imu_period=2 * P16, period=P16))
     rng = np.random.default_rng(2)
@@ -160,9 +169,19 @@ def test_module_runs_a_pwm_profile_at_16_hz():
         inbox = {}
         if i > 0 and (t - P16) % 250_000_000 == 0:
             a = representative_profile((t - P16) // 250_000_000, rng)
-            inbox[PROF] = [ActuatorProfile(t_ns=a[0], force_start_b_n=a[1], force_end_b_n=a[2], torque_start_b_nm=a[3],
-                                           torque_end_b_nm=a[4], r_ref_b_m=a[5], n_tanks=a[6], mdot_start_kgps=a[7],
-                                           mdot_end_kgps=a[8])]
+            inbox[PROF] = [
+                ActuatorProfile(
+                    t_ns=a[0],
+                    force_start_b_n=a[1],
+                    force_end_b_n=a[2],
+                    torque_start_b_nm=a[3],
+                    torque_end_b_nm=a[4],
+                    r_ref_b_m=a[5],
+                    n_tanks=a[6],
+                    mdot_start_kgps=a[7],
+                    mdot_end_kgps=a[8],
+                )
+            ]
         due = {TRUTH} | ({IMU} if i % 2 == 0 else set())
         res = mod.step(t, inbox, frozenset(due))
         assert not res.terminate
@@ -186,9 +205,16 @@ def test_retrograde_z_up_is_the_retrograde_attitude_rolled_about_the_thrust_axis
     assert np.allclose(r, r2) and np.allclose(v, v2)
     C, C2 = frames.dcm(q), frames.dcm(q2)
     up = r / np.linalg.norm(r)
-    assert np.allclose(C2[:, 0], C[:, 0])                  # same thrust axis (retrograde)
-    assert C[:, 2] @ up < -0.99 and C2[:, 2] @ up > 0.99    # +z_B nadir vs +z_B zenith
-    ctx = RunContext(name="dke", seed=3, period_ns=P, offset_ns=0, output_period_ns={TRUTH: P}, site=SITE,
-                     mission={"attitude": "sideways"})
+    assert np.allclose(C2[:, 0], C[:, 0])  # same thrust axis (retrograde)
+    assert C[:, 2] @ up < -0.99 and C2[:, 2] @ up > 0.99  # +z_B nadir vs +z_B zenith
+    ctx = RunContext(
+        name="dke",
+        seed=3,
+        period_ns=P,
+        offset_ns=0,
+        output_period_ns={TRUTH: P},
+        site=SITE,
+        mission={"attitude": "sideways"},
+    )
     with pytest.raises((ConfigError, ValueError), match="attitude"):
         DkeModule({}, ctx)

@@ -3,6 +3,7 @@
 Independent truth: the Kepler period 2 pi sqrt(a^3 / mu) and the conservation of the
 specific energy and angular momentum.
 """
+
 import math
 
 import numpy as np
@@ -32,16 +33,17 @@ def _energy_h(m):
 def one_orbit():
     # GIVEN the nominal descent orbit at periselene, no thrust
     m = _model()
-    x0 = list(m.x)
     ev0 = _energy_h(m)
     rp = frames.R_MOON_MEAN_M + 30000.0
     ra = frames.R_MOON_MEAN_M + 100000.0
     a = 0.5 * (rp + ra)
-    T_kepler = 2.0 * math.pi * math.sqrt(a ** 3 / MU)
+    T_kepler = 2.0 * math.pi * math.sqrt(a**3 / MU)
     # WHEN propagated at the default step until the radial velocity turns positive again
-    rv = lambda x: x[0] * x[3] + x[1] * x[4] + x[2] * x[5]
+
+    def rv(x):
+        return x[0] * x[3] + x[1] * x[4] + x[2] * x[5]
+
     t_ns = 0
-    prev = None
     while True:
         t_ns += STEP_NS
         prev_x, prev_t = list(m.x), m.t_ns
@@ -64,7 +66,7 @@ def one_orbit():
 
 def test_period_matches_kepler(one_orbit):
     x0, x1, T, T_kepler = one_orbit
-    assert abs(T_kepler - 6866.0) < 1.0          # REFERENCE.md: 6866 s
+    assert abs(T_kepler - 6866.0) < 1.0  # REFERENCE.md: 6866 s
     assert abs(T - T_kepler) / T_kepler < 1e-6
 
 
@@ -89,7 +91,7 @@ def _kepler(r0, v0, t):
     nu0 = math.atan2(r0 @ q_hat, r0 @ p_hat)
     E0 = 2 * math.atan(math.sqrt((1 - e) / (1 + e)) * math.tan(nu0 / 2))
     M0 = E0 - e * math.sin(E0)
-    n = math.sqrt(MU / a ** 3)
+    n = math.sqrt(MU / a**3)
     M = M0 + n * t
     Ek = M
     for _ in range(50):
@@ -103,17 +105,17 @@ def _kepler(r0, v0, t):
 def test_integrator_convergence_order(method, order, h_s):
     # GIVEN the orbit propagated 2000 s at steps h and h/2 WHEN compared with Kepler
     errs = []
-    for h_ns in (h_s * 10 ** 9, h_s * 10 ** 9 // 2):
+    for h_ns in (h_s * 10**9, h_s * 10**9 // 2):
         m = _model(integrator={"method": method, "max_step_s": h_ns * 1e-9})
         x0 = list(np.concatenate(m.com_state()))
         t = 0
-        while t < 2000 * 10 ** 9:
+        while t < 2000 * 10**9:
             t += h_ns
             m.propagate(t)
         errs.append(np.linalg.norm(m.com_state()[0] - _kepler(x0[0:3], x0[3:6], 2000.0)))
     # THEN the global error falls as h^order
     ratio = errs[0] / errs[1]
-    assert 2 ** order * 0.7 < ratio < 2 ** order * 1.4, (errs, ratio)
+    assert 2**order * 0.7 < ratio < 2**order * 1.4, (errs, ratio)
 
 
 def test_dp5_more_accurate_than_rk4():
@@ -122,7 +124,7 @@ def test_dp5_more_accurate_than_rk4():
         m = _model(integrator={"method": method, "max_step_s": 20.0})
         x0 = list(np.concatenate(m.com_state()))
         t = 0
-        while t < 3000 * 10 ** 9:
+        while t < 3000 * 10**9:
             t += 20_000_000_000
             m.propagate(t)
         out[method] = np.linalg.norm(m.com_state()[0] - _kepler(x0[0:3], x0[3:6], 3000.0))

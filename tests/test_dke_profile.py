@@ -1,4 +1,5 @@
 """DKE actuator-profile timeline and the held spherical-harmonic update."""
+
 import numpy as np
 import pytest
 
@@ -17,11 +18,16 @@ def _add(tl, t0, t1, fx):
 def test_newer_profile_supersedes_from_its_start_and_gaps_are_zero():
     tl = ProfileTimeline()
     _add(tl, 0, 250, 1.0)
-    _add(tl, 125, 375, 2.0)           # overlaps: wins from 125 on
-    _add(tl, 500, 600, 3.0)           # leaves a gap [375, 500)
+    _add(tl, 125, 375, 2.0)  # overlaps: wins from 125 on
+    _add(tl, 500, 600, 3.0)  # leaves a gap [375, 500)
     p = tl.pieces(0, 700)
     assert [(a, b, s.f0[0] if s else None) for a, b, s in p] == [
-        (0, 125, 1.0), (125, 375, 2.0), (375, 500, None), (500, 600, 3.0), (600, 700, None)]
+        (0, 125, 1.0),
+        (125, 375, 2.0),
+        (375, 500, None),
+        (500, 600, 3.0),
+        (600, 700, None),
+    ]
 
 
 def test_truncated_segment_keeps_its_ramp():
@@ -42,11 +48,12 @@ def test_held_harmonics_match_stage_evaluation():
     # GIVEN the descent orbit in the degree-8 field, coasting 600 s
     out = {}
     for upd in (0.0, 1.0):
-        p = build(Params, {"gravity": {"model": "sh", "degree": 8, "sh_update_s": upd},
-                              "slosh": {"enabled": False}}, "p")
+        p = build(
+            Params, {"gravity": {"model": "sh", "degree": 8, "sh_update_s": upd}, "slosh": {"enabled": False}}, "p"
+        )
         m = DkeModel(p, site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0})
         t = 0
-        while t < 600 * 10 ** 9:
+        while t < 600 * 10**9:
             t += 125_000_000
             m.propagate(t)
         out[upd] = np.array(m.x[0:6])

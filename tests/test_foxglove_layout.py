@@ -1,12 +1,13 @@
 """The shipped Foxglove layout: it is what atlas_sim.bag.foxglove_layout builds, it parses, and
 every topic and field it names exists in a recorded bag."""
+
 import json
 import os
 import re
 
-import pytest
 
 from atlas_sim.bag import foxglove_layout
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -44,6 +45,7 @@ def test_layout_names_only_recorded_topics_and_fields(tmp_path):
     from atlas_io.typestore import typestore
     from atlas_sim.run.scenario import load
     import dataclasses
+
     scen = load(os.path.join(ROOT, "scenarios", "terminal.yaml"))
     run_composed(dataclasses.replace(scen, t_max_ns=3_000_000_000), str(tmp_path / "run"))
     types = topic_types(str(tmp_path / "run" / "bag"))
@@ -62,6 +64,6 @@ def test_layout_names_only_recorded_topics_and_fields(tmp_path):
             defs = dict(store.fielddefs[typename][1])
             assert name in defs, path
             node, arg = defs[name]
-            if node == 2:                           # nested message
+            if node == 2:  # nested message
                 typename = arg
     assert found["followTf"] == {"lander"}

@@ -1,4 +1,5 @@
 """Both run modes on the falling-body test modules: digests, bags, failures, isolation."""
+
 import os
 import signal
 import subprocess
@@ -15,6 +16,7 @@ from tests.helpers import FALLING, ROOT, atlas, falling_variant, run_records, su
 
 def read_bag_anyreader(bag):
     from rosbags.highlevel import AnyReader
+
     counts = {}
     with AnyReader([Path(bag)]) as reader:
         for conn, _t, raw in reader.messages():
@@ -26,6 +28,7 @@ def read_bag_anyreader(bag):
 def read_bag_mcap(bag):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
+
     files = sorted(Path(bag).glob("*.mcap"))
     assert len(files) == 1
     counts = {}
@@ -91,8 +94,15 @@ def test_bag_opens_with_rosbags_and_mcap_and_counts_match(distributed_run):
 
 def test_two_distributed_runs_side_by_side_match_solo(tmp_path, distributed_run):
     outs = [tmp_path / f"run{i}" for i in range(2)]
-    procs = [subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", FALLING, "--out", str(o)], cwd=ROOT,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT) for o in outs]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "atlas_sim.cli", "run", FALLING, "--out", str(o)],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
+        for o in outs
+    ]
     for p in procs:
         p.communicate(timeout=300)
         assert p.returncode == 0
@@ -124,9 +134,14 @@ def test_sigkilled_node_aborts_the_run_naming_it(tmp_path):
     # GIVEN a long drop, so that the run is still stepping when DKE is killed
     scen = falling_variant(tmp_path, h0_m=4000.0, v0_mps=-1.0)
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", scen, "--out", str(out)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "ATLAS_PROGRESS": "1"})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "atlas_sim.cli", "run", scen, "--out", str(out)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "ATLAS_PROGRESS": "1"},
+    )
     pid = _pid_of(f"{out}/scenario.yaml --module dke")
     # WHEN the progress line shows the lockstep well under way, DKE is killed
     buf = ""
@@ -139,7 +154,7 @@ def test_sigkilled_node_aborts_the_run_naming_it(tmp_path):
     proc.communicate(timeout=60)
     ended_in = time.monotonic() - t_kill
     assert proc.returncode != 0
-    assert ended_in < 5.0 + 5.0   # watchdog limit plus closing the bag and stopping processes
+    assert ended_in < 5.0 + 5.0  # watchdog limit plus closing the bag and stopping processes
     s = summary(out)
     assert s["outcome"] == "aborted"
     assert "dke" in s["reason"] and "step" in s["reason"] and "SIGKILL" in s["reason"]
@@ -168,9 +183,14 @@ def test_module_exception_aborts_naming_module_and_step(tmp_path):
 def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path):
     scen = falling_variant(tmp_path, h0_m=4000.0, v0_mps=-1.0)
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", scen, "--out", str(out)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "ATLAS_PROGRESS": "1"})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "atlas_sim.cli", "run", scen, "--out", str(out)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "ATLAS_PROGRESS": "1"},
+    )
     buf = ""
     while "real-time factor" not in buf:
         ch = proc.stdout.read(1)

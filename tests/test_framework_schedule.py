@@ -1,5 +1,4 @@
 """Scheduler and scenario validation: base tick, due counts, refusals that name the entry."""
-import os
 
 import pytest
 import yaml
@@ -55,15 +54,24 @@ def test_stops_only_where_something_is_due():
     assert [s.module for s in plan.instant(500_000_000)] == ["dke", "sen", "gnc", "act"]
 
 
-@pytest.mark.parametrize("mutate, needle", [
-    (lambda r: r["links"]["/atlas/sen/radar_altimeter"].update(latency_s=0.1), "links./atlas/sen/radar_altimeter.latency_s"),
-    (lambda r: r["modules"].pop("sen"), "missing module 'sen'"),
-    (lambda r: r.update(colour="red"), "scenario.colour: unknown key"),
-    (lambda r: r["modules"]["gnc"].update(perod_s=1), "modules.gnc.perod_s: unknown key"),
-    (lambda r: r["links"].update({"/atlas/sen/sonar": {"latency_s": 0}}), "links./atlas/sen/sonar: unknown topic"),
-    (lambda r: r["links"]["/atlas/sen/radar_altimeter"].update(period_s=0.3), "links./atlas/sen/radar_altimeter.period_s"),
-    (lambda r: r["modules"]["act"].update(period_s="fast"), "modules.act.period_s"),
-])
+@pytest.mark.parametrize(
+    "mutate, needle",
+    [
+        (
+            lambda r: r["links"]["/atlas/sen/radar_altimeter"].update(latency_s=0.1),
+            "links./atlas/sen/radar_altimeter.latency_s",
+        ),
+        (lambda r: r["modules"].pop("sen"), "missing module 'sen'"),
+        (lambda r: r.update(colour="red"), "scenario.colour: unknown key"),
+        (lambda r: r["modules"]["gnc"].update(perod_s=1), "modules.gnc.perod_s: unknown key"),
+        (lambda r: r["links"].update({"/atlas/sen/sonar": {"latency_s": 0}}), "links./atlas/sen/sonar: unknown topic"),
+        (
+            lambda r: r["links"]["/atlas/sen/radar_altimeter"].update(period_s=0.3),
+            "links./atlas/sen/radar_altimeter.period_s",
+        ),
+        (lambda r: r["modules"]["act"].update(period_s="fast"), "modules.act.period_s"),
+    ],
+)
 def test_inconsistent_scenario_is_refused_naming_the_entry(mutate, needle):
     raw = raw_falling()
     mutate(raw)
@@ -103,9 +111,13 @@ def test_a_partial_nested_override_keeps_the_enclosing_defaults():
     # WHEN one gain is set THEN only that gain changes
     from atlas_core.config import build
     from atlas_gnc.params import Params
+
     default = build(Params, {}, "modules.gnc.params").control.terminal
     got = build(Params, {"control": {"terminal": {"lateral": {"kd": 0.45}}}}, "modules.gnc.params").control.terminal
     assert got.lateral.kd == 0.45
-    assert (got.lateral.kp, got.lateral.ki, got.lateral.i_limit) == (default.lateral.kp, default.lateral.ki,
-                                                                      default.lateral.i_limit)
+    assert (got.lateral.kp, got.lateral.ki, got.lateral.i_limit) == (
+        default.lateral.kp,
+        default.lateral.ki,
+        default.lateral.i_limit,
+    )
     assert got.vertical == default.vertical and got.attitude == default.attitude and got.roll == default.roll

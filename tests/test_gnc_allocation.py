@@ -1,4 +1,5 @@
 """RCS allocation: bounded simplex (the default) and facet (precomputed simplex bases) against HiGHS."""
+
 import numpy as np
 import pytest
 
@@ -29,11 +30,11 @@ def test_feasible_demand_met_exactly_with_minimum_fuel(B, fa, seed):
         d = np.concatenate([rng.normal(0.0, 30.0, 3), rng.normal(0.0, 150.0, 3)])
         u_ref, e_ref = linprog_alloc(B, d, U_MAX)
         if np.abs(e_ref).max() > 1e-6:
-            continue                       # not attainable: covered below
+            continue  # not attainable: covered below
         u = fa.solve(d)
-        assert np.abs(B @ u - d).max() < 1e-6          # demand met exactly
+        assert np.abs(B @ u - d).max() < 1e-6  # demand met exactly
         assert u.min() >= 0.0 and u.max() <= U_MAX + 1e-9
-        assert abs(u.sum() - u_ref.sum()) < 1e-6 * (1 + u_ref.sum())   # same optimum
+        assert abs(u.sum() - u_ref.sum()) < 1e-6 * (1 + u_ref.sum())  # same optimum
 
 
 def test_pure_torque_uses_couples(B, fa):

@@ -10,6 +10,7 @@
 Truth and telemetry are captured from the published messages with the runtime's monitor
 hook (atlas_sim.run.runtime.StepRecord).
 """
+
 import math
 import os
 import shutil
@@ -29,6 +30,7 @@ def run(name, seed=None, capture=False):
     """Composed run of scenarios/<name>.yaml; (summary, capture dict)."""
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import load
+
     scen = load(os.path.join(SCEN, f"{name}.yaml"), seed=seed)
     cap = {"tel": [], "truth": {}}
 
@@ -60,7 +62,7 @@ def assert_landed(s, miss_max):
 
 def test_terminal_scenario_lands():
     s, _ = run("terminal")
-    assert_landed(s, 15.0)          # start estimate 3 m (1-sigma per axis) off, no absolute fix below 3 km
+    assert_landed(s, 15.0)  # start estimate 3 m (1-sigma per axis) off, no absolute fix below 3 km
     assert s["t_end_s"] < 150.0
 
 
@@ -80,12 +82,14 @@ def test_nominal_lands_within_criteria(nominal):
 @pytest.mark.slow
 def test_nominal_nav_error_reported_and_inside_3_sigma(nominal):
     from atlas_core.frames import qconj, qmul, rotvec_from_quat
+
     s, cap = nominal
     ne = s["nav_error"]
     assert ne is not None and ne["position_m"] < 30.0 and ne["velocity_mps"] < 0.5 and ne["attitude_deg"] < 0.5
     # per axis, |error| <= 3 sigma of the filter over the descent (a Gaussian leaves 0.27 %
     # outside; at most 2 % of the samples of any axis may be), up to the touchdown mode
     from atlas_gnc.modes import TOUCHDOWN
+
     z = []
     for t, mode, r, v, q, d in cap["tel"]:
         tr = cap["truth"].get(t)
@@ -111,16 +115,23 @@ def test_divert_scenario_executes_both_diverts_and_lands():
 def _campaign_one(seed):
     s, _ = run("divert", seed=seed)
     td = s.get("touchdown") or {}
-    ok = (s["outcome"] == "landed" and all(abs(td.get(k, 1e9)) <= lim for k, lim in CRIT.items())
-          and td.get("miss_m", 1e9) <= 100.0 and s.get("propellant_remaining_kg", 0.0) > 0.0)
+    ok = (
+        s["outcome"] == "landed"
+        and all(abs(td.get(k, 1e9)) <= lim for k, lim in CRIT.items())
+        and td.get("miss_m", 1e9) <= 100.0
+        and s.get("propellant_remaining_kg", 0.0) > 0.0
+    )
     return seed, ok, s["outcome"], td.get("miss_m")
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not os.environ.get("ATLAS_GNC_CAMPAIGN"),
-                    reason="100 full descents take ~1-2 h on 2 cores: set ATLAS_GNC_CAMPAIGN=<runs>")
+@pytest.mark.skipif(
+    not os.environ.get("ATLAS_GNC_CAMPAIGN"),
+    reason="100 full descents take ~1-2 h on 2 cores: set ATLAS_GNC_CAMPAIGN=<runs>",
+)
 def test_campaign_dispersed_runs_land():
     from concurrent.futures import ProcessPoolExecutor
+
     n = int(os.environ.get("ATLAS_GNC_CAMPAIGN", "100"))
     with ProcessPoolExecutor(max_workers=2) as ex:
         res = list(ex.map(_campaign_one, range(100, 100 + n)))

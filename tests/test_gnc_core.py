@@ -1,4 +1,5 @@
 """The flight-software core's contract: reset, the Telemetry record, the TVC core, the phases."""
+
 import math
 
 import numpy as np
@@ -13,22 +14,37 @@ DUE = frozenset({T_ME, T_RCS, T_TEL})
 
 def _module():
     from atlas_gnc.module import GncModule
-    ctx = RunContext(name="gnc", seed=5, period_ns=125_000_000, offset_ns=0,
-                     output_period_ns={T_ME: 250_000_000, T_RCS: 250_000_000, T_TEL: 125_000_000},
-                     site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
-                     mission={"site_downrange_deg": 22.0})
+
+    ctx = RunContext(
+        name="gnc",
+        seed=5,
+        period_ns=125_000_000,
+        offset_ns=0,
+        output_period_ns={T_ME: 250_000_000, T_RCS: 250_000_000, T_TEL: 125_000_000},
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+        mission={"site_downrange_deg": 22.0},
+    )
     return GncModule({}, ctx)
 
 
 def _fly(fsw, n):
     """n steps without sensor data (the IMU held); (telemetry copies, RCS on-times) per step."""
     from atlas_gnc.samples import SensorFrame
+
     out = []
     for k in range(n):
         o = fsw.step(k * 125_000_000, SensorFrame(), k % 2 == 0)
         t = o.telemetry
-        out.append((t.mode, t.r_BI_I_est_m.copy(), t.q_LB_ref.copy(), t.cov_diag.copy(), t.torque_ff_B_Nm.copy(),
-                    None if o.rcs_on_time_s is None else o.rcs_on_time_s.copy()))
+        out.append(
+            (
+                t.mode,
+                t.r_BI_I_est_m.copy(),
+                t.q_LB_ref.copy(),
+                t.cov_diag.copy(),
+                t.torque_ff_B_Nm.copy(),
+                None if o.rcs_on_time_s is None else o.rcs_on_time_s.copy(),
+            )
+        )
     return out
 
 
@@ -60,6 +76,7 @@ def test_telemetry_message_is_built_from_the_record():
 def test_telemetry_message_is_a_value_that_later_steps_leave_alone():
     # GIVEN the telemetry message of a step, with the full covariance, and a copy of it
     from atlas_gnc.module import GncModule
+
     m0 = _module()
     m = GncModule({"telemetry_full_cov": True}, m0.ctx)
     tel = m.step(0, {}, DUE).messages[T_TEL]
@@ -78,6 +95,7 @@ def test_telemetry_message_is_a_value_that_later_steps_leave_alone():
 def test_tvc_core_feed_forward_and_zero_error_on_reference():
     from atlas_gnc.params import Channel
     from atlas_gnc.tvc import ThrustVectorControl
+
     # GIVEN one engine on at +y_B of a body already on its reference attitude, at rest
     eng = np.array([[0.0, 0.6, 0.0], [0.0, 0.0, 0.0], [0.0, -0.6, 0.0]])
     tvc = ThrustVectorControl(math.radians(6.0), eng)
@@ -106,6 +124,7 @@ def test_every_mode_has_one_phase_object_behind_the_interface():
     from atlas_gnc.modes import BRAKING, TOUCHDOWN
     from atlas_gnc.params import Params
     from atlas_gnc.phases import PhaseGuidance, build_phases
+
     ph = build_phases(Params(), MU_MOON_M3PS2)
     assert set(ph) == set(range(BRAKING, TOUCHDOWN + 1))
     for mode, p in ph.items():
@@ -118,6 +137,7 @@ def test_update_gate_rejects_outliers_at_the_chi_square_threshold(sigma):
     import dataclasses
     from atlas_gnc.navigation import IR, N, NavFilter, gate_threshold
     from atlas_gnc.params import Nav
+
     nav = dataclasses.replace(Nav(), gate_sigma=sigma)
     P0 = np.full(N, 1e-6)
     P0[IR] = 0.5

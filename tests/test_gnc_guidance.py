@@ -1,4 +1,5 @@
 """atlas_gnc guidance laws against independent truth (double integrator, kinematics)."""
+
 import math
 
 import numpy as np
@@ -58,9 +59,19 @@ def test_apollo_law_is_the_quartic_reference():
 
 def test_choose_duration_respects_limits():
     g = np.array([0.0, 0.0, -1.62])
-    p = gd.choose_duration(0.0, np.array([-5000.0, 0.0, 3000.0]), np.array([70.0, 0.0, -30.0]),
-                           np.array([0.0, 0.0, 31.5]), np.array([0.0, 0.0, -1.0]), np.zeros(3), g,
-                           5000.0, 6000.0, 11000.0, math.radians(45.0))
+    p = gd.choose_duration(
+        0.0,
+        np.array([-5000.0, 0.0, 3000.0]),
+        np.array([70.0, 0.0, -30.0]),
+        np.array([0.0, 0.0, 31.5]),
+        np.array([0.0, 0.0, -1.0]),
+        np.zeros(3),
+        g,
+        5000.0,
+        6000.0,
+        11000.0,
+        math.radians(45.0),
+    )
     ok, tilt, Fmax = gd.plan_ok(p, g, 5000.0, 6000.0, 11000.0, math.radians(45.0))
     assert ok and tilt <= math.radians(45.0) and Fmax <= 11000.0
 

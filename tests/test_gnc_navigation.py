@@ -1,4 +1,5 @@
 """Navigation filter: Jacobians against finite differences, NEES consistency on a simulated arc."""
+
 import copy
 import dataclasses
 import math
@@ -22,7 +23,7 @@ class Capture(NavFilter):
 
     def update(self, m, delay_s=0.0, thr=None):
         H = self.H[:m].copy()
-        H[:, IV:IV + 3] -= delay_s * H[:, IR:IR + 3]
+        H[:, IV : IV + 3] -= delay_s * H[:, IR : IR + 3]
         self.last = (self.y[:m].copy(), H, self.R[:m, :m].copy())
         return True
 
@@ -45,7 +46,7 @@ def _filter(cls=Capture, nav=None):
 def _perturbed(f, dx):
     g = copy.deepcopy(f)
     d = np.zeros(N)
-    d[:dx.shape[0]] = dx
+    d[: dx.shape[0]] = dx
     inject(g.x, g.corr, d, np.zeros(8))
     return g
 
@@ -108,7 +109,7 @@ def test_measurement_jacobian_matches_finite_difference(name):
         num = (y0 - y1) / h
         ana = H[:, k]
         # tolerance: relative to the column, plus a floor relative to the whole block
-        blk = np.abs(H[:, 3 * (k // 3):3 * (k // 3) + 3]).max()
+        blk = np.abs(H[:, 3 * (k // 3) : 3 * (k // 3) + 3]).max()
         scale = max(np.abs(ana).max(), np.abs(num).max())
         assert np.allclose(num, ana, atol=2e-3 * scale + 1e-5 * blk + 1e-12), (name, k, num, ana)
 
@@ -127,8 +128,15 @@ def _simulate_nees(seed, t_end=120.0):
     bg = np.radians(n.gyro_bias_deg_hr) / 3600.0 * rng.standard_normal(3)
     ba = n.accel_bias_mg * 9.80665e-3 * rng.standard_normal(3)
     P0 = initial_covariance(nav, sp, sv, sa)
-    f = NavFilter(nav, r + sp * rng.standard_normal(3), v + sv * rng.standard_normal(3),
-                  qmul(q, quat_from_rotvec(sa * rng.standard_normal(3))), P0, 0, dt)
+    f = NavFilter(
+        nav,
+        r + sp * rng.standard_normal(3),
+        v + sv * rng.standard_normal(3),
+        qmul(q, quat_from_rotvec(sa * rng.standard_normal(3))),
+        P0,
+        0,
+        dt,
+    )
     tie = rng.standard_normal(3) * 1.0
     s = Sensors(nav, SITE_M)
     q_BC = dcm_to_quat(np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))

@@ -1,4 +1,5 @@
 """Control, modes, mass properties and the adapter of atlas_gnc (independent truths)."""
+
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from atlas_gnc.params import Channel, Control, Divert, Gates, Params
 
 def test_pid_integrator_is_clamped_and_frozen_when_saturated():
     from atlas_gnc.params import PhaseGains
+
     ch = Channel(kp=1.0, kd=0.0, ki=1.0, i_limit=0.5)
     gains = channel_gains(PhaseGains(vertical=ch, lateral=ch))
     integ = np.zeros(3)
@@ -56,6 +58,7 @@ def test_reference_attitude_axes():
     q = np.zeros(4)
     reference_attitude(x, side, q, np.zeros(9))
     from atlas_core.frames import dcm
+
     C = dcm(q)
     assert np.allclose(C[:, 0], x / np.linalg.norm(x))
     assert abs(C[:, 1] @ x) < 1e-12 and C[:, 1] @ side > 0.0
@@ -109,6 +112,7 @@ def test_mass_estimator_follows_flow_and_gauging():
 
 def test_params_empty_mapping_and_unknown_key():
     from atlas_core.config import ConfigError, build
+
     p = build(Params, {}, "modules.gnc.params")
     assert p.gates.engines_approach == 2
     with pytest.raises(ConfigError, match="modules.gnc.params.gates.nope"):
@@ -118,11 +122,20 @@ def test_params_empty_mapping_and_unknown_key():
 def test_module_publishes_exactly_the_due_topics():
     from atlas_core.module import RunContext
     from atlas_gnc.module import GncModule
-    ctx = RunContext(name="gnc", seed=3, period_ns=125_000_000, offset_ns=0,
-                     output_period_ns={"/atlas/gnc/me_cmd": 250_000_000, "/atlas/gnc/rcs_cmd": 250_000_000,
-                                       "/atlas/gnc/telemetry": 125_000_000},
-                     site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
-                     mission={"site_downrange_deg": 22.0})
+
+    ctx = RunContext(
+        name="gnc",
+        seed=3,
+        period_ns=125_000_000,
+        offset_ns=0,
+        output_period_ns={
+            "/atlas/gnc/me_cmd": 250_000_000,
+            "/atlas/gnc/rcs_cmd": 250_000_000,
+            "/atlas/gnc/telemetry": 125_000_000,
+        },
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+        mission={"site_downrange_deg": 22.0},
+    )
     m = GncModule({}, ctx)
     due = frozenset({"/atlas/gnc/me_cmd", "/atlas/gnc/rcs_cmd", "/atlas/gnc/telemetry"})
     r = m.step(0, {}, due)

@@ -1,4 +1,5 @@
 """The interface control data (atlas_sim.run.icd, docs/ICD.md): what it says is what the models fly."""
+
 import json
 import math
 import os
@@ -22,7 +23,7 @@ def data():
 
 
 def test_the_data_is_plain_json_and_names_its_format(data):
-    text = json.dumps(data, allow_nan=False)       # no NaN/inf, no numpy types left
+    text = json.dumps(data, allow_nan=False)  # no NaN/inf, no numpy types left
     assert json.loads(text)["format"] == icd.FORMAT
 
 
@@ -56,7 +57,10 @@ def test_engines_follow_the_scenario_vehicle_and_the_staging_rule(data):
 
 def test_scenario_sensor_parameters_reach_the_file(tmp_path):
     raw = yaml.safe_load(open(TERMINAL))
-    raw["modules"]["sen"]["params"] = {"doppler": {"sigma_mps": 0.07}, "laser_altimeter": {"position_b_m": [0.0, 0.1, 0.2]}}
+    raw["modules"]["sen"]["params"] = {
+        "doppler": {"sigma_mps": 0.07},
+        "laser_altimeter": {"position_b_m": [0.0, 0.1, 0.2]},
+    }
     p = tmp_path / "s.yaml"
     p.write_text(yaml.safe_dump(raw))
     s = icd.vehicle_data(load(str(p)))["sensors"]
@@ -72,15 +76,23 @@ def test_doppler_sign_convention_is_what_the_sensor_model_measures(data):
     from atlas_sen.geometry import Pose
     from atlas_sen.params import DopplerParams
     from atlas_sen.ranging import DopplerModel
+
     site = frames.Site(0.0, 0.0, 0.0)
-    q_LB = np.array(data["initial_state"]["q_LB"])            # +x_B up
+    q_LB = np.array(data["initial_state"]["q_LB"])  # +x_B up
     r_L, v_L = np.array([0.0, 0.0, 100.0]), np.array([1.0, 0.0, -2.0])
     r_I, v_I = site.site_to_inertial(0.0, r_L, v_L)
     q_IB = frames.qmul(frames.dcm_to_quat(site.C_IL(0.0)), q_LB)
     pose = Pose(0.0, r_I, v_I, q_IB, np.zeros(3), r_L, v_L, q_LB, 100.0)
     conv = data["sensors"]["doppler"]
-    model = DopplerModel(DopplerParams(beams_b=tuple(map(tuple, conv["beams_b"])), position_b_m=tuple(conv["position_b_m"]),
-                                       sigma_mps=0.0, scale_factor_ppm=0.0), np.random.default_rng(1))
+    model = DopplerModel(
+        DopplerParams(
+            beams_b=tuple(map(tuple, conv["beams_b"])),
+            position_b_m=tuple(conv["position_b_m"]),
+            sigma_mps=0.0,
+            scale_factor_ppm=0.0,
+        ),
+        np.random.default_rng(1),
+    )
     res = model.measure(pose)
     v_B = frames.dcm(q_LB).T @ v_L
     beams = np.array(conv["beams_b"]) / np.linalg.norm(conv["beams_b"], axis=1)[:, None]
@@ -105,6 +117,7 @@ def test_initial_state_is_consistent_between_frames(data):
 
 def test_orbit_start_uses_the_mission_initial_state():
     from atlas_core.mission import initial_state
+
     scen = load(os.path.join(ROOT, "scenarios", "nominal.yaml"))
     ini = icd.vehicle_data(scen)["initial_state"]
     r, v, q, w = initial_state(scen.mission, scen.site)
@@ -115,6 +128,7 @@ def test_orbit_start_uses_the_mission_initial_state():
 
 def test_nav_error_fields_are_real_message_fields(data):
     from atlas_msgs.msg import GncTelemetry, TruthState
+
     ne = data["telemetry"]["nav_error"]
     assert set(ne) == {"position_m", "velocity_mps", "attitude_deg"}
     for entry in ne.values():
@@ -126,7 +140,7 @@ def test_nav_error_fields_are_real_message_fields(data):
 def test_interface_lists_the_enabled_topics_of_the_role(data):
     gnc = data["interface"]["gnc"]
     ins = [i["topic"] for i in gnc["inputs"]]
-    assert "/atlas/sen/hda" not in ins and "/atlas/sen/lcns" not in ins      # disabled in terminal.yaml
+    assert "/atlas/sen/hda" not in ins and "/atlas/sen/lcns" not in ins  # disabled in terminal.yaml
     assert "/atlas/sen/doppler" in ins
     assert [o["topic"] for o in gnc["outputs"]] == ["/atlas/gnc/me_cmd", "/atlas/gnc/rcs_cmd", "/atlas/gnc/telemetry"]
     st = next(i for i in gnc["inputs"] if i["topic"] == "/atlas/sen/star_tracker")
@@ -142,8 +156,9 @@ def test_composed_run_writes_the_file_beside_the_bag(tmp_path):
 
 def test_distributed_run_writes_the_file_beside_the_scenario(tmp_path):
     from tests.helpers import atlas
+
     out = tmp_path / "run"
     r = atlas("run", FALLING, "--out", str(out), "--quiet", timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert (out / "scenario.yaml").exists()   # ATLAS_VEHICLE_DATA reaching the nodes: tests/test_*candidate*.py
+    assert (out / "scenario.yaml").exists()  # ATLAS_VEHICLE_DATA reaching the nodes: tests/test_*candidate*.py
     assert json.loads((out / icd.FILE_NAME).read_text()) == json.loads(json.dumps(icd.vehicle_data(load(FALLING))))

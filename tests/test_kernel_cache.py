@@ -4,10 +4,10 @@ Independent truths: what a kernel computes after its callee's file was edited (t
 never the old one cached inside the caller), the count of numba compilations in a process, and
 the cache's own index files.
 """
+
 import os
 import subprocess
 import sys
-import textwrap
 
 import pytest
 
@@ -16,7 +16,7 @@ from atlas_core import kernelcache
 JIT = os.environ.get("NUMBA_DISABLE_JIT", "0") == "0"
 pytestmark = pytest.mark.skipif(not JIT, reason="kernels run interpreted")
 
-INNER = '''
+INNER = """
 from atlas_core.jit import kernel
 
 SCALE = {scale}
@@ -25,9 +25,9 @@ SCALE = {scale}
 @kernel
 def inner(x):
     return x * SCALE{extra}
-'''
+"""
 
-OUTER = '''
+OUTER = """
 from atlas_core.jit import kernel
 import kc_inner
 
@@ -40,10 +40,10 @@ def outer(x):
 @kernel
 def alone(x):
     return x - 1.0
-'''
+"""
 
 # one process: import the kernels, refresh the stale ones as ./atlas does, then call them
-SCRIPT = '''
+SCRIPT = """
 import json, sys
 sys.path.insert(0, sys.argv[1])
 from atlas_core import kernelcache as kc
@@ -58,7 +58,7 @@ counter = count_compilations()
 out = kc_outer.outer(2.0), kc_outer.alone(2.0)
 print(json.dumps({"state": mine, "recompiled": done, "failures": failures,
                   "compiled_in_call": sorted(set(counter.names)), "out": out}))
-'''
+"""
 
 
 def _write(d, scale, extra=""):
@@ -68,10 +68,12 @@ def _write(d, scale, extra=""):
 
 def _run(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONDONTWRITEBYTECODE="1")
-    r = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path / "src")], env=env,
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-c", SCRIPT, str(tmp_path / "src")], env=env, capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     import json
+
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
@@ -115,6 +117,7 @@ def test_the_stamp_follows_callees_through_the_python_entries_of_frames():
     # GIVEN a kernel that calls atlas_core.frames.qmul (a Python entry with an overload)
     from atlas_core import frames
     from atlas_gnc import navigation
+
     kernels = {kernelcache.name_of(d): d for d in kernelcache.KERNELS}
     # THEN the kernel behind the entry is among the callees the stamp covers
     found = set()
@@ -139,16 +142,19 @@ def test_the_signature_list_holds_everything_the_warm_up_runs_compile():
     # GIVEN the cache that ./atlas refreshed (on a fresh clone: from the signature list alone)
     from atlas_core.jit import count_compilations
     from atlas_sim import warmup
+
     counter = count_compilations()
     # WHEN the warm-up runs and hooks are flown
     failures = warmup.fly()
     # THEN they compile nothing: the list names every kernel and signature production uses
     assert failures == []
-    assert counter.names == [], ("not in atlas_core/kernel_signatures.txt (python -m atlas_sim.warmup --full "
-                                 f"writes it): {sorted(set(counter.names))}")
+    assert counter.names == [], (
+        "not in atlas_core/kernel_signatures.txt (python -m atlas_sim.warmup --full "
+        f"writes it): {sorted(set(counter.names))}"
+    )
 
 
-NODE = '''
+NODE = """
 import json, sys
 from atlas_core import kernelcache
 from atlas_core.jit import count_compilations
@@ -163,7 +169,7 @@ held = sum(len(d.overloads) for d in kernelcache.KERNELS)
 host.step(0, frozenset(plan.outputs[name]), {})
 later = sum(len(d.overloads) for d in kernelcache.KERNELS) - held
 print(json.dumps({"loaded": n, "compiled": counter.names, "loaded_in_step": later}))
-'''
+"""
 
 
 @pytest.mark.parametrize("role", ["act", "gnc"])
@@ -171,9 +177,15 @@ def test_a_node_loads_its_kernels_before_its_first_step(role):
     # GIVEN a module built as the node runtime builds it, WHEN it loads its kernels (as a node does
     # before it registers) THEN nothing compiles, and its first step finds every kernel loaded
     import json
-    r = subprocess.run([sys.executable, "-c", NODE, os.path.join(kernelcache.ROOT, "scenarios", "terminal.yaml"), role],
-                       capture_output=True, text=True, timeout=300, cwd=kernelcache.ROOT)
+
+    r = subprocess.run(
+        [sys.executable, "-c", NODE, os.path.join(kernelcache.ROOT, "scenarios", "terminal.yaml"), role],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=kernelcache.ROOT,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["loaded"] > 10 and out["compiled"] == []
-    assert out["loaded_in_step"] == 0            # no kernel loading left in the step (0.8 s for act before)
+    assert out["loaded_in_step"] == 0  # no kernel loading left in the step (0.8 s for act before)

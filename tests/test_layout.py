@@ -11,6 +11,7 @@ and checked against the rules of the rooms (atlas_sim/*/__init__.py):
 - atlas_io imports neither atlas_sim nor rclpy;
 - no two modules import each other.
 """
+
 from __future__ import annotations
 
 import ast
@@ -19,7 +20,9 @@ import os
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PACKAGES = sorted(d for d in os.listdir(ROOT) if d.startswith("atlas_") and os.path.isfile(os.path.join(ROOT, d, "__init__.py")))
+PACKAGES = sorted(
+    d for d in os.listdir(ROOT) if d.startswith("atlas_") and os.path.isfile(os.path.join(ROOT, d, "__init__.py"))
+)
 
 
 def _module_of(path: str) -> str:
@@ -57,7 +60,7 @@ def _imports(module: str) -> set[str]:
             base = node.module or ""
             if node.level:
                 parts = package.split(".")
-                base = ".".join(parts[:len(parts) - node.level + 1] + ([base] if base else []))
+                base = ".".join(parts[: len(parts) - node.level + 1] + ([base] if base else []))
             for a in node.names:
                 full = f"{base}.{a.name}"
                 out.add(full if full in FILES else base)
@@ -72,36 +75,64 @@ def _under(module: str, prefix: str) -> bool:
 
 
 def _breaches(room: str, forbidden: tuple[str, ...]) -> list[str]:
-    return sorted(f"{m} imports {i}" for m, imps in IMPORTS.items() if _under(m, room)
-                  for i in imps for f in forbidden if _under(i, f))
+    return sorted(
+        f"{m} imports {i}"
+        for m, imps in IMPORTS.items()
+        if _under(m, room)
+        for i in imps
+        for f in forbidden
+        if _under(i, f)
+    )
 
 
 def test_the_tree_is_found():
-    for m in ("atlas_sim.cli", "atlas_sim.run.scenario", "atlas_sim.modes.composed", "atlas_sim.ros.master",
-              "atlas_sim.bag.recorder", "atlas_sim.bench.cli", "atlas_io.typestore"):
+    for m in (
+        "atlas_sim.cli",
+        "atlas_sim.run.scenario",
+        "atlas_sim.modes.composed",
+        "atlas_sim.ros.master",
+        "atlas_sim.bag.recorder",
+        "atlas_sim.bench.cli",
+        "atlas_io.typestore",
+    ):
         assert m in FILES, m
-    assert "atlas_sim.run.scenario" in IMPORTS["atlas_sim.modes.composed"] or \
-        any(_under(i, "atlas_sim.run") for i in IMPORTS["atlas_sim.modes.composed"])
+    assert "atlas_sim.run.scenario" in IMPORTS["atlas_sim.modes.composed"] or any(
+        _under(i, "atlas_sim.run") for i in IMPORTS["atlas_sim.modes.composed"]
+    )
 
 
 def test_only_the_ros_room_imports_rclpy():
-    bad = sorted(f"{m} imports {i}" for m, imps in IMPORTS.items() if not _under(m, "atlas_sim.ros")
-                 for i in imps if _under(i, "rclpy"))
+    bad = sorted(
+        f"{m} imports {i}"
+        for m, imps in IMPORTS.items()
+        if not _under(m, "atlas_sim.ros")
+        for i in imps
+        if _under(i, "rclpy")
+    )
     assert not bad, bad
 
 
-@pytest.mark.parametrize("room, forbidden", [
-    ("atlas_sim.run", ("atlas_sim.modes", "atlas_sim.ros", "atlas_sim.bag")),
-    ("atlas_sim.bag", ("atlas_sim.modes", "atlas_sim.ros")),
-    ("atlas_sim.ros", ("atlas_sim.modes",)),
-    ("atlas_io", ("atlas_sim", "rclpy")),
-])
+@pytest.mark.parametrize(
+    "room, forbidden",
+    [
+        ("atlas_sim.run", ("atlas_sim.modes", "atlas_sim.ros", "atlas_sim.bag")),
+        ("atlas_sim.bag", ("atlas_sim.modes", "atlas_sim.ros")),
+        ("atlas_sim.ros", ("atlas_sim.modes",)),
+        ("atlas_io", ("atlas_sim", "rclpy")),
+    ],
+)
 def test_room_imports(room, forbidden):
     bad = _breaches(room, forbidden)
     assert not bad, bad
 
 
 def test_no_two_modules_import_each_other():
-    pairs = sorted({tuple(sorted((a, b))) for a, imps in IMPORTS.items() for b in imps
-                    if b != a and b in IMPORTS and a in IMPORTS[b]})
+    pairs = sorted(
+        {
+            tuple(sorted((a, b)))
+            for a, imps in IMPORTS.items()
+            for b in imps
+            if b != a and b in IMPORTS and a in IMPORTS[b]
+        }
+    )
     assert not pairs, pairs

@@ -1,4 +1,5 @@
 """Loop margins against analytic loops and python-control's own result."""
+
 import math
 
 import control as ct
@@ -19,8 +20,9 @@ def test_third_order_loop_against_the_analytic_margins():
     assert m.phase_margin_deg == pytest.approx(pm, rel=1e-12)
     assert m.crossover_radps == pytest.approx(wgc, rel=1e-12)
     # at the gain crossover |L(j w)| = 1
-    assert abs(K / (m.crossover_radps * abs(1j * m.crossover_radps + 1) * abs(1j * m.crossover_radps + 2))) \
-        == pytest.approx(1.0, rel=1e-9)
+    assert abs(
+        K / (m.crossover_radps * abs(1j * m.crossover_radps + 1) * abs(1j * m.crossover_radps + 2))
+    ) == pytest.approx(1.0, rel=1e-9)
     assert m.stable
     # K = 6 is the stability limit: K = 7 is unstable and fails every requirement
     bad = margins(ct.tf([7.0], [1, 3, 2, 0]))

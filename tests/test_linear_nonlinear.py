@@ -7,6 +7,7 @@
 - The vertical loop's gain scaled by its reported gain margin oscillates without damping
   in the nonlinear run; at half that gain (6 dB inside the margin) the same oscillation dies.
 """
+
 import os
 import tempfile
 
@@ -24,10 +25,13 @@ from atlas_sim.run.scenario import load
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
-ROLL = ["modules.gnc.params.control.terminal.roll.kp=0.36", "modules.gnc.params.control.terminal.roll.kd=0.5",
-        # the linear model takes the realised torque as the demanded one: the facet allocator
-        # delivers it; with the simplex one the nonlinear overshoot is about a fifth lower
-        "modules.gnc.params.command.allocator=facet"]
+ROLL = [
+    "modules.gnc.params.control.terminal.roll.kp=0.36",
+    "modules.gnc.params.control.terminal.roll.kd=0.5",
+    # the linear model takes the realised torque as the demanded one: the facet allocator
+    # delivers it; with the simplex one the nonlinear overshoot is about a fifth lower
+    "modules.gnc.params.command.allocator=facet",
+]
 
 
 def _truth(scen, field):
@@ -38,6 +42,7 @@ def _truth(scen, field):
             m = rec.result.messages.get("/atlas/dke/truth")
             if m is not None:
                 got[rec.t_ns] = np.array(getattr(m, field), dtype=float)
+
     summary = run_composed(scen, tempfile.mkdtemp(prefix="atlas_linnl_"), monitor=monitor)
     return got, summary
 
@@ -53,8 +58,14 @@ def _loops(scen, t_s):
 def test_roll_step_response_linear_against_nonlinear():
     t0, deg = 62.0, 5.0
     base = load(TERMINAL, sets=ROLL)
-    step = load(TERMINAL, sets=ROLL + [f"modules.gnc.params.test_input.t_s={t0}",
-                                       f"modules.gnc.params.test_input.attitude_step_B_deg=[{deg}, 0.0, 0.0]"])
+    step = load(
+        TERMINAL,
+        sets=ROLL
+        + [
+            f"modules.gnc.params.test_input.t_s={t0}",
+            f"modules.gnc.params.test_input.attitude_step_B_deg=[{deg}, 0.0, 0.0]",
+        ],
+    )
     qa, _ = _truth(base, "q_ib")
     qb, _ = _truth(step, "q_ib")
     ts = sorted(t for t in qa if t in qb and t0 * 1e9 <= t <= (t0 + 25.0) * 1e9)
@@ -62,7 +73,7 @@ def test_roll_step_response_linear_against_nonlinear():
     nl = step_metrics((np.array(ts) - ts[0]) / 1e9, y, np.radians(deg), band=0.10)
     tl, yl = _loops(base, t0 + 5.0).reference_step(0, np.radians(deg), 100)
     li = step_metrics(tl, yl, np.radians(deg), band=0.10)
-    assert li["overshoot"] > 0.1                          # the tuning is underdamped
+    assert li["overshoot"] > 0.1  # the tuning is underdamped
     assert nl["overshoot"] == pytest.approx(li["overshoot"], rel=0.20)
     assert nl["settling_time_s"] == pytest.approx(li["settling_time_s"], rel=0.20)
 
@@ -72,7 +83,7 @@ def _oscillation(scen, t_lo, t_hi):
     ts = np.array(sorted(vz))
     v = np.array([vz[t][2] for t in ts])
     sel = (ts >= t_lo * 1e9) & (ts <= t_hi * 1e9)
-    w = v[sel] - np.convolve(v[sel], np.ones(9) / 9, mode="same")     # the oscillation about the trend
+    w = v[sel] - np.convolve(v[sel], np.ones(9) / 9, mode="same")  # the oscillation about the trend
     w = w[8:-8]
     third = len(w) // 3
     return np.abs(w[:third]).max(), np.abs(w[-third:]).max(), summary
@@ -89,6 +100,6 @@ def test_vertical_gain_at_its_margin_oscillates_without_damping():
     inside = load(TERMINAL, sets=[f"modules.gnc.params.control.terminal.vertical.kd={kd * k / 2}"])
     early, late, _ = _oscillation(at_margin, 62.0, 85.0)
     early_in, late_in, _ = _oscillation(inside, 62.0, 85.0)
-    assert late >= 0.8 * early                   # no damping at the margin
-    assert late_in < 0.8 * early_in              # damped 6 dB inside it
+    assert late >= 0.8 * early  # no damping at the margin
+    assert late_in < 0.8 * early_in  # damped 6 dB inside it
     assert early_in < 0.3 * early

@@ -1,5 +1,6 @@
 """The linear plant from the DKE truth model: Jacobian blocks against the analytic rigid-body
 values, step-size independence, and the linear flow against the nonlinear propagation."""
+
 import os
 
 import numpy as np
@@ -35,19 +36,19 @@ def test_jacobian_blocks_against_the_rigid_body(op):
     A, B = P.jacobians()
     J = p.inertia_B_kgm2
     # torque -> body acceleration: J^-1 (slosh masses do not take torque directly at rest)
-    np.testing.assert_allclose(B[pl.IW:pl.IW + 3, 3:6], np.linalg.inv(J), rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(B[pl.IW : pl.IW + 3, 3:6], np.linalg.inv(J), rtol=1e-5, atol=1e-12)
     # attitude kinematics at rest: dtheta' = domega; position: dr_L' = dv_L
-    np.testing.assert_allclose(A[pl.ITH:pl.ITH + 3, pl.IW:pl.IW + 3], np.eye(3), atol=1e-6)
-    np.testing.assert_allclose(A[pl.IR:pl.IR + 3, pl.IV:pl.IV + 3], np.eye(3), atol=1e-6)
+    np.testing.assert_allclose(A[pl.ITH : pl.ITH + 3, pl.IW : pl.IW + 3], np.eye(3), atol=1e-6)
+    np.testing.assert_allclose(A[pl.IR : pl.IR + 3, pl.IV : pl.IV + 3], np.eye(3), atol=1e-6)
     # axial force accelerates the whole vehicle (the slosh masses ride axially) along x_B in L
     C_LI = P.site.C_IL(P.t).T
     x_B_L = (C_LI @ frames.dcm(P.q0))[:, 0]
-    np.testing.assert_allclose(B[pl.IV:pl.IV + 3, 0], x_B_L / P.mass, rtol=1e-4, atol=1e-9)
+    np.testing.assert_allclose(B[pl.IV : pl.IV + 3, 0], x_B_L / P.mass, rtol=1e-4, atol=1e-9)
     # a tilt turns the thrust: dv_L'/dtheta = (F/m) C_LB (e_k x e_x) for the lateral axes
     C_LB = C_LI @ frames.dcm(P.q0)
     for k in (1, 2):
         expect = p.thrust_N / P.mass * C_LB @ np.cross(np.eye(3)[k], [1.0, 0.0, 0.0])
-        np.testing.assert_allclose(A[pl.IV:pl.IV + 3, pl.ITH + k], expect, rtol=2e-3, atol=1e-6)
+        np.testing.assert_allclose(A[pl.IV : pl.IV + 3, pl.ITH + k], expect, rtol=2e-3, atol=1e-6)
 
 
 def test_jacobians_do_not_depend_on_the_difference_step(op):
@@ -71,10 +72,10 @@ def test_linear_flow_matches_the_nonlinear_propagation(op):
     A, B = P.jacobians()
     h = 0.5
     z = np.zeros(pl.NZ)
-    z[pl.IV:pl.IV + 3] = (0.05, -0.03, 0.02)
-    z[pl.ITH:pl.ITH + 3] = np.radians((0.1, -0.2, 0.15))
-    z[pl.IW:pl.IW + 3] = np.radians((0.05, 0.02, -0.04))
-    z[pl.IS:pl.IS + 4] = (0.002, -0.001, 0.0005, 0.0)
+    z[pl.IV : pl.IV + 3] = (0.05, -0.03, 0.02)
+    z[pl.ITH : pl.ITH + 3] = np.radians((0.1, -0.2, 0.15))
+    z[pl.IW : pl.IW + 3] = np.radians((0.05, 0.02, -0.04))
+    z[pl.IS : pl.IS + 4] = (0.002, -0.001, 0.0005, 0.0)
     u = np.array([50.0, 5.0, -5.0, 3.0, -4.0, 2.0])
     base = P.propagate(np.zeros(pl.NZ), np.zeros(pl.NU), h)
     pert = P.propagate(z, u, h)
@@ -82,8 +83,12 @@ def test_linear_flow_matches_the_nonlinear_propagation(op):
     M = expm(np.block([[A, B], [np.zeros((pl.NU, n + pl.NU))]]) * h)
     lin = M[:n, :n] @ z + M[:n, n:] @ u
     d = pert - base
-    for sl, tol in ((slice(pl.IV, pl.IV + 3), 2e-4), (slice(pl.ITH, pl.ITH + 3), 1e-6),
-                    (slice(pl.IW, pl.IW + 3), 1e-6), (slice(pl.IS, pl.IS + 16), 1e-5)):
+    for sl, tol in (
+        (slice(pl.IV, pl.IV + 3), 2e-4),
+        (slice(pl.ITH, pl.ITH + 3), 1e-6),
+        (slice(pl.IW, pl.IW + 3), 1e-6),
+        (slice(pl.IS, pl.IS + 16), 1e-5),
+    ):
         np.testing.assert_allclose(d[sl], lin[sl], rtol=0.02, atol=tol)
 
 

@@ -2,6 +2,7 @@
 (-360, 0] with the -180 deg line, the requirement lines, the run count, a fixed 0-1 success
 axis, every label inside the canvas and one legend entry per trace. In process, on
 loops whose margins python-control gives independently."""
+
 import math
 
 import control as ct
@@ -19,7 +20,7 @@ REQ = Requirements(gain_margin_min_db=6.0, phase_margin_min_deg=30.0)
 s = ct.tf("s")
 # A double integrator with a lead and two lags (the lateral outer loop's shape): its phase
 # starts just below -180 deg, which np.angle reports as about +180 deg.
-LEAD_LOOP = 0.05 * (1 + s / 0.05) / (s ** 2 * (1 + s / 2.0) * (1 + s / 5.0))
+LEAD_LOOP = 0.05 * (1 + s / 0.05) / (s**2 * (1 + s / 2.0) * (1 + s / 5.0))
 # A type-1 loop with a phase crossover at 1 rad/s (|L| = 1/4 there: GM 12.04 dB).
 LAG_LOOP = 0.5 / (s * (s + 1) ** 2)
 
@@ -63,8 +64,11 @@ def one_legend_entry_per_trace(ax):
 
 
 def hlines_at(ax, y):
-    return [ln for ln in ax.get_lines() if len(set(np.asarray(ln.get_ydata(), float))) == 1
-            and np.isclose(np.asarray(ln.get_ydata(), float)[0], y)]
+    return [
+        ln
+        for ln in ax.get_lines()
+        if len(set(np.asarray(ln.get_ydata(), float))) == 1 and np.isclose(np.asarray(ln.get_ydata(), float)[0], y)
+    ]
 
 
 @pytest.mark.parametrize("L", [LEAD_LOOP, LAG_LOOP], ids=["lead", "lag"])
@@ -121,16 +125,37 @@ def test_nichols_critical_point_and_requirement_zone():
 
 def tune_result(runs=4):
     from atlas_sim.montecarlo.stats import wilson_interval
+
     tail = {"n": runs, "p95": 1.05, "p99": 1.1, "max": 1.13}
-    rows = [{"value": v, "gain_margin_db": gm, "phase_margin_deg": pm, "delay_margin_s": 1.0,
-             "crossover_radps": 0.3, "margins_pass": pm >= 30, "meets": pm >= 30, "runs": runs,
-             "successes": runs, "success_rate": 1.0, "success_ci95_wilson": list(wilson_interval(runs, runs)),
-             "touchdown_tail": {"v_vertical_mps": tail, "v_horizontal_mps": dict(tail, max=0.1, p95=0.05),
-                                "tilt_deg": tail, "miss_m": tail}, "propellant_used_kg_p50": 200.0}
-            for v, gm, pm in ((0.3, 7.2, 29.1), (0.6, 2.0, 9.7))]
-    return {"campaign": "campaigns/terminal_mc.yaml", "runs": runs,
-            "requirements": {"gain_margin_min_db": 6.0, "phase_margin_min_deg": 30.0, "delay_margin_min_s": 0.0},
-            "rows": rows}
+    rows = [
+        {
+            "value": v,
+            "gain_margin_db": gm,
+            "phase_margin_deg": pm,
+            "delay_margin_s": 1.0,
+            "crossover_radps": 0.3,
+            "margins_pass": pm >= 30,
+            "meets": pm >= 30,
+            "runs": runs,
+            "successes": runs,
+            "success_rate": 1.0,
+            "success_ci95_wilson": list(wilson_interval(runs, runs)),
+            "touchdown_tail": {
+                "v_vertical_mps": tail,
+                "v_horizontal_mps": dict(tail, max=0.1, p95=0.05),
+                "tilt_deg": tail,
+                "miss_m": tail,
+            },
+            "propellant_used_kg_p50": 200.0,
+        }
+        for v, gm, pm in ((0.3, 7.2, 29.1), (0.6, 2.0, 9.7))
+    ]
+    return {
+        "campaign": "campaigns/terminal_mc.yaml",
+        "runs": runs,
+        "requirements": {"gain_margin_min_db": 6.0, "phase_margin_min_deg": 30.0, "delay_margin_min_s": 0.0},
+        "rows": rows,
+    }
 
 
 def test_tune_figure_requirements_run_count_and_fixed_success_axis():
@@ -142,7 +167,7 @@ def test_tune_figure_requirements_run_count_and_fixed_success_axis():
     for ax, y in ((a_gm, 6.0), (a_pm, 30.0), (a_v, 1.5), (a_v, 0.5)):
         assert hlines_at(ax, y), (ax.get_ylabel(), y)
         lo, hi = ax.get_ylim()
-        assert lo < y < hi, (ax.get_ylabel(), y, lo, hi)       # the requirement is in view, not on the edge
+        assert lo < y < hi, (ax.get_ylabel(), y, lo, hi)  # the requirement is in view, not on the edge
     for ax, unit in ((a_gm, "[dB]"), (a_pm, "[deg]"), (a_ok, "[-]"), (a_v, "[m/s]")):
         assert unit in ax.get_ylabel()
         one_legend_entry_per_trace(ax)

@@ -3,6 +3,7 @@
 The campaign tests run 3-4 short runs (tests/scenarios/falling.yaml, scenarios/terminal.yaml)
 on a LocalCluster of 2 workers; the killed-worker tests live in test_mc_kill.py.
 """
+
 from __future__ import annotations
 
 import math
@@ -62,6 +63,7 @@ def test_truncated_normal_never_outside():
     assert x.min() >= -0.5 and x.max() <= 2.0
     # mean of N(0,1) truncated to [-0.5, 2]: (phi(a) - phi(b)) / (Phi(b) - Phi(a))
     from scipy.stats import truncnorm
+
     assert abs(x.mean() - truncnorm.mean(-0.5, 2.0)) < 4 * truncnorm.std(-0.5, 2.0) / math.sqrt(N)
     k = _draws({"dist": "truncnormal", "std": 0.1, "sigma_limit": 2.0}, [1.0, 2.0])
     assert (np.abs(k - [1.0, 2.0]) <= 0.2 + 1e-12).all()
@@ -89,9 +91,13 @@ def test_draw_gives_the_deviation_beside_the_value():
     # (per axis), the small rotation composed onto the nominal (attitude), the value (choice);
     # and sample() draws the same value from the same stream
     from atlas_sim.montecarlo.dispersions import draw
+
     nom = [658092.2308886304, 20.0, 97363.9]
-    for spec in ({"dist": "normal", "std": [2.0, 2.0, 1.0]}, {"dist": "uniform", "half_width": 3.0},
-                 {"dist": "truncnormal", "std": 0.05, "sigma_limit": 3.0, "relative": True}):
+    for spec in (
+        {"dist": "normal", "std": [2.0, 2.0, 1.0]},
+        {"dist": "uniform", "half_width": 3.0},
+        {"dist": "truncnormal", "std": 0.05, "sigma_limit": 3.0, "relative": True},
+    ):
         v, dev = draw(spec, nom, np.random.default_rng(3))
         assert dev == [a - b for a, b in zip(v, nom)] and v == sample(spec, nom, np.random.default_rng(3))
     v, dev = draw({"dist": "normal", "mean": 5.0, "std": 1.0}, 3.0, np.random.default_rng(4))
@@ -106,16 +112,23 @@ def test_draw_gives_the_deviation_beside_the_value():
 
 
 def test_choice_frequencies():
-    x = [sample({"dist": "choice", "values": ["a", "b"], "p": [0.25, 0.75]}, None, np.random.default_rng(i))
-         for i in range(N)]
+    x = [
+        sample({"dist": "choice", "values": ["a", "b"], "p": [0.25, 0.75]}, None, np.random.default_rng(i))
+        for i in range(N)
+    ]
     assert abs(x.count("a") / N - 0.25) < 4 * math.sqrt(0.25 * 0.75 / N)
 
 
-@pytest.mark.parametrize("spec, msg", [({"dist": "gamma"}, "unknown distribution"),
-                                       ({"dist": "normal"}, "std: required"),
-                                       ({"dist": "normal", "std": [1.0, 2.0]}, "2 values"),
-                                       ({"dist": "uniform", "low": 1.0}, "low and high"),
-                                       ({"dist": "normal", "std": 1.0, "sigma": 2}, "sigma: unknown key")])
+@pytest.mark.parametrize(
+    "spec, msg",
+    [
+        ({"dist": "gamma"}, "unknown distribution"),
+        ({"dist": "normal"}, "std: required"),
+        ({"dist": "normal", "std": [1.0, 2.0]}, "2 values"),
+        ({"dist": "uniform", "low": 1.0}, "low and high"),
+        ({"dist": "normal", "std": 1.0, "sigma": 2}, "sigma: unknown key"),
+    ],
+)
 def test_bad_specs_refused(spec, msg):
     with pytest.raises(ConfigError, match=msg):
         sample(spec, [0.0, 0.0, 0.0], np.random.default_rng(0), "p")
@@ -129,8 +142,16 @@ def _campaign(tmp_path, dispersions, scenario=TERMINAL, **extra):
     return str(p)
 
 
-@pytest.mark.parametrize("path", ["modules.dke.params.slosh.damping", "vehicle.dry_mass", "modules.xyz.params.a",
-                                  "modules.dke.params.slosh.damping_ratio.x", "nosuchkey"])
+@pytest.mark.parametrize(
+    "path",
+    [
+        "modules.dke.params.slosh.damping",
+        "vehicle.dry_mass",
+        "modules.xyz.params.a",
+        "modules.dke.params.slosh.damping_ratio.x",
+        "nosuchkey",
+    ],
+)
 def test_bad_path_refused_naming_it(tmp_path, path):
     with pytest.raises(ConfigError) as ei:
         C.load_campaign(_campaign(tmp_path, {path: {"dist": "normal", "std": 1.0}}))
@@ -139,27 +160,44 @@ def test_bad_path_refused_naming_it(tmp_path, path):
 
 def test_bad_path_refused_by_the_cli_before_any_run(tmp_path):
     out = tmp_path / "out"
-    r = atlas("mc", _campaign(tmp_path, {"vehicle.dry_mas_kg": {"dist": "normal", "std": 1.0}}),
-              "--runs", "2", "--out", str(out), timeout=120)
+    r = atlas(
+        "mc",
+        _campaign(tmp_path, {"vehicle.dry_mas_kg": {"dist": "normal", "std": 1.0}}),
+        "--runs",
+        "2",
+        "--out",
+        str(out),
+        timeout=120,
+    )
     assert r.returncode == 2
     assert "vehicle.dry_mas_kg" in r.stderr
     assert not (out / "runs").exists()
 
 
 def test_schema_paths_absent_from_the_scenario_are_accepted(tmp_path):
-    camp = C.load_campaign(_campaign(tmp_path, {"modules.sen.params.imu.gyro_bias_deg_ph": {"dist": "normal", "std": 0.1},
-                                                "vehicle.rcs_isp_s": {"dist": "normal", "std": 1.0}}))
+    camp = C.load_campaign(
+        _campaign(
+            tmp_path,
+            {
+                "modules.sen.params.imu.gyro_bias_deg_ph": {"dist": "normal", "std": 0.1},
+                "vehicle.rcs_isp_s": {"dist": "normal", "std": 1.0},
+            },
+        )
+    )
     raw, seed, values = C.run_mapping(camp, 2)
-    assert raw["modules"]["sen"]["params"]["imu"]["gyro_bias_deg_ph"] == values["modules.sen.params.imu.gyro_bias_deg_ph"]
+    assert (
+        raw["modules"]["sen"]["params"]["imu"]["gyro_bias_deg_ph"] == values["modules.sen.params.imu.gyro_bias_deg_ph"]
+    )
     assert raw["seed"] == seed == C.run_seed(5, 2)
-    assert abs(values["vehicle.rcs_isp_s"] - 220.0) < 10.0      # around the Vehicle default
+    assert abs(values["vehicle.rcs_isp_s"] - 220.0) < 10.0  # around the Vehicle default
 
 
 def test_a_list_element_is_dispersed_as_set_names_it(tmp_path):
     # GIVEN a dispersion and a fixed value on list elements, named by index as --set names them
     path = "vehicle.main_propellant_kg.0"
-    camp = C.load_campaign(_campaign(tmp_path, {path: {"dist": "normal", "std": 2.0}},
-                                     set={"vehicle.main_propellant_kg.1": 150.0}))
+    camp = C.load_campaign(
+        _campaign(tmp_path, {path: {"dist": "normal", "std": 2.0}}, set={"vehicle.main_propellant_kg.1": 150.0})
+    )
     raw, _seed, values = C.run_mapping(camp, 1)
     # THEN run 1's scenario holds the drawn element and the fixed one, and the others as they were
     props = raw["vehicle"]["main_propellant_kg"]
@@ -179,11 +217,18 @@ def test_dispersed_value_of_the_wrong_type_refused(tmp_path):
 def test_seeds_stable_independent_and_per_parameter(tmp_path):
     a = C.load_campaign(_campaign(tmp_path, {"vehicle.dry_mass_kg": {"dist": "normal", "std": 10.0}}))
     seeds = [C.run_seed(a.seed, k) for k in range(50)]
-    assert len(set(seeds)) == 50 and all(0 <= s < 2 ** 31 for s in seeds)
+    assert len(set(seeds)) == 50 and all(0 <= s < 2**31 for s in seeds)
     assert C.run_seed(a.seed, 7) == C.run_seed(a.seed, 7) != C.run_seed(a.seed + 1, 7)
     v1 = C.dispersed_values(a, 3)
-    b = C.load_campaign(_campaign(tmp_path, {"vehicle.dry_mass_kg": {"dist": "normal", "std": 10.0},
-                                             "vehicle.engine_isp_s": {"dist": "normal", "std": 1.0}}))
+    b = C.load_campaign(
+        _campaign(
+            tmp_path,
+            {
+                "vehicle.dry_mass_kg": {"dist": "normal", "std": 10.0},
+                "vehicle.engine_isp_s": {"dist": "normal", "std": 1.0},
+            },
+        )
+    )
     assert C.dispersed_values(b, 3)["vehicle.dry_mass_kg"] == v1["vehicle.dry_mass_kg"]
 
 
@@ -206,8 +251,8 @@ def test_confidence_intervals_against_known_values():
     np.testing.assert_allclose(wilson_interval(8, 10), (0.4902, 0.9433), atol=1e-4)
     np.testing.assert_allclose(clopper_pearson_interval(8, 10), (0.4439, 0.9748), atol=1e-4)
     # all successes: CP lower bound is (alpha/2)^(1/n); none: Wilson upper is z^2 / (n + z^2)
-    assert clopper_pearson_interval(10, 10) == pytest.approx((0.025 ** 0.1, 1.0))
-    z2 = 1.959963984540054 ** 2
+    assert clopper_pearson_interval(10, 10) == pytest.approx((0.025**0.1, 1.0))
+    z2 = 1.959963984540054**2
     assert wilson_interval(0, 10)[1] == pytest.approx(z2 / (10 + z2))
 
 
@@ -225,21 +270,41 @@ def terminal_campaign(tmp_path_factory):
     """Runs 0-2 of campaigns/terminal_mc.yaml on 2 workers (run 1's bag kept, as named in
     keep_bags; its filter rejects the star tracker at every update)."""
     from atlas_sim.montecarlo.engine import run_campaign
+
     camp = C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
     out = str(tmp_path_factory.mktemp("terminal_mc") / "mc")
     s = run_campaign(camp, 3, out, workers=2, progress=False)
     import pandas as pd
+
     return camp, out, s, pd.read_parquet(os.path.join(out, "campaign.parquet"))
 
 
 def test_campaign_table_summary_plots_retention_and_rerun(terminal_campaign):
     from atlas_sim.montecarlo.engine import rerun
+
     # GIVEN the terminal campaign, 3 runs on 2 workers, run 1's bag named in keep_bags
     camp, out, s, df = terminal_campaign
-    for col in ("run", "seed", "status", "outcome", "success", "failure_reason", "td_v_vertical_mps",
-                "td_v_horizontal_mps", "td_tilt_deg", "td_miss_m", "td_x_m", "td_y_m", "propellant_used_kg",
-                "nav_position_m", "nav_velocity_mps", "nav_attitude_deg", "digest",
-                "d:vehicle.dry_mass_kg", "d:modules.dke.params.dispersion.dr_L_m[2]"):
+    for col in (
+        "run",
+        "seed",
+        "status",
+        "outcome",
+        "success",
+        "failure_reason",
+        "td_v_vertical_mps",
+        "td_v_horizontal_mps",
+        "td_tilt_deg",
+        "td_miss_m",
+        "td_x_m",
+        "td_y_m",
+        "propellant_used_kg",
+        "nav_position_m",
+        "nav_velocity_mps",
+        "nav_attitude_deg",
+        "digest",
+        "d:vehicle.dry_mass_kg",
+        "d:modules.dke.params.dispersion.dr_L_m[2]",
+    ):
         assert col in df.columns, col
     assert list(df["run"]) == [0, 1, 2]
     assert list(df["seed"]) == [C.run_seed(camp.seed, k) for k in range(3)]
@@ -263,19 +328,22 @@ def test_table_holds_each_deviation_beside_its_value(terminal_campaign):
     with open(TERMINAL) as fh:
         scen = yaml.safe_load(fh)
     disp = scen["modules"]["dke"]["params"]["dispersion"]
-    nominal = {"modules.dke.params.dispersion.dr_L_m": disp["dr_L_m"],
-               "modules.dke.params.dispersion.dv_L_mps": disp["dv_L_mps"],
-               "vehicle.dry_mass_kg": [scen["vehicle"]["dry_mass_kg"]]}
+    nominal = {
+        "modules.dke.params.dispersion.dr_L_m": disp["dr_L_m"],
+        "modules.dke.params.dispersion.dv_L_mps": disp["dv_L_mps"],
+        "vehicle.dry_mass_kg": [scen["vehicle"]["dry_mass_kg"]],
+    }
     cols = list(df.columns)
     for path, nom in nominal.items():
         for i, x in enumerate(nom):
             suffix = f"[{i}]" if len(nom) > 1 else ""
             # THEN each deviation is its absolute value minus the nominal, in the column beside it
             np.testing.assert_allclose(df[f"dev:{path}{suffix}"], df[f"d:{path}{suffix}"] - x, rtol=0, atol=1e-9)
-        first_dev, last_abs = (f"dev:{path}[0]", f"d:{path}[{len(nom) - 1}]") if len(nom) > 1 else \
-            (f"dev:{path}", f"d:{path}")
+        first_dev, last_abs = (
+            (f"dev:{path}[0]", f"d:{path}[{len(nom) - 1}]") if len(nom) > 1 else (f"dev:{path}", f"d:{path}")
+        )
         assert cols.index(first_dev) == cols.index(last_abs) + 1
-    assert df["d:modules.dke.params.dispersion.dr_L_m[0]"].abs().min() > 6e5     # absolute
+    assert df["d:modules.dke.params.dispersion.dr_L_m[0]"].abs().min() > 6e5  # absolute
     assert df["dev:modules.dke.params.dispersion.dr_L_m[0]"].abs().max() < 20.0  # sampled: std 2 m
     # AND an attitude deviation is the rotation drawn: nominal (x) delta gives the absolute value
     att, nom = "modules.dke.params.dispersion.dattitude_B_deg", disp["dattitude_B_deg"]
@@ -288,17 +356,22 @@ def test_table_holds_each_deviation_beside_its_value(terminal_campaign):
 
 def test_failed_runs_end_in_the_table_with_reason_and_bag(tmp_path):
     from atlas_sim.montecarlo.engine import run_campaign
+
     # GIVEN a falling scenario whose DKE raises at 1 s, dispersed in its start height (raw path)
     with open(FALLING) as fh:
         raw = yaml.safe_load(fh)
     raw["modules"]["dke"]["params"]["fail_at_s"] = 1.0
     scen = tmp_path / "failing.yaml"
     scen.write_text(yaml.safe_dump(raw))
-    camp = C.load_campaign(_campaign(tmp_path, {"modules.dke.params.h0_m": {"dist": "uniform", "low": 40.0, "high": 60.0}},
-                                     scenario=str(scen)))
+    camp = C.load_campaign(
+        _campaign(
+            tmp_path, {"modules.dke.params.h0_m": {"dist": "uniform", "low": 40.0, "high": 60.0}}, scenario=str(scen)
+        )
+    )
     out = str(tmp_path / "mc")
     s = run_campaign(camp, 3, out, workers=2, progress=False)
     import pandas as pd
+
     df = pd.read_csv(os.path.join(out, "campaign.csv"), keep_default_na=False)
     assert s["successes"] == 0 and list(df["outcome"]) == ["aborted"] * 3
     assert all("injected failure" in r for r in df["failure_reason"])
@@ -310,21 +383,26 @@ def test_a_run_flown_without_its_bag_has_the_summary_of_the_run_with_it(tmp_path
     # GIVEN run 1 of the terminal campaign, flown as a worker flies it without a bag and with one
     from atlas_sim.montecarlo import runner
     from atlas_sim.montecarlo.engine import make_spec
+
     spec = make_spec(C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml")), 1, set())
     bagless, per_step, why, _tb = runner.fly(spec, str(tmp_path / "without"), bag=False)
     with_bag, per_step_bag, _why, _tb = runner.fly(spec, str(tmp_path / "with"), bag=True)
     # THEN the run without a bag wrote nothing, and both summaries say the same but for the times
     assert not why and not (tmp_path / "without").exists()
     from atlas_sim.bag.recorder import bag_digest
+
     assert bag_digest(str(tmp_path / "with" / "bag")) == with_bag["digest"] == bagless["digest"]
     timed = ("wall_s", "compute_s", "bag")
     assert {k: v for k, v in bagless.items() if k not in timed} == {k: v for k, v in with_bag.items() if k not in timed}
-    assert {m: len(d["compute_ns"]) for m, d in per_step.items()} == {m: len(d["compute_ns"]) for m, d in per_step_bag.items()}
+    assert {m: len(d["compute_ns"]) for m, d in per_step.items()} == {
+        m: len(d["compute_ns"]) for m, d in per_step_bag.items()
+    }
 
 
 def test_api_mc_is_the_campaign_the_command_line_runs(tmp_path, capsys):
     # GIVEN the falling scenario as a campaign, 2 runs in this process, through the API
     import atlas_sim.api as atlas
+
     table = atlas.mc(FALLING, runs=2, workers=0, out=str(tmp_path / "mc"), set={"modules.dke.params.h0_m": 50.0})
     # THEN the table comes with its summary and folder, and the API prints nothing on stdout
     assert list(table["run"]) == [0, 1] and table.attrs["out"] == str(tmp_path / "mc")
@@ -342,16 +420,19 @@ def test_campaign_on_an_existing_scheduler(tmp_path):
     from distributed import LocalCluster
 
     from atlas_sim.montecarlo.engine import run_campaign
+
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        s = run_campaign(C.load_campaign(FALLING), 2, str(tmp_path / "mc"), scheduler=cluster.scheduler_address,
-                         progress=False)
+        s = run_campaign(
+            C.load_campaign(FALLING), 2, str(tmp_path / "mc"), scheduler=cluster.scheduler_address, progress=False
+        )
     assert s["runs"] == 2 and s["scheduler"] == cluster.scheduler_address
     assert s["outcomes"] and sum(s["outcomes"].values()) == 2
 
 
 def _closed_loopback_port() -> int:
     import socket
-    with socket.socket() as sk:          # a port nothing listens on: connecting is refused
+
+    with socket.socket() as sk:  # a port nothing listens on: connecting is refused
         sk.bind(("127.0.0.1", 0))
         return sk.getsockname()[1]
 
@@ -360,8 +441,9 @@ def test_unreachable_scheduler_is_named_within_the_connect_timeout(monkeypatch):
     import time
 
     from atlas_sim.montecarlo.runner import CONNECT_TIMEOUT_S, SchedulerError, connect, connect_timeout_s
+
     monkeypatch.delenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", raising=False)
-    assert connect_timeout_s() == CONNECT_TIMEOUT_S == 10.0          # not distributed's 30 s
+    assert connect_timeout_s() == CONNECT_TIMEOUT_S == 10.0  # not distributed's 30 s
     # GIVEN dask's connect timeout set to 2 s in its configuration (the environment)
     monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "2s")
     addr = f"tcp://127.0.0.1:{_closed_loopback_port()}"
@@ -372,7 +454,7 @@ def test_unreachable_scheduler_is_named_within_the_connect_timeout(monkeypatch):
     assert time.perf_counter() - t0 < 2.0 + 1.5
     msg = str(ei.value)
     assert "\n" not in msg and f"Dask scheduler {addr} unreachable: connection refused" in msg
-    assert time.perf_counter() - t0 < 1.5          # a refusing host is named at once, not after retries
+    assert time.perf_counter() - t0 < 1.5  # a refusing host is named at once, not after retries
     assert "connect timeout 2 s" in msg and "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT" in msg
     with pytest.raises(SchedulerError, match="unknown address scheme"):
         connect("foo://127.0.0.1:1")
@@ -381,12 +463,24 @@ def test_unreachable_scheduler_is_named_within_the_connect_timeout(monkeypatch):
 def test_mc_with_a_refusing_scheduler_says_so_and_leaves_no_folder(tmp_path):
     addr = f"tcp://127.0.0.1:{_closed_loopback_port()}"
     out = tmp_path / "mc"
-    r = atlas("mc", TERMINAL, "--runs", "2", "--scheduler", addr, "--out", str(out), timeout=120,
-              env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"})
+    r = atlas(
+        "mc",
+        TERMINAL,
+        "--runs",
+        "2",
+        "--scheduler",
+        addr,
+        "--out",
+        str(out),
+        timeout=120,
+        env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"},
+    )
     assert r.returncode == 2
     err = [x for x in r.stderr.splitlines() if x.startswith("atlas mc: Dask")]
-    assert err == [f"atlas mc: Dask scheduler {addr} unreachable: connection refused (connect timeout 2 s: "
-                   "dask's distributed.comm.timeouts.connect, e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)"]
+    assert err == [
+        f"atlas mc: Dask scheduler {addr} unreachable: connection refused (connect timeout 2 s: "
+        "dask's distributed.comm.timeouts.connect, e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)"
+    ]
     assert "Traceback" not in r.stderr and "None" not in r.stderr
     assert not out.exists()
 
@@ -395,18 +489,20 @@ def test_progress_bar_shows_the_time_left():
     import io
 
     from atlas_sim.montecarlo.runner import ProgressBar
+
     buf = io.StringIO()
     bar = ProgressBar(4, stream=buf, width=8)
-    bar.t0 -= 10.0                      # 10 s elapsed after the first run ...
+    bar.t0 -= 10.0  # 10 s elapsed after the first run ...
     bar.update(failed=True)
     line = buf.getvalue()
     assert "1/4 runs" in line and "1 failed" in line and "[##......]" in line
-    assert "ETA 00:00:30" in line       # ... so 3 runs left take 30 s
+    assert "ETA 00:00:30" in line  # ... so 3 runs left take 30 s
 
 
 def test_run_summary_filter_health_matches_the_bag(terminal_campaign):
     # GIVEN run 1's kept bag, decoded message by message with rosbags (not the summary's path)
     from tests.helpers import read_topics
+
     _camp, out, _s, df = terminal_campaign
     rd = os.path.join(out, "runs", "run_00001")
     with open(os.path.join(rd, "summary.json")) as fh:
@@ -428,9 +524,11 @@ def test_run_summary_filter_health_matches_the_bag(terminal_campaign):
             continue
         tr, sig = truth[t], np.sqrt(np.asarray(m.cov_diag[:9]))
         dth = rotvec_from_quat(qmul(qconj(np.asarray(m.q_ib_est)), np.asarray(tr.q_ib)))
-        for key, err, s in (("position", np.asarray(m.r_bi_i_est_m) - tr.r_bi_i_m, sig[0:3]),
-                            ("velocity", np.asarray(m.v_bi_i_est_mps) - tr.v_bi_i_mps, sig[3:6]),
-                            ("attitude", dth, sig[6:9])):
+        for key, err, s in (
+            ("position", np.asarray(m.r_bi_i_est_m) - tr.r_bi_i_m, sig[0:3]),
+            ("velocity", np.asarray(m.v_bi_i_est_mps) - tr.v_bi_i_mps, sig[3:6]),
+            ("attitude", dth, sig[6:9]),
+        ):
             inside[key].append(bool(np.all(np.abs(err) <= 3.0 * s)))
     assert health["inside_3sigma"]["samples"] == len(inside["position"]) > 100
     for key, flags in inside.items():
@@ -442,6 +540,7 @@ def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(ter
     # GIVEN runs 0-2 of terminal_mc: all land; run 0's filter accepts the star tracker, runs 1
     # and 2 reject it at every update
     from atlas_sim.montecarlo.cli import _fmt_summary
+
     camp, out, s, df = terminal_campaign
     assert (df["outcome"] == "landed").all()
     assert df["rejected:star_tracker"][0] == 0 and df["accepted:star_tracker"][0] > 100
@@ -453,9 +552,17 @@ def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(ter
         n = int(df["rejected:star_tracker"][k])
         assert n > 100 and df["accepted:star_tracker"][k] == 0
         seed = C.run_seed(camp.seed, k)
-        expect.append({"run": k, "seed": seed, "sensor": "star_tracker", "rejected": n, "updates": n,
-                       "rejected_frac": 1.0, "text": f"run {k} (seed {seed}) landed with star_tracker rejected "
-                                                     f"at {n} of its {n} updates (100 %)"})
+        expect.append(
+            {
+                "run": k,
+                "seed": seed,
+                "sensor": "star_tracker",
+                "rejected": n,
+                "updates": n,
+                "rejected_frac": 1.0,
+                "text": f"run {k} (seed {seed}) landed with star_tracker rejected at {n} of its {n} updates (100 %)",
+            }
+        )
     assert saved["warnings"] == s["warnings"] == expect
     # AND the terminal says so, one line a run
     lines = [x for x in _fmt_summary(s).splitlines() if "WARNING" in x]
@@ -467,6 +574,7 @@ def test_campaign_figures_read_at_a_glance(terminal_campaign, name):
     # GIVEN the campaign table of real runs WHEN a campaign figure is drawn as mc saves it
     from atlas_sim.montecarlo import plots
     from tests.figcheck import assert_reads_at_a_glance, draw
+
     _camp, _out, _s, df = terminal_campaign
     fig, renderer = draw(plots.PLOTS[name](df, None))
     # THEN units, nothing cut, one legend entry per trace; the title counts the runs and failures

@@ -1,5 +1,6 @@
 """Monte Carlo: a worker process that dies has its run retried; a run that kills every
 worker it lands on ends in the table as lost, with the reason."""
+
 from __future__ import annotations
 
 import os
@@ -36,20 +37,22 @@ def _scenario(tmp_path, always: bool) -> str:
 
 def test_killed_worker_run_is_retried(tmp_path):
     from atlas_sim.montecarlo.engine import run_campaign
+
     camp = C.load_campaign(_scenario(tmp_path, always=False))
     s = run_campaign(camp, 3, str(tmp_path / "mc"), workers=2, progress=False)
     killed = (tmp_path / "killed").read_text().split()
-    assert len(killed) == 1                       # one worker died ...
+    assert len(killed) == 1  # one worker died ...
     assert s["runs"] == 3 and s["successes"] == 3  # ... and its run was retried and landed
 
 
 def test_run_that_always_kills_its_worker_is_reported(tmp_path):
     from atlas_sim.montecarlo.engine import run_campaign
     import pandas as pd
+
     camp = C.load_campaign(_scenario(tmp_path, always=True))
     out = str(tmp_path / "mc")
     s = run_campaign(camp, 1, out, workers=2, progress=False)
     df = pd.read_csv(os.path.join(out, "campaign.csv"), keep_default_na=False)
     assert s["successes"] == 0 and df["status"][0] == "lost"
     assert "worker lost" in df["failure_reason"][0]
-    assert len((tmp_path / "killed").read_text().split()) >= 2   # it was retried before giving up
+    assert len((tmp_path / "killed").read_text().split()) >= 2  # it was retried before giving up

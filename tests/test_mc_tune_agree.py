@@ -6,6 +6,7 @@ mc with every bag kept, tune of the same campaign at the scenario's own gain (so
 runs), and analyze of each kept bag alone (its figures rebuilt from the bag, not copied
 from the run's summary.json).
 """
+
 from __future__ import annotations
 
 import json
@@ -39,21 +40,41 @@ def test_worst_tail_is_the_tail_of_the_absolute_value():
     vv = [-0.99, -1.13, -1.0, -0.994, math.nan]
     t = worst_tail(vv)
     a = [0.99, 1.13, 1.0, 0.994]
-    assert t == {"n": 4, "p95": pytest.approx(percentile_by_hand(a, 95)),
-                 "p99": pytest.approx(percentile_by_hand(a, 99)), "max": 1.13}
+    assert t == {
+        "n": 4,
+        "p95": pytest.approx(percentile_by_hand(a, 95)),
+        "p99": pytest.approx(percentile_by_hand(a, 99)),
+        "max": 1.13,
+    }
     assert worst_tail([math.nan]) is None
 
 
 def _row(k, vv, vh, tilt, miss):
-    return {"run": k, "seed": k, "status": "ok", "success": True, "values": {},
-            "summary": {"outcome": "landed", "touchdown": {"v_vertical_mps": vv, "v_horizontal_mps": vh,
-                                                           "tilt_deg": tilt, "rate_dps": 0.1, "miss_m": miss,
-                                                           "r_BL_L_m": [miss, 0.0, 0.0], "within_criteria": True}}}
+    return {
+        "run": k,
+        "seed": k,
+        "status": "ok",
+        "success": True,
+        "values": {},
+        "summary": {
+            "outcome": "landed",
+            "touchdown": {
+                "v_vertical_mps": vv,
+                "v_horizontal_mps": vh,
+                "tilt_deg": tilt,
+                "rate_dps": 0.1,
+                "miss_m": miss,
+                "r_BL_L_m": [miss, 0.0, 0.0],
+                "within_criteria": True,
+            },
+        },
+    }
 
 
 def test_campaign_summary_and_terminal_report_the_hard_tail():
     from atlas_sim.montecarlo.cli import _fmt_summary
     import pandas as pd
+
     # GIVEN touchdowns whose signed p95 (-0.99) is the softest landing and whose hard one is -1.13
     rows = [_row(k, vv, 0.02 * k, -0.3 * k, 2.0 * k) for k, vv in enumerate([-0.98, -0.99, -1.0, -1.13])]
     df = pd.DataFrame([table.table_row(r) for r in rows])
@@ -61,7 +82,7 @@ def test_campaign_summary_and_terminal_report_the_hard_tail():
     tail = s["touchdown_tail"]
     assert tail["v_vertical_mps"]["max"] == 1.13
     assert tail["v_vertical_mps"]["p99"] == pytest.approx(percentile_by_hand([0.98, 0.99, 1.0, 1.13], 99))
-    assert tail["tilt_deg"]["max"] == pytest.approx(0.9)          # |tilt|, whatever its sign
+    assert tail["tilt_deg"]["max"] == pytest.approx(0.9)  # |tilt|, whatever its sign
     assert tail["miss_m"]["max"] == 6.0 and tail["v_horizontal_mps"]["max"] == pytest.approx(0.06)
     json.dumps(s, default=str)
     s.update({"campaign": "c", "outcomes": {"landed": 4}})
@@ -75,14 +96,46 @@ def test_campaign_summary_and_terminal_report_the_hard_tail():
 def campaign(tmp_path_factory):
     from atlas_sim.linear.linearize import gnc_params
     from atlas_sim.run.scenario import load
+
     base = tmp_path_factory.mktemp("agree")
-    kd = gnc_params(load(TERMINAL)).control.terminal.vertical.kd       # the scenario's own gain: the same runs
-    mc = atlas("mc", CAMPAIGN, "--runs", str(RUNS), "--workers", "2", "--quiet", "--keep-bags", "0,1,2",
-               "--out", str(base / "mc"), timeout=900)
-    tune = atlas("tune", TERMINAL, "--loop", "vertical", "--param", PARAM, "--values", str(kd), "--runs", str(RUNS),
-                 "--workers", "2", "--at", "terminal", "--campaign", CAMPAIGN, "--out", str(base / "tune"), timeout=900)
+    kd = gnc_params(load(TERMINAL)).control.terminal.vertical.kd  # the scenario's own gain: the same runs
+    mc = atlas(
+        "mc",
+        CAMPAIGN,
+        "--runs",
+        str(RUNS),
+        "--workers",
+        "2",
+        "--quiet",
+        "--keep-bags",
+        "0,1,2",
+        "--out",
+        str(base / "mc"),
+        timeout=900,
+    )
+    tune = atlas(
+        "tune",
+        TERMINAL,
+        "--loop",
+        "vertical",
+        "--param",
+        PARAM,
+        "--values",
+        str(kd),
+        "--runs",
+        str(RUNS),
+        "--workers",
+        "2",
+        "--at",
+        "terminal",
+        "--campaign",
+        CAMPAIGN,
+        "--out",
+        str(base / "tune"),
+        timeout=900,
+    )
     metrics = []
-    for k in range(RUNS):      # each bag alone, so analyze rebuilds the figures from the bag itself
+    for k in range(RUNS):  # each bag alone, so analyze rebuilds the figures from the bag itself
         bag = base / f"bag_{k}"
         shutil.copytree(base / "mc" / "runs" / f"run_{k:05d}" / "bag", bag)
         r = atlas("analyze", str(bag), "--out", str(base / f"analysis_{k}"), timeout=600)
@@ -120,7 +173,7 @@ def test_tune_ends_with_one_table(campaign):
     _mc, tune, _metrics, _base = campaign
     lines = tune.stdout.strip().splitlines()
     assert lines[0].startswith("tune vertical: ") and "3 Monte Carlo runs per value" in lines[0]
-    assert "atlas mc" not in tune.stdout                  # no campaign summary per value
+    assert "atlas mc" not in tune.stdout  # no campaign summary per value
     assert lines[-2].startswith("values meeting the requirements")
     assert lines[-1].startswith("tune.json and tune.png in")
     assert np.isfinite(json.loads((_base / "tune" / "tune.json").read_text())["rows"][0]["wall_per_run_s"])

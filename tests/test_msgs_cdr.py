@@ -7,6 +7,7 @@ rosbags (the bag's reader) and rclpy's Fast CDR (what an outside node uses).
 - rclpy reads the canonical bytes (what atlas nodes publish) back to an equal message;
 - a lean message built field by field encodes like the rclpy message with those values.
 """
+
 import glob
 import os
 
@@ -25,7 +26,7 @@ TYPES = sorted(os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.pa
 def _fill(msg, n, rng):
     for name, ty in msg.get_fields_and_field_types().items():
         if ty.startswith("sequence<"):
-            inner = ty[len("sequence<"):-1]
+            inner = ty[len("sequence<") : -1]
             if inner == "double":
                 setattr(msg, name, list(rng.standard_normal(n)))
             elif inner == "boolean":
@@ -57,6 +58,7 @@ def _rosbags_bytes(msg, full):
 
 def _to_rosbags(msg, full):
     from rosbags.interfaces import Nodetype
+
     store = typestore()
     kw = {}
     for name, (node, arg) in store.fielddefs[full][1]:
@@ -70,8 +72,17 @@ def _to_rosbags(msg, full):
             elif earg[0] == "string":
                 v = list(v)
             else:
-                v = np.asarray(v, dtype={"float64": np.float64, "uint32": np.uint32, "int64": np.int64,
-                                         "uint64": np.uint64, "bool": np.bool_, "uint8": np.uint8}[earg[0]])
+                v = np.asarray(
+                    v,
+                    dtype={
+                        "float64": np.float64,
+                        "uint32": np.uint32,
+                        "int64": np.int64,
+                        "uint64": np.uint64,
+                        "bool": np.bool_,
+                        "uint8": np.uint8,
+                    }[earg[0]],
+                )
         kw[name] = v
     return store.types[full](**kw)
 
@@ -107,7 +118,7 @@ def test_lean_message_built_by_fields_encodes_like_rclpy(name):
     lean = cls(**kw)
     assert cdr.encode(lean) == cdr.encode(ros)
     assert cls.get_fields_and_field_types() == ros_class(full).get_fields_and_field_types()
-    assert cdr.encode(cls()) == cdr.encode(ros_class(full)())    # the defaults are the ROS defaults
+    assert cdr.encode(cls()) == cdr.encode(ros_class(full)())  # the defaults are the ROS defaults
 
 
 def test_lean_messages_carry_the_constants_and_refuse_wrong_sizes():

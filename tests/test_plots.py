@@ -3,6 +3,7 @@ pyplot alone (a notebook keeps its inline figures after run.plot()); every stand
 figure, rendered from a real terminal run, reads at a glance: units scaled to the data in
 every label, nothing cut at the canvas edge, one legend entry per trace and per phase, the
 trajectory and the navigation error in the site frame, overlapping traces told apart."""
+
 import os
 import re
 import subprocess
@@ -50,6 +51,7 @@ UNIT = re.compile(r"\[[^\]]+\]")
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     import atlas_sim.api as atlas
+
     return atlas.run(TERMINAL, seed=3, out=str(tmp_path_factory.mktemp("plots") / "run"))
 
 
@@ -59,6 +61,7 @@ def figures(run):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     from atlas_sim.analysis import plots
+
     out = {}
     for kind in plots.PLOTS:
         fig = run.plot(kind)
@@ -108,6 +111,7 @@ def test_nav_error_in_the_site_frame_beside_the_body_attitude(figures, run):
     # GIVEN the errors drawn WHEN compared with estimate - truth from the topics THEN the
     # position row is r_bl_l_est_m - r_bl_l_m (east, north, up), in the unit of its label
     from atlas_sim.analysis import plots
+
     fig, _ = figures["nav_error"]
     axs = np.array(fig.axes).reshape(3, 3)
     assert [a.get_title() for a in axs[0]] == ["east", "north", "up"]
@@ -135,6 +139,7 @@ def test_actuator_traces_that_overlap_stay_distinguishable(figures):
 
 def test_run_plot_draws_into_a_given_figure(run):
     from matplotlib.figure import Figure
+
     fig = Figure()
     assert run.plot("velocities", fig=fig) is fig and len(fig.axes) == 2
 
@@ -142,6 +147,7 @@ def test_run_plot_draws_into_a_given_figure(run):
 # ---------------------------------------------------------------- the pieces, against truth
 def test_scale_picks_the_unit_of_the_data():
     from atlas_sim.analysis.plots import scale
+
     assert scale([-60.0, 250.0], "m") == (1.0, "m")
     assert scale([30e3, -658e3], "m") == (1e3, "km")
     assert scale([0.004], "m") == (1e-3, "mm")
@@ -152,6 +158,7 @@ def test_scale_picks_the_unit_of_the_data():
 
 def test_envelope_of_a_sawtooth_is_its_peak_line_and_a_smooth_curve_is_kept():
     from atlas_sim.analysis.plots import envelope
+
     # GIVEN a sigma that grows for three samples and drops at every fourth (a 2 Hz update at 8 Hz)
     saw = np.tile([0.25, 0.283, 0.313, 0.341], 40)
     np.testing.assert_allclose(envelope(saw), 0.341)
@@ -165,9 +172,10 @@ def test_covariance_in_the_site_frame_against_scipy_rotations():
     from scipy.spatial.transform import Rotation
 
     from atlas_sim.analysis.metrics import dcm_n, sigma_in_frame
+
     rng = np.random.default_rng(4)
     rot = Rotation.random(5, random_state=rng)
-    q = rot.as_quat()[:, [3, 0, 1, 2]]                   # scipy is scalar last
+    q = rot.as_quat()[:, [3, 0, 1, 2]]  # scipy is scalar last
     np.testing.assert_allclose(dcm_n(q), rot.as_matrix(), atol=1e-12)
     a = rng.normal(size=(5, 3, 3))
     p = a @ a.transpose(0, 2, 1) + np.eye(3)
@@ -189,8 +197,10 @@ def test_site_frame_sigma_from_the_full_covariance_of_a_real_run(tmp_path):
 
     import atlas_sim.api as atlas
     from atlas_sim.analysis import bagread, metrics
-    run = atlas.run(TERMINAL, seed=3, out=str(tmp_path / "run"), set={"modules.gnc.params.telemetry_full_cov": True,
-                                                                     "t_max_s": 10})
+
+    run = atlas.run(
+        TERMINAL, seed=3, out=str(tmp_path / "run"), set={"modules.gnc.params.telemetry_full_cov": True, "t_max_s": 10}
+    )
     T = bagread.read_bag(run.bag_dir)["topics"]
     ne = metrics.nav_errors(T["/atlas/dke/truth"], T["/atlas/gnc/telemetry"])
     assert ne["sigma_l_source"] == "covariance"
@@ -199,8 +209,9 @@ def test_site_frame_sigma_from_the_full_covariance_of_a_real_run(tmp_path):
     n = int(round(np.sqrt(sum(c.startswith("cov[") for c in tel.columns))))
     p = tel.loc[common, [f"cov[{i}]" for i in range(n * n)]].to_numpy().reshape(-1, n, n)[:, :3, :3]
 
-    def rot(q):                                           # scalar-first columns -> scipy (scalar last)
+    def rot(q):  # scalar-first columns -> scipy (scalar last)
         return Rotation.from_quat(truth.loc[common, [f"{q}[{i}]" for i in (1, 2, 3, 0)]].to_numpy())
+
     c_li = (rot("q_lb") * rot("q_ib").inv()).as_matrix()
     want = np.sqrt(np.einsum("nii->ni", c_li @ p @ c_li.transpose(0, 2, 1)))
     np.testing.assert_allclose(ne["sigma_r_l_m"], want, rtol=1e-9)

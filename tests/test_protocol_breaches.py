@@ -8,6 +8,7 @@ end with outcome aborted, a reason that names gnc (or the node the breach shows 
 first), the step and the topic, a non-zero exit status, and a closed bag that rosbags and
 mcap both read with the counts of the summary.
 """
+
 import os
 import time
 
@@ -20,13 +21,24 @@ NODE = "python tests/misbehaving_node.py"
 STEP = 40
 ME = "/atlas/gnc/me_cmd"
 WATCHDOG_S = 5.0
-DEATH_NOTICED_S = 1.0       # LOCKSTEP.md: a process exit is noticed within 50 ms, the run ended at once
+DEATH_NOTICED_S = 1.0  # LOCKSTEP.md: a process exit is noticed within 50 ms, the run ended at once
 
 
 def breach_run(tmp_path, breach, mode="distributed", step=STEP):
     out = tmp_path / f"{breach}-{mode}"
-    r = atlas("run", FALLING, "--mode", mode, "--gnc-command", NODE, "--out", str(out), "--quiet",
-              env={**os.environ, "ATLAS_BREACH": breach, "ATLAS_BREACH_STEP": str(step)}, timeout=120)
+    r = atlas(
+        "run",
+        FALLING,
+        "--mode",
+        mode,
+        "--gnc-command",
+        NODE,
+        "--out",
+        str(out),
+        "--quiet",
+        env={**os.environ, "ATLAS_BREACH": breach, "ATLAS_BREACH_STEP": str(step)},
+        timeout=120,
+    )
     t_end = time.time()
     s = summary(out)
     return r, s, out, t_end
@@ -40,12 +52,15 @@ def assert_aborted_with_readable_bag(r, s, out):
     assert read_bag_mcap(out / "bag") == counts
 
 
-@pytest.mark.parametrize("breach,words", [
-    ("extra", ["published more than the due messages", "cumulative count 22", "requires 21"]),
-    ("skip", ["did not publish its due output", "cumulative count 20", "requires 21"]),
-    ("miscount", ["cumulative count 22", "requires 21"]),
-    ("zero_counts", ["wrong published count", "cumulative count 0", "requires 21"]),
-])
+@pytest.mark.parametrize(
+    "breach,words",
+    [
+        ("extra", ["published more than the due messages", "cumulative count 22", "requires 21"]),
+        ("skip", ["did not publish its due output", "cumulative count 20", "requires 21"]),
+        ("miscount", ["cumulative count 22", "requires 21"]),
+        ("zero_counts", ["wrong published count", "cumulative count 0", "requires 21"]),
+    ],
+)
 def test_a_done_that_disagrees_with_the_plan_aborts_at_that_step(tmp_path, breach, words):
     r, s, out, _ = breach_run(tmp_path, breach)
     assert_aborted_with_readable_bag(r, s, out)
@@ -81,12 +96,18 @@ def test_a_stall_is_blamed_on_the_stalled_node_and_its_step(tmp_path):
     assert ME in s["reason"]
 
 
-@pytest.mark.parametrize("breach,when", [
-    ("exit_mid_step", f"(exit status 3) during step {STEP} (t = 5.000000 s), before reporting its due outputs {ME}"),
-    ("die_early", "(exit status 4) before registering"),
-    ("die_matched", "(exit status 5) before registering"),
-    ("die_registered", "(exit status 6)"),
-])
+@pytest.mark.parametrize(
+    "breach,when",
+    [
+        (
+            "exit_mid_step",
+            f"(exit status 3) during step {STEP} (t = 5.000000 s), before reporting its due outputs {ME}",
+        ),
+        ("die_early", "(exit status 4) before registering"),
+        ("die_matched", "(exit status 5) before registering"),
+        ("die_registered", "(exit status 6)"),
+    ],
+)
 def test_a_death_in_any_phase_ends_the_run_at_once_naming_node_and_step(tmp_path, breach, when):
     r, s, out, t_end = breach_run(tmp_path, breach)
     assert_aborted_with_readable_bag(r, s, out)

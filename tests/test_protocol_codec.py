@@ -1,5 +1,6 @@
 """The lockstep messages through the generated codec (atlas_io.cdr) against rclpy's own
 serializer, and the Done check against counts worked out by hand from the plan."""
+
 import pytest
 from atlas_msgs.msg import Done, Step, StepItem
 from builtin_interfaces.msg import Time
@@ -12,10 +13,16 @@ from atlas_sim.run.scenario import load
 from atlas_sim.run.schedule import ModuleStep, Plan
 from tests.helpers import FALLING
 
-STEPS = [[], [ModuleStep("gnc", frozenset(), ())],
-         [ModuleStep("dke", frozenset({"/a", "/bb"}), (("/x", 3), ("/yy", 0)))],
-         [ModuleStep("dke", frozenset({"/a"}), ()), ModuleStep("sen", frozenset(), (("/q", 5),)),
-          ModuleStep("act", frozenset({"/z"}), (("/q", 1), ("/r", 2)))]]
+STEPS = [
+    [],
+    [ModuleStep("gnc", frozenset(), ())],
+    [ModuleStep("dke", frozenset({"/a", "/bb"}), (("/x", 3), ("/yy", 0)))],
+    [
+        ModuleStep("dke", frozenset({"/a"}), ()),
+        ModuleStep("sen", frozenset(), (("/q", 5),)),
+        ModuleStep("act", frozenset({"/z"}), (("/q", 1), ("/r", 2))),
+    ],
+]
 
 
 def _header(t_ns):
@@ -24,9 +31,22 @@ def _header(t_ns):
 
 def _rclpy_step(t_ns, index, items, shutdown=False, reason=""):
     """The Step as an rclpy message, built from LOCKSTEP.md: items (module, due, ((topic, count), ...))."""
-    return Step(header=_header(t_ns), t_ns=t_ns, index=index, shutdown=shutdown, reason=reason,
-                items=[StepItem(module=m, due_outputs=sorted(due), input_topics=[tp for tp, _ in counts],
-                                input_counts=[c for _, c in counts]) for m, due, counts in items])
+    return Step(
+        header=_header(t_ns),
+        t_ns=t_ns,
+        index=index,
+        shutdown=shutdown,
+        reason=reason,
+        items=[
+            StepItem(
+                module=m,
+                due_outputs=sorted(due),
+                input_topics=[tp for tp, _ in counts],
+                input_counts=[c for _, c in counts],
+            )
+            for m, due, counts in items
+        ],
+    )
 
 
 @pytest.mark.parametrize("t_ns", [0, 1_500_000_001, 978_000_000_000])
@@ -35,7 +55,7 @@ def test_step_bytes_decode_with_rclpy_and_back(t_ns, steps):
     b = lockstep.encode_step(t_ns, 7, steps)
     ref = _rclpy_step(t_ns, 7, [(s.module, s.due_outputs, s.input_counts) for s in steps])
     assert deserialize_message(b, Step) == ref
-    assert len(b) == len(bytes(serialize_message(ref)))     # same layout (padding included)
+    assert len(b) == len(bytes(serialize_message(ref)))  # same layout (padding included)
     s = lockstep.decode_step(bytes(serialize_message(ref)))
     assert (s.t_ns, s.index, s.shutdown) == (t_ns, 7, False)
     assert s.items == {x.module: (x.due_outputs, x.input_counts) for x in steps}
@@ -44,19 +64,31 @@ def test_step_bytes_decode_with_rclpy_and_back(t_ns, steps):
 @pytest.mark.parametrize("expected", [{}, {"/a": 3, "/clock": 4}])
 def test_shutdown_step(expected):
     b = lockstep.encode_shutdown(5, 6, "why", expected)
-    assert deserialize_message(b, Step) == _rclpy_step(5, 6, [("__recorder__", (), sorted(expected.items()))],
-                                                       shutdown=True, reason="why")
+    assert deserialize_message(b, Step) == _rclpy_step(
+        5, 6, [("__recorder__", (), sorted(expected.items()))], shutdown=True, reason="why"
+    )
     s = lockstep.decode_step(b)
-    assert s.shutdown and s.reason == "why" and s.items == {"__recorder__": (frozenset(), tuple(sorted(expected.items())))}
+    assert (
+        s.shutdown and s.reason == "why" and s.items == {"__recorder__": (frozenset(), tuple(sorted(expected.items())))}
+    )
 
 
 @pytest.mark.parametrize("published", [{}, {"/a": 1}, {"/atlas/gnc/me_cmd": 4, "/atlas/events": 0, "/x": 123}])
 @pytest.mark.parametrize("error", ["", "boom"])
 def test_done_bytes_both_ways(published, error):
     topics = sorted(published)
-    ref = Done(header=_header(1_250_000_000), module="gnc", index=9, t_ns=1_250_000_000, compute_ns=1234,
-               output_topics=topics, published_counts=[published[t] for t in topics], terminate=True,
-               outcome="landed", error=error)
+    ref = Done(
+        header=_header(1_250_000_000),
+        module="gnc",
+        index=9,
+        t_ns=1_250_000_000,
+        compute_ns=1234,
+        output_topics=topics,
+        published_counts=[published[t] for t in topics],
+        terminate=True,
+        outcome="landed",
+        error=error,
+    )
     d = lockstep.decode_done(bytes(serialize_message(ref)))
     assert (d.module, d.index, d.t_ns, d.compute_ns) == ("gnc", 9, 1_250_000_000, 1234)
     assert d.counts == published and d.terminate and d.outcome == "landed" and d.error == error
@@ -81,15 +113,23 @@ def test_check_done_accepts_the_planned_counts():
     check_done(plan, done({"/atlas/gnc/me_cmd": 21}, 5_125_000_000, 41), 5_125_000_000)
 
 
-@pytest.mark.parametrize("counts,words", [
-    ({"/atlas/gnc/me_cmd": 22}, "published more than the due messages on /atlas/gnc/me_cmd: cumulative count 22, "
-                                "the plan requires 21 (1 due at this step)"),
-    ({"/atlas/gnc/me_cmd": 20}, "did not publish its due output on /atlas/gnc/me_cmd: cumulative count 20"),
-    ({"/atlas/gnc/me_cmd": 0}, "reported a wrong published count on /atlas/gnc/me_cmd: cumulative count 0"),
-    ({}, "its Done does not report /atlas/gnc/me_cmd (expected a cumulative count of 21)"),
-    ({"/atlas/gnc/me_cmd": 21, "/atlas/gnc/rcs_cmd": 1}, "published 1 message(s) on /atlas/gnc/rcs_cmd, which is "
-                                                        "not an output of its role"),
-])
+@pytest.mark.parametrize(
+    "counts,words",
+    [
+        (
+            {"/atlas/gnc/me_cmd": 22},
+            "published more than the due messages on /atlas/gnc/me_cmd: cumulative count 22, "
+            "the plan requires 21 (1 due at this step)",
+        ),
+        ({"/atlas/gnc/me_cmd": 20}, "did not publish its due output on /atlas/gnc/me_cmd: cumulative count 20"),
+        ({"/atlas/gnc/me_cmd": 0}, "reported a wrong published count on /atlas/gnc/me_cmd: cumulative count 0"),
+        ({}, "its Done does not report /atlas/gnc/me_cmd (expected a cumulative count of 21)"),
+        (
+            {"/atlas/gnc/me_cmd": 21, "/atlas/gnc/rcs_cmd": 1},
+            "published 1 message(s) on /atlas/gnc/rcs_cmd, which is not an output of its role",
+        ),
+    ],
+)
 def test_check_done_names_node_step_topic_and_counts(counts, words):
     plan = Plan(load(FALLING))
     with pytest.raises(ProtocolError) as e:

@@ -1,5 +1,6 @@
 """atlas_msgs/LOCKSTEP.md states what the code does: the standard interface table, the
 ATLAS_EXPECT_SUBSCRIBERS rule, the timeouts and graces of the master."""
+
 import os
 import re
 
@@ -15,8 +16,10 @@ DOC = open(os.path.join(ROOT, "atlas_msgs", "LOCKSTEP.md")).read()
 def test_the_interface_table_is_the_standard_interface():
     rows = {}
     for line in DOC.splitlines():
-        m = re.match(r"\| `(/atlas/[a-z_/]+)` \| `(atlas_msgs/msg/\w+)` \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| (yes|no) \|",
-                     line)
+        m = re.match(
+            r"\| `(/atlas/[a-z_/]+)` \| `(atlas_msgs/msg/\w+)` \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| (yes|no) \|",
+            line,
+        )
         if m:
             rows[m.group(1)] = m.groups()[1:]
     assert set(rows) == {l.topic for l in STANDARD_LINKS}
@@ -32,8 +35,13 @@ def test_the_interface_table_is_the_standard_interface():
 def test_expected_subscribers_as_documented():
     plan = Plan(load(os.path.join(ROOT, "scenarios", "terminal.yaml")))
     e = master.expected_subscribers(plan, "gnc")
-    assert e == {"/atlas/gnc/me_cmd": 2, "/atlas/gnc/rcs_cmd": 2, "/atlas/gnc/telemetry": 1,
-                 "/atlas/events": 1, "/atlas/lockstep/done": 2}       # Done: the master and the recorder
+    assert e == {
+        "/atlas/gnc/me_cmd": 2,
+        "/atlas/gnc/rcs_cmd": 2,
+        "/atlas/gnc/telemetry": 1,
+        "/atlas/events": 1,
+        "/atlas/lockstep/done": 2,
+    }  # Done: the master and the recorder
     alone = master.expected_subscribers(plan, "gnc", consumers_of=lambda _t: 0)
     assert {v for t, v in alone.items() if t != "/atlas/lockstep/done"} == {1}
 
@@ -45,6 +53,7 @@ def test_timeouts_and_graces_are_the_documented_ones():
     assert master.RECORDER_WAIT_S == 10.0 and "at most 10 s" in DOC
     assert master.SETTLE_S == 0.25 and "before the shutdown Step (DDS repairs" in DOC
     from atlas_sim.ros import node
+
     assert node.FLUSH_LIMIT_S == 1.0 and "at most 1 s in all" in DOC
     assert node.REGISTER_PERIOD_S == 0.2 and "every 0.2 s" in DOC
     scen = load(os.path.join(ROOT, "scenarios", "terminal.yaml"))

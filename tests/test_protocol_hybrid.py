@@ -2,6 +2,7 @@
 
 Truth is a fully distributed run of the same candidate: the bag holds the same messages
 (counts per topic, and the digest over every message's topic, stamp and bytes)."""
+
 import os
 
 import pytest
@@ -34,6 +35,7 @@ def bag_messages(bag):
     from pathlib import Path
 
     from rosbags.rosbag2 import Reader
+
     out = {}
     with Reader(Path(bag)) as r:
         for c, t, raw in r.messages():
@@ -46,8 +48,11 @@ def test_candidate_in_hybrid_mode_gives_the_bag_of_a_distributed_run(candidate_r
     assert sh["mode"] == "hybrid" and sd["mode"] == "distributed"
     assert sh["outcome"] == sd["outcome"] == "landed"
     assert sh["messages"] == sd["messages"]
-    assert read_bag_anyreader(oh / "bag") == read_bag_anyreader(od / "bag") == {
-        k: v for k, v in sd["messages"].items() if v}
+    assert (
+        read_bag_anyreader(oh / "bag")
+        == read_bag_anyreader(od / "bag")
+        == {k: v for k, v in sd["messages"].items() if v}
+    )
     # every message byte for byte, the visualisation topics the recorder derives included
     # (it derives them in the canonical order, never in arrival order), and so the digest
     h, d = bag_messages(oh / "bag"), bag_messages(od / "bag")

@@ -6,6 +6,7 @@ Read-only and full filesystems are real ones: a tmpfs mounted (read-only, or sma
 inside a private mount namespace (``unshare -rm``), so nothing depends on file permissions,
 which root ignores.
 """
+
 from __future__ import annotations
 
 import os
@@ -39,8 +40,9 @@ needs_mounts = pytest.mark.skipif(not _can_unshare(), reason="needs unshare -rm 
 
 def in_mount_namespace(script: str, timeout: float = 180) -> subprocess.CompletedProcess:
     """Run a shell script in a private mount namespace (its mounts vanish with it)."""
-    return subprocess.run(["unshare", "-rm", "sh", "-c", script], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        ["unshare", "-rm", "sh", "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=timeout
+    )
 
 
 def assert_one_line_failure(r, *needles: str, code: int | None = 2) -> str:
@@ -57,8 +59,10 @@ def assert_one_line_failure(r, *needles: str, code: int | None = 2) -> str:
 
 
 def run_cmd(out: str, mode: str, *extra: str) -> str:
-    return (f"{CLI} run {shlex.quote(TERMINAL)} --mode {mode} --out {shlex.quote(out)} --quiet "
-            f"--set t_max_s=1 {' '.join(extra)}")
+    return (
+        f"{CLI} run {shlex.quote(TERMINAL)} --mode {mode} --out {shlex.quote(out)} --quiet "
+        f"--set t_max_s=1 {' '.join(extra)}"
+    )
 
 
 # ------------------------------------------------------------------ the run directory
@@ -77,11 +81,13 @@ def test_unwritable_log_directory(tmp_path):
     mnt = tmp_path / "disk"
     mnt.mkdir()
     out = f"{mnt}/run"
-    r = in_mount_namespace(f"mount -t tmpfs -o size=256m tmpfs {mnt} && mkdir -p {out}/logs && "
-                           f"mount -t tmpfs -o ro tmpfs {out}/logs && {run_cmd(out, 'distributed')} ; "
-                           f"rc=$?; ls -A {out}/logs; exit $rc")
+    r = in_mount_namespace(
+        f"mount -t tmpfs -o size=256m tmpfs {mnt} && mkdir -p {out}/logs && "
+        f"mount -t tmpfs -o ro tmpfs {out}/logs && {run_cmd(out, 'distributed')} ; "
+        f"rc=$?; ls -A {out}/logs; exit $rc"
+    )
     assert_one_line_failure(r, f"{out}/logs", "read-only file system")
-    assert r.stdout.strip() == ""                 # no node log: no process was started
+    assert r.stdout.strip() == ""  # no node log: no process was started
 
 
 @needs_mounts
@@ -90,8 +96,10 @@ def test_full_disk_at_the_start(tmp_path, mode):
     mnt = tmp_path / "full"
     mnt.mkdir()
     out = f"{mnt}/run"
-    r = in_mount_namespace(f"mount -t tmpfs -o size=2m tmpfs {mnt} && "
-                           f"(dd if=/dev/zero of={mnt}/fill bs=64k 2>/dev/null; true) && {run_cmd(out, mode)}")
+    r = in_mount_namespace(
+        f"mount -t tmpfs -o size=2m tmpfs {mnt} && "
+        f"(dd if=/dev/zero of={mnt}/fill bs=64k 2>/dev/null; true) && {run_cmd(out, mode)}"
+    )
     assert_one_line_failure(r, out, "no space left on device")
 
 
@@ -108,8 +116,9 @@ def test_too_little_space_at_the_start(tmp_path):
 def test_out_is_a_file(tmp_path):
     f = tmp_path / "afile"
     f.write_text("x")
-    r = atlas("run", TERMINAL, "--mode", "composed", "--out", str(f / "run"), "--quiet", "--set", "t_max_s=1",
-              timeout=120)
+    r = atlas(
+        "run", TERMINAL, "--mode", "composed", "--out", str(f / "run"), "--quiet", "--set", "t_max_s=1", timeout=120
+    )
     assert_one_line_failure(r, str(f / "run"), "cannot be created", "not a directory")
 
 
@@ -123,7 +132,8 @@ def test_disk_filling_during_the_run_ends_without_traceback(tmp_path):
     r = in_mount_namespace(
         f"mount -t tmpfs -o size=72m tmpfs {mnt} && "
         f"(sleep 0.3; dd if=/dev/zero of={mnt}/fill bs=1M 2>/dev/null) & "
-        f"{CLI} run {shlex.quote(TERMINAL)} --mode composed --out {out} --quiet; rc=$?; wait; exit $rc")
+        f"{CLI} run {shlex.quote(TERMINAL)} --mode composed --out {out} --quiet; rc=$?; wait; exit $rc"
+    )
     # THEN the run fails naming the cause, without a traceback
     assert r.returncode != 0, r.stdout + r.stderr
     assert "Traceback" not in r.stdout + r.stderr, r.stderr
@@ -174,8 +184,11 @@ def _bad_metadata(run):
     (run / "bag" / "metadata.yaml").write_text("rosbag2_bagfile_information: [unbalanced\n")
 
 
-@pytest.mark.parametrize("damage", [_truncate, _zero, _garbage, _no_mcap, _bad_metadata],
-                         ids=["truncated", "zero-bytes", "corrupt", "no-mcap", "bad-metadata"])
+@pytest.mark.parametrize(
+    "damage",
+    [_truncate, _zero, _garbage, _no_mcap, _bad_metadata],
+    ids=["truncated", "zero-bytes", "corrupt", "no-mcap", "bad-metadata"],
+)
 def test_analyze_a_damaged_bag_exits_2_in_one_line(good_run, tmp_path, damage):
     run = _copy(good_run, tmp_path)
     damage(run)
@@ -200,17 +213,29 @@ def test_analyze_the_intact_bag_still_works(good_run, tmp_path):
 def test_analyze_into_a_read_only_directory(good_run, tmp_path):
     mnt = tmp_path / "ro"
     mnt.mkdir()
-    r = in_mount_namespace(f"mount -t tmpfs -o ro tmpfs {mnt} && "
-                           f"{CLI} analyze {good_run} --no-plots --out {mnt}/analysis")
+    r = in_mount_namespace(
+        f"mount -t tmpfs -o ro tmpfs {mnt} && {CLI} analyze {good_run} --no-plots --out {mnt}/analysis"
+    )
     assert_one_line_failure(r, f"{mnt}/analysis", "read-only file system")
 
 
 def test_a_module_that_cannot_be_built_ends_in_one_line(tmp_path):
     # GIVEN params that no schema checks (a toy class without Params) and that its constructor refuses
     from tests.helpers import FALLING
+
     out = tmp_path / "run"
-    r = atlas("run", FALLING, "--mode", "composed", "--out", str(out), "--quiet",
-              "--set", "modules.act.params.thrust_max_N=lots", timeout=120)
+    r = atlas(
+        "run",
+        FALLING,
+        "--mode",
+        "composed",
+        "--out",
+        str(out),
+        "--quiet",
+        "--set",
+        "modules.act.params.thrust_max_N=lots",
+        timeout=120,
+    )
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     lines = [l for l in r.stderr.splitlines() if l.strip() and not l.startswith("atlas: running")]
     assert len(lines) == 1 and "module act: could not be built" in lines[0] and "'lots'" in lines[0], r.stderr

@@ -11,6 +11,7 @@ a full disk.
 - a full disk (a small tmpfs) ends the run ``aborted`` with "no space left on device",
   the bag readable up to its last chunk, and no half-written summary.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -34,9 +35,10 @@ from atlas_sim.bag.bagwriter import bag_file, scan
 from atlas_sim.run.scenario import load
 
 SCENARIOS = sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml"))) + [
-    os.path.join(ROOT, "tests", "scenarios", "falling.yaml")]
+    os.path.join(ROOT, "tests", "scenarios", "falling.yaml")
+]
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
-SHORT_NS = 12_000_000_000          # 12 s of sim time: a dozen batches
+SHORT_NS = 12_000_000_000  # 12 s of sim time: a dozen batches
 
 
 # ----------------------------------------------------------------------------- the recipe
@@ -51,12 +53,14 @@ def _digest(items) -> str:
 
 def digest_rosbags(bag) -> str:
     from rosbags.highlevel import AnyReader
+
     with AnyReader([Path(bag)]) as reader:
         return _digest((t, c.topic, bytes(raw)) for c, t, raw in reader.messages())
 
 
 def digest_mcap(bag) -> str:
     from mcap.reader import make_reader
+
     with open(_mcap(bag), "rb") as fh:
         return _digest((m.log_time, ch.topic, bytes(m.data)) for _s, ch, m in make_reader(fh).iter_messages())
 
@@ -68,6 +72,7 @@ def decode_all(bag) -> int:
     from rosbags.highlevel import AnyReader
 
     from atlas_io.typestore import typestore
+
     n = 0
     with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
         for c, _t, raw in reader.messages():
@@ -100,6 +105,7 @@ def short(path):
 def test_digest_is_the_bag_recomputation_and_the_same_in_both_modes(tmp_path, path):
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.modes.distributed import run_distributed
+
     scen = short(path)
     c = run_composed(scen, str(tmp_path / "c"))
     d = run_distributed(scen, str(tmp_path / "d"))
@@ -113,12 +119,15 @@ def test_digest_is_the_bag_recomputation_and_the_same_in_both_modes(tmp_path, pa
 
 def test_same_seed_composed_runs_write_byte_identical_bags(tmp_path):
     from atlas_sim.modes.composed import run_composed
+
     scen = short(TERMINAL)
     a = run_composed(scen, str(tmp_path / "a"))
     b = run_composed(scen, str(tmp_path / "b"))
     assert a["digest"] == b["digest"]
-    assert Path(bag_file(str(tmp_path / "a" / "bag"))).read_bytes() == \
-        Path(bag_file(str(tmp_path / "b" / "bag"))).read_bytes()
+    assert (
+        Path(bag_file(str(tmp_path / "a" / "bag"))).read_bytes()
+        == Path(bag_file(str(tmp_path / "b" / "bag"))).read_bytes()
+    )
 
 
 @pytest.mark.slow
@@ -126,8 +135,15 @@ def test_four_concurrent_distributed_runs_and_a_sequential_series_are_identical(
     # GIVEN the terminal descent, whose touchdown event (DKE) and mode events (GNC) fall on
     # neighbouring instants: four runs at once, then three one after the other
     outs = [tmp_path / f"par{i}" for i in range(4)]
-    procs = [subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", TERMINAL, "--out", str(o), "--quiet"],
-                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) for o in outs]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "atlas_sim.cli", "run", TERMINAL, "--out", str(o), "--quiet"],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+        for o in outs
+    ]
     for p in procs:
         _out, err = p.communicate(timeout=900)
         assert p.returncode == 0, err[-2000:]
@@ -150,6 +166,7 @@ def test_four_concurrent_distributed_runs_and_a_sequential_series_are_identical(
 # ----------------------------------------------------------------------------- crash safety
 def test_a_bag_is_readable_while_the_run_goes(tmp_path):
     from atlas_sim.modes.composed import run_composed
+
     scen = short(TERMINAL)
     copied = {}
 
@@ -165,24 +182,25 @@ def test_a_bag_is_readable_while_the_run_goes(tmp_path):
     mid = records(tmp_path / "mid")
     assert n == len(mid) > 0
     assert max(t for _tp, t, _d in mid) < 6_500_000_000
-    assert mid == records(tmp_path / "run" / "bag")[:len(mid)]
+    assert mid == records(tmp_path / "run" / "bag")[: len(mid)]
     assert full["digest"] == digest_rosbags(tmp_path / "run" / "bag")
 
 
 @pytest.mark.parametrize("cut", [0.31, 0.5, 0.87])
 def test_bag_repair_recovers_a_bag_cut_anywhere(tmp_path, cut):
     from atlas_sim.modes.composed import run_composed
+
     run_composed(short(TERMINAL), str(tmp_path / "run"))
     bag = tmp_path / "run" / "bag"
     whole = records(bag)
     path = Path(bag_file(str(bag)))
     data = path.read_bytes()
-    path.write_bytes(data[:int(len(data) * cut)])          # a write cut short: no footer, a torn chunk
+    path.write_bytes(data[: int(len(data) * cut)])  # a write cut short: no footer, a torn chunk
     r = atlas("bag", "repair", str(bag))
     assert r.returncode == 0, r.stderr
     assert "messages" in r.stdout and "Traceback" not in r.stderr
     got = records(bag)
-    assert 0 < len(got) < len(whole) and got == whole[:len(got)]
+    assert 0 < len(got) < len(whole) and got == whole[: len(got)]
     assert decode_all(bag) == len(got)
     meta = (bag / "metadata.yaml").read_text()
     assert f"message_count: {len(got)}" in meta
@@ -203,8 +221,13 @@ def _recorder_pid(out_dir: str):
 
 def test_a_sigkilled_recorder_leaves_a_bag_the_launcher_repairs(tmp_path):
     out = str(tmp_path / "run")
-    p = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", TERMINAL, "--out", out, "--quiet"],
-                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "atlas_sim.cli", "run", TERMINAL, "--out", out, "--quiet"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # WHEN the recorder has written a few seconds of the run, it is killed
     deadline = time.monotonic() + 240
     mcap = bag_file(os.path.join(out, "bag"))
@@ -241,8 +264,13 @@ def small_disk(tmp_path):
 @pytest.mark.parametrize("mode", ["composed", "distributed"])
 def test_a_full_disk_aborts_the_run_and_keeps_the_bag_readable(small_disk, mode):
     out = small_disk / "run"
-    p = subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", "run", TERMINAL, "--mode", mode, "--out", str(out),
-                          "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "atlas_sim.cli", "run", TERMINAL, "--mode", mode, "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # WHEN the disk fills up once the run has started (the start checks that there is room)
     mcap = out / "bag" / "bag.mcap"
     deadline = time.monotonic() + 240
@@ -256,7 +284,7 @@ def test_a_full_disk_aborts_the_run_and_keeps_the_bag_readable(small_disk, mode)
     assert p.returncode == 1, stderr[-2000:]
     assert "Traceback" not in stderr and "Traceback" not in stdout
     summary_path = out / "summary.json"
-    if summary_path.exists():                       # written whole, or not at all
+    if summary_path.exists():  # written whole, or not at all
         s = json.loads(summary_path.read_text())
         assert s["outcome"] == "aborted" and "no space left on device" in s["reason"]
     else:

@@ -4,6 +4,7 @@ line, and no process started; the scenario is the schema of every module's param
 
 Most cases change scenarios/terminal.yaml at one entry (issue 13 item 3, issue 10, issue 17).
 """
+
 from __future__ import annotations
 
 import ast
@@ -19,8 +20,7 @@ import yaml
 from atlas_core.config import ConfigError, build
 from atlas_core.interfaces import REFERENCE_MODULES
 from atlas_core.module import Module, StepResult
-from atlas_sim.run.scenario import (SEED_MAX, T_MAX_LIMIT_S, apply_sets, canonical_yaml, load, parse,
-                                read_yaml_mapping)
+from atlas_sim.run.scenario import SEED_MAX, T_MAX_LIMIT_S, apply_sets, canonical_yaml, load, parse, read_yaml_mapping
 from atlas_sim.run.schedule import Plan
 from tests.helpers import FALLING, ROOT, atlas
 
@@ -57,6 +57,7 @@ def _set(path: str, value):
         for p in parts[:-1]:
             node = node.setdefault(p, {}) if isinstance(node, dict) else node[int(p)]
         node[parts[-1]] = value
+
     return mutate
 
 
@@ -101,8 +102,11 @@ BAD = [
     ("vehicle.engine_positions_B_m", [[0.0, math.nan, 0.0]], "vehicle.engine_positions_B_m[0][1]: must be a finite"),
     # a NaN in a GNC init figure (used to fly to slosh_limit with exit 0)
     ("modules.gnc.params.init.position_m", math.nan, "modules.gnc.params.init.position_m: must be a finite number"),
-    ("modules.gnc.params.init.start_r_L_m", [-60.0, math.nan, 250.0],
-     "modules.gnc.params.init.start_r_L_m[1]: must be a finite number"),
+    (
+        "modules.gnc.params.init.start_r_L_m",
+        [-60.0, math.nan, 250.0],
+        "modules.gnc.params.init.start_r_L_m[1]: must be a finite number",
+    ),
     # mission and site
     ("mission.periselene_alt_m", math.nan, "mission.periselene_alt_m: must be a finite number"),
     ("mission.periselene_alt_m", -1.0, "mission.periselene_alt_m: must be > 0"),
@@ -118,9 +122,17 @@ BAD = [
     ("modules.gnc.class", "no colon", "modules.gnc.class: expected 'package.module:Class'"),
     ("modules.gnc.class", "atlas_nothere.module:Gnc", "modules.gnc.class: cannot import atlas_nothere.module"),
     ("modules.gnc.class", "atlas_gnc.module:Nope", "modules.gnc.class: atlas_gnc.module has no Nope"),
-    ("modules.gnc.command", "atlas-no-such-program --flag", "modules.gnc.command: atlas-no-such-program: command not found on PATH"),
+    (
+        "modules.gnc.command",
+        "atlas-no-such-program --flag",
+        "modules.gnc.command: atlas-no-such-program: command not found on PATH",
+    ),
     ("modules.gnc.command", "./no/such/file", "modules.gnc.command: ./no/such/file: no such file"),
-    ("modules.gnc.command", "python examples/no_such_candidate.py", "modules.gnc.command: examples/no_such_candidate.py: no such file"),
+    (
+        "modules.gnc.command",
+        "python examples/no_such_candidate.py",
+        "modules.gnc.command: examples/no_such_candidate.py: no such file",
+    ),
     ("modules.gnc.command", "", "modules.gnc.command: empty command"),
     ("modules.gnc.command", "'unterminated", "modules.gnc.command: not a command line"),
 ]
@@ -157,11 +169,17 @@ def test_plan_counts_stops_like_the_enumeration():
     raw["modules"]["sen"].update(period_s=0.375, offset_s=0.25)
     raw["modules"]["gnc"].update(period_s=0.25, offset_s=0.125)
     raw["modules"]["act"].update(period_s=0.5, offset_s=0.375)
-    raw["links"] = {"/atlas/sen/hda": {"enabled": False}, "/atlas/sen/star_tracker": {"period_s": 0.75},
-                    "/atlas/sen/craters": {"period_s": 0.75}, "/atlas/sen/vo": {"period_s": 0.75},
-                    "/atlas/sen/radar_altimeter": {"period_s": 0.375}, "/atlas/sen/laser_altimeter": {"period_s": 0.375},
-                    "/atlas/sen/doppler": {"period_s": 0.375}, "/atlas/gnc/me_cmd": {"period_s": 0.25},
-                    "/atlas/gnc/rcs_cmd": {"period_s": 0.25}}
+    raw["links"] = {
+        "/atlas/sen/hda": {"enabled": False},
+        "/atlas/sen/star_tracker": {"period_s": 0.75},
+        "/atlas/sen/craters": {"period_s": 0.75},
+        "/atlas/sen/vo": {"period_s": 0.75},
+        "/atlas/sen/radar_altimeter": {"period_s": 0.375},
+        "/atlas/sen/laser_altimeter": {"period_s": 0.375},
+        "/atlas/sen/doppler": {"period_s": 0.375},
+        "/atlas/gnc/me_cmd": {"period_s": 0.25},
+        "/atlas/gnc/rcs_cmd": {"period_s": 0.25},
+    }
     plan = Plan(parse(raw, TERMINAL))
     stops = list(plan.stops())
     for t in (0, 1, 124_999_999, 125_000_000, 3_000_000_000, 6_999_999_999, 7_000_000_000):
@@ -254,6 +272,7 @@ def test_reference_registry_names_each_class_params():
     # the registry lets a scenario be validated without importing the models; it must say
     # what the class itself declares
     from atlas_sim.run.runtime import load_class
+
     for role, ref in REFERENCE_MODULES.items():
         cls = load_class(ref.cls)
         mod, _, name = ref.params.partition(":")
@@ -302,21 +321,27 @@ def test_a_class_named_in_the_scenario_declares_its_params():
 
 
 # ------------------------------------------------------------------ the command line
-@pytest.mark.parametrize("args, needle", [
-    (("--set", "modules.gnc.params.gates.nope=1"), "modules.gnc.params.gates.nope: unknown key"),
-    (("--set", "t_max_s=.nan"), "t_max_s: must be a finite number"),
-    (("--set", "t_max_s=1e12"), "t_max_s: 1000000000000.0 s exceeds"),
-    (("--set", "watchdog_s=-2"), "watchdog_s: must be in (0, 3600]"),
-    (("--set", "vehicle.engine_thrust_max_N=.inf"), "vehicle.engine_thrust_max_N: must be a finite number"),
-    (("--set", "modules.gnc.params.init.attitude_deg=.nan"), "modules.gnc.params.init.attitude_deg"),
-    (("--set", "modules.gnc.command=atlas-no-such-gnc"), "atlas-no-such-gnc: command not found on PATH"),
-    (("--gnc-command", "atlas-no-such-gnc --x"), "modules.gnc.command (given on the command line): atlas-no-such-gnc"),
-    (("--seed", "-1"), "--seed: -1 is outside 0 .. 2**64-1"),
-    (("--seed", str(2**64)), "--seed: 18446744073709551616 is outside"),
-    (("--seed", "abc"), "argument --seed: invalid int value: 'abc'"),
-    (("--set", "nokey"), "--set 'nokey': expected KEY=VALUE"),
-    (("--set", "modules.gnc.params.x=[1,"), "--set modules.gnc.params.x: VALUE is not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("--set", "modules.gnc.params.gates.nope=1"), "modules.gnc.params.gates.nope: unknown key"),
+        (("--set", "t_max_s=.nan"), "t_max_s: must be a finite number"),
+        (("--set", "t_max_s=1e12"), "t_max_s: 1000000000000.0 s exceeds"),
+        (("--set", "watchdog_s=-2"), "watchdog_s: must be in (0, 3600]"),
+        (("--set", "vehicle.engine_thrust_max_N=.inf"), "vehicle.engine_thrust_max_N: must be a finite number"),
+        (("--set", "modules.gnc.params.init.attitude_deg=.nan"), "modules.gnc.params.init.attitude_deg"),
+        (("--set", "modules.gnc.command=atlas-no-such-gnc"), "atlas-no-such-gnc: command not found on PATH"),
+        (
+            ("--gnc-command", "atlas-no-such-gnc --x"),
+            "modules.gnc.command (given on the command line): atlas-no-such-gnc",
+        ),
+        (("--seed", "-1"), "--seed: -1 is outside 0 .. 2**64-1"),
+        (("--seed", str(2**64)), "--seed: 18446744073709551616 is outside"),
+        (("--seed", "abc"), "argument --seed: invalid int value: 'abc'"),
+        (("--set", "nokey"), "--set 'nokey': expected KEY=VALUE"),
+        (("--set", "modules.gnc.params.x=[1,"), "--set modules.gnc.params.x: VALUE is not valid YAML"),
+    ],
+)
 @pytest.mark.parametrize("mode", ["plan", "distributed"])
 def test_cli_refuses_in_one_line_and_starts_nothing(tmp_path, args, needle, mode):
     out = tmp_path / "run"
@@ -325,12 +350,15 @@ def test_cli_refuses_in_one_line_and_starts_nothing(tmp_path, args, needle, mode
     assert_refused(r, needle, out)
 
 
-@pytest.mark.parametrize("mutate, needle", [
-    (_set("modules.gnc.params.gates.nope", 1), "modules.gnc.params.gates.nope"),
-    (_set("modules.gnc.command", "atlas-no-such-gnc"), "modules.gnc.command: atlas-no-such-gnc"),
-    (_set("vehicle.dry_mass_kg", math.nan), "vehicle.dry_mass_kg"),
-    (_set("description", "d" * 20000), "description: 20000 characters"),
-])
+@pytest.mark.parametrize(
+    "mutate, needle",
+    [
+        (_set("modules.gnc.params.gates.nope", 1), "modules.gnc.params.gates.nope"),
+        (_set("modules.gnc.command", "atlas-no-such-gnc"), "modules.gnc.command: atlas-no-such-gnc"),
+        (_set("vehicle.dry_mass_kg", math.nan), "vehicle.dry_mass_kg"),
+        (_set("description", "d" * 20000), "description: 20000 characters"),
+    ],
+)
 def test_cli_refuses_a_bad_file_in_every_mode(tmp_path, mutate, needle):
     raw = terminal_raw()
     mutate(raw)
@@ -350,9 +378,11 @@ def test_plan_of_the_longest_accepted_scenario_answers(tmp_path):
 
 def test_mc_refuses_bad_set_and_seed(tmp_path):
     camp = os.path.join(ROOT, "campaigns", "terminal_mc.yaml")
-    for args, needle in ((("--set", "modules.gnc.params.gates.nope=1"), "modules.gnc.params.gates.nope"),
-                         (("--seed", "-1"), "--seed: -1 is outside"),
-                         (("--set", "vehicle.dry_mass_kg=.nan"), "vehicle.dry_mass_kg: must be a finite")):
+    for args, needle in (
+        (("--set", "modules.gnc.params.gates.nope=1"), "modules.gnc.params.gates.nope"),
+        (("--seed", "-1"), "--seed: -1 is outside"),
+        (("--set", "vehicle.dry_mass_kg=.nan"), "vehicle.dry_mass_kg: must be a finite"),
+    ):
         out = tmp_path / "mc"
         r = atlas("mc", camp, *args, "--runs", "1", "--workers", "0", "--out", str(out), "--quiet", timeout=60)
         assert_refused(r, needle, out)
@@ -360,11 +390,18 @@ def test_mc_refuses_bad_set_and_seed(tmp_path):
 
 # ------------------------------------------------------------------ --set
 def test_set_changes_typed_values_and_lists():
-    scen = load(TERMINAL, sets=["modules.gnc.params.divert.enabled=true", "vehicle.main_propellant_kg.1=100",
-                                "t_max_s=50", "modules.gnc.params.init.start_r_L_m=[-50, 20, 240.5]"])
+    scen = load(
+        TERMINAL,
+        sets=[
+            "modules.gnc.params.divert.enabled=true",
+            "vehicle.main_propellant_kg.1=100",
+            "t_max_s=50",
+            "modules.gnc.params.init.start_r_L_m=[-50, 20, 240.5]",
+        ],
+    )
     assert scen.module("gnc").config.divert.enabled is True
     assert scen.vehicle.main_propellant_kg == (150.0, 100.0, 150.0, 150.0)
-    assert isinstance(scen.vehicle.main_propellant_kg[1], float)       # typed by the schema
+    assert isinstance(scen.vehicle.main_propellant_kg[1], float)  # typed by the schema
     assert scen.t_max_ns == 50 * 10**9
     assert scen.module("gnc").config.init.start_r_L_m == (-50.0, 20.0, 240.5)
     # the change is in the scenario as run (what the bag records)
@@ -382,14 +419,20 @@ def test_set_from_python_is_a_dict_and_leaves_the_input_alone():
     assert apply_sets(raw, {"modules.sen.params.imu": {}})["modules"]["sen"]["params"]["imu"] == {}
 
 
-@pytest.mark.parametrize("sets, needle", [
-    ({"modules.gnc.params.init.position_m": "far"}, "modules.gnc.params.init.position_m: expected a number"),
-    ({"modules.gnc.params.nosuch": 1.0}, "modules.gnc.params.nosuch: unknown key"),
-    ({"vehicle.main_propellant_kg.9": 1.0}, "--set vehicle.main_propellant_kg.9: vehicle.main_propellant_kg is a list"),
-    ({"t_max_s.x": 1.0}, "--set t_max_s.x: t_max_s is a value, not a mapping"),
-    ({"modules..x": 1.0}, "not a dotted scenario path"),
-    ({"colour": "red"}, "scenario.colour: unknown key"),
-])
+@pytest.mark.parametrize(
+    "sets, needle",
+    [
+        ({"modules.gnc.params.init.position_m": "far"}, "modules.gnc.params.init.position_m: expected a number"),
+        ({"modules.gnc.params.nosuch": 1.0}, "modules.gnc.params.nosuch: unknown key"),
+        (
+            {"vehicle.main_propellant_kg.9": 1.0},
+            "--set vehicle.main_propellant_kg.9: vehicle.main_propellant_kg is a list",
+        ),
+        ({"t_max_s.x": 1.0}, "--set t_max_s.x: t_max_s is a value, not a mapping"),
+        ({"modules..x": 1.0}, "not a dotted scenario path"),
+        ({"colour": "red"}, "scenario.colour: unknown key"),
+    ],
+)
 def test_set_is_validated_by_the_schema(sets, needle):
     with pytest.raises(ConfigError) as exc:
         load(TERMINAL, sets=sets)
@@ -398,6 +441,7 @@ def test_set_is_validated_by_the_schema(sets, needle):
 
 def test_replay_set_is_the_scenario_set():
     from atlas_sim.replay import ReplayError, apply_set
+
     raw = terminal_raw()
     apply_set(raw, "vehicle.main_propellant_kg.2=120.0")
     assert raw["vehicle"]["main_propellant_kg"][2] == 120.0
@@ -405,13 +449,25 @@ def test_replay_set_is_the_scenario_set():
         apply_set(raw, "t_max_s.x=1")
     tree = ast.parse(Path(ROOT, "atlas_sim", "replay", "bag.py").read_text())
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "apply_set")
-    assert "set_path" in ast.unparse(fn)       # one implementation, in atlas_sim.run.scenario
+    assert "set_path" in ast.unparse(fn)  # one implementation, in atlas_sim.run.scenario
 
 
 def test_set_is_recorded_in_the_bag(tmp_path):
     out = tmp_path / "run"
-    r = atlas("run", TERMINAL, "--mode", "composed", "--out", str(out), "--quiet",
-              "--set", "t_max_s=0.5", "--set", "modules.gnc.params.init.position_m=3.5", timeout=120)
+    r = atlas(
+        "run",
+        TERMINAL,
+        "--mode",
+        "composed",
+        "--out",
+        str(out),
+        "--quiet",
+        "--set",
+        "t_max_s=0.5",
+        "--set",
+        "modules.gnc.params.init.position_m=3.5",
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     with open(out / "bag" / "metadata.yaml") as fh:
         meta = yaml.safe_load(fh)["rosbag2_bagfile_information"]["custom_data"]
@@ -424,10 +480,13 @@ def test_validation_imports_no_model_and_compiles_nothing():
     # what keeps --plan under a second: the schemas come without the models and their kernels
     import subprocess
     import sys
-    code = ("import sys; from atlas_sim.run.scenario import load; from atlas_sim.run.schedule import Plan; "
-            f"Plan(load({TERMINAL!r}, sets={{'t_max_s': 1e6}})).describe(); "
-            "bad = [m for m in ('numba', 'atlas_gnc.module', 'atlas_dke.module', 'atlas_sen.module', "
-            "'atlas_act.module', 'rclpy') if m in sys.modules]; print(bad)")
+
+    code = (
+        "import sys; from atlas_sim.run.scenario import load; from atlas_sim.run.schedule import Plan; "
+        f"Plan(load({TERMINAL!r}, sets={{'t_max_s': 1e6}})).describe(); "
+        "bad = [m for m in ('numba', 'atlas_gnc.module', 'atlas_dke.module', 'atlas_sen.module', "
+        "'atlas_act.module', 'rclpy') if m in sys.modules]; print(bad)"
+    )
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
@@ -436,11 +495,24 @@ def test_validation_imports_no_model_and_compiles_nothing():
 @pytest.mark.slow
 def test_mc_set_reaches_every_run_and_its_bag(tmp_path):
     out = tmp_path / "mc"
-    r = atlas("mc", os.path.join(ROOT, "campaigns", "terminal_mc.yaml"), "--set", "t_max_s=1",
-              "--set", "modules.gnc.params.init.position_m=3.25", "--runs", "1", "--workers", "0",
-              "--out", str(out), "--quiet", timeout=300)
+    r = atlas(
+        "mc",
+        os.path.join(ROOT, "campaigns", "terminal_mc.yaml"),
+        "--set",
+        "t_max_s=1",
+        "--set",
+        "modules.gnc.params.init.position_m=3.25",
+        "--runs",
+        "1",
+        "--workers",
+        "0",
+        "--out",
+        str(out),
+        "--quiet",
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
-    with open(out / "runs" / "run_00000" / "bag" / "metadata.yaml") as fh:   # a timeout: the bag is kept
+    with open(out / "runs" / "run_00000" / "bag" / "metadata.yaml") as fh:  # a timeout: the bag is kept
         meta = yaml.safe_load(fh)["rosbag2_bagfile_information"]["custom_data"]
     recorded = yaml.safe_load(meta["atlas.scenario_yaml"])
     assert recorded["t_max_s"] == 1

@@ -4,6 +4,7 @@ Truth is the bag itself: our own module replayed with the seed of the run must g
 recorded bytes; a changed parameter must diverge first where the recorded outputs show
 its effect (found from the bag independently of the replay code).
 """
+
 import json
 import os
 
@@ -62,7 +63,7 @@ def test_own_gnc_in_process_on_composed_terminal_bag_matches(terminal_composed, 
     s = summary(terminal_composed)
     for tp in ("/atlas/gnc/me_cmd", "/atlas/gnc/rcs_cmd", "/atlas/gnc/telemetry"):
         assert rep["messages_compared"][tp] == s["messages"][tp]
-    assert rep["events_compared"] >= 2     # mode changes of the GNC (approach, terminal)
+    assert rep["events_compared"] >= 2  # mode changes of the GNC (approach, terminal)
     assert rep["t_last_s"] == pytest.approx(s["t_end_s"])
 
 
@@ -77,8 +78,9 @@ def test_every_module_in_process_on_distributed_bag_matches(falling_distributed,
 def test_outside_node_command_replay_matches(falling_composed, tmp_path):
     # GIVEN the rclpy-only example node, which implements the toy GNC's law
     # WHEN it is replayed as a process (master + input publisher on our side)
-    r, rep = replay_cli(tmp_path, str(falling_composed / "bag"), "--node", "gnc",
-                        "--command", "python examples/outside_node.py")
+    r, rep = replay_cli(
+        tmp_path, str(falling_composed / "bag"), "--node", "gnc", "--command", "python examples/outside_node.py"
+    )
     # THEN its commands equal the recorded ones, all of them
     assert r.returncode == 0, r.stdout + r.stderr
     assert rep["messages_compared"]["/atlas/gnc/me_cmd"] == summary(falling_composed)["messages"]["/atlas/gnc/me_cmd"]
@@ -122,10 +124,12 @@ def test_rtol_absorbs_a_tiny_change(falling_composed, tmp_path):
 def test_first_difference_names_nested_fields():
     from atlas_sim.replay import first_difference
     from atlas_io.typestore import typestore
+
     store = typestore()
     Step, Item = store.types["atlas_msgs/msg/Step"], store.types["atlas_msgs/msg/StepItem"]
-    hdr = store.types["std_msgs/msg/Header"](stamp=store.types["builtin_interfaces/msg/Time"](sec=1, nanosec=0),
-                                             frame_id="")
+    hdr = store.types["std_msgs/msg/Header"](
+        stamp=store.types["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id=""
+    )
     import numpy as np
 
     def step(count, reason=""):
@@ -140,25 +144,37 @@ def test_first_difference_names_nested_fields():
 # ------------------------------------------------------------------ errors
 def test_usage_and_bag_errors_exit_2(falling_composed, tmp_path):
     bag = str(falling_composed / "bag")
-    for args in ((str(tmp_path / "nothing"), "--node", "gnc"),
-                 (bag, "--node", "nosuch"),
-                 (bag,),
-                 (bag, "--node", "gnc", "--set", "no-equals-sign"),
-                 (bag, "--node", "gnc", "--set", "modules.gnc.period_s=0.3")):   # a plan that does not divide
+    for args in (
+        (str(tmp_path / "nothing"), "--node", "gnc"),
+        (bag, "--node", "nosuch"),
+        (bag,),
+        (bag, "--node", "gnc", "--set", "no-equals-sign"),
+        (bag, "--node", "gnc", "--set", "modules.gnc.period_s=0.3"),
+    ):  # a plan that does not divide
         r = atlas("replay", *args, timeout=CLI_TIMEOUT)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         assert "atlas replay" in r.stderr or "usage" in r.stderr
 
 
 def test_a_command_that_dies_is_a_node_failure(falling_composed, tmp_path):
-    r = atlas("replay", str(falling_composed / "bag"), "--node", "gnc", "--command",
-              "python -c 'raise SystemExit(4)'", "--handshake-timeout", "20", timeout=CLI_TIMEOUT)
+    r = atlas(
+        "replay",
+        str(falling_composed / "bag"),
+        "--node",
+        "gnc",
+        "--command",
+        "python -c 'raise SystemExit(4)'",
+        "--handshake-timeout",
+        "20",
+        timeout=CLI_TIMEOUT,
+    )
     assert r.returncode == 3, r.stdout + r.stderr
     assert "died" in r.stderr and "exit status 4" in r.stderr
 
 
 def test_a_parameter_the_module_refuses_is_a_usage_error(terminal_composed):
-    r = atlas("replay", str(terminal_composed), "--node", "gnc", "--set", "modules.gnc.params.nosuch=1",
-              timeout=CLI_TIMEOUT)
+    r = atlas(
+        "replay", str(terminal_composed), "--node", "gnc", "--set", "modules.gnc.params.nosuch=1", timeout=CLI_TIMEOUT
+    )
     assert r.returncode == 2, r.stdout + r.stderr
     assert "modules.gnc.params.nosuch" in r.stderr

@@ -4,6 +4,7 @@ Truth is the rule as the README states it: ``runs/<scenario>-<YYYYmmdd-HHMMSS>-<
 under ``$ATLAS_RUNS_DIR`` when set, a directory holding a run refused, ``logs/`` prepared for
 every mode that starts node processes.
 """
+
 import os
 import re
 import time
@@ -25,7 +26,7 @@ def test_the_default_name_is_scenario_time_pid_and_a_serial(monkeypatch, tmp_pat
         assert os.path.dirname(path) == RUNS_DIR
         m = re.fullmatch(r"nominal-(\d{8}-\d{6})-(\d+)-(\d+)", os.path.basename(path))
         assert m and before <= m.group(1) <= after and int(m.group(2)) == os.getpid()
-    assert int(b.rsplit("-", 1)[1]) == int(a.rsplit("-", 1)[1]) + 1     # never the same directory
+    assert int(b.rsplit("-", 1)[1]) == int(a.rsplit("-", 1)[1]) + 1  # never the same directory
     monkeypatch.setenv("ATLAS_RUNS_DIR", str(tmp_path / "elsewhere"))
     assert os.path.dirname(default_run_dir("nominal")) == str(tmp_path / "elsewhere")
 

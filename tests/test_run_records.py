@@ -6,6 +6,7 @@ Truth for the parameters is the params dataclasses themselves (their defaults, n
 included) and the scenario loader's typed params, rebuilt from the written text. Truth for the
 events is the bag, read with rosbags.
 """
+
 import json
 import os
 
@@ -35,7 +36,7 @@ def test_a_composed_run_writes_the_scenario_as_run(cli_run):
     out, _run, _an = cli_run
     scenario_text, _params = run_records(out)
     raw = yaml.safe_load(scenario_text)
-    assert raw["modules"]["dke"]["params"]["touchdown"]["tilt_max_deg"] == 6.0     # the --set
+    assert raw["modules"]["dke"]["params"]["touchdown"]["tilt_max_deg"] == 6.0  # the --set
     assert raw["seed"] == 1 and raw["name"] == "terminal"
 
 
@@ -43,6 +44,7 @@ def test_params_yaml_holds_every_default_and_the_override(cli_run):
     from atlas_dke.params import Params
     from atlas_gnc.params import Params as GncParams
     from atlas_sim.run.scenario import load
+
     out, _run, _an = cli_run
     _scenario, params_text = run_records(out)
     mods = yaml.safe_load(params_text)["modules"]
@@ -52,9 +54,9 @@ def test_params_yaml_holds_every_default_and_the_override(cli_run):
     # a default the scenario never mentions, nested inside a default (Control.terminal's own 0.8,
     # not PhaseGains' 0.4), as the dataclass holds it
     assert gnc["control"]["terminal"]["vertical"]["kd"] == GncParams().control.terminal.vertical.kd == 0.8
-    assert gnc["start_mode"] == "approach" and gnc["divert"]["enabled"] is False       # the scenario's
+    assert gnc["start_mode"] == "approach" and gnc["divert"]["enabled"] is False  # the scenario's
     dke = mods["dke"]["params"]
-    assert dke["touchdown"]["tilt_max_deg"] == 6.0                                      # the --set
+    assert dke["touchdown"]["tilt_max_deg"] == 6.0  # the --set
     assert dke["integrator"]["max_step_s"] == Params().integrator.max_step_s
     # the text rebuilds the very params every module was built with
     scen = load(str(out / "scenario.yaml"))
@@ -84,7 +86,9 @@ def test_no_library_warning_on_stderr_of_a_run_and_its_analysis(cli_run):
 
 
 def _bag_events(out):
-    return [(m.kind, json.loads(m.detail_json)) for _t, m in read_topics(out / "bag", ["/atlas/events"])["/atlas/events"]]
+    return [
+        (m.kind, json.loads(m.detail_json)) for _t, m in read_topics(out / "bag", ["/atlas/events"])["/atlas/events"]
+    ]
 
 
 def test_the_end_of_a_run_lists_the_events_with_their_detail(cli_run):
@@ -92,7 +96,7 @@ def test_the_end_of_a_run_lists_the_events_with_their_detail(cli_run):
     events = _bag_events(out)
     modes = [d for k, d in events if k == "mode"]
     assert modes, events
-    for d in modes:                                  # the mode entered, not only "gnc mode"
+    for d in modes:  # the mode entered, not only "gnc mode"
         assert f"mode {d['from']} -> {d['to']}" in run.stdout
     td = next(d for k, d in events if k == "touchdown")
     assert f"touchdown {td['outcome']}: v_vertical {td['v_vertical_mps']:.2f} m/s" in run.stdout
@@ -100,6 +104,7 @@ def test_the_end_of_a_run_lists_the_events_with_their_detail(cli_run):
 
 def test_report_html_lists_the_events_in_words(cli_run):
     from atlas_sim.events import describe
+
     out, _run, _an = cli_run
     html = (out / "analysis" / "report.html").read_text()
     assert "<h2>Events</h2>" in html
@@ -107,21 +112,55 @@ def test_report_html_lists_the_events_in_words(cli_run):
         assert describe(kind, d).replace(">", "&gt;") in html
 
 
-@pytest.mark.parametrize("value", [
-    1e-06, -2.5e-12, 1e16, 5e-324, -0.0, 0.1, 658092.2308886304, 3, -7, 2**64 - 1, True, False, None,
-    "", "sh", "yes", "1.5", "a: b", "it's \"quoted\"", "line\nbreak\ttab", "Mond \u263e", "#not a comment",
-    "del\x7f", "c1\x85", "ls\u2028", "bom\ufeff", "\U0001F600",
-    [], [1.0, 2, "x"], [[1.0, 0.0], [0.0, 1.0]], [{"a": 1.0, "on": "off"}], {}, {"b": {"c": []}},
-])
+@pytest.mark.parametrize(
+    "value",
+    [
+        1e-06,
+        -2.5e-12,
+        1e16,
+        5e-324,
+        -0.0,
+        0.1,
+        658092.2308886304,
+        3,
+        -7,
+        2**64 - 1,
+        True,
+        False,
+        None,
+        "",
+        "sh",
+        "yes",
+        "1.5",
+        "a: b",
+        'it\'s "quoted"',
+        "line\nbreak\ttab",
+        "Mond \u263e",
+        "#not a comment",
+        "del\x7f",
+        "c1\x85",
+        "ls\u2028",
+        "bom\ufeff",
+        "\U0001f600",
+        [],
+        [1.0, 2, "x"],
+        [[1.0, 0.0], [0.0, 1.0]],
+        [{"a": 1.0, "on": "off"}],
+        {},
+        {"b": {"c": []}},
+    ],
+)
 def test_plain_yaml_reads_back_as_written(value):
     # independent truth: PyYAML's own safe loader (YAML 1.1: a float without a dot is a string)
     from atlas_sim.run.scenario import plain_yaml
+
     data = {"x": value, "on": 1, "1": 2.0, "a b": "c", "nested": {"deep": {"value": value}}}
     assert yaml.safe_load(plain_yaml(data)) == data
 
 
 def test_the_params_text_of_every_scenario_reads_back():
     from atlas_sim.run.scenario import load, params_yaml, resolved_params
+
     for name in sorted(os.listdir(os.path.join(ROOT, "scenarios"))):
         if name.endswith(".yaml"):
             scen = load(os.path.join(ROOT, "scenarios", name))

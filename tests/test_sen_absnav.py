@@ -1,4 +1,5 @@
 """Crater AbsNav: catalogue, projection against an independent computation, FOV, noise statistics."""
+
 import math
 from dataclasses import replace
 
@@ -16,8 +17,14 @@ SITE = Site(-85.0, 30.0, 0.0)
 
 
 def catalogue(p: CraterCatalogueParams, seed: int) -> CraterCatalogue:
-    return CraterCatalogue(p, seed, stream_key("sen", "crater_catalogue"), R_MOON_MEAN_M, SITE.r_LM_M_m,
-                           stream(seed, "sen", "crater_map_tie"))
+    return CraterCatalogue(
+        p,
+        seed,
+        stream_key("sen", "crater_catalogue"),
+        R_MOON_MEAN_M,
+        SITE.r_LM_M_m,
+        stream(seed, "sen", "crater_map_tie"),
+    )
 
 
 def make(p=None, seed=1):
@@ -27,8 +34,14 @@ def make(p=None, seed=1):
 
 def exact_params(**kw):
     cat = CraterCatalogueParams(position_sigma_frac=0.0, map_tie_near_m=0.0, map_tie_far_m=0.0)
-    base = dict(detection_probability=1.0, false_match_probability=0.0, centroid_sigma_px=0.0,
-                centroid_sigma_frac=0.0, max_craters=100000, catalogue=cat)
+    base = dict(
+        detection_probability=1.0,
+        false_match_probability=0.0,
+        centroid_sigma_px=0.0,
+        centroid_sigma_frac=0.0,
+        max_craters=100000,
+        catalogue=cat,
+    )
     base.update(kw)
     return AbsNavParams(**base)
 
@@ -72,15 +85,21 @@ def test_projection_matches_independent_computation(alt, roll):
         np.testing.assert_allclose(los, x_C, atol=1e-9)
         assert 0 <= u < N and 0 <= v < N and x_C[2] > 0
     # AND the reported set is exactly the independently visible part of the catalogue
-    d_floor = 0.9 * m.p.min_diameter_px * 0.95 * pose.altitude_m / m.f     # below any resolvable size
+    d_floor = 0.9 * m.p.min_diameter_px * 0.95 * pose.altitude_m / m.f  # below any resolvable size
     r_all, D_all, _ = m.cat.query(pose.r_BM_M / np.linalg.norm(pose.r_BM_M), 2.0 * alt / R_MOON_MEAN_M, d_floor, 1e9)
     pix_all, _ = independent_pixels(m, pose, r_all)
     cos_emax = math.cos(math.radians(m.p.max_emission_deg))
     expected = set()
     for k, (u, v, x_C, rng, cos_e) in enumerate(pix_all):
         dpx = D_all[k] * f / rng
-        if (x_C[2] > 0 and 0 <= u < N and 0 <= v < N and cos_e >= cos_emax
-                and dpx * cos_e >= m.p.min_diameter_px and dpx <= m.p.max_diameter_px):
+        if (
+            x_C[2] > 0
+            and 0 <= u < N
+            and 0 <= v < N
+            and cos_e >= cos_emax
+            and dpx * cos_e >= m.p.min_diameter_px
+            and dpx <= m.p.max_diameter_px
+        ):
             expected.add(tuple(np.round(r_all[k], 3)))
     got = {tuple(np.round(r, 3)) for r in fix.r_catalogue_M_m}
     assert got == expected
@@ -93,8 +112,13 @@ def test_outside_field_of_view_never_reported():
     N = m.p.resolution_px
     n_checked = 0
     for _ in range(25):
-        pose = braking_pose(rng.uniform(3500, 60000), x=rng.uniform(-100e3, 0), y=rng.uniform(-5e3, 5e3),
-                            roll=rng.uniform(-0.6, 0.6), t=rng.uniform(0, 900))
+        pose = braking_pose(
+            rng.uniform(3500, 60000),
+            x=rng.uniform(-100e3, 0),
+            y=rng.uniform(-5e3, 5e3),
+            roll=rng.uniform(-0.6, 0.6),
+            t=rng.uniform(0, 900),
+        )
         fix = m.measure(pose)
         pix, _ = independent_pixels(m, pose, fix.r_catalogue_M_m)
         for u, v, x_C, _, _ in pix:
@@ -142,7 +166,7 @@ def test_catalogue_errors_and_map_tie():
     # per-crater error: horizontal, sigma = frac x D per axis (chi-square with 2 degrees of freedom)
     assert np.max(np.abs(np.einsum("ij,ij->i", e, r)) / R_MOON_MEAN_M) < 1e-6
     zz = np.linalg.norm(e, axis=1) / (0.02 * D)
-    assert np.mean(zz ** 2) == pytest.approx(2.0, rel=0.15)
+    assert np.mean(zz**2) == pytest.approx(2.0, rel=0.15)
     # the map tie is the near value at the site and the far value far away
     np.testing.assert_allclose(cat.map_tie(SITE.r_LM_M_m[None, :])[0], cat.tie_near_M_m, atol=1e-12)
     far = R_MOON_MEAN_M * np.array([[0.0, 0.0, 1.0]])
@@ -167,7 +191,7 @@ def test_size_frequency_distribution():
 def test_catalogue_independent_of_query_order():
     a, b = catalogue(CraterCatalogueParams(), 5), catalogue(CraterCatalogueParams(), 5)
     up = SITE.r_LM_M_m / np.linalg.norm(SITE.r_LM_M_m)
-    b.query(np.array([0.0, 1.0, 0.0]), 0.01, 50.0, 1e9)      # b has seen another region first
+    b.query(np.array([0.0, 1.0, 0.0]), 0.01, 50.0, 1e9)  # b has seen another region first
     b.query(up, 0.001, 10.0, 30.0)
     ra, _, ca = a.query(up, 0.005, 30.0, 1e9)
     rb, _, cb = b.query(up, 0.005, 30.0, 1e9)
@@ -190,7 +214,7 @@ def test_detection_and_false_match_rates():
         n_all += a.los_C.shape[0]
         n_det += b.los_C.shape[0]
         n_false += int(b.false_match.sum())
-        if b.false_match.any():      # a false match carries another crater's catalogue position
+        if b.false_match.any():  # a false match carries another crater's catalogue position
             assert not np.any(np.all(np.isclose(b.r_catalogue_M_m[b.false_match], b.r_true_M_m[b.false_match]), axis=1))
     assert n_det / n_all == pytest.approx(0.7, abs=4 * math.sqrt(0.21 / n_all))
     assert n_false / n_det == pytest.approx(0.1, abs=4 * math.sqrt(0.09 / n_det))

@@ -1,4 +1,5 @@
 """HDA: targets inside the lidar field of view and the divert limits, once per trigger altitude."""
+
 import math
 
 import numpy as np

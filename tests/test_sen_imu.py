@@ -1,4 +1,5 @@
 """IMU model: error statistics against the configured figures (tests against independent truth)."""
+
 import math
 
 import numpy as np
@@ -13,9 +14,16 @@ DEG = math.pi / 180
 
 
 def quiet(**kw):
-    base = dict(gyro_bias_instability_deg_ph=0.0, gyro_scale_factor_ppm=0.0, gyro_misalignment_urad=0.0,
-                gyro_quantum_rad=0.0, accel_bias_instability_mg=0.0, accel_scale_factor_ppm=0.0,
-                accel_misalignment_urad=0.0, accel_quantum_mps=0.0)
+    base = dict(
+        gyro_bias_instability_deg_ph=0.0,
+        gyro_scale_factor_ppm=0.0,
+        gyro_misalignment_urad=0.0,
+        gyro_quantum_rad=0.0,
+        accel_bias_instability_mg=0.0,
+        accel_scale_factor_ppm=0.0,
+        accel_misalignment_urad=0.0,
+        accel_quantum_mps=0.0,
+    )
     base.update(kw)
     return ImuParams(**base)
 
@@ -43,8 +51,8 @@ def test_bias_and_random_walk_statistics():
     assert np.all(np.abs(th.mean(0) / DT - m.gyro_bias_rps) < 4 * arw / math.sqrt(DT) / math.sqrt(n))
     assert np.all(np.abs(v.mean(0) / DT - m.accel_bias_mps2) < 4 * vrw / math.sqrt(DT) / math.sqrt(n))
     # AND the variance of the increments is N^2 dt (chi-square: relative sd sqrt(2/n) = 1 %)
-    np.testing.assert_allclose(th.var(0) / DT, arw ** 2, rtol=0.05)
-    np.testing.assert_allclose(v.var(0) / DT, vrw ** 2, rtol=0.05)
+    np.testing.assert_allclose(th.var(0) / DT, arw**2, rtol=0.05)
+    np.testing.assert_allclose(v.var(0) / DT, vrw**2, rtol=0.05)
 
 
 def test_turn_on_bias_spread_over_seeds():
@@ -58,8 +66,14 @@ def test_turn_on_bias_spread_over_seeds():
 
 def test_bias_instability_is_gauss_markov():
     # GIVEN only the Gauss-Markov bias (tau 10 s) over 500 correlation times
-    p = quiet(gyro_arw_deg_psqrth=0.0, accel_vrw_mps_psqrts=0.0, gyro_bias_deg_ph=0.0, accel_bias_mg=0.0,
-              gyro_bias_instability_deg_ph=0.5, gyro_bias_tau_s=10.0)
+    p = quiet(
+        gyro_arw_deg_psqrth=0.0,
+        accel_vrw_mps_psqrts=0.0,
+        gyro_bias_deg_ph=0.0,
+        accel_bias_mg=0.0,
+        gyro_bias_instability_deg_ph=0.5,
+        gyro_bias_tau_s=10.0,
+    )
     m = ImuModel(p, stream(4, "sen", "imu"))
     th, _ = run(m, 40000)
     b = th / DT
@@ -74,8 +88,16 @@ def test_bias_instability_is_gauss_markov():
 
 def test_scale_factor_and_misalignment():
     # GIVEN a noise-free IMU with scale and misalignment errors, under a large rate
-    p = ImuParams(gyro_bias_deg_ph=0.0, gyro_bias_instability_deg_ph=0.0, gyro_arw_deg_psqrth=0.0, gyro_quantum_rad=0.0,
-                  accel_bias_mg=0.0, accel_bias_instability_mg=0.0, accel_vrw_mps_psqrts=0.0, accel_quantum_mps=0.0)
+    p = ImuParams(
+        gyro_bias_deg_ph=0.0,
+        gyro_bias_instability_deg_ph=0.0,
+        gyro_arw_deg_psqrth=0.0,
+        gyro_quantum_rad=0.0,
+        accel_bias_mg=0.0,
+        accel_bias_instability_mg=0.0,
+        accel_vrw_mps_psqrts=0.0,
+        accel_quantum_mps=0.0,
+    )
     m = ImuModel(p, stream(5, "sen", "imu"))
     dth, dv = np.array([0.01, -0.02, 0.03]), np.array([0.2, 0.1, -0.3])
     th, v = run(m, 3, dth, dv)
@@ -93,8 +115,14 @@ def test_scale_factor_and_misalignment():
 def test_quantisation_with_residual_carry():
     # GIVEN a noise-free IMU with only quantisation, fed with DKE increments 4x faster than its output
     q = 1e-4
-    p = quiet(gyro_arw_deg_psqrth=0.0, accel_vrw_mps_psqrts=0.0, gyro_bias_deg_ph=0.0, accel_bias_mg=0.0,
-              gyro_quantum_rad=q, accel_quantum_mps=q)
+    p = quiet(
+        gyro_arw_deg_psqrth=0.0,
+        accel_vrw_mps_psqrts=0.0,
+        gyro_bias_deg_ph=0.0,
+        accel_bias_mg=0.0,
+        gyro_quantum_rad=q,
+        accel_quantum_mps=q,
+    )
     m = ImuModel(p, stream(6, "sen", "imu"))
     dth = np.array([0.37e-4, -1.23e-4, 2.5e-6])
     th, v = run(m, 500, dth, 2 * dth, sub=4)

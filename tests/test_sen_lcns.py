@@ -1,4 +1,5 @@
 """LCNS receiver: orbits, visibility, pseudorange / range-rate statistics, receiver clock."""
+
 import math
 
 import numpy as np
@@ -19,7 +20,7 @@ def test_kepler_orbits_conserve_energy_and_momentum():
     for t in (0.0, 1234.5, 40000.0):
         r, v = kepler_states(el, t)
         rn, vn = np.linalg.norm(r, axis=1), np.linalg.norm(v, axis=1)
-        np.testing.assert_allclose(0.5 * vn ** 2 - MU_MOON_M3PS2 / rn, -MU_MOON_M3PS2 / (2 * el[:, 0]), rtol=1e-10)
+        np.testing.assert_allclose(0.5 * vn**2 - MU_MOON_M3PS2 / rn, -MU_MOON_M3PS2 / (2 * el[:, 0]), rtol=1e-10)
         h = np.linalg.norm(np.cross(r, v), axis=1)
         np.testing.assert_allclose(h, np.sqrt(MU_MOON_M3PS2 * el[:, 0] * (1 - el[:, 1] ** 2)), rtol=1e-10)
     # velocity is the derivative of position
@@ -35,7 +36,7 @@ def test_range_statistics_and_visibility():
     m = LcnsModel(p, stream(4, "sen", "lcns"))
     pose = pose_at(SITE, 2000.0, [0.0, 0.0, 1000.0], [5.0, 0.0, -20.0], vertical_attitude())
     n = 3000
-    res = [m.measure(pose) for _ in range(n)]        # same epoch: the clock does not move
+    res = [m.measure(pose) for _ in range(n)]  # same epoch: the clock does not move
     assert res[0].valid and res[0].range_m.size >= 1
     clock_m, drift = C_MPS * m.clock_bias_s, C_MPS * m.clock_drift
     e_r = np.concatenate([r.range_m - r.true_range_m - clock_m for r in res])
@@ -48,12 +49,12 @@ def test_range_statistics_and_visibility():
     up = pose.r_BI_I / np.linalg.norm(pose.r_BI_I)
     los = r0.r_sat_I_m - pose.r_BI_I
     elev = np.degrees(np.arcsin((los @ up) / np.linalg.norm(los, axis=1)))
-    assert np.all(elev >= p.elevation_mask_deg - 0.1)   # broadcast ephemeris error shifts it slightly
+    assert np.all(elev >= p.elevation_mask_deg - 0.1)  # broadcast ephemeris error shifts it slightly
     # AND the true geometric range agrees with an independent light-time solution
     r_all, _ = kepler_states(m.elements, pose.t_s)
     for rho in r0.true_range_m:
         d = np.linalg.norm(r_all - pose.r_BI_I, axis=1)
-        assert np.min(np.abs(d - rho)) < 0.5 * 3000.0   # satellites move < 3 km/s x light time
+        assert np.min(np.abs(d - rho)) < 0.5 * 3000.0  # satellites move < 3 km/s x light time
 
 
 def test_clock_statistics_over_seeds():
@@ -74,7 +75,7 @@ def test_clock_statistics_over_seeds():
 
 def test_occulted_satellites_not_reported():
     # a receiver at the surface sees no satellite below its horizon
-    p = LcnsParams(elevation_mask_deg=-90.0)      # only the Moon blocks
+    p = LcnsParams(elevation_mask_deg=-90.0)  # only the Moon blocks
     m = LcnsModel(p, stream(1, "sen", "lcns"))
     for t in np.linspace(0.0, 20000.0, 21):
         pose = pose_at(SITE, float(t), [0.0, 0.0, 2.0], [0.0, 0.0, 0.0], vertical_attitude())

@@ -1,12 +1,24 @@
 """SenModule adapter: due messages, valid flags, determinism, independence of the sensor streams."""
+
 import math
 
 import numpy as np
 import pytest
 
 from atlas_msgs.msg import ImuIdeal
-from atlas_core.interfaces import (T_CRATERS, T_DOPPLER, T_HDA, T_IMU, T_IMU_IDEAL, T_LALT, T_LCNS, T_RALT, T_ST,
-                                   T_TRUTH, T_VO)
+from atlas_core.interfaces import (
+    T_CRATERS,
+    T_DOPPLER,
+    T_HDA,
+    T_IMU,
+    T_IMU_IDEAL,
+    T_LALT,
+    T_LCNS,
+    T_RALT,
+    T_ST,
+    T_TRUTH,
+    T_VO,
+)
 from atlas_sen.module import TOPICS, SenModule
 from atlas_sen.synthetic import braking_attitude, pose_at, truth_msg, vertical_attitude
 from atlas_core.config import ConfigError
@@ -18,8 +30,17 @@ from atlas_io.typestore import typestore
 
 SITE = {"lat_deg": -85.0, "lon_deg": 30.0, "height_m": 0.0}
 MS = 1_000_000
-PERIODS = {T_IMU: 125 * MS, T_ST: 500 * MS, T_CRATERS: 1000 * MS, T_VO: 1000 * MS, T_HDA: 500 * MS,
-           T_RALT: 250 * MS, T_LALT: 250 * MS, T_DOPPLER: 250 * MS, T_LCNS: 1000 * MS}
+PERIODS = {
+    T_IMU: 125 * MS,
+    T_ST: 500 * MS,
+    T_CRATERS: 1000 * MS,
+    T_VO: 1000 * MS,
+    T_HDA: 500 * MS,
+    T_RALT: 250 * MS,
+    T_LALT: 250 * MS,
+    T_DOPPLER: 250 * MS,
+    T_LCNS: 1000 * MS,
+}
 
 
 def ctx(seed=11, periods=PERIODS):
@@ -38,8 +59,12 @@ def run(params=None, seed=11, periods=PERIODS, n=240, alt0=620.0, braking=False)
         v = [-0.5, 0.0, -17.0]
         C_LB = braking_attitude(np.array([300.0, 0.0, 0.0])) if braking else vertical_attitude(0.2)
         pose = pose_at(site, t, [20.0 - 0.5 * t, 5.0, alt0 - 17.0 * t], v, C_LB, omega_BI_B=[0.001, 0.0, 0.0])
-        imu = ImuIdeal(header=header(t_ns), dt_s=0.125, dtheta_b_rad=np.array([1.25e-4, 0.0, 0.0]),
-                       dv_b_mps=np.array([0.2, 0.0, 0.0]))
+        imu = ImuIdeal(
+            header=header(t_ns),
+            dt_s=0.125,
+            dtheta_b_rad=np.array([1.25e-4, 0.0, 0.0]),
+            dv_b_mps=np.array([0.2, 0.0, 0.0]),
+        )
         inbox = {T_TRUTH: [truth_msg(pose, t_ns)], T_IMU_IDEAL: [imu] if k else []}
         due = frozenset(tp for tp, per in periods.items() if t_ns % per == 0)
         res = m.step(t_ns, inbox, due)
@@ -55,10 +80,10 @@ def test_due_messages_and_valid_flags():
     out, events, _ = run()
     n = {tp: len(v) for tp, v in out.items()}
     assert n[T_IMU] == 240 and n[T_ST] == 60 and n[T_CRATERS] == 30 and n[T_RALT] == 120
-    assert [m.valid for _, m in out[T_IMU]][:3] == [False, True, True]       # nothing accumulated at t = 0
+    assert [m.valid for _, m in out[T_IMU]][:3] == [False, True, True]  # nothing accumulated at t = 0
     assert all(m.dt_s == pytest.approx(0.125) for _, m in out[T_IMU][1:])
     assert all(m.valid for _, m in out[T_ST])
-    assert not any(m.valid for _, m in out[T_CRATERS])                        # below the AbsNav altitude range
+    assert not any(m.valid for _, m in out[T_CRATERS])  # below the AbsNav altitude range
     assert all(m.valid for _, m in out[T_LALT]) and all(m.valid for _, m in out[T_DOPPLER])
     assert any(m.valid for _, m in out[T_VO])
     assert all(len(m.v_beam_mps) == 3 and len(m.beam_dir_b) == 9 for _, m in out[T_DOPPLER])
@@ -86,10 +111,12 @@ STORE = typestore()
 
 def serialized(out):
     """CDR bytes of every message, as the recorder holds them (and rosbags reads them)."""
+
     def canon(m):
         data = cdr.encode(m)
         STORE.deserialize_cdr(data, cdr.typename_of(m))
         return data
+
     return {tp: [canon(m) for _, m in v] for tp, v in out.items()}
 
 
@@ -103,8 +130,18 @@ def test_same_seed_same_bytes_other_seed_differs():
 
 def test_another_sensor_setting_leaves_measurements_unchanged():
     base = serialized(run(n=120, alt0=4000.0, braking=True)[0])
-    changed = serialized(run({"star_tracker": {"sigma_cross_arcsec": 9.0}, "imu": {"gyro_arw_deg_psqrth": 0.3},
-                              "absnav": {"min_craters": 5}}, n=120, alt0=4000.0, braking=True)[0])
+    changed = serialized(
+        run(
+            {
+                "star_tracker": {"sigma_cross_arcsec": 9.0},
+                "imu": {"gyro_arw_deg_psqrth": 0.3},
+                "absnav": {"min_craters": 5},
+            },
+            n=120,
+            alt0=4000.0,
+            braking=True,
+        )[0]
+    )
     assert changed[T_ST] != base[T_ST] and changed[T_IMU] != base[T_IMU]
     for tp in (T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS):
         assert changed[tp] == base[tp], tp

@@ -1,4 +1,5 @@
 """Altimeters and Doppler radar: noise statistics, geometry, validity limits."""
+
 import math
 
 import numpy as np
@@ -42,7 +43,7 @@ def test_altimeter_geometry():
     R = pose.terrain_radius_m
     r = R + h
     a = math.radians(35.0)
-    exact = r * math.cos(a) - math.sqrt(R * R - (r * math.sin(a)) ** 2)   # ray-sphere, law of cosines
+    exact = r * math.cos(a) - math.sqrt(R * R - (r * math.sin(a)) ** 2)  # ray-sphere, law of cosines
     assert ra.true_range(pose)[0] == pytest.approx(exact, rel=1e-9)
     # a 90 deg beam contains the nadir: the first return is the height
     wide = AltimeterModel(RadarAltimeterParams(position_b_m=(0.0, 0.0, 0.0), beamwidth_deg=95.0), stream(1, "sen", "r"))
@@ -52,8 +53,8 @@ def test_altimeter_geometry():
 def test_altimeter_validity():
     la = AltimeterModel(LaserAltimeterParams(), stream(1, "sen", "l"))
     v = np.array([1600.0, 0.0, 0.0])
-    assert not la.measure(pose_at(SITE, 0.0, [-10e3, 0, 20e3], v, braking_attitude(v))).valid   # looks at the horizon
-    assert not la.measure(pose_at(SITE, 0.0, [0, 0, 20e3], [0, 0, -1.0], vertical_attitude())).valid   # too far
+    assert not la.measure(pose_at(SITE, 0.0, [-10e3, 0, 20e3], v, braking_attitude(v))).valid  # looks at the horizon
+    assert not la.measure(pose_at(SITE, 0.0, [0, 0, 20e3], [0, 0, -1.0], vertical_attitude())).valid  # too far
     assert la.measure(pose_at(SITE, 0.0, [0, 0, 2e3], [0, 0, -1.0], vertical_attitude())).valid
 
 

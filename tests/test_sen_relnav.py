@@ -1,4 +1,5 @@
 """RelNav: visual odometry direction against the true motion, key-frame policy, tracking losses."""
+
 import math
 from dataclasses import replace
 
@@ -55,7 +56,7 @@ def test_direction_of_motion_within_noise():
     errs, sigmas = np.array(errs), np.array(sigmas)
     assert errs.size > 100
     # a 2-D direction error: E[err^2] = 2 sigma^2
-    assert np.mean(errs ** 2) / np.mean(2 * sigmas ** 2) == pytest.approx(1.0, abs=0.3)
+    assert np.mean(errs**2) / np.mean(2 * sigmas**2) == pytest.approx(1.0, abs=0.3)
     assert np.all(errs < 6 * sigmas)
 
 
@@ -67,7 +68,7 @@ def test_noise_free_is_exact():
         if r.valid:
             n_valid += 1
             assert math.acos(min(1.0, float(r.u_true_C @ r.u_motion_C))) < 1e-6
-    assert n_valid >= 4          # pairs close when the parallax reaches min_parallax (1 deg: ~1-2 s here)
+    assert n_valid >= 4  # pairs close when the parallax reaches min_parallax (1 deg: ~1-2 s here)
 
 
 def test_tracking_losses_and_new_key_frame():
@@ -79,7 +80,7 @@ def test_tracking_losses_and_new_key_frame():
         if r.tracking_lost:
             lost += 1
             assert not r.valid
-            assert m.key.t_ns == k * 1_000_000_000      # a new key-frame starts at once
+            assert m.key.t_ns == k * 1_000_000_000  # a new key-frame starts at once
     assert lost >= 5
 
 

@@ -1,4 +1,5 @@
 """Star tracker: noise across / about the boresight, bias, availability."""
+
 import math
 
 import numpy as np
@@ -47,8 +48,9 @@ def test_availability():
     C = vertical_attitude() @ np.diag([-1.0, 1.0, -1.0])
     assert not m.available(pose_at(SITE, 0.0, [0, 0, 100.0], [0, 0, -1.0], C))
     # too fast a rotation
-    assert not m.available(pose_at(SITE, 0.0, [0, 0, 100.0], [0, 0, -1.0], vertical_attitude(),
-                                   omega_BI_B=[0.0, math.radians(5.0), 0.0]))
+    assert not m.available(
+        pose_at(SITE, 0.0, [0, 0, 100.0], [0, 0, -1.0], vertical_attitude(), omega_BI_B=[0.0, math.radians(5.0), 0.0])
+    )
     # the Sun in the field of view
     pose = pose_at(SITE, 0.0, [0, 0, 100.0], [0, 0, -1.0], vertical_attitude())
     sun_I = pose.C_IB @ m.boresight_B

@@ -4,6 +4,7 @@ In the manner of Drake's per-scenario tests: a file that no longer loads, builds
 fails here, whichever file it is. A campaign is flown as its run 0 (the campaign's fixed
 ``set:`` entries and run 0's dispersions applied).
 """
+
 from __future__ import annotations
 
 import glob
@@ -41,6 +42,7 @@ def check(s: dict, scen, out) -> None:
     if s["messages"].get("/atlas/gnc/telemetry"):
         # the filter health the run computed (the recorder's, in its process) is the bag's
         from atlas_sim.analysis import bagread, metrics
+
         m, _ne = metrics.compute_metrics(bagread.read_bag(str(out / "bag")))
         assert s["filter_health"] == m["filter_health"] and s["filter_health"]["sensors"]
 

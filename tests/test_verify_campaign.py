@@ -5,6 +5,7 @@ The runs are the terminal scenario (~90 s descents) or the falling toy scenario 
 framework tests with a longer drop (tests/scenarios/falling.yaml, ~0.3 s per run), on a
 LocalCluster of 2 workers unless said otherwise.
 """
+
 from __future__ import annotations
 
 import json
@@ -36,8 +37,14 @@ def _falling_campaign(tmp_path, runs=10, **extra) -> str:
         raw = yaml.safe_load(fh)
     raw["t_max_s"] = 600
     scen = _write(tmp_path, "fall.yaml", raw)
-    doc = {"name": "fall", "scenario": scen, "seed": 3, "runs": runs,
-           "dispersions": {"modules.dke.params.h0_m": {"dist": "uniform", "low": 300.0, "high": 400.0}}, **extra}
+    doc = {
+        "name": "fall",
+        "scenario": scen,
+        "seed": 3,
+        "runs": runs,
+        "dispersions": {"modules.dke.params.h0_m": {"dist": "uniform", "low": 300.0, "high": 400.0}},
+        **extra,
+    }
     return _write(tmp_path, "fall_mc.yaml", doc)
 
 
@@ -56,14 +63,21 @@ def _journal(out) -> list[dict]:
 # ------------------------------------------------------------------ early stopping
 def test_verify_stops_early_on_a_real_campaign(tmp_path):
     from atlas_sim.montecarlo.sequential import SequentialPlan
+
     # GIVEN the terminal campaign with two requirements: landing within the criteria
     # at 0.5 @ 0.9 (a zero-failure demonstration needs 4 runs), and a miss below 0.5 m
     # at 0.9 @ 0.9, which no run meets; budget 40 runs
     with open(os.path.join(ROOT, "campaigns", "terminal_mc.yaml")) as fh:
         doc = yaml.safe_load(fh)
-    doc.update(scenario=TERMINAL, keep_bags=[], max_runs=40,
-               requirements=[{"name": "landing", "metric": "landed within criteria", "require": "0.5 @ 0.9"},
-                             {"name": "pinpoint", "metric": "miss_m <= 0.5", "require": "0.9 @ 0.9"}])
+    doc.update(
+        scenario=TERMINAL,
+        keep_bags=[],
+        max_runs=40,
+        requirements=[
+            {"name": "landing", "metric": "landed within criteria", "require": "0.5 @ 0.9"},
+            {"name": "pinpoint", "metric": "miss_m <= 0.5", "require": "0.9 @ 0.9"},
+        ],
+    )
     camp_path = _write(tmp_path, "tv.yaml", doc)
     out = str(tmp_path / "v")
     r = atlas("mc", camp_path, "--verify", "--out", out, "--quiet", timeout=600)
@@ -79,7 +93,7 @@ def test_verify_stops_early_on_a_real_campaign(tmp_path):
     assert req["pinpoint"]["verdict"] == "violated" and req["pinpoint"]["failures"] == req["pinpoint"]["runs_used"]
     assert req["pinpoint"]["upper_bound"] < 0.9
     df = pd.read_csv(os.path.join(out, "campaign.csv"), keep_default_na=False)
-    assert len(df) < 20                                 # stopped early (budget 40)
+    assert len(df) < 20  # stopped early (budget 40)
     # AND the failing runs are listed with their seeds, their bags kept, the worst ones analysed
     camp = C.load_campaign(camp_path)
     fails = req["pinpoint"]["failing_runs"]
@@ -97,8 +111,9 @@ def test_verify_stops_early_on_a_real_campaign(tmp_path):
 
 
 def test_budget_reached_is_undecided(tmp_path):
-    camp = _falling_campaign(tmp_path, requirements=[
-        {"name": "landing", "metric": "landed within criteria", "require": "0.99 @ 0.9"}])
+    camp = _falling_campaign(
+        tmp_path, requirements=[{"name": "landing", "metric": "landed within criteria", "require": "0.99 @ 0.9"}]
+    )
     out = str(tmp_path / "b")
     r = atlas("mc", camp, "--verify", "--max-runs", "3", "--out", out, "--quiet", timeout=300)
     assert r.returncode == 3, r.stderr
@@ -118,23 +133,29 @@ def test_worker_that_cannot_see_the_campaign_folder(tmp_path):
     from distributed import Client, LocalCluster
 
     from atlas_sim.montecarlo.engine import run_campaign
+
     out = tmp_path / "campaign"
     out.mkdir()
     (out / "marker").write_text("client side")
     camp = C.load_campaign(_falling_campaign(tmp_path, runs=5, keep_bags=[0, 3]))
     with LocalCluster(n_workers=0, processes=True, dashboard_address=":0") as cluster:
-        cmd = (f"mount -t tmpfs tmpfs {out} && exec {sys.executable} -m distributed.cli.dask_worker "
-               f"{cluster.scheduler_address} --nthreads 1 --no-nanny --no-dashboard")
-        worker = subprocess.Popen(["unshare", "-m", "--propagation", "private", "sh", "-c", cmd],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        cmd = (
+            f"mount -t tmpfs tmpfs {out} && exec {sys.executable} -m distributed.cli.dask_worker "
+            f"{cluster.scheduler_address} --nthreads 1 --no-nanny --no-dashboard"
+        )
+        worker = subprocess.Popen(
+            ["unshare", "-m", "--propagation", "private", "sh", "-c", cmd],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         try:
             with Client(cluster.scheduler_address) as client:
                 client.wait_for_workers(1, timeout=60)
                 seen = list(client.run(os.listdir, str(out)).values())
-                assert seen == [[]]                     # the worker sees an empty folder
+                assert seen == [[]]  # the worker sees an empty folder
                 # WHEN the campaign runs there
                 s = run_campaign(camp, 5, str(out), scheduler=cluster.scheduler_address, progress=False)
-                assert list(client.run(os.listdir, str(out)).values()) == [[]]   # it wrote nothing there
+                assert list(client.run(os.listdir, str(out)).values()) == [[]]  # it wrote nothing there
         finally:
             worker.terminate()
             worker.wait(timeout=30)
@@ -155,8 +176,15 @@ def test_worker_that_cannot_see_the_campaign_folder(tmp_path):
 # ------------------------------------------------------------------ kill, interrupt, resume
 def _start(args, env_extra=None):
     env = dict(os.environ, **(env_extra or {}))
-    return subprocess.Popen([sys.executable, "-m", "atlas_sim.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
+    return subprocess.Popen(
+        [sys.executable, "-m", "atlas_sim.cli", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env=env,
+    )
 
 
 def _wait_rows(out, n, proc, timeout=180):
@@ -197,7 +225,7 @@ def test_resume_after_a_kill_does_not_rerun_finished_runs(tmp_path):
     s = json.load(open(os.path.join(out, "summary.json")))
     assert s["resumed_with"] == len(before) and s["runs_this_invocation"] == 12 - len(before)
     rows = _journal(out)
-    assert sorted(x["run"] for x in rows) == list(range(12))          # each run exactly once
+    assert sorted(x["run"] for x in rows) == list(range(12))  # each run exactly once
     for x in rows:
         if x["run"] in before:
             assert x == before[x["run"]]
@@ -245,7 +273,7 @@ def test_interrupt_writes_what_finished_and_resumes(tmp_path, sig, to_group):
 
 
 def test_max_wall_stops_and_marks_the_rest_not_run(tmp_path):
-    camp = _falling_campaign(tmp_path, runs=2000)      # far more than 3 s of runs
+    camp = _falling_campaign(tmp_path, runs=2000)  # far more than 3 s of runs
     out = str(tmp_path / "w")
     r = atlas("mc", camp, "--out", out, "--quiet", "--max-wall", "3", timeout=300)
     assert r.returncode == 0, r.stderr

@@ -1,6 +1,7 @@
 """Verification statistics: zero-failure run counts, Clopper-Pearson boundaries, the
 sequential test's error rates (exact and over simulated outcome streams), and the
 requirement expressions of campaign files."""
+
 from __future__ import annotations
 
 import math
@@ -8,7 +9,7 @@ import os
 
 import numpy as np
 import pytest
-from scipy.stats import beta, binom
+from scipy.stats import beta
 
 from atlas_core.config import ConfigError
 from atlas_sim.montecarlo import sequential as S
@@ -16,12 +17,14 @@ from atlas_sim.montecarlo.requirements import Metric, parse_requirements
 
 
 # ------------------------------------------------------------------ run counts
-@pytest.mark.parametrize("p, c, n", [(0.99, 0.90, 230), (0.9973, 0.95, 1109), (0.95, 0.95, 59),
-                                     (0.90, 0.90, 22), (0.999, 0.99, 4603), (0.5, 0.9, 4)])
+@pytest.mark.parametrize(
+    "p, c, n",
+    [(0.99, 0.90, 230), (0.9973, 0.95, 1109), (0.95, 0.95, 59), (0.90, 0.90, 22), (0.999, 0.99, 4603), (0.5, 0.9, 4)],
+)
 def test_zero_failure_run_counts(p, c, n):
     # n = ceil(ln(1 - C) / ln(P)): the smallest n with P^n <= 1 - C
     assert S.zero_failure_runs(p, c) == n
-    assert p ** n <= 1 - c < p ** (n - 1)
+    assert p**n <= 1 - c < p ** (n - 1)
 
 
 def test_zero_failure_count_is_where_the_lower_bound_reaches_p():
@@ -117,7 +120,7 @@ def test_zero_failure_stream_is_met_at_the_calibrated_count_and_never_before():
     t = S.SequentialTest(plan)
     states = [t.add(k, True) for k in range(n_met)]
     assert states[-1] == S.MET and all(s == S.PENDING for s in states[:-1])
-    assert t.bounds()["lower"] >= 0.99       # the stated-confidence bound is reached too
+    assert t.bounds()["lower"] >= 0.99  # the stated-confidence bound is reached too
 
 
 def test_budget_ends_undecided():
@@ -128,16 +131,27 @@ def test_budget_ends_undecided():
         t.add(k, bool(rng.random() < 0.9) if k % 10 else False)
     assert t.state in (S.UNDECIDED, S.VIOLATED, S.MET) and t.n <= 30
     t2 = S.SequentialTest(plan)
-    for k in range(30):         # exactly 1 failure in 10: neither shown within 30 runs
+    for k in range(30):  # exactly 1 failure in 10: neither shown within 30 runs
         t2.add(k, k % 10 != 0)
     assert t2.state == S.UNDECIDED and t2.n == 30 and t2.failing_runs == [0, 10, 20]
 
 
 # ------------------------------------------------------------------ requirement expressions
 def _row(**td):
-    s = {"outcome": "landed", "touchdown": {"v_vertical_mps": -1.0, "v_horizontal_mps": 0.1, "tilt_deg": 1.0,
-                                            "rate_dps": 0.5, "miss_m": 30.0, "within_criteria": True, **td},
-         "propellant_remaining_kg": 120.0, "nav_error": {"position_m": 2.0, "velocity_mps": 0.1, "attitude_deg": 0.1}}
+    s = {
+        "outcome": "landed",
+        "touchdown": {
+            "v_vertical_mps": -1.0,
+            "v_horizontal_mps": 0.1,
+            "tilt_deg": 1.0,
+            "rate_dps": 0.5,
+            "miss_m": 30.0,
+            "within_criteria": True,
+            **td,
+        },
+        "propellant_remaining_kg": 120.0,
+        "nav_error": {"position_m": 2.0, "velocity_mps": 0.1, "attitude_deg": 0.1},
+    }
     return {"status": "ok", "summary": s}
 
 
@@ -157,36 +171,44 @@ def test_margin_and_missing_figures():
     assert m.margin(_row()) == pytest.approx(20.0)
     assert Metric.parse("propellant_remaining_kg >= 100").margin(_row()) == pytest.approx(20.0)
     crashed = {"status": "ok", "summary": {"outcome": "crashed", "touchdown": None}}
-    assert not m.passes(crashed) and math.isnan(m.margin(crashed))   # no touchdown: fails
+    assert not m.passes(crashed) and math.isnan(m.margin(crashed))  # no touchdown: fails
     assert not m.passes({"status": "lost", "summary": None})
 
 
-@pytest.mark.parametrize("expr, msg", [
-    ("__import__('os').system('true')", "only the functions"),
-    ("miss_m.real > 0", "Attribute"),
-    ("(lambda: 1)() == 1", "only the functions"),
-    ("1 if (lambda: 1) else 2", "Lambda"),
-    ("False and __import__('os')", "only the functions"),
-    ("[x for x in (1,)] == 1", "ListComp"),
-    ("mis_m <= 50", "unknown name 'mis_m'"),
-    ("miss_m <=", "not an expression"),
-    ("open('/etc/passwd')", "only the functions"),
-])
+@pytest.mark.parametrize(
+    "expr, msg",
+    [
+        ("__import__('os').system('true')", "only the functions"),
+        ("miss_m.real > 0", "Attribute"),
+        ("(lambda: 1)() == 1", "only the functions"),
+        ("1 if (lambda: 1) else 2", "Lambda"),
+        ("False and __import__('os')", "only the functions"),
+        ("[x for x in (1,)] == 1", "ListComp"),
+        ("mis_m <= 50", "unknown name 'mis_m'"),
+        ("miss_m <=", "not an expression"),
+        ("open('/etc/passwd')", "only the functions"),
+    ],
+)
 def test_unsafe_or_wrong_expressions_refused(expr, msg):
     with pytest.raises(ConfigError, match=msg):
         Metric.parse(expr, "campaign.requirements.r.metric")
 
 
 def test_requirement_entries():
-    reqs = parse_requirements([{"name": "miss", "metric": "miss_m <= 50", "require": "0.9973 @ 0.95"},
-                               {"name": "soft", "metric": "abs(v_vertical_mps) <= 1.5", "probability": 0.99,
-                                "confidence": 0.9}])
+    reqs = parse_requirements(
+        [
+            {"name": "miss", "metric": "miss_m <= 50", "require": "0.9973 @ 0.95"},
+            {"name": "soft", "metric": "abs(v_vertical_mps) <= 1.5", "probability": 0.99, "confidence": 0.9},
+        ]
+    )
     assert [(r.name, r.probability, r.confidence) for r in reqs] == [("miss", 0.9973, 0.95), ("soft", 0.99, 0.9)]
-    for bad, msg in (([{"name": "a", "metric": "miss_m < 1", "require": "0.99"}], "PROBABILITY @ CONFIDENCE"),
-                     ([{"name": "a", "metric": "miss_m < 1", "require": "1.2 @ 0.9"}], "between 0 and 1"),
-                     ([{"name": "a", "metric": "miss_m < 1"}], "require"),
-                     ([{"name": "a", "metric": "miss_m < 1", "require": "0.9 @ 0.9", "conf": 1}], "unknown key"),
-                     ([{"name": "a", "metric": "miss_m < 1", "require": "0.9 @ 0.9"}] * 2, "twice")):
+    for bad, msg in (
+        ([{"name": "a", "metric": "miss_m < 1", "require": "0.99"}], "PROBABILITY @ CONFIDENCE"),
+        ([{"name": "a", "metric": "miss_m < 1", "require": "1.2 @ 0.9"}], "between 0 and 1"),
+        ([{"name": "a", "metric": "miss_m < 1"}], "require"),
+        ([{"name": "a", "metric": "miss_m < 1", "require": "0.9 @ 0.9", "conf": 1}], "unknown key"),
+        ([{"name": "a", "metric": "miss_m < 1", "require": "0.9 @ 0.9"}] * 2, "twice"),
+    ):
         with pytest.raises(ConfigError, match=msg):
             parse_requirements(bad)
 
@@ -195,6 +217,7 @@ def test_sensitivity_finds_the_parameter_that_separates_failures():
     import pandas as pd
 
     from atlas_sim.montecarlo.sensitivity import rank
+
     # GIVEN 200 runs whose failures happen when parameter a > 1.5 (b is noise)
     rng = np.random.default_rng(4)
     a, b = rng.normal(0, 1, 200), rng.normal(0, 1, 200)
@@ -210,6 +233,7 @@ def test_sensitivity_ranks_on_the_sampled_deviations(tmp_path):
     import pandas as pd
 
     from atlas_sim.montecarlo.sensitivity import plot, rank
+
     # GIVEN a table with absolute values far from zero and their deviations beside them
     # (a: 658090 m + N(0, 2); failures when its deviation exceeds 3 m)
     rng = np.random.default_rng(5)
@@ -228,17 +252,29 @@ def test_sensitivity_figure_reads_at_a_glance():
 
     from atlas_sim.montecarlo.sensitivity import plot, rank, unit_of
     from tests.figcheck import assert_reads_at_a_glance, draw
+
     # GIVEN a ranked table against the margin of a velocity requirement
     rng = np.random.default_rng(2)
     dev = rng.normal(0, 2.0, 60)
-    df = pd.DataFrame({"d:vehicle.dry_mass_kg": 800.0 + dev, "dev:vehicle.dry_mass_kg": dev,
-                       "dev:x.dr_L_m[1]": rng.normal(0, 1, 60), "run": range(60)})
+    df = pd.DataFrame(
+        {
+            "d:vehicle.dry_mass_kg": 800.0 + dev,
+            "dev:vehicle.dry_mass_kg": dev,
+            "dev:x.dr_L_m[1]": rng.normal(0, 1, 60),
+            "run": range(60),
+        }
+    )
     margin = 1.5 - np.abs(0.9 + 0.1 * dev)
     r = rank(df, margin > 0, margin)
-    fig, renderer = draw(plot(df, r, margin > 0, margin, "soft: abs(v_vertical_mps) < 1.5", None,
-                              metric="abs(v_vertical_mps) < 1.5"))
+    fig, renderer = draw(
+        plot(df, r, margin > 0, margin, "soft: abs(v_vertical_mps) < 1.5", None, metric="abs(v_vertical_mps) < 1.5")
+    )
     # THEN units in every label (kg for the mass, m/s for the margin), nothing cut, a legend per trace
     assert_reads_at_a_glance(fig, renderer, "sensitivity")
     assert "[kg]" in fig.axes[1].get_xlabel() and "[m/s]" in fig.axes[1].get_ylabel()
-    assert (unit_of("dr_L_m[0]"), unit_of("x.angle_deg"), unit_of("v_vertical_mps"), unit_of("seed")) == \
-        ("m", "deg", "m/s", "-")
+    assert (unit_of("dr_L_m[0]"), unit_of("x.angle_deg"), unit_of("v_vertical_mps"), unit_of("seed")) == (
+        "m",
+        "deg",
+        "m/s",
+        "-",
+    )

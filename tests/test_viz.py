@@ -1,5 +1,6 @@
 """Visualisation topics in every bag: types, frames, and contents against the data topics
 (rotations checked with scipy's Rotation, an independent quaternion implementation)."""
+
 import json
 import os
 from pathlib import Path
@@ -10,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from atlas_io import viz as vizmsg
 from atlas_sim.bag import viz
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 
@@ -20,6 +22,7 @@ def bag(tmp_path_factory):
 
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import load
+
     out = str(tmp_path_factory.mktemp("viz") / "run")
     scen = load(TERMINAL)
     run_composed(scen, out)
@@ -53,7 +56,7 @@ def test_frames(bag):
 def test_truth_pose_is_the_truth_state(bag):
     truth = {_stamp(m): m for _t, m in bag["msgs"]["/atlas/dke/truth"]}
     poses = bag["msgs"][viz.POSE_T]
-    assert len(poses) >= len(truth) // 2 - 1        # every POSE_PERIOD_NS (truth at 8 Hz)
+    assert len(poses) >= len(truth) // 2 - 1  # every POSE_PERIOD_NS (truth at 8 Hz)
     for _t, ps in poses[::25]:
         tr = truth[_stamp(ps)]
         p, q = ps.pose.position, ps.pose.orientation
@@ -67,13 +70,16 @@ def test_engine_arrows_and_lander_body_follow_the_pose(bag):
     checked = 0
     for _t, ma in bag["msgs"][viz.MARK_T][::10]:
         tr = truth[_stamp(ma.markers[0])]
-        rot = Rotation.from_quat(np.roll(tr.q_lb, -1))        # scipy: scalar last
+        rot = Rotation.from_quat(np.roll(tr.q_lb, -1))  # scipy: scalar last
         by_ns = {}
         for mk in ma.markers:
             by_ns.setdefault(mk.ns, []).append(mk)
         body = by_ns["lander"][0]
-        np.testing.assert_allclose([body.pose.position.x, body.pose.position.y, body.pose.position.z],
-                                   tr.r_bl_l_m + rot.apply([1.5, 0.0, 0.0]), atol=1e-9)
+        np.testing.assert_allclose(
+            [body.pose.position.x, body.pose.position.y, body.pose.position.z],
+            tr.r_bl_l_m + rot.apply([1.5, 0.0, 0.0]),
+            atol=1e-9,
+        )
         for i, arrow in enumerate(by_ns.get("engine_thrust", [])):
             start = np.array([arrow.points[0].x, arrow.points[0].y, arrow.points[0].z])
             np.testing.assert_allclose(start, tr.r_bl_l_m + rot.apply(veh.engine_positions_B_m[i]), atol=1e-9)
@@ -83,8 +89,7 @@ def test_engine_arrows_and_lander_body_follow_the_pose(bag):
             np.testing.assert_allclose(plume, -rot.apply(veh.engine_direction_B), atol=1e-9)
             checked += 1
     assert checked > 0
-    assert any(len(mk.points) > 0 for _t, m in bag["msgs"][viz.MARK_T] for mk in m.markers
-               if mk.ns == "rcs_firings")
+    assert any(len(mk.points) > 0 for _t, m in bag["msgs"][viz.MARK_T] for mk in m.markers if mk.ns == "rcs_firings")
 
 
 def test_navigation_error_is_estimate_minus_truth(bag):
@@ -105,8 +110,8 @@ def test_flown_path_ends_at_touchdown(bag):
     paths = bag["msgs"][viz.PATH_T]
     final = paths[-1][1]
     duration_s = (_stamp(bag["msgs"]["/atlas/dke/truth"][-1][1])) / 1e9
-    assert abs(len(final.poses) - duration_s) <= 2            # a pose a second
-    assert len(paths[0][1].poses) < len(final.poses)         # the path grows
+    assert abs(len(final.poses) - duration_s) <= 2  # a pose a second
+    assert len(paths[0][1].poses) < len(final.poses)  # the path grows
     last = bag["msgs"]["/atlas/dke/truth"][-1][1]
     p = final.poses[-1].pose.position
     assert np.linalg.norm(np.array([p.x, p.y, p.z]) - last.r_bl_l_m) < 5.0
@@ -119,31 +124,48 @@ def test_events_in_the_log(bag):
     for (_t, ev), (_t2, lg) in zip(events, logs):
         assert lg.name == ev.source and lg.msg.startswith(ev.kind)
         detail = json.loads(ev.detail_json)
-        if ev.kind == "mode":                   # the mode entered, in words, not the raw JSON
+        if ev.kind == "mode":  # the mode entered, in words, not the raw JSON
             assert lg.msg.startswith(f"mode {detail['from']} -> {detail['to']}"), lg.msg
         assert "{" not in lg.msg, lg.msg
 
 
-@pytest.mark.parametrize("builder,typename", [
-    (lambda: vizmsg.pose_stamped(1_500_000_001, "site", (1.0, -2.0, 3.5), (0.5, 0.5, -0.5, 0.5)),
-     "geometry_msgs/msg/PoseStamped"),
-    (lambda: vizmsg.path(7, "site", []), "nav_msgs/msg/Path"),
-    (lambda: vizmsg.path(7, "a_frame", [(1, (1, 2, 3), (1, 0, 0, 0)), (2, (4, 5, 6), (0, 1, 0, 0))]),
-     "nav_msgs/msg/Path"),
-    (lambda: vizmsg.path(7, "x", [(1, (1, 2, 3), (1, 0, 0, 0)), (2, (4, 5, 6), (0, 1, 0, 0))]),
-     "nav_msgs/msg/Path"),
-    (lambda: vizmsg.transforms(9, [("site", "lander", (1, 2, 3), (1, 0, 0, 0))]), "tf2_msgs/msg/TFMessage"),
-    (lambda: vizmsg.marker_array(3, "site", [
-        vizmsg.marker("a", 1, vizmsg.CUBE, (1, 2, 3), (1, 0, 0, 1), (1, 2, 3), (1, 0, 0, 0)),
-        vizmsg.marker("bb", 2, vizmsg.LINE_LIST, (0.1, 0, 0), (0, 1, 0, 1), points=[(0, 0, 0), (1, 1, 1)]),
-        vizmsg.marker("ccc", 3, vizmsg.SPHERE_LIST, (1, 1, 1), (0, 0, 1, 1), points=[])]),
-     "visualization_msgs/msg/MarkerArray"),
-    (lambda: vizmsg.log(5, 20, "dke", "touchdown {}"), "rcl_interfaces/msg/Log"),
-    (lambda: vizmsg.vector3_stamped(5, "moon_inertial", (1e-3, -2.0, 3e6)), "geometry_msgs/msg/Vector3Stamped"),
-])
+@pytest.mark.parametrize(
+    "builder,typename",
+    [
+        (
+            lambda: vizmsg.pose_stamped(1_500_000_001, "site", (1.0, -2.0, 3.5), (0.5, 0.5, -0.5, 0.5)),
+            "geometry_msgs/msg/PoseStamped",
+        ),
+        (lambda: vizmsg.path(7, "site", []), "nav_msgs/msg/Path"),
+        (
+            lambda: vizmsg.path(7, "a_frame", [(1, (1, 2, 3), (1, 0, 0, 0)), (2, (4, 5, 6), (0, 1, 0, 0))]),
+            "nav_msgs/msg/Path",
+        ),
+        (
+            lambda: vizmsg.path(7, "x", [(1, (1, 2, 3), (1, 0, 0, 0)), (2, (4, 5, 6), (0, 1, 0, 0))]),
+            "nav_msgs/msg/Path",
+        ),
+        (lambda: vizmsg.transforms(9, [("site", "lander", (1, 2, 3), (1, 0, 0, 0))]), "tf2_msgs/msg/TFMessage"),
+        (
+            lambda: vizmsg.marker_array(
+                3,
+                "site",
+                [
+                    vizmsg.marker("a", 1, vizmsg.CUBE, (1, 2, 3), (1, 0, 0, 1), (1, 2, 3), (1, 0, 0, 0)),
+                    vizmsg.marker("bb", 2, vizmsg.LINE_LIST, (0.1, 0, 0), (0, 1, 0, 1), points=[(0, 0, 0), (1, 1, 1)]),
+                    vizmsg.marker("ccc", 3, vizmsg.SPHERE_LIST, (1, 1, 1), (0, 0, 1, 1), points=[]),
+                ],
+            ),
+            "visualization_msgs/msg/MarkerArray",
+        ),
+        (lambda: vizmsg.log(5, 20, "dke", "touchdown {}"), "rcl_interfaces/msg/Log"),
+        (lambda: vizmsg.vector3_stamped(5, "moon_inertial", (1e-3, -2.0, 3e6)), "geometry_msgs/msg/Vector3Stamped"),
+    ],
+)
 def test_writers_produce_rosbags_canonical_cdr(builder, typename):
     # the bytes rosbags parses and writes back identically: the recorder's canonical form
     from atlas_io.typestore import typestore
+
     data = builder()
     st = typestore()
     msg = st.deserialize_cdr(data, typename)
@@ -154,6 +176,7 @@ def test_writers_produce_rosbags_canonical_cdr(builder, typename):
 def test_growing_path_is_encoded_once_and_reads_as_the_whole_path(frame):
     # GIVEN poses appended one by one to a growing path, as the recorder takes them
     from atlas_io.typestore import typestore
+
     rng = np.random.default_rng(3)
     enc, poses = vizmsg.PathEncoder(frame), []
     assert enc.message(5) == vizmsg.path(5, frame, [])

@@ -4,6 +4,7 @@ ground, an altimeter, a descent-rate controller and a throttled engine.
 They use the standard topics and messages, so the scheduler, lockstep, recorder and both
 run modes are exercised exactly as with the full models. Vertical axis only: x_B = up.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,7 +28,7 @@ class ToyDke(Module):
         self.v = float(params.get("v0_mps", 0.0))
         self.m = float(params.get("mass_kg", 1000.0))
         self.t_prev = None
-        self.segs = []   # (t0, t1, f0, f1)
+        self.segs = []  # (t0, t1, f0, f1)
         self.fail_at_s = params.get("fail_at_s")
 
     def _force(self, t):
@@ -62,11 +63,24 @@ class ToyDke(Module):
                     self.h = 0.0
                     t_ev = ti + s
                     outcome = "landed" if abs(self.v) <= 1.5 else "crashed"
-                    detail = {"t_s": t_ev, "v_vertical_mps": abs(self.v), "v_horizontal_mps": 0.0,
-                              "tilt_deg": 0.0, "rate_dps": 0.0, "r_BL_L_m": [0.0, 0.0, 0.0], "outcome": outcome}
+                    detail = {
+                        "t_s": t_ev,
+                        "v_vertical_mps": abs(self.v),
+                        "v_horizontal_mps": 0.0,
+                        "tilt_deg": 0.0,
+                        "rate_dps": 0.0,
+                        "r_BL_L_m": [0.0, 0.0, 0.0],
+                        "outcome": outcome,
+                    }
                     ev_ns = int(round(t_ev * 1e9))
-                    events.append(Event(header=header(ev_ns), source=self.ctx.name, kind="touchdown",
-                                        detail_json=json.dumps(detail, sort_keys=True)))
+                    events.append(
+                        Event(
+                            header=header(ev_ns),
+                            source=self.ctx.name,
+                            kind="touchdown",
+                            detail_json=json.dumps(detail, sort_keys=True),
+                        )
+                    )
                     terminate = True
                     break
                 self.h, self.v = h_new, self.v + a * dt
@@ -75,9 +89,15 @@ class ToyDke(Module):
         out = {}
         if "/atlas/dke/truth" in due:
             out["/atlas/dke/truth"] = TruthState(
-                header=header(t_ns, "L"), r_bl_l_m=[0.0, 0.0, self.h], v_bl_l_mps=[0.0, 0.0, self.v],
-                q_lb=[0.7071067811865476, 0.0, -0.7071067811865476, 0.0], q_ib=[1.0, 0.0, 0.0, 0.0],
-                altitude_m=self.h, mass_kg=self.m, propellant_kg=[0.0])
+                header=header(t_ns, "L"),
+                r_bl_l_m=[0.0, 0.0, self.h],
+                v_bl_l_mps=[0.0, 0.0, self.v],
+                q_lb=[0.7071067811865476, 0.0, -0.7071067811865476, 0.0],
+                q_ib=[1.0, 0.0, 0.0, 0.0],
+                altitude_m=self.h,
+                mass_kg=self.m,
+                propellant_kg=[0.0],
+            )
         return StepResult(messages=out, events=events, terminate=terminate, outcome=outcome)
 
 
@@ -97,9 +117,14 @@ class ToySen(Module):
         if "/atlas/sen/radar_altimeter" in due:
             valid = self.h is not None
             rng = (self.h + self.sigma * self.rng.standard_normal()) if valid else 0.0
-            out["/atlas/sen/radar_altimeter"] = Altimeter(header=header(t_ns), kind=Altimeter.RADAR, valid=valid,
-                                                          range_m=float(rng), sigma_m=self.sigma,
-                                                          boresight_b=[-1.0, 0.0, 0.0])
+            out["/atlas/sen/radar_altimeter"] = Altimeter(
+                header=header(t_ns),
+                kind=Altimeter.RADAR,
+                valid=valid,
+                range_m=float(rng),
+                sigma_m=self.sigma,
+                boresight_b=[-1.0, 0.0, 0.0],
+            )
         return StepResult(messages=out)
 
 
@@ -128,8 +153,9 @@ class ToyGnc(Module):
                 thr = np.clip(self.m * (G_MOON + 1.5 * (v_ref - v)) / self.f_max, 0.0, 1.0)
             if self.nan_at_s is not None and t_ns / 1e9 >= self.nan_at_s:
                 thr = float("nan")
-            out["/atlas/gnc/me_cmd"] = MainEngineCommand(header=header(t_ns), on=[True, False, False],
-                                                         throttle=[float(thr), 0.0, 0.0])
+            out["/atlas/gnc/me_cmd"] = MainEngineCommand(
+                header=header(t_ns), on=[True, False, False], throttle=[float(thr), 0.0, 0.0]
+            )
         return StepResult(messages=out)
 
 
@@ -147,12 +173,27 @@ class ToyAct(Module):
             if np.isfinite(c.throttle[0]) and 0.0 <= c.throttle[0] <= 1.0:
                 self.thr = float(c.throttle[0])
             else:
-                events.append(Event(header=header(t_ns), source=self.ctx.name, kind="fault",
-                                    detail_json=json.dumps({"reason": "invalid throttle, holding"})))
+                events.append(
+                    Event(
+                        header=header(t_ns),
+                        source=self.ctx.name,
+                        kind="fault",
+                        detail_json=json.dumps({"reason": "invalid throttle, holding"}),
+                    )
+                )
         f = self.thr * self.f_max
         t1 = t_ns + self.ctx.period_ns
-        out = {"/atlas/act/profile": ActuatorProfile(
-            header=header(t_ns), t_ns=[t_ns, t1], force_start_b_n=[f, 0.0, 0.0], force_end_b_n=[f, 0.0, 0.0],
-            torque_start_b_nm=[0.0] * 3, torque_end_b_nm=[0.0] * 3, n_tanks=1, mdot_start_kgps=[0.0],
-            mdot_end_kgps=[0.0])}
+        out = {
+            "/atlas/act/profile": ActuatorProfile(
+                header=header(t_ns),
+                t_ns=[t_ns, t1],
+                force_start_b_n=[f, 0.0, 0.0],
+                force_end_b_n=[f, 0.0, 0.0],
+                torque_start_b_nm=[0.0] * 3,
+                torque_end_b_nm=[0.0] * 3,
+                n_tanks=1,
+                mdot_start_kgps=[0.0],
+                mdot_end_kgps=[0.0],
+            )
+        }
         return StepResult(messages={k: v for k, v in out.items() if k in due}, events=events)

@@ -5,6 +5,7 @@ name that interpreter's include directory and numpy's. This rewrites both paths 
 ones of the venv running this script, so that ``colcon build`` of an interface package
 configures. Idempotent: a second run changes nothing.
 """
+
 from __future__ import annotations
 
 import pathlib

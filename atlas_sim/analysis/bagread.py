@@ -18,6 +18,7 @@ Limitations
     distinct layout); a type it cannot handle is parsed per message with rosbags
     (~20-40 us a message), and a message without a header gets stamp 0.
 """
+
 from __future__ import annotations
 
 import os
@@ -28,11 +29,35 @@ import yaml
 
 #: topic -> fields kept (message attribute names); ``t_ns`` is always added (header stamp).
 TOPIC_FIELDS = {
-    "/atlas/dke/truth": ("r_bi_i_m", "v_bi_i_mps", "q_ib", "omega_bi_b_radps", "r_bl_l_m", "v_bl_l_mps",
-                         "q_lb", "altitude_m", "mass_kg", "propellant_kg", "slosh_x_b_m"),
-    "/atlas/gnc/telemetry": ("mode", "mode_name", "engines_active", "r_bl_l_est_m", "v_bl_l_est_mps", "q_lb_est",
-                             "r_bi_i_est_m", "v_bi_i_est_mps", "q_ib_est", "mass_est_kg", "cov_diag",
-                             "r_target_l_m", "diverts_done", "cov"),
+    "/atlas/dke/truth": (
+        "r_bi_i_m",
+        "v_bi_i_mps",
+        "q_ib",
+        "omega_bi_b_radps",
+        "r_bl_l_m",
+        "v_bl_l_mps",
+        "q_lb",
+        "altitude_m",
+        "mass_kg",
+        "propellant_kg",
+        "slosh_x_b_m",
+    ),
+    "/atlas/gnc/telemetry": (
+        "mode",
+        "mode_name",
+        "engines_active",
+        "r_bl_l_est_m",
+        "v_bl_l_est_mps",
+        "q_lb_est",
+        "r_bi_i_est_m",
+        "v_bi_i_est_mps",
+        "q_ib_est",
+        "mass_est_kg",
+        "cov_diag",
+        "r_target_l_m",
+        "diverts_done",
+        "cov",
+    ),
     "/atlas/gnc/me_cmd": ("on", "throttle"),
     "/atlas/gnc/rcs_cmd": ("cycle_s", "on_time_s"),
     "/atlas/act/telemetry": ("thrust_me_n", "me_on", "rcs_on_time_s", "fault_count"),
@@ -70,7 +95,7 @@ def _column(values: list, name: str) -> np.ndarray:
     first = values[0]
     if isinstance(first, str):
         return np.asarray(values, dtype=object)
-    if isinstance(first, (list, tuple)) and first and isinstance(first[0], str):   # string arrays
+    if isinstance(first, (list, tuple)) and first and isinstance(first[0], str):  # string arrays
         out = np.empty(len(values), dtype=object)
         for i, v in enumerate(values):
             out[i] = tuple(v)
@@ -82,7 +107,7 @@ def _column(values: list, name: str) -> np.ndarray:
         return np.asarray(values, dtype=float)
     out = np.full((len(values), max(lens)), np.nan)
     for i, v in enumerate(values):
-        out[i, :len(v)] = v
+        out[i, : len(v)] = v
     return out
 
 
@@ -134,8 +159,9 @@ def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> 
         raise
     except Exception as exc:  # noqa: BLE001 - any reader or decoder failure is a bag error
         cause = " ".join(str(exc).split()) or type(exc).__name__
-        raise BagError(f"{bag_dir}: cannot read the bag (truncated or corrupt?): {type(exc).__name__}: "
-                       f"{cause[:300]}") from exc
+        raise BagError(
+            f"{bag_dir}: cannot read the bag (truncated or corrupt?): {type(exc).__name__}: {cause[:300]}"
+        ) from exc
 
 
 def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
@@ -159,14 +185,20 @@ def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
                     detail = json.loads(msg.detail_json or "{}")
                 except ValueError:
                     detail = {"raw": msg.detail_json}
-                result["events"].append({"t_s": (hdr.stamp.sec * 1_000_000_000 + hdr.stamp.nanosec) / 1e9,
-                                         "source": msg.source, "kind": msg.kind, "detail": detail})
+                result["events"].append(
+                    {
+                        "t_s": (hdr.stamp.sec * 1_000_000_000 + hdr.stamp.nanosec) / 1e9,
+                        "source": msg.source,
+                        "kind": msg.kind,
+                        "detail": detail,
+                    }
+                )
                 continue
             raws.setdefault(conn.topic, []).append(raw)
             types[conn.topic] = conn.msgtype
         for topic, data in raws.items():
             cols = decode(reader.typestore, types[topic], data, topics[topic])
-            if cols is None:       # a layout the bulk decoder does not handle: parse every message
+            if cols is None:  # a layout the bulk decoder does not handle: parse every message
                 cols = _parse_each(reader, types[topic], data, topics[topic])
             result["topics"][topic] = cols
             result["last_messages"][topic] = reader.deserialize(data[-1], types[topic])
@@ -177,6 +209,7 @@ def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
 def _read_run_json(bag_dir: str, name: str) -> dict | None:
     """RUN_DIR/<name> next to the bag, or None when it is missing or unreadable."""
     import json
+
     path = os.path.join(os.path.dirname(os.path.abspath(bag_dir.rstrip("/"))), name)
     try:
         with open(path) as fh:
@@ -198,6 +231,7 @@ def read_summary(bag_dir: str) -> dict | None:
 def topic_types(bag_dir: str) -> dict[str, str]:
     """topic -> message type of every topic in a bag (from its metadata, nothing decoded)."""
     from rosbags.highlevel import AnyReader
+
     with AnyReader([Path(bag_dir)]) as reader:
         return {c.topic: c.msgtype for c in reader.connections}
 
@@ -205,6 +239,7 @@ def topic_types(bag_dir: str) -> dict[str, str]:
 def _columnar(node, arg) -> bool:
     """A field that becomes columns: a primitive or string, or an array/sequence of them."""
     from rosbags.interfaces import Nodetype
+
     if node == Nodetype.BASE:
         return True
     if node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
@@ -226,8 +261,11 @@ def read_columns(bag_dir: str, topics: list[str] | None = None) -> dict:
 
     out: dict[str, dict] = {}
     with AnyReader([Path(bag_dir)]) as reader:
-        conns = [c for c in reader.connections
-                 if (topics is None and c.topic != EVENTS_TOPIC) or (topics is not None and c.topic in topics)]
+        conns = [
+            c
+            for c in reader.connections
+            if (topics is None and c.topic != EVENTS_TOPIC) or (topics is not None and c.topic in topics)
+        ]
         raws: dict[str, list[bytes]] = {c.topic: [] for c in conns}
         stamps: dict[str, list[int]] = {c.topic: [] for c in conns}
         types = {c.topic: c.msgtype for c in conns}
@@ -242,7 +280,7 @@ def read_columns(bag_dir: str, topics: list[str] | None = None) -> dict:
             if cols is None and fields:
                 cols = _parse_each(reader, types[topic], data, fields)
                 if "header" not in dict(store.fielddefs[types[topic]][1]):
-                    cols["t_ns"] = t_bag          # no header: the bag's time is the sim time
+                    cols["t_ns"] = t_bag  # no header: the bag's time is the sim time
             out[topic] = cols if cols is not None else {"t_ns": t_bag}
     return out
 

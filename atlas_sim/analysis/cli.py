@@ -5,6 +5,7 @@ the bag; topics a candidate GNC does not publish (e.g. /atlas/gnc/telemetry) lea
 figures and plots out. The run directory's summary.json and timing.json (next to the
 bag) are used when present. See atlas_sim.analysis for the pieces.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,7 +49,7 @@ def analyze_bag(bag_path: str, out_dir: str | None = None, plots: bool = True) -
     if not os.path.exists(os.path.join(bag_dir, "metadata.yaml")):
         raise FileNotFoundError(f"no rosbag2 bag at {bag_path}")
     out_dir = out_dir or os.path.join(os.path.dirname(bag_dir), "analysis")
-    bag = bagread.read_bag(bag_dir)          # BagError before anything is written
+    bag = bagread.read_bag(bag_dir)  # BagError before anything is written
     os.makedirs(out_dir, exist_ok=True)
     bag["path"] = bag_dir
     timing = bagread.read_timing(bag_dir)
@@ -77,13 +78,17 @@ def analyze_bag(bag_path: str, out_dir: str | None = None, plots: bool = True) -
     m["analysis_wall_s"] = round(time.perf_counter() - wall0, 3)
     with open(os.path.join(out_dir, "metrics.json"), "w") as fh:
         json.dump(m, fh, indent=1, default=_json_default)
-    m["files"] = [os.path.join(out_dir, "metrics.json")] + list(written.values()) + (
-        [os.path.join(out_dir, "report.html")] if plots else [])
+    m["files"] = (
+        [os.path.join(out_dir, "metrics.json")]
+        + list(written.values())
+        + ([os.path.join(out_dir, "report.html")] if plots else [])
+    )
     return m
 
 
 def _json_default(o):
     import numpy as np
+
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, np.generic):
@@ -98,18 +103,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-plots", action="store_true", help="metrics.json only")
     args = ap.parse_args(argv)
     from atlas_sim.run.rundir import describe_os_error
+
     try:
         m = analyze_bag(args.bag, args.out, plots=not args.no_plots)
     except (FileNotFoundError, bagread.BagError) as exc:
         print(f"atlas analyze: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:          # the output directory: read-only, full, ...
+    except OSError as exc:  # the output directory: read-only, full, ...
         print(f"atlas analyze: cannot write the analysis: {describe_os_error(exc, args.out)}", file=sys.stderr)
         return 2
     out = os.path.dirname(m["files"][0])
     s = m["summary"]
-    print(f"atlas analyze: {s.get('scenario')} {s.get('outcome')}; {len(m['plots'])} plots, "
-          f"metrics.json and report.html in {out} ({m['analysis_wall_s']:.2f} s)")
+    print(
+        f"atlas analyze: {s.get('scenario')} {s.get('outcome')}; {len(m['plots'])} plots, "
+        f"metrics.json and report.html in {out} ({m['analysis_wall_s']:.2f} s)"
+    )
     return 0
 
 
@@ -117,6 +125,7 @@ def bench(nominal_scenario_path: str, tmpdir: str) -> dict:
     """Time the analysis of a nominal bag (the run itself is not timed)."""
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import load
+
     run_dir = os.path.join(tmpdir, "run")
     if not os.path.exists(os.path.join(run_dir, "bag", "metadata.yaml")):
         run_composed(load(nominal_scenario_path), run_dir)
@@ -127,8 +136,12 @@ def bench(nominal_scenario_path: str, tmpdir: str) -> dict:
     bag = bagread.read_bag(os.path.join(run_dir, "bag"))
     read = time.perf_counter() - t1
     n = sum(len(v["t_ns"]) for v in bag["topics"].values())
-    return {"analysis_wall_s": round(wall, 3), "bag_read_s": round(read, 3), "messages_decoded": n,
-            "target_wall_s": 5.0}
+    return {
+        "analysis_wall_s": round(wall, 3),
+        "bag_read_s": round(read, 3),
+        "messages_decoded": n,
+        "target_wall_s": 5.0,
+    }
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ Frames and assumptions
     Phases come from GncTelemetry.mode_name; without telemetry the run is one phase "all".
     Tilt is the angle between +x_B (the thrust axis, up when landed) and the site's up +z_L.
 """
+
 from __future__ import annotations
 
 import math
@@ -64,9 +65,14 @@ def rotvec_n(q: np.ndarray) -> np.ndarray:
 def dcm_n(q_xy: np.ndarray) -> np.ndarray:
     """Direction cosine matrices C_XY (n, 3, 3) of (n, 4) quaternions q_XY: v_X = C_XY v_Y."""
     w, x, y, z = _rows(q_xy).T
-    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], axis=1)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
 
 
 def sigma_in_frame(c_li: np.ndarray, cov: np.ndarray | None, var_diag_i: np.ndarray) -> np.ndarray:
@@ -78,7 +84,7 @@ def sigma_in_frame(c_li: np.ndarray, cov: np.ndarray | None, var_diag_i: np.ndar
     if cov is not None:
         var = np.einsum("nij,njk,nik->ni", c_li, cov, c_li)
     else:
-        var = np.einsum("nij,nj->ni", c_li ** 2, var_diag_i)
+        var = np.einsum("nij,nj->ni", c_li**2, var_diag_i)
     return np.sqrt(np.clip(var, 0.0, None))
 
 
@@ -199,11 +205,17 @@ def _sigma_l(truth: dict, tel: dict, it: np.ndarray, ie: np.ndarray, cov_diag, n
     n = cov_diag.shape[1]
     if full is not None and full.ndim == 2 and full.shape[1] == n * n and np.isfinite(full[ie]).all():
         p = full[ie].reshape(-1, n, n)
-        return {"sigma_r_l_m": sigma_in_frame(c_li, p[:, 0:3, 0:3], None),
-                "sigma_v_l_mps": sigma_in_frame(c_li, p[:, 3:6, 3:6], None), "sigma_l_source": "covariance"}
+        return {
+            "sigma_r_l_m": sigma_in_frame(c_li, p[:, 0:3, 0:3], None),
+            "sigma_v_l_mps": sigma_in_frame(c_li, p[:, 3:6, 3:6], None),
+            "sigma_l_source": "covariance",
+        }
     var = np.clip(cov_diag[ie, :6], 0.0, None)
-    return {"sigma_r_l_m": sigma_in_frame(c_li, None, var[:, 0:3]),
-            "sigma_v_l_mps": sigma_in_frame(c_li, None, var[:, 3:6]), "sigma_l_source": "diagonal"}
+    return {
+        "sigma_r_l_m": sigma_in_frame(c_li, None, var[:, 0:3]),
+        "sigma_v_l_mps": sigma_in_frame(c_li, None, var[:, 3:6]),
+        "sigma_l_source": "diagonal",
+    }
 
 
 def _stats(err: np.ndarray, sigma: np.ndarray) -> dict:
@@ -213,9 +225,15 @@ def _stats(err: np.ndarray, sigma: np.ndarray) -> dict:
     if not good.any():
         return {"n": 0}
     e, s, nrm = err[good], sigma[good], norm[good]
-    d = {"n": int(good.sum()), "rms": float(np.sqrt(np.mean(nrm ** 2))), "max": float(nrm.max()),
-         "mean_axis": e.mean(axis=0).tolist(), "std_axis": e.std(axis=0).tolist(),
-         "max_abs_axis": np.abs(e).max(axis=0).tolist(), "final": float(nrm[-1])}
+    d = {
+        "n": int(good.sum()),
+        "rms": float(np.sqrt(np.mean(nrm**2))),
+        "max": float(nrm.max()),
+        "mean_axis": e.mean(axis=0).tolist(),
+        "std_axis": e.std(axis=0).tolist(),
+        "max_abs_axis": np.abs(e).max(axis=0).tolist(),
+        "final": float(nrm[-1]),
+    }
     if np.isfinite(s).all():
         d["inside_3sigma_frac"] = inside_3sigma_frac(e, s)
         d["norm_3sigma_final"] = float(3.0 * np.sqrt(np.sum(s[-1] ** 2)))
@@ -246,11 +264,14 @@ def nav_error_stats(ne: dict | None) -> dict | None:
         m = np.ones(len(ne["t_ns"]), bool) if ph == "all" else ne["phase"] == ph
         if not m.any():
             continue
-        out[ph] = {"t_start_s": float(ne["t_ns"][m][0] / 1e9), "t_end_s": float(ne["t_ns"][m][-1] / 1e9),
-                   "position_m": _stats(ne["dr_i_m"][m], ne["sigma_r_m"][m]),
-                   "velocity_mps": _stats(ne["dv_i_mps"][m], ne["sigma_v_mps"][m]),
-                   "attitude_deg": _stats(ne["dtheta_b_rad"][m] * deg, ne["sigma_theta_rad"][m] * deg),
-                   "position_l_m": _stats(ne["dr_l_m"][m], np.full_like(ne["dr_l_m"][m], np.nan))}
+        out[ph] = {
+            "t_start_s": float(ne["t_ns"][m][0] / 1e9),
+            "t_end_s": float(ne["t_ns"][m][-1] / 1e9),
+            "position_m": _stats(ne["dr_i_m"][m], ne["sigma_r_m"][m]),
+            "velocity_mps": _stats(ne["dv_i_mps"][m], ne["sigma_v_mps"][m]),
+            "attitude_deg": _stats(ne["dtheta_b_rad"][m] * deg, ne["sigma_theta_rad"][m] * deg),
+            "position_l_m": _stats(ne["dr_l_m"][m], np.full_like(ne["dr_l_m"][m], np.nan)),
+        }
     return out
 
 
@@ -278,10 +299,12 @@ def filter_health(ne: dict | None, sensor_names, accepted, rejected) -> dict:
     """
     ins = {"position": None, "velocity": None, "attitude": None, "samples": 0}
     if ne is not None:
-        ins.update(position=inside_3sigma_frac(ne["dr_i_m"], ne["sigma_r_m"]),
-                   velocity=inside_3sigma_frac(ne["dv_i_mps"], ne["sigma_v_mps"]),
-                   attitude=inside_3sigma_frac(ne["dtheta_b_rad"], ne["sigma_theta_rad"]),
-                   samples=int(len(ne["t_ns"])))
+        ins.update(
+            position=inside_3sigma_frac(ne["dr_i_m"], ne["sigma_r_m"]),
+            velocity=inside_3sigma_frac(ne["dv_i_mps"], ne["sigma_v_mps"]),
+            attitude=inside_3sigma_frac(ne["dtheta_b_rad"], ne["sigma_theta_rad"]),
+            samples=int(len(ne["t_ns"])),
+        )
     acc = [int(x) for x in (accepted if accepted is not None else [])]
     rej = [int(x) for x in (rejected if rejected is not None else [])]
     names = list(sensor_names or [])
@@ -316,7 +339,7 @@ def propellant_per_phase(truth: dict, segments: list[tuple[str, int, int]]) -> d
             entry["main_kg"], entry["rcs_kg"] = float(d[:-1].sum()), float(d[-1])
         key = name
         k = 2
-        while key in out:      # a phase entered twice (e.g. approach after a divert)
+        while key in out:  # a phase entered twice (e.g. approach after a divert)
             key, k = f"{name}#{k}", k + 1
         out[key] = entry
     return out
@@ -328,10 +351,13 @@ def slosh_peak(truth: dict) -> dict | None:
     if x is None or x.ndim != 2 or x.shape[1] < 3 or not np.isfinite(x).any():
         return None
     n = x.shape[1] // 3
-    mag = np.linalg.norm(np.nan_to_num(x[:, :3 * n]).reshape(len(x), n, 3), axis=2)
+    mag = np.linalg.norm(np.nan_to_num(x[:, : 3 * n]).reshape(len(x), n, 3), axis=2)
     i = int(np.argmax(mag.max(axis=1)))
-    return {"peak_m": float(mag.max()), "t_peak_s": float(truth["t_ns"][i] / 1e9),
-            "peak_per_tank_m": mag.max(axis=0).tolist()}
+    return {
+        "peak_m": float(mag.max()),
+        "t_peak_s": float(truth["t_ns"][i] / 1e9),
+        "peak_per_tank_m": mag.max(axis=0).tolist(),
+    }
 
 
 def tilt_peak(truth: dict, phase: np.ndarray | None = None) -> dict | None:
@@ -354,9 +380,13 @@ def divert_results(events: list[dict], hda: dict | None, tel: dict | None) -> di
     out = {"divert_events": [e for e in events if "divert" in e["kind"]]}
     if hda and len(hda.get("t_ns", [])):
         valid = hda.get("valid", np.ones(len(hda["t_ns"]), bool)).astype(bool)
-        out["hda_targets"] = [{"t_s": float(t / 1e9), "divert_index": int(k), "r_target_l_m": list(map(float, r))}
-                              for t, k, r, v in zip(hda["t_ns"], hda.get("divert_index", np.zeros(len(valid))),
-                                                    hda["r_target_l_m"], valid) if v]
+        out["hda_targets"] = [
+            {"t_s": float(t / 1e9), "divert_index": int(k), "r_target_l_m": list(map(float, r))}
+            for t, k, r, v in zip(
+                hda["t_ns"], hda.get("divert_index", np.zeros(len(valid))), hda["r_target_l_m"], valid
+            )
+            if v
+        ]
     if tel and "diverts_done" in tel and len(tel["diverts_done"]):
         out["diverts_done"] = int(tel["diverts_done"][-1])
     if tel and "r_target_l_m" in tel and len(tel["r_target_l_m"]):
@@ -366,7 +396,7 @@ def divert_results(events: list[dict], hda: dict | None, tel: dict | None) -> di
     return out
 
 
-OUTLIER_FACTOR = 10.0       # a step whose compute time is above this many medians is an outlier
+OUTLIER_FACTOR = 10.0  # a step whose compute time is above this many medians is an outlier
 OUTLIERS_NAMED = 5
 
 
@@ -391,25 +421,54 @@ def compute_stats(timing: dict | None) -> dict | None:
         big = np.flatnonzero(c > limit)
         named = big[np.argsort(-c[big], kind="stable")][:OUTLIERS_NAMED]
         rest = np.delete(c, big)
-        out[name] = {"steps": int(len(c)), "mean_ms": float(c.mean()), "p50_ms": p50,
-                     "p95_ms": float(np.percentile(c, 95)), "max_ms": float(c.max()), "total_s": float(c.sum() / 1e3),
-                     "outliers": {"threshold_ms": limit, "count": int(len(big)),
-                                  "share_of_total": float(c[big].sum() / c.sum()) if c.sum() > 0 else 0.0,
-                                  "mean_without_ms": float(rest.mean()) if len(rest) else None,
-                                  "largest": [{"t_s": float(t[i] / 1e9), "ms": float(c[i])} for i in named]}}
+        out[name] = {
+            "steps": int(len(c)),
+            "mean_ms": float(c.mean()),
+            "p50_ms": p50,
+            "p95_ms": float(np.percentile(c, 95)),
+            "max_ms": float(c.max()),
+            "total_s": float(c.sum() / 1e3),
+            "outliers": {
+                "threshold_ms": limit,
+                "count": int(len(big)),
+                "share_of_total": float(c[big].sum() / c.sum()) if c.sum() > 0 else 0.0,
+                "mean_without_ms": float(rest.mean()) if len(rest) else None,
+                "largest": [{"t_s": float(t[i] / 1e9), "ms": float(c[i])} for i in named],
+            },
+        }
     return out
 
 
 def summary_figures(bag: dict, summary: dict | None) -> dict:
     """The run summary's figures: from summary.json when present, else rebuilt from the bag."""
-    keys = ("outcome", "reason", "t_end_s", "mode", "seed", "scenario", "touchdown", "propellant_used_kg",
-            "propellant_remaining_kg", "mass_end_kg", "nav_error", "diverts_done", "final_mode", "digest",
-            "wall_s", "messages", "act_faults")
+    keys = (
+        "outcome",
+        "reason",
+        "t_end_s",
+        "mode",
+        "seed",
+        "scenario",
+        "touchdown",
+        "propellant_used_kg",
+        "propellant_remaining_kg",
+        "mass_end_kg",
+        "nav_error",
+        "diverts_done",
+        "final_mode",
+        "digest",
+        "wall_s",
+        "messages",
+        "act_faults",
+    )
     if summary:
         return {k: summary[k] for k in keys if k in summary}
     meta = bag.get("metadata", {})
-    out = {"scenario": meta.get("atlas.scenario"), "seed": meta.get("atlas.seed"), "mode": meta.get("atlas.mode"),
-           "messages": bag.get("counts", {})}
+    out = {
+        "scenario": meta.get("atlas.scenario"),
+        "seed": meta.get("atlas.seed"),
+        "mode": meta.get("atlas.mode"),
+        "messages": bag.get("counts", {}),
+    }
     td = next((e for e in bag.get("events", []) if e["kind"] == "touchdown"), None)
     truth = bag["topics"].get("/atlas/dke/truth")
     if truth is not None and len(truth["t_ns"]):
@@ -422,8 +481,9 @@ def summary_figures(bag: dict, summary: dict | None) -> dict:
     if td is not None:
         d = td["detail"]
         out["outcome"] = d.get("outcome", "touchdown")
-        out["touchdown"] = {k: d.get(k) for k in ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps",
-                                                    "r_BL_L_m")}
+        out["touchdown"] = {
+            k: d.get(k) for k in ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "r_BL_L_m")
+        }
         tel = bag["topics"].get("/atlas/gnc/telemetry")
         if d.get("r_BL_L_m") is not None and tel is not None and len(tel.get("r_target_l_m", ())):
             out["touchdown"]["miss_m"] = miss_m(d["r_BL_L_m"], tel["r_target_l_m"][-1])
@@ -452,28 +512,37 @@ def compute_metrics(bag: dict, timing: dict | None = None, summary: dict | None 
     segments = phase_segments(tel["t_ns"], tel["mode_name"]) if tel and "mode_name" in tel else []
     ne = nav_errors(truth, tel)
     phase_truth = phase_of(truth["t_ns"], segments) if truth else None
-    m = {"bag": bag.get("path"), "metadata": {k: v for k, v in bag.get("metadata", {}).items()
-                                              if k not in ("atlas.scenario_yaml", "atlas.params_yaml")},
-         "topics_present": sorted(T), "summary": summary_figures(bag, summary),
-         "phases": [{"name": n, "t_start_s": a / 1e9, "t_end_s": b / 1e9} for n, a, b in segments],
-         "nav_error": nav_error_stats(ne),
-         "propellant_per_phase_kg": propellant_per_phase(truth, segments),
-         "slosh": slosh_peak(truth),
-         "tilt": tilt_peak(truth, phase_truth),
-         "divert": divert_results(bag.get("events", []), T.get("/atlas/sen/hda"), tel),
-         "compute_time_per_step": compute_stats(timing),
-         "filter_health": _bag_filter_health(ne, bag),
-         "events": [{**e, "text": describe(e["kind"], e["detail"])} for e in bag.get("events", [])[:100]]}
+    m = {
+        "bag": bag.get("path"),
+        "metadata": {
+            k: v for k, v in bag.get("metadata", {}).items() if k not in ("atlas.scenario_yaml", "atlas.params_yaml")
+        },
+        "topics_present": sorted(T),
+        "summary": summary_figures(bag, summary),
+        "phases": [{"name": n, "t_start_s": a / 1e9, "t_end_s": b / 1e9} for n, a, b in segments],
+        "nav_error": nav_error_stats(ne),
+        "propellant_per_phase_kg": propellant_per_phase(truth, segments),
+        "slosh": slosh_peak(truth),
+        "tilt": tilt_peak(truth, phase_truth),
+        "divert": divert_results(bag.get("events", []), T.get("/atlas/sen/hda"), tel),
+        "compute_time_per_step": compute_stats(timing),
+        "filter_health": _bag_filter_health(ne, bag),
+        "events": [{**e, "text": describe(e["kind"], e["detail"])} for e in bag.get("events", [])[:100]],
+    }
     me = T.get("/atlas/gnc/me_cmd")
     if me is not None and "throttle" in me:
         on = me["on"].astype(bool) if "on" in me else np.ones_like(me["throttle"], bool)
         thr = np.where(on, me["throttle"], 0.0)
-        m["main_engine"] = {"burn_s_per_engine": (on.sum(axis=0) * _period_s(me["t_ns"])).tolist(),
-                            "mean_throttle_on": float(thr[on].mean()) if on.any() else 0.0}
+        m["main_engine"] = {
+            "burn_s_per_engine": (on.sum(axis=0) * _period_s(me["t_ns"])).tolist(),
+            "mean_throttle_on": float(thr[on].mean()) if on.any() else 0.0,
+        }
     act = T.get("/atlas/act/telemetry")
     if act is not None and "rcs_on_time_s" in act:
-        m["rcs"] = {"total_on_time_s": float(np.nansum(act["rcs_on_time_s"])),
-                    "pulses": int(np.count_nonzero(act["rcs_on_time_s"] > 0))}
+        m["rcs"] = {
+            "total_on_time_s": float(np.nansum(act["rcs_on_time_s"])),
+            "pulses": int(np.count_nonzero(act["rcs_on_time_s"] > 0)),
+        }
     return m, ne
 
 

@@ -17,6 +17,7 @@ Conventions
     under the axes) rather than computed by a layout engine, which would draw each figure
     twice; tests/test_plots.py checks on a real run that no text leaves the canvas.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,18 +30,26 @@ from atlas_sim.figures import subplots
 DPI = 80
 
 #: unit -> (divisor, name), largest first: ``scale`` picks the largest the data reaches
-UNITS = {"m": ((1e3, "km"), (1.0, "m"), (1e-2, "cm"), (1e-3, "mm")),
-         "m/s": ((1.0, "m/s"), (1e-2, "cm/s"), (1e-3, "mm/s")),
-         "deg": ((1.0, "deg"), (1.0 / 60.0, "arcmin"), (1.0 / 3600.0, "arcsec"))}
+UNITS = {
+    "m": ((1e3, "km"), (1.0, "m"), (1e-2, "cm"), (1e-3, "mm")),
+    "m/s": ((1.0, "m/s"), (1e-2, "cm/s"), (1e-3, "mm/s")),
+    "deg": ((1.0, "deg"), (1.0 / 60.0, "arcmin"), (1.0 / 3600.0, "arcsec")),
+}
 
 #: phase name -> shading colour (names not listed take the spare colours in order)
-PHASE_COLORS = {"coast": "#eeeeee", "braking": "#dde6ff", "pitch_up": "#ffe0cc", "approach": "#d9f2d9",
-                "terminal": "#fff3bf", "touchdown": "#f2d9f2", "all": "#f4f4f4"}
+PHASE_COLORS = {
+    "coast": "#eeeeee",
+    "braking": "#dde6ff",
+    "pitch_up": "#ffe0cc",
+    "approach": "#d9f2d9",
+    "terminal": "#fff3bf",
+    "touchdown": "#f2d9f2",
+    "all": "#f4f4f4",
+}
 _SPARE_COLORS = ("#d9f2f2", "#f2f2d9", "#e6d9f2", "#f2d9d9")
 
 #: overlapping traces of one quantity: the first drawn widest, the later ones on top of it
-STYLES = (dict(ls="-", lw=2.6, alpha=0.55), dict(ls="--", lw=1.6), dict(ls=":", lw=1.4),
-          dict(ls="-.", lw=1.0))
+STYLES = (dict(ls="-", lw=2.6, alpha=0.55), dict(ls="--", lw=1.6), dict(ls=":", lw=1.4), dict(ls="-.", lw=1.0))
 
 
 def scale(values, unit: str) -> tuple[float, str]:
@@ -66,16 +75,16 @@ def _save(fig, path: str | None):
     return path
 
 
-def _figure(nrows: int, ncols: int, figsize, fig, margins_in=(0.9, 0.25, 0.6, 0.45), hspace=0.2, wspace=0.3,
-            **kwargs):
+def _figure(nrows: int, ncols: int, figsize, fig, margins_in=(0.9, 0.25, 0.6, 0.45), hspace=0.2, wspace=0.3, **kwargs):
     """Figure and axes with margins fixed in inches (left, right, bottom, top): room for the
     tick labels, axis labels and title at any figure size, without a layout engine (which
     draws every figure twice, ~0.3 s each); the figure tests check that nothing is cut."""
     fig, axs = subplots(nrows, ncols, figsize=figsize, fig=fig, **kwargs)
     w, h = figsize
     left, right, bottom, top = margins_in
-    fig.subplots_adjust(left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h,
-                        hspace=hspace, wspace=wspace)
+    fig.subplots_adjust(
+        left=left / w, right=1 - right / w, bottom=bottom / h, top=1 - top / h, hspace=hspace, wspace=wspace
+    )
     return fig, axs
 
 
@@ -99,12 +108,20 @@ def _shade_phases(fig, axs, segments) -> None:
         for name, t0, t1 in segments:
             ax.axvspan(t0 / 1e9, t1 / 1e9, color=_phase_color(name, order), zorder=0, lw=0)
     from matplotlib.patches import Patch
-    handles = [Patch(facecolor=_phase_color(n, order), edgecolor="0.6", lw=0.5, label=f"phase {n}")
-               for n in order]
-    legend_in = 0.3                               # one row of phase entries under the x label
+
+    handles = [Patch(facecolor=_phase_color(n, order), edgecolor="0.6", lw=0.5, label=f"phase {n}") for n in order]
+    legend_in = 0.3  # one row of phase entries under the x label
     fig.subplots_adjust(bottom=fig.subplotpars.bottom + legend_in / fig.get_figheight())
-    fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=len(handles), fontsize=8,
-               frameon=False, handlelength=1.5, columnspacing=1.2)
+    fig.legend(
+        handles=handles,
+        loc="lower center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncols=len(handles),
+        fontsize=8,
+        frameon=False,
+        handlelength=1.5,
+        columnspacing=1.2,
+    )
 
 
 def envelope(y: np.ndarray) -> np.ndarray:
@@ -135,8 +152,12 @@ def _legend(ax, fontsize: int = 8) -> None:
     pts = [np.column_stack(ln.get_data()).astype(float) for ln in ax.lines if len(ln.get_xdata())]
     xy = np.concatenate(pts) if pts else np.zeros((0, 2))
     u, v = (xy[:, 0] - x0) / ((x1 - x0) or 1.0), (xy[:, 1] - y0) / ((y1 - y0) or 1.0)
-    corners = {"upper left": (u < 0.4) & (v > 0.6), "upper right": (u > 0.6) & (v > 0.6),
-               "lower left": (u < 0.4) & (v < 0.4), "lower right": (u > 0.6) & (v < 0.4)}
+    corners = {
+        "upper left": (u < 0.4) & (v > 0.6),
+        "upper right": (u > 0.6) & (v > 0.6),
+        "lower left": (u < 0.4) & (v < 0.4),
+        "lower right": (u > 0.6) & (v < 0.4),
+    }
     ax.legend(fontsize=fontsize, loc=min(corners, key=lambda c: int(np.count_nonzero(corners[c]))))
 
 
@@ -147,8 +168,15 @@ def _figure_legend(fig, axs) -> None:
         for h, label in zip(*ax.get_legend_handles_labels()):
             entries.setdefault(label, h)
     fig.subplots_adjust(bottom=fig.subplotpars.bottom + 0.3 / fig.get_figheight())
-    fig.legend(list(entries.values()), list(entries), loc="lower center", bbox_to_anchor=(0.5, 0.0),
-               ncols=len(entries), fontsize=8, frameon=False)
+    fig.legend(
+        list(entries.values()),
+        list(entries),
+        loc="lower center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncols=len(entries),
+        fontsize=8,
+        frameon=False,
+    )
 
 
 def _touchdown(bag: dict, tr: dict) -> tuple[np.ndarray, str]:
@@ -171,8 +199,9 @@ def trajectory(bag: dict, path: str | None, segments=(), fig=None) -> str | None
     est = tel["r_bl_l_est_m"] if tel is not None and "r_bl_l_est_m" in tel and len(tel["t_ns"]) else None
     target = tel["r_target_l_m"][-1] if tel is not None and "r_target_l_m" in tel and len(tel["t_ns"]) else np.zeros(3)
     r_td, td_label = _touchdown(bag, tr)
-    fig, (plan, prof, zoom) = _figure(1, 3, (13, 4.6), fig, margins_in=(0.7, 0.2, 0.6, 0.5), wspace=0.28,
-                                       width_ratios=(1.2, 1.4, 1.0))
+    fig, (plan, prof, zoom) = _figure(
+        1, 3, (13, 4.6), fig, margins_in=(0.7, 0.2, 0.6, 0.5), wspace=0.28, width_ratios=(1.2, 1.4, 1.0)
+    )
     # plan view: east against north, one unit for both axes
     k, u = scale(r[:, :2], "m")
     plan.plot(r[:, 0] / k, r[:, 1] / k, "C0", lw=1.6, label="truth")
@@ -181,7 +210,7 @@ def trajectory(bag: dict, path: str | None, segments=(), fig=None) -> str | None
     plan.plot([0.0], [0.0], "k^", ms=8, label="site")
     plan.plot([r[0, 0] / k], [r[0, 1] / k], "o", color="C0", mfc="none", label="start")
     span = np.ptp(r[:, :2], axis=0)
-    to_scale = span.min() > 0.25 * span.max()     # comparable extents: true proportions
+    to_scale = span.min() > 0.25 * span.max()  # comparable extents: true proportions
     if to_scale:
         plan.set_aspect("equal", adjustable="datalim")
     plan.set_xlabel(f"east [{u}]")
@@ -206,15 +235,20 @@ def trajectory(bag: dict, path: str | None, segments=(), fig=None) -> str | None
     if np.hypot(*target[:2]) > 1e-6:
         zoom.plot([target[0] / kz], [target[1] / kz], "kx", ms=8, label="target")
     zoom.plot([r_td[0] / kz], [r_td[1] / kz], "s", color="C3", ms=6, label=td_label)
-    zoom.annotate("", xy=(r_td[0] / kz, r_td[1] / kz), xytext=(target[0] / kz, target[1] / kz),
-                  arrowprops=dict(arrowstyle="-|>", color="C3", lw=1.5))
+    zoom.annotate(
+        "",
+        xy=(r_td[0] / kz, r_td[1] / kz),
+        xytext=(target[0] / kz, target[1] / kz),
+        arrowprops=dict(arrowstyle="-|>", color="C3", lw=1.5),
+    )
     zoom.set_xlim(-half / kz, half / kz)
     zoom.set_ylim(-half / kz, half / kz)
     zoom.set_aspect("equal", adjustable="box")
     zoom.set_xlabel(f"east [{uz}]")
     zoom.set_ylabel(f"north [{uz}]")
-    zoom.set_title(f"{td_label}: miss {np.hypot(*miss):.2f} m\n(east {miss[0]:+.2f} m, north {miss[1]:+.2f} m)",
-                   fontsize=9)
+    zoom.set_title(
+        f"{td_label}: miss {np.hypot(*miss):.2f} m\n(east {miss[0]:+.2f} m, north {miss[1]:+.2f} m)", fontsize=9
+    )
     for ax in (plan, prof, zoom):
         ax.grid(True, alpha=0.3)
     _figure_legend(fig, (plan, prof, zoom))
@@ -278,20 +312,41 @@ def actuators(bag: dict, path: str | None, segments=(), fig=None) -> str | None:
     if me is not None and "throttle" in me:
         on = me["on"].astype(bool) if "on" in me else np.ones_like(me["throttle"], bool)
         for k in range(me["throttle"].shape[1]):
-            axs[0].step(_t(me), np.where(on[:, k], me["throttle"][:, k], 0.0), where="post",
-                        color=f"C{k}", label=f"engine {k + 1}", **STYLES[k % len(STYLES)])
+            axs[0].step(
+                _t(me),
+                np.where(on[:, k], me["throttle"][:, k], 0.0),
+                where="post",
+                color=f"C{k}",
+                label=f"engine {k + 1}",
+                **STYLES[k % len(STYLES)],
+            )
         axs[0].set_ylabel("throttle, commanded [-]")
     elif act is not None and "thrust_me_n" in act:
         for k in range(act["thrust_me_n"].shape[1]):
-            axs[0].plot(_t(act), act["thrust_me_n"][:, k], color=f"C{k}", label=f"engine {k + 1}",
-                        **STYLES[k % len(STYLES)])
+            axs[0].plot(
+                _t(act), act["thrust_me_n"][:, k], color=f"C{k}", label=f"engine {k + 1}", **STYLES[k % len(STYLES)]
+            )
         axs[0].set_ylabel("thrust, realised [N]")
     if rcs is not None and "on_time_s" in rcs:
-        axs[1].step(_t(rcs), np.nansum(rcs["on_time_s"], axis=1), where="post", color="C0", lw=2.6, alpha=0.45,
-                    label="commanded (GNC)")
+        axs[1].step(
+            _t(rcs),
+            np.nansum(rcs["on_time_s"], axis=1),
+            where="post",
+            color="C0",
+            lw=2.6,
+            alpha=0.45,
+            label="commanded (GNC)",
+        )
     if act is not None and "rcs_on_time_s" in act:
-        axs[1].plot(_t(act), np.nansum(act["rcs_on_time_s"], axis=1), ls="none", marker=".", ms=3, color="C3",
-                    label="realised (ACT)")
+        axs[1].plot(
+            _t(act),
+            np.nansum(act["rcs_on_time_s"], axis=1),
+            ls="none",
+            marker=".",
+            ms=3,
+            color="C3",
+            label="realised (ACT)",
+        )
     axs[1].set_ylabel("RCS on-time per cycle,\nall thrusters [s]")
     axs[1].set_xlabel("sim time [s]")
     for ax in axs:
@@ -302,10 +357,19 @@ def actuators(bag: dict, path: str | None, segments=(), fig=None) -> str | None:
 
 
 #: nav_error rows: error key, sigma key, quantity, frame words, unit, factor to that unit, axis names
-NAV_ROWS = (("dr_l_m", "sigma_r_l_m", "position error", "site", "m", 1.0, ("east", "north", "up")),
-            ("dv_l_mps", "sigma_v_l_mps", "velocity error", "site", "m/s", 1.0, ("east", "north", "up")),
-            ("dtheta_b_rad", "sigma_theta_rad", "attitude error", "body", "deg", math.degrees(1.0),
-             ("about x_B", "about y_B", "about z_B")))
+NAV_ROWS = (
+    ("dr_l_m", "sigma_r_l_m", "position error", "site", "m", 1.0, ("east", "north", "up")),
+    ("dv_l_mps", "sigma_v_l_mps", "velocity error", "site", "m/s", 1.0, ("east", "north", "up")),
+    (
+        "dtheta_b_rad",
+        "sigma_theta_rad",
+        "attitude error",
+        "body",
+        "deg",
+        math.degrees(1.0),
+        ("about x_B", "about y_B", "about z_B"),
+    ),
+)
 
 
 def nav_error(ne: dict | None, path: str | None, segments=(), fig=None) -> str | None:
@@ -314,8 +378,7 @@ def nav_error(ne: dict | None, path: str | None, segments=(), fig=None) -> str |
     if ne is None:
         return None
     t = ne["t_ns"] / 1e9
-    fig, axs = _figure(3, 3, (12, 8), fig, margins_in=(0.9, 0.2, 0.6, 0.7), hspace=0.28,
-                       wspace=0.22, sharex=True)
+    fig, axs = _figure(3, 3, (12, 8), fig, margins_in=(0.9, 0.2, 0.6, 0.7), hspace=0.28, wspace=0.22, sharex=True)
     _shade_phases(fig, axs, segments)
     for i, (ek, sk, what, frame, unit, k0, names) in enumerate(NAV_ROWS):
         e = ne[ek] * k0
@@ -328,8 +391,16 @@ def nav_error(ne: dict | None, path: str | None, segments=(), fig=None) -> str |
                 # the sigma drops at each update and grows between; drawn as the peak in each
                 # time bin, the sawtooth reads as its envelope instead of a solid band
                 se = envelope(s[:, j])
-                ax.fill_between(t, -se / k, se / k, color="0.55", alpha=0.22, lw=0, zorder=1,
-                                label="+-3 sigma (filter, peak)" if first else "_nolegend_")
+                ax.fill_between(
+                    t,
+                    -se / k,
+                    se / k,
+                    color="0.55",
+                    alpha=0.22,
+                    lw=0,
+                    zorder=1,
+                    label="+-3 sigma (filter, peak)" if first else "_nolegend_",
+                )
                 lim = np.nanpercentile(np.abs(np.concatenate([e[:, j], s[:, j]])), 99.5) * 1.3 / k
                 if np.isfinite(lim) and lim > 0:
                     ax.set_ylim(-lim, lim)
@@ -354,7 +425,7 @@ def slosh(bag: dict, path: str | None, segments=(), fig=None) -> str | None:
     if x is None or x.ndim != 2 or x.shape[1] < 3:
         return None
     n = x.shape[1] // 3
-    mag = np.linalg.norm(np.nan_to_num(x[:, :3 * n]).reshape(len(x), n, 3), axis=2)
+    mag = np.linalg.norm(np.nan_to_num(x[:, : 3 * n]).reshape(len(x), n, 3), axis=2)
     fig, ax = _figure(1, 1, (8, 4), fig)
     _shade_phases(fig, ax, segments)
     k, u = scale(mag, "m")
@@ -396,6 +467,12 @@ def mass(bag: dict, path: str | None, segments=(), fig=None) -> str | None:
 
 
 #: name -> (function, takes nav errors instead of the bag)
-PLOTS = {"trajectory": (trajectory, False), "velocities": (velocities, False), "attitude": (attitude, False),
-         "actuators": (actuators, False), "nav_error": (nav_error, True), "slosh": (slosh, False),
-         "mass": (mass, False)}
+PLOTS = {
+    "trajectory": (trajectory, False),
+    "velocities": (velocities, False),
+    "attitude": (attitude, False),
+    "actuators": (actuators, False),
+    "nav_error": (nav_error, True),
+    "slosh": (slosh, False),
+    "mass": (mass, False),
+}

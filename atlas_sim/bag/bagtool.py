@@ -7,6 +7,7 @@ again with its indexes and summary, and writes metadata.yaml with the true messa
 (atlas_sim.bag.bagwriter.repair). It prints what was recovered. Exit status 0: repaired (or
 already whole), 2: not a bag or unreadable.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,6 +22,7 @@ def main(argv=None) -> int:
     rp.add_argument("bag", help="the bag directory (RUN_DIR/bag) or a run directory")
     args = ap.parse_args(argv)
     from atlas_sim.bag.bagwriter import repair
+
     bag = args.bag
     if os.path.isdir(os.path.join(bag, "bag")):
         bag = os.path.join(bag, "bag")
@@ -31,8 +33,10 @@ def main(argv=None) -> int:
         return 2
     t = "-" if info["t_last_s"] is None else f"{info['t_last_s']:.3f} s"
     state = "was complete" if info["was_complete"] else "was not closed"
-    print(f"atlas bag repair: {bag}: {info['messages']} messages on {sum(1 for n in info['per_topic'].values() if n)} "
-          f"topics up to t = {t} ({state}); indexes and metadata.yaml rewritten")
+    print(
+        f"atlas bag repair: {bag}: {info['messages']} messages on {sum(1 for n in info['per_topic'].values() if n)} "
+        f"topics up to t = {t} ({state}); indexes and metadata.yaml rewritten"
+    )
     return 0
 
 

@@ -20,6 +20,7 @@ Limitations
 References
     MCAP specification (Foxglove, 2023); rosbag2 ``metadata.yaml`` version 9.
 """
+
 from __future__ import annotations
 
 import os
@@ -33,7 +34,7 @@ MAGIC = b"\x89MCAP0\r\n"
 CHUNK_BYTES = 1 << 20
 _U16, _U32, _U64 = struct.Struct("<H").pack, struct.Struct("<I").pack, struct.Struct("<Q").pack
 _REC = struct.Struct("<BQ").pack
-_MSG = struct.Struct("<BQHIQQ").pack          # opcode, length, channel, sequence, log time, publish time
+_MSG = struct.Struct("<BQHIQQ").pack  # opcode, length, channel, sequence, log time, publish time
 _MSG_FIXED = 2 + 4 + 8 + 8
 _DATA_END = _REC(0x0F, 4) + _U32(0)
 
@@ -63,8 +64,13 @@ def bag_file(bag_dir: str) -> str:
 class BagWriter:
     """Write one rosbag2 MCAP bag. ``topics``: {topic: (type, msgdef text, type hash)}."""
 
-    def __init__(self, bag_dir: str, topics: dict[str, tuple[str, str, str]], custom_data: dict[str, str],
-                 file_name: str | None = None):
+    def __init__(
+        self,
+        bag_dir: str,
+        topics: dict[str, tuple[str, str, str]],
+        custom_data: dict[str, str],
+        file_name: str | None = None,
+    ):
         os.makedirs(bag_dir)
         self.bag_dir = bag_dir
         self.path = os.path.join(bag_dir, file_name) if file_name else bag_file(bag_dir)
@@ -93,8 +99,14 @@ class BagWriter:
         return _record(0x03, _U16(self.sid[ty]) + _str(ty) + _str("ros2msg") + _str(definition))
 
     def _channel(self, tp: str) -> bytes:
-        return _record(0x04, _U16(self.cid[tp]) + _U16(self.sid[self.info[tp][0]]) + _str(tp) + _str("cdr")
-                       + _map([_str("offered_qos_profiles") + _str("[]")]))
+        return _record(
+            0x04,
+            _U16(self.cid[tp])
+            + _U16(self.sid[self.info[tp][0]])
+            + _str(tp)
+            + _str("cdr")
+            + _map([_str("offered_qos_profiles") + _str("[]")]),
+        )
 
     def add_topic(self, topic: str, info: tuple[str, str, str]) -> None:
         """A topic known only once it has a message: its schema and channel go into the open
@@ -139,7 +151,7 @@ class BagWriter:
 
     def _new_chunk(self) -> None:
         self.buf = bytearray()
-        self.index: dict[int, list[int]] = {}    # channel -> [log time, offset, ...]
+        self.index: dict[int, list[int]] = {}  # channel -> [log time, offset, ...]
         self.c_min, self.c_max = None, None
 
     # -- writing -----------------------------------------------------------------------
@@ -179,8 +191,7 @@ class BagWriter:
             return
         buf, index, c_min, c_max = bytes(self.buf), self.index, self.c_min, self.c_max
         self._new_chunk()
-        chunk = _record(0x06, _U64(c_min) + _U64(c_max) + _U64(len(buf)) + _U32(0) + _str("")
-                        + _U64(len(buf)) + buf)
+        chunk = _record(0x06, _U64(c_min) + _U64(c_max) + _U64(len(buf)) + _U32(0) + _str("") + _U64(len(buf)) + buf)
         start = self.data_end
         offsets, idx_recs, pos = [], [], start + len(chunk)
         for cid in sorted(index):
@@ -191,22 +202,40 @@ class BagWriter:
             pos += len(rec)
         idx = b"".join(idx_recs)
         self._write_at_end(chunk + idx)
-        self.chunk_indexes.append(_record(0x08, _U64(c_min) + _U64(c_max) + _U64(start) + _U64(len(chunk))
-                                          + _map(offsets) + _U64(len(idx)) + _str("") + _U64(len(buf))
-                                          + _U64(len(buf))))
+        self.chunk_indexes.append(
+            _record(
+                0x08,
+                _U64(c_min)
+                + _U64(c_max)
+                + _U64(start)
+                + _U64(len(chunk))
+                + _map(offsets)
+                + _U64(len(idx))
+                + _str("")
+                + _U64(len(buf))
+                + _U64(len(buf)),
+            )
+        )
         self.t_min = c_min if self.t_min is None else min(self.t_min, c_min)
         self.t_max = c_max if self.t_max is None else max(self.t_max, c_max)
-        if self._new_topics:            # readers take the topics from metadata.yaml: name the new ones
+        if self._new_topics:  # readers take the topics from metadata.yaml: name the new ones
             self._new_topics = False
             self.write_metadata()
 
     def metadata(self) -> dict:
         """The rosbag2 metadata of what has been written so far (the chunks on disk)."""
         counts = dict(self.counts)
-        for cid, lst in self.index.items():      # messages of the open chunk are not on disk yet
+        for cid, lst in self.index.items():  # messages of the open chunk are not on disk yet
             counts[cid] -= len(lst) // 2
-        return bag_metadata_dict(os.path.basename(self.path), self.topics, self.info, {tp: counts[self.cid[tp]] for tp in self.topics},
-                                 self.t_min, self.t_max, self.custom)
+        return bag_metadata_dict(
+            os.path.basename(self.path),
+            self.topics,
+            self.info,
+            {tp: counts[self.cid[tp]] for tp in self.topics},
+            self.t_min,
+            self.t_max,
+            self.custom,
+        )
 
     def write_metadata(self) -> None:
         write_atomic(os.path.join(self.bag_dir, "metadata.yaml"), yaml.safe_dump(self.metadata(), sort_keys=True))
@@ -230,9 +259,18 @@ class BagWriter:
                     summary.append(body)
                     pos += len(body)
             chan_counts = [_U16(c) + _U64(n) for c, n in sorted(self.counts.items())]
-            stats = _record(0x0B, _U64(sum(self.counts.values())) + _U16(len(self.schemas)) + _U32(len(self.channels))
-                            + _U32(0) + _U32(1) + _U32(len(self.chunk_indexes)) + _U64(self.t_min or 0)
-                            + _U64(self.t_max or 0) + _map(chan_counts))
+            stats = _record(
+                0x0B,
+                _U64(sum(self.counts.values()))
+                + _U16(len(self.schemas))
+                + _U32(len(self.channels))
+                + _U32(0)
+                + _U32(1)
+                + _U32(len(self.chunk_indexes))
+                + _U64(self.t_min or 0)
+                + _U64(self.t_max or 0)
+                + _map(chan_counts),
+            )
             groups.append((0x0B, pos, len(stats)))
             summary.append(stats)
             pos += len(stats)
@@ -259,8 +297,13 @@ class CountingStore:
     """BagWriter's interface without a file: the topics and message counts of a recording
     whose bag is not kept (a Monte Carlo run that succeeded; the Recorder digests it all the same)."""
 
-    def __init__(self, bag_dir: str, topics: dict[str, tuple[str, str, str]], custom_data: dict[str, str],
-                 file_name: str | None = None):
+    def __init__(
+        self,
+        bag_dir: str,
+        topics: dict[str, tuple[str, str, str]],
+        custom_data: dict[str, str],
+        file_name: str | None = None,
+    ):
         self.bag_dir = bag_dir
         self.topics = sorted(topics)
         self.cid = {tp: i + 1 for i, tp in enumerate(self.topics)}
@@ -290,18 +333,41 @@ def bag_metadata_dict(fname, topics, info, counts, t_min, t_max, custom) -> dict
     start = t_min or 0
     duration = (t_max - t_min) if t_min is not None else 0
     total = sum(counts.values())
-    return {"rosbag2_bagfile_information": {
-        "version": 9, "storage_identifier": "mcap", "relative_file_paths": [fname],
-        "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start},
-        "message_count": total,
-        "topics_with_message_count": [
-            {"topic_metadata": {"name": tp, "type": info[tp][0], "serialization_format": "cdr",
-                                "offered_qos_profiles": [], "type_description_hash": info[tp][2]},
-             "message_count": counts[tp]} for tp in topics],
-        "compression_format": "", "compression_mode": "",
-        "files": [{"path": fname, "starting_time": {"nanoseconds_since_epoch": start},
-                   "duration": {"nanoseconds": duration}, "message_count": total}],
-        "custom_data": dict(custom) or None, "ros_distro": "jazzy"}}
+    return {
+        "rosbag2_bagfile_information": {
+            "version": 9,
+            "storage_identifier": "mcap",
+            "relative_file_paths": [fname],
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": total,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": tp,
+                        "type": info[tp][0],
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": [],
+                        "type_description_hash": info[tp][2],
+                    },
+                    "message_count": counts[tp],
+                }
+                for tp in topics
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "files": [
+                {
+                    "path": fname,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": total,
+                }
+            ],
+            "custom_data": dict(custom) or None,
+            "ros_distro": "jazzy",
+        }
+    }
 
 
 # ----------------------------------------------------------------------------- repair
@@ -327,24 +393,24 @@ def scan(path: str):
             body_end = p + 9 + length
             if body_end > len(data):
                 return False
-            body = data[p + 9:body_end]
+            body = data[p + 9 : body_end]
             if op == 0x03:
-                sid, = struct.unpack_from("<H", body, 0)
-                ln, = struct.unpack_from("<I", body, 2)
-                name = bytes(body[6:6 + ln]).decode()
+                (sid,) = struct.unpack_from("<H", body, 0)
+                (ln,) = struct.unpack_from("<I", body, 2)
+                name = bytes(body[6 : 6 + ln]).decode()
                 schemas[sid] = (name, body)
             elif op == 0x04:
                 cid, sid = struct.unpack_from("<HH", body, 0)
-                ln, = struct.unpack_from("<I", body, 4)
-                channels[cid] = (bytes(body[8:8 + ln]).decode(), sid, body)
+                (ln,) = struct.unpack_from("<I", body, 4)
+                channels[cid] = (bytes(body[8 : 8 + ln]).decode(), sid, body)
             elif op == 0x05:
                 cid, _seq, t, _pt = struct.unpack_from("<HIQQ", body, 0)
                 messages.append((cid, t, bytes(body[22:])))
             elif op == 0x06 and not inside:
-                rec_len, = struct.unpack_from("<Q", body, 8 + 8 + 8 + 4 + 4 + struct.unpack_from("<I", body, 28)[0])
+                (rec_len,) = struct.unpack_from("<Q", body, 8 + 8 + 8 + 4 + 4 + struct.unpack_from("<I", body, 28)[0])
                 off = 8 + 8 + 8 + 4 + 4 + struct.unpack_from("<I", body, 28)[0] + 8
                 before = len(messages)
-                if not parse_records(body[off:off + rec_len], 0, True):
+                if not parse_records(body[off : off + rec_len], 0, True):
                     del messages[before:]
                     return False
             elif op in (0x0F, 0x02) and not inside:
@@ -375,21 +441,24 @@ def repair(bag_dir: str, custom_data: dict | None = None) -> dict:
     if os.path.exists(mpath):
         with open(mpath) as fh:
             old_meta = (yaml.safe_load(fh) or {}).get("rosbag2_bagfile_information", {}) or {}
-    hashes = {t["topic_metadata"]["name"]: t["topic_metadata"].get("type_description_hash", "")
-              for t in old_meta.get("topics_with_message_count", []) or []}
+    hashes = {
+        t["topic_metadata"]["name"]: t["topic_metadata"].get("type_description_hash", "")
+        for t in old_meta.get("topics_with_message_count", []) or []
+    }
     topics = {}
-    for cid, (topic, sid, _body) in sorted(channels.items()):
+    for _cid, (topic, sid, _body) in sorted(channels.items()):
         name, body = schemas[sid]
-        ln, = struct.unpack_from("<I", body, 2)
+        (ln,) = struct.unpack_from("<I", body, 2)
         p = 6 + ln
-        ln2, = struct.unpack_from("<I", body, p)
+        (ln2,) = struct.unpack_from("<I", body, p)
         p += 4 + ln2
-        dl, = struct.unpack_from("<I", body, p)
-        topics[topic] = (name, bytes(body[p + 4:p + 4 + dl]).decode(), hashes.get(topic, ""))
+        (dl,) = struct.unpack_from("<I", body, p)
+        topics[topic] = (name, bytes(body[p + 4 : p + 4 + dl]).decode(), hashes.get(topic, ""))
     custom = custom_data if custom_data is not None else (old_meta.get("custom_data") or {})
     tmp_dir = bag_dir.rstrip("/") + ".repair"
     if os.path.exists(tmp_dir):
         import shutil
+
         shutil.rmtree(tmp_dir)
     w = BagWriter(tmp_dir, topics, custom, file_name=os.path.basename(path))
     by_cid = {cid: topic for cid, (topic, _s, _b) in channels.items()}
@@ -402,5 +471,9 @@ def repair(bag_dir: str, custom_data: dict | None = None) -> dict:
     os.replace(os.path.join(tmp_dir, "metadata.yaml"), mpath)
     os.rmdir(tmp_dir)
     t_last = max((t for _c, t, _d in messages), default=None)
-    return {"messages": len(messages), "per_topic": per_topic, "t_last_s": None if t_last is None else t_last / 1e9,
-            "was_complete": bool(had_summary)}
+    return {
+        "messages": len(messages),
+        "per_topic": per_topic,
+        "t_last_s": None if t_last is None else t_last / 1e9,
+        "was_complete": bool(had_summary),
+    }

@@ -17,6 +17,7 @@ Limitations
     Messages are not buffered for late clients: a client sees what is sent after it
     subscribed, as with any live ROS 2 topic.
 """
+
 from __future__ import annotations
 
 import time
@@ -29,10 +30,12 @@ class LiveView:
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", name: str = "atlas"):
         import foxglove
+
         self._fg = foxglove
         self.context = foxglove.Context()
-        self.server = foxglove.start_server(name=name, host=host, port=port, context=self.context,
-                                            capabilities=[foxglove.Capability.Time])
+        self.server = foxglove.start_server(
+            name=name, host=host, port=port, context=self.context, capabilities=[foxglove.Capability.Time]
+        )
         self.port = self.server.port
         self.channels: dict = {}
         self._t_broadcast = None
@@ -40,14 +43,14 @@ class LiveView:
     def add_topics(self, types: dict[str, str]) -> None:
         """Advertise a channel per topic, with its message definition as the schema."""
         from atlas_io.typestore import typestore
+
         store = typestore()
         for topic, typename in sorted(types.items()):
             if topic in self.channels:
                 continue
             msgdef, _digest = store.generate_msgdef(typename, ros_version=2)
             schema = self._fg.Schema(name=typename, encoding="ros2msg", data=msgdef.encode())
-            self.channels[topic] = self._fg.Channel(topic, schema=schema, message_encoding="cdr",
-                                                    context=self.context)
+            self.channels[topic] = self._fg.Channel(topic, schema=schema, message_encoding="cdr", context=self.context)
 
     def write(self, topic: str, t_ns: int, data: bytes) -> None:
         ch = self.channels.get(topic)

@@ -18,6 +18,7 @@ It also keeps what the run summary needs (the events, the first and last truth a
 telemetry, and every truth and telemetry message for the filter health), taken in the
 canonical order too. Lockstep control topics are not recorded.
 """
+
 from __future__ import annotations
 
 import functools
@@ -35,7 +36,7 @@ from atlas_sim.run.files import is_disk_full, write_atomic
 
 FLUSH_PERIOD_NS = 1_000_000_000
 KEEP_LAST = ("/atlas/dke/truth", "/atlas/gnc/telemetry", "/atlas/act/telemetry")
-FIRST_PREFIX = "first:"      # the first message of a KEEP_LAST topic is kept under "first:<topic>"
+FIRST_PREFIX = "first:"  # the first message of a KEEP_LAST topic is kept under "first:<topic>"
 EVENT_TYPE = "atlas_msgs/msg/Event"
 _LEN = struct.Struct("<qI").pack
 _STAMP = struct.Struct("<iI").unpack_from
@@ -46,8 +47,12 @@ def code_version() -> str:
     """``git describe`` of the checkout, once per process (a campaign worker flies many runs)."""
     root = os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
     try:
-        rev = subprocess.run(["git", "-C", root, "describe", "--always", "--dirty", "--abbrev=12"],
-                             capture_output=True, text=True, timeout=5).stdout.strip()
+        rev = subprocess.run(
+            ["git", "-C", root, "describe", "--always", "--dirty", "--abbrev=12"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         rev = ""
     return rev or "unknown"
@@ -79,6 +84,7 @@ def bag_digest(bag_dir: str) -> str:
     from pathlib import Path
 
     from rosbags.highlevel import AnyReader
+
     with AnyReader([Path(bag_dir)]) as reader:
         return digest_of((t, c.topic, bytes(raw)) for c, t, raw in reader.messages())
 
@@ -99,8 +105,16 @@ class Recorder:
     why, the bag keeps everything up to its last chunk, and RecorderError is raised.
     """
 
-    def __init__(self, bag_dir: str, topics: dict[str, str], metadata: dict[str, str],
-                 flush_period_ns: int = FLUSH_PERIOD_NS, derive=None, sinks=(), store=BagWriter):
+    def __init__(
+        self,
+        bag_dir: str,
+        topics: dict[str, str],
+        metadata: dict[str, str],
+        flush_period_ns: int = FLUSH_PERIOD_NS,
+        derive=None,
+        sinks=(),
+        store=BagWriter,
+    ):
         """``derive``: a deriver (atlas_sim.bag.viz.VizDeriver) fed every message in canonical order,
         with ``topics`` ({topic: type} of what it derives), whose derived messages are recorded
         too (a derived topic gets its connection with its first message); ``sinks``: objects with ``add_topics(types)``, ``write(topic, t_ns, data)``
@@ -110,8 +124,7 @@ class Recorder:
         self.types = dict(topics)
         self.derive = derive
         self.sinks = tuple(sinks)
-        self.writer = store(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()},
-                                metadata)
+        self.writer = store(bag_dir, {tp: (ty, msgdef(ty), type_hash(ty)) for tp, ty in topics.items()}, metadata)
         self._keep = frozenset(KEEP_LAST)
         self.flush_period_ns = int(flush_period_ns)
         self.batch: list[tuple] = []
@@ -120,7 +133,7 @@ class Recorder:
         self._digest: list[tuple[int, str, bytes]] = []
         self.events: list[dict] = []
         self.last: dict[str, bytes] = {}
-        self.series: dict[str, list[bytes]] = {t: [] for t in KEEP_LAST}   # every message of those, in order
+        self.series: dict[str, list[bytes]] = {t: [] for t in KEEP_LAST}  # every message of those, in order
         self.error = ""
         self.closed = False
         self._enc = {tp: cdr.encoder(ty) for tp, ty in topics.items()}
@@ -196,7 +209,7 @@ class Recorder:
     def _write_batch(self, batch) -> None:
         items = [(t, topic, data) for t, topic, _src, _n, data, _event in batch]
         w, keep, last, cid = self.writer, self._keep, self.last, self.writer.cid
-        for t, topic, _src, _n, data, event in batch:
+        for _t, topic, _src, _n, data, event in batch:
             if topic not in cid:
                 ty = self.types[topic]
                 w.add_topic(topic, (ty, msgdef(ty), type_hash(ty)))
@@ -240,6 +253,7 @@ class Recorder:
         """The run's filter health (atlas_sim.run.summary.health_from_cdr) from the truth and
         telemetry recorded."""
         from atlas_sim.run.summary import health_from_cdr
+
         return health_from_cdr(self.series, self.types)
 
     def close(self) -> None:
@@ -249,8 +263,7 @@ class Recorder:
         try:
             self.flush()
             if self.derive is not None and not self.closed:
-                self._write_batch(sorted((t, tp, "~", k, d, None)
-                                         for k, (tp, t, d) in enumerate(self.derive.finish())))
+                self._write_batch(sorted((t, tp, "~", k, d, None) for k, (tp, t, d) in enumerate(self.derive.finish())))
             if not self.closed:
                 self.closed = True
                 self.writer.close()
@@ -273,9 +286,15 @@ def recorded_topics(scen) -> dict[str, str]:
 
 def bag_metadata(scen, mode: str) -> dict[str, str]:
     from atlas_sim.run.scenario import canonical_yaml, params_yaml
-    return {"atlas.scenario": scen.name, "atlas.scenario_yaml": canonical_yaml(scen),
-            "atlas.params_yaml": params_yaml(scen),
-            "atlas.seed": str(scen.seed), "atlas.code_version": code_version(), "atlas.mode": mode}
+
+    return {
+        "atlas.scenario": scen.name,
+        "atlas.scenario_yaml": canonical_yaml(scen),
+        "atlas.params_yaml": params_yaml(scen),
+        "atlas.seed": str(scen.seed),
+        "atlas.code_version": code_version(),
+        "atlas.mode": mode,
+    }
 
 
 class RecordState:
@@ -286,9 +305,16 @@ class RecordState:
     the bag of a recorder that left no record.
     """
 
-    def __init__(self, counts, digest, events, last, types, lost=None, signal=None, error="", recovered=None,
-                 health=None):
-        self.counts, self._digest, self.events, self.last, self.types = dict(counts), digest, list(events), dict(last), dict(types)
+    def __init__(
+        self, counts, digest, events, last, types, lost=None, signal=None, error="", recovered=None, health=None
+    ):
+        self.counts, self._digest, self.events, self.last, self.types = (
+            dict(counts),
+            digest,
+            list(events),
+            dict(last),
+            dict(types),
+        )
         self.health = health
         self.lost = dict(lost or {})
         self.signal = signal
@@ -296,9 +322,10 @@ class RecordState:
         self.recovered = recovered
 
     @classmethod
-    def of(cls, rec: "Recorder") -> "RecordState":
-        return cls(rec.counts, rec.digest(), rec.events, rec.last, rec.types, error=rec.error,
-                   health=rec.filter_health())
+    def of(cls, rec: Recorder) -> RecordState:
+        return cls(
+            rec.counts, rec.digest(), rec.events, rec.last, rec.types, error=rec.error, health=rec.filter_health()
+        )
 
     def digest(self) -> str:
         return self._digest
@@ -311,17 +338,38 @@ class RecordState:
         return None if data is None else cdr.decoder(self.types[topic])(data)
 
     def save(self, path: str) -> None:
-        write_atomic(path, json.dumps({"counts": self.counts, "digest": self._digest, "events": self.events,
-                                       "last": {k: v.hex() for k, v in self.last.items()}, "types": self.types,
-                                       "lost": self.lost, "signal": self.signal, "error": self.error,
-                                       "health": self.health}))
+        write_atomic(
+            path,
+            json.dumps(
+                {
+                    "counts": self.counts,
+                    "digest": self._digest,
+                    "events": self.events,
+                    "last": {k: v.hex() for k, v in self.last.items()},
+                    "types": self.types,
+                    "lost": self.lost,
+                    "signal": self.signal,
+                    "error": self.error,
+                    "health": self.health,
+                }
+            ),
+        )
 
     @classmethod
-    def load(cls, path: str) -> "RecordState":
+    def load(cls, path: str) -> RecordState:
         with open(path) as fh:
             d = json.load(fh)
-        return cls(d["counts"], d["digest"], d["events"], {k: bytes.fromhex(v) for k, v in d["last"].items()},
-                   d["types"], d.get("lost"), d.get("signal"), d.get("error", ""), health=d.get("health"))
+        return cls(
+            d["counts"],
+            d["digest"],
+            d["events"],
+            {k: bytes.fromhex(v) for k, v in d["last"].items()},
+            d["types"],
+            d.get("lost"),
+            d.get("signal"),
+            d.get("error", ""),
+            health=d.get("health"),
+        )
 
 
 def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
@@ -330,6 +378,7 @@ def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
     from pathlib import Path
 
     from rosbags.highlevel import AnyReader
+
     error = ""
     try:
         info = repair(bag_dir)
@@ -354,10 +403,9 @@ def recover(bag_dir: str, types: dict[str, str]) -> RecordState:
         if topic in KEEP_LAST:
             last.setdefault(FIRST_PREFIX + topic, data)
             last[topic] = data
-        elif topic == EVENTS_TOPIC:      # a bag read back: its events are decoded for the summary
+        elif topic == EVENTS_TOPIC:  # a bag read back: its events are decoded for the summary
             events.append(event_dict(t, cdr.decoder(EVENT_TYPE)(data)))
     from atlas_sim.run.summary import health_from_cdr
+
     rec.health = health_from_cdr({tp: [d for _t, top, d in items if top == tp] for tp in KEEP_LAST}, types)
     return rec
-
-

@@ -37,6 +37,7 @@ Limitations
     The lander is drawn as a box with legs' footprint size, not a mesh. Craters are the
     ones the crater sensor matched in its latest image (catalogue positions).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -48,10 +49,10 @@ from atlas_io.cdr import dtype_of
 from atlas_io.cdrbulk import layout
 from atlas_sim.events import describe
 
-POSE_PERIOD_NS = 250_000_000           # truth pose and TF
-ESTIMATE_PERIOD_NS = 500_000_000       # estimated pose
-NAV_PERIOD_NS = 1_000_000_000          # navigation errors
-MARKER_PERIOD_NS = 1_000_000_000       # markers
+POSE_PERIOD_NS = 250_000_000  # truth pose and TF
+ESTIMATE_PERIOD_NS = 500_000_000  # estimated pose
+NAV_PERIOD_NS = 1_000_000_000  # navigation errors
+MARKER_PERIOD_NS = 1_000_000_000  # markers
 PATH_POINT_PERIOD_NS = 1_000_000_000
 PATH_PERIOD_NS = 10_000_000_000
 
@@ -64,12 +65,18 @@ NAV_V, NAV_V3 = "/atlas/viz/nav_error/velocity_mps", "/atlas/viz/nav_error/veloc
 TF, ROSOUT = "/tf", "/rosout"
 
 VIZ_TOPICS: dict[str, str] = {
-    POSE_T: "geometry_msgs/msg/PoseStamped", POSE_E: "geometry_msgs/msg/PoseStamped",
-    PATH_T: "nav_msgs/msg/Path", PATH_E: "nav_msgs/msg/Path",
-    MARK_T: "visualization_msgs/msg/MarkerArray", MARK_E: "visualization_msgs/msg/MarkerArray",
-    NAV_P: "geometry_msgs/msg/Vector3Stamped", NAV_P3: "geometry_msgs/msg/Vector3Stamped",
-    NAV_V: "geometry_msgs/msg/Vector3Stamped", NAV_V3: "geometry_msgs/msg/Vector3Stamped",
-    TF: "tf2_msgs/msg/TFMessage", ROSOUT: "rcl_interfaces/msg/Log",
+    POSE_T: "geometry_msgs/msg/PoseStamped",
+    POSE_E: "geometry_msgs/msg/PoseStamped",
+    PATH_T: "nav_msgs/msg/Path",
+    PATH_E: "nav_msgs/msg/Path",
+    MARK_T: "visualization_msgs/msg/MarkerArray",
+    MARK_E: "visualization_msgs/msg/MarkerArray",
+    NAV_P: "geometry_msgs/msg/Vector3Stamped",
+    NAV_P3: "geometry_msgs/msg/Vector3Stamped",
+    NAV_V: "geometry_msgs/msg/Vector3Stamped",
+    NAV_V3: "geometry_msgs/msg/Vector3Stamped",
+    TF: "tf2_msgs/msg/TFMessage",
+    ROSOUT: "rcl_interfaces/msg/Log",
 }
 
 _FIELDS = {
@@ -80,7 +87,12 @@ _FIELDS = {
     T_HDA: ("valid", "r_target_l_m"),
 }
 
-_ORANGE, _GREY, _CYAN, _YELLOW = (1.0, 0.55, 0.1, 0.9), (0.75, 0.75, 0.78, 1.0), (0.2, 0.8, 1.0, 0.5), (1.0, 0.9, 0.2, 1.0)
+_ORANGE, _GREY, _CYAN, _YELLOW = (
+    (1.0, 0.55, 0.1, 0.9),
+    (0.75, 0.75, 0.78, 1.0),
+    (0.2, 0.8, 1.0, 0.5),
+    (1.0, 0.9, 0.2, 1.0),
+)
 _GREEN, _RED, _WHITE = (0.2, 0.9, 0.3, 0.9), (1.0, 0.2, 0.2, 0.9), (1.0, 1.0, 1.0, 0.8)
 _LOG_LEVEL = {"abort": 40, "error": 40, "warn": 30}
 
@@ -94,18 +106,21 @@ class FieldReader:
 
     def __init__(self, store, typename: str, fields: tuple[str, ...]):
         self.store, self.typename, self.fields = store, typename, fields
-        self._shape = None          # (length, prefixes, {field: spec}, [(offset, prefix bytes)])
+        self._shape = None  # (length, prefixes, {field: spec}, [(offset, prefix bytes)])
 
     def read(self, raw: bytes) -> dict:
         sh = self._shape
-        if sh is None or sh[0] != len(raw) or any(raw[p:p + 4] != v for p, v in sh[2]):
+        if sh is None or sh[0] != len(raw) or any(raw[p : p + 4] != v for p, v in sh[2]):
             specs, prefixes = layout(self.store, self.typename, raw)
-            sh = self._shape = (len(raw), {f: specs[f] for f in self.fields if f in specs},
-                                [(p, raw[p:p + 4]) for p in prefixes])
+            sh = self._shape = (
+                len(raw),
+                {f: specs[f] for f in self.fields if f in specs},
+                [(p, raw[p : p + 4]) for p in prefixes],
+            )
         out = {}
         for f, (off, t, count, scalar) in sh[1].items():
             if t == "string":
-                out[f] = raw[off:off + count].decode("utf-8", "replace")
+                out[f] = raw[off : off + count].decode("utf-8", "replace")
                 continue
             a = np.frombuffer(raw, dtype=dtype_of(t), count=count, offset=off)
             out[f] = a[0].item() if scalar else a
@@ -146,10 +161,11 @@ class VizDeriver:
         The RCS command cycle [s] (the ACT telemetry period): scales the firing plumes.
     """
 
-    topics = VIZ_TOPICS      # what it derives, {topic: type}: the recorder adds these connections
+    topics = VIZ_TOPICS  # what it derives, {topic: type}: the recorder adds these connections
 
     def __init__(self, vehicle, site, types: dict[str, str], act_cycle_s: float = 0.25):
         from atlas_io.typestore import typestore
+
         store = typestore()
         self.readers = {tp: FieldReader(store, types[tp], f) for tp, f in _FIELDS.items() if tp in types}
         self.C_LM = np.asarray(site.C_ML).T
@@ -159,14 +175,16 @@ class VizDeriver:
         self.eng_F = float(vehicle.engine_thrust_max_N)
         self.rcs_r_B, self.rcs_d_B = (np.asarray(a, dtype=float) for a in vehicle.rcs_layout())
         self.act_cycle_s = float(act_cycle_s)
-        self.last = {}                            # topic -> fields of its latest message
-        self.pose, self.mark, self.pt, self.full_path = (_Every(p) for p in (
-            POSE_PERIOD_NS, MARKER_PERIOD_NS, PATH_POINT_PERIOD_NS, PATH_PERIOD_NS))
-        self.pose_e, self.mark_e, self.pt_e, self.full_path_e = (_Every(p) for p in (
-            ESTIMATE_PERIOD_NS, MARKER_PERIOD_NS, PATH_POINT_PERIOD_NS, PATH_PERIOD_NS))
+        self.last = {}  # topic -> fields of its latest message
+        self.pose, self.mark, self.pt, self.full_path = (
+            _Every(p) for p in (POSE_PERIOD_NS, MARKER_PERIOD_NS, PATH_POINT_PERIOD_NS, PATH_PERIOD_NS)
+        )
+        self.pose_e, self.mark_e, self.pt_e, self.full_path_e = (
+            _Every(p) for p in (ESTIMATE_PERIOD_NS, MARKER_PERIOD_NS, PATH_POINT_PERIOD_NS, PATH_PERIOD_NS)
+        )
         self.nav = _Every(NAV_PERIOD_NS)
-        self.raw = {}                             # topic -> raw latest message, not decoded yet
-        self.path = {PATH_T: vc.PathEncoder(SITE), PATH_E: vc.PathEncoder(SITE)}   # each pose encoded once
+        self.raw = {}  # topic -> raw latest message, not decoded yet
+        self.path = {PATH_T: vc.PathEncoder(SITE), PATH_E: vc.PathEncoder(SITE)}  # each pose encoded once
         self.t_last = 0
         self.truth_t = None
 
@@ -212,8 +230,9 @@ class VizDeriver:
         return any(k.due(t) for k in (self.pt, self.pose, self.mark, self.full_path, self.nav))
 
     def _telemetry_due(self, t: int) -> bool:
-        return (any(k.due(t) for k in (self.pt_e, self.pose_e, self.mark_e, self.full_path_e))
-                or (self.nav.due(t) and self.truth_t == t))
+        return any(k.due(t) for k in (self.pt_e, self.pose_e, self.mark_e, self.full_path_e)) or (
+            self.nav.due(t) and self.truth_t == t
+        )
 
     def finish(self) -> list[tuple[str, int, bytes]]:
         """The whole paths at the end of the run."""
@@ -253,9 +272,16 @@ class VizDeriver:
             for i, r_B in enumerate(self.eng_r_B):
                 frac = float(act["thrust_me_n"][i]) / self.eng_F if i < len(act["thrust_me_n"]) else 0.0
                 a = p + C_LB @ r_B
-                ms.append(vc.marker("engine_thrust", i, vc.ARROW, (0.3, 0.6, 0.8),
-                                    _ORANGE if frac > 0.0 else (0.0, 0.0, 0.0, 0.0),
-                                    points=np.array([a, a + plume_L * (0.5 + 8.0 * frac)])))
+                ms.append(
+                    vc.marker(
+                        "engine_thrust",
+                        i,
+                        vc.ARROW,
+                        (0.3, 0.6, 0.8),
+                        _ORANGE if frac > 0.0 else (0.0, 0.0, 0.0, 0.0),
+                        points=np.array([a, a + plume_L * (0.5 + 8.0 * frac)]),
+                    )
+                )
             on = np.asarray(act["rcs_on_time_s"], dtype=float)
             seg = []
             for j in np.flatnonzero(on > 0.0):
@@ -264,12 +290,11 @@ class VizDeriver:
             ms.append(vc.marker("rcs_firings", 0, vc.LINE_LIST, (0.15, 0.0, 0.0), _CYAN, points=seg))
         hda = self._latest(T_HDA)
         if hda is not None and hda["valid"]:
-            ms.append(vc.marker("hda_targets", 0, vc.SPHERE_LIST, (4.0, 4.0, 4.0), _YELLOW,
-                                points=hda["r_target_l_m"]))
+            ms.append(vc.marker("hda_targets", 0, vc.SPHERE_LIST, (4.0, 4.0, 4.0), _YELLOW, points=hda["r_target_l_m"]))
         cr = self._latest(T_CRATERS)
         if cr is not None:
             n = int(cr["n"]) if cr["valid"] else 0
-            r_M = np.asarray(cr["r_crater_m_m"], dtype=float)[:3 * n].reshape(n, 3)
+            r_M = np.asarray(cr["r_crater_m_m"], dtype=float)[: 3 * n].reshape(n, 3)
             pts = (r_M - self.r_LM_M_m) @ self.C_LM.T
             ms.append(vc.marker("craters_matched", 0, vc.SPHERE_LIST, (20.0, 20.0, 20.0), _WHITE, points=pts))
         return ms
@@ -286,9 +311,20 @@ class VizDeriver:
         if self.truth_t == t and self.nav.take(t):
             out += self._nav_error(t, f)
         if self.mark_e.take(t):
-            out.append((MARK_E, t, vc.marker_array(t, SITE, [
-                self._body("lander_estimate", p, q, (0.3, 0.5, 1.0, 0.45)),
-                vc.marker("gnc_target", 0, vc.SPHERE, (3.0, 3.0, 3.0), _RED, f["r_target_l_m"])])))
+            out.append(
+                (
+                    MARK_E,
+                    t,
+                    vc.marker_array(
+                        t,
+                        SITE,
+                        [
+                            self._body("lander_estimate", p, q, (0.3, 0.5, 1.0, 0.45)),
+                            vc.marker("gnc_target", 0, vc.SPHERE, (3.0, 3.0, 3.0), _RED, f["r_target_l_m"]),
+                        ],
+                    ),
+                )
+            )
         if self.full_path_e.take(t):
             out.append((PATH_E, t, self.path[PATH_E].message(t)))
         return out
@@ -302,10 +338,12 @@ class VizDeriver:
             return []
         s3 = 3.0 * np.sqrt(np.maximum(cov[:6], 0.0))
         frame = "moon_inertial"
-        return [(NAV_P, t, vc.vector3_stamped(t, frame, f["r_bi_i_est_m"] - tr["r_bi_i_m"])),
-                (NAV_P3, t, vc.vector3_stamped(t, frame, s3[:3])),
-                (NAV_V, t, vc.vector3_stamped(t, frame, f["v_bi_i_est_mps"] - tr["v_bi_i_mps"])),
-                (NAV_V3, t, vc.vector3_stamped(t, frame, s3[3:6]))]
+        return [
+            (NAV_P, t, vc.vector3_stamped(t, frame, f["r_bi_i_est_m"] - tr["r_bi_i_m"])),
+            (NAV_P3, t, vc.vector3_stamped(t, frame, s3[:3])),
+            (NAV_V, t, vc.vector3_stamped(t, frame, f["v_bi_i_est_mps"] - tr["v_bi_i_mps"])),
+            (NAV_V3, t, vc.vector3_stamped(t, frame, s3[3:6])),
+        ]
 
     # ------------------------------------------------------------------ events
     def _event(self, t: int, event: dict):
@@ -319,6 +357,7 @@ def viz_for(scen) -> VizDeriver:
     """The deriver of a scenario's run: its vehicle, site and recorded topic types."""
     from atlas_core.frames import Site
     from atlas_sim.bag.recorder import recorded_topics
+
     site = Site(scen.site["lat_deg"], scen.site["lon_deg"], scen.site.get("height_m", 0.0))
     cycle = next((ln.period_ns / 1e9 for ln in scen.links if ln.topic == T_ACT_TEL), 0.25)
     return VizDeriver(scen.vehicle, site, recorded_topics(scen), act_cycle_s=cycle)

@@ -25,6 +25,7 @@ and the data for bench.json) and add it to ``SECTIONS``.
 
 Writes bench.json in the output directory (default runs/bench).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -90,6 +91,7 @@ def _fresh(path):
 
 def _rate_scenario(path: str, hz: int):
     from atlas_sim.run.scenario import parse, read_yaml_mapping
+
     raw = dict(read_yaml_mapping(path))
     mods = {k: dict(v or {}) for k, v in raw["modules"].items()}
     for role in ("dke", "sen", "gnc"):
@@ -108,6 +110,7 @@ def composed_figures(scen, out_dir: str, repeats: int = 1, replay: bool = False)
     ``module_cpu_us_per_step``, a figure robust to other load on the machine.
     """
     from atlas_sim.modes.composed import run_composed
+
     best = None
     for i in range(repeats):
         steps: dict[str, int] = {}
@@ -126,18 +129,24 @@ def composed_figures(scen, out_dir: str, repeats: int = 1, replay: bool = False)
             best = (s, timing, steps, cpu, calls)
     s, timing, steps, cpu, calls = best
     compute = sum(timing["compute_s"].values())
-    out = {"wall_s": round(s["wall_s"], 3), "cpu_s": round(cpu, 3), "t_end_s": s["t_end_s"], "outcome": s["outcome"],
-           "stops": timing["stops"], "module_compute_s": {k: round(v, 4) for k, v in timing["compute_s"].items()},
-           "module_steps": steps,
-           "module_us_per_step": {k: round(v / max(steps.get(k, 0), 1) * 1e6, 2)
-                                  for k, v in timing["compute_s"].items()},
-           "framework_overhead_s": round(s["wall_s"] - compute, 4),
-           "framework_us_per_stop": round((s["wall_s"] - compute) / max(timing["stops"], 1) * 1e6, 2),
-           "digest": s["digest"]}
+    out = {
+        "wall_s": round(s["wall_s"], 3),
+        "cpu_s": round(cpu, 3),
+        "t_end_s": s["t_end_s"],
+        "outcome": s["outcome"],
+        "stops": timing["stops"],
+        "module_compute_s": {k: round(v, 4) for k, v in timing["compute_s"].items()},
+        "module_steps": steps,
+        "module_us_per_step": {k: round(v / max(steps.get(k, 0), 1) * 1e6, 2) for k, v in timing["compute_s"].items()},
+        "framework_overhead_s": round(s["wall_s"] - compute, 4),
+        "framework_us_per_stop": round((s["wall_s"] - compute) / max(timing["stops"], 1) * 1e6, 2),
+        "digest": s["digest"],
+    }
     if replay:
         out["module_cpu_us_per_step"] = replay_cpu_us(scen, calls)
-        out["framework_cpu_s"] = round(cpu - sum(out["module_cpu_us_per_step"][k] * steps[k] * 1e-6
-                                                 for k in out["module_cpu_us_per_step"]), 3)
+        out["framework_cpu_s"] = round(
+            cpu - sum(out["module_cpu_us_per_step"][k] * steps[k] * 1e-6 for k in out["module_cpu_us_per_step"]), 3
+        )
     return out
 
 
@@ -145,6 +154,7 @@ def replay_cpu_us(scen, calls: dict) -> dict:
     """CPU microseconds per step of each module re-stepped alone on its recorded inputs."""
     from atlas_sim.run.runtime import build_module
     from atlas_sim.run.schedule import Plan
+
     plan = Plan(scen)
     res = {}
     for name, seq in calls.items():
@@ -160,17 +170,29 @@ def bench_rates(ctx: Context) -> Section:
     sec = Section("Composed nominal, GNC rate sweep (DKE, SEN, GNC at the rate; ACT 4 Hz)")
     targets = {8: "<= 1.0 s (aim 0.5 s)", 16: "<= 1.8 s (aim 1.0 s)", 32: ""}
     for hz in RATES_HZ:
-        f = composed_figures(_rate_scenario(ctx.nominal, hz), os.path.join(ctx.tmp, f"rate{hz}"),
-                             repeats=1 if ctx.quick else 2, replay=True)
+        f = composed_figures(
+            _rate_scenario(ctx.nominal, hz),
+            os.path.join(ctx.tmp, f"rate{hz}"),
+            repeats=1 if ctx.quick else 2,
+            replay=True,
+        )
         sec.data[f"{hz}hz"] = f
         sec.row(f"{hz} Hz: wall ({f['outcome']}, {f['t_end_s']:.0f} s sim)", f["wall_s"], "s", targets[hz])
         sec.row(f"{hz} Hz: CPU time of the run", f["cpu_s"], "s")
         for mod, us in f["module_cpu_us_per_step"].items():
-            sec.row(f"{hz} Hz: {mod} per step (CPU, replayed)", us, "us",
-                    f"{f['module_us_per_step'][mod]:.1f} us wall in the run"
-                    + ("; target <= 15 us" if mod == "dke" and hz == 8 else ""))
-        sec.row(f"{hz} Hz: framework (CPU: run less modules)", f["framework_cpu_s"], "s",
-                f"wall {f['framework_overhead_s']:.2f} s, {f['framework_us_per_stop']:.1f} us per stop")
+            sec.row(
+                f"{hz} Hz: {mod} per step (CPU, replayed)",
+                us,
+                "us",
+                f"{f['module_us_per_step'][mod]:.1f} us wall in the run"
+                + ("; target <= 15 us" if mod == "dke" and hz == 8 else ""),
+            )
+        sec.row(
+            f"{hz} Hz: framework (CPU: run less modules)",
+            f["framework_cpu_s"],
+            "s",
+            f"wall {f['framework_overhead_s']:.2f} s, {f['framework_us_per_stop']:.1f} us per stop",
+        )
     return sec
 
 
@@ -206,19 +228,32 @@ def bench_startup(ctx: Context) -> Section:
     except OSError:
         m = None
     if m:
-        sec.data["kernel_compile"] = {"kernels": int(m.group(1)), "wall_s": float(m.group(2)),
-                                      "cpu_s": float(m.group(3))}
-        sec.row(f"first use of ./atlas: compile {m.group(1)} kernels (wall / CPU)",
-                f"{float(m.group(2)):.1f} / {float(m.group(3)):.1f}", "s", "once")
+        sec.data["kernel_compile"] = {
+            "kernels": int(m.group(1)),
+            "wall_s": float(m.group(2)),
+            "cpu_s": float(m.group(3)),
+        }
+        sec.row(
+            f"first use of ./atlas: compile {m.group(1)} kernels (wall / CPU)",
+            f"{float(m.group(2)):.1f} / {float(m.group(3)):.1f}",
+            "s",
+            "once",
+        )
     term = os.path.join(ROOT, "scenarios", "terminal.yaml")
     cmd = [sys.executable, "-m", "atlas_sim.cli", "run", term, "--mode", "composed", "--quiet", "--out"]
     cold, cold_cpu, _ = _timed(cmd + [os.path.join(ctx.tmp, "startup_cold")])
     warm, warm_cpu, _ = _timed(cmd + [os.path.join(ctx.tmp, "startup_warm")])
     c0 = time.process_time()
     inproc = composed_figures(load(term), os.path.join(ctx.tmp, "startup_inproc"), repeats=2)
-    sec.data["composed_run"] = {"scenario": "terminal.yaml", "cold_s": round(cold, 3), "warm_s": round(warm, 3),
-                                "cold_cpu_s": round(cold_cpu, 3), "warm_cpu_s": round(warm_cpu, 3),
-                                "in_process_run_s": inproc["wall_s"], "startup_s": round(warm - inproc["wall_s"], 3)}
+    sec.data["composed_run"] = {
+        "scenario": "terminal.yaml",
+        "cold_s": round(cold, 3),
+        "warm_s": round(warm, 3),
+        "cold_cpu_s": round(cold_cpu, 3),
+        "warm_cpu_s": round(warm_cpu, 3),
+        "in_process_run_s": inproc["wall_s"],
+        "startup_s": round(warm - inproc["wall_s"], 3),
+    }
     sec.row("./atlas run terminal.yaml --mode composed: cold (wall / CPU)", f"{cold:.2f} / {cold_cpu:.2f}", "s")
     sec.row("./atlas run terminal.yaml --mode composed: warm (wall / CPU)", f"{warm:.2f} / {warm_cpu:.2f}", "s")
     sec.row("  of which start-up: warm minus the run in a warm process", warm - inproc["wall_s"], "s", "<= 1.5 s")
@@ -233,15 +268,22 @@ def bench_startup(ctx: Context) -> Section:
         if r.returncode != 0:
             sec.row(f"node process {role}", "failed: " + (r.stderr.strip().splitlines() or ["?"])[-1])
             continue
-        nodes[role] = {"cold_s": round(cold, 3), "warm_s": round(warm, 3), "cold_cpu_s": round(cold_cpu, 3),
-                       "warm_cpu_s": round(warm_cpu, 3)}
-        sec.row(f"node process {role} (imports, build, first step): cold / warm, wall (CPU)",
-                f"{cold:.2f} ({cold_cpu:.2f}) / {warm:.2f} ({warm_cpu:.2f})", "s")
+        nodes[role] = {
+            "cold_s": round(cold, 3),
+            "warm_s": round(warm, 3),
+            "cold_cpu_s": round(cold_cpu, 3),
+            "warm_cpu_s": round(warm_cpu, 3),
+        }
+        sec.row(
+            f"node process {role} (imports, build, first step): cold / warm, wall (CPU)",
+            f"{cold:.2f} ({cold_cpu:.2f}) / {warm:.2f} ({warm_cpu:.2f})",
+            "s",
+        )
     sec.data["node_process"] = nodes
     return sec
 
 
-MC_FIXED_CUT_S = 0.25          # a run cut to its first stops: what is left is everything but the flight
+MC_FIXED_CUT_S = 0.25  # a run cut to its first stops: what is left is everything but the flight
 
 
 def mc_fixed_cost_s(camp, runs: int) -> list[float]:
@@ -255,6 +297,7 @@ def mc_fixed_cost_s(camp, runs: int) -> list[float]:
     from atlas_core import kernelcache
     from atlas_sim.montecarlo import runner
     from atlas_sim.montecarlo.engine import make_spec
+
     kernelcache.load_cached()
     cut = dataclasses.replace(camp, scenario_raw={**camp.scenario_raw, "t_max_s": MC_FIXED_CUT_S})
     walls = []
@@ -276,6 +319,7 @@ def bench_mc(ctx: Context) -> Section:
 
     from atlas_sim.montecarlo.campaign import load_campaign
     from atlas_sim.montecarlo.engine import run_campaign
+
     path = os.path.join(ROOT, "campaigns", "nominal_mc.yaml")
     camp = load_campaign(path)
     t0 = time.perf_counter()
@@ -284,15 +328,30 @@ def bench_mc(ctx: Context) -> Section:
     per = wall / ctx.mc_runs
     fixed = mc_fixed_cost_s(camp, 3 if ctx.quick else 10)
     sec = Section(f"Monte Carlo, campaigns/nominal_mc.yaml, {ctx.mc_runs} runs on 2 workers")
-    sec.data = {"campaign": "nominal_mc.yaml", "runs": ctx.mc_runs, "workers": 2, "wall_s": round(wall, 2),
-                "wall_per_run_s": round(per, 3), "successes": s.get("successes"),
-                "run_wall_mean_s": (s.get("run_wall_s") or {}).get("mean"), "phases_s": s.get("phases_s"),
-                "fixed_cost_s": {"median": round(statistics.median(fixed), 4), "max": round(max(fixed), 4),
-                                 "runs": len(fixed), "cut_s": MC_FIXED_CUT_S}}
+    sec.data = {
+        "campaign": "nominal_mc.yaml",
+        "runs": ctx.mc_runs,
+        "workers": 2,
+        "wall_s": round(wall, 2),
+        "wall_per_run_s": round(per, 3),
+        "successes": s.get("successes"),
+        "run_wall_mean_s": (s.get("run_wall_s") or {}).get("mean"),
+        "phases_s": s.get("phases_s"),
+        "fixed_cost_s": {
+            "median": round(statistics.median(fixed), 4),
+            "max": round(max(fixed), 4),
+            "runs": len(fixed),
+            "cut_s": MC_FIXED_CUT_S,
+        },
+    }
     sec.row("seconds per run (cluster start included)", per, "s", "<= 0.6 s (aim 0.25 s)")
     sec.row("one run in a worker, mean wall", (s.get("run_wall_s") or {}).get("mean", float("nan")), "s")
-    sec.row(f"fixed cost of a run (a run cut to {MC_FIXED_CUT_S:g} s), median", 1e3 * statistics.median(fixed), "ms",
-            "<= 50 ms")
+    sec.row(
+        f"fixed cost of a run (a run cut to {MC_FIXED_CUT_S:g} s), median",
+        1e3 * statistics.median(fixed),
+        "ms",
+        "<= 50 ms",
+    )
     sec.row("successes", f"{s.get('successes')} / {ctx.mc_runs}", "", ">= 99 of 100")
     return sec
 
@@ -301,6 +360,7 @@ def bench_barrier(ctx: Context) -> Section:
     """Stops per second of the lockstep loop: four modules that compute nothing, all due at every
     stop; the median of three runs (one with --quick), with the lowest and highest."""
     from atlas_sim.modes.distributed import run_distributed
+
     scen = load(os.path.join(HERE, "scenarios", "barrier.yaml"))
     rates, s = [], {}
     for _ in range(1 if ctx.quick else 3):
@@ -309,9 +369,16 @@ def bench_barrier(ctx: Context) -> Section:
     rates.sort()
     rate = rates[len(rates) // 2]
     sec = Section("Lockstep barrier, 4 modules, distributed")
-    sec.data = {"modules": 4, "barriers": s["stops"], "runs": len(rates), "barriers_per_s": round(rate, 1),
-                "barriers_per_s_min": round(rates[0], 1), "barriers_per_s_max": round(rates[-1], 1),
-                "target_barriers_per_s": 1500, "outcome": s["outcome"]}
+    sec.data = {
+        "modules": 4,
+        "barriers": s["stops"],
+        "runs": len(rates),
+        "barriers_per_s": round(rate, 1),
+        "barriers_per_s_min": round(rates[0], 1),
+        "barriers_per_s_max": round(rates[-1], 1),
+        "target_barriers_per_s": 1500,
+        "outcome": s["outcome"],
+    }
     sec.row(f"barriers per second (median of {len(rates)})", rate, "/s", ">= 1500 /s (aim 2500)")
     sec.row("lowest .. highest", f"{rates[0]:.0f} .. {rates[-1]:.0f}", "/s")
     sec.row("one barrier", 1e6 / rate if rate else 0.0, "us")
@@ -320,16 +387,25 @@ def bench_barrier(ctx: Context) -> Section:
 
 def bench_run(ctx: Context) -> Section:
     from atlas_sim.modes.distributed import run_distributed
+
     scen = load(ctx.nominal)
     c = composed_figures(scen, os.path.join(ctx.tmp, "composed"), repeats=1 if ctx.quick else 3)
     d = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "distributed")))
     sec = Section(f"Nominal run ({scen.name}), both modes")
-    sec.data = {"scenario": scen.name, "composed": c,
-                "distributed": {"wall_s": d["wall_s"], "t_end_s": d["t_end_s"], "outcome": d["outcome"],
-                                "stops": d.get("stops"), "lockstep_loop_wall_s": d.get("lockstep_wall_s"),
-                                "module_compute_s": d.get("compute_s"),
-                                "lockstep_overhead_s": d.get("lockstep_overhead_s"),
-                                "same_digest_as_composed": d["digest"] == c["digest"]}}
+    sec.data = {
+        "scenario": scen.name,
+        "composed": c,
+        "distributed": {
+            "wall_s": d["wall_s"],
+            "t_end_s": d["t_end_s"],
+            "outcome": d["outcome"],
+            "stops": d.get("stops"),
+            "lockstep_loop_wall_s": d.get("lockstep_wall_s"),
+            "module_compute_s": d.get("compute_s"),
+            "lockstep_overhead_s": d.get("lockstep_overhead_s"),
+            "same_digest_as_composed": d["digest"] == c["digest"],
+        },
+    }
     sec.row(f"composed wall ({c['outcome']})", c["wall_s"], "s", "<= 1.0 s")
     sec.row(f"distributed wall ({d['outcome']})", d["wall_s"], "s", "<= 10 s (aim 6 s)")
     sec.row("same digest in both modes", str(d["digest"] == c["digest"]))
@@ -339,8 +415,12 @@ def bench_run(ctx: Context) -> Section:
 def bench_packages() -> dict:
     res = {}
     # the flight software's benchmark drives the framework, so it lives in atlas_sim
-    for pkg, bench_mod in (("atlas_dke", "atlas_dke.bench"), ("atlas_sen", "atlas_sen.bench"),
-                           ("atlas_act", "atlas_act.bench"), ("atlas_gnc", "atlas_sim.bench.gnc")):
+    for pkg, bench_mod in (
+        ("atlas_dke", "atlas_dke.bench"),
+        ("atlas_sen", "atlas_sen.bench"),
+        ("atlas_act", "atlas_act.bench"),
+        ("atlas_gnc", "atlas_sim.bench.gnc"),
+    ):
         try:
             mod = importlib.import_module(bench_mod)
         except ImportError as exc:
@@ -393,19 +473,24 @@ def bench_tools_section(ctx: Context) -> Section:
 
 def bench_msgpath(ctx: Context) -> Section:
     from atlas_sim.bench.msgpath import TARGET_US, bench
+
     d = bench(nominal=ctx.nominal)
     sec = Section("Message path, composed (build + serialize + record, thread CPU)", data=d)
     nom = d["nominal"]
     sec.row("nominal mix, per message", nom["us_per_message"], "us", f"<= {TARGET_US:g} us (aim 1 us)")
     sec.row("nominal, all messages", nom["message_path_s"], "s", "<= 0.3 s")
     for tp, r in d["per_topic"].items():
-        sec.row(f"  {r['type']} ({tp})", r["total_us"], "us",
-                f"build {r['build_us']:.2f} + ser {r['serialize_us']:.2f} + rec {r['record_us']:.2f}")
+        sec.row(
+            f"  {r['type']} ({tp})",
+            r["total_us"],
+            "us",
+            f"build {r['build_us']:.2f} + ser {r['serialize_us']:.2f} + rec {r['record_us']:.2f}",
+        )
     return sec
 
 
-EDIT_KERNEL = "atlas_gnc.navigation.update"   # the filter's measurement update: an edit to one kernel
-EDIT_MODULE = "atlas_gnc.navigation"          # an edit to every kernel of the file
+EDIT_KERNEL = "atlas_gnc.navigation.update"  # the filter's measurement update: an edit to one kernel
+EDIT_MODULE = "atlas_gnc.navigation"  # an edit to every kernel of the file
 MARK_STALE = """
 import sys
 from atlas_core import kernelcache as kc
@@ -427,11 +512,29 @@ def _edit_to_run(ctx: Context, warm: str, what: str, key: str) -> dict:
     stale = (r.stdout.split() or ["?"])[0]
     recompile, recompile_cpu, _ = _timed([sys.executable, "-m", "atlas_sim.warmup"])
     term = os.path.join(ROOT, "scenarios", "terminal.yaml")
-    run, _, rr = _timed([sys.executable, "-m", "atlas_sim.cli", "run", term, "--mode", "composed",
-                         "--quiet", "--out", os.path.join(ctx.tmp, f"run_{key}")])
-    return {"edited": what, "stale_kernels": stale, "recompile_s": round(recompile, 2),
-            "recompile_cpu_s": round(recompile_cpu, 2), "run_s": round(run, 2),
-            "total_s": round(recompile + run, 2), "ok": rr.returncode == 0}
+    run, _, rr = _timed(
+        [
+            sys.executable,
+            "-m",
+            "atlas_sim.cli",
+            "run",
+            term,
+            "--mode",
+            "composed",
+            "--quiet",
+            "--out",
+            os.path.join(ctx.tmp, f"run_{key}"),
+        ]
+    )
+    return {
+        "edited": what,
+        "stale_kernels": stale,
+        "recompile_s": round(recompile, 2),
+        "recompile_cpu_s": round(recompile_cpu, 2),
+        "run_s": round(run, 2),
+        "total_s": round(recompile + run, 2),
+        "ok": rr.returncode == 0,
+    }
 
 
 def bench_kernels(ctx: Context) -> Section:
@@ -443,14 +546,25 @@ def bench_kernels(ctx: Context) -> Section:
         os.environ["NUMBA_CACHE_DIR"] = _fresh(os.path.join(ctx.tmp, "cache_cold"))
         cold, cold_cpu, r = _timed([sys.executable, "-m", "atlas_sim.warmup"])
         m = re.search(r"compiled and cached (\d+) kernels", r.stderr or "")
-        sec.data["cold"] = {"wall_s": round(cold, 2), "cpu_s": round(cold_cpu, 2), "ok": r.returncode == 0,
-                            "kernels": int(m.group(1)) if m else None}
-        sec.row(f"cold: every kernel into an empty cache ({m.group(1) if m else '?'} compilations; wall / CPU)",
-                f"{cold:.1f} / {cold_cpu:.1f}", "s", "<= 30 s wall")
+        sec.data["cold"] = {
+            "wall_s": round(cold, 2),
+            "cpu_s": round(cold_cpu, 2),
+            "ok": r.returncode == 0,
+            "kernels": int(m.group(1)) if m else None,
+        }
+        sec.row(
+            f"cold: every kernel into an empty cache ({m.group(1) if m else '?'} compilations; wall / CPU)",
+            f"{cold:.1f} / {cold_cpu:.1f}",
+            "s",
+            "<= 30 s wall",
+        )
         for key, what, target in (("edit_kernel", EDIT_KERNEL, "<= 10 s"), ("edit_file", EDIT_MODULE, "")):
             f = sec.data[key] = _edit_to_run(ctx, warm, what, key)
-            sec.row(f"edit {what}: recompile {f['stale_kernels']} stale kernels (wall / CPU)",
-                    f"{f['recompile_s']:.1f} / {f['recompile_cpu_s']:.1f}", "s")
+            sec.row(
+                f"edit {what}: recompile {f['stale_kernels']} stale kernels (wall / CPU)",
+                f"{f['recompile_s']:.1f} / {f['recompile_cpu_s']:.1f}",
+                "s",
+            )
             sec.row("  then ./atlas run terminal.yaml --mode composed", f["run_s"], "s")
             sec.row("  edit to run in all", f["total_s"], "s", target)
     finally:
@@ -459,9 +573,17 @@ def bench_kernels(ctx: Context) -> Section:
     return sec
 
 
-SECTIONS = {"kernels": bench_kernels, "rates": bench_rates, "startup": bench_startup, "mc": bench_mc, "barrier": bench_barrier,
-            "run": bench_run, "msgpath": bench_msgpath, "packages": bench_packages_section,
-            "tools": bench_tools_section}
+SECTIONS = {
+    "kernels": bench_kernels,
+    "rates": bench_rates,
+    "startup": bench_startup,
+    "mc": bench_mc,
+    "barrier": bench_barrier,
+    "run": bench_run,
+    "msgpath": bench_msgpath,
+    "packages": bench_packages_section,
+    "tools": bench_tools_section,
+}
 
 
 def main(argv=None) -> int:
@@ -469,15 +591,25 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "bench"))
     ap.add_argument("--only", choices=tuple(SECTIONS), action="append")
     ap.add_argument("--scenario", help="scenario of the run benchmarks (default scenarios/nominal.yaml)")
-    ap.add_argument("--quick", action="store_true", default=os.environ.get("ATLAS_BENCH_QUICK") == "1",
-                    help="fewer repetitions and Monte Carlo runs (development)")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        default=os.environ.get("ATLAS_BENCH_QUICK") == "1",
+        help="fewer repetitions and Monte Carlo runs (development)",
+    )
     ap.add_argument("--mc-runs", type=int, help="Monte Carlo runs (default 100, --quick 6)")
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
     nominal = args.scenario or os.path.join(ROOT, "scenarios", "nominal.yaml")
-    results = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0],
-                           "load_avg_1min": round(os.getloadavg()[0], 2)},
-               "date": time.strftime("%Y-%m-%d %H:%M:%S"), "quick": args.quick}
+    results = {
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": sys.version.split()[0],
+            "load_avg_1min": round(os.getloadavg()[0], 2),
+        },
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "quick": args.quick,
+    }
     with tempfile.TemporaryDirectory(prefix="atlas-bench-") as tmp:
         ctx = Context(tmp, nominal, args.quick, args.mc_runs or (6 if args.quick else 100))
         for key in args.only or tuple(SECTIONS):
@@ -490,6 +622,8 @@ def main(argv=None) -> int:
             print(format_table([sec]), flush=True)
     with open(os.path.join(args.out, "bench.json"), "w") as fh:
         json.dump(results, fh, indent=1, default=str)
-    print(f"\natlas bench: load average {results['machine']['load_avg_1min']} on {os.cpu_count()} CPUs; "
-          f"figures in {os.path.join(args.out, 'bench.json')}")
+    print(
+        f"\natlas bench: load average {results['machine']['load_avg_1min']} on {os.cpu_count()} CPUs; "
+        f"figures in {os.path.join(args.out, 'bench.json')}"
+    )
     return 0

@@ -9,6 +9,7 @@ CPU time (the reference machine is shared), the whole step and its parts: messag
 sample conversion, the flight-software core, and the output messages. The figure is
 the best of ``repeats`` replays.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,6 +25,7 @@ def record(scenario_path: str, t_max_s: float | None = None, name: str = "gnc"):
     """Composed closed loop; returns {"params", "ctx", "steps": [(t_ns, inbox, due)]} of GNC."""
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import load
+
     scen = load(scenario_path)
     if t_max_s is not None:
         scen = dataclasses.replace(scen, t_max_ns=int(t_max_s * 1e9))
@@ -48,6 +50,7 @@ def replay(rec, repeats: int = 3) -> dict:
     """Best-of-``repeats`` thread CPU time per step [us], total and by part."""
     from atlas_gnc.module import GncModule
     from atlas_core.interfaces import T_ME, T_RCS
+
     clock = time.thread_time_ns
     best = None
     for _ in range(repeats):
@@ -65,8 +68,7 @@ def replay(rec, repeats: int = 3) -> dict:
         for t_ns, inbox, due in rec["steps"]:
             mod.step(t_ns, inbox, due)
         total = clock() - t1
-        parts = {"total": total, "inputs": t_in, "core": t_core,
-                 "outputs": max(total - t_in - t_core, 0)}
+        parts = {"total": total, "inputs": t_in, "core": t_core, "outputs": max(total - t_in - t_core, 0)}
         if best is None or total < best["total"]:
             best = parts
     n = len(rec["steps"])
@@ -75,16 +77,19 @@ def replay(rec, repeats: int = 3) -> dict:
 
 def bench(repeats: int = 3) -> dict:
     out = {}
-    for name, path, t_max in (("braking", os.path.join(ROOT, "scenarios", "nominal.yaml"), 40.0),
-                              ("approach_terminal", os.path.join(ROOT, "scenarios", "terminal.yaml"), None)):
+    for name, path, t_max in (
+        ("braking", os.path.join(ROOT, "scenarios", "nominal.yaml"), 40.0),
+        ("approach_terminal", os.path.join(ROOT, "scenarios", "terminal.yaml"), None),
+    ):
         out[name] = replay(record(path, t_max), repeats)
     # a 978 s nominal descent is ~6,000 braking steps and ~1,800 later ones (8 Hz)
     per_run_s = (6000 * out["braking"]["total_us"] + 1800 * out["approach_terminal"]["total_us"]) / 1e6
     out["gnc_per_nominal_run_s"] = round(per_run_s, 3)
-    out["note"] = "us per 8 Hz GNC step (thread CPU), best of %d replays of recorded closed-loop inputs" % repeats
+    out["note"] = f"us per 8 Hz GNC step (thread CPU), best of {repeats} replays of recorded closed-loop inputs"
     return out
 
 
 if __name__ == "__main__":
     import json
+
     print(json.dumps(bench(), indent=2))

@@ -1,4 +1,5 @@
 """A module that does nothing but take part in the lockstep: for barrier benchmarks."""
+
 from atlas_core.module import Module, StepResult
 
 

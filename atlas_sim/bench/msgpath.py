@@ -14,6 +14,7 @@ count little):
 ``nominal`` weighs the per-type figures with the message counts of the nominal descent
 (its plan, up to the 978 s touchdown) and gives the message path's total for that run.
 """
+
 from __future__ import annotations
 
 import os
@@ -43,6 +44,7 @@ def capture(scenario: str, per_topic: int = 400) -> dict:
     """{topic: [message, ...]} of a composed run of ``scenario`` (at most ``per_topic`` each)."""
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import load
+
     got: dict[str, list] = {}
 
     def monitor(rec):
@@ -51,7 +53,7 @@ def capture(scenario: str, per_topic: int = 400) -> dict:
             if len(lst) < per_topic:
                 lst.append(m)
         lst = got.setdefault(EVENTS_TOPIC, [])
-        lst.extend(rec.result.events[:max(per_topic - len(lst), 0)])
+        lst.extend(rec.result.events[: max(per_topic - len(lst), 0)])
 
     with tempfile.TemporaryDirectory(prefix="atlas-msgbench-") as tmp:
         run_composed(load(scenario), os.path.join(tmp, "run"), monitor=monitor)
@@ -62,6 +64,7 @@ def capture(scenario: str, per_topic: int = 400) -> dict:
 def nominal_counts(path: str) -> dict[str, int]:
     from atlas_sim.run.schedule import Plan
     from atlas_sim.run.scenario import load
+
     plan = Plan(load(path))
     counts = {CLOCK_TOPIC: 0}
     for t in plan.stops():
@@ -76,6 +79,7 @@ def nominal_counts(path: str) -> dict[str, int]:
 
 def per_type(msgs: list, topic: str, tmp: str) -> dict:
     from atlas_sim.bag.recorder import Recorder
+
     m0 = msgs[0]
     ty = cdr.typename_of(m0)
     cls = cdr.lean_class(ty)
@@ -122,8 +126,13 @@ def per_type(msgs: list, topic: str, tmp: str) -> dict:
     t_rec = min(record() for _ in range(5))
     t_dec = _cpu(decode)
     us = lambda ns: round(ns / n / 1e3, 3)  # noqa: E731
-    row = {"type": ty.split("/")[-1], "bytes": round(sum(map(len, datas)) / n), "build_us": us(t_build),
-           "serialize_us": us(t_ser), "record_us": us(t_rec)}
+    row = {
+        "type": ty.split("/")[-1],
+        "bytes": round(sum(map(len, datas)) / n),
+        "build_us": us(t_build),
+        "serialize_us": us(t_ser),
+        "record_us": us(t_rec),
+    }
     row["total_us"] = round(row["build_us"] + row["serialize_us"] + row["record_us"], 3)
     row["decode_us"] = us(t_dec)
     return row
@@ -138,8 +147,14 @@ def bench(scenario: str | None = None, nominal: str | None = None) -> dict:
     counts = nominal_counts(nominal)
     total_ns = sum(c * rows[tp]["total_us"] * 1e3 for tp, c in counts.items() if tp in rows)
     n = sum(c for tp, c in counts.items() if tp in rows)
-    return {"per_topic": rows,
-            "nominal": {"messages": n, "us_per_message": round(total_ns / n / 1e3, 3) if n else None,
-                        "message_path_s": round(total_ns / 1e9, 3), "target_us_per_message": TARGET_US,
-                        "target_message_path_s": 0.3},
-            "clock": "thread CPU time, best of 5"}
+    return {
+        "per_topic": rows,
+        "nominal": {
+            "messages": n,
+            "us_per_message": round(total_ns / n / 1e3, 3) if n else None,
+            "message_path_s": round(total_ns / 1e9, 3),
+            "target_us_per_message": TARGET_US,
+            "target_message_path_s": 0.3,
+        },
+        "clock": "thread CPU time, best of 5",
+    }

@@ -27,6 +27,7 @@ Limitations
     linear model (the nonlinear checks in tests/test_linear_nonlinear.py bound their
     effect). Delays that are not multiples of the period enter as Pade approximants.
 """
+
 from __future__ import annotations
 
 import math
@@ -40,26 +41,26 @@ from atlas_sim.linear import plant as pl
 
 PHASE_KEY = {"braking": "braking", "pitch_up": "pitchup", "approach": "approach", "terminal": "terminal"}
 AXES_L = ("east", "north")
-CHANNEL_L = {"vertical": 2, "east": 0, "north": 1}       # L index of each translational channel
+CHANNEL_L = {"vertical": 2, "east": 0, "north": 1}  # L index of each translational channel
 
 
 @dataclass
 class LoopSet:
     """The interconnection of one operating point, and the open loops it gives."""
 
-    Phi: np.ndarray            # closed-over-nothing plant + actuators, discrete (n, n)
-    Gam: np.ndarray            # (n, 4): inputs F_cmd [N], torque demand B (3) [N m]
+    Phi: np.ndarray  # closed-over-nothing plant + actuators, discrete (n, n)
+    Gam: np.ndarray  # (n, 4): inputs F_cmd [N], torque demand B (3) [N m]
     Ts: float
-    Ka: np.ndarray             # (3, n): acceleration demand [z, e, n] from the state
-    Ki: np.ndarray             # (3, 3): from the integrator states (they hold ki integral(e))
-    Ie: np.ndarray             # (3, n): integrator input (ki e)
-    gF: float                  # thrust per vertical acceleration demand [N per m/s^2]
-    Kt: np.ndarray             # (3, n): torque demand from the state
-    KtA: np.ndarray            # (3, 3): torque demand from the acceleration demand (via x_ref)
-    inner_axis: dict           # L axis -> body torque axis index (1 or 2)
-    gains_zero: dict           # loop -> True when the phase has no feedback on it
-    Kth: np.ndarray            # (3, 3): torque demand per attitude perturbation (the TVC core's)
-    Cth: np.ndarray            # (3, n): the attitude perturbation dtheta_B from the state
+    Ka: np.ndarray  # (3, n): acceleration demand [z, e, n] from the state
+    Ki: np.ndarray  # (3, 3): from the integrator states (they hold ki integral(e))
+    Ie: np.ndarray  # (3, n): integrator input (ki e)
+    gF: float  # thrust per vertical acceleration demand [N per m/s^2]
+    Kt: np.ndarray  # (3, n): torque demand from the state
+    KtA: np.ndarray  # (3, 3): torque demand from the acceleration demand (via x_ref)
+    inner_axis: dict  # L axis -> body torque axis index (1 or 2)
+    gains_zero: dict  # loop -> True when the phase has no feedback on it
+    Kth: np.ndarray  # (3, 3): torque demand per attitude perturbation (the TVC core's)
+    Cth: np.ndarray  # (3, n): the attitude perturbation dtheta_B from the state
 
     def closed_loop(self):
         """(A_cl, n): every loop closed, the state X = [plant and actuators; integrators]."""
@@ -92,23 +93,23 @@ class LoopSet:
         n, ni = self.Phi.shape[0], 3
         N = n + ni
         # signals as linear maps of X = [x; xi] and the break input w
-        a_X = np.hstack([self.Ka, self.Ki])                      # (3, N)
+        a_X = np.hstack([self.Ka, self.Ki])  # (3, N)
         a_w = np.zeros((3, 1))
         v_X, v_w = None, None
         if sig == "a":
-            v_X, v_w = a_X[idx:idx + 1].copy(), np.zeros((1, 1))
+            v_X, v_w = a_X[idx : idx + 1].copy(), np.zeros((1, 1))
             a_X = a_X.copy()
             a_X[idx] = 0.0
             a_w[idx, 0] = 1.0
         t_X = np.hstack([self.Kt, np.zeros((3, ni))]) + self.KtA @ a_X
         t_w = self.KtA @ a_w
         if sig == "t":
-            v_X, v_w = t_X[idx:idx + 1].copy(), t_w[idx:idx + 1].copy()
+            v_X, v_w = t_X[idx : idx + 1].copy(), t_w[idx : idx + 1].copy()
             t_X = t_X.copy()
             t_w = t_w.copy()
             t_X[idx] = 0.0
             t_w[idx] = 1.0
-        u_X = np.vstack([self.gF * a_X[0:1], t_X])             # (4, N)
+        u_X = np.vstack([self.gF * a_X[0:1], t_X])  # (4, N)
         u_w = np.vstack([self.gF * a_w[0:1], t_w])
         A = np.zeros((N, N))
         A[:n, :] = np.hstack([self.Phi, np.zeros((n, ni))]) + self.Gam @ u_X
@@ -132,8 +133,7 @@ def _signal(name: str, inner_axis: dict):
     raise KeyError(name)
 
 
-LOOPS = ("vertical", "roll", "lateral_east_inner", "lateral_east_outer", "lateral_north_inner",
-         "lateral_north_outer")
+LOOPS = ("vertical", "roll", "lateral_east_inner", "lateral_east_outer", "lateral_north_inner", "lateral_north_outer")
 
 
 def q_LB_of(plant: pl.DkePlant) -> np.ndarray:
@@ -145,6 +145,7 @@ def tvc_jacobians(gnc_cfg, vehicle, phase_gains, q_LB, thrust_N, engines, com_B,
     """(K_theta, K_omega, K_xref) (3, 3) each: torque demand of atlas_gnc's thrust-vector-control
     core per attitude error, body rate and thrust-axis perturbation, by central differences."""
     from atlas_gnc.tvc import ThrustVectorControl
+
     tvc = ThrustVectorControl(math.radians(gnc_cfg.control.rate_max_dps), vehicle.engine_positions_B_m)
     x_ref0 = frames.dcm(q_LB)[:, 0]
 
@@ -157,7 +158,7 @@ def tvc_jacobians(gnc_cfg, vehicle, phase_gains, q_LB, thrust_N, engines, com_B,
         tvc.set_state(q, np.asarray(dw, dtype=float), np.asarray(com_B, dtype=float), np.asarray(J_B, dtype=float))
         tvc.set_setpoint(x, thrust_N, engines)
         tvc.update(0.125)
-        tvc.update(0.125)                     # the reference rate of two equal references is zero
+        tvc.update(0.125)  # the reference rate of two equal references is zero
         return tvc.torque_B.copy() - tvc.torque_ff_B.copy()
 
     h = 1e-5
@@ -185,7 +186,7 @@ def build(op: pl.OperatingPoint, scen, Ts: float, delays_s: dict, gnc_cfg) -> tu
     nz = pl.NZ
     Ac = np.zeros((nz + 1, nz + 1))
     Ac[:nz, :nz] = A
-    Ac[:nz, nz] = B[:, 0]                       # the lagged thrust acts along x_B
+    Ac[:nz, nz] = B[:, 0]  # the lagged thrust acts along x_B
     Ac[nz, nz] = -1.0 / tau_me
     Bc = np.zeros((nz + 1, 4))
     Bc[nz, 0] = 1.0 / tau_me
@@ -202,12 +203,13 @@ def build(op: pl.OperatingPoint, scen, Ts: float, delays_s: dict, gnc_cfg) -> tu
     Gd = ct.c2d(Gc, Ts, method="zoh")
     n = Gd.nstates
     # the outputs are the plant's states (z and the thrust lag) whatever the state order
-    Cz = np.asarray(Gd.C)[:nz + 1]
+    Cz = np.asarray(Gd.C)[: nz + 1]
     # controller
     phase_key = PHASE_KEY.get(op.phase, "terminal")
     gains = getattr(gnc_cfg.control, phase_key)
     from atlas_gnc.control import channel_gains
-    G3 = channel_gains(gains)                                # rows: vertical, east, north
+
+    G3 = channel_gains(gains)  # rows: vertical, east, north
     kp, kd, ki = G3[:, 0].copy(), G3[:, 1].copy(), G3[:, 2].copy()
     if op.phase == "terminal":
         kp[0] = 0.0
@@ -223,16 +225,21 @@ def build(op: pl.OperatingPoint, scen, Ts: float, delays_s: dict, gnc_cfg) -> tu
     tilt = math.acos(max(-1.0, min(1.0, x_ref[2])))
     gF = op.mass_kg / max(math.cos(tilt), 0.5)
     f_mag = op.thrust_N / op.mass_kg if op.thrust_N > 0 else 1.0
-    Px = (np.eye(3) - np.outer(x_ref, x_ref)) / f_mag          # d x_ref per d f (L)
+    Px = (np.eye(3) - np.outer(x_ref, x_ref)) / f_mag  # d x_ref per d f (L)
     PxA = Px[:, [CHANNEL_L["vertical"], CHANNEL_L["east"], CHANNEL_L["north"]]]
     from atlas_dke.massprops import I_C
-    com = np.array(op.dke.ar.M[I_C:I_C + 3])
-    engines = tuple(i < op.engines_active for i in range(len(scen.vehicle.engine_positions_B_m))) \
-        if op.engines_active else (True,) * len(scen.vehicle.engine_positions_B_m)
+
+    com = np.array(op.dke.ar.M[I_C : I_C + 3])
+    engines = (
+        tuple(i < op.engines_active for i in range(len(scen.vehicle.engine_positions_B_m)))
+        if op.engines_active
+        else (True,) * len(scen.vehicle.engine_positions_B_m)
+    )
     side_L = C_LB[:, 1]
-    Kth, Kw, Kx = tvc_jacobians(gnc_cfg, scen.vehicle, gains, q_LB, op.thrust_N, engines, com,
-                                op.inertia_B_kgm2, side_L)
-    Kt = Kth @ Cz[pl.ITH:pl.ITH + 3] + Kw @ Cz[pl.IW:pl.IW + 3]
+    Kth, Kw, Kx = tvc_jacobians(
+        gnc_cfg, scen.vehicle, gains, q_LB, op.thrust_N, engines, com, op.inertia_B_kgm2, side_L
+    )
+    Kt = Kth @ Cz[pl.ITH : pl.ITH + 3] + Kw @ Cz[pl.IW : pl.IW + 3]
     KtA = Kx @ PxA
     # which body torque axis tilts the thrust along east / north: d x_B = C_LB (e_k x e_x)
     inner = {}
@@ -241,12 +248,29 @@ def build(op: pl.OperatingPoint, scen, Ts: float, delays_s: dict, gnc_cfg) -> tu
         inner[ax] = 1 + int(np.argmax(eff))
     if inner["east"] == inner["north"]:
         inner["north"] = 3 - inner["east"]
-    zero = {"vertical": kp[0] == 0.0 and kd[0] == 0.0,
-            "lateral_east_outer": kp[1] == 0.0 and kd[1] == 0.0,
-            "lateral_north_outer": kp[2] == 0.0 and kd[2] == 0.0,
-            "roll": False, "lateral_east_inner": False, "lateral_north_inner": False}
-    ls = LoopSet(np.asarray(Gd.A), np.asarray(Gd.B), Ts, Ka, np.eye(3), Ie, gF, Kt, KtA, inner, zero,
-                 Kth, Cz[pl.ITH:pl.ITH + 3])
+    zero = {
+        "vertical": kp[0] == 0.0 and kd[0] == 0.0,
+        "lateral_east_outer": kp[1] == 0.0 and kd[1] == 0.0,
+        "lateral_north_outer": kp[2] == 0.0 and kd[2] == 0.0,
+        "roll": False,
+        "lateral_east_inner": False,
+        "lateral_north_inner": False,
+    }
+    ls = LoopSet(
+        np.asarray(Gd.A),
+        np.asarray(Gd.B),
+        Ts,
+        Ka,
+        np.eye(3),
+        Ie,
+        gF,
+        Kt,
+        KtA,
+        inner,
+        zero,
+        Kth,
+        Cz[pl.ITH : pl.ITH + 3],
+    )
     return ls, P, A
 
 

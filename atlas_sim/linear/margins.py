@@ -20,6 +20,7 @@ References
     python-control ``stability_margins`` (the tests compare with it); Skogestad &
     Postlethwaite, Multivariable Feedback Control, 2nd ed., 2.4.3 (delay margin).
 """
+
 from __future__ import annotations
 
 import math
@@ -35,27 +36,36 @@ GRID_POINTS = 4000
 
 @dataclass(frozen=True)
 class Margins:
-    gain_margin_db: float          # upward; inf when no phase crossover has |L| < 1
-    phase_margin_deg: float        # inf when the gain never crosses 1
+    gain_margin_db: float  # upward; inf when no phase crossover has |L| < 1
+    phase_margin_deg: float  # inf when the gain never crosses 1
     delay_margin_s: float
-    crossover_radps: float         # gain crossover (|L| = 1) [rad/s], nan if none
-    phase_crossover_radps: float   # phase crossover of the upward margin [rad/s], nan if none
-    stable: bool                   # the closed loop 1 / (1 + L) is stable
-    gain_margin_down_db: float = -math.inf   # downward (negative dB); -inf when there is none
+    crossover_radps: float  # gain crossover (|L| = 1) [rad/s], nan if none
+    phase_crossover_radps: float  # phase crossover of the upward margin [rad/s], nan if none
+    stable: bool  # the closed loop 1 / (1 + L) is stable
+    gain_margin_down_db: float = -math.inf  # downward (negative dB); -inf when there is none
 
     def passes(self, req: Requirements) -> dict[str, bool]:
-        return {"gain_margin": self.stable and self.gain_margin_db >= req.gain_margin_min_db
-                and self.gain_margin_down_db <= -req.gain_margin_min_db,
-                "phase_margin": self.stable and self.phase_margin_deg >= req.phase_margin_min_deg,
-                "delay_margin": self.stable and self.delay_margin_s >= req.delay_margin_min_s}
+        return {
+            "gain_margin": self.stable
+            and self.gain_margin_db >= req.gain_margin_min_db
+            and self.gain_margin_down_db <= -req.gain_margin_min_db,
+            "phase_margin": self.stable and self.phase_margin_deg >= req.phase_margin_min_deg,
+            "delay_margin": self.stable and self.delay_margin_s >= req.delay_margin_min_s,
+        }
 
     def as_dict(self) -> dict:
         def f(v):
             return None if not math.isfinite(v) else round(float(v), 6)
-        return {"gain_margin_db": f(self.gain_margin_db), "gain_margin_down_db": f(self.gain_margin_down_db),
-                "phase_margin_deg": f(self.phase_margin_deg), "delay_margin_s": f(self.delay_margin_s),
-                "crossover_radps": f(self.crossover_radps), "phase_crossover_radps": f(self.phase_crossover_radps),
-                "closed_loop_stable": self.stable}
+
+        return {
+            "gain_margin_db": f(self.gain_margin_db),
+            "gain_margin_down_db": f(self.gain_margin_down_db),
+            "phase_margin_deg": f(self.phase_margin_deg),
+            "delay_margin_s": f(self.delay_margin_s),
+            "crossover_radps": f(self.crossover_radps),
+            "phase_crossover_radps": f(self.phase_crossover_radps),
+            "closed_loop_stable": self.stable,
+        }
 
 
 def json_safe(obj):
@@ -102,7 +112,7 @@ def margins(L) -> Margins:
     pm, w_gc = math.inf, math.nan
     for i in np.flatnonzero(np.diff(np.sign(mag - 1.0)) != 0):
         wc = _bisect(L, lambda h: abs(h) - 1.0, w[i], w[i + 1])
-        ph = math.degrees(math.atan2(_L(L, wc).imag, _L(L, wc).real))      # (-180, 180]
+        ph = math.degrees(math.atan2(_L(L, wc).imag, _L(L, wc).real))  # (-180, 180]
         p = 180.0 + ph if ph <= 0 else ph - 180.0
         if p < pm:
             pm, w_gc = p, wc
@@ -119,8 +129,11 @@ def margins(L) -> Margins:
             up, w_pc = g, wp
         elif g < 0 and g > down:
             down = g
-    dm = math.radians(pm) / w_gc if math.isfinite(pm) and math.isfinite(w_gc) and pm > 0 else (
-        math.inf if not math.isfinite(pm) else 0.0)
+    dm = (
+        math.radians(pm) / w_gc
+        if math.isfinite(pm) and math.isfinite(w_gc) and pm > 0
+        else (math.inf if not math.isfinite(pm) else 0.0)
+    )
     return Margins(up, pm, dm, w_gc, w_pc, closed_loop_stable(L), down)
 
 

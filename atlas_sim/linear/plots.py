@@ -12,6 +12,7 @@ Conventions
 Every ``*_figure`` function returns a ``matplotlib.figure.Figure`` (no pyplot, no global
 backend); ``bode`` and ``nichols`` write it as a PNG and return the path.
 """
+
 from __future__ import annotations
 
 import html
@@ -43,6 +44,7 @@ def _broken(y, jump: float = 180.0):
 def _response(L, omega):
     """|L(j w)| [-] and its phase [deg] wrapped to (-360, 0]."""
     import control as ct
+
     H = np.asarray(ct.frequency_response(L, omega).complex).reshape(-1)
     return np.abs(H), wrap_phase_deg(np.degrees(np.angle(H)))
 
@@ -76,27 +78,52 @@ def bode_figure(L, margins, title: str, req: Requirements | None = None) -> Figu
     a1, a2 = fig.subplots(2, 1, sharex=True)
     a1.semilogx(omega, 20 * np.log10(mag), color="C0", label="|L(jw)|")
     a1.axhline(0.0, color="k", lw=0.6, label="0 dB")
-    a1.axhline(-req.gain_margin_min_db, color="C3", ls=":", lw=1.2,
-               label=f"GM requirement: |L| <= -{req.gain_margin_min_db:g} dB at -180 deg")
+    a1.axhline(
+        -req.gain_margin_min_db,
+        color="C3",
+        ls=":",
+        lw=1.2,
+        label=f"GM requirement: |L| <= -{req.gain_margin_min_db:g} dB at -180 deg",
+    )
     if math.isfinite(margins.gain_margin_down_db):
-        a1.axhline(req.gain_margin_min_db, color="C1", ls=":", lw=1.2,
-                   label=f"downward GM requirement: |L| >= +{req.gain_margin_min_db:g} dB at -180 deg")
+        a1.axhline(
+            req.gain_margin_min_db,
+            color="C1",
+            ls=":",
+            lw=1.2,
+            label=f"downward GM requirement: |L| >= +{req.gain_margin_min_db:g} dB at -180 deg",
+        )
     a2.semilogx(omega, _broken(ph), color="C0", label="phase of L(jw)")
     a2.axhline(-180.0, color="k", lw=0.8, label="-180 deg (critical phase)")
-    a2.axhline(-180.0 + req.phase_margin_min_deg, color="C2", ls=":", lw=1.2,
-               label=f"PM requirement: phase >= {-180.0 + req.phase_margin_min_deg:g} deg at crossover")
+    a2.axhline(
+        -180.0 + req.phase_margin_min_deg,
+        color="C2",
+        ls=":",
+        lw=1.2,
+        label=f"PM requirement: phase >= {-180.0 + req.phase_margin_min_deg:g} deg at crossover",
+    )
     if math.isfinite(margins.crossover_radps):
         wc = margins.crossover_radps
         for a in (a1, a2):
             a.axvline(wc, color="C2", ls="--", lw=0.8, label=f"gain crossover {wc:.3g} rad/s")
-        a2.plot([wc, wc], [-180.0, -180.0 + margins.phase_margin_deg], color="C2", lw=2.5,
-                label=f"PM {margins.phase_margin_deg:.1f} deg (>= {req.phase_margin_min_deg:g}): "
-                      f"{_verdict(ok['phase_margin'])}")
+        a2.plot(
+            [wc, wc],
+            [-180.0, -180.0 + margins.phase_margin_deg],
+            color="C2",
+            lw=2.5,
+            label=f"PM {margins.phase_margin_deg:.1f} deg (>= {req.phase_margin_min_deg:g}): "
+            f"{_verdict(ok['phase_margin'])}",
+        )
     if math.isfinite(margins.phase_crossover_radps) and math.isfinite(margins.gain_margin_db):
         wp = margins.phase_crossover_radps
-        a1.plot([wp, wp], [0.0, -margins.gain_margin_db], color="C3", lw=2.5,
-                label=f"GM {margins.gain_margin_db:.1f} dB at {wp:.3g} rad/s (>= {req.gain_margin_min_db:g}): "
-                      f"{_verdict(ok['gain_margin'])}")
+        a1.plot(
+            [wp, wp],
+            [0.0, -margins.gain_margin_db],
+            color="C3",
+            lw=2.5,
+            label=f"GM {margins.gain_margin_db:.1f} dB at {wp:.3g} rad/s (>= {req.gain_margin_min_db:g}): "
+            f"{_verdict(ok['gain_margin'])}",
+        )
     a1.set_ylabel("|L| [dB]")
     a2.set_ylabel("phase of L [deg]")
     a2.set_ylim(*PHASE_LIM_DEG)
@@ -120,16 +147,35 @@ def nichols_figure(L, margins, title: str, req: Requirements | None = None) -> F
     fig = Figure(figsize=(10, 5.5))
     ax = fig.subplots()
     gm, pm = req.gain_margin_min_db, req.phase_margin_min_deg
-    ax.add_patch(Rectangle((-180.0 - pm, -gm), 2 * pm, 2 * gm, facecolor="C3", alpha=0.12, edgecolor="C3",
-                           label=f"requirement: keep out (GM {gm:g} dB, PM {pm:g} deg)"))
+    ax.add_patch(
+        Rectangle(
+            (-180.0 - pm, -gm),
+            2 * pm,
+            2 * gm,
+            facecolor="C3",
+            alpha=0.12,
+            edgecolor="C3",
+            label=f"requirement: keep out (GM {gm:g} dB, PM {pm:g} deg)",
+        )
+    )
     ax.plot(_broken(ph), gain_db, color="C0", label="L(jw)")
     ax.plot([-180.0], [0.0], "r+", ms=12, mew=2, label="critical point (-180 deg, 0 dB)")
     if math.isfinite(margins.phase_margin_deg):
-        ax.plot([-180.0, -180.0 + margins.phase_margin_deg], [0.0, 0.0], color="C2", lw=2.5,
-                label=f"PM {margins.phase_margin_deg:.1f} deg: {_verdict(ok['phase_margin'])}")
+        ax.plot(
+            [-180.0, -180.0 + margins.phase_margin_deg],
+            [0.0, 0.0],
+            color="C2",
+            lw=2.5,
+            label=f"PM {margins.phase_margin_deg:.1f} deg: {_verdict(ok['phase_margin'])}",
+        )
     if math.isfinite(margins.gain_margin_db):
-        ax.plot([-180.0, -180.0], [0.0, -margins.gain_margin_db], color="C3", lw=2.5,
-                label=f"GM {margins.gain_margin_db:.1f} dB: {_verdict(ok['gain_margin'])}")
+        ax.plot(
+            [-180.0, -180.0],
+            [0.0, -margins.gain_margin_db],
+            color="C3",
+            lw=2.5,
+            label=f"GM {margins.gain_margin_db:.1f} dB: {_verdict(ok['gain_margin'])}",
+        )
     ax.set_xlim(*PHASE_LIM_DEG)
     ax.set_xticks(PHASE_TICKS_DEG)
     ax.set_xlabel("open-loop phase [deg]")
@@ -167,25 +213,30 @@ def report(result: dict, files: dict[str, dict[str, str]], title: str) -> str:
 
             def fmt(v, unit):
                 return "inf" if v is None else f"{v:.3g} {unit}"
-            rows.append(f"<tr class={'ok' if ok else 'ko'}><td>{e(pt['label'])}</td><td>{pt['t_s']:.2f}</td>"
-                        f"<td>{e(pt['phase'])}</td><td>{e(name)}</td><td>{fmt(m['gain_margin_db'], 'dB')}</td>"
-                        f"<td>{fmt(m['phase_margin_deg'], 'deg')}</td><td>{fmt(m['delay_margin_s'], 's')}</td>"
-                        f"<td>{fmt(m['crossover_radps'], 'rad/s')}</td><td>{'pass' if ok else 'FAIL'}</td>"
-                        f"<td>{links}</td></tr>")
+
+            rows.append(
+                f"<tr class={'ok' if ok else 'ko'}><td>{e(pt['label'])}</td><td>{pt['t_s']:.2f}</td>"
+                f"<td>{e(pt['phase'])}</td><td>{e(name)}</td><td>{fmt(m['gain_margin_db'], 'dB')}</td>"
+                f"<td>{fmt(m['phase_margin_deg'], 'deg')}</td><td>{fmt(m['delay_margin_s'], 's')}</td>"
+                f"<td>{fmt(m['crossover_radps'], 'rad/s')}</td><td>{'pass' if ok else 'FAIL'}</td>"
+                f"<td>{links}</td></tr>"
+            )
     slosh = []
     for pt in result["points"]:
         for mode in pt.get("slosh_modes", []):
-            slosh.append(f"<tr><td>{e(pt['label'])}</td><td>{mode['frequency_radps']:.3f}</td>"
-                         f"<td>{mode['damping']:.3f}</td><td>{mode['ratio_to_attitude_crossover']:.2f}</td></tr>")
+            slosh.append(
+                f"<tr><td>{e(pt['label'])}</td><td>{mode['frequency_radps']:.3f}</td>"
+                f"<td>{mode['damping']:.3f}</td><td>{mode['ratio_to_attitude_crossover']:.2f}</td></tr>"
+            )
     req = result["requirements"]
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>{e(title)}</title>
 <style>body{{font-family:sans-serif;margin:2em}} td,th{{padding:2px 8px;border-bottom:1px solid #ddd}}
 tr.ko{{background:#fdd}} tr.ok td:nth-child(9){{color:#080}}</style></head><body>
 <h1>{e(title)}</h1>
-<p>Requirements: gain margin &ge; {req['gain_margin_min_db']} dB, phase margin &ge; {req['phase_margin_min_deg']} deg,
-delay margin &ge; {req['delay_margin_min_s']} s. Verdict: <b>{'pass' if result['pass'] else 'FAIL'}</b>.</p>
+<p>Requirements: gain margin &ge; {req["gain_margin_min_db"]} dB, phase margin &ge; {req["phase_margin_min_deg"]} deg,
+delay margin &ge; {req["delay_margin_min_s"]} s. Verdict: <b>{"pass" if result["pass"] else "FAIL"}</b>.</p>
 <table><tr><th>point</th><th>t [s]</th><th>phase</th><th>loop</th><th>GM</th><th>PM</th><th>DM</th>
-<th>crossover</th><th>verdict</th><th>plots</th></tr>{''.join(rows)}</table>
+<th>crossover</th><th>verdict</th><th>plots</th></tr>{"".join(rows)}</table>
 <h2>Slosh modes against the attitude bandwidth</h2>
 <table><tr><th>point</th><th>frequency [rad/s]</th><th>damping</th><th>frequency / attitude crossover</th></tr>
-{''.join(slosh)}</table></body></html>"""
+{"".join(slosh)}</table></body></html>"""

@@ -10,6 +10,7 @@ Limitations
     DKE arenas are kept once a second of sim time and at every phase change; a requested
     time is frozen at the nearest kept instant.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,10 +28,10 @@ KEEP_EVERY_NS = 1_000_000_000
 
 @dataclasses.dataclass
 class Reference:
-    samples: dict            # t_ns -> (DKE arena copy, thrust N, phase, engines)
-    switches: list           # (t_ns, from phase, to phase)
-    phases: list             # (phase, t0_ns, t1_ns)
-    dke_factory: object      # () -> a new DkeModel of the scenario (its arena is replaced per point)
+    samples: dict  # t_ns -> (DKE arena copy, thrust N, phase, engines)
+    switches: list  # (t_ns, from phase, to phase)
+    phases: list  # (phase, t0_ns, t1_ns)
+    dke_factory: object  # () -> a new DkeModel of the scenario (its arena is replaced per point)
     scenario: object
     summary: dict
 
@@ -38,6 +39,7 @@ class Reference:
 def fly(scen, out_dir: str | None = None) -> Reference:
     """Fly ``scen`` composed and keep the linearization samples."""
     from atlas_sim.modes.composed import run_composed
+
     state = {"thrust": 0.0, "phase": "", "engines": 0, "dke": None, "last_keep": None, "pending": None}
     samples: dict[int, tuple] = {}
     switches: list[tuple] = []
@@ -62,7 +64,7 @@ def fly(scen, out_dir: str | None = None) -> Reference:
                         switches.append((rec.t_ns, state["phase"], name))
                     timeline.append((rec.t_ns, name))
                     state["phase"] = name
-                    state["pending"] = rec.t_ns + 125_000_000      # keep the next DKE instant
+                    state["pending"] = rec.t_ns + 125_000_000  # keep the next DKE instant
                 state["engines"] = int(tel.engines_active)
         elif role == "act":
             at = rec.result.messages.get(T_ACT_TEL)
@@ -107,8 +109,11 @@ def point(ref: Reference, t_ns: int) -> OperatingPoint:
     dke.ar.A[:] = arena
     M = dke.ar.M
     from atlas_dke.massprops import I_J
-    J = np.array(M[I_J:I_J + 9]).reshape(3, 3)
+
+    J = np.array(M[I_J : I_J + 9]).reshape(3, 3)
     from atlas_dke import dynamics as dyn
+
     mass = float(dyn.mass_at(dke.ar.F, k * 1e-9))
-    return OperatingPoint(t_s=k * 1e-9, dke=dke, thrust_N=thrust, mass_kg=mass, inertia_B_kgm2=J,
-                          phase=phase, engines_active=engines)
+    return OperatingPoint(
+        t_s=k * 1e-9, dke=dke, thrust_N=thrust, mass_kg=mass, inertia_B_kgm2=J, phase=phase, engines_active=engines
+    )

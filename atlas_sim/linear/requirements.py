@@ -2,6 +2,7 @@
 
 Kept free of heavy imports: scenario validation builds it before anything starts.
 """
+
 from __future__ import annotations
 
 import math
@@ -14,7 +15,7 @@ from atlas_core.config import ConfigError, build
 class Requirements:
     """Margin requirements of every loop (defaults: 6 dB, 30 deg)."""
 
-    gain_margin_min_db: float = 6.0       # upward, and downward (as -value) when the loop has one
+    gain_margin_min_db: float = 6.0  # upward, and downward (as -value) when the loop has one
     phase_margin_min_deg: float = 30.0
     delay_margin_min_s: float = 0.0
 

@@ -7,6 +7,7 @@ which the recorder writes one second of sim time at a time in canonical order. T
 its digest equal the distributed run's. SIGINT and SIGTERM end the run ``aborted`` with the
 bag closed.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -29,6 +30,7 @@ class Interrupted(Exception):
 @contextlib.contextmanager
 def signals_interrupt():
     """SIGINT and SIGTERM raise :class:`Interrupted` inside (in the main thread; elsewhere nothing changes)."""
+
     def on_signal(signum, _frame):
         raise Interrupted(f"interrupted by {signal.Signals(signum).name}")
 
@@ -45,8 +47,16 @@ def signals_interrupt():
             signal.signal(s, h)
 
 
-def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None = None,
-                 monitor=None, live_port: int | None = None, realtime: float | None = None, bag: bool = True) -> dict:
+def run_composed(
+    scen,
+    out_dir: str,
+    progress: bool = False,
+    timing: dict | None = None,
+    monitor=None,
+    live_port: int | None = None,
+    realtime: float | None = None,
+    bag: bool = True,
+) -> dict:
     """Run ``scen`` in one process; write out_dir/bag and out_dir/summary.json; return the summary.
 
     ``monitor`` (atlas_sim.run.runtime.Monitor) is called after every module step with a
@@ -71,10 +81,24 @@ def run_composed(scen, out_dir: str, progress: bool = False, timing: dict | None
     wall = time.perf_counter() - wall0
     compute = loop.compute_ns
     if timing is not None:
-        timing.update({"wall_s": wall, "compute_s": {n: v / 1e9 for n, v in compute.items()},
-                       "stops": loop.index + 1, "per_step": loop.per_step})
-    summary = build_summary(loop.rec, scen, MODE, outcome, reason, loop.t_end_ns, wall,
-                            extra={"bag": os.path.join(out_dir, "bag"), "compute_s": {n: round(v / 1e9, 4) for n, v in compute.items()}})
+        timing.update(
+            {
+                "wall_s": wall,
+                "compute_s": {n: v / 1e9 for n, v in compute.items()},
+                "stops": loop.index + 1,
+                "per_step": loop.per_step,
+            }
+        )
+    summary = build_summary(
+        loop.rec,
+        scen,
+        MODE,
+        outcome,
+        reason,
+        loop.t_end_ns,
+        wall,
+        extra={"bag": os.path.join(out_dir, "bag"), "compute_s": {n: round(v / 1e9, 4) for n, v in compute.items()}},
+    )
     if bag:
         save_run_files(out_dir, summary, loop.per_step)
     return summary

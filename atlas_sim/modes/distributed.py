@@ -9,6 +9,7 @@ dies, stalls past the watchdog or reports an error ends the run with outcome
 process started is stopped. At the end the recorder's counts are checked against the
 plan as well, which catches extra messages that a node did not report.
 """
+
 from __future__ import annotations
 
 import json
@@ -39,8 +40,10 @@ def lost_blame(plan, lost: dict[str, str]) -> str | None:
         stops = list(plan.stops())
         t_first = next((t for t in stops if plan.published_count(tp, t) > got), None)
         where = "" if t_first is None else f" from step {stops.index(t_first)} (t = {t_first / 1e9:.6f} s) on"
-        return (f"node {plan.links[tp].producer} reported {reported} messages on {tp} in its Dones, but only {got} "
-                f"were ever received: its due outputs{where} never arrived")
+        return (
+            f"node {plan.links[tp].producer} reported {reported} messages on {tp} in its Dones, but only {got} "
+            f"were ever received: its due outputs{where} never arrived"
+        )
     return None
 
 
@@ -50,6 +53,7 @@ def empty_record(scen, out_dir: str) -> RecordState:
     import shutil
 
     from atlas_sim.bag.recorder import Recorder, bag_metadata, recorded_topics
+
     bag = os.path.join(out_dir, "bag")
     shutil.rmtree(bag, ignore_errors=True)
     rec = Recorder(bag, recorded_topics(scen), bag_metadata(scen, "distributed"))
@@ -60,23 +64,51 @@ def empty_record(scen, out_dir: str) -> RecordState:
 class Launcher:
     """One distributed run: write the scenario, start the processes, step, summarize."""
 
-    def __init__(self, scen, out_dir: str, progress: bool = False, live_port: int | None = None,
-                 realtime: float | None = None):
+    def __init__(
+        self, scen, out_dir: str, progress: bool = False, live_port: int | None = None, realtime: float | None = None
+    ):
         self.scen = scen
         self.plan = Plan(scen)
         self.out_dir = os.path.abspath(out_dir)
         self.progress = progress
-        self.live_port = live_port             # the recorder serves the live view (atlas_sim.bag.live)
+        self.live_port = live_port  # the recorder serves the live view (atlas_sim.bag.live)
         self.pacer = Pacer(realtime) if realtime is not None else None
 
     def start_all(self, m: LockstepMaster) -> None:
         py = sys.executable
         live = ["--live-port", str(self.live_port)] if self.live_port is not None else []
-        m.start(RECORDER, [py, "-m", "atlas_sim.ros.recorder_node", "--scenario", self.scen_file, "--out", self.out_dir,
-                           "--seed", str(self.scen.seed), *live], {})
+        m.start(
+            RECORDER,
+            [
+                py,
+                "-m",
+                "atlas_sim.ros.recorder_node",
+                "--scenario",
+                self.scen_file,
+                "--out",
+                self.out_dir,
+                "--seed",
+                str(self.scen.seed),
+                *live,
+            ],
+            {},
+        )
         for mod in self.scen.modules:
-            cmd = list(mod.command) if mod.command else [py, "-m", "atlas_sim.ros.node", "--scenario", self.scen_file,
-                                                         "--module", mod.name, "--seed", str(self.scen.seed)]
+            cmd = (
+                list(mod.command)
+                if mod.command
+                else [
+                    py,
+                    "-m",
+                    "atlas_sim.ros.node",
+                    "--scenario",
+                    self.scen_file,
+                    "--module",
+                    mod.name,
+                    "--seed",
+                    str(self.scen.seed),
+                ]
+            )
             env = {"ATLAS_EXPECT_SUBSCRIBERS": json.dumps(expected_subscribers(self.plan, mod.name), sort_keys=True)}
             env.update(mod.env)
             m.start(mod.name, cmd, env)
@@ -104,7 +136,7 @@ class Launcher:
         event is ever started. Returns (outcome, reason, t_end, index)."""
         plan = self.plan
         first = m.first
-        prev = []            # keys of the previous instant not yet collected
+        prev = []  # keys of the previous instant not yet collected
         t_end, index = 0, 0
         for index, t in enumerate(plan.stops()):
             t_end = t
@@ -145,7 +177,7 @@ class Launcher:
                 finally:
                     prog.finish()
                     m.shutdown(t_end, index + 1, reason, m.recorder_expectation(), outcome == "aborted")
-        except RunAborted as exc:      # no domain, or the master could not start
+        except RunAborted as exc:  # no domain, or the master could not start
             outcome, reason = "aborted", str(exc)
             m = None
         wall = time.perf_counter() - wall0
@@ -157,23 +189,37 @@ class Launcher:
         if os.path.exists(rec_path):
             state = RecordState.load(rec_path)
         elif os.path.exists(os.path.join(self.out_dir, "bag")):
-            try:   # the recorder died: what its bag holds, repaired
+            try:  # the recorder died: what its bag holds, repaired
                 state = recover(os.path.join(self.out_dir, "bag"), recorded_topics(self.scen))
             except Exception as exc:  # noqa: BLE001 - say why, write the summary anyway
                 reason = (reason + "; " if reason else "") + f"bag not recoverable: {exc}"
         if state is None or m is None:
             outcome = "aborted"
             reason = (reason + "; " if reason else "") + "the recorder left no record (see logs/recorder.log)"
-            summary = {"outcome": outcome, "reason": reason, "t_end_s": t_end / 1e9, "wall_s": wall,
-                       "mode": mode, "seed": self.scen.seed, "scenario": self.scen.name,
-                       "messages": {}, "digest": "", "touchdown": None, "nav_error": None}
+            summary = {
+                "outcome": outcome,
+                "reason": reason,
+                "t_end_s": t_end / 1e9,
+                "wall_s": wall,
+                "mode": mode,
+                "seed": self.scen.seed,
+                "scenario": self.scen.name,
+                "messages": {},
+                "digest": "",
+                "touchdown": None,
+                "nav_error": None,
+            }
         else:
             compute = {n: v / 1e9 for n, v in m.compute_ns.items()}
-            extra = {"bag": os.path.join(self.out_dir, "bag"), "domain_id": m.domain,
-                     "compute_s": {n: round(v, 4) for n, v in compute.items()},
-                     "lockstep_overhead_s": round(max(lockstep_wall - sum(compute.values()), 0.0), 4),
-                     "lockstep_wall_s": round(lockstep_wall, 4), "stops": m.n_steps,
-                     "lost": state.lost}
+            extra = {
+                "bag": os.path.join(self.out_dir, "bag"),
+                "domain_id": m.domain,
+                "compute_s": {n: round(v, 4) for n, v in compute.items()},
+                "lockstep_overhead_s": round(max(lockstep_wall - sum(compute.values()), 0.0), 4),
+                "lockstep_wall_s": round(lockstep_wall, 4),
+                "stops": m.n_steps,
+                "lost": state.lost,
+            }
             if m.abort_wall_time is not None:
                 extra["abort_wall_time"] = m.abort_wall_time
             if state.recovered is not None:
@@ -197,9 +243,9 @@ class Launcher:
         return summary
 
 
-def run_distributed(scen, out_dir: str, progress: bool = False, live_port: int | None = None,
-                    realtime: float | None = None) -> dict:
+def run_distributed(
+    scen, out_dir: str, progress: bool = False, live_port: int | None = None, realtime: float | None = None
+) -> dict:
     """Run ``scen`` with one ROS 2 node per module; ``live_port`` streams it to Foxglove,
     ``realtime`` paces sim time (atlas_sim.bag.live)."""
     return Launcher(scen, out_dir, progress, live_port, realtime).run()
-

@@ -28,6 +28,7 @@ Assumptions
 Limitations
     One process for all built-in modules: their compute is serial, as in composed mode.
 """
+
 from __future__ import annotations
 
 import json
@@ -57,8 +58,15 @@ def external_modules(scen) -> list[str]:
 class HybridRun:
     """One hybrid run; the :class:`atlas_sim.modes.instant_loop.Outside` of its instant loop (the nodes)."""
 
-    def __init__(self, scen, out_dir: str, progress: bool = False, live_port: int | None = None,
-                 realtime: float | None = None, monitor=None):
+    def __init__(
+        self,
+        scen,
+        out_dir: str,
+        progress: bool = False,
+        live_port: int | None = None,
+        realtime: float | None = None,
+        monitor=None,
+    ):
         self.scen = scen
         self.live_port = live_port
         self.realtime = realtime
@@ -71,13 +79,13 @@ class HybridRun:
         self.modules = frozenset(self.nodes)
         self.consumed = frozenset()  # built-in outputs that a node consumes (known once the endpoints are made)
         self.hosts = module_hosts(scen, self.plan, [n for n in self.plan.modules if n not in self.modules], monitor)
-        self.received = {}           # topic -> messages of a node received (recorded) so far
-        self.stepped = None          # index of the last instant whose Step went out to the nodes
+        self.received = {}  # topic -> messages of a node received (recorded) so far
+        self.stepped = None  # index of the last instant whose Step went out to the nodes
 
     # -- DDS side ---------------------------------------------------------------------
     def _endpoints(self, m: LockstepMaster) -> None:
         plan = self.plan
-        self.dds_out = {}            # built-in outputs that a node consumes
+        self.dds_out = {}  # built-in outputs that a node consumes
         for l in self.scen.links:
             if l.producer in self.hosts and any(c in self.nodes for c in l.consumers):
                 self.dds_out[l.topic] = m.node.create_publisher(ros_class(l.type), l.topic, DATA_QOS)
@@ -92,13 +100,18 @@ class HybridRun:
                 self.dds_in[tp] = m.subscribe(ty, tp, self._receiver(tp, ty), raw=True, qos=DATA_QOS)
 
     def _receiver(self, topic: str, type_name: str):
-        consumers = [self.hosts[c] for c in (self.plan.links[topic].consumers if topic in self.plan.links else ())
-                     if c in self.hosts]
+        consumers = [
+            self.hosts[c]
+            for c in (self.plan.links[topic].consumers if topic in self.plan.links else ())
+            if c in self.hosts
+        ]
+
         def cb(data):
-            msg = self.rec.write(topic, data)   # a lean message, as in the other modes
+            msg = self.rec.write(topic, data)  # a lean message, as in the other modes
             self.received[topic] += 1
             for h in consumers:
                 h.receive(topic, msg)
+
         return cb
 
     def _handshake(self, m: LockstepMaster) -> None:
@@ -110,8 +123,11 @@ class HybridRun:
                 want = sum(1 for c in plan.links[tp].consumers if c in self.nodes)
                 if pub.get_subscription_count() < want:
                     bad.append(f"{tp} ({pub.get_subscription_count()}/{want} readers)")
-            bad += [f"{tp} (no writer)" for tp, sub in self.dds_in.items()
-                    if tp != EVENTS_TOPIC and sub.get_publisher_count() < 1]
+            bad += [
+                f"{tp} (no writer)"
+                for tp, sub in self.dds_in.items()
+                if tp != EVENTS_TOPIC and sub.get_publisher_count() < 1
+            ]
             return bad
 
         m.handshake(self.nodes, {n: (plan.outputs[n], plan.inputs[n]) for n in self.nodes}, problems)
@@ -135,10 +151,11 @@ class HybridRun:
             raise RunAborted(self._missing_text(ms, host, index, t))
 
     def publish(self, topic: str, msg) -> None:
-        self.dds_out[topic].publish(cdr.encode(msg))     # canonical CDR, as the atlas nodes publish
+        self.dds_out[topic].publish(cdr.encode(msg))  # canonical CDR, as the atlas nodes publish
 
     def _wait_messages(self, m: LockstepMaster, index: int, t: int) -> None:
         """Every message the nodes reported in their Dones is in (and so in the bag)."""
+
         def short():
             want = {}
             for counts in m.published.values():
@@ -149,14 +166,18 @@ class HybridRun:
         if short() and not m.wait_until(lambda: not short(), self.scen.watchdog_s, f"at {at(index, t)}"):
             tp, (got, want) = sorted(short().items())[0]
             prod = self.plan.links[tp].producer if tp in self.plan.links else "a node"
-            raise RunAborted(f"node {prod} reported {want} messages on {tp} up to {at(index, t)}, but only {got} "
-                             f"arrived within the {self.scen.watchdog_s:g} s watchdog")
+            raise RunAborted(
+                f"node {prod} reported {want} messages on {tp} up to {at(index, t)}, but only {got} "
+                f"arrived within the {self.scen.watchdog_s:g} s watchdog"
+            )
 
     def _missing_text(self, ms, host, index: int, t: int) -> str:
         miss = host.missing(ms.input_counts)
         prods = sorted({self.plan.links[tp.split(" ")[0]].producer for tp in miss})
-        return (f"node {', '.join(prods)}: the inputs {', '.join(miss)} of {ms.module} at {at(index, t)} did not "
-                f"arrive within the {self.scen.watchdog_s:g} s watchdog")
+        return (
+            f"node {', '.join(prods)}: the inputs {', '.join(miss)} of {ms.module} at {at(index, t)} did not "
+            f"arrive within the {self.scen.watchdog_s:g} s watchdog"
+        )
 
     # -- the run ----------------------------------------------------------------------
     def run(self) -> dict:
@@ -175,8 +196,11 @@ class HybridRun:
                 self._endpoints(m)
                 try:
                     for n in self.nodes:
-                        env = {"ATLAS_EXPECT_SUBSCRIBERS": json.dumps(
-                            expected_subscribers(plan, n, consumers_of=lambda _tp: 0), sort_keys=True)}
+                        env = {
+                            "ATLAS_EXPECT_SUBSCRIBERS": json.dumps(
+                                expected_subscribers(plan, n, consumers_of=lambda _tp: 0), sort_keys=True
+                            )
+                        }
                         env.update(scen.module(n).env)
                         m.start(n, list(scen.module(n).command), env)
                     self._handshake(m)
@@ -198,10 +222,14 @@ class HybridRun:
             if breach:
                 outcome, reason = "aborted", breach
         wall = time.perf_counter() - wall0
-        compute = {**{n: v / 1e9 for n, v in loop.compute_ns.items()},
-                   **{n: v / 1e9 for n, v in m.compute_ns.items()}}
-        extra = {"bag": bag_dir, "nodes": self.nodes, "compute_s": {n: round(v, 4) for n, v in compute.items()},
-                 "lockstep_wall_s": round(loop_wall, 4), "stops": loop.index + 1}
+        compute = {**{n: v / 1e9 for n, v in loop.compute_ns.items()}, **{n: v / 1e9 for n, v in m.compute_ns.items()}}
+        extra = {
+            "bag": bag_dir,
+            "nodes": self.nodes,
+            "compute_s": {n: round(v, 4) for n, v in compute.items()},
+            "lockstep_wall_s": round(loop_wall, 4),
+            "stops": loop.index + 1,
+        }
         if getattr(m, "domain", None) is not None:
             extra["domain_id"] = m.domain
         if m.abort_wall_time is not None:
@@ -211,8 +239,14 @@ class HybridRun:
         return summary
 
 
-def run_hybrid(scen, out_dir: str, progress: bool = False, live_port: int | None = None,
-               realtime: float | None = None, monitor=None) -> dict:
+def run_hybrid(
+    scen,
+    out_dir: str,
+    progress: bool = False,
+    live_port: int | None = None,
+    realtime: float | None = None,
+    monitor=None,
+) -> dict:
     """Run ``scen`` with its commanded modules as nodes and the rest composed here; return the summary.
     ``live_port`` streams it to Foxglove, ``realtime`` paces sim time (atlas_sim.bag.live);
     ``monitor`` (atlas_sim.run.runtime.Monitor) sees every step of a built-in module."""

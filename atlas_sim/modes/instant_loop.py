@@ -18,6 +18,7 @@ Assumptions
 Limitations
     The hosted modules step one after the other in this process: their compute is serial.
 """
+
 from __future__ import annotations
 
 import os
@@ -57,17 +58,31 @@ class Outside(Protocol):
 
 def module_hosts(scen, plan, names: Iterable[str], monitor: Monitor | None = None) -> dict[str, ModuleHost]:
     """A ModuleHost per module of ``names``, built from the scenario (only the first role may end a run)."""
-    return {n: ModuleHost(n, build_module(scen, plan, n), plan.inputs[n], plan.outputs[n],
-                          may_terminate=plan.modules[n].role == ROLE_ORDER[0], monitor=monitor)
-            for n in names}
+    return {
+        n: ModuleHost(
+            n,
+            build_module(scen, plan, n),
+            plan.inputs[n],
+            plan.outputs[n],
+            may_terminate=plan.modules[n].role == ROLE_ORDER[0],
+            monitor=monitor,
+        )
+        for n in names
+    }
 
 
 def open_recorder(scen, out_dir: str, mode: str, live_port: int | None = None, bag: bool = True) -> Recorder:
     """The recorder of ``out_dir/bag``, with the visualisation topics and, with ``live_port``, the live view;
     ``bag=False`` digests and counts every message without writing a bag (a campaign run not kept)."""
     sinks = (LiveView(live_port),) if live_port is not None else ()
-    return Recorder(os.path.join(out_dir, "bag"), recorded_topics(scen), bag_metadata(scen, mode) if bag else {},
-                    derive=viz_for(scen), sinks=sinks, store=BagWriter if bag else CountingStore)
+    return Recorder(
+        os.path.join(out_dir, "bag"),
+        recorded_topics(scen),
+        bag_metadata(scen, mode) if bag else {},
+        derive=viz_for(scen),
+        sinks=sinks,
+        store=BagWriter if bag else CountingStore,
+    )
 
 
 class InstantLoop:
@@ -84,8 +99,9 @@ class InstantLoop:
         self.per_step = {n: {"t_ns": [], "compute_ns": []} for n in hosts}
         self.t_end_ns, self.index = 0, 0
 
-    def fly(self, progress: bool = False, realtime: float | None = None,
-            aborts: tuple[type[Exception], ...] = ()) -> tuple[str, str]:
+    def fly(
+        self, progress: bool = False, realtime: float | None = None, aborts: tuple[type[Exception], ...] = ()
+    ) -> tuple[str, str]:
         """Every instant until a terminal event or ``t_max_s``; (outcome, reason).
 
         A ModuleError, a RecorderError or one of ``aborts`` ends the run ``aborted`` with its message.
@@ -119,7 +135,7 @@ class InstantLoop:
         terminate = None
         for ms in steps:
             if outside is not None and ms.module in outside.modules:
-                outside_terminate = outside.step(ms, t, index, steps)   # stepped after a terminal event too
+                outside_terminate = outside.step(ms, t, index, steps)  # stepped after a terminal event too
                 terminate = terminate or outside_terminate
                 continue
             host = self.hosts[ms.module]
@@ -130,8 +146,9 @@ class InstantLoop:
             except ModuleError:
                 raise
             except Exception as exc:  # noqa: BLE001 - name the module, the step and the cause
-                raise ModuleError(f"module {ms.module} failed at step {index} (t = {t / 1e9:.6f} s): "
-                                  f"{type(exc).__name__}: {exc}") from exc
+                raise ModuleError(
+                    f"module {ms.module} failed at step {index} (t = {t / 1e9:.6f} s): {type(exc).__name__}: {exc}"
+                ) from exc
             self.compute_ns[ms.module] += host.compute_ns
             for topic in sorted(res.messages):
                 msg = res.messages[topic]

@@ -27,6 +27,7 @@ Seeds: run k's seed and its dispersion streams come from
 the number of runs, and each parameter has its own stream (keyed by a CRC of its path),
 so adding a dispersion leaves the other draws unchanged.
 """
+
 from __future__ import annotations
 
 import copy
@@ -36,7 +37,8 @@ import os
 import typing
 import zlib
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -44,8 +46,19 @@ from atlas_core.config import ConfigError
 from atlas_sim.montecarlo.dispersions import check_spec, draw
 from atlas_sim.run.scenario import default_class, params_schema, parse, read_yaml_mapping, set_path
 
-CAMPAIGN_KEYS = {"name", "description", "scenario", "seed", "runs", "keep_bags", "dispersions", "set",
-                 "requirements", "max_runs", "margins"}
+CAMPAIGN_KEYS = {
+    "name",
+    "description",
+    "scenario",
+    "seed",
+    "runs",
+    "keep_bags",
+    "dispersions",
+    "set",
+    "requirements",
+    "max_runs",
+    "margins",
+}
 
 
 @dataclass(frozen=True)
@@ -64,13 +77,14 @@ class Campaign:
     path: str = ""
     requirements: tuple = ()
     max_runs: int | None = None
-    margins: Mapping[str, Any] | None = None   # stability-margin requirements (atlas_sim.linear)
+    margins: Mapping[str, Any] | None = None  # stability-margin requirements (atlas_sim.linear)
 
     def fingerprint(self) -> str:
         """A hash of everything that decides the runs (scenario, seed, overrides,
         dispersions): a campaign folder resumes only a campaign of the same fingerprint."""
         import hashlib
         import json
+
         doc = {"scenario": self.scenario_raw, "seed": self.seed, "set": self.fixed, "dispersions": self.dispersions}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
@@ -81,11 +95,16 @@ def load_campaign(path: str) -> Campaign:
     Every dispersion path and spec is checked (``check_paths``) before returning.
     """
     raw = read_yaml_mapping(path, "campaign or scenario")
-    if "scenario" not in raw or "modules" in raw:      # a plain scenario
+    if "scenario" not in raw or "modules" in raw:  # a plain scenario
         parse(raw, path)
-        return Campaign(name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
-                        scenario_path=os.path.abspath(path), scenario_raw=raw, seed=int(raw.get("seed", 1)),
-                        runs=10, path=os.path.abspath(path))
+        return Campaign(
+            name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
+            scenario_path=os.path.abspath(path),
+            scenario_raw=raw,
+            seed=int(raw.get("seed", 1)),
+            runs=10,
+            path=os.path.abspath(path),
+        )
     for k in raw:
         if k not in CAMPAIGN_KEYS:
             raise ConfigError(f"campaign.{k}: unknown key (known: {', '.join(sorted(CAMPAIGN_KEYS))})")
@@ -111,18 +130,30 @@ def load_campaign(path: str) -> Campaign:
         if not isinstance(val, Mapping):
             raise ConfigError(f"campaign.{key}: expected a mapping of parameter path -> value")
     from atlas_sim.montecarlo.requirements import parse_requirements
+
     reqs = parse_requirements(raw.get("requirements"))
     max_runs = raw.get("max_runs")
     if max_runs is not None and (isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 1):
         raise ConfigError(f"campaign.max_runs: expected a positive integer, got {max_runs!r}")
     margins = raw.get("margins")
-    if margins is not None:                   # stability-margin requirements (./atlas linearize, tune)
+    if margins is not None:  # stability-margin requirements (./atlas linearize, tune)
         from atlas_sim.linear.requirements import requirements_from
+
         requirements_from(margins, "campaign.margins")
-    camp = Campaign(name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
-                    scenario_path=os.path.abspath(scen_path), scenario_raw=scen_raw, seed=seed, runs=runs,
-                    keep_bags=tuple(keep), dispersions=dict(disp), fixed=dict(fixed), path=os.path.abspath(path),
-                    requirements=reqs, max_runs=max_runs, margins=dict(margins) if margins else None)
+    camp = Campaign(
+        name=str(raw.get("name") or os.path.splitext(os.path.basename(path))[0]),
+        scenario_path=os.path.abspath(scen_path),
+        scenario_raw=scen_raw,
+        seed=seed,
+        runs=runs,
+        keep_bags=tuple(keep),
+        dispersions=dict(disp),
+        fixed=dict(fixed),
+        path=os.path.abspath(path),
+        requirements=reqs,
+        max_runs=max_runs,
+        margins=dict(margins) if margins else None,
+    )
     check_paths(camp)
     return camp
 
@@ -133,19 +164,21 @@ def _schema_default(cls, parts: list[str], path: str):
     return copy.deepcopy(_schema_default_cached(cls, tuple(parts), path))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _schema_default_cached(cls, parts: tuple, path: str):
     obj = cls
     for i, p in enumerate(parts):
         if not (isinstance(obj, type) and dataclasses.is_dataclass(obj)):
-            raise ConfigError(f"{path}: no parameter {'.'.join(parts[i:])!r} below {'.'.join(parts[:i])!r} "
-                              f"(it is not a group of parameters)")
+            raise ConfigError(
+                f"{path}: no parameter {'.'.join(parts[i:])!r} below {'.'.join(parts[:i])!r} "
+                f"(it is not a group of parameters)"
+            )
         fields = {f.name: f for f in dataclasses.fields(obj)}
         if p not in fields:
             raise ConfigError(f"{path}: unknown parameter {p!r} (known at this level: {', '.join(sorted(fields))})")
         f = fields[p]
         hint = typing.get_type_hints(obj)[p]
-        rest = parts[i + 1:]
+        rest = parts[i + 1 :]
         if not rest or (len(rest) == 1 and rest[0].isdigit()):
             if f.default is not dataclasses.MISSING:
                 v = f.default
@@ -159,7 +192,7 @@ def _schema_default_cached(cls, parts: tuple, path: str):
             # a list element by its index, as --set names it (vehicle.main_propellant_kg.0)
             if isinstance(v, (list, tuple)) and int(rest[0]) < len(v):
                 return v[int(rest[0])]
-            raise ConfigError(f"{path}: {'.'.join(parts[:i + 1])} has no element {rest[0]}")
+            raise ConfigError(f"{path}: {'.'.join(parts[: i + 1])} has no element {rest[0]}")
         obj = hint
     return None
 
@@ -187,13 +220,16 @@ def nominal_value(scen_raw: Mapping, path: str):
     head = parts[0]
     if head == "vehicle":
         from atlas_core.vehicle import Vehicle
+
         default = _schema_default(Vehicle, parts[1:], path) if len(parts) > 1 else None
         return default if val is KeyError else val
     if head == "modules":
         mods = scen_raw.get("modules") or {}
         if len(parts) < 2 or parts[1] not in mods:
-            raise ConfigError(f"{path}: the scenario has no module {parts[1] if len(parts) > 1 else ''!r} "
-                              f"(modules: {', '.join(mods)})")
+            raise ConfigError(
+                f"{path}: the scenario has no module {parts[1] if len(parts) > 1 else ''!r} "
+                f"(modules: {', '.join(mods)})"
+            )
         mraw = mods[parts[1]] or {}
         if len(parts) >= 4 and parts[2] == "params":
             role = mraw.get("role", parts[1])
@@ -203,8 +239,10 @@ def nominal_value(scen_raw: Mapping, path: str):
                 default = _schema_default(schema, parts[3:], path)
                 return default if val is KeyError else val
         if val is KeyError:
-            raise ConfigError(f"{path}: not in the scenario, and module {parts[1]!r} "
-                              f"(class {mraw.get('class', '?')}) has no known params schema to check it against")
+            raise ConfigError(
+                f"{path}: not in the scenario, and module {parts[1]!r} "
+                f"(class {mraw.get('class', '?')}) has no known params schema to check it against"
+            )
         return val
     if val is KeyError:
         raise ConfigError(f"{path}: no such entry in the scenario")
@@ -240,8 +278,10 @@ def dispersed_draws(camp: Campaign, k: int) -> dict[str, tuple[Any, Any]]:
     base = copy.deepcopy(dict(camp.scenario_raw))
     for path, v in camp.fixed.items():
         set_path(base, path, v, "campaign set:")
-    return {path: draw(spec, nominal_value(base, path), param_rng(camp.seed, k, path), path)
-            for path, spec in camp.dispersions.items()}
+    return {
+        path: draw(spec, nominal_value(base, path), param_rng(camp.seed, k, path), path)
+        for path, spec in camp.dispersions.items()
+    }
 
 
 def dispersed_values(camp: Campaign, k: int) -> dict[str, Any]:

@@ -24,10 +24,12 @@ axes, "angle_deg": |delta| [deg]}``; for choice the chosen value.
 
 Assumptions: quaternions scalar first, Hamilton product (atlas_core.frames).
 """
+
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -79,7 +81,9 @@ def _numeric(nominal: Any, path: str) -> np.ndarray:
     try:
         arr = np.asarray(nominal, dtype=float)
     except (TypeError, ValueError):
-        raise ConfigError(f"dispersions.{path}: the nominal value {nominal!r} is not a number or a list of numbers")
+        raise ConfigError(
+            f"dispersions.{path}: the nominal value {nominal!r} is not a number or a list of numbers"
+        ) from None
     if arr.ndim > 1:
         raise ConfigError(f"dispersions.{path}: only numbers and flat per-axis lists can be dispersed")
     return arr
@@ -91,8 +95,10 @@ def _fig(spec: Mapping, key: str, shape: tuple, path: str, default=None) -> np.n
     if arr.ndim == 0:
         return np.broadcast_to(arr, shape).astype(float)
     if arr.shape != shape:
-        raise ConfigError(f"dispersions.{path}.{key}: {arr.size} values for a parameter of "
-                          f"{int(np.prod(shape)) if shape else 1} (give one per axis, or a single number)")
+        raise ConfigError(
+            f"dispersions.{path}.{key}: {arr.size} values for a parameter of "
+            f"{int(np.prod(shape)) if shape else 1} (give one per axis, or a single number)"
+        )
     return arr
 
 
@@ -151,9 +157,13 @@ def draw(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<pa
         else:
             raise ConfigError(f"dispersions.{path}.max_deg: too small for sigma_deg")
         q = qmul(quat_from_rotvec(np.radians(nom)), quat_from_rotvec(delta))
-        return ([float(x) for x in np.degrees(rotvec_from_quat(q))],
-                {"rotvec_deg": [float(x) for x in np.degrees(delta)],
-                 "angle_deg": float(np.degrees(np.linalg.norm(delta)))})
+        return (
+            [float(x) for x in np.degrees(rotvec_from_quat(q))],
+            {
+                "rotvec_deg": [float(x) for x in np.degrees(delta)],
+                "angle_deg": float(np.degrees(np.linalg.norm(delta))),
+            },
+        )
     scale = np.abs(nom) if spec.get("relative") else np.ones(shape)
     mean = _fig(spec, "mean", shape, path, default=nom) if "mean" in spec else nom.astype(float)
     if dist == "normal":
@@ -170,6 +180,7 @@ def draw(spec: Mapping, nominal: Any, rng: np.random.Generator, path: str = "<pa
         return _with_dev(lo + (hi - lo) * rng.random(shape), nom, nominal)
     # truncated normal, by inverse CDF between the bounds (exact, never outside)
     from scipy.special import ndtr, ndtri
+
     std = _fig(spec, "std", shape, path) * scale
     k = float(spec["sigma_limit"]) if "sigma_limit" in spec else math.inf
     lo = np.maximum(_fig(spec, "low", shape, path, -np.inf), mean - k * std)

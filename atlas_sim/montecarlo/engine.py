@@ -11,6 +11,7 @@ Assumptions
     The campaign folder is written by this process only; the workers send every result
     back through Dask (atlas_sim.montecarlo.runner).
 """
+
 from __future__ import annotations
 
 import json
@@ -30,16 +31,36 @@ def make_spec(camp, k: int, keep: set[int], verify: bool = False) -> dict:
     """The task spec of run k (scenario mapping, seed, dispersed values, bag retention:
     named runs, failed runs and, when verifying, runs that fail a requirement)."""
     from atlas_sim.montecarlo.campaign import run_draws
+
     raw, seed, values, deviations = run_draws(camp, k)
-    return {"run": k, "seed": seed, "values": values, "deviations": deviations, "scenario_raw": raw,
-            "scenario_path": camp.scenario_path, "keep_bag": k in keep, "keep_if_fails": tuple(r.metric for r in camp.requirements) if verify else ()}
+    return {
+        "run": k,
+        "seed": seed,
+        "values": values,
+        "deviations": deviations,
+        "scenario_raw": raw,
+        "scenario_path": camp.scenario_path,
+        "keep_bag": k in keep,
+        "keep_if_fails": tuple(r.metric for r in camp.requirements) if verify else (),
+    }
 
 
 def not_run_row(camp, k: int) -> dict:
     from atlas_sim.montecarlo.campaign import run_seed
-    return {"run": k, "seed": run_seed(camp.seed, k), "values": {}, "status": "not run", "summary": None,
-            "success": False, "failure_reason": "not run", "bag": None, "worker": "", "wall_s": math.nan,
-            "timing": {}}
+
+    return {
+        "run": k,
+        "seed": run_seed(camp.seed, k),
+        "values": {},
+        "status": "not run",
+        "summary": None,
+        "success": False,
+        "failure_reason": "not run",
+        "bag": None,
+        "worker": "",
+        "wall_s": math.nan,
+        "timing": {},
+    }
 
 
 def with_sets(camp, sets: dict):
@@ -49,14 +70,19 @@ def with_sets(camp, sets: dict):
 
     from atlas_sim.montecarlo.campaign import check_paths
     from atlas_sim.run.scenario import apply_sets
-    camp = dataclasses.replace(camp, scenario_raw=apply_sets(camp.scenario_raw, sets),
-                               fixed={k: v for k, v in camp.fixed.items() if k not in sets})
+
+    camp = dataclasses.replace(
+        camp,
+        scenario_raw=apply_sets(camp.scenario_raw, sets),
+        fixed={k: v for k, v in camp.fixed.items() if k not in sets},
+    )
     check_paths(camp)
     return camp
 
 
-def check_limits(camp, runs: int | None, max_runs: int | None, max_wall_s: float | None, verify: bool,
-                 source: str | None = None) -> None:
+def check_limits(
+    camp, runs: int | None, max_runs: int | None, max_wall_s: float | None, verify: bool, source: str | None = None
+) -> None:
     """ConfigError unless the run count, the run budget and the wall-time bound are positive
     and a verification has requirements to verify (``source``: the campaign as the user named it)."""
     for name, v in (("--runs", runs), ("--max-runs", max_runs)):
@@ -99,9 +125,11 @@ def _check_folder(camp, out_dir: str) -> dict | None:
     except (OSError, ValueError) as exc:
         raise CampaignError(f"{path}: unreadable ({exc}); choose another --out") from None
     if doc.get("fingerprint") != camp.fingerprint():
-        raise CampaignError(f"{out_dir} holds another campaign ({doc.get('name')!r}, fingerprint "
-                            f"{doc.get('fingerprint')} != {camp.fingerprint()}: scenario, seed, set or "
-                            f"dispersions differ); choose another --out")
+        raise CampaignError(
+            f"{out_dir} holds another campaign ({doc.get('name')!r}, fingerprint "
+            f"{doc.get('fingerprint')} != {camp.fingerprint()}: scenario, seed, set or "
+            f"dispersions differ); choose another --out"
+        )
     return doc
 
 
@@ -129,7 +157,7 @@ class Interrupt:
         for s in (signal.SIGINT, signal.SIGTERM):
             try:
                 self._old[s] = signal.signal(s, self._handle)
-            except ValueError:      # not the main thread
+            except ValueError:  # not the main thread
                 pass
         return self
 
@@ -143,9 +171,20 @@ class Interrupt:
 
 
 # ------------------------------------------------------------------ one campaign
-def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: str | None = None,
-                 progress: bool = True, keep: set[int] | None = None, task=None, max_wall_s: float | None = None,
-                 verify: bool = False, interrupt: Interrupt | None = None, client=None) -> dict:
+def run_campaign(
+    camp,
+    n_runs: int,
+    out_dir: str,
+    workers: int = 2,
+    scheduler: str | None = None,
+    progress: bool = True,
+    keep: set[int] | None = None,
+    task=None,
+    max_wall_s: float | None = None,
+    verify: bool = False,
+    interrupt: Interrupt | None = None,
+    client=None,
+) -> dict:
     """Run (or resume) the campaign ``camp`` in ``out_dir``; return its summary.
 
     Plain campaigns run runs 0..n_runs-1. With ``verify``, ``n_runs`` is the budget and
@@ -158,11 +197,12 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     """
     from atlas_sim.montecarlo import runner, table
     from atlas_sim.montecarlo.verification import Verifier
+
     wall0 = time.perf_counter()
     prev = _check_folder(camp, out_dir)
     own, cluster = client is None, None
     t_cluster = time.perf_counter()
-    if own and (workers > 0 or scheduler):   # the cluster first: a scheduler out of reach leaves no folder made
+    if own and (workers > 0 or scheduler):  # the cluster first: a scheduler out of reach leaves no folder made
         client, cluster = runner.start_client(workers, scheduler)
     t_cluster = time.perf_counter() - t_cluster
     try:
@@ -174,14 +214,33 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     keep = set(camp.keep_bags) | set(keep or ())
     done = {k: r for k, r in read_journal(out_dir).items() if k < n_runs}
     history = list((prev or {}).get("invocations", []))
-    history.append({"started": time.strftime("%Y-%m-%dT%H:%M:%S"), "runs": n_runs, "verify": verify,
-                    "resumed_with": len(done), "workers": workers if not scheduler else None,
-                    "scheduler": scheduler or "local"})
-    _write_json(os.path.join(out_dir, "campaign.json"), {
-        "name": camp.name, "campaign_file": camp.path, "scenario": camp.scenario_path, "fingerprint": camp.fingerprint(),
-        "campaign_seed": camp.seed, "runs": n_runs, "keep_bags": sorted(keep), "dispersions": camp.dispersions,
-        "set": camp.fixed, "requirements": [r.describe() for r in camp.requirements], "invocations": history,
-        "seeds": "run k's seed: atlas_sim.montecarlo.campaign.run_seed(campaign_seed, k); every row of the table has it"})
+    history.append(
+        {
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "runs": n_runs,
+            "verify": verify,
+            "resumed_with": len(done),
+            "workers": workers if not scheduler else None,
+            "scheduler": scheduler or "local",
+        }
+    )
+    _write_json(
+        os.path.join(out_dir, "campaign.json"),
+        {
+            "name": camp.name,
+            "campaign_file": camp.path,
+            "scenario": camp.scenario_path,
+            "fingerprint": camp.fingerprint(),
+            "campaign_seed": camp.seed,
+            "runs": n_runs,
+            "keep_bags": sorted(keep),
+            "dispersions": camp.dispersions,
+            "set": camp.fixed,
+            "requirements": [r.describe() for r in camp.requirements],
+            "invocations": history,
+            "seeds": "run k's seed: atlas_sim.montecarlo.campaign.run_seed(campaign_seed, k); every row of the table has it",
+        },
+    )
     verifier = Verifier(camp.requirements, n_runs) if verify else None
     if verifier:
         verifier.catch_up(done)
@@ -230,7 +289,7 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     invocation_wall = time.perf_counter() - inv0 + t_cluster
     wall = time.perf_counter() - wall0
     finished = [done[k] for k in sorted(done)]
-    if verifier:   # the table lists the runs that finished, and those cut short by an interrupt
+    if verifier:  # the table lists the runs that finished, and those cut short by an interrupt
         missing = unfinished if reason and reason != "verdict" else []
     else:
         missing = [k for k in range(n_runs) if k not in done]
@@ -241,16 +300,27 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
     ran = len(finished) - history[-1]["resumed_with"]
     if history[-1]["resumed_with"] and ran:
         summ["wall_per_run_s"] = invocation_wall / ran
-    summ.update({"campaign": camp.name, "scenario": camp.scenario_path, "campaign_seed": camp.seed,
-                 "scheduler": scheduler or "local", "planned_runs": n_runs, "not_run": len(missing),
-                 "stopped": reason, "resumed_with": history[-1]["resumed_with"],
-                 "runs_this_invocation": ran,
-                 "invocation_wall_s": invocation_wall})
+    summ.update(
+        {
+            "campaign": camp.name,
+            "scenario": camp.scenario_path,
+            "campaign_seed": camp.seed,
+            "scheduler": scheduler or "local",
+            "planned_runs": n_runs,
+            "not_run": len(missing),
+            "stopped": reason,
+            "resumed_with": history[-1]["resumed_with"],
+            "runs_this_invocation": ran,
+            "invocation_wall_s": invocation_wall,
+        }
+    )
     summ["plots"] = _plots(df_done, out_dir, summ)
     if verifier:
         from atlas_sim.montecarlo.verification import write_report
-        summ["verification"] = write_report(verifier, camp, df_done, finished, out_dir, interrupted=bool(
-            reason and reason.startswith("interrupted")))
+
+        summ["verification"] = write_report(
+            verifier, camp, df_done, finished, out_dir, interrupted=bool(reason and reason.startswith("interrupted"))
+        )
     phases["outputs_s"] = time.perf_counter() - wall0 - invocation_wall - phases["setup_s"]
     summ["phases_s"] = phases
     _write_json(os.path.join(out_dir, "summary.json"), summ)
@@ -259,6 +329,7 @@ def run_campaign(camp, n_runs: int, out_dir: str, workers: int = 2, scheduler: s
 
 def _plots(df, out_dir: str, summ: dict) -> dict:
     from atlas_sim.montecarlo import plots
+
     out = {}
     for name, fn in plots.PLOTS.items():
         try:
@@ -272,15 +343,24 @@ def rerun(camp, k: int, out_dir: str) -> dict:
     """Run k of the campaign again, in this process, into out_dir/rerun_K; compare its
     digest with out_dir's table."""
     from atlas_sim.montecarlo import runner
+
     spec = make_spec(camp, k, {k})
     row = runner.store_run(runner.run_task(spec), out_dir, run_dir=os.path.join(out_dir, f"rerun_{k:05d}"))
     digest = (row["summary"] or {}).get("digest", "")
-    res = {"run": k, "seed": spec["seed"], "digest": digest, "outcome": (row["summary"] or {}).get("outcome"),
-           "failure_reason": row["failure_reason"], "run_dir": os.path.join(out_dir, f"rerun_{k:05d}"),
-           "bag": row["bag"], "campaign_digest": None}
+    res = {
+        "run": k,
+        "seed": spec["seed"],
+        "digest": digest,
+        "outcome": (row["summary"] or {}).get("outcome"),
+        "failure_reason": row["failure_reason"],
+        "run_dir": os.path.join(out_dir, f"rerun_{k:05d}"),
+        "bag": row["bag"],
+        "campaign_digest": None,
+    }
     csv = os.path.join(out_dir, "campaign.csv")
     if os.path.exists(csv):
         import pandas as pd
+
         df = pd.read_csv(csv, keep_default_na=False)
         hit = df[df["run"] == k]
         if len(hit):

@@ -3,6 +3,7 @@ with 1/2/3-sigma ellipses and the targets, touchdown velocity scatter against th
 propellant histogram. Every title gives the run count and the failures; units are scaled to
 the data (atlas_sim.analysis.plots.scale); each function writes ``path`` and returns it, or
 returns the Figure when ``path`` is None."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -49,7 +50,7 @@ def landing_dispersion(df, path: str | None) -> str:
     if {"td_target_x_m", "td_target_y_m"} <= set(df.columns):
         tg = df[["td_target_x_m", "td_target_y_m"]].to_numpy(float) / k
         tg = np.unique(tg[np.all(np.isfinite(tg), axis=1)].round(6), axis=0)
-        far = tg[np.hypot(tg[:, 0], tg[:, 1]) > 1e-9]          # targets other than the site (diverts)
+        far = tg[np.hypot(tg[:, 0], tg[:, 1]) > 1e-9]  # targets other than the site (diverts)
         if len(far):
             ax.plot(far[:, 0], far[:, 1], "gs", mfc="none", ms=8, label="divert target")
     ax.set_aspect("equal", adjustable="datalim")
@@ -72,10 +73,16 @@ def touchdown_velocity(df, path: str | None) -> str:
         ax.plot(vh[ok & succ], vv[ok & succ], "o", ms=4, label="success")
     if (ok & ~succ).any():
         ax.plot(vh[ok & ~succ], vv[ok & ~succ], "rx", ms=6, label="failure")
-    ax.axvline(CRITERIA["v_horizontal_mps"], color="r", ls="--", lw=1,
-               label=f"horizontal limit {CRITERIA['v_horizontal_mps']:g} m/s")
-    ax.axhline(CRITERIA["v_vertical_mps"], color="m", ls="-.", lw=1,
-               label=f"vertical limit {CRITERIA['v_vertical_mps']:g} m/s")
+    ax.axvline(
+        CRITERIA["v_horizontal_mps"],
+        color="r",
+        ls="--",
+        lw=1,
+        label=f"horizontal limit {CRITERIA['v_horizontal_mps']:g} m/s",
+    )
+    ax.axhline(
+        CRITERIA["v_vertical_mps"], color="m", ls="-.", lw=1, label=f"vertical limit {CRITERIA['v_vertical_mps']:g} m/s"
+    )
     ax.set_xlim(0.0, max(CRITERIA["v_horizontal_mps"], float(np.nanmax(vh[ok])) if ok.any() else 0.0) * 1.15)
     ax.set_ylim(0.0, max(CRITERIA["v_vertical_mps"], float(np.nanmax(vv[ok])) if ok.any() else 0.0) * 1.15)
     ax.set_xlabel("horizontal velocity at touchdown [m/s]")
@@ -102,5 +109,8 @@ def propellant_histogram(df, path: str | None) -> str:
     return _save(fig, path)
 
 
-PLOTS = {"landing_dispersion": landing_dispersion, "touchdown_velocity": touchdown_velocity,
-         "propellant": propellant_histogram}
+PLOTS = {
+    "landing_dispersion": landing_dispersion,
+    "touchdown_velocity": touchdown_velocity,
+    "propellant": propellant_histogram,
+}

@@ -26,6 +26,7 @@ Assumptions
     margin (how far the run is from the limit, positive when it passes) used to rank
     the worst runs and the sensitivities.
 """
+
 from __future__ import annotations
 
 import ast
@@ -33,16 +34,28 @@ import math
 import operator
 import re
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
+from collections.abc import Mapping
 
 from atlas_core.config import ConfigError
 
 TD = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
 _FUNCS = {"abs": abs, "min": min, "max": max, "sqrt": math.sqrt, "hypot": math.hypot}
-_BIN = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
-        ast.Pow: operator.pow}
-_CMP = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
-        ast.Eq: operator.eq, ast.NotEq: operator.ne}
+_BIN = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.Pow: operator.pow,
+}
+_CMP = {
+    ast.Lt: operator.lt,
+    ast.LtE: operator.le,
+    ast.Gt: operator.gt,
+    ast.GtE: operator.ge,
+    ast.Eq: operator.eq,
+    ast.NotEq: operator.ne,
+}
 _PHRASE = re.compile(r"\blanded\s+within\s+(the\s+)?criteria\b")
 MAX_EXPR_CHARS = 500
 
@@ -147,8 +160,25 @@ class _Eval:
         return _FUNCS[n.func.id](*(self(a) for a in n.args))
 
 
-_ALLOWED = (ast.Expression, ast.Constant, ast.Name, ast.Load, ast.UnaryOp, ast.BinOp, ast.BoolOp, ast.Compare,
-            ast.IfExp, ast.Call, ast.And, ast.Or, ast.Not, ast.USub, ast.UAdd, *_BIN, *_CMP)
+_ALLOWED = (
+    ast.Expression,
+    ast.Constant,
+    ast.Name,
+    ast.Load,
+    ast.UnaryOp,
+    ast.BinOp,
+    ast.BoolOp,
+    ast.Compare,
+    ast.IfExp,
+    ast.Call,
+    ast.And,
+    ast.Or,
+    ast.Not,
+    ast.USub,
+    ast.UAdd,
+    *_BIN,
+    *_CMP,
+)
 
 
 def _check_static(tree: ast.AST) -> None:
@@ -158,8 +188,9 @@ def _check_static(tree: ast.AST) -> None:
     for node in ast.walk(tree):
         if not isinstance(node, _ALLOWED):
             raise ConfigError(f"{type(node).__name__} is not allowed in a metric")
-        if isinstance(node, ast.Call) and (not isinstance(node.func, ast.Name) or node.func.id not in _FUNCS
-                                           or node.keywords):
+        if isinstance(node, ast.Call) and (
+            not isinstance(node.func, ast.Name) or node.func.id not in _FUNCS or node.keywords
+        ):
             raise ConfigError(f"only the functions {', '.join(_FUNCS)} may be called in a metric")
         if isinstance(node, ast.Name) and node.id not in known and node.id not in _FUNCS:
             raise ConfigError(f"unknown name {node.id!r} (known: {', '.join(metric_names())})")
@@ -175,7 +206,7 @@ class Metric:
     tree: ast.Expression
 
     @classmethod
-    def parse(cls, text: str, where: str = "metric") -> "Metric":
+    def parse(cls, text: str, where: str = "metric") -> Metric:
         if not isinstance(text, str) or not text.strip():
             raise ConfigError(f"{where}: expected an expression such as 'miss_m <= 50'")
         if len(text) > MAX_EXPR_CHARS:
@@ -190,9 +221,17 @@ class Metric:
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
         m = cls(text, tree)
-        try:          # every name present with a neutral value: the expression must evaluate
-            m._evaluate({k: (1.0 if k not in ("outcome", "landed", "within_criteria") else
-                             ("landed" if k == "outcome" else True)) for k in metric_names()})
+        try:  # every name present with a neutral value: the expression must evaluate
+            m._evaluate(
+                {
+                    k: (
+                        1.0
+                        if k not in ("outcome", "landed", "within_criteria")
+                        else ("landed" if k == "outcome" else True)
+                    )
+                    for k in metric_names()
+                }
+            )
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
         except (TypeError, ValueError, ZeroDivisionError, OverflowError):

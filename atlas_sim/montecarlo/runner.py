@@ -25,6 +25,7 @@ Assumptions
     Workers of an existing scheduler have atlas importable (the same checkout or
     installation) and the ``ATLAS_ROOT`` environment of ./atlas. Runs are independent.
 """
+
 from __future__ import annotations
 
 import asyncio
@@ -35,7 +36,7 @@ import sys
 import tempfile
 import time
 import traceback
-from typing import Any, Callable, Iterator
+from collections.abc import Callable, Iterator
 
 SUCCESS_OUTCOMES = ("landed",)
 RETAINED_FILES = ("timing.json",)
@@ -65,8 +66,12 @@ def _compact_timing(per_step: dict) -> dict:
     out = {}
     for name, d in per_step.items():
         c = d.get("compute_ns") or []
-        out[name] = {"steps": len(c), "compute_s": sum(c) / 1e9,
-                     "mean_us": (sum(c) / len(c) / 1e3) if c else 0.0, "max_us": (max(c) / 1e3) if c else 0.0}
+        out[name] = {
+            "steps": len(c),
+            "compute_s": sum(c) / 1e9,
+            "mean_us": (sum(c) / len(c) / 1e3) if c else 0.0,
+            "max_us": (max(c) / 1e3) if c else 0.0,
+        }
     return out
 
 
@@ -85,8 +90,9 @@ def fly(spec: dict, run_dir: str, bag: bool) -> tuple[dict | None, dict, str, st
     ``bag=False`` writes no file: the summary (digest, message counts) is the same."""
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.run.scenario import parse
+
     timing: dict = {}
-    shutil.rmtree(run_dir, ignore_errors=True)          # a retried run starts clean
+    shutil.rmtree(run_dir, ignore_errors=True)  # a retried run starts clean
     try:
         scen = parse(spec["scenario_raw"], spec["scenario_path"])
         return run_composed(scen, run_dir, timing=timing, bag=bag), timing.get("per_step", {}), "", ""
@@ -108,10 +114,21 @@ def run_task(spec: dict) -> dict:
     same bag, and the digest of the second flight must equal the first's.
     """
     t0 = time.perf_counter()
-    row = {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}),
-           "deviations": spec.get("deviations", {}), "status": "error",
-           "summary": None, "success": False, "failure_reason": "", "bag": None,
-           "worker": f"{os.uname().nodename}:{os.getpid()}", "wall_s": 0.0, "timing": {}, "files": None}
+    row = {
+        "run": spec["run"],
+        "seed": spec["seed"],
+        "values": spec.get("values", {}),
+        "deviations": spec.get("deviations", {}),
+        "status": "error",
+        "summary": None,
+        "success": False,
+        "failure_reason": "",
+        "bag": None,
+        "worker": f"{os.uname().nodename}:{os.getpid()}",
+        "wall_s": 0.0,
+        "timing": {},
+        "files": None,
+    }
     run_dir = os.path.join(scratch_root(), f"run_{spec['run']:05d}")
     named = bool(spec.get("keep_bag"))
     try:
@@ -124,8 +141,9 @@ def run_task(spec: dict) -> dict:
             _judge(row, summary, why, tb)
             if digest != (summary or {}).get("digest"):
                 row["status"], row["success"] = "error", False
-                row["failure_reason"] = (f"not reproducible: digest {digest} without the bag, "
-                                         f"{(summary or {}).get('digest')} with it")
+                row["failure_reason"] = (
+                    f"not reproducible: digest {digest} without the bag, {(summary or {}).get('digest')} with it"
+                )
         row["timing"] = _compact_timing(per_step)
         if (named or not row["success"] or fails_a_metric) and os.path.isdir(os.path.join(run_dir, "bag")):
             files = {os.path.join("bag", k): v for k, v in _read_tree(os.path.join(run_dir, "bag")).items()}
@@ -167,13 +185,13 @@ def store_run(row: dict, out_dir: str, run_dir: str | None = None) -> dict:
     (or ``run_dir``); drop the bytes from the row; set its ``bag`` path. Returns the row."""
     rd = os.path.abspath(run_dir or run_dir_of(out_dir, row["run"]))
     if os.path.isdir(rd):
-        shutil.rmtree(rd)              # a run of an interrupted invocation, never journaled
+        shutil.rmtree(rd)  # a run of an interrupted invocation, never journaled
     os.makedirs(rd)
     files = row.pop("files", None) or {}
     for rel, data in files.items():
         p = os.path.normpath(os.path.join(rd, rel))
         if not p.startswith(rd + os.sep):
-            continue                   # never outside the run directory
+            continue  # never outside the run directory
         os.makedirs(os.path.dirname(p), exist_ok=True)
         with open(p, "wb") as fh:
             fh.write(data)
@@ -197,7 +215,7 @@ class ProgressBar:
         self.stream = stream or sys.stderr
         self.t0 = time.perf_counter()
         self.done = self.failed = 0
-        self.base = done               # runs already done before this invocation (resumed)
+        self.base = done  # runs already done before this invocation (resumed)
 
     def line(self) -> str:
         el = time.perf_counter() - self.t0
@@ -207,8 +225,10 @@ class ProgressBar:
         per = el / self.done if self.done else float("nan")
         eta = per * (self.total - done) if self.done else float("nan")
         eta_s = "--:--:--" if eta != eta else time.strftime("%H:%M:%S", time.gmtime(max(eta, 0.0)))
-        return (f"\r  [{'#' * n}{'.' * (self.width - n)}] {done}/{self.total} runs  {self.failed} failed  "
-                f"{per:.2f} s/run  elapsed {time.strftime('%H:%M:%S', time.gmtime(el))}  ETA {eta_s} ")
+        return (
+            f"\r  [{'#' * n}{'.' * (self.width - n)}] {done}/{self.total} runs  {self.failed} failed  "
+            f"{per:.2f} s/run  elapsed {time.strftime('%H:%M:%S', time.gmtime(el))}  ETA {eta_s} "
+        )
 
     def update(self, failed: bool) -> None:
         self.done += 1
@@ -226,13 +246,23 @@ class ProgressBar:
 def quiet_dask_logs(level=None) -> None:
     """Keep Dask's own log lines (and their tracebacks) off the console."""
     import logging
-    for name in ("distributed", "distributed.nanny", "distributed.worker", "distributed.scheduler",
-                 "distributed.core", "distributed.client", "distributed.comm", "distributed.batched",
-                 "tornado", "asyncio"):
+
+    for name in (
+        "distributed",
+        "distributed.nanny",
+        "distributed.worker",
+        "distributed.scheduler",
+        "distributed.core",
+        "distributed.client",
+        "distributed.comm",
+        "distributed.batched",
+        "tornado",
+        "asyncio",
+    ):
         logging.getLogger(name).setLevel(level or logging.CRITICAL)
 
 
-CONNECT_TIMEOUT_S = 10.0      # reaching a scheduler, unless dask's configuration says otherwise
+CONNECT_TIMEOUT_S = 10.0  # reaching a scheduler, unless dask's configuration says otherwise
 
 
 class SchedulerError(Exception):
@@ -245,6 +275,7 @@ def connect_timeout_s() -> float:
     else CONNECT_TIMEOUT_S (distributed's own default, 30 s, is long to wait for a typo)."""
     import dask
     from dask.utils import parse_timedelta
+
     user = dask.config.collect().get("distributed", {}).get("comm", {}).get("timeouts", {})
     if "connect" not in user:
         return CONNECT_TIMEOUT_S
@@ -274,6 +305,7 @@ def _probe(scheduler: str, timeout: float) -> None:
 
     from distributed.comm import parse_address
     from distributed.comm.addressing import parse_host_port
+
     scheme, loc = parse_address(scheduler)
     if scheme not in ("tcp", "tls"):
         return
@@ -285,16 +317,19 @@ def connect(scheduler: str):
     """A client of the Dask scheduler at ``scheduler``; SchedulerError (one line: the
     address, the cause, the timeout and how to change it) if it cannot be reached."""
     from distributed import Client
+
     timeout = connect_timeout_s()
     try:
         _probe(scheduler, timeout)
         return Client(scheduler, timeout=timeout)
-    except ValueError as exc:                          # a malformed address or an unknown scheme
+    except ValueError as exc:  # a malformed address or an unknown scheme
         raise SchedulerError(f"Dask scheduler {scheduler}: {exc}") from None
     except (OSError, TimeoutError) as exc:
-        raise SchedulerError(f"Dask scheduler {scheduler} unreachable: {_root_cause(exc)} (connect timeout "
-                             f"{timeout:g} s: dask's distributed.comm.timeouts.connect, e.g. "
-                             f"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)") from None
+        raise SchedulerError(
+            f"Dask scheduler {scheduler} unreachable: {_root_cause(exc)} (connect timeout "
+            f"{timeout:g} s: dask's distributed.comm.timeouts.connect, e.g. "
+            f"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=30s)"
+        ) from None
 
 
 def start_client(workers: int, scheduler: str | None):
@@ -305,24 +340,41 @@ def start_client(workers: int, scheduler: str | None):
     import dask
     from distributed import Client, LocalCluster
 
-    dask.config.set({"distributed.scheduler.allowed-failures": 2,
-                     "distributed.admin.large-graph-warning-threshold": "1GB"})
+    dask.config.set(
+        {"distributed.scheduler.allowed-failures": 2, "distributed.admin.large-graph-warning-threshold": "1GB"}
+    )
     quiet_dask_logs(logging.ERROR)
     if scheduler:
         return connect(scheduler), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.CRITICAL, memory_limit=0,
-                           preload=["atlas_sim.montecarlo.worker"],
-                           # the scheduler's HTTP routes on a free port: no "port 8787 in use" warning
-                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.CRITICAL,
+        memory_limit=0,
+        preload=["atlas_sim.montecarlo.worker"],
+        # the scheduler's HTTP routes on a free port: no "port 8787 in use" warning
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+    )
     return Client(cluster), cluster
 
 
 def lost_row(spec: dict, exc: BaseException) -> dict:
-    return {"run": spec["run"], "seed": spec["seed"], "values": spec.get("values", {}),
-            "deviations": spec.get("deviations", {}), "status": "lost",
-            "summary": None, "success": False, "bag": None, "worker": "", "wall_s": 0.0, "timing": {},
-            "failure_reason": f"worker lost, retries exhausted ({type(exc).__name__}: {exc})"}
+    return {
+        "run": spec["run"],
+        "seed": spec["seed"],
+        "values": spec.get("values", {}),
+        "deviations": spec.get("deviations", {}),
+        "status": "lost",
+        "summary": None,
+        "success": False,
+        "bag": None,
+        "worker": "",
+        "wall_s": 0.0,
+        "timing": {},
+        "failure_reason": f"worker lost, retries exhausted ({type(exc).__name__}: {exc})",
+    }
 
 
 class Driver:
@@ -334,12 +386,14 @@ class Driver:
     (None when every spec ran) and the runs submitted but not finished.
     """
 
-    def __init__(self, client, window: int, task: Callable[[dict], dict] = run_task, retries: int = 2,
-                 poll_s: float = 0.1):
+    def __init__(
+        self, client, window: int, task: Callable[[dict], dict] = run_task, retries: int = 2, poll_s: float = 0.1
+    ):
         self.client, self.window, self.task, self.retries, self.poll_s = client, max(1, window), task, retries, poll_s
 
-    def run(self, specs: Iterator[dict], on_row: Callable[[dict], None],
-            should_stop: Callable[[], str | None]) -> tuple[str | None, list[int]]:
+    def run(
+        self, specs: Iterator[dict], on_row: Callable[[dict], None], should_stop: Callable[[], str | None]
+    ) -> tuple[str | None, list[int]]:
         from distributed import wait
 
         inflight: dict = {}
@@ -356,8 +410,9 @@ class Driver:
                 if s is None:
                     exhausted = True
                     break
-                f = self.client.submit(self.task, s, key=f"atlas-run-{s['run']}-{s['seed']}-{tag}",
-                                       retries=self.retries, pure=False)
+                f = self.client.submit(
+                    self.task, s, key=f"atlas-run-{s['run']}-{s['seed']}-{tag}", retries=self.retries, pure=False
+                )
                 inflight[f] = s
             if not inflight:
                 break
@@ -381,8 +436,12 @@ class Driver:
         return reason, unfinished
 
 
-def run_inline(specs: Iterator[dict], on_row: Callable[[dict], None], should_stop: Callable[[], str | None],
-               task: Callable[[dict], dict] = run_task) -> tuple[str | None, list[int]]:
+def run_inline(
+    specs: Iterator[dict],
+    on_row: Callable[[dict], None],
+    should_stop: Callable[[], str | None],
+    task: Callable[[dict], dict] = run_task,
+) -> tuple[str | None, list[int]]:
     """The same, in this process (``--workers 0``)."""
     for s in specs:
         reason = should_stop()
@@ -391,7 +450,7 @@ def run_inline(specs: Iterator[dict], on_row: Callable[[dict], None], should_sto
         row = task(s)
         reason_run = (row.get("summary") or {}).get("reason", "")
         if str(reason_run).startswith("interrupted by"):
-            return f"interrupted ({reason_run[len('interrupted by '):]})", [s["run"]]
+            return f"interrupted ({reason_run[len('interrupted by ') :]})", [s["run"]]
         on_row(row)
     return should_stop(), []
 

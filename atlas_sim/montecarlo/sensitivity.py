@@ -26,6 +26,7 @@ Assumptions
 References
     Mann, H. B. and Whitney, D. R. (1947); Breiman et al. (1984), CART (Gini impurity).
 """
+
 from __future__ import annotations
 
 import math
@@ -75,13 +76,19 @@ def best_split(x: np.ndarray, fail: np.ndarray) -> dict | None:
         return None
     p0 = tot / n
     gini, thr, pl, pr = best
-    return {"threshold": float(thr), "failures_above": bool(pr > pl), "fail_fraction_below": float(pl),
-            "fail_fraction_above": float(pr), "gini_decrease": float(2 * p0 * (1 - p0) - gini)}
+    return {
+        "threshold": float(thr),
+        "failures_above": bool(pr > pl),
+        "fail_fraction_below": float(pl),
+        "fail_fraction_above": float(pr),
+        "gini_decrease": float(2 * p0 * (1 - p0) - gini),
+    }
 
 
 def rank(df, passes: np.ndarray, margin: np.ndarray | None = None) -> list[dict]:
     """Ranked sensitivity of one requirement (``passes`` and ``margin`` aligned with df's rows)."""
     from scipy.stats import mannwhitneyu, spearmanr
+
     fail = ~np.asarray(passes, bool)
     nf = int(fail.sum())
     out = []
@@ -109,8 +116,16 @@ def rank(df, passes: np.ndarray, margin: np.ndarray | None = None) -> list[dict]
 
 
 _UNIT = re.compile(r"_(mps2|mps|dps|deg_ph|deg|rad|kg|kgm2|m|s|n|nm|hz)(?![A-Za-z0-9])", re.I)
-_UNIT_NAMES = {"mps2": "m/s^2", "mps": "m/s", "dps": "deg/s", "deg_ph": "deg/h", "n": "N", "nm": "N m",
-               "kgm2": "kg m^2", "hz": "Hz"}
+_UNIT_NAMES = {
+    "mps2": "m/s^2",
+    "mps": "m/s",
+    "dps": "deg/s",
+    "deg_ph": "deg/h",
+    "n": "N",
+    "nm": "N m",
+    "kgm2": "kg m^2",
+    "hz": "Hz",
+}
 
 
 def unit_of(name: str) -> str:
@@ -119,11 +134,13 @@ def unit_of(name: str) -> str:
     return _UNIT_NAMES.get(found[-1].lower(), found[-1]) if found else "-"
 
 
-def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None, title: str, path: str,
-         metric: str = "") -> str:
+def plot(
+    df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None, title: str, path: str, metric: str = ""
+) -> str:
     """Bar chart of the ranked sensitivity, and the top parameters against the margin to the
     limit of ``metric`` (or against pass/fail); axes in the units the names carry."""
     from atlas_sim.figures import subplots
+
     top = ranking[:10]
     k = min(3, len(top))
     fig, axes = subplots(1, 1 + k, figsize=(4.5 * (1 + k), 4.2), squeeze=False)
@@ -154,12 +171,16 @@ def plot(df, ranking: list[dict], passes: np.ndarray, margin: np.ndarray | None,
         if e.get("split"):
             a.axvline(e["split"]["threshold"], color="k", ls=":", lw=1, label="best split")
         col = e.get("column", "d:" + e["parameter"])
-        a.set_xlabel(("deviation of " if col.startswith("dev:") else "") + e["parameter"]
-                     + f" [{unit_of(col[col.index(':') + 1:])}]", fontsize=7)
+        a.set_xlabel(
+            ("deviation of " if col.startswith("dev:") else "")
+            + e["parameter"]
+            + f" [{unit_of(col[col.index(':') + 1 :])}]",
+            fontsize=7,
+        )
         a.grid(True, alpha=0.3)
-    if k:                  # one legend for the scatter panels (pass, fail, the best split)
+    if k:  # one legend for the scatter panels (pass, fail, the best split)
         seen = {}
-        for a in axes[0, 1:1 + k]:
+        for a in axes[0, 1 : 1 + k]:
             for h, lab in zip(*a.get_legend_handles_labels()):
                 seen.setdefault(lab, h)
         axes[0, 1].legend(list(seen.values()), list(seen), fontsize=7)

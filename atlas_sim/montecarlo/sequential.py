@@ -37,6 +37,7 @@ References
     crossing probabilities by recursion). NASA-STD-7009 / ECSS-E-ST-10-03 practice for
     zero-failure reliability demonstrations, n = ln(1 - C) / ln(R).
 """
+
 from __future__ import annotations
 
 import math
@@ -54,7 +55,7 @@ def zero_failure_runs(p: float, c: float) -> int:
     """
     _check_pc(p, c)
     n = math.ceil(math.log(1.0 - c) / math.log(p) - 1e-12)
-    while p ** n > 1.0 - c:          # guard the rounding of the logarithms
+    while p**n > 1.0 - c:  # guard the rounding of the logarithms
         n += 1
     while n > 1 and p ** (n - 1) <= 1.0 - c:
         n -= 1
@@ -69,6 +70,7 @@ def _check_pc(p: float, c: float) -> None:
 def lower_bound(successes: int, n: int, confidence: float) -> float:
     """One-sided Clopper-Pearson lower bound of the success probability at ``confidence``."""
     from scipy.special import betaincinv
+
     if n <= 0 or successes <= 0:
         return 0.0
     return float(betaincinv(successes, n - successes + 1, 1.0 - confidence))
@@ -77,6 +79,7 @@ def lower_bound(successes: int, n: int, confidence: float) -> float:
 def upper_bound(successes: int, n: int, confidence: float) -> float:
     """One-sided Clopper-Pearson upper bound of the success probability at ``confidence``."""
     from scipy.special import betaincinv
+
     if n <= 0 or successes >= n:
         return 1.0
     return float(betaincinv(successes + 1, n - successes, confidence))
@@ -87,12 +90,13 @@ def met_failures(p: float, alpha: float, n_max: int) -> np.ndarray:
     Clopper-Pearson bound at level 1 - alpha reaches p (-1: none). The CP identity:
     lower bound >= p  <=>  P(F <= f | n, 1 - p) <= alpha."""
     from scipy.stats import binom
+
     n = np.arange(n_max + 1)
     q = 1.0 - p
-    k = binom.ppf(alpha, n, q)                       # smallest f with cdf(f) >= alpha
+    k = binom.ppf(alpha, n, q)  # smallest f with cdf(f) >= alpha
     k = np.where(np.isnan(k), 0, k).astype(np.int64)
     f = np.where(binom.cdf(k, n, q) <= alpha, k, k - 1)
-    f = np.minimum(f, n - 1)                         # at least one success
+    f = np.minimum(f, n - 1)  # at least one success
     f[0] = -1
     return f
 
@@ -102,9 +106,10 @@ def violated_failures(p: float, alpha: float, n_max: int) -> np.ndarray:
     Clopper-Pearson bound at level 1 - alpha is below p (n + 1: none). The CP identity:
     upper bound < p  <=>  P(F >= f | n, 1 - p) < alpha."""
     from scipy.stats import binom
+
     n = np.arange(n_max + 1)
     q = 1.0 - p
-    k = binom.isf(alpha, n, q)                       # smallest k with sf(k) <= alpha
+    k = binom.isf(alpha, n, q)  # smallest k with sf(k) <= alpha
     k = np.where(np.isnan(k), n, k).astype(np.int64)
     # the smallest f with sf(f - 1) < alpha, searched around k + 1
     f = k + 1
@@ -128,14 +133,14 @@ def crossing_probabilities(p_true: float, f_met: np.ndarray, f_vio: np.ndarray) 
     e_n = 0.0
     for n in range(1, n_max + 1):
         alive_before = dist.sum()
-        e_n += alive_before                           # every live path takes run n
+        e_n += alive_before  # every live path takes run n
         new = dist * p_true
         new[1:] += dist[:-1] * q
         dist = new
         fm, fv = int(f_met[n]), int(f_vio[n])
         if fm >= 0:
-            p_met += dist[:fm + 1].sum()
-            dist[:fm + 1] = 0.0
+            p_met += dist[: fm + 1].sum()
+            dist[: fm + 1] = 0.0
         if fv <= n:
             p_vio += dist[fv:].sum()
             dist[fv:] = 0.0
@@ -157,7 +162,7 @@ def _calibrate(side: str, p: float, alpha: float, n_max: int) -> float:
     if err(alpha) <= alpha:
         return alpha
     lo, hi = math.log(alpha / max(n_max, 2)), math.log(alpha)
-    if err(math.exp(lo)) > alpha:        # (never happens: Bonferroni over n_max looks holds)
+    if err(math.exp(lo)) > alpha:  # (never happens: Bonferroni over n_max looks holds)
         return math.exp(lo)
     for _ in range(40):
         mid = 0.5 * (lo + hi)
@@ -216,8 +221,13 @@ class SequentialPlan:
     def operating_characteristic(self, p_true: float) -> dict:
         """Exact P(met), P(violated), P(undecided) and expected runs for a true success probability."""
         pm, pv, en = crossing_probabilities(p_true, self.f_met, self.f_vio)
-        return {"p_true": p_true, "p_met": pm, "p_violated": pv, "p_undecided": max(0.0, 1.0 - pm - pv),
-                "expected_runs": en}
+        return {
+            "p_true": p_true,
+            "p_met": pm,
+            "p_violated": pv,
+            "p_undecided": max(0.0, 1.0 - pm - pv),
+            "expected_runs": en,
+        }
 
 
 class SequentialTest:

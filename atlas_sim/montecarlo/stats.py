@@ -4,6 +4,7 @@ Pure numpy/scipy. References: Wilson (1927); Clopper and Pearson (1934); for the
 k-sigma ellipse of a 2-D Gaussian, the contour x^T C^-1 x = k^2 (it holds
 1 - exp(-k^2 / 2) of the mass: 39.3 %, 86.5 %, 98.9 % for k = 1, 2, 3).
 """
+
 from __future__ import annotations
 
 import math
@@ -16,6 +17,7 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     if n <= 0:
         return 0.0, 1.0
     from scipy.special import ndtri
+
     z = float(ndtri(0.5 + confidence / 2.0))
     p = successes / n
     den = 1.0 + z * z / n
@@ -28,7 +30,8 @@ def clopper_pearson_interval(successes: int, n: int, confidence: float = 0.95) -
     """Exact (Clopper-Pearson) interval of a binomial proportion."""
     if n <= 0:
         return 0.0, 1.0
-    from scipy.special import betaincinv          # the beta quantile, without importing scipy.stats
+    from scipy.special import betaincinv  # the beta quantile, without importing scipy.stats
+
     a = 1.0 - confidence
     lo = 0.0 if successes == 0 else float(betaincinv(successes, n - successes + 1, a / 2))
     hi = 1.0 if successes == n else float(betaincinv(successes + 1, n - successes, 1 - a / 2))
@@ -42,9 +45,18 @@ def describe(x) -> dict | None:
     if a.size == 0:
         return None
     p = np.percentile(a, [1, 5, 50, 95, 99])
-    return {"n": int(a.size), "mean": float(a.mean()), "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
-            "min": float(a.min()), "max": float(a.max()),
-            "p1": float(p[0]), "p5": float(p[1]), "p50": float(p[2]), "p95": float(p[3]), "p99": float(p[4])}
+    return {
+        "n": int(a.size),
+        "mean": float(a.mean()),
+        "std": float(a.std(ddof=1)) if a.size > 1 else 0.0,
+        "min": float(a.min()),
+        "max": float(a.max()),
+        "p1": float(p[0]),
+        "p5": float(p[1]),
+        "p50": float(p[2]),
+        "p95": float(p[3]),
+        "p99": float(p[4]),
+    }
 
 
 def worst_tail(x) -> dict | None:
@@ -75,6 +87,9 @@ def ellipse_axes(xy: np.ndarray) -> dict | None:
     if len(xy) < 2:
         return None
     w, v = np.linalg.eigh(np.cov(xy.T))
-    return {"centre_m": xy.mean(axis=0).tolist(), "sigma_major_m": float(math.sqrt(max(w[1], 0.0))),
-            "sigma_minor_m": float(math.sqrt(max(w[0], 0.0))),
-            "major_axis_deg": float(math.degrees(math.atan2(v[1, 1], v[0, 1])))}
+    return {
+        "centre_m": xy.mean(axis=0).tolist(),
+        "sigma_major_m": float(math.sqrt(max(w[1], 0.0))),
+        "sigma_minor_m": float(math.sqrt(max(w[0], 0.0))),
+        "major_axis_deg": float(math.degrees(math.atan2(v[1, 1], v[0, 1]))),
+    }

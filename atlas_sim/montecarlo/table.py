@@ -16,6 +16,7 @@ wall_s, digest, worker, bag (kept bag path or empty).
 The campaign summary warns (``warnings``) about every run that landed while a sensor had
 more than ``REJECTED_MOST`` of its updates rejected: the filter may have flown blind on it.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,10 +26,14 @@ import numpy as np
 from atlas_sim.montecarlo.stats import clopper_pearson_interval, describe, ellipse_axes, wilson_interval, worst_tail
 
 TD_KEYS = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
-REJECTED_MOST = 0.5            # a landed run whose sensor had more of its updates rejected is named
+REJECTED_MOST = 0.5  # a landed run whose sensor had more of its updates rejected is named
 # The touchdown figures whose worst tail a campaign reports (key -> terminal label).
-TAIL_KEYS = {"v_vertical_mps": "|v_vertical| [m/s]", "v_horizontal_mps": "|v_horizontal| [m/s]",
-             "tilt_deg": "tilt [deg]", "miss_m": "miss [m]"}
+TAIL_KEYS = {
+    "v_vertical_mps": "|v_vertical| [m/s]",
+    "v_horizontal_mps": "|v_horizontal| [m/s]",
+    "tilt_deg": "tilt [deg]",
+    "miss_m": "miss [m]",
+}
 
 
 def _flat_values(values: dict, prefix: str = "d:") -> dict:
@@ -55,11 +60,16 @@ def table_row(row: dict) -> dict:
     td = s.get("touchdown") or {}
     ne = s.get("nav_error") or {}
     r = td.get("r_BL_L_m") or [math.nan] * 3
-    out = {"run": int(row["run"]), "seed": int(row["seed"]), "status": row["status"],
-           "outcome": s.get("outcome", row["status"]), "success": bool(row["success"]),
-           "failure_reason": row.get("failure_reason", "")}
+    out = {
+        "run": int(row["run"]),
+        "seed": int(row["seed"]),
+        "status": row["status"],
+        "outcome": s.get("outcome", row["status"]),
+        "success": bool(row["success"]),
+        "failure_reason": row.get("failure_reason", ""),
+    }
     devs = row.get("deviations") or {}
-    for path, v in (row.get("values") or {}).items():      # each deviation beside its value
+    for path, v in (row.get("values") or {}).items():  # each deviation beside its value
         out.update(_flat_values({path: v}))
         if path in devs:
             out.update(_flat_values({path: devs[path]}, "dev:"))
@@ -88,8 +98,10 @@ def table_row(row: dict) -> dict:
 def _health_columns(health: dict | None) -> dict:
     """Table columns of a run summary's filter_health (atlas_sim.analysis.metrics.filter_health)."""
     ins = (health or {}).get("inside_3sigma") or {}
-    out = {f"nav_in3sigma_{q}": math.nan if ins.get(q) is None else float(ins[q])
-           for q in ("position", "velocity", "attitude")}
+    out = {
+        f"nav_in3sigma_{q}": math.nan if ins.get(q) is None else float(ins[q])
+        for q in ("position", "velocity", "attitude")
+    }
     for name, c in ((health or {}).get("sensors") or {}).items():
         out[f"accepted:{name}"], out[f"rejected:{name}"] = int(c["accepted"]), int(c["rejected"])
         out[f"rejected_frac:{name}"] = math.nan if c["rejected_frac"] is None else float(c["rejected_frac"])
@@ -110,10 +122,18 @@ def rejected_sensor_warnings(df, threshold: float = REJECTED_MOST) -> list[dict]
             r = df.iloc[i]
             rej = int(r[f"rejected:{name}"])
             n = rej + int(r[f"accepted:{name}"])
-            out.append({"run": int(r["run"]), "seed": int(r["seed"]), "sensor": name, "rejected": rej, "updates": n,
-                        "rejected_frac": float(frac[i]),
-                        "text": f"run {int(r['run'])} (seed {int(r['seed'])}) landed with {name} rejected at "
-                                f"{rej} of its {n} updates ({100 * frac[i]:.0f} %)"})
+            out.append(
+                {
+                    "run": int(r["run"]),
+                    "seed": int(r["seed"]),
+                    "sensor": name,
+                    "rejected": rej,
+                    "updates": n,
+                    "rejected_frac": float(frac[i]),
+                    "text": f"run {int(r['run'])} (seed {int(r['seed'])}) landed with {name} rejected at "
+                    f"{rej} of its {n} updates ({100 * frac[i]:.0f} %)",
+                }
+            )
     out.sort(key=lambda w: (w["run"], w["sensor"]))
     return out
 
@@ -121,6 +141,7 @@ def rejected_sensor_warnings(df, threshold: float = REJECTED_MOST) -> list[dict]
 def write_table(rows: list[dict], path_stem: str):
     """Write ``path_stem``.parquet (and .csv); return the pandas DataFrame."""
     import pandas as pd
+
     df = pd.DataFrame([table_row(r) for r in rows]).sort_values("run").reset_index(drop=True)
     try:
         df.to_parquet(path_stem + ".parquet", index=False)
@@ -147,17 +168,34 @@ def campaign_summary(df, wall_s: float, workers: int) -> dict:
     figures (``touchdown_tail``), percentiles of the key figures (signed, as in the table)."""
     n = int(len(df))
     k = int(df["success"].sum()) if n else 0
-    out = {"runs": n, "successes": k, "success_rate": k / n if n else math.nan,
-           "success_ci95_wilson": list(wilson_interval(k, n)),
-           "success_ci95_clopper_pearson": list(clopper_pearson_interval(k, n)),
-           "outcomes": {str(o): int(c) for o, c in df["outcome"].value_counts().items()} if n else {},
-           "failures": [{"run": int(r.run), "seed": int(r.seed), "reason": r.failure_reason}
-                        for r in df.itertuples() if not r.success],
-           "wall_s": wall_s, "workers": workers, "wall_per_run_s": wall_s / n if n else math.nan,
-           "run_wall_s": describe(df["wall_s"]) if n else None,
-           "touchdown_tail": touchdown_tail(df) if n else {k: None for k in TAIL_KEYS}, "percentiles": {}}
-    cols = [f"td_{k}" for k in TD_KEYS] + ["td_x_m", "td_y_m", "propellant_used_kg", "propellant_remaining_kg",
-                                          "nav_position_m", "nav_velocity_mps", "nav_attitude_deg"]
+    out = {
+        "runs": n,
+        "successes": k,
+        "success_rate": k / n if n else math.nan,
+        "success_ci95_wilson": list(wilson_interval(k, n)),
+        "success_ci95_clopper_pearson": list(clopper_pearson_interval(k, n)),
+        "outcomes": {str(o): int(c) for o, c in df["outcome"].value_counts().items()} if n else {},
+        "failures": [
+            {"run": int(r.run), "seed": int(r.seed), "reason": r.failure_reason}
+            for r in df.itertuples()
+            if not r.success
+        ],
+        "wall_s": wall_s,
+        "workers": workers,
+        "wall_per_run_s": wall_s / n if n else math.nan,
+        "run_wall_s": describe(df["wall_s"]) if n else None,
+        "touchdown_tail": touchdown_tail(df) if n else {k: None for k in TAIL_KEYS},
+        "percentiles": {},
+    }
+    cols = [f"td_{k}" for k in TD_KEYS] + [
+        "td_x_m",
+        "td_y_m",
+        "propellant_used_kg",
+        "propellant_remaining_kg",
+        "nav_position_m",
+        "nav_velocity_mps",
+        "nav_attitude_deg",
+    ]
     for c in cols:
         if c in df:
             out["percentiles"][c] = describe(df[c].to_numpy())

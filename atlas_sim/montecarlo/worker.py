@@ -14,6 +14,7 @@ Purpose
 Run it on the workers of an existing cluster with ``dask worker --preload
 atlas_sim.montecarlo.worker`` (optional there: the task imports what it needs).
 """
+
 from __future__ import annotations
 
 import glob
@@ -36,19 +37,22 @@ def _clean_stale_scratch() -> None:
 def dask_setup(worker=None) -> None:
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    except ValueError:       # not the main thread of the worker process
+    except ValueError:  # not the main thread of the worker process
         pass
     _clean_stale_scratch()
     import atlas_sim.modes.composed  # noqa: F401
+
     for mod in ("atlas_dke.module", "atlas_sen.module", "atlas_gnc.module", "atlas_act.module"):
         try:
             __import__(mod)
-        except ImportError:   # a worker of a cluster without every package: the task will say
+        except ImportError:  # a worker of a cluster without every package: the task will say
             pass
     from atlas_core import kernelcache
+
     kernelcache.load_cached()
 
 
 def dask_teardown(worker=None) -> None:
     from atlas_sim.montecarlo.runner import scratch_root
+
     shutil.rmtree(scratch_root(), ignore_errors=True)

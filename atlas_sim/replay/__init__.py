@@ -39,6 +39,7 @@ Limitations
     Open loop: the node's outputs never reach the other modules. A run that was cut
     short is replayed up to the last instant whose inputs and outputs are in the bag.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -53,21 +54,49 @@ from atlas_sim.replay.compare import EVENT_TYPE, Divergence, compare, decode, fi
 from atlas_sim.replay.errors import EXIT_DIVERGED, EXIT_NODE_FAILED, EXIT_SAME, EXIT_USAGE, NodeFailed, ReplayError
 from atlas_sim.replay.runners import CommandRunner, InProcessRunner
 
-__all__ = ["replay", "Recording", "load_recording", "apply_set", "scenario_of", "first_difference",
-           "compare", "decode", "to_rclpy", "Divergence", "ReplayError", "NodeFailed", "InProcessRunner",
-           "CommandRunner", "EXIT_SAME", "EXIT_DIVERGED", "EXIT_USAGE", "EXIT_NODE_FAILED"]
+__all__ = [
+    "replay",
+    "Recording",
+    "load_recording",
+    "apply_set",
+    "scenario_of",
+    "first_difference",
+    "compare",
+    "decode",
+    "to_rclpy",
+    "Divergence",
+    "ReplayError",
+    "NodeFailed",
+    "InProcessRunner",
+    "CommandRunner",
+    "EXIT_SAME",
+    "EXIT_DIVERGED",
+    "EXIT_USAGE",
+    "EXIT_NODE_FAILED",
+]
 
 
-def replay(bag: str, node: str, command: str | list[str] | None = None, sets=(), seed: int | None = None,
-           rtol: float = 0.0, atol: float = 0.0, ignore_events: bool = False, run_dir: str | None = None,
-           handshake_timeout_s: float | None = None, watchdog_s: float | None = None,
-           keep_going: bool = False) -> dict:
+def replay(
+    bag: str,
+    node: str,
+    command: str | list[str] | None = None,
+    sets=(),
+    seed: int | None = None,
+    rtol: float = 0.0,
+    atol: float = 0.0,
+    ignore_events: bool = False,
+    run_dir: str | None = None,
+    handshake_timeout_s: float | None = None,
+    watchdog_s: float | None = None,
+    keep_going: bool = False,
+) -> dict:
     """Replay ``node`` of the run in ``bag``; return the report (see ``main`` for its keys).
 
     Raises ReplayError (bag or usage) and NodeFailed (the node could not run).
     """
     from atlas_sim.run.scenario import _command
     from atlas_sim.run.schedule import Plan
+
     wall0 = time.perf_counter()
     rec = load_recording(bag)
     scen = scenario_of(rec, sets, seed)
@@ -79,8 +108,7 @@ def replay(bag: str, node: str, command: str | list[str] | None = None, sets=(),
     except ConfigError as exc:
         raise ReplayError(f"scenario of the bag refused: {exc}") from exc
     if node not in plan.modules:
-        raise ReplayError(f"--node {node}: no such module in scenario {scen.name} "
-                          f"(modules: {', '.join(plan.modules)})")
+        raise ReplayError(f"--node {node}: no such module in scenario {scen.name} (modules: {', '.join(plan.modules)})")
     in_topics, out_topics = plan.inputs[node], plan.outputs[node]
     for tp in (*in_topics, *out_topics):
         if tp not in rec.messages:
@@ -107,11 +135,27 @@ def replay(bag: str, node: str, command: str | list[str] | None = None, sets=(),
     else:
         runner = InProcessRunner(scen, plan, node)
 
-    report = {"bag": rec.path, "node": node, "command": command if command is None or isinstance(command, str)
-              else " ".join(command), "scenario": scen.name, "seed": scen.seed, "recorded_mode":
-              rec.metadata.get("atlas.mode", ""), "sets": list(sets), "rtol": rtol, "atol": atol,
-              "diverged": False, "divergence": None, "divergences": 0, "steps": 0, "messages_compared": {},
-              "events_compared": 0, "t_first_s": None, "t_last_s": None, "end": "", "run_dir": run_dir}
+    report = {
+        "bag": rec.path,
+        "node": node,
+        "command": command if command is None or isinstance(command, str) else " ".join(command),
+        "scenario": scen.name,
+        "seed": scen.seed,
+        "recorded_mode": rec.metadata.get("atlas.mode", ""),
+        "sets": list(sets),
+        "rtol": rtol,
+        "atol": atol,
+        "diverged": False,
+        "divergence": None,
+        "divergences": 0,
+        "steps": 0,
+        "messages_compared": {},
+        "events_compared": 0,
+        "t_first_s": None,
+        "t_last_s": None,
+        "end": "",
+        "run_dir": run_dir,
+    }
     delivered = {tp: 0 for tp in in_topics}
     taken = {tp: 0 for tp in out_topics}
     ev_taken = 0
@@ -138,15 +182,18 @@ def replay(bag: str, node: str, command: str | list[str] | None = None, sets=(),
             if ms is None:
                 continue
             short = [f"{tp} ({len(rec.messages[tp])}/{c})" for tp, c in ms.input_counts if len(rec.messages[tp]) < c]
-            short += [f"{tp} ({len(rec.messages[tp])}/{taken[tp] + 1})" for tp in sorted(ms.due_outputs)
-                      if len(rec.messages[tp]) <= taken[tp]]
+            short += [
+                f"{tp} ({len(rec.messages[tp])}/{taken[tp] + 1})"
+                for tp in sorted(ms.due_outputs)
+                if len(rec.messages[tp]) <= taken[tp]
+            ]
             if short:
                 end = f"the bag ends before t = {t / 1e9:.6f} s: recorded messages short on {', '.join(short)}"
                 break
             new_inputs = {}
             for tp, c in ms.input_counts:
                 if c > delivered[tp]:
-                    new_inputs[tp] = [d for _t, d in rec.messages[tp][delivered[tp]:c]]
+                    new_inputs[tp] = [d for _t, d in rec.messages[tp][delivered[tp] : c]]
                     delivered[tp] = c
             outs, events = runner.step(t, index, ms, new_inputs)
             report["steps"] += 1
@@ -177,8 +224,9 @@ def replay(bag: str, node: str, command: str | list[str] | None = None, sets=(),
                 for data in events:
                     if ev_taken >= len(rec_events):
                         ev = decode(data, EVENT_TYPE)
-                        if found(Divergence(EVENTS_TOPIC, t, "(event)", "no further event",
-                                            f"{ev.kind} {ev.detail_json}")):
+                        if found(
+                            Divergence(EVENTS_TOPIC, t, "(event)", "no further event", f"{ev.kind} {ev.detail_json}")
+                        ):
                             stop = True
                         break
                     d = compare(EVENTS_TOPIC, EVENT_TYPE, t, rec_events[ev_taken][1], data, rtol, atol)
@@ -193,8 +241,7 @@ def replay(bag: str, node: str, command: str | list[str] | None = None, sets=(),
                 if ev_taken < len(rec_events) and rec_events[ev_taken][0] + period <= t:
                     ev = decode(rec_events[ev_taken][1], EVENT_TYPE)
                     ev_taken += 1
-                    if found(Divergence(EVENTS_TOPIC, t, "(event)", f"{ev.kind} {ev.detail_json}",
-                                        "no event")):
+                    if found(Divergence(EVENTS_TOPIC, t, "(event)", f"{ev.kind} {ev.detail_json}", "no event")):
                         break
         report["end"] = end
     except NodeFailed as exc:
@@ -212,8 +259,13 @@ def replay(bag: str, node: str, command: str | list[str] | None = None, sets=(),
     report["divergence"] = first.as_dict() if first else None
     report["divergences"] = n_div
     report["wall_s"] = round(time.perf_counter() - wall0, 3)
-    report["text"] = first.text(node) if first else (
-        f"no divergence: {node} matched the recording over {report['steps']} steps"
-        + (f" (t = {report['t_first_s']:.3f} .. {report['t_last_s']:.3f} s)" if report["steps"] else "")
-        + f", {sum(report['messages_compared'].values())} messages, {report['events_compared']} events; {end}")
+    report["text"] = (
+        first.text(node)
+        if first
+        else (
+            f"no divergence: {node} matched the recording over {report['steps']} steps"
+            + (f" (t = {report['t_first_s']:.3f} .. {report['t_last_s']:.3f} s)" if report["steps"] else "")
+            + f", {sum(report['messages_compared'].values())} messages, {report['events_compared']} events; {end}"
+        )
+    )
     return report

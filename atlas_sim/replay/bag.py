@@ -1,4 +1,5 @@
 """The bag side of a replay: the recorded messages, and the recorded scenario with --set changes."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -17,9 +18,9 @@ class Recording:
 
     path: str
     metadata: dict[str, str]
-    types: dict[str, str]                          # topic -> message type
-    messages: dict[str, list[tuple[int, bytes]]]   # topic -> [(stamp ns, canonical CDR bytes)]
-    t_end_ns: int                                  # last /clock instant (the last stop of the run)
+    types: dict[str, str]  # topic -> message type
+    messages: dict[str, list[tuple[int, bytes]]]  # topic -> [(stamp ns, canonical CDR bytes)]
+    t_end_ns: int  # last /clock instant (the last stop of the run)
 
     @property
     def scenario_yaml(self) -> str:
@@ -42,6 +43,7 @@ def load_recording(bag: str) -> Recording:
     if "atlas.scenario_yaml" not in custom:
         raise ReplayError(f"{bag}: the bag metadata has no atlas.scenario_yaml (not an atlas run?)")
     from rosbags.rosbag2 import Reader
+
     messages: dict[str, list[tuple[int, bytes]]] = {}
     types: dict[str, str] = {}
     try:
@@ -64,6 +66,7 @@ def apply_set(raw: dict, assignment: str) -> None:
     """Apply ``a.b.c=VALUE`` (VALUE parsed as YAML) to a scenario mapping, in place
     (atlas_sim.run.scenario's ``--set``, shared with ``./atlas run`` and ``./atlas mc``)."""
     from atlas_sim.run.scenario import parse_assignment, set_path
+
     try:
         set_path(raw, *parse_assignment(assignment))
     except ConfigError as exc:
@@ -73,6 +76,7 @@ def apply_set(raw: dict, assignment: str) -> None:
 def scenario_of(rec: Recording, sets=(), seed: int | None = None):
     """The scenario of the recorded run, with the --set changes."""
     from atlas_sim.run.scenario import parse
+
     try:
         raw = yaml.safe_load(rec.scenario_yaml)
     except yaml.YAMLError as exc:

@@ -1,16 +1,17 @@
 """Message comparison of a replay: CDR bytes first, then field by field to name the first difference."""
+
 from __future__ import annotations
 
 import dataclasses
 import math
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
 EVENT_TYPE = "atlas_msgs/msg/Event"
 
 
-@lru_cache(maxsize=None)
+@cache
 def _to_rclpy(typename: str):
     """A function: rosbags message object -> rclpy message object of the same type."""
     from rosbags.interfaces import Nodetype
@@ -18,6 +19,7 @@ def _to_rclpy(typename: str):
     from atlas_io.cdr import ros_class
 
     from atlas_io.typestore import typestore
+
     store = typestore()
     cls = ros_class(typename)
     convs = []
@@ -38,12 +40,14 @@ def _to_rclpy(typename: str):
 
     def convert(obj):
         return cls(**{n: (getattr(obj, n) if f is None else f(getattr(obj, n))) for n, f in convs})
+
     return convert
 
 
 def decode(data: bytes, typename: str):
     """Canonical CDR bytes -> rosbags message object."""
     from atlas_io.typestore import typestore
+
     return typestore().deserialize_cdr(data, typename)
 
 
@@ -72,8 +76,9 @@ def first_difference(a, b, rtol: float = 0.0, atol: float = 0.0, path: str = "")
         for f in dataclasses.fields(a):
             if f.name.startswith("__"):
                 continue
-            d = first_difference(getattr(a, f.name), getattr(b, f.name), rtol, atol,
-                                 f"{path}.{f.name}" if path else f.name)
+            d = first_difference(
+                getattr(a, f.name), getattr(b, f.name), rtol, atol, f"{path}.{f.name}" if path else f.name
+            )
             if d:
                 return d
         return None
@@ -114,8 +119,14 @@ class Divergence:
         return f"{self.where(node)}: recorded {self.recorded}, replayed {self.replayed}"
 
     def as_dict(self) -> dict:
-        return {"topic": self.topic, "t_ns": self.t_ns, "t_s": self.t_ns / 1e9, "field": self.field,
-                "recorded": self.recorded, "replayed": self.replayed}
+        return {
+            "topic": self.topic,
+            "t_ns": self.t_ns,
+            "t_s": self.t_ns / 1e9,
+            "field": self.field,
+            "recorded": self.recorded,
+            "replayed": self.replayed,
+        }
 
 
 def compare(topic: str, typename: str, t_ns: int, recorded: bytes, replayed: bytes, rtol: float, atol: float):

@@ -6,6 +6,7 @@
   master (the same handshake, Steps and checked Dones as a distributed run), and this
   process publishes the recorded inputs before each Step and takes the outputs.
 """
+
 from __future__ import annotations
 
 import json
@@ -35,9 +36,10 @@ class InProcessRunner:
 
     def __init__(self, scen, plan, name: str):
         from atlas_sim.run.runtime import ModuleHost, build_module
+
         try:
             module = build_module(scen, plan, name)
-        except ModuleError as exc:   # the bag's scenario (or a --set) does not make a module: usage
+        except ModuleError as exc:  # the bag's scenario (or a --set) does not make a module: usage
             raise ReplayError(str(exc)) from exc
         self.capture = _Capture(module)
         self.host = ModuleHost(name, self.capture, plan.inputs[name], plan.outputs[name])
@@ -50,6 +52,7 @@ class InProcessRunner:
 
     def step(self, t_ns: int, index: int, ms, new_inputs: dict[str, list[bytes]]):
         from atlas_io.cdr import encoder
+
         for tp, datas in new_inputs.items():
             ty = self.in_types[tp]
             for data in datas:
@@ -61,19 +64,21 @@ class InProcessRunner:
             if res is None or not hasattr(res, "messages"):
                 raise NodeFailed(str(exc)) from exc
         except Exception as exc:  # noqa: BLE001 - name the node, the step and the cause
-            raise NodeFailed(f"{self.name} failed at step {index} (t = {t_ns / 1e9:.6f} s): "
-                             f"{type(exc).__name__}: {exc}") from exc
-        outs = {tp: [encoder(self.types[tp])(msg)] for tp, msg in res.messages.items()
-                if tp in self.types}
+            raise NodeFailed(
+                f"{self.name} failed at step {index} (t = {t_ns / 1e9:.6f} s): {type(exc).__name__}: {exc}"
+            ) from exc
+        outs = {tp: [encoder(self.types[tp])(msg)] for tp, msg in res.messages.items() if tp in self.types}
         extra = sorted(tp for tp in res.messages if tp not in self.types)
         if extra:
-            raise NodeFailed(f"{self.name} at t = {t_ns / 1e9:.6f} s published {', '.join(extra)}, "
-                             f"not outputs of its role")
+            raise NodeFailed(
+                f"{self.name} at t = {t_ns / 1e9:.6f} s published {', '.join(extra)}, not outputs of its role"
+            )
         events = [encoder(EVENT_TYPE)(ev) for ev in res.events]
         return outs, events
 
     def stop(self, reason: str = ""):
         pass
+
 
 class CommandRunner:
     """A node process (CMD) stepped by a LockstepMaster; this process publishes its recorded inputs."""
@@ -147,11 +152,13 @@ class CommandRunner:
 
         def cb(data):
             self.received[topic].append(canonical(ty, bytes(data)))
+
         return cb
 
     def step(self, t_ns: int, index: int, ms, new_inputs: dict[str, list[bytes]]):
         from atlas_sim.ros.lockstep import at
         from atlas_sim.ros.master import RunAborted
+
         for tp in sorted(new_inputs):
             ty = self.plan.links[tp].type
             for data in new_inputs[tp]:
@@ -162,28 +169,32 @@ class CommandRunner:
 
         def over():
             d = m.dones.get(key)
-            return d is not None and all(len(self.received[tp]) >= c for tp, c in d.counts.items()
-                                         if tp in self.received)
+            return d is not None and all(
+                len(self.received[tp]) >= c for tp, c in d.counts.items() if tp in self.received
+            )
 
         try:
             if not m.wait_until(over, self.scen.watchdog_s, f"at {at(index, t_ns)}"):
                 d = m.dones.get(key)
                 if d is not None:
                     short = {tp: f"{len(self.received[tp])}/{c}" for tp, c in d.counts.items() if tp in self.received}
-                    raise self._fail(f"{self.name} reported {at(index, t_ns)} done but its messages did not all "
-                                     f"arrive within {self.scen.watchdog_s:g} s: {short}")
-                raise self._fail(f"{self.name} did not finish {at(index, t_ns)} within the "
-                                 f"{self.scen.watchdog_s:g} s watchdog")
+                    raise self._fail(
+                        f"{self.name} reported {at(index, t_ns)} done but its messages did not all "
+                        f"arrive within {self.scen.watchdog_s:g} s: {short}"
+                    )
+                raise self._fail(
+                    f"{self.name} did not finish {at(index, t_ns)} within the {self.scen.watchdog_s:g} s watchdog"
+                )
         except RunAborted as exc:
             raise self._fail(str(exc)) from exc
         m.dones.pop(key)
         outs = {}
         for tp in self.plan.outputs[self.name]:
-            new = self.received[tp][self.taken[tp]:]
+            new = self.received[tp][self.taken[tp] :]
             self.taken[tp] = len(self.received[tp])
             if new:
                 outs[tp] = new
-        events = self.received[EVENTS_TOPIC][self.taken[EVENTS_TOPIC]:]
+        events = self.received[EVENTS_TOPIC][self.taken[EVENTS_TOPIC] :]
         self.taken[EVENTS_TOPIC] = len(self.received[EVENTS_TOPIC])
         return outs, events
 

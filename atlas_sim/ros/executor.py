@@ -1,5 +1,6 @@
 """The executor of an atlas ROS process and its clean exit, shared by the module node and the
 recorder node."""
+
 from __future__ import annotations
 
 import rclpy
@@ -11,9 +12,11 @@ def make_executor():
     """The events executor of rclpy (the single-threaded one where it is missing)."""
     try:
         from rclpy.experimental import EventsExecutor
+
         return EventsExecutor()
     except ImportError:  # pragma: no cover
         from rclpy.executors import SingleThreadedExecutor
+
         return SingleThreadedExecutor()
 
 

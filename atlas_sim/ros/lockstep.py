@@ -19,6 +19,7 @@ References
     atlas_msgs/LOCKSTEP.md (the protocol as an outside node sees it); OMG DDS-XTypes 1.3,
     7.4.3 (XCDR1 encoding).
 """
+
 from __future__ import annotations
 
 import os
@@ -35,14 +36,24 @@ _encode_done, _decode_done = cdr.encoder("atlas_msgs/msg/Done"), cdr.decoder("at
 
 # ----------------------------------------------------------------------------- messages
 def _item(module: str, due_outputs, input_counts) -> StepItem:
-    return StepItem(module=module, due_outputs=sorted(due_outputs), input_topics=[tp for tp, _ in input_counts],
-                    input_counts=[int(c) for _, c in input_counts])
+    return StepItem(
+        module=module,
+        due_outputs=sorted(due_outputs),
+        input_topics=[tp for tp, _ in input_counts],
+        input_counts=[int(c) for _, c in input_counts],
+    )
 
 
 def step_msg(t_ns: int, index: int, steps) -> Step:
     """The Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps``."""
-    return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index),
-                items=[_item(s.module, s.due_outputs, s.input_counts) for s in steps], shutdown=False, reason="")
+    return Step(
+        header=header(t_ns),
+        t_ns=int(t_ns),
+        index=int(index),
+        items=[_item(s.module, s.due_outputs, s.input_counts) for s in steps],
+        shutdown=False,
+        reason="",
+    )
 
 
 def shutdown_msg(t_ns: int, index: int, reason: str, expected: dict[str, int]) -> Step:
@@ -52,21 +63,45 @@ def shutdown_msg(t_ns: int, index: int, reason: str, expected: dict[str, int]) -
     return Step(header=header(t_ns), t_ns=int(t_ns), index=int(index), items=[item], shutdown=True, reason=reason)
 
 
-def done_msg(module: str, t_ns: int, index: int, compute_ns: int, published: dict[str, int],
-             terminate: bool = False, outcome: str = "", error: str = "") -> Done:
+def done_msg(
+    module: str,
+    t_ns: int,
+    index: int,
+    compute_ns: int,
+    published: dict[str, int],
+    terminate: bool = False,
+    outcome: str = "",
+    error: str = "",
+) -> Done:
     topics = sorted(published)
-    return Done(header=header(t_ns), module=module, index=int(index), t_ns=int(t_ns), compute_ns=int(compute_ns),
-                output_topics=topics, published_counts=[int(published[t]) for t in topics],
-                terminate=bool(terminate), outcome=outcome, error=error)
+    return Done(
+        header=header(t_ns),
+        module=module,
+        index=int(index),
+        t_ns=int(t_ns),
+        compute_ns=int(compute_ns),
+        output_topics=topics,
+        published_counts=[int(published[t]) for t in topics],
+        terminate=bool(terminate),
+        outcome=outcome,
+        error=error,
+    )
 
 
 def register_msg(module: str, pubs: dict[str, str], subs: dict[str, str]) -> Register:
     from atlas_io.typestore import type_hash
-    return Register(module=module, protocol=LOCKSTEP_PROTOCOL, pid=os.getpid(),
-                    pub_topics=list(pubs), pub_types=list(pubs.values()),
-                    pub_type_hashes=[type_hash(t) for t in pubs.values()],
-                    sub_topics=list(subs), sub_types=list(subs.values()),
-                    sub_type_hashes=[type_hash(t) for t in subs.values()])
+
+    return Register(
+        module=module,
+        protocol=LOCKSTEP_PROTOCOL,
+        pid=os.getpid(),
+        pub_topics=list(pubs),
+        pub_types=list(pubs.values()),
+        pub_type_hashes=[type_hash(t) for t in pubs.values()],
+        sub_topics=list(subs),
+        sub_types=list(subs.values()),
+        sub_type_hashes=[type_hash(t) for t in subs.values()],
+    )
 
 
 # ----------------------------------------------------------------------------- bytes
@@ -80,8 +115,16 @@ def encode_shutdown(t_ns: int, index: int, reason: str, expected: dict[str, int]
     return _encode_step(shutdown_msg(t_ns, index, reason, expected))
 
 
-def encode_done(module: str, t_ns: int, index: int, compute_ns: int, published: dict[str, int],
-                terminate: bool = False, outcome: str = "", error: str = "") -> bytes:
+def encode_done(
+    module: str,
+    t_ns: int,
+    index: int,
+    compute_ns: int,
+    published: dict[str, int],
+    terminate: bool = False,
+    outcome: str = "",
+    error: str = "",
+) -> bytes:
     """CDR bytes of a Done (``done_msg``)."""
     return _encode_done(done_msg(module, t_ns, index, compute_ns, published, terminate, outcome, error))
 
@@ -99,7 +142,7 @@ class DoneInfo:
     index: int
     t_ns: int
     compute_ns: int
-    counts: dict[str, int]      # topic -> cumulative published count
+    counts: dict[str, int]  # topic -> cumulative published count
     terminate: bool
     outcome: str
     error: str
@@ -119,10 +162,12 @@ def decode_done(data: bytes) -> DoneInfo:
         raise ValueError(f"Done: malformed CDR ({exc})") from exc
     counts = d.published_counts.tolist()
     if len(d.output_topics) != len(counts):
-        raise ValueError(f"Done from {d.module}: {len(d.output_topics)} output_topics but {len(counts)} "
-                         f"published_counts")
-    return DoneInfo(d.module, d.index, d.t_ns, d.compute_ns, dict(zip(d.output_topics, counts)), d.terminate,
-                    d.outcome, d.error)
+        raise ValueError(
+            f"Done from {d.module}: {len(d.output_topics)} output_topics but {len(counts)} published_counts"
+        )
+    return DoneInfo(
+        d.module, d.index, d.t_ns, d.compute_ns, dict(zip(d.output_topics, counts)), d.terminate, d.outcome, d.error
+    )
 
 
 @dataclass
@@ -143,8 +188,9 @@ def decode_step(data: bytes) -> StepInfo:
         s = _decode_step(data)
     except ValueError as exc:
         raise ValueError(f"Step: malformed CDR ({exc})") from exc
-    items = {it.module: (frozenset(it.due_outputs), tuple(zip(it.input_topics, it.input_counts.tolist())))
-             for it in s.items}
+    items = {
+        it.module: (frozenset(it.due_outputs), tuple(zip(it.input_topics, it.input_counts.tolist()))) for it in s.items
+    }
     return StepInfo(s.t_ns, s.index, items, s.shutdown, s.reason)
 
 
@@ -154,26 +200,36 @@ def describe_interface(scen) -> str:
     per module its data topics with type and the ATLAS_EXPECT_SUBSCRIBERS it will be given,
     the lockstep topics, and the links of the standard interface that the scenario disables."""
     from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, REGISTER_TOPIC, STEP_TOPIC, standard_links
+
     enabled = {l.topic: l for l in scen.links}
-    lines = ["", "node interfaces (Register lists the data topics only; every node also publishes "
-             f"{DONE_TOPIC}, {REGISTER_TOPIC}, {EVENTS_TOPIC} and subscribes to {STEP_TOPIC}; "
-             f"{CLOCK_TOPIC} is optional):"]
+    lines = [
+        "",
+        "node interfaces (Register lists the data topics only; every node also publishes "
+        f"{DONE_TOPIC}, {REGISTER_TOPIC}, {EVENTS_TOPIC} and subscribes to {STEP_TOPIC}; "
+        f"{CLOCK_TOPIC} is optional):",
+    ]
     for m in scen.modules:
         outs = [l for l in scen.links if l.producer == m.name]
         ins = [l for l in scen.links if m.name in l.consumers]
         lines.append(f"  {m.name} (role {m.role})")
         for l in outs:
             n = len(l.consumers) + 1
-            lines.append(f"    publishes     {l.topic:<28} {l.type:<34} expect {n} subscriber{'s' if n > 1 else ''} "
-                         f"({', '.join(l.consumers + ('recorder',))})")
-        lines.append(f"    publishes     {EVENTS_TOPIC:<28} {'atlas_msgs/msg/Event':<34} expect 1 subscriber (recorder)")
+            lines.append(
+                f"    publishes     {l.topic:<28} {l.type:<34} expect {n} subscriber{'s' if n > 1 else ''} "
+                f"({', '.join(l.consumers + ('recorder',))})"
+            )
+        lines.append(
+            f"    publishes     {EVENTS_TOPIC:<28} {'atlas_msgs/msg/Event':<34} expect 1 subscriber (recorder)"
+        )
         lines.append(f"    publishes     {DONE_TOPIC:<28} {'atlas_msgs/msg/Done':<34} expect 1 subscriber (master)")
         for l in ins:
             lines.append(f"    subscribes to {l.topic:<28} {l.type:<34} from {l.producer}")
     disabled = [spec for tp, spec in standard_links().items() if tp not in enabled]
     lines += ["", "disabled links (in the standard interface, not in this run: publish and subscribe none of them):"]
-    lines += [f"  {spec.topic:<28} {spec.type:<34} {spec.producer} -> {', '.join(spec.consumers) or '(recorded only)'}"
-              for spec in disabled] or ["  (none)"]
+    lines += [
+        f"  {spec.topic:<28} {spec.type:<34} {spec.producer} -> {', '.join(spec.consumers) or '(recorded only)'}"
+        for spec in disabled
+    ] or ["  (none)"]
     return "\n".join(lines)
 
 
@@ -202,15 +258,23 @@ def check_done(plan, done: DoneInfo, t_ns: int) -> None:
             raise ProtocolError(f"{where}: its Done does not report {tp} (expected a cumulative count of {want})")
         if got != want:
             due = plan.link_due(tp, t_ns)
-            what = ("published more than the due messages" if got > want else
-                    "did not publish its due output" if due and got == want - 1 else
-                    "reported a wrong published count")
-            raise ProtocolError(f"{where}: {what} on {tp}: cumulative count {got}, the plan requires {want} "
-                                f"({'1 due' if due else 'none due'} at this step)")
+            what = (
+                "published more than the due messages"
+                if got > want
+                else "did not publish its due output"
+                if due and got == want - 1
+                else "reported a wrong published count"
+            )
+            raise ProtocolError(
+                f"{where}: {what} on {tp}: cumulative count {got}, the plan requires {want} "
+                f"({'1 due' if due else 'none due'} at this step)"
+            )
     for tp, got in done.counts.items():
         if got and tp not in plan.outputs[m] and tp != EVENTS_TOPIC:
-            raise ProtocolError(f"{where}: published {got} message(s) on {tp}, which is not an output of its "
-                                f"role in this scenario (expected 0)")
+            raise ProtocolError(
+                f"{where}: published {got} message(s) on {tp}, which is not an output of its "
+                f"role in this scenario (expected 0)"
+            )
 
 
 def plan_counts(plan, t_end: int) -> dict[str, int]:
@@ -226,8 +290,10 @@ def count_breach(plan, counts: dict[str, int], t_end: int, bag_dir: str | None =
         got = counts.get(tp, 0)
         if got != want[tp]:
             prod = plan.links[tp].producer
-            text = (f"the recorder holds {got} messages on {tp}, the plan requires {want[tp]}: node {prod} "
-                    f"published {'more than its due outputs' if got > want[tp] else 'fewer than its due outputs'}")
+            text = (
+                f"the recorder holds {got} messages on {tp}, the plan requires {want[tp]}: node {prod} "
+                f"published {'more than its due outputs' if got > want[tp] else 'fewer than its due outputs'}"
+            )
             t_first = _first_excess(plan, tp, bag_dir) if bag_dir and got > want[tp] else None
             if t_first is not None:
                 index = sum(1 for t in plan.stops() if t < t_first)
@@ -241,6 +307,7 @@ def _first_excess(plan, topic: str, bag_dir: str):
     from pathlib import Path
 
     from rosbags.rosbag2 import Reader
+
     n = 0
     try:
         with Reader(Path(bag_dir)) as reader:

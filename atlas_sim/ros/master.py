@@ -25,6 +25,7 @@ Timeouts (the figures atlas_msgs/LOCKSTEP.md states)
       KILL_AFTER_S later SIGKILL. A run that ends before its first Step sends SIGTERM at
       once (nothing is owed to the bag yet).
 """
+
 from __future__ import annotations
 
 import fcntl
@@ -38,8 +39,7 @@ from rclpy.context import Context
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-from atlas_core.interfaces import (CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC,
-                                   STEP_TOPIC)
+from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC, STEP_TOPIC
 from atlas_sim.run import icd
 from atlas_sim.ros import lockstep
 from atlas_sim.ros.lockstep import RECORDER, ProtocolError, at
@@ -85,6 +85,7 @@ def _die_with_parent():
     """In the child before exec: get SIGTERM if the master dies (even by SIGKILL), so that no
     node outlives its run; the recorder then still closes the bag."""
     import ctypes
+
     PR_SET_PDEATHSIG = 1
     ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
@@ -102,8 +103,10 @@ def expected_subscribers(plan, name: str, consumers_of=None) -> dict[str, int]:
     1 on /atlas/events (the recorder) and on the Done topic the master, plus the recorder node
     of a distributed run (it counts each module's events from its Dones; ``consumers_of``
     given: hybrid and replay, no recorder node)."""
-    expect = {tp: (len(plan.links[tp].consumers) if consumers_of is None else consumers_of(tp)) + 1
-              for tp in plan.outputs[name]}
+    expect = {
+        tp: (len(plan.links[tp].consumers) if consumers_of is None else consumers_of(tp)) + 1
+        for tp in plan.outputs[name]
+    }
     expect[EVENTS_TOPIC] = 1
     expect[DONE_TOPIC] = 2 if consumers_of is None else 1
     return expect
@@ -123,10 +126,18 @@ class Processes:
         env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
         env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", FASTDDS_PROFILE)
         if env["FASTDDS_BUILTIN_TRANSPORTS"] != "SHM":
-            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"   # SHM is local by nature
-        env.update({"ROS_DOMAIN_ID": str(domain), "ATLAS_SCENARIO": self.scen_file, "ATLAS_SEED": str(self.seed),
-                    "ATLAS_MODULE": name, "ATLAS_RUN_DIR": self.out_dir, "PYTHONUNBUFFERED": "1",
-                    icd.ENV_VAR: os.path.join(self.out_dir, icd.FILE_NAME)})
+            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # SHM is local by nature
+        env.update(
+            {
+                "ROS_DOMAIN_ID": str(domain),
+                "ATLAS_SCENARIO": self.scen_file,
+                "ATLAS_SEED": str(self.seed),
+                "ATLAS_MODULE": name,
+                "ATLAS_RUN_DIR": self.out_dir,
+                "PYTHONUNBUFFERED": "1",
+                icd.ENV_VAR: os.path.join(self.out_dir, icd.FILE_NAME),
+            }
+        )
         env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
         return env
 
@@ -140,10 +151,16 @@ class Processes:
         log.write(f"# {' '.join(cmd)}\n")
         log.flush()
         try:
-            self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                                stdin=subprocess.DEVNULL, start_new_session=True,
-                                                preexec_fn=_die_with_parent,
-                                                cwd=os.environ.get("ATLAS_ROOT", os.getcwd()))
+            self.procs[name] = subprocess.Popen(
+                cmd,
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+                preexec_fn=_die_with_parent,
+                cwd=os.environ.get("ATLAS_ROOT", os.getcwd()),
+            )
         except OSError as exc:
             raise RunAborted(f"node {name}: cannot start {' '.join(cmd)}: {exc}") from exc
 
@@ -194,20 +211,20 @@ class LockstepMaster:
         self.out_dir = out_dir
         self.procs = Processes(out_dir, scen_file, self.scen.seed)
         self.interrupted = None
-        self.failure: str | None = None    # set by a callback; raised by the wait loop
-        self.abort_wall_time = None        # time.time() when the run was found broken
-        self.stalled = False               # the run ended on the watchdog
+        self.failure: str | None = None  # set by a callback; raised by the wait loop
+        self.abort_wall_time = None  # time.time() when the run was found broken
+        self.stalled = False  # the run ended on the watchdog
         self.registered = {}
-        self.dones = {}                    # (module, index) -> DoneInfo, not yet consumed
-        self.outstanding = {}              # (module, index) -> t_ns: Steps sent, Done not yet in
-        self.last_done = {}                # module -> index of its last Done
-        self.published = {}                # module -> {topic: cumulative count} (last Done)
+        self.dones = {}  # (module, index) -> DoneInfo, not yet consumed
+        self.outstanding = {}  # (module, index) -> t_ns: Steps sent, Done not yet in
+        self.last_done = {}  # module -> index of its last Done
+        self.published = {}  # module -> {topic: cumulative count} (last Done)
         self.compute_ns = {}
         self.per_step = {}
         self.n_steps = 0
         self.grace_s = GRACE_S
         self.first = min(plan.modules, key=lambda n: plan.order[n])
-        self._subs = []                    # (subscription, callback, raw)
+        self._subs = []  # (subscription, callback, raw)
         self._old_signals = {}
 
     # -- life cycle -------------------------------------------------------------------
@@ -218,14 +235,15 @@ class LockstepMaster:
         for s in (signal.SIGINT, signal.SIGTERM):
             try:
                 self._old_signals[s] = signal.signal(s, on_signal)
-            except ValueError:   # not the main thread
+            except ValueError:  # not the main thread
                 pass
         self.domain, self._lock = acquire_domain()
         os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
         os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", FASTDDS_PROFILE)
         self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=self.domain,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.ctx, domain_id=self.domain, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO
+        )
         self.node = Node("atlas_master", context=self.ctx)
         self.pub_step = self.node.create_publisher(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, LOCKSTEP_QOS)
         # KEEP_ALL like the data topics: the recorder records every instant's /clock, and a
@@ -321,8 +339,10 @@ class LockstepMaster:
             when = "after registering, before its first step"
         else:
             when = "before registering"
-        return f"node {name.strip('_') if name == RECORDER else name} died ({exit_text(rc)}) {when}; " \
-               f"see {Processes.log_name(name)}"
+        return (
+            f"node {name.strip('_') if name == RECORDER else name} died ({exit_text(rc)}) {when}; "
+            f"see {Processes.log_name(name)}"
+        )
 
     def _due_outputs(self, name: str, t_ns: int):
         return [tp for tp in self.plan.outputs.get(name, ()) if self.plan.link_due(tp, t_ns)]
@@ -347,8 +367,10 @@ class LockstepMaster:
         key = (d.module, d.index)
         t = self.outstanding.pop(key, None)
         if t is None:
-            self.failure = (f"node {d.module} sent a Done for step {d.index} (t_ns = {d.t_ns}), "
-                            f"a step it was not due at or had already reported")
+            self.failure = (
+                f"node {d.module} sent a Done for step {d.index} (t_ns = {d.t_ns}), "
+                f"a step it was not due at or had already reported"
+            )
             return
         if d.error:
             self.failure = f"node {d.module} failed at {at(d.index, t)}: {d.error}"
@@ -356,8 +378,10 @@ class LockstepMaster:
         try:
             lockstep.check_done(self.plan, d, t)
             if d.terminate and d.module != self.first:
-                raise ProtocolError(f"node {d.module} at {at(d.index, t)}: only {self.first} may end a run "
-                                    f"(terminate = true in its Done)")
+                raise ProtocolError(
+                    f"node {d.module} at {at(d.index, t)}: only {self.first} may end a run "
+                    f"(terminate = true in its Done)"
+                )
         except ProtocolError as exc:
             self.failure = str(exc)
             return
@@ -379,9 +403,12 @@ class LockstepMaster:
         what = "during the handshake"
         if not self.wait_until(lambda: all(n in self.registered for n in names), limit, what):
             missing = [n.strip("_") for n in names if n not in self.registered]
-            raise RunAborted(f"handshake: no registration from {', '.join(missing)} within "
-                             f"handshake_timeout_s = {limit:g} s (see {', '.join(Processes.log_name(n) for n in missing)})")
+            raise RunAborted(
+                f"handshake: no registration from {', '.join(missing)} within "
+                f"handshake_timeout_s = {limit:g} s (see {', '.join(Processes.log_name(n) for n in missing)})"
+            )
         from atlas_io.typestore import type_hash
+
         for name in names:
             reg = self.registered[name]
             if reg.protocol != LOCKSTEP_PROTOCOL:
@@ -390,8 +417,9 @@ class LockstepMaster:
                 continue
             outs, ins = interfaces[name]
             for topics, types, hashes, kind, want in (
-                    (reg.pub_topics, reg.pub_types, reg.pub_type_hashes, "publishes", outs),
-                    (reg.sub_topics, reg.sub_types, reg.sub_type_hashes, "subscribes to", ins)):
+                (reg.pub_topics, reg.pub_types, reg.pub_type_hashes, "publishes", outs),
+                (reg.sub_topics, reg.sub_types, reg.sub_type_hashes, "subscribes to", ins),
+            ):
                 got = dict(zip(topics, zip(types, hashes)))
                 for tp in want:
                     if tp not in got:
@@ -399,11 +427,13 @@ class LockstepMaster:
                     ty, h = got[tp]
                     exp = self.plan.links[tp].type
                     if ty != exp or h != type_hash(exp):
-                        raise RunAborted(f"handshake: {name} {kind} {tp} as {ty} ({h}), the run uses "
-                                         f"{exp} ({type_hash(exp)})")
+                        raise RunAborted(
+                            f"handshake: {name} {kind} {tp} as {ty} ({h}), the run uses {exp} ({type_hash(exp)})"
+                        )
         if not self.wait_until(lambda: not problems(), limit, "during the handshake (endpoint matching)"):
-            raise RunAborted(f"handshake: endpoints not matched within handshake_timeout_s = {limit:g} s: "
-                             f"{', '.join(problems())}")
+            raise RunAborted(
+                f"handshake: endpoints not matched within handshake_timeout_s = {limit:g} s: {', '.join(problems())}"
+            )
 
     def match_problems(self, n_step_subs: int, n_done_pubs: int, links) -> list[str]:
         """What is not matched yet (empty: all matched): Step readers, Done writers, and per link
@@ -415,15 +445,17 @@ class LockstepMaster:
             bad.append(f"{DONE_TOPIC} ({self.node.count_publishers(DONE_TOPIC)}/{n_done_pubs} writers)")
         for topic, n_pub, n_sub in links:
             if self.node.count_publishers(topic) < n_pub or self.node.count_subscribers(topic) < n_sub:
-                bad.append(f"{topic} ({self.node.count_publishers(topic)}/{n_pub} writers, "
-                           f"{self.node.count_subscribers(topic)}/{n_sub} readers)")
+                bad.append(
+                    f"{topic} ({self.node.count_publishers(topic)}/{n_pub} writers, "
+                    f"{self.node.count_subscribers(topic)}/{n_sub} readers)"
+                )
         return bad
 
     # -- steps ------------------------------------------------------------------------
     def send_step(self, t_ns: int, index: int, steps, clock: bool = True) -> None:
         """Publish /clock and the Step of an instant; every due module now owes a Done."""
         self.pub_step.publish(lockstep.encode_step(t_ns, index, steps))
-        if clock:     # after the Step: the nodes' wake-up comes first
+        if clock:  # after the Step: the nodes' wake-up comes first
             self.pub_clock.publish(_encode_clock(messages.clock(t_ns)))
         for s in steps:
             self.outstanding[(s.module, index)] = t_ns
@@ -452,14 +484,15 @@ class LockstepMaster:
         name, index = late[0]
         t = self.outstanding.get(late[0], 0)
         due = self._due_outputs(name, t)
-        text = (f"node {name} did not finish {at(index, t)} within the {self.scen.watchdog_s:g} s watchdog "
-                f"(watchdog_s)")
+        text = f"node {name} did not finish {at(index, t)} within the {self.scen.watchdog_s:g} s watchdog (watchdog_s)"
         if due:
             text += f"; its due outputs {', '.join(sorted(due))} are not reported"
         feeders = sorted({self.plan.links[tp].producer for tp in self.plan.inputs.get(name, ())})
         if feeders:
-            text += (f"; its inputs {', '.join(self.plan.inputs[name])} come from {', '.join(feeders)}, "
-                     f"whose Dones up to this step are in")
+            text += (
+                f"; its inputs {', '.join(self.plan.inputs[name])} come from {', '.join(feeders)}, "
+                f"whose Dones up to this step are in"
+            )
         others = [k[0] for k in late[1:] if k[0] != name]
         if others:
             text += f" (also waiting: {', '.join(dict.fromkeys(others))})"
@@ -474,8 +507,9 @@ class LockstepMaster:
                 expected[tp] = expected.get(tp, 0) + c
         return expected
 
-    def shutdown(self, t_ns: int, index: int, reason: str, expected: dict[str, int], aborted: bool,
-                 wait_for=(RECORDER,)) -> None:
+    def shutdown(
+        self, t_ns: int, index: int, reason: str, expected: dict[str, int], aborted: bool, wait_for=(RECORDER,)
+    ) -> None:
         """Publish the shutdown Step; wait until the processes in ``wait_for`` have exited (the
         recorder: bag closed), at most RECORDER_WAIT_S. The nodes' grace starts after it.
         Before the first Step nobody waits: every process gets SIGTERM at once."""
@@ -496,4 +530,3 @@ class LockstepMaster:
             p = self.procs.procs.get(name)
             while p is not None and p.poll() is None and time.monotonic() < deadline:
                 self.spin_once(0.02)
-

@@ -11,6 +11,7 @@ reports Done. Register is repeated every 0.2 s until the first Step (handshake).
 No executor: one rcl wait set over the input and Step subscriptions; Steps are taken as
 CDR bytes and decoded by atlas_sim.ros.lockstep, Dones are published as bytes.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,9 +48,14 @@ class ModuleNode(Node):
     def __init__(self, scen, plan, name: str):
         super().__init__(f"atlas_{name}")
         self.name_ = name
-        self.host = ModuleHost(name, build_module(scen, plan, name), plan.inputs[name], plan.outputs[name],
-                               may_terminate=plan.modules[name].role == ROLE_ORDER[0])
-        kernelcache.load_cached()   # the kernels loaded before registering: step 0 is a step like the others
+        self.host = ModuleHost(
+            name,
+            build_module(scen, plan, name),
+            plan.inputs[name],
+            plan.outputs[name],
+            may_terminate=plan.modules[name].role == ROLE_ORDER[0],
+        )
+        kernelcache.load_cached()  # the kernels loaded before registering: step 0 is a step like the others
         links = plan.links
         self.pubs = {tp: self.create_publisher(ros_class(links[tp].type), tp, DATA_QOS) for tp in plan.outputs[name]}
         self.pub_events = self.create_publisher(ros_class("atlas_msgs/msg/Event"), EVENTS_TOPIC, DATA_QOS)
@@ -58,22 +64,27 @@ class ModuleNode(Node):
         noop = lambda _m: None  # noqa: E731 - messages are taken in the wait loop
         # data travels as canonical CDR (atlas_io.cdr): published as bytes, taken raw and decoded
         # into lean messages
-        self.subs = [(self.create_subscription(ros_class(links[tp].type), tp, noop, DATA_QOS, raw=True), tp)
-                     for tp in plan.inputs[name]]
+        self.subs = [
+            (self.create_subscription(ros_class(links[tp].type), tp, noop, DATA_QOS, raw=True), tp)
+            for tp in plan.inputs[name]
+        ]
         self.encode = {tp: cdr.encoder(links[tp].type) for tp in plan.outputs[name]}
         self.encode_event = cdr.encoder("atlas_msgs/msg/Event")
         self.decode = {tp: cdr.decoder(links[tp].type) for tp in plan.inputs[name]}
-        self.sub_step = self.create_subscription(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, noop,
-                                                 LOCKSTEP_QOS, raw=True)
-        self.reg_msg = lockstep.encode_register(name, {tp: links[tp].type for tp in plan.outputs[name]},
-                                                {tp: links[tp].type for tp in plan.inputs[name]})
+        self.sub_step = self.create_subscription(
+            ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, noop, LOCKSTEP_QOS, raw=True
+        )
+        self.reg_msg = lockstep.encode_register(
+            name, {tp: links[tp].type for tp in plan.outputs[name]}, {tp: links[tp].type for tp in plan.inputs[name]}
+        )
         # subscribers each publisher must see before the node registers: consumers + recorder
         self.expect = {self.pubs[tp]: len(links[tp].consumers) + 1 for tp in plan.outputs[name]}
         # the master and (distributed) the recorder: the launcher says how many
-        self.expect[self.pub_done] = int(json.loads(os.environ.get("ATLAS_EXPECT_SUBSCRIBERS") or "{}")
-                                         .get(DONE_TOPIC, 2))
-        self.expect[self.pub_events] = 1        # recorder
-        self.pending = deque()      # Steps received, not yet run (the master may be one instant ahead)
+        self.expect[self.pub_done] = int(
+            json.loads(os.environ.get("ATLAS_EXPECT_SUBSCRIBERS") or "{}").get(DONE_TOPIC, 2)
+        )
+        self.expect[self.pub_events] = 1  # recorder
+        self.pending = deque()  # Steps received, not yet run (the master may be one instant ahead)
         self.stepped = False
         self.registered_once = False
         self.finished = False
@@ -84,6 +95,7 @@ class ModuleNode(Node):
         """Before exit: wait, at most limit_s in all, until every reliable sample has been
         acknowledged by its readers, so that the final outputs reach the bag."""
         from rclpy.duration import Duration
+
         deadline = time.monotonic() + limit_s
         for pub in (*self.pubs.values(), self.pub_events, self.pub_done):
             left = deadline - time.monotonic()
@@ -97,9 +109,11 @@ class ModuleNode(Node):
     def matched(self) -> bool:
         """Every publisher sees its subscribers and every subscription its publisher (DDS matching
         is not symmetric in time: a sample sent before the writer matched a reader is lost)."""
-        return (all(p.get_subscription_count() >= n for p, n in self.expect.items())
-                and all(s.get_publisher_count() >= 1 for s, _tp in self.subs)
-                and self.sub_step.get_publisher_count() >= 1)
+        return (
+            all(p.get_subscription_count() >= n for p, n in self.expect.items())
+            and all(s.get_publisher_count() >= 1 for s, _tp in self.subs)
+            and self.sub_step.get_publisher_count() >= 1
+        )
 
     def register(self):
         if self.matched():
@@ -112,7 +126,7 @@ class ModuleNode(Node):
         s = lockstep.decode_step(data)
         self.stepped = True
         if s.shutdown:
-            self.pending.clear()    # a shutdown Step jumps ahead of every queued Step
+            self.pending.clear()  # a shutdown Step jumps ahead of every queued Step
             self.finished = True
             return
         item = s.items.get(self.name_)
@@ -136,8 +150,11 @@ class ModuleNode(Node):
         except Exception as exc:  # noqa: BLE001 - reported to the master, which aborts the run
             error = f"{type(exc).__name__}: {exc}"
             self.get_logger().error(f"step {index} (t = {t_ns / 1e9:.6f} s) failed:\n{traceback.format_exc()}")
-        self.pub_done.publish(lockstep.encode_done(self.name_, t_ns, index, self.host.compute_ns, self.host.published,
-                                                   terminate, outcome, error))
+        self.pub_done.publish(
+            lockstep.encode_done(
+                self.name_, t_ns, index, self.host.compute_ns, self.host.published, terminate, outcome, error
+            )
+        )
 
     def spin(self) -> None:
         """The wait loop: take Steps and inputs, run what is ready, register until the first Step."""

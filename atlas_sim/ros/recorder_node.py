@@ -25,6 +25,7 @@ writes DIR/record.json (counts, digest, summary inputs). SIGINT/SIGTERM also clo
 bag. A write error (a full disk) ends the process with status 3 after recording the
 error in record.json when it can.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,7 +51,6 @@ from atlas_sim.run.schedule import Plan
 from atlas_sim.bag.viz import viz_for
 
 
-
 class Batches:
     """Sorts received messages into the batches of the plan and hands complete batches to the recorder."""
 
@@ -59,8 +59,8 @@ class Batches:
         self.modules = set(plan.modules)
         self.fifo: dict[tuple[str, str], deque] = {}
         self.taken: dict[tuple[str, str], int] = {}
-        self.need: dict[tuple[str, str], int] = {}      # data topics: cumulative count through the batch
-        self.last_index: dict[str, int] = {}            # module -> index of its last due step so far
+        self.need: dict[tuple[str, str], int] = {}  # data topics: cumulative count through the batch
+        self.last_index: dict[str, int] = {}  # module -> index of its last due step so far
         self.dones: dict[str, dict[int, int]] = {m: {} for m in plan.modules}
         self._stops = enumerate(plan.stops())
         self._next = next(self._stops, None)
@@ -123,7 +123,7 @@ class Batches:
             for key, q in self.fifo.items():
                 upto = targets.get(key)
                 if upto is None and key[0] == EVENTS_TOPIC and key[1] not in self.modules:
-                    upto = self.taken[key] + len(q)        # an unknown source: taken as it comes
+                    upto = self.taken[key] + len(q)  # an unknown source: taken as it comes
                 self._take(key, q, upto)
             self.rec.flush()
             if self._next is None:
@@ -152,16 +152,19 @@ class RecorderNode(Node):
         super().__init__("atlas_recorder")
         self.topics = recorded_topics(scen)
         sinks = (LiveView(live_port),) if live_port is not None else ()
-        self.rec = Recorder(os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen),
-                            sinks=sinks)
+        self.rec = Recorder(
+            os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen), sinks=sinks
+        )
         self.batches = Batches(Plan(scen), self.rec)
         self.subs = []
         for tp, ty in sorted(self.topics.items()):
             self.subs.append(self.create_subscription(ros_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
-        self.sub_shutdown = self.create_subscription(ros_class("atlas_msgs/msg/Step"), STEP_TOPIC,
-                                                     self.on_step, LOCKSTEP_QOS, raw=True)
-        self.sub_done = self.create_subscription(ros_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done,
-                                                 LOCKSTEP_QOS, raw=True)
+        self.sub_shutdown = self.create_subscription(
+            ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, self.on_step, LOCKSTEP_QOS, raw=True
+        )
+        self.sub_done = self.create_subscription(
+            ros_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done, LOCKSTEP_QOS, raw=True
+        )
         self.pub_reg = self.create_publisher(ros_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
         self.reg_msg = lockstep.encode_register(RECORDER, {}, self.topics)
         self.reg_timer = self.create_timer(0.2, self.register)
@@ -190,11 +193,12 @@ class RecorderNode(Node):
             if self.failed:
                 return
             self.received[topic] += 1
-            canon, msg = from_wire(topic, data)      # decoded once: an event's fields come along
+            canon, msg = from_wire(topic, data)  # decoded once: an event's fields come along
             try:
                 self.batches.add(topic, canon, msg if events else None)
             except RecorderError:
                 self.failed = True
+
         return cb
 
     def on_done(self, data):
@@ -203,7 +207,7 @@ class RecorderNode(Node):
         try:
             d = lockstep.decode_done(data)
         except ValueError:
-            return              # the master refuses the run and names the node
+            return  # the master refuses the run and names the node
         if d.module == RECORDER:
             return
         try:
@@ -227,8 +231,9 @@ class RecorderNode(Node):
         return self.expected is not None and all(self.received.get(t, 0) >= n for t, n in self.expected.items())
 
     def missing(self) -> dict:
-        return {t: f"{self.received.get(t, 0)}/{n}" for t, n in (self.expected or {}).items()
-                if self.received.get(t, 0) < n}
+        return {
+            t: f"{self.received.get(t, 0)}/{n}" for t, n in (self.expected or {}).items() if self.received.get(t, 0) < n
+        }
 
 
 def main(argv=None) -> int:
@@ -259,7 +264,7 @@ def main(argv=None) -> int:
         deadline = time.monotonic() + args.drain_s
         while stop["signal"] is None and not node.complete() and not node.failed and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.01)
-        t_end = time.monotonic() + 0.05   # a last short drain for anything still in flight
+        t_end = time.monotonic() + 0.05  # a last short drain for anything still in flight
         while time.monotonic() < t_end and not node.failed:
             ex.spin_once(timeout_sec=0.01)
         lost = node.missing()

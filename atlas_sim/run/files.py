@@ -1,5 +1,6 @@
 """Safe writing of run files: a file is the old one or the new one, never half; a full disk
 is recognised as such (the bag writer, the recorder and the summary share these)."""
+
 from __future__ import annotations
 
 import errno

@@ -1,4 +1,5 @@
 """Progress line while a run goes: sim time, percent of t_max, real-time factor."""
+
 from __future__ import annotations
 
 import sys
@@ -24,8 +25,9 @@ class Progress:
         self.last = now
         wall = now - self.t0
         rtf = (t_ns / 1e9) / wall if wall > 0 else 0.0
-        self.stream.write(f"\r  t = {t_ns / 1e9:8.2f} s  {100.0 * t_ns / self.t_max_ns:5.1f} %  "
-                          f"real-time factor {rtf:7.1f}x  ")
+        self.stream.write(
+            f"\r  t = {t_ns / 1e9:8.2f} s  {100.0 * t_ns / self.t_max_ns:5.1f} %  real-time factor {rtf:7.1f}x  "
+        )
         self.stream.flush()
         self.shown = True
 

@@ -18,6 +18,7 @@ Limitations
     The free-space figure is a floor taken at the start, not an estimate of the bag: a
     disk that fills during the run ends the run ``aborted`` (the recorder's concern).
 """
+
 from __future__ import annotations
 
 import errno
@@ -108,8 +109,10 @@ def prepare(out: str, mode: str = "composed", min_free_bytes: int = MIN_FREE_BYT
         _probe(logs, "log directory")
     free = free_bytes(out)
     if free < min_free_bytes:
-        raise RunDirError(f"run directory {out}: no space left on device ({free >> 20} MiB free, a run needs at "
-                          f"least {min_free_bytes >> 20} MiB)")
+        raise RunDirError(
+            f"run directory {out}: no space left on device ({free >> 20} MiB free, a run needs at "
+            f"least {min_free_bytes >> 20} MiB)"
+        )
     return out
 
 
@@ -148,6 +151,7 @@ def write_records(scen, out: str) -> str:
     run directory ``out``; return the path of ``scenario.yaml`` (what nodes are started with)."""
     from atlas_sim.run import icd
     from atlas_sim.run.scenario import canonical_yaml, params_yaml
+
     os.makedirs(out, exist_ok=True)
     for name, text in ((SCENARIO_FILE, canonical_yaml(scen)), (PARAMS_FILE, params_yaml(scen))):
         with open(os.path.join(out, name), "w") as fh:

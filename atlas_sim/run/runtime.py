@@ -5,13 +5,15 @@ exactly the messages that are due at a step (the cumulative counts of the schedu
 checks that it published exactly the due outputs, and keeps the published counts that
 the Done message reports.
 """
+
 from __future__ import annotations
 
 import importlib
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
+from collections.abc import Callable, Mapping, Sequence
 
 from atlas_core.interfaces import EVENTS_TOPIC
 from atlas_core.module import ModuleError, RunContext, StepResult
@@ -32,10 +34,18 @@ def load_class(spec: str):
 
 def make_context(scen, plan, name: str) -> RunContext:
     m = plan.modules[name]
-    return RunContext(name=name, seed=scen.seed, period_ns=m.period_ns, offset_ns=m.offset_ns,
-                      output_period_ns={tp: plan.links[tp].period_ns for tp in plan.outputs[name]},
-                      site=dict(scen.site), vehicle=scen.vehicle, mission=dict(scen.mission),
-                      scenario_name=scen.name, t_max_ns=scen.t_max_ns)
+    return RunContext(
+        name=name,
+        seed=scen.seed,
+        period_ns=m.period_ns,
+        offset_ns=m.offset_ns,
+        output_period_ns={tp: plan.links[tp].period_ns for tp in plan.outputs[name]},
+        site=dict(scen.site),
+        vehicle=scen.vehicle,
+        mission=dict(scen.mission),
+        scenario_name=scen.name,
+        t_max_ns=scen.t_max_ns,
+    )
 
 
 def build_module(scen, plan, name: str, cls_spec: str | None = None):
@@ -51,13 +61,13 @@ def build_module(scen, plan, name: str, cls_spec: str | None = None):
 class StepRecord:
     """What a monitor sees of one module step (Drake's ``Simulator.set_monitor`` style)."""
 
-    name: str                              # module name in the scenario
-    module: Any                            # the module object (its params and ctx included)
-    t_ns: int                              # sim time of the instant
-    inbox: Mapping[str, Sequence[Any]]     # the messages handed to the step, per input topic
-    due: frozenset                         # the due outputs
-    result: StepResult                     # what the step returned
-    compute_ns: int                        # wall time of module.step
+    name: str  # module name in the scenario
+    module: Any  # the module object (its params and ctx included)
+    t_ns: int  # sim time of the instant
+    inbox: Mapping[str, Sequence[Any]]  # the messages handed to the step, per input topic
+    due: frozenset  # the due outputs
+    result: StepResult  # what the step returned
+    compute_ns: int  # wall time of module.step
 
 
 Monitor = Callable[[StepRecord], None]
@@ -65,11 +75,18 @@ Monitor = Callable[[StepRecord], None]
 
 
 class ModuleHost:
-    def __init__(self, name: str, module: Any, inputs: tuple[str, ...], outputs: tuple[str, ...],
-                 may_terminate: bool = True, monitor: Monitor | None = None):
+    def __init__(
+        self,
+        name: str,
+        module: Any,
+        inputs: tuple[str, ...],
+        outputs: tuple[str, ...],
+        may_terminate: bool = True,
+        monitor: Monitor | None = None,
+    ):
         self.name = name
         self.monitor = monitor
-        self.may_terminate = may_terminate    # terminal events are DKE's (the first module of an instant)
+        self.may_terminate = may_terminate  # terminal events are DKE's (the first module of an instant)
         self.module = module
         self.fifo = {tp: deque() for tp in inputs}
         self.received = {tp: 0 for tp in inputs}
@@ -106,9 +123,11 @@ class ModuleHost:
         got = set(res.messages)
         if got != due:
             missing, extra = sorted(due - got), sorted(got - due)
-            raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: published "
-                              f"{'missing ' + ', '.join(missing) if missing else ''}"
-                              f"{' extra ' + ', '.join(extra) if extra else ''} (exactly the due outputs are required)")
+            raise ModuleError(
+                f"module {self.name} at t = {t_ns / 1e9:.6f} s: published "
+                f"{'missing ' + ', '.join(missing) if missing else ''}"
+                f"{' extra ' + ', '.join(extra) if extra else ''} (exactly the due outputs are required)"
+            )
         if res.terminate and not self.may_terminate:
             raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: only the DKE module may end a run")
         if self.monitor is not None:

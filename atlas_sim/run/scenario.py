@@ -33,6 +33,7 @@ Limitations
     Params of a class without a ``Params`` attribute are a free mapping: only their
     numbers (finite) and strings (bounded) are checked.
 """
+
 from __future__ import annotations
 
 import copy
@@ -46,7 +47,8 @@ import shlex
 import shutil
 import sys
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
+from collections.abc import Mapping, Sequence
 
 import yaml
 
@@ -72,6 +74,8 @@ TEXT_MAX_CHARS = 4096
 #: deepest nesting of mappings and lists
 DEPTH_MAX = 32
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
+
+
 def check_seed(value: Any, path: str = "seed") -> int:
     """``value`` as a seed (an integer in 0 .. 2**64 - 1), or ConfigError naming ``path``."""
     if isinstance(value, bool) or not isinstance(value, int):
@@ -109,19 +113,19 @@ class ModuleEntry:
     role: str
     period_ns: int
     offset_ns: int
-    cls: str                       # "package.module:Class" for the in-process / default node
+    cls: str  # "package.module:Class" for the in-process / default node
     command: tuple[str, ...] | None  # replaces the default node process (distributed mode)
-    params: Mapping[str, Any]      # the mapping of the scenario (what the module class is built with)
+    params: Mapping[str, Any]  # the mapping of the scenario (what the module class is built with)
     env: Mapping[str, str]
-    config: Any = None             # params built against the class's schema (None: free mapping)
+    config: Any = None  # params built against the class's schema (None: free mapping)
 
 
 @dataclass(frozen=True)
 class Link:
     topic: str
     type: str
-    producer: str                  # module name
-    consumers: tuple[str, ...]     # module names
+    producer: str  # module name
+    consumers: tuple[str, ...]  # module names
     period_ns: int
     offset_ns: int
     latency_ns: int
@@ -133,7 +137,7 @@ class Scenario:
     path: str
     seed: int
     t_max_ns: int
-    tick_ns: int | None            # declared base tick, or None (GCD of every figure)
+    tick_ns: int | None  # declared base tick, or None (GCD of every figure)
     site: Mapping[str, float]
     mission: Mapping[str, Any]
     vehicle: Vehicle
@@ -162,12 +166,25 @@ class Scenario:
         raw["seed"] = self.seed
         return yaml.dump(raw, Dumper=_Dumper, sort_keys=True)
 
-    def with_seed(self, seed: int, path: str = "--seed") -> "Scenario":
+    def with_seed(self, seed: int, path: str = "--seed") -> Scenario:
         return dataclasses.replace(self, seed=check_seed(seed, path))
 
 
-TOP_KEYS = {"name", "description", "seed", "t_max_s", "tick_s", "site", "mission", "vehicle",
-            "modules", "links", "watchdog_s", "handshake_timeout_s", "margins"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "seed",
+    "t_max_s",
+    "tick_s",
+    "site",
+    "mission",
+    "vehicle",
+    "modules",
+    "links",
+    "watchdog_s",
+    "handshake_timeout_s",
+    "margins",
+}
 MODULE_KEYS = {"role", "period_s", "offset_s", "class", "command", "params", "env"}
 LINK_KEYS = {"period_s", "offset_s", "latency_s", "enabled"}
 SITE_KEYS = {"lat_deg", "lon_deg", "height_m"}
@@ -327,7 +344,9 @@ def parse_assignment(assignment: str, label: str = "--set") -> tuple[str, Any]:
     key, sep, text = assignment.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise ConfigError(f"{label} {assignment!r}: expected KEY=VALUE, e.g. modules.gnc.params.command.throttle_max=0.9")
+        raise ConfigError(
+            f"{label} {assignment!r}: expected KEY=VALUE, e.g. modules.gnc.params.command.throttle_max=0.9"
+        )
     try:
         value = yaml.load(text, Loader=_Loader) if text.strip() else None
     except yaml.YAMLError as exc:
@@ -336,8 +355,7 @@ def parse_assignment(assignment: str, label: str = "--set") -> tuple[str, Any]:
     return key, value
 
 
-def apply_sets(raw: Mapping[str, Any], sets: Mapping[str, Any] | Sequence[str] | None,
-               label: str = "--set") -> dict:
+def apply_sets(raw: Mapping[str, Any], sets: Mapping[str, Any] | Sequence[str] | None, label: str = "--set") -> dict:
     """A deep copy of the scenario mapping ``raw`` with the changes ``sets``.
 
     ``sets`` is a mapping of dotted path -> value (the Python API's ``set=``), or a
@@ -412,12 +430,17 @@ def _module(mname: Any, mraw: Any, overridden: Mapping[str, Any]) -> ModuleEntry
     command = _command(mraw.get("command"), cpath)
     if command is not None:
         resolve_command(command, cpath)
-    return ModuleEntry(mname, role, period_ns, offset_ns, cls, command, dict(params),
-                       {str(k): str(v) for k, v in env.items()}, config)
+    return ModuleEntry(
+        mname, role, period_ns, offset_ns, cls, command, dict(params), {str(k): str(v) for k, v in env.items()}, config
+    )
 
 
-def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[str, Any] | None = None,
-          sets: Mapping[str, Any] | Sequence[str] | None = None) -> Scenario:
+def parse(
+    raw: Mapping[str, Any],
+    path: str = "<scenario>",
+    overrides: Mapping[str, Any] | None = None,
+    sets: Mapping[str, Any] | Sequence[str] | None = None,
+) -> Scenario:
     """Validate a scenario mapping and build the Scenario. Raises ConfigError naming the entry.
 
     Parameters
@@ -448,12 +471,13 @@ def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[s
         raise ConfigError("tick_s: must be positive")
     site = _site(raw)
     mission = raw.get("mission") or {}
-    mission_from(mission, "mission")          # validated; modules get the mapping
+    mission_from(mission, "mission")  # validated; modules get the mapping
     mission = dict(mission)
     vehicle_raw = dict(raw.get("vehicle") or {})
     vehicle = vehicle_from(vehicle_raw, "vehicle")
-    if "margins" in raw:                       # stability-margin requirements (./atlas linearize)
+    if "margins" in raw:  # stability-margin requirements (./atlas linearize)
         from atlas_sim.linear.requirements import requirements_from
+
         requirements_from(raw.get("margins"), "margins")
 
     mods_raw = raw.get("modules")
@@ -462,8 +486,10 @@ def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[s
     overrides = overrides or {}
     for k in overrides:
         if k not in mods_raw:
-            raise ConfigError(f"modules.{k}: the scenario has no module {k!r} (modules: {', '.join(map(str, mods_raw))})")
-    if overrides:   # e.g. --gnc-command: part of the scenario as run (and as recorded in the bag)
+            raise ConfigError(
+                f"modules.{k}: the scenario has no module {k!r} (modules: {', '.join(map(str, mods_raw))})"
+            )
+    if overrides:  # e.g. --gnc-command: part of the scenario as run (and as recorded in the bag)
         mods_raw = {k: {**dict(v or {}), **overrides.get(k, {})} for k, v in mods_raw.items()}
         raw = {**raw, "modules": mods_raw}
     modules = [_module(mname, mraw, overrides.get(mname, {})) for mname, mraw in mods_raw.items()]
@@ -500,15 +526,37 @@ def parse(raw: Mapping[str, Any], path: str = "<scenario>", overrides: Mapping[s
             raise ConfigError(f"{lpath}.period_s: must be positive")
         offset_ns = seconds_to_ns(lraw.get("offset_s", spec.offset_s), f"{lpath}.offset_s") + producer.offset_ns
         latency_ns = seconds_to_ns(lraw.get("latency_s", spec.latency_s), f"{lpath}.latency_s")
-        links.append(Link(topic, spec.type, producer.name, tuple(by_role[r].name for r in spec.consumers),
-                          period_ns, offset_ns, latency_ns))
+        links.append(
+            Link(
+                topic,
+                spec.type,
+                producer.name,
+                tuple(by_role[r].name for r in spec.consumers),
+                period_ns,
+                offset_ns,
+                latency_ns,
+            )
+        )
     watchdog_s = _timeout(raw, "watchdog_s", 5.0)
     handshake_s = _timeout(raw, "handshake_timeout_s", 60.0)
-    scen = Scenario(name=name, path=os.path.abspath(path) if os.path.exists(path) else path, seed=seed,
-                    t_max_ns=t_max_ns, tick_ns=tick_ns, site=site, mission=mission, vehicle=vehicle,
-                    vehicle_raw=vehicle_raw, modules=tuple(modules), links=tuple(links),
-                    watchdog_s=watchdog_s, handshake_timeout_s=handshake_s, raw=dict(raw))
+    scen = Scenario(
+        name=name,
+        path=os.path.abspath(path) if os.path.exists(path) else path,
+        seed=seed,
+        t_max_ns=t_max_ns,
+        tick_ns=tick_ns,
+        site=site,
+        mission=mission,
+        vehicle=vehicle,
+        vehicle_raw=vehicle_raw,
+        modules=tuple(modules),
+        links=tuple(links),
+        watchdog_s=watchdog_s,
+        handshake_timeout_s=handshake_s,
+        raw=dict(raw),
+    )
     from atlas_sim.run.schedule import Plan  # validate the numbers before anything starts
+
     Plan(scen)
     return scen
 
@@ -521,8 +569,10 @@ class _Loader(yaml.SafeLoader):
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
             ev = self.peek_event()
-            raise ConfigError(f"line {ev.start_mark.line + 1}: YAML alias *{ev.anchor} refused "
-                              f"(aliases are not allowed in atlas files; write the value out)")
+            raise ConfigError(
+                f"line {ev.start_mark.line + 1}: YAML alias *{ev.anchor} refused "
+                f"(aliases are not allowed in atlas files; write the value out)"
+            )
         return super().compose_node(parent, index)
 
     def construct_mapping(self, node, deep=False):
@@ -533,14 +583,15 @@ class _Loader(yaml.SafeLoader):
                 dup = key in seen
                 seen.add(key)
             except TypeError:
-                continue        # unhashable keys: refused by the constructor itself
+                continue  # unhashable keys: refused by the constructor itself
             if dup:
                 raise ConfigError(f"line {key_node.start_mark.line + 1}: duplicate key {key!r}")
         return super().construct_mapping(node, deep=deep)
 
 
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
-                              list("-+0123456789"))
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"), list("-+0123456789")
+)
 
 
 def read_yaml_mapping(path: str, what: str = "scenario") -> Mapping[str, Any]:
@@ -576,8 +627,12 @@ def read_yaml_mapping(path: str, what: str = "scenario") -> Mapping[str, Any]:
     return raw
 
 
-def load(path: str, seed: int | None = None, overrides: Mapping[str, Any] | None = None,
-         sets: Mapping[str, Any] | Sequence[str] | None = None) -> Scenario:
+def load(
+    path: str,
+    seed: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    sets: Mapping[str, Any] | Sequence[str] | None = None,
+) -> Scenario:
     """Load and validate a scenario file: the one validation pass of ``--plan`` and every run.
 
     Parameters
@@ -623,7 +678,7 @@ def resolved_params(scen: Scenario) -> dict:
     mods = {}
     for m in scen.modules:
         entry = {"class": m.cls}
-        if m.command:      # as the scenario spells it (the interpreter is not resolved)
+        if m.command:  # as the scenario spells it (the interpreter is not resolved)
             entry["command"] = (scen.raw.get("modules") or {}).get(m.name, {}).get("command")
         entry["params"] = as_plain(m.params if m.command or m.config is None else m.config)
         mods[m.name] = entry
@@ -649,12 +704,12 @@ def _yaml_flow(v: Any) -> str:
         return "null"
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, float):       # finite: every params number is (atlas_core.config)
+    if isinstance(v, float):  # finite: every params number is (atlas_core.config)
         text = repr(v)
         return text.replace("e", ".0e") if "e" in text and "." not in text else text
     if isinstance(v, int):
         return str(v)
-    if not str(v).isprintable():   # control and line-separator characters: YAML's own escapes
+    if not str(v).isprintable():  # control and line-separator characters: YAML's own escapes
         return yaml.safe_dump(str(v), default_style='"', width=1 << 30).rstrip("\n")
     return json.dumps(v, ensure_ascii=False)
 

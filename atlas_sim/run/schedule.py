@@ -10,11 +10,11 @@ Because every module publishes exactly one message per due output topic, the num
 messages a consumer must have received before it steps at t is known in advance: that
 count, not a wall-clock wait, is what both run modes use to deliver inputs.
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import reduce
 
 from atlas_core.config import ConfigError
 from atlas_core.interfaces import ROLE_ORDER
@@ -26,7 +26,7 @@ MIN_TICK_NS = 1_000_000  # 1 ms: a finer base tick means the figures do not fit 
 class ModuleStep:
     module: str
     due_outputs: frozenset[str]
-    input_counts: tuple[tuple[str, int], ...]    # (topic, cumulative count due)
+    input_counts: tuple[tuple[str, int], ...]  # (topic, cumulative count due)
 
 
 def _count_upto(x: int, offset: int, period: int) -> int:
@@ -70,7 +70,7 @@ def count_union(progressions: list[tuple[int, int]], x: int) -> int:
                 continue
             n = _count_upto(x, *inter)
             if n == 0 and current is not None:
-                continue     # every superset is empty below x too
+                continue  # every superset is empty below x too
             total += n if size % 2 == 0 else -n
             walk(j + 1, inter, size + 1)
 
@@ -107,7 +107,9 @@ class Plan:
         if declared is not None:
             for path, v in self._figures():
                 if v % declared:
-                    raise ConfigError(f"{path}: {v / 1e9:g} s is not a multiple of the base tick tick_s = {declared / 1e9:g} s")
+                    raise ConfigError(
+                        f"{path}: {v / 1e9:g} s is not a multiple of the base tick tick_s = {declared / 1e9:g} s"
+                    )
             return declared
         g = 0
         for path, v in self._figures():
@@ -115,8 +117,10 @@ class Plan:
                 continue
             g2 = math.gcd(g, v)
             if g2 < MIN_TICK_NS:
-                raise ConfigError(f"{path}: {v / 1e9:g} s brings the base tick (GCD of all periods, offsets and "
-                                  f"latencies) to {g2 / 1e9:g} s, below the {MIN_TICK_NS / 1e9:g} s minimum")
+                raise ConfigError(
+                    f"{path}: {v / 1e9:g} s brings the base tick (GCD of all periods, offsets and "
+                    f"latencies) to {g2 / 1e9:g} s, below the {MIN_TICK_NS / 1e9:g} s minimum"
+                )
             g = g2
         return g or MIN_TICK_NS
 
@@ -124,10 +128,14 @@ class Plan:
         for l in self.scen.links:
             p = self.modules[l.producer]
             if l.period_ns % p.period_ns:
-                raise ConfigError(f"links.{l.topic}.period_s: {l.period_ns / 1e9:g} s is not a multiple of the "
-                                  f"period of its producer {l.producer} ({p.period_ns / 1e9:g} s)")
+                raise ConfigError(
+                    f"links.{l.topic}.period_s: {l.period_ns / 1e9:g} s is not a multiple of the "
+                    f"period of its producer {l.producer} ({p.period_ns / 1e9:g} s)"
+                )
             if l.offset_ns < p.offset_ns or (l.offset_ns - p.offset_ns) % p.period_ns:
-                raise ConfigError(f"links.{l.topic}.offset_s: the link's instants are not instants of its producer {l.producer}")
+                raise ConfigError(
+                    f"links.{l.topic}.offset_s: the link's instants are not instants of its producer {l.producer}"
+                )
 
     # -- instants ---------------------------------------------------------------------
     def module_due(self, name: str, t: int) -> bool:
@@ -143,7 +151,7 @@ class Plan:
         l = self.links[topic]
         limit = t - l.latency_ns
         if l.latency_ns == 0 and self.order[l.producer] >= self.order[consumer]:
-            limit -= 1   # produced later in the same instant: seen at the next step
+            limit -= 1  # produced later in the same instant: seen at the next step
         return _count_upto(limit, l.offset_ns, l.period_ns)
 
     def published_count(self, topic: str, t: int) -> int:
@@ -189,17 +197,25 @@ class Plan:
 
     def describe(self) -> str:
         s = self.scen
-        lines = [f"scenario {s.name}  seed {s.seed}  t_max {s.t_max_ns / 1e9:g} s  base tick {self.tick_ns / 1e9:g} s"
-                 f"{' (declared)' if s.tick_ns else ' (GCD)'}", "", "modules (in-instant order):"]
+        lines = [
+            f"scenario {s.name}  seed {s.seed}  t_max {s.t_max_ns / 1e9:g} s  base tick {self.tick_ns / 1e9:g} s"
+            f"{' (declared)' if s.tick_ns else ' (GCD)'}",
+            "",
+            "modules (in-instant order):",
+        ]
         for m in sorted(self.modules.values(), key=lambda m: self.order[m.name]):
             cmd = " ".join(m.command) if m.command else f"atlas node {m.cls}"
-            lines.append(f"  {m.name:<5} role {m.role:<4} period {m.period_ns / 1e9:g} s ({1e9 / m.period_ns:g} Hz)"
-                         f"  offset {m.offset_ns / 1e9:g} s  command: {cmd}")
+            lines.append(
+                f"  {m.name:<5} role {m.role:<4} period {m.period_ns / 1e9:g} s ({1e9 / m.period_ns:g} Hz)"
+                f"  offset {m.offset_ns / 1e9:g} s  command: {cmd}"
+            )
         lines += ["", "links:"]
         for l in s.links:
             cons = ", ".join(l.consumers) or "(recorded only)"
-            lines.append(f"  {l.topic:<28} {l.type.split('/')[-1]:<18} {l.producer:>4} -> {cons:<8}"
-                         f" period {l.period_ns / 1e9:g} s ({1e9 / l.period_ns:g} Hz)  latency {l.latency_ns / 1e9:g} s")
+            lines.append(
+                f"  {l.topic:<28} {l.type.split('/')[-1]:<18} {l.producer:>4} -> {cons:<8}"
+                f" period {l.period_ns / 1e9:g} s ({1e9 / l.period_ns:g} Hz)  latency {l.latency_ns / 1e9:g} s"
+            )
         n_stops = self.count_stops()
         lines += ["", f"stops per second: {self.stops_per_second():g}   stops up to t_max: {n_stops}"]
         return "\n".join(lines)

@@ -4,6 +4,7 @@ Built from what the recorder kept (events, last truth, last GNC telemetry, the f
 health of the run), so the same code serves every run mode and any GNC that publishes
 the standard telemetry.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,8 +32,10 @@ NAV_ERROR_FIELDS = {
 
 TRUTH_TOPIC, TELEMETRY_TOPIC = "/atlas/dke/truth", "/atlas/gnc/telemetry"
 # the columns filter_health needs (atlas_sim.analysis.metrics.nav_errors): errors in I and B
-HEALTH_FIELDS = {TRUTH_TOPIC: ("r_bi_i_m", "v_bi_i_mps", "q_ib"),
-                 TELEMETRY_TOPIC: ("r_bi_i_est_m", "v_bi_i_est_mps", "q_ib_est", "cov_diag")}
+HEALTH_FIELDS = {
+    TRUTH_TOPIC: ("r_bi_i_m", "v_bi_i_mps", "q_ib"),
+    TELEMETRY_TOPIC: ("r_bi_i_est_m", "v_bi_i_est_mps", "q_ib_est", "cov_diag"),
+}
 
 
 def health_from_cdr(raws: dict[str, list], types: dict[str, str]) -> dict | None:
@@ -43,6 +46,7 @@ def health_from_cdr(raws: dict[str, list], types: dict[str, str]) -> dict | None
     from atlas_io import cdrbulk
     from atlas_sim.analysis import metrics
     from atlas_io.typestore import typestore
+
     tel_raw = raws.get(TELEMETRY_TOPIC) or []
     if not tel_raw or TELEMETRY_TOPIC not in types:
         return None
@@ -60,8 +64,9 @@ def _quat_angle_deg(q_a, q_b) -> float:
     return math.degrees(float(np.linalg.norm(frames.rotvec_from_quat(dq))))
 
 
-def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int, wall_s: float,
-                  extra: dict | None = None) -> dict:
+def build_summary(
+    rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int, wall_s: float, extra: dict | None = None
+) -> dict:
     truth = rec.last_message("/atlas/dke/truth")
     tel = rec.last_message("/atlas/gnc/telemetry")
     act = rec.last_message("/atlas/act/telemetry")
@@ -105,8 +110,9 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
         ne = {"t_s": (tel.header.stamp.sec * 1e9 + tel.header.stamp.nanosec) / 1e9}
         for key, (est, tru, _how) in NAV_ERROR_FIELDS.items():
             e, t = getattr(tel, est), getattr(truth, tru)
-            ne[key] = (_quat_angle_deg(e, t) if key == "attitude_deg"
-                       else float(np.linalg.norm(np.asarray(e) - np.asarray(t))))
+            ne[key] = (
+                _quat_angle_deg(e, t) if key == "attitude_deg" else float(np.linalg.norm(np.asarray(e) - np.asarray(t)))
+            )
         summary["nav_error"] = ne
     else:
         summary["nav_error"] = None
@@ -124,12 +130,14 @@ def build_summary(rec, scen, mode: str, outcome: str, reason: str, t_end_ns: int
 def write_summary(path: str, summary: dict) -> None:
     """summary.json, atomically (a temporary file, then a rename): whole or not at all."""
     from atlas_sim.run.files import write_atomic
+
     write_atomic(path, json.dumps(summary, indent=2, sort_keys=False, default=float) + "\n")
 
 
 def write_timing(path: str, timing: dict) -> None:
     """Per-module compute time of every step: {module: {"t_ns": [...], "compute_ns": [...]}}."""
     from atlas_sim.run.files import write_atomic
+
     write_atomic(path, json.dumps(timing))
 
 
@@ -141,8 +149,11 @@ def save_run_files(out_dir: str, summary: dict, timing: dict) -> None:
     import sys
 
     from atlas_sim.run.files import is_disk_full
-    for name, write in (("summary.json", lambda p: write_summary(p, summary)),
-                        ("timing.json", lambda p: write_timing(p, timing))):
+
+    for name, write in (
+        ("summary.json", lambda p: write_summary(p, summary)),
+        ("timing.json", lambda p: write_timing(p, timing)),
+    ):
         path = os.path.join(out_dir, name)
         try:
             write(path)
@@ -155,22 +166,31 @@ def save_run_files(out_dir: str, summary: dict, timing: dict) -> None:
 
 
 def render(summary: dict) -> str:
-    lines = [f"atlas run {summary['scenario']} ({summary['mode']}, seed {summary['seed']}): "
-             f"{summary['outcome'].upper()}" + (f" - {summary['reason']}" if summary.get("reason") else ""),
-             f"  sim time {summary['t_end_s']:.3f} s, wall {summary['wall_s']:.2f} s"]
+    lines = [
+        f"atlas run {summary['scenario']} ({summary['mode']}, seed {summary['seed']}): "
+        f"{summary['outcome'].upper()}" + (f" - {summary['reason']}" if summary.get("reason") else ""),
+        f"  sim time {summary['t_end_s']:.3f} s, wall {summary['wall_s']:.2f} s",
+    ]
     td = summary.get("touchdown")
     if td:
-        lines.append(f"  touchdown: v_vert {td['v_vertical_mps']:.2f} m/s, v_hor {td['v_horizontal_mps']:.2f} m/s, "
-                     f"tilt {td['tilt_deg']:.2f} deg, rate {td['rate_dps']:.2f} deg/s, miss {td['miss_m']:.1f} m"
-                     + ("" if td["within_criteria"] else f"  OUTSIDE CRITERIA: {', '.join(td['criteria_failed'])}"))
+        lines.append(
+            f"  touchdown: v_vert {td['v_vertical_mps']:.2f} m/s, v_hor {td['v_horizontal_mps']:.2f} m/s, "
+            f"tilt {td['tilt_deg']:.2f} deg, rate {td['rate_dps']:.2f} deg/s, miss {td['miss_m']:.1f} m"
+            + ("" if td["within_criteria"] else f"  OUTSIDE CRITERIA: {', '.join(td['criteria_failed'])}")
+        )
     if "propellant_used_kg" in summary:
-        lines.append(f"  propellant used {summary['propellant_used_kg']:.1f} kg, left {summary['propellant_remaining_kg']:.1f} kg")
+        lines.append(
+            f"  propellant used {summary['propellant_used_kg']:.1f} kg, left {summary['propellant_remaining_kg']:.1f} kg"
+        )
     ne = summary.get("nav_error")
     if ne:
-        lines.append(f"  nav error at end: {ne['position_m']:.2f} m, {ne['velocity_mps']:.3f} m/s, {ne['attitude_deg']:.3f} deg")
+        lines.append(
+            f"  nav error at end: {ne['position_m']:.2f} m, {ne['velocity_mps']:.3f} m/s, {ne['attitude_deg']:.3f} deg"
+        )
     events = summary.get("events") or []
     if events:
         from atlas_sim.events import describe
+
         lines.append("  events:")
         lines += [f"    {e['t_s']:9.3f} s  {e['source']:<4} {describe(e['kind'], e['detail'])}" for e in events]
     n = sum(summary["messages"].values())

@@ -38,6 +38,7 @@ Conventions: quaternions scalar-first [w, x, y, z]; q_XY rotates vectors from Y 
 (v_X = q_XY v_Y q_XY*); frames I (Moon-centred inertial), M (Moon-fixed), L (site
 east-north-up), B (body, +x_B the main-engine thrust direction).
 """
+
 from __future__ import annotations
 
 import json
@@ -50,21 +51,45 @@ from collections import deque
 import numpy as np
 import rclpy
 from ament_index_python.packages import get_package_share_directory
-from atlas_msgs.msg import (Altimeter, CraterBearings, Done, DopplerRadar, GncTelemetry, HdaTarget, ImuMeasurement,
-                            LcnsMeasurement, MainEngineCommand, PropellantGauging, RcsCommand, Register, StarTracker,
-                            Step, VisualOdometry)
+from atlas_msgs.msg import (
+    Altimeter,
+    CraterBearings,
+    Done,
+    DopplerRadar,
+    GncTelemetry,
+    HdaTarget,
+    ImuMeasurement,
+    LcnsMeasurement,
+    MainEngineCommand,
+    PropellantGauging,
+    RcsCommand,
+    Register,
+    StarTracker,
+    Step,
+    VisualOdometry,
+)
 from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 PROTOCOL = "atlas-lockstep/1"
-QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 # every input the gnc role can have (the run's vehicle data lists the enabled ones), and the outputs
 INPUTS = {
-    "/atlas/sen/imu": ImuMeasurement, "/atlas/sen/star_tracker": StarTracker, "/atlas/sen/craters": CraterBearings,
-    "/atlas/sen/vo": VisualOdometry, "/atlas/sen/hda": HdaTarget, "/atlas/sen/radar_altimeter": Altimeter,
-    "/atlas/sen/laser_altimeter": Altimeter, "/atlas/sen/doppler": DopplerRadar, "/atlas/sen/lcns": LcnsMeasurement,
+    "/atlas/sen/imu": ImuMeasurement,
+    "/atlas/sen/star_tracker": StarTracker,
+    "/atlas/sen/craters": CraterBearings,
+    "/atlas/sen/vo": VisualOdometry,
+    "/atlas/sen/hda": HdaTarget,
+    "/atlas/sen/radar_altimeter": Altimeter,
+    "/atlas/sen/laser_altimeter": Altimeter,
+    "/atlas/sen/doppler": DopplerRadar,
+    "/atlas/sen/lcns": LcnsMeasurement,
     "/atlas/act/gauging": PropellantGauging,
 }
 T_ME, T_RCS, T_TEL = "/atlas/gnc/me_cmd", "/atlas/gnc/rcs_cmd", "/atlas/gnc/telemetry"
@@ -92,8 +117,14 @@ def load_vehicle_data():
 def qmul(p, q):
     pw, px, py, pz = p
     qw, qx, qy, qz = q
-    return np.array([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw])
+    return np.array(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ]
+    )
 
 
 def qconj(q):
@@ -103,9 +134,13 @@ def qconj(q):
 def dcm(q):
     """C_XY of q_XY (v_X = C_XY v_Y)."""
     w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def quat_of_dcm(C):
@@ -213,7 +248,7 @@ class CandidateCore:
         me, rcs = icd["main_engines"], icd["rcs"]
         self.f_max, self.isp = float(me["thrust_max_N"]), float(me["isp_s"])
         self.thr_min, self.thr_max = float(me["throttle_min"]), float(me["throttle_max"])
-        pair = set(me["staging"]["after_S2"])                # terminal descent: the engines after staging
+        pair = set(me["staging"]["after_S2"])  # terminal descent: the engines after staging
         self.engines = [i in pair for i in range(int(me["count"]))]
         self.rcs_thrust = float(rcs["thrust_N"])
         self.n_rcs = int(rcs["count"])
@@ -223,7 +258,7 @@ class CandidateCore:
         ini = icd["initial_state"]
         self.r_L = np.array(ini["r_BL_L_m"], float)
         self.v_L = np.array(ini["v_BL_L_mps"], float)
-        self.h = float(self.r_L[2])                          # height of the body origin above the terrain
+        self.h = float(self.r_L[2])  # height of the body origin above the terrain
         self.q_IB = qmul(quat_of_dcm(self.C_IL(0.0)), np.array(ini["q_LB"], float))
         self.omega_B = np.zeros(3)
         self.q_hist = deque([(0, self.q_IB.copy())], maxlen=64)  # (t_ns, q_IB) for delayed star-tracker fixes
@@ -277,7 +312,7 @@ class CandidateCore:
         q_meas = np.array(m.q_ib_meas, float)
         past = [q for (t, q) in self.q_hist if t == te]
         q_then = past[-1] if past else self.q_IB
-        dq = qmul(q_meas, qconj(q_then))                    # correction, in I
+        dq = qmul(q_meas, qconj(q_then))  # correction, in I
         gain = 0.5 if self.star_seen else 1.0
         self.star_seen = True
         corr = quat_of_rotvec(gain * rotvec_of_quat(dq))
@@ -298,7 +333,7 @@ class CandidateCore:
         if not m.valid:
             return False
         b_L = self.C_LB(t_s) @ np.array(m.boresight_b, float)
-        if b_L[2] > -0.7:                                     # looking too far off the vertical
+        if b_L[2] > -0.7:  # looking too far off the vertical
             return False
         self.h += gain * (float(m.range_m) * -b_L[2] - self.h)
         return True
@@ -338,7 +373,7 @@ class CandidateCore:
         y_r /= np.linalg.norm(y_r)
         C_LBref = np.column_stack([u_L, y_r, np.cross(u_L, y_r)])
         q_err = qmul(qconj(quat_of_dcm(C_LB)), quat_of_dcm(C_LBref))
-        theta_B = rotvec_of_quat(q_err)                      # rotation body -> reference, in B
+        theta_B = rotvec_of_quat(q_err)  # rotation body -> reference, in B
         w_ref = np.clip(0.45 * theta_B, -math.radians(3.0), math.radians(3.0))
         self.torque_B = self.inertia * 1.1 * (w_ref - self.omega_B)
         self.thrust_N = self.throttle * self.f_max * n_on
@@ -402,12 +437,18 @@ class CandidateNode:
         self.subs = [n.create_subscription(INPUTS[tp], tp, self._receiver(tp), QOS) for tp in self.inputs]
         self.sub_step = n.create_subscription(Step, "/atlas/lockstep/step", self.on_step, QOS)
         self.expect = json.loads(os.environ.get("ATLAS_EXPECT_SUBSCRIBERS", "{}"))
-        self.reg = Register(module=self.module, protocol=PROTOCOL, pid=os.getpid(),
-                            pub_topics=list(OUTPUTS), pub_types=[type_name(c) for c in OUTPUTS.values()],
-                            pub_type_hashes=[type_hash(type_name(c)) for c in OUTPUTS.values()],
-                            sub_topics=list(self.inputs), sub_types=[type_name(INPUTS[t]) for t in self.inputs],
-                            sub_type_hashes=[type_hash(type_name(INPUTS[t])) for t in self.inputs])
-        self.pending = deque()     # Steps not yet run: the master may send the next one early
+        self.reg = Register(
+            module=self.module,
+            protocol=PROTOCOL,
+            pid=os.getpid(),
+            pub_topics=list(OUTPUTS),
+            pub_types=[type_name(c) for c in OUTPUTS.values()],
+            pub_type_hashes=[type_hash(type_name(c)) for c in OUTPUTS.values()],
+            sub_topics=list(self.inputs),
+            sub_types=[type_name(INPUTS[t]) for t in self.inputs],
+            sub_type_hashes=[type_hash(type_name(INPUTS[t])) for t in self.inputs],
+        )
+        self.pending = deque()  # Steps not yet run: the master may send the next one early
         self.stepped = False
         self.exit = False
         n.create_timer(0.2, self.register)
@@ -416,8 +457,9 @@ class CandidateNode:
         if self.stepped:
             return
         pubs = {**self.pubs, "/atlas/lockstep/done": self.pub_done}
-        if all(pubs[t].get_subscription_count() >= c for t, c in self.expect.items() if t in pubs) and \
-                all(s.get_publisher_count() >= 1 for s in (*self.subs, self.sub_step)):
+        if all(pubs[t].get_subscription_count() >= c for t, c in self.expect.items() if t in pubs) and all(
+            s.get_publisher_count() >= 1 for s in (*self.subs, self.sub_step)
+        ):
             self.pub_reg.publish(self.reg)
 
     def _receiver(self, topic):
@@ -425,6 +467,7 @@ class CandidateNode:
             self.fifo[topic].append(msg)
             self.received[topic] += 1
             self.try_step()
+
         return cb
 
     def on_step(self, msg):
@@ -443,7 +486,7 @@ class CandidateNode:
             t_ns, index, item = self.pending[0]
             need = dict(zip(item.input_topics, [int(c) for c in item.input_counts]))
             if any(self.received.get(tp, 0) < c for tp, c in need.items()):
-                return                                       # wait for the due inputs
+                return  # wait for the due inputs
             self.pending.popleft()
             self.run_step(t_ns, index, item, need)
 
@@ -464,8 +507,15 @@ class CandidateNode:
         except Exception as exc:  # noqa: BLE001 - reported to the master, which aborts the run
             error = f"{type(exc).__name__}: {exc}"
         topics = sorted(self.published)
-        done = Done(module=self.module, index=index, t_ns=t_ns, compute_ns=time.perf_counter_ns() - t0,
-                    output_topics=topics, published_counts=[self.published[t] for t in topics], error=error)
+        done = Done(
+            module=self.module,
+            index=index,
+            t_ns=t_ns,
+            compute_ns=time.perf_counter_ns() - t0,
+            output_topics=topics,
+            published_counts=[self.published[t] for t in topics],
+            error=error,
+        )
         done.header.stamp = stamp(t_ns)
         self.pub_done.publish(done)
 
@@ -479,12 +529,21 @@ class CandidateNode:
         elif topic == T_TEL:
             q_LB = quat_of_dcm(c.C_LB(t_ns * 1e-9))
             r_I, v_I = c.inertial(t_ns * 1e-9)
-            msg = GncTelemetry(mode=c.mode, mode_name=REPORT_MODES.get(c.mode, "?"),
-                               engines_active=sum(c.engines), r_bl_l_est_m=c.position_L().tolist(),
-                               v_bl_l_est_mps=c.v_L.tolist(), q_lb_est=q_LB.tolist(), q_ib_est=c.q_IB.tolist(),
-                               r_bi_i_est_m=r_I.tolist(), v_bi_i_est_mps=v_I.tolist(),
-                               mass_est_kg=c.mass, v_ref_l_mps=c.v_ref.tolist(),
-                               thrust_ff_b_n=[c.thrust_N, 0.0, 0.0], torque_ff_b_nm=c.torque_B.tolist())
+            msg = GncTelemetry(
+                mode=c.mode,
+                mode_name=REPORT_MODES.get(c.mode, "?"),
+                engines_active=sum(c.engines),
+                r_bl_l_est_m=c.position_L().tolist(),
+                v_bl_l_est_mps=c.v_L.tolist(),
+                q_lb_est=q_LB.tolist(),
+                q_ib_est=c.q_IB.tolist(),
+                r_bi_i_est_m=r_I.tolist(),
+                v_bi_i_est_mps=v_I.tolist(),
+                mass_est_kg=c.mass,
+                v_ref_l_mps=c.v_ref.tolist(),
+                thrust_ff_b_n=[c.thrust_N, 0.0, 0.0],
+                torque_ff_b_nm=c.torque_B.tolist(),
+            )
         else:
             raise RuntimeError(f"output {topic} is not one of the candidate's")
         msg.header.stamp = stamp(t_ns)
