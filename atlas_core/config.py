@@ -22,6 +22,7 @@ import collections.abc
 import dataclasses
 import functools
 import math
+import types
 import typing
 from dataclasses import dataclass
 from typing import Any
@@ -97,7 +98,7 @@ def _coerce(tp: Any, value: Any, path: str) -> Any:
             return tuple(_coerce(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
         inner = args[0] if args else Any
         return tuple(_coerce(inner, v, f"{path}[{i}]") for i, v in enumerate(value))
-    if origin is typing.Union:
+    if origin is typing.Union or origin is types.UnionType:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None

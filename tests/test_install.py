@@ -12,10 +12,10 @@ from tests.helpers import ROOT
 
 SCRIPT = """
 import atlas_msgs.msg, atlas_sim.api, atlas_core.frames
-from rclpy.serialization import serialize_message
-from atlas_io import cdr
+from rclpy.serialization import deserialize_message, serialize_message
 m = atlas_msgs.msg.Event()
-print(os.path.dirname(atlas_sim.__file__), serialize_message(m) == bytes(cdr.encode(m)))
+m.source = "dke"
+print(os.path.dirname(atlas_sim.__file__), deserialize_message(serialize_message(m), type(m)) == m)
 """
 
 
@@ -23,7 +23,15 @@ def test_the_venv_interpreter_imports_atlas_from_another_folder(tmp_path):
     env = {
         k: v
         for k, v in os.environ.items()
-        if k not in ("PYTHONPATH", "LD_LIBRARY_PATH", "AMENT_PREFIX_PATH", "ATLAS_ROOT", "NUMBA_CACHE_DIR")
+        if k
+        not in (
+            "PYTHONPATH",
+            "LD_LIBRARY_PATH",
+            "AMENT_PREFIX_PATH",
+            "ATLAS_ROOT",
+            "NUMBA_CACHE_DIR",
+            "_ROS_WHEELS_BOOTSTRAP_COMPLETE",
+        )
     }
     r = subprocess.run(
         [os.path.join(sys.prefix, "bin", "python"), "-c", "import os\n" + SCRIPT],
