@@ -29,7 +29,6 @@ import argparse
 import json
 import os
 import sys
-import time
 
 from atlas_core.config import ConfigError
 
@@ -85,7 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-wall", type=float, metavar="SECONDS", help="stop after this wall time (resumable)")
     ap.add_argument("--workers", type=int, default=2, help="local Dask worker processes (0: in this process)")
     ap.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:8786)")
-    ap.add_argument("--out", help="campaign directory (default runs/mc-<name>-<time>); an existing one resumes")
+    ap.add_argument(
+        "--out", help="campaign directory (default runs/mc-<name>-<time>-<pid>-<n>); an existing one resumes"
+    )
     ap.add_argument("--seed", type=int, help="override the campaign seed")
     ap.add_argument(
         "--set",
@@ -101,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from atlas_sim import api
     from atlas_sim.montecarlo.engine import check_limits
+    from atlas_sim.run.rundir import default_run_dir
     from atlas_sim.run.scenario import parse_assignment
 
     try:
@@ -115,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     except api.AtlasError as exc:
         print(f"atlas mc: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    out = args.out or os.path.join(_root(), "runs", f"mc-{camp.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+    out = args.out or default_run_dir("mc-" + camp.name)
     try:
         if args.rerun is not None:
             res = api.mc_rerun(camp, args.rerun, out)
@@ -163,10 +165,6 @@ def main(argv: list[str] | None = None) -> int:
         if any(v != "met" for v in verdicts):
             return EXIT_UNDECIDED
     return 0
-
-
-def _root() -> str:
-    return os.environ.get("ATLAS_ROOT", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 
 
 if __name__ == "__main__":
