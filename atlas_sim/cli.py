@@ -138,19 +138,18 @@ def cmd_run(argv: list[str]) -> int:
     return 1 if summary["outcome"] == "aborted" else 0
 
 
-def test_args(argv: list[str], jobs: str | None = None) -> list[str]:
-    """pytest's arguments for ``./atlas test ARGS``: the tests spread over ``jobs`` pytest-xdist
-    workers (ATLAS_TEST_JOBS, default 2, the cores of the reference machine; 1 runs them in this
-    process), unless ARGS choose themselves (-n N, -p no:xdist). ``--dist loadgroup`` keeps the
-    tests of one ``xdist_group`` on one worker."""
-    jobs = jobs if jobs is not None else os.environ.get("ATLAS_TEST_JOBS", "2")
+def test_args(argv: list[str]) -> list[str]:
+    """pytest's arguments for ``./atlas test ARGS``: the tests spread over ATLAS_TEST_JOBS pytest-xdist
+    workers (default 2, the cores of the reference machine; 1 runs them in this process), unless
+    ARGS choose themselves (-n N, -p no:xdist)."""
+    jobs = os.environ.get("ATLAS_TEST_JOBS", "2")
     chosen = "no:xdist" in argv or any(
         a == "--numprocesses" or (a.startswith("-n") and not a.startswith("--")) or a.startswith("--numprocesses=")
         for a in argv
     )
     if chosen or jobs == "1":
         return list(argv)
-    return ["-n", jobs, "--dist", "loadgroup", *argv]
+    return ["-n", jobs, *argv]
 
 
 def cmd_test(argv: list[str]) -> int:
