@@ -52,7 +52,7 @@ QUICK_FILES = frozenset(
     dke_dynamics dke_gravity dke_kernels dke_module dke_orbit dke_profile dke_slosh dke_touchdown
     sen_absnav sen_hda sen_imu sen_lcns sen_module sen_ranging sen_relnav sen_star_tracker
     gnc_allocation gnc_core gnc_guidance gnc_navigation gnc_units
-    msgs_cdr protocol_codec protocol_doc events framework_schedule layout lint foxglove_layout
+    core_frames msgs_cdr protocol_codec protocol_doc events framework_schedule layout lint foxglove_layout
     analyze api viz linear_margins linear_plant linear_plots mc_tune_agree
 """.split()
 )
