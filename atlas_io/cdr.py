@@ -683,6 +683,79 @@ def decoder(typename: str):
     return ns["decode"]
 
 
+class _Len(_Dec):
+    """Generates ``length(d)``: the end offset of the message, reading only the counts of its
+    strings and sequences (the layout walk of ``_Dec``, nothing decoded)."""
+
+    def flush(self):
+        if self.size:
+            self.emit(f"o += {self.size}")
+        self.fmt, self.items, self.size = "", [], 0
+
+    def obj(self, typename, target=None):
+        for _name, ty in fields(typename):
+            self.field(None, ty)
+
+    def field(self, target, ty):
+        kind = ty[0]
+        if kind == "prim":
+            self.scalar(None, ty[1])
+        elif kind == "string":
+            self.align(4)
+            self.flush()
+            self.emit("_n, = _U32(d, o); o += 4 + _n")
+            self.unknown()
+        elif kind == "msg":
+            self.obj(ty[1])
+        else:
+            elem, n = ty[1], ty[2]
+            if kind == "seq":
+                self.align(4)
+                self.flush()
+                self.emit("_n, = _U32(d, o); o += 4")
+                count = "_n"
+                self.unknown(4)
+            else:
+                count = str(n)
+            if elem[0] == "prim":
+                _c, size, _dt = BASE[elem[1]]
+                if kind == "seq":
+                    if size > 1:
+                        self.emit(f"if _n: o += (4 - o) & {size - 1}")
+                    self.unknown(min(size, 4) if size > 1 else 1)
+                    self.emit(f"o += _n * {size}")
+                else:
+                    self.align(size)
+                    self.size += n * size
+                    self.advance(n * size)
+            else:
+                self.flush()
+                self.emit(f"for _i in range({count}):")
+                saved = self.ind
+                self.ind += "    "
+                self.unknown()
+                self.field(None, elem)
+                self.flush()
+                self.emit("pass")
+                self.ind = saved
+                self.unknown()
+
+
+@cache
+def length(typename: str):
+    """A function CDR bytes of ``typename`` -> the length of its canonical form: what an
+    atlas encoder wrote, without the padding DDS adds at the end of a sample (the end offset
+    of the last field; nothing is decoded)."""
+    typename = _norm(typename)
+    ns = {"_U32": struct.Struct("<I").unpack_from}
+    g = _Len(ns)
+    g.obj(typename)
+    g.flush()
+    src = ["def length(d):", "    o = 4", *g.lines, "    return o"]
+    exec(compile("\n".join(src), f"<length {typename}>", "exec"), ns)  # noqa: S102
+    return ns["length"]
+
+
 def encode(msg) -> bytes:
     """Canonical CDR bytes of a lean or rclpy message."""
     return encoder(typename_of(msg))(msg)

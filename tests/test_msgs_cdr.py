@@ -105,6 +105,10 @@ def test_canonical_bytes_equal_rosbags_and_read_back_everywhere(name, n):
     decoded = typestore().deserialize_cdr(want, full)
     assert bytes(typestore().serialize_cdr(decoded, full)) == want
     assert cdr.decoder(full)(want) == lean
+    # AND the canonical length is read off the bytes DDS carries, and off the canonical
+    # bytes padded as a DDS sample is (to 4 bytes), without decoding them
+    assert cdr.length(full)(dds) == len(want)
+    assert cdr.length(full)(want + bytes(-len(want) % 4)) == len(want)
 
 
 @pytest.mark.parametrize("name", TYPES)

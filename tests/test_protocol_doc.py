@@ -40,8 +40,9 @@ def test_expected_subscribers_as_documented():
         "/atlas/gnc/rcs_cmd": 2,
         "/atlas/gnc/telemetry": 1,
         "/atlas/events": 1,
-        "/atlas/lockstep/done": 2,
-    }  # Done: the master and the recorder
+        "/atlas/lockstep/done": 1,
+    }  # Done: the master (the recorder has the event counts from the Steps)
+    assert "| `/atlas/lockstep/done` | 1 (the master) |" in DOC
     alone = master.expected_subscribers(plan, "gnc", consumers_of=lambda _t: 0)
     assert {v for t, v in alone.items() if t != "/atlas/lockstep/done"} == {1}
 

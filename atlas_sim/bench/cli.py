@@ -13,6 +13,10 @@ Sections (``--only KEY``, repeatable; in this order by default):
   start included), and the fixed cost of a run in a warm worker (everything but the models'
   flight: a run cut to its first stops, less its modules' compute time);
 - ``barrier``: lockstep barrier throughput, four modules, distributed (DDS);
+- ``distributed``: the distributed nominal with its bag, wall time and the CPU per stop of
+  every process, with its DDS takes, publishes and wake-ups (``atlas_sim.ros.usage``);
+- ``hybrid``: the terminal descent composed and in hybrid mode with the Python and the C
+  candidate GNC (only the candidate's node over DDS);
 - ``run``: the nominal run in both modes, compute and overhead split;
 - ``msgpath``: microseconds per message (build, serialize, record) for each topic type,
   and the message path's total over the nominal run (``atlas_sim.bench.msgpath``);
@@ -412,6 +416,100 @@ def bench_run(ctx: Context) -> Section:
     return sec
 
 
+def _cpu_s(who) -> tuple[float, int, int]:
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime, r.ru_nvcsw, r.ru_nivcsw
+
+
+def bench_distributed(ctx: Context) -> Section:
+    """The distributed nominal with its bag: wall time, CPU of every process per lockstep stop and
+    where it goes (each process's own count of DDS takes, publishes and wake-ups, and its
+    context switches: atlas_sim.ros.usage); the run of lowest wall of two (one with --quick)."""
+    from atlas_sim.modes.distributed import run_distributed
+    from atlas_sim.ros import usage
+
+    scen = load(ctx.nominal)
+    best = None
+    for _ in range(1 if ctx.quick else 2):
+        before = [_cpu_s(resource.RUSAGE_SELF), _cpu_s(resource.RUSAGE_CHILDREN)]
+        s = run_distributed(scen, _fresh(os.path.join(ctx.tmp, "distributed")))
+        after = [_cpu_s(resource.RUSAGE_SELF), _cpu_s(resource.RUSAGE_CHILDREN)]
+        tot = [sum(a[i] - b[i] for a, b in zip(after, before)) for i in range(3)]
+        if best is None or s["wall_s"] < best[0]["wall_s"]:
+            best = (s, tot)
+    s, (cpu, vcsw, ivcsw) = best
+    stops = s.get("stops") or 1
+    procs = {n: usage.per_stop(f, stops) for n, f in (s.get("processes") or {}).items()}
+    loop_cpu = sum(p["cpu_ms"] for p in procs.values())
+    sec = Section(f"Distributed nominal ({scen.name}) with bag, {stops} stops")
+    sec.data = {
+        "wall_s": s["wall_s"],
+        "lockstep_loop_wall_s": s.get("lockstep_wall_s"),
+        "outcome": s["outcome"],
+        "digest": s.get("digest"),
+        "stops": stops,
+        "cpu_s_all_processes": round(cpu, 2),
+        "cpu_ms_per_stop": round(1e3 * cpu / stops, 3),
+        "loop_cpu_ms_per_stop": round(loop_cpu, 3),
+        "context_switches_per_stop": round((vcsw + ivcsw) / stops, 1),
+        "processes": procs,
+        "target_wall_s": 10.0,
+        "target_cpu_ms_per_stop": 2.5,
+    }
+    sec.row(f"wall ({s['outcome']})", s["wall_s"], "s", "<= 10 s (aim 6 s)")
+    sec.row("  of which the lockstep loop", s.get("lockstep_wall_s") or 0.0, "s")
+    sec.row("CPU, all processes, start-up included", 1e3 * cpu / stops, "ms/stop", "<= 2.5 ms/stop")
+    sec.row("CPU, all processes, loop only", loop_cpu, "ms/stop")
+    sec.row("context switches, all processes", (vcsw + ivcsw) / stops, "/stop")
+    sec.row("per process (loop): CPU ms | takes | publishes | wake-ups | vcsw | ivcsw per stop; start-up CPU", "")
+    for n, p in procs.items():
+        sec.row(
+            f"  {n}",
+            f"{p['cpu_ms']:.3f} | {p['takes']:.2f} | {p['publishes']:.2f} | {p['wakes']:.2f} | "
+            f"{p['vcsw']:.1f} | {p['ivcsw']:.1f}; {p['startup_cpu_s']:.2f} s",
+        )
+    return sec
+
+
+def bench_hybrid(ctx: Context) -> Section:
+    """The terminal descent composed, and in hybrid mode with the Python and the C candidate GNC
+    (only the candidate's node over DDS): run wall time of each, the lowest of two runs."""
+    from atlas_sim import api
+
+    term = os.path.join(ROOT, "scenarios", "terminal.yaml")
+    build = os.path.join(ctx.tmp, "c_build")
+    r = subprocess.run(
+        [sys.executable, "-m", "atlas_sim.cli", "build-example", "c_candidate_gnc", "--build-dir", build],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    exe = r.stdout.strip().splitlines()[-1] if r.returncode == 0 and r.stdout.strip() else None
+    cases = [("composed", None), ("hybrid, Python candidate", "python examples/candidate_gnc/candidate_gnc.py")]
+    if exe:
+        cases.append(("hybrid, C candidate", exe))
+    sec = Section("Terminal descent: composed and hybrid (candidate GNC over DDS)")
+    walls = {}
+    for label, cmd in cases:
+        best = None
+        for k in range(1 if ctx.quick else 2):
+            s = api.run(term, mode="composed", gnc_command=cmd, out=_fresh(os.path.join(ctx.tmp, f"hyb{k}"))).summary
+            if best is None or s["wall_s"] < best["wall_s"]:
+                best = s
+        walls[label] = best["wall_s"]
+        sec.data[label] = {"wall_s": best["wall_s"], "outcome": best["outcome"], "digest": best.get("digest")}
+    base = walls["composed"]
+    for label, w in walls.items():
+        ratio = w / base if base else 0.0
+        target = "<= 2x composed" if "C candidate" in label else ""
+        sec.row(f"{label}", f"{w:.2f} s ({ratio:.2f}x composed)", "", target)
+    if not exe:
+        sec.row("C candidate", "not built: " + (r.stderr.strip().splitlines() or ["build failed"])[-1])
+    sec.data["target_ratio_c"] = 2.0
+    return sec
+
+
 def bench_packages() -> dict:
     res = {}
     # the flight software's benchmark drives the framework, so it lives in atlas_sim
@@ -579,6 +677,8 @@ SECTIONS = {
     "startup": bench_startup,
     "mc": bench_mc,
     "barrier": bench_barrier,
+    "distributed": bench_distributed,
+    "hybrid": bench_hybrid,
     "run": bench_run,
     "msgpath": bench_msgpath,
     "packages": bench_packages_section,

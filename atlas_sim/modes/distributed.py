@@ -17,8 +17,8 @@ import os
 import sys
 import time
 
-from atlas_core.interfaces import CLOCK_TOPIC
 from atlas_sim.ros.lockstep import RECORDER, count_breach
+from atlas_sim.ros import usage
 from atlas_sim.ros.master import LockstepMaster, RunAborted, expected_subscribers
 from atlas_sim.bag.live import Pacer
 from atlas_sim.run.progress import Progress
@@ -61,6 +61,14 @@ def empty_record(scen, out_dir: str) -> RecordState:
     return RecordState.of(rec)
 
 
+def _profiled(py: list[str], prof_dir: str | None, name: str) -> list[str]:
+    """The interpreter command of an atlas process, under cProfile into ``prof_dir/name.prof`` when given."""
+    if not prof_dir:
+        return py
+    os.makedirs(prof_dir, exist_ok=True)
+    return [*py, "-m", "cProfile", "-o", os.path.join(os.path.abspath(prof_dir), f"{name}.prof")]
+
+
 class Launcher:
     """One distributed run: write the scenario, start the processes, step, summarize."""
 
@@ -75,12 +83,13 @@ class Launcher:
         self.pacer = Pacer(realtime) if realtime is not None else None
 
     def start_all(self, m: LockstepMaster) -> None:
-        py = sys.executable
+        py = [sys.executable]
+        prof_dir = os.environ.get("ATLAS_PROFILE_DIR")  # cProfile every atlas process into this folder
         live = ["--live-port", str(self.live_port)] if self.live_port is not None else []
         m.start(
             RECORDER,
             [
-                py,
+                *_profiled(py, prof_dir, "recorder"),
                 "-m",
                 "atlas_sim.ros.recorder_node",
                 "--scenario",
@@ -98,7 +107,7 @@ class Launcher:
                 list(mod.command)
                 if mod.command
                 else [
-                    py,
+                    *_profiled(py, prof_dir, mod.name),
                     "-m",
                     "atlas_sim.ros.node",
                     "--scenario",
@@ -120,18 +129,12 @@ class Launcher:
         links = [(l.topic, 1, len(l.consumers) + 1) for l in self.scen.links]
         n_mod = len(self.scen.modules)
 
-        def problems():
-            bad = m.match_problems(n_mod + 1, n_mod, links)
-            if m.pub_clock.get_subscription_count() < 1:
-                bad.append(f"{CLOCK_TOPIC} (no reader)")
-            return bad
-
-        m.handshake(names, interfaces, problems)
+        m.handshake(names, interfaces, lambda: m.match_problems(n_mod + 1, n_mod, links))
 
     def step_all(self, m: LockstepMaster, prog: Progress):
         """Every instant of the plan as a pipelined barrier: Step k+1 goes out as soon as instant
         k-1 is complete and the first module of the order (DKE, the only one that may end a run)
-        has done k. The nodes queue it and step when their inputs arrive, so the chain of the
+        has done k; it carries the recorder's event counts through k-1. The nodes queue it and step when their inputs arrive, so the chain of the
         next instant starts without a round trip through the master; no instant past a terminal
         event is ever started. Returns (outcome, reason, t_end, index)."""
         plan = self.plan
@@ -143,7 +146,8 @@ class Launcher:
             steps = plan.instant(t)
             if self.pacer is not None:
                 self.pacer.wait(t)
-            m.send_step(t, index, steps)
+            # every Done of the stops before index - 1 is in: the recorder's event counts
+            m.send_step(t, index, steps, events=m.events_through(index - 2) if index >= 2 else None)
             keys = [(s.module, index) for s in steps]
             terminate = m.collect(prev + [k for k in keys if k[0] == first], f"at step {index}")
             prev = [k for k in keys if k[0] != first]
@@ -219,6 +223,7 @@ class Launcher:
                 "lockstep_wall_s": round(lockstep_wall, 4),
                 "stops": m.n_steps,
                 "lost": state.lost,
+                "processes": usage.collect(self.out_dir, ["master", RECORDER, *self.plan.modules]),
             }
             if m.abort_wall_time is not None:
                 extra["abort_wall_time"] = m.abort_wall_time

@@ -44,13 +44,18 @@ def _item(module: str, due_outputs, input_counts) -> StepItem:
     )
 
 
-def step_msg(t_ns: int, index: int, steps) -> Step:
-    """The Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps``."""
+def step_msg(t_ns: int, index: int, steps, events: dict[str, int] | None = None) -> Step:
+    """The Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps``; ``events``
+    given (distributed runs, from stop 2 on), a last item for the recorder (module
+    ``__recorder__``): per module its cumulative count of events through stop ``index - 2``."""
+    items = [_item(s.module, s.due_outputs, s.input_counts) for s in steps]
+    if events is not None:
+        items.append(_item(RECORDER, (), sorted(events.items())))
     return Step(
         header=header(t_ns),
         t_ns=int(t_ns),
         index=int(index),
-        items=[_item(s.module, s.due_outputs, s.input_counts) for s in steps],
+        items=items,
         shutdown=False,
         reason="",
     )
@@ -105,9 +110,9 @@ def register_msg(module: str, pubs: dict[str, str], subs: dict[str, str]) -> Reg
 
 
 # ----------------------------------------------------------------------------- bytes
-def encode_step(t_ns: int, index: int, steps) -> bytes:
-    """CDR bytes of the Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps``."""
-    return _encode_step(step_msg(t_ns, index, steps))
+def encode_step(t_ns: int, index: int, steps, events: dict[str, int] | None = None) -> bytes:
+    """CDR bytes of the Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps`` (``step_msg``)."""
+    return _encode_step(step_msg(t_ns, index, steps, events))
 
 
 def encode_shutdown(t_ns: int, index: int, reason: str, expected: dict[str, int]) -> bytes:

@@ -33,6 +33,7 @@ import os
 import signal
 import subprocess
 import time
+from collections import deque
 
 import rclpy
 from rclpy.context import Context
@@ -44,6 +45,7 @@ from atlas_sim.run import icd
 from atlas_sim.ros import lockstep
 from atlas_sim.ros.lockstep import RECORDER, ProtocolError, at
 from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_sim.ros.usage import Usage
 from atlas_io import cdr
 from atlas_io.cdr import ros_class
 from atlas_io import messages
@@ -100,15 +102,15 @@ def exit_text(rc: int) -> str:
 
 def expected_subscribers(plan, name: str, consumers_of=None) -> dict[str, int]:
     """ATLAS_EXPECT_SUBSCRIBERS of a module: per output topic its consumers plus the recorder,
-    1 on /atlas/events (the recorder) and on the Done topic the master, plus the recorder node
-    of a distributed run (it counts each module's events from its Dones; ``consumers_of``
-    given: hybrid and replay, no recorder node)."""
+    1 on /atlas/events (the recorder) and 1 on the Done topic (the master; the recorder of a
+    distributed run has the event counts from the Steps). ``consumers_of`` given (hybrid and
+    replay): the consumers of a topic in the master's process."""
     expect = {
         tp: (len(plan.links[tp].consumers) if consumers_of is None else consumers_of(tp)) + 1
         for tp in plan.outputs[name]
     }
     expect[EVENTS_TOPIC] = 1
-    expect[DONE_TOPIC] = 2 if consumers_of is None else 1
+    expect[DONE_TOPIC] = 1
     return expect
 
 
@@ -221,11 +223,14 @@ class LockstepMaster:
         self.published = {}  # module -> {topic: cumulative count} (last Done)
         self.compute_ns = {}
         self.per_step = {}
+        self.events_seen: dict[str, deque] = {}  # module -> (index, cumulative events) of its Dones
+        self.events_upto: dict[str, int] = {}
         self.n_steps = 0
         self.grace_s = GRACE_S
         self.first = min(plan.modules, key=lambda n: plan.order[n])
         self._subs = []  # (subscription, callback, raw)
         self._old_signals = {}
+        self.usage = Usage("master")
 
     # -- life cycle -------------------------------------------------------------------
     def __enter__(self):
@@ -287,6 +292,8 @@ class LockstepMaster:
             ws.add_subscription(sub.handle)
         ws.wait(int(timeout_s * 1e9))
         ready = ws.get_ready_entities("subscription")
+        usage = self.usage
+        usage.wakes += 1
         if not ready:
             return
         for sub, cb, raw in self._subs:
@@ -296,6 +303,7 @@ class LockstepMaster:
                     got = h.take_message(ty, raw)
                     if got is None:
                         break
+                    usage.takes += 1
                     cb(got[0])
 
     def wait_until(self, cond, timeout_s: float, what: str) -> bool:
@@ -386,6 +394,7 @@ class LockstepMaster:
             self.failure = str(exc)
             return
         self.dones[key] = d
+        self.events_seen.setdefault(d.module, deque()).append((d.index, d.counts.get(EVENTS_TOPIC, 0)))
         self.last_done[d.module] = d.index
         self.published[d.module] = d.counts
         self.compute_ns[d.module] = self.compute_ns.get(d.module, 0) + d.compute_ns
@@ -452,11 +461,27 @@ class LockstepMaster:
         return bad
 
     # -- steps ------------------------------------------------------------------------
-    def send_step(self, t_ns: int, index: int, steps, clock: bool = True) -> None:
-        """Publish /clock and the Step of an instant; every due module now owes a Done."""
-        self.pub_step.publish(lockstep.encode_step(t_ns, index, steps))
+    def events_through(self, index: int) -> dict[str, int]:
+        """Every module's cumulative count of events through stop ``index``, as its Dones reported
+        them (call with a growing ``index``, once every Done up to it is in)."""
+        for name in self.plan.modules:
+            q = self.events_seen.get(name)
+            while q and q[0][0] <= index:
+                self.events_upto[name] = q.popleft()[1]
+        return {name: self.events_upto.get(name, 0) for name in self.plan.modules}
+
+    def send_step(self, t_ns: int, index: int, steps, clock: bool = True, events=None) -> None:
+        """Publish the Step of an instant (with ``events``: the recorder's item, see
+        ``lockstep.step_msg``) and /clock; every due module now owes a Done."""
+        usage = self.usage
+        if usage.loop0 is None:
+            usage.begin()
+        usage.stops += 1
+        self.pub_step.publish(lockstep.encode_step(t_ns, index, steps, events))
+        usage.publishes += 1
         if clock:  # after the Step: the nodes' wake-up comes first
             self.pub_clock.publish(_encode_clock(messages.clock(t_ns)))
+            usage.publishes += 1
         for s in steps:
             self.outstanding[(s.module, index)] = t_ns
         self.n_steps += 1
@@ -513,6 +538,8 @@ class LockstepMaster:
         """Publish the shutdown Step; wait until the processes in ``wait_for`` have exited (the
         recorder: bag closed), at most RECORDER_WAIT_S. The nodes' grace starts after it.
         Before the first Step nobody waits: every process gets SIGTERM at once."""
+        self.usage.end()
+        self.usage.save(self.out_dir)
         if self.n_steps and not aborted:
             # a few heartbeat periods (fastdds.xml: 50 ms) for the repair of any sample the
             # recorder missed, while every writer is still alive: a node may exit as soon as

@@ -34,6 +34,7 @@ from atlas_sim.ros import lockstep
 from atlas_core.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
 from atlas_sim.ros.executor import close
 from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_sim.ros.usage import Usage
 from atlas_sim.run.runtime import ModuleHost, build_module
 from atlas_sim.run.scenario import load
 from atlas_sim.run.schedule import Plan
@@ -90,6 +91,7 @@ class ModuleNode(Node):
         self.finished = False
         self.stop_signal = None
         self.ws = _rclpy.WaitSet(len(self.subs) + 1, 0, 0, 0, 0, 0, self.context.handle)
+        self.usage = Usage(name)
 
     def flush(self, limit_s: float = FLUSH_LIMIT_S) -> None:
         """Before exit: wait, at most limit_s in all, until every reliable sample has been
@@ -126,6 +128,7 @@ class ModuleNode(Node):
         s = lockstep.decode_step(data)
         self.stepped = True
         if s.shutdown:
+            self.usage.end()
             self.pending.clear()  # a shutdown Step jumps ahead of every queued Step
             self.finished = True
             return
@@ -140,12 +143,17 @@ class ModuleNode(Node):
 
     def run_step(self, t_ns, index, due, counts):
         error, terminate, outcome = "", False, ""
+        usage = self.usage
+        if usage.loop0 is None:
+            usage.begin()
+        usage.stops += 1
         try:
             res = self.host.step(t_ns, due, counts)
             for tp in sorted(res.messages):
                 self.pubs[tp].publish(self.encode[tp](res.messages[tp]))
             for ev in res.events:
                 self.pub_events.publish(self.encode_event(ev))
+            usage.publishes += len(res.messages) + len(res.events)
             terminate, outcome = res.terminate, res.outcome
         except Exception as exc:  # noqa: BLE001 - reported to the master, which aborts the run
             error = f"{type(exc).__name__}: {exc}"
@@ -155,10 +163,11 @@ class ModuleNode(Node):
                 self.name_, t_ns, index, self.host.compute_ns, self.host.published, terminate, outcome, error
             )
         )
+        usage.publishes += 1
 
     def spin(self) -> None:
         """The wait loop: take Steps and inputs, run what is ready, register until the first Step."""
-        ws, host = self.ws, self.host
+        ws, host, usage = self.ws, self.host, self.usage
         step_h = self.sub_step.handle
         subs = [(s.handle, s.msg_type, tp, self.decode[tp]) for s, tp in self.subs]
         next_reg = 0.0
@@ -176,6 +185,7 @@ class ModuleNode(Node):
                 ws.add_subscription(h)
             ws.wait(int(min(timeout, 0.2) * 1e9) if timeout >= 0 else 200_000_000)
             ready = ws.get_ready_entities("subscription")
+            usage.wakes += 1
             if not ready:
                 continue
             for h, ty, tp, dec in subs:
@@ -184,12 +194,14 @@ class ModuleNode(Node):
                         got = h.take_message(ty, True)
                         if got is None:
                             break
+                        usage.takes += 1
                         host.receive(tp, dec(got[0]))
             if step_h.pointer in ready:
                 while True:
                     got = step_h.take_message(self.sub_step.msg_type, True)
                     if got is None:
                         break
+                    usage.takes += 1
                     self.on_step(got[0])
                     if self.finished:
                         return
@@ -218,7 +230,9 @@ def main(argv=None) -> int:
     try:
         node.spin()
     finally:
+        node.usage.end()
         node.flush()
+        node.usage.save(os.environ.get("ATLAS_RUN_DIR"))
         close(node, None)
     return 0
 

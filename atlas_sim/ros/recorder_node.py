@@ -1,29 +1,41 @@
-"""The distributed run's recorder process: subscribes (raw) to every recorded topic and to
-the Done messages, and writes the bag through atlas_sim.bag.recorder.Recorder.
+"""The distributed run's recorder process: subscribes (raw) to every recorded data topic, to
+/atlas/events and to the Steps, and writes the bag through atlas_sim.bag.recorder.Recorder.
 
     python -m atlas_sim.ros.recorder_node --scenario FILE --out DIR [--seed N]
 
 It registers with the master like a module (name ``__recorder__``), once its endpoints
-are matched. The bag is written in canonical order one batch (the instants of one second
+are matched. It takes nothing it does not record but the Steps it must see anyway:
+/clock is recorded from the Steps (one /clock message per instant, stamped with the
+Step's time, the bytes the master publishes), and the events' counts come with the
+Steps too. The bag is written in canonical order one batch (the instants of one second
 of sim time) at a time, as soon as the batch is complete, which the recorder knows
 without asking the master:
 
 - on a data topic, the plan gives how many messages are published up to any instant
   (every module publishes exactly one message per due output);
-- on /atlas/events, a module's Done carries the cumulative count of its events
-  (``published_counts``); the events of one module are those whose ``source`` field is
-  the module's name (LOCKSTEP.md), in the order it published them.
+- on /atlas/events, the ``__recorder__`` item of Step k carries each module's cumulative
+  count of events through instant k - 2 (as its Dones reported them; LOCKSTEP.md); the
+  events of one module are those whose ``source`` field is the module's name, in the
+  order it published them.
 
 So a batch is complete when every data topic holds its count, /clock one message per
-instant, and for every module the Done of its last step in the batch is in and its
-events up to that count have arrived. Events whose source is not a module name are
-taken with the batch being completed when they arrive.
+instant, and the events of every module up to the count through the batch's last
+instant have arrived. Events whose source is not a module name are taken with the
+batch being completed when they arrive.
+
+Canonical bytes in, canonical bytes out: what a generic atlas node publishes is canonical
+CDR already (atlas_io.cdr) and is recorded as it arrives, never decoded; what an outside
+node (a scenario ``command``) publishes is brought to the canonical form (decoded and
+encoded once), and so is every event (its fields go to the summary).
 
 On the shutdown Step it waits until it holds every message the master says was
 published (the counts travel in the shutdown Step), writes the rest, closes the bag and
 writes DIR/record.json (counts, digest, summary inputs). SIGINT/SIGTERM also close the
 bag. A write error (a full disk) ends the process with status 3 after recording the
 error in record.json when it can.
+
+No executor: one rcl wait set over every subscription (as the module node), each wake-up
+takes everything that has arrived.
 """
 
 from __future__ import annotations
@@ -36,14 +48,17 @@ import time
 from collections import deque
 
 import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from atlas_sim.ros import lockstep
 from atlas_sim.ros.lockstep import RECORDER
-from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
+from atlas_io import cdr, messages
 from atlas_io.cdr import ros_class
-from atlas_sim.ros.executor import close, make_executor
+from atlas_sim.ros.executor import close
 from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
+from atlas_sim.ros.usage import Usage
 from atlas_sim.bag.recorder import FLUSH_PERIOD_NS, Recorder, RecorderError, RecordState, bag_metadata, recorded_topics
 from atlas_sim.run.scenario import load
 from atlas_sim.bag.live import LiveView
@@ -60,8 +75,8 @@ class Batches:
         self.fifo: dict[tuple[str, str], deque] = {}
         self.taken: dict[tuple[str, str], int] = {}
         self.need: dict[tuple[str, str], int] = {}  # data topics: cumulative count through the batch
-        self.last_index: dict[str, int] = {}  # module -> index of its last due step so far
-        self.dones: dict[str, dict[int, int]] = {m: {} for m in plan.modules}
+        self.last_stop = -1  # index of the batch's last instant
+        self.events: dict[int, dict[str, int]] = {}  # instant index -> {module: events through it}
         self._stops = enumerate(plan.stops())
         self._next = next(self._stops, None)
         self.batch = None if self._next is None else self._next[1] // period_ns
@@ -76,9 +91,9 @@ class Batches:
             index, t = self._next
             self.need[(CLOCK_TOPIC, "")] = self.need.get((CLOCK_TOPIC, ""), 0) + 1
             for s in self.plan.instant(t):
-                self.last_index[s.module] = index
                 for tp in s.due_outputs:
                     self.need[(tp, "")] = self.need.get((tp, ""), 0) + 1
+            self.last_stop = index
             self._next = next(self._stops, None)
 
     def add(self, topic: str, data: bytes, event=None) -> None:
@@ -93,29 +108,21 @@ class Batches:
         if topic == EVENTS_TOPIC or self.taken[key] + len(q) == self.need.get(key, -1):
             self.pump()
 
-    def done(self, module: str, index: int, events: int) -> None:
-        self.dones.setdefault(module, {})[index] = events
-        self.pump()
+    def events_through(self, index: int, counts: dict[str, int]) -> None:
+        """Every module's cumulative event count through instant ``index`` (from a Step)."""
+        self.events[index] = counts
+        if index >= self.last_stop:
+            self.pump()
 
     def _have(self, key) -> int:
         q = self.fifo.get(key)
         return self.taken.get(key, 0) + (len(q) if q else 0)
 
-    def _event_needs(self):
-        """{module: events due through the batch}, or None while a Done is missing."""
-        out = {}
-        for m, idx in self.last_index.items():
-            c = self.dones.get(m, {}).get(idx)
-            if c is None:
-                return None
-            out[m] = c
-        return out
-
     def pump(self) -> None:
         while self.batch is not None:
             if any(self._have(k) < n for k, n in self.need.items()):
                 return
-            ev = self._event_needs()
+            ev = self.events.get(self.last_stop)
             if ev is None or any(self._have((EVENTS_TOPIC, m)) < n for m, n in ev.items()):
                 return
             targets = dict(self.need)
@@ -126,6 +133,8 @@ class Batches:
                     upto = self.taken[key] + len(q)  # an unknown source: taken as it comes
                 self._take(key, q, upto)
             self.rec.flush()
+            for i in [i for i in self.events if i <= self.last_stop]:
+                del self.events[i]
             if self._next is None:
                 self.batch = None
             else:
@@ -147,6 +156,9 @@ class Batches:
         self.rec.flush()
 
 
+_encode_clock = cdr.encoder("rosgraph_msgs/msg/Clock")
+
+
 class RecorderNode(Node):
     def __init__(self, scen, out_dir: str, mode: str, live_port: int | None = None):
         super().__init__("atlas_recorder")
@@ -155,77 +167,95 @@ class RecorderNode(Node):
         self.rec = Recorder(
             os.path.join(out_dir, "bag"), self.topics, bag_metadata(scen, mode), derive=viz_for(scen), sinks=sinks
         )
-        self.batches = Batches(Plan(scen), self.rec)
-        self.subs = []
+        plan = Plan(scen)
+        self.batches = Batches(plan, self.rec)
+        # what a generic atlas node publishes is canonical already; an outside node's bytes are not
+        outside = {m.name for m in scen.modules if m.command}
+        self.subs = []  # (subscription, topic, canonical length of the bytes, or None: decode them)
         for tp, ty in sorted(self.topics.items()):
-            self.subs.append(self.create_subscription(ros_class(ty), tp, self._writer(tp), DATA_QOS, raw=True))
-        self.sub_shutdown = self.create_subscription(
-            ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, self.on_step, LOCKSTEP_QOS, raw=True
-        )
-        self.sub_done = self.create_subscription(
-            ros_class("atlas_msgs/msg/Done"), DONE_TOPIC, self.on_done, LOCKSTEP_QOS, raw=True
+            if tp == CLOCK_TOPIC:
+                continue  # recorded from the Steps
+            trusted = tp != EVENTS_TOPIC and tp in plan.links and plan.links[tp].producer not in outside
+            sub = self.create_subscription(ros_class(ty), tp, lambda _m: None, DATA_QOS, raw=True)
+            self.subs.append((sub, tp, cdr.length(ty) if trusted else None))
+        self.sub_step = self.create_subscription(
+            ros_class("atlas_msgs/msg/Step"), STEP_TOPIC, lambda _m: None, LOCKSTEP_QOS, raw=True
         )
         self.pub_reg = self.create_publisher(ros_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
-        self.reg_msg = lockstep.encode_register(RECORDER, {}, self.topics)
-        self.reg_timer = self.create_timer(0.2, self.register)
-        self.n_modules = len(scen.modules)
+        self.reg_msg = lockstep.encode_register(RECORDER, {}, {tp: ty for tp, ty in self.topics.items()})
         self.expected = None
         self.reason = ""
         self.received = {tp: 0 for tp in self.topics}
         self.failed = False
+        self.stepped = False
+        self.usage = Usage(RECORDER)
+        self.ws = _rclpy.WaitSet(len(self.subs) + 1, 0, 0, 0, 0, 0, self.context.handle)
 
     def register(self):
-        """Register once every recorded topic's publishers and every module's Done publisher
-        are matched (see ModuleNode.matched)."""
-        for tp, sub in zip(sorted(self.topics), self.subs):
-            need = 0 if tp == EVENTS_TOPIC else 1
-            if sub.get_publisher_count() < need:
+        """Register once every recorded topic's publisher and the master's Step publisher are
+        matched (see ModuleNode.matched)."""
+        for sub, tp, _length in self.subs:
+            if tp != EVENTS_TOPIC and sub.get_publisher_count() < 1:
                 return
-        if self.sub_done.get_publisher_count() < self.n_modules:
+        if self.sub_step.get_publisher_count() < 1:
             return
         self.pub_reg.publish(self.reg_msg)
 
-    def _writer(self, topic):
-        events = topic == EVENTS_TOPIC
-        from_wire = self.rec.from_wire
+    def on_data(self, topic: str, length, data) -> None:
+        self.received[topic] += 1
+        if length is not None:  # DDS pads a sample to 4 bytes: the canonical bytes end before
+            self.batches.add(topic, data[: length(data)])
+        else:
+            canon, msg = self.rec.from_wire(topic, data)  # decoded once: an event's fields come along
+            self.batches.add(topic, canon, msg if topic == EVENTS_TOPIC else None)
 
-        def cb(data):
-            if self.failed:
-                return
-            self.received[topic] += 1
-            canon, msg = from_wire(topic, data)  # decoded once: an event's fields come along
-            try:
-                self.batches.add(topic, canon, msg if events else None)
-            except RecorderError:
-                self.failed = True
-
-        return cb
-
-    def on_done(self, data):
-        if self.failed:
-            return
-        try:
-            d = lockstep.decode_done(data)
-        except ValueError:
-            return  # the master refuses the run and names the node
-        if d.module == RECORDER:
-            return
-        try:
-            self.batches.done(d.module, d.index, d.counts.get(EVENTS_TOPIC, 0))
-        except RecorderError:
-            self.failed = True
-
-    def on_step(self, data):
-        if self.reg_timer is not None:
-            self.reg_timer.cancel()
-            self.reg_timer = None
-        if self.expected is not None:
-            return
+    def on_step(self, data) -> None:
         s = lockstep.decode_step(data)
         if s.shutdown:
+            self.usage.end()
             self.reason = s.reason
             item = s.items.get(RECORDER)
             self.expected = dict(item[1]) if item is not None else {}
+            return
+        if not self.stepped:
+            self.stepped = True
+            self.usage.begin()
+        self.usage.stops += 1
+        self.received[CLOCK_TOPIC] += 1
+        self.batches.add(CLOCK_TOPIC, _encode_clock(messages.clock(s.t_ns)))
+        item = s.items.get(RECORDER)
+        if item is not None:
+            self.batches.events_through(s.index - 2, dict(item[1]))
+
+    def spin_once(self, timeout_s: float) -> None:
+        """Wait up to timeout_s and take every message there is (RecorderError: the bag failed)."""
+        ws, usage = self.ws, self.usage
+        ws.clear_entities()
+        for sub, _tp, _length in self.subs:
+            ws.add_subscription(sub.handle)
+        ws.add_subscription(self.sub_step.handle)
+        ws.wait(int(timeout_s * 1e9))
+        usage.wakes += 1
+        ready = ws.get_ready_entities("subscription")
+        if not ready:
+            return
+        for sub, tp, length in self.subs:
+            h = sub.handle
+            if h.pointer in ready:
+                while True:
+                    got = h.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    usage.takes += 1
+                    self.on_data(tp, length, got[0])
+        h = self.sub_step.handle
+        if h.pointer in ready:
+            while True:
+                got = h.take_message(self.sub_step.msg_type, True)
+                if got is None:
+                    break
+                usage.takes += 1
+                self.on_step(got[0])
 
     def complete(self) -> bool:
         return self.expected is not None and all(self.received.get(t, 0) >= n for t, n in self.expected.items())
@@ -255,18 +285,27 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = RecorderNode(scen, args.out, args.mode, args.live_port)
-    ex = make_executor()
-    ex.add_node(node)
     lost = {}
+
+    def spin(timeout_s: float) -> None:
+        try:
+            node.spin_once(timeout_s)
+        except RecorderError:
+            node.failed = True
+
     try:
+        next_reg = 0.0
         while stop["signal"] is None and node.expected is None and not node.failed:
-            ex.spin_once(timeout_sec=0.1)
+            if not node.stepped and time.monotonic() >= next_reg:
+                node.register()
+                next_reg = time.monotonic() + 0.2
+            spin(0.1 if node.stepped else 0.05)
         deadline = time.monotonic() + args.drain_s
         while stop["signal"] is None and not node.complete() and not node.failed and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.01)
+            spin(0.01)
         t_end = time.monotonic() + 0.05  # a last short drain for anything still in flight
         while time.monotonic() < t_end and not node.failed:
-            ex.spin_once(timeout_sec=0.01)
+            spin(0.01)
         lost = node.missing()
     finally:
         try:
@@ -281,7 +320,9 @@ def main(argv=None) -> int:
             state.save(os.path.join(args.out, "record.json"))
         except OSError as exc:
             print(f"recorder: cannot write record.json: {exc}", file=sys.stderr)
-        close(node, ex)
+        node.usage.end()
+        node.usage.save(args.out)
+        close(node, None)
     return 3 if node.failed else 0
 
 
