@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FALLING = os.path.join(ROOT, "tests", "scenarios", "falling.yaml")
@@ -114,3 +115,39 @@ def readme_mismatches(readme, pattern: str, measured: dict) -> list[str]:
         if abs(float(quoted) - value) > 0.5 * 10.0**-decimals + 1e-12:
             wrong.append(f"{name}: README {quoted}, run {value:.4g}")
     return wrong
+
+
+def node_pid(out_dir, name: str, timeout: float = 60.0) -> int:
+    """The pid of the run's process ``name`` (``dke``, ``recorder``, ...): the launcher writes it to
+    ``RUN_DIR/logs/<name>.pid`` as it starts the process (forked or exec'd)."""
+    path = os.path.join(str(out_dir), "logs", f"{name}.pid")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with open(path) as fh:
+                text = fh.read().strip()
+            if text:
+                return int(text)
+        except OSError:
+            pass
+        time.sleep(0.05)
+    raise AssertionError(f"no {path} within {timeout:g} s")
+
+
+def run_pids(out_dir) -> dict[str, int]:
+    """{name: pid} of every process the launcher started for the run."""
+    logs = os.path.join(str(out_dir), "logs")
+    return {
+        f[: -len(".pid")]: int(open(os.path.join(logs, f)).read())
+        for f in sorted(os.listdir(logs))
+        if f.endswith(".pid")
+    }
+
+
+def alive(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

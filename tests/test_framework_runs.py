@@ -11,7 +11,7 @@ import pytest
 
 from atlas_sim.modes.composed import run_composed
 from atlas_sim.run.scenario import load
-from tests.helpers import FALLING, ROOT, atlas, falling_variant, run_records, summary
+from tests.helpers import FALLING, ROOT, alive, atlas, falling_variant, node_pid, run_pids, run_records, summary
 
 
 def read_bag_anyreader(bag):
@@ -120,16 +120,6 @@ def test_outside_node_completes_a_run(tmp_path, distributed_run):
     assert s["digest"] == distributed_run[0]["digest"]
 
 
-def _pid_of(pattern, timeout=60):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        r = subprocess.run(["pgrep", "-f", pattern], capture_output=True, text=True)
-        if r.stdout.strip():
-            return int(r.stdout.split()[0])
-        time.sleep(0.1)
-    raise AssertionError(f"no process matches {pattern}")
-
-
 def test_sigkilled_node_aborts_the_run_naming_it(tmp_path):
     # GIVEN a long drop, so that the run is still stepping when DKE is killed
     scen = falling_variant(tmp_path, h0_m=4000.0, v0_mps=-1.0)
@@ -142,7 +132,7 @@ def test_sigkilled_node_aborts_the_run_naming_it(tmp_path):
         text=True,
         env={**os.environ, "ATLAS_PROGRESS": "1"},
     )
-    pid = _pid_of(f"{out}/scenario.yaml --module dke")
+    pid = node_pid(out, "dke")
     # WHEN the progress line shows the lockstep well under way, DKE is killed
     buf = ""
     while "real-time factor" not in buf:
@@ -204,5 +194,10 @@ def test_ctrl_c_stops_every_process_and_closes_the_bag(tmp_path):
     assert s["outcome"] == "aborted" and "SIGINT" in s["reason"]
     assert read_bag_anyreader(out / "bag") == {k: v for k, v in s["messages"].items() if v}
     # THEN no process of the run is left
+    pids = run_pids(out)
+    assert set(pids) == {"dke", "sen", "gnc", "act", "recorder"}
+    # (the generic nodes of a CLI run are forked from the launcher, which loaded their kernels)
+    assert all((out / "logs" / f"{n}.log").read_text().splitlines()[0].endswith("(forked)") for n in pids)
+    assert not [n for n, pid in pids.items() if alive(pid)]
     r = subprocess.run(["pgrep", "-f", f"{out}/scenario.yaml"], capture_output=True, text=True)
     assert r.stdout.strip() == ""

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import ROOT, atlas, summary
+from tests.helpers import ROOT, alive, atlas, node_pid, summary
 
 from atlas_sim.bag.bagwriter import bag_file, scan
 from atlas_sim.run.scenario import load
@@ -206,19 +206,6 @@ def test_bag_repair_recovers_a_bag_cut_anywhere(tmp_path, cut):
     assert f"message_count: {len(got)}" in meta
 
 
-def _recorder_pid(out_dir: str):
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            cmd = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
-        except OSError:
-            continue
-        if b"atlas_sim.ros.recorder_node" in cmd and out_dir.encode() in cmd:
-            return int(d)
-    return None
-
-
 def test_a_sigkilled_recorder_leaves_a_bag_the_launcher_repairs(tmp_path):
     out = str(tmp_path / "run")
     p = subprocess.Popen(
@@ -235,8 +222,8 @@ def test_a_sigkilled_recorder_leaves_a_bag_the_launcher_repairs(tmp_path):
         if os.path.exists(mcap) and os.path.getsize(mcap) > 300_000:
             break
         time.sleep(0.05)
-    pid = _recorder_pid(out)
-    assert pid is not None and p.poll() is None
+    pid = node_pid(out, "recorder")
+    assert alive(pid) and p.poll() is None
     os.kill(pid, signal.SIGKILL)
     _o, err = p.communicate(timeout=120)
     # THEN the run ends aborted, naming the recorder, with a summary that says what was recovered

@@ -461,7 +461,10 @@ def bench_distributed(ctx: Context) -> Section:
     sec.row("CPU, all processes, start-up included", 1e3 * cpu / stops, "ms/stop", "<= 2.5 ms/stop")
     sec.row("CPU, all processes, loop only", loop_cpu, "ms/stop")
     sec.row("context switches, all processes", (vcsw + ivcsw) / stops, "/stop")
-    sec.row("per process (loop): CPU ms | takes | publishes | wake-ups | vcsw | ivcsw per stop; start-up CPU", "")
+    sec.title += (
+        "; per process, over the loop and per stop: CPU ms | takes | publishes | wake-ups |"
+        " voluntary | involuntary context switches; and the start-up CPU"
+    )
     for n, p in procs.items():
         sec.row(
             f"  {n}",

@@ -16,10 +16,11 @@ import json
 import os
 import sys
 import time
+from collections import deque
 
-from atlas_sim.ros.lockstep import RECORDER, count_breach
+from atlas_sim.ros.lockstep import LOOKAHEAD, RECORDER, count_breach
 from atlas_sim.ros import usage
-from atlas_sim.ros.master import LockstepMaster, RunAborted, expected_subscribers
+from atlas_sim.ros.master import LockstepMaster, RunAborted, can_fork, expected_subscribers
 from atlas_sim.bag.live import Pacer
 from atlas_sim.run.progress import Progress
 from atlas_sim.bag.recorder import RecordState, recorded_topics, recover
@@ -69,6 +70,18 @@ def _profiled(py: list[str], prof_dir: str | None, name: str) -> list[str]:
     return [*py, "-m", "cProfile", "-o", os.path.join(os.path.abspath(prof_dir), f"{name}.prof")]
 
 
+def preload(plan) -> None:
+    """Import what a generic node of ``plan`` needs and load its kernels, once, in this process:
+    the nodes forked from it start with all of it (``LockstepMaster.start``)."""
+    from atlas_core import kernelcache
+    from atlas_sim.ros import node, recorder_node  # noqa: F401 - imported for the children
+    from atlas_sim.run.runtime import load_class
+
+    for entry in plan.modules.values():
+        load_class(entry.cls)
+    kernelcache.load_cached()
+
+
 class Launcher:
     """One distributed run: write the scenario, start the processes, step, summarize."""
 
@@ -83,44 +96,39 @@ class Launcher:
         self.pacer = Pacer(realtime) if realtime is not None else None
 
     def start_all(self, m: LockstepMaster) -> None:
+        """Start the recorder and one process per module. The generic ones (no scenario
+        ``command``, no ``env``) are forked from this process once it has imported the module
+        packages and loaded their kernels (``preload``), before its own DDS participant exists,
+        when it has never run DDS before (``master.can_fork``: the first distributed run of a
+        process, as ``./atlas run``); a command of the scenario is exec'd, and so is every
+        process of a later run in the same process or under ATLAS_PROFILE_DIR."""
         py = [sys.executable]
         prof_dir = os.environ.get("ATLAS_PROFILE_DIR")  # cProfile every atlas process into this folder
+        fork = not prof_dir and can_fork()
+        if fork:
+            preload(self.plan)
         live = ["--live-port", str(self.live_port)] if self.live_port is not None else []
-        m.start(
-            RECORDER,
-            [
-                *_profiled(py, prof_dir, "recorder"),
-                "-m",
-                "atlas_sim.ros.recorder_node",
-                "--scenario",
-                self.scen_file,
-                "--out",
-                self.out_dir,
-                "--seed",
-                str(self.scen.seed),
-                *live,
-            ],
-            {},
-        )
+        argv = ["--scenario", self.scen_file, "--out", self.out_dir, "--seed", str(self.scen.seed), *live]
+        cmd = [*_profiled(py, prof_dir, "recorder"), "-m", "atlas_sim.ros.recorder_node", *argv]
+        if fork:
+            from atlas_sim.ros import recorder_node
+
+            m.start(RECORDER, cmd, {}, main=recorder_node.main, argv=argv)
+        else:
+            m.start(RECORDER, cmd, {})
         for mod in self.scen.modules:
-            cmd = (
-                list(mod.command)
-                if mod.command
-                else [
-                    *_profiled(py, prof_dir, mod.name),
-                    "-m",
-                    "atlas_sim.ros.node",
-                    "--scenario",
-                    self.scen_file,
-                    "--module",
-                    mod.name,
-                    "--seed",
-                    str(self.scen.seed),
-                ]
-            )
             env = {"ATLAS_EXPECT_SUBSCRIBERS": json.dumps(expected_subscribers(self.plan, mod.name), sort_keys=True)}
-            env.update(mod.env)
-            m.start(mod.name, cmd, env)
+            if mod.command:
+                m.start(mod.name, list(mod.command), {**env, **mod.env})
+                continue
+            argv = ["--scenario", self.scen_file, "--module", mod.name, "--seed", str(self.scen.seed)]
+            cmd = [*_profiled(py, prof_dir, mod.name), "-m", "atlas_sim.ros.node", *argv]
+            if fork and not mod.env:
+                from atlas_sim.ros import node
+
+                m.start(mod.name, cmd, env, main=node.main, argv=argv)
+            else:
+                m.start(mod.name, cmd, {**env, **mod.env})
 
     def handshake(self, m: LockstepMaster) -> None:
         plan = self.plan
@@ -132,30 +140,38 @@ class Launcher:
         m.handshake(names, interfaces, lambda: m.match_problems(n_mod + 1, n_mod, links))
 
     def step_all(self, m: LockstepMaster, prog: Progress):
-        """Every instant of the plan as a pipelined barrier: Step k+1 goes out as soon as instant
-        k-1 is complete and the first module of the order (DKE, the only one that may end a run)
-        has done k; it carries the recorder's event counts through k-1. The nodes queue it and step when their inputs arrive, so the chain of the
-        next instant starts without a round trip through the master; no instant past a terminal
-        event is ever started. Returns (outcome, reason, t_end, index)."""
+        """Every instant of the plan as a pipelined barrier, LOOKAHEAD stops deep: Step k+1 goes
+        out as soon as every instant up to k+1-LOOKAHEAD is complete and the first module of the
+        order (DKE, the only one that may end a run) has done k; it carries the recorder's event
+        counts through k+1-LOOKAHEAD. The nodes queue it and step when their inputs arrive, so
+        the chain of the next instant starts without a round trip through the master; no
+        instant past a terminal event is ever started. Returns (outcome, reason, t_end, index)."""
         plan = self.plan
         first = m.first
-        prev = []  # keys of the previous instant not yet collected
+        window = deque()  # per instant sent and not complete: its keys still owed, but the first module's
         t_end, index = 0, 0
         for index, t in enumerate(plan.stops()):
             t_end = t
             steps = plan.instant(t)
             if self.pacer is not None:
                 self.pacer.wait(t)
-            # every Done of the stops before index - 1 is in: the recorder's event counts
-            m.send_step(t, index, steps, events=m.events_through(index - 2) if index >= 2 else None)
+            # every Done of the stops up to index - LOOKAHEAD is in: the recorder's event counts
+            events = m.events_through(index - LOOKAHEAD) if index >= LOOKAHEAD else None
+            m.send_step(t, index, steps, events=events)
             keys = [(s.module, index) for s in steps]
-            terminate = m.collect(prev + [k for k in keys if k[0] == first], f"at step {index}")
-            prev = [k for k in keys if k[0] != first]
+            window.append([k for k in keys if k[0] != first])
+            owed = [k for k in keys if k[0] == first]
+            while len(window) >= LOOKAHEAD:
+                owed = window.popleft() + owed
+            terminate = m.collect(owed, f"at step {index}")
             prog.update(t)
             if terminate:
-                m.collect(prev, f"at step {index}")
-                return terminate[0], terminate[1], t_end, index
-        m.collect(prev, f"at step {index}")
+                break
+        else:
+            terminate = None
+        m.collect([k for keys in window for k in keys], f"at step {index}")
+        if terminate:
+            return terminate[0], terminate[1], t_end, index
         return "timeout", f"t_max_s = {self.scen.t_max_ns / 1e9:g} s reached", t_end, index
 
     def run(self) -> dict:
@@ -167,10 +183,11 @@ class Launcher:
         lockstep_wall = 0.0
         complete = False
         try:
-            m = LockstepMaster(self.plan, self.out_dir, self.scen_file)
+            m = LockstepMaster(self.plan, self.out_dir, self.scen_file, defer_dds=True)
             with m:
                 try:
                     self.start_all(m)
+                    m.open()
                     self.handshake(m)
                     t_loop0 = time.perf_counter()
                     outcome, reason, t_end, index = self.step_all(m, prog)

@@ -1,23 +1,11 @@
-"""The executor of an atlas ROS process and its clean exit, shared by the module node and the
-recorder node."""
+"""The clean exit of an atlas ROS process, shared by the module node and the recorder node
+(neither uses an executor: each waits on an rcl wait set of its own)."""
 
 from __future__ import annotations
 
 import rclpy
 
-__all__ = ["make_executor", "close"]
-
-
-def make_executor():
-    """The events executor of rclpy (the single-threaded one where it is missing)."""
-    try:
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor()
-    except ImportError:  # pragma: no cover
-        from rclpy.executors import SingleThreadedExecutor
-
-        return SingleThreadedExecutor()
+__all__ = ["close"]
 
 
 def close(node, ex) -> None:

@@ -30,6 +30,9 @@ from atlas_io import cdr
 from atlas_io.messages import Done, Register, Step, StepItem, header
 
 RECORDER = "__recorder__"
+#: stops the master may run ahead: Step k goes out once every instant up to k - LOOKAHEAD is
+#: complete (and DKE has done k - 1); the recorder's item of Step k counts events through k - LOOKAHEAD
+LOOKAHEAD = 2
 _encode_step, _decode_step = cdr.encoder("atlas_msgs/msg/Step"), cdr.decoder("atlas_msgs/msg/Step")
 _encode_done, _decode_done = cdr.encoder("atlas_msgs/msg/Done"), cdr.decoder("atlas_msgs/msg/Done")
 
@@ -47,7 +50,7 @@ def _item(module: str, due_outputs, input_counts) -> StepItem:
 def step_msg(t_ns: int, index: int, steps, events: dict[str, int] | None = None) -> Step:
     """The Step of instant ``t_ns`` (stop ``index``) for the ModuleSteps ``steps``; ``events``
     given (distributed runs, from stop 2 on), a last item for the recorder (module
-    ``__recorder__``): per module its cumulative count of events through stop ``index - 2``."""
+    ``__recorder__``): per module its cumulative count of events through stop ``index - LOOKAHEAD``."""
     items = [_item(s.module, s.due_outputs, s.input_counts) for s in steps]
     if events is not None:
         items.append(_item(RECORDER, (), sorted(events.items())))
@@ -247,13 +250,25 @@ def at(index: int, t_ns: int) -> str:
     return f"step {index} (t = {t_ns / 1e9:.6f} s)"
 
 
+class _Where:
+    """``node M at step I (t = ...)``, formatted when a breach is raised."""
+
+    __slots__ = ("module", "index", "t_ns")
+
+    def __init__(self, module: str, index: int, t_ns: int):
+        self.module, self.index, self.t_ns = module, index, t_ns
+
+    def __format__(self, _spec: str) -> str:
+        return f"node {self.module} at {at(self.index, self.t_ns)}"
+
+
 def check_done(plan, done: DoneInfo, t_ns: int) -> None:
     """Check a Done of a due module against the plan: its cumulative counts on every output
     topic of its role must be exactly what the plan requires after instant ``t_ns``
     (one message per due output, nothing else). Raises ProtocolError naming node, step,
     topic, expected and reported counts."""
     m = done.module
-    where = f"node {m} at {at(done.index, t_ns)}"
+    where = _Where(m, done.index, t_ns)  # the text is built only for a breach
     if done.t_ns != t_ns:
         raise ProtocolError(f"{where}: its Done says t_ns = {done.t_ns}, the step is at t_ns = {t_ns}")
     for tp in plan.outputs[m]:

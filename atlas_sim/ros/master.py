@@ -32,6 +32,7 @@ import fcntl
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections import deque
 
@@ -64,6 +65,16 @@ RECORDER_WAIT_S = 10.0
 SETTLE_S = 0.25
 
 
+_dds_started = False  # this process has run a DDS participant (its state outlives the participant)
+
+
+def can_fork() -> bool:
+    """Whether a node may be forked from this process: only while it has never run DDS itself
+    (Fast DDS keeps process-wide state after its participants are gone, which a forked child
+    must not inherit); otherwise the node is exec'd."""
+    return not _dds_started and not rclpy.ok()
+
+
 class RunAborted(Exception):
     """The run cannot go on; the text names the node, the step and the cause."""
 
@@ -94,6 +105,70 @@ def _die_with_parent():
 
 _encode_clock = cdr.encoder("rosgraph_msgs/msg/Clock")
 _decode_register = cdr.decoder("atlas_msgs/msg/Register")
+
+
+def set_title(title: str) -> None:
+    """Name this process (``ps -o comm``, top) ``title`` (at most 15 bytes are kept)."""
+    import ctypes
+
+    PR_SET_NAME = 15
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_NAME, title.encode()[:15], 0, 0, 0)
+
+
+class Forked:
+    """A child forked from this process (a generic atlas node), supervised like a ``Popen``."""
+
+    def __init__(self, pid: int):
+        self.pid = pid
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self) -> int:
+        if self.returncode is None:
+            _pid, status = os.waitpid(self.pid, 0)
+            self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+
+def _forked_child(log_fd: int, env: dict, cwd: str, title: str, main, argv) -> None:
+    """In a forked child: become the process ``python -m ...`` would be (own session, SIGTERM at
+    the master's death, output to its log, the run's environment), run ``main(argv)``, exit."""
+    rc = 1
+    try:
+        os.setsid()
+        _die_with_parent()
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_DFL)
+        null = os.open(os.devnull, os.O_RDONLY)
+        os.dup2(null, 0)
+        os.dup2(log_fd, 1)
+        os.dup2(log_fd, 2)
+        # the parent's sys.stdout may be anything (a test runner's capture): the log's, line by line
+        sys.stdout = open(1, "w", buffering=1, closefd=False)  # noqa: SIM115
+        sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
+        os.environ.clear()
+        os.environ.update(env)
+        os.chdir(cwd)
+        set_title(title)
+        rc = main(argv) or 0
+    except SystemExit as exc:
+        rc = exc.code if isinstance(exc.code, int) else 1
+    except BaseException:  # noqa: BLE001 - the log says why, the master sees the exit status
+        import traceback
+
+        traceback.print_exc()
+    finally:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        finally:
+            os._exit(rc)
 
 
 def exit_text(rc: int) -> str:
@@ -147,6 +222,32 @@ class Processes:
     def log_name(name: str) -> str:
         return f"logs/{name.strip('_')}.log"
 
+    def _write_pid(self, name: str) -> None:
+        with open(os.path.join(self.out_dir, "logs", f"{name.strip('_')}.pid"), "w") as fh:
+            fh.write(f"{self.procs[name].pid}\n")
+
+    def fork(self, name: str, cmd: list[str], env: dict, main, argv: list[str]) -> None:
+        """Start ``cmd`` (``python -m PACKAGE ARGS``) as a child forked from this process, which
+        has imported and loaded what the child needs: ``main(argv)`` runs in the child as it
+        would after exec (same session, environment, log and exit status), without paying the
+        interpreter's start, the imports and the kernels' loading again. Call before this
+        process starts its own DDS participant (a forked child must not inherit one)."""
+        log = open(os.path.join(self.out_dir, self.log_name(name)), "w")
+        self.logs[name] = log
+        log.write(f"# {' '.join(cmd)} (forked)\n")
+        log.flush()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        cwd = os.environ.get("ATLAS_ROOT", os.getcwd())
+        try:
+            pid = os.fork()
+        except OSError as exc:
+            raise RunAborted(f"node {name}: cannot start {' '.join(cmd)}: {exc}") from exc
+        if pid == 0:
+            _forked_child(log.fileno(), env, cwd, f"atlas-{name.strip('_')}", main, argv)
+        self.procs[name] = Forked(pid)
+        self._write_pid(name)
+
     def start(self, name: str, cmd: list[str], env: dict) -> None:
         log = open(os.path.join(self.out_dir, self.log_name(name)), "w")
         self.logs[name] = log
@@ -165,6 +266,7 @@ class Processes:
             )
         except OSError as exc:
             raise RunAborted(f"node {name}: cannot start {' '.join(cmd)}: {exc}") from exc
+        self._write_pid(name)
 
     def dead(self):
         for name, p in self.procs.items():
@@ -207,7 +309,11 @@ class LockstepMaster:
     domain, the signal handlers and every process as they were before.
     """
 
-    def __init__(self, plan, out_dir: str, scen_file: str):
+    def __init__(self, plan, out_dir: str, scen_file: str, defer_dds: bool = False):
+        """``defer_dds``: entering holds the domain only; the caller calls ``open()`` once it has
+        forked its node processes (a forked child must not inherit a DDS participant)."""
+        self.defer_dds = defer_dds
+        self.node = None
         self.plan = plan
         self.scen = plan.scen
         self.out_dir = out_dir
@@ -231,6 +337,7 @@ class LockstepMaster:
         self._subs = []  # (subscription, callback, raw)
         self._old_signals = {}
         self.usage = Usage("master")
+        self._clock_readers = 0
 
     # -- life cycle -------------------------------------------------------------------
     def __enter__(self):
@@ -245,6 +352,15 @@ class LockstepMaster:
         self.domain, self._lock = acquire_domain()
         os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
         os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", FASTDDS_PROFILE)
+        if not self.defer_dds:
+            self.open()
+        return self
+
+    def open(self) -> None:
+        """The master's own DDS participant: its node, the Step and /clock publishers, the Done
+        and Register subscriptions."""
+        global _dds_started
+        _dds_started = True
         self.ctx = Context()
         rclpy.init(
             context=self.ctx, domain_id=self.domain, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO
@@ -256,16 +372,17 @@ class LockstepMaster:
         self.pub_clock = self.node.create_publisher(ros_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, DATA_QOS)
         self.sub_done = self.subscribe("atlas_msgs/msg/Done", DONE_TOPIC, self._on_done, raw=True)
         self.sub_reg = self.subscribe("atlas_msgs/msg/Register", REGISTER_TOPIC, self._on_register, raw=True)
-        return self
 
     def __exit__(self, *exc):
         try:
             self.procs.stop_all(self.grace_s)
         finally:
             try:
-                self.node.destroy_node()
+                if self.node is not None:
+                    self.node.destroy_node()
             finally:
-                rclpy.try_shutdown(context=self.ctx)
+                if self.node is not None:
+                    rclpy.try_shutdown(context=self.ctx)
                 self._lock.close()
                 for s, h in self._old_signals.items():
                     signal.signal(s, h)
@@ -278,10 +395,14 @@ class LockstepMaster:
         self._ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.ctx.handle)
         return sub
 
-    def start(self, name: str, cmd: list[str], env_extra: dict) -> None:
+    def start(self, name: str, cmd: list[str], env_extra: dict, main=None, argv=None) -> None:
+        """Start a node process: ``cmd`` exec'd, or with ``main`` forked (``Processes.fork``)."""
         env = self.procs.env(self.domain, name)
         env.update(env_extra)
-        self.procs.start(name, cmd, env)
+        if main is not None:
+            self.procs.fork(name, cmd, env, main, argv)
+        else:
+            self.procs.start(name, cmd, env)
 
     # -- the wait loop ----------------------------------------------------------------
     def spin_once(self, timeout_s: float) -> None:
@@ -480,8 +601,11 @@ class LockstepMaster:
         self.pub_step.publish(lockstep.encode_step(t_ns, index, steps, events))
         usage.publishes += 1
         if clock:  # after the Step: the nodes' wake-up comes first
-            self.pub_clock.publish(_encode_clock(messages.clock(t_ns)))
-            usage.publishes += 1
+            if not self.n_steps % 64:  # /clock is for outside tools: written while one listens
+                self._clock_readers = self.pub_clock.get_subscription_count()
+            if self._clock_readers:
+                self.pub_clock.publish(_encode_clock(messages.clock(t_ns)))
+                usage.publishes += 1
         for s in steps:
             self.outstanding[(s.module, index)] = t_ns
         self.n_steps += 1
@@ -540,6 +664,9 @@ class LockstepMaster:
         Before the first Step nobody waits: every process gets SIGTERM at once."""
         self.usage.end()
         self.usage.save(self.out_dir)
+        if self.node is None:  # the processes could not all be started: nothing was sent
+            self.grace_s = 0.0
+            return
         if self.n_steps and not aborted:
             # a few heartbeat periods (fastdds.xml: 50 ms) for the repair of any sample the
             # recorder missed, while every writer is still alive: a node may exit as soon as

@@ -14,7 +14,7 @@ without asking the master:
 - on a data topic, the plan gives how many messages are published up to any instant
   (every module publishes exactly one message per due output);
 - on /atlas/events, the ``__recorder__`` item of Step k carries each module's cumulative
-  count of events through instant k - 2 (as its Dones reported them; LOCKSTEP.md); the
+  count of events through instant k - LOOKAHEAD (2; as its Dones reported them; LOCKSTEP.md); the
   events of one module are those whose ``source`` field is the module's name, in the
   order it published them.
 
@@ -52,7 +52,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from atlas_sim.ros import lockstep
-from atlas_sim.ros.lockstep import RECORDER
+from atlas_sim.ros.lockstep import LOOKAHEAD, RECORDER
 from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, STEP_TOPIC
 from atlas_io import cdr, messages
 from atlas_io.cdr import ros_class
@@ -225,7 +225,7 @@ class RecorderNode(Node):
         self.batches.add(CLOCK_TOPIC, _encode_clock(messages.clock(s.t_ns)))
         item = s.items.get(RECORDER)
         if item is not None:
-            self.batches.events_through(s.index - 2, dict(item[1]))
+            self.batches.events_through(s.index - LOOKAHEAD, dict(item[1]))
 
     def spin_once(self, timeout_s: float) -> None:
         """Wait up to timeout_s and take every message there is (RecorderError: the bag failed)."""
