@@ -1,0 +1,788 @@
+"""The DDS message path on this machine: what a message costs under each transport and QoS setting.
+
+    ./atlas python -m atlas_sim.bench.transport [--quick] [--settings NAME,...] [--json FILE]
+
+Real OS processes, each with its own rclpy context, in a ROS domain of their own (100..120,
+apart from the runs' 11..99), exchange raw CDR bytes (``publisher.publish(bytes)``, taken with
+``take_message(..., raw=True)`` in a hand-written rcl wait-set loop, as atlas_sim.ros.node and
+atlas_sim.ros.master do). For each setting:
+
+- ping-pong: a writer and one reader; the reader echoes each 480-byte message back; round trip
+  (median and 90th percentile of the individual round trips, microseconds);
+- fan-out, lockstep-like: one writer and 1 or 2 readers, each its own process; the writer
+  publishes one 480-byte message and waits for a small acknowledgement (32 bytes) from every
+  reader before the next, like the master's barrier; N rounds. Each process measures its own
+  ``getrusage(RUSAGE_SELF)`` (every thread: Python's and Fast DDS's) over the N rounds and its main
+  thread's ``RUSAGE_THREAD``; the figures are summed over all processes and given per round.
+
+A round with R readers carries 2R deliveries ("hops": R data, R acknowledgements), so CPU per
+hop = CPU per round / 2R. Every measurement is repeated (``--repeats``, at least 3 by default) in
+fresh processes, the settings interleaved, and min / median are given: another heavy process on
+this 2-core machine shows up as a high median, seldom in the min.
+
+The settings vary one thing at a time from what atlas uses today (``atlas``: SHM transport,
+RELIABLE / VOLATILE / KEEP_ALL depth 1000, writer heartbeat 50 ms, synchronous publication,
+reader wait-set timeout 200 ms, writer 50 ms). See docs/TRANSPORT.md for the figures.
+
+Every child is in the process group of its set and gets SIGTERM if this process dies; the group
+is killed in a ``finally``, and at the end the tool checks that none of its processes is left.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import os
+import platform
+import signal
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+DOMAIN_RANGE = range(100, 121)
+LOCK_DIR = "/tmp/atlas-domains"
+MSG_BYTES = 480
+ACK_BYTES = 32
+# CDR of std_msgs/msg/UInt8MultiArray: encapsulation, layout.dim (empty), layout.data_offset, data length
+_HDR = struct.Struct("<4sIII")
+_BODY = struct.Struct("<QBB")  # sequence number, mode, reader id
+PING, WARM, MEAS, STOP = 1, 2, 3, 4
+WRITER_TIMEOUT_MS = 50  # the master's poll period (atlas_sim.ros.master.POLL_S)
+RESEND_S = 0.2  # best effort: a round without every acknowledgement is sent again after this
+CHILD_TAG = "atlas_sim.bench.transport"
+SET_TIMEOUT_S = 90.0
+ACK_DEPTH_MIN = 10
+
+HB50 = "<times><heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod></times>"
+ASYNC = "<qos><publishMode><kind>ASYNCHRONOUS</kind></publishMode></qos>"
+REALLOC = "<historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>"
+# readers send no positive ACKNACK; the writer holds a sample 100 ms, then takes it as acknowledged
+NO_PACKS_W = (
+    "<qos><disablePositiveAcks><enabled>true</enabled>"
+    "<duration><sec>0</sec><nanosec>100000000</nanosec></duration></disablePositiveAcks></qos>"
+)
+NO_PACKS_R = "<qos><disablePositiveAcks><enabled>true</enabled></disablePositiveAcks></qos>"
+
+
+@dataclass(frozen=True)
+class Group:
+    """What is fixed per process: transport, Fast DDS profile, rmw environment."""
+
+    transport: str | None  # FASTDDS_BUILTIN_TRANSPORTS (None: unset, a user transport in the profile)
+    writer_xml: str = HB50
+    reader_xml: str = ""
+    shm: tuple[int, int] | None = None  # user SHM transport: segment size (bytes), port queue capacity
+    env: tuple[tuple[str, str], ...] = ()
+
+    def profile(self) -> str:
+        parts = [
+            '<?xml version="1.0" encoding="UTF-8" ?>',
+            '<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">',
+            "<profiles>",
+        ]
+        if self.shm is not None:
+            seg, queue = self.shm
+            parts += [
+                "<transport_descriptors><transport_descriptor>",
+                "<transport_id>bench_shm</transport_id><type>SHM</type>",
+                f"<segment_size>{seg}</segment_size><port_queue_capacity>{queue}</port_queue_capacity>",
+                "</transport_descriptor></transport_descriptors>",
+                '<participant profile_name="bench_participant" is_default_profile="true"><rtps>',
+                "<userTransports><transport_id>bench_shm</transport_id></userTransports>",
+                "<useBuiltinTransports>false</useBuiltinTransports>",
+                "</rtps></participant>",
+            ]
+        parts.append(
+            f'<data_writer profile_name="bench_writer" is_default_profile="true">{self.writer_xml}</data_writer>'
+        )
+        parts.append(
+            f'<data_reader profile_name="bench_reader" is_default_profile="true">{self.reader_xml}</data_reader>'
+        )
+        parts += ["</profiles>", "</dds>", ""]
+        return "\n".join(parts)
+
+
+GROUPS = {
+    "shm": Group("SHM"),
+    # discovery range SUBNET (the default): the builtin transports as FASTDDS_BUILTIN_TRANSPORTS says
+    "udp": Group("UDPv4"),
+    "default": Group("DEFAULT"),
+    # what atlas_sim.ros.master makes of a transport other than SHM: range LOCALHOST, with which
+    # rmw_fastrtps sets the transports itself (SHM and UDP on localhost), FASTDDS_BUILTIN_TRANSPORTS unheeded
+    "udp_localhost": Group("UDPv4", env=(("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),)),
+    "hb_default": Group("SHM", writer_xml=""),
+    "async_xml": Group("SHM", writer_xml=HB50 + ASYNC),
+    "async_xml_qos_from_xml": Group(
+        "SHM",
+        writer_xml=HB50 + ASYNC + REALLOC,
+        reader_xml=REALLOC,
+        env=(("RMW_FASTRTPS_USE_QOS_FROM_XML", "1"),),
+    ),
+    "async_env": Group("SHM", env=(("RMW_FASTRTPS_PUBLICATION_MODE", "ASYNCHRONOUS"),)),
+    "no_positive_acks": Group("SHM", writer_xml=HB50 + NO_PACKS_W, reader_xml=NO_PACKS_R),
+    "shm_small": Group(None, shm=(64 * 1024, 16)),
+    "shm_large": Group(None, shm=(4 * 1024 * 1024, 4096)),
+}
+
+
+@dataclass(frozen=True)
+class Setting:
+    name: str
+    group: str
+    what: str
+    reliability: str = "RELIABLE"
+    history: str = "KEEP_ALL"
+    depth: int = 1000
+    timeout_ms: int = 200  # the readers' wait-set timeout; -1: infinite
+
+    def case(self) -> dict:
+        return {
+            "name": self.name,
+            "reliability": self.reliability,
+            "history": self.history,
+            "depth": self.depth,
+            "timeout_ms": self.timeout_ms,
+        }
+
+
+SETTINGS = [
+    Setting("atlas", "shm", "today: SHM, RELIABLE, KEEP_ALL 1000, heartbeat 50 ms, sync, wait 200 ms"),
+    Setting("udp", "udp", "FASTDDS_BUILTIN_TRANSPORTS=UDPv4 (loopback UDP, no SHM)"),
+    Setting("default", "default", "FASTDDS_BUILTIN_TRANSPORTS=DEFAULT (UDPv4 + SHM)"),
+    Setting("udp_localhost", "udp_localhost", "UDPv4 + ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (as atlas sets)"),
+    Setting("keep_last_1", "shm", "KEEP_LAST depth 1", history="KEEP_LAST", depth=1),
+    Setting("keep_last_10", "shm", "KEEP_LAST depth 10", history="KEEP_LAST", depth=10),
+    Setting("keep_last_1000", "shm", "KEEP_LAST depth 1000", history="KEEP_LAST", depth=1000),
+    Setting("best_effort", "shm", "BEST_EFFORT (KEEP_ALL 1000)", reliability="BEST_EFFORT"),
+    Setting("hb_default", "hb_default", "Fast DDS default heartbeat period (3 s)"),
+    Setting("async_xml", "async_xml", "XML publishMode ASYNCHRONOUS only (rmw overrides it)"),
+    Setting(
+        "async_xml_qos_from_xml",
+        "async_xml_qos_from_xml",
+        "XML publishMode ASYNCHRONOUS + RMW_FASTRTPS_USE_QOS_FROM_XML=1",
+    ),
+    Setting("async_env", "async_env", "RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS"),
+    Setting("wait_1ms", "shm", "reader wait-set timeout 1 ms", timeout_ms=1),
+    Setting("wait_50ms", "shm", "reader wait-set timeout 50 ms", timeout_ms=50),
+    Setting("wait_inf", "shm", "reader wait-set timeout infinite", timeout_ms=-1),
+    Setting("no_positive_acks", "no_positive_acks", "XML disablePositiveAcks on writers and readers (keep 100 ms)"),
+    Setting("shm_small", "shm_small", "XML SHM transport: segment 64 KiB, port queue 16"),
+    Setting("shm_large", "shm_large", "XML SHM transport: segment 4 MiB, port queue 4096"),
+]
+BY_NAME = {s.name: s for s in SETTINGS}
+QUICK = ["atlas", "udp", "keep_last_1", "best_effort", "hb_default", "async_env", "wait_inf"]
+
+
+# -- the child processes --------------------------------------------------------------------------
+
+
+def _msg(seq: int, mode: int, rid: int, size: int) -> bytes:
+    n = size - _HDR.size
+    body = _BODY.pack(seq, mode, rid)
+    return _HDR.pack(b"\x00\x01\x00\x00", 0, 0, n) + body + bytes(n - len(body))
+
+
+def _parse(data: bytes) -> tuple[int, int, int]:
+    return _BODY.unpack_from(data, _HDR.size)
+
+
+def _snap() -> tuple:
+    import resource
+
+    s = resource.getrusage(resource.RUSAGE_SELF)
+    t = resource.getrusage(resource.RUSAGE_THREAD)
+    return (
+        time.perf_counter_ns(),
+        round((s.ru_utime + s.ru_stime) * 1e9),
+        s.ru_nvcsw,
+        s.ru_nivcsw,
+        round((t.ru_utime + t.ru_stime) * 1e9),
+        t.ru_nvcsw,
+    )
+
+
+def _window(a: tuple, b: tuple, **extra) -> dict:
+    keys = ("wall_ns", "cpu_ns", "vcsw", "ivcsw", "py_cpu_ns", "py_vcsw")
+    d = {k: y - x for k, x, y in zip(keys, a, b)}
+    d.update(extra)
+    return d
+
+
+def _shm_maps() -> list[int]:
+    """Sizes of the Fast DDS shared-memory segments this process maps (the transport in use)."""
+    sizes = []
+    try:
+        with open("/proc/self/maps") as fh:
+            for line in fh:
+                if "/dev/shm/fastrtps_" in line and "port" not in line.rsplit("/", 1)[-1]:
+                    lo, hi = line.split()[0].split("-")
+                    sizes.append(int(hi, 16) - int(lo, 16))
+    except OSError:
+        pass
+    return sorted(set(sizes))
+
+
+class _Child:
+    def __init__(self, role: str, rid: int):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from std_msgs.msg import UInt8MultiArray
+
+        self.rclpy, self._rclpy, self.type = rclpy, _rclpy, UInt8MultiArray
+        self.role, self.rid = role, rid
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        # no parameter services, no rosout: idle endpoints that only slow the start
+        self.node = rclpy.create_node(
+            f"bench_{role}{rid}", context=self.ctx, start_parameter_services=False, enable_rosout=False
+        )
+        self.ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.ctx.handle)
+        self.stop = False
+
+    def qos(self, case: dict, depth_min: int = 1):
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        return QoSProfile(
+            history=HistoryPolicy[case["history"]],
+            depth=max(case["depth"], depth_min),
+            reliability=ReliabilityPolicy[case["reliability"]],
+            durability=DurabilityPolicy.VOLATILE,
+        )
+
+    def endpoints(self, k: str, case: dict, out_topic: str, in_topic: str):
+        """The case's QoS on the data topic; on the acknowledgement topic, which every reader
+        writes to, a KEEP_LAST depth of at least ACK_DEPTH_MIN: with depth 1 the writer's reader
+        keeps only the last of two acknowledgements that arrive together, and the round never
+        completes (a many-to-one topic like Done cannot be KEEP_LAST 1)."""
+        data, ack = self.qos(case), self.qos(case, ACK_DEPTH_MIN)
+        out_qos, in_qos = (data, ack) if out_topic == "data" else (ack, data)
+        pub = self.node.create_publisher(self.type, f"/bench{k}/{out_topic}", out_qos)
+        sub = self.node.create_subscription(self.type, f"/bench{k}/{in_topic}", lambda _m: None, in_qos, raw=True)
+        return pub, sub
+
+    def wait_matched(self, pub, sub, n: int, limit_s: float = 20.0) -> None:
+        """Poll the match counts: every 2 ms at first, then at most every 20 ms (a reader that
+        waits for the next phase while the others measure stays nearly idle)."""
+        t0 = time.monotonic()
+        while pub.get_subscription_count() < n or sub.get_publisher_count() < n:
+            dt = time.monotonic() - t0
+            if dt > limit_s:
+                raise RuntimeError(f"{self.role}{self.rid}: endpoints not matched within {limit_s} s")
+            time.sleep(min(0.002 + dt / 10, 0.02))
+
+    def take(self, sub, timeout_ns: int) -> list[bytes]:
+        """One wait of the wait set (as atlas's loops do), then every sample that is there."""
+        ws = self.ws
+        ws.clear_entities()
+        ws.add_subscription(sub.handle)
+        ws.wait(timeout_ns)
+        if sub.handle.pointer not in ws.get_ready_entities("subscription"):
+            return []
+        out = []
+        h, ty = sub.handle, sub.msg_type
+        while True:
+            got = h.take_message(ty, True)
+            if got is None:
+                return out
+            out.append(got[0])
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
+def _writer(c: _Child, k: str, case: dict, readers: int, n: int, ping: int, warm: int) -> dict:
+    pub, sub = c.endpoints(k, case, "data", "ack")
+    c.wait_matched(pub, sub, readers)
+    reliable = case["reliability"] == "RELIABLE"
+    timeout_ns = WRITER_TIMEOUT_MS * 1_000_000
+    state = {"resends": 0, "empty": 0}
+
+    def round_(seq: int, mode: int, limit_s: float = 20.0) -> bool:
+        data = _msg(seq, mode, 0, MSG_BYTES)
+        pub.publish(data)
+        got = set()
+        t_pub = t0 = time.monotonic()
+        while len(got) < readers:
+            msgs = c.take(sub, timeout_ns)
+            if not msgs:
+                state["empty"] += 1
+            for m in msgs:
+                s, _mode, rid = _parse(m)
+                if s == seq:
+                    got.add(rid)
+            now = time.monotonic()
+            if len(got) < readers and not reliable and now - t_pub > RESEND_S:
+                pub.publish(data)
+                state["resends"] += 1
+                t_pub = now
+            if now - t0 > limit_s:
+                if mode == STOP:
+                    return False
+                raise RuntimeError(f"writer: round {seq} (mode {mode}) without every acknowledgement in {limit_s} s")
+        return True
+
+    seq = 0
+    rtt = []
+    for _ in range(ping):
+        t0 = time.perf_counter_ns()
+        round_(seq, PING)
+        rtt.append(time.perf_counter_ns() - t0)
+        seq += 1
+    for _ in range(warm):
+        round_(seq, WARM)
+        seq += 1
+    state["resends"] = state["empty"] = 0
+    a = _snap()
+    for _ in range(n):
+        round_(seq, MEAS)
+        seq += 1
+    b = _snap()
+    res = _window(a, b, resends=state["resends"], empty_wakeups=state["empty"])
+    stopped = round_(seq, STOP, limit_s=2.0)
+    if rtt:
+        rtt.sort()
+        res["rtt_us"] = [x / 1e3 for x in rtt]
+    res["stop_acked"] = stopped
+    c.node.destroy_publisher(pub)
+    c.node.destroy_subscription(sub)
+    return res
+
+
+def _reader(c: _Child, k: str, case: dict) -> dict:
+    from rclpy.duration import Duration
+
+    pub, sub = c.endpoints(k, case, "ack", "data")
+    c.wait_matched(pub, sub, 1, limit_s=SET_TIMEOUT_S)
+    timeout_ns = case["timeout_ms"] * 1_000_000 if case["timeout_ms"] >= 0 else -1
+    last = -1
+    a = b = None
+    empty = 0
+    empty_at_start = 0
+    deadline = time.monotonic() + SET_TIMEOUT_S
+    while b is None:
+        msgs = c.take(sub, timeout_ns)
+        if not msgs:
+            empty += 1
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"reader{c.rid}: no STOP within {SET_TIMEOUT_S} s")
+            continue
+        for m in msgs:
+            seq, mode, _rid = _parse(m)
+            if mode == PING:
+                pub.publish(m)
+                continue
+            if seq > last:
+                last = seq
+                if mode == MEAS and a is None:
+                    a = _snap()
+                    empty_at_start = empty
+                elif mode == STOP and b is None:
+                    b = _snap()
+            pub.publish(_msg(seq, mode, c.rid, ACK_BYTES))
+    if a is None:
+        a = b
+    res = _window(a, b, empty_wakeups=empty - empty_at_start)
+    if case["reliability"] == "RELIABLE":
+        pub.wait_for_all_acked(Duration(seconds=1))
+    else:
+        time.sleep(RESEND_S * 2)  # a resent STOP finds the acknowledgement writer still there
+        while c.take(sub, 0):
+            pass
+    c.node.destroy_publisher(pub)
+    c.node.destroy_subscription(sub)
+    return res
+
+
+def child_main(args) -> int:
+    cases = json.loads(args.cases)
+    phases = [int(x) for x in args.readers.split(",")]
+    c = _Child(args.child, args.id)
+
+    def on_signal(_signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_signal)
+    out = {"role": args.child, "id": args.id, "cases": []}
+    try:
+        for k, case in enumerate(cases):
+            # phase R1: the writer and reader 1 (ping-pong first), then R2: the writer and readers 1, 2...
+            got = {}
+            for r in phases:
+                if args.child == "writer":
+                    got[f"R{r}"] = _writer(c, f"{k}r{r}", case, r, args.n, args.ping if r == 1 else 0, args.warm)
+                elif args.id <= r:
+                    got[f"R{r}"] = _reader(c, f"{k}r{r}", case)
+            out["cases"].append(got)
+        out["threads"] = len(os.listdir("/proc/self/task"))
+        out["shm_segments"] = _shm_maps()
+    finally:
+        c.close()
+    print(json.dumps(out), flush=True)
+    return 0
+
+
+# -- the parent ------------------------------------------------------------------------------------
+
+
+def acquire_domain():
+    """A free ROS domain id in 100..120, its lock file held for the whole measurement."""
+    os.makedirs(LOCK_DIR, exist_ok=True)
+    start = os.getpid() % len(DOMAIN_RANGE)
+    for k in range(len(DOMAIN_RANGE)):
+        dom = DOMAIN_RANGE[(start + k) % len(DOMAIN_RANGE)]
+        fh = open(os.path.join(LOCK_DIR, f"{dom}.lock"), "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return dom, fh
+        except OSError:
+            fh.close()
+    raise RuntimeError("no free ROS domain id in 100..120")
+
+
+def _die_with_parent():
+    import ctypes
+
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+_CLEARED = (
+    "FASTDDS_BUILTIN_TRANSPORTS",
+    "FASTRTPS_DEFAULT_PROFILES_FILE",
+    "FASTDDS_DEFAULT_PROFILES_FILE",
+    "RMW_FASTRTPS_USE_QOS_FROM_XML",
+    "RMW_FASTRTPS_PUBLICATION_MODE",
+    "ROS_AUTOMATIC_DISCOVERY_RANGE",
+    "ROS_LOCALHOST_ONLY",
+    "ROS_STATIC_PEERS",
+    "ROS_DISCOVERY_SERVER",
+)
+
+
+def group_env(group: str, domain: int, tmp: str) -> dict:
+    g = GROUPS[group]
+    env = {k: v for k, v in os.environ.items() if k not in _CLEARED}
+    path = os.path.join(tmp, f"{group}.xml")
+    with open(path, "w") as fh:
+        fh.write(g.profile())
+    env.update({"ROS_DOMAIN_ID": str(domain), "RMW_IMPLEMENTATION": "rmw_fastrtps_cpp"})
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = path
+    if g.transport is not None:
+        env["FASTDDS_BUILTIN_TRANSPORTS"] = g.transport
+    env.update(dict(g.env))
+    return env
+
+
+@dataclass
+class Runner:
+    domain: int
+    tmp: str
+    pgids: set = field(default_factory=set)
+
+    def run_set(self, group: str, cases: list[dict], phases: tuple, n: int, ping: int, warm: int) -> list[dict]:
+        """One writer and max(phases) readers, each its own process, through every case, each case
+        in phases of 1, 2... readers; the children's reports (writer first)."""
+        env = group_env(group, self.domain, self.tmp)
+        readers = max(phases)
+        base = [sys.executable, "-m", CHILD_TAG, "--cases", json.dumps(cases), "--readers", ",".join(map(str, phases))]
+        cmds = [base + ["--child", "writer", "--id", "0", "--n", str(n), "--ping", str(ping), "--warm", str(warm)]]
+        cmds += [base + ["--child", "reader", "--id", str(r + 1)] for r in range(readers)]
+        procs: list[subprocess.Popen] = []
+        logs = []
+        try:
+            pgid = 0
+            for i, cmd in enumerate(cmds):
+                log = open(os.path.join(self.tmp, f"{group}-{readers}-{i}.log"), "w+")
+                logs.append(log)
+                p = subprocess.Popen(
+                    cmd,
+                    env=env,
+                    cwd=self.tmp,
+                    stdout=subprocess.PIPE,
+                    stderr=log,
+                    stdin=subprocess.DEVNULL,
+                    process_group=pgid,
+                    preexec_fn=_die_with_parent,
+                )
+                procs.append(p)
+                if pgid == 0:
+                    pgid = p.pid
+                    self.pgids.add(pgid)
+            deadline = time.monotonic() + SET_TIMEOUT_S
+            outs = []
+            for p, log in zip(procs, logs):
+                out, _ = p.communicate(timeout=max(deadline - time.monotonic(), 1.0))
+                if p.returncode != 0:
+                    log.seek(0)
+                    tail = log.read()[-2000:]
+                    raise RuntimeError(f"{group} ({readers} readers): a child exited with {p.returncode}:\n{tail}")
+                lines = out.strip().splitlines()
+                rep = json.loads(lines[-1])
+                log.seek(0)
+                # Fast DDS logs its errors (an XML profile it rejects, a transport it cannot open) on stdout
+                rep["dds_errors"] = [_plain(x) for x in lines[:-1] + log.read().splitlines() if " Error]" in _plain(x)]
+                outs.append(rep)
+            return outs
+        finally:
+            if any(p.poll() is None for p in procs):
+                try:
+                    os.killpg(procs[0].pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+            for p in procs:
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+            for log in logs:
+                log.close()
+
+    def leftovers(self) -> list[str]:
+        """Processes of this tool still alive (none expected)."""
+        ps = subprocess.run(["ps", "-eo", "pid=,pgid=,args="], capture_output=True, text=True).stdout
+        left = []
+        for line in ps.splitlines():
+            parts = line.split(None, 2)
+            if len(parts) == 3 and int(parts[1]) in self.pgids and CHILD_TAG in parts[2]:
+                left.append(line.strip())
+        return left
+
+
+def _plain(line: str) -> str:
+    """A log line without its terminal colour codes."""
+    import re
+
+    return re.sub(r"\x1b\[[0-9;]*m", "", line).strip()
+
+
+def _sum(reports: list[dict], k: int, phase: str) -> dict:
+    """The figures of case k in a phase, summed over the processes that took part in it."""
+    reports = [r for r in reports if phase in r["cases"][k]]
+    cases = [r["cases"][k][phase] for r in reports]
+    tot = {key: sum(c[key] for c in cases) for key in ("cpu_ns", "vcsw", "ivcsw", "py_cpu_ns", "py_vcsw")}
+    tot["wall_ns"] = cases[0]["wall_ns"]  # the writer's window
+    tot["resends"] = cases[0].get("resends", 0)
+    tot["empty_wakeups"] = sum(c["empty_wakeups"] for c in cases)
+    tot["threads"] = [r["threads"] for r in reports]
+    tot["shm_segments"] = sorted({s for r in reports for s in r["shm_segments"]})
+    tot["dds_errors"] = sorted({e for r in reports for e in r.get("dds_errors", [])})
+    tot["writer_cpu_ns"] = cases[0]["cpu_ns"]
+    if "rtt_us" in cases[0]:
+        rtt = cases[0]["rtt_us"]
+        tot["rtt_med_us"] = statistics.median(rtt)
+        tot["rtt_p90_us"] = rtt[int(0.9 * (len(rtt) - 1))]
+    return tot
+
+
+def measure(names: list[str], n: int, ping: int, warm: int, repeats: int, readers=(1, 2), log=print) -> dict:
+    """{setting: {"R1": [per repeat], "R2": [...]}} and the run's facts."""
+    groups: dict[str, list[Setting]] = {}
+    for name in names:
+        s = BY_NAME[name]
+        groups.setdefault(s.group, []).append(s)
+    raw = {name: {f"R{r}": [] for r in readers} for name in names}
+    domain, lock = acquire_domain()
+    shm_before = _shm_files()
+    t0 = time.monotonic()
+    runner = None
+    try:
+        with tempfile.TemporaryDirectory(prefix="atlas-transport-") as tmp:
+            runner = Runner(domain, tmp)
+            for rep in range(repeats):
+                for group, settings in groups.items():
+                    cases = [s.case() for s in settings]
+                    reports = runner.run_set(group, cases, readers, n, ping, warm)
+                    for k, s in enumerate(settings):
+                        for r in readers:
+                            raw[s.name][f"R{r}"].append(_sum(reports, k, f"R{r}"))
+                log(f"repeat {rep + 1}/{repeats} done ({time.monotonic() - t0:.0f} s)")
+    finally:
+        lock.close()
+    left = runner.leftovers() if runner else []
+    for line in left:  # never expected: kill what is left, and say so
+        try:
+            os.killpg(int(line.split()[1]), signal.SIGKILL)
+        except (ProcessLookupError, ValueError):
+            pass
+    return {
+        "raw": raw,
+        "domain": domain,
+        "elapsed_s": round(time.monotonic() - t0, 1),
+        "leftover_processes": left,
+        "leftover_shm_files": sorted(_shm_files() - shm_before),
+    }
+
+
+def _shm_files() -> set[str]:
+    try:
+        return {f for f in os.listdir("/dev/shm") if "fastrtps" in f}
+    except OSError:
+        return set()
+
+
+def _mm(xs: list[float], nd: int = 0) -> dict:
+    return {"min": round(min(xs), nd), "median": round(statistics.median(xs), nd)}
+
+
+def summarize(raw: dict, n: int) -> dict:
+    """Per setting and reader count: min / median over the repeats of each per-round figure."""
+    out = {}
+    for name, per in raw.items():
+        row = {"what": BY_NAME[name].what}
+        for key, reps in per.items():
+            if not reps:
+                continue
+            r = int(key[1:])
+            row[key] = {
+                "cpu_us_per_round": _mm([x["cpu_ns"] / n / 1e3 for x in reps], 1),
+                "cpu_us_per_hop": _mm([x["cpu_ns"] / n / 1e3 / (2 * r) for x in reps], 1),
+                "writer_cpu_us_per_round": _mm([x["writer_cpu_ns"] / n / 1e3 for x in reps], 1),
+                "py_cpu_us_per_round": _mm([x["py_cpu_ns"] / n / 1e3 for x in reps], 1),
+                "vcsw_per_round": _mm([x["vcsw"] / n for x in reps], 2),
+                "ivcsw_per_round": _mm([x["ivcsw"] / n for x in reps], 2),
+                "py_vcsw_per_round": _mm([x["py_vcsw"] / n for x in reps], 2),
+                "wall_us_per_round": _mm([x["wall_ns"] / n / 1e3 for x in reps], 1),
+                "empty_wakeups_per_round": _mm([x["empty_wakeups"] / n for x in reps], 3),
+                "resends": max(x["resends"] for x in reps),
+                "threads": reps[-1]["threads"],
+                "shm_segment_bytes": reps[-1]["shm_segments"],
+                "dds_errors": sorted({e for x in reps for e in x["dds_errors"]}),
+            }
+            if "rtt_med_us" in reps[0]:
+                row[key]["rtt_us"] = _mm([x["rtt_med_us"] for x in reps], 1)
+                row[key]["rtt_p90_us"] = _mm([x["rtt_p90_us"] for x in reps], 1)
+        out[name] = row
+    return out
+
+
+def format_table(summary: dict) -> str:
+    def mm(d, key, fmt="{:.0f}"):
+        if not d:
+            return "-"
+        v = d[key]
+        return f"{fmt.format(v['min'])}/{fmt.format(v['median'])}"
+
+    head = (
+        "setting",
+        "CPU us/round R1",
+        "CPU us/round R2",
+        "CPU us/hop R2",
+        "vcsw/round R2",
+        "ivcsw/round R2",
+        "py vcsw R2",
+        "wall us/round R1",
+        "wall us/round R2",
+        "RTT us",
+        "threads",
+        "SHM",
+    )
+    rows = [head]
+    for name, row in summary.items():
+        r1, r2 = row.get("R1"), row.get("R2")
+        rows.append(
+            (
+                name,
+                mm(r1, "cpu_us_per_round"),
+                mm(r2, "cpu_us_per_round"),
+                mm(r2, "cpu_us_per_hop"),
+                mm(r2, "vcsw_per_round", "{:.1f}"),
+                mm(r2, "ivcsw_per_round", "{:.2f}"),
+                mm(r2, "py_vcsw_per_round", "{:.1f}"),
+                mm(r1, "wall_us_per_round"),
+                mm(r2, "wall_us_per_round"),
+                mm(r1, "rtt_us"),
+                "/".join(map(str, (r2 or r1)["threads"])),
+                "yes" if (r2 or r1)["shm_segment_bytes"] else "no",
+            )
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in rows]
+    lines.insert(1, "-" * len(lines[0]))
+    return (
+        "\n".join(lines)
+        + "\n(min/median over the repeats; R1, R2: 1 or 2 readers; per round: one message and its acks)"
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m atlas_sim.bench.transport", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help=f"fewer settings ({', '.join(QUICK)}) and messages")
+    ap.add_argument("--settings", help="comma-separated setting names: " + ", ".join(BY_NAME))
+    ap.add_argument("--n", type=int, help="fan-out rounds per measurement (default 3000, quick 1000)")
+    ap.add_argument("--ping", type=int, help="ping-pong round trips (default 500, quick 200)")
+    ap.add_argument("--warm", type=int, default=100, help="fan-out rounds before the measured ones")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--readers", default="1,2", help="reader counts of the fan-out (default 1,2)")
+    ap.add_argument("--json", default=None, help="output file (default runs/bench/transport.json)")
+    # a child process of a measurement
+    ap.add_argument("--child", choices=("writer", "reader"), help=argparse.SUPPRESS)
+    ap.add_argument("--id", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--cases", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        args.n = args.n or 0
+        args.ping = args.ping or 0
+        return child_main(args)
+
+    names = args.settings.split(",") if args.settings else (QUICK if args.quick else [s.name for s in SETTINGS])
+    unknown = [x for x in names if x not in BY_NAME]
+    if unknown:
+        ap.error(f"unknown settings {unknown}; known: {', '.join(BY_NAME)}")
+    n = args.n or (1000 if args.quick else 3000)
+    ping = args.ping if args.ping is not None else (200 if args.quick else 500)
+    readers = tuple(int(x) for x in args.readers.split(","))
+    root = os.environ.get("ATLAS_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = args.json or os.path.join(root, "runs", "bench", "transport.json")
+    load0 = os.getloadavg()
+    res = measure(names, n, ping, args.warm, args.repeats, readers, log=lambda s: print(s, file=sys.stderr))
+    summary = summarize(res["raw"], n)
+    doc = {
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %z"),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "loadavg_before": load0},
+        "loadavg_after": os.getloadavg(),
+        "params": {
+            "n": n,
+            "ping": ping,
+            "warm": args.warm,
+            "repeats": args.repeats,
+            "readers": list(readers),
+            "msg_bytes": MSG_BYTES,
+            "ack_bytes": ACK_BYTES,
+            "writer_timeout_ms": WRITER_TIMEOUT_MS,
+        },
+        "settings": {s: BY_NAME[s].case() | {"group": BY_NAME[s].group} for s in names},
+        "summary": summary,
+        "raw": res["raw"],
+        "domain": res["domain"],
+        "elapsed_s": res["elapsed_s"],
+        "leftover_processes": res["leftover_processes"],
+        "leftover_shm_files": res["leftover_shm_files"],
+    }
+    for row in doc["raw"].values():  # the individual round trips stay out of the file
+        for reps in row.values():
+            for x in reps:
+                x.pop("rtt_us", None)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w") as fh:
+        json.dump(doc, fh, indent=1)
+    print(format_table(summary))
+    for name, row in summary.items():
+        errs = sorted({e for key in ("R1", "R2") for e in row.get(key, {}).get("dds_errors", [])})
+        for e in errs[:5]:
+            print(f"warning: {name}: Fast DDS said: {e}", file=sys.stderr)
+    print(
+        f"{n} rounds, {args.repeats} repeats, {res['elapsed_s']} s, load average {load0[0]:.1f} before, "
+        f"{doc['loadavg_after'][0]:.1f} after; leftover processes: {len(res['leftover_processes'])}; json: {path}"
+    )
+    return 1 if res["leftover_processes"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
