@@ -56,7 +56,9 @@ WRITER_TIMEOUT_MS = 50  # the master's poll period (atlas_sim.ros.master.POLL_S)
 RESEND_S = 0.2  # best effort: a round without every acknowledgement is sent again after this
 CHILD_TAG = "atlas_sim.bench.transport"
 SET_TIMEOUT_S = 90.0
+SLOW_SET_S = 15.0
 ACK_DEPTH_MIN = 10
+IDLE_S = 0.3  # phase R1: the writer waits this long before the first message
 
 HB50 = "<times><heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod></times>"
 ASYNC = "<qos><publishMode><kind>ASYNCHRONOUS</kind></publishMode></qos>"
@@ -181,6 +183,11 @@ QUICK = ["atlas", "udp", "keep_last_1", "best_effort", "hb_default", "async_env"
 # -- the child processes --------------------------------------------------------------------------
 
 
+def _log(text: str) -> None:
+    """A child's progress, with its clock, on its stderr (the set's log file)."""
+    print(f"{time.monotonic():.3f} {text}", file=sys.stderr, flush=True)
+
+
 def _msg(seq: int, mode: int, rid: int, size: int) -> bytes:
     n = size - _HDR.size
     body = _BODY.pack(seq, mode, rid)
@@ -191,7 +198,7 @@ def _parse(data: bytes) -> tuple[int, int, int]:
     return _BODY.unpack_from(data, _HDR.size)
 
 
-def _snap() -> tuple:
+def _snap(calls=(0, 0, 0)) -> tuple:
     import resource
 
     s = resource.getrusage(resource.RUSAGE_SELF)
@@ -203,11 +210,12 @@ def _snap() -> tuple:
         s.ru_nivcsw,
         round((t.ru_utime + t.ru_stime) * 1e9),
         t.ru_nvcsw,
+        *calls,
     )
 
 
 def _window(a: tuple, b: tuple, **extra) -> dict:
-    keys = ("wall_ns", "cpu_ns", "vcsw", "ivcsw", "py_cpu_ns", "py_vcsw")
+    keys = ("wall_ns", "cpu_ns", "vcsw", "ivcsw", "py_cpu_ns", "py_vcsw", "publish_ns", "wait_ns", "take_ns")
     d = {k: y - x for k, x, y in zip(keys, a, b)}
     d.update(extra)
     return d
@@ -243,7 +251,7 @@ class _Child:
             f"bench_{role}{rid}", context=self.ctx, start_parameter_services=False, enable_rosout=False
         )
         self.ws = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, self.ctx.handle)
-        self.stop = False
+        self.calls = [0, 0, 0]  # main-thread CPU (ns) in publish, in the wait, in take_message
 
     def qos(self, case: dict, depth_min: int = 1):
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -276,19 +284,29 @@ class _Child:
                 raise RuntimeError(f"{self.role}{self.rid}: endpoints not matched within {limit_s} s")
             time.sleep(min(0.002 + dt / 10, 0.02))
 
+    def publish(self, pub, data: bytes) -> None:
+        t0 = time.thread_time_ns()
+        pub.publish(data)
+        self.calls[0] += time.thread_time_ns() - t0
+
     def take(self, sub, timeout_ns: int) -> list[bytes]:
         """One wait of the wait set (as atlas's loops do), then every sample that is there."""
-        ws = self.ws
+        ws, calls, clock = self.ws, self.calls, time.thread_time_ns
+        t0 = clock()
         ws.clear_entities()
         ws.add_subscription(sub.handle)
         ws.wait(timeout_ns)
-        if sub.handle.pointer not in ws.get_ready_entities("subscription"):
+        ready = sub.handle.pointer in ws.get_ready_entities("subscription")
+        t1 = clock()
+        calls[1] += t1 - t0
+        if not ready:
             return []
         out = []
         h, ty = sub.handle, sub.msg_type
         while True:
             got = h.take_message(ty, True)
             if got is None:
+                calls[2] += clock() - t1
                 return out
             out.append(got[0])
 
@@ -300,13 +318,14 @@ class _Child:
 def _writer(c: _Child, k: str, case: dict, readers: int, n: int, ping: int, warm: int) -> dict:
     pub, sub = c.endpoints(k, case, "data", "ack")
     c.wait_matched(pub, sub, readers)
+    _log(f"writer: {k} matched")
     reliable = case["reliability"] == "RELIABLE"
     timeout_ns = WRITER_TIMEOUT_MS * 1_000_000
     state = {"resends": 0, "empty": 0}
 
     def round_(seq: int, mode: int, limit_s: float = 20.0) -> bool:
         data = _msg(seq, mode, 0, MSG_BYTES)
-        pub.publish(data)
+        c.publish(pub, data)
         got = set()
         t_pub = t0 = time.monotonic()
         while len(got) < readers:
@@ -319,7 +338,7 @@ def _writer(c: _Child, k: str, case: dict, readers: int, n: int, ping: int, warm
                     got.add(rid)
             now = time.monotonic()
             if len(got) < readers and not reliable and now - t_pub > RESEND_S:
-                pub.publish(data)
+                c.publish(pub, data)
                 state["resends"] += 1
                 t_pub = now
             if now - t0 > limit_s:
@@ -328,6 +347,8 @@ def _writer(c: _Child, k: str, case: dict, readers: int, n: int, ping: int, warm
                 raise RuntimeError(f"writer: round {seq} (mode {mode}) without every acknowledgement in {limit_s} s")
         return True
 
+    if ping:
+        time.sleep(IDLE_S)  # the readers wait: their idle cost
     seq = 0
     rtt = []
     for _ in range(ping):
@@ -339,13 +360,15 @@ def _writer(c: _Child, k: str, case: dict, readers: int, n: int, ping: int, warm
         round_(seq, WARM)
         seq += 1
     state["resends"] = state["empty"] = 0
-    a = _snap()
+    a = _snap(c.calls)
     for _ in range(n):
         round_(seq, MEAS)
         seq += 1
-    b = _snap()
+    b = _snap(c.calls)
     res = _window(a, b, resends=state["resends"], empty_wakeups=state["empty"])
+    _log(f"writer: {k} measured")
     stopped = round_(seq, STOP, limit_s=2.0)
+    _log(f"writer: {k} stopped ({stopped})")
     if rtt:
         rtt.sort()
         res["rtt_us"] = [x / 1e3 for x in rtt]
@@ -360,12 +383,14 @@ def _reader(c: _Child, k: str, case: dict) -> dict:
 
     pub, sub = c.endpoints(k, case, "ack", "data")
     c.wait_matched(pub, sub, 1, limit_s=SET_TIMEOUT_S)
+    _log(f"reader{c.rid}: {k} matched")
     timeout_ns = case["timeout_ms"] * 1_000_000 if case["timeout_ms"] >= 0 else -1
     last = -1
-    a = b = None
+    a = b = idle = None
     empty = 0
     empty_at_start = 0
     deadline = time.monotonic() + SET_TIMEOUT_S
+    i0 = _snap()
     while b is None:
         msgs = c.take(sub, timeout_ns)
         if not msgs:
@@ -373,22 +398,26 @@ def _reader(c: _Child, k: str, case: dict) -> dict:
             if time.monotonic() > deadline:
                 raise RuntimeError(f"reader{c.rid}: no STOP within {SET_TIMEOUT_S} s")
             continue
+        if idle is None:  # from matched to the first message: the writer sleeps IDLE_S (phase R1)
+            idle = _window(i0, _snap(), empty_wakeups=empty)
         for m in msgs:
             seq, mode, _rid = _parse(m)
             if mode == PING:
-                pub.publish(m)
+                c.publish(pub, m)
                 continue
             if seq > last:
                 last = seq
                 if mode == MEAS and a is None:
-                    a = _snap()
+                    a = _snap(c.calls)
                     empty_at_start = empty
                 elif mode == STOP and b is None:
-                    b = _snap()
-            pub.publish(_msg(seq, mode, c.rid, ACK_BYTES))
+                    b = _snap(c.calls)
+            c.publish(pub, _msg(seq, mode, c.rid, ACK_BYTES))
     if a is None:
         a = b
     res = _window(a, b, empty_wakeups=empty - empty_at_start)
+    res["idle"] = idle
+    _log(f"reader{c.rid}: {k} stopped")
     if case["reliability"] == "RELIABLE":
         pub.wait_for_all_acked(Duration(seconds=1))
     else:
@@ -403,7 +432,9 @@ def _reader(c: _Child, k: str, case: dict) -> dict:
 def child_main(args) -> int:
     cases = json.loads(args.cases)
     phases = [int(x) for x in args.readers.split(",")]
+    _log(f"{args.child}{args.id}: started")
     c = _Child(args.child, args.id)
+    _log(f"{args.child}{args.id}: node up")
 
     def on_signal(_signum, _frame):
         raise KeyboardInterrupt
@@ -424,6 +455,7 @@ def child_main(args) -> int:
         out["shm_segments"] = _shm_maps()
     finally:
         c.close()
+        _log(f"{args.child}{args.id}: closed")
     print(json.dumps(out), flush=True)
     return 0
 
@@ -484,6 +516,7 @@ class Runner:
     domain: int
     tmp: str
     pgids: set = field(default_factory=set)
+    sets: list = field(default_factory=list)
 
     def run_set(self, group: str, cases: list[dict], phases: tuple, n: int, ping: int, warm: int) -> list[dict]:
         """One writer and max(phases) readers, each its own process, through every case, each case
@@ -495,6 +528,7 @@ class Runner:
         cmds += [base + ["--child", "reader", "--id", str(r + 1)] for r in range(readers)]
         procs: list[subprocess.Popen] = []
         logs = []
+        t_start = time.monotonic()
         try:
             pgid = 0
             for i, cmd in enumerate(cmds):
@@ -528,6 +562,12 @@ class Runner:
                 # Fast DDS logs its errors (an XML profile it rejects, a transport it cannot open) on stdout
                 rep["dds_errors"] = [_plain(x) for x in lines[:-1] + log.read().splitlines() if " Error]" in _plain(x)]
                 outs.append(rep)
+            self.sets.append({"group": group, "s": round(time.monotonic() - t_start, 2)})
+            # say where the time went when a set takes far longer than its messages
+            if time.monotonic() - t_start > SLOW_SET_S + len(cases) * len(phases) * (n + ping) * 2e-3:
+                for log in logs:
+                    log.seek(0)
+                    print(f"slow set {group}, {log.name}:\n{log.read()[-1500:]}", file=sys.stderr)
             return outs
         finally:
             if any(p.poll() is None for p in procs):
@@ -566,7 +606,10 @@ def _sum(reports: list[dict], k: int, phase: str) -> dict:
     """The figures of case k in a phase, summed over the processes that took part in it."""
     reports = [r for r in reports if phase in r["cases"][k]]
     cases = [r["cases"][k][phase] for r in reports]
-    tot = {key: sum(c[key] for c in cases) for key in ("cpu_ns", "vcsw", "ivcsw", "py_cpu_ns", "py_vcsw")}
+    keys = ("cpu_ns", "vcsw", "ivcsw", "py_cpu_ns", "py_vcsw", "publish_ns", "wait_ns", "take_ns")
+    tot = {key: sum(c[key] for c in cases) for key in keys}
+    if phase == "R1" and cases[1:] and cases[1].get("idle"):
+        tot["idle"] = cases[1]["idle"]
     tot["wall_ns"] = cases[0]["wall_ns"]  # the writer's window
     tot["resends"] = cases[0].get("resends", 0)
     tot["empty_wakeups"] = sum(c["empty_wakeups"] for c in cases)
@@ -617,6 +660,7 @@ def measure(names: list[str], n: int, ping: int, warm: int, repeats: int, reader
         "elapsed_s": round(time.monotonic() - t0, 1),
         "leftover_processes": left,
         "leftover_shm_files": sorted(_shm_files() - shm_before),
+        "sets": runner.sets if runner else [],
     }
 
 
@@ -655,6 +699,15 @@ def summarize(raw: dict, n: int) -> dict:
                 "shm_segment_bytes": reps[-1]["shm_segments"],
                 "dds_errors": sorted({e for x in reps for e in x["dds_errors"]}),
             }
+            calls = {
+                f"py_{x}_us_per_round": _mm([r[f"{x}_ns"] / n / 1e3 for r in reps], 1)
+                for x in ("publish", "wait", "take")
+            }
+            row[key].update(calls)
+            idle = [x["idle"] for x in reps if x.get("idle")]
+            if idle:
+                row[key]["idle_reader_cpu_us_per_s"] = _mm([i["cpu_ns"] / i["wall_ns"] * 1e6 for i in idle], 1)
+                row[key]["idle_reader_wakeups_per_s"] = _mm([i["empty_wakeups"] / i["wall_ns"] * 1e9 for i in idle], 1)
             if "rtt_med_us" in reps[0]:
                 row[key]["rtt_us"] = _mm([x["rtt_med_us"] for x in reps], 1)
                 row[key]["rtt_p90_us"] = _mm([x["rtt_p90_us"] for x in reps], 1)
@@ -716,8 +769,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help=f"fewer settings ({', '.join(QUICK)}) and messages")
     ap.add_argument("--settings", help="comma-separated setting names: " + ", ".join(BY_NAME))
     ap.add_argument("--n", type=int, help="fan-out rounds per measurement (default 3000, quick 1000)")
-    ap.add_argument("--ping", type=int, help="ping-pong round trips (default 500, quick 200)")
-    ap.add_argument("--warm", type=int, default=100, help="fan-out rounds before the measured ones")
+    ap.add_argument("--ping", type=int, help="ping-pong round trips (default 300, quick 200)")
+    ap.add_argument("--warm", type=int, default=50, help="fan-out rounds before the measured ones")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--readers", default="1,2", help="reader counts of the fan-out (default 1,2)")
     ap.add_argument("--json", default=None, help="output file (default runs/bench/transport.json)")
@@ -736,7 +789,7 @@ def main(argv=None) -> int:
     if unknown:
         ap.error(f"unknown settings {unknown}; known: {', '.join(BY_NAME)}")
     n = args.n or (1000 if args.quick else 3000)
-    ping = args.ping if args.ping is not None else (200 if args.quick else 500)
+    ping = args.ping if args.ping is not None else (200 if args.quick else 300)
     readers = tuple(int(x) for x in args.readers.split(","))
     root = os.environ.get("ATLAS_ROOT") or os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     path = args.json or os.path.join(root, "runs", "bench", "transport.json")
@@ -762,6 +815,7 @@ def main(argv=None) -> int:
         "raw": res["raw"],
         "domain": res["domain"],
         "elapsed_s": res["elapsed_s"],
+        "sets": res["sets"],
         "leftover_processes": res["leftover_processes"],
         "leftover_shm_files": res["leftover_shm_files"],
     }
