@@ -211,7 +211,10 @@ class HybridRun:
                 except (RunAborted, ModuleError) as exc:
                     outcome, reason = "aborted", str(exc)
                 finally:
-                    m.shutdown(loop.t_end_ns, loop.index + 1, reason, {}, outcome == "aborted", wait_for=())
+                    # every message the nodes reported is in already (_wait_messages): no settling
+                    m.shutdown(
+                        loop.t_end_ns, loop.index + 1, reason, {}, outcome == "aborted", wait_for=(), settle=False
+                    )
         except RunAborted as exc:
             outcome, reason = "aborted", str(exc)
         finally:

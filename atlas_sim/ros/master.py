@@ -202,8 +202,6 @@ class Processes:
         env = dict(os.environ)
         env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", TRANSPORT)
         env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", FASTDDS_PROFILE)
-        if env["FASTDDS_BUILTIN_TRANSPORTS"] != "SHM":
-            env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # SHM is local by nature
         env.update(
             {
                 "ROS_DOMAIN_ID": str(domain),
@@ -657,17 +655,26 @@ class LockstepMaster:
         return expected
 
     def shutdown(
-        self, t_ns: int, index: int, reason: str, expected: dict[str, int], aborted: bool, wait_for=(RECORDER,)
+        self,
+        t_ns: int,
+        index: int,
+        reason: str,
+        expected: dict[str, int],
+        aborted: bool,
+        wait_for=(RECORDER,),
+        settle: bool = True,
     ) -> None:
         """Publish the shutdown Step; wait until the processes in ``wait_for`` have exited (the
         recorder: bag closed), at most RECORDER_WAIT_S. The nodes' grace starts after it.
-        Before the first Step nobody waits: every process gets SIGTERM at once."""
+        Before the first Step nobody waits: every process gets SIGTERM at once. ``settle``:
+        SETTLE_S first, for DDS to repair a sample the recorder node missed (hybrid has every
+        reported message in hand already: no settling)."""
         self.usage.end()
         self.usage.save(self.out_dir)
         if self.node is None:  # the processes could not all be started: nothing was sent
             self.grace_s = 0.0
             return
-        if self.n_steps and not aborted:
+        if self.n_steps and not aborted and settle:
             # a few heartbeat periods (fastdds.xml: 50 ms) for the repair of any sample the
             # recorder missed, while every writer is still alive: a node may exit as soon as
             # it sees the shutdown Step

@@ -34,8 +34,9 @@ writes DIR/record.json (counts, digest, summary inputs). SIGINT/SIGTERM also clo
 bag. A write error (a full disk) ends the process with status 3 after recording the
 error in record.json when it can.
 
-No executor: one rcl wait set over every subscription (as the module node), each wake-up
-takes everything that has arrived.
+No executor: one rcl wait set over every subscription (as the module node); the recorder is
+not on the loop's critical path, so after each wake-up it sleeps BATCH_S and the next one
+takes everything that has arrived meanwhile.
 """
 
 from __future__ import annotations
@@ -157,6 +158,9 @@ class Batches:
 
 
 _encode_clock = cdr.encoder("rosgraph_msgs/msg/Clock")
+#: the recorder sleeps this long after each wake-up, so that the next one takes everything that
+#: arrived meanwhile (a few stops' messages) instead of waking for every message
+BATCH_S = 0.005
 
 
 class RecorderNode(Node):
@@ -300,6 +304,8 @@ def main(argv=None) -> int:
                 node.register()
                 next_reg = time.monotonic() + 0.2
             spin(0.1 if node.stepped else 0.05)
+            if node.stepped:  # not on the loop's critical path: take what arrives in bulk
+                time.sleep(BATCH_S)
         deadline = time.monotonic() + args.drain_s
         while stop["signal"] is None and not node.complete() and not node.failed and time.monotonic() < deadline:
             spin(0.01)
