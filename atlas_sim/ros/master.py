@@ -15,12 +15,19 @@ How
     of ``atlas_io.cdr``), and Dones and Registers are taken as bytes and decoded with the
     same generated codecs (``lockstep.decode_done``).
 
+    A node process is exec'd (``Processes.start``) or, for a generic atlas node, forked from
+    the launcher (``Processes.fork``) once the launcher has imported the node's packages and
+    loaded its kernels and before any DDS participant of its own exists (``can_fork``): the
+    child then starts without the interpreter's start, the imports and the kernels' loading.
+    Either way its pid goes to ``logs/<name>.pid``. Every process counts its DDS calls and
+    reads its CPU and context switches (``atlas_sim.ros.usage``).
+
 Timeouts (the figures atlas_msgs/LOCKSTEP.md states)
     - registration and endpoint matching: the scenario's ``handshake_timeout_s`` (60 s);
     - every awaited Done: the scenario's ``watchdog_s`` (5 s);
     - a process that exits is noticed within POLL_S (50 ms) in every phase;
-    - at the end: SETTLE_S before the shutdown Step (DDS repairs a missed sample while
-      every writer is alive); the recorder gets RECORDER_WAIT_S to close the bag, then every node
+    - at the end: SETTLE_S before the shutdown Step of a distributed run (DDS repairs a
+      missed sample while every writer is alive); the recorder gets RECORDER_WAIT_S to close the bag, then every node
       GRACE_S (ABORT_GRACE_S after an abort) to exit by itself, then SIGTERM, and
       KILL_AFTER_S later SIGKILL. A run that ends before its first Step sends SIGTERM at
       once (nothing is owed to the bag yet).
