@@ -106,7 +106,10 @@ class Launcher:
         prof_dir = os.environ.get("ATLAS_PROFILE_DIR")  # cProfile every atlas process into this folder
         fork = not prof_dir and can_fork()
         if fork:
-            preload(self.plan)
+            try:
+                preload(self.plan)
+            except Exception:  # noqa: BLE001 - exec'd, each node then names what it cannot load
+                fork = False
         live = ["--live-port", str(self.live_port)] if self.live_port is not None else []
         argv = ["--scenario", self.scen_file, "--out", self.out_dir, "--seed", str(self.scen.seed), *live]
         cmd = [*_profiled(py, prof_dir, "recorder"), "-m", "atlas_sim.ros.recorder_node", *argv]
