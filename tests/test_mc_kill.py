@@ -18,10 +18,21 @@ class KillingDke(ToyDke):
 
     def __init__(self, params, ctx):
         marker = params.get("kill_marker")
-        if marker and (params.get("kill_always") or not os.path.exists(marker)):
+        if marker and params.get("kill_always"):
             with open(marker, "a") as fh:
                 fh.write(f"{os.getpid()}\n")
             os._exit(17)
+        if marker:
+            # once: the first builder creates the marker (atomically: two workers may build at
+            # the same moment) and dies; every later one builds
+            try:
+                fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                pass
+            else:
+                os.write(fd, f"{os.getpid()}\n".encode())
+                os.close(fd)
+                os._exit(17)
         super().__init__(params, ctx)
 
 
