@@ -32,7 +32,6 @@ is killed in a ``finally``, and at the end the tool checks that none of its proc
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import os
 import platform
@@ -44,10 +43,10 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 
+from atlas_sim.ros.master import acquire_domain, die_with_parent
 from atlas_sim.ros.transport_peer import ACK_BYTES, MSG_BYTES, WRITER_TIMEOUT_MS
 
 DOMAIN_RANGE = range(100, 121)
-LOCK_DIR = "/tmp/atlas-domains"
 CHILD_TAG = "atlas_sim.ros.transport_peer"
 SET_TIMEOUT_S = 90.0
 SLOW_SET_S = 15.0
@@ -172,27 +171,6 @@ BY_NAME = {s.name: s for s in SETTINGS}
 QUICK = ["atlas", "udp", "keep_last_1", "best_effort", "hb_default", "async_env", "wait_inf"]
 
 
-def acquire_domain():
-    """A free ROS domain id in 100..120, its lock file held for the whole measurement."""
-    os.makedirs(LOCK_DIR, exist_ok=True)
-    start = os.getpid() % len(DOMAIN_RANGE)
-    for k in range(len(DOMAIN_RANGE)):
-        dom = DOMAIN_RANGE[(start + k) % len(DOMAIN_RANGE)]
-        fh = open(os.path.join(LOCK_DIR, f"{dom}.lock"), "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return dom, fh
-        except OSError:
-            fh.close()
-    raise RuntimeError("no free ROS domain id in 100..120")
-
-
-def _die_with_parent():
-    import ctypes
-
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
 _CLEARED = (
     "FASTDDS_BUILTIN_TRANSPORTS",
     "FASTRTPS_DEFAULT_PROFILES_FILE",
@@ -251,7 +229,7 @@ class Runner:
                     stderr=log,
                     stdin=subprocess.DEVNULL,
                     process_group=pgid,
-                    preexec_fn=_die_with_parent,
+                    preexec_fn=die_with_parent,
                 )
                 procs.append(p)
                 if pgid == 0:
@@ -340,7 +318,7 @@ def measure(names: list[str], n: int, ping: int, warm: int, repeats: int, reader
         s = BY_NAME[name]
         groups.setdefault(s.group, []).append(s)
     raw = {name: {f"R{r}": [] for r in readers} for name in names}
-    domain, lock = acquire_domain()
+    domain, lock = acquire_domain(DOMAIN_RANGE)
     shm_before = _shm_files()
     t0 = time.monotonic()
     runner = None

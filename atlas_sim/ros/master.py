@@ -86,22 +86,25 @@ class RunAborted(Exception):
     """The run cannot go on; the text names the node, the step and the cause."""
 
 
-def acquire_domain():
-    """Pick a free ROS domain id and hold its lock file for the run (runs side by side never share one)."""
+def acquire_domain(domains: range = DOMAIN_RANGE):
+    """Pick a free ROS domain id among ``domains`` and hold its lock file for the run (runs side
+    by side never share one)."""
     os.makedirs(LOCK_DIR, exist_ok=True)
-    start = os.getpid() % len(DOMAIN_RANGE)
-    for k in range(len(DOMAIN_RANGE)):
-        dom = DOMAIN_RANGE[(start + k) % len(DOMAIN_RANGE)]
+    start = os.getpid() % len(domains)
+    for k in range(len(domains)):
+        dom = domains[(start + k) % len(domains)]
         fh = open(os.path.join(LOCK_DIR, f"{dom}.lock"), "w")
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
             return dom, fh
         except OSError:
             fh.close()
-    raise RunAborted("no free ROS domain id for an isolated run (all of 11..99 are in use)")
+    raise RunAborted(
+        f"no free ROS domain id for an isolated run (all of {domains.start}..{domains.stop - 1} are in use)"
+    )
 
 
-def _die_with_parent():
+def die_with_parent():
     """In the child before exec: get SIGTERM if the master dies (even by SIGKILL), so that no
     node outlives its run; the recorder then still closes the bag."""
     import ctypes
@@ -149,7 +152,7 @@ def _forked_child(log_fd: int, env: dict, cwd: str, title: str, main, argv) -> N
     rc = 1
     try:
         os.setsid()
-        _die_with_parent()
+        die_with_parent()
         for s in (signal.SIGINT, signal.SIGTERM):
             signal.signal(s, signal.SIG_DFL)
         null = os.open(os.devnull, os.O_RDONLY)
@@ -227,6 +230,14 @@ class Processes:
     def log_name(name: str) -> str:
         return f"logs/{name.strip('_')}.log"
 
+    def _open_log(self, name: str, header: str):
+        """The process's log file, its first line ``# <header>`` (how it was started)."""
+        log = open(os.path.join(self.out_dir, self.log_name(name)), "w")  # noqa: SIM115 - closed by stop_all
+        self.logs[name] = log
+        log.write(f"# {header}\n")
+        log.flush()
+        return log
+
     def _write_pid(self, name: str) -> None:
         with open(os.path.join(self.out_dir, "logs", f"{name.strip('_')}.pid"), "w") as fh:
             fh.write(f"{self.procs[name].pid}\n")
@@ -237,10 +248,7 @@ class Processes:
         would after exec (same session, environment, log and exit status), without paying the
         interpreter's start, the imports and the kernels' loading again. Call before this
         process starts its own DDS participant (a forked child must not inherit one)."""
-        log = open(os.path.join(self.out_dir, self.log_name(name)), "w")
-        self.logs[name] = log
-        log.write(f"# {' '.join(cmd)} (forked)\n")
-        log.flush()
+        log = self._open_log(name, f"{' '.join(cmd)} (forked)")
         sys.stdout.flush()
         sys.stderr.flush()
         cwd = os.environ.get("ATLAS_ROOT", os.getcwd())
@@ -254,10 +262,7 @@ class Processes:
         self._write_pid(name)
 
     def start(self, name: str, cmd: list[str], env: dict) -> None:
-        log = open(os.path.join(self.out_dir, self.log_name(name)), "w")
-        self.logs[name] = log
-        log.write(f"# {' '.join(cmd)}\n")
-        log.flush()
+        log = self._open_log(name, " ".join(cmd))
         try:
             self.procs[name] = subprocess.Popen(
                 cmd,
@@ -266,7 +271,7 @@ class Processes:
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
                 start_new_session=True,
-                preexec_fn=_die_with_parent,
+                preexec_fn=die_with_parent,
                 cwd=os.environ.get("ATLAS_ROOT", os.getcwd()),
             )
         except OSError as exc:
