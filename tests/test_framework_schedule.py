@@ -121,3 +121,25 @@ def test_a_partial_nested_override_keeps_the_enclosing_defaults():
         default.lateral.i_limit,
     )
     assert got.vertical == default.vertical and got.attitude == default.attitude and got.roll == default.roll
+
+
+@pytest.mark.parametrize("name", ["nominal", "divert", "terminal", "odd"])
+def test_the_repeating_pattern_gives_every_instant_as_its_definition(name):
+    # the pattern (one hyperperiod, counts shifted) against every instant computed from the
+    # periods, offsets and latencies; "odd": offsets and latencies that are not multiples of
+    # the periods, so the pattern starts late and counts cross their first message inside it
+    if name == "odd":
+        raw = raw_falling()
+        raw["modules"]["sen"]["offset_s"] = 0.125
+        raw["links"]["/atlas/sen/radar_altimeter"] = {"period_s": 0.75, "offset_s": 0.375, "latency_s": 0.625}
+        raw["t_max_s"] = 30.0
+        scen = parse(raw)
+    else:
+        scen = load(f"scenarios/{name}.yaml")
+    plan = Plan(scen)
+    assert plan._hyper_ns is not None
+    n = 0
+    for t in plan.stops():
+        assert plan.instant(t) == plan._instant_direct(t), t
+        n += 1
+    assert len(plan._pattern) < n / 4  # the pattern repeats: far fewer templates than stops

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import importlib
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Any
 from collections.abc import Callable, Mapping, Sequence
@@ -88,7 +87,7 @@ class ModuleHost:
         self.monitor = monitor
         self.may_terminate = may_terminate  # terminal events are DKE's (the first module of an instant)
         self.module = module
-        self.fifo = {tp: deque() for tp in inputs}
+        self.fifo = {tp: [] for tp in inputs}  # received, not yet handed over, in arrival order
         self.received = {tp: 0 for tp in inputs}
         self.delivered = {tp: 0 for tp in inputs}
         self.outputs = tuple(outputs)
@@ -110,11 +109,16 @@ class ModuleHost:
 
     def step(self, t_ns: int, due: frozenset[str], input_counts) -> StepResult:
         inbox = {}
+        fifo, delivered = self.fifo, self.delivered
         for tp, c in input_counts:
-            q = self.fifo[tp]
-            k = c - self.delivered[tp]
-            inbox[tp] = [q.popleft() for _ in range(k)] if k > 0 else []
-            self.delivered[tp] = max(c, self.delivered[tp])
+            k = c - delivered[tp]
+            if k > 0:
+                q = fifo[tp]
+                inbox[tp] = q[:k]
+                del q[:k]
+                delivered[tp] = c
+            else:
+                inbox[tp] = []
         t0 = time.perf_counter_ns()
         res = self.module.step(t_ns, inbox, due)
         self.compute_ns = time.perf_counter_ns() - t0

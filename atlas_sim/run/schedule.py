@@ -14,7 +14,7 @@ count, not a wall-clock wait, is what both run modes use to deliver inputs.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from atlas_core.config import ConfigError
 from atlas_core.interfaces import ROLE_ORDER
@@ -22,8 +22,9 @@ from atlas_core.interfaces import ROLE_ORDER
 MIN_TICK_NS = 1_000_000  # 1 ms: a finer base tick means the figures do not fit together
 
 
-@dataclass(frozen=True)
-class ModuleStep:
+class ModuleStep(NamedTuple):
+    """One module's step at an instant: what it must publish and the inputs it must have had."""
+
     module: str
     due_outputs: frozenset[str]
     input_counts: tuple[tuple[str, int], ...]  # (topic, cumulative count due)
@@ -91,6 +92,7 @@ class Plan:
         self.outputs = {m: tuple(l.topic for l in scen.links if l.producer == m) for m in self.modules}
         self.inputs = {m: tuple(l.topic for l in scen.links if m in l.consumers) for m in self.modules}
         self.t_max_ns = scen.t_max_ns
+        self._pattern_init()
 
     # -- validation -------------------------------------------------------------------
     def _figures(self):
@@ -173,7 +175,48 @@ class Plan:
                     nxt[m.name] = t + m.period_ns
 
     def instant(self, t: int) -> list[ModuleStep]:
-        """The modules due at t, in the in-instant order, with their due outputs and input counts."""
+        """The modules due at t, in the in-instant order, with their due outputs and input counts.
+
+        From the repeating pattern once t is past every offset and latency (``_pattern_init``):
+        the instant one hyperperiod earlier holds the same modules and outputs, and every count
+        one hyperperiod's worth of messages fewer."""
+        if t < self._periodic_from_ns or self._hyper_ns is None:
+            return self._instant_direct(t)
+        phase = (t - self._periodic_from_ns) % self._hyper_ns
+        hit = self._pattern.get(phase)
+        if hit is None:
+            steps = self._instant_direct(t)
+            per = self._link_period
+            self._pattern[phase] = (
+                t,
+                [(s.module, s.due_outputs, tuple((tp, c, per[tp]) for tp, c in s.input_counts)) for s in steps],
+            )
+            return steps
+        t0, items = hit
+        return [ModuleStep(name, outs, tuple((tp, c + (t - t0) // p) for tp, c, p in ins)) for name, outs, ins in items]
+
+    def _pattern_init(self) -> None:
+        """The hyperperiod (LCM of every module and link period) and the time from which every
+        instant repeats with it: past every offset, and past every link's offset plus latency,
+        where each due count grows by one per link period."""
+        periods = [m.period_ns for m in self.modules.values()] + [l.period_ns for l in self.links.values()]
+        H = 1
+        for p in periods:
+            H = H // math.gcd(H, p) * p
+        start = max(
+            [m.offset_ns for m in self.modules.values()]
+            + [l.offset_ns + l.latency_ns + 1 for l in self.links.values()]
+            + [0]
+        )
+        # a pattern of more stops than this is not worth keeping: every instant is computed
+        small = H // max(min(periods, default=H), 1) <= 100_000 * len(self.modules)
+        self._hyper_ns = H if periods and small else None
+        self._periodic_from_ns = start
+        self._link_period = {tp: l.period_ns for tp, l in self.links.items()}
+        self._pattern: dict[int, tuple[int, list]] = {}
+
+    def _instant_direct(self, t: int) -> list[ModuleStep]:
+        """``instant`` computed from the definitions (every module, link and count at t)."""
         steps = []
         for name in sorted(self.modules, key=lambda n: self.order[n]):
             if not self.module_due(name, t):
