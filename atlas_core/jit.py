@@ -36,6 +36,7 @@ def kernel(fn=None, **options):
     options.setdefault("cache", True)
     options.setdefault("nogil", True)
     options.setdefault("error_model", "numpy")
+    options.setdefault("no_cfunc_wrapper", True)  # never called as a C function: its wrapper only costs compile time
     if fn is None:
         return lambda f: kernel(f, **options)
     kernelcache.mark(fn)
