@@ -260,7 +260,7 @@ def bench_startup(ctx: Context) -> Section:
     }
     sec.row("./atlas run terminal.yaml --mode composed: cold (wall / CPU)", f"{cold:.2f} / {cold_cpu:.2f}", "s")
     sec.row("./atlas run terminal.yaml --mode composed: warm (wall / CPU)", f"{warm:.2f} / {warm_cpu:.2f}", "s")
-    sec.row("  of which start-up: warm minus the run in a warm process", warm - inproc["wall_s"], "s", "<= 1.5 s")
+    sec.row("  of which start-up: warm minus the run in a warm process", warm - inproc["wall_s"], "s", "<= 1.0 s")
     # the CPU of one in-process run: the second of the two repeats is the warm one
     run_cpu = (time.process_time() - c0) / 2
     sec.row("  of which start-up in CPU time", warm_cpu - run_cpu, "s")
