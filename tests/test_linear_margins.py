@@ -89,3 +89,43 @@ def test_high_order_loops_agree_with_the_low_order_ones():
     assert m.gain_margin_db == pytest.approx(exact.gain_margin_db, abs=1e-6)
     assert m.phase_margin_deg == pytest.approx(exact.phase_margin_deg, abs=1e-6)
     assert m.crossover_radps == pytest.approx(exact.crossover_radps, rel=1e-9)
+
+
+def _resonant_loop():
+    # a rigid-body attitude loop (PD on a double integrator, with a lag) times a lightly damped
+    # slosh-like pole-zero pair (zero at 2.2 rad/s below the pole at 2.5 rad/s, as a slosh mode
+    # gives): its peak lifts |L| above 1 at 2.36 rad/s with the phase at +30 deg (-330 deg)
+    rigid = ct.tf([2.0, 1.0], [1.0, 0.0, 0.0]) * ct.tf([1.0], [0.25, 1.0])
+    wz, wp, zeta = 2.2, 2.5, 0.01
+    return rigid * ct.tf([1 / wz**2, 2 * zeta / wz, 1.0], [1 / wp**2, 2 * zeta / wp, 1.0])
+
+
+def test_a_phase_stabilised_resonance_is_judged_by_its_distance_to_the_critical_point():
+    L = _resonant_loop()
+    m = margins(L)
+    # independent truth: the closed loop's characteristic polynomial has no root in the right half-plane
+    num, den = (np.atleast_1d(np.squeeze(x)) for x in ct.tfdata(L))
+    assert np.all(np.roots(np.polyadd(den, num)).real < 0)
+    assert m.stable
+    # three gain crossovers; the resonance's reads +30 deg, 150 deg from the critical point
+    w = np.logspace(-1, 1.5, 20000)
+    H = np.asarray(ct.frequency_response(L, w).complex).ravel()
+    phases = np.degrees(np.angle(H[np.flatnonzero(np.diff(np.sign(np.abs(H) - 1.0)) != 0)]))
+    assert len(phases) == 3 and phases[1] > 0.0
+    assert m.phase_margin_deg == pytest.approx(min(180.0 - abs(phases)), abs=0.2)
+    # the delay margin means what it says: a delay a little shorter keeps the loop stable, a
+    # little longer destabilises it (10th-order Pade, far more accurate than the margin here)
+    for factor, stable in ((0.97, True), (1.03, False)):
+        num_d, den_d = ct.pade(factor * m.delay_margin_s, 10)
+        cl = ct.feedback(L * ct.tf(num_d, den_d), 1)
+        assert bool(np.all(cl.poles().real < 0)) is stable, factor
+
+
+def test_a_mode_the_loop_cannot_see_does_not_make_it_unstable():
+    # a stable first-order loop with an extra diverging state: hidden (neither driven by the
+    # break's input nor seen at its output) it does not count; driven and seen, it does
+    A = np.array([[-1.0, 0.0], [0.0, 0.5]])
+    hidden = ct.ss(A, [[1.0], [0.0]], [[2.0, 0.0]], [[0.0]])
+    seen = ct.ss(A, [[1.0], [1.0]], [[2.0, 0.001]], [[0.0]])  # s^2 + 2.501 s - 1.499: a root at +0.5
+    assert margins(hidden).stable
+    assert not margins(seen).stable

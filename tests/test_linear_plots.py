@@ -180,3 +180,32 @@ def test_tune_figure_keeps_a_hard_touchdown_in_view():
     res["rows"][1]["touchdown_tail"]["v_vertical_mps"] = {"n": 4, "p95": 2.0, "p99": 2.4, "max": 2.5}
     a_v = drawn(tune_figure(res, "vertical", "kd")).axes[3]
     assert a_v.get_ylim()[1] > 2.5
+
+
+def test_the_phase_margin_mark_ends_on_the_curve_of_a_loop_with_a_slosh_resonance():
+    # a rigid attitude loop times a lightly damped slosh-like pole-zero pair: three gain
+    # crossovers, the resonance's at a phase of +30 deg (-330 deg wrapped); the margin is the
+    # distance to -180 deg on either side, and its mark runs from -180 deg to the curve
+    wz, wp, zeta = 2.2, 2.5, 0.01
+    L = (
+        (2 * s + 1)
+        / (s**2 * (0.25 * s + 1))
+        * (s**2 / wz**2 + 2 * zeta * s / wz + 1)
+        / (s**2 / wp**2 + 2 * zeta * s / wp + 1)
+    )
+    m = margins(L)
+    fig = drawn(plots.bode_figure(L, m, "loop with a resonance", REQ))
+    _a_mag, a_ph = fig.axes
+    (mark,) = [
+        ln for ln in a_ph.get_lines() if ln.get_label().startswith("PM ") and "requirement" not in ln.get_label()
+    ]
+    y0, y1 = np.asarray(mark.get_ydata(), float)
+    assert y0 == -180.0 and abs(y1 + 180.0) == pytest.approx(m.phase_margin_deg, abs=1e-6)
+    trace = a_ph.get_lines()[0]
+    w, ph = np.asarray(trace.get_xdata(), float), np.asarray(trace.get_ydata(), float)
+    i = np.nanargmin(np.abs(w - m.crossover_radps))
+    assert ph[i] == pytest.approx(y1, abs=1.0)
+    # both requirement lines of the keep-out band around -180 deg
+    assert hlines_at(a_ph, -180.0 + REQ.phase_margin_min_deg) and hlines_at(a_ph, -180.0 - REQ.phase_margin_min_deg)
+    for ax in fig.axes:
+        one_legend_entry_per_trace(ax)

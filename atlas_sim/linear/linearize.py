@@ -128,7 +128,7 @@ def analyse(
     from atlas_sim.linear import loops as lp
     from atlas_sim.linear import plots as lplots
     from atlas_sim.linear import reference as rf
-    from atlas_sim.linear.margins import json_safe, margins
+    from atlas_sim.linear.margins import frozen_time_min_radps, json_safe, margins
     from atlas_sim.linear.plant import slosh_modes
 
     wall0 = time.perf_counter()
@@ -137,11 +137,13 @@ def analyse(
     ref = reference or rf.fly(scen, out_dir)
     pts = parse_at(at, ref) if at else rf.default_points(ref)
     Ts, dl, cfg = command_period_s(scen), delays_s(scen), gnc_params(scen)
+    w_min = frozen_time_min_radps(rf.flight_duration_s(ref))
     result = {
         "scenario": scen.name,
         "seed": scen.seed,
         "command_period_s": Ts,
         "delays_s": dl,
+        "frozen_time_min_radps": round(w_min, 6),
         "requirements": {
             "gain_margin_min_db": req.gain_margin_min_db,
             "phase_margin_min_deg": req.phase_margin_min_deg,
@@ -173,7 +175,7 @@ def analyse(
                 }
                 continue
             L = ls.open_loop(name)
-            m = margins(L)
+            m = margins(L, w_min)
             ok = m.passes(req)
             all_pass &= all(ok.values())
             entry["loops"][name] = {"margins": m.as_dict(), "pass": ok}

@@ -9,12 +9,18 @@ Method
     L(j w) (python-control ``frequency_response``) on a dense log grid, up to just below
     Nyquist for a sampled loop; every crossing of |L| = 1 and of the negative real axis is
     refined by bisection on L itself. The phase margin is the smallest over the gain
-    crossovers; the upward gain margin is 1/|L| at the phase crossover with |L| < 1 closest
-    to 1 (the gain increase that destabilises), the downward one the same for |L| > 1 (a
+    crossovers of the distance to the nearest critical point (-180 deg + k 360 deg) on the
+    Nichols chart, 180 deg - |phase| with the phase in (-180, 180]: a lightly damped slosh
+    resonance that lifts |L| above 1 with its phase far from -180 deg (phase-stabilised) has
+    a large margin there, whether its phase reads +24 deg or -336 deg; whether the loop is
+    stable at all is the closed loop's poles (``closed_loop_stable``), not the margin's
+    sign. The upward gain margin is 1/|L| at the phase crossover with |L| < 1 closest to 1 (the gain increase that destabilises), the downward one the same for |L| > 1 (a
     conditionally stable loop, e.g. an inner loop under a closed outer loop). The delay
-    margin is PM [rad] / omega_c at the worst crossover.
+    margin is the smallest delay that brings one crossover's phase down onto a critical
+    point: min over the crossovers of ((phase + 180 deg) mod 360 deg) / omega_c.
 Assumptions
-    Negative feedback around L. No phase crossover: infinite gain margin (``None`` in
+    Negative feedback around L. A frozen-time loop is read only at the frequencies where it
+    holds, from one period per flight up (``frozen_time_min_radps``). No phase crossover: infinite gain margin (``None`` in
     JSON), which passes any requirement.
 References
     python-control ``stability_margins`` (the tests compare with it); Skogestad &
@@ -79,10 +85,10 @@ def json_safe(obj):
     return obj
 
 
-def frequency_grid(L) -> np.ndarray:
-    """Log-spaced frequencies [rad/s]: up to just below Nyquist for a sampled loop."""
+def frequency_grid(L, w_min: float = 1e-4) -> np.ndarray:
+    """Log-spaced frequencies [rad/s] from ``w_min``, up to just below Nyquist for a sampled loop."""
     hi = math.pi / L.dt * (1 - 1e-6) if L.isdtime(strict=True) else 1e4
-    return np.logspace(-4, math.log10(hi), GRID_POINTS)
+    return np.logspace(math.log10(w_min), math.log10(hi), GRID_POINTS)
 
 
 def _L(L, w: float) -> complex:
@@ -103,19 +109,23 @@ def _bisect(L, fn, a: float, b: float) -> float:
     return math.sqrt(a * b)
 
 
-def margins(L) -> Margins:
-    """Margins of the open loop ``L`` (a python-control LTI system, SISO)."""
-    w = frequency_grid(L)
+def margins(L, w_min: float = 1e-4) -> Margins:
+    """Margins of the open loop ``L`` (a python-control LTI system, SISO), read at the
+    frequencies from ``w_min`` [rad/s] up (``frozen_time_min_radps`` for a frozen-time model)."""
+    w = frequency_grid(L, w_min)
     H = np.asarray(ct.frequency_response(L, w).complex).ravel()
     mag = np.abs(H)
-    # gain crossovers
-    pm, w_gc = math.inf, math.nan
+    # gain crossovers: the phase margin is the distance to the nearest critical point, the
+    # delay margin the smallest lag that brings a crossover down onto one
+    pm, w_gc, dm = math.inf, math.nan, math.inf
     for i in np.flatnonzero(np.diff(np.sign(mag - 1.0)) != 0):
         wc = _bisect(L, lambda h: abs(h) - 1.0, w[i], w[i + 1])
-        ph = math.degrees(math.atan2(_L(L, wc).imag, _L(L, wc).real))  # (-180, 180]
-        p = 180.0 + ph if ph <= 0 else ph - 180.0
+        h = _L(L, wc)
+        ph = math.degrees(math.atan2(h.imag, h.real))  # (-180, 180]
+        p = 180.0 - abs(ph)
         if p < pm:
             pm, w_gc = p, wc
+        dm = min(dm, math.radians((ph + 180.0) % 360.0) / wc)
     # phase crossovers: the Nyquist curve crossing the negative real axis
     up, down, w_pc = math.inf, -math.inf, math.nan
     im = H.imag
@@ -129,18 +139,45 @@ def margins(L) -> Margins:
             up, w_pc = g, wp
         elif g < 0 and g > down:
             down = g
-    dm = (
-        math.radians(pm) / w_gc
-        if math.isfinite(pm) and math.isfinite(w_gc) and pm > 0
-        else (math.inf if not math.isfinite(pm) else 0.0)
-    )
     return Margins(up, pm, dm, w_gc, w_pc, closed_loop_stable(L), down)
 
 
+def frozen_time_min_radps(duration_s: float) -> float:
+    """The lowest frequency [rad/s] at which a frozen-time model of a flight that lasts
+    ``duration_s`` is read: one period in the flight, 2 pi / duration. A slower perturbation
+    never completes a cycle, and the trajectory (mass, thrust, attitude, the phase's gains)
+    changes under it: the LTI model says nothing there. The nominal's braking inner loop
+    would otherwise show a 4.3 dB gain margin at 0.00095 rad/s, a period of 1.8 h in a
+    descent of 16 min; every loop crossover of the descent is above 0.1 rad/s."""
+    return 2.0 * math.pi / max(duration_s, 1e-3)
+
+
 def closed_loop_stable(L) -> bool:
-    """1 / (1 + L) stable; modes on the stability boundary within 1e-6 (uncontrolled
-    integrators of the plant, e.g. the position in a rate loop) count as stable."""
-    poles = ct.feedback(L, 1).poles()
-    if L.isdtime(strict=True):
-        return bool(np.all(np.abs(poles) < 1.0 + 1e-6))
-    return bool(np.all(poles.real < 1e-6))
+    """1 / (1 + L) stable, judged on the modes of the loop: a closed-loop mode that the break's
+    input does not excite or its output does not see (PBH test, ``_in_loop``) is not this
+    loop's, whatever its growth. The translation of a phase without position feedback is
+    such a mode: it drifts with the Moon's gravity gradient (|z| = 1.0003 per 0.25 s in the
+    nominal's braking, a time constant of about 750 s) and no loop can change that. Modes on
+    the stability boundary within 1e-6 (uncontrolled integrators) count as stable."""
+    cl = ct.ss(ct.feedback(L, 1))  # a transfer function gets its state-space realisation
+    A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (cl.A, cl.B, cl.C))
+    if A.size == 0:
+        return True
+    poles = np.linalg.eigvals(A)
+    out = np.abs(poles) >= 1.0 + 1e-6 if L.isdtime(strict=True) else poles.real >= 1e-6
+    return not any(_in_loop(A, B, C, lam) for lam in poles[out])
+
+
+HIDDEN_TOL = 1e-9  # PBH rank test: smallest singular value relative to the largest
+
+
+def _in_loop(A, B, C, lam) -> bool:
+    """Mode ``lam`` of (A, B, C) is both controllable and observable (Popov-Belevitch-Hautus):
+    [lam I - A, B] and [lam I - A; C] keep full rank. The drift modes of the descent's loops
+    measure 1e-14 to 1e-21 on this test, the loop's own modes above 1e-4."""
+    M = lam * np.eye(A.shape[0]) - A
+    for X in (np.hstack([M, B]), np.vstack([M, C])):
+        s = np.linalg.svd(X, compute_uv=False)
+        if s[-1] <= HIDDEN_TOL * s[0]:
+            return False
+    return True

@@ -2,10 +2,10 @@
 linearization report.
 
 Conventions
-    The phase is wrapped to (-360, 0] deg, the convention of the phase margin
-    (atlas_sim.linear.margins): PM = phase + 180 deg at the gain crossover, so the
-    -180 deg line is the critical phase and the requirement line sits at
-    -180 + PM_min. A wrap of the phase breaks the trace instead of drawing a vertical
+    The phase is wrapped to (-360, 0] deg, where -180 deg is the one critical phase: the
+    phase margin (atlas_sim.linear.margins) is the distance of the crossover's phase from it,
+    on either side (a phase-stabilised slosh resonance crosses past it), so the requirement
+    lines sit at -180 +- PM_min and the margin's mark runs from -180 deg to the curve. A wrap of the phase breaks the trace instead of drawing a vertical
     jump. The gain requirement is the line at -GM_min dB (and +GM_min dB for a loop
     with a downward margin): |L| at the phase crossover must lie beyond it.
 
@@ -47,6 +47,14 @@ def _response(L, omega):
 
     H = np.asarray(ct.frequency_response(L, omega).complex).reshape(-1)
     return np.abs(H), wrap_phase_deg(np.degrees(np.angle(H)))
+
+
+def crossover_phase_deg(L, margins) -> float:
+    """The phase [deg, wrapped to (-360, 0]] at the gain crossover of the phase margin: -180 + PM
+    or -180 - PM (a phase-stabilised resonance seen past the critical phase), so the margin's
+    mark runs from the critical phase to the curve."""
+    _mag, ph = _response(L, [margins.crossover_radps])
+    return float(ph[0])
 
 
 def omega_grid(L, margins) -> np.ndarray:
@@ -95,20 +103,23 @@ def bode_figure(L, margins, title: str, req: Requirements | None = None) -> Figu
         )
     a2.semilogx(omega, _broken(ph), color="C0", label="phase of L(jw)")
     a2.axhline(-180.0, color="k", lw=0.8, label="-180 deg (critical phase)")
-    a2.axhline(
-        -180.0 + req.phase_margin_min_deg,
-        color="C2",
-        ls=":",
-        lw=1.2,
-        label=f"PM requirement: phase >= {-180.0 + req.phase_margin_min_deg:g} deg at crossover",
-    )
+    for k, side in enumerate((1.0, -1.0)):
+        a2.axhline(
+            -180.0 + side * req.phase_margin_min_deg,
+            color="C2",
+            ls=":",
+            lw=1.2,
+            label=f"PM requirement: phase outside -180 +- {req.phase_margin_min_deg:g} deg at crossover"
+            if k == 0
+            else None,
+        )
     if math.isfinite(margins.crossover_radps):
         wc = margins.crossover_radps
         for a in (a1, a2):
             a.axvline(wc, color="C2", ls="--", lw=0.8, label=f"gain crossover {wc:.3g} rad/s")
         a2.plot(
             [wc, wc],
-            [-180.0, -180.0 + margins.phase_margin_deg],
+            [-180.0, crossover_phase_deg(L, margins)],
             color="C2",
             lw=2.5,
             label=f"PM {margins.phase_margin_deg:.1f} deg (>= {req.phase_margin_min_deg:g}): "
@@ -162,7 +173,7 @@ def nichols_figure(L, margins, title: str, req: Requirements | None = None) -> F
     ax.plot([-180.0], [0.0], "r+", ms=12, mew=2, label="critical point (-180 deg, 0 dB)")
     if math.isfinite(margins.phase_margin_deg):
         ax.plot(
-            [-180.0, -180.0 + margins.phase_margin_deg],
+            [-180.0, crossover_phase_deg(L, margins)],
             [0.0, 0.0],
             color="C2",
             lw=2.5,

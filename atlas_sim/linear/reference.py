@@ -101,6 +101,11 @@ def default_points(ref: Reference) -> list[tuple[str, int]]:
     return pts
 
 
+def flight_duration_s(ref: Reference) -> float:
+    """Duration [s] of the reference flight, from its first phase to its end."""
+    return (max(t1 for _n, _t0, t1 in ref.phases) - min(t0 for _n, t0, _t1 in ref.phases)) * 1e-9
+
+
 def point(ref: Reference, t_ns: int) -> OperatingPoint:
     """The operating point of the kept instant nearest to t_ns."""
     k = nearest(ref, t_ns)
