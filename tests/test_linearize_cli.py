@@ -20,7 +20,7 @@ def linearized(tmp_path_factory):
 
 def test_margins_json_plots_and_report(linearized):
     r, out = linearized
-    assert r.returncode in (0, 1), r.stderr
+    assert r.returncode == 0, r.stdout + r.stderr  # the terminal descent meets the default requirements
     res = json.loads((out / "margins.json").read_text())
     assert [p["label"] for p in res["points"]] == ["terminal middle", "t = 70 s"]
     for pt in res["points"]:
@@ -45,6 +45,25 @@ def test_margins_json_plots_and_report(linearized):
     assert "verdict" in r.stdout
     # no library warning (python-control's deprecated response property, matplotlib) on stderr
     assert r.stderr.strip() == "", r.stderr
+
+
+@pytest.mark.slow
+def test_the_nominal_descent_meets_the_default_margins_at_every_point():
+    # every default point (each phase's middle, the first instant after each gain switch):
+    # the braking and pitch-up loops once failed on a slosh resonance read as a negative phase
+    # margin and on the uncontrolled translation's gravity-gradient drift read as instability
+    from atlas_sim.linear.linearize import analyse
+    from atlas_sim.run.scenario import load
+
+    res = analyse(load(os.path.join(ROOT, "scenarios", "nominal.yaml")), None, None, plots=False)
+    failed = [
+        (pt["label"], name, lp["margins"])
+        for pt in res["points"]
+        for name, lp in pt["loops"].items()
+        if not all(lp["pass"].values())
+    ]
+    assert res["pass"] and not failed, failed
+    assert {pt["phase"] for pt in res["points"]} >= {"braking", "pitch_up", "approach", "terminal"}
 
 
 def test_requirements_as_data_change_the_verdict(tmp_path):
