@@ -6,7 +6,9 @@ Purpose
     geometry_msgs/Vector3Stamped, rcl_interfaces/Log) from the data topics. This module
     builds them as lean messages (``atlas_io.cdr.lean_class``) and encodes them with the
     generated encoders of ``atlas_io.cdr``, like every other message of a run: the bytes
-    are the canonical CDR the recorder digests.
+    are the canonical CDR the recorder digests. The messages of a fixed layout that the
+    recorder derives several times a second (poses, TF, vectors) are written from a
+    :class:`Template` of those bytes, with only the stamp and the numbers packed.
 Assumptions
     Quaternions are given scalar first (atlas, ``atlas_core.frames``) and written x, y, z, w
     (ROS). Point lists are (n, 3) float64 arrays: the encoder writes them as one block
@@ -20,6 +22,9 @@ References
 """
 
 from __future__ import annotations
+
+import struct
+from functools import cache
 
 import numpy as np
 
@@ -95,17 +100,36 @@ def _pose_stamped(t_ns: int, frame_id: str, p_m, q_wxyz) -> PoseStamped:
     return m
 
 
-def pose_stamped(t_ns: int, frame_id: str, p_m, q_wxyz) -> bytes:
-    """geometry_msgs/PoseStamped."""
+def _pose_stamped_generic(t_ns: int, frame_id: str, p_m, q_wxyz) -> bytes:
     return _enc_pose_stamped(_pose_stamped(t_ns, frame_id, p_m, q_wxyz))
 
 
-def vector3_stamped(t_ns: int, frame_id: str, v) -> bytes:
-    """geometry_msgs/Vector3Stamped."""
+def pose_stamped(t_ns: int, frame_id: str, p_m, q_wxyz) -> bytes:
+    """geometry_msgs/PoseStamped."""
+    q = _numbers(q_wxyz)
+    return _pose_template(frame_id)(t_ns, (*_numbers(p_m), q[1], q[2], q[3], q[0]))
+
+
+@cache
+def _pose_template(frame_id: str):
+    return Template.of(lambda t, v: _pose_stamped_generic(t, frame_id, v[:3], (v[6], v[3], v[4], v[5])), 7)
+
+
+def _vector3_stamped_generic(t_ns: int, frame_id: str, v) -> bytes:
     m = _new(Vector3Stamped)
     m.header = header(t_ns, frame_id)
     m.vector = _vector3(v)
     return _enc_vector3_stamped(m)
+
+
+def vector3_stamped(t_ns: int, frame_id: str, v) -> bytes:
+    """geometry_msgs/Vector3Stamped."""
+    return _vector3_template(frame_id)(t_ns, _numbers(v))
+
+
+@cache
+def _vector3_template(frame_id: str):
+    return Template.of(lambda t, v: _vector3_stamped_generic(t, frame_id, v), 3)
 
 
 def path(t_ns: int, frame_id: str, poses) -> bytes:
@@ -144,8 +168,7 @@ class PathEncoder:
         return head[:-4] + self.n.to_bytes(4, "little") + self.poses
 
 
-def transforms(t_ns: int, items) -> bytes:
-    """tf2_msgs/TFMessage from ``items``: (parent frame, child frame, p_m (3), q_wxyz (4))."""
+def _transforms_generic(t_ns: int, items) -> bytes:
     out = []
     for parent, child, p, q in items:
         ts = _new(TransformStamped)
@@ -156,6 +179,110 @@ def transforms(t_ns: int, items) -> bytes:
         tr.rotation = _quaternion(q)
         out.append(ts)
     return _enc_tf(TFMessage(transforms=out))
+
+
+def transforms(t_ns: int, items) -> bytes:
+    """tf2_msgs/TFMessage from ``items``: (parent frame, child frame, p_m (3), q_wxyz (4))."""
+    values = []
+    for _parent, _child, p, q in items:
+        q = _numbers(q)
+        values += (*_numbers(p), q[1], q[2], q[3], q[0])
+    return _tf_template(tuple((parent, child) for parent, child, _p, _q in items))(t_ns, values)
+
+
+@cache
+def _tf_template(frames: tuple[tuple[str, str], ...]):
+    def generic(t_ns, v):
+        return _transforms_generic(
+            t_ns,
+            [
+                (parent, child, v[7 * k : 7 * k + 3], (v[7 * k + 6], *v[7 * k + 3 : 7 * k + 6]))
+                for k, (parent, child) in enumerate(frames)
+            ],
+        )
+
+    return Template.of(generic, 7 * len(frames))
+
+
+class Template:
+    """The CDR bytes of a message whose layout is fixed, with its stamps and numbers as holes.
+
+    Purpose
+        ``Template.of(encode, n)`` takes a function ``encode(t_ns, values) -> bytes`` (the
+        generated encoder of a message built from a sim time and ``n`` float64 numbers) and
+        gives a function of the same arguments that packs only the stamps and the numbers
+        around the constant bytes: one ``struct`` call instead of building and encoding a
+        message.
+    Assumptions
+        Every header stamp of the message is ``t_ns`` and every number is packed as a float64
+        at an offset that does not depend on the values (fixed-size fields after fixed
+        strings). The holes are found by encoding one probe with distinct values; the
+        template is then checked against ``encode`` on a second probe, and ``encode`` itself
+        is returned when they differ (the bytes are those of ``encode`` either way).
+    Limitations
+        Float64 numbers and builtin_interfaces/Time stamps only; no sequence whose length changes.
+    """
+
+    _T_PROBE = (1_234_567_890_123, 987_000_123_456)
+
+    @staticmethod
+    def of(encode, n: int):
+        """The fast form of ``encode`` (or ``encode`` itself when the layout is not fixed)."""
+        try:
+            fn = Template._build(encode, n)
+        except ValueError:
+            return lambda t_ns, values: encode(t_ns, list(values))
+        probe = [-(1.0 + 0.5 ** (k + 7)) * 3.0e5 for k in range(n)]
+        if fn(Template._T_PROBE[1], probe) != encode(Template._T_PROBE[1], probe):
+            return lambda t_ns, values: encode(t_ns, list(values))
+        return fn
+
+    @staticmethod
+    def _build(encode, n: int):
+        t0 = Template._T_PROBE[0]
+        values = [(1.0 + 0.5 ** (k + 3)) * 7.0e7 for k in range(n)]
+        data = encode(t0, values)
+        holes = []  # (offset, "stamp" | value index)
+        st = struct.pack("<iI", *divmod(t0, 1_000_000_000))
+        at = data.find(st)
+        while at >= 0:
+            holes.append((at, -1))
+            at = data.find(st, at + 8)
+        for k, v in enumerate(values):
+            b = struct.pack("<d", v)
+            at = data.find(b)
+            if at < 0 or data.find(b, at + 1) >= 0:
+                raise ValueError("a number is not at one place")
+            holes.append((at, k))
+        holes.sort()
+        fmt, args, pos, consts = "<", [], 0, {}
+        for at, k in holes:
+            if at < pos:
+                raise ValueError("overlapping holes")
+            if at > pos:
+                name = f"c{len(consts)}"
+                consts[name] = data[pos:at]
+                fmt += f"{at - pos}s"
+                args.append(name)
+            if k < 0:
+                fmt += "iI"
+                args += ["sec", "nsec"]
+            else:
+                fmt += "d"
+                args.append(f"v[{k}]")
+            pos = at + 8
+        if pos < len(data):
+            consts[f"c{len(consts)}"] = data[pos:]
+            fmt += f"{len(data) - pos}s"
+            args.append(f"c{len(consts) - 1}")
+        ns = {"_pack": struct.Struct(fmt).pack, **consts}
+        src = (
+            "def fill(t_ns, v):\n"
+            "    sec, nsec = divmod(int(t_ns), 1_000_000_000)\n"
+            f"    return _pack({', '.join(args)})\n"
+        )
+        exec(compile(src, "<viz template>", "exec"), ns)  # noqa: S102 - generated from the probe's layout
+        return ns["fill"]
 
 
 def marker(

@@ -191,3 +191,30 @@ def test_growing_path_is_encoded_once_and_reads_as_the_whole_path(frame):
     st = typestore()
     msg = st.deserialize_cdr(enc.message(9), "nav_msgs/msg/Path")
     assert len(msg.poses) == 40 and bytes(st.serialize_cdr(msg, "nav_msgs/msg/Path")) == enc.message(9)
+
+
+@pytest.mark.parametrize("frame", ["site", "moon_inertial", "x", ""])
+def test_templates_write_the_bytes_of_the_generated_encoders(frame):
+    # GIVEN poses, vectors and transforms of any numbers (signed zeros, tiny and huge values)
+    rng = np.random.default_rng(11)
+    for k in range(300):
+        t = int(rng.integers(0, 3_000_000_000_000))
+        p = rng.normal(size=3) * 10.0 ** rng.integers(-8, 9)
+        q = rng.normal(size=4)
+        if k % 5 == 0:
+            p[1], q[2] = -0.0, 0.0
+        items = [(frame, "lander", p, q), (frame, "lander_estimate", -p, q[::-1])]
+        # THEN the template packs byte for byte what building and encoding the message gives
+        assert vizmsg.pose_stamped(t, frame, p, q) == vizmsg._pose_stamped_generic(t, frame, p, q)
+        assert vizmsg.vector3_stamped(t, frame, p) == vizmsg._vector3_stamped_generic(t, frame, p)
+        assert vizmsg.transforms(t, items) == vizmsg._transforms_generic(t, items)
+        assert vizmsg.transforms(t, items[:1]) == vizmsg._transforms_generic(t, items[:1])
+
+
+def test_a_layout_that_is_not_fixed_falls_back_to_the_encoder():
+    # a number that is written twice has no single place: the encoder itself is used
+    def twice(t_ns, v):
+        return vizmsg._vector3_stamped_generic(t_ns, "site", (v[0], v[0], v[0]))
+
+    fill = vizmsg.Template.of(twice, 1)
+    assert fill(5, [2.5]) == twice(5, [2.5])
