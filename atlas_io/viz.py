@@ -232,7 +232,7 @@ class Template:
             fn = Template._build(encode, n)
         except ValueError:
             return lambda t_ns, values: encode(t_ns, list(values))
-        probe = [-(1.0 + 0.5 ** (k + 7)) * 3.0e5 for k in range(n)]
+        probe = [-(2.5e5 * (k + 1) + 0.2718281828459045) for k in range(n)]
         if fn(Template._T_PROBE[1], probe) != encode(Template._T_PROBE[1], probe):
             return lambda t_ns, values: encode(t_ns, list(values))
         return fn
@@ -240,7 +240,7 @@ class Template:
     @staticmethod
     def _build(encode, n: int):
         t0 = Template._T_PROBE[0]
-        values = [(1.0 + 0.5 ** (k + 3)) * 7.0e7 for k in range(n)]
+        values = [1.0e7 * (k + 1) + 0.3141592653589793 for k in range(n)]
         data = encode(t0, values)
         holes = []  # (offset, "stamp" | value index)
         st = struct.pack("<iI", *divmod(t0, 1_000_000_000))
@@ -310,12 +310,68 @@ def marker(
     return m
 
 
-def marker_array(t_ns: int, frame_id: str, markers) -> bytes:
-    """visualization_msgs/MarkerArray of ``markers`` (``marker``), stamped ``t_ns`` in ``frame_id``."""
+def _marker_array_generic(t_ns: int, frame_id: str, markers) -> bytes:
     h = header(t_ns, frame_id)
     for m in markers:
         m.header = h
     return _enc_markers(MarkerArray(markers=list(markers)))
+
+
+_LOOK = struct.Struct("<3d4f").pack  # a marker's scale and colour, exactly, as part of its template key
+_MARKER_TEMPLATES: dict[tuple, object] = {}
+
+
+def marker_array(t_ns: int, frame_id: str, markers) -> bytes:
+    """visualization_msgs/MarkerArray of ``markers`` (``marker``), stamped ``t_ns`` in ``frame_id``.
+
+    Written from a template of the markers' layout (their names, kinds, looks, whether they
+    have a pose, their point counts) with the poses and points as its numbers."""
+    key, values = [frame_id], []
+    for m in markers:
+        if (
+            m.lifetime is not _LIFETIME
+            or m.texture is not _TEXTURE
+            or m.mesh_file is not _MESH_FILE
+            or m.colors
+            or m.uv_coordinates
+            or m.text
+            or m.texture_resource
+            or m.mesh_resource
+            or m.frame_locked
+            or m.mesh_use_embedded_materials
+            or m.action != ADD
+            or type(m.points) is not _ND
+        ):
+            return _marker_array_generic(t_ns, frame_id, markers)  # not as ``marker`` makes them
+        s, c = m.scale, m.color
+        origin = m.pose is _ORIGIN
+        key.append((m.ns, m.id, m.type, _LOOK(s.x, s.y, s.z, c.r, c.g, c.b, c.a), origin, len(m.points)))
+        if not origin:
+            pt, q = m.pose.position, m.pose.orientation
+            values += (pt.x, pt.y, pt.z, q.x, q.y, q.z, q.w)
+        values += m.points.ravel().tolist()
+    key = tuple(key)
+    fill = _MARKER_TEMPLATES.get(key)
+    if fill is None:
+        if len(_MARKER_TEMPLATES) > 512:
+            _MARKER_TEMPLATES.clear()
+        fill = _MARKER_TEMPLATES[key] = Template.of(lambda t, v: _markers_of(key, t, v), len(values))
+    return fill(t_ns, values)
+
+
+def _markers_of(key: tuple, t_ns: int, values) -> bytes:
+    """The marker array of a template key with these numbers, built and encoded."""
+    frame_id, ms, k = key[0], [], 0
+    for ns, id, kind, look, origin, n in key[1:]:
+        sx, sy, sz, r, g, b, a = struct.unpack("<3d4f", look)
+        p = q = None
+        if not origin:
+            p, q = values[k : k + 3], (values[k + 6], values[k + 3], values[k + 4], values[k + 5])
+            k += 7
+        pts = np.array(values[k : k + 3 * n], dtype=_F8).reshape(n, 3)
+        k += 3 * n
+        ms.append(marker(ns, id, kind, (sx, sy, sz), (r, g, b, a), p, q or (1.0, 0.0, 0.0, 0.0), points=pts))
+    return _marker_array_generic(t_ns, frame_id, ms)
 
 
 def log(t_ns: int, level: int, name: str, text: str) -> bytes:

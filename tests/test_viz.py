@@ -218,3 +218,27 @@ def test_a_layout_that_is_not_fixed_falls_back_to_the_encoder():
 
     fill = vizmsg.Template.of(twice, 1)
     assert fill(5, [2.5]) == twice(5, [2.5])
+
+
+def test_marker_arrays_from_templates_are_the_encoded_markers():
+    # GIVEN marker arrays of every shape the recorder draws: poses or none, any point counts
+    rng = np.random.default_rng(5)
+    for k in range(60):
+        n = int(rng.integers(0, 9))
+        p, q = rng.normal(size=3) * 100.0, rng.normal(size=4)
+        ms = [
+            vizmsg.marker("lander", 0, vizmsg.CUBE, (3.0, 3.5, 3.5), (0.75, 0.75, 0.78, 1.0), p, q),
+            vizmsg.marker("site", 0, vizmsg.CYLINDER, (10.0, 10.0, 0.2), (0.2, 0.9, 0.3, 0.9)),
+            vizmsg.marker(
+                "rcs",
+                k % 3,
+                vizmsg.LINE_LIST,
+                (0.15, 0.0, 0.0),
+                (0.0, 0.0, 0.0, 0.0),
+                points=-p * rng.normal(size=(n, 3)),
+            ),
+        ]
+
+        # THEN the template writes byte for byte the generated encoder's bytes
+        t = int(rng.integers(0, 10**12))
+        assert vizmsg.marker_array(t, "site", ms) == vizmsg._marker_array_generic(t, "site", ms)
