@@ -23,8 +23,10 @@ References
 
 from __future__ import annotations
 
+import array
 import os
 import struct
+import sys
 
 import yaml
 
@@ -37,6 +39,10 @@ _REC = struct.Struct("<BQ").pack
 _MSG = struct.Struct("<BQHIQQ").pack  # opcode, length, channel, sequence, log time, publish time
 _MSG_FIXED = 2 + 4 + 8 + 8
 _DATA_END = _REC(0x0F, 4) + _U32(0)
+
+
+if array.array("Q").itemsize != 8 or sys.byteorder != "little":  # the message indexes are written so
+    raise ImportError("atlas_sim.bag.bagwriter needs a little-endian host with 8-byte array('Q')")
 
 
 def _str(s: str) -> bytes:
@@ -196,7 +202,7 @@ class BagWriter:
         offsets, idx_recs, pos = [], [], start + len(chunk)
         for cid in sorted(index):
             flat = index[cid]
-            rec = _record(0x07, _U16(cid) + _U32(8 * len(flat)) + struct.pack(f"<{len(flat)}Q", *flat))
+            rec = _record(0x07, _U16(cid) + _U32(8 * len(flat)) + array.array("Q", flat).tobytes())
             offsets.append(_U16(cid) + _U64(pos))
             idx_recs.append(rec)
             pos += len(rec)
