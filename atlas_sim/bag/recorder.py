@@ -164,10 +164,14 @@ class Recorder:
 
     def write_msg(self, topic: str, msg) -> None:
         """Record a message object (composed mode): encoded once, canonically."""
+        data = self._enc[topic](msg)
         if topic == EVENTS_TOPIC:
-            self.add(topic, self._enc[topic](msg), msg)
-        else:
-            self.add(topic, self._enc[topic](msg), None, msg if topic in self._wanted else None)
+            self.add(topic, data, msg)
+            return
+        sec, nsec = _STAMP(data, 4)  # as ``add``: one message per instant, no sequence
+        self.batch.append(
+            (sec * 1_000_000_000 + nsec, topic, "", 0, data, None, msg if topic in self._wanted else None)
+        )
 
     def from_wire(self, topic: str, data) -> tuple[bytes, object]:
         """The canonical bytes and the lean message of ``topic`` bytes received from DDS (any

@@ -236,11 +236,15 @@ class VizDeriver:
 
     def _truth_due(self, t: int) -> bool:
         # the truth is also needed for the navigation error of the telemetry of the same instant
-        return any(k.due(t) for k in (self.pt, self.pose, self.mark, self.full_path, self.nav))
+        return self.pt.due(t) or self.pose.due(t) or self.mark.due(t) or self.full_path.due(t) or self.nav.due(t)
 
     def _telemetry_due(self, t: int) -> bool:
-        return any(k.due(t) for k in (self.pt_e, self.pose_e, self.mark_e, self.full_path_e)) or (
-            self.nav.due(t) and self.truth_t == t
+        return (
+            self.pt_e.due(t)
+            or self.pose_e.due(t)
+            or self.mark_e.due(t)
+            or self.full_path_e.due(t)
+            or (self.nav.due(t) and self.truth_t == t)
         )
 
     def finish(self) -> list[tuple[str, int, bytes]]:
