@@ -145,33 +145,32 @@ class Recorder:
             sink.add_topics(self.types)
 
     # -- input -------------------------------------------------------------------------
-    def add(self, topic: str, data: bytes, event=None, msg=None) -> None:
+    def add(self, topic: str, data: bytes, event=None) -> None:
         """Take canonical bytes of ``topic`` into the open batch; on /atlas/events, ``event`` is
         the Event message the bytes encode. Its ``source`` orders it (module docstring): the
         sequence numbers the messages of one (topic, source) in arrival order, which is the
-        publisher's order. ``msg``: the message object the bytes encode, when there is one
-        (the deriver reads its fields instead of the bytes)."""
+        publisher's order."""
         sec, nsec = _STAMP(data, 4)
         t = sec * 1_000_000_000 + nsec
         if topic != EVENTS_TOPIC:
             # one publisher, one message per instant: no two share a stamp, no sequence needed
-            self.batch.append((t, topic, "", 0, data, None, msg))
+            self.batch.append((t, topic, "", 0, data, None))
             return
         key = (topic, event.source)
         n = self._seq.get(key, 0)
         self._seq[key] = n + 1
-        self.batch.append((t, topic, event.source, n, data, event_dict(t, event), None))
+        self.batch.append((t, topic, event.source, n, data, event_dict(t, event)))
 
     def write_msg(self, topic: str, msg) -> None:
-        """Record a message object (composed mode): encoded once, canonically."""
+        """Record a message object (composed mode): encoded once, canonically. Only the bytes
+        are kept (the batch is written a second of sim time later: what is recorded and derived
+        is the message as it was when produced)."""
         data = self._enc[topic](msg)
         if topic == EVENTS_TOPIC:
             self.add(topic, data, msg)
             return
         sec, nsec = _STAMP(data, 4)  # as ``add``: one message per instant, no sequence
-        self.batch.append(
-            (sec * 1_000_000_000 + nsec, topic, "", 0, data, None, msg if topic in self._wanted else None)
-        )
+        self.batch.append((sec * 1_000_000_000 + nsec, topic, "", 0, data, None))
 
     def from_wire(self, topic: str, data) -> tuple[bytes, object]:
         """The canonical bytes and the lean message of ``topic`` bytes received from DDS (any
@@ -205,24 +204,23 @@ class Recorder:
         self._write_batch(sorted(batch))
 
     def _derived(self, batch, feed) -> list:
-        """The batch with the messages derived from it (the topics the deriver reads fed in
-        canonical order: an event as its summary entry, a data message as its object if the
-        batch holds it, else its bytes)."""
+        """The batch with the messages derived from it (the topics the deriver reads, fed in
+        canonical order; an event as its summary entry)."""
         out = list(batch)
         k = 0
         wanted = self._wanted
-        for t, topic, _src, _n, data, event, msg in batch:
+        for t, topic, _src, _n, data, event in batch:
             if topic not in wanted:
                 continue
-            for tp, t_d, d in feed(topic, t, event if event is not None else data if msg is None else msg):
-                out.append((t_d, tp, "~", k, d, None, None))
+            for tp, t_d, d in feed(topic, t, data if event is None else event):
+                out.append((t_d, tp, "~", k, d, None))
                 k += 1
         return out
 
     def _write_batch(self, batch) -> None:
-        items = [(t, topic, data) for t, topic, _src, _n, data, _event, _msg in batch]
+        items = [(t, topic, data) for t, topic, _src, _n, data, _event in batch]
         w, keep, last, cid = self.writer, self._keep, self.last, self.writer.cid
-        for _t, topic, _src, _n, data, event, _msg in batch:
+        for _t, topic, _src, _n, data, event in batch:
             if topic not in cid:
                 ty = self.types[topic]
                 w.add_topic(topic, (ty, msgdef(ty), type_hash(ty)))
@@ -276,9 +274,7 @@ class Recorder:
         try:
             self.flush()
             if self.derive is not None and not self.closed:
-                self._write_batch(
-                    sorted((t, tp, "~", k, d, None, None) for k, (tp, t, d) in enumerate(self.derive.finish()))
-                )
+                self._write_batch(sorted((t, tp, "~", k, d, None) for k, (tp, t, d) in enumerate(self.derive.finish())))
             if not self.closed:
                 self.closed = True
                 self.writer.close()

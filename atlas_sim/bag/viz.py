@@ -29,9 +29,9 @@ Purpose
     ``lander`` and ``lander_estimate`` are the body frame B at the true and estimated pose.
 Assumptions
     Derived only from recorded messages, in the recorder's order, so a bag's derived
-    topics are the same in every run mode. A message is read as the fields it carries,
-    from the message object where the recorder has it (composed mode) or from views of its
-    CDR bytes (``FieldReader``, distributed mode): the same numbers either way. Poses, TF and navigation errors every
+    topics are the same in every run mode. A message is read, when something derived from
+    it is due, as numpy views of the fields of its CDR bytes (``FieldReader``), never
+    decoded whole. Poses, TF and navigation errors every
     ``POSE_PERIOD_NS`` of sim time (truth) or ``ESTIMATE_PERIOD_NS``, navigation errors every
     ``NAV_PERIOD_NS``, markers every ``MARKER_PERIOD_NS``, path points every
     ``PATH_POINT_PERIOD_NS`` and a whole path every ``PATH_PERIOD_NS`` and at the end.
@@ -196,9 +196,9 @@ class VizDeriver:
     def feed(self, topic: str, t_ns: int, raw) -> list[tuple[str, int, bytes]]:
         """Derived messages (topic, stamp, CDR bytes) that this recorded message completes.
 
-        ``raw``: of a data topic, the CDR bytes or the message object they encode, read only
-        when something derived from it is due; of /atlas/events, the event as the summary
-        lists it (``recorder.event_dict``), never decoded again.
+        ``raw``: the CDR bytes of a data topic, read only when something derived from them
+        is due; of /atlas/events, the event as the summary lists it (``recorder.event_dict``),
+        never decoded again. The recorder feeds only the topics of ``wanted``.
         """
         if topic == T_TRUTH:
             self.t_last = t_ns
@@ -217,13 +217,8 @@ class VizDeriver:
             self.raw[topic] = raw
         return []
 
-    def _read(self, topic: str, raw) -> dict:
-        """The fields of a message (CDR bytes or the message object)."""
-        reader = self.readers[topic]
-        if isinstance(raw, (bytes, bytearray, memoryview)):
-            f = reader.read(raw)
-        else:
-            f = {name: getattr(raw, name) for name in reader.fields if hasattr(raw, name)}
+    def _read(self, topic: str, raw: bytes) -> dict:
+        f = self.readers[topic].read(raw)
         self.last[topic] = f
         return f
 
