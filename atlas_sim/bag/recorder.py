@@ -138,6 +138,7 @@ class Recorder:
         self.closed = False
         self._enc = {tp: cdr.encoder(ty) for tp, ty in topics.items()}
         self._dec = {tp: cdr.decoder(ty) for tp, ty in topics.items()}
+        self._wanted = frozenset() if derive is None else derive.wanted
         if derive is not None:
             self.types.update(derive.topics)
         for sink in self.sinks:
@@ -161,8 +162,15 @@ class Recorder:
         self.batch.append((t, topic, event.source, n, data, event_dict(t, event)))
 
     def write_msg(self, topic: str, msg) -> None:
-        """Record a message object (composed mode): encoded once, canonically."""
-        self.add(topic, self._enc[topic](msg), msg if topic == EVENTS_TOPIC else None)
+        """Record a message object (composed mode): encoded once, canonically. Only the bytes
+        are kept (the batch is written a second of sim time later: what is recorded and derived
+        is the message as it was when produced)."""
+        data = self._enc[topic](msg)
+        if topic == EVENTS_TOPIC:
+            self.add(topic, data, msg)
+            return
+        sec, nsec = _STAMP(data, 4)  # as ``add``: one message per instant, no sequence
+        self.batch.append((sec * 1_000_000_000 + nsec, topic, "", 0, data, None))
 
     def from_wire(self, topic: str, data) -> tuple[bytes, object]:
         """The canonical bytes and the lean message of ``topic`` bytes received from DDS (any
@@ -196,11 +204,14 @@ class Recorder:
         self._write_batch(sorted(batch))
 
     def _derived(self, batch, feed) -> list:
-        """The batch with the messages derived from it (fed in canonical order; an event as
-        its summary entry)."""
+        """The batch with the messages derived from it (the topics the deriver reads, fed in
+        canonical order; an event as its summary entry)."""
         out = list(batch)
         k = 0
+        wanted = self._wanted
         for t, topic, _src, _n, data, event in batch:
+            if topic not in wanted:
+                continue
             for tp, t_d, d in feed(topic, t, data if event is None else event):
                 out.append((t_d, tp, "~", k, d, None))
                 k += 1
