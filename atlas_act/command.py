@@ -15,6 +15,13 @@ Checks
     RCS: len(on_time_s) == 24; cycle_s and on-times finite; cycle_s equal to the ACT
     period (within 1 us); 0 <= on_time <= cycle_s (within 1 ns).
 
+Kernel
+    ``gate_commands`` is the same gate on a command already unpacked into arrays (the
+    adapter's fast path; atlas_act.cycle calls it): it decides valid or refused and applies
+    the policy; the reason text of a refused command is built in Python, by ``check_me`` /
+    ``check_rcs``, only when one is refused. The gate's state is held in arrays shared with
+    it (``CommandGate.me_state``, ``.rcs_on_time_s``, ``.count``).
+
 Pure Python/numpy; no ROS import.
 """
 
@@ -26,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from atlas_core.interfaces import T_ME, T_RCS
+from atlas_core.jit import kernel
 
 TOL_THROTTLE = 1e-9
 TOL_CYCLE_S = 1e-6
@@ -112,6 +120,71 @@ def check_rcs(cycle_s, on_time_s, n_thrusters: int, period_s: float):
     return f"rcs_cmd: on-time {t[i]!r} of thruster {i} out of range [0, {cyc}]", None
 
 
+# the unpacked commands of a step (``gate_commands``): integers [has a main-engine command,
+# its on flags as bits (engine i: bit i), has an RCS command]; floats [throttle (n), cycle_s,
+# on-times (n_rcs)]
+IN_HAS_ME, IN_ON_BITS, IN_HAS_RCS = 0, 1, 2
+
+
+@kernel
+def gate_commands(inp_i, inp_f, me, rcs, count, enabled, throttle_min, throttle_max, period_s, shutoff, faults):
+    """The gate on the unpacked commands of a step (layout ``IN_*``; lengths already checked).
+
+    ``me`` (2 n,): the main-engine command in force [on as 0/1 (n), throttle (n)]; ``rcs``
+    (n_rcs,): the RCS on-times in force [s]; ``count`` (1,): refused commands so far. Each
+    updated in place as ``CommandGate.me`` / ``.rcs`` / ``.refuse_*`` do. ``faults`` (2,):
+    1 where the main-engine / RCS command was refused (the caller builds the reason).
+    """
+    n = enabled.shape[0]
+    n_rcs = rcs.shape[0]
+    faults[0] = 0
+    faults[1] = 0
+    if inp_i[IN_HAS_ME] != 0:
+        bits = inp_i[IN_ON_BITS]
+        lo = throttle_min - TOL_THROTTLE
+        hi = throttle_max + TOL_THROTTLE
+        ok = True
+        for i in range(n):
+            x = inp_f[i]
+            on = (bits >> i) & 1
+            if not math.isfinite(x):
+                ok = False
+            elif on != 0 and (enabled[i] == 0 or not lo <= x <= hi):
+                ok = False
+        if ok:
+            for i in range(n):
+                on = (bits >> i) & 1
+                me[i] = 1.0 if on != 0 else 0.0
+                me[n + i] = min(max(inp_f[i], throttle_min), throttle_max) if on != 0 else 0.0
+        else:
+            faults[0] = 1
+            count[0] += 1
+            if shutoff:
+                for i in range(2 * n):
+                    me[i] = 0.0
+    if inp_i[IN_HAS_RCS] != 0:
+        cyc = inp_f[n]
+        ok = math.isfinite(cyc) and not abs(cyc - period_s) > TOL_CYCLE_S
+        clip = False
+        if ok:
+            for i in range(n_rcs):
+                t = inp_f[n + 1 + i]
+                if not (t >= -TOL_ON_TIME_S and t <= cyc + TOL_ON_TIME_S):
+                    ok = False
+                elif t < 0.0 or t > period_s:
+                    clip = True
+        if ok:
+            for i in range(n_rcs):
+                t = inp_f[n + 1 + i]
+                rcs[i] = min(max(t, 0.0), period_s) if clip else t
+        else:
+            faults[1] = 1
+            count[0] += 1
+            if shutoff:
+                for i in range(n_rcs):
+                    rcs[i] = 0.0
+
+
 @dataclass
 class Fault:
     topic: str
@@ -129,6 +202,10 @@ class CommandGate:
     throttle_min, throttle_max : float
     n_thrusters : int
     period_s : float, actuator cycle [s]
+
+    The state is held in arrays updated in place (``gate_commands`` shares them):
+    ``me_state`` (2 n,) [on as 0/1, throttle], ``rcs_on_time_s`` (n_thrusters,) [s],
+    ``count`` (1,).
     """
 
     def __init__(
@@ -139,20 +216,28 @@ class CommandGate:
         self.tmin, self.tmax = throttle_min, throttle_max
         self.n_rcs = n_thrusters
         self.period_s = period_s
+        n = len(self.enabled)
+        self.me_state = np.zeros(2 * n)
+        self.rcs_on_time_s = np.zeros(self.n_rcs)  # the on-times in force [s] (in place)
+        self.count = np.zeros(1, dtype=np.int64)
         self.reset()
 
+    me_on = property(lambda s: [bool(v) for v in s.me_state[: len(s.enabled)]])
+    me_throttle = property(lambda s: s.me_state[len(s.enabled) :])
+    fault_count = property(lambda s: int(s.count[0]))
+
     def reset(self) -> None:
-        n = len(self.enabled)
-        self.me_on = [False] * n
-        self.me_throttle = np.zeros(n)
-        self.rcs_on_time_s = np.zeros(self.n_rcs)
-        self.fault_count = 0
+        self.me_state[:] = 0.0
+        self.rcs_on_time_s[:] = 0.0
+        self.count[0] = 0
 
     def me(self, on, throttle):
         """Offer a main-engine command; returns a Fault or None."""
         reason, on_l, thr = check_me(on, throttle, self.enabled, self.tmin, self.tmax)
         if reason is None:
-            self.me_on, self.me_throttle = on_l, thr
+            n = len(self.enabled)
+            self.me_state[:n] = on_l
+            self.me_state[n:] = thr
             return None
         return self.refuse_me(reason)
 
@@ -160,21 +245,20 @@ class CommandGate:
         """Offer an RCS command; returns a Fault or None."""
         reason, t = check_rcs(cycle_s, on_time_s, self.n_rcs, self.period_s)
         if reason is None:
-            self.rcs_on_time_s = t
+            self.rcs_on_time_s[:] = t
             return None
         return self.refuse_rcs(reason)
 
     def refuse_me(self, reason: str) -> Fault:
         """Count a refused main-engine command and apply the policy."""
-        self.fault_count += 1
+        self.count[0] += 1
         if self.policy == "shutoff":
-            self.me_on = [False] * len(self.enabled)
-            self.me_throttle = np.zeros(len(self.enabled))
+            self.me_state[:] = 0.0
         return Fault(T_ME, reason, self.policy)
 
     def refuse_rcs(self, reason: str) -> Fault:
         """Count a refused RCS command and apply the policy."""
-        self.fault_count += 1
+        self.count[0] += 1
         if self.policy == "shutoff":
-            self.rcs_on_time_s = np.zeros(self.n_rcs)
+            self.rcs_on_time_s[:] = 0.0
         return Fault(T_RCS, reason, self.policy)

@@ -49,6 +49,32 @@ OFF, STARTING, ON, STOPPING, TAILOFF = 0, 1, 2, 3, 4
 PHASE_NAMES = ("off", "starting", "on", "stopping", "tailoff")
 
 
+# engine state layout: integer part (phase, event time [ns]) and float part (y, u, target)
+I_PHASE, I_T_EVENT = 0, 1
+F_Y, F_U, F_TARGET = 0, 1, 2
+
+
+@kernel
+def command_engine(ei, ef, i, t_ns, on, throttle, on_delay_ns, off_delay_ns):
+    """Apply a (valid) command at t_ns to engine i of the state arrays ``ei`` (n, 2) int64
+    [phase, event time ns] and ``ef`` (n, 3) [y, u, target]. Level-triggered: repeating it
+    changes nothing."""
+    ph = ei[i, I_PHASE]
+    if on:
+        ef[i, F_TARGET] = throttle
+        if ph == OFF or ph == TAILOFF:
+            ei[i, I_PHASE] = STARTING
+            ei[i, I_T_EVENT] = t_ns + on_delay_ns
+        elif ph == STOPPING:
+            ei[i, I_PHASE] = ON
+    else:
+        if ph == ON:
+            ei[i, I_PHASE] = STOPPING
+            ei[i, I_T_EVENT] = t_ns + off_delay_ns
+        elif ph == STARTING:
+            ei[i, I_PHASE] = TAILOFF if ef[i, F_Y] > 0.0 else OFF
+
+
 class Engine:
     """One main engine: state machine plus analytic first-order thrust response.
 
@@ -61,9 +87,12 @@ class Engine:
         Scale-factor error k [-].
     bias_N : float
         Thrust bias [N] (acts while on).
+    state : (ei, ef, i), optional
+        Row i of the engines' state arrays (``command_engine``), shared with the cycle
+        kernel of atlas_act.cycle; own arrays if not given.
     """
 
-    def __init__(self, p, thrust_max_N: float, scale_err: float = 0.0, bias_N: float = 0.0):
+    def __init__(self, p, thrust_max_N: float, scale_err: float = 0.0, bias_N: float = 0.0, state=None):
         self.p = p
         self.F_max = float(thrust_max_N)
         self.gain = 1.0 + float(scale_err)
@@ -75,7 +104,17 @@ class Engine:
         self.cut = p.tailoff_cutoff_frac
         self.on_delay_ns = int(round(p.on_delay_s * NS))
         self.off_delay_ns = int(round(p.off_delay_s * NS))
+        if state is None:
+            state = (np.zeros((1, 2), dtype=np.int64), np.zeros((1, 3)), 0)
+        self._ei, self._ef, self._i = state
         self.reset()
+
+    # the state, as views on the shared arrays
+    phase = property(lambda s: int(s._ei[s._i, I_PHASE]), lambda s, v: s._ei.__setitem__((s._i, I_PHASE), v))
+    t_event_ns = property(lambda s: int(s._ei[s._i, I_T_EVENT]), lambda s, v: s._ei.__setitem__((s._i, I_T_EVENT), v))
+    y = property(lambda s: float(s._ef[s._i, F_Y]), lambda s, v: s._ef.__setitem__((s._i, F_Y), v))
+    u = property(lambda s: float(s._ef[s._i, F_U]), lambda s, v: s._ef.__setitem__((s._i, F_U), v))
+    target = property(lambda s: float(s._ef[s._i, F_TARGET]), lambda s, v: s._ef.__setitem__((s._i, F_TARGET), v))
 
     def reset(self) -> None:
         self.phase = OFF
@@ -91,19 +130,9 @@ class Engine:
 
     def command(self, t_ns: int, on: bool, throttle: float) -> None:
         """Apply a (valid) command at t_ns. Level-triggered: repeating it changes nothing."""
-        if on:
-            self.target = float(throttle)
-            if self.phase in (OFF, TAILOFF):
-                self.phase = STARTING
-                self.t_event_ns = t_ns + self.on_delay_ns
-            elif self.phase == STOPPING:
-                self.phase = ON
-        else:
-            if self.phase == ON:
-                self.phase = STOPPING
-                self.t_event_ns = t_ns + self.off_delay_ns
-            elif self.phase == STARTING:
-                self.phase = TAILOFF if self.y > 0.0 else OFF
+        command_engine(
+            self._ei, self._ef, self._i, int(t_ns), bool(on), float(throttle), self.on_delay_ns, self.off_delay_ns
+        )
 
     def flameout(self) -> None:
         """Propellant gone: thrust stops at once."""

@@ -8,7 +8,15 @@ Purpose
 Interface (time is an argument; no clock)
     ``reset()``, ``command_me(t_ns, on, throttle)``, ``command_rcs(on_time_s)`` (valid
     commands only: see atlas_act.command), ``update(t_ns) -> CycleOutput``,
-    ``gauge()``.
+    ``gauge()``; for the module's step, ``cycle(t_ns, gate, recommand)``: the gate on the
+    unpacked commands, then the cycle, in the one kernel atlas_act.cycle.act_cycle, the
+    results packed in ``out_f`` / ``grid`` / ``out_i`` (atlas_act.cycle.pack_layout).
+
+State
+    Preallocated arrays, updated in place, shared by the kernel and the Python path
+    (``update_py``, which finishes the cycles the kernel hands back): the engines' ``ei``,
+    ``ef`` (atlas_act.main_engine), the RCS ``rcs.state``, ``rcs.flags``, the tanks
+    ``tanks.x``, the depletion flags ``flags``.
 
 Propellant
     Per cycle, the main-engine profile is cut where it would use more than the main
@@ -27,14 +35,15 @@ from collections.abc import Callable
 
 import numpy as np
 
+from atlas_act import cycle as cy
 from atlas_act import errors as err
 from atlas_act import profile as pl
+from atlas_act.cycle import total_profile
 from atlas_act.main_engine import MAX_PIECES, OFF, Engine, advance_group
 from atlas_act.propellant import Gauge, Tanks
 from atlas_act.rcs import Rcs
 from atlas_core.rcs_geometry import force_torque_matrix
 from atlas_core.frames import G0_MPS2
-from atlas_core.jit import kernel
 
 NS = 1_000_000_000
 R_REF_B_M = np.zeros(3)
@@ -58,30 +67,6 @@ class CycleOutput:
     main_depleted: bool
     rcs_depleted: bool
     nonfinite: bool = False  # a non-finite value was produced and replaced by zero (never expected)
-
-
-@kernel
-def total_profile(mb, mS, mE, rb, rS, w_main, grid, S, E, mdot_S, mdot_E, integ):
-    """The cycle output of the main-engine profile (mb, mS, mE) and the piecewise-constant
-    RCS profile (rb, rS): their sum on one grid (grid, S, E), the mass flow per tank
-    (main flow split by the feed weights w_main, then the RCS flow) and the integral of
-    every channel over the cycle (integ, (8,)). Buffers preallocated; returns the number
-    of segments."""
-    n = pl.merge_linear_constant_into(mb, mS, mE, rb, rS, grid, S, E)
-    m = S.shape[1]
-    n_main = w_main.shape[0]
-    for c in range(m):
-        integ[c] = 0.0
-    for k in range(n):
-        h = (grid[k + 1] - grid[k]) * (0.5 / NS)
-        for c in range(m):
-            integ[c] += h * (S[k, c] + E[k, c])
-        for t in range(n_main):
-            mdot_S[k, t] = S[k, 6] * w_main[t]
-            mdot_E[k, t] = E[k, 6] * w_main[t]
-        mdot_S[k, n_main] = S[k, 7]
-        mdot_E[k, n_main] = E[k, 7]
-    return n
 
 
 class ActuatorModel:
@@ -111,7 +96,12 @@ class ActuatorModel:
         # --- main engines: truth with per-run errors
         self.eng_err = err.draw_engine_errors(rng_for, pe, vehicle.engine_direction_B, vehicle.engine_isp_s, self.n_eng)
         F = vehicle.engine_thrust_max_N
-        self.engines = [Engine(pe, F, self.eng_err.scale[i], self.eng_err.bias_N[i]) for i in range(self.n_eng)]
+        self.ei = np.zeros((self.n_eng, 2), dtype=np.int64)  # [phase, event time ns] per engine
+        self.ef = np.zeros((self.n_eng, 3))  # [y, u, target] per engine
+        self.engines = [
+            Engine(pe, F, self.eng_err.scale[i], self.eng_err.bias_N[i], state=(self.ei, self.ef, i))
+            for i in range(self.n_eng)
+        ]
         self._zero8 = np.zeros(8)
         self._group_work = (
             np.empty(MAX_PIECES + 1, dtype=np.int64),
@@ -144,16 +134,76 @@ class ActuatorModel:
         self.gauge_model = Gauge(
             params.gauging, self.n_main_tanks, rng_for(err.STREAM_GAUGE_BIAS), rng_for(err.STREAM_GAUGE_NOISE)
         )
+        # --- the cycle kernel: parameters, work and output buffers
+        e0 = self.engines[0]
+        ci = np.zeros(cy.C_SIZE, dtype=np.int64)
+        ci[cy.C_P], ci[cy.C_ON_DELAY], ci[cy.C_OFF_DELAY] = self.P, e0.on_delay_ns, e0.off_delay_ns
+        ci[cy.C_T_FIRE], ci[cy.C_CARRY] = self.rcs.t_fire_ns, int(self.rcs.carry_on)
+        ci[cy.C_DO], ci[cy.C_DC], ci[cy.C_PWM] = self.rcs.do, self.rcs.dc, int(self.rcs.pwm)
+        ci[cy.C_SHUTOFF] = int(params.invalid_command_policy == "shutoff")
+        cf = np.zeros(cy.CF_SIZE)
+        cf[cy.CF_TAU_ON], cf[cy.CF_TOL], cf[cy.CF_RATE], cf[cy.CF_F_MAX] = e0.tau_on, e0.tol, e0.rate, e0.F_max
+        cf[cy.CF_TMIN], cf[cy.CF_TMAX], cf[cy.CF_PERIOD_S] = pe.throttle_min, pe.throttle_max, self.P / 1e9
+        self._ci, self._cf = ci, cf
+        self._enabled = np.array([int(bool(v)) for v in self.enabled], dtype=np.int64)
+        self._gains = np.array([e.gain for e in self.engines])
+        self._biases = np.array([e.bias_frac for e in self.engines])
+        self._g_eng = np.ascontiguousarray(self.g_eng)
+        rows = 4 * MAX_PIECES + self.n_rcs + 8  # bound of the segments of a cycle (the Python path's too)
+        self.grid = np.zeros(rows + 1, dtype=np.int64)
+        self._S, self._E = np.zeros((rows, 8)), np.zeros((rows, 8))
+        nt = self.n_main_tanks + 1
+        self._mdot_S, self._mdot_E = np.zeros((rows, nt)), np.zeros((rows, nt))
+        self._integ = np.zeros(8)
+        self.out_i = np.zeros(cy.O_I_SIZE, dtype=np.int64)
+        self.out_f = np.zeros(cy.pack_layout(self.n_eng, self.n_rcs, nt, rows)[-1])
+        self._r_work = np.zeros((4, self.n_rcs), dtype=np.int64)
+        # no gate: a model commanded directly (command_me / command_rcs)
+        self._no_cmd_i = np.zeros(3, dtype=np.int64)
+        self._no_cmd_f = np.zeros(self.n_eng + 1 + self.n_rcs)
+        self._no_gate = (np.zeros(2 * self.n_eng), np.zeros(self.n_rcs), np.zeros(1, dtype=np.int64))
+        self.flags = np.zeros(2, dtype=np.int64)  # [main depleted, RCS depleted]
+        self.rcs_on_time_cmd_s = np.zeros(self.n_rcs)
         self.reset()
+
+    main_depleted = property(lambda s: bool(s.flags[0]), lambda s, v: s.flags.__setitem__(0, int(v)))
+    rcs_depleted = property(lambda s: bool(s.flags[1]), lambda s, v: s.flags.__setitem__(1, int(v)))
 
     def reset(self) -> None:
         for e in self.engines:
             e.reset()
         self.rcs.reset()
         self.tanks.reset()
-        self.rcs_on_time_cmd_s = np.zeros(self.n_rcs)
-        self.main_depleted = False
-        self.rcs_depleted = False
+        self.rcs_on_time_cmd_s[:] = 0.0
+        self.flags[:] = 0
+        # the kernel's arguments after the gate's (the state arrays of this run)
+        self._state_args = (
+            self._enabled,
+            self.ei,
+            self.ef,
+            self._gains,
+            self._biases,
+            self._g_eng,
+            self.rcs.GT,
+            self.rcs.state,
+            self.rcs.flags,
+            self.rcs_on_time_cmd_s,
+            self.tanks.x,
+            self.flags,
+            *self._group_work,
+            self._r_work,
+            self.rcs._rows,
+            self.rcs._b,
+            self.rcs._v,
+            self.grid,
+            self._S,
+            self._E,
+            self._mdot_S,
+            self._mdot_E,
+            self._integ,
+            self.out_i,
+            self.out_f,
+        )
 
     # ----------------------------------------------------------------- commands
     def command_me(self, t_ns: int, on, throttle) -> None:
@@ -165,7 +215,7 @@ class ActuatorModel:
 
     def command_rcs(self, on_time_s) -> None:
         """Set the on-times [s] (24,) of the coming cycle(s) (valid, in [0, P])."""
-        self.rcs_on_time_cmd_s = np.asarray(on_time_s, dtype=float)
+        self.rcs_on_time_cmd_s[:] = np.asarray(on_time_s, dtype=float)
 
     # ----------------------------------------------------------------- cycle
     def _engines(self, t_ns: int, t1: int):
@@ -203,8 +253,77 @@ class ActuatorModel:
         ]
         return "pl", pl.merge(parts)
 
+    def cycle(self, t_ns: int, gate=None, cmd_i=None, cmd_f=None, recommand: bool = False) -> int:
+        """Run one actuator cycle [t_ns, t_ns + P); returns the number of segments n.
+
+        With a ``gate`` (atlas_act.command.CommandGate) and the unpacked commands of the
+        step (``cmd_i``, ``cmd_f``, layout atlas_act.command ``IN_*``), the gate runs first
+        and, with ``recommand``, the engines and the RCS take its command in force. The
+        results are in ``grid[: n + 1]``, ``out_f`` (atlas_act.cycle.pack_layout) and ``out_i``
+        (faults, non-finite, engines on).
+        """
+        if gate is None:
+            g_me, g_rcs, g_count = self._no_gate
+            cmd_i, cmd_f = self._no_cmd_i, self._no_cmd_f
+        else:
+            g_me, g_rcs, g_count = gate.me_state, gate.rcs_on_time_s, gate.count
+        n = cy.act_cycle(t_ns, recommand, self._ci, self._cf, cmd_i, cmd_f, g_me, g_rcs, g_count, *self._state_args)
+        if n == cy.FALLBACK:
+            n = self._pack(self.update_py(t_ns))
+        return n
+
+    def _pack(self, out: CycleOutput) -> int:
+        """Write a cycle of the Python path into the kernel's output buffers; returns n."""
+        n = len(out.t_ns) - 1
+        o = cy.pack_layout(self.n_eng, self.n_rcs, self.n_main_tanks + 1, n)
+        f = self.out_f
+        self.grid[: n + 1] = out.t_ns
+        f[o[0] : o[1]] = out.thrust_me_N
+        f[o[1] : o[2]] = out.rcs_on_time_s
+        f[o[2] : o[3]] = out.impulse_B_Ns
+        for k, a in enumerate(
+            (
+                out.force_start_B_N,
+                out.force_end_B_N,
+                out.torque_start_B_Nm,
+                out.torque_end_B_Nm,
+                out.mdot_start_kgps,
+                out.mdot_end_kgps,
+            )
+        ):
+            f[o[3 + k] : o[4 + k]] = np.asarray(a).ravel()
+        self.out_i[cy.O_NONFINITE] = int(out.nonfinite)
+        self.out_i[cy.O_ON_BITS] = sum(1 << i for i, on in enumerate(out.me_on) if on)
+        return n
+
     def update(self, t_ns: int) -> CycleOutput:
         """Run one actuator cycle [t_ns, t_ns + P) with the commands in force."""
+        n = self.cycle(t_ns)
+        o = cy.pack_layout(self.n_eng, self.n_rcs, self.n_main_tanks + 1, n)
+        f = self.out_f
+        nt = self.n_main_tanks + 1
+        bits = int(self.out_i[cy.O_ON_BITS])
+        return CycleOutput(
+            t_ns=self.grid[: n + 1].copy(),
+            force_start_B_N=f[o[3] : o[4]].reshape(n, 3).copy(),
+            force_end_B_N=f[o[4] : o[5]].reshape(n, 3).copy(),
+            torque_start_B_Nm=f[o[5] : o[6]].reshape(n, 3).copy(),
+            torque_end_B_Nm=f[o[6] : o[7]].reshape(n, 3).copy(),
+            mdot_start_kgps=f[o[7] : o[8]].reshape(n, nt).copy(),
+            mdot_end_kgps=f[o[8] : o[9]].reshape(n, nt).copy(),
+            thrust_me_N=f[o[0] : o[1]].copy(),
+            me_on=[bool(bits >> i & 1) for i in range(self.n_eng)],
+            rcs_on_time_s=f[o[1] : o[2]].copy(),
+            impulse_B_Ns=f[o[2] : o[3]].copy(),
+            main_depleted=self.main_depleted,
+            rcs_depleted=self.rcs_depleted,
+            nonfinite=bool(self.out_i[cy.O_NONFINITE]),
+        )
+
+    def update_py(self, t_ns: int) -> CycleOutput:
+        """The cycle in Python (numpy and the part kernels), the commands already applied:
+        the cases ``atlas_act.cycle.act_cycle`` hands back, and the reference it is tested
+        against."""
         t1 = t_ns + self.P
         P_s = self.P / NS
         # ---- main engines; cut where the main tanks run dry (once per run)

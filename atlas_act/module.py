@@ -1,9 +1,11 @@
 """ACT adapter: GNC commands in, actuator profile / telemetry / gauging out.
 
 The one place where atlas_msgs messages meet the pure models (atlas_act.model,
-atlas_act.command). Each step: offer every due command to the gate (validation and the
-invalid-command policy), hand the command in force to the model, run one cycle,
-convert the result to messages. Runs unchanged in the composed runner and in the
+atlas_act.command). Each step: unpack the latest due command of each topic into the
+kernel's input arrays (an earlier one, or one that does not unpack, goes through the
+Python gate), run the gate (validation and the invalid-command policy) and the cycle in
+one kernel call (atlas_act.cycle.act_cycle), and wrap copies of its output arrays into
+the messages; a refused command's reason is built in Python only then. Runs unchanged in the composed runner and in the
 generic ROS 2 node (atlas_sim.ros.node).
 
 Inputs: /atlas/gnc/me_cmd (MainEngineCommand), /atlas/gnc/rcs_cmd (RcsCommand); an empty
@@ -15,13 +17,15 @@ raises.
 
 from __future__ import annotations
 
+import itertools
 import json
 from typing import Any
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from atlas_act.command import CommandGate, Fault
+from atlas_act.command import IN_HAS_ME, IN_HAS_RCS, IN_ON_BITS, CommandGate, Fault, check_me, check_rcs
+from atlas_act.cycle import O_ME_FAULT, O_NONFINITE, O_ON_BITS, O_RCS_FAULT, pack_layout
 from atlas_act.model import R_REF_B_M, ActuatorModel
 from atlas_act.params import Params
 from atlas_io.messages import ActuatorProfile, ActuatorTelemetry, Event, PropellantGauging, header
@@ -56,75 +60,144 @@ class ActModule(Module):
             ctx.period_ns / 1e9,
         )
         self.last_fault = ""
-        self.n_tanks = ctx.vehicle.n_tanks
+        self.n_tanks = int(ctx.vehicle.n_tanks)
         self._r_ref_b_m = np.array(R_REF_B_M, dtype=np.float64)
+        # the kernel's input arrays (atlas_act.command IN_*): throttle, cycle_s, on-times
+        n = self._n_eng = self.model.n_eng
+        self._cmd_i = np.zeros(3, dtype=np.int64)
+        self._cmd_f = np.zeros(n + 1 + self.model.n_rcs)
+        self._cmd_f_thr = self._cmd_f[:n]
+        self._cmd_f_rcs = self._cmd_f[n + 1 :]
+        # the engines' on flags as bits, and back (bits i: engine i)
+        flags = list(itertools.product((False, True), repeat=n))
+        self._on_bits = {f: sum(1 << i for i, v in enumerate(f) if v) for f in flags}
+        self._on_lists = [tuple(bool(b >> i & 1) for i in range(n)) for b in range(1 << n)]
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
-        faults: list[Fault] = []
-        for msg in inbox.get(T_ME) or ():
-            try:
-                f = self.gate.me(getattr(msg, "on", None), getattr(msg, "throttle", None))
-            except Exception as exc:  # a malformed message must not stop the run
-                f = self.gate.refuse_me(f"me_cmd: malformed message ({type(exc).__name__})")
-            if f is not None:
-                faults.append(f)
-        for msg in inbox.get(T_RCS) or ():
-            try:
-                f = self.gate.rcs(getattr(msg, "cycle_s", None), getattr(msg, "on_time_s", None))
-            except Exception as exc:
-                f = self.gate.refuse_rcs(f"rcs_cmd: malformed message ({type(exc).__name__})")
-            if f is not None:
-                faults.append(f)
-        self.model.command_me(t_ns, self.gate.me_on, self.gate.me_throttle)
-        self.model.command_rcs(self.gate.rcs_on_time_s)
-        out = self.model.update(t_ns)
+        # the commands in: the latest of each topic unpacked for the kernel's gate, any
+        # earlier one (and one the fast unpacking does not take) through the Python gate
+        me_msgs = inbox.get(T_ME) or ()
+        rcs_msgs = inbox.get(T_RCS) or ()
+        cmd_i = self._cmd_i
+        cmd_i[IN_HAS_ME] = cmd_i[IN_HAS_RCS] = 0
+        faults_me: list[Fault] = []
+        faults_rcs: list[Fault] = []
+        for k, msg in enumerate(me_msgs):
+            if k < len(me_msgs) - 1 or not self._unpack_me(msg):
+                self._gate_me_py(msg, faults_me)
+        for k, msg in enumerate(rcs_msgs):
+            if k < len(rcs_msgs) - 1 or not self._unpack_rcs(msg):
+                self._gate_rcs_py(msg, faults_rcs)
+        # ---- the gate and the cycle: one kernel call
+        model = self.model
+        n = model.cycle(t_ns, self.gate, cmd_i, self._cmd_f, True)
+        out_i = model.out_i
+        if out_i[O_ME_FAULT]:
+            faults_me.append(self._refused_me(me_msgs[-1]))
+        if out_i[O_RCS_FAULT]:
+            faults_rcs.append(self._refused_rcs(rcs_msgs[-1]))
+        faults = faults_me + faults_rcs
         fault_text = ""
         if faults:
             f = faults[-1]
             fault_text = f"{f.reason} -> {f.action}"
             self.last_fault = fault_text
+        # ---- the messages out, wrapped around copies of the kernel's output arrays
+        o = pack_layout(model.n_eng, model.n_rcs, self.n_tanks, n)
+        f = model.out_f[: o[-1]].copy()
         result = StepResult()
+        h = header(t_ns)
         if T_PROFILE in due:
-            result.messages[T_PROFILE] = self._profile(t_ns, out)
+            result.messages[T_PROFILE] = ActuatorProfile(
+                header=h,
+                t_ns=model.grid[: n + 1].copy(),
+                force_start_b_n=f[o[3] : o[4]],
+                force_end_b_n=f[o[4] : o[5]],
+                torque_start_b_nm=f[o[5] : o[6]],
+                torque_end_b_nm=f[o[6] : o[7]],
+                r_ref_b_m=self._r_ref_b_m,
+                n_tanks=self.n_tanks,
+                mdot_start_kgps=f[o[7] : o[8]],
+                mdot_end_kgps=f[o[8] : o[9]],
+            )
         if T_ACT_TEL in due:
-            result.messages[T_ACT_TEL] = self._telemetry(t_ns, out, fault_text)
+            result.messages[T_ACT_TEL] = ActuatorTelemetry(
+                header=h,
+                thrust_me_n=f[o[0] : o[1]],
+                me_on=list(self._on_lists[out_i[O_ON_BITS]]),
+                rcs_on_time_s=f[o[1] : o[2]],
+                impulse_b_ns=f[o[2] : o[3]],
+                fault_count=int(self.gate.count[0]),
+                fault=fault_text,
+            )
         if T_GAUGE in due:
             result.messages[T_GAUGE] = self._gauging(t_ns)
-        for f in faults:
-            result.events.append(self._event(t_ns, f))
-        if out.nonfinite:
+        for fl in faults:
+            result.events.append(self._event(t_ns, fl))
+        if out_i[O_NONFINITE]:
             result.events.append(self._event(t_ns, Fault("", "internal: non-finite output replaced by zeros", "zero")))
         return result
 
+    # ------------------------------------------------------------------ commands in
+    # A lean command unpacks into the kernel's input arrays (cmd_i, cmd_f); one that does not
+    # (a candidate's garbage, a list of strings, a wrong length) goes through the Python gate
+    # of atlas_act.command, which refuses it with its reason or takes it as before.
+    def _unpack_me(self, msg) -> bool:
+        try:
+            bits = self._on_bits[tuple(msg.on)]  # bools (or values equal to them) only
+            thr = msg.throttle
+            if len(thr) != self._n_eng:
+                return False
+            np.copyto(self._cmd_f_thr, thr, casting="same_kind")
+        except Exception:  # noqa: BLE001 - anything else is the Python gate's to judge
+            return False
+        self._cmd_i[IN_ON_BITS] = bits
+        self._cmd_i[IN_HAS_ME] = 1
+        return True
+
+    def _unpack_rcs(self, msg) -> bool:
+        try:
+            cyc = float(msg.cycle_s)
+            t = msg.on_time_s
+            if len(t) != self.model.n_rcs:
+                return False
+            np.copyto(self._cmd_f_rcs, t, casting="same_kind")
+        except Exception:  # noqa: BLE001 - anything else is the Python gate's to judge
+            return False
+        self._cmd_f[self._n_eng] = cyc
+        self._cmd_i[IN_HAS_RCS] = 1
+        return True
+
+    def _gate_me_py(self, msg, faults: list) -> None:
+        try:
+            f = self.gate.me(getattr(msg, "on", None), getattr(msg, "throttle", None))
+        except Exception as exc:  # a malformed message must not stop the run
+            f = self.gate.refuse_me(f"me_cmd: malformed message ({type(exc).__name__})")
+        if f is not None:
+            faults.append(f)
+
+    def _gate_rcs_py(self, msg, faults: list) -> None:
+        try:
+            f = self.gate.rcs(getattr(msg, "cycle_s", None), getattr(msg, "on_time_s", None))
+        except Exception as exc:
+            f = self.gate.refuse_rcs(f"rcs_cmd: malformed message ({type(exc).__name__})")
+        if f is not None:
+            faults.append(f)
+
+    def _refused_me(self, msg) -> Fault:
+        """The fault of a main-engine command the kernel's gate refused: its reason as the
+        Python gate gives it."""
+        g = self.gate
+        reason = check_me(msg.on, msg.throttle, g.enabled, g.tmin, g.tmax)[0]
+        return Fault(T_ME, reason or "me_cmd: refused", g.policy)
+
+    def _refused_rcs(self, msg) -> Fault:
+        g = self.gate
+        reason = check_rcs(msg.cycle_s, msg.on_time_s, g.n_rcs, g.period_s)[0]
+        return Fault(T_RCS, reason or "rcs_cmd: refused", g.policy)
+
     # ------------------------------------------------------------------ conversion
-    # lean messages (atlas_io.messages) built in one call from the model's output arrays; the
-    # profile, which DKE holds for later instants, gets copies
-    def _profile(self, t_ns: int, out) -> ActuatorProfile:
-        return ActuatorProfile(
-            header=header(t_ns),
-            t_ns=out.t_ns.copy(),
-            force_start_b_n=out.force_start_B_N.flatten(),
-            force_end_b_n=out.force_end_B_N.flatten(),
-            torque_start_b_nm=out.torque_start_B_Nm.flatten(),
-            torque_end_b_nm=out.torque_end_B_Nm.flatten(),
-            r_ref_b_m=self._r_ref_b_m,
-            n_tanks=int(self.n_tanks),
-            mdot_start_kgps=out.mdot_start_kgps.flatten(),
-            mdot_end_kgps=out.mdot_end_kgps.flatten(),
-        )
-
-    def _telemetry(self, t_ns: int, out, fault_text: str) -> ActuatorTelemetry:
-        return ActuatorTelemetry(
-            header=header(t_ns),
-            thrust_me_n=out.thrust_me_N,
-            me_on=[bool(x) for x in out.me_on],
-            rcs_on_time_s=out.rcs_on_time_s,
-            impulse_b_ns=out.impulse_B_Ns,
-            fault_count=int(self.gate.fault_count),
-            fault=fault_text,
-        )
-
     def _gauging(self, t_ns: int) -> PropellantGauging:
         per_tank, total, sigma = self.model.gauge()
         return PropellantGauging(

@@ -25,16 +25,25 @@ from __future__ import annotations
 import numpy as np
 
 
+# tank state layout: the main tanks [kg], then the RCS tank [kg], then the main total [kg]
 class Tanks:
-    """Propellant per tank: ``main_kg`` (4,), ``rcs_kg``."""
+    """Propellant per tank: ``main_kg`` (n,), ``rcs_kg``, ``main_total_kg``, all held in one
+    array ``x`` (n + 2,) = [main tanks, RCS tank, main total] updated in place (the cycle
+    kernel of atlas_act.cycle shares it)."""
 
     def __init__(self, main_kg, rcs_kg: float):
         self.main0 = np.asarray(main_kg, dtype=float).copy()
         self.rcs0 = float(rcs_kg)
+        self.n_main = len(self.main0)
+        self.x = np.zeros(self.n_main + 2)
+        self.main_kg = self.x[: self.n_main]  # a view
         self.reset()
 
+    rcs_kg = property(lambda s: float(s.x[s.n_main]), lambda s, v: s.x.__setitem__(s.n_main, v))
+    main_total_kg = property(lambda s: float(s.x[s.n_main + 1]), lambda s, v: s.x.__setitem__(s.n_main + 1, v))
+
     def reset(self) -> None:
-        self.main_kg = self.main0.copy()
+        self.main_kg[:] = self.main0
         self.main_total_kg = float(self.main_kg.sum())
         self.rcs_kg = self.rcs0
 
@@ -50,17 +59,17 @@ class Tanks:
         from the RCS tank [kg]."""
         if main_kg > 0.0 and self.main_total_kg > 0.0:
             f = max(1.0 - main_kg / self.main_total_kg, 0.0)
-            self.main_kg = self.main_kg * f
+            self.main_kg[:] = self.main_kg * f
             self.main_total_kg = float(self.main_kg.sum()) if f > 0.0 else 0.0
         self.rcs_kg = max(self.rcs_kg - float(rcs_kg), 0.0)
 
     def empty_main(self) -> None:
-        self.main_kg = np.zeros_like(self.main_kg)
+        self.main_kg[:] = 0.0
         self.main_total_kg = 0.0
 
     def all_kg(self) -> np.ndarray:
         """(5,): the four main tanks, then the RCS tank [kg]."""
-        return np.append(self.main_kg, self.rcs_kg)
+        return self.x[: self.n_main + 1].copy()
 
 
 class Gauge:

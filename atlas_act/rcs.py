@@ -154,13 +154,14 @@ class Rcs:
         self.reset()
 
     def reset(self) -> None:
-        self.carry = np.zeros(self.n, dtype=np.int64)  # sub-minimum remainder [ns]
-        self.open_until = np.zeros(self.n, dtype=np.int64)  # PWM: pending falling edge (abs ns)
-        self.cont = np.zeros(self.n, dtype=bool)  # command held through the last cycle end
-        self.spill_ns = np.zeros(self.n, dtype=np.int64)  # PAM: impulse carried as on-time
-        self.prev_tau = np.zeros(self.n, dtype=np.int64)  # PAM: last cycle's command pulse
-        self.active = False  # a tail runs into the coming cycle
-        self.cont_any = False  # any thruster held through the last cycle end
+        # the state, in place (the cycle kernel of atlas_act.cycle shares these arrays)
+        self.state = np.zeros((5, self.n), dtype=np.int64)
+        self.carry = self.state[0]  # sub-minimum remainder [ns]
+        self.open_until = self.state[1]  # PWM: pending falling edge (abs ns)
+        self.cont = self.state[2]  # 1: command held through the last cycle end
+        self.spill_ns = self.state[3]  # PAM: impulse carried as on-time
+        self.prev_tau = self.state[4]  # PAM: last cycle's command pulse
+        self.flags = np.zeros(2, dtype=np.int64)  # [a tail runs into the coming cycle, any thruster held]
         # work buffers of the kernels
         m = self.G.shape[0]
         self._tau = np.zeros(self.n, dtype=np.int64)
@@ -168,6 +169,9 @@ class Rcs:
         self._rows = np.zeros((self.n + 1, m))
         self._b = np.zeros(self.n + 3, dtype=np.int64)
         self._v = np.zeros((self.n + 2, m))
+
+    active = property(lambda s: bool(s.flags[0]), lambda s, v: s.flags.__setitem__(0, int(v)))
+    cont_any = property(lambda s: bool(s.flags[1]), lambda s, v: s.flags.__setitem__(1, int(v)))
 
     def quantise(self, on_time_s) -> np.ndarray:
         """Delivered command on-times [ns] (int64 (n,), a work buffer) from the commanded ones [s]."""
@@ -203,13 +207,13 @@ class Rcs:
             gap = np.where(self.prev_tau > 0, self.P - self.prev_tau, delta)
             extra = np.minimum(gap, delta)
         else:
-            extra = np.where(self.cont, 0, delta)
+            extra = np.where(self.cont != 0, 0, delta)
         eff = tau + np.where(tau > 0, extra, 0) + self.spill_ns
         np.maximum(eff, 0, out=eff)
         deliver = np.minimum(eff, self.P)
-        self.spill_ns = eff - deliver
-        self.prev_tau = tau
-        self.cont = tau >= self.P
+        self.spill_ns[:] = eff - deliver
+        self.prev_tau[:] = tau
+        self.cont[:] = tau >= self.P
         v = (deliver / self.P) @ self.GT
         v = v[None, :]
         return (np.array([t0, t1], dtype=np.int64), v, v), deliver / NS
@@ -223,10 +227,10 @@ class Rcs:
         )
         v = self._v[: nb - 1].copy()
         if last >= t0 + self.P + self.dc:  # some pulse held through the cycle end
-            self.cont = tau >= self.P
+            self.cont[:] = tau >= self.P
             self.cont_any = True
         if last > t1:  # a tail runs into the next cycle
-            self.open_until = falls
+            self.open_until[:] = falls
             self.active = True
         return (self._b[:nb].copy(), v, v), on
 
@@ -235,7 +239,7 @@ class Rcs:
         # tail of the previous pulse: [t0, se)
         se = np.minimum(np.maximum(self.open_until, t0), t1)
         # this cycle's pulse: [r2, f2_abs)
-        r2 = np.where(self.cont, t0, t0 + self.do)
+        r2 = np.where(self.cont != 0, t0, t0 + self.do)
         f2_abs = np.maximum(t0 + tau + self.dc, r2)
         r2 = np.where(fire, r2, t1)
         f2_abs = np.where(fire, f2_abs, t1)
@@ -245,8 +249,8 @@ class Rcs:
         se = np.where(merge, t0, se)
         r2 = np.minimum(r2, t1)
         f2 = np.minimum(f2_abs, t1)
-        self.open_until = np.where(fire, f2_abs, 0)
-        self.cont = tau >= self.P
+        self.open_until[:] = np.where(fire, f2_abs, 0)
+        self.cont[:] = tau >= self.P
         self.cont_any = bool(self.cont.any())
         self.active = bool((self.open_until > t1).any())
         edges = np.unique(np.concatenate(([t0, t1], se, r2, f2)))
