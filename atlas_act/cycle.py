@@ -47,8 +47,9 @@ NS = 1_000_000_000
 FALLBACK = -1
 
 # integer parameters ``ci``
-(C_P, C_ON_DELAY, C_OFF_DELAY, C_T_FIRE, C_CARRY, C_DO, C_DC, C_PWM, C_SHUTOFF) = range(9)
-C_SIZE = 9
+# (C_PYTHON: every cycle takes the Python path, the reference the kernel is tested against)
+(C_P, C_ON_DELAY, C_OFF_DELAY, C_T_FIRE, C_CARRY, C_DO, C_DC, C_PWM, C_SHUTOFF, C_PYTHON) = range(10)
+C_SIZE = 10
 # float parameters ``cf``
 (CF_TAU_ON, CF_TOL, CF_RATE, CF_F_MAX, CF_TMIN, CF_TMAX, CF_PERIOD_S) = range(7)
 CF_SIZE = 7
@@ -176,7 +177,7 @@ def act_cycle(
             cmd_rcs[i] = gate_rcs[i]
     out_i[O_NONFINITE] = 0
     # ---- the cases of the Python path
-    if ci[C_PWM] == 0 or rcs_flags[0] != 0 or rcs_flags[1] != 0 or mflags[M_RCS_DEPLETED] != 0:
+    if ci[C_PYTHON] != 0 or ci[C_PWM] == 0 or rcs_flags[0] != 0 or rcs_flags[1] != 0 or mflags[M_RCS_DEPLETED] != 0:
         return FALLBACK
     k = 0
     first = -1

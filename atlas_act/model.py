@@ -166,6 +166,16 @@ class ActuatorModel:
         self.rcs_on_time_cmd_s = np.zeros(self.n_rcs)
         self.reset()
 
+    @property
+    def python_path(self) -> bool:
+        """True: every cycle runs ``update_py`` after the kernel's gate and commands (the
+        reference of the tests)."""
+        return bool(self._ci[cy.C_PYTHON])
+
+    @python_path.setter
+    def python_path(self, on: bool) -> None:
+        self._ci[cy.C_PYTHON] = int(on)
+
     main_depleted = property(lambda s: bool(s.flags[0]), lambda s, v: s.flags.__setitem__(0, int(v)))
     rcs_depleted = property(lambda s: bool(s.flags[1]), lambda s, v: s.flags.__setitem__(1, int(v)))
 
