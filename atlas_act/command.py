@@ -121,9 +121,10 @@ def check_rcs(cycle_s, on_time_s, n_thrusters: int, period_s: float):
 
 
 # the unpacked commands of a step (``gate_commands``): integers [has a main-engine command,
-# its on flags as bits (engine i: bit i), has an RCS command]; floats [throttle (n), cycle_s,
-# on-times (n_rcs)]
-IN_HAS_ME, IN_ON_BITS, IN_HAS_RCS = 0, 1, 2
+# its on flags as bits (engine i: bit i), has an RCS command, and for atlas_act.cycle the
+# row of the gauging draws, -1: no gauging due]; floats [throttle (n), cycle_s, on-times (n_rcs)]
+IN_HAS_ME, IN_ON_BITS, IN_HAS_RCS, IN_GAUGE_ROW = 0, 1, 2, 3
+IN_I_SIZE = 4
 
 
 @kernel

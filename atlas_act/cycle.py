@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from atlas_act.command import gate_commands
+from atlas_act.command import IN_GAUGE_ROW, gate_commands
 from atlas_act.main_engine import (
     F_TARGET,
     F_U,
@@ -55,20 +55,33 @@ C_SIZE = 10
 CF_SIZE = 7
 # model flags ``mflags``
 M_MAIN_DEPLETED, M_RCS_DEPLETED = 0, 1
-# integer outputs ``out_i``: faults (main engines, RCS), non-finite replaced, engines on (bits)
-O_ME_FAULT, O_RCS_FAULT, O_NONFINITE, O_ON_BITS = 0, 1, 2, 3
-O_I_SIZE = 4
+# integer outputs ``out_i``: faults (main engines, RCS), non-finite replaced, engines on (bits),
+# then the 10 offsets of the packed outputs (``pack_offsets_to``)
+O_ME_FAULT, O_RCS_FAULT, O_NONFINITE, O_ON_BITS, O_OFFSETS = 0, 1, 2, 3, 4
+O_I_SIZE = 14
+
+
+@kernel
+def pack_offsets_to(n_eng, n_rcs, n_tanks, n_seg, out):
+    """The layout of ``out_f``, as 10 offsets written to ``out``: thrust per engine [N],
+    realised RCS on-time per thruster [s], impulse of the cycle (3,) [N s], then force
+    start, force end, torque start, torque end (3 n_seg each, row by row), mass flow start,
+    end per tank (n_tanks n_seg each), and the end."""
+    out[0] = 0
+    out[1] = n_eng
+    out[2] = n_eng + n_rcs
+    out[3] = n_eng + n_rcs + 3
+    for j in range(4):
+        out[4 + j] = out[3 + j] + 3 * n_seg
+    out[8] = out[7] + n_tanks * n_seg
+    out[9] = out[8] + n_tanks * n_seg
 
 
 def pack_layout(n_eng: int, n_rcs: int, n_tanks: int, n_seg: int) -> list[int]:
-    """Offsets in ``out_f`` of: thrust per engine [N], realised RCS on-time per thruster [s],
-    impulse of the cycle (3,) [N s], then force start, force end, torque start, torque end
-    (3 n_seg each, row by row) and mass flow start, end per tank (n_tanks n_seg each), and the
-    end (10 offsets)."""
-    o = [0, n_eng, n_eng + n_rcs, n_eng + n_rcs + 3]
-    for w in (3, 3, 3, 3, n_tanks, n_tanks):
-        o.append(o[-1] + w * n_seg)
-    return o
+    """The 10 offsets of ``pack_offsets_to`` as a list."""
+    o = np.zeros(10, dtype=np.int64)
+    pack_offsets_to(n_eng, n_rcs, n_tanks, n_seg, o)
+    return o.tolist()
 
 
 @kernel
@@ -131,8 +144,11 @@ def act_cycle(
     mdot_S,
     mdot_E,
     integ,
+    gauge_par,
+    gauge_draws,
     out_i,
     out_f,
+    gauge_out,
 ):
     """One actuator cycle [t0, t0 + P) from the unpacked commands; returns the number of
     segments n, or ``FALLBACK``.
@@ -147,7 +163,10 @@ def act_cycle(
     and the RCS take the gate's command in force (the module's step) or keep theirs (a model
     commanded directly). Work: wb, wys, wye (main_engine.advance_group), r_work (4, n_rcs)
     int64, r_rows, r_b, r_v (rcs.pwm_fresh). Results: grid, S, E, mdot_S, mdot_E, integ as
-    model.total_profile; out_i (``O_*``); out_f packed as ``pack_layout``.
+    model.total_profile; out_i (``O_*``); out_f packed as ``pack_offsets_to``. With a
+    gauging due (``inp_i[IN_GAUGE_ROW]`` >= 0): the tanks after the cycle measured as
+    atlas_act.propellant.Gauge.measure does with the draws of that row of ``gauge_draws``
+    (gauge_par: [bias, noise sigma] per tank), into ``gauge_out`` [per tank, total] [kg].
     """
     P = ci[C_P]
     n_eng = ei.shape[0]
@@ -337,17 +356,26 @@ def act_cycle(
                     mdot_S[r, c] = 0.0
                 if not math.isfinite(mdot_E[r, c]):
                     mdot_E[r, c] = 0.0
-    o = n_eng + n_rcs
+    offs = out_i[O_OFFSETS:]
+    pack_offsets_to(n_eng, n_rcs, nt, n, offs)
     for c in range(3):
-        out_f[o + c] = integ[c]
-    o += 3
+        out_f[offs[2] + c] = integ[c]
     for r in range(n):
         for c in range(3):
-            out_f[o + 3 * r + c] = S[r, c]
-            out_f[o + 3 * n + 3 * r + c] = E[r, c]
-            out_f[o + 6 * n + 3 * r + c] = S[r, 3 + c]
-            out_f[o + 9 * n + 3 * r + c] = E[r, 3 + c]
+            out_f[offs[3] + 3 * r + c] = S[r, c]
+            out_f[offs[4] + 3 * r + c] = E[r, c]
+            out_f[offs[5] + 3 * r + c] = S[r, 3 + c]
+            out_f[offs[6] + 3 * r + c] = E[r, 3 + c]
         for c in range(nt):
-            out_f[o + 12 * n + nt * r + c] = mdot_S[r, c]
-            out_f[o + (12 + nt) * n + nt * r + c] = mdot_E[r, c]
+            out_f[offs[7] + nt * r + c] = mdot_S[r, c]
+            out_f[offs[8] + nt * r + c] = mdot_E[r, c]
+    row = inp_i[IN_GAUGE_ROW]
+    if row >= 0:
+        tot = 0.0
+        for t in range(nt):
+            noise = gauge_draws[row, t] * gauge_par[nt + t]
+            v = tanks[t] + gauge_par[t] + noise
+            gauge_out[t] = max(v, 0.0) if not math.isnan(v) else v
+            tot += gauge_out[t]
+        gauge_out[nt] = tot
     return n

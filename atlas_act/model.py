@@ -38,6 +38,7 @@ import numpy as np
 from atlas_act import cycle as cy
 from atlas_act import errors as err
 from atlas_act import profile as pl
+from atlas_act.command import IN_HAS_ME, IN_HAS_RCS, IN_I_SIZE
 from atlas_act.cycle import total_profile
 from atlas_act.main_engine import MAX_PIECES, OFF, Engine, advance_group
 from atlas_act.propellant import Gauge, Tanks
@@ -156,10 +157,12 @@ class ActuatorModel:
         self._mdot_S, self._mdot_E = np.zeros((rows, nt)), np.zeros((rows, nt))
         self._integ = np.zeros(8)
         self.out_i = np.zeros(cy.O_I_SIZE, dtype=np.int64)
+        self.gauge_out = np.zeros(nt + 1)  # measured [per tank, total] [kg] (cycle with a gauging)
         self.out_f = np.zeros(cy.pack_layout(self.n_eng, self.n_rcs, nt, rows)[-1])
         self._r_work = np.zeros((4, self.n_rcs), dtype=np.int64)
         # no gate: a model commanded directly (command_me / command_rcs)
-        self._no_cmd_i = np.zeros(3, dtype=np.int64)
+        self._no_cmd_i = np.full(IN_I_SIZE, -1, dtype=np.int64)
+        self._no_cmd_i[[IN_HAS_ME, IN_HAS_RCS]] = 0
         self._no_cmd_f = np.zeros(self.n_eng + 1 + self.n_rcs)
         self._no_gate = (np.zeros(2 * self.n_eng), np.zeros(self.n_rcs), np.zeros(1, dtype=np.int64))
         self.flags = np.zeros(2, dtype=np.int64)  # [main depleted, RCS depleted]
@@ -211,9 +214,13 @@ class ActuatorModel:
             self._mdot_S,
             self._mdot_E,
             self._integ,
+            self.gauge_model.par,
+            self.gauge_model.draws,
             self.out_i,
             self.out_f,
+            self.gauge_out,
         )
+        self._own_args = self.cycle_args()
 
     # ----------------------------------------------------------------- commands
     def command_me(self, t_ns: int, on, throttle) -> None:
@@ -263,29 +270,47 @@ class ActuatorModel:
         ]
         return "pl", pl.merge(parts)
 
-    def cycle(self, t_ns: int, gate=None, cmd_i=None, cmd_f=None, recommand: bool = False) -> int:
-        """Run one actuator cycle [t_ns, t_ns + P); returns the number of segments n.
-
-        With a ``gate`` (atlas_act.command.CommandGate) and the unpacked commands of the
-        step (``cmd_i``, ``cmd_f``, layout atlas_act.command ``IN_*``), the gate runs first
-        and, with ``recommand``, the engines and the RCS take its command in force. The
-        results are in ``grid[: n + 1]``, ``out_f`` (atlas_act.cycle.pack_layout) and ``out_i``
-        (faults, non-finite, engines on).
-        """
+    def cycle_args(self, gate=None, cmd_i=None, cmd_f=None, recommand: bool = False) -> tuple:
+        """The arguments of atlas_act.cycle.act_cycle after the time, bound once: with a
+        ``gate`` (atlas_act.command.CommandGate) and the arrays the commands of a step are
+        unpacked into (``cmd_i``, ``cmd_f``, layout atlas_act.command ``IN_*``), the gate runs
+        first and, with ``recommand``, the engines and the RCS take its command in force;
+        without, the model keeps the commands of ``command_me`` / ``command_rcs``. Bind them
+        again after ``reset()``."""
         if gate is None:
             g_me, g_rcs, g_count = self._no_gate
             cmd_i, cmd_f = self._no_cmd_i, self._no_cmd_f
         else:
             g_me, g_rcs, g_count = gate.me_state, gate.rcs_on_time_s, gate.count
-        n = cy.act_cycle(t_ns, recommand, self._ci, self._cf, cmd_i, cmd_f, g_me, g_rcs, g_count, *self._state_args)
+        return (bool(recommand), self._ci, self._cf, cmd_i, cmd_f, g_me, g_rcs, g_count, *self._state_args)
+
+    def cycle(self, t_ns: int, args: tuple | None = None) -> int:
+        """Run one actuator cycle [t_ns, t_ns + P) (``args``: of ``cycle_args``, default
+        none: no gate); returns the number of segments n. The results are in
+        ``grid[: n + 1]``, ``out_f`` (at the offsets ``out_i[O_OFFSETS:]``,
+        atlas_act.cycle.pack_offsets_to) and ``out_i`` (faults, non-finite, engines on)."""
+        n = cy.act_cycle(t_ns, *(args or self._own_args))
         if n == cy.FALLBACK:
-            n = self._pack(self.update_py(t_ns))
+            n = self.finish_py(t_ns)
+        return n
+
+    def finish_py(self, t_ns: int, gauge_row: int = -1) -> int:
+        """Finish a cycle the kernel handed back (``FALLBACK``: the commands applied) on the
+        Python path, with the gauging of draws row ``gauge_row`` (-1: none); returns n, the
+        results where the kernel puts them."""
+        n = self._pack(self.update_py(t_ns))
+        if gauge_row >= 0:
+            per_tank, total, _ = self.gauge_model.measure(self.tanks.all_kg(), gauge_row)
+            self.gauge_out[:-1] = per_tank
+            self.gauge_out[-1] = total
         return n
 
     def _pack(self, out: CycleOutput) -> int:
         """Write a cycle of the Python path into the kernel's output buffers; returns n."""
         n = len(out.t_ns) - 1
-        o = cy.pack_layout(self.n_eng, self.n_rcs, self.n_main_tanks + 1, n)
+        offs = self.out_i[cy.O_OFFSETS :]
+        cy.pack_offsets_to(self.n_eng, self.n_rcs, self.n_main_tanks + 1, n, offs)
+        o = offs.tolist()
         f = self.out_f
         self.grid[: n + 1] = out.t_ns
         f[o[0] : o[1]] = out.thrust_me_N
@@ -309,7 +334,7 @@ class ActuatorModel:
     def update(self, t_ns: int) -> CycleOutput:
         """Run one actuator cycle [t_ns, t_ns + P) with the commands in force."""
         n = self.cycle(t_ns)
-        o = cy.pack_layout(self.n_eng, self.n_rcs, self.n_main_tanks + 1, n)
+        o = self.out_i[cy.O_OFFSETS :].tolist()
         f = self.out_f
         nt = self.n_main_tanks + 1
         bits = int(self.out_i[cy.O_ON_BITS])

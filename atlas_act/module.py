@@ -24,8 +24,18 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from atlas_act.command import IN_HAS_ME, IN_HAS_RCS, IN_ON_BITS, CommandGate, Fault, check_me, check_rcs
-from atlas_act.cycle import O_ME_FAULT, O_NONFINITE, O_ON_BITS, O_RCS_FAULT, pack_layout
+from atlas_act.command import (
+    IN_GAUGE_ROW,
+    IN_HAS_ME,
+    IN_HAS_RCS,
+    IN_I_SIZE,
+    IN_ON_BITS,
+    CommandGate,
+    Fault,
+    check_me,
+    check_rcs,
+)
+from atlas_act.cycle import FALLBACK, O_ME_FAULT, O_NONFINITE, O_OFFSETS, O_ON_BITS, O_RCS_FAULT, act_cycle
 from atlas_act.model import R_REF_B_M, ActuatorModel
 from atlas_act.params import Params
 from atlas_io.messages import ActuatorProfile, ActuatorTelemetry, Event, PropellantGauging, header
@@ -64,7 +74,8 @@ class ActModule(Module):
         self._r_ref_b_m = np.array(R_REF_B_M, dtype=np.float64)
         # the kernel's input arrays (atlas_act.command IN_*): throttle, cycle_s, on-times
         n = self._n_eng = self.model.n_eng
-        self._cmd_i = np.zeros(3, dtype=np.int64)
+        self._cmd_i = np.zeros(IN_I_SIZE, dtype=np.int64)
+        self._sigma_kg = float(self.model.gauge_model.sigma_total_kg)
         self._cmd_f = np.zeros(n + 1 + self.model.n_rcs)
         self._cmd_f_thr = self._cmd_f[:n]
         self._cmd_f_rcs = self._cmd_f[n + 1 :]
@@ -72,6 +83,7 @@ class ActModule(Module):
         flags = list(itertools.product((False, True), repeat=n))
         self._on_bits = {f: sum(1 << i for i, v in enumerate(f) if v) for f in flags}
         self._on_lists = [tuple(bool(b >> i & 1) for i in range(n)) for b in range(1 << n)]
+        self._args = self.model.cycle_args(self.gate, self._cmd_i, self._cmd_f, recommand=True)
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
@@ -81,31 +93,40 @@ class ActModule(Module):
         rcs_msgs = inbox.get(T_RCS) or ()
         cmd_i = self._cmd_i
         cmd_i[IN_HAS_ME] = cmd_i[IN_HAS_RCS] = 0
+        gauge = T_GAUGE in due
+        row = cmd_i[IN_GAUGE_ROW] = self.model.gauge_model.next_row() if gauge else -1
         faults_me: list[Fault] = []
         faults_rcs: list[Fault] = []
-        for k, msg in enumerate(me_msgs):
-            if k < len(me_msgs) - 1 or not self._unpack_me(msg):
+        if me_msgs:
+            for msg in me_msgs[:-1]:
                 self._gate_me_py(msg, faults_me)
-        for k, msg in enumerate(rcs_msgs):
-            if k < len(rcs_msgs) - 1 or not self._unpack_rcs(msg):
+            if not self._unpack_me(me_msgs[-1]):
+                self._gate_me_py(me_msgs[-1], faults_me)
+        if rcs_msgs:
+            for msg in rcs_msgs[:-1]:
                 self._gate_rcs_py(msg, faults_rcs)
+            if not self._unpack_rcs(rcs_msgs[-1]):
+                self._gate_rcs_py(rcs_msgs[-1], faults_rcs)
         # ---- the gate and the cycle: one kernel call
         model = self.model
-        n = model.cycle(t_ns, self.gate, cmd_i, self._cmd_f, True)
+        n = act_cycle(t_ns, *self._args)
+        if n == FALLBACK:
+            n = model.finish_py(t_ns, row)
         out_i = model.out_i
-        if out_i[O_ME_FAULT]:
-            faults_me.append(self._refused_me(me_msgs[-1]))
-        if out_i[O_RCS_FAULT]:
-            faults_rcs.append(self._refused_rcs(rcs_msgs[-1]))
-        faults = faults_me + faults_rcs
         fault_text = ""
-        if faults:
-            f = faults[-1]
-            fault_text = f"{f.reason} -> {f.action}"
+        if out_i[O_ME_FAULT] or out_i[O_RCS_FAULT] or faults_me or faults_rcs:
+            if out_i[O_ME_FAULT]:
+                faults_me.append(self._refused_me(me_msgs[-1]))
+            if out_i[O_RCS_FAULT]:
+                faults_rcs.append(self._refused_rcs(rcs_msgs[-1]))
+            faults = faults_me + faults_rcs
+            fault_text = f"{faults[-1].reason} -> {faults[-1].action}"
             self.last_fault = fault_text
-        # ---- the messages out, wrapped around copies of the kernel's output arrays
-        o = pack_layout(model.n_eng, model.n_rcs, self.n_tanks, n)
-        f = model.out_f[: o[-1]].copy()
+        else:
+            faults = faults_me
+        # ---- the messages out, wrapped around one copy of the kernel's output arrays
+        o = out_i[O_OFFSETS:].tolist()
+        f = model.out_f[: o[9]].copy()
         result = StepResult()
         h = header(t_ns)
         if T_PROFILE in due:
@@ -131,8 +152,11 @@ class ActModule(Module):
                 fault_count=int(self.gate.count[0]),
                 fault=fault_text,
             )
-        if T_GAUGE in due:
-            result.messages[T_GAUGE] = self._gauging(t_ns)
+        if gauge:
+            g = model.gauge_out.copy()
+            result.messages[T_GAUGE] = PropellantGauging(
+                header=h, propellant_kg=g[:-1], total_kg=float(g[-1]), sigma_kg=self._sigma_kg
+            )
         for fl in faults:
             result.events.append(self._event(t_ns, fl))
         if out_i[O_NONFINITE]:
@@ -197,13 +221,7 @@ class ActModule(Module):
         reason = check_rcs(msg.cycle_s, msg.on_time_s, g.n_rcs, g.period_s)[0]
         return Fault(T_RCS, reason or "rcs_cmd: refused", g.policy)
 
-    # ------------------------------------------------------------------ conversion
-    def _gauging(self, t_ns: int) -> PropellantGauging:
-        per_tank, total, sigma = self.model.gauge()
-        return PropellantGauging(
-            header=header(t_ns), propellant_kg=per_tank, total_kg=float(total), sigma_kg=float(sigma)
-        )
-
+    # ------------------------------------------------------------------ events
     def _event(self, t_ns: int, f: Fault) -> Event:
         detail = {"topic": f.topic, "reason": f.reason, "action": f.action, "fault_count": int(self.gate.fault_count)}
         return Event(

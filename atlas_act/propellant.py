@@ -14,7 +14,8 @@ Feed logic
 
 Gauging
     measured_i = max(0, m_i + b_i + n_i): per-run bias b_i ~ N(0, sigma_b) and per-sample
-    noise n_i ~ N(0, sigma_n), per tank. The stated 1-sigma of the total is
+    noise n_i ~ N(0, sigma_n), per tank (drawn in blocks of samples, the numbers of one
+    draw per sample). The stated 1-sigma of the total is
     sqrt(sum_i (sigma_b_i^2 + sigma_n_i^2)).
 
 Pure numpy; no ROS import.
@@ -82,15 +83,29 @@ class Gauge:
     rng_bias, rng_noise : numpy Generators (separate streams)
     """
 
+    BLOCK = 256  # samples drawn at once: the same numbers as one draw per sample, in order
+
     def __init__(self, p, n_main: int, rng_bias: np.random.Generator, rng_noise: np.random.Generator):
         self.sig_n = np.append(np.full(n_main, p.main_noise_sigma_kg), p.rcs_noise_sigma_kg)
         sig_b = np.append(np.full(n_main, p.main_bias_sigma_kg), p.rcs_bias_sigma_kg)
         self.bias_kg = rng_bias.normal(0.0, 1.0, n_main + 1) * sig_b
         self.rng = rng_noise
         self.sigma_total_kg = float(np.sqrt(np.sum(sig_b**2 + self.sig_n**2)))
+        self.draws = np.zeros((self.BLOCK, n_main + 1))  # standard normal draws, refilled in place
+        self._next = self.BLOCK
+        self.par = np.concatenate([self.bias_kg, self.sig_n])  # [bias (5), noise sigma (5)] for kernels
 
-    def measure(self, true_kg: np.ndarray):
-        """(measured per tank (5,), measured total, 1-sigma of the total) [kg]."""
-        noise = self.rng.normal(0.0, 1.0, len(true_kg)) * self.sig_n
+    def next_row(self) -> int:
+        """The row of ``draws`` of the next sample (a new block drawn when one is used up)."""
+        if self._next == self.BLOCK:
+            self.draws[:] = self.rng.normal(0.0, 1.0, self.draws.shape)
+            self._next = 0
+        self._next += 1
+        return self._next - 1
+
+    def measure(self, true_kg: np.ndarray, row: int | None = None):
+        """(measured per tank (5,), measured total, 1-sigma of the total) [kg], with the draws
+        of ``row`` (default: the next)."""
+        noise = self.draws[self.next_row() if row is None else row] * self.sig_n
         m = np.maximum(true_kg + self.bias_kg + noise, 0.0)
         return m, float(m.sum()), self.sigma_total_kg
