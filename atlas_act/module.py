@@ -45,6 +45,8 @@ from atlas_core.seeding import stream
 
 from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS  # the standard links' topic names
 
+_F64 = np.dtype(np.float64)
+
 
 class ActModule(Module):
     """Main engines and RCS of the lander (role "act")."""
@@ -74,6 +76,7 @@ class ActModule(Module):
         self._r_ref_b_m = np.array(R_REF_B_M, dtype=np.float64)
         # the kernel's input arrays (atlas_act.command IN_*): throttle, cycle_s, on-times
         n = self._n_eng = self.model.n_eng
+        self._n_rcs = self.model.n_rcs
         self._cmd_i = np.zeros(IN_I_SIZE, dtype=np.int64)
         self._sigma_kg = float(self.model.gauge_model.sigma_total_kg)
         self._cmd_f = np.zeros(n + 1 + self.model.n_rcs)
@@ -173,7 +176,10 @@ class ActModule(Module):
             thr = msg.throttle
             if len(thr) != self._n_eng:
                 return False
-            np.copyto(self._cmd_f_thr, thr, casting="same_kind")
+            if type(thr) is np.ndarray and thr.dtype is _F64:
+                self._cmd_f_thr[:] = thr
+            else:
+                np.copyto(self._cmd_f_thr, thr, casting="same_kind")
         except Exception:  # noqa: BLE001 - anything else is the Python gate's to judge
             return False
         self._cmd_i[IN_ON_BITS] = bits
@@ -184,9 +190,12 @@ class ActModule(Module):
         try:
             cyc = float(msg.cycle_s)
             t = msg.on_time_s
-            if len(t) != self.model.n_rcs:
+            if len(t) != self._n_rcs:
                 return False
-            np.copyto(self._cmd_f_rcs, t, casting="same_kind")
+            if type(t) is np.ndarray and t.dtype is _F64:
+                self._cmd_f_rcs[:] = t
+            else:
+                np.copyto(self._cmd_f_rcs, t, casting="same_kind")
         except Exception:  # noqa: BLE001 - anything else is the Python gate's to judge
             return False
         self._cmd_f[self._n_eng] = cyc
