@@ -7,8 +7,8 @@ Purpose
     commands to the engines (atlas_act.main_engine.command_engine), the engines that are off or
     on alike (atlas_act.main_engine.advance_alike, the joint propagation), the PWM pulses of a
     cycle with no tail from the last one (atlas_act.rcs.rcs_quantise, pwm_fresh), the total on
-    one grid with the flow per tank (atlas_act.model.total_profile), the tank debit and the
-    outputs, packed as the messages carry them (``O_*``, ``pack_layout``).
+    one grid with the flow per tank (``total_profile``), the tank debit, the gauging when due
+    and the outputs, packed as the messages carry them (``O_*``, ``pack_offsets_to``).
 Assumptions
     The same operations in the same order as the Python path of atlas_act.model
     (``ActuatorModel.update_py``), so both give the same bits; the matrix products are numpy's
@@ -163,7 +163,7 @@ def act_cycle(
     and the RCS take the gate's command in force (the module's step) or keep theirs (a model
     commanded directly). Work: wb, wys, wye (main_engine.advance_group), r_work (4, n_rcs)
     int64, r_rows, r_b, r_v (rcs.pwm_fresh). Results: grid, S, E, mdot_S, mdot_E, integ as
-    model.total_profile; out_i (``O_*``); out_f packed as ``pack_offsets_to``. With a
+    ``total_profile``; out_i (``O_*``); out_f packed as ``pack_offsets_to``. With a
     gauging due (``inp_i[IN_GAUGE_ROW]`` >= 0): the tanks after the cycle measured as
     atlas_act.propellant.Gauge.measure does with the draws of that row of ``gauge_draws``
     (gauge_par: [bias, noise sigma] per tank), into ``gauge_out`` [per tank, total] [kg].

@@ -8,9 +8,11 @@ Purpose
 Interface (time is an argument; no clock)
     ``reset()``, ``command_me(t_ns, on, throttle)``, ``command_rcs(on_time_s)`` (valid
     commands only: see atlas_act.command), ``update(t_ns) -> CycleOutput``,
-    ``gauge()``; for the module's step, ``cycle(t_ns, gate, recommand)``: the gate on the
-    unpacked commands, then the cycle, in the one kernel atlas_act.cycle.act_cycle, the
-    results packed in ``out_f`` / ``grid`` / ``out_i`` (atlas_act.cycle.pack_layout).
+    ``gauge()``; for the module's step, ``cycle_args(gate, cmd_i, cmd_f, recommand)`` once,
+    then per step atlas_act.cycle.act_cycle(t_ns, *args) (the gate on the unpacked commands,
+    then the cycle and the gauging, in one kernel call) and ``finish_py`` for a cycle it
+    hands back; the results packed in ``out_f`` / ``grid`` / ``out_i`` / ``gauge_out``
+    (atlas_act.cycle.pack_offsets_to).
 
 State
     Preallocated arrays, updated in place, shared by the kernel and the Python path
