@@ -16,8 +16,11 @@ Assumptions
     touchdown and the slosh limit by Illinois root finding on re-integrated partial steps.
 Implementation
     The state, the propellant, the mass properties, the forcing and every work buffer live in
-    one preallocated arena (atlas_dke.propagation.Arena); a DKE step is one kernel call
-    (``propagate_split``) plus the truth kernel. ``x``, ``prop`` and ``ms`` are views of the arena.
+    one preallocated arena (atlas_dke.propagation.Arena), the times, flags and segment count in
+    the int64 array ``S`` (S_*), the profile being added in the staging buffers ``pin_t`` /
+    ``pin_v``. A DKE step of the adapter is one kernel call (``dke_step``, arguments
+    ``step_args``); ``propagate``, ``truth`` and ``take_imu`` are the same kernels' Python
+    entries. ``x``, ``prop`` and ``ms`` are views of the arena.
 Limitations
     Contact dynamics are not modelled: the run ends at the first foot contact.
 """
@@ -45,6 +48,12 @@ from atlas_dke.propagation import (
     D_PROP_SUM,
     D_TANK,
     D_TAU,
+    S_DONE,
+    S_N_SEG,
+    S_SIZE,
+    S_STAGE_VALID,
+    S_T_IMU_NS,
+    S_T_NS,
     T_ALT,
     T_CB,
     T_J,
@@ -72,6 +81,10 @@ class DkeEvent:
     t_ns: int
     outcome: str
     detail: dict = field(default_factory=dict)
+
+
+# segments of one actuator profile the staging buffers hold before they grow
+PROFILE_STAGE_SEGMENTS = 64
 
 
 class DkeModel:
@@ -116,7 +129,9 @@ class DkeModel:
         self.G = sh_buffers(sh)
         self.method = METHODS[self.p.integrator.method]
         self.n_tanks = self.vehicle.n_tanks
-        self.timeline = ProfileTimeline(self.n_tanks)
+        self.S = np.zeros(S_SIZE, dtype=np.int64)
+        self.timeline = ProfileTimeline(self.n_tanks, count=self.S[S_N_SEG : S_N_SEG + 1])
+        self.stage_profile_capacity(PROFILE_STAGE_SEGMENTS)
         feet = self.vehicle.feet_B_m
         self.ar = Arena(self.n_tanks, len(feet))
         self.ar.feet[:] = np.array(feet, dtype=float).reshape(-1, 3)
@@ -146,9 +161,79 @@ class DkeModel:
         P[pg.P_VEH : pg.P_VEH + 12] = self.mass_model.veh
         P[pg.P_TANKS : pg.P_TANKS + 3 * N_MODES] = self.mass_model.tanks.ravel()
         q = self.site.q_ML
-        self.site_arr = np.array([q[0], -q[1], -q[2], -q[3]], dtype=float)  # q_LM
+        self.ar.site[:] = [q[0], -q[1], -q[2], -q[3]]  # q_LM
+        self.site_arr = self.ar.site
         self._grid = (self.terrain.e, self.terrain.n, self.terrain.h)
+        self._refresh_step_args()
         self.reset()
+
+    # ------------------------------------------------------------------ the step kernel's arrays
+    def stage_profile_capacity(self, k_seg: int):
+        """Make the profile staging buffers (``pin_t``, ``pin_v``) hold a profile of k_seg segments."""
+        if getattr(self, "pin_t", None) is not None and self.pin_t.shape[0] >= k_seg + 1:
+            return
+        cap = max(k_seg, PROFILE_STAGE_SEGMENTS)
+        self.pin_t = np.zeros(cap + 1, dtype=np.int64)
+        self.pin_v = np.zeros(pg.profile_offsets(cap, self.n_tanks)[-1])
+        self.pin_offsets = pg.profile_offsets(cap, self.n_tanks)[:-1]
+        if hasattr(self, "ar"):
+            self._refresh_step_args()
+
+    def reserve_segments(self, k_seg: int):
+        """Make room in the timeline for k_seg more segments (the step kernel does not grow it)."""
+        if self.timeline.reserve(k_seg):
+            self._refresh_step_args()
+
+    def _refresh_step_args(self):
+        a, tl = self.ar, self.timeline
+        self.step_args = (
+            a.A,
+            a.L,
+            self.G,
+            tl.seg_t,
+            tl.seg_v,
+            tl.piece_buf,
+            self.S,
+            self.pin_t,
+            self.pin_v,
+            *self._grid,
+        )
+
+    # ------------------------------------------------------------------ integer state (cells of S)
+    @property
+    def t_ns(self) -> int:
+        """Time of the state [ns]."""
+        return int(self.S[S_T_NS])
+
+    @t_ns.setter
+    def t_ns(self, value: int):
+        self.S[S_T_NS] = value
+
+    @property
+    def t_imu_ns(self) -> int:
+        """Time of the previous ideal IMU increments [ns]."""
+        return int(self.S[S_T_IMU_NS])
+
+    @t_imu_ns.setter
+    def t_imu_ns(self, value: int):
+        self.S[S_T_IMU_NS] = value
+
+    @property
+    def done(self) -> bool:
+        """True once a terminal event was met (the state stays at the event)."""
+        return bool(self.S[S_DONE])
+
+    @done.setter
+    def done(self, value: bool):
+        self.S[S_DONE] = 1 if value else 0
+
+    @property
+    def _stage_valid(self) -> bool:
+        return bool(self.S[S_STAGE_VALID])
+
+    @_stage_valid.setter
+    def _stage_valid(self, value: bool):
+        self.S[S_STAGE_VALID] = 1 if value else 0
 
     # ------------------------------------------------------------------ state (views of the arena)
     @property
@@ -215,7 +300,10 @@ class DkeModel:
 
     def add_profile(self, *args):
         """Add one actuator profile (see ProfileTimeline.add)."""
+        seg_t = self.timeline.seg_t
         self.timeline.add(*args)
+        if self.timeline.seg_t is not seg_t:
+            self._refresh_step_args()
 
     # ------------------------------------------------------------------ kernels' Python entries
     def rhs(self, t: float, x) -> np.ndarray:
@@ -254,8 +342,12 @@ class DkeModel:
             self.t_ns = t1_ns
             tl.prune(t1_ns)
             return None
-        self.t_ns = int(round(float(a.D[D_TAU]) * 1e9))
-        return self._terminal(EVENT_KINDS[code], tank=int(a.D[D_TANK]))
+        return self.complete_event(code)
+
+    def complete_event(self, code: int) -> DkeEvent:
+        """After a propagation that stopped at a terminal event (code): its time, truth and outcome."""
+        self.t_ns = int(round(float(self.ar.D[D_TAU]) * 1e9))
+        return self._terminal(EVENT_KINDS[int(code)], tank=int(self.ar.D[D_TANK]))
 
     def _mass_now(self) -> float:
         """Total mass [kg] now: the mass properties' total less the propellant drawn since."""

@@ -4,7 +4,10 @@
 previous instant to t (nothing at t = 0), then publish the truth at t (holding the event
 state if a terminal event was found inside the step) and, when due, the ideal IMU
 increments since the previous ImuIdeal. On a terminal event: an atlas_msgs/Event and
-``StepResult(terminate=True, outcome=...)``. No math here: conversion only.
+``StepResult(terminate=True, outcome=...)``. The step is one call of the kernel
+``atlas_dke.propagation.dke_step`` on the model's preallocated arrays: the adapter copies
+the due profile into the model's staging buffers and wraps the truth and IMU records the
+kernel wrote into the messages. No math here: conversion only.
 """
 
 from __future__ import annotations
@@ -13,15 +16,20 @@ import json
 from typing import Any
 from collections.abc import Mapping, Sequence
 
-import numpy as np
-
 from atlas_core.config import build
 from atlas_core.module import Module, RunContext, StepResult
 from atlas_io.messages import Event, ImuIdeal, TruthState, header
 
 from atlas_dke.dynamics import N_MODES
 from atlas_dke.model import DkeModel
+from atlas_dke.events import NO_EVENT
 from atlas_dke.propagation import (
+    DUE_IMU,
+    DUE_TRUTH,
+    O_DT,
+    O_DTH,
+    O_DV,
+    S_PROF_NB,
     T_ALT,
     T_CB,
     T_J,
@@ -36,6 +44,7 @@ from atlas_dke.propagation import (
     T_V,
     T_VL,
     T_W,
+    dke_step,
 )
 from atlas_dke.params import Params
 
@@ -56,30 +65,28 @@ class DkeModule(Module):
 
     def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
         m = self.model
-        for msg in inbox.get(T_PROFILE, ()) or ():
-            m.add_profile(
-                msg.t_ns,
-                msg.force_start_b_n,
-                msg.force_end_b_n,
-                msg.torque_start_b_nm,
-                msg.torque_end_b_nm,
-                msg.r_ref_b_m,
-                msg.n_tanks,
-                msg.mdot_start_kgps,
-                msg.mdot_end_kgps,
-            )
-        if t_ns > m.t_ns:
-            m.propagate(t_ns)
+        profiles = inbox.get(T_PROFILE)
+        if profiles:
+            for msg in profiles[:-1]:  # more than one due at this instant: the earlier ones are added first
+                self._stage(m, msg)
+                dke_step(m.t_ns, 0, *m.step_args)
+            self._stage(m, profiles[-1])
+        bits = (DUE_TRUTH if T_TRUTH in due else 0) | (DUE_IMU if T_IMU_IDEAL in due else 0)
+        code = dke_step(t_ns, bits, *m.step_args)
+        if code != NO_EVENT:
+            # the state stopped at the event: complete it, then the outputs at the event state
+            m.complete_event(code)
+            dke_step(t_ns, bits, *m.step_args)
         res = StepResult()
-        if T_TRUTH in due:
+        if bits & DUE_TRUTH:
             res.messages[T_TRUTH] = self._truth(t_ns)
-        if T_IMU_IDEAL in due:
-            dt, dth, dv = m.take_imu()
+        if bits & DUE_IMU:
+            o = m.ar.imu.copy()
             res.messages[T_IMU_IDEAL] = ImuIdeal(
                 header=header(t_ns, "B"),
-                dt_s=float(dt),
-                dtheta_b_rad=np.array(dth, float),
-                dv_b_mps=np.array(dv, float),
+                dt_s=float(o[O_DT]),
+                dtheta_b_rad=o[O_DTH : O_DTH + 3],
+                dv_b_mps=o[O_DV : O_DV + 3],
             )
         if m.event is not None and not self._event_sent:
             e = m.event
@@ -96,9 +103,33 @@ class DkeModule(Module):
             res.outcome = e.outcome
         return res
 
+    @staticmethod
+    def _stage(m: DkeModel, msg) -> None:
+        """Copy an ActuatorProfile into the model's staging buffers (added at the next step kernel call)."""
+        if msg.n_tanks != m.n_tanks:
+            raise ValueError(f"profile n_tanks {msg.n_tanks} != vehicle tanks {m.n_tanks}")
+        nb = len(msg.t_ns)
+        k = nb - 1
+        if k <= 0:
+            return
+        if nb > m.pin_t.shape[0]:
+            m.stage_profile_capacity(k)
+        m.reserve_segments(nb)
+        o_fs, o_fe, o_ts, o_te, o_rr, o_ms, o_me = m.pin_offsets
+        v, k3, km = m.pin_v, 3 * k, m.n_tanks * k
+        m.pin_t[:nb] = msg.t_ns
+        v[o_fs : o_fs + k3] = msg.force_start_b_n
+        v[o_fe : o_fe + k3] = msg.force_end_b_n
+        v[o_ts : o_ts + k3] = msg.torque_start_b_nm
+        v[o_te : o_te + k3] = msg.torque_end_b_nm
+        v[o_rr : o_rr + 3] = msg.r_ref_b_m
+        v[o_ms : o_ms + km] = msg.mdot_start_kgps
+        v[o_me : o_me + km] = msg.mdot_end_kgps
+        m.S[S_PROF_NB] = nb
+
     def _truth(self, t_ns: int) -> TruthState:
         # the fields are views of one copy of the model's truth record (no per-field conversion)
-        T = self.model.truth_array().copy()
+        T = self.model.ar.T.copy()
         n = self.model.n_tanks
         return TruthState(
             header=header(t_ns, "I"),

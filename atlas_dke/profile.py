@@ -146,12 +146,35 @@ def _f64(seq) -> np.ndarray:
 class ProfileTimeline:
     """Segments received so far, oldest first, non-overlapping, in preallocated rows."""
 
-    def __init__(self, n_tanks: int = 5, capacity: int = 256):
+    def __init__(self, n_tanks: int = 5, capacity: int = 256, count: np.ndarray | None = None):
         self.n_tanks = n_tanks
         self.seg_t = np.zeros((capacity, 2), dtype=np.int64)
         self.seg_v = np.zeros((capacity, n_cols(n_tanks)))
-        self.n = 0
+        # the row count lives in an int64 cell (``count``: a view given by the owner, whose step kernel updates it)
+        self.count = np.zeros(1, dtype=np.int64) if count is None else count
+        self.count[0] = 0
         self.piece_buf = np.zeros((2 * capacity + 1, 3), dtype=np.int64)
+
+    @property
+    def n(self) -> int:
+        """Rows held."""
+        return int(self.count[0])
+
+    @n.setter
+    def n(self, value: int):
+        self.count[0] = value
+
+    @property
+    def capacity(self) -> int:
+        """Rows the arrays hold before they grow."""
+        return self.seg_t.shape[0]
+
+    def reserve(self, k_seg: int) -> bool:
+        """Make room for k_seg more rows; True if the arrays were replaced."""
+        if self.n + k_seg <= self.seg_t.shape[0]:
+            return False
+        self._grow(self.n + k_seg)
+        return True
 
     def add(self, t_ns, force_start, force_end, torque_start, torque_end, r_ref, n_tanks, mdot_start, mdot_end):
         """Add one ActuatorProfile's content (sequences). Supersedes what follows t_ns[0]."""
@@ -159,8 +182,7 @@ class ProfileTimeline:
         if nt != self.n_tanks:
             raise ValueError(f"profile n_tanks {nt} != vehicle tanks {self.n_tanks}")
         t = _i64(t_ns)
-        if self.n + t.shape[0] > self.seg_t.shape[0]:
-            self._grow(self.n + t.shape[0])
+        self.reserve(t.shape[0])
         self.n = add_to(
             self.seg_t,
             self.seg_v,

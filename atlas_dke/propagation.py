@@ -15,7 +15,13 @@ Layout of the arena
     forcing (atlas_dke.dynamics), M the mass properties (atlas_dke.massprops), D the dynamic
     scalars (D_*), P the parameters (P_*), K the integrator stages (8, N_STATE), XB two state
     buffers (2, N_STATE), MD the mass flow per tank at the piece start and its slope (2, n_tanks),
-    C3 and JW (3, 3) work, BR the root bracket (5), T the truth record (T_*).
+    C3 and JW (3, 3) work, BR the root bracket (5), T the truth record (T_*), feet (n_feet, 3) in B
+    [m], site (4) q_LM, imu the ideal IMU record (O_*).
+The step kernel
+    ``dke_step`` is a whole DKE step on the arena and the integer state S (S_*): the staged
+    profile added (``profile_offsets`` gives the layout of the staging buffers), the propagation,
+    the pruning of the segments passed, the truth record and the ideal IMU increments when due.
+    It stops at a terminal event and returns its code; the caller completes the event.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from atlas_dke.dynamics import (
     D_PERT_T,
     F_SIZE,
     GRAV_SH,
+    I_DTH,
     I_DV,
     I_SLOSH,
     N_MODES,
@@ -42,12 +49,13 @@ from atlas_dke.dynamics import (
     P_SH_MU,
     P_SH_R,
     P_SH_STAGE,
+    rhs_to,
     set_piece_to,
 )
 from atlas_dke.events import DEPLETED, NO_EVENT, event_check, event_value, illinois_init, illinois_next, illinois_update
 from atlas_dke.integrators import HEUN, K_ROWS, step_to
 from atlas_dke.massprops import I_C, I_MTOT, I_TANK, TANK_STRIDE
-from atlas_dke.profile import S_MD0, S_T0, pieces_to
+from atlas_dke.profile import S_MD0, S_T0, add_to, pieces_to, prune_to
 from atlas_dke.terrain import TP_C_LM, TP_POS, TP_SIZE, altitude_I_k
 from atlas_core.gravity import sh_I_to
 
@@ -79,7 +87,14 @@ D_SIZE = 11
     52,
 )
 
-(L_X, L_PROP, L_F, L_M, L_D, L_P, L_K, L_XB, L_MD, L_C3, L_JW, L_BR, L_T, L_FEET, L_END) = range(15)
+(L_X, L_PROP, L_F, L_M, L_D, L_P, L_K, L_XB, L_MD, L_C3, L_JW, L_BR, L_T, L_FEET, L_SITE, L_IMU, L_END) = range(17)
+# the ideal IMU record: interval [s], then dtheta_B [rad] (3) and dv_B [m/s] (3) over it
+O_DT, O_DTH, O_DV, O_SIZE = 0, 1, 4, 7
+# the step's integer state (DkeModel.S): times [ns], flags, segment count, the staged profile's boundaries
+S_T_NS, S_T_IMU_NS, S_STAGE_VALID, S_DONE, S_N_SEG, S_PROF_NB = range(6)
+S_SIZE = 6
+# what a step outputs (the ``due`` bits of ``dke_step``)
+DUE_TRUTH, DUE_IMU = 1, 2
 
 
 class Arena:
@@ -102,6 +117,8 @@ class Arena:
             5,
             T_PROP + n_tanks,
             3 * n_feet,
+            4,
+            O_SIZE,
         ]
         L = np.zeros(len(sizes) + 1, dtype=np.int64)
         L[1:] = np.cumsum(sizes)
@@ -115,6 +132,8 @@ class Arena:
         self.K = v(L_K).reshape(K_ROWS, N_STATE)
         self.T = v(L_T)
         self.feet = v(L_FEET).reshape(n_feet, 3)
+        self.site = v(L_SITE)
+        self.imu = v(L_IMU)
 
 
 @kernel
@@ -430,3 +449,77 @@ def truth_to(t_s, A, L, E, N, H, site):
     for i in range(3):
         T[T_SF + i] = K[7, I_DV + i]
     return T
+
+
+def profile_offsets(capacity: int, n_tanks: int) -> tuple[int, int, int, int, int, int, int, int]:
+    """Offsets in the profile staging buffer of (force start, force end, torque start, torque end,
+    r_ref, mass flow start, mass flow end, size) for up to ``capacity`` segments."""
+    c3 = 3 * capacity
+    cm = n_tanks * capacity
+    o_rr = 4 * c3
+    return 0, c3, 2 * c3, 3 * c3, o_rr, o_rr + 3, o_rr + 3 + cm, o_rr + 3 + 2 * cm
+
+
+@kernel
+def dke_step(t1_ns, due, A, L, G, seg_t, seg_v, pieces, S, PB_t, PB_v, E, N, H):
+    """One DKE step to t1_ns on the arena A and the integer state S; returns the event code.
+
+    In order: the profile staged in PB_t / PB_v (S[S_PROF_NB] boundaries, 0: none) is added
+    to the segments; the state is propagated from S[S_T_NS] to t1_ns (unless a terminal event
+    was met before); the segments that end by t1_ns are forgotten; then, as the ``due`` bits
+    say, the truth record T (DUE_TRUTH) and the ideal IMU record (DUE_IMU, the accumulators
+    reset) are written at S[S_T_NS]. On a terminal event it returns its code before the
+    outputs, the state at the event time D[D_TAU] (atlas_dke.model completes the event).
+    """
+    nt = L[L_PROP + 1] - L[L_PROP]
+    nb = S[S_PROF_NB]
+    if nb > 0:
+        cap = PB_t.shape[0] - 1
+        k = nb - 1
+        c3 = 3 * cap
+        cm = nt * cap
+        o_rr = 4 * c3
+        o_ms = o_rr + 3
+        o_me = o_ms + cm
+        S[S_N_SEG] = add_to(
+            seg_t,
+            seg_v,
+            S[S_N_SEG],
+            PB_t[:nb],
+            PB_v[0 : 3 * k],
+            PB_v[c3 : c3 + 3 * k],
+            PB_v[2 * c3 : 2 * c3 + 3 * k],
+            PB_v[3 * c3 : 3 * c3 + 3 * k],
+            PB_v[o_rr : o_rr + 3],
+            PB_v[o_ms : o_ms + nt * k],
+            PB_v[o_me : o_me + nt * k],
+            nt,
+        )
+        S[S_PROF_NB] = 0
+    if S[S_DONE] == 0 and t1_ns > S[S_T_NS]:
+        code = propagate_split(S[S_T_NS], t1_ns, A, L, G, seg_t, seg_v, S[S_N_SEG], pieces, E, N, H)
+        S[S_STAGE_VALID] = 1
+        if code != NO_EVENT:
+            return code
+        S[S_T_NS] = t1_ns
+        S[S_N_SEG] = prune_to(seg_t, seg_v, S[S_N_SEG], t1_ns)
+    t_s = S[S_T_NS] * 1e-9
+    if due & DUE_TRUTH:
+        if S[S_STAGE_VALID] == 0:
+            # no step yet: one evaluation at t on the forcing held gives the specific force
+            K = _view(A, L, L_K).reshape((K_ROWS, N_STATE))
+            rhs_to(
+                t_s, _view(A, L, L_X), _view(A, L, L_F), _view(A, L, L_M), _view(A, L, L_P), G, _view(A, L, L_D), K[7]
+            )
+            S[S_STAGE_VALID] = 1
+        truth_to(t_s, A, L, E, N, H, _view(A, L, L_SITE))
+    if due & DUE_IMU:
+        x, O = _view(A, L, L_X), _view(A, L, L_IMU)
+        O[O_DT] = (S[S_T_NS] - S[S_T_IMU_NS]) * 1e-9
+        for i in range(3):
+            O[O_DTH + i] = x[I_DTH + i]
+            O[O_DV + i] = x[I_DV + i]
+        for i in range(I_DTH, I_DV + 3):
+            x[i] = 0.0
+        S[S_T_IMU_NS] = S[S_T_NS]
+    return NO_EVENT
