@@ -174,14 +174,13 @@ class DkeModel:
             return
         cap = max(k_seg, PROFILE_STAGE_SEGMENTS)
         self.pin_t = np.zeros(cap + 1, dtype=np.int64)
-        self.pin_v = np.zeros(pg.profile_offsets(cap, self.n_tanks)[-1])
-        self.pin_offsets = pg.profile_offsets(cap, self.n_tanks)[:-1]
+        self.pin_v = np.zeros(pg.profile_stage_size(cap, self.n_tanks))
         if hasattr(self, "ar"):
             self._refresh_step_args()
 
     def reserve_segments(self, k_seg: int):
         """Make room in the timeline for k_seg more segments (the step kernel does not grow it)."""
-        if self.timeline.reserve(k_seg):
+        if self.S[S_N_SEG] + k_seg > self.timeline.seg_t.shape[0] and self.timeline.reserve(k_seg):
             self._refresh_step_args()
 
     def _refresh_step_args(self):

@@ -16,6 +16,8 @@ import json
 from typing import Any
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+
 from atlas_core.config import build
 from atlas_core.module import Module, RunContext, StepResult
 from atlas_io.messages import Event, ImuIdeal, TruthState, header
@@ -50,6 +52,18 @@ from atlas_dke.params import Params
 
 from atlas_core.interfaces import T_IMU_IDEAL, T_PROFILE, T_TRUTH  # the standard links' topic names
 
+_new = object.__new__  # a message whose every field the adapter sets (as atlas_io.messages.header does)
+# the record fields (atlas_dke.propagation T_*, O_*) as slices
+_R, _V, _Q_IB, _W = slice(T_R, T_R + 3), slice(T_V, T_V + 3), slice(T_Q_IB, T_Q_IB + 4), slice(T_W, T_W + 3)
+_RL, _VL, _Q_LB = slice(T_RL, T_RL + 3), slice(T_VL, T_VL + 3), slice(T_Q_LB, T_Q_LB + 4)
+_CB, _J, _SLOSH, _SF = (
+    slice(T_CB, T_CB + 3),
+    slice(T_J, T_J + 9),
+    slice(T_SLOSH, T_SLOSH + 3 * N_MODES),
+    slice(T_SF, T_SF + 3),
+)
+_DTH, _DV = slice(O_DTH, O_DTH + 3), slice(O_DV, O_DV + 3)
+
 
 class DkeModule(Module):
     """Dynamics, kinematics and environment: the truth (role "dke")."""
@@ -67,9 +81,10 @@ class DkeModule(Module):
         m = self.model
         profiles = inbox.get(T_PROFILE)
         if profiles:
-            for msg in profiles[:-1]:  # more than one due at this instant: the earlier ones are added first
-                self._stage(m, msg)
-                dke_step(m.t_ns, 0, *m.step_args)
+            if len(profiles) > 1:  # more than one due at this instant: the earlier ones are added first
+                for msg in profiles[:-1]:
+                    self._stage(m, msg)
+                    dke_step(m.t_ns, 0, *m.step_args)
             self._stage(m, profiles[-1])
         bits = (DUE_TRUTH if T_TRUTH in due else 0) | (DUE_IMU if T_IMU_IDEAL in due else 0)
         code = dke_step(t_ns, bits, *m.step_args)
@@ -82,12 +97,12 @@ class DkeModule(Module):
             res.messages[T_TRUTH] = self._truth(t_ns)
         if bits & DUE_IMU:
             o = m.ar.imu.copy()
-            res.messages[T_IMU_IDEAL] = ImuIdeal(
-                header=header(t_ns, "B"),
-                dt_s=float(o[O_DT]),
-                dtheta_b_rad=o[O_DTH : O_DTH + 3],
-                dv_b_mps=o[O_DV : O_DV + 3],
-            )
+            imu = _new(ImuIdeal)
+            imu.header = header(t_ns, "B")
+            imu.dt_s = float(o[O_DT])
+            imu.dtheta_b_rad = o[_DTH]
+            imu.dv_b_mps = o[_DV]
+            res.messages[T_IMU_IDEAL] = imu
         if m.event is not None and not self._event_sent:
             e = m.event
             self._event_sent = True
@@ -105,46 +120,56 @@ class DkeModule(Module):
 
     @staticmethod
     def _stage(m: DkeModel, msg) -> None:
-        """Copy an ActuatorProfile into the model's staging buffers (added at the next step kernel call)."""
-        if msg.n_tanks != m.n_tanks:
-            raise ValueError(f"profile n_tanks {msg.n_tanks} != vehicle tanks {m.n_tanks}")
+        """Copy an ActuatorProfile into the model's staging buffers (added by the next step kernel call).
+
+        ``pin_t``: the k + 1 boundaries [ns]; ``pin_v``: force start and end (3k each) [N], torque
+        start and end (3k each) [N m], r_ref (3) [m], mass flow start and end (n_tanks k each) [kg/s].
+        """
+        nt = m.n_tanks
+        if msg.n_tanks != nt:
+            raise ValueError(f"profile n_tanks {msg.n_tanks} != vehicle tanks {nt}")
         nb = len(msg.t_ns)
-        k = nb - 1
-        if k <= 0:
+        if nb < 2:
             return
+        k = nb - 1
         if nb > m.pin_t.shape[0]:
             m.stage_profile_capacity(k)
         m.reserve_segments(nb)
-        o_fs, o_fe, o_ts, o_te, o_rr, o_ms, o_me = m.pin_offsets
-        v, k3, km = m.pin_v, 3 * k, m.n_tanks * k
+        fields = (
+            msg.force_start_b_n,
+            msg.force_end_b_n,
+            msg.torque_start_b_nm,
+            msg.torque_end_b_nm,
+            msg.r_ref_b_m,
+            msg.mdot_start_kgps,
+            msg.mdot_end_kgps,
+        )
         m.pin_t[:nb] = msg.t_ns
-        v[o_fs : o_fs + k3] = msg.force_start_b_n
-        v[o_fe : o_fe + k3] = msg.force_end_b_n
-        v[o_ts : o_ts + k3] = msg.torque_start_b_nm
-        v[o_te : o_te + k3] = msg.torque_end_b_nm
-        v[o_rr : o_rr + 3] = msg.r_ref_b_m
-        v[o_ms : o_ms + km] = msg.mdot_start_kgps
-        v[o_me : o_me + km] = msg.mdot_end_kgps
+        try:
+            np.concatenate(fields, out=m.pin_v[: (12 + 2 * nt) * k + 3])
+        except ValueError:
+            raise ValueError(
+                f"profile of {k} segments: field lengths {[len(f) for f in fields]}, not (3k, 3k, 3k, 3k, 3, nk, nk)"
+            ) from None
         m.S[S_PROF_NB] = nb
 
     def _truth(self, t_ns: int) -> TruthState:
-        # the fields are views of one copy of the model's truth record (no per-field conversion)
+        # the fields are views of one copy of the model's truth record (every field set: no defaults built)
         T = self.model.ar.T.copy()
-        n = self.model.n_tanks
-        return TruthState(
-            header=header(t_ns, "I"),
-            r_bi_i_m=T[T_R : T_R + 3],
-            v_bi_i_mps=T[T_V : T_V + 3],
-            q_ib=T[T_Q_IB : T_Q_IB + 4],
-            omega_bi_b_radps=T[T_W : T_W + 3],
-            r_bl_l_m=T[T_RL : T_RL + 3],
-            v_bl_l_mps=T[T_VL : T_VL + 3],
-            q_lb=T[T_Q_LB : T_Q_LB + 4],
-            altitude_m=float(T[T_ALT]),
-            mass_kg=float(T[T_MASS]),
-            r_cb_b_m=T[T_CB : T_CB + 3],
-            inertia_c_b_kgm2=T[T_J : T_J + 9],
-            propellant_kg=T[T_PROP : T_PROP + n],
-            slosh_x_b_m=T[T_SLOSH : T_SLOSH + 3 * N_MODES],
-            specific_force_b_mps2=T[T_SF : T_SF + 3],
-        )
+        tr = _new(TruthState)
+        tr.header = header(t_ns, "I")
+        tr.r_bi_i_m = T[_R]
+        tr.v_bi_i_mps = T[_V]
+        tr.q_ib = T[_Q_IB]
+        tr.omega_bi_b_radps = T[_W]
+        tr.r_bl_l_m = T[_RL]
+        tr.v_bl_l_mps = T[_VL]
+        tr.q_lb = T[_Q_LB]
+        tr.altitude_m = float(T[T_ALT])
+        tr.mass_kg = float(T[T_MASS])
+        tr.r_cb_b_m = T[_CB]
+        tr.inertia_c_b_kgm2 = T[_J]
+        tr.propellant_kg = T[T_PROP : T_PROP + self.model.n_tanks]
+        tr.slosh_x_b_m = T[_SLOSH]
+        tr.specific_force_b_mps2 = T[_SF]
+        return tr

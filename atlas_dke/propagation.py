@@ -19,7 +19,7 @@ Layout of the arena
     [m], site (4) q_LM, imu the ideal IMU record (O_*).
 The step kernel
     ``dke_step`` is a whole DKE step on the arena and the integer state S (S_*): the staged
-    profile added (``profile_offsets`` gives the layout of the staging buffers), the propagation,
+    profile added (``profile_stage_size`` floats of the staging buffer), the propagation,
     the pruning of the segments passed, the truth record and the ideal IMU increments when due.
     It stops at a terminal event and returns its code; the caller completes the event.
 """
@@ -451,22 +451,20 @@ def truth_to(t_s, A, L, E, N, H, site):
     return T
 
 
-def profile_offsets(capacity: int, n_tanks: int) -> tuple[int, int, int, int, int, int, int, int]:
-    """Offsets in the profile staging buffer of (force start, force end, torque start, torque end,
-    r_ref, mass flow start, mass flow end, size) for up to ``capacity`` segments."""
-    c3 = 3 * capacity
-    cm = n_tanks * capacity
-    o_rr = 4 * c3
-    return 0, c3, 2 * c3, 3 * c3, o_rr, o_rr + 3, o_rr + 3 + cm, o_rr + 3 + 2 * cm
+def profile_stage_size(k_seg: int, n_tanks: int) -> int:
+    """Floats of a profile of k_seg segments in the staging buffer (the layout of ``dke_step``)."""
+    return (12 + 2 * n_tanks) * k_seg + 3
 
 
 @kernel
 def dke_step(t1_ns, due, A, L, G, seg_t, seg_v, pieces, S, PB_t, PB_v, E, N, H):
     """One DKE step to t1_ns on the arena A and the integer state S; returns the event code.
 
-    In order: the profile staged in PB_t / PB_v (S[S_PROF_NB] boundaries, 0: none) is added
-    to the segments; the state is propagated from S[S_T_NS] to t1_ns (unless a terminal event
-    was met before); the segments that end by t1_ns are forgotten; then, as the ``due`` bits
+    In order: the profile staged in PB_t / PB_v (S[S_PROF_NB] = k + 1 boundaries, 0: none;
+    PB_v holds force start and end (3k each) [N], torque start and end (3k each) [N m], r_ref
+    (3) [m], mass flow start and end (n_tanks k each) [kg/s], packed) is added to the segments;
+    the state is propagated from S[S_T_NS] to t1_ns (unless a terminal event was met before);
+    the segments that end by t1_ns are forgotten; then, as the ``due`` bits
     say, the truth record T (DUE_TRUTH) and the ideal IMU record (DUE_IMU, the accumulators
     reset) are written at S[S_T_NS]. On a terminal event it returns its code before the
     outputs, the state at the event time D[D_TAU] (atlas_dke.model completes the event).
@@ -474,22 +472,19 @@ def dke_step(t1_ns, due, A, L, G, seg_t, seg_v, pieces, S, PB_t, PB_v, E, N, H):
     nt = L[L_PROP + 1] - L[L_PROP]
     nb = S[S_PROF_NB]
     if nb > 0:
-        cap = PB_t.shape[0] - 1
         k = nb - 1
-        c3 = 3 * cap
-        cm = nt * cap
-        o_rr = 4 * c3
+        o_rr = 12 * k
         o_ms = o_rr + 3
-        o_me = o_ms + cm
+        o_me = o_ms + nt * k
         S[S_N_SEG] = add_to(
             seg_t,
             seg_v,
             S[S_N_SEG],
             PB_t[:nb],
             PB_v[0 : 3 * k],
-            PB_v[c3 : c3 + 3 * k],
-            PB_v[2 * c3 : 2 * c3 + 3 * k],
-            PB_v[3 * c3 : 3 * c3 + 3 * k],
+            PB_v[3 * k : 6 * k],
+            PB_v[6 * k : 9 * k],
+            PB_v[9 * k : 12 * k],
             PB_v[o_rr : o_rr + 3],
             PB_v[o_ms : o_ms + nt * k],
             PB_v[o_me : o_me + nt * k],
