@@ -10,7 +10,9 @@ camera can resolve at its range.
 
 Each tile (k, i_lat, i_lon) is drawn from its own generator, seeded with the run seed
 and the spawn key (stream key of the sensor, k, i_lat, i_lon): the catalogue is
-deterministic and independent of the order of the queries. Within a tile the craters
+deterministic and independent of the order of the queries. The generator's state is
+computed by ``atlas_sen.seed_state.TileStreams`` (the same bits as numpy's SeedSequence
+and PCG64, without building them per tile). Within a tile the craters
 are uniform on the sphere (uniform longitude, uniform sin(latitude)), their number is
 Poisson with mean density x tile area, and D follows the truncated power law.
 
@@ -36,6 +38,7 @@ import numpy as np
 
 from atlas_core.jit import kernel
 from atlas_sen.params import CraterCatalogueParams
+from atlas_sen.seed_state import TileStreams
 
 
 @kernel
@@ -117,6 +120,7 @@ class CraterCatalogue:
         self.p = p
         self.seed = int(seed)
         self.key = tuple(int(k) for k in key)
+        self._streams = TileStreams(self.seed, self.key)
         self.radius_m = float(radius_m)
         self.site_M_m = np.asarray(site_M_m, dtype=float)
         self.site_unit = self.site_M_m / np.linalg.norm(self.site_M_m)
@@ -196,8 +200,7 @@ class CraterCatalogue:
         lat_c, lon_c = 0.5 * (lat_lo + lat_hi), (j + 0.5) * dlon
         centre = (math.cos(lat_c) * math.cos(lon_c), math.cos(lat_c) * math.sin(lon_c), math.sin(lat_c))
         half = 0.5 * (dlat + dlon * max(math.cos(lat_lo), math.cos(lat_hi)))  # >= half-diagonal
-        ss = np.random.SeedSequence(entropy=self.seed, spawn_key=self.key + key)
-        rng = np.random.Generator(np.random.PCG64(ss))
+        rng = self._streams.generator(key)  # the generator of SeedSequence(seed, key + (k, i, j))
         n = int(rng.poisson(density * area))
         start = self.n_pool
         if n:
