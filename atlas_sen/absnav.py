@@ -18,8 +18,9 @@ Processing chain modelled (Altair OpNav; Hamel et al. 2025):
    same image (a false match, flagged for analysis only).
 
 The projection and the tests of steps 1-2 are the kernel ``detectable``, over the
-catalogue tiles of a cached window that reach the footprint; steps 3-5 (variable numbers
-of draws) stay numpy.
+catalogue tiles of a cached window that reach the footprint; steps 3-5 are the kernels
+``select_detected`` and ``crater_bearings``, on draws taken in numpy (their numbers vary
+with the candidates) between them.
 
 Outputs are unit line-of-sight vectors in the camera frame C and catalogue positions in M.
 Valid between min_altitude and max_altitude and with at least min_craters matches.
@@ -38,6 +39,9 @@ from atlas_core.jit import kernel
 from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere_1
 from atlas_sen.params import AbsNavParams
 from atlas_core.frames import dcm_to_quat
+
+_NONE = np.zeros(0)  # no draws
+_NONE_I = np.zeros(0, dtype=np.int64)
 
 
 @dataclass
@@ -125,6 +129,69 @@ def detectable(pool_r, pool_D, starts, counts, centres, radii, tiles, up, cap, r
     return m
 
 
+@kernel
+def select_detected(u_det, p_det, dpx, m, max_n, keep):
+    """Step 3: keep[:n] = the candidates i < m detected (u_det[i] < p_det), reduced to the
+    max_n with the largest apparent diameter dpx (ties: the earlier), in ascending order;
+    returns n."""
+    n = 0
+    for i in range(m):
+        if u_det[i] < p_det:
+            keep[n] = i
+            n += 1
+    if n > max_n:
+        neg = np.empty(n)
+        for j in range(n):
+            neg[j] = -dpx[keep[j]]
+        order = np.argsort(neg, kind="mergesort")
+        chosen = np.empty(max_n, dtype=np.int64)
+        for j in range(max_n):
+            chosen[j] = keep[order[j]]
+        chosen.sort()
+        keep[:max_n] = chosen
+        n = max_n
+    return n
+
+
+@kernel
+def crater_bearings(
+    keep, first, u, v, dpx, cfg, w, fm_u, other, pool_r, pool_cat, los, sig_rad, cat, false, r_true, uv
+):
+    """Steps 4-5 for the n = los.shape[0] kept candidates keep[:n] (pool indices first[keep]).
+
+    Centroid sigma sqrt(s0^2 + (k D_px)^2) [px], noisy centroid u + sigma w[:, 0], v + sigma
+    w[:, 1], unit line of sight in C; catalogue position, replaced where fm_u < p_false (when
+    fm_u holds n draws) by that of crater other (+1 at or above its own index) of the image.
+    cfg = [s0^2, k, N / 2, f, p_false]. Writes los (n, 3), sig_rad (n,), cat (n, 3), false (n,),
+    r_true (n, 3) and uv (n, 2) (true pixel coordinates).
+    """
+    s0sq, k, c, f, p_false = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
+    n = los.shape[0]
+    for j in range(n):
+        i = keep[j]
+        a = k * dpx[i]
+        sig = math.sqrt(s0sq + a * a)
+        x = (u[i] + sig * w[j, 0] - c) / f
+        y = (v[i] + sig * w[j, 1] - c) / f
+        nrm = math.sqrt(x * x + y * y + 1.0)
+        los[j, 0], los[j, 1], los[j, 2] = x / nrm, y / nrm, 1.0 / nrm
+        sig_rad[j] = sig / f
+        q = first[i]
+        for a3 in range(3):
+            cat[j, a3] = pool_cat[q, a3]
+            r_true[j, a3] = pool_r[q, a3]
+        uv[j, 0], uv[j, 1] = u[i], v[i]
+        false[j] = False
+    if fm_u.shape[0] == n:
+        for j in range(n):
+            if fm_u[j] < p_false:
+                o = other[j] + (1 if other[j] >= j else 0)
+                q = first[keep[o]]
+                for a3 in range(3):
+                    cat[j, a3] = pool_cat[q, a3]
+                false[j] = True
+
+
 class AbsNavModel:
     def __init__(self, p: AbsNavParams, rng: np.random.Generator, catalogue: CraterCatalogue):
         self.p = p
@@ -145,6 +212,9 @@ class AbsNavModel:
         self._buf = None  # work buffers of the projection kernel
         self._fp = np.zeros(3)
         self._cfg = np.array([0.0, self.N, self.f, 0.0, self.cos_emax, p.min_diameter_px, p.max_diameter_px])
+        self._cfg_bearings = np.array(
+            [p.centroid_sigma_px**2, p.centroid_sigma_frac, 0.5 * self.N, self.f, p.false_match_probability]
+        )
 
     def _invalid(self, gsd=0.0) -> CraterFix:
         z3 = np.zeros((0, 3))
@@ -169,6 +239,7 @@ class AbsNavModel:
         n = int(self.cat.tile_count[tiles].sum())
         if self._buf is None or self._buf[0].size < n:
             self._buf = (np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n))
+            self._keep = np.empty(n, dtype=np.int64)
         return tiles
 
     def camera_pose(self, pose: Pose):
@@ -224,38 +295,36 @@ class AbsNavModel:
             bv,
             bd,
         )
-        first, u, v, dpx = bi[:m], bu[:m], bv[:m], bd[:m]
-        idx = np.arange(m)
-        if idx.size:
-            idx = idx[self.rng.random(idx.size) < p.detection_probability]
-        if idx.size > p.max_craters:
-            order = np.argsort(-dpx[idx], kind="stable")
-            idx = np.sort(idx[order[: p.max_craters]])
-        n = idx.size
+        # detection (step 3) and bearings and matches (steps 4-5): draws in numpy, math in kernels
+        rng = self.rng
+        u_det = rng.random(m) if m else _NONE
+        n = select_detected(u_det, p.detection_probability, bd, m, p.max_craters, self._keep)
         if n == 0:
             return self._invalid(gsd)
-        sig_px = np.sqrt(p.centroid_sigma_px**2 + (p.centroid_sigma_frac * dpx[idx]) ** 2)
-        w = self.rng.standard_normal((n, 2))
-        um = u[idx] + sig_px * w[:, 0]
-        vm = v[idx] + sig_px * w[:, 1]
-        los = np.column_stack([(um - 0.5 * self.N) / self.f, (vm - 0.5 * self.N) / self.f, np.ones(n)])
-        los /= np.linalg.norm(los, axis=1)[:, None]
-        sel = first[idx]  # pool indices of the detected craters
-        cat = catalogue.pool_cat[sel]
-        false = np.zeros(n, dtype=bool)
+        w = rng.standard_normal((n, 2))
+        fm_u, other = _NONE, _NONE_I
         if n > 1 and p.false_match_probability > 0.0:
-            fm = self.rng.random(n) < p.false_match_probability
-            other = self.rng.integers(0, n - 1, size=n)
-            other = other + (other >= np.arange(n))  # another crater of the same image
-            cat[fm] = catalogue.pool_cat[sel[other[fm]]]
-            false = fm
-        return CraterFix(
-            n >= p.min_craters,
+            fm_u = rng.random(n)
+            other = rng.integers(0, n - 1, size=n)
+        los, cat, r_true = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        sig_rad, false, uv = np.empty(n), np.empty(n, dtype=np.bool_), np.empty((n, 2))
+        crater_bearings(
+            self._keep,
+            bi,
+            bu,
+            bv,
+            bd,
+            self._cfg_bearings,
+            w,
+            fm_u,
+            other,
+            catalogue.pool_r,
+            catalogue.pool_cat,
             los,
+            sig_rad,
             cat,
-            sig_px / self.f,
             false,
-            gsd,
-            catalogue.pool_r[sel],
-            np.column_stack([u[idx], v[idx]]),
+            r_true,
+            uv,
         )
+        return CraterFix(n >= p.min_craters, los, cat, sig_rad, false, gsd, r_true, uv)

@@ -85,7 +85,8 @@ class Pose:
     (velocity relative to the surface); q_LB; altitude_m; and derived C_IB, C_MI, C_MB,
     C_LB, r_BM_M [m], v_BM_B [m/s] (surface-relative velocity in B), terrain_radius_m.
     All array attributes are views into one packed float64 buffer ``x`` (layout ``X_*``
-    above), the argument of the sensor kernels.
+    above), the argument of the sensor kernels. ``Pose.buffer()`` and ``load`` give the
+    adapter one pose per run, overwritten in place at each new truth.
     """
 
     __slots__ = (
@@ -109,7 +110,20 @@ class Pose:
     )
 
     def __init__(self, t_s, r_BI_I, v_BI_I, q_IB, omega_BI_B, r_BL_L, v_BL_L, q_LB, altitude_m):
-        x = self.x = np.empty(X_SIZE)
+        self._views(np.empty(X_SIZE))
+        self.load(t_s, r_BI_I, v_BI_I, q_IB, omega_BI_B, r_BL_L, v_BL_L, q_LB, altitude_m)
+
+    @classmethod
+    def buffer(cls) -> Pose:
+        """A Pose to be filled by ``load`` (zeros until then): the one preallocated pose of a run."""
+        pose = cls.__new__(cls)
+        pose._views(np.zeros(X_SIZE))
+        pose.t_s = pose.altitude_m = pose.terrain_radius_m = 0.0
+        return pose
+
+    def load(self, t_s, r_BI_I, v_BI_I, q_IB, omega_BI_B, r_BL_L, v_BL_L, q_LB, altitude_m) -> None:
+        """Overwrite the truth entries in place and derive the rest (kernel ``_derive``)."""
+        x = self.x
         x[X_R_BI_I : X_R_BI_I + 3] = r_BI_I
         x[X_V_BI_I : X_V_BI_I + 3] = v_BI_I
         x[X_Q_IB : X_Q_IB + 4] = q_IB
@@ -123,6 +137,9 @@ class Pose:
         self.t_s = float(t_s)
         self.altitude_m = float(altitude_m)
         self.terrain_radius_m = float(x[X_R_TERRAIN])
+
+    def _views(self, x: np.ndarray) -> None:
+        self.x = x
         self.r_BI_I, self.v_BI_I = x[X_R_BI_I : X_R_BI_I + 3], x[X_V_BI_I : X_V_BI_I + 3]
         self.q_IB, self.omega_BI_B = x[X_Q_IB : X_Q_IB + 4], x[X_OMEGA_BI_B : X_OMEGA_BI_B + 3]
         self.r_BL_L, self.v_BL_L, self.q_LB = (

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 
 from atlas_io.messages import (
     Altimeter,
@@ -58,18 +57,18 @@ from atlas_core.interfaces import (  # the standard links' topic names
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 
 
-def pose_from_truth(msg) -> Pose:
-    """The one TruthState -> Pose conversion."""
-    return Pose(
-        t_s=stamp_ns(msg.header) * 1e-9,
-        r_BI_I=np.asarray(msg.r_bi_i_m, dtype=float),
-        v_BI_I=np.asarray(msg.v_bi_i_mps, dtype=float),
-        q_IB=np.asarray(msg.q_ib, dtype=float),
-        omega_BI_B=np.asarray(msg.omega_bi_b_radps, dtype=float),
-        r_BL_L=np.asarray(msg.r_bl_l_m, dtype=float),
-        v_BL_L=np.asarray(msg.v_bl_l_mps, dtype=float),
-        q_LB=np.asarray(msg.q_lb, dtype=float),
-        altitude_m=float(msg.altitude_m),
+def load_truth(pose: Pose, msg) -> None:
+    """The one TruthState -> Pose conversion, into the run's preallocated pose."""
+    pose.load(
+        stamp_ns(msg.header) * 1e-9,
+        msg.r_bi_i_m,
+        msg.v_bi_i_mps,
+        msg.q_ib,
+        msg.omega_bi_b_radps,
+        msg.r_bl_l_m,
+        msg.v_bl_l_mps,
+        msg.q_lb,
+        float(msg.altitude_m),
     )
 
 
@@ -112,6 +111,8 @@ class SenModule(Module):
         self.doppler = DopplerModel(p.doppler, stream(seed, name, "doppler")) if T_DOPPLER in flies else None
         self.lcns = LcnsModel(p.lcns, stream(seed, name, "lcns")) if T_LCNS in flies else None
         self._truth = None
+        self._pose = Pose.buffer()  # loaded from the latest truth when a due sensor first needs it
+        self._pose_loaded = False
         self._build = {
             T_IMU: self._imu_msg,
             T_ST: self._st_msg,
@@ -132,10 +133,10 @@ class SenModule(Module):
         truths = inbox.get(T_TRUTH) or ()
         if truths:
             self._truth = truths[-1]
+            self._pose_loaded = False
         if self.imu is not None:
             for m in inbox.get(T_IMU_IDEAL) or ():
                 self.imu.accumulate(m.dt_s, m.dtheta_b_rad, m.dv_b_mps)
-        self._pose = None
         self._events = []
         msgs = {}
         for topic in TOPICS:
@@ -144,8 +145,12 @@ class SenModule(Module):
         return StepResult(messages=msgs, events=self._events)
 
     def pose(self):
-        if self._pose is None and self._truth is not None:
-            self._pose = pose_from_truth(self._truth)
+        """The pose of the latest truth (None before the first), loaded once per truth."""
+        if not self._pose_loaded:
+            if self._truth is None:
+                return None
+            load_truth(self._pose, self._truth)
+            self._pose_loaded = True
         return self._pose
 
     # -------------------------------------------------------------- messages
