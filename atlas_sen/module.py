@@ -1,8 +1,11 @@
 """The atlas_sen adapter: truth and ideal IMU increments in, sensor measurements out.
 
-``SenModule.step`` converts the inbox to model inputs (``Pose``, IMU increments), calls
-the model of each due sensor and builds its message, stamped with the step time (the
-measurement epoch; the link latency is the framework's). A sensor whose topic is not in
+``SenModule.step`` converts the inbox to model inputs (the latest truth into the run's one
+preallocated ``Pose``, the IMU increments into the IMU state), samples the due sensors with
+a fixed number of draws (IMU, star tracker, altimeters, Doppler) in one kernel call
+(``atlas_sen.fixed_sensors``), calls the models of the other due sensors (craters, VO,
+HDA, LCNS) and builds each due message from the models' arrays, stamped with the step time
+(the measurement epoch; the link latency is the framework's). A sensor whose topic is not in
 ``ctx.output_period_ns`` does not fly: no model is built and no random number drawn.
 Each sensor draws from its own stream ``atlas_core.seeding.stream(seed, name, sensor)``.
 """
@@ -10,6 +13,8 @@ Each sensor draws from its own stream ``atlas_core.seeding.stream(seed, name, se
 from __future__ import annotations
 
 import json
+
+import numpy as np
 
 
 from atlas_io.messages import (
@@ -27,6 +32,7 @@ from atlas_io.messages import (
 from atlas_sen.absnav import AbsNavModel
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_sen.geometry import Pose
+from atlas_sen.fixed_sensors import O_DOP, O_IMU, O_LALT, O_RALT, O_ST, R_DOP, R_ST, FixedSensors
 from atlas_sen.hda import HdaModel
 from atlas_sen.imu import ImuModel
 from atlas_sen.lcns import LcnsModel
@@ -54,6 +60,7 @@ from atlas_core.interfaces import (  # the standard links' topic names
     T_LCNS,
 )
 
+_Z3 = np.zeros(3)
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 
 
@@ -110,6 +117,7 @@ class SenModule(Module):
         )
         self.doppler = DopplerModel(p.doppler, stream(seed, name, "doppler")) if T_DOPPLER in flies else None
         self.lcns = LcnsModel(p.lcns, stream(seed, name, "lcns")) if T_LCNS in flies else None
+        self.fixed = FixedSensors(self.imu, self.st, self.ralt, self.lalt, self.doppler)
         self._truth = None
         self._pose = Pose.buffer()  # loaded from the latest truth when a due sensor first needs it
         self._pose_loaded = False
@@ -138,6 +146,9 @@ class SenModule(Module):
             for m in inbox.get(T_IMU_IDEAL) or ():
                 self.imu.accumulate(m.dt_s, m.dtheta_b_rad, m.dv_b_mps)
         self._events = []
+        # the fixed-draw sensors in one kernel call, then every due message in topic order
+        pose = self.pose() if (T_ST in due or T_RALT in due or T_LALT in due or T_DOPPLER in due) else None
+        self.fixed.step(T_IMU in due, T_ST in due, T_RALT in due, T_LALT in due, T_DOPPLER in due, pose)
         msgs = {}
         for topic in TOPICS:
             if topic in due:
@@ -159,14 +170,24 @@ class SenModule(Module):
     def _imu_msg(self, t_ns):
         if self.imu is None:
             return ImuMeasurement(header=header(t_ns), valid=False)
-        dt, dth, dv = self.imu.sample()
-        return ImuMeasurement(header=header(t_ns), valid=dt > 0.0, dt_s=dt, dtheta_b_rad=dth, dv_b_mps=dv)
+        if not self.fixed.imu_valid:  # nothing accumulated
+            return ImuMeasurement(header=header(t_ns), valid=False, dt_s=0.0, dtheta_b_rad=_Z3, dv_b_mps=_Z3)
+        o = self.fixed.out
+        return ImuMeasurement(
+            header=header(t_ns),
+            valid=bool(o[O_IMU] > 0.0),
+            dt_s=float(o[O_IMU]),
+            dtheta_b_rad=o[O_IMU + 1 : O_IMU + 4].copy(),
+            dv_b_mps=o[O_IMU + 4 : O_IMU + 7].copy(),
+        )
 
     def _st_msg(self, t_ns):
         st, pose = self.st, self.pose()
         if st is None:
             return StarTracker(header=header(t_ns), valid=False)
-        ok, q = st.measure(pose) if pose is not None else (False, None)
+        ok, q = False, None
+        if pose is not None:
+            ok, q = bool(self.fixed.res[R_ST]), self.fixed.out[O_ST : O_ST + 4].copy()
         return StarTracker(
             header=header(t_ns),
             valid=ok,
@@ -250,36 +271,34 @@ class SenModule(Module):
             trigger_altitude_m=r.trigger_altitude_m,
         )
 
-    def _alt_msg(self, t_ns, model, kind):
-        pose = self.pose()
-        if model is None or pose is None:
+    def _alt_msg(self, t_ns, model, kind, o):
+        if model is None or self._truth is None:
             return Altimeter(header=header(t_ns), kind=kind, valid=False)
-        r = model.measure(pose)
+        out = self.fixed.out
         return Altimeter(
             header=header(t_ns),
             kind=kind,
-            valid=r.valid,
-            range_m=r.range_m,
-            sigma_m=r.sigma_m,
+            valid=bool(out[o] > 0.0),
+            range_m=float(out[o + 1]),
+            sigma_m=float(out[o + 2]),
             boresight_b=model.boresight_B,
         )
 
     def _ralt_msg(self, t_ns):
-        return self._alt_msg(t_ns, self.ralt, Altimeter.RADAR)
+        return self._alt_msg(t_ns, self.ralt, Altimeter.RADAR, O_RALT)
 
     def _lalt_msg(self, t_ns):
-        return self._alt_msg(t_ns, self.lalt, Altimeter.LASER)
+        return self._alt_msg(t_ns, self.lalt, Altimeter.LASER, O_LALT)
 
     def _doppler_msg(self, t_ns):
-        pose = self.pose()
-        if self.doppler is None or pose is None:
+        if self.doppler is None or self._truth is None:
             return DopplerRadar(header=header(t_ns), valid=False)
-        r = self.doppler.measure(pose)
+        f, nb = self.fixed, self.doppler.beams_B.shape[0]
         return DopplerRadar(
             header=header(t_ns),
-            valid=r.valid,
-            v_beam_mps=r.v_beam_mps,
-            beam_valid=[bool(x) for x in r.beam_valid],
+            valid=bool(f.res[R_DOP] >= self.doppler.p.min_beams),
+            v_beam_mps=f.out[O_DOP : O_DOP + nb].copy(),
+            beam_valid=f.dop_ok.tolist(),
             beam_dir_b=self.doppler.beams_B.ravel(),
             sigma_mps=self.doppler.p.sigma_mps,
         )
