@@ -22,7 +22,6 @@ from __future__ import annotations
 import numpy as np
 
 from atlas_core.jit import kernel
-from atlas_sen.geometry import X_SIZE
 from atlas_sen.imu import S_DT, imu_sample
 from atlas_sen.ranging import altimeter_measure, doppler_measure
 from atlas_sen.star_tracker import star_tracker_measure
@@ -112,18 +111,18 @@ def fixed_sensors_step(
 
 
 _V3, _M3, _W = np.zeros(3), np.zeros((3, 3)), np.zeros(1)  # placeholders of a sensor that does not fly
-_X0 = np.zeros(X_SIZE)  # the pose before the first truth (only the IMU samples then)
 
 
 class FixedSensors:
     """The arrays of the fixed-draw sensors, gathered once, and their step.
 
-    ``step(imu, st, ralt, lalt, dop, pose)`` (flags: the sensor's topic is due; pose: the
-    loaded pose, or None before the first truth) samples them; then ``imu_valid``,
+    ``x`` is the packed buffer of the adapter's pose. ``step(imu, st, ralt, lalt, dop,
+    have_pose)`` (flags: the sensor's topic is due; have_pose: x holds the latest truth, False
+    before the first) samples them; then ``imu_valid``,
     ``st_valid`` and the O_* entries of ``out`` (and ``dop_ok``, ``n_dop_ok``) hold the results.
     """
 
-    def __init__(self, imu, st, ralt, lalt, dop):
+    def __init__(self, imu, st, ralt, lalt, dop, x):
         self.imu, self.st, self.ralt, self.lalt, self.dop = imu, st, ralt, lalt, dop
         nb = dop.beams_B.shape[0] if dop is not None else 0
         self.out = np.zeros(O_DOP + 2 * nb)
@@ -132,9 +131,10 @@ class FixedSensors:
         self.due = np.zeros(F_SIZE, dtype=np.int64)
         self.k = np.zeros(K_SIZE, dtype=np.int64)
         self.imu_valid = False
-        self._call = None  # (x, the kernel's arguments), built at the first call
+        self._args = None  # the kernel's arguments, built at the first call
+        self._x = x
 
-    def _args(self, x):
+    def _arguments(self, x):
         imu, st, ra, la, dop = self.imu, self.st, self.ralt, self.lalt, self.dop
         a = [self.due, self.k, x]
         a += (
@@ -154,14 +154,14 @@ class FixedSensors:
             a += [_V3, _M3, _W, _W, _W]
         return a + [self.out, self.dop_ok, self.res]
 
-    def step(self, imu: bool, st: bool, ralt: bool, lalt: bool, dop: bool, pose) -> None:
+    def step(self, imu: bool, st: bool, ralt: bool, lalt: bool, dop: bool, have_pose: bool) -> None:
         due, k = self.due, self.k
         any_due = self.imu_valid = False
         if imu and self.imu is not None and self.imu.s[S_DT] > 0.0:  # an empty interval takes no draws
             k[K_IMU] = self.imu._w.take(12)
             any_due = self.imu_valid = True
         due[F_IMU] = self.imu_valid
-        if pose is not None:
+        if have_pose:
             st, ralt = st and self.st is not None, ralt and self.ralt is not None
             lalt, dop = lalt and self.lalt is not None, dop and self.dop is not None
             if st:  # the order of each model's own measure
@@ -180,7 +180,6 @@ class FixedSensors:
         if any_due:
             # every argument is an array that stays in place (blocks refill their buffers, the
             # pose is reloaded into its own), so the list is built once
-            x = pose.x if pose is not None else _X0
-            if self._call is None or self._call[0] is not x:
-                self._call = (x, self._args(x))
-            fixed_sensors_step(*self._call[1])
+            if self._args is None:
+                self._args = self._arguments(self._x)
+            fixed_sensors_step(*self._args)

@@ -117,9 +117,9 @@ class SenModule(Module):
         )
         self.doppler = DopplerModel(p.doppler, stream(seed, name, "doppler")) if T_DOPPLER in flies else None
         self.lcns = LcnsModel(p.lcns, stream(seed, name, "lcns")) if T_LCNS in flies else None
-        self.fixed = FixedSensors(self.imu, self.st, self.ralt, self.lalt, self.doppler)
         self._truth = None
         self._pose = Pose.buffer()  # loaded from the latest truth when a due sensor first needs it
+        self.fixed = FixedSensors(self.imu, self.st, self.ralt, self.lalt, self.doppler, self._pose.x)
         self._pose_loaded = False
         self._build = {
             T_IMU: self._imu_msg,
@@ -148,7 +148,7 @@ class SenModule(Module):
         self._events = []
         # the fixed-draw sensors in one kernel call, then every due message in topic order
         pose = self.pose() if (T_ST in due or T_RALT in due or T_LALT in due or T_DOPPLER in due) else None
-        self.fixed.step(T_IMU in due, T_ST in due, T_RALT in due, T_LALT in due, T_DOPPLER in due, pose)
+        self.fixed.step(T_IMU in due, T_ST in due, T_RALT in due, T_LALT in due, T_DOPPLER in due, pose is not None)
         msgs = {}
         for topic in TOPICS:
             if topic in due:
