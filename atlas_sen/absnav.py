@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_sen.crater_catalogue import CraterCatalogue
+from atlas_sen.crater_catalogue import CraterCatalogue, tile_may_reach
 from atlas_core.jit import kernel
 from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere_1
 from atlas_sen.params import AbsNavParams
@@ -104,9 +104,7 @@ def detectable(pool_r, pool_D, starts, counts, centres, radii, tiles, up, cap, r
     c = 0.5 * N / f
     m = 0
     for t in tiles:
-        if centres[t, 0] * up[0] + centres[t, 1] * up[1] + centres[t, 2] * up[2] < math.cos(
-            min(math.pi, cap + radii[t])
-        ):
+        if not tile_may_reach(centres, radii, t, up, cap):
             continue
         for i in range(starts[t], starts[t] + counts[t]):
             if pool_D[i] < d_min:
@@ -224,22 +222,26 @@ class AbsNavModel:
         """Ids of the catalogue tiles for a cap and diameter range, from a padded cached window.
 
         The window (cap x 1.4 + margin, diameters / 1.4 .. x 1.4) is re-queried only when
-        the request leaves it; the work buffers of the projection kernel follow its size.
+        the request leaves it; it is lazy: a tile's craters are drawn when this footprint
+        first reaches it (``generate_reachable``), and the work buffers of the projection
+        kernel follow the window's crater count.
         """
         w = self._win
+        fresh = True
         if w is not None:
             c0, cap0, dmin0, dmax0, tiles = w
             ang = math.acos(max(-1.0, min(1.0, float(up @ c0))))
-            if ang + cap <= cap0 and d_min >= dmin0 and d_max <= dmax0:
-                return tiles
-        cap0 = 1.4 * cap + 2.0e-4
-        dmin0, dmax0 = d_min / 1.4, d_max * 1.4
-        tiles = self.cat.window(up, cap0, dmin0, dmax0)
-        self._win = (up.copy(), cap0, dmin0, dmax0, tiles)
-        n = int(self.cat.tile_count[tiles].sum())
-        if self._buf is None or self._buf[0].size < n:
-            self._buf = (np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n))
-            self._keep = np.empty(n, dtype=np.int64)
+            fresh = not (ang + cap <= cap0 and d_min >= dmin0 and d_max <= dmax0)
+        if fresh:
+            cap0 = 1.4 * cap + 2.0e-4
+            dmin0, dmax0 = d_min / 1.4, d_max * 1.4
+            tiles = self.cat.window(up, cap0, dmin0, dmax0, lazy=True)
+            self._win = (up.copy(), cap0, dmin0, dmax0, tiles)
+        if (self.cat.generate_reachable(tiles, up, cap, d_min) or fresh) and tiles.size:
+            n = int(self.cat.tile_count[tiles].sum())
+            if self._buf is None or self._buf[0].size < n:
+                self._buf = (np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n))
+                self._keep = np.empty(n, dtype=np.int64)
         return tiles
 
     def camera_pose(self, pose: Pose):

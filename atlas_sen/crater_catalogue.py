@@ -24,7 +24,11 @@ site) into a far offset (50-100 m) with a Gaussian of radius map_tie_near_radius
 Positions are in the Moon-fixed frame M, on a sphere of radius ``radius_m``.
 Storage: every generated tile is appended to one pool of preallocated arrays (true
 centre, diameter, catalogue centre), grown by doubling; a tile is an index range of
-the pool. The per-crater math (tile filling, map tie, cap selection) runs in kernels
+the pool. A tile is first registered (its id, centre and radius, no draws) and generated
+when a query first needs its craters: a plain ``window`` generates every tile it lists, a
+lazy one only registers them, and ``generate_reachable`` then draws the tiles a footprint
+reaches (kernel ``pending_tiles``, the tile test of the projection); since every tile has
+its own generator, the catalogue is the same whichever tiles are drawn first. The per-crater math (tile filling, map tie, cap selection) runs in kernels
 (atlas_core.jit); the draws of a tile come from its numpy Generator as before.
 
 Limitations: no crater shapes or depths, no illumination, no secondary-crater clustering.
@@ -84,6 +88,27 @@ def _fill_tile(
         cat_out[i, 0] += r0 + e0
         cat_out[i, 1] += r1 + e1
         cat_out[i, 2] += r2 + e2
+
+
+@kernel(inline="always")
+def tile_may_reach(centres, radii, t, up, cap):
+    """True when tile t (unit centre, angular radius [rad]) may reach the cap of centre up
+    and radius cap [rad] (the tile test of ``atlas_sen.absnav.detectable``)."""
+    return not (
+        centres[t, 0] * up[0] + centres[t, 1] * up[1] + centres[t, 2] * up[2] < math.cos(min(math.pi, cap + radii[t]))
+    )
+
+
+@kernel
+def pending_tiles(tiles, done, centres, radii, d_max, up, cap, d_min, out):
+    """Tiles of ``tiles`` not generated yet (done[t] == 0) that may hold a crater of D >= d_min
+    (d_max[t] >= d_min) and reach the cap (tile_may_reach): written to out, their number returned."""
+    m = 0
+    for t in tiles:
+        if done[t] == 0 and d_max[t] >= d_min and tile_may_reach(centres, radii, t, up, cap):
+            out[m] = t
+            m += 1
+    return m
 
 
 @kernel
@@ -147,6 +172,10 @@ class CraterCatalogue:
         self.tile_count = np.empty(1024, dtype=np.int64)
         self.tile_centre = np.empty((1024, 3))  # unit vector of the tile centre
         self.tile_radius = np.empty(1024)  # bound of its angular half-size [rad]
+        self.tile_done = np.zeros(1024, dtype=np.int64)  # 1: its craters are drawn
+        self.tile_d_max = np.empty(1024)  # bound of the diameters of its octave [m]
+        self.tile_key = np.empty((1024, 3), dtype=np.int64)  # (k, i, j)
+        self._pending = np.empty(1024, dtype=np.int64)
 
     # ------------------------------------------------------------------ tiles
     def _n_lon(self, k: int, i: int) -> int:
@@ -165,31 +194,47 @@ class CraterCatalogue:
             new[: self.n_pool] = old[: self.n_pool]
             setattr(self, name, new)
 
-    def _add_tile(self, key, start: int, count: int, centre, radius: float) -> int:
+    def _grow_tiles(self) -> None:
+        t = self.tile_start.shape[0]
+        self.tile_start = np.concatenate([self.tile_start, np.zeros(t, dtype=np.int64)])
+        self.tile_count = np.concatenate([self.tile_count, np.zeros(t, dtype=np.int64)])
+        self.tile_centre = np.vstack([self.tile_centre, np.empty((t, 3))])
+        self.tile_radius = np.concatenate([self.tile_radius, np.empty(t)])
+        self.tile_done = np.concatenate([self.tile_done, np.zeros(t, dtype=np.int64)])
+        self.tile_d_max = np.concatenate([self.tile_d_max, np.empty(t)])
+        self.tile_key = np.vstack([self.tile_key, np.empty((t, 3), dtype=np.int64)])
+
+    def _register(self, k: int, i: int, j: int, row: np.ndarray) -> int:
+        """Id of tile (k, i, j) with its geometry (centre, radius), its craters not drawn yet."""
         t = self.n_tiles
         if t == self.tile_start.shape[0]:
-            n = 2 * t
-            self.tile_start = np.concatenate([self.tile_start, np.empty(t, dtype=np.int64)])
-            self.tile_count = np.concatenate([self.tile_count, np.empty(t, dtype=np.int64)])
-            self.tile_centre = np.vstack([self.tile_centre, np.empty((t, 3))])
-            self.tile_radius = np.concatenate([self.tile_radius, np.empty(n - t)])
-        self.tile_start[t], self.tile_count[t] = start, count
-        self.tile_centre[t] = centre
-        self.tile_radius[t] = radius
-        k, i, j = key
-        row = self._rows.get((k, i))
-        if row is None:
-            row = self._rows[(k, i)] = np.full(self._n_lon(k, i), -1, dtype=np.int64)
+            self._grow_tiles()
+        _, d_hi, dlat, _, _ = self.octaves[k]
+        dlon = 2.0 * math.pi / row.shape[0]
+        lat_lo = -0.5 * math.pi + i * dlat
+        lat_hi = min(0.5 * math.pi, lat_lo + dlat)
+        lat_c, lon_c = 0.5 * (lat_lo + lat_hi), (j + 0.5) * dlon
+        self.tile_centre[t] = (math.cos(lat_c) * math.cos(lon_c), math.cos(lat_c) * math.sin(lon_c), math.sin(lat_c))
+        self.tile_radius[t] = 0.5 * (dlat + dlon * max(math.cos(lat_lo), math.cos(lat_hi)))  # >= half-diagonal
+        self.tile_start[t] = self.tile_count[t] = self.tile_done[t] = 0
+        self.tile_d_max[t] = d_hi * (1.0 + 1e-6)  # with a margin for the rounding of the drawn D
+        self.tile_key[t] = (k, i, j)
         row[j] = t
         self.n_tiles = t + 1
         return t
 
-    def tile_id(self, k: int, i: int, j: int) -> int:
-        """Id of tile (octave k, latitude row i, longitude column j), generated on first use."""
-        key = (k, i, j)
+    def _row(self, k: int, i: int) -> np.ndarray:
+        """Tile id per longitude column of row (k, i) (-1: not registered yet)."""
         row = self._rows.get((k, i))
-        if row is not None and row[j] >= 0:
-            return int(row[j])
+        if row is None:
+            row = self._rows[(k, i)] = np.full(self._n_lon(k, i), -1, dtype=np.int64)
+        return row
+
+    def generate(self, t: int) -> None:
+        """Draw the craters of registered tile t (once) from its own generator into the pool."""
+        if self.tile_done[t]:
+            return
+        k, i, j = (int(v) for v in self.tile_key[t])
         d_lo, d_hi, dlat, _, density = self.octaves[k]
         n_lon = self._n_lon(k, i)
         dlon = 2.0 * math.pi / n_lon
@@ -197,10 +242,7 @@ class CraterCatalogue:
         lat_hi = min(0.5 * math.pi, lat_lo + dlat)
         s_lo, s_hi = math.sin(lat_lo), math.sin(lat_hi)
         area = self.radius_m**2 * dlon * (s_hi - s_lo)
-        lat_c, lon_c = 0.5 * (lat_lo + lat_hi), (j + 0.5) * dlon
-        centre = (math.cos(lat_c) * math.cos(lon_c), math.cos(lat_c) * math.sin(lon_c), math.sin(lat_c))
-        half = 0.5 * (dlat + dlon * max(math.cos(lat_lo), math.cos(lat_hi)))  # >= half-diagonal
-        rng = self._streams.generator(key)  # the generator of SeedSequence(seed, key + (k, i, j))
+        rng = self._streams.generator((k, i, j))  # the generator of SeedSequence(seed, key + (k, i, j))
         n = int(rng.poisson(density * area))
         start = self.n_pool
         if n:
@@ -231,7 +273,27 @@ class CraterCatalogue:
                 self.pool_cat,
             )
             self.n_pool = start + n
-        return self._add_tile(key, start, n, centre, half)
+        self.tile_start[t], self.tile_count[t], self.tile_done[t] = start, n, 1
+
+    def tile_id(self, k: int, i: int, j: int) -> int:
+        """Id of tile (octave k, latitude row i, longitude column j), generated on first use."""
+        row = self._row(k, i)
+        t = int(row[j]) if row[j] >= 0 else self._register(k, i, j, row)
+        self.generate(t)
+        return t
+
+    def generate_reachable(self, tiles: np.ndarray, up: np.ndarray, cap: float, d_min: float) -> int:
+        """Generate the tiles of a lazy window (``window(..., lazy=True)``) that the crater
+        projection (``atlas_sen.absnav.detectable``) will scan for this footprint (centre up,
+        radius cap [rad]) and smallest diameter d_min [m]; returns how many it generated."""
+        if self._pending.shape[0] < tiles.shape[0]:
+            self._pending = np.empty(tiles.shape[0], dtype=np.int64)
+        m = pending_tiles(
+            tiles, self.tile_done, self.tile_centre, self.tile_radius, self.tile_d_max, up, cap, d_min, self._pending
+        )
+        for t in self._pending[:m].tolist():
+            self.generate(t)
+        return m
 
     def tile(self, k: int, i: int, j: int):
         """Craters of tile (octave k, latitude row i, longitude column j).
@@ -270,23 +332,28 @@ class CraterCatalogue:
                 js = np.unique(np.arange(j0, j1 + 1) % n_lon)
             yield i, js
 
-    def window(self, centre_unit_M: np.ndarray, radius_rad: float, d_min_m: float, d_max_m: float) -> np.ndarray:
-        """Ids (int64, in query order) of the non-empty tiles that may hold craters with D in
-        [d_min, d_max] within radius_rad of centre_unit_M (generated on first use)."""
+    def window(
+        self, centre_unit_M: np.ndarray, radius_rad: float, d_min_m: float, d_max_m: float, lazy: bool = False
+    ) -> np.ndarray:
+        """Ids (int64, in query order) of the tiles that may hold craters with D in [d_min,
+        d_max] within radius_rad of centre_unit_M: the non-empty ones, generated on first use;
+        with ``lazy``, every tile registered but none generated (``generate_reachable``)."""
         parts = []
         for k, (d_lo, d_hi, _, _, _) in enumerate(self.octaves):
             if d_hi < d_min_m or d_lo > d_max_m:
                 continue
             for i, js in self._rows_in_cap(k, centre_unit_M, radius_rad):
-                row = self._rows.get((k, i))
-                if row is None:
-                    row = self._rows[(k, i)] = np.full(self._n_lon(k, i), -1, dtype=np.int64)
+                row = self._row(k, i)
                 ids = row[js]
                 if (ids < 0).any():
                     for j in js[ids < 0].tolist():
-                        self.tile_id(k, i, j)
+                        self._register(k, i, j, row)
                     ids = row[js]
-                parts.append(ids[self.tile_count[ids] > 0])
+                if not lazy:
+                    for t in ids.tolist():
+                        self.generate(t)
+                    ids = ids[self.tile_count[ids] > 0]
+                parts.append(ids)
         return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
     def query(self, centre_unit_M: np.ndarray, radius_rad: float, d_min_m: float, d_max_m: float):
