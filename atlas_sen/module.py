@@ -135,6 +135,7 @@ class SenModule(Module):
         if self.absnav is not None:
             self._q_bc_abs = self.absnav.q_BC.copy()
         self._events: list = []
+        self._plans: dict = {}
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns, inbox, due):
@@ -146,14 +147,21 @@ class SenModule(Module):
             for m in inbox.get(T_IMU_IDEAL) or ():
                 self.imu.accumulate(m.dt_s, m.dtheta_b_rad, m.dv_b_mps)
         self._events = []
+        plan = self._plans.get(due)
+        if plan is None:
+            plan = self._plans[due] = self._plan(due)
+        flags, needs_pose, builds = plan
         # the fixed-draw sensors in one kernel call, then every due message in topic order
-        pose = self.pose() if (T_ST in due or T_RALT in due or T_LALT in due or T_DOPPLER in due) else None
-        self.fixed.step(T_IMU in due, T_ST in due, T_RALT in due, T_LALT in due, T_DOPPLER in due, pose is not None)
-        msgs = {}
-        for topic in TOPICS:
-            if topic in due:
-                msgs[topic] = self._build[topic](t_ns)
+        have_pose = needs_pose and self.pose() is not None
+        self.fixed.step(*flags, have_pose)
+        msgs = {topic: build(t_ns) for topic, build in builds}
         return StepResult(messages=msgs, events=self._events)
+
+    def _plan(self, due):
+        """What a step with these due topics does: the fixed-sensor flags, whether they need
+        the pose, and the message builders in topic order (kept per set of due topics)."""
+        flags = (T_IMU in due, T_ST in due, T_RALT in due, T_LALT in due, T_DOPPLER in due)
+        return flags, any(flags[1:]), tuple((t, self._build[t]) for t in TOPICS if t in due)
 
     def pose(self):
         """The pose of the latest truth (None before the first), loaded once per truth."""
