@@ -110,6 +110,30 @@ def solve_translation(x1, x2, R21, sig_ang, t_out):
     return math.sqrt(0.5 * (cov[0, 0] + cov[1, 1]))
 
 
+@kernel
+def observe_to(p_C, rng_m, dot_rel_P, R, cfg, w, ok, x):
+    """Image test and noisy bearings of n points seen from a camera (``RelNavModel._observe``).
+
+    p_C (n, 3): points relative to the camera in C [m]; rng_m (n,): their ranges [m];
+    dot_rel_P (n,): (point - camera) . point in M [m^2]; R: terrain radius [m];
+    cfg = [N, f, cos max emission, pixel sigma]; w (n, 2) standard normal draws. ok[i]: in
+    front, inside the image, emission below the maximum; x[i]: unit ray in C of the pixel
+    position plus sigma w[i].
+    """
+    N, f, cos_emax, sig_px = cfg[0], cfg[1], cfg[2], cfg[3]
+    c = 0.5 * N
+    for i in range(p_C.shape[0]):
+        z = p_C[i, 2]
+        cos_e = -dot_rel_P[i] / (rng_m[i] * R)
+        u = c + f * p_C[i, 0] / z
+        v = c + f * p_C[i, 1] / z
+        ok[i] = z > 0 and u >= 0 and u < N and v >= 0 and v < N and cos_e >= cos_emax
+        x0 = (u + w[i, 0] * sig_px - c) / f
+        x1 = (v + w[i, 1] * sig_px - c) / f
+        nrm = math.sqrt(x0 * x0 + x1 * x1 + 1.0)
+        x[i, 0], x[i, 1], x[i, 2] = x0 / nrm, x1 / nrm, 1.0 / nrm
+
+
 class RelNavModel:
     def __init__(self, p: RelNavParams, rng: np.random.Generator):
         self.p = p
@@ -121,6 +145,7 @@ class RelNavModel:
         self.f = focal_px(p.fov_deg, self.N)
         self.sig_ang = p.pixel_sigma_px / self.f
         self.cos_emax = math.cos(math.radians(p.max_emission_deg))
+        self._cfg = np.array([float(self.N), self.f, self.cos_emax, p.pixel_sigma_px])
         self.reset()
 
     def reset(self) -> None:
@@ -128,18 +153,18 @@ class RelNavModel:
 
     # --------------------------------------------------------------- helpers
     def _observe(self, P_M, r_C, C_MC, R):
-        """Visible mask and noisy unit bearings (n, 3) in C of points P_M from the camera."""
+        """Visible mask and noisy unit bearings (n, 3) in C of points P_M from the camera.
+
+        The products of points and frames stay numpy (their summation order is numpy's);
+        the image test and the noisy rays are the kernel ``observe_to``.
+        """
         rel = P_M - r_C
         p_C = rel @ C_MC
-        z = p_C[:, 2]
         rng_m = np.sqrt(np.einsum("ij,ij->i", rel, rel))
-        cos_e = -np.einsum("ij,ij->i", rel, P_M) / (rng_m * R)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = 0.5 * self.N + self.f * p_C[:, 0] / z
-            v = 0.5 * self.N + self.f * p_C[:, 1] / z
-        ok = (z > 0) & (u >= 0) & (u < self.N) & (v >= 0) & (v < self.N) & (cos_e >= self.cos_emax)
-        w = self.rng.standard_normal((P_M.shape[0], 2)) * self.p.pixel_sigma_px
-        x = pixel_rays(self.N, self.f, np.column_stack([u + w[:, 0], v + w[:, 1]]))
+        dot = np.einsum("ij,ij->i", rel, P_M)
+        w = self.rng.standard_normal((P_M.shape[0], 2))
+        ok, x = np.empty(P_M.shape[0], dtype=np.bool_), np.empty((P_M.shape[0], 3))
+        observe_to(p_C, rng_m, dot, R, self._cfg, w, ok, x)
         return ok, x
 
     def _new_features(self, n, r_C, C_MC, R):
