@@ -1,8 +1,11 @@
 """The atlas_sen adapter: truth and ideal IMU increments in, sensor measurements out.
 
-``SenModule.step`` converts the inbox to model inputs (``Pose``, IMU increments), calls
-the model of each due sensor and builds its message, stamped with the step time (the
-measurement epoch; the link latency is the framework's). A sensor whose topic is not in
+``SenModule.step`` converts the inbox to model inputs (the latest truth into the run's one
+preallocated ``Pose``, the IMU increments into the IMU state), samples the due sensors with
+a fixed number of draws (IMU, star tracker, altimeters, Doppler) in one kernel call
+(``atlas_sen.fixed_sensors``), calls the models of the other due sensors (craters, VO,
+HDA, LCNS) and builds each due message from the models' arrays, stamped with the step time
+(the measurement epoch; the link latency is the framework's). A sensor whose topic is not in
 ``ctx.output_period_ns`` does not fly: no model is built and no random number drawn.
 Each sensor draws from its own stream ``atlas_core.seeding.stream(seed, name, sensor)``.
 """
@@ -12,6 +15,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+
 
 from atlas_io.messages import (
     Altimeter,
@@ -28,6 +32,7 @@ from atlas_io.messages import (
 from atlas_sen.absnav import AbsNavModel
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_sen.geometry import Pose
+from atlas_sen.fixed_sensors import O_DOP, O_IMU, O_LALT, O_RALT, O_ST, R_DOP, R_ST, FixedSensors
 from atlas_sen.hda import HdaModel
 from atlas_sen.imu import ImuModel
 from atlas_sen.lcns import LcnsModel
@@ -55,21 +60,22 @@ from atlas_core.interfaces import (  # the standard links' topic names
     T_LCNS,
 )
 
+_Z3 = np.zeros(3)
 TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 
 
-def pose_from_truth(msg) -> Pose:
-    """The one TruthState -> Pose conversion."""
-    return Pose(
-        t_s=stamp_ns(msg.header) * 1e-9,
-        r_BI_I=np.asarray(msg.r_bi_i_m, dtype=float),
-        v_BI_I=np.asarray(msg.v_bi_i_mps, dtype=float),
-        q_IB=np.asarray(msg.q_ib, dtype=float),
-        omega_BI_B=np.asarray(msg.omega_bi_b_radps, dtype=float),
-        r_BL_L=np.asarray(msg.r_bl_l_m, dtype=float),
-        v_BL_L=np.asarray(msg.v_bl_l_mps, dtype=float),
-        q_LB=np.asarray(msg.q_lb, dtype=float),
-        altitude_m=float(msg.altitude_m),
+def load_truth(pose: Pose, msg) -> None:
+    """The one TruthState -> Pose conversion, into the run's preallocated pose."""
+    pose.load(
+        stamp_ns(msg.header) * 1e-9,
+        msg.r_bi_i_m,
+        msg.v_bi_i_mps,
+        msg.q_ib,
+        msg.omega_bi_b_radps,
+        msg.r_bl_l_m,
+        msg.v_bl_l_mps,
+        msg.q_lb,
+        float(msg.altitude_m),
     )
 
 
@@ -112,6 +118,9 @@ class SenModule(Module):
         self.doppler = DopplerModel(p.doppler, stream(seed, name, "doppler")) if T_DOPPLER in flies else None
         self.lcns = LcnsModel(p.lcns, stream(seed, name, "lcns")) if T_LCNS in flies else None
         self._truth = None
+        self._pose = Pose.buffer()  # loaded from the latest truth when a due sensor first needs it
+        self.fixed = FixedSensors(self.imu, self.st, self.ralt, self.lalt, self.doppler, self._pose.x)
+        self._pose_loaded = False
         self._build = {
             T_IMU: self._imu_msg,
             T_ST: self._st_msg,
@@ -126,26 +135,41 @@ class SenModule(Module):
         if self.absnav is not None:
             self._q_bc_abs = self.absnav.q_BC.copy()
         self._events: list = []
+        self._plans: dict = {}
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns, inbox, due):
         truths = inbox.get(T_TRUTH) or ()
         if truths:
             self._truth = truths[-1]
+            self._pose_loaded = False
         if self.imu is not None:
             for m in inbox.get(T_IMU_IDEAL) or ():
                 self.imu.accumulate(m.dt_s, m.dtheta_b_rad, m.dv_b_mps)
-        self._pose = None
         self._events = []
-        msgs = {}
-        for topic in TOPICS:
-            if topic in due:
-                msgs[topic] = self._build[topic](t_ns)
+        plan = self._plans.get(due)
+        if plan is None:
+            plan = self._plans[due] = self._plan(due)
+        flags, needs_pose, builds = plan
+        # the fixed-draw sensors in one kernel call, then every due message in topic order
+        have_pose = needs_pose and self.pose() is not None
+        self.fixed.step(*flags, have_pose)
+        msgs = {topic: build(t_ns) for topic, build in builds}
         return StepResult(messages=msgs, events=self._events)
 
+    def _plan(self, due):
+        """What a step with these due topics does: the fixed-sensor flags, whether they need
+        the pose, and the message builders in topic order (kept per set of due topics)."""
+        flags = (T_IMU in due, T_ST in due, T_RALT in due, T_LALT in due, T_DOPPLER in due)
+        return flags, any(flags[1:]), tuple((t, self._build[t]) for t in TOPICS if t in due)
+
     def pose(self):
-        if self._pose is None and self._truth is not None:
-            self._pose = pose_from_truth(self._truth)
+        """The pose of the latest truth (None before the first), loaded once per truth."""
+        if not self._pose_loaded:
+            if self._truth is None:
+                return None
+            load_truth(self._pose, self._truth)
+            self._pose_loaded = True
         return self._pose
 
     # -------------------------------------------------------------- messages
@@ -154,14 +178,24 @@ class SenModule(Module):
     def _imu_msg(self, t_ns):
         if self.imu is None:
             return ImuMeasurement(header=header(t_ns), valid=False)
-        dt, dth, dv = self.imu.sample()
-        return ImuMeasurement(header=header(t_ns), valid=dt > 0.0, dt_s=dt, dtheta_b_rad=dth, dv_b_mps=dv)
+        if not self.fixed.imu_valid:  # nothing accumulated
+            return ImuMeasurement(header=header(t_ns), valid=False, dt_s=0.0, dtheta_b_rad=_Z3, dv_b_mps=_Z3)
+        o = self.fixed.out
+        return ImuMeasurement(
+            header=header(t_ns),
+            valid=bool(o[O_IMU] > 0.0),
+            dt_s=float(o[O_IMU]),
+            dtheta_b_rad=o[O_IMU + 1 : O_IMU + 4].copy(),
+            dv_b_mps=o[O_IMU + 4 : O_IMU + 7].copy(),
+        )
 
     def _st_msg(self, t_ns):
         st, pose = self.st, self.pose()
         if st is None:
             return StarTracker(header=header(t_ns), valid=False)
-        ok, q = st.measure(pose) if pose is not None else (False, None)
+        ok, q = False, None
+        if pose is not None:
+            ok, q = bool(self.fixed.res[R_ST]), self.fixed.out[O_ST : O_ST + 4].copy()
         return StarTracker(
             header=header(t_ns),
             valid=ok,
@@ -245,36 +279,34 @@ class SenModule(Module):
             trigger_altitude_m=r.trigger_altitude_m,
         )
 
-    def _alt_msg(self, t_ns, model, kind):
-        pose = self.pose()
-        if model is None or pose is None:
+    def _alt_msg(self, t_ns, model, kind, o):
+        if model is None or self._truth is None:
             return Altimeter(header=header(t_ns), kind=kind, valid=False)
-        r = model.measure(pose)
+        out = self.fixed.out
         return Altimeter(
             header=header(t_ns),
             kind=kind,
-            valid=r.valid,
-            range_m=r.range_m,
-            sigma_m=r.sigma_m,
+            valid=bool(out[o] > 0.0),
+            range_m=float(out[o + 1]),
+            sigma_m=float(out[o + 2]),
             boresight_b=model.boresight_B,
         )
 
     def _ralt_msg(self, t_ns):
-        return self._alt_msg(t_ns, self.ralt, Altimeter.RADAR)
+        return self._alt_msg(t_ns, self.ralt, Altimeter.RADAR, O_RALT)
 
     def _lalt_msg(self, t_ns):
-        return self._alt_msg(t_ns, self.lalt, Altimeter.LASER)
+        return self._alt_msg(t_ns, self.lalt, Altimeter.LASER, O_LALT)
 
     def _doppler_msg(self, t_ns):
-        pose = self.pose()
-        if self.doppler is None or pose is None:
+        if self.doppler is None or self._truth is None:
             return DopplerRadar(header=header(t_ns), valid=False)
-        r = self.doppler.measure(pose)
+        f, nb = self.fixed, self.doppler.beams_B.shape[0]
         return DopplerRadar(
             header=header(t_ns),
-            valid=r.valid,
-            v_beam_mps=r.v_beam_mps,
-            beam_valid=[bool(x) for x in r.beam_valid],
+            valid=bool(f.res[R_DOP] >= self.doppler.p.min_beams),
+            v_beam_mps=f.out[O_DOP : O_DOP + nb].copy(),
+            beam_valid=f.dop_ok.tolist(),
             beam_dir_b=self.doppler.beams_B.ravel(),
             sigma_mps=self.doppler.p.sigma_mps,
         )
