@@ -103,7 +103,7 @@ class Control:
     approach: PhaseGains = field(default_factory=PhaseGains)
     terminal: PhaseGains = field(
         default_factory=lambda: PhaseGains(
-            vertical=Channel(0.0, 0.8, 0.0, 0.0), lateral=Channel(0.017, 0.3, 0.0005, 0.05)
+            vertical=Channel(0.0, 0.8, 0.0, 0.0), lateral=Channel(0.0175, 0.3, 0.0005, 0.05)
         )
     )
     rate_max_dps: float = 6.0  # body-rate command limit [deg/s]
