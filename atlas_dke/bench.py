@@ -86,6 +86,25 @@ def representative_profile(k: int, rng: np.random.Generator, mass_kg: float = 99
     return ([t0 + e for e in edges], f0, f1, t0_, t1_, [0.0, 0.0, 0.0], 5, m0, m1)
 
 
+def profile_message(a, cls=None):
+    """The ActuatorProfile message (lean, or of class ``cls``) that carries the
+    DkeModel.add_profile arguments ``a``."""
+    if cls is None:
+        from atlas_io.messages import ActuatorProfile as cls
+
+    return cls(
+        t_ns=a[0],
+        force_start_b_n=a[1],
+        force_end_b_n=a[2],
+        torque_start_b_nm=a[3],
+        torque_end_b_nm=a[4],
+        r_ref_b_m=a[5],
+        n_tanks=a[6],
+        mdot_start_kgps=a[7],
+        mdot_end_kgps=a[8],
+    )
+
+
 def _model_step_us(period_ns: int, n: int = 1200) -> float:
     from atlas_dke.model import DkeModel
     from atlas_dke.params import Params
@@ -147,20 +166,7 @@ def _run_s(period_ns: int, t_end_s: float = 900.0) -> float:
     n_cycles = int(t_end_s * 1e9) // CYCLE_NS
     profiles = []
     for k in range(n_cycles):
-        a = representative_profile(k, rng)
-        profiles.append(
-            ActuatorProfile(
-                t_ns=a[0],
-                force_start_b_n=a[1],
-                force_end_b_n=a[2],
-                torque_start_b_nm=a[3],
-                torque_end_b_nm=a[4],
-                r_ref_b_m=a[5],
-                n_tanks=a[6],
-                mdot_start_kgps=a[7],
-                mdot_end_kgps=a[8],
-            )
-        )
+        profiles.append(profile_message(representative_profile(k, rng), ActuatorProfile))
     due = frozenset({T_TRUTH, T_IMU_IDEAL})
     n = int(t_end_s * 1e9) // period_ns
     t_start = _clock()

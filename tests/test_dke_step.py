@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from atlas_io.messages import ActuatorProfile
 from atlas_core.module import RunContext
-from atlas_dke.bench import representative_profile
+from atlas_dke.bench import profile_message, representative_profile
 from atlas_dke.model import DkeModel
 from atlas_dke.module import DkeModule
 from atlas_dke.propagation import S_N_SEG
@@ -33,20 +32,6 @@ FIELDS = (
 
 def _ctx():
     return RunContext(name="dke", seed=3, period_ns=P, offset_ns=0, output_period_ns={TRUTH: P, IMU: 2 * P}, site=SITE)
-
-
-def _message(a):
-    return ActuatorProfile(
-        t_ns=a[0],
-        force_start_b_n=a[1],
-        force_end_b_n=a[2],
-        torque_start_b_nm=a[3],
-        torque_end_b_nm=a[4],
-        r_ref_b_m=a[5],
-        n_tanks=a[6],
-        mdot_start_kgps=a[7],
-        mdot_end_kgps=a[8],
-    )
 
 
 def _long_profile(t0_ns, n_seg, thrust_n=18000.0, mdot_kgps=5.7):
@@ -91,7 +76,7 @@ def test_step_kernel_matches_the_python_entries_bit_for_bit():
             if i == 21:  # longer than the staging buffers and the timeline's first capacity
                 profiles = [_long_profile(t - P, 300)]
         due = frozenset({TRUTH} | ({IMU} if i % 2 == 0 else set()))
-        res = mod.step(t, {PROF: [_message(a) for a in profiles]} if profiles else {}, due)
+        res = mod.step(t, {PROF: [profile_message(a) for a in profiles]} if profiles else {}, due)
         want = _reference_step(ref, t, profiles, due)
         # THEN the truth and the ideal increments are the same numbers
         tr = res.messages[TRUTH]
@@ -124,8 +109,8 @@ def test_a_malformed_profile_is_refused():
     a = list(_long_profile(0, 2))
     a[7] = a[7][:-1]  # one mass flow missing
     with pytest.raises(ValueError, match="field lengths"):
-        mod.step(P, {PROF: [_message(a)]}, frozenset({TRUTH}))
+        mod.step(P, {PROF: [profile_message(a)]}, frozenset({TRUTH}))
     a = list(_long_profile(0, 2))
     a[6] = 4
     with pytest.raises(ValueError, match="n_tanks"):
-        mod.step(P, {PROF: [_message(a)]}, frozenset({TRUTH}))
+        mod.step(P, {PROF: [profile_message(a)]}, frozenset({TRUTH}))
