@@ -71,7 +71,13 @@ def _check(chans, got, times):
     for topic in WANTED:
         c = by_topic[topic]
         assert c["encoding"] == "cdr" and c["schemaEncoding"] == "ros2msg"
-        assert len(got[topic]) >= 5
+        assert len(got.get(topic, ())) >= 5, (
+            {k: (len(v), v[0][0], v[-1][0]) for k, v in got.items()},
+            len(times),
+            times[:3],
+            times[-3:],
+            chans,
+        )
         for log_time, payload in got[topic]:
             msg = st.deserialize_cdr(payload, c["schemaName"])
             stamp = (

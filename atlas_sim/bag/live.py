@@ -33,15 +33,25 @@ class LiveView:
 
         self._fg = foxglove
         self.context = foxglove.Context()
-        self.server = foxglove.start_server(
-            name=name, host=host, port=port, context=self.context, capabilities=[foxglove.Capability.Time]
-        )
-        self.port = self.server.port
+        self._server_args = dict(name=name, host=host, port=port, capabilities=[foxglove.Capability.Time])
+        self.server = None
+        self.port = None
         self.channels: dict = {}
         self._t_broadcast = None
 
     def add_topics(self, types: dict[str, str]) -> None:
-        """Advertise a channel per topic, with its message definition as the schema."""
+        """Advertise a channel per topic, with its message definition as the schema.
+
+        The server starts once the first topics have their channels: a client that connects
+        then sees every channel in its first advertisement. (A client that connected while
+        the channels were being made could subscribe to one the server had not yet
+        registered for it, and never receive it.)"""
+        self._add_channels(types)
+        if self.server is None:
+            self.server = self._fg.start_server(context=self.context, **self._server_args)
+            self.port = self.server.port
+
+    def _add_channels(self, types: dict[str, str]) -> None:
         from atlas_io.typestore import typestore
 
         store = typestore()
@@ -56,14 +66,15 @@ class LiveView:
         ch = self.channels.get(topic)
         if ch is not None:
             ch.log(data, log_time=t_ns)
-        if self._t_broadcast is None or t_ns - self._t_broadcast >= 100_000_000:
+        if self.server is not None and (self._t_broadcast is None or t_ns - self._t_broadcast >= 100_000_000):
             self._t_broadcast = t_ns
             self.server.broadcast_time(t_ns)
 
     def close(self) -> None:
         for ch in self.channels.values():
             ch.close()
-        self.server.stop()
+        if self.server is not None:
+            self.server.stop()
 
 
 class Pacer:
