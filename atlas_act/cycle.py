@@ -59,6 +59,11 @@ M_MAIN_DEPLETED, M_RCS_DEPLETED = 0, 1
 # then the 10 offsets of the packed outputs (``pack_offsets_to``)
 O_ME_FAULT, O_RCS_FAULT, O_NONFINITE, O_ON_BITS, O_OFFSETS = 0, 1, 2, 3, 4
 O_I_SIZE = 14
+# the engines' health ``enabled`` (n,): 0 disabled by the scenario (an on command is refused),
+# 1 healthy, then the faults of atlas_core.faults: failed off (commands taken, no thrust), stuck
+# (commands taken, ignored: the engine holds its state), slow response (its own lag and rate:
+# the Python path)
+ENG_DISABLED, ENG_OK, ENG_FAILED_OFF, ENG_STUCK, ENG_SLOW = 0, 1, 2, 3, 4
 
 
 @kernel
@@ -129,6 +134,7 @@ def act_cycle(
     rcs_state,
     rcs_flags,
     cmd_rcs,
+    rcs_forced,
     tanks,
     mflags,
     wb,
@@ -158,7 +164,9 @@ def act_cycle(
     (n,) int64; ei (n, 2), ef (n, 3): the engines' state (atlas_act.main_engine); gains,
     biases (n,); g_eng (n, 8) channels per unit thrust fraction; GT (n_rcs, 8) per thruster;
     rcs_state (5, n_rcs) int64 [carry, open_until, cont, spill, prev_tau]; rcs_flags (2,)
-    [tail, held]; cmd_rcs (n_rcs,) the on-times of the cycle [s]; tanks (n_tanks + 1,) [main
+    [tail, held]; cmd_rcs (n_rcs,) the on-times of the cycle [s]; rcs_forced (n_rcs,) the on-time
+    a failed thruster gives whatever it is commanded (stuck on: the cycle; a leak: part of it;
+    0: healthy) [s]; tanks (n_tanks + 1,) [main
     tanks, RCS, main total] [kg]; mflags (2,) [main, RCS depleted]. ``recommand``: the engines
     and the RCS take the gate's command in force (the module's step) or keep theirs (a model
     commanded directly). Work: wb, wys, wye (main_engine.advance_group), r_work (4, n_rcs)
@@ -190,14 +198,20 @@ def act_cycle(
     if recommand:
         if mflags[M_MAIN_DEPLETED] == 0:
             for i in range(n_eng):
-                on = gate_me[i] != 0.0 and enabled[i] != 0
+                h = enabled[i]
+                if h == ENG_STUCK:
+                    continue
+                on = gate_me[i] != 0.0 and (h == ENG_OK or h == ENG_SLOW)
                 command_engine(ei, ef, i, t0_ns, on, gate_me[n_eng + i], ci[C_ON_DELAY], ci[C_OFF_DELAY])
         for i in range(n_rcs):
-            cmd_rcs[i] = gate_rcs[i]
+            cmd_rcs[i] = max(gate_rcs[i], rcs_forced[i])
     out_i[O_NONFINITE] = 0
     # ---- the cases of the Python path
     if ci[C_PYTHON] != 0 or ci[C_PWM] == 0 or rcs_flags[0] != 0 or rcs_flags[1] != 0 or mflags[M_RCS_DEPLETED] != 0:
         return FALLBACK
+    for i in range(n_eng):
+        if enabled[i] == ENG_SLOW and ei[i, I_PHASE] != OFF:
+            return FALLBACK
     k = 0
     first = -1
     for i in range(n_eng):

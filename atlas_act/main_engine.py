@@ -385,6 +385,8 @@ def advance_group(engines, t0_ns: int, t1_ns: int, work=None):
     for e in engines[1:]:
         if e.phase != ph or e.u != e0.u or e.target != e0.target or e.t_event_ns != e0.t_event_ns:
             return None
+        if e.tau_on != e0.tau_on or e.rate != e0.rate:  # an engine with a slow response
+            return None
     n = len(engines)
     if work is None:
         work = (np.empty(MAX_PIECES + 1, dtype=np.int64), np.empty((MAX_PIECES, n)), np.empty((MAX_PIECES, n)))

@@ -169,6 +169,12 @@ class ActuatorModel:
         self._no_gate = (np.zeros(2 * self.n_eng), np.zeros(self.n_rcs), np.zeros(1, dtype=np.int64))
         self.flags = np.zeros(2, dtype=np.int64)  # [main depleted, RCS depleted]
         self.rcs_on_time_cmd_s = np.zeros(self.n_rcs)
+        self.rcs_forced_s = np.zeros(self.n_rcs)  # on-time a failed thruster gives whatever it is commanded
+        # the healthy values the faults replace (set_faults)
+        self._health0 = self._enabled.copy()
+        self._gains0, self._biases0 = self._gains.copy(), self._biases.copy()
+        self._lag0 = [(e.tau_on, e.rate, e.gain, e.bias_frac) for e in self.engines]
+        self._GT0 = self.rcs.GT.copy()
         self.reset()
 
     @property
@@ -203,6 +209,7 @@ class ActuatorModel:
             self.rcs.state,
             self.rcs.flags,
             self.rcs_on_time_cmd_s,
+            self.rcs_forced_s,
             self.tanks.x,
             self.flags,
             *self._group_work,
@@ -224,17 +231,67 @@ class ActuatorModel:
         )
         self._own_args = self.cycle_args()
 
+    # ----------------------------------------------------------------- faults
+    def set_faults(self, active) -> None:
+        """Put in force the faults ``active`` (atlas_core.faults.Fault of the units
+        ``main_engine.<i>`` and ``rcs.<j>``, in list order) and restore every unit they leave.
+
+        Main engine: ``off`` (commands taken, no thrust: the engine shuts down as commanded
+        off), ``stuck`` (holds its state, commands ignored), ``thrust_loss`` (thrust and bias
+        scaled by 1 - f), ``slow_response`` (lag time constant times k, throttle rate over k).
+        RCS thruster: ``stuck_off`` (no thrust, no flow), ``stuck_on`` (fires the whole cycle,
+        whatever it is commanded), ``leak`` (fires at least the fraction f of each cycle)."""
+        health, gains, biases = self._enabled, self._gains, self._biases
+        health[:] = self._health0
+        gains[:] = self._gains0
+        biases[:] = self._biases0
+        for e, (tau, rate, gain, bias) in zip(self.engines, self._lag0):
+            e.tau_on, e.rate, e.gain, e.bias_frac = tau, rate, gain, bias
+        GT = self.rcs.GT
+        GT[:] = self._GT0
+        self.rcs_forced_s[:] = 0.0
+        P_s = self.P / NS
+        for f in active:
+            i = f.number
+            if f.kind == "main_engine":
+                if health[i] == cy.ENG_DISABLED:
+                    continue
+                e = self.engines[i]
+                if f.mode == "off":
+                    health[i] = cy.ENG_FAILED_OFF
+                elif f.mode == "stuck":
+                    health[i] = cy.ENG_STUCK
+                elif f.mode == "thrust_loss":
+                    gains[i] *= 1.0 - f.magnitude
+                    biases[i] *= 1.0 - f.magnitude
+                    e.gain, e.bias_frac = float(gains[i]), float(biases[i])
+                elif f.mode == "slow_response":
+                    if health[i] == cy.ENG_OK:
+                        health[i] = cy.ENG_SLOW
+                    e.tau_on *= f.magnitude
+                    e.rate /= f.magnitude
+            elif f.kind == "rcs":
+                if f.mode == "stuck_off":
+                    GT[i] = 0.0
+                elif f.mode == "stuck_on":
+                    self.rcs_forced_s[i] = P_s
+                elif f.mode == "leak":
+                    self.rcs_forced_s[i] = max(self.rcs_forced_s[i], f.magnitude * P_s)
+        self.rcs.GT_per_ns[:] = GT / float(self.P)
+
     # ----------------------------------------------------------------- commands
     def command_me(self, t_ns: int, on, throttle) -> None:
         """Apply a valid main-engine command at t_ns (throttle already in range)."""
         if self.main_depleted:
             return
         for i, e in enumerate(self.engines):
-            e.command(t_ns, bool(on[i]) and self.enabled[i], float(throttle[i]))
+            h = int(self._enabled[i])
+            if h != cy.ENG_STUCK:
+                e.command(t_ns, bool(on[i]) and h in (cy.ENG_OK, cy.ENG_SLOW), float(throttle[i]))
 
     def command_rcs(self, on_time_s) -> None:
         """Set the on-times [s] (24,) of the coming cycle(s) (valid, in [0, P])."""
-        self.rcs_on_time_cmd_s[:] = np.asarray(on_time_s, dtype=float)
+        self.rcs_on_time_cmd_s[:] = np.maximum(np.asarray(on_time_s, dtype=float), self.rcs_forced_s)
 
     # ----------------------------------------------------------------- cycle
     def _engines(self, t_ns: int, t1: int):

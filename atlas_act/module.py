@@ -38,7 +38,8 @@ from atlas_act.command import (
 from atlas_act.cycle import FALLBACK, O_ME_FAULT, O_NONFINITE, O_OFFSETS, O_ON_BITS, O_RCS_FAULT, act_cycle
 from atlas_act.model import R_REF_B_M, ActuatorModel
 from atlas_act.params import Params
-from atlas_io.messages import ActuatorProfile, ActuatorTelemetry, Event, PropellantGauging, header
+from atlas_io.messages import ActuatorProfile, ActuatorTelemetry, Event, PropellantGauging, fault_events, header
+from atlas_core.faults import FaultClock
 from atlas_core.config import build
 from atlas_core.module import Module, ModuleError, RunContext, StepResult
 from atlas_core.seeding import stream
@@ -87,6 +88,7 @@ class ActModule(Module):
         self._on_bits = {f: sum(1 << i for i, v in enumerate(f) if v) for f in flags}
         self._on_lists = [tuple(bool(b >> i & 1) for i in range(n)) for b in range(1 << n)]
         self._args = self.model.cycle_args(self.gate, self._cmd_i, self._cmd_f, recommand=True)
+        self.faults = FaultClock(ctx.faults)  # the engines' and thrusters' faults of the scenario
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns: int, inbox: Mapping[str, Sequence[Any]], due: frozenset[str]) -> StepResult:
@@ -110,8 +112,13 @@ class ActModule(Module):
                 self._gate_rcs_py(msg, faults_rcs)
             if not self._unpack_rcs(rcs_msgs[-1]):
                 self._gate_rcs_py(rcs_msgs[-1], faults_rcs)
-        # ---- the gate and the cycle: one kernel call
+        # ---- the faults that start or end at this cycle, then the gate and the cycle: one kernel call
         model = self.model
+        changes = None
+        if not self.faults.idle:
+            changes = self.faults.step(t_ns)
+            if changes[0] or changes[1]:
+                model.set_faults(self.faults.active)
         n = act_cycle(t_ns, *self._args)
         if n == FALLBACK:
             n = model.finish_py(t_ns, row)
@@ -160,6 +167,8 @@ class ActModule(Module):
             result.messages[T_GAUGE] = PropellantGauging(
                 header=h, propellant_kg=g[:-1], total_kg=float(g[-1]), sigma_kg=self._sigma_kg
             )
+        if changes is not None:
+            result.events += fault_events(t_ns, self.ctx.name, *changes)
         for fl in faults:
             result.events.append(self._event(t_ns, fl))
         if out_i[O_NONFINITE]:

@@ -34,6 +34,7 @@ class RunContext:
     mission: Mapping[str, Any] = field(default_factory=dict)  # scenario key mission: (initial orbit, site downrange...)
     scenario_name: str = ""
     t_max_ns: int = 0
+    faults: tuple = ()  # the scenario's faults of the units this module owns (atlas_core.faults.Fault)
 
 
 @dataclass

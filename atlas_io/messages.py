@@ -57,3 +57,16 @@ def __getattr__(name: str):
         raise AttributeError(f"atlas_io.messages has no message type {name}") from exc
     globals()[name] = cls
     return cls
+
+
+def fault_events(t_ns: int, source: str, started, ended) -> list:
+    """The Events of one step's fault changes (atlas_core.faults.FaultClock.step): kind
+    ``fault_start`` or ``fault_end``, the fault's unit, mode and magnitude as the detail."""
+    import json
+
+    event = lean_class("atlas_msgs/msg/Event")
+    return [
+        event(header=header(t_ns), source=source, kind=kind, detail_json=json.dumps(f.detail(), sort_keys=True))
+        for kind, faults in (("fault_start", started), ("fault_end", ended))
+        for f in faults
+    ]

@@ -119,7 +119,25 @@ def _fault(d: Mapping[str, Any]) -> str:
     return text + (": " + ", ".join(parts) if parts else "")
 
 
-_KNOWN = {"mode": _mode, "divert": _divert, "hda": _hda, "fault": _fault}
+def _injected(kind: str):
+    """fault_start / fault_end (a scenario fault, atlas_core.faults): the unit, mode and size."""
+
+    def text(d: Mapping[str, Any]) -> str:
+        what = "starts" if kind == "fault_start" else "ends"
+        mag = f" {_value(d['magnitude'])}" if "magnitude" in d else ""
+        return f"fault {d.get('fault', '?')} {what}: {d.get('unit', '?')} {d.get('mode', '?')}{mag}"
+
+    return text
+
+
+_KNOWN = {
+    "mode": _mode,
+    "divert": _divert,
+    "hda": _hda,
+    "fault": _fault,
+    "fault_start": _injected("fault_start"),
+    "fault_end": _injected("fault_end"),
+}
 _TERMINAL_KINDS = ("touchdown", "propellant_depleted", "slosh_limit")
 
 

@@ -44,6 +44,7 @@ def make_context(scen, plan, name: str) -> RunContext:
         mission=dict(scen.mission),
         scenario_name=scen.name,
         t_max_ns=scen.t_max_ns,
+        faults=tuple(f for f in scen.faults if f.owner == m.role),
     )
 
 

@@ -53,6 +53,7 @@ from collections.abc import Mapping, Sequence
 import yaml
 
 from atlas_core.config import ConfigError, as_plain, build, finite
+from atlas_core.faults import parse_faults
 from atlas_core.interfaces import REFERENCE_MODULES, ROLE_ORDER, standard_links
 from atlas_core.mission import mission_from
 from atlas_core.vehicle import Vehicle, vehicle_from
@@ -147,6 +148,7 @@ class Scenario:
     watchdog_s: float
     handshake_timeout_s: float
     raw: Mapping[str, Any] = field(repr=False, default_factory=dict)
+    faults: tuple = ()  # atlas_core.faults.Fault, checked
 
     def module(self, name: str) -> ModuleEntry:
         for m in self.modules:
@@ -184,6 +186,7 @@ TOP_KEYS = {
     "watchdog_s",
     "handshake_timeout_s",
     "margins",
+    "faults",
 }
 MODULE_KEYS = {"role", "period_s", "offset_s", "class", "command", "params", "env"}
 LINK_KEYS = {"period_s", "offset_s", "latency_s", "enabled"}
@@ -480,6 +483,8 @@ def parse(
 
         requirements_from(raw.get("margins"), "margins")
 
+    faults = parse_faults(raw.get("faults"), len(vehicle.engine_positions_B_m))
+
     mods_raw = raw.get("modules")
     if not isinstance(mods_raw, Mapping) or not mods_raw:
         raise ConfigError("modules: the scenario lists no modules")
@@ -554,6 +559,7 @@ def parse(
         watchdog_s=watchdog_s,
         handshake_timeout_s=handshake_s,
         raw=dict(raw),
+        faults=faults,
     )
     from atlas_sim.run.schedule import Plan  # validate the numbers before anything starts
 

@@ -1,0 +1,215 @@
+"""Faults as scenario data (atlas_core.faults) and their application by the models that own
+the units: the schema refuses a bad entry in one line; the ACT module's engines and thrusters
+fail, and recover, as the physics of the fault says."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from atlas_act.module import ActModule
+from atlas_act.testing import ideal_mapping
+from atlas_core.config import ConfigError
+from atlas_core.faults import FaultClock, parse_faults
+from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS
+from atlas_core.module import RunContext
+from atlas_io.messages import MainEngineCommand, RcsCommand
+from atlas_sim.run.scenario import parse, read_yaml_mapping
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+P = 250_000_000
+DUE = frozenset([T_PROFILE, T_ACT_TEL])
+
+
+def _scenario(faults):
+    raw = dict(read_yaml_mapping(os.path.join(ROOT, "scenarios", "terminal.yaml")))
+    raw["faults"] = faults
+    return parse(raw, "terminal.yaml")
+
+
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ({"unit": "main_engine.3", "mode": "off", "at_s": 1.0}, "faults[0].unit: main_engine needs an index 0..2"),
+        ({"unit": "gyro", "mode": "dropout", "at_s": 1.0}, "faults[0].unit: unknown unit 'gyro'"),
+        ({"unit": "imu", "mode": "melted", "at_s": 1.0}, "faults[0].mode: imu has no mode 'melted'"),
+        ({"unit": "imu", "mode": "dropout", "at_s": 1.0, "colour": 1}, "faults[0].colour: unknown key"),
+        ({"unit": "imu", "mode": "dropout"}, "faults[0]: give the trigger as at_s"),
+        ({"unit": "rcs.2", "mode": "leak", "at_s": 1.0}, "faults[0].magnitude: this mode needs a magnitude"),
+        ({"unit": "rcs.2", "mode": "leak", "at_s": 1.0, "magnitude": 2.0}, "expected a fraction in [0, 1]"),
+        ({"unit": "imu", "mode": "dropout", "at_s": 1.0, "magnitude": 2.0}, "this mode has no magnitude"),
+        (
+            {"unit": "main_engine.0", "mode": "off", "when": {"altitude_below_m": 100.0}},
+            "the main_engine model does not see the altitude",
+        ),
+        ({"unit": "doppler", "mode": "dropout", "when": {"phase": "braking"}}, "faults[0].when.phase: unknown"),
+    ],
+)
+def test_a_bad_fault_entry_is_refused_naming_it(fault, message):
+    with pytest.raises(ConfigError) as e:
+        _scenario([fault])
+    assert message in str(e.value)
+
+
+def test_the_schema_reads_yaml_off_and_keeps_every_field():
+    scen = _scenario(
+        [
+            {"unit": "main_engine.1", "mode": False, "at_s": 10.0},  # YAML 1.1: a bare off is false
+            {"unit": "imu", "mode": "gyro_bias_step", "at_s": 2.5, "duration_s": 4.0, "magnitude": [0.05, 0, 0]},
+            {"unit": "radar_altimeter", "mode": "dropout", "when": {"altitude_below_m": 500.0}},
+        ]
+    )
+    f0, f1, f2 = scen.faults
+    assert (f0.kind, f0.number, f0.mode, f0.owner, f0.t_start_ns, f0.duration_ns) == (
+        "main_engine",
+        1,
+        "off",
+        "act",
+        10_000_000_000,
+        None,
+    )
+    assert (f1.owner, f1.duration_ns, f1.magnitude) == ("sen", 4_000_000_000, (0.05, 0.0, 0.0))
+    assert (f2.t_start_ns, f2.altitude_below_m) == (None, 500.0)
+
+
+def test_the_command_line_refuses_a_bad_fault_in_one_line_with_exit_2(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "atlas_sim.cli",
+            "run",
+            os.path.join(ROOT, "scenarios", "terminal.yaml"),
+            "--out",
+            str(tmp_path / "run"),
+            "--set",
+            "faults=[{unit: star_tracker, mode: sunburn, at_s: 3}]",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "faults[0].mode: star_tracker has no mode 'sunburn'" in lines[0]
+
+
+def test_the_clock_starts_and_ends_faults_at_the_owners_steps():
+    faults = parse_faults(
+        [
+            {"unit": "imu", "mode": "dropout", "at_s": 1.1, "duration_s": 0.5},
+            {"unit": "doppler", "mode": "dropout", "when": {"altitude_below_m": 100.0}},
+        ],
+        3,
+    )
+    clock = FaultClock(faults)
+    seen = []
+    for k in range(20):
+        t = k * P
+        started, ended = clock.step(t, 200.0 - 10.0 * k)
+        seen += [(t, "start", f.index) for f in started] + [(t, "end", f.index) for f in ended]
+    # the dropout starts at the first step at or after 1.1 s (1.25 s) and lasts 0.5 s from it;
+    # the altitude condition holds first at k = 11 (90 m)
+    assert seen == [(1_250_000_000, "start", 0), (1_750_000_000, "end", 0), (2_750_000_000, "start", 1)]
+    assert clock.idle is False and [f.index for f in clock.active] == [1]
+
+
+# ---------------------------------------------------------------------- ACT applies them
+def _act(faults):
+    ctx = RunContext(
+        name="act",
+        seed=3,
+        period_ns=P,
+        offset_ns=0,
+        output_period_ns={T_PROFILE: P, T_ACT_TEL: P, T_GAUGE: 4 * P},
+        site={"lat_deg": 0.0, "lon_deg": 0.0, "height_m": 0.0},
+        faults=parse_faults(faults, 3),
+    )
+    return ActModule(ideal_mapping(), ctx)
+
+
+def _fly(mod, n, on=(True, True, True), throttle=0.8, rcs=None):
+    """n cycles of one constant command; per cycle (telemetry, profile, events)."""
+    me = MainEngineCommand(on=list(on), throttle=np.array([throttle if o else 0.0 for o in on]))
+    rc = RcsCommand(cycle_s=P / 1e9, on_time_s=np.zeros(24) if rcs is None else np.asarray(rcs, dtype=float))
+    out = []
+    for k in range(n):
+        r = mod.step(k * P, {T_ME: [me], T_RCS: [rc]}, DUE)
+        out.append((r.messages[T_ACT_TEL], r.messages[T_PROFILE], r.events))
+    return out
+
+
+def _events(cycles, kind):
+    return [(k, json.loads(e.detail_json)) for k, (_t, _p, evs) in enumerate(cycles) for e in evs if e.kind == kind]
+
+
+def test_engine_faults_lose_thrust_stop_the_engine_and_end_on_time():
+    cycles = _fly(
+        _act(
+            [
+                {"unit": "main_engine.0", "mode": "thrust_loss", "at_s": 10.0, "duration_s": 10.0, "magnitude": 0.3},
+                {"unit": "main_engine.2", "mode": "off", "at_s": 10.0},
+            ]
+        ),
+        120,
+    )
+    thrust = np.array([tel.thrust_me_n for tel, _p, _e in cycles])
+    healthy = thrust[39, 1]  # settled, before the faults
+    assert healthy > 0.0 and np.allclose(thrust[39], healthy, rtol=1e-12)
+    # engine 0: 70 % of the healthy thrust once the lag has settled, back to 100 % after the 10 s
+    assert thrust[79, 0] == pytest.approx(0.7 * healthy, rel=1e-6)
+    assert thrust[119, 0] == pytest.approx(healthy, rel=1e-6)
+    # engine 2: shut down as if commanded off, and stays off; engine 1 untouched
+    assert thrust[79, 2] == 0.0 and thrust[119, 2] == 0.0
+    assert np.allclose(thrust[40:, 1], healthy, rtol=1e-12)
+    assert not cycles[79][0].me_on[2] and cycles[79][0].me_on[1]
+    starts, ends = _events(cycles, "fault_start"), _events(cycles, "fault_end")
+    assert starts == [
+        (40, {"fault": 0, "unit": "main_engine.0", "mode": "thrust_loss", "magnitude": 0.3}),
+        (40, {"fault": 1, "unit": "main_engine.2", "mode": "off"}),
+    ]
+    assert ends == [(80, {"fault": 0, "unit": "main_engine.0", "mode": "thrust_loss", "magnitude": 0.3})]
+
+
+def test_a_stuck_engine_ignores_its_commands():
+    mod = _act([{"unit": "main_engine.1", "mode": "stuck", "at_s": 5.0}])
+    first = _fly(mod, 40, throttle=0.8)
+    me = MainEngineCommand(on=[True, True, True], throttle=np.array([0.5, 0.5, 0.5]))
+    later = [mod.step((40 + k) * P, {T_ME: [me]}, DUE).messages[T_ACT_TEL] for k in range(40)]
+    assert later[-1].thrust_me_n[1] == pytest.approx(first[-1][0].thrust_me_n[1], rel=1e-9)
+    assert later[-1].thrust_me_n[0] == pytest.approx(later[-1].thrust_me_n[1] * 0.5 / 0.8, rel=1e-3)
+
+
+def _profile(p):
+    return np.concatenate([p.force_start_b_n, p.force_end_b_n, p.torque_start_b_nm, p.torque_end_b_nm])
+
+
+def test_a_thruster_stuck_off_gives_what_not_commanding_it_gives():
+    on = np.zeros(24)
+    on[[3, 7]] = 0.1
+    only7 = on.copy()
+    only7[3] = 0.0
+    failed = _fly(_act([{"unit": "rcs.3", "mode": "stuck_off", "at_s": 0.0}]), 8, on=(False,) * 3, rcs=on)
+    healthy = _fly(_act([]), 8, on=(False,) * 3, rcs=only7)
+    for (_t1, p1, _e1), (_t2, p2, _e2) in zip(failed, healthy):
+        assert np.array_equal(p1.t_ns, p2.t_ns) and np.allclose(_profile(p1), _profile(p2), rtol=0, atol=1e-9)
+    assert np.abs(_profile(failed[-1][1])).max() > 1.0  # thruster 7 still fires
+
+
+@pytest.mark.parametrize("mode, magnitude, fraction", [("stuck_on", None, 1.0), ("leak", 0.4, 0.4)])
+def test_a_thruster_stuck_on_or_leaking_fires_whatever_it_is_commanded(mode, magnitude, fraction):
+    fault = {"unit": "rcs.5", "mode": mode, "at_s": 0.0}
+    if magnitude is not None:
+        fault["magnitude"] = magnitude
+    failed = _fly(_act([fault]), 8, on=(False,) * 3)  # nothing commanded
+    cmd = np.zeros(24)
+    cmd[5] = fraction * P / 1e9
+    healthy = _fly(_act([]), 8, on=(False,) * 3, rcs=cmd)
+    for (t1, p1, _e1), (t2, p2, _e2) in zip(failed, healthy):
+        assert np.array_equal(p1.t_ns, p2.t_ns) and np.allclose(_profile(p1), _profile(p2), rtol=0, atol=1e-9)
+        assert np.allclose(t1.rcs_on_time_s, t2.rcs_on_time_s)
+    assert failed[-1][0].rcs_on_time_s[5] > 0.0
