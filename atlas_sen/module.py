@@ -27,10 +27,12 @@ from atlas_io.messages import (
     LcnsMeasurement,
     StarTracker,
     VisualOdometry,
+    fault_events,
     header,
 )
 from atlas_sen.absnav import AbsNavModel
 from atlas_sen.crater_catalogue import CraterCatalogue
+from atlas_sen.faults import SensorFaults
 from atlas_sen.geometry import Pose
 from atlas_sen.fixed_sensors import O_DOP, O_IMU, O_LALT, O_RALT, O_ST, R_DOP, R_ST, FixedSensors
 from atlas_sen.hda import HdaModel
@@ -136,6 +138,7 @@ class SenModule(Module):
             self._q_bc_abs = self.absnav.q_BC.copy()
         self._events: list = []
         self._plans: dict = {}
+        self.faults = SensorFaults(ctx.faults, seed, name, p.doppler.min_beams)
 
     # ------------------------------------------------------------------ step
     def step(self, t_ns, inbox, due):
@@ -155,6 +158,11 @@ class SenModule(Module):
         have_pose = needs_pose and self.pose() is not None
         self.fixed.step(*flags, have_pose)
         msgs = {topic: build(t_ns) for topic, build in builds}
+        if not self.faults.idle:  # the failed sensors' outputs in place of the healthy ones
+            started, ended = self.faults.step(t_ns, None if self._truth is None else float(self._truth.altitude_m))
+            self.faults.apply(msgs, self._events)
+            if started or ended:
+                self._events += fault_events(t_ns, self.ctx.name, started, ended)
         return StepResult(messages=msgs, events=self._events)
 
     def _plan(self, due):

@@ -16,6 +16,7 @@ from atlas_core.config import ConfigError
 from atlas_core.faults import FaultClock, parse_faults
 from atlas_core.interfaces import T_ACT_TEL, T_GAUGE, T_ME, T_PROFILE, T_RCS
 from atlas_core.module import RunContext
+from atlas_io import cdr
 from atlas_io.messages import MainEngineCommand, RcsCommand
 from atlas_sim.run.scenario import parse, read_yaml_mapping
 
@@ -213,3 +214,88 @@ def test_a_thruster_stuck_on_or_leaking_fires_whatever_it_is_commanded(mode, mag
         assert np.array_equal(p1.t_ns, p2.t_ns) and np.allclose(_profile(p1), _profile(p2), rtol=0, atol=1e-9)
         assert np.allclose(t1.rcs_on_time_s, t2.rcs_on_time_s)
     assert failed[-1][0].rcs_on_time_s[5] > 0.0
+
+
+# ---------------------------------------------------------------------- SEN applies them
+def _sen_run(faults, n=120, alt0=620.0):
+    """A SenModule down a hand-made vertical descent (17 m/s, 8 Hz) with these faults; per step
+    {topic: msg} and the events."""
+    from atlas_core.frames import Site
+    from atlas_core.interfaces import T_IMU_IDEAL, T_TRUTH
+    from atlas_io.messages import ImuIdeal, header
+    from atlas_sen.module import SenModule
+    from atlas_sen.synthetic import pose_at, truth_msg, vertical_attitude
+    from tests.test_sen_module import PERIODS, SITE
+
+    site = Site(SITE["lat_deg"], SITE["lon_deg"], SITE["height_m"])
+    ctx = RunContext(
+        name="sen",
+        seed=11,
+        period_ns=125_000_000,
+        offset_ns=0,
+        output_period_ns=dict(PERIODS),
+        site=SITE,
+        faults=parse_faults(faults, 3),
+    )
+    m = SenModule({}, ctx)
+    steps, events = [], []
+    for k in range(n):
+        t_ns = k * 125_000_000
+        t = t_ns * 1e-9
+        pose = pose_at(site, t, [20.0 - 0.5 * t, 5.0, alt0 - 17.0 * t], [-0.5, 0.0, -17.0], vertical_attitude(0.2))
+        imu = ImuIdeal(
+            header=header(t_ns), dt_s=0.125, dtheta_b_rad=np.array([1.25e-4, 0.0, 0.0]), dv_b_mps=np.array([0.2, 0, 0])
+        )
+        due = frozenset(tp for tp, per in PERIODS.items() if t_ns % per == 0)
+        r = m.step(t_ns, {T_TRUTH: [truth_msg(pose, t_ns)], T_IMU_IDEAL: [imu] if k else []}, due)
+        steps.append(r.messages)
+        events += [(t_ns, e.kind, json.loads(e.detail_json)) for e in r.events]
+    return steps, events
+
+
+def _by_topic(steps, topic):
+    return [(k, s[topic]) for k, s in enumerate(steps) if topic in s]
+
+
+def test_sensor_faults_change_only_the_failed_sensor_and_exactly_by_the_fault():
+    from atlas_core.frames import qconj, qmul, rotvec_from_quat
+    from atlas_core.interfaces import T_CRATERS, T_DOPPLER, T_IMU, T_LALT, T_RALT, T_ST, T_VO
+
+    healthy, _ = _sen_run([])
+    faults = [
+        {"unit": "imu", "mode": "gyro_bias_step", "at_s": 2.0, "duration_s": 3.0, "magnitude": [0.05, -0.02, 0.0]},
+        {"unit": "star_tracker", "mode": "bias", "at_s": 1.0, "magnitude": [0.0, 0.0, 0.1]},
+        {"unit": "radar_altimeter", "mode": "dropout", "when": {"altitude_below_m": 500.0}},
+        {"unit": "doppler", "mode": "beam_lost", "at_s": 0.0, "magnitude": 1},
+    ]
+    failed, events = _sen_run(faults)
+    # untouched sensors: the same bits (each sensor draws as in a healthy run)
+    for topic in (T_LALT, T_CRATERS, T_VO):
+        for (k, a), (_k, b) in zip(_by_topic(healthy, topic), _by_topic(failed, topic)):
+            assert cdr.encode(a) == cdr.encode(b), (topic, k)
+    # the IMU: a rate bias of exactly the magnitude over [2 s, 5 s)
+    for (k, a), (_k, b) in zip(_by_topic(healthy, T_IMU), _by_topic(failed, T_IMU)):
+        d = (np.asarray(b.dtheta_b_rad) - np.asarray(a.dtheta_b_rad)) / a.dt_s if a.valid else np.zeros(3)
+        want = np.array([0.05, -0.02, 0.0]) * np.pi / 180.0 if 16 <= k < 40 else np.zeros(3)
+        assert np.allclose(d, want, rtol=0, atol=1e-12), k
+        assert np.array_equal(a.dv_b_mps, b.dv_b_mps)
+    # the star tracker: rotated by 0.1 deg about body z from 1 s on
+    for (k, a), (_k, b) in zip(_by_topic(healthy, T_ST), _by_topic(failed, T_ST)):
+        if a.valid and k >= 8:
+            e = rotvec_from_quat(qmul(qconj(np.asarray(a.q_ib_meas)), np.asarray(b.q_ib_meas)))
+            assert np.allclose(e, [0.0, 0.0, 0.1 * np.pi / 180.0], atol=1e-12)
+    # the radar altimeter: invalid from the first step below 500 m (7.125 s: 498.9 m) on; its
+    # first sample after that is at 7.25 s, the 30th
+    valid = [b.valid for _k, b in _by_topic(failed, T_RALT)]
+    assert all(valid[:29]) and not any(valid[29:])
+    # the Doppler: beam 1 never valid, the rest as healthy
+    for (_k, a), (_k2, b) in zip(_by_topic(healthy, T_DOPPLER), _by_topic(failed, T_DOPPLER)):
+        assert list(b.beam_valid) == [v and i != 1 for i, v in enumerate(a.beam_valid)]
+    kinds = [(t, kind, d["fault"]) for t, kind, d in events if kind.startswith("fault_")]
+    assert kinds == [
+        (0, "fault_start", 3),
+        (1_000_000_000, "fault_start", 1),
+        (2_000_000_000, "fault_start", 0),
+        (5_000_000_000, "fault_end", 0),
+        (7_125_000_000, "fault_start", 2),
+    ]
