@@ -299,3 +299,37 @@ def test_sensor_faults_change_only_the_failed_sensor_and_exactly_by_the_fault():
         (5_000_000_000, "fault_end", 0),
         (7_125_000_000, "fault_start", 2),
     ]
+
+
+# ---------------------------------------------------------------------- in the loop
+TERMINAL_FAULTS = [
+    {"unit": "main_engine.0", "mode": "thrust_loss", "at_s": 20.0, "magnitude": 0.2},
+    {"unit": "rcs.5", "mode": "leak", "at_s": 10.0, "duration_s": 30.0, "magnitude": 0.1},
+    {"unit": "doppler", "mode": "bias", "when": {"altitude_below_m": 150.0}, "magnitude": 0.05},
+    {"unit": "star_tracker", "mode": "dropout", "at_s": 30.0, "duration_s": 10.0},
+]
+
+
+@pytest.mark.slow
+def test_faulted_runs_give_the_same_bag_composed_and_distributed_and_list_the_faults(tmp_path):
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.modes.distributed import run_distributed
+
+    scen = _scenario(TERMINAL_FAULTS)
+    c = run_composed(scen, str(tmp_path / "c"))
+    d = run_distributed(scen, str(tmp_path / "d"))
+    assert c["outcome"] == d["outcome"] == "landed", (c["reason"], d["reason"])
+    assert c["digest"] == d["digest"]
+    with open(tmp_path / "d" / "summary.json") as fh:
+        events = json.load(fh)["events"]
+    got = [(e["t_s"], e["source"], e["kind"], e["detail"]["fault"]) for e in events if e["kind"].startswith("fault_")]
+    assert got == [
+        (10.0, "act", "fault_start", 1),
+        (20.0, "act", "fault_start", 0),
+        (20.125, "sen", "fault_start", 2),
+        (30.0, "sen", "fault_start", 3),
+        (40.0, "act", "fault_end", 1),
+        (40.0, "sen", "fault_end", 3),
+    ]
+    # without the faults, the same scenario gives another bag (they act)
+    assert run_composed(_scenario(None), str(tmp_path / "h"))["digest"] != c["digest"]
