@@ -333,3 +333,21 @@ def test_faulted_runs_give_the_same_bag_composed_and_distributed_and_list_the_fa
     ]
     # without the faults, the same scenario gives another bag (they act)
     assert run_composed(_scenario(None), str(tmp_path / "h"))["digest"] != c["digest"]
+
+
+@pytest.mark.parametrize("name", sorted(os.listdir(os.path.join(ROOT, "campaigns", "faults"))))
+def test_the_fault_campaigns_disperse_the_fault_and_validate(name):
+    from atlas_sim.montecarlo.campaign import dispersed_values, load_campaign, validate_run
+
+    camp = load_campaign(os.path.join(ROOT, "campaigns", "faults", name))  # every path and spec checked
+    paths = [p for p in camp.dispersions if p.startswith("faults.")]
+    assert paths, "a fault campaign disperses its fault"
+    seen = {p: {repr(dispersed_values(camp, k)[p]) for k in range(12)} for p in paths}
+    assert all(len(v) > 1 for v in seen.values()), seen  # the runs differ in their fault
+    for k in range(3):  # and each run's scenario carries the fault as drawn
+        f = validate_run(camp, k).faults[0]
+        got = dispersed_values(camp, k)
+        if "faults.0.unit" in got:
+            assert f.unit == got["faults.0.unit"]
+        if "faults.0.at_s" in got:
+            assert f.t_start_ns == round(got["faults.0.at_s"] * 1e9)
