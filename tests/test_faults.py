@@ -321,7 +321,9 @@ def test_faulted_runs_give_the_same_bag_composed_and_distributed_and_list_the_fa
     assert c["outcome"] == d["outcome"] == "landed", (c["reason"], d["reason"])
     assert c["digest"] == d["digest"]
     with open(tmp_path / "d" / "summary.json") as fh:
-        events = json.load(fh)["events"]
+        summary = json.load(fh)
+    events = summary["events"]
+    assert [f["unit"] for f in summary["faults"]["faults"]] == ["main_engine.0", "rcs.5", "doppler", "star_tracker"]
     got = [(e["t_s"], e["source"], e["kind"], e["detail"]["fault"]) for e in events if e["kind"].startswith("fault_")]
     assert got == [
         (10.0, "act", "fault_start", 1),
@@ -351,3 +353,36 @@ def test_the_fault_campaigns_disperse_the_fault_and_validate(name):
             assert f.unit == got["faults.0.unit"]
         if "faults.0.at_s" in got:
             assert f.t_start_ns == round(got["faults.0.at_s"] * 1e9)
+
+
+def test_the_fault_timeline_gives_latency_isolation_and_false_alarms():
+    from atlas_sim.analysis.faults import fault_timeline, table_columns, timeline_lines
+
+    def ev(t, kind, **d):
+        return {"t_s": t, "source": "x", "kind": kind, "detail": d}
+
+    events = [
+        ev(1.0, "fdir", unit="star_tracker", action="recovered"),  # a healthy sensor's filter recovery
+        ev(2.0, "fdir", unit="radar_altimeter", action="isolated"),  # no fault: a false alarm
+        ev(10.0, "fault_start", fault=0, unit="main_engine.1", mode="off"),
+        ev(10.6, "fdir", unit="main_engine.2", action="detected"),  # the right kind, the wrong engine
+        ev(11.0, "fdir", unit="main_engine.1", action="isolated"),  # the first detection counts
+        ev(20.0, "fault_start", fault=1, unit="imu", mode="dropout"),
+        ev(25.0, "fault_end", fault=1, unit="imu", mode="dropout"),
+        ev(28.0, "fdir", unit="imu", action="detected"),  # within the grace after its end
+        ev(40.0, "fault_start", fault=2, unit="doppler", mode="bias", magnitude=0.1),
+    ]
+    tl = fault_timeline(events)
+    f0, f1, f2 = tl["faults"]
+    assert (f0["latency_s"], f0["isolated_unit"], f0["isolated_right"]) == (pytest.approx(0.6), "main_engine.2", False)
+    assert (f1["latency_s"], f1["isolated_right"], f1["t_end_s"]) == (8.0, True, 25.0)
+    assert f2["detected_s"] is None
+    assert (tl["false_alarms"], tl["detected"], tl["missed"]) == (1, 2, 1)
+    assert [e["false_alarm"] for e in tl["fdir"]] == [False, True, False, False, False]
+    cols = table_columns(tl)
+    assert (cols["fault_unit"], cols["fault_detected"], cols["fdir_false_alarms"]) == ("main_engine.1", True, 1)
+    assert cols["fault_latency_s"] == pytest.approx(0.6) and cols["fault_isolated_right"] is False
+    text = "\n".join(timeline_lines(tl))
+    assert "isolated main_engine.2 (WRONG)" in text and "FALSE ALARM" in text and "missed faults: 1" in text
+    assert fault_timeline([ev(1.0, "mode")]) is None
+    assert table_columns(None)["fault_detected"] is False

@@ -15,6 +15,7 @@ import sys
 import time
 
 from atlas_sim.analysis import bagread, metrics as metrics_mod, plots as plots_mod, report
+from atlas_sim.analysis.faults import fault_timeline, timeline_lines
 
 
 def _bag_dir(path: str) -> str:
@@ -55,6 +56,9 @@ def analyze_bag(bag_path: str, out_dir: str | None = None, plots: bool = True) -
     timing = bagread.read_timing(bag_dir)
     summary = bagread.read_summary(bag_dir)
     m, ne = metrics_mod.compute_metrics(bag, timing, summary)
+    timeline = fault_timeline(bag.get("events", []))
+    if timeline is not None:
+        m["faults"] = timeline
     tel = bag["topics"].get("/atlas/gnc/telemetry")
     segments = metrics_mod.phase_segments(tel["t_ns"], tel["mode_name"]) if tel and "mode_name" in tel else []
     written = {}
@@ -118,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         f"atlas analyze: {s.get('scenario')} {s.get('outcome')}; {len(m['plots'])} plots, "
         f"metrics.json and report.html in {out} ({m['analysis_wall_s']:.2f} s)"
     )
+    for line in timeline_lines(m.get("faults")):  # the fault timeline, when the run had faults or FDIR
+        print("  " + line)
     return 0
 
 

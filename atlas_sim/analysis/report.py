@@ -7,6 +7,7 @@ import html
 import json
 import os
 
+from atlas_sim.analysis.faults import timeline_lines
 from atlas_sim.analysis.metrics import OUTLIER_FACTOR
 
 
@@ -121,6 +122,13 @@ def render_report(metrics: dict, plots: dict[str, str], title: str) -> str:
     ct = metrics.get("compute_time_per_step")
     if ct:
         parts.append(_compute_table(ct))
+    if metrics.get("faults"):
+        parts.append(
+            "<h2>Faults and FDIR</h2><pre>"
+            + html.escape("\n".join(timeline_lines(metrics["faults"])))
+            + "</pre><p>Detection latency: from the fault's start to the first FDIR detection of a unit of "
+            "its kind; a detection with no such fault in force is a false alarm.</p>"
+        )
     events = metrics.get("events")
     if events:
         parts.append(

@@ -23,6 +23,7 @@ import math
 
 import numpy as np
 
+from atlas_sim.analysis.faults import table_columns as fault_columns
 from atlas_sim.montecarlo.stats import clopper_pearson_interval, describe, ellipse_axes, wilson_interval, worst_tail
 
 TD_KEYS = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
@@ -86,6 +87,7 @@ def table_row(row: dict) -> dict:
     out["nav_velocity_mps"] = float(ne.get("velocity_mps", math.nan))
     out["nav_attitude_deg"] = float(ne.get("attitude_deg", math.nan))
     out.update(_health_columns(s.get("filter_health")))
+    out.update(fault_columns(s.get("faults")))
     out["diverts_done"] = int(s.get("diverts_done", 0) or 0)
     out["t_end_s"] = float(s.get("t_end_s", math.nan))
     out["wall_s"] = float(row.get("wall_s", math.nan))

@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from atlas_core import frames
+from atlas_sim.analysis.faults import fault_timeline
 from atlas_sim.analysis.metrics import miss_m
 
 # Touchdown criteria defaults (REFERENCE.md), used to flag a landing outside them.
@@ -120,6 +121,9 @@ def build_summary(
         summary["act_faults"] = int(act.fault_count)
     summary["filter_health"] = rec.filter_health()
     summary["events"] = list(rec.events[:EVENTS_MAX])
+    timeline = fault_timeline(rec.events)  # every event, not only those kept above
+    if timeline is not None:
+        summary["faults"] = timeline
     summary["messages"] = dict(sorted(rec.counts.items()))
     summary["digest"] = rec.digest()
     if extra:
