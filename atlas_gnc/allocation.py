@@ -8,9 +8,13 @@ Problem (Bodson, JGCD 25(4) 2002)
 
 Solvers (kernels on buffers preallocated per allocator: no allocation per call)
     - ``simplex`` (the default): a dense bounded-variable primal simplex (Dantzig pricing, bound
-      flipping, Bland's rule against cycling), started from the slack basis; m = 6
-      rows, so a pivot is a rank-one update of a 6 x (n + 12) tableau.
-    - ``facet`` (same optimum): for u_max = inf the optimal basis of the LP
+      flipping, ties of the ratio test to the lowest basic index), started from the slack
+      basis; m = 6 rows, so a pivot is a rank-one update of a 6 x (n + 12) tableau.
+      Dantzig pricing does not exclude cycling in theory; ``max_iter`` (200) bounds the loop
+      and ``SimplexAllocator.iterations`` tells whether it stopped short. On the demands of
+      the nominal, divert and terminal runs (8244 cycles) it takes at most 18 iterations, on
+      sampled demands with many exact zeros at most 27, and reaches HiGHS' cost to 1e-11.
+    - ``facet`` (the same optimal cost): for u_max = inf the optimal basis of the LP
       depends only on the direction of d: it is the facet of the polytope conv{b_i} hit
       by the ray through d (min sum(u) is the gauge of that polytope, 0 inside it).
       The facets (scipy ConvexHull, i.e. qhull, at build time) and the inverse of
@@ -20,7 +24,12 @@ Solvers (kernels on buffers preallocated per allocator: no allocation per call)
     - ``linprog``: scipy.optimize.linprog (HiGHS), the reference of the tests.
 Assumptions: the columns of B positively span R^6 (true for the 24-thruster layout of
 atlas_core/rcs_geometry.py). Limitations: the facet set (qhull, ~0.2 s) is rebuilt when
-the centre of mass moves; the simplex needs no rebuild, only B.
+the centre of mass moves; the simplex needs no rebuild, only B. The LP is degenerate (a
+torque is made by couples at either height, or spread over several clusters, at the same
+sum(u)), so the solvers may return different thrusts of the same cost and the same B u;
+after the minimum impulse bit (atlas_gnc/command.py, atlas_act/rcs.py) those fire
+differently, so closed loops with different solvers differ by the quantisation, not by
+the torque allocated (tests/test_allocation_truth.py: the torque the ACT truth applies).
 """
 
 from __future__ import annotations
@@ -193,6 +202,7 @@ class SimplexAllocator:
         self._fw = np.zeros(m * nt + m + 3 * nt)
         self._iw = np.zeros(m + nt, dtype=np.int64)
         self.u = np.zeros(n)
+        self.iterations = 0  # of the last solve; == max_iter: it may have stopped short of the optimum
 
     def set_matrix(self, B: np.ndarray) -> None:
         """New force/torque matrix of the same shape (the centre of mass moved)."""
@@ -200,7 +210,7 @@ class SimplexAllocator:
 
     def solve(self, d: np.ndarray) -> np.ndarray:
         """Thrusts u (n,) [N] (a view, refilled by the next call)."""
-        simplex_solve(self.B, d, self.u_max, self.w, self.max_iter, self._fw, self._iw, self.u)
+        self.iterations = simplex_solve(self.B, d, self.u_max, self.w, self.max_iter, self._fw, self._iw, self.u)
         return self.u
 
 
