@@ -28,8 +28,11 @@ TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 ROLL = [
     "modules.gnc.params.control.terminal.roll.kp=0.36",
     "modules.gnc.params.control.terminal.roll.kd=0.5",
-    # the linear model takes the realised torque as the demanded one: the facet allocator
-    # delivers it; with the simplex one the nonlinear overshoot is about a fifth lower
+    # the linear model takes the realised torque as the demanded one (0.283 overshoot). Every
+    # allocator delivers the demand (tests/test_allocation_truth.py): without the minimum
+    # impulse bit the nonlinear overshoot is 0.24 with simplex, facet and HiGHS alike. With
+    # it their equal-cost thrusts are quantised differently (0.243, 0.272, 0.240); the
+    # facet's pulses land nearest the linear model, the gap is the quantisation's
     "modules.gnc.params.command.allocator=facet",
 ]
 
