@@ -247,6 +247,26 @@ def test_sensitivity_ranks_on_the_sampled_deviations(tmp_path):
     assert os.path.getsize(plot(df, r, passes, None, "t", str(tmp_path / "s.png"))) > 1000
 
 
+def test_sensitivity_ranks_a_categorical_fault_parameter_one_value_against_the_rest(tmp_path):
+    import pandas as pd
+
+    from atlas_sim.montecarlo.sensitivity import plot, rank
+
+    # GIVEN 240 runs of "one thruster stuck off, which one uniform": the runs fail when it is
+    # thruster 3 (9 of its 10 runs), and a numeric parameter is noise
+    rng = np.random.default_rng(6)
+    unit = np.array([f"rcs.{j}" for j in rng.integers(0, 24, 240)])
+    noise = rng.normal(0, 1, 240)
+    fail = (unit == "rcs.3") & (rng.random(240) < 0.9)
+    df = pd.DataFrame({"d:faults.0.unit": unit, "dev:faults.0.unit": unit, "dev:x": noise, "run": range(240)})
+    r = rank(df, ~fail)
+    # THEN thruster 3 ranks first, one value against the rest, and the others far below
+    assert r[0]["column"] == "dev:faults.0.unit=rcs.3" and r[0]["auc"] > 0.9 and r[0]["p_value"] < 1e-6
+    assert r[0]["split"]["failures_above"] and r[0]["split"]["fail_fraction_above"] > 0.8
+    assert all(e["score"] < 0.3 for e in r[1:])
+    assert os.path.getsize(plot(df, r, ~fail, None, "t", str(tmp_path / "s.png"))) > 1000
+
+
 def test_sensitivity_figure_reads_at_a_glance():
     import pandas as pd
 

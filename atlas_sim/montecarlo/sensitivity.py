@@ -19,7 +19,9 @@ Purpose
       from the limit, positive passes) when the metric is a comparison; this ranks the
       parameters even when no run failed.
 
-    Parameters are ranked by |auc - 0.5| when some runs failed, else by |rho_margin|.
+    Parameters are ranked by |auc - 0.5| when some runs failed, else by |rho_margin|. A
+    categorical dispersion (a choice of names, e.g. which thruster fails) is ranked one
+    value against the rest, as a 0/1 column per value (``with_indicators``).
 Assumptions
     Independent runs; the rank statistics need no distributional assumption. With few
     failures the p-values say how much to trust the ranking.
@@ -33,6 +35,32 @@ import math
 import re
 
 import numpy as np
+
+
+def with_indicators(df):
+    """``df`` with a 0/1 column per value of each categorical dispersed column (a choice of
+    strings, e.g. which thruster fails: ``dev:faults.0.unit=rcs.10``), so that a category is
+    ranked like any numeric parameter (one value against the rest)."""
+    prefix = "dev:" if any(str(c).startswith("dev:") for c in df.columns) else "d:"
+    extra = {}
+    for c in df.columns:
+        if not str(c).startswith(prefix) or "=" in str(c):
+            continue
+        x = np.asarray(df[c], dtype=object)
+        try:
+            x.astype(float)
+            continue  # numeric: ranked as it is
+        except (TypeError, ValueError):
+            pass
+        values = sorted({str(v) for v in x})
+        if 2 <= len(values) <= 100:
+            for v in values:
+                extra[f"{c}={v}"] = np.array([str(u) == v for u in x], dtype=float)
+    if not extra:
+        return df
+    import pandas as pd
+
+    return pd.concat([df, pd.DataFrame(extra, index=df.index)], axis=1)
 
 
 def dispersed_columns(df) -> list[str]:
@@ -92,6 +120,7 @@ def rank(df, passes: np.ndarray, margin: np.ndarray | None = None) -> list[dict]
     fail = ~np.asarray(passes, bool)
     nf = int(fail.sum())
     out = []
+    df = with_indicators(df)
     for c in dispersed_columns(df):
         x = np.asarray(df[c], dtype=float)
         ok = np.isfinite(x)
@@ -143,6 +172,7 @@ def plot(
 
     top = ranking[:10]
     k = min(3, len(top))
+    df = with_indicators(df)
     fig, axes = subplots(1, 1 + k, figsize=(4.5 * (1 + k), 4.2), squeeze=False)
     ax = axes[0, 0]
     names = [e["parameter"].replace("modules.", "").replace(".params", "") for e in top][::-1]
