@@ -69,6 +69,11 @@ CRATER_MODES = {"outliers": "fraction", "dropout": None}  # outliers: fraction o
 VO_MODES = {"dropout": None, "drift": "positive"}  # drift: the motion direction rotated [deg]
 LCNS_MODES = {"outage": None}
 HDA_MODES = {"no_site": None}
+#: a link (``unit: link``, ``topic: <the link's topic>``): ``delayed`` adds d [s] to the latency of
+#: the messages produced while it acts (later ones wait behind them: a link keeps its order);
+#: ``outage`` loses every message produced while it acts; ``lost`` loses one, the first produced
+#: at or after the trigger. The lockstep plans them (atlas_sim.run.schedule).
+LINK_MODES = {"delayed": "positive", "outage": None, "lost": None}
 
 #: unit -> (owner role, modes); engines and thrusters are ``main_engine.<i>`` / ``rcs.<j>``
 UNITS: dict[str, tuple[str, dict]] = {
@@ -83,9 +88,10 @@ UNITS: dict[str, tuple[str, dict]] = {
     "vo": ("sen", VO_MODES),
     "lcns": ("sen", LCNS_MODES),
     "hda": ("sen", HDA_MODES),
+    "link": ("lockstep", LINK_MODES),
 }
 INDEXED = {"main_engine", "rcs"}
-FAULT_KEYS = {"unit", "mode", "at_s", "when", "duration_s", "permanent", "magnitude"}
+FAULT_KEYS = {"unit", "topic", "mode", "at_s", "when", "duration_s", "permanent", "magnitude"}
 WHEN_KEYS = {"altitude_below_m"}
 #: the roles whose models see the truth altitude (a ``when: {altitude_below_m}`` trigger)
 SEES_ALTITUDE = {"sen"}
@@ -105,10 +111,13 @@ class Fault:
     altitude_below_m: float | None  # the condition trigger
     duration_ns: int | None  # None: permanent
     magnitude: Any  # float, (3,) tuple, int, or None
+    topic: str = ""  # a link fault's topic
 
     def detail(self) -> dict:
         """The fault as its events describe it."""
         d = {"fault": self.index, "unit": self.unit, "mode": self.mode}
+        if self.topic:
+            d["topic"] = self.topic
         if self.magnitude is not None:
             d["magnitude"] = list(self.magnitude) if isinstance(self.magnitude, tuple) else self.magnitude
         return d
@@ -190,6 +199,14 @@ def parse_faults(raw: Any, n_engines: int, path: str = "faults") -> tuple[Fault,
         if ("at_s" in f) == ("when" in f):
             raise ConfigError(f"{p}: give the trigger as at_s (a sim time) or when (a condition), one of them")
         t_start = alt = None
+        if (kind == "link") != ("topic" in f):
+            raise ConfigError(
+                f"{p}: " + ("a link fault names its topic" if kind == "link" else "only a link has a topic")
+            )
+        if kind == "link" and "when" in f:
+            raise ConfigError(f"{p}.when: a link fault's trigger is a sim time (at_s): the lockstep plans it")
+        if kind == "link" and mode == "lost" and ("duration_s" in f or "permanent" in f):
+            raise ConfigError(f"{p}: a lost message is one message: no duration_s or permanent (outage: every message)")
         if "at_s" in f:
             t = _number(f["at_s"], f"{p}.at_s")
             if t < 0.0:
@@ -220,7 +237,8 @@ def parse_faults(raw: Any, n_engines: int, path: str = "faults") -> tuple[Fault,
         elif f.get("permanent") is False:
             raise ConfigError(f"{p}: permanent: false needs a duration_s")
         mag = _magnitude(modes[mode], f.get("magnitude"), f"{p}.magnitude")
-        out.append(Fault(i, f["unit"], kind, number, mode, owner, t_start, alt, dur, mag))
+        topic = str(f.get("topic", ""))
+        out.append(Fault(i, f["unit"], kind, number, mode, owner, t_start, alt, dur, mag, topic))
     return tuple(out)
 
 

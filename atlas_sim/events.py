@@ -125,7 +125,8 @@ def _injected(kind: str):
     def text(d: Mapping[str, Any]) -> str:
         what = "starts" if kind == "fault_start" else "ends"
         mag = f" {_value(d['magnitude'])}" if "magnitude" in d else ""
-        return f"fault {d.get('fault', '?')} {what}: {d.get('unit', '?')} {d.get('mode', '?')}{mag}"
+        unit = f"link {d['topic']}" if d.get("topic") else d.get("unit", "?")
+        return f"fault {d.get('fault', '?')} {what}: {unit} {d.get('mode', '?')}{mag}"
 
     return text
 

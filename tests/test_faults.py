@@ -386,3 +386,120 @@ def test_the_fault_timeline_gives_latency_isolation_and_false_alarms():
     assert "isolated main_engine.2 (WRONG)" in text and "FALSE ALARM" in text and "missed faults: 1" in text
     assert fault_timeline([ev(1.0, "mode")]) is None
     assert table_columns(None)["fault_detected"] is False
+
+
+# ---------------------------------------------------------------------- link faults: the lockstep's
+def _delivery_by_definition(plan, topic, consumer, t):
+    """Messages of ``topic`` the consumer has at its step t, from the definition: message k
+    produced at tau_k is seen from tau_k + latency (+ d while the delay acts), never before the
+    one ahead of it (a link keeps its order); the same instant's later producer at the next step."""
+    ln = plan.links[topic]
+    d = plan.delays.get(topic)
+    seen_at, last = [], -(10**30)
+    tau = ln.offset_ns
+    while tau <= t:
+        extra = d[2] if d is not None and d[0] <= tau and (d[1] is None or tau < d[1]) else 0
+        s = max(tau + ln.latency_ns + extra, last)
+        seen_at.append(s)
+        last = s
+        tau += ln.period_ns
+    later = ln.latency_ns == 0 and plan.order[ln.producer] >= plan.order[consumer]
+    return sum(
+        1
+        for k, s in enumerate(seen_at)
+        if s < t or (s == t and not (later and s - ln.offset_ns - k * ln.period_ns == 0))
+    )
+
+
+@pytest.mark.parametrize(
+    "fault",
+    [
+        {
+            "unit": "link",
+            "topic": "/atlas/sen/imu",
+            "mode": "delayed",
+            "at_s": 20.0,
+            "duration_s": 5.0,
+            "magnitude": 0.5,
+        },
+        {"unit": "link", "topic": "/atlas/sen/star_tracker", "mode": "delayed", "at_s": 3.1, "magnitude": 0.375},
+        {
+            "unit": "link",
+            "topic": "/atlas/gnc/me_cmd",
+            "mode": "delayed",
+            "at_s": 1.0,
+            "duration_s": 0.2,
+            "magnitude": 1.0,
+        },
+    ],
+)
+def test_a_delayed_link_delivers_as_its_definition_says_at_every_stop(fault):
+    from atlas_sim.run.schedule import Plan
+
+    scen = _scenario([fault])
+    plan = Plan(scen)
+    topic = fault["topic"]
+    consumer = plan.links[topic].consumers[0]
+    healthy = Plan(_scenario(None))
+    differ = 0
+    for t in plan.stops():
+        if t > 60_000_000_000:
+            break
+        for step in plan.instant(t):
+            if step.module != consumer:
+                continue
+            c = dict(step.input_counts)[topic]
+            assert c == _delivery_by_definition(plan, topic, consumer, t), t
+            differ += c != dict(next(s for s in healthy.instant(t) if s.module == consumer).input_counts)[topic]
+    assert differ > 0  # the delay acts
+
+
+@pytest.mark.slow
+def test_link_faults_reach_the_consumer_as_planned_in_both_modes(tmp_path):
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.modes.distributed import run_distributed
+
+    faults = [
+        {
+            "unit": "link",
+            "topic": "/atlas/sen/star_tracker",
+            "mode": "delayed",
+            "at_s": 20.0,
+            "duration_s": 5.0,
+            "magnitude": 0.5,
+        },
+        {"unit": "link", "topic": "/atlas/gnc/me_cmd", "mode": "lost", "at_s": 30.0},
+        {"unit": "link", "topic": "/atlas/sen/star_tracker", "mode": "outage", "at_s": 40.0, "duration_s": 3.0},
+    ]
+    scen = _scenario(faults)
+    got = {"/atlas/sen/star_tracker": [], "/atlas/gnc/me_cmd": []}
+
+    def monitor(rec):  # the runtime's hook: what each module was handed
+        for tp, msgs in rec.inbox.items():
+            if tp in got:
+                got[tp] += [(rec.t_ns, m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec) for m in msgs]
+
+    c = run_composed(scen, str(tmp_path / "c"), monitor=monitor)
+    d = run_distributed(scen, str(tmp_path / "d"))
+    assert c["outcome"] == d["outcome"] == "landed" and c["digest"] == d["digest"]
+    from atlas_sim.run.schedule import Plan
+
+    lat = Plan(scen).links["/atlas/sen/star_tracker"].latency_ns
+    st = got["/atlas/sen/star_tracker"]
+    late = [(t, s) for t, s in st if t - s > lat]  # later than the link's own latency
+    assert late and all(20e9 <= s < 25e9 + 0.5e9 for _t, s in late)
+    assert max(t - s for t, s in late) == lat + 500_000_000
+    assert not [s for _t, s in st if 40e9 <= s < 43e9]  # the outage: none of those handed over
+    stamps = [s for _t, s in got["/atlas/gnc/me_cmd"]]
+    assert 30_000_000_000 not in stamps and 29_750_000_000 in stamps and 30_250_000_000 in stamps
+    with open(tmp_path / "d" / "summary.json") as fh:
+        kinds = [
+            (e["kind"], e["detail"].get("topic")) for e in json.load(fh)["events"] if e["kind"].startswith("fault")
+        ]
+    assert kinds == [
+        ("fault_start", "/atlas/sen/star_tracker"),
+        ("fault_end", "/atlas/sen/star_tracker"),
+        ("fault_start", "/atlas/gnc/me_cmd"),
+        ("fault_start", "/atlas/sen/star_tracker"),
+        ("fault_end", "/atlas/sen/star_tracker"),
+    ]

@@ -66,6 +66,8 @@ def module_hosts(scen, plan, names: Iterable[str], monitor: Monitor | None = Non
             plan.outputs[n],
             may_terminate=plan.modules[n].role == ROLE_ORDER[0],
             monitor=monitor,
+            lost=plan.lost_for(n),
+            link_faults=plan.link_faults.get(n, ()),
         )
         for n in names
     }

@@ -55,6 +55,8 @@ class ModuleNode(Node):
             plan.inputs[name],
             plan.outputs[name],
             may_terminate=plan.modules[name].role == ROLE_ORDER[0],
+            lost=plan.lost_for(name),
+            link_faults=plan.link_faults.get(name, ()),
         )
         kernelcache.load_cached()  # the kernels loaded before registering: step 0 is a step like the others
         links = plan.links

@@ -14,8 +14,14 @@ from dataclasses import dataclass
 from typing import Any
 from collections.abc import Callable, Mapping, Sequence
 
+from atlas_core.faults import FaultClock
 from atlas_core.interfaces import EVENTS_TOPIC
 from atlas_core.module import ModuleError, RunContext, StepResult
+from atlas_io.messages import fault_events
+
+
+def _in_ranges(i: int, ranges) -> bool:
+    return any(k0 <= i and (k1 is None or i < k1) for k0, k1 in ranges)
 
 
 def load_class(spec: str):
@@ -83,7 +89,12 @@ class ModuleHost:
         outputs: tuple[str, ...],
         may_terminate: bool = True,
         monitor: Monitor | None = None,
+        lost: dict | None = None,
+        link_faults=(),
     ):
+        """``lost``: {input topic: [(k0, k1)]} the index ranges of the messages the link loses
+        (atlas_sim.run.schedule.Plan.lost_for: never handed to the module); ``link_faults``:
+        the faults of the links this module produces (their start and end are its events)."""
         self.name = name
         self.monitor = monitor
         self.may_terminate = may_terminate  # terminal events are DKE's (the first module of an instant)
@@ -94,6 +105,8 @@ class ModuleHost:
         self.outputs = tuple(outputs)
         self.published = {tp: 0 for tp in (*outputs, EVENTS_TOPIC)}
         self.compute_ns = 0
+        self.lost = {tp: r for tp, r in (lost or {}).items() if tp in self.fifo}
+        self.link_faults = FaultClock(link_faults)
 
     def receive(self, topic: str, msg: Any) -> None:
         q = self.fifo.get(topic)
@@ -117,6 +130,9 @@ class ModuleHost:
                 q = fifo[tp]
                 inbox[tp] = q[:k]
                 del q[:k]
+                if tp in self.lost:  # the messages the link lost: never handed over
+                    first = delivered[tp]
+                    inbox[tp] = [m for i, m in enumerate(inbox[tp], first) if not _in_ranges(i, self.lost[tp])]
                 delivered[tp] = c
             else:
                 inbox[tp] = []
@@ -137,6 +153,10 @@ class ModuleHost:
             raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: only the DKE module may end a run")
         if self.monitor is not None:
             self.monitor(StepRecord(self.name, self.module, t_ns, inbox, due, res, self.compute_ns))
+        if not self.link_faults.idle:
+            started, ended = self.link_faults.step(t_ns)
+            if started or ended:
+                res.events = list(res.events) + fault_events(t_ns, self.name, started, ended)
         for tp in res.messages:
             self.published[tp] += 1
         self.published[EVENTS_TOPIC] += len(res.events)

@@ -438,6 +438,22 @@ def _module(mname: Any, mraw: Any, overridden: Mapping[str, Any]) -> ModuleEntry
     )
 
 
+def _check_link_faults(faults, topics: Sequence[str]) -> None:
+    """A link fault names a link the scenario flies; one delay at a time per link."""
+    delayed = set()
+    for f in faults:
+        if f.kind != "link":
+            continue
+        if f.topic not in topics:
+            raise ConfigError(
+                f"faults[{f.index}].topic: no link {f.topic!r} in this scenario (links: {', '.join(topics)})"
+            )
+        if f.mode == "delayed":
+            if f.topic in delayed:
+                raise ConfigError(f"faults[{f.index}]: a second delay on {f.topic} (one delayed fault per link)")
+            delayed.add(f.topic)
+
+
 def parse(
     raw: Mapping[str, Any],
     path: str = "<scenario>",
@@ -542,6 +558,7 @@ def parse(
                 latency_ns,
             )
         )
+    _check_link_faults(faults, [ln.topic for ln in links])
     watchdog_s = _timeout(raw, "watchdog_s", 5.0)
     handshake_s = _timeout(raw, "handshake_timeout_s", 60.0)
     scen = Scenario(

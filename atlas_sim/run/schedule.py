@@ -93,6 +93,7 @@ class Plan:
         self.inputs = {m: tuple(l.topic for l in scen.links if m in l.consumers) for m in self.modules}
         self.t_max_ns = scen.t_max_ns
         self._pattern_init()
+        self._link_faults_init()
 
     # -- validation -------------------------------------------------------------------
     def _figures(self):
@@ -154,7 +155,58 @@ class Plan:
         limit = t - l.latency_ns
         if l.latency_ns == 0 and self.order[l.producer] >= self.order[consumer]:
             limit -= 1  # produced later in the same instant: seen at the next step
-        return _count_upto(limit, l.offset_ns, l.period_ns)
+        n = _count_upto(limit, l.offset_ns, l.period_ns)
+        d = self.delays.get(topic)
+        return n if d is None else self._delayed_count(l, t, n, *d)
+
+    # -- link faults (atlas_core.faults, unit link) -------------------------------------
+    def _link_faults_init(self) -> None:
+        """Per topic the delay ``(t0, t1 or None, d)`` [ns] and the index ranges ``[k0, k1)`` of
+        the lost messages (k1 None: every later one), in production order from 0; the
+        repeating pattern starts once every delayed message is delivered."""
+        self.delays: dict[str, tuple[int, int | None, int]] = {}
+        self.lost: dict[str, list[tuple[int, int | None]]] = {}
+        self.link_faults: dict[str, list] = {}  # producer -> its links' faults (its host reports them)
+        for f in getattr(self.scen, "faults", ()):
+            if f.kind != "link":
+                continue
+            l = self.links[f.topic]
+            self.link_faults.setdefault(l.producer, []).append(f)
+            t0 = f.t_start_ns
+            t1 = None if f.duration_ns is None else t0 + f.duration_ns
+            k0 = _count_upto(t0 - 1, l.offset_ns, l.period_ns)  # the first message produced at or after t0
+            if f.mode == "delayed":
+                d = int(round(f.magnitude * 1e9))
+                self.delays[f.topic] = (t0, t1, d)
+                self._periodic_from_ns = max(self._periodic_from_ns, (t0 if t1 is None else t1) + l.latency_ns + d + 1)
+            else:
+                k1 = (
+                    k0 + 1
+                    if f.mode == "lost"
+                    else (None if t1 is None else _count_upto(t1 - 1, l.offset_ns, l.period_ns))
+                )
+                self.lost.setdefault(f.topic, []).append((k0, k1))
+
+    @staticmethod
+    def _delayed_count(l, t: int, n: int, t0: int, t1: int | None, d: int) -> int:
+        """The due count at t of a link whose messages produced in [t0, t1) are seen d later,
+        the later ones not before them (the link keeps its order); ``n``: the count without
+        the delay."""
+        o, p, lat = l.offset_ns, l.period_ns, l.latency_ns
+        n0 = _count_upto(t0 - 1, o, p)  # produced before the delay
+        if n <= n0:
+            return n
+        n1 = None if t1 is None else _count_upto(t1 - 1, o, p)  # and up to its end
+        if n1 is not None and n1 <= n0:
+            return n
+        seen = max(_count_upto(t - lat - d, o, p), n0)  # the delayed ones seen by t
+        if n1 is None or seen < n1:
+            return seen
+        return max(n, n1)  # every delayed one seen: the later ones at their own latency
+
+    def lost_for(self, consumer: str) -> dict[str, list[tuple[int, int | None]]]:
+        """The lost message ranges of the consumer's inputs (its host drops them)."""
+        return {tp: r for tp, r in self.lost.items() if tp in self.inputs[consumer]}
 
     def published_count(self, topic: str, t: int) -> int:
         """Messages of ``topic`` published up to and including instant t."""
