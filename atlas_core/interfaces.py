@@ -42,6 +42,10 @@ T_GAUGE = "/atlas/act/gauging"
 
 # Fixed in-instant order (ATLAS simStep): DKE output -> SEN -> GNC -> ACT.
 ROLE_ORDER = ("dke", "sen", "gnc", "act")
+# The roles whose modules may end a run (StepResult.terminate): the DKE at touchdown or a
+# crash, the flight software at an abort it declares (an engine out that leaves too
+# little thrust to land).
+ROLES_MAY_END = ("dke", "gnc")
 
 
 @dataclass(frozen=True)

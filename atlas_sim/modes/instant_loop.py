@@ -25,7 +25,7 @@ import os
 from collections.abc import Iterable
 from typing import Protocol
 
-from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLE_ORDER
+from atlas_core.interfaces import CLOCK_TOPIC, EVENTS_TOPIC, ROLES_MAY_END
 from atlas_core.module import ModuleError
 from atlas_io.messages import clock
 from atlas_sim.bag.bagwriter import BagWriter, CountingStore
@@ -57,14 +57,14 @@ class Outside(Protocol):
 
 
 def module_hosts(scen, plan, names: Iterable[str], monitor: Monitor | None = None) -> dict[str, ModuleHost]:
-    """A ModuleHost per module of ``names``, built from the scenario (only the first role may end a run)."""
+    """A ModuleHost per module of ``names``, built from the scenario (the DKE and the flight software may end a run)."""
     return {
         n: ModuleHost(
             n,
             build_module(scen, plan, n),
             plan.inputs[n],
             plan.outputs[n],
-            may_terminate=plan.modules[n].role == ROLE_ORDER[0],
+            may_terminate=plan.modules[n].role in ROLES_MAY_END,
             monitor=monitor,
         )
         for n in names

@@ -48,7 +48,15 @@ from rclpy.context import Context
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, EVENTS_TOPIC, LOCKSTEP_PROTOCOL, REGISTER_TOPIC, STEP_TOPIC
+from atlas_core.interfaces import (
+    CLOCK_TOPIC,
+    DONE_TOPIC,
+    EVENTS_TOPIC,
+    LOCKSTEP_PROTOCOL,
+    REGISTER_TOPIC,
+    ROLES_MAY_END,
+    STEP_TOPIC,
+)
 from atlas_sim.run import icd
 from atlas_sim.ros import lockstep
 from atlas_sim.ros.lockstep import RECORDER, ProtocolError, at
@@ -344,6 +352,7 @@ class LockstepMaster:
         self.n_steps = 0
         self.grace_s = GRACE_S
         self.first = min(plan.modules, key=lambda n: plan.order[n])
+        self.may_end = {self.first} | {n for n, m in plan.modules.items() if m.role in ROLES_MAY_END}
         self._subs = []  # (subscription, callback, raw)
         self._old_signals = {}
         self.usage = Usage("master")
@@ -516,9 +525,9 @@ class LockstepMaster:
             return
         try:
             lockstep.check_done(self.plan, d, t)
-            if d.terminate and d.module != self.first:
+            if d.terminate and d.module not in self.may_end:
                 raise ProtocolError(
-                    f"node {d.module} at {at(d.index, t)}: only {self.first} may end a run "
+                    f"node {d.module} at {at(d.index, t)}: only {', '.join(sorted(self.may_end))} may end a run "
                     f"(terminate = true in its Done)"
                 )
         except ProtocolError as exc:

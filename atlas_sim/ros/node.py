@@ -31,7 +31,7 @@ from atlas_core import kernelcache
 from atlas_io import cdr
 from atlas_io.cdr import ros_class
 from atlas_sim.ros import lockstep
-from atlas_core.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLE_ORDER, STEP_TOPIC
+from atlas_core.interfaces import DONE_TOPIC, EVENTS_TOPIC, REGISTER_TOPIC, ROLES_MAY_END, STEP_TOPIC
 from atlas_sim.ros.executor import close
 from atlas_sim.ros.qos import DATA_QOS, LOCKSTEP_QOS
 from atlas_sim.ros.usage import Usage
@@ -54,7 +54,7 @@ class ModuleNode(Node):
             build_module(scen, plan, name),
             plan.inputs[name],
             plan.outputs[name],
-            may_terminate=plan.modules[name].role == ROLE_ORDER[0],
+            may_terminate=plan.modules[name].role in ROLES_MAY_END,
         )
         kernelcache.load_cached()  # the kernels loaded before registering: step 0 is a step like the others
         links = plan.links

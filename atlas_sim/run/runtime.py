@@ -86,7 +86,7 @@ class ModuleHost:
     ):
         self.name = name
         self.monitor = monitor
-        self.may_terminate = may_terminate  # terminal events are DKE's (the first module of an instant)
+        self.may_terminate = may_terminate  # terminal events: the DKE's and the flight software's (ROLES_MAY_END)
         self.module = module
         self.fifo = {tp: [] for tp in inputs}  # received, not yet handed over, in arrival order
         self.received = {tp: 0 for tp in inputs}
@@ -134,7 +134,9 @@ class ModuleHost:
                 f"{' extra ' + ', '.join(extra) if extra else ''} (exactly the due outputs are required)"
             )
         if res.terminate and not self.may_terminate:
-            raise ModuleError(f"module {self.name} at t = {t_ns / 1e9:.6f} s: only the DKE module may end a run")
+            raise ModuleError(
+                f"module {self.name} at t = {t_ns / 1e9:.6f} s: only the DKE or the flight software may end a run"
+            )
         if self.monitor is not None:
             self.monitor(StepRecord(self.name, self.module, t_ns, inbox, due, res, self.compute_ns))
         for tp in res.messages:
