@@ -11,7 +11,9 @@ Sequence per step (ATLAS executeGnc!): IMU mechanisation and measurement updates
 site frame (site_frame.py), gates and diverts (modes.py), the phase guidance
 (phases.py), the thrust-vector control (tvc.py), then at command instants the
 main-engine throttle and the RCS allocation with minimum-impulse quantisation
-(command.py). Each stage is one or a few kernel calls on preallocated buffers.
+(command.py). Each stage is one or a few kernel calls on preallocated buffers. The
+main-engine FDIR (fdir.py) tests the step's IMU samples against the commanded thrust and,
+at an engine out, takes the engine out of the engine sets (or ends the run with an abort).
 Frames: navigation in I, braking guidance in M (curvilinear), approach and terminal in L.
 """
 
@@ -26,6 +28,7 @@ from atlas_core.frames import MU_MOON_M3PS2, OMEGA_MOON_RADPS, Site, dcm, dcm_to
 
 from atlas_gnc import guidance as gd
 from atlas_gnc.command import RcsCommand
+from atlas_gnc.fdir import EngineFdir, landing_check
 from atlas_gnc.massprops import MassEstimator
 from atlas_gnc.measurements import Sensors
 from atlas_gnc.modes import APPROACH, BRAKING, MODE_NAMES, PITCHUP, TERMINAL, TOUCHDOWN, ModeManager
@@ -82,6 +85,7 @@ class Outputs:
     rcs_on_time_s: np.ndarray = None  # (24,) [s], None when no command was due
     events: list = field(default_factory=list)  # (t_ns, kind, detail dict)
     telemetry: Telemetry = None
+    outcome: str = ""  # non-empty: the flight software ends the run (an abort) with this outcome
 
 
 class FootHeight:
@@ -144,6 +148,8 @@ class FlightSoftware:
         self.tvc = ThrustVectorControl(math.radians(cfg.control.rate_max_dps), vehicle.engine_positions_B_m)
         r_B, d_B = vehicle.rcs_layout()
         self.rcs = RcsCommand(cfg.command, r_B, d_B, float(vehicle.rcs_thrust_N))
+        self.fdir = EngineFdir(cfg.fdir, vehicle, r_B, d_B, float(vehicle.rcs_thrust_N), cfg.command.rcs_cycle_s)
+        self._isp_s = float(vehicle.engine_isp_s)
         self.foot = FootHeight()
         self.tel = Telemetry()
         self._init = (est0, np.array(P0_diag, dtype=float), int(t0_ns))
@@ -165,6 +171,7 @@ class FlightSoftware:
         self.mass.reset()
         self.modes.reset(MODE_BY_NAME.get(self.cfg.start_mode, BRAKING))
         self.rcs.reset()
+        self.fdir.reset()
         self.foot.reset()
         g = self.g
         g.reset()
@@ -381,6 +388,40 @@ class FlightSoftware:
         if inp.hda:
             self._divert(t_ns, inp, out)
 
+    def _engine_out(self, t_ns: int, det, out: Outputs) -> None:
+        """Recovery from a detected engine out: the engine excluded from the engine sets, the
+        approach re-planned with the thrust left, or an abort when it cannot land."""
+        cfg, g, modes = self.cfg.fdir, self.g, self.modes
+        out.events.append((t_ns, "fdir", det.detail(cfg.force_threshold, cfg.persistence)))
+        modes.exclude(det.engine, cfg.torque_limit_Nm, g.F_engine)
+        n_land = sum(1 for e in modes.set_approach if e)
+        F_land = n_land * g.F_engine * self.cfg.command.throttle_max
+        speed, grav = float(np.linalg.norm(g.v_L)), float(np.linalg.norm(g.g_L))
+        ok, need, m_land = landing_check(F_land, self.mass.mass, speed, grav, self._isp_s, cfg.landing_margin)
+        detail = {
+            "action": "reconfigure" if ok else "abort",
+            "unit": f"main_engine.{det.engine}",
+            "t_s": t_ns * 1e-9,
+            "mode": MODE_NAMES[modes.mode],
+            "engines": [bool(x) for x in modes.engines],
+            "engines_braking": [bool(x) for x in modes.set_brake],
+            "engines_approach": [bool(x) for x in modes.set_approach],
+            "landing_thrust_max_N": F_land,
+            "landing_thrust_needed_N": round(need, 1),
+            "landing_mass_bound_kg": round(m_land, 1),
+            "mass_est_kg": round(float(self.mass.mass), 1),
+        }
+        if not ok:
+            detail["reason"] = (
+                f"the engines left give {F_land:.0f} N, below the {need:.0f} N the landing needs"
+                f" ({cfg.landing_margin:g} x the weight at {m_land:.0f} kg at most)"
+            )
+            out.outcome = "abort_engine_out"
+        elif modes.mode in (PITCHUP, APPROACH) and g.plan is not None:
+            g.plan = self._approach_plan(t_ns * 1e-9, leg=g.leg)
+            detail["t_go_plan_s"] = float(g.plan.T)
+        out.events.append((t_ns, "fdir", detail))
+
     # ------------------------------------------------------------------------------
     def step(self, t_ns: int, inp: SensorFrame, command_due: bool) -> Outputs:
         """One GNC step at sim time t_ns with the samples due; commands when ``command_due``."""
@@ -391,6 +432,9 @@ class FlightSoftware:
         g, modes = self.g, self.modes
         m, com, J = self.mass.properties()
         g.mass = m
+        det = self.fdir.update(t_ns, inp.imu, m, com, J)
+        if det is not None:
+            self._engine_out(t_ns, det, out)
         self._gates(t_ns, t_s, inp, out)
         # guidance of the phase, then the thrust-vector control
         engines, n_on = modes.engines, modes.n_engines
@@ -420,6 +464,7 @@ class FlightSoftware:
                 self.me_on = tuple(bool(e) for e in engines)
                 self.me_thr = tuple(thr if e else c.throttle_min for e in engines)
             out.rcs_on_time_s = self.rcs.update(tvc.torque_B, com)
+            self.fdir.commanded(t_ns, self.me_on, self.me_thr, out.rcs_on_time_s)
         out.me_on, out.me_throttle = self.me_on, self.me_thr
         out.telemetry = self._telemetry(t_s)
         return out

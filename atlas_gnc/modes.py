@@ -18,7 +18,8 @@ Diverts
     the retargeted trajectory keeps the thrust and tilt limits (checked by the caller,
     who owns the trajectory); each divert index is taken once.
 Staging: the engine set after S2 is the pair whose thrust centre lies closest to the
-centre of mass axis (least offset torque).
+centre of mass axis (least offset torque). An engine declared failed (fdir.py) is taken
+out of both sets (``exclude``).
 """
 
 from __future__ import annotations
@@ -33,23 +34,28 @@ MODE_NAMES = ("coast", "braking", "pitch_up", "approach", "terminal", "touchdown
 NAV_PHASE = {COAST: 0, BRAKING: 0, PITCHUP: 1, APPROACH: 2, TERMINAL: 3, TOUCHDOWN: 3}
 
 
-def engine_sets(engine_positions_B, n_brake: int, n_approach: int):
+def engine_sets(engine_positions_B, n_brake: int, n_approach: int, healthy=None, max_offset_Nm=math.inf, F_N=0.0):
     """Boolean masks of the engines used before and after S2.
 
-    The set of each count is the one whose thrust centre is nearest the x_B axis.
+    The set of each count is the one whose thrust centre is nearest the x_B axis. With
+    ``healthy`` (a mask) only those engines are used, and a set must keep its offset
+    torque at full thrust (the thrust centre's distance from the axis times its thrust
+    ``F_N`` per engine) within ``max_offset_Nm``: the largest such set up to the count.
     """
     pos = np.asarray(engine_positions_B, dtype=float)
     n = pos.shape[0]
+    ok = [i for i in range(n) if healthy is None or healthy[i]]
 
     def best(k):
-        k = max(1, min(k, n))
-        sel = min(
-            itertools.combinations(range(n), k), key=lambda c: (float(np.linalg.norm(pos[list(c), 1:].mean(axis=0))), c)
-        )
-        m = [False] * n
-        for i in sel:
-            m[i] = True
-        return tuple(m)
+        for kk in range(max(1, min(k, len(ok))), 0, -1):
+            sets = [(float(np.linalg.norm(pos[list(c), 1:].mean(axis=0))), c) for c in itertools.combinations(ok, kk)]
+            sets = [sc for sc in sets if sc[0] * kk * F_N <= max_offset_Nm]
+            if sets:
+                m = [False] * n
+                for i in min(sets)[1]:
+                    m[i] = True
+                return tuple(m)
+        return tuple(False for _ in range(n))
 
     return best(n_brake), best(n_approach)
 
@@ -58,13 +64,23 @@ class ModeManager:
     def __init__(self, gates, divert, vehicle, start_mode: int = BRAKING):
         self.g = gates
         self.dv = divert
-        self.set_brake, self.set_approach = engine_sets(
-            vehicle.engine_positions_B_m, gates.engines_braking, gates.engines_approach
-        )
-        self._off = tuple(False for _ in self.set_brake)
+        self._pos = vehicle.engine_positions_B_m
+        self._off = tuple(False for _ in self._pos)
         self.reset(start_mode)
 
+    def exclude(self, engine: int, max_offset_Nm: float, F_N: float) -> None:
+        """Take a failed engine out of every later engine set (the sets chosen again from the
+        healthy ones, within the offset torque ``max_offset_Nm`` at full thrust ``F_N`` each);
+        the current phase's engines follow."""
+        self.healthy[engine] = False
+        self.set_brake, self.set_approach = engine_sets(
+            self._pos, self.g.engines_braking, self.g.engines_approach, self.healthy, max_offset_Nm, F_N
+        )
+        self._set(self.mode)
+
     def reset(self, start_mode: int = BRAKING) -> None:
+        self.healthy = [True for _ in self._pos]
+        self.set_brake, self.set_approach = engine_sets(self._pos, self.g.engines_braking, self.g.engines_approach)
         self.t_enter = 0.0
         self.diverts_done = 0
         self.divert_taken = set()

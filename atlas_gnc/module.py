@@ -200,6 +200,8 @@ class GncModule(Module):
                     header=header(ts), source=self.ctx.name, kind=kind, detail_json=json.dumps(detail, sort_keys=True)
                 )
             )
+        if out.outcome:
+            res.terminate, res.outcome = True, out.outcome
         return res
 
     def _telemetry(self, h, t: Telemetry) -> GncTelemetry:

@@ -201,6 +201,29 @@ class Command:
 
 
 @dataclass(frozen=True)
+class Fdir:
+    """Main-engine fault detection, isolation and recovery (fdir.py).
+
+    The engine response is vehicle knowledge (REFERENCE.md: time constant 0.1-0.3 s,
+    switch-on/off delays; the engine's throttle-rate limit)."""
+
+    enabled: bool = True
+    force_threshold: float = 0.15  # relative specific-force shortfall declared an exceedance [-]
+    persistence: int = 3  # consecutive exceedances (GNC steps) that declare a fault [-]
+    settle_s: float = 1.0  # no test this long after an engine switch or a slew at the rate limit [s]
+    min_thrust_frac: float = 0.4  # no test below this expected thrust, in engines at full thrust [-]
+    on_delay_s: float = 0.10  # on-command -> thrust build-up [s]
+    off_delay_s: float = 0.05  # off-command -> tail-off [s]
+    buildup_tau_s: float = 0.20  # first-order time constant of the build-up [s]
+    tailoff_tau_s: float = 0.15  # of the tail-off [s]
+    throttle_rate_max_ps: float = 0.5  # throttle-rate limit [1/s]
+    # largest offset torque at full thrust of an engine set flown after a failure: about half
+    # the RCS's pitch/yaw authority (1850 N m) [N m]
+    torque_limit_Nm: float = 900.0
+    landing_margin: float = 1.1  # maximum thrust / weight at the landing mass required to fly on [-]
+
+
+@dataclass(frozen=True)
 class TestInput:
     """A step on the attitude reference (loop identification, checks of the linear models)."""
 
@@ -228,5 +251,6 @@ class Params:
     init: InitError = field(default_factory=InitError)
     command: Command = field(default_factory=Command)
     test_input: TestInput = field(default_factory=TestInput)
+    fdir: Fdir = field(default_factory=Fdir)
     start_mode: str = "braking"  # braking | approach | terminal (short scenarios)
     telemetry_full_cov: bool = False  # also publish the full covariance (31 x 31) in telemetry
