@@ -1,0 +1,21 @@
+name: engine_out_braking
+description: >
+  Nominal descent (scenarios/nominal.yaml) with a main-engine failure: the centre engine (main_engine.1) lost at 200 s in braking: the flight software detects and isolates it from the IMU (specific force short of the commanded thrust, no torque signature), reconfigures to the outer pair (0, 2). Not landed yet: the braking law, flown to the fixed high gate with 2/3 of the thrust, falls short of it (a crash at ~600 s); a downrange retarget is still to be made.
+seed: 1
+t_max_s: 1200
+site: {lat_deg: 0.0, lon_deg: 0.0, height_m: 0.0}
+mission: {periselene_alt_m: 30000.0, aposelene_alt_m: 100000.0, site_downrange_deg: 22.0,
+          attitude: retrograde_z_up}      # -z_B (the crater camera) toward the ground from the start
+vehicle:
+  dry_mass_kg: 3700.0                  # light payload: ~8.8 t at the start (REFERENCE: 6-10 t)
+  engine_positions_B_m: [[0.0, 0.6, 0.0], [0.0, 0.0, 0.0], [0.0, -0.6, 0.0]]
+  main_propellant_kg: [1200.0, 1200.0, 1200.0, 1200.0]
+modules:
+  dke: {period_s: 0.125, params: {}}
+  sen: {period_s: 0.125, params: {}}
+  gnc: {period_s: 0.125, params: {divert: {enabled: false}}}
+  act: {period_s: 0.25, params: {}}
+links:
+  /atlas/sen/hda: {enabled: false}
+faults:
+  - {unit: main_engine.1, mode: off, at_s: 200.0}
