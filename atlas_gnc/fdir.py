@@ -77,7 +77,7 @@ class Detection:
 
     def detail(self, threshold: float, persistence: int) -> dict:
         return {
-            "action": "detect",
+            "action": "isolated",
             "unit": f"main_engine.{self.engine}",
             "detected": "thrust shortfall",
             "residual": round(self.residual, 4),

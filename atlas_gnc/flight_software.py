@@ -399,7 +399,7 @@ class FlightSoftware:
         speed, grav = float(np.linalg.norm(g.v_L)), float(np.linalg.norm(g.g_L))
         ok, need, m_land = landing_check(F_land, self.mass.mass, speed, grav, self._isp_s, cfg.landing_margin)
         detail = {
-            "action": "reconfigure" if ok else "abort",
+            "action": "reconfigured" if ok else "abort",
             "unit": f"main_engine.{det.engine}",
             "t_s": t_ns * 1e-9,
             "mode": MODE_NAMES[modes.mode],

@@ -503,3 +503,21 @@ def test_link_faults_reach_the_consumer_as_planned_in_both_modes(tmp_path):
         ("fault_start", "/atlas/sen/star_tracker"),
         ("fault_end", "/atlas/sen/star_tracker"),
     ]
+
+
+@pytest.mark.slow
+def test_an_abort_of_the_flight_software_ends_both_modes_at_the_same_instant(tmp_path):
+    # the GNC's terminal event is seen by the distributed master after the next instant has
+    # started (the lookahead): the run still ends at the abort's instant, and the bag is the same
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.modes.distributed import run_distributed
+
+    scen = _scenario([{"unit": "main_engine.0", "mode": "off", "at_s": 20.0}])  # the approach pair broken
+    c = run_composed(scen, str(tmp_path / "c"))
+    d = run_distributed(scen, str(tmp_path / "d"))
+    assert c["outcome"] == d["outcome"] == "abort_engine_out", (c["reason"], d["reason"])
+    assert c["digest"] == d["digest"] and c["messages"] == d["messages"]
+    with open(tmp_path / "d" / "summary.json") as fh:
+        tl = json.load(fh)["faults"]
+    f = tl["faults"][0]
+    assert f["isolated_right"] and 0.0 < f["latency_s"] <= 1.0 and tl["false_alarms"] == 0

@@ -171,11 +171,11 @@ def test_the_terminal_scenario_raises_no_false_alarm():
 def test_an_outer_engine_lost_after_s2_is_isolated_and_the_run_aborted():
     # GIVEN engine 0 lost at 800 s, in the approach on engines 0 and 2 (S2 at ~774 s)
     s, ev = fly_scenario(os.path.join(ROOT, "scenarios", "faults", "engine_out_after_s2.yaml"))
-    det = [d for _, d in ev if d["action"] == "detect"]
+    det = [d for _, d in ev if d["action"] == "isolated"]
     # THEN detected within 1 s, isolated to engine 0, and the centre engine alone cannot land
     assert [d["unit"] for d in det] == ["main_engine.0"]
     assert 800.0 < det[0]["t_s"] <= 801.0, det
-    assert [d["action"] for _, d in ev] == ["detect", "abort"]
+    assert [d["action"] for _, d in ev] == ["isolated", "abort"]
     assert s["outcome"] == "abort_engine_out", s["outcome"]
 
 
@@ -184,7 +184,7 @@ def test_an_outer_engine_lost_after_s2_is_isolated_and_the_run_aborted():
 def test_an_outer_engine_lost_in_braking_is_isolated_and_the_run_aborted(engine):
     path = os.path.join(ROOT, "scenarios", "faults", "engine_out_braking.yaml")
     s, ev = fly_scenario(path, [f"faults=[{{unit: main_engine.{engine}, mode: off, at_s: 200.0}}]"])
-    det = [d for _, d in ev if d["action"] == "detect"]
+    det = [d for _, d in ev if d["action"] == "isolated"]
     assert [d["unit"] for d in det] == [f"main_engine.{engine}"]
     assert 200.0 < det[0]["t_s"] <= 201.0, det
     assert s["outcome"] == "abort_engine_out"

@@ -153,8 +153,11 @@ class Launcher:
         first = m.first
         window = deque()  # per instant sent and not complete: its keys still owed, but the first module's
         t_end, index = 0, 0
+        sent = {}  # index -> t of the instants still in the window
         for index, t in enumerate(plan.stops()):
             t_end = t
+            sent[index] = t
+            sent.pop(index - LOOKAHEAD - 1, None)
             steps = plan.instant(t)
             if self.pacer is not None:
                 self.pacer.wait(t)
@@ -172,9 +175,14 @@ class Launcher:
                 break
         else:
             terminate = None
-        m.collect([k for keys in window for k in keys], f"at step {index}")
+        last = m.collect([k for keys in window for k in keys], f"at step {index}")
+        terminate = terminate or last
         if terminate:
-            return terminate[0], terminate[1], t_end, index
+            # a terminal event of a module later in the order than the first (the flight
+            # software's abort) is seen once the next instant has started: the run ends at its
+            # instant all the same, and what the next one produced is not recorded
+            end = m.terminal_index if m.terminal_index is not None else index
+            return terminate[0], terminate[1], sent.get(end, t_end), end
         return "timeout", f"t_max_s = {self.scen.t_max_ns / 1e9:g} s reached", t_end, index
 
     def run(self) -> dict:
@@ -200,7 +208,8 @@ class Launcher:
                     outcome, reason = "aborted", str(exc)
                 finally:
                     prog.finish()
-                    m.shutdown(t_end, index + 1, reason, m.recorder_expectation(), outcome == "aborted")
+                    expected = m.recorder_expectation(index if complete and index < m.n_steps - 1 else None)
+                    m.shutdown(t_end, index + 1, reason, expected, outcome == "aborted")
         except RunAborted as exc:  # no domain, or the master could not start
             outcome, reason = "aborted", str(exc)
             m = None

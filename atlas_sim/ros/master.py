@@ -342,6 +342,7 @@ class LockstepMaster:
         self.stalled = False  # the run ended on the watchdog
         self.registered = {}
         self.dones = {}  # (module, index) -> DoneInfo, not yet consumed
+        self.terminal_index = None  # the instant of the first terminal event collected
         self.outstanding = {}  # (module, index) -> t_ns: Steps sent, Done not yet in
         self.last_done = {}  # module -> index of its last Done
         self.published = {}  # module -> {topic: cumulative count} (last Done)
@@ -353,6 +354,7 @@ class LockstepMaster:
         self.grace_s = GRACE_S
         self.first = min(plan.modules, key=lambda n: plan.order[n])
         self.may_end = {self.first} | {n for n, m in plan.modules.items() if m.role in ROLES_MAY_END}
+        self.counts_at: dict[str, deque] = {}  # module -> its last Dones' (index, cumulative counts)
         self._subs = []  # (subscription, callback, raw)
         self._old_signals = {}
         self.usage = Usage("master")
@@ -537,6 +539,7 @@ class LockstepMaster:
         self.events_seen.setdefault(d.module, deque()).append((d.index, d.counts.get(EVENTS_TOPIC, 0)))
         self.last_done[d.module] = d.index
         self.published[d.module] = d.counts
+        self.counts_at.setdefault(d.module, deque(maxlen=8)).append((d.index, d.counts))
         self.compute_ns[d.module] = self.compute_ns.get(d.module, 0) + d.compute_ns
         per = self.per_step.setdefault(d.module, {"t_ns": [], "compute_ns": []})
         per["t_ns"].append(t)
@@ -638,10 +641,11 @@ class LockstepMaster:
             self.stalled = True
             raise RunAborted(self._stall_text(keys))
         terminate = None
-        for k in keys:
+        for k in sorted(keys, key=lambda k: (k[1], self.plan.order.get(k[0], 9))):
             d = self.dones.pop(k)
             if d.terminate and terminate is None:
                 terminate = (d.outcome or "terminated", f"terminal event from {k[0]}")
+                self.terminal_index = k[1]
         return terminate
 
     def _stall_text(self, keys) -> str:
@@ -667,10 +671,15 @@ class LockstepMaster:
         return text
 
     # -- shutdown ---------------------------------------------------------------------
-    def recorder_expectation(self) -> dict[str, int]:
-        """What the recorder must hold before it closes: every count the Dones reported, and /clock."""
-        expected = {CLOCK_TOPIC: self.n_steps}
-        for counts in self.published.values():
+    def recorder_expectation(self, index: int | None = None) -> dict[str, int]:
+        """What the recorder must hold before it closes: every count the Dones reported, and /clock;
+        with ``index`` (the instant a run ended at, while later ones had started: a terminal event
+        of the flight software), the counts through that instant only."""
+        expected = {CLOCK_TOPIC: self.n_steps if index is None else index + 1}
+        for name, counts in self.published.items():
+            if index is not None:
+                upto = [c for i, c in self.counts_at.get(name, ()) if i <= index]
+                counts = upto[-1] if upto else {}
             for tp, c in counts.items():
                 expected[tp] = expected.get(tp, 0) + c
         return expected

@@ -45,6 +45,7 @@ import argparse
 import os
 import signal
 import sys
+import struct
 import time
 from collections import deque
 
@@ -150,14 +151,27 @@ class Batches:
             self.rec.add(topic, *q.popleft())
             self.taken[key] += 1
 
-    def rest(self) -> None:
-        """Everything still held, as the last batch (the end of the run)."""
+    def rest(self, t_end_ns: int | None = None) -> None:
+        """Everything still held, as the last batch (the end of the run); with ``t_end_ns``, what
+        is stamped after it is left out (an instant started after the run's terminal one)."""
         for key, q in self.fifo.items():
+            if t_end_ns is not None:
+                kept = deque(item for item in q if _stamp_ns(item[0]) <= t_end_ns)
+                q.clear()
+                q.extend(kept)
             self._take(key, q, self.taken[key] + len(q))
         self.rec.flush()
 
 
 _encode_clock = cdr.encoder("rosgraph_msgs/msg/Clock")
+
+
+def _stamp_ns(data: bytes) -> int:
+    """The header stamp of canonical CDR bytes (every recorded type starts with its stamp)."""
+    sec, nsec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 #: the recorder sleeps this long after each wake-up, so that the next one takes everything that
 #: arrived meanwhile (a few stops' messages) instead of waking for every message
 BATCH_S = 0.005
@@ -188,6 +202,7 @@ class RecorderNode(Node):
         self.pub_reg = self.create_publisher(ros_class("atlas_msgs/msg/Register"), REGISTER_TOPIC, LOCKSTEP_QOS)
         self.reg_msg = lockstep.encode_register(RECORDER, {}, {tp: ty for tp, ty in self.topics.items()})
         self.expected = None
+        self.t_end_ns = None
         self.reason = ""
         self.received = {tp: 0 for tp in self.topics}
         self.failed = False
@@ -217,6 +232,7 @@ class RecorderNode(Node):
         s = lockstep.decode_step(data)
         if s.shutdown:
             self.usage.end()
+            self.t_end_ns = s.t_ns  # the run's last instant
             self.reason = s.reason
             item = s.items.get(RECORDER)
             self.expected = dict(item[1]) if item is not None else {}
@@ -316,7 +332,7 @@ def main(argv=None) -> int:
     finally:
         try:
             if not node.failed:
-                node.batches.rest()
+                node.batches.rest(node.t_end_ns)
             node.rec.close()
         except RecorderError:
             node.failed = True
