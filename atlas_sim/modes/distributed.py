@@ -208,8 +208,11 @@ class Launcher:
                     outcome, reason = "aborted", str(exc)
                 finally:
                     prog.finish()
-                    expected = m.recorder_expectation(index if complete and index < m.n_steps - 1 else None)
-                    m.shutdown(t_end, index + 1, reason, expected, outcome == "aborted")
+                    # the run's last instant: where it ended, or (aborted) the last one started
+                    early = complete and index < m.n_steps - 1
+                    expected = m.recorder_expectation(index if early else None)
+                    t_stop = t_end if complete else m.last_t_ns
+                    m.shutdown(t_stop, index + 1, reason, expected, outcome == "aborted")
         except RunAborted as exc:  # no domain, or the master could not start
             outcome, reason = "aborted", str(exc)
             m = None

@@ -343,6 +343,7 @@ class LockstepMaster:
         self.registered = {}
         self.dones = {}  # (module, index) -> DoneInfo, not yet consumed
         self.terminal_index = None  # the instant of the first terminal event collected
+        self.last_t_ns = 0  # the instant of the last Step sent
         self.outstanding = {}  # (module, index) -> t_ns: Steps sent, Done not yet in
         self.last_done = {}  # module -> index of its last Done
         self.published = {}  # module -> {topic: cumulative count} (last Done)
@@ -631,6 +632,7 @@ class LockstepMaster:
         for s in steps:
             self.outstanding[(s.module, index)] = t_ns
         self.n_steps += 1
+        self.last_t_ns = t_ns
 
     def collect(self, keys, what: str):
         """Wait (watchdog) for the Dones of ``keys``; consume them; return (outcome, reason) of a
