@@ -387,6 +387,10 @@ class FlightSoftware:
         out = Outputs()
         t_s = t_ns * 1e-9
         self._navigate(t_ns, inp)
+        fd = self.sensors.fdir
+        if fd.events:
+            out.events.extend(fd.events)
+            fd.events.clear()
         self._site_state(t_s)
         g, modes = self.g, self.modes
         m, com, J = self.mass.properties()

@@ -25,6 +25,10 @@ Models
       omega x r included, per-beam scale factors as consider states;
     - LCNS: pseudoranges and range rates with the receiver clock bias and drift as
       estimated states (works with a single satellite in view).
+FDIR
+    ``Fdir``: per sensor, persistent gate rejections are detected, recovered by covariance
+    inflation when the filter is inconsistent, or the sensor is isolated and re-admitted
+    when its innovations are consistent again (atlas_gnc README, Sensor FDIR).
 Assumptions: spherical terrain about the Moon centre, radius of the site plus the
 terrain consider state. Limitations: VO without stochastic cloning.
 References: Mourikis & Roumeliotis, ICRA 2007 (VO/bearing models); Groves (2013) ch. 9.
@@ -50,7 +54,9 @@ from atlas_gnc.navigation import (
     ITH,
     IV,
     N,
+    NWK,
     XCLK,
+    C_LIGHT,
     NavFilter,
     _cholesky,
     _forward,
@@ -154,6 +160,9 @@ def crater_model(
     int64 work).
     """
     xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
+    wk[NWK - 2] = 0.0
+    wk[NWK - 3] = 0.0
+    wk[NWK - 4] = 0.0
     th = omega * t_s
     c, s = math.cos(th), math.sin(th)
     # C_IM = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
@@ -248,6 +257,7 @@ def crater_model(
         if d2 <= gate_thr:
             keep[nk] = j
             nk += 1
+    n1 = nk
     nc = min(nk, 2 * kmax)
     # stage 2: consistency of the image. The true matches share one position / map-tie
     # error, so after the joint fit their residuals are at the noise level; a false match
@@ -313,6 +323,11 @@ def crater_model(
             act[jj] = act[jj + 1]
         na -= 1
     nk = min(na, kmax)
+    # what each stage did (Sensors.craters counts): passed stage 1, candidates of stage 2,
+    # consistent after it; the rest were not used (crater_max_per_update)
+    wk[NWK - 2] = n1
+    wk[NWK - 3] = nc
+    wk[NWK - 4] = na
     # compact the kept rows to the front (kept indices are increasing: in place is safe)
     for jj in range(nk):
         j = keep[act[jj]]
@@ -541,6 +556,162 @@ def lcns_model(mw, mm, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph
 # ---------------------------------------------------------------------------------------
 
 
+OK, SUSPECT, ISOLATED = 0, 1, 2
+_P3, _V3, _T3 = tuple(range(IR, IR + 3)), tuple(range(IV, IV + 3)), tuple(range(ITH, ITH + 3))
+#: per sensor (SENSOR_NAMES order), the estimated error states it observes: what a recovery inflates
+FDIR_STATES = (_T3, _P3, _V3 + _T3, _P3, _P3, _V3, _P3 + _V3 + (ICB, ICD))
+#: sensors that measure the same quantity: when one is accepted while the other is rejected
+#: persistently, the filter holds and the rejected one is faulty (radar and laser altimeters)
+FDIR_PEERS = ((), (), (), (4,), (3,), (), ())
+
+
+class Fdir:
+    """Fault detection, isolation and recovery of the aiding sensors on the innovation gate.
+
+    Per sensor: a count of consecutive gate rejections. When it reaches ``fdir_persistence``
+    (detection), either the filter is inconsistent (its covariance too small for its error)
+    or the sensor is faulty:
+
+    - a peer sensor of the same quantity (FDIR_PEERS) accepted in the last
+      ``fdir_cross_check_s`` with no rejection since: the filter holds, the sensor is
+      isolated;
+    - else recovery: covariance inflation of the states the sensor observes (FDIR_STATES),
+      by the smallest factor 4^j that makes the last rejected innovation consistent
+      (y' S^-1 y <= m), bounded by the largest plausible 1-sigma of those states
+      (``fdir_max_*``); the sensor is then suspect. No such factor within the bound, or
+      ``fdir_persistence`` rejections again while suspect (the recovery did not bring it
+      back): the sensor is isolated (excluded).
+
+    An isolated sensor's innovations are still computed and tested against the gate without
+    being applied; ``fdir_readmit`` consecutive consistent ones re-admit it. Every
+    detection, recovery, isolation and re-admission is an event (kind ``fdir``).
+    Deterministic: the decisions depend on the innovations only.
+    """
+
+    def __init__(self, cfg, names=SENSOR_NAMES):
+        self.cfg = cfg
+        self.names = tuple(names)
+        n = len(self.names)
+        self.state = np.zeros(n, dtype=np.int64)
+        self.consecutive = np.zeros(n, dtype=np.int64)  # gate rejections in a row
+        self.consistent = np.zeros(n, dtype=np.int64)  # consistent innovations in a row, isolated
+        self.last_ok_ns = np.full(n, -(2**62), dtype=np.int64)
+        self.events = []  # (t_ns, "fdir", detail), drained by the flight software
+        a = math.radians(cfg.fdir_max_attitude_deg)
+        mx = np.full(N, 0.0)
+        mx[IR : IR + 3] = cfg.fdir_max_position_m
+        mx[IV : IV + 3] = cfg.fdir_max_velocity_mps
+        mx[ITH : ITH + 3] = a
+        mx[ICB] = cfg.clock_bias_sigma_s * C_LIGHT
+        mx[ICD] = cfg.clock_drift_sigma * C_LIGHT
+        self.max_var = mx * mx
+
+    def reset(self) -> None:
+        self.state[:] = OK
+        self.consecutive[:] = 0
+        self.consistent[:] = 0
+        self.last_ok_ns[:] = -(2**62)
+        self.events.clear()
+
+    def usable(self, i: int) -> bool:
+        return self.state[i] != ISOLATED
+
+    def _event(self, t_ns: int, i: int, action: str, note: str, **figures) -> None:
+        d = {"sensor": self.names[i], "action": action, "t_s": t_ns * 1e-9, "note": note}
+        d.update({k: float(v) if isinstance(v, (float, np.floating)) else v for k, v in figures.items()})
+        self.events.append((t_ns, "fdir", d))
+
+    def accepted(self, t_ns: int, i: int) -> None:
+        self.consecutive[i] = 0
+        self.last_ok_ns[i] = t_ns
+        if self.state[i] == SUSPECT:
+            self.state[i] = OK
+            self._event(t_ns, i, "recovered", "innovations consistent again after the covariance inflation")
+
+    def rejected(self, t_ns: int, i: int, f: NavFilter, inflation) -> None:
+        """A gate rejection of sensor i; ``inflation()`` gives the recovery factor (None: none
+        within the bound) from the rejected measurement still in the filter's workspace."""
+        self.consecutive[i] += 1
+        c = int(self.consecutive[i])
+        if c < self.cfg.fdir_persistence:
+            return
+        self.consecutive[i] = 0
+        if self.state[i] == SUSPECT:
+            self._isolate(t_ns, i, f"still rejected {c} times in a row after the recovery")
+            return
+        self._event(t_ns, i, "detect", f"rejected by the innovation gate {c} times in a row", rejections=c)
+        for j in FDIR_PEERS[i]:
+            if (
+                self.state[j] == OK
+                and self.consecutive[j] == 0
+                and t_ns - self.last_ok_ns[j] <= self.cfg.fdir_cross_check_s * 1e9
+            ):
+                self._isolate(t_ns, i, f"{self.names[j]} of the same quantity is accepted: the filter holds")
+                return
+        k = inflation()
+        if k is None:
+            self._isolate(t_ns, i, "no covariance within the plausible bound makes its innovation consistent")
+            return
+        f.inflate(FDIR_STATES[i], k)
+        self.state[i] = SUSPECT
+        self._event(
+            t_ns,
+            i,
+            "inflate",
+            f"covariance of its states inflated x {k:g} (filter inconsistent)",
+            inflation=float(k),
+            states=[int(x) for x in FDIR_STATES[i]],
+        )
+
+    def _isolate(self, t_ns: int, i: int, why: str) -> None:
+        self.state[i] = ISOLATED
+        self.consistent[i] = 0
+        self._event(t_ns, i, "isolate", why)
+
+    def isolated(self, t_ns: int, i: int, consistent: bool) -> None:
+        """The test of an isolated sensor's innovation (not applied)."""
+        self.consistent[i] = self.consistent[i] + 1 if consistent else 0
+        if self.consistent[i] >= self.cfg.fdir_readmit:
+            self.state[i] = OK
+            self.consecutive[i] = 0
+            self.consistent[i] = 0
+            self.last_ok_ns[i] = t_ns
+            self._event(t_ns, i, "readmit", f"{self.cfg.fdir_readmit} consistent innovations in a row")
+
+    def inflation(self, P, H, R, y, states, blocks, need: int, thr: float):
+        """Smallest k = 4^j (or the bound) with which ``need`` of the row ``blocks`` (start,
+        size) of (y, H, R) pass y_b' S_b^-1 y_b <= thr once the covariance of ``states`` is
+        inflated by k; None when none within the bound (``fdir_max_*``)."""
+        idx = np.asarray(states, dtype=np.int64)
+        var = np.diag(P)[idx]
+        k_max = float(np.min(self.max_var[idx] / np.maximum(var, 1e-300)))
+        if not k_max > 1.0:
+            return None
+        ks = []
+        k = 4.0
+        while k < k_max:
+            ks.append(k)
+            k *= 4.0
+        ks.append(k_max)
+        D = np.ones(P.shape[0])
+        for k in ks:
+            D[idx] = math.sqrt(k)
+            Hd = H * D
+            S = Hd @ P @ Hd.T + R
+            ok = 0
+            for a, b in blocks:
+                Sb = S[a : a + b, a : a + b]
+                yb = y[a : a + b]
+                try:
+                    d2 = float(yb @ np.linalg.solve(Sb, yb))
+                except np.linalg.LinAlgError:
+                    continue
+                ok += d2 <= thr
+            if ok >= need:
+                return k
+        return None
+
+
 class Sensors:
     """Measurement processing for one NavFilter (sensor knowledge from params and samples).
 
@@ -566,7 +737,8 @@ class Sensors:
         self.crater_thr = max(c.gate_sigma**2, 2.0 + c.gate_sigma * 2.0)
         self.accepted = np.zeros(len(SENSOR_NAMES), dtype=np.int64)
         self.rejected = np.zeros(len(SENSOR_NAMES), dtype=np.int64)
-        self.last_agl = {}  # altimeter name -> (epoch ns, body-origin height above terrain [m], sigma)
+        self.fdir = Fdir(c, SENSOR_NAMES)
+        self.last_agl = {}  # altimeter -> its last accepted (epoch ns, body-origin height above terrain [m], sigma)
         self._agl = np.zeros(1)
         self._xk = np.zeros(10)
         self._s2 = np.zeros(32)
@@ -577,13 +749,30 @@ class Sensors:
         self.accepted[:] = 0
         self.rejected[:] = 0
         self.last_agl.clear()
+        self.fdir.reset()
 
-    def _count(self, i: int, ok: bool) -> bool:
-        if ok:
-            self.accepted[i] += 1
-        else:
+    def _update(self, i: int, f: NavFilter, m: int, delay: float) -> bool:
+        """The gated update of sensor i with the m rows its model wrote, through the FDIR:
+        an isolated sensor's innovation is only tested (and counted as rejected)."""
+        fd = self.fdir
+        thr = f.threshold(m)
+        if not fd.usable(i):
+            f.update(m, delay, -1.0)
+            fd.isolated(f.t_ns, i, f.innovation_d2() <= thr)
             self.rejected[i] += 1
-        return ok
+            return False
+        if f.update(m, delay):
+            self.accepted[i] += 1
+            fd.accepted(f.t_ns, i)
+            return True
+        self.rejected[i] += 1
+        fd.rejected(
+            f.t_ns,
+            i,
+            f,
+            lambda: fd.inflation(f.P, f.H[:m], f.R[:m, :m], f.y[:m], FDIR_STATES[i], ((0, m),), 1, float(m)),
+        )
+        return False
 
     # ---------------------------------------------------------------------------------
     def star_tracker(self, f: NavFilter, s: StarSample) -> bool:
@@ -592,7 +781,7 @@ class Sensors:
         m = star_model(
             f.mw, f.m_max, s.q_IB, s.sigma_cross_rad, s.sigma_about_rad, s.boresight_B, self.cfg.star_sigma_floor_rad
         )
-        return self._count(0, f.update(m, 0.0))
+        return self._update(0, f, m, 0.0)
 
     def craters(self, f: NavFilter, s: CraterSample) -> bool:
         delay = f.epoch(s.t_ns)
@@ -632,15 +821,47 @@ class Sensors:
             self._keep,
             self._act,
         )
-        self.rejected[1] += n - k
-        if k == 0:
+        # the gate's decisions per crater: rejected, those that failed the per-crater gate or
+        # were dropped by the image consistency (the false matches, by design ~2 % of the
+        # craters); accepted, the consistent ones, of which the first crater_max_per_update
+        # are used
+        wk = f._wk
+        n1, nc, na = int(wk[NWK - 2]), int(wk[NWK - 3]), int(wk[NWK - 4])
+        gated = (n - n1) + (nc - na)
+        consistent = n - gated
+        fd = self.fdir
+        if not fd.usable(1):
+            fd.isolated(f.t_ns, 1, k > 0)
+            self.rejected[1] += n
             return False
-        # block gate off (already gated per crater); every kept crater counts as accepted
+        self.rejected[1] += gated
+        if k == 0:
+            # the whole image rejected: a gate rejection of the sensor (rows of the n craters
+            # still in front, not compacted; their noise in s2)
+            s2 = np.repeat(self._s2[:n], 2)
+            fd.rejected(
+                f.t_ns,
+                1,
+                f,
+                lambda: fd.inflation(
+                    f.P,
+                    f.H[: 2 * n],
+                    np.diag(s2),
+                    f.y[: 2 * n],
+                    FDIR_STATES[1],
+                    tuple((2 * j, 2) for j in range(n)),
+                    max(1, (n + 1) // 2),
+                    self.crater_thr,
+                ),
+            )
+            return False
+        # block gate off (already gated per crater)
         ok = f.update(2 * k, 0.0, 1e18)
         if ok:
-            self.accepted[1] += k
+            self.accepted[1] += consistent
+            fd.accepted(f.t_ns, 1)
         else:
-            self.rejected[1] += 1
+            self.rejected[1] += consistent
         return ok
 
     def vo(self, f: NavFilter, s: VoSample) -> bool:
@@ -664,7 +885,7 @@ class Sensors:
         )
         if m == 0:
             return False
-        return self._count(2, f.update(m, 0.0))
+        return self._update(2, f, m, 0.0)
 
     def altimeter(self, f: NavFilter, s: AltimeterSample) -> bool:
         delay = f.epoch(s.t_ns)
@@ -689,8 +910,10 @@ class Sensors:
         )
         if m == 0:
             return False
-        self.last_agl[s.name] = (s.t_ns, float(self._agl[0]), s.sigma_m)
-        return self._count(4 if laser else 3, f.update(m, 0.0))
+        ok = self._update(4 if laser else 3, f, m, 0.0)
+        if ok:  # the foot height takes the heights the filter accepts (not an isolated altimeter's)
+            self.last_agl[s.name] = (s.t_ns, float(self._agl[0]), s.sigma_m)
+        return ok
 
     def doppler(self, f: NavFilter, s: DopplerSample) -> bool:
         delay = f.epoch(s.t_ns)
@@ -711,7 +934,7 @@ class Sensors:
         )
         if m == 0:
             return False  # no valid beam
-        return self._count(5, f.update(m, delay))
+        return self._update(5, f, m, delay)
 
     def lcns(self, f: NavFilter, s: LcnsSample) -> bool:
         """Pseudoranges and range rates with the receiver clock bias and drift states."""
@@ -735,4 +958,4 @@ class Sensors:
             s.sigma_range_rate_mps,
             self.cfg.lcns_ephemeris_sigma_m,
         )
-        return self._count(6, f.update(m, delay))
+        return self._update(6, f, m, delay)

@@ -239,6 +239,7 @@ def history_store(x, hist_t, hist, corr, hi, t_ns):
 
 
 NWK = 64
+ID2 = NWK - 1  # scratch slot of the last update's normalised innovation y' S^-1 y
 
 
 def workspace_size(mm: int) -> int:
@@ -324,7 +325,9 @@ def update(x, P, corr, mw, mm, m, delay_s, thr):
     R[:m, :m] of the workspace mw (``workspace``, mm rows at most).
 
     The Jacobian of a delayed measurement is carried to now (H modified in place). The
-    innovation is gated: accepted when y' S^-1 y <= thr. Returns True when applied.
+    innovation is gated: accepted when y' S^-1 y <= thr (a negative thr only tests);
+    y' S^-1 y is left in the scratch wk[ID2] (inf when S is not positive definite).
+    Returns True when applied.
     """
     xe, y, H, R, HP, S, w, dx, wk = workspace(mw, mm)
     if delay_s > 0.0:
@@ -341,6 +344,7 @@ def update(x, P, corr, mw, mm, m, delay_s, thr):
                 s += HP[i, c] * H[j, c]
             S[i, j] = s
             S[j, i] = s
+    wk[ID2] = math.inf
     if not _cholesky(S, m):
         return False
     for i in range(m):
@@ -349,6 +353,7 @@ def update(x, P, corr, mw, mm, m, delay_s, thr):
     d2 = 0.0
     for i in range(m):
         d2 += w[i, 0] * w[i, 0]
+    wk[ID2] = d2
     if not d2 <= thr:
         return False
     _forward(S, m, HP, N)  # Z = L^-1 H P
@@ -561,6 +566,23 @@ class NavFilter:
         if thr is None:
             thr = self._thr[m]
         return update(self.x, self.P, self.corr, self.mw, self.m_max, m, delay_s, thr)
+
+    def innovation_d2(self) -> float:
+        """y' S^-1 y of the last ``update`` (inf when S was not positive definite)."""
+        return float(self._wk[ID2])
+
+    def threshold(self, m: int) -> float:
+        """The chi-square gate of an m-row measurement."""
+        return self._thr[m] if m <= self.m_max else gate_threshold(self.cfg.gate_sigma, m)
+
+    def inflate(self, states, k: float) -> None:
+        """Covariance inflation of the error states ``states`` by k >= 1: their variances
+        times k, their covariances with the other states times sqrt(k) (P stays positive
+        semi-definite, the correlations are kept)."""
+        idx = np.asarray(states, dtype=np.int64)
+        s = math.sqrt(k)
+        self.P[idx, :] *= s
+        self.P[:, idx] *= s
 
     def sigma(self) -> np.ndarray:
         return np.sqrt(np.maximum(np.diag(self.P), 0.0))

@@ -168,6 +168,14 @@ class Nav:
     clock_drift_psd_ps: float = 4.0e-19  # clock random-walk frequency noise [1/s]
     star_sigma_floor_rad: float = 1.0e-5  # star-tracker noise floor [rad]
     star_bias_arcsec: float = 3.0  # star-tracker alignment bias, consider, per axis [arcsec]
+    # sensor FDIR (measurements.Fdir): persistence of gate rejections, re-admission, and the
+    # largest 1-sigma a recovery may inflate the covariance of a sensor's states to
+    fdir_persistence: int = 4  # consecutive gate rejections that declare a sensor suspect [-]
+    fdir_readmit: int = 4  # consecutive consistent innovations that re-admit an isolated sensor [-]
+    fdir_cross_check_s: float = 2.0  # another sensor of the same states accepted this recently: the filter holds [s]
+    fdir_max_position_m: float = 1000.0  # per axis [m]
+    fdir_max_velocity_mps: float = 5.0  # per axis [m/s]
+    fdir_max_attitude_deg: float = 1.0  # per axis [deg]
     history_s: float = 12.0  # state history kept for delayed measurements [s]
     # on-board gravity: point mass + J2 + C22 (atlas_core.gravity.low_degree_I), unnormalised [-]
     gravity_j2: float = J2_MOON

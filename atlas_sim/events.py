@@ -119,7 +119,13 @@ def _fault(d: Mapping[str, Any]) -> str:
     return text + (": " + ", ".join(parts) if parts else "")
 
 
-_KNOWN = {"mode": _mode, "divert": _divert, "hda": _hda, "fault": _fault}
+def _fdir(d: Mapping[str, Any]) -> str:
+    """atlas_gnc's sensor FDIR: a detection, recovery, isolation or re-admission."""
+    text = f"fdir {d.get('sensor', '?')} {d.get('action', '?')}"
+    return text + (f": {d['note']}" if d.get("note") else "")
+
+
+_KNOWN = {"mode": _mode, "divert": _divert, "hda": _hda, "fault": _fault, "fdir": _fdir}
 _TERMINAL_KINDS = ("touchdown", "propellant_depleted", "slosh_limit")
 
 

@@ -88,6 +88,12 @@ CASES = [
         "fault on /atlas/gnc/me_cmd: throttle out of range, action hold, fault 3",
     ),
     ("fault", {"sensor": "hda", "note": "no safe site"}, "fault of hda: no safe site"),
+    # atlas_gnc: the sensor FDIR
+    (
+        "fdir",
+        {"sensor": "star_tracker", "action": "isolate", "t_s": 3.1, "note": "still rejected 4 times in a row"},
+        "fdir star_tracker isolate: still rejected 4 times in a row",
+    ),
     # a kind no atlas module raises (a candidate's): every key with its value, in order
     (
         "gear_deployed",

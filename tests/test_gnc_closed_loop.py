@@ -137,3 +137,33 @@ def test_campaign_dispersed_runs_land():
         res = list(ex.map(_campaign_one, range(100, 100 + n)))
     good = sum(1 for r in res if r[1])
     assert good >= math.ceil(0.99 * n), [r for r in res if not r[1]]
+
+
+def test_terminal_campaign_run_with_attitude_off_its_prior_keeps_the_star_tracker():
+    # GIVEN run 1 of campaigns/terminal_mc.yaml: the truth attitude dispersed 0.4 deg while the
+    # GNC's initial attitude prior is 0.05 deg per axis (the innovation gate used to reject the
+    # star tracker at all its 184 updates, and the filter ended 0.4 deg off, outside 3 sigma)
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.montecarlo.campaign import load_campaign, run_mapping
+    from atlas_sim.run.scenario import parse
+
+    camp = load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
+    raw, _seed, _values = run_mapping(camp, 1)
+    scen = parse(raw, camp.scenario_path)
+    tmp = tempfile.mkdtemp(prefix="gnc_terminal_mc1_")
+    try:
+        s = run_composed(scen, os.path.join(tmp, "run"))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    # WHEN it flies THEN the FDIR detects the rejections and recovers by covariance inflation
+    fdir = [e["detail"] for e in s["events"] if e["kind"] == "fdir" and e["source"] == "gnc"]
+    assert [d["action"] for d in fdir][:3] == ["detect", "inflate", "recovered"], fdir
+    assert all(d["sensor"] == "star_tracker" for d in fdir)
+    # the star tracker stays in use, the attitude error is inside 3 sigma >= 95 % of the time,
+    # no sensor is rejected at more than 10 % of its updates, and it lands within criteria
+    fh = s["filter_health"]
+    assert fh["inside_3sigma"]["attitude"] >= 0.95, fh["inside_3sigma"]
+    for name, c in fh["sensors"].items():
+        assert c["rejected_frac"] is None or c["rejected_frac"] <= 0.10, (name, c)
+    assert s["nav_error"]["attitude_deg"] < 0.05
+    assert_landed(s, 15.0)
