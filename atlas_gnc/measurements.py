@@ -558,8 +558,10 @@ def lcns_model(mw, mm, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph
 
 OK, SUSPECT, ISOLATED = 0, 1, 2
 _P3, _V3, _T3 = tuple(range(IR, IR + 3)), tuple(range(IV, IV + 3)), tuple(range(ITH, ITH + 3))
-#: per sensor (SENSOR_NAMES order), the estimated error states it observes: what a recovery inflates
-FDIR_STATES = (_T3, _P3, _V3 + _T3, _P3, _P3, _V3, _P3 + _V3 + (ICB, ICD))
+#: per sensor (SENSOR_NAMES order), the estimated error states a recovery inflates: those it
+#: observes, and for the star tracker the velocity too (an attitude error the filter did not
+#: model has, under thrust, made a velocity error it did not model: dv/dtheta = -C [f]x dt)
+FDIR_STATES = (_T3 + _V3, _P3, _V3 + _T3, _P3, _P3, _V3, _P3 + _V3 + (ICB, ICD))
 #: sensors that measure the same quantity: when one is accepted while the other is rejected
 #: persistently, the filter holds and the rejected one is faulty (radar and laser altimeters)
 FDIR_PEERS = ((), (), (), (4,), (3,), (), ())
