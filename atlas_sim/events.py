@@ -131,11 +131,22 @@ def _injected(kind: str):
     return text
 
 
+def _fdir(d: Mapping[str, Any]) -> str:
+    """atlas_gnc's FDIR: a detection, isolation, recovery, re-admission, reconfiguration or abort
+    of a sensor (``sensor``) or an engine or thruster (``unit``)."""
+    text = f"fdir {d.get('unit', d.get('sensor', '?'))} {d.get('action', '?')}"
+    parts = [str(d[k]) for k in ("mode", "note", "reason") if d.get(k)]
+    if isinstance(d.get("latency_s"), (int, float)):
+        parts.append(f"latency {d['latency_s']:.2f} s")
+    return text + (": " + ", ".join(parts) if parts else "")
+
+
 _KNOWN = {
     "mode": _mode,
     "divert": _divert,
     "hda": _hda,
     "fault": _fault,
+    "fdir": _fdir,
     "fault_start": _injected("fault_start"),
     "fault_end": _injected("fault_end"),
 }

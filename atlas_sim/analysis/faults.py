@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import math
 
-#: FDIR actions that say a unit has failed (the ones that count as detections or false alarms)
-DETECTIONS = ("detected", "isolated")
+#: FDIR actions that say a unit has failed (the ones that count as detections or false alarms):
+#: an engine's or thruster's isolation, a sensor's isolation (its persistent rejection alone,
+#: ``detect``, may be the filter's own inconsistency, recovered by ``inflate``: not an alarm)
+DETECTIONS = ("detected", "isolated", "isolate")
 GRACE_S = 5.0
 
 
@@ -54,7 +56,7 @@ def fault_timeline(events) -> dict | None:
         elif kind == "fault_end" and d.get("fault") in faults:
             faults[d["fault"]]["t_end_s"] = t
         elif kind == "fdir":
-            unit, action = str(d.get("unit", "")), str(d.get("action", ""))
+            unit, action = str(d.get("unit", d.get("sensor", ""))), str(d.get("action", ""))
             entry = {"t_s": t, "unit": unit, "action": action, "false_alarm": False}
             if action in DETECTIONS:
                 hit = [
