@@ -7,7 +7,9 @@ Purpose
     minimum-impulse quantisation with carry-over (an on-time below the minimum impulse
     bit is accumulated into the next cycles instead of fired).
 Assumptions: the vehicle knowledge of the RCS (atlas_core.vehicle.rcs_layout); B is
-rebuilt when the estimated centre of mass moves by more than ``REBUILD_M``.
+rebuilt when the estimated centre of mass moves by more than ``REBUILD_M``. A thruster
+isolated as failed (``set_failed``, from rcs_fdir.py) has its column removed (zero: the LP
+never uses it); a stuck-on one's force and torque at full thrust are taken off the demand.
 """
 
 from __future__ import annotations
@@ -66,18 +68,32 @@ class RcsCommand:
         self.impulse_Ns = 0.0
         self._alloc = None
         self._com = np.zeros(3)
+        self.failed = np.zeros(self.n, dtype=bool)
+        self.stuck_on = np.zeros(self.n, dtype=bool)
+        self._B = None
 
     def reset(self) -> None:
         self.carry[:] = 0.0
         self.on[:] = 0.0
         self.impulse_Ns = 0.0
         self._alloc = None
+        self.failed[:] = False
+        self.stuck_on[:] = False
+
+    def set_failed(self, j: int, stuck_on: bool) -> None:
+        """Thruster j is out of the allocation; stuck on: it fires every cycle at full thrust."""
+        self.failed[j] = True
+        self.stuck_on[j] = bool(stuck_on)
+        self.carry[j] = 0.0
+        self._alloc = None  # rebuilt without its column
 
     def _matrix(self, com_B) -> None:
         B = force_torque_matrix(self.r, self.d, com_B)
+        self._B = B * self.F  # full-thrust force and torque of each thruster
         if not self.cfg.rcs_force_demand:
             B = B[3:]
         B = np.ascontiguousarray(B)
+        B[:, self.failed] = 0.0
         kind = self.cfg.allocator
         if kind == "simplex" and self._alloc is not None:
             self._alloc.set_matrix(B)
@@ -101,6 +117,11 @@ class RcsCommand:
             d[3:6] = torque_B
         else:
             d[:] = torque_B
+        if self.stuck_on.any():
+            stuck = self._B[:, self.stuck_on].sum(axis=1)
+            d -= stuck if self.cfg.rcs_force_demand else stuck[3:]
         u = self._alloc.solve(d)
         self.impulse_Ns = modulate(u, self.F, self.cfg.rcs_cycle_s, self.t_min_s, self.carry, self.on)
+        self.on[self.failed] = 0.0
+        self.impulse_Ns += self.F * self.cfg.rcs_cycle_s * int(self.stuck_on.sum())
         return self.on

@@ -30,6 +30,7 @@ from atlas_gnc.massprops import MassEstimator
 from atlas_gnc.measurements import Sensors
 from atlas_gnc.modes import APPROACH, BRAKING, MODE_NAMES, PITCHUP, TERMINAL, TOUCHDOWN, ModeManager
 from atlas_gnc.navigation import XW, NavFilter
+from atlas_gnc.rcs_fdir import RcsFdir
 from atlas_gnc.phases import PERR, PF, PRR, PVR, PXR, GuidanceState, build_phases
 from atlas_gnc.samples import SENSOR_NAMES, SensorFrame
 from atlas_gnc.site_frame import SCLB, SQLB, SRL, SVL, SWB, site_state
@@ -144,6 +145,7 @@ class FlightSoftware:
         self.tvc = ThrustVectorControl(math.radians(cfg.control.rate_max_dps), vehicle.engine_positions_B_m)
         r_B, d_B = vehicle.rcs_layout()
         self.rcs = RcsCommand(cfg.command, r_B, d_B, float(vehicle.rcs_thrust_N))
+        self.rcs_fdir = RcsFdir(cfg.rcs_fdir, r_B, d_B, float(vehicle.rcs_thrust_N), cfg.command.rcs_cycle_s)
         self.foot = FootHeight()
         self.tel = Telemetry()
         self._init = (est0, np.array(P0_diag, dtype=float), int(t0_ns))
@@ -165,6 +167,7 @@ class FlightSoftware:
         self.mass.reset()
         self.modes.reset(MODE_BY_NAME.get(self.cfg.start_mode, BRAKING))
         self.rcs.reset()
+        self.rcs_fdir.reset()
         self.foot.reset()
         g = self.g
         g.reset()
@@ -387,6 +390,7 @@ class FlightSoftware:
         out = Outputs()
         t_s = t_ns * 1e-9
         self._navigate(t_ns, inp)
+        self.rcs_fdir.imu(inp.imu)
         self._site_state(t_s)
         g, modes = self.g, self.modes
         m, com, J = self.mass.properties()
@@ -420,9 +424,25 @@ class FlightSoftware:
                 self.me_on = tuple(bool(e) for e in engines)
                 self.me_thr = tuple(thr if e else c.throttle_min for e in engines)
             out.rcs_on_time_s = self.rcs.update(tvc.torque_B, com)
+            if modes.mode != TOUCHDOWN:
+                self._rcs_fdir(t_ns, inp, out, m, com, J)
         out.me_on, out.me_throttle = self.me_on, self.me_thr
         out.telemetry = self._telemetry(t_s)
         return out
+
+    def _rcs_fdir(self, t_ns: int, inp: SensorFrame, out: Outputs, m, com, J) -> None:
+        """RCS FDIR (rcs_fdir.py): this cycle's command and IMU samples in; an isolated
+        thruster leaves the allocation (a stuck-on one's thrust countered)."""
+        fd, eng = self.rcs_fdir, self.me_on
+        F_me = sum(th for on, th in zip(eng, self.me_thr) if on) * self.g.F_engine
+        fd.command(t_ns, out.rcs_on_time_s, -self.tvc.torque_ff_B, (F_me, 0.0, 0.0), m, com, J, eng)
+        events, found = fd.update(t_ns)
+        out.events.extend(events)
+        for j, mode in found:
+            self.rcs.set_failed(j, mode == "stuck_on")
+            out.events.append(
+                (t_ns, "fdir", {"unit": f"rcs.{j}", "action": "reconfigured", "mode": mode, "t_s": t_ns * 1e-9})
+            )
 
     def _telemetry(self, t_s: float) -> Telemetry:
         t, modes = self.tel, self.modes

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 from atlas_core.constants import C22_MOON, J2_MOON
 
+from atlas_gnc.rcs_fdir import RcsFdirParams
+
 
 @dataclass(frozen=True)
 class Gates:
@@ -228,5 +230,6 @@ class Params:
     init: InitError = field(default_factory=InitError)
     command: Command = field(default_factory=Command)
     test_input: TestInput = field(default_factory=TestInput)
+    rcs_fdir: RcsFdirParams = field(default_factory=RcsFdirParams)
     start_mode: str = "braking"  # braking | approach | terminal (short scenarios)
     telemetry_full_cov: bool = False  # also publish the full covariance (31 x 31) in telemetry

@@ -1,0 +1,311 @@
+"""RCS thruster FDIR: rate-residual detection, isolation by torque signature, reconfiguration.
+
+Purpose
+    The flight software's watch on its 24 RCS thrusters, from what it measures (the IMU
+    angle and velocity increments) and what it commanded (the on-times of each actuator
+    cycle). A pure model: ``RcsFdir.command`` takes each cycle's command, ``RcsFdir.imu``
+    the IMU samples; ``RcsFdir.update`` returns the events of the cycles it closed. It never
+    reads a clock, the truth or the scenario's faults.
+Residual (per actuator cycle k of period T, ``command_lag_cycles`` after its command)
+    The mean body rate over cycle k is w_k = sum(dtheta) / T (the IMU intervals tile the
+    cycles). For thrust F of thruster i, on from delta to delta + t_i within its cycle
+    (delta the valve opening delay), the momentum gained from the middle of cycle k to
+    the middle of cycle k + 1 is b_i F c_i with
+        c_i = t_i^k (delta + t_i^k / 2) / T + t_i^{k+1} (1 - (delta + t_i^{k+1} / 2) / T)   [s]
+    (c = T for a thruster on all the time), b_i its torque column about the estimated centre
+    of mass (atlas_core.rcs_geometry.force_torque_matrix, the allocator's B). The torque residual
+        r_tau = [J (w_{k+1} - w_k) - sum_i b_i F c_i] / T + w x J w - tau_ME   [N m]
+    with J the GNC's inertia estimate and tau_ME the main engines' offset torque (the
+    negative of the thrust-vector control's feed-forward); the force residual of cycle k
+    is r_F = m dv_k / T - F_ME - sum_i d_i F t_i^k / T [N]. A low-pass baseline
+    (``baseline_tau_s``, a running mean at first) takes out the slow part (centre-of-mass
+    and inertia errors, the engines' thrust errors); it is frozen while a CUSUM is high.
+    The innovation e_k is the residual less the baseline.
+Detection and isolation (one test: a bank of CUSUMs, Page 1954; Basseville and Nikiforov 1993)
+    Each hypothesis h = (thruster j, stuck on | stuck off) has a signature per cycle: stuck
+    on, j firing the whole cycle less what it was commanded (force d_j F (T - t_j) / T,
+    torque b_j F (T - c_j) / T); stuck off, minus what it was commanded (-d_j F t_j / T,
+    -b_j F c_j / T). With W the innovation scales (``sigma_*``: IMU noise, slosh and the
+    engines' transients, from the nominal, divert and terminal runs), the log-likelihood
+    ratio increment of h is
+        l_hk = (W s_hk) . (W e_k) - (1/2 + m) |W s_hk|^2,   m = k (sigma_s + sqrt(2) sigma_m)
+    where m takes off the share of the per-run thruster errors up to ``k_sigma`` (ACT's thrust
+    scale and misalignment figures: an error of m |s| along s is never a fault). Each
+    increment is clipped to +-``increment_max`` (so no single cycle decides: the persistence
+    is ceil(cusum_threshold / increment_max) cycles at least) and g_h = max(0, g_h + l_hk).
+    A g_h over ``cusum_threshold`` is a detection; the hypothesis of the largest unclipped
+    CUSUM (the same sum without the clipping) is isolated, its thruster and mode; the latency
+    reported is the time since the start of the cycle after g_h was last zero (the CUSUM's
+    estimate of the onset).
+    A stuck-on thruster and the stuck-off one opposite it (the loop fires it to counter)
+    differ by the size: the opposite's signature follows its duty, not the full thrust. The
+    force separates the thrusters whose torques are equal (a lower axial and the upper axial
+    opposite: a pure-pitch pair). A main-engine switch (engines on or off) clears the CUSUMs
+    and masks the test for ``inhibit_s``.
+Reconfiguration
+    The failed thruster's column is removed from the allocation (RcsCommand.set_failed);
+    a stuck-on thruster's force and torque are taken off the demand as a known disturbance,
+    and from then on the residual's model has the thruster as it failed (on all the time,
+    or never), so a second failure is still seen.
+Assumptions
+    PWM commands (a pulse at the start of the cycle); the IMU intervals tile the actuator
+    cycles; rigid body. Limitations: a stuck-off thruster is found only once it has been
+    commanded enough (a few minimum impulse bits); a leak is not a hypothesis (a large one
+    looks stuck on); a fault of a main engine is not told apart from the RCS here (its
+    signature fits no thruster's: no isolation, unless it looks like one).
+References
+    Page, Continuous inspection schemes, Biometrika 41 (1954); Basseville and Nikiforov,
+    Detection of Abrupt Changes (1993), ch. 2 and 7; Isermann, Fault-Diagnosis Systems
+    (2006), ch. 10.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from atlas_core.rcs_geometry import force_torque_matrix
+
+STUCK_ON, STUCK_OFF = "stuck_on", "stuck_off"
+
+
+@dataclass(frozen=True)
+class RcsFdirParams:
+    """RCS FDIR (gnc ``params.rcs_fdir``)."""
+
+    enabled: bool = True
+    thrust_scale_sigma: float = 0.02  # per-run thrust error of a thruster, 1-sigma (ACT rcs) [-]
+    misalignment_sigma_deg: float = 0.5  # per-run direction error, per cross axis (ACT rcs) [deg]
+    k_sigma: float = 3.0  # the thruster errors up to k sigma are never a fault [-]
+    sigma_torque_Nm: float = 30.0  # torque innovation scale, per axis [N m]
+    sigma_force_N: float = 80.0  # lateral (y_B, z_B) force innovation scale (IMU lever arm) [N]
+    sigma_force_axial_N: float = 100.0  # axial (x_B) one (throttle transients) [N]
+    cusum_threshold: float = 24.0  # log-likelihood ratio of an isolation [-]
+    increment_max: float = 6.0  # largest CUSUM step per cycle: 4 cycles at least [-]
+    floor_torque_Nm: float = 120.0  # reported threshold: floor plus the k-sigma thruster errors [N m]
+    baseline_tau_s: float = 20.0  # low-pass of the residual's slow part [s]
+    inhibit_s: float = 3.0  # test masked after a main-engine switch [s]
+    valve_delay_s: float = 0.010  # thrust onset after the cycle start (ACT rcs open delay) [s]
+    command_lag_cycles: int = 0  # cycles from a command to the cycle it is flown in [-]
+
+    def __post_init__(self):
+        for key in ("thrust_scale_sigma", "misalignment_sigma_deg", "k_sigma", "valve_delay_s", "inhibit_s"):
+            if not (math.isfinite(getattr(self, key)) and getattr(self, key) >= 0.0):
+                raise ValueError(f"rcs_fdir.{key}: must be finite and >= 0")
+        for key in (
+            "sigma_torque_Nm",
+            "sigma_force_N",
+            "sigma_force_axial_N",
+            "cusum_threshold",
+            "increment_max",
+            "floor_torque_Nm",
+            "baseline_tau_s",
+        ):
+            if not (math.isfinite(getattr(self, key)) and getattr(self, key) > 0.0):
+                raise ValueError(f"rcs_fdir.{key}: must be finite and > 0")
+        if self.command_lag_cycles < 0:
+            raise ValueError("rcs_fdir.command_lag_cycles: must be >= 0")
+
+
+class _Cycle:
+    """What is known of one actuator cycle: the command flown, the model terms, the IMU sums."""
+
+    __slots__ = ("k", "on", "tau_me", "F_me", "mass", "com", "J", "engines", "dth", "dv", "covered")
+
+    def __init__(self, k: int, n: int):
+        self.k = k
+        self.on = np.zeros(n)
+        self.tau_me = np.zeros(3)
+        self.F_me = np.zeros(3)
+        self.mass = 0.0
+        self.com = np.zeros(3)
+        self.J = np.eye(3)
+        self.engines = ()
+        self.dth = np.zeros(3)
+        self.dv = np.zeros(3)
+        self.covered = 0.0
+
+
+class RcsFdir:
+    """Parameters: ``cfg`` (RcsFdirParams), RCS geometry (r_B_m, d_B) (n, 3) each, thrust [N],
+    actuator cycle [s]."""
+
+    def __init__(self, cfg: RcsFdirParams, rcs_r_B_m, rcs_d_B, thrust_N: float, cycle_s: float):
+        self.cfg = cfg
+        self.r = np.asarray(rcs_r_B_m, dtype=float)
+        self.d = np.asarray(rcs_d_B, dtype=float)
+        self.n = self.r.shape[0]
+        self.F = float(thrust_N)
+        self.T = float(cycle_s)
+        self.T_ns = int(round(cycle_s * 1e9))
+        sm = math.radians(cfg.misalignment_sigma_deg)
+        self._err_s, self._err_m = cfg.k_sigma * cfg.thrust_scale_sigma, cfg.k_sigma * math.sqrt(2.0) * sm
+        self._margin = self._err_s + self._err_m
+        self.w = 1.0 / np.array([cfg.sigma_force_axial_N] + [cfg.sigma_force_N] * 2 + [cfg.sigma_torque_Nm] * 3)
+        self.reset()
+
+    def reset(self) -> None:
+        self.cycles: dict[int, _Cycle] = {}
+        self.failed: dict[int, str] = {}  # thruster -> mode, isolated
+        self.baseline = np.zeros(6)  # [F (3) N, tau (3) N m]
+        self.n_base = 0
+        self.g = np.zeros((2, self.n))  # CUSUM of each hypothesis: (stuck on, stuck off) x thruster
+        self.G = np.zeros((2, self.n))  # the same without the clipping (which ranks them)
+        self.since = np.zeros((2, self.n), dtype=np.int64)  # cycle after each CUSUM last was zero
+        self.recent: list[np.ndarray] = []  # the last innovations
+        self.inhibit_until_ns = -1
+        self._engines = None
+        self.last = None  # (t_s, innovation (6,), threshold) of the last closed cycle
+
+    # ------------------------------------------------------------------ inputs
+    def _cycle(self, k: int) -> _Cycle:
+        c = self.cycles.get(k)
+        if c is None:
+            c = self.cycles[k] = _Cycle(k, self.n)
+        return c
+
+    def command(self, t_ns: int, on_time_s, tau_me_B, F_me_B, mass_kg, com_B, J_B, engines) -> None:
+        """The command issued at t_ns (a cycle start): on-times (n,) [s], the main engines'
+        torque about the CoM [N m] and force [N] in B, the mass properties, the engines on."""
+        k = t_ns // self.T_ns + self.cfg.command_lag_cycles
+        c = self._cycle(k)
+        c.on[:] = on_time_s
+        for j, mode in self.failed.items():
+            c.on[j] = self.T if mode == STUCK_ON else 0.0
+        c.tau_me[:] = tau_me_B
+        c.F_me[:] = F_me_B
+        c.mass = float(mass_kg)
+        c.com[:] = com_B
+        c.J = np.array(J_B, dtype=float)
+        eng = tuple(bool(e) for e in engines)
+        c.engines = eng
+        if eng != self._engines:  # the first command too: the engines start
+            self.inhibit_until_ns = t_ns + int(self.cfg.inhibit_s * 1e9)
+        self._engines = eng
+
+    def imu(self, samples) -> None:
+        """IMU samples (atlas_gnc.samples.ImuSample): their increments summed per cycle."""
+        for s in samples:
+            mid = s.t_ns - int(s.dt_s * 0.5e9)
+            c = self._cycle(mid // self.T_ns)
+            c.dth += s.dtheta_B_rad
+            c.dv += s.dv_B_mps
+            c.covered += s.dt_s
+
+    # ------------------------------------------------------------------ model
+    def _weights(self, on_k, on_k1):
+        """c_i [s] of the momentum from the middle of cycle k to the middle of cycle k + 1."""
+        T, dl = self.T, self.cfg.valve_delay_s
+        a = np.minimum(on_k, T - dl)
+        b = np.minimum(on_k1, T - dl)
+        return a * (dl + 0.5 * a) / T + b * (1.0 - (dl + 0.5 * b) / T)
+
+    def _close(self, c0: _Cycle, c1: _Cycle):
+        """(residual (6,) [F N, tau N m], threshold [N m], signatures stuck on / off (6, n)) of cycle c0."""
+        T, F = self.T, self.F
+        B = force_torque_matrix(self.r, self.d, c0.com)
+        Bt = B[3:]
+        J = c0.J
+        w0, w1 = c0.dth / T, c1.dth / T
+        cw = self._weights(c0.on, c1.on)
+        wm = 0.5 * (w0 + w1)
+        r_tau = (J @ (w1 - w0) - Bt @ (F * cw)) / T + np.cross(wm, J @ wm) - 0.5 * (c0.tau_me + c1.tau_me)
+        r_F = c0.mass * c0.dv / T - c0.F_me - B[:3] @ (F * c0.on / T)
+        lever = np.linalg.norm(self.r - c0.com[None, :], axis=1)
+        bn = np.linalg.norm(Bt, axis=0)
+        err = (self._err_s * bn + self._err_m * lever) * F * cw / T
+        thr = self.cfg.floor_torque_Nm + float(np.sqrt(err @ err))
+        # stuck on: on all of both cycles from their start (c = T)
+        s_on = np.vstack([B[:3] * (F * (T - c0.on) / T), Bt * (F * (T - cw) / T)])
+        s_off = -np.vstack([B[:3] * (F * c0.on / T), Bt * (F * cw / T)])
+        for j in self.failed:
+            s_on[:, j] = 0.0
+            s_off[:, j] = 0.0
+        return np.concatenate([r_F, r_tau]), thr, s_on, s_off
+
+    # ------------------------------------------------------------------ step
+    def update(self, t_ns: int) -> tuple[list, list]:
+        """Close every cycle whose IMU data and successor are complete; returns the events
+        (t_ns, kind, detail) and the failures isolated: list of (j, mode)."""
+        events, found = [], []
+        if not self.cfg.enabled:
+            self.cycles.clear()
+            return events, found
+        ks = sorted(self.cycles)
+        for k in ks:
+            c0, c1 = self.cycles.get(k), self.cycles.get(k + 1)
+            if c1 is None or c0.mass <= 0.0 or c1.mass <= 0.0:
+                continue
+            if c0.covered < self.T - 1e-6 or c1.covered < self.T - 1e-6:
+                continue
+            r, thr, s_on, s_off = self._close(c0, c1)
+            del self.cycles[k]
+            self._test(t_ns, k, r, thr, s_on, s_off, events, found)
+        # drop stale cycles (a gap in the IMU data)
+        for k in list(self.cycles):
+            if (k + 4) * self.T_ns < t_ns:
+                del self.cycles[k]
+        return events, found
+
+    def _test(self, t_ns, k, r, thr, s_on, s_off, events, found) -> None:
+        """The test of cycle k, closed at the step t_ns."""
+        cfg = self.cfg
+        e = r - self.baseline if self.n_base > 0 else np.zeros(6)
+        self.last = (t_ns * 1e-9, e.copy(), thr)
+        self.recent.append(e)
+        if len(self.recent) > 4:
+            del self.recent[0]
+        if t_ns < self.inhibit_until_ns:
+            self.g[:] = 0.0
+            self.G[:] = 0.0
+            self.since[:] = k + 1
+            return
+        w = self.w
+        z = e * w
+        for m, S in ((0, s_on), (1, s_off)):
+            Q = S * w[:, None]  # (6, n)
+            inc = z @ Q - (0.5 + self._margin) * np.einsum("ij,ij->j", Q, Q)
+            G = self.G[m]
+            G += inc
+            G[G <= 0.0] = 0.0
+            np.clip(inc, -cfg.increment_max, cfg.increment_max, out=inc)
+            g = self.g[m]
+            g += inc
+            low = g <= 0.0
+            g[low] = 0.0
+            self.since[m, low] = k + 1
+        for j in self.failed:
+            self.g[:, j] = 0.0
+            self.G[:, j] = 0.0
+        gmax = float(self.g.max())
+        if gmax < 0.5 * cfg.cusum_threshold:
+            a = max(self.T / cfg.baseline_tau_s, 1.0 / (self.n_base + 1))
+            self.baseline += a * (r - self.baseline)
+            self.n_base += 1
+        if gmax < cfg.cusum_threshold:
+            return
+        # the decision on the clipped sums, the thruster by the full ones
+        m, j = (int(x) for x in np.unravel_index(int(np.argmax(self.G)), self.G.shape))
+        mode = STUCK_ON if m == 0 else STUCK_OFF
+        others = np.delete(self.G, j, axis=1)
+        res = np.mean(self.recent, axis=0)
+        detail = {
+            "unit": f"rcs.{j}",
+            "action": "isolated",
+            "mode": mode,
+            "t_s": t_ns * 1e-9,
+            "residual_torque_Nm": [round(float(x), 3) for x in res[3:]],
+            "residual_force_N": [round(float(x), 3) for x in res[:3]],
+            "threshold_Nm": round(float(thr), 3),
+            "cusum": round(float(self.G[m, j]), 3),
+            "cusum_next_unit": round(float(others.max()) if others.size else 0.0, 3),
+            "latency_s": round(t_ns * 1e-9 - float(self.since[m, j]) * self.T, 6),
+        }
+        events.append((t_ns, "fdir", detail))
+        found.append((j, mode))
+        self.failed[j] = mode
+        self.g[:] = 0.0
+        self.G[:] = 0.0
+        self.since[:] = k + 1
