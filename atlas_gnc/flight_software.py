@@ -441,7 +441,11 @@ class FlightSoftware:
         for j, mode in found:
             self.rcs.set_failed(j, mode == "stuck_on")
             out.events.append(
-                (t_ns, "fdir", {"unit": f"rcs.{j}", "action": "reconfigured", "mode": mode, "t_s": t_ns * 1e-9})
+                (
+                    t_ns,
+                    "fdir",
+                    {"unit": f"rcs.{j}", "action": "reconfigured", "mode": mode, "t_s": round(t_ns * 1e-9, 9)},
+                )
             )
 
     def _telemetry(self, t_s: float) -> Telemetry:

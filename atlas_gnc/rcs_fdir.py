@@ -295,7 +295,7 @@ class RcsFdir:
             "unit": f"rcs.{j}",
             "action": "isolated",
             "mode": mode,
-            "t_s": t_ns * 1e-9,
+            "t_s": round(t_ns * 1e-9, 9),
             "residual_torque_Nm": [round(float(x), 3) for x in res[3:]],
             "residual_force_N": [round(float(x), 3) for x in res[:3]],
             "threshold_Nm": round(float(thr), 3),

@@ -118,7 +118,9 @@ def _flown(name, tmp_path, faults=None):
     "name, faults",
     [
         ("rcs_stuck_on.yaml", None),  # rcs.10 (roll -, lower) stuck on at 300 s
-        ("rcs_stuck_off.yaml", None),  # rcs.3 (roll +, lower) stuck off at 300 s
+        # rcs.3 of the shipped scenario fires twice after 300 s (a stuck-off there is harmless and
+        # unseen); rcs.20 (upper axial, -x at 180 deg) is the most fired thruster
+        ("rcs_stuck_off.yaml", [{"unit": "rcs.20", "mode": "stuck_off", "at_s": 300.0}]),
     ],
 )
 def test_the_fault_scenarios_isolate_the_thruster_reconfigure_and_land(name, faults, tmp_path):
