@@ -13,7 +13,9 @@ site frame (site_frame.py), gates and diverts (modes.py), the phase guidance
 main-engine throttle and the RCS allocation with minimum-impulse quantisation
 (command.py). Each stage is one or a few kernel calls on preallocated buffers. The
 main-engine FDIR (fdir.py) tests the step's IMU samples against the commanded thrust and,
-at an engine out, takes the engine out of the engine sets (or ends the run with an abort).
+at an engine out, takes the engine out of the engine sets (or ends the run with an abort);
+in braking, the site is then moved downrange as far as the thrust left needs (retarget.py:
+land long) or the run aborts when the propellant cannot do it.
 Frames: navigation in I, braking guidance in M (curvilinear), approach and terminal in L.
 """
 
@@ -34,8 +36,9 @@ from atlas_gnc.measurements import Sensors
 from atlas_gnc.modes import APPROACH, BRAKING, MODE_NAMES, PITCHUP, TERMINAL, TOUCHDOWN, ModeManager
 from atlas_gnc.navigation import XW, NavFilter
 from atlas_gnc.phases import PERR, PF, PRR, PVR, PXR, GuidanceState, build_phases
+from atlas_gnc.retarget import PALT, PT, PVH, BrakingReplan
 from atlas_gnc.samples import SENSOR_NAMES, SensorFrame
-from atlas_gnc.site_frame import SCLB, SQLB, SRL, SVL, SWB, site_state
+from atlas_gnc.site_frame import SCLB, SQLB, SRL, SRM, SVL, SVM, SWB, site_state
 from atlas_gnc.tvc import ThrustVectorControl
 
 MODE_BY_NAME = {"braking": BRAKING, "pitch_up": PITCHUP, "approach": APPROACH, "terminal": TERMINAL}
@@ -86,6 +89,11 @@ class Outputs:
     events: list = field(default_factory=list)  # (t_ns, kind, detail dict)
     telemetry: Telemetry = None
     outcome: str = ""  # non-empty: the flight software ends the run (an abort) with this outcome
+
+
+def _r1(x: float):
+    """x rounded to 0.1 for an event, None when not finite."""
+    return round(float(x), 1) if math.isfinite(x) else None
 
 
 class FootHeight:
@@ -150,6 +158,7 @@ class FlightSoftware:
         self.rcs = RcsCommand(cfg.command, r_B, d_B, float(vehicle.rcs_thrust_N))
         self.fdir = EngineFdir(cfg.fdir, vehicle, r_B, d_B, float(vehicle.rcs_thrust_N), cfg.command.rcs_cycle_s)
         self._isp_s = float(vehicle.engine_isp_s)
+        self.replan = BrakingReplan(cfg, MU_MOON_M3PS2, self._isp_s)
         self.foot = FootHeight()
         self.tel = Telemetry()
         self._init = (est0, np.array(P0_diag, dtype=float), int(t0_ns))
@@ -420,6 +429,41 @@ class FlightSoftware:
         elif modes.mode in (PITCHUP, APPROACH) and g.plan is not None:
             g.plan = self._approach_plan(t_ns * 1e-9, leg=g.leg)
             detail["t_go_plan_s"] = float(g.plan.T)
+        out.events.append((t_ns, "fdir", detail))
+        if ok and modes.mode == BRAKING:
+            self._replan_braking(t_ns, f"main_engine.{det.engine}", out)
+
+    def _replan_braking(self, t_ns: int, unit: str, out: Outputs) -> None:
+        """Land long: the braking target (and the site of the approach and terminal descent)
+        moved downrange by what the thrust left needs, or an abort when the propellant cannot."""
+        g, modes, brk = self.g, self.modes, self.phases[BRAKING]
+        F_min, F_max = g.thrust_limits(modes.set_brake)
+        sL = g.sL
+        prop = float(self.mass.tanks[:-1].sum())
+        rp = self.replan.solve(sL[SRM : SRM + 3], sL[SVM : SVM + 3], brk.r_T_M, self.mass.mass, prop, F_min, F_max)
+        new_L = self._C_LM @ (rp.r_T_M - self._r_site)
+        detail = {
+            "action": "replanned" if rp.ok else "abort",
+            "unit": unit,
+            "t_s": t_ns * 1e-9,
+            "mode": MODE_NAMES[modes.mode],
+            "target_L_m": [round(float(x), 1) for x in new_L],
+            "downrange_shift_m": _r1(rp.shift_m),
+            "downrange_shift_full_thrust_m": _r1(rp.shift_full_thrust_m),
+            "braking_thrust_max_N": F_max,
+            "predicted_s1_t_s": round(t_ns * 1e-9 + float(rp.pred[PT]), 1),
+            "predicted_s1_v_horizontal_mps": round(float(rp.pred[PVH]), 1),
+            "predicted_s1_altitude_m": round(float(rp.pred[PALT]), 1),
+            "propellant_kg": round(prop, 1),
+            "predicted_propellant_s1_kg": _r1(rp.propellant_s1_kg),
+            "predicted_propellant_landing_kg": _r1(rp.propellant_landing_kg),
+        }
+        if rp.ok:
+            brk.r_T_M[:] = rp.r_T_M
+            g.target_L[:] = new_L
+        else:
+            detail["reason"] = rp.reason
+            out.outcome = "abort_engine_out"
         out.events.append((t_ns, "fdir", detail))
 
     # ------------------------------------------------------------------------------

@@ -221,6 +221,17 @@ class Fdir:
     # the RCS's pitch/yaw authority (1850 N m) [N m]
     torque_limit_Nm: float = 900.0
     landing_margin: float = 1.1  # maximum thrust / weight at the landing mass required to fly on [-]
+    # braking re-plan after an engine out (retarget.py): land long with the thrust left
+    replan_thrust_frac: float = 0.99  # fraction of the thrust left the shift is solved with (the margin: the thrust scale error, 1 % 1-sigma per engine) [-]
+    replan_speed_tol_mps: float = 15.0  # horizontal speed at the end of braking above the S1 gate's accepted [m/s]
+    replan_shift_max_m: float = 400000.0  # longest downrange shift of the site searched [m]
+    replan_shift_tol_m: float = 50.0  # resolution of the shift [m]
+    replan_step_s: float = 0.5  # step of the fast-time braking prediction [s]
+    replan_t_max_s: float = 1500.0  # longest braking predicted [s]
+    # delta-v from S1 to touchdown: the nominal approach and terminal descent use 422 m/s
+    # (4965 -> 4340 kg at Isp 320 s, RCS included) [m/s]
+    replan_approach_dv_mps: float = 440.0
+    replan_reserve_kg: float = 50.0  # main propellant predicted at touchdown required to fly on [kg]
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Warm-up hook of atlas_gnc (atlas_sim.warmup): the kernels the scenario runs do not reach.
 
 LCNS (its link is disabled in the standard scenarios), the facet and HiGHS allocators,
-the start in a later phase, and the Python entries the tests call (the Apollo law, the
+the start in a later phase, the braking re-plan after an engine out, and the Python entries the tests call (the Apollo law, the
 gravity entry, and the inline kernels ``inject`` and ``pid_update`` called alone).
 """
 
@@ -48,6 +48,13 @@ def run() -> None:
             f.step(t_ns, fr, k % 2 == 0)
         if f.g.plan is not None:  # the pitch-up check of the plan (nominal runs reach it after ~4 s)
             f.phases[PITCHUP].pitch_error(f.g, 0.5)
+    from atlas_core.frames import MU_MOON_M3PS2
+    from atlas_gnc.retarget import BrakingReplan
+
+    R = 1737.4e3
+    BrakingReplan(f.cfg, MU_MOON_M3PS2, 320.0).predict(
+        [R + 20e3, 0.0, 0.0], [0.0, 800.0, 0.0], [0.0, R, 0.0], R, 6000.0, 6000.0, 12000.0
+    )
     out = np.zeros(3)
     gd.polynomial_accel(np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), 10.0, 12.0, out)
     low_degree_I(np.array([1.8e6, 0.0, 0.0]), 0.0)

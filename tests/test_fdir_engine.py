@@ -188,3 +188,144 @@ def test_an_outer_engine_lost_in_braking_is_isolated_and_the_run_aborted(engine)
     assert [d["unit"] for d in det] == [f"main_engine.{engine}"]
     assert 200.0 < det[0]["t_s"] <= 201.0, det
     assert s["outcome"] == "abort_engine_out"
+
+
+# ---------------------------------------------------------------------------------------
+# the braking re-plan after an engine out (atlas_gnc/retarget.py)
+
+R_MOON = 1737.4e3
+
+
+def _braking_start(downrange_deg=22.0):
+    """Periselene of the 100 x 30 km orbit (1681.6 m/s, REFERENCE.md) and a site ahead, in M."""
+    a = math.radians(downrange_deg)
+    r = np.array([R_MOON + 30e3, 0.0, 0.0])
+    v = np.array([0.0, 1681.6, 0.0])
+    site = R_MOON * np.array([math.cos(a), math.sin(a), 0.0])
+    return r, v, site
+
+
+def test_the_shifted_target_keeps_its_radius_and_track_and_moves_downrange():
+    from atlas_gnc.retarget import shifted_target
+
+    r = np.array([R_MOON + 20e3, 0.0, 3e3])
+    site = R_MOON * np.array([math.cos(0.1), math.sin(0.1), 0.002])
+    site *= R_MOON / np.linalg.norm(site)
+    new = shifted_target(r, site, 50e3)
+    assert np.linalg.norm(new) == pytest.approx(R_MOON, rel=1e-12)
+    # on the great circle vehicle -> site (crossrange kept), 50 km of ground beyond the site
+    n = np.cross(r, site) / np.linalg.norm(np.cross(r, site))
+    assert abs(new @ n) < 1e-6
+    ang = lambda x, y: math.atan2(np.linalg.norm(np.cross(x, y)), x @ y)  # noqa: E731
+    assert R_MOON * ang(site, new) == pytest.approx(50e3, rel=1e-9)
+    assert R_MOON * ang(r, new) == pytest.approx(R_MOON * ang(r, site) + 50e3, rel=1e-9)
+
+
+def test_the_fast_time_braking_agrees_with_an_adaptive_integration_of_the_law():
+    # GIVEN the braking law flown from periselene with two engines (12 kN) to a site 29 deg ahead
+    # (far enough for them to reach the high gate)
+    from scipy.integrate import solve_ivp
+
+    from atlas_core.frames import G0_MPS2, MU_MOON_M3PS2
+    from atlas_gnc import guidance as gd
+    from atlas_gnc.params import Params
+    from atlas_gnc.retarget import PALT, PM, PT, PVH, BrakingReplan
+
+    cfg = Params()
+    gt = cfg.gates
+    gate = (gt.s1_downrange_m, gt.s1_altitude_m, gt.s1_v_horizontal_mps, gt.s1_v_vertical_mps)
+    r0, v0, site = _braking_start(29.0)
+    m0, F_min, F_max, ve = 8800.0, 6000.0, 12000.0, 320.0 * G0_MPS2
+    E, a = np.zeros((3, 3)), np.zeros(3)
+
+    def law(y):
+        r, v, m = y[0:3].copy(), y[3:6].copy(), y[6]
+        T = gd.braking_accel(r, v, site, *gate, R_MOON, MU_MOON_M3PS2, F_max * 0.97 / m, E, a)
+        na = np.linalg.norm(a)
+        F = min(max(m * na, F_min), F_max)
+        return T, a * (F / (m * na)), F
+
+    def rhs(t, y):
+        _, aT, F = law(y)
+        r = y[0:3]
+        return np.concatenate([y[3:6], aT - MU_MOON_M3PS2 * r / np.linalg.norm(r) ** 3, [-F / ve]])
+
+    def end(t, y):
+        return law(y)[0] - gt.braking_tgo_end_s
+
+    end.terminal, end.direction = True, -1
+    y0 = np.concatenate([r0, v0, [m0]])
+    # WHEN flown by RK45 (continuous control, 1e-9 relative tolerance) and by the prediction (0.5 s)
+    sol = solve_ivp(rhs, (0.0, 1500.0), y0, rtol=1e-9, atol=1e-6, events=end, max_step=2.0)
+    rf, vf, mf = sol.y[0:3, -1], sol.y[3:6, -1], sol.y[6, -1]
+    up = rf / np.linalg.norm(rf)
+    vh = math.sqrt(vf @ vf - (vf @ up) ** 2)
+    p = BrakingReplan(cfg, MU_MOON_M3PS2, 320.0).predict(r0, v0, site, R_MOON, m0, F_min, F_max)
+    # THEN the same end of braking: time, mass, speed and altitude
+    assert sol.status == 1, sol.message
+    assert p[PT] == pytest.approx(sol.t[-1], abs=2.0)
+    assert p[PM] == pytest.approx(mf, abs=5.0)
+    assert p[PVH] == pytest.approx(vh, abs=3.0)
+    assert p[PALT] == pytest.approx(np.linalg.norm(rf) - R_MOON, abs=30.0)
+
+
+def test_the_replan_moves_the_site_as_far_as_two_engines_need_and_checks_the_propellant():
+    from atlas_core.frames import MU_MOON_M3PS2
+    from atlas_gnc.params import Params
+    from atlas_gnc.retarget import PVH, BrakingReplan, shifted_target
+
+    cfg = Params()
+    rp = BrakingReplan(cfg, MU_MOON_M3PS2, 320.0)
+    r0, v0, site = _braking_start(22.0)
+    # three engines reach the gate without a shift; two need one, and the shift then found
+    # (0.99 of their thrust) reaches it with the full thrust left too
+    three = rp.solve(r0, v0, site, 8800.0, 4800.0, 9000.0, 18000.0)
+    assert three.ok and three.shift_m == 0.0
+    two = rp.solve(r0, v0, site, 8800.0, 4800.0, 6000.0, 12000.0)
+    assert two.shift_m > two.shift_full_thrust_m > 50e3
+    p = rp.predict(r0, v0, two.r_T_M, R_MOON, 8800.0, 6000.0, 12000.0)
+    assert p[PVH] <= cfg.gates.s1_v_horizontal_mps + cfg.fdir.replan_speed_tol_mps
+    short = rp.predict(r0, v0, shifted_target(r0, site, two.shift_full_thrust_m - 2e3), R_MOON, 8800.0, 6000.0, 12000.0)
+    assert short[PVH] > cfg.gates.s1_v_horizontal_mps + cfg.fdir.replan_speed_tol_mps
+    # the propellant: the answer flies on with the reserve left at touchdown, not with less
+    reserve = cfg.fdir.replan_reserve_kg
+    assert two.ok == (two.propellant_landing_kg >= reserve)
+    for extra, ok in ((10.0, True), (-10.0, False)):
+        p = rp.solve(r0, v0, site, 8800.0, 4800.0 - two.propellant_landing_kg + reserve + extra, 6000.0, 12000.0)
+        assert p.ok == ok and p.propellant_landing_kg == pytest.approx(reserve + extra, abs=1e-6)
+        assert ok or "reserve" in p.reason
+
+
+def _replan_event(ev):
+    return [d for _, d in ev if d["action"] in ("replanned", "abort") and "downrange_shift_m" in d]
+
+
+@pytest.mark.slow
+def test_the_centre_engine_lost_at_200_s_in_braking_aborts_before_the_crash():
+    # GIVEN the centre engine lost at 200 s (the braking law alone crashes at ~597 s)
+    s, ev = fly_scenario(os.path.join(ROOT, "scenarios", "faults", "engine_out_braking.yaml"))
+    # THEN isolated, reconfigured, and the re-plan finds the shift but too little propellant
+    assert [d["action"] for _, d in ev] == ["isolated", "reconfigured", "abort"], ev
+    (rp,) = _replan_event(ev)
+    assert rp["unit"] == "main_engine.1" and 150e3 < rp["downrange_shift_m"] < 250e3, rp
+    assert rp["predicted_propellant_landing_kg"] < Fdir().replan_reserve_kg
+    assert "reserve" in rp["reason"]
+    assert s["outcome"] == "abort_engine_out", s["outcome"]
+    assert s["t_end_s"] < 201.0 and s.get("touchdown") is None
+
+
+@pytest.mark.slow
+def test_the_centre_engine_lost_at_400_s_in_braking_lands_long():
+    path = os.path.join(ROOT, "scenarios", "faults", "engine_out_braking.yaml")
+    s, ev = fly_scenario(path, ["faults=[{unit: main_engine.1, mode: off, at_s: 400.0}]", "t_max_s=1500"])
+    assert [d["action"] for _, d in ev] == ["isolated", "reconfigured", "replanned"], ev
+    (rp,) = _replan_event(ev)
+    assert 60e3 < rp["downrange_shift_m"] < 120e3 and rp["predicted_propellant_landing_kg"] > 50.0, rp
+    # THEN landed within the criteria at the re-planned site (the summary's miss is to it)
+    td = s["touchdown"]
+    assert s["outcome"] == "landed" and td["within_criteria"], td
+    assert np.allclose(td["target_L_m"], rp["target_L_m"], atol=0.1)
+    assert td["miss_m"] < 50.0
+    # the original site is the shift away
+    assert math.hypot(*td["r_BL_L_m"][:2]) == pytest.approx(rp["downrange_shift_m"], abs=1e3)
+    assert s["propellant_remaining_kg"] > 0.0

@@ -1,6 +1,6 @@
 name: engine_out_braking
 description: >
-  Nominal descent (scenarios/nominal.yaml) with a main-engine failure: the centre engine (main_engine.1) lost at 200 s in braking: the flight software detects and isolates it from the IMU (specific force short of the commanded thrust, no torque signature), reconfigures to the outer pair (0, 2). Not landed yet: the braking law, flown to the fixed high gate with 2/3 of the thrust, falls short of it (a crash at ~600 s); a downrange retarget is still to be made.
+  Nominal descent (scenarios/nominal.yaml) with a main-engine failure: the centre engine (main_engine.1) lost at 200 s in braking: the flight software detects and isolates it from the IMU (specific force short of the commanded thrust, no torque signature), reconfigures to the outer pair (0, 2) and re-plans the braking with the thrust left (atlas_gnc/retarget.py): the high gate is out of reach unless the site moves 196 km downrange, and landing that long would leave 34 kg of main propellant at touchdown (below the 50 kg reserve), so the run aborts at 200.5 s (outcome abort_engine_out) instead of flying on to the crash at ~597 s. Lost at 300, 400 or 500 s the same re-plan lands 139, 92 or 55 km long (faults: at_s, t_max_s 1500).
 seed: 1
 t_max_s: 1200
 site: {lat_deg: 0.0, lon_deg: 0.0, height_m: 0.0}
