@@ -43,6 +43,7 @@ import numpy as np
 from atlas_core.frames import OMEGA_MOON_RADPS, dcm_to, qconj_to, qmul_to, rotvec_from_quat_to
 from atlas_core.jit import kernel
 from atlas_gnc.navigation import (
+    IBG,
     ICB,
     ICD,
     IDOP,
@@ -558,10 +559,12 @@ def lcns_model(mw, mm, clock, rng_m, rr_mps, r_sat_I, v_sat_I, n, s_r, s_rr, eph
 
 OK, SUSPECT, ISOLATED = 0, 1, 2
 _P3, _V3, _T3 = tuple(range(IR, IR + 3)), tuple(range(IV, IV + 3)), tuple(range(ITH, ITH + 3))
+_BG3 = tuple(range(IBG, IBG + 3))
 #: per sensor (SENSOR_NAMES order), the estimated error states a recovery inflates: those it
 #: observes, and for the star tracker the velocity too (an attitude error the filter did not
 #: model has, under thrust, made a velocity error it did not model: dv/dtheta = -C [f]x dt)
-FDIR_STATES = (_T3 + _V3, _P3, _V3 + _T3, _P3, _P3, _V3, _P3 + _V3 + (ICB, ICD))
+#: and the gyro biases (an attitude error that grows is a gyro bias the filter did not model)
+FDIR_STATES = (_T3 + _V3 + _BG3, _P3, _V3 + _T3, _P3, _P3, _V3, _P3 + _V3 + (ICB, ICD))
 #: sensors that measure the same quantity: when one is accepted while the other is rejected
 #: persistently, the filter holds and the rejected one is faulty (radar and laser altimeters)
 FDIR_PEERS = ((), (), (), (4,), (3,), (), ())
@@ -604,6 +607,7 @@ class Fdir:
         mx[IR : IR + 3] = cfg.fdir_max_position_m
         mx[IV : IV + 3] = cfg.fdir_max_velocity_mps
         mx[ITH : ITH + 3] = a
+        mx[IBG : IBG + 3] = math.radians(cfg.fdir_max_gyro_bias_dps)
         mx[ICB] = cfg.clock_bias_sigma_s * C_LIGHT
         mx[ICD] = cfg.clock_drift_sigma * C_LIGHT
         self.max_var = mx * mx
@@ -660,8 +664,8 @@ class Fdir:
             t_ns,
             i,
             "inflate",
-            f"covariance of its states inflated x {k:g} (filter inconsistent)",
-            inflation=float(k),
+            f"covariance of its states inflated up to x {float(np.max(k)):g} (filter inconsistent)",
+            inflation=float(np.max(k)),
             states=[int(x) for x in FDIR_STATES[i]],
         )
 
@@ -681,12 +685,15 @@ class Fdir:
             self._event(t_ns, i, "readmit", f"{self.cfg.fdir_readmit} consistent innovations in a row")
 
     def inflation(self, P, H, R, y, states, blocks, need: int, thr: float):
-        """Smallest k = 4^j (or the bound) with which ``need`` of the row ``blocks`` (start,
-        size) of (y, H, R) pass y_b' S_b^-1 y_b <= thr once the covariance of ``states`` is
-        inflated by k; None when none within the bound (``fdir_max_*``)."""
+        """The smallest level k = 4^j (or the largest bound) with which ``need`` of the row
+        ``blocks`` (start, size) of (y, H, R) pass y_b' S_b^-1 y_b <= thr once the covariance of
+        ``states`` is inflated: each state by k, or by less where k would take it past its
+        plausible bound (``fdir_max_*``); the factors per state, or None when none within the
+        bounds."""
         idx = np.asarray(states, dtype=np.int64)
         var = np.diag(P)[idx]
-        k_max = float(np.min(self.max_var[idx] / np.maximum(var, 1e-300)))
+        k_each = np.maximum(self.max_var[idx] / np.maximum(var, 1e-300), 1.0)  # each state's bound
+        k_max = float(np.max(k_each))
         if not k_max > 1.0:
             return None
         ks = []
@@ -697,7 +704,8 @@ class Fdir:
         ks.append(k_max)
         D = np.ones(P.shape[0])
         for k in ks:
-            D[idx] = math.sqrt(k)
+            factors = np.minimum(k, k_each)
+            D[idx] = np.sqrt(factors)
             Hd = H * D
             S = Hd @ P @ Hd.T + R
             ok = 0
@@ -710,7 +718,7 @@ class Fdir:
                     continue
                 ok += d2 <= thr
             if ok >= need:
-                return k
+                return factors
         return None
 
 

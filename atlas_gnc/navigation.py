@@ -575,14 +575,14 @@ class NavFilter:
         """The chi-square gate of an m-row measurement."""
         return self._thr[m] if m <= self.m_max else gate_threshold(self.cfg.gate_sigma, m)
 
-    def inflate(self, states, k: float) -> None:
-        """Covariance inflation of the error states ``states`` by k >= 1: their variances
-        times k, their covariances with the other states times sqrt(k) (P stays positive
-        semi-definite, the correlations are kept)."""
+    def inflate(self, states, k) -> None:
+        """Covariance inflation of the error states ``states`` by k >= 1 (one factor, or one
+        per state): their variances times k, their covariances with the other states times
+        sqrt(k) (P stays positive semi-definite, the correlations are kept)."""
         idx = np.asarray(states, dtype=np.int64)
-        s = math.sqrt(k)
-        self.P[idx, :] *= s
-        self.P[:, idx] *= s
+        s = np.sqrt(np.broadcast_to(np.asarray(k, dtype=float), idx.shape))
+        self.P[idx, :] *= s[:, None]
+        self.P[:, idx] *= s[None, :]
 
     def sigma(self) -> np.ndarray:
         return np.sqrt(np.maximum(np.diag(self.P), 0.0))

@@ -178,6 +178,7 @@ class Nav:
     fdir_max_position_m: float = 1000.0  # per axis [m]
     fdir_max_velocity_mps: float = 5.0  # per axis [m/s]
     fdir_max_attitude_deg: float = 1.0  # per axis [deg]
+    fdir_max_gyro_bias_dps: float = 0.2  # per axis [deg/s]
     history_s: float = 12.0  # state history kept for delayed measurements [s]
     # on-board gravity: point mass + J2 + C22 (atlas_core.gravity.low_degree_I), unnormalised [-]
     gravity_j2: float = J2_MOON

@@ -521,3 +521,26 @@ def test_an_abort_of_the_flight_software_ends_both_modes_at_the_same_instant(tmp
         tl = json.load(fh)["faults"]
     f = tl["faults"][0]
     assert f["isolated_right"] and 0.0 < f["latency_s"] <= 1.0 and tl["false_alarms"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["gyro_bias_step", "star_tracker_blinded", "altimeter_lost"])
+def test_the_sensor_fault_scenarios_land_within_the_criteria(tmp_path, name):
+    # (the engine and thruster scenarios are flown by tests/test_fdir_engine.py and test_fdir_rcs.py)
+    from atlas_sim.modes.composed import run_composed
+    from atlas_sim.run.scenario import load
+
+    s = run_composed(load(os.path.join(ROOT, "scenarios", "faults", f"{name}.yaml")), str(tmp_path / "run"))
+    with open(tmp_path / "run" / "summary.json") as fh:
+        summary = json.load(fh)
+    assert s["outcome"] == "landed" and summary["touchdown"]["within_criteria"], summary["touchdown"]
+    assert [f["unit"] for f in summary["faults"]["faults"]] == [load_unit(name)]
+    assert summary["faults"]["false_alarms"] == 0
+
+
+def load_unit(name):
+    from atlas_core.faults import parse_faults
+    from atlas_sim.run.scenario import read_yaml_mapping
+
+    raw = read_yaml_mapping(os.path.join(ROOT, "scenarios", "faults", f"{name}.yaml"))
+    return parse_faults(raw["faults"], 3)[0].unit

@@ -1,6 +1,6 @@
 name: rcs_stuck_off
 description: >
-  The nominal descent with RCS thruster 3 failed closed from 300 s to touchdown.
+  The nominal descent with RCS thruster 20 (the one fired most after 300 s) failed closed from 300 s to touchdown.
 seed: 1
 t_max_s: 1200
 site: {lat_deg: 0.0, lon_deg: 0.0, height_m: 0.0}
@@ -18,4 +18,4 @@ modules:
 links:
   /atlas/sen/hda: {enabled: false}
 faults:
-  - {unit: rcs.3, mode: stuck_off, at_s: 300.0}
+  - {unit: rcs.20, mode: stuck_off, at_s: 300.0}
