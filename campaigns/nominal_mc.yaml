@@ -38,3 +38,4 @@ requirements:
   - {name: landing, metric: landed within criteria, require: 0.99 @ 0.90}
   - {name: soft_touchdown, metric: "abs(v_vertical_mps) <= 1.5 and v_horizontal_mps <= 0.5", require: 0.99 @ 0.90}
   - {name: pinpoint, metric: miss_m <= 100, require: 0.95 @ 0.90}
+  - {name: no_false_alarm, metric: "fdir_false_alarms == 0", require: 0.99 @ 0.90}

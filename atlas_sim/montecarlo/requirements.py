@@ -38,6 +38,7 @@ from typing import Any
 from collections.abc import Mapping
 
 from atlas_core.config import ConfigError
+from atlas_sim.analysis.faults import table_columns as fault_columns
 
 TD = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
 _FUNCS = {"abs": abs, "min": min, "max": max, "sqrt": math.sqrt, "hypot": math.hypot}
@@ -78,6 +79,10 @@ def metric_values(row: Mapping[str, Any]) -> dict[str, Any]:
         out[k] = s.get(k)
     for k in ("position_m", "velocity_mps", "attitude_deg"):
         out[f"nav_{k}"] = ne.get(k)
+    # the fault timeline (atlas_sim.analysis.faults): the first fault's detection, and the false alarms
+    fc = fault_columns(s.get("faults"))
+    for k in ("fault_detected", "fault_latency_s", "fault_isolated_right", "fdir_false_alarms"):
+        out[k] = fc[k]
     return out
 
 
