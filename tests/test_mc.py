@@ -268,7 +268,7 @@ def test_sigma_ellipse_axes():
 @pytest.fixture(scope="module")
 def terminal_campaign(tmp_path_factory):
     """Runs 0-2 of campaigns/terminal_mc.yaml on 2 workers (run 1's bag kept, as named in
-    keep_bags; its filter rejects the star tracker at every update)."""
+    keep_bags)."""
     from atlas_sim.montecarlo.engine import run_campaign
 
     camp = C.load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
@@ -514,7 +514,9 @@ def test_run_summary_filter_health_matches_the_bag(terminal_campaign):
     for name, a, r in zip(last.sensor_names, last.accepted, last.rejected):
         assert (health["sensors"][name]["accepted"], health["sensors"][name]["rejected"]) == (a, r)
         assert (df[f"accepted:{name}"][1], df[f"rejected:{name}"][1]) == (a, r)
-    assert health["sensors"]["star_tracker"]["rejected"] > 0 == health["sensors"]["star_tracker"]["accepted"]
+    # the dispersed attitude (0.2 deg against a 0.05 deg prior) does not lock the star tracker out
+    st = health["sensors"]["star_tracker"]
+    assert st["accepted"] > 100 and st["rejected_frac"] < 0.10
     # AND the fraction inside 3 sigma (all three axes; I for position and velocity, B for
     # attitude) is the count over the samples at equal stamps
     truth = {t: m for t, m in got["/atlas/dke/truth"]}
@@ -536,34 +538,49 @@ def test_run_summary_filter_health_matches_the_bag(terminal_campaign):
         assert df[f"nav_in3sigma_{key}"][1] == pytest.approx(np.mean(flags), abs=1e-12)
 
 
-def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(terminal_campaign):
-    # GIVEN runs 0-2 of terminal_mc: all land; run 0's filter accepts the star tracker, runs 1
-    # and 2 reject it at every update
+def test_campaign_warns_of_a_landing_with_a_sensor_rejected_most_of_the_time(terminal_campaign, tmp_path):
+    # GIVEN runs 0-2 of terminal_mc, healthy: every run lands with each sensor mostly accepted,
+    # so the campaign warns of nothing
+    from atlas_sim.api import load_campaign
     from atlas_sim.montecarlo.cli import _fmt_summary
+    from atlas_sim.montecarlo.engine import run_campaign
 
-    camp, out, s, df = terminal_campaign
-    assert (df["outcome"] == "landed").all()
-    assert df["rejected:star_tracker"][0] == 0 and df["accepted:star_tracker"][0] > 100
+    _camp, _out, s0, df0 = terminal_campaign
+    assert (df0["outcome"] == "landed").all() and s0["warnings"] == []
+    # WHEN the star tracker is biased by 3 deg from 30 s on (FDIR isolates it, the vehicle
+    # lands on the gyros, the craters and the ranging sensors)
+    fault = [{"unit": "star_tracker", "mode": "bias", "at_s": 30.0, "magnitude": [3.0, 0.0, 0.0]}]
+    camp = load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"), set={"faults": fault})
+    out = str(tmp_path / "mc")
+    s = run_campaign(camp, 2, out, workers=0, progress=False)
+    import pandas as pd
+
+    df = pd.read_parquet(os.path.join(out, "campaign.parquet"))
     with open(os.path.join(out, "summary.json")) as fh:
         saved = __import__("json").load(fh)
-    # THEN the campaign summary names those runs, their seeds, the sensor and the fraction
+    # THEN the campaign summary names the runs that landed with it rejected, their seeds, the
+    # sensor and the fraction
     expect = []
-    for k in (1, 2):
-        n = int(df["rejected:star_tracker"][k])
-        assert n > 100 and df["accepted:star_tracker"][k] == 0
-        seed = C.run_seed(camp.seed, k)
+    for k in range(2):
+        if df["outcome"][k] != "landed":
+            continue
+        n, a = int(df["rejected:star_tracker"][k]), int(df["accepted:star_tracker"][k])
+        assert n > 100 and n > a
         expect.append(
             {
                 "run": k,
-                "seed": seed,
+                "seed": C.run_seed(camp.seed, k),
                 "sensor": "star_tracker",
                 "rejected": n,
-                "updates": n,
-                "rejected_frac": 1.0,
-                "text": f"run {k} (seed {seed}) landed with star_tracker rejected at {n} of its {n} updates (100 %)",
+                "updates": n + a,
+                "rejected_frac": n / (n + a),
+                "text": f"run {k} (seed {C.run_seed(camp.seed, k)}) landed with star_tracker rejected at {n} of "
+                f"its {n + a} updates ({100 * n / (n + a):.0f} %)",
             }
         )
-    assert saved["warnings"] == s["warnings"] == expect
+    assert expect, "no run landed with the biased star tracker"
+    assert saved["warnings"] == s["warnings"]
+    assert [{**w, "rejected_frac": pytest.approx(w["rejected_frac"])} for w in s["warnings"]] == expect
     # AND the terminal says so, one line a run
     lines = [x for x in _fmt_summary(s).splitlines() if "WARNING" in x]
     assert lines == [f"  WARNING: {e['text']}" for e in expect]
