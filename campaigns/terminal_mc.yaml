@@ -5,6 +5,13 @@ scenario: ../scenarios/terminal.yaml
 seed: 11
 runs: 6
 keep_bags: [1]
+set:
+  # the flight software's initial estimate is the scenario's start, its 1-sigma that of the start
+  # dispersions below (a prior narrower than the dispersion makes the filter inconsistent)
+  modules.gnc.params.init.draw: false
+  modules.gnc.params.init.position_m: 2.0
+  modules.gnc.params.init.velocity_mps: 0.1
+  modules.gnc.params.init.attitude_deg: 0.2
 dispersions:
   modules.dke.params.dispersion.dr_L_m: {dist: normal, std: [2.0, 2.0, 1.0]}
   modules.dke.params.dispersion.dv_L_mps: {dist: normal, std: [0.1, 0.1, 0.1]}

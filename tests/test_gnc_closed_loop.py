@@ -140,15 +140,18 @@ def test_campaign_dispersed_runs_land():
 
 
 def test_terminal_campaign_run_with_attitude_off_its_prior_keeps_the_star_tracker():
-    # GIVEN run 1 of campaigns/terminal_mc.yaml: the truth attitude dispersed 0.4 deg while the
-    # GNC's initial attitude prior is 0.05 deg per axis (the innovation gate used to reject the
-    # star tracker at all its 184 updates, and the filter ended 0.4 deg off, outside 3 sigma)
+    # GIVEN run 1 of campaigns/terminal_mc.yaml: the truth attitude dispersed 0.4 deg, flown with
+    # the terminal scenario's own GNC prior of 0.05 deg per axis (the campaign gives the GNC the
+    # prior of its dispersions; with this one, the innovation gate used to reject the star
+    # tracker at all its 184 updates, and the filter ended 0.4 deg off, outside 3 sigma)
     from atlas_sim.modes.composed import run_composed
     from atlas_sim.montecarlo.campaign import load_campaign, run_mapping
     from atlas_sim.run.scenario import parse
 
     camp = load_campaign(os.path.join(ROOT, "campaigns", "terminal_mc.yaml"))
     raw, _seed, _values = run_mapping(camp, 1)
+    init = raw["modules"]["gnc"]["params"]["init"]
+    init.update(draw=True, position_m=3.0, attitude_deg=0.05)
     scen = parse(raw, camp.scenario_path)
     tmp = tempfile.mkdtemp(prefix="gnc_terminal_mc1_")
     try:

@@ -7,6 +7,13 @@ scenario: ../../scenarios/faults/rcs_stuck_off.yaml
 seed: 2026
 runs: 100
 keep_bags: [0]                         # failed runs' bags are always kept
+set:
+  # the flight software's initial estimate is the nominal start, its 1-sigma that of the start
+  # dispersions below (a prior narrower than the dispersion makes the filter inconsistent)
+  modules.gnc.params.init.draw: false
+  modules.gnc.params.init.position_m: 150.0
+  modules.gnc.params.init.velocity_mps: 0.3
+  modules.gnc.params.init.attitude_deg: 0.2
 dispersions:
   # the fault
   faults.0.unit: {dist: choice, values: [rcs.0, rcs.1, rcs.2, rcs.3, rcs.4, rcs.5, rcs.6, rcs.7, rcs.8, rcs.9, rcs.10, rcs.11, rcs.12, rcs.13, rcs.14, rcs.15, rcs.16, rcs.17, rcs.18, rcs.19, rcs.20, rcs.21, rcs.22, rcs.23]}

@@ -7,6 +7,13 @@ scenario: ../../scenarios/faults/star_tracker_blinded.yaml
 seed: 2026
 runs: 100
 keep_bags: [0]                         # failed runs' bags are always kept
+set:
+  # the flight software's initial estimate is the nominal start, its 1-sigma that of the start
+  # dispersions below (a prior narrower than the dispersion makes the filter inconsistent)
+  modules.gnc.params.init.draw: false
+  modules.gnc.params.init.position_m: 150.0
+  modules.gnc.params.init.velocity_mps: 0.3
+  modules.gnc.params.init.attitude_deg: 0.2
 dispersions:
   # the fault
   faults.0.at_s: {dist: uniform, low: 100.0, high: 800.0}
