@@ -199,6 +199,33 @@ class LcnsParams:
 
 
 @dataclass(frozen=True)
+class CameraRenderParams:
+    """Rendered camera images (atlas_sen.render): surface model, illumination, exposure.
+
+    Not nested into :class:`Params` yet. The Sun is given at the landing site (elevation
+    above its horizon, azimuth from north toward east); the renderer itself takes a Sun
+    direction in M (``atlas_sen.render.camera.sun_direction_M``).
+    """
+
+    render: bool = False  # publish rendered images
+    resolution_px: int = 512  # pixels per side of the rendered (square) image
+    sun_elevation_deg: float = 10.0  # at the landing site [est.: a polar site sees 0-7 deg]
+    sun_azimuth_deg: float = 90.0  # from north toward east, at the landing site
+    albedo: float = 0.12  # Lommel-Seeliger albedo (lunar normal albedo 0.07-0.2)
+    white_reflectance: float = 0.06  # reflectance I that maps to 255 (fixed exposure): half the albedo
+    crater_depth_ratio: float = 0.2  # rim-to-floor depth / D of fresh simple craters (Pike 1977: 0.196)
+    crater_rim_ratio: float = 0.04  # rim height above the surroundings / D (Pike 1977: 0.036)
+    ejecta_reach_radii: float = 3.0  # the rim flank ~ (r/R)^-3 (Melosh 1989) tapers to zero here
+    crater_min_cells: float = 2.0  # smallest crater drawn, in grid cells
+    relief_amplitude_m: float = 0.02  # fine relief: amplitude of the octave of 1 m wavelength [est.]
+    relief_hurst: float = 0.8  # amplitude ~ wavelength^H (lunar mare H ~ 0.8-0.95, Rosenburg et al. 2011)
+    relief_max_wavelength_m: float = 1024.0  # longest relief octave (craters are the larger relief)
+    grid_cells_per_gsd: float = 1.0  # grid cells per ground sample distance at the footprint centre
+    grid_max_side: float = 1.5  # grid side at most this many image sides (beyond it: the bare sphere)
+    shadow_margin: float = 0.08  # the grid extends toward the Sun by up to this fraction of its side
+
+
+@dataclass(frozen=True)
 class Params:
     imu: ImuParams = field(default_factory=ImuParams)
     star_tracker: StarTrackerParams = field(default_factory=StarTrackerParams)
