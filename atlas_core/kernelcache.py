@@ -347,14 +347,19 @@ def write_signatures(path: str = SIGNATURES) -> bool:
 
 # ---------------------------------------------------------------------- refresh
 def kernel_modules() -> list[str]:
-    """The modules of the model packages that define kernels (as ./atlas finds them)."""
+    """The modules of the model packages and their subpackages that define kernels (as
+    ./atlas finds them)."""
     pat = re.compile(r"from atlas_core\.jit import .*\bkernel\b|atlas_core import .*\bjit\b|atlas_core\.jit\.kernel")
     mods = []
     for pkg in PACKAGES:
-        d = os.path.join(ROOT, pkg)
-        for f in sorted(os.listdir(d)):
-            if f.endswith(".py") and pat.search(open(os.path.join(d, f), encoding="utf-8").read()):
-                mods.append(f"{pkg}.{f[:-3]}")
+        top = os.path.join(ROOT, pkg)
+        for d, subdirs, files in os.walk(top):
+            subdirs[:] = sorted(s for s in subdirs if os.path.isfile(os.path.join(d, s, "__init__.py")))
+            rel = os.path.relpath(d, top)
+            prefix = pkg if rel == "." else ".".join([pkg] + rel.split(os.sep))
+            for f in sorted(files):
+                if f.endswith(".py") and pat.search(open(os.path.join(d, f), encoding="utf-8").read()):
+                    mods.append(f"{prefix}.{f[:-3]}")
     return mods
 
 
