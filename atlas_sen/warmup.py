@@ -2,7 +2,8 @@
 
 The catalogue's Python entries (``query``, ``map_tie``, ``tile``), the altimeter's
 ``true_range``, the vectorised ``ray_sphere``, and every sensor at a braking pose (10 km)
-and a vertical pose (200 m) with the default mounts.
+and a vertical pose (200 m) with the default mounts; a small rendered image of the crater
+camera at both poses (atlas_sen.render).
 """
 
 from __future__ import annotations
@@ -62,3 +63,14 @@ def run() -> None:
             m.measure(pose)
         models[2].true_range(pose)
         vo.measure(pose, int(pose.t_s * 1e9))
+    render(cat, [models[1].camera_pose(pose) for pose in poses], p.absnav.fov_deg)
+
+
+def render(catalogue, camera_poses, fov_deg: float) -> None:
+    """A 32 px image at each camera pose (r_CM_M_m, C_MC): every kernel of atlas_sen.render."""
+    from atlas_sen.params import CameraRenderParams
+    from atlas_sen.render.camera import CameraRenderer, sun_direction_M
+
+    cam = CameraRenderer(CameraRenderParams(resolution_px=32), fov_deg, catalogue.radius_m, 1, catalogue)
+    for r_C, C_MC in camera_poses:
+        cam.render(r_C, C_MC, sun_direction_M(0.0, 0.0, 10.0, 90.0))
