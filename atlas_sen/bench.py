@@ -4,6 +4,10 @@
 pose (AbsNav over a braking pass from 30 km to 3 km, so tile generation is included),
 and ``adapter_step_us`` / ``adapter_900s_s`` for SenModule stepped at 8 Hz over a
 synthetic 900 s descent with the standard links (the sensors that fly by default).
+``render_<N>_ms`` is a rendered image (atlas_sen.render, surface included) of the crater
+camera at a braking pose (15 km, nadir), ``render_low_<N>_ms`` of the RelNav camera at 100 m
+(vertical attitude), Sun 10 deg, N = 512 and 1024 px: the mean of 3 after a first render of
+the view (``render_1024_first_ms``: that first one, with the catalogue tiles it draws).
 """
 
 from __future__ import annotations
@@ -89,8 +93,37 @@ def bench() -> dict:
     out["doppler_us"] = _time(lambda: dop.measure(low), 1000)
     lc = LcnsModel(p.lcns, stream(1, "sen", "lcns"))
     out["lcns_us"] = _time(lambda: lc.measure(low), 1000)
+    out.update(_render(site, cat))
     out.update(_adapter(site))
     return {k: round(v, 2) if isinstance(v, float) else v for k, v in out.items()}
+
+
+def _render(site: Site, cat: CraterCatalogue) -> dict:
+    from atlas_sen.geometry import mount_dcm
+    from atlas_sen.params import CameraRenderParams
+    from atlas_sen.render.camera import CameraRenderer, sun_direction_M
+
+    p = Params()
+    sun = sun_direction_M(site.lat_deg, site.lon_deg, 10.0, 90.0)
+    v = np.array([1500.0, 0.0, -30.0])
+    braking = AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat).camera_pose(
+        pose_at(site, 50.0, [-20e3, 0.0, 15e3], v, braking_attitude(v))
+    )
+    low = pose_at(site, 700.0, [-30.0, 0.0, 100.0], [1.0, 0.0, -2.0], vertical_attitude(0.2))
+    relnav = (
+        low.r_BM_M + low.C_MB @ np.asarray(p.relnav.position_b_m),
+        low.C_MB @ mount_dcm(p.relnav.boresight_b, p.relnav.right_b),
+    )
+    out = {}
+    for name, (r_C, C_MC), fov in (("render", braking, p.absnav.fov_deg), ("render_low", relnav, p.relnav.fov_deg)):
+        for n in (512, 1024):
+            cam = CameraRenderer(CameraRenderParams(resolution_px=n), fov, cat.radius_m, 1, cat)
+            t0 = time.perf_counter()
+            cam.render(r_C, C_MC, sun)
+            if name == "render" and n == 1024:
+                out["render_1024_first_ms"] = (time.perf_counter() - t0) * 1e3
+            out[f"{name}_{n}_ms"] = _time(lambda c=cam, r=r_C, C=C_MC: c.render(r, C, sun), 3) * 1e-3
+    return out
 
 
 def _adapter(site: Site) -> dict:
