@@ -30,8 +30,8 @@ Purpose
        (Hapke 1981, JGR 86, 3039; McEwen 1991, Icarus 92, 298: the lunar surface away from
        opposition); I = 0 where mu0 <= 0 or in cast shadow. DN = min(255, floor(255 I /
        I_white + 0.5)) (a fixed exposure: I_white maps to 255). Where the ray leaves the
-       grid's extent it meets the bare sphere (radial normal, no cast shadow); where it
-       misses the sphere the pixel is sky (0).
+       grid's extent, or passes over its edge, it meets the bare sphere (radial normal, no
+       cast shadow); where it misses the sphere the pixel is sky (0).
 
 Frames
     Everything in the grid frame G of the height field. Camera at o (3,) in G, C_GC (3x3)
@@ -286,7 +286,8 @@ def shade(z, x0, y0, dx, S, R, o, C_GC, f, cu, cv, zbuf, tri, sun_G, albedo, gai
                     nn = math.sqrt(g[0] * g[0] + g[1] * g[1] + 1.0)
                     n0, n1, n2 = -g[0] / nn, -g[1] / nn, 1.0 / nn
                     lit = pzz >= sh - eps
-            # the bare sphere (centre (0, 0, -R) in G) outside the grid's extent
+            # the bare sphere (centre (0, 0, -R) in G) outside the grid's extent, and for the rays
+            # that miss the grid (over its edge)
             oz = o[2] + R
             bq = (o[0] * d0 + o[1] * d1 + oz * d2) * inv_dn
             cq = o[0] * o[0] + o[1] * o[1] + oz * oz - R * R
@@ -295,7 +296,7 @@ def shade(z, x0, y0, dx, S, R, o, C_GC, f, cu, cv, zbuf, tri, sun_G, albedo, gai
                 ts = (-bq - math.sqrt(disc)) * inv_dn
                 if ts > 0.0 and ts < t_hit:
                     qx, qy = o[0] + ts * d0, o[1] + ts * d1
-                    if qx < x0 or qx > xmax or qy < y0 or qy > ymax:
+                    if k < 0 or qx < x0 or qx > xmax or qy < y0 or qy > ymax:
                         t_hit = ts
                         n0, n1, n2 = qx / R, qy / R, (o[2] + ts * d2 + R) / R
                         lit = True
