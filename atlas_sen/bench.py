@@ -64,14 +64,7 @@ def bench() -> dict:
     out["imu_us"] = _time(imu_step, 4000)
     st = StarTrackerModel(p.star_tracker, stream(1, "sen", "st"))
     out["star_tracker_us"] = _time(lambda: st.measure(low), 1000)
-    cat = CraterCatalogue(
-        p.absnav.catalogue,
-        1,
-        stream_key("sen", "crater_catalogue"),
-        R_MOON_MEAN_M,
-        site.r_LM_M_m,
-        stream(1, "sen", "tie"),
-    )
+    cat = catalogue(site)
     ab = AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat)
     poses = [_descent(site, float(t)) for t in range(0, 600)]
     t0 = time.perf_counter()
@@ -98,24 +91,44 @@ def bench() -> dict:
     return {k: round(v, 2) if isinstance(v, float) else v for k, v in out.items()}
 
 
-def _render(site: Site, cat: CraterCatalogue) -> dict:
+def catalogue(site: Site) -> CraterCatalogue:
+    """The bench's crater catalogue (seed 1) on the sphere of the site."""
+    p = Params()
+    key = stream_key("sen", "crater_catalogue")
+    return CraterCatalogue(p.absnav.catalogue, 1, key, R_MOON_MEAN_M, site.r_LM_M_m, stream(1, "sen", "tie"))
+
+
+def render_views(site: Site, cat: CraterCatalogue) -> dict:
+    """The rendered views of the bench, {name: (r_CM_M_m, C_MC, fov_deg)}: ``render``, the
+    crater camera at a braking pose (15 km, nadir); ``render_low``, the RelNav camera at 100 m
+    (vertical attitude). Sun: ``render_sun_M``."""
     from atlas_sen.geometry import mount_dcm
-    from atlas_sen.params import CameraRenderParams
-    from atlas_sen.render.camera import CameraRenderer, sun_direction_M
 
     p = Params()
-    sun = sun_direction_M(site.lat_deg, site.lon_deg, 10.0, 90.0)
     v = np.array([1500.0, 0.0, -30.0])
-    braking = AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat).camera_pose(
+    r_C, C_MC = AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat).camera_pose(
         pose_at(site, 50.0, [-20e3, 0.0, 15e3], v, braking_attitude(v))
     )
     low = pose_at(site, 700.0, [-30.0, 0.0, 100.0], [1.0, 0.0, -2.0], vertical_attitude(0.2))
-    relnav = (
-        low.r_BM_M + low.C_MB @ np.asarray(p.relnav.position_b_m),
-        low.C_MB @ mount_dcm(p.relnav.boresight_b, p.relnav.right_b),
-    )
+    r_low = low.r_BM_M + low.C_MB @ np.asarray(p.relnav.position_b_m)
+    C_low = low.C_MB @ mount_dcm(p.relnav.boresight_b, p.relnav.right_b)
+    return {"render": (r_C, C_MC, p.absnav.fov_deg), "render_low": (r_low, C_low, p.relnav.fov_deg)}
+
+
+def render_sun_M(site: Site) -> np.ndarray:
+    """The Sun of the rendered views: 10 deg above the site's horizon, from the east."""
+    from atlas_sen.render.camera import sun_direction_M
+
+    return sun_direction_M(site.lat_deg, site.lon_deg, 10.0, 90.0)
+
+
+def _render(site: Site, cat: CraterCatalogue) -> dict:
+    from atlas_sen.params import CameraRenderParams
+    from atlas_sen.render.camera import CameraRenderer
+
+    sun = render_sun_M(site)
     out = {}
-    for name, (r_C, C_MC), fov in (("render", braking, p.absnav.fov_deg), ("render_low", relnav, p.relnav.fov_deg)):
+    for name, (r_C, C_MC, fov) in render_views(site, cat).items():
         for n in (512, 1024):
             cam = CameraRenderer(CameraRenderParams(resolution_px=n), fov, cat.radius_m, 1, cat)
             t0 = time.perf_counter()

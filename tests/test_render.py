@@ -350,3 +350,39 @@ def test_the_hash_is_the_same_compiled_and_interpreted():
         for key in (0, 1, 0xFFFFFFFF):
             assert sf.mix32(int(x) & sf.M32) == sf.mix32.py_func(int(x) & sf.M32)
             assert sf.lattice_value(int(x), -int(x) - 3, key) == sf.lattice_value.py_func(int(x), -int(x) - 3, key)
+
+
+def test_a_ray_over_the_grid_edge_meets_the_sphere():
+    # GIVEN a grid 40 m below the sphere (a uniform bowl floor), seen obliquely from 1 km so that
+    # rays pass over its far edge, and a Sun high behind the camera
+    from atlas_sen.render import raycast as rc
+
+    N, R_ = 64, R
+    e, n, u = enu()
+    r_C = (R_ + 1000.0) * u
+    a = math.radians(60.0)  # boresight 60 deg from nadir, toward the north
+    z_C = math.sin(a) * n - math.cos(a) * u
+    C_MC = np.column_stack([e, np.cross(z_C, e), z_C])
+    f = 0.5 * N / math.tan(math.radians(30.0))
+    nx, ny, dx = 200, 200, 20.0
+    x0, y0 = -2000.0, -500.0
+    z = np.empty((ny, nx))
+    sf.fill_sphere(z, x0, y0, dx, R_)
+    z -= 40.0
+    C_MG = np.column_stack([e, n, u])
+    o = (r_C - R_ * u) @ C_MG
+    C_GC = np.ascontiguousarray(C_MG.T @ C_MC)
+    s_G = np.ascontiguousarray(C_MG.T @ sun(60.0, 180.0))
+    pu, pv, pz, S = (np.empty((ny, nx)) for _ in range(4))
+    zbuf, tri = np.empty((N, N)), np.empty((N, N), dtype=np.int64)
+    img, depth = np.empty((N, N), dtype=np.uint8), np.empty((N, N))
+    rc.project_nodes(z, x0, y0, dx, o, C_GC, f, N / 2, N / 2, pu, pv, pz)
+    rc.visible_triangles(pu, pv, pz, 1e-6 * dx, zbuf, tri)
+    rc.shadow_heights(z, dx, s_G, np.empty(nx + ny + 4), S)
+    rc.shade(z, x0, y0, dx, S, R_, o, C_GC, f, N / 2, N / 2, zbuf, tri, s_G, 0.12, 255 / 0.06, img, depth, np.zeros(2))
+    # THEN every pixel whose ray meets the sphere is lit: on the grid, or on the sphere past its edge
+    t = sphere_hits(r_C, pixel_rays_M(C_MC, N, f), R_)
+    over = np.isfinite(t) & (tri < 0)
+    assert over.sum() > 100 and (tri >= 0).sum() > 100
+    assert (img[np.isfinite(t)] > 0).all()
+    assert (img[~np.isfinite(t)] == 0).all()

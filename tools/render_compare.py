@@ -6,8 +6,9 @@ Usage
 
 It runs only where embreex is importable (and says so otherwise). The atlas side runs in
 atlas's own interpreter (``.venv/bin/python tools/render_compare.py --export FILE``, called
-by the comparison): it renders the views (the crater camera at a braking pose, 15 km, and
-the RelNav camera at 100 m, Sun 10 deg), times them, and saves the height field (as .npy in
+by the comparison): it renders the views of atlas_sen's bench (``render``: the crater
+camera at a braking pose, 15 km; ``render_low``: the RelNav camera at 100 m; Sun 10 deg),
+times them, and saves the height field (as .npy in
 the .npz), the camera, the Sun and its image. The Embree side builds the mesh of the same
 grid (two triangles per cell, the same diagonal), its BVH, casts the primary rays of the
 pixel centres and a shadow ray toward the Sun from every hit, and shades with the same
@@ -36,40 +37,17 @@ def export(path: str, sizes: list[int], repeat: int) -> None:
     """Render the views with atlas and save what the Embree side needs (atlas's interpreter)."""
     sys.path.insert(0, ROOT)
     from atlas_core.frames import R_MOON_MEAN_M, Site
-    from atlas_core.seeding import stream, stream_key
-    from atlas_sen.absnav import AbsNavModel
-    from atlas_sen.crater_catalogue import CraterCatalogue
-    from atlas_sen.geometry import mount_dcm
-    from atlas_sen.params import CameraRenderParams, Params
+    from atlas_sen import bench
+    from atlas_sen.params import CameraRenderParams
     from atlas_sen.render import raycast as rc
-    from atlas_sen.render.camera import CameraRenderer, sun_direction_M
-    from atlas_sen.synthetic import braking_attitude, pose_at, vertical_attitude
+    from atlas_sen.render.camera import CameraRenderer
 
-    site = Site(-85.0, 30.0, 0.0)
-    p = Params()
-    cat = CraterCatalogue(
-        p.absnav.catalogue,
-        1,
-        stream_key("sen", "crater_catalogue"),
-        R_MOON_MEAN_M,
-        site.r_LM_M_m,
-        stream(1, "sen", "t"),
-    )
-    sun_M = sun_direction_M(site.lat_deg, site.lon_deg, 10.0, 90.0)
-    v = np.array([1500.0, 0.0, -30.0])
-    brk = pose_at(site, 50.0, [-20e3, 0.0, 15e3], v, braking_attitude(v))
-    low = pose_at(site, 700.0, [-30.0, 0.0, 100.0], [1.0, 0.0, -2.0], vertical_attitude(0.2))
-    ab = AbsNavModel(p.absnav, stream(1, "sen", "craters"), cat)
-    C_BC = mount_dcm(p.relnav.boresight_b, p.relnav.right_b)
-    views = {
-        "braking_15km": (ab.camera_pose(brk), p.absnav.fov_deg),
-        "relnav_100m": (
-            (low.r_BM_M + low.C_MB @ np.asarray(p.relnav.position_b_m), low.C_MB @ C_BC),
-            p.relnav.fov_deg,
-        ),
-    }
+    site = Site(bench.SITE["lat_deg"], bench.SITE["lon_deg"], bench.SITE["height_m"])
+    cat = bench.catalogue(site)
+    sun_M = bench.render_sun_M(site)
+    views = bench.render_views(site, cat)
     out = {}
-    for name, ((r_C, C_MC), fov) in views.items():
+    for name, (r_C, C_MC, fov) in views.items():
         for n in sizes:
             cam = CameraRenderer(CameraRenderParams(resolution_px=n), fov, R_MOON_MEAN_M, 1, cat)
             cam.render(r_C, C_MC, sun_M)  # the catalogue's tiles and the kernels loaded
