@@ -39,6 +39,11 @@ T_TEL = "/atlas/gnc/telemetry"
 T_PROFILE = "/atlas/act/profile"
 T_ACT_TEL = "/atlas/act/telemetry"
 T_GAUGE = "/atlas/act/gauging"
+# rendered camera images (off unless the SEN module renders: modules.<sen>.params.camera.render)
+T_CRATER_IMAGE = "/atlas/sen/crater_camera/image"
+T_CRATER_INFO = "/atlas/sen/crater_camera/camera_info"
+T_VO_IMAGE = "/atlas/sen/vo_camera/image"
+T_VO_INFO = "/atlas/sen/vo_camera/camera_info"
 
 # Fixed in-instant order (ATLAS simStep): DKE output -> SEN -> GNC -> ACT.
 ROLE_ORDER = ("dke", "sen", "gnc", "act")
@@ -79,10 +84,14 @@ class LinkSpec:
     latency_s: float = 0.0
     offset_s: float = 0.0
     enabled: bool = True
+    # a dotted path into the producer module's params whose value, when true, turns the link
+    # on where the scenario's links: does not say (e.g. "camera.render"); "" for none
+    enabled_by: str = ""
 
 
-def _l(topic, type_, producer, consumers, period_s=None, latency_s=0.0, enabled=True):
-    return LinkSpec(topic, f"atlas_msgs/msg/{type_}", producer, tuple(consumers), period_s, latency_s, 0.0, enabled)
+def _l(topic, type_, producer, consumers, period_s=None, latency_s=0.0, enabled=True, enabled_by=""):
+    type_ = type_ if "/" in type_ else f"atlas_msgs/msg/{type_}"
+    return LinkSpec(topic, type_, producer, tuple(consumers), period_s, latency_s, 0.0, enabled, enabled_by)
 
 
 STANDARD_LINKS: tuple[LinkSpec, ...] = (
@@ -99,6 +108,12 @@ STANDARD_LINKS: tuple[LinkSpec, ...] = (
     _l(T_LALT, "Altimeter", "sen", ["gnc"], 0.25, 0.0),
     _l(T_DOPPLER, "DopplerRadar", "sen", ["gnc"], 0.25, 0.0),
     _l(T_LCNS, "LcnsMeasurement", "sen", ["gnc"], 1.0, 0.0, enabled=False),
+    # camera images, recorded (an outside vision node may consume them), taken at the epochs of
+    # the crater and VO measurements
+    _l(T_CRATER_IMAGE, "sensor_msgs/msg/Image", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
+    _l(T_CRATER_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
+    _l(T_VO_IMAGE, "sensor_msgs/msg/Image", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
+    _l(T_VO_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
     # flight software
     _l(T_ME, "MainEngineCommand", "gnc", ["act"], 0.25),
     _l(T_RCS, "RcsCommand", "gnc", ["act"], 0.25),

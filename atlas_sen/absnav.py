@@ -36,7 +36,7 @@ import numpy as np
 
 from atlas_sen.crater_catalogue import CraterCatalogue, tile_may_reach
 from atlas_core.jit import kernel
-from atlas_sen.geometry import Pose, focal_px, mount_dcm, ray_sphere_1
+from atlas_sen.geometry import Pose, focal_px, mount_dcm, mount_pose_M, ray_sphere_1
 from atlas_sen.params import AbsNavParams
 from atlas_core.frames import dcm_to_quat
 
@@ -246,7 +246,7 @@ class AbsNavModel:
 
     def camera_pose(self, pose: Pose):
         """(r_CM_M_m (3,), C_MC (3x3)) of the camera."""
-        return pose.r_BM_M + pose.C_MB @ self.r_CB_B, pose.C_MB @ self.C_BC
+        return mount_pose_M(pose, self.r_CB_B, self.C_BC)
 
     def measure(self, pose: Pose) -> CraterFix:
         p = self.p

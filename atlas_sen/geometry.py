@@ -40,6 +40,11 @@ def mount_dcm(boresight_b, right_b=None) -> np.ndarray:
     return np.column_stack([x, y, z])
 
 
+def mount_pose_M(pose, r_CB_B: np.ndarray, C_BC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(r_CM_M_m (3,), C_MC (3x3)) of a sensor mounted at r_CB_B [m] with attitude C_BC, at ``pose``."""
+    return pose.r_BM_M + pose.C_MB @ r_CB_B, pose.C_MB @ C_BC
+
+
 def focal_px(fov_deg: float, resolution_px: int) -> float:
     """Focal length [px] of a square pinhole image with full field of view fov_deg."""
     return 0.5 * resolution_px / math.tan(math.radians(0.5 * fov_deg))

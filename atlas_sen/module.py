@@ -46,6 +46,7 @@ from atlas_core.config import build
 from atlas_core.frames import R_MOON_MEAN_M, site_position_M
 from atlas_core.module import Module, StepResult
 from atlas_io.msgutil import stamp_ns
+from atlas_io.cdr import lean_class
 from atlas_core.seeding import stream, stream_key
 
 from atlas_core.interfaces import (  # the standard links' topic names
@@ -60,10 +61,18 @@ from atlas_core.interfaces import (  # the standard links' topic names
     T_LALT,
     T_DOPPLER,
     T_LCNS,
+    T_CRATER_IMAGE,
+    T_CRATER_INFO,
+    T_VO_IMAGE,
+    T_VO_INFO,
 )
 
 _Z3 = np.zeros(3)
-TOPICS = (T_IMU, T_ST, T_CRATERS, T_VO, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
+# the order in which a step builds its messages (an image before the measurement made from it)
+TOPICS = (T_IMU, T_ST, T_CRATER_IMAGE, T_CRATER_INFO, T_CRATERS, T_VO_IMAGE, T_VO_INFO, T_VO)
+TOPICS += (T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
+Image = lean_class("sensor_msgs/msg/Image")
+CameraInfo = lean_class("sensor_msgs/msg/CameraInfo")
 
 
 def load_truth(pose: Pose, msg) -> None:
@@ -99,8 +108,15 @@ class SenModule(Module):
         self.imu = ImuModel(p.imu, stream(seed, name, "imu")) if T_IMU in flies else None
         self.st = StarTrackerModel(p.star_tracker, stream(seed, name, "star_tracker")) if T_ST in flies else None
         self.absnav = None
-        if T_CRATERS in flies:
-            cat = CraterCatalogue(
+        # the cameras take images where their topics fly or an image-based path needs them
+        crater_cam = (
+            T_CRATER_IMAGE in flies or T_CRATER_INFO in flies or (T_CRATERS in flies and p.absnav.source == "image")
+        )
+        vo_cam = T_VO_IMAGE in flies or T_VO_INFO in flies or (T_VO in flies and p.relnav.source == "image")
+
+        def catalogue():
+            """The run's crater catalogue: every instance has the same craters (the seed's)."""
+            return CraterCatalogue(
                 p.absnav.catalogue,
                 seed,
                 stream_key(name, "crater_catalogue"),
@@ -108,7 +124,17 @@ class SenModule(Module):
                 site_position_M(lat, lon, hgt),
                 stream(seed, name, "crater_map_tie"),
             )
-            self.absnav = AbsNavModel(p.absnav, stream(seed, name, "craters"), cat)
+
+        if T_CRATERS in flies:
+            self.absnav = AbsNavModel(p.absnav, stream(seed, name, "craters"), catalogue())
+        self.crater_camera = self.vo_camera = None
+        if crater_cam or vo_cam:
+            from atlas_sen.cameras import NavCamera  # the renderer's kernels load only where images are taken
+
+            # the cameras' own catalogue (AbsNav sizes its buffers by the tiles its own window draws)
+            cam = (p.camera, (lat, lon), R_MOON_MEAN_M + hgt, seed, catalogue())
+            self.crater_camera = NavCamera("crater_camera", p.absnav, *cam) if crater_cam else None
+            self.vo_camera = NavCamera("vo_camera", p.relnav, *cam) if vo_cam else None
         self.relnav = RelNavModel(p.relnav, stream(seed, name, "vo")) if T_VO in flies else None
         self.hda = HdaModel(p.hda, stream(seed, name, "hda")) if T_HDA in flies else None
         self.ralt = (
@@ -133,6 +159,10 @@ class SenModule(Module):
             T_LALT: self._lalt_msg,
             T_DOPPLER: self._doppler_msg,
             T_LCNS: self._lcns_msg,
+            T_CRATER_IMAGE: lambda t_ns: self._image_msg(t_ns, self.crater_camera),
+            T_CRATER_INFO: lambda t_ns: self._info_msg(t_ns, self.crater_camera),
+            T_VO_IMAGE: lambda t_ns: self._image_msg(t_ns, self.vo_camera),
+            T_VO_INFO: lambda t_ns: self._info_msg(t_ns, self.vo_camera),
         }
         if self.absnav is not None:
             self._q_bc_abs = self.absnav.q_BC.copy()
@@ -211,6 +241,34 @@ class SenModule(Module):
             sigma_cross_rad=st.sigma_cross_rad,
             sigma_about_rad=st.sigma_about_rad,
             boresight_b=st.boresight_B,
+        )
+
+    def _image_msg(self, t_ns, cam):
+        """sensor_msgs/Image (mono8) of the camera at this step (black before the first truth)."""
+        pose = self.pose()
+        img = cam.image(pose, t_ns) if pose is not None else np.zeros((cam.N, cam.N), dtype=np.uint8)
+        return Image(
+            header=header(t_ns, cam.name),
+            height=cam.N,
+            width=cam.N,
+            encoding="mono8",
+            is_bigendian=0,
+            step=cam.N,
+            data=img.reshape(-1),
+        )
+
+    def _info_msg(self, t_ns, cam):
+        """sensor_msgs/CameraInfo: the pinhole of the camera (no distortion), ROS pixel convention."""
+        K, P = cam.intrinsics()
+        return CameraInfo(
+            header=header(t_ns, cam.name),
+            height=cam.N,
+            width=cam.N,
+            distortion_model="plumb_bob",
+            d=np.zeros(5),
+            k=K,
+            r=np.eye(3).reshape(-1),
+            p=P,
         )
 
     def _craters_msg(self, t_ns):

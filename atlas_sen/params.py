@@ -28,6 +28,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 _S2 = 0.7071067811865476
+SOURCES = ("model", "image")
+
+
+def _check_source(source: str, where: str) -> None:
+    if source not in SOURCES:
+        raise ValueError(f"{where}: {source!r} is not one of {', '.join(SOURCES)}")
 
 
 @dataclass(frozen=True)
@@ -98,6 +104,10 @@ class AbsNavParams:
     min_craters: int = 3
     max_craters: int = 40  # largest apparent craters kept
     catalogue: CraterCatalogueParams = field(default_factory=CraterCatalogueParams)
+    source: str = "model"  # model: the performance model above | image: craters found in the rendered image
+
+    def __post_init__(self):
+        _check_source(self.source, "source")
 
 
 @dataclass(frozen=True)
@@ -117,6 +127,10 @@ class RelNavParams:
     rotation_sigma_deg: float = 0.0  # error of the relative rotation given to the two-point solver
     min_altitude_m: float = 5.0  # [est.]
     max_altitude_m: float = 10000.0  # [est.]
+    source: str = "model"  # model: the performance model above | image: features tracked in the rendered images
+
+    def __post_init__(self):
+        _check_source(self.source, "source")
 
 
 @dataclass(frozen=True)
@@ -202,15 +216,20 @@ class LcnsParams:
 class CameraRenderParams:
     """Rendered camera images (atlas_sen.render): surface model, illumination, exposure.
 
-    Not nested into :class:`Params` yet. The Sun is given at the landing site (elevation
-    above its horizon, azimuth from north toward east); the renderer itself takes a Sun
-    direction in M (``atlas_sen.render.camera.sun_direction_M``).
+    ``modules.<sen>.params.camera``: both navigation cameras (the AbsNav crater camera and
+    the RelNav VO camera, with their own mounts and fields of view) take images with these
+    figures. The Sun is given at the landing site (elevation above its horizon, azimuth from
+    north toward east); the renderer itself takes a Sun direction in M
+    (``atlas_sen.render.camera.sun_direction_M``).
     """
 
-    render: bool = False  # publish rendered images
+    render: bool = False  # publish the images of both cameras (their links default to on)
     resolution_px: int = 512  # pixels per side of the rendered (square) image
     sun_elevation_deg: float = 10.0  # at the landing site [est.: a polar site sees 0-7 deg]
-    sun_azimuth_deg: float = 90.0  # from north toward east, at the landing site
+    # from north toward east, at the landing site: the nominal descent flies east (it starts 22 deg
+    # west of the site), so a Sun in the west is behind the vehicle and lights the ground it flies
+    # over (10 deg above the site's horizon, 32 deg at the start), as the Apollo descents had it
+    sun_azimuth_deg: float = 270.0
     albedo: float = 0.12  # Lommel-Seeliger albedo (lunar normal albedo 0.07-0.2)
     white_reflectance: float = 0.06  # reflectance I that maps to 255 (fixed exposure): half the albedo
     crater_depth_ratio: float = 0.2  # rim-to-floor depth / D of fresh simple craters (Pike 1977: 0.196)
@@ -236,3 +255,4 @@ class Params:
     laser_altimeter: LaserAltimeterParams = field(default_factory=LaserAltimeterParams)
     doppler: DopplerParams = field(default_factory=DopplerParams)
     lcns: LcnsParams = field(default_factory=LcnsParams)
+    camera: CameraRenderParams = field(default_factory=CameraRenderParams)

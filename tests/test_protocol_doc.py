@@ -17,19 +17,20 @@ def test_the_interface_table_is_the_standard_interface():
     rows = {}
     for line in DOC.splitlines():
         m = re.match(
-            r"\| `(/atlas/[a-z_/]+)` \| `(atlas_msgs/msg/\w+)` \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| (yes|no) \|",
+            r"\| `(/atlas/[a-z_/]+)` \| `(\w+/msg/\w+)` \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| (yes|no)([^|]*)\|",
             line,
         )
         if m:
             rows[m.group(1)] = m.groups()[1:]
     assert set(rows) == {l.topic for l in STANDARD_LINKS}
     for l in STANDARD_LINKS:
-        ty, prod, cons, period, latency, enabled = rows[l.topic]
+        ty, prod, cons, period, latency, enabled, by = rows[l.topic]
         assert ty == l.type and prod == l.producer
         assert cons.strip() == (", ".join(l.consumers) or "(recorded only)")
         assert period.strip() == ("module period" if l.period_s is None else f"{l.period_s:g} s")
         assert latency.strip() == f"{l.latency_s:g} s"
         assert (enabled == "yes") == l.enabled
+        assert by.strip() == (f"(yes with `{l.enabled_by}`)" if l.enabled_by else "")
 
 
 def test_expected_subscribers_as_documented():

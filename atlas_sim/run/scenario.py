@@ -454,6 +454,16 @@ def _check_link_faults(faults, topics: Sequence[str]) -> None:
             delayed.add(f.topic)
 
 
+def _param_true(module, dotted: str) -> bool:
+    """Whether the module's params hold a true value at ``dotted`` ("" or absent: False)."""
+    node: Any = module.params
+    for key in dotted.split(".") if dotted else ():
+        if not isinstance(node, Mapping) or key not in node:
+            return False
+        node = node[key]
+    return bool(dotted) and node is True
+
+
 def parse(
     raw: Mapping[str, Any],
     path: str = "<scenario>",
@@ -535,7 +545,7 @@ def parse(
         lraw = dict(links_raw.get(topic) or {})
         lpath = f"links.{topic}"
         _check_keys(lraw, LINK_KEYS, lpath)
-        enabled = lraw.get("enabled", spec.enabled)
+        enabled = lraw.get("enabled", spec.enabled or _param_true(by_role[spec.producer], spec.enabled_by))
         if not isinstance(enabled, bool):
             raise ConfigError(f"{lpath}.enabled: expected true or false")
         if not enabled:
