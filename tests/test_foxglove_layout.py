@@ -18,7 +18,7 @@ def _walk(node, found):
                 found["paths"].add(v)
             elif k == "topics" and isinstance(v, dict):
                 found["topics"].update(v)
-            elif k in ("topicToRender", "followTf") and isinstance(v, str):
+            elif k in ("topicToRender", "followTf", "imageTopic", "calibrationTopic") and isinstance(v, str):
                 found[k].add(v)
             _walk(v, found)
     elif isinstance(node, list):
@@ -29,7 +29,8 @@ def _walk(node, found):
 def _names():
     with open(foxglove_layout.LAYOUT_PATH) as fh:
         layout = json.load(fh)
-    found = {"paths": set(), "topics": set(), "topicToRender": set(), "followTf": set()}
+    found = {"paths": set(), "topics": set(), "topicToRender": set(), "followTf": set(), "imageTopic": set()}
+    found["calibrationTopic"] = set()
     _walk(layout, found)
     return layout, found
 
@@ -46,13 +47,17 @@ def test_layout_names_only_recorded_topics_and_fields(tmp_path):
     from atlas_sim.run.scenario import load
     import dataclasses
 
-    scen = load(os.path.join(ROOT, "scenarios", "terminal.yaml"))
+    scen = load(
+        os.path.join(ROOT, "scenarios", "terminal.yaml"),
+        sets=["modules.sen.params.camera.render=true", "modules.sen.params.camera.resolution_px=64"],
+    )
     run_composed(dataclasses.replace(scen, t_max_ns=3_000_000_000), str(tmp_path / "run"))
     types = topic_types(str(tmp_path / "run" / "bag"))
     layout, found = _names()
     assert layout["version"] == 1 and layout["content"]
     assert found["paths"] and found["topics"]
-    for topic in found["topics"] | found["topicToRender"]:
+    assert found["imageTopic"] == {"/atlas/sen/crater_camera/image", "/atlas/sen/vo_camera/image"}
+    for topic in found["topics"] | found["topicToRender"] | found["imageTopic"] | found["calibrationTopic"]:
         assert topic in types, topic
     store = typestore()
     for path in found["paths"]:

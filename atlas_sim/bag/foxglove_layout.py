@@ -4,7 +4,8 @@ Purpose
     One layout for bags and for the live view: the 3D panel in the site frame (truth and
     estimated lander, flown and estimated paths, engine thrust, RCS firings, site, HDA
     targets, matched craters), plots of altitude, velocities, attitude, throttle and
-    navigation error against 3 sigma, and the event log.
+    navigation error against 3 sigma, the event log, and an Image panel per navigation
+    camera (their images are recorded where the run renders them: camera.render).
     ``./atlas python -m atlas_sim.bag.foxglove_layout`` rewrites the file; a test checks that
     the committed file is what this module builds and that it names only recorded topics.
 """
@@ -14,7 +15,7 @@ from __future__ import annotations
 import os
 import sys
 
-from atlas_core.interfaces import T_ACT_TEL, T_ME, T_TRUTH
+from atlas_core.interfaces import T_ACT_TEL, T_CRATER_IMAGE, T_CRATER_INFO, T_ME, T_TRUTH, T_VO_IMAGE, T_VO_INFO
 from atlas_sim.bag import viz
 
 LAYOUT_PATH = os.path.join(
@@ -95,6 +96,20 @@ def build():
         + [(f"{viz.NAV_V3}.vector.{a}", f"3 sigma {a} [m/s]") for a in "xyz"],
         "m/s",
     )
+    cameras = [
+        fl.ImagePanel(
+            title=title,
+            config=fl.ImageConfig(
+                image_mode=fl.ImageModeConfig(
+                    image_topic=image, image_schema_name="sensor_msgs/msg/Image", calibration_topic=info
+                )
+            ),
+        )
+        for title, image, info in (
+            ("Crater camera (AbsNav, -z_B)", T_CRATER_IMAGE, T_CRATER_INFO),
+            ("VO camera (RelNav, -x_B)", T_VO_IMAGE, T_VO_INFO),
+        )
+    ]
     log = fl.LogPanel(title="Events", config=fl.LogConfig(topic_to_render=viz.ROSOUT, show_name=True))
     plots = fl.TabContainer(
         selected_tab_index=0,
@@ -122,6 +137,12 @@ def build():
                 content=fl.SplitContainer(
                     direction="column",
                     items=[fl.SplitItem(proportion=1, content=nav), fl.SplitItem(proportion=1, content=navv)],
+                ),
+            ),
+            fl.TabItem(
+                title="Cameras",
+                content=fl.SplitContainer(
+                    direction="column", items=[fl.SplitItem(proportion=1, content=c) for c in cameras]
                 ),
             ),
         ],
