@@ -17,10 +17,14 @@ Residual (per actuator cycle k of period T, ``command_lag_cycles`` after its com
         r_tau = [J (w_{k+1} - w_k) - sum_i b_i F c_i] / T + w x J w - tau_ME   [N m]
     with J the GNC's inertia estimate and tau_ME the main engines' offset torque (the
     negative of the thrust-vector control's feed-forward); the force residual of cycle k
-    is r_F = m dv_k / T - F_ME - sum_i d_i F t_i^k / T [N]. A low-pass baseline
-    (``baseline_tau_s``, a running mean at first) takes out the slow part (centre-of-mass
-    and inertia errors, the engines' thrust errors); it is frozen while a CUSUM is high.
-    The innovation e_k is the residual less the baseline.
+    is r_F = m dv_k / T - F_ME - sum_i d_i F t_i^k / T [N]. A baseline takes out the slow
+    part: b_k = a + c |F_ME| / F_REF per component, fitted by exponentially weighted least
+    squares (forgetting time ``baseline_tau_s``; a running mean at first), because most of
+    the slow part scales with the main engines' thrust (the centre-of-mass estimate's error
+    delta makes a torque |F_ME| delta, the engines' thrust errors one of their offsets: about
+    90 N m for 5 mm at full thrust, which a constant baseline could not follow through the
+    approach's throttling); it is frozen while a CUSUM is high. The innovation e_k is the
+    residual less the baseline.
 Detection and isolation (one test: a bank of CUSUMs, Page 1954; Basseville and Nikiforov 1993)
     Each hypothesis h = (thruster j, stuck on | stuck off) has a signature per cycle: stuck
     on, j firing the whole cycle less what it was commanded (force d_j F (T - t_j) / T,
@@ -69,6 +73,8 @@ import numpy as np
 from atlas_core.rcs_geometry import force_torque_matrix
 
 STUCK_ON, STUCK_OFF = "stuck_on", "stuck_off"
+F_REF_N = 10_000.0  # the main engines' thrust scale of the baseline's regressor [N]
+BASE_P0 = 1.0e6  # the baseline fit's initial covariance (no prior: a running mean at first)
 
 
 @dataclass(frozen=True)
@@ -149,7 +155,10 @@ class RcsFdir:
     def reset(self) -> None:
         self.cycles: dict[int, _Cycle] = {}
         self.failed: dict[int, str] = {}  # thruster -> mode, isolated
-        self.baseline = np.zeros(6)  # [F (3) N, tau (3) N m]
+        # the baseline's least-squares fit: coefficients (2, 6) of [1, |F_ME| / F_REF] for
+        # [F (3) N, tau (3) N m], and their information's inverse (2, 2)
+        self.theta = np.zeros((2, 6))
+        self.P = np.eye(2) * BASE_P0
         self.n_base = 0
         self.g = np.zeros((2, self.n))  # CUSUM of each hypothesis: (stuck on, stuck off) x thruster
         self.G = np.zeros((2, self.n))  # the same without the clipping (which ranks them)
@@ -223,7 +232,7 @@ class RcsFdir:
         for j in self.failed:
             s_on[:, j] = 0.0
             s_off[:, j] = 0.0
-        return np.concatenate([r_F, r_tau]), thr, s_on, s_off
+        return np.concatenate([r_F, r_tau]), thr, s_on, s_off, float(np.linalg.norm(c0.F_me)) / F_REF_N
 
     # ------------------------------------------------------------------ step
     def update(self, t_ns: int) -> tuple[list, list]:
@@ -240,19 +249,35 @@ class RcsFdir:
                 continue
             if c0.covered < self.T - 1e-6 or c1.covered < self.T - 1e-6:
                 continue
-            r, thr, s_on, s_off = self._close(c0, c1)
+            r, thr, s_on, s_off, fme = self._close(c0, c1)
             del self.cycles[k]
-            self._test(t_ns, k, r, thr, s_on, s_off, events, found)
+            self._test(t_ns, k, r, fme, thr, s_on, s_off, events, found)
         # drop stale cycles (a gap in the IMU data)
         for k in list(self.cycles):
             if (k + 4) * self.T_ns < t_ns:
                 del self.cycles[k]
         return events, found
 
-    def _test(self, t_ns, k, r, thr, s_on, s_off, events, found) -> None:
-        """The test of cycle k, closed at the step t_ns."""
+    def _fit(self, phi: np.ndarray, r: np.ndarray) -> None:
+        """One step of the baseline's exponentially weighted least squares (forgetting factor
+        1 - T / baseline_tau_s; the covariance held at its initial size where the thrust does
+        not change, so a long steady thrust does not wind it up)."""
+        lam = 1.0 - self.T / self.cfg.baseline_tau_s
+        P = self.P
+        Pphi = P @ phi
+        gain = Pphi / (lam + phi @ Pphi)
+        self.theta += np.outer(gain, r - phi @ self.theta)
+        P = (P - np.outer(gain, Pphi)) / lam
+        if np.trace(P) > 2.0 * BASE_P0:
+            P *= 2.0 * BASE_P0 / np.trace(P)
+        self.P = 0.5 * (P + P.T)
+        self.n_base += 1
+
+    def _test(self, t_ns, k, r, fme, thr, s_on, s_off, events, found) -> None:
+        """The test of cycle k (residual r, main-engine thrust fme / F_REF), closed at the step t_ns."""
         cfg = self.cfg
-        e = r - self.baseline if self.n_base > 0 else np.zeros(6)
+        phi = np.array([1.0, fme])
+        e = r - phi @ self.theta if self.n_base > 0 else np.zeros(6)
         self.last = (t_ns * 1e-9, e.copy(), thr)
         self.recent.append(e)
         if len(self.recent) > 4:
@@ -281,9 +306,7 @@ class RcsFdir:
             self.G[:, j] = 0.0
         gmax = float(self.g.max())
         if gmax < 0.5 * cfg.cusum_threshold:
-            a = max(self.T / cfg.baseline_tau_s, 1.0 / (self.n_base + 1))
-            self.baseline += a * (r - self.baseline)
-            self.n_base += 1
+            self._fit(phi, r)
         if gmax < cfg.cusum_threshold:
             return
         # the decision on the clipped sums, the thruster by the full ones
