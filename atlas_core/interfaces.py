@@ -44,6 +44,9 @@ T_CRATER_IMAGE = "/atlas/sen/crater_camera/image"
 T_CRATER_INFO = "/atlas/sen/crater_camera/camera_info"
 T_VO_IMAGE = "/atlas/sen/vo_camera/image"
 T_VO_INFO = "/atlas/sen/vo_camera/camera_info"
+# the performance models' measurements beside an image-based path (absnav/relnav.source: image)
+T_CRATERS_MODEL = "/atlas/sen/craters_model"
+T_VO_MODEL = "/atlas/sen/vo_model"
 
 # Fixed in-instant order (ATLAS simStep): DKE output -> SEN -> GNC -> ACT.
 ROLE_ORDER = ("dke", "sen", "gnc", "act")
@@ -84,8 +87,9 @@ class LinkSpec:
     latency_s: float = 0.0
     offset_s: float = 0.0
     enabled: bool = True
-    # a dotted path into the producer module's params whose value, when true, turns the link
-    # on where the scenario's links: does not say (e.g. "camera.render"); "" for none
+    # a dotted path into the producer module's params whose value, when true (or equal to the
+    # value after "="), turns the link on where the scenario's links: does not say (e.g.
+    # "camera.render", "absnav.source=image"); "" for none
     enabled_by: str = ""
 
 
@@ -114,6 +118,9 @@ STANDARD_LINKS: tuple[LinkSpec, ...] = (
     _l(T_CRATER_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
     _l(T_VO_IMAGE, "sensor_msgs/msg/Image", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
     _l(T_VO_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
+    # the performance model beside the image path, for the comparison of ./atlas analyze
+    _l(T_CRATERS_MODEL, "CraterBearings", "sen", [], 1.0, 0.25, enabled=False, enabled_by="absnav.source=image"),
+    _l(T_VO_MODEL, "VisualOdometry", "sen", [], 1.0, 0.25, enabled=False, enabled_by="relnav.source=image"),
     # flight software
     _l(T_ME, "MainEngineCommand", "gnc", ["act"], 0.25),
     _l(T_RCS, "RcsCommand", "gnc", ["act"], 0.25),

@@ -33,7 +33,7 @@ from atlas_io.messages import (
 from atlas_sen.absnav import AbsNavModel
 from atlas_sen.crater_catalogue import CraterCatalogue
 from atlas_sen.faults import SensorFaults
-from atlas_sen.geometry import Pose
+from atlas_sen.geometry import Pose, mount_dcm
 from atlas_sen.fixed_sensors import O_DOP, O_IMU, O_LALT, O_RALT, O_ST, R_DOP, R_ST, FixedSensors
 from atlas_sen.hda import HdaModel
 from atlas_sen.imu import ImuModel
@@ -43,7 +43,7 @@ from atlas_sen.ranging import AltimeterModel, DopplerModel
 from atlas_sen.relnav import RelNavModel
 from atlas_sen.star_tracker import StarTrackerModel
 from atlas_core.config import build
-from atlas_core.frames import R_MOON_MEAN_M, site_position_M
+from atlas_core.frames import R_MOON_MEAN_M, dcm_to_quat, site_position_M
 from atlas_core.module import Module, StepResult
 from atlas_io.msgutil import stamp_ns
 from atlas_io.cdr import lean_class
@@ -65,12 +65,14 @@ from atlas_core.interfaces import (  # the standard links' topic names
     T_CRATER_INFO,
     T_VO_IMAGE,
     T_VO_INFO,
+    T_CRATERS_MODEL,
+    T_VO_MODEL,
 )
 
 _Z3 = np.zeros(3)
 # the order in which a step builds its messages (an image before the measurement made from it)
-TOPICS = (T_IMU, T_ST, T_CRATER_IMAGE, T_CRATER_INFO, T_CRATERS, T_VO_IMAGE, T_VO_INFO, T_VO)
-TOPICS += (T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
+TOPICS = (T_IMU, T_ST, T_CRATER_IMAGE, T_CRATER_INFO, T_CRATERS, T_CRATERS_MODEL, T_VO_IMAGE, T_VO_INFO, T_VO)
+TOPICS += (T_VO_MODEL, T_HDA, T_RALT, T_LALT, T_DOPPLER, T_LCNS)
 Image = lean_class("sensor_msgs/msg/Image")
 CameraInfo = lean_class("sensor_msgs/msg/CameraInfo")
 
@@ -125,7 +127,9 @@ class SenModule(Module):
                 stream(seed, name, "crater_map_tie"),
             )
 
-        if T_CRATERS in flies:
+        image_abs = T_CRATERS in flies and p.absnav.source == "image"
+        image_vo = T_VO in flies and p.relnav.source == "image"
+        if (T_CRATERS in flies and not image_abs) or T_CRATERS_MODEL in flies:
             self.absnav = AbsNavModel(p.absnav, stream(seed, name, "craters"), catalogue())
         self.crater_camera = self.vo_camera = None
         if crater_cam or vo_cam:
@@ -135,7 +139,22 @@ class SenModule(Module):
             cam = (p.camera, (lat, lon), R_MOON_MEAN_M + hgt, seed, catalogue())
             self.crater_camera = NavCamera("crater_camera", p.absnav, *cam) if crater_cam else None
             self.vo_camera = NavCamera("vo_camera", p.relnav, *cam) if vo_cam else None
-        self.relnav = RelNavModel(p.relnav, stream(seed, name, "vo")) if T_VO in flies else None
+        self.image_absnav = self.image_vo = None
+        if image_abs:  # craters found in the crater camera's image, matched to the on-board map
+            from atlas_sen.vision.craters import ImageAbsNav
+
+            res = int(p.camera.resolution_px)
+            self.image_absnav = ImageAbsNav(p.absnav_image, catalogue(), p.absnav.fov_deg, res)
+        if image_vo:  # features tracked in the VO camera's images
+            from atlas_sen.vision.features import ImageVo
+
+            self.image_vo = ImageVo(p.relnav_image, p.relnav.fov_deg, int(p.camera.resolution_px))
+        self._q_bc_vo = dcm_to_quat(mount_dcm(p.relnav.boresight_b, p.relnav.right_b))
+        self.relnav = (
+            RelNavModel(p.relnav, stream(seed, name, "vo"))
+            if (T_VO in flies and not image_vo) or T_VO_MODEL in flies
+            else None
+        )
         self.hda = HdaModel(p.hda, stream(seed, name, "hda")) if T_HDA in flies else None
         self.ralt = (
             AltimeterModel(p.radar_altimeter, stream(seed, name, "radar_altimeter")) if T_RALT in flies else None
@@ -154,6 +173,8 @@ class SenModule(Module):
             T_ST: self._st_msg,
             T_CRATERS: self._craters_msg,
             T_VO: self._vo_msg,
+            T_CRATERS_MODEL: self._model_craters_msg,
+            T_VO_MODEL: self._model_vo_msg,
             T_HDA: self._hda_msg,
             T_RALT: self._ralt_msg,
             T_LALT: self._lalt_msg,
@@ -164,8 +185,7 @@ class SenModule(Module):
             T_VO_IMAGE: lambda t_ns: self._image_msg(t_ns, self.vo_camera),
             T_VO_INFO: lambda t_ns: self._info_msg(t_ns, self.vo_camera),
         }
-        if self.absnav is not None:
-            self._q_bc_abs = self.absnav.q_BC.copy()
+        self._q_bc_abs = dcm_to_quat(mount_dcm(p.absnav.boresight_b, p.absnav.right_b))
         self._events: list = []
         self._plans: dict = {}
         self.faults = SensorFaults(ctx.faults, seed, name, p.doppler.min_beams)
@@ -272,19 +292,34 @@ class SenModule(Module):
         )
 
     def _craters_msg(self, t_ns):
+        """The crater fix of the run's AbsNav path (absnav.source): the performance model, or
+        the craters found in the crater camera's image."""
+        if self.image_absnav is None:
+            return self._model_craters_msg(t_ns)
+        pose, cam = self.pose(), self.crater_camera
+        if pose is None:
+            return self._fix_msg(t_ns, None, cam.r_CB_B)
+        img = cam.image(pose, t_ns)
+        fix = self.image_absnav.measure(img, cam.r_CM_M_m, cam.C_MC, cam.sun_dir_M, float(pose.altitude_m))
+        return self._fix_msg(t_ns, fix, cam.r_CB_B)
+
+    def _model_craters_msg(self, t_ns):
+        """The crater fix of the performance model (also /atlas/sen/craters_model beside the image path)."""
         if self.absnav is None:
             return CraterBearings(header=header(t_ns), valid=False)
         pose = self.pose()
-        if pose is None:
-            return CraterBearings(header=header(t_ns), valid=False, q_bc=self._q_bc_abs, r_cb_b_m=self.absnav.r_CB_B)
-        fix = self.absnav.measure(pose)
+        return self._fix_msg(t_ns, None if pose is None else self.absnav.measure(pose), self.absnav.r_CB_B)
+
+    def _fix_msg(self, t_ns, fix, r_CB_B):
+        if fix is None:
+            return CraterBearings(header=header(t_ns), valid=False, q_bc=self._q_bc_abs, r_cb_b_m=r_CB_B)
         return CraterBearings(
             header=header(t_ns),
             valid=fix.valid,
             n=int(fix.sigma_rad.size),
             gsd_m=fix.gsd_m,
             q_bc=self._q_bc_abs,
-            r_cb_b_m=self.absnav.r_CB_B,
+            r_cb_b_m=r_CB_B,
             los_c=fix.los_C.ravel(),
             r_crater_m_m=fix.r_catalogue_M_m.ravel(),
             sigma_rad=fix.sigma_rad,
@@ -292,18 +327,34 @@ class SenModule(Module):
         )
 
     def _vo_msg(self, t_ns):
+        """The VO result of the run's RelNav path (relnav.source): the performance model, or the
+        features tracked in the VO camera's images."""
+        if self.image_vo is None:
+            return self._model_vo_msg(t_ns)
+        pose, cam = self.pose(), self.vo_camera
+        if pose is None:
+            return self._result_msg(t_ns, None, self._q_bc_vo)
+        img = cam.image(pose, t_ns)
+        return self._result_msg(
+            t_ns, self.image_vo.measure(img, cam.r_CM_M_m, cam.C_MC, int(t_ns), float(pose.altitude_m)), self._q_bc_vo
+        )
+
+    def _model_vo_msg(self, t_ns):
+        """The VO result of the performance model (also /atlas/sen/vo_model beside the image path)."""
         if self.relnav is None:
             return VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns))
         pose = self.pose()
-        if pose is None:
-            return VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns), q_bc=self.relnav.q_BC)
-        r = self.relnav.measure(pose, int(t_ns))
+        return self._result_msg(t_ns, None if pose is None else self.relnav.measure(pose, int(t_ns)), self.relnav.q_BC)
+
+    def _result_msg(self, t_ns, r, q_bc):
+        if r is None:
+            return VisualOdometry(header=header(t_ns), valid=False, t_prev_key_ns=int(t_ns), q_bc=q_bc)
         return VisualOdometry(
             header=header(t_ns),
             valid=r.valid,
             tracking_lost=r.tracking_lost,
             t_prev_key_ns=int(r.t_prev_key_ns),
-            q_bc=self.relnav.q_BC,
+            q_bc=q_bc,
             u_motion_c=r.u_motion_C,
             sigma_rad=r.sigma_rad,
             n_features=int(r.n_features),

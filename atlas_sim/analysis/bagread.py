@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from atlas_sim.analysis import camera_nav as _camera_nav
+
 #: topic -> fields kept (message attribute names); ``t_ns`` is always added (header stamp).
 TOPIC_FIELDS = {
     "/atlas/dke/truth": (
@@ -63,6 +65,8 @@ TOPIC_FIELDS = {
     "/atlas/act/telemetry": ("thrust_me_n", "me_on", "rcs_on_time_s", "fault_count"),
     "/atlas/act/gauging": ("total_kg", "sigma_kg"),
     "/atlas/sen/hda": ("valid", "divert_index", "r_target_l_m", "trigger_altitude_m"),
+    # the crater and VO measurements, and the performance models' beside an image path
+    **_camera_nav.TOPICS,
 }
 EVENTS_TOPIC = "/atlas/events"
 #: message type -> (string array field, the array fields it names element by element)

@@ -15,6 +15,8 @@ import sys
 import time
 
 from atlas_sim.analysis import bagread, metrics as metrics_mod, plots as plots_mod, report
+from atlas_sim.analysis.camera_nav import camera_nav, camera_nav_lines
+from atlas_sim.analysis.camera_nav import plot as camera_nav_plot
 from atlas_sim.analysis.faults import fault_timeline, timeline_lines
 
 
@@ -59,11 +61,15 @@ def analyze_bag(bag_path: str, out_dir: str | None = None, plots: bool = True) -
     timeline = fault_timeline(bag.get("events", []))
     if timeline is not None:
         m["faults"] = timeline
+    cam = camera_nav(bag)
+    if cam is not None:
+        m["camera_nav"] = cam
     tel = bag["topics"].get("/atlas/gnc/telemetry")
     segments = metrics_mod.phase_segments(tel["t_ns"], tel["mode_name"]) if tel and "mode_name" in tel else []
     written = {}
     if plots:
-        for name, (fn, uses_ne) in plots_mod.PLOTS.items():
+        figures = dict(plots_mod.PLOTS, camera_nav=(camera_nav_plot, False)) if cam is not None else plots_mod.PLOTS
+        for name, (fn, uses_ne) in figures.items():
             path = os.path.join(out_dir, f"{name}.png")
             arg = ne if uses_ne else bag
             kw = {} if name == "trajectory" else {"segments": segments}
@@ -123,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         f"metrics.json and report.html in {out} ({m['analysis_wall_s']:.2f} s)"
     )
     for line in timeline_lines(m.get("faults")):  # the fault timeline, when the run had faults or FDIR
+        print("  " + line)
+    for line in camera_nav_lines(m.get("camera_nav")):  # image paths against the performance models
         print("  " + line)
     return 0
 

@@ -7,6 +7,7 @@ import html
 import json
 import os
 
+from atlas_sim.analysis.camera_nav import camera_nav_lines
 from atlas_sim.analysis.faults import timeline_lines
 from atlas_sim.analysis.metrics import OUTLIER_FACTOR
 
@@ -122,13 +123,27 @@ def render_report(metrics: dict, plots: dict[str, str], title: str) -> str:
     ct = metrics.get("compute_time_per_step")
     if ct:
         parts.append(_compute_table(ct))
-    if metrics.get("faults"):
-        parts.append(
-            "<h2>Faults and FDIR</h2><pre>"
-            + html.escape("\n".join(timeline_lines(metrics["faults"])))
-            + "</pre><p>Detection latency: from the fault's start to the first FDIR detection of a unit of "
-            "its kind; a detection with no such fault in force is a false alarm.</p>"
-        )
+    for key, title, lines, note in (
+        (
+            "faults",
+            "Faults and FDIR",
+            timeline_lines,
+            "Detection latency: from the fault's start to the first FDIR detection of a unit of its kind; a "
+            "detection with no such fault in force is a false alarm.",
+        ),
+        (
+            "camera_nav",
+            "Camera navigation: images against the performance models",
+            camera_nav_lines,
+            "Crater bearings: angle between each measured line of sight and the direction to its catalogue "
+            "position from the true camera (false matches counted apart); VO: angle between the reported and "
+            "the true direction of motion between key-frames. The error over sigma compares the angle with "
+            "sqrt(2) sigma (craters, per-axis sigma) or sigma (VO).",
+        ),
+    ):
+        if metrics.get(key):
+            text = html.escape("\n".join(lines(metrics[key])))
+            parts.append(f"<h2>{title}</h2><pre>{text}</pre><p>{note}</p>")
     events = metrics.get("events")
     if events:
         parts.append(

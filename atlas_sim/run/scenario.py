@@ -455,13 +455,15 @@ def _check_link_faults(faults, topics: Sequence[str]) -> None:
 
 
 def _param_true(module, dotted: str) -> bool:
-    """Whether the module's params hold a true value at ``dotted`` ("" or absent: False)."""
+    """Whether the module's params hold true at the path ``dotted``, or the value after its
+    "=" ("absnav.source=image"); "" or an absent path: False."""
+    path, eq, want = dotted.partition("=")
     node: Any = module.params
-    for key in dotted.split(".") if dotted else ():
+    for key in path.split(".") if path else ():
         if not isinstance(node, Mapping) or key not in node:
             return False
         node = node[key]
-    return bool(dotted) and node is True
+    return bool(path) and (node == want if eq else node is True)
 
 
 def parse(
