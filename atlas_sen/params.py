@@ -226,6 +226,39 @@ class CameraRenderParams:
 
 
 @dataclass(frozen=True)
+class ImageAbsNavParams:
+    """Crater detection on rendered crater-camera images and matching (atlas_sen.vision.craters).
+
+    Not nested into :class:`Params` yet. The camera (mount, field of view, resolution) is
+    the AbsNav camera's, given to ``ImageAbsNav`` with the image size. The sigma model and
+    its figures: docs/IMAGES.md (``python -m atlas_sen.vision.evaluate craters``).
+    """
+
+    shadow_level: float = 0.5  # shadow: darker than this fraction of the image's median (lit ground)
+    lit_level: float = 1.5  # a lit inner wall peaks above this fraction of the median
+    min_shadow_area_px: int = 6  # smaller dark blobs are not examined
+    min_diameter_px: float = 6.0  # smaller detections are dropped
+    max_diameter_px: float = 256.0  # larger craters are neither detected nor matched
+    rim_sun_half_angle_deg: float = 70.0  # rim rays within this of the Sun's image direction: shadow edge
+    rim_lit_half_angle_deg: float = 60.0  # rim rays within this of the anti-Sun direction: lit-wall edge
+    rim_ray_spacing_px: float = 1.0  # arc length between rim rays at the first radius guess
+    max_fit_rms_px: float = 0.4  # circle fit accepted below max_fit_rms_px + max_fit_rms_frac r
+    max_fit_rms_frac: float = 0.04
+    max_emission_deg: float = 60.0  # catalogue craters projected for matching: emission below this
+    rim_height_ratio: float = 0.04  # rim crest above the catalogue centre's sphere / D (the crater model)
+    match_gate_px: float = 2.0  # gate: max(match_gate_px, match_gate_frac x apparent diameter)
+    match_gate_frac: float = 0.3
+    match_ratio_min: float = 0.67  # detected / projected apparent diameter
+    match_ratio_max: float = 1.5
+    sigma_px: float = 0.26  # centre 1-sigma per axis = sigma_px + sigma_frac D_px: fitted 0.26 px
+    sigma_frac: float = 0.0  # slope -0.0008 (5104 matches, docs/IMAGES.md)
+    min_altitude_m: float = 3000.0
+    max_altitude_m: float = 120000.0
+    min_craters: int = 3
+    max_craters: int = 40  # largest detected craters kept
+
+
+@dataclass(frozen=True)
 class Params:
     imu: ImuParams = field(default_factory=ImuParams)
     star_tracker: StarTrackerParams = field(default_factory=StarTrackerParams)

@@ -3,7 +3,8 @@
 The catalogue's Python entries (``query``, ``map_tie``, ``tile``), the altimeter's
 ``true_range``, the vectorised ``ray_sphere``, and every sensor at a braking pose (10 km)
 and a vertical pose (200 m) with the default mounts; a small rendered image of the crater
-camera at both poses (atlas_sen.render).
+camera at both poses (atlas_sen.render); a crater detected in a drawn image
+(atlas_sen.vision).
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ def run() -> None:
         models[2].true_range(pose)
         vo.measure(pose, int(pose.t_s * 1e9))
     render(cat, [models[1].camera_pose(pose) for pose in poses], p.absnav.fov_deg)
+    vision()
 
 
 def render(catalogue, camera_poses, fov_deg: float) -> None:
@@ -74,3 +76,16 @@ def render(catalogue, camera_poses, fov_deg: float) -> None:
     cam = CameraRenderer(CameraRenderParams(resolution_px=32), fov_deg, catalogue.radius_m, 1, catalogue)
     for r_C, C_MC in camera_poses:
         cam.render(r_C, C_MC, sun_direction_M(0.0, 0.0, 10.0, 90.0))
+
+
+def vision() -> None:
+    """A crater drawn as a shadowed disc with a lit crescent, detected (atlas_sen.vision's kernels)."""
+    from atlas_sen.params import ImageAbsNavParams
+    from atlas_sen.vision.craters import detect_craters
+
+    v, u = np.mgrid[0:64, 0:64] + 0.5
+    r = np.hypot(u - 30.3, v - 33.1)
+    img = np.full((64, 64), 75, dtype=np.uint8)
+    img[r < 11.0] = 0  # the shadow, toward the Sun (up the image) ...
+    img[(r < 11.0) & (v > 38.0)] = 220  # ... and the lit far wall
+    detect_craters(img, np.array([0.0, -0.17, -0.98]), 100.0, ImageAbsNavParams())
