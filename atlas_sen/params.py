@@ -259,6 +259,32 @@ class ImageAbsNavParams:
 
 
 @dataclass(frozen=True)
+class ImageVoParams:
+    """Feature tracking on the RelNav camera's images and two-point VO (atlas_sen.vision.features).
+
+    Not nested into :class:`Params` yet. The key-frame policy is RelNav's (same fields, same
+    defaults); the tracker's figures and the sigma: docs/IMAGES.md
+    (``python -m atlas_sen.vision.evaluate vo``).
+    """
+
+    n_features: int = 60  # features kept per key-frame (RelNav's)
+    min_features: int = 8  # below this the track is lost
+    min_parallax_deg: float = 1.0  # baseline / depth that closes a key-frame pair
+    max_keyframe_age_s: float = 10.0  # a key-frame older than this is replaced
+    min_altitude_m: float = 5.0
+    max_altitude_m: float = 10000.0
+    corner_quality: float = 0.01  # Shi-Tomasi: fraction of the best corner's minimum eigenvalue
+    corner_min_distance_px: float = 12.0  # between features
+    border_px: int = 16  # no feature closer to the image border
+    klt_window_px: int = 21  # Lucas-Kanade window side
+    klt_levels: int = 3  # pyramid levels above the image
+    fb_max_px: float = 0.5  # forward-backward disagreement beyond which a track is dropped
+    ransac_iterations: int = 200  # pairs tried for the two-point RANSAC
+    ransac_threshold_px: float = 1.0  # epipolar distance of an inlier
+    pixel_sigma_px: float = 0.16  # floor per bearing: the tracks' 0.23 px rms per axis / sqrt(2) (docs/IMAGES.md)
+
+
+@dataclass(frozen=True)
 class Params:
     imu: ImuParams = field(default_factory=ImuParams)
     star_tracker: StarTrackerParams = field(default_factory=StarTrackerParams)

@@ -2,7 +2,8 @@
 
 Truths: the image of a point moving toward the Sun, a circle's own points, the pinhole
 projection of a rendered crater's rim and centre, the catalogue craters of a view projected
-in plain numpy.
+in plain numpy, the two-view geometry of exact bearings, the true poses of a rendered
+descent and the performance models on the same poses.
 """
 
 import math
@@ -14,10 +15,13 @@ import pytest
 
 from atlas_core.frames import R_MOON_MEAN_M
 from atlas_sen.geometry import focal_px, pixel_rays
-from atlas_sen.params import AbsNavParams, CameraRenderParams, ImageAbsNavParams
+from atlas_sen.params import AbsNavParams, CameraRenderParams, ImageAbsNavParams, ImageVoParams, RelNavParams
+from atlas_sen.relnav import RelNavModel, solve_translation
 from atlas_sen.render.camera import CameraRenderer
 from atlas_sen.vision import evaluate as ev
 from atlas_sen.vision.craters import ImageAbsNav, detect_craters, fit_circle, sun_image_direction
+from atlas_sen.vision.features import ImageVo, ransac_inliers
+from atlas_core.seeding import stream
 
 R = R_MOON_MEAN_M
 N = 512
@@ -241,3 +245,95 @@ def test_the_same_image_gives_the_same_fix_whatever_the_threads(crater_descent):
         cv2.setNumThreads(n0)
     for name in ("los_C", "r_catalogue_M_m", "sigma_rad", "false_match", "r_true_M_m", "uv_true_px"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+# ---------------------------------------------------------------------- visual odometry
+def test_ransac_keeps_the_points_of_the_true_motion():
+    # GIVEN 50 points seen from two poses (known rotation), exact bearings, 10 of the second
+    # view's bearings replaced by others
+    rng = np.random.default_rng(7)
+    P = np.column_stack([rng.uniform(-80, 80, 50), rng.uniform(-80, 80, 50), rng.uniform(150, 250, 50)])
+    a = 0.05
+    R21 = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    c2 = np.array([1.0, -0.5, 3.0])  # camera 2's origin in C1
+    x1 = P / np.linalg.norm(P, axis=1)[:, None]
+    q = (P - c2) @ R21.T
+    x2 = q / np.linalg.norm(q, axis=1)[:, None]
+    bad = rng.choice(50, 10, replace=False)
+    x2[bad] = x2[rng.permutation(bad)] + 0.02 * rng.standard_normal((10, 3))
+    x2 /= np.linalg.norm(x2, axis=1)[:, None]
+    # THEN RANSAC keeps exactly the points within 1 px of their epipolar circle of the true
+    # motion (the 40, and any replaced one that happens to lie that close)
+    thr = 1.0 / 443.0
+    t_true = R21 @ c2 / np.linalg.norm(c2)
+    y1 = x1 @ R21.T
+    dist = np.abs(np.cross(y1, x2) @ t_true) / np.linalg.norm(np.cross(t_true, y1), axis=1)
+    assert (dist < thr).sum() >= 40 + 0 and (dist[bad] < thr).sum() <= 2
+    inl = ransac_inliers(x1, x2, R21, thr, 200)
+    assert np.array_equal(inl, dist < thr)
+    t = np.empty(3)
+    good = np.setdiff1d(np.arange(50), bad)
+    solve_translation(np.ascontiguousarray(x1[good]), np.ascontiguousarray(x2[good]), R21, 1e-3, t)
+    assert np.allclose(t, t_true, atol=1e-9)
+
+
+def test_vo_on_a_rendered_terminal_descent():
+    # GIVEN the RelNav camera's images of a terminal descent from 500 m to 50 m at 1 Hz (seed 1)
+    rp = RelNavParams()
+    cam = CameraRenderer(CameraRenderParams(), rp.fov_deg, R, 1, ev.catalogue(1))
+    vo = ImageVo(ImageVoParams(), rp.fov_deg, N)
+    twin = ImageVo(ImageVoParams(), rp.fov_deg, N)
+    perf = RelNavModel(rp, stream(1, "sen", "vo"))
+    err, sig, perf_err, agree, lost, r_cam = [], [], [], [], 0, {}
+    for k, view in enumerate(ev.vo_descent(cam, p=rp)):
+        t_ns = int(round(view.t_s * 1e9))
+        r_cam[t_ns] = view.r_CM_M_m
+        r = vo.measure(view.image, view.r_CM_M_m, view.C_MC, t_ns, view.altitude_m)
+        if k < 12:  # AND a second tracker on the same images gives the same results
+            r2 = twin.measure(view.image.copy(), view.r_CM_M_m, view.C_MC, t_ns, view.altitude_m)
+            assert (r2.valid, r2.n_features, r2.t_prev_key_ns, r2.sigma_rad) == (
+                r.valid,
+                r.n_features,
+                r.t_prev_key_ns,
+                r.sigma_rad,
+            )
+            assert np.array_equal(r2.u_motion_C, r.u_motion_C)
+        q = perf.measure(view.pose, t_ns)
+        lost += int(r.tracking_lost)
+        agree.append(q.valid == r.valid)
+        if r.valid:
+            # the truth direction is the camera's displacement since the key-frame, in C
+            want = view.C_MC.T @ (view.r_CM_M_m - r_cam[r.t_prev_key_ns])
+            assert np.allclose(r.u_true_C, want / np.linalg.norm(want), atol=1e-9)
+            err.append(math.acos(min(1.0, float(r.u_motion_C @ r.u_true_C))))
+            sig.append(r.sigma_rad)
+            assert r.n_features >= ImageVoParams().min_features
+        if q.valid:
+            perf_err.append(math.acos(min(1.0, float(q.u_motion_C @ q.u_true_C))))
+    err, sig = np.array(err), np.array(sig)
+    # THEN the track holds, and the key-frames close where the performance model's do
+    assert lost == 0
+    assert len(err) >= 0.9 * len(perf_err) and np.mean(agree) >= 0.9
+    # AND the direction is within three reported sigmas in most frames (measured: 100 %, median
+    # error / sigma 0.91), its median no worse than 1.5 x the performance model's as flown
+    # (1024 px, 0.5 px noise; measured: 0.0031 rad against 0.0066 rad)
+    ratio = err / sig
+    assert np.mean(ratio <= 3.0) >= 0.8, np.mean(ratio <= 3.0)
+    assert np.median(ratio) <= 2.0, np.median(ratio)
+    assert np.median(err) <= 1.5 * np.median(perf_err), (np.median(err), np.median(perf_err))
+
+
+def test_vo_outside_its_altitude_range_is_invalid_and_a_held_track_is_lost():
+    rp = RelNavParams()
+    cam = CameraRenderer(CameraRenderParams(), rp.fov_deg, R, 1, ev.catalogue(1))
+    views = ev.vo_descent(cam, t_end_s=1.0, p=rp)
+    vo = ImageVo(ImageVoParams(max_altitude_m=480.0), rp.fov_deg, N)
+    a = next(views)
+    r = vo.measure(a.image, a.r_CM_M_m, a.C_MC, 0, a.altitude_m)
+    assert not r.valid and not r.tracking_lost and r.n_features == 0  # 500 m: above the range
+    vo = ImageVo(ImageVoParams(), rp.fov_deg, N)
+    r = vo.measure(a.image, a.r_CM_M_m, a.C_MC, 0, a.altitude_m)
+    assert not r.valid and not r.tracking_lost and r.n_features >= 30  # the first key-frame
+    b = next(views)
+    r = vo.measure(b.image, b.r_CM_M_m, b.C_MC, 10**9, 2.0)  # below the range with a track held
+    assert not r.valid and r.tracking_lost
