@@ -245,6 +245,65 @@ class CameraRenderParams:
 
 
 @dataclass(frozen=True)
+class ImageAbsNavParams:
+    """Crater detection on rendered crater-camera images and matching (atlas_sen.vision.craters).
+
+    Not nested into :class:`Params` yet. The camera (mount, field of view, resolution) is
+    the AbsNav camera's, given to ``ImageAbsNav`` with the image size. The sigma model and
+    its figures: docs/IMAGES.md (``python -m atlas_sen.vision.evaluate craters``).
+    """
+
+    shadow_level: float = 0.5  # shadow: darker than this fraction of the image's median (lit ground)
+    lit_level: float = 1.5  # a lit inner wall peaks above this fraction of the median
+    min_shadow_area_px: int = 6  # smaller dark blobs are not examined
+    min_diameter_px: float = 6.0  # smaller detections are dropped
+    max_diameter_px: float = 256.0  # larger craters are neither detected nor matched
+    rim_sun_half_angle_deg: float = 70.0  # rim rays within this of the Sun's image direction: shadow edge
+    rim_lit_half_angle_deg: float = 60.0  # rim rays within this of the anti-Sun direction: lit-wall edge
+    rim_ray_spacing_px: float = 1.0  # arc length between rim rays at the first radius guess
+    max_fit_rms_px: float = 0.4  # circle fit accepted below max_fit_rms_px + max_fit_rms_frac r
+    max_fit_rms_frac: float = 0.04
+    max_emission_deg: float = 60.0  # catalogue craters projected for matching: emission below this
+    rim_height_ratio: float = 0.04  # rim crest above the catalogue centre's sphere / D (the crater model)
+    match_gate_px: float = 2.0  # gate: max(match_gate_px, match_gate_frac x apparent diameter)
+    match_gate_frac: float = 0.3
+    match_ratio_min: float = 0.67  # detected / projected apparent diameter
+    match_ratio_max: float = 1.5
+    sigma_px: float = 0.26  # centre 1-sigma per axis = sigma_px + sigma_frac D_px: fitted 0.26 px
+    sigma_frac: float = 0.0  # slope -0.0008 (5104 matches, docs/IMAGES.md)
+    min_altitude_m: float = 3000.0
+    max_altitude_m: float = 120000.0
+    min_craters: int = 3
+    max_craters: int = 40  # largest detected craters kept
+
+
+@dataclass(frozen=True)
+class ImageVoParams:
+    """Feature tracking on the RelNav camera's images and two-point VO (atlas_sen.vision.features).
+
+    Not nested into :class:`Params` yet. The key-frame policy is RelNav's (same fields, same
+    defaults); the tracker's figures and the sigma: docs/IMAGES.md
+    (``python -m atlas_sen.vision.evaluate vo``).
+    """
+
+    n_features: int = 60  # features kept per key-frame (RelNav's)
+    min_features: int = 8  # below this the track is lost
+    min_parallax_deg: float = 1.0  # baseline / depth that closes a key-frame pair
+    max_keyframe_age_s: float = 10.0  # a key-frame older than this is replaced
+    min_altitude_m: float = 5.0
+    max_altitude_m: float = 10000.0
+    corner_quality: float = 0.01  # Shi-Tomasi: fraction of the best corner's minimum eigenvalue
+    corner_min_distance_px: float = 12.0  # between features
+    border_px: int = 16  # no feature closer to the image border
+    klt_window_px: int = 21  # Lucas-Kanade window side
+    klt_levels: int = 3  # pyramid levels above the image
+    fb_max_px: float = 0.5  # forward-backward disagreement beyond which a track is dropped
+    ransac_iterations: int = 200  # pairs tried for the two-point RANSAC
+    ransac_threshold_px: float = 1.0  # epipolar distance of an inlier
+    pixel_sigma_px: float = 0.16  # floor per bearing: the tracks' 0.23 px rms per axis / sqrt(2) (docs/IMAGES.md)
+
+
+@dataclass(frozen=True)
 class Params:
     imu: ImuParams = field(default_factory=ImuParams)
     star_tracker: StarTrackerParams = field(default_factory=StarTrackerParams)
