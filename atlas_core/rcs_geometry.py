@@ -99,7 +99,25 @@ def force_torque_matrix(r_B_m: np.ndarray, d_B: np.ndarray, r_ref_B_m=(0.0, 0.0,
     r = np.asarray(r_B_m, dtype=float)
     d = np.asarray(d_B, dtype=float)
     lever = r - np.asarray(r_ref_B_m, dtype=float)[None, :]
-    return np.vstack([d.T, np.cross(lever, d).T])
+    B = np.empty((6, r.shape[0]))
+    B[:3] = d.T
+    cross_rows(lever, d, B[3:])
+    return B
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The cross products of the rows of a and b (n, 3), written as the columns of out (3, n):
+    np.cross's arithmetic (a_j b_k - a_k b_j, each product rounded) without its per-call
+    overhead (the flight software's FDIR calls this every step)."""
+    out[0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def cross3(a, b) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross's arithmetic, without its per-call overhead)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def nominal_matrix(

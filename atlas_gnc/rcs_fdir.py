@@ -70,7 +70,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_core.rcs_geometry import force_torque_matrix
+from atlas_core.rcs_geometry import cross3, force_torque_matrix
 
 STUCK_ON, STUCK_OFF = "stuck_on", "stuck_off"
 F_REF_N = 10_000.0  # the main engines' thrust scale of the baseline's regressor [N]
@@ -220,7 +220,7 @@ class RcsFdir:
         w0, w1 = c0.dth / T, c1.dth / T
         cw = self._weights(c0.on, c1.on)
         wm = 0.5 * (w0 + w1)
-        r_tau = (J @ (w1 - w0) - Bt @ (F * cw)) / T + np.cross(wm, J @ wm) - 0.5 * (c0.tau_me + c1.tau_me)
+        r_tau = (J @ (w1 - w0) - Bt @ (F * cw)) / T + cross3(wm, J @ wm) - 0.5 * (c0.tau_me + c1.tau_me)
         r_F = c0.mass * c0.dv / T - c0.F_me - B[:3] @ (F * c0.on / T)
         lever = np.linalg.norm(self.r - c0.com[None, :], axis=1)
         bn = np.linalg.norm(Bt, axis=0)
