@@ -248,8 +248,9 @@ class CameraRenderParams:
 class ImageAbsNavParams:
     """Crater detection on rendered crater-camera images and matching (atlas_sen.vision.craters).
 
-    Not nested into :class:`Params` yet. The camera (mount, field of view, resolution) is
-    the AbsNav camera's, given to ``ImageAbsNav`` with the image size. The sigma model and
+    ``modules.<sen>.params.absnav_image``, flown with ``absnav.source: image``. The camera
+    (mount, field of view, resolution) is the AbsNav camera's, given to ``ImageAbsNav`` with
+    the image size. The sigma model and
     its figures: docs/IMAGES.md (``python -m atlas_sen.vision.evaluate craters``).
     """
 
@@ -281,8 +282,8 @@ class ImageAbsNavParams:
 class ImageVoParams:
     """Feature tracking on the RelNav camera's images and two-point VO (atlas_sen.vision.features).
 
-    Not nested into :class:`Params` yet. The key-frame policy is RelNav's (same fields, same
-    defaults); the tracker's figures and the sigma: docs/IMAGES.md
+    ``modules.<sen>.params.relnav_image``, flown with ``relnav.source: image``. The key-frame
+    policy is RelNav's (same fields, same defaults); the tracker's figures and the sigma: docs/IMAGES.md
     (``python -m atlas_sen.vision.evaluate vo``).
     """
 
@@ -315,3 +316,5 @@ class Params:
     doppler: DopplerParams = field(default_factory=DopplerParams)
     lcns: LcnsParams = field(default_factory=LcnsParams)
     camera: CameraRenderParams = field(default_factory=CameraRenderParams)
+    absnav_image: ImageAbsNavParams = field(default_factory=ImageAbsNavParams)
+    relnav_image: ImageVoParams = field(default_factory=ImageVoParams)
