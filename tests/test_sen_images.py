@@ -115,3 +115,36 @@ def test_images_give_the_same_bag_composed_distributed_and_on_a_rerun(tmp_path):
         assert s["messages"][T_CRATER_IMAGE] == s["messages"][T_VO_IMAGE] == 4  # t = 0, 1, 2, 3 s
     # THEN the three bags hold the same messages, images included
     assert digests[0] == digests[1] == digests[2]
+
+
+def test_the_flight_software_navigates_on_craters_found_in_the_images(tmp_path):
+    # GIVEN the first 60 s of braking (30 km up) with the crater fixes from the crater camera's
+    # rendered images instead of the performance model
+    r = atlas(
+        "run",
+        os.path.join(ROOT, "scenarios", "nominal_images.yaml"),
+        "--mode",
+        "composed",
+        "--out",
+        str(tmp_path / "run"),
+        "--set",
+        "t_max_s=60",
+        "--set",
+        "modules.sen.params.absnav.source=image",
+        "--quiet",
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = summary(str(tmp_path / "run"))
+    # THEN SEN publishes both paths, and the filter takes the image path's craters: nearly all
+    # pass its gate and its position stays inside 3 sigma
+    assert s["messages"]["/atlas/sen/craters"] == s["messages"]["/atlas/sen/craters_model"] == 61
+    c = s["filter_health"]["sensors"]["craters"]
+    assert c["accepted"] > 900 and c["rejected_frac"] < 0.15, c
+    assert s["filter_health"]["inside_3sigma"]["position"] >= 0.95
+    # AND the analysis compares the two paths on the same fixes
+    from atlas_sim.analysis.cli import analyze_bag
+
+    m = analyze_bag(str(tmp_path / "run" / "bag"), str(tmp_path / "analysis"), plots=False)
+    img, model = m["camera_nav"]["craters"]["image"], m["camera_nav"]["craters"]["model"]
+    assert img["fixes"] == model["fixes"] == 61 and img["valid_fixes"] >= 55
+    assert img["craters_per_fix_median"] >= 10 and img["false_match_frac"] < 0.02
