@@ -5,6 +5,15 @@ latency, and the roles that consume it. A scenario may override ``period_s``,
 ``offset_s``, ``latency_s`` and ``enabled`` per topic under ``links:``. Module
 periods and link figures together make the schedule (atlas_sim.run.schedule).
 
+Every role of ``ROLE_ORDER`` but the ``OPTIONAL_ROLES`` has exactly one module in a
+scenario; an optional role has at most one, and none by default. An optional role has no
+reference implementation: its module is an outside node (``command:``) or a class of the
+scenario's. Where its module is present, the links say what changes, as data: a link whose
+``taken_over_by`` names it is produced by it in place of ``producer`` (same type, period
+and latency; the producer's module does not see the topic in its outputs), and a link whose
+``optional_consumers`` name it is consumed by it as well (and must fly). Without the module
+the links are exactly those of the four required roles.
+
 Every module publishes exactly one message on each of its enabled output topics at
 every instant where that topic is due; ``/atlas/events`` is the one topic with a
 variable count (recorded, consumed by nobody).
@@ -45,8 +54,11 @@ T_CRATER_INFO = "/atlas/sen/crater_camera/camera_info"
 T_VO_IMAGE = "/atlas/sen/vo_camera/image"
 T_VO_INFO = "/atlas/sen/vo_camera/camera_info"
 
-# Fixed in-instant order (ATLAS simStep): DKE output -> SEN -> GNC -> ACT.
-ROLE_ORDER = ("dke", "sen", "gnc", "act")
+# Fixed in-instant order (ATLAS simStep): DKE output -> SEN -> GNC -> ACT, with the optional
+# vision processing (VIS: images in, crater measurements out) between the sensors and the GNC.
+ROLE_ORDER = ("dke", "sen", "vis", "gnc", "act")
+# Roles a scenario may leave out (at most one module each; none by default).
+OPTIONAL_ROLES = ("vis",)
 # The roles whose modules may end a run (StepResult.terminate): the DKE at touchdown or a
 # crash, the flight software at an abort it declares (an engine out that leaves too
 # little thrust to land).
@@ -87,11 +99,21 @@ class LinkSpec:
     # a dotted path into the producer module's params whose value, when true, turns the link
     # on where the scenario's links: does not say (e.g. "camera.render"); "" for none
     enabled_by: str = ""
+    # an optional role that produces the link in place of ``producer`` where the scenario has
+    # a module of it (same type, period, offset and latency); "" for none
+    taken_over_by: str = ""
+    # optional roles that consume the link where the scenario has a module of them; the link
+    # must then fly (a scenario that turns it off is refused)
+    optional_consumers: tuple[str, ...] = ()
 
 
-def _l(topic, type_, producer, consumers, period_s=None, latency_s=0.0, enabled=True, enabled_by=""):
+def _l(topic, type_, producer, consumers, period_s=None, latency_s=0.0, **kw):
     type_ = type_ if "/" in type_ else f"atlas_msgs/msg/{type_}"
-    return LinkSpec(topic, type_, producer, tuple(consumers), period_s, latency_s, 0.0, enabled, enabled_by)
+    return LinkSpec(topic, type_, producer, tuple(consumers), period_s, latency_s, **kw)
+
+
+_IMAGES = {"enabled": False, "enabled_by": "camera.render"}  # the camera images: on where SEN renders
+_VIS = ("vis",)
 
 
 STANDARD_LINKS: tuple[LinkSpec, ...] = (
@@ -101,23 +123,26 @@ STANDARD_LINKS: tuple[LinkSpec, ...] = (
     # sensors
     _l(T_IMU, "ImuMeasurement", "sen", ["gnc"]),
     _l(T_ST, "StarTracker", "sen", ["gnc"], 0.5, 0.125),
-    _l(T_CRATERS, "CraterBearings", "sen", ["gnc"], 1.0, 0.25),
+    # crater bearings: SEN's performance model, or a vision module's craters found in the images
+    _l(T_CRATERS, "CraterBearings", "sen", ["gnc"], 1.0, 0.25, taken_over_by="vis"),
     _l(T_VO, "VisualOdometry", "sen", ["gnc"], 1.0, 0.25),
     _l(T_HDA, "HdaTarget", "sen", ["gnc"], 0.5, 0.5),
     _l(T_RALT, "Altimeter", "sen", ["gnc"], 0.25, 0.0),
     _l(T_LALT, "Altimeter", "sen", ["gnc"], 0.25, 0.0),
     _l(T_DOPPLER, "DopplerRadar", "sen", ["gnc"], 0.25, 0.0),
     _l(T_LCNS, "LcnsMeasurement", "sen", ["gnc"], 1.0, 0.0, enabled=False),
-    # camera images, recorded (an outside vision node may consume them), taken at the epochs of
-    # the crater and VO measurements
-    _l(T_CRATER_IMAGE, "sensor_msgs/msg/Image", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
-    _l(T_CRATER_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
-    _l(T_VO_IMAGE, "sensor_msgs/msg/Image", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
-    _l(T_VO_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, enabled=False, enabled_by="camera.render"),
+    # camera images, recorded, taken at the epochs of the crater and VO measurements; a vision
+    # module consumes the crater camera's
+    _l(T_CRATER_IMAGE, "sensor_msgs/msg/Image", "sen", [], 1.0, 0.0, **_IMAGES, optional_consumers=_VIS),
+    _l(T_CRATER_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, **_IMAGES, optional_consumers=_VIS),
+    _l(T_VO_IMAGE, "sensor_msgs/msg/Image", "sen", [], 1.0, 0.0, **_IMAGES),
+    _l(T_VO_INFO, "sensor_msgs/msg/CameraInfo", "sen", [], 1.0, 0.0, **_IMAGES),
     # flight software
     _l(T_ME, "MainEngineCommand", "gnc", ["act"], 0.25),
     _l(T_RCS, "RcsCommand", "gnc", ["act"], 0.25),
-    _l(T_TEL, "GncTelemetry", "gnc", []),
+    # a vision module's pose prior: it runs before the GNC in the instant, so at t it has the
+    # telemetry of the GNC's steps before t (latency 0 from a later role: its next step)
+    _l(T_TEL, "GncTelemetry", "gnc", [], optional_consumers=_VIS),
     # actuators
     _l(T_PROFILE, "ActuatorProfile", "act", ["dke"]),
     _l(T_ACT_TEL, "ActuatorTelemetry", "act", []),

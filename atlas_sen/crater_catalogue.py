@@ -393,3 +393,28 @@ class CraterCatalogue:
             self.p.map_tie_near_radius_m,
             np.empty_like(r),
         )
+
+
+def run_catalogue(p, seed: int, sen_name: str, lat_deg: float, lon_deg: float, height_m: float) -> CraterCatalogue:
+    """The crater catalogue of a run: the craters, catalogue errors and map tie that the SEN
+    module named ``sen_name`` of run ``seed`` flies (and renders) at the site (lat_deg, lon_deg,
+    height_m), on the sphere of radius R_MOON_MEAN_M + height_m.
+
+    It is also the map an on-board vision system carries (examples/vision_node): the catalogue
+    positions (``pool_cat``, ``query``'s third array) are what it may use; the true centres are
+    the world's. ``p``: CraterCatalogueParams, or its mapping (the run's vehicle data,
+    ``sensors.absnav.catalogue``).
+    """
+    from atlas_core.frames import R_MOON_MEAN_M, site_position_M
+    from atlas_core.seeding import stream, stream_key
+
+    if not isinstance(p, CraterCatalogueParams):
+        p = CraterCatalogueParams(**dict(p))
+    return CraterCatalogue(
+        p,
+        seed,
+        stream_key(sen_name, "crater_catalogue"),
+        R_MOON_MEAN_M + height_m,
+        site_position_M(lat_deg, lon_deg, height_m),
+        stream(seed, sen_name, "crater_map_tie"),
+    )

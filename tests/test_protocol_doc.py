@@ -17,7 +17,7 @@ def test_the_interface_table_is_the_standard_interface():
     rows = {}
     for line in DOC.splitlines():
         m = re.match(
-            r"\| `(/atlas/[a-z_/]+)` \| `(\w+/msg/\w+)` \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| (yes|no)([^|]*)\|",
+            r"\| `(/atlas/[a-z_/]+)` \| `(\w+/msg/\w+)` \| ([^|]+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| (yes|no)([^|]*)\|",
             line,
         )
         if m:
@@ -25,8 +25,12 @@ def test_the_interface_table_is_the_standard_interface():
     assert set(rows) == {l.topic for l in STANDARD_LINKS}
     for l in STANDARD_LINKS:
         ty, prod, cons, period, latency, enabled, by = rows[l.topic]
-        assert ty == l.type and prod == l.producer
-        assert cons.strip() == (", ".join(l.consumers) or "(recorded only)")
+        # an optional role's part: "sen, or vis if present" takes the link over, "vis if present" consumes it
+        assert ty == l.type and prod.strip() == l.producer + (
+            f", or {l.taken_over_by} if present" * bool(l.taken_over_by)
+        )
+        optional = tuple(f"{r} if present" for r in l.optional_consumers)
+        assert cons.strip() == (", ".join(l.consumers + optional) or "(recorded only)")
         assert period.strip() == ("module period" if l.period_s is None else f"{l.period_s:g} s")
         assert latency.strip() == f"{l.latency_s:g} s"
         assert (enabled == "yes") == l.enabled

@@ -78,7 +78,8 @@ def preload(plan) -> None:
     from atlas_sim.run.runtime import load_class
 
     for entry in plan.modules.values():
-        load_class(entry.cls)
+        if entry.cls:  # a commanded module of a role without a reference class has none
+            load_class(entry.cls)
     kernelcache.load_cached()
 
 

@@ -206,8 +206,16 @@ def decode_step(data: bytes) -> StepInfo:
 def describe_interface(scen) -> str:
     """What each node of the scenario must publish, subscribe to and register (``./atlas run --plan``):
     per module its data topics with type and the ATLAS_EXPECT_SUBSCRIBERS it will be given,
-    the lockstep topics, and the links of the standard interface that the scenario disables."""
-    from atlas_core.interfaces import CLOCK_TOPIC, DONE_TOPIC, REGISTER_TOPIC, STEP_TOPIC, standard_links
+    the lockstep topics, the links of the standard interface that the scenario disables, and
+    the optional roles (in the run or not) with the links they take over and consume."""
+    from atlas_core.interfaces import (
+        CLOCK_TOPIC,
+        DONE_TOPIC,
+        OPTIONAL_ROLES,
+        REGISTER_TOPIC,
+        STEP_TOPIC,
+        standard_links,
+    )
 
     enabled = {l.topic: l for l in scen.links}
     lines = [
@@ -238,6 +246,16 @@ def describe_interface(scen) -> str:
         f"  {spec.topic:<28} {spec.type:<34} {spec.producer} -> {', '.join(spec.consumers) or '(recorded only)'}"
         for spec in disabled
     ] or ["  (none)"]
+    present = {m.role: m.name for m in scen.modules}
+    lines += ["", "optional roles (at most one module each, with a command: or a class:):"]
+    for role in OPTIONAL_ROLES:
+        takes = [spec for spec in standard_links().values() if spec.taken_over_by == role]
+        uses = [spec.topic for spec in standard_links().values() if role in spec.optional_consumers]
+        where = f"module {present[role]}" if role in present else "not in this run"
+        lines.append(
+            f"  {role}: {where}; produces {', '.join(f'{s.topic} in place of {s.producer}' for s in takes) or 'nothing'}"
+            f" and consumes {', '.join(uses) or 'nothing'}"
+        )
     return "\n".join(lines)
 
 

@@ -238,7 +238,26 @@ def _sensors(scen) -> dict:
         d = _plain(getattr(p, name))
         d["convention"] = note
         out[name] = d
+    out["camera"] = _camera(scen, p.camera)
     return out
+
+
+def _camera(scen, cam) -> dict:
+    """The rendered images of the navigation cameras (atlas_sen.cameras): the render figures, the
+    run's Sun as a direction in M, and the image conventions a vision node needs."""
+    from atlas_sen.render.camera import sun_direction_M
+
+    lat, lon = scen.site["lat_deg"], scen.site["lon_deg"]
+    return {
+        **_plain(cam),
+        "sun_dir_M": _plain(sun_direction_M(lat, lon, cam.sun_elevation_deg, cam.sun_azimuth_deg)),
+        "convention": "sensor_msgs/Image mono8 of the crater camera (mount: absnav) and the VO camera "
+        "(mount: relnav) at the truth pose of the stamp, where render is true: rows along +y_C, "
+        "columns along +x_C, pinhole f = (N/2) / tan(fov_deg/2), CameraInfo K in ROS's pixel "
+        "convention (pixel centres on integers: principal point N/2 - 0.5); sun_dir_M the unit "
+        "vector to the Sun in M, fixed for the run (sun_elevation_deg above the site's horizon, "
+        "sun_azimuth_deg from north toward east); fixed exposure, no noise or blur",
+    }
 
 
 def _initial_state(scen) -> dict:

@@ -26,6 +26,8 @@ def _in_ranges(i: int, ranges) -> bool:
 
 def load_class(spec: str):
     """Import 'package.module:Class'."""
+    if not spec:  # a module of a role without a reference class, given as a command only
+        raise ModuleError("no module class: a module given only as a command runs as a node (hybrid or distributed)")
     modname, _, clsname = spec.partition(":")
     try:
         mod = importlib.import_module(modname)

@@ -18,6 +18,10 @@ What is checked
       > 0, ``watchdog_s`` and ``handshake_timeout_s`` in (0, ``TIMEOUT_MAX_S``];
     - ``site``, ``mission`` and ``vehicle`` against their schemas (atlas_core.mission,
       atlas_core.vehicle: finite figures, masses > 0, ...);
+    - the roles: one module per role of ``atlas_core.interfaces.ROLE_ORDER``, at most one per
+      optional role (``vis``), whose module names a ``command:`` or a ``class:`` (atlas has no
+      implementation of it) and needs the links it takes over or consumes to fly (the crater
+      camera's images: ``modules.<sen>.params.camera.render: true``);
     - every module's ``params`` built against its class's schema: the class's ``Params``
       attribute, or for the reference implementation of a role its
       ``atlas_core.interfaces.REFERENCE_MODULES`` entry (no model is imported);
@@ -54,7 +58,7 @@ import yaml
 
 from atlas_core.config import ConfigError, as_plain, build, finite
 from atlas_core.faults import parse_faults
-from atlas_core.interfaces import REFERENCE_MODULES, ROLE_ORDER, standard_links
+from atlas_core.interfaces import OPTIONAL_ROLES, REFERENCE_MODULES, ROLE_ORDER, standard_links
 from atlas_core.mission import mission_from
 from atlas_core.vehicle import Vehicle, vehicle_from
 
@@ -416,12 +420,18 @@ def _module(mname: Any, mraw: Any, overridden: Mapping[str, Any]) -> ModuleEntry
         raise ConfigError(f"{mpath}.period_s: must be positive")
     offset_ns = seconds_to_ns(mraw.get("offset_s", 0.0), f"{mpath}.offset_s")
     cls = mraw.get("class", default_class(role))
-    if not isinstance(cls, str) or not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*", cls):
+    if "class" not in mraw and not cls:  # a role without a reference implementation (vis)
+        if mraw.get("command") is None:
+            raise ConfigError(
+                f"{mpath}: atlas has no implementation of the role {role!r}: "
+                "give a command: (an outside node) or a class:"
+            )
+    elif not isinstance(cls, str) or not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*", cls):
         raise ConfigError(f"{mpath}.class: expected 'package.module:Class', got {cls!r}")
     params = mraw.get("params") or {}
     if not isinstance(params, Mapping):
         raise ConfigError(f"{mpath}.params: expected a mapping")
-    schema = params_schema(cls, f"{mpath}.class")
+    schema = params_schema(cls, f"{mpath}.class") if cls else None
     config = build(schema, params, f"{mpath}.params") if schema is not None else None
     env = mraw.get("env") or {}
     if not isinstance(env, Mapping):
@@ -462,6 +472,24 @@ def _param_true(module, dotted: str) -> bool:
             return False
         node = node[key]
     return bool(dotted) and node is True
+
+
+def _check_optional_roles(spec, enabled: bool, by_role: Mapping[str, ModuleEntry], lpath: str, lraw) -> None:
+    """A module of an optional role needs the links it takes over and consumes to fly."""
+    for role in (spec.taken_over_by, *spec.optional_consumers):
+        m = by_role.get(role)
+        if m is None or enabled:
+            continue
+        what = "produces" if role == spec.taken_over_by else "consumes"
+        if "enabled" in lraw:
+            how = f"{lpath}.enabled is false"
+        elif spec.enabled_by:
+            how = f"set modules.{by_role[spec.producer].name}.params.{spec.enabled_by}: true"
+        else:
+            how = "it is off"
+        raise ConfigError(
+            f"modules.{m.name}: the {role} module {what} {spec.topic}, which this scenario does not fly ({how})"
+        )
 
 
 def parse(
@@ -526,10 +554,11 @@ def parse(
     modules = [_module(mname, mraw, overrides.get(mname, {})) for mname, mraw in mods_raw.items()]
     roles = [m.role for m in modules]
     for role in ROLE_ORDER:
-        if roles.count(role) == 0:
+        if roles.count(role) == 0 and role not in OPTIONAL_ROLES:
             raise ConfigError(f"modules: no module has the role {role!r} (missing module {role!r})")
         if roles.count(role) > 1:
-            raise ConfigError(f"modules: more than one module has the role {role!r}")
+            named = ", ".join(m.name for m in modules if m.role == role)
+            raise ConfigError(f"modules: more than one module has the role {role!r} ({named})")
     by_role = {m.role: m for m in modules}
     modules.sort(key=lambda m: ROLE_ORDER.index(m.role))
 
@@ -548,9 +577,10 @@ def parse(
         enabled = lraw.get("enabled", spec.enabled or _param_true(by_role[spec.producer], spec.enabled_by))
         if not isinstance(enabled, bool):
             raise ConfigError(f"{lpath}.enabled: expected true or false")
+        _check_optional_roles(spec, enabled, by_role, lpath, lraw)
         if not enabled:
             continue
-        producer = by_role[spec.producer]
+        producer = by_role.get(spec.taken_over_by) or by_role[spec.producer]
         period = lraw.get("period_s", spec.period_s)
         period_ns = producer.period_ns if period is None else seconds_to_ns(period, f"{lpath}.period_s")
         if period_ns <= 0:
@@ -562,7 +592,7 @@ def parse(
                 topic,
                 spec.type,
                 producer.name,
-                tuple(by_role[r].name for r in spec.consumers),
+                tuple(by_role[r].name for r in (*spec.consumers, *spec.optional_consumers) if r in by_role),
                 period_ns,
                 offset_ns,
                 latency_ns,
@@ -710,7 +740,7 @@ def resolved_params(scen: Scenario) -> dict:
     module as run, defaults included (the typed params ``parse`` built), in schedule order."""
     mods = {}
     for m in scen.modules:
-        entry = {"class": m.cls}
+        entry = {"class": m.cls} if m.cls else {}  # a commanded vis module has no class
         if m.command:  # as the scenario spells it (the interpreter is not resolved)
             entry["command"] = (scen.raw.get("modules") or {}).get(m.name, {}).get("command")
         entry["params"] = as_plain(m.params if m.command or m.config is None else m.config)

@@ -3,8 +3,9 @@
 Sim time is integer nanoseconds. Every module runs at ``offset + k * period``; every link
 publishes at ``offset + k * period`` (a subset of its producer's instants) and a message
 produced at tau is visible to a consumer from ``tau + latency`` on. Within one instant the
-modules run in the fixed order DKE -> SEN -> GNC -> ACT, so a zero-latency message reaches
-a later module in the same instant, and an earlier module at its next instant.
+modules run in the fixed order DKE -> SEN -> (VIS ->) GNC -> ACT (atlas_core.interfaces.ROLE_ORDER,
+VIS an optional role), so a zero-latency message reaches a later module in the same instant,
+and an earlier module at its next instant (ACT's profile to DKE, the GNC telemetry to VIS).
 
 Because every module publishes exactly one message per due output topic, the number of
 messages a consumer must have received before it steps at t is known in advance: that
