@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from atlas_sim.modes.composed import run_composed
+from atlas_sim.modes.hybrid import run_hybrid
 from atlas_sim.montecarlo.campaign import load_campaign, run_mapping
 from atlas_sim.run.scenario import canonical_yaml, load, parse
 from tests.helpers import ROOT, atlas, summary
@@ -54,7 +55,9 @@ def test_there_are_files_to_smoke():
 @pytest.mark.parametrize("kind, path", FILES, ids=IDS)
 def test_composed(kind, path, tmp_path):
     scen = smoke_scenario(kind, path)
-    check(run_composed(scen, str(tmp_path / "run")), scen, tmp_path / "run")
+    # composed with a commanded module (the vis node of vision_candidate.yaml) runs hybrid
+    run = run_hybrid if any(m.command for m in scen.modules) else run_composed
+    check(run(scen, str(tmp_path / "run")), scen, tmp_path / "run")
 
 
 @pytest.mark.slow

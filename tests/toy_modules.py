@@ -128,6 +128,17 @@ class ToySen(Module):
         return StepResult(messages=out)
 
 
+class ToyVis(Module):
+    """A module of the optional vision role: publishes invalid crater fixes (it finds none)."""
+
+    role = "vis"
+
+    def step(self, t_ns, inbox, due):
+        from atlas_msgs.msg import CraterBearings
+
+        return StepResult(messages={tp: CraterBearings(header=header(t_ns), valid=False) for tp in due})
+
+
 class ToyGnc(Module):
     role = "gnc"
 
