@@ -31,7 +31,7 @@ from atlas_io.messages import (
     header,
 )
 from atlas_sen.absnav import AbsNavModel
-from atlas_sen.crater_catalogue import CraterCatalogue
+from atlas_sen.crater_catalogue import run_catalogue
 from atlas_sen.faults import SensorFaults
 from atlas_sen.geometry import Pose, mount_dcm
 from atlas_sen.fixed_sensors import O_DOP, O_IMU, O_LALT, O_RALT, O_ST, R_DOP, R_ST, FixedSensors
@@ -43,11 +43,11 @@ from atlas_sen.ranging import AltimeterModel, DopplerModel
 from atlas_sen.relnav import RelNavModel
 from atlas_sen.star_tracker import StarTrackerModel
 from atlas_core.config import build
-from atlas_core.frames import R_MOON_MEAN_M, dcm_to_quat, site_position_M
+from atlas_core.frames import R_MOON_MEAN_M, dcm_to_quat
 from atlas_core.module import Module, StepResult
 from atlas_io.msgutil import stamp_ns
 from atlas_io.cdr import lean_class
-from atlas_core.seeding import stream, stream_key
+from atlas_core.seeding import stream
 
 from atlas_core.interfaces import (  # the standard links' topic names
     T_TRUTH,
@@ -118,14 +118,7 @@ class SenModule(Module):
 
         def catalogue():
             """The run's crater catalogue: every instance has the same craters (the seed's)."""
-            return CraterCatalogue(
-                p.absnav.catalogue,
-                seed,
-                stream_key(name, "crater_catalogue"),
-                R_MOON_MEAN_M + hgt,
-                site_position_M(lat, lon, hgt),
-                stream(seed, name, "crater_map_tie"),
-            )
+            return run_catalogue(p.absnav.catalogue, seed, name, lat, lon, hgt)
 
         image_abs = T_CRATERS in flies and p.absnav.source == "image"
         image_vo = T_VO in flies and p.relnav.source == "image"
