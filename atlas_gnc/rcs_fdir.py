@@ -46,6 +46,12 @@ Detection and isolation (one test: a bank of CUSUMs, Page 1954; Basseville and N
     force separates the thrusters whose torques are equal (a lower axial and the upper axial
     opposite: a pure-pitch pair). A main-engine switch (engines on or off) clears the CUSUMs
     and masks the test for ``inhibit_s``.
+    An isolation must also explain the residual: the mean innovation of the last four cycles
+    less the mean signature of the isolated hypothesis is within ``explained_max`` innovation
+    scales on every axis; else the residual is not a thruster's (a main engine losing thrust
+    makes a torque and an axial force no single thruster can: 20 % of an offset engine is
+    about 700 N m and 1,200 N), an ``unexplained`` fdir event is reported and the test starts
+    again.
 Reconfiguration
     The failed thruster's column is removed from the allocation (RcsCommand.set_failed);
     a stuck-on thruster's force and torque are taken off the demand as a known disturbance,
@@ -90,6 +96,9 @@ class RcsFdirParams:
     sigma_force_axial_N: float = 100.0  # axial (x_B) one (throttle transients) [N]
     cusum_threshold: float = 24.0  # log-likelihood ratio of an isolation [-]
     increment_max: float = 6.0  # largest CUSUM step per cycle: 4 cycles at least [-]
+    # an isolation needs its hypothesis to explain the residual: the last cycles' mean innovation
+    # less the thruster's signature within this many innovation scales on every axis [-]
+    explained_max: float = 3.0
     floor_torque_Nm: float = 120.0  # reported threshold: floor plus the k-sigma thruster errors [N m]
     baseline_tau_s: float = 20.0  # low-pass of the residual's slow part [s]
     inhibit_s: float = 3.0  # test masked after a main-engine switch [s]
@@ -106,6 +115,7 @@ class RcsFdirParams:
             "sigma_force_axial_N",
             "cusum_threshold",
             "increment_max",
+            "explained_max",
             "floor_torque_Nm",
             "baseline_tau_s",
         ):
@@ -164,6 +174,7 @@ class RcsFdir:
         self.G = np.zeros((2, self.n))  # the same without the clipping (which ranks them)
         self.since = np.zeros((2, self.n), dtype=np.int64)  # cycle after each CUSUM last was zero
         self.recent: list[np.ndarray] = []  # the last innovations
+        self.recent_s: list[tuple] = []  # and the hypotheses' signatures of those cycles
         self.inhibit_until_ns = -1
         self._engines = None
         self.last = None  # (t_s, innovation (6,), threshold) of the last closed cycle
@@ -280,8 +291,10 @@ class RcsFdir:
         e = r - phi @ self.theta if self.n_base > 0 else np.zeros(6)
         self.last = (t_ns * 1e-9, e.copy(), thr)
         self.recent.append(e)
+        self.recent_s.append((s_on, s_off))
         if len(self.recent) > 4:
             del self.recent[0]
+            del self.recent_s[0]
         if t_ns < self.inhibit_until_ns:
             self.g[:] = 0.0
             self.G[:] = 0.0
@@ -314,6 +327,30 @@ class RcsFdir:
         mode = STUCK_ON if m == 0 else STUCK_OFF
         others = np.delete(self.G, j, axis=1)
         res = np.mean(self.recent, axis=0)
+        sig = np.mean([sm[m][:, j] for sm in self.recent_s], axis=0)
+        left = float(np.max(np.abs((res - sig) * self.w)))
+        if left > cfg.explained_max:
+            # no thruster of the hypothesis explains the residual (a main engine's thrust
+            # change, a mass or inertia error): no isolation, the test starts again
+            events.append(
+                (
+                    t_ns,
+                    "fdir",
+                    {
+                        "unit": "rcs",
+                        "action": "unexplained",
+                        "t_s": round(t_ns * 1e-9, 9),
+                        "best": f"rcs.{j} {mode}",
+                        "residual_torque_Nm": [round(float(x), 3) for x in res[3:]],
+                        "residual_force_N": [round(float(x), 3) for x in res[:3]],
+                        "left_sigma": round(left, 3),
+                    },
+                )
+            )
+            self.g[:] = 0.0
+            self.G[:] = 0.0
+            self.since[:] = k + 1
+            return
         detail = {
             "unit": f"rcs.{j}",
             "action": "isolated",

@@ -34,9 +34,11 @@ from tests.helpers import ROOT, alive, atlas, node_pid, summary
 from atlas_sim.bag.bagwriter import bag_file, scan
 from atlas_sim.run.scenario import load
 
-SCENARIOS = sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml"))) + [
-    os.path.join(ROOT, "tests", "scenarios", "falling.yaml")
-]
+# the shipped scenarios that atlas's own modules fly (vision_candidate.yaml flies an outside
+# node: tests/test_vision_node.py checks its bag hybrid and distributed)
+SCENARIOS = [
+    p for p in sorted(glob.glob(os.path.join(ROOT, "scenarios", "*.yaml"))) if all(m.cls for m in load(p).modules)
+] + [os.path.join(ROOT, "tests", "scenarios", "falling.yaml")]
 TERMINAL = os.path.join(ROOT, "scenarios", "terminal.yaml")
 SHORT_NS = 12_000_000_000  # 12 s of sim time: a dozen batches
 
