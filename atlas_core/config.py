@@ -33,6 +33,13 @@ class ConfigError(ValueError):
     """A scenario entry is wrong; the message starts with its dotted path."""
 
 
+def check_keys(mapping, known, path: str) -> None:
+    """Refuse the first key of ``mapping`` not in ``known``: ``<path>.<key>: unknown key (known: ...)``."""
+    for k in mapping:
+        if k not in known:
+            raise ConfigError(f"{path}.{k}: unknown key (known: {', '.join(sorted(known))})")
+
+
 @dataclass(frozen=True)
 class Limit:
     """Range of a number: ``gt``/``ge`` below, ``lt``/``le`` above (None: unbounded)."""
@@ -170,9 +177,7 @@ def build(cls: type, mapping: Mapping[str, Any] | None, path: str, base=None):
     mapping = dict(mapping or {})
     hints = _type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
-    for key in mapping:
-        if key not in names:
-            raise ConfigError(f"{path}.{key}: unknown key (known: {', '.join(sorted(names))})")
+    check_keys(mapping, names, path)
     limits = getattr(cls, "LIMITS", None) or {}
     kwargs = {}
     for f in dataclasses.fields(cls):

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from typing import Any
 from collections.abc import Mapping, Sequence
 
-from atlas_core.config import ConfigError
+from atlas_core.config import ConfigError, check_keys
 
 N_RCS = 24
 
@@ -183,9 +183,7 @@ def parse_faults(raw: Any, n_engines: int, path: str = "faults") -> tuple[Fault,
         p = f"{path}[{i}]"
         if not isinstance(f, Mapping):
             raise ConfigError(f"{p}: expected a mapping (unit, mode, at_s or when, ...)")
-        for k in f:
-            if k not in FAULT_KEYS:
-                raise ConfigError(f"{p}.{k}: unknown key (known: {', '.join(sorted(FAULT_KEYS))})")
+        check_keys(f, FAULT_KEYS, p)
         for k in ("unit", "mode"):
             if k not in f:
                 raise ConfigError(f"{p}: no {k}")

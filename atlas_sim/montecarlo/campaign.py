@@ -42,7 +42,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from atlas_core.config import ConfigError
+from atlas_core.config import ConfigError, check_keys
 from atlas_sim.montecarlo.dispersions import check_spec, draw
 from atlas_sim.run.scenario import default_class, params_schema, parse, read_yaml_mapping, set_path
 
@@ -105,9 +105,7 @@ def load_campaign(path: str) -> Campaign:
             runs=10,
             path=os.path.abspath(path),
         )
-    for k in raw:
-        if k not in CAMPAIGN_KEYS:
-            raise ConfigError(f"campaign.{k}: unknown key (known: {', '.join(sorted(CAMPAIGN_KEYS))})")
+    check_keys(raw, CAMPAIGN_KEYS, "campaign")
     scen_path = raw["scenario"]
     if not isinstance(scen_path, str):
         raise ConfigError("campaign.scenario: expected a path to a scenario file")

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from typing import Any
 from collections.abc import Mapping
 
-from atlas_core.config import ConfigError
+from atlas_core.config import ConfigError, check_keys
 from atlas_sim.analysis.faults import table_columns as fault_columns
 
 TD = ("v_vertical_mps", "v_horizontal_mps", "tilt_deg", "rate_dps", "miss_m")
@@ -321,9 +321,7 @@ def parse_requirements(raw) -> tuple[Requirement, ...]:
         where = f"campaign.requirements[{i}]"
         if not isinstance(e, Mapping):
             raise ConfigError(f"{where}: expected a mapping with name, metric and require")
-        for k in e:
-            if k not in REQ_KEYS:
-                raise ConfigError(f"{where}.{k}: unknown key (known: {', '.join(sorted(REQ_KEYS))})")
+        check_keys(e, REQ_KEYS, where)
         name = e.get("name", f"req{i}")
         if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", name):
             raise ConfigError(f"{where}.name: expected a short identifier, got {name!r}")

@@ -56,7 +56,7 @@ from collections.abc import Mapping, Sequence
 
 import yaml
 
-from atlas_core.config import ConfigError, as_plain, build, finite
+from atlas_core.config import ConfigError, as_plain, build, check_keys, finite
 from atlas_core.faults import parse_faults
 from atlas_core.interfaces import OPTIONAL_ROLES, REFERENCE_MODULES, ROLE_ORDER, standard_links
 from atlas_core.mission import mission_from
@@ -201,9 +201,7 @@ SITE_RANGES = {"lat_deg": (-90.0, 90.0), "lon_deg": (-360.0, 360.0), "height_m":
 def _check_keys(mapping: Mapping, known: set, path: str) -> None:
     if not isinstance(mapping, Mapping):
         raise ConfigError(f"{path}: expected a mapping, got {type(mapping).__name__}")
-    for k in mapping:
-        if k not in known:
-            raise ConfigError(f"{path}.{k}: unknown key (known: {', '.join(sorted(known))})")
+    check_keys(mapping, known, path)
 
 
 def check_tree(value: Any, path: str = "", depth: int = 0) -> None:
