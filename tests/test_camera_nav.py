@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from atlas_sim.analysis import camera_nav as cn
-from atlas_sim.analysis.bagread import read_bag
+from atlas_sim.analysis.bagread import CAMERA_TOPICS, TOPIC_FIELDS, read_bag
 from atlas_sim.modes.composed import run_composed
 from atlas_sim.run.scenario import load
 from tests.helpers import ROOT
@@ -24,7 +24,8 @@ NO_MAP_ERROR = [
 def _fly(tmp_path, scenario, sets, t_s):
     scen = load(os.path.join(ROOT, "scenarios", scenario), sets=sets)
     run_composed(dataclasses.replace(scen, t_max_ns=int(t_s * 1e9)), str(tmp_path / "run"))
-    return read_bag(str(tmp_path / "run" / "bag"))
+    # the measurements as a run with an image path has them read (here: the models' own)
+    return read_bag(str(tmp_path / "run" / "bag"), {**TOPIC_FIELDS, **CAMERA_TOPICS})
 
 
 def test_crater_bearing_errors_are_the_models_noise_when_the_map_is_exact(tmp_path):

@@ -65,9 +65,10 @@ TOPIC_FIELDS = {
     "/atlas/act/telemetry": ("thrust_me_n", "me_on", "rcs_on_time_s", "fault_count"),
     "/atlas/act/gauging": ("total_kg", "sigma_kg"),
     "/atlas/sen/hda": ("valid", "divert_index", "r_target_l_m", "trigger_altitude_m"),
-    # the crater and VO measurements, and the performance models' beside an image path
-    **_camera_nav.TOPICS,
 }
+# read with the default topics where the bag holds a performance model's measurement beside an
+# image path (the comparison of atlas_sim.analysis.camera_nav): the crater and VO measurements
+CAMERA_TOPICS = _camera_nav.TOPICS
 EVENTS_TOPIC = "/atlas/events"
 #: message type -> (string array field, the array fields it names element by element)
 ARRAY_LABELS = {"atlas_msgs/msg/GncTelemetry": ("sensor_names", ("rejected", "accepted"))}
@@ -132,7 +133,8 @@ def _parse_each(reader, msgtype: str, data: list[bytes], fields: tuple[str, ...]
 
 
 def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> dict:
-    """Read ``topics`` (default TOPIC_FIELDS) and the events of a bag.
+    """Read ``topics`` (default TOPIC_FIELDS, and CAMERA_TOPICS where the bag holds the
+    performance models' measurements beside an image path) and the events of a bag.
 
     Parameters
     ----------
@@ -158,7 +160,7 @@ def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> 
     if not os.path.isfile(os.path.join(bag_dir, "metadata.yaml")):
         raise BagError(f"{bag_dir}: not a rosbag2 bag (no metadata.yaml)")
     try:
-        return _read_bag(bag_dir, TOPIC_FIELDS if topics is None else topics)
+        return _read_bag(bag_dir, topics)
     except BagError:
         raise
     except Exception as exc:  # noqa: BLE001 - any reader or decoder failure is a bag error
@@ -168,7 +170,7 @@ def read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None = None) -> 
         ) from exc
 
 
-def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
+def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]] | None) -> dict:
     import json
 
     from rosbags.highlevel import AnyReader
@@ -178,6 +180,9 @@ def _read_bag(bag_dir: str, topics: dict[str, tuple[str, ...]]) -> dict:
 
     with AnyReader([Path(bag_dir)]) as reader:
         result["counts"] = {c.topic: c.msgcount for c in reader.connections}
+        if topics is None:
+            image_path = any(t in result["counts"] for t in _camera_nav.MODEL_TOPICS)
+            topics = {**TOPIC_FIELDS, **CAMERA_TOPICS} if image_path else TOPIC_FIELDS
         conns = [c for c in reader.connections if c.topic in topics or c.topic == EVENTS_TOPIC]
         raws: dict[str, list[bytes]] = {}
         types: dict[str, str] = {}

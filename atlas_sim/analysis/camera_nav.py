@@ -31,6 +31,7 @@ CRATER_FIELDS = ("valid", "n", "q_bc", "r_cb_b_m", "los_c", "r_crater_m_m", "sig
 VO_FIELDS = ("valid", "tracking_lost", "t_prev_key_ns", "q_bc", "u_motion_c", "sigma_rad", "n_features")
 PATHS = {"craters": (T_CRATERS, T_CRATERS_MODEL), "vo": (T_VO, T_VO_MODEL)}
 TOPICS = {T_CRATERS: CRATER_FIELDS, T_CRATERS_MODEL: CRATER_FIELDS, T_VO: VO_FIELDS, T_VO_MODEL: VO_FIELDS}
+MODEL_TOPICS = (T_CRATERS_MODEL, T_VO_MODEL)
 
 
 def _camera(truth: dict, i: int, q_bc, r_cb_b) -> tuple[np.ndarray, np.ndarray]:
