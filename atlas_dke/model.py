@@ -434,17 +434,30 @@ class DkeModel:
         return out
 
     def touchdown_state(self, tr: dict | None = None) -> dict:
-        """Touchdown figures of the current state: v_vertical_mps, v_horizontal_mps, tilt_deg, rate_dps, r_BL_L_m."""
+        """Touchdown figures of the current state: v_vertical_mps, v_horizontal_mps, tilt_deg, rate_dps, r_BL_L_m.
+
+        Vertical is the local vertical at the vehicle (the radial from the Moon's centre,
+        expressed in L), not L's: after a land-long re-plan the lander touches down up to
+        some 200 km from the site, where L's vertical is 6-7 deg off the local one.
+        """
         tr = tr or self.truth()
         vL = tr["v_bl_l_mps"]
-        q = tr["q_lb"]
-        w, x_, y_, z_ = q
-        c20 = 2.0 * (x_ * z_ - w * y_)  # (C_LB)[2, 0]: up component of +x_B
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, c20))))
+        rL = tr["r_bl_l_m"]
+        r_c = self.site.radius_m + self.site.height_m  # the Moon's centre is at (0, 0, -r_c) in L (ENU)
+        u = (rL[0], rL[1], rL[2] + r_c)
+        nu = math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)
+        u = (u[0] / nu, u[1] / nu, u[2] / nu)
+        w, x_, y_, z_ = tr["q_lb"]
+        # +x_B in L: the first column of C_LB
+        xb = (1.0 - 2.0 * (y_ * y_ + z_ * z_), 2.0 * (x_ * y_ + w * z_), 2.0 * (x_ * z_ - w * y_))
+        c_up = xb[0] * u[0] + xb[1] * u[1] + xb[2] * u[2]
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, c_up))))
+        v_up = vL[0] * u[0] + vL[1] * u[1] + vL[2] * u[2]
+        v_h = math.sqrt(max(vL[0] ** 2 + vL[1] ** 2 + vL[2] ** 2 - v_up * v_up, 0.0))
         om = tr["omega_bi_b_radps"]
         return {
-            "v_vertical_mps": float(vL[2]),
-            "v_horizontal_mps": float(math.hypot(vL[0], vL[1])),
+            "v_vertical_mps": float(v_up),
+            "v_horizontal_mps": float(v_h),
             "tilt_deg": tilt,
             "rate_dps": math.degrees(math.sqrt(om[0] ** 2 + om[1] ** 2 + om[2] ** 2)),
             "r_BL_L_m": [float(a) for a in tr["r_bl_l_m"]],

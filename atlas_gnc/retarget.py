@@ -30,8 +30,8 @@ Assumptions: a spherical Moon, Moon-fixed frame taken as inertial over the predi
 (Coriolis about 0.01 m/s^2 at orbital speed: some 100 m over the remaining braking); the
 engine set left is flown to the end of braking. Limitations: a shift downrange only (no
 crossrange or uprange solution); the approach's propellant is a delta-v budget, not a
-prediction of the approach flown; the site frame L (and so the touchdown figures) stays the
-original site's, and the HDA diverts are still judged against the original site (their
+prediction of the approach flown; the site frame L stays the original site's (DKE judges
+the touchdown against the local vertical), and the HDA diverts are still judged against the original site (their
 total-shift limit refuses them after a land-long).
 """
 

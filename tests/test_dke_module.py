@@ -125,6 +125,33 @@ def test_touchdown_ends_the_run_with_an_event():
     assert abs(np.array(tr.r_bl_l_m)[2] - 1.5) < 0.01  # the event state: feet on the ground
 
 
+def test_touchdown_far_from_the_site_is_judged_against_the_local_vertical():
+    """180 km east of the site (a land-long re-plan), upright on the local vertical and
+    descending along it at 1 m/s: L's vertical is 5.9 deg off there, the local one is the truth."""
+    mod = DkeModule({"gravity": {"model": "point_mass"}}, _ctx())
+    site = frames.Site(SITE["lat_deg"], SITE["lon_deg"], SITE["height_m"])
+    r_c = site.radius_m + site.height_m
+    a = 180e3 / r_c
+    up = np.array([math.sin(a), 0.0, math.cos(a)])
+    r_L = np.array([r_c * math.sin(a), 0.0, r_c * math.cos(a) - r_c]) + 1.8 * up
+    r, v = site.site_to_inertial(0.0, r_L, -1.0 * up)
+    C_LB = np.column_stack([up, [0.0, 1.0, 0.0], np.cross(up, [0.0, 1.0, 0.0])])
+    q = frames.dcm_to_quat(site.C_IL(0.0) @ C_LB)
+    mod.model = DkeModel(mod.cfg, mod.ctx.vehicle, SITE, {}, initial=(r, v, q, [0.0, 0.0, 0.0]))
+    mod.step(0, {}, frozenset({TRUTH, IMU}))
+    for i in range(1, 40):
+        res = mod.step(i * P, {}, frozenset({TRUTH, IMU}))
+        if res.terminate:
+            break
+    d = json.loads(res.events[0].detail_json)
+    assert res.outcome == "landed", d
+    assert d["tilt_deg"] < 0.05 and d["v_horizontal_mps"] < 0.02
+    g = frames.MU_MOON_M3PS2 / r_c**2  # free fall over the 0.3 m to the feet
+    assert d["v_vertical_mps"] == pytest.approx(-math.sqrt(1.0 + 2.0 * g * 0.3), abs=0.01)
+    # L's own vertical would have called it crashed: tilted by the arc angle
+    assert math.degrees(math.acos(C_LB[2, 0])) == pytest.approx(5.94, abs=0.01)
+
+
 def test_bad_params_name_the_key():
     with pytest.raises(ConfigError, match="modules.dke.params.gravity: model"):
         DkeModule({"gravity": {"model": "egm"}}, _ctx())
