@@ -58,7 +58,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from atlas_core.frames import G0_MPS2
-from atlas_core.rcs_geometry import force_torque_matrix
+from atlas_core.jit import kernel
+from atlas_core.rcs_geometry import cross_rows
 
 
 @dataclass(slots=True)
@@ -92,6 +93,59 @@ class Detection:
         }
 
 
+@kernel
+def engine_advance(on, t_switch, thr, u, y, t_s, dt, on_delay, off_delay, buildup_tau, tailoff_tau, rate_max):
+    """The on-board engine model over (t - dt, t]: the throttle references u and thrust
+    fractions y (n,) advanced in place; returns (the mean of sum_i y_i over the interval [-],
+    whether a reference slewed at the rate limit)."""
+    mean = 0.0
+    slewed = False
+    du_max = rate_max * dt
+    for i in range(y.shape[0]):
+        y0 = y[i]
+        target, tau = y0, 0.0  # held through the ignition and shutdown delays
+        if on[i] and t_s - t_switch[i] >= on_delay:
+            du = thr[i] - u[i]
+            if abs(du) > du_max:
+                du = math.copysign(du_max, du)
+                slewed = True
+            u[i] += du
+            target, tau = u[i], buildup_tau
+        elif not on[i] and t_s - t_switch[i] >= off_delay:
+            target, tau = 0.0, tailoff_tau
+        a = math.exp(-dt / tau) if tau > 0.0 else 1.0
+        # the mean of y(s) = target + (y0 - target) exp(-s / tau) over the interval
+        mean += target + (y0 - target) * ((1.0 - a) * tau / dt if tau > 0.0 else 1.0)
+        y[i] = target + (y0 - target) * a
+    return mean, slewed
+
+
+@kernel
+def commanded_torque(y, F, pos, com, rcs_fired, R, D, u, tau):
+    """The commanded torque about the CoM into tau (3,) [N m]: the engines' modelled thrust
+    y F at their positions pos (n, 3), and, if ``rcs_fired``, the RCS's cycle-mean thrusts u
+    [N] through R u - com x (D u) (R the torques about the origin, D the directions, (3, m))."""
+    tau[0] = 0.0
+    tau[1] = 0.0
+    tau[2] = 0.0
+    for i in range(y.shape[0]):
+        Fi = y[i] * F
+        tau[1] += (pos[i, 2] - com[2]) * Fi
+        tau[2] -= (pos[i, 1] - com[1]) * Fi
+    if rcs_fired:
+        f0 = f1 = f2 = 0.0
+        for j in range(u.shape[0]):
+            tau[0] += R[0, j] * u[j]
+            tau[1] += R[1, j] * u[j]
+            tau[2] += R[2, j] * u[j]
+            f0 += D[0, j] * u[j]
+            f1 += D[1, j] * u[j]
+            f2 += D[2, j] * u[j]
+        tau[0] -= com[1] * f2 - com[2] * f1
+        tau[1] -= com[2] * f0 - com[0] * f2
+        tau[2] -= com[0] * f1 - com[1] * f0
+
+
 class EngineModel:
     """The on-board model of the engines' response to their commands (fractions of F_max)."""
 
@@ -102,51 +156,38 @@ class EngineModel:
 
     def reset(self) -> None:
         n = self.n
-        self.on = [False] * n  # commanded
-        self.thr = [0.5] * n
-        self.t_switch = [-math.inf] * n  # last on/off command change [s]
+        self.on = np.zeros(n, dtype=np.bool_)  # commanded
+        self.thr = np.full(n, 0.5)
+        self.t_switch = np.full(n, -math.inf)  # last on/off command change [s]
         self.t_slew = -math.inf  # last step at the throttle-rate limit [s]
         self.u = np.zeros(n)  # throttle reference
         self.y = np.zeros(n)  # thrust fraction
 
     def command(self, t_s: float, on, thr) -> None:
         for i in range(self.n):
-            if bool(on[i]) != self.on[i]:
+            o = bool(on[i])
+            if o != self.on[i]:
                 self.t_switch[i] = t_s
-                self.on[i] = bool(on[i])
-                if self.on[i]:
+                self.on[i] = o
+                if o:
                     self.u[i] = thr[i]  # at ignition the reference jumps to the command
-            self.thr[i] = float(thr[i])
+            self.thr[i] = thr[i]
 
     def advance(self, t_s: float, dt: float) -> float:
         """Advance over (t - dt, t]; the mean of sum_i y_i over the interval [-]."""
         c = self.cfg
-        mean = 0.0
-        du_max = c.throttle_rate_max_ps * dt
-        for i in range(self.n):
-            y0 = self.y[i]
-            target, tau = y0, 0.0  # held through the ignition and shutdown delays
-            if self.on[i] and t_s - self.t_switch[i] >= c.on_delay_s:
-                du = self.thr[i] - self.u[i]
-                if abs(du) > du_max:
-                    du = math.copysign(du_max, du)
-                    self.t_slew = t_s
-                self.u[i] += du
-                target, tau = self.u[i], c.buildup_tau_s
-            elif not self.on[i] and t_s - self.t_switch[i] >= c.off_delay_s:
-                target, tau = 0.0, c.tailoff_tau_s
-            a = math.exp(-dt / tau) if tau > 0.0 else 1.0
-            y1 = target + (y0 - target) * a
-            # the mean of y(s) = target + (y0 - target) exp(-s / tau) over the interval
-            mean += target + (y0 - target) * ((1.0 - a) * tau / dt if tau > 0.0 else 1.0)
-            self.y[i] = y1
+        mean, slewed = engine_advance(
+            self.on, self.t_switch, self.thr, self.u, self.y, t_s, dt,
+            c.on_delay_s, c.off_delay_s, c.buildup_tau_s, c.tailoff_tau_s, c.throttle_rate_max_ps,
+        )  # fmt: skip
+        if slewed:
+            self.t_slew = t_s
         return mean
 
     def settled(self, t_s: float) -> bool:
-        c = self.cfg
-        if t_s - self.t_slew < c.settle_s:
+        if t_s - self.t_slew < self.cfg.settle_s:
             return False
-        return all(t_s - ts >= c.settle_s for ts in self.t_switch)
+        return bool((t_s - self.t_switch >= self.cfg.settle_s).all())
 
 
 class EngineFdir:
@@ -162,6 +203,11 @@ class EngineFdir:
         self.rcs_d = np.asarray(rcs_d_B, dtype=float)
         self.rcs_F = float(rcs_thrust_N)
         self.rcs_cycle = float(rcs_cycle_s)
+        # the RCS torque about a point c is sum_i u_i (r_i - c) x d_i = R u - c x (D u):
+        # R (3, n) the torques about the body origin, D (3, n) the directions
+        self.rcs_R = cross_rows(self.rcs_r, self.rcs_d, np.empty((3, self.rcs_r.shape[0])))
+        self.rcs_D = np.ascontiguousarray(self.rcs_d.T)
+        self.rcs_fired = False
         self.model = EngineModel(cfg, self.n)
         self.reset()
 
@@ -171,6 +217,7 @@ class EngineFdir:
         self.t_ns = None  # last IMU sample used
         self.omega = None  # mean body rate of the last step [rad/s]
         self.rcs_u = np.zeros(self.rcs_r.shape[0])  # RCS thrust of the last command, cycle mean [N]
+        self.rcs_fired = False
         self.count = 0
         self.window = []  # (dt, r, f_exp, m, tau_exp (3,)) of the steps since the first exceedance
         self.omega_start = None
@@ -184,7 +231,10 @@ class EngineFdir:
         """The commands issued at t_ns (engine switches and throttles, RCS on-times [s])."""
         self.model.command(t_ns * 1e-9, on, thr)
         if rcs_on_time_s is not None:
-            self.rcs_u[:] = np.asarray(rcs_on_time_s) / self.rcs_cycle * self.rcs_F
+            u = self.rcs_u
+            u[:] = rcs_on_time_s
+            u *= self.rcs_F / self.rcs_cycle
+            self.rcs_fired = bool(u.any())
 
     def update(self, t_ns: int, imu, mass_kg: float, com_B, J_B) -> Detection | None:
         """Test the IMU samples of a step (samples.ImuSample, in time order); the detection,
@@ -209,14 +259,9 @@ class EngineFdir:
         f_exp = ysum * self.F / mass_kg
         f_meas = dv[0] / dt
         # the commanded torque about the CoM: engines (modelled thrust) and the RCS's last command
-        tau = np.zeros(3)
-        com = np.asarray(com_B, dtype=float)
-        for i in range(self.n):
-            Fi = model.y[i] * self.F
-            tau[1] += (self.pos[i, 2] - com[2]) * Fi
-            tau[2] -= (self.pos[i, 1] - com[1]) * Fi
-        if np.any(self.rcs_u):
-            tau += force_torque_matrix(self.rcs_r, self.rcs_d, com)[3:] @ self.rcs_u
+        tau = np.empty(3)
+        com = np.ascontiguousarray(com_B, dtype=float)
+        commanded_torque(model.y, self.F, self.pos, com, self.rcs_fired, self.rcs_R, self.rcs_D, self.rcs_u, tau)
         step = (dt, 0.0, f_exp, mass_kg, tau)
         omega_prev, self.omega = self.omega, omega
         self.tested = bool(cfg.enabled and settled and ysum >= cfg.min_thrust_frac and omega_prev is not None)

@@ -76,7 +76,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from atlas_core.rcs_geometry import cross3, force_torque_matrix
+from atlas_core.jit import kernel
 
 STUCK_ON, STUCK_OFF = "stuck_on", "stuck_off"
 F_REF_N = 10_000.0  # the main engines' thrust scale of the baseline's regressor [N]
@@ -125,6 +125,150 @@ class RcsFdirParams:
             raise ValueError("rcs_fdir.command_lag_cycles: must be >= 0")
 
 
+N_RECENT = 4  # cycles of the explained-residual check
+
+
+@kernel
+def close_cycle(
+    r_B, d_B, F, T, dl, failed, err_s, err_m, com, J, dth0, dth1, on0, on1, tau_me, F_me, mass, dv0, res, s_on, s_off
+):
+    """The residual res (6,) [F N, tau N m] of a cycle and its hypotheses' signatures
+    (6, n) stuck on / off, from the cycle's and its successor's terms; returns
+    (the reported threshold's error part [N m], |F_ME| [N]). Columns of ``failed`` thrusters
+    are zero. ``tau_me`` is the mean of the two cycles' main-engine torques."""
+    n = r_B.shape[0]
+    w0 = np.empty(3)
+    wd = np.empty(3)
+    wm = np.empty(3)
+    for a in range(3):
+        w0[a] = dth0[a] / T
+        wd[a] = dth1[a] / T - w0[a]
+        wm[a] = 0.5 * (w0[a] + dth1[a] / T)
+    # J (w1 - w0), w x J w
+    Jd = np.zeros(3)
+    Jw = np.zeros(3)
+    for a in range(3):
+        for b in range(3):
+            Jd[a] += J[a, b] * wd[b]
+            Jw[a] += J[a, b] * wm[b]
+    tq = np.zeros(3)
+    fc = np.zeros(3)
+    err2 = 0.0
+    for i in range(n):
+        lx = r_B[i, 0] - com[0]
+        ly = r_B[i, 1] - com[1]
+        lz = r_B[i, 2] - com[2]
+        dx, dy, dz = d_B[i, 0], d_B[i, 1], d_B[i, 2]
+        bx = ly * dz - lz * dy
+        by = lz * dx - lx * dz
+        bz = lx * dy - ly * dx
+        a_ = min(on0[i], T - dl)
+        b_ = min(on1[i], T - dl)
+        cw = a_ * (dl + 0.5 * a_) / T + b_ * (1.0 - (dl + 0.5 * b_) / T)
+        tq[0] += bx * F * cw
+        tq[1] += by * F * cw
+        tq[2] += bz * F * cw
+        fo = F * on0[i] / T
+        fc[0] += dx * fo
+        fc[1] += dy * fo
+        fc[2] += dz * fo
+        lever = math.sqrt(lx * lx + ly * ly + lz * lz)
+        bn = math.sqrt(bx * bx + by * by + bz * bz)
+        e = (err_s * bn + err_m * lever) * F * cw / T
+        err2 += e * e
+        if failed[i]:
+            for a in range(6):
+                s_on[a, i] = 0.0
+                s_off[a, i] = 0.0
+        else:
+            son = F * (T - on0[i]) / T
+            soff = F * on0[i] / T
+            ton = F * (T - cw) / T
+            toff = F * cw / T
+            s_on[0, i] = dx * son
+            s_on[1, i] = dy * son
+            s_on[2, i] = dz * son
+            s_on[3, i] = bx * ton
+            s_on[4, i] = by * ton
+            s_on[5, i] = bz * ton
+            s_off[0, i] = -dx * soff
+            s_off[1, i] = -dy * soff
+            s_off[2, i] = -dz * soff
+            s_off[3, i] = -bx * toff
+            s_off[4, i] = -by * toff
+            s_off[5, i] = -bz * toff
+    res[3] = (Jd[0] - tq[0]) / T + (wm[1] * Jw[2] - wm[2] * Jw[1]) - tau_me[0]
+    res[4] = (Jd[1] - tq[1]) / T + (wm[2] * Jw[0] - wm[0] * Jw[2]) - tau_me[1]
+    res[5] = (Jd[2] - tq[2]) / T + (wm[0] * Jw[1] - wm[1] * Jw[0]) - tau_me[2]
+    for a in range(3):
+        res[a] = mass * dv0[a] / T - F_me[a] - fc[a]
+    return math.sqrt(err2), math.sqrt(F_me[0] * F_me[0] + F_me[1] * F_me[1] + F_me[2] * F_me[2])
+
+
+@kernel
+def cusum_update(e, w, s_on, s_off, half_margin, inc_max, k, failed, g, G, since):
+    """One cycle of the CUSUM bank on the innovation e (6,): g (clipped increments) and G
+    (unclipped) of each hypothesis (2, n), the cycle after each g last was zero; the largest g."""
+    n = g.shape[1]
+    z = np.empty(6)
+    for a in range(6):
+        z[a] = e[a] * w[a]
+    gmax = 0.0
+    for m in range(2):
+        S = s_on if m == 0 else s_off
+        for j in range(n):
+            if failed[j]:
+                g[m, j] = 0.0
+                G[m, j] = 0.0
+                continue
+            zq = 0.0
+            qq = 0.0
+            for a in range(6):
+                q = S[a, j] * w[a]
+                zq += z[a] * q
+                qq += q * q
+            inc = zq - half_margin * qq
+            Gj = G[m, j] + inc
+            G[m, j] = Gj if Gj > 0.0 else 0.0
+            inc = min(max(inc, -inc_max), inc_max)
+            gj = g[m, j] + inc
+            if gj <= 0.0:
+                gj = 0.0
+                since[m, j] = k + 1
+            g[m, j] = gj
+            if gj > gmax:
+                gmax = gj
+    return gmax
+
+
+@kernel
+def baseline_fit(lam, p_max, phi, r, theta, P):
+    """One step of the baseline's exponentially weighted least squares: theta (2, 6), P (2, 2)."""
+    p0 = P[0, 0] * phi[0] + P[0, 1] * phi[1]
+    p1 = P[1, 0] * phi[0] + P[1, 1] * phi[1]
+    den = lam + phi[0] * p0 + phi[1] * p1
+    k0 = p0 / den
+    k1 = p1 / den
+    for a in range(6):
+        inn = r[a] - (phi[0] * theta[0, a] + phi[1] * theta[1, a])
+        theta[0, a] += k0 * inn
+        theta[1, a] += k1 * inn
+    a00 = (P[0, 0] - k0 * p0) / lam
+    a01 = (P[0, 1] - k0 * p1) / lam
+    a10 = (P[1, 0] - k1 * p0) / lam
+    a11 = (P[1, 1] - k1 * p1) / lam
+    tr = a00 + a11
+    if tr > p_max:
+        f = p_max / tr
+        a00 *= f
+        a01 *= f
+        a10 *= f
+        a11 *= f
+    P[0, 0] = a00
+    P[1, 1] = a11
+    P[0, 1] = P[1, 0] = 0.5 * (a01 + a10)
+
+
 class _Cycle:
     """What is known of one actuator cycle: the command flown, the model terms, the IMU sums."""
 
@@ -163,21 +307,28 @@ class RcsFdir:
         self.reset()
 
     def reset(self) -> None:
+        n = self.n
         self.cycles: dict[int, _Cycle] = {}
         self.failed: dict[int, str] = {}  # thruster -> mode, isolated
+        self.failed_mask = np.zeros(n, dtype=np.bool_)
         # the baseline's least-squares fit: coefficients (2, 6) of [1, |F_ME| / F_REF] for
         # [F (3) N, tau (3) N m], and their information's inverse (2, 2)
         self.theta = np.zeros((2, 6))
         self.P = np.eye(2) * BASE_P0
         self.n_base = 0
-        self.g = np.zeros((2, self.n))  # CUSUM of each hypothesis: (stuck on, stuck off) x thruster
-        self.G = np.zeros((2, self.n))  # the same without the clipping (which ranks them)
-        self.since = np.zeros((2, self.n), dtype=np.int64)  # cycle after each CUSUM last was zero
-        self.recent: list[np.ndarray] = []  # the last innovations
-        self.recent_s: list[tuple] = []  # and the hypotheses' signatures of those cycles
+        self.g = np.zeros((2, n))  # CUSUM of each hypothesis: (stuck on, stuck off) x thruster
+        self.G = np.zeros((2, n))  # the same without the clipping (which ranks them)
+        self.since = np.zeros((2, n), dtype=np.int64)  # cycle after each CUSUM last was zero
+        # the last N_RECENT cycles' innovations and hypotheses' signatures (a ring)
+        self.recent_e = np.zeros((N_RECENT, 6))
+        self.recent_s = np.zeros((N_RECENT, 2, 6, n))
+        self.n_recent = 0
         self.inhibit_until_ns = -1
         self._engines = None
         self.last = None  # (t_s, innovation (6,), threshold) of the last closed cycle
+        self._res = np.zeros(6)
+        self._tau = np.zeros(3)
+        self._phi = np.zeros(2)
 
     # ------------------------------------------------------------------ inputs
     def _cycle(self, k: int) -> _Cycle:
@@ -214,37 +365,6 @@ class RcsFdir:
             c.dv += s.dv_B_mps
             c.covered += s.dt_s
 
-    # ------------------------------------------------------------------ model
-    def _weights(self, on_k, on_k1):
-        """c_i [s] of the momentum from the middle of cycle k to the middle of cycle k + 1."""
-        T, dl = self.T, self.cfg.valve_delay_s
-        a = np.minimum(on_k, T - dl)
-        b = np.minimum(on_k1, T - dl)
-        return a * (dl + 0.5 * a) / T + b * (1.0 - (dl + 0.5 * b) / T)
-
-    def _close(self, c0: _Cycle, c1: _Cycle):
-        """(residual (6,) [F N, tau N m], threshold [N m], signatures stuck on / off (6, n)) of cycle c0."""
-        T, F = self.T, self.F
-        B = force_torque_matrix(self.r, self.d, c0.com)
-        Bt = B[3:]
-        J = c0.J
-        w0, w1 = c0.dth / T, c1.dth / T
-        cw = self._weights(c0.on, c1.on)
-        wm = 0.5 * (w0 + w1)
-        r_tau = (J @ (w1 - w0) - Bt @ (F * cw)) / T + cross3(wm, J @ wm) - 0.5 * (c0.tau_me + c1.tau_me)
-        r_F = c0.mass * c0.dv / T - c0.F_me - B[:3] @ (F * c0.on / T)
-        lever = np.linalg.norm(self.r - c0.com[None, :], axis=1)
-        bn = np.linalg.norm(Bt, axis=0)
-        err = (self._err_s * bn + self._err_m * lever) * F * cw / T
-        thr = self.cfg.floor_torque_Nm + float(np.sqrt(err @ err))
-        # stuck on: on all of both cycles from their start (c = T)
-        s_on = np.vstack([B[:3] * (F * (T - c0.on) / T), Bt * (F * (T - cw) / T)])
-        s_off = -np.vstack([B[:3] * (F * c0.on / T), Bt * (F * cw / T)])
-        for j in self.failed:
-            s_on[:, j] = 0.0
-            s_off[:, j] = 0.0
-        return np.concatenate([r_F, r_tau]), thr, s_on, s_off, float(np.linalg.norm(c0.F_me)) / F_REF_N
-
     # ------------------------------------------------------------------ step
     def update(self, t_ns: int) -> tuple[list, list]:
         """Close every cycle whose IMU data and successor are complete; returns the events
@@ -253,81 +373,94 @@ class RcsFdir:
         if not self.cfg.enabled:
             self.cycles.clear()
             return events, found
-        ks = sorted(self.cycles)
-        for k in ks:
+        for k in sorted(self.cycles):
             c0, c1 = self.cycles.get(k), self.cycles.get(k + 1)
             if c1 is None or c0.mass <= 0.0 or c1.mass <= 0.0:
                 continue
             if c0.covered < self.T - 1e-6 or c1.covered < self.T - 1e-6:
                 continue
-            r, thr, s_on, s_off, fme = self._close(c0, c1)
             del self.cycles[k]
-            self._test(t_ns, k, r, fme, thr, s_on, s_off, events, found)
+            self._test(t_ns, k, c0, c1, events, found)
         # drop stale cycles (a gap in the IMU data)
         for k in list(self.cycles):
             if (k + 4) * self.T_ns < t_ns:
                 del self.cycles[k]
         return events, found
 
-    def _fit(self, phi: np.ndarray, r: np.ndarray) -> None:
-        """One step of the baseline's exponentially weighted least squares (forgetting factor
-        1 - T / baseline_tau_s; the covariance held at its initial size where the thrust does
-        not change, so a long steady thrust does not wind it up)."""
-        lam = 1.0 - self.T / self.cfg.baseline_tau_s
-        P = self.P
-        Pphi = P @ phi
-        gain = Pphi / (lam + phi @ Pphi)
-        self.theta += np.outer(gain, r - phi @ self.theta)
-        P = (P - np.outer(gain, Pphi)) / lam
-        if np.trace(P) > 2.0 * BASE_P0:
-            P *= 2.0 * BASE_P0 / np.trace(P)
-        self.P = 0.5 * (P + P.T)
-        self.n_base += 1
-
-    def _test(self, t_ns, k, r, fme, thr, s_on, s_off, events, found) -> None:
-        """The test of cycle k (residual r, main-engine thrust fme / F_REF), closed at the step t_ns."""
+    def _test(self, t_ns: int, k: int, c0: _Cycle, c1: _Cycle, events: list, found: list) -> None:
+        """The test of cycle k (c0, its successor c1), closed at the step t_ns: the residual
+        (kernel close_cycle), the innovation, the CUSUM bank (cusum_update), the baseline fit
+        (baseline_fit) and, over the threshold, the decision."""
         cfg = self.cfg
-        phi = np.array([1.0, fme])
-        e = r - phi @ self.theta if self.n_base > 0 else np.zeros(6)
+        slot = self.n_recent % N_RECENT
+        S = self.recent_s[slot]
+        tau = self._tau
+        np.add(c0.tau_me, c1.tau_me, out=tau)
+        tau *= 0.5
+        r = self._res
+        err, fme = close_cycle(
+            self.r,
+            self.d,
+            self.F,
+            self.T,
+            cfg.valve_delay_s,
+            self.failed_mask,
+            self._err_s,
+            self._err_m,
+            c0.com,
+            c0.J,
+            c0.dth,
+            c1.dth,
+            c0.on,
+            c1.on,
+            tau,
+            c0.F_me,
+            c0.mass,
+            c0.dv,
+            r,
+            S[0],
+            S[1],
+        )
+        thr = cfg.floor_torque_Nm + err
+        phi = self._phi
+        phi[0], phi[1] = 1.0, fme / F_REF_N
+        e = self.recent_e[slot]
+        if self.n_base > 0:
+            np.subtract(r, phi @ self.theta, out=e)
+        else:
+            e[:] = 0.0
+        self.n_recent += 1
         self.last = (t_ns * 1e-9, e.copy(), thr)
-        self.recent.append(e)
-        self.recent_s.append((s_on, s_off))
-        if len(self.recent) > 4:
-            del self.recent[0]
-            del self.recent_s[0]
         if t_ns < self.inhibit_until_ns:
             self.g[:] = 0.0
             self.G[:] = 0.0
             self.since[:] = k + 1
             return
-        w = self.w
-        z = e * w
-        for m, S in ((0, s_on), (1, s_off)):
-            Q = S * w[:, None]  # (6, n)
-            inc = z @ Q - (0.5 + self._margin) * np.einsum("ij,ij->j", Q, Q)
-            G = self.G[m]
-            G += inc
-            G[G <= 0.0] = 0.0
-            np.clip(inc, -cfg.increment_max, cfg.increment_max, out=inc)
-            g = self.g[m]
-            g += inc
-            low = g <= 0.0
-            g[low] = 0.0
-            self.since[m, low] = k + 1
-        for j in self.failed:
-            self.g[:, j] = 0.0
-            self.G[:, j] = 0.0
-        gmax = float(self.g.max())
+        gmax = cusum_update(
+            e,
+            self.w,
+            S[0],
+            S[1],
+            0.5 + self._margin,
+            cfg.increment_max,
+            k,
+            self.failed_mask,
+            self.g,
+            self.G,
+            self.since,
+        )
         if gmax < 0.5 * cfg.cusum_threshold:
-            self._fit(phi, r)
+            baseline_fit(1.0 - self.T / cfg.baseline_tau_s, 2.0 * BASE_P0, phi, r, self.theta, self.P)
+            self.n_base += 1
         if gmax < cfg.cusum_threshold:
             return
         # the decision on the clipped sums, the thruster by the full ones
         m, j = (int(x) for x in np.unravel_index(int(np.argmax(self.G)), self.G.shape))
         mode = STUCK_ON if m == 0 else STUCK_OFF
         others = np.delete(self.G, j, axis=1)
-        res = np.mean(self.recent, axis=0)
-        sig = np.mean([sm[m][:, j] for sm in self.recent_s], axis=0)
+        nr = min(self.n_recent, N_RECENT)
+        res = self.recent_e[:nr].mean(axis=0)
+        sig = self.recent_s[:nr, m, :, j].mean(axis=0)
         left = float(np.max(np.abs((res - sig) * self.w)))
         if left > cfg.explained_max:
             # no thruster of the hypothesis explains the residual (a main engine's thrust
@@ -366,6 +499,7 @@ class RcsFdir:
         events.append((t_ns, "fdir", detail))
         found.append((j, mode))
         self.failed[j] = mode
+        self.failed_mask[j] = True
         self.g[:] = 0.0
         self.G[:] = 0.0
         self.since[:] = k + 1
