@@ -46,14 +46,31 @@ def record(scenario_path: str, t_max_s: float | None = None, name: str = "gnc"):
     return rec
 
 
+def without_fdir(params: dict) -> dict:
+    """The GNC params with the main-engine and RCS FDIR off (the sensor tests stay: they are
+    the filter's innovation gate)."""
+    p = dict(params)
+    for key in ("fdir", "rcs_fdir"):
+        p[key] = dict(p.get(key) or {}, enabled=False)
+    return p
+
+
 def replay(rec, repeats: int = 3) -> dict:
-    """Best-of-``repeats`` thread CPU time per step [us], total and by part."""
+    """Best-of-``repeats`` thread CPU time per step [us], total and by part, and the total
+    with the engine and RCS FDIR off (``no_fdir_us``)."""
     from atlas_gnc.module import GncModule
     from atlas_core.interfaces import T_ME, T_RCS
 
     clock = time.thread_time_ns
     best = None
+    no_fdir = None
     for _ in range(repeats):
+        mod = GncModule(without_fdir(rec["params"]), rec["ctx"])
+        t1 = clock()
+        for t_ns, inbox, due in rec["steps"]:
+            mod.step(t_ns, inbox, due)
+        t = clock() - t1
+        no_fdir = t if no_fdir is None else min(no_fdir, t)
         mod = GncModule(rec["params"], rec["ctx"])
         t_in = t_core = 0
         for t_ns, inbox, due in rec["steps"]:
@@ -71,6 +88,7 @@ def replay(rec, repeats: int = 3) -> dict:
         parts = {"total": total, "inputs": t_in, "core": t_core, "outputs": max(total - t_in - t_core, 0)}
         if best is None or total < best["total"]:
             best = parts
+    best["no_fdir"] = no_fdir
     n = len(rec["steps"])
     return {k + "_us": round(v / n / 1e3, 1) for k, v in best.items()} | {"steps": n}
 
