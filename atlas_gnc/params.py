@@ -12,11 +12,52 @@ per phase, gating), ``init`` (initial estimate error), ``command`` (RCS modulati
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from atlas_core.constants import C22_MOON, J2_MOON
 
-from atlas_gnc.rcs_fdir import RcsFdirParams
+
+@dataclass(frozen=True)
+class RcsFdirParams:
+    """RCS FDIR (gnc ``params.rcs_fdir``)."""
+
+    enabled: bool = True
+    thrust_scale_sigma: float = 0.02  # per-run thrust error of a thruster, 1-sigma (ACT rcs) [-]
+    misalignment_sigma_deg: float = 0.5  # per-run direction error, per cross axis (ACT rcs) [deg]
+    k_sigma: float = 3.0  # the thruster errors up to k sigma are never a fault [-]
+    sigma_torque_Nm: float = 30.0  # torque innovation scale, per axis [N m]
+    sigma_force_N: float = 80.0  # lateral (y_B, z_B) force innovation scale (IMU lever arm) [N]
+    sigma_force_axial_N: float = 100.0  # axial (x_B) one (throttle transients) [N]
+    cusum_threshold: float = 24.0  # log-likelihood ratio of an isolation [-]
+    increment_max: float = 6.0  # largest CUSUM step per cycle: 4 cycles at least [-]
+    # an isolation needs its hypothesis to explain the residual: the last cycles' mean innovation
+    # less the thruster's signature within this many innovation scales on every axis [-]
+    explained_max: float = 3.0
+    floor_torque_Nm: float = 120.0  # reported threshold: floor plus the k-sigma thruster errors [N m]
+    baseline_tau_s: float = 20.0  # low-pass of the residual's slow part [s]
+    inhibit_s: float = 3.0  # test masked after a main-engine switch [s]
+    valve_delay_s: float = 0.010  # thrust onset after the cycle start (ACT rcs open delay) [s]
+    command_lag_cycles: int = 0  # cycles from a command to the cycle it is flown in [-]
+
+    def __post_init__(self):
+        for key in ("thrust_scale_sigma", "misalignment_sigma_deg", "k_sigma", "valve_delay_s", "inhibit_s"):
+            if not (math.isfinite(getattr(self, key)) and getattr(self, key) >= 0.0):
+                raise ValueError(f"rcs_fdir.{key}: must be finite and >= 0")
+        for key in (
+            "sigma_torque_Nm",
+            "sigma_force_N",
+            "sigma_force_axial_N",
+            "cusum_threshold",
+            "increment_max",
+            "explained_max",
+            "floor_torque_Nm",
+            "baseline_tau_s",
+        ):
+            if not (math.isfinite(getattr(self, key)) and getattr(self, key) > 0.0):
+                raise ValueError(f"rcs_fdir.{key}: must be finite and > 0")
+        if self.command_lag_cycles < 0:
+            raise ValueError("rcs_fdir.command_lag_cycles: must be >= 0")
 
 
 @dataclass(frozen=True)
