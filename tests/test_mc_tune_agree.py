@@ -105,7 +105,7 @@ def campaign(tmp_path_factory):
         "--runs",
         str(RUNS),
         "--workers",
-        "2",
+        "0",  # in the command's process: the statistics are the point here, Dask is tested in test_mc
         "--quiet",
         "--keep-bags",
         "0,1,2",
@@ -125,7 +125,7 @@ def campaign(tmp_path_factory):
         "--runs",
         str(RUNS),
         "--workers",
-        "2",
+        "0",
         "--at",
         "terminal",
         "--campaign",
@@ -138,7 +138,7 @@ def campaign(tmp_path_factory):
     for k in range(RUNS):  # each bag alone, so analyze rebuilds the figures from the bag itself
         bag = base / f"bag_{k}"
         shutil.copytree(base / "mc" / "runs" / f"run_{k:05d}" / "bag", bag)
-        r = atlas("analyze", str(bag), "--out", str(base / f"analysis_{k}"), timeout=600)
+        r = atlas("analyze", str(bag), "--out", str(base / f"analysis_{k}"), "--no-plots", timeout=600)
         assert r.returncode == 0, r.stderr
         metrics.append(json.loads((base / f"analysis_{k}" / "metrics.json").read_text()))
     return mc, tune, metrics, base

@@ -21,10 +21,11 @@ NODE = "python tests/misbehaving_node.py"
 STEP = 40
 ME = "/atlas/gnc/me_cmd"
 WATCHDOG_S = 5.0
+SHORT = "t_max_s=8.0"  # a breach the run flies past: 3 s beyond step 40 are enough to end it
 DEATH_NOTICED_S = 1.0  # LOCKSTEP.md: a process exit is noticed within 50 ms, the run ended at once
 
 
-def breach_run(tmp_path, breach, mode="distributed", step=STEP):
+def breach_run(tmp_path, breach, mode="distributed", step=STEP, *sets):
     out = tmp_path / f"{breach}-{mode}"
     r = atlas(
         "run",
@@ -36,6 +37,7 @@ def breach_run(tmp_path, breach, mode="distributed", step=STEP):
         "--out",
         str(out),
         "--quiet",
+        *(a for kv in sets for a in ("--set", kv)),
         env={**os.environ, "ATLAS_BREACH": breach, "ATLAS_BREACH_STEP": str(step)},
         timeout=120,
     )
@@ -74,7 +76,7 @@ def test_a_done_that_disagrees_with_the_plan_aborts_at_that_step(tmp_path, breac
 
 def test_an_extra_message_hidden_from_done_is_caught_by_the_recorder_counts(tmp_path):
     # GIVEN a node that publishes a second command at step 40 and reports the planned counts
-    r, s, out, _ = breach_run(tmp_path, "extra_hidden")
+    r, s, out, _ = breach_run(tmp_path, "extra_hidden", "distributed", STEP, SHORT)
     # THEN the run flies to its end, and the recorder's counts disagree with the plan
     assert_aborted_with_readable_bag(r, s, out)
     assert f"holds {s['messages'][ME]} messages on {ME}" in s["reason"]
@@ -83,7 +85,7 @@ def test_an_extra_message_hidden_from_done_is_caught_by_the_recorder_counts(tmp_
 
 
 def test_a_skipped_output_hidden_from_done_is_blamed_on_its_producer(tmp_path):
-    r, s, out, _ = breach_run(tmp_path, "skip_hidden")
+    r, s, out, _ = breach_run(tmp_path, "skip_hidden", "distributed", STEP, SHORT, "watchdog_s=2.0")
     assert_aborted_with_readable_bag(r, s, out)
     assert s["reason"].startswith(f"node gnc reported 21 messages on {ME}"), s["reason"]
     assert f"step {STEP} (t = 5.000000 s)" in s["reason"]

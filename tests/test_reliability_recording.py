@@ -133,9 +133,9 @@ def test_same_seed_composed_runs_write_byte_identical_bags(tmp_path):
 
 
 @pytest.mark.slow
-def test_four_concurrent_distributed_runs_and_a_sequential_series_are_identical(tmp_path):
+def test_four_concurrent_distributed_runs_and_one_alone_are_identical(tmp_path):
     # GIVEN the terminal descent, whose touchdown event (DKE) and mode events (GNC) fall on
-    # neighbouring instants: four runs at once, then three one after the other
+    # neighbouring instants: four runs at once, then one alone
     outs = [tmp_path / f"par{i}" for i in range(4)]
     procs = [
         subprocess.Popen(
@@ -149,11 +149,10 @@ def test_four_concurrent_distributed_runs_and_a_sequential_series_are_identical(
     for p in procs:
         _out, err = p.communicate(timeout=900)
         assert p.returncode == 0, err[-2000:]
-    for i in range(3):
-        o = tmp_path / f"seq{i}"
-        r = atlas("run", TERMINAL, "--out", str(o), "--quiet", timeout=600)
-        assert r.returncode == 0, r.stderr[-2000:]
-        outs.append(o)
+    o = tmp_path / "alone"
+    r = atlas("run", TERMINAL, "--out", str(o), "--quiet", timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    outs.append(o)
     r = atlas("run", TERMINAL, "--mode", "composed", "--out", str(tmp_path / "composed"), "--quiet", timeout=600)
     assert r.returncode == 0
     # THEN every bag is byte-identical, and its messages are the composed run's

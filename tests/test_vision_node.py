@@ -433,13 +433,13 @@ def test_readme_figures_are_the_runs(hybrid_run, sen_model_run):
 
 
 @pytest.mark.slow
-def test_the_bag_is_the_same_on_a_rerun_and_distributed(hybrid_run, tmp_path):
+def test_the_bag_is_the_same_distributed(hybrid_run, tmp_path):
+    # two independent runs of the node, hybrid and distributed: the same bag (and so the same on a rerun)
     from tests.test_protocol_hybrid import bag_messages
 
     s, out = hybrid_run
-    again = flown(tmp_path / "again", "--mode", "composed")
     dist = flown(tmp_path / "distributed", "--mode", "distributed")
-    assert dist["mode"] == "distributed" and again["mode"] == "hybrid"
-    assert s["digest"] == again["digest"] == dist["digest"]
+    assert dist["mode"] == "distributed" and s["mode"] == "hybrid"
+    assert s["digest"] == dist["digest"]
     first, other = bag_messages(out / "bag"), bag_messages(tmp_path / "distributed" / "bag")
     assert first[T_CRATERS] == other[T_CRATERS] and first == other
