@@ -20,7 +20,6 @@ from tests.test_framework_runs import read_bag_anyreader, read_bag_mcap
 NODE = "python tests/misbehaving_node.py"
 STEP = 40
 ME = "/atlas/gnc/me_cmd"
-WATCHDOG_S = 5.0
 SHORT = "t_max_s=8.0"  # a breach the run flies past: 3 s beyond step 40 are enough to end it
 DEATH_NOTICED_S = 1.0  # LOCKSTEP.md: a process exit is noticed within 50 ms, the run ended at once
 
@@ -92,9 +91,9 @@ def test_a_skipped_output_hidden_from_done_is_blamed_on_its_producer(tmp_path):
 
 
 def test_a_stall_is_blamed_on_the_stalled_node_and_its_step(tmp_path):
-    r, s, out, t_end = breach_run(tmp_path, "stall")
+    r, s, out, t_end = breach_run(tmp_path, "stall", "distributed", STEP, "watchdog_s=2.0")
     assert_aborted_with_readable_bag(r, s, out)
-    assert s["reason"].startswith(f"node gnc did not finish step {STEP} (t = 5.000000 s) within the 5 s watchdog")
+    assert s["reason"].startswith(f"node gnc did not finish step {STEP} (t = 5.000000 s) within the 2 s watchdog")
     assert ME in s["reason"]
 
 
