@@ -18,6 +18,12 @@ Refresh
     ``compile_stale()`` compiles the stale ones again for the signatures the index lists, callees
     before callers, over ``jobs`` processes (fork). ``atlas_sim.warmup`` calls both, and flies the
     warm-up runs only when a kernel was never compiled (a fresh clone, a new kernel).
+Stamp table
+    Computing a stamp reads the kernel's source (inspect.getsource), about a third of a second
+    for the kernels a run loads. The warm-up saves every stamp in ``atlas-stamps.pkl`` in the
+    cache folder, with the path, mtime and size of every Python file of the model packages;
+    a process whose files are those takes its stamps from the table (``saved_stamps``), any
+    other computes them from the sources.
 Assumptions
     A kernel's callees are found statically: the globals its code names (across nested code
     objects), the attributes of atlas modules it names, its closure cells, and, for plain Python
@@ -102,6 +108,9 @@ def _ours(py_func) -> bool:
 # ---------------------------------------------------------------------- stamps
 _STAMPS: dict = {}
 _BUSY: set = set()
+_NAMED: dict = {}  # name_of_fn -> stamp of every stamp computed in this process
+_SAVED: dict | None = None  # the stamp table of the last warm-up, if its sources are these
+STAMP_TABLE = "atlas-stamps.pkl"
 
 
 def _code_names(code) -> set:
@@ -159,11 +168,68 @@ def _source(fn) -> str:
         return fn.__code__.co_code.hex()
 
 
+def sources_key() -> tuple:
+    """(path, mtime [ns], size) of every Python file of the model packages: what the stamps are
+    computed from (the globals a kernel reads are defined there too)."""
+    out = []
+    for pkg in PACKAGES:
+        for d, subdirs, files in os.walk(os.path.join(ROOT, pkg)):
+            subdirs[:] = sorted(x for x in subdirs if x != "__pycache__")
+            for f in sorted(files):
+                if f.endswith(".py"):
+                    st = os.stat(os.path.join(d, f))
+                    out.append((os.path.relpath(os.path.join(d, f), ROOT), st.st_mtime_ns, st.st_size))
+    return tuple(out)
+
+
+def _table_path() -> str:
+    return os.path.join(config.CACHE_DIR or os.path.join(ROOT, ".numba-cache"), STAMP_TABLE)
+
+
+def saved_stamps() -> dict:
+    """The stamps the last warm-up saved ({name: stamp}), or {} when a source file changed since:
+    a process that loads kernels then reads no kernel source (inspect.getsource of every kernel
+    and callee was about a third of a second at each start)."""
+    global _SAVED
+    if _SAVED is None:
+        _SAVED = {}
+        try:
+            with open(_table_path(), "rb") as fh:
+                table = pickle.load(fh)
+            if table.get("sources") == sources_key():
+                _SAVED = table["stamps"]
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, TypeError, ValueError):
+            pass
+    return _SAVED
+
+
+def save_stamps() -> int:
+    """Write the stamps of every kernel (and of the functions they call) with the sources' key,
+    for the next processes (``saved_stamps``); the number written. The warm-up calls it."""
+    global _SAVED
+    for d in KERNELS:
+        stamp_of(d.py_func)
+    key = sources_key()
+    path = _table_path()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as fh:
+        pickle.dump({"sources": key, "stamps": dict(_NAMED)}, fh)
+    os.replace(tmp, path)
+    _SAVED = dict(_NAMED)
+    return len(_NAMED)
+
+
 def stamp_of(fn) -> str:
     """The stamp of a kernel's Python function (or of a plain Python function a kernel calls)."""
     key = id(fn)
     if key in _STAMPS:
         return _STAMPS[key]
+    fname = name_of_fn(fn)
+    saved = saved_stamps().get(fname)
+    if saved is not None:
+        _STAMPS[key] = _NAMED[fname] = saved
+        return saved
     if key in _BUSY:  # recursion: the cycle is covered by the outer stamp
         return "cycle " + fn.__qualname__
     _BUSY.add(key)
@@ -182,7 +248,7 @@ def stamp_of(fn) -> str:
         value = h.hexdigest()
     finally:
         _BUSY.discard(key)
-    _STAMPS[key] = value
+    _STAMPS[key] = _NAMED[fname] = value
     return value
 
 

@@ -78,6 +78,7 @@ def run(quiet: bool = False, jobs: int = 2, full: bool = False) -> int:
                 f"atlas: kernel signature list updated ({os.path.relpath(kernelcache.SIGNATURES, ROOT)})",
                 file=sys.stderr,
             )
+    kernelcache.save_stamps()  # the next processes read no kernel source to find their stamps
     n = done + len(counter.names)
     if not quiet:
         what = (

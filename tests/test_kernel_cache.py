@@ -189,3 +189,33 @@ def test_a_node_loads_its_kernels_before_its_first_step(role):
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["loaded"] > 10 and out["compiled"] == []
     assert out["loaded_in_step"] == 0  # no kernel loading left in the step (0.8 s for act before)
+
+
+SAVED_CHECK = """
+import pickle, sys
+from atlas_core import kernelcache as kc
+kc.import_all()
+saved = dict(kc.saved_stamps())
+kc._SAVED, kc._STAMPS, kc._NAMED = {}, {}, {}  # the stamps again from the sources
+fresh = {kc.name_of(d): kc.stamp_of(d.py_func) for d in kc.KERNELS}
+assert fresh and all(saved.get(n) == v for n, v in fresh.items()), sorted(n for n in fresh if saved.get(n) != fresh[n])
+# a table whose sources differ (an edit since the warm-up: one file's mtime) is not used
+path = sys.argv[1] + "/" + kc.STAMP_TABLE
+kc.config.CACHE_DIR = sys.argv[1]
+kc.save_stamps()
+table = pickle.load(open(path, "rb"))
+f, mtime, size = table["sources"][0]
+table["sources"] = ((f, mtime + 1, size),) + table["sources"][1:]
+pickle.dump(table, open(path, "wb"))
+kc._SAVED = None
+assert kc.saved_stamps() == {}
+print("ok")
+"""
+
+
+def test_the_saved_stamps_are_the_sources_stamps_and_an_edit_voids_them(tmp_path):
+    # GIVEN the stamp table the warm-up of ./atlas saved (read by every process that loads kernels)
+    # THEN it holds, for every kernel, the stamp its sources give, and it is not used once a
+    # source file differs from the one it was made from
+    r = subprocess.run([sys.executable, "-c", SAVED_CHECK, str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr
