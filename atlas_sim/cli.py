@@ -140,8 +140,10 @@ def cmd_run(argv: list[str]) -> int:
 
 def test_args(argv: list[str]) -> list[str]:
     """pytest's arguments for ``./atlas test ARGS``: the tests spread over ATLAS_TEST_JOBS pytest-xdist
-    workers (default 2, the cores of the reference machine; 1 runs them in this process), unless
-    ARGS choose themselves (-n N, -p no:xdist)."""
+    workers (default 2, the cores of the reference machine; 1 runs them in this process), a test
+    file to one worker (``--dist loadfile``: a module's fixtures, a run or a build shared by its
+    tests, are made once, not once per worker), unless ARGS choose themselves (-n N, -p no:xdist,
+    --dist)."""
     jobs = os.environ.get("ATLAS_TEST_JOBS", "2")
     chosen = "no:xdist" in argv or any(
         a == "--numprocesses" or (a.startswith("-n") and not a.startswith("--")) or a.startswith("--numprocesses=")
@@ -149,7 +151,8 @@ def test_args(argv: list[str]) -> list[str]:
     )
     if chosen or jobs == "1":
         return list(argv)
-    return ["-n", jobs, *argv]
+    dist = [] if any(a == "--dist" or a.startswith("--dist=") for a in argv) else ["--dist", "loadfile"]
+    return ["-n", jobs, *dist, *argv]
 
 
 def cmd_test(argv: list[str]) -> int:
