@@ -583,9 +583,14 @@ class Fdir:
     - else recovery: covariance inflation of the states the sensor observes (FDIR_STATES),
       by the smallest factor 4^j that makes the last rejected innovation consistent
       (y' S^-1 y <= m), bounded by the largest plausible 1-sigma of those states
-      (``fdir_max_*``); the sensor is then suspect. No such factor within the bound, or
-      ``fdir_persistence`` rejections again while suspect (the recovery did not bring it
-      back): the sensor is isolated (excluded).
+      (``fdir_max_*``); the sensor is then suspect. No such factor within the bound: the
+      sensor is isolated (excluded).
+    - ``fdir_persistence`` rejections again while suspect (the recovery did not bring it
+      back): the covariance of those states is set to their plausible bounds (a
+      re-initialisation from the sensor: an error that grows, as a gyro bias step does under
+      the star tracker, outruns a factor fitted to one innovation), up to
+      ``fdir_recoveries`` recoveries in all without an accepted update; then the sensor is
+      isolated.
 
     An isolated sensor's innovations are still computed and tested against the gate without
     being applied; ``fdir_readmit`` consecutive consistent ones re-admit it. Every
@@ -600,6 +605,7 @@ class Fdir:
         self.state = np.zeros(n, dtype=np.int64)
         self.consecutive = np.zeros(n, dtype=np.int64)  # gate rejections in a row
         self.consistent = np.zeros(n, dtype=np.int64)  # consistent innovations in a row, isolated
+        self.recoveries = np.zeros(n, dtype=np.int64)  # recoveries since the last accepted update
         self.last_ok_ns = np.full(n, -(2**62), dtype=np.int64)
         self.events = []  # (t_ns, "fdir", detail), drained by the flight software
         a = math.radians(cfg.fdir_max_attitude_deg)
@@ -616,6 +622,7 @@ class Fdir:
         self.state[:] = OK
         self.consecutive[:] = 0
         self.consistent[:] = 0
+        self.recoveries[:] = 0
         self.last_ok_ns[:] = -(2**62)
         self.events.clear()
 
@@ -629,6 +636,7 @@ class Fdir:
 
     def accepted(self, t_ns: int, i: int) -> None:
         self.consecutive[i] = 0
+        self.recoveries[i] = 0
         self.last_ok_ns[i] = t_ns
         if self.state[i] == SUSPECT:
             self.state[i] = OK
@@ -643,7 +651,22 @@ class Fdir:
             return
         self.consecutive[i] = 0
         if self.state[i] == SUSPECT:
-            self._isolate(t_ns, i, f"still rejected {c} times in a row after the recovery")
+            if self.recoveries[i] >= self.cfg.fdir_recoveries:
+                self._isolate(t_ns, i, f"still rejected {c} times in a row after {self.recoveries[i]} recoveries")
+                return
+            idx = np.asarray(FDIR_STATES[i], dtype=np.int64)
+            k = np.maximum(self.max_var[idx] / np.maximum(np.diag(f.P)[idx], 1e-300), 1.0)
+            f.inflate(FDIR_STATES[i], k)
+            self.recoveries[i] += 1
+            self._event(
+                t_ns,
+                i,
+                "inflate",
+                f"still rejected {c} times in a row after the recovery: covariance of its states set to"
+                " their plausible bounds",
+                inflation=float(np.max(k)),
+                states=[int(x) for x in FDIR_STATES[i]],
+            )
             return
         self._event(t_ns, i, "detect", f"rejected by the innovation gate {c} times in a row", rejections=c)
         for j in FDIR_PEERS[i]:
@@ -660,6 +683,7 @@ class Fdir:
             return
         f.inflate(FDIR_STATES[i], k)
         self.state[i] = SUSPECT
+        self.recoveries[i] = 1
         self._event(
             t_ns,
             i,

@@ -215,6 +215,8 @@ class Nav:
     # largest 1-sigma a recovery may inflate the covariance of a sensor's states to
     fdir_persistence: int = 4  # consecutive gate rejections that declare a sensor suspect [-]
     fdir_readmit: int = 4  # consecutive consistent innovations that re-admit an isolated sensor [-]
+    # recoveries (an inflation, then a reset to the plausible bounds) before a suspect sensor is isolated [-]
+    fdir_recoveries: int = 2
     fdir_cross_check_s: float = 2.0  # another sensor of the same states accepted this recently: the filter holds [s]
     fdir_max_position_m: float = 1000.0  # per axis [m]
     fdir_max_velocity_mps: float = 5.0  # per axis [m/s]
