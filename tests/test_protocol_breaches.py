@@ -21,7 +21,10 @@ NODE = "python tests/misbehaving_node.py"
 STEP = 40
 ME = "/atlas/gnc/me_cmd"
 SHORT = "t_max_s=8.0"  # a breach the run flies past: 3 s beyond step 40 are enough to end it
-DEATH_NOTICED_S = 1.0  # LOCKSTEP.md: a process exit is noticed within 50 ms, the run ended at once
+# LOCKSTEP.md: a process exit is noticed within 50 ms and the run ends at once; idle, 13-100 ms
+# here. The bound is for a loaded machine (the suite's other worker), well under the 5 s
+# watchdog a death that was not noticed would wait for
+DEATH_NOTICED_S = 2.0
 
 
 def breach_run(tmp_path, breach, mode="distributed", step=STEP, *sets):
@@ -114,7 +117,9 @@ def test_a_death_in_any_phase_ends_the_run_at_once_naming_node_and_step(tmp_path
     assert_aborted_with_readable_bag(r, s, out)
     assert s["reason"].startswith(f"node gnc died {when}"), s["reason"]
     died = float((out / "breach_time").read_text())
-    assert s["abort_wall_time"] - died < DEATH_NOTICED_S
+    # from the death, or from when the master's participant was up if the node died before it
+    # (the processes start first: a loaded machine can take a second to start them)
+    assert s["abort_wall_time"] - max(died, s["watch_wall_time"]) < DEATH_NOTICED_S
 
 
 def test_hybrid_mode_catches_the_same_breach(tmp_path):

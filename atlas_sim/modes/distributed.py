@@ -260,6 +260,7 @@ class Launcher:
             }
             if m.abort_wall_time is not None:
                 extra["abort_wall_time"] = m.abort_wall_time
+                extra["watch_wall_time"] = m.watch_wall_time
             if state.recovered is not None:
                 extra["recovered"] = state.recovered
                 if outcome != "aborted":

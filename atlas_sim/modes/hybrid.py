@@ -237,6 +237,7 @@ class HybridRun:
             extra["domain_id"] = m.domain
         if m.abort_wall_time is not None:
             extra["abort_wall_time"] = m.abort_wall_time
+            extra["watch_wall_time"] = m.watch_wall_time
         summary = build_summary(self.rec, scen, MODE, outcome, reason, t_end, wall, extra=extra)
         save_run_files(self.out_dir, summary, {**loop.per_step, **m.per_step})
         return summary

@@ -339,6 +339,7 @@ class LockstepMaster:
         self.interrupted = None
         self.failure: str | None = None  # set by a callback; raised by the wait loop
         self.abort_wall_time = None  # time.time() when the run was found broken
+        self.watch_wall_time = None  # time.time() when the master's participant was up (it watches from then)
         self.stalled = False  # the run ended on the watchdog
         self.registered = {}
         self.dones = {}  # (module, index) -> DoneInfo, not yet consumed
@@ -394,6 +395,7 @@ class LockstepMaster:
         self.pub_clock = self.node.create_publisher(ros_class("rosgraph_msgs/msg/Clock"), CLOCK_TOPIC, DATA_QOS)
         self.sub_done = self.subscribe("atlas_msgs/msg/Done", DONE_TOPIC, self._on_done, raw=True)
         self.sub_reg = self.subscribe("atlas_msgs/msg/Register", REGISTER_TOPIC, self._on_register, raw=True)
+        self.watch_wall_time = time.time()
 
     def __exit__(self, *exc):
         try:
