@@ -207,7 +207,6 @@ class EngineFdir:
         # R (3, n) the torques about the body origin, D (3, n) the directions
         self.rcs_R = cross_rows(self.rcs_r, self.rcs_d, np.empty((3, self.rcs_r.shape[0])))
         self.rcs_D = np.ascontiguousarray(self.rcs_d.T)
-        self.rcs_fired = False
         self.model = EngineModel(cfg, self.n)
         self.reset()
 

@@ -654,18 +654,14 @@ class Fdir:
             if self.recoveries[i] >= self.cfg.fdir_recoveries:
                 self._isolate(t_ns, i, f"still rejected {c} times in a row after {self.recoveries[i]} recoveries")
                 return
-            idx = np.asarray(FDIR_STATES[i], dtype=np.int64)
-            k = np.maximum(self.max_var[idx] / np.maximum(np.diag(f.P)[idx], 1e-300), 1.0)
-            f.inflate(FDIR_STATES[i], k)
-            self.recoveries[i] += 1
-            self._event(
+            k = self.bound_factors(f.P, FDIR_STATES[i])
+            self._recover(
                 t_ns,
                 i,
-                "inflate",
+                f,
+                k,
                 f"still rejected {c} times in a row after the recovery: covariance of its states set to"
                 " their plausible bounds",
-                inflation=float(np.max(k)),
-                states=[int(x) for x in FDIR_STATES[i]],
             )
             return
         self._event(t_ns, i, "detect", f"rejected by the innovation gate {c} times in a row", rejections=c)
@@ -681,17 +677,23 @@ class Fdir:
         if k is None:
             self._isolate(t_ns, i, "no covariance within the plausible bound makes its innovation consistent")
             return
-        f.inflate(FDIR_STATES[i], k)
         self.state[i] = SUSPECT
-        self.recoveries[i] = 1
-        self._event(
-            t_ns,
-            i,
-            "inflate",
-            f"covariance of its states inflated up to x {float(np.max(k)):g} (filter inconsistent)",
-            inflation=float(np.max(k)),
-            states=[int(x) for x in FDIR_STATES[i]],
+        self.recoveries[i] = 0
+        self._recover(
+            t_ns, i, f, k, f"covariance of its states inflated up to x {float(np.max(k)):g} (filter inconsistent)"
         )
+
+    def _recover(self, t_ns: int, i: int, f: NavFilter, k, note: str) -> None:
+        """A recovery of sensor i: its states' covariance inflated by the factors k, counted, reported."""
+        f.inflate(FDIR_STATES[i], k)
+        self.recoveries[i] += 1
+        self._event(t_ns, i, "inflate", note, inflation=float(np.max(k)), states=[int(x) for x in FDIR_STATES[i]])
+
+    def bound_factors(self, P, states) -> np.ndarray:
+        """Per state of ``states``, the factor that takes its variance in P to its plausible bound
+        (``fdir_max_*``), at least 1."""
+        idx = np.asarray(states, dtype=np.int64)
+        return np.maximum(self.max_var[idx] / np.maximum(np.diag(P)[idx], 1e-300), 1.0)
 
     def _isolate(self, t_ns: int, i: int, why: str) -> None:
         self.state[i] = ISOLATED
@@ -715,8 +717,7 @@ class Fdir:
         plausible bound (``fdir_max_*``); the factors per state, or None when none within the
         bounds."""
         idx = np.asarray(states, dtype=np.int64)
-        var = np.diag(P)[idx]
-        k_each = np.maximum(self.max_var[idx] / np.maximum(var, 1e-300), 1.0)  # each state's bound
+        k_each = self.bound_factors(P, states)  # each state's bound
         k_max = float(np.max(k_each))
         if not k_max > 1.0:
             return None

@@ -13,7 +13,8 @@ Residual (per actuator cycle k of period T, ``command_lag_cycles`` after its com
     the middle of cycle k + 1 is b_i F c_i with
         c_i = t_i^k (delta + t_i^k / 2) / T + t_i^{k+1} (1 - (delta + t_i^{k+1} / 2) / T)   [s]
     (c = T for a thruster on all the time), b_i its torque column about the estimated centre
-    of mass (atlas_core.rcs_geometry.force_torque_matrix, the allocator's B). The torque residual
+    of mass (as atlas_core.rcs_geometry.force_torque_matrix, the allocator's B, gives it; the kernel
+    close_cycle forms it in its loop). The torque residual
         r_tau = [J (w_{k+1} - w_k) - sum_i b_i F c_i] / T + w x J w - tau_ME   [N m]
     with J the GNC's inertia estimate and tau_ME the main engines' offset torque (the
     negative of the thrust-vector control's feed-forward); the force residual of cycle k
@@ -390,9 +391,7 @@ class RcsFdir:
         self.n_recent += 1
         self.last = (t_ns * 1e-9, e.copy(), thr)
         if t_ns < self.inhibit_until_ns:
-            self.g[:] = 0.0
-            self.G[:] = 0.0
-            self.since[:] = k + 1
+            self._restart(k)
             return
         gmax = cusum_update(
             e,
@@ -438,9 +437,7 @@ class RcsFdir:
                     },
                 )
             )
-            self.g[:] = 0.0
-            self.G[:] = 0.0
-            self.since[:] = k + 1
+            self._restart(k)
             return
         detail = {
             "unit": f"rcs.{j}",
@@ -458,6 +455,10 @@ class RcsFdir:
         found.append((j, mode))
         self.failed[j] = mode
         self.failed_mask[j] = True
+        self._restart(k)
+
+    def _restart(self, k: int) -> None:
+        """Every CUSUM back to zero, from the cycle after k."""
         self.g[:] = 0.0
         self.G[:] = 0.0
         self.since[:] = k + 1

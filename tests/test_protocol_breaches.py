@@ -27,7 +27,7 @@ SHORT = "t_max_s=8.0"  # a breach the run flies past: 3 s beyond step 40 are eno
 DEATH_NOTICED_S = 2.0
 
 
-def breach_run(tmp_path, breach, mode="distributed", step=STEP, *sets):
+def breach_run(tmp_path, breach, mode="distributed", step=STEP, sets=()):
     out = tmp_path / f"{breach}-{mode}"
     r = atlas(
         "run",
@@ -78,7 +78,7 @@ def test_a_done_that_disagrees_with_the_plan_aborts_at_that_step(tmp_path, breac
 
 def test_an_extra_message_hidden_from_done_is_caught_by_the_recorder_counts(tmp_path):
     # GIVEN a node that publishes a second command at step 40 and reports the planned counts
-    r, s, out, _ = breach_run(tmp_path, "extra_hidden", "distributed", STEP, SHORT)
+    r, s, out, _ = breach_run(tmp_path, "extra_hidden", sets=(SHORT,))
     # THEN the run flies to its end, and the recorder's counts disagree with the plan
     assert_aborted_with_readable_bag(r, s, out)
     assert f"holds {s['messages'][ME]} messages on {ME}" in s["reason"]
@@ -87,14 +87,14 @@ def test_an_extra_message_hidden_from_done_is_caught_by_the_recorder_counts(tmp_
 
 
 def test_a_skipped_output_hidden_from_done_is_blamed_on_its_producer(tmp_path):
-    r, s, out, _ = breach_run(tmp_path, "skip_hidden", "distributed", STEP, SHORT, "watchdog_s=2.0")
+    r, s, out, _ = breach_run(tmp_path, "skip_hidden", sets=(SHORT, "watchdog_s=2.0"))
     assert_aborted_with_readable_bag(r, s, out)
     assert s["reason"].startswith(f"node gnc reported 21 messages on {ME}"), s["reason"]
     assert f"step {STEP} (t = 5.000000 s)" in s["reason"]
 
 
 def test_a_stall_is_blamed_on_the_stalled_node_and_its_step(tmp_path):
-    r, s, out, t_end = breach_run(tmp_path, "stall", "distributed", STEP, "watchdog_s=2.0")
+    r, s, out, t_end = breach_run(tmp_path, "stall", sets=("watchdog_s=2.0",))
     assert_aborted_with_readable_bag(r, s, out)
     assert s["reason"].startswith(f"node gnc did not finish step {STEP} (t = 5.000000 s) within the 2 s watchdog")
     assert ME in s["reason"]
